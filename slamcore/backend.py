@@ -1,0 +1,86 @@
+"""The backend contract: what every compute backend plugin implements.
+
+A backend runs any subset of the blocks. The scheduler binds it to a run (`bind`), moves fields to and from it
+(`upload`, `download`) and runs blocks on it (`run`). A `host_resident` backend computes on the host arrays
+themselves, so moving a field to it is free.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+
+from slamcore.blocks import StepInputs
+from slamcore.models import MotionModel, RangeBearing
+from slamcore.state import ParticleSet
+
+
+@dataclass(frozen=True)
+class Availability:
+    """Whether a backend can run on this machine, and why (not)."""
+
+    ok: bool
+    reason: str
+
+
+@dataclass(frozen=True)
+class FilterSpec:
+    """Everything about a run that does not change from step to step."""
+
+    particles: int
+    capacity: int
+    motion: MotionModel
+    measurement: RangeBearing
+    seed: int = 0
+    association: Literal["known", "ml"] = "known"
+    new_landmark_p: float = 1e-3
+    existence_initial: int = 1
+    map_full: Literal["drop_least_seen", "error"] = "drop_least_seen"
+    resampling: Literal["systematic", "stratified", "multinomial", "residual"] = "systematic"
+    resampling_threshold: float = 0.5
+
+    @property
+    def dim(self) -> int:
+        return self.measurement.dim
+
+
+class Backend:
+    """Base class of backends. Subclasses set `name` and `blocks`, and implement the methods below."""
+
+    name: ClassVar[str] = ""
+    blocks: ClassVar[frozenset[str]] = frozenset()
+    host_resident: ClassVar[bool] = False
+    description: ClassVar[str] = ""
+
+    def __init__(self, options: dict[str, Any] | None = None):
+        self.options = dict(options or {})
+
+    @classmethod
+    def availability(cls) -> Availability:
+        """Whether this backend can run here; the reason is shown by `slamcore plugins`."""
+        return Availability(True, "")
+
+    def bind(self, spec: FilterSpec, state: ParticleSet) -> None:
+        """Prepare for a run: allocate device copies of the fields for `state.dims`."""
+        self.spec = spec
+        self.state = state
+
+    def upload(self, name: str, array: np.ndarray) -> None:
+        """Make the device copy of field `name` equal to the host array."""
+        raise NotImplementedError
+
+    def download(self, name: str) -> np.ndarray:
+        """Return the device copy of field `name` as a host array of the schema's host dtype."""
+        raise NotImplementedError
+
+    def run(self, block: str, inputs: StepInputs) -> dict[str, Any]:
+        """Run one block on the current device copies; return its small outputs (FB5: neff, resampled)."""
+        raise NotImplementedError
+
+    def finish(self) -> None:
+        """Wait until queued work is done (the scheduler calls this before it stops a block's clock)."""
+
+    def close(self) -> None:
+        """Release device resources."""

@@ -1,0 +1,16 @@
+"""Data association: which map slot each observation belongs to, per particle.
+
+Known ids: the slot whose lm_id equals the observation's id, else NEW. Maximum likelihood: for each
+observation in turn, the slot maximising N(z - z_hat; 0, L_j), L_j = H_s R H_s^T + H_m Sigma_j H_m^T + Q
+at pose_pred; if that likelihood is below p0 (filter.association.new_landmark_p), NEW. A slot takes at most
+one observation per step; a later observation of an already-claimed slot is IGNORED.
+"""
+
+from slamcore.blocks import Block
+
+ASSOCIATE = Block(
+    "association",
+    reads=("pose_pred", "pose_cov", "lm_mean", "lm_cov", "lm_id"),
+    writes=("assoc",),
+    summary="per-particle data association (known ids or maximum likelihood with a new-landmark threshold)",
+)

@@ -1,0 +1,128 @@
+"""Trajectory accuracy: TUM files, timestamp association, SE(2) alignment, ATE and RPE."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from slamcore.errors import ConfigError, RunError
+from slamcore.models.motion import wrap_angle
+
+
+def pose_to_tum_row(t: float, pose: np.ndarray) -> str:
+    """`t x y z qx qy qz qw` of a planar pose (z = 0, rotation about z)."""
+    half = 0.5 * pose[2]
+    return f"{t:.6f} {pose[0]:.9f} {pose[1]:.9f} 0.000000000 0.000000000 0.000000000 {np.sin(half):.9f} {np.cos(half):.9f}"
+
+
+def write_tum(path: str | Path, t: np.ndarray, poses: np.ndarray) -> None:
+    with open(path, "w") as f:
+        for ti, p in zip(t, poses):
+            f.write(pose_to_tum_row(float(ti), p) + "\n")
+
+
+def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Times (N,) and planar poses (N, 3) of a TUM file (yaw from the quaternion)."""
+    p = Path(path)
+    try:
+        lines = p.read_text().splitlines()
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read ({exc.strerror}); check the path") from None
+    rows = []
+    for i, line in enumerate(lines, 1):
+        s = line.strip()
+        if not s or s.startswith("#"):
+            continue
+        parts = s.replace(",", " ").split()
+        try:
+            vals = [float(v) for v in parts]
+        except ValueError:
+            raise RunError(f"{p}, line {i}: not a number in {s[:60]!r}; expected 't x y z qx qy qz qw'") from None
+        if len(vals) != 8:
+            raise RunError(f"{p}, line {i}: {len(vals)} values, expected 8 ('t x y z qx qy qz qw')")
+        if not np.all(np.isfinite(vals)):
+            raise RunError(f"{p}, line {i}: NaN or infinite value")
+        rows.append(vals)
+    if not rows:
+        raise RunError(f"{p}: no poses in the file")
+    a = np.array(rows)
+    qx, qy, qz, qw = a[:, 4], a[:, 5], a[:, 6], a[:, 7]
+    yaw = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+    order = np.argsort(a[:, 0], kind="stable")
+    return a[order, 0], np.column_stack([a[:, 1], a[:, 2], yaw])[order]
+
+
+def associate(t_a: np.ndarray, t_b: np.ndarray, max_dt: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs (i, j) with |t_a[i] - t_b[j]| <= max_dt, each t_a matched to its nearest t_b."""
+    j = np.clip(np.searchsorted(t_b, t_a), 1, len(t_b) - 1) if len(t_b) > 1 else np.zeros(len(t_a), int)
+    if len(t_b) > 1:
+        j = np.where(np.abs(t_b[j - 1] - t_a) <= np.abs(t_b[j] - t_a), j - 1, j)
+    ok = np.abs(t_b[j] - t_a) <= max_dt
+    return np.nonzero(ok)[0], j[ok]
+
+
+def align_se2(est: np.ndarray, gt: np.ndarray) -> np.ndarray:
+    """The SE(2) transform (x, y, theta) that best maps est positions onto gt positions (least squares)."""
+    ce, cg = est[:, :2].mean(0), gt[:, :2].mean(0)
+    A, B = est[:, :2] - ce, gt[:, :2] - cg
+    H = A.T @ B
+    th = np.arctan2(H[0, 1] - H[1, 0], H[0, 0] + H[1, 1])
+    R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    t = cg - R @ ce
+    return np.array([t[0], t[1], th])
+
+
+def apply_se2(T: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    c, s = np.cos(T[2]), np.sin(T[2])
+    out = poses.copy()
+    out[:, 0] = T[0] + c * poses[:, 0] - s * poses[:, 1]
+    out[:, 1] = T[1] + s * poses[:, 0] + c * poses[:, 1]
+    out[:, 2] = wrap_angle(poses[:, 2] + T[2])
+    return out
+
+
+def ate_rmse(est: np.ndarray, gt: np.ndarray) -> float:
+    """Root-mean-square position error of matched poses."""
+    d = est[:, :2] - gt[:, :2]
+    return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
+
+
+def _relative(poses: np.ndarray, delta: int) -> np.ndarray:
+    a, b = poses[:-delta], poses[delta:]
+    c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
+    dx, dy = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]
+    return np.column_stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[:, 2] - a[:, 2])])
+
+
+def rpe(est: np.ndarray, gt: np.ndarray, delta: int = 1) -> tuple[float, float]:
+    """Relative pose error over `delta` poses: translational RMSE [m] and rotational RMSE [rad]."""
+    if len(est) <= delta:
+        return float("nan"), float("nan")
+    e, g = _relative(est, delta), _relative(gt, delta)
+    dt = e[:, :2] - g[:, :2]
+    dr = wrap_angle(e[:, 2] - g[:, 2])
+    return float(np.sqrt(np.mean(np.sum(dt * dt, 1)))), float(np.sqrt(np.mean(dr * dr)))
+
+
+@dataclass
+class Evaluation:
+    pairs: int
+    ate_rmse_m: float
+    rpe_trans_m: float
+    rpe_rot_deg: float
+    alignment: np.ndarray | None
+
+
+def evaluate(t_est, est, t_gt, gt, align: bool = False, max_dt: float = 0.02, delta: int = 1) -> Evaluation:
+    i, j = associate(t_est, t_gt, max_dt)
+    if len(i) < 2:
+        raise RunError(f"only {len(i)} poses matched in time (max_dt={max_dt} s); are the two files of one run?")
+    e, g = est[i], gt[j]
+    T = None
+    if align:
+        T = align_se2(e, g)
+        e = apply_se2(T, e)
+    tr, rot = rpe(e, g, delta)
+    return Evaluation(len(i), ate_rmse(e, g), tr, float(np.degrees(rot)), T)

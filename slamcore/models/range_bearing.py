@@ -1,0 +1,93 @@
+"""Range-bearing measurement of 2-D point landmarks, with the sensor mounted at an offset on the vehicle.
+
+h(s, m) = (|m - p|, atan2(m_y - p_y, m_x - p_x) - theta - yaw), p = the sensor position at pose s.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from slamcore.models.motion import wrap_angle
+
+
+class RangeBearing(BaseModel):
+    """Range-bearing sensor: noise, field of view, maximum range, mounting offset (x forward, y left, yaw)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    model: Literal["range_bearing"] = "range_bearing"
+    sigma_range: float = Field(0.1, gt=0, description="range noise std [m]")
+    sigma_bearing_deg: float = Field(1.0, gt=0, description="bearing noise std [deg]")
+    max_range: float = Field(12.0, gt=0, description="landmarks beyond this are not expected to be seen [m]")
+    min_range: float = Field(0.0, ge=0, description="landmarks nearer than this are not expected [m]")
+    fov_deg: float = Field(180.0, gt=0, le=360, description="field of view, centred on the sensor axis [deg]")
+    offset: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="sensor (x, y, yaw[rad]) on the vehicle")
+
+    dim: ClassVar[int] = 2
+
+    @property
+    def Q(self) -> np.ndarray:
+        return np.diag([self.sigma_range**2, np.deg2rad(self.sigma_bearing_deg) ** 2])
+
+    def sensor_position(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        ox, oy, _ = self.offset
+        c, s = np.cos(pose[..., 2]), np.sin(pose[..., 2])
+        return pose[..., 0] + ox * c - oy * s, pose[..., 1] + ox * s + oy * c
+
+    def predict(self, pose: np.ndarray, lm: np.ndarray) -> np.ndarray:
+        """z_hat (..., 2) of landmarks lm (..., 2) from poses (..., 3) (broadcast)."""
+        px, py = self.sensor_position(pose)
+        dx, dy = lm[..., 0] - px, lm[..., 1] - py
+        r = np.hypot(dx, dy)
+        b = wrap_angle(np.arctan2(dy, dx) - pose[..., 2] - self.offset[2])
+        return np.stack([r, b], axis=-1)
+
+    def jacobians(self, pose: np.ndarray, lm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """z_hat (..., 2), H_s = dh/ds (..., 2, 3), H_m = dh/dm (..., 2, 2)."""
+        ox, oy, yaw = self.offset
+        th = pose[..., 2]
+        c, s = np.cos(th), np.sin(th)
+        px = pose[..., 0] + ox * c - oy * s
+        py = pose[..., 1] + ox * s + oy * c
+        dx, dy = lm[..., 0] - px, lm[..., 1] - py
+        q = np.maximum(dx * dx + dy * dy, 1e-18)
+        r = np.sqrt(q)
+        shape = dx.shape
+        z = np.empty(shape + (2,))
+        z[..., 0] = r
+        z[..., 1] = wrap_angle(np.arctan2(dy, dx) - th - yaw)
+        Hm = np.empty(shape + (2, 2))
+        Hm[..., 0, 0] = dx / r
+        Hm[..., 0, 1] = dy / r
+        Hm[..., 1, 0] = -dy / q
+        Hm[..., 1, 1] = dx / q
+        # dp/dtheta of the sensor position
+        dpx = -ox * s - oy * c
+        dpy = ox * c - oy * s
+        Hs = np.empty(shape + (2, 3))
+        Hs[..., :, 0] = -Hm[..., :, 0]
+        Hs[..., :, 1] = -Hm[..., :, 1]
+        Hs[..., 0, 2] = -(Hm[..., 0, 0] * dpx + Hm[..., 0, 1] * dpy)
+        Hs[..., 1, 2] = -(Hm[..., 1, 0] * dpx + Hm[..., 1, 1] * dpy) - 1.0
+        return z, Hs, Hm
+
+    def inverse(self, pose: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Landmark mean (..., 2) from an observation, and G = d mean / d z (..., 2, 2)."""
+        px, py = self.sensor_position(pose)
+        phi = pose[..., 2] + self.offset[2] + z[..., 1]
+        c, s = np.cos(phi), np.sin(phi)
+        r = z[..., 0]
+        mean = np.stack([px + r * c, py + r * s], axis=-1)
+        G = np.empty(mean.shape[:-1] + (2, 2))
+        G[..., 0, 0] = c
+        G[..., 0, 1] = -r * s
+        G[..., 1, 0] = s
+        G[..., 1, 1] = r * c
+        return mean, G
+
+    def in_view(self, z_hat: np.ndarray) -> np.ndarray:
+        """Whether a predicted measurement lies inside the sensor's range and field of view."""
+        half = np.deg2rad(self.fov_deg) / 2
+        return (z_hat[..., 0] <= self.max_range) & (z_hat[..., 0] >= self.min_range) & (np.abs(z_hat[..., 1]) <= half)

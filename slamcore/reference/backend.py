@@ -1,0 +1,42 @@
+"""The `numpy` reference backend: every block in float64, vectorized over particles; the oracle."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from slamcore.backend import Availability, Backend
+from slamcore.blocks import BLOCK_NAMES, StepInputs
+from slamcore.reference import associate, estimate, initialize, predict, proposal, resample
+
+KERNELS = {
+    "FB1": predict.run,
+    "association": associate.run,
+    "FB2": proposal.run,
+    "FB3": estimate.run,
+    "FB4": initialize.run,
+    "FB5": resample.run,
+}
+
+
+class NumpyBackend(Backend):
+    """Reference backend (float64, host-resident)."""
+
+    name = "numpy"
+    blocks = frozenset(BLOCK_NAMES)
+    host_resident = True
+    description = "reference: float64 numpy, vectorized over particles"
+
+    @classmethod
+    def availability(cls) -> Availability:
+        return Availability(True, f"numpy {np.__version__}")
+
+    def upload(self, name: str, array: np.ndarray) -> None:
+        self.state[name] = array
+
+    def download(self, name: str) -> np.ndarray:
+        return self.state[name]
+
+    def run(self, block: str, inputs: StepInputs) -> dict[str, Any]:
+        return KERNELS[block](self.spec, self.state, inputs)

@@ -1,0 +1,56 @@
+"""FB4 in float64 (see slamcore.blocks.initialize)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from slamcore.backend import FilterSpec
+from slamcore.blocks import StepInputs
+from slamcore.errors import RunError
+from slamcore.state import FREE, NEW, ParticleSet
+
+ID_STRIDE = 65536  # unknown-id landmarks get id step * ID_STRIDE + k
+
+
+def slot_order(lm_id: np.ndarray, lm_exist: np.ndarray) -> np.ndarray:
+    """Per particle, the slots in the order FB4 fills them: free slots by index, then occupied slots by
+    existence counter (the least-seen first), ties by index."""
+    occupied = (lm_id != FREE).astype(np.int64)
+    key = (occupied << 32) + occupied * (lm_exist.astype(np.int64) + (1 << 31))
+    return np.argsort(key, axis=1, kind="stable")
+
+
+def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
+    K = inp.K
+    if K == 0:
+        return {"map_drops": 0}
+    new = st["assoc"] == NEW
+    m_idx, k_idx = np.nonzero(new)
+    if m_idx.size == 0:
+        return {"map_drops": 0}
+    L = st.L
+    rank = (np.cumsum(new, axis=1) - 1)[m_idx, k_idx]
+    free = L - (st["lm_id"] != FREE).sum(1)
+    over = rank >= free[m_idx]
+    drops = int(over.sum())
+    if drops and spec.map_full == "error":
+        m = int(m_idx[over][0])
+        raise RunError(
+            f"map full at step {inp.step}: particle {m} has {L} landmarks (filter.map_capacity={L}); "
+            "raise filter.map_capacity or set filter.map_full: drop_least_seen"
+        )
+    keep = rank < L
+    m_idx, k_idx, rank = m_idx[keep], k_idx[keep], rank[keep]
+    slot = slot_order(st["lm_id"], st["lm_exist"])[m_idx, rank]
+    z = np.asarray(inp.z, dtype=np.float64)[k_idx]
+    mean, G = spec.measurement.inverse(st["pose"][m_idx], z)
+    st["lm_mean"][m_idx, slot] = mean
+    st["lm_cov"][m_idx, slot] = G @ spec.measurement.Q @ np.swapaxes(G, -1, -2)
+    if inp.ids is not None and spec.association == "known":
+        ids = np.asarray(inp.ids, dtype=np.int64)[k_idx]
+    else:
+        ids = inp.step * ID_STRIDE + k_idx
+    st["lm_id"][m_idx, slot] = ids
+    st["lm_exist"][m_idx, slot] = spec.existence_initial
+    st["lm_count"] = (st["lm_id"] != FREE).sum(1)
+    return {"map_drops": drops}

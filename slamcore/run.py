@@ -1,0 +1,246 @@
+"""One run: config -> source -> scheduler -> outputs (trajectory.tum, groundtruth.tum, summary.json, plot)."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydantic import ValidationError
+
+from slamcore.backend import Backend, FilterSpec
+from slamcore.blocks import BLOCK_NAMES, StepInputs
+from slamcore.config import RunConfig, describe_validation_error, dump_config
+from slamcore.errors import ConfigError, RunError
+from slamcore.metrics import ate_rmse, pose_to_tum_row, write_tum
+from slamcore.models.motion import compose
+from slamcore.plugins import Registry, get_registry
+from slamcore.scheduler import Scheduler
+from slamcore.sources import Source
+from slamcore.state import FREE, ParticleSet
+
+
+def build_spec(cfg: RunConfig) -> FilterSpec:
+    f = cfg.filter
+    return FilterSpec(
+        particles=f.particles, capacity=f.map_capacity, motion=cfg.motion, measurement=cfg.measurement,
+        seed=cfg.seed, association=f.association.method, new_landmark_p=f.association.new_landmark_p,
+        existence_initial=f.existence_initial, map_full=f.map_full, resampling=f.resampling.scheme,
+        resampling_threshold=f.resampling.threshold,
+    )
+
+
+def build_backends(cfg: RunConfig, registry: Registry) -> dict[str, Backend]:
+    """One backend instance per backend name, assigned to every block; refuses unknown or unavailable ones."""
+    instances: dict[str, Backend] = {}
+    assignment: dict[str, Backend] = {}
+    for block in BLOCK_NAMES:
+        name = cfg.backends.for_block(block)
+        key = "default" if getattr(cfg.backends, block) is None else block
+        try:
+            cls = registry.backend(name)
+        except ConfigError as exc:
+            raise ConfigError(f"backends.{key}: {exc}") from None
+        if block not in cls.blocks:
+            raise ConfigError(f"backends.{key}: backend '{name}' does not implement {block} "
+                              f"(it implements: {', '.join(sorted(cls.blocks))})")
+        if name not in instances:
+            avail = cls.availability()
+            if not avail.ok:
+                raise ConfigError(f"backends.{key}: backend '{name}' cannot run here: {avail.reason}")
+            instances[name] = cls(cfg.backends.options.get(name, {}))
+        assignment[block] = instances[name]
+    return assignment
+
+
+def open_source(cfg: RunConfig, registry: Registry) -> Source:
+    cls = registry.source(cfg.source.kind)
+    try:
+        options = cls.Options.model_validate(cfg.source.model_dump())
+    except ValidationError as exc:
+        raise ConfigError(f"config: {describe_validation_error(exc, 'source.', cls.Options)}") from None
+    return cls(options, cfg)
+
+
+def check_step(k: int, t: float, last_t: float, controls: np.ndarray, z: np.ndarray) -> None:
+    if not np.isfinite(t) or t < last_t:
+        raise RunError(f"step {k}: time {t} is before the previous step's {last_t}; sort the input by time")
+    if not np.all(np.isfinite(controls)):
+        raise RunError(f"step {k} (t={t:.3f}): NaN or infinite odometry; clean the input or drop those readings")
+    if not np.all(np.isfinite(z)):
+        raise RunError(f"step {k} (t={t:.3f}): NaN or infinite observation; clean the input or drop it")
+
+
+@dataclass
+class RunResult:
+    times: np.ndarray
+    estimate: np.ndarray
+    truth: np.ndarray | None
+    dead_reckoning: np.ndarray
+    summary: dict[str, Any]
+    state: ParticleSet
+    scheduler: Scheduler
+    true_landmarks: np.ndarray | None
+    interrupted: bool = False
+    error: str | None = None
+    extras: dict[str, Any] = field(default_factory=dict)
+
+
+class _Progress:
+    """A rich progress bar that appears only once a run has taken more than a second."""
+
+    def __init__(self, enabled: bool, total: int | None):
+        self.enabled, self.total = enabled, total
+        self.t0 = time.perf_counter()
+        self.bar = None
+        self.task = None
+
+    def update(self, done: int) -> None:
+        if not self.enabled:
+            return
+        if self.bar is None:
+            if time.perf_counter() - self.t0 < 1.0:
+                return
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self.bar = Progress(TextColumn("FastSLAM 2.0"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                                transient=True)
+            self.bar.start()
+            self.task = self.bar.add_task("run", total=self.total)
+        self.bar.update(self.task, completed=done)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+
+
+def median_ms(values: list[float]) -> float:
+    return float(np.median(values) * 1e3) if values else 0.0
+
+
+def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = None,
+        registry: Registry | None = None) -> RunResult:
+    """Run FastSLAM 2.0 as configured. With `out`, write the run's files there (also after a failure)."""
+    registry = registry or get_registry()
+    spec = build_spec(cfg)
+    assignment = build_backends(cfg, registry)
+    source = open_source(cfg, registry)
+    out_dir = Path(out) if out is not None else None
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / "config.yaml").write_text(dump_config(cfg))
+    state = ParticleSet(spec.particles, spec.capacity, spec.dim)
+    start = source.initial_pose()
+    state.set_initial_pose(start)
+    sched = Scheduler(spec, assignment, state)
+    total = cfg.steps or getattr(source.options, "steps", None)
+    if progress is None:
+        progress = cfg.output.progress if cfg.output.progress is not None else sys.stderr.isatty()
+    bar = _Progress(bool(progress), total)
+    times, est, truth, dr = [], [], [], []
+    dr_pose = start.copy()
+    tum = open(out_dir / "trajectory.tum", "w") if out_dir is not None else None
+    interrupted, error = False, None
+    resamples = drops = 0
+    t_wall = time.perf_counter()
+    last_t = -np.inf
+    try:
+        for k, step in enumerate(source.steps()):
+            if cfg.steps is not None and k >= cfg.steps:
+                break
+            controls = np.asarray(step.controls, float).reshape(-1, 3)
+            z = np.asarray(step.z, float).reshape(-1, spec.dim)
+            check_step(k, step.t, last_t, controls, z)
+            last_t = step.t
+            outs = sched.step(StepInputs(k, step.t, controls, z, step.ids))
+            resamples += bool(outs.get("resampled"))
+            drops += int(outs.get("map_drops", 0))
+            pose = sched.estimate()
+            ds, dth = cfg.motion.displacement(controls)
+            for a, b in zip(ds, dth):
+                dr_pose = compose(dr_pose, a, b)
+            times.append(step.t)
+            est.append(pose)
+            dr.append(dr_pose.copy())
+            if step.truth is not None:
+                truth.append(np.asarray(step.truth, float))
+            if tum is not None:
+                tum.write(pose_to_tum_row(step.t, pose) + "\n")
+            bar.update(k + 1)
+    except KeyboardInterrupt:
+        interrupted = True
+    except RunError as exc:
+        error = str(exc)
+    finally:
+        bar.close()
+        if tum is not None:
+            tum.close()
+    wall = time.perf_counter() - t_wall
+    t_arr = np.array(times)
+    est_arr = np.array(est).reshape(-1, 3)
+    dr_arr = np.array(dr).reshape(-1, 3)
+    truth_arr = np.array(truth).reshape(-1, 3) if truth and len(truth) == len(est) else None
+    summary = make_summary(cfg, sched, est_arr, truth_arr, dr_arr, wall, resamples, drops)
+    if interrupted:
+        summary["interrupted"] = True
+    if error:
+        summary["error"] = error
+    result = RunResult(t_arr, est_arr, truth_arr, dr_arr, summary, state, sched, source.landmarks(),
+                       interrupted, error)
+    if out_dir is not None:
+        write_outputs(result, out_dir, cfg)
+    sched.close()
+    if error:
+        raise RunError(error + (f" (the {len(times)} steps before it are in {out_dir})" if out_dir else ""))
+    return result
+
+
+def make_summary(cfg, sched: Scheduler, est, truth, dr, wall, resamples, drops) -> dict[str, Any]:
+    stats = sched.stats
+    summary: dict[str, Any] = {
+        "steps": int(len(est)),
+        "particles": cfg.filter.particles,
+        "backends": {b: cfg.backends.for_block(b) for b in BLOCK_NAMES},
+        "seed": cfg.seed,
+    }
+    if truth is not None and len(est):
+        summary["ate_rmse_m"] = ate_rmse(est, truth)
+        summary["dead_reckoning_ate_rmse_m"] = ate_rmse(dr, truth)
+    summary["block_ms"] = {b: median_ms(stats[b].compute_s) for b in BLOCK_NAMES}
+    summary["transfer_ms"] = {b: median_ms(stats[b].transfer_s) for b in [*BLOCK_NAMES, "estimate"]}
+    per_block = {b: int(sum(stats[b].transfer_bytes)) for b in [*BLOCK_NAMES, "estimate"]}
+    summary["transfer_bytes"] = sum(per_block.values())
+    summary["transfer_bytes_by_block"] = per_block
+    summary["resamples"] = resamples
+    summary["map_drops"] = drops
+    summary["wall_s"] = wall
+    return summary
+
+
+def best_particle_map(state: ParticleSet) -> tuple[np.ndarray, np.ndarray]:
+    m = int(np.argmax(state["log_weight"]))
+    occupied = state["lm_id"][m] != FREE
+    return state["lm_mean"][m][occupied], state["lm_cov"][m][occupied]
+
+
+def write_outputs(result: RunResult, out_dir: Path, cfg: RunConfig) -> None:
+    if result.truth is not None:
+        write_tum(out_dir / "groundtruth.tum", result.times, result.truth)
+    write_tum(out_dir / "dead_reckoning.tum", result.times, result.dead_reckoning)
+    (out_dir / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")
+    if cfg.output.plot and len(result.estimate):
+        from slamcore.plot import plot_run
+
+        sched = result.scheduler
+        sched.fetch("lm_mean", "lm_cov", "lm_id", "log_weight")
+        lm_mean, lm_cov = best_particle_map(result.state)
+        s = result.summary
+        title = f"{s['steps']} steps, {s['particles']} particles"
+        if "ate_rmse_m" in s:
+            title += f", ATE {s['ate_rmse_m']:.3f} m (dead reckoning {s['dead_reckoning_ate_rmse_m']:.3f} m)"
+        plot_run(out_dir / "trajectory.png", result.estimate, result.truth, result.dead_reckoning, lm_mean, lm_cov,
+                 result.true_landmarks, title)

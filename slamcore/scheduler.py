@@ -1,0 +1,139 @@
+"""The scheduler: runs each step's blocks in order, each on the backend the config names for it.
+
+Before a block runs, every field it reads is made current on its backend (downloaded from whichever backend holds
+the newest copy into the host copy, then uploaded); after it runs, the fields it wrote are newest there only.
+Every move is counted (bytes, seconds) against the block it was made for.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from slamcore.backend import Backend, FilterSpec
+from slamcore.blocks import BLOCKS, PIPELINE, StepInputs
+from slamcore.models.motion import wrap_angle
+from slamcore.state import SCHEMA, STEP_FIELDS, ParticleSet
+
+HOST = "host"
+
+
+@dataclass
+class BlockStats:
+    """Per-step records of one block."""
+
+    compute_s: list[float] = field(default_factory=list)
+    transfer_s: list[float] = field(default_factory=list)
+    transfer_bytes: list[int] = field(default_factory=list)
+
+
+class Scheduler:
+    """Runs FB1..FB5 (and association) on their assigned backends over one particle set."""
+
+    def __init__(self, spec: FilterSpec, assignment: dict[str, Backend], state: ParticleSet):
+        missing = [b.name for b in PIPELINE if b.name not in assignment]
+        if missing:
+            raise ValueError(f"no backend assigned to {', '.join(missing)}")
+        self.spec = spec
+        self.state = state
+        self.assignment = assignment
+        self.backends: dict[str, Backend] = {}
+        for backend in assignment.values():
+            self.backends.setdefault(self._loc(backend), backend)
+        for backend in self.backends.values():
+            backend.bind(spec, state)
+        # where the newest copy of each field lives
+        self.fresh: dict[str, set[str]] = {f.name: {HOST} for f in SCHEMA}
+        self.stats: dict[str, BlockStats] = defaultdict(BlockStats)
+        self.outputs: dict[str, Any] = {}
+
+    @staticmethod
+    def _loc(backend: Backend) -> str:
+        return HOST if backend.host_resident else backend.name
+
+    def _to_host(self, name: str) -> tuple[int, float]:
+        holders = self.fresh[name]
+        if HOST in holders:
+            return 0, 0.0
+        loc = next(iter(sorted(holders)))
+        t0 = time.perf_counter()
+        self.state[name] = self.backends[loc].download(name)
+        holders.add(HOST)
+        return self.state.nbytes(name), time.perf_counter() - t0
+
+    def _make_current(self, name: str, loc: str) -> tuple[int, float]:
+        nbytes, secs = self._to_host(name)
+        if loc in self.fresh[name]:
+            return nbytes, secs
+        t0 = time.perf_counter()
+        self.backends[loc].upload(name, self.state[name])
+        self.fresh[name].add(loc)
+        return nbytes + self.state.nbytes(name), secs + time.perf_counter() - t0
+
+    def run_block(self, block: str, inputs: StepInputs) -> dict[str, Any]:
+        """Run one block: move what it reads, run it, mark what it wrote. Returns the block's outputs."""
+        spec = BLOCKS[block]
+        backend = self.assignment[block]
+        loc = self._loc(backend)
+        moved, moved_s = 0, 0.0
+        for name in spec.reads:
+            b, s = self._make_current(name, loc)
+            moved += b
+            moved_s += s
+        t0 = time.perf_counter()
+        out = backend.run(block, inputs) or {}
+        backend.finish()
+        compute = time.perf_counter() - t0
+        for name in spec.writes:
+            self.fresh[name] = {loc}
+        st = self.stats[block]
+        st.compute_s.append(compute)
+        st.transfer_s.append(moved_s)
+        st.transfer_bytes.append(moved)
+        self.outputs.update(out)
+        return out
+
+    def begin_step(self, inputs: StepInputs) -> None:
+        self.state.begin_step(inputs.K)
+        for name in STEP_FIELDS:
+            self.fresh[name] = {HOST}
+
+    def step(self, inputs: StepInputs) -> dict[str, Any]:
+        """Run one whole step; return the blocks' outputs."""
+        self.outputs = {}
+        self.begin_step(inputs)
+        for block in PIPELINE:
+            self.run_block(block.name, inputs)
+        return self.outputs
+
+    def fetch(self, *names: str) -> dict[str, np.ndarray]:
+        """Host copies of fields (downloaded when a backend holds the newer copy); counted under 'estimate'."""
+        moved, secs = 0, 0.0
+        for name in names:
+            b, s = self._to_host(name)
+            moved, secs = moved + b, secs + s
+        st = self.stats["estimate"]
+        st.transfer_bytes.append(moved)
+        st.transfer_s.append(secs)
+        return {name: self.state[name] for name in names}
+
+    def estimate(self) -> np.ndarray:
+        """The weighted mean pose (circular mean for the heading)."""
+        f = self.fetch("pose", "log_weight")
+        return weighted_mean_pose(f["pose"], f["log_weight"])
+
+    def close(self) -> None:
+        for backend in self.backends.values():
+            backend.close()
+
+
+def weighted_mean_pose(pose: np.ndarray, log_weight: np.ndarray) -> np.ndarray:
+    w = np.exp(log_weight - log_weight.max())
+    w /= w.sum()
+    x, y = w @ pose[:, 0], w @ pose[:, 1]
+    th = np.arctan2(w @ np.sin(pose[:, 2]), w @ np.cos(pose[:, 2]))
+    return np.array([x, y, wrap_angle(th)])

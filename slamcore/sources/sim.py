@@ -1,0 +1,111 @@
+"""The built-in simulated world: point landmarks around a rounded-rectangle loop, noisy odometry for the run's
+motion model, and range-bearing observations for its measurement model. Deterministic from `source.seed`
+(default: the run's `seed`)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+from pydantic import Field
+
+from slamcore.hookspecs import hookimpl
+from slamcore.models.motion import compose, wrap_angle
+from slamcore.sources import Source, SourceOptions, Step
+
+
+class SimOptions(SourceOptions):
+    kind: str = "sim"
+    path: str | None = Field(None, description="unused (the world is built in)")
+    seed: int | None = Field(None, description="world and noise seed (default: the run's seed)")
+    steps: int = Field(1000, gt=0, description="time steps")
+    dt: float = Field(0.1, gt=0, description="seconds per step")
+    readings_per_step: int = Field(4, ge=1, description="odometry readings per step")
+    speed: float = Field(1.0, gt=0, description="forward speed [m/s]")
+    loop: tuple[float, float] = Field((30.0, 20.0), description="loop size [m]")
+    corner_radius: float = Field(4.0, gt=0, description="radius of the loop's corners [m]")
+    landmarks: int = Field(70, ge=0, description="number of landmarks")
+    margin: float = Field(8.0, ge=0, description="landmarks lie up to this far outside the loop [m]")
+    min_separation: float = Field(1.5, ge=0, description="minimum distance between landmarks [m]")
+    hide_ids: bool = Field(False, description="drop the landmark ids (unknown data association)")
+
+
+class SimSource(Source):
+    kind = "sim"
+    Options = SimOptions
+
+    def __init__(self, options: SimOptions, config):
+        super().__init__(options, config)
+        o = options
+        self.seed = config.seed if o.seed is None else o.seed
+        self.rng = np.random.default_rng([self.seed, 0x51A])
+        w, h = o.loop
+        self.start = np.array([-w / 2 + o.corner_radius, -h / 2, 0.0])
+        self._landmarks = self._place_landmarks()
+
+    def _place_landmarks(self) -> np.ndarray:
+        o = self.options
+        w, h = o.loop
+        lo = np.array([-w / 2 - o.margin, -h / 2 - o.margin])
+        hi = -lo
+        pts: list[np.ndarray] = []
+        tries = 0
+        while len(pts) < o.landmarks and tries < 100000:
+            tries += 1
+            p = self.rng.uniform(lo, hi)
+            # keep the corridor the robot drives along free of landmarks
+            if abs(abs(p[0]) - w / 2) < 1.0 and abs(p[1]) < h / 2 or abs(abs(p[1]) - h / 2) < 1.0 and abs(p[0]) < w / 2:
+                continue
+            if all(np.hypot(*(p - q)) >= o.min_separation for q in pts):
+                pts.append(p)
+        return np.array(pts).reshape(-1, 2)
+
+    def landmarks(self) -> np.ndarray:
+        return self._landmarks
+
+    def initial_pose(self) -> np.ndarray:
+        return self.start.copy()
+
+    def _yaw_rate(self, s: float) -> float:
+        """Yaw rate along the loop at arc length s: straights then quarter circles."""
+        o = self.options
+        w, h = o.loop
+        r = o.corner_radius
+        segs = [w - 2 * r, np.pi * r / 2, h - 2 * r, np.pi * r / 2] * 2
+        s = s % sum(segs)
+        for j, length in enumerate(segs):
+            if s < length:
+                return 0.0 if j % 2 == 0 else o.speed / r
+            s -= length
+        return 0.0
+
+    def steps(self) -> Iterator[Step]:
+        o, cfg = self.options, self.config
+        motion, meas = cfg.motion, cfg.measurement
+        n = o.readings_per_step
+        dt = o.dt / n
+        truth = self.start.copy()
+        s = 0.0
+        Q_std = np.sqrt(np.diag(meas.Q))
+        for k in range(o.steps):
+            controls = np.empty((n, 3))
+            for r in range(n):
+                w = self._yaw_rate(s + 0.5 * o.speed * dt)
+                ds, dth = o.speed * dt, w * dt
+                truth = compose(truth, ds, dth)
+                s += ds
+                u = motion.controls(np.array(ds), np.array(dth), dt)
+                std = motion.control_std(u)
+                controls[r, :2] = u[:2] + std * self.rng.standard_normal(2)
+                controls[r, 2] = dt
+            z_true = meas.predict(truth[None, :], self._landmarks)
+            seen = np.nonzero(meas.in_view(z_true))[0]
+            z = z_true[seen] + Q_std * self.rng.standard_normal((seen.size, 2))
+            z[:, 1] = wrap_angle(z[:, 1])
+            ids = None if o.hide_ids else seen.astype(np.int64)
+            yield Step(t=(k + 1) * o.dt, controls=controls, z=z, ids=ids, truth=truth.copy())
+
+
+@hookimpl
+def register_sources(register):
+    register(SimSource)

@@ -1,0 +1,102 @@
+"""The particle set: one schema of fields, allocated as a structure of arrays.
+
+Every backend allocates its copies from `SCHEMA`; shapes are written in the symbols
+M (particles), L (map capacity), D (landmark dimension) and K (observations this step).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+Lifetime = Literal["persistent", "step"]
+
+
+@dataclass(frozen=True)
+class Field:
+    """One array of the particle set."""
+
+    name: str
+    dtype: str  # "f" for a float field (float64 on the host, float32 on GPUs), "i32", "i64"
+    shape: tuple[str | int, ...]
+    lifetime: Lifetime
+    doc: str
+
+    def numpy_dtype(self, float_dtype: type = np.float64) -> np.dtype:
+        return np.dtype(float_dtype if self.dtype == "f" else {"i32": np.int32, "i64": np.int64}[self.dtype])
+
+    def resolve(self, dims: dict[str, int]) -> tuple[int, ...]:
+        return tuple(dims[s] if isinstance(s, str) else s for s in self.shape)
+
+
+SCHEMA: tuple[Field, ...] = (
+    Field("pose", "f", ("M", 3), "persistent", "pose sample (x, y, theta)"),
+    Field("pose_pred", "f", ("M", 3), "persistent", "noise-free prediction s_hat = g(s, u)"),
+    Field("pose_cov", "f", ("M", 3, 3), "persistent", "motion noise R in pose space"),
+    Field("log_weight", "f", ("M",), "persistent", "normalised log importance weight"),
+    Field("lm_mean", "f", ("M", "L", "D"), "persistent", "landmark means"),
+    Field("lm_cov", "f", ("M", "L", "D", "D"), "persistent", "landmark covariances (SPD)"),
+    Field("lm_id", "i64", ("M", "L"), "persistent", "landmark id, -1 for a free slot"),
+    Field("lm_exist", "i32", ("M", "L"), "persistent", "existence counter"),
+    Field("lm_count", "i32", ("M",), "persistent", "occupied slots"),
+    Field("assoc", "i32", ("M", "K"), "step", "slot of each observation; -1 new, -2 ignored"),
+)
+
+FIELDS: dict[str, Field] = {f.name: f for f in SCHEMA}
+PERSISTENT: tuple[str, ...] = tuple(f.name for f in SCHEMA if f.lifetime == "persistent")
+STEP_FIELDS: tuple[str, ...] = tuple(f.name for f in SCHEMA if f.lifetime == "step")
+
+FREE = -1  # lm_id of an empty slot
+NEW = -1  # assoc: the observation starts a new landmark
+IGNORED = -2  # assoc: the observation is not used this step
+
+
+class ParticleSet:
+    """The host copy of every field: `state["pose"]` is an (M, 3) float64 array."""
+
+    def __init__(self, particles: int, capacity: int, dim: int = 2, float_dtype: type = np.float64):
+        self.dims = {"M": int(particles), "L": int(capacity), "D": int(dim), "K": 0}
+        self.float_dtype = float_dtype
+        self.arrays: dict[str, np.ndarray] = {}
+        for f in SCHEMA:
+            self.arrays[f.name] = np.zeros(f.resolve(self.dims), f.numpy_dtype(float_dtype))
+        self.arrays["lm_id"].fill(FREE)
+        self.arrays["log_weight"].fill(-np.log(particles))
+
+    @property
+    def M(self) -> int:
+        return self.dims["M"]
+
+    @property
+    def L(self) -> int:
+        return self.dims["L"]
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.arrays[name]
+
+    def __setitem__(self, name: str, value: np.ndarray) -> None:
+        """Write into the existing array (its identity is kept; shared views stay valid)."""
+        np.copyto(self.arrays[name], value, casting="same_kind")
+
+    def begin_step(self, observations: int) -> None:
+        """Reallocate the step fields for this step's K observations."""
+        self.dims["K"] = int(observations)
+        for name in STEP_FIELDS:
+            f = FIELDS[name]
+            self.arrays[name] = np.full(f.resolve(self.dims), -2, f.numpy_dtype(self.float_dtype))
+
+    def set_initial_pose(self, pose: np.ndarray) -> None:
+        self.arrays["pose"][:] = pose
+        self.arrays["pose_pred"][:] = pose
+
+    def copy(self) -> ParticleSet:
+        other = ParticleSet.__new__(ParticleSet)
+        other.dims = dict(self.dims)
+        other.float_dtype = self.float_dtype
+        other.arrays = {k: v.copy() for k, v in self.arrays.items()}
+        return other
+
+    def nbytes(self, name: str) -> int:
+        return int(self.arrays[name].nbytes)
