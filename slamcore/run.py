@@ -145,7 +145,7 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
     dr_pose = start.copy()
     tum = open(out_dir / "trajectory.tum", "w") if out_dir is not None else None
     interrupted, error = False, None
-    resamples = drops = 0
+    resamples = drops = observations = 0
     t_wall = time.perf_counter()
     last_t = -np.inf
     try:
@@ -156,6 +156,7 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
             z = np.asarray(step.z, float).reshape(-1, spec.dim)
             check_step(k, step.t, last_t, controls, z)
             last_t = step.t
+            observations += z.shape[0]
             outs = sched.step(StepInputs(k, step.t, controls, z, step.ids))
             resamples += bool(outs.get("resampled"))
             drops += int(outs.get("map_drops", 0))
@@ -190,7 +191,7 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
     if error:
         summary["error"] = error
     result = RunResult(t_arr, est_arr, truth_arr, dr_arr, summary, state, sched, source.landmarks(),
-                       interrupted, error)
+                       interrupted, error, {"observations": observations})
     if out_dir is not None:
         write_outputs(result, out_dir, cfg)
     sched.close()

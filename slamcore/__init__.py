@@ -1,0 +1,19 @@
+"""slamcore: FastSLAM 2.0 whose compute backends are plugins.
+
+The public API that backends, sources and sensors build on.
+"""
+
+from slamcore import rng
+from slamcore.backend import Availability, Backend, FilterSpec
+from slamcore.blocks import BLOCK_NAMES, BLOCKS, PIPELINE, Block, StepInputs
+from slamcore.errors import ConfigError, RunError, SlamcoreError
+from slamcore.hookspecs import hookimpl
+from slamcore.state import FIELDS, FREE, IGNORED, NEW, PERSISTENT, SCHEMA, ParticleSet
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "BLOCKS", "BLOCK_NAMES", "FIELDS", "FREE", "IGNORED", "NEW", "PERSISTENT", "PIPELINE", "SCHEMA",
+    "Availability", "Backend", "Block", "ConfigError", "FilterSpec", "ParticleSet", "RunError", "SlamcoreError",
+    "StepInputs", "hookimpl", "rng",
+]

@@ -1,0 +1,143 @@
+"""The benchmark of the paper's Table 1: per-block times of `steps` steps, per backend and particle count.
+
+Each (backend, particles) pair runs the simulator `repeats` times; a block's figure is the median over repeats of
+its summed compute time over the steps (ms for `steps` steps, as Table 1 reports 100 steps). CPP, the paper's
+section 4 figure, is f * t / M with f the CPU clock, t the total time of one step and M the particle count.
+"""
+
+from __future__ import annotations
+
+import platform
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from slamcore.blocks import BLOCK_NAMES
+from slamcore.config import RunConfig, apply_override, parse_config
+from slamcore.errors import ConfigError
+from slamcore.plugins import Registry, get_registry
+from slamcore.run import run
+from slamcore.state import FREE
+
+#: The benchmark world: the simulator driven faster, so that 100 steps cover half the loop and the maps hold
+#: about 50 landmarks, with about 10 observations a step.
+BENCH_OVERRIDES = ("source.kind=sim", "source.dt=0.25", "source.speed=2.0", "source.readings_per_step=4",
+                   "filter.map_capacity=64", "output.plot=false")
+ROWS = ("FB1", "association", "FB2", "FB3", "FB4", "FB5")
+
+
+@dataclass
+class BenchCell:
+    backend: str
+    particles: int
+    steps: int
+    block_ms: dict[str, float]  # block -> median ms over `steps` steps; "total" and "transfer" included
+    transfer_bytes_per_step: float
+    observations_per_step: float
+    landmarks_per_map: float
+
+
+def cpu_clock_hz() -> tuple[float, str]:
+    """The CPU clock, read from the machine: cpufreq's maximum, else /proc/cpuinfo's 'cpu MHz'."""
+    p = Path("/sys/devices/system/cpu/cpu0/cpufreq/cpuinfo_max_freq")
+    if p.exists():
+        return float(p.read_text()) * 1e3, str(p)
+    try:
+        m = re.search(r"cpu MHz\s*:\s*([\d.]+)", Path("/proc/cpuinfo").read_text())
+        if m:
+            return float(m.group(1)) * 1e6, "/proc/cpuinfo"
+    except OSError:
+        pass
+    return float("nan"), "unknown"
+
+
+def machine_description() -> str:
+    model = platform.processor() or platform.machine()
+    try:
+        m = re.search(r"model name\s*:\s*(.+)", Path("/proc/cpuinfo").read_text())
+        model = m.group(1).strip() if m else model
+    except OSError:
+        pass
+    import os
+
+    return f"{model}, {os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}"
+
+
+def bench_config(base: dict, backend: str, particles: int, steps: int, registry: Registry) -> RunConfig:
+    data = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
+    for o in BENCH_OVERRIDES:
+        apply_override(data, o)
+    apply_override(data, f"filter.particles={particles}")
+    apply_override(data, f"steps={steps}")
+    apply_override(data, f"source.steps={steps}")
+    cls = registry.backend(backend)
+    apply_override(data, "backends.default=numpy")
+    for block in BLOCK_NAMES:
+        if block in cls.blocks:
+            apply_override(data, f"backends.{block}={backend}")
+    return parse_config(data, "bench config")
+
+
+def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: int = 3, base: dict | None = None,
+          registry: Registry | None = None) -> list[BenchCell]:
+    registry = registry or get_registry()
+    cells = []
+    for name in backends:
+        registry.backend(name)
+        for m in particles:
+            cfg = bench_config(base or {}, name, m, steps, registry)
+            per_rep: dict[str, list[float]] = {b: [] for b in [*ROWS, "transfer", "total"]}
+            for _ in range(repeats):
+                res = run(cfg, out=None, progress=False, registry=registry)
+                stats = res.scheduler.stats
+                total = 0.0
+                for b in ROWS:
+                    ms = 1e3 * float(np.sum(stats[b].compute_s))
+                    per_rep[b].append(ms)
+                    total += ms
+                tr = 1e3 * sum(float(np.sum(stats[b].transfer_s)) for b in [*ROWS, "estimate"])
+                per_rep["transfer"].append(tr)
+                per_rep["total"].append(total + tr)
+            n_steps = max(res.summary["steps"], 1)
+            occupied = (res.state["lm_id"] != FREE).sum(1)
+            cells.append(BenchCell(
+                name, m, n_steps, {k: float(np.median(v)) for k, v in per_rep.items()},
+                res.summary["transfer_bytes"] / n_steps, res.extras.get("observations", 0) / n_steps,
+                float(occupied.mean()),
+            ))
+    return cells
+
+
+def records(cells: list[BenchCell]) -> list[dict]:
+    """The JSON records: {"backend", "particles", "steps", "block", "median_ms"} (block "total" included)."""
+    out = []
+    for c in cells:
+        for block in [*ROWS, "transfer", "total"]:
+            out.append({"backend": c.backend, "particles": c.particles, "steps": c.steps, "block": block,
+                        "median_ms": c.block_ms[block]})
+    return out
+
+
+def format_table(cells: list[BenchCell], repeats: int) -> str:
+    """Table 1's layout: one row per block, one column per (backend, particles)."""
+    if not cells:
+        raise ConfigError("nothing to benchmark")
+    hz, clock_src = cpu_clock_hz()
+    cols = [f"{c.backend} {c.particles}" for c in cells]
+    width = max(12, *(len(c) + 2 for c in cols))
+    steps = cells[0].steps
+    lines = [f"FastSLAM 2.0 block times (ms for {steps} steps, median of {repeats} runs)",
+             "block".ljust(12) + "".join(c.rjust(width) for c in cols)]
+    labels = {"association": "assoc", "transfer": "transfers", "total": "Total (ms)"}
+    for row in [*ROWS, "transfer", "total"]:
+        lines.append(labels.get(row, row).ljust(12) + "".join(f"{c.block_ms[row]:{width}.2f}" for c in cells))
+    lines.append("CPP".ljust(12) + "".join(
+        f"{hz * c.block_ms['total'] * 1e-3 / c.steps / c.particles:{width}.0f}" for c in cells))
+    lines.append("bytes/step".ljust(12) + "".join(f"{c.transfer_bytes_per_step:{width}.0f}" for c in cells))
+    lines.append("obs/step".ljust(12) + "".join(f"{c.observations_per_step:{width}.1f}" for c in cells))
+    lines.append("lm/map".ljust(12) + "".join(f"{c.landmarks_per_map:{width}.1f}" for c in cells))
+    lines.append(f"CPP = f * t_step / M, cycles per particle per step, f = {hz / 1e9:.2f} GHz ({clock_src})")
+    lines.append(f"machine: {machine_description()}")
+    return "\n".join(lines)

@@ -1,0 +1,197 @@
+"""The `slamcore` command.
+
+Exit codes: 0 success; 1 a runtime failure (bad data, a failed check); 2 a usage or configuration error;
+130 interrupted. Anticipated errors print one line; `--debug` shows the traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from slamcore.errors import EXIT_OK, EXIT_RUNTIME, EXIT_USAGE, ConfigError, SlamcoreError
+
+EXIT_INTERRUPTED = 130
+
+
+def _csv_ints(text: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+    if not values or min(values) <= 0:
+        raise argparse.ArgumentTypeError(f"expected positive integers, got {text!r}")
+    return values
+
+
+def _csv(text: str) -> list[str]:
+    return [v.strip() for v in text.split(",") if v.strip()]
+
+
+def cmd_run(args) -> int:
+    from slamcore.config import load_config
+    from slamcore.run import run
+
+    cfg = load_config(args.config, args.set)
+    progress = None if args.progress is None else args.progress
+    result = run(cfg, args.out, progress=progress)
+    s = result.summary
+    print(f"FastSLAM 2.0: {s['steps']} steps, {s['particles']} particles, seed {s['seed']}, "
+          f"{s['wall_s']:.2f} s wall{' (interrupted)' if result.interrupted else ''}")
+    if "ate_rmse_m" in s:
+        print(f"ATE RMSE {s['ate_rmse_m']:.3f} m (dead reckoning {s['dead_reckoning_ate_rmse_m']:.3f} m)")
+    blocks = "  ".join(f"{b} {ms:.3f}" for b, ms in s["block_ms"].items())
+    print(f"median ms per step: {blocks}")
+    backends = sorted(set(s["backends"].values()))
+    print(f"backends: {', '.join(backends)}; transfers {s['transfer_bytes']} bytes")
+    if args.out:
+        print(f"outputs in {args.out}/")
+    return EXIT_INTERRUPTED if result.interrupted else EXIT_OK
+
+
+def cmd_plugins(args) -> int:
+    from slamcore.plugins import DEFAULT_PLUGINS, get_registry
+
+    reg = get_registry()
+    if args.json:
+        out = []
+        for p in reg.plugins:
+            out.append({"plugin": p.name, "module": p.value, "distribution": p.distribution, "loaded": p.loaded,
+                        "reason": p.reason, "builtin": p.name in DEFAULT_PLUGINS, "backends": [
+                            {"name": b, "blocks": sorted(reg.backends[b].blocks),
+                             "available": reg.backends[b].availability().ok,
+                             "reason": reg.backends[b].availability().reason} for b in p.backends],
+                        "sources": p.sources})
+        print(json.dumps(out, indent=2))
+        return EXIT_OK
+    for p in reg.plugins:
+        origin = "built-in" if p.name in DEFAULT_PLUGINS else (p.distribution or "third-party")
+        state = "loaded" if p.loaded else f"not loaded: {p.reason}"
+        print(f"{p.name} ({p.value}, {origin}): {state}")
+        for b in p.backends:
+            cls = reg.backends[b]
+            avail = cls.availability()
+            order = [blk for blk in ("FB1", "association", "FB2", "FB3", "FB4", "FB5") if blk in cls.blocks]
+            where = "available" if avail.ok else "unavailable"
+            print(f"  backend {b}: blocks {', '.join(order)}; {where}: {avail.reason}")
+        for s in p.sources:
+            print(f"  source {s}")
+    if not reg.plugins:
+        print("no plugins found: is slamcore installed (pip install -e .)?")
+    return EXIT_OK
+
+
+def cmd_eval(args) -> int:
+    from slamcore.metrics import evaluate, read_tum
+
+    t_e, est = read_tum(args.estimate)
+    t_g, gt = read_tum(args.groundtruth)
+    ev = evaluate(t_e, est, t_g, gt, align=args.align, max_dt=args.max_dt, delta=args.delta)
+    print(f"poses matched: {ev.pairs}")
+    if ev.alignment is not None:
+        x, y, th = ev.alignment
+        print(f"SE(2) alignment: x {x:.4f} m, y {y:.4f} m, theta {th:.5f} rad")
+    print(f"ATE RMSE: {ev.ate_rmse_m:.4f} m")
+    print(f"RPE (delta {args.delta}): {ev.rpe_trans_m:.4f} m, {ev.rpe_rot_deg:.4f} deg")
+    return EXIT_OK
+
+
+def cmd_conformance(args) -> int:
+    from slamcore.conformance import run_suite
+    from slamcore.plugins import get_registry
+
+    reg = get_registry()
+    cls = reg.backend(args.backend)
+    avail = cls.availability()
+    if not avail.ok:
+        raise ConfigError(f"backend '{args.backend}' cannot run here: {avail.reason}")
+    results = run_suite(cls, reg, seed=args.seed, rtol=args.rtol)
+    print(f"conformance of '{args.backend}' against the reference (numpy), relative tolerance {args.rtol:g}")
+    print(f"{'block':<12}{'result':<8}{'max rel err':>14}  cases")
+    for r in results:
+        print(f"{r.block:<12}{'pass' if r.passed else 'FAIL':<8}{r.max_rel_err:>14.3g}  {r.cases}")
+        for f in r.failures[:5]:
+            print(f"    {f}")
+    return EXIT_OK if all(r.passed for r in results) else EXIT_RUNTIME
+
+
+def cmd_bench(args) -> int:
+    from slamcore.bench import bench, format_table, records
+    from slamcore.config import apply_override, load_raw
+
+    base = load_raw(args.config)
+    for assignment in args.set:
+        apply_override(base, assignment)
+    cells = bench(args.backends, args.particles, args.steps, args.repeats, base)
+    print(format_table(cells, args.repeats))
+    if args.json:
+        Path(args.json).write_text(json.dumps(records(cells), indent=1) + "\n")
+        print(f"records written to {args.json}")
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="slamcore", description="FastSLAM 2.0 with pluggable compute backends")
+    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    r = sub.add_parser("run", help="run FastSLAM 2.0 from a YAML config")
+    r.add_argument("config", help="YAML config (see configs/sim.yaml)")
+    r.add_argument("--out", help="folder for trajectory.tum, groundtruth.tum, summary.json, trajectory.png")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
+    r.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None, help="progress bar")
+    r.set_defaults(func=cmd_run)
+
+    pl = sub.add_parser("plugins", help="list plugins, their backends and whether they can run here")
+    pl.add_argument("--json", action="store_true")
+    pl.set_defaults(func=cmd_plugins)
+
+    e = sub.add_parser("eval", help="ATE and RPE of a TUM trajectory against another")
+    e.add_argument("estimate")
+    e.add_argument("groundtruth")
+    e.add_argument("--align", action="store_true", help="SE(2)-align the estimate to the ground truth first")
+    e.add_argument("--max-dt", type=float, default=0.02, help="largest time difference of matched poses [s]")
+    e.add_argument("--delta", type=int, default=1, help="RPE step in poses")
+    e.set_defaults(func=cmd_eval)
+
+    c = sub.add_parser("conformance", help="check a backend block by block against the reference")
+    c.add_argument("backend")
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--rtol", type=float, default=1e-4, help="largest relative error that passes")
+    c.set_defaults(func=cmd_conformance)
+
+    b = sub.add_parser("bench", help="per-block times in the layout of the paper's Table 1")
+    b.add_argument("--backends", type=_csv, default=["numpy"])
+    b.add_argument("--particles", type=_csv_ints, default=[16, 256, 1024, 4096])
+    b.add_argument("--steps", type=int, default=100)
+    b.add_argument("--repeats", type=int, default=3)
+    b.add_argument("--config", help="base YAML config (default: the built-in simulator)")
+    b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    b.add_argument("--json", help="write the records to this file")
+    b.set_defaults(func=cmd_bench)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except SlamcoreError as exc:
+        if args.debug:
+            raise
+        print(f"slamcore: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("slamcore: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
+__all__ = ["EXIT_INTERRUPTED", "EXIT_OK", "EXIT_RUNTIME", "EXIT_USAGE", "main"]

@@ -1,0 +1,208 @@
+"""Block-by-block conformance of a backend against the reference (`numpy`) backend.
+
+Every case builds a particle set and a step's inputs, runs one block on the reference and on the candidate from
+the same state, and compares the fields the block writes and its outputs. Float fields are compared by the
+largest error relative to the field's largest magnitude (headings by their wrapped difference); integer fields
+must agree exactly. Use it from pytest as `assert_conforms("mybackend")`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from slamcore.backend import Backend, FilterSpec
+from slamcore.blocks import BLOCK_NAMES, BLOCKS, StepInputs
+from slamcore.models import Ackermann, DiffDrive, RangeBearing, Unicycle
+from slamcore.models.motion import wrap_angle
+from slamcore.plugins import Registry, get_registry
+from slamcore.state import FIELDS, FREE, ParticleSet
+
+REFERENCE = "numpy"
+
+
+@dataclass
+class Case:
+    """One conformance input: a spec, the state before the block, the step's inputs."""
+
+    name: str
+    spec: FilterSpec
+    before: ParticleSet  # state before FB1 and association
+    after_assoc: ParticleSet  # state after the reference's FB1 and association (input of FB2..FB5)
+    inputs: StepInputs
+
+
+@dataclass
+class BlockResult:
+    block: str
+    passed: bool
+    max_rel_err: float
+    cases: int
+    failures: list[str]
+
+
+def _random_state(rng: np.random.Generator, M: int, L: int, fill: float, pose0: np.ndarray) -> ParticleSet:
+    st = ParticleSet(M, L)
+    pose = pose0 + rng.normal(0, [0.2, 0.2, 0.05], (M, 3))
+    pose[:, 2] = wrap_angle(pose[:, 2])
+    st.set_initial_pose(pose)
+    n = int(round(fill * L))
+    true_lm = pose0[:2] + rng.uniform(-8, 8, (L, 2))
+    if n:
+        st["lm_mean"][:, :n] = true_lm[:n] + rng.normal(0, 0.1, (M, n, 2))
+        A = rng.normal(0, 0.15, (M, n, 2, 2))
+        st["lm_cov"][:, :n] = A @ np.swapaxes(A, -1, -2) + 0.01 * np.eye(2)
+        st["lm_id"][:, :n] = np.arange(n)
+        st["lm_exist"][:, :n] = rng.integers(0, 4, (M, n))
+    st["lm_count"] = (st["lm_id"] != FREE).sum(1)
+    lw = rng.normal(0, 3, M)
+    st["log_weight"] = lw - np.logaddexp.reduce(lw)
+    st.true_lm = true_lm  # type: ignore[attr-defined]
+    return st
+
+
+def _observe(rng, st: ParticleSet, meas: RangeBearing, pose0, ids: np.ndarray) -> np.ndarray:
+    z = meas.predict(pose0[None, :], st.true_lm[ids])  # type: ignore[attr-defined]
+    z = z + rng.normal(0, [meas.sigma_range, np.deg2rad(meas.sigma_bearing_deg)], z.shape)
+    z[:, 1] = wrap_angle(z[:, 1])
+    return z
+
+
+def make_cases(seed: int = 0, particles: int = 64, capacity: int = 16) -> list[Case]:
+    """The suite's inputs: random states and the edge cases (no observations, all new landmarks, a full map,
+    one particle, log weights that underflow in float32, maximum-likelihood association, every motion model)."""
+    rng = np.random.default_rng(seed)
+    meas = RangeBearing(offset=(0.3, 0.1, 0.05), max_range=10.0, fov_deg=270)
+    models = {"diff_drive": DiffDrive(), "unicycle": Unicycle(), "ackermann": Ackermann()}
+    controls = {
+        "diff_drive": np.array([[0.10, 0.12, 0.05], [0.11, 0.10, 0.05], [0.09, 0.13, 0.05]]),
+        "unicycle": np.array([[1.0, 0.3, 0.05], [1.1, -0.2, 0.05], [0.9, 0.1, 0.05]]),
+        "ackermann": np.array([[3.0, 0.1, 0.05], [3.2, 0.05, 0.05], [2.9, -0.1, 0.05]]),
+    }
+    M, L = particles, capacity
+    specs = [
+        # name, motion, M, fill, observed ids (None: K = 0), association, extra
+        ("random", "diff_drive", M, 0.5, [0, 2, 4, 5, 9, 11], "known", {}),
+        ("unicycle", "unicycle", M, 0.5, [1, 3, 8, 12], "known", {}),
+        ("ackermann", "ackermann", M, 0.5, [0, 1, 6, 10], "known", {}),
+        ("no_observations", "diff_drive", M, 0.5, None, "known", {}),
+        ("all_new", "diff_drive", M, 0.25, [8, 9, 10, 11, 12], "known", {}),
+        ("full_map", "diff_drive", M, 1.0, [0, 3, 5], "known", {"new_ids": [100, 101]}),
+        ("one_particle", "diff_drive", 1, 0.5, [0, 1, 2, 10], "known", {}),
+        ("underflow", "diff_drive", M, 0.5, [0, 2, 4], "known", {"log_weight_scale": 3000.0}),
+        ("max_likelihood", "diff_drive", M, 0.5, [0, 2, 5, 11, 13], "ml", {}),
+        ("residual", "diff_drive", M, 0.5, [0, 1], "known", {"scheme": "residual"}),
+        ("stratified", "diff_drive", M, 0.5, [0, 1], "known", {"scheme": "stratified"}),
+        ("multinomial", "diff_drive", M, 0.5, [0, 1], "known", {"scheme": "multinomial"}),
+    ]
+    cases = []
+    for i, (name, motion, m, fill, ids, assoc, extra) in enumerate(specs):
+        pose0 = np.array([rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-np.pi, np.pi)])
+        spec = FilterSpec(particles=m, capacity=L, motion=models[motion], measurement=meas, seed=seed * 1000 + i,
+                          association=assoc, new_landmark_p=1e-3, resampling=extra.get("scheme", "systematic"),
+                          resampling_threshold=1.0)
+        st = _random_state(rng, m, L, fill, pose0)
+        if "log_weight_scale" in extra:
+            lw = rng.normal(0, extra["log_weight_scale"], m)
+            st["log_weight"] = lw - lw.max() - 200.0
+        if ids is None:
+            z, id_arr = np.zeros((0, 2)), np.zeros(0, np.int64)
+        else:
+            id_arr = np.array(ids, np.int64)
+            z = _observe(rng, st, meas, pose0, id_arr)
+            if "new_ids" in extra:
+                new = np.array(extra["new_ids"], np.int64)
+                znew = meas.predict(pose0[None], pose0[:2] + rng.uniform(-5, 5, (new.size, 2)))
+                z, id_arr = np.vstack([z, znew]), np.concatenate([id_arr, new])
+        inputs = StepInputs(step=7 + i, t=1.0 + i, controls=controls[motion], z=z,
+                            ids=id_arr if assoc == "known" else None)
+        before = st.copy()
+        before.begin_step(inputs.K)
+        after = before.copy()
+        ref = _reference(spec, after)
+        ref.run("FB1", inputs)
+        ref.run("association", inputs)
+        cases.append(Case(name, spec, before, after, inputs))
+    return cases
+
+
+def _reference(spec: FilterSpec, state: ParticleSet, registry: Registry | None = None) -> Backend:
+    cls = (registry or get_registry()).backend(REFERENCE)
+    b = cls()
+    b.bind(spec, state)
+    return b
+
+
+def _field_error(name: str, got: np.ndarray, want: np.ndarray) -> float:
+    if got.shape != want.shape:
+        return float("inf")
+    if FIELDS[name].dtype != "f":
+        return 0.0 if np.array_equal(got, want) else float("inf")
+    if not np.all(np.isfinite(got)):
+        return float("inf")
+    diff = np.abs(got.astype(np.float64) - want)
+    if name in ("pose", "pose_pred"):
+        diff[..., 2] = np.abs(wrap_angle(got[..., 2].astype(np.float64) - want[..., 2]))
+    if diff.size == 0:
+        return 0.0
+    scale = max(float(np.abs(want).max()), 1e-300)
+    return float(diff.max() / scale)
+
+
+def run_block_on(backend: Backend, spec: FilterSpec, state: ParticleSet, block: str, inputs: StepInputs):
+    """Run one block on a backend from `state` (uploading what it reads); return its written fields and outputs."""
+    backend.bind(spec, state)
+    for name in BLOCKS[block].reads:
+        backend.upload(name, state[name])
+    out = backend.run(block, inputs) or {}
+    backend.finish()
+    return {name: np.array(backend.download(name), copy=True) for name in BLOCKS[block].writes}, out
+
+
+def run_suite(backend: str | type[Backend], registry: Registry | None = None, seed: int = 0,
+              rtol: float = 1e-4, options: dict | None = None) -> list[BlockResult]:
+    """Check every block `backend` implements against the reference on every case."""
+    registry = registry or get_registry()
+    cls = registry.backend(backend) if isinstance(backend, str) else backend
+    ref_cls = registry.backend(REFERENCE)
+    results = []
+    cases = make_cases(seed)
+    for block in BLOCK_NAMES:
+        if block not in cls.blocks:
+            continue
+        worst, failures = 0.0, []
+        for case in cases:
+            start = case.before if block in ("FB1", "association") else case.after_assoc
+            want, want_out = run_block_on(ref_cls(), case.spec, start.copy(), block, case.inputs)
+            try:
+                got, got_out = run_block_on(cls(options or {}), case.spec, start.copy(), block, case.inputs)
+            except Exception as exc:  # a crash is a failure of that case, reported with its reason
+                failures.append(f"{case.name}: {type(exc).__name__}: {exc}")
+                worst = float("inf")
+                continue
+            for name in BLOCKS[block].writes:
+                err = _field_error(name, got[name], want[name])
+                worst = max(worst, err)
+                if err > rtol:
+                    failures.append(f"{case.name}: {name} differs (relative error {err:.3g} > {rtol:g})")
+            for key, value in want_out.items():
+                g = got_out.get(key)
+                if isinstance(value, bool) or isinstance(value, int):
+                    ok = g == value
+                else:
+                    ok = g is not None and abs(g - value) <= rtol * max(abs(value), 1.0)
+                if not ok:
+                    failures.append(f"{case.name}: output {key} = {g!r}, reference {value!r}")
+                    worst = float("inf") if not isinstance(value, float) else max(worst, abs((g or 0) - value))
+        results.append(BlockResult(block, not failures, worst, len(cases), failures))
+    return results
+
+
+def assert_conforms(backend: str | type[Backend], **kwargs) -> None:
+    """pytest helper: raise AssertionError naming every failing block and case."""
+    results = run_suite(backend, **kwargs)
+    bad = [r for r in results if not r.passed]
+    if bad:
+        raise AssertionError("; ".join(f"{r.block}: {r.failures[0]}" for r in bad))
+

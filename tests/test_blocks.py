@@ -1,0 +1,277 @@
+"""Each reference block against hand-derived values, closed forms and statistics."""
+
+import numpy as np
+import pytest
+
+from slamcore import FilterSpec, ParticleSet, StepInputs
+from slamcore.errors import RunError
+from slamcore.models import DiffDrive, RangeBearing, Unicycle
+from slamcore.models.motion import compose, pose_jacobians
+from slamcore.reference import associate, estimate, initialize, predict, proposal, resample
+from slamcore.state import FREE, IGNORED, NEW
+
+
+def make(M=1, L=4, motion=None, meas=None, **kw) -> tuple[FilterSpec, ParticleSet]:
+    spec = FilterSpec(particles=M, capacity=L, motion=motion or DiffDrive(), measurement=meas or RangeBearing(),
+                      **kw)
+    return spec, ParticleSet(M, L)
+
+
+def inputs(step=0, controls=None, z=None, ids=None):
+    return StepInputs(step, 0.0, np.zeros((0, 3)) if controls is None else np.asarray(controls, float),
+                      np.zeros((0, 2)) if z is None else np.asarray(z, float), ids)
+
+
+# ---------------------------------------------------------------- FB1
+@pytest.mark.parametrize("motion,controls", [
+    (DiffDrive(noise_abs=(0.002, 0.002), noise_rel=(0.02, 0.02)), [[0.10, 0.14, 0.1]]),
+    (DiffDrive(noise_abs=(0.002, 0.002), noise_rel=(0.02, 0.02)), [[0.10, 0.14, 0.1], [0.12, 0.08, 0.1]]),
+    (Unicycle(noise_abs=(0.05, 0.05), noise_rel=(0.0, 0.0)), [[1.0, 0.5, 0.1]]),
+])
+def test_fb1_sample_moments_match_the_motion_model(motion, controls):
+    M = 100_000
+    spec, st = make(M, 1, motion=motion, seed=5)
+    st.set_initial_pose(np.array([1.0, 2.0, 0.3]))
+    predict.run(spec, st, inputs(3, controls))
+    # Independent truth: eq. 2 through the linearised model, derived here step by step.
+    mean, R = np.array([1.0, 2.0, 0.3]), np.zeros((3, 3))
+    for u in np.asarray(controls, float):
+        ds, dth = motion.displacement(u)
+        G, W = pose_jacobians(mean, ds, dth)
+        V = W @ motion.displacement_jacobian(u)
+        R = G @ R @ G.T + V @ np.diag(motion.control_std(u) ** 2) @ V.T
+        mean = compose(mean, ds, dth)
+    assert np.allclose(st["pose_pred"], mean)
+    assert np.allclose(st["pose_cov"], R)
+    sample = st["pose"]
+    se = np.sqrt(np.diag(R) / M)
+    assert np.all(np.abs(sample.mean(0) - mean) < 5 * se + 1e-12)
+    C = np.cov(sample.T)
+    # relative error of a sample variance: sqrt(2/M) = 0.45%; allow 3% for the linearisation
+    assert np.allclose(C, R, rtol=0.03, atol=0.03 * np.sqrt(np.outer(np.diag(R), np.diag(R))).max())
+
+
+def test_fb1_without_controls_keeps_the_pose():
+    spec, st = make(3, 1)
+    st.set_initial_pose(np.array([1.0, 2.0, 0.3]))
+    predict.run(spec, st, inputs())
+    assert np.allclose(st["pose"], [1.0, 2.0, 0.3]) and np.all(st["pose_cov"] == 0)
+
+
+# ---------------------------------------------------------------- one landmark, closed form
+A, B, QR, QB = 0.04, 0.5, 0.01, 0.0004  # prior variances of the landmark along x and y; Q = diag(QR, QB)
+
+
+def one_landmark(M=1):
+    meas = RangeBearing(sigma_range=np.sqrt(QR), sigma_bearing_deg=np.degrees(np.sqrt(QB)))
+    spec, st = make(M, 2, meas=meas)
+    st.set_initial_pose(np.zeros(3))  # robot at the origin facing +x, R = 0
+    st["lm_mean"][:, 0] = [5.0, 0.0]
+    st["lm_cov"][:, 0] = np.diag([A, B])
+    st["lm_id"][:, 0] = 7
+    st["lm_count"] = 1
+    st["log_weight"] = np.zeros(M)
+    return spec, st
+
+
+def test_fb3_ekf_update_matches_its_closed_form():
+    spec, st = one_landmark()
+    zr, zb = 5.2, 0.03
+    st.begin_step(1)
+    st["assoc"] = np.array([[0]])
+    estimate.run(spec, st, inputs(z=[[zr, zb]], ids=np.array([7])))
+    # z_hat = (5, 0), H_m = diag(1, 1/5) at this geometry, so the update decouples per axis:
+    s_r, s_b = A + QR, B / 25 + QB
+    k_x, k_y = A / s_r, (B / 5) / s_b
+    assert np.allclose(st["lm_mean"][0, 0], [5.0 + k_x * (zr - 5.0), k_y * zb])
+    assert np.allclose(st["lm_cov"][0, 0], np.diag([A * QR / s_r, B * QB / s_b]))
+    loglik = -0.5 * ((zr - 5) ** 2 / s_r + zb**2 / s_b) - 0.5 * np.log((2 * np.pi) ** 2 * s_r * s_b)
+    assert np.isclose(st["log_weight"][0], loglik)
+    assert st["lm_exist"][0, 0] == 1
+
+
+def test_fb3_covariance_stays_symmetric_positive_definite():
+    spec, st = one_landmark(50)
+    rng = np.random.default_rng(0)
+    st["pose"] = rng.normal(0, 0.3, (50, 3))
+    st.begin_step(1)
+    st["assoc"] = np.zeros((50, 1), np.int32)
+    for k in range(200):
+        estimate.run(spec, st, inputs(k, z=[[5.0 + rng.normal(0, 0.1), rng.normal(0, 0.02)]], ids=np.array([7])))
+    C = st["lm_cov"][:, 0]
+    assert np.array_equal(C, np.swapaxes(C, 1, 2))
+    assert np.all(np.linalg.eigvalsh(C) > 0)
+
+
+# ---------------------------------------------------------------- FB2
+def info_form(mu, Sig, obs, meas, lm, lm_cov):
+    """fastslam2-math.md's information form, written out with full inverses."""
+    for z in obs:
+        z_hat, Hs, Hm = meas.jacobians(mu, lm)
+        Qj = meas.Q + Hm @ lm_cov @ Hm.T
+        Sig = np.linalg.inv(Hs.T @ np.linalg.inv(Qj) @ Hs + np.linalg.inv(Sig))
+        nu = z - z_hat
+        nu[1] = (nu[1] + np.pi) % (2 * np.pi) - np.pi
+        mu = mu + Sig @ Hs.T @ np.linalg.inv(Qj) @ nu
+    return mu, Sig
+
+
+def test_fb2_proposal_mean_and_covariance_follow_the_equations():
+    M = 100_000
+    meas = RangeBearing(offset=(0.2, 0.1, 0.0))
+    spec, st = make(M, 2, meas=meas, seed=9)
+    R = np.array([[0.04, 0.01, 0.0], [0.01, 0.03, 0.005], [0.0, 0.005, 0.01]])
+    s_hat = np.array([0.5, -0.3, 0.2])
+    st["pose_pred"] = s_hat
+    st["pose_cov"] = R
+    st["pose"] = s_hat
+    lm, lm_cov = np.array([4.0, 2.0]), np.array([[0.05, 0.01], [0.01, 0.04]])
+    st["lm_mean"][:, 0], st["lm_cov"][:, 0] = lm, lm_cov
+    st["lm_mean"][:, 1], st["lm_cov"][:, 1] = [1.0, 5.0], lm_cov
+    z = np.array([meas.predict(np.array([0.6, -0.2, 0.25]), lm), meas.predict(np.array([0.6, -0.2, 0.25]),
+                                                                              np.array([1.0, 5.0]))])
+    st.begin_step(2)
+    st["assoc"] = np.tile([0, 1], (M, 1)).astype(np.int32)
+    proposal.run(spec, st, inputs(1, z=z))
+    # the same two observations through the information form, one at a time
+    mu, Sig = s_hat, R
+    for k, j in enumerate([lm, np.array([1.0, 5.0])]):
+        mu, Sig = info_form(mu, Sig, [z[k]], meas, j, lm_cov)
+    sample = st["pose"]
+    assert np.all(np.abs(sample.mean(0) - mu) < 5 * np.sqrt(np.diag(Sig) / M))
+    assert np.allclose(np.cov(sample.T), Sig, rtol=0.03, atol=0.03 * np.diag(Sig).max())
+
+
+def test_fb2_without_matches_keeps_the_fb1_sample():
+    spec, st = make(4, 2)
+    st["pose"] = np.arange(12.0).reshape(4, 3)
+    st.begin_step(1)
+    st["assoc"] = np.full((4, 1), NEW, np.int32)
+    proposal.run(spec, st, inputs(z=[[3.0, 0.1]]))
+    assert np.array_equal(st["pose"], np.arange(12.0).reshape(4, 3))
+
+
+# ---------------------------------------------------------------- FB4
+def test_fb4_initialises_from_the_inverse_measurement():
+    spec, st = make(1, 3)
+    st.set_initial_pose(np.array([1.0, 2.0, np.pi / 2]))
+    st.begin_step(1)
+    st["assoc"] = np.array([[NEW]], np.int32)
+    initialize.run(spec, st, inputs(4, z=[[3.0, -np.pi / 2]], ids=np.array([11])))
+    # facing +y, a landmark 3 m away at -90 deg bearing lies at +x: (4, 2)
+    assert np.allclose(st["lm_mean"][0, 0], [4.0, 2.0])
+    # G = [[cos 0, -3 sin 0], [sin 0, 3 cos 0]] = diag(1, 3): Sigma = diag(q_r, 9 q_b)
+    assert np.allclose(st["lm_cov"][0, 0], np.diag([spec.measurement.Q[0, 0], 9 * spec.measurement.Q[1, 1]]))
+    assert st["lm_id"][0, 0] == 11 and st["lm_count"][0] == 1 and st["lm_exist"][0, 0] == 1
+
+
+def full_map_state(policy):
+    spec, st = make(1, 3, map_full=policy)
+    st["lm_id"][0] = [5, 6, 7]
+    st["lm_exist"][0] = [4, 1, 2]
+    st["lm_mean"][0] = [[1, 1], [2, 2], [3, 3]]
+    st["lm_count"] = 3
+    st.begin_step(1)
+    st["assoc"] = np.array([[NEW]], np.int32)
+    return spec, st
+
+
+def test_full_map_drops_the_least_seen_landmark():
+    spec, st = full_map_state("drop_least_seen")
+    out = initialize.run(spec, st, inputs(z=[[2.0, 0.0]], ids=np.array([9])))
+    assert out["map_drops"] == 1
+    assert list(st["lm_id"][0]) == [5, 9, 7]  # the slot with existence 1 was replaced
+    assert np.allclose(st["lm_mean"][0, 1], [2.0, 0.0])
+
+
+def test_full_map_error_policy_names_the_capacity():
+    spec, st = full_map_state("error")
+    with pytest.raises(RunError, match="map_capacity=3"):
+        initialize.run(spec, st, inputs(z=[[2.0, 0.0]], ids=np.array([9])))
+
+
+# ---------------------------------------------------------------- association and existence
+def test_known_ids_find_their_slot_and_ignore_duplicates():
+    spec, st = make(2, 4)
+    st["lm_id"][0] = [3, 8, FREE, FREE]
+    st["lm_id"][1] = [8, FREE, 3, FREE]
+    st.begin_step(3)
+    associate.run(spec, st, inputs(z=[[1, 0], [2, 0], [3, 0]], ids=np.array([8, 4, 8])))
+    assert st["assoc"].tolist() == [[1, NEW, IGNORED], [0, NEW, IGNORED]]
+
+
+def test_maximum_likelihood_matches_near_and_starts_new_far():
+    spec, st = make(1, 4, association="ml", new_landmark_p=1e-3)
+    st["lm_mean"][0, 0], st["lm_cov"][0, 0], st["lm_id"][0, 0] = [5.0, 0.0], np.eye(2) * 0.01, 0
+    st["lm_mean"][0, 1], st["lm_cov"][0, 1], st["lm_id"][0, 1] = [0.0, 5.0], np.eye(2) * 0.01, 1
+    st.begin_step(3)
+    z = [[5.05, 0.01], [5.0, np.pi / 2 - 0.01], [5.0, -np.pi / 2]]  # near 0, near 1, far from both
+    associate.run(spec, st, inputs(z=z))
+    assert st["assoc"].tolist() == [[0, 1, NEW]]
+
+
+def test_landmarks_missed_in_view_are_removed():
+    spec, st = one_landmark()
+    st["lm_exist"][0, 0] = 1
+    for k, expect in enumerate([0, FREE]):
+        st.begin_step(0)
+        estimate.run(spec, st, inputs(k))  # in view (5 m ahead), not observed
+        assert st["lm_id"][0, 0] == (7 if expect == 0 else FREE)
+    assert st["lm_count"][0] == 0
+
+
+def test_landmarks_out_of_view_keep_their_counter():
+    spec, st = one_landmark()
+    st["lm_mean"][0, 0] = [-5.0, 0.0]  # behind the sensor (fov 180 deg)
+    st.begin_step(0)
+    estimate.run(spec, st, inputs())
+    assert st["lm_exist"][0, 0] == 0 and st["lm_id"][0, 0] == 7
+
+
+# ---------------------------------------------------------------- FB5
+def test_neff_of_known_weights():
+    assert resample.effective_sample_size(np.full(8, 1 / 8)) == pytest.approx(8)
+    assert resample.effective_sample_size(np.array([1.0, 0, 0, 0])) == pytest.approx(1)
+    assert resample.effective_sample_size(np.array([0.5, 0.5, 0, 0])) == pytest.approx(2)
+    assert resample.effective_sample_size(np.array([0.4, 0.3, 0.2, 0.1])) == pytest.approx(1 / 0.3)
+
+
+W = np.array([0.36, 0.22, 0.17, 0.12, 0.06, 0.04, 0.02, 0.01])
+
+
+@pytest.mark.parametrize("scheme", ["systematic", "stratified", "multinomial", "residual"])
+def test_resampling_offspring_counts_are_unbiased(scheme):
+    M, runs = W.size, 4000
+    counts = np.zeros((runs, M))
+    for r in range(runs):
+        spec, st = make(M, 1, seed=r, resampling=scheme, resampling_threshold=1.0)
+        st["log_weight"] = np.log(W)
+        st["pose"][:, 0] = np.arange(M)
+        out = resample.run(spec, st, inputs(r))
+        assert out["resampled"]
+        counts[r] = np.bincount(st["pose"][:, 0].astype(int), minlength=M)
+    expected = M * W
+    # multinomial counts have variance M w (1 - w); the others less. 5 standard errors of the mean.
+    se = np.sqrt(M * W * (1 - W) / runs)
+    assert np.all(np.abs(counts.mean(0) - expected) < 5 * se)
+    if scheme in ("systematic", "residual"):
+        assert np.all(counts >= np.floor(expected) - (scheme == "systematic"))
+    if scheme == "systematic":
+        assert np.all((counts == np.floor(expected)) | (counts == np.ceil(expected)))
+
+
+def test_no_resampling_above_the_threshold_only_normalises():
+    spec, st = make(4, 1, resampling_threshold=0.5)
+    st["log_weight"] = np.log([1.0, 1.0, 1.0, 2.0]) - 50
+    out = resample.run(spec, st, inputs())
+    assert not out["resampled"] and out["neff"] == pytest.approx(25 / 7)
+    assert np.allclose(np.exp(st["log_weight"]), [0.2, 0.2, 0.2, 0.4])
+
+
+def test_resampling_survives_weights_that_underflow():
+    spec, st = make(5, 1, resampling_threshold=1.0)
+    st["log_weight"] = np.array([-9000.0, -9001.0, -12000.0, -9000.5, -20000.0])
+    st["pose"][:, 0] = np.arange(5)
+    out = resample.run(spec, st, inputs())
+    assert out["resampled"] and np.isfinite(out["neff"])
+    assert set(st["pose"][:, 0].astype(int)) <= {0, 1, 3}
