@@ -67,6 +67,9 @@ class Backend:
         self.spec = spec
         self.state = state
 
+    def begin_step(self, inputs: StepInputs) -> None:
+        """A step starts: reallocate the step fields (`assoc`, shape (M, K)) for `inputs.K` observations."""
+
     def upload(self, name: str, array: np.ndarray) -> None:
         """Make the device copy of field `name` equal to the host array."""
         raise NotImplementedError

@@ -153,6 +153,7 @@ def _field_error(name: str, got: np.ndarray, want: np.ndarray) -> float:
 def run_block_on(backend: Backend, spec: FilterSpec, state: ParticleSet, block: str, inputs: StepInputs):
     """Run one block on a backend from `state` (uploading what it reads); return its written fields and outputs."""
     backend.bind(spec, state)
+    backend.begin_step(inputs)
     for name in BLOCKS[block].reads:
         backend.upload(name, state[name])
     out = backend.run(block, inputs) or {}
@@ -188,7 +189,7 @@ def run_suite(backend: str | type[Backend], registry: Registry | None = None, se
                     failures.append(f"{case.name}: {name} differs (relative error {err:.3g} > {rtol:g})")
             for key, value in want_out.items():
                 g = got_out.get(key)
-                if isinstance(value, bool) or isinstance(value, int):
+                if isinstance(value, (bool, int)):
                     ok = g == value
                 else:
                     ok = g is not None and abs(g - value) <= rtol * max(abs(value), 1.0)

@@ -14,12 +14,13 @@ from slamcore.models.motion import wrap_angle
 def pose_to_tum_row(t: float, pose: np.ndarray) -> str:
     """`t x y z qx qy qz qw` of a planar pose (z = 0, rotation about z)."""
     half = 0.5 * pose[2]
-    return f"{t:.6f} {pose[0]:.9f} {pose[1]:.9f} 0.000000000 0.000000000 0.000000000 {np.sin(half):.9f} {np.cos(half):.9f}"
+    zero = "0.000000000"
+    return f"{t:.6f} {pose[0]:.9f} {pose[1]:.9f} {zero} {zero} {zero} {np.sin(half):.9f} {np.cos(half):.9f}"
 
 
 def write_tum(path: str | Path, t: np.ndarray, poses: np.ndarray) -> None:
     with open(path, "w") as f:
-        for ti, p in zip(t, poses):
+        for ti, p in zip(t, poses, strict=True):
             f.write(pose_to_tum_row(float(ti), p) + "\n")
 
 

@@ -143,7 +143,8 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
     bar = _Progress(bool(progress), total)
     times, est, truth, dr = [], [], [], []
     dr_pose = start.copy()
-    tum = open(out_dir / "trajectory.tum", "w") if out_dir is not None else None
+    # written step by step, so that a run that fails or is interrupted keeps what it estimated
+    tum = open(out_dir / "trajectory.tum", "w") if out_dir is not None else None  # noqa: SIM115
     interrupted, error = False, None
     resamples = drops = observations = 0
     t_wall = time.perf_counter()
@@ -162,7 +163,7 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
             drops += int(outs.get("map_drops", 0))
             pose = sched.estimate()
             ds, dth = cfg.motion.displacement(controls)
-            for a, b in zip(ds, dth):
+            for a, b in zip(ds, dth, strict=True):
                 dr_pose = compose(dr_pose, a, b)
             times.append(step.t)
             est.append(pose)

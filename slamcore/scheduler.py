@@ -99,6 +99,8 @@ class Scheduler:
 
     def begin_step(self, inputs: StepInputs) -> None:
         self.state.begin_step(inputs.K)
+        for backend in self.backends.values():
+            backend.begin_step(inputs)
         for name in STEP_FIELDS:
             self.fresh[name] = {HOST}
 

@@ -6,8 +6,8 @@ per particle; residual: floor(M w) copies, then multinomial on the remainder), c
 its ancestor and set log weights to -log M. Returns {"neff": float, "resampled": bool}.
 """
 
-from slamcore.state import PERSISTENT
 from slamcore.blocks import Block
+from slamcore.state import PERSISTENT
 
 FB5 = Block(
     "FB5",

@@ -1,0 +1,45 @@
+"""The conformance suite passes for the reference against itself and fails, naming the block, for a broken one."""
+
+import numpy as np
+import pytest
+
+from slamcore.conformance import assert_conforms, run_suite
+from slamcore.reference import estimate
+from slamcore.reference.backend import NumpyBackend
+
+
+class BrokenFB3(NumpyBackend):
+    """FB3 without the K Q K^T term of the Joseph form: the landmark covariance shrinks too much."""
+
+    name = "broken"
+
+    def run(self, block, inputs):
+        if block != "FB3":
+            return super().run(block, inputs)
+        out = estimate.run(self.spec, self.state, inputs)
+        m, k = np.nonzero(self.state["assoc"] >= 0)
+        slot = self.state["assoc"][m, k]
+        self.state["lm_cov"][m, slot] *= 0.9
+        return out
+
+
+def test_reference_conforms_to_itself():
+    results = run_suite("numpy")
+    assert [r.block for r in results] == ["FB1", "association", "FB2", "FB3", "FB4", "FB5"]
+    assert all(r.passed and r.max_rel_err == 0 for r in results)
+
+
+def test_a_broken_backend_fails_naming_the_block():
+    results = {r.block: r for r in run_suite(BrokenFB3)}
+    assert not results["FB3"].passed and results["FB3"].max_rel_err > 1e-3
+    assert any("lm_cov" in f for f in results["FB3"].failures)
+    assert all(r.passed for b, r in results.items() if b != "FB3")
+    with pytest.raises(AssertionError, match="FB3"):
+        assert_conforms(BrokenFB3)
+
+
+def test_conformance_cli_exit_codes(cli):
+    r = cli("conformance", "numpy")
+    assert r.returncode == 0 and "FB5" in r.stdout and "FAIL" not in r.stdout
+    r = cli("conformance", "nosuch")
+    assert r.returncode == 2 and "unknown backend 'nosuch'" in r.stderr

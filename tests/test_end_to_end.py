@@ -1,0 +1,66 @@
+"""Whole runs on the simulator, through the CLI as a user runs them."""
+
+import json
+
+import numpy as np
+
+from slamcore.config import load_config
+from slamcore.metrics import read_tum
+from slamcore.run import run
+
+SUMMARY_KEYS = {"steps", "particles", "backends", "ate_rmse_m", "dead_reckoning_ate_rmse_m", "block_ms",
+                "transfer_bytes", "wall_s", "seed"}
+
+
+def test_demo_run_writes_every_output_and_beats_dead_reckoning(cli, tmp_path):
+    out = tmp_path / "demo"
+    r = cli("run", "configs/sim.yaml", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "ATE RMSE" in r.stdout
+    for name in ("trajectory.tum", "groundtruth.tum", "summary.json", "trajectory.png", "config.yaml"):
+        assert (out / name).stat().st_size > 0, name
+    s = json.loads((out / "summary.json").read_text())
+    assert set(s) >= SUMMARY_KEYS
+    assert s["steps"] == 1000 and s["particles"] == 100
+    # the loop is closed: 100 particles keep the error under a quarter of dead reckoning's
+    assert s["ate_rmse_m"] < 0.25 * s["dead_reckoning_ate_rmse_m"]
+    t, est = read_tum(out / "trajectory.tum")
+    _, gt = read_tum(out / "groundtruth.tum")
+    assert len(t) == 1000
+    # the summary's ATE is the ATE of the files it wrote (9 decimals in TUM)
+    assert abs(np.sqrt(np.mean(np.sum((est[:, :2] - gt[:, :2]) ** 2, 1))) - s["ate_rmse_m"]) < 1e-6
+
+
+def test_same_seed_same_bytes_other_seed_other_trajectory(cli, tmp_path):
+    args = ("--set", "source.steps=150", "--set", "output.plot=false")
+    for name, seed in (("a", 4), ("b", 4), ("c", 5)):
+        r = cli("run", "configs/sim.yaml", "--out", str(tmp_path / name), "--set", f"seed={seed}", *args)
+        assert r.returncode == 0, r.stderr
+    a, b, c = ((tmp_path / n / "trajectory.tum").read_bytes() for n in "abc")
+    assert a == b
+    assert a != c
+
+
+def test_unknown_association_on_hidden_ids():
+    cfg = load_config("configs/sim.yaml", ["source.hide_ids=true", "filter.association.method=ml",
+                                           "source.steps=600", "filter.particles=50", "output.plot=false"])
+    s = run(cfg, progress=False).summary
+    assert s["ate_rmse_m"] < 0.25 * s["dead_reckoning_ate_rmse_m"]
+
+
+def test_every_motion_model_runs_on_the_simulator():
+    for model in ("unicycle", "ackermann"):
+        cfg = load_config(None, [f"motion.model={model}", "motion.noise_abs=[0.05, 0.02]",
+                                               "motion.noise_rel=[0.1, 0.1]", "source.steps=600",
+                                               "filter.particles=50", "output.plot=false"])
+        s = run(cfg, progress=False).summary
+        assert s["ate_rmse_m"] < 0.25 * s["dead_reckoning_ate_rmse_m"], model
+
+
+def test_eval_cli_reads_back_the_run(cli, tmp_path):
+    out = tmp_path / "e"
+    assert cli("run", "configs/sim.yaml", "--out", str(out), "--set", "source.steps=100",
+               "--set", "output.plot=false").returncode == 0
+    r = cli("eval", str(out / "trajectory.tum"), str(out / "groundtruth.tum"), "--align")
+    assert r.returncode == 0, r.stderr
+    assert "ATE RMSE" in r.stdout and "RPE" in r.stdout

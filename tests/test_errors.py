@@ -1,0 +1,72 @@
+"""Bad input: one line naming the problem, exit code 2 (configuration) or 1 (data), no traceback."""
+
+import pytest
+
+CASES = [
+    ("malformed.yaml", "filter: [particles: 3\n", "malformed YAML at line"),
+    ("unknown_key.yaml", "filter:\n  partcles: 10\n", "unknown key 'filter.partcles'"),
+    ("wrong_type.yaml", "filter:\n  particles: many\n", "filter.particles"),
+    ("unknown_backend.yaml", "backends:\n  FB3: cuda\n", "backends.FB3: unknown backend 'cuda'"),
+    ("unknown_block.yaml", "backends:\n  FB9: numpy\n", "unknown key 'backends.FB9'"),
+    ("unknown_scheme.yaml", "filter:\n  resampling:\n    scheme: magic\n", "'systematic'"),
+    ("unknown_source.yaml", "source:\n  kind: nowhere\n", "unknown source 'nowhere'"),
+    ("bad_source_option.yaml", "source:\n  stpes: 3\n", "unknown key 'source.stpes'"),
+    ("not_a_mapping.yaml", "- 1\n- 2\n", "top level must be a mapping"),
+]
+
+
+@pytest.mark.parametrize("name,text,message", CASES, ids=[c[0] for c in CASES])
+def test_bad_config_gives_one_line_and_exit_2(cli, tmp_path, name, text, message):
+    p = tmp_path / name
+    p.write_text(text)
+    r = cli("run", str(p), "--out", str(tmp_path / "out"))
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_bad_override_and_missing_file(cli, tmp_path):
+    r = cli("run", "configs/sim.yaml", "--set", "filter.particles=-3")
+    assert r.returncode == 2 and "filter.particles" in r.stderr and "Traceback" not in r.stderr
+    r = cli("run", str(tmp_path / "nope.yaml"))
+    assert r.returncode == 2 and "cannot read" in r.stderr
+
+
+def test_debug_shows_the_traceback(cli, tmp_path):
+    p = tmp_path / "u.yaml"
+    p.write_text("filter:\n  partcles: 10\n")
+    r = cli("--debug", "run", str(p))
+    assert r.returncode != 0 and "Traceback" in r.stderr
+
+
+def test_nan_and_out_of_order_data_stop_with_exit_1_and_keep_the_log(tmp_path):
+    import numpy as np
+
+    from slamcore.config import load_config
+    from slamcore.errors import RunError
+    from slamcore.plugins import Registry, get_registry
+    from slamcore.run import run
+    from slamcore.sources.sim import SimSource
+
+    class Bad(SimSource):
+        kind = "bad"
+
+        def steps(self):
+            for k, s in enumerate(super().steps()):
+                if k == 20:
+                    s.z[0, 0] = np.nan if self.options.seed == 1 else s.z[0, 0]
+                    s.t = s.t if self.options.seed == 1 else 0.0
+                yield s
+
+    base = get_registry()
+    reg = Registry(base.pm)
+    reg.backends, reg.sources = dict(base.backends), {**base.sources, "bad": Bad}
+    for seed, msg in ((1, "NaN or infinite observation"), (2, "before the previous step")):
+        cfg = load_config(None, ["source.kind=bad", f"source.seed={seed}", "source.steps=40", "output.plot=false"])
+        out = tmp_path / f"s{seed}"
+        with pytest.raises(RunError, match=msg) as exc:
+            run(cfg, out, progress=False, registry=reg)
+        assert "step 20" in str(exc.value)
+        assert len((out / "trajectory.tum").read_text().splitlines()) == 20  # what was estimated is kept
+        assert "error" in (out / "summary.json").read_text()

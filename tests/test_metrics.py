@@ -1,0 +1,50 @@
+"""ATE, RPE and SE(2) alignment against constructed trajectories with known answers."""
+
+import numpy as np
+import pytest
+
+from slamcore.errors import RunError
+from slamcore.metrics import align_se2, apply_se2, ate_rmse, evaluate, read_tum, rpe, write_tum
+
+
+def circle(n=200):
+    a = np.linspace(0, 2 * np.pi, n)
+    return np.column_stack([5 * np.cos(a), 3 * np.sin(a), a + np.pi / 2])
+
+
+def test_ate_of_a_constant_offset_is_the_offset():
+    gt = circle()
+    est = gt + [0.3, 0.4, 0.0]
+    assert ate_rmse(est, gt) == pytest.approx(0.5)
+
+
+def test_alignment_recovers_a_known_transform():
+    gt = circle()
+    T = np.array([2.0, -1.0, 0.7])
+    moved = apply_se2(T, gt)
+    back = align_se2(moved, gt)
+    assert ate_rmse(apply_se2(back, moved), gt) < 1e-9
+    assert back[2] == pytest.approx(-0.7)
+
+
+def test_rpe_is_zero_for_a_rigidly_moved_trajectory():
+    gt = circle()
+    tr, rot = rpe(apply_se2(np.array([1.0, 2.0, 0.3]), gt), gt)
+    assert tr < 1e-12 and rot < 1e-12
+
+
+def test_tum_round_trip_and_time_matching(tmp_path):
+    gt = circle(50)
+    t = np.arange(50) * 0.1
+    write_tum(tmp_path / "a.tum", t, gt)
+    t2, back = read_tum(tmp_path / "a.tum")
+    assert np.allclose(back[:, :2], gt[:, :2]) and np.allclose(np.cos(back[:, 2] - gt[:, 2]), 1)
+    ev = evaluate(t2 + 0.005, back, t, gt)
+    assert ev.pairs == 50 and ev.ate_rmse_m < 1e-8
+
+
+def test_malformed_tum_names_the_line(tmp_path):
+    p = tmp_path / "bad.tum"
+    p.write_text("0 0 0 0 0 0 0 1\n1 2 3\n")
+    with pytest.raises(RunError, match="line 2"):
+        read_tum(p)

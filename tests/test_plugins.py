@@ -1,0 +1,65 @@
+"""Plugins come through the entry-point group: a third-party package is installed, and it is there."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+from conftest import ROOT
+
+EXAMPLE = ROOT / "docs" / "examples" / "slamcore-example-backend"
+
+
+def pip(*args):
+    return subprocess.run([sys.executable, "-m", "pip", "--disable-pip-version-check", "-q", *args],
+                          capture_output=True, text=True, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def example_installed():
+    r = pip("install", "--no-deps", "--no-build-isolation", str(EXAMPLE))
+    assert r.returncode == 0, r.stderr
+    yield
+    pip("uninstall", "-y", "slamcore-example-backend")
+
+
+def test_builtin_plugins_are_listed_with_their_blocks(cli):
+    r = cli("plugins")
+    assert r.returncode == 0
+    assert "numpy (slamcore.reference.plugin, built-in): loaded" in r.stdout
+    assert "backend numpy: blocks FB1, association, FB2, FB3, FB4, FB5; available" in r.stdout
+    assert "source sim" in r.stdout
+
+
+def test_the_example_plugin_installs_and_runs_a_block(cli, tmp_path, example_installed):
+    listing = json.loads(cli("plugins", "--json").stdout)
+    example = next(p for p in listing if p["plugin"] == "example")
+    assert example["loaded"] and not example["builtin"]
+    assert example["backends"][0]["blocks"] == ["FB5"] and example["backends"][0]["available"]
+    r = cli("conformance", "example")
+    assert r.returncode == 0, r.stdout + r.stderr
+    out = tmp_path / "ex"
+    r = cli("run", "configs/sim.yaml", "--out", str(out), "--set", "backends.FB5=example",
+            "--set", "source.steps=120", "--set", "output.plot=false")
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["backends"]["FB5"] == "example" and s["transfer_bytes"] > 0
+    ref = tmp_path / "ref"
+    assert cli("run", "configs/sim.yaml", "--out", str(ref), "--set", "source.steps=120",
+               "--set", "output.plot=false").returncode == 0
+    assert (out / "trajectory.tum").read_bytes() == (ref / "trajectory.tum").read_bytes()
+
+
+def test_the_allowlist_restricts_what_loads(cli, example_installed):
+    env = {"SLAMCORE_PLUGINS": "numpy,sim"}
+    r = cli("plugins", env=env)
+    assert "example (slamcore_example_backend, slamcore-example-backend): not loaded: not in SLAMCORE_PLUGINS" \
+        in r.stdout
+    r = cli("run", "configs/sim.yaml", "--set", "backends.FB5=example", env=env)
+    assert r.returncode == 2 and "backends.FB5: unknown backend 'example'" in r.stderr
+
+
+def test_a_block_the_backend_lacks_is_refused(cli, example_installed):
+    r = cli("run", "configs/sim.yaml", "--set", "backends.FB2=example")
+    assert r.returncode == 2
+    assert "backend 'example' does not implement FB2 (it implements: FB5)" in r.stderr
