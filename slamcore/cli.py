@@ -174,7 +174,23 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _keep_freed_memory() -> None:
+    """Ask glibc to keep freed blocks instead of unmapping them. The numpy kernels allocate many short-lived
+    temporaries of a few hundred kB; by default each one is mmap'd and returned to the OS, and the page faults
+    cost about 15% of a 4096-particle step (docs/benchmarks.md). Harmless where it does not apply."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6")
+        libc.mallopt(-3, 256 << 20)  # M_MMAP_THRESHOLD
+        libc.mallopt(-1, 1 << 30)  # M_TRIM_THRESHOLD
+        libc.mallopt(-2, 64 << 20)  # M_TOP_PAD
+    except (OSError, AttributeError):
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
+    _keep_freed_memory()
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

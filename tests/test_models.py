@@ -58,3 +58,22 @@ def test_diff_drive_is_the_papers_eq2():
     ds, dth = DiffDrive(track_width=0.5).displacement(np.array([0.1, 0.3, 0.0]))
     assert np.isclose(ds, 0.2) and np.isclose(dth, 0.4)
     assert np.allclose(compose(np.zeros(3), ds, dth), [0.2 * np.cos(0.2), 0.2 * np.sin(0.2), 0.4])
+
+
+def test_visible_agrees_with_in_view_of_the_prediction(rng):
+    for fov in (90.0, 180.0, 270.0, 360.0):
+        m = RangeBearing(offset=(0.4, -0.2, 0.3), fov_deg=fov, max_range=8.0, min_range=0.5)
+        pose = np.array([1.0, -2.0, 0.7])
+        lm = rng.uniform(-12, 12, (20000, 2))
+        a = m.in_view(m.predict(pose, lm))
+        b = m.visible(pose[0], pose[1], pose[2], lm[:, 0], lm[:, 1])
+        assert np.array_equal(a, b) and 0 < a.sum() < len(lm)
+
+
+def test_wrap_angle_range():
+    from slamcore.models import wrap_angle
+
+    a = np.array([-3 * np.pi, -np.pi, -1.0, 0.0, np.pi, 3 * np.pi / 2, 7.0, 101.0])
+    w = wrap_angle(a)
+    assert np.all(w > -np.pi) and np.all(w <= np.pi) and np.allclose(np.cos(w), np.cos(a))
+    assert w[1] == np.pi and w[4] == np.pi

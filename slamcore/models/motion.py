@@ -14,10 +14,12 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+TWO_PI = 2.0 * np.pi
+
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:
-    """Wrap to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+    """Wrap to (-pi, pi]: a + 2 pi floor((pi - a) / 2 pi)."""
+    return a + TWO_PI * np.floor((np.pi - a) * (1.0 / TWO_PI))
 
 
 def compose(pose: np.ndarray, ds: np.ndarray, dth: np.ndarray) -> np.ndarray:

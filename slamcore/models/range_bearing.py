@@ -44,34 +44,28 @@ class RangeBearing(BaseModel):
         b = wrap_angle(np.arctan2(dy, dx) - pose[..., 2] - self.offset[2])
         return np.stack([r, b], axis=-1)
 
-    def jacobians(self, pose: np.ndarray, lm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """z_hat (..., 2), H_s = dh/ds (..., 2, 3), H_m = dh/dm (..., 2, 2)."""
+    def terms(self, x, y, th, lx, ly):
+        """Prediction and Jacobians in components (the form the kernels use): returns
+        (z_r, z_b, Hm, Hs) with Hm = (m00, m01, m10, m11) and Hs = (s00, s01, s02, s10, s11, s12), row-major."""
         ox, oy, yaw = self.offset
-        th = pose[..., 2]
         c, s = np.cos(th), np.sin(th)
-        px = pose[..., 0] + ox * c - oy * s
-        py = pose[..., 1] + ox * s + oy * c
-        dx, dy = lm[..., 0] - px, lm[..., 1] - py
+        dpx = -ox * s - oy * c  # d(sensor position)/d theta
+        dpy = ox * c - oy * s
+        dx = lx - (x + ox * c - oy * s)
+        dy = ly - (y + ox * s + oy * c)
         q = np.maximum(dx * dx + dy * dy, 1e-18)
         r = np.sqrt(q)
-        shape = dx.shape
-        z = np.empty(shape + (2,))
-        z[..., 0] = r
-        z[..., 1] = wrap_angle(np.arctan2(dy, dx) - th - yaw)
-        Hm = np.empty(shape + (2, 2))
-        Hm[..., 0, 0] = dx / r
-        Hm[..., 0, 1] = dy / r
-        Hm[..., 1, 0] = -dy / q
-        Hm[..., 1, 1] = dx / q
-        # dp/dtheta of the sensor position
-        dpx = -ox * s - oy * c
-        dpy = ox * c - oy * s
-        Hs = np.empty(shape + (2, 3))
-        Hs[..., :, 0] = -Hm[..., :, 0]
-        Hs[..., :, 1] = -Hm[..., :, 1]
-        Hs[..., 0, 2] = -(Hm[..., 0, 0] * dpx + Hm[..., 0, 1] * dpy)
-        Hs[..., 1, 2] = -(Hm[..., 1, 0] * dpx + Hm[..., 1, 1] * dpy) - 1.0
-        return z, Hs, Hm
+        m00, m01, m10, m11 = dx / r, dy / r, -dy / q, dx / q
+        zb = wrap_angle(np.arctan2(dy, dx) - th - yaw)
+        Hs = (-m00, -m01, -(m00 * dpx + m01 * dpy), -m10, -m11, -(m10 * dpx + m11 * dpy) - 1.0)
+        return r, zb, (m00, m01, m10, m11), Hs
+
+    def jacobians(self, pose: np.ndarray, lm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """z_hat (..., 2), H_s = dh/ds (..., 2, 3), H_m = dh/dm (..., 2, 2)."""
+        zr, zb, Hm, Hs = self.terms(pose[..., 0], pose[..., 1], pose[..., 2], lm[..., 0], lm[..., 1])
+        shape = np.shape(zr)
+        return (np.stack([zr, zb], -1), np.stack(np.broadcast_arrays(*Hs), -1).reshape(shape + (2, 3)),
+                np.stack(np.broadcast_arrays(*Hm), -1).reshape(shape + (2, 2)))
 
     def inverse(self, pose: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Landmark mean (..., 2) from an observation, and G = d mean / d z (..., 2, 2)."""
@@ -91,3 +85,17 @@ class RangeBearing(BaseModel):
         """Whether a predicted measurement lies inside the sensor's range and field of view."""
         half = np.deg2rad(self.fov_deg) / 2
         return (z_hat[..., 0] <= self.max_range) & (z_hat[..., 0] >= self.min_range) & (np.abs(z_hat[..., 1]) <= half)
+
+    def visible(self, x, y, th, lx, ly) -> np.ndarray:
+        """`in_view` of landmarks (lx, ly) from poses (x, y, th), without an arctan: the bearing is inside the
+        field of view when the landmark's component along the sensor axis is at least r cos(fov / 2)."""
+        ox, oy, yaw = self.offset
+        c, s = np.cos(th), np.sin(th)
+        dx = lx - (x + ox * c - oy * s)
+        dy = ly - (y + ox * s + oy * c)
+        q = dx * dx + dy * dy
+        ca, sa = np.cos(th + yaw), np.sin(th + yaw)
+        ok = (q <= self.max_range**2) & (q >= self.min_range**2)
+        if self.fov_deg < 360:
+            ok &= dx * ca + dy * sa >= np.cos(np.deg2rad(self.fov_deg) / 2) * np.sqrt(q)
+        return ok

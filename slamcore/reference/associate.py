@@ -8,8 +8,26 @@ from slamcore.backend import FilterSpec
 from slamcore.blocks import StepInputs
 from slamcore.errors import RunError
 from slamcore.models.motion import wrap_angle
-from slamcore.reference.linalg import mahalanobis_loglik, quad
+from slamcore.reference.linalg import loglik2, quad2, quad23, sym2, sym3
 from slamcore.state import FREE, IGNORED, NEW, ParticleSet
+
+
+def known(lm_id: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """Slot of each id in each particle's map (NEW where absent); repeated or negative ids are IGNORED."""
+    M, K = lm_id.shape[0], ids.size
+    assoc = np.full((M, K), NEW, np.int32)
+    _, first = np.unique(ids, return_index=True)
+    use = np.zeros(K, bool)
+    use[first] = True
+    use &= ids >= 0
+    for k in range(K):
+        if not use[k]:
+            assoc[:, k] = IGNORED
+            continue
+        eq = lm_id == ids[k]
+        slot = eq.argmax(1)
+        assoc[:, k] = np.where(eq[np.arange(M), slot], slot, NEW)
+    return assoc
 
 
 def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
@@ -19,30 +37,26 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
     if spec.association == "known":
         if inp.ids is None:
             raise RunError("observations carry no landmark ids; set filter.association.method: ml")
-        ids = np.asarray(inp.ids, dtype=np.int64)
-        eq = st["lm_id"][:, None, :] == ids[None, :, None]  # (M, K, L)
-        assoc = np.where(eq.any(-1), eq.argmax(-1), NEW).astype(np.int32)
-        _, first = np.unique(ids, return_index=True)
-        dup = np.ones(K, bool)
-        dup[first] = False
-        assoc[:, dup | (ids < 0)] = IGNORED
-        st["assoc"] = assoc
+        st["assoc"] = known(st["lm_id"], np.asarray(inp.ids, dtype=np.int64))
         return {}
-    z_hat, Hs, Hm = spec.measurement.jacobians(st["pose_pred"][:, None, :], st["lm_mean"])  # (M, L, ...)
-    S = quad(Hs, st["pose_cov"][:, None]) + quad(Hm, st["lm_cov"]) + spec.measurement.Q
-    occupied = st["lm_id"] != FREE
+    meas = spec.measurement
+    q0, q1 = np.diag(meas.Q)
+    pp = st["pose_pred"][:, None, :]
+    lm = st["lm_mean"]
+    zr, zb, Hm, Hs = meas.terms(pp[..., 0], pp[..., 1], pp[..., 2], lm[..., 0], lm[..., 1])  # (M, L)
+    R = tuple(c[:, None] for c in sym3(st["pose_cov"]))
+    a, b = quad23(Hs, R), quad2(Hm, sym2(st["lm_cov"]))
+    S = (a[0] + b[0] + q0, a[1] + b[1], a[2] + b[2] + q1)
+    available = st["lm_id"] != FREE
     log_p0 = np.log(spec.new_landmark_p)
-    claimed = np.zeros_like(occupied)
     assoc = np.empty((M, K), np.int32)
     rows = np.arange(M)
     z = np.asarray(inp.z, dtype=np.float64)
     for k in range(K):
-        nu = z[k] - z_hat
-        nu[..., 1] = wrap_angle(nu[..., 1])
-        ll = np.where(occupied & ~claimed, mahalanobis_loglik(nu, S), -np.inf)
+        ll = np.where(available, loglik2(z[k, 0] - zr, wrap_angle(z[k, 1] - zb), S), -np.inf)
         best = ll.argmax(1)
         ok = ll[rows, best] >= log_p0
         assoc[:, k] = np.where(ok, best, NEW)
-        claimed[rows[ok], best[ok]] = True
+        available[rows[ok], best[ok]] = False
     st["assoc"] = assoc
     return {}

@@ -7,50 +7,72 @@ import numpy as np
 from slamcore.backend import FilterSpec
 from slamcore.blocks import StepInputs
 from slamcore.models.motion import wrap_angle
-from slamcore.reference.linalg import inv2, mahalanobis_loglik, quad, symmetrize
+from slamcore.reference.linalg import inv_sym2, loglik2, quad2, quad23, sym3
 from slamcore.state import FREE, NEW, ParticleSet
 
 
 def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
     M, K = st.M, inp.K
     meas = spec.measurement
+    q0, q1 = np.diag(meas.Q)
     assoc = st["assoc"]
     lm_mean, lm_cov = st["lm_mean"], st["lm_cov"]
     hit = np.zeros(st["lm_id"].shape, bool)
-    if K:
-        m_idx, k_idx = np.nonzero(assoc >= 0)
-        if m_idx.size:
-            slot = assoc[m_idx, k_idx]
-            z = np.asarray(inp.z, dtype=np.float64)[k_idx]
-            mu, P = lm_mean[m_idx, slot], lm_cov[m_idx, slot]
-            # weight at the predicted pose
-            z_p, Hs_p, Hm_p = meas.jacobians(st["pose_pred"][m_idx], mu)
-            Lw = quad(Hs_p, st["pose_cov"][m_idx]) + quad(Hm_p, P) + meas.Q
-            nu_p = z - z_p
-            nu_p[:, 1] = wrap_angle(nu_p[:, 1])
-            ll = mahalanobis_loglik(nu_p, Lw)
-            st["log_weight"] = st["log_weight"] + np.bincount(m_idx, ll, minlength=M)
-            # EKF update at the sampled pose, Joseph form
-            z_hat, _, Hm = meas.jacobians(st["pose"][m_idx], mu)
-            PHt = P @ np.swapaxes(Hm, -1, -2)
-            Si, _ = inv2(Hm @ PHt + meas.Q)
-            Kg = PHt @ Si
-            nu = z - z_hat
-            nu[:, 1] = wrap_angle(nu[:, 1])
-            A = np.eye(meas.dim) - Kg @ Hm
-            lm_mean[m_idx, slot] = mu + np.einsum("nij,nj->ni", Kg, nu)
-            lm_cov[m_idx, slot] = symmetrize(quad(A, P) + quad(Kg, meas.Q))
-            hit[m_idx, slot] = True
-        if spec.association == "ml":
-            n_new = (assoc == NEW).sum(1)
-            st["log_weight"] = st["log_weight"] + n_new * np.log(spec.new_landmark_p)
+    if K and (assoc >= 0).any():
+        # dense over (particle, observation): poses broadcast along K, landmarks gathered by slot
+        valid = assoc >= 0
+        rows = np.arange(M)[:, None]
+        slot = np.where(valid, assoc, 0)
+        mu = lm_mean[rows, slot]  # (M, K, 2)
+        lx, ly = mu[..., 0], mu[..., 1]
+        C = lm_cov[rows, slot]
+        P = (C[..., 0, 0], C[..., 0, 1], C[..., 1, 1])
+        z = np.asarray(inp.z, dtype=np.float64)
+        # weight at the predicted pose: L = H_s R H_s^T + H_m Sigma_j H_m^T + Q
+        pp = st["pose_pred"]
+        zr, zb, Hm, Hs = meas.terms(pp[:, 0:1], pp[:, 1:2], pp[:, 2:3], lx, ly)
+        R = tuple(c[:, None] for c in sym3(st["pose_cov"]))
+        a, b = quad23(Hs, R), quad2(Hm, P)
+        Lw = (a[0] + b[0] + q0, a[1] + b[1], a[2] + b[2] + q1)
+        ll = loglik2(z[:, 0] - zr, wrap_angle(z[:, 1] - zb), Lw)
+        st["log_weight"] = st["log_weight"] + np.where(valid, ll, 0.0).sum(1)
+        # EKF update at the sampled pose, Joseph form
+        ps = st["pose"]
+        zr, zb, Hm, _ = meas.terms(ps[:, 0:1], ps[:, 1:2], ps[:, 2:3], lx, ly)
+        m00, m01, m10, m11 = Hm
+        p, q, r = P
+        t00, t01 = p * m00 + q * m01, p * m10 + q * m11  # P H_m^T
+        t10, t11 = q * m00 + r * m01, q * m10 + r * m11
+        S = quad2(Hm, P)
+        (i00, i01, i11), _ = inv_sym2((S[0] + q0, S[1], S[2] + q1))
+        g00, g01 = t00 * i00 + t01 * i01, t00 * i01 + t01 * i11
+        g10, g11 = t10 * i00 + t11 * i01, t10 * i01 + t11 * i11
+        n0, n1 = z[:, 0] - zr, wrap_angle(z[:, 1] - zb)
+        A = (1.0 - (g00 * m00 + g01 * m10), -(g00 * m01 + g01 * m11),
+             -(g10 * m00 + g11 * m10), 1.0 - (g10 * m01 + g11 * m11))
+        c00, c01, c11 = quad2(A, P)
+        new_mean = np.stack([lx + g00 * n0 + g01 * n1, ly + g10 * n0 + g11 * n1], -1)
+        new_cov = np.stack([c00 + g00 * g00 * q0 + g01 * g01 * q1, c01 + g00 * g10 * q0 + g01 * g11 * q1,
+                            c11 + g10 * g10 * q0 + g11 * g11 * q1], -1)
+        m_idx, k_idx = np.nonzero(valid)
+        s_idx = slot[m_idx, k_idx]
+        lm_mean[m_idx, s_idx] = new_mean[m_idx, k_idx]
+        nc = new_cov[m_idx, k_idx]
+        lm_cov[m_idx, s_idx] = nc[:, [0, 1, 1, 2]].reshape(-1, 2, 2)
+        hit[m_idx, s_idx] = True
+    if K and spec.association == "ml":
+        n_new = (assoc == NEW).sum(1)
+        st["log_weight"] = st["log_weight"] + n_new * np.log(spec.new_landmark_p)
     occupied = st["lm_id"] != FREE
-    visible = occupied & meas.in_view(meas.predict(st["pose"][:, None, :], lm_mean))
+    pose = st["pose"]
+    visible = occupied & meas.visible(pose[:, 0:1], pose[:, 1:2], pose[:, 2:3], lm_mean[..., 0], lm_mean[..., 1])
     exist = st["lm_exist"]
     exist += hit
     exist -= visible & ~hit
     gone = occupied & (exist < 0)
-    st["lm_id"][gone] = FREE
-    exist[gone] = 0
-    st["lm_count"] = (occupied & ~gone).sum(1)
-    return {"removed": int(gone.sum())}
+    removed = int(np.count_nonzero(gone))
+    if removed:
+        st["lm_id"][gone] = FREE
+        exist[gone] = 0
+        st["lm_count"] = (occupied & ~gone).sum(1)
+    return {"removed": removed}

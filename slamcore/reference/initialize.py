@@ -12,12 +12,21 @@ from slamcore.state import FREE, NEW, ParticleSet
 ID_STRIDE = 65536  # unknown-id landmarks get id step * ID_STRIDE + k
 
 
-def slot_order(lm_id: np.ndarray, lm_exist: np.ndarray) -> np.ndarray:
-    """Per particle, the slots in the order FB4 fills them: free slots by index, then occupied slots by
-    existence counter (the least-seen first), ties by index."""
-    occupied = (lm_id != FREE).astype(np.int64)
-    key = (occupied << 32) + occupied * (lm_exist.astype(np.int64) + (1 << 31))
-    return np.argsort(key, axis=1, kind="stable")
+def choose_slots(lm_id: np.ndarray, lm_exist: np.ndarray, rows: np.ndarray, rank: np.ndarray) -> np.ndarray:
+    """The slot of the rank-th new landmark of each particle in `rows`: free slots by index first, then occupied
+    slots by existence counter (the least-seen first), ties by index."""
+    L = lm_id.shape[1]
+    sub, where = np.unique(rows, return_inverse=True)
+    occupied = lm_id[sub] != FREE
+    key = np.where(occupied, (lm_exist[sub].astype(np.int64) + (1 << 31)) * L, -L) + np.arange(L)
+    slots = np.empty(rows.size, np.int64)
+    picked = np.arange(sub.size)
+    for r in range(int(rank.max()) + 1):
+        best = key.argmin(1)
+        key[picked, best] = np.iinfo(np.int64).max
+        this = rank == r
+        slots[this] = best[where[this]]
+    return slots
 
 
 def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
@@ -41,7 +50,7 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
         )
     keep = rank < L
     m_idx, k_idx, rank = m_idx[keep], k_idx[keep], rank[keep]
-    slot = slot_order(st["lm_id"], st["lm_exist"])[m_idx, rank]
+    slot = choose_slots(st["lm_id"], st["lm_exist"], m_idx, rank)
     z = np.asarray(inp.z, dtype=np.float64)[k_idx]
     mean, G = spec.measurement.inverse(st["pose"][m_idx], z)
     st["lm_mean"][m_idx, slot] = mean

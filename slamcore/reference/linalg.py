@@ -1,50 +1,77 @@
-"""Closed-form small-matrix algebra over batches (the same formulas the GPU kernels use)."""
+"""Closed-form small-matrix algebra on components (the same formulas the GPU kernels use).
+
+Matrices are tuples of equally shaped arrays: a symmetric 2x2 is (xx, xy, yy); a symmetric 3x3 (pose order
+x, y, theta) is (xx, xy, xt, yy, yt, tt); a general 2x2 or 2x3 is its entries row by row. Working on contiguous
+component arrays is several times faster in numpy than batched matmul on (N, 2, 2) stacks.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
-
-def inv2(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Inverse and determinant of a batch of 2x2 matrices (..., 2, 2)."""
-    a, b, c, d = A[..., 0, 0], A[..., 0, 1], A[..., 1, 0], A[..., 1, 1]
-    det = a * d - b * c
-    inv = np.empty_like(A)
-    inv[..., 0, 0] = d / det
-    inv[..., 0, 1] = -b / det
-    inv[..., 1, 0] = -c / det
-    inv[..., 1, 1] = a / det
-    return inv, det
+LOG_2PI_SQ = 2.0 * np.log(2.0 * np.pi)
 
 
-def symmetrize(A: np.ndarray) -> np.ndarray:
-    return 0.5 * (A + np.swapaxes(A, -1, -2))
+def sym2(A: np.ndarray) -> tuple:
+    """Components of a stack of symmetric 2x2 matrices (..., 2, 2)."""
+    return A[..., 0, 0], A[..., 0, 1], A[..., 1, 1]
 
 
-def chol3(S: np.ndarray, floor: float = 1e-18) -> np.ndarray:
-    """Lower Cholesky factor of a batch of 3x3 symmetric PSD matrices; pivots are floored so a singular
-    covariance (no noise along some direction) gives a zero column instead of NaN."""
-    s00, s10, s11 = S[..., 0, 0], S[..., 1, 0], S[..., 1, 1]
-    s20, s21, s22 = S[..., 2, 0], S[..., 2, 1], S[..., 2, 2]
+def sym3(A: np.ndarray) -> tuple:
+    return A[..., 0, 0], A[..., 0, 1], A[..., 0, 2], A[..., 1, 1], A[..., 1, 2], A[..., 2, 2]
+
+
+def pack_sym2(c: tuple) -> np.ndarray:
+    xx, xy, yy = np.broadcast_arrays(*c)
+    return np.stack([xx, xy, xy, yy], -1).reshape(xx.shape + (2, 2))
+
+
+def pack_sym3(c: tuple) -> np.ndarray:
+    xx, xy, xt, yy, yt, tt = np.broadcast_arrays(*c)
+    return np.stack([xx, xy, xt, xy, yy, yt, xt, yt, tt], -1).reshape(xx.shape + (3, 3))
+
+
+def quad2(H: tuple, P: tuple) -> tuple:
+    """H P H^T for a general 2x2 H and a symmetric 2x2 P: a symmetric 2x2."""
+    a, b, c, d = H
+    p, q, r = P
+    t00, t01 = a * p + b * q, a * q + b * r
+    t10, t11 = c * p + d * q, c * q + d * r
+    return t00 * a + t01 * b, t00 * c + t01 * d, t10 * c + t11 * d
+
+
+def quad23(H: tuple, R: tuple) -> tuple:
+    """H R H^T for a 2x3 H and a symmetric 3x3 R: a symmetric 2x2."""
+    h0, h1, h2, h3, h4, h5 = H
+    xx, xy, xt, yy, yt, tt = R
+    u0, u1, u2 = h0 * xx + h1 * xy + h2 * xt, h0 * xy + h1 * yy + h2 * yt, h0 * xt + h1 * yt + h2 * tt
+    v0, v1, v2 = h3 * xx + h4 * xy + h5 * xt, h3 * xy + h4 * yy + h5 * yt, h3 * xt + h4 * yt + h5 * tt
+    return u0 * h0 + u1 * h1 + u2 * h2, u0 * h3 + u1 * h4 + u2 * h5, v0 * h3 + v1 * h4 + v2 * h5
+
+
+def inv_sym2(S: tuple) -> tuple[tuple, np.ndarray]:
+    """Inverse and determinant of a symmetric 2x2."""
+    a, b, d = S
+    det = a * d - b * b
+    inv = 1.0 / det
+    return (d * inv, -b * inv, a * inv), det
+
+
+def loglik2(n0, n1, S: tuple):
+    """log N(nu; 0, S) for 2-vectors nu = (n0, n1) and symmetric 2x2 S."""
+    (i00, i01, i11), det = inv_sym2(S)
+    maha = n0 * n0 * i00 + 2.0 * n0 * n1 * i01 + n1 * n1 * i11
+    return -0.5 * maha - 0.5 * (LOG_2PI_SQ + np.log(det))
+
+
+def chol3(S: tuple, floor: float = 1e-18) -> tuple:
+    """Lower Cholesky factor (l00, l10, l11, l20, l21, l22) of a symmetric PSD 3x3; pivots are floored so a
+    singular covariance (no noise along some direction) gives a zero column instead of NaN."""
+    s00, s01, s02, s11, s12, s22 = S
     l00 = np.sqrt(np.maximum(s00, floor))
-    l10 = s10 / l00
-    l20 = s20 / l00
+    l10 = s01 / l00
+    l20 = s02 / l00
     l11 = np.sqrt(np.maximum(s11 - l10 * l10, floor))
-    l21 = (s21 - l20 * l10) / l11
+    l21 = (s12 - l20 * l10) / l11
     l22 = np.sqrt(np.maximum(s22 - l20 * l20 - l21 * l21, floor))
-    L = np.zeros(S.shape)
-    L[..., 0, 0], L[..., 1, 0], L[..., 2, 0] = l00, l10, l20
-    L[..., 1, 1], L[..., 2, 1], L[..., 2, 2] = l11, l21, l22
-    return L
-
-
-def mahalanobis_loglik(nu: np.ndarray, S: np.ndarray) -> np.ndarray:
-    """log N(nu; 0, S) for 2-vectors nu (..., 2) and covariances S (..., 2, 2)."""
-    Si, det = inv2(S)
-    maha = np.einsum("...i,...ij,...j->...", nu, Si, nu)
-    return -0.5 * maha - 0.5 * np.log((2.0 * np.pi) ** 2 * det)
-
-
-def quad(H: np.ndarray, P: np.ndarray) -> np.ndarray:
-    """H P H^T over batches."""
-    return H @ P @ np.swapaxes(H, -1, -2)
+    return l00, l10, l11, l20, l21, l22
