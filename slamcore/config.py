@@ -24,14 +24,16 @@ class AssociationConfig(_Strict):
 
 
 class ResamplingConfig(_Strict):
-    scheme: Literal["systematic", "stratified", "multinomial", "residual"] = "systematic"
+    scheme: Literal["systematic", "stratified", "multinomial", "residual"] = Field(
+        "systematic", description="resampling scheme")
     threshold: float = Field(0.5, ge=0, le=1, description="resample when N_eff < threshold * particles")
 
 
 class FilterConfig(_Strict):
-    particles: int = Field(100, gt=0)
+    particles: int = Field(100, gt=0, description="number of particles M")
     map_capacity: int = Field(128, gt=0, description="landmark slots per particle")
-    map_full: Literal["drop_least_seen", "error"] = "drop_least_seen"
+    map_full: Literal["drop_least_seen", "error"] = Field(
+        "drop_least_seen", description="a new landmark in a full map replaces the least-seen one, or stops the run")
     existence_initial: int = Field(1, ge=0, description="existence counter of a new landmark")
     association: AssociationConfig = AssociationConfig()
     resampling: ResamplingConfig = ResamplingConfig()
@@ -39,12 +41,12 @@ class FilterConfig(_Strict):
 
 class BackendsConfig(_Strict):
     default: str = Field("numpy", description="backend of every block without an override")
-    FB1: str | None = None
-    association: str | None = None
-    FB2: str | None = None
-    FB3: str | None = None
-    FB4: str | None = None
-    FB5: str | None = None
+    FB1: str | None = Field(None, description="backend of FB1 (default: backends.default)")
+    association: str | None = Field(None, description="backend of association (default: backends.default)")
+    FB2: str | None = Field(None, description="backend of FB2 (default: backends.default)")
+    FB3: str | None = Field(None, description="backend of FB3 (default: backends.default)")
+    FB4: str | None = Field(None, description="backend of FB4 (default: backends.default)")
+    FB5: str | None = Field(None, description="backend of FB5 (default: backends.default)")
     options: dict[str, dict[str, Any]] = Field(default_factory=dict, description="per-backend options")
 
     def for_block(self, block: str) -> str:
@@ -55,8 +57,8 @@ class SourceConfig(BaseModel):
     """`kind` picks the source plugin; the other keys are that source's options."""
 
     model_config = ConfigDict(extra="allow")
-    kind: str = "sim"
-    path: str | None = None
+    kind: str = Field("sim", description="source plugin (`slamcore plugins` lists them)")
+    path: str | None = Field(None, description="dataset folder or file, for sources that read one")
 
 
 class OutputConfig(_Strict):
@@ -196,3 +198,63 @@ def load_config(path: str | Path | None, overrides: list[str] | tuple[str, ...] 
 def dump_config(cfg: RunConfig) -> str:
     """The fully resolved config as YAML."""
     return yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False)
+
+
+CONFIG_DOC_HEADER = """
+# Configuration
+
+A run is one YAML file. Every key has a default, so an empty file (`slamcore run /dev/null`) runs the simulator
+with the values below; `configs/sim.yaml` spells out the common ones. `--set key.path=value` overrides any key
+(the value is read as YAML: `--set measurement.offset=[0.3,0,0]`). An unknown key, a wrong type or value, an
+unknown backend or block stops the run with one line naming the key, the bad value and what is allowed (exit 2).
+
+`backends.options.NAME` is passed to backend NAME as its options (a mapping). `source.*` other than `kind` are
+the options of the chosen source; the built-in simulator's are listed last.
+
+This page is generated from the pydantic models (`python -m slamcore.config > docs/configuration.md`);
+a test fails when it is out of date.
+
+"""
+
+
+def _rows(model: type[BaseModel], prefix: str, instance: BaseModel | None = None) -> list[tuple[str, str, str, str]]:
+    rows = []
+    for name, f in model.model_fields.items():
+        key = f"{prefix}{name}"
+        default = getattr(instance, name) if instance is not None else f.get_default(call_default_factory=True)
+        sub = f.annotation
+        if isinstance(sub, type) and issubclass(sub, BaseModel) and not _union_members(sub):
+            rows += _rows(sub, key + ".", default if isinstance(default, BaseModel) else None)
+            continue
+        if isinstance(default, BaseModel):
+            continue
+        shown = yaml.safe_dump(default, default_flow_style=True).strip().removesuffix("...").strip()
+        if typing.get_origin(sub) is Literal:
+            tp = "one of " + ", ".join(f"`{a}`" for a in typing.get_args(sub))
+        else:
+            tp = getattr(sub, "__name__", None) or str(sub).replace("typing.", "")
+        rows.append((key, tp, shown, f.description or ""))
+    return rows
+
+
+def reference_markdown() -> str:
+    """The table of every config key, its type, default and meaning (docs/configuration.md is generated from it)."""
+    from slamcore.sources.sim import SimOptions
+
+    def table(rows):
+        out = ["| key | type | default | meaning |", "|---|---|---|---|"]
+        out += [f"| `{k}` | {t.replace('|', 'or')} | `{d}` | {m} |" for k, t, d, m in rows]
+        return "\n".join(out)
+
+    run_rows = [r for r in _rows(RunConfig, "") if not r[0].startswith(("motion", "source"))]
+    parts = [CONFIG_DOC_HEADER.strip(), "## The run", table(run_rows)]
+    for motion in (DiffDrive, Unicycle, Ackermann):
+        default = motion.model_fields["model"].default
+        parts += [f"## `motion.model: {default}`", (motion.__doc__ or "").strip().splitlines()[0],
+                  table(_rows(motion, "motion."))]
+    parts += ["## `source.kind: sim`", "The built-in simulated world.", table(_rows(SimOptions, "source."))]
+    return "\n\n".join(parts) + "\n"
+
+
+if __name__ == "__main__":
+    print(reference_markdown(), end="")

@@ -70,3 +70,16 @@ def test_nan_and_out_of_order_data_stop_with_exit_1_and_keep_the_log(tmp_path):
         assert "step 20" in str(exc.value)
         assert len((out / "trajectory.tum").read_text().splitlines()) == 20  # what was estimated is kept
         assert "error" in (out / "summary.json").read_text()
+
+
+def test_configuration_reference_is_up_to_date():
+    from conftest import ROOT
+
+    from slamcore.config import reference_markdown
+
+    doc = (ROOT / "docs" / "configuration.md").read_text()
+    assert doc == reference_markdown(), "regenerate: python -m slamcore.config > docs/configuration.md"
+    for key in ("seed", "filter.particles", "filter.resampling.scheme", "filter.resampling.threshold",
+                "backends.default", "backends.FB1", "backends.FB5", "backends.association", "source.kind",
+                "source.path"):
+        assert f"`{key}`" in doc, key

@@ -15,6 +15,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 TWO_PI = 2.0 * np.pi
+NOISE_ABS = "std of (u1, u2) per reading, absolute"
+NOISE_REL = "std of (u1, u2) per reading, per unit of |u|"
 
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:
@@ -34,8 +36,8 @@ def compose(pose: np.ndarray, ds: np.ndarray, dth: np.ndarray) -> np.ndarray:
 
 class _Motion(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
-    noise_abs: tuple[float, float] = Field((0.0, 0.0), description="absolute std of (u1, u2) per reading")
-    noise_rel: tuple[float, float] = Field((0.0, 0.0), description="std per unit |u| of (u1, u2)")
+    noise_abs: tuple[float, float] = Field((0.0, 0.0), description=NOISE_ABS)
+    noise_rel: tuple[float, float] = Field((0.0, 0.0), description=NOISE_REL)
 
     def control_std(self, u: np.ndarray) -> np.ndarray:
         """Std of (u1, u2) for readings (..., 3): shape (..., 2)."""
@@ -56,10 +58,10 @@ class _Motion(BaseModel):
 class DiffDrive(_Motion):
     """Differential drive from wheel encoders (paper eq. 2): u = (n_l, n_r, dt), wheel displacements in m."""
 
-    model: Literal["diff_drive"] = "diff_drive"
+    model: Literal["diff_drive"] = Field("diff_drive", description="motion model")
     track_width: float = Field(0.5, gt=0, description="distance between the wheels b [m]")
-    noise_abs: tuple[float, float] = (0.0005, 0.0005)
-    noise_rel: tuple[float, float] = (0.05, 0.05)
+    noise_abs: tuple[float, float] = Field((0.0005, 0.0005), description=NOISE_ABS)
+    noise_rel: tuple[float, float] = Field((0.05, 0.05), description=NOISE_REL)
 
     def displacement(self, u):
         return 0.5 * (u[..., 0] + u[..., 1]), (u[..., 1] - u[..., 0]) / self.track_width
@@ -80,9 +82,9 @@ class DiffDrive(_Motion):
 class Unicycle(_Motion):
     """Unicycle: u = (v [m/s], w [rad/s], dt [s]); delta_s = v dt, delta_theta = w dt."""
 
-    model: Literal["unicycle"] = "unicycle"
-    noise_abs: tuple[float, float] = (0.02, 0.02)
-    noise_rel: tuple[float, float] = (0.05, 0.05)
+    model: Literal["unicycle"] = Field("unicycle", description="motion model")
+    noise_abs: tuple[float, float] = Field((0.02, 0.02), description=NOISE_ABS)
+    noise_rel: tuple[float, float] = Field((0.05, 0.05), description=NOISE_REL)
 
     def displacement(self, u):
         return u[..., 0] * u[..., 2], u[..., 1] * u[..., 2]
@@ -104,11 +106,11 @@ class Ackermann(_Motion):
     centre-line speed is v / (1 - tan(steer) H / L) (Victoria Park); delta_theta = v_c dt tan(steer) / L.
     """
 
-    model: Literal["ackermann"] = "ackermann"
+    model: Literal["ackermann"] = Field("ackermann", description="motion model")
     wheelbase: float = Field(2.83, gt=0, description="L [m]")
     encoder_offset: float = Field(0.76, description="H [m], encoder wheel from the centre line")
-    noise_abs: tuple[float, float] = (0.05, 0.01)
-    noise_rel: tuple[float, float] = (0.02, 0.0)
+    noise_abs: tuple[float, float] = Field((0.05, 0.01), description=NOISE_ABS)
+    noise_rel: tuple[float, float] = Field((0.02, 0.0), description=NOISE_REL)
 
     def _vc(self, u):
         return u[..., 0] / (1.0 - np.tan(u[..., 1]) * self.encoder_offset / self.wheelbase)

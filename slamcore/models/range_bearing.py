@@ -17,7 +17,7 @@ class RangeBearing(BaseModel):
     """Range-bearing sensor: noise, field of view, maximum range, mounting offset (x forward, y left, yaw)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
-    model: Literal["range_bearing"] = "range_bearing"
+    model: Literal["range_bearing"] = Field("range_bearing", description="measurement model")
     sigma_range: float = Field(0.1, gt=0, description="range noise std [m]")
     sigma_bearing_deg: float = Field(1.0, gt=0, description="bearing noise std [deg]")
     max_range: float = Field(12.0, gt=0, description="landmarks beyond this are not expected to be seen [m]")

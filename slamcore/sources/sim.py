@@ -15,7 +15,7 @@ from slamcore.sources import Source, SourceOptions, Step
 
 
 class SimOptions(SourceOptions):
-    kind: str = "sim"
+    kind: str = Field("sim", description="this source")
     path: str | None = Field(None, description="unused (the world is built in)")
     seed: int | None = Field(None, description="world and noise seed (default: the run's seed)")
     steps: int = Field(1000, gt=0, description="time steps")
