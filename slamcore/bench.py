@@ -24,7 +24,7 @@ from slamcore.state import FREE
 #: The benchmark world: the simulator driven faster, so that 100 steps cover half the loop and the maps hold
 #: about 50 landmarks, with about 10 observations a step.
 BENCH_OVERRIDES = ("source.kind=sim", "source.dt=0.25", "source.speed=2.0", "source.readings_per_step=4",
-                   "filter.map_capacity=64", "output.plot=false")
+                   "source.landmarks=80", "filter.map_capacity=64", "output.plot=false")
 ROWS = ("FB1", "association", "FB2", "FB3", "FB4", "FB5")
 
 
