@@ -64,3 +64,27 @@ def test_eval_cli_reads_back_the_run(cli, tmp_path):
     r = cli("eval", str(out / "trajectory.tum"), str(out / "groundtruth.tum"), "--align")
     assert r.returncode == 0, r.stderr
     assert "ATE RMSE" in r.stdout and "RPE" in r.stdout
+
+
+def test_ctrl_c_ends_the_run_cleanly_with_its_files(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from conftest import ROOT
+
+    out = tmp_path / "int"
+    proc = subprocess.Popen([sys.executable, "-m", "slamcore.cli", "run", "configs/sim.yaml", "--out", str(out),
+                             "--set", "source.steps=100000", "--set", "output.plot=false"], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    tum = out / "trajectory.tum"
+    deadline = time.time() + 60
+    while time.time() < deadline and (not tum.exists() or tum.stat().st_size < 2000):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr and "interrupted" in stdout
+    s = json.loads((out / "summary.json").read_text())
+    assert s["interrupted"] and s["steps"] == len(tum.read_text().splitlines()) > 0

@@ -63,3 +63,17 @@ def test_a_block_the_backend_lacks_is_refused(cli, example_installed):
     r = cli("run", "configs/sim.yaml", "--set", "backends.FB2=example")
     assert r.returncode == 2
     assert "backend 'example' does not implement FB2 (it implements: FB5)" in r.stderr
+
+
+def test_a_plugin_that_fails_to_import_is_reported_not_fatal(monkeypatch):
+    import importlib.metadata
+
+    from slamcore import plugins
+
+    good = list(importlib.metadata.entry_points(group="slamcore"))
+    broken = importlib.metadata.EntryPoint("broken", "slamcore_no_such_module", "slamcore")
+    monkeypatch.setattr(plugins, "entry_points", lambda group: [*good, broken])
+    reg = plugins.load_plugins()
+    info = {p.name: p for p in reg.plugins}
+    assert not info["broken"].loaded and "ModuleNotFoundError" in info["broken"].reason
+    assert info["numpy"].loaded and "numpy" in reg.backends
