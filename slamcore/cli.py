@@ -205,6 +205,12 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INTERRUPTED
     except BrokenPipeError:
         return EXIT_OK
+    except OSError as exc:  # an output that cannot be written: name the file, keep what was written
+        if args.debug:
+            raise
+        print(f"slamcore: error: {exc.filename or ''}: {exc.strerror or exc}; check the path and permissions",
+              file=sys.stderr)
+        return EXIT_RUNTIME
 
 
 if __name__ == "__main__":

@@ -137,7 +137,8 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
     start = source.initial_pose()
     state.set_initial_pose(start)
     sched = Scheduler(spec, assignment, state)
-    total = cfg.steps or getattr(source.options, "steps", None)
+    known = [n for n in (cfg.steps, getattr(source.options, "steps", None)) if n]
+    total = min(known) if known else None
     if progress is None:
         progress = cfg.output.progress if cfg.output.progress is not None else sys.stderr.isatty()
     bar = _Progress(bool(progress), total)
