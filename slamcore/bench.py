@@ -7,6 +7,8 @@ section 4 figure, is f * t / M with f the CPU clock, t the total time of one ste
 
 from __future__ import annotations
 
+import copy
+import os
 import platform
 import re
 from dataclasses import dataclass
@@ -60,13 +62,11 @@ def machine_description() -> str:
         model = m.group(1).strip() if m else model
     except OSError:
         pass
-    import os
-
     return f"{model}, {os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}"
 
 
 def bench_config(base: dict, backend: str, particles: int, steps: int, registry: Registry) -> RunConfig:
-    data = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
+    data = copy.deepcopy(base)
     for o in BENCH_OVERRIDES:
         apply_override(data, o)
     apply_override(data, f"filter.particles={particles}")
@@ -85,7 +85,7 @@ def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: 
     registry = registry or get_registry()
     cells = []
     for name in backends:
-        registry.backend(name)
+        registry.backend(name)  # an unknown name stops here, before any run
         for m in particles:
             cfg = bench_config(base or {}, name, m, steps, registry)
             per_rep: dict[str, list[float]] = {b: [] for b in [*ROWS, "transfer", "total"]}

@@ -35,8 +35,7 @@ def cmd_run(args) -> int:
     from slamcore.run import run
 
     cfg = load_config(args.config, args.set)
-    progress = None if args.progress is None else args.progress
-    result = run(cfg, args.out, progress=progress)
+    result = run(cfg, args.out, progress=args.progress)
     s = result.summary
     print(f"FastSLAM 2.0: {s['steps']} steps, {s['particles']} particles, seed {s['seed']}, "
           f"{s['wall_s']:.2f} s wall{' (interrupted)' if result.interrupted else ''}")

@@ -42,7 +42,9 @@ class BlockResult:
     failures: list[str]
 
 
-def _random_state(rng: np.random.Generator, M: int, L: int, fill: float, pose0: np.ndarray) -> ParticleSet:
+def _random_state(rng: np.random.Generator, M: int, L: int, fill: float,
+                  pose0: np.ndarray) -> tuple[ParticleSet, np.ndarray]:
+    """Particles scattered around pose0, the first `fill` of their slots mapping L true landmarks (returned)."""
     st = ParticleSet(M, L)
     pose = pose0 + rng.normal(0, [0.2, 0.2, 0.05], (M, 3))
     pose[:, 2] = wrap_angle(pose[:, 2])
@@ -58,12 +60,11 @@ def _random_state(rng: np.random.Generator, M: int, L: int, fill: float, pose0: 
     st["lm_count"] = (st["lm_id"] != FREE).sum(1)
     lw = rng.normal(0, 3, M)
     st["log_weight"] = lw - np.logaddexp.reduce(lw)
-    st.true_lm = true_lm  # type: ignore[attr-defined]
-    return st
+    return st, true_lm
 
 
-def _observe(rng, st: ParticleSet, meas: RangeBearing, pose0, ids: np.ndarray) -> np.ndarray:
-    z = meas.predict(pose0[None, :], st.true_lm[ids])  # type: ignore[attr-defined]
+def _observe(rng, true_lm: np.ndarray, meas: RangeBearing, pose0, ids: np.ndarray) -> np.ndarray:
+    z = meas.predict(pose0[None, :], true_lm[ids])
     z = z + rng.normal(0, [meas.sigma_range, np.deg2rad(meas.sigma_bearing_deg)], z.shape)
     z[:, 1] = wrap_angle(z[:, 1])
     return z
@@ -95,14 +96,15 @@ def make_cases(seed: int = 0, particles: int = 64, capacity: int = 16) -> list[C
         ("residual", "diff_drive", M, 0.5, [0, 1], "known", {"scheme": "residual"}),
         ("stratified", "diff_drive", M, 0.5, [0, 1], "known", {"scheme": "stratified"}),
         ("multinomial", "diff_drive", M, 0.5, [0, 1], "known", {"scheme": "multinomial"}),
+        ("no_resampling", "diff_drive", M, 0.5, [0, 1], "known", {"threshold": 0.0}),
     ]
     cases = []
     for i, (name, motion, m, fill, ids, assoc, extra) in enumerate(specs):
         pose0 = np.array([rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-np.pi, np.pi)])
         spec = FilterSpec(particles=m, capacity=L, motion=models[motion], measurement=meas, seed=seed * 1000 + i,
                           association=assoc, new_landmark_p=1e-3, resampling=extra.get("scheme", "systematic"),
-                          resampling_threshold=1.0)
-        st = _random_state(rng, m, L, fill, pose0)
+                          resampling_threshold=extra.get("threshold", 1.0))
+        st, true_lm = _random_state(rng, m, L, fill, pose0)
         if "log_weight_scale" in extra:
             lw = rng.normal(0, extra["log_weight_scale"], m)
             st["log_weight"] = lw - lw.max() - 200.0
@@ -110,7 +112,7 @@ def make_cases(seed: int = 0, particles: int = 64, capacity: int = 16) -> list[C
             z, id_arr = np.zeros((0, 2)), np.zeros(0, np.int64)
         else:
             id_arr = np.array(ids, np.int64)
-            z = _observe(rng, st, meas, pose0, id_arr)
+            z = _observe(rng, true_lm, meas, pose0, id_arr)
             if "new_ids" in extra:
                 new = np.array(extra["new_ids"], np.int64)
                 znew = meas.predict(pose0[None], pose0[:2] + rng.uniform(-5, 5, (new.size, 2)))
@@ -189,13 +191,13 @@ def run_suite(backend: str | type[Backend], registry: Registry | None = None, se
                     failures.append(f"{case.name}: {name} differs (relative error {err:.3g} > {rtol:g})")
             for key, value in want_out.items():
                 g = got_out.get(key)
-                if isinstance(value, (bool, int)):
-                    ok = g == value
+                if isinstance(value, (bool, int)) or g is None:
+                    err = 0.0 if g == value else float("inf")
                 else:
-                    ok = g is not None and abs(g - value) <= rtol * max(abs(value), 1.0)
-                if not ok:
+                    err = abs(g - value) / max(abs(value), 1e-300)
+                worst = max(worst, err)
+                if err > rtol:
                     failures.append(f"{case.name}: output {key} = {g!r}, reference {value!r}")
-                    worst = float("inf") if not isinstance(value, float) else max(worst, abs((g or 0) - value))
         results.append(BlockResult(block, not failures, worst, len(cases), failures))
     return results
 

@@ -1,0 +1,33 @@
+"""The benchmark's table and JSON records (their layout and arithmetic, not the times themselves)."""
+
+import json
+
+from slamcore.bench import cpu_clock_hz
+
+
+def test_bench_prints_table1_and_writes_records(cli, tmp_path):
+    out = tmp_path / "b.json"
+    r = cli("bench", "--backends", "numpy", "--particles", "16,32", "--steps", "5", "--repeats", "2",
+            "--json", str(out))
+    assert r.returncode == 0, r.stderr
+    rows = {}
+    for line in r.stdout.splitlines():
+        if line.strip():
+            rows.setdefault(line.split()[0], line.split()[1:])
+    for row in ("FB1", "assoc", "FB2", "FB3", "FB4", "FB5", "Total", "CPP"):
+        assert row in rows, row
+    records = json.loads(out.read_text())
+    assert {tuple(sorted(rec)) for rec in records} == {("backend", "block", "median_ms", "particles", "steps")}
+    for m in (16, 32):
+        cell = {rec["block"]: rec["median_ms"] for rec in records if rec["particles"] == m}
+        assert set(cell) >= {"FB1", "association", "FB2", "FB3", "FB4", "FB5", "total"}
+        assert all(rec["steps"] == 5 and rec["backend"] == "numpy" for rec in records)
+        hz, _ = cpu_clock_hz()
+        cpp = hz * cell["total"] * 1e-3 / 5 / m
+        column = 0 if m == 16 else 1
+        assert abs(float(rows["CPP"][column]) - cpp) <= 1 + 1e-6 * cpp
+
+
+def test_bench_rejects_an_unknown_backend(cli):
+    r = cli("bench", "--backends", "cuda", "--particles", "16", "--steps", "2")
+    assert r.returncode == 2 and "unknown backend 'cuda'" in r.stderr
