@@ -43,6 +43,9 @@ def cmd_run(args) -> int:
         print(f"ATE RMSE {s['ate_rmse_m']:.3f} m (dead reckoning {s['dead_reckoning_ate_rmse_m']:.3f} m)")
     blocks = "  ".join(f"{b} {ms:.3f}" for b, ms in s["block_ms"].items())
     print(f"median ms per step: {blocks}")
+    if s["map_drops"]:
+        print(f"map full: {s['map_drops']} new landmarks replaced the least-seen ones "
+              f"(filter.map_capacity={cfg.filter.map_capacity}; raise it to keep them)")
     backends = sorted(set(s["backends"].values()))
     print(f"backends: {', '.join(backends)}; transfers {s['transfer_bytes']} bytes")
     if args.out:
