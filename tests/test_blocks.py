@@ -5,7 +5,7 @@ import pytest
 
 from slamcore import FilterSpec, ParticleSet, StepInputs
 from slamcore.errors import RunError
-from slamcore.models import DiffDrive, RangeBearing, Unicycle
+from slamcore.models import Ackermann, DiffDrive, RangeBearing, Unicycle
 from slamcore.models.motion import compose, pose_jacobians
 from slamcore.reference import associate, estimate, initialize, predict, proposal, resample
 from slamcore.state import FREE, IGNORED, NEW
@@ -27,6 +27,9 @@ def inputs(step=0, controls=None, z=None, ids=None):
     (DiffDrive(noise_abs=(0.002, 0.002), noise_rel=(0.02, 0.02)), [[0.10, 0.14, 0.1]]),
     (DiffDrive(noise_abs=(0.002, 0.002), noise_rel=(0.02, 0.02)), [[0.10, 0.14, 0.1], [0.12, 0.08, 0.1]]),
     (Unicycle(noise_abs=(0.05, 0.05), noise_rel=(0.0, 0.0)), [[1.0, 0.5, 0.1]]),
+    (Ackermann(noise_abs=(0.05, 0.005), noise_rel=(0.02, 0.0)), [[3.0, 0.1, 0.02], [3.1, 0.12, 0.02],
+                                                                 [2.9, 0.08, 0.02], [3.0, -0.05, 0.02],
+                                                                 [3.2, 0.0, 0.02], [3.0, 0.15, 0.02]]),
 ])
 def test_fb1_sample_moments_match_the_motion_model(motion, controls):
     M = 100_000

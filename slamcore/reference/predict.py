@@ -1,4 +1,11 @@
-"""FB1 in float64 (see slamcore.blocks.predict)."""
+"""FB1 in float64 (see slamcore.blocks.predict), all of a step's readings in one pass.
+
+Eq. 2 composed over readings r = 1..n is a prefix sum: theta_r = theta_0 + sum_{q<=r} dth_q and
+x_n = x_0 + sum_r ds_r cos(theta_{r-1} + dth_r / 2) (y with sin). The covariance recurrence
+R_r = G_r R_{r-1} G_r^T + V_r M_r V_r^T unrolls to R_n = sum_s J_s V_s M_s V_s^T J_s^T with J_s = G_n ... G_{s+1};
+every G_r is the identity plus a shear in its third column, and such shears add, so
+J_s = I + [[0, 0, A_s], [0, 0, B_s], [0, 0, 0]] with A_s, B_s the sums of the later readings' shears.
+"""
 
 from __future__ import annotations
 
@@ -12,7 +19,7 @@ from slamcore.state import ParticleSet
 
 
 def fb1_normals(seed: int, step: int, M: int, n: int) -> np.ndarray:
-    """The (n, M, 2) wheel/control noise draws: reading r uses counter draw r // 2, normals (0, 1) for even r
+    """The (n, M, 2) control noise draws: reading r uses counter draw r // 2, normals (0, 1) for even r
     and (2, 3) for odd r, so one Philox call serves two readings."""
     pairs = (n + 1) // 2
     particles = np.tile(np.arange(M, dtype=np.uint32), pairs)
@@ -21,52 +28,59 @@ def fb1_normals(seed: int, step: int, M: int, n: int) -> np.ndarray:
     return z.transpose(0, 2, 1, 3).reshape(2 * pairs, M, 2)[:n]
 
 
+def _exclusive_cumsum(a: np.ndarray) -> np.ndarray:
+    out = np.cumsum(a, axis=0)
+    out -= a
+    return out
+
+
 def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
     u = np.asarray(inp.controls, dtype=np.float64).reshape(-1, 3)
     M, n = st.M, u.shape[0]
-    pose = st["pose"]
-    x, y, t = pose[:, 0].copy(), pose[:, 1].copy(), pose[:, 2].copy()
-    mx, my, mt = x.copy(), y.copy(), t.copy()
-    zero = np.zeros(M)
-    Rxx, Rxy, Rxt, Ryy, Ryt, Rtt = (zero,) * 6
-    if n:
-        motion = spec.motion
-        noise = fb1_normals(spec.seed, inp.step, M, n)
-        std = motion.control_std(u)  # (n, 2)
-        ds0, dth0 = motion.displacement(u)  # (n,)
-        J = motion.displacement_jacobian(u)  # (n, 2, 2)
-        for r in range(n):
-            noisy = np.empty((M, 3))
-            noisy[:, :2] = u[r, :2] + std[r] * noise[r]
-            noisy[:, 2] = u[r, 2]
-            ds, dth = motion.displacement(noisy)
-            a = t + 0.5 * dth
-            x, y, t = x + ds * np.cos(a), y + ds * np.sin(a), wrap_angle(t + dth)
-            # the noise-free mean and its covariance: R <- G R G^T + V diag(std^2) V^T, V = W J
-            a = mt + 0.5 * dth0[r]
-            c, s = np.cos(a), np.sin(a)
-            g02, g12 = -ds0[r] * s, ds0[r] * c
-            Rxx, Rxy, Rxt, Ryy, Ryt = (Rxx + 2 * g02 * Rxt + g02 * g02 * Rtt,
-                                       Rxy + g02 * Ryt + g12 * Rxt + g02 * g12 * Rtt,
-                                       Rxt + g02 * Rtt, Ryy + 2 * g12 * Ryt + g12 * g12 * Rtt, Ryt + g12 * Rtt)
-            w01, w11 = -0.5 * ds0[r] * s, 0.5 * ds0[r] * c  # W = [[c, w01], [s, w11], [0, 1]]
-            (j00, j01), (j10, j11) = J[r]
-            v = ((c * j00 + w01 * j10, c * j01 + w01 * j11), (s * j00 + w11 * j10, s * j01 + w11 * j11),
-                 (j10 + zero, j11 + zero))
-            v0, v1 = std[r] ** 2
-            Rxx = Rxx + v[0][0] ** 2 * v0 + v[0][1] ** 2 * v1
-            Rxy = Rxy + v[0][0] * v[1][0] * v0 + v[0][1] * v[1][1] * v1
-            Rxt = Rxt + v[0][0] * v[2][0] * v0 + v[0][1] * v[2][1] * v1
-            Ryy = Ryy + v[1][0] ** 2 * v0 + v[1][1] ** 2 * v1
-            Ryt = Ryt + v[1][0] * v[2][0] * v0 + v[1][1] * v[2][1] * v1
-            Rtt = Rtt + v[2][0] ** 2 * v0 + v[2][1] ** 2 * v1
-            mx, my, mt = mx + ds0[r] * c, my + ds0[r] * s, wrap_angle(mt + dth0[r])
-    pose[:, 0], pose[:, 1], pose[:, 2] = x, y, t
-    pred = st["pose_pred"]
-    pred[:, 0], pred[:, 1], pred[:, 2] = mx, my, mt
-    R = st["pose_cov"]
-    R[:, 0, 0], R[:, 1, 1], R[:, 2, 2] = Rxx, Ryy, Rtt
-    R[:, 0, 1] = R[:, 1, 0] = Rxy
-    R[:, 0, 2] = R[:, 2, 0] = Rxt
-    R[:, 1, 2] = R[:, 2, 1] = Ryt
+    pose, pred, R = st["pose"], st["pose_pred"], st["pose_cov"]
+    if n == 0:
+        pred[:] = pose
+        R[:] = 0.0
+        return {}
+    motion = spec.motion
+    std = motion.control_std(u)  # (n, 2)
+    ds0, dth0 = motion.displacement(u)  # (n,)
+    J = motion.displacement_jacobian(u)  # (n, 2, 2)
+    x0, y0, t0 = pose[:, 0].copy(), pose[:, 1].copy(), pose[:, 2].copy()
+
+    # the sample: every reading perturbed (paper eq. 4-5), then composed
+    noisy = np.empty((n, M, 3))
+    noisy[..., :2] = u[:, None, :2] + std[:, None, :] * fb1_normals(spec.seed, inp.step, M, n)
+    noisy[..., 2] = u[:, None, 2]
+    ds, dth = motion.displacement(noisy)  # (n, M)
+    a = t0 + _exclusive_cumsum(dth) + 0.5 * dth
+    pose[:, 0] = x0 + np.sum(ds * np.cos(a), axis=0)
+    pose[:, 1] = y0 + np.sum(ds * np.sin(a), axis=0)
+    pose[:, 2] = wrap_angle(t0 + np.sum(dth, axis=0))
+
+    # the noise-free mean from the same start, and its covariance
+    a = t0 + (_exclusive_cumsum(dth0) + 0.5 * dth0)[:, None]  # (n, M)
+    c, s = np.cos(a), np.sin(a)
+    step_x, step_y = ds0[:, None] * c, ds0[:, None] * s
+    pred[:, 0] = x0 + step_x.sum(0)
+    pred[:, 1] = y0 + step_y.sum(0)
+    pred[:, 2] = wrap_angle(t0 + dth0.sum())
+    # shears of G_r are (-ds sin a, ds cos a); J_s adds those of the readings after s
+    A = -(np.cumsum(step_y[::-1], axis=0)[::-1] - step_y)
+    B = np.cumsum(step_x[::-1], axis=0)[::-1] - step_x
+    # V = W J with W = [[c, -ds/2 s], [s, ds/2 c], [0, 1]]; rows of J_s V: (v0 + A v2, v1 + B v2, v2)
+    h = 0.5 * ds0[:, None]
+    j00, j01, j10, j11 = (J[:, i, k][:, None] for i, k in ((0, 0), (0, 1), (1, 0), (1, 1)))
+    v2 = (j10, j11)
+    w0 = (c * j00 - h * s * j10 + A * j10, c * j01 - h * s * j11 + A * j11)
+    w1 = (s * j00 + h * c * j10 + B * j10, s * j01 + h * c * j11 + B * j11)
+    var0, var1 = (std[:, k][:, None] ** 2 for k in (0, 1))
+
+    def cov(p, q):
+        return np.sum(p[0] * q[0] * var0 + p[1] * q[1] * var1, axis=0)
+
+    R[:, 0, 0], R[:, 1, 1], R[:, 2, 2] = cov(w0, w0), cov(w1, w1), np.broadcast_to(cov(v2, v2), (M,))
+    R[:, 0, 1] = R[:, 1, 0] = cov(w0, w1)
+    R[:, 0, 2] = R[:, 2, 0] = cov(w0, v2)
+    R[:, 1, 2] = R[:, 2, 1] = cov(w1, v2)
     return {}
