@@ -36,6 +36,11 @@ def cmd_run(args) -> int:
 
     cfg = load_config(args.config, args.set)
     result = run(cfg, args.out, progress=args.progress)
+    _print_summary(result, cfg, args.out)
+    return EXIT_INTERRUPTED if result.interrupted else EXIT_OK
+
+
+def _print_summary(result, cfg, out) -> None:
     s = result.summary
     print(f"FastSLAM 2.0: {s['steps']} steps, {s['particles']} particles, seed {s['seed']}, "
           f"{s['wall_s']:.2f} s wall{' (interrupted)' if result.interrupted else ''}")
@@ -48,9 +53,8 @@ def cmd_run(args) -> int:
               f"(filter.map_capacity={cfg.filter.map_capacity}; raise it to keep them)")
     backends = sorted(set(s["backends"].values()))
     print(f"backends: {', '.join(backends)}; transfers {s['transfer_bytes']} bytes")
-    if args.out:
-        print(f"outputs in {args.out}/")
-    return EXIT_INTERRUPTED if result.interrupted else EXIT_OK
+    if out:
+        print(f"outputs in {out}/")
 
 
 def cmd_plugins(args) -> int:
@@ -134,6 +138,64 @@ def cmd_bench(args) -> int:
     return EXIT_OK
 
 
+def cmd_replay(args) -> int:
+    import yaml
+
+    from slamcore.config import apply_override, load_raw, parse_config
+    from slamcore.record.reader import read_log
+    from slamcore.run import run
+
+    log = read_log(args.log)
+    if args.config:
+        data = load_raw(args.config)
+    elif log.config_yaml:
+        data = yaml.safe_load(log.config_yaml) or {}
+    else:
+        raise ConfigError(f"{args.log}: records no config (an import?); pass --config CONFIG.yaml")
+    data["source"] = {"kind": "mcap", "path": str(args.log)}
+    for assignment in args.set:
+        apply_override(data, assignment)
+    cfg = parse_config(data, args.config or f"{args.log} (recorded config)")
+    result = run(cfg, args.out, progress=args.progress)
+    _print_summary(result, cfg, args.out)
+    return EXIT_INTERRUPTED if result.interrupted else EXIT_OK
+
+
+def cmd_info(args) -> int:
+    from slamcore.record.reader import info
+
+    d = info(args.file)
+    span = "" if d["start_s"] is None else f", {d['start_s']:.3f} s to {d['end_s']:.3f} s " \
+        f"({d['end_s'] - d['start_s']:.3f} s)"
+    print(f"{d['path']}: {d['messages']} messages{span}")
+    width = max((len(t["topic"]) for t in d["topics"]), default=5) + 2
+    for t in d["topics"]:
+        print(f"  {t['topic']:<{width}}{t['messages']:>8}  {t['schema']} ({t['encoding']})")
+    print(f"metadata: {', '.join(d['metadata']) or 'none'}")
+    if d["summary"]:
+        s = json.loads(d["summary"])
+        ate = f", ATE {s['ate_rmse_m']:.3f} m" if "ate_rmse_m" in s else ""
+        print(f"summary: {s.get('steps')} steps, {s.get('particles')} particles, seed {s.get('seed')}{ate}")
+    if d["config"] and not args.no_config:
+        print("recorded config:")
+        for line in d["config"].rstrip().splitlines():
+            print(f"  {line}")
+    return EXIT_OK
+
+
+def cmd_import(args) -> int:
+    from slamcore.config import load_config
+    from slamcore.record.importer import import_source
+
+    overrides = [f"source.kind={args.kind.replace('-', '_')}", f"source.path={args.path}", *args.set]
+    if args.robot is not None:
+        overrides.append(f"source.robot={args.robot}")
+    cfg = load_config(args.config, overrides)
+    n = import_source(cfg, args.output)
+    print(f"{args.output}: {n} steps from {args.kind} {args.path}")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="slamcore", description="FastSLAM 2.0 with pluggable compute backends")
     p.add_argument("--debug", action="store_true", help="show tracebacks")
@@ -145,6 +207,28 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     r.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None, help="progress bar")
     r.set_defaults(func=cmd_run)
+
+    rp = sub.add_parser("replay", help="re-run SLAM from the inputs recorded in a slamcore MCAP")
+    rp.add_argument("log", help="run.mcap of a run, or an imported dataset")
+    rp.add_argument("--config", help="run with this config instead of the recorded one")
+    rp.add_argument("--out", help="output folder")
+    rp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    rp.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None)
+    rp.set_defaults(func=cmd_replay)
+
+    inf = sub.add_parser("info", help="topics, message counts, time span and the recorded config of an MCAP")
+    inf.add_argument("file")
+    inf.add_argument("--no-config", action="store_true", help="do not print the recorded config")
+    inf.set_defaults(func=cmd_info)
+
+    im = sub.add_parser("import", help="convert a dataset folder into a slamcore MCAP")
+    im.add_argument("kind", help="source kind: utias, victoria-park, ...")
+    im.add_argument("path", help="the dataset folder")
+    im.add_argument("-o", "--output", required=True, help="MCAP file to write")
+    im.add_argument("--robot", type=int, help="robot number (UTIAS)")
+    im.add_argument("--config", help="config whose source and model sections describe the data")
+    im.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    im.set_defaults(func=cmd_import)
 
     pl = sub.add_parser("plugins", help="list plugins, their backends and whether they can run here")
     pl.add_argument("--json", action="store_true")

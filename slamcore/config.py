@@ -64,6 +64,12 @@ class SourceConfig(BaseModel):
 class OutputConfig(_Strict):
     progress: bool | None = Field(None, description="progress bar (default: on a terminal)")
     plot: bool = Field(True, description="write trajectory.png")
+    mcap: bool = Field(True, description="write run.mcap (inputs, outputs, timings, config)")
+    particles_every: int = Field(1, ge=0, description="log all particle poses every N steps (0: never)")
+    landmarks_every: int = Field(10, ge=0, description="log the best particle's map every N steps (0: at the end)")
+    path_every: int = Field(50, ge=0, description="log the estimated path every N steps (0: at the end)")
+    mcap_compression: Literal["lz4", "zstd", "none"] = Field("lz4", description="MCAP chunk compression")
+    mcap_chunk_kib: int = Field(1024, gt=0, description="MCAP chunk size [KiB]")
 
 
 MotionConfig = Annotated[DiffDrive | Unicycle | Ackermann, Field(discriminator="model")]

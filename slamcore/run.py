@@ -21,7 +21,7 @@ from slamcore.models.motion import compose
 from slamcore.plugins import Registry, get_registry
 from slamcore.scheduler import Scheduler
 from slamcore.sources import Source
-from slamcore.state import FREE, ParticleSet
+from slamcore.state import ParticleSet
 
 
 def build_spec(cfg: RunConfig) -> FilterSpec:
@@ -137,6 +137,15 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
     start = source.initial_pose()
     state.set_initial_pose(start)
     sched = Scheduler(spec, assignment, state)
+    recorder = None
+    if out_dir is not None and cfg.output.mcap:
+        from slamcore import __version__
+        from slamcore.record.writer import RunRecorder
+
+        landmarks = source.landmarks()
+        meta = {"kind": cfg.source.kind, "initial_pose": np.asarray(start, float).tolist(),
+                "landmarks": None if landmarks is None else np.asarray(landmarks, float).tolist()}
+        recorder = RunRecorder(out_dir / "run.mcap", dump_config(cfg), cfg.output, meta, __version__)
     known = [n for n in (cfg.steps, getattr(source.options, "steps", None)) if n]
     total = min(known) if known else None
     if progress is None:
@@ -159,7 +168,10 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
             check_step(k, step.t, last_t, controls, z)
             last_t = step.t
             observations += z.shape[0]
-            outs = sched.step(StepInputs(k, step.t, controls, z, step.ids))
+            inputs = StepInputs(k, step.t, controls, z, step.ids)
+            if recorder is not None:
+                recorder.inputs(inputs, step.truth)
+            outs = sched.step(inputs)
             resamples += bool(outs.get("resampled"))
             drops += int(outs.get("map_drops", 0))
             pose = sched.estimate()
@@ -173,6 +185,8 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
                 truth.append(np.asarray(step.truth, float))
             if tum is not None:
                 tum.write(pose_to_tum_row(step.t, pose) + "\n")
+            if recorder is not None:
+                recorder.outputs(inputs, pose, sched, outs)
             bar.update(k + 1)
     except KeyboardInterrupt:
         interrupted = True
@@ -194,6 +208,8 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
         summary["error"] = error
     result = RunResult(t_arr, est_arr, truth_arr, dr_arr, summary, state, sched, source.landmarks(),
                        interrupted, error, {"observations": observations})
+    if recorder is not None:
+        recorder.close(summary, sched)
     if out_dir is not None:
         write_outputs(result, out_dir, cfg)
     sched.close()
@@ -224,12 +240,6 @@ def make_summary(cfg, sched: Scheduler, est, truth, dr, wall, resamples, drops) 
     return summary
 
 
-def best_particle_map(state: ParticleSet) -> tuple[np.ndarray, np.ndarray]:
-    m = int(np.argmax(state["log_weight"]))
-    occupied = state["lm_id"][m] != FREE
-    return state["lm_mean"][m][occupied], state["lm_cov"][m][occupied]
-
-
 def write_outputs(result: RunResult, out_dir: Path, cfg: RunConfig) -> None:
     if result.truth is not None:
         write_tum(out_dir / "groundtruth.tum", result.times, result.truth)
@@ -240,7 +250,7 @@ def write_outputs(result: RunResult, out_dir: Path, cfg: RunConfig) -> None:
 
         sched = result.scheduler
         sched.fetch("lm_mean", "lm_cov", "lm_id", "log_weight")
-        lm_mean, lm_cov = best_particle_map(result.state)
+        lm_mean, lm_cov = result.state.best_map()
         s = result.summary
         title = f"{s['steps']} steps, {s['particles']} particles"
         if "ate_rmse_m" in s:

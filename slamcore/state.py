@@ -91,6 +91,12 @@ class ParticleSet:
         self.arrays["pose"][:] = pose
         self.arrays["pose_pred"][:] = pose
 
+    def best_map(self) -> tuple[np.ndarray, np.ndarray]:
+        """Means and covariances of the occupied slots of the highest-weight particle."""
+        m = int(np.argmax(self.arrays["log_weight"]))
+        occupied = self.arrays["lm_id"][m] != FREE
+        return self.arrays["lm_mean"][m][occupied], self.arrays["lm_cov"][m][occupied]
+
     def copy(self) -> ParticleSet:
         other = ParticleSet.__new__(ParticleSet)
         other.dims = dict(self.dims)

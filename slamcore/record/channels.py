@@ -1,0 +1,54 @@
+"""The topics of a slamcore MCAP log, and the JSON schemas of slamcore's own messages.
+
+`/odometry` and `/observations` carry the filter's exact inputs per step (JSON numbers print as the shortest
+string that reads back to the same float64, so replay is bit-exact). Everything else uses Foxglove's schemas.
+"""
+
+from __future__ import annotations
+
+import json
+
+ODOMETRY = "/odometry"
+OBSERVATIONS = "/observations"
+TIMING = "/slamcore/timing"
+POSE = "/slam/pose"
+PARTICLES = "/slam/particles"
+LANDMARKS = "/slam/landmarks"
+PATH = "/slam/path"
+GROUND_TRUTH = "/ground_truth/pose"
+GROUND_TRUTH_LANDMARKS = "/ground_truth/landmarks"
+TF = "/tf"
+
+METADATA_RUN = "slamcore.run"  # config (YAML), version
+METADATA_SOURCE = "slamcore.source"  # initial pose, true landmarks (JSON)
+METADATA_SUMMARY = "slamcore.summary"  # summary.json of the run (written last)
+
+_NUM_ARRAY = {"type": "array", "items": {"type": "number"}}
+
+SCHEMAS = {
+    "slamcore.Odometry": {
+        "title": "slamcore.Odometry", "type": "object",
+        "description": "the control readings (u1, u2, dt) of the motion model applied in one step",
+        "properties": {"step": {"type": "integer"}, "t": {"type": "number"},
+                       "controls": {"type": "array", "items": _NUM_ARRAY}},
+    },
+    "slamcore.Observations": {
+        "title": "slamcore.Observations", "type": "object",
+        "description": "the step's observations z (range [m], bearing [rad]) and their landmark ids (or null)",
+        "properties": {"step": {"type": "integer"}, "t": {"type": "number"},
+                       "z": {"type": "array", "items": _NUM_ARRAY},
+                       "ids": {"type": ["array", "null"], "items": {"type": "integer"}},
+                       "truth": {"type": ["array", "null"], "items": {"type": "number"}}},
+    },
+    "slamcore.Timing": {
+        "title": "slamcore.Timing", "type": "object",
+        "description": "per-block compute time and transfers of one step",
+        "properties": {"step": {"type": "integer"}, "block_ms": {"type": "object"},
+                       "transfer_ms": {"type": "object"}, "transfer_bytes": {"type": "object"},
+                       "neff": {"type": "number"}, "resampled": {"type": "boolean"}},
+    },
+}
+
+
+def schema_bytes(name: str) -> bytes:
+    return json.dumps(SCHEMAS[name]).encode()

@@ -1,0 +1,102 @@
+"""Foxglove messages (protobuf, from foxglove-schemas-protobuf) for poses, particles, maps and frames.
+
+All messages go through the protobuf library except the per-step particle cloud: encoding thousands of `Pose`
+objects one by one costs ~5 us each, so `poses_in_frame` writes the repeated `poses` field of
+`foxglove.PosesInFrame` with numpy into its fixed wire layout (every field present, doubles little-endian),
+after a header serialized by protobuf. tests/test_record.py decodes it with protobuf to check.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from foxglove_schemas_protobuf.Color_pb2 import Color
+from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+from foxglove_schemas_protobuf.Pose_pb2 import Pose
+from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
+from foxglove_schemas_protobuf.PosesInFrame_pb2 import PosesInFrame
+from foxglove_schemas_protobuf.Quaternion_pb2 import Quaternion
+from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from foxglove_schemas_protobuf.SpherePrimitive_pb2 import SpherePrimitive
+from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
+from google.protobuf.timestamp_pb2 import Timestamp
+
+MESSAGES = (PoseInFrame, PosesInFrame, SceneUpdate, FrameTransform)
+
+
+def stamp(t: float) -> Timestamp:
+    sec = int(np.floor(t))
+    return Timestamp(seconds=sec, nanos=int(round((t - sec) * 1e9)) % 1_000_000_000)
+
+
+def planar_pose(pose: np.ndarray) -> Pose:
+    half = 0.5 * float(pose[2])
+    return Pose(position=Vector3(x=float(pose[0]), y=float(pose[1]), z=0.0),
+                orientation=Quaternion(x=0.0, y=0.0, z=np.sin(half), w=np.cos(half)))
+
+
+def pose_in_frame(t: float, pose: np.ndarray, frame: str = "map") -> bytes:
+    return PoseInFrame(timestamp=stamp(t), frame_id=frame, pose=planar_pose(pose)).SerializeToString()
+
+
+def frame_transform(t: float, parent: str, child: str, pose: np.ndarray) -> bytes:
+    half = 0.5 * float(pose[2])
+    return FrameTransform(timestamp=stamp(t), parent_frame_id=parent, child_frame_id=child,
+                          translation=Vector3(x=float(pose[0]), y=float(pose[1]), z=0.0),
+                          rotation=Quaternion(x=0.0, y=0.0, z=np.sin(half), w=np.cos(half))).SerializeToString()
+
+
+def _pose_record_dtype() -> tuple[np.dtype, np.ndarray]:
+    """The wire layout of one `poses` entry: tag, length, position {x, y, z}, orientation {x, y, z, w}."""
+    f_pose = PosesInFrame.DESCRIPTOR.fields_by_name["poses"].number
+    f_pos = Pose.DESCRIPTOR.fields_by_name["position"].number
+    f_ori = Pose.DESCRIPTOR.fields_by_name["orientation"].number
+    vec = [Vector3.DESCRIPTOR.fields_by_name[c].number for c in "xyz"]
+    quat = [Quaternion.DESCRIPTOR.fields_by_name[c].number for c in "xyzw"]
+    header, names, offsets = bytearray(), [], []
+    header += bytes([(f_pose << 3) | 2, 2 + 27 + 2 + 36, (f_pos << 3) | 2, 27])
+    for name, number in zip("xyz", vec, strict=True):
+        header.append((number << 3) | 1)
+        names.append("p" + name)
+        offsets.append(len(header))
+        header += bytes(8)
+    header += bytes([(f_ori << 3) | 2, 36])
+    for name, number in zip("xyzw", quat, strict=True):
+        header.append((number << 3) | 1)
+        names.append("q" + name)
+        offsets.append(len(header))
+        header += bytes(8)
+    dtype = np.dtype({"names": ["raw"] + names, "formats": [f"V{len(header)}"] + ["<f8"] * len(names),
+                      "offsets": [0] + offsets, "itemsize": len(header)})
+    return dtype, np.frombuffer(bytes(header), dtype=f"V{len(header)}")[0]
+
+
+_POSE_DTYPE, _POSE_TEMPLATE = _pose_record_dtype()
+
+
+def poses_in_frame(t: float, poses: np.ndarray, frame: str = "map") -> bytes:
+    """A `foxglove.PosesInFrame` of planar poses (N, 3), encoded with numpy."""
+    head = PosesInFrame(timestamp=stamp(t), frame_id=frame).SerializeToString()
+    rec = np.empty(len(poses), _POSE_DTYPE)
+    rec["raw"] = _POSE_TEMPLATE
+    half = 0.5 * poses[:, 2]
+    rec["px"], rec["py"], rec["pz"] = poses[:, 0], poses[:, 1], 0.0
+    rec["qx"], rec["qy"], rec["qz"], rec["qw"] = 0.0, 0.0, np.sin(half), np.cos(half)
+    return head + rec.tobytes()
+
+
+def landmark_scene(t: float, means: np.ndarray, covs: np.ndarray, entity: str, rgba: tuple, frame: str = "map",
+                   n_sigma: float = 2.0) -> bytes:
+    """A `foxglove.SceneUpdate` with one entity: a flat ellipsoid per landmark, its n-sigma ellipse."""
+    spheres = []
+    if len(means):
+        vals, vecs = np.linalg.eigh(covs)
+        vals = np.sqrt(np.maximum(vals, 1e-12))
+        yaw = np.arctan2(vecs[:, 1, 1], vecs[:, 0, 1])
+        color = Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
+        for (x, y), (s_min, s_max), th in zip(means, vals, yaw, strict=True):
+            spheres.append(SpherePrimitive(
+                pose=planar_pose(np.array([x, y, th])),
+                size=Vector3(x=2 * n_sigma * s_max, y=2 * n_sigma * s_min, z=0.02), color=color))
+    entity_msg = SceneEntity(timestamp=stamp(t), frame_id=frame, id=entity, frame_locked=False, spheres=spheres)
+    return SceneUpdate(entities=[entity_msg]).SerializeToString()

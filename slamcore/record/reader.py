@@ -1,0 +1,154 @@
+"""Reading slamcore MCAP logs back: the recorded inputs (for replay and `source.kind: mcap`), and `info`.
+
+Every failure is one line naming the file and what is wrong (ConfigError, exit 2): a missing file, a file that
+is not MCAP, one that is truncated or corrupted (with how many messages are readable before the damage), or an
+MCAP that no slamcore run or import wrote.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.exceptions import McapError
+from mcap.reader import NonSeekingReader, SeekingReader
+
+from slamcore.errors import ConfigError
+from slamcore.record import channels as ch
+from slamcore.sources import Step
+
+MAGIC = b"\x89MCAP0\r\n"
+
+
+def _readable_prefix(path: Path) -> tuple[int, str]:
+    """How many messages a streaming reader gets before the file's damage, and what stopped it."""
+    count = 0
+    try:
+        with open(path, "rb") as f:
+            for _ in NonSeekingReader(f, validate_crcs=True).iter_messages():
+                count += 1
+    except Exception as exc:  # any decoding failure ends the readable prefix
+        return count, f"{type(exc).__name__}: {exc}".strip()
+    return count, "no summary at the end of the file"
+
+
+def open_log(path: str | Path) -> tuple[Any, SeekingReader, Any]:
+    """Open an MCAP file for seeking reads; returns (file, reader, summary)."""
+    p = Path(path)
+    try:
+        f = open(p, "rb")  # noqa: SIM115 (returned to the caller)
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read ({exc.strerror}); check the path") from None
+    if f.read(len(MAGIC)) != MAGIC:
+        f.close()
+        raise ConfigError(f"{p}: not an MCAP file (it does not start with the MCAP magic bytes)")
+    f.seek(0)
+    reader = SeekingReader(f, validate_crcs=True)
+    try:
+        summary = reader.get_summary()
+    except (McapError, ValueError, EOFError, OSError, KeyError) as exc:
+        summary, problem = None, str(exc)
+    else:
+        problem = "no summary section"
+    if summary is None:
+        f.close()
+        n, why = _readable_prefix(p)
+        raise ConfigError(f"{p}: truncated or corrupted MCAP ({problem}); {n} messages are readable up to the "
+                          f"last complete chunk ({why}); `mcap recover` can rewrite what is left")
+    return f, reader, summary
+
+
+def metadata(reader: SeekingReader) -> dict[str, dict[str, str]]:
+    return {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+
+
+@dataclass
+class RecordedLog:
+    """What a slamcore MCAP holds for replay."""
+
+    path: Path
+    config_yaml: str | None
+    initial_pose: np.ndarray
+    landmarks: np.ndarray | None
+    summary: dict[str, Any] | None
+
+    def steps(self) -> Iterator[Step]:
+        """The recorded steps, in order, with their exact inputs."""
+        f, reader, _ = open_log(self.path)
+        pending: dict[int, dict] = {}
+        try:
+            for _, channel, message in reader.iter_messages(topics=[ch.ODOMETRY, ch.OBSERVATIONS],
+                                                            log_time_order=True):
+                try:
+                    obj = json.loads(message.data)
+                    k = int(obj["step"])
+                except (ValueError, KeyError, TypeError) as exc:
+                    raise ConfigError(f"{self.path}: bad {channel.topic} message at log time "
+                                      f"{message.log_time} ns ({exc})") from None
+                part = pending.setdefault(k, {})
+                part[channel.topic] = obj
+                if len(part) == 2:
+                    del pending[k]
+                    yield _step(part)
+        except McapError as exc:
+            raise ConfigError(f"{self.path}: corrupted MCAP while reading messages ({exc})") from None
+        finally:
+            f.close()
+
+
+def _step(part: dict) -> Step:
+    odo, obs = part[ch.ODOMETRY], part[ch.OBSERVATIONS]
+    z = np.asarray(obs["z"], float).reshape(-1, 2)
+    ids = None if obs.get("ids") is None else np.asarray(obs["ids"], np.int64)
+    truth = None if obs.get("truth") is None else np.asarray(obs["truth"], float)
+    return Step(t=float(odo["t"]), controls=np.asarray(odo["controls"], float).reshape(-1, 3), z=z, ids=ids,
+                truth=truth)
+
+
+def read_log(path: str | Path) -> RecordedLog:
+    """Open a slamcore MCAP (a run's run.mcap or a `slamcore import`) for replay."""
+    p = Path(path)
+    f, reader, summary = open_log(p)
+    try:
+        topics = {c.topic for c in summary.channels.values()}
+        missing = [t for t in (ch.ODOMETRY, ch.OBSERVATIONS) if t not in topics]
+        if missing:
+            raise ConfigError(f"{p}: not a slamcore log (no {' or '.join(missing)} channel); "
+                              "record one with `slamcore run` or `slamcore import`")
+        meta = metadata(reader)
+    finally:
+        f.close()
+    src = {k: json.loads(v) for k, v in meta.get(ch.METADATA_SOURCE, {}).items()}
+    landmarks = src.get("landmarks")
+    summ = meta.get(ch.METADATA_SUMMARY, {}).get("summary")
+    return RecordedLog(p, meta.get(ch.METADATA_RUN, {}).get("config"),
+                       np.asarray(src.get("initial_pose", [0.0, 0.0, 0.0]), float),
+                       None if landmarks is None else np.asarray(landmarks, float).reshape(-1, 2),
+                       None if summ is None else json.loads(summ))
+
+
+def info(path: str | Path) -> dict[str, Any]:
+    """Topics (schema, message count), time span, metadata names and the recorded config of an MCAP file."""
+    f, reader, summary = open_log(path)
+    try:
+        stats = summary.statistics
+        counts = stats.channel_message_counts if stats else Counter()
+        topics = []
+        for cid, c in sorted(summary.channels.items(), key=lambda kv: kv[1].topic):
+            schema = summary.schemas.get(c.schema_id)
+            topics.append({"topic": c.topic, "schema": schema.name if schema else "", "encoding": c.message_encoding,
+                           "messages": int(counts.get(cid, 0))})
+        meta = metadata(reader)
+    finally:
+        f.close()
+    start = stats.message_start_time / 1e9 if stats else None
+    end = stats.message_end_time / 1e9 if stats else None
+    return {"path": str(path), "topics": topics, "messages": int(stats.message_count) if stats else 0,
+            "start_s": start, "end_s": end, "metadata": sorted(meta),
+            "config": meta.get(ch.METADATA_RUN, {}).get("config"),
+            "summary": meta.get(ch.METADATA_SUMMARY, {}).get("summary")}

@@ -1,0 +1,117 @@
+"""The MCAP sink of a run: inputs, outputs, timings and the resolved config, in Foxglove's schemas."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.writer import CompressionType, Writer
+from mcap_protobuf.schema import register_schema
+
+from slamcore.blocks import BLOCK_NAMES, StepInputs
+from slamcore.record import channels as ch
+from slamcore.record import foxglove as fx
+
+COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+PROTOBUF = {ch.POSE: "PoseInFrame", ch.PARTICLES: "PosesInFrame", ch.PATH: "PosesInFrame",
+            ch.LANDMARKS: "SceneUpdate", ch.GROUND_TRUTH: "PoseInFrame", ch.GROUND_TRUTH_LANDMARKS: "SceneUpdate",
+            ch.TF: "FrameTransform"}
+JSON = {ch.ODOMETRY: "slamcore.Odometry", ch.OBSERVATIONS: "slamcore.Observations", ch.TIMING: "slamcore.Timing"}
+
+
+def ns(t: float) -> int:
+    return max(0, int(round(t * 1e9)))
+
+
+class RunRecorder:
+    """Writes one run's MCAP. The file is flushed after every step, so a killed run leaves every complete chunk."""
+
+    def __init__(self, path: str | Path, config_yaml: str, output, source_meta: dict[str, Any], version: str):
+        self.out = output
+        self.file = open(path, "wb")  # noqa: SIM115 (closed in close())
+        self.writer = Writer(self.file, chunk_size=output.mcap_chunk_kib * 1024,
+                             compression=COMPRESSION[output.mcap_compression])
+        self.writer.start(profile="", library=f"slamcore {version}")
+        classes = {c.DESCRIPTOR.name: c for c in fx.MESSAGES}
+        schema_ids = {name: register_schema(self.writer, cls) for name, cls in classes.items()}
+        self.channel: dict[str, int] = {}
+        for topic, name in PROTOBUF.items():
+            self.channel[topic] = self.writer.register_channel(topic, "protobuf", schema_ids[name])
+        for topic, name in JSON.items():
+            sid = self.writer.register_schema(name, "jsonschema", ch.schema_bytes(name))
+            self.channel[topic] = self.writer.register_channel(topic, "json", sid)
+        self.writer.add_metadata(ch.METADATA_RUN, {"config": config_yaml, "version": version,
+                                                   "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
+        self.writer.add_metadata(ch.METADATA_SOURCE, {k: json.dumps(v) for k, v in source_meta.items()})
+        self.writer.add_attachment(0, 0, "config.yaml", "application/yaml", config_yaml.encode())
+        self.t0 = None
+        self.path_t: list[float] = []
+        self.path: list[np.ndarray] = []
+        landmarks = source_meta.get("landmarks")
+        if landmarks:
+            lm = np.asarray(landmarks, float).reshape(-1, 2)
+            self._put(ch.GROUND_TRUTH_LANDMARKS, 0.0,
+                      fx.landmark_scene(0.0, lm, np.tile(np.eye(2) * 0.01, (len(lm), 1, 1)), "true_landmarks",
+                                        (0.1, 0.1, 0.1, 0.9)))
+
+    def _put(self, topic: str, t: float, data: bytes) -> None:
+        stamp = ns(t)
+        self.writer.add_message(self.channel[topic], log_time=stamp, data=data, publish_time=stamp)
+
+    def _json(self, topic: str, t: float, obj: dict) -> None:
+        self._put(topic, t, json.dumps(obj, separators=(",", ":")).encode())
+
+    def inputs(self, inp: StepInputs, truth: np.ndarray | None) -> None:
+        """The step's inputs, exactly (what replay reads back)."""
+        self._json(ch.ODOMETRY, inp.t, {"step": inp.step, "t": inp.t, "controls": inp.controls.tolist()})
+        self._json(ch.OBSERVATIONS, inp.t, {
+            "step": inp.step, "t": inp.t, "z": inp.z.tolist(),
+            "ids": None if inp.ids is None else np.asarray(inp.ids).tolist(),
+            "truth": None if truth is None else np.asarray(truth, float).tolist()})
+        if truth is not None:
+            self._put(ch.GROUND_TRUTH, inp.t, fx.pose_in_frame(inp.t, truth))
+
+    def outputs(self, inp: StepInputs, estimate: np.ndarray, sched, outs: dict[str, Any]) -> None:
+        t, k = inp.t, inp.step
+        self._put(ch.POSE, t, fx.pose_in_frame(t, estimate))
+        self._put(ch.TF, t, fx.frame_transform(t, "map", "base_link", estimate))
+        self.path_t.append(t)
+        self.path.append(estimate)
+        o = self.out
+        if o.particles_every and k % o.particles_every == 0:
+            self._put(ch.PARTICLES, t, fx.poses_in_frame(t, sched.fetch("pose")["pose"]))
+        if o.landmarks_every and k % o.landmarks_every == 0:
+            self.landmarks(t, sched)
+        if o.path_every and k % o.path_every == 0:
+            self._put(ch.PATH, t, fx.poses_in_frame(t, np.array(self.path)))
+        stats = sched.stats
+        timing = {"step": k,
+                  "block_ms": {b: 1e3 * stats[b].compute_s[-1] for b in BLOCK_NAMES if stats[b].compute_s},
+                  "transfer_ms": {b: 1e3 * stats[b].transfer_s[-1] for b in BLOCK_NAMES if stats[b].transfer_s},
+                  "transfer_bytes": {b: stats[b].transfer_bytes[-1] for b in BLOCK_NAMES if stats[b].transfer_bytes}}
+        if "neff" in outs:
+            timing["neff"] = float(outs["neff"])
+            timing["resampled"] = bool(outs["resampled"])
+        self._json(ch.TIMING, t, timing)
+        self.file.flush()
+
+    def landmarks(self, t: float, sched) -> None:
+        sched.fetch("lm_mean", "lm_cov", "lm_id", "log_weight")
+        mean, cov = sched.state.best_map()
+        self._put(ch.LANDMARKS, t, fx.landmark_scene(t, mean, cov, "map", (1.0, 0.55, 0.0, 0.8)))
+
+    def close(self, summary: dict[str, Any], sched) -> None:
+        if self.path:
+            t = self.path_t[-1]
+            self._put(ch.PATH, t, fx.poses_in_frame(t, np.array(self.path)))
+            self.landmarks(t, sched)
+        self.writer.add_metadata(ch.METADATA_SUMMARY, {"summary": json.dumps(summary)})
+        self.finish()
+
+    def finish(self) -> None:
+        """Write the summary section and close the file."""
+        self.writer.finish()
+        self.file.close()

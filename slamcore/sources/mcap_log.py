@@ -1,0 +1,40 @@
+"""`source.kind: mcap`: the inputs recorded in a slamcore MCAP (a run's run.mcap, or `slamcore import`)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+from pydantic import Field
+
+from slamcore.hookspecs import hookimpl
+from slamcore.record.reader import read_log
+from slamcore.sources import Source, SourceOptions, Step
+
+
+class McapOptions(SourceOptions):
+    kind: str = Field("mcap", description="this source")
+    path: str = Field(..., description="the MCAP file")
+
+
+class McapSource(Source):
+    kind = "mcap"
+    Options = McapOptions
+
+    def __init__(self, options: McapOptions, config):
+        super().__init__(options, config)
+        self.log = read_log(options.path)
+
+    def initial_pose(self) -> np.ndarray:
+        return self.log.initial_pose.copy()
+
+    def landmarks(self) -> np.ndarray | None:
+        return self.log.landmarks
+
+    def steps(self) -> Iterator[Step]:
+        return self.log.steps()
+
+
+@hookimpl
+def register_sources(register):
+    register(McapSource)
