@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 import types
 import typing
 from pathlib import Path
@@ -234,7 +235,10 @@ def _rows(model: type[BaseModel], prefix: str, instance: BaseModel | None = None
             continue
         if isinstance(default, BaseModel):
             continue
-        shown = yaml.safe_dump(default, default_flow_style=True).strip().removesuffix("...").strip()
+        if f.is_required():
+            shown = "required"
+        else:
+            shown = yaml.safe_dump(default, default_flow_style=True).strip().removesuffix("...").strip()
         if typing.get_origin(sub) is Literal:
             tp = "one of " + ", ".join(f"`{a}`" for a in typing.get_args(sub))
         else:
@@ -245,8 +249,6 @@ def _rows(model: type[BaseModel], prefix: str, instance: BaseModel | None = None
 
 def reference_markdown() -> str:
     """The table of every config key, its type, default and meaning (docs/configuration.md is generated from it)."""
-    from slamcore.sources.sim import SimOptions
-
     def table(rows):
         out = ["| key | type | default | meaning |", "|---|---|---|---|"]
         out += [f"| `{k}` | {t.replace('|', 'or')} | `{d}` | {m} |" for k, t, d, m in rows]
@@ -258,7 +260,16 @@ def reference_markdown() -> str:
         default = motion.model_fields["model"].default
         parts += [f"## `motion.model: {default}`", (motion.__doc__ or "").strip().splitlines()[0],
                   table(_rows(motion, "motion."))]
-    parts += ["## `source.kind: sim`", "The built-in simulated world.", table(_rows(SimOptions, "source."))]
+    from slamcore.plugins import DEFAULT_PLUGINS, get_registry
+
+    registry = get_registry()
+    for info in registry.plugins:
+        if info.name not in DEFAULT_PLUGINS:
+            continue
+        for kind in info.sources:
+            cls = registry.sources[kind]
+            doc = (sys.modules[cls.__module__].__doc__ or "").strip().split("\n\n")[0].replace("\n", " ")
+            parts += [f"## `source.kind: {kind}`", doc, table(_rows(cls.Options, "source."))]
     return "\n\n".join(parts) + "\n"
 
 

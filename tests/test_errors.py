@@ -74,7 +74,6 @@ def test_nan_and_out_of_order_data_stop_with_exit_1_and_keep_the_log(tmp_path):
 
 def test_configuration_reference_is_up_to_date():
     from conftest import ROOT
-
     from slamcore.config import reference_markdown
 
     doc = (ROOT / "docs" / "configuration.md").read_text()

@@ -30,7 +30,7 @@ def _readable_prefix(path: Path) -> tuple[int, str]:
     count = 0
     try:
         with open(path, "rb") as f:
-            for _ in NonSeekingReader(f, validate_crcs=True).iter_messages():
+            for _ in NonSeekingReader(f, validate_crcs=True).iter_messages(log_time_order=False):
                 count += 1
     except Exception as exc:  # any decoding failure ends the readable prefix
         return count, f"{type(exc).__name__}: {exc}".strip()
@@ -95,8 +95,11 @@ class RecordedLog:
                 if len(part) == 2:
                     del pending[k]
                     yield _step(part)
-        except McapError as exc:
-            raise ConfigError(f"{self.path}: corrupted MCAP while reading messages ({exc})") from None
+        except ConfigError:
+            raise
+        except Exception as exc:  # decompressors and the record parser raise many types for damaged bytes
+            raise ConfigError(f"{self.path}: corrupted MCAP while reading messages "
+                              f"({type(exc).__name__}: {exc})") from None
         finally:
             f.close()
 
