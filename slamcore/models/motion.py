@@ -4,19 +4,22 @@ which moves the pose by the paper's eq. 2:
     s' = s + (delta_s cos(theta + delta_theta/2), delta_s sin(theta + delta_theta/2), delta_theta)
 
 A control reading is a row (u1, u2, dt); u1 and u2 carry the noise, with standard deviation
-`noise_abs + noise_rel * |u|` per component (for differential drive: the paper's wheel slip, eq. 4-5).
+`noise_abs + noise_rel * |u|` per component (for differential drive: the paper's wheel slip, eq. 4-5). Where the
+controls are rates (unicycle, Ackermann) that standard deviation is the one of a 1 s reading, and a reading of dt
+seconds gets it divided by sqrt(dt): the displacement then has variance proportional to dt however the odometry is
+split into readings (white noise on the rates).
 """
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 TWO_PI = 2.0 * np.pi
-NOISE_ABS = "std of (u1, u2) per reading, absolute"
-NOISE_REL = "std of (u1, u2) per reading, per unit of |u|"
+NOISE_ABS = "std of (u1, u2) per reading (per 1 s reading for rates), absolute"
+NOISE_REL = "std of (u1, u2) per reading (per 1 s reading for rates), per unit of |u|"
 
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:
@@ -39,9 +42,14 @@ class _Motion(BaseModel):
     noise_abs: tuple[float, float] = Field((0.0, 0.0), description=NOISE_ABS)
     noise_rel: tuple[float, float] = Field((0.0, 0.0), description=NOISE_REL)
 
+    rates: ClassVar[bool] = False  # u1, u2 are rates integrated over dt
+
     def control_std(self, u: np.ndarray) -> np.ndarray:
         """Std of (u1, u2) for readings (..., 3): shape (..., 2)."""
-        return np.asarray(self.noise_abs) + np.asarray(self.noise_rel) * np.abs(u[..., :2])
+        std = np.asarray(self.noise_abs) + np.asarray(self.noise_rel) * np.abs(u[..., :2])
+        if self.rates:
+            std = std / np.sqrt(np.maximum(u[..., 2:3], 1e-9))
+        return std
 
     def displacement(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError
@@ -83,6 +91,7 @@ class Unicycle(_Motion):
     """Unicycle: u = (v [m/s], w [rad/s], dt [s]); delta_s = v dt, delta_theta = w dt."""
 
     model: Literal["unicycle"] = Field("unicycle", description="motion model")
+    rates: ClassVar[bool] = True
     noise_abs: tuple[float, float] = Field((0.02, 0.02), description=NOISE_ABS)
     noise_rel: tuple[float, float] = Field((0.05, 0.05), description=NOISE_REL)
 
@@ -107,6 +116,7 @@ class Ackermann(_Motion):
     """
 
     model: Literal["ackermann"] = Field("ackermann", description="motion model")
+    rates: ClassVar[bool] = True
     wheelbase: float = Field(2.83, gt=0, description="L [m]")
     encoder_offset: float = Field(0.76, description="H [m], encoder wheel from the centre line")
     noise_abs: tuple[float, float] = Field((0.05, 0.01), description=NOISE_ABS)

@@ -1,0 +1,134 @@
+"""UTIAS MRCLAM (Leung et al., IJRR 2011): odometry (v, w), range-bearing sightings of barcoded landmarks, Vicon
+ground truth, surveyed landmarks. `source.kind: utias`.
+
+A step is made at every measurement time, and at least every `max_step_s` between them, so that the trajectory is
+sampled through gaps without sightings. The odometry is piecewise constant: reading i holds from its time to the
+next reading's, and is split exactly at step boundaries, so a step's controls integrate the whole interval in one
+FB1 pass. Barcodes are mapped to subject numbers (the landmark ids); sightings of the other robots are dropped.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+from pydantic import Field
+
+from slamcore.errors import ConfigError
+from slamcore.hookspecs import hookimpl
+from slamcore.models.motion import wrap_angle
+from slamcore.sources import Source, SourceOptions, Step
+
+ROBOT_SUBJECTS = range(1, 6)
+
+
+def load_table(path: Path, columns: int) -> np.ndarray:
+    """A whitespace table with '#' comments, as (N, columns) float64; one clear line when it is missing or bad."""
+    if not path.exists():
+        raise ConfigError(f"{path}: missing; is source.path the MRCLAM_Dataset folder?")
+    try:
+        a = np.loadtxt(path, comments="#", ndmin=2)
+    except ValueError as exc:
+        raise ConfigError(f"{path}: malformed ({exc})") from None
+    if a.size == 0 or a.shape[1] != columns:
+        raise ConfigError(f"{path}: expected {columns} columns, found {a.shape[1] if a.size else 0}")
+    if not np.all(np.isfinite(a)):
+        row = int(np.nonzero(~np.isfinite(a).all(1))[0][0])
+        raise ConfigError(f"{path}: NaN or infinite value in data row {row + 1}")
+    return a
+
+
+class UtiasOptions(SourceOptions):
+    kind: str = Field("utias", description="this source")
+    path: str = Field(..., description="the MRCLAM_DatasetN folder")
+    robot: int = Field(1, ge=1, le=5, description="robot number")
+    start_s: float = Field(0.0, ge=0, description="skip this much of the robot's log [s]")
+    duration_s: float | None = Field(None, gt=0, description="use this much of it [s] (default: all)")
+    max_step_s: float = Field(1.0, gt=0, description="longest step without a measurement [s]")
+    hide_ids: bool = Field(False, description="drop the landmark ids (unknown data association)")
+
+
+class UtiasSource(Source):
+    kind = "utias"
+    Options = UtiasOptions
+
+    def __init__(self, options: UtiasOptions, config):
+        super().__init__(options, config)
+        root = Path(options.path)
+        if not root.is_dir():
+            raise ConfigError(f"source.path: {root} is not a folder; point it at MRCLAM_Dataset6 (or 1..9)")
+        r = options.robot
+        self.odo = load_table(root / f"Robot{r}_Odometry.dat", 3)
+        meas = load_table(root / f"Robot{r}_Measurement.dat", 4)
+        self.gt = load_table(root / f"Robot{r}_Groundtruth.dat", 4)
+        barcodes = load_table(root / "Barcodes.dat", 2).astype(int)
+        lm = load_table(root / "Landmark_Groundtruth.dat", 5)
+        for name, a in (("Odometry", self.odo), ("Measurement", meas), ("Groundtruth", self.gt)):
+            bad = np.nonzero(np.diff(a[:, 0]) < 0)[0]
+            if bad.size:
+                raise ConfigError(f"{root / f'Robot{r}_{name}.dat'}: time goes backwards at data row {bad[0] + 2}")
+        subject_of = {int(b): int(s) for s, b in barcodes}
+        subjects = np.array([subject_of.get(int(b), -1) for b in meas[:, 1]])
+        keep = (subjects > 0) & ~np.isin(subjects, ROBOT_SUBJECTS)
+        self.meas = meas[keep]
+        self.subjects = subjects[keep]
+        self._landmark_ids = lm[:, 0].astype(int)
+        self._landmarks = lm[:, 1:3]
+        t0 = self.odo[0, 0] + options.start_s
+        t1 = np.inf if options.duration_s is None else t0 + options.duration_s
+        t1 = min(t1, self.odo[-1, 0], self.gt[-1, 0])
+        self.window = (max(t0, self.gt[0, 0]), t1)
+
+    def landmarks(self) -> np.ndarray:
+        return self._landmarks
+
+    def landmark_ids(self) -> np.ndarray:
+        return self._landmark_ids
+
+    def truth_at(self, t: np.ndarray) -> np.ndarray:
+        gt = self.gt
+        th = np.unwrap(gt[:, 3])
+        return np.column_stack([np.interp(t, gt[:, 0], gt[:, 1]), np.interp(t, gt[:, 0], gt[:, 2]),
+                                wrap_angle(np.interp(t, gt[:, 0], th))])
+
+    def initial_pose(self) -> np.ndarray:
+        return self.truth_at(np.array([self.window[0]]))[0]
+
+    def step_times(self) -> np.ndarray:
+        t0, t1 = self.window
+        mt = np.unique(self.meas[(self.meas[:, 0] > t0) & (self.meas[:, 0] <= t1), 0])
+        edges = np.concatenate([[t0], mt, [t1] if (not mt.size or mt[-1] < t1) else []])
+        times = [edges[1:]]
+        for a, b in zip(edges[:-1], edges[1:], strict=True):  # fill gaps longer than max_step_s
+            n = int(np.ceil((b - a) / self.options.max_step_s)) - 1
+            if n > 0:
+                times.append(a + (b - a) * np.arange(1, n + 1) / (n + 1))
+        return np.unique(np.concatenate(times))
+
+    def steps(self) -> Iterator[Step]:
+        t0 = self.window[0]
+        T = self.step_times()
+        odo = self.odo
+        tau = odo[:, 0]
+        # segments between every reading time and step time, each under the latest reading before it
+        cuts = np.unique(np.concatenate([tau[(tau > t0) & (tau < T[-1])], T, [t0]]))
+        seg_start, seg_end = cuts[:-1], cuts[1:]
+        reading = np.clip(np.searchsorted(tau, seg_start, side="right") - 1, 0, len(tau) - 1)
+        step_of = np.searchsorted(T, seg_end, side="left")
+        controls = np.column_stack([odo[reading, 1], odo[reading, 2], seg_end - seg_start])
+        bounds = np.searchsorted(step_of, np.arange(len(T) + 1), side="left")
+        mt = self.meas[:, 0]
+        mb = np.searchsorted(mt, T, side="left")
+        me = np.searchsorted(mt, T, side="right")
+        truth = self.truth_at(T)
+        for k, t in enumerate(T):
+            rows = slice(mb[k], me[k])
+            z = self.meas[rows, 2:4]
+            ids = None if self.options.hide_ids else self.subjects[rows].astype(np.int64)
+            yield Step(t=float(t), controls=controls[bounds[k]:bounds[k + 1]], z=z, ids=ids, truth=truth[k])
+
+
+@hookimpl
+def register_sources(register):
+    register(UtiasSource)
