@@ -37,6 +37,8 @@ class FilterSpec:
     association: Literal["known", "ml"] = "known"
     new_landmark_p: float = 1e-3
     existence_initial: int = 1
+    existence_miss: int = 1
+    gate_chi2: float | None = None
     map_full: Literal["drop_least_seen", "error"] = "drop_least_seen"
     resampling: Literal["systematic", "stratified", "multinomial", "residual"] = "systematic"
     resampling_threshold: float = 0.5

@@ -22,6 +22,8 @@ class _Strict(BaseModel):
 class AssociationConfig(_Strict):
     method: Literal["known", "ml"] = Field("known", description="known ids, or per-particle maximum likelihood")
     new_landmark_p: float = Field(1e-3, gt=0, lt=1, description="p0: below this likelihood an observation is new")
+    gate_chi2: float | None = Field(None, gt=0, description="known ids: an observation whose Mahalanobis "
+                                    "distance squared exceeds this is an outlier (default: no gate)")
 
 
 class ResamplingConfig(_Strict):
@@ -36,6 +38,7 @@ class FilterConfig(_Strict):
     map_full: Literal["drop_least_seen", "error"] = Field(
         "drop_least_seen", description="a new landmark in a full map replaces the least-seen one, or stops the run")
     existence_initial: int = Field(1, ge=0, description="existence counter of a new landmark")
+    existence_miss: int = Field(1, ge=0, description="lost by a landmark in view but not observed (0: never removed)")
     association: AssociationConfig = AssociationConfig()
     resampling: ResamplingConfig = ResamplingConfig()
 

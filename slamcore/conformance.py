@@ -97,13 +97,14 @@ def make_cases(seed: int = 0, particles: int = 64, capacity: int = 16) -> list[C
         ("stratified", "diff_drive", M, 0.5, [0, 1], "known", {"scheme": "stratified"}),
         ("multinomial", "diff_drive", M, 0.5, [0, 1], "known", {"scheme": "multinomial"}),
         ("no_resampling", "diff_drive", M, 0.5, [0, 1], "known", {"threshold": 0.0}),
+        ("gated", "diff_drive", M, 0.5, [0, 2, 4, 6], "known", {"gate_chi2": 3.0, "outliers": [1, 3]}),
     ]
     cases = []
     for i, (name, motion, m, fill, ids, assoc, extra) in enumerate(specs):
         pose0 = np.array([rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-np.pi, np.pi)])
         spec = FilterSpec(particles=m, capacity=L, motion=models[motion], measurement=meas, seed=seed * 1000 + i,
                           association=assoc, new_landmark_p=1e-3, resampling=extra.get("scheme", "systematic"),
-                          resampling_threshold=extra.get("threshold", 1.0))
+                          resampling_threshold=extra.get("threshold", 1.0), gate_chi2=extra.get("gate_chi2"))
         st, true_lm = _random_state(rng, m, L, fill, pose0)
         if "log_weight_scale" in extra:
             lw = rng.normal(0, extra["log_weight_scale"], m)
@@ -113,6 +114,7 @@ def make_cases(seed: int = 0, particles: int = 64, capacity: int = 16) -> list[C
         else:
             id_arr = np.array(ids, np.int64)
             z = _observe(rng, true_lm, meas, pose0, id_arr)
+            z[extra.get("outliers", []), 0] += 2.0  # wrong sightings, far outside any gate
             if "new_ids" in extra:
                 new = np.array(extra["new_ids"], np.int64)
                 znew = meas.predict(pose0[None], pose0[:2] + rng.uniform(-5, 5, (new.size, 2)))

@@ -90,6 +90,22 @@ def ate_rmse(est: np.ndarray, gt: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
 
 
+def map_rmse(est_ids: np.ndarray, est: np.ndarray, true_ids: np.ndarray, truth: np.ndarray) -> tuple[float, int]:
+    """RMSE [m] of mapped landmarks against surveyed ones, and how many were compared: matched by id where the
+    map's ids are the survey's (known association), else each mapped landmark to its nearest surveyed one."""
+    if len(est) == 0 or len(truth) == 0:
+        return float("nan"), 0
+    index = {int(i): k for k, i in enumerate(true_ids)}
+    by_id = np.array([index.get(int(i), -1) for i in est_ids])
+    if (by_id >= 0).any():
+        keep = by_id >= 0
+        d = est[keep] - truth[by_id[keep]]
+    else:
+        dist = np.linalg.norm(est[:, None, :] - truth[None, :, :], axis=2)
+        d = est - truth[dist.argmin(1)]
+    return float(np.sqrt(np.mean(np.sum(d * d, axis=1)))), len(d)
+
+
 def _relative(poses: np.ndarray, delta: int) -> np.ndarray:
     a, b = poses[:-delta], poses[delta:]
     c, s = np.cos(a[:, 2]), np.sin(a[:, 2])

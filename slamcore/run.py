@@ -16,8 +16,8 @@ from slamcore.backend import Backend, FilterSpec
 from slamcore.blocks import BLOCK_NAMES, StepInputs
 from slamcore.config import RunConfig, describe_validation_error, dump_config
 from slamcore.errors import ConfigError, RunError
-from slamcore.metrics import ate_rmse, pose_to_tum_row, write_tum
-from slamcore.models.motion import compose
+from slamcore.metrics import ate_rmse, map_rmse, pose_to_tum_row, write_tum
+from slamcore.models.motion import integrate
 from slamcore.plugins import Registry, get_registry
 from slamcore.scheduler import Scheduler
 from slamcore.sources import Source
@@ -29,7 +29,8 @@ def build_spec(cfg: RunConfig) -> FilterSpec:
     return FilterSpec(
         particles=f.particles, capacity=f.map_capacity, motion=cfg.motion, measurement=cfg.measurement,
         seed=cfg.seed, association=f.association.method, new_landmark_p=f.association.new_landmark_p,
-        existence_initial=f.existence_initial, map_full=f.map_full, resampling=f.resampling.scheme,
+        existence_initial=f.existence_initial, existence_miss=f.existence_miss,
+        gate_chi2=f.association.gate_chi2, map_full=f.map_full, resampling=f.resampling.scheme,
         resampling_threshold=f.resampling.threshold,
     )
 
@@ -175,9 +176,7 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
             resamples += bool(outs.get("resampled"))
             drops += int(outs.get("map_drops", 0))
             pose = sched.estimate()
-            ds, dth = cfg.motion.displacement(controls)
-            for a, b in zip(ds, dth, strict=True):
-                dr_pose = compose(dr_pose, a, b)
+            dr_pose = integrate(dr_pose, *cfg.motion.displacement(controls))
             times.append(step.t)
             est.append(pose)
             dr.append(dr_pose.copy())
@@ -202,6 +201,11 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
     dr_arr = np.array(dr).reshape(-1, 3)
     truth_arr = np.array(truth).reshape(-1, 3) if truth and len(truth) == len(est) else None
     summary = make_summary(cfg, sched, est_arr, truth_arr, dr_arr, wall, resamples, drops)
+    true_lm = source.landmarks()
+    if true_lm is not None and len(est_arr):
+        sched.fetch("lm_mean", "lm_cov", "lm_id", "log_weight")
+        mean, _, ids = state.best_map()
+        summary["map_rmse_m"], summary["map_landmarks"] = map_rmse(ids, mean, source.landmark_ids(), true_lm)
     if interrupted:
         summary["interrupted"] = True
     if error:
@@ -250,7 +254,7 @@ def write_outputs(result: RunResult, out_dir: Path, cfg: RunConfig) -> None:
 
         sched = result.scheduler
         sched.fetch("lm_mean", "lm_cov", "lm_id", "log_weight")
-        lm_mean, lm_cov = result.state.best_map()
+        lm_mean, lm_cov, _ = result.state.best_map()
         s = result.summary
         title = f"{s['steps']} steps, {s['particles']} particles"
         if "ate_rmse_m" in s:

@@ -41,7 +41,7 @@ SCHEMA: tuple[Field, ...] = (
     Field("lm_id", "i64", ("M", "L"), "persistent", "landmark id, -1 for a free slot"),
     Field("lm_exist", "i32", ("M", "L"), "persistent", "existence counter"),
     Field("lm_count", "i32", ("M",), "persistent", "occupied slots"),
-    Field("assoc", "i32", ("M", "K"), "step", "slot of each observation; -1 new, -2 ignored"),
+    Field("assoc", "i32", ("M", "K"), "step", "slot of each observation; -1 new, -2 ignored, -3 - slot gated"),
 )
 
 FIELDS: dict[str, Field] = {f.name: f for f in SCHEMA}
@@ -51,6 +51,7 @@ STEP_FIELDS: tuple[str, ...] = tuple(f.name for f in SCHEMA if f.lifetime == "st
 FREE = -1  # lm_id of an empty slot
 NEW = -1  # assoc: the observation starts a new landmark
 IGNORED = -2  # assoc: the observation is not used this step
+GATED = -3  # assoc <= GATED: the observation of slot GATED - assoc failed the gate (an outlier)
 
 
 class ParticleSet:
@@ -91,11 +92,12 @@ class ParticleSet:
         self.arrays["pose"][:] = pose
         self.arrays["pose_pred"][:] = pose
 
-    def best_map(self) -> tuple[np.ndarray, np.ndarray]:
-        """Means and covariances of the occupied slots of the highest-weight particle."""
+    def best_map(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Means, covariances and ids of the occupied slots of the highest-weight particle."""
         m = int(np.argmax(self.arrays["log_weight"]))
         occupied = self.arrays["lm_id"][m] != FREE
-        return self.arrays["lm_mean"][m][occupied], self.arrays["lm_cov"][m][occupied]
+        a = self.arrays
+        return a["lm_mean"][m][occupied], a["lm_cov"][m][occupied], a["lm_id"][m][occupied]
 
     def copy(self) -> ParticleSet:
         other = ParticleSet.__new__(ParticleSet)

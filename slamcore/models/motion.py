@@ -37,6 +37,15 @@ def compose(pose: np.ndarray, ds: np.ndarray, dth: np.ndarray) -> np.ndarray:
     return out
 
 
+def integrate(pose: np.ndarray, ds: np.ndarray, dth: np.ndarray) -> np.ndarray:
+    """Eq. 2 applied for each displacement in turn, in one pass (prefix sums): the pose after all of them."""
+    if np.size(ds) == 0:
+        return np.array(pose, float)
+    a = pose[2] + np.cumsum(dth) - 0.5 * dth
+    return np.array([pose[0] + np.sum(ds * np.cos(a)), pose[1] + np.sum(ds * np.sin(a)),
+                     wrap_angle(pose[2] + np.sum(dth))])
+
+
 class _Motion(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     noise_abs: tuple[float, float] = Field((0.0, 0.0), description=NOISE_ABS)

@@ -100,7 +100,7 @@ class RunRecorder:
 
     def landmarks(self, t: float, sched) -> None:
         sched.fetch("lm_mean", "lm_cov", "lm_id", "log_weight")
-        mean, cov = sched.state.best_map()
+        mean, cov, _ = sched.state.best_map()
         self._put(ch.LANDMARKS, t, fx.landmark_scene(t, mean, cov, "map", (1.0, 0.55, 0.0, 0.8)))
 
     def close(self, summary: dict[str, Any], sched) -> None:

@@ -8,8 +8,9 @@ from slamcore.backend import FilterSpec
 from slamcore.blocks import StepInputs
 from slamcore.errors import RunError
 from slamcore.models.motion import wrap_angle
-from slamcore.reference.linalg import loglik2, quad2, quad23, sym2, sym3
-from slamcore.state import FREE, IGNORED, NEW, ParticleSet
+from slamcore.reference.innovation import innovation_terms
+from slamcore.reference.linalg import inv_sym2, loglik2, quad2, quad23, sym2, sym3
+from slamcore.state import FREE, GATED, IGNORED, NEW, ParticleSet
 
 
 def known(lm_id: np.ndarray, ids: np.ndarray) -> np.ndarray:
@@ -30,6 +31,19 @@ def known(lm_id: np.ndarray, ids: np.ndarray) -> np.ndarray:
     return assoc
 
 
+def gate(spec: FilterSpec, st: ParticleSet, inp: StepInputs, assoc: np.ndarray) -> None:
+    """Mark matched observations whose squared Mahalanobis distance exceeds gate_chi2 as GATED - slot."""
+    matched = assoc >= 0
+    if not matched.any():
+        return
+    slot = np.where(matched, assoc, 0)
+    n0, n1, L, _, _ = innovation_terms(spec, st, np.asarray(inp.z, dtype=np.float64), slot)
+    (i00, i01, i11), _ = inv_sym2(L)
+    maha = n0 * n0 * i00 + 2.0 * n0 * n1 * i01 + n1 * n1 * i11
+    out = matched & (maha > spec.gate_chi2)
+    assoc[out] = GATED - slot[out]
+
+
 def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
     M, K = st.M, inp.K
     if K == 0:
@@ -37,7 +51,10 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
     if spec.association == "known":
         if inp.ids is None:
             raise RunError("observations carry no landmark ids; set filter.association.method: ml")
-        st["assoc"] = known(st["lm_id"], np.asarray(inp.ids, dtype=np.int64))
+        assoc = known(st["lm_id"], np.asarray(inp.ids, dtype=np.int64))
+        if spec.gate_chi2 is not None:
+            gate(spec, st, inp, assoc)
+        st["assoc"] = assoc
         return {}
     meas = spec.measurement
     q0, q1 = np.diag(meas.Q)

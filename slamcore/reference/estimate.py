@@ -7,9 +7,10 @@ import numpy as np
 from slamcore.backend import FilterSpec
 from slamcore.blocks import StepInputs
 from slamcore.models.motion import wrap_angle
-from slamcore.reference.linalg import inv_sym2, loglik2, quad2, quad23, sym3
-from slamcore.reference.slots import gather, scatter
-from slamcore.state import FREE, NEW, ParticleSet
+from slamcore.reference.innovation import innovation_terms
+from slamcore.reference.linalg import LOG_2PI_SQ, inv_sym2, loglik2, quad2
+from slamcore.reference.slots import scatter
+from slamcore.state import FREE, GATED, NEW, ParticleSet
 
 CACHE_BLOCK = 16384  # elements per temporary in the (particle, slot) visibility test
 
@@ -27,30 +28,29 @@ def visible_slots(meas, pose: np.ndarray, lm_mean: np.ndarray) -> np.ndarray:
 
 
 def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
-    M, K = st.M, inp.K
+    K = inp.K
     meas = spec.measurement
     q0, q1 = np.diag(meas.Q)
     assoc = st["assoc"]
     lm_mean, lm_cov = st["lm_mean"], st["lm_cov"]
-    hit = np.zeros(st["lm_id"].shape, bool)
-    if K and (assoc >= 0).any():
+    hit = np.zeros(st["lm_id"].shape, bool)  # updated by a matched observation: existence + 1
+    seen = np.zeros_like(hit)  # observed but gated out: existence unchanged
+    gated = assoc <= GATED
+    if K and ((assoc >= 0) | gated).any():
         # dense over (particle, observation): poses broadcast along K, landmarks gathered by slot
         valid = assoc >= 0
-        rows = np.arange(M)[:, None]
-        slot = np.where(valid, assoc, 0)
-        mu = gather(lm_mean, rows, slot)  # (M, K, 2)
-        lx, ly = mu[..., 0], mu[..., 1]
-        C = gather(lm_cov, rows, slot)
-        P = (C[..., 0, 0], C[..., 0, 1], C[..., 1, 1])
+        slot = np.where(valid, assoc, np.where(gated, GATED - assoc, 0))
         z = np.asarray(inp.z, dtype=np.float64)
-        # weight at the predicted pose: L = H_s R H_s^T + H_m Sigma_j H_m^T + Q
-        pp = st["pose_pred"]
-        zr, zb, Hm, Hs = meas.terms(pp[:, 0:1], pp[:, 1:2], pp[:, 2:3], lx, ly)
-        R = tuple(c[:, None] for c in sym3(st["pose_cov"]))
-        a, b = quad23(Hs, R), quad2(Hm, P)
-        Lw = (a[0] + b[0] + q0, a[1] + b[1], a[2] + b[2] + q1)
-        ll = loglik2(z[:, 0] - zr, wrap_angle(z[:, 1] - zb), Lw)
-        st["log_weight"] = st["log_weight"] + np.where(valid, ll, 0.0).sum(1)
+        # weight at the predicted pose: L = H_s R H_s^T + H_m Sigma_j H_m^T + Q; an outlier the gate rejected
+        # weighs what an observation on the gate would
+        n0, n1, Lw, mu, C = innovation_terms(spec, st, z, slot)
+        ll = loglik2(n0, n1, Lw)
+        if gated.any():
+            _, det = inv_sym2(Lw)
+            ll = np.where(gated, -0.5 * spec.gate_chi2 - 0.5 * (LOG_2PI_SQ + np.log(det)), ll)
+        st["log_weight"] = st["log_weight"] + np.where(valid | gated, ll, 0.0).sum(1)
+        lx, ly = mu[..., 0], mu[..., 1]
+        P = (C[..., 0, 0], C[..., 0, 1], C[..., 1, 1])
         # EKF update at the sampled pose, Joseph form
         ps = st["pose"]
         zr, zb, Hm, _ = meas.terms(ps[:, 0:1], ps[:, 1:2], ps[:, 2:3], lx, ly)
@@ -74,6 +74,8 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
         scatter(lm_mean, m_idx, s_idx, new_mean[m_idx, k_idx])
         scatter(lm_cov, m_idx, s_idx, new_cov[m_idx, k_idx][:, [0, 1, 1, 2]])
         hit[m_idx, s_idx] = True
+        g_m, g_k = np.nonzero(gated)
+        seen[g_m, slot[g_m, g_k]] = True
     if K and spec.association == "ml":
         n_new = (assoc == NEW).sum(1)
         st["log_weight"] = st["log_weight"] + n_new * np.log(spec.new_landmark_p)
@@ -81,7 +83,7 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
     visible = visible_slots(meas, st["pose"], lm_mean) & occupied
     exist = st["lm_exist"]
     exist += hit
-    exist -= visible & ~hit
+    exist -= spec.existence_miss * (visible & ~hit & ~seen)
     gone = occupied & (exist < 0)
     removed = int(np.count_nonzero(gone))
     if removed:

@@ -19,4 +19,4 @@ def gather(a: np.ndarray, rows: np.ndarray, slots: np.ndarray) -> np.ndarray:
 def scatter(a: np.ndarray, rows: np.ndarray, slots: np.ndarray, values: np.ndarray) -> None:
     """a[rows, slots] = values, in place."""
     index = np.asarray(rows) * a.shape[1] + slots
-    _flat(a)[index.ravel()] = np.asarray(values).reshape(index.size, -1)
+    _flat(a)[index.ravel()] = np.asarray(values).reshape(index.size, int(np.prod(a.shape[2:], dtype=np.int64)))

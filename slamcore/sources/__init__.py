@@ -52,5 +52,10 @@ class Source:
         """True landmark positions (N, 2), when known."""
         return None
 
+    def landmark_ids(self) -> np.ndarray | None:
+        """The ids of `landmarks()` as the observations carry them (default: their index)."""
+        lm = self.landmarks()
+        return None if lm is None else np.arange(len(lm))
+
     def steps(self) -> Iterator[Step]:
         raise NotImplementedError

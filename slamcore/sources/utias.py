@@ -116,7 +116,14 @@ class UtiasSource(Source):
         seg_start, seg_end = cuts[:-1], cuts[1:]
         reading = np.clip(np.searchsorted(tau, seg_start, side="right") - 1, 0, len(tau) - 1)
         step_of = np.searchsorted(T, seg_end, side="left")
-        controls = np.column_stack([odo[reading, 1], odo[reading, 2], seg_end - seg_start])
+        # merge neighbouring segments of one step under equal readings (the rate noise scales with dt, so this
+        # changes nothing but the number of FB1 readings)
+        vw = odo[reading, 1:3]
+        new = np.ones(len(seg_start), bool)
+        new[1:] = (step_of[1:] != step_of[:-1]) | np.any(vw[1:] != vw[:-1], axis=1)
+        first = np.nonzero(new)[0]
+        controls = np.column_stack([vw[first], np.add.reduceat(seg_end - seg_start, first)])
+        step_of = step_of[first]
         bounds = np.searchsorted(step_of, np.arange(len(T) + 1), side="left")
         mt = self.meas[:, 0]
         mb = np.searchsorted(mt, T, side="left")

@@ -1,0 +1,80 @@
+"""Fit the unicycle odometry noise and the range-bearing noise of UTIAS MRCLAM to its ground truth.
+
+    python benchmarks/fit_utias_noise.py $SLAMCORE_DATA/utias-mrclam/MRCLAM_Dataset6
+
+Odometry: over windows of `--window` seconds, the displacement and rotation that the odometry integrates against
+those of the Vicon ground truth; the error's standard deviation divided by sqrt(window) is the 1 s noise of the
+rates (the model's convention), also as a fraction of |v| and |w|. Measurements: range and bearing against the
+values predicted from the ground-truth pose and the surveyed landmarks. One fit for all five robots.
+"""
+
+from __future__ import annotations
+
+import argparse
+from types import SimpleNamespace
+
+import numpy as np
+
+from slamcore.models import RangeBearing, Unicycle
+from slamcore.models.motion import compose, wrap_angle
+from slamcore.sources.utias import UtiasOptions, UtiasSource
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("path")
+    ap.add_argument("--window", type=float, default=1.0)
+    args = ap.parse_args()
+    e_ds, e_dth, v_abs, w_abs, e_r, e_b, rng_all, brg_all = [], [], [], [], [], [], [], []
+    for robot in range(1, 6):
+        src = UtiasSource(UtiasOptions(path=args.path, robot=robot, max_step_s=args.window),
+                          SimpleNamespace(seed=0))
+        model = Unicycle()
+        prev_truth = src.initial_pose()
+        for step in src.steps():
+            pose = prev_truth.copy()
+            ds, dth = model.displacement(step.controls)
+            for a, b in zip(ds, dth, strict=True):
+                pose = compose(pose, a, b)
+            dt = step.controls[:, 2].sum()
+            c, s = np.cos(prev_truth[2]), np.sin(prev_truth[2])
+            d = step.truth[:2] - prev_truth[:2]
+            true_fwd = c * d[0] + s * d[1]
+            dd = pose[:2] - prev_truth[:2]
+            odo_fwd = c * dd[0] + s * dd[1]
+            if dt > 0.5 * args.window:
+                e_ds.append((odo_fwd - true_fwd) / np.sqrt(dt))
+                e_dth.append(wrap_angle(pose[2] - step.truth[2]) / np.sqrt(dt))
+                v_abs.append(abs(ds.sum()) / dt)
+                w_abs.append(abs(dth.sum()) / dt)
+            if len(step.z):
+                zhat = RangeBearing().predict(step.truth[None], src.landmarks()[np.searchsorted(
+                    src.landmark_ids(), step.ids)])
+                e_r.extend(step.z[:, 0] - zhat[:, 0])
+                e_b.extend(wrap_angle(step.z[:, 1] - zhat[:, 1]))
+                rng_all.extend(step.z[:, 0])
+                brg_all.extend(step.z[:, 1])
+            prev_truth = step.truth
+    e_ds, e_dth, v_abs, w_abs = map(np.array, (e_ds, e_dth, v_abs, w_abs))
+    e_r, e_b = np.array(e_r), np.array(e_b)
+    print(f"odometry, {len(e_ds)} windows of {args.window} s, all robots")
+    print(f"  forward error per sqrt(s): std {e_ds.std():.4f} m, mean {e_ds.mean():+.4f}; robust std "
+          f"{1.4826 * np.median(np.abs(e_ds - np.median(e_ds))):.4f}")
+    print(f"  heading error per sqrt(s): std {e_dth.std():.4f} rad, mean {e_dth.mean():+.4f}; robust std "
+          f"{1.4826 * np.median(np.abs(e_dth - np.median(e_dth))):.4f}")
+    for name, e, mag in (("v", e_ds, v_abs), ("w", e_dth, w_abs)):
+        A = np.column_stack([np.ones_like(mag), mag])
+        coef, *_ = np.linalg.lstsq(A, np.abs(e) * np.sqrt(np.pi / 2), rcond=None)
+        print(f"  |error| ~ a + b |{name}|: a = {coef[0]:.4f}, b = {coef[1]:.4f}")
+    print(f"measurements: {len(e_r)}")
+    for name, e in (("range [m]", e_r), ("bearing [rad]", e_b)):
+        mad = 1.4826 * np.median(np.abs(e - np.median(e)))
+        q = np.percentile(np.abs(e), [50, 90, 99])
+        print(f"  {name}: std {e.std():.4f}, robust std {mad:.4f}, median {np.median(e):+.4f}, "
+              f"|e| 50/90/99% {q[0]:.3f}/{q[1]:.3f}/{q[2]:.3f}")
+    print(f"  range seen: {np.min(rng_all):.2f}..{np.max(rng_all):.2f} m; bearing {np.min(brg_all):.2f}.."
+          f"{np.max(brg_all):.2f} rad")
+
+
+if __name__ == "__main__":
+    main()

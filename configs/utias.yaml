@@ -1,0 +1,32 @@
+# UTIAS MRCLAM Dataset 6 (any of its five robots): known data association, unicycle odometry.
+# Noise fitted once for all robots with benchmarks/fit_utias_noise.py (docs/accuracy.md says how).
+seed: 1
+source:
+  kind: utias
+  path: ../shared/datasets/utias-mrclam/MRCLAM_Dataset6
+  robot: 1
+  max_step_s: 0.5
+motion:
+  model: unicycle
+  noise_abs: [0.005, 0.03]     # std of (v [m/s], w [rad/s]) over a 1 s reading
+  noise_rel: [0.2, 0.2]
+measurement:
+  model: range_bearing
+  sigma_range: 0.15
+  sigma_bearing_deg: 1.2
+  max_range: 6.0
+  fov_deg: 70
+filter:
+  particles: 100
+  map_capacity: 20
+  existence_miss: 0            # the camera misses landmarks it faces; never remove them
+  association:
+    method: known
+    gate_chi2: 16.0            # reject sightings beyond 4 sigma (wrong barcodes, occlusions)
+  resampling:
+    scheme: systematic
+    threshold: 0.5
+backends:
+  default: numpy
+output:
+  particles_every: 5
