@@ -16,7 +16,7 @@ from slamcore.backend import Backend, FilterSpec
 from slamcore.blocks import BLOCK_NAMES, StepInputs
 from slamcore.config import RunConfig, describe_validation_error, dump_config
 from slamcore.errors import ConfigError, RunError
-from slamcore.metrics import ate_rmse, map_rmse, pose_to_tum_row, write_tum
+from slamcore.metrics import apply_se2, ate_rmse, map_rmse, pose_to_tum_row, reference_errors, write_tum
 from slamcore.models.motion import integrate
 from slamcore.plugins import Registry, get_registry
 from slamcore.scheduler import Scheduler
@@ -201,6 +201,21 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
     dr_arr = np.array(dr).reshape(-1, 3)
     truth_arr = np.array(truth).reshape(-1, 3) if truth and len(truth) == len(est) else None
     summary = make_summary(cfg, sched, est_arr, truth_arr, dr_arr, wall, resamples, drops)
+    extras: dict[str, Any] = {"observations": observations}
+    ref = source.reference()
+    if ref is not None and len(est_arr) > 1:
+        err, T = reference_errors(t_arr, est_arr, ref[0], ref[1], source.align_reference)
+        dr_err, _ = reference_errors(t_arr, dr_arr, ref[0], ref[1], source.align_reference)
+        if len(err):
+            summary["ate_rmse_m"] = float(np.sqrt(np.mean(np.sum(err**2, 1))))
+            summary["dead_reckoning_ate_rmse_m"] = float(np.sqrt(np.mean(np.sum(dr_err**2, 1))))
+            summary["ate_aligned"] = source.align_reference
+            summary["max_error_jump_m"] = float(np.max(np.linalg.norm(np.diff(err, axis=0), axis=1), initial=0.0))
+            xy = np.column_stack([ref[1], np.zeros(len(ref[0]))])
+            if T is not None:  # the reference drawn in the estimate's frame
+                c, s = np.cos(T[2]), np.sin(T[2])
+                xy = apply_se2(np.array([-(c * T[0] + s * T[1]), s * T[0] - c * T[1], -T[2]]), xy)
+            extras["reference"] = (ref[0], xy)
     true_lm = source.landmarks()
     if true_lm is not None and len(est_arr):
         sched.fetch("lm_mean", "lm_cov", "lm_id", "log_weight")
@@ -211,7 +226,7 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
     if error:
         summary["error"] = error
     result = RunResult(t_arr, est_arr, truth_arr, dr_arr, summary, state, sched, source.landmarks(),
-                       interrupted, error, {"observations": observations})
+                       interrupted, error, extras)
     if recorder is not None:
         recorder.close(summary, sched)
     if out_dir is not None:
@@ -245,8 +260,12 @@ def make_summary(cfg, sched: Scheduler, est, truth, dr, wall, resamples, drops) 
 
 
 def write_outputs(result: RunResult, out_dir: Path, cfg: RunConfig) -> None:
-    if result.truth is not None:
-        write_tum(out_dir / "groundtruth.tum", result.times, result.truth)
+    truth = result.truth
+    if truth is not None:
+        write_tum(out_dir / "groundtruth.tum", result.times, truth)
+    elif "reference" in result.extras:
+        t_ref, truth = result.extras["reference"]
+        write_tum(out_dir / "groundtruth.tum", t_ref, truth)
     write_tum(out_dir / "dead_reckoning.tum", result.times, result.dead_reckoning)
     (out_dir / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")
     if cfg.output.plot and len(result.estimate):
@@ -259,5 +278,5 @@ def write_outputs(result: RunResult, out_dir: Path, cfg: RunConfig) -> None:
         title = f"{s['steps']} steps, {s['particles']} particles"
         if "ate_rmse_m" in s:
             title += f", ATE {s['ate_rmse_m']:.3f} m (dead reckoning {s['dead_reckoning_ate_rmse_m']:.3f} m)"
-        plot_run(out_dir / "trajectory.png", result.estimate, result.truth, result.dead_reckoning, lm_mean, lm_cov,
+        plot_run(out_dir / "trajectory.png", result.estimate, truth, result.dead_reckoning, lm_mean, lm_cov,
                  result.true_landmarks, title)

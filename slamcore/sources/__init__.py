@@ -28,6 +28,24 @@ class Step:
     truth: np.ndarray | None = None  # (3,)
 
 
+def piecewise_controls(tau: np.ndarray, values: np.ndarray, t0: float, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rate readings `values` (n, 2) taken at times `tau`, each holding until the next, cut into the steps ending
+    at times T (after start t0). Returns the rows (u1, u2, dt) of every step, concatenated, and the step bounds:
+    step k's controls are rows[bounds[k]:bounds[k + 1]]. Neighbouring pieces of one step under equal readings are
+    merged (rate noise scales with dt, so merging changes nothing but the number of rows)."""
+    cuts = np.unique(np.concatenate([tau[(tau > t0) & (tau < T[-1])], T, [t0]]))
+    start, end = cuts[:-1], cuts[1:]
+    reading = np.clip(np.searchsorted(tau, start, side="right") - 1, 0, len(tau) - 1)
+    step_of = np.searchsorted(T, end, side="left")
+    vw = values[reading]
+    new = np.ones(len(start), bool)
+    new[1:] = (step_of[1:] != step_of[:-1]) | np.any(vw[1:] != vw[:-1], axis=1)
+    first = np.nonzero(new)[0]
+    rows = np.column_stack([vw[first], np.add.reduceat(end - start, first)])
+    bounds = np.searchsorted(step_of[first], np.arange(len(T) + 1), side="left")
+    return rows, bounds
+
+
 class SourceOptions(BaseModel):
     """Base of a source's options (the `source` section without `kind`)."""
 
@@ -50,6 +68,14 @@ class Source:
 
     def landmarks(self) -> np.ndarray | None:
         """True landmark positions (N, 2), when known."""
+        return None
+
+    #: whether the reference trajectory is in its own frame (the ATE is then taken after SE(2) alignment)
+    align_reference = False
+
+    def reference(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """A ground-truth trajectory sampled at its own times, (t (N,), xy (N, 2)), for sources whose truth does
+        not come with every step (GPS); None otherwise."""
         return None
 
     def landmark_ids(self) -> np.ndarray | None:

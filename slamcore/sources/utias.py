@@ -2,9 +2,9 @@
 ground truth, surveyed landmarks. `source.kind: utias`.
 
 A step is made at every measurement time, and at least every `max_step_s` between them, so that the trajectory is
-sampled through gaps without sightings. The odometry is piecewise constant: reading i holds from its time to the
-next reading's, and is split exactly at step boundaries, so a step's controls integrate the whole interval in one
-FB1 pass. Barcodes are mapped to subject numbers (the landmark ids); sightings of the other robots are dropped.
+sampled through gaps without sightings; its controls are the piecewise-constant odometry over the step
+(`slamcore.sources.piecewise_controls`), integrated in one FB1 pass. Barcodes are mapped to subject numbers
+(the landmark ids); sightings of the other robots are dropped.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from pydantic import Field
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
 from slamcore.models.motion import wrap_angle
-from slamcore.sources import Source, SourceOptions, Step
+from slamcore.sources import Source, SourceOptions, Step, piecewise_controls
 
 ROBOT_SUBJECTS = range(1, 6)
 
@@ -109,22 +109,7 @@ class UtiasSource(Source):
     def steps(self) -> Iterator[Step]:
         t0 = self.window[0]
         T = self.step_times()
-        odo = self.odo
-        tau = odo[:, 0]
-        # segments between every reading time and step time, each under the latest reading before it
-        cuts = np.unique(np.concatenate([tau[(tau > t0) & (tau < T[-1])], T, [t0]]))
-        seg_start, seg_end = cuts[:-1], cuts[1:]
-        reading = np.clip(np.searchsorted(tau, seg_start, side="right") - 1, 0, len(tau) - 1)
-        step_of = np.searchsorted(T, seg_end, side="left")
-        # merge neighbouring segments of one step under equal readings (the rate noise scales with dt, so this
-        # changes nothing but the number of FB1 readings)
-        vw = odo[reading, 1:3]
-        new = np.ones(len(seg_start), bool)
-        new[1:] = (step_of[1:] != step_of[:-1]) | np.any(vw[1:] != vw[:-1], axis=1)
-        first = np.nonzero(new)[0]
-        controls = np.column_stack([vw[first], np.add.reduceat(seg_end - seg_start, first)])
-        step_of = step_of[first]
-        bounds = np.searchsorted(step_of, np.arange(len(T) + 1), side="left")
+        controls, bounds = piecewise_controls(self.odo[:, 0], self.odo[:, 1:3], t0, T)
         mt = self.meas[:, 0]
         mb = np.searchsorted(mt, T, side="left")
         me = np.searchsorted(mt, T, side="right")

@@ -1,0 +1,36 @@
+# Victoria Park: unknown data association, Ackermann model with the ACFR vehicle geometry, trees as landmarks.
+seed: 1
+source:
+  kind: victoria_park
+  path: ../shared/datasets/victoria-park
+  max_step_s: 1.0
+  max_range: 30.0
+motion:
+  model: ackermann
+  wheelbase: 2.83          # L [m]
+  encoder_offset: 0.76     # H [m], the rear-left wheel's encoder from the centre line
+  noise_abs: [0.5, 0.04]   # std of (speed [m/s], steering [rad]) over a 1 s reading
+  noise_rel: [0.05, 0.0]
+measurement:
+  model: range_bearing
+  sigma_range: 0.7
+  sigma_bearing_deg: 2.0
+  max_range: 30.0
+  fov_deg: 180
+  offset: [3.78, 0.50, 0.0]  # laser a ahead of the rear axle, b to the left
+filter:
+  particles: 100
+  map_capacity: 400
+  existence_initial: 2
+  existence_miss: 1
+  association:
+    method: ml
+    new_landmark_p: 0.0005
+  resampling:
+    scheme: systematic
+    threshold: 0.5
+backends:
+  default: numpy
+output:
+  particles_every: 10
+  landmarks_every: 50

@@ -1,0 +1,80 @@
+"""Victoria Park (Guivant and Nebot, ACFR, 2001): a car in a park, trees as landmarks, GPS as ground truth.
+`source.kind: victoria_park`, `source.path` = the victoria-park folder (with rfsslam_ascii/).
+
+Inputs: rear-left wheel speed and steering (the Ackermann model's u1, u2), piecewise constant between readings;
+observations: the pre-extracted trees of rfsslam_ascii/measurements.dat (range, bearing about the laser's
+forward axis, diameter), one step per laser time with trees and at least every `max_step_s`; no landmark ids
+(unknown association). GPS fixes are the reference trajectory: the ATE is taken at GPS times, SE(2)-aligned.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+from pydantic import Field
+
+from slamcore.hookspecs import hookimpl
+from slamcore.sources import Source, SourceOptions, Step, piecewise_controls
+from slamcore.sources.utias import load_table
+
+
+class VictoriaParkOptions(SourceOptions):
+    kind: str = Field("victoria_park", description="this source")
+    path: str = Field(..., description="the victoria-park folder (holding rfsslam_ascii/)")
+    start_s: float = Field(0.0, ge=0, description="skip this much of the run [s]")
+    duration_s: float | None = Field(None, gt=0, description="use this much of it [s] (default: all)")
+    max_step_s: float = Field(1.0, gt=0, description="longest step without a detection [s]")
+    max_range: float = Field(30.0, gt=0, description="drop detections farther than this [m]")
+
+
+class VictoriaParkSource(Source):
+    kind = "victoria_park"
+    Options = VictoriaParkOptions
+    align_reference = True
+
+    def __init__(self, options: VictoriaParkOptions, config):
+        super().__init__(options, config)
+        root = Path(options.path) / "rfsslam_ascii"
+        self.inputs = load_table(root / "inputs.dat", 3)
+        meas = load_table(root / "measurements.dat", 4)
+        self.gps = load_table(root / "gps.dat", 3)
+        meas = meas[meas[:, 1] <= options.max_range]
+        meas[:, 2] -= np.pi / 2  # 0..pi in the laser frame -> about the laser's forward axis
+        self.meas = meas
+        t0 = self.inputs[0, 0] + options.start_s
+        t1 = self.inputs[-1, 0] if options.duration_s is None else min(self.inputs[-1, 0], t0 + options.duration_s)
+        self.window = (t0, t1)
+
+    def initial_pose(self) -> np.ndarray:
+        return np.zeros(3)
+
+    def reference(self) -> tuple[np.ndarray, np.ndarray]:
+        """GPS fixes inside the run's window: times (N,) and positions (N, 2)."""
+        t0, t1 = self.window
+        keep = (self.gps[:, 0] >= t0) & (self.gps[:, 0] <= t1)
+        return self.gps[keep, 0], self.gps[keep, 1:3]
+
+    def step_times(self) -> np.ndarray:
+        t0, t1 = self.window
+        mt = np.unique(self.meas[(self.meas[:, 0] > t0) & (self.meas[:, 0] <= t1), 0])
+        edges = np.concatenate([[t0], mt, [t1] if (not mt.size or mt[-1] < t1) else []])
+        gaps = np.diff(edges)
+        extra = [a + (b - a) * np.arange(1, n + 1) / (n + 1)
+                 for a, b, n in zip(edges[:-1], edges[1:], np.ceil(gaps / self.options.max_step_s).astype(int) - 1,
+                                    strict=True) if n > 0]
+        return np.unique(np.concatenate([edges[1:], *extra]))
+
+    def steps(self) -> Iterator[Step]:
+        T = self.step_times()
+        controls, bounds = piecewise_controls(self.inputs[:, 0], self.inputs[:, 1:3], self.window[0], T)
+        mt = self.meas[:, 0]
+        mb, me = np.searchsorted(mt, T, side="left"), np.searchsorted(mt, T, side="right")
+        for k, t in enumerate(T):
+            yield Step(t=float(t), controls=controls[bounds[k]:bounds[k + 1]], z=self.meas[mb[k]:me[k], 1:3])
+
+
+@hookimpl
+def register_sources(register):
+    register(VictoriaParkSource)
