@@ -205,12 +205,17 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
     ref = source.reference()
     if ref is not None and len(est_arr) > 1:
         err, T = reference_errors(t_arr, est_arr, ref[0], ref[1], source.align_reference)
+        inside = (ref[0] >= t_arr[0]) & (ref[0] <= t_arr[-1])
+        ref_xy = ref[1][inside]
         dr_err, _ = reference_errors(t_arr, dr_arr, ref[0], ref[1], source.align_reference)
         if len(err):
             summary["ate_rmse_m"] = float(np.sqrt(np.mean(np.sum(err**2, 1))))
             summary["dead_reckoning_ate_rmse_m"] = float(np.sqrt(np.mean(np.sum(dr_err**2, 1))))
             summary["ate_aligned"] = source.align_reference
-            summary["max_error_jump_m"] = float(np.max(np.linalg.norm(np.diff(err, axis=0), axis=1), initial=0.0))
+            # divergence check: how much more (or less) the estimate moved than the reference between two fixes
+            moved = np.linalg.norm(np.diff(err + ref_xy, axis=0), axis=1)
+            summary["max_jump_m"] = float(np.max(np.abs(moved - np.linalg.norm(np.diff(ref_xy, axis=0), axis=1)),
+                                                 initial=0.0))
             xy = np.column_stack([ref[1], np.zeros(len(ref[0]))])
             if T is not None:  # the reference drawn in the estimate's frame
                 c, s = np.cos(T[2]), np.sin(T[2])

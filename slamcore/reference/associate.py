@@ -13,6 +13,13 @@ from slamcore.reference.linalg import inv_sym2, loglik2, quad2, quad23, sym2, sy
 from slamcore.state import FREE, GATED, IGNORED, NEW, ParticleSet
 
 
+def used_slots(lm_id: np.ndarray) -> int:
+    """1 + the highest slot any particle occupies: FB4 fills the lowest free slots, so maps are packed at the
+    front and the slots beyond this need no work."""
+    occupied = np.nonzero((lm_id != FREE).any(axis=0))[0]
+    return int(occupied[-1]) + 1 if occupied.size else 0
+
+
 def known(lm_id: np.ndarray, ids: np.ndarray) -> np.ndarray:
     """Slot of each id in each particle's map (NEW where absent); repeated or negative ids are IGNORED."""
     M, K = lm_id.shape[0], ids.size
@@ -58,13 +65,17 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
         return {}
     meas = spec.measurement
     q0, q1 = np.diag(meas.Q)
+    n = used_slots(st["lm_id"])
+    if n == 0:
+        st["assoc"] = np.full((M, K), NEW, np.int32)
+        return {}
     pp = st["pose_pred"][:, None, :]
-    lm = st["lm_mean"]
-    zr, zb, Hm, Hs = meas.terms(pp[..., 0], pp[..., 1], pp[..., 2], lm[..., 0], lm[..., 1])  # (M, L)
+    lm = st["lm_mean"][:, :n]
+    zr, zb, Hm, Hs = meas.terms(pp[..., 0], pp[..., 1], pp[..., 2], lm[..., 0], lm[..., 1])  # (M, n)
     R = tuple(c[:, None] for c in sym3(st["pose_cov"]))
-    a, b = quad23(Hs, R), quad2(Hm, sym2(st["lm_cov"]))
+    a, b = quad23(Hs, R), quad2(Hm, sym2(st["lm_cov"][:, :n]))
     S = (a[0] + b[0] + q0, a[1] + b[1], a[2] + b[2] + q1)
-    available = st["lm_id"] != FREE
+    available = st["lm_id"][:, :n] != FREE
     log_p0 = np.log(spec.new_landmark_p)
     assoc = np.empty((M, K), np.int32)
     rows = np.arange(M)

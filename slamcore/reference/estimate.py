@@ -7,6 +7,7 @@ import numpy as np
 from slamcore.backend import FilterSpec
 from slamcore.blocks import StepInputs
 from slamcore.models.motion import wrap_angle
+from slamcore.reference.associate import used_slots
 from slamcore.reference.innovation import innovation_terms
 from slamcore.reference.linalg import LOG_2PI_SQ, inv_sym2, loglik2, quad2
 from slamcore.reference.slots import scatter
@@ -20,7 +21,7 @@ def visible_slots(meas, pose: np.ndarray, lm_mean: np.ndarray) -> np.ndarray:
     in the CPU cache (2.5x faster than on the whole (M, L) set at 4096 x 64)."""
     M, L = lm_mean.shape[:2]
     out = np.empty((M, L), bool)
-    step = max(1, CACHE_BLOCK // L)
+    step = max(1, CACHE_BLOCK // max(L, 1))
     for a in range(0, M, step):
         p, lm = pose[a : a + step], lm_mean[a : a + step]
         out[a : a + step] = meas.visible(p[:, 0:1], p[:, 1:2], p[:, 2:3], lm[..., 0], lm[..., 1])
@@ -79,15 +80,17 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
     if K and spec.association == "ml":
         n_new = (assoc == NEW).sum(1)
         st["log_weight"] = st["log_weight"] + n_new * np.log(spec.new_landmark_p)
-    occupied = st["lm_id"] != FREE
-    visible = visible_slots(meas, st["pose"], lm_mean) & occupied
-    exist = st["lm_exist"]
+    n = used_slots(st["lm_id"])
+    occupied = st["lm_id"][:, :n] != FREE
+    visible = visible_slots(meas, st["pose"], lm_mean[:, :n]) & occupied
+    hit, seen = hit[:, :n], seen[:, :n]
+    exist = st["lm_exist"][:, :n]
     exist += hit
     exist -= spec.existence_miss * (visible & ~hit & ~seen)
     gone = occupied & (exist < 0)
     removed = int(np.count_nonzero(gone))
     if removed:
-        st["lm_id"][gone] = FREE
+        st["lm_id"][:, :n][gone] = FREE
         exist[gone] = 0
         st["lm_count"] = (occupied & ~gone).sum(1)
     return {"removed": removed}

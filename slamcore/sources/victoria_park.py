@@ -20,6 +20,17 @@ from slamcore.sources import Source, SourceOptions, Step, piecewise_controls
 from slamcore.sources.utias import load_table
 
 
+def drop_gps_outliers(gps: np.ndarray, max_speed: float) -> np.ndarray:
+    """Keep the fixes reachable from the previous kept fix at `max_speed` (the log has multipath jumps of 100 m)."""
+    keep = [0]
+    for i in range(1, len(gps)):
+        j = keep[-1]
+        dt = max(gps[i, 0] - gps[j, 0], 1e-3)
+        if np.hypot(*(gps[i, 1:] - gps[j, 1:])) <= max_speed * dt + 1.0:
+            keep.append(i)
+    return gps[keep]
+
+
 class VictoriaParkOptions(SourceOptions):
     kind: str = Field("victoria_park", description="this source")
     path: str = Field(..., description="the victoria-park folder (holding rfsslam_ascii/)")
@@ -27,6 +38,7 @@ class VictoriaParkOptions(SourceOptions):
     duration_s: float | None = Field(None, gt=0, description="use this much of it [s] (default: all)")
     max_step_s: float = Field(1.0, gt=0, description="longest step without a detection [s]")
     max_range: float = Field(30.0, gt=0, description="drop detections farther than this [m]")
+    gps_max_speed: float = Field(15.0, gt=0, description="drop GPS fixes that imply a faster move [m/s]")
 
 
 class VictoriaParkSource(Source):
@@ -39,7 +51,7 @@ class VictoriaParkSource(Source):
         root = Path(options.path) / "rfsslam_ascii"
         self.inputs = load_table(root / "inputs.dat", 3)
         meas = load_table(root / "measurements.dat", 4)
-        self.gps = load_table(root / "gps.dat", 3)
+        self.gps = drop_gps_outliers(load_table(root / "gps.dat", 3), options.gps_max_speed)
         meas = meas[meas[:, 1] <= options.max_range]
         meas[:, 2] -= np.pi / 2  # 0..pi in the laser frame -> about the laser's forward axis
         self.meas = meas

@@ -1,0 +1,86 @@
+"""Real data with ground truth (UTIAS MRCLAM, Victoria Park), found through SLAMCORE_DATA.
+
+Short spans, so that CI runs them; they do not skip when CI is set.
+"""
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+DATA = Path(os.environ.get("SLAMCORE_DATA", Path(__file__).resolve().parents[2] / "shared" / "datasets"))
+UTIAS = DATA / "utias-mrclam" / "MRCLAM_Dataset6"
+VP = DATA / "victoria-park"
+
+
+def need(path: Path) -> Path:
+    if not path.exists():
+        if os.environ.get("CI"):
+            pytest.fail(f"{path} is missing in CI (SLAMCORE_DATA={DATA})")
+        pytest.skip(f"{path} not found; set SLAMCORE_DATA")
+    return path
+
+
+def summary(out: Path) -> dict:
+    return json.loads((out / "summary.json").read_text())
+
+
+def test_utias_robot1_beats_dead_reckoning(cli, tmp_path):
+    out = tmp_path / "u"
+    r = cli("run", "configs/utias.yaml", "--out", str(out), "--set", f"source.path={need(UTIAS)}",
+            "--set", "source.duration_s=120", "--set", "output.plot=false")
+    assert r.returncode == 0, r.stderr
+    s = summary(out)
+    # 120 s of robot 1 against Vicon, no alignment (the run starts at the first ground-truth pose)
+    assert s["ate_rmse_m"] < 0.35 and s["ate_rmse_m"] < s["dead_reckoning_ate_rmse_m"]
+    assert s["map_landmarks"] >= 4 and s["map_rmse_m"] < 1.5
+
+
+def test_utias_folder_and_its_import_give_the_same_run(cli, tmp_path):
+    args = ("--set", f"source.path={need(UTIAS)}", "--set", "source.duration_s=60", "--set", "output.plot=false")
+    mcap = tmp_path / "r1.mcap"
+    r = cli("import", "utias", str(UTIAS), "--robot", "1", "-o", str(mcap), "--config", "configs/utias.yaml",
+            "--set", "source.duration_s=60")
+    assert r.returncode == 0, r.stderr
+    assert cli("run", "configs/utias.yaml", "--out", str(tmp_path / "folder"), *args).returncode == 0
+    r = cli("replay", str(mcap), "--config", "configs/utias.yaml", "--out", str(tmp_path / "mcap"),
+            "--set", "output.plot=false")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "folder" / "trajectory.tum").read_bytes() == (tmp_path / "mcap" / "trajectory.tum").read_bytes()
+    info = cli("info", str(mcap))
+    assert info.returncode == 0 and "/observations" in info.stdout and "kind: utias" in info.stdout
+
+
+@pytest.mark.parametrize("damage,message", [
+    ("missing", "Robot1_Measurement.dat: missing"),
+    ("malformed", "Robot1_Odometry.dat: malformed"),
+    ("backwards", "time goes backwards"),
+])
+def test_a_broken_dataset_folder_names_the_file(cli, tmp_path, damage, message):
+    folder = tmp_path / "MRCLAM"
+    shutil.copytree(need(UTIAS), folder)
+    if damage == "missing":
+        (folder / "Robot1_Measurement.dat").unlink()
+    elif damage == "malformed":
+        with open(folder / "Robot1_Odometry.dat", "a") as f:
+            f.write("1248444999.0 abc 0.1\n")
+    else:
+        lines = (folder / "Robot1_Groundtruth.dat").read_text().splitlines()
+        lines[10], lines[11] = lines[11], lines[10]
+        (folder / "Robot1_Groundtruth.dat").write_text("\n".join(lines) + "\n")
+    r = cli("run", "configs/utias.yaml", "--set", f"source.path={folder}")
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and message in lines[0], r.stderr
+
+
+def test_victoria_park_unknown_association_tracks_gps(cli, tmp_path):
+    out = tmp_path / "vp"
+    r = cli("run", "configs/victoria_park.yaml", "--out", str(out), "--set", f"source.path={need(VP)}",
+            "--set", "source.duration_s=300", "--set", "output.plot=false", "--set", "output.particles_every=0")
+    assert r.returncode == 0, r.stderr
+    s = summary(out)
+    # the first 300 s against GPS, SE(2)-aligned: dead reckoning drifts by tens of metres
+    assert s["ate_aligned"] and s["ate_rmse_m"] < 8.0 and s["ate_rmse_m"] < 0.5 * s["dead_reckoning_ate_rmse_m"]
+    assert s["max_jump_m"] < 5.0
