@@ -141,12 +141,10 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
     recorder = None
     if out_dir is not None and cfg.output.mcap:
         from slamcore import __version__
-        from slamcore.record.writer import RunRecorder
+        from slamcore.record.writer import RunRecorder, source_metadata
 
-        landmarks = source.landmarks()
-        meta = {"kind": cfg.source.kind, "initial_pose": np.asarray(start, float).tolist(),
-                "landmarks": None if landmarks is None else np.asarray(landmarks, float).tolist()}
-        recorder = RunRecorder(out_dir / "run.mcap", dump_config(cfg), cfg.output, meta, __version__)
+        recorder = RunRecorder(out_dir / "run.mcap", dump_config(cfg), cfg.output, source_metadata(cfg, source),
+                               __version__)
     known = [n for n in (cfg.steps, getattr(source.options, "steps", None)) if n]
     total = min(known) if known else None
     if progress is None:

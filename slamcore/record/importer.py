@@ -10,7 +10,7 @@ from slamcore import __version__
 from slamcore.blocks import StepInputs
 from slamcore.config import RunConfig, dump_config
 from slamcore.plugins import get_registry
-from slamcore.record.writer import RunRecorder
+from slamcore.record.writer import RunRecorder, source_metadata
 
 
 def import_source(cfg: RunConfig, output: str | Path) -> int:
@@ -18,9 +18,7 @@ def import_source(cfg: RunConfig, output: str | Path) -> int:
     from slamcore.run import open_source
 
     source = open_source(cfg, get_registry())
-    landmarks = source.landmarks()
-    meta = {"kind": cfg.source.kind, "initial_pose": np.asarray(source.initial_pose(), float).tolist(),
-            "landmarks": None if landmarks is None else np.asarray(landmarks, float).tolist()}
+    meta = source_metadata(cfg, source)
     rec = RunRecorder(output, dump_config(cfg), cfg.output, meta, __version__)
     n = 0
     for k, step in enumerate(source.steps()):

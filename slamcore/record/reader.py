@@ -76,6 +76,7 @@ class RecordedLog:
     initial_pose: np.ndarray
     landmarks: np.ndarray | None
     summary: dict[str, Any] | None
+    source: dict[str, Any]
 
     def steps(self) -> Iterator[Step]:
         """The recorded steps, in order, with their exact inputs."""
@@ -132,7 +133,7 @@ def read_log(path: str | Path) -> RecordedLog:
     return RecordedLog(p, meta.get(ch.METADATA_RUN, {}).get("config"),
                        np.asarray(src.get("initial_pose", [0.0, 0.0, 0.0]), float),
                        None if landmarks is None else np.asarray(landmarks, float).reshape(-1, 2),
-                       None if summ is None else json.loads(summ))
+                       None if summ is None else json.loads(summ), src)
 
 
 def info(path: str | Path) -> dict[str, Any]:

@@ -22,6 +22,16 @@ PROTOBUF = {ch.POSE: "PoseInFrame", ch.PARTICLES: "PosesInFrame", ch.PATH: "Pose
 JSON = {ch.ODOMETRY: "slamcore.Odometry", ch.OBSERVATIONS: "slamcore.Observations", ch.TIMING: "slamcore.Timing"}
 
 
+def source_metadata(cfg, source) -> dict[str, Any]:
+    """What a log keeps of its source besides the steps: initial pose, true landmarks, reference trajectory."""
+    landmarks, ids, ref = source.landmarks(), source.landmark_ids(), source.reference()
+    return {"kind": cfg.source.kind, "initial_pose": np.asarray(source.initial_pose(), float).tolist(),
+            "landmarks": None if landmarks is None else np.asarray(landmarks, float).tolist(),
+            "landmark_ids": None if ids is None else np.asarray(ids).tolist(),
+            "reference": None if ref is None else np.column_stack([ref[0], ref[1]]).tolist(),
+            "align_reference": bool(source.align_reference)}
+
+
 def ns(t: float) -> int:
     return max(0, int(round(t * 1e9)))
 

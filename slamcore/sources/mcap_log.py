@@ -31,6 +31,21 @@ class McapSource(Source):
     def landmarks(self) -> np.ndarray | None:
         return self.log.landmarks
 
+    def landmark_ids(self) -> np.ndarray | None:
+        ids = self.log.source.get("landmark_ids")
+        return super().landmark_ids() if ids is None else np.asarray(ids)
+
+    def reference(self) -> tuple[np.ndarray, np.ndarray] | None:
+        ref = self.log.source.get("reference")
+        if ref is None:
+            return None
+        a = np.asarray(ref, float).reshape(-1, 3)
+        return a[:, 0], a[:, 1:3]
+
+    @property
+    def align_reference(self) -> bool:  # type: ignore[override]
+        return bool(self.log.source.get("align_reference", False))
+
     def steps(self) -> Iterator[Step]:
         return self.log.steps()
 
