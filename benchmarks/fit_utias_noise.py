@@ -3,8 +3,9 @@
     python benchmarks/fit_utias_noise.py $SLAMCORE_DATA/utias-mrclam/MRCLAM_Dataset6
 
 Odometry: over windows of `--window` seconds, the displacement and rotation that the odometry integrates against
-those of the Vicon ground truth; the error's standard deviation divided by sqrt(window) is the 1 s noise of the
-rates (the model's convention), also as a fraction of |v| and |w|. Measurements: range and bearing against the
+those of the Vicon ground truth: first the least-squares scale of each (`motion.scale`), then the error's standard
+deviation divided by sqrt(window), the 1 s noise of the rates (the model's convention), also as a fraction of |v|
+and |w|. Measurements: range and bearing against the
 values predicted from the ground-truth pose and the surveyed landmarks. One fit for all five robots.
 """
 
@@ -26,6 +27,7 @@ def main() -> None:
     ap.add_argument("--window", type=float, default=1.0)
     args = ap.parse_args()
     e_ds, e_dth, v_abs, w_abs, e_r, e_b, rng_all, brg_all = [], [], [], [], [], [], [], []
+    odo_s, true_s, odo_t, true_t, win_dt = [], [], [], [], []
     for robot in range(1, 6):
         src = UtiasSource(UtiasOptions(path=args.path, robot=robot, max_step_s=args.window),
                           SimpleNamespace(seed=0))
@@ -43,6 +45,11 @@ def main() -> None:
             dd = pose[:2] - prev_truth[:2]
             odo_fwd = c * dd[0] + s * dd[1]
             if dt > 0.5 * args.window:
+                win_dt.append(dt)
+                odo_s.append(odo_fwd)
+                true_s.append(true_fwd)
+                odo_t.append(dth.sum())
+                true_t.append(wrap_angle(step.truth[2] - prev_truth[2]))
                 e_ds.append((odo_fwd - true_fwd) / np.sqrt(dt))
                 e_dth.append(wrap_angle(pose[2] - step.truth[2]) / np.sqrt(dt))
                 v_abs.append(abs(ds.sum()) / dt)
@@ -56,6 +63,13 @@ def main() -> None:
                 brg_all.extend(step.z[:, 1])
             prev_truth = step.truth
     e_ds, e_dth, v_abs, w_abs = map(np.array, (e_ds, e_dth, v_abs, w_abs))
+    odo_s, true_s, odo_t, true_t = map(np.array, (odo_s, true_s, odo_t, true_t))
+    sv = float(odo_s @ true_s / (odo_s @ odo_s))
+    sw = float(odo_t @ true_t / (odo_t @ odo_t))
+    print(f"odometry scale (true = scale * odometry): v {sv:.3f}, w {sw:.3f}  (motion.scale)")
+    root_dt = np.array(win_dt) ** 0.5
+    e_ds = (sv * odo_s - true_s) / root_dt  # the errors left after calibration, per sqrt(s)
+    e_dth = wrap_angle(sw * odo_t - true_t) / root_dt
     e_r, e_b = np.array(e_r), np.array(e_b)
     print(f"odometry, {len(e_ds)} windows of {args.window} s, all robots")
     print(f"  forward error per sqrt(s): std {e_ds.std():.4f} m, mean {e_ds.mean():+.4f}; robust std "

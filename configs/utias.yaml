@@ -8,8 +8,9 @@ source:
   max_step_s: 0.5
 motion:
   model: unicycle
-  noise_abs: [0.005, 0.03]     # std of (v [m/s], w [rad/s]) over a 1 s reading
-  noise_rel: [0.2, 0.2]
+  scale: [0.90, 0.89]          # the odometry overstates speed and turn rate by ~10% (fitted over all robots)
+  noise_abs: [0.01, 0.02]      # std of (v [m/s], w [rad/s]) over a 1 s reading, left after calibration
+  noise_rel: [0.1, 0.16]
 measurement:
   model: range_bearing
   sigma_range: 0.15

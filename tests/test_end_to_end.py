@@ -88,3 +88,6 @@ def test_ctrl_c_ends_the_run_cleanly_with_its_files(tmp_path):
     assert "Traceback" not in stderr and "interrupted" in stdout
     s = json.loads((out / "summary.json").read_text())
     assert s["interrupted"] and s["steps"] == len(tum.read_text().splitlines()) > 0
+    from slamcore.record.reader import info
+
+    assert info(out / "run.mcap")["summary"]  # the log was closed: summary section and metadata written

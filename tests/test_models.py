@@ -36,7 +36,8 @@ def test_range_bearing_inverse_inverts_predict():
 
 
 @pytest.mark.parametrize("model,u", [(DiffDrive(), [0.1, 0.13, 0.05]), (Unicycle(), [1.2, 0.4, 0.05]),
-                                     (Ackermann(), [3.0, 0.12, 0.05])])
+                                     (Ackermann(), [3.0, 0.12, 0.05]),
+                                     (Unicycle(scale=(0.9, 0.85)), [1.2, 0.4, 0.05])])
 def test_displacement_jacobian_and_inverse(model, u):
     u = np.array(u)
     J = model.displacement_jacobian(u)

@@ -60,15 +60,38 @@ class _Motion(BaseModel):
             std = std / np.sqrt(np.maximum(u[..., 2:3], 1e-9))
         return std
 
+    scale: tuple[float, float] = Field((1.0, 1.0), description="calibration: true (u1, u2) = scale * reading")
+
+    def _calibrated(self, u: np.ndarray) -> np.ndarray:
+        if self.scale == (1.0, 1.0):
+            return u
+        c = np.array(u, dtype=float, copy=True)
+        c[..., 0] *= self.scale[0]
+        c[..., 1] *= self.scale[1]
+        return c
+
     def displacement(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        raise NotImplementedError
+        """(delta_s, delta_theta) of readings (..., 3), after calibration."""
+        return self._displacement(self._calibrated(u))
 
     def displacement_jacobian(self, u: np.ndarray) -> np.ndarray:
-        """d(delta_s, delta_theta) / d(u1, u2), shape (..., 2, 2)."""
-        raise NotImplementedError
+        """d(delta_s, delta_theta) / d(u1, u2) of the readings, shape (..., 2, 2)."""
+        return self._jacobian(self._calibrated(u)) * np.asarray(self.scale)
 
     def controls(self, ds: np.ndarray, dth: np.ndarray, dt: np.ndarray) -> np.ndarray:
         """The readings (..., 3) that produce the displacement (the simulator's odometry)."""
+        u = self._controls(ds, dth, dt)
+        u[..., 0] /= self.scale[0]
+        u[..., 1] /= self.scale[1]
+        return u
+
+    def _displacement(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def _jacobian(self, u: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def _controls(self, ds: np.ndarray, dth: np.ndarray, dt: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
 
@@ -80,10 +103,10 @@ class DiffDrive(_Motion):
     noise_abs: tuple[float, float] = Field((0.0005, 0.0005), description=NOISE_ABS)
     noise_rel: tuple[float, float] = Field((0.05, 0.05), description=NOISE_REL)
 
-    def displacement(self, u):
+    def _displacement(self, u):
         return 0.5 * (u[..., 0] + u[..., 1]), (u[..., 1] - u[..., 0]) / self.track_width
 
-    def displacement_jacobian(self, u):
+    def _jacobian(self, u):
         b = self.track_width
         J = np.empty(u.shape[:-1] + (2, 2))
         J[..., 0, :] = 0.5
@@ -91,7 +114,7 @@ class DiffDrive(_Motion):
         J[..., 1, 1] = 1.0 / b
         return J
 
-    def controls(self, ds, dth, dt):
+    def _controls(self, ds, dth, dt):
         half = 0.5 * dth * self.track_width
         return np.stack([ds - half, ds + half, np.broadcast_to(dt, np.shape(ds))], axis=-1)
 
@@ -104,16 +127,16 @@ class Unicycle(_Motion):
     noise_abs: tuple[float, float] = Field((0.02, 0.02), description=NOISE_ABS)
     noise_rel: tuple[float, float] = Field((0.05, 0.05), description=NOISE_REL)
 
-    def displacement(self, u):
+    def _displacement(self, u):
         return u[..., 0] * u[..., 2], u[..., 1] * u[..., 2]
 
-    def displacement_jacobian(self, u):
+    def _jacobian(self, u):
         J = np.zeros(u.shape[:-1] + (2, 2))
         J[..., 0, 0] = u[..., 2]
         J[..., 1, 1] = u[..., 2]
         return J
 
-    def controls(self, ds, dth, dt):
+    def _controls(self, ds, dth, dt):
         return np.stack([ds / dt, dth / dt, np.broadcast_to(dt, np.shape(ds))], axis=-1)
 
 
@@ -134,11 +157,11 @@ class Ackermann(_Motion):
     def _vc(self, u):
         return u[..., 0] / (1.0 - np.tan(u[..., 1]) * self.encoder_offset / self.wheelbase)
 
-    def displacement(self, u):
+    def _displacement(self, u):
         vc = self._vc(u)
         return vc * u[..., 2], vc * u[..., 2] * np.tan(u[..., 1]) / self.wheelbase
 
-    def displacement_jacobian(self, u):
+    def _jacobian(self, u):
         L, H = self.wheelbase, self.encoder_offset
         v, s, dt = u[..., 0], u[..., 1], u[..., 2]
         t = np.tan(s)
@@ -154,7 +177,7 @@ class Ackermann(_Motion):
         J[..., 1, 1] = dt / L * (dvc_ds * t + vc * sec2)
         return J
 
-    def controls(self, ds, dth, dt):
+    def _controls(self, ds, dth, dt):
         L, H = self.wheelbase, self.encoder_offset
         ds = np.asarray(ds, float)
         t = np.divide(dth * L, ds, out=np.zeros_like(ds), where=np.abs(ds) > 1e-12)
