@@ -14,7 +14,7 @@ motion:
 measurement:
   model: range_bearing
   sigma_range: 0.15
-  sigma_bearing_deg: 1.2
+  sigma_bearing_deg: 5.0       # inflated from the fitted 0.5 deg: against particle depletion (docs/accuracy.md)
   max_range: 6.0
   fov_deg: 70
 filter:

@@ -13,8 +13,8 @@ motion:
   noise_rel: [0.05, 0.0]
 measurement:
   model: range_bearing
-  sigma_range: 0.7
-  sigma_bearing_deg: 2.0
+  sigma_range: 1.0
+  sigma_bearing_deg: 4.0
   max_range: 30.0
   fov_deg: 180
   offset: [3.78, 0.50, 0.0]  # laser a ahead of the rear axle, b to the left
