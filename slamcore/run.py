@@ -169,7 +169,7 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
             observations += z.shape[0]
             inputs = StepInputs(k, step.t, controls, z, step.ids)
             if recorder is not None:
-                recorder.inputs(inputs, step.truth)
+                recorder.inputs(inputs, step.truth, step.scans)
             outs = sched.step(inputs)
             resamples += bool(outs.get("resampled"))
             drops += int(outs.get("map_drops", 0))

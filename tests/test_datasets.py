@@ -75,6 +75,20 @@ def test_a_broken_dataset_folder_names_the_file(cli, tmp_path, damage, message):
     assert r.returncode == 2 and len(lines) == 1 and message in lines[0], r.stderr
 
 
+def test_victoria_park_import_logs_the_raw_laser_scans(cli, tmp_path):
+    from foxglove_schemas_protobuf.LaserScan_pb2 import LaserScan
+    from mcap.reader import make_reader
+
+    out = tmp_path / "vp.mcap"
+    r = cli("import", "victoria-park", str(need(VP)), "-o", str(out), "--config", "configs/victoria_park.yaml",
+            "--set", "source.duration_s=30")
+    assert r.returncode == 0, r.stderr
+    with open(out, "rb") as f:
+        scans = [LaserScan.FromString(m.data) for _, c, m in make_reader(f).iter_messages(topics=["/laser/scan"])]
+    assert 120 <= len(scans) <= 145  # a scan every ~0.214 s for 30 s
+    assert all(len(s.ranges) == 361 and s.end_angle > 3.14 for s in scans)
+
+
 def test_victoria_park_unknown_association_tracks_gps(cli, tmp_path):
     out = tmp_path / "vp"
     r = cli("run", "configs/victoria_park.yaml", "--out", str(out), "--set", f"source.path={need(VP)}",

@@ -18,6 +18,7 @@ PATH = "/slam/path"
 GROUND_TRUTH = "/ground_truth/pose"
 GROUND_TRUTH_LANDMARKS = "/ground_truth/landmarks"
 TF = "/tf"
+LASER = "/laser/scan"
 
 METADATA_RUN = "slamcore.run"  # config (YAML), version
 METADATA_SOURCE = "slamcore.source"  # initial pose, true landmarks (JSON)

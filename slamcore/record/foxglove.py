@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 from foxglove_schemas_protobuf.Color_pb2 import Color
 from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+from foxglove_schemas_protobuf.LaserScan_pb2 import LaserScan
 from foxglove_schemas_protobuf.Pose_pb2 import Pose
 from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
 from foxglove_schemas_protobuf.PosesInFrame_pb2 import PosesInFrame
@@ -21,7 +22,7 @@ from foxglove_schemas_protobuf.SpherePrimitive_pb2 import SpherePrimitive
 from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 from google.protobuf.timestamp_pb2 import Timestamp
 
-MESSAGES = (PoseInFrame, PosesInFrame, SceneUpdate, FrameTransform)
+MESSAGES = (PoseInFrame, PosesInFrame, SceneUpdate, FrameTransform, LaserScan)
 
 
 def stamp(t: float) -> Timestamp:
@@ -44,6 +45,14 @@ def frame_transform(t: float, parent: str, child: str, pose: np.ndarray) -> byte
     return FrameTransform(timestamp=stamp(t), parent_frame_id=parent, child_frame_id=child,
                           translation=Vector3(x=float(pose[0]), y=float(pose[1]), z=0.0),
                           rotation=Quaternion(x=0.0, y=0.0, z=np.sin(half), w=np.cos(half))).SerializeToString()
+
+
+def laser_scan(scan, frame: str = "base_link") -> bytes:
+    """A `foxglove.LaserScan` in the vehicle frame, the sensor's mounting as its pose."""
+    msg = LaserScan(timestamp=stamp(scan.t), frame_id=frame, pose=planar_pose(np.asarray(scan.mount, float)),
+                    start_angle=float(scan.angle_min), end_angle=float(scan.angle_max))
+    msg.ranges.extend(np.asarray(scan.ranges, float).tolist())
+    return msg.SerializeToString()
 
 
 def _pose_record_dtype() -> tuple[np.dtype, np.ndarray]:

@@ -24,7 +24,7 @@ def import_source(cfg: RunConfig, output: str | Path) -> int:
     for k, step in enumerate(source.steps()):
         inp = StepInputs(k, step.t, np.asarray(step.controls, float).reshape(-1, 3),
                          np.asarray(step.z, float).reshape(-1, 2), step.ids)
-        rec.inputs(inp, step.truth)
+        rec.inputs(inp, step.truth, step.scans)
         n += 1
     rec.finish()
     return n

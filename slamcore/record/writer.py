@@ -18,7 +18,7 @@ from slamcore.record import foxglove as fx
 COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 PROTOBUF = {ch.POSE: "PoseInFrame", ch.PARTICLES: "PosesInFrame", ch.PATH: "PosesInFrame",
             ch.LANDMARKS: "SceneUpdate", ch.GROUND_TRUTH: "PoseInFrame", ch.GROUND_TRUTH_LANDMARKS: "SceneUpdate",
-            ch.TF: "FrameTransform"}
+            ch.TF: "FrameTransform", ch.LASER: "LaserScan"}
 JSON = {ch.ODOMETRY: "slamcore.Odometry", ch.OBSERVATIONS: "slamcore.Observations", ch.TIMING: "slamcore.Timing"}
 
 
@@ -74,8 +74,10 @@ class RunRecorder:
     def _json(self, topic: str, t: float, obj: dict) -> None:
         self._put(topic, t, json.dumps(obj, separators=(",", ":")).encode())
 
-    def inputs(self, inp: StepInputs, truth: np.ndarray | None) -> None:
-        """The step's inputs, exactly (what replay reads back)."""
+    def inputs(self, inp: StepInputs, truth: np.ndarray | None, scans=None) -> None:
+        """The step's inputs, exactly (what replay reads back), and the raw scans behind its observations."""
+        for scan in scans or ():
+            self._put(ch.LASER, scan.t, fx.laser_scan(scan))
         self._json(ch.ODOMETRY, inp.t, {"step": inp.step, "t": inp.t, "controls": inp.controls.tolist()})
         self._json(ch.OBSERVATIONS, inp.t, {
             "step": inp.step, "t": inp.t, "z": inp.z.tolist(),

@@ -18,6 +18,18 @@ if TYPE_CHECKING:
 
 
 @dataclass
+class Scan:
+    """A raw 2-D laser scan (logged as foxglove.LaserScan): ranges over [angle_min, angle_max] in the sensor frame,
+    the sensor mounted at (x, y, yaw) on the vehicle; a range of +inf is no return."""
+
+    t: float
+    ranges: np.ndarray
+    angle_min: float
+    angle_max: float
+    mount: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass
 class Step:
     """One time step: control readings since the previous step, observations, and ground truth if known."""
 
@@ -26,6 +38,7 @@ class Step:
     z: np.ndarray  # (K, 2)
     ids: np.ndarray | None = None  # (K,)
     truth: np.ndarray | None = None  # (3,)
+    scans: list[Scan] | None = None  # raw scans since the previous step, for the log
 
 
 def piecewise_controls(tau: np.ndarray, values: np.ndarray, t0: float, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

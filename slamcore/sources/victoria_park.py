@@ -9,14 +9,16 @@ forward axis, diameter), one step per laser time with trees and at least every `
 
 from __future__ import annotations
 
+import gzip
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 from pydantic import Field
 
+from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
-from slamcore.sources import Source, SourceOptions, Step, piecewise_controls
+from slamcore.sources import Scan, Source, SourceOptions, Step, piecewise_controls
 from slamcore.sources.utias import load_table
 
 
@@ -31,6 +33,21 @@ def drop_gps_outliers(gps: np.ndarray, max_speed: float) -> np.ndarray:
     return gps[keep]
 
 
+LASER_MOUNT = (3.78, 0.50, -np.pi / 2)  # a ahead of the rear axle, b left; beams 0..pi start at the right
+NO_RETURN_M = 80.0
+
+
+def load_scans(path: Path) -> np.ndarray | None:
+    """The raw SICK scans: (N, 362) rows of time and 361 ranges over 0..180 deg; None when the file is absent."""
+    if not path.exists():
+        return None
+    try:
+        with gzip.open(path) as f:
+            return np.array(f.read().split(), float).reshape(-1, 362)
+    except (OSError, ValueError, EOFError) as exc:
+        raise ConfigError(f"{path}: malformed laser log ({exc}); expected records of 362 numbers") from None
+
+
 class VictoriaParkOptions(SourceOptions):
     kind: str = Field("victoria_park", description="this source")
     path: str = Field(..., description="the victoria-park folder (holding rfsslam_ascii/)")
@@ -39,6 +56,7 @@ class VictoriaParkOptions(SourceOptions):
     max_step_s: float = Field(1.0, gt=0, description="longest step without a detection [s]")
     max_range: float = Field(30.0, gt=0, description="drop detections farther than this [m]")
     gps_max_speed: float = Field(15.0, gt=0, description="drop GPS fixes that imply a faster move [m/s]")
+    scans: bool = Field(True, description="log the raw laser scans of acfr_ascii/LASER.txt.gz (foxglove.LaserScan)")
 
 
 class VictoriaParkSource(Source):
@@ -58,6 +76,7 @@ class VictoriaParkSource(Source):
         t0 = self.inputs[0, 0] + options.start_s
         t1 = self.inputs[-1, 0] if options.duration_s is None else min(self.inputs[-1, 0], t0 + options.duration_s)
         self.window = (t0, t1)
+        self.laser = load_scans(Path(options.path) / "acfr_ascii" / "LASER.txt.gz") if options.scans else None
 
     def initial_pose(self) -> np.ndarray:
         return np.zeros(3)
@@ -83,8 +102,18 @@ class VictoriaParkSource(Source):
         controls, bounds = piecewise_controls(self.inputs[:, 0], self.inputs[:, 1:3], self.window[0], T)
         mt = self.meas[:, 0]
         mb, me = np.searchsorted(mt, T, side="left"), np.searchsorted(mt, T, side="right")
+        if self.laser is not None:
+            lt = self.laser[:, 0]
+            sb = np.searchsorted(lt, np.concatenate([[self.window[0]], T[:-1]]), side="right")
+            se = np.searchsorted(lt, T, side="right")
         for k, t in enumerate(T):
-            yield Step(t=float(t), controls=controls[bounds[k]:bounds[k + 1]], z=self.meas[mb[k]:me[k], 1:3])
+            scans = None
+            if self.laser is not None:
+                rows = self.laser[sb[k]:se[k]]
+                scans = [Scan(float(r[0]), np.where(r[1:] >= NO_RETURN_M, np.inf, r[1:]), 0.0, np.pi, LASER_MOUNT)
+                         for r in rows]
+            yield Step(t=float(t), controls=controls[bounds[k]:bounds[k + 1]], z=self.meas[mb[k]:me[k], 1:3],
+                       scans=scans)
 
 
 @hookimpl
