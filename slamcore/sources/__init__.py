@@ -41,6 +41,17 @@ class Step:
     scans: list[Scan] | None = None  # raw scans since the previous step, for the log
 
 
+def step_times(events: np.ndarray, t0: float, t1: float, max_step: float) -> np.ndarray:
+    """Step times for a run over (t0, t1]: every event time (an observation) and t1, with steps added so that no
+    step is longer than max_step (so that the trajectory is sampled through gaps without observations)."""
+    ev = np.unique(events[(events > t0) & (events <= t1)])
+    edges = np.concatenate([[t0], ev, [t1] if (not ev.size or ev[-1] < t1) else []])
+    fill = np.ceil(np.diff(edges) / max_step).astype(int) - 1
+    extra = [a + (b - a) * np.arange(1, n + 1) / (n + 1)
+             for a, b, n in zip(edges[:-1], edges[1:], fill, strict=True) if n > 0]
+    return np.unique(np.concatenate([edges[1:], *extra]))
+
+
 def piecewise_controls(tau: np.ndarray, values: np.ndarray, t0: float, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rate readings `values` (n, 2) taken at times `tau`, each holding until the next, cut into the steps ending
     at times T (after start t0). Returns the rows (u1, u2, dt) of every step, concatenated, and the step bounds:

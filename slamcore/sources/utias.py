@@ -18,7 +18,7 @@ from pydantic import Field
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
 from slamcore.models.motion import wrap_angle
-from slamcore.sources import Source, SourceOptions, Step, piecewise_controls
+from slamcore.sources import Source, SourceOptions, Step, piecewise_controls, step_times
 
 ROBOT_SUBJECTS = range(1, 6)
 
@@ -95,20 +95,9 @@ class UtiasSource(Source):
     def initial_pose(self) -> np.ndarray:
         return self.truth_at(np.array([self.window[0]]))[0]
 
-    def step_times(self) -> np.ndarray:
-        t0, t1 = self.window
-        mt = np.unique(self.meas[(self.meas[:, 0] > t0) & (self.meas[:, 0] <= t1), 0])
-        edges = np.concatenate([[t0], mt, [t1] if (not mt.size or mt[-1] < t1) else []])
-        times = [edges[1:]]
-        for a, b in zip(edges[:-1], edges[1:], strict=True):  # fill gaps longer than max_step_s
-            n = int(np.ceil((b - a) / self.options.max_step_s)) - 1
-            if n > 0:
-                times.append(a + (b - a) * np.arange(1, n + 1) / (n + 1))
-        return np.unique(np.concatenate(times))
-
     def steps(self) -> Iterator[Step]:
         t0 = self.window[0]
-        T = self.step_times()
+        T = step_times(self.meas[:, 0], *self.window, self.options.max_step_s)
         controls, bounds = piecewise_controls(self.odo[:, 0], self.odo[:, 1:3], t0, T)
         mt = self.meas[:, 0]
         mb = np.searchsorted(mt, T, side="left")

@@ -18,7 +18,7 @@ from pydantic import Field
 
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
-from slamcore.sources import Scan, Source, SourceOptions, Step, piecewise_controls
+from slamcore.sources import Scan, Source, SourceOptions, Step, piecewise_controls, step_times
 from slamcore.sources.utias import load_table
 
 
@@ -87,18 +87,8 @@ class VictoriaParkSource(Source):
         keep = (self.gps[:, 0] >= t0) & (self.gps[:, 0] <= t1)
         return self.gps[keep, 0], self.gps[keep, 1:3]
 
-    def step_times(self) -> np.ndarray:
-        t0, t1 = self.window
-        mt = np.unique(self.meas[(self.meas[:, 0] > t0) & (self.meas[:, 0] <= t1), 0])
-        edges = np.concatenate([[t0], mt, [t1] if (not mt.size or mt[-1] < t1) else []])
-        gaps = np.diff(edges)
-        extra = [a + (b - a) * np.arange(1, n + 1) / (n + 1)
-                 for a, b, n in zip(edges[:-1], edges[1:], np.ceil(gaps / self.options.max_step_s).astype(int) - 1,
-                                    strict=True) if n > 0]
-        return np.unique(np.concatenate([edges[1:], *extra]))
-
     def steps(self) -> Iterator[Step]:
-        T = self.step_times()
+        T = step_times(self.meas[:, 0], *self.window, self.options.max_step_s)
         controls, bounds = piecewise_controls(self.inputs[:, 0], self.inputs[:, 1:3], self.window[0], T)
         mt = self.meas[:, 0]
         mb, me = np.searchsorted(mt, T, side="left"), np.searchsorted(mt, T, side="right")
