@@ -84,6 +84,12 @@ def apply_se2(T: np.ndarray, poses: np.ndarray) -> np.ndarray:
     return out
 
 
+def invert_se2(T: np.ndarray) -> np.ndarray:
+    """The inverse of an SE(2) transform (x, y, theta)."""
+    c, s = np.cos(T[2]), np.sin(T[2])
+    return np.array([-(c * T[0] + s * T[1]), s * T[0] - c * T[1], -T[2]])
+
+
 def ate_rmse(est: np.ndarray, gt: np.ndarray) -> float:
     """Root-mean-square position error of matched poses."""
     d = est[:, :2] - gt[:, :2]

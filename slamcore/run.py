@@ -16,7 +16,7 @@ from slamcore.backend import Backend, FilterSpec
 from slamcore.blocks import BLOCK_NAMES, StepInputs
 from slamcore.config import RunConfig, describe_validation_error, dump_config
 from slamcore.errors import ConfigError, RunError
-from slamcore.metrics import apply_se2, ate_rmse, map_rmse, pose_to_tum_row, reference_errors, write_tum
+from slamcore.metrics import apply_se2, ate_rmse, invert_se2, map_rmse, pose_to_tum_row, reference_errors, write_tum
 from slamcore.models.motion import integrate
 from slamcore.plugins import Registry, get_registry
 from slamcore.scheduler import Scheduler
@@ -202,23 +202,10 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
     extras: dict[str, Any] = {"observations": observations}
     ref = source.reference()
     if ref is not None and len(est_arr) > 1:
-        err, T = reference_errors(t_arr, est_arr, ref[0], ref[1], source.align_reference)
-        inside = (ref[0] >= t_arr[0]) & (ref[0] <= t_arr[-1])
-        ref_xy = ref[1][inside]
-        dr_err, _ = reference_errors(t_arr, dr_arr, ref[0], ref[1], source.align_reference)
-        if len(err):
-            summary["ate_rmse_m"] = float(np.sqrt(np.mean(np.sum(err**2, 1))))
-            summary["dead_reckoning_ate_rmse_m"] = float(np.sqrt(np.mean(np.sum(dr_err**2, 1))))
-            summary["ate_aligned"] = source.align_reference
-            # divergence check: how much more (or less) the estimate moved than the reference between two fixes
-            moved = np.linalg.norm(np.diff(err + ref_xy, axis=0), axis=1)
-            summary["max_jump_m"] = float(np.max(np.abs(moved - np.linalg.norm(np.diff(ref_xy, axis=0), axis=1)),
-                                                 initial=0.0))
-            xy = np.column_stack([ref[1], np.zeros(len(ref[0]))])
-            if T is not None:  # the reference drawn in the estimate's frame
-                c, s = np.cos(T[2]), np.sin(T[2])
-                xy = apply_se2(np.array([-(c * T[0] + s * T[1]), s * T[0] - c * T[1], -T[2]]), xy)
-            extras["reference"] = (ref[0], xy)
+        fields, drawn = reference_accuracy(t_arr, est_arr, dr_arr, ref, source.align_reference)
+        summary.update(fields)
+        if drawn is not None:
+            extras["reference"] = drawn
     true_lm = source.landmarks()
     if true_lm is not None and len(est_arr):
         sched.fetch("lm_mean", "lm_cov", "lm_id", "log_weight")
@@ -238,6 +225,29 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
     if error:
         raise RunError(error + (f" (the {len(times)} steps before it are in {out_dir})" if out_dir else ""))
     return result
+
+
+def reference_accuracy(t: np.ndarray, est: np.ndarray, dr: np.ndarray, ref: tuple[np.ndarray, np.ndarray],
+                       align: bool) -> tuple[dict[str, Any], tuple[np.ndarray, np.ndarray] | None]:
+    """ATE of the estimate and of dead reckoning against a reference sampled at its own times (GPS), the largest
+    jump (how much more or less the estimate moved than the reference between two fixes: a divergence check),
+    and the reference in the estimate's frame for drawing."""
+    t_ref, xy_ref = ref
+    err, T = reference_errors(t, est, t_ref, xy_ref, align)
+    dr_err, _ = reference_errors(t, dr, t_ref, xy_ref, align)
+    if not len(err):
+        return {}, None
+    ref_xy = xy_ref[(t_ref >= t[0]) & (t_ref <= t[-1])]
+    moved = np.linalg.norm(np.diff(err + ref_xy, axis=0), axis=1)
+    fields = {"ate_rmse_m": float(np.sqrt(np.mean(np.sum(err**2, 1)))),
+              "dead_reckoning_ate_rmse_m": float(np.sqrt(np.mean(np.sum(dr_err**2, 1)))),
+              "ate_aligned": align,
+              "max_jump_m": float(np.max(np.abs(moved - np.linalg.norm(np.diff(ref_xy, axis=0), axis=1)),
+                                         initial=0.0))}
+    xy = np.column_stack([xy_ref, np.zeros(len(t_ref))])
+    if T is not None:
+        xy = apply_se2(invert_se2(T), xy)
+    return fields, (t_ref, xy)
 
 
 def make_summary(cfg, sched: Scheduler, est, truth, dr, wall, resamples, drops) -> dict[str, Any]:

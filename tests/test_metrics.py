@@ -25,6 +25,10 @@ def test_alignment_recovers_a_known_transform():
     back = align_se2(moved, gt)
     assert ate_rmse(apply_se2(back, moved), gt) < 1e-9
     assert back[2] == pytest.approx(-0.7)
+    from slamcore.metrics import invert_se2
+
+    back_again = apply_se2(invert_se2(T), moved)
+    assert np.allclose(back_again[:, :2], gt[:, :2]) and np.allclose(np.cos(back_again[:, 2] - gt[:, 2]), 1)
 
 
 def test_rpe_is_zero_for_a_rigidly_moved_trajectory():
