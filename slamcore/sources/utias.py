@@ -23,10 +23,11 @@ from slamcore.sources import Source, SourceOptions, Step, piecewise_controls, st
 ROBOT_SUBJECTS = range(1, 6)
 
 
-def load_table(path: Path, columns: int) -> np.ndarray:
-    """A whitespace table with '#' comments, as (N, columns) float64; one clear line when it is missing or bad."""
+def load_table(path: Path, columns: int, folder: str = "the MRCLAM_DatasetN folder", timed: bool = True) -> np.ndarray:
+    """A whitespace table with '#' comments, as (N, columns) float64, its first column times that never go back
+    (when `timed`); one clear line when it is missing or bad."""
     if not path.exists():
-        raise ConfigError(f"{path}: missing; is source.path the MRCLAM_Dataset folder?")
+        raise ConfigError(f"{path}: missing; is source.path {folder}?")
     try:
         a = np.loadtxt(path, comments="#", ndmin=2)
     except ValueError as exc:
@@ -36,6 +37,9 @@ def load_table(path: Path, columns: int) -> np.ndarray:
     if not np.all(np.isfinite(a)):
         row = int(np.nonzero(~np.isfinite(a).all(1))[0][0])
         raise ConfigError(f"{path}: NaN or infinite value in data row {row + 1}")
+    back = np.nonzero(np.diff(a[:, 0]) < 0)[0] if timed else []
+    if len(back):
+        raise ConfigError(f"{path}: time goes backwards at data row {back[0] + 2}; sort the file by time")
     return a
 
 
@@ -62,12 +66,8 @@ class UtiasSource(Source):
         self.odo = load_table(root / f"Robot{r}_Odometry.dat", 3)
         meas = load_table(root / f"Robot{r}_Measurement.dat", 4)
         self.gt = load_table(root / f"Robot{r}_Groundtruth.dat", 4)
-        barcodes = load_table(root / "Barcodes.dat", 2).astype(int)
-        lm = load_table(root / "Landmark_Groundtruth.dat", 5)
-        for name, a in (("Odometry", self.odo), ("Measurement", meas), ("Groundtruth", self.gt)):
-            bad = np.nonzero(np.diff(a[:, 0]) < 0)[0]
-            if bad.size:
-                raise ConfigError(f"{root / f'Robot{r}_{name}.dat'}: time goes backwards at data row {bad[0] + 2}")
+        barcodes = load_table(root / "Barcodes.dat", 2, timed=False).astype(int)
+        lm = load_table(root / "Landmark_Groundtruth.dat", 5, timed=False)
         subject_of = {int(b): int(s) for s, b in barcodes}
         subjects = np.array([subject_of.get(int(b), -1) for b in meas[:, 1]])
         keep = (subjects > 0) & ~np.isin(subjects, ROBOT_SUBJECTS)

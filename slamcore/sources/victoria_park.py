@@ -35,6 +35,7 @@ def drop_gps_outliers(gps: np.ndarray, max_speed: float) -> np.ndarray:
 
 LASER_MOUNT = (3.78, 0.50, -np.pi / 2)  # a ahead of the rear axle, b left; beams 0..pi start at the right
 NO_RETURN_M = 80.0
+FOLDER = "the victoria-park folder (holding rfsslam_ascii/)"
 
 
 def load_scans(path: Path) -> np.ndarray | None:
@@ -67,9 +68,9 @@ class VictoriaParkSource(Source):
     def __init__(self, options: VictoriaParkOptions, config):
         super().__init__(options, config)
         root = Path(options.path) / "rfsslam_ascii"
-        self.inputs = load_table(root / "inputs.dat", 3)
-        meas = load_table(root / "measurements.dat", 4)
-        self.gps = drop_gps_outliers(load_table(root / "gps.dat", 3), options.gps_max_speed)
+        self.inputs = load_table(root / "inputs.dat", 3, FOLDER)
+        meas = load_table(root / "measurements.dat", 4, FOLDER)
+        self.gps = drop_gps_outliers(load_table(root / "gps.dat", 3, FOLDER), options.gps_max_speed)
         meas = meas[meas[:, 1] <= options.max_range]
         meas[:, 2] -= np.pi / 2  # 0..pi in the laser frame -> about the laser's forward axis
         self.meas = meas
