@@ -61,11 +61,7 @@ class RunRecorder:
         self.path_t: list[float] = []
         self.path: list[np.ndarray] = []
         landmarks = source_meta.get("landmarks")
-        if landmarks:
-            lm = np.asarray(landmarks, float).reshape(-1, 2)
-            self._put(ch.GROUND_TRUTH_LANDMARKS, 0.0,
-                      fx.landmark_scene(0.0, lm, np.tile(np.eye(2) * 0.01, (len(lm), 1, 1)), "true_landmarks",
-                                        (0.1, 0.1, 0.1, 0.9)))
+        self.true_landmarks = None if not landmarks else np.asarray(landmarks, float).reshape(-1, 2)
 
     def _put(self, topic: str, t: float, data: bytes) -> None:
         stamp = ns(t)
@@ -76,6 +72,10 @@ class RunRecorder:
 
     def inputs(self, inp: StepInputs, truth: np.ndarray | None, scans=None) -> None:
         """The step's inputs, exactly (what replay reads back), and the raw scans behind its observations."""
+        if self.true_landmarks is not None:  # once, at the log's first time
+            lm, self.true_landmarks = self.true_landmarks, None
+            self._put(ch.GROUND_TRUTH_LANDMARKS, inp.t, fx.landmark_scene(
+                inp.t, lm, np.tile(np.eye(2) * 0.01, (len(lm), 1, 1)), "true_landmarks", (0.1, 0.1, 0.1, 0.9)))
         for scan in scans or ():
             self._put(ch.LASER, scan.t, fx.laser_scan(scan))
         self._json(ch.ODOMETRY, inp.t, {"step": inp.step, "t": inp.t, "controls": inp.controls.tolist()})
