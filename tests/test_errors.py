@@ -82,3 +82,13 @@ def test_configuration_reference_is_up_to_date():
                 "backends.default", "backends.FB1", "backends.FB5", "backends.association", "source.kind",
                 "source.path"):
         assert f"`{key}`" in doc, key
+
+
+def test_every_shipped_config_validates():
+    from conftest import ROOT
+    from slamcore.config import load_config
+
+    configs = sorted((ROOT / "configs").glob("*.yaml"))
+    assert len(configs) >= 4
+    for path in configs:
+        load_config(path)
