@@ -1,9 +1,9 @@
 """Foxglove messages (protobuf, from foxglove-schemas-protobuf) for poses, particles, maps and frames.
 
 All messages go through the protobuf library except the per-step particle cloud: encoding thousands of `Pose`
-objects one by one costs ~5 us each, so `poses_in_frame` writes the repeated `poses` field of
-`foxglove.PosesInFrame` with numpy into its fixed wire layout (every field present, doubles little-endian),
-after a header serialized by protobuf. tests/test_record.py decodes it with protobuf to check.
+objects one by one costs about 4 us each (benchmarks/particles_encoding.py), so `poses_in_frame` writes the
+repeated `poses` field of `foxglove.PosesInFrame` with numpy into its fixed wire layout (every field present,
+doubles little-endian), after a header serialized by protobuf. tests/test_record.py decodes it with protobuf to check.
 """
 
 from __future__ import annotations
