@@ -11,6 +11,14 @@ from slamcore.errors import ConfigError, RunError
 from slamcore.models.motion import wrap_angle
 
 
+def sigma_ellipses(cov: np.ndarray, n_sigma: float = 2.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Full major and minor axes and yaw [rad] of the n-sigma ellipses of 2x2 covariances (N, 2, 2)."""
+    vals, vecs = np.linalg.eigh(cov)
+    vals = np.maximum(vals, 0.0)
+    return (2 * n_sigma * np.sqrt(vals[:, 1]), 2 * n_sigma * np.sqrt(vals[:, 0]),
+            np.arctan2(vecs[:, 1, 1], vecs[:, 0, 1]))
+
+
 def pose_to_tum_row(t: float, pose: np.ndarray) -> str:
     """`t x y z qx qy qz qw` of a planar pose (z = 0, rotation about z)."""
     half = 0.5 * pose[2]

@@ -11,15 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import EllipseCollection  # noqa: E402
 
-
-def sigma_ellipses(cov: np.ndarray, n_sigma: float = 2.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Widths, heights and angles (deg) of the n-sigma ellipses of 2x2 covariances (N, 2, 2)."""
-    vals, vecs = np.linalg.eigh(cov)
-    vals = np.maximum(vals, 0.0)
-    widths = 2 * n_sigma * np.sqrt(vals[:, 1])
-    heights = 2 * n_sigma * np.sqrt(vals[:, 0])
-    angles = np.degrees(np.arctan2(vecs[:, 1, 1], vecs[:, 0, 1]))
-    return widths, heights, angles
+from slamcore.metrics import sigma_ellipses  # noqa: E402
 
 
 def plot_run(path: str | Path, estimate: np.ndarray, truth: np.ndarray | None, dead_reckoning: np.ndarray | None,
@@ -28,9 +20,10 @@ def plot_run(path: str | Path, estimate: np.ndarray, truth: np.ndarray | None, d
     if true_landmarks is not None and len(true_landmarks):
         ax.plot(true_landmarks[:, 0], true_landmarks[:, 1], "k+", ms=8, label="true landmarks")
     if len(lm_mean):
-        w, h, a = sigma_ellipses(lm_cov)
-        ax.add_collection(EllipseCollection(w, h, a, units="xy", offsets=lm_mean[:, :2], offset_transform=ax.transData,
-                                            facecolors="none", edgecolors="tab:orange", linewidths=0.8))
+        w, h, yaw = sigma_ellipses(lm_cov)
+        ax.add_collection(EllipseCollection(w, h, np.degrees(yaw), units="xy", offsets=lm_mean[:, :2],
+                                            offset_transform=ax.transData, facecolors="none",
+                                            edgecolors="tab:orange", linewidths=0.8))
         ax.plot(lm_mean[:, 0], lm_mean[:, 1], ".", color="tab:orange", ms=4, label="map (2-sigma, best particle)")
     if dead_reckoning is not None:
         ax.plot(dead_reckoning[:, 0], dead_reckoning[:, 1], color="tab:red", lw=0.8, alpha=0.7, label="dead reckoning")

@@ -63,3 +63,14 @@ def test_map_rmse_by_id_and_by_nearest_neighbour():
     # ids that are not the survey's (maximum-likelihood association): nearest surveyed landmark
     assert map_rmse(np.array([65536, 65537]), est[::-1], np.array([7, 8, 9]), truth)[0] == pytest.approx(
         np.sqrt(0.25 / 2))
+
+
+def test_sigma_ellipses_of_a_rotated_covariance():
+    from slamcore.metrics import sigma_ellipses
+
+    th = 0.4
+    R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    cov = R @ np.diag([4.0, 1.0]) @ R.T
+    major, minor, yaw = sigma_ellipses(cov[None], n_sigma=2.0)
+    assert major[0] == pytest.approx(8.0) and minor[0] == pytest.approx(4.0)
+    assert np.cos(2 * (yaw[0] - th)) == pytest.approx(1.0)

@@ -22,6 +22,8 @@ from foxglove_schemas_protobuf.SpherePrimitive_pb2 import SpherePrimitive
 from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 from google.protobuf.timestamp_pb2 import Timestamp
 
+from slamcore.metrics import sigma_ellipses
+
 MESSAGES = (PoseInFrame, PosesInFrame, SceneUpdate, FrameTransform, LaserScan)
 
 
@@ -99,13 +101,10 @@ def landmark_scene(t: float, means: np.ndarray, covs: np.ndarray, entity: str, r
     """A `foxglove.SceneUpdate` with one entity: a flat ellipsoid per landmark, its n-sigma ellipse."""
     spheres = []
     if len(means):
-        vals, vecs = np.linalg.eigh(covs)
-        vals = np.sqrt(np.maximum(vals, 1e-12))
-        yaw = np.arctan2(vecs[:, 1, 1], vecs[:, 0, 1])
+        major, minor, yaw = sigma_ellipses(covs, n_sigma)
         color = Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
-        for (x, y), (s_min, s_max), th in zip(means, vals, yaw, strict=True):
-            spheres.append(SpherePrimitive(
-                pose=planar_pose(np.array([x, y, th])),
-                size=Vector3(x=2 * n_sigma * s_max, y=2 * n_sigma * s_min, z=0.02), color=color))
+        for (x, y), a, b, th in zip(means, major, minor, yaw, strict=True):
+            spheres.append(SpherePrimitive(pose=planar_pose(np.array([x, y, th])),
+                                           size=Vector3(x=max(a, 1e-3), y=max(b, 1e-3), z=0.02), color=color))
     entity_msg = SceneEntity(timestamp=stamp(t), frame_id=frame, id=entity, frame_locked=False, spheres=spheres)
     return SceneUpdate(entities=[entity_msg]).SerializeToString()

@@ -8,8 +8,8 @@ from slamcore.backend import FilterSpec
 from slamcore.blocks import StepInputs
 from slamcore.errors import RunError
 from slamcore.models.motion import wrap_angle
-from slamcore.reference.innovation import innovation_terms
-from slamcore.reference.linalg import inv_sym2, loglik2, quad2, quad23, sym2, sym3
+from slamcore.reference.innovation import innovation_terms, predicted
+from slamcore.reference.linalg import inv_sym2, loglik2
 from slamcore.state import FREE, GATED, IGNORED, NEW, ParticleSet
 
 
@@ -63,18 +63,11 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
             gate(spec, st, inp, assoc)
         st["assoc"] = assoc
         return {}
-    meas = spec.measurement
-    q0, q1 = np.diag(meas.Q)
     n = used_slots(st["lm_id"])
     if n == 0:
         st["assoc"] = np.full((M, K), NEW, np.int32)
         return {}
-    pp = st["pose_pred"][:, None, :]
-    lm = st["lm_mean"][:, :n]
-    zr, zb, Hm, Hs = meas.terms(pp[..., 0], pp[..., 1], pp[..., 2], lm[..., 0], lm[..., 1])  # (M, n)
-    R = tuple(c[:, None] for c in sym3(st["pose_cov"]))
-    a, b = quad23(Hs, R), quad2(Hm, sym2(st["lm_cov"][:, :n]))
-    S = (a[0] + b[0] + q0, a[1] + b[1], a[2] + b[2] + q1)
+    zr, zb, S, _, _ = predicted(spec, st, np.broadcast_to(np.arange(n), (M, n)))  # every used slot
     available = st["lm_id"][:, :n] != FREE
     log_p0 = np.log(spec.new_landmark_p)
     assoc = np.empty((M, K), np.int32)

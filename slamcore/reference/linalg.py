@@ -21,16 +21,6 @@ def sym3(A: np.ndarray) -> tuple:
     return A[..., 0, 0], A[..., 0, 1], A[..., 0, 2], A[..., 1, 1], A[..., 1, 2], A[..., 2, 2]
 
 
-def pack_sym2(c: tuple) -> np.ndarray:
-    xx, xy, yy = np.broadcast_arrays(*c)
-    return np.stack([xx, xy, xy, yy], -1).reshape(xx.shape + (2, 2))
-
-
-def pack_sym3(c: tuple) -> np.ndarray:
-    xx, xy, xt, yy, yt, tt = np.broadcast_arrays(*c)
-    return np.stack([xx, xy, xt, xy, yy, yt, xt, yt, tt], -1).reshape(xx.shape + (3, 3))
-
-
 def quad2(H: tuple, P: tuple) -> tuple:
     """H P H^T for a general 2x2 H and a symmetric 2x2 P: a symmetric 2x2."""
     a, b, c, d = H
