@@ -9,7 +9,7 @@ from slamcore.reference.backend import NumpyBackend
 
 
 class BrokenFB3(NumpyBackend):
-    """FB3 without the K Q K^T term of the Joseph form: the landmark covariance shrinks too much."""
+    """FB3 whose updated landmark covariances come out 10% too small (an overconfident update)."""
 
     name = "broken"
 
