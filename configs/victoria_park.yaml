@@ -22,7 +22,7 @@ filter:
   particles: 100
   map_capacity: 400
   existence_initial: 2
-  existence_miss: 1
+  existence_miss: 0            # trees hide each other: a tree in range but not detected is no evidence against it
   association:
     method: ml
     new_landmark_p: 0.0005

@@ -134,6 +134,23 @@ def reference_errors(t_est: np.ndarray, est: np.ndarray, t_ref: np.ndarray, ref:
     return at[:, :2] - ref, T
 
 
+def body_point(poses: np.ndarray, point: tuple[float, float]) -> np.ndarray:
+    """Poses (N, 3) moved to a vehicle-fixed point (x forward, y left of the pose's origin), heading kept."""
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    px, py = point
+    return np.column_stack([poses[:, 0] + px * c - py * s, poses[:, 1] + px * s + py * c, poses[:, 2]])
+
+
+def max_jump(est: np.ndarray, dead_reckoning: np.ndarray) -> float:
+    """The largest amount [m] by which the estimate moved further than dead reckoning in one step: how far the
+    filter teleported (a divergence check that needs no ground truth)."""
+    if len(est) < 2:
+        return 0.0
+    moved = np.hypot(*np.diff(est[:, :2], axis=0).T)
+    rolled = np.hypot(*np.diff(dead_reckoning[:, :2], axis=0).T)
+    return float(np.max(moved - rolled, initial=0.0))
+
+
 def _relative(poses: np.ndarray, delta: int) -> np.ndarray:
     a, b = poses[:-delta], poses[delta:]
     c, s = np.cos(a[:, 2]), np.sin(a[:, 2])

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
+from slamcore import metrics
 from slamcore.backend import Backend, FilterSpec
 from slamcore.blocks import BLOCK_NAMES, StepInputs
 from slamcore.config import RunConfig, describe_validation_error, dump_config
@@ -202,7 +203,8 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
     extras: dict[str, Any] = {"observations": observations}
     ref = source.reference()
     if ref is not None and len(est_arr) > 1:
-        fields, drawn = reference_accuracy(t_arr, est_arr, dr_arr, ref, source.align_reference)
+        fields, drawn = reference_accuracy(t_arr, est_arr, dr_arr, ref, source.align_reference,
+                                           source.reference_point)
         summary.update(fields)
         if drawn is not None:
             extras["reference"] = drawn
@@ -228,22 +230,18 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
 
 
 def reference_accuracy(t: np.ndarray, est: np.ndarray, dr: np.ndarray, ref: tuple[np.ndarray, np.ndarray],
-                       align: bool) -> tuple[dict[str, Any], tuple[np.ndarray, np.ndarray] | None]:
-    """ATE of the estimate and of dead reckoning against a reference sampled at its own times (GPS), the largest
-    jump (how much more or less the estimate moved than the reference between two fixes: a divergence check),
-    and the reference in the estimate's frame for drawing."""
+                       align: bool, point: tuple[float, float] = (0.0, 0.0)
+                       ) -> tuple[dict[str, Any], tuple[np.ndarray, np.ndarray] | None]:
+    """ATE of the estimate and of dead reckoning against a reference sampled at its own times (GPS) that measures
+    the vehicle-fixed `point`, and the reference in the estimate's frame for drawing."""
     t_ref, xy_ref = ref
-    err, T = reference_errors(t, est, t_ref, xy_ref, align)
-    dr_err, _ = reference_errors(t, dr, t_ref, xy_ref, align)
+    err, T = reference_errors(t, metrics.body_point(est, point), t_ref, xy_ref, align)
+    dr_err, _ = reference_errors(t, metrics.body_point(dr, point), t_ref, xy_ref, align)
     if not len(err):
         return {}, None
-    ref_xy = xy_ref[(t_ref >= t[0]) & (t_ref <= t[-1])]
-    moved = np.linalg.norm(np.diff(err + ref_xy, axis=0), axis=1)
     fields = {"ate_rmse_m": float(np.sqrt(np.mean(np.sum(err**2, 1)))),
               "dead_reckoning_ate_rmse_m": float(np.sqrt(np.mean(np.sum(dr_err**2, 1)))),
-              "ate_aligned": align,
-              "max_jump_m": float(np.max(np.abs(moved - np.linalg.norm(np.diff(ref_xy, axis=0), axis=1)),
-                                         initial=0.0))}
+              "ate_aligned": align}
     xy = np.column_stack([xy_ref, np.zeros(len(t_ref))])
     if T is not None:
         xy = apply_se2(invert_se2(T), xy)
@@ -266,6 +264,7 @@ def make_summary(cfg, sched: Scheduler, est, truth, dr, wall, resamples, drops) 
     per_block = {b: int(sum(stats[b].transfer_bytes)) for b in [*BLOCK_NAMES, "estimate"]}
     summary["transfer_bytes"] = sum(per_block.values())
     summary["transfer_bytes_by_block"] = per_block
+    summary["max_jump_m"] = metrics.max_jump(est, dr)
     summary["resamples"] = resamples
     summary["map_drops"] = drops
     summary["wall_s"] = wall

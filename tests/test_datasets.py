@@ -8,6 +8,7 @@ import os
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 DATA = Path(os.environ.get("SLAMCORE_DATA", Path(__file__).resolve().parents[2] / "shared" / "datasets"))
@@ -98,3 +99,19 @@ def test_victoria_park_unknown_association_tracks_gps(cli, tmp_path):
     # the first 300 s against GPS, SE(2)-aligned: dead reckoning drifts by tens of metres
     assert s["ate_aligned"] and s["ate_rmse_m"] < 8.0 and s["ate_rmse_m"] < 0.5 * s["dead_reckoning_ate_rmse_m"]
     assert s["max_jump_m"] < 5.0
+
+
+def test_gps_fixes_that_outrun_the_wheels_are_dropped():
+    """A car rolling at 1 m/s along x with fixes every second; two fixes jump 8 m sideways (multipath) while the
+    wheels roll 1 m: those two go, the rest stay. A lasting shift is accepted after the re-anchor time."""
+    from slamcore.sources.victoria_park import drop_gps_outliers
+
+    t = np.arange(20.0)
+    gps = np.column_stack([t, t, np.zeros_like(t)])
+    gps[[7, 8], 2] = 8.0
+    kept = drop_gps_outliers(gps, odometry_s=t, max_excess=1.5, reanchor_s=30.0)
+    assert list(kept[:, 0]) == [x for x in t if x not in (7, 8)]
+    gps[:, 2] = 0.0
+    gps[10:, 2] = 8.0  # the fix moves for good
+    kept = drop_gps_outliers(gps, odometry_s=t, max_excess=1.5, reanchor_s=4.5)
+    assert list(kept[:, 0]) == [*range(10), *range(14, 20)]

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from slamcore.errors import RunError
-from slamcore.metrics import align_se2, apply_se2, ate_rmse, evaluate, read_tum, rpe, write_tum
+from slamcore.metrics import align_se2, apply_se2, ate_rmse, body_point, evaluate, max_jump, read_tum, rpe, write_tum
 
 
 def circle(n=200):
@@ -74,3 +74,17 @@ def test_sigma_ellipses_of_a_rotated_covariance():
     major, minor, yaw = sigma_ellipses(cov[None], n_sigma=2.0)
     assert major[0] == pytest.approx(8.0) and minor[0] == pytest.approx(4.0)
     assert np.cos(2 * (yaw[0] - th)) == pytest.approx(1.0)
+
+
+def test_body_point_of_a_heading_north_pose_lies_to_its_left_and_ahead():
+    poses = np.array([[1.0, 2.0, np.pi / 2]])
+    # 3 m ahead (north) and 0.5 m left (west)
+    np.testing.assert_allclose(body_point(poses, (3.0, 0.5)), [[0.5, 5.0, np.pi / 2]], atol=1e-12)
+
+
+def test_max_jump_is_the_one_step_excess_over_dead_reckoning():
+    dr = np.column_stack([np.arange(10.0), np.zeros(10), np.zeros(10)])
+    est = dr.copy()
+    assert max_jump(est, dr) == 0.0
+    est[6:, 1] += 4.0  # teleports 4 m sideways between steps 5 and 6, moving hypot(1, 4) instead of 1
+    assert max_jump(est, dr) == pytest.approx(np.hypot(1.0, 4.0) - 1.0)

@@ -29,7 +29,8 @@ def source_metadata(cfg, source) -> dict[str, Any]:
             "landmarks": None if landmarks is None else np.asarray(landmarks, float).tolist(),
             "landmark_ids": None if ids is None else np.asarray(ids).tolist(),
             "reference": None if ref is None else np.column_stack([ref[0], ref[1]]).tolist(),
-            "align_reference": bool(source.align_reference)}
+            "align_reference": bool(source.align_reference),
+            "reference_point": [float(v) for v in source.reference_point]}
 
 
 def ns(t: float) -> int:

@@ -96,6 +96,8 @@ class Source:
 
     #: whether the reference trajectory is in its own frame (the ATE is then taken after SE(2) alignment)
     align_reference = False
+    #: the vehicle-fixed point (x forward, y left of the pose's origin) whose track the reference measures
+    reference_point: tuple[float, float] = (0.0, 0.0)
 
     def reference(self) -> tuple[np.ndarray, np.ndarray] | None:
         """A ground-truth trajectory sampled at its own times, (t (N,), xy (N, 2)), for sources whose truth does

@@ -46,6 +46,11 @@ class McapSource(Source):
     def align_reference(self) -> bool:  # type: ignore[override]
         return bool(self.log.source.get("align_reference", False))
 
+    @property
+    def reference_point(self) -> tuple[float, float]:  # type: ignore[override]
+        x, y = self.log.source.get("reference_point", (0.0, 0.0))
+        return float(x), float(y)
+
     def steps(self) -> Iterator[Step]:
         return self.log.steps()
 

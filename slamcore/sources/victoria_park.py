@@ -4,7 +4,8 @@
 Inputs: rear-left wheel speed and steering (the Ackermann model's u1, u2), piecewise constant between readings;
 observations: the pre-extracted trees of rfsslam_ascii/measurements.dat (range, bearing about the laser's
 forward axis, diameter), one step per laser time with trees and at least every `max_step_s`; no landmark ids
-(unknown association). GPS fixes are the reference trajectory: the ATE is taken at GPS times, SE(2)-aligned.
+(unknown association). GPS fixes are the reference trajectory of the laser's position (the point the ACFR vehicle
+model tracks): the ATE is taken there, at GPS times, SE(2)-aligned.
 """
 
 from __future__ import annotations
@@ -22,17 +23,29 @@ from slamcore.sources import Scan, Source, SourceOptions, Step, piecewise_contro
 from slamcore.sources.utias import load_table
 
 
-def drop_gps_outliers(gps: np.ndarray, max_speed: float) -> np.ndarray:
-    """Keep the fixes reachable from the previous kept fix at `max_speed` (the log has multipath jumps of 100 m)."""
+def odometry_path_length(inputs: np.ndarray, times: np.ndarray, wheelbase: float, encoder_offset: float) -> np.ndarray:
+    """Distance the centre line has travelled by each of `times`, from the (time, wheel speed, steering) readings."""
+    v = np.abs(inputs[:, 1] / (1.0 - np.tan(inputs[:, 2]) * encoder_offset / wheelbase))
+    cum = np.concatenate([[0.0], np.cumsum(v[:-1] * np.diff(inputs[:, 0]))])
+    return np.interp(times, inputs[:, 0], cum)
+
+
+def drop_gps_outliers(gps: np.ndarray, odometry_s: np.ndarray, max_excess: float, reanchor_s: float) -> np.ndarray:
+    """Keep the fixes that moved at most `max_excess` metres further from the last kept fix than the wheels rolled
+    since then (`odometry_s`: path length at each fix). The log's multipath jumps move the fix by 5 to 100 m while
+    the car stands or crawls; over seconds the wheel speed is good to a few per cent. After `reanchor_s` of
+    rejected fixes, the next fix is kept, so a lasting GPS shift cannot empty the reference."""
     keep = [0]
     for i in range(1, len(gps)):
         j = keep[-1]
-        dt = max(gps[i, 0] - gps[j, 0], 1e-3)
-        if np.hypot(*(gps[i, 1:] - gps[j, 1:])) <= max_speed * dt + 1.0:
+        moved = np.hypot(*(gps[i, 1:3] - gps[j, 1:3]))
+        if moved <= odometry_s[i] - odometry_s[j] + max_excess or gps[i, 0] - gps[j, 0] > reanchor_s:
             keep.append(i)
     return gps[keep]
 
 
+REANCHOR_S = 30.0
+ACFR_L_H = (2.83, 0.76)  # the vehicle's wheelbase and encoder offset [m]
 LASER_MOUNT = (3.78, 0.50, -np.pi / 2)  # a ahead of the rear axle, b left; beams 0..pi start at the right
 NO_RETURN_M = 80.0
 FOLDER = "the victoria-park folder (holding rfsslam_ascii/)"
@@ -56,7 +69,8 @@ class VictoriaParkOptions(SourceOptions):
     duration_s: float | None = Field(None, gt=0, description="use this much of it [s] (default: all)")
     max_step_s: float = Field(1.0, gt=0, description="longest step without a detection [s]")
     max_range: float = Field(30.0, gt=0, description="drop detections farther than this [m]")
-    gps_max_speed: float = Field(15.0, gt=0, description="drop GPS fixes that imply a faster move [m/s]")
+    gps_max_excess_m: float = Field(1.5, gt=0, description="drop GPS fixes that moved this much further than the "
+                                    "wheels rolled since the last kept fix [m]")
     scans: bool = Field(True, description="log the raw laser scans of acfr_ascii/LASER.txt.gz (foxglove.LaserScan)")
 
 
@@ -64,13 +78,16 @@ class VictoriaParkSource(Source):
     kind = "victoria_park"
     Options = VictoriaParkOptions
     align_reference = True
+    reference_point = LASER_MOUNT[:2]  # the ACFR vehicle model tracks the laser, as GPS evaluations of this log do
 
     def __init__(self, options: VictoriaParkOptions, config):
         super().__init__(options, config)
         root = Path(options.path) / "rfsslam_ascii"
         self.inputs = load_table(root / "inputs.dat", 3, FOLDER)
         meas = load_table(root / "measurements.dat", 4, FOLDER)
-        self.gps = drop_gps_outliers(load_table(root / "gps.dat", 3, FOLDER), options.gps_max_speed)
+        gps = load_table(root / "gps.dat", 3, FOLDER)
+        rolled = odometry_path_length(self.inputs, gps[:, 0], *ACFR_L_H)
+        self.gps = drop_gps_outliers(gps, rolled, options.gps_max_excess_m, REANCHOR_S)
         meas = meas[meas[:, 1] <= options.max_range]
         meas[:, 2] -= np.pi / 2  # 0..pi in the laser frame -> about the laser's forward axis
         self.meas = meas
