@@ -21,15 +21,35 @@ from slamcore.models.motion import compose, wrap_angle
 from slamcore.sources.utias import UtiasOptions, UtiasSource
 
 
+def odometry_lag(path: str, window: float = 0.5) -> tuple[float, float, float]:
+    """The time shift of the odometry that best explains Vicon's heading changes over `window` s, over all robots:
+    (lag [s], RMS heading error per window at that lag, at no lag [rad])."""
+    lags = np.arange(0.0, 0.401, 0.025)
+    sq = np.zeros(len(lags))
+    for robot in range(1, 6):
+        src = UtiasSource(UtiasOptions(path=path, robot=robot), SimpleNamespace(seed=0))
+        gt, odo = src.gt, src.odo
+        turned = np.concatenate([[0.0], np.cumsum(odo[:-1, 2] * np.diff(odo[:, 0]))])
+        T = np.arange(max(gt[0, 0], odo[0, 0]) + 5, min(gt[-1, 0], odo[-1, 0]) - 5, window)
+        true = np.diff(np.interp(T, gt[:, 0], np.unwrap(gt[:, 3])))
+        for i, lag in enumerate(lags):
+            o = np.diff(np.interp(T - lag, odo[:, 0], turned))
+            sq[i] += np.mean((o * (o @ true) / (o @ o) - true) ** 2)
+    rms = np.sqrt(sq / 5)
+    return float(lags[rms.argmin()]), float(rms.min()), float(rms[0])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("path")
     ap.add_argument("--window", type=float, default=1.0)
+    ap.add_argument("--lag", type=float, default=0.0, help="source.odometry_lag_s to fit the noise with")
     args = ap.parse_args()
     e_ds, e_dth, v_abs, w_abs, e_r, e_b, rng_all, brg_all = [], [], [], [], [], [], [], []
     odo_s, true_s, odo_t, true_t, win_dt = [], [], [], [], []
     for robot in range(1, 6):
-        src = UtiasSource(UtiasOptions(path=args.path, robot=robot, max_step_s=args.window),
+        src = UtiasSource(UtiasOptions(path=args.path, robot=robot, max_step_s=args.window,
+                                             odometry_lag_s=args.lag),
                           SimpleNamespace(seed=0))
         model = Unicycle()
         prev_truth = src.initial_pose()
@@ -62,6 +82,9 @@ def main() -> None:
                 rng_all.extend(step.z[:, 0])
                 brg_all.extend(step.z[:, 1])
             prev_truth = step.truth
+    lag, rms_lag, rms0 = odometry_lag(args.path)
+    print(f"odometry lag: Vicon turns {lag:.3f} s after the odometry says (heading error per 0.5 s: RMS "
+          f"{rms_lag:.4f} rad at that lag, {rms0:.4f} at none; source.odometry_lag_s)")
     e_ds, e_dth, v_abs, w_abs = map(np.array, (e_ds, e_dth, v_abs, w_abs))
     odo_s, true_s, odo_t, true_t = map(np.array, (odo_s, true_s, odo_t, true_t))
     sv = float(odo_s @ true_s / (odo_s @ odo_s))

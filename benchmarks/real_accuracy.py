@@ -4,7 +4,8 @@
 
 Runs configs/utias.yaml (each robot) and configs/victoria_park.yaml (the whole run) with the datasets under
 SLAMCORE_DATA (default ../shared/datasets) and prints per run and per robot the medians that docs/accuracy.md
-quotes: ATE RMSE, dead-reckoning ATE RMSE, map RMSE (UTIAS), the largest jump (Victoria Park), wall time.
+quotes: ATE RMSE, ATE RMSE after SE(2) alignment (UTIAS), dead-reckoning ATE RMSE, map RMSE (UTIAS), the
+largest one-step jump, wall time.
 """
 
 from __future__ import annotations
@@ -33,7 +34,8 @@ def one(job: tuple[str, int, int]) -> dict:
     cfg = load_config(config, [*over, f"seed={seed}", "output.plot=false"])
     s = run(cfg, progress=False).summary
     return {"dataset": dataset, "robot": robot, "seed": seed, "particles": s["particles"], "steps": s["steps"],
-            **{k: s.get(k) for k in ("ate_rmse_m", "dead_reckoning_ate_rmse_m", "map_rmse_m", "map_landmarks",
+            **{k: s.get(k) for k in ("ate_rmse_m", "ate_se2_aligned_rmse_m", "dead_reckoning_ate_rmse_m",
+                                     "map_rmse_m", "map_landmarks",
                                      "max_jump_m", "wall_s")}}
 
 
@@ -47,7 +49,8 @@ def main() -> None:
     jobs = [("utias", r, s) for r in range(1, 6) for s in seeds] + [("victoria_park", 0, s) for s in seeds]
     with ProcessPoolExecutor(args.jobs) as ex:
         rows = list(ex.map(one, jobs))
-    print(f"{'run':<16}{'seeds':>6}{'ATE med':>9}{'ATE max':>9}{'DR med':>9}{'map med':>9}{'jump max':>10}{'wall':>7}")
+    print(f"{'run':<16}{'seeds':>6}{'ATE med':>9}{'ATE max':>9}{'aligned':>9}{'DR med':>9}{'map med':>9}"
+          f"{'jump max':>10}{'wall':>7}")
     for key in [("utias", r) for r in range(1, 6)] + [("victoria_park", 0)]:
         rs = [x for x in rows if (x["dataset"], x["robot"]) == key]
         name = f"UTIAS robot {key[1]}" if key[0] == "utias" else "Victoria Park"
@@ -57,6 +60,7 @@ def main() -> None:
             return float(np.median(v)) if v else float("nan")
 
         print(f"{name:<16}{len(rs):>6}{med('ate_rmse_m'):>9.3f}{max(x['ate_rmse_m'] for x in rs):>9.3f}"
+              f"{med('ate_se2_aligned_rmse_m'):>9.3f}"
               f"{med('dead_reckoning_ate_rmse_m'):>9.3f}{med('map_rmse_m'):>9.3f}"
               f"{max((x['max_jump_m'] or 0) for x in rs):>10.2f}{med('wall_s'):>7.1f}")
     ut = [np.median([x["ate_rmse_m"] for x in rows if x["dataset"] == "utias" and x["robot"] == r])

@@ -259,6 +259,8 @@ def make_summary(cfg, sched: Scheduler, est, truth, dr, wall, resamples, drops) 
     if truth is not None and len(est):
         summary["ate_rmse_m"] = ate_rmse(est, truth)
         summary["dead_reckoning_ate_rmse_m"] = ate_rmse(dr, truth)
+        if len(est) >= 2:  # the trajectory's shape error, without the error of its frame
+            summary["ate_se2_aligned_rmse_m"] = ate_rmse(apply_se2(metrics.align_se2(est, truth), est), truth)
     summary["block_ms"] = {b: median_ms(stats[b].compute_s) for b in BLOCK_NAMES}
     summary["transfer_ms"] = {b: median_ms(stats[b].transfer_s) for b in [*BLOCK_NAMES, "estimate"]}
     per_block = {b: int(sum(stats[b].transfer_bytes)) for b in [*BLOCK_NAMES, "estimate"]}

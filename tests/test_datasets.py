@@ -96,9 +96,25 @@ def test_victoria_park_unknown_association_tracks_gps(cli, tmp_path):
             "--set", "source.duration_s=300", "--set", "output.plot=false", "--set", "output.particles_every=0")
     assert r.returncode == 0, r.stderr
     s = summary(out)
-    # the first 300 s against GPS, SE(2)-aligned: dead reckoning drifts by tens of metres
-    assert s["ate_aligned"] and s["ate_rmse_m"] < 8.0 and s["ate_rmse_m"] < 0.5 * s["dead_reckoning_ate_rmse_m"]
+    # the first 300 s, the laser against GPS, SE(2)-aligned (1.98 m on 2026-12-15): dead reckoning drifts 26 m
+    assert s["ate_aligned"] and s["ate_rmse_m"] < 3.0 and s["ate_rmse_m"] < 0.2 * s["dead_reckoning_ate_rmse_m"]
     assert s["max_jump_m"] < 5.0
+
+
+def test_victoria_park_import_replays_with_the_same_accuracy(cli, tmp_path):
+    """The log keeps the GPS reference and the point it measures (the laser), so the replay scores the same."""
+    span = ["--set", "source.duration_s=60", "--set", "output.plot=false"]
+    r = cli("run", "configs/victoria_park.yaml", "--out", str(tmp_path / "a"), "--set", f"source.path={need(VP)}",
+            *span)
+    assert r.returncode == 0, r.stderr
+    r = cli("import", "victoria-park", str(need(VP)), "-o", str(tmp_path / "vp.mcap"), "--config",
+            "configs/victoria_park.yaml", "--set", "source.duration_s=60")
+    assert r.returncode == 0, r.stderr
+    r = cli("replay", str(tmp_path / "vp.mcap"), "--config", "configs/victoria_park.yaml", "--out",
+            str(tmp_path / "b"), "--set", "output.plot=false")
+    assert r.returncode == 0, r.stderr
+    a, b = summary(tmp_path / "a"), summary(tmp_path / "b")
+    assert a["ate_rmse_m"] == b["ate_rmse_m"] and a["dead_reckoning_ate_rmse_m"] == b["dead_reckoning_ate_rmse_m"]
 
 
 def test_gps_fixes_that_outrun_the_wheels_are_dropped():

@@ -4,7 +4,9 @@ ground truth, surveyed landmarks. `source.kind: utias`.
 A step is made at every measurement time, and at least every `max_step_s` between them, so that the trajectory is
 sampled through gaps without sightings; its controls are the piecewise-constant odometry over the step
 (`slamcore.sources.piecewise_controls`), integrated in one FB1 pass. Barcodes are mapped to subject numbers
-(the landmark ids); sightings of the other robots are dropped.
+(the landmark ids); sightings of the other robots are dropped. The odometry's time stamps run ahead of the
+motion that Vicon and the camera see by about 0.2 s on every robot; `odometry_lag_s` shifts them (default 0:
+the log as recorded; docs/accuracy.md has the fit and what the shift does to the filter).
 """
 
 from __future__ import annotations
@@ -51,6 +53,8 @@ class UtiasOptions(SourceOptions):
     duration_s: float | None = Field(None, gt=0, description="use this much of it [s] (default: all)")
     max_step_s: float = Field(1.0, gt=0, description="longest step without a measurement [s]")
     hide_ids: bool = Field(False, description="drop the landmark ids (unknown data association)")
+    odometry_lag_s: float = Field(0.0, description="shift the odometry's time stamps by this much (Vicon sees the "
+                                  "robots move about 0.2 s after them: docs/accuracy.md) [s]")
 
 
 class UtiasSource(Source):
@@ -64,6 +68,7 @@ class UtiasSource(Source):
             raise ConfigError(f"source.path: {root} is not a folder; point it at MRCLAM_Dataset6 (or 1..9)")
         r = options.robot
         self.odo = load_table(root / f"Robot{r}_Odometry.dat", 3)
+        self.odo[:, 0] += options.odometry_lag_s
         meas = load_table(root / f"Robot{r}_Measurement.dat", 4)
         self.gt = load_table(root / f"Robot{r}_Groundtruth.dat", 4)
         barcodes = load_table(root / "Barcodes.dat", 2, timed=False).astype(int)
