@@ -13,7 +13,7 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 
 from slamcore.blocks import StepInputs
-from slamcore.models import MotionModel, RangeBearing
+from slamcore.models import MeasurementModel, MotionModel
 from slamcore.state import ParticleSet
 
 
@@ -32,7 +32,7 @@ class FilterSpec:
     particles: int
     capacity: int
     motion: MotionModel
-    measurement: RangeBearing
+    measurement: MeasurementModel
     seed: int = 0
     association: Literal["known", "ml"] = "known"
     new_landmark_p: float = 1e-3
@@ -46,6 +46,10 @@ class FilterSpec:
     @property
     def dim(self) -> int:
         return self.measurement.dim
+
+    @property
+    def anchor_dim(self) -> int:
+        return self.measurement.anchor_dim
 
 
 class Backend:

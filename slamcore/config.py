@@ -12,7 +12,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from slamcore.errors import ConfigError
-from slamcore.models import Ackermann, DiffDrive, RangeBearing, Unicycle
+from slamcore.models import Ackermann, Camera, DiffDrive, RangeBearing, Unicycle
 
 
 class _Strict(BaseModel):
@@ -77,6 +77,7 @@ class OutputConfig(_Strict):
 
 
 MotionConfig = Annotated[DiffDrive | Unicycle | Ackermann, Field(discriminator="model")]
+MeasurementConfig = Annotated[RangeBearing | Camera, Field(discriminator="model")]
 
 
 class RunConfig(_Strict):
@@ -84,7 +85,7 @@ class RunConfig(_Strict):
     steps: int | None = Field(None, gt=0, description="stop after this many steps (default: the whole source)")
     source: SourceConfig = SourceConfig()
     motion: MotionConfig = DiffDrive()
-    measurement: RangeBearing = RangeBearing()
+    measurement: MeasurementConfig = RangeBearing()
     filter: FilterConfig = FilterConfig()
     backends: BackendsConfig = BackendsConfig()
     output: OutputConfig = OutputConfig()
@@ -257,12 +258,16 @@ def reference_markdown() -> str:
         out += [f"| `{k}` | {t.replace('|', 'or')} | `{d}` | {m} |" for k, t, d, m in rows]
         return "\n".join(out)
 
-    run_rows = [r for r in _rows(RunConfig, "") if not r[0].startswith(("motion", "source"))]
+    run_rows = [r for r in _rows(RunConfig, "") if not r[0].startswith(("motion", "measurement", "source"))]
     parts = [CONFIG_DOC_HEADER.strip(), "## The run", table(run_rows)]
     for motion in (DiffDrive, Unicycle, Ackermann):
         default = motion.model_fields["model"].default
         parts += [f"## `motion.model: {default}`", (motion.__doc__ or "").strip().splitlines()[0],
                   table(_rows(motion, "motion."))]
+    for meas in (RangeBearing, Camera):
+        default = meas.model_fields["model"].default
+        parts += [f"## `measurement.model: {default}`", (meas.__doc__ or "").strip().splitlines()[0],
+                  table(_rows(meas, "measurement."))]
     from slamcore.plugins import DEFAULT_PLUGINS, get_registry
 
     registry = get_registry()

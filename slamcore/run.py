@@ -135,7 +135,7 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / "config.yaml").write_text(dump_config(cfg))
-    state = ParticleSet(spec.particles, spec.capacity, spec.dim)
+    state = ParticleSet(spec.particles, spec.capacity, spec.dim, anchor_dim=spec.anchor_dim)
     start = source.initial_pose()
     state.set_initial_pose(start)
     sched = Scheduler(spec, assignment, state)
@@ -164,7 +164,7 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
             if cfg.steps is not None and k >= cfg.steps:
                 break
             controls = np.asarray(step.controls, float).reshape(-1, 3)
-            z = np.asarray(step.z, float).reshape(-1, spec.dim)
+            z = np.asarray(step.z, float).reshape(-1, spec.measurement.obs_dim)
             check_step(k, step.t, last_t, controls, z)
             last_t = step.t
             observations += z.shape[0]

@@ -1,7 +1,8 @@
 """The particle set: one schema of fields, allocated as a structure of arrays.
 
 Every backend allocates its copies from `SCHEMA`; shapes are written in the symbols
-M (particles), L (map capacity), D (landmark dimension) and K (observations this step).
+M (particles), L (map capacity), D (landmark dimension), A (anchor dimension: 3 for the camera's inverse-depth
+landmarks, 0 for point landmarks) and K (observations this step).
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ SCHEMA: tuple[Field, ...] = (
     Field("log_weight", "f", ("M",), "persistent", "normalised log importance weight"),
     Field("lm_mean", "f", ("M", "L", "D"), "persistent", "landmark means"),
     Field("lm_cov", "f", ("M", "L", "D", "D"), "persistent", "landmark covariances (SPD)"),
+    Field("lm_anchor", "f", ("M", "L", "A"), "persistent", "first-view camera position (camera; A = 0 otherwise)"),
     Field("lm_id", "i64", ("M", "L"), "persistent", "landmark id, -1 for a free slot"),
     Field("lm_exist", "i32", ("M", "L"), "persistent", "existence counter"),
     Field("lm_count", "i32", ("M",), "persistent", "occupied slots"),
@@ -57,8 +59,9 @@ GATED = -3  # assoc <= GATED: the observation of slot GATED - assoc failed the g
 class ParticleSet:
     """The host copy of every field: `state["pose"]` is an (M, 3) float64 array."""
 
-    def __init__(self, particles: int, capacity: int, dim: int = 2, float_dtype: type = np.float64):
-        self.dims = {"M": int(particles), "L": int(capacity), "D": int(dim), "K": 0}
+    def __init__(self, particles: int, capacity: int, dim: int = 2, float_dtype: type = np.float64,
+                 anchor_dim: int = 0):
+        self.dims = {"M": int(particles), "L": int(capacity), "D": int(dim), "A": int(anchor_dim), "K": 0}
         self.float_dtype = float_dtype
         self.arrays: dict[str, np.ndarray] = {}
         for f in SCHEMA:

@@ -78,10 +78,10 @@ def test_points_behind_the_camera_or_outside_the_image_are_not_visible():
         p = np.asarray(p, float)
         return np.array([np.arctan2(p[1], p[0]), np.arctan2(p[2], np.hypot(p[0], p[1])), 1 / np.linalg.norm(p)])
 
-    assert cam.visible(pose, lm([4, 0, 0]), anchor)
-    assert not cam.visible(pose, lm([-4, 0, 0]), anchor)  # behind
-    assert not cam.visible(pose, lm([1, 3, 0]), anchor)  # far to the left, outside the image
-    assert not cam.visible(pose, lm([0.05, 0, 0]), anchor)  # nearer than min_depth
+    assert cam.sees(pose, lm([4, 0, 0]), anchor)
+    assert not cam.sees(pose, lm([-4, 0, 0]), anchor)  # behind
+    assert not cam.sees(pose, lm([1, 3, 0]), anchor)  # far to the left, outside the image
+    assert not cam.sees(pose, lm([0.05, 0, 0]), anchor)  # nearer than min_depth
 
 
 def test_ray_is_a_unit_vector():

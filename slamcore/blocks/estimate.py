@@ -16,8 +16,8 @@ from slamcore.blocks import Block
 
 FB3 = Block(
     "FB3",
-    reads=("pose", "pose_pred", "pose_cov", "lm_mean", "lm_cov", "lm_id", "lm_exist", "lm_count", "assoc",
-           "log_weight"),
+    reads=("pose", "pose_pred", "pose_cov", "lm_mean", "lm_cov", "lm_anchor", "lm_id", "lm_exist", "lm_count",
+           "assoc", "log_weight"),
     writes=("lm_mean", "lm_cov", "lm_id", "lm_exist", "lm_count", "log_weight"),
     summary="EKF update of every matched landmark; importance weight of each particle; existence counting",
 )

@@ -11,7 +11,7 @@ from slamcore.blocks import Block
 
 FB2 = Block(
     "FB2",
-    reads=("pose", "pose_pred", "pose_cov", "lm_mean", "lm_cov", "assoc"),
+    reads=("pose", "pose_pred", "pose_cov", "lm_mean", "lm_cov", "lm_anchor", "assoc"),
     writes=("pose",),
     summary="fold matched observations into the pose Gaussian and sample the pose from it",
 )

@@ -169,11 +169,18 @@ class Camera(BaseModel):
         return ((hc[..., 2] > 0) & (z_hat[..., 0] >= 0) & (z_hat[..., 0] < self.width) & (z_hat[..., 1] >= 0)
                 & (z_hat[..., 1] < self.height_px))
 
-    def visible(self, pose: np.ndarray, lm: np.ndarray, anchor: np.ndarray) -> np.ndarray:
+    def sees(self, pose: np.ndarray, lm: np.ndarray, anchor: np.ndarray) -> np.ndarray:
         """Whether each landmark projects into the image from each pose (broadcast)."""
         hc = self.direction(pose, lm, anchor)
         with np.errstate(divide="ignore", invalid="ignore"):
             return self.in_view(hc, self.project(hc)) & (hc[..., 2] > self.min_depth * lm[..., 2])
+
+    def project_points(self, pose: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixels (..., 2) of Euclidean points (..., 3) from poses (..., 3), and whether each is in view."""
+        hc = np.einsum("...ij,...j->...i", self.rotation_cw(pose[..., 2]), points - self.position(pose))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = self.project(hc)
+            return z, self.in_view(hc, z) & (hc[..., 2] > self.min_depth)
 
     def point(self, lm: np.ndarray, anchor: np.ndarray) -> np.ndarray:
         """The Euclidean point (..., 3) of a landmark: a + m / rho."""

@@ -26,6 +26,8 @@ class RangeBearing(BaseModel):
     offset: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="sensor (x, y, yaw[rad]) on the vehicle")
 
     dim: ClassVar[int] = 2
+    anchor_dim: ClassVar[int] = 0
+    obs_dim: ClassVar[int] = 2
 
     @property
     def Q(self) -> np.ndarray:
@@ -60,8 +62,9 @@ class RangeBearing(BaseModel):
         Hs = (-m00, -m01, -(m00 * dpx + m01 * dpy), -m10, -m11, -(m10 * dpx + m11 * dpy) - 1.0)
         return r, zb, (m00, m01, m10, m11), Hs
 
-    def jacobians(self, pose: np.ndarray, lm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """z_hat (..., 2), H_s = dh/ds (..., 2, 3), H_m = dh/dm (..., 2, 2)."""
+    def jacobians(self, pose: np.ndarray, lm: np.ndarray, anchor: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """z_hat (..., 2), H_s = dh/ds (..., 2, 3), H_m = dh/dm (..., 2, 2); point landmarks have no anchor."""
         zr, zb, Hm, Hs = self.terms(pose[..., 0], pose[..., 1], pose[..., 2], lm[..., 0], lm[..., 1])
         shape = np.shape(zr)
         return (np.stack([zr, zb], -1), np.stack(np.broadcast_arrays(*Hs), -1).reshape(shape + (2, 3)),
@@ -80,6 +83,21 @@ class RangeBearing(BaseModel):
         G[..., 1, 0] = s
         G[..., 1, 1] = r * c
         return mean, G
+
+    def initialize(self, pose: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """FB4: the landmark mean (..., 2), its covariance G Q G^T (..., 2, 2) and an empty anchor (..., 0)."""
+        mean, G = self.inverse(pose, z)
+        return mean, G @ self.Q @ np.swapaxes(G, -1, -2), np.empty(mean.shape[:-1] + (0,))
+
+    def wrap(self, innovation: np.ndarray) -> np.ndarray:
+        """Innovations (..., 2) with the bearing wrapped to (-pi, pi]."""
+        out = np.array(innovation, dtype=float, copy=True)
+        out[..., 1] = wrap_angle(out[..., 1])
+        return out
+
+    def sees(self, pose: np.ndarray, lm: np.ndarray, anchor: np.ndarray | None = None) -> np.ndarray:
+        """`visible` on arrays: poses (..., 3), landmarks (..., 2) (broadcast)."""
+        return self.visible(pose[..., 0], pose[..., 1], pose[..., 2], lm[..., 0], lm[..., 1])
 
     def in_view(self, z_hat: np.ndarray) -> np.ndarray:
         """Whether a predicted measurement lies inside the sensor's range and field of view."""

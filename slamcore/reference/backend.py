@@ -8,7 +8,8 @@ import numpy as np
 
 from slamcore.backend import Availability, Backend
 from slamcore.blocks import BLOCK_NAMES, StepInputs
-from slamcore.reference import associate, estimate, initialize, predict, proposal, resample
+from slamcore.models import RangeBearing
+from slamcore.reference import associate, estimate, generic, initialize, predict, proposal, resample
 
 KERNELS = {
     "FB1": predict.run,
@@ -18,6 +19,8 @@ KERNELS = {
     "FB4": initialize.run,
     "FB5": resample.run,
 }
+# models other than 2-D range-bearing (the camera) run these blocks on batched matrices
+GENERIC = {**KERNELS, "association": generic.associate, "FB2": generic.proposal, "FB3": generic.estimate}
 
 
 class NumpyBackend(Backend):
@@ -39,4 +42,5 @@ class NumpyBackend(Backend):
         return self.state[name]
 
     def run(self, block: str, inputs: StepInputs) -> dict[str, Any]:
-        return KERNELS[block](self.spec, self.state, inputs)
+        kernels = KERNELS if isinstance(self.spec.measurement, RangeBearing) else GENERIC
+        return kernels[block](self.spec, self.state, inputs)

@@ -52,9 +52,10 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
     m_idx, k_idx, rank = m_idx[keep], k_idx[keep], rank[keep]
     slot = choose_slots(st["lm_id"], st["lm_exist"], m_idx, rank)
     z = np.asarray(inp.z, dtype=np.float64)[k_idx]
-    mean, G = spec.measurement.inverse(st["pose"][m_idx], z)
+    mean, cov, anchor = spec.measurement.initialize(st["pose"][m_idx], z)
     st["lm_mean"][m_idx, slot] = mean
-    st["lm_cov"][m_idx, slot] = G @ spec.measurement.Q @ np.swapaxes(G, -1, -2)
+    st["lm_cov"][m_idx, slot] = cov
+    st["lm_anchor"][m_idx, slot] = anchor
     if inp.ids is not None and spec.association == "known":
         ids = np.asarray(inp.ids, dtype=np.int64)[k_idx]
     else:
