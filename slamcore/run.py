@@ -210,8 +210,8 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
             extras["reference"] = drawn
     true_lm = source.landmarks()
     if true_lm is not None and len(est_arr):
-        sched.fetch("lm_mean", "lm_cov", "lm_id", "log_weight")
-        mean, _, ids = state.best_map()
+        sched.fetch("lm_mean", "lm_cov", "lm_anchor", "lm_id", "log_weight")
+        mean, _, ids = state.best_points(spec.measurement)
         summary["map_rmse_m"], summary["map_landmarks"] = map_rmse(ids, mean, source.landmark_ids(), true_lm)
     if interrupted:
         summary["interrupted"] = True
@@ -286,8 +286,8 @@ def write_outputs(result: RunResult, out_dir: Path, cfg: RunConfig) -> None:
         from slamcore.plot import plot_run
 
         sched = result.scheduler
-        sched.fetch("lm_mean", "lm_cov", "lm_id", "log_weight")
-        lm_mean, lm_cov, _ = result.state.best_map()
+        sched.fetch("lm_mean", "lm_cov", "lm_anchor", "lm_id", "log_weight")
+        lm_mean, lm_cov, _ = result.state.best_points(cfg.measurement)
         s = result.summary
         title = f"{s['steps']} steps, {s['particles']} particles"
         if "ate_rmse_m" in s:

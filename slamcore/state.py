@@ -95,12 +95,15 @@ class ParticleSet:
         self.arrays["pose"][:] = pose
         self.arrays["pose_pred"][:] = pose
 
-    def best_map(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Means, covariances and ids of the occupied slots of the highest-weight particle."""
+    def best_points(self, measurement) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The highest-weight particle's landmarks as Euclidean points (N, 2 or 3), their x-y covariances
+        (N, 2, 2) and ids, through the measurement model's `points` (the camera's landmarks are rays)."""
         m = int(np.argmax(self.arrays["log_weight"]))
         occupied = self.arrays["lm_id"][m] != FREE
         a = self.arrays
-        return a["lm_mean"][m][occupied], a["lm_cov"][m][occupied], a["lm_id"][m][occupied]
+        points, cov = measurement.points(a["lm_mean"][m][occupied], a["lm_cov"][m][occupied],
+                                         a["lm_anchor"][m][occupied])
+        return points, cov, a["lm_id"][m][occupied]
 
     def copy(self) -> ParticleSet:
         other = ParticleSet.__new__(ParticleSet)

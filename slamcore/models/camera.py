@@ -186,6 +186,18 @@ class Camera(BaseModel):
         """The Euclidean point (..., 3) of a landmark: a + m / rho."""
         return anchor + ray(lm[..., 0], lm[..., 1]) / lm[..., 2:3]
 
+    def points(self, mean: np.ndarray, cov: np.ndarray, anchor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Landmarks as Euclidean points (N, 3) and the x-y block of their covariance (N, 2, 2), through the
+        Jacobian of a + m / rho (first order: wide where the depth is still uncertain)."""
+        theta, phi, rho = mean[..., 0], mean[..., 1], mean[..., 2]
+        ct, st, cp, sp = np.cos(theta), np.sin(theta), np.cos(phi), np.sin(phi)
+        m = ray(theta, phi)
+        J = np.zeros(mean.shape[:-1] + (2, 3))
+        J[..., 0, 0], J[..., 1, 0] = -cp * st / rho, cp * ct / rho
+        J[..., 0, 1], J[..., 1, 1] = -sp * ct / rho, -sp * st / rho
+        J[..., 0, 2], J[..., 1, 2] = -m[..., 0] / rho**2, -m[..., 1] / rho**2
+        return self.point(mean, anchor), J @ cov @ np.swapaxes(J, -1, -2)
+
     def wrap(self, innovation: np.ndarray) -> np.ndarray:
         """Pixel innovations need no wrapping (the range-bearing model wraps its bearing)."""
         return innovation

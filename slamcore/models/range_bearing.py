@@ -89,6 +89,11 @@ class RangeBearing(BaseModel):
         mean, G = self.inverse(pose, z)
         return mean, G @ self.Q @ np.swapaxes(G, -1, -2), np.empty(mean.shape[:-1] + (0,))
 
+    def points(self, mean: np.ndarray, cov: np.ndarray, anchor: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """Landmarks as Euclidean points (N, 2) with their x-y covariances (N, 2, 2): the state itself."""
+        return mean, cov
+
     def wrap(self, innovation: np.ndarray) -> np.ndarray:
         """Innovations (..., 2) with the bearing wrapped to (-pi, pi]."""
         out = np.array(innovation, dtype=float, copy=True)

@@ -98,13 +98,17 @@ def poses_in_frame(t: float, poses: np.ndarray, frame: str = "map") -> bytes:
 
 def landmark_scene(t: float, means: np.ndarray, covs: np.ndarray, entity: str, rgba: tuple, frame: str = "map",
                    n_sigma: float = 2.0) -> bytes:
-    """A `foxglove.SceneUpdate` with one entity: a flat ellipsoid per landmark, its n-sigma ellipse."""
+    """A `foxglove.SceneUpdate` with one entity: a flat ellipsoid per landmark (points (N, 2) on the floor or
+    (N, 3)), its n-sigma ellipse in x-y."""
     spheres = []
     if len(means):
         major, minor, yaw = sigma_ellipses(covs, n_sigma)
         color = Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
-        for (x, y), a, b, th in zip(means, major, minor, yaw, strict=True):
-            spheres.append(SpherePrimitive(pose=planar_pose(np.array([x, y, th])),
-                                           size=Vector3(x=max(a, 1e-3), y=max(b, 1e-3), z=0.02), color=color))
+        for p, a, b, th in zip(means, major, minor, yaw, strict=True):
+            pose = planar_pose(np.array([p[0], p[1], th]))
+            if len(p) > 2:
+                pose.position.z = float(p[2])
+            spheres.append(SpherePrimitive(pose=pose, size=Vector3(x=max(a, 1e-3), y=max(b, 1e-3), z=0.02),
+                                           color=color))
     entity_msg = SceneEntity(timestamp=stamp(t), frame_id=frame, id=entity, frame_locked=False, spheres=spheres)
     return SceneUpdate(entities=[entity_msg]).SerializeToString()

@@ -112,8 +112,8 @@ class RunRecorder:
         self.file.flush()
 
     def landmarks(self, t: float, sched) -> None:
-        sched.fetch("lm_mean", "lm_cov", "lm_id", "log_weight")
-        mean, cov, _ = sched.state.best_map()
+        sched.fetch("lm_mean", "lm_cov", "lm_anchor", "lm_id", "log_weight")
+        mean, cov, _ = sched.state.best_points(sched.spec.measurement)
         self._put(ch.LANDMARKS, t, fx.landmark_scene(t, mean, cov, "map", (1.0, 0.55, 0.0, 0.8)))
 
     def close(self, summary: dict[str, Any], sched) -> None:
