@@ -120,6 +120,16 @@ def map_rmse(est_ids: np.ndarray, est: np.ndarray, true_ids: np.ndarray, truth: 
     return float(np.sqrt(np.mean(np.sum(d * d, axis=1)))), len(d)
 
 
+def map_errors(est_ids: np.ndarray, est: np.ndarray, true_ids: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """Distance [m] of each mapped landmark whose id is a surveyed one to that landmark (NaN for the others)."""
+    index = {int(i): k for k, i in enumerate(true_ids)}
+    by_id = np.array([index.get(int(i), -1) for i in est_ids], dtype=np.int64)
+    out = np.full(len(est), np.nan)
+    keep = by_id >= 0
+    out[keep] = np.linalg.norm(est[keep] - truth[by_id[keep]], axis=1)
+    return out
+
+
 def reference_errors(t_est: np.ndarray, est: np.ndarray, t_ref: np.ndarray, ref: np.ndarray,
                      align: bool) -> tuple[np.ndarray, np.ndarray | None]:
     """Position errors of a trajectory against reference positions at the reference's times (the trajectory

@@ -22,7 +22,7 @@ from slamcore.models.motion import integrate
 from slamcore.plugins import Registry, get_registry
 from slamcore.scheduler import Scheduler
 from slamcore.sources import Source
-from slamcore.state import ParticleSet
+from slamcore.state import FREE, ParticleSet
 
 
 def build_spec(cfg: RunConfig) -> FilterSpec:
@@ -210,9 +210,10 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
             extras["reference"] = drawn
     true_lm = source.landmarks()
     if true_lm is not None and len(est_arr):
-        sched.fetch("lm_mean", "lm_cov", "lm_anchor", "lm_id", "log_weight")
+        sched.fetch("lm_mean", "lm_cov", "lm_anchor", "lm_id", "lm_exist", "log_weight")
         mean, _, ids = state.best_points(spec.measurement)
         summary["map_rmse_m"], summary["map_landmarks"] = map_rmse(ids, mean, source.landmark_ids(), true_lm)
+        summary.update(well_seen_accuracy(state, spec, mean, ids, source))
     if interrupted:
         summary["interrupted"] = True
     if error:
@@ -246,6 +247,23 @@ def reference_accuracy(t: np.ndarray, est: np.ndarray, dr: np.ndarray, ref: tupl
     if T is not None:
         xy = apply_se2(invert_se2(T), xy)
     return fields, (t_ref, xy)
+
+
+WELL_SEEN = 10  # observations
+WITHIN_M = 0.2
+
+
+def well_seen_accuracy(state: ParticleSet, spec: FilterSpec, points: np.ndarray, ids: np.ndarray,
+                       source: Source) -> dict[str, Any]:
+    """How many of the best particle's landmarks were observed more than WELL_SEEN times (its existence counter
+    counts them), and which share of those lies within WITHIN_M of the true landmark (matched by id)."""
+    m = int(np.argmax(state["log_weight"]))
+    exist = state["lm_exist"][m][state["lm_id"][m] != FREE]
+    err = metrics.map_errors(ids, points, source.landmark_ids(), source.landmarks())
+    well = (exist - spec.existence_initial + 1 > WELL_SEEN) & np.isfinite(err)
+    if not well.any():
+        return {}
+    return {"map_well_seen": int(well.sum()), "map_well_seen_within_0.2m": float(np.mean(err[well] <= WITHIN_M))}
 
 
 def make_summary(cfg, sched: Scheduler, est, truth, dr, wall, resamples, drops) -> dict[str, Any]:

@@ -91,3 +91,14 @@ def test_ctrl_c_ends_the_run_cleanly_with_its_files(tmp_path):
     from slamcore.record.reader import info
 
     assert info(out / "run.mcap")["summary"]  # the log was closed: summary section and metadata written
+
+
+def test_monocular_camera_with_inverse_depth_landmarks_maps_the_points_world():
+    """configs/sim_camera_points.yaml shortened: pixels of 3-D points, inverse-depth landmarks through the
+    reference's generic path. Seed 1 gave ATE 0.154 m against 1.327 m dead reckoning and map RMSE 0.43 m over
+    60 landmarks (2026-12-15); thresholds leave room for other draws of the same world."""
+    cfg = load_config("configs/sim_camera_points.yaml", ["source.steps=300", "filter.particles=128",
+                                                         "output.plot=false"])
+    s = run(cfg, progress=False).summary
+    assert s["ate_rmse_m"] < 0.3 * s["dead_reckoning_ate_rmse_m"]
+    assert s["map_landmarks"] >= 50 and s["map_rmse_m"] < 0.8

@@ -1,6 +1,6 @@
 """The built-in simulated world: point landmarks around a rounded-rectangle loop, noisy odometry for the run's
-motion model, and range-bearing observations for its measurement model. Deterministic from `source.seed`
-(default: the run's `seed`)."""
+motion model, and observations for its measurement model: range-bearing, or for the camera the pixels of 3-D points
+(heights up to `max_height`) with known ids. Deterministic from `source.seed` (default: the run's `seed`)."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import numpy as np
 from pydantic import Field
 
 from slamcore.hookspecs import hookimpl
+from slamcore.models.camera import Camera
 from slamcore.models.motion import compose, wrap_angle
 from slamcore.sources import Source, SourceOptions, Step
 
@@ -28,6 +29,7 @@ class SimOptions(SourceOptions):
     margin: float = Field(8.0, ge=0, description="landmarks lie up to this far outside the loop [m]")
     min_separation: float = Field(1.5, ge=0, description="minimum distance between landmarks [m]")
     hide_ids: bool = Field(False, description="drop the landmark ids (unknown data association)")
+    max_height: float = Field(2.5, gt=0, description="camera worlds: landmark heights up to this [m]")
 
 
 class SimSource(Source):
@@ -42,6 +44,9 @@ class SimSource(Source):
         w, h = o.loop
         self.start = np.array([-w / 2 + o.corner_radius, -h / 2, 0.0])
         self._landmarks = self._place_landmarks()
+        if isinstance(config.measurement, Camera):  # drawn after the 2-D layout, which stays the same
+            z = self.rng.uniform(0.1, o.max_height, len(self._landmarks))
+            self._landmarks = np.column_stack([self._landmarks, z])
 
     def _place_landmarks(self) -> np.ndarray:
         o = self.options
@@ -98,10 +103,15 @@ class SimSource(Source):
                 std = motion.control_std(u)
                 controls[r, :2] = u[:2] + std * self.rng.standard_normal(2)
                 controls[r, 2] = dt
-            z_true = meas.predict(truth[None, :], self._landmarks)
-            seen = np.nonzero(meas.in_view(z_true))[0]
-            z = z_true[seen] + Q_std * self.rng.standard_normal((seen.size, 2))
-            z[:, 1] = wrap_angle(z[:, 1])
+            if isinstance(meas, Camera):
+                z_true, in_view = meas.project_points(truth[None, :], self._landmarks)
+                seen = np.nonzero(in_view)[0]
+                z = z_true[seen] + Q_std * self.rng.standard_normal((seen.size, 2))
+            else:
+                z_true = meas.predict(truth[None, :], self._landmarks)
+                seen = np.nonzero(meas.in_view(z_true))[0]
+                z = z_true[seen] + Q_std * self.rng.standard_normal((seen.size, 2))
+                z[:, 1] = wrap_angle(z[:, 1])
             ids = None if o.hide_ids else seen.astype(np.int64)
             yield Step(t=(k + 1) * o.dt, controls=controls, z=z, ids=ids, truth=truth.copy())
 
