@@ -74,7 +74,7 @@ def cmd_plugins(args) -> int:
                             {"name": b, "blocks": sorted(reg.backends[b].blocks),
                              "available": reg.backends[b].availability().ok,
                              "reason": reg.backends[b].availability().reason} for b in p.backends],
-                        "sources": p.sources})
+                        "sources": p.sources, "sensors": p.sensors})
         print(json.dumps(out, indent=2))
         return EXIT_OK
     for p in reg.plugins:
@@ -89,6 +89,8 @@ def cmd_plugins(args) -> int:
             print(f"  backend {b}: blocks {', '.join(order)}; {where}: {avail.reason}")
         for s in p.sources:
             print(f"  source {s}")
+        for s in p.sensors:
+            print(f"  sensor {s}")
     if not reg.plugins:
         print("no plugins found: is slamcore installed (pip install -e .)?")
     return EXIT_OK

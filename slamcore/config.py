@@ -65,6 +65,14 @@ class SourceConfig(BaseModel):
     path: str | None = Field(None, description="dataset folder or file, for sources that read one")
 
 
+class SensorConfig(BaseModel):
+    """`kind` picks the sensor adapter (none: the source's observations pass through); the other keys are its
+    options."""
+
+    model_config = ConfigDict(extra="allow")
+    kind: str = Field("none", description="sensor adapter (`slamcore plugins` lists them); none: pass-through")
+
+
 class OutputConfig(_Strict):
     progress: bool | None = Field(None, description="progress bar (default: on a terminal)")
     plot: bool = Field(True, description="write trajectory.png")
@@ -84,6 +92,7 @@ class RunConfig(_Strict):
     seed: int = Field(0, ge=0, description="seed of every random draw")
     steps: int | None = Field(None, gt=0, description="stop after this many steps (default: the whole source)")
     source: SourceConfig = SourceConfig()
+    sensor: SensorConfig = SensorConfig()
     motion: MotionConfig = DiffDrive()
     measurement: MeasurementConfig = RangeBearing()
     filter: FilterConfig = FilterConfig()
@@ -278,6 +287,10 @@ def reference_markdown() -> str:
             cls = registry.sources[kind]
             doc = (sys.modules[cls.__module__].__doc__ or "").strip().split("\n\n")[0].replace("\n", " ")
             parts += [f"## `source.kind: {kind}`", doc, table(_rows(cls.Options, "source."))]
+        for kind in info.sensors:
+            cls = registry.sensors[kind]
+            doc = (sys.modules[cls.__module__].__doc__ or "").strip().split("\n\n")[0].replace("\n", " ")
+            parts += [f"## `sensor.kind: {kind}`", doc, table(_rows(cls.Options, "sensor."))]
     return "\n\n".join(parts) + "\n"
 
 

@@ -1,8 +1,8 @@
 """The plugin hooks of slamcore (pluggy project name "slamcore", entry-point group "slamcore").
 
 A plugin is a module with functions decorated by `slamcore.hookimpl`, named after the specs below, listed under
-`[project.entry-points.slamcore]` in its package's pyproject.toml. The built-in backends and sources are plugins
-found the same way.
+`[project.entry-points.slamcore]` in its package's pyproject.toml. The built-in backends, sources and sensors are
+plugins found the same way.
 """
 
 from __future__ import annotations
@@ -30,4 +30,14 @@ def register_sources(register: Callable[[type], None]) -> None:
 
     The class is registered under `cls.kind`, the value of `source.kind` in a run's config; its `Options`
     (a pydantic model) validates the rest of the `source` section.
+    """
+
+
+@hookspec
+def register_sensors(register: Callable[[type], None]) -> None:
+    """Register sensor adapters: call `register(cls)` with each `slamcore.sensor.Sensor` subclass.
+
+    The class is registered under `cls.kind`, the value of `sensor.kind` in a run's config; its `Options`
+    validates the rest of the `sensor` section. Each step the run gives it the step (with its image or scans)
+    and the best particle's predictions, and takes back the observations (`slamcore.sensor.Observations`).
     """

@@ -17,7 +17,7 @@ from slamcore.errors import ConfigError
 
 ENTRY_POINT_GROUP = "slamcore"
 #: The plugins that ship with slamcore (listed in its own pyproject.toml under the same group).
-DEFAULT_PLUGINS = ("numpy", "sim", "mcap", "utias", "victoria_park")
+DEFAULT_PLUGINS = ("numpy", "sim", "mcap", "utias", "victoria_park", "camera")
 
 
 @dataclass
@@ -31,6 +31,7 @@ class PluginInfo:
     reason: str = ""
     backends: list[str] = field(default_factory=list)
     sources: list[str] = field(default_factory=list)
+    sensors: list[str] = field(default_factory=list)
 
 
 class Registry:
@@ -40,6 +41,7 @@ class Registry:
         self.pm = pm
         self.backends: dict[str, type] = {}
         self.sources: dict[str, type] = {}
+        self.sensors: dict[str, type] = {}
         self.plugins: list[PluginInfo] = []
 
     def backend(self, name: str) -> type:
@@ -59,6 +61,14 @@ class Registry:
                 f"source.kind: unknown source '{kind}' (installed: {', '.join(sorted(self.sources)) or 'none'})"
             ) from None
 
+    def sensor(self, kind: str) -> type:
+        try:
+            return self.sensors[kind]
+        except KeyError:
+            raise ConfigError(
+                f"sensor.kind: unknown sensor '{kind}' (installed: {', '.join(sorted(self.sensors)) or 'none'})"
+            ) from None
+
 
 def _allowlist() -> set[str] | None:
     raw = os.environ.get("SLAMCORE_PLUGINS")
@@ -70,10 +80,12 @@ def _allowlist() -> set[str] | None:
 def _collect(registry: Registry, info: PluginInfo, module: object) -> None:
     found_backends: list[type] = []
     found_sources: list[type] = []
+    found_sensors: list[type] = []
     caller = registry.pm.subset_hook_caller  # call this plugin's hooks only
     others = [p for p in registry.pm.get_plugins() if p is not module]
     caller("register_backends", others)(register=found_backends.append)
     caller("register_sources", others)(register=found_sources.append)
+    caller("register_sensors", others)(register=found_sensors.append)
     for cls in found_backends:
         if cls.name in registry.backends:
             raise ValueError(f"backend '{cls.name}' is already registered by another plugin")
@@ -84,6 +96,11 @@ def _collect(registry: Registry, info: PluginInfo, module: object) -> None:
             raise ValueError(f"source '{cls.kind}' is already registered by another plugin")
         registry.sources[cls.kind] = cls
         info.sources.append(cls.kind)
+    for cls in found_sensors:
+        if cls.kind in registry.sensors:
+            raise ValueError(f"sensor '{cls.kind}' is already registered by another plugin")
+        registry.sensors[cls.kind] = cls
+        info.sensors.append(cls.kind)
 
 
 def register_module(registry: Registry, module: object, name: str, value: str = "", dist: str = "") -> PluginInfo:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -18,9 +18,11 @@ from slamcore.blocks import BLOCK_NAMES, StepInputs
 from slamcore.config import RunConfig, describe_validation_error, dump_config
 from slamcore.errors import ConfigError, RunError
 from slamcore.metrics import apply_se2, ate_rmse, invert_se2, map_rmse, pose_to_tum_row, reference_errors, write_tum
+from slamcore.models.camera import Camera
 from slamcore.models.motion import integrate
 from slamcore.plugins import Registry, get_registry
 from slamcore.scheduler import Scheduler
+from slamcore.sensor import Sensor, best_particle_prediction
 from slamcore.sources import Source
 from slamcore.state import FREE, ParticleSet
 
@@ -65,6 +67,17 @@ def open_source(cfg: RunConfig, registry: Registry) -> Source:
         options = cls.Options.model_validate(cfg.source.model_dump())
     except ValidationError as exc:
         raise ConfigError(f"config: {describe_validation_error(exc, 'source.', cls.Options)}") from None
+    return cls(options, cfg)
+
+
+def open_sensor(cfg: RunConfig, registry: Registry) -> Sensor | None:
+    if cfg.sensor.kind == "none":
+        return None
+    cls = registry.sensor(cfg.sensor.kind)
+    try:
+        options = cls.Options.model_validate(cfg.sensor.model_dump())
+    except ValidationError as exc:
+        raise ConfigError(f"config: {describe_validation_error(exc, 'sensor.', cls.Options)}") from None
     return cls(options, cfg)
 
 
@@ -131,6 +144,7 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
     spec = build_spec(cfg)
     assignment = build_backends(cfg, registry)
     source = open_source(cfg, registry)
+    sensor = open_sensor(cfg, registry)
     out_dir = Path(out) if out is not None else None
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -145,7 +159,7 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
         from slamcore.record.writer import RunRecorder, source_metadata
 
         recorder = RunRecorder(out_dir / "run.mcap", dump_config(cfg), cfg.output, source_metadata(cfg, source),
-                               __version__)
+                               __version__, camera=cfg.measurement if isinstance(cfg.measurement, Camera) else None)
     known = [n for n in (cfg.steps, getattr(source.options, "steps", None)) if n]
     total = min(known) if known else None
     if progress is None:
@@ -169,9 +183,17 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
             last_t = step.t
             observations += z.shape[0]
             inputs = StepInputs(k, step.t, controls, z, step.ids)
+            seen = None
+            if sensor is not None:  # after FB1, the sensor turns the step's image or scans into observations
+                def observe(inputs, step=step):
+                    nonlocal seen
+                    seen = sensor.observe(step, lambda: best_particle_prediction(sched))
+                    return replace(inputs, z=seen.z, ids=seen.ids)
+            outs = sched.step(inputs, observe if sensor is not None else None)
+            inputs = sched.inputs
+            observations += inputs.K if sensor is not None else 0
             if recorder is not None:
-                recorder.inputs(inputs, step.truth, step.scans)
-            outs = sched.step(inputs)
+                recorder.inputs(inputs, step.truth, step.scans, step.image, seen)
             resamples += bool(outs.get("resampled"))
             drops += int(outs.get("map_drops", 0))
             pose = sched.estimate()

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -104,11 +105,20 @@ class Scheduler:
         for name in STEP_FIELDS:
             self.fresh[name] = {HOST}
 
-    def step(self, inputs: StepInputs) -> dict[str, Any]:
-        """Run one whole step; return the blocks' outputs."""
+    def step(self, inputs: StepInputs, observe: Callable[[StepInputs], StepInputs] | None = None) -> dict[str, Any]:
+        """Run one whole step; return the blocks' outputs. With `observe` (a sensor adapter), FB1 runs first, then
+        `observe(inputs)` returns the inputs with the step's observations, and the other blocks run on them; the
+        inputs used are `self.inputs`."""
         self.outputs = {}
         self.begin_step(inputs)
-        for block in PIPELINE:
+        blocks = PIPELINE
+        if observe is not None:
+            self.run_block(blocks[0].name, inputs)
+            inputs = observe(inputs)
+            self.begin_step(inputs)
+            blocks = blocks[1:]
+        self.inputs = inputs
+        for block in blocks:
             self.run_block(block.name, inputs)
         return self.outputs
 

@@ -19,6 +19,9 @@ GROUND_TRUTH = "/ground_truth/pose"
 GROUND_TRUTH_LANDMARKS = "/ground_truth/landmarks"
 TF = "/tf"
 LASER = "/laser/scan"
+IMAGE = "/camera/image"
+CALIBRATION = "/camera/calibration"
+ANNOTATIONS = "/camera/annotations"
 
 METADATA_RUN = "slamcore.run"  # config (YAML), version
 METADATA_SOURCE = "slamcore.source"  # initial pose, true landmarks (JSON)

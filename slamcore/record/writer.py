@@ -18,7 +18,8 @@ from slamcore.record import foxglove as fx
 COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 PROTOBUF = {ch.POSE: "PoseInFrame", ch.PARTICLES: "PosesInFrame", ch.PATH: "PosesInFrame",
             ch.LANDMARKS: "SceneUpdate", ch.GROUND_TRUTH: "PoseInFrame", ch.GROUND_TRUTH_LANDMARKS: "SceneUpdate",
-            ch.TF: "FrameTransform", ch.LASER: "LaserScan"}
+            ch.TF: "FrameTransform", ch.LASER: "LaserScan", ch.IMAGE: "CompressedImage",
+            ch.CALIBRATION: "CameraCalibration", ch.ANNOTATIONS: "ImageAnnotations"}
 JSON = {ch.ODOMETRY: "slamcore.Odometry", ch.OBSERVATIONS: "slamcore.Observations", ch.TIMING: "slamcore.Timing"}
 
 
@@ -40,7 +41,8 @@ def ns(t: float) -> int:
 class RunRecorder:
     """Writes one run's MCAP. The file is flushed after every step, so a killed run leaves every complete chunk."""
 
-    def __init__(self, path: str | Path, config_yaml: str, output, source_meta: dict[str, Any], version: str):
+    def __init__(self, path: str | Path, config_yaml: str, output, source_meta: dict[str, Any], version: str,
+                 camera=None):
         self.out = output
         self.file = open(path, "wb")  # noqa: SIM115 (closed in close())
         self.writer = Writer(self.file, chunk_size=output.mcap_chunk_kib * 1024,
@@ -62,7 +64,8 @@ class RunRecorder:
         self.path_t: list[float] = []
         self.path: list[np.ndarray] = []
         landmarks = source_meta.get("landmarks")
-        self.true_landmarks = None if not landmarks else np.asarray(landmarks, float).reshape(-1, 2)
+        self.true_landmarks = None if not landmarks else np.asarray(landmarks, float)
+        self.camera = camera  # the camera model, when images are logged
 
     def _put(self, topic: str, t: float, data: bytes) -> None:
         stamp = ns(t)
@@ -71,14 +74,17 @@ class RunRecorder:
     def _json(self, topic: str, t: float, obj: dict) -> None:
         self._put(topic, t, json.dumps(obj, separators=(",", ":")).encode())
 
-    def inputs(self, inp: StepInputs, truth: np.ndarray | None, scans=None) -> None:
-        """The step's inputs, exactly (what replay reads back), and the raw scans behind its observations."""
+    def inputs(self, inp: StepInputs, truth: np.ndarray | None, scans=None, image=None, seen=None) -> None:
+        """The step's inputs, exactly (what replay reads back), and the raw scans or image behind its observations
+        (with what the sensor adapter saw in it: corners, matches, new landmarks)."""
         if self.true_landmarks is not None:  # once, at the log's first time
             lm, self.true_landmarks = self.true_landmarks, None
             self._put(ch.GROUND_TRUTH_LANDMARKS, inp.t, fx.landmark_scene(
                 inp.t, lm, np.tile(np.eye(2) * 0.01, (len(lm), 1, 1)), "true_landmarks", (0.1, 0.1, 0.1, 0.9)))
         for scan in scans or ():
             self._put(ch.LASER, scan.t, fx.laser_scan(scan))
+        if image is not None:
+            self.image(inp.t, image, seen)
         self._json(ch.ODOMETRY, inp.t, {"step": inp.step, "t": inp.t, "controls": inp.controls.tolist()})
         self._json(ch.OBSERVATIONS, inp.t, {
             "step": inp.step, "t": inp.t, "z": inp.z.tolist(),
@@ -86,6 +92,19 @@ class RunRecorder:
             "truth": None if truth is None else np.asarray(truth, float).tolist()})
         if truth is not None:
             self._put(ch.GROUND_TRUTH, inp.t, fx.pose_in_frame(inp.t, truth))
+
+    def image(self, t: float, image: np.ndarray, seen=None) -> None:
+        import cv2
+
+        if self.camera is not None:
+            self._put(ch.CALIBRATION, t, fx.camera_calibration(t, self.camera))
+        ok, png = cv2.imencode(".png", image)
+        self._put(ch.IMAGE, t, fx.compressed_image(t, png.tobytes()))
+        notes = seen.annotations if seen is not None else {}
+        if notes:
+            self._put(ch.ANNOTATIONS, t, fx.image_annotations(t, [
+                (notes["corners"], (0.6, 0.6, 0.6, 0.8), 3.0), (notes["predicted"], (0.2, 0.5, 1.0, 1.0), 5.0),
+                (notes["matched"], (0.1, 0.9, 0.2, 1.0), 6.0), (notes["new"], (1.0, 0.6, 0.0, 1.0), 6.0)]))
 
     def outputs(self, inp: StepInputs, estimate: np.ndarray, sched, outs: dict[str, Any]) -> None:
         t, k = inp.t, inp.step

@@ -39,6 +39,7 @@ class Step:
     ids: np.ndarray | None = None  # (K,)
     truth: np.ndarray | None = None  # (3,)
     scans: list[Scan] | None = None  # raw scans since the previous step, for the log
+    image: np.ndarray | None = None  # the camera image (H, W) uint8 at t, for the camera adapter
 
 
 def step_times(events: np.ndarray, t0: float, t1: float, max_step: float) -> np.ndarray:

@@ -1,0 +1,82 @@
+"""Sensor adapters: raw measurements (images, scans) in, observations for FB2-FB4 out.
+
+A sensor is a plugin (hook `register_sensors`); `sensor.kind` in the config picks it (default `none`: the source's
+observations pass straight through, as the simulator's and the datasets' pre-extracted ones do). Each step, after
+FB1, the run asks the sensor for the step's observations and gives it what the filter expects to see: the
+predictions of the highest-weight particle's landmarks (the paper matches on that particle, section 2.1), so one
+association serves every particle.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+if TYPE_CHECKING:
+    from slamcore.config import RunConfig
+    from slamcore.scheduler import Scheduler
+    from slamcore.sources import Step
+
+
+@dataclass
+class Prediction:
+    """The landmarks the highest-weight particle expects in view after FB1: ids (N,), predicted observations
+    z (N, 2) and innovation covariances S (N, 2, 2) = H_s R H_s^T + H_m Sigma H_m^T + Q."""
+
+    ids: np.ndarray
+    z: np.ndarray
+    S: np.ndarray
+
+
+@dataclass
+class Observations:
+    """A sensor's output for one step: z (K, 2), their landmark ids (K,) (new landmarks get fresh ids), and what
+    it saw for the log (`annotations`: e.g. the corners and which of them matched)."""
+
+    z: np.ndarray
+    ids: np.ndarray | None
+    annotations: dict[str, Any] = field(default_factory=dict)
+
+
+class SensorOptions(BaseModel):
+    """Base of every sensor's options: the `sensor` section of the config."""
+
+    model_config = ConfigDict(extra="forbid")
+    kind: str = Field("none", description="sensor adapter (`slamcore plugins` lists them); none: pass-through")
+
+
+class Sensor:
+    """Base class of sensor adapters."""
+
+    kind: ClassVar[str] = ""
+    Options: ClassVar[type[SensorOptions]] = SensorOptions
+
+    def __init__(self, options: SensorOptions, config: RunConfig):
+        self.options = options
+        self.config = config
+
+    def observe(self, step: Step, predicted: Callable[[], Prediction]) -> Observations:
+        """The observations of `step` (its image or scans); `predicted()` computes the best particle's
+        predictions on demand."""
+        raise NotImplementedError
+
+
+def best_particle_prediction(sched: Scheduler) -> Prediction:
+    """The predictions of the highest-weight particle's landmarks in view at its predicted pose."""
+    f = sched.fetch("pose_pred", "pose_cov", "lm_mean", "lm_cov", "lm_anchor", "lm_id", "log_weight")
+    meas = sched.spec.measurement
+    m = int(np.argmax(f["log_weight"]))
+    occupied = np.nonzero(f["lm_id"][m] >= 0)[0]
+    pose = f["pose_pred"][m]
+    mean, cov, anchor = f["lm_mean"][m, occupied], f["lm_cov"][m, occupied], f["lm_anchor"][m, occupied]
+    seen = meas.sees(pose[None, :], mean, anchor) if len(occupied) else np.zeros(0, bool)
+    mean, cov, anchor, slots = mean[seen], cov[seen], anchor[seen], occupied[seen]
+    if not len(slots):
+        return Prediction(np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros((0, 2, 2)))
+    z, Hs, Hm = meas.jacobians(np.broadcast_to(pose, (len(slots), 3)), mean, anchor)
+    S = Hs @ f["pose_cov"][m] @ np.swapaxes(Hs, -1, -2) + Hm @ cov @ np.swapaxes(Hm, -1, -2) + meas.Q
+    return Prediction(f["lm_id"][m, slots].astype(np.int64), z, 0.5 * (S + np.swapaxes(S, -1, -2)))
