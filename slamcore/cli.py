@@ -48,6 +48,8 @@ def _print_summary(result, cfg, out) -> None:
         print(f"ATE RMSE {s['ate_rmse_m']:.3f} m (dead reckoning {s['dead_reckoning_ate_rmse_m']:.3f} m)")
     if s.get("map_landmarks"):
         print(f"map RMSE {s['map_rmse_m']:.3f} m over {s['map_landmarks']} landmarks")
+    if s.get("matches"):
+        print(f"matches: {s['matches']}, {100 * s['matches_correct']:.1f}% on the landmark's own point")
     if "map_well_seen" in s:
         print(f"landmarks seen more than 10 times: {s['map_well_seen']}, "
               f"{100 * s['map_well_seen_within_0.2m']:.0f}% within 0.2 m of the truth")

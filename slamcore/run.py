@@ -22,7 +22,7 @@ from slamcore.models.camera import Camera
 from slamcore.models.motion import integrate
 from slamcore.plugins import Registry, get_registry
 from slamcore.scheduler import Scheduler
-from slamcore.sensor import Sensor, best_particle_prediction
+from slamcore.sensor import RenderedTruth, Sensor, best_particle_prediction
 from slamcore.sources import Source
 from slamcore.state import FREE, ParticleSet
 
@@ -145,6 +145,7 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
     assignment = build_backends(cfg, registry)
     source = open_source(cfg, registry)
     sensor = open_sensor(cfg, registry)
+    rendered = RenderedTruth()
     out_dir = Path(out) if out is not None else None
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -192,6 +193,8 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
             outs = sched.step(inputs, observe if sensor is not None else None)
             inputs = sched.inputs
             observations += inputs.K if sensor is not None else 0
+            if seen is not None and step.points is not None:
+                rendered.update(step.points, seen)
             if recorder is not None:
                 recorder.inputs(inputs, step.truth, step.scans, step.image, seen)
             resamples += bool(outs.get("resampled"))
@@ -230,17 +233,21 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
         summary.update(fields)
         if drawn is not None:
             extras["reference"] = drawn
-    true_lm = source.landmarks()
+    true_lm, true_ids = source.landmarks(), source.landmark_ids()
+    if rendered.points:
+        true_ids, true_lm = rendered.landmarks()
+        summary["matches"] = rendered.matches
+        summary["matches_correct"] = rendered.correct / rendered.matches if rendered.matches else float("nan")
     if true_lm is not None and len(est_arr):
         sched.fetch("lm_mean", "lm_cov", "lm_anchor", "lm_id", "lm_exist", "log_weight")
         mean, _, ids = state.best_points(spec.measurement)
-        summary["map_rmse_m"], summary["map_landmarks"] = map_rmse(ids, mean, source.landmark_ids(), true_lm)
-        summary.update(well_seen_accuracy(state, spec, mean, ids, source))
+        summary["map_rmse_m"], summary["map_landmarks"] = map_rmse(ids, mean, true_ids, true_lm)
+        summary.update(well_seen_accuracy(state, spec, mean, ids, true_ids, true_lm))
     if interrupted:
         summary["interrupted"] = True
     if error:
         summary["error"] = error
-    result = RunResult(t_arr, est_arr, truth_arr, dr_arr, summary, state, sched, source.landmarks(),
+    result = RunResult(t_arr, est_arr, truth_arr, dr_arr, summary, state, sched, true_lm,
                        interrupted, error, extras)
     if recorder is not None:
         recorder.close(summary, sched)
@@ -276,12 +283,12 @@ WITHIN_M = 0.2
 
 
 def well_seen_accuracy(state: ParticleSet, spec: FilterSpec, points: np.ndarray, ids: np.ndarray,
-                       source: Source) -> dict[str, Any]:
+                       true_ids: np.ndarray, true_lm: np.ndarray) -> dict[str, Any]:
     """How many of the best particle's landmarks were observed more than WELL_SEEN times (its existence counter
     counts them), and which share of those lies within WITHIN_M of the true landmark (matched by id)."""
     m = int(np.argmax(state["log_weight"]))
     exist = state["lm_exist"][m][state["lm_id"][m] != FREE]
-    err = metrics.map_errors(ids, points, source.landmark_ids(), source.landmarks())
+    err = metrics.map_errors(ids, points, true_ids, true_lm)
     well = (exist - spec.existence_initial + 1 > WELL_SEEN) & np.isfinite(err)
     if not well.any():
         return {}

@@ -80,3 +80,35 @@ def best_particle_prediction(sched: Scheduler) -> Prediction:
     z, Hs, Hm = meas.jacobians(np.broadcast_to(pose, (len(slots), 3)), mean, anchor)
     S = Hs @ f["pose_cov"][m] @ np.swapaxes(Hs, -1, -2) + Hm @ cov @ np.swapaxes(Hm, -1, -2) + meas.Q
     return Prediction(f["lm_id"][m, slots].astype(np.int64), z, 0.5 * (S + np.swapaxes(S, -1, -2)))
+
+
+class RenderedTruth:
+    """Ground truth from a rendered source (`Step.points`: the world point under each pixel). A landmark's true
+    point is the one under the pixel where the sensor started it; a later match is correct when the point under
+    its pixel is within `tolerance` of that."""
+
+    def __init__(self, tolerance: float = 0.1):
+        self.tolerance = tolerance
+        self.points: dict[int, np.ndarray] = {}
+        self.matches = 0
+        self.correct = 0
+
+    def update(self, points: np.ndarray, seen: Observations) -> None:
+        if seen.ids is None or not len(seen.ids):
+            return
+        h, w = points.shape[:2]
+        u = np.clip(np.rint(seen.z[:, 0]).astype(int), 0, w - 1)
+        v = np.clip(np.rint(seen.z[:, 1]).astype(int), 0, h - 1)
+        for i, p in zip(seen.ids.tolist(), points[v, u], strict=True):
+            known = self.points.get(i)
+            if known is None:
+                if np.all(np.isfinite(p)):
+                    self.points[i] = p.astype(float)
+                continue
+            self.matches += 1
+            self.correct += bool(np.all(np.isfinite(p)) and np.linalg.norm(p - known) <= self.tolerance)
+
+    def landmarks(self) -> tuple[np.ndarray, np.ndarray]:
+        """Ids (N,) and true points (N, 3) of the landmarks started so far."""
+        ids = np.array(sorted(self.points), np.int64)
+        return ids, np.array([self.points[i] for i in ids]).reshape(-1, 3)

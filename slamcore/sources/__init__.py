@@ -40,6 +40,7 @@ class Step:
     truth: np.ndarray | None = None  # (3,)
     scans: list[Scan] | None = None  # raw scans since the previous step, for the log
     image: np.ndarray | None = None  # the camera image (H, W) uint8 at t, for the camera adapter
+    points: np.ndarray | None = None  # rendered sources: the world point (H, W, 3) under each pixel (ground truth)
 
 
 def step_times(events: np.ndarray, t0: float, t1: float, max_step: float) -> np.ndarray:

@@ -84,15 +84,14 @@ class SimSource(Source):
             s -= length
         return 0.0
 
-    def steps(self) -> Iterator[Step]:
-        o, cfg = self.options, self.config
-        motion, meas = cfg.motion, cfg.measurement
+    def motion(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        """Per step: the noisy odometry readings (n, 3) and the true pose after them."""
+        o, motion = self.options, self.config.motion
         n = o.readings_per_step
         dt = o.dt / n
         truth = self.start.copy()
         s = 0.0
-        Q_std = np.sqrt(np.diag(meas.Q))
-        for k in range(o.steps):
+        for _ in range(o.steps):
             controls = np.empty((n, 3))
             for r in range(n):
                 w = self._yaw_rate(s + 0.5 * o.speed * dt)
@@ -103,6 +102,12 @@ class SimSource(Source):
                 std = motion.control_std(u)
                 controls[r, :2] = u[:2] + std * self.rng.standard_normal(2)
                 controls[r, 2] = dt
+            yield controls, truth.copy()
+
+    def steps(self) -> Iterator[Step]:
+        o, meas = self.options, self.config.measurement
+        Q_std = np.sqrt(np.diag(meas.Q))
+        for k, (controls, truth) in enumerate(self.motion()):
             if isinstance(meas, Camera):
                 z_true, in_view = meas.project_points(truth[None, :], self._landmarks)
                 seen = np.nonzero(in_view)[0]
@@ -113,7 +118,7 @@ class SimSource(Source):
                 z = z_true[seen] + Q_std * self.rng.standard_normal((seen.size, 2))
                 z[:, 1] = wrap_angle(z[:, 1])
             ids = None if o.hide_ids else seen.astype(np.int64)
-            yield Step(t=(k + 1) * o.dt, controls=controls, z=z, ids=ids, truth=truth.copy())
+            yield Step(t=(k + 1) * o.dt, controls=controls, z=z, ids=ids, truth=truth)
 
 
 @hookimpl
