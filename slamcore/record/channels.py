@@ -38,11 +38,13 @@ SCHEMAS = {
     },
     "slamcore.Observations": {
         "title": "slamcore.Observations", "type": "object",
-        "description": "the step's observations z (range [m], bearing [rad]) and their landmark ids (or null)",
+        "description": "the step's observations z (range [m], bearing [rad]; pixels (u, v) for the camera) and "
+                       "their landmark ids (or null)",
         "properties": {"step": {"type": "integer"}, "t": {"type": "number"},
                        "z": {"type": "array", "items": _NUM_ARRAY},
                        "ids": {"type": ["array", "null"], "items": {"type": "integer"}},
-                       "truth": {"type": ["array", "null"], "items": {"type": "number"}}},
+                       "truth": {"type": ["array", "null"], "items": {"type": "number"}},
+                       "image": {"type": "boolean", "description": "a camera image of this step is on /camera/image"}},
     },
     "slamcore.Timing": {
         "title": "slamcore.Timing", "type": "object",

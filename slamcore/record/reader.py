@@ -79,12 +79,21 @@ class RecordedLog:
     source: dict[str, Any]
 
     def steps(self) -> Iterator[Step]:
-        """The recorded steps, in order, with their exact inputs."""
+        """The recorded steps, in order, with their exact inputs (and their camera images, where logged)."""
         f, reader, _ = open_log(self.path)
         pending: dict[int, dict] = {}
+        waiting: dict[int, dict] = {}  # log time -> a step whose image has not come yet
+        images: dict[int, bytes] = {}
         try:
-            for _, channel, message in reader.iter_messages(topics=[ch.ODOMETRY, ch.OBSERVATIONS],
+            for _, channel, message in reader.iter_messages(topics=[ch.ODOMETRY, ch.OBSERVATIONS, ch.IMAGE],
                                                             log_time_order=True):
+                if channel.topic == ch.IMAGE:
+                    part = waiting.pop(message.log_time, None)
+                    if part is None:
+                        images[message.log_time] = _png(message.data)
+                    else:
+                        yield _step(part, _png(message.data))
+                    continue
                 try:
                     obj = json.loads(message.data)
                     k = int(obj["step"])
@@ -95,7 +104,12 @@ class RecordedLog:
                 part[channel.topic] = obj
                 if len(part) == 2:
                     del pending[k]
-                    yield _step(part)
+                    if not part[ch.OBSERVATIONS].get("image"):
+                        yield _step(part)
+                    elif message.log_time in images:
+                        yield _step(part, images.pop(message.log_time))
+                    else:
+                        waiting[message.log_time] = part
         except ConfigError:
             raise
         except Exception as exc:  # decompressors and the record parser raise many types for damaged bytes
@@ -105,13 +119,21 @@ class RecordedLog:
             f.close()
 
 
-def _step(part: dict) -> Step:
+def _png(data: bytes) -> np.ndarray:
+    """The grey image of a logged foxglove.CompressedImage."""
+    import cv2
+    from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+
+    return cv2.imdecode(np.frombuffer(CompressedImage.FromString(data).data, np.uint8), cv2.IMREAD_UNCHANGED)
+
+
+def _step(part: dict, image: np.ndarray | None = None) -> Step:
     odo, obs = part[ch.ODOMETRY], part[ch.OBSERVATIONS]
     z = np.asarray(obs["z"], float).reshape(-1, 2)
     ids = None if obs.get("ids") is None else np.asarray(obs["ids"], np.int64)
     truth = None if obs.get("truth") is None else np.asarray(obs["truth"], float)
     return Step(t=float(odo["t"]), controls=np.asarray(odo["controls"], float).reshape(-1, 3), z=z, ids=ids,
-                truth=truth)
+                truth=truth, image=image)
 
 
 def read_log(path: str | Path) -> RecordedLog:
