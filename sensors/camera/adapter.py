@@ -107,16 +107,18 @@ class CameraSensor(Sensor):
                     matched: np.ndarray) -> np.ndarray:
         """Indices of the corners that start landmarks (the corners come strongest first)."""
         o = self.options
-        taken = [*predicted, *matched]
+        cand = np.nonzero(~used)[0]
+        taken = np.vstack([predicted.reshape(-1, 2), matched.reshape(-1, 2)])
+        if len(taken) and len(cand):
+            d = np.linalg.norm(corners[cand, None, :] - taken[None], axis=2).min(1)
+            cand = cand[d >= o.min_new_distance_px]
         out: list[int] = []
-        for i in np.nonzero(~used)[0]:
+        for i in cand:  # keep the new ones apart too: a short loop, at most new_per_image picks
             if len(out) >= o.new_per_image:
                 break
-            c = corners[i]
-            if taken and np.min(np.hypot(*(np.asarray(taken) - c).T)) < o.min_new_distance_px:
+            if out and np.min(np.hypot(*(corners[out] - corners[i]).T)) < o.min_new_distance_px:
                 continue
             out.append(int(i))
-            taken.append(c)
         return np.array(out, np.int64)
 
 

@@ -21,8 +21,8 @@ def detect(image: np.ndarray, threshold: int, nonmax: bool, cap: int, grid: tupl
     kps = fast.detect(image, None)
     if not kps:
         return np.zeros((0, 2))
-    pts = np.array([k.pt for k in kps])
-    score = np.array([k.response for k in kps])
+    pts = cv2.KeyPoint_convert(kps).astype(np.float64)
+    score = np.fromiter((k.response for k in kps), np.float64, len(kps))
     h, w = image.shape[:2]
     ok = (pts[:, 0] >= margin) & (pts[:, 0] < w - margin) & (pts[:, 1] >= margin) & (pts[:, 1] < h - margin)
     pts, score = pts[ok], score[ok]

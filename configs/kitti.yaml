@@ -1,0 +1,39 @@
+# KITTI odometry sequence 06, frames 0-50 (about 60 m): the left grey camera through the camera adapter,
+# inverse-depth landmarks, and made-up odometry (true motion with a 3% speed error and 0.5 deg of turn noise
+# a frame: KITTI has no wheel odometry; slamcore.sources.kitti says how it is made).
+seed: 1
+source:
+  kind: kitti
+  path: ../shared/datasets/kitti-odometry-snippets/seq06_frames000-050
+  scale_error: 0.03
+  heading_noise_deg: 0.5
+motion:
+  model: unicycle
+  noise_abs: [0.05, 0.03]      # std of (v [m/s], w [rad/s]) over 1 s: the made-up noise is 0.5 deg at 10 Hz
+  noise_rel: [0.05, 0.0]       # ~ 0.028 rad/s over 1 s; the 3% speed error is inside the 5% relative noise
+measurement:
+  model: camera
+  width: 1226
+  height_px: 370
+  fku: 707.0912
+  fkv: 707.0912
+  cu: 601.8873
+  cv: 183.1104
+  sigma_px: 1.0
+  height: 1.65
+  rho0: 0.05
+  sigma_rho: 0.05
+  min_depth: 2.0
+sensor:
+  kind: camera
+  max_corners: 500
+  grid: [12, 4]
+  new_per_image: 40
+  max_search_px: 60
+  max_zssd: 800                # real frames change more between views than the rendered ones (300)
+filter:
+  particles: 256
+  map_capacity: 600
+  existence_miss: 1
+output:
+  particles_every: 5

@@ -1,0 +1,118 @@
+"""KITTI odometry sequences (Geiger, Lenz, Urtasun, CVPR 2012): `source.kind: kitti`, `source.path` = a sequence
+folder with image_0/, calib.txt, times.txt and poses.txt.
+
+Steps are the frames; each carries the left grey image for the camera adapter and the ground-truth pose. KITTI
+has no wheel odometry, so the source makes it, honestly labelled: the unicycle readings (v, w, dt) of the true
+planar motion between frames, with the forward speed scaled by (1 + `scale_error`) (a miscalibrated wheel) and
+N(0, `heading_noise_deg`) added to each frame's turn; deterministic from `source.seed` (default: the run's seed).
+
+Frames: KITTI's camera is x right, y down, z forward; the robot's plane is the camera's x-z plane, x forward
+(camera z) and y left (camera -x), heading about the camera's -y axis. The robot's origin is under the camera, so
+`measurement` should be the camera model with `height` 1.65 m (KITTI's camera height) and the intrinsics of
+calib.txt's P0 (the source checks them).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+from pydantic import Field
+
+from slamcore.errors import ConfigError
+from slamcore.hookspecs import hookimpl
+from slamcore.models.camera import Camera
+from slamcore.models.motion import wrap_angle
+from slamcore.sources import Source, SourceOptions, Step
+from slamcore.sources.utias import load_table
+
+FOLDER = "a KITTI sequence folder (image_0/, calib.txt, times.txt, poses.txt)"
+
+
+def planar(poses: np.ndarray) -> np.ndarray:
+    """(N, 12) KITTI rows [R|t] of camera i in camera 0 -> planar robot poses (N, 3): x = z_c, y = -x_c, heading of
+    the camera's forward axis."""
+    R = poses.reshape(-1, 3, 4)
+    return np.column_stack([R[:, 2, 3], -R[:, 0, 3], np.arctan2(-R[:, 0, 2], R[:, 2, 2])])
+
+
+def read_p0(path: Path) -> np.ndarray:
+    """Camera 0's 3x4 projection: the `P0:` line, or the first line of 12 numbers (the snippets drop the names)."""
+    if not path.exists():
+        raise ConfigError(f"{path}: missing; is source.path {FOLDER}?")
+    lines = [ln.split() for ln in path.read_text().splitlines() if ln.strip()]
+    first = next((ln for ln in lines if ln[0] == "P0:"), lines[0] if lines else [])
+    values = first[1:] if first and first[0].endswith(":") else first
+    try:
+        return np.array(values, float).reshape(3, 4)
+    except ValueError:
+        raise ConfigError(f"{path}: its first (or P0:) line is not 12 numbers; expected KITTI's calib.txt") from None
+
+
+class KittiOptions(SourceOptions):
+    kind: str = Field("kitti", description="this source")
+    path: str = Field(..., description=FOLDER)
+    seed: int | None = Field(None, description="odometry noise seed (default: the run's seed)")
+    scale_error: float = Field(0.03, gt=-1, description="made-up odometry: forward speed times (1 + this)")
+    heading_noise_deg: float = Field(0.5, ge=0, description="made-up odometry: turn noise std per frame [deg]")
+    start: int = Field(0, ge=0, description="first frame")
+    frames: int | None = Field(None, gt=1, description="frames to use (default: all)")
+
+
+class KittiSource(Source):
+    kind = "kitti"
+    Options = KittiOptions
+
+    def __init__(self, options: KittiOptions, config):
+        super().__init__(options, config)
+        root = Path(options.path)
+        cam = config.measurement
+        if not isinstance(cam, Camera):
+            raise ConfigError("source.kind: kitti needs measurement.model: camera (configs/kitti.yaml)")
+        P0 = read_p0(root / "calib.txt")
+        want = (P0[0, 0], P0[1, 1], P0[0, 2], P0[1, 2])
+        if not np.allclose((cam.fku, cam.fkv, cam.cu, cam.cv), want, atol=1e-3):
+            raise ConfigError(f"measurement: fku, fkv, cu, cv must be calib.txt's P0 {want} for {root}")
+        times = load_table(root / "times.txt", 1, FOLDER)[:, 0]
+        poses = load_table(root / "poses.txt", 12, FOLDER, timed=False)
+        if len(poses) != len(times):
+            raise ConfigError(f"{root}: {len(times)} times but {len(poses)} poses; the files are of other runs")
+        end = len(times) if options.frames is None else min(len(times), options.start + options.frames)
+        self.frames = np.arange(options.start, end)
+        self.times, self.truth = times[self.frames], planar(poses[self.frames])
+        self.images = [root / "image_0" / f"{i:06d}.png" for i in self.frames]
+        missing = [p for p in self.images if not p.exists()]
+        if missing:
+            raise ConfigError(f"{missing[0]}: missing ({len(missing)} images in all); is source.path {FOLDER}?")
+        seed = config.seed if options.seed is None else options.seed
+        self.rng = np.random.default_rng([seed, 0x1771])
+
+    def initial_pose(self) -> np.ndarray:
+        return self.truth[0].copy()
+
+    def odometry(self) -> np.ndarray:
+        """The made-up readings (N - 1, 3): (v, w, dt) between consecutive frames."""
+        o = self.options
+        d = np.diff(self.truth, axis=0)
+        th = self.truth[:-1, 2]
+        fwd = np.cos(th) * d[:, 0] + np.sin(th) * d[:, 1]
+        turn = wrap_angle(d[:, 2]) + np.deg2rad(o.heading_noise_deg) * self.rng.standard_normal(len(d))
+        dt = np.diff(self.times)
+        return np.column_stack([fwd * (1 + o.scale_error) / dt, turn / dt, dt])
+
+    def steps(self) -> Iterator[Step]:
+        import cv2
+
+        u = np.vstack([np.zeros((0, 3)), self.odometry()])
+        for k in range(len(self.frames)):  # frame 0 has no motion before it: its corners start the map
+            image = cv2.imread(str(self.images[k]), cv2.IMREAD_GRAYSCALE)
+            if image is None:
+                raise ConfigError(f"{self.images[k]}: not a readable image")
+            yield Step(t=float(self.times[k]), controls=u[max(k - 1, 0):k], z=np.zeros((0, 2)),
+                       truth=self.truth[k].copy(), image=image)
+
+
+@hookimpl
+def register_sources(register):
+    register(KittiSource)
