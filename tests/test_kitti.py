@@ -1,0 +1,68 @@
+"""The KITTI source on the sequence 06 snippet: frames, poses and the made-up odometry it documents."""
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from slamcore.config import load_config
+from slamcore.errors import ConfigError
+from slamcore.plugins import get_registry
+from slamcore.run import open_source
+
+SEQ = Path(os.environ.get("SLAMCORE_DATA", "../shared/datasets")) / "kitti-odometry-snippets/seq06_frames000-050"
+
+
+def need():
+    if not SEQ.exists():
+        if os.environ.get("CI"):
+            pytest.fail(f"{SEQ} missing in CI")
+        pytest.skip(f"{SEQ} not here")
+    return SEQ
+
+
+def source(*over):
+    cfg = load_config("configs/kitti.yaml", [f"source.path={need()}", *over])
+    return open_source(cfg, get_registry())
+
+
+def test_frames_poses_and_images_line_up():
+    src = source()
+    steps = list(src.steps())
+    assert len(steps) == 51 and steps[0].image.shape == (370, 1226)
+    assert np.allclose(steps[0].truth, 0, atol=1e-9)  # poses are in frame 0's camera
+    # the car drives about 60 m nearly straight ahead (the dataset's README)
+    assert 55 < steps[-1].truth[0] < 65 and abs(steps[-1].truth[1]) < 3
+
+
+def test_the_made_up_odometry_has_the_documented_errors():
+    src = source("source.scale_error=0.03", "source.heading_noise_deg=0.5")
+    u = src.odometry()
+    d = np.diff(src.truth, axis=0)
+    fwd = np.cos(src.truth[:-1, 2]) * d[:, 0] + np.sin(src.truth[:-1, 2]) * d[:, 1]
+    assert np.allclose(u[:, 0] * u[:, 2], 1.03 * fwd)  # the speed error, exactly
+    turn_err = np.rad2deg(u[:, 1] * u[:, 2] - d[:, 2])
+    # 50 draws of N(0, 0.5 deg): the sample std within 25% (a 99.9% band is about +-24%)
+    assert 0.375 < turn_err.std() < 0.625 and abs(turn_err.mean()) < 3 * 0.5 / np.sqrt(50)
+
+
+def test_intrinsics_that_are_not_the_calibration_are_refused():
+    with pytest.raises(ConfigError, match="P0"):
+        source("measurement.fku=700")
+
+
+def test_a_kitti_run_maps_points_ahead_of_the_car():
+    """End to end on real images: the camera adapter matches frame to frame and the map's points lie where a
+    road scene has them (ahead of the start, at street depths, near the ground plane's height band)."""
+    from slamcore.run import run
+
+    cfg = load_config("configs/kitti.yaml", [f"source.path={need()}", "source.frames=20", "filter.particles=32",
+                                             "output.plot=false"])
+    r = run(cfg, progress=False)
+    assert r.summary["steps"] == 20
+    r.scheduler.fetch("lm_mean", "lm_cov", "lm_anchor", "lm_id", "log_weight")
+    pts, _, _ = r.state.best_points(cfg.measurement)
+    assert len(pts) > 100
+    ahead = np.median(pts[:, 0])
+    assert 3.0 < ahead < 80.0 and -5.0 < np.median(pts[:, 2]) < 10.0
