@@ -231,7 +231,7 @@ def build_parser() -> argparse.ArgumentParser:
     inf.set_defaults(func=cmd_info)
 
     im = sub.add_parser("import", help="convert a dataset folder into a slamcore MCAP")
-    im.add_argument("kind", help="source kind: utias, victoria-park, ...")
+    im.add_argument("kind", help="source kind: utias, victoria-park, kitti, sim-camera, ...")
     im.add_argument("path", help="the dataset folder")
     im.add_argument("-o", "--output", required=True, help="MCAP file to write")
     im.add_argument("--robot", type=int, help="robot number (UTIAS)")

@@ -66,3 +66,18 @@ def test_a_kitti_run_maps_points_ahead_of_the_car():
     assert len(pts) > 100
     ahead = np.median(pts[:, 0])
     assert 3.0 < ahead < 80.0 and -5.0 < np.median(pts[:, 2]) < 10.0
+
+
+def test_a_kitti_folder_and_its_import_give_the_same_run(cli, tmp_path):
+    """The import keeps the frames as lossless PNG; the replay runs the camera adapter on them again."""
+    span = ["--set", "source.frames=10", "--set", "filter.particles=16", "--set", "output.plot=false"]
+    r = cli("run", "configs/kitti.yaml", "--out", str(tmp_path / "a"), "--set", f"source.path={need()}", *span)
+    assert r.returncode == 0, r.stderr
+    r = cli("import", "kitti", str(need()), "-o", str(tmp_path / "k.mcap"), "--config", "configs/kitti.yaml",
+            "--set", "source.frames=10")
+    assert r.returncode == 0, r.stderr
+    r = cli("replay", str(tmp_path / "k.mcap"), "--config", "configs/kitti.yaml", "--out", str(tmp_path / "b"),
+            "--set", "filter.particles=16", "--set", "output.plot=false")
+    assert r.returncode == 0, r.stderr
+    a, b = ((tmp_path / d / "trajectory.tum").read_bytes() for d in ("a", "b"))
+    assert a == b and len(a.splitlines()) == 10

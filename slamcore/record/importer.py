@@ -9,6 +9,7 @@ import numpy as np
 from slamcore import __version__
 from slamcore.blocks import StepInputs
 from slamcore.config import RunConfig, dump_config
+from slamcore.models.camera import Camera
 from slamcore.plugins import get_registry
 from slamcore.record.writer import RunRecorder, source_metadata
 
@@ -19,12 +20,13 @@ def import_source(cfg: RunConfig, output: str | Path) -> int:
 
     source = open_source(cfg, get_registry())
     meta = source_metadata(cfg, source)
-    rec = RunRecorder(output, dump_config(cfg), cfg.output, meta, __version__)
+    camera = cfg.measurement if isinstance(cfg.measurement, Camera) else None
+    rec = RunRecorder(output, dump_config(cfg), cfg.output, meta, __version__, camera=camera)
     n = 0
     for k, step in enumerate(source.steps()):
         inp = StepInputs(k, step.t, np.asarray(step.controls, float).reshape(-1, 3),
                          np.asarray(step.z, float).reshape(-1, 2), step.ids)
-        rec.inputs(inp, step.truth, step.scans)
+        rec.inputs(inp, step.truth, step.scans, step.image)
         n += 1
     rec.finish()
     return n
