@@ -27,7 +27,7 @@ measurement:
 sensor:
   kind: camera
   max_corners: 400
-  new_per_image: 15
+  new_per_image: 8             # fewer, longer-lived landmarks: 15 a frame churned the map (docs/accuracy.md)
 filter:
   particles: 256
   map_capacity: 400
