@@ -1,16 +1,17 @@
 # KITTI odometry sequence 06, frames 0-50 (about 60 m): the left grey camera through the camera adapter,
-# inverse-depth landmarks, and made-up odometry (true motion with a 3% speed error and 0.5 deg of turn noise
-# a frame: KITTI has no wheel odometry; slamcore.sources.kitti says how it is made).
+# inverse-depth landmarks, and made-up odometry (true motion with 3% scale noise and 0.5 deg of turn noise a frame:
+# KITTI has no wheel odometry; slamcore.sources.kitti says how it is made).
 seed: 1
 source:
   kind: kitti
   path: ../shared/datasets/kitti-odometry-snippets/seq06_frames000-050
-  scale_error: 0.03
+  scale_error: 0.0
+  scale_noise: 0.03
   heading_noise_deg: 0.5
 motion:
   model: unicycle
-  noise_abs: [0.05, 0.03]      # std of (v [m/s], w [rad/s]) over 1 s: the made-up noise is 0.5 deg at 10 Hz
-  noise_rel: [0.05, 0.0]       # ~ 0.028 rad/s over 1 s; the 3% speed error is inside the 5% relative noise
+  noise_abs: [0.05, 0.03]      # std of (v [m/s], w [rad/s]) over 1 s: 0.5 deg a frame at 10 Hz is 0.028 rad/s
+  noise_rel: [0.01, 0.0]       # 3% a frame at 10 Hz is ~0.95% of v over 1 s
 measurement:
   model: camera
   width: 1226

@@ -37,14 +37,17 @@ def test_frames_poses_and_images_line_up():
 
 
 def test_the_made_up_odometry_has_the_documented_errors():
-    src = source("source.scale_error=0.03", "source.heading_noise_deg=0.5")
+    src = source("source.scale_error=0.03", "source.scale_noise=0", "source.heading_noise_deg=0.5")
     u = src.odometry()
     d = np.diff(src.truth, axis=0)
     fwd = np.cos(src.truth[:-1, 2]) * d[:, 0] + np.sin(src.truth[:-1, 2]) * d[:, 1]
-    assert np.allclose(u[:, 0] * u[:, 2], 1.03 * fwd)  # the speed error, exactly
+    assert np.allclose(u[:, 0] * u[:, 2], 1.03 * fwd)  # the speed bias, exactly
     turn_err = np.rad2deg(u[:, 1] * u[:, 2] - d[:, 2])
     # 50 draws of N(0, 0.5 deg): the sample std within 25% (a 99.9% band is about +-24%)
     assert 0.375 < turn_err.std() < 0.625 and abs(turn_err.mean()) < 3 * 0.5 / np.sqrt(50)
+    u = source("source.scale_error=0", "source.scale_noise=0.03").odometry()
+    ratio = u[:, 0] * u[:, 2] / fwd
+    assert 0.0225 < ratio.std() < 0.0375 and abs(ratio.mean() - 1) < 3 * 0.03 / np.sqrt(50)
 
 
 def test_intrinsics_that_are_not_the_calibration_are_refused():

@@ -3,8 +3,10 @@ folder with image_0/, calib.txt, times.txt and poses.txt.
 
 Steps are the frames; each carries the left grey image for the camera adapter and the ground-truth pose. KITTI
 has no wheel odometry, so the source makes it, honestly labelled: the unicycle readings (v, w, dt) of the true
-planar motion between frames, with the forward speed scaled by (1 + `scale_error`) (a miscalibrated wheel) and
-N(0, `heading_noise_deg`) added to each frame's turn; deterministic from `source.seed` (default: the run's seed).
+planar motion between frames, each frame's forward motion scaled by 1 + `scale_error` + N(0, `scale_noise`) (a
+bias and a per-frame error of the wheel's scale) and N(0, `heading_noise_deg`) added to each frame's turn;
+deterministic from `source.seed` (default: the run's seed). A monocular camera cannot see metric scale, so a bias
+(`scale_error`) stays in any estimate; per-frame noise averages out.
 
 Frames: KITTI's camera is x right, y down, z forward; the robot's plane is the camera's x-z plane, x forward
 (camera z) and y left (camera -x), heading about the camera's -y axis. The robot's origin is under the camera, so
@@ -54,7 +56,9 @@ class KittiOptions(SourceOptions):
     kind: str = Field("kitti", description="this source")
     path: str = Field(..., description=FOLDER)
     seed: int | None = Field(None, description="odometry noise seed (default: the run's seed)")
-    scale_error: float = Field(0.03, gt=-1, description="made-up odometry: forward speed times (1 + this)")
+    scale_error: float = Field(0.0, gt=-1, description="made-up odometry: forward speed times (1 + this), a bias")
+    scale_noise: float = Field(0.03, ge=0, description="made-up odometry: each frame's forward motion times "
+                               "(1 + N(0, this))")
     heading_noise_deg: float = Field(0.5, ge=0, description="made-up odometry: turn noise std per frame [deg]")
     start: int = Field(0, ge=0, description="first frame")
     frames: int | None = Field(None, gt=1, description="frames to use (default: all)")
@@ -98,8 +102,9 @@ class KittiSource(Source):
         th = self.truth[:-1, 2]
         fwd = np.cos(th) * d[:, 0] + np.sin(th) * d[:, 1]
         turn = wrap_angle(d[:, 2]) + np.deg2rad(o.heading_noise_deg) * self.rng.standard_normal(len(d))
+        scale = 1 + o.scale_error + o.scale_noise * self.rng.standard_normal(len(d))
         dt = np.diff(self.times)
-        return np.column_stack([fwd * (1 + o.scale_error) / dt, turn / dt, dt])
+        return np.column_stack([fwd * scale / dt, turn / dt, dt])
 
     def steps(self) -> Iterator[Step]:
         import cv2
