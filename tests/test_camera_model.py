@@ -87,3 +87,22 @@ def test_points_behind_the_camera_or_outside_the_image_are_not_visible():
 def test_ray_is_a_unit_vector():
     t, p = np.meshgrid(np.linspace(-3, 3, 7), np.linspace(-1.5, 1.5, 7))
     assert np.allclose(np.linalg.norm(ray(t, p), axis=-1), 1.0)
+
+
+def test_fb3_existence_counts_only_camera_landmarks_in_view():
+    """A landmark in front of the camera that was not observed loses existence; one behind it keeps it."""
+    from slamcore import FilterSpec, ParticleSet, StepInputs
+    from slamcore.models import DiffDrive
+    from slamcore.reference import generic
+
+    cam = Camera(height=0.0)
+    spec = FilterSpec(particles=1, capacity=2, motion=DiffDrive(), measurement=cam, existence_miss=1)
+    st = ParticleSet(1, 2, dim=3, anchor_dim=3)
+    st.set_initial_pose(np.zeros(3))
+    st["lm_mean"][0] = [[0.0, 0.0, 0.25], [np.pi, 0.0, 0.25]]  # 4 m ahead; 4 m behind
+    st["lm_cov"][0] = np.eye(3) * 1e-4
+    st["lm_id"][0] = [0, 1]
+    st["lm_exist"][0] = [2, 2]
+    st.begin_step(0)
+    generic.estimate(spec, st, StepInputs(0, 0.0, np.zeros((0, 3)), np.zeros((0, 2)), None))
+    assert list(st["lm_exist"][0]) == [1, 2]

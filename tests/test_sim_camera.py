@@ -42,3 +42,13 @@ def test_a_camera_log_replays_byte_for_byte_from_its_images(cli, tmp_path):
     assert r.returncode == 0, r.stderr
     a, b = ((tmp_path / d / "trajectory.tum").read_bytes() for d in ("a", "b"))
     assert a == b and len(a.splitlines()) == 30
+
+
+def test_the_rendered_world_is_the_same_for_the_same_seed_and_another_for_another():
+    def frames(seed):
+        cfg = load_config("configs/sim_camera.yaml", ["source.steps=3", f"seed={seed}"])
+        return [(s.image, s.controls) for s in open_source(cfg, get_registry()).steps()]
+
+    a, b, c = frames(1), frames(1), frames(2)
+    assert all(np.array_equal(x[0], y[0]) and np.array_equal(x[1], y[1]) for x, y in zip(a, b, strict=True))
+    assert not np.array_equal(a[-1][0], c[-1][0])  # other textures
