@@ -67,7 +67,8 @@ def machine_description() -> str:
 
 def bench_config(base: dict, backend: str, particles: int, steps: int, registry: Registry) -> RunConfig:
     data = copy.deepcopy(base)
-    for o in BENCH_OVERRIDES:
+    # the default world unless the base config brings its own source (e.g. configs/sim_camera.yaml)
+    for o in BENCH_OVERRIDES if "source" not in data else ("output.plot=false",):
         apply_override(data, o)
     apply_override(data, f"filter.particles={particles}")
     apply_override(data, f"steps={steps}")
