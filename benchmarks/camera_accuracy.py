@@ -1,7 +1,7 @@
 """Accuracy of the monocular camera runs: the rendered world (configs/sim_camera.yaml) and KITTI 06 frames 0-50
 (configs/kitti.yaml), several seeds, side by side.
 
-    python benchmarks/camera_accuracy.py --seeds 1,2,3 [--json FILE] [--jobs 2]
+    python benchmarks/camera_accuracy.py --seeds 1,2,3 [--runs sim_camera,kitti06] [--json FILE] [--jobs 2]
 
 Prints per run the ATE RMSE, dead reckoning's, their ratio, the ATE as a share of the distance travelled, the
 share of matches on the landmark's own point (rendered world), and the share of the landmarks seen more than 10
@@ -41,11 +41,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="1,2,3")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--runs", default=",".join(RUNS), help="comma-separated: " + ", ".join(RUNS))
     ap.add_argument("--json")
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
     with ProcessPoolExecutor(args.jobs) as ex:
-        rows = list(ex.map(one, [(n, s) for n in RUNS for s in seeds]))
+        rows = list(ex.map(one, [(n, s) for n in args.runs.split(",") for s in seeds]))
     print(f"{'run':<11}{'seed':>5}{'ATE':>8}{'DR':>8}{'ATE/DR':>8}{'ATE/dist':>9}{'matches ok':>11}{'well seen':>10}"
           f"{'<=0.2 m':>8}{'wall':>7}")
     for x in rows:

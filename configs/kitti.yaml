@@ -29,7 +29,7 @@ sensor:
   kind: camera
   max_corners: 500
   grid: [12, 4]
-  new_per_image: 40
+  new_per_image: 15           # chosen on seeds 4-9 (benchmarks/results/kitti-new-per-image-2026-12-15.txt)
   max_search_px: 60
   max_zssd: 800                # real frames change more between views than the rendered ones (300)
 filter:
