@@ -13,6 +13,7 @@ from __future__ import annotations
 import gzip
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from pydantic import Field
@@ -72,6 +73,9 @@ class VictoriaParkOptions(SourceOptions):
     gps_max_excess_m: float = Field(1.5, gt=0, description="drop GPS fixes that moved this much further than the "
                                     "wheels rolled since the last kept fix [m]")
     scans: bool = Field(True, description="log the raw laser scans of acfr_ascii/LASER.txt.gz (foxglove.LaserScan)")
+    observations: Literal["detections", "scans"] = Field(
+        "detections", description="detections: the pre-extracted trees; scans: a step per raw scan, for "
+        "sensor.kind: laser to extract the trees")
 
 
 class VictoriaParkSource(Source):
@@ -106,6 +110,9 @@ class VictoriaParkSource(Source):
         return self.gps[keep, 0], self.gps[keep, 1:3]
 
     def steps(self) -> Iterator[Step]:
+        if self.options.observations == "scans":
+            yield from self.scan_steps()
+            return
         T = step_times(self.meas[:, 0], *self.window, self.options.max_step_s)
         controls, bounds = piecewise_controls(self.inputs[:, 0], self.inputs[:, 1:3], self.window[0], T)
         mt = self.meas[:, 0]
@@ -122,6 +129,22 @@ class VictoriaParkSource(Source):
                          for r in rows]
             yield Step(t=float(t), controls=controls[bounds[k]:bounds[k + 1]], z=self.meas[mb[k]:me[k], 1:3],
                        scans=scans)
+
+
+    def scan_steps(self) -> Iterator[Step]:
+        """A step per raw scan (and at least every max_step_s), each with its scan and no observations."""
+        if self.laser is None:
+            raise ConfigError("source.observations: scans needs acfr_ascii/LASER.txt.gz and source.scans: true")
+        lt = self.laser[:, 0]
+        T = step_times(lt, *self.window, self.options.max_step_s)
+        controls, bounds = piecewise_controls(self.inputs[:, 0], self.inputs[:, 1:3], self.window[0], T)
+        row = np.searchsorted(lt, T)
+        for k, t in enumerate(T):
+            scans = None
+            if row[k] < len(lt) and lt[row[k]] == t:
+                r = self.laser[row[k]]
+                scans = [Scan(float(t), np.where(r[1:] >= NO_RETURN_M, np.inf, r[1:]), 0.0, np.pi, LASER_MOUNT)]
+            yield Step(t=float(t), controls=controls[bounds[k]:bounds[k + 1]], z=np.zeros((0, 2)), scans=scans)
 
 
 @hookimpl

@@ -1,0 +1,44 @@
+# Victoria Park from the raw laser scans: configs/victoria_park.yaml with a step per SICK scan and the trees found by
+# slamcore's laser adapter (sensor.kind: laser, the trees extractor) instead of the pre-extracted detections.
+seed: 1
+source:
+  kind: victoria_park
+  path: ../shared/datasets/victoria-park
+  observations: scans
+  max_step_s: 1.0
+  max_range: 30.0
+motion:
+  model: ackermann
+  wheelbase: 2.83
+  encoder_offset: 0.76
+  noise_abs: [0.5, 0.04]
+  noise_rel: [0.05, 0.0]
+measurement:
+  model: range_bearing
+  sigma_range: 1.0
+  sigma_bearing_deg: 4.0
+  max_range: 30.0
+  fov_deg: 180
+  offset: [3.78, 0.50, 0.0]
+sensor:
+  kind: laser
+  extractor: trees
+  max_range_m: 30.0
+  jump_m: 3.0
+  min_diameter_m: 0.1
+filter:
+  particles: 100
+  map_capacity: 400
+  existence_initial: 2
+  existence_miss: 1            # raw extraction has clutter (bushes): unseen landmarks go
+  association:
+    method: ml
+    new_landmark_p: 0.0005
+  resampling:
+    scheme: systematic
+    threshold: 0.5
+backends:
+  default: numpy
+output:
+  particles_every: 10
+  landmarks_every: 50
