@@ -11,7 +11,7 @@ import json
 import sys
 from pathlib import Path
 
-from slamcore.errors import EXIT_OK, EXIT_RUNTIME, EXIT_USAGE, ConfigError, SlamcoreError
+from slamcore.errors import EXIT_OK, EXIT_RUNTIME, EXIT_USAGE, ConfigError, RunError, SlamcoreError
 
 EXIT_INTERRUPTED = 130
 
@@ -99,9 +99,24 @@ def cmd_plugins(args) -> int:
 
 
 def cmd_eval(args) -> int:
-    from slamcore.metrics import evaluate, read_tum
+    import numpy as np
+
+    from slamcore.metrics import evaluate, read_relations, read_tum, relations_errors
 
     t_e, est = read_tum(args.estimate)
+    if args.relations:
+        trans, rot = relations_errors(t_e, est, read_relations(args.relations))
+        if not len(trans):
+            raise RunError(f"{args.relations}: no relation lies inside the trajectory's times "
+                           f"({t_e[0]:.3f} to {t_e[-1]:.3f} s)")
+        deg = np.degrees(rot)
+        print(f"relations used: {len(trans)}")
+        print(f"translational error: mean {trans.mean():.4f} m, std {trans.std():.4f} m")
+        print(f"rotational error: mean {deg.mean():.4f} deg, std {deg.std():.4f} deg")
+        if args.groundtruth is None:
+            return EXIT_OK
+    if args.groundtruth is None:
+        raise ConfigError("eval: give a ground-truth TUM file, or --relations FILE")
     t_g, gt = read_tum(args.groundtruth)
     ev = evaluate(t_e, est, t_g, gt, align=args.align, max_dt=args.max_dt, delta=args.delta)
     print(f"poses matched: {ev.pairs}")
@@ -245,7 +260,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("eval", help="ATE and RPE of a TUM trajectory against another")
     e.add_argument("estimate")
-    e.add_argument("groundtruth")
+    e.add_argument("groundtruth", nargs="?", help="TUM ground truth (optional with --relations)")
+    e.add_argument("--relations", help="a .relations file (Kuemmerle et al. 2009): its translational and rotational "
+                   "errors")
     e.add_argument("--align", action="store_true", help="SE(2)-align the estimate to the ground truth first")
     e.add_argument("--max-dt", type=float, default=0.02, help="largest time difference of matched poses [s]")
     e.add_argument("--delta", type=int, default=1, help="RPE step in poses")

@@ -161,6 +161,41 @@ def max_jump(est: np.ndarray, dead_reckoning: np.ndarray) -> float:
     return float(np.max(moved - rolled, initial=0.0))
 
 
+def read_relations(path: str | Path) -> np.ndarray:
+    """Relations (N, 5) of a Kuemmerle et al. `.relations` file (`t1 t2 dx dy dz droll dpitch dyaw` a line):
+    t1, t2 and the planar part dx, dy, dyaw of the true pose of t2 in the frame of t1."""
+    try:
+        a = np.loadtxt(path, ndmin=2, comments="#")
+    except (OSError, ValueError) as exc:
+        raise RunError(f"{path}: not a relations file ({exc}); expected lines of t1 t2 dx dy dz droll dpitch dyaw") \
+            from None
+    if a.shape[1] != 8:
+        raise RunError(f"{path}: {a.shape[1]} columns, expected 8 (t1 t2 dx dy dz droll dpitch dyaw)")
+    return a[:, [0, 1, 2, 3, 7]]
+
+
+def pose_at(t_est: np.ndarray, est: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Poses (N, 3) of a trajectory linearly interpolated at times t (the heading through its unwrapped angle)."""
+    th = np.unwrap(est[:, 2])
+    return np.column_stack([np.interp(t, t_est, est[:, 0]), np.interp(t, t_est, est[:, 1]),
+                            wrap_angle(np.interp(t, t_est, th))])
+
+
+def relations_errors(t_est: np.ndarray, est: np.ndarray, relations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The metric of Kuemmerle et al. (2009) per relation inside the trajectory's time span: the estimate's relative
+    pose delta = x1^-1 x2 against the true one delta*, as the translation [m] and rotation [rad] of
+    delta*^-1 delta (so a relation's error does not depend on where it lies on the path)."""
+    inside = (relations[:, 0] >= t_est[0]) & (relations[:, 1] <= t_est[-1])
+    r = relations[inside]
+    a, b = pose_at(t_est, est, r[:, 0]), pose_at(t_est, est, r[:, 1])
+    c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
+    dx, dy = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]
+    ex, ey, eth = c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[:, 2] - a[:, 2])  # delta
+    cr, sr = np.cos(r[:, 4]), np.sin(r[:, 4])
+    tx, ty = ex - r[:, 2], ey - r[:, 3]
+    return np.hypot(cr * tx + sr * ty, -sr * tx + cr * ty), np.abs(wrap_angle(eth - r[:, 4]))
+
+
 def _relative(poses: np.ndarray, delta: int) -> np.ndarray:
     a, b = poses[:-delta], poses[delta:]
     c, s = np.cos(a[:, 2]), np.sin(a[:, 2])

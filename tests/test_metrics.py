@@ -88,3 +88,32 @@ def test_max_jump_is_the_one_step_excess_over_dead_reckoning():
     assert max_jump(est, dr) == 0.0
     est[6:, 1] += 4.0  # teleports 4 m sideways between steps 5 and 6, moving hypot(1, 4) instead of 1
     assert max_jump(est, dr) == pytest.approx(np.hypot(1.0, 4.0) - 1.0)
+
+
+def test_relations_errors_are_zero_on_the_truth_and_hand_derived_otherwise(tmp_path):
+    from slamcore.metrics import read_relations, relations_errors
+
+    t = np.arange(0.0, 10.0, 0.5)
+    truth = np.column_stack([np.cos(t), np.sin(t), t + np.pi / 2])  # a unit circle, facing along it
+    # relations between consecutive poses, from the truth itself: dx dy in the first pose's frame, dyaw
+    a, b = truth[:-1], truth[1:]
+    c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
+    d = b[:, :2] - a[:, :2]
+    rel = np.column_stack([t[:-1], t[1:], c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1],
+                           np.zeros(len(a)), np.zeros(len(a)), np.zeros(len(a)), b[:, 2] - a[:, 2]])
+    path = tmp_path / "r.relations"
+    np.savetxt(path, rel)
+    R = read_relations(path)
+    trans, rot = relations_errors(t, truth, R)
+    assert np.allclose(trans, 0, atol=1e-12) and np.allclose(rot, 0, atol=1e-12)
+    # an estimate whose every step is 10% too long and turns 0.01 rad more: per relation, translation error 10% of
+    # the step length (the step's direction is kept) and rotation error 0.01 rad
+    est = np.empty_like(truth)
+    est[0] = truth[0]
+    for i in range(1, len(t)):
+        dxl, dyl, dth = R[i - 1, 2:]
+        ce, se = np.cos(est[i - 1, 2]), np.sin(est[i - 1, 2])
+        est[i] = [est[i - 1, 0] + 1.1 * (ce * dxl - se * dyl), est[i - 1, 1] + 1.1 * (se * dxl + ce * dyl),
+                  est[i - 1, 2] + dth + 0.01]
+    trans, rot = relations_errors(t, est, R)
+    assert np.allclose(trans, 0.1 * np.hypot(R[:, 2], R[:, 3])) and np.allclose(rot, 0.01)
