@@ -17,7 +17,7 @@ from slamcore.errors import ConfigError
 
 ENTRY_POINT_GROUP = "slamcore"
 #: The plugins that ship with slamcore (listed in its own pyproject.toml under the same group).
-DEFAULT_PLUGINS = ("numpy", "sim", "sim_camera", "mcap", "utias", "victoria_park", "kitti", "camera", "laser")
+DEFAULT_PLUGINS = ("numpy", "sim", "sim_camera", "mcap", "utias", "victoria_park", "kitti", "carmen", "camera", "laser")
 
 
 @dataclass

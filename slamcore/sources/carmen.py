@@ -1,0 +1,117 @@
+"""CARMEN laser logs (`source.kind: carmen`, `source.path` = a `.clf` or `.log` file, plain, gzip or bzip2), as in
+the Freiburg SLAM evaluation collection (Intel, ACES; ../shared/datasets/radish-raw and laser-logs).
+
+Read: `ODOM x y theta tv rv accel timestamp ...` and `FLASER n r1..rn x y theta odom_x odom_y odom_theta timestamp
+...` (`RLASER` too, with `source.laser: rear`). A step per laser scan, with the scan (the beams spread evenly over
+`fov_deg`, centred on the robot's heading; a range at `max_range` or beyond is no return) for a sensor adapter; its
+controls are the unicycle readings (v, w, dt) of the odometry poses' increments since the previous step (the
+displacement along the mid-step heading, as eq. 2 moves), so that integrating them gives back the log's odometry
+up to its sideways slips. CARMEN logs carry no ground truth;
+the benchmark's `.relations` files are scored by `slamcore eval --relations`.
+"""
+
+from __future__ import annotations
+
+import bz2
+import gzip
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+from slamcore.errors import ConfigError
+from slamcore.hookspecs import hookimpl
+from slamcore.models.motion import wrap_angle
+from slamcore.sources import Scan, Source, SourceOptions, Step
+
+
+def open_text(path: Path):
+    """A text stream of a plain, .gz or .bz2 file."""
+    if not path.exists():
+        raise ConfigError(f"{path}: missing; is source.path a CARMEN .clf or .log file?")
+    if path.suffix == ".gz":
+        return gzip.open(path, "rt", errors="replace")
+    if path.suffix == ".bz2":
+        return bz2.open(path, "rt", errors="replace")
+    return open(path, errors="replace")  # noqa: SIM115 (closed by the caller's with)
+
+
+def read_log(path: Path, laser: str) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """Odometry poses at the laser times (N, 3), the laser times (N,) and the scans' ranges."""
+    tag = {"front": "FLASER", "rear": "RLASER"}[laser]
+    poses, times, scans = [], [], []
+    with open_text(path) as f:
+        for lineno, line in enumerate(f, 1):
+            if not line.startswith(tag):
+                continue
+            parts = line.split()
+            try:
+                n = int(parts[1])
+                ranges = np.array(parts[2:2 + n], float)
+                x, y, th = (float(v) for v in parts[2 + n + 3:2 + n + 6])  # the odometry pose of the scan
+                t = float(parts[2 + n + 6])
+            except (ValueError, IndexError) as exc:
+                raise ConfigError(f"{path}, line {lineno}: malformed {tag} line ({exc})") from None
+            if len(ranges) != n:
+                raise ConfigError(f"{path}, line {lineno}: {tag} says {n} beams, has {len(ranges)}")
+            if times and t < times[-1]:
+                raise ConfigError(f"{path}, line {lineno}: time goes backwards ({t} after {times[-1]})")
+            poses.append((x, y, th))
+            times.append(t)
+            scans.append(ranges)
+    if not times:
+        raise ConfigError(f"{path}: no {tag} lines; is it a CARMEN log?")
+    return np.array(poses), np.array(times), scans
+
+
+class CarmenOptions(SourceOptions):
+    kind: str = Field("carmen", description="this source")
+    path: str = Field(..., description="a CARMEN .clf or .log file (plain, .gz or .bz2)")
+    laser: Literal["front", "rear"] = Field("front", description="FLASER or RLASER lines")
+    fov_deg: float = Field(180.0, gt=0, le=360, description="the beams' spread, centred on the heading [deg]")
+    max_range: float = Field(50.0, gt=0, description="ranges at or beyond this are no return [m]")
+    start_s: float = Field(0.0, ge=0, description="skip this much of the log [s]")
+    duration_s: float | None = Field(None, gt=0, description="use this much of it [s] (default: all)")
+
+
+class CarmenSource(Source):
+    kind = "carmen"
+    Options = CarmenOptions
+
+    def __init__(self, options: CarmenOptions, config):
+        super().__init__(options, config)
+        odo, t, scans = read_log(Path(options.path), options.laser)
+        t0 = t[0] + options.start_s
+        t1 = np.inf if options.duration_s is None else t0 + options.duration_s
+        keep = np.nonzero((t >= t0) & (t <= t1))[0]
+        self.odo, self.t = odo[keep], t[keep]
+        self.scans = [scans[i] for i in keep]
+
+    def initial_pose(self) -> np.ndarray:
+        return np.zeros(3)  # the run's frame starts at the first scan
+
+    def controls(self) -> np.ndarray:
+        """(v, w, dt) between consecutive scans from the odometry poses (N - 1, 3)."""
+        d = np.diff(self.odo, axis=0)
+        dth = wrap_angle(d[:, 2])
+        mid = self.odo[:-1, 2] + 0.5 * dth  # eq. 2 moves along the mid-step heading
+        fwd = np.cos(mid) * d[:, 0] + np.sin(mid) * d[:, 1]
+        dt = np.maximum(np.diff(self.t), 1e-6)
+        return np.column_stack([fwd / dt, dth / dt, dt])
+
+    def steps(self) -> Iterator[Step]:
+        o = self.options
+        u = self.controls()
+        half = np.deg2rad(o.fov_deg) / 2
+        for k in range(len(self.t)):
+            r = self.scans[k]
+            scan = Scan(float(self.t[k]), np.where(r >= o.max_range, np.inf, r), -half, half, (0.0, 0.0, 0.0))
+            yield Step(t=float(self.t[k]), controls=u[k - 1:k] if k else np.zeros((0, 3)), z=np.zeros((0, 2)),
+                       scans=[scan])
+
+
+@hookimpl
+def register_sources(register):
+    register(CarmenSource)

@@ -1,0 +1,44 @@
+"""The CARMEN source on the Freiburg logs: scans, odometry that integrates back to the log's, bad lines."""
+
+import os
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from slamcore.errors import ConfigError
+from slamcore.models.motion import integrate
+from slamcore.sources.carmen import CarmenOptions, CarmenSource
+
+RAW = Path(os.environ.get("SLAMCORE_DATA", "../shared/datasets")) / "radish-raw"
+
+
+def need(name):
+    p = RAW / name
+    if not p.exists():
+        if os.environ.get("CI"):
+            pytest.fail(f"{p} missing in CI")
+        pytest.skip(f"{p} not here")
+    return p
+
+
+def test_aces_scans_and_odometry_integrate_back_to_the_log():
+    src = CarmenSource(CarmenOptions(path=str(need("aces.clf.bz2")), duration_s=120), SimpleNamespace(seed=0))
+    steps = list(src.steps())
+    assert len(steps) > 100 and all(len(s.scans[0].ranges) == 180 for s in steps)
+    assert steps[0].scans[0].angle_min == pytest.approx(-np.pi / 2)
+    # integrating the readings from the first odometry pose gives back the last (up to sideways slips)
+    pose = src.odo[0].copy()
+    for s in steps[1:]:
+        u = s.controls
+        pose = integrate(pose, u[:, 0] * u[:, 2], u[:, 1] * u[:, 2])
+    assert np.hypot(*(pose[:2] - src.odo[-1, :2])) < 0.05
+    assert abs(np.angle(np.exp(1j * (pose[2] - src.odo[-1, 2])))) < 1e-6
+
+
+def test_a_malformed_laser_line_is_named(tmp_path):
+    bad = tmp_path / "bad.clf"
+    bad.write_text("FLASER 3 1.0 2.0 3.0 0 0 0 0 0 0 1.5 host 0\nFLASER 3 1.0 oops\n")
+    with pytest.raises(ConfigError, match=r"bad.clf, line 2: malformed FLASER"):
+        CarmenSource(CarmenOptions(path=str(bad)), SimpleNamespace(seed=0))
