@@ -55,3 +55,20 @@ def test_victoria_park_trees_agree_with_the_pre_extracted_detections():
             hits += int((np.linalg.norm(theirs[:, None] - mine[None], axis=2).min(1) <= 0.5).sum())
     # the issue's target: at least 90% of the pre-extracted trees within 0.5 m (99.3% on every 10th scan, 2026-12-15)
     assert total > 2000 and hits / total >= 0.9
+
+
+def test_the_corners_of_a_room_are_found_where_its_walls_meet():
+    """From the middle of a 6 m x 6 m room, facing a wall: the two corners ahead at (3, +-3), at 90 degrees."""
+    from sensors.laser.corners import extract as corners
+
+    angles = np.linspace(-np.pi / 2, np.pi / 2, 181)
+    c, s = np.cos(angles), np.sin(angles)
+    with np.errstate(divide="ignore"):
+        tx = np.where(c > 1e-9, 3.0 / c, np.inf)
+        ty = np.where(np.abs(s) > 1e-9, 3.0 / np.abs(s), np.inf)
+    ranges = np.minimum(tx, ty) + np.random.default_rng(0).normal(0, 0.005, 181)
+    found = corners(ranges, -np.pi / 2, np.pi / 2)
+    assert len(found) == 2
+    xy = np.column_stack([found[:, 0] * np.cos(found[:, 1]), found[:, 0] * np.sin(found[:, 1])])
+    assert np.allclose(xy[np.argsort(xy[:, 1])], [(3.0, -3.0), (3.0, 3.0)], atol=0.05)
+    assert np.allclose(found[:, 2], np.pi / 2, atol=np.deg2rad(2))
