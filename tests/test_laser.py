@@ -72,3 +72,18 @@ def test_the_corners_of_a_room_are_found_where_its_walls_meet():
     xy = np.column_stack([found[:, 0] * np.cos(found[:, 1]), found[:, 0] * np.sin(found[:, 1])])
     assert np.allclose(xy[np.argsort(xy[:, 1])], [(3.0, -3.0), (3.0, 3.0)], atol=0.05)
     assert np.allclose(found[:, 2], np.pi / 2, atol=np.deg2rad(2))
+
+
+def test_a_raw_scan_run_replays_byte_for_byte_through_the_laser_adapter(cli, tmp_path):
+    """The log keeps the raw scans (foxglove.LaserScan); replay hands them back to the adapter."""
+    if not VP.exists():
+        if os.environ.get("CI"):
+            pytest.fail(f"{VP} missing in CI")
+        pytest.skip(f"{VP} not here")
+    r = cli("run", "configs/victoria_park_raw.yaml", "--out", str(tmp_path / "a"), "--set", f"source.path={VP}",
+            "--set", "source.duration_s=30", "--set", "output.plot=false")
+    assert r.returncode == 0, r.stderr
+    r = cli("replay", str(tmp_path / "a" / "run.mcap"), "--out", str(tmp_path / "b"), "--set", "output.plot=false")
+    assert r.returncode == 0, r.stderr
+    a, b = ((tmp_path / d / "trajectory.tum").read_bytes() for d in ("a", "b"))
+    assert a == b and len(a.splitlines()) > 100

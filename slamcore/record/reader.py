@@ -20,7 +20,7 @@ from mcap.reader import NonSeekingReader, SeekingReader
 
 from slamcore.errors import ConfigError
 from slamcore.record import channels as ch
-from slamcore.sources import Step
+from slamcore.sources import Scan, Step
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -84,9 +84,13 @@ class RecordedLog:
         pending: dict[int, dict] = {}
         waiting: dict[int, dict] = {}  # log time -> a step whose image has not come yet
         images: dict[int, bytes] = {}
+        scans: list[Scan] = []  # the raw scans since the previous step
         try:
-            for _, channel, message in reader.iter_messages(topics=[ch.ODOMETRY, ch.OBSERVATIONS, ch.IMAGE],
+            for _, channel, message in reader.iter_messages(topics=[ch.ODOMETRY, ch.OBSERVATIONS, ch.IMAGE, ch.LASER],
                                                             log_time_order=True):
+                if channel.topic == ch.LASER:
+                    scans.append(_scan(message.data))
+                    continue
                 if channel.topic == ch.IMAGE:
                     part = waiting.pop(message.log_time, None)
                     if part is None:
@@ -104,6 +108,7 @@ class RecordedLog:
                 part[channel.topic] = obj
                 if len(part) == 2:
                     del pending[k]
+                    part["scans"], scans = scans or None, []
                     if not part[ch.OBSERVATIONS].get("image"):
                         yield _step(part)
                     elif message.log_time in images:
@@ -117,6 +122,17 @@ class RecordedLog:
                               f"({type(exc).__name__}: {exc})") from None
         finally:
             f.close()
+
+
+def _scan(data: bytes) -> Scan:
+    """A logged foxglove.LaserScan back as the Scan it was written from (the mounting from its planar pose)."""
+    from foxglove_schemas_protobuf.LaserScan_pb2 import LaserScan
+
+    m = LaserScan.FromString(data)
+    q = m.pose.orientation
+    yaw = 2.0 * float(np.arctan2(q.z, q.w))
+    t = m.timestamp.seconds + 1e-9 * m.timestamp.nanos
+    return Scan(t, np.array(m.ranges, float), m.start_angle, m.end_angle, (m.pose.position.x, m.pose.position.y, yaw))
 
 
 def _png(data: bytes) -> np.ndarray:
@@ -133,7 +149,7 @@ def _step(part: dict, image: np.ndarray | None = None) -> Step:
     ids = None if obs.get("ids") is None else np.asarray(obs["ids"], np.int64)
     truth = None if obs.get("truth") is None else np.asarray(obs["truth"], float)
     return Step(t=float(odo["t"]), controls=np.asarray(odo["controls"], float).reshape(-1, 3), z=z, ids=ids,
-                truth=truth, image=image)
+                truth=truth, scans=part.get("scans"), image=image)
 
 
 def read_log(path: str | Path) -> RecordedLog:
