@@ -39,6 +39,7 @@ class FilterSpec:
     existence_initial: int = 1
     existence_miss: int = 1
     gate_chi2: float | None = None
+    descriptor_gate: float | None = None
     map_full: Literal["drop_least_seen", "error"] = "drop_least_seen"
     resampling: Literal["systematic", "stratified", "multinomial", "residual"] = "systematic"
     resampling_threshold: float = 0.5
@@ -50,6 +51,10 @@ class FilterSpec:
     @property
     def anchor_dim(self) -> int:
         return self.measurement.anchor_dim
+
+    @property
+    def desc_dim(self) -> int:
+        return 0 if self.descriptor_gate is None else 1
 
 
 class Backend:

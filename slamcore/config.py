@@ -24,6 +24,9 @@ class AssociationConfig(_Strict):
     new_landmark_p: float = Field(1e-3, gt=0, lt=1, description="p0: below this likelihood an observation is new")
     gate_chi2: float | None = Field(None, gt=0, description="known ids: an observation whose Mahalanobis "
                                     "distance squared exceeds this is an outlier (default: no gate)")
+    descriptor_gate: float | None = Field(None, gt=0, description="maximum likelihood: an observation may match "
+                                          "a landmark only if their descriptors (a trunk's diameter) differ by at "
+                                          "most this (default: no gate)")
 
 
 class ResamplingConfig(_Strict):

@@ -33,7 +33,8 @@ def build_spec(cfg: RunConfig) -> FilterSpec:
         particles=f.particles, capacity=f.map_capacity, motion=cfg.motion, measurement=cfg.measurement,
         seed=cfg.seed, association=f.association.method, new_landmark_p=f.association.new_landmark_p,
         existence_initial=f.existence_initial, existence_miss=f.existence_miss,
-        gate_chi2=f.association.gate_chi2, map_full=f.map_full, resampling=f.resampling.scheme,
+        gate_chi2=f.association.gate_chi2, descriptor_gate=f.association.descriptor_gate, map_full=f.map_full,
+        resampling=f.resampling.scheme,
         resampling_threshold=f.resampling.threshold,
     )
 
@@ -150,7 +151,7 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / "config.yaml").write_text(dump_config(cfg))
-    state = ParticleSet(spec.particles, spec.capacity, spec.dim, anchor_dim=spec.anchor_dim)
+    state = ParticleSet(spec.particles, spec.capacity, spec.dim, anchor_dim=spec.anchor_dim, desc_dim=spec.desc_dim)
     start = source.initial_pose()
     state.set_initial_pose(start)
     sched = Scheduler(spec, assignment, state)
@@ -183,13 +184,13 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
             check_step(k, step.t, last_t, controls, z)
             last_t = step.t
             observations += z.shape[0]
-            inputs = StepInputs(k, step.t, controls, z, step.ids)
+            inputs = StepInputs(k, step.t, controls, z, step.ids, step.desc)
             seen = None
             if sensor is not None:  # after FB1, the sensor turns the step's image or scans into observations
                 def observe(inputs, step=step):
                     nonlocal seen
                     seen = sensor.observe(step, lambda: best_particle_prediction(sched))
-                    return replace(inputs, z=seen.z, ids=seen.ids)
+                    return replace(inputs, z=seen.z, ids=seen.ids, desc=seen.descriptors)
             outs = sched.step(inputs, observe if sensor is not None else None)
             inputs = sched.inputs
             observations += inputs.K if sensor is not None else 0

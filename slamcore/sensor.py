@@ -34,12 +34,14 @@ class Prediction:
 
 @dataclass
 class Observations:
-    """A sensor's output for one step: z (K, 2), their landmark ids (K,) (new landmarks get fresh ids), and what
-    it saw for the log (`annotations`: e.g. the corners and which of them matched)."""
+    """A sensor's output for one step: z (K, 2), their landmark ids (K,) (new landmarks get fresh ids), what it
+    saw for the log (`annotations`: e.g. the corners and which of them matched), and a descriptor per
+    observation where it has one (a trunk's diameter)."""
 
     z: np.ndarray
     ids: np.ndarray | None
     annotations: dict[str, Any] = field(default_factory=dict)
+    descriptors: np.ndarray | None = None  # (K,), for filter.association.descriptor_gate
 
 
 class SensorOptions(BaseModel):

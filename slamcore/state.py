@@ -2,7 +2,8 @@
 
 Every backend allocates its copies from `SCHEMA`; shapes are written in the symbols
 M (particles), L (map capacity), D (landmark dimension), A (anchor dimension: 3 for the camera's inverse-depth
-landmarks, 0 for point landmarks) and K (observations this step).
+landmarks, 0 for point landmarks), E (descriptor dimension: 1 with a descriptor gate, else 0) and K (observations
+this step).
 """
 
 from __future__ import annotations
@@ -40,6 +41,8 @@ SCHEMA: tuple[Field, ...] = (
     Field("lm_mean", "f", ("M", "L", "D"), "persistent", "landmark means"),
     Field("lm_cov", "f", ("M", "L", "D", "D"), "persistent", "landmark covariances (SPD)"),
     Field("lm_anchor", "f", ("M", "L", "A"), "persistent", "first-view camera position (camera; A = 0 otherwise)"),
+    Field("lm_desc", "f", ("M", "L", "E"), "persistent", "descriptor at the first sighting (E = 1 with a "
+          "descriptor gate, 0 otherwise)"),
     Field("lm_id", "i64", ("M", "L"), "persistent", "landmark id, -1 for a free slot"),
     Field("lm_exist", "i32", ("M", "L"), "persistent", "existence counter"),
     Field("lm_count", "i32", ("M",), "persistent", "occupied slots"),
@@ -60,8 +63,9 @@ class ParticleSet:
     """The host copy of every field: `state["pose"]` is an (M, 3) float64 array."""
 
     def __init__(self, particles: int, capacity: int, dim: int = 2, float_dtype: type = np.float64,
-                 anchor_dim: int = 0):
-        self.dims = {"M": int(particles), "L": int(capacity), "D": int(dim), "A": int(anchor_dim), "K": 0}
+                 anchor_dim: int = 0, desc_dim: int = 0):
+        self.dims = {"M": int(particles), "L": int(capacity), "D": int(dim), "A": int(anchor_dim),
+                     "E": int(desc_dim), "K": 0}
         self.float_dtype = float_dtype
         self.arrays: dict[str, np.ndarray] = {}
         for f in SCHEMA:

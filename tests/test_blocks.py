@@ -1,5 +1,7 @@
 """Each reference block against hand-derived values, closed forms and statistics."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -278,3 +280,27 @@ def test_resampling_survives_weights_that_underflow():
     out = resample.run(spec, st, inputs())
     assert out["resampled"] and np.isfinite(out["neff"])
     assert set(st["pose"][:, 0].astype(int)) <= {0, 1, 3}
+
+
+def test_descriptor_gate_keeps_a_thin_trunk_from_matching_a_thick_one():
+    """Two landmarks 0.4 m apart, diameters 0.8 m and 0.3 m; a 0.3 m trunk seen right on the 0.8 m one's spot
+    matches the 0.3 m landmark under the gate (the issue's example), the nearer one without it; FB4 keeps the
+    descriptor of a new landmark."""
+    spec, st = make(1, 4, meas=RangeBearing(sigma_range=0.3, sigma_bearing_deg=2.0), association="ml",
+                    new_landmark_p=1e-6, descriptor_gate=0.2)
+    st = ParticleSet(1, 4, desc_dim=1)
+    st.set_initial_pose(np.zeros(3))
+    st["lm_mean"][0, :2] = [[10.0, 0.0], [10.0, 0.4]]
+    st["lm_cov"][0, :2] = np.eye(2) * 0.01
+    st["lm_id"][0, :2] = [0, 1]
+    st["lm_desc"][0, :2, 0] = [0.8, 0.3]
+    z = spec.measurement.predict(np.zeros((1, 3)), np.array([[10.0, 0.0]]))
+    for gate, want in ((0.2, 1), (None, 0)):
+        g = dataclasses.replace(spec, descriptor_gate=gate)
+        st.begin_step(1)
+        associate.run(g, st, StepInputs(0, 0.0, np.zeros((0, 3)), z, None, np.array([0.3])))
+        assert st["assoc"][0, 0] == want
+    st.begin_step(1)
+    st["assoc"][0, 0] = NEW
+    initialize.run(spec, st, StepInputs(0, 0.0, np.zeros((0, 3)), np.array([[5.0, 0.5]]), None, np.array([0.45])))
+    assert st["lm_desc"][0, 2, 0] == 0.45

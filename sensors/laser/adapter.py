@@ -50,7 +50,7 @@ class LaserSensor(Sensor):
                 found.append(corners.extract(scan.ranges, scan.angle_min, scan.angle_max, o.gap_m, o.split_m,
                                              o.min_points, o.min_length_m, o.min_angle_deg, o.max_range_m))
         z = np.vstack(found) if found else np.zeros((0, 3))
-        return Observations(z[:, :2].copy(), None, {"descriptor": z[:, 2]})
+        return Observations(z[:, :2].copy(), None, {"descriptor": z[:, 2]}, descriptors=z[:, 2].copy())
 
 
 @hookimpl

@@ -27,6 +27,8 @@ class StepInputs:
 
     controls: (n, 3) rows (u1, u2, dt) of the motion model, applied in order (n may be 0).
     z: (K, D) observations (range, bearing for the laser). ids: (K,) known landmark ids, or None.
+    desc: (K,) a descriptor per observation (a trunk's diameter), or None; with filter.association.descriptor_gate
+    it gates association and FB4 stores it with the landmark.
     """
 
     step: int
@@ -34,6 +36,7 @@ class StepInputs:
     controls: np.ndarray
     z: np.ndarray
     ids: np.ndarray | None = None
+    desc: np.ndarray | None = None
 
     @property
     def K(self) -> int:

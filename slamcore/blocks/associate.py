@@ -12,7 +12,7 @@ from slamcore.blocks import Block
 
 ASSOCIATE = Block(
     "association",
-    reads=("pose_pred", "pose_cov", "lm_mean", "lm_cov", "lm_anchor", "lm_id"),
+    reads=("pose_pred", "pose_cov", "lm_mean", "lm_cov", "lm_anchor", "lm_desc", "lm_id"),
     writes=("assoc",),
     summary="per-particle data association (known ids or maximum likelihood with a new-landmark threshold)",
 )

@@ -11,7 +11,7 @@ from slamcore.blocks import Block
 
 FB4 = Block(
     "FB4",
-    reads=("pose", "lm_mean", "lm_cov", "lm_anchor", "lm_id", "lm_exist", "lm_count", "assoc"),
-    writes=("lm_mean", "lm_cov", "lm_anchor", "lm_id", "lm_exist", "lm_count"),
+    reads=("pose", "lm_mean", "lm_cov", "lm_anchor", "lm_desc", "lm_id", "lm_exist", "lm_count", "assoc"),
+    writes=("lm_mean", "lm_cov", "lm_anchor", "lm_desc", "lm_id", "lm_exist", "lm_count"),
     summary="initialise new landmarks from the sampled pose",
 )

@@ -44,7 +44,9 @@ SCHEMAS = {
                        "z": {"type": "array", "items": _NUM_ARRAY},
                        "ids": {"type": ["array", "null"], "items": {"type": "integer"}},
                        "truth": {"type": ["array", "null"], "items": {"type": "number"}},
-                       "image": {"type": "boolean", "description": "a camera image of this step is on /camera/image"}},
+                       "image": {"type": "boolean", "description": "a camera image of this step is on /camera/image"},
+                       "desc": {"type": ["array", "null"], "items": {"type": "number"},
+                                "description": "a descriptor per observation (a trunk's diameter [m])"}},
     },
     "slamcore.Timing": {
         "title": "slamcore.Timing", "type": "object",

@@ -25,7 +25,7 @@ def import_source(cfg: RunConfig, output: str | Path) -> int:
     n = 0
     for k, step in enumerate(source.steps()):
         inp = StepInputs(k, step.t, np.asarray(step.controls, float).reshape(-1, 3),
-                         np.asarray(step.z, float).reshape(-1, 2), step.ids)
+                         np.asarray(step.z, float).reshape(-1, 2), step.ids, step.desc)
         rec.inputs(inp, step.truth, step.scans, step.image)
         n += 1
     rec.finish()

@@ -148,8 +148,9 @@ def _step(part: dict, image: np.ndarray | None = None) -> Step:
     z = np.asarray(obs["z"], float).reshape(-1, 2)
     ids = None if obs.get("ids") is None else np.asarray(obs["ids"], np.int64)
     truth = None if obs.get("truth") is None else np.asarray(obs["truth"], float)
+    desc = None if obs.get("desc") is None else np.asarray(obs["desc"], float)
     return Step(t=float(odo["t"]), controls=np.asarray(odo["controls"], float).reshape(-1, 3), z=z, ids=ids,
-                truth=truth, scans=part.get("scans"), image=image)
+                truth=truth, desc=desc, scans=part.get("scans"), image=image)
 
 
 def read_log(path: str | Path) -> RecordedLog:

@@ -89,6 +89,7 @@ class RunRecorder:
         self._json(ch.OBSERVATIONS, inp.t, {
             "step": inp.step, "t": inp.t, "z": inp.z.tolist(),
             "ids": None if inp.ids is None else np.asarray(inp.ids).tolist(),
+            "desc": None if inp.desc is None else np.asarray(inp.desc, float).tolist(),
             "truth": None if truth is None else np.asarray(truth, float).tolist(), "image": image is not None})
         if truth is not None:
             self._put(ch.GROUND_TRUTH, inp.t, fx.pose_in_frame(inp.t, truth))

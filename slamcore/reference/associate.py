@@ -38,6 +38,13 @@ def known(lm_id: np.ndarray, ids: np.ndarray) -> np.ndarray:
     return assoc
 
 
+def descriptor_ok(spec: FilterSpec, st: ParticleSet, inp: StepInputs, n: int, k: int) -> np.ndarray | bool:
+    """Which of the first n slots observation k may match under the descriptor gate (M, n), or True."""
+    if spec.descriptor_gate is None or inp.desc is None or st["lm_desc"].shape[-1] == 0:
+        return True
+    return np.abs(st["lm_desc"][:, :n, 0] - float(inp.desc[k])) <= spec.descriptor_gate
+
+
 def gate(spec: FilterSpec, st: ParticleSet, inp: StepInputs, assoc: np.ndarray) -> None:
     """Mark matched observations whose squared Mahalanobis distance exceeds gate_chi2 as GATED - slot."""
     matched = assoc >= 0
@@ -74,7 +81,8 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
     rows = np.arange(M)
     z = np.asarray(inp.z, dtype=np.float64)
     for k in range(K):
-        ll = np.where(available, loglik2(z[k, 0] - zr, wrap_angle(z[k, 1] - zb), S), -np.inf)
+        ok = available & descriptor_ok(spec, st, inp, n, k)
+        ll = np.where(ok, loglik2(z[k, 0] - zr, wrap_angle(z[k, 1] - zb), S), -np.inf)
         best = ll.argmax(1)
         ok = ll[rows, best] >= log_p0
         assoc[:, k] = np.where(ok, best, NEW)

@@ -25,7 +25,7 @@ from slamcore.backend import FilterSpec
 from slamcore.blocks import StepInputs
 from slamcore.errors import RunError
 from slamcore.models.motion import wrap_angle
-from slamcore.reference.associate import known, used_slots
+from slamcore.reference.associate import descriptor_ok, known, used_slots
 from slamcore.reference.linalg import LOG_2PI_SQ, chol3, sym3
 from slamcore.reference.slots import gather, scatter
 from slamcore.state import FREE, GATED, NEW, ParticleSet
@@ -107,7 +107,8 @@ def associate(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
     assoc = np.empty((M, K), np.int32)
     rows = np.arange(M)
     for k in range(K):
-        ll = np.where(available, loglik(spec.measurement.wrap(z[k] - z_hat), L), -np.inf)
+        ok = available & descriptor_ok(spec, st, inp, n, k)
+        ll = np.where(ok, loglik(spec.measurement.wrap(z[k] - z_hat), L), -np.inf)
         best = ll.argmax(1)
         ok = ll[rows, best] >= log_p0
         assoc[:, k] = np.where(ok, best, NEW)

@@ -56,6 +56,8 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
     st["lm_mean"][m_idx, slot] = mean
     st["lm_cov"][m_idx, slot] = cov
     st["lm_anchor"][m_idx, slot] = anchor
+    if st["lm_desc"].shape[-1] and inp.desc is not None:
+        st["lm_desc"][m_idx, slot, 0] = np.asarray(inp.desc, dtype=np.float64)[k_idx]
     if inp.ids is not None and spec.association == "known":
         ids = np.asarray(inp.ids, dtype=np.int64)[k_idx]
     else:

@@ -39,6 +39,7 @@ class Step:
     ids: np.ndarray | None = None  # (K,)
     truth: np.ndarray | None = None  # (3,)
     scans: list[Scan] | None = None  # raw scans since the previous step, for the log
+    desc: np.ndarray | None = None  # (K,) a descriptor per observation (Victoria Park: the trunk's diameter)
     image: np.ndarray | None = None  # the camera image (H, W) uint8 at t, for the camera adapter
     points: np.ndarray | None = None  # rendered sources: the world point (H, W, 3) under each pixel (ground truth)
 

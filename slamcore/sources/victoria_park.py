@@ -128,7 +128,7 @@ class VictoriaParkSource(Source):
                 scans = [Scan(float(r[0]), np.where(r[1:] >= NO_RETURN_M, np.inf, r[1:]), 0.0, np.pi, LASER_MOUNT)
                          for r in rows]
             yield Step(t=float(t), controls=controls[bounds[k]:bounds[k + 1]], z=self.meas[mb[k]:me[k], 1:3],
-                       scans=scans)
+                       scans=scans, desc=self.meas[mb[k]:me[k], 3])
 
 
     def scan_steps(self) -> Iterator[Step]:
