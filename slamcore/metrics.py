@@ -161,6 +161,18 @@ def max_jump(est: np.ndarray, dead_reckoning: np.ndarray) -> float:
     return float(np.max(moved - rolled, initial=0.0))
 
 
+def scan_points(pose: np.ndarray, ranges: np.ndarray, angle_min: float, angle_max: float,
+                mount: tuple[float, float, float] = (0.0, 0.0, 0.0), max_range: float = np.inf) -> np.ndarray:
+    """The world points (N, 2) of a scan's returns seen from a vehicle pose, the sensor at `mount` on it."""
+    r = np.asarray(ranges, float)
+    a = np.linspace(angle_min, angle_max, r.size)
+    ok = np.isfinite(r) & (r <= max_range)
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    sx, sy = pose[0] + mount[0] * c - mount[1] * s, pose[1] + mount[0] * s + mount[1] * c
+    phi = pose[2] + mount[2] + a[ok]
+    return np.column_stack([sx + r[ok] * np.cos(phi), sy + r[ok] * np.sin(phi)])
+
+
 def read_relations(path: str | Path) -> np.ndarray:
     """Relations (N, 5) of a Kuemmerle et al. `.relations` file (`t1 t2 dx dy dz droll dpitch dyaw` a line):
     t1, t2 and the planar part dx, dy, dyaw of the true pose of t2 in the frame of t1."""

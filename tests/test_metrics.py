@@ -117,3 +117,13 @@ def test_relations_errors_are_zero_on_the_truth_and_hand_derived_otherwise(tmp_p
                   est[i - 1, 2] + dth + 0.01]
     trans, rot = relations_errors(t, est, R)
     assert np.allclose(trans, 0.1 * np.hypot(R[:, 2], R[:, 3])) and np.allclose(rot, 0.01)
+
+
+def test_scan_points_put_a_return_where_the_beam_hits():
+    from slamcore.metrics import scan_points
+
+    # robot at (1, 2) facing +y; sensor 0.5 m ahead, beams -90..90 deg; the middle beam's 3 m return is at (1, 5.5)
+    r = np.full(181, np.inf)
+    r[90] = 3.0
+    p = scan_points(np.array([1.0, 2.0, np.pi / 2]), r, -np.pi / 2, np.pi / 2, (0.5, 0.0, 0.0))
+    assert p.shape == (1, 2) and np.allclose(p, [[1.0, 5.5]])

@@ -7,7 +7,8 @@ Read: `ODOM x y theta tv rv accel timestamp ...` and `FLASER n r1..rn x y theta 
 controls are the unicycle readings (v, w, dt) of the odometry poses' increments since the previous step (the
 displacement along the mid-step heading, as eq. 2 moves), so that integrating them gives back the log's odometry
 up to its sideways slips. CARMEN logs carry no ground truth;
-the benchmark's `.relations` files are scored by `slamcore eval --relations`.
+the benchmark's `.relations` files are scored by `slamcore eval --relations`. Scans are taken in time order (the
+Intel log has stamps a few milliseconds out of order; each scan keeps the odometry pose on its own line).
 """
 
 from __future__ import annotations
@@ -56,14 +57,13 @@ def read_log(path: Path, laser: str) -> tuple[np.ndarray, np.ndarray, list[np.nd
                 raise ConfigError(f"{path}, line {lineno}: malformed {tag} line ({exc})") from None
             if len(ranges) != n:
                 raise ConfigError(f"{path}, line {lineno}: {tag} says {n} beams, has {len(ranges)}")
-            if times and t < times[-1]:
-                raise ConfigError(f"{path}, line {lineno}: time goes backwards ({t} after {times[-1]})")
             poses.append((x, y, th))
             times.append(t)
             scans.append(ranges)
     if not times:
         raise ConfigError(f"{path}: no {tag} lines; is it a CARMEN log?")
-    return np.array(poses), np.array(times), scans
+    order = np.argsort(np.array(times), kind="stable")  # the Intel log has stamps a few ms out of order
+    return np.array(poses)[order], np.array(times)[order], [scans[i] for i in order]
 
 
 class CarmenOptions(SourceOptions):

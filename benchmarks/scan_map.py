@@ -1,0 +1,57 @@
+"""Draw a run's laser scans on its estimated trajectory: the check of a map by eye (straight, single walls).
+
+    python benchmarks/scan_map.py RUN_DIR [--every 2] [--max-range 20] [-o RUN_DIR/scan_map.png]
+
+Reads RUN_DIR/run.mcap (its /laser/scan messages) and RUN_DIR/trajectory.tum (the estimate at every step), puts
+each scan at the estimated pose of its time (`slamcore.metrics.scan_points`), and writes a PNG of the points, with
+the dead-reckoning map beside it for comparison.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from slamcore.metrics import pose_at, read_tum, scan_points  # noqa: E402
+from slamcore.record.reader import read_log  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("run")
+    ap.add_argument("--every", type=int, default=2, help="draw every N-th scan")
+    ap.add_argument("--max-range", type=float, default=20.0)
+    ap.add_argument("-o", "--output")
+    args = ap.parse_args()
+    run = Path(args.run)
+    fig, axes = plt.subplots(1, 2, figsize=(16, 8), dpi=110)
+    for ax, name in zip(axes, ("trajectory.tum", "dead_reckoning.tum"), strict=True):
+        t, poses = read_tum(run / name)
+        pts = []
+        k = 0
+        for step in read_log(run / "run.mcap").steps():
+            for scan in step.scans or ():
+                k += 1
+                if k % args.every or not (t[0] <= scan.t <= t[-1]):
+                    continue
+                pose = pose_at(t, poses, np.array([scan.t]))[0]
+                pts.append(scan_points(pose, scan.ranges, scan.angle_min, scan.angle_max, scan.mount, args.max_range))
+        p = np.vstack(pts) if pts else np.zeros((0, 2))
+        ax.plot(p[:, 0], p[:, 1], ",", color="k", alpha=0.3)
+        ax.plot(poses[:, 0], poses[:, 1], color="tab:blue", lw=0.6)
+        ax.set_aspect("equal")
+        ax.set_title(f"{name}: {len(pts)} scans")
+    out = Path(args.output) if args.output else run / "scan_map.png"
+    fig.tight_layout()
+    fig.savefig(out)
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,32 @@
+# Intel Research Lab (Seattle; the Freiburg SLAM evaluation's raw CARMEN log): wall corners from the raw
+# front laser (sensor.kind: laser, the corners extractor), unknown association, unicycle odometry from the log's
+# poses. Check: python benchmarks/scan_map.py DIR draws the scans on the estimate (straight, single walls?)
+seed: 1
+source:
+  kind: carmen
+  path: ../shared/datasets/radish-raw/intel.clf.bz2
+motion:
+  model: unicycle
+  noise_abs: [0.02, 0.03]
+  noise_rel: [0.1, 0.1]
+measurement:
+  model: range_bearing
+  sigma_range: 0.05
+  sigma_bearing_deg: 1.0
+  max_range: 15.0
+  fov_deg: 180
+sensor:
+  kind: laser
+  extractor: corners
+  max_range_m: 15.0
+filter:
+  particles: 100
+  map_capacity: 300
+  existence_initial: 1
+  existence_miss: 1
+  association:
+    method: ml
+    new_landmark_p: 0.001
+output:
+  particles_every: 20
+  landmarks_every: 100
