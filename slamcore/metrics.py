@@ -109,15 +109,12 @@ def map_rmse(est_ids: np.ndarray, est: np.ndarray, true_ids: np.ndarray, truth: 
     map's ids are the survey's (known association), else each mapped landmark to its nearest surveyed one."""
     if len(est) == 0 or len(truth) == 0:
         return float("nan"), 0
-    index = {int(i): k for k, i in enumerate(true_ids)}
-    by_id = np.array([index.get(int(i), -1) for i in est_ids])
-    if (by_id >= 0).any():
-        keep = by_id >= 0
-        d = est[keep] - truth[by_id[keep]]
-    else:
-        dist = np.linalg.norm(est[:, None, :] - truth[None, :, :], axis=2)
-        d = est - truth[dist.argmin(1)]
-    return float(np.sqrt(np.mean(np.sum(d * d, axis=1)))), len(d)
+    err = map_errors(est_ids, est, true_ids, truth)
+    if np.isfinite(err).any():
+        d = err[np.isfinite(err)]
+        return float(np.sqrt(np.mean(d * d))), len(d)
+    dist = np.linalg.norm(est[:, None, :] - truth[None, :, :], axis=2)
+    return float(np.sqrt(np.mean(dist.min(1) ** 2))), len(est)
 
 
 def map_errors(est_ids: np.ndarray, est: np.ndarray, true_ids: np.ndarray, truth: np.ndarray) -> np.ndarray:

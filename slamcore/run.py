@@ -62,24 +62,24 @@ def build_backends(cfg: RunConfig, registry: Registry) -> dict[str, Backend]:
     return assignment
 
 
+def _plugin_options(cls: type, section: Any, prefix: str) -> Any:
+    """A plugin's `Options` validated from its config section, errors as one line naming the key."""
+    try:
+        return cls.Options.model_validate(section.model_dump())
+    except ValidationError as exc:
+        raise ConfigError(f"config: {describe_validation_error(exc, prefix, cls.Options)}") from None
+
+
 def open_source(cfg: RunConfig, registry: Registry) -> Source:
     cls = registry.source(cfg.source.kind)
-    try:
-        options = cls.Options.model_validate(cfg.source.model_dump())
-    except ValidationError as exc:
-        raise ConfigError(f"config: {describe_validation_error(exc, 'source.', cls.Options)}") from None
-    return cls(options, cfg)
+    return cls(_plugin_options(cls, cfg.source, "source."), cfg)
 
 
 def open_sensor(cfg: RunConfig, registry: Registry) -> Sensor | None:
     if cfg.sensor.kind == "none":
         return None
     cls = registry.sensor(cfg.sensor.kind)
-    try:
-        options = cls.Options.model_validate(cfg.sensor.model_dump())
-    except ValidationError as exc:
-        raise ConfigError(f"config: {describe_validation_error(exc, 'sensor.', cls.Options)}") from None
-    return cls(options, cfg)
+    return cls(_plugin_options(cls, cfg.sensor, "sensor."), cfg)
 
 
 def check_step(k: int, t: float, last_t: float, controls: np.ndarray, z: np.ndarray) -> None:

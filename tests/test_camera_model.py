@@ -3,18 +3,10 @@
 import numpy as np
 import pytest
 
+from conftest import numeric_jacobian
 from slamcore.models.camera import Camera, ray
 
 MOUNTS = [dict(), dict(x=0.2, y=-0.05, height=0.4, yaw_deg=10.0, pitch_deg=8.0)]
-
-
-def numeric(f, x, eps=1e-6):
-    cols = []
-    for i in range(x.size):
-        d = np.zeros_like(x)
-        d[i] = eps
-        cols.append((f(x + d) - f(x - d)) / (2 * eps))
-    return np.stack(cols, axis=-1)
 
 
 def test_a_point_straight_ahead_projects_to_the_principal_point():
@@ -45,8 +37,8 @@ def test_jacobians_match_finite_differences(mount):
         anchor = cam.position(pose + np.array([*rng.uniform(-1, 1, 2), 0.2]))
         lm = np.array([pose[2] + rng.uniform(-0.3, 0.3), rng.uniform(-0.1, 0.2), rng.uniform(0.1, 0.8)])
         z, Hs, Hm = cam.jacobians(pose, lm, anchor)
-        assert np.allclose(Hs, numeric(lambda s, lm=lm, a=anchor: cam.predict(s, lm, a), pose), atol=1e-5)
-        assert np.allclose(Hm, numeric(lambda m, p=pose, a=anchor: cam.predict(p, m, a), lm), atol=1e-5)
+        assert np.allclose(Hs, numeric_jacobian(lambda s, lm=lm, a=anchor: cam.predict(s, lm, a), pose), atol=1e-5)
+        assert np.allclose(Hm, numeric_jacobian(lambda m, p=pose, a=anchor: cam.predict(p, m, a), lm), atol=1e-5)
         assert np.allclose(z, cam.predict(pose, lm, anchor))
 
 

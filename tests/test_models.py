@@ -3,18 +3,9 @@
 import numpy as np
 import pytest
 
+from conftest import numeric_jacobian
 from slamcore.models import Ackermann, DiffDrive, RangeBearing, Unicycle
 from slamcore.models.motion import compose, pose_jacobians
-
-
-def numeric_jacobian(f, x, eps=1e-6):
-    x = np.asarray(x, float)
-    cols = []
-    for i in range(x.size):
-        d = np.zeros_like(x)
-        d[i] = eps
-        cols.append((f(x + d) - f(x - d)) / (2 * eps))
-    return np.stack(cols, axis=-1)
 
 
 @pytest.mark.parametrize("offset", [(0, 0, 0), (0.4, -0.2, 0.3)])

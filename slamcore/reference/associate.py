@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from slamcore.backend import FilterSpec
@@ -58,7 +60,11 @@ def gate(spec: FilterSpec, st: ParticleSet, inp: StepInputs, assoc: np.ndarray) 
     assoc[out] = GATED - slot[out]
 
 
-def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
+def associate_with(spec: FilterSpec, st: ParticleSet, inp: StepInputs, gate_fn: Callable[[np.ndarray], None],
+                   likelihoods: Callable[[int], Callable[[int], np.ndarray]]) -> dict:
+    """The association block on either reference path: known ids (outliers marked by `gate_fn(assoc)`), or
+    per-particle maximum likelihood, where `likelihoods(n)` returns, for observation k, the log-likelihoods (M, n)
+    of the first n slots."""
     M, K = st.M, inp.K
     if K == 0:
         return {}
@@ -67,25 +73,33 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
             raise RunError("observations carry no landmark ids; set filter.association.method: ml")
         assoc = known(st["lm_id"], np.asarray(inp.ids, dtype=np.int64))
         if spec.gate_chi2 is not None:
-            gate(spec, st, inp, assoc)
+            gate_fn(assoc)
         st["assoc"] = assoc
         return {}
     n = used_slots(st["lm_id"])
     if n == 0:
         st["assoc"] = np.full((M, K), NEW, np.int32)
         return {}
-    zr, zb, S, _, _ = predicted(spec, st, np.broadcast_to(np.arange(n), (M, n)))  # every used slot
+    loglik_k = likelihoods(n)
     available = st["lm_id"][:, :n] != FREE
     log_p0 = np.log(spec.new_landmark_p)
     assoc = np.empty((M, K), np.int32)
     rows = np.arange(M)
-    z = np.asarray(inp.z, dtype=np.float64)
     for k in range(K):
-        ok = available & descriptor_ok(spec, st, inp, n, k)
-        ll = np.where(ok, loglik2(z[k, 0] - zr, wrap_angle(z[k, 1] - zb), S), -np.inf)
+        ll = np.where(available & descriptor_ok(spec, st, inp, n, k), loglik_k(k), -np.inf)
         best = ll.argmax(1)
         ok = ll[rows, best] >= log_p0
         assoc[:, k] = np.where(ok, best, NEW)
         available[rows[ok], best[ok]] = False
     st["assoc"] = assoc
     return {}
+
+
+def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
+    z = np.asarray(inp.z, dtype=np.float64)
+
+    def likelihoods(n: int) -> Callable[[int], np.ndarray]:
+        zr, zb, S, _, _ = predicted(spec, st, np.broadcast_to(np.arange(n), (st.M, n)))  # every used slot
+        return lambda k: loglik2(z[k, 0] - zr, wrap_angle(z[k, 1] - zb), S)
+
+    return associate_with(spec, st, inp, lambda assoc: gate(spec, st, inp, assoc), likelihoods)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from slamcore.backend import FilterSpec
@@ -77,16 +79,24 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
         hit[m_idx, s_idx] = True
         g_m, g_k = np.nonzero(gated)
         seen[g_m, slot[g_m, g_k]] = True
-    if K and spec.association == "ml":
-        n_new = (assoc == NEW).sum(1)
-        st["log_weight"] = st["log_weight"] + n_new * np.log(spec.new_landmark_p)
+    return penalize_new_and_count_existence(spec, st, inp, hit, seen,
+                                            lambda n: visible_slots(meas, st["pose"], lm_mean[:, :n]))
+
+
+def penalize_new_and_count_existence(spec: FilterSpec, st: ParticleSet, inp: StepInputs, hit: np.ndarray,
+                                     seen: np.ndarray, visible: Callable[[int], np.ndarray]) -> dict:
+    """FB3's end on either reference path: log p0 per new landmark under maximum likelihood, then existence
+    counting over the first n used slots (`visible(n)`: which of them each particle expects to see): +1 when hit,
+    -existence_miss when visible and neither hit nor gated out; below zero the slot is freed."""
+    if inp.K and spec.association == "ml":
+        st["log_weight"] = st["log_weight"] + (st["assoc"] == NEW).sum(1) * np.log(spec.new_landmark_p)
     n = used_slots(st["lm_id"])
     occupied = st["lm_id"][:, :n] != FREE
-    visible = visible_slots(meas, st["pose"], lm_mean[:, :n]) & occupied
+    seen_here = visible(n) & occupied
     hit, seen = hit[:, :n], seen[:, :n]
     exist = st["lm_exist"][:, :n]
     exist += hit
-    exist -= spec.existence_miss * (visible & ~hit & ~seen)
+    exist -= spec.existence_miss * (seen_here & ~hit & ~seen)
     gone = occupied & (exist < 0)
     removed = int(np.count_nonzero(gone))
     if removed:

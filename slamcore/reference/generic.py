@@ -23,12 +23,12 @@ import numpy as np
 from slamcore import rng
 from slamcore.backend import FilterSpec
 from slamcore.blocks import StepInputs
-from slamcore.errors import RunError
 from slamcore.models.motion import wrap_angle
-from slamcore.reference.associate import descriptor_ok, known, used_slots
+from slamcore.reference.associate import associate_with
+from slamcore.reference.estimate import penalize_new_and_count_existence
 from slamcore.reference.linalg import LOG_2PI_SQ, chol3, sym3
 from slamcore.reference.slots import gather, scatter
-from slamcore.state import FREE, GATED, NEW, ParticleSet
+from slamcore.state import GATED, ParticleSet
 
 
 def _t(A: np.ndarray) -> np.ndarray:
@@ -85,36 +85,13 @@ def gate(spec: FilterSpec, st: ParticleSet, z: np.ndarray, assoc: np.ndarray) ->
 
 
 def associate(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
-    M, K = st.M, inp.K
-    if K == 0:
-        return {}
     z = np.asarray(inp.z, dtype=np.float64)
-    if spec.association == "known":
-        if inp.ids is None:
-            raise RunError("observations carry no landmark ids; set filter.association.method: ml")
-        assoc = known(st["lm_id"], np.asarray(inp.ids, dtype=np.int64))
-        if spec.gate_chi2 is not None:
-            gate(spec, st, z, assoc)
-        st["assoc"] = assoc
-        return {}
-    n = used_slots(st["lm_id"])
-    if n == 0:
-        st["assoc"] = np.full((M, K), NEW, np.int32)
-        return {}
-    z_hat, L, *_ = predicted(spec, st, np.broadcast_to(np.arange(n), (M, n)))
-    available = st["lm_id"][:, :n] != FREE
-    log_p0 = np.log(spec.new_landmark_p)
-    assoc = np.empty((M, K), np.int32)
-    rows = np.arange(M)
-    for k in range(K):
-        ok = available & descriptor_ok(spec, st, inp, n, k)
-        ll = np.where(ok, loglik(spec.measurement.wrap(z[k] - z_hat), L), -np.inf)
-        best = ll.argmax(1)
-        ok = ll[rows, best] >= log_p0
-        assoc[:, k] = np.where(ok, best, NEW)
-        available[rows[ok], best[ok]] = False
-    st["assoc"] = assoc
-    return {}
+
+    def likelihoods(n: int):
+        z_hat, L, *_ = predicted(spec, st, np.broadcast_to(np.arange(n), (st.M, n)))
+        return lambda k: loglik(spec.measurement.wrap(z[k] - z_hat), L)
+
+    return associate_with(spec, st, inp, lambda assoc: gate(spec, st, z, assoc), likelihoods)
 
 
 def proposal(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
@@ -179,19 +156,6 @@ def estimate(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
         hit[m_idx, s_idx] = True
         g_m, g_k = np.nonzero(gated)
         seen[g_m, slot[g_m, g_k]] = True
-    if K and spec.association == "ml":
-        st["log_weight"] = st["log_weight"] + (assoc == NEW).sum(1) * np.log(spec.new_landmark_p)
-    n = used_slots(st["lm_id"])
-    occupied = st["lm_id"][:, :n] != FREE
-    visible = meas.sees(st["pose"][:, None, :], st["lm_mean"][:, :n], st["lm_anchor"][:, :n]) & occupied
-    hit, seen = hit[:, :n], seen[:, :n]
-    exist = st["lm_exist"][:, :n]
-    exist += hit
-    exist -= spec.existence_miss * (visible & ~hit & ~seen)
-    gone = occupied & (exist < 0)
-    removed = int(np.count_nonzero(gone))
-    if removed:
-        st["lm_id"][:, :n][gone] = FREE
-        exist[gone] = 0
-        st["lm_count"] = (occupied & ~gone).sum(1)
-    return {"removed": removed}
+    return penalize_new_and_count_existence(
+        spec, st, inp, hit, seen,
+        lambda n: meas.sees(st["pose"][:, None, :], st["lm_mean"][:, :n], st["lm_anchor"][:, :n]))
