@@ -23,7 +23,7 @@ measurement:
   sigma_px: 1.0
   height: 0.6
   rho0: 0.15
-  sigma_rho: 0.4               # a weak depth prior: 0.15 pulled near points far (docs/accuracy.md)
+  sigma_rho: 0.4               # a weak depth prior: 0.15 mapped worse (docs/accuracy.md)
 sensor:
   kind: camera
   max_corners: 400
