@@ -30,18 +30,14 @@ def main() -> None:
     ap.add_argument("-o", "--output")
     args = ap.parse_args()
     run = Path(args.run)
+    scans = [scan for step in read_log(run / "run.mcap").steps() for scan in step.scans or ()][::args.every]
     fig, axes = plt.subplots(1, 2, figsize=(16, 8), dpi=110)
     for ax, name in zip(axes, ("trajectory.tum", "dead_reckoning.tum"), strict=True):
         t, poses = read_tum(run / name)
-        pts = []
-        k = 0
-        for step in read_log(run / "run.mcap").steps():
-            for scan in step.scans or ():
-                k += 1
-                if k % args.every or not (t[0] <= scan.t <= t[-1]):
-                    continue
-                pose = pose_at(t, poses, np.array([scan.t]))[0]
-                pts.append(scan_points(pose, scan.ranges, scan.angle_min, scan.angle_max, scan.mount, args.max_range))
+        inside = [s for s in scans if t[0] <= s.t <= t[-1]]
+        at = pose_at(t, poses, np.array([s.t for s in inside]))
+        pts = [scan_points(p, s.ranges, s.angle_min, s.angle_max, s.mount, args.max_range)
+               for p, s in zip(at, inside, strict=True)]
         p = np.vstack(pts) if pts else np.zeros((0, 2))
         ax.plot(p[:, 0], p[:, 1], ",", color="k", alpha=0.3)
         ax.plot(poses[:, 0], poses[:, 1], color="tab:blue", lw=0.6)
