@@ -17,7 +17,7 @@ measurement:
   fov_deg: 180
 sensor:
   kind: laser
-  extractor: corners
+  extractor: {kind: corners, max_return_m: 15.0}
   max_range_m: 15.0
 filter:
   particles: 100

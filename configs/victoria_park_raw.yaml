@@ -22,15 +22,13 @@ measurement:
   offset: [3.78, 0.50, 0.0]
 sensor:
   kind: laser
-  extractor: trees
+  extractor: trees             # Guivant and Nebot's detector with its published thresholds
   max_range_m: 30.0
-  jump_m: 3.0
-  min_diameter_m: 0.1
 filter:
   particles: 100
   map_capacity: 400
   existence_initial: 2
-  existence_miss: 1            # raw extraction has clutter (bushes): unseen landmarks go
+  existence_miss: 0            # trees hide each other: a tree in range but not detected is no evidence against it
   association:
     method: ml
     new_landmark_p: 0.0005

@@ -76,7 +76,7 @@ def cmd_plugins(args) -> int:
                             {"name": b, "blocks": sorted(reg.backends[b].blocks),
                              "available": reg.backends[b].availability().ok,
                              "reason": reg.backends[b].availability().reason} for b in p.backends],
-                        "sources": p.sources, "sensors": p.sensors})
+                        "sources": p.sources, "sensors": p.sensors, "extractors": p.extractors})
         print(json.dumps(out, indent=2))
         return EXIT_OK
     for p in reg.plugins:
@@ -93,6 +93,8 @@ def cmd_plugins(args) -> int:
             print(f"  source {s}")
         for s in p.sensors:
             print(f"  sensor {s}")
+        for s in p.extractors:
+            print(f"  extractor {s}")
     if not reg.plugins:
         print("no plugins found: is slamcore installed (pip install -e .)?")
     return EXIT_OK

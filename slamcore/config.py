@@ -83,6 +83,8 @@ class OutputConfig(_Strict):
     particles_every: int = Field(1, ge=0, description="log all particle poses every N steps (0: never)")
     landmarks_every: int = Field(10, ge=0, description="log the best particle's map every N steps (0: at the end)")
     path_every: int = Field(50, ge=0, description="log the estimated path every N steps (0: at the end)")
+    best_path: bool = Field(False, description="keep every particle's pose and ancestor each step and write the "
+                            "final best particle's whole path (best_path.tum); costs M x steps x 28 bytes")
     mcap_compression: Literal["lz4", "zstd", "none"] = Field("lz4", description="MCAP chunk compression")
     mcap_chunk_kib: int = Field(1024, gt=0, description="MCAP chunk size [KiB]")
 
@@ -294,6 +296,12 @@ def reference_markdown() -> str:
             cls = registry.sensors[kind]
             doc = (sys.modules[cls.__module__].__doc__ or "").strip().split("\n\n")[0].replace("\n", " ")
             parts += [f"## `sensor.kind: {kind}`", doc, table(_rows(cls.Options, "sensor."))]
+        for key in info.extractors:
+            sensor, kind = key.split("/")
+            cls = registry.extractors[(sensor, kind)]
+            doc = (sys.modules[cls.__module__].__doc__ or "").strip().split("\n\n")[0].replace("\n", " ")
+            parts += [f"## `sensor.extractor.kind: {kind}` (sensor `{sensor}`)", doc,
+                      table(_rows(cls.Options, "sensor.extractor."))]
     return "\n\n".join(parts) + "\n"
 
 

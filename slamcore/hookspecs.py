@@ -41,3 +41,14 @@ def register_sensors(register: Callable[[type], None]) -> None:
     validates the rest of the `sensor` section. Each step the run gives it the step (with its image or scans)
     and the best particle's predictions, and takes back the observations (`slamcore.sensor.Observations`).
     """
+
+
+@hookspec
+def register_extractors(register: Callable[[type], None]) -> None:
+    """Register feature extractors for sensor adapters: call `register(cls)` with each `slamcore.sensor.Extractor`
+    subclass.
+
+    The class is registered under (`cls.sensor`, `cls.kind`): the adapter it serves (`laser`) and the value of that
+    adapter's `sensor.extractor.kind`; its `Options` validates the rest of `sensor.extractor`. An extractor turns
+    one raw reading (a `slamcore.sources.Scan`) into features (range, bearing, descriptor).
+    """

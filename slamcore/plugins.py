@@ -17,7 +17,8 @@ from slamcore.errors import ConfigError
 
 ENTRY_POINT_GROUP = "slamcore"
 #: The plugins that ship with slamcore (listed in its own pyproject.toml under the same group).
-DEFAULT_PLUGINS = ("numpy", "sim", "sim_camera", "mcap", "utias", "victoria_park", "kitti", "carmen", "camera", "laser")
+DEFAULT_PLUGINS = ("numpy", "sim", "sim_camera", "mcap", "utias", "victoria_park", "kitti", "carmen", "camera", "laser",
+                   "laser_trees", "laser_poles", "laser_corners")
 
 
 @dataclass
@@ -32,6 +33,7 @@ class PluginInfo:
     backends: list[str] = field(default_factory=list)
     sources: list[str] = field(default_factory=list)
     sensors: list[str] = field(default_factory=list)
+    extractors: list[str] = field(default_factory=list)  # "sensor/kind"
 
 
 class Registry:
@@ -42,6 +44,7 @@ class Registry:
         self.backends: dict[str, type] = {}
         self.sources: dict[str, type] = {}
         self.sensors: dict[str, type] = {}
+        self.extractors: dict[tuple[str, str], type] = {}
         self.plugins: list[PluginInfo] = []
 
     def backend(self, name: str) -> type:
@@ -69,6 +72,15 @@ class Registry:
                 f"sensor.kind: unknown sensor '{kind}' (installed: {', '.join(sorted(self.sensors)) or 'none'})"
             ) from None
 
+    def extractor(self, sensor: str, kind: str) -> type:
+        try:
+            return self.extractors[(sensor, kind)]
+        except KeyError:
+            known = sorted(k for s, k in self.extractors if s == sensor)
+            raise ConfigError(
+                f"sensor.extractor.kind: unknown {sensor} extractor '{kind}' (installed: {', '.join(known) or 'none'})"
+            ) from None
+
 
 def _allowlist() -> set[str] | None:
     raw = os.environ.get("SLAMCORE_PLUGINS")
@@ -81,11 +93,13 @@ def _collect(registry: Registry, info: PluginInfo, module: object) -> None:
     found_backends: list[type] = []
     found_sources: list[type] = []
     found_sensors: list[type] = []
+    found_extractors: list[type] = []
     caller = registry.pm.subset_hook_caller  # call this plugin's hooks only
     others = [p for p in registry.pm.get_plugins() if p is not module]
     caller("register_backends", others)(register=found_backends.append)
     caller("register_sources", others)(register=found_sources.append)
     caller("register_sensors", others)(register=found_sensors.append)
+    caller("register_extractors", others)(register=found_extractors.append)
     for cls in found_backends:
         if cls.name in registry.backends:
             raise ValueError(f"backend '{cls.name}' is already registered by another plugin")
@@ -101,6 +115,12 @@ def _collect(registry: Registry, info: PluginInfo, module: object) -> None:
             raise ValueError(f"sensor '{cls.kind}' is already registered by another plugin")
         registry.sensors[cls.kind] = cls
         info.sensors.append(cls.kind)
+    for cls in found_extractors:
+        key = (cls.sensor, cls.kind)
+        if key in registry.extractors:
+            raise ValueError(f"{cls.sensor} extractor '{cls.kind}' is already registered by another plugin")
+        registry.extractors[key] = cls
+        info.extractors.append(f"{cls.sensor}/{cls.kind}")
 
 
 def register_module(registry: Registry, module: object, name: str, value: str = "", dist: str = "") -> PluginInfo:

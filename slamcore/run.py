@@ -167,6 +167,7 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
     if progress is None:
         progress = cfg.output.progress if cfg.output.progress is not None else sys.stderr.isatty()
     bar = _Progress(bool(progress), total)
+    history = PathHistory() if cfg.output.best_path else None
     times, est, truth, dr = [], [], [], []
     dr_pose = start.copy()
     # written step by step, so that a run that fails or is interrupted keeps what it estimated
@@ -201,6 +202,9 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
             resamples += bool(outs.get("resampled"))
             drops += int(outs.get("map_drops", 0))
             pose = sched.estimate()
+            if history is not None:
+                f = sched.fetch("pose", "ancestor")
+                history.add(f["pose"], f["ancestor"])
             dr_pose = integrate(dr_pose, *cfg.motion.displacement(controls))
             times.append(step.t)
             est.append(pose)
@@ -227,6 +231,12 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
     truth_arr = np.array(truth).reshape(-1, 3) if truth and len(truth) == len(est) else None
     summary = make_summary(cfg, sched, est_arr, truth_arr, dr_arr, wall, resamples, drops)
     extras: dict[str, Any] = {"observations": observations}
+    best = None
+    if history is not None and history.poses:
+        best = history.path(int(np.argmax(sched.fetch("log_weight")["log_weight"])))
+        extras["best_path"] = best
+        if truth_arr is not None:
+            summary["best_path_ate_rmse_m"] = ate_rmse(best, truth_arr)
     ref = source.reference()
     if ref is not None and len(est_arr) > 1:
         fields, drawn = reference_accuracy(t_arr, est_arr, dr_arr, ref, source.align_reference,
@@ -234,6 +244,10 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
         summary.update(fields)
         if drawn is not None:
             extras["reference"] = drawn
+        if best is not None and fields:
+            best_fields, _ = reference_accuracy(t_arr, best, dr_arr, ref, source.align_reference,
+                                                source.reference_point)
+            summary["best_path_ate_rmse_m"] = best_fields["ate_rmse_m"]
     true_lm, true_ids = source.landmarks(), source.landmark_ids()
     if rendered.points:
         true_ids, true_lm = rendered.landmarks()
@@ -258,6 +272,27 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
     if error:
         raise RunError(error + (f" (the {len(times)} steps before it are in {out_dir})" if out_dir else ""))
     return result
+
+
+class PathHistory:
+    """Every particle's pose and FB5 ancestor per step, to follow the final best particle back to the start: its
+    path is one consistent hypothesis, where the weighted mean of the poses jumps when the particles disagree."""
+
+    def __init__(self) -> None:
+        self.poses: list[np.ndarray] = []
+        self.ancestors: list[np.ndarray] = []
+
+    def add(self, pose: np.ndarray, ancestor: np.ndarray) -> None:
+        self.poses.append(np.array(pose, float, copy=True))
+        self.ancestors.append(np.array(ancestor, np.int64, copy=True))
+
+    def path(self, particle: int) -> np.ndarray:
+        """The path (steps, 3) of `particle` after the last step."""
+        out = np.zeros((len(self.poses), 3))
+        for k in range(len(self.poses) - 1, -1, -1):
+            out[k] = self.poses[k][particle]
+            particle = int(self.ancestors[k][particle])
+        return out
 
 
 def reference_accuracy(t: np.ndarray, est: np.ndarray, dr: np.ndarray, ref: tuple[np.ndarray, np.ndarray],
@@ -329,6 +364,8 @@ def write_outputs(result: RunResult, out_dir: Path, cfg: RunConfig) -> None:
         t_ref, truth = result.extras["reference"]
         write_tum(out_dir / "groundtruth.tum", t_ref, truth)
     write_tum(out_dir / "dead_reckoning.tum", result.times, result.dead_reckoning)
+    if "best_path" in result.extras:
+        write_tum(out_dir / "best_path.tum", result.times, result.extras["best_path"])
     (out_dir / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")
     if cfg.output.plot and len(result.estimate):
         from slamcore.plot import plot_run

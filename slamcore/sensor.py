@@ -67,6 +67,30 @@ class Sensor:
         raise NotImplementedError
 
 
+class ExtractorOptions(BaseModel):
+    """Base of every extractor's options: the `sensor.extractor` section of the config."""
+
+    model_config = ConfigDict(extra="forbid")
+    kind: str = Field(description="feature extractor (`slamcore plugins` lists them)")
+
+
+class Extractor:
+    """Base class of feature extractors: one raw reading in, features out. A plugin registers it (hook
+    `register_extractors`) for the adapter named by `sensor`; that adapter's config picks it by `kind`."""
+
+    sensor: ClassVar[str] = ""
+    kind: ClassVar[str] = ""
+    Options: ClassVar[type[ExtractorOptions]] = ExtractorOptions
+
+    def __init__(self, options: ExtractorOptions):
+        self.options = options
+
+    def extract(self, reading: Any) -> np.ndarray:
+        """Features (N, 3) of one reading: range [m], bearing [rad] in the reading's own angle frame, and a
+        descriptor (a trunk's diameter, a corner's angle)."""
+        raise NotImplementedError
+
+
 def best_particle_prediction(sched: Scheduler) -> Prediction:
     """The predictions of the highest-weight particle's landmarks in view at its predicted pose."""
     f = sched.fetch("pose_pred", "pose_cov", "lm_mean", "lm_cov", "lm_anchor", "lm_id", "log_weight")

@@ -47,6 +47,8 @@ SCHEMA: tuple[Field, ...] = (
     Field("lm_exist", "i32", ("M", "L"), "persistent", "existence counter"),
     Field("lm_count", "i32", ("M",), "persistent", "occupied slots"),
     Field("assoc", "i32", ("M", "K"), "step", "slot of each observation; -1 new, -2 ignored, -3 - slot gated"),
+    Field("ancestor", "i32", ("M",), "step", "the particle each one was copied from by FB5 this step (its own "
+          "index when FB5 did not resample): the run follows these back for the best particle's path"),
 )
 
 FIELDS: dict[str, Field] = {f.name: f for f in SCHEMA}

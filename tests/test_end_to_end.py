@@ -102,3 +102,31 @@ def test_monocular_camera_with_inverse_depth_landmarks_maps_the_points_world():
     s = run(cfg, progress=False).summary
     assert s["ate_rmse_m"] < 0.3 * s["dead_reckoning_ate_rmse_m"]
     assert s["map_landmarks"] >= 50 and s["map_rmse_m"] < 0.8
+
+
+def test_the_best_path_follows_fb5s_ancestors_back():
+    """A hand-built ancestry: three particles, three steps; pose x = 10 k + j for particle j at step k."""
+    from slamcore.run import PathHistory
+
+    h = PathHistory()
+    for k, anc in enumerate(([0, 1, 2], [0, 0, 2], [1, 1, 0])):
+        h.add(np.column_stack([10.0 * k + np.arange(3), np.zeros(3), np.zeros(3)]), np.array(anc))
+    # particle 2 at step 2 was copied from 0, which at step 1 was copied from 0
+    assert h.path(2)[:, 0].tolist() == [0.0, 10.0, 22.0]
+    assert h.path(0)[:, 0].tolist() == [0.0, 11.0, 20.0]
+
+
+def test_a_run_writes_the_best_particles_path(cli, tmp_path):
+    out = tmp_path / "best"
+    r = cli("run", "configs/sim.yaml", "--out", str(out), "--set", "output.best_path=true",
+            "--set", "output.plot=false")
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    t, best = read_tum(out / "best_path.tum")
+    _, gt = read_tum(out / "groundtruth.tum")
+    assert len(t) == s["steps"] and s["resamples"] > 0
+    assert abs(s["best_path_ate_rmse_m"] - np.sqrt(np.mean(np.sum((best[:, :2] - gt[:, :2]) ** 2, 1)))) < 1e-6
+    # one hypothesis from start to end: closed loop like the estimate, and no step longer than the robot moves
+    assert s["best_path_ate_rmse_m"] < 0.25 * s["dead_reckoning_ate_rmse_m"]
+    assert np.max(np.linalg.norm(np.diff(best[:, :2], axis=0), axis=1)) < 2 * np.max(
+        np.linalg.norm(np.diff(gt[:, :2], axis=0), axis=1))

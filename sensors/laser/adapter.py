@@ -1,54 +1,59 @@
-"""The laser adapter (`sensor.kind: laser`): the step's raw scan in, range-bearing observations out.
+"""The laser adapter (`sensor.kind: laser`): the step's raw scans in, range-bearing observations out.
 
-`extractor` picks the feature extractor: `trees` (trees.py) is the Victoria Park method, `corners` (corners.py)
-split-and-merge wall corners for buildings. Observations are in the
-sensor's frame (range, bearing about its forward axis), as `measurement.offset` expects, without landmark ids
-(association by maximum likelihood); each carries its descriptor (a trunk's diameter, a corner's angle) in the
-annotations.
+`sensor.extractor.kind` picks the feature extractor, itself a plugin (hook `register_extractors`): `trees`
+(trees.py, the Victoria Park method), `poles` (poles.py, bright reflectors), `corners` (corners.py, split-and-merge
+wall corners for buildings); the rest of `sensor.extractor` is that extractor's options. Observations are in the
+sensor's frame (range, bearing about its forward axis: the beam angle plus the scan's mounting yaw), as
+`measurement.offset` expects, without landmark ids (association by maximum likelihood); each carries its
+descriptor (a trunk's diameter, a corner's angle) for `filter.association.descriptor_gate` and the log.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, ValidationError, field_validator
 
-from sensors.laser import corners, trees
+from slamcore.config import describe_validation_error
+from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
+from slamcore.plugins import get_registry
 from slamcore.sensor import Observations, Prediction, Sensor, SensorOptions
 
 
 class LaserSensorOptions(SensorOptions):
     kind: str = Field("laser", description="this sensor")
-    extractor: Literal["trees", "corners"] = Field("trees", description="feature extractor")
-    jump_m: float = Field(1.0, gt=0, description="trees: a range jump this large cuts the scan [m]")
-    min_beams: int = Field(1, ge=1, description="trees: beams a trunk spans at least")
-    min_diameter_m: float = Field(0.05, ge=0, description="trees: thinnest trunk [m]")
-    max_diameter_m: float = Field(2.0, gt=0, description="trees: thickest trunk [m]")
-    max_range_m: float = Field(30.0, gt=0, description="ignore returns beyond this [m]")
-    gap_m: float = Field(0.3, gt=0, description="corners: points farther apart than this cut a wall [m]")
-    split_m: float = Field(0.05, gt=0, description="corners: split a wall where a point is this far off its chord [m]")
-    min_points: int = Field(6, ge=2, description="corners: points a wall has at least")
-    min_length_m: float = Field(0.4, gt=0, description="corners: shortest wall [m]")
-    min_angle_deg: float = Field(45.0, gt=0, lt=90, description="corners: walls meet at least this sharply [deg]")
+    extractor: dict[str, Any] = Field({"kind": "trees"}, description="feature extractor: `kind` (trees, poles, "
+                                      "corners or a plugin's) and its options; a bare name is its defaults")
+    max_range_m: float = Field(30.0, gt=0, description="features farther than this are dropped [m]")
+
+    @field_validator("extractor", mode="before")
+    @classmethod
+    def _bare_name(cls, v: Any) -> Any:
+        return {"kind": v} if isinstance(v, str) else v
 
 
 class LaserSensor(Sensor):
     kind = "laser"
     Options = LaserSensorOptions
 
+    def __init__(self, options: LaserSensorOptions, config: Any):
+        super().__init__(options, config)
+        section = dict(options.extractor)
+        cls = get_registry().extractor("laser", str(section.get("kind", "trees")))
+        try:
+            self.extractor = cls(cls.Options.model_validate(section))
+        except ValidationError as exc:
+            raise ConfigError(f"config: {describe_validation_error(exc, 'sensor.extractor.', cls.Options)}") from None
+
     def observe(self, step: Any, predicted: Callable[[], Prediction]) -> Observations:
-        o = self.options
         found = []
         for scan in step.scans or ():
-            if o.extractor == "trees":
-                found.append(trees.extract(scan.ranges, scan.angle_min, scan.angle_max, o.jump_m, o.min_beams,
-                                           o.min_diameter_m, o.max_diameter_m, o.max_range_m, -scan.mount[2]))
-            else:  # the beams' angles are about the sensor's axis already
-                found.append(corners.extract(scan.ranges, scan.angle_min, scan.angle_max, o.gap_m, o.split_m,
-                                             o.min_points, o.min_length_m, o.min_angle_deg, o.max_range_m))
+            z = self.extractor.extract(scan)
+            z[:, 1] = np.arctan2(np.sin(z[:, 1] + scan.mount[2]), np.cos(z[:, 1] + scan.mount[2]))
+            found.append(z[z[:, 0] <= self.options.max_range_m])
         z = np.vstack(found) if found else np.zeros((0, 3))
         return Observations(z[:, :2].copy(), None, {"descriptor": z[:, 2]}, descriptors=z[:, 2].copy())
 

@@ -12,6 +12,21 @@ frame.
 from __future__ import annotations
 
 import numpy as np
+from pydantic import Field
+
+from slamcore.hookspecs import hookimpl
+from slamcore.sensor import Extractor, ExtractorOptions
+from slamcore.sources import Scan
+
+
+class CornersOptions(ExtractorOptions):
+    kind: str = Field("corners", description="this extractor")
+    gap_m: float = Field(0.3, gt=0, description="points farther apart than this cut a wall [m]")
+    split_m: float = Field(0.05, gt=0, description="split a wall where a point is this far off its chord [m]")
+    min_points: int = Field(6, ge=2, description="points a wall has at least")
+    min_length_m: float = Field(0.4, gt=0, description="shortest wall [m]")
+    min_angle_deg: float = Field(45.0, gt=0, lt=90, description="walls meet at least this sharply [deg]")
+    max_return_m: float = Field(30.0, gt=0, description="returns beyond this are no return [m]")
 
 
 def _split(p: np.ndarray, a: int, b: int, split_m: float, out: list[tuple[int, int]]) -> None:
@@ -73,3 +88,19 @@ def extract(ranges: np.ndarray, angle_min: float, angle_max: float, gap_m: float
                 continue  # the lines meet far from where their points end: not a corner seen here
             out.append((np.hypot(*q), np.arctan2(q[1], q[0]), np.pi - angle))
     return np.array(out, float).reshape(-1, 3)
+
+
+class Corners(Extractor):
+    sensor = "laser"
+    kind = "corners"
+    Options = CornersOptions
+
+    def extract(self, reading: Scan) -> np.ndarray:
+        o = self.options
+        return extract(reading.ranges, reading.angle_min, reading.angle_max, o.gap_m, o.split_m, o.min_points,
+                       o.min_length_m, o.min_angle_deg, o.max_return_m)
+
+
+@hookimpl
+def register_extractors(register):
+    register(Corners)

@@ -60,6 +60,8 @@ def laser_scan(scan, frame: str = "base_link") -> bytes:
     msg = LaserScan(timestamp=stamp(scan.t), frame_id=frame, pose=planar_pose(np.asarray(scan.mount, float)),
                     start_angle=float(scan.angle_min), end_angle=float(scan.angle_max))
     msg.ranges.extend(np.asarray(scan.ranges, float).tolist())
+    if scan.intensities is not None:
+        msg.intensities.extend(np.asarray(scan.intensities, float).tolist())
     return msg.SerializeToString()
 
 

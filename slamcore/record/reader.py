@@ -132,7 +132,8 @@ def _scan(data: bytes) -> Scan:
     q = m.pose.orientation
     yaw = 2.0 * float(np.arctan2(q.z, q.w))
     t = m.timestamp.seconds + 1e-9 * m.timestamp.nanos
-    return Scan(t, np.array(m.ranges, float), m.start_angle, m.end_angle, (m.pose.position.x, m.pose.position.y, yaw))
+    return Scan(t, np.array(m.ranges, float), m.start_angle, m.end_angle, (m.pose.position.x, m.pose.position.y, yaw),
+                np.array(m.intensities, float) if len(m.intensities) else None)
 
 
 def _png(data: bytes) -> np.ndarray:

@@ -55,6 +55,7 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
     neff = effective_sample_size(w)
     if neff >= spec.resampling_threshold * M:
         st["log_weight"] = lw
+        st["ancestor"] = np.arange(M, dtype=np.int32)
         return {"neff": neff, "resampled": False}
     if spec.resampling == "systematic":
         u = rng.uniforms(spec.seed, inp.step, "FB5", np.zeros(1, np.uint32))[:, 0]
@@ -64,4 +65,5 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
     for name in PERSISTENT:
         st[name] = st[name][anc]
     st["log_weight"] = np.full(M, -np.log(M))
+    st["ancestor"] = anc.astype(np.int32)
     return {"neff": neff, "resampled": True}

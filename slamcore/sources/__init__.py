@@ -20,13 +20,15 @@ if TYPE_CHECKING:
 @dataclass
 class Scan:
     """A raw 2-D laser scan (logged as foxglove.LaserScan): ranges over [angle_min, angle_max] in the sensor frame,
-    the sensor mounted at (x, y, yaw) on the vehicle; a range of +inf is no return."""
+    the sensor mounted at (x, y, yaw) on the vehicle; a range of +inf is no return. `intensities` (one per beam,
+    in the scanner's units) where the scanner reports them."""
 
     t: float
     ranges: np.ndarray
     angle_min: float
     angle_max: float
     mount: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    intensities: np.ndarray | None = None
 
 
 @dataclass

@@ -34,6 +34,7 @@ class ExampleBackend(Backend):
         neff = float(1.0 / np.dot(w, w))
         if neff >= self.spec.resampling_threshold * M:
             self.device["log_weight"] = lw
+            self.device["ancestor"] = np.arange(M, dtype=np.int32)
             return {"neff": neff, "resampled": False}
         scheme = self.spec.resampling
         counters = np.zeros(1, np.uint32) if scheme == "systematic" else np.arange(M, dtype=np.uint32)
@@ -42,6 +43,7 @@ class ExampleBackend(Backend):
         for name in PERSISTENT:
             self.device[name] = self.device[name][picks]
         self.device["log_weight"] = np.full(M, -np.log(M))
+        self.device["ancestor"] = picks.astype(np.int32)
         return {"neff": neff, "resampled": True}
 
     @staticmethod
