@@ -1,9 +1,10 @@
 """Draw a run's laser scans on its estimated trajectory: the check of a map by eye (straight, single walls).
 
-    python benchmarks/scan_map.py RUN_DIR [--every 2] [--max-range 20] [-o RUN_DIR/scan_map.png]
+    python benchmarks/scan_map.py RUN_DIR [--every 2] [--max-range 20] [--path best_path.tum] [-o RUN_DIR/scan_map.png]
 
-Reads RUN_DIR/run.mcap (its /laser/scan messages) and RUN_DIR/trajectory.tum (the estimate at every step), puts
-each scan at the estimated pose of its time (`slamcore.metrics.scan_points`), and writes a PNG of the points, with
+Reads RUN_DIR/run.mcap (its /laser/scan messages) and a trajectory of the run (`--path`: trajectory.tum, the
+estimate at every step, or best_path.tum, the best particle's path of a run with output.best_path), puts each scan
+at that trajectory's pose at its time (`slamcore.metrics.scan_points`), and writes a PNG of the points, with
 the dead-reckoning map beside it for comparison.
 """
 
@@ -27,12 +28,13 @@ def main() -> None:
     ap.add_argument("run")
     ap.add_argument("--every", type=int, default=2, help="draw every N-th scan")
     ap.add_argument("--max-range", type=float, default=20.0)
+    ap.add_argument("--path", default="trajectory.tum", help="the run's trajectory to draw the scans on")
     ap.add_argument("-o", "--output")
     args = ap.parse_args()
     run = Path(args.run)
     scans = [scan for step in read_log(run / "run.mcap").steps() for scan in step.scans or ()][::args.every]
     fig, axes = plt.subplots(1, 2, figsize=(16, 8), dpi=110)
-    for ax, name in zip(axes, ("trajectory.tum", "dead_reckoning.tum"), strict=True):
+    for ax, name in zip(axes, (args.path, "dead_reckoning.tum"), strict=True):
         t, poses = read_tum(run / name)
         inside = [s for s in scans if t[0] <= s.t <= t[-1]]
         at = pose_at(t, poses, np.array([s.t for s in inside]))

@@ -42,3 +42,21 @@ def test_a_malformed_laser_line_is_named(tmp_path):
     bad.write_text("FLASER 3 1.0 2.0 3.0 0 0 0 0 0 0 1.5 host 0\nFLASER 3 1.0 oops\n")
     with pytest.raises(ConfigError, match=r"bad.clf, line 2: malformed FLASER"):
         CarmenSource(CarmenOptions(path=str(bad)), SimpleNamespace(seed=0))
+
+
+def test_an_aces_import_replays_the_same_run(cli, tmp_path):
+    """`slamcore import carmen` logs the raw scans and odometry; the replay runs the corners extractor again."""
+    log = need("aces.clf.bz2")
+    mcap = tmp_path / "aces.mcap"
+    r = cli("import", "carmen", str(log), "-o", str(mcap), "--config", "configs/aces.yaml",
+            "--set", "source.duration_s=60")
+    assert r.returncode == 0, r.stderr
+    args = ("--set", "output.plot=false", "--set", "output.best_path=true")
+    r = cli("run", "configs/aces.yaml", "--out", str(tmp_path / "log"), "--set", f"source.path={log}",
+            "--set", "source.duration_s=60", *args)
+    assert r.returncode == 0, r.stderr
+    r = cli("replay", str(mcap), "--config", "configs/aces.yaml", "--out", str(tmp_path / "mcap"), *args)
+    assert r.returncode == 0, r.stderr
+    for name in ("trajectory.tum", "best_path.tum"):
+        a, b = ((tmp_path / d / name).read_bytes() for d in ("log", "mcap"))
+        assert a == b and len(a.splitlines()) > 300, name
