@@ -7,8 +7,8 @@ source:
   path: ../shared/datasets/radish-raw/aces.clf.bz2
 motion:
   model: unicycle
-  noise_abs: [0.02, 0.03]
-  noise_rel: [0.1, 0.1]
+  noise_abs: [0.01, 0.005]     # the log's odometry is good: a larger noise bends the corridors (ACES relations
+  noise_rel: [0.05, 0.05]      # error 1.41 m with [0.02, 0.03] and [0.1, 0.1], 0.36 m with these)
 measurement:
   model: range_bearing
   sigma_range: 0.05
@@ -17,7 +17,7 @@ measurement:
   fov_deg: 180
 sensor:
   kind: laser
-  extractor: {kind: corners, max_return_m: 15.0}
+  extractor: {kind: corners, max_return_m: 15.0, split_m: 0.1, min_points: 4, min_length_m: 0.25}
   max_range_m: 15.0
 filter:
   particles: 100
@@ -28,5 +28,6 @@ filter:
     method: ml
     new_landmark_p: 0.001
 output:
+  best_path: true              # score and draw the best particle's path (best_path.tum)
   particles_every: 20
   landmarks_every: 100

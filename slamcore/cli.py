@@ -46,6 +46,8 @@ def _print_summary(result, cfg, out) -> None:
           f"{s['wall_s']:.2f} s wall{' (interrupted)' if result.interrupted else ''}")
     if "ate_rmse_m" in s:
         print(f"ATE RMSE {s['ate_rmse_m']:.3f} m (dead reckoning {s['dead_reckoning_ate_rmse_m']:.3f} m)")
+    if "best_path_ate_rmse_m" in s:
+        print(f"best particle's path: ATE RMSE {s['best_path_ate_rmse_m']:.3f} m (best_path.tum)")
     if s.get("map_landmarks"):
         print(f"map RMSE {s['map_rmse_m']:.3f} m over {s['map_landmarks']} landmarks")
     if s.get("matches"):

@@ -121,6 +121,7 @@ def test_a_run_writes_the_best_particles_path(cli, tmp_path):
     r = cli("run", "configs/sim.yaml", "--out", str(out), "--set", "output.best_path=true",
             "--set", "output.plot=false")
     assert r.returncode == 0, r.stderr
+    assert "best particle's path: ATE RMSE" in r.stdout
     s = json.loads((out / "summary.json").read_text())
     t, best = read_tum(out / "best_path.tum")
     _, gt = read_tum(out / "groundtruth.tum")
