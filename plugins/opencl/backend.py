@@ -1,0 +1,309 @@
+"""The `opencl` backend: every block as an OpenCL C kernel (kernels/*.cl), the particle state resident on the device.
+
+One program is built per run with the run's constants (particles, map slots, models) as macros. Fields are
+float32 / int32 / int64 device buffers laid out particle-fastest (see kernels/common.cl); the scheduler moves a
+field only when a block on another backend needs it. Per step the host sends the step's inputs (the control
+readings' noise-free terms, the observations, their ids) and reads back a few counters (landmarks removed, map
+drops) and FB5's N_eff.
+
+Options (`backends.options.opencl`): `platform`, `device` (substrings of the names `slamcore plugins` prints;
+default: the first GPU, else the first device), `work_group` (work-items a group for the per-particle kernels).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from plugins.opencl import device as cldevice
+from slamcore.backend import Availability, Backend, FilterSpec
+from slamcore.blocks import BLOCK_NAMES, StepInputs
+from slamcore.errors import ConfigError, RunError
+from slamcore.hookspecs import hookimpl
+from slamcore.models import Ackermann, DiffDrive, RangeBearing, Unicycle
+from slamcore.rng import seed_key
+from slamcore.state import FIELDS, PERSISTENT, SCHEMA, ParticleSet
+
+KERNELS = Path(__file__).with_name("kernels")
+SOURCES = ("common.cl", "predict.cl", "associate.cl", "proposal.cl", "estimate.cl", "initialize.cl", "resample.cl")
+DEVICE_DTYPE = {"f": np.float32, "i32": np.int32, "i64": np.int64}
+ID_STRIDE = 65536  # as the reference's FB4: unknown-id landmarks get id step * ID_STRIDE + k
+REDUCE_WG = 256  # WG of resample.cl
+SCHEMES = {"systematic": 0, "stratified": 1, "multinomial": 2}
+
+
+def build_options(spec: FilterSpec) -> list[str]:
+    """The -D macros of a run: sizes and model constants."""
+    meas, motion = spec.measurement, spec.motion
+    d = {"M": spec.particles, "L": spec.capacity, "E": spec.desc_dim}
+    d["MOTION"] = {DiffDrive: 1, Unicycle: 2, Ackermann: 3}[type(motion)]
+    d["SCALE0"], d["SCALE1"] = motion.scale
+    d["TRACK_WIDTH"] = getattr(motion, "track_width", 1.0)
+    d["WHEELBASE"] = getattr(motion, "wheelbase", 1.0)
+    d["ENC_OFFSET"] = getattr(motion, "encoder_offset", 0.0)
+    d["OX"], d["OY"], d["YAW"] = meas.offset
+    d["Q0"], d["Q1"] = np.diag(meas.Q)
+    d["MAX_RANGE2"], d["MIN_RANGE2"] = meas.max_range**2, meas.min_range**2
+    d["LIMITED_FOV"] = int(meas.fov_deg < 360)
+    d["COS_HALF_FOV"] = np.cos(np.deg2rad(meas.fov_deg) / 2)
+    d["ASSOC_ML"] = int(spec.association == "ml")
+    d["LOG_P0"] = np.log(spec.new_landmark_p)
+    d["HAS_GATE"] = int(spec.gate_chi2 is not None)
+    d["GATE_CHI2"] = spec.gate_chi2 or 0.0
+    d["DESC_GATE"] = spec.descriptor_gate or 0.0
+    d["EXIST_INIT"], d["EXIST_MISS"] = spec.existence_initial, spec.existence_miss
+
+    def lit(v: Any) -> str:
+        return repr(float(v)) + "f" if isinstance(v, (float, np.floating)) else str(int(v))
+
+    return [f"-D{k}={lit(v)}" for k, v in d.items()]
+
+
+class OpenCLBackend(Backend):
+    """FB1-FB5 and association as OpenCL kernels (float32), for range-bearing point landmarks."""
+
+    name = "opencl"
+    blocks = frozenset(BLOCK_NAMES)
+    description = "OpenCL C kernels through pyopencl, float32, state resident on the device"
+
+    @classmethod
+    def availability(cls) -> Availability:
+        return cldevice.availability()
+
+    def bind(self, spec: FilterSpec, state: ParticleSet) -> None:
+        import pyopencl as cl
+
+        super().bind(spec, state)
+        if not isinstance(spec.measurement, RangeBearing):
+            raise ConfigError(f"backend opencl: the {spec.measurement.model} measurement model has no OpenCL kernels "
+                              "yet; run association, FB2 and FB3 on numpy (backends.FB2: numpy, ...)")
+        platform, dev = cldevice.choose(str(self.options.get("platform", "")), str(self.options.get("device", "")))
+        self.device_name = f"{platform.name.strip()}: {dev.name.strip()}"
+        self.ctx = cl.Context([dev])
+        self.queue = cl.CommandQueue(self.ctx)
+        source = "\n".join((KERNELS / f).read_text() for f in SOURCES)
+        self.prg = cl.Program(self.ctx, source).build(options=build_options(spec))
+        self.k = {kn.function_name: kn for kn in self.prg.all_kernels()}
+        self.M = spec.particles
+        self.wg = int(self.options.get("work_group", 64))
+        self.global_m = -(-self.M // self.wg) * self.wg
+        self.key = seed_key(spec.seed)
+        self.dims = dict(state.dims)
+        self.buf: dict[str, Any] = {}
+        for f in SCHEMA:
+            if f.lifetime == "persistent" or f.name == "ancestor":
+                self.buf[f.name] = self._alloc(f.name, self.dims)
+        self.k_cap = -1
+        self._ensure_assoc(0)
+        groups = min(-(-self.M // REDUCE_WG), 1024)
+        self.groups = groups
+        mf = cl.mem_flags
+        self.partials = cl.Buffer(self.ctx, mf.READ_WRITE, 8 * groups)
+        self.stats = cl.Buffer(self.ctx, mf.READ_WRITE, 4 * 8)
+        self.counters = cl.Buffer(self.ctx, mf.READ_WRITE, 4 * 4)
+        scan_groups = -(-self.M // REDUCE_WG)
+        self.scan_groups = scan_groups
+        self.q = cl.Buffer(self.ctx, mf.READ_WRITE, 8 * self.M)
+        self.q2 = cl.Buffer(self.ctx, mf.READ_WRITE, 8 * self.M)
+        self.q3 = cl.Buffer(self.ctx, mf.READ_WRITE, 8 * self.M)
+        self.tot = cl.Buffer(self.ctx, mf.READ_WRITE, 8 * scan_groups)
+        self.scratch: dict[str, Any] = {}
+        self.inputs_step: int | None = None
+
+    # --- fields -------------------------------------------------------------------------------------------
+    def _shape(self, name: str, dims: dict[str, int]) -> tuple[int, ...]:
+        return FIELDS[name].resolve(dims)
+
+    def _alloc(self, name: str, dims: dict[str, int]):
+        import pyopencl as cl
+
+        dtype = np.dtype(DEVICE_DTYPE[FIELDS[name].dtype])
+        n = int(np.prod(self._shape(name, dims)))
+        return cl.Buffer(self.ctx, cl.mem_flags.READ_WRITE, max(n, 1) * dtype.itemsize)
+
+    def _ensure_assoc(self, K: int) -> None:
+        if self.k_cap < K:
+            self.k_cap = max(K, 2 * self.k_cap, 8)
+            self.buf["assoc"] = self._alloc("assoc", {**self.dims, "K": self.k_cap})
+        self.dims["K"] = K
+
+    def begin_step(self, inputs: StepInputs) -> None:
+        self._ensure_assoc(inputs.K)
+        self._send_inputs(inputs)
+
+    def upload(self, name: str, array: np.ndarray) -> None:
+        import pyopencl as cl
+
+        a = np.asarray(array, DEVICE_DTYPE[FIELDS[name].dtype])
+        if a.size == 0:
+            return
+        cl.enqueue_copy(self.queue, self.buf[name], np.ascontiguousarray(np.moveaxis(a, 0, -1)))
+
+    def download(self, name: str) -> np.ndarray:
+        import pyopencl as cl
+
+        f = FIELDS[name]
+        shape = self._shape(name, self.dims)
+        host = np.dtype(f.numpy_dtype())
+        if int(np.prod(shape)) == 0:
+            return np.zeros(shape, host)
+        dev = np.empty(shape[1:] + shape[:1], DEVICE_DTYPE[f.dtype])
+        cl.enqueue_copy(self.queue, dev, self.buf[name])
+        return np.moveaxis(dev, -1, 0).astype(host)
+
+    # --- inputs ---------------------------------------------------------------------------------------------
+    def _array(self, a: np.ndarray):
+        import pyopencl as cl
+
+        a = np.ascontiguousarray(a)
+        if a.size == 0:
+            a = np.zeros(1, a.dtype)
+        return cl.Buffer(self.ctx, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=a)
+
+    def _send_inputs(self, inp: StepInputs) -> None:
+        K = inp.K
+        self.z = self._array(np.asarray(inp.z, np.float32).reshape(K, 2))
+        ids = np.full(K, -1, np.int64)
+        if inp.ids is not None and K:
+            raw = np.asarray(inp.ids, np.int64)
+            _, first = np.unique(raw, return_index=True)  # repeated ids after the first are ignored
+            ids[first] = raw[first]
+            ids[ids < 0] = -1
+        self.ids = self._array(ids)
+        desc = np.zeros(K, np.float32) if inp.desc is None else np.asarray(inp.desc, np.float32).reshape(K)
+        self.desc = self._array(desc)
+
+    # --- blocks ---------------------------------------------------------------------------------------------
+    def _launch(self, kernel: str, *args) -> None:
+        self.k[kernel](self.queue, (self.global_m,), (self.wg,), *args)
+
+    def run(self, block: str, inputs: StepInputs) -> dict[str, Any]:
+        return getattr(self, "_" + {"FB1": "predict", "association": "associate", "FB2": "propose",
+                                    "FB3": "estimate", "FB4": "initialize", "FB5": "resample"}[block])(inputs)
+
+    def _predict(self, inp: StepInputs) -> dict:
+        u = np.asarray(inp.controls, np.float64).reshape(-1, 3)
+        motion = self.spec.motion
+        n = u.shape[0]
+        sd = motion.control_std(u) if n else np.zeros((0, 2))
+        ds, dth = motion.displacement(u) if n else (np.zeros(0), np.zeros(0))
+        jac = motion.displacement_jacobian(u) if n else np.zeros((0, 2, 2))
+        f32 = np.float32
+        b = self.buf
+        self._launch("fb1_predict", b["pose"], b["pose_pred"], b["pose_cov"], self._array(u.astype(f32)),
+                     self._array(sd.astype(f32)), self._array(np.column_stack([ds, dth]).astype(f32)),
+                     self._array(jac.astype(f32).reshape(-1)), np.int32(n), np.uint32(inp.step & 0xFFFFFFFF),
+                     np.uint32(self.key[0]), np.uint32(self.key[1]))
+        return {}
+
+    def _associate(self, inp: StepInputs) -> dict:
+        if inp.K == 0:
+            return {}
+        if self.spec.association == "known" and inp.ids is None:
+            raise RunError("observations carry no landmark ids; set filter.association.method: ml")
+        b = self.buf
+        self._launch("associate", b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"], b["lm_id"],
+                     b["lm_desc"], b["assoc"], self.z, self.ids, self.desc, np.int32(inp.K))
+        return {}
+
+    def _propose(self, inp: StepInputs) -> dict:
+        if inp.K == 0:
+            return {}
+        b = self.buf
+        self._launch("fb2_proposal", b["pose"], b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"],
+                     b["assoc"], self.z, np.int32(inp.K), np.uint32(inp.step & 0xFFFFFFFF),
+                     np.uint32(self.key[0]), np.uint32(self.key[1]))
+        return {}
+
+    def _counters(self, values: list[int]) -> None:
+        import pyopencl as cl
+
+        cl.enqueue_copy(self.queue, self.counters, np.array(values + [0] * (4 - len(values)), np.int32))
+
+    def _read_counters(self) -> np.ndarray:
+        import pyopencl as cl
+
+        out = np.empty(4, np.int32)
+        cl.enqueue_copy(self.queue, out, self.counters)
+        return out
+
+    def _estimate(self, inp: StepInputs) -> dict:
+        b = self.buf
+        self._counters([0])
+        self._launch("fb3_estimate", b["pose"], b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"],
+                     b["lm_id"], b["lm_exist"], b["lm_count"], b["assoc"], b["log_weight"], self.z,
+                     np.int32(inp.K), self.counters)
+        return {"removed": int(self._read_counters()[0])}
+
+    def _initialize(self, inp: StepInputs) -> dict:
+        if inp.K == 0:
+            return {"map_drops": 0}
+        b = self.buf
+        self._counters([0, 0, np.iinfo(np.int32).max])
+        self._launch("fb4_initialize", b["pose"], b["lm_mean"], b["lm_cov"], b["lm_id"], b["lm_exist"],
+                     b["lm_count"], b["lm_desc"], b["assoc"], self.z, self.ids, self.desc, np.int32(inp.K),
+                     np.int64(inp.step * ID_STRIDE), self.counters)
+        c = self._read_counters()
+        drops = int(c[1])
+        if drops and self.spec.map_full == "error":
+            L = self.spec.capacity
+            raise RunError(f"map full at step {inp.step}: particle {int(c[2])} has {L} landmarks "
+                           f"(filter.map_capacity={L}); raise filter.map_capacity or set filter.map_full: "
+                           "drop_least_seen")
+        return {"map_drops": drops}
+
+    def _resample(self, inp: StepInputs) -> dict:
+        import pyopencl as cl
+
+        M, b, k = self.M, self.buf, self.k
+        g, wg = self.groups, REDUCE_WG
+        k["lw_max_partial"](self.queue, (g * wg,), (wg,), b["log_weight"], self.partials, np.int32(M))
+        k["lw_finish"](self.queue, (wg,), (wg,), self.partials, self.stats, np.int32(g), np.int32(0))
+        k["lw_sums_partial"](self.queue, (g * wg,), (wg,), b["log_weight"], self.stats, self.partials, np.int32(M))
+        k["lw_finish"](self.queue, (wg,), (wg,), self.partials, self.stats, np.int32(g), np.int32(1))
+        self._launch("lw_normalize", b["log_weight"], self.stats, self.q, b["ancestor"])
+        stats = np.empty(8, np.float32)
+        cl.enqueue_copy(self.queue, stats, self.stats)
+        neff = float(stats[4])
+        if neff >= self.spec.resampling_threshold * M:
+            return {"neff": neff, "resampled": False}
+        step, k0, k1 = np.uint32(inp.step & 0xFFFFFFFF), np.uint32(self.key[0]), np.uint32(self.key[1])
+        scheme = self.spec.resampling
+        if scheme == "residual":
+            cl.enqueue_copy(self.queue, self.q2, self.q)
+            self._scan(self.q2)  # the weights' total, T
+            self._launch("residual_split", self.q, self.q2, self.q3, self.q)  # copies to q3, residuals in place
+            self._scan(self.q3)
+            self._scan(self.q)
+            self._launch("residual_ancestors", self.q3, self.q, b["ancestor"], step, k0, k1)
+        else:
+            self._scan(self.q)
+            self._launch("ancestors", self.q, b["ancestor"], step, k0, k1, np.int32(SCHEMES[scheme]))
+        for name in PERSISTENT:
+            f = FIELDS[name]
+            R = int(np.prod(self._shape(name, self.dims)[1:]))
+            if R == 0 or name == "log_weight":
+                continue
+            if name not in self.scratch:
+                self.scratch[name] = self._alloc(name, self.dims)
+            kern = {"f": "gather_f", "i32": "gather_i", "i64": "gather_l"}[f.dtype]
+            self._launch(kern, b[name], self.scratch[name], b["ancestor"], np.int32(R))
+            b[name], self.scratch[name] = self.scratch[name], b[name]
+        self._launch("fill_f", b["log_weight"], np.float32(-np.log(M)))
+        return {"neff": neff, "resampled": True}
+
+    def _scan(self, a) -> None:
+        M, wg, g = self.M, REDUCE_WG, self.scan_groups
+        self.k["scan_groups"](self.queue, (g * wg,), (wg,), a, self.tot, np.int32(M))
+        self.k["scan_totals"](self.queue, (wg,), (wg,), self.tot, np.int32(g))
+        self.k["scan_add"](self.queue, (g * wg,), (wg,), a, self.tot, np.int32(M))
+
+    def finish(self) -> None:
+        self.queue.finish()
+
+
+@hookimpl
+def register_backends(register):
+    register(OpenCLBackend)
