@@ -93,6 +93,22 @@ class Backend:
         """Run one block on the current device copies; return its small outputs (FB5: neff, resampled)."""
         raise NotImplementedError
 
+    def estimate(self) -> np.ndarray | None:
+        """The weighted mean pose (x, y, theta; circular mean of theta) computed where the particles are, or None
+        (the default) to have the scheduler download pose and log_weight and compute it on the host. Called only
+        when this backend holds the newest pose and log_weight."""
+        return None
+
+    def device_nbytes(self, name: str, state: ParticleSet) -> int:
+        """Bytes one move of field `name` carries (the scheduler counts them): the host copy's size unless the
+        device stores it narrower (float32)."""
+        return state.nbytes(name)
+
+    def take_input_bytes(self) -> int:
+        """Bytes of step inputs (controls, observations) sent and small results read back since the last call;
+        the scheduler adds them to the block that just ran."""
+        return 0
+
     def finish(self) -> None:
         """Wait until queued work is done (the scheduler calls this before it stops a block's clock)."""
 

@@ -62,18 +62,20 @@ class Scheduler:
             return 0, 0.0
         loc = next(iter(sorted(holders)))
         t0 = time.perf_counter()
-        self.state[name] = self.backends[loc].download(name)
+        backend = self.backends[loc]
+        self.state[name] = backend.download(name)
         holders.add(HOST)
-        return self.state.nbytes(name), time.perf_counter() - t0
+        return backend.device_nbytes(name, self.state), time.perf_counter() - t0
 
     def _make_current(self, name: str, loc: str) -> tuple[int, float]:
-        nbytes, secs = self._to_host(name)
         if loc in self.fresh[name]:
-            return nbytes, secs
+            return 0, 0.0
+        nbytes, secs = self._to_host(name)
         t0 = time.perf_counter()
-        self.backends[loc].upload(name, self.state[name])
+        backend = self.backends[loc]
+        backend.upload(name, self.state[name])
         self.fresh[name].add(loc)
-        return nbytes + self.state.nbytes(name), secs + time.perf_counter() - t0
+        return nbytes + backend.device_nbytes(name, self.state), secs + time.perf_counter() - t0
 
     def run_block(self, block: str, inputs: StepInputs) -> dict[str, Any]:
         """Run one block: move what it reads, run it, mark what it wrote. Returns the block's outputs."""
@@ -89,6 +91,7 @@ class Scheduler:
         out = backend.run(block, inputs) or {}
         backend.finish()
         compute = time.perf_counter() - t0
+        moved += backend.take_input_bytes()
         for name in spec.writes:
             self.fresh[name] = {loc}
         st = self.stats[block]
@@ -134,7 +137,19 @@ class Scheduler:
         return {name: self.state[name] for name in names}
 
     def estimate(self) -> np.ndarray:
-        """The weighted mean pose (circular mean for the heading)."""
+        """The weighted mean pose (circular mean for the heading), on the backend holding the particles when it
+        can compute it there (`Backend.estimate`), else on the host."""
+        holders = self.fresh["pose"] & self.fresh["log_weight"]
+        if HOST not in holders:
+            for loc in sorted(holders):
+                backend = self.backends[loc]
+                t0 = time.perf_counter()
+                pose = backend.estimate()
+                if pose is not None:
+                    st = self.stats["estimate"]
+                    st.transfer_bytes.append(backend.take_input_bytes())
+                    st.transfer_s.append(time.perf_counter() - t0)
+                    return pose
         f = self.fetch("pose", "log_weight")
         return weighted_mean_pose(f["pose"], f["log_weight"])
 

@@ -31,7 +31,9 @@ SOURCES = ("common.cl", "predict.cl", "associate.cl", "proposal.cl", "estimate.c
 DEVICE_DTYPE = {"f": np.float32, "i32": np.int32, "i64": np.int64}
 ID_STRIDE = 65536  # as the reference's FB4: unknown-id landmarks get id step * ID_STRIDE + k
 REDUCE_WG = 256  # WG of resample.cl
+DEVICE_ESTIMATE = 4096  # particles from which the estimate is reduced on the device
 SCHEMES = {"systematic": 0, "stratified": 1, "multinomial": 2}
+_PROGRAMS: dict[tuple, Any] = {}  # (device, build options) -> (context, queue, program): one build per process
 
 
 def build_options(spec: FilterSpec) -> list[str]:
@@ -81,10 +83,12 @@ class OpenCLBackend(Backend):
                               "yet; run association, FB2 and FB3 on numpy (backends.FB2: numpy, ...)")
         platform, dev = cldevice.choose(str(self.options.get("platform", "")), str(self.options.get("device", "")))
         self.device_name = f"{platform.name.strip()}: {dev.name.strip()}"
-        self.ctx = cl.Context([dev])
-        self.queue = cl.CommandQueue(self.ctx)
-        source = "\n".join((KERNELS / f).read_text() for f in SOURCES)
-        self.prg = cl.Program(self.ctx, source).build(options=build_options(spec))
+        key = (self.device_name, tuple(build_options(spec)))
+        if key not in _PROGRAMS:
+            ctx = cl.Context([dev])
+            source = "\n".join((KERNELS / f).read_text() for f in SOURCES)
+            _PROGRAMS[key] = (ctx, cl.CommandQueue(ctx), cl.Program(ctx, source).build(options=list(key[1])))
+        self.ctx, self.queue, self.prg = _PROGRAMS[key]
         self.k = {kn.function_name: kn for kn in self.prg.all_kernels()}
         self.M = spec.particles
         self.wg = int(self.options.get("work_group", 64))
@@ -100,7 +104,7 @@ class OpenCLBackend(Backend):
         groups = min(-(-self.M // REDUCE_WG), 1024)
         self.groups = groups
         mf = cl.mem_flags
-        self.partials = cl.Buffer(self.ctx, mf.READ_WRITE, 8 * groups)
+        self.partials = cl.Buffer(self.ctx, mf.READ_WRITE, 4 * 5 * groups)
         self.stats = cl.Buffer(self.ctx, mf.READ_WRITE, 4 * 8)
         self.counters = cl.Buffer(self.ctx, mf.READ_WRITE, 4 * 4)
         scan_groups = -(-self.M // REDUCE_WG)
@@ -110,7 +114,8 @@ class OpenCLBackend(Backend):
         self.q3 = cl.Buffer(self.ctx, mf.READ_WRITE, 8 * self.M)
         self.tot = cl.Buffer(self.ctx, mf.READ_WRITE, 8 * scan_groups)
         self.scratch: dict[str, Any] = {}
-        self.inputs_step: int | None = None
+        self.io_bytes = 0
+        self.sent: int | None = None  # the step whose observations are on the device
 
     # --- fields -------------------------------------------------------------------------------------------
     def _shape(self, name: str, dims: dict[str, int]) -> tuple[int, ...]:
@@ -131,7 +136,20 @@ class OpenCLBackend(Backend):
 
     def begin_step(self, inputs: StepInputs) -> None:
         self._ensure_assoc(inputs.K)
-        self._send_inputs(inputs)
+        self.sent = None
+
+    def _observations(self, inp: StepInputs) -> None:
+        """Send the step's observations once, when the first block that needs them runs."""
+        if self.sent != inp.step:
+            self._send_inputs(inp)
+            self.sent = inp.step
+
+    def device_nbytes(self, name: str, state: ParticleSet) -> int:
+        return int(np.prod(self._shape(name, state.dims))) * np.dtype(DEVICE_DTYPE[FIELDS[name].dtype]).itemsize
+
+    def take_input_bytes(self) -> int:
+        n, self.io_bytes = self.io_bytes, 0
+        return n
 
     def upload(self, name: str, array: np.ndarray) -> None:
         import pyopencl as cl
@@ -158,6 +176,7 @@ class OpenCLBackend(Backend):
         import pyopencl as cl
 
         a = np.ascontiguousarray(a)
+        self.io_bytes += a.nbytes
         if a.size == 0:
             a = np.zeros(1, a.dtype)
         return cl.Buffer(self.ctx, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=a)
@@ -165,15 +184,15 @@ class OpenCLBackend(Backend):
     def _send_inputs(self, inp: StepInputs) -> None:
         K = inp.K
         self.z = self._array(np.asarray(inp.z, np.float32).reshape(K, 2))
-        ids = np.full(K, -1, np.int64)
-        if inp.ids is not None and K:
+        ids = np.full(K if self.spec.association == "known" else 0, -1, np.int64)
+        if ids.size and inp.ids is not None:
             raw = np.asarray(inp.ids, np.int64)
             _, first = np.unique(raw, return_index=True)  # repeated ids after the first are ignored
             ids[first] = raw[first]
             ids[ids < 0] = -1
         self.ids = self._array(ids)
-        desc = np.zeros(K, np.float32) if inp.desc is None else np.asarray(inp.desc, np.float32).reshape(K)
-        self.desc = self._array(desc)
+        use_desc = self.spec.desc_dim and inp.desc is not None
+        self.desc = self._array(np.asarray(inp.desc, np.float32).reshape(K) if use_desc else np.zeros(0, np.float32))
 
     # --- blocks ---------------------------------------------------------------------------------------------
     def _launch(self, kernel: str, *args) -> None:
@@ -203,6 +222,7 @@ class OpenCLBackend(Backend):
             return {}
         if self.spec.association == "known" and inp.ids is None:
             raise RunError("observations carry no landmark ids; set filter.association.method: ml")
+        self._observations(inp)
         b = self.buf
         self._launch("associate", b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"], b["lm_id"],
                      b["lm_desc"], b["assoc"], self.z, self.ids, self.desc, np.int32(inp.K))
@@ -211,6 +231,7 @@ class OpenCLBackend(Backend):
     def _propose(self, inp: StepInputs) -> dict:
         if inp.K == 0:
             return {}
+        self._observations(inp)
         b = self.buf
         self._launch("fb2_proposal", b["pose"], b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"],
                      b["assoc"], self.z, np.int32(inp.K), np.uint32(inp.step & 0xFFFFFFFF),
@@ -221,15 +242,18 @@ class OpenCLBackend(Backend):
         import pyopencl as cl
 
         cl.enqueue_copy(self.queue, self.counters, np.array(values + [0] * (4 - len(values)), np.int32))
+        self.io_bytes += 16
 
     def _read_counters(self) -> np.ndarray:
         import pyopencl as cl
 
         out = np.empty(4, np.int32)
         cl.enqueue_copy(self.queue, out, self.counters)
+        self.io_bytes += 16
         return out
 
     def _estimate(self, inp: StepInputs) -> dict:
+        self._observations(inp)
         b = self.buf
         self._counters([0])
         self._launch("fb3_estimate", b["pose"], b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"],
@@ -240,6 +264,7 @@ class OpenCLBackend(Backend):
     def _initialize(self, inp: StepInputs) -> dict:
         if inp.K == 0:
             return {"map_drops": 0}
+        self._observations(inp)
         b = self.buf
         self._counters([0, 0, np.iinfo(np.int32).max])
         self._launch("fb4_initialize", b["pose"], b["lm_mean"], b["lm_cov"], b["lm_id"], b["lm_exist"],
@@ -259,13 +284,13 @@ class OpenCLBackend(Backend):
 
         M, b, k = self.M, self.buf, self.k
         g, wg = self.groups, REDUCE_WG
-        k["lw_max_partial"](self.queue, (g * wg,), (wg,), b["log_weight"], self.partials, np.int32(M))
-        k["lw_finish"](self.queue, (wg,), (wg,), self.partials, self.stats, np.int32(g), np.int32(0))
+        self._weights_max()
         k["lw_sums_partial"](self.queue, (g * wg,), (wg,), b["log_weight"], self.stats, self.partials, np.int32(M))
         k["lw_finish"](self.queue, (wg,), (wg,), self.partials, self.stats, np.int32(g), np.int32(1))
         self._launch("lw_normalize", b["log_weight"], self.stats, self.q, b["ancestor"])
         stats = np.empty(8, np.float32)
         cl.enqueue_copy(self.queue, stats, self.stats)
+        self.io_bytes += stats.nbytes
         neff = float(stats[4])
         if neff >= self.spec.resampling_threshold * M:
             return {"neff": neff, "resampled": False}
@@ -293,6 +318,31 @@ class OpenCLBackend(Backend):
             b[name], self.scratch[name] = self.scratch[name], b[name]
         self._launch("fill_f", b["log_weight"], np.float32(-np.log(M)))
         return {"neff": neff, "resampled": True}
+
+    def _weights_max(self) -> None:
+        g, wg = self.groups, REDUCE_WG
+        self.k["lw_max_partial"](self.queue, (g * wg,), (wg,), self.buf["log_weight"], self.partials, np.int32(self.M))
+        self.k["lw_finish"](self.queue, (wg,), (wg,), self.partials, self.stats, np.int32(g), np.int32(0))
+
+    def estimate(self) -> np.ndarray | None:
+        """The weighted mean pose, reduced on the device (20 bytes a work-group come back) from DEVICE_ESTIMATE
+        particles up; below that, downloading pose and log_weight (16 bytes a particle) costs less than the
+        reduction's three launches."""
+        import pyopencl as cl
+
+        if self.M < DEVICE_ESTIMATE:
+            return None
+        from slamcore.models.motion import wrap_angle
+
+        g, wg = self.groups, REDUCE_WG
+        self._weights_max()
+        self.k["estimate_partial"](self.queue, (g * wg,), (wg,), self.buf["pose"], self.buf["log_weight"],
+                                   self.stats, self.partials)
+        part = np.empty(5 * g, np.float32)
+        cl.enqueue_copy(self.queue, part, self.partials)
+        self.io_bytes += part.nbytes
+        sx, sy, ss, sc, sw = part.reshape(g, 5).astype(np.float64).sum(0)
+        return np.array([sx / sw, sy / sw, wrap_angle(np.arctan2(ss, sc))])
 
     def _scan(self, a) -> None:
         M, wg, g = self.M, REDUCE_WG, self.scan_groups

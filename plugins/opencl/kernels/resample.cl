@@ -215,3 +215,27 @@ __kernel void fill_f(__global float *a, const float v) {
     int m = get_global_id(0);
     if (m < M) a[m] = v;
 }
+
+// The estimate (slamcore.scheduler.weighted_mean_pose) without moving the particles: stage 1 of the sums
+// w x, w y, w sin(theta), w cos(theta) and w, with w = exp(lw - top) and top = stats[0] (lw_max_partial and
+// lw_finish first); out[5g..5g+4]. The host adds the groups' partials (a few kB at most).
+__kernel void estimate_partial(__global const float *pose, __global const float *lw, __global const float *stats,
+                               __global float *out) {
+    __local float b[5][WG];
+    int l = get_local_id(0), g = get_group_id(0), stride = get_global_size(0);
+    float top = stats[0], s[5] = {0.0f, 0.0f, 0.0f, 0.0f, 0.0f}, c[5] = {0.0f, 0.0f, 0.0f, 0.0f, 0.0f};
+    for (int m = get_global_id(0); m < M; m += stride) {
+        float w = exp(lw[m] - top), t = AT(pose, 2);
+        float v[5] = {w * AT(pose, 0), w * AT(pose, 1), w * sin(t), w * cos(t), w};
+        for (int i = 0; i < 5; ++i) s[i] = kahan_add(s[i], v[i], &c[i]);
+    }
+    for (int i = 0; i < 5; ++i) b[i][l] = s[i];
+    barrier(CLK_LOCAL_MEM_FENCE);
+    for (int h = WG / 2; h > 0; h >>= 1) {
+        if (l < h)
+            for (int i = 0; i < 5; ++i) b[i][l] += b[i][l + h];
+        barrier(CLK_LOCAL_MEM_FENCE);
+    }
+    if (l == 0)
+        for (int i = 0; i < 5; ++i) out[5 * g + i] = b[i][0];
+}
