@@ -71,6 +71,8 @@ class Scheduler:
         if loc in self.fresh[name]:
             return 0, 0.0
         nbytes, secs = self._to_host(name)
+        if loc in self.fresh[name]:  # the host was where it had to go
+            return nbytes, secs
         t0 = time.perf_counter()
         backend = self.backends[loc]
         backend.upload(name, self.state[name])
@@ -124,6 +126,14 @@ class Scheduler:
         for block in blocks:
             self.run_block(block.name, inputs)
         return self.outputs
+
+    def load(self, state: ParticleSet) -> None:
+        """Make a copy of `state` the newest copy of every field (a restart from a saved state, or a lockstep
+        comparison of two schedulers): backends get it when a block next reads it."""
+        for name, array in state.arrays.items():
+            self.state.arrays[name] = array.copy()
+        self.state.dims = dict(state.dims)
+        self.fresh = {f.name: {HOST} for f in SCHEMA}
 
     def fetch(self, *names: str) -> dict[str, np.ndarray]:
         """Host copies of fields (downloaded when a backend holds the newer copy); counted under 'estimate'."""

@@ -304,3 +304,19 @@ def test_descriptor_gate_keeps_a_thin_trunk_from_matching_a_thick_one():
     st["assoc"][0, 0] = NEW
     initialize.run(spec, st, StepInputs(0, 0.0, np.zeros((0, 3)), np.array([[5.0, 0.5]]), None, np.array([0.45])))
     assert st["lm_desc"][0, 2, 0] == 0.45
+
+
+def test_the_proposal_cholesky_is_safe_on_a_singular_covariance_rounded_to_float32():
+    """One control reading: the pose covariance has two noise sources, rank 2. Rounded to float32 (another backend's
+    FB1), its null pivot is noise; the factor must still reproduce the matrix and stay bounded by its trace."""
+    from slamcore.reference.linalg import chol3, sym3
+
+    rng_ = np.random.default_rng(4)
+    for _ in range(200):
+        J = rng_.normal(0, 0.1, (3, 2))
+        S = (J @ np.diag(rng_.uniform(0.1, 1.0, 2)) @ J.T).astype(np.float32).astype(np.float64)
+        l00, l10, l11, l20, l21, l22 = chol3(sym3(S))
+        L = np.array([[l00, 0, 0], [l10, l11, 0], [l20, l21, l22]])
+        tr = np.trace(S)
+        assert np.abs(L).max() <= np.sqrt(tr) * 1.001
+        assert np.abs(L @ L.T - S).max() <= 2e-6 * tr

@@ -54,14 +54,18 @@ def loglik2(n0, n1, S: tuple):
     return -0.5 * maha - 0.5 * (LOG_2PI_SQ + np.log(det))
 
 
-def chol3(S: tuple, floor: float = 1e-18) -> tuple:
-    """Lower Cholesky factor (l00, l10, l11, l20, l21, l22) of a symmetric PSD 3x3; pivots are floored so a
-    singular covariance (no noise along some direction) gives a zero column instead of NaN."""
+def chol3(S: tuple, jitter: float = 1e-6, floor: float = 1e-18) -> tuple:
+    """Lower Cholesky factor (l00, l10, l11, l20, l21, l22) of S + jitter * trace(S) * I for a symmetric PSD 3x3.
+    A pose covariance from two noise sources (one control reading) is singular, and rounding decides whether its
+    null pivot comes out 1e-20 or -1e-9 (float32 input from another backend); a floored pivot then divides
+    rounding noise into a draw of a tenth of a radian. The jitter keeps every pivot at least jitter * trace, so
+    the factor stays within sqrt(trace) and the sampled covariance within 1e-6 of the trace of S."""
     s00, s01, s02, s11, s12, s22 = S
-    l00 = np.sqrt(np.maximum(s00, floor))
+    d = jitter * (np.abs(s00) + np.abs(s11) + np.abs(s22))
+    l00 = np.sqrt(np.maximum(s00 + d, floor))
     l10 = s01 / l00
     l20 = s02 / l00
-    l11 = np.sqrt(np.maximum(s11 - l10 * l10, floor))
+    l11 = np.sqrt(np.maximum(s11 + d - l10 * l10, floor))
     l21 = (s12 - l20 * l10) / l11
-    l22 = np.sqrt(np.maximum(s22 - l20 * l20 - l21 * l21, floor))
+    l22 = np.sqrt(np.maximum(s22 + d - l20 * l20 - l21 * l21, floor))
     return l00, l10, l11, l20, l21, l22

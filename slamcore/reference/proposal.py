@@ -4,8 +4,8 @@ The information-form update of fastslam2-math.md, Sigma' = (H_s^T Q_j^-1 H_s + S
 mu' = mu + Sigma' H_s^T Q_j^-1 nu, is computed in its equivalent gain form (matrix inversion lemma):
 S = H_s Sigma H_s^T + Q_j, K = Sigma H_s^T S^-1, mu' = mu + K nu, Sigma' = Sigma - K S K^T. It needs only a 2x2
 inverse and stays defined when R is singular (one noisy wheel reading gives a rank-2 R). Sigma' is symmetric by
-construction (only its upper triangle is computed); the sampler's floored Cholesky keeps a draw finite should
-rounding make it slightly indefinite.
+construction (only its upper triangle is computed); the sampler's jittered Cholesky (linalg.chol3) keeps a draw
+bounded should rounding make it slightly indefinite.
 """
 
 from __future__ import annotations

@@ -106,3 +106,10 @@ inline bool rb_visible(float x, float y, float th, float lx, float ly) {
 #endif
     return ok;
 }
+
+// The generator's raw words for given counters (the tests compare them with slamcore.rng for many counters).
+__kernel void rng_words(__global const uint4 *counters, __global uint4 *out, const uint k0, const uint k1,
+                        const int n) {
+    int i = get_global_id(0);
+    if (i < n) out[i] = philox(counters[i], k0, k1);
+}

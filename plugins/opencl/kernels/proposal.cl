@@ -1,6 +1,6 @@
 // FB2 proposal (slamcore.blocks.proposal; reference slamcore/reference/proposal.py): one work-item per particle.
 // The matched observations are folded one at a time into N(pose_pred, pose_cov) in gain form, then the pose is
-// drawn from it with FB2's normals (counter (m, 0, 2, step)) through a floored Cholesky factor. A particle with
+// drawn from it with FB2's normals (counter (m, 0, 2, step)) through a jittered Cholesky factor. A particle with
 // no match keeps FB1's sample.
 
 __kernel void fb2_proposal(__global float *pose, __global const float *pose_pred, __global const float *pose_cov,
@@ -37,10 +37,12 @@ __kernel void fb2_proposal(__global float *pose, __global const float *pose_pred
         P[3] = yy - (k10 * a1 + k11 * b1); P[4] = yt - (k10 * a2 + k11 * b2); P[5] = tt - (k20 * a2 + k21 * b2);
     }
     if (!matched) return;
-    const float floor_ = 1e-18f;
-    float l00 = sqrt(fmax(P[0], floor_)), l10 = P[1] / l00, l20 = P[2] / l00;
-    float l11 = sqrt(fmax(P[3] - l10 * l10, floor_)), l21 = (P[4] - l20 * l10) / l11;
-    float l22 = sqrt(fmax(P[5] - l20 * l20 - l21 * l21, floor_));
+    // Cholesky factor of P + 1e-6 trace(P) I, as slamcore.reference.linalg.chol3: the jitter keeps a singular
+    // covariance's null pivot (rounding, in float32 up to 1e-7 of the trace) from dividing noise into the draw
+    const float d = 1e-6f * (fabs(P[0]) + fabs(P[3]) + fabs(P[5])), floor_ = 1e-18f;
+    float l00 = sqrt(fmax(P[0] + d, floor_)), l10 = P[1] / l00, l20 = P[2] / l00;
+    float l11 = sqrt(fmax(P[3] + d - l10 * l10, floor_)), l21 = (P[4] - l20 * l10) / l11;
+    float l22 = sqrt(fmax(P[5] + d - l20 * l20 - l21 * l21, floor_));
     float4 e = normals((uint)m, 0u, 2u, step, k0, k1);
     AT(pose, 0) = mx + l00 * e.x;
     AT(pose, 1) = my + l10 * e.x + l11 * e.y;

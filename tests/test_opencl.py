@@ -1,0 +1,183 @@
+"""The OpenCL backend on PoCL: the conformance suite, the generator on the device, FB5's reductions at 2^20
+particles, every single-block swap in lockstep with the reference, whole runs, and a missing device."""
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from slamcore import rng
+from slamcore.backend import FilterSpec
+from slamcore.blocks import BLOCK_NAMES, StepInputs
+from slamcore.config import load_config
+from slamcore.conformance import assert_conforms
+from slamcore.errors import ConfigError
+from slamcore.models import DiffDrive, RangeBearing
+from slamcore.plugins import get_registry
+from slamcore.run import build_spec, open_source
+from slamcore.scheduler import Scheduler
+from slamcore.state import ParticleSet
+
+pytest.importorskip("pyopencl")
+from plugins.opencl import device as cldevice  # noqa: E402
+from plugins.opencl.backend import OpenCLBackend  # noqa: E402
+
+UTIAS = Path(os.environ.get("SLAMCORE_DATA", "../shared/datasets")) / "utias-mrclam" / "MRCLAM_Dataset6"
+
+
+@pytest.fixture(scope="module", autouse=True)
+def device_present():
+    if not cldevice.availability().ok:
+        if os.environ.get("CI"):
+            pytest.fail(f"no OpenCL device in CI: {cldevice.availability().reason}")
+        pytest.skip(cldevice.availability().reason)
+
+
+def bound(M: int, L: int = 4, **kw) -> tuple[OpenCLBackend, ParticleSet]:
+    spec = FilterSpec(particles=M, capacity=L, motion=DiffDrive(), measurement=RangeBearing(), **kw)
+    st = ParticleSet(M, L)
+    b = OpenCLBackend({})
+    b.bind(spec, st)
+    return b, st
+
+
+def test_conformance_on_pocl():
+    assert_conforms("opencl")
+
+
+def test_the_generator_on_the_device_is_the_reference_bit_for_bit():
+    import pyopencl as cl
+
+    b, _ = bound(8)
+    r = np.random.default_rng(3)
+    counters = r.integers(0, 2**32, (100_000, 4), dtype=np.uint64).astype(np.uint32)
+    counters[:4] = [[0, 0, 0, 0], [2**32 - 1] * 4, [5, 0, 5, 7], [1, 2, 3, 4]]
+    key = rng.seed_key(0x123456789ABCDEF)
+    out = np.empty_like(counters)
+    dc = cl.Buffer(b.ctx, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=counters)
+    do = cl.Buffer(b.ctx, cl.mem_flags.WRITE_ONLY, out.nbytes)
+    b.k["rng_words"](b.queue, (len(counters),), None, dc, do, np.uint32(key[0]), np.uint32(key[1]),
+                     np.int32(len(counters)))
+    cl.enqueue_copy(b.queue, out, do)
+    assert np.array_equal(out, rng.philox4x32_10(counters, key))
+
+
+def test_weights_neff_and_resampling_at_2_to_the_20_particles():
+    """Log weights spread over 40 nats: the float32 reductions against float64 sums of the same float32 inputs."""
+    from slamcore.reference.resample import ancestors, effective_sample_size, normalize
+
+    M = 2**20
+    b, st = bound(M, L=1, resampling_threshold=1.0)
+    lw = np.random.default_rng(1).normal(0, 8, M).astype(np.float32).astype(np.float64)
+    st["log_weight"] = lw
+    b.upload("log_weight", lw)
+    b.begin_step(StepInputs(3, 0.0, np.zeros((0, 3)), np.zeros((0, 2))))
+    out = b.run("FB5", StepInputs(3, 0.0, np.zeros((0, 3)), np.zeros((0, 2))))
+    want = normalize(lw)
+    w = np.exp(want)
+    assert out["resampled"]
+    assert abs(out["neff"] - effective_sample_size(w)) / effective_sample_size(w) < 1e-4
+    u = rng.uniforms(0, 3, "FB5", np.zeros(1, np.uint32))[:, 0]
+    same = np.mean(b.download("ancestor") == ancestors("systematic", w, u))
+    assert same > 0.999, same  # a position within float32 rounding of a cumulative sum may go either way
+    assert np.allclose(b.download("log_weight"), -np.log(M))
+
+
+def lockstep(cfg, mixed: dict[str, str], steps: int):
+    """Run the reference and a mixed assignment side by side; before each step the mixed scheduler is loaded with
+    the reference's state, so every step compares one step's outputs from the same start."""
+    reg = get_registry()
+    spec = build_spec(cfg)
+    src = open_source(cfg, reg)
+    ref_b, mix_b, ocl_b = reg.backend("numpy")({}), reg.backend("numpy")({}), OpenCLBackend({})
+
+    def scheduler(assignment):
+        st = ParticleSet(spec.particles, spec.capacity, spec.dim)
+        st.set_initial_pose(src.initial_pose())
+        return Scheduler(spec, assignment, st)
+
+    ref = scheduler({b: ref_b for b in BLOCK_NAMES})
+    mix = scheduler({b: ocl_b if mixed.get(b) == "opencl" else mix_b for b in BLOCK_NAMES})
+    worst, flipped, total = 0.0, 0, 0
+    for k, step in enumerate(src.steps()):
+        if k == steps:
+            break
+        mix.load(ref.state)
+        inp = StepInputs(k, step.t, np.asarray(step.controls, float).reshape(-1, 3),
+                         np.asarray(step.z, float).reshape(-1, 2), step.ids)
+        ref.step(inp)
+        mix.step(inp)
+        a = ref.fetch("pose", "log_weight", "lm_mean", "ancestor")
+        b = mix.fetch("pose", "log_weight", "lm_mean", "ancestor")
+        same = a["ancestor"] == b["ancestor"]
+        flipped += int((~same).sum())
+        total += same.size
+        dp = np.abs(a["pose"][same] - b["pose"][same])
+        dp[:, 2] = np.abs(np.angle(np.exp(1j * dp[:, 2])))
+        worst = max(worst, dp.max(), np.abs(a["log_weight"][same] - b["log_weight"][same]).max(),
+                    np.abs(a["lm_mean"][same] - b["lm_mean"][same]).max())
+    return worst, flipped / total
+
+
+@pytest.mark.parametrize("block", BLOCK_NAMES)
+@pytest.mark.parametrize("where", ["block on opencl", "the others on opencl"])
+def test_every_single_block_swap_matches_the_reference_step_by_step(block, where):
+    cfg = load_config("configs/sim.yaml", ["source.steps=40"])
+    others = [b for b in BLOCK_NAMES if b != block]
+    mixed = {block: "opencl"} if where == "block on opencl" else {b: "opencl" for b in others}
+    worst, flipped = lockstep(cfg, mixed, 40)
+    # float32 against float64: poses, log weights and landmarks within 2e-3 (metres, nats) on every particle
+    # whose FB5 ancestor agrees; a near-tie in the cumulative weights may pick another ancestor for a few
+    assert worst < 2e-3 and flipped < 0.01, (worst, flipped)
+
+
+def test_a_whole_simulator_run_on_opencl_beats_dead_reckoning(cli, tmp_path):
+    r = cli("run", "configs/sim.yaml", "--out", str(tmp_path), "--set", "backends.default=opencl",
+            "--set", "output.plot=false")
+    assert r.returncode == 0, r.stderr
+    import json
+
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["backends"]["FB3"] == "opencl"
+    assert s["ate_rmse_m"] < 0.25 * s["dead_reckoning_ate_rmse_m"]
+
+
+def test_utias_robot1_on_opencl_as_on_numpy(cli, tmp_path):
+    if not UTIAS.exists():
+        if os.environ.get("CI"):
+            pytest.fail(f"{UTIAS} missing in CI")
+        pytest.skip(f"{UTIAS} not here")
+    import json
+
+    ate = {}
+    for b in ("numpy", "opencl"):
+        r = cli("run", "configs/utias.yaml", "--out", str(tmp_path / b), "--set", f"source.path={UTIAS}",
+                "--set", "source.duration_s=120", "--set", f"backends.default={b}", "--set", "output.plot=false")
+        assert r.returncode == 0, r.stderr
+        s = json.loads((tmp_path / b / "summary.json").read_text())
+        ate[b] = (s["ate_rmse_m"], s["dead_reckoning_ate_rmse_m"])
+    # the first 120 s (2026-12-15): numpy NP m, opencl OC m, dead reckoning DR m
+    assert ate["opencl"][0] < 0.5 * ate["opencl"][1]
+    assert ate["opencl"][0] < 1.5 * ate["numpy"][0] + 0.05, ate
+
+
+def test_a_device_that_is_not_there_is_named(cli):
+    with pytest.raises(ConfigError, match="no device matches platform 'nosuch'"):
+        cldevice.choose(platform="nosuch")
+    r = cli("run", "configs/sim.yaml", "--set", "backends.default=opencl", "--set",
+            "backends.options.opencl.platform=nosuch", "--set", "source.steps=5")
+    assert r.returncode == 2 and "no device matches platform 'nosuch'" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_no_opencl_platform_makes_the_backend_unavailable(monkeypatch, cli):
+    monkeypatch.setattr(cldevice, "devices", lambda: [])
+    a = cldevice.availability()
+    assert not a.ok and "no OpenCL platform" in a.reason
+    r = cli("run", "configs/sim.yaml", "--set", "backends.default=opencl", "--set", "source.steps=5",
+            env={"OCL_ICD_VENDORS": "/nonexistent", "OPENCL_VENDOR_PATH": "/nonexistent",
+                 "POCL_DEVICES": "none"})
+    if r.returncode == 0:
+        pytest.skip("the ICD loader here finds a platform whatever the environment says")
+    assert r.returncode == 2 and "cannot run here" in r.stderr and "Traceback" not in r.stderr
