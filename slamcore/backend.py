@@ -67,11 +67,17 @@ class Backend:
 
     def __init__(self, options: dict[str, Any] | None = None):
         self.options = dict(options or {})
+        self.launches = 0  # kernels launched so far (device backends count them; the bench reports them a step)
 
     @classmethod
     def availability(cls) -> Availability:
         """Whether this backend can run here; the reason is shown by `slamcore plugins`."""
         return Availability(True, "")
+
+    def refuses(self, block: str, spec: FilterSpec) -> str | None:
+        """Why this backend cannot run `block` for a run of `spec` (a model it has no kernels for), or None. The
+        scheduler asks before the run starts and refuses the config with the reason (exit 2)."""
+        return None
 
     def bind(self, spec: FilterSpec, state: ParticleSet) -> None:
         """Prepare for a run: allocate device copies of the fields for `state.dims`."""

@@ -1,7 +1,8 @@
 """The benchmark of the paper's Table 1: per-block times of `steps` steps, per backend and particle count.
 
-Each (backend, particles) pair runs the simulator `repeats` times; a block's figure is the median over repeats of
-its summed compute time over the steps (ms for `steps` steps, as Table 1 reports 100 steps). CPP, the paper's
+Each (backend, particles) pair first runs a few steps untimed (kernel compilation and first-launch costs), then runs
+the simulator `repeats` times; a block's figure is the median over repeats of its summed compute time over the steps
+(ms for `steps` steps, as Table 1 reports 100 steps). CPP, the paper's
 section 4 figure, is f * t / M with f the CPU clock, t the total time of one step and M the particle count.
 """
 
@@ -28,6 +29,7 @@ from slamcore.state import FREE
 BENCH_OVERRIDES = ("source.kind=sim", "source.dt=0.25", "source.speed=2.0", "source.readings_per_step=4",
                    "source.landmarks=80", "filter.map_capacity=64", "output.plot=false")
 ROWS = ("FB1", "association", "FB2", "FB3", "FB4", "FB5")
+WARMUP_STEPS = 5
 
 
 @dataclass
@@ -36,9 +38,10 @@ class BenchCell:
     particles: int
     steps: int
     block_ms: dict[str, float]  # block -> median ms over `steps` steps; "total" and "transfer" included
-    transfer_bytes_per_step: float
+    transfer_bytes_per_step: float  # after the first step (which carries the initial state up)
     observations_per_step: float
     landmarks_per_map: float
+    launches_per_step: float = 0.0
 
 
 def cpu_clock_hz() -> tuple[float, str]:
@@ -90,6 +93,8 @@ def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: 
         for m in particles:
             cfg = bench_config(base or {}, name, m, steps, registry)
             per_rep: dict[str, list[float]] = {b: [] for b in [*ROWS, "transfer", "total"]}
+            warm = cfg.model_copy(update={"steps": WARMUP_STEPS})
+            run(warm, out=None, progress=False, registry=registry)
             for _ in range(repeats):
                 res = run(cfg, out=None, progress=False, registry=registry)
                 stats = res.scheduler.stats
@@ -103,21 +108,33 @@ def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: 
                 per_rep["total"].append(total + tr)
             n_steps = max(res.summary["steps"], 1)
             occupied = (res.state["lm_id"] != FREE).sum(1)
+            launches = sum(b.launches for b in res.scheduler.backends.values())
             cells.append(BenchCell(
                 name, m, n_steps, {k: float(np.median(v)) for k, v in per_rep.items()},
-                res.summary["transfer_bytes"] / n_steps, res.extras.get("observations", 0) / n_steps,
-                float(occupied.mean()),
+                steady_bytes(res.scheduler.stats, n_steps), res.extras.get("observations", 0) / n_steps,
+                float(occupied.mean()), launches / n_steps,
             ))
     return cells
 
 
+def steady_bytes(stats, n_steps: int) -> float:
+    """Bytes a step moves once running: the median over steps of the blocks' transfers, plus the median fetch
+    (the first step uploads the initial state to device backends, and the run's end fetches the maps)."""
+    per_step = [sum(stats[b].transfer_bytes[i] for b in ROWS if i < len(stats[b].transfer_bytes))
+                for i in range(n_steps)]
+    fetches = stats["estimate"].transfer_bytes
+    return float(np.median(per_step)) + (float(np.median(fetches)) if fetches else 0.0)
+
+
 def records(cells: list[BenchCell]) -> list[dict]:
-    """The JSON records: {"backend", "particles", "steps", "block", "median_ms"} (block "total" included)."""
+    """The JSON records: {"backend", "particles", "steps", "block", "median_ms", "bytes_per_step",
+    "launches_per_step"} (block "total" included)."""
     out = []
     for c in cells:
         for block in [*ROWS, "transfer", "total"]:
             out.append({"backend": c.backend, "particles": c.particles, "steps": c.steps, "block": block,
-                        "median_ms": c.block_ms[block]})
+                        "median_ms": c.block_ms[block], "bytes_per_step": c.transfer_bytes_per_step,
+                        "launches_per_step": c.launches_per_step})
     return out
 
 
@@ -137,6 +154,7 @@ def format_table(cells: list[BenchCell], repeats: int) -> str:
     lines.append("CPP".ljust(12) + "".join(
         f"{hz * c.block_ms['total'] * 1e-3 / c.steps / c.particles:{width}.0f}" for c in cells))
     lines.append("bytes/step".ljust(12) + "".join(f"{c.transfer_bytes_per_step:{width}.0f}" for c in cells))
+    lines.append("launch/step".ljust(12) + "".join(f"{c.launches_per_step:{width}.1f}" for c in cells))
     lines.append("obs/step".ljust(12) + "".join(f"{c.observations_per_step:{width}.1f}" for c in cells))
     lines.append("lm/map".ljust(12) + "".join(f"{c.landmarks_per_map:{width}.1f}" for c in cells))
     lines.append(f"CPP = f * t_step / M, cycles per particle per step, f = {hz / 1e9:.2f} GHz ({clock_src})")

@@ -17,6 +17,7 @@ import numpy as np
 
 from slamcore.backend import Backend, FilterSpec
 from slamcore.blocks import BLOCKS, PIPELINE, StepInputs
+from slamcore.errors import ConfigError
 from slamcore.models.motion import wrap_angle
 from slamcore.state import SCHEMA, STEP_FIELDS, ParticleSet
 
@@ -39,6 +40,10 @@ class Scheduler:
         missing = [b.name for b in PIPELINE if b.name not in assignment]
         if missing:
             raise ValueError(f"no backend assigned to {', '.join(missing)}")
+        for block, backend in assignment.items():
+            reason = backend.refuses(block, spec)
+            if reason:
+                raise ConfigError(f"backends.{block}: backend '{backend.name}' cannot run {block} here: {reason}")
         self.spec = spec
         self.state = state
         self.assignment = assignment

@@ -181,3 +181,12 @@ def test_no_opencl_platform_makes_the_backend_unavailable(monkeypatch, cli):
     if r.returncode == 0:
         pytest.skip("the ICD loader here finds a platform whatever the environment says")
     assert r.returncode == 2 and "cannot run here" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_the_camera_model_is_refused_where_it_has_no_kernels_and_runs_where_it_needs_none(cli, tmp_path):
+    r = cli("run", "configs/sim_camera_points.yaml", "--set", "backends.FB2=opencl", "--set", "source.steps=3")
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "backends.FB2: backend 'opencl' cannot run FB2 here: the camera measurement model" in r.stderr
+    r = cli("run", "configs/sim_camera_points.yaml", "--set", "backends.FB1=opencl", "--set", "backends.FB5=opencl",
+            "--set", "source.steps=20", "--set", "output.plot=false", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr

@@ -18,13 +18,21 @@ from typing import Any
 import numpy as np
 
 from plugins.opencl import device as cldevice
-from slamcore.backend import Availability, Backend, FilterSpec
-from slamcore.blocks import BLOCK_NAMES, StepInputs
-from slamcore.errors import ConfigError, RunError
-from slamcore.hookspecs import hookimpl
-from slamcore.models import Ackermann, DiffDrive, RangeBearing, Unicycle
+from slamcore import (
+    BLOCK_NAMES,
+    FIELDS,
+    PERSISTENT,
+    SCHEMA,
+    Availability,
+    Backend,
+    FilterSpec,
+    ParticleSet,
+    RunError,
+    StepInputs,
+    hookimpl,
+)
+from slamcore.models import Ackermann, DiffDrive, RangeBearing, Unicycle, wrap_angle
 from slamcore.rng import seed_key
-from slamcore.state import FIELDS, PERSISTENT, SCHEMA, ParticleSet
 
 KERNELS = Path(__file__).with_name("kernels")
 SOURCES = ("common.cl", "predict.cl", "associate.cl", "proposal.cl", "estimate.cl", "initialize.cl", "resample.cl")
@@ -33,6 +41,7 @@ ID_STRIDE = 65536  # as the reference's FB4: unknown-id landmarks get id step * 
 REDUCE_WG = 256  # WG of resample.cl
 DEVICE_ESTIMATE = 4096  # particles from which the estimate is reduced on the device
 SCHEMES = {"systematic": 0, "stratified": 1, "multinomial": 2}
+MEASUREMENT_BLOCKS = ("association", "FB2", "FB3", "FB4")  # the blocks that evaluate the measurement model
 _PROGRAMS: dict[tuple, Any] = {}  # (device, build options) -> (context, queue, program): one build per process
 
 
@@ -45,11 +54,12 @@ def build_options(spec: FilterSpec) -> list[str]:
     d["TRACK_WIDTH"] = getattr(motion, "track_width", 1.0)
     d["WHEELBASE"] = getattr(motion, "wheelbase", 1.0)
     d["ENC_OFFSET"] = getattr(motion, "encoder_offset", 0.0)
-    d["OX"], d["OY"], d["YAW"] = meas.offset
-    d["Q0"], d["Q1"] = np.diag(meas.Q)
-    d["MAX_RANGE2"], d["MIN_RANGE2"] = meas.max_range**2, meas.min_range**2
-    d["LIMITED_FOV"] = int(meas.fov_deg < 360)
-    d["COS_HALF_FOV"] = np.cos(np.deg2rad(meas.fov_deg) / 2)
+    rb = meas if isinstance(meas, RangeBearing) else RangeBearing()  # FB1 and FB5 alone run with other models
+    d["OX"], d["OY"], d["YAW"] = rb.offset
+    d["Q0"], d["Q1"] = np.diag(rb.Q)
+    d["MAX_RANGE2"], d["MIN_RANGE2"] = rb.max_range**2, rb.min_range**2
+    d["LIMITED_FOV"] = int(rb.fov_deg < 360)
+    d["COS_HALF_FOV"] = np.cos(np.deg2rad(rb.fov_deg) / 2)
     d["ASSOC_ML"] = int(spec.association == "ml")
     d["LOG_P0"] = np.log(spec.new_landmark_p)
     d["HAS_GATE"] = int(spec.gate_chi2 is not None)
@@ -74,13 +84,16 @@ class OpenCLBackend(Backend):
     def availability(cls) -> Availability:
         return cldevice.availability()
 
+    def refuses(self, block: str, spec: FilterSpec) -> str | None:
+        if block in MEASUREMENT_BLOCKS and not isinstance(spec.measurement, RangeBearing):
+            return (f"the {spec.measurement.model} measurement model has no OpenCL kernels yet; run association, "
+                    "FB2, FB3 and FB4 on numpy (backends.FB2: numpy, ...)")
+        return None
+
     def bind(self, spec: FilterSpec, state: ParticleSet) -> None:
         import pyopencl as cl
 
         super().bind(spec, state)
-        if not isinstance(spec.measurement, RangeBearing):
-            raise ConfigError(f"backend opencl: the {spec.measurement.model} measurement model has no OpenCL kernels "
-                              "yet; run association, FB2 and FB3 on numpy (backends.FB2: numpy, ...)")
         platform, dev = cldevice.choose(str(self.options.get("platform", "")), str(self.options.get("device", "")))
         self.device_name = f"{platform.name.strip()}: {dev.name.strip()}"
         key = (self.device_name, tuple(build_options(spec)))
@@ -197,6 +210,12 @@ class OpenCLBackend(Backend):
     # --- blocks ---------------------------------------------------------------------------------------------
     def _launch(self, kernel: str, *args) -> None:
         self.k[kernel](self.queue, (self.global_m,), (self.wg,), *args)
+        self.launches += 1
+
+    def _launch_groups(self, kernel: str, groups: int, *args) -> None:
+        """A launch of `groups` work-groups of REDUCE_WG (the reductions and scans)."""
+        self.k[kernel](self.queue, (groups * REDUCE_WG,), (REDUCE_WG,), *args)
+        self.launches += 1
 
     def run(self, block: str, inputs: StepInputs) -> dict[str, Any]:
         return getattr(self, "_" + {"FB1": "predict", "association": "associate", "FB2": "propose",
@@ -282,11 +301,11 @@ class OpenCLBackend(Backend):
     def _resample(self, inp: StepInputs) -> dict:
         import pyopencl as cl
 
-        M, b, k = self.M, self.buf, self.k
-        g, wg = self.groups, REDUCE_WG
+        M, b = self.M, self.buf
+        g = self.groups
         self._weights_max()
-        k["lw_sums_partial"](self.queue, (g * wg,), (wg,), b["log_weight"], self.stats, self.partials, np.int32(M))
-        k["lw_finish"](self.queue, (wg,), (wg,), self.partials, self.stats, np.int32(g), np.int32(1))
+        self._launch_groups("lw_sums_partial", g, b["log_weight"], self.stats, self.partials, np.int32(M))
+        self._launch_groups("lw_finish", 1, self.partials, self.stats, np.int32(g), np.int32(1))
         self._launch("lw_normalize", b["log_weight"], self.stats, self.q, b["ancestor"])
         stats = np.empty(8, np.float32)
         cl.enqueue_copy(self.queue, stats, self.stats)
@@ -320,9 +339,9 @@ class OpenCLBackend(Backend):
         return {"neff": neff, "resampled": True}
 
     def _weights_max(self) -> None:
-        g, wg = self.groups, REDUCE_WG
-        self.k["lw_max_partial"](self.queue, (g * wg,), (wg,), self.buf["log_weight"], self.partials, np.int32(self.M))
-        self.k["lw_finish"](self.queue, (wg,), (wg,), self.partials, self.stats, np.int32(g), np.int32(0))
+        g = self.groups
+        self._launch_groups("lw_max_partial", g, self.buf["log_weight"], self.partials, np.int32(self.M))
+        self._launch_groups("lw_finish", 1, self.partials, self.stats, np.int32(g), np.int32(0))
 
     def estimate(self) -> np.ndarray | None:
         """The weighted mean pose, reduced on the device (20 bytes a work-group come back) from DEVICE_ESTIMATE
@@ -332,12 +351,11 @@ class OpenCLBackend(Backend):
 
         if self.M < DEVICE_ESTIMATE:
             return None
-        from slamcore.models.motion import wrap_angle
 
-        g, wg = self.groups, REDUCE_WG
+        g = self.groups
         self._weights_max()
-        self.k["estimate_partial"](self.queue, (g * wg,), (wg,), self.buf["pose"], self.buf["log_weight"],
-                                   self.stats, self.partials)
+        self._launch_groups("estimate_partial", g, self.buf["pose"], self.buf["log_weight"], self.stats,
+                            self.partials)
         part = np.empty(5 * g, np.float32)
         cl.enqueue_copy(self.queue, part, self.partials)
         self.io_bytes += part.nbytes
@@ -345,10 +363,10 @@ class OpenCLBackend(Backend):
         return np.array([sx / sw, sy / sw, wrap_angle(np.arctan2(ss, sc))])
 
     def _scan(self, a) -> None:
-        M, wg, g = self.M, REDUCE_WG, self.scan_groups
-        self.k["scan_groups"](self.queue, (g * wg,), (wg,), a, self.tot, np.int32(M))
-        self.k["scan_totals"](self.queue, (wg,), (wg,), self.tot, np.int32(g))
-        self.k["scan_add"](self.queue, (g * wg,), (wg,), a, self.tot, np.int32(M))
+        M, g = self.M, self.scan_groups
+        self._launch_groups("scan_groups", g, a, self.tot, np.int32(M))
+        self._launch_groups("scan_totals", 1, self.tot, np.int32(g))
+        self._launch_groups("scan_add", g, a, self.tot, np.int32(M))
 
     def finish(self) -> None:
         self.queue.finish()

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from slamcore.backend import Availability
-from slamcore.errors import ConfigError
+from slamcore import Availability, ConfigError
 
 INSTALL_HINT = "pip install pyopencl (and pocl-binary-distribution for a CPU device)"
 
