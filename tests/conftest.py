@@ -28,6 +28,57 @@ def run_cli(*args: str, env: dict | None = None, cwd: Path | None = None) -> sub
                           env=full_env, cwd=cwd or ROOT, timeout=900)
 
 
+def lockstep(cfg, mixed: dict[str, str], steps: int) -> tuple[float, float]:
+    """Run the reference and a mixed assignment (block -> backend name, numpy elsewhere) side by side on the
+    config's source; before each step the mixed scheduler is loaded with the reference's state, so every step
+    compares one step's outputs from the same start. Returns the largest difference of pose, log weight and
+    landmark means over the particles whose FB5 ancestor agrees, and the share whose ancestor does not."""
+    from slamcore.blocks import BLOCK_NAMES, StepInputs
+    from slamcore.plugins import get_registry
+    from slamcore.run import build_spec, open_source
+    from slamcore.scheduler import Scheduler
+    from slamcore.state import ParticleSet
+
+    reg = get_registry()
+    spec = build_spec(cfg)
+    src = open_source(cfg, reg)
+    instances: dict[str, object] = {}
+
+    def scheduler(assignment: dict[str, str]) -> Scheduler:
+        st = ParticleSet(spec.particles, spec.capacity, spec.dim)
+        st.set_initial_pose(src.initial_pose())
+        backends = {}
+        for b in BLOCK_NAMES:
+            name = assignment.get(b, "numpy")
+            key = f"{id(assignment)}:{name}"
+            if key not in instances:
+                instances[key] = reg.backend(name)({})
+            backends[b] = instances[key]
+        return Scheduler(spec, backends, st)
+
+    ref = scheduler({})
+    mix = scheduler(dict(mixed))
+    worst, flipped, total = 0.0, 0, 0
+    for k, step in enumerate(src.steps()):
+        if k == steps:
+            break
+        mix.load(ref.state)
+        inp = StepInputs(k, step.t, np.asarray(step.controls, float).reshape(-1, 3),
+                         np.asarray(step.z, float).reshape(-1, 2), step.ids)
+        ref.step(inp)
+        mix.step(inp)
+        a = ref.fetch("pose", "log_weight", "lm_mean", "ancestor")
+        b = mix.fetch("pose", "log_weight", "lm_mean", "ancestor")
+        same = a["ancestor"] == b["ancestor"]
+        flipped += int((~same).sum())
+        total += same.size
+        dp = np.abs(a["pose"][same] - b["pose"][same])
+        dp[:, 2] = np.abs(np.angle(np.exp(1j * dp[:, 2])))
+        worst = max(worst, dp.max(), np.abs(a["log_weight"][same] - b["log_weight"][same]).max(),
+                    np.abs(a["lm_mean"][same] - b["lm_mean"][same]).max())
+    return worst, flipped / total
+
+
 @pytest.fixture
 def cli():
     return run_cli

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import lockstep  # noqa: E402
 from slamcore import rng
 from slamcore.backend import FilterSpec
 from slamcore.blocks import BLOCK_NAMES, StepInputs
@@ -14,9 +15,6 @@ from slamcore.config import load_config
 from slamcore.conformance import assert_conforms
 from slamcore.errors import ConfigError
 from slamcore.models import DiffDrive, RangeBearing
-from slamcore.plugins import get_registry
-from slamcore.run import build_spec, open_source
-from slamcore.scheduler import Scheduler
 from slamcore.state import ParticleSet
 
 pytest.importorskip("pyopencl")
@@ -84,42 +82,6 @@ def test_weights_neff_and_resampling_at_2_to_the_20_particles():
     assert np.allclose(b.download("log_weight"), -np.log(M))
 
 
-def lockstep(cfg, mixed: dict[str, str], steps: int):
-    """Run the reference and a mixed assignment side by side; before each step the mixed scheduler is loaded with
-    the reference's state, so every step compares one step's outputs from the same start."""
-    reg = get_registry()
-    spec = build_spec(cfg)
-    src = open_source(cfg, reg)
-    ref_b, mix_b, ocl_b = reg.backend("numpy")({}), reg.backend("numpy")({}), OpenCLBackend({})
-
-    def scheduler(assignment):
-        st = ParticleSet(spec.particles, spec.capacity, spec.dim)
-        st.set_initial_pose(src.initial_pose())
-        return Scheduler(spec, assignment, st)
-
-    ref = scheduler({b: ref_b for b in BLOCK_NAMES})
-    mix = scheduler({b: ocl_b if mixed.get(b) == "opencl" else mix_b for b in BLOCK_NAMES})
-    worst, flipped, total = 0.0, 0, 0
-    for k, step in enumerate(src.steps()):
-        if k == steps:
-            break
-        mix.load(ref.state)
-        inp = StepInputs(k, step.t, np.asarray(step.controls, float).reshape(-1, 3),
-                         np.asarray(step.z, float).reshape(-1, 2), step.ids)
-        ref.step(inp)
-        mix.step(inp)
-        a = ref.fetch("pose", "log_weight", "lm_mean", "ancestor")
-        b = mix.fetch("pose", "log_weight", "lm_mean", "ancestor")
-        same = a["ancestor"] == b["ancestor"]
-        flipped += int((~same).sum())
-        total += same.size
-        dp = np.abs(a["pose"][same] - b["pose"][same])
-        dp[:, 2] = np.abs(np.angle(np.exp(1j * dp[:, 2])))
-        worst = max(worst, dp.max(), np.abs(a["log_weight"][same] - b["log_weight"][same]).max(),
-                    np.abs(a["lm_mean"][same] - b["lm_mean"][same]).max())
-    return worst, flipped / total
-
-
 @pytest.mark.parametrize("block", BLOCK_NAMES)
 @pytest.mark.parametrize("where", ["block on opencl", "the others on opencl"])
 def test_every_single_block_swap_matches_the_reference_step_by_step(block, where):
@@ -157,9 +119,10 @@ def test_utias_robot1_on_opencl_as_on_numpy(cli, tmp_path):
         assert r.returncode == 0, r.stderr
         s = json.loads((tmp_path / b / "summary.json").read_text())
         ate[b] = (s["ate_rmse_m"], s["dead_reckoning_ate_rmse_m"])
-    # the first 120 s (2026-12-15): numpy NP m, opencl OC m, dead reckoning DR m
-    assert ate["opencl"][0] < 0.5 * ate["opencl"][1]
-    assert ate["opencl"][0] < 1.5 * ate["numpy"][0] + 0.05, ate
+    # the first 120 s, seed 1 (2026-12-15): numpy 0.288 m, opencl 0.285 m, dead reckoning 0.605 m. The float32 run
+    # parts from the float64 one at its first near-tie, so this is the accuracy of another draw, not a copy
+    assert ate["opencl"][0] < 0.6 * ate["opencl"][1]
+    assert ate["opencl"][0] < 1.25 * ate["numpy"][0] + 0.05, ate
 
 
 def test_a_device_that_is_not_there_is_named(cli):

@@ -1,0 +1,201 @@
+"""The `opengl` backend: blocks as GLSL compute shaders (shaders/*.glsl) through moderngl, headless on EGL.
+
+`mode: compute` (OpenGL 4.3 compute shaders and shader storage buffers, the particle state resident in buffers
+between blocks and steps) runs FB1 and FB4 so far; the rest of a run goes to another backend
+(`backends.FB4: opengl` with `backends.default: opencl` is the design card's mix). `mode: fragment`, the paper's
+texture pipeline, is not built yet and is refused with that reason. Fields live in storage buffers laid out as the
+OpenCL backend's (particle fastest), float32 and int32: landmark ids are int32 in GLSL (no 64-bit integers without
+an extension), so a run whose ids pass 2^31 (unknown association past step 32767) stops with a clear error.
+
+Options (`backends.options.opengl`): `mode` (compute), `work_group` (invocations a group, default 64).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from slamcore import FIELDS, SCHEMA, Availability, Backend, FilterSpec, ParticleSet, RunError, StepInputs, hookimpl
+from slamcore.models import Ackermann, DiffDrive, RangeBearing, Unicycle
+from slamcore.rng import seed_key
+
+SHADERS = Path(__file__).with_name("shaders")
+DEVICE_DTYPE = {"f": np.float32, "i32": np.int32, "i64": np.int32}
+ID_STRIDE = 65536  # as the reference's FB4
+BLOCK_SHADERS = {"FB1": "predict.glsl", "FB4": "initialize.glsl"}
+MAX_GROUPS = 65535  # per dispatch dimension; larger dispatches fail silently
+_CONTEXT: list[Any] = []
+
+
+def context():
+    """The process's headless GL context (EGL), made on first use."""
+    if not _CONTEXT:
+        import moderngl
+
+        _CONTEXT.append(moderngl.create_standalone_context(backend="egl", require=430))
+    return _CONTEXT[0]
+
+
+def defines(spec: FilterSpec, wg: int) -> str:
+    meas, motion = spec.measurement, spec.motion
+    rb = meas if isinstance(meas, RangeBearing) else RangeBearing()
+    q0, q1 = np.diag(rb.Q)
+    d = {"M": spec.particles, "L": spec.capacity, "E": spec.desc_dim, "WG": wg,
+         "MOTION": {DiffDrive: 1, Unicycle: 2, Ackermann: 3}[type(motion)],
+         "SCALE0": motion.scale[0], "SCALE1": motion.scale[1],
+         "TRACK_WIDTH": getattr(motion, "track_width", 1.0), "WHEELBASE": getattr(motion, "wheelbase", 1.0),
+         "ENC_OFFSET": getattr(motion, "encoder_offset", 0.0), "OX": rb.offset[0], "OY": rb.offset[1],
+         "YAW": rb.offset[2], "Q0": q0, "Q1": q1, "ASSOC_ML": int(spec.association == "ml"),
+         "EXIST_INIT": spec.existence_initial}
+
+    def lit(v: Any) -> str:
+        return f"{float(v)!r}" if isinstance(v, (float, np.floating)) else str(int(v))
+
+    return "".join(f"#define {k} {lit(v)}\n" for k, v in d.items())
+
+
+class OpenGLBackend(Backend):
+    """FB1 and FB4 as OpenGL 4.3 compute shaders (float32)."""
+
+    name = "opengl"
+    blocks = frozenset(BLOCK_SHADERS)
+    description = "GLSL compute shaders through moderngl (EGL), float32"
+
+    @classmethod
+    def availability(cls) -> Availability:
+        try:
+            ctx = context()
+        except Exception as exc:  # no EGL, no GL 4.3: the driver's own words
+            return Availability(False, f"no OpenGL 4.3 context through EGL ({type(exc).__name__}: {exc})")
+        return Availability(True, f"{ctx.info['GL_RENDERER']}, OpenGL {ctx.info['GL_VERSION']}")
+
+    def refuses(self, block: str, spec: FilterSpec) -> str | None:
+        mode = self.options.get("mode", "compute")
+        if mode != "compute":
+            return f"mode '{mode}' is not built yet (use mode: compute)"
+        if block == "FB4" and not isinstance(spec.measurement, RangeBearing):
+            return f"the {spec.measurement.model} measurement model has no shaders yet"
+        return None
+
+    def bind(self, spec: FilterSpec, state: ParticleSet) -> None:
+        super().bind(spec, state)
+        self.ctx = context()
+        self.wg = int(self.options.get("work_group", 64))
+        self.M = spec.particles
+        self.groups = -(-self.M // self.wg)
+        if self.groups > MAX_GROUPS:
+            raise RunError(f"opengl: {self.M} particles need {self.groups} work groups of {self.wg}, more than a "
+                           f"dispatch allows ({MAX_GROUPS}); raise backends.options.opengl.work_group")
+        head = "#version 430\n" + defines(spec, self.wg) + (SHADERS / "common.glsl").read_text()
+        self.programs = {b: self.ctx.compute_shader(head + (SHADERS / f).read_text()) for b, f in BLOCK_SHADERS.items()}
+        self.key = seed_key(spec.seed)
+        self.dims = dict(state.dims)
+        self.buf = {f.name: self._alloc(f.name, self.dims) for f in SCHEMA if f.lifetime == "persistent"}
+        self.buf["assoc"] = self._alloc("assoc", {**self.dims, "K": 1})
+        self.counters = self.ctx.buffer(reserve=16)
+        self.io_bytes = 0
+
+    def _alloc(self, name: str, dims: dict[str, int]):
+        n = int(np.prod(FIELDS[name].resolve(dims)))
+        return self.ctx.buffer(reserve=max(n, 1) * 4)
+
+    def device_nbytes(self, name: str, state: ParticleSet) -> int:
+        return int(np.prod(FIELDS[name].resolve(state.dims))) * 4
+
+    def take_input_bytes(self) -> int:
+        n, self.io_bytes = self.io_bytes, 0
+        return n
+
+    def begin_step(self, inputs: StepInputs) -> None:
+        self.dims["K"] = inputs.K
+        need = max(self.M * inputs.K, 1) * 4
+        if self.buf["assoc"].size < need:
+            self.buf["assoc"].orphan(need)
+
+    def upload(self, name: str, array: np.ndarray) -> None:
+        a = np.asarray(array)
+        if a.size == 0:
+            return
+        if FIELDS[name].dtype == "i64" and (a.max() > np.iinfo(np.int32).max or a.min() < np.iinfo(np.int32).min):
+            raise RunError(f"opengl: field {name} holds values beyond int32 (landmark ids past 2^31); run FB1 and "
+                           "FB4 on another backend")
+        data = np.ascontiguousarray(np.moveaxis(a.astype(DEVICE_DTYPE[FIELDS[name].dtype]), 0, -1))
+        self.buf[name].write(data.tobytes())
+
+    def download(self, name: str) -> np.ndarray:
+        f = FIELDS[name]
+        shape = f.resolve(self.dims)
+        host = np.dtype(f.numpy_dtype())
+        if int(np.prod(shape)) == 0:
+            return np.zeros(shape, host)
+        n = int(np.prod(shape))
+        dev = np.frombuffer(self.buf[name].read(size=n * 4), DEVICE_DTYPE[f.dtype]).reshape(shape[1:] + shape[:1])
+        return np.moveaxis(dev, -1, 0).astype(host)
+
+    def _input(self, a: np.ndarray):
+        a = np.ascontiguousarray(a)
+        self.io_bytes += a.nbytes
+        return self.ctx.buffer(a.tobytes() if a.size else b"\0\0\0\0")
+
+    def _dispatch(self, block: str, bindings: list, **uniforms) -> None:
+        prog = self.programs[block]
+        for i, b in enumerate(bindings):
+            b.bind_to_storage_buffer(i)
+        for k, v in uniforms.items():
+            if k in prog:
+                prog[k].value = v
+        prog.run(self.groups)
+        self.launches += 1
+
+    def run(self, block: str, inputs: StepInputs) -> dict[str, Any]:
+        return self._predict(inputs) if block == "FB1" else self._initialize(inputs)
+
+    def _predict(self, inp: StepInputs) -> dict:
+        u = np.asarray(inp.controls, np.float64).reshape(-1, 3)
+        motion, n, f32 = self.spec.motion, u.shape[0], np.float32
+        sd = motion.control_std(u) if n else np.zeros((0, 2))
+        ds, dth = motion.displacement(u) if n else (np.zeros(0), np.zeros(0))
+        jac = motion.displacement_jacobian(u) if n else np.zeros((0, 2, 2))
+        b = self.buf
+        self._dispatch("FB1", [b["pose"], b["pose_pred"], b["pose_cov"], self._input(u.astype(f32)),
+                               self._input(sd.astype(f32)), self._input(np.column_stack([ds, dth]).astype(f32)),
+                               self._input(jac.astype(f32).reshape(-1))],
+                       n=n, step=inp.step & 0xFFFFFFFF, k0=self.key[0], k1=self.key[1])
+        return {}
+
+    def _initialize(self, inp: StepInputs) -> dict:
+        K = inp.K
+        if K == 0:
+            return {"map_drops": 0}
+        if self.spec.association == "ml" and inp.step * ID_STRIDE + K > np.iinfo(np.int32).max:
+            raise RunError(f"opengl: landmark ids of step {inp.step} pass 2^31 (int32 in GLSL); run FB4 on another "
+                           "backend for runs this long")
+        ids = np.full(K, -1, np.int32)
+        if inp.ids is not None and self.spec.association == "known":
+            ids = np.asarray(inp.ids, np.int64).astype(np.int32)
+        desc = np.zeros(K, np.float32) if inp.desc is None else np.asarray(inp.desc, np.float32).reshape(K)
+        self.counters.write(np.array([0, 0, np.iinfo(np.int32).max, 0], np.int32).tobytes())
+        b = self.buf
+        self._dispatch("FB4", [b["pose"], b["lm_mean"], b["lm_cov"], b["lm_id"], b["lm_exist"], b["lm_count"],
+                               b["lm_desc"], b["assoc"], self._input(np.asarray(inp.z, np.float32).reshape(K, 2)),
+                               self._input(ids), self._input(desc), self.counters],
+                       K=K, id_base=int(inp.step * ID_STRIDE))
+        c = np.frombuffer(self.counters.read(), np.int32)
+        self.io_bytes += 32
+        drops = int(c[1])
+        if drops and self.spec.map_full == "error":
+            L = self.spec.capacity
+            raise RunError(f"map full at step {inp.step}: particle {int(c[2])} has {L} landmarks "
+                           f"(filter.map_capacity={L}); raise filter.map_capacity or set filter.map_full: "
+                           "drop_least_seen")
+        return {"map_drops": drops}
+
+    def finish(self) -> None:
+        self.ctx.finish()
+
+
+@hookimpl
+def register_backends(register):
+    register(OpenGLBackend)
