@@ -1,5 +1,6 @@
-"""The OpenGL backend's compute shaders on Mesa llvmpipe: conformance of the blocks it has, the design card's mix
-(FB4 on OpenGL, the rest on OpenCL) and the single-block swaps in lockstep with the reference."""
+"""The OpenGL backend's compute shaders on Mesa llvmpipe: conformance of the blocks it has (FB1-FB4, association),
+the design card's mix (FB4 on OpenGL, the rest on OpenCL) and every single-block swap both ways, in lockstep with
+the reference (FB5 stays on numpy: it has no shader yet)."""
 
 import os
 
@@ -25,14 +26,18 @@ def test_conformance_of_the_compute_shaders():
     assert_conforms("opengl")
 
 
-@pytest.mark.parametrize("mixed", [
-    {"FB4": "opengl", **{b: "opencl" for b in BLOCK_NAMES if b != "FB4"}},  # the design card's case
-    {"FB4": "opengl"},
-    {"FB1": "opengl"},
-    {"FB1": "opengl", "FB4": "opengl"},
-], ids=["FB4 opengl, rest opencl", "FB4 opengl", "FB1 opengl", "FB1 and FB4 opengl"])
+GL_BLOCKS = [b for b in BLOCK_NAMES if b != "FB5"]
+MIXES = {
+    "FB4 opengl, the rest opencl": {"FB4": "opengl", **{b: "opencl" for b in BLOCK_NAMES if b != "FB4"}},
+    **{f"{b} opengl": {b: "opengl"} for b in GL_BLOCKS},
+    **{f"all but {b} opengl": {x: "opengl" for x in GL_BLOCKS if x != b} for b in GL_BLOCKS},
+}
+
+
+@pytest.mark.parametrize("mixed", list(MIXES.values()), ids=list(MIXES))
 def test_mixes_match_the_reference_step_by_step(mixed):
-    pytest.importorskip("pyopencl")
+    if "opencl" in mixed.values():
+        pytest.importorskip("pyopencl")
     worst, flipped = lockstep(load_config("configs/sim.yaml", ["source.steps=40"]), mixed, 40)
     assert worst < 2e-3 and flipped < 0.01, (worst, flipped)
 

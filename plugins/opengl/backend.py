@@ -1,8 +1,8 @@
 """The `opengl` backend: blocks as GLSL compute shaders (shaders/*.glsl) through moderngl, headless on EGL.
 
 `mode: compute` (OpenGL 4.3 compute shaders and shader storage buffers, the particle state resident in buffers
-between blocks and steps) runs FB1 and FB4 so far; the rest of a run goes to another backend
-(`backends.FB4: opengl` with `backends.default: opencl` is the design card's mix). `mode: fragment`, the paper's
+between blocks and steps) runs FB1-FB4 and association so far; FB5 (its reductions and scans) goes to another
+backend (`backends.FB4: opengl` with `backends.default: opencl` is the design card's mix). `mode: fragment`, the paper's
 texture pipeline, is not built yet and is refused with that reason. Fields live in storage buffers laid out as the
 OpenCL backend's (particle fastest), float32 and int32: landmark ids are int32 in GLSL (no 64-bit integers without
 an extension), so a run whose ids pass 2^31 (unknown association past step 32767) stops with a clear error.
@@ -24,7 +24,9 @@ from slamcore.rng import seed_key
 SHADERS = Path(__file__).with_name("shaders")
 DEVICE_DTYPE = {"f": np.float32, "i32": np.int32, "i64": np.int32}
 ID_STRIDE = 65536  # as the reference's FB4
-BLOCK_SHADERS = {"FB1": "predict.glsl", "FB4": "initialize.glsl"}
+BLOCK_SHADERS = {"FB1": "predict.glsl", "association": "associate.glsl", "FB2": "proposal.glsl",
+                 "FB3": "estimate.glsl", "FB4": "initialize.glsl"}
+MEASUREMENT_BLOCKS = ("association", "FB2", "FB3", "FB4")
 MAX_GROUPS = 65535  # per dispatch dimension; larger dispatches fail silently
 _CONTEXT: list[Any] = []
 
@@ -38,6 +40,17 @@ def context():
     return _CONTEXT[0]
 
 
+def source(name: str) -> str:
+    """A shader's text with its `#include "file"` lines replaced by those files (GLSL has no includes)."""
+    out = []
+    for line in (SHADERS / name).read_text().splitlines():
+        if line.startswith("#include "):
+            out.append(source(line.split('"')[1]))
+        else:
+            out.append(line)
+    return "\n".join(out) + "\n"
+
+
 def defines(spec: FilterSpec, wg: int) -> str:
     meas, motion = spec.measurement, spec.motion
     rb = meas if isinstance(meas, RangeBearing) else RangeBearing()
@@ -48,7 +61,11 @@ def defines(spec: FilterSpec, wg: int) -> str:
          "TRACK_WIDTH": getattr(motion, "track_width", 1.0), "WHEELBASE": getattr(motion, "wheelbase", 1.0),
          "ENC_OFFSET": getattr(motion, "encoder_offset", 0.0), "OX": rb.offset[0], "OY": rb.offset[1],
          "YAW": rb.offset[2], "Q0": q0, "Q1": q1, "ASSOC_ML": int(spec.association == "ml"),
-         "EXIST_INIT": spec.existence_initial}
+         "EXIST_INIT": spec.existence_initial, "EXIST_MISS": spec.existence_miss,
+         "LOG_P0": float(np.log(spec.new_landmark_p)), "HAS_GATE": int(spec.gate_chi2 is not None),
+         "GATE_CHI2": float(spec.gate_chi2 or 0.0), "DESC_GATE": float(spec.descriptor_gate or 0.0),
+         "MAX_RANGE2": rb.max_range**2, "MIN_RANGE2": rb.min_range**2, "LIMITED_FOV": int(rb.fov_deg < 360),
+         "COS_HALF_FOV": float(np.cos(np.deg2rad(rb.fov_deg) / 2))}
 
     def lit(v: Any) -> str:
         return f"{float(v)!r}" if isinstance(v, (float, np.floating)) else str(int(v))
@@ -57,7 +74,7 @@ def defines(spec: FilterSpec, wg: int) -> str:
 
 
 class OpenGLBackend(Backend):
-    """FB1 and FB4 as OpenGL 4.3 compute shaders (float32)."""
+    """FB1-FB4 and association as OpenGL 4.3 compute shaders (float32), for range-bearing point landmarks."""
 
     name = "opengl"
     blocks = frozenset(BLOCK_SHADERS)
@@ -75,7 +92,7 @@ class OpenGLBackend(Backend):
         mode = self.options.get("mode", "compute")
         if mode != "compute":
             return f"mode '{mode}' is not built yet (use mode: compute)"
-        if block == "FB4" and not isinstance(spec.measurement, RangeBearing):
+        if block in MEASUREMENT_BLOCKS and not isinstance(spec.measurement, RangeBearing):
             return f"the {spec.measurement.model} measurement model has no shaders yet"
         return None
 
@@ -89,7 +106,7 @@ class OpenGLBackend(Backend):
             raise RunError(f"opengl: {self.M} particles need {self.groups} work groups of {self.wg}, more than a "
                            f"dispatch allows ({MAX_GROUPS}); raise backends.options.opengl.work_group")
         head = "#version 430\n" + defines(spec, self.wg) + (SHADERS / "common.glsl").read_text()
-        self.programs = {b: self.ctx.compute_shader(head + (SHADERS / f).read_text()) for b, f in BLOCK_SHADERS.items()}
+        self.programs = {b: self.ctx.compute_shader(head + source(f)) for b, f in BLOCK_SHADERS.items()}
         self.key = seed_key(spec.seed)
         self.dims = dict(state.dims)
         self.buf = {f.name: self._alloc(f.name, self.dims) for f in SCHEMA if f.lifetime == "persistent"}
@@ -110,6 +127,7 @@ class OpenGLBackend(Backend):
 
     def begin_step(self, inputs: StepInputs) -> None:
         self.dims["K"] = inputs.K
+        self.sent = None
         need = max(self.M * inputs.K, 1) * 4
         if self.buf["assoc"].size < need:
             self.buf["assoc"].orphan(need)
@@ -150,7 +168,55 @@ class OpenGLBackend(Backend):
         self.launches += 1
 
     def run(self, block: str, inputs: StepInputs) -> dict[str, Any]:
-        return self._predict(inputs) if block == "FB1" else self._initialize(inputs)
+        return getattr(self, "_" + {"FB1": "predict", "association": "associate", "FB2": "propose",
+                                    "FB3": "estimate", "FB4": "initialize"}[block])(inputs)
+
+    def _observations(self, inp: StepInputs) -> None:
+        """Send the step's observations (and ids, descriptors) once, when the first block that needs them runs."""
+        if getattr(self, "sent", None) == inp.step:
+            return
+        K = inp.K
+        self.z = self._input(np.asarray(inp.z, np.float32).reshape(K, 2))
+        ids = np.full(K if self.spec.association == "known" else 0, -1, np.int32)
+        if ids.size and inp.ids is not None:
+            raw = np.asarray(inp.ids, np.int64)
+            _, first = np.unique(raw, return_index=True)  # repeated ids after the first are ignored
+            ok = raw[first] >= 0
+            ids[first[ok]] = raw[first[ok]].astype(np.int32)
+        self.ids = self._input(ids)
+        use_desc = self.spec.desc_dim and inp.desc is not None
+        self.desc = self._input(np.asarray(inp.desc, np.float32).reshape(K) if use_desc else np.zeros(0, np.float32))
+        self.sent = inp.step
+
+    def _associate(self, inp: StepInputs) -> dict:
+        if inp.K == 0:
+            return {}
+        if self.spec.association == "known" and inp.ids is None:
+            raise RunError("observations carry no landmark ids; set filter.association.method: ml")
+        self._observations(inp)
+        b = self.buf
+        self._dispatch("association", [b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"], b["lm_id"],
+                                       b["lm_desc"], b["assoc"], self.z, self.ids, self.desc], K=inp.K)
+        return {}
+
+    def _propose(self, inp: StepInputs) -> dict:
+        if inp.K == 0:
+            return {}
+        self._observations(inp)
+        b = self.buf
+        self._dispatch("FB2", [b["pose"], b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"], b["assoc"],
+                               self.z], K=inp.K, step=inp.step & 0xFFFFFFFF, k0=self.key[0], k1=self.key[1])
+        return {}
+
+    def _estimate(self, inp: StepInputs) -> dict:
+        self._observations(inp)
+        self.counters.write(np.zeros(4, np.int32).tobytes())
+        b = self.buf
+        self._dispatch("FB3", [b["pose"], b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"], b["lm_id"],
+                               b["lm_exist"], b["lm_count"], b["assoc"], b["log_weight"], self.z, self.counters],
+                       K=inp.K)
+        self.io_bytes += 32
+        return {"removed": int(np.frombuffer(self.counters.read(), np.int32)[0])}
 
     def _predict(self, inp: StepInputs) -> dict:
         u = np.asarray(inp.controls, np.float64).reshape(-1, 3)
@@ -172,15 +238,11 @@ class OpenGLBackend(Backend):
         if self.spec.association == "ml" and inp.step * ID_STRIDE + K > np.iinfo(np.int32).max:
             raise RunError(f"opengl: landmark ids of step {inp.step} pass 2^31 (int32 in GLSL); run FB4 on another "
                            "backend for runs this long")
-        ids = np.full(K, -1, np.int32)
-        if inp.ids is not None and self.spec.association == "known":
-            ids = np.asarray(inp.ids, np.int64).astype(np.int32)
-        desc = np.zeros(K, np.float32) if inp.desc is None else np.asarray(inp.desc, np.float32).reshape(K)
+        self._observations(inp)
         self.counters.write(np.array([0, 0, np.iinfo(np.int32).max, 0], np.int32).tobytes())
         b = self.buf
         self._dispatch("FB4", [b["pose"], b["lm_mean"], b["lm_cov"], b["lm_id"], b["lm_exist"], b["lm_count"],
-                               b["lm_desc"], b["assoc"], self._input(np.asarray(inp.z, np.float32).reshape(K, 2)),
-                               self._input(ids), self._input(desc), self.counters],
+                               b["lm_desc"], b["assoc"], self.z, self.ids, self.desc, self.counters],
                        K=K, id_base=int(inp.step * ID_STRIDE))
         c = np.frombuffer(self.counters.read(), np.int32)
         self.io_bytes += 32

@@ -36,3 +36,48 @@ vec4 box_muller(vec4 u) {
 vec4 normals(uint particle, uint draw, uint block, uint step, uint k0, uint k1) {
     return box_muller(to_uniform(philox(uvec4(particle, draw, block, step), k0, k1)));
 }
+
+const float LOG_2PI_SQ = 3.67575413281869;
+#define IGNORED (-2)
+#define GATED (-3)
+
+float inv_sym2(float a, float b, float d, out float i00, out float i01, out float i11) {
+    float det = a * d - b * b, inv = 1.0 / det;
+    i00 = d * inv; i01 = -b * inv; i11 = a * inv;
+    return det;
+}
+
+float loglik2(float n0, float n1, float a, float b, float d) {
+    float i00, i01, i11;
+    float det = inv_sym2(a, b, d, i00, i01, i11);
+    return -0.5 * (n0 * n0 * i00 + 2.0 * n0 * n1 * i01 + n1 * n1 * i11) - 0.5 * (LOG_2PI_SQ + log(det));
+}
+
+// range-bearing prediction and Jacobians (slamcore.models.range_bearing.RangeBearing.terms)
+void rb_terms(float x, float y, float th, float lx, float ly, out float zr, out float zb, out float Hm[4],
+              out float Hs[6]) {
+    float c = cos(th), s = sin(th);
+    float dpx = -OX * s - OY * c, dpy = OX * c - OY * s;
+    float dx = lx - (x + OX * c - OY * s), dy = ly - (y + OX * s + OY * c);
+    float q = max(dx * dx + dy * dy, 1e-18), r = sqrt(q);
+    Hm[0] = dx / r; Hm[1] = dy / r; Hm[2] = -dy / q; Hm[3] = dx / q;
+    zr = r;
+    zb = wrap(atan(dy, dx) - th - YAW);
+    Hs[0] = -Hm[0]; Hs[1] = -Hm[1]; Hs[2] = -(Hm[0] * dpx + Hm[1] * dpy);
+    Hs[3] = -Hm[2]; Hs[4] = -Hm[3]; Hs[5] = -(Hm[2] * dpx + Hm[3] * dpy) - 1.0;
+}
+
+void quad2(float H[4], float p, float q, float r, out float o0, out float o1, out float o2) {
+    float t00 = H[0] * p + H[1] * q, t01 = H[0] * q + H[1] * r;
+    float t10 = H[2] * p + H[3] * q, t11 = H[2] * q + H[3] * r;
+    o0 = t00 * H[0] + t01 * H[1]; o1 = t00 * H[2] + t01 * H[3]; o2 = t10 * H[2] + t11 * H[3];
+}
+
+void quad23(float H[6], float R[6], out float o0, out float o1, out float o2) {
+    float u0 = H[0] * R[0] + H[1] * R[1] + H[2] * R[2], u1 = H[0] * R[1] + H[1] * R[3] + H[2] * R[4];
+    float u2 = H[0] * R[2] + H[1] * R[4] + H[2] * R[5];
+    float v0 = H[3] * R[0] + H[4] * R[1] + H[5] * R[2], v1 = H[3] * R[1] + H[4] * R[3] + H[5] * R[4];
+    float v2 = H[3] * R[2] + H[4] * R[4] + H[5] * R[5];
+    o0 = u0 * H[0] + u1 * H[1] + u2 * H[2]; o1 = u0 * H[3] + u1 * H[4] + u2 * H[5];
+    o2 = v0 * H[3] + v1 * H[4] + v2 * H[5];
+}
