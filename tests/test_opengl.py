@@ -1,6 +1,6 @@
-"""The OpenGL backend's compute shaders on Mesa llvmpipe: conformance of the blocks it has (FB1-FB4, association),
-the design card's mix (FB4 on OpenGL, the rest on OpenCL) and every single-block swap both ways, in lockstep with
-the reference (FB5 stays on numpy: it has no shader yet)."""
+"""The OpenGL backend's compute shaders on Mesa llvmpipe: conformance of every block, the design card's mix (FB4 on
+OpenGL, the rest on OpenCL) and every single-block swap both ways in lockstep with the reference, FB5's reductions
+at 2^18 particles, and a whole run."""
 
 import os
 
@@ -26,7 +26,7 @@ def test_conformance_of_the_compute_shaders():
     assert_conforms("opengl")
 
 
-GL_BLOCKS = [b for b in BLOCK_NAMES if b != "FB5"]
+GL_BLOCKS = list(BLOCK_NAMES)
 MIXES = {
     "FB4 opengl, the rest opencl": {"FB4": "opengl", **{b: "opencl" for b in BLOCK_NAMES if b != "FB4"}},
     **{f"{b} opengl": {b: "opengl"} for b in GL_BLOCKS},
@@ -46,3 +46,40 @@ def test_a_mode_that_is_not_built_is_refused(cli):
     r = cli("run", "configs/sim.yaml", "--set", "backends.FB4=opengl", "--set", "backends.options.opengl.mode=fragment",
             "--set", "source.steps=3")
     assert r.returncode == 2 and "mode 'fragment' is not built yet" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_weights_neff_and_resampling_at_2_to_the_18_particles():
+    import numpy as np
+
+    from slamcore import rng
+    from slamcore.backend import FilterSpec
+    from slamcore.blocks import StepInputs
+    from slamcore.models import DiffDrive, RangeBearing
+    from slamcore.reference.resample import ancestors, effective_sample_size, normalize
+    from slamcore.state import ParticleSet
+
+    M = 2**18
+    spec = FilterSpec(particles=M, capacity=1, motion=DiffDrive(), measurement=RangeBearing(),
+                      resampling_threshold=1.0)
+    st = ParticleSet(M, 1)
+    b = OpenGLBackend({})
+    b.bind(spec, st)
+    lw = np.random.default_rng(2).normal(0, 8, M).astype(np.float32).astype(np.float64)
+    b.upload("log_weight", lw)
+    inp = StepInputs(3, 0.0, np.zeros((0, 3)), np.zeros((0, 2)))
+    b.begin_step(inp)
+    out = b.run("FB5", inp)
+    w = np.exp(normalize(lw))
+    assert out["resampled"] and abs(out["neff"] / effective_sample_size(w) - 1) < 1e-4
+    u = rng.uniforms(0, 3, "FB5", np.zeros(1, np.uint32))[:, 0]
+    assert np.mean(b.download("ancestor") == ancestors("systematic", w, u)) > 0.999
+
+
+def test_a_whole_simulator_run_on_opengl_beats_dead_reckoning(cli, tmp_path):
+    import json
+
+    r = cli("run", "configs/sim.yaml", "--out", str(tmp_path), "--set", "backends.default=opengl",
+            "--set", "output.plot=false", "--set", "output.mcap=false")
+    assert r.returncode == 0, r.stderr
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["backends"]["FB5"] == "opengl" and s["ate_rmse_m"] < 0.25 * s["dead_reckoning_ate_rmse_m"]

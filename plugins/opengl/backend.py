@@ -1,8 +1,9 @@
 """The `opengl` backend: blocks as GLSL compute shaders (shaders/*.glsl) through moderngl, headless on EGL.
 
 `mode: compute` (OpenGL 4.3 compute shaders and shader storage buffers, the particle state resident in buffers
-between blocks and steps) runs FB1-FB4 and association so far; FB5 (its reductions and scans) goes to another
-backend (`backends.FB4: opengl` with `backends.default: opencl` is the design card's mix). `mode: fragment`, the paper's
+between blocks and steps) runs every block (FB1-FB5, association) for range-bearing point landmarks;
+`backends.FB4: opengl` with `backends.default: opencl` is the design card's mix. FB5's cumulative weights are
+scanned in double precision (GLSL has doubles but no 64-bit integers). `mode: fragment`, the paper's
 texture pipeline, is not built yet and is refused with that reason. Fields live in storage buffers laid out as the
 OpenCL backend's (particle fastest), float32 and int32: landmark ids are int32 in GLSL (no 64-bit integers without
 an extension), so a run whose ids pass 2^31 (unknown association past step 32767) stops with a clear error.
@@ -17,7 +18,18 @@ from typing import Any
 
 import numpy as np
 
-from slamcore import FIELDS, SCHEMA, Availability, Backend, FilterSpec, ParticleSet, RunError, StepInputs, hookimpl
+from slamcore import (
+    FIELDS,
+    PERSISTENT,
+    SCHEMA,
+    Availability,
+    Backend,
+    FilterSpec,
+    ParticleSet,
+    RunError,
+    StepInputs,
+    hookimpl,
+)
 from slamcore.models import Ackermann, DiffDrive, RangeBearing, Unicycle
 from slamcore.rng import seed_key
 
@@ -26,6 +38,8 @@ DEVICE_DTYPE = {"f": np.float32, "i32": np.int32, "i64": np.int32}
 ID_STRIDE = 65536  # as the reference's FB4
 BLOCK_SHADERS = {"FB1": "predict.glsl", "association": "associate.glsl", "FB2": "proposal.glsl",
                  "FB3": "estimate.glsl", "FB4": "initialize.glsl"}
+REDUCE_WG = 256  # invocations a group of FB5's reductions and scans
+SCHEMES = {"systematic": 0, "stratified": 1, "multinomial": 2}
 MEASUREMENT_BLOCKS = ("association", "FB2", "FB3", "FB4")
 MAX_GROUPS = 65535  # per dispatch dimension; larger dispatches fail silently
 _CONTEXT: list[Any] = []
@@ -74,10 +88,10 @@ def defines(spec: FilterSpec, wg: int) -> str:
 
 
 class OpenGLBackend(Backend):
-    """FB1-FB4 and association as OpenGL 4.3 compute shaders (float32), for range-bearing point landmarks."""
+    """FB1-FB5 and association as OpenGL 4.3 compute shaders (float32), for range-bearing point landmarks."""
 
     name = "opengl"
-    blocks = frozenset(BLOCK_SHADERS)
+    blocks = frozenset([*BLOCK_SHADERS, "FB5"])
     description = "GLSL compute shaders through moderngl (EGL), float32"
 
     @classmethod
@@ -107,9 +121,25 @@ class OpenGLBackend(Backend):
                            f"dispatch allows ({MAX_GROUPS}); raise backends.options.opengl.work_group")
         head = "#version 430\n" + defines(spec, self.wg) + (SHADERS / "common.glsl").read_text()
         self.programs = {b: self.ctx.compute_shader(head + source(f)) for b, f in BLOCK_SHADERS.items()}
+        # FB5: the reductions, scans and ancestors in work-groups of REDUCE_WG, one program a stage
+        rhead = "#version 430\n" + defines(spec, REDUCE_WG) + (SHADERS / "common.glsl").read_text()
+        self.stages = [self.ctx.compute_shader(f"{rhead}#define STAGE {k}\n{source('resample.glsl')}")
+                       for k in range(11)]
+        ghead = "#version 430\n" + defines(spec, self.wg) + (SHADERS / "common.glsl").read_text()
+        self.gathers = {t: self.ctx.compute_shader(f"{ghead}#define T {t}\n{source('gather.glsl')}")
+                        for t in ("float", "int")}
+        self.rgroups = min(-(-self.M // REDUCE_WG), 1024)
+        self.sgroups = -(-self.M // REDUCE_WG)
+        self.partials = self.ctx.buffer(reserve=4 * 2 * self.rgroups)
+        self.stats = self.ctx.buffer(reserve=4 * 8)
+        self.q = self.ctx.buffer(reserve=8 * self.M)
+        self.q2 = self.ctx.buffer(reserve=8 * self.M)
+        self.tot = self.ctx.buffer(reserve=8 * self.sgroups)
+        self.scratch: dict[str, Any] = {}
         self.key = seed_key(spec.seed)
         self.dims = dict(state.dims)
-        self.buf = {f.name: self._alloc(f.name, self.dims) for f in SCHEMA if f.lifetime == "persistent"}
+        self.buf = {f.name: self._alloc(f.name, self.dims) for f in SCHEMA
+                    if f.lifetime == "persistent" or f.name == "ancestor"}
         self.buf["assoc"] = self._alloc("assoc", {**self.dims, "K": 1})
         self.counters = self.ctx.buffer(reserve=16)
         self.io_bytes = 0
@@ -169,7 +199,64 @@ class OpenGLBackend(Backend):
 
     def run(self, block: str, inputs: StepInputs) -> dict[str, Any]:
         return getattr(self, "_" + {"FB1": "predict", "association": "associate", "FB2": "propose",
-                                    "FB3": "estimate", "FB4": "initialize"}[block])(inputs)
+                                    "FB3": "estimate", "FB4": "initialize", "FB5": "resample"}[block])(inputs)
+
+    def _stage(self, k: int, dispatch: int, **uniforms) -> None:
+        prog = self.stages[k]
+        for i, b in enumerate([self.buf["log_weight"], self.partials, self.stats, self.q, self.tot,
+                               self.buf["ancestor"], self.q2]):
+            b.bind_to_storage_buffer(i)
+        for name, v in uniforms.items():
+            if name in prog:
+                prog[name].value = v
+        prog.run(dispatch)
+        self.launches += 1
+
+    def _scan(self, second: int) -> None:
+        """Inclusive scan of q (second=0) or q2 (second=1), in double precision."""
+        g = self.sgroups
+        self._stage(4, g, n=self.M, sums=second)
+        self._stage(5, 1, groups=g)
+        self._stage(6, g, n=self.M, sums=second)
+
+    def _resample(self, inp: StepInputs) -> dict:
+        M, rg = self.M, self.rgroups
+        self._stage(0, rg, n=M)
+        self._stage(2, 1, groups=rg, sums=0)
+        self._stage(1, rg, n=M)
+        self._stage(2, 1, groups=rg, sums=1)
+        self._stage(3, -(-M // REDUCE_WG))
+        neff = float(np.frombuffer(self.stats.read(), np.float32)[4])
+        self.io_bytes += 32
+        if neff >= self.spec.resampling_threshold * M:
+            return {"neff": neff, "resampled": False}
+        rng_args = {"step": inp.step & 0xFFFFFFFF, "k0": self.key[0], "k1": self.key[1]}
+        groups = -(-M // REDUCE_WG)
+        if self.spec.resampling == "residual":
+            self._stage(8, groups)
+            self._scan(1)
+            self._scan(0)
+            self._stage(9, groups, **rng_args)
+        else:
+            self._scan(0)
+            self._stage(7, groups, scheme=SCHEMES[self.spec.resampling], **rng_args)
+        for name in PERSISTENT:
+            f = FIELDS[name]
+            R = int(np.prod(f.resolve(self.dims)[1:]))
+            if R == 0 or name == "log_weight":
+                continue
+            if name not in self.scratch:
+                self.scratch[name] = self._alloc(name, self.dims)
+            prog = self.gathers["float" if f.dtype == "f" else "int"]
+            self.buf[name].bind_to_storage_buffer(0)
+            self.scratch[name].bind_to_storage_buffer(1)
+            self.buf["ancestor"].bind_to_storage_buffer(2)
+            prog["R"].value = R
+            prog.run(self.groups)
+            self.launches += 1
+            self.buf[name], self.scratch[name] = self.scratch[name], self.buf[name]
+        self._stage(10, groups, fill_value=float(-np.log(M)))
+        return {"neff": neff, "resampled": True}
 
     def _observations(self, inp: StepInputs) -> None:
         """Send the step's observations (and ids, descriptors) once, when the first block that needs them runs."""
