@@ -4,7 +4,7 @@ The public API that backends, sources and sensors build on.
 """
 
 from slamcore import rng
-from slamcore.backend import Availability, Backend, FilterSpec
+from slamcore.backend import Availability, Backend, FilterSpec, first_ids, map_full_error, model_constants
 from slamcore.blocks import BLOCK_NAMES, BLOCKS, PIPELINE, Block, StepInputs
 from slamcore.errors import ConfigError, RunError, SlamcoreError
 from slamcore.hookspecs import hookimpl
@@ -15,5 +15,5 @@ __version__ = "0.1.0"
 __all__ = [
     "BLOCKS", "BLOCK_NAMES", "FIELDS", "FREE", "IGNORED", "NEW", "PERSISTENT", "PIPELINE", "SCHEMA",
     "Availability", "Backend", "Block", "ConfigError", "FilterSpec", "ParticleSet", "RunError", "SlamcoreError",
-    "StepInputs", "hookimpl", "rng",
+    "StepInputs", "first_ids", "hookimpl", "map_full_error", "model_constants", "rng",
 ]

@@ -13,6 +13,7 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 
 from slamcore.blocks import StepInputs
+from slamcore.errors import RunError
 from slamcore.models import MeasurementModel, MotionModel
 from slamcore.state import ParticleSet
 
@@ -55,6 +56,52 @@ class FilterSpec:
     @property
     def desc_dim(self) -> int:
         return 0 if self.descriptor_gate is None else 1
+
+
+def model_constants(spec: FilterSpec) -> dict[str, int | float]:
+    """The run's constants a device backend compiles in (OpenCL -D macros, GLSL #defines): sizes, the motion
+    model's parameters (MOTION 1 diff_drive, 2 unicycle, 3 ackermann), the range-bearing model's (a default one for
+    other models, whose blocks such a backend refuses), association and existence settings."""
+    from slamcore.models import Ackermann, DiffDrive, RangeBearing, Unicycle
+
+    meas, motion = spec.measurement, spec.motion
+    rb = meas if isinstance(meas, RangeBearing) else RangeBearing()
+    q0, q1 = np.diag(rb.Q)
+    return {
+        "M": spec.particles, "L": spec.capacity, "E": spec.desc_dim,
+        "MOTION": {DiffDrive: 1, Unicycle: 2, Ackermann: 3}[type(motion)],
+        "SCALE0": float(motion.scale[0]), "SCALE1": float(motion.scale[1]),
+        "TRACK_WIDTH": float(getattr(motion, "track_width", 1.0)),
+        "WHEELBASE": float(getattr(motion, "wheelbase", 1.0)),
+        "ENC_OFFSET": float(getattr(motion, "encoder_offset", 0.0)),
+        "OX": float(rb.offset[0]), "OY": float(rb.offset[1]), "YAW": float(rb.offset[2]),
+        "Q0": float(q0), "Q1": float(q1),
+        "MAX_RANGE2": float(rb.max_range**2), "MIN_RANGE2": float(rb.min_range**2),
+        "LIMITED_FOV": int(rb.fov_deg < 360),
+        "COS_HALF_FOV": float(np.cos(np.deg2rad(rb.fov_deg) / 2)),
+        "ASSOC_ML": int(spec.association == "ml"), "LOG_P0": float(np.log(spec.new_landmark_p)),
+        "HAS_GATE": int(spec.gate_chi2 is not None), "GATE_CHI2": float(spec.gate_chi2 or 0.0),
+        "DESC_GATE": float(spec.descriptor_gate or 0.0),
+        "EXIST_INIT": spec.existence_initial, "EXIST_MISS": spec.existence_miss,
+    }
+
+
+def first_ids(ids: np.ndarray | None, K: int) -> np.ndarray:
+    """Known-id association's ids as a device kernel takes them: (K,) int64, -1 where an id repeats an earlier one
+    or is negative (those observations are ignored, as the reference does)."""
+    out = np.full(K, -1, np.int64)
+    if ids is not None and K:
+        raw = np.asarray(ids, np.int64)
+        _, first = np.unique(raw, return_index=True)
+        out[first] = np.where(raw[first] >= 0, raw[first], -1)
+    return out
+
+
+def map_full_error(step: int, particle: int, capacity: int) -> RunError:
+    """The error of FB4 under `filter.map_full: error` when a particle's map has no room for a new landmark."""
+    return RunError(f"map full at step {step}: particle {particle} has {capacity} landmarks "
+                    f"(filter.map_capacity={capacity}); raise filter.map_capacity or set filter.map_full: "
+                    "drop_least_seen")
 
 
 class Backend:

@@ -29,9 +29,12 @@ from slamcore import (
     ParticleSet,
     RunError,
     StepInputs,
+    first_ids,
     hookimpl,
+    map_full_error,
+    model_constants,
 )
-from slamcore.models import Ackermann, DiffDrive, RangeBearing, Unicycle, wrap_angle
+from slamcore.models import RangeBearing, wrap_angle
 from slamcore.rng import seed_key
 
 KERNELS = Path(__file__).with_name("kernels")
@@ -46,31 +49,12 @@ _PROGRAMS: dict[tuple, Any] = {}  # (device, build options) -> (context, queue, 
 
 
 def build_options(spec: FilterSpec) -> list[str]:
-    """The -D macros of a run: sizes and model constants."""
-    meas, motion = spec.measurement, spec.motion
-    d = {"M": spec.particles, "L": spec.capacity, "E": spec.desc_dim}
-    d["MOTION"] = {DiffDrive: 1, Unicycle: 2, Ackermann: 3}[type(motion)]
-    d["SCALE0"], d["SCALE1"] = motion.scale
-    d["TRACK_WIDTH"] = getattr(motion, "track_width", 1.0)
-    d["WHEELBASE"] = getattr(motion, "wheelbase", 1.0)
-    d["ENC_OFFSET"] = getattr(motion, "encoder_offset", 0.0)
-    rb = meas if isinstance(meas, RangeBearing) else RangeBearing()  # FB1 and FB5 alone run with other models
-    d["OX"], d["OY"], d["YAW"] = rb.offset
-    d["Q0"], d["Q1"] = np.diag(rb.Q)
-    d["MAX_RANGE2"], d["MIN_RANGE2"] = rb.max_range**2, rb.min_range**2
-    d["LIMITED_FOV"] = int(rb.fov_deg < 360)
-    d["COS_HALF_FOV"] = np.cos(np.deg2rad(rb.fov_deg) / 2)
-    d["ASSOC_ML"] = int(spec.association == "ml")
-    d["LOG_P0"] = np.log(spec.new_landmark_p)
-    d["HAS_GATE"] = int(spec.gate_chi2 is not None)
-    d["GATE_CHI2"] = spec.gate_chi2 or 0.0
-    d["DESC_GATE"] = spec.descriptor_gate or 0.0
-    d["EXIST_INIT"], d["EXIST_MISS"] = spec.existence_initial, spec.existence_miss
+    """The -D macros of a run: slamcore's model constants."""
 
     def lit(v: Any) -> str:
-        return repr(float(v)) + "f" if isinstance(v, (float, np.floating)) else str(int(v))
+        return repr(float(v)) + "f" if isinstance(v, float) else str(int(v))
 
-    return [f"-D{k}={lit(v)}" for k, v in d.items()]
+    return [f"-D{k}={lit(v)}" for k, v in model_constants(spec).items()]
 
 
 class OpenCLBackend(Backend):
@@ -197,12 +181,7 @@ class OpenCLBackend(Backend):
     def _send_inputs(self, inp: StepInputs) -> None:
         K = inp.K
         self.z = self._array(np.asarray(inp.z, np.float32).reshape(K, 2))
-        ids = np.full(K if self.spec.association == "known" else 0, -1, np.int64)
-        if ids.size and inp.ids is not None:
-            raw = np.asarray(inp.ids, np.int64)
-            _, first = np.unique(raw, return_index=True)  # repeated ids after the first are ignored
-            ids[first] = raw[first]
-            ids[ids < 0] = -1
+        ids = first_ids(inp.ids, K if self.spec.association == "known" else 0)
         self.ids = self._array(ids)
         use_desc = self.spec.desc_dim and inp.desc is not None
         self.desc = self._array(np.asarray(inp.desc, np.float32).reshape(K) if use_desc else np.zeros(0, np.float32))
@@ -292,10 +271,7 @@ class OpenCLBackend(Backend):
         c = self._read_counters()
         drops = int(c[1])
         if drops and self.spec.map_full == "error":
-            L = self.spec.capacity
-            raise RunError(f"map full at step {inp.step}: particle {int(c[2])} has {L} landmarks "
-                           f"(filter.map_capacity={L}); raise filter.map_capacity or set filter.map_full: "
-                           "drop_least_seen")
+            raise map_full_error(inp.step, int(c[2]), self.spec.capacity)
         return {"map_drops": drops}
 
     def _resample(self, inp: StepInputs) -> dict:

@@ -28,9 +28,12 @@ from slamcore import (
     ParticleSet,
     RunError,
     StepInputs,
+    first_ids,
     hookimpl,
+    map_full_error,
+    model_constants,
 )
-from slamcore.models import Ackermann, DiffDrive, RangeBearing, Unicycle
+from slamcore.models import RangeBearing
 from slamcore.rng import seed_key
 
 SHADERS = Path(__file__).with_name("shaders")
@@ -66,25 +69,10 @@ def source(name: str) -> str:
 
 
 def defines(spec: FilterSpec, wg: int) -> str:
-    meas, motion = spec.measurement, spec.motion
-    rb = meas if isinstance(meas, RangeBearing) else RangeBearing()
-    q0, q1 = np.diag(rb.Q)
-    d = {"M": spec.particles, "L": spec.capacity, "E": spec.desc_dim, "WG": wg,
-         "MOTION": {DiffDrive: 1, Unicycle: 2, Ackermann: 3}[type(motion)],
-         "SCALE0": motion.scale[0], "SCALE1": motion.scale[1],
-         "TRACK_WIDTH": getattr(motion, "track_width", 1.0), "WHEELBASE": getattr(motion, "wheelbase", 1.0),
-         "ENC_OFFSET": getattr(motion, "encoder_offset", 0.0), "OX": rb.offset[0], "OY": rb.offset[1],
-         "YAW": rb.offset[2], "Q0": q0, "Q1": q1, "ASSOC_ML": int(spec.association == "ml"),
-         "EXIST_INIT": spec.existence_initial, "EXIST_MISS": spec.existence_miss,
-         "LOG_P0": float(np.log(spec.new_landmark_p)), "HAS_GATE": int(spec.gate_chi2 is not None),
-         "GATE_CHI2": float(spec.gate_chi2 or 0.0), "DESC_GATE": float(spec.descriptor_gate or 0.0),
-         "MAX_RANGE2": rb.max_range**2, "MIN_RANGE2": rb.min_range**2, "LIMITED_FOV": int(rb.fov_deg < 360),
-         "COS_HALF_FOV": float(np.cos(np.deg2rad(rb.fov_deg) / 2))}
-
-    def lit(v: Any) -> str:
-        return f"{float(v)!r}" if isinstance(v, (float, np.floating)) else str(int(v))
-
-    return "".join(f"#define {k} {lit(v)}\n" for k, v in d.items())
+    """The #define lines of a run: slamcore's model constants and the work-group size."""
+    d = {**model_constants(spec), "WG": wg}
+    return "".join(f"#define {k} {float(v)!r}\n" if isinstance(v, float) else f"#define {k} {int(v)}\n"
+                   for k, v in d.items())
 
 
 class OpenGLBackend(Backend):
@@ -264,12 +252,7 @@ class OpenGLBackend(Backend):
             return
         K = inp.K
         self.z = self._input(np.asarray(inp.z, np.float32).reshape(K, 2))
-        ids = np.full(K if self.spec.association == "known" else 0, -1, np.int32)
-        if ids.size and inp.ids is not None:
-            raw = np.asarray(inp.ids, np.int64)
-            _, first = np.unique(raw, return_index=True)  # repeated ids after the first are ignored
-            ok = raw[first] >= 0
-            ids[first[ok]] = raw[first[ok]].astype(np.int32)
+        ids = first_ids(inp.ids, K if self.spec.association == "known" else 0).astype(np.int32)
         self.ids = self._input(ids)
         use_desc = self.spec.desc_dim and inp.desc is not None
         self.desc = self._input(np.asarray(inp.desc, np.float32).reshape(K) if use_desc else np.zeros(0, np.float32))
@@ -335,10 +318,7 @@ class OpenGLBackend(Backend):
         self.io_bytes += 32
         drops = int(c[1])
         if drops and self.spec.map_full == "error":
-            L = self.spec.capacity
-            raise RunError(f"map full at step {inp.step}: particle {int(c[2])} has {L} landmarks "
-                           f"(filter.map_capacity={L}); raise filter.map_capacity or set filter.map_full: "
-                           "drop_least_seen")
+            raise map_full_error(inp.step, int(c[2]), self.spec.capacity)
         return {"map_drops": drops}
 
     def finish(self) -> None:

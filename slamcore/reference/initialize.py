@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from slamcore.backend import FilterSpec
+from slamcore.backend import FilterSpec, map_full_error
 from slamcore.blocks import StepInputs
-from slamcore.errors import RunError
 from slamcore.state import FREE, NEW, ParticleSet
 
 ID_STRIDE = 65536  # unknown-id landmarks get id step * ID_STRIDE + k
@@ -43,11 +42,7 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
     over = rank >= free[m_idx]
     drops = int(over.sum())
     if drops and spec.map_full == "error":
-        m = int(m_idx[over][0])
-        raise RunError(
-            f"map full at step {inp.step}: particle {m} has {L} landmarks (filter.map_capacity={L}); "
-            "raise filter.map_capacity or set filter.map_full: drop_least_seen"
-        )
+        raise map_full_error(inp.step, int(m_idx[over][0]), L)
     keep = rank < L
     m_idx, k_idx, rank = m_idx[keep], k_idx[keep], rank[keep]
     slot = choose_slots(st["lm_id"], st["lm_exist"], m_idx, rank)
