@@ -155,14 +155,26 @@ def cmd_bench(args) -> int:
     from slamcore.bench import bench, format_table, records
     from slamcore.config import apply_override, load_raw
 
-    base = load_raw(args.config)
-    for assignment in args.set:
-        apply_override(base, assignment)
-    cells = bench(args.backends, args.particles, args.steps, args.repeats, base)
-    print(format_table(cells, args.repeats))
-    if args.json:
-        Path(args.json).write_text(json.dumps(records(cells), indent=1) + "\n")
-        print(f"records written to {args.json}")
+    if args.from_json:  # plot saved records, run nothing
+        recs = [r for f in args.from_json for r in json.loads(Path(f).read_text())]
+    else:
+        base = load_raw(args.config)
+        for assignment in args.set:
+            apply_override(base, assignment)
+        cells = bench(args.backends, args.particles, args.steps, args.repeats, base)
+        print(format_table(cells, args.repeats))
+        recs = records(cells)
+        if args.json:
+            Path(args.json).write_text(json.dumps(recs, indent=1) + "\n")
+            print(f"records written to {args.json}")
+    if args.plot:
+        from slamcore.plot import plot_bench
+
+        baseline = args.baseline or recs[0]["backend"]
+        if baseline not in {r["backend"] for r in recs}:
+            raise ConfigError(f"--baseline {baseline}: no records of that backend")
+        plot_bench(args.plot, recs, baseline)
+        print(f"plot written to {args.plot}")
     return EXIT_OK
 
 
@@ -286,6 +298,10 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--config", help="base YAML config (default: the built-in simulator)")
     b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     b.add_argument("--json", help="write the records to this file")
+    b.add_argument("--plot", help="write the paper's Figures 2-4 (time and speedup against particles) to this PNG")
+    b.add_argument("--baseline", help="the backend speedups are measured against (default: the first)")
+    b.add_argument("--from-json", action="append", default=[], metavar="FILE",
+                   help="plot these saved records instead of running (repeatable)")
     b.set_defaults(func=cmd_bench)
     return p
 

@@ -40,3 +40,47 @@ def plot_run(path: str | Path, estimate: np.ndarray, truth: np.ndarray | None, d
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+BENCH_BLOCKS = ("FB1", "association", "FB2", "FB3", "FB4", "FB5")
+
+
+def plot_bench(path: str | Path, records: list[dict], baseline: str) -> None:
+    """The paper's Figures 2-4 from `slamcore bench` records: total time a step against particle count per backend
+    (Fig. 2), each block's time (Fig. 3) and each backend's speedup over `baseline` at the counts both ran (Fig. 4),
+    on log axes."""
+    backends = list(dict.fromkeys(r["backend"] for r in records))
+
+    def series(backend: str, block: str) -> tuple[np.ndarray, np.ndarray]:
+        rows = sorted((r["particles"], r["median_ms"] / r["steps"]) for r in records
+                      if r["backend"] == backend and r["block"] == block)
+        return np.array([m for m, _ in rows]), np.array([t for _, t in rows])
+
+    fig = plt.figure(figsize=(15, 9), dpi=100)
+    grid = fig.add_gridspec(2, 6)
+    ax = fig.add_subplot(grid[0, :3])
+    for b in backends:
+        ax.loglog(*series(b, "total"), "o-", label=b)
+    ax.set(xlabel="particles", ylabel="ms a step", title="Total time a step (Fig. 2)")
+    ax.legend()
+    ax = fig.add_subplot(grid[0, 3:])
+    base_m, base_t = series(baseline, "total")
+    for b in backends:
+        if b == baseline:
+            continue
+        m, t = series(b, "total")
+        common = np.intersect1d(m, base_m)
+        ax.semilogx(common, [base_t[base_m == c][0] / t[m == c][0] for c in common], "o-", label=b)
+    ax.axhline(1.0, color="grey", lw=0.8)
+    ax.set(xlabel="particles", ylabel=f"speedup over {baseline}", title="Speedup (Fig. 4)")
+    ax.legend()
+    for i, block in enumerate(BENCH_BLOCKS):
+        ax = fig.add_subplot(grid[1, i])
+        for b in backends:
+            ax.loglog(*series(b, block), "o-", label=b)
+        ax.set(xlabel="particles", title=block)
+        if i == 0:
+            ax.set_ylabel("ms a step (Fig. 3)")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

@@ -32,3 +32,15 @@ def test_bench_prints_table1_and_writes_records(cli, tmp_path):
 def test_bench_rejects_an_unknown_backend(cli):
     r = cli("bench", "--backends", "cuda", "--particles", "16", "--steps", "2")
     assert r.returncode == 2 and "unknown backend 'cuda'" in r.stderr
+
+
+def test_bench_draws_the_papers_figures_from_saved_records(cli, tmp_path):
+    out = tmp_path / "b.json"
+    assert cli("bench", "--backends", "numpy", "--particles", "16,32", "--steps", "3", "--repeats", "1",
+               "--json", str(out)).returncode == 0
+    png = tmp_path / "fig.png"
+    r = cli("bench", "--from-json", str(out), "--plot", str(png))
+    assert r.returncode == 0, r.stderr
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+    r = cli("bench", "--from-json", str(out), "--plot", str(png), "--baseline", "nosuch")
+    assert r.returncode == 2 and "--baseline nosuch: no records of that backend" in r.stderr
