@@ -33,7 +33,7 @@ from slamcore import (
     map_full_error,
     model_constants,
 )
-from slamcore.models import RangeBearing
+from slamcore.models import RangeBearing, wrap_angle
 from slamcore.rng import seed_key
 
 SHADERS = Path(__file__).with_name("shaders")
@@ -43,6 +43,7 @@ BLOCK_SHADERS = {"FB1": "predict.glsl", "association": "associate.glsl", "FB2": 
                  "FB3": "estimate.glsl", "FB4": "initialize.glsl"}
 REDUCE_WG = 256  # invocations a group of FB5's reductions and scans
 SCHEMES = {"systematic": 0, "stratified": 1, "multinomial": 2}
+DEVICE_ESTIMATE = 4096  # particles from which the estimate is reduced on the GPU
 MEASUREMENT_BLOCKS = ("association", "FB2", "FB3", "FB4")
 MAX_GROUPS = 65535  # per dispatch dimension; larger dispatches fail silently
 _CONTEXT: list[Any] = []
@@ -112,13 +113,13 @@ class OpenGLBackend(Backend):
         # FB5: the reductions, scans and ancestors in work-groups of REDUCE_WG, one program a stage
         rhead = "#version 430\n" + defines(spec, REDUCE_WG) + (SHADERS / "common.glsl").read_text()
         self.stages = [self.ctx.compute_shader(f"{rhead}#define STAGE {k}\n{source('resample.glsl')}")
-                       for k in range(11)]
+                       for k in range(12)]
         ghead = "#version 430\n" + defines(spec, self.wg) + (SHADERS / "common.glsl").read_text()
         self.gathers = {t: self.ctx.compute_shader(f"{ghead}#define T {t}\n{source('gather.glsl')}")
                         for t in ("float", "int")}
         self.rgroups = min(-(-self.M // REDUCE_WG), 1024)
         self.sgroups = -(-self.M // REDUCE_WG)
-        self.partials = self.ctx.buffer(reserve=4 * 2 * self.rgroups)
+        self.partials = self.ctx.buffer(reserve=4 * 5 * self.rgroups)
         self.stats = self.ctx.buffer(reserve=4 * 8)
         self.q = self.ctx.buffer(reserve=8 * self.M)
         self.q2 = self.ctx.buffer(reserve=8 * self.M)
@@ -192,13 +193,27 @@ class OpenGLBackend(Backend):
     def _stage(self, k: int, dispatch: int, **uniforms) -> None:
         prog = self.stages[k]
         for i, b in enumerate([self.buf["log_weight"], self.partials, self.stats, self.q, self.tot,
-                               self.buf["ancestor"], self.q2]):
+                               self.buf["ancestor"], self.q2, self.buf["pose"]]):
             b.bind_to_storage_buffer(i)
         for name, v in uniforms.items():
             if name in prog:
                 prog[name].value = v
         prog.run(dispatch)
         self.launches += 1
+
+    def estimate(self) -> np.ndarray | None:
+        """The weighted mean pose, reduced on the GPU from DEVICE_ESTIMATE particles up (20 bytes a work-group come
+        back); below that, downloading pose and log weight costs less than the three dispatches."""
+        if self.M < DEVICE_ESTIMATE:
+            return None
+        rg = self.rgroups
+        self._stage(0, rg, n=self.M)
+        self._stage(2, 1, groups=rg, sums=0)
+        self._stage(11, rg)
+        part = np.frombuffer(self.partials.read(size=4 * 5 * rg), np.float32).reshape(rg, 5).astype(np.float64)
+        self.io_bytes += part.size * 4
+        sx, sy, ss, sc, sw = part.sum(0)
+        return np.array([sx / sw, sy / sw, wrap_angle(np.arctan2(ss, sc))])
 
     def _scan(self, second: int) -> None:
         """Inclusive scan of q (second=0) or q2 (second=1), in double precision."""

@@ -11,6 +11,7 @@ layout(std430, binding = 3) buffer Q { double q[]; };
 layout(std430, binding = 4) buffer Tot { double tot[]; };
 layout(std430, binding = 5) buffer Ancestor { int ancestor[]; };
 layout(std430, binding = 6) buffer Q2 { double q2[]; };
+layout(std430, binding = 7) readonly buffer Pose { float pose[]; };
 uniform int n;
 uniform int groups;
 uniform int sums;
@@ -23,6 +24,7 @@ uniform float fill_value;
 shared float b1[WG];
 shared float b2[WG];
 shared double bd[WG];
+shared float be[5][WG];
 
 float kahan_add(float s, float x, inout float c) {
     float y = x - c, t = s + y;
@@ -139,5 +141,20 @@ void main() {
     }
 #elif STAGE == 10  // log weights after resampling: -log M
     if (i < M) lw[i] = fill_value;
+#elif STAGE == 11  // the estimate (slamcore.scheduler.weighted_mean_pose): partial sums of w x, w y, w sin(theta),
+    // w cos(theta) and w with w = exp(lw - max), max in stats[0]; part[5g..5g+4]; the host adds the groups'
+    float top = stats[0], acc[5] = float[5](0.0, 0.0, 0.0, 0.0, 0.0), c[5] = float[5](0.0, 0.0, 0.0, 0.0, 0.0);
+    for (int m = i; m < M; m += stride) {
+        float w = exp(lw[m] - top), t = AT(pose, 2);
+        float v[5] = float[5](w * AT(pose, 0), w * AT(pose, 1), w * sin(t), w * cos(t), w);
+        for (int k = 0; k < 5; ++k) acc[k] = kahan_add(acc[k], v[k], c[k]);
+    }
+    for (int k = 0; k < 5; ++k) be[k][l] = acc[k];
+    barrier();
+    for (int s = WG / 2; s > 0; s >>= 1) {
+        if (l < s) for (int k = 0; k < 5; ++k) be[k][l] += be[k][l + s];
+        barrier();
+    }
+    if (l == 0) for (int k = 0; k < 5; ++k) part[5 * g + k] = be[k][0];
 #endif
 }
