@@ -91,18 +91,23 @@ __kernel void lw_normalize(__global float *lw, __global const float *stats, __gl
     ancestor[m] = m;
 }
 
-// inclusive scan of a[0..n) in groups of WG; tot[g] = the group's total
-__kernel void scan_groups(__global ulong *a, __global ulong *tot, const int n) {
-    __local ulong buf[WG];
-    int l = get_local_id(0), i = get_global_id(0);
-    buf[l] = i < n ? a[i] : 0;
-    barrier(CLK_LOCAL_MEM_FENCE);
+// inclusive scan of a work-group's buf[0..WG) in place (Hillis-Steele); every work-item of the group calls it
+inline void group_scan(__local ulong *buf, int l) {
     for (int s = 1; s < WG; s <<= 1) {
         ulong v = l >= s ? buf[l - s] : 0;
         barrier(CLK_LOCAL_MEM_FENCE);
         buf[l] += v;
         barrier(CLK_LOCAL_MEM_FENCE);
     }
+}
+
+// inclusive scan of a[0..n) in groups of WG; tot[g] = the group's total
+__kernel void scan_groups(__global ulong *a, __global ulong *tot, const int n) {
+    __local ulong buf[WG];
+    int l = get_local_id(0), i = get_global_id(0);
+    buf[l] = i < n ? a[i] : 0;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    group_scan(buf, l);
     if (i < n) a[i] = buf[l];
     if (l == WG - 1) tot[get_group_id(0)] = buf[l];
 }
@@ -117,12 +122,7 @@ __kernel void scan_totals(__global ulong *tot, const int groups) {
         ulong own = i < groups ? tot[i] : 0;
         buf[l] = own;
         barrier(CLK_LOCAL_MEM_FENCE);
-        for (int s = 1; s < WG; s <<= 1) {
-            ulong v = l >= s ? buf[l - s] : 0;
-            barrier(CLK_LOCAL_MEM_FENCE);
-            buf[l] += v;
-            barrier(CLK_LOCAL_MEM_FENCE);
-        }
+        group_scan(buf, l);
         if (i < groups) tot[i] = carry + buf[l] - own;
         ulong last = buf[WG - 1];
         barrier(CLK_LOCAL_MEM_FENCE);

@@ -42,6 +42,16 @@ int upper_bound(int which, int count, double p) {  // first index whose cumulati
     return min(lo, count - 1);
 }
 
+// inclusive scan of the work group's bd[0..WG) in place (Hillis-Steele); every invocation of the group calls it
+void group_scan(int l) {
+    for (int s = 1; s < WG; s <<= 1) {
+        double v = l >= s ? bd[l - s] : 0.0lf;
+        barrier();
+        bd[l] += v;
+        barrier();
+    }
+}
+
 double uniform_of(uint j) {
     return (double(philox(uvec4(j, 0u, 5u, step), k0, k1).x >> 9u) + 0.5) * 1.1920928955078125e-07;
 }
@@ -93,12 +103,7 @@ void main() {
 #elif STAGE == 4  // inclusive scan of q (q2 with sums == 1) in groups; tot[g] = the group's total
     bd[l] = i < n ? (sums == 1 ? q2[i] : q[i]) : 0.0lf;
     barrier();
-    for (int s = 1; s < WG; s <<= 1) {
-        double v = l >= s ? bd[l - s] : 0.0lf;
-        barrier();
-        bd[l] += v;
-        barrier();
-    }
+    group_scan(l);
     if (i < n) { if (sums == 1) q2[i] = bd[l]; else q[i] = bd[l]; }
     if (l == WG - 1) tot[g] = bd[l];
 #elif STAGE == 5  // one group: exclusive scan of the group totals
@@ -108,12 +113,7 @@ void main() {
         double own = k < groups ? tot[k] : 0.0lf;
         bd[l] = own;
         barrier();
-        for (int s = 1; s < WG; s <<= 1) {
-            double v = l >= s ? bd[l - s] : 0.0lf;
-            barrier();
-            bd[l] += v;
-            barrier();
-        }
+        group_scan(l);
         if (k < groups) tot[k] = carry + bd[l] - own;
         double last = bd[WG - 1];
         barrier();
