@@ -4,7 +4,17 @@ The public API that backends, sources and sensors build on.
 """
 
 from slamcore import rng
-from slamcore.backend import Availability, Backend, FilterSpec, first_ids, map_full_error, model_constants
+from slamcore.backend import (
+    Availability,
+    Backend,
+    FilterSpec,
+    first_ids,
+    from_particle_fastest,
+    map_full_error,
+    model_constants,
+    reading_terms,
+    to_particle_fastest,
+)
 from slamcore.blocks import BLOCK_NAMES, BLOCKS, PIPELINE, Block, StepInputs
 from slamcore.errors import ConfigError, RunError, SlamcoreError
 from slamcore.hookspecs import hookimpl
@@ -15,5 +25,6 @@ __version__ = "0.1.0"
 __all__ = [
     "BLOCKS", "BLOCK_NAMES", "FIELDS", "FREE", "IGNORED", "NEW", "PERSISTENT", "PIPELINE", "SCHEMA",
     "Availability", "Backend", "Block", "ConfigError", "FilterSpec", "ParticleSet", "RunError", "SlamcoreError",
-    "StepInputs", "first_ids", "hookimpl", "map_full_error", "model_constants", "rng",
+    "StepInputs", "first_ids", "from_particle_fastest", "hookimpl", "map_full_error", "model_constants",
+    "reading_terms", "rng", "to_particle_fastest",
 ]

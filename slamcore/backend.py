@@ -86,6 +86,29 @@ def model_constants(spec: FilterSpec) -> dict[str, int | float]:
     }
 
 
+def reading_terms(motion, controls: np.ndarray) -> tuple[np.ndarray, ...]:
+    """FB1's particle-independent terms of a step's control readings, as float32 arrays for a device kernel:
+    the readings (n, 3), their noise std (n, 2), the noise-free (delta_s, delta_theta) (n, 2) and its Jacobian in
+    the readings (n, 4), row-major."""
+    u = np.asarray(controls, np.float64).reshape(-1, 3)
+    if not len(u):
+        return tuple(np.zeros((0, k), np.float32) for k in (3, 2, 2, 4))
+    ds, dth = motion.displacement(u)
+    return tuple(a.astype(np.float32) for a in (u, motion.control_std(u), np.column_stack([ds, dth]),
+                                                 motion.displacement_jacobian(u).reshape(-1, 4)))
+
+
+def to_particle_fastest(a: np.ndarray, dtype: type) -> np.ndarray:
+    """A host field (M, r...) in the device layout of the OpenCL and OpenGL backends: (r..., M), contiguous, so
+    that consecutive work-items (particles) read consecutive addresses."""
+    return np.ascontiguousarray(np.moveaxis(np.asarray(a, dtype), 0, -1))
+
+
+def from_particle_fastest(dev: np.ndarray, shape: tuple[int, ...], host_dtype: np.dtype) -> np.ndarray:
+    """The inverse of `to_particle_fastest`: device data (any shape, r... x M elements) as the host field `shape`."""
+    return np.moveaxis(np.asarray(dev).reshape(tuple(shape[1:]) + tuple(shape[:1])), -1, 0).astype(host_dtype)
+
+
 def first_ids(ids: np.ndarray | None, K: int) -> np.ndarray:
     """Known-id association's ids as a device kernel takes them: (K,) int64, -1 where an id repeats an earlier one
     or is negative (those observations are ignored, as the reference does)."""
@@ -115,6 +138,7 @@ class Backend:
     def __init__(self, options: dict[str, Any] | None = None):
         self.options = dict(options or {})
         self.launches = 0  # kernels launched so far (device backends count them; the bench reports them a step)
+        self.io_bytes = 0  # step inputs sent and small results read back since take_input_bytes last ran
 
     @classmethod
     def availability(cls) -> Availability:
@@ -159,8 +183,9 @@ class Backend:
 
     def take_input_bytes(self) -> int:
         """Bytes of step inputs (controls, observations) sent and small results read back since the last call;
-        the scheduler adds them to the block that just ran."""
-        return 0
+        the scheduler adds them to the block that just ran. Backends add what they move to `self.io_bytes`."""
+        n, self.io_bytes = self.io_bytes, 0
+        return n
 
     def finish(self) -> None:
         """Wait until queued work is done (the scheduler calls this before it stops a block's clock)."""

@@ -30,9 +30,12 @@ from slamcore import (
     RunError,
     StepInputs,
     first_ids,
+    from_particle_fastest,
     hookimpl,
     map_full_error,
     model_constants,
+    reading_terms,
+    to_particle_fastest,
 )
 from slamcore.models import RangeBearing, wrap_angle
 from slamcore.rng import seed_key
@@ -111,7 +114,6 @@ class OpenCLBackend(Backend):
         self.q3 = cl.Buffer(self.ctx, mf.READ_WRITE, 8 * self.M)
         self.tot = cl.Buffer(self.ctx, mf.READ_WRITE, 8 * scan_groups)
         self.scratch: dict[str, Any] = {}
-        self.io_bytes = 0
         self.sent: int | None = None  # the step whose observations are on the device
 
     # --- fields -------------------------------------------------------------------------------------------
@@ -144,17 +146,11 @@ class OpenCLBackend(Backend):
     def device_nbytes(self, name: str, state: ParticleSet) -> int:
         return int(np.prod(self._shape(name, state.dims))) * np.dtype(DEVICE_DTYPE[FIELDS[name].dtype]).itemsize
 
-    def take_input_bytes(self) -> int:
-        n, self.io_bytes = self.io_bytes, 0
-        return n
-
     def upload(self, name: str, array: np.ndarray) -> None:
         import pyopencl as cl
 
-        a = np.asarray(array, DEVICE_DTYPE[FIELDS[name].dtype])
-        if a.size == 0:
-            return
-        cl.enqueue_copy(self.queue, self.buf[name], np.ascontiguousarray(np.moveaxis(a, 0, -1)))
+        if np.size(array):
+            cl.enqueue_copy(self.queue, self.buf[name], to_particle_fastest(array, DEVICE_DTYPE[FIELDS[name].dtype]))
 
     def download(self, name: str) -> np.ndarray:
         import pyopencl as cl
@@ -166,7 +162,7 @@ class OpenCLBackend(Backend):
             return np.zeros(shape, host)
         dev = np.empty(shape[1:] + shape[:1], DEVICE_DTYPE[f.dtype])
         cl.enqueue_copy(self.queue, dev, self.buf[name])
-        return np.moveaxis(dev, -1, 0).astype(host)
+        return from_particle_fastest(dev, shape, host)
 
     # --- inputs ---------------------------------------------------------------------------------------------
     def _array(self, a: np.ndarray):
@@ -201,17 +197,10 @@ class OpenCLBackend(Backend):
                                     "FB3": "estimate", "FB4": "initialize", "FB5": "resample"}[block])(inputs)
 
     def _predict(self, inp: StepInputs) -> dict:
-        u = np.asarray(inp.controls, np.float64).reshape(-1, 3)
-        motion = self.spec.motion
-        n = u.shape[0]
-        sd = motion.control_std(u) if n else np.zeros((0, 2))
-        ds, dth = motion.displacement(u) if n else (np.zeros(0), np.zeros(0))
-        jac = motion.displacement_jacobian(u) if n else np.zeros((0, 2, 2))
-        f32 = np.float32
+        terms = reading_terms(self.spec.motion, inp.controls)
         b = self.buf
-        self._launch("fb1_predict", b["pose"], b["pose_pred"], b["pose_cov"], self._array(u.astype(f32)),
-                     self._array(sd.astype(f32)), self._array(np.column_stack([ds, dth]).astype(f32)),
-                     self._array(jac.astype(f32).reshape(-1)), np.int32(n), np.uint32(inp.step & 0xFFFFFFFF),
+        self._launch("fb1_predict", b["pose"], b["pose_pred"], b["pose_cov"], *(self._array(t) for t in terms),
+                     np.int32(len(terms[0])), np.uint32(inp.step & 0xFFFFFFFF),
                      np.uint32(self.key[0]), np.uint32(self.key[1]))
         return {}
 

@@ -29,9 +29,12 @@ from slamcore import (
     RunError,
     StepInputs,
     first_ids,
+    from_particle_fastest,
     hookimpl,
     map_full_error,
     model_constants,
+    reading_terms,
+    to_particle_fastest,
 )
 from slamcore.models import RangeBearing, wrap_angle
 from slamcore.rng import seed_key
@@ -131,7 +134,6 @@ class OpenGLBackend(Backend):
                     if f.lifetime == "persistent" or f.name == "ancestor"}
         self.buf["assoc"] = self._alloc("assoc", {**self.dims, "K": 1})
         self.counters = self.ctx.buffer(reserve=16)
-        self.io_bytes = 0
 
     def _alloc(self, name: str, dims: dict[str, int]):
         n = int(np.prod(FIELDS[name].resolve(dims)))
@@ -139,10 +141,6 @@ class OpenGLBackend(Backend):
 
     def device_nbytes(self, name: str, state: ParticleSet) -> int:
         return int(np.prod(FIELDS[name].resolve(state.dims))) * 4
-
-    def take_input_bytes(self) -> int:
-        n, self.io_bytes = self.io_bytes, 0
-        return n
 
     def begin_step(self, inputs: StepInputs) -> None:
         self.dims["K"] = inputs.K
@@ -158,8 +156,7 @@ class OpenGLBackend(Backend):
         if FIELDS[name].dtype == "i64" and (a.max() > np.iinfo(np.int32).max or a.min() < np.iinfo(np.int32).min):
             raise RunError(f"opengl: field {name} holds values beyond int32 (landmark ids past 2^31); run FB1 and "
                            "FB4 on another backend")
-        data = np.ascontiguousarray(np.moveaxis(a.astype(DEVICE_DTYPE[FIELDS[name].dtype]), 0, -1))
-        self.buf[name].write(data.tobytes())
+        self.buf[name].write(to_particle_fastest(a, DEVICE_DTYPE[FIELDS[name].dtype]).tobytes())
 
     def download(self, name: str) -> np.ndarray:
         f = FIELDS[name]
@@ -168,8 +165,7 @@ class OpenGLBackend(Backend):
         if int(np.prod(shape)) == 0:
             return np.zeros(shape, host)
         n = int(np.prod(shape))
-        dev = np.frombuffer(self.buf[name].read(size=n * 4), DEVICE_DTYPE[f.dtype]).reshape(shape[1:] + shape[:1])
-        return np.moveaxis(dev, -1, 0).astype(host)
+        return from_particle_fastest(np.frombuffer(self.buf[name].read(size=n * 4), DEVICE_DTYPE[f.dtype]), shape, host)
 
     def _input(self, a: np.ndarray):
         a = np.ascontiguousarray(a)
@@ -304,16 +300,10 @@ class OpenGLBackend(Backend):
         return {"removed": int(np.frombuffer(self.counters.read(), np.int32)[0])}
 
     def _predict(self, inp: StepInputs) -> dict:
-        u = np.asarray(inp.controls, np.float64).reshape(-1, 3)
-        motion, n, f32 = self.spec.motion, u.shape[0], np.float32
-        sd = motion.control_std(u) if n else np.zeros((0, 2))
-        ds, dth = motion.displacement(u) if n else (np.zeros(0), np.zeros(0))
-        jac = motion.displacement_jacobian(u) if n else np.zeros((0, 2, 2))
+        terms = reading_terms(self.spec.motion, inp.controls)
         b = self.buf
-        self._dispatch("FB1", [b["pose"], b["pose_pred"], b["pose_cov"], self._input(u.astype(f32)),
-                               self._input(sd.astype(f32)), self._input(np.column_stack([ds, dth]).astype(f32)),
-                               self._input(jac.astype(f32).reshape(-1))],
-                       n=n, step=inp.step & 0xFFFFFFFF, k0=self.key[0], k1=self.key[1])
+        self._dispatch("FB1", [b["pose"], b["pose_pred"], b["pose_cov"], *(self._input(t) for t in terms)],
+                       n=len(terms[0]), step=inp.step & 0xFFFFFFFF, k0=self.key[0], k1=self.key[1])
         return {}
 
     def _initialize(self, inp: StepInputs) -> dict:
