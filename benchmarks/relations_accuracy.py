@@ -68,7 +68,10 @@ def main() -> None:
     for name in ("trajectory", "best_path", "dead_reckoning"):
         v = [r["trans_mean_m"] for r in rows if r["trajectory"] == name]
         print(f"median over seeds, {name}: translational mean {np.median(v):.4f} m")
-    print(f"relations: {rows[0]['relations']}; under {SHORT_S:g} s apart: counted in '< 5 s'")
+    rel = read_relations(DATA / "radish-raw" / "aces.relations")
+    span = rel[:, 1] - rel[:, 0]
+    print(f"relations: {rows[0]['relations']}; {int((span < SHORT_S).sum())} under {SHORT_S:g} s apart, the longest "
+          f"{span.max():.0f} s")
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"config": args.config, "rows": rows, "date": time.strftime("%Y-%m-%d")}, f, indent=1)

@@ -134,16 +134,24 @@ def test_a_device_that_is_not_there_is_named(cli):
     assert "Traceback" not in r.stderr
 
 
-def test_no_opencl_platform_makes_the_backend_unavailable(monkeypatch, cli):
+def test_no_opencl_platform_makes_the_backend_unavailable(monkeypatch):
+    """With no platform (pyopencl finds none), `available` is false with the reason, and a config that asks for
+    opencl fails with it: one line, exit 2."""
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
     monkeypatch.setattr(cldevice, "devices", lambda: [])
     a = cldevice.availability()
     assert not a.ok and "no OpenCL platform" in a.reason
-    r = cli("run", "configs/sim.yaml", "--set", "backends.default=opencl", "--set", "source.steps=5",
-            env={"OCL_ICD_VENDORS": "/nonexistent", "OPENCL_VENDOR_PATH": "/nonexistent",
-                 "POCL_DEVICES": "none"})
-    if r.returncode == 0:
-        pytest.skip("the ICD loader here finds a platform whatever the environment says")
-    assert r.returncode == 2 and "cannot run here" in r.stderr and "Traceback" not in r.stderr
+    code = ("import sys; from plugins.opencl import device; device.devices = lambda: []; "
+            "from slamcore.cli import main; sys.exit(main(['run', 'configs/sim.yaml', "
+            "'--set', 'backends.default=opencl', '--set', 'source.steps=5']))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert r.returncode == 2, r.stderr
+    assert "backend 'opencl' cannot run here: no OpenCL platform or device found" in r.stderr
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
 def test_the_camera_model_is_refused_where_it_has_no_kernels_and_runs_where_it_needs_none(cli, tmp_path):
