@@ -1,6 +1,6 @@
 """Whole simulator runs with one block swapped to another backend, against the all-numpy run on the same seed.
 
-    python benchmarks/mixing_accuracy.py --backend opencl --seeds 1,2,3 [--json FILE]
+    python benchmarks/mixing_accuracy.py --backend opencl --seeds 1,2,3 [--particles N] [--json FILE]
 
 For every block: the block on `--backend` with the rest on numpy, and the converse; then every block on it. Prints
 the ATE of each run, its ratio to the all-numpy run's, and the first step at which the estimate left the all-numpy
@@ -21,8 +21,9 @@ from slamcore.config import load_config
 from slamcore.run import run
 
 
-def one(seed: int, assignment: dict[str, str]):
+def one(seed: int, assignment: dict[str, str], particles: int | None = None):
     sets = [f"seed={seed}", "output.plot=false", "output.mcap=false"]
+    sets += [f"filter.particles={particles}"] if particles else []
     sets += [f"backends.{b}={name}" for b, name in assignment.items()]
     res = run(load_config("configs/sim.yaml", sets), progress=False)
     return res.summary["ate_rmse_m"], res.estimate
@@ -32,6 +33,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--backend", default="opencl")
     ap.add_argument("--seeds", default="1,2,3")
+    ap.add_argument("--particles", type=int, help="override configs/sim.yaml's 100")
     ap.add_argument("--json")
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
@@ -43,9 +45,9 @@ def main() -> None:
     variants[f"all on {b}"] = {x: b for x in BLOCK_NAMES}
     rows = []
     for seed in seeds:
-        ref_ate, ref_est = one(seed, {})
+        ref_ate, ref_est = one(seed, {}, args.particles)
         for name, assignment in variants.items():
-            ate, est = (ref_ate, ref_est) if not assignment else one(seed, assignment)
+            ate, est = (ref_ate, ref_est) if not assignment else one(seed, assignment, args.particles)
             d = np.hypot(*(est[:, :2] - ref_est[:, :2]).T)
             apart = np.nonzero(d > 1e-3)[0]
             rows.append({"seed": seed, "variant": name, "ate_rmse_m": ate, "ratio": ate / ref_ate,

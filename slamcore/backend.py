@@ -59,26 +59,36 @@ class FilterSpec:
 
 
 def model_constants(spec: FilterSpec) -> dict[str, int | float]:
-    """The run's constants a device backend compiles in (OpenCL -D macros, GLSL #defines): sizes, the motion
-    model's parameters (MOTION 1 diff_drive, 2 unicycle, 3 ackermann), the range-bearing model's (a default one for
-    other models, whose blocks such a backend refuses), association and existence settings."""
-    from slamcore.models import Ackermann, DiffDrive, RangeBearing, Unicycle
+    """The run's constants a device backend compiles in (OpenCL -D macros, GLSL #defines): sizes (LD the landmark
+    dimension, LA the anchor's), the motion model's parameters (MOTION 1 diff_drive, 2 unicycle, 3 ackermann), the
+    measurement model's (CAMERA 0 range-bearing, 1 camera; the other model's constants take its defaults, so that
+    every source compiles), association and existence settings. Q0, Q1: the diagonal of the observation noise Q."""
+    from slamcore.models import Ackermann, Camera, DiffDrive, RangeBearing, Unicycle
 
     meas, motion = spec.measurement, spec.motion
     rb = meas if isinstance(meas, RangeBearing) else RangeBearing()
-    q0, q1 = np.diag(rb.Q)
+    cam = meas if isinstance(meas, Camera) else Camera()
+    q0, q1 = np.diag(meas.Q)
+    mount = cam.mount()
     return {
-        "M": spec.particles, "L": spec.capacity, "E": spec.desc_dim,
+        "M": spec.particles, "L": spec.capacity, "E": spec.desc_dim, "LD": meas.dim, "LA": meas.anchor_dim,
         "MOTION": {DiffDrive: 1, Unicycle: 2, Ackermann: 3}[type(motion)],
         "SCALE0": float(motion.scale[0]), "SCALE1": float(motion.scale[1]),
         "TRACK_WIDTH": float(getattr(motion, "track_width", 1.0)),
         "WHEELBASE": float(getattr(motion, "wheelbase", 1.0)),
         "ENC_OFFSET": float(getattr(motion, "encoder_offset", 0.0)),
-        "OX": float(rb.offset[0]), "OY": float(rb.offset[1]), "YAW": float(rb.offset[2]),
         "Q0": float(q0), "Q1": float(q1),
+        "CAMERA": int(isinstance(meas, Camera)),
+        "OX": float(rb.offset[0]), "OY": float(rb.offset[1]), "YAW": float(rb.offset[2]),
         "MAX_RANGE2": float(rb.max_range**2), "MIN_RANGE2": float(rb.min_range**2),
         "LIMITED_FOV": int(rb.fov_deg < 360),
         "COS_HALF_FOV": float(np.cos(np.deg2rad(rb.fov_deg) / 2)),
+        "CU": float(cam.cu), "CV": float(cam.cv), "FKU": float(cam.fku), "FKV": float(cam.fkv),
+        "WIDTH_PX": float(cam.width), "HEIGHT_PX": float(cam.height_px),
+        "CAM_X": float(cam.x), "CAM_Y": float(cam.y), "CAM_H": float(cam.height),
+        "CAM_YAW": float(np.deg2rad(cam.yaw_deg)),
+        **{f"MNT{i}{j}": float(mount[i, j]) for i in range(3) for j in range(3)},  # Ry(pitch) B
+        "RHO0": float(cam.rho0), "SIGMA_RHO2": float(cam.sigma_rho**2), "MIN_DEPTH": float(cam.min_depth),
         "ASSOC_ML": int(spec.association == "ml"), "LOG_P0": float(np.log(spec.new_landmark_p)),
         "HAS_GATE": int(spec.gate_chi2 is not None), "GATE_CHI2": float(spec.gate_chi2 or 0.0),
         "DESC_GATE": float(spec.descriptor_gate or 0.0),
@@ -169,6 +179,12 @@ class Backend:
     def run(self, block: str, inputs: StepInputs) -> dict[str, Any]:
         """Run one block on the current device copies; return its small outputs (FB5: neff, resampled)."""
         raise NotImplementedError
+
+    def download_particle(self, name: str, m: int) -> np.ndarray | None:
+        """Particle m's entries of field `name` (the field's shape without M, host dtype), or None (the default)
+        to have the scheduler download the whole field. A device backend implements it so that a sensor adapter
+        that reads one particle's map (the camera's matching) moves that particle's bytes, not M times them."""
+        return None
 
     def estimate(self) -> np.ndarray | None:
         """The weighted mean pose (x, y, theta; circular mean of theta) computed where the particles are, or None

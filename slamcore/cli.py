@@ -143,11 +143,14 @@ def cmd_conformance(args) -> int:
         raise ConfigError(f"backend '{args.backend}' cannot run here: {avail.reason}")
     results = run_suite(cls, reg, seed=args.seed, rtol=args.rtol)
     print(f"conformance of '{args.backend}' against the reference (numpy), relative tolerance {args.rtol:g}")
-    print(f"{'block':<12}{'result':<8}{'max rel err':>14}  cases")
+    print(f"{'block':<12}{'result':<8}{'max rel err':>14}  cases  refused")
     for r in results:
-        print(f"{r.block:<12}{'pass' if r.passed else 'FAIL':<8}{r.max_rel_err:>14.3g}  {r.cases}")
+        verdict = "pass" if r.passed else "FAIL"
+        print(f"{r.block:<12}{verdict:<8}{r.max_rel_err:>14.3g}  {r.cases:>5}  {len(r.refused):>7}")
         for f in r.failures[:5]:
             print(f"    {f}")
+        if r.refused:
+            print(f"    refused {r.refused[0]}" + (f" (and {len(r.refused) - 1} more)" if len(r.refused) > 1 else ""))
     return EXIT_OK if all(r.passed for r in results) else EXIT_RUNTIME
 
 

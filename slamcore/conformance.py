@@ -8,13 +8,13 @@ must agree exactly. Use it from pytest as `assert_conforms("mybackend")`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from slamcore.backend import Backend, FilterSpec
 from slamcore.blocks import BLOCK_NAMES, BLOCKS, StepInputs
-from slamcore.models import Ackermann, DiffDrive, RangeBearing, Unicycle
+from slamcore.models import Ackermann, Camera, DiffDrive, RangeBearing, Unicycle
 from slamcore.models.motion import wrap_angle
 from slamcore.plugins import Registry, get_registry
 from slamcore.state import FIELDS, FREE, ParticleSet
@@ -40,21 +40,23 @@ class BlockResult:
     max_rel_err: float
     cases: int
     failures: list[str]
+    refused: list[str] = field(default_factory=list)  # "case: reason" for cases the backend refuses (no code)
 
 
-def _random_state(rng: np.random.Generator, M: int, L: int, fill: float,
-                  pose0: np.ndarray) -> tuple[ParticleSet, np.ndarray]:
-    """Particles scattered around pose0, the first `fill` of their slots mapping L true landmarks (returned)."""
-    st = ParticleSet(M, L)
+def _random_state(rng: np.random.Generator, M: int, L: int, fill: float, pose0: np.ndarray,
+                  model: RangeBearing | Camera) -> tuple[ParticleSet, np.ndarray]:
+    """Particles scattered around pose0, the first `fill` of their slots mapping L true 2-D landmarks (returned)."""
+    st = ParticleSet(M, L, model.dim, anchor_dim=model.anchor_dim)
     pose = pose0 + rng.normal(0, [0.2, 0.2, 0.05], (M, 3))
     pose[:, 2] = wrap_angle(pose[:, 2])
     st.set_initial_pose(pose)
     n = int(round(fill * L))
     true_lm = pose0[:2] + rng.uniform(-8, 8, (L, 2))
-    if n:
+    if n and model.dim == 2:
         st["lm_mean"][:, :n] = true_lm[:n] + rng.normal(0, 0.1, (M, n, 2))
         A = rng.normal(0, 0.15, (M, n, 2, 2))
         st["lm_cov"][:, :n] = A @ np.swapaxes(A, -1, -2) + 0.01 * np.eye(2)
+    if n:
         st["lm_id"][:, :n] = np.arange(n)
         st["lm_exist"][:, :n] = rng.integers(0, 4, (M, n))
     st["lm_count"] = (st["lm_id"] != FREE).sum(1)
@@ -63,7 +65,34 @@ def _random_state(rng: np.random.Generator, M: int, L: int, fill: float,
     return st, true_lm
 
 
-def _observe(rng, true_lm: np.ndarray, meas: RangeBearing, pose0, ids: np.ndarray) -> np.ndarray:
+def _camera_landmarks(rng: np.random.Generator, st: ParticleSet, L: int, fill: float, cam: Camera,
+                      pose0: np.ndarray) -> np.ndarray:
+    """Replace the state's landmarks by inverse-depth ones: L true points 3-10 m ahead of pose0's camera (returned),
+    the first `fill` of them mapped from anchors about 1 m behind, with noisy (theta, phi, rho)."""
+    c, s = np.cos(pose0[2]), np.sin(pose0[2])
+    depth, side, up = rng.uniform(3, 10, L), rng.uniform(-0.5, 0.5, L), rng.uniform(-0.25, 0.3, L)
+    ahead, left = np.array([c, s]), np.array([-s, c])
+    cam0 = cam.position(pose0)
+    true = np.column_stack([cam0[:2] + depth[:, None] * ahead + (side * depth)[:, None] * left,
+                            cam0[2] + up * depth])
+    n = int(round(fill * L))
+    if n:
+        M = st.M
+        anchor = cam.position(pose0 - np.array([c, s, 0.0])) + rng.normal(0, 0.05, (M, n, 3))
+        v = true[:n] - anchor
+        r = np.linalg.norm(v, axis=-1)
+        mean = np.stack([np.arctan2(v[..., 1], v[..., 0]), np.arcsin(v[..., 2] / r), 1.0 / r], axis=-1)
+        st["lm_mean"][:, :n] = mean + rng.normal(0, [0.01, 0.01, 0.02], (M, n, 3))
+        A = rng.normal(0, 1.0, (M, n, 3, 3)) * np.array([0.01, 0.01, 0.05])[:, None]
+        st["lm_cov"][:, :n] = A @ np.swapaxes(A, -1, -2) + np.diag([1e-5, 1e-5, 1e-4])
+        st["lm_anchor"][:, :n] = anchor
+    return true
+
+
+def _observe(rng, true_lm: np.ndarray, meas: RangeBearing | Camera, pose0, ids: np.ndarray) -> np.ndarray:
+    if isinstance(meas, Camera):
+        z, _ = meas.project_points(pose0, true_lm[ids])
+        return z + rng.normal(0, meas.sigma_px, z.shape)
     z = meas.predict(pose0[None, :], true_lm[ids])
     z = z + rng.normal(0, [meas.sigma_range, np.deg2rad(meas.sigma_bearing_deg)], z.shape)
     z[:, 1] = wrap_angle(z[:, 1])
@@ -72,9 +101,11 @@ def _observe(rng, true_lm: np.ndarray, meas: RangeBearing, pose0, ids: np.ndarra
 
 def make_cases(seed: int = 0, particles: int = 64, capacity: int = 16) -> list[Case]:
     """The suite's inputs: random states and the edge cases (no observations, all new landmarks, a full map,
-    one particle, log weights that underflow in float32, maximum-likelihood association, every motion model)."""
+    one particle, log weights that underflow in float32, maximum-likelihood association, every motion model, and
+    the camera's inverse-depth landmarks: mapped, new, by maximum likelihood, gated)."""
     rng = np.random.default_rng(seed)
     meas = RangeBearing(offset=(0.3, 0.1, 0.05), max_range=10.0, fov_deg=270)
+    camera = Camera(x=0.2, y=-0.05, height=0.4, yaw_deg=3.0, pitch_deg=5.0)
     models = {"diff_drive": DiffDrive(), "unicycle": Unicycle(), "ackermann": Ackermann()}
     controls = {
         "diff_drive": np.array([[0.10, 0.12, 0.05], [0.11, 0.10, 0.05], [0.09, 0.13, 0.05]]),
@@ -98,14 +129,24 @@ def make_cases(seed: int = 0, particles: int = 64, capacity: int = 16) -> list[C
         ("multinomial", "diff_drive", M, 0.5, [0, 1], "known", {"scheme": "multinomial"}),
         ("no_resampling", "diff_drive", M, 0.5, [0, 1], "known", {"threshold": 0.0}),
         ("gated", "diff_drive", M, 0.5, [0, 2, 4, 6], "known", {"gate_chi2": 3.0, "outliers": [1, 3]}),
+        ("camera", "diff_drive", M, 0.5, [0, 2, 4, 5, 9, 11], "known", {"camera": True}),
+        ("camera_unicycle", "unicycle", M, 0.5, [1, 3, 8, 12], "known", {"camera": True}),
+        ("camera_all_new", "diff_drive", M, 0.25, [8, 9, 10, 11, 12], "known", {"camera": True}),
+        ("camera_max_likelihood", "diff_drive", M, 0.5, [0, 2, 5, 11, 13], "ml", {"camera": True, "p_new": 1e-12}),
+        ("camera_gated", "diff_drive", M, 0.5, [0, 2, 4, 6], "known",
+         {"camera": True, "gate_chi2": 3.0, "outliers": [1, 3]}),
     ]
     cases = []
     for i, (name, motion, m, fill, ids, assoc, extra) in enumerate(specs):
         pose0 = np.array([rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-np.pi, np.pi)])
-        spec = FilterSpec(particles=m, capacity=L, motion=models[motion], measurement=meas, seed=seed * 1000 + i,
-                          association=assoc, new_landmark_p=1e-3, resampling=extra.get("scheme", "systematic"),
+        model = camera if extra.get("camera") else meas
+        spec = FilterSpec(particles=m, capacity=L, motion=models[motion], measurement=model, seed=seed * 1000 + i,
+                          association=assoc, new_landmark_p=extra.get("p_new", 1e-3),
+                          resampling=extra.get("scheme", "systematic"),
                           resampling_threshold=extra.get("threshold", 1.0), gate_chi2=extra.get("gate_chi2"))
-        st, true_lm = _random_state(rng, m, L, fill, pose0)
+        st, true_lm = _random_state(rng, m, L, fill, pose0, model)
+        if extra.get("camera"):
+            true_lm = _camera_landmarks(rng, st, L, fill, model, pose0)
         if "log_weight_scale" in extra:
             lw = rng.normal(0, extra["log_weight_scale"], m)
             st["log_weight"] = lw - lw.max() - 200.0
@@ -113,8 +154,8 @@ def make_cases(seed: int = 0, particles: int = 64, capacity: int = 16) -> list[C
             z, id_arr = np.zeros((0, 2)), np.zeros(0, np.int64)
         else:
             id_arr = np.array(ids, np.int64)
-            z = _observe(rng, true_lm, meas, pose0, id_arr)
-            z[extra.get("outliers", []), 0] += 2.0  # wrong sightings, far outside any gate
+            z = _observe(rng, true_lm, model, pose0, id_arr)
+            z[extra.get("outliers", []), 0] += 2.0 if model is meas else 60.0  # wrong sightings, outside any gate
             if "new_ids" in extra:
                 new = np.array(extra["new_ids"], np.int64)
                 znew = meas.predict(pose0[None], pose0[:2] + rng.uniform(-5, 5, (new.size, 2)))
@@ -176,8 +217,12 @@ def run_suite(backend: str | type[Backend], registry: Registry | None = None, se
     for block in BLOCK_NAMES:
         if block not in cls.blocks:
             continue
-        worst, failures = 0.0, []
+        worst, failures, refused = 0.0, [], []
         for case in cases:
+            reason = cls(options or {}).refuses(block, case.spec)
+            if reason:
+                refused.append(f"{case.name}: {reason}")
+                continue
             start = case.before if block in ("FB1", "association") else case.after_assoc
             want, want_out = run_block_on(ref_cls(), case.spec, start.copy(), block, case.inputs)
             try:
@@ -200,7 +245,7 @@ def run_suite(backend: str | type[Backend], registry: Registry | None = None, se
                 worst = max(worst, err)
                 if err > rtol:
                     failures.append(f"{case.name}: output {key} = {g!r}, reference {value!r}")
-        results.append(BlockResult(block, not failures, worst, len(cases), failures))
+        results.append(BlockResult(block, not failures, worst, len(cases) - len(refused), failures, refused))
     return results
 
 

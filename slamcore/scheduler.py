@@ -151,6 +151,29 @@ class Scheduler:
         st.transfer_s.append(secs)
         return {name: self.state[name] for name in names}
 
+    def fetch_particle(self, m: int, *names: str) -> dict[str, np.ndarray]:
+        """Particle m's entries of fields, from the backend holding the newest copy when it can send one particle
+        (`Backend.download_particle`), else from the host copy (downloaded whole); counted under 'estimate'."""
+        out, moved, secs = {}, 0, 0.0
+        for name in names:
+            holders = self.fresh[name]
+            if HOST not in holders:
+                backend = self.backends[next(iter(sorted(holders)))]
+                t0 = time.perf_counter()
+                row = backend.download_particle(name, m)
+                if row is not None:
+                    out[name] = row
+                    moved += backend.device_nbytes(name, self.state) // self.state.M
+                    secs += time.perf_counter() - t0
+                    continue
+            b, s = self._to_host(name)
+            moved, secs = moved + b, secs + s
+            out[name] = self.state[name][m]
+        st = self.stats["estimate"]
+        st.transfer_bytes.append(moved)
+        st.transfer_s.append(secs)
+        return out
+
     def estimate(self) -> np.ndarray:
         """The weighted mean pose (circular mean for the heading), on the backend holding the particles when it
         can compute it there (`Backend.estimate`), else on the host."""

@@ -93,19 +93,19 @@ class Extractor:
 
 def best_particle_prediction(sched: Scheduler) -> Prediction:
     """The predictions of the highest-weight particle's landmarks in view at its predicted pose."""
-    f = sched.fetch("pose_pred", "pose_cov", "lm_mean", "lm_cov", "lm_anchor", "lm_id", "log_weight")
+    m = int(np.argmax(sched.fetch("log_weight")["log_weight"]))
+    f = sched.fetch_particle(m, "pose_pred", "pose_cov", "lm_mean", "lm_cov", "lm_anchor", "lm_id")
     meas = sched.spec.measurement
-    m = int(np.argmax(f["log_weight"]))
-    occupied = np.nonzero(f["lm_id"][m] >= 0)[0]
-    pose = f["pose_pred"][m]
-    mean, cov, anchor = f["lm_mean"][m, occupied], f["lm_cov"][m, occupied], f["lm_anchor"][m, occupied]
+    occupied = np.nonzero(f["lm_id"] >= 0)[0]
+    pose = f["pose_pred"]
+    mean, cov, anchor = f["lm_mean"][occupied], f["lm_cov"][occupied], f["lm_anchor"][occupied]
     seen = meas.sees(pose[None, :], mean, anchor) if len(occupied) else np.zeros(0, bool)
     mean, cov, anchor, slots = mean[seen], cov[seen], anchor[seen], occupied[seen]
     if not len(slots):
         return Prediction(np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros((0, 2, 2)))
     z, Hs, Hm = meas.jacobians(np.broadcast_to(pose, (len(slots), 3)), mean, anchor)
-    S = Hs @ f["pose_cov"][m] @ np.swapaxes(Hs, -1, -2) + Hm @ cov @ np.swapaxes(Hm, -1, -2) + meas.Q
-    return Prediction(f["lm_id"][m, slots].astype(np.int64), z, 0.5 * (S + np.swapaxes(S, -1, -2)))
+    S = Hs @ f["pose_cov"] @ np.swapaxes(Hs, -1, -2) + Hm @ cov @ np.swapaxes(Hm, -1, -2) + meas.Q
+    return Prediction(f["lm_id"][slots].astype(np.int64), z, 0.5 * (S + np.swapaxes(S, -1, -2)))
 
 
 class RenderedTruth:

@@ -37,17 +37,17 @@ from slamcore import (
     reading_terms,
     to_particle_fastest,
 )
-from slamcore.models import RangeBearing, wrap_angle
+from slamcore.models import wrap_angle
 from slamcore.rng import seed_key
 
 KERNELS = Path(__file__).with_name("kernels")
-SOURCES = ("common.cl", "predict.cl", "associate.cl", "proposal.cl", "estimate.cl", "initialize.cl", "resample.cl")
+SOURCES = ("common.cl", "measure.cl", "predict.cl", "associate.cl", "proposal.cl", "estimate.cl", "initialize.cl",
+           "resample.cl")
 DEVICE_DTYPE = {"f": np.float32, "i32": np.int32, "i64": np.int64}
 ID_STRIDE = 65536  # as the reference's FB4: unknown-id landmarks get id step * ID_STRIDE + k
 REDUCE_WG = 256  # WG of resample.cl
 DEVICE_ESTIMATE = 4096  # particles from which the estimate is reduced on the device
 SCHEMES = {"systematic": 0, "stratified": 1, "multinomial": 2}
-MEASUREMENT_BLOCKS = ("association", "FB2", "FB3", "FB4")  # the blocks that evaluate the measurement model
 _PROGRAMS: dict[tuple, Any] = {}  # (device, build options) -> (context, queue, program): one build per process
 
 
@@ -61,7 +61,7 @@ def build_options(spec: FilterSpec) -> list[str]:
 
 
 class OpenCLBackend(Backend):
-    """FB1-FB5 and association as OpenCL kernels (float32), for range-bearing point landmarks."""
+    """FB1-FB5 and association as OpenCL kernels (float32), for every motion and measurement model."""
 
     name = "opencl"
     blocks = frozenset(BLOCK_NAMES)
@@ -70,12 +70,6 @@ class OpenCLBackend(Backend):
     @classmethod
     def availability(cls) -> Availability:
         return cldevice.availability()
-
-    def refuses(self, block: str, spec: FilterSpec) -> str | None:
-        if block in MEASUREMENT_BLOCKS and not isinstance(spec.measurement, RangeBearing):
-            return (f"the {spec.measurement.model} measurement model has no OpenCL kernels yet; run association, "
-                    "FB2, FB3 and FB4 on numpy (backends.FB2: numpy, ...)")
-        return None
 
     def bind(self, spec: FilterSpec, state: ParticleSet) -> None:
         import pyopencl as cl
@@ -164,6 +158,20 @@ class OpenCLBackend(Backend):
         cl.enqueue_copy(self.queue, dev, self.buf[name])
         return from_particle_fastest(dev, shape, host)
 
+    def download_particle(self, name: str, m: int) -> np.ndarray:
+        """One particle's entries: a strided rectangle (one element every M) read in one copy."""
+        import pyopencl as cl
+
+        f = FIELDS[name]
+        shape = self._shape(name, self.dims)[1:]
+        R = int(np.prod(shape))
+        dev = np.empty(R, DEVICE_DTYPE[f.dtype])
+        if R:
+            size = dev.itemsize
+            cl.enqueue_copy(self.queue, dev, self.buf[name], buffer_origin=(m * size, 0), host_origin=(0, 0),
+                            region=(size, R), buffer_pitches=(self.M * size,), host_pitches=(size,))
+        return dev.reshape(shape).astype(f.numpy_dtype())
+
     # --- inputs ---------------------------------------------------------------------------------------------
     def _array(self, a: np.ndarray):
         import pyopencl as cl
@@ -211,8 +219,8 @@ class OpenCLBackend(Backend):
             raise RunError("observations carry no landmark ids; set filter.association.method: ml")
         self._observations(inp)
         b = self.buf
-        self._launch("associate", b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"], b["lm_id"],
-                     b["lm_desc"], b["assoc"], self.z, self.ids, self.desc, np.int32(inp.K))
+        self._launch("associate", b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"], b["lm_anchor"],
+                     b["lm_id"], b["lm_desc"], b["assoc"], self.z, self.ids, self.desc, np.int32(inp.K))
         return {}
 
     def _propose(self, inp: StepInputs) -> dict:
@@ -221,7 +229,7 @@ class OpenCLBackend(Backend):
         self._observations(inp)
         b = self.buf
         self._launch("fb2_proposal", b["pose"], b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"],
-                     b["assoc"], self.z, np.int32(inp.K), np.uint32(inp.step & 0xFFFFFFFF),
+                     b["lm_anchor"], b["assoc"], self.z, np.int32(inp.K), np.uint32(inp.step & 0xFFFFFFFF),
                      np.uint32(self.key[0]), np.uint32(self.key[1]))
         return {}
 
@@ -244,7 +252,7 @@ class OpenCLBackend(Backend):
         b = self.buf
         self._counters([0])
         self._launch("fb3_estimate", b["pose"], b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"],
-                     b["lm_id"], b["lm_exist"], b["lm_count"], b["assoc"], b["log_weight"], self.z,
+                     b["lm_anchor"], b["lm_id"], b["lm_exist"], b["lm_count"], b["assoc"], b["log_weight"], self.z,
                      np.int32(inp.K), self.counters)
         return {"removed": int(self._read_counters()[0])}
 
@@ -254,9 +262,9 @@ class OpenCLBackend(Backend):
         self._observations(inp)
         b = self.buf
         self._counters([0, 0, np.iinfo(np.int32).max])
-        self._launch("fb4_initialize", b["pose"], b["lm_mean"], b["lm_cov"], b["lm_id"], b["lm_exist"],
-                     b["lm_count"], b["lm_desc"], b["assoc"], self.z, self.ids, self.desc, np.int32(inp.K),
-                     np.int64(inp.step * ID_STRIDE), self.counters)
+        self._launch("fb4_initialize", b["pose"], b["lm_mean"], b["lm_cov"], b["lm_anchor"], b["lm_id"],
+                     b["lm_exist"], b["lm_count"], b["lm_desc"], b["assoc"], self.z, self.ids, self.desc,
+                     np.int32(inp.K), np.int64(inp.step * ID_STRIDE), self.counters)
         c = self._read_counters()
         drops = int(c[1])
         if drops and self.spec.map_full == "error":

@@ -74,13 +74,13 @@ class Camera(BaseModel):
     def Q(self) -> np.ndarray:
         return np.eye(2) * self.sigma_px**2
 
-    def _mount(self) -> np.ndarray:
+    def mount(self) -> np.ndarray:
         """Ry(pitch) B: camera axes in robot axes."""
         return _rot_y(np.deg2rad(self.pitch_deg)) @ B
 
     def rotation_cw(self, th: np.ndarray) -> np.ndarray:
         """R_cw (..., 3, 3) at headings th: world vectors into camera coordinates."""
-        R_wc = _rot_z(np.asarray(th) + np.deg2rad(self.yaw_deg)) @ self._mount()
+        R_wc = _rot_z(np.asarray(th) + np.deg2rad(self.yaw_deg)) @ self.mount()
         return np.swapaxes(R_wc, -1, -2)
 
     def position(self, pose: np.ndarray) -> np.ndarray:

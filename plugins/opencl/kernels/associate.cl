@@ -5,20 +5,20 @@
 
 // the predicted observation of slot j at the predicted pose and its covariance H_s R H_s^T + H_m Sigma_j H_m^T + Q
 inline void predicted(__global const float *pose_pred, __global const float *pose_cov,
-                      __global const float *lm_mean, __global const float *lm_cov, int m, int j,
-                      float *zr, float *zb, float *S0, float *S1, float *S2) {
-    float Hm[4], Hs[6], R[6], a0, a1, a2, b0, b1, b2;
-    rb_terms(AT(pose_pred, 0), AT(pose_pred, 1), AT(pose_pred, 2), AT(lm_mean, 2 * j), AT(lm_mean, 2 * j + 1),
-             zr, zb, Hm, Hs);
+                      __global const float *lm_mean, __global const float *lm_cov, __global const float *lm_anchor,
+                      int m, int j, float *zh, float *S) {
+    landmark l = load_lm(lm_mean, lm_cov, lm_anchor, m, j);
+    float Hm[2 * LD], Hs[6], R[6], a[3];
+    meas_jacobians(AT(pose_pred, 0), AT(pose_pred, 1), AT(pose_pred, 2), &l, zh, Hs, Hm);
     load_cov3(pose_cov, m, R);
-    quad23(Hs, R, &a0, &a1, &a2);
-    quad2(Hm, AT(lm_cov, 4 * j), AT(lm_cov, 4 * j + 1), AT(lm_cov, 4 * j + 3), &b0, &b1, &b2);
-    *S0 = a0 + b0 + Q0; *S1 = a1 + b1; *S2 = a2 + b2 + Q1;
+    quad23(Hs, R, &a[0], &a[1], &a[2]);
+    quad_lm(Hm, l.C, S);
+    S[0] += a[0] + Q0; S[1] += a[1]; S[2] += a[2] + Q1;
 }
 
 __kernel void associate(__global const float *pose_pred, __global const float *pose_cov,
-                        __global const float *lm_mean, __global const float *lm_cov, __global const long *lm_id,
-                        __global const float *lm_desc, __global int *assoc, __global const float *z,
+                        __global const float *lm_mean, __global const float *lm_cov,
+                        __global const float *lm_anchor, __global const long *lm_id, __global const float *lm_desc, __global int *assoc, __global const float *z,
                         __global const long *ids, __global const float *desc, const int K) {
     const int m = get_global_id(0);
     if (m >= M) return;
@@ -34,9 +34,10 @@ __kernel void associate(__global const float *pose_pred, __global const float *p
 #if E
             if (fabs(AT(lm_desc, j) - desc[k]) > DESC_GATE) continue;
 #endif
-            float zr, zb, S0, S1, S2;
-            predicted(pose_pred, pose_cov, lm_mean, lm_cov, m, j, &zr, &zb, &S0, &S1, &S2);
-            float ll = loglik2(z[2 * k] - zr, wrap(z[2 * k + 1] - zb), S0, S1, S2);
+            float zh[2], S[3], n[2];
+            predicted(pose_pred, pose_cov, lm_mean, lm_cov, lm_anchor, m, j, zh, S);
+            meas_innovation(z[2 * k], z[2 * k + 1], zh, n);
+            float ll = loglik2(n[0], n[1], S[0], S[1], S[2]);
             if (ll > best) { best = ll; arg = j; }
         }
         AT(assoc, k) = best >= LOG_P0 ? arg : NEW;
@@ -51,11 +52,11 @@ __kernel void associate(__global const float *pose_pred, __global const float *p
                 if (AT(lm_id, j) == id) { slot = j; break; }
 #if HAS_GATE
         if (slot >= 0) {
-            float zr, zb, S0, S1, S2, i00, i01, i11;
-            predicted(pose_pred, pose_cov, lm_mean, lm_cov, m, slot, &zr, &zb, &S0, &S1, &S2);
-            float n0 = z[2 * k] - zr, n1 = wrap(z[2 * k + 1] - zb);
-            inv_sym2(S0, S1, S2, &i00, &i01, &i11);
-            if (n0 * n0 * i00 + 2.0f * n0 * n1 * i01 + n1 * n1 * i11 > GATE_CHI2) slot = GATED - slot;
+            float zh[2], S[3], n[2], i00, i01, i11;
+            predicted(pose_pred, pose_cov, lm_mean, lm_cov, lm_anchor, m, slot, zh, S);
+            meas_innovation(z[2 * k], z[2 * k + 1], zh, n);
+            inv_sym2(S[0], S[1], S[2], &i00, &i01, &i11);
+            if (n[0] * n[0] * i00 + 2.0f * n[0] * n[1] * i01 + n[1] * n[1] * i11 > GATE_CHI2) slot = GATED - slot;
         }
 #endif
         AT(assoc, k) = slot;

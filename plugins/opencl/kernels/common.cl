@@ -73,13 +73,6 @@ inline void rb_terms(float x, float y, float th, float lx, float ly, float *zr, 
     Hs[3] = -Hm[2]; Hs[4] = -Hm[3]; Hs[5] = -(Hm[2] * dpx + Hm[3] * dpy) - 1.0f;
 }
 
-// H P H^T for a general 2x2 H and symmetric P = (p, q; q, r)
-inline void quad2(const float *H, float p, float q, float r, float *o0, float *o1, float *o2) {
-    float t00 = H[0] * p + H[1] * q, t01 = H[0] * q + H[1] * r;
-    float t10 = H[2] * p + H[3] * q, t11 = H[2] * q + H[3] * r;
-    *o0 = t00 * H[0] + t01 * H[1]; *o1 = t00 * H[2] + t01 * H[3]; *o2 = t10 * H[2] + t11 * H[3];
-}
-
 // H R H^T for a 2x3 H and symmetric 3x3 R = (xx, xy, xt, yy, yt, tt)
 inline void quad23(const float *H, const float *R, float *o0, float *o1, float *o2) {
     float u0 = H[0] * R[0] + H[1] * R[1] + H[2] * R[2], u1 = H[0] * R[1] + H[1] * R[3] + H[2] * R[4];

@@ -4,13 +4,49 @@
 // maximum likelihood each new landmark adds LOG_P0; then existence counting: +1 when hit, -EXIST_MISS when in
 // view and neither hit nor gated out; below zero the slot is freed. counters[0] += slots freed.
 
+// Landmark j's EKF update at the sampled pose with observation (z0, z1), in Joseph form:
+// S = H_m C H_m^T + Q, G = C H_m^T S^-1, mu += G nu, C = (I - G H_m) C (I - G H_m)^T + G Q G^T
+inline void ekf_update(float x, float y, float th, landmark *l, float z0, float z1) {
+    float zh[2], Hs[6], Hm[2 * LD], n[2], T[2 * LD], G[2 * LD], A[LD * LD], AC[LD * LD];
+    meas_jacobians(x, y, th, l, zh, Hs, Hm);
+    meas_innovation(z0, z1, zh, n);
+    for (int i = 0; i < LD; ++i) {  // T = C H_m^T (LD x 2)
+        T[2 * i] = 0.0f; T[2 * i + 1] = 0.0f;
+        for (int k = 0; k < LD; ++k) { T[2 * i] += l->C[i * LD + k] * Hm[k]; T[2 * i + 1] += l->C[i * LD + k] * Hm[LD + k]; }
+    }
+    float s0 = Q0, s1 = 0.0f, s2 = Q1, i00, i01, i11;
+    for (int i = 0; i < LD; ++i) { s0 += Hm[i] * T[2 * i]; s1 += Hm[i] * T[2 * i + 1]; s2 += Hm[LD + i] * T[2 * i + 1]; }
+    inv_sym2(s0, s1, s2, &i00, &i01, &i11);
+    for (int i = 0; i < LD; ++i) {
+        G[2 * i] = T[2 * i] * i00 + T[2 * i + 1] * i01;
+        G[2 * i + 1] = T[2 * i] * i01 + T[2 * i + 1] * i11;
+    }
+    for (int i = 0; i < LD; ++i)
+        for (int k = 0; k < LD; ++k) A[i * LD + k] = (i == k ? 1.0f : 0.0f) - G[2 * i] * Hm[k] - G[2 * i + 1] * Hm[LD + k];
+    for (int i = 0; i < LD; ++i)
+        for (int k = 0; k < LD; ++k) {
+            AC[i * LD + k] = 0.0f;
+            for (int q = 0; q < LD; ++q) AC[i * LD + k] += A[i * LD + q] * l->C[q * LD + k];
+        }
+    for (int i = 0; i < LD; ++i) {
+        l->mu[i] += G[2 * i] * n[0] + G[2 * i + 1] * n[1];
+        for (int k = i; k < LD; ++k) {
+            float v = G[2 * i] * G[2 * k] * Q0 + G[2 * i + 1] * G[2 * k + 1] * Q1;
+            for (int q = 0; q < LD; ++q) v += AC[i * LD + q] * A[k * LD + q];
+            l->C[i * LD + k] = v;
+            l->C[k * LD + i] = v;
+        }
+    }
+}
+
 __kernel void fb3_estimate(__global const float *pose, __global const float *pose_pred,
                            __global const float *pose_cov, __global float *lm_mean, __global float *lm_cov,
-                           __global long *lm_id, __global int *lm_exist, __global int *lm_count,
-                           __global const int *assoc, __global float *log_weight, __global const float *z,
-                           const int K, __global int *counters) {
+                           __global const float *lm_anchor, __global long *lm_id, __global int *lm_exist,
+                           __global int *lm_count, __global const int *assoc, __global float *log_weight,
+                           __global const float *z, const int K, __global int *counters) {
     const int m = get_global_id(0);
     if (m >= M) return;
+    const float x = AT(pose, 0), y = AT(pose, 1), th = AT(pose, 2);
     float lw = 0.0f;
     int fresh = 0;
     for (int k = 0; k < K; ++k) {
@@ -19,46 +55,25 @@ __kernel void fb3_estimate(__global const float *pose, __global const float *pos
         if (a == IGNORED) continue;
         bool gated = a <= GATED;
         int j = gated ? GATED - a : a;
-        float zr, zb, S0, S1, S2;
-        predicted(pose_pred, pose_cov, lm_mean, lm_cov, m, j, &zr, &zb, &S0, &S1, &S2);
+        float zh[2], S[3], n[2];
+        predicted(pose_pred, pose_cov, lm_mean, lm_cov, lm_anchor, m, j, zh, S);
         if (gated) {
             float i00, i01, i11;
-            float det = inv_sym2(S0, S1, S2, &i00, &i01, &i11);
+            float det = inv_sym2(S[0], S[1], S[2], &i00, &i01, &i11);
             lw += -0.5f * GATE_CHI2 - 0.5f * (LOG_2PI_SQ + log(det));
             continue;
         }
-        lw += loglik2(z[2 * k] - zr, wrap(z[2 * k + 1] - zb), S0, S1, S2);
-        // EKF update at the sampled pose
-        float lx = AT(lm_mean, 2 * j), ly = AT(lm_mean, 2 * j + 1);
-        float p = AT(lm_cov, 4 * j), q = AT(lm_cov, 4 * j + 1), r = AT(lm_cov, 4 * j + 3);
-        float Hm[4], Hs[6];
-        rb_terms(AT(pose, 0), AT(pose, 1), AT(pose, 2), lx, ly, &zr, &zb, Hm, Hs);
-        float t00 = p * Hm[0] + q * Hm[1], t01 = p * Hm[2] + q * Hm[3];
-        float t10 = q * Hm[0] + r * Hm[1], t11 = q * Hm[2] + r * Hm[3];
-        float s0, s1, s2, i00, i01, i11;
-        quad2(Hm, p, q, r, &s0, &s1, &s2);
-        inv_sym2(s0 + Q0, s1, s2 + Q1, &i00, &i01, &i11);
-        float g00 = t00 * i00 + t01 * i01, g01 = t00 * i01 + t01 * i11;
-        float g10 = t10 * i00 + t11 * i01, g11 = t10 * i01 + t11 * i11;
-        float n0 = z[2 * k] - zr, n1 = wrap(z[2 * k + 1] - zb);
-        float A[4] = {1.0f - (g00 * Hm[0] + g01 * Hm[2]), -(g00 * Hm[1] + g01 * Hm[3]),
-                      -(g10 * Hm[0] + g11 * Hm[2]), 1.0f - (g10 * Hm[1] + g11 * Hm[3])};
-        float c00, c01, c11;
-        quad2(A, p, q, r, &c00, &c01, &c11);
-        AT(lm_mean, 2 * j) = lx + g00 * n0 + g01 * n1;
-        AT(lm_mean, 2 * j + 1) = ly + g10 * n0 + g11 * n1;
-        float v01 = c01 + g00 * g10 * Q0 + g01 * g11 * Q1;
-        AT(lm_cov, 4 * j) = c00 + g00 * g00 * Q0 + g01 * g01 * Q1;
-        AT(lm_cov, 4 * j + 1) = v01;
-        AT(lm_cov, 4 * j + 2) = v01;
-        AT(lm_cov, 4 * j + 3) = c11 + g10 * g10 * Q0 + g11 * g11 * Q1;
+        meas_innovation(z[2 * k], z[2 * k + 1], zh, n);
+        lw += loglik2(n[0], n[1], S[0], S[1], S[2]);
+        landmark l = load_lm(lm_mean, lm_cov, lm_anchor, m, j);
+        ekf_update(x, y, th, &l, z[2 * k], z[2 * k + 1]);
+        store_lm(lm_mean, lm_cov, m, j, &l);
     }
 #if ASSOC_ML
     lw += fresh * LOG_P0;
 #endif
     AT(log_weight, 0) += lw;
     // existence
-    const float x = AT(pose, 0), y = AT(pose, 1), th = AT(pose, 2);
     int removed = 0, occupied = 0;
     for (int j = 0; j < L; ++j) {
         if (AT(lm_id, j) == FREE) continue;
@@ -70,7 +85,12 @@ __kernel void fb3_estimate(__global const float *pose, __global const float *pos
         }
         int e = AT(lm_exist, j);
         if (hit) e += 1;
-        else if (!seen && rb_visible(x, y, th, AT(lm_mean, 2 * j), AT(lm_mean, 2 * j + 1))) e -= EXIST_MISS;
+        else if (!seen) {
+            landmark l;
+            for (int i = 0; i < LD; ++i) l.mu[i] = AT(lm_mean, LD * j + i);
+            for (int i = 0; i < LA; ++i) l.a[i] = AT(lm_anchor, LA * j + i);
+            if (meas_sees(x, y, th, &l)) e -= EXIST_MISS;
+        }
         if (e < 0) { AT(lm_id, j) = FREE; e = 0; removed += 1; }
         else occupied += 1;
         AT(lm_exist, j) = e;

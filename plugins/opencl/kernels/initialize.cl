@@ -2,13 +2,13 @@
 // work-item per particle. The r-th new observation of a particle takes the r-th slot in the order free slots by
 // index, then occupied slots by existence counter (least seen first), ties by index, all decided on the map as it
 // was before this block; ranks beyond the free slots are counted in counters[1] (the first such particle in
-// counters[2]), ranks beyond L are dropped. The landmark is the inverse observation at the sampled pose, with
-// covariance G Q G^T.
+// counters[2]), ranks beyond L are dropped. The landmark is the measurement model's initialization at the sampled
+// pose (meas_initialize in measure.cl).
 
 #define MAX_NEW 256
 
 __kernel void fb4_initialize(__global const float *pose, __global float *lm_mean, __global float *lm_cov,
-                             __global long *lm_id, __global int *lm_exist, __global int *lm_count,
+                             __global float *lm_anchor, __global long *lm_id, __global int *lm_exist, __global int *lm_count,
                              __global float *lm_desc, __global const int *assoc, __global const float *z,
                              __global const long *ids, __global const float *desc, const int K,
                              const long id_base, __global int *counters) {
@@ -41,19 +41,12 @@ __kernel void fb4_initialize(__global const float *pose, __global float *lm_mean
         nnew += 1;
     }
     const float x = AT(pose, 0), y = AT(pose, 1), th = AT(pose, 2);
-    const float c0 = cos(th), s0 = sin(th);
-    const float px = x + OX * c0 - OY * s0, py = y + OX * s0 + OY * c0;
     for (int i = 0; i < nnew; ++i) {
         int j = picked[i], k = kk[i];
-        float r = z[2 * k], phi = th + YAW + z[2 * k + 1];
-        float c = cos(phi), s = sin(phi);
-        AT(lm_mean, 2 * j) = px + r * c;
-        AT(lm_mean, 2 * j + 1) = py + r * s;
-        // G = [[c, -r s], [s, r c]]; G Q G^T
-        float v00 = c * c * Q0 + r * r * s * s * Q1, v01 = c * s * Q0 - r * r * s * c * Q1;
-        float v11 = s * s * Q0 + r * r * c * c * Q1;
-        AT(lm_cov, 4 * j) = v00; AT(lm_cov, 4 * j + 1) = v01; AT(lm_cov, 4 * j + 2) = v01;
-        AT(lm_cov, 4 * j + 3) = v11;
+        landmark l;
+        meas_initialize(x, y, th, z[2 * k], z[2 * k + 1], &l);
+        store_lm(lm_mean, lm_cov, m, j, &l);
+        for (int q = 0; q < LA; ++q) AT(lm_anchor, LA * j + q) = l.a[q];
 #if E
         AT(lm_desc, j) = desc[k];
 #endif

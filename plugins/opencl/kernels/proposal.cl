@@ -4,7 +4,8 @@
 // no match keeps FB1's sample.
 
 __kernel void fb2_proposal(__global float *pose, __global const float *pose_pred, __global const float *pose_cov,
-                           __global const float *lm_mean, __global const float *lm_cov, __global const int *assoc,
+                           __global const float *lm_mean, __global const float *lm_cov,
+                           __global const float *lm_anchor, __global const int *assoc,
                            __global const float *z, const int K, const uint step, const uint k0, const uint k1) {
     const int m = get_global_id(0);
     if (m >= M) return;
@@ -16,10 +17,11 @@ __kernel void fb2_proposal(__global float *pose, __global const float *pose_pred
         int j = AT(assoc, k);
         if (j < 0) continue;
         matched = true;
-        float zr, zb, Hm[4], h[6], q0, q1, q2;
-        rb_terms(mx, my, mt, AT(lm_mean, 2 * j), AT(lm_mean, 2 * j + 1), &zr, &zb, Hm, h);
-        quad2(Hm, AT(lm_cov, 4 * j), AT(lm_cov, 4 * j + 1), AT(lm_cov, 4 * j + 3), &q0, &q1, &q2);
-        q0 += Q0; q2 += Q1;
+        landmark l = load_lm(lm_mean, lm_cov, lm_anchor, m, j);
+        float zh[2], Hm[2 * LD], h[6], qj[3], n[2];
+        meas_jacobians(mx, my, mt, &l, zh, h, Hm);
+        quad_lm(Hm, l.C, qj);
+        float q0 = qj[0] + Q0, q1 = qj[1], q2 = qj[2] + Q1;
         float xx = P[0], xy = P[1], xt = P[2], yy = P[3], yt = P[4], tt = P[5];
         float a0 = xx * h[0] + xy * h[1] + xt * h[2], b0 = xx * h[3] + xy * h[4] + xt * h[5];
         float a1 = xy * h[0] + yy * h[1] + yt * h[2], b1 = xy * h[3] + yy * h[4] + yt * h[5];
@@ -31,8 +33,8 @@ __kernel void fb2_proposal(__global float *pose, __global const float *pose_pred
         float k00 = a0 * i00 + b0 * i01, k01 = a0 * i01 + b0 * i11;
         float k10 = a1 * i00 + b1 * i01, k11 = a1 * i01 + b1 * i11;
         float k20 = a2 * i00 + b2 * i01, k21 = a2 * i01 + b2 * i11;
-        float n0 = z[2 * k] - zr, n1 = wrap(z[2 * k + 1] - zb);
-        mx += k00 * n0 + k01 * n1; my += k10 * n0 + k11 * n1; mt = wrap(mt + k20 * n0 + k21 * n1);
+        meas_innovation(z[2 * k], z[2 * k + 1], zh, n);
+        mx += k00 * n[0] + k01 * n[1]; my += k10 * n[0] + k11 * n[1]; mt = wrap(mt + k20 * n[0] + k21 * n[1]);
         P[0] = xx - (k00 * a0 + k01 * b0); P[1] = xy - (k00 * a1 + k01 * b1); P[2] = xt - (k00 * a2 + k01 * b2);
         P[3] = yy - (k10 * a1 + k11 * b1); P[4] = yt - (k10 * a2 + k11 * b2); P[5] = tt - (k20 * a2 + k21 * b2);
     }
