@@ -101,7 +101,8 @@ def _observe(rng, true_lm: np.ndarray, meas: RangeBearing | Camera, pose0, ids: 
 
 def make_cases(seed: int = 0, particles: int = 64, capacity: int = 16) -> list[Case]:
     """The suite's inputs: random states and the edge cases (no observations, all new landmarks, a full map,
-    one particle, log weights that underflow in float32, maximum-likelihood association, every motion model, and
+    one particle, log weights that underflow in float32, maximum-likelihood association, every motion model, 280
+    new landmarks in one step, 160 observations against 160 landmarks by maximum likelihood, and
     the camera's inverse-depth landmarks: mapped, new, by maximum likelihood, gated)."""
     rng = np.random.default_rng(seed)
     meas = RangeBearing(offset=(0.3, 0.1, 0.05), max_range=10.0, fov_deg=270)
@@ -129,6 +130,8 @@ def make_cases(seed: int = 0, particles: int = 64, capacity: int = 16) -> list[C
         ("multinomial", "diff_drive", M, 0.5, [0, 1], "known", {"scheme": "multinomial"}),
         ("no_resampling", "diff_drive", M, 0.5, [0, 1], "known", {"threshold": 0.0}),
         ("gated", "diff_drive", M, 0.5, [0, 2, 4, 6], "known", {"gate_chi2": 3.0, "outliers": [1, 3]}),
+        ("many_new", "diff_drive", 8, 0.125, list(range(40, 320)), "known", {"capacity": 320}),
+        ("many_max_likelihood", "diff_drive", 8, 0.5, list(range(0, 320, 2)), "ml", {"capacity": 320}),
         ("camera", "diff_drive", M, 0.5, [0, 2, 4, 5, 9, 11], "known", {"camera": True}),
         ("camera_unicycle", "unicycle", M, 0.5, [1, 3, 8, 12], "known", {"camera": True}),
         ("camera_all_new", "diff_drive", M, 0.25, [8, 9, 10, 11, 12], "known", {"camera": True}),
@@ -140,6 +143,7 @@ def make_cases(seed: int = 0, particles: int = 64, capacity: int = 16) -> list[C
     for i, (name, motion, m, fill, ids, assoc, extra) in enumerate(specs):
         pose0 = np.array([rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-np.pi, np.pi)])
         model = camera if extra.get("camera") else meas
+        L = extra.get("capacity", capacity)
         spec = FilterSpec(particles=m, capacity=L, motion=models[motion], measurement=model, seed=seed * 1000 + i,
                           association=assoc, new_landmark_p=extra.get("p_new", 1e-3),
                           resampling=extra.get("scheme", "systematic"),

@@ -13,6 +13,7 @@ Options (`backends.options.opengl`): `mode` (compute), `work_group` (invocations
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +37,7 @@ from slamcore import (
     reading_terms,
     to_particle_fastest,
 )
-from slamcore.models import RangeBearing, wrap_angle
+from slamcore.models import wrap_angle
 from slamcore.rng import seed_key
 
 SHADERS = Path(__file__).with_name("shaders")
@@ -47,8 +48,11 @@ BLOCK_SHADERS = {"FB1": "predict.glsl", "association": "associate.glsl", "FB2": 
 REDUCE_WG = 256  # invocations a group of FB5's reductions and scans
 SCHEMES = {"systematic": 0, "stratified": 1, "multinomial": 2}
 DEVICE_ESTIMATE = 4096  # particles from which the estimate is reduced on the GPU
-MEASUREMENT_BLOCKS = ("association", "FB2", "FB3", "FB4")
 MAX_GROUPS = 65535  # per dispatch dimension; larger dispatches fail silently
+# Mesa's software renderers stop a shader invocation's loops after 65535 iterations in all (gallivm's
+# LP_MAX_TGSI_LOOP_ITERATIONS), silently: there the observations of a step are split over several dispatches
+LOOP_CAPPED = ("llvmpipe", "softpipe", "lavapipe")
+LOOP_BUDGET = 65535
 _CONTEXT: list[Any] = []
 
 
@@ -59,6 +63,18 @@ def context():
 
         _CONTEXT.append(moderngl.create_standalone_context(backend="egl", require=430))
     return _CONTEXT[0]
+
+
+def current(method):
+    """Run a backend method with the backend's GL context current (a rendering source has its own context), and
+    the previous one current again after."""
+
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        with self.ctx:
+            return method(self, *args, **kwargs)
+
+    return wrapper
 
 
 def source(name: str) -> str:
@@ -80,7 +96,7 @@ def defines(spec: FilterSpec, wg: int) -> str:
 
 
 class OpenGLBackend(Backend):
-    """FB1-FB5 and association as OpenGL 4.3 compute shaders (float32), for range-bearing point landmarks."""
+    """FB1-FB5 and association as OpenGL 4.3 compute shaders (float32), for every motion and measurement model."""
 
     name = "opengl"
     blocks = frozenset([*BLOCK_SHADERS, "FB5"])
@@ -98,13 +114,15 @@ class OpenGLBackend(Backend):
         mode = self.options.get("mode", "compute")
         if mode != "compute":
             return f"mode '{mode}' is not built yet (use mode: compute)"
-        if block in MEASUREMENT_BLOCKS and not isinstance(spec.measurement, RangeBearing):
-            return f"the {spec.measurement.model} measurement model has no shaders yet"
         return None
 
     def bind(self, spec: FilterSpec, state: ParticleSet) -> None:
         super().bind(spec, state)
         self.ctx = context()
+        with self.ctx:
+            self._build(spec, state)
+
+    def _build(self, spec: FilterSpec, state: ParticleSet) -> None:
         self.wg = int(self.options.get("work_group", 64))
         self.M = spec.particles
         self.groups = -(-self.M // self.wg)
@@ -120,6 +138,9 @@ class OpenGLBackend(Backend):
         ghead = "#version 430\n" + defines(spec, self.wg) + (SHADERS / "common.glsl").read_text()
         self.gathers = {t: self.ctx.compute_shader(f"{ghead}#define T {t}\n{source('gather.glsl')}")
                         for t in ("float", "int")}
+        self.rows = {t: self.ctx.compute_shader(f"{ghead}#define T {t}\n{source('row.glsl')}")
+                     for t in ("float", "int")}
+        self.row_buf = None
         self.rgroups = min(-(-self.M // REDUCE_WG), 1024)
         self.sgroups = -(-self.M // REDUCE_WG)
         self.partials = self.ctx.buffer(reserve=4 * 5 * self.rgroups)
@@ -134,6 +155,10 @@ class OpenGLBackend(Backend):
                     if f.lifetime == "persistent" or f.name == "ancestor"}
         self.buf["assoc"] = self._alloc("assoc", {**self.dims, "K": 1})
         self.counters = self.ctx.buffer(reserve=16)
+        renderer = self.ctx.info["GL_RENDERER"].lower()
+        self.loop_budget = LOOP_BUDGET if any(r in renderer for r in LOOP_CAPPED) else None
+        D, A = spec.dim, spec.anchor_dim
+        self.slot_cost = 4 + 2 * D + 2 * D * D + max(A, 1)  # loop iterations of one slot's prediction, unrolled or not
 
     def _alloc(self, name: str, dims: dict[str, int]):
         n = int(np.prod(FIELDS[name].resolve(dims)))
@@ -142,6 +167,7 @@ class OpenGLBackend(Backend):
     def device_nbytes(self, name: str, state: ParticleSet) -> int:
         return int(np.prod(FIELDS[name].resolve(state.dims))) * 4
 
+    @current
     def begin_step(self, inputs: StepInputs) -> None:
         self.dims["K"] = inputs.K
         self.sent = None
@@ -149,6 +175,7 @@ class OpenGLBackend(Backend):
         if self.buf["assoc"].size < need:
             self.buf["assoc"].orphan(need)
 
+    @current
     def upload(self, name: str, array: np.ndarray) -> None:
         a = np.asarray(array)
         if a.size == 0:
@@ -158,6 +185,7 @@ class OpenGLBackend(Backend):
                            "FB4 on another backend")
         self.buf[name].write(to_particle_fastest(a, DEVICE_DTYPE[FIELDS[name].dtype]).tobytes())
 
+    @current
     def download(self, name: str) -> np.ndarray:
         f = FIELDS[name]
         shape = f.resolve(self.dims)
@@ -166,6 +194,27 @@ class OpenGLBackend(Backend):
             return np.zeros(shape, host)
         n = int(np.prod(shape))
         return from_particle_fastest(np.frombuffer(self.buf[name].read(size=n * 4), DEVICE_DTYPE[f.dtype]), shape, host)
+
+    @current
+    def download_particle(self, name: str, m: int) -> np.ndarray:
+        """One particle's entries, copied together on the GPU (row.glsl) and read back in one piece."""
+        f = FIELDS[name]
+        shape = f.resolve(self.dims)[1:]
+        R = int(np.prod(shape))
+        if R == 0:
+            return np.zeros(shape, f.numpy_dtype())
+        if self.row_buf is None or self.row_buf.size < 4 * R:
+            self.row_buf = self.ctx.buffer(reserve=4 * R)
+        prog = self.rows["float" if f.dtype == "f" else "int"]
+        self.buf[name].bind_to_storage_buffer(0)
+        self.row_buf.bind_to_storage_buffer(1)
+        prog["R"].value = R
+        prog["particle"].value = m
+        prog.run(-(-R // self.wg))
+        self.ctx.memory_barrier()
+        self.launches += 1
+        row = np.frombuffer(self.row_buf.read(size=4 * R), DEVICE_DTYPE[f.dtype])
+        return row.reshape(shape).astype(f.numpy_dtype())
 
     def _input(self, a: np.ndarray):
         a = np.ascontiguousarray(a)
@@ -180,8 +229,22 @@ class OpenGLBackend(Backend):
             if k in prog:
                 prog[k].value = v
         prog.run(self.groups)
+        self.ctx.memory_barrier()  # storage writes are incoherent: make them visible to the next dispatch
         self.launches += 1
 
+    def _chunks(self, block: str, K: int, per_obs: int, fixed: int = 0) -> list[tuple[int, int]]:
+        """The observation ranges [k_begin, k_end) of a block's dispatches: all K at once, unless the renderer caps
+        a shader's loop iterations (LOOP_CAPPED), then as many a dispatch as fit in LOOP_BUDGET."""
+        if self.loop_budget is None or K * per_obs + fixed <= self.loop_budget:
+            return [(0, K)]
+        n = (self.loop_budget - fixed) // per_obs
+        if n < 1:
+            raise RunError(f"opengl on {self.ctx.info['GL_RENDERER']}: {block} needs about {per_obs + fixed} loop "
+                           f"iterations a particle for one observation, more than this renderer runs in a shader "
+                           f"({self.loop_budget}); run {block} on another backend or lower filter.map_capacity")
+        return [(k, min(k + n, K)) for k in range(0, K, n)]
+
+    @current
     def run(self, block: str, inputs: StepInputs) -> dict[str, Any]:
         return getattr(self, "_" + {"FB1": "predict", "association": "associate", "FB2": "propose",
                                     "FB3": "estimate", "FB4": "initialize", "FB5": "resample"}[block])(inputs)
@@ -195,8 +258,10 @@ class OpenGLBackend(Backend):
             if name in prog:
                 prog[name].value = v
         prog.run(dispatch)
+        self.ctx.memory_barrier()
         self.launches += 1
 
+    @current
     def estimate(self) -> np.ndarray | None:
         """The weighted mean pose, reduced on the GPU from DEVICE_ESTIMATE particles up (20 bytes a work-group come
         back); below that, downloading pose and log weight costs less than the three dispatches."""
@@ -252,6 +317,7 @@ class OpenGLBackend(Backend):
             self.buf["ancestor"].bind_to_storage_buffer(2)
             prog["R"].value = R
             prog.run(self.groups)
+            self.ctx.memory_barrier()
             self.launches += 1
             self.buf[name], self.scratch[name] = self.scratch[name], self.buf[name]
         self._stage(10, groups, fill_value=float(-np.log(M)))
@@ -276,8 +342,15 @@ class OpenGLBackend(Backend):
             raise RunError("observations carry no landmark ids; set filter.association.method: ml")
         self._observations(inp)
         b = self.buf
-        self._dispatch("association", [b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"], b["lm_id"],
-                                       b["lm_desc"], b["assoc"], self.z, self.ids, self.desc], K=inp.K)
+        L, K = self.spec.capacity, inp.K
+        if self.spec.association == "ml":
+            chunks = self._chunks("association", K, L * (self.slot_cost + 1), K + L // 32 + 1)
+        else:
+            chunks = self._chunks("association", K, L + self.slot_cost)
+        for k0, k1 in chunks:
+            self._dispatch("association", [b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"], b["lm_anchor"],
+                                           b["lm_id"], b["lm_desc"], b["assoc"], self.z, self.ids, self.desc],
+                           K=K, k_begin=k0, k_end=k1)
         return {}
 
     def _propose(self, inp: StepInputs) -> dict:
@@ -285,17 +358,20 @@ class OpenGLBackend(Backend):
             return {}
         self._observations(inp)
         b = self.buf
-        self._dispatch("FB2", [b["pose"], b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"], b["assoc"],
-                               self.z], K=inp.K, step=inp.step & 0xFFFFFFFF, k0=self.key[0], k1=self.key[1])
+        self._chunks("FB2", 1, inp.K * (self.slot_cost + 12))  # one dispatch: the pose is conditioned in turn
+        self._dispatch("FB2", [b["pose"], b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"], b["lm_anchor"],
+                               b["assoc"], self.z], K=inp.K, step=inp.step & 0xFFFFFFFF, k0=self.key[0], k1=self.key[1])
         return {}
 
     def _estimate(self, inp: StepInputs) -> dict:
         self._observations(inp)
         self.counters.write(np.zeros(4, np.int32).tobytes())
         b = self.buf
-        self._dispatch("FB3", [b["pose"], b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"], b["lm_id"],
-                               b["lm_exist"], b["lm_count"], b["assoc"], b["log_weight"], self.z, self.counters],
-                       K=inp.K)
+        D, L, K = self.spec.dim, self.spec.capacity, inp.K
+        for k0, k1 in self._chunks("FB3", K, 2 * self.slot_cost + 4 * D**3 + 8, K + L * (self.slot_cost + 2)):
+            self._dispatch("FB3", [b["pose"], b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"],
+                                   b["lm_anchor"], b["lm_id"], b["lm_exist"], b["lm_count"], b["assoc"],
+                                   b["log_weight"], self.z, self.counters], K=K, k_begin=k0, k_end=k1)
         self.io_bytes += 32
         return {"removed": int(np.frombuffer(self.counters.read(), np.int32)[0])}
 
@@ -314,10 +390,15 @@ class OpenGLBackend(Backend):
             raise RunError(f"opengl: landmark ids of step {inp.step} pass 2^31 (int32 in GLSL); run FB4 on another "
                            "backend for runs this long")
         self._observations(inp)
+        if self.loop_budget is not None:  # the new landmarks a particle may place into a full map cost L each
+            L, D, A = self.spec.capacity, self.spec.dim, self.spec.anchor_dim
+            count = np.frombuffer(self.buf["lm_count"].read(size=4 * self.M), np.int32)
+            full = max(0, K - (L - int(count.max())))
+            self._chunks("FB4", 1, K * (D * D + A + 8) + 3 * L + full * L)
         self.counters.write(np.array([0, 0, np.iinfo(np.int32).max, 0], np.int32).tobytes())
         b = self.buf
-        self._dispatch("FB4", [b["pose"], b["lm_mean"], b["lm_cov"], b["lm_id"], b["lm_exist"], b["lm_count"],
-                               b["lm_desc"], b["assoc"], self.z, self.ids, self.desc, self.counters],
+        self._dispatch("FB4", [b["pose"], b["lm_mean"], b["lm_cov"], b["lm_anchor"], b["lm_id"], b["lm_exist"],
+                               b["lm_count"], b["lm_desc"], b["assoc"], self.z, self.ids, self.desc, self.counters],
                        K=K, id_base=int(inp.step * ID_STRIDE))
         c = np.frombuffer(self.counters.read(), np.int32)
         self.io_bytes += 32
@@ -326,6 +407,7 @@ class OpenGLBackend(Backend):
             raise map_full_error(inp.step, int(c[2]), self.spec.capacity)
         return {"map_drops": drops}
 
+    @current
     def finish(self) -> None:
         self.ctx.finish()
 

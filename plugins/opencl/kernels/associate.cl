@@ -18,19 +18,19 @@ inline void predicted(__global const float *pose_pred, __global const float *pos
 
 __kernel void associate(__global const float *pose_pred, __global const float *pose_cov,
                         __global const float *lm_mean, __global const float *lm_cov,
-                        __global const float *lm_anchor, __global const long *lm_id, __global const float *lm_desc, __global int *assoc, __global const float *z,
+                        __global const float *lm_anchor, __global const long *lm_id, __global const float *lm_desc,
+                        __global int *assoc, __global const float *z,
                         __global const long *ids, __global const float *desc, const int K) {
     const int m = get_global_id(0);
     if (m >= M) return;
 #if ASSOC_ML
+    uint taken[(L + 31) / 32];  // slots matched by earlier observations, one bit each
+    for (int i = 0; i < (L + 31) / 32; ++i) taken[i] = 0u;
     for (int k = 0; k < K; ++k) {
         float best = -INFINITY;
         int arg = 0;
         for (int j = 0; j < L; ++j) {
-            if (AT(lm_id, j) == FREE) continue;
-            bool taken = false;
-            for (int q = 0; q < k; ++q) taken = taken || AT(assoc, q) == j;
-            if (taken) continue;
+            if (AT(lm_id, j) == FREE || (taken[j >> 5] >> (j & 31)) & 1u) continue;
 #if E
             if (fabs(AT(lm_desc, j) - desc[k]) > DESC_GATE) continue;
 #endif
@@ -40,7 +40,9 @@ __kernel void associate(__global const float *pose_pred, __global const float *p
             float ll = loglik2(n[0], n[1], S[0], S[1], S[2]);
             if (ll > best) { best = ll; arg = j; }
         }
-        AT(assoc, k) = best >= LOG_P0 ? arg : NEW;
+        bool match = best >= LOG_P0;
+        if (match) taken[arg >> 5] |= 1u << (arg & 31);
+        AT(assoc, k) = match ? arg : NEW;
     }
 #else
     for (int k = 0; k < K; ++k) {

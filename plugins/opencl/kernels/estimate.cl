@@ -12,17 +12,23 @@ inline void ekf_update(float x, float y, float th, landmark *l, float z0, float 
     meas_innovation(z0, z1, zh, n);
     for (int i = 0; i < LD; ++i) {  // T = C H_m^T (LD x 2)
         T[2 * i] = 0.0f; T[2 * i + 1] = 0.0f;
-        for (int k = 0; k < LD; ++k) { T[2 * i] += l->C[i * LD + k] * Hm[k]; T[2 * i + 1] += l->C[i * LD + k] * Hm[LD + k]; }
+        for (int k = 0; k < LD; ++k) {
+            T[2 * i] += l->C[i * LD + k] * Hm[k];
+            T[2 * i + 1] += l->C[i * LD + k] * Hm[LD + k];
+        }
     }
     float s0 = Q0, s1 = 0.0f, s2 = Q1, i00, i01, i11;
-    for (int i = 0; i < LD; ++i) { s0 += Hm[i] * T[2 * i]; s1 += Hm[i] * T[2 * i + 1]; s2 += Hm[LD + i] * T[2 * i + 1]; }
+    for (int i = 0; i < LD; ++i) {
+        s0 += Hm[i] * T[2 * i]; s1 += Hm[i] * T[2 * i + 1]; s2 += Hm[LD + i] * T[2 * i + 1];
+    }
     inv_sym2(s0, s1, s2, &i00, &i01, &i11);
     for (int i = 0; i < LD; ++i) {
         G[2 * i] = T[2 * i] * i00 + T[2 * i + 1] * i01;
         G[2 * i + 1] = T[2 * i] * i01 + T[2 * i + 1] * i11;
     }
     for (int i = 0; i < LD; ++i)
-        for (int k = 0; k < LD; ++k) A[i * LD + k] = (i == k ? 1.0f : 0.0f) - G[2 * i] * Hm[k] - G[2 * i + 1] * Hm[LD + k];
+        for (int k = 0; k < LD; ++k)
+            A[i * LD + k] = (i == k ? 1.0f : 0.0f) - G[2 * i] * Hm[k] - G[2 * i + 1] * Hm[LD + k];
     for (int i = 0; i < LD; ++i)
         for (int k = 0; k < LD; ++k) {
             AC[i * LD + k] = 0.0f;
@@ -38,6 +44,9 @@ inline void ekf_update(float x, float y, float th, landmark *l, float z0, float 
         }
     }
 }
+
+#define HIT (1 << 30)
+#define SEEN (1 << 29)
 
 __kernel void fb3_estimate(__global const float *pose, __global const float *pose_pred,
                            __global const float *pose_cov, __global float *lm_mean, __global float *lm_cov,
@@ -73,19 +82,20 @@ __kernel void fb3_estimate(__global const float *pose, __global const float *pos
     lw += fresh * LOG_P0;
 #endif
     AT(log_weight, 0) += lw;
-    // existence
+    // existence in O(K + L): the hit and the gated slots are marked in their counters first (HIT, SEEN added;
+    // counters stay below SEEN), then every occupied slot is settled once
+    for (int k = 0; k < K; ++k) {
+        int a = AT(assoc, k);
+        if (a >= 0) AT(lm_exist, a) += HIT + 1;
+        else if (a <= GATED) AT(lm_exist, GATED - a) += SEEN;
+    }
     int removed = 0, occupied = 0;
     for (int j = 0; j < L; ++j) {
         if (AT(lm_id, j) == FREE) continue;
-        bool hit = false, seen = false;
-        for (int k = 0; k < K; ++k) {
-            int a = AT(assoc, k);
-            hit = hit || a == j;
-            seen = seen || (a <= GATED && GATED - a == j);
-        }
         int e = AT(lm_exist, j);
-        if (hit) e += 1;
-        else if (!seen) {
+        if (e >= HIT) e -= HIT;
+        else if (e >= SEEN) e -= SEEN;
+        else {
             landmark l;
             for (int i = 0; i < LD; ++i) l.mu[i] = AT(lm_mean, LD * j + i);
             for (int i = 0; i < LA; ++i) l.a[i] = AT(lm_anchor, LA * j + i);

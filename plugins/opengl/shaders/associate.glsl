@@ -7,13 +7,16 @@ layout(std430, binding = 0) readonly buffer PosePred { float pose_pred[]; };
 layout(std430, binding = 1) readonly buffer PoseCov { float pose_cov[]; };
 layout(std430, binding = 2) readonly buffer LmMean { float lm_mean[]; };
 layout(std430, binding = 3) readonly buffer LmCov { float lm_cov[]; };
-layout(std430, binding = 4) readonly buffer LmId { int lm_id[]; };
-layout(std430, binding = 5) readonly buffer LmDesc { float lm_desc[]; };
-layout(std430, binding = 6) buffer Assoc { int assoc[]; };
-layout(std430, binding = 7) readonly buffer Z { float z[]; };
-layout(std430, binding = 8) readonly buffer Ids { int ids[]; };
-layout(std430, binding = 9) readonly buffer Desc { float desc[]; };
+layout(std430, binding = 4) readonly buffer LmAnchor { float lm_anchor[]; };
+layout(std430, binding = 5) readonly buffer LmId { int lm_id[]; };
+layout(std430, binding = 6) readonly buffer LmDesc { float lm_desc[]; };
+layout(std430, binding = 7) buffer Assoc { int assoc[]; };
+layout(std430, binding = 8) readonly buffer Z { float z[]; };
+layout(std430, binding = 9) readonly buffer Ids { int ids[]; };
+layout(std430, binding = 10) readonly buffer Desc { float desc[]; };
 uniform int K;
+uniform int k_begin;  // this dispatch's observations: [k_begin, k_end) (a software rasterizer caps a shader's
+uniform int k_end;    // loop iterations, so the host splits large steps)
 
 #include "predicted.glsl"
 
@@ -21,26 +24,32 @@ void main() {
     int m = int(gl_GlobalInvocationID.x);
     if (m >= M) return;
 #if ASSOC_ML
-    for (int k = 0; k < K; ++k) {
+    uint taken[(L + 31) / 32];  // slots matched by earlier observations, one bit each
+    for (int i = 0; i < (L + 31) / 32; ++i) taken[i] = 0u;
+    for (int q = 0; q < k_begin; ++q) {
+        int a = AT(assoc, q);
+        if (a >= 0) taken[a >> 5] |= 1u << (a & 31);
+    }
+    for (int k = k_begin; k < k_end; ++k) {
         float best = -1.0 / 0.0;
         int arg = 0;
         for (int j = 0; j < L; ++j) {
-            if (AT(lm_id, j) == FREE) continue;
-            bool taken = false;
-            for (int q = 0; q < k; ++q) taken = taken || AT(assoc, q) == j;
-            if (taken) continue;
+            if (AT(lm_id, j) == FREE || ((taken[j >> 5] >> (j & 31)) & 1u) != 0u) continue;
 #if E > 0
             if (abs(AT(lm_desc, j) - desc[k]) > DESC_GATE) continue;
 #endif
-            float zr, zb, S0, S1, S2;
-            predicted(m, j, zr, zb, S0, S1, S2);
-            float ll = loglik2(z[2 * k] - zr, wrap(z[2 * k + 1] - zb), S0, S1, S2);
+            vec2 zh;
+            vec3 S = predicted(m, j, zh);
+            vec2 n = meas_innovation(z[2 * k], z[2 * k + 1], zh);
+            float ll = loglik2(n.x, n.y, S.x, S.y, S.z);
             if (ll > best) { best = ll; arg = j; }
         }
-        AT(assoc, k) = best >= LOG_P0 ? arg : NEW;
+        bool match = best >= LOG_P0;
+        if (match) taken[arg >> 5] |= 1u << (arg & 31);
+        AT(assoc, k) = match ? arg : NEW;
     }
 #else
-    for (int k = 0; k < K; ++k) {
+    for (int k = k_begin; k < k_end; ++k) {
         int id = ids[k];
         int slot = NEW;
         if (id < 0) slot = IGNORED;
@@ -49,11 +58,12 @@ void main() {
                 if (AT(lm_id, j) == id) { slot = j; break; }
 #if HAS_GATE
         if (slot >= 0) {
-            float zr, zb, S0, S1, S2, i00, i01, i11;
-            predicted(m, slot, zr, zb, S0, S1, S2);
-            float n0 = z[2 * k] - zr, n1 = wrap(z[2 * k + 1] - zb);
-            inv_sym2(S0, S1, S2, i00, i01, i11);
-            if (n0 * n0 * i00 + 2.0 * n0 * n1 * i01 + n1 * n1 * i11 > GATE_CHI2) slot = GATED - slot;
+            vec2 zh;
+            float i00, i01, i11;
+            vec3 S = predicted(m, slot, zh);
+            vec2 n = meas_innovation(z[2 * k], z[2 * k + 1], zh);
+            inv_sym2(S.x, S.y, S.z, i00, i01, i11);
+            if (n.x * n.x * i00 + 2.0 * n.x * n.y * i01 + n.y * n.y * i11 > GATE_CHI2) slot = GATED - slot;
         }
 #endif
         AT(assoc, k) = slot;

@@ -67,12 +67,6 @@ void rb_terms(float x, float y, float th, float lx, float ly, out float zr, out 
     Hs[3] = -Hm[2]; Hs[4] = -Hm[3]; Hs[5] = -(Hm[2] * dpx + Hm[3] * dpy) - 1.0;
 }
 
-void quad2(float H[4], float p, float q, float r, out float o0, out float o1, out float o2) {
-    float t00 = H[0] * p + H[1] * q, t01 = H[0] * q + H[1] * r;
-    float t10 = H[2] * p + H[3] * q, t11 = H[2] * q + H[3] * r;
-    o0 = t00 * H[0] + t01 * H[1]; o1 = t00 * H[2] + t01 * H[3]; o2 = t10 * H[2] + t11 * H[3];
-}
-
 void quad23(float H[6], float R[6], out float o0, out float o1, out float o2) {
     float u0 = H[0] * R[0] + H[1] * R[1] + H[2] * R[2], u1 = H[0] * R[1] + H[1] * R[3] + H[2] * R[4];
     float u2 = H[0] * R[2] + H[1] * R[4] + H[2] * R[5];

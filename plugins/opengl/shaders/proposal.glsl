@@ -7,12 +7,15 @@ layout(std430, binding = 1) readonly buffer PosePred { float pose_pred[]; };
 layout(std430, binding = 2) readonly buffer PoseCov { float pose_cov[]; };
 layout(std430, binding = 3) readonly buffer LmMean { float lm_mean[]; };
 layout(std430, binding = 4) readonly buffer LmCov { float lm_cov[]; };
-layout(std430, binding = 5) readonly buffer Assoc { int assoc[]; };
-layout(std430, binding = 6) readonly buffer Z { float z[]; };
+layout(std430, binding = 5) readonly buffer LmAnchor { float lm_anchor[]; };
+layout(std430, binding = 6) readonly buffer Assoc { int assoc[]; };
+layout(std430, binding = 7) readonly buffer Z { float z[]; };
 uniform int K;
 uniform uint step;
 uniform uint k0;
 uniform uint k1;
+
+#include "measure.glsl"
 
 void main() {
     int m = int(gl_GlobalInvocationID.x);
@@ -25,10 +28,12 @@ void main() {
         int j = AT(assoc, k);
         if (j < 0) continue;
         matched = true;
-        float zr, zb, Hm[4], h[6], q0, q1, q2;
-        rb_terms(mx, my, mt, AT(lm_mean, 2 * j), AT(lm_mean, 2 * j + 1), zr, zb, Hm, h);
-        quad2(Hm, AT(lm_cov, 4 * j), AT(lm_cov, 4 * j + 1), AT(lm_cov, 4 * j + 3), q0, q1, q2);
-        q0 += Q0; q2 += Q1;
+        Landmark l = load_lm(m, j);
+        vec2 zh;
+        float Hm[2 * LD], h[6];
+        meas_jacobians(mx, my, mt, l, zh, h, Hm);
+        vec3 qj = quad_lm(Hm, l.C);
+        float q0 = qj.x + Q0, q1 = qj.y, q2 = qj.z + Q1;
         float xx = P[0], xy = P[1], xt = P[2], yy = P[3], yt = P[4], tt = P[5];
         float a0 = xx * h[0] + xy * h[1] + xt * h[2], b0 = xx * h[3] + xy * h[4] + xt * h[5];
         float a1 = xy * h[0] + yy * h[1] + yt * h[2], b1 = xy * h[3] + yy * h[4] + yt * h[5];
@@ -40,7 +45,8 @@ void main() {
         float k00 = a0 * i00 + b0 * i01, k01 = a0 * i01 + b0 * i11;
         float k10 = a1 * i00 + b1 * i01, k11 = a1 * i01 + b1 * i11;
         float k20 = a2 * i00 + b2 * i01, k21 = a2 * i01 + b2 * i11;
-        float n0 = z[2 * k] - zr, n1 = wrap(z[2 * k + 1] - zb);
+        vec2 n = meas_innovation(z[2 * k], z[2 * k + 1], zh);
+        float n0 = n.x, n1 = n.y;
         mx += k00 * n0 + k01 * n1; my += k10 * n0 + k11 * n1; mt = wrap(mt + k20 * n0 + k21 * n1);
         P[0] = xx - (k00 * a0 + k01 * b0); P[1] = xy - (k00 * a1 + k01 * b1); P[2] = xt - (k00 * a2 + k01 * b2);
         P[3] = yy - (k10 * a1 + k11 * b1); P[4] = yt - (k10 * a2 + k11 * b2); P[5] = tt - (k20 * a2 + k21 * b2);

@@ -142,6 +142,10 @@ class SimCameraSource(SimSource):
         if self._ctx is None:
             self._renderer()
         ctx, prog, tex, vao, fbo = self._ctx
+        with ctx:  # its own context current: a GPU backend in the same process has another
+            return self._draw(ctx, prog, tex, vao, fbo, pose)
+
+    def _draw(self, ctx, prog, tex, vao, fbo, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         cam = self.config.measurement
         view = np.eye(4)
         view[:3, :3] = np.diag([1.0, -1.0, -1.0]) @ cam.rotation_cw(pose[2])
