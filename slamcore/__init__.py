@@ -18,6 +18,7 @@ from slamcore.backend import (
 from slamcore.blocks import BLOCK_NAMES, BLOCKS, PIPELINE, Block, StepInputs
 from slamcore.errors import ConfigError, RunError, SlamcoreError
 from slamcore.hookspecs import hookimpl
+from slamcore.scheduler import weighted_mean_pose
 from slamcore.state import FIELDS, FREE, IGNORED, NEW, PERSISTENT, SCHEMA, ParticleSet
 
 __version__ = "0.1.0"
@@ -26,5 +27,5 @@ __all__ = [
     "BLOCKS", "BLOCK_NAMES", "FIELDS", "FREE", "IGNORED", "NEW", "PERSISTENT", "PIPELINE", "SCHEMA",
     "Availability", "Backend", "Block", "ConfigError", "FilterSpec", "ParticleSet", "RunError", "SlamcoreError",
     "StepInputs", "first_ids", "from_particle_fastest", "hookimpl", "map_full_error", "model_constants",
-    "reading_terms", "rng", "to_particle_fastest",
+    "reading_terms", "rng", "to_particle_fastest", "weighted_mean_pose",
 ]

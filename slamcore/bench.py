@@ -68,7 +68,18 @@ def machine_description() -> str:
     return f"{model}, {os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}"
 
 
-def bench_config(base: dict, backend: str, particles: int, steps: int, registry: Registry) -> RunConfig:
+def variant(name: str, registry: Registry) -> tuple[str, str | None]:
+    """A bench column's backend and mode: a registered name as it is, else `backend-mode` (`opengl-compute`,
+    `opengl-fragment`: backend `opengl` with `backends.options.opengl.mode`)."""
+    if name in registry.backends or "-" not in name:
+        registry.backend(name)  # an unknown name stops here, with the names there are
+        return name, None
+    backend, mode = name.rsplit("-", 1)
+    registry.backend(backend)
+    return backend, mode
+
+
+def bench_config(base: dict, name: str, particles: int, steps: int, registry: Registry) -> RunConfig:
     data = copy.deepcopy(base)
     # the default world unless the base config brings its own source (e.g. configs/sim_camera.yaml)
     for o in BENCH_OVERRIDES if "source" not in data else ("output.plot=false",):
@@ -76,7 +87,10 @@ def bench_config(base: dict, backend: str, particles: int, steps: int, registry:
     apply_override(data, f"filter.particles={particles}")
     apply_override(data, f"steps={steps}")
     apply_override(data, f"source.steps={steps}")
+    backend, mode = variant(name, registry)
     cls = registry.backend(backend)
+    if mode is not None:
+        apply_override(data, f"backends.options.{backend}.mode={mode}")
     apply_override(data, "backends.default=numpy")
     for block in BLOCK_NAMES:
         if block in cls.blocks:
@@ -89,7 +103,7 @@ def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: 
     registry = registry or get_registry()
     cells = []
     for name in backends:
-        registry.backend(name)  # an unknown name stops here, before any run
+        variant(name, registry)  # an unknown name stops here, before any run
         for m in particles:
             cfg = bench_config(base or {}, name, m, steps, registry)
             per_rep: dict[str, list[float]] = {b: [] for b in [*ROWS, "transfer", "total"]}

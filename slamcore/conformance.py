@@ -207,7 +207,9 @@ def run_block_on(backend: Backend, spec: FilterSpec, state: ParticleSet, block: 
         backend.upload(name, state[name])
     out = backend.run(block, inputs) or {}
     backend.finish()
-    return {name: np.array(backend.download(name), copy=True) for name in BLOCKS[block].writes}, out
+    fields = {name: np.array(backend.download(name), copy=True) for name in BLOCKS[block].writes}
+    backend.close()
+    return fields, out
 
 
 def run_suite(backend: str | type[Backend], registry: Registry | None = None, seed: int = 0,

@@ -62,7 +62,11 @@ GATED = -3  # assoc <= GATED: the observation of slot GATED - assoc failed the g
 
 
 class ParticleSet:
-    """The host copy of every field: `state["pose"]` is an (M, 3) float64 array."""
+    """The host copy of every field: `state["pose"]` is an (M, 3) float64 array. A set may be a shard of a larger
+    one (`ParticleSet.view`): `first` is the global index of its first particle, which the reference kernels use
+    for every particle's random numbers."""
+
+    first: int = 0
 
     def __init__(self, particles: int, capacity: int, dim: int = 2, float_dtype: type = np.float64,
                  anchor_dim: int = 0, desc_dim: int = 0):
@@ -111,8 +115,25 @@ class ParticleSet:
                                          a["lm_anchor"][m][occupied])
         return points, cov, a["lm_id"][m][occupied]
 
+    @classmethod
+    def view(cls, arrays: dict[str, np.ndarray], dims: dict[str, int], first: int = 0) -> ParticleSet:
+        """A particle set over existing arrays (all with the same leading M = dims["M"]), without copying: a shard
+        of particles first .. first + M - 1 of a larger set, as a multi-process backend's worker holds."""
+        st = cls.__new__(cls)
+        st.dims = dict(dims)
+        st.float_dtype = next(a.dtype for n, a in arrays.items() if FIELDS[n].dtype == "f").type
+        st.arrays = dict(arrays)
+        st.first = int(first)
+        return st
+
+    @property
+    def index(self) -> np.ndarray:
+        """The global indices of the particles (uint32): the particle word of their random-number counters."""
+        return np.arange(self.first, self.first + self.M, dtype=np.uint32)
+
     def copy(self) -> ParticleSet:
         other = ParticleSet.__new__(ParticleSet)
+        other.first = self.first
         other.dims = dict(self.dims)
         other.float_dtype = self.float_dtype
         other.arrays = {k: v.copy() for k, v in self.arrays.items()}

@@ -8,8 +8,7 @@ import numpy as np
 
 from slamcore.backend import Availability, Backend
 from slamcore.blocks import BLOCK_NAMES, StepInputs
-from slamcore.models import RangeBearing
-from slamcore.reference import associate, estimate, generic, initialize, predict, proposal, resample
+from slamcore.reference import associate, estimate, generic, initialize, kernel, predict, proposal, resample
 
 KERNELS = {
     "FB1": predict.run,
@@ -42,5 +41,4 @@ class NumpyBackend(Backend):
         return self.state[name]
 
     def run(self, block: str, inputs: StepInputs) -> dict[str, Any]:
-        kernels = KERNELS if isinstance(self.spec.measurement, RangeBearing) else GENERIC
-        return kernels[block](self.spec, self.state, inputs)
+        return kernel(self.spec, block)(self.spec, self.state, inputs)

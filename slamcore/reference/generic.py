@@ -95,7 +95,7 @@ def associate(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
 
 
 def proposal(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
-    M, K = st.M, inp.K
+    K = inp.K
     assoc = st["assoc"]
     if K == 0 or not (assoc >= 0).any():
         return {}
@@ -119,7 +119,7 @@ def proposal(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
         mu[idx, 2] = wrap_angle(mu[idx, 2])
         Sig[idx] = _sym(P - G @ _t(PH))
     matched = (assoc >= 0).any(1)
-    n = rng.normals(spec.seed, inp.step, "FB2", np.arange(M, dtype=np.uint32))
+    n = rng.normals(spec.seed, inp.step, "FB2", st.index)
     l00, l10, l11, l20, l21, l22 = chol3(sym3(Sig))
     sample = np.stack([mu[:, 0] + l00 * n[:, 0], mu[:, 1] + l10 * n[:, 0] + l11 * n[:, 1],
                        mu[:, 2] + l20 * n[:, 0] + l21 * n[:, 1] + l22 * n[:, 2]], axis=-1)

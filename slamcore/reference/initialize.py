@@ -42,7 +42,7 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
     over = rank >= free[m_idx]
     drops = int(over.sum())
     if drops and spec.map_full == "error":
-        raise map_full_error(inp.step, int(m_idx[over][0]), L)
+        raise map_full_error(inp.step, st.first + int(m_idx[over][0]), L)
     keep = rank < L
     m_idx, k_idx, rank = m_idx[keep], k_idx[keep], rank[keep]
     slot = choose_slots(st["lm_id"], st["lm_exist"], m_idx, rank)

@@ -18,11 +18,12 @@ from slamcore.models.motion import wrap_angle
 from slamcore.state import ParticleSet
 
 
-def fb1_normals(seed: int, step: int, M: int, n: int) -> np.ndarray:
-    """The (n, M, 2) control noise draws: reading r uses counter draw r // 2, normals (0, 1) for even r
-    and (2, 3) for odd r, so one Philox call serves two readings."""
+def fb1_normals(seed: int, step: int, index: np.ndarray, n: int) -> np.ndarray:
+    """The (n, M, 2) control noise draws of particles `index` (M,): reading r uses counter draw r // 2, normals
+    (0, 1) for even r and (2, 3) for odd r, so one Philox call serves two readings."""
+    M = index.size
     pairs = (n + 1) // 2
-    particles = np.tile(np.arange(M, dtype=np.uint32), pairs)
+    particles = np.tile(index.astype(np.uint32), pairs)
     draws = np.repeat(np.arange(pairs, dtype=np.uint32), M)
     z = rng.normals(seed, step, "FB1", particles, draws).reshape(pairs, M, 2, 2)
     return z.transpose(0, 2, 1, 3).reshape(2 * pairs, M, 2)[:n]
@@ -50,7 +51,7 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
 
     # the sample: every reading perturbed (paper eq. 4-5), then composed
     noisy = np.empty((n, M, 3))
-    noisy[..., :2] = u[:, None, :2] + std[:, None, :] * fb1_normals(spec.seed, inp.step, M, n)
+    noisy[..., :2] = u[:, None, :2] + std[:, None, :] * fb1_normals(spec.seed, inp.step, st.index, n)
     noisy[..., 2] = u[:, None, 2]
     ds, dth = motion.displacement(noisy)  # (n, M)
     a = t0 + _exclusive_cumsum(dth) + 0.5 * dth

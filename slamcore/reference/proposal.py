@@ -68,7 +68,7 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
         for i in range(6):
             Sig[i][idx] = new_sig[i]
     matched = (assoc >= 0).any(1)
-    n = rng.normals(spec.seed, inp.step, "FB2", np.arange(M, dtype=np.uint32))
+    n = rng.normals(spec.seed, inp.step, "FB2", st.index)
     l00, l10, l11, l20, l21, l22 = chol3(Sig)
     sx = mu[0] + l00 * n[:, 0]
     sy = mu[1] + l10 * n[:, 0] + l11 * n[:, 1]

@@ -1,0 +1,271 @@
+"""The `cpu_mp` backend: the particle set split into contiguous shards, one per worker process, each running the
+reference's vectorized float64 kernels (slamcore.reference) on its shard of fields that live in shared memory, so
+no particle state is pickled per step: a block sends the step's inputs and gets back a few numbers.
+
+FB5 follows the paper's section 3.6.1: each worker reduces its shard's log weights to (max, sum exp, sum exp^2),
+the parent combines them into the normaliser and N_eff, draws the ancestors with the reference's generator and
+scheme, and the workers gather their rows from anywhere in the set into the second copy of each field (the copies
+then swap). Random numbers are the reference's, by global particle index (`ParticleSet.first`), so a run matches
+numpy's to float64 rounding for any number of workers.
+
+Options (`backends.options.cpu_mp`): `workers` (default: the cores this process may use).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import os
+import weakref
+from multiprocessing.connection import wait
+from typing import Any
+
+import numpy as np
+
+from plugins.cpu_mp import shared, worker
+from slamcore import (
+    BLOCK_NAMES,
+    FIELDS,
+    PERSISTENT,
+    SCHEMA,
+    Availability,
+    Backend,
+    FilterSpec,
+    ParticleSet,
+    RunError,
+    StepInputs,
+    hookimpl,
+    rng,
+    weighted_mean_pose,
+)
+from slamcore.reference import ancestors
+
+SUMMED = {"FB3": "removed", "FB4": "map_drops"}  # block outputs that add up over the shards
+
+
+def usable_cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+class Pool:
+    """Worker processes, started once and kept for the process's later runs (a spawned interpreter takes a
+    second to start); each run sends them its spec and shards with its first message."""
+
+    def __init__(self, n: int):
+        ctx = mp.get_context("spawn")  # a fresh interpreter: no GPU context or thread state inherited by fork
+        self.procs, self.conns = [], []
+        for i in range(n):
+            parent, child = ctx.Pipe()
+            p = ctx.Process(target=worker.main, args=(child,), name=f"slamcore-cpu_mp-{i}", daemon=True)
+            p.start()
+            child.close()
+            self.procs.append(p)
+            self.conns.append(parent)
+        self.owner: int | None = None  # id of the backend whose layout the workers hold
+        self._finalizer = weakref.finalize(self, _stop, self.procs, self.conns)
+
+    def alive(self) -> bool:
+        return all(p.is_alive() for p in self.procs)
+
+    def stop(self) -> None:
+        self._finalizer()
+
+
+def _stop(procs: list, conns: list) -> None:
+    for c in conns:
+        with contextlib.suppress(OSError, ValueError):
+            c.send(("stop",))
+    for p in procs:
+        p.join(timeout=2)
+        if p.is_alive():
+            p.terminate()
+            p.join(timeout=2)
+    for c in conns:
+        c.close()
+
+
+_POOLS: dict[int, Pool] = {}
+
+
+def pool(n: int) -> Pool:
+    """The process's pool of n workers, started on first use (again if one of them has died)."""
+    p = _POOLS.get(n)
+    if p is None or not p.alive():
+        if p is not None:
+            p.stop()
+        p = _POOLS[n] = Pool(n)
+    return p
+
+
+def _unlink(blocks: list) -> None:
+    for shm in blocks:
+        shm.close()
+        with contextlib.suppress(FileNotFoundError):
+            shm.unlink()
+
+
+class CpuMpBackend(Backend):
+    """Every block on shards of the particles in worker processes, float64, fields in shared memory."""
+
+    name = "cpu_mp"
+    blocks = frozenset(BLOCK_NAMES)
+    description = "the reference's kernels on particle shards in worker processes over shared memory"
+
+    @classmethod
+    def availability(cls) -> Availability:
+        return Availability(True, f"{usable_cores()} usable cores")
+
+    def bind(self, spec: FilterSpec, state: ParticleSet) -> None:
+        super().bind(spec, state)
+        self.close()
+        n = int(self.options.get("workers", 0) or usable_cores())
+        if n < 1:
+            raise RunError(f"cpu_mp: workers must be at least 1, not {n}")
+        self.M = spec.particles
+        n = min(n, self.M)
+        self.bounds = np.linspace(0, self.M, n + 1).astype(int)
+        self.dims = dict(state.dims)
+        self.blocks_shm: list = []
+        self.arr: dict[str, np.ndarray] = {}
+        self.specs: dict[str, shared.Spec] = {}
+        for f in SCHEMA:
+            if f.lifetime == "persistent" or f.name == "ancestor":
+                self._allocate(f.name, f.resolve(self.dims))
+            if f.lifetime == "persistent" and f.name != "log_weight":
+                self._allocate("~" + f.name, f.resolve(self.dims))  # FB5 gathers into it, then they swap
+        self.k_cap = 0
+        self._assoc(0)
+        self.pool = pool(n)
+        self.pool.owner = None
+        self._finalizer = weakref.finalize(self, _unlink, self.blocks_shm)
+
+    def _allocate(self, name: str, shape: tuple[int, ...]) -> None:
+        f = FIELDS[name.lstrip("~")]
+        shm, a, s = shared.create(shape, f.numpy_dtype())
+        self.blocks_shm.append(shm)
+        self.arr[name], self.specs[name] = a, s
+        self.layout_sent = False
+
+    def _assoc(self, K: int) -> None:
+        """The step field assoc (M, K): a block of capacity for K observations, grown by doubling."""
+        if self.k_cap < K or self.k_cap == 0:
+            self.k_cap = max(K, 2 * self.k_cap, 8)
+            shm, a, s = shared.create((self.M * self.k_cap,), FIELDS["assoc"].numpy_dtype())
+            self.blocks_shm.append(shm)
+            self.assoc_block = (a, s)
+        a, s = self.assoc_block
+        self.dims["K"] = K
+        self.arr["assoc"] = a[: self.M * K].reshape(self.M, K)
+        self.specs["assoc"] = shared.Spec(s.block, (self.M, K), s.dtype)
+        self.layout_sent = False
+
+    # --- talking to the workers -------------------------------------------------------------------------------
+    def _call(self, msg: tuple, what: str) -> list[Any]:
+        """Send `msg` to every worker (after the layout, if it changed) and return their results in shard order;
+        a worker that died or failed stops the run with its reason."""
+        pool = self.pool
+        if pool.owner != id(self):
+            self.layout_sent, pool.owner = False, id(self)
+        layout = not self.layout_sent
+        self.layout_sent = True
+        for i, c in enumerate(pool.conns):
+            try:
+                if layout:
+                    c.send(("layout", self.spec, int(self.bounds[i]), int(self.bounds[i + 1]), self.specs, self.dims))
+                c.send(msg)
+            except (OSError, ValueError):
+                self._died(i, what)
+        results = []
+        for i, c in enumerate(pool.conns):
+            for _ in range(2 if layout else 1):
+                ready = wait([c, pool.procs[i].sentinel])
+                if c not in ready:
+                    self._died(i, what)
+                try:
+                    status, value = c.recv()
+                except (EOFError, OSError):
+                    self._died(i, what)
+                if status == "error":
+                    raise value
+            results.append(value)
+        return results
+
+    def _died(self, i: int, what: str) -> None:
+        p = self.pool.procs[i]
+        p.join(timeout=1)
+        self.pool.stop()  # the next run starts a new pool
+        raise RunError(f"cpu_mp: worker {i} (pid {p.pid}) died during {what} (exit code {p.exitcode}); the run "
+                       "stops here, with what was logged kept. Run again, or with fewer backends.options.cpu_mp."
+                       "workers if the machine ran out of memory")
+
+    # --- fields -------------------------------------------------------------------------------------------------
+    def begin_step(self, inputs: StepInputs) -> None:
+        self._assoc(inputs.K)
+        self.arr["assoc"].fill(-2)
+
+    def upload(self, name: str, array: np.ndarray) -> None:
+        np.copyto(self.arr[name], array)
+
+    def download(self, name: str) -> np.ndarray:
+        return self.arr[name].copy()
+
+    def download_particle(self, name: str, m: int) -> np.ndarray:
+        return self.arr[name][m].copy()
+
+    def estimate(self) -> np.ndarray:
+        """The weighted mean pose, from the shared arrays (nothing is copied)."""
+        return weighted_mean_pose(self.arr["pose"], self.arr["log_weight"])
+
+    # --- blocks -----------------------------------------------------------------------------------------------
+    def run(self, block: str, inputs: StepInputs) -> dict[str, Any]:
+        if block == "FB5":
+            return self._resample(inputs)
+        outs = self._call(("run", block, inputs), block)
+        out = dict(outs[0])
+        if block in SUMMED:
+            out[SUMMED[block]] = int(sum(o[SUMMED[block]] for o in outs))
+        return out
+
+    def _resample(self, inp: StepInputs) -> dict[str, Any]:
+        M, spec = self.M, self.spec
+        parts = np.array(self._call(("partials",), "FB5"))  # (workers, 3): max, sum exp, sum exp^2
+        top = parts[:, 0].max()
+        scale = np.exp(parts[:, 0] - top)
+        s, q = float(parts[:, 1] @ scale), float(parts[:, 2] @ (scale * scale))
+        lw = self.arr["log_weight"]
+        lw -= top + np.log(s)
+        neff = s * s / q
+        if neff >= spec.resampling_threshold * M:
+            self.arr["ancestor"][:] = np.arange(M)
+            return {"neff": neff, "resampled": False}
+        if spec.resampling == "systematic":
+            u = rng.uniforms(spec.seed, inp.step, "FB5", np.zeros(1, np.uint32))[:, 0]
+        else:
+            u = rng.uniforms(spec.seed, inp.step, "FB5", np.arange(M, dtype=np.uint32))[:, 0]
+        self.arr["ancestor"][:] = ancestors(spec.resampling, np.exp(lw), u)
+        names = [n for n in PERSISTENT if n != "log_weight"]
+        self._call(("gather", names), "FB5")
+        for n in names:
+            self.arr[n], self.arr["~" + n] = self.arr["~" + n], self.arr[n]
+            self.specs[n], self.specs["~" + n] = self.specs["~" + n], self.specs[n]
+        self.layout_sent = False
+        lw[:] = -np.log(M)
+        return {"neff": neff, "resampled": True}
+
+    def close(self) -> None:
+        """Release the shared memory; the fields stay readable (copied to private memory) for what the run does
+        after its last step (its plot and map outputs)."""
+        finalizer = getattr(self, "_finalizer", None)
+        if finalizer is not None:
+            self.arr = {n: np.array(a) for n, a in self.arr.items() if not n.startswith("~")}
+            self.assoc_block = None
+            finalizer()
+            self._finalizer = None
+
+
+@hookimpl
+def register_backends(register):
+    register(CpuMpBackend)
