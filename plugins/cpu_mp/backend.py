@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import multiprocessing as mp
 import os
+import sys
 import weakref
 from multiprocessing.connection import wait
 from typing import Any
@@ -41,6 +42,7 @@ from slamcore import (
 from slamcore.reference import ancestors
 
 SUMMED = {"FB3": "removed", "FB4": "map_drops"}  # block outputs that add up over the shards
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def usable_cores() -> int:
@@ -57,13 +59,29 @@ class Pool:
     def __init__(self, n: int):
         ctx = mp.get_context("spawn")  # a fresh interpreter: no GPU context or thread state inherited by fork
         self.procs, self.conns = [], []
-        for i in range(n):
-            parent, child = ctx.Pipe()
-            p = ctx.Process(target=worker.main, args=(child,), name=f"slamcore-cpu_mp-{i}", daemon=True)
-            p.start()
-            child.close()
-            self.procs.append(p)
-            self.conns.append(parent)
+        main = sys.modules.get("__main__")
+        path = getattr(main, "__file__", None)
+        hide = path is not None and not os.path.isfile(path)  # `python - < script`: spawn would rerun "<stdin>"
+        saved = {k: os.environ.get(k) for k in THREAD_VARS}
+        os.environ.update({k: "1" for k in THREAD_VARS})  # one thread a worker: the workers are the parallelism
+        if hide:
+            del main.__file__
+        try:
+            for i in range(n):
+                parent, child = ctx.Pipe()
+                p = ctx.Process(target=worker.main, args=(child,), name=f"slamcore-cpu_mp-{i}", daemon=True)
+                p.start()
+                child.close()
+                self.procs.append(p)
+                self.conns.append(parent)
+        finally:
+            if hide:
+                main.__file__ = path
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
         self.owner: int | None = None  # id of the backend whose layout the workers hold
         self._finalizer = weakref.finalize(self, _stop, self.procs, self.conns)
 
@@ -150,37 +168,38 @@ class CpuMpBackend(Backend):
         self.layout_sent = False
 
     def _assoc(self, K: int) -> None:
-        """The step field assoc (M, K): a block of capacity for K observations, grown by doubling."""
+        """The step field assoc (M, K): the first M K entries of a flat block, which grows by doubling (the
+        workers see the same entries from K, which comes with every block's inputs)."""
         if self.k_cap < K or self.k_cap == 0:
             self.k_cap = max(K, 2 * self.k_cap, 8)
             shm, a, s = shared.create((self.M * self.k_cap,), FIELDS["assoc"].numpy_dtype())
             self.blocks_shm.append(shm)
-            self.assoc_block = (a, s)
-        a, s = self.assoc_block
+            self.assoc_block = a
+            self.specs["assoc"] = s
+            self.layout_sent = False
         self.dims["K"] = K
-        self.arr["assoc"] = a[: self.M * K].reshape(self.M, K)
-        self.specs["assoc"] = shared.Spec(s.block, (self.M, K), s.dtype)
-        self.layout_sent = False
+        self.arr["assoc"] = self.assoc_block[: self.M * K].reshape(self.M, K)
 
     # --- talking to the workers -------------------------------------------------------------------------------
     def _call(self, msg: tuple, what: str) -> list[Any]:
         """Send `msg` to every worker (after the layout, if it changed) and return their results in shard order;
         a worker that died or failed stops the run with its reason."""
         pool = self.pool
-        if pool.owner != id(self):
-            self.layout_sent, pool.owner = False, id(self)
-        layout = not self.layout_sent
-        self.layout_sent = True
+        setup = pool.owner != id(self)
+        layout = setup or not self.layout_sent
+        pool.owner, self.layout_sent = id(self), True
         for i, c in enumerate(pool.conns):
             try:
+                if setup:
+                    c.send(("setup", self.spec, int(self.bounds[i]), int(self.bounds[i + 1])))
                 if layout:
-                    c.send(("layout", self.spec, int(self.bounds[i]), int(self.bounds[i + 1]), self.specs, self.dims))
+                    c.send(("layout", self.specs, {k: v for k, v in self.dims.items() if k != "K"}))
                 c.send(msg)
             except (OSError, ValueError):
                 self._died(i, what)
         results = []
         for i, c in enumerate(pool.conns):
-            for _ in range(2 if layout else 1):
+            for _ in range(1 + setup + layout):
                 ready = wait([c, pool.procs[i].sentinel])
                 if c not in ready:
                     self._died(i, what)
@@ -261,7 +280,6 @@ class CpuMpBackend(Backend):
         finalizer = getattr(self, "_finalizer", None)
         if finalizer is not None:
             self.arr = {n: np.array(a) for n, a in self.arr.items() if not n.startswith("~")}
-            self.assoc_block = None
             finalizer()
             self._finalizer = None
 

@@ -1,8 +1,9 @@
 """A cpu_mp worker: maps the shared fields and runs the reference's kernels on its shard of the particles.
 
 Messages (tuples) from the parent, each answered with ("ok", result) or ("error", exception):
-    ("layout", spec, lo, hi, {name: Spec}, dims)   the run, this worker's shard and the fields' current blocks
-                                     (sent when a run starts, a resample swaps buffers or K grows)
+    ("setup", spec, lo, hi)          the run and this worker's shard (when a run starts)
+    ("layout", {name: Spec}, dims)   the fields' current blocks (when a run starts, a resample swaps buffers, or
+                                     the observations outgrow assoc's block: a flat block of M x capacity)
     ("run", block, inputs)           the reference kernel of `block` on particles lo .. hi - 1
     ("partials",)                    (max, sum exp(lw - max), sum exp(2 (lw - max))) of the shard's log weights
     ("gather", names)                dst[lo:hi] = src[ancestor[lo:hi]] for each name (src: the field, dst: "~" + name)
@@ -30,8 +31,11 @@ def main(conn) -> None:
         if kind == "stop":
             break
         try:
-            if kind == "layout":
-                spec, lo, hi, layout, dims = msg[1:]
+            if kind == "setup":
+                spec, lo, hi = msg[1:]
+                result = None
+            elif kind == "layout":
+                layout, dims = msg[1:]
                 live = {s.block for s in layout.values()}
                 arrays = {}
                 for block in [b for b in cache if b not in live]:  # blocks of a run that has ended
@@ -40,8 +44,10 @@ def main(conn) -> None:
                 result = None
             elif kind == "run":
                 block, inputs = msg[1], msg[2]
-                st = ParticleSet.view({n: a[lo:hi] for n, a in arrays.items() if not n.startswith("~")},
-                                      {**dims, "M": hi - lo}, first=lo)
+                M, K = dims["M"], inputs.K
+                views = {n: a[lo:hi] for n, a in arrays.items() if not n.startswith("~") and n != "assoc"}
+                views["assoc"] = arrays["assoc"][: M * K].reshape(M, K)[lo:hi]
+                st = ParticleSet.view(views, {**dims, "M": hi - lo, "K": K}, first=lo)
                 result = kernel(spec, block)(spec, st, inputs)
             elif kind == "partials":
                 lw = arrays["log_weight"][lo:hi]
