@@ -103,3 +103,11 @@ sys.exit(main(["run", "configs/sim.yaml", "--out", {str(tmp_path)!r}, "--set", "
     from slamcore.record.reader import read_log
 
     assert sum(1 for _ in read_log(tmp_path / "run.mcap").steps()) > 0  # the steps before it are in the log
+
+
+@pytest.mark.parametrize("option,message", [("workers=0", "is not a number of workers"),
+                                            ("workrs=2", "unknown option workrs")])
+def test_a_bad_worker_option_is_one_line(cli, option, message):
+    r = cli("run", "configs/sim.yaml", "--set", "backends.default=cpu_mp", "--set", f"backends.options.cpu_mp.{option}",
+            "--set", "source.steps=3")
+    assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, r.stderr

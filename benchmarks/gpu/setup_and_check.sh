@@ -14,5 +14,6 @@ python3 -c 'import moderngl; c = moderngl.create_standalone_context(backend="egl
 slamcore plugins | grep -A1 "^open"
 slamcore conformance opencl | tail -8
 slamcore conformance opengl | tail -8
+slamcore bench --backends numpy,cpu_mp,opencl,opengl-compute --particles 4096 --steps 100 --repeats 3 --json "${OUT:-.}/side-by-side-gpu.json" | tee "${OUT:-.}/side-by-side-gpu.txt"
 slamcore bench --backends opencl --particles 1024,4096,16384,65536,262144,1048576 --steps 100 --repeats 3 --json "${OUT:-.}/opencl-gpu.json" | tee "${OUT:-.}/opencl-gpu.txt"
 slamcore bench --backends opengl --particles 4096,65536 --steps 100 --repeats 3 --json "${OUT:-.}/opengl-gpu.json" | tee "${OUT:-.}/opengl-gpu.txt"

@@ -31,6 +31,7 @@ from slamcore import (
     SCHEMA,
     Availability,
     Backend,
+    ConfigError,
     FilterSpec,
     ParticleSet,
     RunError,
@@ -139,9 +140,13 @@ class CpuMpBackend(Backend):
     def bind(self, spec: FilterSpec, state: ParticleSet) -> None:
         super().bind(spec, state)
         self.close()
-        n = int(self.options.get("workers", 0) or usable_cores())
-        if n < 1:
-            raise RunError(f"cpu_mp: workers must be at least 1, not {n}")
+        unknown = sorted(set(self.options) - {"workers"})
+        if unknown:
+            raise ConfigError(f"backends.options.cpu_mp: unknown option {', '.join(unknown)} (known: workers)")
+        n = self.options.get("workers")
+        n = usable_cores() if n is None else n
+        if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+            raise ConfigError(f"backends.options.cpu_mp.workers: {n!r} is not a number of workers (1 or more)")
         self.M = spec.particles
         n = min(n, self.M)
         self.bounds = np.linspace(0, self.M, n + 1).astype(int)
