@@ -142,18 +142,20 @@ def steady_bytes(stats, n_steps: int) -> float:
 
 def records(cells: list[BenchCell]) -> list[dict]:
     """The JSON records: {"backend", "particles", "steps", "block", "median_ms", "bytes_per_step",
-    "launches_per_step"} (block "total" included)."""
+    "launches_per_step", "clock_hz"} (block "total" included; clock_hz is the CPU's, for CPP)."""
+    hz, _ = cpu_clock_hz()
     out = []
     for c in cells:
         for block in [*ROWS, "transfer", "total"]:
             out.append({"backend": c.backend, "particles": c.particles, "steps": c.steps, "block": block,
                         "median_ms": c.block_ms[block], "bytes_per_step": c.transfer_bytes_per_step,
-                        "launches_per_step": c.launches_per_step})
+                        "launches_per_step": c.launches_per_step, "clock_hz": hz})
     return out
 
 
-def format_table(cells: list[BenchCell], repeats: int) -> str:
-    """Table 1's layout: one row per block, one column per (backend, particles)."""
+def format_table(cells: list[BenchCell], repeats: int, baseline: str | None = None) -> str:
+    """Table 1's layout: one row per block, one column per (backend, particles); with a baseline backend, a row
+    of each column's speedup over it at the same particle count (the paper's Fig. 4 in numbers)."""
     if not cells:
         raise ConfigError("nothing to benchmark")
     hz, clock_src = cpu_clock_hz()
@@ -167,10 +169,17 @@ def format_table(cells: list[BenchCell], repeats: int) -> str:
         lines.append(labels.get(row, row).ljust(12) + "".join(f"{c.block_ms[row]:{width}.2f}" for c in cells))
     lines.append("CPP".ljust(12) + "".join(
         f"{hz * c.block_ms['total'] * 1e-3 / c.steps / c.particles:{width}.0f}" for c in cells))
+    base = {c.particles: c.block_ms["total"] for c in cells if c.backend == baseline}
+    if base:
+        lines.append(f"x {baseline}".ljust(12) + "".join(
+            (f"{base[c.particles] / c.block_ms['total']:{width}.2f}" if c.particles in base else " " * width)
+            for c in cells))
     lines.append("bytes/step".ljust(12) + "".join(f"{c.transfer_bytes_per_step:{width}.0f}" for c in cells))
     lines.append("launch/step".ljust(12) + "".join(f"{c.launches_per_step:{width}.1f}" for c in cells))
     lines.append("obs/step".ljust(12) + "".join(f"{c.observations_per_step:{width}.1f}" for c in cells))
     lines.append("lm/map".ljust(12) + "".join(f"{c.landmarks_per_map:{width}.1f}" for c in cells))
     lines.append(f"CPP = f * t_step / M, cycles per particle per step, f = {hz / 1e9:.2f} GHz ({clock_src})")
+    if base:
+        lines.append(f"x {baseline}: speedup over {baseline} at the same particle count (> 1: faster)")
     lines.append(f"machine: {machine_description()}")
     return "\n".join(lines)

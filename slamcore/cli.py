@@ -165,7 +165,8 @@ def cmd_bench(args) -> int:
         for assignment in args.set:
             apply_override(base, assignment)
         cells = bench(args.backends, args.particles, args.steps, args.repeats, base)
-        print(format_table(cells, args.repeats))
+        baseline = args.baseline or ("cpu_mp" if "cpu_mp" in args.backends else args.backends[0])
+        print(format_table(cells, args.repeats, baseline if len(args.backends) > 1 else None))
         recs = records(cells)
         if args.json:
             Path(args.json).write_text(json.dumps(recs, indent=1) + "\n")
@@ -173,8 +174,9 @@ def cmd_bench(args) -> int:
     if args.plot:
         from slamcore.plot import plot_bench
 
-        baseline = args.baseline or recs[0]["backend"]
-        if baseline not in {r["backend"] for r in recs}:
+        names = {r["backend"] for r in recs}
+        baseline = args.baseline or ("cpu_mp" if "cpu_mp" in names else recs[0]["backend"])
+        if baseline not in names:
             raise ConfigError(f"--baseline {baseline}: no records of that backend")
         plot_bench(args.plot, recs, baseline)
         print(f"plot written to {args.plot}")
@@ -301,8 +303,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--config", help="base YAML config (default: the built-in simulator)")
     b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     b.add_argument("--json", help="write the records to this file")
-    b.add_argument("--plot", help="write the paper's Figures 2-4 (time and speedup against particles) to this PNG")
-    b.add_argument("--baseline", help="the backend speedups are measured against (default: the first)")
+    b.add_argument("--plot", help="write the paper's Figures 2-5 (time, speedup, CPP against particles) to this PNG")
+    b.add_argument("--baseline",
+                   help="the backend speedups are measured against (default: cpu_mp if it ran, else the first)")
     b.add_argument("--from-json", action="append", default=[], metavar="FILE",
                    help="plot these saved records instead of running (repeatable)")
     b.set_defaults(func=cmd_bench)

@@ -46,9 +46,9 @@ BENCH_BLOCKS = ("FB1", "association", "FB2", "FB3", "FB4", "FB5")
 
 
 def plot_bench(path: str | Path, records: list[dict], baseline: str) -> None:
-    """The paper's Figures 2-4 from `slamcore bench` records: total time a step against particle count per backend
-    (Fig. 2), each block's time (Fig. 3) and each backend's speedup over `baseline` at the counts both ran (Fig. 4),
-    on log axes."""
+    """The paper's Figures 2-5 from `slamcore bench` records: total time a step against particle count per backend
+    (Fig. 2), each block's time (Fig. 3), each backend's speedup over `baseline` at the counts both ran (Fig. 4) and
+    cycles per particle per step, CPP = f t_step / M with f the CPU clock of the records (Fig. 5), on log axes."""
     backends = list(dict.fromkeys(r["backend"] for r in records))
 
     def series(backend: str, block: str) -> tuple[np.ndarray, np.ndarray]:
@@ -58,12 +58,12 @@ def plot_bench(path: str | Path, records: list[dict], baseline: str) -> None:
 
     fig = plt.figure(figsize=(15, 9), dpi=100)
     grid = fig.add_gridspec(2, 6)
-    ax = fig.add_subplot(grid[0, :3])
+    ax = fig.add_subplot(grid[0, :2])
     for b in backends:
         ax.loglog(*series(b, "total"), "o-", label=b)
     ax.set(xlabel="particles", ylabel="ms a step", title="Total time a step (Fig. 2)")
     ax.legend()
-    ax = fig.add_subplot(grid[0, 3:])
+    ax = fig.add_subplot(grid[0, 2:4])
     base_m, base_t = series(baseline, "total")
     for b in backends:
         if b == baseline:
@@ -73,6 +73,17 @@ def plot_bench(path: str | Path, records: list[dict], baseline: str) -> None:
         ax.semilogx(common, [base_t[base_m == c][0] / t[m == c][0] for c in common], "o-", label=b)
     ax.axhline(1.0, color="grey", lw=0.8)
     ax.set(xlabel="particles", ylabel=f"speedup over {baseline}", title="Speedup (Fig. 4)")
+    ax.legend()
+    ax = fig.add_subplot(grid[0, 4:])
+    for b in backends:
+        m, t = series(b, "total")
+        hz = next((r.get("clock_hz") for r in records if r["backend"] == b and r.get("clock_hz")), None)
+        if hz is None:
+            from slamcore.bench import cpu_clock_hz
+
+            hz = cpu_clock_hz()[0]
+        ax.loglog(m, hz * t * 1e-3 / m, "o-", label=b)
+    ax.set(xlabel="particles", ylabel="cycles per particle per step", title="CPP (Fig. 5)")
     ax.legend()
     for i, block in enumerate(BENCH_BLOCKS):
         ax = fig.add_subplot(grid[1, i])

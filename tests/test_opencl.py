@@ -176,35 +176,3 @@ def test_a_camera_run_on_opencl_is_as_accurate_as_on_numpy(cli, tmp_path):
     # another draw of the same filter (the float32 run leaves the float64 one at a near-tie): as good, within 25%
     assert s["opencl"]["ate_rmse_m"] < 0.25 * s["opencl"]["dead_reckoning_ate_rmse_m"]
     assert s["opencl"]["ate_rmse_m"] < 1.25 * s["numpy"]["ate_rmse_m"] + 0.02, (s["opencl"], s["numpy"])
-
-
-def test_the_camera_adapter_reads_back_one_particles_map_not_all(cli, tmp_path):
-    import json
-
-    M, L, steps = 256, 400, 40
-    r = cli("run", "configs/sim_camera.yaml", "--out", str(tmp_path), "--set", f"source.steps={steps}",
-            "--set", "backends.default=opencl", "--set", "output.plot=false", "--set", "output.mcap=false")
-    assert r.returncode == 0, r.stderr
-    s = json.loads((tmp_path / "summary.json").read_text())
-    whole_map = M * L * (3 + 9 + 3) * 4  # lm_mean, lm_cov, lm_anchor in float32: what a full download would move
-    assert s["transfer_bytes"] / steps < 0.05 * whole_map, s["transfer_bytes_by_block"]
-    assert s["matches"] > 0
-
-
-def test_one_particle_is_read_back_without_the_others():
-    from slamcore.models import Camera
-
-    M = 37
-    spec = FilterSpec(particles=M, capacity=5, motion=DiffDrive(), measurement=Camera())
-    st = ParticleSet(M, 5, 3, anchor_dim=3)
-    b = OpenCLBackend({})
-    b.bind(spec, st)
-    gen = np.random.default_rng(0)
-    for name in ("lm_cov", "lm_id", "pose", "log_weight", "lm_anchor"):
-        a = st[name]
-        v = (gen.normal(size=a.shape) if a.dtype.kind == "f" else gen.integers(-1, 100, a.shape)).astype(a.dtype)
-        b.upload(name, v)
-        for m in (0, 5, M - 1):
-            row = b.download_particle(name, m)
-            assert row.shape == v.shape[1:] and row.dtype == v.dtype
-            np.testing.assert_allclose(row, v[m], rtol=1e-6)

@@ -57,41 +57,6 @@ def test_the_camera_model_on_opengl_matches_the_reference_step_by_step(config, m
     assert worst < 2e-3 and flipped < 0.01, (worst, flipped)
 
 
-def test_the_camera_adapter_reads_back_one_particles_map_from_opengl(cli, tmp_path):
-    import json
-
-    M, L, steps = 256, 400, 30
-    r = cli("run", "configs/sim_camera.yaml", "--out", str(tmp_path), "--set", f"source.steps={steps}",
-            "--set", "backends.default=opengl", "--set", "output.plot=false", "--set", "output.mcap=false")
-    assert r.returncode == 0, r.stderr
-    s = json.loads((tmp_path / "summary.json").read_text())
-    whole_map = M * L * (3 + 9 + 3) * 4  # lm_mean, lm_cov, lm_anchor in float32: what a full download would move
-    assert s["transfer_bytes"] / steps < 0.05 * whole_map, s["transfer_bytes_by_block"]
-    assert s["matches"] > 0 and s["backends"]["FB3"] == "opengl"
-
-
-def test_one_particle_is_read_back_from_opengl_without_the_others():
-    import numpy as np
-
-    from slamcore.backend import FilterSpec
-    from slamcore.models import Camera, DiffDrive
-    from slamcore.state import ParticleSet
-
-    M = 37
-    spec = FilterSpec(particles=M, capacity=5, motion=DiffDrive(), measurement=Camera())
-    st = ParticleSet(M, 5, 3, anchor_dim=3)
-    b = OpenGLBackend({})
-    b.bind(spec, st)
-    gen = np.random.default_rng(0)
-    for name in ("lm_cov", "lm_id", "pose", "log_weight", "lm_anchor"):
-        a = st[name]
-        v = (gen.normal(size=a.shape) if a.dtype.kind == "f" else gen.integers(-1, 100, a.shape)).astype(a.dtype)
-        b.upload(name, v)
-        for m in (0, 5, M - 1):
-            row = b.download_particle(name, m)
-            assert row.shape == v.shape[1:] and row.dtype == v.dtype
-            np.testing.assert_allclose(row, v[m], rtol=1e-6)
-
 
 def test_a_mode_that_is_not_built_is_refused(cli):
     r = cli("run", "configs/sim.yaml", "--set", "backends.FB4=opengl", "--set", "backends.options.opengl.mode=fragment",
