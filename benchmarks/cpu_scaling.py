@@ -1,7 +1,7 @@
-"""How much two (or n) processes gain on this machine, whatever the backend: the reference's FB3 (the heaviest
-block) on M particles in one process, against M / n particles in each of n processes at once.
+"""How much two (or n) processes gain on this machine, whatever the backend: a reference block (FB3, the heaviest,
+by default) on M particles in one process, against M / n particles in each of n processes at once.
 
-    python benchmarks/cpu_scaling.py [--particles 4096] [--processes 2] [--json FILE]
+    python benchmarks/cpu_scaling.py [--block FB3] [--particles 4096] [--processes 2] [--json FILE]
 
 The ratio is the ceiling on cpu_mp's speedup over numpy here: cpu_mp runs exactly these kernels on shards, plus
 its messages. Prints the median time of 20 calls in each setting.
@@ -23,8 +23,8 @@ from slamcore.reference import kernel
 from slamcore.state import ParticleSet
 
 
-def timed(M: int, repeats: int = 20) -> float:
-    """Median seconds of FB3 on M particles: the conformance suite's random case, tiled to M particles."""
+def timed(M: int, block: str = "FB3", repeats: int = 20) -> float:
+    """Median seconds of `block` on M particles: the conformance suite's random case, tiled to M particles."""
     case = make_cases(0)[0]
     src = case.after_assoc
     reps = -(-M // src.M)
@@ -35,29 +35,30 @@ def timed(M: int, repeats: int = 20) -> float:
     for _ in range(repeats):
         st = ParticleSet.view({n: a.copy() for n, a in arrays.items()}, {**src.dims, "M": M})
         t0 = time.perf_counter()
-        kernel(spec, "FB3")(spec, st, inputs)
+        kernel(spec, block)(spec, st, inputs)
         times.append(time.perf_counter() - t0)
     return float(np.median(times))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--block", default="FB3", help="FB1, association, FB2, FB3 or FB4")
     ap.add_argument("--particles", type=int, default=4096)
     ap.add_argument("--processes", type=int, default=2)
     ap.add_argument("--json")
     args = ap.parse_args()
-    M, n = args.particles, args.processes
+    M, n, block = args.particles, args.processes, args.block
     with ProcessPoolExecutor(1) as ex:
-        one = ex.submit(timed, M).result()
+        one = ex.submit(timed, M, block).result()
     with ProcessPoolExecutor(n) as ex:
-        shards = list(ex.map(timed, [M // n] * n))
+        shards = list(ex.map(timed, [M // n] * n, [block] * n))
     par = max(shards)
-    print(f"FB3 on {M} particles in 1 process: {1e3 * one:.2f} ms; on {M // n} in each of {n} at once: "
+    print(f"{block} on {M} particles in 1 process: {1e3 * one:.2f} ms; on {M // n} in each of {n} at once: "
           f"{1e3 * par:.2f} ms (slowest); speedup ceiling {one / par:.2f}x")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"particles": M, "processes": n, "one_ms": 1e3 * one, "shards_ms": [1e3 * s for s in shards],
-                       "ceiling": one / par}, f, indent=1)
+            json.dump({"block": block, "particles": M, "processes": n, "one_ms": 1e3 * one,
+                       "shards_ms": [1e3 * s for s in shards], "ceiling": one / par}, f, indent=1)
 
 
 if __name__ == "__main__":
