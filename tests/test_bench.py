@@ -18,7 +18,7 @@ def test_bench_prints_table1_and_writes_records(cli, tmp_path):
         assert row in rows, row
     records = json.loads(out.read_text())
     assert {tuple(sorted(rec)) for rec in records} == {
-        ("backend", "block", "bytes_per_step", "launches_per_step", "median_ms", "particles", "steps")}
+        ("backend", "block", "bytes_per_step", "clock_hz", "launches_per_step", "median_ms", "particles", "steps")}
     for m in (16, 32):
         cell = {rec["block"]: rec["median_ms"] for rec in records if rec["particles"] == m}
         assert set(cell) >= {"FB1", "association", "FB2", "FB3", "FB4", "FB5", "total"}
@@ -44,3 +44,20 @@ def test_bench_draws_the_papers_figures_from_saved_records(cli, tmp_path):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
     r = cli("bench", "--from-json", str(out), "--plot", str(png), "--baseline", "nosuch")
     assert r.returncode == 2 and "--baseline nosuch: no records of that backend" in r.stderr
+
+
+def test_bench_prints_each_columns_speedup_over_cpu_mp(cli):
+    r = cli("bench", "--backends", "numpy,cpu_mp", "--particles", "16", "--steps", "3", "--repeats", "1")
+    assert r.returncode == 0, r.stderr
+    rows: dict[str, list[str]] = {}
+    for line in r.stdout.splitlines():
+        if line.strip():
+            rows.setdefault(line.split()[0], line.split()[1:])
+    numpy_total, cpu_mp_total = (float(v) for v in rows["Total"][-2:])
+    speedup = rows["x"][1:]  # "x cpu_mp" then one value a column
+    assert abs(float(speedup[0]) - cpu_mp_total / numpy_total) < 0.006 and float(speedup[1]) == 1.0
+
+
+def test_bench_names_a_backend_mode(cli):
+    r = cli("bench", "--backends", "opengl-fragment", "--particles", "16", "--steps", "3", "--repeats", "1")
+    assert r.returncode == 2 and "mode 'fragment' is not built yet" in r.stderr and "Traceback" not in r.stderr

@@ -67,7 +67,7 @@ def test_a_worker_that_dies_stops_the_block_at_once():
     inp = StepInputs(0, 0.1, np.array([[0.1, 0.1, 0.1]]), np.zeros((0, 2)), None)
     b.begin_step(inp)
     b.run("FB1", inp)
-    victim = pool(2).procs[1]
+    victim = pool(1).procs[0]  # shard 1's worker (shard 0 runs in this process)
     os.kill(victim.pid, signal.SIGKILL)
     victim.join(5)
     t0 = time.perf_counter()
@@ -75,7 +75,7 @@ def test_a_worker_that_dies_stops_the_block_at_once():
         b.run("FB1", inp)
     assert time.perf_counter() - t0 < 5
     b.close()
-    assert pool(2).alive()  # the next run gets a new pool
+    assert pool(1).alive()  # the next run gets a new pool
 
 
 def test_a_run_whose_worker_is_killed_fails_with_one_line_and_keeps_its_log(tmp_path):
@@ -99,7 +99,7 @@ sys.exit(main(["run", "configs/sim.yaml", "--out", {str(tmp_path)!r}, "--set", "
     assert r.returncode == 1, r.stderr
     assert time.perf_counter() - t0 < 120
     lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and "cpu_mp: worker 0" in lines[0] and "died" in lines[0], r.stderr
+    assert len(lines) == 1 and "cpu_mp: worker 1" in lines[0] and "died" in lines[0], r.stderr
     from slamcore.record.reader import read_log
 
     assert sum(1 for _ in read_log(tmp_path / "run.mcap").steps()) > 0  # the steps before it are in the log

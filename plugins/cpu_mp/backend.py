@@ -110,7 +110,7 @@ _POOLS: dict[int, Pool] = {}
 
 
 def pool(n: int) -> Pool:
-    """The process's pool of n workers, started on first use (again if one of them has died)."""
+    """The process's pool of n worker processes, started on first use (again if one of them has died)."""
     p = _POOLS.get(n)
     if p is None or not p.alive():
         if p is not None:
@@ -161,8 +161,9 @@ class CpuMpBackend(Backend):
                 self._allocate("~" + f.name, f.resolve(self.dims))  # FB5 gathers into it, then they swap
         self.k_cap = 0
         self._assoc(0)
-        self.pool = pool(n)
+        self.pool = pool(n - 1)  # shard 0 runs in this process
         self.pool.owner = None
+        self.local = worker.Shard()
         self._finalizer = weakref.finalize(self, _unlink, self.blocks_shm)
 
     def _allocate(self, name: str, shape: tuple[int, ...]) -> None:
@@ -187,8 +188,9 @@ class CpuMpBackend(Backend):
 
     # --- talking to the workers -------------------------------------------------------------------------------
     def _call(self, msg: tuple, what: str) -> list[Any]:
-        """Send `msg` to every worker (after the layout, if it changed) and return their results in shard order;
-        a worker that died or failed stops the run with its reason."""
+        """Run `msg` on every shard and return the results in shard order: shard 0 in this process, the others
+        in the workers (sent the layout first when it changed). Every reply is read before an error is raised,
+        so the pool stays in step; a worker that died stops the run with its reason."""
         pool = self.pool
         setup = pool.owner != id(self)
         layout = setup or not self.layout_sent
@@ -196,13 +198,21 @@ class CpuMpBackend(Backend):
         for i, c in enumerate(pool.conns):
             try:
                 if setup:
-                    c.send(("setup", self.spec, int(self.bounds[i]), int(self.bounds[i + 1])))
+                    c.send(("setup", self.spec, int(self.bounds[i + 1]), int(self.bounds[i + 2])))
                 if layout:
                     c.send(("layout", self.specs, {k: v for k, v in self.dims.items() if k != "K"}))
                 c.send(msg)
             except (OSError, ValueError):
                 self._died(i, what)
-        results = []
+        if layout:  # shard 0 reads the parent's own mapping of the same blocks
+            self.local.arrays = {**{n: a for n, a in self.arr.items() if n != "assoc"}, "assoc": self.assoc_block}
+            self.local.spec, self.local.lo, self.local.hi = self.spec, int(self.bounds[0]), int(self.bounds[1])
+            self.local.dims = {k: v for k, v in self.dims.items() if k != "K"}
+        errors, results = [], []
+        try:
+            results.append(self.local.handle(msg))
+        except Exception as exc:
+            errors.append(exc)
         for i, c in enumerate(pool.conns):
             for _ in range(1 + setup + layout):
                 ready = wait([c, pool.procs[i].sentinel])
@@ -213,17 +223,19 @@ class CpuMpBackend(Backend):
                 except (EOFError, OSError):
                     self._died(i, what)
                 if status == "error":
-                    raise value
+                    errors.append(value)
             results.append(value)
+        if errors:
+            raise errors[0]
         return results
 
     def _died(self, i: int, what: str) -> None:
         p = self.pool.procs[i]
         p.join(timeout=1)
         self.pool.stop()  # the next run starts a new pool
-        raise RunError(f"cpu_mp: worker {i} (pid {p.pid}) died during {what} (exit code {p.exitcode}); the run "
-                       "stops here, with what was logged kept. Run again, or with fewer backends.options.cpu_mp."
-                       "workers if the machine ran out of memory")
+        raise RunError(f"cpu_mp: worker {i + 1} (pid {p.pid}) died during {what} (exit code {p.exitcode}); the "
+                       "run stops here, with what was logged kept. Run again, or with fewer "
+                       "backends.options.cpu_mp.workers if the machine ran out of memory")
 
     # --- fields -------------------------------------------------------------------------------------------------
     def begin_step(self, inputs: StepInputs) -> None:
@@ -285,6 +297,7 @@ class CpuMpBackend(Backend):
         finalizer = getattr(self, "_finalizer", None)
         if finalizer is not None:
             self.arr = {n: np.array(a) for n, a in self.arr.items() if not n.startswith("~")}
+            self.local.arrays = {}
             finalizer()
             self._finalizer = None
 

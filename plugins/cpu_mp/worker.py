@@ -1,4 +1,5 @@
-"""A cpu_mp worker: maps the shared fields and runs the reference's kernels on its shard of the particles.
+"""A cpu_mp worker: maps the shared fields and runs the reference's kernels on its shard of the particles (the
+parent runs shard 0 itself, through the same `Shard`).
 
 Messages (tuples) from the parent, each answered with ("ok", result) or ("error", exception):
     ("setup", spec, lo, hi)          the run and this worker's shard (when a run starts)
@@ -19,51 +20,68 @@ from slamcore import ParticleSet
 from slamcore.reference import kernel
 
 
+class Shard:
+    """One shard's side of the messages: the parent runs shard 0 through one of these while the workers run the
+    others through theirs, so the parent's share overlaps the workers' messages."""
+
+    def __init__(self, arrays: dict[str, np.ndarray] | None = None):
+        self.cache: dict = {}
+        self.arrays: dict[str, np.ndarray] = arrays or {}
+        self.dims: dict[str, int] = {}
+        self.spec, self.lo, self.hi = None, 0, 0
+
+    def handle(self, msg: tuple):
+        kind = msg[0]
+        if kind == "setup":
+            self.spec, self.lo, self.hi = msg[1:]
+        elif kind == "layout":
+            layout, self.dims = msg[1:]
+            live = {s.block for s in layout.values()}
+            self.arrays = {}
+            for block in [b for b in self.cache if b not in live]:  # blocks of a run that has ended
+                self.cache.pop(block).close()
+            self.arrays = {name: shared.attach(s, self.cache) for name, s in layout.items()}
+        elif kind == "run":
+            return self.run(msg[1], msg[2])
+        elif kind == "partials":
+            lw = self.arrays["log_weight"][self.lo:self.hi]
+            top = float(lw.max())
+            e = np.exp(lw - top)
+            return top, float(e.sum()), float((e * e).sum())
+        elif kind == "gather":
+            lo, hi = self.lo, self.hi
+            anc = self.arrays["ancestor"][lo:hi]
+            for name in msg[1]:
+                self.arrays["~" + name][lo:hi] = self.arrays[name][anc]
+        else:
+            raise ValueError(f"unknown message {kind!r}")
+        return None
+
+    def run(self, block: str, inputs) -> dict:
+        lo, hi, a = self.lo, self.hi, self.arrays
+        M, K = self.dims["M"], inputs.K
+        views = {n: v[lo:hi] for n, v in a.items() if not n.startswith("~") and n != "assoc"}
+        views["assoc"] = a["assoc"][: M * K].reshape(M, K)[lo:hi]  # assoc: a flat block, read with this step's K
+        st = ParticleSet.view(views, {**self.dims, "M": hi - lo, "K": K}, first=lo)
+        return kernel(self.spec, block)(self.spec, st, inputs)
+
+    def close(self) -> None:
+        self.arrays = {}
+        for shm in self.cache.values():
+            shm.close()
+
+
 def main(conn) -> None:
     """Serve one parent over `conn` until it says stop (the pool outlives single runs)."""
-    cache: dict = {}
-    arrays: dict[str, np.ndarray] = {}
-    dims: dict[str, int] = {}
-    spec, lo, hi = None, 0, 0
+    shard = Shard()
     while True:
         msg = conn.recv()
-        kind = msg[0]
-        if kind == "stop":
+        if msg[0] == "stop":
             break
         try:
-            if kind == "setup":
-                spec, lo, hi = msg[1:]
-                result = None
-            elif kind == "layout":
-                layout, dims = msg[1:]
-                live = {s.block for s in layout.values()}
-                arrays = {}
-                for block in [b for b in cache if b not in live]:  # blocks of a run that has ended
-                    cache.pop(block).close()
-                arrays = {name: shared.attach(s, cache) for name, s in layout.items()}
-                result = None
-            elif kind == "run":
-                block, inputs = msg[1], msg[2]
-                M, K = dims["M"], inputs.K
-                views = {n: a[lo:hi] for n, a in arrays.items() if not n.startswith("~") and n != "assoc"}
-                views["assoc"] = arrays["assoc"][: M * K].reshape(M, K)[lo:hi]
-                st = ParticleSet.view(views, {**dims, "M": hi - lo, "K": K}, first=lo)
-                result = kernel(spec, block)(spec, st, inputs)
-            elif kind == "partials":
-                lw = arrays["log_weight"][lo:hi]
-                top = float(lw.max())
-                e = np.exp(lw - top)
-                result = (top, float(e.sum()), float((e * e).sum()))
-            elif kind == "gather":
-                anc = arrays["ancestor"][lo:hi]
-                for name in msg[1]:
-                    arrays["~" + name][lo:hi] = arrays[name][anc]
-                result = None
-            else:
-                raise ValueError(f"unknown message {kind!r}")
+            result = shard.handle(msg)
         except Exception as exc:  # sent back and raised in the parent, which names the worker
             conn.send(("error", exc))
             continue
         conn.send(("ok", result))
-    for shm in cache.values():
-        shm.close()
+    shard.close()
