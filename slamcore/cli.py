@@ -133,7 +133,8 @@ def cmd_eval(args) -> int:
 
 
 def cmd_conformance(args) -> int:
-    from slamcore.conformance import run_suite
+    from slamcore.config import apply_override
+    from slamcore.conformance import make_cases, run_suite
     from slamcore.plugins import get_registry
 
     reg = get_registry()
@@ -141,11 +142,19 @@ def cmd_conformance(args) -> int:
     avail = cls.availability()
     if not avail.ok:
         raise ConfigError(f"backend '{args.backend}' cannot run here: {avail.reason}")
-    results = run_suite(cls, reg, seed=args.seed, rtol=args.rtol)
-    print(f"conformance of '{args.backend}' against the reference (numpy), relative tolerance {args.rtol:g}")
+    options: dict = {}
+    for assignment in args.option:
+        apply_override(options, assignment)
+    first = make_cases(args.seed)[0]  # bad options stop here, with the backend's own one line
+    probe = cls(options)
+    probe.bind(first.spec, first.before.copy())
+    probe.close()
+    results = run_suite(cls, reg, seed=args.seed, rtol=args.rtol, options=options)
+    shown = "".join(f", {k}={v!r}" for k, v in options.items())
+    print(f"conformance of '{args.backend}'{shown} against the reference (numpy), relative tolerance {args.rtol:g}")
     print(f"{'block':<12}{'result':<8}{'max rel err':>14}  cases  refused")
     for r in results:
-        verdict = "pass" if r.passed else "FAIL"
+        verdict = "pass" if r.passed else ("refused" if r.refused and not r.cases else "FAIL")
         print(f"{r.block:<12}{verdict:<8}{r.max_rel_err:>14.3g}  {r.cases:>5}  {len(r.refused):>7}")
         for f in r.failures[:5]:
             print(f"    {f}")
@@ -293,6 +302,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("backend")
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--rtol", type=float, default=1e-4, help="largest relative error that passes")
+    c.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                   help="a backend option, as backends.options.NAME.KEY in a config (repeatable; value read as YAML)")
     c.set_defaults(func=cmd_conformance)
 
     b = sub.add_parser("bench", help="per-block times in the layout of the paper's Table 1")

@@ -251,7 +251,8 @@ def run_suite(backend: str | type[Backend], registry: Registry | None = None, se
                 worst = max(worst, err)
                 if err > rtol:
                     failures.append(f"{case.name}: output {key} = {g!r}, reference {value!r}")
-        results.append(BlockResult(block, not failures, worst, len(cases) - len(refused), failures, refused))
+        ran = len(cases) - len(refused)  # a block that refused every case has not conformed
+        results.append(BlockResult(block, not failures and ran > 0, worst, ran, failures, refused))
     return results
 
 

@@ -1,5 +1,7 @@
 """The conformance suite passes for the reference against itself and fails, naming the block, for a broken one."""
 
+import os
+
 import numpy as np
 import pytest
 
@@ -43,3 +45,19 @@ def test_conformance_cli_exit_codes(cli):
     assert r.returncode == 0 and "FB5" in r.stdout and "FAIL" not in r.stdout
     r = cli("conformance", "nosuch")
     assert r.returncode == 2 and "unknown backend 'nosuch'" in r.stderr
+
+
+def test_conformance_takes_backend_options(cli):
+    r = cli("conformance", "cpu_mp", "--option", "workers=3")
+    assert r.returncode == 0 and "'cpu_mp', workers=3" in r.stdout and "FAIL" not in r.stdout, r.stdout + r.stderr
+    r = cli("conformance", "cpu_mp", "--option", "workrs=3")
+    assert r.returncode == 2 and "unknown option workrs" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_backend_that_refuses_every_case_does_not_pass(cli):
+    r = cli("conformance", "opengl", "--option", "mode=fragment")
+    if "cannot run here" in r.stderr:
+        if os.environ.get("CI"):
+            pytest.fail(r.stderr)
+        pytest.skip(r.stderr)
+    assert r.returncode == 1 and "refused" in r.stdout and " pass " not in r.stdout, r.stdout
