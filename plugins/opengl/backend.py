@@ -1,7 +1,7 @@
 """The `opengl` backend: blocks as GLSL compute shaders (shaders/*.glsl) through moderngl, headless on EGL.
 
 `mode: compute` (OpenGL 4.3 compute shaders and shader storage buffers, the particle state resident in buffers
-between blocks and steps) runs every block (FB1-FB5, association) for range-bearing point landmarks;
+between blocks and steps) runs every block (FB1-FB5, association) for both measurement models (shaders/measure.glsl);
 `backends.FB4: opengl` with `backends.default: opencl` is the design card's mix. FB5's cumulative weights are
 scanned in double precision (GLSL has doubles but no 64-bit integers). `mode: fragment`, the paper's
 texture pipeline, is not built yet and is refused with that reason. Fields live in storage buffers laid out as the
