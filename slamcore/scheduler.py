@@ -17,7 +17,7 @@ import numpy as np
 
 from slamcore.backend import Backend, FilterSpec
 from slamcore.blocks import BLOCKS, PIPELINE, StepInputs
-from slamcore.errors import ConfigError
+from slamcore.errors import ConfigError, RunError
 from slamcore.models.motion import wrap_angle
 from slamcore.state import SCHEMA, STEP_FIELDS, ParticleSet
 
@@ -87,6 +87,8 @@ class Scheduler:
     def run_block(self, block: str, inputs: StepInputs) -> dict[str, Any]:
         """Run one block: move what it reads, run it, mark what it wrote. Returns the block's outputs."""
         spec = BLOCKS[block]
+        if block == "association" and inputs.K and self.spec.association == "known" and inputs.ids is None:
+            raise RunError("observations carry no landmark ids; set filter.association.method: ml")
         backend = self.assignment[block]
         loc = self._loc(backend)
         moved, moved_s = 0, 0.0

@@ -93,3 +93,20 @@ def test_an_unavailable_backend_is_refused_with_its_reason():
     reg = registry_with_test_backends()
     with pytest.raises(ConfigError, match="backends.FB2: backend 'nogpu' cannot run here: no OpenCL platform"):
         run(load_config("configs/sim.yaml", OVERRIDES + ["backends.FB2=nogpu"]), progress=False, registry=reg)
+
+
+def test_observations_without_ids_under_known_association_stop_before_any_backend_runs():
+    import pytest
+
+    from slamcore.backend import FilterSpec
+    from slamcore.blocks import StepInputs
+    from slamcore.errors import RunError
+    from slamcore.models import DiffDrive, RangeBearing
+    from slamcore.scheduler import Scheduler
+
+    spec = FilterSpec(particles=8, capacity=4, motion=DiffDrive(), measurement=RangeBearing())
+    b = get_registry().backend("numpy")()
+    sched = Scheduler(spec, {blk: b for blk in BLOCKS}, ParticleSet(8, 4))
+    inp = StepInputs(0, 0.1, np.zeros((0, 3)), np.array([[2.0, 0.1]]), None)
+    with pytest.raises(RunError, match="observations carry no landmark ids; set filter.association.method: ml"):
+        sched.step(inp)

@@ -27,7 +27,6 @@ from slamcore import (
     Backend,
     FilterSpec,
     ParticleSet,
-    RunError,
     StepInputs,
     first_ids,
     from_particle_fastest,
@@ -215,8 +214,6 @@ class OpenCLBackend(Backend):
     def _associate(self, inp: StepInputs) -> dict:
         if inp.K == 0:
             return {}
-        if self.spec.association == "known" and inp.ids is None:
-            raise RunError("observations carry no landmark ids; set filter.association.method: ml")
         self._observations(inp)
         b = self.buf
         self._launch("associate", b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"], b["lm_anchor"],

@@ -338,8 +338,6 @@ class OpenGLBackend(Backend):
     def _associate(self, inp: StepInputs) -> dict:
         if inp.K == 0:
             return {}
-        if self.spec.association == "known" and inp.ids is None:
-            raise RunError("observations carry no landmark ids; set filter.association.method: ml")
         self._observations(inp)
         b = self.buf
         L, K = self.spec.capacity, inp.K

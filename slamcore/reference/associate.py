@@ -8,7 +8,6 @@ import numpy as np
 
 from slamcore.backend import FilterSpec
 from slamcore.blocks import StepInputs
-from slamcore.errors import RunError
 from slamcore.models.motion import wrap_angle
 from slamcore.reference.innovation import innovation_terms, predicted
 from slamcore.reference.linalg import inv_sym2, loglik2
@@ -69,8 +68,6 @@ def associate_with(spec: FilterSpec, st: ParticleSet, inp: StepInputs, gate_fn: 
     if K == 0:
         return {}
     if spec.association == "known":
-        if inp.ids is None:
-            raise RunError("observations carry no landmark ids; set filter.association.method: ml")
         assoc = known(st["lm_id"], np.asarray(inp.ids, dtype=np.int64))
         if spec.gate_chi2 is not None:
             gate_fn(assoc)
