@@ -12,6 +12,7 @@ from slamcore.backend import (
     from_particle_fastest,
     map_full_error,
     model_constants,
+    observation_arrays,
     reading_terms,
     to_particle_fastest,
 )
@@ -27,5 +28,5 @@ __all__ = [
     "BLOCKS", "BLOCK_NAMES", "FIELDS", "FREE", "IGNORED", "NEW", "PERSISTENT", "PIPELINE", "SCHEMA",
     "Availability", "Backend", "Block", "ConfigError", "FilterSpec", "ParticleSet", "RunError", "SlamcoreError",
     "StepInputs", "first_ids", "from_particle_fastest", "hookimpl", "map_full_error", "model_constants",
-    "reading_terms", "rng", "to_particle_fastest", "weighted_mean_pose",
+    "observation_arrays", "reading_terms", "rng", "to_particle_fastest", "weighted_mean_pose",
 ]

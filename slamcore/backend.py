@@ -119,6 +119,18 @@ def from_particle_fastest(dev: np.ndarray, shape: tuple[int, ...], host_dtype: n
     return np.moveaxis(np.asarray(dev).reshape(tuple(shape[1:]) + tuple(shape[:1])), -1, 0).astype(host_dtype)
 
 
+def observation_arrays(spec: FilterSpec, inputs) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A step's observations as a device backend sends them: z (K, 2) float32, the ids of `first_ids` (K,) int64
+    under known association (empty otherwise) and the descriptors (K,) float32 under a descriptor gate (else
+    empty)."""
+    K = inputs.K
+    z = np.asarray(inputs.z, np.float32).reshape(K, 2)
+    ids = first_ids(inputs.ids, K if spec.association == "known" else 0)
+    use_desc = spec.desc_dim and inputs.desc is not None
+    desc = np.asarray(inputs.desc, np.float32).reshape(K) if use_desc else np.zeros(0, np.float32)
+    return z, ids, desc
+
+
 def first_ids(ids: np.ndarray | None, K: int) -> np.ndarray:
     """Known-id association's ids as a device kernel takes them: (K,) int64, -1 where an id repeats an earlier one
     or is negative (those observations are ignored, as the reference does)."""

@@ -28,11 +28,11 @@ from slamcore import (
     FilterSpec,
     ParticleSet,
     StepInputs,
-    first_ids,
     from_particle_fastest,
     hookimpl,
     map_full_error,
     model_constants,
+    observation_arrays,
     reading_terms,
     to_particle_fastest,
 )
@@ -182,12 +182,8 @@ class OpenCLBackend(Backend):
         return cl.Buffer(self.ctx, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=a)
 
     def _send_inputs(self, inp: StepInputs) -> None:
-        K = inp.K
-        self.z = self._array(np.asarray(inp.z, np.float32).reshape(K, 2))
-        ids = first_ids(inp.ids, K if self.spec.association == "known" else 0)
-        self.ids = self._array(ids)
-        use_desc = self.spec.desc_dim and inp.desc is not None
-        self.desc = self._array(np.asarray(inp.desc, np.float32).reshape(K) if use_desc else np.zeros(0, np.float32))
+        z, ids, desc = observation_arrays(self.spec, inp)
+        self.z, self.ids, self.desc = self._array(z), self._array(ids), self._array(desc)
 
     # --- blocks ---------------------------------------------------------------------------------------------
     def _launch(self, kernel: str, *args) -> None:

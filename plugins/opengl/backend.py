@@ -29,11 +29,11 @@ from slamcore import (
     ParticleSet,
     RunError,
     StepInputs,
-    first_ids,
     from_particle_fastest,
     hookimpl,
     map_full_error,
     model_constants,
+    observation_arrays,
     reading_terms,
     to_particle_fastest,
 )
@@ -327,12 +327,8 @@ class OpenGLBackend(Backend):
         """Send the step's observations (and ids, descriptors) once, when the first block that needs them runs."""
         if getattr(self, "sent", None) == inp.step:
             return
-        K = inp.K
-        self.z = self._input(np.asarray(inp.z, np.float32).reshape(K, 2))
-        ids = first_ids(inp.ids, K if self.spec.association == "known" else 0).astype(np.int32)
-        self.ids = self._input(ids)
-        use_desc = self.spec.desc_dim and inp.desc is not None
-        self.desc = self._input(np.asarray(inp.desc, np.float32).reshape(K) if use_desc else np.zeros(0, np.float32))
+        z, ids, desc = observation_arrays(self.spec, inp)
+        self.z, self.ids, self.desc = self._input(z), self._input(ids.astype(np.int32)), self._input(desc)
         self.sent = inp.step
 
     def _associate(self, inp: StepInputs) -> dict:
