@@ -145,11 +145,11 @@ def cmd_conformance(args) -> int:
     options: dict = {}
     for assignment in args.option:
         apply_override(options, assignment)
-    first = make_cases(args.seed)[0]  # bad options stop here, with the backend's own one line
-    probe = cls(options)
-    probe.bind(first.spec, first.before.copy())
+    cases = make_cases(args.seed)
+    probe = cls(options)  # bad options stop here, with the backend's own one line
+    probe.bind(cases[0].spec, cases[0].before.copy())
     probe.close()
-    results = run_suite(cls, reg, seed=args.seed, rtol=args.rtol, options=options)
+    results = run_suite(cls, reg, rtol=args.rtol, options=options, cases=cases)
     shown = "".join(f", {k}={v!r}" for k, v in options.items())
     print(f"conformance of '{args.backend}'{shown} against the reference (numpy), relative tolerance {args.rtol:g}")
     print(f"{'block':<12}{'result':<8}{'max rel err':>14}  cases  refused")

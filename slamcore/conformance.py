@@ -213,13 +213,15 @@ def run_block_on(backend: Backend, spec: FilterSpec, state: ParticleSet, block: 
 
 
 def run_suite(backend: str | type[Backend], registry: Registry | None = None, seed: int = 0,
-              rtol: float = 1e-4, options: dict | None = None) -> list[BlockResult]:
-    """Check every block `backend` implements against the reference on every case."""
+              rtol: float = 1e-4, options: dict | None = None, cases: list[Case] | None = None
+              ) -> list[BlockResult]:
+    """Check every block `backend` implements against the reference on every case (`make_cases(seed)` unless
+    given)."""
     registry = registry or get_registry()
     cls = registry.backend(backend) if isinstance(backend, str) else backend
     ref_cls = registry.backend(REFERENCE)
     results = []
-    cases = make_cases(seed)
+    cases = cases if cases is not None else make_cases(seed)
     for block in BLOCK_NAMES:
         if block not in cls.blocks:
             continue
