@@ -1,409 +1,62 @@
-"""The `opengl` backend: blocks as GLSL compute shaders (shaders/*.glsl) through moderngl, headless on EGL.
+"""The `opengl` backend: FastSLAM 2.0's blocks in GLSL through moderngl, headless on EGL, in one of two modes
+(`backends.options.opengl.mode`):
 
-`mode: compute` (OpenGL 4.3 compute shaders and shader storage buffers, the particle state resident in buffers
-between blocks and steps) runs every block (FB1-FB5, association) for both measurement models (shaders/measure.glsl);
-`backends.FB4: opengl` with `backends.default: opencl` is the design card's mix. FB5's cumulative weights are
-scanned in double precision (GLSL has doubles but no 64-bit integers). `mode: fragment`, the paper's
-texture pipeline, is not built yet and is refused with that reason. Fields live in storage buffers laid out as the
-OpenCL backend's (particle fastest), float32 and int32: landmark ids are int32 in GLSL (no 64-bit integers without
-an extension), so a run whose ids pass 2^31 (unknown association past step 32767) stops with a clear error.
+- `compute` (the default; compute.py): OpenGL 4.3 compute shaders on storage buffers (shaders/compute/);
+- `fragment` (fragment.py): the paper's pipeline on OpenGL 3.3 core: the state in float and integer textures, one
+  full-screen pass a block stage with multiple render targets and ping-pong, FB5's reduction pyramid
+  (shaders/fragment/).
 
-Options (`backends.options.opengl`): `mode` (compute), `work_group` (invocations a group, default 64).
+Both run every block (FB1-FB5, association) for both measurement models, with the math shared
+(shaders/*.glsl); `backends.FB4: opengl` with `backends.default: opencl` is the design card's mix.
 """
 
 from __future__ import annotations
 
-import functools
-from pathlib import Path
 from typing import Any
 
-import numpy as np
+from slamcore import Availability, Backend, FilterSpec, hookimpl
 
-from slamcore import (
-    FIELDS,
-    PERSISTENT,
-    SCHEMA,
-    Availability,
-    Backend,
-    FilterSpec,
-    ParticleSet,
-    RunError,
-    StepInputs,
-    from_particle_fastest,
-    hookimpl,
-    map_full_error,
-    model_constants,
-    observation_arrays,
-    reading_terms,
-    to_particle_fastest,
-)
-from slamcore.models import wrap_angle
-from slamcore.rng import seed_key
+from .gl import context
 
-SHADERS = Path(__file__).with_name("shaders")
-DEVICE_DTYPE = {"f": np.float32, "i32": np.int32, "i64": np.int32}
-ID_STRIDE = 65536  # as the reference's FB4
-BLOCK_SHADERS = {"FB1": "predict.glsl", "association": "associate.glsl", "FB2": "proposal.glsl",
-                 "FB3": "estimate.glsl", "FB4": "initialize.glsl"}
-REDUCE_WG = 256  # invocations a group of FB5's reductions and scans
-SCHEMES = {"systematic": 0, "stratified": 1, "multinomial": 2}
-DEVICE_ESTIMATE = 4096  # particles from which the estimate is reduced on the GPU
-MAX_GROUPS = 65535  # per dispatch dimension; larger dispatches fail silently
-# Mesa's software renderers stop a shader invocation's loops after 65535 iterations in all (gallivm's
-# LP_MAX_TGSI_LOOP_ITERATIONS), silently: there the observations of a step are split over several dispatches
-LOOP_CAPPED = ("llvmpipe", "softpipe", "lavapipe")
-LOOP_BUDGET = 65535
-_CONTEXT: list[Any] = []
-
-
-def context():
-    """The process's headless GL context (EGL), made on first use."""
-    if not _CONTEXT:
-        import moderngl
-
-        _CONTEXT.append(moderngl.create_standalone_context(backend="egl", require=430))
-    return _CONTEXT[0]
-
-
-def current(method):
-    """Run a backend method with the backend's GL context current (a rendering source has its own context), and
-    the previous one current again after."""
-
-    @functools.wraps(method)
-    def wrapper(self, *args, **kwargs):
-        with self.ctx:
-            return method(self, *args, **kwargs)
-
-    return wrapper
-
-
-def source(name: str) -> str:
-    """A shader's text with its `#include "file"` lines replaced by those files (GLSL has no includes)."""
-    out = []
-    for line in (SHADERS / name).read_text().splitlines():
-        if line.startswith("#include "):
-            out.append(source(line.split('"')[1]))
-        else:
-            out.append(line)
-    return "\n".join(out) + "\n"
-
-
-def defines(spec: FilterSpec, wg: int) -> str:
-    """The #define lines of a run: slamcore's model constants and the work-group size."""
-    d = {**model_constants(spec), "WG": wg}
-    return "".join(f"#define {k} {float(v)!r}\n" if isinstance(v, float) else f"#define {k} {int(v)}\n"
-                   for k, v in d.items())
+MODES = ("compute", "fragment")
+NEEDS = {"compute": 430, "fragment": 330}  # the OpenGL version each mode needs
 
 
 class OpenGLBackend(Backend):
-    """FB1-FB5 and association as OpenGL 4.3 compute shaders (float32), for every motion and measurement model."""
+    """FB1-FB5 and association in GLSL (float32), for every motion and measurement model; `mode` picks the
+    implementation (OpenGLBackend(options) is a ComputeMode or a FragmentMode)."""
 
     name = "opengl"
-    blocks = frozenset([*BLOCK_SHADERS, "FB5"])
-    description = "GLSL compute shaders through moderngl (EGL), float32"
+    blocks = frozenset(["FB1", "association", "FB2", "FB3", "FB4", "FB5"])
+    description = "GLSL through moderngl (EGL), float32: compute shaders, or the paper's fragment pipeline"
+
+    def __new__(cls, options: dict[str, Any] | None = None):
+        if cls is OpenGLBackend:
+            from .compute import ComputeMode
+            from .fragment import FragmentMode
+
+            cls = FragmentMode if (options or {}).get("mode") == "fragment" else ComputeMode
+        return super().__new__(cls)
 
     @classmethod
     def availability(cls) -> Availability:
         try:
             ctx = context()
-        except Exception as exc:  # no EGL, no GL 4.3: the driver's own words
-            return Availability(False, f"no OpenGL 4.3 context through EGL ({type(exc).__name__}: {exc})")
-        return Availability(True, f"{ctx.info['GL_RENDERER']}, OpenGL {ctx.info['GL_VERSION']}")
+        except Exception as exc:  # no EGL, no GL 3.3: the driver's own words
+            return Availability(False, f"no OpenGL 3.3 context through EGL ({type(exc).__name__}: {exc})")
+        modes = [m for m in MODES if ctx.version_code >= NEEDS[m]]
+        return Availability(True, f"{ctx.info['GL_RENDERER']}, OpenGL {ctx.info['GL_VERSION']} "
+                                  f"(modes: {', '.join(modes)})")
 
     def refuses(self, block: str, spec: FilterSpec) -> str | None:
         mode = self.options.get("mode", "compute")
-        if mode != "compute":
-            return f"mode '{mode}' is not built yet (use mode: compute)"
+        if mode not in MODES:
+            return f"unknown mode '{mode}' (known: {', '.join(MODES)})"
+        version = context().version_code
+        if version < NEEDS[mode]:
+            return (f"mode {mode} needs OpenGL {NEEDS[mode] / 100:.1f}; this renderer has {version / 100:.1f} "
+                    "(use mode: fragment)")
         return None
-
-    def bind(self, spec: FilterSpec, state: ParticleSet) -> None:
-        super().bind(spec, state)
-        self.ctx = context()
-        with self.ctx:
-            self._build(spec, state)
-
-    def _build(self, spec: FilterSpec, state: ParticleSet) -> None:
-        self.wg = int(self.options.get("work_group", 64))
-        self.M = spec.particles
-        self.groups = -(-self.M // self.wg)
-        if self.groups > MAX_GROUPS:
-            raise RunError(f"opengl: {self.M} particles need {self.groups} work groups of {self.wg}, more than a "
-                           f"dispatch allows ({MAX_GROUPS}); raise backends.options.opengl.work_group")
-        head = "#version 430\n" + defines(spec, self.wg) + (SHADERS / "common.glsl").read_text()
-        self.programs = {b: self.ctx.compute_shader(head + source(f)) for b, f in BLOCK_SHADERS.items()}
-        # FB5: the reductions, scans and ancestors in work-groups of REDUCE_WG, one program a stage
-        rhead = "#version 430\n" + defines(spec, REDUCE_WG) + (SHADERS / "common.glsl").read_text()
-        self.stages = [self.ctx.compute_shader(f"{rhead}#define STAGE {k}\n{source('resample.glsl')}")
-                       for k in range(12)]
-        ghead = "#version 430\n" + defines(spec, self.wg) + (SHADERS / "common.glsl").read_text()
-        self.gathers = {t: self.ctx.compute_shader(f"{ghead}#define T {t}\n{source('gather.glsl')}")
-                        for t in ("float", "int")}
-        self.rows = {t: self.ctx.compute_shader(f"{ghead}#define T {t}\n{source('row.glsl')}")
-                     for t in ("float", "int")}
-        self.row_buf = None
-        self.rgroups = min(-(-self.M // REDUCE_WG), 1024)
-        self.sgroups = -(-self.M // REDUCE_WG)
-        self.partials = self.ctx.buffer(reserve=4 * 5 * self.rgroups)
-        self.stats = self.ctx.buffer(reserve=4 * 8)
-        self.q = self.ctx.buffer(reserve=8 * self.M)
-        self.q2 = self.ctx.buffer(reserve=8 * self.M)
-        self.tot = self.ctx.buffer(reserve=8 * self.sgroups)
-        self.scratch: dict[str, Any] = {}
-        self.key = seed_key(spec.seed)
-        self.dims = dict(state.dims)
-        self.buf = {f.name: self._alloc(f.name, self.dims) for f in SCHEMA
-                    if f.lifetime == "persistent" or f.name == "ancestor"}
-        self.buf["assoc"] = self._alloc("assoc", {**self.dims, "K": 1})
-        self.counters = self.ctx.buffer(reserve=16)
-        renderer = self.ctx.info["GL_RENDERER"].lower()
-        self.loop_budget = LOOP_BUDGET if any(r in renderer for r in LOOP_CAPPED) else None
-        D, A = spec.dim, spec.anchor_dim
-        self.slot_cost = 4 + 2 * D + 2 * D * D + max(A, 1)  # loop iterations of one slot's prediction, unrolled or not
-
-    def _alloc(self, name: str, dims: dict[str, int]):
-        n = int(np.prod(FIELDS[name].resolve(dims)))
-        return self.ctx.buffer(reserve=max(n, 1) * 4)
-
-    def device_nbytes(self, name: str, state: ParticleSet) -> int:
-        return int(np.prod(FIELDS[name].resolve(state.dims))) * 4
-
-    @current
-    def begin_step(self, inputs: StepInputs) -> None:
-        self.dims["K"] = inputs.K
-        self.sent = None
-        need = max(self.M * inputs.K, 1) * 4
-        if self.buf["assoc"].size < need:
-            self.buf["assoc"].orphan(need)
-
-    @current
-    def upload(self, name: str, array: np.ndarray) -> None:
-        a = np.asarray(array)
-        if a.size == 0:
-            return
-        if FIELDS[name].dtype == "i64" and (a.max() > np.iinfo(np.int32).max or a.min() < np.iinfo(np.int32).min):
-            raise RunError(f"opengl: field {name} holds values beyond int32 (landmark ids past 2^31); run FB1 and "
-                           "FB4 on another backend")
-        self.buf[name].write(to_particle_fastest(a, DEVICE_DTYPE[FIELDS[name].dtype]).tobytes())
-
-    @current
-    def download(self, name: str) -> np.ndarray:
-        f = FIELDS[name]
-        shape = f.resolve(self.dims)
-        host = np.dtype(f.numpy_dtype())
-        if int(np.prod(shape)) == 0:
-            return np.zeros(shape, host)
-        n = int(np.prod(shape))
-        return from_particle_fastest(np.frombuffer(self.buf[name].read(size=n * 4), DEVICE_DTYPE[f.dtype]), shape, host)
-
-    @current
-    def download_particle(self, name: str, m: int) -> np.ndarray:
-        """One particle's entries, copied together on the GPU (row.glsl) and read back in one piece."""
-        f = FIELDS[name]
-        shape = f.resolve(self.dims)[1:]
-        R = int(np.prod(shape))
-        if R == 0:
-            return np.zeros(shape, f.numpy_dtype())
-        if self.row_buf is None or self.row_buf.size < 4 * R:
-            self.row_buf = self.ctx.buffer(reserve=4 * R)
-        prog = self.rows["float" if f.dtype == "f" else "int"]
-        self.buf[name].bind_to_storage_buffer(0)
-        self.row_buf.bind_to_storage_buffer(1)
-        prog["R"].value = R
-        prog["particle"].value = m
-        prog.run(-(-R // self.wg))
-        self.ctx.memory_barrier()
-        self.launches += 1
-        row = np.frombuffer(self.row_buf.read(size=4 * R), DEVICE_DTYPE[f.dtype])
-        return row.reshape(shape).astype(f.numpy_dtype())
-
-    def _input(self, a: np.ndarray):
-        a = np.ascontiguousarray(a)
-        self.io_bytes += a.nbytes
-        return self.ctx.buffer(a.tobytes() if a.size else b"\0\0\0\0")
-
-    def _dispatch(self, block: str, bindings: list, **uniforms) -> None:
-        prog = self.programs[block]
-        for i, b in enumerate(bindings):
-            b.bind_to_storage_buffer(i)
-        for k, v in uniforms.items():
-            if k in prog:
-                prog[k].value = v
-        prog.run(self.groups)
-        self.ctx.memory_barrier()  # storage writes are incoherent: make them visible to the next dispatch
-        self.launches += 1
-
-    def _chunks(self, block: str, K: int, per_obs: int, fixed: int = 0) -> list[tuple[int, int]]:
-        """The observation ranges [k_begin, k_end) of a block's dispatches: all K at once, unless the renderer caps
-        a shader's loop iterations (LOOP_CAPPED), then as many a dispatch as fit in LOOP_BUDGET."""
-        if self.loop_budget is None or K * per_obs + fixed <= self.loop_budget:
-            return [(0, K)]
-        n = (self.loop_budget - fixed) // per_obs
-        if n < 1:
-            raise RunError(f"opengl on {self.ctx.info['GL_RENDERER']}: {block} needs about {per_obs + fixed} loop "
-                           f"iterations a particle for one observation, more than this renderer runs in a shader "
-                           f"({self.loop_budget}); run {block} on another backend or lower filter.map_capacity")
-        return [(k, min(k + n, K)) for k in range(0, K, n)]
-
-    @current
-    def run(self, block: str, inputs: StepInputs) -> dict[str, Any]:
-        return getattr(self, "_" + {"FB1": "predict", "association": "associate", "FB2": "propose",
-                                    "FB3": "estimate", "FB4": "initialize", "FB5": "resample"}[block])(inputs)
-
-    def _stage(self, k: int, dispatch: int, **uniforms) -> None:
-        prog = self.stages[k]
-        for i, b in enumerate([self.buf["log_weight"], self.partials, self.stats, self.q, self.tot,
-                               self.buf["ancestor"], self.q2, self.buf["pose"]]):
-            b.bind_to_storage_buffer(i)
-        for name, v in uniforms.items():
-            if name in prog:
-                prog[name].value = v
-        prog.run(dispatch)
-        self.ctx.memory_barrier()
-        self.launches += 1
-
-    @current
-    def estimate(self) -> np.ndarray | None:
-        """The weighted mean pose, reduced on the GPU from DEVICE_ESTIMATE particles up (20 bytes a work-group come
-        back); below that, downloading pose and log weight costs less than the three dispatches."""
-        if self.M < DEVICE_ESTIMATE:
-            return None
-        rg = self.rgroups
-        self._stage(0, rg, n=self.M)
-        self._stage(2, 1, groups=rg, sums=0)
-        self._stage(11, rg)
-        part = np.frombuffer(self.partials.read(size=4 * 5 * rg), np.float32).reshape(rg, 5).astype(np.float64)
-        self.io_bytes += part.size * 4
-        sx, sy, ss, sc, sw = part.sum(0)
-        return np.array([sx / sw, sy / sw, wrap_angle(np.arctan2(ss, sc))])
-
-    def _scan(self, second: int) -> None:
-        """Inclusive scan of q (second=0) or q2 (second=1), in double precision."""
-        g = self.sgroups
-        self._stage(4, g, n=self.M, sums=second)
-        self._stage(5, 1, groups=g)
-        self._stage(6, g, n=self.M, sums=second)
-
-    def _resample(self, inp: StepInputs) -> dict:
-        M, rg = self.M, self.rgroups
-        self._stage(0, rg, n=M)
-        self._stage(2, 1, groups=rg, sums=0)
-        self._stage(1, rg, n=M)
-        self._stage(2, 1, groups=rg, sums=1)
-        self._stage(3, -(-M // REDUCE_WG))
-        neff = float(np.frombuffer(self.stats.read(), np.float32)[4])
-        self.io_bytes += 32
-        if neff >= self.spec.resampling_threshold * M:
-            return {"neff": neff, "resampled": False}
-        rng_args = {"step": inp.step & 0xFFFFFFFF, "k0": self.key[0], "k1": self.key[1]}
-        groups = -(-M // REDUCE_WG)
-        if self.spec.resampling == "residual":
-            self._stage(8, groups)
-            self._scan(1)
-            self._scan(0)
-            self._stage(9, groups, **rng_args)
-        else:
-            self._scan(0)
-            self._stage(7, groups, scheme=SCHEMES[self.spec.resampling], **rng_args)
-        for name in PERSISTENT:
-            f = FIELDS[name]
-            R = int(np.prod(f.resolve(self.dims)[1:]))
-            if R == 0 or name == "log_weight":
-                continue
-            if name not in self.scratch:
-                self.scratch[name] = self._alloc(name, self.dims)
-            prog = self.gathers["float" if f.dtype == "f" else "int"]
-            self.buf[name].bind_to_storage_buffer(0)
-            self.scratch[name].bind_to_storage_buffer(1)
-            self.buf["ancestor"].bind_to_storage_buffer(2)
-            prog["R"].value = R
-            prog.run(self.groups)
-            self.ctx.memory_barrier()
-            self.launches += 1
-            self.buf[name], self.scratch[name] = self.scratch[name], self.buf[name]
-        self._stage(10, groups, fill_value=float(-np.log(M)))
-        return {"neff": neff, "resampled": True}
-
-    def _observations(self, inp: StepInputs) -> None:
-        """Send the step's observations (and ids, descriptors) once, when the first block that needs them runs."""
-        if getattr(self, "sent", None) == inp.step:
-            return
-        z, ids, desc = observation_arrays(self.spec, inp)
-        self.z, self.ids, self.desc = self._input(z), self._input(ids.astype(np.int32)), self._input(desc)
-        self.sent = inp.step
-
-    def _associate(self, inp: StepInputs) -> dict:
-        if inp.K == 0:
-            return {}
-        self._observations(inp)
-        b = self.buf
-        L, K = self.spec.capacity, inp.K
-        if self.spec.association == "ml":
-            chunks = self._chunks("association", K, L * (self.slot_cost + 1), K + L // 32 + 1)
-        else:
-            chunks = self._chunks("association", K, L + self.slot_cost)
-        for k0, k1 in chunks:
-            self._dispatch("association", [b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"], b["lm_anchor"],
-                                           b["lm_id"], b["lm_desc"], b["assoc"], self.z, self.ids, self.desc],
-                           K=K, k_begin=k0, k_end=k1)
-        return {}
-
-    def _propose(self, inp: StepInputs) -> dict:
-        if inp.K == 0:
-            return {}
-        self._observations(inp)
-        b = self.buf
-        self._chunks("FB2", 1, inp.K * (self.slot_cost + 12))  # one dispatch: the pose is conditioned in turn
-        self._dispatch("FB2", [b["pose"], b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"], b["lm_anchor"],
-                               b["assoc"], self.z], K=inp.K, step=inp.step & 0xFFFFFFFF, k0=self.key[0], k1=self.key[1])
-        return {}
-
-    def _estimate(self, inp: StepInputs) -> dict:
-        self._observations(inp)
-        self.counters.write(np.zeros(4, np.int32).tobytes())
-        b = self.buf
-        D, L, K = self.spec.dim, self.spec.capacity, inp.K
-        for k0, k1 in self._chunks("FB3", K, 2 * self.slot_cost + 4 * D**3 + 8, K + L * (self.slot_cost + 2)):
-            self._dispatch("FB3", [b["pose"], b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"],
-                                   b["lm_anchor"], b["lm_id"], b["lm_exist"], b["lm_count"], b["assoc"],
-                                   b["log_weight"], self.z, self.counters], K=K, k_begin=k0, k_end=k1)
-        self.io_bytes += 32
-        return {"removed": int(np.frombuffer(self.counters.read(), np.int32)[0])}
-
-    def _predict(self, inp: StepInputs) -> dict:
-        terms = reading_terms(self.spec.motion, inp.controls)
-        b = self.buf
-        self._dispatch("FB1", [b["pose"], b["pose_pred"], b["pose_cov"], *(self._input(t) for t in terms)],
-                       n=len(terms[0]), step=inp.step & 0xFFFFFFFF, k0=self.key[0], k1=self.key[1])
-        return {}
-
-    def _initialize(self, inp: StepInputs) -> dict:
-        K = inp.K
-        if K == 0:
-            return {"map_drops": 0}
-        if self.spec.association == "ml" and inp.step * ID_STRIDE + K > np.iinfo(np.int32).max:
-            raise RunError(f"opengl: landmark ids of step {inp.step} pass 2^31 (int32 in GLSL); run FB4 on another "
-                           "backend for runs this long")
-        self._observations(inp)
-        if self.loop_budget is not None:  # the new landmarks a particle may place into a full map cost L each
-            L, D, A = self.spec.capacity, self.spec.dim, self.spec.anchor_dim
-            count = np.frombuffer(self.buf["lm_count"].read(size=4 * self.M), np.int32)
-            full = max(0, K - (L - int(count.max())))
-            self._chunks("FB4", 1, K * (D * D + A + 8) + 3 * L + full * L)
-        self.counters.write(np.array([0, 0, np.iinfo(np.int32).max, 0], np.int32).tobytes())
-        b = self.buf
-        self._dispatch("FB4", [b["pose"], b["lm_mean"], b["lm_cov"], b["lm_anchor"], b["lm_id"], b["lm_exist"],
-                               b["lm_count"], b["lm_desc"], b["assoc"], self.z, self.ids, self.desc, self.counters],
-                       K=K, id_base=int(inp.step * ID_STRIDE))
-        c = np.frombuffer(self.counters.read(), np.int32)
-        self.io_bytes += 32
-        drops = int(c[1])
-        if drops and self.spec.map_full == "error":
-            raise map_full_error(inp.step, int(c[2]), self.spec.capacity)
-        return {"map_drops": drops}
-
-    @current
-    def finish(self) -> None:
-        self.ctx.finish()
 
 
 @hookimpl

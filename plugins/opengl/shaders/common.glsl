@@ -1,10 +1,9 @@
-// Shared by every slamcore compute shader (prepended after #version and the run's #defines).
-// Layout as the OpenCL backend's: a field of host shape (M, r...) is (r..., M) in its storage buffer, particle
-// fastest; AT(a, r) is particle m's entry r. Constants (#define): M, L, WG, the models' parameters.
+// Shared by every slamcore shader of both modes (prepended after #version and the run's #defines): constants,
+// the counter-based generator, Box-Muller and the small linear algebra of the measurement models. Field reads go
+// through AT(field, r), particle m's entry r of a field, which each mode defines (compute/header.glsl: storage
+// buffers; fragment/header.glsl: textures); the step's inputs through Z(i), IDS(i) and DESC(i).
+// Constants (#define): M, L, the models' parameters.
 
-layout(local_size_x = WG) in;
-
-#define AT(a, r) a[(r) * M + m]
 #define FREE (-1)
 #define NEW (-1)
 const float PI_F = 3.14159265358979323846;
@@ -13,13 +12,26 @@ const float TWO_PI_F = 6.28318530717958647692;
 // wrap_angle of slamcore.models.motion: a + 2 pi floor((pi - a) / (2 pi))
 float wrap(float a) { return a + TWO_PI_F * floor((PI_F - a) * (1.0 / TWO_PI_F)); }
 
-// Philox4x32-10 on uint words (umulExtended gives the 64-bit products), as slamcore.rng.philox4x32_10
+// the 64-bit product of two words as (hi, lo): umulExtended from GLSL 4.00, else from 16-bit halves (GLSL 3.30)
+void mul_wide(uint a, uint b, out uint hi, out uint lo) {
+#if __VERSION__ >= 400
+    umulExtended(a, b, hi, lo);
+#else
+    uint a0 = a & 0xFFFFu, a1 = a >> 16u, b0 = b & 0xFFFFu, b1 = b >> 16u;
+    uint p00 = a0 * b0, p01 = a0 * b1, p10 = a1 * b0, p11 = a1 * b1;
+    uint mid = (p00 >> 16u) + (p01 & 0xFFFFu) + (p10 & 0xFFFFu);
+    lo = (mid << 16u) | (p00 & 0xFFFFu);
+    hi = p11 + (p01 >> 16u) + (p10 >> 16u) + (mid >> 16u);
+#endif
+}
+
+// Philox4x32-10 on uint words, as slamcore.rng.philox4x32_10
 uvec4 philox(uvec4 c, uint k0, uint k1) {
     for (int r = 0; r < 10; ++r) {
         if (r > 0) { k0 += 0x9E3779B9u; k1 += 0xBB67AE85u; }
         uint hi0, lo0, hi1, lo1;
-        umulExtended(0xD2511F53u, c.x, hi0, lo0);
-        umulExtended(0xCD9E8D57u, c.z, hi1, lo1);
+        mul_wide(0xD2511F53u, c.x, hi0, lo0);
+        mul_wide(0xCD9E8D57u, c.z, hi1, lo1);
         c = uvec4(hi1 ^ c.y ^ k0, lo1, hi0 ^ c.w ^ k1, lo0);
     }
     return c;

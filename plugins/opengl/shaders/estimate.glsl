@@ -1,26 +1,25 @@
-// FB3 estimation (slamcore/reference/estimate.py; as plugins/opencl/kernels/estimate.cl): one invocation per
-// particle: weights at the predicted pose, Joseph-form landmark updates at the sampled pose, the new-landmark
-// penalty under maximum likelihood, existence counting. counters[0] += slots freed.
+// FB3 estimation (slamcore/reference/estimate.py; as plugins/opencl/kernels/estimate.cl): an observation's
+// log-likelihood at the predicted pose, the landmark's Joseph-form update at the sampled pose, and the existence
+// counter's rule.
 
-layout(std430, binding = 0) readonly buffer Pose { float pose[]; };
-layout(std430, binding = 1) readonly buffer PosePred { float pose_pred[]; };
-layout(std430, binding = 2) readonly buffer PoseCov { float pose_cov[]; };
-layout(std430, binding = 3) buffer LmMean { float lm_mean[]; };
-layout(std430, binding = 4) buffer LmCov { float lm_cov[]; };
-layout(std430, binding = 5) readonly buffer LmAnchor { float lm_anchor[]; };
-layout(std430, binding = 6) buffer LmId { int lm_id[]; };
-layout(std430, binding = 7) buffer LmExist { int lm_exist[]; };
-layout(std430, binding = 8) buffer LmCount { int lm_count[]; };
-layout(std430, binding = 9) readonly buffer Assoc { int assoc[]; };
-layout(std430, binding = 10) buffer LogWeight { float log_weight[]; };
-layout(std430, binding = 11) readonly buffer Z { float z[]; };
-layout(std430, binding = 12) buffer Counters { int counters[]; };
-uniform int K;
-uniform int k_begin;  // this dispatch's observations [k_begin, k_end) (the host splits large steps, as for
-uniform int k_end;    // association); the dispatch with k_end == K also counts existence
-
-#define LM_WRITABLE
 #include "predicted.glsl"
+
+// the log-weight term of particle m's observation k with association a: 0 for a new or an ignored one, the gate's
+// penalty for an outlier
+float obs_log_weight(int m, int k, int a) {
+    if (a == NEW || a == IGNORED) return 0.0;
+    bool gated = a <= GATED;
+    int j = gated ? GATED - a : a;
+    vec2 zh;
+    vec3 S = predicted(m, j, zh);
+    if (gated) {
+        float i00, i01, i11;
+        float det = inv_sym2(S.x, S.y, S.z, i00, i01, i11);
+        return -0.5 * GATE_CHI2 - 0.5 * (LOG_2PI_SQ + log(det));
+    }
+    vec2 n = meas_innovation(Z(2 * k), Z(2 * k + 1), zh);
+    return loglik2(n.x, n.y, S.x, S.y, S.z);
+}
 
 // the landmark's EKF update at the sampled pose, in Joseph form (as ekf_update in estimate.cl):
 // S = H_m C H_m^T + Q, G = C H_m^T S^-1, mu += G nu, C = (I - G H_m) C (I - G H_m)^T + G Q G^T
@@ -65,58 +64,10 @@ Landmark ekf_update(float x, float y, float th, Landmark l, float z0, float z1) 
     return l;
 }
 
-#define HIT (1 << 30)
-#define SEEN (1 << 29)
-
-void main() {
-    int m = int(gl_GlobalInvocationID.x);
-    if (m >= M) return;
-    float x = AT(pose, 0), y = AT(pose, 1), th = AT(pose, 2);
-    float lw = 0.0;
-    int fresh = 0;
-    for (int k = k_begin; k < k_end; ++k) {
-        int a = AT(assoc, k);
-        if (a == NEW) { fresh += 1; continue; }
-        if (a == IGNORED) continue;
-        bool gated = a <= GATED;
-        int j = gated ? GATED - a : a;
-        vec2 zh;
-        vec3 S = predicted(m, j, zh);
-        if (gated) {
-            float i00, i01, i11;
-            float det = inv_sym2(S.x, S.y, S.z, i00, i01, i11);
-            lw += -0.5 * GATE_CHI2 - 0.5 * (LOG_2PI_SQ + log(det));
-            continue;
-        }
-        vec2 n = meas_innovation(z[2 * k], z[2 * k + 1], zh);
-        lw += loglik2(n.x, n.y, S.x, S.y, S.z);
-        store_lm(m, j, ekf_update(x, y, th, load_lm(m, j), z[2 * k], z[2 * k + 1]));
-    }
-#if ASSOC_ML
-    lw += float(fresh) * LOG_P0;
-#endif
-    AT(log_weight, 0) += lw;
-    if (k_end < K) return;
-    // existence in O(K + L): the hit and the gated slots are marked in their counters first (HIT, SEEN added;
-    // counters stay below SEEN), then every occupied slot is settled once
-    for (int k = 0; k < K; ++k) {
-        int a = AT(assoc, k);
-        if (a >= 0) AT(lm_exist, a) += HIT + 1;
-        else if (a <= GATED) AT(lm_exist, GATED - a) += SEEN;
-    }
-    int removed = 0, occupied = 0;
-    for (int j = 0; j < L; ++j) {
-        if (AT(lm_id, j) == FREE) continue;
-        int e = AT(lm_exist, j);
-        if (e >= HIT) e -= HIT;
-        else if (e >= SEEN) e -= SEEN;
-        else if (meas_sees(x, y, th, load_lm(m, j))) e -= EXIST_MISS;
-        if (e < 0) { AT(lm_id, j) = FREE; e = 0; removed += 1; }
-        else occupied += 1;
-        AT(lm_exist, j) = e;
-    }
-    if (removed > 0) {
-        AT(lm_count, 0) = occupied;
-        atomicAdd(counters[0], removed);
-    }
+// an occupied slot's counter after the step: +1 when hit, kept when gated, -EXIST_MISS when expected in view and
+// missed; below 0 the slot is freed
+int settle_exist(int e, bool hit, bool seen, bool sees) {
+    if (hit) return e + 1;
+    if (seen) return e;
+    return sees ? e - EXIST_MISS : e;
 }

@@ -1,25 +1,10 @@
-// FB2 proposal (slamcore/reference/proposal.py; as plugins/opencl/kernels/proposal.cl): one invocation per
-// particle; matched observations folded into N(pose_pred, pose_cov) in gain form, then a draw with FB2's normals
-// through the jittered Cholesky factor of slamcore.reference.linalg.chol3.
-
-layout(std430, binding = 0) buffer Pose { float pose[]; };
-layout(std430, binding = 1) readonly buffer PosePred { float pose_pred[]; };
-layout(std430, binding = 2) readonly buffer PoseCov { float pose_cov[]; };
-layout(std430, binding = 3) readonly buffer LmMean { float lm_mean[]; };
-layout(std430, binding = 4) readonly buffer LmCov { float lm_cov[]; };
-layout(std430, binding = 5) readonly buffer LmAnchor { float lm_anchor[]; };
-layout(std430, binding = 6) readonly buffer Assoc { int assoc[]; };
-layout(std430, binding = 7) readonly buffer Z { float z[]; };
-uniform int K;
-uniform uint step;
-uniform uint k0;
-uniform uint k1;
+// FB2 proposal (slamcore/reference/proposal.py; as plugins/opencl/kernels/proposal.cl) of particle m: its matched
+// observations folded into N(pose_pred, pose_cov) in gain form, then a draw with FB2's normals through the
+// jittered Cholesky factor of slamcore.reference.linalg.chol3. False (the pose stays) when none matched.
 
 #include "measure.glsl"
 
-void main() {
-    int m = int(gl_GlobalInvocationID.x);
-    if (m >= M) return;
+bool propose_particle(int m, int K, uint step, uint k0, uint k1, out vec3 ps) {
     float mx = AT(pose_pred, 0), my = AT(pose_pred, 1), mt = AT(pose_pred, 2);
     float P[6] = float[6](AT(pose_cov, 0), AT(pose_cov, 1), AT(pose_cov, 2), AT(pose_cov, 4), AT(pose_cov, 5),
                           AT(pose_cov, 8));
@@ -45,19 +30,18 @@ void main() {
         float k00 = a0 * i00 + b0 * i01, k01 = a0 * i01 + b0 * i11;
         float k10 = a1 * i00 + b1 * i01, k11 = a1 * i01 + b1 * i11;
         float k20 = a2 * i00 + b2 * i01, k21 = a2 * i01 + b2 * i11;
-        vec2 n = meas_innovation(z[2 * k], z[2 * k + 1], zh);
+        vec2 n = meas_innovation(Z(2 * k), Z(2 * k + 1), zh);
         float n0 = n.x, n1 = n.y;
         mx += k00 * n0 + k01 * n1; my += k10 * n0 + k11 * n1; mt = wrap(mt + k20 * n0 + k21 * n1);
         P[0] = xx - (k00 * a0 + k01 * b0); P[1] = xy - (k00 * a1 + k01 * b1); P[2] = xt - (k00 * a2 + k01 * b2);
         P[3] = yy - (k10 * a1 + k11 * b1); P[4] = yt - (k10 * a2 + k11 * b2); P[5] = tt - (k20 * a2 + k21 * b2);
     }
-    if (!matched) return;
+    if (!matched) return false;
     float d = 1e-6 * (abs(P[0]) + abs(P[3]) + abs(P[5])), fl = 1e-18;
     float l00 = sqrt(max(P[0] + d, fl)), l10 = P[1] / l00, l20 = P[2] / l00;
     float l11 = sqrt(max(P[3] + d - l10 * l10, fl)), l21 = (P[4] - l20 * l10) / l11;
     float l22 = sqrt(max(P[5] + d - l20 * l20 - l21 * l21, fl));
     vec4 e = normals(uint(m), 0u, 2u, step, k0, k1);
-    AT(pose, 0) = mx + l00 * e.x;
-    AT(pose, 1) = my + l10 * e.x + l11 * e.y;
-    AT(pose, 2) = wrap(mt + l20 * e.x + l21 * e.y + l22 * e.z);
+    ps = vec3(mx + l00 * e.x, my + l10 * e.x + l11 * e.y, wrap(mt + l20 * e.x + l21 * e.y + l22 * e.z));
+    return true;
 }

@@ -1,5 +1,5 @@
-// FB4 landmark initialization (slamcore/reference/initialize.py; as plugins/opencl/kernels/initialize.cl): one
-// invocation per particle. The r-th new observation takes the r-th slot in the order free slots by index, then
+// FB4 landmark initialization in compute mode (slamcore/reference/initialize.py; as
+// plugins/opencl/kernels/initialize.cl): one invocation per particle. The r-th new observation takes the r-th slot in the order free slots by index, then
 // occupied slots by existence counter (least seen first), ties by index, decided on the map before this block.
 // The landmark is the measurement model's initialization at the sampled pose (meas_initialize in measure.glsl).
 // Landmark ids are int32 here (GLSL has no 64-bit integers without an extension): the host refuses larger ones.
@@ -51,16 +51,16 @@ void main() {
             }
         }
         Landmark l;
-        meas_initialize(x, y, th, z[2 * k], z[2 * k + 1], l);
+        meas_initialize(x, y, th, Z(2 * k), Z(2 * k + 1), l);
         store_lm(m, j, l);
         for (int q = 0; q < LA; ++q) AT(lm_anchor, LA * j + q) = l.a[q];
 #if E > 0
-        AT(lm_desc, j) = desc[k];
+        AT(lm_desc, j) = DESC(k);
 #endif
 #if ASSOC_ML
         AT(lm_id, j) = id_base + k;
 #else
-        AT(lm_id, j) = ids[k];
+        AT(lm_id, j) = IDS(k);
 #endif
         AT(lm_exist, j) = WRITTEN;
     }

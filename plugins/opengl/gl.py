@@ -1,0 +1,64 @@
+"""What both modes of the OpenGL backend share: the process's headless GL context, shader sources with their
+includes and the run's #defines, and the limits of the renderer."""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from slamcore import FilterSpec, model_constants
+
+SHADERS = Path(__file__).with_name("shaders")
+DEVICE_DTYPE = {"f": np.float32, "i32": np.int32, "i64": np.int32}
+ID_STRIDE = 65536  # as the reference's FB4
+SCHEMES = {"systematic": 0, "stratified": 1, "multinomial": 2}
+MAX_GROUPS = 65535  # per dispatch dimension; larger dispatches fail silently
+# Mesa's software renderers stop a shader invocation's loops after 65535 iterations in all (gallivm's
+# LP_MAX_TGSI_LOOP_ITERATIONS), silently: there the observations of a step are split over several dispatches
+LOOP_CAPPED = ("llvmpipe", "softpipe", "lavapipe")
+LOOP_BUDGET = 65535
+_CONTEXT: list[Any] = []
+
+
+def context():
+    """The process's headless GL context (EGL), made on first use."""
+    if not _CONTEXT:
+        import moderngl
+
+        _CONTEXT.append(moderngl.create_standalone_context(backend="egl", require=330))
+    return _CONTEXT[0]
+
+
+def current(method):
+    """Run a backend method with the backend's GL context current (a rendering source has its own context), and
+    the previous one current again after."""
+
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        with self.ctx:
+            return method(self, *args, **kwargs)
+
+    return wrapper
+
+
+def source(name: str) -> str:
+    """A shader's text with its `#include "file"` lines replaced by those files (GLSL has no includes)."""
+    out = []
+    for line in (SHADERS / name).read_text().splitlines():
+        if line.startswith("#include "):
+            out.append(source(line.split('"')[1]))
+        else:
+            out.append(line)
+    return "\n".join(out) + "\n"
+
+
+def defines(spec: FilterSpec, **extra: int) -> str:
+    """The #define lines of a run: slamcore's model constants and a mode's own (the work-group size, the layout)."""
+    d = {**model_constants(spec), **extra}
+    return "".join(f"#define {k} {float(v)!r}\n" if isinstance(v, float) else f"#define {k} {int(v)}\n"
+                   for k, v in d.items())
+
+

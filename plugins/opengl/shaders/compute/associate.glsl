@@ -1,0 +1,35 @@
+// Data association in compute mode: one invocation per particle, observations [k_begin, k_end) (the body is
+// ../associate.glsl).
+
+layout(std430, binding = 0) readonly buffer PosePred { float pose_pred[]; };
+layout(std430, binding = 1) readonly buffer PoseCov { float pose_cov[]; };
+layout(std430, binding = 2) readonly buffer LmMean { float lm_mean[]; };
+layout(std430, binding = 3) readonly buffer LmCov { float lm_cov[]; };
+layout(std430, binding = 4) readonly buffer LmAnchor { float lm_anchor[]; };
+layout(std430, binding = 5) readonly buffer LmId { int lm_id[]; };
+layout(std430, binding = 6) readonly buffer LmDesc { float lm_desc[]; };
+layout(std430, binding = 7) buffer Assoc { int assoc[]; };
+layout(std430, binding = 8) readonly buffer Z { float z[]; };
+layout(std430, binding = 9) readonly buffer Ids { int ids[]; };
+layout(std430, binding = 10) readonly buffer Desc { float desc[]; };
+uniform int K;
+uniform int k_begin;  // this dispatch's observations: [k_begin, k_end) (a software rasterizer caps a shader's
+uniform int k_end;    // loop iterations, so the host splits large steps)
+
+#include "associate.glsl"
+
+void main() {
+    int m = int(gl_GlobalInvocationID.x);
+    if (m >= M) return;
+#if ASSOC_ML
+    uint taken[TAKEN_WORDS];
+    for (int i = 0; i < TAKEN_WORDS; ++i) taken[i] = 0u;
+    for (int q = 0; q < k_begin; ++q) {
+        int a = AT(assoc, q);
+        if (a >= 0) taken[a >> 5] |= 1u << (a & 31);
+    }
+    for (int k = k_begin; k < k_end; ++k) AT(assoc, k) = assoc_ml(m, k, taken);
+#else
+    for (int k = k_begin; k < k_end; ++k) AT(assoc, k) = assoc_known(m, k);
+#endif
+}
