@@ -1,0 +1,84 @@
+// FB4 landmark initialization in fragment mode: a (particle, slot) pass, with no scatter (a fragment writes only
+// its own texel). The r-th new observation takes the r-th slot in the order free slots by index, then occupied
+// slots by existence counter (least seen first), ties by index, decided on the map before this block, as the
+// compute mode's moving pointer does: so a slot finds its rank among the free (or the occupied) slots, then the
+// observation of that rank. O(L + K) a fragment. The landmark is meas_initialize at the sampled pose.
+// Targets: lm_mean, lm_id, lm_exist, the planes of lm_cov, then lm_anchor (camera) and lm_desc (E = 1).
+
+uniform int K;
+uniform int id_base;
+
+#include "measure.glsl"
+
+layout(location = 0) out vec4 o_mean;
+layout(location = 1) out ivec4 o_id;
+layout(location = 2) out ivec4 o_exist;
+layout(location = 3) out vec4 o_cov0;
+#if LD == 3
+layout(location = 4) out vec4 o_cov1;
+layout(location = 5) out vec4 o_cov2;
+#define LOC_ANCHOR 6
+#define LOC_DESC 7
+#else
+#define LOC_ANCHOR 4
+#define LOC_DESC 4
+#endif
+#if LA > 0
+layout(location = LOC_ANCHOR) out vec4 o_anchor;
+#endif
+#if E > 0
+layout(location = LOC_DESC) out vec4 o_desc;
+#endif
+
+void main() {
+    if (!locate()) discard;
+    int m = frag_m, j = frag_t;
+    int id = AT(lm_id, j), e = AT(lm_exist, j);
+    int occupied = 0, free_before = 0, seen_before = 0;
+    for (int i = 0; i < L; ++i) {
+        if (AT(lm_id, i) == FREE) { free_before += i < j ? 1 : 0; continue; }
+        occupied += 1;
+        if (id != FREE) {
+            int ei = AT(lm_exist, i);
+            seen_before += ei < e || (ei == e && i < j) ? 1 : 0;
+        }
+    }
+    int rank = id == FREE ? free_before : L - occupied + seen_before;
+    int kk = -1, count = 0;
+    for (int k = 0; k < K && kk < 0; ++k) {
+        if (AT(assoc, k) != NEW) continue;
+        if (count == rank) kk = k;
+        count += 1;
+    }
+    Landmark l = load_lm(m, j);
+    float desc = E > 0 ? AT(lm_desc, j) : 0.0;
+    if (kk >= 0) {
+        meas_initialize(AT(pose, 0), AT(pose, 1), AT(pose, 2), Z(2 * kk), Z(2 * kk + 1), l);
+#if ASSOC_ML
+        id = id_base + kk;
+#else
+        id = IDS(kk);
+#endif
+        e = EXIST_INIT;
+#if E > 0
+        desc = DESC(kk);
+#endif
+    }
+    o_id = ivec4(id, 0, 0, 0);
+    o_exist = ivec4(e, 0, 0, 0);
+#if LD == 3
+    o_mean = vec4(l.mu[0], l.mu[1], l.mu[2], 0.0);
+    o_cov0 = vec4(l.C[0], l.C[1], l.C[2], l.C[3]);
+    o_cov1 = vec4(l.C[4], l.C[5], l.C[6], l.C[7]);
+    o_cov2 = vec4(l.C[8], 0.0, 0.0, 0.0);
+#else
+    o_mean = vec4(l.mu[0], l.mu[1], 0.0, 0.0);
+    o_cov0 = vec4(l.C[0], l.C[1], l.C[2], l.C[3]);
+#endif
+#if LA > 0
+    o_anchor = vec4(l.a[0], l.a[1], l.a[2], 0.0);
+#endif
+#if E > 0
+    o_desc = vec4(desc, 0.0, 0.0, 0.0);
+#endif
+}
