@@ -143,9 +143,9 @@ def cmd_conformance(args) -> int:
     if not avail.ok:
         raise ConfigError(f"backend '{args.backend}' cannot run here: {avail.reason}")
     options: dict = {}
-    for assignment in args.option:
+    for assignment in args.option + ([f"mode={args.mode}"] if args.mode else []):
         apply_override(options, assignment)
-    cases = make_cases(args.seed)
+    cases = make_cases(args.seed, particles=args.particles)
     probe = cls(options)  # bad options stop here, with the backend's own one line
     probe.bind(cases[0].spec, cases[0].before.copy())
     probe.close()
@@ -304,6 +304,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--rtol", type=float, default=1e-4, help="largest relative error that passes")
     c.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                    help="a backend option, as backends.options.NAME.KEY in a config (repeatable; value read as YAML)")
+    c.add_argument("--mode", help="the backend's mode, as --option mode=MODE (opengl: compute, fragment)")
+    c.add_argument("--particles", type=int, default=64, help="particles of the random cases (64)")
     c.set_defaults(func=cmd_conformance)
 
     b = sub.add_parser("bench", help="per-block times in the layout of the paper's Table 1")

@@ -56,7 +56,7 @@ def lockstep(cfg, mixed: dict[str, str], steps: int) -> tuple[float, float]:
             name = assignment.get(b, "numpy")
             key = f"{id(assignment)}:{name}"
             if key not in instances:
-                instances[key] = reg.backend(name)({})
+                instances[key] = reg.backend(name)(dict(cfg.backends.options.get(name, {})))
             backends[b] = instances[key]
         return Scheduler(spec, backends, st)
 

@@ -1,8 +1,10 @@
-"""The OpenGL backend's compute shaders on Mesa llvmpipe: conformance of every block, the design card's mix (FB4 on
-OpenGL, the rest on OpenCL) and every single-block swap both ways in lockstep with the reference, FB5's reductions
-at 2^18 particles, and a whole run."""
+"""The OpenGL backend on Mesa llvmpipe, in both modes: conformance of every block (fragment mode also for particle
+counts that are not powers of two, and with tiles wrapped over several rows), the design card's mix (FB4 on OpenGL,
+the rest on OpenCL) and every single-block swap both ways in lockstep with the reference, FB5's reductions at 2^18
+particles, and whole runs."""
 
 import os
+from pathlib import Path
 
 import pytest
 
@@ -24,6 +26,27 @@ def gl_present():
 
 def test_conformance_of_the_compute_shaders():
     assert_conforms("opengl")
+
+
+@pytest.mark.parametrize("particles,options", [(64, {}), (37, {"max_texture_size": 64}), (1000, {})],
+                         ids=["64", "37 particles, tiles wrapped over rows", "1000 particles"])
+def test_conformance_of_the_fragment_pipeline(particles, options):
+    """37 particles are a 7 x 6 grid with 5 padding texels; a 64-texel texture cap puts 9 slots a row of tiles (16
+    slots: 2 rows; 320: 16) and 64 step inputs a row of the data textures."""
+    from slamcore.conformance import make_cases
+
+    assert_conforms("opengl", options={"mode": "fragment", **options}, cases=make_cases(particles=particles))
+
+
+def test_the_fragment_shaders_are_glsl_330():
+    """Mode fragment needs only OpenGL 3.3 core: every shader it compiles says #version 330 core, so the compiler
+    refuses any later feature (compute shaders, storage buffers, umulExtended, doubles)."""
+    from plugins.opengl.fragment import PROGRAMS
+    from plugins.opengl.gl import SHADERS
+
+    assert all("#version" not in (SHADERS / "fragment" / f).read_text() for f, _ in PROGRAMS.values())
+    text = (Path(__file__).parents[1] / "plugins/opengl/fragment.py").read_text()
+    assert text.count('"#version 330 core\\n"') == 2
 
 
 GL_BLOCKS = list(BLOCK_NAMES)
@@ -58,10 +81,30 @@ def test_the_camera_model_on_opengl_matches_the_reference_step_by_step(config, m
 
 
 
-def test_a_mode_that_is_not_built_is_refused(cli):
-    r = cli("run", "configs/sim.yaml", "--set", "backends.FB4=opengl", "--set", "backends.options.opengl.mode=fragment",
+def test_an_unknown_mode_or_option_is_one_line(cli):
+    r = cli("run", "configs/sim.yaml", "--set", "backends.FB4=opengl", "--set", "backends.options.opengl.mode=vertex",
             "--set", "source.steps=3")
-    assert r.returncode == 2 and "mode 'fragment' is not built yet" in r.stderr and "Traceback" not in r.stderr
+    assert r.returncode == 2 and "unknown mode 'vertex' (known: compute, fragment)" in r.stderr
+    assert "Traceback" not in r.stderr
+    r = cli("conformance", "opengl", "--mode", "fragment", "--option", "max_texture_size=0")
+    assert r.returncode == 2 and "max_texture_size: 0 is not a texture size" in r.stderr and "Traceback" not in r.stderr
+
+
+FRAGMENT_MIXES = {
+    "FB4 opengl-fragment, the rest opencl": ("configs/sim.yaml",
+                                             {"FB4": "opengl", **{b: "opencl" for b in BLOCK_NAMES if b != "FB4"}}),
+    "sim, all opengl-fragment": ("configs/sim.yaml", {b: "opengl" for b in BLOCK_NAMES}),
+    "sim_camera_points, all opengl-fragment": ("configs/sim_camera_points.yaml", {b: "opengl" for b in BLOCK_NAMES}),
+}
+
+
+@pytest.mark.parametrize("config,mixed", list(FRAGMENT_MIXES.values()), ids=list(FRAGMENT_MIXES))
+def test_the_fragment_pipeline_matches_the_reference_step_by_step(config, mixed):
+    if "opencl" in mixed.values():
+        pytest.importorskip("pyopencl")
+    cfg = load_config(config, ["source.steps=30", "filter.particles=64", "backends.options.opengl.mode=fragment"])
+    worst, flipped = lockstep(cfg, mixed, 30)
+    assert worst < 2e-3 and flipped < 0.01, (worst, flipped)
 
 
 def test_weights_neff_and_resampling_at_2_to_the_18_particles():
@@ -91,11 +134,12 @@ def test_weights_neff_and_resampling_at_2_to_the_18_particles():
     assert np.mean(b.download("ancestor") == ancestors("systematic", w, u)) > 0.999
 
 
-def test_a_whole_simulator_run_on_opengl_beats_dead_reckoning(cli, tmp_path):
+@pytest.mark.parametrize("mode", ["compute", "fragment"])
+def test_a_whole_simulator_run_on_opengl_beats_dead_reckoning(cli, tmp_path, mode):
     import json
 
     r = cli("run", "configs/sim.yaml", "--out", str(tmp_path), "--set", "backends.default=opengl",
-            "--set", "output.plot=false", "--set", "output.mcap=false")
+            "--set", f"backends.options.opengl.mode={mode}", "--set", "output.plot=false", "--set", "output.mcap=false")
     assert r.returncode == 0, r.stderr
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["backends"]["FB5"] == "opengl" and s["ate_rmse_m"] < 0.25 * s["dead_reckoning_ate_rmse_m"]

@@ -6,7 +6,8 @@ passes (shaders/fragment/*.glsl); a pass writes up to GL_MAX_DRAW_BUFFERS textur
 multiple render targets, and every field has two textures that swap after the pass that writes it (ping-pong).
 FB5 reduces the weights with the 2 x 2 pyramid and scans them, quantised to 64-bit integers in RG32UI, exactly.
 Fragments cannot scatter, so FB3 and FB4 write the map in (particle, slot) passes: each slot finds its own
-observation. Options: `mode: fragment`.
+observation. Options: `mode: fragment`, `max_texture_size` (a smaller cap than the renderer's
+GL_MAX_TEXTURE_SIZE, which wraps the tiles and the step inputs over more rows: for testing layouts).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import numpy as np
 from slamcore import (
     FIELDS,
     PERSISTENT,
+    ConfigError,
     FilterSpec,
     ParticleSet,
     RunError,
@@ -92,12 +94,17 @@ class FragmentMode(OpenGLBackend):
         import moderngl
 
         self.mgl = moderngl
-        unknown = sorted(set(self.options) - {"mode"})
+        unknown = sorted(set(self.options) - {"mode", "max_texture_size"})
         if unknown:
-            raise RunError(f"backends.options.opengl: {', '.join(unknown)} has no meaning in mode fragment "
-                           "(known: mode)")
+            raise ConfigError(f"backends.options.opengl: {', '.join(unknown)} has no meaning in mode fragment "
+                              "(known: mode, max_texture_size)")
         self.M = M = spec.particles
-        self.max_size = S = self._limit("GL_MAX_TEXTURE_SIZE")
+        S = self._limit("GL_MAX_TEXTURE_SIZE")
+        cap = self.options.get("max_texture_size", S)
+        if not isinstance(cap, int) or isinstance(cap, bool) or not 1 <= cap <= S:
+            raise ConfigError(f"backends.options.opengl.max_texture_size: {cap!r} is not a texture size from 1 to "
+                              f"this renderer's {S}")
+        self.max_size = S = cap
         self.W = min(S, math.ceil(math.sqrt(M)))
         self.H = -(-M // self.W)
         self.TXG = S // self.W
