@@ -2,6 +2,8 @@
 
     python benchmarks/mixing_accuracy.py --backend opencl --seeds 1,2,3 [--particles N] [--json FILE]
 
+`--backend` takes a bench column name too (`opengl-fragment`: backend opengl in mode fragment).
+
 For every block: the block on `--backend` with the rest on numpy, and the converse; then every block on it. Prints
 the ATE of each run, its ratio to the all-numpy run's, and the first step at which the estimate left the all-numpy
 estimate by more than 1 mm (float32 against float64: a near-tie in FB5's cumulative weights, or in an association,
@@ -16,13 +18,15 @@ import time
 
 import numpy as np
 
+from slamcore.bench import variant
 from slamcore.blocks import BLOCK_NAMES
 from slamcore.config import load_config
+from slamcore.plugins import get_registry
 from slamcore.run import run
 
 
-def one(seed: int, assignment: dict[str, str], particles: int | None = None):
-    sets = [f"seed={seed}", "output.plot=false", "output.mcap=false"]
+def one(seed: int, assignment: dict[str, str], particles: int | None = None, extra: tuple[str, ...] = ()):
+    sets = [f"seed={seed}", "output.plot=false", "output.mcap=false", *extra]
     sets += [f"filter.particles={particles}"] if particles else []
     sets += [f"backends.{b}={name}" for b, name in assignment.items()]
     res = run(load_config("configs/sim.yaml", sets), progress=False)
@@ -37,7 +41,8 @@ def main() -> None:
     ap.add_argument("--json")
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
-    b = args.backend
+    b, mode = variant(args.backend, get_registry())
+    extra = (f"backends.options.{b}.mode={mode}",) if mode else ()
     variants = {"all numpy": {}}
     for block in BLOCK_NAMES:
         variants[f"{block} on {b}"] = {block: b}
@@ -47,7 +52,7 @@ def main() -> None:
     for seed in seeds:
         ref_ate, ref_est = one(seed, {}, args.particles)
         for name, assignment in variants.items():
-            ate, est = (ref_ate, ref_est) if not assignment else one(seed, assignment, args.particles)
+            ate, est = (ref_ate, ref_est) if not assignment else one(seed, assignment, args.particles, extra)
             d = np.hypot(*(est[:, :2] - ref_est[:, :2]).T)
             apart = np.nonzero(d > 1e-3)[0]
             rows.append({"seed": seed, "variant": name, "ate_rmse_m": ate, "ratio": ate / ref_ate,
@@ -63,7 +68,7 @@ def main() -> None:
           f"median |ratio - 1| {np.median(np.abs(np.array(ratios) - 1)):.2f}")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"backend": b, "rows": rows, "date": time.strftime("%Y-%m-%d")}, f, indent=1)
+            json.dump({"backend": args.backend, "rows": rows, "date": time.strftime("%Y-%m-%d")}, f, indent=1)
 
 
 if __name__ == "__main__":

@@ -55,7 +55,7 @@ def test_conformance_takes_backend_options(cli):
 
 
 def test_a_backend_that_refuses_every_case_does_not_pass(cli):
-    r = cli("conformance", "opengl", "--option", "mode=fragment")
+    r = cli("conformance", "opengl", "--option", "mode=vertex")
     if "cannot run here" in r.stderr:
         if os.environ.get("CI"):
             pytest.fail(r.stderr)
