@@ -204,6 +204,12 @@ class Backend:
         when this backend holds the newest pose and log_weight."""
         return None
 
+    def take_device_seconds(self) -> dict[str, float]:
+        """The device's own time (from the backend's events: OpenCL profiling, GL timer queries) spent on each block
+        since the last call, by block name; empty (the default) when the backend cannot tell. Called by the
+        scheduler once a step, after `finish()`."""
+        return {}
+
     def device_nbytes(self, name: str, state: ParticleSet) -> int:
         """Bytes one move of field `name` carries (the scheduler counts them): the host copy's size unless the
         device stores it narrower (float32)."""

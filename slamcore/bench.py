@@ -42,6 +42,8 @@ class BenchCell:
     observations_per_step: float
     landmarks_per_map: float
     launches_per_step: float = 0.0
+    wall_ms: float = 0.0  # median over repeats of the steps' summed wall time (the scheduler's step_wall_s)
+    device_ms: float | None = None  # the same of the device backends' own kernel time, where they report it
 
 
 def cpu_clock_hz() -> tuple[float, str]:
@@ -79,7 +81,8 @@ def variant(name: str, registry: Registry) -> tuple[str, str | None]:
     return backend, mode
 
 
-def bench_config(base: dict, name: str, particles: int, steps: int, registry: Registry) -> RunConfig:
+def bench_config(base: dict, name: str, particles: int, steps: int, registry: Registry,
+                 sync: str = "block") -> RunConfig:
     data = copy.deepcopy(base)
     # the default world unless the base config brings its own source (e.g. configs/sim_camera.yaml)
     for o in BENCH_OVERRIDES if "source" not in data else ("output.plot=false",):
@@ -92,6 +95,7 @@ def bench_config(base: dict, name: str, particles: int, steps: int, registry: Re
     if mode is not None:
         apply_override(data, f"backends.options.{backend}.mode={mode}")
     apply_override(data, "backends.default=numpy")
+    apply_override(data, f"backends.sync={sync}")
     for block in BLOCK_NAMES:
         if block in cls.blocks:
             apply_override(data, f"backends.{block}={backend}")
@@ -99,14 +103,16 @@ def bench_config(base: dict, name: str, particles: int, steps: int, registry: Re
 
 
 def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: int = 3, base: dict | None = None,
-          registry: Registry | None = None) -> list[BenchCell]:
+          registry: Registry | None = None, sync: str = "block") -> list[BenchCell]:
+    """Table 1's cells. `sync` is `backends.sync`: `block` finishes every block (its time is its whole cost);
+    `step` finishes once a step, and the cells also carry the device's own time where backends report it."""
     registry = registry or get_registry()
     cells = []
     for name in backends:
         variant(name, registry)  # an unknown name stops here, before any run
         for m in particles:
-            cfg = bench_config(base or {}, name, m, steps, registry)
-            per_rep: dict[str, list[float]] = {b: [] for b in [*ROWS, "transfer", "total"]}
+            cfg = bench_config(base or {}, name, m, steps, registry, sync)
+            per_rep: dict[str, list[float]] = {b: [] for b in [*ROWS, "transfer", "total", "wall", "device"]}
             warm = cfg.model_copy(update={"steps": WARMUP_STEPS})
             run(warm, out=None, progress=False, registry=registry)
             for _ in range(repeats):
@@ -120,13 +126,19 @@ def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: 
                 tr = 1e3 * sum(float(np.sum(stats[b].transfer_s)) for b in [*ROWS, "estimate"])
                 per_rep["transfer"].append(tr)
                 per_rep["total"].append(total + tr)
+                per_rep["wall"].append(1e3 * float(np.sum(res.scheduler.step_wall_s)))
+                dev = [s for b in ROWS for s in stats[b].device_s]
+                if dev:
+                    per_rep["device"].append(1e3 * float(np.sum(dev)))
             n_steps = max(res.summary["steps"], 1)
             occupied = (res.state["lm_id"] != FREE).sum(1)
             launches = sum(b.launches for b in res.scheduler.backends.values())
+            wall, device = per_rep.pop("wall"), per_rep.pop("device")
             cells.append(BenchCell(
                 name, m, n_steps, {k: float(np.median(v)) for k, v in per_rep.items()},
                 steady_bytes(res.scheduler.stats, n_steps), res.extras.get("observations", 0) / n_steps,
-                float(occupied.mean()), launches / n_steps,
+                float(occupied.mean()), launches / n_steps, float(np.median(wall)),
+                float(np.median(device)) if device else None,
             ))
     return cells
 
@@ -142,13 +154,15 @@ def steady_bytes(stats, n_steps: int) -> float:
 
 def records(cells: list[BenchCell]) -> list[dict]:
     """The JSON records: {"backend", "particles", "steps", "block", "median_ms", "bytes_per_step",
-    "launches_per_step", "clock_hz"} (block "total" included; clock_hz is the CPU's, for CPP)."""
+    "launches_per_step", "clock_hz"} (blocks "total", "wall" and, where reported, "device" included; clock_hz is
+    the CPU's, for CPP)."""
     hz, _ = cpu_clock_hz()
     out = []
     for c in cells:
-        for block in [*ROWS, "transfer", "total"]:
+        ms = {**c.block_ms, "wall": c.wall_ms, **({"device": c.device_ms} if c.device_ms is not None else {})}
+        for block, v in ms.items():
             out.append({"backend": c.backend, "particles": c.particles, "steps": c.steps, "block": block,
-                        "median_ms": c.block_ms[block], "bytes_per_step": c.transfer_bytes_per_step,
+                        "median_ms": v, "bytes_per_step": c.transfer_bytes_per_step,
                         "launches_per_step": c.launches_per_step, "clock_hz": hz})
     return out
 
@@ -167,6 +181,14 @@ def format_table(cells: list[BenchCell], repeats: int, baseline: str | None = No
     labels = {"association": "assoc", "transfer": "transfers", "total": "Total (ms)"}
     for row in [*ROWS, "transfer", "total"]:
         lines.append(labels.get(row, row).ljust(12) + "".join(f"{c.block_ms[row]:{width}.2f}" for c in cells))
+    lines.append("wall (ms)".ljust(12) + "".join(f"{c.wall_ms:{width}.2f}" for c in cells))
+    timed = any(c.device_ms is not None for c in cells)
+    if timed:
+        lines.append("device (ms)".ljust(12) + "".join(
+            f"{c.device_ms:{width}.2f}" if c.device_ms is not None else " " * width for c in cells))
+        lines.append("host/step us".ljust(12) + "".join(
+            f"{1e3 * (c.wall_ms - c.device_ms) / c.steps:{width}.1f}" if c.device_ms is not None else " " * width
+            for c in cells))
     lines.append("CPP".ljust(12) + "".join(
         f"{hz * c.block_ms['total'] * 1e-3 / c.steps / c.particles:{width}.0f}" for c in cells))
     base = {c.particles: c.block_ms["total"] for c in cells if c.backend == baseline}
@@ -178,6 +200,10 @@ def format_table(cells: list[BenchCell], repeats: int, baseline: str | None = No
     lines.append("launch/step".ljust(12) + "".join(f"{c.launches_per_step:{width}.1f}" for c in cells))
     lines.append("obs/step".ljust(12) + "".join(f"{c.observations_per_step:{width}.1f}" for c in cells))
     lines.append("lm/map".ljust(12) + "".join(f"{c.landmarks_per_map:{width}.1f}" for c in cells))
+    lines.append("wall: the steps' wall time (blocks, transfers, the scheduler's own work); Total: the blocks'")
+    if timed:
+        lines.append("device: the kernels' own time (profiling events); host/step: wall - device a step, the time the "
+                     "device waits on the host")
     lines.append(f"CPP = f * t_step / M, cycles per particle per step, f = {hz / 1e9:.2f} GHz ({clock_src})")
     if base:
         lines.append(f"x {baseline}: speedup over {baseline} at the same particle count (> 1: faster)")

@@ -173,7 +173,7 @@ def cmd_bench(args) -> int:
         base = load_raw(args.config)
         for assignment in args.set:
             apply_override(base, assignment)
-        cells = bench(args.backends, args.particles, args.steps, args.repeats, base)
+        cells = bench(args.backends, args.particles, args.steps, args.repeats, base, sync=args.sync)
         baseline = args.baseline or ("cpu_mp" if "cpu_mp" in args.backends else args.backends[0])
         print(format_table(cells, args.repeats, baseline if len(args.backends) > 1 else None))
         recs = records(cells)
@@ -313,6 +313,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--particles", type=_csv_ints, default=[16, 256, 1024, 4096])
     b.add_argument("--steps", type=int, default=100)
     b.add_argument("--repeats", type=int, default=3)
+    b.add_argument("--sync", choices=["block", "step"], default="block",
+                   help="backends.sync: block (each block finished and timed whole, Table 1) or step (finished once "
+                        "a step; device backends add their own kernel time and the host's share)")
     b.add_argument("--config", help="base YAML config (default: the built-in simulator)")
     b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     b.add_argument("--json", help="write the records to this file")

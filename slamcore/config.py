@@ -55,6 +55,10 @@ class BackendsConfig(_Strict):
     FB4: str | None = Field(None, description="backend of FB4 (default: backends.default)")
     FB5: str | None = Field(None, description="backend of FB5 (default: backends.default)")
     options: dict[str, dict[str, Any]] = Field(default_factory=dict, description="per-backend options")
+    sync: Literal["block", "step"] = Field(
+        "block", description="block: every block finishes before the next (its host time is its whole cost, as "
+        "Table 1); step: backends finish once a step, launches running ahead of kernels (device backends then "
+        "report their own device time a block)")
 
     def for_block(self, block: str) -> str:
         return getattr(self, block) or self.default

@@ -154,7 +154,7 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
     state = ParticleSet(spec.particles, spec.capacity, spec.dim, anchor_dim=spec.anchor_dim, desc_dim=spec.desc_dim)
     start = source.initial_pose()
     state.set_initial_pose(start)
-    sched = Scheduler(spec, assignment, state)
+    sched = Scheduler(spec, assignment, state, sync=cfg.backends.sync)
     recorder = None
     if out_dir is not None and cfg.output.mcap:
         from slamcore import __version__

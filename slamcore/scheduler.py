@@ -3,6 +3,13 @@
 Before a block runs, every field it reads is made current on its backend (downloaded from whichever backend holds
 the newest copy into the host copy, then uploaded); after it runs, the fields it wrote are newest there only.
 Every move is counted (bytes, seconds) against the block it was made for.
+
+Timing (`backends.sync`): with `block` (the default) every block ends with its backend's `finish()`, so its time on
+the host clock is its whole cost, launches and kernels, as the paper's Table 1 reports it. With `step` the backends
+finish once, at the end of the step, so a device backend's launches run ahead of its kernels as a real-time filter
+would run them; a block's host time is then what issuing it cost, and a backend that reports its own device time
+(`Backend.take_device_seconds`, from its events) gives each block's device time beside it. Either way each step's
+wall time is kept (`step_wall_s`).
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ class BlockStats:
     """Per-step records of one block."""
 
     compute_s: list[float] = field(default_factory=list)
+    device_s: list[float] = field(default_factory=list)  # the backend's own device time, where it reports one
     transfer_s: list[float] = field(default_factory=list)
     transfer_bytes: list[int] = field(default_factory=list)
 
@@ -36,7 +44,10 @@ class BlockStats:
 class Scheduler:
     """Runs FB1..FB5 (and association) on their assigned backends over one particle set."""
 
-    def __init__(self, spec: FilterSpec, assignment: dict[str, Backend], state: ParticleSet):
+    def __init__(self, spec: FilterSpec, assignment: dict[str, Backend], state: ParticleSet, sync: str = "block"):
+        if sync not in ("block", "step"):
+            raise ConfigError(f"backends.sync: {sync!r} is neither 'block' nor 'step'")
+        self.sync = sync
         missing = [b.name for b in PIPELINE if b.name not in assignment]
         if missing:
             raise ValueError(f"no backend assigned to {', '.join(missing)}")
@@ -55,6 +66,7 @@ class Scheduler:
         # where the newest copy of each field lives
         self.fresh: dict[str, set[str]] = {f.name: {HOST} for f in SCHEMA}
         self.stats: dict[str, BlockStats] = defaultdict(BlockStats)
+        self.step_wall_s: list[float] = []
         self.outputs: dict[str, Any] = {}
 
     @staticmethod
@@ -98,7 +110,8 @@ class Scheduler:
             moved_s += s
         t0 = time.perf_counter()
         out = backend.run(block, inputs) or {}
-        backend.finish()
+        if self.sync == "block":
+            backend.finish()
         compute = time.perf_counter() - t0
         moved += backend.take_input_bytes()
         for name in spec.writes:
@@ -122,6 +135,7 @@ class Scheduler:
         `observe(inputs)` returns the inputs with the step's observations, and the other blocks run on them; the
         inputs used are `self.inputs`."""
         self.outputs = {}
+        t0 = time.perf_counter()
         self.begin_step(inputs)
         blocks = PIPELINE
         if observe is not None:
@@ -132,6 +146,12 @@ class Scheduler:
         self.inputs = inputs
         for block in blocks:
             self.run_block(block.name, inputs)
+        for backend in self.backends.values():
+            if self.sync == "step":
+                backend.finish()
+            for block, secs in backend.take_device_seconds().items():
+                self.stats[block].device_s.append(secs)
+        self.step_wall_s.append(time.perf_counter() - t0)
         return self.outputs
 
     def load(self, state: ParticleSet) -> None:

@@ -59,5 +59,18 @@ def test_bench_prints_each_columns_speedup_over_cpu_mp(cli):
 
 
 def test_bench_names_a_backend_mode(cli):
+    r = cli("bench", "--backends", "opengl-vertex", "--particles", "16", "--steps", "3", "--repeats", "1")
+    assert r.returncode == 2 and "unknown mode 'vertex'" in r.stderr and "Traceback" not in r.stderr
     r = cli("bench", "--backends", "opengl-fragment", "--particles", "16", "--steps", "3", "--repeats", "1")
-    assert r.returncode == 2 and "mode 'fragment' is not built yet" in r.stderr and "Traceback" not in r.stderr
+    assert r.returncode == 0 and "opengl-fragment 16" in r.stdout, r.stderr
+
+
+def test_step_sync_reports_the_device_time_and_the_hosts_share(cli):
+    """With backends.sync: step, OpenCL's profiling events give each block's kernel time: never more than the
+    step's wall time, and their difference is the host's share a step."""
+    pytest.importorskip("pyopencl")
+    r = cli("bench", "--backends", "opencl", "--particles", "64", "--steps", "5", "--repeats", "1", "--sync", "step")
+    assert r.returncode == 0, r.stderr
+    rows = {line.split()[0]: line.split() for line in r.stdout.splitlines() if line.strip()}
+    wall, device, host = float(rows["wall"][2]), float(rows["device"][2]), float(rows["host/step"][2])
+    assert 0 < device < wall and abs(host - 1e3 * (wall - device) / 5) < 1.0  # printed to 0.01 ms

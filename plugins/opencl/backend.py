@@ -80,7 +80,8 @@ class OpenCLBackend(Backend):
         if key not in _PROGRAMS:
             ctx = cl.Context([dev])
             source = "\n".join((KERNELS / f).read_text() for f in SOURCES)
-            _PROGRAMS[key] = (ctx, cl.CommandQueue(ctx), cl.Program(ctx, source).build(options=list(key[1])))
+            queue = cl.CommandQueue(ctx, properties=cl.command_queue_properties.PROFILING_ENABLE)
+            _PROGRAMS[key] = (ctx, queue, cl.Program(ctx, source).build(options=list(key[1])))
         self.ctx, self.queue, self.prg = _PROGRAMS[key]
         self.k = {kn.function_name: kn for kn in self.prg.all_kernels()}
         self.M = spec.particles
@@ -108,6 +109,10 @@ class OpenCLBackend(Backend):
         self.tot = cl.Buffer(self.ctx, mf.READ_WRITE, 8 * scan_groups)
         self.scratch: dict[str, Any] = {}
         self.sent: int | None = None  # the step whose observations are on the device
+        self.inputs: dict[str, Any] = {}  # the step inputs' buffers, kept and grown, written without waiting
+        self.in_flight: list[np.ndarray] = []  # host arrays of copies not yet known to be done
+        self.events: list[tuple[str, Any]] = []  # (block, kernel event), for take_device_seconds
+        self.block = ""
 
     # --- fields -------------------------------------------------------------------------------------------
     def _shape(self, name: str, dims: dict[str, int]) -> tuple[int, ...]:
@@ -172,37 +177,54 @@ class OpenCLBackend(Backend):
         return dev.reshape(shape).astype(f.numpy_dtype())
 
     # --- inputs ---------------------------------------------------------------------------------------------
-    def _array(self, a: np.ndarray):
+    def _input(self, name: str, a: np.ndarray):
+        """A step input in its own device buffer, kept between steps (grown when too small) and written without
+        waiting: allocating a buffer a step costs more than the copy."""
         import pyopencl as cl
 
         a = np.ascontiguousarray(a)
         self.io_bytes += a.nbytes
-        if a.size == 0:
-            a = np.zeros(1, a.dtype)
-        return cl.Buffer(self.ctx, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=a)
+        buf = self.inputs.get(name)
+        if buf is None or buf.size < max(a.nbytes, 1):
+            size = max(a.nbytes, 64, 2 * (buf.size if buf else 0))
+            buf = self.inputs[name] = cl.Buffer(self.ctx, cl.mem_flags.READ_ONLY, size)
+        if a.size:
+            cl.enqueue_copy(self.queue, buf, a, is_blocking=False)
+            self.in_flight.append(a)
+        return buf
 
     def _send_inputs(self, inp: StepInputs) -> None:
         z, ids, desc = observation_arrays(self.spec, inp)
-        self.z, self.ids, self.desc = self._array(z), self._array(ids), self._array(desc)
+        self.z, self.ids, self.desc = self._input("z", z), self._input("ids", ids), self._input("desc", desc)
 
     # --- blocks ---------------------------------------------------------------------------------------------
     def _launch(self, kernel: str, *args) -> None:
-        self.k[kernel](self.queue, (self.global_m,), (self.wg,), *args)
+        self.events.append((self.block, self.k[kernel](self.queue, (self.global_m,), (self.wg,), *args)))
         self.launches += 1
 
     def _launch_groups(self, kernel: str, groups: int, *args) -> None:
         """A launch of `groups` work-groups of REDUCE_WG (the reductions and scans)."""
-        self.k[kernel](self.queue, (groups * REDUCE_WG,), (REDUCE_WG,), *args)
+        self.events.append((self.block, self.k[kernel](self.queue, (groups * REDUCE_WG,), (REDUCE_WG,), *args)))
         self.launches += 1
 
+    def take_device_seconds(self) -> dict[str, float]:
+        """Each block's kernel time since the last call, from the queue's profiling events."""
+        out: dict[str, float] = {}
+        for block, ev in self.events:
+            out[block] = out.get(block, 0.0) + 1e-9 * (ev.profile.end - ev.profile.start)
+        self.events = []
+        return out
+
     def run(self, block: str, inputs: StepInputs) -> dict[str, Any]:
+        self.block = block
         return getattr(self, "_" + {"FB1": "predict", "association": "associate", "FB2": "propose",
                                     "FB3": "estimate", "FB4": "initialize", "FB5": "resample"}[block])(inputs)
 
     def _predict(self, inp: StepInputs) -> dict:
         terms = reading_terms(self.spec.motion, inp.controls)
         b = self.buf
-        self._launch("fb1_predict", b["pose"], b["pose_pred"], b["pose_cov"], *(self._array(t) for t in terms),
+        self._launch("fb1_predict", b["pose"], b["pose_pred"], b["pose_cov"],
+                     *(self._input(n, t) for n, t in zip(("u", "sd", "d0", "jac"), terms, strict=True)),
                      np.int32(len(terms[0])), np.uint32(inp.step & 0xFFFFFFFF),
                      np.uint32(self.key[0]), np.uint32(self.key[1]))
         return {}
@@ -317,7 +339,7 @@ class OpenCLBackend(Backend):
 
         if self.M < DEVICE_ESTIMATE:
             return None
-
+        self.block = "estimate"
         g = self.groups
         self._weights_max()
         self._launch_groups("estimate_partial", g, self.buf["pose"], self.buf["log_weight"], self.stats,
@@ -336,6 +358,7 @@ class OpenCLBackend(Backend):
 
     def finish(self) -> None:
         self.queue.finish()
+        self.in_flight = []
 
 
 @hookimpl

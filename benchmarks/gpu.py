@@ -1,0 +1,129 @@
+"""The GPU benchmark (issue 9): check the machine, run the conformance suites there, time every backend.
+
+    python benchmarks/gpu.py --out DIR [--parts check,sim,sim-step,camera] [--cpu-max 65536] [--gpu-max 1048576]
+    python benchmarks/gpu.py --from-json DIR      # tables and plots again from the saved records
+
+- `check`: the GPU (nvidia-smi), the OpenCL platforms and the GL renderer, which must be NVIDIA ones (else exit 1,
+  so that a PoCL or llvmpipe figure is never taken for a GPU one; `--any-device` lifts that), then
+  `slamcore conformance` for opencl, opengl --mode compute and opengl --mode fragment.
+- `sim`: Table 1 (`backends.sync: block`: each block finished and timed whole) for numpy, cpu_mp (all cores),
+  opencl, opengl-compute and opengl-fragment at 16 ... 2^20 particles, 100 steps, the bench's simulator world
+  (about 10 observations a step, 50 landmarks a map); the CPU backends up to `--cpu-max` (numpy takes 17 minutes
+  for 100 steps at 2^20).
+- `sim-step`: the device backends again with `backends.sync: step` (finished once a step): the wall time of the
+  whole filter, the kernels' own time (profiling events) and the host's share a step.
+- `camera`: the monocular camera model on every backend, on the camera point world (configs/sim_camera_points.yaml:
+  the camera's inverse-depth landmarks and pixel observations, without rendering images), up to `--camera-max`.
+
+Every part saves its records (DIR/PART.json) and prints Table 1's layout with the speedup over cpu_mp (Fig. 4) and
+CPP (Fig. 5); DIR/PART.png holds Figures 2-5. The parts run apart too, for machines that cap a command's time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from slamcore.bench import bench, format_table, records
+from slamcore.cli import main as slamcore_main
+from slamcore.config import load_raw
+
+SIZES = [16, 256, 1024, 4096, 16384, 65536, 2**18, 2**20]
+CPU = ["numpy", "cpu_mp"]
+GPU = ["opencl", "opengl-compute", "opengl-fragment"]
+
+
+def check(any_device: bool) -> None:
+    import moderngl
+    import pyopencl as cl
+
+    smi = subprocess.run(["nvidia-smi", "--query-gpu=name,driver_version", "--format=csv,noheader"],
+                         capture_output=True, text=True)
+    print(f"GPU: {smi.stdout.strip() or smi.stderr.strip() or 'nvidia-smi found nothing'}")
+    platforms = [(p.name, [d.name for d in p.get_devices()]) for p in cl.get_platforms()]
+    print(f"OpenCL platforms: {platforms}")
+    ctx = moderngl.create_standalone_context(backend="egl")
+    renderer = f"{ctx.info['GL_RENDERER']}, OpenGL {ctx.info['GL_VERSION']}"
+    print(f"GL renderer: {renderer}")
+    nvidia = any("NVIDIA" in name for name, _ in platforms) and "NVIDIA" in renderer
+    if not nvidia and not any_device:
+        sys.exit("gpu.py: the OpenCL platform or the GL renderer is not NVIDIA's (see above); run on the GPU "
+                 "machine, or pass --any-device to time what is here")
+    for args in (["opencl"], ["opengl", "--mode", "compute"], ["opengl", "--mode", "fragment"]):
+        print(f"$ slamcore conformance {' '.join(args)}", flush=True)
+        try:
+            rc = slamcore_main(["conformance", *args])
+        except SystemExit as exc:
+            rc = exc.code
+        print(f"exit {rc}")
+
+
+def part(name: str, backends: list[str], sizes: dict[str, list[int]], steps: int, repeats: int, base: dict,
+         sync: str, out: Path) -> list[dict]:
+    cells = []
+    for b in backends:
+        if sizes[b]:
+            cells += bench([b], sizes[b], steps, repeats, base, sync=sync)
+            print(f"{name}: {b} done", flush=True)
+    recs = records(cells)
+    (out / f"{name}.json").write_text(json.dumps(recs, indent=1) + "\n")
+    report(name, recs, out, format_table(cells, repeats, "cpu_mp" if "cpu_mp" in backends else backends[0]))
+    return recs
+
+
+def report(name: str, recs: list[dict], out: Path, table: str | None = None) -> None:
+    from slamcore.plot import plot_bench
+
+    if table:
+        (out / f"{name}.txt").write_text(table + "\n")
+        print(f"== {name}\n{table}", flush=True)
+    names = {r["backend"] for r in recs}
+    baseline = "cpu_mp" if "cpu_mp" in names else sorted(names)[0]
+    plot_bench(str(out / f"{name}.png"), recs, baseline)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="gpu-results")
+    ap.add_argument("--parts", default="check,sim,sim-step,camera")
+    ap.add_argument("--steps", type=int, default=100)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--cpu-max", type=int, default=65536, help="largest particle count for numpy and cpu_mp")
+    ap.add_argument("--gpu-max", type=int, default=2**20, help="largest particle count for the device backends")
+    ap.add_argument("--camera-max", type=int, default=2**18, help="largest particle count on the camera world")
+    ap.add_argument("--backends", help="only these bench columns (default: all five)")
+    ap.add_argument("--any-device", action="store_true", help="time whatever OpenCL and GL devices are here")
+    ap.add_argument("--from-json", help="a folder of saved records: plot them again, run nothing")
+    args = ap.parse_args()
+    if args.from_json:
+        for f in sorted(Path(args.from_json).glob("*.json")):
+            report(f.stem, json.loads(f.read_text()), Path(args.from_json))
+            print(f"plotted {f.with_suffix('.png')}")
+        return
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    parts = args.parts.split(",")
+    chosen = args.backends.split(",") if args.backends else CPU + GPU
+    if "check" in parts:
+        check(args.any_device)
+
+    def sizes(limit_cpu: int, limit_gpu: int) -> dict[str, list[int]]:
+        return {b: [m for m in SIZES if m <= (limit_cpu if b in CPU else limit_gpu)] for b in CPU + GPU}
+
+    if "sim" in parts:
+        part("sim", [b for b in CPU + GPU if b in chosen], sizes(args.cpu_max, args.gpu_max), args.steps,
+             args.repeats, {}, "block", out)
+    if "sim-step" in parts:
+        part("sim-step", [b for b in GPU if b in chosen], sizes(0, args.gpu_max), args.steps, args.repeats, {},
+             "step", out)
+    if "camera" in parts:
+        cam = sizes(min(args.cpu_max, 16384), args.camera_max)
+        part("camera", [b for b in CPU + GPU if b in chosen], cam, args.steps, 1,
+             load_raw("configs/sim_camera_points.yaml"), "block", out)
+
+
+if __name__ == "__main__":
+    main()
