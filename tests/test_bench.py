@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from slamcore.bench import cpu_clock_hz
 
 
