@@ -7,6 +7,7 @@ from slamcore import rng
 from slamcore.backend import (
     Availability,
     Backend,
+    Deferred,
     FilterSpec,
     first_ids,
     from_particle_fastest,
@@ -14,6 +15,7 @@ from slamcore.backend import (
     model_constants,
     observation_arrays,
     reading_terms,
+    resolve,
     to_particle_fastest,
 )
 from slamcore.blocks import BLOCK_NAMES, BLOCKS, PIPELINE, Block, StepInputs
@@ -26,7 +28,8 @@ __version__ = "0.1.0"
 
 __all__ = [
     "BLOCKS", "BLOCK_NAMES", "FIELDS", "FREE", "IGNORED", "NEW", "PERSISTENT", "PIPELINE", "SCHEMA",
-    "Availability", "Backend", "Block", "ConfigError", "FilterSpec", "ParticleSet", "RunError", "SlamcoreError",
+    "Availability", "Backend", "Block", "ConfigError", "Deferred", "FilterSpec", "ParticleSet", "RunError",
+    "SlamcoreError",
     "StepInputs", "first_ids", "from_particle_fastest", "hookimpl", "map_full_error", "model_constants",
-    "observation_arrays", "reading_terms", "rng", "to_particle_fastest", "weighted_mean_pose",
+    "observation_arrays", "reading_terms", "resolve", "rng", "to_particle_fastest", "weighted_mean_pose",
 ]

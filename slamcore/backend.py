@@ -7,6 +7,7 @@ themselves, so moving a field to it is free.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal
 
@@ -142,6 +143,27 @@ def first_ids(ids: np.ndarray | None, K: int) -> np.ndarray:
     return out
 
 
+class Deferred:
+    """A block's output that its backend has only once the device has run the block: `value()` reads it back (and
+    raises what the block found, such as a full map under `map_full: error`). A pipelined backend returns them so
+    that a step needs one read-back, at its end; `resolve` replaces them by their values."""
+
+    def __init__(self, read: Callable[[], Any]):
+        self._read = read
+        self._done = False
+        self._value: Any = None
+
+    def value(self) -> Any:
+        if not self._done:
+            self._value, self._done = self._read(), True
+        return self._value
+
+
+def resolve(outputs: dict[str, Any]) -> dict[str, Any]:
+    """Block outputs with every Deferred replaced by its value."""
+    return {k: v.value() if isinstance(v, Deferred) else v for k, v in outputs.items()}
+
+
 def map_full_error(step: int, particle: int, capacity: int) -> RunError:
     """The error of FB4 under `filter.map_full: error` when a particle's map has no room for a new landmark."""
     return RunError(f"map full at step {step}: particle {particle} has {capacity} landmarks "
@@ -159,6 +181,11 @@ class Backend:
 
     def __init__(self, options: dict[str, Any] | None = None):
         self.options = dict(options or {})
+        # True when the scheduler finishes once a step (backends.sync: step), set before bind: a backend may then
+        # queue blocks without waiting, fuse them, return Deferred outputs and decide on the device what would
+        # otherwise need a read-back (FB5's resample or not); every download, upload and finish() still sees
+        # the blocks run so far
+        self.pipelined = False
         self.launches = 0  # kernels launched so far (device backends count them; the bench reports them a step)
         self.io_bytes = 0  # step inputs sent and small results read back since take_input_bytes last ran
 

@@ -127,7 +127,7 @@ def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: 
                 per_rep["transfer"].append(tr)
                 per_rep["total"].append(total + tr)
                 per_rep["wall"].append(1e3 * float(np.sum(res.scheduler.step_wall_s)))
-                dev = [s for b in ROWS for s in stats[b].device_s]
+                dev = [s for st in stats.values() for s in st.device_s]  # fused launches included
                 if dev:
                     per_rep["device"].append(1e3 * float(np.sum(dev)))
             n_steps = max(res.summary["steps"], 1)

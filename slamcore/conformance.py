@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from slamcore.backend import Backend, FilterSpec
+from slamcore.backend import Backend, FilterSpec, resolve
 from slamcore.blocks import BLOCK_NAMES, BLOCKS, StepInputs
 from slamcore.models import Ackermann, Camera, DiffDrive, RangeBearing, Unicycle
 from slamcore.models.motion import wrap_angle
@@ -207,6 +207,7 @@ def run_block_on(backend: Backend, spec: FilterSpec, state: ParticleSet, block: 
         backend.upload(name, state[name])
     out = backend.run(block, inputs) or {}
     backend.finish()
+    out = resolve(out)
     fields = {name: np.array(backend.download(name), copy=True) for name in BLOCKS[block].writes}
     backend.close()
     return fields, out

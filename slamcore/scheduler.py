@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from slamcore.backend import Backend, FilterSpec
+from slamcore.backend import Backend, FilterSpec, resolve
 from slamcore.blocks import BLOCKS, PIPELINE, StepInputs
 from slamcore.errors import ConfigError, RunError
 from slamcore.models.motion import wrap_angle
@@ -62,6 +62,7 @@ class Scheduler:
         for backend in assignment.values():
             self.backends.setdefault(self._loc(backend), backend)
         for backend in self.backends.values():
+            backend.pipelined = sync == "step"
             backend.bind(spec, state)
         # where the newest copy of each field lives
         self.fresh: dict[str, set[str]] = {f.name: {HOST} for f in SCHEMA}
@@ -112,6 +113,7 @@ class Scheduler:
         out = backend.run(block, inputs) or {}
         if self.sync == "block":
             backend.finish()
+            out = resolve(out)
         compute = time.perf_counter() - t0
         moved += backend.take_input_bytes()
         for name in spec.writes:
@@ -151,6 +153,7 @@ class Scheduler:
                 backend.finish()
             for block, secs in backend.take_device_seconds().items():
                 self.stats[block].device_s.append(secs)
+        self.outputs = resolve(self.outputs)
         self.step_wall_s.append(time.perf_counter() - t0)
         return self.outputs
 

@@ -176,3 +176,32 @@ def test_a_camera_run_on_opencl_is_as_accurate_as_on_numpy(cli, tmp_path):
     # another draw of the same filter (the float32 run leaves the float64 one at a near-tie): as good, within 25%
     assert s["opencl"]["ate_rmse_m"] < 0.25 * s["opencl"]["dead_reckoning_ate_rmse_m"]
     assert s["opencl"]["ate_rmse_m"] < 1.25 * s["numpy"]["ate_rmse_m"] + 0.02, (s["opencl"], s["numpy"])
+
+
+def _run(sync: str, steps: int, extra: tuple[str, ...] = ()):
+    from slamcore.run import run
+
+    cfg = load_config("configs/sim.yaml", [f"source.steps={steps}", "backends.default=opencl", f"backends.sync={sync}",
+                                           "output.plot=false", "output.mcap=false", *extra])
+    return run(cfg, out=None, progress=False)
+
+
+def test_a_pipelined_step_is_the_same_filter_in_one_fused_launch():
+    """backends.sync: step holds FB1-FB4 and launches them as one fused_step, decides FB5 on the device and reads
+    its outputs back at the step's end: the same trajectory, maps and outputs as finishing every block."""
+    a, b = _run("block", 120), _run("step", 120)
+    assert np.array_equal(a.estimate, b.estimate)
+    assert np.array_equal(a.state["lm_mean"], b.state["lm_mean"])
+    assert a.summary["resamples"] == b.summary["resamples"] > 0
+    stats = b.scheduler.stats
+    # one fused launch a step, but the first: the map's first upload comes between FB1 and association
+    assert len(stats["FB1-FB4"].device_s) == 119 and len(stats["FB2"].device_s) == 1
+    assert b.summary["map_drops"] == a.summary["map_drops"]
+
+
+def test_a_full_map_stops_a_pipelined_run_as_a_synchronised_one(cli, tmp_path):
+    for sync in ("block", "step"):
+        r = cli("run", "configs/sim.yaml", "--out", str(tmp_path / sync), "--set", "backends.default=opencl",
+                "--set", f"backends.sync={sync}", "--set", "filter.map_capacity=4", "--set", "filter.map_full=error",
+                "--set", "output.plot=false", "--set", "source.steps=50")
+        assert r.returncode == 1 and "map" in r.stderr and "Traceback" not in r.stderr, (sync, r.stderr)

@@ -25,6 +25,7 @@ from slamcore import (
     SCHEMA,
     Availability,
     Backend,
+    Deferred,
     FilterSpec,
     ParticleSet,
     StepInputs,
@@ -47,6 +48,7 @@ ID_STRIDE = 65536  # as the reference's FB4: unknown-id landmarks get id step * 
 REDUCE_WG = 256  # WG of resample.cl
 DEVICE_ESTIMATE = 4096  # particles from which the estimate is reduced on the device
 SCHEMES = {"systematic": 0, "stratified": 1, "multinomial": 2}
+FUSED = ("FB1", "association", "FB2", "FB3", "FB4")  # the blocks fused_step runs (kernels/step.cl)
 _PROGRAMS: dict[tuple, Any] = {}  # (device, build options) -> (context, queue, program): one build per process
 
 
@@ -83,6 +85,13 @@ class OpenCLBackend(Backend):
             queue = cl.CommandQueue(ctx, properties=cl.command_queue_properties.PROFILING_ENABLE)
             _PROGRAMS[key] = (ctx, queue, cl.Program(ctx, source).build(options=list(key[1])))
         self.ctx, self.queue, self.prg = _PROGRAMS[key]
+        self.fused = None
+        if self.pipelined and self.options.get("fuse", True):
+            fkey = (*key, "fused")
+            if fkey not in _PROGRAMS:
+                source = "\n".join((KERNELS / f).read_text() for f in (*SOURCES, "step.cl"))
+                _PROGRAMS[fkey] = cl.Program(self.ctx, source).build(options=list(key[1]))
+            self.fused = _PROGRAMS[fkey].fused_step
         self.k = {kn.function_name: kn for kn in self.prg.all_kernels()}
         self.M = spec.particles
         self.wg = int(self.options.get("work_group", 64))
@@ -113,6 +122,8 @@ class OpenCLBackend(Backend):
         self.in_flight: list[np.ndarray] = []  # host arrays of copies not yet known to be done
         self.events: list[tuple[str, Any]] = []  # (block, kernel event), for take_device_seconds
         self.block = ""
+        self.pending: list[tuple[str, str, tuple]] = []  # pipelined: (block, kernel, args) held for fusing
+        self.read_cache: dict[str, np.ndarray] = {}  # counters and stats read back since the last launch
 
     # --- fields -------------------------------------------------------------------------------------------
     def _shape(self, name: str, dims: dict[str, int]) -> tuple[int, ...]:
@@ -132,8 +143,12 @@ class OpenCLBackend(Backend):
         self.dims["K"] = K
 
     def begin_step(self, inputs: StepInputs) -> None:
+        self._flush()
         self._ensure_assoc(inputs.K)
         self.sent = None
+        # FB3 counts freed slots in counters[0], FB4 new landmarks past the free slots in [1] and the first
+        # particle with one in [2]; read back when their outputs are
+        self._write("counters", self.counters, np.array([0, 0, np.iinfo(np.int32).max, 0], np.int32))
 
     def _observations(self, inp: StepInputs) -> None:
         """Send the step's observations once, when the first block that needs them runs."""
@@ -147,6 +162,7 @@ class OpenCLBackend(Backend):
     def upload(self, name: str, array: np.ndarray) -> None:
         import pyopencl as cl
 
+        self._flush()
         if np.size(array):
             cl.enqueue_copy(self.queue, self.buf[name], to_particle_fastest(array, DEVICE_DTYPE[FIELDS[name].dtype]))
 
@@ -158,6 +174,7 @@ class OpenCLBackend(Backend):
         host = np.dtype(f.numpy_dtype())
         if int(np.prod(shape)) == 0:
             return np.zeros(shape, host)
+        self._flush()
         dev = np.empty(shape[1:] + shape[:1], DEVICE_DTYPE[f.dtype])
         cl.enqueue_copy(self.queue, dev, self.buf[name])
         return from_particle_fastest(dev, shape, host)
@@ -169,6 +186,7 @@ class OpenCLBackend(Backend):
         f = FIELDS[name]
         shape = self._shape(name, self.dims)[1:]
         R = int(np.prod(shape))
+        self._flush()
         dev = np.empty(R, DEVICE_DTYPE[f.dtype])
         if R:
             size = dev.itemsize
@@ -189,9 +207,15 @@ class OpenCLBackend(Backend):
             size = max(a.nbytes, 64, 2 * (buf.size if buf else 0))
             buf = self.inputs[name] = cl.Buffer(self.ctx, cl.mem_flags.READ_ONLY, size)
         if a.size:
-            cl.enqueue_copy(self.queue, buf, a, is_blocking=False)
-            self.in_flight.append(a)
+            self._write(name, buf, a)
         return buf
+
+    def _write(self, name: str, buf, a: np.ndarray) -> None:
+        """Host to device without waiting (the host array is kept until the queue next finishes)."""
+        import pyopencl as cl
+
+        cl.enqueue_copy(self.queue, buf, a, is_blocking=False)
+        self.in_flight.append(a)
 
     def _send_inputs(self, inp: StepInputs) -> None:
         z, ids, desc = observation_arrays(self.spec, inp)
@@ -199,8 +223,50 @@ class OpenCLBackend(Backend):
 
     # --- blocks ---------------------------------------------------------------------------------------------
     def _launch(self, kernel: str, *args) -> None:
-        self.events.append((self.block, self.k[kernel](self.queue, (self.global_m,), (self.wg,), *args)))
+        k = self.fused if kernel == "fused_step" else self.k[kernel]
+        self.events.append((self.block, k(self.queue, (self.global_m,), (self.wg,), *args)))
         self.launches += 1
+        self.read_cache = {}
+
+    def _queue(self, kernel: str, *args) -> None:
+        """A per-particle block's launch: now, or (pipelined, fused_step built) held until something needs its
+        results, so that FB1-FB4 can go in one launch."""
+        if self.fused is None:
+            self._launch(kernel, *args)
+        else:
+            self.pending.append((self.block, kernel, args))
+
+    def _flush(self) -> None:
+        """Launch the held blocks: in one fused_step when they are FB1, association, FB2, FB3, FB4 (or FB1 and FB3
+        of a step without observations), else one by one."""
+        if not self.pending:
+            return
+        held, self.pending = self.pending, []
+        blocks = [b for b, _, _ in held]
+        K = self.dims["K"]
+        if blocks == list(FUSED) or (blocks == ["FB1", "FB3"] and K == 0):
+            b = self.buf
+            id_base = held[-1][2][13] if blocks[-1] == "FB4" else np.int64(0)
+            self.block = "FB1-FB4"
+            self._launch("fused_step", *held[0][2], b["lm_mean"], b["lm_cov"], b["lm_anchor"], b["lm_id"],
+                         b["lm_desc"], b["lm_exist"], b["lm_count"], b["assoc"], b["log_weight"], self.z, self.ids,
+                         self.desc, np.int32(K), id_base, self.counters)
+            return
+        for block, kernel, args in held:
+            self.block = block
+            self._launch(kernel, *args)
+
+    def _read(self, name: str, buf, n: int, dtype) -> np.ndarray:
+        """A few numbers read back (counters, stats), once until the next launch."""
+        import pyopencl as cl
+
+        self._flush()
+        if name not in self.read_cache:
+            out = np.empty(n, dtype)
+            cl.enqueue_copy(self.queue, out, buf)
+            self.io_bytes += out.nbytes
+            self.read_cache[name] = out
+        return self.read_cache[name]
 
     def _launch_groups(self, kernel: str, groups: int, *args) -> None:
         """A launch of `groups` work-groups of REDUCE_WG (the reductions and scans)."""
@@ -216,6 +282,8 @@ class OpenCLBackend(Backend):
         return out
 
     def run(self, block: str, inputs: StepInputs) -> dict[str, Any]:
+        if block not in FUSED:
+            self._flush()
         self.block = block
         return getattr(self, "_" + {"FB1": "predict", "association": "associate", "FB2": "propose",
                                     "FB3": "estimate", "FB4": "initialize", "FB5": "resample"}[block])(inputs)
@@ -223,7 +291,7 @@ class OpenCLBackend(Backend):
     def _predict(self, inp: StepInputs) -> dict:
         terms = reading_terms(self.spec.motion, inp.controls)
         b = self.buf
-        self._launch("fb1_predict", b["pose"], b["pose_pred"], b["pose_cov"],
+        self._queue("fb1_predict", b["pose"], b["pose_pred"], b["pose_cov"],
                      *(self._input(n, t) for n, t in zip(("u", "sd", "d0", "jac"), terms, strict=True)),
                      np.int32(len(terms[0])), np.uint32(inp.step & 0xFFFFFFFF),
                      np.uint32(self.key[0]), np.uint32(self.key[1]))
@@ -234,7 +302,7 @@ class OpenCLBackend(Backend):
             return {}
         self._observations(inp)
         b = self.buf
-        self._launch("associate", b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"], b["lm_anchor"],
+        self._queue("associate", b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"], b["lm_anchor"],
                      b["lm_id"], b["lm_desc"], b["assoc"], self.z, self.ids, self.desc, np.int32(inp.K))
         return {}
 
@@ -243,50 +311,41 @@ class OpenCLBackend(Backend):
             return {}
         self._observations(inp)
         b = self.buf
-        self._launch("fb2_proposal", b["pose"], b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"],
+        self._queue("fb2_proposal", b["pose"], b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"],
                      b["lm_anchor"], b["assoc"], self.z, np.int32(inp.K), np.uint32(inp.step & 0xFFFFFFFF),
                      np.uint32(self.key[0]), np.uint32(self.key[1]))
         return {}
 
-    def _counters(self, values: list[int]) -> None:
-        import pyopencl as cl
-
-        cl.enqueue_copy(self.queue, self.counters, np.array(values + [0] * (4 - len(values)), np.int32))
-        self.io_bytes += 16
-
-    def _read_counters(self) -> np.ndarray:
-        import pyopencl as cl
-
-        out = np.empty(4, np.int32)
-        cl.enqueue_copy(self.queue, out, self.counters)
-        self.io_bytes += 16
-        return out
-
     def _estimate(self, inp: StepInputs) -> dict:
         self._observations(inp)
         b = self.buf
-        self._counters([0])
-        self._launch("fb3_estimate", b["pose"], b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"],
-                     b["lm_anchor"], b["lm_id"], b["lm_exist"], b["lm_count"], b["assoc"], b["log_weight"], self.z,
-                     np.int32(inp.K), self.counters)
-        return {"removed": int(self._read_counters()[0])}
+        self._queue("fb3_estimate", b["pose"], b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"],
+                    b["lm_anchor"], b["lm_id"], b["lm_exist"], b["lm_count"], b["assoc"], b["log_weight"], self.z,
+                    np.int32(inp.K), self.counters)
+        return {"removed": Deferred(lambda: int(self._read("counters", self.counters, 4, np.int32)[0]))}
 
     def _initialize(self, inp: StepInputs) -> dict:
         if inp.K == 0:
             return {"map_drops": 0}
         self._observations(inp)
         b = self.buf
-        self._counters([0, 0, np.iinfo(np.int32).max])
-        self._launch("fb4_initialize", b["pose"], b["lm_mean"], b["lm_cov"], b["lm_anchor"], b["lm_id"],
-                     b["lm_exist"], b["lm_count"], b["lm_desc"], b["assoc"], self.z, self.ids, self.desc,
-                     np.int32(inp.K), np.int64(inp.step * ID_STRIDE), self.counters)
-        c = self._read_counters()
-        drops = int(c[1])
-        if drops and self.spec.map_full == "error":
-            raise map_full_error(inp.step, int(c[2]), self.spec.capacity)
-        return {"map_drops": drops}
+        self._queue("fb4_initialize", b["pose"], b["lm_mean"], b["lm_cov"], b["lm_anchor"], b["lm_id"],
+                    b["lm_exist"], b["lm_count"], b["lm_desc"], b["assoc"], self.z, self.ids, self.desc,
+                    np.int32(inp.K), np.int64(inp.step * ID_STRIDE), self.counters)
+        step = inp.step
+
+        def drops() -> int:
+            c = self._read("counters", self.counters, 4, np.int32)
+            if c[1] and self.spec.map_full == "error":
+                raise map_full_error(step, int(c[2]), self.spec.capacity)
+            return int(c[1])
+
+        return {"map_drops": Deferred(drops)}
 
     def _resample(self, inp: StepInputs) -> dict:
+        """N_eff and the normalised weights on the device, then the ancestors and gathers. Not pipelined, N_eff
+        is read back and decides; pipelined, the kernels decide (N_eff >= threshold M keeps every particle: the
+        gathers copy them in place), and neff / resampled are read back with the step's end."""
         import pyopencl as cl
 
         M, b = self.M, self.buf
@@ -295,12 +354,17 @@ class OpenCLBackend(Backend):
         self._launch_groups("lw_sums_partial", g, b["log_weight"], self.stats, self.partials, np.int32(M))
         self._launch_groups("lw_finish", 1, self.partials, self.stats, np.int32(g), np.int32(1))
         self._launch("lw_normalize", b["log_weight"], self.stats, self.q, b["ancestor"])
-        stats = np.empty(8, np.float32)
-        cl.enqueue_copy(self.queue, stats, self.stats)
-        self.io_bytes += stats.nbytes
-        neff = float(stats[4])
-        if neff >= self.spec.resampling_threshold * M:
-            return {"neff": neff, "resampled": False}
+        threshold = self.spec.resampling_threshold * M
+        if self.pipelined:
+            neff_min = np.float32(threshold)
+            neff = Deferred(lambda: float(self._read("stats", self.stats, 8, np.float32)[4]))
+            out = {"neff": neff, "resampled": Deferred(lambda: not neff.value() >= threshold)}
+        else:
+            neff_min = np.float32(np.inf)
+            value = float(self._read("stats", self.stats, 8, np.float32)[4])
+            if value >= threshold:
+                return {"neff": value, "resampled": False}
+            out = {"neff": value, "resampled": True}
         step, k0, k1 = np.uint32(inp.step & 0xFFFFFFFF), np.uint32(self.key[0]), np.uint32(self.key[1])
         scheme = self.spec.resampling
         if scheme == "residual":
@@ -309,10 +373,11 @@ class OpenCLBackend(Backend):
             self._launch("residual_split", self.q, self.q2, self.q3, self.q)  # copies to q3, residuals in place
             self._scan(self.q3)
             self._scan(self.q)
-            self._launch("residual_ancestors", self.q3, self.q, b["ancestor"], step, k0, k1)
+            self._launch("residual_ancestors", self.q3, self.q, b["ancestor"], step, k0, k1, self.stats, neff_min)
         else:
             self._scan(self.q)
-            self._launch("ancestors", self.q, b["ancestor"], step, k0, k1, np.int32(SCHEMES[scheme]))
+            self._launch("ancestors", self.q, b["ancestor"], step, k0, k1, np.int32(SCHEMES[scheme]), self.stats,
+                         neff_min)
         for name in PERSISTENT:
             f = FIELDS[name]
             R = int(np.prod(self._shape(name, self.dims)[1:]))
@@ -323,8 +388,8 @@ class OpenCLBackend(Backend):
             kern = {"f": "gather_f", "i32": "gather_i", "i64": "gather_l"}[f.dtype]
             self._launch(kern, b[name], self.scratch[name], b["ancestor"], np.int32(R))
             b[name], self.scratch[name] = self.scratch[name], b[name]
-        self._launch("fill_f", b["log_weight"], np.float32(-np.log(M)))
-        return {"neff": neff, "resampled": True}
+        self._launch("fill_f", b["log_weight"], np.float32(-np.log(M)), self.stats, neff_min)
+        return out
 
     def _weights_max(self) -> None:
         g = self.groups
@@ -335,18 +400,16 @@ class OpenCLBackend(Backend):
         """The weighted mean pose, reduced on the device (20 bytes a work-group come back) from DEVICE_ESTIMATE
         particles up; below that, downloading pose and log_weight (16 bytes a particle) costs less than the
         reduction's three launches."""
-        import pyopencl as cl
 
         if self.M < DEVICE_ESTIMATE:
             return None
+        self._flush()
         self.block = "estimate"
         g = self.groups
         self._weights_max()
         self._launch_groups("estimate_partial", g, self.buf["pose"], self.buf["log_weight"], self.stats,
                             self.partials)
-        part = np.empty(5 * g, np.float32)
-        cl.enqueue_copy(self.queue, part, self.partials)
-        self.io_bytes += part.nbytes
+        part = self._read("partials", self.partials, 5 * g, np.float32)
         sx, sy, ss, sc, sw = part.reshape(g, 5).astype(np.float64).sum(0)
         return np.array([sx / sw, sy / sw, wrap_angle(np.arctan2(ss, sc))])
 
@@ -357,6 +420,7 @@ class OpenCLBackend(Backend):
         self._launch_groups("scan_add", g, a, self.tot, np.int32(M))
 
     def finish(self) -> None:
+        self._flush()
         self.queue.finish()
         self.in_flight = []
 

@@ -86,6 +86,7 @@ class ComputeMode(OpenGLBackend):
         self.q2 = self.ctx.buffer(reserve=8 * self.M)
         self.tot = self.ctx.buffer(reserve=8 * self.sgroups)
         self.scratch: dict[str, Any] = {}
+        self.inputs: dict[str, Any] = {}
         self.key = seed_key(spec.seed)
         self.dims = dict(state.dims)
         self.buf = {f.name: self._alloc(f.name, self.dims) for f in SCHEMA
@@ -153,10 +154,16 @@ class ComputeMode(OpenGLBackend):
         row = np.frombuffer(self.row_buf.read(size=4 * R), DEVICE_DTYPE[f.dtype])
         return row.reshape(shape).astype(f.numpy_dtype())
 
-    def _input(self, a: np.ndarray):
+    def _input(self, name: str, a: np.ndarray):
+        """A step input in its own storage buffer, kept between steps and grown when too small."""
         a = np.ascontiguousarray(a)
         self.io_bytes += a.nbytes
-        return self.ctx.buffer(a.tobytes() if a.size else b"\0\0\0\0")
+        buf = self.inputs.get(name)
+        if buf is None or buf.size < a.nbytes:
+            buf = self.inputs[name] = self.ctx.buffer(reserve=max(a.nbytes, 64, 2 * (buf.size if buf else 0)))
+        if a.size:
+            buf.write(a.tobytes())
+        return buf
 
     def _dispatch(self, block: str, bindings: list, **uniforms) -> None:
         prog = self.programs[block]
@@ -265,7 +272,8 @@ class ComputeMode(OpenGLBackend):
         if getattr(self, "sent", None) == inp.step:
             return
         z, ids, desc = observation_arrays(self.spec, inp)
-        self.z, self.ids, self.desc = self._input(z), self._input(ids.astype(np.int32)), self._input(desc)
+        self.z, self.ids, self.desc = (self._input("z", z), self._input("ids", ids.astype(np.int32)),
+                                       self._input("desc", desc))
         self.sent = inp.step
 
     def _associate(self, inp: StepInputs) -> dict:
@@ -309,7 +317,8 @@ class ComputeMode(OpenGLBackend):
     def _predict(self, inp: StepInputs) -> dict:
         terms = reading_terms(self.spec.motion, inp.controls)
         b = self.buf
-        self._dispatch("FB1", [b["pose"], b["pose_pred"], b["pose_cov"], *(self._input(t) for t in terms)],
+        readings = [self._input(n, t) for n, t in zip(("u", "sd", "d0", "jac"), terms, strict=True)]
+        self._dispatch("FB1", [b["pose"], b["pose_pred"], b["pose_cov"], *readings],
                        n=len(terms[0]), step=inp.step & 0xFFFFFFFF, k0=self.key[0], k1=self.key[1])
         return {}
 

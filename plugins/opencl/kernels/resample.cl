@@ -156,10 +156,15 @@ inline uint uniform_bits(uint j, uint step, uint k0, uint k1) {
 }
 
 // SCHEME 0 systematic, 1 stratified, 2 multinomial
+// keep: a pipelined step decides on the device (stats[4] = N_eff >= neff_min: keep every particle, ancestor = own
+// index) instead of reading N_eff back; neff_min = INFINITY always resamples
+#define KEEP(j) if (stats[4] >= neff_min) { ancestor[j] = j; return; }
+
 __kernel void ancestors(__global const ulong *cdf, __global int *ancestor, const uint step, const uint k0,
-                        const uint k1, const int scheme) {
+                        const uint k1, const int scheme, __global const float *stats, const float neff_min) {
     int j = get_global_id(0);
     if (j >= M) return;
+    KEEP(j)
     ulong T = cdf[M - 1];
     uint U = uniform_bits(scheme == 0 ? 0u : (uint)j, step, k0, k1);
     ulong frac = scale_uniform(U, T);
@@ -180,9 +185,11 @@ __kernel void residual_split(__global const ulong *q, __global const ulong *cdf,
 // part 2: output j < C (= the copies' total) is the copy of the particle whose copy range holds j; the rest draw
 // from the residuals with the uniforms of counters 0, 1, ...
 __kernel void residual_ancestors(__global const ulong *copies_cdf, __global const ulong *resid_cdf,
-                                 __global int *ancestor, const uint step, const uint k0, const uint k1) {
+                                 __global int *ancestor, const uint step, const uint k0, const uint k1,
+                                 __global const float *stats, const float neff_min) {
     int j = get_global_id(0);
     if (j >= M) return;
+    KEEP(j)
     ulong C = copies_cdf[M - 1];
     if ((ulong)j < C) { ancestor[j] = upper_bound(copies_cdf, M, (ulong)j); return; }
     uint U = uniform_bits((uint)(j - C), step, k0, k1);
@@ -211,9 +218,9 @@ __kernel void gather_l(__global const long *src, __global long *dst, __global co
     for (int r = 0; r < R; ++r) dst[r * M + m] = src[r * M + a];
 }
 
-__kernel void fill_f(__global float *a, const float v) {
+__kernel void fill_f(__global float *a, const float v, __global const float *stats, const float neff_min) {
     int m = get_global_id(0);
-    if (m < M) a[m] = v;
+    if (m < M && !(stats[4] >= neff_min)) a[m] = v;
 }
 
 // The estimate (slamcore.scheduler.weighted_mean_pose) without moving the particles: stage 1 of the sums

@@ -2,7 +2,8 @@
 // its own texel). The r-th new observation takes the r-th slot in the order free slots by index, then occupied
 // slots by existence counter (least seen first), ties by index, decided on the map before this block, as the
 // compute mode's moving pointer does: so a slot finds its rank among the free (or the occupied) slots, then the
-// observation of that rank. O(L + K) a fragment. The landmark is meas_initialize at the sampled pose.
+// observation of that rank: O(L + K) a fragment at most, O(K) for the slots that take nothing (lm_count gives the
+// free slots). The landmark is meas_initialize at the sampled pose.
 // Targets: lm_mean, lm_id, lm_exist, the planes of lm_cov, then lm_anchor (camera) and lm_desc (E = 1).
 
 uniform int K;
@@ -34,18 +35,26 @@ void main() {
     if (!locate()) discard;
     int m = frag_m, j = frag_t;
     int id = AT(lm_id, j), e = AT(lm_exist, j);
-    int occupied = 0, free_before = 0, seen_before = 0;
-    for (int i = 0; i < L; ++i) {
-        if (AT(lm_id, i) == FREE) { free_before += i < j ? 1 : 0; continue; }
-        occupied += 1;
-        if (id != FREE) {
+    int fresh = 0;
+    for (int k = 0; k < K; ++k) fresh += AT(assoc, k) == NEW ? 1 : 0;
+    int free_slots = L - AT(lm_count, 0);
+    // most slots of most steps take nothing: no new landmark, a free slot past the new ones, or an occupied slot
+    // while free ones remain; only the others rank themselves (a loop over the lower slots, or over the map)
+    int rank = L;
+    if (id == FREE && fresh > 0) {
+        rank = 0;
+        for (int i = 0; i < j && rank < fresh; ++i) rank += AT(lm_id, i) == FREE ? 1 : 0;
+    } else if (id != FREE && fresh > free_slots) {
+        int seen_before = 0;
+        for (int i = 0; i < L; ++i) {
+            if (AT(lm_id, i) == FREE) continue;
             int ei = AT(lm_exist, i);
             seen_before += ei < e || (ei == e && i < j) ? 1 : 0;
         }
+        rank = free_slots + seen_before;
     }
-    int rank = id == FREE ? free_before : L - occupied + seen_before;
     int kk = -1, count = 0;
-    for (int k = 0; k < K && kk < 0; ++k) {
+    for (int k = 0; k < K && kk < 0 && rank < fresh; ++k) {
         if (AT(assoc, k) != NEW) continue;
         if (count == rank) kk = k;
         count += 1;
