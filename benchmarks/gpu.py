@@ -65,11 +65,17 @@ def part(name: str, backends: list[str], sizes: dict[str, list[int]], steps: int
          sync: str, out: Path) -> list[dict]:
     cells = []
     for b in backends:
-        if sizes[b]:
-            cells += bench([b], sizes[b], steps, repeats, base, sync=sync)
-            print(f"{name}: {b} done", flush=True)
+        for m in sizes[b]:  # one size at a time, saved as it goes: a machine that stops the command keeps them
+            try:
+                cells += bench([b], [m], steps, repeats, base, sync=sync)
+            except Exception as exc:  # one backend's failure is reported, the others still run
+                print(f"{name}: {b} at {m} particles failed: {type(exc).__name__}: {exc}", flush=True)
+                break
+            (out / f"{name}.json").write_text(json.dumps(records(cells), indent=1) + "\n")
+        print(f"{name}: {b} done", flush=True)
+    if not cells:
+        return []
     recs = records(cells)
-    (out / f"{name}.json").write_text(json.dumps(recs, indent=1) + "\n")
     report(name, recs, out, format_table(cells, repeats, "cpu_mp" if "cpu_mp" in backends else backends[0]))
     return recs
 

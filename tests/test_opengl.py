@@ -170,3 +170,38 @@ def test_the_device_estimate_is_the_weighted_mean_of_the_device_particles(backen
     got = b.estimate()
     assert np.allclose(got[:2], want[:2], atol=1e-4)
     assert abs(np.angle(np.exp(1j * (got[2] - want[2])))) < 1e-4
+
+
+@pytest.mark.parametrize("version", ["330 core", "430 core"])
+def test_the_generator_in_glsl_is_the_reference_bit_for_bit(version):
+    """Philox's 32 x 32 -> 64-bit products from 16-bit halves (GLSL 3.30, mode fragment) and from umulExtended
+    (4.30): 100 000 counters' words against slamcore.rng."""
+    import moderngl
+    import numpy as np
+
+    from plugins.opengl.gl import context, defines, source
+    from slamcore import FilterSpec, rng
+    from slamcore.models import DiffDrive, RangeBearing
+
+    ctx = context()
+    r = np.random.default_rng(3)
+    counters = r.integers(0, 2**32, (250, 400, 4), dtype=np.uint64).astype(np.uint32)
+    counters[0, :4] = [[0, 0, 0, 0], [2**32 - 1] * 4, [5, 0, 5, 7], [1, 2, 3, 4]]
+    key = rng.seed_key(0x123456789ABCDEF)
+    spec = FilterSpec(particles=1, capacity=1, motion=DiffDrive(), measurement=RangeBearing())
+    with ctx:
+        prog = ctx.program(vertex_shader=f"#version {version}\n" + source("fragment/quad.vert"),
+                           fragment_shader=f"#version {version}\n" + defines(spec) + source("common.glsl")
+                           + source("fragment/rng_words.glsl"))
+        src = ctx.texture((400, 250), 4, counters.tobytes(), dtype="u4")
+        dst = ctx.texture((400, 250), 4, dtype="u4")
+        for t in (src, dst):
+            t.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        fbo = ctx.framebuffer(color_attachments=[dst])
+        src.use(0)
+        prog["t_counters"].value = 0
+        prog["k0"].value, prog["k1"].value = key
+        fbo.use()
+        ctx.vertex_array(prog, []).render(moderngl.TRIANGLES, vertices=3)
+        words = np.frombuffer(dst.read(), np.uint32).reshape(-1, 4)
+    assert np.array_equal(words, rng.philox4x32_10(counters.reshape(-1, 4), key))
