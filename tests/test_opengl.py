@@ -205,3 +205,20 @@ def test_the_generator_in_glsl_is_the_reference_bit_for_bit(version):
         ctx.vertex_array(prog, []).render(moderngl.TRIANGLES, vertices=3)
         words = np.frombuffer(dst.read(), np.uint32).reshape(-1, 4)
     assert np.array_equal(words, rng.philox4x32_10(counters.reshape(-1, 4), key))
+
+
+def test_a_pipelined_step_on_the_compute_shaders_is_the_same_filter():
+    """backends.sync: step: no finish between blocks, FB5 decided in the shaders, outputs read back at the step's
+    end; the same trajectory, maps and outputs as finishing every block."""
+    import numpy as np
+
+    from slamcore.run import run
+
+    def one(sync: str):
+        cfg = load_config("configs/sim.yaml", ["source.steps=100", "backends.default=opengl", f"backends.sync={sync}",
+                                               "output.plot=false", "output.mcap=false"])
+        return run(cfg, out=None, progress=False)
+
+    a, b = one("block"), one("step")
+    assert np.array_equal(a.estimate, b.estimate) and np.array_equal(a.state["lm_mean"], b.state["lm_mean"])
+    assert a.summary["resamples"] == b.summary["resamples"] > 0 and a.summary["map_drops"] == b.summary["map_drops"]

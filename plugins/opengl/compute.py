@@ -17,6 +17,7 @@ from slamcore import (
     FIELDS,
     PERSISTENT,
     SCHEMA,
+    Deferred,
     FilterSpec,
     ParticleSet,
     RunError,
@@ -109,6 +110,9 @@ class ComputeMode(OpenGLBackend):
     def begin_step(self, inputs: StepInputs) -> None:
         self.dims["K"] = inputs.K
         self.sent = None
+        # FB3 counts freed slots in counters[0], FB4 new landmarks past the free slots in [1], the first particle
+        # with one in [2]; read back when their outputs are
+        self.counters.write(np.array([0, 0, np.iinfo(np.int32).max, 0], np.int32).tobytes())
         need = max(self.M * inputs.K, 1) * 4
         if self.buf["assoc"].size < need:
             self.buf["assoc"].orphan(need)
@@ -234,11 +238,17 @@ class ComputeMode(OpenGLBackend):
         self._stage(1, rg, n=M)
         self._stage(2, 1, groups=rg, sums=1)
         self._stage(3, -(-M // REDUCE_WG))
-        neff = float(np.frombuffer(self.stats.read(), np.float32)[4])
-        self.io_bytes += 32
-        if neff >= self.spec.resampling_threshold * M:
-            return {"neff": neff, "resampled": False}
-        rng_args = {"step": inp.step & 0xFFFFFFFF, "k0": self.key[0], "k1": self.key[1]}
+        threshold = self.spec.resampling_threshold * M
+        if self.pipelined:  # the shaders decide (N_eff >= threshold keeps every particle), read back at the end
+            neff_min = threshold
+            neff = self._later(lambda: self._stats()[4])
+            out = {"neff": neff, "resampled": Deferred(lambda: not neff.value() >= threshold)}
+        else:
+            neff_min, value = float("inf"), self._stats()[4]
+            if value >= threshold:
+                return {"neff": value, "resampled": False}
+            out = {"neff": value, "resampled": True}
+        rng_args = {"step": inp.step & 0xFFFFFFFF, "k0": self.key[0], "k1": self.key[1], "neff_min": neff_min}
         groups = -(-M // REDUCE_WG)
         if self.spec.resampling == "residual":
             self._stage(8, groups)
@@ -264,8 +274,12 @@ class ComputeMode(OpenGLBackend):
             self.ctx.memory_barrier()
             self.launches += 1
             self.buf[name], self.scratch[name] = self.scratch[name], self.buf[name]
-        self._stage(10, groups, fill_value=float(-np.log(M)))
-        return {"neff": neff, "resampled": True}
+        self._stage(10, groups, fill_value=float(-np.log(M)), neff_min=neff_min)
+        return out
+
+    def _stats(self) -> list[float]:
+        self.io_bytes += 32
+        return [float(v) for v in np.frombuffer(self.stats.read(), np.float32)]
 
     def _observations(self, inp: StepInputs) -> None:
         """Send the step's observations (and ids, descriptors) once, when the first block that needs them runs."""
@@ -304,15 +318,27 @@ class ComputeMode(OpenGLBackend):
 
     def _estimate(self, inp: StepInputs) -> dict:
         self._observations(inp)
-        self.counters.write(np.zeros(4, np.int32).tobytes())
         b = self.buf
         D, L, K = self.spec.dim, self.spec.capacity, inp.K
         for k0, k1 in self._chunks("FB3", K, 2 * self.slot_cost + 4 * D**3 + 8, K + L * (self.slot_cost + 2)):
             self._dispatch("FB3", [b["pose"], b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"],
                                    b["lm_anchor"], b["lm_id"], b["lm_exist"], b["lm_count"], b["assoc"],
                                    b["log_weight"], self.z, self.counters], K=K, k_begin=k0, k_end=k1)
-        self.io_bytes += 32
-        return {"removed": int(np.frombuffer(self.counters.read(), np.int32)[0])}
+        return {"removed": self._later(lambda: int(self._counters()[0]))}
+
+    def _later(self, read):
+        """A Deferred output read back with this backend's context current (the scheduler resolves it outside
+        the backend's methods; the context cannot be entered twice)."""
+
+        def value():
+            with self.ctx:
+                return read()
+
+        return Deferred(value)
+
+    def _counters(self) -> np.ndarray:
+        self.io_bytes += 16
+        return np.frombuffer(self.counters.read(), np.int32)
 
     def _predict(self, inp: StepInputs) -> dict:
         terms = reading_terms(self.spec.motion, inp.controls)
@@ -335,17 +361,19 @@ class ComputeMode(OpenGLBackend):
             count = np.frombuffer(self.buf["lm_count"].read(size=4 * self.M), np.int32)
             full = max(0, K - (L - int(count.max())))
             self._chunks("FB4", 1, K * (D * D + A + 8) + 3 * L + full * L)
-        self.counters.write(np.array([0, 0, np.iinfo(np.int32).max, 0], np.int32).tobytes())
         b = self.buf
         self._dispatch("FB4", [b["pose"], b["lm_mean"], b["lm_cov"], b["lm_anchor"], b["lm_id"], b["lm_exist"],
                                b["lm_count"], b["lm_desc"], b["assoc"], self.z, self.ids, self.desc, self.counters],
                        K=K, id_base=int(inp.step * ID_STRIDE))
-        c = np.frombuffer(self.counters.read(), np.int32)
-        self.io_bytes += 32
-        drops = int(c[1])
-        if drops and self.spec.map_full == "error":
-            raise map_full_error(inp.step, int(c[2]), self.spec.capacity)
-        return {"map_drops": drops}
+        step = inp.step
+
+        def drops() -> int:
+            c = self._counters()
+            if c[1] and self.spec.map_full == "error":
+                raise map_full_error(step, int(c[2]), self.spec.capacity)
+            return int(c[1])
+
+        return {"map_drops": self._later(drops)}
 
     @current
     def finish(self) -> None:

@@ -20,6 +20,9 @@ uniform uint k0;
 uniform uint k1;
 uniform int scheme;
 uniform float fill_value;
+uniform float neff_min;  // a pipelined step decides here: N_eff (stats[4]) >= neff_min keeps every particle
+
+#define KEEP(i) (stats[4] >= neff_min)
 
 shared float b1[WG];
 shared float b2[WG];
@@ -122,7 +125,8 @@ void main() {
 #elif STAGE == 6  // add the group offsets
     if (i < n) { if (sums == 1) q2[i] += tot[g]; else q[i] += tot[g]; }
 #elif STAGE == 7  // ancestors: 0 systematic, 1 stratified, 2 multinomial
-    if (i < M) {
+    if (i < M && KEEP(i)) ancestor[i] = i;
+    else if (i < M) {
         double T = q[M - 1], u = uniform_of(scheme == 0 ? 0u : uint(i));
         double p = scheme == 2 ? u * T : (double(i) + u) / double(M) * T;
         ancestor[i] = upper_bound(0, M, p);
@@ -134,13 +138,14 @@ void main() {
         q2[i] = c;
     }
 #elif STAGE == 9  // residual, part 2: q2 = scanned copies, q = scanned residuals
-    if (i < M) {
+    if (i < M && KEEP(i)) ancestor[i] = i;
+    else if (i < M) {
         double C = q2[M - 1];
         if (double(i) < C) ancestor[i] = upper_bound(1, M, double(i));
         else ancestor[i] = upper_bound(0, M, uniform_of(uint(int(double(i) - C))) * q[M - 1]);
     }
 #elif STAGE == 10  // log weights after resampling: -log M
-    if (i < M) lw[i] = fill_value;
+    if (i < M && !KEEP(i)) lw[i] = fill_value;
 #elif STAGE == 11  // the estimate (slamcore.scheduler.weighted_mean_pose): partial sums of w x, w y, w sin(theta),
     // w cos(theta) and w with w = exp(lw - max), max in stats[0]; part[5g..5g+4]; the host adds the groups'
     float top = stats[0], acc[5] = float[5](0.0, 0.0, 0.0, 0.0, 0.0), c[5] = float[5](0.0, 0.0, 0.0, 0.0, 0.0);
