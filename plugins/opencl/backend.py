@@ -378,15 +378,12 @@ class OpenCLBackend(Backend):
             self._scan(self.q)
             self._launch("ancestors", self.q, b["ancestor"], step, k0, k1, np.int32(SCHEMES[scheme]), self.stats,
                          neff_min)
-        for name in PERSISTENT:
-            f = FIELDS[name]
-            R = int(np.prod(self._shape(name, self.dims)[1:]))
-            if R == 0 or name == "log_weight":
-                continue
+        gathered = [n for n in PERSISTENT if n != "log_weight"]  # the order of gather_all's arguments
+        for name in gathered:
             if name not in self.scratch:
                 self.scratch[name] = self._alloc(name, self.dims)
-            kern = {"f": "gather_f", "i32": "gather_i", "i64": "gather_l"}[f.dtype]
-            self._launch(kern, b[name], self.scratch[name], b["ancestor"], np.int32(R))
+        self._launch("gather_all", b["ancestor"], *(x for n in gathered for x in (b[n], self.scratch[n])))
+        for name in gathered:
             b[name], self.scratch[name] = self.scratch[name], b[name]
         self._launch("fill_f", b["log_weight"], np.float32(-np.log(M)), self.stats, neff_min)
         return out

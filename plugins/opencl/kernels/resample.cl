@@ -196,26 +196,32 @@ __kernel void residual_ancestors(__global const ulong *copies_cdf, __global cons
     ancestor[j] = upper_bound(resid_cdf, M, scale_uniform(U, resid_cdf[M - 1]));
 }
 
-// dst(r, m) = src(r, ancestor[m]) for the R entries per particle of a field
-__kernel void gather_f(__global const float *src, __global float *dst, __global const int *ancestor, const int R) {
+// every persistent field but log_weight at once (one launch instead of one a field): dst(r, m) = src(r, ancestor[m])
+#define GATHER(s, d, R) for (int r = 0; r < (R); ++r) d[r * M + m] = s[r * M + a];
+__kernel void gather_all(__global const int *ancestor,
+                         __global const float *pose, __global float *pose_to,
+                         __global const float *pose_pred, __global float *pose_pred_to,
+                         __global const float *pose_cov, __global float *pose_cov_to,
+                         __global const float *lm_mean, __global float *lm_mean_to,
+                         __global const float *lm_cov, __global float *lm_cov_to,
+                         __global const float *lm_anchor, __global float *lm_anchor_to,
+                         __global const float *lm_desc, __global float *lm_desc_to,
+                         __global const long *lm_id, __global long *lm_id_to,
+                         __global const int *lm_exist, __global int *lm_exist_to,
+                         __global const int *lm_count, __global int *lm_count_to) {
     int m = get_global_id(0);
     if (m >= M) return;
     int a = ancestor[m];
-    for (int r = 0; r < R; ++r) dst[r * M + m] = src[r * M + a];
-}
-
-__kernel void gather_i(__global const int *src, __global int *dst, __global const int *ancestor, const int R) {
-    int m = get_global_id(0);
-    if (m >= M) return;
-    int a = ancestor[m];
-    for (int r = 0; r < R; ++r) dst[r * M + m] = src[r * M + a];
-}
-
-__kernel void gather_l(__global const long *src, __global long *dst, __global const int *ancestor, const int R) {
-    int m = get_global_id(0);
-    if (m >= M) return;
-    int a = ancestor[m];
-    for (int r = 0; r < R; ++r) dst[r * M + m] = src[r * M + a];
+    GATHER(pose, pose_to, 3)
+    GATHER(pose_pred, pose_pred_to, 3)
+    GATHER(pose_cov, pose_cov_to, 9)
+    GATHER(lm_mean, lm_mean_to, L * LD)
+    GATHER(lm_cov, lm_cov_to, L * LD * LD)
+    GATHER(lm_anchor, lm_anchor_to, L * LA)
+    GATHER(lm_desc, lm_desc_to, L * E)
+    GATHER(lm_id, lm_id_to, L)
+    GATHER(lm_exist, lm_exist_to, L)
+    GATHER(lm_count, lm_count_to, 1)
 }
 
 __kernel void fill_f(__global float *a, const float v, __global const float *stats, const float neff_min) {
