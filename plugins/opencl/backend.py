@@ -91,7 +91,8 @@ class OpenCLBackend(Backend):
             if fkey not in _PROGRAMS:
                 source = "\n".join((KERNELS / f).read_text() for f in (*SOURCES, "step.cl"))
                 _PROGRAMS[fkey] = cl.Program(self.ctx, source).build(options=list(key[1]))
-            self.fused = _PROGRAMS[fkey].fused_step
+                _PROGRAMS[fkey] = cl.Kernel(_PROGRAMS[fkey], "fused_step")
+            self.fused = _PROGRAMS[fkey]
         self.k = {kn.function_name: kn for kn in self.prg.all_kernels()}
         self.M = spec.particles
         self.wg = int(self.options.get("work_group", 64))
@@ -148,7 +149,7 @@ class OpenCLBackend(Backend):
         self.sent = None
         # FB3 counts freed slots in counters[0], FB4 new landmarks past the free slots in [1] and the first
         # particle with one in [2]; read back when their outputs are
-        self._write("counters", self.counters, np.array([0, 0, np.iinfo(np.int32).max, 0], np.int32))
+        self._write(self.counters, np.array([0, 0, np.iinfo(np.int32).max, 0], np.int32))
 
     def _observations(self, inp: StepInputs) -> None:
         """Send the step's observations once, when the first block that needs them runs."""
@@ -195,22 +196,32 @@ class OpenCLBackend(Backend):
         return dev.reshape(shape).astype(f.numpy_dtype())
 
     # --- inputs ---------------------------------------------------------------------------------------------
-    def _input(self, name: str, a: np.ndarray):
-        """A step input in its own device buffer, kept between steps (grown when too small) and written without
-        waiting: allocating a buffer a step costs more than the copy."""
+    def _inputs(self, group: str, arrays: list[np.ndarray]) -> list:
+        """A group of step inputs (FB1's readings; the observations) in one device buffer kept between steps,
+        written in one copy without waiting; returns a sub-buffer for each array. Regions start at the device's
+        base-address alignment and grow (the buffer is made again) when an array outgrows its region."""
         import pyopencl as cl
 
-        a = np.ascontiguousarray(a)
-        self.io_bytes += a.nbytes
-        buf = self.inputs.get(name)
-        if buf is None or buf.size < max(a.nbytes, 1):
-            size = max(a.nbytes, 64, 2 * (buf.size if buf else 0))
-            buf = self.inputs[name] = cl.Buffer(self.ctx, cl.mem_flags.READ_ONLY, size)
-        if a.size:
-            self._write(name, buf, a)
-        return buf
+        arrays = [np.ascontiguousarray(a) for a in arrays]
+        self.io_bytes += sum(a.nbytes for a in arrays)
+        have = self.inputs.get(group)
+        if have is None or any(a.nbytes > cap for a, cap in zip(arrays, have[0], strict=True)):
+            align = max(self.ctx.devices[0].mem_base_addr_align // 8, 64)
+            caps = [-(-max(a.nbytes, 2 * (have[0][i] if have else 0), 64) // align) * align
+                    for i, a in enumerate(arrays)]
+            buf = cl.Buffer(self.ctx, cl.mem_flags.READ_ONLY, sum(caps))
+            offsets = np.cumsum([0, *caps[:-1]]).tolist()
+            subs = [buf.get_sub_region(o, cap) for o, cap in zip(offsets, caps, strict=True)]
+            have = self.inputs[group] = (caps, offsets, buf, subs)
+        caps, offsets, buf, subs = have
+        host = np.zeros(offsets[-1] + max(a.nbytes for a in arrays[-1:]) if arrays else 0, np.uint8)
+        for a, o in zip(arrays, offsets, strict=True):
+            host[o: o + a.nbytes] = a.view(np.uint8).ravel()
+        if host.size:
+            self._write(buf, host)
+        return subs
 
-    def _write(self, name: str, buf, a: np.ndarray) -> None:
+    def _write(self, buf, a: np.ndarray) -> None:
         """Host to device without waiting (the host array is kept until the queue next finishes)."""
         import pyopencl as cl
 
@@ -219,7 +230,7 @@ class OpenCLBackend(Backend):
 
     def _send_inputs(self, inp: StepInputs) -> None:
         z, ids, desc = observation_arrays(self.spec, inp)
-        self.z, self.ids, self.desc = self._input("z", z), self._input("ids", ids), self._input("desc", desc)
+        self.z, self.ids, self.desc = self._inputs("observations", [z, ids, desc])
 
     # --- blocks ---------------------------------------------------------------------------------------------
     def _launch(self, kernel: str, *args) -> None:
@@ -292,7 +303,7 @@ class OpenCLBackend(Backend):
         terms = reading_terms(self.spec.motion, inp.controls)
         b = self.buf
         self._queue("fb1_predict", b["pose"], b["pose_pred"], b["pose_cov"],
-                     *(self._input(n, t) for n, t in zip(("u", "sd", "d0", "jac"), terms, strict=True)),
+                     *self._inputs("readings", list(terms)),
                      np.int32(len(terms[0])), np.uint32(inp.step & 0xFFFFFFFF),
                      np.uint32(self.key[0]), np.uint32(self.key[1]))
         return {}
