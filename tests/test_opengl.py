@@ -95,6 +95,9 @@ FRAGMENT_MIXES = {
                                              {"FB4": "opengl", **{b: "opencl" for b in BLOCK_NAMES if b != "FB4"}}),
     "sim, all opengl-fragment": ("configs/sim.yaml", {b: "opengl" for b in BLOCK_NAMES}),
     "sim_camera_points, all opengl-fragment": ("configs/sim_camera_points.yaml", {b: "opengl" for b in BLOCK_NAMES}),
+    **{f"{b} opengl-fragment": ("configs/sim.yaml", {b: "opengl"}) for b in GL_BLOCKS},
+    **{f"all but {b} opengl-fragment": ("configs/sim.yaml", {x: "opengl" for x in GL_BLOCKS if x != b})
+       for b in GL_BLOCKS},
 }
 
 
