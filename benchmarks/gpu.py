@@ -101,6 +101,7 @@ def main() -> None:
     ap.add_argument("--gpu-max", type=int, default=2**20, help="largest particle count for the device backends")
     ap.add_argument("--camera-max", type=int, default=2**18, help="largest particle count on the camera world")
     ap.add_argument("--backends", help="only these bench columns (default: all five)")
+    ap.add_argument("--sizes", help="only these particle counts (default: 16 ... 2^20, within the limits above)")
     ap.add_argument("--any-device", action="store_true", help="time whatever OpenCL and GL devices are here")
     ap.add_argument("--from-json", help="a folder of saved records: plot them again, run nothing")
     args = ap.parse_args()
@@ -116,8 +117,10 @@ def main() -> None:
     if "check" in parts:
         check(args.any_device)
 
+    grid = [int(s) for s in args.sizes.split(",")] if args.sizes else SIZES
+
     def sizes(limit_cpu: int, limit_gpu: int) -> dict[str, list[int]]:
-        return {b: [m for m in SIZES if m <= (limit_cpu if b in CPU else limit_gpu)] for b in CPU + GPU}
+        return {b: [m for m in grid if m <= (limit_cpu if b in CPU else limit_gpu)] for b in CPU + GPU}
 
     if "sim" in parts:
         part("sim", [b for b in CPU + GPU if b in chosen], sizes(args.cpu_max, args.gpu_max), args.steps,
