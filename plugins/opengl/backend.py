@@ -14,9 +14,11 @@ from __future__ import annotations
 
 from typing import Any
 
-from slamcore import Availability, Backend, FilterSpec, hookimpl
+import numpy as np
 
-from .gl import context
+from slamcore import FIELDS, Availability, Backend, FilterSpec, ParticleSet, RunError, StepInputs, hookimpl
+
+from .gl import ID_STRIDE, context, current
 
 MODES = ("compute", "fragment")
 NEEDS = {"compute": 430, "fragment": 330}  # the OpenGL version each mode needs
@@ -57,6 +59,41 @@ class OpenGLBackend(Backend):
             return (f"mode {mode} needs OpenGL {NEEDS[mode] / 100:.1f}; this renderer has {version / 100:.1f} "
                     "(use mode: fragment)")
         return None
+
+    def bind(self, spec: FilterSpec, state: ParticleSet) -> None:
+        super().bind(spec, state)
+        self.ctx = context()
+        with self.ctx:
+            self._build(spec, state)
+
+    def _build(self, spec: FilterSpec, state: ParticleSet) -> None:
+        """The mode's programs and device copies of the fields (with the context current)."""
+        raise NotImplementedError
+
+    def device_nbytes(self, name: str, state: ParticleSet) -> int:
+        return int(np.prod(FIELDS[name].resolve(state.dims))) * 4  # float32 and int32 on the device
+
+    @current
+    def run(self, block: str, inputs: StepInputs) -> dict[str, Any]:
+        return getattr(self, "_" + {"FB1": "predict", "association": "associate", "FB2": "propose",
+                                    "FB3": "estimate", "FB4": "initialize", "FB5": "resample"}[block])(inputs)
+
+    @current
+    def finish(self) -> None:
+        self.ctx.finish()
+
+    def _check_new_ids(self, inp: StepInputs) -> None:
+        """FB4 under maximum likelihood numbers new landmarks step * ID_STRIDE + k: int32 in GLSL."""
+        if self.spec.association == "ml" and inp.step * ID_STRIDE + inp.K > np.iinfo(np.int32).max:
+            raise RunError(f"opengl: landmark ids of step {inp.step} pass 2^31 (int32 in GLSL); run FB4 on another "
+                           "backend for runs this long")
+
+
+def check_int32(name: str, a: np.ndarray) -> None:
+    """Landmark ids are int32 in GLSL (no 64-bit integers without an extension)."""
+    if FIELDS[name].dtype == "i64" and (a.max() > np.iinfo(np.int32).max or a.min() < np.iinfo(np.int32).min):
+        raise RunError(f"opengl: field {name} holds values beyond int32 (landmark ids past 2^31); run FB1 and "
+                       "FB4 on another backend")
 
 
 @hookimpl

@@ -31,7 +31,7 @@ from slamcore import (
 from slamcore.models import wrap_angle
 from slamcore.rng import seed_key
 
-from .backend import OpenGLBackend
+from .backend import OpenGLBackend, check_int32
 from .gl import (
     DEVICE_DTYPE,
     ID_STRIDE,
@@ -39,7 +39,6 @@ from .gl import (
     LOOP_CAPPED,
     MAX_GROUPS,
     SCHEMES,
-    context,
     current,
     defines,
     source,
@@ -53,12 +52,6 @@ DEVICE_ESTIMATE = 4096  # particles from which the estimate is reduced on the GP
 
 class ComputeMode(OpenGLBackend):
     """FB1-FB5 and association as OpenGL 4.3 compute shaders (float32), for every motion and measurement model."""
-
-    def bind(self, spec: FilterSpec, state: ParticleSet) -> None:
-        super().bind(spec, state)
-        self.ctx = context()
-        with self.ctx:
-            self._build(spec, state)
 
     def _build(self, spec: FilterSpec, state: ParticleSet) -> None:
         self.wg = int(self.options.get("work_group", 64))
@@ -103,9 +96,6 @@ class ComputeMode(OpenGLBackend):
         n = int(np.prod(FIELDS[name].resolve(dims)))
         return self.ctx.buffer(reserve=max(n, 1) * 4)
 
-    def device_nbytes(self, name: str, state: ParticleSet) -> int:
-        return int(np.prod(FIELDS[name].resolve(state.dims))) * 4
-
     @current
     def begin_step(self, inputs: StepInputs) -> None:
         self.dims["K"] = inputs.K
@@ -122,9 +112,7 @@ class ComputeMode(OpenGLBackend):
         a = np.asarray(array)
         if a.size == 0:
             return
-        if FIELDS[name].dtype == "i64" and (a.max() > np.iinfo(np.int32).max or a.min() < np.iinfo(np.int32).min):
-            raise RunError(f"opengl: field {name} holds values beyond int32 (landmark ids past 2^31); run FB1 and "
-                           "FB4 on another backend")
+        check_int32(name, a)
         self.buf[name].write(to_particle_fastest(a, DEVICE_DTYPE[FIELDS[name].dtype]).tobytes())
 
     @current
@@ -191,11 +179,6 @@ class ComputeMode(OpenGLBackend):
                            f"iterations a particle for one observation, more than this renderer runs in a shader "
                            f"({self.loop_budget}); run {block} on another backend or lower filter.map_capacity")
         return [(k, min(k + n, K)) for k in range(0, K, n)]
-
-    @current
-    def run(self, block: str, inputs: StepInputs) -> dict[str, Any]:
-        return getattr(self, "_" + {"FB1": "predict", "association": "associate", "FB2": "propose",
-                                    "FB3": "estimate", "FB4": "initialize", "FB5": "resample"}[block])(inputs)
 
     def _stage(self, k: int, dispatch: int, **uniforms) -> None:
         prog = self.stages[k]
@@ -352,9 +335,7 @@ class ComputeMode(OpenGLBackend):
         K = inp.K
         if K == 0:
             return {"map_drops": 0}
-        if self.spec.association == "ml" and inp.step * ID_STRIDE + K > np.iinfo(np.int32).max:
-            raise RunError(f"opengl: landmark ids of step {inp.step} pass 2^31 (int32 in GLSL); run FB4 on another "
-                           "backend for runs this long")
+        self._check_new_ids(inp)
         self._observations(inp)
         if self.loop_budget is not None:  # the new landmarks a particle may place into a full map cost L each
             L, D, A = self.spec.capacity, self.spec.dim, self.spec.anchor_dim
@@ -374,9 +355,5 @@ class ComputeMode(OpenGLBackend):
             return int(c[1])
 
         return {"map_drops": self._later(drops)}
-
-    @current
-    def finish(self) -> None:
-        self.ctx.finish()
 
 

@@ -32,8 +32,8 @@ from slamcore import (
 )
 from slamcore.rng import seed_key
 
-from .backend import OpenGLBackend
-from .gl import DEVICE_DTYPE, ID_STRIDE, LOOP_BUDGET, LOOP_CAPPED, SCHEMES, context, current, defines, source
+from .backend import OpenGLBackend, check_int32
+from .gl import DEVICE_DTYPE, ID_STRIDE, LOOP_BUDGET, LOOP_CAPPED, SCHEMES, current, defines, source
 
 TEX_DTYPE = {"f": "f4", "i32": "i4", "i64": "i4"}
 PROGRAMS = {  # name: (shader, extra #defines)
@@ -80,12 +80,6 @@ def from_texels(img: np.ndarray, M: int, T: int, W: int, H: int, cols: int, rows
 
 class FragmentMode(OpenGLBackend):
     """FB1-FB5 and association as full-screen fragment passes over textures (OpenGL 3.3 core, float32)."""
-
-    def bind(self, spec: FilterSpec, state: ParticleSet) -> None:
-        super().bind(spec, state)
-        self.ctx = context()
-        with self.ctx:
-            self._build(spec, state)
 
     def _limit(self, name: str) -> int:
         return int(self.ctx.info[name])
@@ -191,9 +185,6 @@ class FragmentMode(OpenGLBackend):
         pairs = self.planes[name[:-1]].pairs  # a plane: lm_cov1 (the camera's only)
         return pairs[int(name[-1])][0] if int(name[-1]) < len(pairs) else None
 
-    def device_nbytes(self, name: str, state: ParticleSet) -> int:
-        return int(np.prod(FIELDS[name].resolve(state.dims))) * 4
-
     @current
     def begin_step(self, inputs: StepInputs) -> None:
         self.dims["K"] = inputs.K
@@ -213,9 +204,7 @@ class FragmentMode(OpenGLBackend):
         a = np.asarray(array)
         if a.size == 0:
             return
-        if FIELDS[name].dtype == "i64" and (a.max() > np.iinfo(np.int32).max or a.min() < np.iinfo(np.int32).min):
-            raise RunError(f"opengl: field {name} holds values beyond int32 (landmark ids past 2^31); run FB1 and "
-                           "FB4 on another backend")
+        check_int32(name, a)
         p, shape, tiles = self._host_view(name)
         a = a.astype(DEVICE_DTYPE[FIELDS[name].dtype])
         if name == "assoc":
@@ -339,11 +328,6 @@ class FragmentMode(OpenGLBackend):
 
     # -- blocks --------------------------------------------------------------------------------------------------
 
-    @current
-    def run(self, block: str, inputs: StepInputs) -> dict[str, Any]:
-        return getattr(self, "_" + {"FB1": "predict", "association": "associate", "FB2": "propose",
-                                    "FB3": "estimate", "FB4": "initialize", "FB5": "resample"}[block])(inputs)
-
     def _rng(self, inp: StepInputs) -> dict[str, int]:
         return {"step": inp.step & 0xFFFFFFFF, "k0": self.key[0], "k1": self.key[1]}
 
@@ -412,9 +396,7 @@ class FragmentMode(OpenGLBackend):
         K = inp.K
         if K == 0:
             return {"map_drops": 0}
-        if self.spec.association == "ml" and inp.step * ID_STRIDE + K > np.iinfo(np.int32).max:
-            raise RunError(f"opengl: landmark ids of step {inp.step} pass 2^31 (int32 in GLSL); run FB4 on another "
-                           "backend for runs this long")
+        self._check_new_ids(inp)
         self._observations(inp)
         targets = self._map_targets()
         if self.spec.anchor_dim:
@@ -471,7 +453,3 @@ class FragmentMode(OpenGLBackend):
                 self._draw(key, [(name, i)], tiles=max(p.tiles, 1), textures={"t_src": pair[0]})
         self._draw("fill", [("log_weight", 0)], value=float(-np.log(M)))
         return {"neff": neff, "resampled": True}
-
-    @current
-    def finish(self) -> None:
-        self.ctx.finish()

@@ -10,14 +10,9 @@ uniform int K;
 uniform int id_base;
 
 #include "measure.glsl"
+#include "fragment/lm_out.glsl"
 
-layout(location = 0) out vec4 o_mean;
-layout(location = 1) out ivec4 o_id;
-layout(location = 2) out ivec4 o_exist;
-layout(location = 3) out vec4 o_cov0;
 #if LD == 3
-layout(location = 4) out vec4 o_cov1;
-layout(location = 5) out vec4 o_cov2;
 #define LOC_ANCHOR 6
 #define LOC_DESC 7
 #else
@@ -73,17 +68,7 @@ void main() {
         desc = DESC(kk);
 #endif
     }
-    o_id = ivec4(id, 0, 0, 0);
-    o_exist = ivec4(e, 0, 0, 0);
-#if LD == 3
-    o_mean = vec4(l.mu[0], l.mu[1], l.mu[2], 0.0);
-    o_cov0 = vec4(l.C[0], l.C[1], l.C[2], l.C[3]);
-    o_cov1 = vec4(l.C[4], l.C[5], l.C[6], l.C[7]);
-    o_cov2 = vec4(l.C[8], 0.0, 0.0, 0.0);
-#else
-    o_mean = vec4(l.mu[0], l.mu[1], 0.0, 0.0);
-    o_cov0 = vec4(l.C[0], l.C[1], l.C[2], l.C[3]);
-#endif
+    write_lm(l, id, e);
 #if LA > 0
     o_anchor = vec4(l.a[0], l.a[1], l.a[2], 0.0);
 #endif

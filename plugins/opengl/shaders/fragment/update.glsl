@@ -3,16 +3,9 @@
 // 0 is freed. Targets: lm_mean, the planes of lm_cov, lm_id, lm_exist.
 
 uniform int K;
-layout(location = 0) out vec4 o_mean;
-layout(location = 1) out ivec4 o_id;
-layout(location = 2) out ivec4 o_exist;
-layout(location = 3) out vec4 o_cov0;
-#if LD == 3
-layout(location = 4) out vec4 o_cov1;
-layout(location = 5) out vec4 o_cov2;
-#endif
 
 #include "estimate.glsl"
+#include "fragment/lm_out.glsl"
 
 void main() {
     if (!locate()) discard;
@@ -30,15 +23,5 @@ void main() {
         e = settle_exist(e, hit, seen, !hit && !seen && meas_sees(x, y, th, l));
         if (e < 0) { id = FREE; e = 0; }
     }
-    o_id = ivec4(id, 0, 0, 0);
-    o_exist = ivec4(e, 0, 0, 0);
-#if LD == 3
-    o_mean = vec4(l.mu[0], l.mu[1], l.mu[2], 0.0);
-    o_cov0 = vec4(l.C[0], l.C[1], l.C[2], l.C[3]);
-    o_cov1 = vec4(l.C[4], l.C[5], l.C[6], l.C[7]);
-    o_cov2 = vec4(l.C[8], 0.0, 0.0, 0.0);
-#else
-    o_mean = vec4(l.mu[0], l.mu[1], 0.0, 0.0);
-    o_cov0 = vec4(l.C[0], l.C[1], l.C[2], l.C[3]);
-#endif
+    write_lm(l, id, e);
 }
