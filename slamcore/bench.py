@@ -44,6 +44,12 @@ class BenchCell:
     launches_per_step: float = 0.0
     wall_ms: float = 0.0  # median over repeats of the steps' summed wall time (the scheduler's step_wall_s)
     device_ms: float | None = None  # the same of the device backends' own kernel time, where they report it
+    sync: str = "block"  # backends.sync of the runs
+
+    @property
+    def time_ms(self) -> float:
+        """The figure CPP and speedups use: the blocks' total when each was finished (block), else the wall."""
+        return self.block_ms["total"] if self.sync == "block" else self.wall_ms
 
 
 def cpu_clock_hz() -> tuple[float, str]:
@@ -138,7 +144,7 @@ def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: 
                 name, m, n_steps, {k: float(np.median(v)) for k, v in per_rep.items()},
                 steady_bytes(res.scheduler.stats, n_steps), res.extras.get("observations", 0) / n_steps,
                 float(occupied.mean()), launches / n_steps, float(np.median(wall)),
-                float(np.median(device)) if device else None,
+                float(np.median(device)) if device else None, sync,
             ))
     return cells
 
@@ -154,8 +160,8 @@ def steady_bytes(stats, n_steps: int) -> float:
 
 def records(cells: list[BenchCell]) -> list[dict]:
     """The JSON records: {"backend", "particles", "steps", "block", "median_ms", "bytes_per_step",
-    "launches_per_step", "clock_hz"} (blocks "total", "wall" and, where reported, "device" included; clock_hz is
-    the CPU's, for CPP)."""
+    "launches_per_step", "clock_hz", "sync"} (blocks "total", "wall" and, where reported, "device" included;
+    clock_hz is the CPU's, for CPP; sync is backends.sync)."""
     hz, _ = cpu_clock_hz()
     out = []
     for c in cells:
@@ -163,7 +169,7 @@ def records(cells: list[BenchCell]) -> list[dict]:
         for block, v in ms.items():
             out.append({"backend": c.backend, "particles": c.particles, "steps": c.steps, "block": block,
                         "median_ms": v, "bytes_per_step": c.transfer_bytes_per_step,
-                        "launches_per_step": c.launches_per_step, "clock_hz": hz})
+                        "launches_per_step": c.launches_per_step, "clock_hz": hz, "sync": c.sync})
     return out
 
 
@@ -190,11 +196,11 @@ def format_table(cells: list[BenchCell], repeats: int, baseline: str | None = No
             f"{1e3 * (c.wall_ms - c.device_ms) / c.steps:{width}.1f}" if c.device_ms is not None else " " * width
             for c in cells))
     lines.append("CPP".ljust(12) + "".join(
-        f"{hz * c.block_ms['total'] * 1e-3 / c.steps / c.particles:{width}.0f}" for c in cells))
-    base = {c.particles: c.block_ms["total"] for c in cells if c.backend == baseline}
+        f"{hz * c.time_ms * 1e-3 / c.steps / c.particles:{width}.0f}" for c in cells))
+    base = {c.particles: c.time_ms for c in cells if c.backend == baseline}
     if base:
         lines.append(f"x {baseline}".ljust(12) + "".join(
-            (f"{base[c.particles] / c.block_ms['total']:{width}.2f}" if c.particles in base else " " * width)
+            (f"{base[c.particles] / c.time_ms:{width}.2f}" if c.particles in base else " " * width)
             for c in cells))
     lines.append("bytes/step".ljust(12) + "".join(f"{c.transfer_bytes_per_step:{width}.0f}" for c in cells))
     lines.append("launch/step".ljust(12) + "".join(f"{c.launches_per_step:{width}.1f}" for c in cells))
@@ -204,7 +210,9 @@ def format_table(cells: list[BenchCell], repeats: int, baseline: str | None = No
     if timed:
         lines.append("device: the kernels' own time (profiling events); host/step: wall - device a step, the time the "
                      "device waits on the host")
-    lines.append(f"CPP = f * t_step / M, cycles per particle per step, f = {hz / 1e9:.2f} GHz ({clock_src})")
+    t = "Total" if all(c.sync == "block" for c in cells) else "wall (backends.sync: step)"
+    lines.append(f"CPP = f * t_step / M (t: {t}), cycles per particle per step, f = {hz / 1e9:.2f} GHz "
+                 f"({clock_src})")
     if base:
         lines.append(f"x {baseline}: speedup over {baseline} at the same particle count (> 1: faster)")
     lines.append(f"machine: {machine_description()}")

@@ -50,6 +50,8 @@ def plot_bench(path: str | Path, records: list[dict], baseline: str) -> None:
     (Fig. 2), each block's time (Fig. 3), each backend's speedup over `baseline` at the counts both ran (Fig. 4) and
     cycles per particle per step, CPP = f t_step / M with f the CPU clock of the records (Fig. 5), on log axes."""
     backends = list(dict.fromkeys(r["backend"] for r in records))
+    # a step's time: the blocks' total when each was finished on its own, the wall time under backends.sync: step
+    total = "wall" if any(r.get("sync") == "step" for r in records) else "total"
 
     def series(backend: str, block: str) -> tuple[np.ndarray, np.ndarray]:
         rows = sorted((r["particles"], r["median_ms"] / r["steps"]) for r in records
@@ -60,15 +62,15 @@ def plot_bench(path: str | Path, records: list[dict], baseline: str) -> None:
     grid = fig.add_gridspec(2, 6)
     ax = fig.add_subplot(grid[0, :2])
     for b in backends:
-        ax.loglog(*series(b, "total"), "o-", label=b)
+        ax.loglog(*series(b, total), "o-", label=b)
     ax.set(xlabel="particles", ylabel="ms a step", title="Total time a step (Fig. 2)")
     ax.legend()
     ax = fig.add_subplot(grid[0, 2:4])
-    base_m, base_t = series(baseline, "total")
+    base_m, base_t = series(baseline, total)
     for b in backends:
         if b == baseline:
             continue
-        m, t = series(b, "total")
+        m, t = series(b, total)
         common = np.intersect1d(m, base_m)
         ax.semilogx(common, [base_t[base_m == c][0] / t[m == c][0] for c in common], "o-", label=b)
     ax.axhline(1.0, color="grey", lw=0.8)
@@ -76,7 +78,7 @@ def plot_bench(path: str | Path, records: list[dict], baseline: str) -> None:
     ax.legend()
     ax = fig.add_subplot(grid[0, 4:])
     for b in backends:
-        m, t = series(b, "total")
+        m, t = series(b, total)
         hz = next((r.get("clock_hz") for r in records if r["backend"] == b and r.get("clock_hz")), None)
         if hz is None:
             from slamcore.bench import cpu_clock_hz
