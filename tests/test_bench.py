@@ -20,7 +20,8 @@ def test_bench_prints_table1_and_writes_records(cli, tmp_path):
         assert row in rows, row
     records = json.loads(out.read_text())
     assert {tuple(sorted(rec)) for rec in records} == {
-        ("backend", "block", "bytes_per_step", "clock_hz", "launches_per_step", "median_ms", "particles", "steps")}
+        ("backend", "block", "bytes_per_step", "clock_hz", "launches_per_step", "median_ms", "particles", "steps",
+         "sync")}
     for m in (16, 32):
         cell = {rec["block"]: rec["median_ms"] for rec in records if rec["particles"] == m}
         assert set(cell) >= {"FB1", "association", "FB2", "FB3", "FB4", "FB5", "total"}
