@@ -57,7 +57,6 @@ class Planes:
     tiles: int
     entries: int
     kind: str  # moderngl dtype
-    size: tuple[int, int]
     pairs: list[list[Any]] = field(default_factory=list)
 
     def comps(self, p: int) -> int:
@@ -109,6 +108,7 @@ class FragmentMode(OpenGLBackend):
         self.key = seed_key(spec.seed)
         self.dims = dict(state.dims)
         self.planes: dict[str, Planes] = {}
+        self.fbos: dict[tuple, Any] = {}
         for name in [*PERSISTENT, "ancestor"]:
             shape = FIELDS[name].resolve(self.dims)
             tiles = shape[1] if FIELDS[name].shape[1:2] == ("L",) else 1
@@ -139,7 +139,6 @@ class FragmentMode(OpenGLBackend):
             for unit, u in enumerate(samplers):
                 prog[u].value = unit
             self.programs[key] = (prog, samplers, self.ctx.vertex_array(prog, []))
-        self.fbos: dict[tuple, Any] = {}
         self.data: dict[str, Any] = {}
         self.scratch: dict[str, Any] = {}
         self.chains: dict[str, list] = {}
@@ -161,7 +160,10 @@ class FragmentMode(OpenGLBackend):
         return min(tiles, self.TXG), -(-tiles // self.TXG)
 
     def _alloc(self, name: str, tiles: int, entries: int, kind: str) -> None:
-        if name in self.planes:
+        if name in self.planes:  # assoc, grown: its old textures go, and the framebuffers that draw to them
+            old = {t.glo for pair in self.planes[name].pairs for t in pair}
+            for key in [k for k in self.fbos if old & set(k)]:
+                self.fbos.pop(key).release()
             for pair in self.planes[name].pairs:
                 for t in pair:
                     t.release()
@@ -171,7 +173,7 @@ class FragmentMode(OpenGLBackend):
                            f"{self.max_size} x {self.max_size} texture holds; lower filter.particles or "
                            "filter.map_capacity")
         size = (cols * self.W, rows * self.H)
-        p = Planes(tiles, entries, kind, size)
+        p = Planes(tiles, entries, kind)
         p.pairs = [[self._texture(size, p.comps(i), kind) for _ in range(2)] for i in range(-(-entries // 4))]
         self.planes[name] = p
 
@@ -260,10 +262,11 @@ class FragmentMode(OpenGLBackend):
 
     # -- passes --------------------------------------------------------------------------------------------------
 
-    def _draw(self, key: str, targets: list, tiles: int = 1, size: tuple[int, int] | None = None,
-              textures: dict[str, Any] | None = None, **uniforms) -> None:
+    def _draw(self, key: str, targets: list, tiles: int = 1, textures: dict[str, Any] | None = None,
+              **uniforms) -> None:
         """One full-screen pass of program `key` into `targets`: (field, plane) pairs, whose textures swap after,
-        or scratch textures. Samplers read the fields' front textures unless `textures` names another."""
+        or scratch textures. Samplers read the fields' front textures and the step inputs' data textures unless
+        `textures` names another."""
         prog, samplers, vao = self.programs[key]
         out = [self.planes[t[0]].pairs[t[1]][1] if isinstance(t, tuple) else t for t in targets]
         ids = tuple(t.glo for t in out)
@@ -279,7 +282,7 @@ class FragmentMode(OpenGLBackend):
             if k in prog:
                 prog[k].value = v
         fbo.use()
-        fbo.viewport = (0, 0, *(size or out[0].size))
+        fbo.viewport = (0, 0, *out[0].size)
         vao.render(self.mgl.TRIANGLES, vertices=3)
         self.launches += 1
         for t in targets:
@@ -340,14 +343,11 @@ class FragmentMode(OpenGLBackend):
         self._data("t_desc", desc, "f4")
         self.sent = inp.step
 
-    def _inputs(self) -> dict[str, Any]:
-        return dict(self.data)
-
     def _predict(self, inp: StepInputs) -> dict:
         terms = reading_terms(self.spec.motion, inp.controls)
         for name, t in zip(("t_u", "t_sd", "t_d0", "t_jac"), terms, strict=True):
             self._data(name, t, "f4")
-        self._draw("FB1", [("pose", 0), ("pose_pred", 0), *self._all("pose_cov")], textures=self._inputs(),
+        self._draw("FB1", [("pose", 0), ("pose_pred", 0), *self._all("pose_cov")],
                    n=len(terms[0]), **self._rng(inp))
         return {}
 
@@ -359,11 +359,11 @@ class FragmentMode(OpenGLBackend):
         L, tiles = self.spec.capacity, -(-K // 4)
         if self.spec.association == "ml":
             for k0, k1 in self._chunks("association", K, L * (self.slot_cost + 1), K + L // 32 + 1, group=4):
-                self._draw("association", [("assoc", 0)], tiles=tiles, textures=self._inputs(), K=K, k_begin=k0,
+                self._draw("association", [("assoc", 0)], tiles=tiles, K=K, k_begin=k0,
                            k_end=k1)
         else:
             self._chunks("association", 4, L + self.slot_cost)
-            self._draw("association", [("assoc", 0)], tiles=tiles, textures=self._inputs(), K=K)
+            self._draw("association", [("assoc", 0)], tiles=tiles, K=K)
         return {}
 
     def _propose(self, inp: StepInputs) -> dict:
@@ -371,7 +371,7 @@ class FragmentMode(OpenGLBackend):
             return {}
         self._observations(inp)
         self._chunks("FB2", 1, inp.K * (self.slot_cost + 12))
-        self._draw("FB2", [("pose", 0)], textures=self._inputs(), K=inp.K, **self._rng(inp))
+        self._draw("FB2", [("pose", 0)], K=inp.K, **self._rng(inp))
         return {}
 
     def _map_targets(self) -> list[tuple[str, int]]:
@@ -381,15 +381,15 @@ class FragmentMode(OpenGLBackend):
         """The count pass after a map pass (lm_count, and the block's report reduced to one texel)."""
         grid = (self.W, self.H)
         report = self._scratch("report", grid, 4, "i4")
-        self._draw(key, [("lm_count", 0), report], textures=self._inputs(), K=inp.K)
+        self._draw(key, [("lm_count", 0), report], K=inp.K)
         return self._read_top(self._reduce("isum", report, grid, 4, "i4"), np.int32)
 
     def _estimate(self, inp: StepInputs) -> dict:
         self._observations(inp)
         K, D = inp.K, self.spec.dim
         for k0, k1 in self._chunks("FB3", K, 2 * self.slot_cost + 4 * D**3 + 8):
-            self._draw("weight", [("log_weight", 0)], textures=self._inputs(), k_begin=k0, k_end=k1)
-        self._draw("update", self._map_targets(), tiles=self.spec.capacity, textures=self._inputs(), K=K)
+            self._draw("weight", [("log_weight", 0)], k_begin=k0, k_end=k1)
+        self._draw("update", self._map_targets(), tiles=self.spec.capacity, K=K)
         return {"removed": int(self._report("count3", inp)[0])}
 
     def _initialize(self, inp: StepInputs) -> dict:
@@ -403,7 +403,7 @@ class FragmentMode(OpenGLBackend):
             targets.append(("lm_anchor", 0))
         if self.spec.desc_dim:
             targets.append(("lm_desc", 0))
-        self._draw("initialize", targets, tiles=self.spec.capacity, textures=self._inputs(), K=K,
+        self._draw("initialize", targets, tiles=self.spec.capacity, K=K,
                    id_base=int(inp.step * ID_STRIDE))
         drops, first = (int(v) for v in self._report("count4", inp)[:2])
         if drops and self.spec.map_full == "error":
