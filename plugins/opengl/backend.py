@@ -79,6 +79,17 @@ class OpenGLBackend(Backend):
                                     "FB3": "estimate", "FB4": "initialize", "FB5": "resample"}[block])(inputs)
 
     @current
+    def upload(self, name: str, array: np.ndarray) -> None:
+        a = np.asarray(array)
+        if a.size:
+            check_int32(name, a)
+            self._upload(name, a)
+
+    def _upload(self, name: str, a: np.ndarray) -> None:
+        """Write a non-empty host array (ids checked to fit int32) to the mode's device copy of field `name`."""
+        raise NotImplementedError
+
+    @current
     def finish(self) -> None:
         self.ctx.finish()
 

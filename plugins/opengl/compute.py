@@ -31,7 +31,7 @@ from slamcore import (
 from slamcore.models import wrap_angle
 from slamcore.rng import seed_key
 
-from .backend import OpenGLBackend, check_int32
+from .backend import OpenGLBackend
 from .gl import (
     DEVICE_DTYPE,
     ID_STRIDE,
@@ -107,12 +107,7 @@ class ComputeMode(OpenGLBackend):
         if self.buf["assoc"].size < need:
             self.buf["assoc"].orphan(need)
 
-    @current
-    def upload(self, name: str, array: np.ndarray) -> None:
-        a = np.asarray(array)
-        if a.size == 0:
-            return
-        check_int32(name, a)
+    def _upload(self, name: str, a: np.ndarray) -> None:
         self.buf[name].write(to_particle_fastest(a, DEVICE_DTYPE[FIELDS[name].dtype]).tobytes())
 
     @current
