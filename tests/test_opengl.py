@@ -4,7 +4,6 @@ the rest on OpenCL) and every single-block swap both ways in lockstep with the r
 particles, and whole runs."""
 
 import os
-from pathlib import Path
 
 import pytest
 
@@ -39,14 +38,18 @@ def test_conformance_of_the_fragment_pipeline(particles, options):
 
 
 def test_the_fragment_shaders_are_glsl_330():
-    """Mode fragment needs only OpenGL 3.3 core: every shader it compiles says #version 330 core, so the compiler
-    refuses any later feature (compute shaders, storage buffers, umulExtended, doubles)."""
+    """Mode fragment needs only OpenGL 3.3 core: every shader it compiles says #version 330 core (and nothing
+    later), so the compiler refuses any later feature (compute shaders, storage buffers, umulExtended, doubles)."""
     from plugins.opengl.fragment import PROGRAMS
-    from plugins.opengl.gl import SHADERS
+    from slamcore.conformance import make_cases
 
-    assert all("#version" not in (SHADERS / "fragment" / f).read_text() for f, _ in PROGRAMS.values())
-    text = (Path(__file__).parents[1] / "plugins/opengl/fragment.py").read_text()
-    assert text.count('"#version 330 core\\n"') == 2
+    for case in make_cases()[::5]:
+        b = OpenGLBackend({"mode": "fragment"})
+        b.bind(case.spec, case.before.copy())
+        assert set(b.sources) == set(PROGRAMS)
+        for text in b.sources.values():
+            assert [line for line in text.splitlines() if line.lstrip().startswith("#version")] == ["#version 330 core"]
+        b.close()
 
 
 GL_BLOCKS = list(BLOCK_NAMES)

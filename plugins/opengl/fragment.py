@@ -32,7 +32,7 @@ from slamcore import (
 )
 from slamcore.rng import seed_key
 
-from .backend import OpenGLBackend, check_int32
+from .backend import OpenGLBackend
 from .gl import DEVICE_DTYPE, ID_STRIDE, LOOP_BUDGET, LOOP_CAPPED, SCHEMES, current, defines, source
 
 TEX_DTYPE = {"f": "f4", "i32": "i4", "i64": "i4"}
@@ -124,8 +124,10 @@ class FragmentMode(OpenGLBackend):
         vert = "#version 330 core\n" + source("fragment/quad.vert")
         units = self._limit("GL_MAX_TEXTURE_IMAGE_UNITS")
         self.programs: dict[str, Any] = {}
+        self.sources: dict[str, str] = {}  # each program's fragment shader as compiled
         for key, (name, extra) in PROGRAMS.items():
             text = head + "".join(f"#define {k} {v}\n" for k, v in extra.items()) + source("fragment/" + name)
+            self.sources[key] = text
             try:
                 prog = self.ctx.program(vertex_shader=vert, fragment_shader=text)
             except moderngl.Error as exc:  # a driver that takes less than GLSL 3.30 says so here
@@ -201,12 +203,7 @@ class FragmentMode(OpenGLBackend):
         tiles = -(-shape[1] // 4) if name == "assoc" else p.tiles
         return p, shape, tiles
 
-    @current
-    def upload(self, name: str, array: np.ndarray) -> None:
-        a = np.asarray(array)
-        if a.size == 0:
-            return
-        check_int32(name, a)
+    def _upload(self, name: str, a: np.ndarray) -> None:
         p, shape, tiles = self._host_view(name)
         a = a.astype(DEVICE_DTYPE[FIELDS[name].dtype])
         if name == "assoc":
