@@ -68,12 +68,16 @@ def test_bench_names_a_backend_mode(cli):
     assert r.returncode == 0 and "opengl-fragment 16" in r.stdout, r.stderr
 
 
-def test_step_sync_reports_the_device_time_and_the_hosts_share(cli):
+def test_step_sync_reports_the_device_time_and_the_hosts_share(cli, tmp_path):
     """With backends.sync: step, OpenCL's profiling events give each block's kernel time: never more than the
     step's wall time, and their difference is the host's share a step."""
     pytest.importorskip("pyopencl")
-    r = cli("bench", "--backends", "opencl", "--particles", "64", "--steps", "5", "--repeats", "1", "--sync", "step")
+    out = tmp_path / "bench.json"
+    r = cli("bench", "--backends", "opencl", "--particles", "64", "--steps", "5", "--repeats", "1", "--sync", "step",
+            "--json", str(out))
     assert r.returncode == 0, r.stderr
+    ms = {rec["block"]: rec["median_ms"] for rec in json.loads(out.read_text())}
+    assert 0 < ms["device"] < ms["wall"]
     rows = {line.split()[0]: line.split() for line in r.stdout.splitlines() if line.strip()}
-    wall, device, host = float(rows["wall"][2]), float(rows["device"][2]), float(rows["host/step"][2])
-    assert 0 < device < wall and abs(host - 1e3 * (wall - device) / 5) < 1.0  # printed to 0.01 ms
+    host_us = 1e3 * (ms["wall"] - ms["device"]) / 5
+    assert abs(float(rows["host/step"][2]) - host_us) <= 0.05 + 1e-9  # the table prints it to 0.1 us
