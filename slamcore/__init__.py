@@ -7,6 +7,7 @@ from slamcore import rng
 from slamcore.backend import (
     Availability,
     Backend,
+    BackendOptions,
     Deferred,
     FilterSpec,
     first_ids,
@@ -28,8 +29,8 @@ __version__ = "0.1.0"
 
 __all__ = [
     "BLOCKS", "BLOCK_NAMES", "FIELDS", "FREE", "IGNORED", "NEW", "PERSISTENT", "PIPELINE", "SCHEMA",
-    "Availability", "Backend", "Block", "ConfigError", "Deferred", "FilterSpec", "ParticleSet", "RunError",
-    "SlamcoreError",
+    "Availability", "Backend", "BackendOptions", "Block", "ConfigError", "Deferred", "FilterSpec", "ParticleSet",
+    "RunError", "SlamcoreError",
     "StepInputs", "first_ids", "from_particle_fastest", "hookimpl", "map_full_error", "model_constants",
     "observation_arrays", "reading_terms", "resolve", "rng", "to_particle_fastest", "weighted_mean_pose",
 ]

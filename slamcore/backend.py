@@ -7,14 +7,16 @@ themselves, so moving a field to it is free.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, ValidationError
 
 from slamcore.blocks import StepInputs
-from slamcore.errors import RunError
+from slamcore.config import describe_validation_error
+from slamcore.errors import ConfigError, RunError
 from slamcore.models import MeasurementModel, MotionModel
 from slamcore.state import ParticleSet
 
@@ -171,6 +173,13 @@ def map_full_error(step: int, particle: int, capacity: int) -> RunError:
                     "drop_least_seen")
 
 
+class BackendOptions(BaseModel):
+    """Base of a backend's options (`backends.options.NAME`). A backend with options subclasses it and names the
+    subclass as its `Options`; a key its model does not declare is refused."""
+
+    model_config = ConfigDict(extra="forbid")
+
+
 class Backend:
     """Base class of backends. Subclasses set `name` and `blocks`, and implement the methods below."""
 
@@ -178,9 +187,10 @@ class Backend:
     blocks: ClassVar[frozenset[str]] = frozenset()
     host_resident: ClassVar[bool] = False
     description: ClassVar[str] = ""
+    Options: ClassVar[type[BackendOptions]] = BackendOptions
 
-    def __init__(self, options: dict[str, Any] | None = None):
-        self.options = dict(options or {})
+    def __init__(self, options: Mapping[str, Any] | BackendOptions | None = None):
+        self.options = self.parse_options(options)
         # True when the scheduler finishes once a step (backends.sync: step), set before bind: a backend may then
         # queue blocks without waiting, fuse them, return Deferred outputs and decide on the device what would
         # otherwise need a read-back (FB5's resample or not); every download, upload and finish() still sees
@@ -188,6 +198,17 @@ class Backend:
         self.pipelined = False
         self.launches = 0  # kernels launched so far (device backends count them; the bench reports them a step)
         self.io_bytes = 0  # step inputs sent and small results read back since take_input_bytes last ran
+
+    @classmethod
+    def parse_options(cls, options: Mapping[str, Any] | BackendOptions | None) -> BackendOptions:
+        """`options` validated by `cls.Options`; a bad or unknown key is a ConfigError of one line naming it."""
+        if isinstance(options, cls.Options):
+            return options
+        try:
+            return cls.Options.model_validate(dict(options or {}))
+        except ValidationError as exc:
+            raise ConfigError(f"config: {describe_validation_error(exc, f'backends.options.{cls.name}.', cls.Options)}"
+                              ) from None
 
     @classmethod
     def availability(cls) -> Availability:

@@ -77,7 +77,8 @@ def cmd_plugins(args) -> int:
                         "reason": p.reason, "builtin": p.name in DEFAULT_PLUGINS, "backends": [
                             {"name": b, "blocks": sorted(reg.backends[b].blocks),
                              "available": reg.backends[b].availability().ok,
-                             "reason": reg.backends[b].availability().reason} for b in p.backends],
+                             "reason": reg.backends[b].availability().reason,
+                             "options": list(reg.backends[b].Options.model_fields)} for b in p.backends],
                         "sources": p.sources, "sensors": p.sensors, "extractors": p.extractors})
         print(json.dumps(out, indent=2))
         return EXIT_OK
@@ -90,7 +91,8 @@ def cmd_plugins(args) -> int:
             avail = cls.availability()
             order = [blk for blk in ("FB1", "association", "FB2", "FB3", "FB4", "FB5") if blk in cls.blocks]
             where = "available" if avail.ok else "unavailable"
-            print(f"  backend {b}: blocks {', '.join(order)}; {where}: {avail.reason}")
+            options = f"; options: {', '.join(cls.Options.model_fields)}" if cls.Options.model_fields else ""
+            print(f"  backend {b}: blocks {', '.join(order)}; {where}: {avail.reason}{options}")
         for s in p.sources:
             print(f"  source {s}")
         for s in p.sensors:

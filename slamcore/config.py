@@ -157,7 +157,7 @@ def describe_validation_error(exc: ValidationError, prefix: str = "", root: type
         allowed = list(root.model_fields)
     key = prefix + key
     if err["type"] == "extra_forbidden":
-        return f"unknown key '{key}' (allowed here: {', '.join(allowed)})"
+        return f"unknown key '{key}' (allowed here: {', '.join(allowed) or 'none'})"
     return f"{key}: {err['msg']} (got {err.get('input')!r})"
 
 
@@ -237,8 +237,9 @@ with the values below; `configs/sim.yaml` spells out the common ones. `--set key
 (the value is read as YAML: `--set measurement.offset=[0.3,0,0]`). An unknown key, a wrong type or value, an
 unknown backend or block stops the run with one line naming the key, the bad value and what is allowed (exit 2).
 
-`backends.options.NAME` is passed to backend NAME as its options (a mapping). `source.*` other than `kind` are
-the options of the chosen source; the built-in simulator's are listed last.
+`backends.options.NAME` holds the options of backend NAME, validated by that backend's options model (the
+built-in backends' are listed below; an unknown key or backend is refused like any other). `source.*` other than
+`kind` are the options of the chosen source.
 
 This page is generated from the pydantic models (`python -m slamcore.config > docs/configuration.md`);
 a test fails when it is out of date.
@@ -292,6 +293,11 @@ def reference_markdown() -> str:
     for info in registry.plugins:
         if info.name not in DEFAULT_PLUGINS:
             continue
+        for name in info.backends:
+            cls = registry.backends[name]
+            if cls.Options.model_fields:
+                parts += [f"## `backends.options.{name}`", cls.description[:1].upper() + cls.description[1:] + ".",
+                          table(_rows(cls.Options, f"backends.options.{name}."))]
         for kind in info.sources:
             cls = registry.sources[kind]
             doc = (sys.modules[cls.__module__].__doc__ or "").strip().split("\n\n")[0].replace("\n", " ")

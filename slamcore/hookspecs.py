@@ -20,7 +20,8 @@ def register_backends(register: Callable[[type], None]) -> None:
     """Register compute backends: call `register(cls)` with each `slamcore.Backend` subclass the plugin provides.
 
     The class is registered under `cls.name`; its `blocks` say which of FB1..FB5 and association it runs, and
-    `cls.availability()` whether it can run on this machine. Two plugins registering one name is an error.
+    `cls.availability()` whether it can run on this machine, and `cls.Options` (a `slamcore.BackendOptions`
+    subclass) which keys `backends.options.<name>` may hold. Two plugins registering one name is an error.
     """
 
 

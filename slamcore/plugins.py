@@ -18,7 +18,7 @@ from slamcore.errors import ConfigError
 ENTRY_POINT_GROUP = "slamcore"
 #: The plugins that ship with slamcore (listed in its own pyproject.toml under the same group).
 DEFAULT_PLUGINS = ("numpy", "sim", "sim_camera", "mcap", "utias", "victoria_park", "kitti", "carmen", "camera", "laser",
-                   "laser_trees", "laser_poles", "laser_corners", "opencl", "opengl")
+                   "laser_trees", "laser_poles", "laser_corners", "opencl", "opengl", "cpu_mp")
 
 
 @dataclass

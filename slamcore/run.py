@@ -41,6 +41,12 @@ def build_spec(cfg: RunConfig) -> FilterSpec:
 
 def build_backends(cfg: RunConfig, registry: Registry) -> dict[str, Backend]:
     """One backend instance per backend name, assigned to every block; refuses unknown or unavailable ones."""
+    for name, section in cfg.backends.options.items():  # options for a backend this run leaves unused count too
+        try:
+            cls = registry.backend(name)
+        except ConfigError as exc:
+            raise ConfigError(f"backends.options.{name}: {exc}") from None
+        cls.parse_options(section)
     instances: dict[str, Backend] = {}
     assignment: dict[str, Backend] = {}
     for block in BLOCK_NAMES:

@@ -63,7 +63,8 @@ def test_bench_prints_each_columns_speedup_over_cpu_mp(cli):
 
 def test_bench_names_a_backend_mode(cli):
     r = cli("bench", "--backends", "opengl-vertex", "--particles", "16", "--steps", "3", "--repeats", "1")
-    assert r.returncode == 2 and "unknown mode 'vertex'" in r.stderr and "Traceback" not in r.stderr
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "backends.options.opengl.mode: Input should be 'compute' or 'fragment'" in r.stderr
     r = cli("bench", "--backends", "opengl-fragment", "--particles", "16", "--steps", "3", "--repeats", "1")
     assert r.returncode == 0 and "opengl-fragment 16" in r.stdout, r.stderr
 

@@ -1,11 +1,10 @@
 """The conformance suite passes for the reference against itself and fails, naming the block, for a broken one."""
 
-import os
 
 import numpy as np
 import pytest
 
-from slamcore.conformance import assert_conforms, run_suite
+from slamcore.conformance import assert_conforms, make_cases, run_suite
 from slamcore.reference import estimate
 from slamcore.reference.backend import NumpyBackend
 
@@ -51,13 +50,20 @@ def test_conformance_takes_backend_options(cli):
     r = cli("conformance", "cpu_mp", "--option", "workers=3")
     assert r.returncode == 0 and "'cpu_mp', workers=3" in r.stdout and "FAIL" not in r.stdout, r.stdout + r.stderr
     r = cli("conformance", "cpu_mp", "--option", "workrs=3")
-    assert r.returncode == 2 and "unknown option workrs" in r.stderr and "Traceback" not in r.stderr
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert r.stderr.strip() == ("slamcore: error: config: unknown key 'backends.options.cpu_mp.workrs' "
+                                "(allowed here: workers)")
 
 
-def test_a_backend_that_refuses_every_case_does_not_pass(cli):
-    r = cli("conformance", "opengl", "--option", "mode=vertex")
-    if "cannot run here" in r.stderr:
-        if os.environ.get("CI"):
-            pytest.fail(r.stderr)
-        pytest.skip(r.stderr)
-    assert r.returncode == 1 and "refused" in r.stdout and " pass " not in r.stdout, r.stdout
+class RefusesAll(NumpyBackend):
+    """A backend with no code for any block of any model."""
+
+    name = "refuses_all"
+
+    def refuses(self, block, spec):
+        return "no kernels"
+
+
+def test_a_backend_that_refuses_every_case_does_not_pass():
+    results = run_suite(RefusesAll, cases=make_cases(0, particles=16))
+    assert results and all(not r.passed and r.cases == 0 and r.refused for r in results)

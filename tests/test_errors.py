@@ -12,6 +12,14 @@ CASES = [
     ("unknown_source.yaml", "source:\n  kind: nowhere\n", "unknown source 'nowhere'"),
     ("bad_source_option.yaml", "source:\n  stpes: 3\n", "unknown key 'source.stpes'"),
     ("not_a_mapping.yaml", "- 1\n- 2\n", "top level must be a mapping"),
+    ("options_of_no_backend.yaml", "backends:\n  options:\n    opencll: {work_group: 32}\n",
+     "backends.options.opencll: unknown backend 'opencll'"),
+    ("unknown_backend_option.yaml", "backends:\n  options:\n    opencl: {work_grop: 32}\n",
+     "unknown key 'backends.options.opencl.work_grop' (allowed here: platform, device, work_group, fuse)"),
+    ("bad_backend_option.yaml", "backends:\n  options:\n    opencl: {fuse: maybe}\n",
+     "backends.options.opencl.fuse: Input should be a valid boolean"),
+    ("options_for_no_options.yaml", "backends:\n  options:\n    numpy: {threads: 2}\n",
+     "unknown key 'backends.options.numpy.threads' (allowed here: none)"),
 ]
 
 

@@ -87,10 +87,13 @@ def test_the_camera_model_on_opengl_matches_the_reference_step_by_step(config, m
 def test_an_unknown_mode_or_option_is_one_line(cli):
     r = cli("run", "configs/sim.yaml", "--set", "backends.FB4=opengl", "--set", "backends.options.opengl.mode=vertex",
             "--set", "source.steps=3")
-    assert r.returncode == 2 and "unknown mode 'vertex' (known: compute, fragment)" in r.stderr
-    assert "Traceback" not in r.stderr
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "backends.options.opengl.mode: Input should be 'compute' or 'fragment' (got 'vertex')" in r.stderr
     r = cli("conformance", "opengl", "--mode", "fragment", "--option", "max_texture_size=0")
-    assert r.returncode == 2 and "max_texture_size: 0 is not a texture size" in r.stderr and "Traceback" not in r.stderr
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "backends.options.opengl.max_texture_size: Input should be greater than or equal to 1 (got 0)" in r.stderr
+    r = cli("conformance", "opengl", "--mode", "fragment", "--option", "work_group=32")
+    assert r.returncode == 2 and "work_group has no meaning in mode fragment" in r.stderr
 
 
 FRAGMENT_MIXES = {

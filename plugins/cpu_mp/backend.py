@@ -8,7 +8,7 @@ scheme, and the workers gather their rows from anywhere in the set into the seco
 then swap). Random numbers are the reference's, by global particle index (`ParticleSet.first`), so a run matches
 numpy's to float64 rounding for any number of workers.
 
-Options (`backends.options.cpu_mp`): `workers` (default: the cores this process may use).
+Options (`backends.options.cpu_mp`): see `CpuMpOptions`.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from multiprocessing.connection import wait
 from typing import Any
 
 import numpy as np
+from pydantic import Field
 
 from plugins.cpu_mp import shared, worker
 from slamcore import (
@@ -31,7 +32,7 @@ from slamcore import (
     SCHEMA,
     Availability,
     Backend,
-    ConfigError,
+    BackendOptions,
     FilterSpec,
     ParticleSet,
     RunError,
@@ -44,6 +45,11 @@ from slamcore.reference import ancestors
 
 SUMMED = {"FB3": "removed", "FB4": "map_drops"}  # block outputs that add up over the shards
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+class CpuMpOptions(BackendOptions):
+    workers: int | None = Field(None, ge=1, strict=True, description="worker processes (default: the cores this "
+                                "process may use; never more than the particles)")
 
 
 def usable_cores() -> int:
@@ -132,6 +138,7 @@ class CpuMpBackend(Backend):
     name = "cpu_mp"
     blocks = frozenset(BLOCK_NAMES)
     description = "the reference's kernels on particle shards in worker processes over shared memory"
+    Options = CpuMpOptions
 
     @classmethod
     def availability(cls) -> Availability:
@@ -140,13 +147,7 @@ class CpuMpBackend(Backend):
     def bind(self, spec: FilterSpec, state: ParticleSet) -> None:
         super().bind(spec, state)
         self.close()
-        unknown = sorted(set(self.options) - {"workers"})
-        if unknown:
-            raise ConfigError(f"backends.options.cpu_mp: unknown option {', '.join(unknown)} (known: workers)")
-        n = self.options.get("workers")
-        n = usable_cores() if n is None else n
-        if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-            raise ConfigError(f"backends.options.cpu_mp.workers: {n!r} is not a number of workers (1 or more)")
+        n = self.options.workers or usable_cores()
         self.M = spec.particles
         n = min(n, self.M)
         self.bounds = np.linspace(0, self.M, n + 1).astype(int)

@@ -6,8 +6,7 @@ field only when a block on another backend needs it. Per step the host sends the
 readings' noise-free terms, the observations, their ids) and reads back a few counters (landmarks removed, map
 drops) and FB5's N_eff.
 
-Options (`backends.options.opencl`): `platform`, `device` (substrings of the names `slamcore plugins` prints;
-default: the first GPU, else the first device), `work_group` (work-items a group for the per-particle kernels).
+Options (`backends.options.opencl`): see `OpenCLOptions`.
 """
 
 from __future__ import annotations
@@ -16,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from pydantic import Field
 
 from plugins.opencl import device as cldevice
 from slamcore import (
@@ -25,6 +25,7 @@ from slamcore import (
     SCHEMA,
     Availability,
     Backend,
+    BackendOptions,
     Deferred,
     FilterSpec,
     ParticleSet,
@@ -61,12 +62,23 @@ def build_options(spec: FilterSpec) -> list[str]:
     return [f"-D{k}={lit(v)}" for k, v in model_constants(spec).items()]
 
 
+class OpenCLOptions(BackendOptions):
+    platform: str = Field("", description="a substring of the platform's name as `slamcore plugins` prints it "
+                          "(default: any)")
+    device: str = Field("", description="a substring of the device's name (default: the first GPU, else the first "
+                        "device)")
+    work_group: int = Field(64, ge=1, strict=True, description="work-items a group for the per-particle kernels")
+    fuse: bool = Field(True, description="under `backends.sync: step`, launch FB1-FB4 as one fused kernel "
+                       "(kernels/step.cl)")
+
+
 class OpenCLBackend(Backend):
     """FB1-FB5 and association as OpenCL kernels (float32), for every motion and measurement model."""
 
     name = "opencl"
     blocks = frozenset(BLOCK_NAMES)
     description = "OpenCL C kernels through pyopencl, float32, state resident on the device"
+    Options = OpenCLOptions
 
     @classmethod
     def availability(cls) -> Availability:
@@ -76,7 +88,7 @@ class OpenCLBackend(Backend):
         import pyopencl as cl
 
         super().bind(spec, state)
-        platform, dev = cldevice.choose(str(self.options.get("platform", "")), str(self.options.get("device", "")))
+        platform, dev = cldevice.choose(self.options.platform, self.options.device)
         self.device_name = f"{platform.name.strip()}: {dev.name.strip()}"
         key = (self.device_name, tuple(build_options(spec)))
         if key not in _PROGRAMS:
@@ -86,7 +98,7 @@ class OpenCLBackend(Backend):
             _PROGRAMS[key] = (ctx, queue, cl.Program(ctx, source).build(options=list(key[1])))
         self.ctx, self.queue, self.prg = _PROGRAMS[key]
         self.fused = None
-        if self.pipelined and self.options.get("fuse", True):
+        if self.pipelined and self.options.fuse:
             fkey = (*key, "fused")
             if fkey not in _PROGRAMS:
                 source = "\n".join((KERNELS / f).read_text() for f in (*SOURCES, "step.cl"))
@@ -95,7 +107,7 @@ class OpenCLBackend(Backend):
             self.fused = _PROGRAMS[fkey]
         self.k = {kn.function_name: kn for kn in self.prg.all_kernels()}
         self.M = spec.particles
-        self.wg = int(self.options.get("work_group", 64))
+        self.wg = self.options.work_group
         self.global_m = -(-self.M // self.wg) * self.wg
         self.key = seed_key(spec.seed)
         self.dims = dict(state.dims)

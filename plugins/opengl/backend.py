@@ -12,16 +12,44 @@ Both run every block (FB1-FB5, association) for both measurement models, with th
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
+from pydantic import Field
 
-from slamcore import FIELDS, Availability, Backend, FilterSpec, ParticleSet, RunError, StepInputs, hookimpl
+from slamcore import (
+    FIELDS,
+    Availability,
+    Backend,
+    BackendOptions,
+    ConfigError,
+    FilterSpec,
+    ParticleSet,
+    RunError,
+    StepInputs,
+    hookimpl,
+)
 
 from .gl import ID_STRIDE, context, current
 
 MODES = ("compute", "fragment")
 NEEDS = {"compute": 430, "fragment": 330}  # the OpenGL version each mode needs
+
+
+class OpenGLOptions(BackendOptions):
+    mode: Literal["compute", "fragment"] = Field("compute", description="compute shaders (OpenGL 4.3), or the "
+                                                 "paper's fragment pipeline on textures (OpenGL 3.3 core)")
+    work_group: int | None = Field(None, ge=1, strict=True, description="mode compute: invocations a work group "
+                                   "for the per-particle shaders (default: 64)")
+    max_texture_size: int | None = Field(None, ge=1, strict=True, description="mode fragment: the largest texture "
+                                         "side to use (default: the renderer's GL_MAX_TEXTURE_SIZE)")
+
+    def only_for(self, mode: str, keys: tuple[str, ...]) -> None:
+        """Refuse options set for the other mode (one line naming them)."""
+        other = sorted(self.model_fields_set - {"mode", *keys})
+        if other:
+            raise ConfigError(f"backends.options.opengl: {', '.join(other)} has no meaning in mode {mode} "
+                              f"(known: mode, {', '.join(keys)})")
 
 
 class OpenGLBackend(Backend):
@@ -31,13 +59,15 @@ class OpenGLBackend(Backend):
     name = "opengl"
     blocks = frozenset(["FB1", "association", "FB2", "FB3", "FB4", "FB5"])
     description = "GLSL through moderngl (EGL), float32: compute shaders, or the paper's fragment pipeline"
+    Options = OpenGLOptions
 
     def __new__(cls, options: dict[str, Any] | None = None):
         if cls is OpenGLBackend:
             from .compute import ComputeMode
             from .fragment import FragmentMode
 
-            cls = FragmentMode if (options or {}).get("mode") == "fragment" else ComputeMode
+            mode = options.mode if isinstance(options, BackendOptions) else (options or {}).get("mode")
+            cls = FragmentMode if mode == "fragment" else ComputeMode
         return super().__new__(cls)
 
     @classmethod
@@ -51,9 +81,7 @@ class OpenGLBackend(Backend):
                                   f"(modes: {', '.join(modes)})")
 
     def refuses(self, block: str, spec: FilterSpec) -> str | None:
-        mode = self.options.get("mode", "compute")
-        if mode not in MODES:
-            return f"unknown mode '{mode}' (known: {', '.join(MODES)})"
+        mode = self.options.mode
         version = context().version_code
         if version < NEEDS[mode]:
             return (f"mode {mode} needs OpenGL {NEEDS[mode] / 100:.1f}; this renderer has {version / 100:.1f} "

@@ -54,7 +54,8 @@ class ComputeMode(OpenGLBackend):
     """FB1-FB5 and association as OpenGL 4.3 compute shaders (float32), for every motion and measurement model."""
 
     def _build(self, spec: FilterSpec, state: ParticleSet) -> None:
-        self.wg = int(self.options.get("work_group", 64))
+        self.options.only_for("compute", ("work_group",))
+        self.wg = self.options.work_group or 64
         self.M = spec.particles
         self.groups = -(-self.M // self.wg)
         if self.groups > MAX_GROUPS:

@@ -87,14 +87,11 @@ class FragmentMode(OpenGLBackend):
         import moderngl
 
         self.mgl = moderngl
-        unknown = sorted(set(self.options) - {"mode", "max_texture_size"})
-        if unknown:
-            raise ConfigError(f"backends.options.opengl: {', '.join(unknown)} has no meaning in mode fragment "
-                              "(known: mode, max_texture_size)")
+        self.options.only_for("fragment", ("max_texture_size",))
         self.M = M = spec.particles
         S = self._limit("GL_MAX_TEXTURE_SIZE")
-        cap = self.options.get("max_texture_size", S)
-        if not isinstance(cap, int) or isinstance(cap, bool) or not 1 <= cap <= S:
+        cap = self.options.max_texture_size or S
+        if cap > S:
             raise ConfigError(f"backends.options.opengl.max_texture_size: {cap!r} is not a texture size from 1 to "
                               f"this renderer's {S}")
         self.max_size = S = cap
