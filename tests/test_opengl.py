@@ -154,8 +154,9 @@ def test_a_whole_simulator_run_on_opengl_beats_dead_reckoning(cli, tmp_path, mod
     assert s["backends"]["FB5"] == "opengl" and s["ate_rmse_m"] < 0.25 * s["dead_reckoning_ate_rmse_m"]
 
 
-@pytest.mark.parametrize("backend", ["opengl", "opencl"])
-def test_the_device_estimate_is_the_weighted_mean_of_the_device_particles(backend):
+@pytest.mark.parametrize("backend,options", [("opengl", {}), ("opengl", {"mode": "fragment"}), ("opencl", {})],
+                         ids=["opengl-compute", "opengl-fragment", "opencl"])
+def test_the_device_estimate_is_the_weighted_mean_of_the_device_particles(backend, options):
     """From 4096 particles the estimate is reduced where the particles are; it must equal the host's weighted mean
     (circular for the heading) of the same particles, downloaded."""
     import numpy as np
@@ -168,16 +169,16 @@ def test_the_device_estimate_is_the_weighted_mean_of_the_device_particles(backen
 
     if backend == "opencl":
         pytest.importorskip("pyopencl")
-    M = 8192
+    M = 8191  # a 91 x 91 grid with padding: the pyramid must leave the padding out
     r = np.random.default_rng(5)
-    b = get_registry().backend(backend)({})
+    b = get_registry().backend(backend)(options)
     b.bind(FilterSpec(particles=M, capacity=1, motion=DiffDrive(), measurement=RangeBearing()), ParticleSet(M, 1))
     pose = np.column_stack([r.normal(3, 0.5, M), r.normal(-2, 0.5, M), r.normal(3.1, 0.1, M)])  # heading near pi
     b.upload("pose", pose)
     b.upload("log_weight", r.normal(0, 2, M))
     want = weighted_mean_pose(b.download("pose"), b.download("log_weight"))
     got = b.estimate()
-    assert np.allclose(got[:2], want[:2], atol=1e-4)
+    assert got is not None and np.allclose(got[:2], want[:2], atol=1e-4)
     assert abs(np.angle(np.exp(1j * (got[2] - want[2])))) < 1e-4
 
 

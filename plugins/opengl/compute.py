@@ -34,6 +34,7 @@ from slamcore.rng import seed_key
 from .backend import OpenGLBackend
 from .gl import (
     DEVICE_DTYPE,
+    DEVICE_ESTIMATE,
     ID_STRIDE,
     LOOP_BUDGET,
     LOOP_CAPPED,
@@ -47,7 +48,6 @@ from .gl import (
 BLOCK_SHADERS = {"FB1": "predict.glsl", "association": "associate.glsl", "FB2": "proposal.glsl",
                  "FB3": "estimate.glsl", "FB4": "initialize.glsl"}  # in shaders/compute/
 REDUCE_WG = 256  # invocations a group of FB5's reductions and scans
-DEVICE_ESTIMATE = 4096  # particles from which the estimate is reduced on the GPU
 
 
 class ComputeMode(OpenGLBackend):

@@ -30,10 +30,11 @@ from slamcore import (
     observation_arrays,
     reading_terms,
 )
+from slamcore.models import wrap_angle
 from slamcore.rng import seed_key
 
 from .backend import OpenGLBackend
-from .gl import DEVICE_DTYPE, ID_STRIDE, LOOP_BUDGET, LOOP_CAPPED, SCHEMES, current, defines, source
+from .gl import DEVICE_DTYPE, DEVICE_ESTIMATE, ID_STRIDE, LOOP_BUDGET, LOOP_CAPPED, SCHEMES, current, defines, source
 
 TEX_DTYPE = {"f": "f4", "i32": "i4", "i64": "i4"}
 PROGRAMS = {  # name: (shader, extra #defines)
@@ -41,11 +42,14 @@ PROGRAMS = {  # name: (shader, extra #defines)
     "weight": ("weight.glsl", {}), "update": ("update.glsl", {}), "initialize": ("initialize.glsl", {}),
     "count3": ("count.glsl", {"BLOCK": 3}), "count4": ("count.glsl", {"BLOCK": 4}),
     "max": ("reduce.glsl", {"OP": 0}), "sum": ("reduce.glsl", {"OP": 1}), "isum": ("reduce.glsl", {"OP": 2}),
+    "sum4": ("reduce.glsl", {"OP": 3}), "mean": ("mean.glsl", {}),
     "exp": ("normalize.glsl", {"STAGE": 0}), "normalize": ("normalize.glsl", {"STAGE": 1}),
     "scan": ("scan.glsl", {}), "ancestors": ("ancestors.glsl", {"STAGE": 0}),
     "residual_split": ("ancestors.glsl", {"STAGE": 1}), "residual": ("ancestors.glsl", {"STAGE": 2}),
     "gather_f": ("gather.glsl", {"T": "vec4", "S": "sampler2D"}),
     "gather_i": ("gather.glsl", {"T": "ivec4", "S": "isampler2D"}), "fill": ("fill.glsl", {}),
+    "pick_f": ("pick.glsl", {"T": "vec4", "S": "sampler2D"}),
+    "pick_i": ("pick.glsl", {"T": "ivec4", "S": "isampler2D"}),
 }
 
 
@@ -287,9 +291,10 @@ class FragmentMode(OpenGLBackend):
     def _all(self, name: str) -> list[tuple[str, int]]:
         return [(name, i) for i in range(len(self.planes[name].pairs))]
 
-    def _reduce(self, op: str, src, size: tuple[int, int], comps: int, dtype: str):
-        """The 2 x 2 pyramid from `src` (the particle grid, `size`) to its 1 x 1 top; returns the top texture."""
-        chain = self.chains.setdefault(op, [])
+    def _reduce(self, op: str, src, size: tuple[int, int], comps: int, dtype: str, chain_name: str = ""):
+        """The 2 x 2 pyramid from `src` (the particle grid, `size`) to its 1 x 1 top; returns the top texture. Its
+        levels are kept under `chain_name` (default: `op`) for the next reduction of that name."""
+        chain = self.chains.setdefault(chain_name or op, [])
         level, w, h = 0, *size
         top = src
         while (w, h) != (1, 1):
@@ -301,6 +306,43 @@ class FragmentMode(OpenGLBackend):
             top = chain[level]
             level += 1
         return top
+
+    @current
+    def estimate(self) -> np.ndarray | None:
+        """The weighted mean pose from DEVICE_ESTIMATE particles up: the max pyramid, a pass of weighted poses,
+        and two sum pyramids (32 bytes come back); below that, downloading pose and log weight costs less."""
+        if self.M < DEVICE_ESTIMATE:
+            return None
+        grid = (self.W, self.H)
+        lw = self.planes["log_weight"].pairs[0][0]
+        top_max = self._reduce("max", lw, grid, 1, "f4", "mean_max")
+        wpose, w = self._scratch("mean_pose", grid, 4, "f4"), self._scratch("mean_w", grid, 2, "f4")
+        self._draw("mean", [wpose, w], textures={"t_max": top_max})
+        sx, sy, ss, sc = (float(v) for v in self._read_top(self._reduce("sum4", wpose, grid, 4, "f4"), np.float32))
+        sw = float(self._read_top(self._reduce("sum", w, grid, 2, "f4", "mean_w"), np.float32)[0])
+        return np.array([sx / sw, sy / sw, wrap_angle(np.arctan2(ss, sc))])
+
+    @current
+    def download_particle(self, name: str, m: int) -> np.ndarray | None:
+        """Particle m's entries of a field: a pass a plane copies its texel of every tile into a small texture
+        (shaders/fragment/pick.glsl), read in one call."""
+        if name == "assoc":
+            return None
+        f = FIELDS[name]
+        p = self.planes[name]
+        shape = FIELDS[name].resolve(self.dims)[1:]
+        if int(np.prod(shape)) == 0:
+            return np.zeros(shape, f.numpy_dtype())
+        tiles = max(p.tiles, 1)
+        cols, rows = self._grid(tiles)
+        parts = []
+        for i, pair in enumerate(p.pairs):
+            c = p.comps(i)
+            out = self._scratch(f"pick_{cols}x{rows}x{c}{p.kind}", (cols, rows), c, p.kind)
+            self._draw("pick_i" if p.kind == "i4" else "pick_f", [out], tiles=tiles, textures={"t_src": pair[0]},
+                       pick_m=m)
+            parts.append(np.frombuffer(out.read(), DEVICE_DTYPE[f.dtype]).reshape(cols * rows, c)[:tiles])
+        return np.concatenate(parts, axis=1).reshape(shape).astype(f.numpy_dtype())
 
     def _read_top(self, tex, dtype) -> np.ndarray:
         self.io_bytes += 16

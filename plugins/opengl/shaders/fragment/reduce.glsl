@@ -17,7 +17,7 @@ void main() {
     ivec2 p = ivec2(gl_FragCoord.xy);
 #if OP == 0
     vec4 acc = vec4(uintBitsToFloat(0xFF800000u), 0.0, 0.0, 0.0);
-#elif OP == 1
+#elif OP == 1 || OP == 3
     vec4 acc = vec4(0.0);
 #else
     ivec4 acc = ivec4(0, 0x7FFFFFFF, 0, 0);
@@ -29,6 +29,8 @@ void main() {
         acc.r = max(acc.r, texelFetch(t_in, q, 0).r);
 #elif OP == 1
         acc.rg += texelFetch(t_in, q, 0).rg;
+#elif OP == 3
+        acc += texelFetch(t_in, q, 0);
 #else
         ivec4 v = texelFetch(t_in, q, 0);
         acc.r += v.r;
