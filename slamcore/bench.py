@@ -42,7 +42,7 @@ class BenchCell:
     observations_per_step: float
     landmarks_per_map: float
     launches_per_step: float = 0.0
-    wall_ms: float = 0.0  # median over repeats of the steps' summed wall time (the scheduler's step_wall_s)
+    wall_ms: float = 0.0  # median over repeats of the steps' summed wall time (step_wall_s) and the estimate's
     device_ms: float | None = None  # the same of the device backends' own kernel time, where they report it
     sync: str = "block"  # backends.sync of the runs
 
@@ -132,7 +132,9 @@ def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: 
                 tr = 1e3 * sum(float(np.sum(stats[b].transfer_s)) for b in [*ROWS, "estimate"])
                 per_rep["transfer"].append(tr)
                 per_rep["total"].append(total + tr)
-                per_rep["wall"].append(1e3 * float(np.sum(res.scheduler.step_wall_s)))
+                # the estimate follows each step (on the device, or from downloaded poses): part of a step's cost
+                per_rep["wall"].append(1e3 * (float(np.sum(res.scheduler.step_wall_s))
+                                              + float(np.sum(stats["estimate"].transfer_s))))
                 dev = [s for st in stats.values() for s in st.device_s]  # fused launches included
                 if dev:
                     per_rep["device"].append(1e3 * float(np.sum(dev)))
@@ -206,7 +208,8 @@ def format_table(cells: list[BenchCell], repeats: int, baseline: str | None = No
     lines.append("launch/step".ljust(12) + "".join(f"{c.launches_per_step:{width}.1f}" for c in cells))
     lines.append("obs/step".ljust(12) + "".join(f"{c.observations_per_step:{width}.1f}" for c in cells))
     lines.append("lm/map".ljust(12) + "".join(f"{c.landmarks_per_map:{width}.1f}" for c in cells))
-    lines.append("wall: the steps' wall time (blocks, transfers, the scheduler's own work); Total: the blocks'")
+    lines.append("Total: the blocks' and transfers' times summed; wall: the steps' wall time (blocks, transfers, "
+                 "the scheduler's own work) and the estimate's")
     if timed:
         lines.append("device: the kernels' own time (profiling events); host/step: wall - device a step, the time the "
                      "device waits on the host")

@@ -61,6 +61,17 @@ def test_bench_prints_each_columns_speedup_over_cpu_mp(cli):
     assert abs(float(speedup[0]) - cpu_mp_total / numpy_total) < 0.006 and float(speedup[1]) == 1.0
 
 
+def test_the_wall_time_holds_every_timed_part(cli, tmp_path):
+    """The blocks' and transfers' times (the estimate's download included) are each timed inside a step or its
+    estimate, so one run's wall time is at least their sum."""
+    pytest.importorskip("pyopencl")
+    out = tmp_path / "b.json"
+    r = cli("bench", "--backends", "opencl", "--particles", "64", "--steps", "20", "--repeats", "1", "--json", str(out))
+    assert r.returncode == 0, r.stderr
+    ms = {rec["block"]: rec["median_ms"] for rec in json.loads(out.read_text())}
+    assert ms["transfer"] > 0 and ms["wall"] >= ms["total"]
+
+
 def test_bench_names_a_backend_mode(cli):
     r = cli("bench", "--backends", "opengl-vertex", "--particles", "16", "--steps", "3", "--repeats", "1")
     assert r.returncode == 2 and "Traceback" not in r.stderr
