@@ -49,16 +49,18 @@ def test_bench_draws_the_papers_figures_from_saved_records(cli, tmp_path):
     assert r.returncode == 2 and "--baseline nosuch: no records of that backend" in r.stderr
 
 
-def test_bench_prints_each_columns_speedup_over_cpu_mp(cli):
-    r = cli("bench", "--backends", "numpy,cpu_mp", "--particles", "16", "--steps", "3", "--repeats", "1")
+def test_bench_prints_each_columns_speedup_over_cpu_mp(cli, tmp_path):
+    out = tmp_path / "b.json"
+    r = cli("bench", "--backends", "numpy,cpu_mp", "--particles", "16", "--steps", "3", "--repeats", "1",
+            "--json", str(out))
     assert r.returncode == 0, r.stderr
     rows: dict[str, list[str]] = {}
     for line in r.stdout.splitlines():
         if line.strip():
             rows.setdefault(line.split()[0], line.split()[1:])
-    numpy_total, cpu_mp_total = (float(v) for v in rows["Total"][-2:])
-    speedup = rows["x"][1:]  # "x cpu_mp" then one value a column
-    assert abs(float(speedup[0]) - cpu_mp_total / numpy_total) < 0.006 and float(speedup[1]) == 1.0
+    total = {rec["backend"]: rec["median_ms"] for rec in json.loads(out.read_text()) if rec["block"] == "total"}
+    speedup = rows["x"][1:]  # "x cpu_mp" then one value a column, printed to 0.01
+    assert abs(float(speedup[0]) - total["cpu_mp"] / total["numpy"]) <= 0.005 + 1e-9 and float(speedup[1]) == 1.0
 
 
 def test_the_wall_time_holds_every_timed_part(cli, tmp_path):
