@@ -12,6 +12,7 @@ Both run every block (FB1-FB5, association) for both measurement models, with th
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any, Literal
 
 import numpy as np
@@ -61,7 +62,7 @@ class OpenGLBackend(Backend):
     description = "GLSL through moderngl (EGL), float32: compute shaders, or the paper's fragment pipeline"
     Options = OpenGLOptions
 
-    def __new__(cls, options: dict[str, Any] | None = None):
+    def __new__(cls, options: Mapping[str, Any] | BackendOptions | None = None):
         if cls is OpenGLBackend:
             from .compute import ComputeMode
             from .fragment import FragmentMode

@@ -330,7 +330,7 @@ class FragmentMode(OpenGLBackend):
             return None
         f = FIELDS[name]
         p = self.planes[name]
-        shape = FIELDS[name].resolve(self.dims)[1:]
+        shape = f.resolve(self.dims)[1:]
         if int(np.prod(shape)) == 0:
             return np.zeros(shape, f.numpy_dtype())
         tiles = max(p.tiles, 1)
