@@ -232,3 +232,14 @@ def test_a_pipelined_step_on_the_compute_shaders_is_the_same_filter():
     a, b = one("block"), one("step")
     assert np.array_equal(a.estimate, b.estimate) and np.array_equal(a.state["lm_mean"], b.state["lm_mean"])
     assert a.summary["resamples"] == b.summary["resamples"] > 0 and a.summary["map_drops"] == b.summary["map_drops"]
+
+
+def test_the_gather_copies_every_field_when_they_take_several_dispatches(monkeypatch):
+    """FB5's gather copies up to GATHER_FIELDS fields a dispatch; with 2 a dispatch (a renderer with few storage
+    buffers) the fields are split over several, and FB5 still conforms on every case."""
+    from plugins.opengl import compute
+    from slamcore.conformance import make_cases, run_suite
+
+    monkeypatch.setattr(compute, "GATHER_FIELDS", 2)
+    fb5 = next(r for r in run_suite("opengl", cases=make_cases(0, particles=64)) if r.block == "FB5")
+    assert fb5.passed and fb5.cases == 21, fb5.failures

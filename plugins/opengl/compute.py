@@ -48,6 +48,7 @@ from .gl import (
 BLOCK_SHADERS = {"FB1": "predict.glsl", "association": "associate.glsl", "FB2": "proposal.glsl",
                  "FB3": "estimate.glsl", "FB4": "initialize.glsl"}  # in shaders/compute/
 REDUCE_WG = 256  # invocations a group of FB5's reductions and scans
+GATHER_FIELDS = 7  # fields a gather dispatch copies at most (15 storage buffers; GL guarantees 8 a compute shader)
 
 
 class ComputeMode(OpenGLBackend):
@@ -70,7 +71,11 @@ class ComputeMode(OpenGLBackend):
         self.programs = {b: program(f, self.wg) for b, f in BLOCK_SHADERS.items()}
         # FB5: the reductions, scans and ancestors in work-groups of REDUCE_WG, one program a stage
         self.stages = [program("resample.glsl", REDUCE_WG, f"#define STAGE {k}\n") for k in range(12)]
-        self.gathers = {t: program("gather.glsl", self.wg, f"#define T {t}\n") for t in ("float", "int")}
+        # FB5's gathers: as many fields a dispatch as storage-buffer bindings allow (a source and a destination
+        # each, and the ancestors)
+        self.nf = nf = max(1, min(GATHER_FIELDS, (int(self.ctx.info["GL_MAX_COMPUTE_SHADER_STORAGE_BLOCKS"]) - 1) // 2))
+        self.gathers = {t: program("gather.glsl", self.wg, f"#define T {t}\n#define NF {nf}\n#define NF2 {2 * nf}\n")
+                        for t in ("float", "int")}
         self.rows = {t: program("row.glsl", self.wg, f"#define T {t}\n") for t in ("float", "int")}
         self.row_buf = None
         self.rgroups = min(-(-self.M // REDUCE_WG), 1024)
@@ -237,6 +242,14 @@ class ComputeMode(OpenGLBackend):
         else:
             self._scan(0)
             self._stage(7, groups, scheme=SCHEMES[self.spec.resampling], **rng_args)
+        self._gather()
+        self._stage(10, groups, fill_value=float(-np.log(M)), neff_min=neff_min)
+        return out
+
+    def _gather(self) -> None:
+        """Every persistent field (but log_weight) copied from its ancestors' rows into its scratch buffer, which
+        then swaps with it: one dispatch a type for up to `self.nf` fields."""
+        by_type: dict[str, list[tuple[str, int]]] = {"float": [], "int": []}
         for name in PERSISTENT:
             f = FIELDS[name]
             R = int(np.prod(f.resolve(self.dims)[1:]))
@@ -244,17 +257,23 @@ class ComputeMode(OpenGLBackend):
                 continue
             if name not in self.scratch:
                 self.scratch[name] = self._alloc(name, self.dims)
-            prog = self.gathers["float" if f.dtype == "f" else "int"]
-            self.buf[name].bind_to_storage_buffer(0)
-            self.scratch[name].bind_to_storage_buffer(1)
-            self.buf["ancestor"].bind_to_storage_buffer(2)
-            prog["R"].value = R
-            prog.run(self.groups)
-            self.ctx.memory_barrier()
-            self.launches += 1
-            self.buf[name], self.scratch[name] = self.scratch[name], self.buf[name]
-        self._stage(10, groups, fill_value=float(-np.log(M)), neff_min=neff_min)
-        return out
+            by_type["float" if f.dtype == "f" else "int"].append((name, R))
+        nf = self.nf
+        for t, fields in by_type.items():
+            for i in range(0, len(fields), nf):
+                chunk = fields[i:i + nf]
+                for j in range(nf):  # unused slots rebind the first field with nothing to copy
+                    name = chunk[j][0] if j < len(chunk) else chunk[0][0]
+                    self.buf[name].bind_to_storage_buffer(j)
+                    self.scratch[name].bind_to_storage_buffer(nf + j)
+                self.buf["ancestor"].bind_to_storage_buffer(2 * nf)
+                prog = self.gathers[t]
+                prog["R"].value = [r for _, r in chunk] + [0] * (nf - len(chunk))
+                prog.run(self.groups)
+                self.ctx.memory_barrier()
+                self.launches += 1
+                for name, _ in chunk:
+                    self.buf[name], self.scratch[name] = self.scratch[name], self.buf[name]
 
     def _stats(self) -> list[float]:
         self.io_bytes += 32
