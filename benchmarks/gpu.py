@@ -40,9 +40,13 @@ def check(any_device: bool) -> None:
     import moderngl
     import pyopencl as cl
 
-    smi = subprocess.run(["nvidia-smi", "--query-gpu=name,driver_version", "--format=csv,noheader"],
-                         capture_output=True, text=True)
-    print(f"GPU: {smi.stdout.strip() or smi.stderr.strip() or 'nvidia-smi found nothing'}")
+    try:
+        smi = subprocess.run(["nvidia-smi", "--query-gpu=name,driver_version", "--format=csv,noheader"],
+                             capture_output=True, text=True)
+        gpu = smi.stdout.strip() or smi.stderr.strip() or "nvidia-smi found nothing"
+    except FileNotFoundError:
+        gpu = "no nvidia-smi on this machine"
+    print(f"GPU: {gpu}")
     platforms = [(p.name, [d.name for d in p.get_devices()]) for p in cl.get_platforms()]
     print(f"OpenCL platforms: {platforms}")
     ctx = moderngl.create_standalone_context(backend="egl")
