@@ -217,7 +217,8 @@ def test_the_generator_in_glsl_is_the_reference_bit_for_bit(version):
     assert np.array_equal(words, rng.philox4x32_10(counters.reshape(-1, 4), key))
 
 
-def test_a_pipelined_step_on_the_compute_shaders_is_the_same_filter():
+@pytest.mark.parametrize("mode", ["compute", "fragment"])
+def test_a_pipelined_step_on_opengl_is_the_same_filter(mode):
     """backends.sync: step: no finish between blocks, FB5 decided in the shaders, outputs read back at the step's
     end; the same trajectory, maps and outputs as finishing every block."""
     import numpy as np
@@ -226,7 +227,8 @@ def test_a_pipelined_step_on_the_compute_shaders_is_the_same_filter():
 
     def one(sync: str):
         cfg = load_config("configs/sim.yaml", ["source.steps=100", "backends.default=opengl", f"backends.sync={sync}",
-                                               "output.plot=false", "output.mcap=false"])
+                                               f"backends.options.opengl.mode={mode}", "output.plot=false",
+                                               "output.mcap=false"])
         return run(cfg, out=None, progress=False)
 
     a, b = one("block"), one("step")
@@ -243,3 +245,23 @@ def test_the_gather_copies_every_field_when_they_take_several_dispatches(monkeyp
     monkeypatch.setattr(compute, "GATHER_FIELDS", 2)
     fb5 = next(r for r in run_suite("opengl", cases=make_cases(0, particles=64)) if r.block == "FB5")
     assert fb5.passed and fb5.cases == 21, fb5.failures
+
+
+def test_a_full_map_stops_the_run_where_the_reference_stops(cli, tmp_path):
+    """filter.map_full: error with a map of 12 slots: both modes, synchronised or pipelined (the drop count read at
+    the step's end), stop with the reference's line: the same step and particle."""
+
+    def last_line(*extra: str) -> str:
+        r = cli("run", "configs/sim.yaml", "--out", str(tmp_path), "--set", "filter.map_capacity=12", "--set",
+                "filter.map_full=error", "--set", "output.plot=false", "--set", "output.mcap=false", "--set",
+                "source.steps=60", *extra)
+        assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+        return r.stderr.strip().splitlines()[-1]
+
+    want = last_line()
+    assert "map full at step 30" in want
+    for mode in ("compute", "fragment"):
+        for sync in ("block", "step"):
+            got = last_line("--set", "backends.default=opengl", "--set", f"backends.options.opengl.mode={mode}",
+                            "--set", f"backends.sync={sync}")
+            assert got == want, (mode, sync)

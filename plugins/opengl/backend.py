@@ -24,6 +24,7 @@ from slamcore import (
     Backend,
     BackendOptions,
     ConfigError,
+    Deferred,
     FilterSpec,
     ParticleSet,
     RunError,
@@ -121,6 +122,16 @@ class OpenGLBackend(Backend):
     @current
     def finish(self) -> None:
         self.ctx.finish()
+
+    def _later(self, read):
+        """A Deferred output read back with this backend's context current (the scheduler resolves it outside
+        the backend's methods; the context cannot be entered twice)."""
+
+        def value():
+            with self.ctx:
+                return read()
+
+        return Deferred(value)
 
     def _check_new_ids(self, inp: StepInputs) -> None:
         """FB4 under maximum likelihood numbers new landmarks step * ID_STRIDE + k: int32 in GLSL."""

@@ -324,16 +324,6 @@ class ComputeMode(OpenGLBackend):
                                    b["log_weight"], self.z, self.counters], K=K, k_begin=k0, k_end=k1)
         return {"removed": self._later(lambda: int(self._counters()[0]))}
 
-    def _later(self, read):
-        """A Deferred output read back with this backend's context current (the scheduler resolves it outside
-        the backend's methods; the context cannot be entered twice)."""
-
-        def value():
-            with self.ctx:
-                return read()
-
-        return Deferred(value)
-
     def _counters(self) -> np.ndarray:
         self.io_bytes += 16
         return np.frombuffer(self.counters.read(), np.int32)

@@ -22,6 +22,7 @@ from slamcore import (
     FIELDS,
     PERSISTENT,
     ConfigError,
+    Deferred,
     FilterSpec,
     ParticleSet,
     RunError,
@@ -43,7 +44,7 @@ PROGRAMS = {  # name: (shader, extra #defines)
     "count3": ("count.glsl", {"BLOCK": 3}), "count4": ("count.glsl", {"BLOCK": 4}),
     "max": ("reduce.glsl", {"OP": 0}), "sum": ("reduce.glsl", {"OP": 1}), "isum": ("reduce.glsl", {"OP": 2}),
     "sum4": ("reduce.glsl", {"OP": 3}), "mean": ("mean.glsl", {}),
-    "exp": ("normalize.glsl", {"STAGE": 0}), "normalize": ("normalize.glsl", {"STAGE": 1}),
+    "exp": ("normalize.glsl", {"STAGE": 0}), "normalize": ("normalize.glsl", {"STAGE": 1}), "neff": ("neff.glsl", {}),
     "scan": ("scan.glsl", {}), "ancestors": ("ancestors.glsl", {"STAGE": 0}),
     "residual_split": ("ancestors.glsl", {"STAGE": 1}), "residual": ("ancestors.glsl", {"STAGE": 2}),
     "gather_f": ("gather.glsl", {"T": "vec4", "S": "sampler2D"}),
@@ -345,8 +346,9 @@ class FragmentMode(OpenGLBackend):
         return np.concatenate(parts, axis=1).reshape(shape).astype(f.numpy_dtype())
 
     def _read_top(self, tex, dtype) -> np.ndarray:
-        self.io_bytes += 16
-        return np.frombuffer(tex.read(), dtype)
+        data = tex.read()
+        self.io_bytes += len(data)
+        return np.frombuffer(data, dtype)
 
     def _chunks(self, block: str, K: int, per_obs: int, fixed: int = 0, group: int = 0) -> list[tuple[int, int]]:
         """Observation ranges [k_begin, k_end) of a block's passes: all at once unless the renderer caps a shader's
@@ -413,12 +415,13 @@ class FragmentMode(OpenGLBackend):
     def _map_targets(self) -> list[tuple[str, int]]:
         return [("lm_mean", 0), ("lm_id", 0), ("lm_exist", 0), *self._all("lm_cov")]
 
-    def _report(self, key: str, inp: StepInputs) -> np.ndarray:
-        """The count pass after a map pass (lm_count, and the block's report reduced to one texel)."""
+    def _report(self, key: str, inp: StepInputs):
+        """The count pass after a map pass (lm_count, and the block's report reduced to one texel, a pyramid of its
+        own so that FB3's and FB4's are both there at the step's end); returns the top texture."""
         grid = (self.W, self.H)
         report = self._scratch("report", grid, 4, "i4")
         self._draw(key, [("lm_count", 0), report], K=inp.K)
-        return self._read_top(self._reduce("isum", report, grid, 4, "i4"), np.int32)
+        return self._reduce("isum", report, grid, 4, "i4", key)
 
     def _estimate(self, inp: StepInputs) -> dict:
         self._observations(inp)
@@ -426,7 +429,8 @@ class FragmentMode(OpenGLBackend):
         for k0, k1 in self._chunks("FB3", K, 2 * self.slot_cost + 4 * D**3 + 8):
             self._draw("weight", [("log_weight", 0)], k_begin=k0, k_end=k1)
         self._draw("update", self._map_targets(), tiles=self.spec.capacity, K=K)
-        return {"removed": int(self._report("count3", inp)[0])}
+        top = self._report("count3", inp)
+        return {"removed": self._later(lambda: int(self._read_top(top, np.int32)[0]))}
 
     def _initialize(self, inp: StepInputs) -> dict:
         K = inp.K
@@ -441,10 +445,15 @@ class FragmentMode(OpenGLBackend):
             targets.append(("lm_desc", 0))
         self._draw("initialize", targets, tiles=self.spec.capacity, K=K,
                    id_base=int(inp.step * ID_STRIDE))
-        drops, first = (int(v) for v in self._report("count4", inp)[:2])
-        if drops and self.spec.map_full == "error":
-            raise map_full_error(inp.step, first, self.spec.capacity)
-        return {"map_drops": drops}
+        top, step = self._report("count4", inp), inp.step
+
+        def drops() -> int:
+            n, first = (int(v) for v in self._read_top(top, np.int32)[:2])
+            if n and self.spec.map_full == "error":
+                raise map_full_error(step, first, self.spec.capacity)
+            return n
+
+        return {"map_drops": self._later(drops)}
 
     def _scan(self, src, pair: str):
         """The inclusive scan of a u64 texture into one of two scratch textures (src is kept); returns it."""
@@ -467,19 +476,29 @@ class FragmentMode(OpenGLBackend):
         q = self._scratch("q", grid, 2, "u4")
         self._draw("normalize", [("log_weight", 0), ("ancestor", 0), q], textures={"t_max": top_max,
                                                                                    "t_sums": top_sums})
-        s1, s2 = (float(v) for v in self._read_top(top_sums, np.float32)[:2])
-        neff = s1 * s1 / s2
-        if neff >= self.spec.resampling_threshold * M:
-            return {"neff": neff, "resampled": False}
+        neff_tex = self._scratch("neff", (1, 1), 1, "f4")
+        self._draw("neff", [neff_tex], textures={"t_sums": top_sums})
+        threshold = self.spec.resampling_threshold * M
+        if self.pipelined:  # the passes decide (N_eff >= threshold keeps every particle), read back at the end
+            neff_min = threshold
+            neff = self._later(lambda: float(self._read_top(neff_tex, np.float32)[0]))
+            out = {"neff": neff, "resampled": Deferred(lambda: not neff.value() >= threshold)}
+        else:
+            neff_min, value = float("inf"), float(self._read_top(neff_tex, np.float32)[0])
+            if value >= threshold:
+                return {"neff": value, "resampled": False}
+            out = {"neff": value, "resampled": True}
+        keep = {"t_neff": neff_tex}
         cdf = self._scan(q, "s")
         if self.spec.resampling == "residual":
             copies, resid = (self._scratch(n, grid, 2, "u4") for n in ("copies", "resid"))
             self._draw("residual_split", [copies, resid], textures={"t_cdf": cdf, "t_q": q})
             self._draw("residual", [("ancestor", 0)], textures={"t_cdf": self._scan(copies, "s"),
-                                                                "t_q": self._scan(resid, "r")}, **self._rng(inp))
+                                                                "t_q": self._scan(resid, "r"), **keep},
+                       neff_min=neff_min, **self._rng(inp))
         else:
-            self._draw("ancestors", [("ancestor", 0)], textures={"t_cdf": cdf}, scheme=SCHEMES[self.spec.resampling],
-                       **self._rng(inp))
+            self._draw("ancestors", [("ancestor", 0)], textures={"t_cdf": cdf, **keep},
+                       scheme=SCHEMES[self.spec.resampling], neff_min=neff_min, **self._rng(inp))
         for name in PERSISTENT:
             p = self.planes[name]
             if name == "log_weight" or not p.pairs:
@@ -487,5 +506,5 @@ class FragmentMode(OpenGLBackend):
             key = "gather_i" if p.kind == "i4" else "gather_f"
             for i, pair in enumerate(p.pairs):
                 self._draw(key, [(name, i)], tiles=max(p.tiles, 1), textures={"t_src": pair[0]})
-        self._draw("fill", [("log_weight", 0)], value=float(-np.log(M)))
-        return {"neff": neff, "resampled": True}
+        self._draw("fill", [("log_weight", 0)], textures=keep, value=float(-np.log(M)), neff_min=neff_min)
+        return out

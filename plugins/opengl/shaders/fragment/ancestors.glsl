@@ -3,7 +3,8 @@
 // T = cdf(M - 1); the ancestor is the number of cumulative sums <= p (numpy's searchsorted, side right).
 // STAGE 0: systematic (scheme 0), stratified (1), multinomial (2). STAGE 1: residual, part 1 (a particle pass):
 // copies floor(M q / T) and residuals M q - copies T. STAGE 2: residual, part 2: output j < C (the copies' total)
-// copies the particle whose copy range holds j; the rest draw from the residuals.
+// copies the particle whose copy range holds j; the rest draw from the residuals. In a pipelined step N_eff
+// (t_neff) >= neff_min keeps every particle: each is its own ancestor (neff_min is +inf otherwise).
 
 #include "fragment/u64.glsl"
 
@@ -13,6 +14,8 @@ uniform uint step;
 uniform uint k0;
 uniform uint k1;
 uniform int scheme;
+uniform sampler2D t_neff;
+uniform float neff_min;
 #if STAGE == 1
 layout(location = 0) out uvec4 o_copies;
 layout(location = 1) out uvec4 o_resid;
@@ -40,6 +43,12 @@ uvec2 scale_uniform(uint U, uvec2 T) { return shr96(mul32x64(U, T), 24u); }
 void main() {
     if (!locate()) discard;
     int j = frag_m;
+#if STAGE != 1
+    if (texelFetch(t_neff, ivec2(0), 0).r >= neff_min) {
+        o_ancestor = ivec4(j, 0, 0, 0);
+        return;
+    }
+#endif
 #if STAGE == 0
     uvec2 T = at(t_cdf, M - 1);
     uvec2 frac = scale_uniform(uniform_bits(scheme == 0 ? 0u : uint(j)), T);
