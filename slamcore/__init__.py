@@ -10,6 +10,7 @@ from slamcore.backend import (
     BackendOptions,
     Deferred,
     FilterSpec,
+    checked_map_drops,
     first_ids,
     from_particle_fastest,
     map_full_error,
@@ -30,7 +31,7 @@ __version__ = "0.1.0"
 __all__ = [
     "BLOCKS", "BLOCK_NAMES", "FIELDS", "FREE", "IGNORED", "NEW", "PERSISTENT", "PIPELINE", "SCHEMA",
     "Availability", "Backend", "BackendOptions", "Block", "ConfigError", "Deferred", "FilterSpec", "ParticleSet",
-    "RunError", "SlamcoreError",
-    "StepInputs", "first_ids", "from_particle_fastest", "hookimpl", "map_full_error", "model_constants",
+    "RunError", "SlamcoreError", "StepInputs", "checked_map_drops", "first_ids", "from_particle_fastest", "hookimpl",
+    "map_full_error", "model_constants",
     "observation_arrays", "reading_terms", "resolve", "rng", "to_particle_fastest", "weighted_mean_pose",
 ]

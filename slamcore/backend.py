@@ -173,6 +173,15 @@ def map_full_error(step: int, particle: int, capacity: int) -> RunError:
                     "drop_least_seen")
 
 
+def checked_map_drops(spec: FilterSpec, step: int, drops: int, first: int) -> int:
+    """FB4's `map_drops` output: `drops` new landmarks found no slot, `first` the first particle that dropped one.
+    Under `filter.map_full: error` any drop stops the run instead (`map_full_error`); every backend's FB4 reports
+    through this, so they all stop alike."""
+    if drops and spec.map_full == "error":
+        raise map_full_error(step, first, spec.capacity)
+    return drops
+
+
 class BackendOptions(BaseModel):
     """Base of a backend's options (`backends.options.NAME`). A backend with options subclasses it and names the
     subclass as its `Options`; a key its model does not declare is refused."""

@@ -30,9 +30,9 @@ from slamcore import (
     FilterSpec,
     ParticleSet,
     StepInputs,
+    checked_map_drops,
     from_particle_fastest,
     hookimpl,
-    map_full_error,
     model_constants,
     observation_arrays,
     reading_terms,
@@ -359,9 +359,7 @@ class OpenCLBackend(Backend):
 
         def drops() -> int:
             c = self._read("counters", self.counters, 4, np.int32)
-            if c[1] and self.spec.map_full == "error":
-                raise map_full_error(step, int(c[2]), self.spec.capacity)
-            return int(c[1])
+            return checked_map_drops(self.spec, step, int(c[1]), int(c[2]))
 
         return {"map_drops": Deferred(drops)}
 

@@ -22,8 +22,8 @@ from slamcore import (
     ParticleSet,
     RunError,
     StepInputs,
+    checked_map_drops,
     from_particle_fastest,
-    map_full_error,
     observation_arrays,
     reading_terms,
     to_particle_fastest,
@@ -355,9 +355,7 @@ class ComputeMode(OpenGLBackend):
 
         def drops() -> int:
             c = self._counters()
-            if c[1] and self.spec.map_full == "error":
-                raise map_full_error(step, int(c[2]), self.spec.capacity)
-            return int(c[1])
+            return checked_map_drops(self.spec, step, int(c[1]), int(c[2]))
 
         return {"map_drops": self._later(drops)}
 

@@ -27,7 +27,7 @@ from slamcore import (
     ParticleSet,
     RunError,
     StepInputs,
-    map_full_error,
+    checked_map_drops,
     observation_arrays,
     reading_terms,
 )
@@ -449,9 +449,7 @@ class FragmentMode(OpenGLBackend):
 
         def drops() -> int:
             n, first = (int(v) for v in self._read_top(top, np.int32)[:2])
-            if n and self.spec.map_full == "error":
-                raise map_full_error(step, first, self.spec.capacity)
-            return n
+            return checked_map_drops(self.spec, step, n, first)
 
         return {"map_drops": self._later(drops)}
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from slamcore.backend import FilterSpec, map_full_error
+from slamcore.backend import FilterSpec, checked_map_drops
 from slamcore.blocks import StepInputs
 from slamcore.state import FREE, NEW, ParticleSet
 
@@ -41,8 +41,7 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
     free = L - (st["lm_id"] != FREE).sum(1)
     over = rank >= free[m_idx]
     drops = int(over.sum())
-    if drops and spec.map_full == "error":
-        raise map_full_error(inp.step, st.first + int(m_idx[over][0]), L)
+    checked_map_drops(spec, inp.step, drops, st.first + int(m_idx[over][0]) if drops else -1)
     keep = rank < L
     m_idx, k_idx, rank = m_idx[keep], k_idx[keep], rank[keep]
     slot = choose_slots(st["lm_id"], st["lm_exist"], m_idx, rank)
