@@ -65,10 +65,11 @@ def test_bench_prints_each_columns_speedup_over_cpu_mp(cli, tmp_path):
 
 def test_the_wall_time_holds_every_timed_part(cli, tmp_path):
     """The blocks' and transfers' times (the estimate's download included) are each timed inside a step or its
-    estimate, so one run's wall time is at least their sum."""
-    pytest.importorskip("pyopencl")
+    estimate, so one run's wall time is at least their sum. At 4096 particles OpenGL reduces the estimate on the
+    GPU after each step, a tenth of the step's time on llvmpipe: a wall time without it reads below the sum."""
     out = tmp_path / "b.json"
-    r = cli("bench", "--backends", "opencl", "--particles", "64", "--steps", "20", "--repeats", "1", "--json", str(out))
+    r = cli("bench", "--backends", "opengl-compute", "--particles", "4096", "--steps", "20", "--repeats", "1",
+            "--json", str(out))
     assert r.returncode == 0, r.stderr
     ms = {rec["block"]: rec["median_ms"] for rec in json.loads(out.read_text())}
     assert ms["transfer"] > 0 and ms["wall"] >= ms["total"]
