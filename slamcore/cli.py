@@ -73,12 +73,12 @@ def cmd_plugins(args) -> int:
     if args.json:
         out = []
         for p in reg.plugins:
+            avail = {b: reg.backends[b].availability() for b in p.backends}
             out.append({"plugin": p.name, "module": p.value, "distribution": p.distribution, "loaded": p.loaded,
                         "reason": p.reason, "builtin": p.name in DEFAULT_PLUGINS, "backends": [
-                            {"name": b, "blocks": sorted(reg.backends[b].blocks),
-                             "available": reg.backends[b].availability().ok,
-                             "reason": reg.backends[b].availability().reason,
-                             "options": list(reg.backends[b].Options.model_fields)} for b in p.backends],
+                            {"name": b, "blocks": sorted(reg.backends[b].blocks), "available": avail[b].ok,
+                             "reason": avail[b].reason, "options": list(reg.backends[b].Options.model_fields)}
+                            for b in p.backends],
                         "sources": p.sources, "sensors": p.sensors, "extractors": p.extractors})
         print(json.dumps(out, indent=2))
         return EXIT_OK

@@ -41,12 +41,13 @@ def build_spec(cfg: RunConfig) -> FilterSpec:
 
 def build_backends(cfg: RunConfig, registry: Registry) -> dict[str, Backend]:
     """One backend instance per backend name, assigned to every block; refuses unknown or unavailable ones."""
-    for name, section in cfg.backends.options.items():  # options for a backend this run leaves unused count too
+    options = {}  # every section is checked, those of backends this run leaves unused too
+    for name, section in cfg.backends.options.items():
         try:
             cls = registry.backend(name)
         except ConfigError as exc:
             raise ConfigError(f"backends.options.{name}: {exc}") from None
-        cls.parse_options(section)
+        options[name] = cls.parse_options(section)
     instances: dict[str, Backend] = {}
     assignment: dict[str, Backend] = {}
     for block in BLOCK_NAMES:
@@ -63,7 +64,7 @@ def build_backends(cfg: RunConfig, registry: Registry) -> dict[str, Backend]:
             avail = cls.availability()
             if not avail.ok:
                 raise ConfigError(f"backends.{key}: backend '{name}' cannot run here: {avail.reason}")
-            instances[name] = cls(cfg.backends.options.get(name, {}))
+            instances[name] = cls(options.get(name))
         assignment[block] = instances[name]
     return assignment
 
