@@ -19,9 +19,9 @@ from types import SimpleNamespace
 
 import cv2
 import numpy as np
+from slamcore_camera import features
+from slamcore_camera.adapter import CameraSensor, CameraSensorOptions
 
-from sensors.camera import features
-from sensors.camera.adapter import CameraSensor, CameraSensorOptions
 from slamcore.config import load_config
 from slamcore.sensor import Prediction
 

@@ -18,9 +18,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+from slamcore_laser.adapter import LaserSensorOptions
+from slamcore_laser.trees import TreesOptions, extract
 
-from sensors.laser.adapter import LaserSensorOptions
-from sensors.laser.trees import TreesOptions, extract
 from slamcore.config import load_config
 from slamcore.sources import Scan
 from slamcore.sources.victoria_park import load_scans

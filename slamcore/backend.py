@@ -1,7 +1,7 @@
 """The backend contract: what every compute backend plugin implements.
 
 A backend runs any subset of the blocks. The scheduler binds it to a run (`bind`), moves fields to and from it
-(`upload`, `download`) and runs blocks on it (`run`). A `host_resident` backend computes on the host arrays
+(`upload`, `download`) and has it compute blocks (`compute`). A `host_resident` backend computes on the host arrays
 themselves, so moving a field to it is free.
 """
 
@@ -59,90 +59,6 @@ class FilterSpec:
     @property
     def desc_dim(self) -> int:
         return 0 if self.descriptor_gate is None else 1
-
-
-def model_constants(spec: FilterSpec) -> dict[str, int | float]:
-    """The run's constants a device backend compiles in (OpenCL -D macros, GLSL #defines): sizes (LD the landmark
-    dimension, LA the anchor's), the motion model's parameters (MOTION 1 diff_drive, 2 unicycle, 3 ackermann), the
-    measurement model's (CAMERA 0 range-bearing, 1 camera; the other model's constants take its defaults, so that
-    every source compiles), association and existence settings. Q0, Q1: the diagonal of the observation noise Q."""
-    from slamcore.models import Ackermann, Camera, DiffDrive, RangeBearing, Unicycle
-
-    meas, motion = spec.measurement, spec.motion
-    rb = meas if isinstance(meas, RangeBearing) else RangeBearing()
-    cam = meas if isinstance(meas, Camera) else Camera()
-    q0, q1 = np.diag(meas.Q)
-    mount = cam.mount()
-    return {
-        "M": spec.particles, "L": spec.capacity, "E": spec.desc_dim, "LD": meas.dim, "LA": meas.anchor_dim,
-        "MOTION": {DiffDrive: 1, Unicycle: 2, Ackermann: 3}[type(motion)],
-        "SCALE0": float(motion.scale[0]), "SCALE1": float(motion.scale[1]),
-        "TRACK_WIDTH": float(getattr(motion, "track_width", 1.0)),
-        "WHEELBASE": float(getattr(motion, "wheelbase", 1.0)),
-        "ENC_OFFSET": float(getattr(motion, "encoder_offset", 0.0)),
-        "Q0": float(q0), "Q1": float(q1),
-        "CAMERA": int(isinstance(meas, Camera)),
-        "OX": float(rb.offset[0]), "OY": float(rb.offset[1]), "YAW": float(rb.offset[2]),
-        "MAX_RANGE2": float(rb.max_range**2), "MIN_RANGE2": float(rb.min_range**2),
-        "LIMITED_FOV": int(rb.fov_deg < 360),
-        "COS_HALF_FOV": float(np.cos(np.deg2rad(rb.fov_deg) / 2)),
-        "CU": float(cam.cu), "CV": float(cam.cv), "FKU": float(cam.fku), "FKV": float(cam.fkv),
-        "WIDTH_PX": float(cam.width), "HEIGHT_PX": float(cam.height_px),
-        "CAM_X": float(cam.x), "CAM_Y": float(cam.y), "CAM_H": float(cam.height),
-        "CAM_YAW": float(np.deg2rad(cam.yaw_deg)),
-        **{f"MNT{i}{j}": float(mount[i, j]) for i in range(3) for j in range(3)},  # Ry(pitch) B
-        "RHO0": float(cam.rho0), "SIGMA_RHO2": float(cam.sigma_rho**2), "MIN_DEPTH": float(cam.min_depth),
-        "ASSOC_ML": int(spec.association == "ml"), "LOG_P0": float(np.log(spec.new_landmark_p)),
-        "HAS_GATE": int(spec.gate_chi2 is not None), "GATE_CHI2": float(spec.gate_chi2 or 0.0),
-        "DESC_GATE": float(spec.descriptor_gate or 0.0),
-        "EXIST_INIT": spec.existence_initial, "EXIST_MISS": spec.existence_miss,
-    }
-
-
-def reading_terms(motion, controls: np.ndarray) -> tuple[np.ndarray, ...]:
-    """FB1's particle-independent terms of a step's control readings, as float32 arrays for a device kernel:
-    the readings (n, 3), their noise std (n, 2), the noise-free (delta_s, delta_theta) (n, 2) and its Jacobian in
-    the readings (n, 4), row-major."""
-    u = np.asarray(controls, np.float64).reshape(-1, 3)
-    if not len(u):
-        return tuple(np.zeros((0, k), np.float32) for k in (3, 2, 2, 4))
-    ds, dth = motion.displacement(u)
-    return tuple(a.astype(np.float32) for a in (u, motion.control_std(u), np.column_stack([ds, dth]),
-                                                 motion.displacement_jacobian(u).reshape(-1, 4)))
-
-
-def to_particle_fastest(a: np.ndarray, dtype: type) -> np.ndarray:
-    """A host field (M, r...) in the device layout of the OpenCL and OpenGL backends: (r..., M), contiguous, so
-    that consecutive work-items (particles) read consecutive addresses."""
-    return np.ascontiguousarray(np.moveaxis(np.asarray(a, dtype), 0, -1))
-
-
-def from_particle_fastest(dev: np.ndarray, shape: tuple[int, ...], host_dtype: np.dtype) -> np.ndarray:
-    """The inverse of `to_particle_fastest`: device data (any shape, r... x M elements) as the host field `shape`."""
-    return np.moveaxis(np.asarray(dev).reshape(tuple(shape[1:]) + tuple(shape[:1])), -1, 0).astype(host_dtype)
-
-
-def observation_arrays(spec: FilterSpec, inputs) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A step's observations as a device backend sends them: z (K, 2) float32, the ids of `first_ids` (K,) int64
-    under known association (empty otherwise) and the descriptors (K,) float32 under a descriptor gate (else
-    empty)."""
-    K = inputs.K
-    z = np.asarray(inputs.z, np.float32).reshape(K, 2)
-    ids = first_ids(inputs.ids, K if spec.association == "known" else 0)
-    use_desc = spec.desc_dim and inputs.desc is not None
-    desc = np.asarray(inputs.desc, np.float32).reshape(K) if use_desc else np.zeros(0, np.float32)
-    return z, ids, desc
-
-
-def first_ids(ids: np.ndarray | None, K: int) -> np.ndarray:
-    """Known-id association's ids as a device kernel takes them: (K,) int64, -1 where an id repeats an earlier one
-    or is negative (those observations are ignored, as the reference does)."""
-    out = np.full(K, -1, np.int64)
-    if ids is not None and K:
-        raw = np.asarray(ids, np.int64)
-        _, first = np.unique(raw, return_index=True)
-        out[first] = np.where(raw[first] >= 0, raw[first], -1)
-    return out
 
 
 class Deferred:
@@ -245,8 +161,8 @@ class Backend:
         """Return the device copy of field `name` as a host array of the schema's host dtype."""
         raise NotImplementedError
 
-    def run(self, block: str, inputs: StepInputs) -> dict[str, Any]:
-        """Run one block on the current device copies; return its small outputs (FB5: neff, resampled)."""
+    def compute(self, block: str, inputs: StepInputs) -> dict[str, Any]:
+        """Compute one block on the current device copies; return its small outputs (FB5: neff, resampled)."""
         raise NotImplementedError
 
     def download_particle(self, name: str, m: int) -> np.ndarray | None:
@@ -255,7 +171,7 @@ class Backend:
         that reads one particle's map (the camera's matching) moves that particle's bytes, not M times them."""
         return None
 
-    def estimate(self) -> np.ndarray | None:
+    def mean_pose(self) -> np.ndarray | None:
         """The weighted mean pose (x, y, theta; circular mean of theta) computed where the particles are, or None
         (the default) to have the scheduler download pose and log_weight and compute it on the host. Called only
         when this backend holds the newest pose and log_weight."""

@@ -21,14 +21,16 @@ from slamcore.blocks import BLOCK_NAMES
 from slamcore.config import RunConfig, apply_override, parse_config
 from slamcore.errors import ConfigError
 from slamcore.plugins import Registry, get_registry
-from slamcore.run import run
+from slamcore.run import run_session
+from slamcore.scheduler import READBACK
+from slamcore.session import Session
 from slamcore.state import FREE
 
 #: The benchmark world: the simulator driven faster, so that 100 steps cover half the loop and the maps hold
 #: about 50 landmarks, with about 10 observations a step.
 BENCH_OVERRIDES = ("source.kind=sim", "source.dt=0.25", "source.speed=2.0", "source.readings_per_step=4",
                    "source.landmarks=80", "filter.map_capacity=64", "output.plot=false")
-ROWS = ("FB1", "association", "FB2", "FB3", "FB4", "FB5")
+ROWS = BLOCK_NAMES
 WARMUP_STEPS = 5
 
 
@@ -119,36 +121,44 @@ def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: 
         for m in particles:
             cfg = bench_config(base or {}, name, m, steps, registry, sync)
             per_rep: dict[str, list[float]] = {b: [] for b in [*ROWS, "transfer", "total", "wall", "device"]}
-            warm = cfg.model_copy(update={"steps": WARMUP_STEPS})
-            run(warm, out=None, progress=False, registry=registry)
+            _measure(cfg.model_copy(update={"steps": WARMUP_STEPS}), registry)
             for _ in range(repeats):
-                res = run(cfg, out=None, progress=False, registry=registry)
-                stats = res.scheduler.stats
+                res, sched, occupied = _measure(cfg, registry)
+                stats = sched.stats
                 total = 0.0
                 for b in ROWS:
                     ms = 1e3 * float(np.sum(stats[b].compute_s))
                     per_rep[b].append(ms)
                     total += ms
-                tr = 1e3 * sum(float(np.sum(stats[b].transfer_s)) for b in [*ROWS, "estimate"])
+                tr = 1e3 * sum(float(np.sum(stats[b].transfer_s)) for b in [*ROWS, READBACK])
                 per_rep["transfer"].append(tr)
                 per_rep["total"].append(total + tr)
                 # the estimate follows each step (on the device, or from downloaded poses): part of a step's cost
-                per_rep["wall"].append(1e3 * (float(np.sum(res.scheduler.step_wall_s))
-                                              + float(np.sum(stats["estimate"].transfer_s))))
+                per_rep["wall"].append(1e3 * (float(np.sum(sched.step_wall_s))
+                                              + float(np.sum(stats[READBACK].transfer_s))))
                 dev = [s for st in stats.values() for s in st.device_s]  # fused launches included
                 if dev:
                     per_rep["device"].append(1e3 * float(np.sum(dev)))
-            n_steps = max(res.summary["steps"], 1)
-            occupied = (res.state["lm_id"] != FREE).sum(1)
-            launches = sum(b.launches for b in res.scheduler.backends.values())
+            n_steps = max(res.summary.steps, 1)
+            launches = sum(b.launches for b in sched.backends.values())
             wall, device = per_rep.pop("wall"), per_rep.pop("device")
             cells.append(BenchCell(
                 name, m, n_steps, {k: float(np.median(v)) for k, v in per_rep.items()},
-                steady_bytes(res.scheduler.stats, n_steps), res.extras.get("observations", 0) / n_steps,
+                steady_bytes(sched.stats, n_steps), res.summary.observations / n_steps,
                 float(occupied.mean()), launches / n_steps, float(np.median(wall)),
                 float(np.median(device)) if device else None, sync,
             ))
     return cells
+
+
+def _measure(cfg: RunConfig, registry: Registry):
+    """One run without sinks: its result, its scheduler (for the timings) and the landmarks of each map."""
+    session = Session(cfg, registry)
+    try:
+        result = run_session(session, [])
+        return result, session.scheduler, (session.state["lm_id"] != FREE).sum(1)
+    finally:
+        session.close()
 
 
 def steady_bytes(stats, n_steps: int) -> float:
@@ -156,7 +166,7 @@ def steady_bytes(stats, n_steps: int) -> float:
     (the first step uploads the initial state to device backends, and the run's end fetches the maps)."""
     per_step = [sum(stats[b].transfer_bytes[i] for b in ROWS if i < len(stats[b].transfer_bytes))
                 for i in range(n_steps)]
-    fetches = stats["estimate"].transfer_bytes
+    fetches = stats[READBACK].transfer_bytes
     return float(np.median(per_step)) + (float(np.median(fetches)) if fetches else 0.0)
 
 

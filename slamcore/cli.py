@@ -42,32 +42,33 @@ def cmd_run(args) -> int:
 
 def _print_summary(result, cfg, out) -> None:
     s = result.summary
-    print(f"FastSLAM 2.0: {s['steps']} steps, {s['particles']} particles, seed {s['seed']}, "
-          f"{s['wall_s']:.2f} s wall{' (interrupted)' if result.interrupted else ''}")
-    if "ate_rmse_m" in s:
-        print(f"ATE RMSE {s['ate_rmse_m']:.3f} m (dead reckoning {s['dead_reckoning_ate_rmse_m']:.3f} m)")
-    if "best_path_ate_rmse_m" in s:
-        print(f"best particle's path: ATE RMSE {s['best_path_ate_rmse_m']:.3f} m (best_path.tum)")
-    if s.get("map_landmarks"):
-        print(f"map RMSE {s['map_rmse_m']:.3f} m over {s['map_landmarks']} landmarks")
-    if s.get("matches"):
-        print(f"matches: {s['matches']}, {100 * s['matches_correct']:.1f}% on the landmark's own point")
-    if "map_well_seen" in s:
-        print(f"landmarks seen more than 10 times: {s['map_well_seen']}, "
-              f"{100 * s['map_well_seen_within_0.2m']:.0f}% within 0.2 m of the truth")
-    blocks = "  ".join(f"{b} {ms:.3f}" for b, ms in s["block_ms"].items())
+    print(f"FastSLAM 2.0: {s.steps} steps, {s.particles} particles, seed {s.seed}, "
+          f"{s.wall_s:.2f} s wall{' (interrupted)' if s.interrupted else ''}")
+    if s.ate_rmse_m is not None:
+        print(f"ATE RMSE {s.ate_rmse_m:.3f} m (dead reckoning {s.dead_reckoning_ate_rmse_m:.3f} m)")
+    if s.best_path_ate_rmse_m is not None:
+        print(f"best particle's path: ATE RMSE {s.best_path_ate_rmse_m:.3f} m (best_path.tum)")
+    if s.map_landmarks:
+        print(f"map RMSE {s.map_rmse_m:.3f} m over {s.map_landmarks} landmarks")
+    if s.matches:
+        print(f"matches: {s.matches}, {100 * s.matches_correct:.1f}% on the landmark's own point")
+    if s.map_well_seen is not None:
+        print(f"landmarks seen more than 10 times: {s.map_well_seen}, "
+              f"{100 * s.map_well_seen_within:.0f}% within 0.2 m of the truth")
+    blocks = "  ".join(f"{b} {ms:.3f}" for b, ms in s.block_ms.items())
     print(f"median ms per step: {blocks}")
-    if s["map_drops"]:
-        print(f"map full: {s['map_drops']} new landmarks replaced the least-seen ones "
+    if s.map_drops:
+        print(f"map full: {s.map_drops} new landmarks replaced the least-seen ones "
               f"(filter.map_capacity={cfg.filter.map_capacity}; raise it to keep them)")
-    backends = sorted(set(s["backends"].values()))
-    print(f"backends: {', '.join(backends)}; transfers {s['transfer_bytes']} bytes")
+    backends = sorted(set(s.backends.values()))
+    print(f"backends: {', '.join(backends)}; transfers {s.transfer_bytes} bytes")
     if out:
         print(f"outputs in {out}/")
 
 
 def cmd_plugins(args) -> int:
-    from slamcore.plugins import DEFAULT_PLUGINS, get_registry
+    from slamcore.blocks import BLOCK_NAMES
+    from slamcore.plugins import get_registry
 
     reg = get_registry()
     if args.json:
@@ -75,21 +76,21 @@ def cmd_plugins(args) -> int:
         for p in reg.plugins:
             avail = {b: reg.backends[b].availability() for b in p.backends}
             out.append({"plugin": p.name, "module": p.value, "distribution": p.distribution, "loaded": p.loaded,
-                        "reason": p.reason, "builtin": p.name in DEFAULT_PLUGINS, "backends": [
+                        "reason": p.reason, "builtin": p.builtin, "backends": [
                             {"name": b, "blocks": sorted(reg.backends[b].blocks), "available": avail[b].ok,
                              "reason": avail[b].reason, "options": list(reg.backends[b].Options.model_fields)}
                             for b in p.backends],
-                        "sources": p.sources, "sensors": p.sensors, "extractors": p.extractors})
+                        "sources": p.sources, "sensors": p.sensors, "extractors": p.extractors, "sinks": p.sinks})
         print(json.dumps(out, indent=2))
         return EXIT_OK
     for p in reg.plugins:
-        origin = "built-in" if p.name in DEFAULT_PLUGINS else (p.distribution or "third-party")
+        origin = "built-in" if p.builtin else (p.distribution or "third-party")
         state = "loaded" if p.loaded else f"not loaded: {p.reason}"
         print(f"{p.name} ({p.value}, {origin}): {state}")
         for b in p.backends:
             cls = reg.backends[b]
             avail = cls.availability()
-            order = [blk for blk in ("FB1", "association", "FB2", "FB3", "FB4", "FB5") if blk in cls.blocks]
+            order = [blk for blk in BLOCK_NAMES if blk in cls.blocks]
             where = "available" if avail.ok else "unavailable"
             options = f"; options: {', '.join(cls.Options.model_fields)}" if cls.Options.model_fields else ""
             print(f"  backend {b}: blocks {', '.join(order)}; {where}: {avail.reason}{options}")
@@ -99,6 +100,8 @@ def cmd_plugins(args) -> int:
             print(f"  sensor {s}")
         for s in p.extractors:
             print(f"  extractor {s}")
+        for s in p.sinks:
+            print(f"  sink {s}")
     if not reg.plugins:
         print("no plugins found: is slamcore installed (pip install -e .)?")
     return EXIT_OK
@@ -166,7 +169,7 @@ def cmd_conformance(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from slamcore.bench import bench, format_table, records
+    from slamcore.bench import bench, cpu_clock_hz, format_table, records
     from slamcore.config import apply_override, load_raw
 
     if args.from_json:  # plot saved records, run nothing
@@ -189,7 +192,7 @@ def cmd_bench(args) -> int:
         baseline = args.baseline or ("cpu_mp" if "cpu_mp" in names else recs[0]["backend"])
         if baseline not in names:
             raise ConfigError(f"--baseline {baseline}: no records of that backend")
-        plot_bench(args.plot, recs, baseline)
+        plot_bench(args.plot, recs, baseline, cpu_clock_hz()[0])
         print(f"plot written to {args.plot}")
     return EXIT_OK
 

@@ -287,11 +287,11 @@ def reference_markdown() -> str:
         default = meas.model_fields["model"].default
         parts += [f"## `measurement.model: {default}`", (meas.__doc__ or "").strip().splitlines()[0],
                   table(_rows(meas, "measurement."))]
-    from slamcore.plugins import DEFAULT_PLUGINS, get_registry
+    from slamcore.plugins import get_registry
 
     registry = get_registry()
     for info in registry.plugins:
-        if info.name not in DEFAULT_PLUGINS:
+        if not info.builtin:
             continue
         for name in info.backends:
             cls = registry.backends[name]

@@ -170,8 +170,8 @@ def make_cases(seed: int = 0, particles: int = 64, capacity: int = 16) -> list[C
         before.begin_step(inputs.K)
         after = before.copy()
         ref = _reference(spec, after)
-        ref.run("FB1", inputs)
-        ref.run("association", inputs)
+        ref.compute("FB1", inputs)
+        ref.compute("association", inputs)
         cases.append(Case(name, spec, before, after, inputs))
     return cases
 
@@ -205,7 +205,7 @@ def run_block_on(backend: Backend, spec: FilterSpec, state: ParticleSet, block: 
     backend.begin_step(inputs)
     for name in BLOCKS[block].reads:
         backend.upload(name, state[name])
-    out = backend.run(block, inputs) or {}
+    out = backend.compute(block, inputs) or {}
     backend.finish()
     out = resolve(out)
     fields = {name: np.array(backend.download(name), copy=True) for name in BLOCKS[block].writes}

@@ -53,3 +53,14 @@ def register_extractors(register: Callable[[type], None]) -> None:
     adapter's `sensor.extractor.kind`; its `Options` validates the rest of `sensor.extractor`. An extractor turns
     one raw reading (a `slamcore.sources.Scan`) into features (range, bearing, descriptor).
     """
+
+
+@hookspec
+def register_sinks(register: Callable[[type], None]) -> None:
+    """Register sinks: call `register(cls)` with each `slamcore.sinks.Sink` subclass.
+
+    The class is registered under `cls.name`. Every run asks `cls.wants(config, out)` (out: the output folder or
+    None) and builds those that want it with `cls(config, out)`; they then get `on_start(info)`, `on_step(record)`
+    after every step and `on_finish(result)` (docs/architecture.md, "The flow of a step"). The built-in files,
+    MCAP, plot and progress sinks are registered this way.
+    """

@@ -11,6 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import EllipseCollection  # noqa: E402
 
+from slamcore.blocks import BLOCK_NAMES  # noqa: E402
 from slamcore.metrics import sigma_ellipses  # noqa: E402
 
 
@@ -42,10 +43,10 @@ def plot_run(path: str | Path, estimate: np.ndarray, truth: np.ndarray | None, d
     plt.close(fig)
 
 
-BENCH_BLOCKS = ("FB1", "association", "FB2", "FB3", "FB4", "FB5")
+BENCH_BLOCKS = BLOCK_NAMES
 
 
-def plot_bench(path: str | Path, records: list[dict], baseline: str) -> None:
+def plot_bench(path: str | Path, records: list[dict], baseline: str, clock_hz: float = float("nan")) -> None:
     """The paper's Figures 2-5 from `slamcore bench` records: total time a step against particle count per backend
     (Fig. 2), each block's time (Fig. 3), each backend's speedup over `baseline` at the counts both ran (Fig. 4) and
     cycles per particle per step, CPP = f t_step / M with f the CPU clock of the records (Fig. 5), on log axes."""
@@ -80,10 +81,7 @@ def plot_bench(path: str | Path, records: list[dict], baseline: str) -> None:
     for b in backends:
         m, t = series(b, total)
         hz = next((r.get("clock_hz") for r in records if r["backend"] == b and r.get("clock_hz")), None)
-        if hz is None:
-            from slamcore.bench import cpu_clock_hz
-
-            hz = cpu_clock_hz()[0]
+        hz = hz or clock_hz
         ax.loglog(m, hz * t * 1e-3 / m, "o-", label=b)
     ax.set(xlabel="particles", ylabel="cycles per particle per step", title="CPP (Fig. 5)")
     ax.legend()

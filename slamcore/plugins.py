@@ -16,9 +16,8 @@ from slamcore import hookspecs
 from slamcore.errors import ConfigError
 
 ENTRY_POINT_GROUP = "slamcore"
-#: The plugins that ship with slamcore (listed in its own pyproject.toml under the same group).
-DEFAULT_PLUGINS = ("numpy", "sim", "sim_camera", "mcap", "utias", "victoria_park", "kitti", "carmen", "camera", "laser",
-                   "laser_trees", "laser_poles", "laser_corners", "opencl", "opengl", "cpu_mp")
+#: The distribution whose entry points are the built-in plugins (slamcore's own pyproject.toml).
+DISTRIBUTION = "slamcore"
 
 
 @dataclass
@@ -34,6 +33,12 @@ class PluginInfo:
     sources: list[str] = field(default_factory=list)
     sensors: list[str] = field(default_factory=list)
     extractors: list[str] = field(default_factory=list)  # "sensor/kind"
+    sinks: list[str] = field(default_factory=list)
+
+    @property
+    def builtin(self) -> bool:
+        """Whether slamcore's own distribution lists this plugin."""
+        return self.distribution == DISTRIBUTION
 
 
 class Registry:
@@ -45,6 +50,7 @@ class Registry:
         self.sources: dict[str, type] = {}
         self.sensors: dict[str, type] = {}
         self.extractors: dict[tuple[str, str], type] = {}
+        self.sinks: dict[str, type] = {}
         self.plugins: list[PluginInfo] = []
 
     def backend(self, name: str) -> type:
@@ -94,12 +100,14 @@ def _collect(registry: Registry, info: PluginInfo, module: object) -> None:
     found_sources: list[type] = []
     found_sensors: list[type] = []
     found_extractors: list[type] = []
+    found_sinks: list[type] = []
     caller = registry.pm.subset_hook_caller  # call this plugin's hooks only
     others = [p for p in registry.pm.get_plugins() if p is not module]
     caller("register_backends", others)(register=found_backends.append)
     caller("register_sources", others)(register=found_sources.append)
     caller("register_sensors", others)(register=found_sensors.append)
     caller("register_extractors", others)(register=found_extractors.append)
+    caller("register_sinks", others)(register=found_sinks.append)
     for cls in found_backends:
         if cls.name in registry.backends:
             raise ValueError(f"backend '{cls.name}' is already registered by another plugin")
@@ -121,6 +129,11 @@ def _collect(registry: Registry, info: PluginInfo, module: object) -> None:
             raise ValueError(f"{cls.sensor} extractor '{cls.kind}' is already registered by another plugin")
         registry.extractors[key] = cls
         info.extractors.append(f"{cls.sensor}/{cls.kind}")
+    for cls in found_sinks:
+        if cls.name in registry.sinks:
+            raise ValueError(f"sink '{cls.name}' is already registered by another plugin")
+        registry.sinks[cls.name] = cls
+        info.sinks.append(cls.name)
 
 
 def register_module(registry: Registry, module: object, name: str, value: str = "", dist: str = "") -> PluginInfo:

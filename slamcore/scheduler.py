@@ -1,5 +1,8 @@
 """The scheduler: runs each step's blocks in order, each on the backend the config names for it.
 
+A step is two calls, as the paper's filter reads: `predict(inputs)` (FB1), then, once the sensor has turned the
+step's raw data into observations on the best particle's predictions, `update(inputs)` (association, FB2-FB5).
+
 Before a block runs, every field it reads is made current on its backend (downloaded from whichever backend holds
 the newest copy into the host copy, then uploaded); after it runs, the fields it wrote are newest there only.
 Every move is counted (bytes, seconds) against the block it was made for.
@@ -16,7 +19,6 @@ from __future__ import annotations
 
 import time
 from collections import defaultdict
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -29,6 +31,8 @@ from slamcore.models.motion import wrap_angle
 from slamcore.state import SCHEMA, STEP_FIELDS, ParticleSet
 
 HOST = "host"
+#: the transfer row of host copies fetched outside a block (the mean pose, sinks, sensors)
+READBACK = "readback"
 
 
 @dataclass
@@ -69,6 +73,8 @@ class Scheduler:
         self.stats: dict[str, BlockStats] = defaultdict(BlockStats)
         self.step_wall_s: list[float] = []
         self.outputs: dict[str, Any] = {}
+        self._predicted: StepInputs | None = None  # the inputs FB1 ran on this step
+        self._t0 = 0.0
 
     @staticmethod
     def _loc(backend: Backend) -> str:
@@ -110,7 +116,7 @@ class Scheduler:
             moved += b
             moved_s += s
         t0 = time.perf_counter()
-        out = backend.run(block, inputs) or {}
+        out = backend.compute(block, inputs) or {}
         if self.sync == "block":
             backend.finish()
             out = resolve(out)
@@ -132,21 +138,22 @@ class Scheduler:
         for name in STEP_FIELDS:
             self.fresh[name] = {HOST}
 
-    def step(self, inputs: StepInputs, observe: Callable[[StepInputs], StepInputs] | None = None) -> dict[str, Any]:
-        """Run one whole step; return the blocks' outputs. With `observe` (a sensor adapter), FB1 runs first, then
-        `observe(inputs)` returns the inputs with the step's observations, and the other blocks run on them; the
-        inputs used are `self.inputs`."""
+    def predict(self, inputs: StepInputs) -> None:
+        """FB1 of a step: the step fields are sized for `inputs`, every particle's pose is sampled from the motion
+        model and its noise-free prediction and covariance are kept for FB2 and FB3."""
         self.outputs = {}
-        t0 = time.perf_counter()
+        self._t0 = time.perf_counter()
         self.begin_step(inputs)
-        blocks = PIPELINE
-        if observe is not None:
-            self.run_block(blocks[0].name, inputs)
-            inputs = observe(inputs)
+        self._predicted = inputs
+        self.run_block(PIPELINE[0].name, inputs)
+
+    def update(self, inputs: StepInputs) -> dict[str, Any]:
+        """Association and FB2-FB5 of the step `predict` began, on `inputs`' observations; returns the blocks'
+        outputs (`removed`, `map_drops`, `neff`, `resampled`). When a sensor brought the observations (inputs other
+        than FB1's), the step fields are first sized for them."""
+        if inputs is not self._predicted:
             self.begin_step(inputs)
-            blocks = blocks[1:]
-        self.inputs = inputs
-        for block in blocks:
+        for block in PIPELINE[1:]:
             self.run_block(block.name, inputs)
         for backend in self.backends.values():
             if self.sync == "step":
@@ -154,8 +161,14 @@ class Scheduler:
             for block, secs in backend.take_device_seconds().items():
                 self.stats[block].device_s.append(secs)
         self.outputs = resolve(self.outputs)
-        self.step_wall_s.append(time.perf_counter() - t0)
+        self._predicted = None
+        self.step_wall_s.append(time.perf_counter() - self._t0)
         return self.outputs
+
+    def step(self, inputs: StepInputs) -> dict[str, Any]:
+        """One whole step on the source's own observations: `predict`, then `update`."""
+        self.predict(inputs)
+        return self.update(inputs)
 
     def load(self, state: ParticleSet) -> None:
         """Make a copy of `state` the newest copy of every field (a restart from a saved state, or a lockstep
@@ -166,19 +179,19 @@ class Scheduler:
         self.fresh = {f.name: {HOST} for f in SCHEMA}
 
     def fetch(self, *names: str) -> dict[str, np.ndarray]:
-        """Host copies of fields (downloaded when a backend holds the newer copy); counted under 'estimate'."""
+        """Host copies of fields (downloaded when a backend holds the newer copy); counted under 'readback'."""
         moved, secs = 0, 0.0
         for name in names:
             b, s = self._to_host(name)
             moved, secs = moved + b, secs + s
-        st = self.stats["estimate"]
+        st = self.stats[READBACK]
         st.transfer_bytes.append(moved)
         st.transfer_s.append(secs)
         return {name: self.state[name] for name in names}
 
     def fetch_particle(self, m: int, *names: str) -> dict[str, np.ndarray]:
         """Particle m's entries of fields, from the backend holding the newest copy when it can send one particle
-        (`Backend.download_particle`), else from the host copy (downloaded whole); counted under 'estimate'."""
+        (`Backend.download_particle`), else from the host copy (downloaded whole); counted under 'readback'."""
         out, moved, secs = {}, 0, 0.0
         for name in names:
             holders = self.fresh[name]
@@ -194,22 +207,22 @@ class Scheduler:
             b, s = self._to_host(name)
             moved, secs = moved + b, secs + s
             out[name] = self.state[name][m]
-        st = self.stats["estimate"]
+        st = self.stats[READBACK]
         st.transfer_bytes.append(moved)
         st.transfer_s.append(secs)
         return out
 
-    def estimate(self) -> np.ndarray:
+    def mean_pose(self) -> np.ndarray:
         """The weighted mean pose (circular mean for the heading), on the backend holding the particles when it
-        can compute it there (`Backend.estimate`), else on the host."""
+        can compute it there (`Backend.mean_pose`), else on the host."""
         holders = self.fresh["pose"] & self.fresh["log_weight"]
         if HOST not in holders:
             for loc in sorted(holders):
                 backend = self.backends[loc]
                 t0 = time.perf_counter()
-                pose = backend.estimate()
+                pose = backend.mean_pose()
                 if pose is not None:
-                    st = self.stats["estimate"]
+                    st = self.stats[READBACK]
                     st.transfer_bytes.append(backend.take_input_bytes())
                     st.transfer_s.append(time.perf_counter() - t0)
                     return pose

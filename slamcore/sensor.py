@@ -18,7 +18,9 @@ from pydantic import BaseModel, ConfigDict, Field
 
 if TYPE_CHECKING:
     from slamcore.config import RunConfig
+    from slamcore.record.writer import LogChannels
     from slamcore.scheduler import Scheduler
+    from slamcore.sinks import StepRecord
     from slamcore.sources import Step
 
 
@@ -56,6 +58,8 @@ class Sensor:
 
     kind: ClassVar[str] = ""
     Options: ClassVar[type[SensorOptions]] = SensorOptions
+    #: the log channels the sensor writes in `write_log`: topic -> Foxglove schema name (`slamcore.record.foxglove`)
+    channels: ClassVar[dict[str, str]] = {}
 
     def __init__(self, options: SensorOptions, config: RunConfig):
         self.options = options
@@ -65,6 +69,10 @@ class Sensor:
         """The observations of `step` (its image or scans); `predicted()` computes the best particle's
         predictions on demand."""
         raise NotImplementedError
+
+    def write_log(self, log: LogChannels, record: StepRecord) -> None:
+        """Write what the sensor saw in the step (`record.observations`) on its own `channels` through
+        `log.put(topic, t, message)`; by default nothing."""
 
 
 class ExtractorOptions(BaseModel):

@@ -59,6 +59,7 @@ FREE = -1  # lm_id of an empty slot
 NEW = -1  # assoc: the observation starts a new landmark
 IGNORED = -2  # assoc: the observation is not used this step
 GATED = -3  # assoc <= GATED: the observation of slot GATED - assoc failed the gate (an outlier)
+ID_STRIDE = 65536  # FB4 under unknown association numbers new landmarks step * ID_STRIDE + k
 
 
 class ParticleSet:

@@ -3,9 +3,9 @@
 from types import SimpleNamespace
 
 import numpy as np
+from slamcore_camera import features
+from slamcore_camera.adapter import CameraSensor, CameraSensorOptions
 
-from sensors.camera import features
-from sensors.camera.adapter import CameraSensor, CameraSensorOptions
 from slamcore.models.camera import Camera
 from slamcore.sensor import Prediction
 

@@ -14,9 +14,9 @@ class BrokenFB3(NumpyBackend):
 
     name = "broken"
 
-    def run(self, block, inputs):
+    def compute(self, block, inputs):
         if block != "FB3":
-            return super().run(block, inputs)
+            return super().compute(block, inputs)
         out = estimate.run(self.spec, self.state, inputs)
         m, k = np.nonzero(self.state["assoc"] >= 0)
         slot = self.state["assoc"][m, k]

@@ -9,9 +9,9 @@ import time
 
 import numpy as np
 import pytest
+from slamcore_cpu_mp.backend import CpuMpBackend, pool
 
 from conftest import ROOT
-from plugins.cpu_mp.backend import CpuMpBackend, pool
 from slamcore.backend import FilterSpec
 from slamcore.blocks import BLOCK_NAMES, StepInputs
 from slamcore.config import load_config
@@ -66,13 +66,13 @@ def test_a_worker_that_dies_stops_the_block_at_once():
     b.bind(spec, ParticleSet(M, 4))
     inp = StepInputs(0, 0.1, np.array([[0.1, 0.1, 0.1]]), np.zeros((0, 2)), None)
     b.begin_step(inp)
-    b.run("FB1", inp)
+    b.compute("FB1", inp)
     victim = pool(1).procs[0]  # shard 1's worker (shard 0 runs in this process)
     os.kill(victim.pid, signal.SIGKILL)
     victim.join(5)
     t0 = time.perf_counter()
     with pytest.raises(RunError, match=r"cpu_mp: worker 1 \(pid \d+\) died during FB1"):
-        b.run("FB1", inp)
+        b.compute("FB1", inp)
     assert time.perf_counter() - t0 < 5
     b.close()
     assert pool(1).alive()  # the next run gets a new pool
@@ -81,7 +81,7 @@ def test_a_worker_that_dies_stops_the_block_at_once():
 def test_a_run_whose_worker_is_killed_fails_with_one_line_and_keeps_its_log(tmp_path):
     code = f"""
 import os, signal, sys, threading, time
-from plugins.cpu_mp import backend
+from slamcore_cpu_mp import backend
 from slamcore.cli import main
 
 def kill():

@@ -7,12 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from slamcore_laser.adapter import LaserSensor, LaserSensorOptions
+from slamcore_laser.poles import PolesOptions
+from slamcore_laser.poles import extract as poles
+from slamcore_laser.trees import TreesOptions
+from slamcore_laser.trees import extract as trees_of
 
-from sensors.laser.adapter import LaserSensor, LaserSensorOptions
-from sensors.laser.poles import PolesOptions
-from sensors.laser.poles import extract as poles
-from sensors.laser.trees import TreesOptions
-from sensors.laser.trees import extract as trees_of
 from slamcore.config import RunConfig
 from slamcore.errors import ConfigError
 from slamcore.sources import Scan
@@ -145,7 +145,7 @@ def test_an_extractor_from_a_plugin_is_picked_by_the_config():
 
 def test_the_corners_of_a_room_are_found_where_its_walls_meet():
     """From the middle of a 6 m x 6 m room, facing a wall: the two corners ahead at (3, +-3), at 90 degrees."""
-    from sensors.laser.corners import extract as corners
+    from slamcore_laser.corners import extract as corners
 
     angles = np.linspace(-np.pi / 2, np.pi / 2, 181)
     c, s = np.cos(angles), np.sin(angles)

@@ -18,8 +18,8 @@ from slamcore.models import DiffDrive, RangeBearing
 from slamcore.state import ParticleSet
 
 pytest.importorskip("pyopencl")
-from plugins.opencl import device as cldevice  # noqa: E402
-from plugins.opencl.backend import OpenCLBackend  # noqa: E402
+from slamcore_opencl import device as cldevice  # noqa: E402
+from slamcore_opencl.backend import OpenCLBackend  # noqa: E402
 
 UTIAS = Path(os.environ.get("SLAMCORE_DATA", "../shared/datasets")) / "utias-mrclam" / "MRCLAM_Dataset6"
 
@@ -71,7 +71,7 @@ def test_weights_neff_and_resampling_at_2_to_the_20_particles():
     st["log_weight"] = lw
     b.upload("log_weight", lw)
     b.begin_step(StepInputs(3, 0.0, np.zeros((0, 3)), np.zeros((0, 2))))
-    out = b.run("FB5", StepInputs(3, 0.0, np.zeros((0, 3)), np.zeros((0, 2))))
+    out = b.compute("FB5", StepInputs(3, 0.0, np.zeros((0, 3)), np.zeros((0, 2))))
     want = normalize(lw)
     w = np.exp(want)
     assert out["resampled"]
@@ -145,7 +145,7 @@ def test_no_opencl_platform_makes_the_backend_unavailable(monkeypatch):
     monkeypatch.setattr(cldevice, "devices", lambda: [])
     a = cldevice.availability()
     assert not a.ok and "no OpenCL platform" in a.reason
-    code = ("import sys; from plugins.opencl import device; device.devices = lambda: []; "
+    code = ("import sys; from slamcore_opencl import device; device.devices = lambda: []; "
             "from slamcore.cli import main; sys.exit(main(['run', 'configs/sim.yaml', "
             "'--set', 'backends.default=opencl', '--set', 'source.steps=5']))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300)

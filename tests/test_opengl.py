@@ -6,9 +6,9 @@ particles, and whole runs."""
 import os
 
 import pytest
+from slamcore_opengl.backend import OpenGLBackend  # noqa: I001
 
 from conftest import lockstep
-from plugins.opengl.backend import OpenGLBackend  # noqa: I001
 from slamcore.blocks import BLOCK_NAMES
 from slamcore.config import load_config
 from slamcore.conformance import assert_conforms
@@ -40,7 +40,8 @@ def test_conformance_of_the_fragment_pipeline(particles, options):
 def test_the_fragment_shaders_are_glsl_330():
     """Mode fragment needs only OpenGL 3.3 core: every shader it compiles says #version 330 core (and nothing
     later), so the compiler refuses any later feature (compute shaders, storage buffers, umulExtended, doubles)."""
-    from plugins.opengl.fragment import PROGRAMS
+    from slamcore_opengl.fragment import PROGRAMS
+
     from slamcore.conformance import make_cases
 
     for case in make_cases()[::5]:
@@ -136,7 +137,7 @@ def test_weights_neff_and_resampling_at_2_to_the_18_particles():
     b.upload("log_weight", lw)
     inp = StepInputs(3, 0.0, np.zeros((0, 3)), np.zeros((0, 2)))
     b.begin_step(inp)
-    out = b.run("FB5", inp)
+    out = b.compute("FB5", inp)
     w = np.exp(normalize(lw))
     assert out["resampled"] and abs(out["neff"] / effective_sample_size(w) - 1) < 1e-4
     u = rng.uniforms(0, 3, "FB5", np.zeros(1, np.uint32))[:, 0]
@@ -177,7 +178,7 @@ def test_the_device_estimate_is_the_weighted_mean_of_the_device_particles(backen
     b.upload("pose", pose)
     b.upload("log_weight", r.normal(0, 2, M))
     want = weighted_mean_pose(b.download("pose"), b.download("log_weight"))
-    got = b.estimate()
+    got = b.mean_pose()
     assert got is not None and np.allclose(got[:2], want[:2], atol=1e-4)
     assert abs(np.angle(np.exp(1j * (got[2] - want[2])))) < 1e-4
 
@@ -188,8 +189,8 @@ def test_the_generator_in_glsl_is_the_reference_bit_for_bit(version):
     (4.30): 100 000 counters' words against slamcore.rng."""
     import moderngl
     import numpy as np
+    from slamcore_opengl.gl import context, defines, source
 
-    from plugins.opengl.gl import context, defines, source
     from slamcore import FilterSpec, rng
     from slamcore.models import DiffDrive, RangeBearing
 
@@ -239,7 +240,8 @@ def test_a_pipelined_step_on_opengl_is_the_same_filter(mode):
 def test_the_gather_copies_every_field_when_they_take_several_dispatches(monkeypatch):
     """FB5's gather copies up to GATHER_FIELDS fields a dispatch; with 2 a dispatch (a renderer with few storage
     buffers) the fields are split over several, and FB5 still conforms on every case."""
-    from plugins.opengl import compute
+    from slamcore_opengl import compute
+
     from slamcore.conformance import make_cases, run_suite
 
     monkeypatch.setattr(compute, "GATHER_FIELDS", 2)

@@ -30,7 +30,7 @@ def test_builtin_plugins_are_listed_with_their_blocks(cli):
     assert "numpy (slamcore.reference.plugin, built-in): loaded" in r.stdout
     assert "backend numpy: blocks FB1, association, FB2, FB3, FB4, FB5; available" in r.stdout
     assert "source sim" in r.stdout
-    assert "cpu_mp (plugins.cpu_mp.backend, built-in): loaded" in r.stdout and "options: workers" in r.stdout
+    assert "cpu_mp (slamcore_cpu_mp.backend, built-in): loaded" in r.stdout and "options: workers" in r.stdout
     cpu_mp = next(p for p in json.loads(cli("plugins", "--json").stdout) if p["plugin"] == "cpu_mp")
     assert cpu_mp["builtin"] and cpu_mp["backends"][0]["options"] == ["workers"]
 

@@ -34,7 +34,7 @@ class DeviceNumpy(Backend):
     def download(self, name):
         return self.dev[name]
 
-    def run(self, block, inputs):
+    def compute(self, block, inputs):
         return KERNELS[block](self.spec, self.dev, inputs)
 
 

@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 from pydantic import Field
+from slamcore_cpu_mp import shared, worker
 
-from plugins.cpu_mp import shared, worker
 from slamcore import (
     BLOCK_NAMES,
     FIELDS,
@@ -252,12 +252,12 @@ class CpuMpBackend(Backend):
     def download_particle(self, name: str, m: int) -> np.ndarray:
         return self.arr[name][m].copy()
 
-    def estimate(self) -> np.ndarray:
+    def mean_pose(self) -> np.ndarray:
         """The weighted mean pose, from the shared arrays (nothing is copied)."""
         return weighted_mean_pose(self.arr["pose"], self.arr["log_weight"])
 
     # --- blocks -----------------------------------------------------------------------------------------------
-    def run(self, block: str, inputs: StepInputs) -> dict[str, Any]:
+    def compute(self, block: str, inputs: StepInputs) -> dict[str, Any]:
         if block == "FB5":
             return self._resample(inputs)
         outs = self._call(("run", block, inputs), block)

@@ -14,8 +14,8 @@ Messages (tuples) from the parent, each answered with ("ok", result) or ("error"
 from __future__ import annotations
 
 import numpy as np
+from slamcore_cpu_mp import shared
 
-from plugins.cpu_mp import shared
 from slamcore import ParticleSet
 from slamcore.reference import kernel
 

@@ -16,11 +16,12 @@ from typing import Any
 
 import numpy as np
 from pydantic import Field
+from slamcore_opencl import device as cldevice
 
-from plugins.opencl import device as cldevice
 from slamcore import (
     BLOCK_NAMES,
     FIELDS,
+    ID_STRIDE,
     PERSISTENT,
     SCHEMA,
     Availability,
@@ -31,8 +32,12 @@ from slamcore import (
     ParticleSet,
     StepInputs,
     checked_map_drops,
-    from_particle_fastest,
     hookimpl,
+)
+from slamcore.device import (
+    SCHEMES,
+    from_particle_fastest,
+    literals,
     model_constants,
     observation_arrays,
     reading_terms,
@@ -45,21 +50,15 @@ KERNELS = Path(__file__).with_name("kernels")
 SOURCES = ("common.cl", "measure.cl", "predict.cl", "associate.cl", "proposal.cl", "estimate.cl", "initialize.cl",
            "resample.cl")
 DEVICE_DTYPE = {"f": np.float32, "i32": np.int32, "i64": np.int64}
-ID_STRIDE = 65536  # as the reference's FB4: unknown-id landmarks get id step * ID_STRIDE + k
 REDUCE_WG = 256  # WG of resample.cl
 DEVICE_ESTIMATE = 4096  # particles from which the estimate is reduced on the device
-SCHEMES = {"systematic": 0, "stratified": 1, "multinomial": 2}
 FUSED = ("FB1", "association", "FB2", "FB3", "FB4")  # the blocks fused_step runs (kernels/step.cl)
 _PROGRAMS: dict[tuple, Any] = {}  # (device, build options) -> (context, queue, program): one build per process
 
 
 def build_options(spec: FilterSpec) -> list[str]:
     """The -D macros of a run: slamcore's model constants."""
-
-    def lit(v: Any) -> str:
-        return repr(float(v)) + "f" if isinstance(v, float) else str(int(v))
-
-    return [f"-D{k}={lit(v)}" for k, v in model_constants(spec).items()]
+    return [f"-D{k}={v}" for k, v in literals(model_constants(spec)).items()]
 
 
 class OpenCLOptions(BackendOptions):
@@ -304,7 +303,7 @@ class OpenCLBackend(Backend):
         self.events = []
         return out
 
-    def run(self, block: str, inputs: StepInputs) -> dict[str, Any]:
+    def compute(self, block: str, inputs: StepInputs) -> dict[str, Any]:
         if block not in FUSED:
             self._flush()
         self.block = block
@@ -414,7 +413,7 @@ class OpenCLBackend(Backend):
         self._launch_groups("lw_max_partial", g, self.buf["log_weight"], self.partials, np.int32(self.M))
         self._launch_groups("lw_finish", 1, self.partials, self.stats, np.int32(g), np.int32(0))
 
-    def estimate(self) -> np.ndarray | None:
+    def mean_pose(self) -> np.ndarray | None:
         """The weighted mean pose, reduced on the device (20 bytes a work-group come back) from DEVICE_ESTIMATE
         particles up; below that, downloading pose and log_weight (16 bytes a particle) costs less than the
         reduction's three launches."""

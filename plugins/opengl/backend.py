@@ -19,7 +19,9 @@ import numpy as np
 from pydantic import Field
 
 from slamcore import (
+    BLOCK_NAMES,
     FIELDS,
+    ID_STRIDE,
     Availability,
     Backend,
     BackendOptions,
@@ -32,7 +34,7 @@ from slamcore import (
     hookimpl,
 )
 
-from .gl import ID_STRIDE, context, current
+from .gl import context, current
 
 MODES = ("compute", "fragment")
 NEEDS = {"compute": 430, "fragment": 330}  # the OpenGL version each mode needs
@@ -59,7 +61,7 @@ class OpenGLBackend(Backend):
     implementation (OpenGLBackend(options) is a ComputeMode or a FragmentMode)."""
 
     name = "opengl"
-    blocks = frozenset(["FB1", "association", "FB2", "FB3", "FB4", "FB5"])
+    blocks = frozenset(BLOCK_NAMES)
     description = "GLSL through moderngl (EGL), float32: compute shaders, or the paper's fragment pipeline"
     Options = OpenGLOptions
 
@@ -104,7 +106,7 @@ class OpenGLBackend(Backend):
         return int(np.prod(FIELDS[name].resolve(state.dims))) * 4  # float32 and int32 on the device
 
     @current
-    def run(self, block: str, inputs: StepInputs) -> dict[str, Any]:
+    def compute(self, block: str, inputs: StepInputs) -> dict[str, Any]:
         return getattr(self, "_" + {"FB1": "predict", "association": "associate", "FB2": "propose",
                                     "FB3": "estimate", "FB4": "initialize", "FB5": "resample"}[block])(inputs)
 

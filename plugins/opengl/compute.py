@@ -15,6 +15,7 @@ import numpy as np
 
 from slamcore import (
     FIELDS,
+    ID_STRIDE,
     PERSISTENT,
     SCHEMA,
     Deferred,
@@ -23,11 +24,8 @@ from slamcore import (
     RunError,
     StepInputs,
     checked_map_drops,
-    from_particle_fastest,
-    observation_arrays,
-    reading_terms,
-    to_particle_fastest,
 )
+from slamcore.device import SCHEMES, from_particle_fastest, observation_arrays, reading_terms, to_particle_fastest
 from slamcore.models import wrap_angle
 from slamcore.rng import seed_key
 
@@ -35,11 +33,9 @@ from .backend import OpenGLBackend
 from .gl import (
     DEVICE_DTYPE,
     DEVICE_ESTIMATE,
-    ID_STRIDE,
     LOOP_BUDGET,
     LOOP_CAPPED,
     MAX_GROUPS,
-    SCHEMES,
     current,
     defines,
     source,
@@ -194,7 +190,7 @@ class ComputeMode(OpenGLBackend):
         self.launches += 1
 
     @current
-    def estimate(self) -> np.ndarray | None:
+    def mean_pose(self) -> np.ndarray | None:
         """The weighted mean pose, reduced on the GPU from DEVICE_ESTIMATE particles up (20 bytes a work-group come
         back); below that, downloading pose and log weight costs less than the three dispatches."""
         if self.M < DEVICE_ESTIMATE:

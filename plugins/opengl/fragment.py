@@ -20,6 +20,7 @@ import numpy as np
 
 from slamcore import (
     FIELDS,
+    ID_STRIDE,
     PERSISTENT,
     ConfigError,
     Deferred,
@@ -28,14 +29,13 @@ from slamcore import (
     RunError,
     StepInputs,
     checked_map_drops,
-    observation_arrays,
-    reading_terms,
 )
+from slamcore.device import SCHEMES, observation_arrays, reading_terms
 from slamcore.models import wrap_angle
 from slamcore.rng import seed_key
 
 from .backend import OpenGLBackend
-from .gl import DEVICE_DTYPE, DEVICE_ESTIMATE, ID_STRIDE, LOOP_BUDGET, LOOP_CAPPED, SCHEMES, current, defines, source
+from .gl import DEVICE_DTYPE, DEVICE_ESTIMATE, LOOP_BUDGET, LOOP_CAPPED, current, defines, source
 
 TEX_DTYPE = {"f": "f4", "i32": "i4", "i64": "i4"}
 PROGRAMS = {  # name: (shader, extra #defines)
@@ -309,7 +309,7 @@ class FragmentMode(OpenGLBackend):
         return top
 
     @current
-    def estimate(self) -> np.ndarray | None:
+    def mean_pose(self) -> np.ndarray | None:
         """The weighted mean pose from DEVICE_ESTIMATE particles up: the max pyramid, a pass of weighted poses,
         and two sum pyramids (32 bytes come back); below that, downloading pose and log weight costs less."""
         if self.M < DEVICE_ESTIMATE:

@@ -9,12 +9,11 @@ from typing import Any
 
 import numpy as np
 
-from slamcore import FilterSpec, model_constants
+from slamcore import FilterSpec
+from slamcore.device import literals, model_constants
 
 SHADERS = Path(__file__).with_name("shaders")
 DEVICE_DTYPE = {"f": np.float32, "i32": np.int32, "i64": np.int32}
-ID_STRIDE = 65536  # as the reference's FB4
-SCHEMES = {"systematic": 0, "stratified": 1, "multinomial": 2}
 DEVICE_ESTIMATE = 4096  # particles from which the estimate is reduced on the GPU (both modes)
 MAX_GROUPS = 65535  # per dispatch dimension; larger dispatches fail silently
 # Mesa's software renderers stop a shader invocation's loops after 65535 iterations in all (gallivm's
@@ -58,8 +57,6 @@ def source(name: str) -> str:
 
 def defines(spec: FilterSpec, **extra: int) -> str:
     """The #define lines of a run: slamcore's model constants and a mode's own (the work-group size, the layout)."""
-    d = {**model_constants(spec), **extra}
-    return "".join(f"#define {k} {float(v)!r}\n" if isinstance(v, float) else f"#define {k} {int(v)}\n"
-                   for k, v in d.items())
+    return "".join(f"#define {k} {v}\n" for k, v in literals({**model_constants(spec), **extra}).items())
 
 

@@ -18,11 +18,12 @@ from typing import Any
 
 import numpy as np
 from pydantic import Field
+from slamcore_camera import features
 
-from sensors.camera import features
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
 from slamcore.models.camera import Camera
+from slamcore.record.foxglove import image_annotations
 from slamcore.sensor import Observations, Prediction, Sensor, SensorOptions
 
 
@@ -40,11 +41,18 @@ class CameraSensorOptions(SensorOptions):
     min_new_distance_px: float = Field(20.0, ge=0, description="new corners keep this far from landmarks [px]")
 
 
+ANNOTATIONS = "/camera/annotations"
+#: what write_log draws of each note: colour (RGBA) and point size [px]
+STYLE = {"corners": ((0.6, 0.6, 0.6, 0.8), 3.0), "predicted": ((0.2, 0.5, 1.0, 1.0), 5.0),
+         "matched": ((0.1, 0.9, 0.2, 1.0), 6.0), "new": ((1.0, 0.6, 0.0, 1.0), 6.0)}
+
+
 class CameraSensor(Sensor):
     """FAST + ZSSD matching against the best particle's predictions."""
 
     kind = "camera"
     Options = CameraSensorOptions
+    channels = {ANNOTATIONS: "ImageAnnotations"}
 
     def __init__(self, options: CameraSensorOptions, config: Any):
         if not isinstance(config.measurement, Camera):
@@ -74,6 +82,13 @@ class CameraSensor(Sensor):
         notes = {"corners": corners, "matched": corners[match_c], "new": corners[new],
                  "predicted": pred.z, "zssd": scores}
         return Observations(z, ids.astype(np.int64), notes)
+
+    def write_log(self, log: Any, record: Any) -> None:
+        """The image's corners, the predictions, the matches and the new landmarks, as points over the image."""
+        notes = record.observations.annotations
+        if notes:
+            t = record.inputs.t
+            log.put(ANNOTATIONS, t, image_annotations(t, [(notes[k], *STYLE[k]) for k in STYLE]))
 
     def match(self, corners: np.ndarray, desc: np.ndarray, pred: Prediction
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -21,7 +21,6 @@ TF = "/tf"
 LASER = "/laser/scan"
 IMAGE = "/camera/image"
 CALIBRATION = "/camera/calibration"
-ANNOTATIONS = "/camera/annotations"
 
 METADATA_RUN = "slamcore.run"  # config (YAML), version
 METADATA_SOURCE = "slamcore.source"  # initial pose, true landmarks (JSON)

@@ -10,15 +10,13 @@ from slamcore import __version__
 from slamcore.blocks import StepInputs
 from slamcore.config import RunConfig, dump_config
 from slamcore.models.camera import Camera
-from slamcore.plugins import get_registry
 from slamcore.record.writer import RunRecorder, source_metadata
+from slamcore.session import open_source
 
 
 def import_source(cfg: RunConfig, output: str | Path) -> int:
     """Write every step of the configured source into `output`; returns the number of steps."""
-    from slamcore.run import open_source
-
-    source = open_source(cfg, get_registry())
+    source = open_source(cfg)
     meta = source_metadata(cfg, source)
     camera = cfg.measurement if isinstance(cfg.measurement, Camera) else None
     rec = RunRecorder(output, dump_config(cfg), cfg.output, meta, __version__, camera=camera)

@@ -1,4 +1,8 @@
-"""The MCAP sink of a run: inputs, outputs, timings and the resolved config, in Foxglove's schemas."""
+"""A run's MCAP log: inputs, outputs, timings and the resolved config, in Foxglove's schemas.
+
+The recorder writes what replay needs of each step (the inputs, the source's raw image and scans) and the
+filter's outputs; a sensor declares the channels of what it saw (`Sensor.channels`) and writes them itself
+(`Sensor.write_log`) through the `LogChannels` the recorder hands it."""
 
 from __future__ import annotations
 
@@ -19,7 +23,7 @@ COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none":
 PROTOBUF = {ch.POSE: "PoseInFrame", ch.PARTICLES: "PosesInFrame", ch.PATH: "PosesInFrame",
             ch.LANDMARKS: "SceneUpdate", ch.GROUND_TRUTH: "PoseInFrame", ch.GROUND_TRUTH_LANDMARKS: "SceneUpdate",
             ch.TF: "FrameTransform", ch.LASER: "LaserScan", ch.IMAGE: "CompressedImage",
-            ch.CALIBRATION: "CameraCalibration", ch.ANNOTATIONS: "ImageAnnotations"}
+            ch.CALIBRATION: "CameraCalibration"}
 JSON = {ch.ODOMETRY: "slamcore.Odometry", ch.OBSERVATIONS: "slamcore.Observations", ch.TIMING: "slamcore.Timing"}
 
 
@@ -38,11 +42,22 @@ def ns(t: float) -> int:
     return max(0, int(round(t * 1e9)))
 
 
+class LogChannels:
+    """What a sensor writes its own channels through: `put(topic, t, message)` with a Foxglove message's bytes
+    (`slamcore.record.foxglove`) on a topic the sensor declared in `Sensor.channels`."""
+
+    def __init__(self, recorder: RunRecorder):
+        self._recorder = recorder
+
+    def put(self, topic: str, t: float, data: bytes) -> None:
+        self._recorder._put(topic, t, data)
+
+
 class RunRecorder:
     """Writes one run's MCAP. The file is flushed after every step, so a killed run leaves every complete chunk."""
 
     def __init__(self, path: str | Path, config_yaml: str, output, source_meta: dict[str, Any], version: str,
-                 camera=None):
+                 camera=None, sensor=None):
         self.out = output
         self.file = open(path, "wb")  # noqa: SIM115 (closed in close())
         self.writer = Writer(self.file, chunk_size=output.mcap_chunk_kib * 1024,
@@ -51,7 +66,9 @@ class RunRecorder:
         classes = {c.DESCRIPTOR.name: c for c in fx.MESSAGES}
         schema_ids = {name: register_schema(self.writer, cls) for name, cls in classes.items()}
         self.channel: dict[str, int] = {}
-        for topic, name in PROTOBUF.items():
+        self.sensor = sensor
+        own = dict(type(sensor).channels) if sensor is not None else {}
+        for topic, name in {**PROTOBUF, **own}.items():
             self.channel[topic] = self.writer.register_channel(topic, "protobuf", schema_ids[name])
         for topic, name in JSON.items():
             sid = self.writer.register_schema(name, "jsonschema", ch.schema_bytes(name))
@@ -74,9 +91,9 @@ class RunRecorder:
     def _json(self, topic: str, t: float, obj: dict) -> None:
         self._put(topic, t, json.dumps(obj, separators=(",", ":")).encode())
 
-    def inputs(self, inp: StepInputs, truth: np.ndarray | None, scans=None, image=None, seen=None) -> None:
-        """The step's inputs, exactly (what replay reads back), and the raw scans or image behind its observations
-        (with what the sensor adapter saw in it: corners, matches, new landmarks)."""
+    def inputs(self, inp: StepInputs, truth: np.ndarray | None, scans=None, image=None) -> None:
+        """The step's inputs, exactly (what replay reads back), and the raw scans or image behind its
+        observations."""
         if self.true_landmarks is not None:  # once, at the log's first time
             lm, self.true_landmarks = self.true_landmarks, None
             self._put(ch.GROUND_TRUTH_LANDMARKS, inp.t, fx.landmark_scene(
@@ -84,7 +101,7 @@ class RunRecorder:
         for scan in scans or ():
             self._put(ch.LASER, scan.t, fx.laser_scan(scan))
         if image is not None:
-            self.image(inp.t, image, seen)
+            self.image(inp.t, image)
         self._json(ch.ODOMETRY, inp.t, {"step": inp.step, "t": inp.t, "controls": inp.controls.tolist()})
         self._json(ch.OBSERVATIONS, inp.t, {
             "step": inp.step, "t": inp.t, "z": inp.z.tolist(),
@@ -94,53 +111,57 @@ class RunRecorder:
         if truth is not None:
             self._put(ch.GROUND_TRUTH, inp.t, fx.pose_in_frame(inp.t, truth))
 
-    def image(self, t: float, image: np.ndarray, seen=None) -> None:
+    def image(self, t: float, image: np.ndarray) -> None:
         import cv2
 
         if self.camera is not None:
             self._put(ch.CALIBRATION, t, fx.camera_calibration(t, self.camera))
         ok, png = cv2.imencode(".png", image)
         self._put(ch.IMAGE, t, fx.compressed_image(t, png.tobytes()))
-        notes = seen.annotations if seen is not None else {}
-        if notes:
-            self._put(ch.ANNOTATIONS, t, fx.image_annotations(t, [
-                (notes["corners"], (0.6, 0.6, 0.6, 0.8), 3.0), (notes["predicted"], (0.2, 0.5, 1.0, 1.0), 5.0),
-                (notes["matched"], (0.1, 0.9, 0.2, 1.0), 6.0), (notes["new"], (1.0, 0.6, 0.0, 1.0), 6.0)]))
 
-    def outputs(self, inp: StepInputs, estimate: np.ndarray, sched, outs: dict[str, Any]) -> None:
-        t, k = inp.t, inp.step
-        self._put(ch.POSE, t, fx.pose_in_frame(t, estimate))
-        self._put(ch.TF, t, fx.frame_transform(t, "map", "base_link", estimate))
+    def step(self, record) -> None:
+        """One step of a run (a `slamcore.sinks.StepRecord`): its inputs and raw data, what the sensor saw, the
+        filter's outputs."""
+        step = record.step
+        self.inputs(record.inputs, step.truth, step.scans, step.image)
+        if self.sensor is not None and record.observations is not None:
+            self.sensor.write_log(LogChannels(self), record)
+        self.outputs(record)
+
+    def outputs(self, record) -> None:
+        t, k, pose = record.inputs.t, record.inputs.step, record.pose
+        self._put(ch.POSE, t, fx.pose_in_frame(t, pose))
+        self._put(ch.TF, t, fx.frame_transform(t, "map", "base_link", pose))
         self.path_t.append(t)
-        self.path.append(estimate)
+        self.path.append(pose)
         o = self.out
         if o.particles_every and k % o.particles_every == 0:
-            self._put(ch.PARTICLES, t, fx.poses_in_frame(t, sched.fetch("pose")["pose"]))
+            self._put(ch.PARTICLES, t, fx.poses_in_frame(t, record.particles.fetch("pose")["pose"]))
         if o.landmarks_every and k % o.landmarks_every == 0:
-            self.landmarks(t, sched)
+            self.landmarks(t, record.particles)
         if o.path_every and k % o.path_every == 0:
             self._put(ch.PATH, t, fx.poses_in_frame(t, np.array(self.path)))
-        stats = sched.stats
+        tm = record.timing
         timing = {"step": k,
-                  "block_ms": {b: 1e3 * stats[b].compute_s[-1] for b in BLOCK_NAMES if stats[b].compute_s},
-                  "transfer_ms": {b: 1e3 * stats[b].transfer_s[-1] for b in BLOCK_NAMES if stats[b].transfer_s},
-                  "transfer_bytes": {b: stats[b].transfer_bytes[-1] for b in BLOCK_NAMES if stats[b].transfer_bytes}}
-        if "neff" in outs:
-            timing["neff"] = float(outs["neff"])
-            timing["resampled"] = bool(outs["resampled"])
+                  "block_ms": {b: 1e3 * tm.block_s[b] for b in BLOCK_NAMES if b in tm.block_s},
+                  "transfer_ms": {b: 1e3 * tm.transfer_s[b] for b in BLOCK_NAMES if b in tm.transfer_s},
+                  "transfer_bytes": {b: tm.transfer_bytes[b] for b in BLOCK_NAMES if b in tm.transfer_bytes}}
+        if "neff" in record.outputs:
+            timing["neff"] = float(record.outputs["neff"])
+            timing["resampled"] = bool(record.outputs["resampled"])
         self._json(ch.TIMING, t, timing)
         self.file.flush()
 
-    def landmarks(self, t: float, sched) -> None:
-        sched.fetch("lm_mean", "lm_cov", "lm_anchor", "lm_id", "log_weight")
-        mean, cov, _ = sched.state.best_points(sched.spec.measurement)
+    def landmarks(self, t: float, particles) -> None:
+        mean, cov, _ = particles.best_map()
         self._put(ch.LANDMARKS, t, fx.landmark_scene(t, mean, cov, "map", (1.0, 0.55, 0.0, 0.8)))
 
-    def close(self, summary: dict[str, Any], sched) -> None:
+    def close(self, summary: dict[str, Any], particles) -> None:
+        """The last path and map, the run's summary, and the file's summary section."""
         if self.path:
             t = self.path_t[-1]
             self._put(ch.PATH, t, fx.poses_in_frame(t, np.array(self.path)))
-            self.landmarks(t, sched)
+            self.landmarks(t, particles)
         self.writer.add_metadata(ch.METADATA_SUMMARY, {"summary": json.dumps(summary)})
         self.finish()
 

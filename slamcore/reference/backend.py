@@ -40,5 +40,5 @@ class NumpyBackend(Backend):
     def download(self, name: str) -> np.ndarray:
         return self.state[name]
 
-    def run(self, block: str, inputs: StepInputs) -> dict[str, Any]:
+    def compute(self, block: str, inputs: StepInputs) -> dict[str, Any]:
         return kernel(self.spec, block)(self.spec, self.state, inputs)

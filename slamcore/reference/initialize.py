@@ -6,9 +6,7 @@ import numpy as np
 
 from slamcore.backend import FilterSpec, checked_map_drops
 from slamcore.blocks import StepInputs
-from slamcore.state import FREE, NEW, ParticleSet
-
-ID_STRIDE = 65536  # unknown-id landmarks get id step * ID_STRIDE + k
+from slamcore.state import FREE, ID_STRIDE, NEW, ParticleSet
 
 
 def choose_slots(lm_id: np.ndarray, lm_exist: np.ndarray, rows: np.ndarray, rank: np.ndarray) -> np.ndarray:

@@ -3,13 +3,9 @@
 // Layout: a field of host shape (M, r...) lives on the device as (r..., M): element (m, r) at r * M + m, so the
 // work-items of a work-group (consecutive particles) read consecutive addresses. AT(a, r) is particle m's entry r.
 // Build-time constants (-D): M particles, L map slots, E descriptor components, the model constants of
-// slamcore's FilterSpec (see backend.py).
+// slamcore's FilterSpec and the slot sentinels FREE, NEW, IGNORED, GATED (slamcore.device.model_constants).
 
 #define AT(a, r) (a)[(r) * M + m]
-#define FREE (-1)
-#define NEW (-1)
-#define IGNORED (-2)
-#define GATED (-3)
 #define PI_F 3.14159265358979323846f
 #define TWO_PI_F 6.28318530717958647692f
 #define LOG_2PI_SQ 3.67575413281869f  // 2 log(2 pi)

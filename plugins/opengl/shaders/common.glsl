@@ -2,10 +2,9 @@
 // the counter-based generator, Box-Muller and the small linear algebra of the measurement models. Field reads go
 // through AT(field, r), particle m's entry r of a field, which each mode defines (compute/header.glsl: storage
 // buffers; fragment/header.glsl: textures); the step's inputs through Z(i), IDS(i) and DESC(i).
-// Constants (#define): M, L, the models' parameters.
+// Constants (#define): M, L, the models' parameters, the slot sentinels FREE, NEW, IGNORED, GATED
+// (slamcore.device.model_constants).
 
-#define FREE (-1)
-#define NEW (-1)
 const float PI_F = 3.14159265358979323846;
 const float TWO_PI_F = 6.28318530717958647692;
 
@@ -50,8 +49,6 @@ vec4 normals(uint particle, uint draw, uint block, uint step, uint k0, uint k1) 
 }
 
 const float LOG_2PI_SQ = 3.67575413281869;
-#define IGNORED (-2)
-#define GATED (-3)
 
 float inv_sym2(float a, float b, float d, out float i00, out float i01, out float i11) {
     float det = a * d - b * b, inv = 1.0 / det;

@@ -26,7 +26,7 @@ class ExampleBackend(Backend):
     def download(self, name: str) -> np.ndarray:
         return self.device[name]
 
-    def run(self, block: str, inputs: StepInputs) -> dict:
+    def compute(self, block: str, inputs: StepInputs) -> dict:
         lw = self.device["log_weight"]
         lw = lw - np.logaddexp.reduce(lw)
         w = np.exp(lw)

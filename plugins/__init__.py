@@ -1,1 +1,0 @@
-"""slamcore's compute backends beside the reference, each a plugin of its own (one folder each)."""

@@ -1,0 +1,216 @@
+"""The one evaluation of a run: `RunSummary` (summary.json's schema) from the trajectory, the ground truth or
+reference, the map and the best particle's path.
+
+The `Evaluator` is the core's own sink, first of a run's sinks: each step it keeps the mean pose, dead reckoning,
+the true pose, the best path's history (under `output.best_path`) and the rendered truth of a camera's matches;
+`summary()` turns them into a `RunSummary`. Every key is in every summary: `null` where the source gives no truth.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from slamcore import metrics
+from slamcore.blocks import BLOCK_NAMES
+from slamcore.metrics import apply_se2, ate_rmse, invert_se2, map_rmse, reference_errors
+from slamcore.models.motion import integrate
+from slamcore.scheduler import READBACK, BlockStats
+from slamcore.sensor import RenderedTruth
+from slamcore.sinks import ParticleView, RunResult, StepRecord
+from slamcore.state import FREE
+
+WELL_SEEN = 10  # observations
+WITHIN_M = 0.2
+
+
+class RunSummary(BaseModel):
+    """A run's results: summary.json, the MCAP log's summary metadata, what `slamcore run` prints."""
+
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
+    steps: int = Field(description="steps run")
+    particles: int
+    seed: int
+    backends: dict[str, str] = Field(description="block -> the backend that ran it")
+    observations: int = Field(0, description="observations the filter used, over all steps")
+    wall_s: float = Field(0.0, description="wall time of the steps [s]")
+    interrupted: bool = False
+    error: str | None = Field(None, description="the runtime failure that stopped the run, if one did")
+    ate_rmse_m: float | None = Field(None, description="RMSE of the mean pose's position against the ground truth "
+                                     "(or the reference, after SE(2) alignment when `ate_aligned`)")
+    ate_aligned: bool = Field(False, description="whether ate_rmse_m was taken after an SE(2) alignment")
+    ate_se2_aligned_rmse_m: float | None = Field(None, description="the same after the best SE(2) alignment: the "
+                                                 "trajectory's shape error, without the error of its frame")
+    dead_reckoning_ate_rmse_m: float | None = Field(None, description="the odometry alone, measured as ate_rmse_m")
+    best_path_ate_rmse_m: float | None = Field(None, description="the final best particle's path, as ate_rmse_m "
+                                               "(output.best_path)")
+    max_jump_m: float = Field(0.0, description="the largest step of the mean pose beyond its odometry [m]")
+    map_rmse_m: float | None = Field(None, description="RMSE of the best particle's landmarks against the true ones, "
+                                     "matched by id")
+    map_landmarks: int | None = Field(None, description="landmarks in map_rmse_m")
+    map_well_seen: int | None = Field(None, description=f"the best particle's landmarks seen more than {WELL_SEEN} "
+                                      "times")
+    map_well_seen_within: float | None = Field(None, alias="map_well_seen_within_0.2m",
+                                               description=f"the share of those within {WITHIN_M} m of the truth")
+    matches: int | None = Field(None, description="a rendered source: the sensor's matches to known landmarks")
+    matches_correct: float | None = Field(None, description="the share of matches on the landmark's own point")
+    resamples: int = Field(0, description="steps FB5 resampled")
+    map_drops: int = Field(0, description="new landmarks that replaced the least-seen ones in a full map")
+    block_ms: dict[str, float] = Field(description="median ms a step of each block")
+    transfer_ms: dict[str, float] = Field(description="median ms a step of each block's transfers, and of readbacks")
+    transfer_bytes: int = Field(description="bytes moved between host and backends, all steps")
+    transfer_bytes_by_block: dict[str, int]
+
+    def dump(self) -> dict[str, Any]:
+        """The summary as summary.json writes it."""
+        return self.model_dump(mode="json", by_alias=True)
+
+
+def median_ms(values: list[float]) -> float:
+    return float(np.median(values) * 1e3) if values else 0.0
+
+
+class PathHistory:
+    """Every particle's pose and FB5 ancestor per step, to follow the final best particle back to the start: its
+    path is one consistent hypothesis, where the weighted mean of the poses jumps when the particles disagree."""
+
+    def __init__(self) -> None:
+        self.poses: list[np.ndarray] = []
+        self.ancestors: list[np.ndarray] = []
+
+    def add(self, pose: np.ndarray, ancestor: np.ndarray) -> None:
+        self.poses.append(np.array(pose, float, copy=True))
+        self.ancestors.append(np.array(ancestor, np.int64, copy=True))
+
+    def path(self, particle: int) -> np.ndarray:
+        """The path (steps, 3) of `particle` after the last step."""
+        out = np.zeros((len(self.poses), 3))
+        for k in range(len(self.poses) - 1, -1, -1):
+            out[k] = self.poses[k][particle]
+            particle = int(self.ancestors[k][particle])
+        return out
+
+
+def reference_accuracy(t: np.ndarray, est: np.ndarray, dr: np.ndarray, ref: tuple[np.ndarray, np.ndarray],
+                       align: bool, point: tuple[float, float] = (0.0, 0.0)
+                       ) -> tuple[dict[str, Any], tuple[np.ndarray, np.ndarray] | None]:
+    """ATE of the estimate and of dead reckoning against a reference sampled at its own times (GPS) that measures
+    the vehicle-fixed `point`, and the reference in the estimate's frame for drawing."""
+    t_ref, xy_ref = ref
+    err, T = reference_errors(t, metrics.body_point(est, point), t_ref, xy_ref, align)
+    dr_err, _ = reference_errors(t, metrics.body_point(dr, point), t_ref, xy_ref, align)
+    if not len(err):
+        return {}, None
+    fields = {"ate_rmse_m": float(np.sqrt(np.mean(np.sum(err**2, 1)))),
+              "dead_reckoning_ate_rmse_m": float(np.sqrt(np.mean(np.sum(dr_err**2, 1)))),
+              "ate_aligned": align}
+    xy = np.column_stack([xy_ref, np.zeros(len(t_ref))])
+    if T is not None:
+        xy = apply_se2(invert_se2(T), xy)
+    return fields, (t_ref, xy)
+
+
+def well_seen_accuracy(particles: ParticleView, existence_initial: int, points: np.ndarray, ids: np.ndarray,
+                       true_ids: np.ndarray, true_lm: np.ndarray) -> dict[str, Any]:
+    """How many of the best particle's landmarks were observed more than WELL_SEEN times (its existence counter
+    counts them), and which share of those lies within WITHIN_M of the true landmark (matched by id)."""
+    f = particles.fetch("lm_exist", "lm_id", "log_weight")
+    m = int(np.argmax(f["log_weight"]))
+    exist = f["lm_exist"][m][f["lm_id"][m] != FREE]
+    err = metrics.map_errors(ids, points, true_ids, true_lm)
+    well = (exist - existence_initial + 1 > WELL_SEEN) & np.isfinite(err)
+    if not well.any():
+        return {}
+    return {"map_well_seen": int(well.sum()), "map_well_seen_within": float(np.mean(err[well] <= WITHIN_M))}
+
+
+def timing_figures(stats: dict[str, BlockStats]) -> dict[str, Any]:
+    """The summary's per-block figures from the scheduler's records."""
+    rows = [*BLOCK_NAMES, READBACK]
+    per_block = {b: int(sum(stats[b].transfer_bytes)) for b in rows}
+    return {"block_ms": {b: median_ms(stats[b].compute_s) for b in BLOCK_NAMES},
+            "transfer_ms": {b: median_ms(stats[b].transfer_s) for b in rows},
+            "transfer_bytes": sum(per_block.values()), "transfer_bytes_by_block": per_block}
+
+
+class Evaluator:
+    """The core's sink of what the summary needs, kept step by step."""
+
+    def __init__(self, session) -> None:
+        self.session = session
+        self.cfg = session.config
+        self.times: list[float] = []
+        self.poses: list[np.ndarray] = []
+        self.truth: list[np.ndarray] = []
+        self.dr: list[np.ndarray] = []
+        self.dr_pose = np.asarray(session.source.initial_pose(), float).copy()
+        self.history = PathHistory() if self.cfg.output.best_path else None
+        self.rendered = RenderedTruth()
+        self.observations = self.resamples = self.drops = 0
+
+    def on_step(self, record: StepRecord) -> None:
+        step = record.step
+        self.times.append(step.t)
+        self.poses.append(np.asarray(record.pose, float))
+        self.dr_pose = integrate(self.dr_pose, *self.cfg.motion.displacement(record.inputs.controls))
+        self.dr.append(self.dr_pose.copy())
+        if step.truth is not None:
+            self.truth.append(np.asarray(step.truth, float))
+        if record.observations is not None and step.points is not None:
+            self.rendered.update(step.points, record.observations)
+        self.observations += record.inputs.K
+        self.resamples += bool(record.outputs.get("resampled"))
+        self.drops += int(record.outputs.get("map_drops", 0))
+        if self.history is not None:
+            f = record.particles.fetch("pose", "ancestor")
+            self.history.add(f["pose"], f["ancestor"])
+
+    def result(self, wall_s: float, interrupted: bool = False, error: str | None = None) -> RunResult:
+        """The summary and trajectories of the steps seen so far."""
+        session, cfg = self.session, self.cfg
+        particles = ParticleView(session.scheduler)
+        t = np.array(self.times)
+        est = np.array(self.poses).reshape(-1, 3)
+        dr = np.array(self.dr).reshape(-1, 3)
+        truth = np.array(self.truth).reshape(-1, 3) if self.truth and len(self.truth) == len(est) else None
+        fields: dict[str, Any] = {
+            "steps": len(est), "particles": cfg.filter.particles, "seed": cfg.seed,
+            "backends": {b: cfg.backends.for_block(b) for b in BLOCK_NAMES}, "observations": self.observations,
+            "wall_s": wall_s, "interrupted": interrupted, "error": error, "max_jump_m": metrics.max_jump(est, dr),
+            "resamples": self.resamples, "map_drops": self.drops, **timing_figures(session.scheduler.stats)}
+        if truth is not None and len(est):
+            fields["ate_rmse_m"] = ate_rmse(est, truth)
+            fields["dead_reckoning_ate_rmse_m"] = ate_rmse(dr, truth)
+            if len(est) >= 2:
+                fields["ate_se2_aligned_rmse_m"] = ate_rmse(apply_se2(metrics.align_se2(est, truth), est), truth)
+        best = None
+        if self.history is not None and self.history.poses:
+            best = self.history.path(particles.best_particle())
+            if truth is not None:
+                fields["best_path_ate_rmse_m"] = ate_rmse(best, truth)
+        source = session.source
+        ref, drawn = source.reference(), None
+        if ref is not None and len(est) > 1:
+            found, drawn = reference_accuracy(t, est, dr, ref, source.align_reference, source.reference_point)
+            fields.update(found)
+            if best is not None and found:
+                best_fields, _ = reference_accuracy(t, best, dr, ref, source.align_reference, source.reference_point)
+                fields["best_path_ate_rmse_m"] = best_fields["ate_rmse_m"]
+        true_lm, true_ids = source.landmarks(), source.landmark_ids()
+        if self.rendered.points:
+            true_ids, true_lm = self.rendered.landmarks()
+            fields["matches"] = self.rendered.matches
+            fields["matches_correct"] = (self.rendered.correct / self.rendered.matches if self.rendered.matches
+                                         else None)
+        if true_lm is not None and len(est):
+            mean, _, ids = particles.best_map()
+            fields["map_rmse_m"], fields["map_landmarks"] = map_rmse(ids, mean, true_ids, true_lm)
+            fields.update(well_seen_accuracy(particles, session.spec.existence_initial, mean, ids, true_ids,
+                                             true_lm))
+        return RunResult(RunSummary(**fields), t, est, dr, truth, drawn, best, true_lm, particles)
+
+
+__all__ = ["Evaluator", "PathHistory", "RunSummary", "reference_accuracy"]

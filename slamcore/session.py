@@ -1,0 +1,158 @@
+"""`Session`: one run built from a validated config, the only place a run is assembled.
+
+`slamcore run`, `replay`, `bench`, `import`, the conformance lockstep and the tests build runs through it: the
+filter's spec, the backends (each `backends.options.NAME` validated once; unknown or unavailable backends
+refused with one line), the source, the sensor, the particle set at the source's initial pose and the scheduler.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydantic import ValidationError
+
+from slamcore.backend import Backend, FilterSpec
+from slamcore.blocks import BLOCK_NAMES, StepInputs
+from slamcore.config import RunConfig, describe_validation_error
+from slamcore.errors import ConfigError, RunError
+from slamcore.plugins import Registry, get_registry
+from slamcore.scheduler import Scheduler
+from slamcore.sensor import Observations, Sensor
+from slamcore.sources import Source, Step
+from slamcore.state import ParticleSet
+
+
+def build_spec(cfg: RunConfig) -> FilterSpec:
+    """The filter's constants of a run."""
+    f = cfg.filter
+    return FilterSpec(
+        particles=f.particles, capacity=f.map_capacity, motion=cfg.motion, measurement=cfg.measurement,
+        seed=cfg.seed, association=f.association.method, new_landmark_p=f.association.new_landmark_p,
+        existence_initial=f.existence_initial, existence_miss=f.existence_miss,
+        gate_chi2=f.association.gate_chi2, descriptor_gate=f.association.descriptor_gate, map_full=f.map_full,
+        resampling=f.resampling.scheme, resampling_threshold=f.resampling.threshold,
+    )
+
+
+def build_backends(cfg: RunConfig, registry: Registry) -> dict[str, Backend]:
+    """One backend instance per backend name, assigned to every block; refuses unknown or unavailable ones."""
+    options = {}  # every section is checked, those of backends this run leaves unused too
+    for name, section in cfg.backends.options.items():
+        try:
+            cls = registry.backend(name)
+        except ConfigError as exc:
+            raise ConfigError(f"backends.options.{name}: {exc}") from None
+        options[name] = cls.parse_options(section)
+    instances: dict[str, Backend] = {}
+    assignment: dict[str, Backend] = {}
+    for block in BLOCK_NAMES:
+        name = cfg.backends.for_block(block)
+        key = "default" if getattr(cfg.backends, block) is None else block
+        try:
+            cls = registry.backend(name)
+        except ConfigError as exc:
+            raise ConfigError(f"backends.{key}: {exc}") from None
+        if block not in cls.blocks:
+            raise ConfigError(f"backends.{key}: backend '{name}' does not implement {block} "
+                              f"(it implements: {', '.join(sorted(cls.blocks))})")
+        if name not in instances:
+            avail = cls.availability()
+            if not avail.ok:
+                raise ConfigError(f"backends.{key}: backend '{name}' cannot run here: {avail.reason}")
+            instances[name] = cls(options.get(name))
+        assignment[block] = instances[name]
+    return assignment
+
+
+def _plugin_options(cls: type, section: Any, prefix: str) -> Any:
+    """A plugin's `Options` validated from its config section, errors as one line naming the key."""
+    try:
+        return cls.Options.model_validate(section.model_dump())
+    except ValidationError as exc:
+        raise ConfigError(f"config: {describe_validation_error(exc, prefix, cls.Options)}") from None
+
+
+def open_source(cfg: RunConfig, registry: Registry | None = None) -> Source:
+    """The configured source (`source.kind`), its options validated."""
+    cls = (registry or get_registry()).source(cfg.source.kind)
+    return cls(_plugin_options(cls, cfg.source, "source."), cfg)
+
+
+def open_sensor(cfg: RunConfig, registry: Registry | None = None) -> Sensor | None:
+    """The configured sensor adapter (`sensor.kind`), or None for `none`."""
+    if cfg.sensor.kind == "none":
+        return None
+    cls = (registry or get_registry()).sensor(cfg.sensor.kind)
+    return cls(_plugin_options(cls, cfg.sensor, "sensor."), cfg)
+
+
+def check_step(k: int, t: float, last_t: float, controls: np.ndarray, z: np.ndarray) -> None:
+    """One line naming the step for input a filter cannot use: time going back, NaN or infinite values."""
+    if not np.isfinite(t) or t < last_t:
+        raise RunError(f"step {k}: time {t} is before the previous step's {last_t}; sort the input by time")
+    if not np.all(np.isfinite(controls)):
+        raise RunError(f"step {k} (t={t:.3f}): NaN or infinite odometry; clean the input or drop those readings")
+    if not np.all(np.isfinite(z)):
+        raise RunError(f"step {k} (t={t:.3f}): NaN or infinite observation; clean the input or drop it")
+
+
+class Session:
+    """One run's parts, built from a validated config. `assignment` (block -> backend instance) replaces the
+    config's backends (a lockstep run of two schedulers); `source` shares another session's source."""
+
+    def __init__(self, config: RunConfig, registry: Registry | None = None,
+                 assignment: dict[str, Backend] | None = None, source: Source | None = None):
+        self.config = config
+        self.registry = registry or get_registry()
+        self.spec = build_spec(config)
+        self.backends = assignment or build_backends(config, self.registry)
+        self.source = source or open_source(config, self.registry)
+        self.sensor = open_sensor(config, self.registry)
+        spec = self.spec
+        self.state = ParticleSet(spec.particles, spec.capacity, spec.dim, anchor_dim=spec.anchor_dim,
+                                 desc_dim=spec.desc_dim)
+        self.state.set_initial_pose(self.source.initial_pose())
+        self.scheduler = Scheduler(spec, self.backends, self.state, sync=config.backends.sync)
+        self._last_t = -np.inf
+
+    def steps(self) -> Any:
+        """The source's steps, `config.steps` at most."""
+        for k, step in enumerate(self.source.steps()):
+            if self.config.steps is not None and k >= self.config.steps:
+                return
+            yield k, step
+
+    def inputs(self, k: int, step: Step) -> StepInputs:
+        """Step k's inputs as the filter takes them, checked (time order, finite values)."""
+        controls = np.asarray(step.controls, float).reshape(-1, 3)
+        z = np.asarray(step.z, float).reshape(-1, self.spec.measurement.obs_dim)
+        check_step(k, step.t, self._last_t, controls, z)
+        self._last_t = step.t
+        return StepInputs(k, step.t, controls, z, step.ids, step.desc)
+
+    def sinks(self, out: str | Path | None, progress: bool | None = None) -> list:
+        """The sinks this run wants: every registered sink class whose `wants(cfg, out)` holds."""
+        out_dir = Path(out) if out is not None else None
+        if out_dir is not None:
+            out_dir.mkdir(parents=True, exist_ok=True)
+        cfg = self.config
+        if progress is not None:
+            cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"progress": progress})})
+        return [cls(cfg, out_dir) for cls in self.registry.sinks.values() if cls.wants(cfg, out_dir)]
+
+    def close(self) -> None:
+        """Release the backends (their fields stay readable on the host)."""
+        self.scheduler.close()
+
+
+def observed(inputs: StepInputs, seen: Observations | None) -> StepInputs:
+    """The step's inputs with a sensor's observations (the source's own without a sensor)."""
+    if seen is None:
+        return inputs
+    return replace(inputs, z=seen.z, ids=seen.ids, desc=seen.descriptors)
+
+
+__all__ = ["Session", "build_backends", "build_spec", "check_step", "observed", "open_sensor", "open_source"]

@@ -1,0 +1,132 @@
+"""Sinks: everything that writes or shows a run's results (docs/architecture.md, "The flow of a step").
+
+A sink sees the run through three calls: `on_start(info)` before the first step, `on_step(record)` after each
+step, `on_finish(result)` once at the end (also after a failure or an interrupt, with the steps done). It gets a
+read-only `StepRecord` and a `ParticleView` to fetch host copies of fields, never the scheduler. Sinks are plugins:
+the hook `register_sinks` registers a `Sink` subclass, and every run builds those whose `wants(cfg, out)` is true.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from slamcore.blocks import StepInputs
+
+if TYPE_CHECKING:
+    from slamcore.backend import FilterSpec
+    from slamcore.config import RunConfig
+    from slamcore.evaluate import RunSummary
+    from slamcore.scheduler import Scheduler
+    from slamcore.sensor import Observations, Sensor
+    from slamcore.sources import Step
+
+
+class ParticleView:
+    """Read-only access to the particle set for sinks: host copies of fields, fetched from the backend that holds
+    the newest copy (counted under the `readback` transfer row)."""
+
+    def __init__(self, scheduler: Scheduler):
+        self._scheduler = scheduler
+
+    @property
+    def spec(self) -> FilterSpec:
+        return self._scheduler.spec
+
+    def fetch(self, *names: str) -> dict[str, np.ndarray]:
+        """Host copies of fields (`slamcore.state.SCHEMA` names); do not write into them."""
+        return self._scheduler.fetch(*names)
+
+    def best_map(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The highest-weight particle's occupied landmarks: Euclidean points (N, 2 or 3), their covariances and
+        ids (`ParticleSet.best_points`)."""
+        self.fetch("lm_mean", "lm_cov", "lm_anchor", "lm_id", "lm_exist", "log_weight")
+        return self._scheduler.state.best_points(self.spec.measurement)
+
+    def best_particle(self) -> int:
+        return int(np.argmax(self.fetch("log_weight")["log_weight"]))
+
+
+@dataclass(frozen=True)
+class StepTiming:
+    """One step's per-block figures: host seconds of each block, seconds and bytes of its transfers."""
+
+    block_s: dict[str, float]
+    transfer_s: dict[str, float]
+    transfer_bytes: dict[str, int]
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """What a sink sees of one step."""
+
+    step: Step  # the source's step, raw data (image, scans, points) included
+    inputs: StepInputs  # as the filter used them (with the sensor's observations)
+    observations: Observations | None  # the sensor's output, None without a sensor
+    outputs: dict[str, Any]  # the blocks' outputs: removed, map_drops, neff, resampled
+    pose: np.ndarray  # the weighted mean pose (3,)
+    timing: StepTiming
+    particles: ParticleView
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """What a sink knows before the first step."""
+
+    config: RunConfig
+    config_yaml: str  # the fully resolved config, as config.yaml holds it
+    spec: FilterSpec
+    source_meta: dict[str, Any]  # initial pose, true landmarks, reference (slamcore.record.writer.source_metadata)
+    sensor: Sensor | None
+    version: str
+
+
+@dataclass
+class RunResult:
+    """A finished run: its summary, its trajectories (times (N,), poses (N, 3)) and the final particle set."""
+
+    summary: RunSummary
+    times: np.ndarray
+    mean_pose: np.ndarray
+    dead_reckoning: np.ndarray
+    truth: np.ndarray | None  # the ground truth at the steps' times, when the source has it with every step
+    reference: tuple[np.ndarray, np.ndarray] | None  # (t, xyz) a reference of its own times (GPS) in the run's frame
+    best_path: np.ndarray | None  # the final best particle's path (output.best_path)
+    true_landmarks: np.ndarray | None
+    particles: ParticleView
+    extras: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def interrupted(self) -> bool:
+        return self.summary.interrupted
+
+
+class Sink:
+    """Base class of sinks. Subclasses set `name`, say in `wants` whether a run needs them, and override the
+    calls they use; `self.config` is the run's config and `self.out` its output folder (None without one)."""
+
+    name: ClassVar[str] = ""
+
+    def __init__(self, config: RunConfig, out: Path | None):
+        self.config = config
+        self.out = out
+
+    @classmethod
+    def wants(cls, config: RunConfig, out: Path | None) -> bool:
+        """Whether this run needs the sink (default: when it has an output folder)."""
+        return out is not None
+
+    def on_start(self, info: RunInfo) -> None:
+        """Before the first step."""
+
+    def on_step(self, record: StepRecord) -> None:
+        """After each step."""
+
+    def on_finish(self, result: RunResult) -> None:
+        """Once, after the last step (also after a failure or an interrupt: `result.summary` says which)."""
+
+
+__all__ = ["ParticleView", "RunInfo", "RunResult", "Sink", "StepRecord", "StepTiming"]

@@ -1,0 +1,26 @@
+"""run.mcap (`output.mcap`): the run's log, which Foxglove opens and `slamcore replay` re-runs."""
+
+from __future__ import annotations
+
+from slamcore.models.camera import Camera
+from slamcore.record.writer import RunRecorder
+from slamcore.sinks import RunInfo, RunResult, Sink, StepRecord
+
+
+class McapSink(Sink):
+    name = "mcap"
+
+    @classmethod
+    def wants(cls, config, out) -> bool:
+        return out is not None and config.output.mcap
+
+    def on_start(self, info: RunInfo) -> None:
+        camera = info.config.measurement if isinstance(info.config.measurement, Camera) else None
+        self.recorder = RunRecorder(self.out / "run.mcap", info.config_yaml, info.config.output, info.source_meta,
+                                    info.version, camera=camera, sensor=info.sensor)
+
+    def on_step(self, record: StepRecord) -> None:
+        self.recorder.step(record)
+
+    def on_finish(self, result: RunResult) -> None:
+        self.recorder.close(result.summary.dump(), result.particles)
