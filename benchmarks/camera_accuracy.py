@@ -32,7 +32,7 @@ def one(job: tuple[str, int, str]) -> dict:
     config, over = RUNS[name]
     r = run(load_config(config, [*over, f"seed={seed}", "output.plot=false", f"backends.default={backend}"]),
             progress=False)
-    s = r.summary
+    s = r.summary.dump()
     travelled = float(np.sum(np.hypot(*np.diff(r.truth[:, :2], axis=0).T)))
     keys = ("ate_rmse_m", "dead_reckoning_ate_rmse_m", "matches", "matches_correct", "map_well_seen",
             "map_well_seen_within_0.2m", "wall_s")

@@ -34,7 +34,7 @@ def one(job: tuple[str, int]) -> list[dict]:
     with tempfile.TemporaryDirectory() as out:
         cfg = load_config(config, [f"source.path={DATA}/radish-raw/aces.clf.bz2", f"seed={seed}",
                                    "output.plot=false", "output.mcap=false", "output.best_path=true"])
-        s = run(cfg, out, progress=False).summary
+        s = run(cfg, out, progress=False).summary.dump()
         rows = []
         for name in ("trajectory", "best_path", "dead_reckoning"):
             t, poses = read_tum(Path(out) / f"{name}.tum")

@@ -40,7 +40,7 @@ def main() -> None:
         ate, dr = [], []
         for seed in seeds:
             cfg = load_config(args.config, [*extra, *args.set, f"seed={seed}", "output.plot=false"])
-            s = run(cfg, progress=False).summary
+            s = run(cfg, progress=False).summary.dump()
             ate.append(s["ate_rmse_m"])
             dr.append(s["dead_reckoning_ate_rmse_m"])
             records.append({"variant": name, "seed": seed, "particles": s["particles"], "steps": s["steps"],

@@ -19,7 +19,8 @@ from slamcore.config import load_config
 from slamcore.metrics import align_se2, apply_se2
 from slamcore.models.motion import wrap_angle
 from slamcore.plugins import get_registry
-from slamcore.run import open_source, run
+from slamcore.run import run
+from slamcore.session import open_source
 
 DATA = os.environ.get("SLAMCORE_DATA", "../shared/datasets")
 
@@ -34,7 +35,7 @@ def main() -> None:
         cfg = load_config("configs/utias.yaml", [f"source.path={DATA}/utias-mrclam/MRCLAM_Dataset6",
                                                  f"source.robot={robot}", f"seed={args.seed}", "output.plot=false"])
         r = run(cfg, progress=False)
-        t, est, gt, dr = r.times, r.estimate, r.truth, r.dead_reckoning
+        t, est, gt, dr = r.times, r.mean_pose, r.truth, r.dead_reckoning
         sightings = open_source(cfg, get_registry()).meas[:, 0]
         sightings = sightings[(sightings >= t[0]) & (sightings <= t[-1])]
         head = np.rad2deg(wrap_angle(dr[:, 2] - gt[:, 2]))
@@ -45,7 +46,7 @@ def main() -> None:
         g = int(np.argmax(gaps))
         a, b = np.searchsorted(t, sightings[g]), np.searchsorted(t, sightings[g + 1])
         print(f"{robot:>5} {sightings[0] - t[0]:>9.1f} {head[i0]:>+17.1f} {np.rad2deg(T[2]):>+14.1f} "
-              f"{r.summary['ate_rmse_m']:>6.3f} {aligned:>7.3f} {gaps[g]:>15.1f} "
+              f"{r.summary.ate_rmse_m:>6.3f} {aligned:>7.3f} {gaps[g]:>15.1f} "
               f"{wrap_angle(np.deg2rad(head[b] - head[a])) * 180 / np.pi:>+22.1f}")
 
 

@@ -26,7 +26,7 @@ def one(job):
                                              f"source.robot={robot}", f"seed={seed}", "output.plot=false",
                                              *overrides])
     r = run(cfg, progress=False)
-    s = r.summary
+    s = r.summary.dump()
     return robot, s["ate_rmse_m"], s.get("map_rmse_m", float("nan")), s["ate_se2_aligned_rmse_m"]
 
 

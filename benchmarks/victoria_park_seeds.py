@@ -30,7 +30,7 @@ def one(job: tuple[str, int, tuple[str, ...]]) -> dict:
     name, seed, sets = job
     cfg = load_config(CONFIGS[name], [f"source.path={DATA}/victoria-park", f"seed={seed}", "output.plot=false",
                                       *sets])
-    s = run(cfg, progress=False).summary
+    s = run(cfg, progress=False).summary.dump()
     return {"run": name, "seed": seed, **{k: s.get(k) for k in ("ate_rmse_m", "dead_reckoning_ate_rmse_m",
                                                                 "max_jump_m", "steps", "wall_s")}}
 

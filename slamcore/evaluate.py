@@ -210,7 +210,8 @@ class Evaluator:
             fields["map_rmse_m"], fields["map_landmarks"] = map_rmse(ids, mean, true_ids, true_lm)
             fields.update(well_seen_accuracy(particles, session.spec.existence_initial, mean, ids, true_ids,
                                              true_lm))
-        return RunResult(RunSummary(**fields), t, est, dr, truth, drawn, best, true_lm, particles)
+        return RunResult(RunSummary(**fields), t, est, dr, truth, drawn, best, true_lm, particles,
+                         dict(session.scheduler.stats))
 
 
 __all__ = ["Evaluator", "PathHistory", "RunSummary", "reference_accuracy"]

@@ -15,6 +15,7 @@ from slamcore.scheduler import Scheduler
 from slamcore.sensor import best_particle_prediction
 from slamcore.session import Session, observed
 from slamcore.sinks import ParticleView, RunInfo, RunResult, Sink, StepRecord, StepTiming
+from slamcore.state import PERSISTENT
 
 
 def step_timing(scheduler: Scheduler) -> StepTiming:
@@ -84,7 +85,9 @@ def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = N
     failure)."""
     session = Session(cfg, registry)
     try:
-        return run_session(session, session.sinks(out, progress))
+        result = run_session(session, session.sinks(out, progress))
+        session.scheduler.fetch(*PERSISTENT)  # the final particle set stays readable once the backends are closed
+        return result
     finally:
         session.close()
 

@@ -1,7 +1,6 @@
 import os
 import subprocess
 import sys
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -35,53 +34,35 @@ def lockstep(cfg, mixed: dict[str, str], steps: int) -> tuple[float, float]:
     compares one step's outputs from the same start. Returns the largest difference of pose, log weight and
     landmark means over the particles whose FB5 ancestor agrees, and the share whose ancestor does not. A config
     with a sensor adapter (images, scans) has it observe once a step, on the reference's prediction."""
-    from slamcore.blocks import BLOCK_NAMES, StepInputs
+    from slamcore.blocks import BLOCK_NAMES
     from slamcore.plugins import get_registry
-    from slamcore.run import build_spec, open_sensor, open_source
-    from slamcore.scheduler import Scheduler
     from slamcore.sensor import best_particle_prediction
-    from slamcore.state import ParticleSet
+    from slamcore.session import Session, observed
 
     reg = get_registry()
-    spec = build_spec(cfg)
-    src = open_source(cfg, reg)
-    sensor = open_sensor(cfg, reg)
-    instances: dict[str, object] = {}
 
-    def scheduler(assignment: dict[str, str]) -> Scheduler:
-        st = ParticleSet(spec.particles, spec.capacity, spec.dim, anchor_dim=spec.anchor_dim)
-        st.set_initial_pose(src.initial_pose())
-        backends = {}
-        for b in BLOCK_NAMES:
-            name = assignment.get(b, "numpy")
-            key = f"{id(assignment)}:{name}"
-            if key not in instances:
-                instances[key] = reg.backend(name)(dict(cfg.backends.options.get(name, {})))
-            backends[b] = instances[key]
-        return Scheduler(spec, backends, st)
+    def backends(assignment: dict[str, str]) -> dict:
+        made = {name: reg.backend(name)(dict(cfg.backends.options.get(name, {})))
+                for name in {assignment.get(b, "numpy") for b in BLOCK_NAMES}}
+        return {b: made[assignment.get(b, "numpy")] for b in BLOCK_NAMES}
 
-    ref = scheduler({})
-    mix = scheduler(dict(mixed))
-    worst, flipped, total, observed = 0.0, 0, 0, 0
-    for k, step in enumerate(src.steps()):
+    ref = Session(cfg, assignment=backends({}))
+    mix = Session(cfg, assignment=backends(dict(mixed)), source=ref.source)
+    worst, flipped, total, observed_k = 0.0, 0, 0, 0
+    for k, step in ref.steps():
         if k == steps:
             break
-        mix.load(ref.state)
-        inp = StepInputs(k, step.t, np.asarray(step.controls, float).reshape(-1, 3),
-                         np.asarray(step.z, float).reshape(-1, 2), step.ids)
-        if sensor is None:
-            ref.step(inp)
-            mix.step(inp)
-        else:  # the adapter sees the reference's prediction once; both filters get its observations
-            def observe(i, step=step):
-                seen = sensor.observe(step, lambda: best_particle_prediction(ref))
-                return replace(i, z=seen.z, ids=seen.ids, desc=seen.descriptors)
-
-            ref.step(inp, observe)
-            mix.step(inp, lambda i: ref.inputs)
-        observed += ref.inputs.K
-        a = ref.fetch("pose", "log_weight", "lm_mean", "ancestor")
-        b = mix.fetch("pose", "log_weight", "lm_mean", "ancestor")
+        mix.scheduler.load(ref.state)
+        inp = ref.inputs(k, step)
+        ref.scheduler.predict(inp)
+        mix.scheduler.predict(inp)
+        if ref.sensor is not None:  # the adapter sees the reference's prediction once; both filters get its output
+            inp = observed(inp, ref.sensor.observe(step, lambda: best_particle_prediction(ref.scheduler)))
+        ref.scheduler.update(inp)
+        mix.scheduler.update(inp)
+        observed_k += inp.K
+        a = ref.scheduler.fetch("pose", "log_weight", "lm_mean", "ancestor")
+        b = mix.scheduler.fetch("pose", "log_weight", "lm_mean", "ancestor")
         same = a["ancestor"] == b["ancestor"]
         flipped += int((~same).sum())
         total += same.size
@@ -89,7 +70,9 @@ def lockstep(cfg, mixed: dict[str, str], steps: int) -> tuple[float, float]:
         dp[:, 2] = np.abs(np.angle(np.exp(1j * dp[:, 2])))
         worst = max(worst, dp.max(), np.abs(a["log_weight"][same] - b["log_weight"][same]).max(),
                     np.abs(a["lm_mean"][same] - b["lm_mean"][same]).max())
-    assert observed, "no observations in the lockstep span"
+    ref.close()
+    mix.close()
+    assert observed_k, "no observations in the lockstep span"
     return worst, flipped / total
 
 

@@ -44,7 +44,7 @@ def test_same_seed_same_bytes_other_seed_other_trajectory(cli, tmp_path):
 def test_unknown_association_on_hidden_ids():
     cfg = load_config("configs/sim.yaml", ["source.hide_ids=true", "filter.association.method=ml",
                                            "source.steps=600", "filter.particles=50", "output.plot=false"])
-    s = run(cfg, progress=False).summary
+    s = run(cfg, progress=False).summary.dump()
     assert s["ate_rmse_m"] < 0.25 * s["dead_reckoning_ate_rmse_m"]
 
 
@@ -53,7 +53,7 @@ def test_every_motion_model_runs_on_the_simulator():
         cfg = load_config(None, [f"motion.model={model}", "motion.noise_abs=[0.05, 0.02]",
                                                "motion.noise_rel=[0.1, 0.1]", "source.steps=600",
                                                "filter.particles=50", "output.plot=false"])
-        s = run(cfg, progress=False).summary
+        s = run(cfg, progress=False).summary.dump()
         assert s["ate_rmse_m"] < 0.25 * s["dead_reckoning_ate_rmse_m"], model
 
 
@@ -99,14 +99,14 @@ def test_monocular_camera_with_inverse_depth_landmarks_maps_the_points_world():
     60 landmarks (2026-12-15); thresholds leave room for other draws of the same world."""
     cfg = load_config("configs/sim_camera_points.yaml", ["source.steps=300", "filter.particles=128",
                                                          "output.plot=false"])
-    s = run(cfg, progress=False).summary
+    s = run(cfg, progress=False).summary.dump()
     assert s["ate_rmse_m"] < 0.3 * s["dead_reckoning_ate_rmse_m"]
     assert s["map_landmarks"] >= 50 and s["map_rmse_m"] < 0.8
 
 
 def test_the_best_path_follows_fb5s_ancestors_back():
     """A hand-built ancestry: three particles, three steps; pose x = 10 k + j for particle j at step k."""
-    from slamcore.run import PathHistory
+    from slamcore.evaluate import PathHistory
 
     h = PathHistory()
     for k, anc in enumerate(([0, 1, 2], [0, 0, 2], [1, 1, 0])):

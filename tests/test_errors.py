@@ -49,6 +49,8 @@ def test_debug_shows_the_traceback(cli, tmp_path):
 
 
 def test_nan_and_out_of_order_data_stop_with_exit_1_and_keep_the_log(tmp_path):
+    import json
+
     import numpy as np
 
     from slamcore.config import load_config
@@ -69,7 +71,7 @@ def test_nan_and_out_of_order_data_stop_with_exit_1_and_keep_the_log(tmp_path):
 
     base = get_registry()
     reg = Registry(base.pm)
-    reg.backends, reg.sources = dict(base.backends), {**base.sources, "bad": Bad}
+    reg.backends, reg.sources, reg.sinks = dict(base.backends), {**base.sources, "bad": Bad}, dict(base.sinks)
     for seed, msg in ((1, "NaN or infinite observation"), (2, "before the previous step")):
         cfg = load_config(None, ["source.kind=bad", f"source.seed={seed}", "source.steps=40", "output.plot=false"])
         out = tmp_path / f"s{seed}"
@@ -77,7 +79,7 @@ def test_nan_and_out_of_order_data_stop_with_exit_1_and_keep_the_log(tmp_path):
             run(cfg, out, progress=False, registry=reg)
         assert "step 20" in str(exc.value)
         assert len((out / "trajectory.tum").read_text().splitlines()) == 20  # what was estimated is kept
-        assert "error" in (out / "summary.json").read_text()
+        assert msg in json.loads((out / "summary.json").read_text())["error"]
 
 
 def test_configuration_reference_is_up_to_date():

@@ -9,7 +9,7 @@ import pytest
 from slamcore.config import load_config
 from slamcore.errors import ConfigError
 from slamcore.plugins import get_registry
-from slamcore.run import open_source
+from slamcore.session import open_source
 
 SEQ = Path(os.environ.get("SLAMCORE_DATA", "../shared/datasets")) / "kitti-odometry-snippets/seq06_frames000-050"
 
@@ -63,9 +63,8 @@ def test_a_kitti_run_maps_points_ahead_of_the_car():
     cfg = load_config("configs/kitti.yaml", [f"source.path={need()}", "source.frames=20", "filter.particles=32",
                                              "output.plot=false"])
     r = run(cfg, progress=False)
-    assert r.summary["steps"] == 20
-    r.scheduler.fetch("lm_mean", "lm_cov", "lm_anchor", "lm_id", "log_weight")
-    pts, _, _ = r.state.best_points(cfg.measurement)
+    assert r.summary.steps == 20
+    pts, _, _ = r.particles.best_map()
     assert len(pts) > 100
     ahead = np.median(pts[:, 0])
     assert 3.0 < ahead < 80.0 and -5.0 < np.median(pts[:, 2]) < 10.0

@@ -190,13 +190,13 @@ def test_a_pipelined_step_is_the_same_filter_in_one_fused_launch():
     """backends.sync: step holds FB1-FB4 and launches them as one fused_step, decides FB5 on the device and reads
     its outputs back at the step's end: the same trajectory, maps and outputs as finishing every block."""
     a, b = _run("block", 120), _run("step", 120)
-    assert np.array_equal(a.estimate, b.estimate)
-    assert np.array_equal(a.state["lm_mean"], b.state["lm_mean"])
-    assert a.summary["resamples"] == b.summary["resamples"] > 0
-    stats = b.scheduler.stats
+    assert np.array_equal(a.mean_pose, b.mean_pose)
+    assert np.array_equal(a.particles["lm_mean"], b.particles["lm_mean"])
+    assert a.summary.resamples == b.summary.resamples > 0
+    stats = b.stats
     # one fused launch a step, but the first: the map's first upload comes between FB1 and association
     assert len(stats["FB1-FB4"].device_s) == 119 and len(stats["FB2"].device_s) == 1
-    assert b.summary["map_drops"] == a.summary["map_drops"]
+    assert b.summary.map_drops == a.summary.map_drops
 
 
 def test_a_full_map_stops_a_pipelined_run_as_a_synchronised_one(cli, tmp_path):

@@ -50,14 +50,24 @@ def test_every_python_folder_is_a_listed_package_under_a_name_of_slamcores_own()
     assert all(p == "slamcore" or p.startswith(("slamcore.", "slamcore_")) for p in found)
 
 
+def _runtime_nodes(tree: ast.AST):
+    """Every node of a module but those under `if TYPE_CHECKING:` (annotations only, never imported)."""
+    for node in ast.iter_child_nodes(tree):
+        if isinstance(node, ast.If) and getattr(node.test, "id", getattr(node.test, "attr", "")) == "TYPE_CHECKING":
+            yield from (n for child in node.orelse for n in [child, *_runtime_nodes(child)])
+            continue
+        yield node
+        yield from _runtime_nodes(node)
+
+
 def _core_imports() -> dict[str, set[str]]:
-    """Module -> the slamcore modules it imports (at any depth of the file: lazy imports count too)."""
+    """Module -> the slamcore modules it imports at run time (at any depth of the file: lazy imports count)."""
     graph = {}
     for f in (ROOT / "slamcore").rglob("*.py"):
         parts = f.relative_to(ROOT).with_suffix("").parts
         name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
         targets = set()
-        for node in ast.walk(ast.parse(f.read_text())):
+        for node in _runtime_nodes(ast.parse(f.read_text())):
             if isinstance(node, ast.Import):
                 targets |= {a.name for a in node.names}
             elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:

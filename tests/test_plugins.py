@@ -81,3 +81,35 @@ def test_a_plugin_that_fails_to_import_is_reported_not_fatal(monkeypatch):
     info = {p.name: p for p in reg.plugins}
     assert not info["broken"].loaded and "ModuleNotFoundError" in info["broken"].reason
     assert info["numpy"].loaded and "numpy" in reg.backends
+
+
+SINK = ROOT / "docs" / "examples" / "slamcore-example-sink"
+
+
+@pytest.fixture(scope="module")
+def example_sink_installed():
+    r = pip("install", "--no-deps", "--no-build-isolation", str(SINK))
+    assert r.returncode == 0, r.stderr
+    yield
+    pip("uninstall", "-y", "slamcore-example-sink")
+
+
+def test_the_example_sink_installs_and_writes_every_step(cli, tmp_path, example_sink_installed):
+    """A third-party sink sees each step's mean pose: its CSV equals trajectory.tum's positions, and its last
+    line carries the summary's ATE."""
+    import numpy as np
+
+    listing = json.loads(cli("plugins", "--json").stdout)
+    sink = next(p for p in listing if p["plugin"] == "example_sink")
+    assert sink["loaded"] and not sink["builtin"] and sink["sinks"] == ["pose_csv"]
+    out = tmp_path / "sink"
+    r = cli("run", "configs/sim.yaml", "--out", str(out), "--set", "source.steps=50", "--set", "output.plot=false")
+    assert r.returncode == 0, r.stderr
+    lines = (out / "pose.csv").read_text().splitlines()
+    rows = np.array([[float(v) for v in line.split(",")] for line in lines[1:-1]])
+    tum = np.loadtxt(out / "trajectory.tum")
+    assert rows.shape == (50, 6) and np.array_equal(rows[:, 0], np.arange(50))
+    np.testing.assert_allclose(rows[:, 1:4], tum[:, 0:3], atol=1e-6)
+    s = json.loads((out / "summary.json").read_text())
+    assert float(lines[-1].split()[-1]) == s["ate_rmse_m"]
+    assert np.all(rows[:, 5] > 0) and np.all(rows[:, 5] <= s["particles"] * (1 + 1e-9))

@@ -63,14 +63,15 @@ def test_each_block_on_another_backend_changes_nothing():
     for block in BLOCKS:
         for assignment in ([f"backends.{block}=device"], ["backends.default=device", f"backends.{block}=numpy"]):
             res = run(load_config("configs/sim.yaml", OVERRIDES + assignment), progress=False, registry=reg)
-            assert np.array_equal(res.estimate, ref.estimate), assignment
+            assert np.array_equal(res.mean_pose, ref.mean_pose), assignment
 
 
 def test_exactly_the_fields_a_block_reads_are_moved():
     reg = registry_with_test_backends()
     res = run(load_config("configs/sim.yaml", OVERRIDES + ["backends.FB3=device"]), progress=False, registry=reg)
-    st: ParticleSet = res.state
-    stats = res.scheduler.stats
+    stats = res.stats
+    M = res.summary.particles
+    st = ParticleSet(M, load_config("configs/sim.yaml").filter.map_capacity)
     nbytes = {name: st.nbytes(name) for name in FIELDS if FIELDS[name].lifetime == "persistent"}
     # FB5 wrote every field on the host, so before FB3 all it reads goes up (assoc depends on the step's K)
     up = sum(nbytes[f] for f in BLOCKS["FB3"].reads if f != "assoc")
@@ -82,7 +83,7 @@ def test_exactly_the_fields_a_block_reads_are_moved():
     assert set(stats["FB4"].transfer_bytes) == {down}
     assert set(stats["FB5"].transfer_bytes) == {nbytes["log_weight"]}
     assert set(stats["FB1"].transfer_bytes) == {0} and set(stats["FB2"].transfer_bytes) == {0}
-    assert res.summary["transfer_bytes"] == sum(sum(s.transfer_bytes) for s in stats.values())
+    assert res.summary.transfer_bytes == sum(sum(s.transfer_bytes) for s in stats.values())
 
 
 def test_an_unavailable_backend_is_refused_with_its_reason():

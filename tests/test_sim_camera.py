@@ -5,7 +5,8 @@ import pytest
 
 from slamcore.config import load_config
 from slamcore.plugins import get_registry
-from slamcore.run import open_source, run
+from slamcore.run import run
+from slamcore.session import open_source
 
 
 @pytest.mark.parametrize("mount", [[], ["measurement.pitch_deg=6", "measurement.yaw_deg=-8", "measurement.x=0.2",
@@ -27,7 +28,7 @@ def test_the_world_point_under_a_pixel_projects_back_onto_it(mount):
 
 def test_a_short_rendered_run_matches_on_true_points_and_tracks():
     cfg = load_config("configs/sim_camera.yaml", ["source.steps=60", "filter.particles=64", "output.plot=false"])
-    s = run(cfg, progress=False).summary
+    s = run(cfg, progress=False).summary.dump()
     # 2026-12-15, seed 1: 99.8% of matches on the landmark's own point over 150 frames at 256 particles
     assert s["matches"] > 1000 and s["matches_correct"] > 0.95
     assert s["ate_rmse_m"] < 0.3

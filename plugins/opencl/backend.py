@@ -41,6 +41,7 @@ from slamcore.device import (
     model_constants,
     observation_arrays,
     reading_terms,
+    splice,
     to_particle_fastest,
 )
 from slamcore.models import wrap_angle
@@ -59,6 +60,11 @@ _PROGRAMS: dict[tuple, Any] = {}  # (device, build options) -> (context, queue, 
 def build_options(spec: FilterSpec) -> list[str]:
     """The -D macros of a run: slamcore's model constants."""
     return [f"-D{k}={v}" for k, v in literals(model_constants(spec)).items()]
+
+
+def program_source(files: tuple[str, ...]) -> str:
+    """One program's source: the kernel files in order, their includes spliced (slamcore.device.splice)."""
+    return splice("\n".join(f'#include "{f}"' for f in files), KERNELS)
 
 
 class OpenCLOptions(BackendOptions):
@@ -92,7 +98,7 @@ class OpenCLBackend(Backend):
         key = (self.device_name, tuple(build_options(spec)))
         if key not in _PROGRAMS:
             ctx = cl.Context([dev])
-            source = "\n".join((KERNELS / f).read_text() for f in SOURCES)
+            source = program_source(SOURCES)
             queue = cl.CommandQueue(ctx, properties=cl.command_queue_properties.PROFILING_ENABLE)
             _PROGRAMS[key] = (ctx, queue, cl.Program(ctx, source).build(options=list(key[1])))
         self.ctx, self.queue, self.prg = _PROGRAMS[key]
@@ -100,7 +106,7 @@ class OpenCLBackend(Backend):
         if self.pipelined and self.options.fuse:
             fkey = (*key, "fused")
             if fkey not in _PROGRAMS:
-                source = "\n".join((KERNELS / f).read_text() for f in (*SOURCES, "step.cl"))
+                source = program_source((*SOURCES, "step.cl"))
                 _PROGRAMS[fkey] = cl.Program(self.ctx, source).build(options=list(key[1]))
                 _PROGRAMS[fkey] = cl.Kernel(_PROGRAMS[fkey], "fused_step")
             self.fused = _PROGRAMS[fkey]

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from slamcore import FilterSpec
-from slamcore.device import literals, model_constants
+from slamcore.device import literals, model_constants, splice
 
 SHADERS = Path(__file__).with_name("shaders")
 DEVICE_DTYPE = {"f": np.float32, "i32": np.int32, "i64": np.int32}
@@ -44,15 +44,10 @@ def current(method):
     return wrapper
 
 
-def source(name: str) -> str:
-    """A shader's text with its `#include "file"` lines replaced by those files (GLSL has no includes)."""
-    out = []
-    for line in (SHADERS / name).read_text().splitlines():
-        if line.startswith("#include "):
-            out.append(source(line.split('"')[1]))
-        else:
-            out.append(line)
-    return "\n".join(out) + "\n"
+def source(name: str, seen: set[str] | None = None) -> str:
+    """A shader's text with its `#include "file"` lines replaced by those files, each once (GLSL has no includes;
+    `device:` names are the core's shared sources, slamcore.device.splice)."""
+    return splice((SHADERS / name).read_text(), SHADERS, seen)
 
 
 def defines(spec: FilterSpec, **extra: int) -> str:

@@ -59,6 +59,29 @@ def model_constants(spec: FilterSpec) -> dict[str, int | float]:
     }
 
 
+#: The prefix of an include line that names a shared source of this folder (`#include "device:philox.h"`).
+SHARED = "device:"
+
+
+def splice(text: str, local: Path, seen: set[str] | None = None) -> str:
+    """`text` with every `#include "file"` line replaced by that file, each file once (the first time): `device:`
+    names are this folder's shared sources, others are relative to `local` (the backend's kernel folder). OpenCL C
+    and GLSL get the same splicing, GLSL having no includes of its own."""
+    seen = set() if seen is None else seen
+    out = []
+    for line in text.splitlines():
+        if not line.startswith("#include "):
+            out.append(line)
+            continue
+        name = line.split('"')[1]
+        if name in seen:
+            continue
+        seen.add(name)
+        path = SOURCES / name[len(SHARED):] if name.startswith(SHARED) else local / name
+        out.append(splice(path.read_text(), local, seen))
+    return "\n".join(out) + "\n"
+
+
 def literals(constants: dict[str, int | float]) -> dict[str, str]:
     """Constants as C / GLSL literals: floats with an `f` suffix (single precision in both languages), negative
     integers in parentheses (so that a macro never fuses with the token before it)."""

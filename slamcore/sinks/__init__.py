@@ -20,7 +20,7 @@ if TYPE_CHECKING:
     from slamcore.backend import FilterSpec
     from slamcore.config import RunConfig
     from slamcore.evaluate import RunSummary
-    from slamcore.scheduler import Scheduler
+    from slamcore.scheduler import BlockStats, Scheduler
     from slamcore.sensor import Observations, Sensor
     from slamcore.sources import Step
 
@@ -45,6 +45,10 @@ class ParticleView:
         ids (`ParticleSet.best_points`)."""
         self.fetch("lm_mean", "lm_cov", "lm_anchor", "lm_id", "lm_exist", "log_weight")
         return self._scheduler.state.best_points(self.spec.measurement)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """The host copy of one field."""
+        return self.fetch(name)[name]
 
     def best_particle(self) -> int:
         return int(np.argmax(self.fetch("log_weight")["log_weight"]))
@@ -97,7 +101,7 @@ class RunResult:
     best_path: np.ndarray | None  # the final best particle's path (output.best_path)
     true_landmarks: np.ndarray | None
     particles: ParticleView
-    extras: dict[str, Any] = field(default_factory=dict)
+    stats: dict[str, BlockStats] = field(default_factory=dict)  # the scheduler's per-block records
 
     @property
     def interrupted(self) -> bool:

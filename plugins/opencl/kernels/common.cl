@@ -1,4 +1,5 @@
-// Shared by every slamcore OpenCL kernel: the counter-based generator, angle wrapping, the layout of fields.
+// Shared by every slamcore OpenCL kernel: the core's shared prelude and Philox (slamcore/device/), the layout of
+// fields.
 //
 // Layout: a field of host shape (M, r...) lives on the device as (r..., M): element (m, r) at r * M + m, so the
 // work-items of a work-group (consecutive particles) read consecutive addresses. AT(a, r) is particle m's entry r.
@@ -6,40 +7,9 @@
 // slamcore's FilterSpec and the slot sentinels FREE, NEW, IGNORED, GATED (slamcore.device.model_constants).
 
 #define AT(a, r) (a)[(r) * M + m]
-#define PI_F 3.14159265358979323846f
-#define TWO_PI_F 6.28318530717958647692f
+#include "device:prelude.cl.h"
+#include "device:philox.h"
 #define LOG_2PI_SQ 3.67575413281869f  // 2 log(2 pi)
-
-// wrap_angle of slamcore.models.motion: a + 2 pi floor((pi - a) / (2 pi)), in (-pi, pi]
-inline float wrap(float a) { return a + TWO_PI_F * floor((PI_F - a) * (1.0f / TWO_PI_F)); }
-
-// Philox4x32-10 (Salmon et al. 2011) of counter (c0, c1, c2, c3) under key (k0, k1): uint arithmetic only, so
-// every word equals slamcore.rng.philox4x32_10's.
-inline uint4 philox(uint4 c, uint k0, uint k1) {
-    for (int r = 0; r < 10; ++r) {
-        if (r) { k0 += 0x9E3779B9u; k1 += 0xBB67AE85u; }
-        uint hi0 = mul_hi(0xD2511F53u, c.x), lo0 = 0xD2511F53u * c.x;
-        uint hi1 = mul_hi(0xCD9E8D57u, c.z), lo1 = 0xCD9E8D57u * c.z;
-        c = (uint4)(hi1 ^ c.y ^ k0, lo1, hi0 ^ c.w ^ k1, lo0);
-    }
-    return c;
-}
-
-// ((w >> 9) + 0.5) * 2^-23: exact in float32, strictly inside (0, 1)
-inline float4 to_uniform(uint4 w) {
-    return (convert_float4(w >> 9) + 0.5f) * 1.1920928955078125e-07f;
-}
-
-// four standard normals by Box-Muller on (u0, u1) and (u2, u3), as slamcore.rng.box_muller
-inline float4 box_muller(float4 u) {
-    float r01 = sqrt(-2.0f * log(u.x)), r23 = sqrt(-2.0f * log(u.z));
-    float a01 = TWO_PI_F * u.y, a23 = TWO_PI_F * u.w;
-    return (float4)(r01 * cos(a01), r01 * sin(a01), r23 * cos(a23), r23 * sin(a23));
-}
-
-inline float4 normals(uint particle, uint draw, uint block, uint step, uint k0, uint k1) {
-    return box_muller(to_uniform(philox((uint4)(particle, draw, block, step), k0, k1)));
-}
 
 // symmetric 2x2 (a, b; b, d): inverse components and determinant
 inline float inv_sym2(float a, float b, float d, float *i00, float *i01, float *i11) {

@@ -1,52 +1,12 @@
-// Shared by every slamcore shader of both modes (prepended after #version and the run's #defines): constants,
-// the counter-based generator, Box-Muller and the small linear algebra of the measurement models. Field reads go
+// Shared by every slamcore shader of both modes (prepended after #version and the run's #defines): the core's
+// shared prelude and Philox (slamcore/device/), constants and the small linear algebra of the measurement models. Field reads go
 // through AT(field, r), particle m's entry r of a field, which each mode defines (compute/header.glsl: storage
 // buffers; fragment/header.glsl: textures); the step's inputs through Z(i), IDS(i) and DESC(i).
 // Constants (#define): M, L, the models' parameters, the slot sentinels FREE, NEW, IGNORED, GATED
 // (slamcore.device.model_constants).
 
-const float PI_F = 3.14159265358979323846;
-const float TWO_PI_F = 6.28318530717958647692;
-
-// wrap_angle of slamcore.models.motion: a + 2 pi floor((pi - a) / (2 pi))
-float wrap(float a) { return a + TWO_PI_F * floor((PI_F - a) * (1.0 / TWO_PI_F)); }
-
-// the 64-bit product of two words as (hi, lo): umulExtended from GLSL 4.00, else from 16-bit halves (GLSL 3.30)
-void mul_wide(uint a, uint b, out uint hi, out uint lo) {
-#if __VERSION__ >= 400
-    umulExtended(a, b, hi, lo);
-#else
-    uint a0 = a & 0xFFFFu, a1 = a >> 16u, b0 = b & 0xFFFFu, b1 = b >> 16u;
-    uint p00 = a0 * b0, p01 = a0 * b1, p10 = a1 * b0, p11 = a1 * b1;
-    uint mid = (p00 >> 16u) + (p01 & 0xFFFFu) + (p10 & 0xFFFFu);
-    lo = (mid << 16u) | (p00 & 0xFFFFu);
-    hi = p11 + (p01 >> 16u) + (p10 >> 16u) + (mid >> 16u);
-#endif
-}
-
-// Philox4x32-10 on uint words, as slamcore.rng.philox4x32_10
-uvec4 philox(uvec4 c, uint k0, uint k1) {
-    for (int r = 0; r < 10; ++r) {
-        if (r > 0) { k0 += 0x9E3779B9u; k1 += 0xBB67AE85u; }
-        uint hi0, lo0, hi1, lo1;
-        mul_wide(0xD2511F53u, c.x, hi0, lo0);
-        mul_wide(0xCD9E8D57u, c.z, hi1, lo1);
-        c = uvec4(hi1 ^ c.y ^ k0, lo1, hi0 ^ c.w ^ k1, lo0);
-    }
-    return c;
-}
-
-vec4 to_uniform(uvec4 w) { return (vec4(w >> 9u) + 0.5) * 1.1920928955078125e-07; }
-
-vec4 box_muller(vec4 u) {
-    float r01 = sqrt(-2.0 * log(u.x)), r23 = sqrt(-2.0 * log(u.z));
-    float a01 = TWO_PI_F * u.y, a23 = TWO_PI_F * u.w;
-    return vec4(r01 * cos(a01), r01 * sin(a01), r23 * cos(a23), r23 * sin(a23));
-}
-
-vec4 normals(uint particle, uint draw, uint block, uint step, uint k0, uint k1) {
-    return box_muller(to_uniform(philox(uvec4(particle, draw, block, step), k0, k1)));
-}
+#include "device:prelude.glsl.h"
+#include "device:philox.h"
 
 const float LOG_2PI_SQ = 3.67575413281869;
 

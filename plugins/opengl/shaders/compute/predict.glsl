@@ -1,4 +1,4 @@
-// FB1 prediction in compute mode: one invocation per particle (the body is ../predict.glsl); the readings in
+// FB1 prediction in compute mode: one invocation per particle (the body is slamcore/device/motion.h); the readings in
 // storage buffers.
 
 layout(std430, binding = 0) buffer Pose { float pose[]; };
@@ -17,15 +17,14 @@ uniform uint k1;
 #define SD(i) sd[i]
 #define D0(i) d0[i]
 #define JAC(i) jac[i]
-#include "predict.glsl"
+#define READINGS_PARAMS
+#include "device:motion.h"
 
 void main() {
     int m = int(gl_GlobalInvocationID.x);
     if (m >= M) return;
-    vec3 s, pred;
-    float C[9];
-    predict_particle(m, vec3(AT(pose, 0), AT(pose, 1), AT(pose, 2)), n, step, k0, k1, s, pred, C);
-    AT(pose, 0) = s.x; AT(pose, 1) = s.y; AT(pose, 2) = s.z;
-    AT(pose_pred, 0) = pred.x; AT(pose_pred, 1) = pred.y; AT(pose_pred, 2) = pred.z;
-    for (int i = 0; i < 9; ++i) AT(pose_cov, i) = C[i];
+    Predicted p = predict_particle(m, vec3(AT(pose, 0), AT(pose, 1), AT(pose, 2)), n, step, k0, k1);
+    AT(pose, 0) = p.drawn.x; AT(pose, 1) = p.drawn.y; AT(pose, 2) = p.drawn.z;
+    AT(pose_pred, 0) = p.mean.x; AT(pose_pred, 1) = p.mean.y; AT(pose_pred, 2) = p.mean.z;
+    for (int i = 0; i < 9; ++i) AT(pose_cov, i) = p.R[i];
 }

@@ -1,4 +1,4 @@
-// FB1 prediction in fragment mode: a particle pass (the body is ../predict.glsl) writing pose, pose_pred and the
+// FB1 prediction in fragment mode: a particle pass (the body is slamcore/device/motion.h) writing pose, pose_pred and the
 // three planes of pose_cov.
 
 uniform int n;
@@ -11,17 +11,16 @@ layout(location = 2) out vec4 o_cov0;
 layout(location = 3) out vec4 o_cov1;
 layout(location = 4) out vec4 o_cov2;
 
-#include "predict.glsl"
+#define READINGS_PARAMS
+#include "device:motion.h"
 
 void main() {
     if (!locate()) discard;
     int m = frag_m;
-    vec3 s, pred;
-    float C[9];
-    predict_particle(m, vec3(AT(pose, 0), AT(pose, 1), AT(pose, 2)), n, step, k0, k1, s, pred, C);
-    o_pose = vec4(s, 0.0);
-    o_pose_pred = vec4(pred, 0.0);
-    o_cov0 = vec4(C[0], C[1], C[2], C[3]);
-    o_cov1 = vec4(C[4], C[5], C[6], C[7]);
-    o_cov2 = vec4(C[8], 0.0, 0.0, 0.0);
+    Predicted p = predict_particle(m, vec3(AT(pose, 0), AT(pose, 1), AT(pose, 2)), n, step, k0, k1);
+    o_pose = vec4(p.drawn, 0.0);
+    o_pose_pred = vec4(p.mean, 0.0);
+    o_cov0 = vec4(p.R[0], p.R[1], p.R[2], p.R[3]);
+    o_cov1 = vec4(p.R[4], p.R[5], p.R[6], p.R[7]);
+    o_cov2 = vec4(p.R[8], 0.0, 0.0, 0.0);
 }

@@ -12,11 +12,9 @@ bool le64(uvec2 a, uvec2 b) { return a.y < b.y || (a.y == b.y && a.x <= b.x); }
 
 // a b as 96 bits (w0, w1, w2), low word first
 uvec3 mul32x64(uint a, uvec2 b) {
-    uint h0, l0, h1, l1;
-    mul_wide(a, b.x, h0, l0);
-    mul_wide(a, b.y, h1, l1);
-    uint w1 = h0 + l1;
-    return uvec3(l0, w1, h1 + (w1 < h0 ? 1u : 0u));
+    Wide p0 = mul_wide(a, b.x), p1 = mul_wide(a, b.y);
+    uint w1 = p0.hi + p1.lo;
+    return uvec3(p0.lo, w1, p1.hi + (w1 < p0.hi ? 1u : 0u));
 }
 
 // the low 64 bits of v >> s, 0 < s < 32
