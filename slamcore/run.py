@@ -49,7 +49,7 @@ def run_session(session: Session, sinks: list[Sink]) -> RunResult:
             record = StepRecord(step, inputs, seen, outputs, pose, step_timing(scheduler), particles)
             evaluator.on_step(record)
             for sink in sinks:
-                sink.on_step(record)
+                guarded(sink, sink.on_step, record)
     except KeyboardInterrupt:
         interrupted = True
     except RunError as exc:
@@ -63,13 +63,24 @@ def run_session(session: Session, sinks: list[Sink]) -> RunResult:
     return result
 
 
+def guarded(sink: Sink, call, *args) -> None:
+    """A sink's call; its failure is the run's, as one line naming the sink (a file it cannot write stays an
+    OSError, which the command reports with the file's name)."""
+    try:
+        call(*args)
+    except (RunError, OSError, KeyboardInterrupt):
+        raise
+    except Exception as exc:
+        raise RunError(f"sink '{sink.name}' failed: {type(exc).__name__}: {exc}") from exc
+
+
 def finish(sinks: list[Sink], result: RunResult) -> Exception | None:
     """Every sink's `on_finish`, each one even when another fails (nothing logged is lost); the first failure."""
     failed = None
     for sink in sinks:
         try:
-            sink.on_finish(result)
-        except Exception as exc:  # noqa: BLE001 (reported after the others finished)
+            guarded(sink, sink.on_finish, result)
+        except (RunError, OSError) as exc:  # reported after the others finished
             failed = failed or exc
     return failed
 

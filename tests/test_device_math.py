@@ -10,18 +10,23 @@ from conftest import ROOT
 from slamcore import device
 from slamcore.conformance import make_cases, run_suite
 
-SHARED_FUNCTIONS = ("philox", "to_uniform", "box_muller", "normals", "wrap", "displacement", "predict_particle")
+SHARED_FUNCTIONS = ("philox", "to_uniform", "box_muller", "normals", "wrap", "displacement", "predict_particle",
+                    "inv_sym2", "loglik2", "quad23", "load_lm", "store_lm", "quad_lm", "meas_jacobians",
+                    "meas_innovation", "meas_sees", "meas_initialize", "predicted", "assoc_ml", "assoc_known",
+                    "propose_particle", "obs_log_weight", "ekf_update", "settle_exist", "estimate_particle",
+                    "initialize_particle")
 KERNEL_FILES = [*(ROOT / "plugins" / "opencl" / "kernels").glob("*.cl"),
                 *(ROOT / "plugins" / "opengl" / "shaders").rglob("*.glsl")]
 
 
 def _defines(text: str, name: str) -> bool:
-    return re.search(rf"^\s*(?:FN\s+|inline\s+)?[A-Za-z_][\w]*\s+{name}\s*\(", text, re.M) is not None
+    return re.search(rf"^\s*(?:FN\s+|inline\s+)?(?!return\b)[A-Za-z_]\w*\s+{name}\s*\(", text, re.M) is not None
 
 
 @pytest.mark.parametrize("name", SHARED_FUNCTIONS)
 def test_a_shared_function_is_defined_once_in_the_core_and_nowhere_else(name):
     where = [f.name for f in device.SOURCES.glob("*.h") if _defines(f.read_text(), name)]
+    # a model's two variants (range-bearing, camera) are one definition each side of #if CAMERA
     assert len(where) == 1, where
     again = [str(f.relative_to(ROOT)) for f in KERNEL_FILES if _defines(f.read_text(), name)]
     assert again == []

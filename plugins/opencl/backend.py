@@ -48,7 +48,7 @@ from slamcore.models import wrap_angle
 from slamcore.rng import seed_key
 
 KERNELS = Path(__file__).with_name("kernels")
-SOURCES = ("common.cl", "measure.cl", "predict.cl", "associate.cl", "proposal.cl", "estimate.cl", "initialize.cl",
+SOURCES = ("common.cl", "predict.cl", "associate.cl", "proposal.cl", "estimate.cl", "initialize.cl",
            "resample.cl")
 DEVICE_DTYPE = {"f": np.float32, "i32": np.int32, "i64": np.int64}
 REDUCE_WG = 256  # WG of resample.cl

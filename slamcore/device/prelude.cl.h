@@ -14,6 +14,17 @@
 #define I32(x) ((int)(x))
 #define F32(x) ((float)(x))
 #define F32X4(v) convert_float4(v)
+#define FABS(x) fabs(x)
+#define ATAN2(y, x) atan2((y), (x))
+#define NEG_INF (-INFINITY)
+#define ID_T long
+// a field or input array as a parameter of a shared body, and as the argument of a call: OpenCL C passes the
+// kernel's global pointers on (a called function sees no kernel argument); GLSL's buffers and textures are global
+#define GPTR(type, name) __global type *name,
+#define GARG(name) name,
+#define ATOMIC_ADD(a, i, v) atomic_add(&(a)[i], (v))
+#define ATOMIC_MIN(a, i, v) atomic_min(&(a)[i], (v))
+#define LM_WRITABLE  // every kernel that writes the map passes writable pointers
 #define DEFSTRUCT(name) typedef struct name name; struct name
 
 typedef struct Wide Wide;

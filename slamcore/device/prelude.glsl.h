@@ -14,6 +14,16 @@
 #define I32(x) int(x)
 #define F32(x) float(x)
 #define F32X4(v) vec4(v)
+#define FABS(x) abs(x)
+#define ATAN2(y, x) atan(y, x)
+#define NEG_INF (-1.0 / 0.0)
+#define ID_T int
+// a field or input array as a parameter of a shared body, and as the argument of a call: nothing in GLSL, whose
+// buffers and textures are global (OpenCL C passes global pointers)
+#define GPTR(type, name)
+#define GARG(name)
+#define ATOMIC_ADD(a, i, v) atomicAdd(a[i], v)
+#define ATOMIC_MIN(a, i, v) atomicMin(a[i], v)
 #define DEFSTRUCT(name) struct name
 
 struct Wide { uint hi; uint lo; };

@@ -1,5 +1,5 @@
 // Data association in compute mode: one invocation per particle, observations [k_begin, k_end) (the body is
-// ../associate.glsl).
+// slamcore/device/associate.h).
 
 layout(std430, binding = 0) readonly buffer PosePred { float pose_pred[]; };
 layout(std430, binding = 1) readonly buffer PoseCov { float pose_cov[]; };
@@ -16,20 +16,11 @@ uniform int K;
 uniform int k_begin;  // this dispatch's observations: [k_begin, k_end) (a software rasterizer caps a shader's
 uniform int k_end;    // loop iterations, so the host splits large steps)
 
-#include "associate.glsl"
+#include "device:measure.h"
+#include "device:associate.h"
 
 void main() {
     int m = int(gl_GlobalInvocationID.x);
     if (m >= M) return;
-#if ASSOC_ML
-    uint taken[TAKEN_WORDS];
-    for (int i = 0; i < TAKEN_WORDS; ++i) taken[i] = 0u;
-    for (int q = 0; q < k_begin; ++q) {
-        int a = AT(assoc, q);
-        if (a >= 0) taken[a >> 5] |= 1u << (a & 31);
-    }
-    for (int k = k_begin; k < k_end; ++k) AT(assoc, k) = assoc_ml(m, k, taken);
-#else
-    for (int k = k_begin; k < k_end; ++k) AT(assoc, k) = assoc_known(m, k);
-#endif
+    associate_particle(m, k_begin, k_end);
 }

@@ -1,4 +1,4 @@
-// FB2 proposal in compute mode: one invocation per particle (the body is ../proposal.glsl).
+// FB2 proposal in compute mode: one invocation per particle (the body is slamcore/device/proposal.h).
 
 layout(std430, binding = 0) buffer Pose { float pose[]; };
 layout(std430, binding = 1) readonly buffer PosePred { float pose_pred[]; };
@@ -13,12 +13,13 @@ uniform uint step;
 uniform uint k0;
 uniform uint k1;
 
-#include "proposal.glsl"
+#include "device:measure.h"
+#include "device:proposal.h"
 
 void main() {
     int m = int(gl_GlobalInvocationID.x);
     if (m >= M) return;
-    vec3 s;
-    if (!propose_particle(m, K, step, k0, k1, s)) return;
-    AT(pose, 0) = s.x; AT(pose, 1) = s.y; AT(pose, 2) = s.z;
+    Proposed p = propose_particle(m, K, step, k0, k1);
+    if (!p.matched) return;
+    AT(pose, 0) = p.drawn.x; AT(pose, 1) = p.drawn.y; AT(pose, 2) = p.drawn.z;
 }

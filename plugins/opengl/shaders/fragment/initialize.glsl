@@ -9,7 +9,7 @@
 uniform int K;
 uniform int id_base;
 
-#include "measure.glsl"
+#include "device:measure.h"
 #include "fragment/lm_out.glsl"
 
 #if LD == 3
@@ -57,7 +57,8 @@ void main() {
     Landmark l = load_lm(m, j);
     float desc = E > 0 ? AT(lm_desc, j) : 0.0;
     if (kk >= 0) {
-        meas_initialize(AT(pose, 0), AT(pose, 1), AT(pose, 2), Z(2 * kk), Z(2 * kk + 1), l);
+        Landmark fresh_l = meas_initialize(AT(pose, 0), AT(pose, 1), AT(pose, 2), Z(2 * kk), Z(2 * kk + 1));
+        l = fresh_l;
 #if ASSOC_ML
         id = id_base + kk;
 #else

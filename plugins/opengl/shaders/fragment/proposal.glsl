@@ -1,4 +1,4 @@
-// FB2 proposal in fragment mode: a particle pass writing pose (the body is ../proposal.glsl).
+// FB2 proposal in fragment mode: a particle pass writing pose (the body is slamcore/device/proposal.h).
 
 uniform int K;
 uniform uint step;
@@ -6,12 +6,12 @@ uniform uint k0;
 uniform uint k1;
 layout(location = 0) out vec4 o_pose;
 
-#include "proposal.glsl"
+#include "device:measure.h"
+#include "device:proposal.h"
 
 void main() {
     if (!locate()) discard;
     int m = frag_m;
-    vec3 s;
-    if (!propose_particle(m, K, step, k0, k1, s)) s = vec3(AT(pose, 0), AT(pose, 1), AT(pose, 2));
-    o_pose = vec4(s, 0.0);
+    Proposed p = propose_particle(m, K, step, k0, k1);
+    o_pose = vec4(p.matched ? p.drawn : vec3(AT(pose, 0), AT(pose, 1), AT(pose, 2)), 0.0);
 }

@@ -1,10 +1,11 @@
 // FB3's map in fragment mode: a (particle, slot) pass. The slot's observation (if any) updates it in Joseph form
-// at the sampled pose (../estimate.glsl), and its existence counter is settled; a slot whose counter falls below
+// at the sampled pose (slamcore/device/estimate.h), and its existence counter is settled; a slot whose counter falls below
 // 0 is freed. Targets: lm_mean, the planes of lm_cov, lm_id, lm_exist.
 
 uniform int K;
 
-#include "estimate.glsl"
+#include "device:measure.h"
+#include "device:estimate.h"
 #include "fragment/lm_out.glsl"
 
 void main() {

@@ -1,11 +1,12 @@
 // FB3's weights in fragment mode: a particle pass adding the log-likelihoods of observations [k_begin, k_end)
-// at the predicted pose to log_weight (../estimate.glsl), and the new-landmark penalty under maximum likelihood.
+// at the predicted pose to log_weight (slamcore/device/estimate.h), and the new-landmark penalty under maximum likelihood.
 
 uniform int k_begin;
 uniform int k_end;
 layout(location = 0) out vec4 o_log_weight;
 
-#include "estimate.glsl"
+#include "device:measure.h"
+#include "device:estimate.h"
 
 void main() {
     if (!locate()) discard;
