@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from slamcore.backend import FilterSpec
+from slamcore.backend import Backend, Deferred, FilterSpec, checked_map_drops
+from slamcore.models.motion import wrap_angle
 from slamcore.state import FREE, GATED, ID_STRIDE, IGNORED, NEW
 
 #: The folder of the shared kernel sources.
@@ -138,3 +139,64 @@ def first_ids(ids: np.ndarray | None, K: int) -> np.ndarray:
         _, first = np.unique(raw, return_index=True)
         out[first] = np.where(raw[first] >= 0, raw[first], -1)
     return out
+
+
+#: The method each block runs in a `DeviceBackend`.
+BLOCK_METHODS = {"FB1": "_predict", "association": "_associate", "FB2": "_propose", "FB3": "_estimate",
+                 "FB4": "_initialize", "FB5": "_resample"}
+#: A step's counters as the kernels start them: FB3's freed slots, FB4's new landmarks past the free slots, the
+#: first particle that had one (an atomic min), and a spare word.
+COUNTERS_RESET = np.array([0, 0, np.iinfo(np.int32).max, 0], np.int32)
+#: Particles from which a device backend reduces the mean pose itself: below it, downloading pose and log weight
+#: (16 bytes a particle) costs less than the reduction's launches.
+DEVICE_MEAN_POSE = 4096
+
+
+class DeviceBackend(Backend):
+    """What the OpenCL backend and both OpenGL modes do the same way: the dispatch from a block to its method
+    (`BLOCK_METHODS`), the counters protocol (FB3's freed slots, FB4's map drops, read back as `Deferred` outputs),
+    FB5's choice between reading N_eff (synchronised) and deciding on the device (pipelined), and the mean pose's
+    last reduction from per-group partial sums. A subclass implements the methods of `BLOCK_METHODS` and may
+    override `later` (how a deferred read runs, e.g. with a GL context current)."""
+
+    def compute(self, block: str, inputs) -> dict:
+        return getattr(self, BLOCK_METHODS[block])(inputs)
+
+    def later(self, read) -> Deferred:
+        """An output read back once the device has run what produced it."""
+        return Deferred(read)
+
+    def removed_output(self, counters) -> dict:
+        """FB3's output: the slots freed this step, from `counters()` (the step's counters, read back)."""
+        return {"removed": self.later(lambda: int(counters()[0]))}
+
+    def drops_output(self, step: int, counters) -> dict:
+        """FB4's output: the new landmarks beyond the free slots (one line, exit 1, under `map_full: error`)."""
+        spec = self.spec
+
+        def drops() -> int:
+            c = counters()
+            return checked_map_drops(spec, step, int(c[1]), int(c[2]))
+
+        return {"map_drops": self.later(drops)}
+
+    def resample_decision(self, read_neff) -> tuple[dict, float | None]:
+        """FB5's outputs and the N_eff bound the resampling kernels get: synchronised, N_eff is read now and a
+        step that keeps its particles returns bound None (nothing more to launch), else +inf (the kernels always
+        resample); pipelined, the kernels compare N_eff with the threshold themselves and the outputs are
+        deferred."""
+        threshold = self.spec.resampling_threshold * self.spec.particles
+        if self.pipelined:
+            neff = self.later(read_neff)
+            return {"neff": neff, "resampled": Deferred(lambda: not neff.value() >= threshold)}, threshold
+        value = float(read_neff())
+        if value >= threshold:
+            return {"neff": value, "resampled": False}, None
+        return {"neff": value, "resampled": True}, float("inf")
+
+
+def mean_pose_of_sums(partials: np.ndarray) -> np.ndarray:
+    """The weighted mean pose from per-group partial sums (groups, 5) of w x, w y, w sin theta, w cos theta and w,
+    added in float64."""
+    sx, sy, ss, sc, sw = np.asarray(partials, np.float64).reshape(-1, 5).sum(0)
+    return np.array([sx / sw, sy / sw, wrap_angle(np.arctan2(ss, sc))])

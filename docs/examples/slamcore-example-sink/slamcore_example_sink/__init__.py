@@ -18,13 +18,13 @@ class PoseCsv(Sink):
         self.file.write("step,t,x,y,theta,neff\n")
 
     def on_step(self, record: StepRecord) -> None:
-        x, y, theta = record.pose
-        neff = record.outputs.get("neff", float("nan"))
-        self.file.write(f"{record.inputs.step},{record.inputs.t!r},{x!r},{y!r},{theta!r},{float(neff)!r}\n")
+        x, y, theta = (float(v) for v in record.pose)
+        neff = float(record.outputs.get("neff", float("nan")))
+        self.file.write(f"{record.inputs.step},{float(record.inputs.t)!r},{x!r},{y!r},{theta!r},{neff!r}\n")
 
     def on_finish(self, result: RunResult) -> None:
         if result.summary.ate_rmse_m is not None:
-            self.file.write(f"# ate_rmse_m {result.summary.ate_rmse_m!r}\n")
+            self.file.write(f"# ate_rmse_m {float(result.summary.ate_rmse_m)!r}\n")
         self.file.close()
 
 
