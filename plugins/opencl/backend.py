@@ -25,26 +25,26 @@ from slamcore import (
     PERSISTENT,
     SCHEMA,
     Availability,
-    Backend,
     BackendOptions,
-    Deferred,
     FilterSpec,
     ParticleSet,
     StepInputs,
-    checked_map_drops,
     hookimpl,
 )
 from slamcore.device import (
+    COUNTERS_RESET,
+    DEVICE_MEAN_POSE,
     SCHEMES,
+    DeviceBackend,
     from_particle_fastest,
     literals,
+    mean_pose_of_sums,
     model_constants,
     observation_arrays,
     reading_terms,
     splice,
     to_particle_fastest,
 )
-from slamcore.models import wrap_angle
 from slamcore.rng import seed_key
 
 KERNELS = Path(__file__).with_name("kernels")
@@ -52,7 +52,6 @@ SOURCES = ("common.cl", "predict.cl", "associate.cl", "proposal.cl", "estimate.c
            "resample.cl")
 DEVICE_DTYPE = {"f": np.float32, "i32": np.int32, "i64": np.int64}
 REDUCE_WG = 256  # WG of resample.cl
-DEVICE_ESTIMATE = 4096  # particles from which the estimate is reduced on the device
 FUSED = ("FB1", "association", "FB2", "FB3", "FB4")  # the blocks fused_step runs (kernels/step.cl)
 _PROGRAMS: dict[tuple, Any] = {}  # (device, build options) -> (context, queue, program): one build per process
 
@@ -77,7 +76,7 @@ class OpenCLOptions(BackendOptions):
                        "(kernels/step.cl)")
 
 
-class OpenCLBackend(Backend):
+class OpenCLBackend(DeviceBackend):
     """FB1-FB5 and association as OpenCL kernels (float32), for every motion and measurement model."""
 
     name = "opencl"
@@ -166,7 +165,7 @@ class OpenCLBackend(Backend):
         self.sent = None
         # FB3 counts freed slots in counters[0], FB4 new landmarks past the free slots in [1] and the first
         # particle with one in [2]; read back when their outputs are
-        self._write(self.counters, np.array([0, 0, np.iinfo(np.int32).max, 0], np.int32))
+        self._write(self.counters, COUNTERS_RESET.copy())
 
     def _observations(self, inp: StepInputs) -> None:
         """Send the step's observations once, when the first block that needs them runs."""
@@ -313,8 +312,7 @@ class OpenCLBackend(Backend):
         if block not in FUSED:
             self._flush()
         self.block = block
-        return getattr(self, "_" + {"FB1": "predict", "association": "associate", "FB2": "propose",
-                                    "FB3": "estimate", "FB4": "initialize", "FB5": "resample"}[block])(inputs)
+        return super().compute(block, inputs)
 
     def _predict(self, inp: StepInputs) -> dict:
         terms = reading_terms(self.spec.motion, inp.controls)
@@ -350,7 +348,7 @@ class OpenCLBackend(Backend):
         self._queue("fb3_estimate", b["pose"], b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"],
                     b["lm_anchor"], b["lm_id"], b["lm_exist"], b["lm_count"], b["assoc"], b["log_weight"], self.z,
                     np.int32(inp.K), self.counters)
-        return {"removed": Deferred(lambda: int(self._read("counters", self.counters, 4, np.int32)[0]))}
+        return self.removed_output(self._counters)
 
     def _initialize(self, inp: StepInputs) -> dict:
         if inp.K == 0:
@@ -360,13 +358,10 @@ class OpenCLBackend(Backend):
         self._queue("fb4_initialize", b["pose"], b["lm_mean"], b["lm_cov"], b["lm_anchor"], b["lm_id"],
                     b["lm_exist"], b["lm_count"], b["lm_desc"], b["assoc"], self.z, self.ids, self.desc,
                     np.int32(inp.K), np.int64(inp.step * ID_STRIDE), self.counters)
-        step = inp.step
+        return self.drops_output(inp.step, self._counters)
 
-        def drops() -> int:
-            c = self._read("counters", self.counters, 4, np.int32)
-            return checked_map_drops(self.spec, step, int(c[1]), int(c[2]))
-
-        return {"map_drops": Deferred(drops)}
+    def _counters(self) -> np.ndarray:
+        return self._read("counters", self.counters, 4, np.int32)
 
     def _resample(self, inp: StepInputs) -> dict:
         """N_eff and the normalised weights on the device, then the ancestors and gathers. Not pipelined, N_eff
@@ -380,17 +375,10 @@ class OpenCLBackend(Backend):
         self._launch_groups("lw_sums_partial", g, b["log_weight"], self.stats, self.partials, np.int32(M))
         self._launch_groups("lw_finish", 1, self.partials, self.stats, np.int32(g), np.int32(1))
         self._launch("lw_normalize", b["log_weight"], self.stats, self.q, b["ancestor"])
-        threshold = self.spec.resampling_threshold * M
-        if self.pipelined:
-            neff_min = np.float32(threshold)
-            neff = Deferred(lambda: float(self._read("stats", self.stats, 8, np.float32)[4]))
-            out = {"neff": neff, "resampled": Deferred(lambda: not neff.value() >= threshold)}
-        else:
-            neff_min = np.float32(np.inf)
-            value = float(self._read("stats", self.stats, 8, np.float32)[4])
-            if value >= threshold:
-                return {"neff": value, "resampled": False}
-            out = {"neff": value, "resampled": True}
+        out, bound = self.resample_decision(lambda: self._read("stats", self.stats, 8, np.float32)[4])
+        if bound is None:
+            return out
+        neff_min = np.float32(bound)
         step, k0, k1 = np.uint32(inp.step & 0xFFFFFFFF), np.uint32(self.key[0]), np.uint32(self.key[1])
         scheme = self.spec.resampling
         if scheme == "residual":
@@ -420,21 +408,19 @@ class OpenCLBackend(Backend):
         self._launch_groups("lw_finish", 1, self.partials, self.stats, np.int32(g), np.int32(0))
 
     def mean_pose(self) -> np.ndarray | None:
-        """The weighted mean pose, reduced on the device (20 bytes a work-group come back) from DEVICE_ESTIMATE
+        """The weighted mean pose, reduced on the device (20 bytes a work-group come back) from DEVICE_MEAN_POSE
         particles up; below that, downloading pose and log_weight (16 bytes a particle) costs less than the
         reduction's three launches."""
 
-        if self.M < DEVICE_ESTIMATE:
+        if self.M < DEVICE_MEAN_POSE:
             return None
         self._flush()
-        self.block = "estimate"
+        self.block = "mean_pose"
         g = self.groups
         self._weights_max()
         self._launch_groups("estimate_partial", g, self.buf["pose"], self.buf["log_weight"], self.stats,
                             self.partials)
-        part = self._read("partials", self.partials, 5 * g, np.float32)
-        sx, sy, ss, sc, sw = part.reshape(g, 5).astype(np.float64).sum(0)
-        return np.array([sx / sw, sy / sw, wrap_angle(np.arctan2(ss, sc))])
+        return mean_pose_of_sums(self._read("partials", self.partials, 5 * g, np.float32))
 
     def _scan(self, a) -> None:
         M, g = self.M, self.scan_groups

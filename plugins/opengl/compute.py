@@ -18,21 +18,26 @@ from slamcore import (
     ID_STRIDE,
     PERSISTENT,
     SCHEMA,
-    Deferred,
     FilterSpec,
     ParticleSet,
     RunError,
     StepInputs,
-    checked_map_drops,
 )
-from slamcore.device import SCHEMES, from_particle_fastest, observation_arrays, reading_terms, to_particle_fastest
-from slamcore.models import wrap_angle
+from slamcore.device import (
+    COUNTERS_RESET,
+    DEVICE_MEAN_POSE,
+    SCHEMES,
+    from_particle_fastest,
+    mean_pose_of_sums,
+    observation_arrays,
+    reading_terms,
+    to_particle_fastest,
+)
 from slamcore.rng import seed_key
 
-from .backend import OpenGLBackend
+from .base import OpenGLBase
 from .gl import (
     DEVICE_DTYPE,
-    DEVICE_ESTIMATE,
     LOOP_BUDGET,
     LOOP_CAPPED,
     MAX_GROUPS,
@@ -47,7 +52,7 @@ REDUCE_WG = 256  # invocations a group of FB5's reductions and scans
 GATHER_FIELDS = 7  # fields a gather dispatch copies at most (15 storage buffers; GL guarantees 8 a compute shader)
 
 
-class ComputeMode(OpenGLBackend):
+class ComputeMode(OpenGLBase):
     """FB1-FB5 and association as OpenGL 4.3 compute shaders (float32), for every motion and measurement model."""
 
     def _build(self, spec: FilterSpec, state: ParticleSet) -> None:
@@ -104,7 +109,7 @@ class ComputeMode(OpenGLBackend):
         self.sent = None
         # FB3 counts freed slots in counters[0], FB4 new landmarks past the free slots in [1], the first particle
         # with one in [2]; read back when their outputs are
-        self.counters.write(np.array([0, 0, np.iinfo(np.int32).max, 0], np.int32).tobytes())
+        self.counters.write(COUNTERS_RESET.tobytes())
         need = max(self.M * inputs.K, 1) * 4
         if self.buf["assoc"].size < need:
             self.buf["assoc"].orphan(need)
@@ -191,18 +196,17 @@ class ComputeMode(OpenGLBackend):
 
     @current
     def mean_pose(self) -> np.ndarray | None:
-        """The weighted mean pose, reduced on the GPU from DEVICE_ESTIMATE particles up (20 bytes a work-group come
+        """The weighted mean pose, reduced on the GPU from DEVICE_MEAN_POSE particles up (20 bytes a work-group come
         back); below that, downloading pose and log weight costs less than the three dispatches."""
-        if self.M < DEVICE_ESTIMATE:
+        if self.M < DEVICE_MEAN_POSE:
             return None
         rg = self.rgroups
         self._stage(0, rg, n=self.M)
         self._stage(2, 1, groups=rg, sums=0)
         self._stage(11, rg)
-        part = np.frombuffer(self.partials.read(size=4 * 5 * rg), np.float32).reshape(rg, 5).astype(np.float64)
+        part = np.frombuffer(self.partials.read(size=4 * 5 * rg), np.float32)
         self.io_bytes += part.size * 4
-        sx, sy, ss, sc, sw = part.sum(0)
-        return np.array([sx / sw, sy / sw, wrap_angle(np.arctan2(ss, sc))])
+        return mean_pose_of_sums(part)
 
     def _scan(self, second: int) -> None:
         """Inclusive scan of q (second=0) or q2 (second=1), in double precision."""
@@ -218,16 +222,9 @@ class ComputeMode(OpenGLBackend):
         self._stage(1, rg, n=M)
         self._stage(2, 1, groups=rg, sums=1)
         self._stage(3, -(-M // REDUCE_WG))
-        threshold = self.spec.resampling_threshold * M
-        if self.pipelined:  # the shaders decide (N_eff >= threshold keeps every particle), read back at the end
-            neff_min = threshold
-            neff = self._later(lambda: self._stats()[4])
-            out = {"neff": neff, "resampled": Deferred(lambda: not neff.value() >= threshold)}
-        else:
-            neff_min, value = float("inf"), self._stats()[4]
-            if value >= threshold:
-                return {"neff": value, "resampled": False}
-            out = {"neff": value, "resampled": True}
+        out, neff_min = self.resample_decision(lambda: self._stats()[4])
+        if neff_min is None:
+            return out
         rng_args = {"step": inp.step & 0xFFFFFFFF, "k0": self.key[0], "k1": self.key[1], "neff_min": neff_min}
         groups = -(-M // REDUCE_WG)
         if self.spec.resampling == "residual":
@@ -318,7 +315,7 @@ class ComputeMode(OpenGLBackend):
             self._dispatch("FB3", [b["pose"], b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"],
                                    b["lm_anchor"], b["lm_id"], b["lm_exist"], b["lm_count"], b["assoc"],
                                    b["log_weight"], self.z, self.counters], K=K, k_begin=k0, k_end=k1)
-        return {"removed": self._later(lambda: int(self._counters()[0]))}
+        return self.removed_output(self._counters)
 
     def _counters(self) -> np.ndarray:
         self.io_bytes += 16
@@ -347,12 +344,6 @@ class ComputeMode(OpenGLBackend):
         self._dispatch("FB4", [b["pose"], b["lm_mean"], b["lm_cov"], b["lm_anchor"], b["lm_id"], b["lm_exist"],
                                b["lm_count"], b["lm_desc"], b["assoc"], self.z, self.ids, self.desc, self.counters],
                        K=K, id_base=int(inp.step * ID_STRIDE))
-        step = inp.step
-
-        def drops() -> int:
-            c = self._counters()
-            return checked_map_drops(self.spec, step, int(c[1]), int(c[2]))
-
-        return {"map_drops": self._later(drops)}
+        return self.drops_output(inp.step, self._counters)
 
 

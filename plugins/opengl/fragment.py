@@ -23,19 +23,16 @@ from slamcore import (
     ID_STRIDE,
     PERSISTENT,
     ConfigError,
-    Deferred,
     FilterSpec,
     ParticleSet,
     RunError,
     StepInputs,
-    checked_map_drops,
 )
-from slamcore.device import SCHEMES, observation_arrays, reading_terms
-from slamcore.models import wrap_angle
+from slamcore.device import DEVICE_MEAN_POSE, SCHEMES, mean_pose_of_sums, observation_arrays, reading_terms
 from slamcore.rng import seed_key
 
-from .backend import OpenGLBackend
-from .gl import DEVICE_DTYPE, DEVICE_ESTIMATE, LOOP_BUDGET, LOOP_CAPPED, current, defines, source
+from .base import OpenGLBase
+from .gl import DEVICE_DTYPE, LOOP_BUDGET, LOOP_CAPPED, current, defines, source
 
 TEX_DTYPE = {"f": "f4", "i32": "i4", "i64": "i4"}
 PROGRAMS = {  # name: (shader, extra #defines)
@@ -82,7 +79,7 @@ def from_texels(img: np.ndarray, M: int, T: int, W: int, H: int, cols: int, rows
     return img.reshape(rows, H, cols, W, c).transpose(1, 3, 0, 2, 4).reshape(H * W, rows * cols, c)[:M, :T]
 
 
-class FragmentMode(OpenGLBackend):
+class FragmentMode(OpenGLBase):
     """FB1-FB5 and association as full-screen fragment passes over textures (OpenGL 3.3 core, float32)."""
 
     def _limit(self, name: str) -> int:
@@ -310,18 +307,18 @@ class FragmentMode(OpenGLBackend):
 
     @current
     def mean_pose(self) -> np.ndarray | None:
-        """The weighted mean pose from DEVICE_ESTIMATE particles up: the max pyramid, a pass of weighted poses,
+        """The weighted mean pose from DEVICE_MEAN_POSE particles up: the max pyramid, a pass of weighted poses,
         and two sum pyramids (32 bytes come back); below that, downloading pose and log weight costs less."""
-        if self.M < DEVICE_ESTIMATE:
+        if self.M < DEVICE_MEAN_POSE:
             return None
         grid = (self.W, self.H)
         lw = self.planes["log_weight"].pairs[0][0]
         top_max = self._reduce("max", lw, grid, 1, "f4", "mean_max")
         wpose, w = self._scratch("mean_pose", grid, 4, "f4"), self._scratch("mean_w", grid, 2, "f4")
         self._draw("mean", [wpose, w], textures={"t_max": top_max})
-        sx, sy, ss, sc = (float(v) for v in self._read_top(self._reduce("sum4", wpose, grid, 4, "f4"), np.float32))
-        sw = float(self._read_top(self._reduce("sum", w, grid, 2, "f4", "mean_w"), np.float32)[0])
-        return np.array([sx / sw, sy / sw, wrap_angle(np.arctan2(ss, sc))])
+        sums = self._read_top(self._reduce("sum4", wpose, grid, 4, "f4"), np.float32)[:4]
+        sw = self._read_top(self._reduce("sum", w, grid, 2, "f4", "mean_w"), np.float32)[:1]
+        return mean_pose_of_sums(np.concatenate([sums, sw]))
 
     @current
     def download_particle(self, name: str, m: int) -> np.ndarray | None:
@@ -430,7 +427,7 @@ class FragmentMode(OpenGLBackend):
             self._draw("weight", [("log_weight", 0)], k_begin=k0, k_end=k1)
         self._draw("update", self._map_targets(), tiles=self.spec.capacity, K=K)
         top = self._report("count3", inp)
-        return {"removed": self._later(lambda: int(self._read_top(top, np.int32)[0]))}
+        return self.removed_output(lambda: self._read_top(top, np.int32))
 
     def _initialize(self, inp: StepInputs) -> dict:
         K = inp.K
@@ -445,13 +442,9 @@ class FragmentMode(OpenGLBackend):
             targets.append(("lm_desc", 0))
         self._draw("initialize", targets, tiles=self.spec.capacity, K=K,
                    id_base=int(inp.step * ID_STRIDE))
-        top, step = self._report("count4", inp), inp.step
-
-        def drops() -> int:
-            n, first = (int(v) for v in self._read_top(top, np.int32)[:2])
-            return checked_map_drops(self.spec, step, n, first)
-
-        return {"map_drops": self._later(drops)}
+        top = self._report("count4", inp)
+        # the pyramid's top holds (drops, first particle with one) where the counters hold them at [1], [2]
+        return self.drops_output(inp.step, lambda: np.concatenate([[0], self._read_top(top, np.int32)[:2]]))
 
     def _scan(self, src, pair: str):
         """The inclusive scan of a u64 texture into one of two scratch textures (src is kept); returns it."""
@@ -476,16 +469,9 @@ class FragmentMode(OpenGLBackend):
                                                                                    "t_sums": top_sums})
         neff_tex = self._scratch("neff", (1, 1), 1, "f4")
         self._draw("neff", [neff_tex], textures={"t_sums": top_sums})
-        threshold = self.spec.resampling_threshold * M
-        if self.pipelined:  # the passes decide (N_eff >= threshold keeps every particle), read back at the end
-            neff_min = threshold
-            neff = self._later(lambda: float(self._read_top(neff_tex, np.float32)[0]))
-            out = {"neff": neff, "resampled": Deferred(lambda: not neff.value() >= threshold)}
-        else:
-            neff_min, value = float("inf"), float(self._read_top(neff_tex, np.float32)[0])
-            if value >= threshold:
-                return {"neff": value, "resampled": False}
-            out = {"neff": value, "resampled": True}
+        out, neff_min = self.resample_decision(lambda: self._read_top(neff_tex, np.float32)[0])
+        if neff_min is None:
+            return out
         keep = {"t_neff": neff_tex}
         cdf = self._scan(q, "s")
         if self.spec.resampling == "residual":

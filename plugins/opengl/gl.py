@@ -14,7 +14,6 @@ from slamcore.device import literals, model_constants, splice
 
 SHADERS = Path(__file__).with_name("shaders")
 DEVICE_DTYPE = {"f": np.float32, "i32": np.int32, "i64": np.int32}
-DEVICE_ESTIMATE = 4096  # particles from which the estimate is reduced on the GPU (both modes)
 MAX_GROUPS = 65535  # per dispatch dimension; larger dispatches fail silently
 # Mesa's software renderers stop a shader invocation's loops after 65535 iterations in all (gallivm's
 # LP_MAX_TGSI_LOOP_ITERATIONS), silently: there the observations of a step are split over several dispatches
