@@ -7,7 +7,8 @@
   (shaders/fragment/).
 
 Both run every block (FB1-FB5, association) for both measurement models, with the core's shared math
-(slamcore/device/*.h); what both modes share on the host is base.py; `backends.FB4: opengl` with `backends.default: opencl` is the design card's mix.
+(slamcore/device/*.h); what both modes share on the host is base.py. `backends.FB4: opengl` with
+`backends.default: opencl` is the design card's mix.
 """
 
 from __future__ import annotations
