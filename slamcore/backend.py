@@ -111,6 +111,8 @@ class Backend:
     name: ClassVar[str] = ""
     blocks: ClassVar[frozenset[str]] = frozenset()
     host_resident: ClassVar[bool] = False
+    #: whether `slamcore bench` quotes speedups against this backend by default (the paper's multi-core CPU)
+    speedup_baseline: ClassVar[bool] = False
     description: ClassVar[str] = ""
     Options: ClassVar[type[BackendOptions]] = BackendOptions
 

@@ -79,14 +79,30 @@ def machine_description() -> str:
 
 
 def variant(name: str, registry: Registry) -> tuple[str, str | None]:
-    """A bench column's backend and mode: a registered name as it is, else `backend-mode` (`opengl-compute`,
-    `opengl-fragment`: backend `opengl` with `backends.options.opengl.mode`)."""
+    """A bench column's backend and mode: a registered name as it is, else `backend-mode` for a backend whose
+    options have a `mode` (`opengl-compute`: backend `opengl` with `backends.options.opengl.mode: compute`)."""
     if name in registry.backends or "-" not in name:
         registry.backend(name)  # an unknown name stops here, with the names there are
         return name, None
     backend, mode = name.rsplit("-", 1)
-    registry.backend(backend)
+    if "mode" not in registry.backend(backend).Options.model_fields:
+        raise ConfigError(f"--backends {name}: backend '{backend}' has no modes (its options: "
+                          f"{', '.join(registry.backend(backend).Options.model_fields) or 'none'})")
     return backend, mode
+
+
+def default_baseline(names: list[str], registry: Registry | None = None) -> str:
+    """The column speedups are quoted against: the first whose backend is a `speedup_baseline` (the paper's
+    multi-core CPU), else the first."""
+    registry = registry or get_registry()
+
+    def is_baseline(name: str) -> bool:
+        try:
+            return registry.backend(variant(name, registry)[0]).speedup_baseline
+        except ConfigError:  # saved records of a backend not installed here
+            return False
+
+    return next((n for n in names if is_baseline(n)), names[0])
 
 
 def bench_config(base: dict, name: str, particles: int, steps: int, registry: Registry,

@@ -169,7 +169,7 @@ def cmd_conformance(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from slamcore.bench import bench, cpu_clock_hz, format_table, records
+    from slamcore.bench import bench, cpu_clock_hz, default_baseline, format_table, records
     from slamcore.config import apply_override, load_raw
 
     if args.from_json:  # plot saved records, run nothing
@@ -179,7 +179,7 @@ def cmd_bench(args) -> int:
         for assignment in args.set:
             apply_override(base, assignment)
         cells = bench(args.backends, args.particles, args.steps, args.repeats, base, sync=args.sync)
-        baseline = args.baseline or ("cpu_mp" if "cpu_mp" in args.backends else args.backends[0])
+        baseline = args.baseline or default_baseline(args.backends)
         print(format_table(cells, args.repeats, baseline if len(args.backends) > 1 else None))
         recs = records(cells)
         if args.json:
@@ -189,7 +189,7 @@ def cmd_bench(args) -> int:
         from slamcore.plot import plot_bench
 
         names = {r["backend"] for r in recs}
-        baseline = args.baseline or ("cpu_mp" if "cpu_mp" in names else recs[0]["backend"])
+        baseline = args.baseline or default_baseline(list(dict.fromkeys(r["backend"] for r in recs)))
         if baseline not in names:
             raise ConfigError(f"--baseline {baseline}: no records of that backend")
         plot_bench(args.plot, recs, baseline, cpu_clock_hz()[0])
@@ -255,11 +255,7 @@ def cmd_import(args) -> int:
     return EXIT_OK
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="slamcore", description="FastSLAM 2.0 with pluggable compute backends")
-    p.add_argument("--debug", action="store_true", help="show tracebacks")
-    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
+def _add_run(sub) -> None:
     r = sub.add_parser("run", help="run FastSLAM 2.0 from a YAML config")
     r.add_argument("config", help="YAML config (see configs/sim.yaml)")
     r.add_argument("--out", help="folder for trajectory.tum, groundtruth.tum, summary.json, trajectory.png")
@@ -267,6 +263,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None, help="progress bar")
     r.set_defaults(func=cmd_run)
 
+
+def _add_replay(sub) -> None:
     rp = sub.add_parser("replay", help="re-run SLAM from the inputs recorded in a slamcore MCAP")
     rp.add_argument("log", help="run.mcap of a run, or an imported dataset")
     rp.add_argument("--config", help="run with this config instead of the recorded one")
@@ -275,11 +273,15 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None)
     rp.set_defaults(func=cmd_replay)
 
+
+def _add_info(sub) -> None:
     inf = sub.add_parser("info", help="topics, message counts, time span and the recorded config of an MCAP")
     inf.add_argument("file")
     inf.add_argument("--no-config", action="store_true", help="do not print the recorded config")
     inf.set_defaults(func=cmd_info)
 
+
+def _add_import(sub) -> None:
     im = sub.add_parser("import", help="convert a dataset folder into a slamcore MCAP")
     im.add_argument("kind", help="source kind: utias, victoria-park, kitti, sim-camera, ...")
     im.add_argument("path", help="the dataset folder")
@@ -289,10 +291,14 @@ def build_parser() -> argparse.ArgumentParser:
     im.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     im.set_defaults(func=cmd_import)
 
+
+def _add_plugins(sub) -> None:
     pl = sub.add_parser("plugins", help="list plugins, their backends and whether they can run here")
     pl.add_argument("--json", action="store_true")
     pl.set_defaults(func=cmd_plugins)
 
+
+def _add_eval(sub) -> None:
     e = sub.add_parser("eval", help="ATE and RPE of a TUM trajectory against another")
     e.add_argument("estimate")
     e.add_argument("groundtruth", nargs="?", help="TUM ground truth (optional with --relations)")
@@ -303,6 +309,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--delta", type=int, default=1, help="RPE step in poses")
     e.set_defaults(func=cmd_eval)
 
+
+def _add_conformance(sub) -> None:
     c = sub.add_parser("conformance", help="check a backend block by block against the reference")
     c.add_argument("backend")
     c.add_argument("--seed", type=int, default=0)
@@ -313,6 +321,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--particles", type=int, default=64, help="particles of the random cases (64)")
     c.set_defaults(func=cmd_conformance)
 
+
+def _add_bench(sub) -> None:
     b = sub.add_parser("bench", help="per-block times in the layout of the paper's Table 1")
     b.add_argument("--backends", type=_csv, default=["numpy"])
     b.add_argument("--particles", type=_csv_ints, default=[16, 256, 1024, 4096])
@@ -326,10 +336,25 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--json", help="write the records to this file")
     b.add_argument("--plot", help="write the paper's Figures 2-5 (time, speedup, CPP against particles) to this PNG")
     b.add_argument("--baseline",
-                   help="the backend speedups are measured against (default: cpu_mp if it ran, else the first)")
+                   help="the backend speedups are measured against (default: the first that is a CPU baseline, "
+                        "such as cpu_mp, else the first)")
     b.add_argument("--from-json", action="append", default=[], metavar="FILE",
                    help="plot these saved records instead of running (repeatable)")
     b.set_defaults(func=cmd_bench)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="slamcore", description="FastSLAM 2.0 with pluggable compute backends")
+    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_run(sub)
+    _add_replay(sub)
+    _add_info(sub)
+    _add_import(sub)
+    _add_plugins(sub)
+    _add_eval(sub)
+    _add_conformance(sub)
+    _add_bench(sub)
     return p
 
 

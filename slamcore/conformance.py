@@ -99,81 +99,89 @@ def _observe(rng, true_lm: np.ndarray, meas: RangeBearing | Camera, pose0, ids: 
     return z
 
 
+MOTIONS = {"diff_drive": DiffDrive(), "unicycle": Unicycle(), "ackermann": Ackermann()}
+CONTROLS = {
+    "diff_drive": np.array([[0.10, 0.12, 0.05], [0.11, 0.10, 0.05], [0.09, 0.13, 0.05]]),
+    "unicycle": np.array([[1.0, 0.3, 0.05], [1.1, -0.2, 0.05], [0.9, 0.1, 0.05]]),
+    "ackermann": np.array([[3.0, 0.1, 0.05], [3.2, 0.05, 0.05], [2.9, -0.1, 0.05]]),
+}
+#: The suite's cases: name, motion, particles (None: the suite's), map fill, observed ids (None: K = 0),
+#: association, extra settings.
+CASES = [
+    # name, motion, None, fill, observed ids (None: K = 0), association, extra
+    ("random", "diff_drive", None, 0.5, [0, 2, 4, 5, 9, 11], "known", {}),
+    ("unicycle", "unicycle", None, 0.5, [1, 3, 8, 12], "known", {}),
+    ("ackermann", "ackermann", None, 0.5, [0, 1, 6, 10], "known", {}),
+    ("no_observations", "diff_drive", None, 0.5, None, "known", {}),
+    ("all_new", "diff_drive", None, 0.25, [8, 9, 10, 11, 12], "known", {}),
+    ("full_map", "diff_drive", None, 1.0, [0, 3, 5], "known", {"new_ids": [100, 101]}),
+    ("one_particle", "diff_drive", 1, 0.5, [0, 1, 2, 10], "known", {}),
+    ("underflow", "diff_drive", None, 0.5, [0, 2, 4], "known", {"log_weight_scale": 3000.0}),
+    ("max_likelihood", "diff_drive", None, 0.5, [0, 2, 5, 11, 13], "ml", {}),
+    ("residual", "diff_drive", None, 0.5, [0, 1], "known", {"scheme": "residual"}),
+    ("stratified", "diff_drive", None, 0.5, [0, 1], "known", {"scheme": "stratified"}),
+    ("multinomial", "diff_drive", None, 0.5, [0, 1], "known", {"scheme": "multinomial"}),
+    ("no_resampling", "diff_drive", None, 0.5, [0, 1], "known", {"threshold": 0.0}),
+    ("gated", "diff_drive", None, 0.5, [0, 2, 4, 6], "known", {"gate_chi2": 3.0, "outliers": [1, 3]}),
+    ("many_new", "diff_drive", 8, 0.125, list(range(40, 320)), "known", {"capacity": 320}),
+    ("many_max_likelihood", "diff_drive", 8, 0.5, list(range(0, 320, 2)), "ml", {"capacity": 320}),
+    ("camera", "diff_drive", None, 0.5, [0, 2, 4, 5, 9, 11], "known", {"camera": True}),
+    ("camera_unicycle", "unicycle", None, 0.5, [1, 3, 8, 12], "known", {"camera": True}),
+    ("camera_all_new", "diff_drive", None, 0.25, [8, 9, 10, 11, 12], "known", {"camera": True}),
+    ("camera_max_likelihood", "diff_drive", None, 0.5, [0, 2, 5, 11, 13], "ml", {"camera": True, "p_new": 1e-12}),
+    ("camera_gated", "diff_drive", None, 0.5, [0, 2, 4, 6], "known",
+     {"camera": True, "gate_chi2": 3.0, "outliers": [1, 3]}),
+]
+
+
 def make_cases(seed: int = 0, particles: int = 64, capacity: int = 16) -> list[Case]:
-    """The suite's inputs: random states and the edge cases (no observations, all new landmarks, a full map,
-    one particle, log weights that underflow in float32, maximum-likelihood association, every motion model, 280
-    new landmarks in one step, 160 observations against 160 landmarks by maximum likelihood, and
-    the camera's inverse-depth landmarks: mapped, new, by maximum likelihood, gated)."""
+    """The suite's inputs (`CASES`): random states and the edge cases (no observations, all new landmarks, a full
+    map, one particle, log weights that underflow in float32, maximum-likelihood association, every motion model,
+    280 new landmarks in one step, 160 observations against 160 landmarks by maximum likelihood, and the camera's
+    inverse-depth landmarks: mapped, new, by maximum likelihood, gated)."""
     rng = np.random.default_rng(seed)
     meas = RangeBearing(offset=(0.3, 0.1, 0.05), max_range=10.0, fov_deg=270)
     camera = Camera(x=0.2, y=-0.05, height=0.4, yaw_deg=3.0, pitch_deg=5.0)
-    models = {"diff_drive": DiffDrive(), "unicycle": Unicycle(), "ackermann": Ackermann()}
-    controls = {
-        "diff_drive": np.array([[0.10, 0.12, 0.05], [0.11, 0.10, 0.05], [0.09, 0.13, 0.05]]),
-        "unicycle": np.array([[1.0, 0.3, 0.05], [1.1, -0.2, 0.05], [0.9, 0.1, 0.05]]),
-        "ackermann": np.array([[3.0, 0.1, 0.05], [3.2, 0.05, 0.05], [2.9, -0.1, 0.05]]),
-    }
-    M, L = particles, capacity
-    specs = [
-        # name, motion, M, fill, observed ids (None: K = 0), association, extra
-        ("random", "diff_drive", M, 0.5, [0, 2, 4, 5, 9, 11], "known", {}),
-        ("unicycle", "unicycle", M, 0.5, [1, 3, 8, 12], "known", {}),
-        ("ackermann", "ackermann", M, 0.5, [0, 1, 6, 10], "known", {}),
-        ("no_observations", "diff_drive", M, 0.5, None, "known", {}),
-        ("all_new", "diff_drive", M, 0.25, [8, 9, 10, 11, 12], "known", {}),
-        ("full_map", "diff_drive", M, 1.0, [0, 3, 5], "known", {"new_ids": [100, 101]}),
-        ("one_particle", "diff_drive", 1, 0.5, [0, 1, 2, 10], "known", {}),
-        ("underflow", "diff_drive", M, 0.5, [0, 2, 4], "known", {"log_weight_scale": 3000.0}),
-        ("max_likelihood", "diff_drive", M, 0.5, [0, 2, 5, 11, 13], "ml", {}),
-        ("residual", "diff_drive", M, 0.5, [0, 1], "known", {"scheme": "residual"}),
-        ("stratified", "diff_drive", M, 0.5, [0, 1], "known", {"scheme": "stratified"}),
-        ("multinomial", "diff_drive", M, 0.5, [0, 1], "known", {"scheme": "multinomial"}),
-        ("no_resampling", "diff_drive", M, 0.5, [0, 1], "known", {"threshold": 0.0}),
-        ("gated", "diff_drive", M, 0.5, [0, 2, 4, 6], "known", {"gate_chi2": 3.0, "outliers": [1, 3]}),
-        ("many_new", "diff_drive", 8, 0.125, list(range(40, 320)), "known", {"capacity": 320}),
-        ("many_max_likelihood", "diff_drive", 8, 0.5, list(range(0, 320, 2)), "ml", {"capacity": 320}),
-        ("camera", "diff_drive", M, 0.5, [0, 2, 4, 5, 9, 11], "known", {"camera": True}),
-        ("camera_unicycle", "unicycle", M, 0.5, [1, 3, 8, 12], "known", {"camera": True}),
-        ("camera_all_new", "diff_drive", M, 0.25, [8, 9, 10, 11, 12], "known", {"camera": True}),
-        ("camera_max_likelihood", "diff_drive", M, 0.5, [0, 2, 5, 11, 13], "ml", {"camera": True, "p_new": 1e-12}),
-        ("camera_gated", "diff_drive", M, 0.5, [0, 2, 4, 6], "known",
-         {"camera": True, "gate_chi2": 3.0, "outliers": [1, 3]}),
-    ]
-    cases = []
-    for i, (name, motion, m, fill, ids, assoc, extra) in enumerate(specs):
-        pose0 = np.array([rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-np.pi, np.pi)])
-        model = camera if extra.get("camera") else meas
-        L = extra.get("capacity", capacity)
-        spec = FilterSpec(particles=m, capacity=L, motion=models[motion], measurement=model, seed=seed * 1000 + i,
-                          association=assoc, new_landmark_p=extra.get("p_new", 1e-3),
-                          resampling=extra.get("scheme", "systematic"),
-                          resampling_threshold=extra.get("threshold", 1.0), gate_chi2=extra.get("gate_chi2"))
-        st, true_lm = _random_state(rng, m, L, fill, pose0, model)
-        if extra.get("camera"):
-            true_lm = _camera_landmarks(rng, st, L, fill, model, pose0)
-        if "log_weight_scale" in extra:
-            lw = rng.normal(0, extra["log_weight_scale"], m)
-            st["log_weight"] = lw - lw.max() - 200.0
-        if ids is None:
-            z, id_arr = np.zeros((0, 2)), np.zeros(0, np.int64)
-        else:
-            id_arr = np.array(ids, np.int64)
-            z = _observe(rng, true_lm, model, pose0, id_arr)
-            z[extra.get("outliers", []), 0] += 2.0 if model is meas else 60.0  # wrong sightings, outside any gate
-            if "new_ids" in extra:
-                new = np.array(extra["new_ids"], np.int64)
-                znew = meas.predict(pose0[None], pose0[:2] + rng.uniform(-5, 5, (new.size, 2)))
-                z, id_arr = np.vstack([z, znew]), np.concatenate([id_arr, new])
-        inputs = StepInputs(step=7 + i, t=1.0 + i, controls=controls[motion], z=z,
-                            ids=id_arr if assoc == "known" else None)
-        before = st.copy()
-        before.begin_step(inputs.K)
-        after = before.copy()
-        ref = _reference(spec, after)
-        ref.compute("FB1", inputs)
-        ref.compute("association", inputs)
-        cases.append(Case(name, spec, before, after, inputs))
-    return cases
+    return [_case(rng, seed, i, row, particles, capacity, meas, camera) for i, row in enumerate(CASES)]
+
+
+def _case(rng: np.random.Generator, seed: int, i: int, row: tuple, particles: int, capacity: int,
+          meas: RangeBearing, camera: Camera) -> Case:
+    """Case i of the suite: its spec, a random state, the step's inputs, and the state after FB1 and association."""
+    name, motion, m, fill, ids, assoc, extra = row
+    m = particles if m is None else m
+    pose0 = np.array([rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-np.pi, np.pi)])
+    model = camera if extra.get("camera") else meas
+    L = extra.get("capacity", capacity)
+    spec = FilterSpec(particles=m, capacity=L, motion=MOTIONS[motion], measurement=model, seed=seed * 1000 + i,
+                      association=assoc, new_landmark_p=extra.get("p_new", 1e-3),
+                      resampling=extra.get("scheme", "systematic"),
+                      resampling_threshold=extra.get("threshold", 1.0), gate_chi2=extra.get("gate_chi2"))
+    st, true_lm = _random_state(rng, m, L, fill, pose0, model)
+    if extra.get("camera"):
+        true_lm = _camera_landmarks(rng, st, L, fill, model, pose0)
+    if "log_weight_scale" in extra:
+        lw = rng.normal(0, extra["log_weight_scale"], m)
+        st["log_weight"] = lw - lw.max() - 200.0
+    if ids is None:
+        z, id_arr = np.zeros((0, 2)), np.zeros(0, np.int64)
+    else:
+        id_arr = np.array(ids, np.int64)
+        z = _observe(rng, true_lm, model, pose0, id_arr)
+        z[extra.get("outliers", []), 0] += 2.0 if model is meas else 60.0  # wrong sightings, outside any gate
+        if "new_ids" in extra:
+            new = np.array(extra["new_ids"], np.int64)
+            znew = meas.predict(pose0[None], pose0[:2] + rng.uniform(-5, 5, (new.size, 2)))
+            z, id_arr = np.vstack([z, znew]), np.concatenate([id_arr, new])
+    inputs = StepInputs(step=7 + i, t=1.0 + i, controls=CONTROLS[motion], z=z,
+                        ids=id_arr if assoc == "known" else None)
+    before = st.copy()
+    before.begin_step(inputs.K)
+    after = before.copy()
+    ref = _reference(spec, after)
+    ref.compute("FB1", inputs)
+    ref.compute("association", inputs)
+    return Case(name, spec, before, after, inputs)
 
 
 def _reference(spec: FilterSpec, state: ParticleSet, registry: Registry | None = None) -> Backend:

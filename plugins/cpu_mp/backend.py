@@ -136,6 +136,7 @@ class CpuMpBackend(Backend):
     """Every block on shards of the particles in worker processes, float64, fields in shared memory."""
 
     name = "cpu_mp"
+    speedup_baseline = True  # the paper's quad-core baseline
     blocks = frozenset(BLOCK_NAMES)
     description = "the reference's kernels on particle shards in worker processes over shared memory"
     Options = CpuMpOptions
