@@ -110,3 +110,13 @@ def test_the_core_imports_no_plugin_or_sensor():
     bundled = tuple(p for p in SETUPTOOLS["packages"] if p.startswith("slamcore_")) + ("plugins", "sensors")
     reached = {(m, t) for m, ts in _core_imports().items() for t in ts if t.split(".")[0] in bundled}
     assert reached == set()
+
+
+def test_no_function_of_the_core_is_longer_than_sixty_lines():
+    """The core stays readable: one step is a straight line, and no function grows into a hub again."""
+    long = []
+    for f in (ROOT / "slamcore").rglob("*.py"):
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.end_lineno - node.lineno >= 60:
+                long.append(f"{f.relative_to(ROOT)}:{node.lineno} {node.name} ({node.end_lineno - node.lineno + 1})")
+    assert long == []
