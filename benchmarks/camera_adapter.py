@@ -41,12 +41,12 @@ def main() -> None:
     det, whole, matched = [], [], []
     for _ in range(args.repeats):
         s = CameraSensor(opts, SimpleNamespace(measurement=cfg.measurement))
-        first = s.observe(SimpleNamespace(image=frames[0]), lambda: None)
+        first = s.observe(SimpleNamespace(raw={"camera": frames[0]}), lambda: None)
         pred = Prediction(first.ids, first.z, np.tile(np.eye(2) * 25.0, (len(first.ids), 1, 1)))
         t0 = time.perf_counter()
         features.detect(frames[1], o.fast_threshold, o.nonmax, o.max_corners, o.grid, o.patch_half)
         t1 = time.perf_counter()
-        out = s.observe(SimpleNamespace(image=frames[1]), lambda pred=pred: pred)
+        out = s.observe(SimpleNamespace(raw={"camera": frames[1]}), lambda pred=pred: pred)
         t2 = time.perf_counter()
         det.append(t1 - t0)
         whole.append(t2 - t1)

@@ -32,7 +32,7 @@ def main() -> None:
     ap.add_argument("-o", "--output")
     args = ap.parse_args()
     run = Path(args.run)
-    scans = [scan for step in read_log(run / "run.mcap").steps() for scan in step.scans or ()][::args.every]
+    scans = [scan for step in read_log(run / "run.mcap").steps() for scan in step.raw.get("laser", ())][::args.every]
     fig, axes = plt.subplots(1, 2, figsize=(16, 8), dpi=110)
     for ax, name in zip(axes, (args.path, "dead_reckoning.tum"), strict=True):
         t, poses = read_tum(run / name)

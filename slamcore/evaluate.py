@@ -20,6 +20,7 @@ from slamcore.models.motion import integrate
 from slamcore.scheduler import READBACK, BlockStats
 from slamcore.sensor import RenderedTruth
 from slamcore.sinks import ParticleView, RunResult, StepRecord
+from slamcore.sources import POINTS
 from slamcore.state import FREE
 
 WELL_SEEN = 10  # observations
@@ -159,8 +160,8 @@ class Evaluator:
         self.dr.append(self.dr_pose.copy())
         if step.truth is not None:
             self.truth.append(np.asarray(step.truth, float))
-        if record.observations is not None and step.points is not None:
-            self.rendered.update(step.points, record.observations)
+        if record.observations is not None and POINTS in step.raw:
+            self.rendered.update(step.raw[POINTS], record.observations)
         self.observations += record.inputs.K
         self.resamples += bool(record.outputs.get("resampled"))
         self.drops += int(record.outputs.get("map_drops", 0))

@@ -58,6 +58,8 @@ class Sensor:
 
     kind: ClassVar[str] = ""
     Options: ClassVar[type[SensorOptions]] = SensorOptions
+    #: the raw data it reads (a `Step.raw` key: slamcore.sources.CAMERA, LASER, or a modality of a plugin's own)
+    modality: ClassVar[str] = ""
     #: the log channels the sensor writes in `write_log`: topic -> Foxglove schema name (`slamcore.record.foxglove`)
     channels: ClassVar[dict[str, str]] = {}
 
@@ -117,7 +119,7 @@ def best_particle_prediction(sched: Scheduler) -> Prediction:
 
 
 class RenderedTruth:
-    """Ground truth from a rendered source (`Step.points`: the world point under each pixel). A landmark's true
+    """Ground truth from a rendered source (`Step.raw[POINTS]`: the world point under each pixel). A landmark's true
     point is the one under the pixel where the sensor started it; a later match is correct when the point under
     its pixel is within `tolerance` of that."""
 

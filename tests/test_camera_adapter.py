@@ -45,13 +45,13 @@ def sensor(**kw):
 def test_landmarks_made_in_one_image_are_matched_in_the_shifted_next():
     img = checker_image(1)
     s = sensor(new_per_image=20, min_new_distance_px=15)
-    first = s.observe(SimpleNamespace(image=img), lambda: None)
+    first = s.observe(SimpleNamespace(raw={"camera": img}), lambda: None)
     assert len(first.ids) == 20 and list(first.ids) == list(range(20))
     shift = np.array([3, -2])
     moved = np.roll(img, shift=(shift[1], shift[0]), axis=(0, 1))
     # the filter predicts each landmark 1.5 px off where it now is, with 2 px sigma
     pred = Prediction(first.ids, first.z + shift + 1.5, np.tile(np.eye(2) * 4.0, (20, 1, 1)))
-    second = s.observe(SimpleNamespace(image=moved), lambda: pred)
+    second = s.observe(SimpleNamespace(raw={"camera": moved}), lambda: pred)
     matched = np.isin(second.ids, first.ids)
     assert matched.sum() >= 18
     where = {int(i): z for i, z in zip(second.ids, second.z, strict=True)}
@@ -64,12 +64,12 @@ def test_landmarks_made_in_one_image_are_matched_in_the_shifted_next():
 def test_a_prediction_far_from_its_corner_or_with_another_patch_is_not_matched():
     img = checker_image(2)
     s = sensor(new_per_image=10)
-    first = s.observe(SimpleNamespace(image=img), lambda: None)
+    first = s.observe(SimpleNamespace(raw={"camera": img}), lambda: None)
     # landmark 0 predicted 30 px away (10 sigma); landmark 1 predicted on landmark 2's corner
     z = first.z[:3].copy()
     z[0] += 30.0
     z[1] = first.z[2]
     pred = Prediction(first.ids[:3], z, np.tile(np.eye(2) * 9.0, (3, 1, 1)))
-    second = s.observe(SimpleNamespace(image=img), lambda: pred)
+    second = s.observe(SimpleNamespace(raw={"camera": img}), lambda: pred)
     assert 0 not in second.ids and 1 not in second.ids
     assert 2 in second.ids

@@ -26,8 +26,8 @@ def need(name):
 def test_aces_scans_and_odometry_integrate_back_to_the_log():
     src = CarmenSource(CarmenOptions(path=str(need("aces.clf.bz2")), duration_s=120), SimpleNamespace(seed=0))
     steps = list(src.steps())
-    assert len(steps) > 100 and all(len(s.scans[0].ranges) == 180 for s in steps)
-    assert steps[0].scans[0].angle_min == pytest.approx(-np.pi / 2)
+    assert len(steps) > 100 and all(len(s.raw["laser"][0].ranges) == 180 for s in steps)
+    assert steps[0].raw["laser"][0].angle_min == pytest.approx(-np.pi / 2)
     # integrating the readings from the first odometry pose gives back the last (up to sideways slips)
     pose = src.odo[0].copy()
     for s in steps[1:]:

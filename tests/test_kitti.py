@@ -30,7 +30,7 @@ def source(*over):
 def test_frames_poses_and_images_line_up():
     src = source()
     steps = list(src.steps())
-    assert len(steps) == 51 and steps[0].image.shape == (370, 1226)
+    assert len(steps) == 51 and steps[0].raw["camera"].shape == (370, 1226)
     assert np.allclose(steps[0].truth, 0, atol=1e-9)  # poses are in frame 0's camera
     # the car drives about 60 m nearly straight ahead (the dataset's README)
     assert 55 < steps[-1].truth[0] < 65 and abs(steps[-1].truth[1]) < 3

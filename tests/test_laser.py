@@ -134,7 +134,7 @@ def test_an_extractor_from_a_plugin_is_picked_by_the_config():
     ranges = np.full(361, 20.0)
     ranges[60] = 4.0  # beam angle 30 deg: 60 deg right of the forward axis
     sensor = LaserSensor(LaserSensorOptions(extractor="nearest_return"), RunConfig())
-    step = types.SimpleNamespace(scans=[Scan(0.0, ranges, 0.0, np.pi, (0.0, 0.0, -np.pi / 2))])
+    step = types.SimpleNamespace(raw={"laser": [Scan(0.0, ranges, 0.0, np.pi, (0.0, 0.0, -np.pi / 2))]})
     z = sensor.observe(step, None).z
     assert np.allclose(z, [[4.0, -np.pi / 3]])
     with pytest.raises(ConfigError, match="sensor.extractor.kind: unknown laser extractor 'nope'"):

@@ -16,9 +16,9 @@ def test_the_world_point_under_a_pixel_projects_back_onto_it(mount):
     src = open_source(cfg, get_registry())
     step = list(src.steps())[-1]
     cam = cfg.measurement
-    assert step.image.shape == (cam.height_px, cam.width) and step.image.std() > 20
+    assert step.raw["camera"].shape == (cam.height_px, cam.width) and step.raw["camera"].std() > 20
     v, u = np.mgrid[10:cam.height_px:37, 7:cam.width:41]
-    p = step.points[v, u]
+    p = step.raw["points"][v, u]
     hit = np.isfinite(p).all(-1)
     assert hit.mean() > 0.4  # the room fills much of the view (the sky is empty)
     z, ok = cam.project_points(np.broadcast_to(step.truth, (hit.sum(), 3)), p[hit])
@@ -48,7 +48,7 @@ def test_a_camera_log_replays_byte_for_byte_from_its_images(cli, tmp_path):
 def test_the_rendered_world_is_the_same_for_the_same_seed_and_another_for_another():
     def frames(seed):
         cfg = load_config("configs/sim_camera.yaml", ["source.steps=3", f"seed={seed}"])
-        return [(s.image, s.controls) for s in open_source(cfg, get_registry()).steps()]
+        return [(s.raw["camera"], s.controls) for s in open_source(cfg, get_registry()).steps()]
 
     a, b, c = frames(1), frames(1), frames(2)
     assert all(np.array_equal(x[0], y[0]) and np.array_equal(x[1], y[1]) for x, y in zip(a, b, strict=True))

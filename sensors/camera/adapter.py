@@ -25,6 +25,7 @@ from slamcore.hookspecs import hookimpl
 from slamcore.models.camera import Camera
 from slamcore.record.foxglove import image_annotations
 from slamcore.sensor import Observations, Prediction, Sensor, SensorOptions
+from slamcore.sources import CAMERA
 
 
 class CameraSensorOptions(SensorOptions):
@@ -51,6 +52,7 @@ class CameraSensor(Sensor):
     """FAST + ZSSD matching against the best particle's predictions."""
 
     kind = "camera"
+    modality = CAMERA
     Options = CameraSensorOptions
     channels = {ANNOTATIONS: "ImageAnnotations"}
 
@@ -63,7 +65,7 @@ class CameraSensor(Sensor):
 
     def observe(self, step: Any, predicted: Callable[[], Prediction]) -> Observations:
         o = self.options
-        image = step.image
+        image = step.raw.get(self.modality)
         if image is None:
             return Observations(np.zeros((0, 2)), np.zeros(0, np.int64))
         corners = features.detect(image, o.fast_threshold, o.nonmax, o.max_corners, o.grid, o.patch_half)

@@ -21,6 +21,7 @@ from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
 from slamcore.plugins import get_registry
 from slamcore.sensor import Observations, Prediction, Sensor, SensorOptions
+from slamcore.sources import LASER
 
 
 class LaserSensorOptions(SensorOptions):
@@ -37,6 +38,7 @@ class LaserSensorOptions(SensorOptions):
 
 class LaserSensor(Sensor):
     kind = "laser"
+    modality = LASER
     Options = LaserSensorOptions
 
     def __init__(self, options: LaserSensorOptions, config: Any):
@@ -50,7 +52,7 @@ class LaserSensor(Sensor):
 
     def observe(self, step: Any, predicted: Callable[[], Prediction]) -> Observations:
         found = []
-        for scan in step.scans or ():
+        for scan in step.raw.get(self.modality, ()):
             z = self.extractor.extract(scan)
             z[:, 1] = np.arctan2(np.sin(z[:, 1] + scan.mount[2]), np.cos(z[:, 1] + scan.mount[2]))
             found.append(z[z[:, 0] <= self.options.max_range_m])

@@ -12,6 +12,7 @@ from slamcore.config import RunConfig, dump_config
 from slamcore.models.camera import Camera
 from slamcore.record.writer import RunRecorder, source_metadata
 from slamcore.session import open_source
+from slamcore.sources import CAMERA, LASER
 
 
 def import_source(cfg: RunConfig, output: str | Path) -> int:
@@ -24,7 +25,7 @@ def import_source(cfg: RunConfig, output: str | Path) -> int:
     for k, step in enumerate(source.steps()):
         inp = StepInputs(k, step.t, np.asarray(step.controls, float).reshape(-1, 3),
                          np.asarray(step.z, float).reshape(-1, 2), step.ids, step.desc)
-        rec.inputs(inp, step.truth, step.scans, step.image)
+        rec.inputs(inp, step.truth, step.raw.get(LASER), step.raw.get(CAMERA))
         n += 1
     rec.finish()
     return n

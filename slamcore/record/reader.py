@@ -20,7 +20,7 @@ from mcap.reader import NonSeekingReader, SeekingReader
 
 from slamcore.errors import ConfigError
 from slamcore.record import channels as ch
-from slamcore.sources import Scan, Step
+from slamcore.sources import Scan, Step, raw
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -151,7 +151,7 @@ def _step(part: dict, image: np.ndarray | None = None) -> Step:
     truth = None if obs.get("truth") is None else np.asarray(obs["truth"], float)
     desc = None if obs.get("desc") is None else np.asarray(obs["desc"], float)
     return Step(t=float(odo["t"]), controls=np.asarray(odo["controls"], float).reshape(-1, 3), z=z, ids=ids,
-                truth=truth, desc=desc, scans=part.get("scans"), image=image)
+                truth=truth, desc=desc, raw=raw(laser=part.get("scans"), camera=image))
 
 
 def read_log(path: str | Path) -> RecordedLog:

@@ -18,6 +18,7 @@ from mcap_protobuf.schema import register_schema
 from slamcore.blocks import BLOCK_NAMES, StepInputs
 from slamcore.record import channels as ch
 from slamcore.record import foxglove as fx
+from slamcore.sources import CAMERA, LASER
 
 COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 PROTOBUF = {ch.POSE: "PoseInFrame", ch.PARTICLES: "PosesInFrame", ch.PATH: "PosesInFrame",
@@ -123,7 +124,7 @@ class RunRecorder:
         """One step of a run (a `slamcore.sinks.StepRecord`): its inputs and raw data, what the sensor saw, the
         filter's outputs."""
         step = record.step
-        self.inputs(record.inputs, step.truth, step.scans, step.image)
+        self.inputs(record.inputs, step.truth, step.raw.get(LASER), step.raw.get(CAMERA))
         if self.sensor is not None and record.observations is not None:
             self.sensor.write_log(LogChannels(self), record)
         self.outputs(record)

@@ -7,8 +7,8 @@ validates the rest of the `source` section.
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict
@@ -31,19 +31,30 @@ class Scan:
     intensities: np.ndarray | None = None
 
 
+#: The modalities of a step's raw data (the keys of `Step.raw`) and what each holds. A sensor names the one it
+#: reads (`Sensor.modality`); the log records `camera` and `laser` (replay reads them back); `points` is truth.
+CAMERA = "camera"  # the camera image (H, W) uint8 at t
+LASER = "laser"  # the raw laser scans since the previous step, list[Scan]
+POINTS = "points"  # rendered sources: the world point (H, W, 3) under each pixel (ground truth for matches)
+
+
+def raw(**data: Any) -> dict[str, Any]:
+    """A step's raw data by modality, without the modalities this step has none of (None)."""
+    return {k: v for k, v in data.items() if v is not None}
+
+
 @dataclass
 class Step:
-    """One time step: control readings since the previous step, observations, and ground truth if known."""
+    """One time step: control readings since the previous step, observations, ground truth if known, and the raw
+    sensor data behind the observations by modality (`raw[CAMERA]`, `raw[LASER]`, ...)."""
 
     t: float
     controls: np.ndarray  # (n, 3)
     z: np.ndarray  # (K, 2)
     ids: np.ndarray | None = None  # (K,)
     truth: np.ndarray | None = None  # (3,)
-    scans: list[Scan] | None = None  # raw scans since the previous step, for the log
     desc: np.ndarray | None = None  # (K,) a descriptor per observation (Victoria Park: the trunk's diameter)
-    image: np.ndarray | None = None  # the camera image (H, W) uint8 at t, for the camera adapter
-    points: np.ndarray | None = None  # rendered sources: the world point (H, W, 3) under each pixel (ground truth)
+    raw: dict[str, Any] = field(default_factory=dict)  # modality -> its data at this step
 
 
 def step_times(events: np.ndarray, t0: float, t1: float, max_step: float) -> np.ndarray:

@@ -25,7 +25,7 @@ from pydantic import Field
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
 from slamcore.models.motion import wrap_angle
-from slamcore.sources import Scan, Source, SourceOptions, Step
+from slamcore.sources import LASER, Scan, Source, SourceOptions, Step
 
 
 def open_text(path: Path):
@@ -109,7 +109,7 @@ class CarmenSource(Source):
             r = self.scans[k]
             scan = Scan(float(self.t[k]), np.where(r >= o.max_range, np.inf, r), -half, half, (0.0, 0.0, 0.0))
             yield Step(t=float(self.t[k]), controls=u[k - 1:k] if k else np.zeros((0, 3)), z=np.zeros((0, 2)),
-                       scans=[scan])
+                       raw={LASER: [scan]})
 
 
 @hookimpl

@@ -26,7 +26,7 @@ from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
 from slamcore.models.camera import Camera
 from slamcore.models.motion import wrap_angle
-from slamcore.sources import Source, SourceOptions, Step
+from slamcore.sources import CAMERA, Source, SourceOptions, Step
 from slamcore.sources.utias import load_table
 
 FOLDER = "a KITTI sequence folder (image_0/, calib.txt, times.txt, poses.txt)"
@@ -115,7 +115,7 @@ class KittiSource(Source):
             if image is None:
                 raise ConfigError(f"{self.images[k]}: not a readable image")
             yield Step(t=float(self.times[k]), controls=u[max(k - 1, 0):k], z=np.zeros((0, 2)),
-                       truth=self.truth[k].copy(), image=image)
+                       truth=self.truth[k].copy(), raw={CAMERA: image})
 
 
 @hookimpl

@@ -20,7 +20,7 @@ from pydantic import Field
 
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
-from slamcore.sources import Scan, Source, SourceOptions, Step, piecewise_controls, step_times
+from slamcore.sources import Scan, Source, SourceOptions, Step, piecewise_controls, raw, step_times
 from slamcore.sources.utias import load_table
 
 
@@ -128,7 +128,7 @@ class VictoriaParkSource(Source):
                 scans = [Scan(float(r[0]), np.where(r[1:] >= NO_RETURN_M, np.inf, r[1:]), 0.0, np.pi, LASER_MOUNT)
                          for r in rows]
             yield Step(t=float(t), controls=controls[bounds[k]:bounds[k + 1]], z=self.meas[mb[k]:me[k], 1:3],
-                       scans=scans, desc=self.meas[mb[k]:me[k], 3])
+                       desc=self.meas[mb[k]:me[k], 3], raw=raw(laser=scans))
 
 
     def scan_steps(self) -> Iterator[Step]:
@@ -144,7 +144,7 @@ class VictoriaParkSource(Source):
             if row[k] < len(lt) and lt[row[k]] == t:
                 r = self.laser[row[k]]
                 scans = [Scan(float(t), np.where(r[1:] >= NO_RETURN_M, np.inf, r[1:]), 0.0, np.pi, LASER_MOUNT)]
-            yield Step(t=float(t), controls=controls[bounds[k]:bounds[k + 1]], z=np.zeros((0, 2)), scans=scans)
+            yield Step(t=float(t), controls=controls[bounds[k]:bounds[k + 1]], z=np.zeros((0, 2)), raw=raw(laser=scans))
 
 
 @hookimpl

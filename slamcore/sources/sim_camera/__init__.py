@@ -20,7 +20,7 @@ from pydantic import Field
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
 from slamcore.models.camera import Camera
-from slamcore.sources import Step
+from slamcore.sources import CAMERA, POINTS, Step
 from slamcore.sources.sim import SimOptions, SimSource
 
 HERE = Path(__file__).parent
@@ -166,8 +166,8 @@ class SimCameraSource(SimSource):
         o = self.options
         for k, (controls, truth) in enumerate(self.motion()):
             image, points = self.render(truth)
-            yield Step(t=(k + 1) * o.dt, controls=controls, z=np.zeros((0, 2)), truth=truth, image=image,
-                       points=points)
+            yield Step(t=(k + 1) * o.dt, controls=controls, z=np.zeros((0, 2)), truth=truth,
+                       raw={CAMERA: image, POINTS: points})
 
 
 @hookimpl
