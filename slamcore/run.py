@@ -34,9 +34,9 @@ def run_session(session: Session, sinks: list[Sink]) -> RunResult:
     info = RunInfo(session.config, dump_config(session.config), session.spec,
                    source_metadata(session.config, session.source), sensor, __version__)
     for sink in sinks:
-        sink.on_start(info)
+        guarded(sink, sink.on_start, info)
     particles = ParticleView(scheduler)
-    interrupted, error = False, None
+    interrupted, error, io_error = False, None, None
     t0 = time.perf_counter()
     try:
         for k, step in session.steps():
@@ -54,8 +54,12 @@ def run_session(session: Session, sinks: list[Sink]) -> RunResult:
         interrupted = True
     except RunError as exc:
         error = str(exc)
+    except OSError as exc:  # an output that cannot be written: the other sinks still finish
+        io_error, error = exc, f"{exc.filename or ''}: {exc.strerror or exc}"
     result = evaluator.result(time.perf_counter() - t0, interrupted, error)
     failed = finish(sinks, result)
+    if io_error is not None:
+        raise io_error
     if error:
         raise RunError(error + _where(sinks, result))
     if failed:

@@ -102,3 +102,55 @@ def test_every_shipped_config_validates():
     assert len(configs) >= 4
     for path in configs:
         load_config(path)
+
+
+def test_a_failing_sink_stops_the_run_with_one_line_and_the_others_finish(tmp_path, cli):
+    """A third-party sink that raises is the run's failure, named in one line (exit 1); the built-in sinks still
+    finish: the trajectory so far, summary.json with the error, and a complete MCAP."""
+    import json
+    import textwrap
+
+    from slamcore.record.reader import read_log
+
+    plugin = tmp_path / "boom_sink.py"
+    plugin.write_text(textwrap.dedent('''
+        from slamcore import hookimpl
+        from slamcore.sinks import Sink
+
+        class Boom(Sink):
+            name = "boom"
+
+            def on_step(self, record):
+                if record.inputs.step == 5:
+                    raise ZeroDivisionError("division by zero")
+
+        @hookimpl
+        def register_sinks(register):
+            register(Boom)
+    '''))
+    code = textwrap.dedent(f'''
+        import sys
+        import boom_sink
+        from slamcore import plugins
+        reg = plugins.get_registry()
+        plugins.register_module(reg, boom_sink, "boom")
+        from slamcore.cli import main
+        sys.exit(main(["run", "configs/sim.yaml", "--out", {str(tmp_path / "out")!r}, "--set", "source.steps=20",
+                       "--set", "output.plot=false"]))
+    ''')
+    import os
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
+                       env={**os.environ, "PYTHONPATH": str(tmp_path)}, timeout=600)
+    assert r.returncode == 1, r.stderr
+    assert r.stderr.strip().splitlines() == [
+        "slamcore: error: sink 'boom' failed: ZeroDivisionError: division by zero "
+        f"(the 6 steps before it are in {tmp_path / 'out'})"]
+    out = tmp_path / "out"
+    assert len((out / "trajectory.tum").read_text().splitlines()) == 6
+    assert "sink 'boom' failed" in json.loads((out / "summary.json").read_text())["error"]
+    assert len(list(read_log(out / "run.mcap").steps())) == 6

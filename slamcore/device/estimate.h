@@ -106,7 +106,7 @@ FN void estimate_particle(GPTR(const float, pose) GPTR(const float, pose_pred) G
         int e = AT(lm_exist, j);
         bool hit = e >= HIT, seen = !hit && e >= SEEN;
         e -= hit ? HIT + 1 : seen ? SEEN : 0;
-        e = settle_exist(e, hit, seen, !hit && !seen && meas_sees(x, y, th, load_lm(LM_ARGS m, j)));
+        e = settle_exist(e, hit, seen, !hit && !seen && meas_sees(x, y, th, load_lm_point(LM_ARGS m, j)));
         if (e < 0) { AT(lm_id, j) = FREE; e = 0; removed += 1; }
         else occupied += 1;
         AT(lm_exist, j) = e;

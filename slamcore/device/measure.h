@@ -26,6 +26,17 @@ FN Landmark load_lm(LM_PARAMS int m, int j) {
     return l;
 }
 
+// slot j's mean and anchor, all that meas_sees reads (the covariance is left zero: a scan over the map's slots
+// reads LD * LD floats less a slot)
+FN Landmark load_lm_point(LM_PARAMS int m, int j) {
+    Landmark l;
+    for (int i = 0; i < LD; ++i) l.mu[i] = AT(lm_mean, LD * j + i);
+    for (int i = 0; i < LD * LD; ++i) l.C[i] = 0.0f;
+    for (int i = 0; i < LA1; ++i) l.a[i] = 0.0f;
+    for (int i = 0; i < LA; ++i) l.a[i] = AT(lm_anchor, LA * j + i);
+    return l;
+}
+
 #ifdef LM_WRITABLE
 // the mean and covariance (FB3's update; FB4 writes the anchor too)
 FN void store_lm(GPTR(float, lm_mean) GPTR(float, lm_cov) int m, int j, Landmark l) {
