@@ -12,9 +12,9 @@ from slamcore.conformance import make_cases, run_suite
 
 SHARED_FUNCTIONS = ("philox", "to_uniform", "box_muller", "normals", "wrap", "displacement", "predict_particle",
                     "inv_sym2", "loglik2", "quad23", "load_lm", "load_lm_point", "store_lm", "quad_lm",
-                    "meas_jacobians", "meas_innovation", "meas_sees", "meas_initialize", "predicted", "assoc_ml", "assoc_known",
-                    "propose_particle", "obs_log_weight", "ekf_update", "settle_exist", "estimate_particle",
-                    "initialize_particle")
+                    "meas_jacobians", "meas_innovation", "meas_sees", "meas_initialize", "predicted", "assoc_ml",
+                    "assoc_known", "propose_particle", "obs_log_weight", "ekf_update", "settle_exist",
+                    "estimate_particle", "initialize_particle")
 KERNEL_FILES = [*(ROOT / "plugins" / "opencl" / "kernels").glob("*.cl"),
                 *(ROOT / "plugins" / "opengl" / "shaders").rglob("*.glsl")]
 
