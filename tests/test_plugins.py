@@ -16,12 +16,17 @@ def pip(*args):
                           capture_output=True, text=True, timeout=600)
 
 
-@pytest.fixture(scope="module")
-def example_installed():
-    r = pip("install", "--no-deps", "--no-build-isolation", str(EXAMPLE))
+def installed(package, distribution: str):
+    """A package of docs/examples installed for a module's tests, and uninstalled after them."""
+    r = pip("install", "--no-deps", "--no-build-isolation", str(package))
     assert r.returncode == 0, r.stderr
     yield
-    pip("uninstall", "-y", "slamcore-example-backend")
+    pip("uninstall", "-y", distribution)
+
+
+@pytest.fixture(scope="module")
+def example_installed():
+    yield from installed(EXAMPLE, "slamcore-example-backend")
 
 
 def test_builtin_plugins_are_listed_with_their_blocks(cli):
@@ -88,10 +93,7 @@ SINK = ROOT / "docs" / "examples" / "slamcore-example-sink"
 
 @pytest.fixture(scope="module")
 def example_sink_installed():
-    r = pip("install", "--no-deps", "--no-build-isolation", str(SINK))
-    assert r.returncode == 0, r.stderr
-    yield
-    pip("uninstall", "-y", "slamcore-example-sink")
+    yield from installed(SINK, "slamcore-example-sink")
 
 
 def test_the_example_sink_installs_and_writes_every_step(cli, tmp_path, example_sink_installed):
