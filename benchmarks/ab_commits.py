@@ -1,6 +1,8 @@
-"""Side by side: `slamcore bench` of two checkouts (each with its own virtual environment), alternated round by
-round on one machine, so that both see the same load. Prints each (backend, particles) cell's median Total over
-the rounds for both and their ratio, and saves every round's records as JSON.
+"""Side by side: `slamcore bench` of two installs, alternated round by round on one machine, so that both see the
+same load. Prints each (backend, particles) cell's median Total over the rounds for both, their ratio and the
+rounds' spread, and saves every round's records as JSON. A side is a checkout with its own virtual environment
+(DIR/.venv/bin/slamcore) or a command that runs slamcore (`"env PYTHONPATH=/tmp/a python3 -m slamcore.cli"`);
+each runs in a scratch folder, so that neither imports the other's sources.
 
     python benchmarks/ab_commits.py --before ../before --after . --rounds 2 \
         --backends numpy,opencl,opengl-compute --particles 1024,4096 --out benchmarks/results/ab.json
@@ -10,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import subprocess
 import tempfile
 from pathlib import Path
@@ -17,18 +20,25 @@ from pathlib import Path
 import numpy as np
 
 
-def bench(tree: Path, backends: str, particles: str, steps: int) -> list[dict]:
-    with tempfile.NamedTemporaryFile(suffix=".json") as f:
-        cmd = [str(tree / ".venv" / "bin" / "slamcore"), "bench", "--backends", backends, "--particles", particles,
-               "--steps", str(steps), "--json", f.name]
-        subprocess.run(cmd, cwd=tree, check=True, capture_output=True, text=True)
-        return json.loads(Path(f.name).read_text())
+def command(side: str) -> list[str]:
+    """The command that runs one side's slamcore."""
+    tree = Path(side)
+    return [str((tree / ".venv" / "bin" / "slamcore").resolve())] if tree.is_dir() else shlex.split(side)
+
+
+def bench(side: str, backends: str, particles: str, steps: int) -> list[dict]:
+    with tempfile.TemporaryDirectory() as scratch:
+        out = Path(scratch) / "records.json"
+        cmd = [*command(side), "bench", "--backends", backends, "--particles", particles, "--steps", str(steps),
+               "--json", str(out)]
+        subprocess.run(cmd, cwd=scratch, check=True, capture_output=True, text=True)
+        return json.loads(out.read_text())
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--before", type=Path, required=True)
-    ap.add_argument("--after", type=Path, required=True)
+    ap.add_argument("--before", required=True, help="a checkout with .venv/, or a command running slamcore")
+    ap.add_argument("--after", required=True, help="the same for the other side")
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--backends", default="numpy,opencl,opengl-compute")
     ap.add_argument("--particles", default="1024,4096")
@@ -38,22 +48,28 @@ def main() -> None:
     runs: dict[str, list[list[dict]]] = {"before": [], "after": []}
     for _ in range(args.rounds):
         for side in ("before", "after"):
-            runs[side].append(bench(getattr(args, side).resolve(), args.backends, args.particles, args.steps))
-    args.out.write_text(json.dumps(runs, indent=1) + "\n")
+            runs[side].append(bench(getattr(args, side), args.backends, args.particles, args.steps))
+        args.out.write_text(json.dumps(runs, indent=1) + "\n")  # every round kept, should a later one not end
 
-    def totals(side: str) -> dict[tuple[str, int], float]:
+    def totals(side: str) -> dict[tuple[str, int], list[float]]:
         cells: dict[tuple[str, int], list[float]] = {}
         for records in runs[side]:
             for r in records:
                 if r["block"] == "total":
                     cells.setdefault((r["backend"], r["particles"]), []).append(r["median_ms"])
-        return {k: float(np.median(v)) for k, v in cells.items()}
+        return cells
 
     before, after = totals("before"), totals("after")
-    print(f"Total ms for {args.steps} steps, median over {args.rounds} alternated rounds (each the median of 3 runs)")
-    print(f"{'backend':<16}{'particles':>10}{'before':>12}{'after':>12}{'after/before':>14}")
-    for key in before:
-        print(f"{key[0]:<16}{key[1]:>10}{before[key]:>12.2f}{after[key]:>12.2f}{after[key] / before[key]:>14.3f}")
+    print(f"Total ms for {args.steps} steps, median over {args.rounds} alternated rounds (each the median of 3 runs); "
+          "the rounds' range in brackets")
+    print(f"{'backend':<16}{'particles':>10}{'before':>26}{'after':>26}{'after/before':>14}")
+    for key, b in before.items():
+        a = after[key]
+
+        def cell(v: list[float]) -> str:
+            return f"{np.median(v):.2f} [{min(v):.0f}-{max(v):.0f}]"
+
+        print(f"{key[0]:<16}{key[1]:>10}{cell(b):>26}{cell(a):>26}{np.median(a) / np.median(b):>14.3f}")
     print(f"records: {args.out}")
 
 
