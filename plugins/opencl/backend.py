@@ -52,7 +52,7 @@ SOURCES = ("common.cl", "predict.cl", "associate.cl", "proposal.cl", "estimate.c
            "resample.cl")
 DEVICE_DTYPE = {"f": np.float32, "i32": np.int32, "i64": np.int64}
 REDUCE_WG = 256  # WG of resample.cl
-FUSED = ("FB1", "association", "FB2", "FB3", "FB4")  # the blocks fused_step runs (kernels/step.cl)
+FUSED = BLOCK_NAMES[:-1]  # what fused_step runs (kernels/step.cl): each block touches its own particle only
 _PROGRAMS: dict[tuple, Any] = {}  # (device, build options) -> (context, queue, program): one build per process
 
 
