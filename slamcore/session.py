@@ -7,6 +7,7 @@ refused with one line), the source, the sensor, the particle set at the source's
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -21,6 +22,7 @@ from slamcore.errors import ConfigError, RunError
 from slamcore.plugins import Registry, get_registry
 from slamcore.scheduler import Scheduler
 from slamcore.sensor import Observations, Sensor
+from slamcore.sinks import Sink
 from slamcore.sources import Source, Step
 from slamcore.state import ParticleSet
 
@@ -118,8 +120,8 @@ class Session:
         self.scheduler = Scheduler(spec, self.backends, self.state, sync=config.backends.sync)
         self._last_t = -np.inf
 
-    def steps(self) -> Any:
-        """The source's steps, `config.steps` at most."""
+    def steps(self) -> Iterator[tuple[int, Step]]:
+        """The source's steps with their index, `config.steps` at most."""
         for k, step in enumerate(self.source.steps()):
             if self.config.steps is not None and k >= self.config.steps:
                 return
@@ -133,7 +135,7 @@ class Session:
         self._last_t = step.t
         return StepInputs(k, step.t, controls, z, step.ids, step.desc)
 
-    def sinks(self, out: str | Path | None, progress: bool | None = None) -> list:
+    def sinks(self, out: str | Path | None, progress: bool | None = None) -> list[Sink]:
         """The sinks this run wants: every registered sink class whose `wants(cfg, out)` holds."""
         out_dir = Path(out) if out is not None else None
         if out_dir is not None:
