@@ -5,20 +5,13 @@
 #   bash benchmarks/gpu/refactor_ab.sh ROUNDS BACKENDS PARTICLES
 set -uo pipefail
 rounds=${1:-3}; backends=${2:-numpy,opencl,opengl-compute}; particles=${3:-1024,4096}
-for f in .gl/*.deb; do dpkg -x "$f" / >/dev/null 2>&1; done; ldconfig
 python3 -m pip install -q --no-index --find-links .wheels pyopencl moderngl mcap pydantic protobuf \
   foxglove-schemas-protobuf mcap-protobuf-support 2>&1 | tail -2
 for side in before after; do
   tree=$([ "$side" = before ] && echo ab_before || echo .)
   python3 -m pip install -q --no-deps --no-build-isolation --target "/tmp/slamcore-$side" "$tree" 2>&1 | tail -2
 done
-if [ ! -s /etc/OpenCL/vendors/nvidia.icd ]; then
-  mkdir -p /etc/OpenCL/vendors
-  lib=$(find / -xdev -name 'libnvidia-opencl.so.1' 2>/dev/null | head -1)
-  echo "${lib:-libnvidia-opencl.so.1}" > /etc/OpenCL/vendors/nvidia.icd
-fi
-python3 -c 'import moderngl; moderngl.create_standalone_context(backend="egl")' 2>/dev/null ||
-  export __EGL_VENDOR_LIBRARY_FILENAMES=/usr/local/nvidia/share/glvnd/egl_vendor.d/10_nvidia.json
+. benchmarks/gpu/driver.sh
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader
 for side in before after; do
   (cd /tmp && PYTHONPATH="/tmp/slamcore-$side" python3 -m slamcore.cli plugins | grep -E "backend (opencl|opengl)")
