@@ -6,6 +6,10 @@ each runs in a scratch folder, so that neither imports the other's sources.
 
     python benchmarks/ab_commits.py --before ../before --after . --rounds 2 \
         --backends numpy,opencl,opengl-compute --particles 1024,4096 --out benchmarks/results/ab.json
+    python benchmarks/ab_commits.py --pool A.json B.json      # the rounds of saved runs, paired and pooled
+
+The paired ratio of a round (after / before within the round, both seeing that round's load) is the statistic
+to read on a noisy machine; `--pool` prints its median and quartiles over every round of the files given.
 """
 
 from __future__ import annotations
@@ -35,16 +39,43 @@ def bench(side: str, backends: str, particles: str, steps: int) -> list[dict]:
         return json.loads(out.read_text())
 
 
+def paired(runs: list[dict]) -> dict[tuple[str, int], list[float]]:
+    """Each cell's after / before Total of every round of the runs (one saved file's rounds each)."""
+    out: dict[tuple[str, int], list[float]] = {}
+    for run in runs:
+        for before, after in zip(run["before"], run["after"], strict=False):
+            totals = {(r["backend"], r["particles"]): r["median_ms"] for r in before if r["block"] == "total"}
+            for r in after:
+                key = (r["backend"], r["particles"])
+                if r["block"] == "total" and key in totals:
+                    out.setdefault(key, []).append(r["median_ms"] / totals[key])
+    return out
+
+
+def print_paired(runs: list[dict]) -> None:
+    print("paired after / before a round: median [quartiles] (range), rounds")
+    for (backend, particles), ratios in paired(runs).items():
+        q1, q2, q3 = np.percentile(ratios, [25, 50, 75])
+        print(f"{backend:<16}{particles:>10}{q2:>8.3f} [{q1:.3f}-{q3:.3f}] ({min(ratios):.2f}-{max(ratios):.2f})"
+              f"{len(ratios):>4}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--before", required=True, help="a checkout with .venv/, or a command running slamcore")
-    ap.add_argument("--after", required=True, help="the same for the other side")
+    ap.add_argument("--pool", nargs="+", type=Path, metavar="JSON", help="pool the rounds of saved runs, run nothing")
+    ap.add_argument("--before", help="a checkout with .venv/, or a command running slamcore")
+    ap.add_argument("--after", help="the same for the other side")
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--backends", default="numpy,opencl,opengl-compute")
     ap.add_argument("--particles", default="1024,4096")
     ap.add_argument("--steps", type=int, default=100)
-    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--out", type=Path)
     args = ap.parse_args()
+    if args.pool:
+        print_paired([json.loads(f.read_text()) for f in args.pool])
+        return
+    if not (args.before and args.after and args.out):
+        ap.error("--before, --after and --out are needed unless --pool")
     runs: dict[str, list[list[dict]]] = {"before": [], "after": []}
     for _ in range(args.rounds):
         for side in ("before", "after"):
@@ -70,6 +101,7 @@ def main() -> None:
             return f"{np.median(v):.2f} [{min(v):.0f}-{max(v):.0f}]"
 
         print(f"{key[0]:<16}{key[1]:>10}{cell(b):>26}{cell(a):>26}{np.median(a) / np.median(b):>14.3f}")
+    print_paired([runs])
     print(f"records: {args.out}")
 
 
