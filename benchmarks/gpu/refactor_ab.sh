@@ -8,7 +8,7 @@ rounds=${1:-3}; backends=${2:-numpy,opencl,opengl-compute}; particles=${3:-1024,
 python3 -m pip install -q --no-index --find-links .wheels pyopencl moderngl mcap pydantic protobuf \
   foxglove-schemas-protobuf mcap-protobuf-support 2>&1 | tail -2
 for side in before after; do
-  tree=$([ "$side" = before ] && echo ab_before || echo .)
+  tree=$([ "$side" = before ] && echo ./ab_before || echo .)
   python3 -m pip install -q --no-deps --no-build-isolation --target "/tmp/slamcore-$side" "$tree" 2>&1 | tail -2
 done
 . benchmarks/gpu/driver.sh

@@ -23,11 +23,16 @@ _CONTEXT: list[Any] = []
 
 
 def context():
-    """The process's headless GL context (EGL), made on first use."""
+    """The process's headless GL context (EGL), made on first use: OpenGL 4.3 where the driver gives it (compute
+    mode), else 3.3 (fragment mode). A driver may answer exactly the version asked for (NVIDIA 580 answers a 3.3
+    request with 3.3), so 4.3 is asked for first."""
     if not _CONTEXT:
         import moderngl
 
-        _CONTEXT.append(moderngl.create_standalone_context(backend="egl", require=330))
+        try:
+            _CONTEXT.append(moderngl.create_standalone_context(backend="egl", require=430))
+        except Exception:  # no 4.3 here: the fragment mode's 3.3 (the driver's own error if not even that)
+            _CONTEXT.append(moderngl.create_standalone_context(backend="egl", require=330))
     return _CONTEXT[0]
 
 
