@@ -56,7 +56,9 @@ FN int assoc_known(PREDICTED_PARAMS GPTR(const ID_T, lm_id) GPTR(const float, z)
 #define ASSOC_ML_ARGS PREDICTED_ARGS GARG(lm_id) GARG(lm_desc) GARG(z) GARG(desc)
 #define ASSOC_KNOWN_ARGS PREDICTED_ARGS GARG(lm_id) GARG(z) GARG(ids)
 
-// observations [k_begin, k_end) of particle m (the earlier ones' slots are taken under maximum likelihood)
+#ifdef ASSOC_WRITABLE
+// observations [k_begin, k_end) of particle m (the earlier ones' slots are taken under maximum likelihood); for
+// the kernels that write assoc directly (OpenCL, compute mode: the fragment mode writes a pass's outputs)
 FN void associate_particle(PREDICTED_PARAMS GPTR(const ID_T, lm_id) GPTR(const float, lm_desc) GPTR(int, assoc)
                            GPTR(const float, z) GPTR(const ID_T, ids) GPTR(const float, desc) int m, int k_begin,
                            int k_end) {
@@ -75,3 +77,4 @@ FN void associate_particle(PREDICTED_PARAMS GPTR(const ID_T, lm_id) GPTR(const f
     for (int k = k_begin; k < k_end; ++k) AT(assoc, k) = assoc_known(ASSOC_KNOWN_ARGS m, k);
 #endif
 }
+#endif

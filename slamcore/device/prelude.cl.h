@@ -25,6 +25,7 @@
 #define ATOMIC_ADD(a, i, v) atomic_add(&(a)[i], (v))
 #define ATOMIC_MIN(a, i, v) atomic_min(&(a)[i], (v))
 #define LM_WRITABLE  // every kernel that writes the map passes writable pointers
+#define ASSOC_WRITABLE  // and so for assoc
 #define DEFSTRUCT(name) typedef struct name name; struct name
 
 typedef struct Wide Wide;

@@ -16,6 +16,7 @@ uniform int K;
 uniform int k_begin;  // this dispatch's observations: [k_begin, k_end) (a software rasterizer caps a shader's
 uniform int k_end;    // loop iterations, so the host splits large steps)
 
+#define ASSOC_WRITABLE
 #include "device:measure.h"
 #include "device:associate.h"
 
