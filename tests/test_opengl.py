@@ -267,3 +267,18 @@ def test_a_full_map_stops_the_run_where_the_reference_stops(cli, tmp_path):
             got = last_line("--set", "backends.default=opengl", "--set", f"backends.options.opengl.mode={mode}",
                             "--set", f"backends.sync={sync}")
             assert got == want, (mode, sync)
+
+
+@pytest.mark.parametrize("mode", ["compute", "fragment"])
+def test_both_modes_conform_on_a_renderer_without_a_loop_cap(monkeypatch, mode):
+    """A GPU driver runs a shader's loops without Mesa's cap (loop_budget None): every block, the steps without
+    observations included, must conform there too (on an NVIDIA H200 FB3 refused a step of no observations)."""
+    from slamcore_opengl import compute, fragment
+
+    from slamcore.conformance import make_cases, run_suite
+
+    monkeypatch.setattr(compute, "LOOP_CAPPED", ())
+    monkeypatch.setattr(fragment, "LOOP_CAPPED", ())
+    cases = [c for c in make_cases(0, particles=16) if c.name in ("random", "no_observations", "camera")]
+    results = run_suite("opengl", options={"mode": mode}, cases=cases)
+    assert all(r.passed for r in results), [(r.block, r.failures[:1]) for r in results if not r.passed]

@@ -350,7 +350,7 @@ class FragmentMode(OpenGLBase):
     def _chunks(self, block: str, K: int, per_obs: int, fixed: int = 0, group: int = 0) -> list[tuple[int, int]]:
         """Observation ranges [k_begin, k_end) of a block's passes: all at once unless the renderer caps a shader's
         loop iterations (LOOP_CAPPED); with `group`, no range crosses a multiple of it."""
-        n = K if self.loop_budget is None else (self.loop_budget - fixed) // per_obs
+        n = max(K, 1) if self.loop_budget is None else (self.loop_budget - fixed) // per_obs  # K = 0: no passes
         if n < 1:
             raise RunError(f"opengl on {self.ctx.info['GL_RENDERER']}: {block} needs about {per_obs + fixed} loop "
                            f"iterations a fragment for one observation, more than this renderer runs in a shader "
