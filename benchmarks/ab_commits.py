@@ -6,6 +6,7 @@ each runs in a scratch folder, so that neither imports the other's sources.
 
     python benchmarks/ab_commits.py --before ../before --after . --rounds 2 \
         --backends numpy,opencl,opengl-compute --particles 1024,4096 --out benchmarks/results/ab.json
+    python benchmarks/ab_commits.py --pool A.json             # a saved run's tables again
     python benchmarks/ab_commits.py --pool A.json B.json      # the rounds of saved runs, paired and pooled
 
 The paired ratio of a round (after / before within the round, both seeing that round's load) is the statistic
@@ -60,6 +61,33 @@ def print_paired(runs: list[dict]) -> None:
               f"{len(ratios):>4}")
 
 
+def report(runs: dict, steps: int) -> None:
+    """Each cell's median Total over the rounds for both sides, their ratio and the rounds' range, then the
+    paired ratios."""
+
+    def totals(side: str) -> dict[tuple[str, int], list[float]]:
+        cells: dict[tuple[str, int], list[float]] = {}
+        for records in runs[side]:
+            for r in records:
+                if r["block"] == "total":
+                    cells.setdefault((r["backend"], r["particles"]), []).append(r["median_ms"])
+        return cells
+
+    before, after = totals("before"), totals("after")
+    rounds = len(runs["before"])
+    print(f"Total ms for {steps} steps, median over {rounds} alternated rounds (each the median of 3 runs); "
+          "the rounds' range in brackets")
+    print(f"{'backend':<16}{'particles':>10}{'before':>26}{'after':>26}{'after/before':>14}")
+    for key, b in before.items():
+        a = after[key]
+
+        def cell(v: list[float]) -> str:
+            return f"{np.median(v):.2f} [{min(v):.0f}-{max(v):.0f}]"
+
+        print(f"{key[0]:<16}{key[1]:>10}{cell(b):>26}{cell(a):>26}{np.median(a) / np.median(b):>14.3f}")
+    print_paired([runs])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pool", nargs="+", type=Path, metavar="JSON", help="pool the rounds of saved runs, run nothing")
@@ -72,7 +100,11 @@ def main() -> None:
     ap.add_argument("--out", type=Path)
     args = ap.parse_args()
     if args.pool:
-        print_paired([json.loads(f.read_text()) for f in args.pool])
+        saved = [json.loads(f.read_text()) for f in args.pool]
+        if len(saved) == 1:
+            report(saved[0], args.steps)
+        else:
+            print_paired(saved)
         return
     if not (args.before and args.after and args.out):
         ap.error("--before, --after and --out are needed unless --pool")
@@ -82,26 +114,7 @@ def main() -> None:
             runs[side].append(bench(getattr(args, side), args.backends, args.particles, args.steps))
         args.out.write_text(json.dumps(runs, indent=1) + "\n")  # every round kept, should a later one not end
 
-    def totals(side: str) -> dict[tuple[str, int], list[float]]:
-        cells: dict[tuple[str, int], list[float]] = {}
-        for records in runs[side]:
-            for r in records:
-                if r["block"] == "total":
-                    cells.setdefault((r["backend"], r["particles"]), []).append(r["median_ms"])
-        return cells
-
-    before, after = totals("before"), totals("after")
-    print(f"Total ms for {args.steps} steps, median over {args.rounds} alternated rounds (each the median of 3 runs); "
-          "the rounds' range in brackets")
-    print(f"{'backend':<16}{'particles':>10}{'before':>26}{'after':>26}{'after/before':>14}")
-    for key, b in before.items():
-        a = after[key]
-
-        def cell(v: list[float]) -> str:
-            return f"{np.median(v):.2f} [{min(v):.0f}-{max(v):.0f}]"
-
-        print(f"{key[0]:<16}{key[1]:>10}{cell(b):>26}{cell(a):>26}{np.median(a) / np.median(b):>14.3f}")
-    print_paired([runs])
+    report(runs, args.steps)
     print(f"records: {args.out}")
 
 

@@ -30,7 +30,6 @@ from slamcore.state import FREE
 #: about 50 landmarks, with about 10 observations a step.
 BENCH_OVERRIDES = ("source.kind=sim", "source.dt=0.25", "source.speed=2.0", "source.readings_per_step=4",
                    "source.landmarks=80", "filter.map_capacity=64", "output.plot=false")
-ROWS = BLOCK_NAMES
 WARMUP_STEPS = 5
 
 
@@ -136,17 +135,17 @@ def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: 
         variant(name, registry)  # an unknown name stops here, before any run
         for m in particles:
             cfg = bench_config(base or {}, name, m, steps, registry, sync)
-            per_rep: dict[str, list[float]] = {b: [] for b in [*ROWS, "transfer", "total", "wall", "device"]}
+            per_rep: dict[str, list[float]] = {b: [] for b in [*BLOCK_NAMES, "transfer", "total", "wall", "device"]}
             _measure(cfg.model_copy(update={"steps": WARMUP_STEPS}), registry)
             for _ in range(repeats):
                 res, sched, occupied = _measure(cfg, registry)
                 stats = sched.stats
                 total = 0.0
-                for b in ROWS:
+                for b in BLOCK_NAMES:
                     ms = 1e3 * float(np.sum(stats[b].compute_s))
                     per_rep[b].append(ms)
                     total += ms
-                tr = 1e3 * sum(float(np.sum(stats[b].transfer_s)) for b in [*ROWS, READBACK])
+                tr = 1e3 * sum(float(np.sum(stats[b].transfer_s)) for b in [*BLOCK_NAMES, READBACK])
                 per_rep["transfer"].append(tr)
                 per_rep["total"].append(total + tr)
                 # the estimate follows each step (on the device, or from downloaded poses): part of a step's cost
@@ -180,7 +179,7 @@ def _measure(cfg: RunConfig, registry: Registry):
 def steady_bytes(stats, n_steps: int) -> float:
     """Bytes a step moves once running: the median over steps of the blocks' transfers, plus the median fetch
     (the first step uploads the initial state to device backends, and the run's end fetches the maps)."""
-    per_step = [sum(stats[b].transfer_bytes[i] for b in ROWS if i < len(stats[b].transfer_bytes))
+    per_step = [sum(stats[b].transfer_bytes[i] for b in BLOCK_NAMES if i < len(stats[b].transfer_bytes))
                 for i in range(n_steps)]
     fetches = stats[READBACK].transfer_bytes
     return float(np.median(per_step)) + (float(np.median(fetches)) if fetches else 0.0)
@@ -213,7 +212,7 @@ def format_table(cells: list[BenchCell], repeats: int, baseline: str | None = No
     lines = [f"FastSLAM 2.0 block times (ms for {steps} steps, median of {repeats} runs)",
              "block".ljust(12) + "".join(c.rjust(width) for c in cols)]
     labels = {"association": "assoc", "transfer": "transfers", "total": "Total (ms)"}
-    for row in [*ROWS, "transfer", "total"]:
+    for row in [*BLOCK_NAMES, "transfer", "total"]:
         lines.append(labels.get(row, row).ljust(12) + "".join(f"{c.block_ms[row]:{width}.2f}" for c in cells))
     lines.append("wall (ms)".ljust(12) + "".join(f"{c.wall_ms:{width}.2f}" for c in cells))
     timed = any(c.device_ms is not None for c in cells)

@@ -3,7 +3,8 @@ reference, the map and the best particle's path.
 
 The `Evaluator` is the core's own sink, first of a run's sinks: each step it keeps the mean pose, dead reckoning,
 the true pose, the best path's history (under `output.best_path`) and the rendered truth of a camera's matches;
-`summary()` turns them into a `RunSummary`. Every key is in every summary: `null` where the source gives no truth.
+`result()` turns them into a `RunSummary` and the run's trajectories. Every key is in every summary: `null`
+where the source gives no truth.
 """
 
 from __future__ import annotations

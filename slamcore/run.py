@@ -31,10 +31,11 @@ def run_session(session: Session, sinks: list[Sink]) -> RunResult:
     interrupt ends the loop; the sinks still finish with the steps done, then the failure is raised again."""
     scheduler, sensor = session.scheduler, session.sensor
     evaluator = Evaluator(session)
-    info = RunInfo(session.config, dump_config(session.config), session.spec,
-                   source_metadata(session.config, session.source), sensor, __version__)
-    for sink in sinks:
-        guarded(sink, sink.on_start, info)
+    if sinks:  # a run without sinks (bench) needs no resolved config nor the source's metadata
+        info = RunInfo(session.config, dump_config(session.config), session.spec,
+                       source_metadata(session.config, session.source), sensor, __version__)
+        for sink in sinks:
+            guarded(sink, sink.on_start, info)
     particles = ParticleView(scheduler)
     interrupted, error, io_error = False, None, None
     t0 = time.perf_counter()

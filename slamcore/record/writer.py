@@ -68,6 +68,7 @@ class RunRecorder:
         schema_ids = {name: register_schema(self.writer, cls) for name, cls in classes.items()}
         self.channel: dict[str, int] = {}
         self.sensor = sensor
+        self.log = LogChannels(self)
         own = dict(type(sensor).channels) if sensor is not None else {}
         for topic, name in {**PROTOBUF, **own}.items():
             self.channel[topic] = self.writer.register_channel(topic, "protobuf", schema_ids[name])
@@ -126,7 +127,7 @@ class RunRecorder:
         step = record.step
         self.inputs(record.inputs, step.truth, step.raw.get(LASER), step.raw.get(CAMERA))
         if self.sensor is not None and record.observations is not None:
-            self.sensor.write_log(LogChannels(self), record)
+            self.sensor.write_log(self.log, record)
         self.outputs(record)
 
     def outputs(self, record) -> None:

@@ -43,7 +43,7 @@ class ParticleView:
     def best_map(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The highest-weight particle's occupied landmarks: Euclidean points (N, 2 or 3), their covariances and
         ids (`ParticleSet.best_points`)."""
-        self.fetch("lm_mean", "lm_cov", "lm_anchor", "lm_id", "lm_exist", "log_weight")
+        self.fetch("lm_mean", "lm_cov", "lm_anchor", "lm_id", "log_weight")
         return self._scheduler.state.best_points(self.spec.measurement)
 
     def __getitem__(self, name: str) -> np.ndarray:
