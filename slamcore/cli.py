@@ -40,6 +40,23 @@ def cmd_run(args) -> int:
     return EXIT_INTERRUPTED if result.interrupted else EXIT_OK
 
 
+def cmd_sweep(args) -> int:
+    from slamcore import sweep
+
+    out = Path(args.out)
+    jobs = sweep.plan(args.configs, sweep.parse_seeds(args.seeds), sweep.parse_grid(args.grid), args.set, out,
+                      args.keep_logs)
+    execute = sweep.ray_executor(args.ray) if args.ray else sweep.local_executor(args.jobs)
+    metrics = args.metric or list(sweep.DEFAULT_METRICS)
+    rows, table = sweep.sweep(jobs, out, execute, metrics, args.over)
+    print(table)
+    failed = [r for r in rows if r["status"] != "ok"]
+    print(f"{len(rows) - len(failed)} of {len(rows)} runs ok; sweep.csv, sweep.json, sweep.md, sweep.png in {out}/")
+    for r in failed:
+        print(f"failed: {r['group']} seed {r['seed']}: {r['error']}")
+    return EXIT_RUNTIME if failed else EXIT_OK
+
+
 def _print_summary(result, cfg, out) -> None:
     s = result.summary
     print(f"FastSLAM 2.0: {s.steps} steps, {s.particles} particles, seed {s.seed}, "
@@ -264,6 +281,24 @@ def _add_run(sub) -> None:
     r.set_defaults(func=cmd_run)
 
 
+def _add_sweep(sub) -> None:
+    sw = sub.add_parser("sweep", help="many runs as one command: configs x --grid values x seeds, with tables")
+    sw.add_argument("configs", nargs="+", help="YAML configs")
+    sw.add_argument("--seeds", default="1-10", help="seeds: 1-10, 1,3,5 or 1-3,7 (default 1-10)")
+    sw.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2",
+                    help="a key and its values; several --grid give their cartesian product")
+    sw.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a key in every run")
+    sw.add_argument("--out", required=True, help="folder of the sweep: one folder a run, sweep.csv, sweep.json")
+    sw.add_argument("--jobs", type=int, default=2, help="local processes (default 2)")
+    sw.add_argument("--ray", metavar="ADDRESS", help="run on Ray: auto (a local instance) or a cluster's address")
+    sw.add_argument("--metric", action="append", metavar="KEY",
+                    help="summary keys to tabulate (default: aligned and unaligned ATE, aligned map RMSE, "
+                    "largest jump, wall time); the first is box-plotted")
+    sw.add_argument("--over", type=float, help="count the runs whose first metric exceeds this")
+    sw.add_argument("--keep-logs", action="store_true", help="keep each run's run.mcap and trajectory.png")
+    sw.set_defaults(func=cmd_sweep)
+
+
 def _add_replay(sub) -> None:
     rp = sub.add_parser("replay", help="re-run SLAM from the inputs recorded in a slamcore MCAP")
     rp.add_argument("log", help="run.mcap of a run, or an imported dataset")
@@ -349,6 +384,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_run(sub)
     _add_replay(sub)
+    _add_sweep(sub)
     _add_info(sub)
     _add_import(sub)
     _add_plugins(sub)

@@ -17,7 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from slamcore import metrics
 from slamcore.blocks import BLOCK_NAMES
 from slamcore.metrics import apply_se2, ate_rmse, invert_se2, map_rmse, reference_errors
-from slamcore.models.motion import integrate
+from slamcore.models.motion import integrate, wrap_angle
 from slamcore.scheduler import READBACK, BlockStats
 from slamcore.sensor import RenderedTruth
 from slamcore.sinks import ParticleView, RunResult, StepRecord
@@ -46,12 +46,16 @@ class RunSummary(BaseModel):
     ate_aligned: bool = Field(False, description="whether ate_rmse_m was taken after an SE(2) alignment")
     ate_se2_aligned_rmse_m: float | None = Field(None, description="the same after the best SE(2) alignment: the "
                                                  "trajectory's shape error, without the error of its frame")
+    alignment_rotation_deg: float | None = Field(None, description="the rotation of that alignment [deg]: how far "
+                                                 "the estimate's frame turned from the truth's")
     dead_reckoning_ate_rmse_m: float | None = Field(None, description="the odometry alone, measured as ate_rmse_m")
     best_path_ate_rmse_m: float | None = Field(None, description="the final best particle's path, as ate_rmse_m "
                                                "(output.best_path)")
     max_jump_m: float = Field(0.0, description="the largest step of the mean pose beyond its odometry [m]")
     map_rmse_m: float | None = Field(None, description="RMSE of the best particle's landmarks against the true ones, "
                                      "matched by id")
+    map_se2_aligned_rmse_m: float | None = Field(None, description="map_rmse_m after the trajectory's SE(2) "
+                                                 "alignment (the map's shape error, without its frame's)")
     map_landmarks: int | None = Field(None, description="landmarks in map_rmse_m")
     map_well_seen: int | None = Field(None, description=f"the best particle's landmarks seen more than {WELL_SEEN} "
                                       "times")
@@ -59,6 +63,11 @@ class RunSummary(BaseModel):
                                                description=f"the share of those within {WITHIN_M} m of the truth")
     matches: int | None = Field(None, description="a rendered source: the sensor's matches to known landmarks")
     matches_correct: float | None = Field(None, description="the share of matches on the landmark's own point")
+    pose_nees_mean: float | None = Field(None, description="the mean over steps of the pose NEES e^T P^-1 e (e "
+                                         "the estimate's error, heading wrapped; P its covariance): 3 when the "
+                                         "filter is consistent; null without true poses or a covariance")
+    pose_nees_median: float | None = Field(None, description="the median over steps of the same (2.37 for a "
+                                           "consistent filter: the median of chi-squared with 3 degrees)")
     resamples: int = Field(0, description="steps FB5 resampled")
     map_drops: int = Field(0, description="new landmarks that replaced the least-seen ones in a full map")
     block_ms: dict[str, float] = Field(description="median ms a step of each block")
@@ -129,6 +138,20 @@ def well_seen_accuracy(particles: ParticleView, existence_initial: int, points: 
     return {"map_well_seen": int(well.sum()), "map_well_seen_within": float(np.mean(err[well] <= WITHIN_M))}
 
 
+def pose_nees(est: np.ndarray, truth: np.ndarray, covs: list[np.ndarray | None]) -> np.ndarray:
+    """The NEES of every step with a covariance; a step whose covariance is singular to float64 precision (every
+    particle a copy of one) is left out."""
+    keep = [k for k, c in enumerate(covs) if c is not None]
+    if not keep:
+        return np.zeros(0)
+    e = est[keep] - truth[keep]
+    e[:, 2] = wrap_angle(e[:, 2])
+    lam, vec = np.linalg.eigh(np.array([covs[k] for k in keep]))
+    ok = lam[:, 0] > 1e-12 * np.maximum(lam[:, -1], 1e-300)
+    proj = np.einsum("kij,ki->kj", vec[ok], e[ok])
+    return np.sum(proj**2 / lam[ok], 1)
+
+
 def timing_figures(stats: dict[str, BlockStats]) -> dict[str, Any]:
     """The summary's per-block figures from the scheduler's records."""
     rows = [*BLOCK_NAMES, READBACK]
@@ -148,6 +171,7 @@ class Evaluator:
         self.poses: list[np.ndarray] = []
         self.truth: list[np.ndarray] = []
         self.dr: list[np.ndarray] = []
+        self.covs: list[np.ndarray | None] = []
         self.dr_pose = np.asarray(session.source.initial_pose(), float).copy()
         self.history = PathHistory() if self.cfg.output.best_path else None
         self.rendered = RenderedTruth()
@@ -157,6 +181,7 @@ class Evaluator:
         step = record.step
         self.times.append(step.t)
         self.poses.append(np.asarray(record.pose, float))
+        self.covs.append(record.pose_cov)
         self.dr_pose = integrate(self.dr_pose, *self.cfg.motion.displacement(record.inputs.controls))
         self.dr.append(self.dr_pose.copy())
         if step.truth is not None:
@@ -183,11 +208,16 @@ class Evaluator:
             "backends": {b: cfg.backends.for_block(b) for b in BLOCK_NAMES}, "observations": self.observations,
             "wall_s": wall_s, "interrupted": interrupted, "error": error, "max_jump_m": metrics.max_jump(est, dr),
             "resamples": self.resamples, "map_drops": self.drops, **timing_figures(session.scheduler.stats)}
+        align = None  # the SE(2) transform from the estimate's frame to the truth's
         if truth is not None and len(est):
             fields["ate_rmse_m"] = ate_rmse(est, truth)
             fields["dead_reckoning_ate_rmse_m"] = ate_rmse(dr, truth)
+            nees = pose_nees(est, truth, self.covs)
+            if len(nees):
+                fields["pose_nees_mean"], fields["pose_nees_median"] = float(nees.mean()), float(np.median(nees))
             if len(est) >= 2:
-                fields["ate_se2_aligned_rmse_m"] = ate_rmse(apply_se2(metrics.align_se2(est, truth), est), truth)
+                align = metrics.align_se2(est, truth)
+                fields["ate_se2_aligned_rmse_m"] = ate_rmse(apply_se2(align, est), truth)
         best = None
         if self.history is not None and self.history.poses:
             best = self.history.path(particles.best_particle())
@@ -198,9 +228,14 @@ class Evaluator:
         if ref is not None and len(est) > 1:
             found, drawn = reference_accuracy(t, est, dr, ref, source.align_reference, source.reference_point)
             fields.update(found)
+            err, align = reference_errors(t, metrics.body_point(est, source.reference_point), *ref, True)
+            if align is not None:
+                fields["ate_se2_aligned_rmse_m"] = float(np.sqrt(np.mean(np.sum(err**2, 1))))
             if best is not None and found:
                 best_fields, _ = reference_accuracy(t, best, dr, ref, source.align_reference, source.reference_point)
                 fields["best_path_ate_rmse_m"] = best_fields["ate_rmse_m"]
+        if align is not None:
+            fields["alignment_rotation_deg"] = float(np.degrees(align[2]))
         true_lm, true_ids = source.landmarks(), source.landmark_ids()
         if self.rendered.points:
             true_ids, true_lm = self.rendered.landmarks()
@@ -211,6 +246,9 @@ class Evaluator:
             mean, _, ids = particles.best_map()
             rmse, matched = map_rmse(ids, mean, true_ids, true_lm)
             fields["map_rmse_m"], fields["map_landmarks"] = (rmse if matched else None), matched
+            if align is not None and matched and mean.shape[1] == 2:
+                moved = apply_se2(align, np.column_stack([mean[:, :2], np.zeros(len(mean))]))[:, :2]
+                fields["map_se2_aligned_rmse_m"] = map_rmse(ids, moved, true_ids, true_lm)[0]
             fields.update(well_seen_accuracy(particles, session.spec.existence_initial, mean, ids, true_ids,
                                              true_lm))
         return RunResult(RunSummary(**fields), t, est, dr, truth, drawn, best, true_lm, particles,

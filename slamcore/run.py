@@ -1,4 +1,4 @@
-"""One run: the loop of docs/architecture.md's "The flow of a step" (predict, observe, update, mean pose, sinks)."""
+"""One run: the loop of docs/architecture.md's "The flow of a step" (predict, observe, update, estimate, sinks)."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ from slamcore.config import RunConfig, dump_config
 from slamcore.errors import RunError
 from slamcore.evaluate import Evaluator
 from slamcore.plugins import Registry
+from slamcore.pose_estimate import estimate
 from slamcore.record.writer import source_metadata
 from slamcore.scheduler import Scheduler
 from slamcore.sensor import best_particle_prediction
@@ -46,8 +47,9 @@ def run_session(session: Session, sinks: list[Sink]) -> RunResult:
             seen = sensor.observe(step, lambda: best_particle_prediction(scheduler)) if sensor else None
             inputs = observed(inputs, seen)
             outputs = scheduler.update(inputs)
-            pose = scheduler.mean_pose()
-            record = StepRecord(step, inputs, seen, outputs, pose, step_timing(scheduler), particles)
+            answer = estimate(scheduler, session.config.filter)
+            record = StepRecord(step, inputs, seen, outputs, answer.pose, step_timing(scheduler), particles,
+                                answer.cov)
             evaluator.on_step(record)
             for sink in sinks:
                 guarded(sink, sink.on_step, record)

@@ -71,9 +71,10 @@ class StepRecord:
     inputs: StepInputs  # as the filter used them (with the sensor's observations)
     observations: Observations | None  # the sensor's output, None without a sensor
     outputs: dict[str, Any]  # the blocks' outputs: removed, map_drops, neff, resampled
-    pose: np.ndarray  # the weighted mean pose (3,)
+    pose: np.ndarray  # the estimate (3,): the dominant mode's weighted mean (slamcore.pose_estimate)
     timing: StepTiming
     particles: ParticleView
+    pose_cov: np.ndarray | None = None  # the estimate's covariance (3, 3); None under filter.estimate: mean
 
 
 @dataclass(frozen=True)

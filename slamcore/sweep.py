@@ -1,0 +1,307 @@
+"""`slamcore sweep`: configs x `--grid` values x seeds as one command (docs/architecture.md, "Sweeps").
+
+Each job is one `slamcore run` into its own folder, run by a local process pool or on Ray through the same
+function (`run_job`), which turns every failure into a row; the rows become sweep.csv, sweep.json, a table per
+group and a box plot. A job already finished with the same config content and overrides is skipped.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import itertools
+import json
+import os
+import re
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from slamcore.errors import ConfigError
+
+JOB_FILE = "job.json"
+LIGHT = ("output.plot=false", "output.mcap=false")  # a sweep's runs skip the plot and the log unless --keep-logs
+DEFAULT_METRICS = ("ate_se2_aligned_rmse_m", "ate_rmse_m", "map_se2_aligned_rmse_m", "max_jump_m", "wall_s")
+
+
+def parse_seeds(text: str) -> list[int]:
+    """`1-10`, `1,3,5` or `1-3,7`: the seeds, in order, without repeats."""
+    seeds: list[int] = []
+    for part in (p.strip() for p in text.split(",")):
+        m = re.fullmatch(r"(\d+)(?:-(\d+))?", part)
+        if not m:
+            raise ConfigError(f"--seeds: {part!r} is not a seed or a range like 1-10")
+        lo, hi = int(m[1]), int(m[2] or m[1])
+        if hi < lo:
+            raise ConfigError(f"--seeds: the range {part!r} is empty; write it low-high")
+        seeds += [s for s in range(lo, hi + 1) if s not in seeds]
+    return seeds
+
+
+def split_values(text: str) -> list[str]:
+    """Comma-separated values, commas inside brackets kept: `a=[1,2],[3,4]` -> `[1,2]`, `[3,4]`."""
+    out, depth, cur = [], 0, ""
+    for ch in text:
+        depth += ch in "[{"
+        depth -= ch in "]}"
+        if ch == "," and depth == 0:
+            out.append(cur)
+            cur = ""
+        else:
+            cur += ch
+    return [v.strip() for v in [*out, cur] if v.strip()]
+
+
+def parse_grid(items: Iterable[str]) -> list[tuple[str, list[str]]]:
+    """`key=v1,v2` items into (key, values), in the order given."""
+    grid = []
+    for item in items:
+        key, sep, values = item.partition("=")
+        if not sep or not key.strip() or not split_values(values):
+            raise ConfigError(f"--grid {item!r}: expected key.path=value1,value2,...")
+        grid.append((key.strip(), split_values(values)))
+    return grid
+
+
+@dataclass(frozen=True)
+class Job:
+    """One run of a sweep: a config, its group's overrides (fixed and grid), a seed and its folder."""
+
+    config: str
+    overrides: tuple[str, ...]
+    grid: tuple[tuple[str, str], ...]
+    seed: int
+    out: str
+    cwd: str = field(default_factory=os.getcwd)
+
+    @property
+    def group(self) -> str:
+        return group_name(self.config, self.grid)
+
+    def fingerprint(self) -> str:
+        """What decides whether a finished job can be kept: the config file's content and every override."""
+        text = Path(self.config).read_bytes() if Path(self.config).is_file() else b""
+        h = hashlib.sha256(text)
+        h.update(json.dumps([list(self.overrides), self.seed]).encode())
+        return h.hexdigest()
+
+    def all_overrides(self) -> list[str]:
+        return [*self.overrides, *(f"{k}={v}" for k, v in self.grid), f"seed={self.seed}"]
+
+
+def group_name(config: str, grid: Iterable[tuple[str, str]]) -> str:
+    return " ".join([Path(config).stem, *(f"{k}={v}" for k, v in grid)])
+
+
+def folder_name(config: str, grid: Iterable[tuple[str, str]]) -> str:
+    """A group's folder: its name with characters that are awkward in paths replaced."""
+    return re.sub(r"[^A-Za-z0-9._=+-]+", "_", "__".join([Path(config).stem, *(f"{k}={v}" for k, v in grid)]))
+
+
+def plan(configs: list[str], seeds: list[int], grid: list[tuple[str, list[str]]], fixed: list[str], out: Path,
+         keep_logs: bool = False) -> list[Job]:
+    """Every job of the sweep, each validated (a bad key stops the sweep before anything runs)."""
+    from slamcore.config import load_config
+
+    base = [*(() if keep_logs else LIGHT), *fixed]
+    keys = [k for k, _ in grid]
+    jobs = []
+    for config in configs:
+        for values in itertools.product(*(v for _, v in grid)):
+            point = tuple(zip(keys, values, strict=True))
+            for seed in seeds:
+                job = Job(config, tuple(base), point, seed, str(out / folder_name(config, point) / f"seed-{seed}"))
+                load_config(config, job.all_overrides())
+                jobs.append(job)
+    return jobs
+
+
+def done(job: Job) -> dict[str, Any] | None:
+    """The row of a job that finished before with the same fingerprint, else None."""
+    try:
+        rec = json.loads((Path(job.out) / JOB_FILE).read_text())
+    except (OSError, ValueError):
+        return None
+    if rec.get("fingerprint") == job.fingerprint() and rec.get("row", {}).get("status") == "ok":
+        return rec["row"]
+    return None
+
+
+def flatten(summary: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in summary.items():
+        if isinstance(v, dict):
+            out.update(flatten(v, f"{prefix}{k}."))
+        else:
+            out[prefix + k] = v
+    return out
+
+
+def run_job(job: Job) -> dict[str, Any]:
+    """Run one job into its folder and return its row; never raises (a failure is a row with its error line)."""
+    from slamcore.config import load_config
+    from slamcore.errors import SlamcoreError
+    from slamcore.run import run
+
+    os.chdir(job.cwd)  # relative config and data paths mean what they meant where the sweep started
+    row: dict[str, Any] = {"group": job.group, "config": job.config, **dict(job.grid), "seed": job.seed,
+                           "out": job.out, "status": "ok", "error": None}
+    try:
+        cfg = load_config(job.config, job.all_overrides())
+        result = run(cfg, job.out, progress=False)
+        row.update(flatten(result.summary.dump()))
+        row["status"] = "ok" if not result.interrupted else "failed"
+    except (SlamcoreError, OSError) as exc:
+        row.update(status="failed", error=str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+    except Exception as exc:  # a bug or a plugin's failure: still one row, never the sweep's end
+        row.update(status="failed", error=f"{type(exc).__name__}: {exc}".splitlines()[0])
+    Path(job.out).mkdir(parents=True, exist_ok=True)
+    (Path(job.out) / JOB_FILE).write_text(json.dumps(
+        {"job": asdict(job), "fingerprint": job.fingerprint(), "row": row}, indent=1, default=str))
+    return row
+
+
+def local_executor(jobs: int) -> Callable[[list[Job], Callable[[dict], None]], list[dict]]:
+    """Run jobs on a pool of `jobs` processes (spawned: no backend state is inherited), in order of completion."""
+    def execute(todo: list[Job], report: Callable[[dict], None]) -> list[dict]:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        rows = []
+        with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+            for fut in as_completed([pool.submit(run_job, j) for j in todo]):
+                rows.append(fut.result())
+                report(rows[-1])
+        return rows
+    return execute
+
+
+def ray_executor(address: str) -> Callable[[list[Job], Callable[[dict], None]], list[dict]]:
+    """Run jobs as Ray tasks (one CPU each): `auto` starts or joins a local instance, else the cluster at
+    `address`."""
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError("--ray needs Ray: pip install -e \".[ray]\" (or pip install ray)") from None
+
+    def execute(todo: list[Job], report: Callable[[dict], None]) -> list[dict]:
+        started = not ray.is_initialized()
+        if started:
+            ray.init(address=None if address == "auto" else address, ignore_reinit_error=True,
+                     log_to_driver=False, include_dashboard=False)
+        task = ray.remote(num_cpus=1)(run_job)
+        pending, rows = [task.remote(j) for j in todo], []
+        try:
+            while pending:
+                ready, pending = ray.wait(pending, num_returns=1)
+                rows.append(ray.get(ready[0]))
+                report(rows[-1])
+        finally:
+            if started:
+                ray.shutdown()
+        return rows
+    return execute
+
+
+def quantiles(values: list[float]) -> dict[str, float]:
+    a = np.asarray(values, float)
+    return {"median": float(np.median(a)), "q1": float(np.percentile(a, 25)), "q3": float(np.percentile(a, 75)),
+            "worst": float(a.max()), "best": float(a.min())}
+
+
+def group_table(rows: list[dict], metrics: list[str], over: float | None) -> list[dict[str, Any]]:
+    """Per group and metric: runs, failures, median, quartiles, worst, and runs above `over` (first metric)."""
+    table = []
+    for group in dict.fromkeys(r["group"] for r in rows):
+        mine = [r for r in rows if r["group"] == group]
+        ok = [r for r in mine if r["status"] == "ok"]
+        entry: dict[str, Any] = {"group": group, "runs": len(mine), "failed": len(mine) - len(ok)}
+        for i, m in enumerate(metrics):
+            vals = [r[m] for r in ok if isinstance(r.get(m), (int, float)) and r[m] is not None]
+            entry[m] = quantiles(vals) if vals else None
+            if i == 0 and over is not None:
+                entry["over"] = sum(v > over for v in vals)
+        table.append(entry)
+    return table
+
+
+def markdown(table: list[dict[str, Any]], metrics: list[str], over: float | None) -> str:
+    """The group table as markdown: median [q1, q3] and worst of each metric."""
+    head = ["group", "runs", "failed", *(f"{m} median [q1, q3] / worst" for m in metrics)]
+    if over is not None:
+        head.append(f"{metrics[0]} > {over:g}")
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for e in table:
+        cells = [e["group"], str(e["runs"]), str(e["failed"])]
+        for m in metrics:
+            q = e[m]
+            cells.append("-" if q is None else f"{q['median']:.3f} [{q['q1']:.3f}, {q['q3']:.3f}] / {q['worst']:.3f}")
+        if over is not None:
+            cells.append(str(e.get("over", 0)))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def write_outputs(out: Path, rows: list[dict], table: list[dict], text: str, metric: str) -> None:
+    """sweep.csv, sweep.json, sweep.md and sweep.png (box plots of `metric` per group)."""
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    with open(out / "sweep.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, keys)
+        w.writeheader()
+        w.writerows(rows)
+    (out / "sweep.json").write_text(json.dumps({"rows": rows, "groups": table}, indent=1, default=str))
+    (out / "sweep.md").write_text(text + "\n")
+    groups = [e["group"] for e in table]
+    data = [[r[metric] for r in rows if r["group"] == g and r["status"] == "ok" and r.get(metric) is not None]
+            for g in groups]
+    if not any(data):
+        return
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(max(4.0, 1.2 * len(groups) + 2), 4.5))
+    ax.boxplot([d or [np.nan] for d in data], whis=(0, 100))
+    ax.set_xticks(range(1, len(groups) + 1), [g.replace(" ", "\n") for g in groups], fontsize=7)
+    ax.set_ylabel(metric)
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "sweep.png", dpi=120)
+    plt.close(fig)
+
+
+def sweep(jobs: list[Job], out: Path, execute: Callable, metrics: list[str], over: float | None = None,
+          report: Callable[[str], None] = print) -> tuple[list[dict], str]:
+    """Run the jobs not done yet, then write and return the rows of all of them and the printed table."""
+    rows: dict[str, dict] = {}
+    todo = []
+    for job in jobs:
+        row = done(job)
+        if row is None:
+            todo.append(job)
+        else:
+            rows[job.out] = row
+    report(f"sweep: {len(jobs)} runs, {len(jobs) - len(todo)} already done, {len(todo)} to run")
+
+    def progress(row: dict) -> None:
+        rows[row["out"]] = row
+        figure = row.get(metrics[0])
+        what = f"{metrics[0]} {figure:.3f}" if isinstance(figure, float) else (row["error"] or "")
+        report(f"[{len(rows)}/{len(jobs)}] {row['group']} seed {row['seed']}: {row['status']} {what}")
+
+    if todo:
+        execute(todo, progress)
+    ordered = [rows[j.out] for j in jobs]
+    table = group_table(ordered, metrics, over)
+    text = markdown(table, metrics, over)
+    out.mkdir(parents=True, exist_ok=True)
+    write_outputs(out, ordered, table, text, metrics[0])
+    return ordered, text
+
+
+__all__ = ["Job", "group_table", "local_executor", "markdown", "parse_grid", "parse_seeds", "plan", "ray_executor",
+           "run_job", "sweep"]
