@@ -43,6 +43,8 @@ def cmd_run(args) -> int:
 def cmd_sweep(args) -> int:
     from slamcore import sweep
 
+    if args.jobs < 1:
+        raise ConfigError(f"sweep: --jobs must be at least 1, got {args.jobs}")
     out = Path(args.out)
     jobs = sweep.plan(args.configs, sweep.parse_seeds(args.seeds), sweep.parse_grid(args.grid), args.set, out,
                       args.keep_logs)
