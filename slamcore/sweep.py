@@ -259,7 +259,10 @@ def write_outputs(out: Path, rows: list[dict], table: list[dict], text: str, met
             for g in groups]
     if not any(data):
         return
-    import matplotlib
+    try:
+        import matplotlib
+    except ImportError:  # a machine with slamcore installed without its dependencies (a GPU host): tables only
+        return
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
