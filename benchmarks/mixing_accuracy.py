@@ -30,7 +30,7 @@ def one(seed: int, assignment: dict[str, str], particles: int | None = None, ext
     sets += [f"filter.particles={particles}"] if particles else []
     sets += [f"backends.{b}={name}" for b, name in assignment.items()]
     res = run(load_config("configs/sim.yaml", sets), progress=False)
-    return res.summary.ate_rmse_m, res.mean_pose
+    return res.summary.ate_rmse_m, res.estimate
 
 
 def main() -> None:

@@ -35,7 +35,7 @@ def main() -> None:
         cfg = load_config("configs/utias.yaml", [f"source.path={DATA}/utias-mrclam/MRCLAM_Dataset6",
                                                  f"source.robot={robot}", f"seed={args.seed}", "output.plot=false"])
         r = run(cfg, progress=False)
-        t, est, gt, dr = r.times, r.mean_pose, r.truth, r.dead_reckoning
+        t, est, gt, dr = r.times, r.estimate, r.truth, r.dead_reckoning
         sightings = open_source(cfg, get_registry()).meas[:, 0]
         sightings = sightings[(sightings >= t[0]) & (sightings <= t[-1])]
         head = np.rad2deg(wrap_angle(dr[:, 2] - gt[:, 2]))

@@ -20,6 +20,7 @@ if TYPE_CHECKING:
     from slamcore.scheduler import Scheduler
 
 MEAN_SHIFT_STEPS = 3
+MODE_SPREAD = 3.0  # the kernel's width in weighted median distances (3.5 sigma of a 2-D Gaussian)
 
 
 @dataclass(frozen=True)
@@ -48,20 +49,31 @@ def weighted_pose(pose: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return mean, 0.5 * (cov + cov.T)
 
 
+def weighted_median(x: np.ndarray, w: np.ndarray) -> float:
+    """The smallest x whose cumulative weight (w sums to one) reaches one half."""
+    order = np.argsort(x, kind="stable")
+    return float(x[order][np.searchsorted(np.cumsum(w[order]), 0.5)])
+
+
 def dominant_mode(pose: np.ndarray, log_weight: np.ndarray, radius: float) -> PoseEstimate:
-    """The dominant mode of weighted poses: from the highest-weight particle, MEAN_SHIFT_STEPS mean-shift steps
-    over the particles whose position lies within `radius` of the centre; their weighted mean and covariance."""
+    """The dominant mode of weighted poses: from the weighted median position c_0, MEAN_SHIFT_STEPS mean-shift
+    steps with the Gaussian kernel k_i = exp(-|p_i - c|^2 / (2 h^2)), h = max(radius, MODE_SPREAD x the weighted
+    median distance to c_0); the mean and covariance under the weights w_i k_i. The kernel is smooth, so the
+    estimate moves continuously with the particles (a hard window flickers as particles cross its edge)."""
     pose = np.asarray(pose, float)
     w = normalised_weights(log_weight)
-    centre = pose[int(np.argmax(w)), :2]
-    inside = np.ones(len(w), bool)
+    centre = np.array([weighted_median(pose[:, 0], w), weighted_median(pose[:, 1], w)])
+    h = max(radius, MODE_SPREAD * weighted_median(np.hypot(*(pose[:, :2] - centre).T), w))
     for _ in range(MEAN_SHIFT_STEPS):
-        inside = np.sum((pose[:, :2] - centre) ** 2, 1) <= radius * radius
-        if not inside.any():  # only when the centre moved off every particle (cannot with a mode this narrow)
-            inside = w == w.max()
-        centre = w[inside] @ pose[inside, :2] / w[inside].sum()
-    share = float(w[inside].sum())
-    mean, cov = weighted_pose(pose[inside], w[inside] / share)
+        d2 = np.sum((pose[:, :2] - centre) ** 2, 1)
+        kw = w * np.exp(-0.5 * (d2 - d2.min()) / (h * h))  # less d2.min(): the nearest particle's factor is 1
+        centre = kw @ pose[:, :2] / kw.sum()
+    d2 = np.sum((pose[:, :2] - centre) ** 2, 1)
+    kw = w * np.exp(-0.5 * d2 / (h * h))
+    share = float(kw.sum())  # the weight the mode stands for: 1 for a single point, about 0.9 for one Gaussian
+    if share < 1e-300:  # the centre far from every particle (cannot happen from the median): the plain mean
+        kw, share = w, 1.0
+    mean, cov = weighted_pose(pose, kw / kw.sum())
     return PoseEstimate(mean, cov, share)
 
 

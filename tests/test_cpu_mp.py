@@ -38,7 +38,7 @@ def test_a_whole_simulator_run_equals_numpys_to_rounding(workers):
     ref = whole_run("configs/sim.yaml", {})
     got = whole_run("configs/sim.yaml", {b: "cpu_mp" for b in BLOCK_NAMES}, workers)
     assert got.summary.resamples == ref.summary.resamples > 0  # FB5 gathered across the shards
-    np.testing.assert_allclose(got.mean_pose, ref.mean_pose, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(got.estimate, ref.estimate, rtol=0, atol=1e-9)
     final = got.particles.fetch("pose", "log_weight", "lm_mean", "lm_cov", "lm_id")
     for name in ("pose", "log_weight", "lm_mean", "lm_cov"):
         np.testing.assert_allclose(final[name], ref.particles[name], rtol=0, atol=1e-9, err_msg=name)
@@ -50,13 +50,13 @@ def test_mixes_with_numpy_equal_all_numpy(mix):
     assignment = {"FB3": "cpu_mp"} if mix == "FB3 on cpu_mp" else {b: "cpu_mp" for b in BLOCK_NAMES if b != "FB3"}
     ref = whole_run("configs/sim.yaml", {}, steps=200)
     got = whole_run("configs/sim.yaml", assignment, steps=200)
-    np.testing.assert_allclose(got.mean_pose, ref.mean_pose, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(got.estimate, ref.estimate, rtol=0, atol=1e-9)
 
 
 def test_the_camera_model_runs_on_cpu_mp_as_on_numpy():
     ref = whole_run("configs/sim_camera_points.yaml", {}, steps=60)
     got = whole_run("configs/sim_camera_points.yaml", {b: "cpu_mp" for b in BLOCK_NAMES}, steps=60)
-    np.testing.assert_allclose(got.mean_pose, ref.mean_pose, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(got.estimate, ref.estimate, rtol=0, atol=1e-9)
 
 
 def test_a_worker_that_dies_stops_the_block_at_once():

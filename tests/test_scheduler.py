@@ -63,7 +63,7 @@ def test_each_block_on_another_backend_changes_nothing():
     for block in BLOCKS:
         for assignment in ([f"backends.{block}=device"], ["backends.default=device", f"backends.{block}=numpy"]):
             res = run(load_config("configs/sim.yaml", OVERRIDES + assignment), progress=False, registry=reg)
-            assert np.array_equal(res.mean_pose, ref.mean_pose), assignment
+            assert np.array_equal(res.estimate, ref.estimate), assignment
 
 
 def test_exactly_the_fields_a_block_reads_are_moved():

@@ -95,7 +95,7 @@ class RunResult:
 
     summary: RunSummary
     times: np.ndarray
-    mean_pose: np.ndarray
+    estimate: np.ndarray  # the estimate a step (slamcore.pose_estimate)
     dead_reckoning: np.ndarray
     truth: np.ndarray | None  # the ground truth at the steps' times, when the source has it with every step
     reference: tuple[np.ndarray, np.ndarray] | None  # (t, xyz) a reference of its own times (GPS) in the run's frame

@@ -13,7 +13,7 @@ class PlotSink(Sink):
         return out is not None and config.output.plot
 
     def on_finish(self, result: RunResult) -> None:
-        if not len(result.mean_pose):
+        if not len(result.estimate):
             return
         from slamcore.plot import plot_run
 
@@ -23,5 +23,5 @@ class PlotSink(Sink):
         if s.ate_rmse_m is not None:
             title += f", ATE {s.ate_rmse_m:.3f} m (dead reckoning {s.dead_reckoning_ate_rmse_m:.3f} m)"
         truth = result.truth if result.truth is not None else (result.reference[1] if result.reference else None)
-        plot_run(self.out / "trajectory.png", result.mean_pose, truth, result.dead_reckoning, lm_mean, lm_cov,
+        plot_run(self.out / "trajectory.png", result.estimate, truth, result.dead_reckoning, lm_mean, lm_cov,
                  result.true_landmarks, title)
