@@ -1,6 +1,6 @@
-"""The estimators side by side on the same particles: each run is made once, and every step the weighted mean of
-all particles and the dominant mode's mean are computed from the same particle set (the estimate does not feed
-back into the filter, so the runs are the same; only the answer differs).
+"""The estimators side by side on the same particles: each run is made once, and every step the weighted mean
+of all particles, the dominant cluster's mean and the best particle's pose come from the same particle set (the
+estimate does not feed back into the filter, so the runs are the same; only the answer differs).
 
     python benchmarks/estimate_ab.py configs/victoria_park.yaml --seeds 1-10 [--set key=value ...] [--jobs 2]
 
@@ -16,25 +16,13 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-ESTIMATORS = ("mean", "mode", "shift", "best")
-
-
-def shift(pose, log_weight, h, steps=10):
-    """Experimental: Gaussian mean shift from the weighted mean with a fixed width h."""
-    w = np.exp(log_weight - log_weight.max())
-    w /= w.sum()
-    c = w @ pose[:, :2]
-    for _ in range(steps):
-        d2 = np.sum((pose[:, :2] - c) ** 2, 1)
-        k = w * np.exp(-0.5 * (d2 - d2.min()) / (h * h))
-        c = k @ pose[:, :2] / k.sum()
-    return np.array([c[0], c[1], 0.0])
+ESTIMATORS = ("mean", "cluster", "best")
 
 
 def one(job: tuple[str, int, list[str]]) -> dict:
     from slamcore import metrics
     from slamcore.config import load_config
-    from slamcore.pose_estimate import dominant_mode
+    from slamcore.pose_estimate import dominant_cluster
     from slamcore.run import run_session
     from slamcore.scheduler import weighted_mean_pose
     from slamcore.session import Session
@@ -50,8 +38,7 @@ def one(job: tuple[str, int, list[str]]) -> dict:
         def on_step(self, record) -> None:
             f = record.particles.fetch("pose", "log_weight")
             tracks["mean"].append(weighted_mean_pose(f["pose"], f["log_weight"]))
-            tracks["mode"].append(dominant_mode(f["pose"], f["log_weight"], cfg.filter.estimate_radius_m).pose)
-            tracks["shift"].append(shift(f["pose"], f["log_weight"], cfg.filter.estimate_radius_m))
+            tracks["cluster"].append(dominant_cluster(f["pose"], f["log_weight"], cfg.filter.estimate_link_m).pose)
             tracks["best"].append(f["pose"][int(np.argmax(f["log_weight"]))].copy())
 
     session = Session(cfg)

@@ -14,7 +14,7 @@ motion:
 measurement:
   model: range_bearing
   sigma_range: 0.15
-  sigma_bearing_deg: 5.0       # inflated from the fitted 0.5 deg: against particle depletion (docs/accuracy.md)
+  sigma_bearing_deg: 3.0       # inflated from the fitted 0.5 deg against particle depletion; 3 chosen on seeds 11-20 (docs/accuracy.md)
   max_range: 6.0
   fov_deg: 70
 filter:
@@ -23,7 +23,7 @@ filter:
   existence_miss: 0            # the camera misses landmarks it faces; never remove them
   association:
     method: known
-    gate_chi2: 16.0            # reject sightings beyond 4 sigma (wrong barcodes, occlusions)
+    gate_chi2: 100.0           # reject sightings beyond 10 sigma (wrong barcodes); 16 rejected the old landmarks after long gaps (seeds 11-20, docs/accuracy.md)
   resampling:
     scheme: systematic
     threshold: 0.5

@@ -44,11 +44,11 @@ class FilterConfig(_Strict):
     existence_miss: int = Field(1, ge=0, description="lost by a landmark in view but not observed (0: never removed)")
     association: AssociationConfig = AssociationConfig()
     resampling: ResamplingConfig = ResamplingConfig()
-    estimate: Literal["mode", "mean"] = Field(
-        "mode", description="the answer a step: the weighted mean of the dominant mode (follows one hypothesis when "
-        "the particles split), or of all particles (reduced on the device; for GPU runs at large M)")
-    estimate_radius_m: float = Field(2.0, gt=0, allow_inf_nan=False, description="mode: the radius of the "
-                                     "mean-shift window about the highest-weight particle [m]")
+    estimate: Literal["cluster", "mean"] = Field(
+        "cluster", description="the answer a step: the weighted mean of the dominant cluster (follows one "
+        "hypothesis when the particles split), or of all particles (reduced on the device; for GPU runs at large M)")
+    estimate_link_m: float = Field(2.0, gt=0, allow_inf_nan=False, description="cluster: particles closer than "
+                                   "this share a cluster; a gap wider than 2.83 times it separates two [m]")
 
 
 class BackendsConfig(_Strict):

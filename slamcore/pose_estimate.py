@@ -1,11 +1,10 @@
-"""The filter's answer a step: the weighted mean of the particles' dominant mode, with its covariance
+"""The filter's answer a step: the weighted mean of the particles' dominant cluster, with its covariance
 (docs/architecture.md, "The estimate, the mean pose and the best path").
 
-The weighted mean of all particles jumps when they split into hypotheses (a 50/50 split 12 m apart puts it 6 m
-from both); the dominant mode's mean follows the heavier hypothesis and equals the weighted mean when the cloud is
-one mode narrower than the radius.
+The weighted mean of all particles lies between hypotheses when the particles split (a 50/50 split 12 m apart puts
+it 6 m from both); the dominant cluster's mean follows the heavier one, and is the weighted mean of all particles
+while they form one connected cloud.
 """
-
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -19,8 +18,6 @@ if TYPE_CHECKING:
     from slamcore.config import FilterConfig
     from slamcore.scheduler import Scheduler
 
-MEAN_SHIFT_STEPS = 3
-MODE_SPREAD = 3.0  # the kernel's width in weighted median distances (3.5 sigma of a 2-D Gaussian)
 
 
 @dataclass(frozen=True)
@@ -49,41 +46,53 @@ def weighted_pose(pose: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return mean, 0.5 * (cov + cov.T)
 
 
-def weighted_median(x: np.ndarray, w: np.ndarray) -> float:
-    """The smallest x whose cumulative weight (w sums to one) reaches one half."""
-    order = np.argsort(x, kind="stable")
-    return float(x[order][np.searchsorted(np.cumsum(w[order]), 0.5)])
+def clusters(xy: np.ndarray, link: float) -> np.ndarray:
+    """A cluster label for each position: positions fall in square cells of side `link`, and occupied cells that
+    touch (8-neighbourhood) form one cluster, so particles closer than `link` always share a cluster and a gap
+    wider than 2 sqrt(2) `link` always separates two."""
+    cells = np.floor(xy / link).astype(np.int64)
+    keys, index = np.unique(cells, axis=0, return_inverse=True)
+    index = index.reshape(-1)
+    parent = list(range(len(keys)))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    where = {(int(a), int(b)): i for i, (a, b) in enumerate(keys)}
+    for i, (a, b) in enumerate(keys):
+        for da in (-1, 0, 1):
+            for db in (-1, 0, 1):
+                j = where.get((int(a) + da, int(b) + db))
+                if j is not None:
+                    ri, rj = root(i), root(j)
+                    if ri != rj:
+                        parent[max(ri, rj)] = min(ri, rj)
+    label = np.array([root(i) for i in range(len(keys))])
+    return label[index]
 
 
-def dominant_mode(pose: np.ndarray, log_weight: np.ndarray, radius: float) -> PoseEstimate:
-    """The dominant mode of weighted poses: from the weighted median position c_0, MEAN_SHIFT_STEPS mean-shift
-    steps with the Gaussian kernel k_i = exp(-|p_i - c|^2 / (2 h^2)), h = max(radius, MODE_SPREAD x the weighted
-    median distance to c_0); the mean and covariance under the weights w_i k_i. The kernel is smooth, so the
-    estimate moves continuously with the particles (a hard window flickers as particles cross its edge)."""
+def dominant_cluster(pose: np.ndarray, log_weight: np.ndarray, link: float) -> PoseEstimate:
+    """The weighted mean and covariance of the cluster (`clusters`) that holds the most weight."""
     pose = np.asarray(pose, float)
     w = normalised_weights(log_weight)
-    centre = np.array([weighted_median(pose[:, 0], w), weighted_median(pose[:, 1], w)])
-    h = max(radius, MODE_SPREAD * weighted_median(np.hypot(*(pose[:, :2] - centre).T), w))
-    for _ in range(MEAN_SHIFT_STEPS):
-        d2 = np.sum((pose[:, :2] - centre) ** 2, 1)
-        kw = w * np.exp(-0.5 * (d2 - d2.min()) / (h * h))  # less d2.min(): the nearest particle's factor is 1
-        centre = kw @ pose[:, :2] / kw.sum()
-    d2 = np.sum((pose[:, :2] - centre) ** 2, 1)
-    kw = w * np.exp(-0.5 * d2 / (h * h))
-    share = float(kw.sum())  # the weight the mode stands for: 1 for a single point, about 0.9 for one Gaussian
-    if share < 1e-300:  # the centre far from every particle (cannot happen from the median): the plain mean
-        kw, share = w, 1.0
-    mean, cov = weighted_pose(pose, kw / kw.sum())
+    label = clusters(pose[:, :2], link)
+    mass = np.bincount(label, weights=w)
+    inside = label == int(np.argmax(mass))
+    share = float(w[inside].sum())
+    mean, cov = weighted_pose(pose[inside], w[inside] / share)
     return PoseEstimate(mean, cov, share)
 
 
 def estimate(scheduler: Scheduler, cfg: FilterConfig) -> PoseEstimate:
-    """The step's estimate as `filter.estimate` says: `mode` (the dominant mode, one readback of pose and
+    """The step's estimate as `filter.estimate` says: `cluster` (the dominant cluster, one readback of pose and
     log_weight) or `mean` (the weighted mean of all particles, reduced on the device where the backend can)."""
     if cfg.estimate == "mean":
         return PoseEstimate(scheduler.mean_pose(), None, 1.0)
     f = scheduler.fetch("pose", "log_weight")
-    return dominant_mode(f["pose"], f["log_weight"], cfg.estimate_radius_m)
+    return dominant_cluster(f["pose"], f["log_weight"], cfg.estimate_link_m)
 
 
-__all__ = ["PoseEstimate", "dominant_mode", "estimate", "weighted_pose"]
+__all__ = ["PoseEstimate", "clusters", "dominant_cluster", "estimate", "weighted_pose"]

@@ -8,7 +8,7 @@ import pytest
 
 from slamcore.evaluate import pose_nees
 from slamcore.metrics import align_se2, read_tum
-from slamcore.pose_estimate import dominant_mode
+from slamcore.pose_estimate import clusters, dominant_cluster
 from slamcore.scheduler import weighted_mean_pose
 
 
@@ -20,50 +20,46 @@ def two_modes(rng, share_a: float, n: int = 400, gap: float = 12.0):
     return np.vstack([a, b]), np.log(w), w
 
 
-def test_a_bimodal_set_gives_the_heavier_modes_weighted_mean_and_covariance(rng):
+def test_a_bimodal_set_gives_the_heavier_clusters_weighted_mean_and_covariance(rng):
     pose, log_w, w = two_modes(rng, share_a=0.6)
-    est = dominant_mode(pose, log_w, radius=2.0)
+    est = dominant_cluster(pose, log_w, link=2.0)
     a, wa = pose[:200], w[:200] / w[:200].sum()
     mean = np.array([wa @ a[:, 0], wa @ a[:, 1], np.arctan2(wa @ np.sin(a[:, 2]), wa @ np.cos(a[:, 2]))])
-    # the other mode's particles lie 6 kernel widths away: exp(-18) of their weight; the kernel over mode A's
-    # own 0.3 m x 0.2 m spread moves the mean by a few mm and shrinks the covariance by under 3%
-    np.testing.assert_allclose(est.pose, mean, atol=0.01)
+    np.testing.assert_allclose(est.pose, mean, atol=1e-12)
     d = a - mean
-    np.testing.assert_allclose(est.cov, (d * wa[:, None]).T @ d, rtol=0.05, atol=5e-4)  # atol: off-diagonals
-    assert est.share == pytest.approx(w[:200].sum() / w.sum(), rel=0.05)
-    # the weighted mean of all of them lies between the modes, 4 to 5 m from both
+    np.testing.assert_allclose(est.cov, (d * wa[:, None]).T @ d, atol=1e-12)
+    assert est.share == pytest.approx(w[:200].sum() / w.sum(), rel=1e-12)
+    # the weighted mean of all of them lies between the modes, 4 to 6 m from both
     whole = weighted_mean_pose(pose, log_w)
     assert 4.0 < np.hypot(*(whole[:2] - mean[:2])) < 6.0
 
 
-def test_when_the_weight_moves_to_the_other_mode_the_estimate_moves_with_the_best_particle(rng):
-    pose, log_w, w = two_modes(rng, share_a=0.3)
-    est = dominant_mode(pose, log_w, radius=2.0)
-    assert est.pose[0] > 10.0 and est.share > 0.6
+def test_the_heavier_cluster_wins_over_the_single_best_particle(rng):
+    pose, log_w, w = two_modes(rng, share_a=0.4)
+    log_w[0] = np.log(w.max() * 10)  # the best particle is in mode A, but B holds more weight
+    assert w[200:].sum() > np.exp(log_w[:200]).sum()
+    est = dominant_cluster(pose, log_w, link=2.0)
+    assert est.pose[0] > 10.0 and est.share > 0.5
 
 
-def test_one_mode_narrower_than_the_radius_gives_the_weighted_mean(rng):
+def test_one_connected_cloud_gives_the_weighted_mean(rng):
     pose = rng.normal([3.0, -1.0, np.pi - 0.01], [0.2, 0.2, 0.03], (300, 3))
     pose[:, 2] = np.angle(np.exp(1j * pose[:, 2]))  # headings on both sides of +-pi
     log_w = rng.normal(0, 1, 300)
-    est = dominant_mode(pose, log_w, radius=5.0)
-    np.testing.assert_allclose(est.pose, weighted_mean_pose(pose, log_w), atol=2e-3)  # h = 25 sigma
-    assert est.share > 0.99 and abs(abs(est.pose[2]) - np.pi) < 0.05
+    est = dominant_cluster(pose, log_w, link=2.0)
+    np.testing.assert_allclose(est.pose, weighted_mean_pose(pose, log_w), atol=1e-12)
+    assert est.share == pytest.approx(1.0) and abs(abs(est.pose[2]) - np.pi) < 0.05
     assert est.cov[2, 2] < 0.01  # the heading spread is wrapped: 0.03 rad, not 2 pi
     np.testing.assert_allclose(est.cov, est.cov.T)
     assert np.all(np.linalg.eigvalsh(est.cov) > 0)
 
 
-def test_the_estimate_moves_continuously_with_a_particle(rng):
-    """A hard window jumps when a particle crosses its edge; the kernel's estimate moves by at most a share of
-    the particle's own move."""
-    pose, log_w, _ = two_modes(rng, share_a=0.6, gap=4.0)
-    before = dominant_mode(pose, log_w, radius=1.0).pose
-    for k in range(300, 400, 7):  # particles of the lighter mode, moved 2 cm each
-        moved = pose.copy()
-        moved[k, 0] -= 0.02
-        after = dominant_mode(moved, log_w, radius=1.0).pose
-        assert np.hypot(*(after[:2] - before[:2])) < 0.02 * 0.05
+def test_clusters_link_through_chains_and_split_at_gaps():
+    xy = np.array([[0.0, 0.0], [1.5, 0.1], [3.0, -0.1], [4.4, 0.0], [20.0, 0.0], [21.0, 1.0], [0.0, 9.0]])
+    label = clusters(xy, link=1.5)
+    assert len(set(label[:4])) == 1  # a chain of steps under the link is one cluster
+    assert label[4] == label[5] and len({label[0], label[4], label[6]}) == 3
+    assert len(set(clusters(xy + 1000.3, link=1.5)[:4])) == 1  # wherever the cells fall
 
 
 def test_nees_is_the_quadratic_form_by_hand():
