@@ -1,7 +1,7 @@
 """The one evaluation of a run: `RunSummary` (summary.json's schema) from the trajectory, the ground truth or
 reference, the map and the best particle's path.
 
-The `Evaluator` is the core's own sink, first of a run's sinks: each step it keeps the mean pose, dead reckoning,
+The `Evaluator` is the core's own sink, first of a run's sinks: each step it keeps the estimate, dead reckoning,
 the true pose, the best path's history (under `output.best_path`) and the rendered truth of a camera's matches;
 `result()` turns them into a `RunSummary` and the run's trajectories. Every key is in every summary: `null`
 where the source gives no truth.
@@ -41,7 +41,7 @@ class RunSummary(BaseModel):
     wall_s: float = Field(0.0, description="wall time of the steps [s]")
     interrupted: bool = Field(False, description="whether Ctrl-C ended the run (the steps before it are kept)")
     error: str | None = Field(None, description="the runtime failure that stopped the run, if one did")
-    ate_rmse_m: float | None = Field(None, description="RMSE of the mean pose's position against the ground truth "
+    ate_rmse_m: float | None = Field(None, description="RMSE of the estimate's position against the ground truth "
                                      "(or the reference, after SE(2) alignment when `ate_aligned`)")
     ate_aligned: bool = Field(False, description="whether ate_rmse_m was taken after an SE(2) alignment")
     ate_se2_aligned_rmse_m: float | None = Field(None, description="the same after the best SE(2) alignment: the "
@@ -51,7 +51,7 @@ class RunSummary(BaseModel):
     dead_reckoning_ate_rmse_m: float | None = Field(None, description="the odometry alone, measured as ate_rmse_m")
     best_path_ate_rmse_m: float | None = Field(None, description="the final best particle's path, as ate_rmse_m "
                                                "(output.best_path)")
-    max_jump_m: float = Field(0.0, description="the largest step of the mean pose beyond its odometry [m]")
+    max_jump_m: float = Field(0.0, description="the largest step of the estimate beyond its odometry [m]")
     map_rmse_m: float | None = Field(None, description="RMSE of the best particle's landmarks against the true ones, "
                                      "matched by id")
     map_se2_aligned_rmse_m: float | None = Field(None, description="map_rmse_m after the trajectory's SE(2) "

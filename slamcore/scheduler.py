@@ -31,7 +31,7 @@ from slamcore.models.motion import wrap_angle
 from slamcore.state import SCHEMA, STEP_FIELDS, ParticleSet
 
 HOST = "host"
-#: the transfer row of host copies fetched outside a block (the mean pose, sinks, sensors)
+#: the transfer row of host copies fetched outside a block (the estimate, sinks, sensors)
 READBACK = "readback"
 
 

@@ -1,4 +1,4 @@
-"""trajectory.png (`output.plot`): the mean pose, ground truth, dead reckoning and the best particle's map."""
+"""trajectory.png (`output.plot`): the estimate, ground truth, dead reckoning and the best particle's map."""
 
 from __future__ import annotations
 
