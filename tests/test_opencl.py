@@ -190,7 +190,7 @@ def test_a_pipelined_step_is_the_same_filter_in_one_fused_launch():
     """backends.sync: step holds FB1-FB4 and launches them as one fused_step, decides FB5 on the device and reads
     its outputs back at the step's end: the same trajectory, maps and outputs as finishing every block."""
     a, b = _run("block", 120), _run("step", 120)
-    assert np.array_equal(a.mean_pose, b.mean_pose)
+    assert np.array_equal(a.estimate, b.estimate)
     assert np.array_equal(a.particles["lm_mean"], b.particles["lm_mean"])
     assert a.summary.resamples == b.summary.resamples > 0
     stats = b.stats

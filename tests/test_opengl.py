@@ -233,7 +233,7 @@ def test_a_pipelined_step_on_opengl_is_the_same_filter(mode):
         return run(cfg, out=None, progress=False)
 
     a, b = one("block"), one("step")
-    assert np.array_equal(a.mean_pose, b.mean_pose) and np.array_equal(a.particles["lm_mean"], b.particles["lm_mean"])
+    assert np.array_equal(a.estimate, b.estimate) and np.array_equal(a.particles["lm_mean"], b.particles["lm_mean"])
     assert a.summary.resamples == b.summary.resamples > 0 and a.summary.map_drops == b.summary.map_drops
 
 
