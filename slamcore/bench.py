@@ -111,6 +111,8 @@ def bench_config(base: dict, name: str, particles: int, steps: int, registry: Re
     for o in BENCH_OVERRIDES if "source" not in data else ("output.plot=false",):
         apply_override(data, o)
     apply_override(data, f"filter.particles={particles}")
+    if "estimate" not in data.get("filter", {}):  # Table 1's answer a step: the weighted mean, on the device
+        apply_override(data, "filter.estimate=mean")
     apply_override(data, f"steps={steps}")
     apply_override(data, f"source.steps={steps}")
     backend, mode = variant(name, registry)
