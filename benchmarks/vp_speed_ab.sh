@@ -12,7 +12,7 @@ for r in $(seq "$rounds"); do
     out=$(mktemp -d)
     if [ $side = before ]; then pp=$before; else pp=$PWD; fi
     s=$(date +%s.%N)
-    SLAMCORE_PLUGINS=numpy,victoria_park PYTHONPATH=$pp python -m slamcore.cli run "${args[@]}" --out "$out" > /dev/null
+    SLAMCORE_PLUGINS=numpy,victoria_park,sinks PYTHONPATH=$pp python -m slamcore.cli run "${args[@]}" --out "$out" > /dev/null
     e=$(date +%s.%N)
     python -c "import json,sys; s=json.load(open('$out/summary.json')); print('round $r $side wall_s %.2f command_s %.2f' % (s['wall_s'], $e-$s))"
   done
