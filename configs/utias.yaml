@@ -23,7 +23,7 @@ filter:
   existence_miss: 0            # the camera misses landmarks it faces; never remove them
   association:
     method: known
-    gate_chi2: 100.0           # reject sightings beyond 10 sigma (wrong barcodes); 16 rejected the old landmarks after long gaps (seeds 11-20, docs/accuracy.md)
+    gate_chi2: 100.0           # reject sightings beyond 10 sigma (wrong barcodes); better than 16 on seeds 11-20 (docs/accuracy.md)
   resampling:
     scheme: systematic
     threshold: 0.5
