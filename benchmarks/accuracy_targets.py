@@ -97,11 +97,14 @@ def sim(rows: list[dict]) -> None:
 def backends(rows: list[dict]) -> None:
     groups = list(dict.fromkeys(r["group"] for r in rows))
     ref = [r["ate_rmse_m"] for r in rows if r.get("backends.default") == "numpy"]
-    print("| group | seeds | ATE median | quartiles | worst | median / numpy's | worst / numpy's |")
-    print("|---|---:|---:|---|---:|---:|---:|")
+    print("| group | seeds | ATE median | quartiles | worst | median / numpy's | worst / numpy's | aligned median | "
+          "quartiles | worst |")
+    print("|---|---:|---:|---|---:|---:|---:|---:|---|---:|")
     for g in groups:
         a = [r["ate_rmse_m"] for r in rows if r["group"] == g]
-        print(f"| {g} | {len(a)} | {q(a)} | {np.median(a) / np.median(ref):.3f} | {max(a) / max(ref):.3f} |")
+        al = [r["ate_se2_aligned_rmse_m"] for r in rows if r["group"] == g]
+        print(f"| {g} | {len(a)} | {q(a)} | {np.median(a) / np.median(ref):.3f} | {max(a) / max(ref):.3f} | "
+              f"{q(al)} |")
 
 
 def main() -> None:

@@ -61,12 +61,6 @@ def one(job: tuple[str, int, list[str]]) -> dict:
     return row
 
 
-def seeds_of(text: str) -> list[int]:
-    from slamcore.sweep import parse_seeds
-
-    return parse_seeds(text)
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("configs", nargs="+")
@@ -75,7 +69,9 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--json")
     args = ap.parse_args()
-    jobs = [(c, s, args.set) for c in args.configs for s in seeds_of(args.seeds)]
+    from slamcore.sweep import parse_seeds
+
+    jobs = [(c, s, args.set) for c in args.configs for s in parse_seeds(args.seeds)]
     with ProcessPoolExecutor(args.jobs) as pool:
         rows = list(pool.map(one, jobs))
     print("| config | seed | " + " | ".join(f"{e} aligned [m] | {e} jump [m]" for e in ESTIMATORS) + " |")

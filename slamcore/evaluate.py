@@ -107,21 +107,26 @@ class PathHistory:
 
 def reference_accuracy(t: np.ndarray, est: np.ndarray, dr: np.ndarray, ref: tuple[np.ndarray, np.ndarray],
                        align: bool, point: tuple[float, float] = (0.0, 0.0)
-                       ) -> tuple[dict[str, Any], tuple[np.ndarray, np.ndarray] | None]:
+                       ) -> tuple[dict[str, Any], tuple[np.ndarray, np.ndarray] | None, np.ndarray | None]:
     """ATE of the estimate and of dead reckoning against a reference sampled at its own times (GPS) that measures
-    the vehicle-fixed `point`, and the reference in the estimate's frame for drawing."""
+    the vehicle-fixed `point` (after SE(2) alignment when `align`), the estimate's ATE after alignment either way,
+    the reference in the estimate's frame for drawing, and the alignment (estimate's frame -> reference's)."""
     t_ref, xy_ref = ref
-    err, T = reference_errors(t, metrics.body_point(est, point), t_ref, xy_ref, align)
+    at = metrics.body_point(est, point)
+    aligned, T = reference_errors(t, at, t_ref, xy_ref, True)
+    err = aligned if align else reference_errors(t, at, t_ref, xy_ref, False)[0]
     dr_err, _ = reference_errors(t, metrics.body_point(dr, point), t_ref, xy_ref, align)
     if not len(err):
-        return {}, None
+        return {}, None, None
     fields = {"ate_rmse_m": float(np.sqrt(np.mean(np.sum(err**2, 1)))),
               "dead_reckoning_ate_rmse_m": float(np.sqrt(np.mean(np.sum(dr_err**2, 1)))),
               "ate_aligned": align}
-    xy = np.column_stack([xy_ref, np.zeros(len(t_ref))])
     if T is not None:
+        fields["ate_se2_aligned_rmse_m"] = float(np.sqrt(np.mean(np.sum(aligned**2, 1))))
+    xy = np.column_stack([xy_ref, np.zeros(len(t_ref))])
+    if align and T is not None:
         xy = apply_se2(invert_se2(T), xy)
-    return fields, (t_ref, xy)
+    return fields, (t_ref, xy), T
 
 
 def well_seen_accuracy(particles: ParticleView, existence_initial: int, points: np.ndarray, ids: np.ndarray,
@@ -226,13 +231,11 @@ class Evaluator:
         source = session.source
         ref, drawn = source.reference(), None
         if ref is not None and len(est) > 1:
-            found, drawn = reference_accuracy(t, est, dr, ref, source.align_reference, source.reference_point)
+            found, drawn, align = reference_accuracy(t, est, dr, ref, source.align_reference,
+                                                     source.reference_point)
             fields.update(found)
-            err, align = reference_errors(t, metrics.body_point(est, source.reference_point), *ref, True)
-            if align is not None:
-                fields["ate_se2_aligned_rmse_m"] = float(np.sqrt(np.mean(np.sum(err**2, 1))))
             if best is not None and found:
-                best_fields, _ = reference_accuracy(t, best, dr, ref, source.align_reference, source.reference_point)
+                best_fields, _, _ = reference_accuracy(t, best, dr, ref, source.align_reference, source.reference_point)
                 fields["best_path_ate_rmse_m"] = best_fields["ate_rmse_m"]
         if align is not None:
             fields["alignment_rotation_deg"] = float(np.degrees(align[2]))

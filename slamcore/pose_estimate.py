@@ -5,6 +5,7 @@ The weighted mean of all particles lies between hypotheses when the particles sp
 it 6 m from both); the dominant cluster's mean follows the heavier one, and is the weighted mean of all particles
 while they form one connected cloud.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -17,7 +18,6 @@ from slamcore.models.motion import wrap_angle
 if TYPE_CHECKING:
     from slamcore.config import FilterConfig
     from slamcore.scheduler import Scheduler
-
 
 
 @dataclass(frozen=True)
@@ -35,11 +35,15 @@ def normalised_weights(log_weight: np.ndarray) -> np.ndarray:
     return w / w.sum()
 
 
-def weighted_pose(pose: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The weighted mean (circular for the heading) and covariance (heading differences wrapped) of poses whose
-    weights `w` sum to one."""
+def weighted_mean(pose: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """The weighted mean (circular for the heading) of poses whose weights `w` sum to one."""
     th = np.arctan2(w @ np.sin(pose[:, 2]), w @ np.cos(pose[:, 2]))
-    mean = np.array([w @ pose[:, 0], w @ pose[:, 1], th])
+    return np.array([w @ pose[:, 0], w @ pose[:, 1], wrap_angle(th)])
+
+
+def weighted_pose(pose: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The weighted mean and covariance (heading differences wrapped) of poses whose weights `w` sum to one."""
+    mean = weighted_mean(pose, w)
     d = pose - mean
     d[:, 2] = wrap_angle(d[:, 2])
     cov = (d * w[:, None]).T @ d
@@ -95,4 +99,5 @@ def estimate(scheduler: Scheduler, cfg: FilterConfig) -> PoseEstimate:
     return dominant_cluster(f["pose"], f["log_weight"], cfg.estimate_link_m)
 
 
-__all__ = ["PoseEstimate", "clusters", "dominant_cluster", "estimate", "weighted_pose"]
+__all__ = ["PoseEstimate", "clusters", "dominant_cluster", "estimate", "normalised_weights", "weighted_mean",
+           "weighted_pose"]

@@ -27,7 +27,7 @@ import numpy as np
 from slamcore.backend import Backend, FilterSpec, resolve
 from slamcore.blocks import BLOCKS, PIPELINE, StepInputs
 from slamcore.errors import ConfigError, RunError
-from slamcore.models.motion import wrap_angle
+from slamcore.pose_estimate import normalised_weights, weighted_mean
 from slamcore.state import SCHEMA, STEP_FIELDS, ParticleSet
 
 HOST = "host"
@@ -235,8 +235,5 @@ class Scheduler:
 
 
 def weighted_mean_pose(pose: np.ndarray, log_weight: np.ndarray) -> np.ndarray:
-    w = np.exp(log_weight - log_weight.max())
-    w /= w.sum()
-    x, y = w @ pose[:, 0], w @ pose[:, 1]
-    th = np.arctan2(w @ np.sin(pose[:, 2]), w @ np.cos(pose[:, 2]))
-    return np.array([x, y, wrap_angle(th)])
+    """The weighted mean pose of particles given their log weights (circular mean for the heading)."""
+    return weighted_mean(pose, normalised_weights(log_weight))
