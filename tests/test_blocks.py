@@ -90,9 +90,59 @@ def test_fb3_ekf_update_matches_its_closed_form():
     k_x, k_y = A / s_r, (B / 5) / s_b
     assert np.allclose(st["lm_mean"][0, 0], [5.0 + k_x * (zr - 5.0), k_y * zb])
     assert np.allclose(st["lm_cov"][0, 0], np.diag([A * QR / s_r, B * QB / s_b]))
+    assert st["log_weight"][0] == 0.0  # a match is weighed by FB2
+    assert st["lm_exist"][0, 0] == 1
+
+
+def test_fb2_weighs_a_match_by_its_predictive_density():
+    spec, st = one_landmark()
+    zr, zb = 5.2, 0.03
+    st.begin_step(1)
+    st["assoc"] = np.array([[0]])
+    proposal.run(spec, st, inputs(z=[[zr, zb]], ids=np.array([7])))
+    # R = 0: the innovation covariance is the landmark's, H_m = diag(1, 1/5), plus Q
+    s_r, s_b = A + QR, B / 25 + QB
     loglik = -0.5 * ((zr - 5) ** 2 / s_r + zb**2 / s_b) - 0.5 * np.log((2 * np.pi) ** 2 * s_r * s_b)
     assert np.isclose(st["log_weight"][0], loglik)
-    assert st["lm_exist"][0, 0] == 1
+
+
+def test_fb2_weight_is_the_joint_likelihood_of_the_steps_observations():
+    """Three sightings share one uncertain pose: the weight is p(z_1, z_2, z_3 | s_hat, R, map), the integral over
+    the pose that a Monte Carlo average of the exact nonlinear likelihoods gives, not the product of the three
+    marginals (which counts R's heading uncertainty three times: 0.58 lower on these numbers)."""
+    meas = RangeBearing(sigma_range=0.1, sigma_bearing_deg=1.0)
+    spec, st = make(1, 3, meas=meas, seed=3)
+    th = np.radians(1.5)
+    R = np.array([[4e-4, 0.0, 0.01 * th], [0.0, 4e-4, 0.0], [0.01 * th, 0.0, th**2]])
+    s_hat = np.array([0.5, -0.3, 0.2])
+    st["pose_pred"], st["pose_cov"], st["pose"] = s_hat, R, s_hat
+    lms, C = np.array([[6.0, 1.0], [4.0, 5.0], [8.0, -3.0]]), np.diag([0.01, 0.01])
+    st["lm_mean"][:, :3], st["lm_cov"][:, :3] = lms, C
+    rng = np.random.default_rng(0)
+    Q = meas.Q
+    s_true = s_hat + [0.02, 0.01, np.radians(1.0)]
+    z = np.array([meas.predict(s_true, lm) for lm in lms]) + rng.normal(0, 1, (3, 2)) * np.sqrt(np.diag(Q))
+    st.begin_step(3)
+    st["assoc"] = np.array([[0, 1, 2]], np.int32)
+    proposal.run(spec, st, inputs(1, z=z))
+    N = 400_000
+    s = rng.multivariate_normal(s_hat, R, N)
+    log_p = np.zeros(N)
+    for k, lm in enumerate(lms):
+        d = lm - s[:, :2]
+        r = np.hypot(d[:, 0], d[:, 1])
+        Hm = np.stack([np.stack([d[:, 0] / r, d[:, 1] / r], -1), np.stack([-d[:, 1] / r**2, d[:, 0] / r**2], -1)],
+                      -2)
+        S = Hm @ C @ np.swapaxes(Hm, -1, -2) + Q
+        nu = np.stack([z[k, 0] - r, np.angle(np.exp(1j * (z[k, 1] - np.arctan2(d[:, 1], d[:, 0]) + s[:, 2])))], -1)
+        log_p += -0.5 * np.einsum("ni,nij,nj->n", nu, np.linalg.inv(S), nu) - 0.5 * np.log(np.linalg.det(2 * np.pi * S))
+    top = log_p.max()
+    p = np.exp(log_p - top)
+    truth = top + np.log(p.mean())
+    stderr = p.std() / p.mean() / np.sqrt(N)  # of the log-mean, by the delta method
+    assert stderr < 0.002
+    # what is left is the linearisation of h about the folded mean (1.4e-3 here)
+    assert abs(st["log_weight"][0] - truth) < 0.01
 
 
 def test_fb3_covariance_stays_symmetric_positive_definite():

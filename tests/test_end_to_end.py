@@ -95,13 +95,18 @@ def test_ctrl_c_ends_the_run_cleanly_with_its_files(tmp_path):
 
 def test_monocular_camera_with_inverse_depth_landmarks_maps_the_points_world():
     """configs/sim_camera_points.yaml shortened: pixels of 3-D points, inverse-depth landmarks through the
-    reference's generic path. Seed 1 gave ATE 0.154 m against 1.327 m dead reckoning and map RMSE 0.43 m over
-    60 landmarks (2026-12-15); thresholds leave room for other draws of the same world."""
-    cfg = load_config("configs/sim_camera_points.yaml", ["source.steps=300", "filter.particles=128",
-                                                         "output.plot=false"])
-    s = run(cfg, progress=False).summary.dump()
-    assert s["ate_rmse_m"] < 0.3 * s["dead_reckoning_ate_rmse_m"]
-    assert s["map_landmarks"] >= 50 and s["map_rmse_m"] < 0.8
+    reference's generic path. One seed's ATE varies 5x with the draw (seeds 1-6, 2026-12-17: 0.05-0.41 m against
+    0.18-1.98 m dead reckoning), so the thresholds hold for the median over seeds 1-3 (then ATE / dead reckoning
+    0.07-0.31, median 0.135; map RMSE median 0.39 m)."""
+    ratio, map_rmse = [], []
+    for seed in (1, 2, 3):
+        cfg = load_config("configs/sim_camera_points.yaml", ["source.steps=300", "filter.particles=128",
+                                                             "output.plot=false", f"seed={seed}"])
+        s = run(cfg, progress=False).summary.dump()
+        assert s["map_landmarks"] >= 50, (seed, s["map_landmarks"])
+        ratio.append(s["ate_rmse_m"] / s["dead_reckoning_ate_rmse_m"])
+        map_rmse.append(s["map_rmse_m"])
+    assert np.median(ratio) < 0.3 and np.median(map_rmse) < 0.8, (ratio, map_rmse)
 
 
 def test_the_best_path_follows_fb5s_ancestors_back():

@@ -166,16 +166,21 @@ def test_the_camera_model_on_opencl_matches_the_reference_step_by_step(config):
 def test_a_camera_run_on_opencl_is_as_accurate_as_on_numpy(cli, tmp_path):
     import json
 
-    s = {}
-    for b in ("numpy", "opencl"):
-        r = cli("run", "configs/sim_camera_points.yaml", "--out", str(tmp_path / b), "--set", "source.steps=200",
-                "--set", f"backends.default={b}", "--set", "output.plot=false")
-        assert r.returncode == 0, r.stderr
-        s[b] = json.loads((tmp_path / b / "summary.json").read_text())
-    assert s["opencl"]["backends"]["FB3"] == "opencl"
-    # another draw of the same filter (the float32 run leaves the float64 one at a near-tie): as good, within 25%
-    assert s["opencl"]["ate_rmse_m"] < 0.25 * s["opencl"]["dead_reckoning_ate_rmse_m"]
-    assert s["opencl"]["ate_rmse_m"] < 1.25 * s["numpy"]["ate_rmse_m"] + 0.02, (s["opencl"], s["numpy"])
+    ate = {"numpy": [], "opencl": []}
+    for b in ate:
+        for seed in (1, 2, 3):
+            out = tmp_path / f"{b}-{seed}"
+            r = cli("run", "configs/sim_camera_points.yaml", "--out", str(out), "--set", "source.steps=200",
+                    "--set", f"backends.default={b}", "--set", f"seed={seed}", "--set", "output.plot=false",
+                    "--set", "output.mcap=false")
+            assert r.returncode == 0, r.stderr
+            s = json.loads((out / "summary.json").read_text())
+            assert s["backends"]["FB3"] == b
+            assert s["ate_rmse_m"] < 0.25 * s["dead_reckoning_ate_rmse_m"], (b, seed, s["ate_rmse_m"])
+            ate[b].append(s["ate_rmse_m"])
+    # other draws of the same filter (the float32 run leaves the float64 one at a near-tie, and one seed's ATE
+    # varies 2.5x between such draws): as good over three seeds, within 25%
+    assert np.mean(ate["opencl"]) < 1.25 * np.mean(ate["numpy"]) + 0.02, ate
 
 
 def _run(sync: str, steps: int, extra: tuple[str, ...] = ()):

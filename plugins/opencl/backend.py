@@ -338,7 +338,8 @@ class OpenCLBackend(DeviceBackend):
         self._observations(inp)
         b = self.buf
         self._queue("fb2_proposal", b["pose"], b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"],
-                     b["lm_anchor"], b["assoc"], self.z, np.int32(inp.K), np.uint32(inp.step & 0xFFFFFFFF),
+                     b["lm_anchor"], b["assoc"], self.z, b["log_weight"], np.int32(inp.K),
+                     np.uint32(inp.step & 0xFFFFFFFF),
                      np.uint32(self.key[0]), np.uint32(self.key[1]))
         return {}
 

@@ -304,7 +304,8 @@ class ComputeMode(OpenGLBase):
         b = self.buf
         self._chunks("FB2", 1, inp.K * (self.slot_cost + 12))  # one dispatch: the pose is conditioned in turn
         self._dispatch("FB2", [b["pose"], b["pose_pred"], b["pose_cov"], b["lm_mean"], b["lm_cov"], b["lm_anchor"],
-                               b["assoc"], self.z], K=inp.K, step=inp.step & 0xFFFFFFFF, k0=self.key[0], k1=self.key[1])
+                               b["assoc"], self.z, b["log_weight"]],
+                       K=inp.K, step=inp.step & 0xFFFFFFFF, k0=self.key[0], k1=self.key[1])
         return {}
 
     def _estimate(self, inp: StepInputs) -> dict:

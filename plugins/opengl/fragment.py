@@ -406,7 +406,7 @@ class FragmentMode(OpenGLBase):
             return {}
         self._observations(inp)
         self._chunks("FB2", 1, inp.K * (self.slot_cost + 12))
-        self._draw("FB2", [("pose", 0)], K=inp.K, **self._rng(inp))
+        self._draw("FB2", [("pose", 0), ("log_weight", 0)], K=inp.K, **self._rng(inp))
         return {}
 
     def _map_targets(self) -> list[tuple[str, int]]:

@@ -3,10 +3,9 @@
 For each matched observation k of slot j, at the sampled pose:
   S = H_m Sigma_j H_m^T + Q; K = Sigma_j H_m^T S^-1
   mu_j <- mu_j + K (z - z_hat); Sigma_j <- (I - K H_m) Sigma_j (I - K H_m)^T + K Q K^T   (Joseph form)
-Weight, at pose_pred: L = H_s R H_s^T + H_m Sigma_j H_m^T + Q,
-  log_weight += -1/2 nu^T L^-1 nu - 1/2 log det(2 pi L)
-and, under maximum-likelihood association, log_weight += log p0 for each NEW observation; an observation the
-gate rejected (assoc = GATED - slot) adds the log-likelihood of one on the gate, -gate/2 - 1/2 log det(2 pi L).
+Weight (FB2 weighed the matches): under maximum-likelihood association, log_weight += log p0 for each NEW
+observation; an observation the gate rejected (assoc = GATED - slot) adds the log-likelihood of one on the gate,
+-gate/2 - 1/2 log det(2 pi L) with L = H_s R H_s^T + H_m Sigma_j H_m^T + Q at pose_pred.
 Existence: matched slots +1; occupied slots predicted in view (range, field of view), not matched and not gated
 lose filter.existence_miss;
 a slot whose counter drops below 0 is freed (lm_id = -1, lm_count - 1).

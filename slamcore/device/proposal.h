@@ -1,9 +1,10 @@
 // FB2 proposal of particle m (slamcore/reference/proposal.py), for both APIs: its matched observations folded one
-// at a time into N(pose_pred, pose_cov) in gain form, then a draw with FB2's normals (counter (m, 0, 2, step))
-// through the jittered Cholesky factor of slamcore.reference.linalg.chol3. `matched` false: the pose stays
-// (FB1's sample).
+// at a time into N(pose_pred, pose_cov) in gain form, each adding its predictive log-density under the Gaussian
+// folded so far to `log_lik` (the step's importance weight, in sequence), then a draw with FB2's normals (counter
+// (m, 0, 2, step)) through the jittered Cholesky factor of slamcore.reference.linalg.chol3. `matched` false: the
+// pose stays (FB1's sample) and log_lik is 0.
 
-DEFSTRUCT(Proposed) { bool matched; V3 drawn; };
+DEFSTRUCT(Proposed) { bool matched; V3 drawn; float log_lik; };
 
 FN Proposed propose_particle(PREDICTED_PARAMS GPTR(const int, assoc) GPTR(const float, z) int m, int K, uint step,
                              uint k0, uint k1) {
@@ -14,6 +15,7 @@ FN Proposed propose_particle(PREDICTED_PARAMS GPTR(const int, assoc) GPTR(const 
     P[3] = AT(pose_cov, 4); P[4] = AT(pose_cov, 5); P[5] = AT(pose_cov, 8);
     o.matched = false;
     o.drawn = MAKE3(0.0f, 0.0f, 0.0f);
+    o.log_lik = 0.0f;
     for (int k = 0; k < K; ++k) {
         int j = AT(assoc, k);
         if (j < 0) continue;
@@ -30,10 +32,11 @@ FN Proposed propose_particle(PREDICTED_PARAMS GPTR(const int, assoc) GPTR(const 
         float S1 = J.Hs[0] * b0 + J.Hs[1] * b1 + J.Hs[2] * b2 + q1;
         float S2 = J.Hs[3] * b0 + J.Hs[4] * b1 + J.Hs[5] * b2 + q2;
         Inv2 s = inv_sym2(S0, S1, S2);
+        V2 n = meas_innovation(Z(2 * k), Z(2 * k + 1), J.z);
+        o.log_lik += loglik2(n.x, n.y, S0, S1, S2);
         float k00 = a0 * s.i00 + b0 * s.i01, k01 = a0 * s.i01 + b0 * s.i11;
         float k10 = a1 * s.i00 + b1 * s.i01, k11 = a1 * s.i01 + b1 * s.i11;
         float k20 = a2 * s.i00 + b2 * s.i01, k21 = a2 * s.i01 + b2 * s.i11;
-        V2 n = meas_innovation(Z(2 * k), Z(2 * k + 1), J.z);
         mx += k00 * n.x + k01 * n.y; my += k10 * n.x + k11 * n.y; mt = wrap(mt + k20 * n.x + k21 * n.y);
         P[0] = xx - (k00 * a0 + k01 * b0); P[1] = xy - (k00 * a1 + k01 * b1); P[2] = xt - (k00 * a2 + k01 * b2);
         P[3] = yy - (k10 * a1 + k11 * b1); P[4] = yt - (k10 * a2 + k11 * b2); P[5] = tt - (k20 * a2 + k21 * b2);

@@ -3,7 +3,9 @@
 The information-form update of fastslam2-math.md, Sigma' = (H_s^T Q_j^-1 H_s + Sigma^-1)^-1 and
 mu' = mu + Sigma' H_s^T Q_j^-1 nu, is computed in its equivalent gain form (matrix inversion lemma):
 S = H_s Sigma H_s^T + Q_j, K = Sigma H_s^T S^-1, mu' = mu + K nu, Sigma' = Sigma - K S K^T. It needs only a 2x2
-inverse and stays defined when R is singular (one noisy wheel reading gives a rank-2 R). Sigma' is symmetric by
+inverse and stays defined when R is singular (one noisy wheel reading gives a rank-2 R). Each observation's
+predictive density N(nu; 0, S) under the Gaussian folded so far is the sequential factor of the step's importance
+weight, added to log_weight here (docs/architecture.md, "The importance weight"). Sigma' is symmetric by
 construction (only its upper triangle is computed); the sampler's jittered Cholesky (linalg.chol3) keeps a draw
 bounded should rounding make it slightly indefinite.
 """
@@ -16,7 +18,7 @@ from slamcore import rng
 from slamcore.backend import FilterSpec
 from slamcore.blocks import StepInputs
 from slamcore.models.motion import wrap_angle
-from slamcore.reference.linalg import chol3, inv_sym2, quad2, sym2, sym3
+from slamcore.reference.linalg import chol3, inv_sym2, loglik2, quad2, sym2, sym3
 from slamcore.state import ParticleSet
 
 
@@ -31,6 +33,7 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
     mu = [pred[:, 0].copy(), pred[:, 1].copy(), pred[:, 2].copy()]
     Sig = [c.copy() for c in sym3(st["pose_cov"])]
     z = np.asarray(inp.z, dtype=np.float64)
+    log_weight = st["log_weight"]
     for k in range(K):
         sel = assoc[:, k] >= 0
         everyone = bool(sel.all())
@@ -54,11 +57,12 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
         a2, b2 = xt * h0 + yt * h1 + tt * h2, xt * h3 + yt * h4 + tt * h5
         S = (h0 * a0 + h1 * a1 + h2 * a2 + Qj[0], h0 * b0 + h1 * b1 + h2 * b2 + Qj[1],
              h3 * b0 + h4 * b1 + h5 * b2 + Qj[2])
+        n0, n1 = z[k, 0] - zr, wrap_angle(z[k, 1] - zb)
+        log_weight[idx] += loglik2(n0, n1, S)
         (i00, i01, i11), _ = inv_sym2(S)
         k0 = (a0 * i00 + b0 * i01, a0 * i01 + b0 * i11)
         k1 = (a1 * i00 + b1 * i01, a1 * i01 + b1 * i11)
         k2 = (a2 * i00 + b2 * i01, a2 * i01 + b2 * i11)
-        n0, n1 = z[k, 0] - zr, wrap_angle(z[k, 1] - zb)
         new_mu = (x + k0[0] * n0 + k0[1] * n1, y + k1[0] * n0 + k1[1] * n1, wrap_angle(t + k2[0] * n0 + k2[1] * n1))
         # Sigma - K S K^T = Sigma - K (Sigma H_s^T)^T
         new_sig = (xx - (k0[0] * a0 + k0[1] * b0), xy - (k0[0] * a1 + k0[1] * b1), xt - (k0[0] * a2 + k0[1] * b2),

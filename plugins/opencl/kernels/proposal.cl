@@ -1,15 +1,18 @@
 // FB2 proposal (slamcore.blocks.proposal; reference slamcore/reference/proposal.py): one work-item per particle;
-// the body is slamcore/device/proposal.h. A particle with no match keeps FB1's sample.
+// the body is slamcore/device/proposal.h. A particle with no match keeps FB1's sample; one with matches adds their
+// sequential log-likelihood to its log weight.
 
 #include "device:proposal.h"
 
 __kernel void fb2_proposal(__global float *pose, __global const float *pose_pred, __global const float *pose_cov,
                            __global const float *lm_mean, __global const float *lm_cov,
                            __global const float *lm_anchor, __global const int *assoc,
-                           __global const float *z, const int K, const uint step, const uint k0, const uint k1) {
+                           __global const float *z, __global float *log_weight, const int K, const uint step,
+                           const uint k0, const uint k1) {
     const int m = get_global_id(0);
     if (m >= M) return;
     Proposed p = propose_particle(pose_pred, pose_cov, lm_mean, lm_cov, lm_anchor, assoc, z, m, K, step, k0, k1);
     if (!p.matched) return;
+    AT(log_weight, 0) += p.log_lik;
     AT(pose, 0) = p.drawn.x; AT(pose, 1) = p.drawn.y; AT(pose, 2) = p.drawn.z;
 }

@@ -14,7 +14,7 @@ __kernel void fused_step(__global float *pose, __global float *pose_pred, __glob
                          const long id_base, __global int *counters) {
     fb1_predict(pose, pose_pred, pose_cov, u, sd, d0, jac, n, step, k0, k1);
     associate(pose_pred, pose_cov, lm_mean, lm_cov, lm_anchor, lm_id, lm_desc, assoc, z, ids, desc, K);
-    fb2_proposal(pose, pose_pred, pose_cov, lm_mean, lm_cov, lm_anchor, assoc, z, K, step, k0, k1);
+    fb2_proposal(pose, pose_pred, pose_cov, lm_mean, lm_cov, lm_anchor, assoc, z, log_weight, K, step, k0, k1);
     fb3_estimate(pose, pose_pred, pose_cov, lm_mean, lm_cov, lm_anchor, lm_id, lm_exist, lm_count, assoc, log_weight,
                  z, K, counters);
     fb4_initialize(pose, lm_mean, lm_cov, lm_anchor, lm_id, lm_exist, lm_count, lm_desc, assoc, z, ids, desc, K,
