@@ -29,6 +29,7 @@ filter:
   resampling:
     scheme: systematic
     threshold: 0.5
+  weights: per_observation     # joint was no better beyond the spread on seeds 11-20 and worse on 1-10 (docs/accuracy.md)
 backends:
   default: numpy
 output:

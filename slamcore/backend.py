@@ -47,6 +47,7 @@ class FilterSpec:
     map_full: Literal["drop_least_seen", "error"] = "drop_least_seen"
     resampling: Literal["systematic", "stratified", "multinomial", "residual"] = "systematic"
     resampling_threshold: float = 0.5
+    weights: Literal["joint", "per_observation"] = "joint"
 
     @property
     def dim(self) -> int:

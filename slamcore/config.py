@@ -44,6 +44,11 @@ class FilterConfig(_Strict):
     existence_miss: int = Field(1, ge=0, description="lost by a landmark in view but not observed (0: never removed)")
     association: AssociationConfig = AssociationConfig()
     resampling: ResamplingConfig = ResamplingConfig()
+    weights: Literal["joint", "per_observation"] = Field(
+        "joint", description="importance weight of a step's matches: joint (each one's density under the pose "
+        "Gaussian FB2 has folded so far; together the likelihood of all of them given the particle's past) or "
+        "per_observation (each one's density at the prediction with R, multiplied: fastslam2-math.md's, which "
+        "counts the pose's uncertainty once per sighting)")
     estimate: Literal["cluster", "mean"] = Field(
         "cluster", description="the answer a step: the weighted mean of the dominant cluster (follows one "
         "hypothesis when the particles split), or of all particles (reduced on the device; for GPU runs at large M)")

@@ -123,6 +123,9 @@ CASES = [
     ("multinomial", "diff_drive", None, 0.5, [0, 1], "known", {"scheme": "multinomial"}),
     ("no_resampling", "diff_drive", None, 0.5, [0, 1], "known", {"threshold": 0.0}),
     ("gated", "diff_drive", None, 0.5, [0, 2, 4, 6], "known", {"gate_chi2": 3.0, "outliers": [1, 3]}),
+    ("per_observation", "diff_drive", None, 0.5, [0, 2, 4, 5, 9, 11], "known", {"weights": "per_observation"}),
+    ("per_observation_ml_gated", "diff_drive", None, 0.5, [0, 2, 5, 11, 13], "ml",
+     {"weights": "per_observation", "gate_chi2": 9.0}),
     ("many_new", "diff_drive", 8, 0.125, list(range(40, 320)), "known", {"capacity": 320}),
     ("many_max_likelihood", "diff_drive", 8, 0.5, list(range(0, 320, 2)), "ml", {"capacity": 320}),
     ("camera", "diff_drive", None, 0.5, [0, 2, 4, 5, 9, 11], "known", {"camera": True}),
@@ -131,14 +134,16 @@ CASES = [
     ("camera_max_likelihood", "diff_drive", None, 0.5, [0, 2, 5, 11, 13], "ml", {"camera": True, "p_new": 1e-12}),
     ("camera_gated", "diff_drive", None, 0.5, [0, 2, 4, 6], "known",
      {"camera": True, "gate_chi2": 3.0, "outliers": [1, 3]}),
+    ("camera_per_observation", "diff_drive", None, 0.5, [0, 2, 4, 5, 9, 11], "known",
+     {"camera": True, "weights": "per_observation"}),
 ]
 
 
 def make_cases(seed: int = 0, particles: int = 64, capacity: int = 16) -> list[Case]:
     """The suite's inputs (`CASES`): random states and the edge cases (no observations, all new landmarks, a full
-    map, one particle, log weights that underflow in float32, maximum-likelihood association, every motion model,
-    280 new landmarks in one step, 160 observations against 160 landmarks by maximum likelihood, and the camera's
-    inverse-depth landmarks: mapped, new, by maximum likelihood, gated)."""
+    map, one particle, log weights that underflow in float32, maximum-likelihood association, both weightings,
+    every motion model, 280 new landmarks in one step, 160 observations against 160 landmarks by maximum
+    likelihood, and the camera's inverse-depth landmarks: mapped, new, by maximum likelihood, gated)."""
     rng = np.random.default_rng(seed)
     meas = RangeBearing(offset=(0.3, 0.1, 0.05), max_range=10.0, fov_deg=270)
     camera = Camera(x=0.2, y=-0.05, height=0.4, yaw_deg=3.0, pitch_deg=5.0)
@@ -156,7 +161,8 @@ def _case(rng: np.random.Generator, seed: int, i: int, row: tuple, particles: in
     spec = FilterSpec(particles=m, capacity=L, motion=MOTIONS[motion], measurement=model, seed=seed * 1000 + i,
                       association=assoc, new_landmark_p=extra.get("p_new", 1e-3),
                       resampling=extra.get("scheme", "systematic"),
-                      resampling_threshold=extra.get("threshold", 1.0), gate_chi2=extra.get("gate_chi2"))
+                      resampling_threshold=extra.get("threshold", 1.0), gate_chi2=extra.get("gate_chi2"),
+                      weights=extra.get("weights", "joint"))
     st, true_lm = _random_state(rng, m, L, fill, pose0, model)
     if extra.get("camera"):
         true_lm = _camera_landmarks(rng, st, L, fill, model, pose0)

@@ -35,7 +35,7 @@ def build_spec(cfg: RunConfig) -> FilterSpec:
         seed=cfg.seed, association=f.association.method, new_landmark_p=f.association.new_landmark_p,
         existence_initial=f.existence_initial, existence_miss=f.existence_miss,
         gate_chi2=f.association.gate_chi2, descriptor_gate=f.association.descriptor_gate, map_full=f.map_full,
-        resampling=f.resampling.scheme, resampling_threshold=f.resampling.threshold,
+        resampling=f.resampling.scheme, resampling_threshold=f.resampling.threshold, weights=f.weights,
     )
 
 

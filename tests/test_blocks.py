@@ -90,8 +90,18 @@ def test_fb3_ekf_update_matches_its_closed_form():
     k_x, k_y = A / s_r, (B / 5) / s_b
     assert np.allclose(st["lm_mean"][0, 0], [5.0 + k_x * (zr - 5.0), k_y * zb])
     assert np.allclose(st["lm_cov"][0, 0], np.diag([A * QR / s_r, B * QB / s_b]))
-    assert st["log_weight"][0] == 0.0  # a match is weighed by FB2
+    assert st["log_weight"][0] == 0.0  # a match is weighed by FB2 (filter.weights: joint)
     assert st["lm_exist"][0, 0] == 1
+    # per_observation: FB3 weighs it at the predicted pose; R = 0 here, so L is the landmark's and Q
+    spec, st = one_landmark()
+    spec = dataclasses.replace(spec, weights="per_observation")
+    st.begin_step(1)
+    st["assoc"] = np.array([[0]])
+    proposal.run(spec, st, inputs(z=[[zr, zb]], ids=np.array([7])))
+    assert st["log_weight"][0] == 0.0
+    estimate.run(spec, st, inputs(z=[[zr, zb]], ids=np.array([7])))
+    loglik = -0.5 * ((zr - 5) ** 2 / s_r + zb**2 / s_b) - 0.5 * np.log((2 * np.pi) ** 2 * s_r * s_b)
+    assert np.isclose(st["log_weight"][0], loglik)
 
 
 def test_fb2_weighs_a_match_by_its_predictive_density():
@@ -124,7 +134,15 @@ def test_fb2_weight_is_the_joint_likelihood_of_the_steps_observations():
     z = np.array([meas.predict(s_true, lm) for lm in lms]) + rng.normal(0, 1, (3, 2)) * np.sqrt(np.diag(Q))
     st.begin_step(3)
     st["assoc"] = np.array([[0, 1, 2]], np.int32)
+    apart = ParticleSet(1, 3)
+    for name in ("pose", "pose_pred", "pose_cov", "lm_mean", "lm_cov", "lm_id", "lm_count", "log_weight"):
+        apart[name] = st[name].copy()
+    apart.begin_step(3)
+    apart["assoc"] = st["assoc"].copy()
     proposal.run(spec, st, inputs(1, z=z))
+    per_observation = dataclasses.replace(spec, weights="per_observation")
+    proposal.run(per_observation, apart, inputs(1, z=z))
+    estimate.run(per_observation, apart, inputs(1, z=z))
     N = 400_000
     s = rng.multivariate_normal(s_hat, R, N)
     log_p = np.zeros(N)
@@ -143,6 +161,7 @@ def test_fb2_weight_is_the_joint_likelihood_of_the_steps_observations():
     assert stderr < 0.002
     # what is left is the linearisation of h about the folded mean (1.4e-3 here)
     assert abs(st["log_weight"][0] - truth) < 0.01
+    assert truth - apart["log_weight"][0] > 0.5
 
 
 def test_fb3_covariance_stays_symmetric_positive_definite():

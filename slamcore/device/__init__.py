@@ -52,6 +52,7 @@ def model_constants(spec: FilterSpec) -> dict[str, int | float]:
         **{f"MNT{i}{j}": float(mount[i, j]) for i in range(3) for j in range(3)},  # Ry(pitch) B
         "RHO0": float(cam.rho0), "SIGMA_RHO2": float(cam.sigma_rho**2), "MIN_DEPTH": float(cam.min_depth),
         "ASSOC_ML": int(spec.association == "ml"), "LOG_P0": float(np.log(spec.new_landmark_p)),
+        "WEIGHTS_JOINT": int(spec.weights == "joint"),
         "HAS_GATE": int(spec.gate_chi2 is not None), "GATE_CHI2": float(spec.gate_chi2 or 0.0),
         "DESC_GATE": float(spec.descriptor_gate or 0.0),
         "EXIST_INIT": spec.existence_initial, "EXIST_MISS": spec.existence_miss,

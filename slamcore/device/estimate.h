@@ -1,17 +1,24 @@
 // FB3 estimation of particle m (slamcore/reference/estimate.py), for both APIs. Each matched observation updates
-// its landmark at the sampled pose in Joseph form (FB2 added its weight); an outlier the gate rejected adds the
-// log-likelihood of an observation on the gate; under maximum likelihood each new landmark adds LOG_P0; then
-// existence counting: +1 when hit, -EXIST_MISS when in view and neither hit nor gated out; below
+// its landmark at the sampled pose in Joseph form and, unless FB2 weighed it (WEIGHTS_JOINT), adds its
+// log-likelihood at the predicted pose; an outlier the gate rejected adds that of an observation on the gate;
+// under maximum likelihood each new landmark adds LOG_P0; then existence counting: +1 when hit, -EXIST_MISS when in view and neither hit nor gated out; below
 // zero the slot is freed.
 
 #include "device:predicted.h"
 
-// FB3's log-weight term of particle m's observation k with association a: the gate's penalty for an outlier,
-// 0 for the rest (a match was weighed by FB2, in sequence; a new landmark's LOG_P0 is added by the caller)
-FN float obs_log_weight(PREDICTED_PARAMS int m, int a) {
-    if (a > GATED) return 0.0f;
-    Predicted2 p = predicted(PREDICTED_ARGS m, GATED - a);
-    return -0.5f * GATE_CHI2 - 0.5f * (LOG_2PI_SQ + log(inv_sym2(p.S.x, p.S.y, p.S.z).det));
+// FB3's log-weight term of particle m's observation k with association a: the gate's penalty for an outlier;
+// for a match its log-likelihood at the predicted pose, or 0 under WEIGHTS_JOINT (FB2 weighed it); 0 for a new
+// (the caller adds LOG_P0) or an ignored one
+FN float obs_log_weight(PREDICTED_PARAMS GPTR(const float, z) int m, int k, int a) {
+    if (a == NEW || a == IGNORED) return 0.0f;
+    bool gated = a <= GATED;
+#if WEIGHTS_JOINT
+    if (!gated) return 0.0f;
+#endif
+    Predicted2 p = predicted(PREDICTED_ARGS m, gated ? GATED - a : a);
+    if (gated) return -0.5f * GATE_CHI2 - 0.5f * (LOG_2PI_SQ + log(inv_sym2(p.S.x, p.S.y, p.S.z).det));
+    V2 n = meas_innovation(Z(2 * k), Z(2 * k + 1), p.z);
+    return loglik2(n.x, n.y, p.S.x, p.S.y, p.S.z);
 }
 
 // landmark l's EKF update at the sampled pose with observation (z0, z1), in Joseph form:
@@ -81,7 +88,7 @@ FN void estimate_particle(GPTR(const float, pose) GPTR(const float, pose_pred) G
     for (int k = k_begin; k < k_end; ++k) {
         int a = AT(assoc, k);
         fresh += a == NEW ? 1 : 0;
-        lw += obs_log_weight(PREDICTED_ARGS m, a);
+        lw += obs_log_weight(PREDICTED_ARGS GARG(z) m, k, a);
         if (a >= 0) {
             Landmark l = ekf_update(x, y, th, load_lm(LM_ARGS m, a), Z(2 * k), Z(2 * k + 1));
             store_lm(GARG(lm_mean) GARG(lm_cov) m, a, l);

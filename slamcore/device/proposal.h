@@ -1,6 +1,6 @@
 // FB2 proposal of particle m (slamcore/reference/proposal.py), for both APIs: its matched observations folded one
-// at a time into N(pose_pred, pose_cov) in gain form, each adding its predictive log-density under the Gaussian
-// folded so far to `log_lik` (the step's importance weight, in sequence), then a draw with FB2's normals (counter
+// at a time into N(pose_pred, pose_cov) in gain form (under WEIGHTS_JOINT each adding its predictive log-density
+// under the Gaussian folded so far to `log_lik`: the step's importance weight, in sequence), then a draw with FB2's normals (counter
 // (m, 0, 2, step)) through the jittered Cholesky factor of slamcore.reference.linalg.chol3. `matched` false: the
 // pose stays (FB1's sample) and log_lik is 0.
 
@@ -33,7 +33,9 @@ FN Proposed propose_particle(PREDICTED_PARAMS GPTR(const int, assoc) GPTR(const 
         float S2 = J.Hs[3] * b0 + J.Hs[4] * b1 + J.Hs[5] * b2 + q2;
         Inv2 s = inv_sym2(S0, S1, S2);
         V2 n = meas_innovation(Z(2 * k), Z(2 * k + 1), J.z);
+#if WEIGHTS_JOINT
         o.log_lik += loglik2(n.x, n.y, S0, S1, S2);
+#endif
         float k00 = a0 * s.i00 + b0 * s.i01, k01 = a0 * s.i01 + b0 * s.i11;
         float k10 = a1 * s.i00 + b1 * s.i01, k11 = a1 * s.i01 + b1 * s.i11;
         float k20 = a2 * s.i00 + b2 * s.i01, k21 = a2 * s.i01 + b2 * s.i11;

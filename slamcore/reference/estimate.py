@@ -1,4 +1,4 @@
-"""FB3 in float64 (see slamcore.blocks.estimate): the matched landmarks' EKF updates; the matches' weights are FB2's."""
+"""FB3 in float64 (see slamcore.blocks.estimate)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from slamcore.blocks import StepInputs
 from slamcore.models.motion import wrap_angle
 from slamcore.reference.associate import used_slots
 from slamcore.reference.innovation import innovation_terms
-from slamcore.reference.linalg import LOG_2PI_SQ, inv_sym2, quad2
+from slamcore.reference.linalg import LOG_2PI_SQ, inv_sym2, loglik2, quad2
 from slamcore.reference.slots import scatter
 from slamcore.state import FREE, GATED, NEW, ParticleSet
 
@@ -44,13 +44,16 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
         valid = assoc >= 0
         slot = np.where(valid, assoc, np.where(gated, GATED - assoc, 0))
         z = np.asarray(inp.z, dtype=np.float64)
-        # FB2 weighed the matches; an outlier the gate rejected weighs what an observation on the gate would,
-        # with L = H_s R H_s^T + H_m Sigma_j H_m^T + Q at the predicted pose
-        _, _, Lw, mu, C = innovation_terms(spec, st, z, slot)
-        if gated.any():
-            _, det = inv_sym2(Lw)
-            ll = -0.5 * spec.gate_chi2 - 0.5 * (LOG_2PI_SQ + np.log(det))
-            st["log_weight"] = st["log_weight"] + np.where(gated, ll, 0.0).sum(1)
+        # a match is weighed by FB2 (joint) or here at the predicted pose, L = H_s R H_s^T + H_m Sigma_j H_m^T + Q
+        # (per_observation); an outlier the gate rejected weighs what an observation on the gate would
+        n0, n1, Lw, mu, C = innovation_terms(spec, st, z, slot)
+        weighed = gated if spec.weights == "joint" else valid | gated
+        if weighed.any():
+            ll = loglik2(n0, n1, Lw)
+            if gated.any():
+                _, det = inv_sym2(Lw)
+                ll = np.where(gated, -0.5 * spec.gate_chi2 - 0.5 * (LOG_2PI_SQ + np.log(det)), ll)
+            st["log_weight"] = st["log_weight"] + np.where(weighed, ll, 0.0).sum(1)
         lx, ly = mu[..., 0], mu[..., 1]
         P = (C[..., 0, 0], C[..., 0, 1], C[..., 1, 1])
         # EKF update at the sampled pose, Joseph form

@@ -5,10 +5,10 @@ other model (the camera's inverse-depth landmarks, D = 3) runs here. The equatio
 once for a landmark of any dimension D with an anchor of dimension A, and a 2-D observation:
 
     z_hat, H_s, H_m = model.jacobians(pose, mu_j, anchor_j)
-    L = H_s R H_s^T + H_m Sigma_j H_m^T + Q          (association, gating, an outlier's weight: at the predicted pose)
+    L = H_s R H_s^T + H_m Sigma_j H_m^T + Q          (association, gating, FB3's weights: at the predicted pose)
     FB2: Q_j = H_m Sigma_j H_m^T + Q, S = H_s Sigma H_s^T + Q_j, K = Sigma H_s^T S^-1, mu += K nu,
-         Sigma -= K S K^T, log_weight += log N(nu; 0, S), one observation after another, relinearized at the
-         updated mu; s ~ N(mu, Sigma)
+         Sigma -= K S K^T, (weights: joint) log_weight += log N(nu; 0, S), one observation after another,
+         relinearized at the updated mu; s ~ N(mu, Sigma)
     FB3: S = H_m Sigma_j H_m^T + Q at the sampled pose, K = Sigma_j H_m^T S^-1, Joseph-form update
 (FB4 is one module for every model: slamcore/reference/initialize.py calls model.initialize(pose, z).)
 
@@ -116,7 +116,8 @@ def proposal(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
         S = _sym(Hs @ PH + Hm @ C @ _t(Hm) + meas.Q)
         G = PH @ inv2(S)[0]
         nu = meas.wrap(z[k] - z_hat)
-        st["log_weight"][idx] += loglik(nu, S)
+        if spec.weights == "joint":
+            st["log_weight"][idx] += loglik(nu, S)
         mu[idx] = mu[idx] + np.einsum("...ij,...j->...i", G, nu)
         mu[idx, 2] = wrap_angle(mu[idx, 2])
         Sig[idx] = _sym(P - G @ _t(PH))
@@ -142,9 +143,12 @@ def estimate(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
         slot = np.where(valid, assoc, np.where(gated, GATED - assoc, 0))
         z = np.asarray(inp.z, dtype=np.float64)
         z_hat, L, mu, C, a = predicted(spec, st, slot)
-        if gated.any():
-            ll = -0.5 * spec.gate_chi2 - 0.5 * (LOG_2PI_SQ + np.log(inv2(L)[1]))
-            st["log_weight"] = st["log_weight"] + np.where(gated, ll, 0.0).sum(1)
+        weighed = gated if spec.weights == "joint" else valid | gated
+        if weighed.any():
+            ll = loglik(innovations(spec, z, z_hat), L)
+            if gated.any():
+                ll = np.where(gated, -0.5 * spec.gate_chi2 - 0.5 * (LOG_2PI_SQ + np.log(inv2(L)[1])), ll)
+            st["log_weight"] = st["log_weight"] + np.where(weighed, ll, 0.0).sum(1)
         m_idx, k_idx = np.nonzero(valid)
         s_idx = slot[m_idx, k_idx]
         mu, C, a = mu[m_idx, k_idx], C[m_idx, k_idx], a[m_idx, k_idx]

@@ -4,8 +4,9 @@ The information-form update of fastslam2-math.md, Sigma' = (H_s^T Q_j^-1 H_s + S
 mu' = mu + Sigma' H_s^T Q_j^-1 nu, is computed in its equivalent gain form (matrix inversion lemma):
 S = H_s Sigma H_s^T + Q_j, K = Sigma H_s^T S^-1, mu' = mu + K nu, Sigma' = Sigma - K S K^T. It needs only a 2x2
 inverse and stays defined when R is singular (one noisy wheel reading gives a rank-2 R). Each observation's
-predictive density N(nu; 0, S) under the Gaussian folded so far is the sequential factor of the step's importance
-weight, added to log_weight here (docs/architecture.md, "The importance weight"). Sigma' is symmetric by
+predictive density N(nu; 0, S) under the Gaussian folded so far is the sequential factor of the step's
+importance weight, added to log_weight here under `filter.weights: joint` (docs/architecture.md, "The importance
+weight"). Sigma' is symmetric by
 construction (only its upper triangle is computed); the sampler's jittered Cholesky (linalg.chol3) keeps a draw
 bounded should rounding make it slightly indefinite.
 """
@@ -33,7 +34,7 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
     mu = [pred[:, 0].copy(), pred[:, 1].copy(), pred[:, 2].copy()]
     Sig = [c.copy() for c in sym3(st["pose_cov"])]
     z = np.asarray(inp.z, dtype=np.float64)
-    log_weight = st["log_weight"]
+    log_weight, joint = st["log_weight"], spec.weights == "joint"
     for k in range(K):
         sel = assoc[:, k] >= 0
         everyone = bool(sel.all())
@@ -58,7 +59,8 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
         S = (h0 * a0 + h1 * a1 + h2 * a2 + Qj[0], h0 * b0 + h1 * b1 + h2 * b2 + Qj[1],
              h3 * b0 + h4 * b1 + h5 * b2 + Qj[2])
         n0, n1 = z[k, 0] - zr, wrap_angle(z[k, 1] - zb)
-        log_weight[idx] += loglik2(n0, n1, S)
+        if joint:
+            log_weight[idx] += loglik2(n0, n1, S)
         (i00, i01, i11), _ = inv_sym2(S)
         k0 = (a0 * i00 + b0 * i01, a0 * i01 + b0 * i11)
         k1 = (a1 * i00 + b1 * i01, a1 * i01 + b1 * i11)

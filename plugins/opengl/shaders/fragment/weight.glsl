@@ -1,6 +1,6 @@
-// FB3's weights in fragment mode: a particle pass adding to log_weight the gate's penalty for each outlier among
-// observations [k_begin, k_end) (slamcore/device/estimate.h), and the new-landmark penalty under maximum
-// likelihood; FB2 added the matches' weights.
+// FB3's weights in fragment mode: a particle pass adding to log_weight the terms of observations [k_begin, k_end)
+// (slamcore/device/estimate.h: the gate's penalty for an outlier, a match's log-likelihood unless FB2 weighed it),
+// and the new-landmark penalty under maximum likelihood.
 
 uniform int k_begin;
 uniform int k_end;
@@ -17,7 +17,7 @@ void main() {
     for (int k = k_begin; k < k_end; ++k) {
         int a = AT(assoc, k);
         fresh += a == NEW ? 1 : 0;
-        lw += obs_log_weight(m, a);
+        lw += obs_log_weight(m, k, a);
     }
 #if ASSOC_ML
     lw += float(fresh) * LOG_P0;
