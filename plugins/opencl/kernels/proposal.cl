@@ -1,6 +1,6 @@
 // FB2 proposal (slamcore.blocks.proposal; reference slamcore/reference/proposal.py): one work-item per particle;
 // the body is slamcore/device/proposal.h. A particle with no match keeps FB1's sample; one with matches adds their
-// sequential log-likelihood to its log weight.
+// sequential log-likelihood to its log weight (zero unless filter.weights is joint).
 
 #include "device:proposal.h"
 

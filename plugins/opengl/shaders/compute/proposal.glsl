@@ -1,5 +1,5 @@
 // FB2 proposal in compute mode: one invocation per particle (the body is slamcore/device/proposal.h); a particle
-// with matches adds their sequential log-likelihood to its log weight.
+// with matches adds their sequential log-likelihood to its log weight (zero unless filter.weights is joint).
 
 layout(std430, binding = 0) buffer Pose { float pose[]; };
 layout(std430, binding = 1) readonly buffer PosePred { float pose_pred[]; };

@@ -1,5 +1,6 @@
 // FB2 proposal in fragment mode: a particle pass writing pose and log_weight (the body is
-// slamcore/device/proposal.h): a particle with matches adds their sequential log-likelihood.
+// slamcore/device/proposal.h): a particle with matches adds their sequential log-likelihood (zero unless filter.weights
+// is joint).
 
 uniform int K;
 uniform uint step;
