@@ -79,40 +79,33 @@ def one_landmark(M=1):
     return spec, st
 
 
+ZR, ZB = 5.2, 0.03  # one sighting of the landmark at (5, 0)
+S_R, S_B = A + QR, B / 25 + QB  # z_hat = (5, 0), H_m = diag(1, 1/5) at this geometry: S decouples per axis
+
+
 def test_fb3_ekf_update_matches_its_closed_form():
     spec, st = one_landmark()
-    zr, zb = 5.2, 0.03
     st.begin_step(1)
     st["assoc"] = np.array([[0]])
-    estimate.run(spec, st, inputs(z=[[zr, zb]], ids=np.array([7])))
-    # z_hat = (5, 0), H_m = diag(1, 1/5) at this geometry, so the update decouples per axis:
-    s_r, s_b = A + QR, B / 25 + QB
-    k_x, k_y = A / s_r, (B / 5) / s_b
-    assert np.allclose(st["lm_mean"][0, 0], [5.0 + k_x * (zr - 5.0), k_y * zb])
-    assert np.allclose(st["lm_cov"][0, 0], np.diag([A * QR / s_r, B * QB / s_b]))
-    assert st["log_weight"][0] == 0.0  # a match is weighed by FB2 (filter.weights: joint)
+    estimate.run(spec, st, inputs(z=[[ZR, ZB]], ids=np.array([7])))
+    k_x, k_y = A / S_R, (B / 5) / S_B
+    assert np.allclose(st["lm_mean"][0, 0], [5.0 + k_x * (ZR - 5.0), k_y * ZB])
+    assert np.allclose(st["lm_cov"][0, 0], np.diag([A * QR / S_R, B * QB / S_B]))
     assert st["lm_exist"][0, 0] == 1
-    # per_observation: FB3 weighs it at the predicted pose; R = 0 here, so L is the landmark's and Q
-    spec, st = one_landmark()
-    spec = dataclasses.replace(spec, weights="per_observation")
-    st.begin_step(1)
-    st["assoc"] = np.array([[0]])
-    proposal.run(spec, st, inputs(z=[[zr, zb]], ids=np.array([7])))
-    assert st["log_weight"][0] == 0.0
-    estimate.run(spec, st, inputs(z=[[zr, zb]], ids=np.array([7])))
-    loglik = -0.5 * ((zr - 5) ** 2 / s_r + zb**2 / s_b) - 0.5 * np.log((2 * np.pi) ** 2 * s_r * s_b)
-    assert np.isclose(st["log_weight"][0], loglik)
 
 
-def test_fb2_weighs_a_match_by_its_predictive_density():
+@pytest.mark.parametrize("weights", ["joint", "per_observation"])
+def test_one_match_is_weighed_once_by_its_density(weights):
+    """joint: FB2 adds it; per_observation: FB3 does, at the predicted pose. R = 0 here, so either way the
+    innovation covariance is the landmark's and Q."""
     spec, st = one_landmark()
-    zr, zb = 5.2, 0.03
+    spec = dataclasses.replace(spec, weights=weights)
     st.begin_step(1)
     st["assoc"] = np.array([[0]])
-    proposal.run(spec, st, inputs(z=[[zr, zb]], ids=np.array([7])))
-    # R = 0: the innovation covariance is the landmark's, H_m = diag(1, 1/5), plus Q
-    s_r, s_b = A + QR, B / 25 + QB
-    loglik = -0.5 * ((zr - 5) ** 2 / s_r + zb**2 / s_b) - 0.5 * np.log((2 * np.pi) ** 2 * s_r * s_b)
+    loglik = -0.5 * ((ZR - 5) ** 2 / S_R + ZB**2 / S_B) - 0.5 * np.log((2 * np.pi) ** 2 * S_R * S_B)
+    proposal.run(spec, st, inputs(z=[[ZR, ZB]], ids=np.array([7])))
+    assert np.isclose(st["log_weight"][0], loglik if weights == "joint" else 0.0)
+    estimate.run(spec, st, inputs(z=[[ZR, ZB]], ids=np.array([7])))
     assert np.isclose(st["log_weight"][0], loglik)
 
 
