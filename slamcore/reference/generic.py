@@ -21,13 +21,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from slamcore import rng
 from slamcore.backend import FilterSpec
 from slamcore.blocks import StepInputs
 from slamcore.models.motion import wrap_angle
 from slamcore.reference.associate import associate_with
 from slamcore.reference.estimate import penalize_new_and_count_existence
-from slamcore.reference.linalg import LOG_2PI_SQ, chol3, sym3
+from slamcore.reference.linalg import LOG_2PI_SQ, sym3
+from slamcore.reference.proposal import sample
 from slamcore.reference.slots import gather, scatter
 from slamcore.state import GATED, ParticleSet
 
@@ -121,13 +121,7 @@ def proposal(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
         mu[idx] = mu[idx] + np.einsum("...ij,...j->...i", G, nu)
         mu[idx, 2] = wrap_angle(mu[idx, 2])
         Sig[idx] = _sym(P - G @ _t(PH))
-    matched = (assoc >= 0).any(1)
-    n = rng.normals(spec.seed, inp.step, "FB2", st.index)
-    l00, l10, l11, l20, l21, l22 = chol3(sym3(Sig))
-    sample = np.stack([mu[:, 0] + l00 * n[:, 0], mu[:, 1] + l10 * n[:, 0] + l11 * n[:, 1],
-                       mu[:, 2] + l20 * n[:, 0] + l21 * n[:, 1] + l22 * n[:, 2]], axis=-1)
-    sample[:, 2] = wrap_angle(sample[:, 2])
-    st["pose"] = np.where(matched[:, None], sample, st["pose"])
+    sample(spec, st, inp, [mu[:, 0], mu[:, 1], mu[:, 2]], sym3(Sig))
     return {}
 
 

@@ -73,7 +73,14 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
             mu[i][idx] = new_mu[i]
         for i in range(6):
             Sig[i][idx] = new_sig[i]
-    matched = (assoc >= 0).any(1)
+    sample(spec, st, inp, mu, Sig)
+    return {}
+
+
+def sample(spec: FilterSpec, st: ParticleSet, inp: StepInputs, mu: list, Sig: list) -> None:
+    """Each particle with a match draws its pose from N(mu, Sig) (components) with FB2's normals; the others keep
+    FB1's sample."""
+    matched = (st["assoc"] >= 0).any(1)
     n = rng.normals(spec.seed, inp.step, "FB2", st.index)
     l00, l10, l11, l20, l21, l22 = chol3(Sig)
     sx = mu[0] + l00 * n[:, 0]
@@ -83,4 +90,3 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
     pose[:, 0] = np.where(matched, sx, pose[:, 0])
     pose[:, 1] = np.where(matched, sy, pose[:, 1])
     pose[:, 2] = np.where(matched, st_, pose[:, 2])
-    return {}
