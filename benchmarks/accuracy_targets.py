@@ -80,8 +80,8 @@ def sim(rows: list[dict]) -> None:
     print("|---|---:|---:|---:|---|---:|---:|---:|---:|")
     medians = {}
     for cfg in sorted({r["config"] for r in rows}):
-        for n in sorted({int(r["filter.particles"]) for r in rows if r["config"] == cfg}):
-            mine = [r for r in rows if r["config"] == cfg and int(r["filter.particles"]) == n]
+        for n in sorted({int(r["particles"]) for r in rows if r["config"] == cfg}):
+            mine = [r for r in rows if r["config"] == cfg and int(r["particles"]) == n]
             medians[cfg, n] = np.median([r["ate_rmse_m"] for r in mine])
             print(f"| {cfg} | {n} | {len(mine)} | {q([r['ate_rmse_m'] for r in mine])} | "
                   f"{np.median([r['ate_se2_aligned_rmse_m'] for r in mine]):.3f} | "
