@@ -1,8 +1,8 @@
 // FB3 estimation of particle m (slamcore/reference/estimate.py), for both APIs. Each matched observation updates
 // its landmark at the sampled pose in Joseph form and, unless FB2 weighed it (WEIGHTS_JOINT), adds its
 // log-likelihood at the predicted pose; an outlier the gate rejected adds that of an observation on the gate;
-// under maximum likelihood each new landmark adds LOG_P0; then existence counting: +1 when hit, -EXIST_MISS when in view and neither hit nor gated out; below
-// zero the slot is freed.
+// under maximum likelihood each new landmark adds LOG_P0; then existence counting: +1 when hit, -EXIST_MISS
+// when in view and neither hit nor gated out; below zero the slot is freed.
 
 #include "device:predicted.h"
 

@@ -1,8 +1,8 @@
 // FB2 proposal of particle m (slamcore/reference/proposal.py), for both APIs: its matched observations folded one
 // at a time into N(pose_pred, pose_cov) in gain form (under WEIGHTS_JOINT each adding its predictive log-density
-// under the Gaussian folded so far to `log_lik`: the step's importance weight, in sequence), then a draw with FB2's normals (counter
-// (m, 0, 2, step)) through the jittered Cholesky factor of slamcore.reference.linalg.chol3. `matched` false: the
-// pose stays (FB1's sample) and log_lik is 0.
+// under the Gaussian folded so far to `log_lik`: the step's importance weight, in sequence), then a draw with
+// FB2's normals (counter (m, 0, 2, step)) through the jittered Cholesky factor of slamcore.reference.linalg.chol3.
+// `matched` false: the pose stays (FB1's sample) and log_lik is 0.
 
 DEFSTRUCT(Proposed) { bool matched; V3 drawn; float log_lik; };
 

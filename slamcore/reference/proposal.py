@@ -6,9 +6,8 @@ S = H_s Sigma H_s^T + Q_j, K = Sigma H_s^T S^-1, mu' = mu + K nu, Sigma' = Sigma
 inverse and stays defined when R is singular (one noisy wheel reading gives a rank-2 R). Each observation's
 predictive density N(nu; 0, S) under the Gaussian folded so far is the sequential factor of the step's
 importance weight, added to log_weight here under `filter.weights: joint` (docs/architecture.md, "The importance
-weight"). Sigma' is symmetric by
-construction (only its upper triangle is computed); the sampler's jittered Cholesky (linalg.chol3) keeps a draw
-bounded should rounding make it slightly indefinite.
+weight"). Sigma' is symmetric by construction (only its upper triangle is computed); the sampler's jittered
+Cholesky (linalg.chol3) keeps a draw bounded should rounding make it slightly indefinite.
 """
 
 from __future__ import annotations
