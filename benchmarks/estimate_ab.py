@@ -22,9 +22,8 @@ ESTIMATORS = ("mean", "cluster", "best")
 def one(job: tuple[str, int, list[str]]) -> dict:
     from slamcore import metrics
     from slamcore.config import load_config
-    from slamcore.pose_estimate import dominant_cluster
+    from slamcore.pose_estimate import dominant_cluster, weighted_mean_pose
     from slamcore.run import run_session
-    from slamcore.scheduler import weighted_mean_pose
     from slamcore.session import Session
     from slamcore.sinks import Sink
 

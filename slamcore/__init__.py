@@ -17,7 +17,7 @@ from slamcore.backend import (
 from slamcore.blocks import BLOCK_NAMES, BLOCKS, PIPELINE, Block, StepInputs
 from slamcore.errors import ConfigError, RunError, SlamcoreError
 from slamcore.hookspecs import hookimpl
-from slamcore.scheduler import weighted_mean_pose
+from slamcore.pose_estimate import weighted_mean_pose
 from slamcore.state import FIELDS, FREE, GATED, ID_STRIDE, IGNORED, NEW, PERSISTENT, SCHEMA, ParticleSet
 
 __version__ = "0.1.0"

@@ -41,6 +41,11 @@ def weighted_mean(pose: np.ndarray, w: np.ndarray) -> np.ndarray:
     return np.array([w @ pose[:, 0], w @ pose[:, 1], wrap_angle(th)])
 
 
+def weighted_mean_pose(pose: np.ndarray, log_weight: np.ndarray) -> np.ndarray:
+    """The weighted mean pose of particles given their log weights (circular mean for the heading)."""
+    return weighted_mean(pose, normalised_weights(log_weight))
+
+
 def weighted_pose(pose: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The weighted mean and covariance (heading differences wrapped) of poses whose weights `w` sum to one."""
     mean = weighted_mean(pose, w)
@@ -100,4 +105,4 @@ def estimate(scheduler: Scheduler, cfg: FilterConfig) -> PoseEstimate:
 
 
 __all__ = ["PoseEstimate", "clusters", "dominant_cluster", "estimate", "normalised_weights", "weighted_mean",
-           "weighted_pose"]
+           "weighted_mean_pose", "weighted_pose"]

@@ -27,7 +27,7 @@ import numpy as np
 from slamcore.backend import Backend, FilterSpec, resolve
 from slamcore.blocks import BLOCKS, PIPELINE, StepInputs
 from slamcore.errors import ConfigError, RunError
-from slamcore.pose_estimate import normalised_weights, weighted_mean
+from slamcore.pose_estimate import weighted_mean_pose
 from slamcore.state import SCHEMA, STEP_FIELDS, ParticleSet
 
 HOST = "host"
@@ -232,8 +232,3 @@ class Scheduler:
     def close(self) -> None:
         for backend in self.backends.values():
             backend.close()
-
-
-def weighted_mean_pose(pose: np.ndarray, log_weight: np.ndarray) -> np.ndarray:
-    """The weighted mean pose of particles given their log weights (circular mean for the heading)."""
-    return weighted_mean(pose, normalised_weights(log_weight))

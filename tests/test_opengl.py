@@ -165,7 +165,7 @@ def test_the_device_estimate_is_the_weighted_mean_of_the_device_particles(backen
     from slamcore.backend import FilterSpec
     from slamcore.models import DiffDrive, RangeBearing
     from slamcore.plugins import get_registry
-    from slamcore.scheduler import weighted_mean_pose
+    from slamcore.pose_estimate import weighted_mean_pose
     from slamcore.state import ParticleSet
 
     if backend == "opencl":

@@ -8,8 +8,7 @@ import pytest
 
 from slamcore.evaluate import pose_nees
 from slamcore.metrics import align_se2, read_tum
-from slamcore.pose_estimate import clusters, dominant_cluster
-from slamcore.scheduler import weighted_mean_pose
+from slamcore.pose_estimate import clusters, dominant_cluster, weighted_mean_pose
 
 
 def two_modes(rng, share_a: float, n: int = 400, gap: float = 12.0):
