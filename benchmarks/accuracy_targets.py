@@ -5,6 +5,7 @@
     python benchmarks/accuracy_targets.py particles runs/gpu-vp [--metric ate_se2_aligned_rmse_m]
     python benchmarks/accuracy_targets.py sim runs/sim-nees
     python benchmarks/accuracy_targets.py backends runs/mix-a runs/mix-b runs/mix-c
+    ... --seeds 1-10 (a subset of the seeds), --only filter.association.gate_chi2=1000 (one value of a grid key)
 
 Prints markdown tables: medians, quartiles and worst over seeds, and the targets' own figures (UTIAS: the mean over
 robots of the per-robot medians, runs above 0.40 m, the unaligned excess over the batch smoother; backends: each
@@ -45,20 +46,23 @@ def utias(rows: list[dict]) -> None:
     print("| robot | seeds | aligned ATE median | quartiles | worst | unaligned median | quartiles | worst | "
           "worst unaligned - batch | map aligned median | rotation median [deg] | largest jump [m] |")
     print("|---:|---:|---:|---|---:|---:|---|---:|---:|---:|---:|---:|")
-    med, over, maps = [], 0, []
+    med, un_med, over, maps = [], [], 0, []
     for robot in sorted({int(r["source.robot"]) for r in rows}):
         mine = [r for r in rows if int(r["source.robot"]) == robot]
         al = [r["ate_se2_aligned_rmse_m"] for r in mine]
         un = [r["ate_rmse_m"] for r in mine]
         mp = [r["map_se2_aligned_rmse_m"] for r in mine if r["map_se2_aligned_rmse_m"] is not None]
         med.append(np.median(al))
+        un_med.append(np.median(un))
         maps.append(np.median(mp))
         over += sum(a > 0.40 for a in al)
         print(f"| {robot} | {len(mine)} | {q(al)} | {q(un)} | {max(un) - BATCH_ATE[robot]:+.3f} | "
               f"{np.median(mp):.3f} | {np.median([r['alignment_rotation_deg'] for r in mine]):+.1f} | "
               f"{max(r['max_jump_m'] for r in mine):.2f} |")
-    print(f"\nmean over robots of the per-robot median: aligned ATE {np.mean(med):.3f} m, aligned map RMSE "
-          f"{np.mean(maps):.3f} m; runs with aligned ATE above 0.40 m: {over} of {len(rows)}")
+    print(f"\nmean over robots of the per-robot median: aligned ATE {np.mean(med):.3f} m, unaligned "
+          f"{np.mean(un_med):.3f} m, aligned map RMSE {np.mean(maps):.3f} m; runs with aligned ATE above 0.40 m: "
+          f"{over} of {len(rows)}; worst aligned {max(r['ate_se2_aligned_rmse_m'] for r in rows):.3f} m, unaligned "
+          f"{max(r['ate_rmse_m'] for r in rows):.3f} m")
 
 
 def single(rows: list[dict], metric: str, key: str | None = None) -> None:
@@ -75,16 +79,16 @@ def single(rows: list[dict], metric: str, key: str | None = None) -> None:
 
 
 def sim(rows: list[dict]) -> None:
-    print("| config | particles | seeds | ATE median | quartiles | worst | aligned median | NEES mean (median "
-          "over seeds) | NEES median (median over seeds) |")
-    print("|---|---:|---:|---:|---|---:|---:|---:|---:|")
+    print("| config | particles | seeds | ATE median | quartiles | worst | aligned median | quartiles | worst | "
+          "NEES mean (median over seeds) | NEES median (median over seeds) |")
+    print("|---|---:|---:|---:|---|---:|---:|---|---:|---:|---:|")
     medians = {}
     for cfg in sorted({r["config"] for r in rows}):
         for n in sorted({int(r["particles"]) for r in rows if r["config"] == cfg}):
             mine = [r for r in rows if r["config"] == cfg and int(r["particles"]) == n]
             medians[cfg, n] = np.median([r["ate_rmse_m"] for r in mine])
             print(f"| {cfg} | {n} | {len(mine)} | {q([r['ate_rmse_m'] for r in mine])} | "
-                  f"{np.median([r['ate_se2_aligned_rmse_m'] for r in mine]):.3f} | "
+                  f"{q([r['ate_se2_aligned_rmse_m'] for r in mine])} | "
                   f"{np.median([r['pose_nees_mean'] for r in mine]):.1f} | "
                   f"{np.median([r['pose_nees_median'] for r in mine]):.1f} |")
     for cfg in sorted({c for c, _ in medians}):
@@ -112,8 +116,19 @@ def main() -> None:
     ap.add_argument("kind", choices=["utias", "vp", "particles", "sim", "backends"])
     ap.add_argument("sweeps", nargs="+")
     ap.add_argument("--metric", default="ate_se2_aligned_rmse_m")
+    ap.add_argument("--seeds", help="only these seeds (1-10, 1,3,5)")
+    ap.add_argument("--only", action="append", default=[], metavar="KEY=VALUE",
+                    help="only the runs whose grid key has this value (repeatable)")
     args = ap.parse_args()
     rows = rows_of(args.sweeps)
+    for item in args.only:
+        key, value = item.split("=", 1)
+        rows = [r for r in rows if str(r.get(key)) == value]
+    if args.seeds:
+        from slamcore.sweep import parse_seeds
+
+        keep = set(parse_seeds(args.seeds))
+        rows = [r for r in rows if int(r["seed"]) in keep]
     if args.kind == "utias":
         utias(rows)
     elif args.kind == "vp":
