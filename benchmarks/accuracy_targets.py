@@ -2,14 +2,15 @@
 
     python benchmarks/accuracy_targets.py utias runs/utias-report
     python benchmarks/accuracy_targets.py vp runs/vp-report
-    python benchmarks/accuracy_targets.py particles runs/gpu-vp [--metric ate_se2_aligned_rmse_m]
+    python benchmarks/accuracy_targets.py particles runs/gpu-vp [--metric ate_se2_aligned_rmse_m] [--plot F.png]
     python benchmarks/accuracy_targets.py sim runs/sim-nees
     python benchmarks/accuracy_targets.py backends runs/mix-a runs/mix-b runs/mix-c
     ... --seeds 1-10 (a subset of the seeds), --only filter.association.gate_chi2=1000 (one value of a grid key)
 
 Prints markdown tables: medians, quartiles and worst over seeds, and the targets' own figures (UTIAS: the mean over
 robots of the per-robot medians, runs above 0.40 m, the unaligned excess over the batch smoother; backends: each
-group's median and worst against numpy's).
+group's median and worst against numpy's; particles: accuracy against particles and wall time, with `--plot` a
+figure of accuracy against wall time, one point per particle count, per dataset).
 """
 
 from __future__ import annotations
@@ -65,17 +66,60 @@ def utias(rows: list[dict]) -> None:
           f"{max(r['ate_rmse_m'] for r in rows):.3f} m")
 
 
-def single(rows: list[dict], metric: str, key: str | None = None) -> None:
-    groups = sorted({r.get(key) for r in rows}, key=lambda v: float(v) if v is not None else 0) if key else [None]
-    print(f"| {key or 'group'} | seeds | {metric} median | quartiles | worst | unaligned median | largest jump "
-          "median | worst | wall median [s] |")
+def single(rows: list[dict], metric: str) -> None:
+    print(f"| group | seeds | {metric} median | quartiles | worst | unaligned median | largest jump median | worst | "
+          "wall median [s] |")
     print("|---|---:|---:|---|---:|---:|---:|---:|---:|")
-    for g in groups:
-        mine = [r for r in rows if key is None or r.get(key) == g]
-        print(f"| {g if key else mine[0]['group']} | {len(mine)} | {q([r[metric] for r in mine])} | "
+    for g in dict.fromkeys(r["group"] for r in rows):
+        mine = [r for r in rows if r["group"] == g]
+        print(f"| {g} | {len(mine)} | {q([r[metric] for r in mine])} | "
               f"{np.median([r['ate_rmse_m'] for r in mine if r['ate_rmse_m'] is not None] or [np.nan]):.3f} | "
               f"{np.median([r['max_jump_m'] for r in mine]):.2f} | {max(r['max_jump_m'] for r in mine):.2f} | "
               f"{np.median([r['wall_s'] for r in mine]):.1f} |")
+
+
+def particles(rows: list[dict], metric: str, plot: str | None) -> None:
+    """Accuracy against particles: one row per (config, particle count); runs over several robots (UTIAS) also give
+    the mean over robots of the per-robot median, the figure issue 17's UTIAS target is stated in."""
+    print(f"| config | particles | runs | {metric} median | quartiles | worst | unaligned median | "
+          "mean over robots of the per-robot median | wall median [s] | quartiles |")
+    print("|---|---:|---:|---:|---|---:|---:|---:|---:|---|")
+    points: dict[str, list[tuple[int, float, float, float, float]]] = {}
+    for cfg in sorted({r["config"] for r in rows}):
+        for n in sorted({int(r["filter.particles"]) for r in rows if r["config"] == cfg}):
+            mine = [r for r in rows if r["config"] == cfg and int(r["filter.particles"]) == n]
+            a = np.array([r[metric] for r in mine], float)
+            wall = np.array([r["wall_s"] for r in mine], float)
+            robots = sorted({r["source.robot"] for r in mine if r.get("source.robot") is not None})
+            per_robot = "-"
+            if len(robots) > 1:
+                medians = [np.median([r[metric] for r in mine if r["source.robot"] == rb]) for rb in robots]
+                per_robot = f"{np.mean(medians):.3f}"
+            un = [r["ate_rmse_m"] for r in mine if r.get("ate_rmse_m") is not None]
+            print(f"| {cfg} | {n} | {len(mine)} | {q(a)} | {np.median(un) if un else np.nan:.3f} | {per_robot} | "
+                  f"{np.median(wall):.1f} | {np.percentile(wall, 25):.1f}-{np.percentile(wall, 75):.1f} |")
+            points.setdefault(cfg, []).append((n, np.median(wall), *np.percentile(a, [25, 50, 75])))
+    if plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(6.5, 4.2))
+        for cfg, pts in points.items():
+            n, wall, lo, med, hi = (np.array(v) for v in zip(*pts, strict=True))
+            ax.errorbar(wall, med, yerr=[med - lo, hi - med], marker="o", capsize=3, label=cfg)
+            for ni, wi, mi in zip(n, wall, med, strict=True):
+                ax.annotate(f"{ni}", (wi, mi), textcoords="offset points", xytext=(5, 4), fontsize=8)
+        ax.set_xscale("log")
+        ax.set_xlabel("wall time of a run, median over seeds [s]")
+        ax.set_ylabel(f"{metric}: median, quartiles")
+        ax.set_title("accuracy against time (labels: particles)")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(plot, dpi=120)
+        print(f"\nplot: {plot}")
 
 
 def sim(rows: list[dict]) -> None:
@@ -116,6 +160,7 @@ def main() -> None:
     ap.add_argument("kind", choices=["utias", "vp", "particles", "sim", "backends"])
     ap.add_argument("sweeps", nargs="+")
     ap.add_argument("--metric", default="ate_se2_aligned_rmse_m")
+    ap.add_argument("--plot", help="particles: also save accuracy against wall time as this PNG")
     ap.add_argument("--seeds", help="only these seeds (1-10, 1,3,5)")
     ap.add_argument("--only", action="append", default=[], metavar="KEY=VALUE",
                     help="only the runs whose grid key has this value (repeatable)")
@@ -134,7 +179,7 @@ def main() -> None:
     elif args.kind == "vp":
         single(rows, args.metric)
     elif args.kind == "particles":
-        single(rows, args.metric, "filter.particles")
+        particles(rows, args.metric, args.plot)
     elif args.kind == "sim":
         sim(rows)
     else:
