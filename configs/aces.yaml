@@ -1,10 +1,10 @@
 # ACES building (University of Texas; the Freiburg SLAM evaluation's raw CARMEN log): wall corners from the raw
 # front laser (sensor.kind: laser, the corners extractor), unknown association, unicycle odometry from the log's
-# poses. Score: slamcore eval --relations ../shared/datasets/radish-raw/aces.relations DIR/trajectory.tum
+# poses. Score: slamcore eval --relations $SLAMCORE_DATA/radish-raw/aces.relations DIR/trajectory.tum
 seed: 1
 source:
   kind: carmen
-  path: ../shared/datasets/radish-raw/aces.clf.bz2
+  path: ${SLAMCORE_DATA}/radish-raw/aces.clf.bz2
 motion:
   model: unicycle
   noise_abs: [0.01, 0.005]     # the log's odometry is good: a larger noise bends the corridors (ACES relations

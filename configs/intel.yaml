@@ -4,7 +4,7 @@
 seed: 1
 source:
   kind: carmen
-  path: ../shared/datasets/radish-raw/intel.clf.bz2
+  path: ${SLAMCORE_DATA}/radish-raw/intel.clf.bz2
 motion:
   model: unicycle
   noise_abs: [0.01, 0.005]     # as configs/aces.yaml: the outer rooms come out straighter than with

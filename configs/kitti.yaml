@@ -4,7 +4,7 @@
 seed: 1
 source:
   kind: kitti
-  path: ../shared/datasets/kitti-odometry-snippets/seq06_frames000-050
+  path: ${SLAMCORE_DATA}/kitti-odometry-snippets/seq06_frames000-050
   scale_error: 0.0
   scale_noise: 0.03
   heading_noise_deg: 0.5

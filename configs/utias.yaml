@@ -3,7 +3,7 @@
 seed: 1
 source:
   kind: utias
-  path: ../shared/datasets/utias-mrclam/MRCLAM_Dataset6
+  path: ${SLAMCORE_DATA}/utias-mrclam/MRCLAM_Dataset6
   robot: 1
   max_step_s: 0.5
 motion:

@@ -3,7 +3,7 @@
 seed: 1
 source:
   kind: victoria_park
-  path: ../shared/datasets/victoria-park
+  path: ${SLAMCORE_DATA}/victoria-park
   observations: scans
   max_step_s: 1.0
   max_range: 30.0

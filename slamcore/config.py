@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import re
 import sys
 import types
 import typing
@@ -79,7 +81,9 @@ class SourceConfig(BaseModel):
 
     model_config = ConfigDict(extra="allow")
     kind: str = Field("sim", description="source plugin (`slamcore plugins` lists them)")
-    path: str | None = Field(None, description="dataset folder or file, for sources that read one")
+    path: str | None = Field(None, description="dataset folder or file, for sources that read one: `${VAR}`, `$VAR` "
+                             "and `~` are expanded (the shipped configs use `${SLAMCORE_DATA}`); a relative path "
+                             "is taken from the config file's folder, or from the working directory under `--set`")
 
 
 class SensorConfig(BaseModel):
@@ -226,12 +230,43 @@ def load_raw(path: str | Path | None) -> dict:
     return data
 
 
+DATA_ENV = "SLAMCORE_DATA"
+_VAR = re.compile(r"\$(?:\{(\w+)\}|(\w+))")
+
+
+def resolve_path(value: str, base: Path, where: str) -> str:
+    """A path as a user means it: `$VAR` and `${VAR}` expanded (an unset variable stops the run with one line that
+    says what to set), `~` expanded, and a relative path taken from `base` (the config file's folder for a path
+    written in the file, the working directory for one given with `--set`). Returned absolute."""
+
+    def expand(m: re.Match) -> str:
+        name = m[1] or m[2]
+        if name not in os.environ:
+            hint = (f"export {DATA_ENV}=the folder that holds the datasets (README, 'Datasets')"
+                    if name == DATA_ENV else f"export {name}")
+            raise ConfigError(f"{where}: {value!r} needs ${name}, which is not set; {hint}, "
+                              "or give the path with --set source.path=...")
+        return os.environ[name]
+
+    p = Path(_VAR.sub(expand, value)).expanduser()
+    return str(p if p.is_absolute() else (base / p).resolve())
+
+
 def load_config(path: str | Path | None, overrides: list[str] | tuple[str, ...] = ()) -> RunConfig:
-    """Load a YAML config, apply `--set` overrides, validate."""
+    """Load a YAML config, apply `--set` overrides, validate. `source.path` is resolved (`resolve_path`): from the
+    config file's folder when the file sets it, from the working directory when `--set` does."""
     data = load_raw(path)
+    origin = str(path) if path else "config"
+    source = data.get("source")
+    if isinstance(source, dict) and isinstance(source.get("path"), str):
+        base = Path(path).parent if path else Path.cwd()
+        source["path"] = resolve_path(source["path"], base, f"{origin}: source.path")
     for assignment in overrides:
         apply_override(data, assignment)
-    return parse_config(data, str(path) if path else "config")
+        key, _, value = assignment.partition("=")
+        if key.strip() == "source.path" and isinstance(data["source"].get("path"), str):
+            data["source"]["path"] = resolve_path(data["source"]["path"], Path.cwd(), "--set source.path")
+    return parse_config(data, origin)
 
 
 def dump_config(cfg: RunConfig) -> str:
@@ -250,6 +285,11 @@ unknown backend or block stops the run with one line naming the key, the bad val
 `backends.options.NAME` holds the options of backend NAME, validated by that backend's options model (the
 built-in backends' are listed below; an unknown key or backend is refused like any other). `source.*` other than
 `kind` are the options of the chosen source.
+
+`source.path` may use environment variables and `~` (the shipped real-data configs say
+`${SLAMCORE_DATA}/...`, so they run from any folder once `SLAMCORE_DATA` names the datasets' folder). A relative
+path written in a config file is taken from that file's folder; one given with `--set` from the working directory.
+The run's `config.yaml` records the absolute path.
 
 This page is generated from the pydantic models (`python -m slamcore.config > docs/configuration.md`);
 a test fails when it is out of date.

@@ -21,9 +21,13 @@ def numeric_jacobian(f, x, eps=1e-6):
 
 
 def run_cli(*args: str, env: dict | None = None, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    """Run `slamcore ...` as a user would, in a subprocess."""
+    """Run `slamcore ...` as a user would, in a subprocess; `env` values of None unset those variables."""
     full_env = dict(os.environ)
-    full_env.update(env or {})
+    for key, value in (env or {}).items():
+        if value is None:
+            full_env.pop(key, None)
+        else:
+            full_env[key] = value
     return subprocess.run([sys.executable, "-m", "slamcore.cli", *args], capture_output=True, text=True,
                           env=full_env, cwd=cwd or ROOT, timeout=900)
 
