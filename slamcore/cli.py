@@ -26,6 +26,14 @@ def _csv_ints(text: str) -> list[int]:
     return values
 
 
+def _point(text: str) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected X,Y in metres, got {text!r}") from None
+    return x, y
+
+
 def _csv(text: str) -> list[str]:
     return [v.strip() for v in text.split(",") if v.strip()]
 
@@ -129,7 +137,7 @@ def cmd_plugins(args) -> int:
 def cmd_eval(args) -> int:
     import numpy as np
 
-    from slamcore.metrics import evaluate, read_relations, read_tum, relations_errors
+    from slamcore.metrics import evaluate, is_position_only, read_relations, read_tum, relations_errors
 
     t_e, est = read_tum(args.estimate)
     if args.relations:
@@ -146,13 +154,18 @@ def cmd_eval(args) -> int:
     if args.groundtruth is None:
         raise ConfigError("eval: give a ground-truth TUM file, or --relations FILE")
     t_g, gt = read_tum(args.groundtruth)
-    ev = evaluate(t_e, est, t_g, gt, align=args.align, max_dt=args.max_dt, delta=args.delta)
+    position_only = is_position_only(args.groundtruth)
+    ev = evaluate(t_e, est, t_g, gt, align=args.align, max_dt=args.max_dt, delta=args.delta, point=args.point,
+                  interpolate=args.interpolate, position_only=position_only)
     print(f"poses matched: {ev.pairs}")
     if ev.alignment is not None:
         x, y, th = ev.alignment
         print(f"SE(2) alignment: x {x:.4f} m, y {y:.4f} m, theta {th:.5f} rad")
     print(f"ATE RMSE: {ev.ate_rmse_m:.4f} m")
-    print(f"RPE (delta {args.delta}): {ev.rpe_trans_m:.4f} m, {ev.rpe_rot_deg:.4f} deg")
+    if position_only:
+        print("RPE: not defined (the ground truth has positions only)")
+    else:
+        print(f"RPE (delta {args.delta}, all pairs): {ev.rpe_trans_m:.4f} m, {ev.rpe_rot_deg:.4f} deg")
     return EXIT_OK
 
 
@@ -343,7 +356,14 @@ def _add_eval(sub) -> None:
                    "errors")
     e.add_argument("--align", action="store_true", help="SE(2)-align the estimate to the ground truth first")
     e.add_argument("--max-dt", type=float, default=0.02, help="largest time difference of matched poses [s]")
-    e.add_argument("--delta", type=int, default=1, help="RPE step in poses")
+    e.add_argument("--delta", type=int, default=1, help="RPE step in poses (all pairs i, i+delta: evo_rpe's "
+                   "--all_pairs --delta_unit f)")
+    e.add_argument("--point", type=_point, metavar="X,Y", help="move the estimate to this vehicle-fixed point "
+                   "[m] first (x forward, y left): where the ground truth measures the vehicle, such as a GPS "
+                   "antenna; groundtruth.tum's header names it")
+    e.add_argument("--interpolate", action="store_true", help="interpolate the estimate at the ground truth's "
+                   "times (inside its span) instead of pairing poses nearest in time: how summary.json scores a "
+                   "ground truth of its own times (GPS)")
     e.set_defaults(func=cmd_eval)
 
 

@@ -9,6 +9,7 @@ where the source gives no truth.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -105,28 +106,48 @@ class PathHistory:
         return out
 
 
+@dataclass
+class AtReference:
+    """What an ATE against a reference of its own times (GPS) compares: the reference's fixes inside the run's
+    span, in the reference's own frame, and the estimate moved to the point the reference measures, linearly
+    interpolated at those times (the run's frame). trajectory_at_reference.tum and groundtruth.tum hold them, so
+    that evo and `slamcore eval` reproduce the summary from the files."""
+
+    t: np.ndarray  # (N,)
+    truth: np.ndarray  # (N, 2)
+    estimate: np.ndarray  # (N, 3), heading the estimate's
+    point: tuple[float, float]  # the vehicle-fixed point the reference measures
+
+
+def at_reference(t: np.ndarray, est: np.ndarray, ref: tuple[np.ndarray, np.ndarray],
+                 point: tuple[float, float]) -> AtReference:
+    """The reference fixes inside the estimate's times and the estimate at `point` interpolated there."""
+    t_ref, xy_ref = ref
+    inside = (t_ref >= t[0]) & (t_ref <= t[-1])
+    return AtReference(t_ref[inside], xy_ref[inside], metrics.pose_at(t, metrics.body_point(est, point),
+                                                                      t_ref[inside]), tuple(point))
+
+
 def reference_accuracy(t: np.ndarray, est: np.ndarray, dr: np.ndarray, ref: tuple[np.ndarray, np.ndarray],
                        align: bool, point: tuple[float, float] = (0.0, 0.0)
-                       ) -> tuple[dict[str, Any], tuple[np.ndarray, np.ndarray] | None, np.ndarray | None]:
+                       ) -> tuple[dict[str, Any], AtReference | None, np.ndarray | None]:
     """ATE of the estimate and of dead reckoning against a reference sampled at its own times (GPS) that measures
     the vehicle-fixed `point` (after SE(2) alignment when `align`), the estimate's ATE after alignment either way,
-    the reference in the estimate's frame for drawing, and the alignment (estimate's frame -> reference's)."""
-    t_ref, xy_ref = ref
-    at = metrics.body_point(est, point)
-    aligned, T = reference_errors(t, at, t_ref, xy_ref, True)
-    err = aligned if align else reference_errors(t, at, t_ref, xy_ref, False)[0]
-    dr_err, _ = reference_errors(t, metrics.body_point(dr, point), t_ref, xy_ref, align)
-    if not len(err):
+    what was compared (`AtReference`), and the alignment (estimate's frame -> reference's)."""
+    scored = at_reference(t, est, ref, point)
+    if not len(scored.t):
         return {}, None, None
+    truth = np.column_stack([scored.truth, np.zeros(len(scored.t))])
+    T = metrics.align_se2(scored.estimate, truth) if len(scored.t) >= 2 else None
+    aligned = apply_se2(T, scored.estimate) if T is not None else scored.estimate
+    err = (aligned if align else scored.estimate)[:, :2] - scored.truth
+    dr_err, _ = reference_errors(t, metrics.body_point(dr, point), *ref, align)
     fields = {"ate_rmse_m": float(np.sqrt(np.mean(np.sum(err**2, 1)))),
               "dead_reckoning_ate_rmse_m": float(np.sqrt(np.mean(np.sum(dr_err**2, 1)))),
               "ate_aligned": align}
     if T is not None:
-        fields["ate_se2_aligned_rmse_m"] = float(np.sqrt(np.mean(np.sum(aligned**2, 1))))
-    xy = np.column_stack([xy_ref, np.zeros(len(t_ref))])
-    if align and T is not None:
-        xy = apply_se2(invert_se2(T), xy)
-    return fields, (t_ref, xy), T
+        fields["ate_se2_aligned_rmse_m"] = float(np.sqrt(np.mean(np.sum((aligned[:, :2] - scored.truth)**2, 1))))
+    return fields, scored, T
 
 
 def well_seen_accuracy(particles: ParticleView, existence_initial: int, points: np.ndarray, ids: np.ndarray,
@@ -229,10 +250,14 @@ class Evaluator:
             if truth is not None:
                 fields["best_path_ate_rmse_m"] = ate_rmse(best, truth)
         source = session.source
-        ref, drawn = source.reference(), None
+        ref, scored, drawn = source.reference(), None, None
         if ref is not None and len(est) > 1:
-            found, drawn, align = reference_accuracy(t, est, dr, ref, source.align_reference,
-                                                     source.reference_point)
+            found, scored, align = reference_accuracy(t, est, dr, ref, source.align_reference,
+                                                      source.reference_point)
+            if scored is not None:  # the fixes the run scored, in the estimate's frame for drawing
+                xy = np.column_stack([scored.truth, np.zeros(len(scored.t))])
+                drawn = (scored.t, apply_se2(invert_se2(align), xy) if source.align_reference and align is not None
+                         else xy)
             fields.update(found)
             if best is not None and found:
                 best_fields, _, _ = reference_accuracy(t, best, dr, ref, source.align_reference, source.reference_point)
@@ -255,7 +280,7 @@ class Evaluator:
             fields.update(well_seen_accuracy(particles, session.spec.existence_initial, mean, ids, true_ids,
                                              true_lm))
         return RunResult(RunSummary(**fields), t, est, dr, truth, drawn, best, true_lm, particles,
-                         dict(session.scheduler.stats))
+                         dict(session.scheduler.stats), scored)
 
 
 def summary_markdown() -> str:
@@ -280,4 +305,4 @@ if __name__ == "__main__":
     print(summary_markdown(), end="")
 
 
-__all__ = ["Evaluator", "PathHistory", "RunSummary", "reference_accuracy", "summary_markdown"]
+__all__ = ["AtReference", "Evaluator", "PathHistory", "RunSummary", "reference_accuracy", "summary_markdown"]

@@ -26,10 +26,22 @@ def pose_to_tum_row(t: float, pose: np.ndarray) -> str:
     return f"{t:.6f} {pose[0]:.9f} {pose[1]:.9f} {zero} {zero} {zero} {np.sin(half):.9f} {np.cos(half):.9f}"
 
 
-def write_tum(path: str | Path, t: np.ndarray, poses: np.ndarray) -> None:
+POSITION_ONLY = "# slamcore: position-only ground truth"  # a TUM file's first line when it has no orientation
+
+
+def write_tum(path: str | Path, t: np.ndarray, poses: np.ndarray, header: list[str] = ()) -> None:
+    """A TUM file of planar poses (N, 3), after `header` (comment lines, each starting with '#': evo skips them)."""
     with open(path, "w") as f:
+        for line in header:
+            f.write(line + "\n")
         for ti, p in zip(t, poses, strict=True):
             f.write(pose_to_tum_row(float(ti), p) + "\n")
+
+
+def is_position_only(path: str | Path) -> bool:
+    """Whether a TUM file says (first line POSITION_ONLY) that its orientations are not measured."""
+    with open(path) as f:
+        return f.readline().startswith(POSITION_ONLY)
 
 
 def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
@@ -231,7 +243,19 @@ class Evaluation:
     alignment: np.ndarray | None
 
 
-def evaluate(t_est, est, t_gt, gt, align: bool = False, max_dt: float = 0.02, delta: int = 1) -> Evaluation:
+def evaluate(t_est, est, t_gt, gt, align: bool = False, max_dt: float = 0.02, delta: int = 1,
+             point: tuple[float, float] | None = None, interpolate: bool = False,
+             position_only: bool = False) -> Evaluation:
+    """ATE (after SE(2) alignment when `align`) and RPE over `delta` poses of all pairs i, i + delta (evo_rpe's
+    `--all_pairs --delta_unit f`). The estimate is first moved to the vehicle-fixed `point` (what the ground
+    truth measures, such as a GPS antenna) and, with `interpolate`, linearly interpolated at the truth's times
+    inside its span (as summary.json scores a reference of its own times); otherwise each estimated pose is paired
+    with the truth nearest in time within `max_dt`. RPE is NaN for `position_only` truth (no orientation)."""
+    if point is not None:
+        est = body_point(est, point)
+    if interpolate:
+        inside = (t_gt >= t_est[0]) & (t_gt <= t_est[-1])
+        est, t_est = pose_at(t_est, est, t_gt[inside]), t_gt[inside]
     i, j = associate(t_est, t_gt, max_dt)
     if len(i) < 2:
         raise RunError(f"only {len(i)} poses matched in time (max_dt={max_dt} s); are the two files of one run?")
@@ -240,5 +264,5 @@ def evaluate(t_est, est, t_gt, gt, align: bool = False, max_dt: float = 0.02, de
     if align:
         T = align_se2(e, g)
         e = apply_se2(T, e)
-    tr, rot = rpe(e, g, delta)
+    tr, rot = (float("nan"), float("nan")) if position_only else rpe(e, g, delta)
     return Evaluation(len(i), ate_rmse(e, g), tr, float(np.degrees(rot)), T)

@@ -19,7 +19,7 @@ from slamcore.blocks import StepInputs
 if TYPE_CHECKING:
     from slamcore.backend import FilterSpec
     from slamcore.config import RunConfig
-    from slamcore.evaluate import RunSummary
+    from slamcore.evaluate import AtReference, RunSummary
     from slamcore.scheduler import BlockStats, Scheduler
     from slamcore.sensor import Observations, Sensor
     from slamcore.sources import Step
@@ -98,11 +98,12 @@ class RunResult:
     estimate: np.ndarray  # the estimate a step (slamcore.pose_estimate)
     dead_reckoning: np.ndarray
     truth: np.ndarray | None  # the ground truth at the steps' times, when the source has it with every step
-    reference: tuple[np.ndarray, np.ndarray] | None  # (t, xyz) a reference of its own times (GPS) in the run's frame
+    reference: tuple[np.ndarray, np.ndarray] | None  # (t, xyz) the reference fixes scored (GPS), in the run's frame
     best_path: np.ndarray | None  # the final best particle's path (output.best_path)
     true_landmarks: np.ndarray | None
     particles: ParticleView
     stats: dict[str, BlockStats] = field(default_factory=dict)  # the scheduler's per-block records
+    at_reference: AtReference | None = None  # what an ATE against a reference of its own times scored
 
     @property
     def interrupted(self) -> bool:
