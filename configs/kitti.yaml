@@ -13,13 +13,7 @@ motion:
   noise_abs: [0.05, 0.03]      # std of (v [m/s], w [rad/s]) over 1 s: 0.5 deg a frame at 10 Hz is 0.028 rad/s
   noise_rel: [0.01, 0.0]       # 3% a frame at 10 Hz is ~0.95% of v over 1 s
 measurement:
-  model: camera
-  width: 1226
-  height_px: 370
-  fku: 707.0912
-  fkv: 707.0912
-  cu: 601.8873
-  cv: 183.1104
+  model: camera               # intrinsics from calib.txt's P0, image size from the frames (slamcore.sources.kitti)
   sigma_px: 1.0
   height: 1.65
   rho0: 0.05

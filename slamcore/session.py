@@ -107,11 +107,11 @@ class Session:
 
     def __init__(self, config: RunConfig, registry: Registry | None = None,
                  assignment: dict[str, Backend] | None = None, source: Source | None = None):
-        self.config = config
         self.registry = registry or get_registry()
-        self.spec = build_spec(config)
         self.backends = assignment or build_backends(config, self.registry)
         self.source = source or open_source(config, self.registry)
+        self.config = config = self.source.resolve_config(config)
+        self.spec = build_spec(config)
         self.sensor = open_sensor(config, self.registry)
         spec = self.spec
         self.state = ParticleSet(spec.particles, spec.capacity, spec.dim, anchor_dim=spec.anchor_dim,

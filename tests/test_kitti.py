@@ -1,13 +1,13 @@
 """The KITTI source on the sequence 06 snippet: frames, poses and the made-up odometry it documents."""
 
 import os
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from slamcore.config import load_config
-from slamcore.errors import ConfigError
 from slamcore.plugins import get_registry
 from slamcore.session import open_source
 
@@ -50,9 +50,24 @@ def test_the_made_up_odometry_has_the_documented_errors():
     assert 0.0225 < ratio.std() < 0.0375 and abs(ratio.mean() - 1) < 3 * 0.03 / np.sqrt(50)
 
 
-def test_intrinsics_that_are_not_the_calibration_are_refused():
-    with pytest.raises(ConfigError, match="P0"):
-        source("measurement.fku=700")
+def test_intrinsics_and_image_size_come_from_calib_and_frames():
+    from slamcore.session import Session
+
+    cfg = Session(load_config("configs/kitti.yaml", [f"source.path={need()}"])).config.measurement
+    # calib.txt's P0 of sequence 06 (KITTI's 00-02 calibration) and the frames' 1226 x 370
+    assert (cfg.fku, cfg.fkv, cfg.cu, cfg.cv) == (707.0912, 707.0912, 601.8873, 183.1104)
+    assert (cfg.width, cfg.height_px) == (1226, 370)
+
+
+@pytest.mark.parametrize(("key", "value", "says"), [("fku", "700", "measurement.fku is 700 but .*calib.txt \\(P0\\) "
+                                                      "says 707.091"),
+                                                     ("width", "1241", "measurement.width is 1241 but .*000000.png "
+                                                      "says 1226")])
+def test_a_config_that_disagrees_with_the_data_is_one_readable_line(cli, key, value, says):
+    r = cli("run", "configs/kitti.yaml", "--set", f"source.path={need()}", "--set", f"measurement.{key}={value}")
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1, r.stderr
+    assert re.search(says, lines[0]) and "np.float64" not in lines[0] and "remove those keys" in lines[0]
 
 
 def test_a_kitti_run_maps_points_ahead_of_the_car():
@@ -83,3 +98,25 @@ def test_a_kitti_folder_and_its_import_give_the_same_run(cli, tmp_path):
     assert r.returncode == 0, r.stderr
     a, b = ((tmp_path / d / "trajectory.tum").read_bytes() for d in ("a", "b"))
     assert a == b and len(a.splitlines()) == 10
+
+
+def test_another_sequence_runs_with_only_its_path_changed(cli, tmp_path):
+    """A sequence of other calibration and image size (KITTI 04-12: P0 718.856, 1241 x 376), made from the
+    snippet's first frames resized: the shipped config runs on it unchanged and records what the data said."""
+    import cv2
+    import yaml
+
+    seq = tmp_path / "seq"
+    (seq / "image_0").mkdir(parents=True)
+    for i in range(6):
+        image = cv2.imread(str(need() / "image_0" / f"{i:06d}.png"), cv2.IMREAD_GRAYSCALE)
+        cv2.imwrite(str(seq / "image_0" / f"{i:06d}.png"), cv2.resize(image, (1241, 376)))
+    (seq / "calib.txt").write_text("P0: 7.188560e+02 0 6.071928e+02 0 0 7.188560e+02 1.852157e+02 0 0 0 1 0\n")
+    for name in ("times.txt", "poses.txt"):
+        (seq / name).write_text("".join((need() / name).read_text().splitlines(keepends=True)[:6]))
+    r = cli("run", "configs/kitti.yaml", "--set", f"source.path={seq}", "--set", "filter.particles=16",
+            "--set", "output.plot=false", "--out", str(tmp_path / "out"))
+    assert r.returncode == 0, r.stderr
+    cam = yaml.safe_load((tmp_path / "out" / "config.yaml").read_text())["measurement"]
+    assert (cam["fku"], cam["cu"], cam["cv"], cam["width"], cam["height_px"]) == (718.856, 607.1928, 185.2157,
+                                                                                  1241, 376)

@@ -66,6 +66,8 @@ class Camera(BaseModel):
     sigma_rho: float = Field(0.25, gt=0, description="initial inverse-depth std [1/m]")
     min_depth: float = Field(0.1, gt=0, description="points nearer than this along the axis are not expected [m]")
 
+    #: what a dataset's calibration and frames give (a source may fill them in: Source.resolve_config)
+    CALIBRATION: ClassVar[tuple[str, ...]] = ("fku", "fkv", "cu", "cv", "width", "height_px")
     dim: ClassVar[int] = 3
     anchor_dim: ClassVar[int] = 3
     obs_dim: ClassVar[int] = 2

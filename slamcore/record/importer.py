@@ -18,6 +18,7 @@ from slamcore.sources import CAMERA, LASER
 def import_source(cfg: RunConfig, output: str | Path) -> int:
     """Write every step of the configured source into `output`; returns the number of steps."""
     source = open_source(cfg)
+    cfg = source.resolve_config(cfg)
     meta = source_metadata(cfg, source)
     camera = cfg.measurement if isinstance(cfg.measurement, Camera) else None
     rec = RunRecorder(output, dump_config(cfg), cfg.output, meta, __version__, camera=camera)

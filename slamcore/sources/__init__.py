@@ -102,6 +102,12 @@ class Source:
         self.options = options
         self.config = config
 
+    def resolve_config(self, config: RunConfig) -> RunConfig:
+        """The run's config with what this source's data knows filled in (KITTI: the camera's intrinsics and
+        image size), checked against what the config sets itself; the session builds the filter from the
+        result, and the run records it. Default: the config unchanged."""
+        return config
+
     def initial_pose(self) -> np.ndarray:
         """The pose the filter starts from (the first ground-truth pose when there is one)."""
         return np.zeros(3)

@@ -10,8 +10,9 @@ deterministic from `source.seed` (default: the run's seed). A monocular camera c
 
 Frames: KITTI's camera is x right, y down, z forward; the robot's plane is the camera's x-z plane, x forward
 (camera z) and y left (camera -x), heading about the camera's -y axis. The robot's origin is under the camera, so
-`measurement` should be the camera model with `height` 1.65 m (KITTI's camera height) and the intrinsics of
-calib.txt's P0 (the source checks them).
+`measurement` should be the camera model with `height` 1.65 m (KITTI's camera height). The intrinsics (fku, fkv,
+cu, cv) come from calib.txt's P0 and the image size (width, height_px) from the first frame, unless the config
+sets them; then they must agree with the data, else the run stops with one line saying which differ.
 """
 
 from __future__ import annotations
@@ -74,10 +75,7 @@ class KittiSource(Source):
         cam = config.measurement
         if not isinstance(cam, Camera):
             raise ConfigError("source.kind: kitti needs measurement.model: camera (configs/kitti.yaml)")
-        P0 = read_p0(root / "calib.txt")
-        want = (P0[0, 0], P0[1, 1], P0[0, 2], P0[1, 2])
-        if not np.allclose((cam.fku, cam.fkv, cam.cu, cam.cv), want, atol=1e-3):
-            raise ConfigError(f"measurement: fku, fkv, cu, cv must be calib.txt's P0 {want} for {root}")
+        self.P0 = read_p0(root / "calib.txt")
         times = load_table(root / "times.txt", 1, FOLDER)[:, 0]
         poses = load_table(root / "poses.txt", 12, FOLDER, timed=False)
         if len(poses) != len(times):
@@ -91,6 +89,32 @@ class KittiSource(Source):
             raise ConfigError(f"{missing[0]}: missing ({len(missing)} images in all); is source.path {FOLDER}?")
         seed = config.seed if options.seed is None else options.seed
         self.rng = np.random.default_rng([seed, 0x1771])
+
+    def calibration(self) -> dict[str, tuple[float, str]]:
+        """What the data says of the camera: each Camera field's value and where it was read."""
+        import cv2
+
+        image = cv2.imread(str(self.images[0]), cv2.IMREAD_GRAYSCALE)
+        if image is None:
+            raise ConfigError(f"{self.images[0]}: not a readable image")
+        calib, frame = str(Path(self.options.path) / "calib.txt") + " (P0)", f"{self.images[0]}"
+        P0 = self.P0
+        return {"fku": (float(P0[0, 0]), calib), "fkv": (float(P0[1, 1]), calib), "cu": (float(P0[0, 2]), calib),
+                "cv": (float(P0[1, 2]), calib), "width": (image.shape[1], frame),
+                "height_px": (image.shape[0], frame)}
+
+    def resolve_config(self, config):
+        """The camera's intrinsics from calib.txt and its image size from the frames, where the config leaves
+        them out; those it sets must agree (intrinsics within 1e-3 px)."""
+        cam = config.measurement
+        found = self.calibration()
+        wrong = [f"measurement.{k} is {getattr(cam, k):g} but {where} says {v:g}" for k, (v, where) in found.items()
+                 if k in cam.model_fields_set and abs(getattr(cam, k) - v) > 1e-3]
+        if wrong:
+            raise ConfigError(f"{'; '.join(wrong)}; remove those keys from the config to take them from the data")
+        fill = {k: v for k, (v, _) in found.items() if k not in cam.model_fields_set}
+        assert set(found) == set(Camera.CALIBRATION)
+        return config.model_copy(update={"measurement": cam.model_copy(update=fill)}) if fill else config
 
     def initial_pose(self) -> np.ndarray:
         return self.truth[0].copy()

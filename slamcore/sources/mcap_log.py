@@ -5,9 +5,11 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import numpy as np
+import yaml
 from pydantic import Field
 
 from slamcore.hookspecs import hookimpl
+from slamcore.models.camera import Camera
 from slamcore.record.reader import read_log
 from slamcore.sources import Source, SourceOptions, Step
 
@@ -24,6 +26,17 @@ class McapSource(Source):
     def __init__(self, options: McapOptions, config):
         super().__init__(options, config)
         self.log = read_log(options.path)
+
+    def resolve_config(self, config):
+        """A camera's calibration (Camera.CALIBRATION) that the config leaves out comes from the log's recorded
+        config, which holds what the dataset's own files said when it was imported or run."""
+        cam = config.measurement
+        if not isinstance(cam, Camera) or not self.log.config_yaml:
+            return config
+        recorded = (yaml.safe_load(self.log.config_yaml) or {}).get("measurement") or {}
+        fill = {k: recorded[k] for k in Camera.CALIBRATION if k not in cam.model_fields_set and k in recorded
+                and recorded.get("model") == "camera"}
+        return config.model_copy(update={"measurement": cam.model_copy(update=fill)}) if fill else config
 
     def initial_pose(self) -> np.ndarray:
         return self.log.initial_pose.copy()
