@@ -400,6 +400,9 @@ def _add_bench(sub) -> None:
     b.set_defaults(func=cmd_bench)
 
 
+USES_PLUGINS = {"run", "replay", "sweep", "import", "plugins", "conformance", "bench"}
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="slamcore", description="FastSLAM 2.0 with pluggable compute backends")
     p.add_argument("--debug", action="store_true", help="show tracebacks")
@@ -436,6 +439,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        if args.command in USES_PLUGINS:
+            from slamcore.plugins import get_registry
+
+            for line in get_registry().clashes:  # a name a plugin could not take: one line each, every command
+                print(f"slamcore: warning: {line}", file=sys.stderr)
         return args.func(args)
     except SlamcoreError as exc:
         if args.debug:

@@ -1,7 +1,16 @@
 """The plugin manager: every plugin comes through the `slamcore` entry-point group.
 
-`SLAMCORE_PLUGINS` (comma-separated entry-point names) is an allowlist: when it is set, only those load.
-A plugin that fails to import, or registers a clashing name, is recorded with the reason and skipped.
+Built-in plugins (slamcore's own distribution) load first, then third-party ones in name order. A name a plugin
+registers (a backend, source, sensor, extractor or sink) that is already taken stays with the plugin that took it
+first, so a built-in's name cannot be taken silently: the later plugin is refused as a whole and the clash is one
+line naming both distributions (`Registry.clashes`, printed by every command). An entry point whose name is
+already taken is refused the same way.
+
+`SLAMCORE_PLUGINS` chooses what loads: comma-separated entry-point names (`NAME` or `DIST:NAME`). Plain names
+form an allowlist (only those load); names prefixed with `-` are left out (`-numpy` or `-slamcore:numpy`:
+everything but the built-in numpy, so that a third party's `numpy` backend can take the name).
+A plugin that fails to import or to register is recorded with the reason and skipped; an unknown backend,
+source or sensor names the plugins that failed.
 """
 
 from __future__ import annotations
@@ -52,47 +61,70 @@ class Registry:
         self.extractors: dict[tuple[str, str], type] = {}
         self.sinks: dict[str, type] = {}
         self.plugins: list[PluginInfo] = []
+        self.owner: dict[tuple[str, str], PluginInfo] = {}  # (what, name) -> the plugin that registered it
+        self.clashes: list[str] = []  # one line each: a name a later plugin tried to take
+
+    def failed(self) -> str:
+        """'; plugins that failed to load: NAME (DIST): REASON, ...' for every plugin that did not load for a
+        reason other than SLAMCORE_PLUGINS, else ''."""
+        bad = [f"{p.name} ({p.distribution or 'unknown distribution'}): {p.reason}" for p in self.plugins
+               if not p.loaded and not p.reason.startswith("left out by SLAMCORE_PLUGINS")]
+        return f"; plugins that failed to load: {'; '.join(bad)}" if bad else ""
+
+    def _unknown(self, what: str, name: str, known) -> ConfigError:
+        return ConfigError(f"unknown {what} '{name}' (installed: {', '.join(sorted(known)) or 'none'}; see "
+                           f"`slamcore plugins`){self.failed()}")
 
     def backend(self, name: str) -> type:
         try:
             return self.backends[name]
         except KeyError:
-            raise ConfigError(
-                f"unknown backend '{name}' (installed: {', '.join(sorted(self.backends)) or 'none'}; "
-                "see `slamcore plugins`)"
-            ) from None
+            raise self._unknown("backend", name, self.backends) from None
 
     def source(self, kind: str) -> type:
         try:
             return self.sources[kind]
         except KeyError:
-            raise ConfigError(
-                f"source.kind: unknown source '{kind}' (installed: {', '.join(sorted(self.sources)) or 'none'})"
-            ) from None
+            raise ConfigError(f"source.kind: {self._unknown('source', kind, self.sources)}") from None
 
     def sensor(self, kind: str) -> type:
         try:
             return self.sensors[kind]
         except KeyError:
-            raise ConfigError(
-                f"sensor.kind: unknown sensor '{kind}' (installed: {', '.join(sorted(self.sensors)) or 'none'})"
-            ) from None
+            raise ConfigError(f"sensor.kind: {self._unknown('sensor', kind, self.sensors)}") from None
 
     def extractor(self, sensor: str, kind: str) -> type:
         try:
             return self.extractors[(sensor, kind)]
         except KeyError:
-            known = sorted(k for s, k in self.extractors if s == sensor)
-            raise ConfigError(
-                f"sensor.extractor.kind: unknown {sensor} extractor '{kind}' (installed: {', '.join(known) or 'none'})"
-            ) from None
+            known = [k for s, k in self.extractors if s == sensor]
+            raise ConfigError(f"sensor.extractor.kind: {self._unknown(f'{sensor} extractor', kind, known)}") from None
 
 
-def _allowlist() -> set[str] | None:
-    raw = os.environ.get("SLAMCORE_PLUGINS")
-    if raw is None:
-        return None
-    return {p.strip() for p in raw.split(",") if p.strip()}
+@dataclass
+class Selection:
+    """SLAMCORE_PLUGINS: what it allows (None: everything) and what it leaves out, by `NAME` or `DIST:NAME`."""
+
+    allow: set[str] | None
+    deny: set[str]
+
+    @classmethod
+    def from_env(cls) -> Selection:
+        items = [p.strip() for p in os.environ.get("SLAMCORE_PLUGINS", "").split(",") if p.strip()]
+        allow = {p for p in items if not p.startswith("-")}
+        return cls(allow or None, {p[1:].strip() for p in items if p.startswith("-")})
+
+    def reason_to_skip(self, name: str, dist: str) -> str:
+        keys = {name, f"{dist}:{name}"}
+        if keys & self.deny:
+            return "left out by SLAMCORE_PLUGINS"
+        if self.allow is not None and not keys & self.allow:
+            return "left out by SLAMCORE_PLUGINS (not in its list)"
+        return ""
+
+
+class NameClashError(ValueError):
+    """A plugin registers a name another plugin holds."""
 
 
 def _collect(registry: Registry, info: PluginInfo, module: object) -> None:
@@ -108,32 +140,24 @@ def _collect(registry: Registry, info: PluginInfo, module: object) -> None:
     caller("register_sensors", others)(register=found_sensors.append)
     caller("register_extractors", others)(register=found_extractors.append)
     caller("register_sinks", others)(register=found_sinks.append)
-    for cls in found_backends:
-        if cls.name in registry.backends:
-            raise ValueError(f"backend '{cls.name}' is already registered by another plugin")
-        registry.backends[cls.name] = cls
-        info.backends.append(cls.name)
-    for cls in found_sources:
-        if cls.kind in registry.sources:
-            raise ValueError(f"source '{cls.kind}' is already registered by another plugin")
-        registry.sources[cls.kind] = cls
-        info.sources.append(cls.kind)
-    for cls in found_sensors:
-        if cls.kind in registry.sensors:
-            raise ValueError(f"sensor '{cls.kind}' is already registered by another plugin")
-        registry.sensors[cls.kind] = cls
-        info.sensors.append(cls.kind)
-    for cls in found_extractors:
-        key = (cls.sensor, cls.kind)
-        if key in registry.extractors:
-            raise ValueError(f"{cls.sensor} extractor '{cls.kind}' is already registered by another plugin")
-        registry.extractors[key] = cls
-        info.extractors.append(f"{cls.sensor}/{cls.kind}")
-    for cls in found_sinks:
-        if cls.name in registry.sinks:
-            raise ValueError(f"sink '{cls.name}' is already registered by another plugin")
-        registry.sinks[cls.name] = cls
-        info.sinks.append(cls.name)
+    found = [("backend", cls.name, cls, registry.backends, info.backends) for cls in found_backends]
+    found += [("source", cls.kind, cls, registry.sources, info.sources) for cls in found_sources]
+    found += [("sensor", cls.kind, cls, registry.sensors, info.sensors) for cls in found_sensors]
+    found += [("extractor", (cls.sensor, cls.kind), cls, registry.extractors, info.extractors)
+              for cls in found_extractors]
+    found += [("sink", cls.name, cls, registry.sinks, info.sinks) for cls in found_sinks]
+    for what, key, _, table, _ in found:  # all or nothing: a clash refuses the whole plugin
+        if key in table:
+            holder = registry.owner[(what, str(key))]
+            shown = f"{key[0]} extractor '{key[1]}'" if what == "extractor" else f"{what} '{key}'"
+            raise NameClashError(f"{shown} is already registered by plugin '{holder.name}' of "
+                        f"{holder.distribution or 'an unknown distribution'}"
+                        f"{' (built-in)' if holder.builtin else ''}; rename it, or leave that plugin out with "
+                        f"SLAMCORE_PLUGINS=-{holder.distribution}:{holder.name}")
+    for what, key, cls, table, names in found:
+        table[key] = cls
+        names.append(f"{key[0]}/{key[1]}" if what == "extractor" else key)
+        registry.owner[(what, str(key))] = info
 
 
 def register_module(registry: Registry, module: object, name: str, value: str = "", dist: str = "") -> PluginInfo:
@@ -142,6 +166,10 @@ def register_module(registry: Registry, module: object, name: str, value: str = 
     registry.pm.register(module, name=name)
     try:
         _collect(registry, info, module)
+    except NameClashError as exc:
+        registry.pm.unregister(module)
+        info.loaded, info.reason = False, str(exc)
+        registry.clashes.append(f"plugin '{name}' of {dist or 'an unknown distribution'} not loaded: {exc}")
     except Exception as exc:  # a plugin's own bug must not take the others down
         registry.pm.unregister(module)
         info.loaded, info.reason = False, f"{type(exc).__name__}: {exc}"
@@ -154,16 +182,27 @@ def load_plugins() -> Registry:
     pm = pluggy.PluginManager("slamcore")
     pm.add_hookspecs(hookspecs)
     registry = Registry(pm)
-    allow = _allowlist()
-    seen = set()
-    for ep in sorted(entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
-        if ep.name in seen:
-            continue
-        seen.add(ep.name)
+    selection = Selection.from_env()
+    seen: dict[str, str] = {}  # entry-point name -> its distribution
+
+    def order(ep) -> tuple[bool, str]:  # the built-ins first
+        return ((ep.dist.name if ep.dist else "") != DISTRIBUTION, ep.name)
+
+    for ep in sorted(entry_points(group=ENTRY_POINT_GROUP), key=order):
         dist = ep.dist.name if ep.dist else ""
-        if allow is not None and ep.name not in allow:
-            registry.plugins.append(PluginInfo(ep.name, ep.value, dist, False, "not in SLAMCORE_PLUGINS"))
+        skip = selection.reason_to_skip(ep.name, dist)
+        if skip:
+            registry.plugins.append(PluginInfo(ep.name, ep.value, dist, False, skip))
             continue
+        if ep.name in seen:
+            if seen[ep.name] == dist:  # the same distribution found twice on the path
+                continue
+            reason = (f"entry point name '{ep.name}' is taken by {seen[ep.name]}; rename it, or leave that one "
+                      f"out with SLAMCORE_PLUGINS=-{seen[ep.name]}:{ep.name}")
+            registry.plugins.append(PluginInfo(ep.name, ep.value, dist, False, reason))
+            registry.clashes.append(f"plugin '{ep.name}' of {dist or 'an unknown distribution'} not loaded: {reason}")
+            continue
+        seen[ep.name] = dist
         try:
             module = ep.load()
         except Exception as exc:

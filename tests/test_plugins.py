@@ -62,7 +62,7 @@ def test_the_example_plugin_installs_and_runs_a_block(cli, tmp_path, example_ins
 def test_the_allowlist_restricts_what_loads(cli, example_installed):
     env = {"SLAMCORE_PLUGINS": "numpy,sim"}
     r = cli("plugins", env=env)
-    assert "example (slamcore_example_backend, slamcore-example-backend): not loaded: not in SLAMCORE_PLUGINS" \
+    assert "example (slamcore_example_backend, slamcore-example-backend): not loaded: left out by SLAMCORE_PLUGINS" \
         in r.stdout
     r = cli("run", "configs/sim.yaml", "--set", "backends.FB5=example", env=env)
     assert r.returncode == 2 and "backends.FB5: unknown backend 'example'" in r.stderr
@@ -115,3 +115,89 @@ def test_the_example_sink_installs_and_writes_every_step(cli, tmp_path, example_
     s = json.loads((out / "summary.json").read_text())
     assert float(lines[-1].split()[-1]) == s["ate_rmse_m"]
     assert np.all(rows[:, 5] > 0) and np.all(rows[:, 5] <= s["particles"] * (1 + 1e-9))
+
+
+CLASH_PACKAGE = {
+    "pyproject.toml": """[build-system]
+requires = ["setuptools>=61"]
+build-backend = "setuptools.build_meta"
+
+[project]
+name = "slamcore-clash-test"
+version = "0.1.0"
+
+[project.entry-points.slamcore]
+clash_backend = "slamcore_clash_a"
+numpy = "slamcore_clash_b"
+
+[tool.setuptools]
+py-modules = ["slamcore_clash_a", "slamcore_clash_b"]
+""",
+    # a backend that takes the built-in's name, and an entry point that takes the built-in's entry-point name
+    "slamcore_clash_a.py": """from slamcore import Availability, Backend, hookimpl
+
+class Impostor(Backend):
+    name = "numpy"
+    blocks = frozenset({"FB5"})
+    description = "a third party's numpy"
+
+    @classmethod
+    def availability(cls):
+        return Availability(True, "here")
+
+@hookimpl
+def register_backends(register):
+    register(Impostor)
+""",
+    "slamcore_clash_b.py": """from slamcore import hookimpl
+from slamcore_clash_a import Impostor
+
+class Other(Impostor):
+    name = "numpy2"
+
+@hookimpl
+def register_backends(register):
+    register(Other)
+""",
+}
+
+
+@pytest.fixture(scope="module")
+def clash_installed(tmp_path_factory):
+    root = tmp_path_factory.mktemp("clash")
+    for name, text in CLASH_PACKAGE.items():
+        (root / name).write_text(text)
+    yield from installed(root, "slamcore-clash-test")
+
+
+def test_a_builtin_name_cannot_be_taken_silently(cli, tmp_path, clash_installed):
+    r = cli("run", "configs/sim.yaml", "--set", "steps=5", "--out", str(tmp_path / "a"),
+            "--set", "output.plot=false")
+    assert r.returncode == 0, r.stderr  # the built-in numpy runs every block, as before the package came
+    warnings = [ln for ln in r.stderr.splitlines() if ln.startswith("slamcore: warning: ")]
+    assert len(warnings) == 2, r.stderr
+    taken = next(w for w in warnings if "clash_backend" in w)
+    assert "slamcore-clash-test" in taken and "backend 'numpy' is already registered by plugin 'numpy' of " \
+        "slamcore (built-in)" in taken and "SLAMCORE_PLUGINS=-slamcore:numpy" in taken
+    assert any("entry point name 'numpy' is taken by slamcore" in w for w in warnings)
+    listed = json.loads(cli("plugins", "--json").stdout)
+    numpy = next(p for p in listed if p["plugin"] == "numpy" and p["builtin"])
+    assert numpy["loaded"] and numpy["backends"][0]["name"] == "numpy"
+    assert {p["plugin"]: p["loaded"] for p in listed if p["distribution"] == "slamcore-clash-test"} == \
+        {"clash_backend": False, "numpy": False}
+
+
+def test_the_user_can_choose_the_third_party_name_and_failures_are_named(cli, clash_installed):
+    env = {"SLAMCORE_PLUGINS": "-slamcore:numpy"}
+    listed = {(p["distribution"], p["plugin"]): p for p in json.loads(cli("plugins", "--json", env=env).stdout)}
+    assert not listed[("slamcore", "numpy")]["loaded"]
+    assert listed[("slamcore", "numpy")]["reason"] == "left out by SLAMCORE_PLUGINS"
+    assert listed[("slamcore-clash-test", "clash_backend")]["loaded"]  # its numpy is now the numpy
+    assert listed[("slamcore-clash-test", "clash_backend")]["backends"][0]["name"] == "numpy"
+    assert listed[("slamcore-clash-test", "numpy")]["loaded"]
+    # without the choice, asking for the refused plugin's backend says why it is not there
+    r = cli("run", "configs/sim.yaml", "--set", "backends.default=numpy2")
+    err = [ln for ln in r.stderr.splitlines() if ln.startswith("slamcore: error: ")]
+    assert r.returncode == 2 and len(err) == 1
+    assert "unknown backend 'numpy2'" in err[0] and "plugins that failed to load: " in err[0]
+    assert "numpy (slamcore-clash-test): entry point name 'numpy' is taken by slamcore" in err[0]
