@@ -9,11 +9,16 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import traceback
 from pathlib import Path
 
 from slamcore.errors import EXIT_OK, EXIT_RUNTIME, EXIT_USAGE, ConfigError, RunError, SlamcoreError
 
 EXIT_INTERRUPTED = 130
+
+# options every command takes after its name too; SUPPRESS keeps the value given before the command
+COMMON = argparse.ArgumentParser(add_help=False)
+COMMON.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
 
 
 def _csv_ints(text: str) -> list[int]:
@@ -34,6 +39,19 @@ def _point(text: str) -> tuple[float, float]:
     return x, y
 
 
+def size(n: float) -> str:
+    """Bytes as people read them: 812 B, 3.4 kB, 1.55 GB (powers of 1000)."""
+    for unit in ("B", "kB", "MB", "GB"):
+        if abs(n) < 1000 or unit == "GB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.3g} {unit}"
+        n /= 1000
+    return f"{n:.3g} TB"
+
+
+def _json_out(data) -> None:
+    print(json.dumps(data, indent=2))
+
+
 def _csv(text: str) -> list[str]:
     return [v.strip() for v in text.split(",") if v.strip()]
 
@@ -44,7 +62,7 @@ def cmd_run(args) -> int:
 
     cfg = load_config(args.config, args.set)
     result = run(cfg, args.out, progress=args.progress)
-    _print_summary(result, cfg, args.out)
+    _print_summary(result, cfg, args.out, args.json)
     return EXIT_INTERRUPTED if result.interrupted else EXIT_OK
 
 
@@ -67,12 +85,21 @@ def cmd_sweep(args) -> int:
     return EXIT_RUNTIME if failed else EXIT_OK
 
 
-def _print_summary(result, cfg, out) -> None:
+def _print_summary(result, cfg, out, as_json: bool = False) -> None:
     s = result.summary
+    if as_json:  # summary.json's content on stdout
+        _json_out(s.dump())
+        return
     print(f"FastSLAM 2.0: {s.steps} steps, {s.particles} particles, seed {s.seed}, "
           f"{s.wall_s:.2f} s wall{' (interrupted)' if s.interrupted else ''}")
     if s.ate_rmse_m is not None:
-        print(f"ATE RMSE {s.ate_rmse_m:.3f} m (dead reckoning {s.dead_reckoning_ate_rmse_m:.3f} m)")
+        if s.ate_aligned:  # a reference of its own frame (GPS): the aligned figure is the only one
+            print(f"ATE RMSE {s.ate_rmse_m:.3f} m after SE(2) alignment "
+                  f"(dead reckoning {s.dead_reckoning_ate_rmse_m:.3f} m)")
+        else:
+            aligned = "" if s.ate_se2_aligned_rmse_m is None else \
+                f"; SE(2)-aligned {s.ate_se2_aligned_rmse_m:.3f} m, rotated {s.alignment_rotation_deg:+.1f} deg"
+            print(f"ATE RMSE {s.ate_rmse_m:.3f} m{aligned} (dead reckoning {s.dead_reckoning_ate_rmse_m:.3f} m)")
     if s.best_path_ate_rmse_m is not None:
         print(f"best particle's path: ATE RMSE {s.best_path_ate_rmse_m:.3f} m (best_path.tum)")
     if s.map_landmarks:
@@ -88,7 +115,7 @@ def _print_summary(result, cfg, out) -> None:
         print(f"map full: {s.map_drops} new landmarks replaced the least-seen ones "
               f"(filter.map_capacity={cfg.filter.map_capacity}; raise it to keep them)")
     backends = sorted(set(s.backends.values()))
-    print(f"backends: {', '.join(backends)}; transfers {s.transfer_bytes} bytes")
+    print(f"backends: {', '.join(backends)}; transfers {size(s.transfer_bytes)}")
     if out:
         print(f"outputs in {out}/")
 
@@ -146,6 +173,10 @@ def cmd_eval(args) -> int:
             raise RunError(f"{args.relations}: no relation lies inside the trajectory's times "
                            f"({t_e[0]:.3f} to {t_e[-1]:.3f} s)")
         deg = np.degrees(rot)
+        if args.json and args.groundtruth is None:
+            _json_out({"relations": len(trans), "trans_mean_m": float(trans.mean()), "trans_std_m": float(trans.std()),
+                       "rot_mean_deg": float(deg.mean()), "rot_std_deg": float(deg.std())})
+            return EXIT_OK
         print(f"relations used: {len(trans)}")
         print(f"translational error: mean {trans.mean():.4f} m, std {trans.std():.4f} m")
         print(f"rotational error: mean {deg.mean():.4f} deg, std {deg.std():.4f} deg")
@@ -157,6 +188,12 @@ def cmd_eval(args) -> int:
     position_only = is_position_only(args.groundtruth)
     ev = evaluate(t_e, est, t_g, gt, align=args.align, max_dt=args.max_dt, delta=args.delta, point=args.point,
                   interpolate=args.interpolate, position_only=position_only)
+    if args.json:
+        _json_out({"pairs": ev.pairs, "ate_rmse_m": ev.ate_rmse_m, "aligned": ev.alignment is not None,
+                   "alignment": None if ev.alignment is None else [float(v) for v in ev.alignment],
+                   "rpe_delta": args.delta, "rpe_trans_m": None if position_only else ev.rpe_trans_m,
+                   "rpe_rot_deg": None if position_only else ev.rpe_rot_deg, "position_only": position_only})
+        return EXIT_OK
     print(f"poses matched: {ev.pairs}")
     if ev.alignment is not None:
         x, y, th = ev.alignment
@@ -187,6 +224,12 @@ def cmd_conformance(args) -> int:
     probe.bind(cases[0].spec, cases[0].before.copy())
     probe.close()
     results = run_suite(cls, reg, rtol=args.rtol, options=options, cases=cases)
+    if args.json:
+        from dataclasses import asdict
+
+        _json_out({"backend": args.backend, "options": options, "rtol": args.rtol,
+                   "passed": all(r.passed for r in results), "blocks": [asdict(r) for r in results]})
+        return EXIT_OK if all(r.passed for r in results) else EXIT_RUNTIME
     shown = "".join(f", {k}={v!r}" for k, v in options.items())
     print(f"conformance of '{args.backend}'{shown} against the reference (numpy), relative tolerance {args.rtol:g}")
     print(f"{'block':<12}{'result':<8}{'max rel err':>14}  cases  refused")
@@ -248,7 +291,7 @@ def cmd_replay(args) -> int:
         apply_override(data, assignment)
     cfg = parse_config(data, args.config or f"{args.log} (recorded config)")
     result = run(cfg, args.out, progress=args.progress)
-    _print_summary(result, cfg, args.out)
+    _print_summary(result, cfg, args.out, args.json)
     return EXIT_INTERRUPTED if result.interrupted else EXIT_OK
 
 
@@ -256,6 +299,9 @@ def cmd_info(args) -> int:
     from slamcore.record.reader import info
 
     d = info(args.file)
+    if args.json:
+        _json_out(d)
+        return EXIT_OK
     span = "" if d["start_s"] is None else f", {d['start_s']:.3f} s to {d['end_s']:.3f} s " \
         f"({d['end_s'] - d['start_s']:.3f} s)"
     print(f"{d['path']}: {d['messages']} messages{span}")
@@ -284,26 +330,39 @@ def cmd_import(args) -> int:
     cfg = load_config(args.config, overrides)
     n = import_source(cfg, args.output)
     print(f"{args.output}: {n} steps from {args.kind} {args.path}")
+    if args.config is None:
+        print("imported with the default config's step grouping; to replay the run of a config, import with "
+              "--config CONFIG (then `slamcore replay` uses it)")
     return EXIT_OK
 
 
+def _run_options(r) -> None:
+    """What `run` and `replay` share."""
+    r.add_argument("-o", "--out", help="output folder: trajectory.tum, groundtruth.tum, summary.json, "
+                   "config.yaml, trajectory.png, run.mcap (default: write nothing)")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config key (value read as YAML; repeatable)")
+    r.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="progress bar (default: a bar on a terminal, else a plain line every 10 s)")
+    r.add_argument("--json", action="store_true", help="print summary.json's content instead of the text")
+
+
 def _add_run(sub) -> None:
-    r = sub.add_parser("run", help="run FastSLAM 2.0 from a YAML config")
+    r = sub.add_parser("run", help="run FastSLAM 2.0 from a YAML config", parents=[COMMON])
     r.add_argument("config", help="YAML config (see configs/sim.yaml)")
-    r.add_argument("--out", help="folder for trajectory.tum, groundtruth.tum, summary.json, trajectory.png")
-    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
-    r.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None, help="progress bar")
+    _run_options(r)
     r.set_defaults(func=cmd_run)
 
 
 def _add_sweep(sub) -> None:
-    sw = sub.add_parser("sweep", help="many runs as one command: configs x --grid values x seeds, with tables")
+    sw = sub.add_parser("sweep", help="many runs as one command: configs x --grid values x seeds, with tables",
+                        parents=[COMMON])
     sw.add_argument("configs", nargs="+", help="YAML configs")
     sw.add_argument("--seeds", default="1-10", help="seeds: 1-10, 1,3,5 or 1-3,7 (default 1-10)")
     sw.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2",
                     help="a key and its values; several --grid give their cartesian product")
     sw.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a key in every run")
-    sw.add_argument("--out", required=True, help="folder of the sweep: one folder a run, sweep.csv, sweep.json")
+    sw.add_argument("-o", "--out", required=True, help="folder of the sweep: one folder a run, sweep.csv, sweep.json")
     sw.add_argument("--jobs", type=int, default=2, help="local processes (default 2)")
     sw.add_argument("--ray", metavar="ADDRESS", help="run on Ray: auto (a local instance) or a cluster's address")
     sw.add_argument("--metric", action="append", metavar="KEY",
@@ -315,42 +374,44 @@ def _add_sweep(sub) -> None:
 
 
 def _add_replay(sub) -> None:
-    rp = sub.add_parser("replay", help="re-run SLAM from the inputs recorded in a slamcore MCAP")
+    rp = sub.add_parser("replay", help="re-run SLAM from the inputs recorded in a slamcore MCAP", parents=[COMMON])
     rp.add_argument("log", help="run.mcap of a run, or an imported dataset")
     rp.add_argument("--config", help="run with this config instead of the recorded one")
-    rp.add_argument("--out", help="output folder")
-    rp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    rp.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None)
+    _run_options(rp)
     rp.set_defaults(func=cmd_replay)
 
 
 def _add_info(sub) -> None:
-    inf = sub.add_parser("info", help="topics, message counts, time span and the recorded config of an MCAP")
-    inf.add_argument("file")
+    inf = sub.add_parser("info", help="topics, message counts, time span and the recorded config of an MCAP",
+                         parents=[COMMON])
+    inf.add_argument("file", help="an MCAP file")
     inf.add_argument("--no-config", action="store_true", help="do not print the recorded config")
+    inf.add_argument("--json", action="store_true", help="print it all as JSON")
     inf.set_defaults(func=cmd_info)
 
 
 def _add_import(sub) -> None:
-    im = sub.add_parser("import", help="convert a dataset folder into a slamcore MCAP")
+    im = sub.add_parser("import", help="convert a dataset folder into a slamcore MCAP", parents=[COMMON])
     im.add_argument("kind", help="source kind: utias, victoria-park, kitti, sim-camera, ...")
     im.add_argument("path", help="the dataset folder")
-    im.add_argument("-o", "--output", required=True, help="MCAP file to write")
+    im.add_argument("-o", "--out", "--output", dest="output", required=True, help="MCAP file to write")
     im.add_argument("--robot", type=int, help="robot number (UTIAS)")
     im.add_argument("--config", help="config whose source and model sections describe the data")
-    im.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    im.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a config key (value read as YAML; repeatable)")
     im.set_defaults(func=cmd_import)
 
 
 def _add_plugins(sub) -> None:
-    pl = sub.add_parser("plugins", help="list plugins, their backends and whether they can run here")
-    pl.add_argument("--json", action="store_true")
+    pl = sub.add_parser("plugins", help="list plugins, their backends and whether they can run here",
+                        parents=[COMMON])
+    pl.add_argument("--json", action="store_true", help="print it all as JSON")
     pl.set_defaults(func=cmd_plugins)
 
 
 def _add_eval(sub) -> None:
-    e = sub.add_parser("eval", help="ATE and RPE of a TUM trajectory against another")
-    e.add_argument("estimate")
+    e = sub.add_parser("eval", help="ATE and RPE of a TUM trajectory against another", parents=[COMMON])
+    e.add_argument("estimate", help="TUM trajectory to score (a run's trajectory.tum)")
     e.add_argument("groundtruth", nargs="?", help="TUM ground truth (optional with --relations)")
     e.add_argument("--relations", help="a .relations file (Kuemmerle et al. 2009): its translational and rotational "
                    "errors")
@@ -364,32 +425,37 @@ def _add_eval(sub) -> None:
     e.add_argument("--interpolate", action="store_true", help="interpolate the estimate at the ground truth's "
                    "times (inside its span) instead of pairing poses nearest in time: how summary.json scores a "
                    "ground truth of its own times (GPS)")
+    e.add_argument("--json", action="store_true", help="print the figures as JSON")
     e.set_defaults(func=cmd_eval)
 
 
 def _add_conformance(sub) -> None:
-    c = sub.add_parser("conformance", help="check a backend block by block against the reference")
-    c.add_argument("backend")
-    c.add_argument("--seed", type=int, default=0)
+    c = sub.add_parser("conformance", help="check a backend block by block against the reference",
+                       parents=[COMMON])
+    c.add_argument("backend", help="backend name (`slamcore plugins` lists them)")
+    c.add_argument("--seed", type=int, default=0, help="seed of the random cases (0)")
     c.add_argument("--rtol", type=float, default=1e-4, help="largest relative error that passes")
     c.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                    help="a backend option, as backends.options.NAME.KEY in a config (repeatable; value read as YAML)")
     c.add_argument("--mode", help="the backend's mode, as --option mode=MODE (opengl: compute, fragment)")
     c.add_argument("--particles", type=int, default=64, help="particles of the random cases (64)")
+    c.add_argument("--json", action="store_true", help="print the results as JSON")
     c.set_defaults(func=cmd_conformance)
 
 
 def _add_bench(sub) -> None:
-    b = sub.add_parser("bench", help="per-block times in the layout of the paper's Table 1")
-    b.add_argument("--backends", type=_csv, default=["numpy"])
-    b.add_argument("--particles", type=_csv_ints, default=[16, 256, 1024, 4096])
-    b.add_argument("--steps", type=int, default=100)
-    b.add_argument("--repeats", type=int, default=3)
+    b = sub.add_parser("bench", help="per-block times in the layout of the paper's Table 1", parents=[COMMON])
+    b.add_argument("--backends", type=_csv, default=["numpy"], help="comma-separated backends to time (numpy)")
+    b.add_argument("--particles", type=_csv_ints, default=[16, 256, 1024, 4096],
+                   help="comma-separated particle counts (16,256,1024,4096)")
+    b.add_argument("--steps", type=int, default=100, help="steps a repeat (100)")
+    b.add_argument("--repeats", type=int, default=3, help="repeats of each cell; the table gives medians (3)")
     b.add_argument("--sync", choices=["block", "step"], default="block",
                    help="backends.sync: block (each block finished and timed whole, Table 1) or step (finished once "
                         "a step; device backends add their own kernel time and the host's share)")
     b.add_argument("--config", help="base YAML config (default: the built-in simulator)")
-    b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a key of the base config (repeatable)")
     b.add_argument("--json", help="write the records to this file")
     b.add_argument("--plot", help="write the paper's Figures 2-5 (time, speedup, CPP against particles) to this PNG")
     b.add_argument("--baseline",
@@ -404,8 +470,11 @@ USES_PLUGINS = {"run", "replay", "sweep", "import", "plugins", "conformance", "b
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from slamcore import __version__
+
     p = argparse.ArgumentParser(prog="slamcore", description="FastSLAM 2.0 with pluggable compute backends")
-    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    p.add_argument("--version", action="version", version=f"slamcore {__version__}", help="print the version")
+    p.add_argument("--debug", action="store_true", help="show tracebacks (also after the command)")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_run(sub)
     _add_replay(sub)
@@ -446,8 +515,8 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"slamcore: warning: {line}", file=sys.stderr)
         return args.func(args)
     except SlamcoreError as exc:
-        if args.debug:
-            raise
+        if args.debug:  # the traceback too, and the same exit code as without --debug
+            traceback.print_exc()
         print(f"slamcore: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
@@ -457,7 +526,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_OK
     except OSError as exc:  # an output that cannot be written: name the file, keep what was written
         if args.debug:
-            raise
+            traceback.print_exc()
         print(f"slamcore: error: {exc.filename or ''}: {exc.strerror or exc}; check the path and permissions",
               file=sys.stderr)
         return EXIT_RUNTIME

@@ -34,7 +34,8 @@ def run_session(session: Session, sinks: list[Sink]) -> RunResult:
     evaluator = Evaluator(session)
     if sinks:  # a run without sinks (bench) needs no resolved config nor the source's metadata
         info = RunInfo(session.config, dump_config(session.config), session.spec,
-                       source_metadata(session.config, session.source), sensor, __version__)
+                       source_metadata(session.config, session.source), sensor, __version__,
+                       session.expected_steps())
         for sink in sinks:
             guarded(sink, sink.on_start, info)
     particles = ParticleView(scheduler)

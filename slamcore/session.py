@@ -127,6 +127,11 @@ class Session:
                 return
             yield k, step
 
+    def expected_steps(self) -> int | None:
+        """The steps the run will take, when known before the first: `steps` and the source's length."""
+        known = [n for n in (self.config.steps, self.source.length()) if n is not None]
+        return min(known) if known else None
+
     def inputs(self, k: int, step: Step) -> StepInputs:
         """Step k's inputs as the filter takes them, checked (time order, finite values)."""
         controls = np.asarray(step.controls, float).reshape(-1, 3)

@@ -134,3 +134,19 @@ def test_gps_fixes_that_outrun_the_wheels_are_dropped():
     gps[10:, 2] = 8.0  # the fix moves for good
     kept = drop_gps_outliers(gps, odometry_s=t, max_excess=1.5, reanchor_s=4.5)
     assert list(kept[:, 0]) == [*range(10), *range(14, 20)]
+
+
+def test_import_then_replay_is_the_run_of_the_same_config(cli, tmp_path):
+    """As the README says: import with the run's --config, and replay (with no config: the recorded one) gives the
+    run `slamcore run` gives, to the byte."""
+    span = ("--set", "source.duration_s=40")
+    r = cli("run", "configs/utias.yaml", "-o", str(tmp_path / "run"), "--set", f"source.path={need(UTIAS)}", *span,
+            "--set", "output.plot=false")
+    assert r.returncode == 0, r.stderr
+    r = cli("import", "utias", str(need(UTIAS)), "--robot", "1", "--config", "configs/utias.yaml", *span,
+            "-o", str(tmp_path / "u.mcap"))
+    assert r.returncode == 0 and "default config" not in r.stdout, r.stderr
+    r = cli("replay", str(tmp_path / "u.mcap"), "-o", str(tmp_path / "replay"), "--set", "output.plot=false")
+    assert r.returncode == 0, r.stderr
+    a, b = ((tmp_path / d / "trajectory.tum").read_bytes() for d in ("run", "replay"))
+    assert a == b and len(a.splitlines()) > 100

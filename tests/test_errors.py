@@ -41,11 +41,12 @@ def test_bad_override_and_missing_file(cli, tmp_path):
     assert r.returncode == 2 and "cannot read" in r.stderr
 
 
-def test_debug_shows_the_traceback(cli, tmp_path):
+@pytest.mark.parametrize("where", ["before", "after"])
+def test_debug_shows_the_traceback_anywhere_and_keeps_the_exit_code(cli, tmp_path, where):
     p = tmp_path / "u.yaml"
     p.write_text("filter:\n  partcles: 10\n")
-    r = cli("--debug", "run", str(p))
-    assert r.returncode != 0 and "Traceback" in r.stderr
+    r = cli("--debug", "run", str(p)) if where == "before" else cli("run", str(p), "--debug")
+    assert r.returncode == 2 and "Traceback" in r.stderr and "filter.partcles" in r.stderr.splitlines()[-1]
 
 
 def test_nan_and_out_of_order_data_stop_with_exit_1_and_keep_the_log(tmp_path):

@@ -77,6 +77,7 @@ class RecordedLog:
     landmarks: np.ndarray | None
     summary: dict[str, Any] | None
     source: dict[str, Any]
+    step_count: int | None = None  # one /odometry message a step, counted by the MCAP summary's statistics
 
     def steps(self) -> Iterator[Step]:
         """The recorded steps, in order, with their exact inputs (and their camera images, where logged)."""
@@ -165,6 +166,9 @@ def read_log(path: str | Path) -> RecordedLog:
             raise ConfigError(f"{p}: not a slamcore log (no {' or '.join(missing)} channel); "
                               "record one with `slamcore run` or `slamcore import`")
         meta = metadata(reader)
+        counts = summary.statistics.channel_message_counts if summary.statistics else {}
+        odometry = [i for i, c in summary.channels.items() if c.topic == ch.ODOMETRY]
+        step_count = counts.get(odometry[0]) if odometry and counts else None
     finally:
         f.close()
     src = {k: json.loads(v) for k, v in meta.get(ch.METADATA_SOURCE, {}).items()}
@@ -173,7 +177,7 @@ def read_log(path: str | Path) -> RecordedLog:
     return RecordedLog(p, meta.get(ch.METADATA_RUN, {}).get("config"),
                        np.asarray(src.get("initial_pose", [0.0, 0.0, 0.0]), float),
                        None if landmarks is None else np.asarray(landmarks, float).reshape(-1, 2),
-                       None if summ is None else json.loads(summ), src)
+                       None if summ is None else json.loads(summ), src, step_count)
 
 
 def info(path: str | Path) -> dict[str, Any]:

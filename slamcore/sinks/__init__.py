@@ -87,6 +87,7 @@ class RunInfo:
     source_meta: dict[str, Any]  # initial pose, true landmarks, reference (slamcore.record.writer.source_metadata)
     sensor: Sensor | None
     version: str
+    expected_steps: int | None = None  # the steps the run will take, when the source knows (Source.length)
 
 
 @dataclass

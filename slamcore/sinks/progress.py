@@ -1,4 +1,6 @@
-"""The progress bar (`output.progress`; default: when stderr is a terminal), shown once a run has taken a second."""
+"""Progress (`output.progress`): a bar with the total and the time left on a terminal, shown once a run has taken
+a second; a plain line every PLAIN_EVERY_S seconds when stderr is not a terminal (a log file, CI), unless
+`output.progress: false`."""
 
 from __future__ import annotations
 
@@ -7,24 +9,46 @@ import time
 
 from slamcore.sinks import RunInfo, RunResult, Sink, StepRecord
 
+PLAIN_EVERY_S = 10.0
+
+
+def progress_line(done: int, total: int | None, elapsed: float) -> str:
+    """`FastSLAM 2.0: step 880 of 6000 (15%), 12 s, about 1 min 8 s left` (without a total: steps and time)."""
+    if not total:
+        return f"FastSLAM 2.0: step {done}, {duration(elapsed)}"
+    left = elapsed * (total - done) / max(done, 1)
+    return f"FastSLAM 2.0: step {done} of {total} ({100 * done / total:.0f}%), {duration(elapsed)}, about " \
+           f"{duration(left)} left"
+
+
+def duration(seconds: float) -> str:
+    s = int(round(seconds))
+    return f"{s} s" if s < 60 else f"{s // 60} min {s % 60} s"
+
 
 class ProgressSink(Sink):
     name = "progress"
 
     @classmethod
     def wants(cls, config, out) -> bool:
-        shown = config.output.progress
-        return shown if shown is not None else sys.stderr.isatty()
+        return config.output.progress is not False
 
     def on_start(self, info: RunInfo) -> None:
-        self.t0 = time.perf_counter()
+        self.t0 = self.last = time.perf_counter()
         self.bar = self.task = None
-        known = [n for n in (info.config.steps, getattr(info.config.source, "steps", None)) if n]
-        self.total = min(known) if known else None
+        self.total = info.expected_steps
+        self.terminal = self.config.output.progress or sys.stderr.isatty()
 
     def on_step(self, record: StepRecord) -> None:
+        now = time.perf_counter()
+        done = record.inputs.step + 1
+        if not self.terminal:
+            if now - self.last >= PLAIN_EVERY_S:
+                self.last = now
+                print(progress_line(done, self.total, now - self.t0), file=sys.stderr, flush=True)
+            return
         if self.bar is None:
-            if time.perf_counter() - self.t0 < 1.0:
+            if now - self.t0 < 1.0:
                 return
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -32,7 +56,7 @@ class ProgressSink(Sink):
                                 transient=True)
             self.bar.start()
             self.task = self.bar.add_task("run", total=self.total)
-        self.bar.update(self.task, completed=record.inputs.step + 1)
+        self.bar.update(self.task, completed=done)
 
     def on_finish(self, result: RunResult) -> None:
         if self.bar is not None:

@@ -131,5 +131,10 @@ class Source:
         lm = self.landmarks()
         return None if lm is None else np.arange(len(lm))
 
+    def length(self) -> int | None:
+        """How many steps `steps()` will yield, when known before the first (datasets know it): the progress
+        bar's total. Default: not known."""
+        return None
+
     def steps(self) -> Iterator[Step]:
         raise NotImplementedError

@@ -101,6 +101,9 @@ class CarmenSource(Source):
         dt = np.maximum(np.diff(self.t), 1e-6)
         return np.column_stack([fwd / dt, dth / dt, dt])
 
+    def length(self) -> int:
+        return len(self.t)
+
     def steps(self) -> Iterator[Step]:
         o = self.options
         u = self.controls()

@@ -130,6 +130,9 @@ class KittiSource(Source):
         dt = np.diff(self.times)
         return np.column_stack([fwd * scale / dt, turn / dt, dt])
 
+    def length(self) -> int:
+        return len(self.frames)
+
     def steps(self) -> Iterator[Step]:
         import cv2
 

@@ -64,6 +64,9 @@ class McapSource(Source):
         x, y = self.log.source.get("reference_point", (0.0, 0.0))
         return float(x), float(y)
 
+    def length(self) -> int | None:
+        return self.log.step_count
+
     def steps(self) -> Iterator[Step]:
         return self.log.steps()
 

@@ -104,6 +104,9 @@ class SimSource(Source):
                 controls[r, 2] = dt
             yield controls, truth.copy()
 
+    def length(self) -> int:
+        return self.options.steps
+
     def steps(self) -> Iterator[Step]:
         o, meas = self.options, self.config.measurement
         Q_std = np.sqrt(np.diag(meas.Q))

@@ -100,9 +100,15 @@ class UtiasSource(Source):
     def initial_pose(self) -> np.ndarray:
         return self.truth_at(np.array([self.window[0]]))[0]
 
+    def step_times(self) -> np.ndarray:
+        return step_times(self.meas[:, 0], *self.window, self.options.max_step_s)
+
+    def length(self) -> int:
+        return len(self.step_times())
+
     def steps(self) -> Iterator[Step]:
         t0 = self.window[0]
-        T = step_times(self.meas[:, 0], *self.window, self.options.max_step_s)
+        T = self.step_times()
         controls, bounds = piecewise_controls(self.odo[:, 0], self.odo[:, 1:3], t0, T)
         mt = self.meas[:, 0]
         mb = np.searchsorted(mt, T, side="left")

@@ -109,11 +109,21 @@ class VictoriaParkSource(Source):
         keep = (self.gps[:, 0] >= t0) & (self.gps[:, 0] <= t1)
         return self.gps[keep, 0], self.gps[keep, 1:3]
 
+    def step_times(self) -> np.ndarray:
+        if self.options.observations == "scans":
+            if self.laser is None:
+                raise ConfigError("source.observations: scans needs acfr_ascii/LASER.txt.gz and source.scans: true")
+            return step_times(self.laser[:, 0], *self.window, self.options.max_step_s)
+        return step_times(self.meas[:, 0], *self.window, self.options.max_step_s)
+
+    def length(self) -> int:
+        return len(self.step_times())
+
     def steps(self) -> Iterator[Step]:
         if self.options.observations == "scans":
             yield from self.scan_steps()
             return
-        T = step_times(self.meas[:, 0], *self.window, self.options.max_step_s)
+        T = self.step_times()
         controls, bounds = piecewise_controls(self.inputs[:, 0], self.inputs[:, 1:3], self.window[0], T)
         mt = self.meas[:, 0]
         mb, me = np.searchsorted(mt, T, side="left"), np.searchsorted(mt, T, side="right")
@@ -133,10 +143,8 @@ class VictoriaParkSource(Source):
 
     def scan_steps(self) -> Iterator[Step]:
         """A step per raw scan (and at least every max_step_s), each with its scan and no observations."""
-        if self.laser is None:
-            raise ConfigError("source.observations: scans needs acfr_ascii/LASER.txt.gz and source.scans: true")
+        T = self.step_times()
         lt = self.laser[:, 0]
-        T = step_times(lt, *self.window, self.options.max_step_s)
         controls, bounds = piecewise_controls(self.inputs[:, 0], self.inputs[:, 1:3], self.window[0], T)
         row = np.searchsorted(lt, T)
         for k, t in enumerate(T):

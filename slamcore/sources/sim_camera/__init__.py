@@ -162,6 +162,9 @@ class SimCameraSource(SimSource):
         xyz = np.where(pts[..., 3:4] > 0.5, pts[..., :3], np.nan)
         return np.ascontiguousarray(img), np.ascontiguousarray(xyz)
 
+    def length(self) -> int:
+        return self.options.steps
+
     def steps(self) -> Iterator[Step]:
         o = self.options
         for k, (controls, truth) in enumerate(self.motion()):
