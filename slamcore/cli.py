@@ -320,6 +320,14 @@ def cmd_info(args) -> int:
     return EXIT_OK
 
 
+def cmd_export(args) -> int:
+    from slamcore.record.export import export_tum
+
+    n = export_tum(args.log, args.output, args.topic)
+    print(f"{args.output}: {n} poses of {args.topic} (TUM: t x y z qx qy qz qw; evo_ape tum GT {args.output})")
+    return EXIT_OK
+
+
 def cmd_import(args) -> int:
     from slamcore.config import load_config
     from slamcore.record.importer import import_source
@@ -402,6 +410,16 @@ def _add_import(sub) -> None:
     im.set_defaults(func=cmd_import)
 
 
+def _add_export(sub) -> None:
+    ex = sub.add_parser("export", help="a pose topic of a slamcore MCAP as a TUM trajectory (evo reads it)",
+                        parents=[COMMON])
+    ex.add_argument("log", help="a slamcore MCAP (a run's run.mcap)")
+    ex.add_argument("-o", "--out", "--output", dest="output", required=True, help="TUM file to write")
+    ex.add_argument("--topic", default="/slam/pose",
+                    help="the poses to write: /slam/pose (the estimate, default) or /ground_truth/pose")
+    ex.set_defaults(func=cmd_export)
+
+
 def _add_plugins(sub) -> None:
     pl = sub.add_parser("plugins", help="list plugins, their backends and whether they can run here",
                         parents=[COMMON])
@@ -481,6 +499,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_sweep(sub)
     _add_info(sub)
     _add_import(sub)
+    _add_export(sub)
     _add_plugins(sub)
     _add_eval(sub)
     _add_conformance(sub)

@@ -117,6 +117,7 @@ class AtReference:
     truth: np.ndarray  # (N, 2)
     estimate: np.ndarray  # (N, 3), heading the estimate's
     point: tuple[float, float]  # the vehicle-fixed point the reference measures
+    alignment: np.ndarray | None = None  # the SE(2) fit, estimate's frame -> the reference's (two fixes or more)
 
 
 def at_reference(t: np.ndarray, est: np.ndarray, ref: tuple[np.ndarray, np.ndarray],
@@ -138,7 +139,7 @@ def reference_accuracy(t: np.ndarray, est: np.ndarray, dr: np.ndarray, ref: tupl
     if not len(scored.t):
         return {}, None, None
     truth = np.column_stack([scored.truth, np.zeros(len(scored.t))])
-    T = metrics.align_se2(scored.estimate, truth) if len(scored.t) >= 2 else None
+    T = scored.alignment = metrics.align_se2(scored.estimate, truth) if len(scored.t) >= 2 else None
     aligned = apply_se2(T, scored.estimate) if T is not None else scored.estimate
     err = (aligned if align else scored.estimate)[:, :2] - scored.truth
     dr_err, _ = reference_errors(t, metrics.body_point(dr, point), *ref, align)

@@ -55,6 +55,44 @@ def frame_transform(t: float, parent: str, child: str, pose: np.ndarray) -> byte
                           rotation=Quaternion(x=0.0, y=0.0, z=np.sin(half), w=np.cos(half))).SerializeToString()
 
 
+def rotation_quaternion(R: np.ndarray) -> Quaternion:
+    """The unit quaternion of a rotation matrix (Shepperd's method, stable for every rotation)."""
+    m = np.asarray(R, float)
+    tr = np.trace(m)
+    if tr > 0:
+        k = 2.0 * np.sqrt(1.0 + tr)
+        q = (0.25 * k, (m[2, 1] - m[1, 2]) / k, (m[0, 2] - m[2, 0]) / k, (m[1, 0] - m[0, 1]) / k)
+    else:
+        i = int(np.argmax(np.diag(m)))
+        j, n = (i + 1) % 3, (i + 2) % 3
+        k = 2.0 * np.sqrt(1.0 + m[i, i] - m[j, j] - m[n, n])
+        v = [0.0, 0.0, 0.0]
+        v[i], v[j], v[n] = 0.25 * k, (m[j, i] + m[i, j]) / k, (m[n, i] + m[i, n]) / k
+        q = ((m[n, j] - m[j, n]) / k, *v)
+    w, x, y, z = q
+    return Quaternion(x=x, y=y, z=z, w=w)
+
+
+def mount_transform(t: float, child: str, translation: tuple[float, float, float], R: np.ndarray,
+                    parent: str = "base_link") -> bytes:
+    """A `foxglove.FrameTransform` placing a sensor's frame on the vehicle: its origin and its axes (the columns
+    of R) in the parent frame."""
+    x, y, z = (float(v) for v in translation)
+    return FrameTransform(timestamp=stamp(t), parent_frame_id=parent, child_frame_id=child,
+                          translation=Vector3(x=x, y=y, z=z), rotation=rotation_quaternion(R)).SerializeToString()
+
+
+def position_marker(t: float, xy: np.ndarray, entity: str, rgba: tuple, frame: str, size: float = 0.5) -> bytes:
+    """A `foxglove.SceneUpdate` with one sphere at a measured position (GPS: no orientation), replacing the
+    entity's previous one."""
+    sphere = SpherePrimitive(pose=Pose(position=Vector3(x=float(xy[0]), y=float(xy[1]), z=0.0),
+                                       orientation=Quaternion(w=1.0)),
+                             size=Vector3(x=size, y=size, z=size), color=Color(r=rgba[0], g=rgba[1], b=rgba[2],
+                                                                                a=rgba[3]))
+    return SceneUpdate(entities=[SceneEntity(timestamp=stamp(t), frame_id=frame, id=entity, frame_locked=False,
+                                             spheres=[sphere])]).SerializeToString()
+
+
 def laser_scan(scan, frame: str = "base_link") -> bytes:
     """A `foxglove.LaserScan` in the vehicle frame, the sensor's mounting as its pose."""
     msg = LaserScan(timestamp=stamp(scan.t), frame_id=frame, pose=planar_pose(np.asarray(scan.mount, float)),

@@ -21,7 +21,8 @@ def import_source(cfg: RunConfig, output: str | Path) -> int:
     cfg = source.resolve_config(cfg)
     meta = source_metadata(cfg, source)
     camera = cfg.measurement if isinstance(cfg.measurement, Camera) else None
-    rec = RunRecorder(output, dump_config(cfg), cfg.output, meta, __version__, camera=camera)
+    rec = RunRecorder(output, dump_config(cfg), cfg.output, meta, __version__, camera=camera,
+                      measurement=cfg.measurement)
     n = 0
     for k, step in enumerate(source.steps()):
         inp = StepInputs(k, step.t, np.asarray(step.controls, float).reshape(-1, 3),

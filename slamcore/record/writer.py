@@ -24,7 +24,8 @@ COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none":
 PROTOBUF = {ch.POSE: "PoseInFrame", ch.PARTICLES: "PosesInFrame", ch.PATH: "PosesInFrame",
             ch.LANDMARKS: "SceneUpdate", ch.GROUND_TRUTH: "PoseInFrame", ch.GROUND_TRUTH_LANDMARKS: "SceneUpdate",
             ch.TF: "FrameTransform", ch.LASER: "LaserScan", ch.IMAGE: "CompressedImage",
-            ch.CALIBRATION: "CameraCalibration"}
+            ch.CALIBRATION: "CameraCalibration", ch.GPS: "SceneUpdate"}
+EAGER = (ch.ODOMETRY, ch.OBSERVATIONS)  # declared even when empty: they make a file a slamcore log
 JSON = {ch.ODOMETRY: "slamcore.Odometry", ch.OBSERVATIONS: "slamcore.Observations", ch.TIMING: "slamcore.Timing"}
 
 
@@ -37,6 +38,11 @@ def source_metadata(cfg, source) -> dict[str, Any]:
             "reference": None if ref is None else np.column_stack([ref[0], ref[1]]).tolist(),
             "align_reference": bool(source.align_reference),
             "reference_point": [float(v) for v in source.reference_point]}
+
+
+def _rot_z(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def ns(t: float) -> int:
@@ -58,23 +64,21 @@ class RunRecorder:
     """Writes one run's MCAP. The file is flushed after every step, so a killed run leaves every complete chunk."""
 
     def __init__(self, path: str | Path, config_yaml: str, output, source_meta: dict[str, Any], version: str,
-                 camera=None, sensor=None):
+                 camera=None, sensor=None, measurement=None):
         self.out = output
         self.file = open(path, "wb")  # noqa: SIM115 (closed in close())
         self.writer = Writer(self.file, chunk_size=output.mcap_chunk_kib * 1024,
                              compression=COMPRESSION[output.mcap_compression])
         self.writer.start(profile="", library=f"slamcore {version}")
-        classes = {c.DESCRIPTOR.name: c for c in fx.MESSAGES}
-        schema_ids = {name: register_schema(self.writer, cls) for name, cls in classes.items()}
+        self.classes = {c.DESCRIPTOR.name: c for c in fx.MESSAGES}
+        self.schema_ids: dict[str, int] = {}
         self.channel: dict[str, int] = {}
+        self.sequence: dict[str, int] = {}
         self.sensor = sensor
         self.log = LogChannels(self)
-        own = dict(type(sensor).channels) if sensor is not None else {}
-        for topic, name in {**PROTOBUF, **own}.items():
-            self.channel[topic] = self.writer.register_channel(topic, "protobuf", schema_ids[name])
-        for topic, name in JSON.items():
-            sid = self.writer.register_schema(name, "jsonschema", ch.schema_bytes(name))
-            self.channel[topic] = self.writer.register_channel(topic, "json", sid)
+        self.topics = {**PROTOBUF, **(dict(type(sensor).channels) if sensor is not None else {}), **JSON}
+        for topic in EAGER:  # the others are declared with their first message: no empty channels
+            self._channel(topic)
         self.writer.add_metadata(ch.METADATA_RUN, {"config": config_yaml, "version": version,
                                                    "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
         self.writer.add_metadata(ch.METADATA_SOURCE, {k: json.dumps(v) for k, v in source_meta.items()})
@@ -82,13 +86,56 @@ class RunRecorder:
         self.t0 = None
         self.path_t: list[float] = []
         self.path: list[np.ndarray] = []
+        self.path_sent = 0  # poses of the path already on /slam/path
+        self.measurement = measurement if measurement is not None else camera
+        self.mounts_sent = self.laser_mount_sent = False
+        ref = source_meta.get("reference")
+        self.gps = None if not ref else np.asarray(ref, float).reshape(-1, 3)
+        self.gps_sent = 0
+        self.gps_frame = "gps" if source_meta.get("align_reference") else "map"
         landmarks = source_meta.get("landmarks")
         self.true_landmarks = None if not landmarks else np.asarray(landmarks, float)
         self.camera = camera  # the camera model, when images are logged
 
+    def _channel(self, topic: str) -> int:
+        if topic not in self.channel:
+            name = self.topics[topic]
+            if topic in JSON:
+                sid = self.writer.register_schema(name, "jsonschema", ch.schema_bytes(name))
+                self.channel[topic] = self.writer.register_channel(topic, "json", sid)
+            else:
+                if name not in self.schema_ids:
+                    self.schema_ids[name] = register_schema(self.writer, self.classes[name])
+                self.channel[topic] = self.writer.register_channel(topic, "protobuf", self.schema_ids[name])
+        return self.channel[topic]
+
     def _put(self, topic: str, t: float, data: bytes) -> None:
         stamp = ns(t)
-        self.writer.add_message(self.channel[topic], log_time=stamp, data=data, publish_time=stamp)
+        seq = self.sequence[topic] = self.sequence.get(topic, -1) + 1  # per channel, from 0
+        self.writer.add_message(self._channel(topic), log_time=stamp, data=data, publish_time=stamp, sequence=seq)
+
+    def _mounts(self, t: float) -> None:
+        """Once, at the first step: where each sensor of the config sits on the vehicle (base_link), on /tf."""
+        self.mounts_sent = True
+        meas = self.measurement
+        if meas is None:
+            return
+        if hasattr(meas, "mount") and hasattr(meas, "yaw_deg"):  # the camera: its optical axes (z ahead, y down)
+            c, s = np.cos(np.deg2rad(meas.yaw_deg)), np.sin(np.deg2rad(meas.yaw_deg))
+            Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            self._put(ch.TF, t, fx.mount_transform(t, "camera", (meas.x, meas.y, meas.height), Rz @ meas.mount()))
+        elif hasattr(meas, "offset"):  # a range-bearing sensor: (x, y, yaw) of measurement.offset
+            x, y, yaw = meas.offset
+            self._put(ch.TF, t, fx.mount_transform(t, "sensor", (x, y, 0.0), _rot_z(yaw)))
+
+    def _gps(self, t: float) -> None:
+        """The reference fixes (GPS) up to time t, each a sphere at its own time in the GPS frame."""
+        gps = self.gps
+        while self.gps_sent < len(gps) and gps[self.gps_sent, 0] <= t:
+            tf, x, y = gps[self.gps_sent]
+            self._put(ch.GPS, tf, fx.position_marker(tf, np.array([x, y]), "gps", (0.1, 0.8, 0.2, 0.9),
+                                                     self.gps_frame))
+            self.gps_sent += 1
 
     def _json(self, topic: str, t: float, obj: dict) -> None:
         self._put(topic, t, json.dumps(obj, separators=(",", ":")).encode())
@@ -100,7 +147,15 @@ class RunRecorder:
             lm, self.true_landmarks = self.true_landmarks, None
             self._put(ch.GROUND_TRUTH_LANDMARKS, inp.t, fx.landmark_scene(
                 inp.t, lm, np.tile(np.eye(2) * 0.01, (len(lm), 1, 1)), "true_landmarks", (0.1, 0.1, 0.1, 0.9)))
+        if not self.mounts_sent:
+            self._mounts(inp.t)
+        if self.gps is not None:
+            self._gps(inp.t)
         for scan in scans or ():
+            if not self.laser_mount_sent:
+                self.laser_mount_sent = True
+                x, y, yaw = scan.mount
+                self._put(ch.TF, scan.t, fx.mount_transform(scan.t, "laser", (x, y, 0.0), _rot_z(yaw)))
             self._put(ch.LASER, scan.t, fx.laser_scan(scan))
         if image is not None:
             self.image(inp.t, image)
@@ -142,7 +197,7 @@ class RunRecorder:
         if o.landmarks_every and k % o.landmarks_every == 0:
             self.landmarks(t, record.particles)
         if o.path_every and k % o.path_every == 0:
-            self._put(ch.PATH, t, fx.poses_in_frame(t, np.array(self.path)))
+            self._path_segment(t)
         tm = record.timing
         timing = {"step": k,
                   "block_ms": {b: 1e3 * tm.block_s[b] for b in BLOCK_NAMES if b in tm.block_s},
@@ -154,16 +209,28 @@ class RunRecorder:
         self._json(ch.TIMING, t, timing)
         self.file.flush()
 
+    def _path_segment(self, t: float) -> None:
+        """The poses since the previous /slam/path message, from its last one on (so the log grows linearly)."""
+        start = max(self.path_sent - 1, 0)
+        self._put(ch.PATH, t, fx.poses_in_frame(t, np.array(self.path[start:])))
+        self.path_sent = len(self.path)
+
     def landmarks(self, t: float, particles) -> None:
         mean, cov, _ = particles.best_map()
         self._put(ch.LANDMARKS, t, fx.landmark_scene(t, mean, cov, "map", (1.0, 0.55, 0.0, 0.8)))
 
-    def close(self, summary: dict[str, Any], particles) -> None:
-        """The last path and map, the run's summary, and the file's summary section."""
+    def close(self, summary: dict[str, Any], particles, gps_alignment: np.ndarray | None = None) -> None:
+        """The whole path once and the last map, the GPS frame's place in the map (the SE(2) alignment the ATE
+        used, estimate's frame -> GPS frame), the run's summary, and the file's summary section."""
         if self.path:
             t = self.path_t[-1]
             self._put(ch.PATH, t, fx.poses_in_frame(t, np.array(self.path)))
             self.landmarks(t, particles)
+            if gps_alignment is not None and self.gps_frame == "gps":
+                from slamcore.metrics import invert_se2
+
+                self._put(ch.TF, self.path_t[0], fx.frame_transform(self.path_t[0], "map", "gps",
+                                                                    invert_se2(gps_alignment)))
         self.writer.add_metadata(ch.METADATA_SUMMARY, {"summary": json.dumps(summary)})
         self.finish()
 

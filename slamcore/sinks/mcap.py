@@ -17,10 +17,12 @@ class McapSink(Sink):
     def on_start(self, info: RunInfo) -> None:
         camera = info.config.measurement if isinstance(info.config.measurement, Camera) else None
         self.recorder = RunRecorder(self.out / "run.mcap", info.config_yaml, info.config.output, info.source_meta,
-                                    info.version, camera=camera, sensor=info.sensor)
+                                    info.version, camera=camera, sensor=info.sensor,
+                                    measurement=info.config.measurement)
 
     def on_step(self, record: StepRecord) -> None:
         self.recorder.step(record)
 
     def on_finish(self, result: RunResult) -> None:
-        self.recorder.close(result.summary.dump(), result.particles)
+        ref = result.at_reference
+        self.recorder.close(result.summary.dump(), result.particles, None if ref is None else ref.alignment)
