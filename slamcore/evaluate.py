@@ -52,6 +52,8 @@ class RunSummary(BaseModel):
     dead_reckoning_ate_rmse_m: float | None = Field(None, description="the odometry alone, measured as ate_rmse_m")
     best_path_ate_rmse_m: float | None = Field(None, description="the final best particle's path, as ate_rmse_m "
                                                "(output.best_path)")
+    best_path_se2_aligned_rmse_m: float | None = Field(None, description="the same path after its own best SE(2) "
+                                                       "alignment: one hypothesis's shape error")
     max_jump_m: float = Field(0.0, description="the largest step of the estimate beyond its odometry [m]")
     map_rmse_m: float | None = Field(None, description="RMSE of the best particle's landmarks against the true ones, "
                                      "matched by id")
@@ -250,6 +252,9 @@ class Evaluator:
             best = self.history.path(particles.best_particle())
             if truth is not None:
                 fields["best_path_ate_rmse_m"] = ate_rmse(best, truth)
+                if len(best) >= 2:
+                    fields["best_path_se2_aligned_rmse_m"] = ate_rmse(apply_se2(metrics.align_se2(best, truth), best),
+                                                                      truth)
         source = session.source
         ref, scored, drawn = source.reference(), None, None
         if ref is not None and len(est) > 1:
@@ -263,6 +268,7 @@ class Evaluator:
             if best is not None and found:
                 best_fields, _, _ = reference_accuracy(t, best, dr, ref, source.align_reference, source.reference_point)
                 fields["best_path_ate_rmse_m"] = best_fields["ate_rmse_m"]
+                fields["best_path_se2_aligned_rmse_m"] = best_fields.get("ate_se2_aligned_rmse_m")
         if align is not None:
             fields["alignment_rotation_deg"] = float(np.degrees(align[2]))
         true_lm, true_ids = source.landmarks(), source.landmark_ids()

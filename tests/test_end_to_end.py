@@ -132,6 +132,11 @@ def test_a_run_writes_the_best_particles_path(cli, tmp_path):
     _, gt = read_tum(out / "groundtruth.tum")
     assert len(t) == s["steps"] and s["resamples"] > 0
     assert abs(s["best_path_ate_rmse_m"] - np.sqrt(np.mean(np.sum((best[:, :2] - gt[:, :2]) ** 2, 1)))) < 1e-6
+    # its shape error is evo's -a on the same files (evo in the test extra)
+    from test_evo import evo
+
+    assert s["best_path_se2_aligned_rmse_m"] == pytest.approx(
+        evo("evo_ape", "tum", str(out / "groundtruth.tum"), str(out / "best_path.tum"), "-a"), abs=2e-6)
     # one hypothesis from start to end: closed loop like the estimate, and no step longer than the robot moves
     assert s["best_path_ate_rmse_m"] < 0.25 * s["dead_reckoning_ate_rmse_m"]
     assert np.max(np.linalg.norm(np.diff(best[:, :2], axis=0), axis=1)) < 2 * np.max(
