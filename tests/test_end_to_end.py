@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from slamcore.config import load_config
 from slamcore.metrics import read_tum
