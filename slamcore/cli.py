@@ -320,6 +320,17 @@ def cmd_info(args) -> int:
     return EXIT_OK
 
 
+def cmd_plot(args) -> int:
+    from slamcore.plot import from_run_dir, plot_run
+
+    data = from_run_dir(args.run)
+    for path in plot_run(args.output or args.run, data):
+        print(path)
+    if data.neff is None:
+        print("no run.mcap in the folder: N_eff, resampling and block times are not drawn")
+    return EXIT_OK
+
+
 def cmd_export(args) -> int:
     from slamcore.record.export import export_tum
 
@@ -408,6 +419,14 @@ def _add_import(sub) -> None:
     im.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a config key (value read as YAML; repeatable)")
     im.set_defaults(func=cmd_import)
+
+
+def _add_plot(sub) -> None:
+    pl = sub.add_parser("plot", help="draw a run's figures again from its folder (trajectory.png, diagnostics.png)",
+                        parents=[COMMON])
+    pl.add_argument("run", help="a run's --out folder")
+    pl.add_argument("-o", "--out", dest="output", help="folder to write the figures to (default: the run's)")
+    pl.set_defaults(func=cmd_plot)
 
 
 def _add_export(sub) -> None:
@@ -500,6 +519,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_info(sub)
     _add_import(sub)
     _add_export(sub)
+    _add_plot(sub)
     _add_plugins(sub)
     _add_eval(sub)
     _add_conformance(sub)

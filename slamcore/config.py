@@ -97,7 +97,8 @@ class SensorConfig(BaseModel):
 class OutputConfig(_Strict):
     progress: bool | None = Field(None, description="progress: default a bar on a terminal and a plain line every "
                                   "10 s elsewhere (a log, CI); true the bar always; false nothing")
-    plot: bool = Field(True, description="write trajectory.png")
+    plot: bool = Field(True, description="write trajectory.png (the map) and diagnostics.png (error, N_eff and "
+                       "resampling, time per block over the steps)")
     mcap: bool = Field(True, description="write run.mcap (inputs, outputs, timings, config)")
     particles_every: int = Field(1, ge=0, description="log all particle poses every N steps (0: never)")
     landmarks_every: int = Field(10, ge=0, description="log the best particle's map every N steps (0: at the end)")

@@ -17,7 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from slamcore import metrics
 from slamcore.blocks import BLOCK_NAMES
-from slamcore.metrics import apply_se2, ate_rmse, invert_se2, map_rmse, reference_errors
+from slamcore.metrics import apply_se2, ate_rmse, map_rmse, reference_errors
 from slamcore.models.motion import integrate, wrap_angle
 from slamcore.scheduler import READBACK, BlockStats
 from slamcore.sensor import RenderedTruth
@@ -256,14 +256,10 @@ class Evaluator:
                     fields["best_path_se2_aligned_rmse_m"] = ate_rmse(apply_se2(metrics.align_se2(best, truth), best),
                                                                       truth)
         source = session.source
-        ref, scored, drawn = source.reference(), None, None
+        ref, scored = source.reference(), None
         if ref is not None and len(est) > 1:
             found, scored, align = reference_accuracy(t, est, dr, ref, source.align_reference,
                                                       source.reference_point)
-            if scored is not None:  # the fixes the run scored, in the estimate's frame for drawing
-                xy = np.column_stack([scored.truth, np.zeros(len(scored.t))])
-                drawn = (scored.t, apply_se2(invert_se2(align), xy) if source.align_reference and align is not None
-                         else xy)
             fields.update(found)
             if best is not None and found:
                 best_fields, _, _ = reference_accuracy(t, best, dr, ref, source.align_reference, source.reference_point)
@@ -286,7 +282,7 @@ class Evaluator:
                 fields["map_se2_aligned_rmse_m"] = map_rmse(ids, moved, true_ids, true_lm)[0]
             fields.update(well_seen_accuracy(particles, session.spec.existence_initial, mean, ids, true_ids,
                                              true_lm))
-        return RunResult(RunSummary(**fields), t, est, dr, truth, drawn, best, true_lm, particles,
+        return RunResult(RunSummary(**fields), t, est, dr, truth, best, true_lm, particles,
                          dict(session.scheduler.stats), scored)
 
 

@@ -1,7 +1,10 @@
-"""trajectory.png: estimate, ground truth, dead reckoning, map with 2-sigma ellipses, true landmarks."""
+"""A run's figures and the benchmark's: trajectory.png (estimate, ground truth, dead reckoning, the map with its
+2-sigma ellipses drawn at a visible scale, true landmarks; camera points with far ones left out), diagnostics.png
+(error, N_eff and resampling, time per block over the steps), and the paper's Figures 2-5 for `slamcore bench`."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import matplotlib
@@ -12,35 +15,242 @@ import numpy as np  # noqa: E402
 from matplotlib.collections import EllipseCollection  # noqa: E402
 
 from slamcore.blocks import BLOCK_NAMES  # noqa: E402
-from slamcore.metrics import sigma_ellipses  # noqa: E402
+from slamcore.metrics import align_se2, apply_se2, invert_se2  # noqa: E402
 
 
-def plot_run(path: str | Path, estimate: np.ndarray, truth: np.ndarray | None, dead_reckoning: np.ndarray | None,
-             lm_mean: np.ndarray, lm_cov: np.ndarray, true_landmarks: np.ndarray | None, title: str = "") -> None:
+@dataclass
+class RunPlotData:
+    """What a run's figures show, from a finished run (`PlotSink`) or a run's folder (`from_run_dir`)."""
+
+    times: np.ndarray
+    estimate: np.ndarray  # (N, 3)
+    truth: np.ndarray | None = None  # (N or M, 2+): the truth's path for the map panel
+    dead_reckoning: np.ndarray | None = None
+    error_t: np.ndarray | None = None  # the times of the position errors
+    error: np.ndarray | None = None  # (K,) the estimate's position error at those times [m]
+    error_aligned: np.ndarray | None = None  # the same after the ATE's SE(2) alignment
+    landmarks: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # (L, 2 or 3) the best map's points
+    ellipses: np.ndarray | None = None  # (L, 3) full major and minor axes [m], yaw [rad] of the 2-sigma ellipses
+    true_landmarks: np.ndarray | None = None
+    neff: np.ndarray | None = None  # (N,) N_eff / particles a step
+    resampled: np.ndarray | None = None  # (N,) bool
+    block_ms: dict[str, np.ndarray] = field(default_factory=dict)  # block -> (N,) ms a step
+    title: str = ""
+
+
+VISIBLE = 0.004  # an ellipse narrower than this share of the map's extent is drawn magnified
+DEPTH_CLIP = 2.0  # camera points farther than this many path extents from the path are left out
+
+
+def step_errors(est: np.ndarray, truth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Position errors a step against truth at every step: as estimated, and after the SE(2) alignment."""
+    moved = apply_se2(align_se2(est, truth), est)
+    return np.linalg.norm(est[:, :2] - truth[:, :2], axis=1), np.linalg.norm(moved[:, :2] - truth[:, :2], axis=1)
+
+
+def reference_view(at: np.ndarray, truth_xy: np.ndarray, aligned: bool) -> tuple[np.ndarray | None, np.ndarray,
+                                                                                 np.ndarray]:
+    """Against a reference of its own times (the estimate at its point `at`, the fixes `truth_xy`): the errors as
+    estimated (None where the reference has a frame of its own), after alignment, and the fixes in the
+    estimate's frame for the map."""
+    xyz = np.column_stack([truth_xy[:, :2], np.zeros(len(truth_xy))])
+    T = align_se2(at, xyz)
+    after = np.linalg.norm(apply_se2(T, at)[:, :2] - xyz[:, :2], axis=1)
+    if aligned:
+        return None, after, apply_se2(invert_se2(T), xyz)
+    return np.linalg.norm(at[:, :2] - xyz[:, :2], axis=1), after, xyz
+
+
+def plot_run(out: str | Path, data: RunPlotData) -> list[Path]:
+    """trajectory.png (the map) and diagnostics.png (error, N_eff and resampling, time per block over the steps)
+    in the folder `out`; returns the files written."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, make in (("trajectory.png", map_figure), ("diagnostics.png", diagnostics_figure)):
+        fig = make(data)
+        fig.savefig(out / name)
+        plt.close(fig)
+        written.append(out / name)
+    return written
+
+
+def map_figure(d: RunPlotData) -> plt.Figure:
+    """The map: estimate, truth, dead reckoning, the best particle's landmarks, true landmarks."""
     fig, ax = plt.subplots(figsize=(8, 7), dpi=110)
-    if true_landmarks is not None and len(true_landmarks):
-        ax.plot(true_landmarks[:, 0], true_landmarks[:, 1], "k+", ms=8, label="true landmarks")
-    if len(lm_mean):
-        w, h, yaw = sigma_ellipses(lm_cov)
-        ax.add_collection(EllipseCollection(w, h, np.degrees(yaw), units="xy", offsets=lm_mean[:, :2],
-                                            offset_transform=ax.transData, facecolors="none",
-                                            edgecolors="tab:orange", linewidths=0.8))
-        ax.plot(lm_mean[:, 0], lm_mean[:, 1], ".", color="tab:orange", ms=4, label="map (2-sigma, best particle)")
-    if dead_reckoning is not None:
-        ax.plot(dead_reckoning[:, 0], dead_reckoning[:, 1], color="tab:red", lw=0.8, alpha=0.7, label="dead reckoning")
-    if truth is not None:
-        ax.plot(truth[:, 0], truth[:, 1], "k--", lw=1.0, label="ground truth")
-    ax.plot(estimate[:, 0], estimate[:, 1], color="tab:blue", lw=1.2, label="FastSLAM 2.0 estimate")
+    est = d.estimate
+    lo, hi = est[:, :2].min(0), est[:, :2].max(0)
+    if d.truth is not None and len(d.truth):
+        lo, hi = np.minimum(lo, d.truth[:, :2].min(0)), np.maximum(hi, d.truth[:, :2].max(0))
+    extent = max(float(np.max(hi - lo)), 1.0)
+    notes = []
+    if d.true_landmarks is not None and len(d.true_landmarks):
+        ax.plot(d.true_landmarks[:, 0], d.true_landmarks[:, 1], "k+", ms=8, label="true landmarks")
+    lm = d.landmarks
+    if len(lm) and lm.shape[1] == 3:  # camera points: no ellipses (inverse depth makes them rays); far ones out
+        centre, reach = 0.5 * (lo + hi), DEPTH_CLIP * extent
+        near = np.all(np.abs(lm[:, :2] - centre) <= 0.5 * extent + reach, axis=1)
+        if (~near).any():
+            notes.append(f"{int((~near).sum())} of {len(lm)} points beyond {reach:.0f} m of the path not drawn")
+        ax.scatter(lm[near, 0], lm[near, 1], s=3, c="tab:orange", label="map points (best particle)")
+    elif len(lm):
+        label = "map (2-sigma, best particle)"
+        if d.ellipses is not None:
+            w, h, yaw = d.ellipses.T
+            scale = 1.0
+            if np.median(w) < VISIBLE * extent:  # too small to see: magnified, and the legend says how much
+                scale = float(10 ** np.ceil(np.log10(VISIBLE * extent / max(np.median(w), 1e-9))))
+                label = f"map (2-sigma x {scale:g}, best particle)"
+            ax.add_collection(EllipseCollection(scale * w, scale * h, np.degrees(yaw), units="xy", offsets=lm[:, :2],
+                                                offset_transform=ax.transData, facecolors="none",
+                                                edgecolors="tab:orange", linewidths=0.8))
+        ax.plot(lm[:, 0], lm[:, 1], ".", color="tab:orange", ms=4, label=label)
+    if d.dead_reckoning is not None:
+        ax.plot(d.dead_reckoning[:, 0], d.dead_reckoning[:, 1], color="tab:red", lw=0.8, alpha=0.7,
+                label="dead reckoning")
+    if d.truth is not None:
+        ax.plot(d.truth[:, 0], d.truth[:, 1], "k--", lw=1.0, label="ground truth")
+    ax.plot(est[:, 0], est[:, 1], color="tab:blue", lw=1.2, label="FastSLAM 2.0 estimate")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    if title:
-        ax.set_title(title, fontsize=10)
+    ax.legend(loc="best", fontsize=8, title="; ".join(notes) or None, title_fontsize=7)
+    if d.title:
+        ax.set_title(d.title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    return fig
+
+
+def diagnostics_figure(d: RunPlotData) -> plt.Figure:
+    """Over the steps: the position error (as estimated and aligned), N_eff with the resampling steps, the time
+    per block."""
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), dpi=100, sharex=True)
+    t = d.times - d.times[0] if len(d.times) else d.times
+    t0 = d.times[0] if len(d.times) else 0.0
+    ax = axes[0]
+    if d.error_t is not None and len(d.error_t):
+        if d.error is not None:
+            ax.plot(d.error_t - t0, d.error, color="tab:blue", lw=1, label="position error")
+        if d.error_aligned is not None:
+            ax.plot(d.error_t - t0, d.error_aligned, color="tab:green", lw=1, label="after SE(2) alignment")
+        ax.legend(fontsize=8)
+    else:
+        ax.text(0.5, 0.5, "no ground truth", ha="center", va="center", transform=ax.transAxes)
+    ax.set_ylabel("ATE [m]")
+    ax = axes[1]
+    if d.neff is not None and len(d.neff):
+        ax.plot(t, d.neff, color="tab:purple", lw=0.8, label="N_eff / particles")
+        if d.resampled is not None and d.resampled.any():
+            ax.plot(t[d.resampled], np.zeros(int(d.resampled.sum())), "|", color="k", ms=8,
+                    label=f"resampled ({int(d.resampled.sum())} steps)")
+        ax.set_ylim(-0.05, 1.05)
+        ax.legend(fontsize=8, loc="upper right")
+    else:
+        ax.text(0.5, 0.5, "N_eff not recorded", ha="center", va="center", transform=ax.transAxes)
+    ax.set_ylabel("N_eff / M")
+    ax = axes[2]
+    for block, ms in d.block_ms.items():
+        if len(ms) == len(t) and np.any(ms > 0):
+            ax.plot(t, ms, lw=0.7, label=block)
+    if d.block_ms:
+        ax.set_yscale("log")
+        ax.legend(fontsize=7, ncol=3)
+    ax.set_ylabel("ms a step")
+    ax.set_xlabel("time since the first step [s]")
+    for a in axes:
+        a.grid(alpha=0.3)
+    if d.title:
+        fig.suptitle(d.title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def from_run_dir(folder: str | Path) -> RunPlotData:
+    """A run folder's figures' data: its TUM files and, where the run logged it, run.mcap (N_eff, resampling,
+    block times, the final map, the true landmarks)."""
+    import json
+
+    from slamcore.errors import ConfigError
+    from slamcore.metrics import is_position_only, read_tum
+
+    folder = Path(folder)
+    if not (folder / "trajectory.tum").exists():
+        raise ConfigError(f"{folder}: no trajectory.tum; is it a run's --out folder?")
+    t, est = read_tum(folder / "trajectory.tum")
+    data = RunPlotData(t, est)
+    if (folder / "dead_reckoning.tum").exists():
+        data.dead_reckoning = read_tum(folder / "dead_reckoning.tum")[1]
+    gt_file = folder / "groundtruth.tum"
+    if gt_file.exists():
+        t_gt, gt = read_tum(gt_file)
+        if is_position_only(gt_file) and (folder / "trajectory_at_reference.tum").exists():
+            _, at = read_tum(folder / "trajectory_at_reference.tum")
+            data.error, data.error_aligned, data.truth = reference_view(at, gt, aligned=True)
+        else:
+            data.truth = gt
+            data.error, data.error_aligned = step_errors(est, gt)
+        data.error_t = t_gt
+    if (folder / "summary.json").exists():
+        s = json.loads((folder / "summary.json").read_text())
+        data.title = title(s)
+    if (folder / "run.mcap").exists():
+        _from_log(folder / "run.mcap", data)
+    return data
+
+
+def title(s: dict) -> str:
+    """A figure's title from summary.json's figures."""
+    text = f"{s['steps']} steps, {s['particles']} particles, seed {s['seed']}"
+    if s.get("ate_rmse_m") is not None:
+        text += f", ATE {s['ate_rmse_m']:.3f} m"
+        if s.get("ate_se2_aligned_rmse_m") is not None and not s.get("ate_aligned"):
+            text += f" (aligned {s['ate_se2_aligned_rmse_m']:.3f} m)"
+    return text
+
+
+def _from_log(path: Path, data: RunPlotData) -> None:
+    import json
+
+    from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+
+    from slamcore.record import channels as ch
+    from slamcore.record.reader import metadata, open_log
+
+    f, reader, _ = open_log(path)
+    neff, resampled, blocks, last_map = [], [], {}, None
+    try:
+        src = {k: json.loads(v) for k, v in metadata(reader).get(ch.METADATA_SOURCE, {}).items()}
+        for _, channel, m in reader.iter_messages(topics=[ch.TIMING, ch.LANDMARKS], log_time_order=True):
+            if channel.topic == ch.LANDMARKS:
+                last_map = m.data
+                continue
+            rec = json.loads(m.data)
+            neff.append(rec.get("neff", np.nan))
+            resampled.append(bool(rec.get("resampled", False)))
+            for b, ms in rec.get("block_ms", {}).items():
+                blocks.setdefault(b, []).append(ms)
+    finally:
+        f.close()
+    particles = None
+    if (path.parent / "config.yaml").exists():
+        import yaml
+
+        particles = (yaml.safe_load((path.parent / "config.yaml").read_text()).get("filter") or {}).get("particles")
+    if neff and particles:
+        data.neff = np.asarray(neff, float) / particles
+        data.resampled = np.asarray(resampled)
+    data.block_ms = {b: np.asarray(v, float) for b, v in blocks.items()}
+    if src.get("landmarks"):
+        data.true_landmarks = np.asarray(src["landmarks"], float).reshape(-1, 2)
+    if last_map is not None:
+        spheres = SceneUpdate.FromString(last_map).entities[0].spheres
+        pts = np.array([(s.pose.position.x, s.pose.position.y, s.pose.position.z) for s in spheres]).reshape(-1, 3)
+        three_d = np.any(pts[:, 2] != 0)
+        data.landmarks = pts if three_d else pts[:, :2]
+        if not three_d:
+            yaw = [2 * np.arctan2(s.pose.orientation.z, s.pose.orientation.w) for s in spheres]
+            data.ellipses = np.column_stack([[s.size.x for s in spheres], [s.size.y for s in spheres], yaw])
 
 
 BENCH_BLOCKS = BLOCK_NAMES

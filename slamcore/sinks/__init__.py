@@ -99,7 +99,6 @@ class RunResult:
     estimate: np.ndarray  # the estimate a step (slamcore.pose_estimate)
     dead_reckoning: np.ndarray
     truth: np.ndarray | None  # the ground truth at the steps' times, when the source has it with every step
-    reference: tuple[np.ndarray, np.ndarray] | None  # (t, xyz) the reference fixes scored (GPS), in the run's frame
     best_path: np.ndarray | None  # the final best particle's path (output.best_path)
     true_landmarks: np.ndarray | None
     particles: ParticleView

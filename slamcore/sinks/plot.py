@@ -1,8 +1,12 @@
-"""trajectory.png (`output.plot`): the estimate, ground truth, dead reckoning and the best particle's map."""
+"""trajectory.png and diagnostics.png (`output.plot`): the map (estimate, ground truth, dead reckoning, the best
+particle's landmarks), and the error, N_eff with the resampling steps and the time per block over the run;
+`slamcore plot RUN_DIR` draws the same from a run's folder."""
 
 from __future__ import annotations
 
-from slamcore.sinks import RunResult, Sink
+import numpy as np
+
+from slamcore.sinks import RunResult, Sink, StepRecord
 
 
 class PlotSink(Sink):
@@ -12,16 +16,36 @@ class PlotSink(Sink):
     def wants(cls, config, out) -> bool:
         return out is not None and config.output.plot
 
+    def on_start(self, info) -> None:
+        self.neff: list[float] = []
+        self.resampled: list[bool] = []
+        self.block_ms: dict[str, list[float]] = {}
+
+    def on_step(self, record: StepRecord) -> None:
+        self.neff.append(float(record.outputs.get("neff", np.nan)))
+        self.resampled.append(bool(record.outputs.get("resampled", False)))
+        for block, seconds in record.timing.block_s.items():
+            self.block_ms.setdefault(block, []).append(1e3 * seconds)
+
     def on_finish(self, result: RunResult) -> None:
         if not len(result.estimate):
             return
-        from slamcore.plot import plot_run
+        from slamcore.metrics import sigma_ellipses
+        from slamcore.plot import RunPlotData, plot_run, reference_view, step_errors, title
 
         lm_mean, lm_cov, _ = result.particles.best_map()
         s = result.summary
-        title = f"{s.steps} steps, {s.particles} particles"
-        if s.ate_rmse_m is not None:
-            title += f", ATE {s.ate_rmse_m:.3f} m (dead reckoning {s.dead_reckoning_ate_rmse_m:.3f} m)"
-        truth = result.truth if result.truth is not None else (result.reference[1] if result.reference else None)
-        plot_run(self.out / "trajectory.png", result.estimate, truth, result.dead_reckoning, lm_mean, lm_cov,
-                 result.true_landmarks, title)
+        data = RunPlotData(result.times, result.estimate, dead_reckoning=result.dead_reckoning,
+                           landmarks=lm_mean, true_landmarks=result.true_landmarks, title=title(s.dump()),
+                           neff=np.asarray(self.neff) / s.particles, resampled=np.asarray(self.resampled),
+                           block_ms={b: np.asarray(v) for b, v in self.block_ms.items()})
+        if len(lm_mean) and lm_mean.shape[1] == 2:
+            data.ellipses = np.column_stack(sigma_ellipses(lm_cov))
+        if result.truth is not None:
+            data.truth, data.error_t = result.truth, result.times
+            data.error, data.error_aligned = step_errors(result.estimate, result.truth)
+        elif result.at_reference is not None and len(result.at_reference.t) >= 2:
+            ref = result.at_reference
+            data.error_t = ref.t
+            data.error, data.error_aligned, data.truth = reference_view(ref.estimate, ref.truth, s.ate_aligned)
+        plot_run(self.out, data)
