@@ -116,9 +116,11 @@ def ate_rmse(est: np.ndarray, gt: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
 
 
-def map_rmse(est_ids: np.ndarray, est: np.ndarray, true_ids: np.ndarray, truth: np.ndarray) -> tuple[float, int]:
+def map_rmse(est_ids: np.ndarray, est: np.ndarray, true_ids: np.ndarray | None,
+             truth: np.ndarray) -> tuple[float, int]:
     """RMSE [m] of mapped landmarks against surveyed ones, and how many were compared: matched by id where the
-    map's ids are the survey's (known association), else each mapped landmark to its nearest surveyed one."""
+    map's ids are the survey's (known association), else (or when the survey has no ids) each mapped landmark to
+    its nearest surveyed one."""
     if len(est) == 0 or len(truth) == 0:
         return float("nan"), 0
     err = map_errors(est_ids, est, true_ids, truth)
@@ -129,8 +131,11 @@ def map_rmse(est_ids: np.ndarray, est: np.ndarray, true_ids: np.ndarray, truth: 
     return float(np.sqrt(np.mean(dist.min(1) ** 2))), len(est)
 
 
-def map_errors(est_ids: np.ndarray, est: np.ndarray, true_ids: np.ndarray, truth: np.ndarray) -> np.ndarray:
-    """Distance [m] of each mapped landmark whose id is a surveyed one to that landmark (NaN for the others)."""
+def map_errors(est_ids: np.ndarray, est: np.ndarray, true_ids: np.ndarray | None, truth: np.ndarray) -> np.ndarray:
+    """Distance [m] of each mapped landmark whose id is a surveyed one to that landmark (NaN for the others, and
+    for all when the survey has no ids)."""
+    if true_ids is None:
+        return np.full(len(est), np.nan)
     index = {int(i): k for k, i in enumerate(true_ids)}
     by_id = np.array([index.get(int(i), -1) for i in est_ids], dtype=np.int64)
     out = np.full(len(est), np.nan)

@@ -91,6 +91,9 @@ class Extractor:
     sensor: ClassVar[str] = ""
     kind: ClassVar[str] = ""
     Options: ClassVar[type[ExtractorOptions]] = ExtractorOptions
+    #: the reading's fields the extractor cannot work without (`poles`: a laser's intensities); the adapter says
+    #: once when a reading lacks one, instead of finding nothing in silence
+    needs: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, options: ExtractorOptions):
         self.options = options

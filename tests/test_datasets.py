@@ -123,7 +123,7 @@ def test_victoria_park_import_replays_with_the_same_accuracy(cli, tmp_path):
 def test_gps_fixes_that_outrun_the_wheels_are_dropped():
     """A car rolling at 1 m/s along x with fixes every second; two fixes jump 8 m sideways (multipath) while the
     wheels roll 1 m: those two go, the rest stay. A lasting shift is accepted after the re-anchor time."""
-    from slamcore.sources.victoria_park import drop_gps_outliers
+    from slamcore.sources.vehicle import drop_gps_outliers
 
     t = np.arange(20.0)
     gps = np.column_stack([t, t, np.zeros_like(t)])

@@ -17,7 +17,7 @@ import numpy as np
 from pydantic import Field, ValidationError, field_validator
 
 from slamcore.config import describe_validation_error
-from slamcore.errors import ConfigError
+from slamcore.errors import ConfigError, warn_once
 from slamcore.hookspecs import hookimpl
 from slamcore.plugins import get_registry
 from slamcore.sensor import Observations, Prediction, Sensor, SensorOptions
@@ -53,6 +53,11 @@ class LaserSensor(Sensor):
     def observe(self, step: Any, predicted: Callable[[], Prediction]) -> Observations:
         found = []
         for scan in step.raw.get(self.modality, ()):
+            for name in self.extractor.needs:
+                if getattr(scan, name, None) is None:
+                    warn_once(f"sensor.extractor.kind: {self.extractor.kind} needs the scans' {name}, and the "
+                              f"scans of source.kind: {self.config.source.kind} have none, so it finds nothing; "
+                              "choose another extractor or a source that records them")
             z = self.extractor.extract(scan)
             z[:, 1] = np.arctan2(np.sin(z[:, 1] + scan.mount[2]), np.cos(z[:, 1] + scan.mount[2]))
             found.append(z[z[:, 0] <= self.options.max_range_m])

@@ -50,6 +50,7 @@ class Poles(Extractor):
     sensor = "laser"
     kind = "poles"
     Options = PolesOptions
+    needs = ("intensities",)
 
     def extract(self, reading: Scan) -> np.ndarray:
         return extract(reading, self.options)

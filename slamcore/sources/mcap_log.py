@@ -45,8 +45,10 @@ class McapSource(Source):
         return self.log.landmarks
 
     def landmark_ids(self) -> np.ndarray | None:
-        ids = self.log.source.get("landmark_ids")
-        return super().landmark_ids() if ids is None else np.asarray(ids)
+        if "landmark_ids" not in self.log.source:  # a log from before the key was recorded
+            return super().landmark_ids()
+        ids = self.log.source["landmark_ids"]  # None: a survey without ids (matched by position)
+        return None if ids is None else np.asarray(ids)
 
     def reference(self) -> tuple[np.ndarray, np.ndarray] | None:
         ref = self.log.source.get("reference")

@@ -25,17 +25,20 @@ from slamcore.sources import Source, SourceOptions, Step, piecewise_controls, st
 ROBOT_SUBJECTS = range(1, 6)
 
 
-def load_table(path: Path, columns: int, folder: str = "the MRCLAM_DatasetN folder", timed: bool = True) -> np.ndarray:
-    """A whitespace table with '#' comments, as (N, columns) float64, its first column times that never go back
-    (when `timed`); one clear line when it is missing or bad."""
+def load_table(path: Path, columns: int | None, folder: str = "the MRCLAM_DatasetN folder",
+               timed: bool = True) -> np.ndarray:
+    """A table of numbers separated by spaces or commas, '#' comments, as (N, columns) float64 (any number of
+    columns, the same on every line, when `columns` is None), its first column times that never go back (when
+    `timed`); one clear line when it is missing or bad."""
     if not path.exists():
         raise ConfigError(f"{path}: missing; is source.path {folder}?")
     try:
-        a = np.loadtxt(path, comments="#", ndmin=2)
+        with open(path) as f:
+            a = np.loadtxt((line.replace(",", " ") for line in f), comments="#", ndmin=2)
     except ValueError as exc:
         raise ConfigError(f"{path}: malformed ({exc})") from None
-    if a.size == 0 or a.shape[1] != columns:
-        raise ConfigError(f"{path}: expected {columns} columns, found {a.shape[1] if a.size else 0}")
+    if a.size == 0 or (columns is not None and a.shape[1] != columns):
+        raise ConfigError(f"{path}: expected {columns or 'some'} columns, found {a.shape[1] if a.size else 0}")
     if not np.all(np.isfinite(a)):
         row = int(np.nonzero(~np.isfinite(a).all(1))[0][0])
         raise ConfigError(f"{path}: NaN or infinite value in data row {row + 1}")
