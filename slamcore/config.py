@@ -350,9 +350,9 @@ def reference_markdown() -> str:
             if cls.Options.model_fields:
                 parts += [f"## `backends.options.{name}`", cls.description[:1].upper() + cls.description[1:] + ".",
                           table(_rows(cls.Options, f"backends.options.{name}."))]
-        for kind in info.sources:
+        for kind in info.sources:  # the module's whole docstring: a source's data layout is part of its options
             cls = registry.sources[kind]
-            doc = (sys.modules[cls.__module__].__doc__ or "").strip().split("\n\n")[0].replace("\n", " ")
+            doc = (sys.modules[cls.__module__].__doc__ or "").strip()
             parts += [f"## `source.kind: {kind}`", doc, table(_rows(cls.Options, "source."))]
         for kind in info.sensors:
             cls = registry.sensors[kind]
