@@ -128,11 +128,11 @@ def test_gps_fixes_that_outrun_the_wheels_are_dropped():
     t = np.arange(20.0)
     gps = np.column_stack([t, t, np.zeros_like(t)])
     gps[[7, 8], 2] = 8.0
-    kept = drop_gps_outliers(gps, odometry_s=t, max_excess=1.5, reanchor_s=30.0)
+    kept = drop_gps_outliers(gps, rolled=t, max_excess=1.5, reanchor_s=30.0)
     assert list(kept[:, 0]) == [x for x in t if x not in (7, 8)]
     gps[:, 2] = 0.0
     gps[10:, 2] = 8.0  # the fix moves for good
-    kept = drop_gps_outliers(gps, odometry_s=t, max_excess=1.5, reanchor_s=4.5)
+    kept = drop_gps_outliers(gps, rolled=t, max_excess=1.5, reanchor_s=4.5)
     assert list(kept[:, 0]) == [*range(10), *range(14, 20)]
 
 
