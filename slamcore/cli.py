@@ -1,7 +1,8 @@
 """The `slamcore` command.
 
 Exit codes: 0 success; 1 a runtime failure (bad data, a failed check); 2 a usage or configuration error;
-130 interrupted. Anticipated errors print one line; `--debug` shows the traceback.
+130 interrupted (Ctrl-C or SIGTERM: the steps so far are written). Anticipated errors print one line;
+`--debug` shows the traceback.
 """
 
 from __future__ import annotations
@@ -122,13 +123,13 @@ def _print_summary(result, cfg, out, as_json: bool = False) -> None:
 
 def cmd_plugins(args) -> int:
     from slamcore.blocks import BLOCK_NAMES
-    from slamcore.plugins import get_registry
+    from slamcore.plugins import availability, get_registry
 
     reg = get_registry()
     if args.json:
         out = []
         for p in reg.plugins:
-            avail = {b: reg.backends[b].availability() for b in p.backends}
+            avail = {b: availability(reg.backends[b]) for b in p.backends}
             out.append({"plugin": p.name, "module": p.value, "distribution": p.distribution, "loaded": p.loaded,
                         "reason": p.reason, "builtin": p.builtin, "backends": [
                             {"name": b, "blocks": sorted(reg.backends[b].blocks), "available": avail[b].ok,
@@ -143,7 +144,7 @@ def cmd_plugins(args) -> int:
         print(f"{p.name} ({p.value}, {origin}): {state}")
         for b in p.backends:
             cls = reg.backends[b]
-            avail = cls.availability()
+            avail = availability(cls)
             order = [blk for blk in BLOCK_NAMES if blk in cls.blocks]
             where = "available" if avail.ok else "unavailable"
             options = f"; options: {', '.join(cls.Options.model_fields)}" if cls.Options.model_fields else ""
@@ -209,11 +210,11 @@ def cmd_eval(args) -> int:
 def cmd_conformance(args) -> int:
     from slamcore.config import apply_override
     from slamcore.conformance import make_cases, run_suite
-    from slamcore.plugins import get_registry
+    from slamcore.plugins import availability, get_registry
 
     reg = get_registry()
     cls = reg.backend(args.backend)
-    avail = cls.availability()
+    avail = availability(cls)
     if not avail.ok:
         raise ConfigError(f"backend '{args.backend}' cannot run here: {avail.reason}")
     options: dict = {}
@@ -542,8 +543,18 @@ def _keep_freed_memory() -> None:
         pass
 
 
+def _terminate(signum, frame) -> None:
+    raise KeyboardInterrupt  # SIGTERM ends a run as Ctrl-C does: the steps so far are written, exit 130
+
+
 def main(argv: list[str] | None = None) -> int:
     _keep_freed_memory()
+    import signal
+    import warnings
+
+    signal.signal(signal.SIGTERM, _terminate)
+    # numpy's overflow warnings inside the filter: a run checks each step's estimate and stops with one line
+    warnings.filterwarnings("ignore", category=RuntimeWarning, module="slamcore")
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

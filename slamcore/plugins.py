@@ -205,11 +205,21 @@ def load_plugins() -> Registry:
         seen[ep.name] = dist
         try:
             module = ep.load()
-        except Exception as exc:
+        except (Exception, SystemExit) as exc:  # a plugin that exits at import ends only itself
             registry.plugins.append(PluginInfo(ep.name, ep.value, dist, False, f"{type(exc).__name__}: {exc}"))
             continue
         register_module(registry, module, ep.name, ep.value, dist)
     return registry
+
+
+def availability(cls: type):
+    """`cls.availability()`, a plugin's failure in it reported as the reason the backend cannot run."""
+    from slamcore.backend import Availability
+
+    try:
+        return cls.availability()
+    except (Exception, SystemExit) as exc:
+        return Availability(False, f"its availability() raised {type(exc).__name__}: {exc}")
 
 
 _REGISTRY: Registry | None = None

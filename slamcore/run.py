@@ -5,6 +5,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import numpy as np
+
 from slamcore import __version__
 from slamcore.config import RunConfig, dump_config
 from slamcore.errors import RunError
@@ -49,6 +51,7 @@ def run_session(session: Session, sinks: list[Sink]) -> RunResult:
             inputs = observed(inputs, seen)
             outputs = scheduler.update(inputs)
             answer = estimate(scheduler, session.config.filter)
+            check_health(k, inputs, answer)
             record = StepRecord(step, inputs, seen, outputs, answer.pose, step_timing(scheduler), particles,
                                 answer.cov)
             evaluator.on_step(record)
@@ -69,6 +72,19 @@ def run_session(session: Session, sinks: list[Sink]) -> RunResult:
     if failed:
         raise failed
     return result
+
+
+def check_health(k: int, inputs, answer) -> None:
+    """A step whose estimate or its covariance is not finite stops the run here, before any sink sees it, with one
+    line naming the step and what it was given (finite input can still overflow the models: a range of 1e308)."""
+    cov = answer.cov
+    if np.all(np.isfinite(answer.pose)) and (cov is None or np.all(np.isfinite(cov))):
+        return
+    z = np.asarray(inputs.z, float)
+    largest = f"; its largest observation value is {np.max(np.abs(z)):.3g}" if z.size else ""
+    raise RunError(f"step {k} (t={inputs.t:.3f}): the estimate is not finite after this step's update, from "
+                   f"{len(z)} observations and {len(inputs.controls)} odometry readings{largest}; drop the outlier "
+                   "from the input")
 
 
 def guarded(sink: Sink, call, *args) -> None:

@@ -19,7 +19,7 @@ from slamcore.backend import Backend, FilterSpec
 from slamcore.blocks import BLOCK_NAMES, StepInputs
 from slamcore.config import RunConfig, describe_validation_error
 from slamcore.errors import ConfigError, RunError
-from slamcore.plugins import Registry, get_registry
+from slamcore.plugins import Registry, availability, get_registry
 from slamcore.scheduler import Scheduler
 from slamcore.sensor import Observations, Sensor
 from slamcore.sinks import Sink
@@ -61,7 +61,7 @@ def build_backends(cfg: RunConfig, registry: Registry) -> dict[str, Backend]:
             raise ConfigError(f"backends.{key}: backend '{name}' does not implement {block} "
                               f"(it implements: {', '.join(sorted(cls.blocks))})")
         if name not in instances:
-            avail = cls.availability()
+            avail = availability(cls)
             if not avail.ok:
                 raise ConfigError(f"backends.{key}: backend '{name}' cannot run here: {avail.reason}")
             instances[name] = cls(options.get(name))
@@ -89,6 +89,31 @@ def open_sensor(cfg: RunConfig, registry: Registry | None = None) -> Sensor | No
         return None
     cls = (registry or get_registry()).sensor(cfg.sensor.kind)
     return cls(_plugin_options(cls, cfg.sensor, "sensor."), cfg)
+
+
+LOCK = ".slamcore.lock"
+
+
+def lock_folder(out: Path):
+    """An exclusive lock on a run's output folder, held until the file it returns is closed: a second run into
+    the same folder stops at once with one line (exit 2) instead of mixing its files with the first's."""
+    import fcntl
+    import os
+
+    f = open(out / LOCK, "a+")  # noqa: SIM115 (held open for the run: closing it releases the lock)
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        f.seek(0)
+        holder = f.read().strip() or "another process"
+        f.close()
+        raise ConfigError(f"{out}: another slamcore run (pid {holder}) is writing into this folder; wait for it to "
+                          "end or choose another --out") from None
+    f.seek(0)
+    f.truncate()
+    f.write(str(os.getpid()))
+    f.flush()
+    return f
 
 
 def check_step(k: int, t: float, last_t: float, controls: np.ndarray, z: np.ndarray) -> None:
@@ -145,14 +170,19 @@ class Session:
         out_dir = Path(out) if out is not None else None
         if out_dir is not None:
             out_dir.mkdir(parents=True, exist_ok=True)
+            self._lock = lock_folder(out_dir)
         cfg = self.config
         if progress is not None:
             cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"progress": progress})})
         return [cls(cfg, out_dir) for cls in self.registry.sinks.values() if cls.wants(cfg, out_dir)]
 
     def close(self) -> None:
-        """Release the backends (their fields stay readable on the host)."""
+        """Release the backends (their fields stay readable on the host) and the output folder."""
         self.scheduler.close()
+        lock = getattr(self, "_lock", None)
+        if lock is not None:
+            lock.close()
+            self._lock = None
 
 
 def observed(inputs: StepInputs, seen: Observations | None) -> StepInputs:

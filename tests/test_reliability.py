@@ -1,0 +1,108 @@
+"""Issue 20's faults, as regression tests: two runs into one folder, a finite outlier that makes the filter
+non-finite, SIGTERM, and plugins that exit at import or fail in availability()."""
+
+import fcntl
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from test_datasets import UTIAS, need
+
+
+def one_line(r) -> str:
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    return lines[0]
+
+
+def test_a_second_run_into_a_locked_folder_is_refused(cli, tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.json").write_text('{"mine": true}\n')
+    with open(out / ".slamcore.lock", "a+") as held:  # what a running slamcore holds
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        held.write("12345")
+        held.flush()
+        r = cli("run", "configs/sim.yaml", "-o", str(out), "--set", "steps=5")
+    assert r.returncode == 2 and "another slamcore run (pid 12345) is writing into this folder" in one_line(r)
+    assert json.loads((out / "summary.json").read_text()) == {"mine": True}  # untouched
+    r = cli("run", "configs/sim.yaml", "-o", str(out), "--set", "steps=5", "--set", "output.plot=false")
+    assert r.returncode == 0, r.stderr  # the lock went with its holder
+
+
+def test_a_finite_outlier_that_overflows_the_filter_stops_the_run_naming_the_step(cli, tmp_path):
+    """One UTIAS range of 1e308 (finite, so the input check passes) used to turn 53 of 62 poses into NaN with exit
+    0; now the run stops at that step with exit 1 and keeps the steps before it."""
+    data = tmp_path / "MRCLAM_Dataset6"
+    data.mkdir()
+    for f in need(UTIAS).iterdir():
+        (data / f.name).symlink_to(f)
+    meas = (need(UTIAS) / "Robot1_Measurement.dat").read_text().splitlines()
+    rows = [i for i, ln in enumerate(meas) if ln.strip() and not ln.startswith("#")]
+    parts = meas[rows[30]].split()
+    parts[2] = "1e308"
+    meas[rows[30]] = "\t".join(parts)
+    (data / "Robot1_Measurement.dat").unlink()
+    (data / "Robot1_Measurement.dat").write_text("\n".join(meas) + "\n")
+    out = tmp_path / "run"
+    r = cli("run", "configs/utias.yaml", "-o", str(out), "--set", f"source.path={data}", "--set",
+            "source.duration_s=120", "--set", "output.plot=false")
+    line = one_line(r)
+    assert r.returncode == 1 and "the estimate is not finite" in line and "1e+308" in line
+    s = json.loads((out / "summary.json").read_text())
+    assert s["error"] and s["steps"] > 0 and s["ate_rmse_m"] is not None and s["ate_rmse_m"] < 10  # no NaN
+
+
+def test_sigterm_ends_a_run_like_ctrl_c(tmp_path):
+    out = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "slamcore.cli", "run", "configs/sim.yaml", "-o", str(out),
+                          "--set", "source.steps=100000", "--set", "output.plot=false"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and (not (out / "trajectory.tum").exists()
+                                      or len((out / "trajectory.tum").read_text().splitlines()) < 20):
+        time.sleep(0.2)
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["interrupted"] and s["steps"] >= 20
+    from slamcore.record.reader import read_log
+
+    assert sum(1 for _ in read_log(out / "run.mcap").steps()) == s["steps"]  # the log is whole, every step in it
+
+
+@pytest.fixture
+def bad_plugins(tmp_path):
+    """Two installed-looking plugins: one calls sys.exit(3) at import, one backend's availability() raises."""
+    pkg = tmp_path / "site"
+    pkg.mkdir()
+    (pkg / "slamcore_exits.py").write_text("import sys\nsys.exit(3)\n")
+    (pkg / "slamcore_raises.py").write_text(
+        "from slamcore import Backend, hookimpl\n"
+        "class Raises(Backend):\n    name = 'raises'\n    blocks = frozenset({'FB5'})\n"
+        "    description = 'a backend whose availability() raises'\n"
+        "    @classmethod\n    def availability(cls):\n        raise RuntimeError('no driver')\n"
+        "@hookimpl\ndef register_backends(register):\n    register(Raises)\n")
+    dist = pkg / "slamcore_bad-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: slamcore-bad\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[slamcore]\nexits = slamcore_exits\nraises = slamcore_raises\n")
+    return {"PYTHONPATH": f"{pkg}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+
+
+def test_a_plugin_that_exits_or_raises_ends_only_itself(cli, tmp_path, bad_plugins):
+    r = cli("plugins", "--json", env=bad_plugins)
+    assert r.returncode == 0, r.stderr
+    listed = {p["plugin"]: p for p in json.loads(r.stdout)}
+    assert not listed["exits"]["loaded"] and listed["exits"]["reason"] == "SystemExit: 3"
+    raises = listed["raises"]["backends"][0]
+    assert not raises["available"] and raises["reason"] == "its availability() raised RuntimeError: no driver"
+    r = cli("run", "configs/sim.yaml", "--set", "steps=5", "-o", str(tmp_path / "a"), env=bad_plugins)
+    assert r.returncode == 0, r.stderr  # every other command still works
+    r = cli("run", "configs/sim.yaml", "--set", "backends.FB5=raises", env=bad_plugins)
+    assert r.returncode == 2 and "cannot run here: its availability() raised RuntimeError: no driver" in one_line(r)
