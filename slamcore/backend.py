@@ -12,12 +12,13 @@ from dataclasses import dataclass
 from typing import Any, ClassVar, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import ConfigDict, ValidationError
 
 from slamcore.blocks import StepInputs
 from slamcore.config import describe_validation_error
 from slamcore.errors import ConfigError, RunError
 from slamcore.models import MeasurementModel, MotionModel
+from slamcore.schema import Checked
 from slamcore.state import ParticleSet
 
 
@@ -99,7 +100,7 @@ def checked_map_drops(spec: FilterSpec, step: int, drops: int, first: int) -> in
     return drops
 
 
-class BackendOptions(BaseModel):
+class BackendOptions(Checked):
     """Base of a backend's options (`backends.options.NAME`). A backend with options subclasses it and names the
     subclass as its `Options`; a key its model does not declare is refused."""
 

@@ -57,10 +57,16 @@ def _csv(text: str) -> list[str]:
     return [v.strip() for v in text.split(",") if v.strip()]
 
 
+def _check_out(out: str | None) -> None:
+    if out is not None and not out.strip():
+        raise ConfigError("--out: an empty name; name the folder the run writes to (or leave --out out)")
+
+
 def cmd_run(args) -> int:
     from slamcore.config import load_config
     from slamcore.run import run
 
+    _check_out(args.out)
     cfg = load_config(args.config, args.set)
     result = run(cfg, args.out, progress=args.progress)
     _print_summary(result, cfg, args.out, args.json)
@@ -280,6 +286,7 @@ def cmd_replay(args) -> int:
     from slamcore.record.reader import read_log
     from slamcore.run import run
 
+    _check_out(args.out)
     log = read_log(args.log)
     if args.config:
         data = load_raw(args.config)

@@ -15,10 +15,11 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from slamcore.errors import ConfigError
 from slamcore.models import Ackermann, Camera, DiffDrive, RangeBearing, Unicycle
+from slamcore.schema import Checked
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+class _Strict(Checked):
+    pass
 
 
 class AssociationConfig(_Strict):
@@ -76,7 +77,7 @@ class BackendsConfig(_Strict):
         return getattr(self, block) or self.default
 
 
-class SourceConfig(BaseModel):
+class SourceConfig(Checked):
     """`kind` picks the source plugin; the other keys are that source's options."""
 
     model_config = ConfigDict(extra="allow")
@@ -86,7 +87,7 @@ class SourceConfig(BaseModel):
                              "is taken from the config file's folder, or from the working directory under `--set`")
 
 
-class SensorConfig(BaseModel):
+class SensorConfig(Checked):
     """`kind` picks the sensor adapter (none: the source's observations pass through); the other keys are its
     options."""
 
@@ -114,7 +115,7 @@ MeasurementConfig = Annotated[RangeBearing | Camera, Field(discriminator="model"
 
 
 class RunConfig(_Strict):
-    seed: int = Field(0, ge=0, description="seed of every random draw")
+    seed: int = Field(0, ge=0, lt=2**64, description="seed of every random draw (0 to 2^64 - 1)")
     steps: int | None = Field(None, gt=0, description="stop after this many steps (default: the whole source)")
     source: SourceConfig = SourceConfig()
     sensor: SensorConfig = SensorConfig()

@@ -14,7 +14,9 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
+
+from slamcore.schema import Checked
 
 if TYPE_CHECKING:
     from slamcore.config import RunConfig
@@ -46,7 +48,7 @@ class Observations:
     descriptors: np.ndarray | None = None  # (K,), for filter.association.descriptor_gate
 
 
-class SensorOptions(BaseModel):
+class SensorOptions(Checked):
     """Base of every sensor's options: the `sensor` section of the config."""
 
     model_config = ConfigDict(extra="forbid")
@@ -77,7 +79,7 @@ class Sensor:
         `log.put(topic, t, message)`; by default nothing."""
 
 
-class ExtractorOptions(BaseModel):
+class ExtractorOptions(Checked):
     """Base of every extractor's options: the `sensor.extractor` section of the config."""
 
     model_config = ConfigDict(extra="forbid")

@@ -106,3 +106,24 @@ def test_a_plugin_that_exits_or_raises_ends_only_itself(cli, tmp_path, bad_plugi
     assert r.returncode == 0, r.stderr  # every other command still works
     r = cli("run", "configs/sim.yaml", "--set", "backends.FB5=raises", env=bad_plugins)
     assert r.returncode == 2 and "cannot run here: its availability() raised RuntimeError: no driver" in one_line(r)
+
+
+@pytest.mark.parametrize(("sets", "word"), [
+    (["filter.particles=true"], "particles: True is a yes/no value, not a number"),
+    (["measurement.offset=[.nan,0,0]"], "measurement.offset.0: Input should be a finite number"),
+    (["motion.noise_abs=[.inf,0.0005]"], "motion.noise_abs.0: Input should be a finite number"),
+    (["motion.track_width=.nan"], "motion.track_width: Input should be a finite number"),
+    (["seed=18446744073709551616"], "seed: Input should be less than 18446744073709551616"),
+    (["source.dt=.inf"], "source.dt"),
+])
+def test_config_values_that_used_to_validate_but_were_wrong(cli, sets, word):
+    args = [a for s in sets for a in ("--set", s)]
+    r = cli("run", "configs/sim.yaml", *args)
+    assert r.returncode == 2 and word in one_line(r)
+
+
+def test_an_empty_out_and_a_start_beyond_the_log_are_refused(cli, tmp_path):
+    r = cli("run", "configs/sim.yaml", "--out", "", cwd=tmp_path)
+    assert r.returncode == 2 and "--out: an empty name" in one_line(r) and not list(tmp_path.iterdir())
+    r = cli("run", "configs/utias.yaml", "--set", f"source.path={need(UTIAS)}", "--set", "source.start_s=1e6")
+    assert r.returncode == 2 and "source.start_s: 1e+06 s is at or beyond the end of robot 1's log" in one_line(r)

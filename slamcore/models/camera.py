@@ -21,7 +21,9 @@ from __future__ import annotations
 from typing import ClassVar, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
+
+from slamcore.schema import Checked
 
 # camera axes in robot axes: camera z (optical axis) = robot x, camera x (right) = -robot y, camera y (down) = -z
 B = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
@@ -45,10 +47,10 @@ def ray(theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
     return np.stack([cp * np.cos(theta), cp * np.sin(theta), np.sin(phi)], axis=-1)
 
 
-class Camera(BaseModel):
+class Camera(Checked):
     """Pinhole camera on the robot, observing inverse-depth point landmarks in pixels."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
     model: Literal["camera"] = Field("camera", description="measurement model")
     width: int = Field(640, gt=0, description="image width [px]")
     height_px: int = Field(480, gt=0, description="image height [px]")

@@ -15,7 +15,9 @@ from __future__ import annotations
 from typing import ClassVar, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
+
+from slamcore.schema import Checked
 
 TWO_PI = 2.0 * np.pi
 NOISE_ABS = "std of (u1, u2) per reading (per 1 s reading for rates), absolute"
@@ -46,8 +48,8 @@ def integrate(pose: np.ndarray, ds: np.ndarray, dth: np.ndarray) -> np.ndarray:
                      wrap_angle(pose[2] + np.sum(dth))])
 
 
-class _Motion(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+class _Motion(Checked):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
     noise_abs: tuple[float, float] = Field((0.0, 0.0), description=NOISE_ABS)
     noise_rel: tuple[float, float] = Field((0.0, 0.0), description=NOISE_REL)
 

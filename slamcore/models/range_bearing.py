@@ -8,15 +8,16 @@ from __future__ import annotations
 from typing import ClassVar, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 
 from slamcore.models.motion import wrap_angle
+from slamcore.schema import Checked
 
 
-class RangeBearing(BaseModel):
+class RangeBearing(Checked):
     """Range-bearing sensor: noise, field of view, maximum range, mounting offset (x forward, y left, yaw)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
     model: Literal["range_bearing"] = Field("range_bearing", description="measurement model")
     sigma_range: float = Field(0.1, gt=0, description="range noise std [m]")
     sigma_bearing_deg: float = Field(1.0, gt=0, description="bearing noise std [deg]")

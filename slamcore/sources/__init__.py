@@ -11,7 +11,10 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict
+from pydantic import ConfigDict
+
+from slamcore.errors import ConfigError
+from slamcore.schema import Checked
 
 if TYPE_CHECKING:
     from slamcore.config import RunConfig
@@ -57,6 +60,13 @@ class Step:
     raw: dict[str, Any] = field(default_factory=dict)  # modality -> its data at this step
 
 
+def check_start(start_s: float, t_first: float, t_last: float, where: str) -> None:
+    """`source.start_s` must leave some of the log: one line saying how long the log is otherwise."""
+    if t_first + start_s >= t_last:
+        raise ConfigError(f"source.start_s: {start_s:g} s is at or beyond the end of {where}, which lasts "
+                          f"{t_last - t_first:.1f} s; choose a smaller start")
+
+
 def step_times(events: np.ndarray, t0: float, t1: float, max_step: float) -> np.ndarray:
     """Step times for a run over (t0, t1]: every event time (an observation) and t1, with steps added so that no
     step is longer than max_step (so that the trajectory is sampled through gaps without observations)."""
@@ -86,7 +96,7 @@ def piecewise_controls(tau: np.ndarray, values: np.ndarray, t0: float, T: np.nda
     return rows, bounds
 
 
-class SourceOptions(BaseModel):
+class SourceOptions(Checked):
     """Base of a source's options (the `source` section without `kind`)."""
 
     model_config = ConfigDict(extra="forbid")

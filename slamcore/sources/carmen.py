@@ -25,7 +25,7 @@ from pydantic import Field
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
 from slamcore.models.motion import wrap_angle
-from slamcore.sources import LASER, Scan, Source, SourceOptions, Step
+from slamcore.sources import LASER, Scan, Source, SourceOptions, Step, check_start
 
 
 def open_text(path: Path):
@@ -83,6 +83,7 @@ class CarmenSource(Source):
     def __init__(self, options: CarmenOptions, config):
         super().__init__(options, config)
         odo, t, scans = read_log(Path(options.path), options.laser)
+        check_start(options.start_s, t[0], t[-1], str(options.path))
         t0 = t[0] + options.start_s
         t1 = np.inf if options.duration_s is None else t0 + options.duration_s
         keep = np.nonzero((t >= t0) & (t <= t1))[0]

@@ -20,7 +20,7 @@ from pydantic import Field
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
 from slamcore.models.motion import wrap_angle
-from slamcore.sources import Source, SourceOptions, Step, piecewise_controls, step_times
+from slamcore.sources import Source, SourceOptions, Step, check_start, piecewise_controls, step_times
 
 ROBOT_SUBJECTS = range(1, 6)
 
@@ -83,6 +83,7 @@ class UtiasSource(Source):
         self.subjects = subjects[keep]
         self._landmark_ids = lm[:, 0].astype(int)
         self._landmarks = lm[:, 1:3]
+        check_start(options.start_s, self.odo[0, 0], self.odo[-1, 0], f"robot {options.robot}'s log")
         t0 = self.odo[0, 0] + options.start_s
         t1 = np.inf if options.duration_s is None else t0 + options.duration_s
         t1 = min(t1, self.odo[-1, 0], self.gt[-1, 0])

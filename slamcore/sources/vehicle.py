@@ -32,7 +32,7 @@ from pydantic import Field
 
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
-from slamcore.sources import Scan, Source, SourceOptions, Step, piecewise_controls, raw, step_times
+from slamcore.sources import Scan, Source, SourceOptions, Step, check_start, piecewise_controls, raw, step_times
 from slamcore.sources.utias import load_table
 
 FOLDER = "a vehicle log folder (odometry.txt; laser.txt, detections.txt, gps.txt, landmarks.txt as it has them)"
@@ -115,6 +115,7 @@ class VehicleSource(Source):
         if options.observations == "scans" and self.laser is None:
             raise ConfigError(f"{options.path}: source.observations: scans needs the laser scans (laser.txt) and "
                               "source.scans: true")
+        check_start(options.start_s, odometry[0, 0], odometry[-1, 0], "the odometry")
         t0 = odometry[0, 0] + options.start_s
         t1 = odometry[-1, 0] if options.duration_s is None else min(odometry[-1, 0], t0 + options.duration_s)
         self.window = (t0, t1)
