@@ -64,6 +64,8 @@ def test_victoria_park_mounts_and_gps_in_the_aligned_frame(cli, tmp_path):
     laser = tf[("base_link", "laser")]  # the ACFR car's laser: 3.78 m ahead, 0.5 m left, beams from the right
     assert (laser.translation.x, laser.translation.y) == pytest.approx((3.78, 0.50))
     assert rotate(laser.rotation, np.array([1.0, 0, 0])) == pytest.approx([0, -1, 0], abs=1e-12)
+    sensor = tf[("base_link", "sensor")]  # measurement.offset of configs/victoria_park.yaml: [3.78, 0.50, 0.0]
+    assert (sensor.translation.x, sensor.translation.y, sensor.rotation.w) == pytest.approx((3.78, 0.50, 1.0))
     # the GPS fixes: one marker each, at their own times, as many as groundtruth.tum scored
     fixes = [SceneUpdate.FromString(m.data).entities[0] for t, m in msgs if t == "/ground_truth/gps"]
     t_gt, gt = read_tum(out / "groundtruth.tum")
