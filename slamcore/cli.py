@@ -18,8 +18,36 @@ from slamcore.errors import EXIT_OK, EXIT_RUNTIME, EXIT_USAGE, ConfigError, RunE
 EXIT_INTERRUPTED = 130
 
 # options every command takes after its name too; SUPPRESS keeps the value given before the command
-COMMON = argparse.ArgumentParser(add_help=False)
+COMMON = argparse.ArgumentParser(add_help=False)  # (a plain parser: only its arguments are used)
 COMMON.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with a usage error as one line (and exit 2), like every other error of the command."""
+
+    def error(self, message: str):
+        print(f"{self.prog}: error: {message} (see {self.prog} --help)", file=sys.stderr)
+        sys.exit(EXIT_USAGE)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not (value > 0 and value < float("inf")):  # NaN fails both
+        raise argparse.ArgumentTypeError(f"expected a positive, finite number, got {text!r}")
+    return value
 
 
 def _csv_ints(text: str) -> list[int]:
@@ -255,7 +283,15 @@ def cmd_bench(args) -> int:
     from slamcore.config import apply_override, load_raw
 
     if args.from_json:  # plot saved records, run nothing
-        recs = [r for f in args.from_json for r in json.loads(Path(f).read_text())]
+        recs = []
+        for f in args.from_json:
+            try:
+                recs += json.loads(Path(f).read_text())
+            except OSError as exc:
+                raise ConfigError(f"--from-json {f}: cannot read ({exc.strerror}); check the path") from None
+            except ValueError:
+                raise ConfigError(f"--from-json {f}: not JSON; give a file that `slamcore bench --json` wrote") \
+                    from None
     else:
         base = load_raw(args.config)
         for assignment in args.set:
@@ -461,8 +497,8 @@ def _add_eval(sub) -> None:
     e.add_argument("--relations", help="a .relations file (Kuemmerle et al. 2009): its translational and rotational "
                    "errors")
     e.add_argument("--align", action="store_true", help="SE(2)-align the estimate to the ground truth first")
-    e.add_argument("--max-dt", type=float, default=0.02, help="largest time difference of matched poses [s]")
-    e.add_argument("--delta", type=int, default=1, help="RPE step in poses (all pairs i, i+delta: evo_rpe's "
+    e.add_argument("--max-dt", type=_positive_float, default=0.02, help="largest time difference of matched poses [s]")
+    e.add_argument("--delta", type=_positive_int, default=1, help="RPE step in poses (all pairs i, i+delta: evo_rpe's "
                    "--all_pairs --delta_unit f)")
     e.add_argument("--point", type=_point, metavar="X,Y", help="move the estimate to this vehicle-fixed point "
                    "[m] first (x forward, y left): where the ground truth measures the vehicle, such as a GPS "
@@ -479,11 +515,11 @@ def _add_conformance(sub) -> None:
                        parents=[COMMON])
     c.add_argument("backend", help="backend name (`slamcore plugins` lists them)")
     c.add_argument("--seed", type=int, default=0, help="seed of the random cases (0)")
-    c.add_argument("--rtol", type=float, default=1e-4, help="largest relative error that passes")
+    c.add_argument("--rtol", type=_positive_float, default=1e-4, help="largest relative error that passes")
     c.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                    help="a backend option, as backends.options.NAME.KEY in a config (repeatable; value read as YAML)")
     c.add_argument("--mode", help="the backend's mode, as --option mode=MODE (opengl: compute, fragment)")
-    c.add_argument("--particles", type=int, default=64, help="particles of the random cases (64)")
+    c.add_argument("--particles", type=_positive_int, default=64, help="particles of the random cases (64)")
     c.add_argument("--json", action="store_true", help="print the results as JSON")
     c.set_defaults(func=cmd_conformance)
 
@@ -493,8 +529,8 @@ def _add_bench(sub) -> None:
     b.add_argument("--backends", type=_csv, default=["numpy"], help="comma-separated backends to time (numpy)")
     b.add_argument("--particles", type=_csv_ints, default=[16, 256, 1024, 4096],
                    help="comma-separated particle counts (16,256,1024,4096)")
-    b.add_argument("--steps", type=int, default=100, help="steps a repeat (100)")
-    b.add_argument("--repeats", type=int, default=3, help="repeats of each cell; the table gives medians (3)")
+    b.add_argument("--steps", type=_positive_int, default=100, help="steps a repeat (100)")
+    b.add_argument("--repeats", type=_positive_int, default=3, help="repeats of each cell; the table gives medians (3)")
     b.add_argument("--sync", choices=["block", "step"], default="block",
                    help="backends.sync: block (each block finished and timed whole, Table 1) or step (finished once "
                         "a step; device backends add their own kernel time and the host's share)")
@@ -517,7 +553,7 @@ USES_PLUGINS = {"run", "replay", "sweep", "import", "plugins", "conformance", "b
 def build_parser() -> argparse.ArgumentParser:
     from slamcore import __version__
 
-    p = argparse.ArgumentParser(prog="slamcore", description="FastSLAM 2.0 with pluggable compute backends")
+    p = Parser(prog="slamcore", description="FastSLAM 2.0 with pluggable compute backends")
     p.add_argument("--version", action="version", version=f"slamcore {__version__}", help="print the version")
     p.add_argument("--debug", action="store_true", help="show tracebacks (also after the command)")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")

@@ -127,3 +127,17 @@ def test_an_empty_out_and_a_start_beyond_the_log_are_refused(cli, tmp_path):
     assert r.returncode == 2 and "--out: an empty name" in one_line(r) and not list(tmp_path.iterdir())
     r = cli("run", "configs/utias.yaml", "--set", f"source.path={need(UTIAS)}", "--set", "source.start_s=1e6")
     assert r.returncode == 2 and "source.start_s: 1e+06 s is at or beyond the end of robot 1's log" in one_line(r)
+
+
+@pytest.mark.parametrize(("args", "word"), [
+    (["conformance", "numpy", "--rtol", "nan"], "argument --rtol: expected a positive, finite number, got 'nan'"),
+    (["conformance", "numpy", "--rtol", "-1"], "argument --rtol: expected a positive, finite number"),
+    (["conformance", "numpy", "--particles", "0"], "argument --particles: expected a positive integer, got '0'"),
+    (["eval", "a.tum", "b.tum", "--delta", "0"], "argument --delta: expected a positive integer"),
+    (["eval", "a.tum", "b.tum", "--delta", "-5"], "argument --delta: expected a positive integer"),
+    (["bench", "--from-json", "missing.json"], "--from-json missing.json: cannot read"),
+    (["run"], "the following arguments are required: config"),
+])
+def test_command_line_values_are_refused_in_one_line(cli, tmp_path, args, word):
+    r = cli(*args, cwd=tmp_path)
+    assert r.returncode == 2 and word in one_line(r)
