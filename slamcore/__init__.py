@@ -15,7 +15,7 @@ from slamcore.backend import (
     resolve,
 )
 from slamcore.blocks import BLOCK_NAMES, BLOCKS, PIPELINE, Block, StepInputs
-from slamcore.errors import ConfigError, RunError, SlamcoreError
+from slamcore.errors import ConfigError, RunError, SlamcoreError, warn_once
 from slamcore.hookspecs import hookimpl
 from slamcore.pose_estimate import weighted_mean_pose
 from slamcore.state import FIELDS, FREE, GATED, ID_STRIDE, IGNORED, NEW, PERSISTENT, SCHEMA, ParticleSet
@@ -26,5 +26,5 @@ __all__ = [
     "BLOCKS", "BLOCK_NAMES", "FIELDS", "FREE", "GATED", "ID_STRIDE", "IGNORED", "NEW", "PERSISTENT", "PIPELINE",
     "SCHEMA", "Availability", "Backend", "BackendOptions", "Block", "ConfigError", "Deferred", "FilterSpec",
     "ParticleSet", "RunError", "SlamcoreError", "StepInputs", "checked_map_drops", "hookimpl", "map_full_error",
-    "resolve", "rng", "weighted_mean_pose",
+    "resolve", "rng", "warn_once", "weighted_mean_pose",
 ]

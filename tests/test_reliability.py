@@ -141,3 +141,14 @@ def test_an_empty_out_and_a_start_beyond_the_log_are_refused(cli, tmp_path):
 def test_command_line_values_are_refused_in_one_line(cli, tmp_path, args, word):
     r = cli(*args, cwd=tmp_path)
     assert r.returncode == 2 and word in one_line(r)
+
+
+def test_cpu_mp_starts_no_more_workers_than_cores_unless_forced(cli, tmp_path):
+    from slamcore_cpu_mp.backend import usable_cores
+
+    asked = usable_cores() + 6
+    r = cli("run", "configs/sim.yaml", "--set", "steps=3", "--set", "backends.default=cpu_mp",
+            "--set", f"backends.options.cpu_mp.workers={asked}")
+    warnings = [ln for ln in r.stderr.splitlines() if ln.startswith("slamcore: warning:")]
+    assert r.returncode == 0 and len(warnings) == 1, r.stderr
+    assert f"workers: {asked} asked, {usable_cores()} usable cores here: running {usable_cores()}" in warnings[0]

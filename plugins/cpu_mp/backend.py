@@ -39,6 +39,7 @@ from slamcore import (
     StepInputs,
     hookimpl,
     rng,
+    warn_once,
     weighted_mean_pose,
 )
 from slamcore.reference import ancestors
@@ -49,7 +50,9 @@ THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 class CpuMpOptions(BackendOptions):
     workers: int | None = Field(None, ge=1, strict=True, description="worker processes (default: the cores this "
-                                "process may use; never more than the particles)")
+                                "process may use; never more than the particles, nor than the usable cores unless "
+                                "force_workers)")
+    force_workers: bool = Field(False, description="start `workers` processes even beyond the usable cores")
 
 
 def usable_cores() -> int:
@@ -149,6 +152,10 @@ class CpuMpBackend(Backend):
         super().bind(spec, state)
         self.close()
         n = self.options.workers or usable_cores()
+        if not self.options.force_workers and n > usable_cores():  # more processes than cores only slow it down
+            warn_once(f"backends.options.cpu_mp.workers: {n} asked, {usable_cores()} usable cores here: running "
+                      f"{usable_cores()} (force_workers: true to start {n})")
+            n = usable_cores()
         self.M = spec.particles
         n = min(n, self.M)
         self.bounds = np.linspace(0, self.M, n + 1).astype(int)
