@@ -30,6 +30,14 @@ class Availability:
     reason: str
 
 
+def availability(cls: type) -> Availability:
+    """`cls.availability()`, a plugin's failure in it reported as the reason the backend cannot run."""
+    try:
+        return cls.availability()
+    except (Exception, SystemExit) as exc:
+        return Availability(False, f"its availability() raised {type(exc).__name__}: {exc}")
+
+
 @dataclass(frozen=True)
 class FilterSpec:
     """Everything about a run that does not change from step to step."""

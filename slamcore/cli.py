@@ -156,8 +156,9 @@ def _print_summary(result, cfg, out, as_json: bool = False) -> None:
 
 
 def cmd_plugins(args) -> int:
+    from slamcore.backend import availability
     from slamcore.blocks import BLOCK_NAMES
-    from slamcore.plugins import availability, get_registry
+    from slamcore.plugins import get_registry
 
     reg = get_registry()
     if args.json:
@@ -242,9 +243,10 @@ def cmd_eval(args) -> int:
 
 
 def cmd_conformance(args) -> int:
+    from slamcore.backend import availability
     from slamcore.config import apply_override
     from slamcore.conformance import make_cases, run_suite
-    from slamcore.plugins import availability, get_registry
+    from slamcore.plugins import get_registry
 
     reg = get_registry()
     cls = reg.backend(args.backend)
@@ -586,6 +588,13 @@ def _keep_freed_memory() -> None:
         pass
 
 
+def _ignore_signals() -> None:
+    import signal
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
+
+
 def _terminate(signum, frame) -> None:
     raise KeyboardInterrupt  # SIGTERM ends a run as Ctrl-C does: the steps so far are written, exit 130
 
@@ -613,6 +622,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"slamcore: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
+        _ignore_signals()
         print("slamcore: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except BrokenPipeError:
@@ -623,6 +633,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"slamcore: error: {exc.filename or ''}: {exc.strerror or exc}; check the path and permissions",
               file=sys.stderr)
         return EXIT_RUNTIME
+    finally:
+        _ignore_signals()  # the command is done: a late Ctrl-C must not turn its exit code into a traceback
 
 
 if __name__ == "__main__":

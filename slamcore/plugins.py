@@ -212,16 +212,6 @@ def load_plugins() -> Registry:
     return registry
 
 
-def availability(cls: type):
-    """`cls.availability()`, a plugin's failure in it reported as the reason the backend cannot run."""
-    from slamcore.backend import Availability
-
-    try:
-        return cls.availability()
-    except (Exception, SystemExit) as exc:
-        return Availability(False, f"its availability() raised {type(exc).__name__}: {exc}")
-
-
 _REGISTRY: Registry | None = None
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import signal
+import threading
 import time
 from pathlib import Path
 
@@ -29,6 +31,33 @@ def step_timing(scheduler: Scheduler) -> StepTiming:
                       {b: s.transfer_bytes[-1] for b, s in stats.items()})
 
 
+class StopRequests:
+    """While a run steps: Ctrl-C and SIGTERM ask it to stop after the step it is in, instead of raising inside
+    whatever is running (a half-written log chunk); later signals during the shutdown are ignored, so the outputs
+    are always written. Only the main thread can take signals; elsewhere this does nothing."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.requested = False
+        self.finishing = False
+        self._old: dict = {}
+
+    def _handle(self, signum, frame) -> None:
+        if self.requested and not self.finishing:  # a second one while a step is stuck: break out of it
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def __enter__(self) -> StopRequests:
+        if threading.current_thread() is threading.main_thread():
+            self._old = {s: signal.signal(s, self._handle) for s in self.SIGNALS}
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, old in self._old.items():
+            signal.signal(s, old)
+
+
 def run_session(session: Session, sinks: list[Sink]) -> RunResult:
     """Run the session's steps through its scheduler, handing every step to the sinks. A runtime failure or an
     interrupt ends the loop; the sinks still finish with the steps done, then the failure is raised again."""
@@ -41,10 +70,20 @@ def run_session(session: Session, sinks: list[Sink]) -> RunResult:
         for sink in sinks:
             guarded(sink, sink.on_start, info)
     particles = ParticleView(scheduler)
+    with StopRequests() as stops:
+        return _steps(session, sinks, evaluator, particles, stops)
+
+
+def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, particles: ParticleView,
+           stops: StopRequests) -> RunResult:
+    scheduler, sensor = session.scheduler, session.sensor
     interrupted, error, io_error = False, None, None
     t0 = time.perf_counter()
     try:
         for k, step in session.steps():
+            if stops.requested:
+                interrupted = True
+                break
             inputs = session.inputs(k, step)
             scheduler.predict(inputs)
             seen = sensor.observe(step, lambda: best_particle_prediction(scheduler)) if sensor else None
@@ -63,6 +102,8 @@ def run_session(session: Session, sinks: list[Sink]) -> RunResult:
         error = str(exc)
     except OSError as exc:  # an output that cannot be written: the other sinks still finish
         io_error, error = exc, f"{exc.filename or ''}: {exc.strerror or exc}"
+    stops.finishing = True  # from here signals only set the flag: the outputs are written whole
+    interrupted = interrupted or stops.requested
     result = evaluator.result(time.perf_counter() - t0, interrupted, error)
     failed = finish(sinks, result)
     if io_error is not None:

@@ -15,11 +15,11 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
-from slamcore.backend import Backend, FilterSpec
+from slamcore.backend import Backend, FilterSpec, availability
 from slamcore.blocks import BLOCK_NAMES, StepInputs
 from slamcore.config import RunConfig, describe_validation_error
 from slamcore.errors import ConfigError, RunError
-from slamcore.plugins import Registry, availability, get_registry
+from slamcore.plugins import Registry, get_registry
 from slamcore.scheduler import Scheduler
 from slamcore.sensor import Observations, Sensor
 from slamcore.sinks import Sink

@@ -57,7 +57,9 @@ def test_a_finite_outlier_that_overflows_the_filter_stops_the_run_naming_the_ste
     assert s["error"] and s["steps"] > 0 and s["ate_rmse_m"] is not None and s["ate_rmse_m"] < 10  # no NaN
 
 
-def test_sigterm_ends_a_run_like_ctrl_c(tmp_path):
+@pytest.mark.parametrize("signals", [[signal.SIGTERM], [signal.SIGINT, signal.SIGINT]], ids=["sigterm", "ctrl-c-twice"])
+def test_signals_end_a_run_with_its_outputs_whole(tmp_path, signals):
+    """SIGTERM as Ctrl-C; a second Ctrl-C 50 ms later (during the shutdown) loses nothing."""
     out = tmp_path / "run"
     p = subprocess.Popen([sys.executable, "-m", "slamcore.cli", "run", "configs/sim.yaml", "-o", str(out),
                           "--set", "source.steps=100000", "--set", "output.plot=false"],
@@ -66,7 +68,10 @@ def test_sigterm_ends_a_run_like_ctrl_c(tmp_path):
     while time.time() < deadline and (not (out / "trajectory.tum").exists()
                                       or len((out / "trajectory.tum").read_text().splitlines()) < 20):
         time.sleep(0.2)
-    p.send_signal(signal.SIGTERM)
+    for i, sig in enumerate(signals):
+        if i:
+            time.sleep(0.05)
+        p.send_signal(sig)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 130, err
     s = json.loads((out / "summary.json").read_text())
