@@ -17,7 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from slamcore import metrics
 from slamcore.blocks import BLOCK_NAMES
-from slamcore.metrics import apply_se2, ate_rmse, map_rmse, reference_errors
+from slamcore.metrics import apply_se2, ate_rmse, map_rmse
 from slamcore.models.motion import integrate, wrap_angle
 from slamcore.scheduler import READBACK, BlockStats
 from slamcore.sensor import RenderedTruth
@@ -141,15 +141,19 @@ def reference_accuracy(t: np.ndarray, est: np.ndarray, dr: np.ndarray, ref: tupl
     if not len(scored.t):
         return {}, None, None
     truth = np.column_stack([scored.truth, np.zeros(len(scored.t))])
-    T = scored.alignment = metrics.align_se2(scored.estimate, truth) if len(scored.t) >= 2 else None
-    aligned = apply_se2(T, scored.estimate) if T is not None else scored.estimate
-    err = (aligned if align else scored.estimate)[:, :2] - scored.truth
-    dr_err, _ = reference_errors(t, metrics.body_point(dr, point), *ref, align)
-    fields = {"ate_rmse_m": float(np.sqrt(np.mean(np.sum(err**2, 1)))),
-              "dead_reckoning_ate_rmse_m": float(np.sqrt(np.mean(np.sum(dr_err**2, 1)))),
-              "ate_aligned": align}
+
+    def fitted(poses: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        T = metrics.align_se2(poses, truth) if len(poses) >= 2 else None
+        return (apply_se2(T, poses) if T is not None else poses), T
+
+    aligned, T = fitted(scored.estimate)
+    scored.alignment = T
+    dr_at = at_reference(t, dr, ref, point).estimate  # dead reckoning at the same fixes, aligned on its own
+    dr_at = fitted(dr_at)[0] if align else dr_at
+    fields = {"ate_rmse_m": ate_rmse(aligned if align else scored.estimate, truth),
+              "dead_reckoning_ate_rmse_m": ate_rmse(dr_at, truth), "ate_aligned": align}
     if T is not None:
-        fields["ate_se2_aligned_rmse_m"] = float(np.sqrt(np.mean(np.sum((aligned[:, :2] - scored.truth)**2, 1))))
+        fields["ate_se2_aligned_rmse_m"] = ate_rmse(aligned, truth)
     return fields, scored, T
 
 

@@ -144,20 +144,6 @@ def map_errors(est_ids: np.ndarray, est: np.ndarray, true_ids: np.ndarray | None
     return out
 
 
-def reference_errors(t_est: np.ndarray, est: np.ndarray, t_ref: np.ndarray, ref: np.ndarray,
-                     align: bool) -> tuple[np.ndarray, np.ndarray | None]:
-    """Position errors of a trajectory against reference positions at the reference's times (the trajectory
-    linearly interpolated there; reference times outside it are skipped), after SE(2) alignment when asked."""
-    inside = (t_ref >= t_est[0]) & (t_ref <= t_est[-1])
-    t, ref = t_ref[inside], ref[inside]
-    at = np.column_stack([np.interp(t, t_est, est[:, 0]), np.interp(t, t_est, est[:, 1]), np.zeros(len(t))])
-    T = None
-    if align and len(t) >= 2:
-        T = align_se2(at, np.column_stack([ref, np.zeros(len(t))]))
-        at = apply_se2(T, at)
-    return at[:, :2] - ref, T
-
-
 def body_point(poses: np.ndarray, point: tuple[float, float]) -> np.ndarray:
     """Poses (N, 3) moved to a vehicle-fixed point (x forward, y left of the pose's origin), heading kept."""
     c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])

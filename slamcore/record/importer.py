@@ -9,7 +9,6 @@ import numpy as np
 from slamcore import __version__
 from slamcore.blocks import StepInputs
 from slamcore.config import RunConfig, dump_config
-from slamcore.models.camera import Camera
 from slamcore.record.writer import RunRecorder, source_metadata
 from slamcore.session import open_source
 from slamcore.sources import CAMERA, LASER
@@ -20,8 +19,7 @@ def import_source(cfg: RunConfig, output: str | Path) -> int:
     source = open_source(cfg)
     cfg = source.resolve_config(cfg)
     meta = source_metadata(cfg, source)
-    camera = cfg.measurement if isinstance(cfg.measurement, Camera) else None
-    rec = RunRecorder(output, dump_config(cfg), cfg.output, meta, __version__, camera=camera,
+    rec = RunRecorder(output, dump_config(cfg), cfg.output, meta, __version__,
                       measurement=cfg.measurement)
     n = 0
     for k, step in enumerate(source.steps()):

@@ -16,6 +16,7 @@ from mcap.writer import CompressionType, Writer
 from mcap_protobuf.schema import register_schema
 
 from slamcore.blocks import BLOCK_NAMES, StepInputs
+from slamcore.models.camera import Camera
 from slamcore.record import channels as ch
 from slamcore.record import foxglove as fx
 from slamcore.sources import CAMERA, LASER
@@ -64,7 +65,7 @@ class RunRecorder:
     """Writes one run's MCAP. The file is flushed after every step, so a killed run leaves every complete chunk."""
 
     def __init__(self, path: str | Path, config_yaml: str, output, source_meta: dict[str, Any], version: str,
-                 camera=None, sensor=None, measurement=None):
+                 sensor=None, measurement=None):
         self.out = output
         self.file = open(path, "wb")  # noqa: SIM115 (closed in close())
         self.writer = Writer(self.file, chunk_size=output.mcap_chunk_kib * 1024,
@@ -87,7 +88,7 @@ class RunRecorder:
         self.path_t: list[float] = []
         self.path: list[np.ndarray] = []
         self.path_sent = 0  # poses of the path already on /slam/path
-        self.measurement = measurement if measurement is not None else camera
+        self.measurement = measurement
         self.mounts_sent = self.laser_mount_sent = False
         ref = source_meta.get("reference")
         self.gps = None if not ref else np.asarray(ref, float).reshape(-1, 3)
@@ -95,7 +96,7 @@ class RunRecorder:
         self.gps_frame = "gps" if source_meta.get("align_reference") else "map"
         landmarks = source_meta.get("landmarks")
         self.true_landmarks = None if not landmarks else np.asarray(landmarks, float)
-        self.camera = camera  # the camera model, when images are logged
+        self.camera = measurement if isinstance(measurement, Camera) else None  # its calibration, with images
 
     def _channel(self, topic: str) -> int:
         if topic not in self.channel:
@@ -120,11 +121,11 @@ class RunRecorder:
         meas = self.measurement
         if meas is None:
             return
-        if hasattr(meas, "mount") and hasattr(meas, "yaw_deg"):  # the camera: its optical axes (z ahead, y down)
+        if isinstance(meas, Camera):  # its optical axes (z ahead, y down)
             c, s = np.cos(np.deg2rad(meas.yaw_deg)), np.sin(np.deg2rad(meas.yaw_deg))
             Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
             self._put(ch.TF, t, fx.mount_transform(t, "camera", (meas.x, meas.y, meas.height), Rz @ meas.mount()))
-        elif hasattr(meas, "offset"):  # a range-bearing sensor: (x, y, yaw) of measurement.offset
+        else:  # a range-bearing sensor: (x, y, yaw) of measurement.offset
             x, y, yaw = meas.offset
             self._put(ch.TF, t, fx.mount_transform(t, "sensor", (x, y, 0.0), _rot_z(yaw)))
 

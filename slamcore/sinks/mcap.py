@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from slamcore.models.camera import Camera
 from slamcore.record.writer import RunRecorder
 from slamcore.sinks import RunInfo, RunResult, Sink, StepRecord
 
@@ -15,9 +14,8 @@ class McapSink(Sink):
         return out is not None and config.output.mcap
 
     def on_start(self, info: RunInfo) -> None:
-        camera = info.config.measurement if isinstance(info.config.measurement, Camera) else None
         self.recorder = RunRecorder(self.out / "run.mcap", info.config_yaml, info.config.output, info.source_meta,
-                                    info.version, camera=camera, sensor=info.sensor,
+                                    info.version, sensor=info.sensor,
                                     measurement=info.config.measurement)
 
     def on_step(self, record: StepRecord) -> None:

@@ -113,7 +113,6 @@ class KittiSource(Source):
         if wrong:
             raise ConfigError(f"{'; '.join(wrong)}; remove those keys from the config to take them from the data")
         fill = {k: v for k, (v, _) in found.items() if k not in cam.model_fields_set}
-        assert set(found) == set(Camera.CALIBRATION)
         return config.model_copy(update={"measurement": cam.model_copy(update=fill)}) if fill else config
 
     def initial_pose(self) -> np.ndarray:
