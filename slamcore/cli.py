@@ -14,6 +14,7 @@ import traceback
 from pathlib import Path
 
 from slamcore.errors import EXIT_OK, EXIT_RUNTIME, EXIT_USAGE, ConfigError, RunError, SlamcoreError
+from slamcore.units import size
 
 EXIT_INTERRUPTED = 130
 
@@ -66,15 +67,6 @@ def _point(text: str) -> tuple[float, float]:
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected X,Y in metres, got {text!r}") from None
     return x, y
-
-
-def size(n: float) -> str:
-    """Bytes as people read them: 812 B, 3.4 kB, 1.55 GB (powers of 1000)."""
-    for unit in ("B", "kB", "MB", "GB"):
-        if abs(n) < 1000 or unit == "GB":
-            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.3g} {unit}"
-        n /= 1000
-    return f"{n:.3g} TB"
 
 
 def _json_out(data) -> None:
@@ -318,8 +310,6 @@ def cmd_bench(args) -> int:
 
 
 def cmd_replay(args) -> int:
-    import yaml
-
     from slamcore.config import apply_override, load_raw, parse_config
     from slamcore.record.reader import read_log
     from slamcore.run import run
@@ -329,7 +319,7 @@ def cmd_replay(args) -> int:
     if args.config:
         data = load_raw(args.config)
     elif log.config_yaml:
-        data = yaml.safe_load(log.config_yaml) or {}
+        data = log.config()
     else:
         raise ConfigError(f"{args.log}: records no config (an import?); pass --config CONFIG.yaml")
     data["source"] = {"kind": "mcap", "path": str(args.log)}

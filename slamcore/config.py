@@ -11,8 +11,9 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from slamcore import yaml_strict
 from slamcore.errors import ConfigError
 from slamcore.models import Ackermann, Camera, DiffDrive, RangeBearing, Unicycle
 from slamcore.schema import Checked
@@ -94,6 +95,14 @@ class SensorConfig(Checked):
     model_config = ConfigDict(extra="allow")
     kind: str = Field("none", description="sensor adapter (`slamcore plugins` lists them); none: pass-through")
 
+    @model_validator(mode="after")
+    def _none_takes_no_options(self) -> SensorConfig:
+        if self.kind == "none" and self.model_extra:
+            key = next(iter(self.model_extra))
+            raise ValueError(f"'{key}' is an option of a sensor adapter, but sensor.kind is none (the source's "
+                             "observations pass through); set sensor.kind or remove the key")
+        return self
+
 
 class OutputConfig(_Strict):
     progress: bool | None = Field(None, description="progress: default a bar on a terminal and a plain line every "
@@ -172,10 +181,13 @@ def describe_validation_error(exc: ValidationError, prefix: str = "", root: type
     else:
         key = ".".join(str(p) for p in err["loc"])
         allowed = list(root.model_fields)
-    key = prefix + key
+    key = (prefix + key).rstrip(".")
     if err["type"] == "extra_forbidden":
         return f"unknown key '{key}' (allowed here: {', '.join(allowed) or 'none'})"
-    return f"{key}: {err['msg']} (got {err.get('input')!r})"
+    msg = err["msg"].removeprefix("Value error, ")
+    got = err.get("input")
+    shown = "" if isinstance(got, dict) else f" (got {got!r})"  # a section's own check names its values
+    return f"{key}: {msg}{shown}"
 
 
 def parse_config(data: Any, origin: str = "config") -> RunConfig:
@@ -195,8 +207,8 @@ def apply_override(data: dict, assignment: str) -> None:
         raise ConfigError(f"--set {assignment!r}: expected key.path=value")
     key, raw = assignment.split("=", 1)
     try:
-        value = yaml.safe_load(raw) if raw else None
-    except yaml.YAMLError:
+        value = yaml_strict.load(raw, f"--set {key}") if raw else None
+    except yaml_strict.MalformedYAMLError:
         value = raw
     node = data
     parts = key.strip().split(".")
@@ -211,25 +223,25 @@ def apply_override(data: dict, assignment: str) -> None:
 
 
 def load_raw(path: str | Path | None) -> dict:
-    """Read a YAML file into a mapping (an empty one for no file)."""
+    """Read a YAML file into a mapping (an empty one for no file), through the strict loader (`yaml_strict`)."""
     if path is None:
         return {}
     p = Path(path)
     try:
-        text = p.read_text()
+        with open(p, "rb") as f:
+            text = f.read(yaml_strict.MAX_BYTES + 1)
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read the config ({exc.strerror}); check the path") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ConfigError(f"{p}: malformed YAML{where}: {problem}; fix the file") from None
+    return load_text(text, str(p))
+
+
+def load_text(text: str | bytes | None, origin: str) -> dict:
+    """A config's YAML text (a file's, or one recorded in a log) into a mapping, through the strict loader."""
+    data = None if text is None else yaml_strict.load(text, origin)
     if data is None:
         return {}
     if not isinstance(data, dict):
-        raise ConfigError(f"{p}: the top level must be a mapping of keys, got {type(data).__name__}")
+        raise ConfigError(f"{origin}: the top level must be a mapping of keys, got {type(data).__name__}")
     return data
 
 

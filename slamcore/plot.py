@@ -234,9 +234,9 @@ def _from_log(path: Path, data: RunPlotData) -> None:
         f.close()
     particles = None
     if (path.parent / "config.yaml").exists():
-        import yaml
+        from slamcore.config import load_raw
 
-        particles = (yaml.safe_load((path.parent / "config.yaml").read_text()).get("filter") or {}).get("particles")
+        particles = (load_raw(path.parent / "config.yaml").get("filter") or {}).get("particles")
     if neff and particles:
         data.neff = np.asarray(neff, float) / particles
         data.resampled = np.asarray(resampled)

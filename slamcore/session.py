@@ -24,7 +24,8 @@ from slamcore.scheduler import Scheduler
 from slamcore.sensor import Observations, Sensor
 from slamcore.sinks import Sink
 from slamcore.sources import Source, Step
-from slamcore.state import ParticleSet
+from slamcore.state import ParticleSet, set_bytes
+from slamcore.units import size
 
 
 def build_spec(cfg: RunConfig) -> FilterSpec:
@@ -116,6 +117,35 @@ def lock_folder(out: Path):
     return f
 
 
+COPIES = 3  # the host set, FB5's resampled copy and a backend's own: numpy's peak RSS is 2.2x the set at 20 000
+
+
+def available_memory() -> int | None:
+    """Bytes this machine can give a new allocation without swapping (Linux MemAvailable), None if unknown."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
+
+
+def check_memory(spec: FilterSpec, best_path_steps: int | None = None, available: int | None = None) -> int:
+    """The run's estimated peak memory; one line (exit 2) before anything is allocated when it exceeds what this
+    machine has available. Returns the estimate in bytes."""
+    one = set_bytes(spec.particles, spec.capacity, spec.dim, anchor_dim=spec.anchor_dim, desc_dim=spec.desc_dim)
+    need = COPIES * one + (28 * spec.particles * best_path_steps if best_path_steps else 0)
+    have = available_memory() if available is None else available
+    if have is not None and need > have:
+        raise ConfigError(f"filter.particles={spec.particles} with filter.map_capacity={spec.capacity} needs about "
+                          f"{size(need)} ({COPIES} copies of a {size(one)} particle set"
+                          f"{' and the best path' if best_path_steps else ''}); this machine has "
+                          f"{size(have)} available; lower filter.particles or filter.map_capacity")
+    return need
+
+
 def check_step(k: int, t: float, last_t: float, controls: np.ndarray, z: np.ndarray) -> None:
     """One line naming the step for input a filter cannot use: time going back, NaN or infinite values."""
     if not np.isfinite(t) or t < last_t:
@@ -139,6 +169,7 @@ class Session:
         self.spec = build_spec(config)
         self.sensor = open_sensor(config, self.registry)
         spec = self.spec
+        check_memory(spec, self.expected_steps() if config.output.best_path else None)
         self.state = ParticleSet(spec.particles, spec.capacity, spec.dim, anchor_dim=spec.anchor_dim,
                                  desc_dim=spec.desc_dim)
         self.state.set_initial_pose(self.source.initial_pose())
@@ -192,4 +223,5 @@ def observed(inputs: StepInputs, seen: Observations | None) -> StepInputs:
     return replace(inputs, z=seen.z, ids=seen.ids, desc=seen.descriptors)
 
 
-__all__ = ["Session", "build_backends", "build_spec", "check_step", "observed", "open_sensor", "open_source"]
+__all__ = ["Session", "available_memory", "build_backends", "build_spec", "check_memory", "check_step", "observed",
+           "open_sensor", "open_source"]

@@ -62,6 +62,14 @@ GATED = -3  # assoc <= GATED: the observation of slot GATED - assoc failed the g
 ID_STRIDE = 65536  # FB4 under unknown association numbers new landmarks step * ID_STRIDE + k
 
 
+def set_bytes(particles: int, capacity: int, dim: int = 2, float_dtype: type = np.float64, anchor_dim: int = 0,
+              desc_dim: int = 0) -> int:
+    """The bytes of a particle set's persistent fields, before allocating it."""
+    dims = {"M": particles, "L": capacity, "D": dim, "A": anchor_dim, "E": desc_dim, "K": 0}
+    return sum(int(np.prod(f.resolve(dims), dtype=object)) * f.numpy_dtype(float_dtype).itemsize
+               for f in SCHEMA if f.lifetime == "persistent")
+
+
 class ParticleSet:
     """The host copy of every field: `state["pose"]` is an (M, 3) float64 array. A set may be a shard of a larger
     one (`ParticleSet.view`): `first` is the global index of its first particle, which the reference kernels use

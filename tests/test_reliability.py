@@ -120,6 +120,13 @@ def test_a_plugin_that_exits_or_raises_ends_only_itself(cli, tmp_path, bad_plugi
     (["motion.track_width=.nan"], "motion.track_width: Input should be a finite number"),
     (["seed=18446744073709551616"], "seed: Input should be less than 18446744073709551616"),
     (["source.dt=.inf"], "source.dt"),
+    (["source.dt=1e308"], "source.dt: Input should be less than or equal to 60"),
+    (["source.loop=[-30,-20]"], "source.loop.0: Input should be greater than 0"),
+    (["source.corner_radius=15"], "corner_radius 15.0 does not fit the loop"),
+    (["source.readings_per_step=100000000"], "source.readings_per_step: Input should be less than or equal to 1000"),
+    (["sensor.x=1"], "'x' is an option of a sensor adapter, but sensor.kind is none"),
+    (["filter.particles=10000000"], "filter.particles=10000000 with filter.map_capacity=128 needs about 234 GB"),
+    (["filter.map_capacity=1000000000"], "needs about 18 TB"),
 ])
 def test_config_values_that_used_to_validate_but_were_wrong(cli, sets, word):
     args = [a for s in sets for a in ("--set", s)]
@@ -157,3 +164,44 @@ def test_cpu_mp_starts_no_more_workers_than_cores_unless_forced(cli, tmp_path):
     warnings = [ln for ln in r.stderr.splitlines() if ln.startswith("slamcore: warning:")]
     assert r.returncode == 0 and len(warnings) == 1, r.stderr
     assert f"workers: {asked} asked, {usable_cores()} usable cores here: running {usable_cores()}" in warnings[0]
+
+
+def _bomb(levels: int = 6) -> str:
+    """A billion-laughs block: each level's list holds the one before nine times (9^6 = 531 441 strings)."""
+    lines = ['l0: &l0 ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]']
+    lines += [f"l{i}: &l{i} [{', '.join([f'*l{i - 1}'] * 9)}]" for i in range(1, levels)]
+    return "\n".join(lines) + f"\nsensor: {{kind: none, x: *l{levels - 1}}}\n"
+
+
+@pytest.mark.parametrize(("text", "word"), [
+    ("seed: 1\nsteps: 5\nseed: 2\n", "key 'seed' is given twice at line 3, column 1 (first at line 1, column 1)"),
+    ("filter: {particles: 10, particles: 20}\n", "key 'particles' is given twice"),
+    (_bomb(), "its aliases expand to more than 100000 values"),
+    ("sensor: " + "[" * 3000 + "]" * 3000 + "\n", "nested more than 64 levels deep"),
+    ("seed: " + "9" * 5000 + "\n", "a number cannot be read (Exceeds the limit (4300 digits)"),
+    ("seed: 1\n".encode("utf-16"), "not UTF-8 text (byte 0xff at offset 0); save the file as UTF-8"),
+    (bytes(range(256)) * 8, "not UTF-8 text"),
+    (b"seed: 1\n" + b"#" * (1 << 20), "more than a config may hold"),
+    ("seed: !!python/object:os.system {}\n", "could not determine a constructor for the tag"),
+    ("- 1\n- 2\n", "the top level must be a mapping of keys, got list"),
+    ("seed: [1\n", "malformed YAML at line 2, column 1"),
+], ids=["duplicate", "duplicate-nested", "bomb", "deep", "bigint", "utf16", "binary", "huge", "python-tag", "list",
+        "malformed"])
+def test_a_config_file_is_read_strictly(cli, tmp_path, text, word):
+    """The loader of configs and recorded configs (slamcore.yaml_strict): one line, exit 2, nothing written."""
+    cfg = tmp_path / "c.yaml"
+    cfg.write_bytes(text if isinstance(text, bytes) else text.encode())
+    out = tmp_path / "out"
+    r = cli("run", str(cfg), "-o", str(out))
+    assert r.returncode == 2 and word in one_line(r)
+    assert not out.exists()
+
+
+def test_anchors_and_merge_keys_still_load(tmp_path):
+    from slamcore.config import load_config
+
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("filter: {particles: &n 7, map_capacity: *n}\n"
+                   "motion: {<<: {model: diff_drive, track_width: 0.4}, noise_abs: [0.02, 0.001]}\n")
+    c = load_config(cfg)
+    assert c.filter.particles == c.filter.map_capacity == 7 and c.motion.track_width == 0.4

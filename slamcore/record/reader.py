@@ -79,6 +79,12 @@ class RecordedLog:
     source: dict[str, Any]
     step_count: int | None = None  # one /odometry message a step, counted by the MCAP summary's statistics
 
+    def config(self) -> dict:
+        """The recorded config as a mapping (empty when none is recorded), read by the strict loader."""
+        from slamcore.config import load_text
+
+        return load_text(self.config_yaml, f"{self.path}: recorded config")
+
     def steps(self) -> Iterator[Step]:
         """The recorded steps, in order, with their exact inputs (and their camera images, where logged)."""
         f, reader, _ = open_log(self.path)

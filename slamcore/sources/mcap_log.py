@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import numpy as np
-import yaml
 from pydantic import Field
 
 from slamcore.hookspecs import hookimpl
@@ -33,7 +32,7 @@ class McapSource(Source):
         cam = config.measurement
         if not isinstance(cam, Camera) or not self.log.config_yaml:
             return config
-        recorded = (yaml.safe_load(self.log.config_yaml) or {}).get("measurement") or {}
+        recorded = self.log.config().get("measurement") or {}
         fill = {k: recorded[k] for k in Camera.CALIBRATION if k not in cam.model_fields_set and k in recorded
                 and recorded.get("model") == "camera"}
         return config.model_copy(update={"measurement": cam.model_copy(update=fill)}) if fill else config

@@ -7,7 +7,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, PositiveFloat, model_validator
 
 from slamcore.hookspecs import hookimpl
 from slamcore.models.camera import Camera
@@ -19,17 +19,24 @@ class SimOptions(SourceOptions):
     kind: str = Field("sim", description="this source")
     path: str | None = Field(None, description="unused (the world is built in)")
     seed: int | None = Field(None, description="world and noise seed (default: the run's seed)")
-    steps: int = Field(1000, gt=0, description="time steps")
-    dt: float = Field(0.1, gt=0, description="seconds per step")
-    readings_per_step: int = Field(4, ge=1, description="odometry readings per step")
-    speed: float = Field(1.0, gt=0, description="forward speed [m/s]")
-    loop: tuple[float, float] = Field((30.0, 20.0), description="loop size [m]")
+    steps: int = Field(1000, gt=0, le=10**7, description="time steps")
+    dt: float = Field(0.1, gt=0, le=60, description="seconds per step")
+    readings_per_step: int = Field(4, ge=1, le=1000, description="odometry readings per step")
+    speed: float = Field(1.0, gt=0, le=100, description="forward speed [m/s]")
+    loop: tuple[PositiveFloat, PositiveFloat] = Field((30.0, 20.0), description="loop size [m]")
     corner_radius: float = Field(4.0, gt=0, description="radius of the loop's corners [m]")
-    landmarks: int = Field(70, ge=0, description="number of landmarks")
+    landmarks: int = Field(70, ge=0, le=100_000, description="number of landmarks")
     margin: float = Field(8.0, ge=0, description="landmarks lie up to this far outside the loop [m]")
     min_separation: float = Field(1.5, ge=0, description="minimum distance between landmarks [m]")
     hide_ids: bool = Field(False, description="drop the landmark ids (unknown data association)")
     max_height: float = Field(2.5, gt=0, description="camera worlds: landmark heights up to this [m]")
+
+    @model_validator(mode="after")
+    def _corners_fit(self) -> SimOptions:
+        if 2 * self.corner_radius > min(self.loop):
+            raise ValueError(f"corner_radius {self.corner_radius} does not fit the loop {list(self.loop)} (at most "
+                             "half its shorter side)")
+        return self
 
 
 class SimSource(Source):
