@@ -332,9 +332,12 @@ def cmd_replay(args) -> int:
 
 
 def cmd_info(args) -> int:
+    from slamcore.record.integrity import verify
     from slamcore.record.reader import info
 
     d = info(args.file)
+    if args.verify:
+        d["verify"] = verify(args.file)
     if args.json:
         _json_out(d)
         return EXIT_OK
@@ -349,6 +352,11 @@ def cmd_info(args) -> int:
         s = json.loads(d["summary"])
         ate = f", ATE {s['ate_rmse_m']:.3f} m" if "ate_rmse_m" in s else ""
         print(f"summary: {s.get('steps')} steps, {s.get('particles')} particles, seed {s.get('seed')}{ate}")
+    if args.verify:
+        v = d["verify"]
+        crc = "the chunk and data-section CRCs" if v["data_crc"] else "the chunk CRCs (no data-section CRC)"
+        dig = "the digest of the recorded config matches" if v["digest"] else "no digest (an older log)"
+        print(f"verified: {v['messages']} messages in {v['chunks']} chunks; {crc} match; {dig}")
     if d["config"] and not args.no_config:
         print("recorded config:")
         for line in d["config"].rstrip().splitlines():
@@ -372,6 +380,15 @@ def cmd_export(args) -> int:
 
     n = export_tum(args.log, args.output, args.topic)
     print(f"{args.output}: {n} poses of {args.topic} (TUM: t x y z qx qy qz qw; evo_ape tum GT {args.output})")
+    return EXIT_OK
+
+
+def cmd_recover(args) -> int:
+    from slamcore.record.integrity import recover
+
+    r = recover(args.log, args.output)
+    print(f"{r['output']}: {r['messages']} messages, {r['metadata']} metadata and {r['attachments']} attachments "
+          f"recovered from {r['path']} (copied up to {r['stopped']})")
     return EXIT_OK
 
 
@@ -442,7 +459,17 @@ def _add_info(sub) -> None:
     inf.add_argument("file", help="an MCAP file")
     inf.add_argument("--no-config", action="store_true", help="do not print the recorded config")
     inf.add_argument("--json", action="store_true", help="print it all as JSON")
+    inf.add_argument("--verify", action="store_true", help="read the whole file: every chunk's CRC, the data "
+                     "section's CRC and the digest of the recorded config (exit 2 at the first damage)")
     inf.set_defaults(func=cmd_info)
+
+
+def _add_recover(sub) -> None:
+    rc = sub.add_parser("recover", help="rewrite what is readable of a truncated or damaged MCAP as a whole one",
+                        parents=[COMMON])
+    rc.add_argument("log", help="the damaged MCAP (a killed run's run.mcap)")
+    rc.add_argument("-o", "--out", "--output", dest="output", required=True, help="MCAP file to write")
+    rc.set_defaults(func=cmd_recover)
 
 
 def _add_import(sub) -> None:
@@ -555,6 +582,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_info(sub)
     _add_import(sub)
     _add_export(sub)
+    _add_recover(sub)
     _add_plot(sub)
     _add_plugins(sub)
     _add_eval(sub)

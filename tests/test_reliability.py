@@ -205,3 +205,58 @@ def test_anchors_and_merge_keys_still_load(tmp_path):
                    "motion: {<<: {model: diff_drive, track_width: 0.4}, noise_abs: [0.02, 0.001]}\n")
     c = load_config(cfg)
     assert c.filter.particles == c.filter.map_capacity == 7 and c.motion.track_width == 0.4
+
+
+@pytest.fixture(scope="module")
+def logged_run(tmp_path_factory):
+    """A 1000-step simulator run logged in 64 KiB chunks (so that half the file holds complete chunks)."""
+    out = tmp_path_factory.mktemp("logged") / "run"
+    r = subprocess.run([sys.executable, "-m", "slamcore.cli", "run", "configs/sim.yaml", "-o", str(out), "--set",
+                        "output.plot=false", "--set", "output.mcap_chunk_kib=64"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def test_a_changed_byte_in_what_replay_trusts_is_refused(cli, logged_run, tmp_path):
+    data = (logged_run / "run.mcap").read_bytes()
+    for old, new in ((b"seed: 1\n", b"seed: 3\n"), (b"particles: 100\n", b"particles: 108\n")):
+        assert data.count(old) >= 1
+        bad = tmp_path / "bad.mcap"
+        bad.write_bytes(data.replace(old, new, 1))  # the first copy: the recorded config's metadata record
+        for args in (["replay", str(bad)], ["info", str(bad)]):
+            r = cli(*args)
+            assert r.returncode == 2 and "its digest does not match" in one_line(r), args
+    r = cli("info", "--verify", "--no-config", str(logged_run / "run.mcap"))
+    assert r.returncode == 0 and "the chunk and data-section CRCs match; the digest of the recorded config " \
+        "matches" in r.stdout
+
+
+def test_a_flipped_byte_in_a_chunk_fails_verify(cli, logged_run, tmp_path):
+    data = bytearray((logged_run / "run.mcap").read_bytes())
+    data[len(data) // 3] ^= 0xFF
+    bad = tmp_path / "flip.mcap"
+    bad.write_bytes(bytes(data))
+    r = cli("info", "--verify", str(bad))
+    assert r.returncode == 2 and "damaged after" in one_line(r) and "slamcore recover" in one_line(r)
+
+
+def test_a_truncated_log_is_recovered_and_replays(cli, logged_run, tmp_path):
+    data = (logged_run / "run.mcap").read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    r = cli("replay", str(cut))
+    assert r.returncode == 2 and f"slamcore recover {cut} -o FIXED.mcap" in one_line(r)
+    fixed = tmp_path / "fixed.mcap"
+    r = cli("recover", str(cut), "-o", str(fixed))
+    assert r.returncode == 0 and "where the file is cut short" in r.stdout, r.stderr
+    r = cli("info", "--verify", "--json", str(fixed))
+    v = json.loads(r.stdout)["verify"]
+    assert r.returncode == 0 and v["digest"] and v["messages"] > 1000
+    out = tmp_path / "re"
+    r = cli("replay", str(fixed), "-o", str(out), "--set", "output.plot=false")
+    assert r.returncode == 0, r.stderr
+    steps = json.loads((out / "summary.json").read_text())["steps"]
+    full = (logged_run / "trajectory.tum").read_text().splitlines()
+    got = (out / "trajectory.tum").read_text().splitlines()
+    assert 100 < steps < 1000 and got == full[: len(got)]  # the recovered steps replay to the same poses
+

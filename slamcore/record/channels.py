@@ -26,6 +26,7 @@ CALIBRATION = "/camera/calibration"
 METADATA_RUN = "slamcore.run"  # config (YAML), version
 METADATA_SOURCE = "slamcore.source"  # initial pose, true landmarks (JSON)
 METADATA_SUMMARY = "slamcore.summary"  # summary.json of the run (written last)
+METADATA_DIGEST = "slamcore.digest"  # sha256 of the run and source records: what a replay trusts (integrity.py)
 
 _NUM_ARRAY = {"type": "array", "items": {"type": "number"}}
 

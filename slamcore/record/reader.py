@@ -20,6 +20,7 @@ from mcap.reader import NonSeekingReader, SeekingReader
 
 from slamcore.errors import ConfigError
 from slamcore.record import channels as ch
+from slamcore.record.integrity import check_digest
 from slamcore.sources import Scan, Step, raw
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -59,7 +60,8 @@ def open_log(path: str | Path) -> tuple[Any, SeekingReader, Any]:
         f.close()
         n, why = _readable_prefix(p)
         raise ConfigError(f"{p}: truncated or corrupted MCAP ({problem}); {n} messages are readable up to the "
-                          f"last complete chunk ({why}); `mcap recover` can rewrite what is left")
+                          f"last complete chunk ({why}); `slamcore recover {p} -o FIXED.mcap` rewrites them as a "
+                          "whole log")
     return f, reader, summary
 
 
@@ -172,18 +174,25 @@ def read_log(path: str | Path) -> RecordedLog:
             raise ConfigError(f"{p}: not a slamcore log (no {' or '.join(missing)} channel); "
                               "record one with `slamcore run` or `slamcore import`")
         meta = metadata(reader)
+        check_digest(meta, p)
         counts = summary.statistics.channel_message_counts if summary.statistics else {}
         odometry = [i for i, c in summary.channels.items() if c.topic == ch.ODOMETRY]
         step_count = counts.get(odometry[0]) if odometry and counts else None
     finally:
         f.close()
-    src = {k: json.loads(v) for k, v in meta.get(ch.METADATA_SOURCE, {}).items()}
-    landmarks = src.get("landmarks")
-    summ = meta.get(ch.METADATA_SUMMARY, {}).get("summary")
-    return RecordedLog(p, meta.get(ch.METADATA_RUN, {}).get("config"),
-                       np.asarray(src.get("initial_pose", [0.0, 0.0, 0.0]), float),
-                       None if landmarks is None else np.asarray(landmarks, float).reshape(-1, 2),
-                       None if summ is None else json.loads(summ), src, step_count)
+    try:
+        src = {k: json.loads(v) for k, v in meta.get(ch.METADATA_SOURCE, {}).items()}
+        pose = np.asarray(src.get("initial_pose", [0.0, 0.0, 0.0]), float)
+        landmarks = src.get("landmarks")
+        landmarks = None if landmarks is None else np.asarray(landmarks, float).reshape(-1, 2)
+        summ = meta.get(ch.METADATA_SUMMARY, {}).get("summary")
+        summ = None if summ is None else json.loads(summ)
+        if pose.shape != (3,) or not np.all(np.isfinite(pose)):
+            raise ValueError(f"the initial pose must be 3 finite numbers, got {src.get('initial_pose')!r}")
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(f"{p}: bad recorded source metadata ({str(exc).splitlines()[0]}); use the original log") \
+            from None
+    return RecordedLog(p, meta.get(ch.METADATA_RUN, {}).get("config"), pose, landmarks, summ, src, step_count)
 
 
 def info(path: str | Path) -> dict[str, Any]:
@@ -200,9 +209,10 @@ def info(path: str | Path) -> dict[str, Any]:
         meta = metadata(reader)
     finally:
         f.close()
+    has_digest = check_digest(meta, path)
     start = stats.message_start_time / 1e9 if stats else None
     end = stats.message_end_time / 1e9 if stats else None
     return {"path": str(path), "topics": topics, "messages": int(stats.message_count) if stats else 0,
-            "start_s": start, "end_s": end, "metadata": sorted(meta),
+            "start_s": start, "end_s": end, "metadata": sorted(meta), "digest": has_digest,
             "config": meta.get(ch.METADATA_RUN, {}).get("config"),
             "summary": meta.get(ch.METADATA_SUMMARY, {}).get("summary")}

@@ -19,6 +19,7 @@ from slamcore.blocks import BLOCK_NAMES, StepInputs
 from slamcore.models.camera import Camera
 from slamcore.record import channels as ch
 from slamcore.record import foxglove as fx
+from slamcore.record.integrity import digest
 from slamcore.sources import CAMERA, LASER
 
 COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
@@ -69,7 +70,7 @@ class RunRecorder:
         self.out = output
         self.file = open(path, "wb")  # noqa: SIM115 (closed in close())
         self.writer = Writer(self.file, chunk_size=output.mcap_chunk_kib * 1024,
-                             compression=COMPRESSION[output.mcap_compression])
+                             compression=COMPRESSION[output.mcap_compression], enable_data_crcs=True)
         self.writer.start(profile="", library=f"slamcore {version}")
         self.classes = {c.DESCRIPTOR.name: c for c in fx.MESSAGES}
         self.schema_ids: dict[str, int] = {}
@@ -80,9 +81,12 @@ class RunRecorder:
         self.topics = {**PROTOBUF, **(dict(type(sensor).channels) if sensor is not None else {}), **JSON}
         for topic in EAGER:  # the others are declared with their first message: no empty channels
             self._channel(topic)
-        self.writer.add_metadata(ch.METADATA_RUN, {"config": config_yaml, "version": version,
-                                                   "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
-        self.writer.add_metadata(ch.METADATA_SOURCE, {k: json.dumps(v) for k, v in source_meta.items()})
+        meta = {ch.METADATA_RUN: {"config": config_yaml, "version": version,
+                                  "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())},
+                ch.METADATA_SOURCE: {k: json.dumps(v) for k, v in source_meta.items()}}
+        for name, record in meta.items():
+            self.writer.add_metadata(name, record)
+        self.writer.add_metadata(ch.METADATA_DIGEST, {"sha256": digest(meta)})
         self.writer.add_attachment(0, 0, "config.yaml", "application/yaml", config_yaml.encode())
         self.t0 = None
         self.path_t: list[float] = []

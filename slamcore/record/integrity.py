@@ -1,0 +1,133 @@
+"""What protects a slamcore log, and how a damaged one is checked and recovered.
+
+A log carries three kinds of checks:
+
+- each chunk's CRC (the MCAP writer's) covers the messages, and a data-section CRC covers every byte of the file
+  before the summary, metadata included; both are read in full by `verify`;
+- a digest record (`slamcore.digest`: the SHA-256 of the `slamcore.run` and `slamcore.source` records, the
+  recorded config, source metadata and initial pose that a replay trusts) is checked whenever a log is opened for
+  replay or `info`, which read only those records: a changed byte there is one line and exit 2, not a different
+  trajectory with exit 0.
+
+`recover` rewrites the readable prefix of a truncated or damaged log (every complete chunk and the records before
+the damage) as a whole MCAP that replays; it is `slamcore recover`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+from mcap.stream_reader import StreamReader
+
+from slamcore.errors import ConfigError
+from slamcore.record import channels as ch
+
+COVERED = (ch.METADATA_RUN, ch.METADATA_SOURCE)
+
+
+def digest(meta: dict[str, dict[str, str]]) -> str:
+    """The SHA-256 (hex) of the records a replay trusts, in a canonical JSON form."""
+    body = {name: dict(sorted(meta.get(name, {}).items())) for name in COVERED}
+    return hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+def check_digest(meta: dict[str, dict[str, str]], path: Path | str) -> bool:
+    """Whether the log has a digest (older logs have none); ConfigError when it does not match."""
+    stored = meta.get(ch.METADATA_DIGEST, {}).get("sha256")
+    if stored is None:
+        return False
+    if stored != digest(meta):
+        raise ConfigError(f"{path}: the recorded config or source metadata was changed after the run wrote it "
+                          "(its digest does not match), so a replay would not reproduce the run; use the original "
+                          "log")
+    return True
+
+
+def _records(path: Path, emit_chunks: bool = False) -> tuple[StreamReader, Any]:
+    try:
+        f = open(path, "rb")  # noqa: SIM115 (closed by the callers through the reader's stream)
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read ({exc.strerror}); check the path") from None
+    return StreamReader(f, validate_crcs=True, emit_chunks=emit_chunks), f
+
+
+def verify(path: str | Path) -> dict[str, Any]:
+    """Read every record, checking each chunk's CRC, the data-section CRC and the digest. Returns the counts;
+    ConfigError naming the first damage (with how many messages come before it)."""
+    from mcap.records import Chunk, DataEnd, Message, Metadata
+    from mcap.stream_reader import breakup_chunk
+
+    p = Path(path)
+    reader, f = _records(p, emit_chunks=True)
+    messages = chunks = 0
+    meta: dict[str, dict[str, str]] = {}
+    data_crc = False
+    try:
+        for record in reader.records:
+            if isinstance(record, Chunk):
+                chunks += 1
+                messages += sum(isinstance(r, Message) for r in breakup_chunk(record, validate_crc=True))
+            elif isinstance(record, Message):
+                messages += 1
+            elif isinstance(record, Metadata):
+                meta[record.name] = dict(record.metadata)
+            elif isinstance(record, DataEnd):
+                data_crc = record.data_section_crc != 0
+    except Exception as exc:  # the reader raises many types for damaged bytes
+        raise ConfigError(f"{p}: damaged after {messages} messages ({type(exc).__name__}: {exc}); "
+                          f"`slamcore recover {p} -o FIXED.mcap` rewrites what is readable") from None
+    finally:
+        f.close()
+    has_digest = check_digest(meta, p)
+    return {"path": str(p), "messages": messages, "chunks": chunks, "data_crc": data_crc, "digest": has_digest}
+
+
+def recover(path: str | Path, output: str | Path) -> dict[str, Any]:
+    """Copy every readable record of `path` (schemas, channels, messages, metadata, attachments up to the first
+    damage) into a new, whole MCAP at `output`. Returns what was copied and what stopped the copy."""
+    from mcap.records import Attachment, Channel, Message, Metadata, Schema
+    from mcap.writer import CompressionType, Writer
+
+    p, out = Path(path), Path(output)
+    if out.resolve() == p.resolve():
+        raise ConfigError(f"{out}: recover writes a new file; choose another -o than the damaged log")
+    reader, f = _records(p)
+    tmp = out.with_name(out.name + ".partial")
+    schemas: dict[int, int] = {0: 0}
+    channels: dict[int, int] = {}
+    counts = {"messages": 0, "metadata": 0, "attachments": 0}
+    stopped = None
+    try:
+        with open(tmp, "wb") as dst:
+            writer = Writer(dst, compression=CompressionType.LZ4, enable_data_crcs=True)
+            writer.start(profile="", library="slamcore recover")
+            try:
+                for r in reader.records:
+                    if isinstance(r, Schema) and r.id not in schemas:
+                        schemas[r.id] = writer.register_schema(r.name, r.encoding, r.data)
+                    elif isinstance(r, Channel) and r.id not in channels:
+                        channels[r.id] = writer.register_channel(r.topic, r.message_encoding,
+                                                                 schemas.get(r.schema_id, 0), dict(r.metadata))
+                    elif isinstance(r, Message) and r.channel_id in channels:
+                        writer.add_message(channels[r.channel_id], r.log_time, r.data, r.publish_time, r.sequence)
+                        counts["messages"] += 1
+                    elif isinstance(r, Metadata):
+                        writer.add_metadata(r.name, dict(r.metadata))
+                        counts["metadata"] += 1
+                    elif isinstance(r, Attachment):
+                        writer.add_attachment(r.create_time, r.log_time, r.name, r.media_type, r.data)
+                        counts["attachments"] += 1
+            except Exception as exc:  # the damage: everything before it is kept
+                stopped = ("where the file is cut short" if type(exc).__name__ == "EndOfFile"
+                           else f"the damage: {type(exc).__name__}: {exc}".strip())
+            writer.finish()
+    finally:
+        f.close()
+    tmp.replace(out)
+    return {"path": str(p), "output": str(out), **counts, "stopped": stopped or "the end of the file"}
+
+
+__all__ = ["check_digest", "digest", "recover", "verify"]
