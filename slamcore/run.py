@@ -109,7 +109,7 @@ def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, particles:
     if io_error is not None:
         raise io_error
     if error:
-        raise RunError(error + _where(sinks, result))
+        raise RunError(error + _where(session, result))
     if failed:
         raise failed
     return result
@@ -150,18 +150,18 @@ def finish(sinks: list[Sink], result: RunResult) -> Exception | None:
     return failed
 
 
-def _where(sinks: list[Sink], result: RunResult) -> str:
-    out = next((s.out for s in sinks if s.out is not None), None)
+def _where(session: Session, result: RunResult) -> str:
+    out = session.output.final if session.output is not None else None
     return f" (the {result.summary.steps} steps before it are in {out})" if out else ""
 
 
 def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = None,
-        registry: Registry | None = None) -> RunResult:
+        registry: Registry | None = None, owned: bool = False) -> RunResult:
     """Run FastSLAM 2.0 as configured. With `out`, the run's sinks write their files there (also after a
-    failure)."""
+    failure), through `slamcore.outdir.OutputFolder` (`owned` as there)."""
     session = Session(cfg, registry)
     try:
-        result = run_session(session, session.sinks(out, progress))
+        result = run_session(session, session.sinks(out, progress, owned))
         session.scheduler.fetch(*PERSISTENT)  # the final particle set stays readable once the backends are closed
         return result
     finally:

@@ -19,6 +19,7 @@ from slamcore.backend import Backend, FilterSpec, availability
 from slamcore.blocks import BLOCK_NAMES, StepInputs
 from slamcore.config import RunConfig, describe_validation_error
 from slamcore.errors import ConfigError, RunError
+from slamcore.outdir import OutputFolder
 from slamcore.plugins import Registry, get_registry
 from slamcore.scheduler import Scheduler
 from slamcore.sensor import Observations, Sensor
@@ -92,31 +93,6 @@ def open_sensor(cfg: RunConfig, registry: Registry | None = None) -> Sensor | No
     return cls(_plugin_options(cls, cfg.sensor, "sensor."), cfg)
 
 
-LOCK = ".slamcore.lock"
-
-
-def lock_folder(out: Path):
-    """An exclusive lock on a run's output folder, held until the file it returns is closed: a second run into
-    the same folder stops at once with one line (exit 2) instead of mixing its files with the first's."""
-    import fcntl
-    import os
-
-    f = open(out / LOCK, "a+")  # noqa: SIM115 (held open for the run: closing it releases the lock)
-    try:
-        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        f.seek(0)
-        holder = f.read().strip() or "another process"
-        f.close()
-        raise ConfigError(f"{out}: another slamcore run (pid {holder}) is writing into this folder; wait for it to "
-                          "end or choose another --out") from None
-    f.seek(0)
-    f.truncate()
-    f.write(str(os.getpid()))
-    f.flush()
-    return f
-
-
 COPIES = 3  # the host set, FB5's resampled copy and a backend's own: numpy's peak RSS is 2.2x the set at 20 000
 
 
@@ -175,6 +151,7 @@ class Session:
         self.state.set_initial_pose(self.source.initial_pose())
         self.scheduler = Scheduler(spec, self.backends, self.state, sync=config.backends.sync)
         self._last_t = -np.inf
+        self.output: OutputFolder | None = None
 
     def steps(self) -> Iterator[tuple[int, Step]]:
         """The source's steps with their index, `config.steps` at most."""
@@ -196,24 +173,23 @@ class Session:
         self._last_t = step.t
         return StepInputs(k, step.t, controls, z, step.ids, step.desc)
 
-    def sinks(self, out: str | Path | None, progress: bool | None = None) -> list[Sink]:
-        """The sinks this run wants: every registered sink class whose `wants(cfg, out)` holds."""
-        out_dir = Path(out) if out is not None else None
-        if out_dir is not None:
-            out_dir.mkdir(parents=True, exist_ok=True)
-            self._lock = lock_folder(out_dir)
+    def sinks(self, out: str | Path | None, progress: bool | None = None, owned: bool = False) -> list[Sink]:
+        """The sinks this run wants: every registered sink class whose `wants(cfg, out)` holds. They write into
+        the output folder's `.partial` twin, which `close` renames to `out` (`slamcore.outdir`); `owned` as there."""
+        out_dir = None
+        if out is not None:
+            self.output = OutputFolder(out, owned)
+            out_dir = self.output.path
         cfg = self.config
         if progress is not None:
             cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"progress": progress})})
         return [cls(cfg, out_dir) for cls in self.registry.sinks.values() if cls.wants(cfg, out_dir)]
 
     def close(self) -> None:
-        """Release the backends (their fields stay readable on the host) and the output folder."""
+        """Release the backends (their fields stay readable on the host) and put the output folder in place."""
         self.scheduler.close()
-        lock = getattr(self, "_lock", None)
-        if lock is not None:
-            lock.close()
-            self._lock = None
+        if self.output is not None:
+            self.output.commit()
 
 
 def observed(inputs: StepInputs, seen: Observations | None) -> StepInputs:

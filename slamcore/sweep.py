@@ -151,7 +151,7 @@ def run_job(job: Job) -> dict[str, Any]:
                            "out": job.out, "status": "ok", "error": None}
     try:
         cfg = load_config(job.config, job.all_overrides())
-        result = run(cfg, job.out, progress=False)
+        result = run(cfg, job.out, progress=False, owned=True)
         row.update(flatten(result.summary.dump()))
         row["status"] = "ok" if not result.interrupted else "failed"
     except (SlamcoreError, OSError) as exc:

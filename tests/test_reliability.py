@@ -22,8 +22,10 @@ def one_line(r) -> str:
 def test_a_second_run_into_a_locked_folder_is_refused(cli, tmp_path):
     out = tmp_path / "out"
     out.mkdir()
+    (out / "config.yaml").write_text("seed: 7\n")
     (out / "summary.json").write_text('{"mine": true}\n')
-    with open(out / ".slamcore.lock", "a+") as held:  # what a running slamcore holds
+    (tmp_path / "out.partial").mkdir()
+    with open(tmp_path / "out.partial" / ".slamcore.lock", "a+") as held:  # what a running slamcore holds
         fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
         held.write("12345")
         held.flush()
@@ -32,6 +34,47 @@ def test_a_second_run_into_a_locked_folder_is_refused(cli, tmp_path):
     assert json.loads((out / "summary.json").read_text()) == {"mine": True}  # untouched
     r = cli("run", "configs/sim.yaml", "-o", str(out), "--set", "steps=5", "--set", "output.plot=false")
     assert r.returncode == 0, r.stderr  # the lock went with its holder
+    assert json.loads((out / "summary.json").read_text())["steps"] == 5  # the earlier run replaced as a whole
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_a_folder_holds_one_run_or_none(cli, tmp_path):
+    """A run writes into OUT.partial and renames it into place at its end, replacing an earlier run whole; a
+    killed run's folder is kept (its log recoverable) and blocks the next run; a folder of other files is never
+    replaced."""
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("a user's file\n")
+    r = cli("run", "configs/sim.yaml", "-o", str(mine), "--set", "steps=3")
+    assert r.returncode == 2 and "holds files that are not a slamcore run's (such as 'notes.txt')" in one_line(r)
+    assert [p.name for p in mine.iterdir()] == ["notes.txt"] and not (tmp_path / "mine.partial").exists()
+
+    out = tmp_path / "run"
+    first = cli("run", "configs/sim.yaml", "-o", str(out), "--set", "steps=20", "--set", "output.plot=true")
+    assert first.returncode == 0 and (out / "trajectory.png").exists()
+    r = cli("run", "configs/sim.yaml", "-o", str(out), "--set", "steps=10", "--set", "output.plot=false",
+            "--set", "seed=5")
+    assert r.returncode == 0, r.stderr
+    assert not (out / "trajectory.png").exists()  # nothing of the first run is left to mix with the second
+    assert json.loads((out / "summary.json").read_text())["seed"] == 5
+
+    p = subprocess.Popen([sys.executable, "-m", "slamcore.cli", "run", "configs/sim.yaml", "-o", str(out), "--set",
+                          "output.mcap_chunk_kib=16", "--set", "output.plot=false"], stderr=subprocess.PIPE)
+    partial = tmp_path / "run.partial"
+    deadline = time.time() + 60
+    while time.time() < deadline and (not (partial / "run.mcap").exists()
+                                      or (partial / "run.mcap").stat().st_size < 100_000):
+        time.sleep(0.05)
+    p.kill()
+    p.wait()
+    assert json.loads((out / "summary.json").read_text())["seed"] == 5  # the finished run is untouched
+    r = cli("run", "configs/sim.yaml", "-o", str(out), "--set", "steps=3")
+    line = one_line(r)
+    assert r.returncode == 2 and "an unfinished run" in line and f"slamcore recover {partial / 'run.mcap'}" in line
+    fixed = tmp_path / "fixed.mcap"
+    assert cli("recover", str(partial / "run.mcap"), "-o", str(fixed)).returncode == 0
+    v = json.loads(cli("info", "--verify", "--json", str(fixed)).stdout)["verify"]
+    assert v["messages"] > 100 and v["digest"]
 
 
 def test_a_finite_outlier_that_overflows_the_filter_stops_the_run_naming_the_step(cli, tmp_path):
