@@ -51,6 +51,9 @@ def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         lines = p.read_text().splitlines()
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read ({exc.strerror}); check the path") from None
+    except UnicodeDecodeError as exc:
+        raise RunError(f"{p}: not a text file (byte 0x{exc.object[exc.start]:02x} at offset {exc.start}); expected "
+                       "TUM lines 't x y z qx qy qz qw'") from None
     rows = []
     for i, line in enumerate(lines, 1):
         s = line.strip()
@@ -65,14 +68,16 @@ def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
             raise RunError(f"{p}, line {i}: {len(vals)} values, expected 8 ('t x y z qx qy qz qw')")
         if not np.all(np.isfinite(vals)):
             raise RunError(f"{p}, line {i}: NaN or infinite value")
+        if rows and vals[0] < rows[-1][0]:
+            raise RunError(f"{p}, line {i}: time {vals[0]} is before the previous line's {rows[-1][0]}; a "
+                           "trajectory is in time order (sort the file by its first column)")
         rows.append(vals)
     if not rows:
         raise RunError(f"{p}: no poses in the file")
     a = np.array(rows)
     qx, qy, qz, qw = a[:, 4], a[:, 5], a[:, 6], a[:, 7]
     yaw = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
-    order = np.argsort(a[:, 0], kind="stable")
-    return a[order, 0], np.column_stack([a[:, 1], a[:, 2], yaw])[order]
+    return a[:, 0], np.column_stack([a[:, 1], a[:, 2], yaw])
 
 
 def associate(t_a: np.ndarray, t_b: np.ndarray, max_dt: float = 0.02) -> tuple[np.ndarray, np.ndarray]:

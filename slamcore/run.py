@@ -11,7 +11,7 @@ import numpy as np
 
 from slamcore import __version__
 from slamcore.config import RunConfig, dump_config
-from slamcore.errors import RunError
+from slamcore.errors import RunError, SlamcoreError
 from slamcore.evaluate import Evaluator
 from slamcore.plugins import Registry
 from slamcore.pose_estimate import estimate
@@ -76,8 +76,8 @@ def run_session(session: Session, sinks: list[Sink]) -> RunResult:
 
 def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, particles: ParticleView,
            stops: StopRequests) -> RunResult:
-    scheduler, sensor = session.scheduler, session.sensor
-    interrupted, error, io_error = False, None, None
+    scheduler = session.scheduler
+    interrupted, error, io_error, kind = False, None, None, RunError
     t0 = time.perf_counter()
     try:
         for k, step in session.steps():
@@ -86,7 +86,7 @@ def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, particles:
                 break
             inputs = session.inputs(k, step)
             scheduler.predict(inputs)
-            seen = sensor.observe(step, lambda: best_particle_prediction(scheduler)) if sensor else None
+            seen = session.observe(step, lambda: best_particle_prediction(scheduler))
             inputs = observed(inputs, seen)
             outputs = scheduler.update(inputs)
             answer = estimate(scheduler, session.config.filter)
@@ -98,8 +98,8 @@ def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, particles:
                 guarded(sink, sink.on_step, record)
     except KeyboardInterrupt:
         interrupted = True
-    except RunError as exc:
-        error = str(exc)
+    except SlamcoreError as exc:  # bad data found mid-run (exit 1) or a damaged log (exit 2): the sinks finish
+        error, kind = str(exc), type(exc)
     except OSError as exc:  # an output that cannot be written: the other sinks still finish
         io_error, error = exc, f"{exc.filename or ''}: {exc.strerror or exc}"
     stops.finishing = True  # from here signals only set the flag: the outputs are written whole
@@ -109,7 +109,7 @@ def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, particles:
     if io_error is not None:
         raise io_error
     if error:
-        raise RunError(error + _where(session, result))
+        raise kind(error + _where(session, result))
     if failed:
         raise failed
     return result

@@ -18,7 +18,7 @@ from pydantic import ValidationError
 from slamcore.backend import Backend, FilterSpec, availability
 from slamcore.blocks import BLOCK_NAMES, StepInputs
 from slamcore.config import RunConfig, describe_validation_error
-from slamcore.errors import ConfigError, RunError
+from slamcore.errors import ConfigError, RunError, warn_once
 from slamcore.outdir import OutputFolder
 from slamcore.plugins import Registry, get_registry
 from slamcore.scheduler import Scheduler
@@ -93,6 +93,7 @@ def open_sensor(cfg: RunConfig, registry: Registry | None = None) -> Sensor | No
     return cls(_plugin_options(cls, cfg.sensor, "sensor."), cfg)
 
 
+QUIET_STEPS = 20  # steps without a sensor's data before the run says so
 COPIES = 3  # the host set, FB5's resampled copy and a backend's own: numpy's peak RSS is 2.2x the set at 20 000
 
 
@@ -122,14 +123,19 @@ def check_memory(spec: FilterSpec, best_path_steps: int | None = None, available
     return need
 
 
-def check_step(k: int, t: float, last_t: float, controls: np.ndarray, z: np.ndarray) -> None:
-    """One line naming the step for input a filter cannot use: time going back, NaN or infinite values."""
+def check_step(k: int, t: float, last_t: float, controls: np.ndarray, z: np.ndarray,
+               ids: np.ndarray | None = None) -> None:
+    """One line naming the step for input a filter cannot use: time going back, NaN or infinite values, landmark
+    ids that do not pair with the observations."""
     if not np.isfinite(t) or t < last_t:
         raise RunError(f"step {k}: time {t} is before the previous step's {last_t}; sort the input by time")
     if not np.all(np.isfinite(controls)):
         raise RunError(f"step {k} (t={t:.3f}): NaN or infinite odometry; clean the input or drop those readings")
     if not np.all(np.isfinite(z)):
         raise RunError(f"step {k} (t={t:.3f}): NaN or infinite observation; clean the input or drop it")
+    if ids is not None and np.shape(ids) != (len(z),):
+        raise RunError(f"step {k} (t={t:.3f}): {len(z)} observations but {np.size(ids)} landmark ids; each "
+                       "observation needs one id (or give none)")
 
 
 class Session:
@@ -152,6 +158,7 @@ class Session:
         self.scheduler = Scheduler(spec, self.backends, self.state, sync=config.backends.sync)
         self._last_t = -np.inf
         self.output: OutputFolder | None = None
+        self._with_data = self._without_data = 0  # steps with and without the sensor's raw data
 
     def steps(self) -> Iterator[tuple[int, Step]]:
         """The source's steps with their index, `config.steps` at most."""
@@ -169,9 +176,26 @@ class Session:
         """Step k's inputs as the filter takes them, checked (time order, finite values)."""
         controls = np.asarray(step.controls, float).reshape(-1, 3)
         z = np.asarray(step.z, float).reshape(-1, self.spec.measurement.obs_dim)
-        check_step(k, step.t, self._last_t, controls, z)
+        check_step(k, step.t, self._last_t, controls, z, step.ids)
         self._last_t = step.t
         return StepInputs(k, step.t, controls, z, step.ids, step.desc)
+
+    def observe(self, step: Step, predicted) -> Observations | None:
+        """The sensor's observations of the step's raw data (None without a sensor). A source whose first
+        `QUIET_STEPS` steps carry none of the data the sensor reads is said once, on stderr: the run would observe
+        nothing."""
+        if self.sensor is None:
+            return None
+        modality = type(self.sensor).modality
+        if step.raw.get(modality) is None:
+            self._without_data += 1
+            if self._without_data == QUIET_STEPS and not self._with_data:
+                warn_once(f"sensor.kind: {self.config.sensor.kind} reads {modality} data, and the first "
+                          f"{QUIET_STEPS} steps of source.kind: {self.config.source.kind} carry none, so the filter "
+                          "observes nothing; choose a source that records it, or sensor.kind: none")
+        else:
+            self._with_data += 1
+        return self.sensor.observe(step, predicted)
 
     def sinks(self, out: str | Path | None, progress: bool | None = None, owned: bool = False) -> list[Sink]:
         """The sinks this run wants: every registered sink class whose `wants(cfg, out)` holds. They write into

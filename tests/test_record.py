@@ -117,7 +117,7 @@ def test_a_killed_run_leaves_its_complete_chunks(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "slamcore.cli", "run", "configs/sim.yaml", "--out", str(out),
                              "--set", "source.steps=100000", "--set", "output.plot=false",
                              "--set", "output.mcap_chunk_kib=64"], cwd=ROOT)
-    log = out / "run.mcap"
+    log = tmp_path / "killed.partial" / "run.mcap"  # where a run writes until it ends (slamcore.outdir)
     deadline = time.time() + 60
     while time.time() < deadline and (not log.exists() or log.stat().st_size < 400_000):
         time.sleep(0.1)

@@ -303,3 +303,105 @@ def test_a_truncated_log_is_recovered_and_replays(cli, logged_run, tmp_path):
     got = (out / "trajectory.tum").read_text().splitlines()
     assert 100 < steps < 1000 and got == full[: len(got)]  # the recovered steps replay to the same poses
 
+
+def _rewrite(src, dst, edit):
+    """Copy an MCAP record by record through `edit(topic, obj) -> list of objs` for the JSON inputs (metadata, and
+    so the digest, untouched): what a buggy tool or a hand edit makes of a log."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    with open(src, "rb") as f, open(dst, "wb") as g:
+        reader = make_reader(f)
+        w = Writer(g)
+        w.start()
+        summary = reader.get_summary()
+        schemas = {sid: w.register_schema(sc.name, sc.encoding, sc.data) for sid, sc in summary.schemas.items()}
+        chans = {cid: w.register_channel(c.topic, c.message_encoding, schemas.get(c.schema_id, 0), dict(c.metadata))
+                 for cid, c in summary.channels.items()}
+        for m in reader.iter_metadata():
+            w.add_metadata(m.name, dict(m.metadata))
+        for _, c, msg in reader.iter_messages(log_time_order=True):
+            objs = [msg.data]
+            if c.topic in ("/odometry", "/observations"):
+                objs = [json.dumps(o).encode() for o in edit(c.topic, json.loads(msg.data))]
+            for data in objs:
+                w.add_message(chans[c.id], msg.log_time, data, msg.publish_time)
+        w.finish()
+
+
+def _twice(topic, obj):
+    return [obj, obj] if topic == "/odometry" and obj["step"] == 5 else [obj]
+
+
+def _one_id_short(topic, obj):
+    if topic == "/observations" and obj["step"] == 5:
+        assert len(obj["ids"]) >= 2
+        obj["ids"] = obj["ids"][:1]
+    return [obj]
+
+
+def _says_image(topic, obj):
+    if topic == "/observations":
+        obj["image"] = True
+    return [obj]
+
+
+@pytest.mark.parametrize(("edit", "code", "word"), [
+    (_twice, 2, "step 5 is recorded twice on /odometry"),
+    (_one_id_short, 1, "step 5 (t=0.600): 9 observations but 1 landmark ids"),
+    (_says_image, 2, "1000 steps (the first: step 0) say they have a camera image that the log does not hold"),
+], ids=["step-twice", "ids-short", "images-missing"])
+def test_a_log_with_wrong_inputs_is_refused(cli, logged_run, tmp_path, edit, code, word):
+    bad = tmp_path / "bad.mcap"
+    _rewrite(logged_run / "run.mcap", bad, edit)
+    out = tmp_path / "re"
+    r = cli("replay", str(bad), "-o", str(out), "--set", "output.plot=false")
+    assert r.returncode == code and word in one_line(r)
+    assert (out / "summary.json").exists()  # the steps before it are written
+
+
+def _carmen(lines: int, nan_at: int | None = None) -> str:
+    rows = []
+    for i in range(lines):
+        t = "nan" if i == nan_at else f"{0.1 * i:.1f}"
+        rows.append(f"FLASER 3 1.0 1.0 1.0 {0.1 * i} 0 0 {0.1 * i} 0 0 {t} host {t}")
+    return "\n".join(rows) + "\n"
+
+
+@pytest.mark.parametrize(("name", "body", "word"), [
+    ("nan.clf", _carmen(50, nan_at=7).encode(), "line 8: NaN or infinite time or odometry pose"),
+    ("cut.clf.gz", None, "the compressed file is cut short or damaged"),
+    ("cut.clf.bz2", None, "the compressed file is cut short or damaged"),
+], ids=["nan-time", "gz-cut", "bz2-cut"])
+def test_a_damaged_carmen_log_is_one_line(cli, tmp_path, name, body, word):
+    import bz2
+    import gzip
+
+    if body is None:
+        whole = (gzip.compress if name.endswith(".gz") else bz2.compress)(_carmen(5000).encode())
+        body = whole[: len(whole) // 2]
+    path = tmp_path / name
+    path.write_bytes(body)
+    r = cli("run", "/dev/null", "--set", "source.kind=carmen", "--set", f"source.path={path}")
+    assert r.returncode == 2 and word in one_line(r)
+
+
+@pytest.mark.parametrize(("body", "word"), [
+    (b"1 0 0 0 0 0 0 1\n0.5 0 0 0 0 0 0 1\n", "line 2: time 0.5 is before the previous line's 1.0"),
+    (bytes(range(256)), "not a text file (byte 0x80 at offset 128)"),
+], ids=["out-of-order", "random-bytes"])
+def test_eval_refuses_a_tum_file_it_cannot_trust(cli, tmp_path, body, word):
+    good = tmp_path / "good.tum"
+    good.write_text("0 0 0 0 0 0 0 1\n1 1 0 0 0 0 0 1\n")
+    bad = tmp_path / "bad.tum"
+    bad.write_bytes(body)
+    r = cli("eval", str(bad), str(good))
+    assert r.returncode == 1 and word in one_line(r)
+
+
+def test_a_laser_sensor_on_a_source_without_scans_says_so(cli):
+    r = cli("run", "configs/sim.yaml", "--set", "sensor.kind=laser", "--set", "steps=30")
+    warnings = [ln for ln in r.stderr.splitlines() if "warning" in ln]
+    assert r.returncode == 0 and len(warnings) == 1
+    assert "the first 20 steps of source.kind: sim carry none, so the filter observes nothing" in warnings[0]
+

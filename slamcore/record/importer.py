@@ -10,22 +10,33 @@ from slamcore import __version__
 from slamcore.blocks import StepInputs
 from slamcore.config import RunConfig, dump_config
 from slamcore.record.writer import RunRecorder, source_metadata
-from slamcore.session import open_source
+from slamcore.session import check_step, open_source
 from slamcore.sources import CAMERA, LASER
 
 
 def import_source(cfg: RunConfig, output: str | Path) -> int:
-    """Write every step of the configured source into `output`; returns the number of steps."""
+    """Write every step of the configured source into `output`; returns the number of steps. The steps are
+    checked as a run checks them (time order, finite values); the file appears only once it is whole."""
     source = open_source(cfg)
     cfg = source.resolve_config(cfg)
     meta = source_metadata(cfg, source)
-    rec = RunRecorder(output, dump_config(cfg), cfg.output, meta, __version__,
+    out = Path(output)
+    partial = out.with_name(out.name + ".partial")
+    rec = RunRecorder(partial, dump_config(cfg), cfg.output, meta, __version__,
                       measurement=cfg.measurement)
-    n = 0
-    for k, step in enumerate(source.steps()):
-        inp = StepInputs(k, step.t, np.asarray(step.controls, float).reshape(-1, 3),
-                         np.asarray(step.z, float).reshape(-1, 2), step.ids, step.desc)
-        rec.inputs(inp, step.truth, step.raw.get(LASER), step.raw.get(CAMERA))
-        n += 1
+    n, last_t = 0, -np.inf
+    try:
+        for k, step in enumerate(source.steps()):
+            inp = StepInputs(k, step.t, np.asarray(step.controls, float).reshape(-1, 3),
+                             np.asarray(step.z, float).reshape(-1, cfg.measurement.obs_dim), step.ids, step.desc)
+            check_step(k, inp.t, last_t, inp.controls, inp.z, inp.ids)
+            last_t = inp.t
+            rec.inputs(inp, step.truth, step.raw.get(LASER), step.raw.get(CAMERA))
+            n += 1
+    except BaseException:
+        rec.finish()
+        partial.unlink(missing_ok=True)
+        raise
     rec.finish()
+    partial.replace(out)
     return n

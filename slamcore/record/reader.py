@@ -94,6 +94,7 @@ class RecordedLog:
         waiting: dict[int, dict] = {}  # log time -> a step whose image has not come yet
         images: dict[int, bytes] = {}
         scans: list[Scan] = []  # the raw scans since the previous step
+        next_step = 0  # steps come in order, each once
         try:
             for _, channel, message in reader.iter_messages(topics=[ch.ODOMETRY, ch.OBSERVATIONS, ch.IMAGE, ch.LASER],
                                                             log_time_order=True):
@@ -113,9 +114,13 @@ class RecordedLog:
                 except (ValueError, KeyError, TypeError) as exc:
                     raise ConfigError(f"{self.path}: bad {channel.topic} message at log time "
                                       f"{message.log_time} ns ({exc})") from None
+                if k < next_step or channel.topic in pending.get(k, {}):
+                    raise ConfigError(f"{self.path}: step {k} is recorded twice on {channel.topic} (at log time "
+                                      f"{message.log_time} ns); the log was edited or written by another tool")
                 part = pending.setdefault(k, {})
                 part[channel.topic] = obj
                 if len(part) == 2:
+                    next_step = k + 1
                     del pending[k]
                     part["scans"], scans = scans or None, []
                     if not part[ch.OBSERVATIONS].get("image"):
@@ -124,6 +129,11 @@ class RecordedLog:
                         yield _step(part, images.pop(message.log_time))
                     else:
                         waiting[message.log_time] = part
+            if waiting:
+                first = min(waiting.values(), key=lambda part: part[ch.ODOMETRY]["step"])
+                raise ConfigError(f"{self.path}: {len(waiting)} steps (the first: step {first[ch.ODOMETRY]['step']})"
+                                  f" say they have a camera image that the log does not hold on {ch.IMAGE}; the "
+                                  "log is incomplete (re-import or re-run it)")
         except ConfigError:
             raise
         except Exception as exc:  # decompressors and the record parser raise many types for damaged bytes

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import bz2
 import gzip
+import zlib
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Literal
@@ -43,23 +44,31 @@ def read_log(path: Path, laser: str) -> tuple[np.ndarray, np.ndarray, list[np.nd
     """Odometry poses at the laser times (N, 3), the laser times (N,) and the scans' ranges."""
     tag = {"front": "FLASER", "rear": "RLASER"}[laser]
     poses, times, scans = [], [], []
-    with open_text(path) as f:
-        for lineno, line in enumerate(f, 1):
-            if not line.startswith(tag):
-                continue
-            parts = line.split()
-            try:
-                n = int(parts[1])
-                ranges = np.array(parts[2:2 + n], float)
-                x, y, th = (float(v) for v in parts[2 + n + 3:2 + n + 6])  # the odometry pose of the scan
-                t = float(parts[2 + n + 6])
-            except (ValueError, IndexError) as exc:
-                raise ConfigError(f"{path}, line {lineno}: malformed {tag} line ({exc})") from None
-            if len(ranges) != n:
-                raise ConfigError(f"{path}, line {lineno}: {tag} says {n} beams, has {len(ranges)}")
-            poses.append((x, y, th))
-            times.append(t)
-            scans.append(ranges)
+    lineno = 0
+    try:
+        with open_text(path) as f:
+            for lineno, line in enumerate(f, 1):
+                if not line.startswith(tag):
+                    continue
+                parts = line.split()
+                try:
+                    n = int(parts[1])
+                    ranges = np.array(parts[2:2 + n], float)
+                    x, y, th = (float(v) for v in parts[2 + n + 3:2 + n + 6])  # the odometry pose of the scan
+                    t = float(parts[2 + n + 6])
+                except (ValueError, IndexError) as exc:
+                    raise ConfigError(f"{path}, line {lineno}: malformed {tag} line ({exc})") from None
+                if len(ranges) != n:
+                    raise ConfigError(f"{path}, line {lineno}: {tag} says {n} beams, has {len(ranges)}")
+                if not np.all(np.isfinite((x, y, th, t))):
+                    raise ConfigError(f"{path}, line {lineno}: NaN or infinite time or odometry pose in a {tag} "
+                                      "line; fix or remove the line")
+                poses.append((x, y, th))
+                times.append(t)
+                scans.append(ranges)
+    except (EOFError, OSError, zlib.error) as exc:  # a .gz or .bz2 cut short or damaged
+        raise ConfigError(f"{path}: cannot be read past line {lineno} ({exc}); the compressed file is cut short "
+                          "or damaged: fetch it again") from None
     if not times:
         raise ConfigError(f"{path}: no {tag} lines; is it a CARMEN log?")
     order = np.argsort(np.array(times), kind="stable")  # the Intel log has stamps a few ms out of order
