@@ -108,7 +108,7 @@ sys.exit(main(["run", "configs/sim.yaml", "--out", {str(tmp_path)!r}, "--set", "
 @pytest.mark.parametrize("option,message", [
     ("workers=0", "backends.options.cpu_mp.workers: Input should be greater than or equal to 1 (got 0)"),
     ("workers=two", "backends.options.cpu_mp.workers: Input should be a valid integer (got 'two')"),
-    ("workrs=2", "unknown key 'backends.options.cpu_mp.workrs' (allowed here: workers, force_workers)")])
+    ("workrs=2", "unknown key 'backends.options.cpu_mp.workrs' (allowed here: workers, force_workers, stall_s)")])
 def test_a_bad_worker_option_is_one_line(cli, option, message):
     r = cli("run", "configs/sim.yaml", "--set", "backends.default=cpu_mp", "--set", f"backends.options.cpu_mp.{option}",
             "--set", "source.steps=3")

@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 from test_datasets import UTIAS, need
@@ -100,23 +101,34 @@ def test_a_finite_outlier_that_overflows_the_filter_stops_the_run_naming_the_ste
     assert s["error"] and s["steps"] > 0 and s["ate_rmse_m"] is not None and s["ate_rmse_m"] < 10  # no NaN
 
 
-@pytest.mark.parametrize("signals", [[signal.SIGTERM], [signal.SIGINT, signal.SIGINT]], ids=["sigterm", "ctrl-c-twice"])
-def test_signals_end_a_run_with_its_outputs_whole(tmp_path, signals):
-    """SIGTERM as Ctrl-C; a second Ctrl-C 50 ms later (during the shutdown) loses nothing."""
+def _started(out, steps: int = 20, timeout: float = 120) -> None:
+    """Wait until a run into `out` has written `steps` poses (into its .partial folder, where it writes)."""
+    tum = out.with_name(out.name + ".partial") / "trajectory.tum"
+    deadline = time.time() + timeout
+    while time.time() < deadline and (not tum.exists() or len(tum.read_text().splitlines()) < steps):
+        time.sleep(0.1)
+    assert tum.exists(), "the run did not start"
+
+
+@pytest.mark.parametrize(("signals", "backend"), [([signal.SIGTERM], "numpy"),
+                                                  ([signal.SIGINT, signal.SIGINT], "numpy"),
+                                                  ([signal.SIGINT], "cpu_mp")],
+                         ids=["sigterm", "ctrl-c-twice", "ctrl-c-cpu_mp"])
+def test_signals_end_a_run_with_its_outputs_whole(tmp_path, signals, backend):
+    """SIGTERM as Ctrl-C; a second Ctrl-C 50 ms later (during the shutdown) loses nothing; Ctrl-C reaches the
+    whole process group, as from a terminal, and cpu_mp's workers leave it to the parent (no worker traceback)."""
     out = tmp_path / "run"
     p = subprocess.Popen([sys.executable, "-m", "slamcore.cli", "run", "configs/sim.yaml", "-o", str(out),
-                          "--set", "source.steps=100000", "--set", "output.plot=false"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 120
-    while time.time() < deadline and (not (out / "trajectory.tum").exists()
-                                      or len((out / "trajectory.tum").read_text().splitlines()) < 20):
-        time.sleep(0.2)
+                          "--set", "source.steps=100000", "--set", "output.plot=false", "--set",
+                          f"backends.default={backend}"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True)
+    _started(out)
     for i, sig in enumerate(signals):
         if i:
             time.sleep(0.05)
-        p.send_signal(sig)
+        os.killpg(p.pid, sig)
     _, err = p.communicate(timeout=120)
-    assert p.returncode == 130, err
+    assert p.returncode == 130 and "Traceback" not in err, err
     s = json.loads((out / "summary.json").read_text())
     assert s["interrupted"] and s["steps"] >= 20
     from slamcore.record.reader import read_log
@@ -404,4 +416,29 @@ def test_a_laser_sensor_on_a_source_without_scans_says_so(cli):
     warnings = [ln for ln in r.stderr.splitlines() if "warning" in ln]
     assert r.returncode == 0 and len(warnings) == 1
     assert "the first 20 steps of source.kind: sim carry none, so the filter observes nothing" in warnings[0]
+
+
+def test_a_stalled_cpu_mp_worker_fails_the_run_in_one_line(tmp_path):
+    """A worker stopped with SIGSTOP used to hang the run forever; now the wait has a limit (stall_s, and 50 times
+    the block's slowest so far), and the run ends with one line, its outputs written, no process left behind."""
+    out = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "slamcore.cli", "run", "configs/sim.yaml", "-o", str(out),
+                          "--set", "source.steps=100000", "--set", "output.plot=false", "--set",
+                          "backends.default=cpu_mp", "--set", "backends.options.cpu_mp.workers=2", "--set",
+                          "backends.options.cpu_mp.force_workers=true", "--set", "backends.options.cpu_mp.stall_s=3"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _started(out)
+    children = subprocess.run(["pgrep", "-P", str(p.pid)], capture_output=True, text=True).stdout.split()
+    workers = [c for c in children if b"spawn_main" in Path(f"/proc/{c}/cmdline").read_bytes()]
+    assert len(workers) == 1, children  # not multiprocessing's resource tracker
+    os.kill(int(workers[0]), signal.SIGSTOP)
+    t0 = time.time()
+    _, err = p.communicate(timeout=120)
+    took = time.time() - t0
+    line = one_line(subprocess.CompletedProcess([], p.returncode, "", err))
+    assert p.returncode == 1 and "has not answered" in line and "it has stalled" in line, err
+    assert took < 30
+    assert json.loads((out / "summary.json").read_text())["steps"] >= 20
+    status = Path(f"/proc/{workers[0]}/status")
+    assert not status.exists() or "zombie" in status.read_text()  # the stalled worker was killed
 

@@ -17,6 +17,7 @@ import contextlib
 import multiprocessing as mp
 import os
 import sys
+import time
 import weakref
 from multiprocessing.connection import wait
 from typing import Any
@@ -53,6 +54,12 @@ class CpuMpOptions(BackendOptions):
                                 "process may use; never more than the particles, nor than the usable cores unless "
                                 "force_workers)")
     force_workers: bool = Field(False, description="start `workers` processes even beyond the usable cores")
+    stall_s: float = Field(30.0, gt=0, description="a worker that has not answered a block for this long, and for "
+                           "STALL_FACTOR times the longest the same block has taken this run, has stalled: the run "
+                           "stops with one line, as for a worker that died [s]")
+
+
+STALL_FACTOR = 50  # a block this many times slower than its slowest so far has stalled (a stopped or hung worker)
 
 
 def usable_cores() -> int:
@@ -109,7 +116,7 @@ def _stop(procs: list, conns: list) -> None:
     for p in procs:
         p.join(timeout=2)
         if p.is_alive():
-            p.terminate()
+            p.kill()  # SIGKILL: a stopped (SIGSTOP) or hung worker ignores SIGTERM until it runs again
             p.join(timeout=2)
     for c in conns:
         c.close()
@@ -170,6 +177,7 @@ class CpuMpBackend(Backend):
                 self._allocate("~" + f.name, f.resolve(self.dims))  # FB5 gathers into it, then they swap
         self.k_cap = 0
         self._assoc(0)
+        self.slowest: dict[str, float] = {}  # the longest each kind of call has taken this run [s]
         self.pool = pool(n - 1)  # shard 0 runs in this process
         self.pool.owner = None
         self.local = worker.Shard()
@@ -218,25 +226,42 @@ class CpuMpBackend(Backend):
             self.local.spec, self.local.lo, self.local.hi = self.spec, int(self.bounds[0]), int(self.bounds[1])
             self.local.dims = {k: v for k, v in self.dims.items() if k != "K"}
         errors, results = [], []
+        t0 = time.monotonic()
         try:
             results.append(self.local.handle(msg))
         except Exception as exc:
             errors.append(exc)
-        for i, c in enumerate(pool.conns):
-            for _ in range(1 + setup + layout):
-                ready = wait([c, pool.procs[i].sentinel])
-                if c not in ready:
-                    self._died(i, what)
-                try:
-                    status, value = c.recv()
-                except (EOFError, OSError):
-                    self._died(i, what)
-                if status == "error":
-                    errors.append(value)
-            results.append(value)
+        limit = max(self.options.stall_s, STALL_FACTOR * self.slowest.get(what, 0.0))
+        try:
+            for i, c in enumerate(pool.conns):
+                for _ in range(1 + setup + layout):
+                    ready = wait([c, pool.procs[i].sentinel], timeout=max(0.0, t0 + limit - time.monotonic()))
+                    if not ready:
+                        self._stalled(i, what, limit)
+                    if c not in ready:
+                        self._died(i, what)
+                    try:
+                        status, value = c.recv()
+                    except (EOFError, OSError):
+                        self._died(i, what)
+                    if status == "error":
+                        errors.append(value)
+                results.append(value)
+        except BaseException:  # a second Ctrl-C or a failure mid-reply: the pool is out of step, start a new one
+            pool.stop()
+            raise
+        self.slowest[what] = max(self.slowest.get(what, 0.0), time.monotonic() - t0)
         if errors:
             raise errors[0]
         return results
+
+    def _stalled(self, i: int, what: str, limit: float) -> None:
+        p = self.pool.procs[i]
+        slowest = self.slowest.get(what)
+        so_far = f"; its slowest so far took {slowest:.3g} s" if slowest else ""
+        raise RunError(f"cpu_mp: worker {i + 1} (pid {p.pid}) has not answered {what} for {limit:.3g} s{so_far}: "
+                       "it has stalled (stopped, swapping, or stuck), and the run stops here, with what was logged "
+                       "kept. backends.options.cpu_mp.stall_s sets how long to wait")
 
     def _died(self, i: int, what: str) -> None:
         p = self.pool.procs[i]

@@ -13,6 +13,8 @@ Messages (tuples) from the parent, each answered with ("ok", result) or ("error"
 
 from __future__ import annotations
 
+import signal
+
 import numpy as np
 from slamcore_cpu_mp import shared
 
@@ -72,7 +74,9 @@ class Shard:
 
 
 def main(conn) -> None:
-    """Serve one parent over `conn` until it says stop (the pool outlives single runs)."""
+    """Serve one parent over `conn` until it says stop (the pool outlives single runs). Ctrl-C reaches the whole
+    process group; a worker ignores it, and the parent, which decides how the run ends, stops the workers."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     shard = Shard()
     while True:
         msg = conn.recv()
