@@ -147,6 +147,9 @@ def _print_summary(result, cfg, out, as_json: bool = False) -> None:
         print(f"outputs in {out}/")
 
 
+SLOW_IMPORT_S = 0.5  # `slamcore plugins` names a plugin whose import takes longer
+
+
 def cmd_plugins(args) -> int:
     from slamcore.backend import availability
     from slamcore.blocks import BLOCK_NAMES
@@ -158,7 +161,7 @@ def cmd_plugins(args) -> int:
         for p in reg.plugins:
             avail = {b: availability(reg.backends[b]) for b in p.backends}
             out.append({"plugin": p.name, "module": p.value, "distribution": p.distribution, "loaded": p.loaded,
-                        "reason": p.reason, "builtin": p.builtin, "backends": [
+                        "reason": p.reason, "builtin": p.builtin, "import_s": round(p.import_s, 4), "backends": [
                             {"name": b, "blocks": sorted(reg.backends[b].blocks), "available": avail[b].ok,
                              "reason": avail[b].reason, "options": list(reg.backends[b].Options.model_fields)}
                             for b in p.backends],
@@ -168,7 +171,9 @@ def cmd_plugins(args) -> int:
     for p in reg.plugins:
         origin = "built-in" if p.builtin else (p.distribution or "third-party")
         state = "loaded" if p.loaded else f"not loaded: {p.reason}"
-        print(f"{p.name} ({p.value}, {origin}): {state}")
+        slow = (f"; slow: its import takes {p.import_s:.2f} s, which every slamcore command pays"
+                if p.import_s >= SLOW_IMPORT_S else "")
+        print(f"{p.name} ({p.value}, {origin}): {state}{slow}")
         for b in p.backends:
             cls = reg.backends[b]
             avail = availability(cls)

@@ -16,6 +16,7 @@ source or sensor names the plugins that failed.
 from __future__ import annotations
 
 import os
+import time
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 
@@ -43,6 +44,7 @@ class PluginInfo:
     sensors: list[str] = field(default_factory=list)
     extractors: list[str] = field(default_factory=list)  # "sensor/kind"
     sinks: list[str] = field(default_factory=list)
+    import_s: float = 0.0  # how long importing it took: every command pays it
 
     @property
     def builtin(self) -> bool:
@@ -203,12 +205,14 @@ def load_plugins() -> Registry:
             registry.clashes.append(f"plugin '{ep.name}' of {dist or 'an unknown distribution'} not loaded: {reason}")
             continue
         seen[ep.name] = dist
+        t0 = time.perf_counter()
         try:
             module = ep.load()
         except (Exception, SystemExit) as exc:  # a plugin that exits at import ends only itself
-            registry.plugins.append(PluginInfo(ep.name, ep.value, dist, False, f"{type(exc).__name__}: {exc}"))
+            registry.plugins.append(PluginInfo(ep.name, ep.value, dist, False, f"{type(exc).__name__}: {exc}",
+                                               import_s=time.perf_counter() - t0))
             continue
-        register_module(registry, module, ep.name, ep.value, dist)
+        register_module(registry, module, ep.name, ep.value, dist).import_s = time.perf_counter() - t0
     return registry
 
 

@@ -138,10 +138,12 @@ def test_signals_end_a_run_with_its_outputs_whole(tmp_path, signals, backend):
 
 @pytest.fixture
 def bad_plugins(tmp_path):
-    """Two installed-looking plugins: one calls sys.exit(3) at import, one backend's availability() raises."""
+    """Installed-looking plugins: one calls sys.exit(3) at import, one backend's availability() raises, one takes
+    0.8 s to import."""
     pkg = tmp_path / "site"
     pkg.mkdir()
     (pkg / "slamcore_exits.py").write_text("import sys\nsys.exit(3)\n")
+    (pkg / "slamcore_slow.py").write_text("import time\ntime.sleep(0.8)\n")
     (pkg / "slamcore_raises.py").write_text(
         "from slamcore import Backend, hookimpl\n"
         "class Raises(Backend):\n    name = 'raises'\n    blocks = frozenset({'FB5'})\n"
@@ -151,7 +153,8 @@ def bad_plugins(tmp_path):
     dist = pkg / "slamcore_bad-0.1.dist-info"
     dist.mkdir()
     (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: slamcore-bad\nVersion: 0.1\n")
-    (dist / "entry_points.txt").write_text("[slamcore]\nexits = slamcore_exits\nraises = slamcore_raises\n")
+    (dist / "entry_points.txt").write_text("[slamcore]\nexits = slamcore_exits\nraises = slamcore_raises\n"
+                                           "slow = slamcore_slow\n")
     return {"PYTHONPATH": f"{pkg}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
 
 
@@ -160,6 +163,9 @@ def test_a_plugin_that_exits_or_raises_ends_only_itself(cli, tmp_path, bad_plugi
     assert r.returncode == 0, r.stderr
     listed = {p["plugin"]: p for p in json.loads(r.stdout)}
     assert not listed["exits"]["loaded"] and listed["exits"]["reason"] == "SystemExit: 3"
+    assert listed["slow"]["loaded"] and 0.8 <= listed["slow"]["import_s"] < 5
+    r = cli("plugins", env=bad_plugins)
+    assert "slow (slamcore_slow, slamcore-bad): loaded; slow: its import takes 0.8" in r.stdout
     raises = listed["raises"]["backends"][0]
     assert not raises["available"] and raises["reason"] == "its availability() raised RuntimeError: no driver"
     r = cli("run", "configs/sim.yaml", "--set", "steps=5", "-o", str(tmp_path / "a"), env=bad_plugins)
