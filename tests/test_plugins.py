@@ -37,7 +37,7 @@ def test_builtin_plugins_are_listed_with_their_blocks(cli):
     assert "source sim" in r.stdout
     assert "cpu_mp (slamcore_cpu_mp.backend, built-in): loaded" in r.stdout and "options: workers" in r.stdout
     cpu_mp = next(p for p in json.loads(cli("plugins", "--json").stdout) if p["plugin"] == "cpu_mp")
-    assert cpu_mp["builtin"] and cpu_mp["backends"][0]["options"] == ["workers", "force_workers"]
+    assert cpu_mp["builtin"] and cpu_mp["backends"][0]["options"] == ["workers", "force_workers", "stall_s"]
 
 
 def test_the_example_plugin_installs_and_runs_a_block(cli, tmp_path, example_installed):
