@@ -322,11 +322,14 @@ def test_a_truncated_log_is_recovered_and_replays(cli, logged_run, tmp_path):
     assert 100 < steps < 1000 and got == full[: len(got)]  # the recovered steps replay to the same poses
 
 
-def _rewrite(src, dst, edit):
-    """Copy an MCAP record by record through `edit(topic, obj) -> list of objs` for the JSON inputs (metadata, and
-    so the digest, untouched): what a buggy tool or a hand edit makes of a log."""
+def _rewrite(src, dst, edit=lambda topic, obj: [obj], meta=None):
+    """Copy an MCAP record by record through `edit(topic, obj) -> list of objs` for the JSON inputs, and `meta`
+    (name -> key -> new value) over the metadata, with the digest made again to match: what a buggy tool or a hand
+    edit (which knows the digest) makes of a log."""
     from mcap.reader import make_reader
     from mcap.writer import Writer
+
+    from slamcore.record.integrity import digest
 
     with open(src, "rb") as f, open(dst, "wb") as g:
         reader = make_reader(f)
@@ -336,8 +339,13 @@ def _rewrite(src, dst, edit):
         schemas = {sid: w.register_schema(sc.name, sc.encoding, sc.data) for sid, sc in summary.schemas.items()}
         chans = {cid: w.register_channel(c.topic, c.message_encoding, schemas.get(c.schema_id, 0), dict(c.metadata))
                  for cid, c in summary.channels.items()}
-        for m in reader.iter_metadata():
-            w.add_metadata(m.name, dict(m.metadata))
+        records = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        for name, changes in (meta or {}).items():
+            records[name].update(changes)
+        if meta:
+            records["slamcore.digest"] = {"sha256": digest(records)}
+        for name, record in records.items():
+            w.add_metadata(name, record)
         for _, c, msg in reader.iter_messages(log_time_order=True):
             objs = [msg.data]
             if c.topic in ("/odometry", "/observations"):
@@ -447,4 +455,21 @@ def test_a_stalled_cpu_mp_worker_fails_the_run_in_one_line(tmp_path):
     assert json.loads((out / "summary.json").read_text())["steps"] >= 20
     status = Path(f"/proc/{workers[0]}/status")
     assert not status.exists() or "zombie" in status.read_text()  # the stalled worker was killed
+
+
+@pytest.mark.parametrize(("meta", "word"), [
+    ({"slamcore.run": {"config": "seed: [1\n"}}, "recorded config: malformed YAML"),
+    ({"slamcore.run": {"config": "- 1\n- 2\n"}}, "recorded config: the top level must be a mapping of keys, got list"),
+    ({"slamcore.run": {"config": "seed: !!python/object/apply:os.system [ls]\n"}},
+     "could not determine a constructor for the tag"),
+    ({"slamcore.run": {"config": _bomb()}},
+     "its aliases expand to more than 100000 values"),
+    ({"slamcore.source": {"initial_pose": "[1.0, 2.0"}}, "bad recorded source metadata"),
+    ({"slamcore.source": {"initial_pose": "[1.0, 2.0]"}}, "the initial pose must be 3 finite numbers, got [1.0, 2.0]"),
+], ids=["malformed-yaml", "list", "python-tag", "bomb", "bad-json", "two-number-pose"])
+def test_a_recorded_config_is_read_as_strictly_as_a_file(cli, logged_run, tmp_path, meta, word):
+    bad = tmp_path / "bad.mcap"
+    _rewrite(logged_run / "run.mcap", bad, meta=meta)
+    r = cli("replay", str(bad), "-o", str(tmp_path / "re"))
+    assert r.returncode == 2 and word in one_line(r)
 
