@@ -184,6 +184,8 @@ def describe_validation_error(exc: ValidationError, prefix: str = "", root: type
     key = (prefix + key).rstrip(".")
     if err["type"] == "extra_forbidden":
         return f"unknown key '{key}' (allowed here: {', '.join(allowed) or 'none'})"
+    if err["type"] == "union_tag_not_found":  # a motion or measurement section without its `model`
+        return f"{key}: give {key}.model too (the model these keys belong to)"
     msg = err["msg"].removeprefix("Value error, ")
     got = err.get("input")
     shown = "" if isinstance(got, dict) else f" (got {got!r})"  # a section's own check names its values

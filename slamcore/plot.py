@@ -220,7 +220,7 @@ def _from_log(path: Path, data: RunPlotData) -> None:
     f, reader, _ = open_log(path)
     neff, resampled, blocks, last_map = [], [], {}, None
     try:
-        src = {k: json.loads(v) for k, v in metadata(reader).get(ch.METADATA_SOURCE, {}).items()}
+        src = {k: json.loads(v) for k, v in metadata(reader, path).get(ch.METADATA_SOURCE, {}).items()}
         for _, channel, m in reader.iter_messages(topics=[ch.TIMING, ch.LANDMARKS], log_time_order=True):
             if channel.topic == ch.LANDMARKS:
                 last_map = m.data

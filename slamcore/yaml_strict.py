@@ -92,7 +92,12 @@ def load(text: str | bytes, origin: str) -> Any:
                               "save the file as UTF-8") from None
     if len(text) > MAX_BYTES:
         raise ConfigError(f"{origin}: {len(text)} characters, more than a config may hold ({MAX_BYTES})")
-    loader = _Loader(text)
+    try:
+        loader = _Loader(text)
+    except yaml.reader.ReaderError as exc:  # a control character: PyYAML checks the text before parsing it
+        line = text.count("\n", 0, exc.position) + 1
+        raise ConfigError(f"{origin}: a character YAML does not allow (#x{exc.character:04x}) at line {line}; "
+                          "remove it") from None
     try:
         node = loader.get_single_node()
         if node is None:

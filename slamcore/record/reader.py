@@ -15,7 +15,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, SeekingReader
 
 from slamcore.errors import ConfigError
@@ -52,8 +51,8 @@ def open_log(path: str | Path) -> tuple[Any, SeekingReader, Any]:
     reader = SeekingReader(f, validate_crcs=True)
     try:
         summary = reader.get_summary()
-    except (McapError, ValueError, EOFError, OSError, KeyError) as exc:
-        summary, problem = None, str(exc)
+    except Exception as exc:  # McapError, struct.error, UnicodeDecodeError...: the summary's bytes are damaged
+        summary, problem = None, str(exc) or type(exc).__name__
     else:
         problem = "no summary section"
     if summary is None:
@@ -65,8 +64,14 @@ def open_log(path: str | Path) -> tuple[Any, SeekingReader, Any]:
     return f, reader, summary
 
 
-def metadata(reader: SeekingReader) -> dict[str, dict[str, str]]:
-    return {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+def metadata(reader: SeekingReader, path: Path | str = "MCAP") -> dict[str, dict[str, str]]:
+    """The log's metadata records by name; ConfigError when their bytes are damaged."""
+    try:
+        return {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+    except Exception as exc:  # the record parser raises many types for damaged bytes
+        raise ConfigError(f"{path}: corrupted MCAP metadata ({type(exc).__name__}: {str(exc)[:120]}); "
+                          f"`slamcore info --verify {path}` says where, `slamcore recover` keeps what is readable") \
+            from None
 
 
 @dataclass
@@ -183,7 +188,7 @@ def read_log(path: str | Path) -> RecordedLog:
         if missing:
             raise ConfigError(f"{p}: not a slamcore log (no {' or '.join(missing)} channel); "
                               "record one with `slamcore run` or `slamcore import`")
-        meta = metadata(reader)
+        meta = metadata(reader, p)
         check_digest(meta, p)
         counts = summary.statistics.channel_message_counts if summary.statistics else {}
         odometry = [i for i, c in summary.channels.items() if c.topic == ch.ODOMETRY]
@@ -216,7 +221,7 @@ def info(path: str | Path) -> dict[str, Any]:
             schema = summary.schemas.get(c.schema_id)
             topics.append({"topic": c.topic, "schema": schema.name if schema else "", "encoding": c.message_encoding,
                            "messages": int(counts.get(cid, 0))})
-        meta = metadata(reader)
+        meta = metadata(reader, path)
     finally:
         f.close()
     has_digest = check_digest(meta, path)
