@@ -13,7 +13,15 @@ import sys
 import traceback
 from pathlib import Path
 
-from slamcore.errors import EXIT_OK, EXIT_RUNTIME, EXIT_USAGE, ConfigError, RunError, SlamcoreError
+from slamcore.errors import (
+    EXIT_OK,
+    EXIT_RUNTIME,
+    EXIT_USAGE,
+    ConfigError,
+    RunError,
+    SlamcoreError,
+    describe_os_error,
+)
 from slamcore.units import size
 
 EXIT_INTERRUPTED = 130
@@ -653,8 +661,7 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:  # an output that cannot be written: name the file, keep what was written
         if args.debug:
             traceback.print_exc()
-        print(f"slamcore: error: {exc.filename or ''}: {exc.strerror or exc}; check the path and permissions",
-              file=sys.stderr)
+        print(f"slamcore: error: {describe_os_error(exc)}", file=sys.stderr)
         return EXIT_RUNTIME
     finally:
         _ignore_signals()  # the command is done: a late Ctrl-C must not turn its exit code into a traceback

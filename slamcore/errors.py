@@ -29,6 +29,18 @@ class RunError(SlamcoreError):
     exit_code = EXIT_RUNTIME
 
 
+def describe_os_error(exc: OSError) -> str:
+    """One line for a file that cannot be read or written: the file, the reason, what to do."""
+    import errno
+
+    where = f"{exc.filename}: " if exc.filename else ""
+    what = exc.strerror or str(exc)
+    if exc.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT):
+        return (f"{where}{what}: the disk is full or the file reached a size limit; what was written is kept "
+                "(a log is readable to its last chunk: slamcore recover); free space and run again")
+    return f"{where}{what}; check the path and permissions"
+
+
 def warn_once(message: str) -> None:
     """One line on stderr (`slamcore: warning: ...`), the first time this message comes in this process: for
     input that runs but will not give what the user asked for."""

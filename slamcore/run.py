@@ -11,7 +11,7 @@ import numpy as np
 
 from slamcore import __version__
 from slamcore.config import RunConfig, dump_config
-from slamcore.errors import RunError, SlamcoreError
+from slamcore.errors import RunError, SlamcoreError, describe_os_error
 from slamcore.evaluate import Evaluator
 from slamcore.plugins import Registry
 from slamcore.pose_estimate import estimate
@@ -101,7 +101,7 @@ def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, particles:
     except SlamcoreError as exc:  # bad data found mid-run (exit 1) or a damaged log (exit 2): the sinks finish
         error, kind = str(exc), type(exc)
     except OSError as exc:  # an output that cannot be written: the other sinks still finish
-        io_error, error = exc, f"{exc.filename or ''}: {exc.strerror or exc}"
+        io_error, error = exc, describe_os_error(exc)
     stops.finishing = True  # from here signals only set the flag: the outputs are written whole
     interrupted = interrupted or stops.requested
     result = evaluator.result(time.perf_counter() - t0, interrupted, error)
@@ -133,7 +133,11 @@ def guarded(sink: Sink, call, *args) -> None:
     OSError, which the command reports with the file's name)."""
     try:
         call(*args)
-    except (RunError, OSError, KeyboardInterrupt):
+    except OSError as exc:
+        if not exc.filename:  # a write deep inside a library: name the sink
+            exc.filename = f"the {sink.name} sink's output"
+        raise
+    except (RunError, KeyboardInterrupt):
         raise
     except Exception as exc:
         raise RunError(f"sink '{sink.name}' failed: {type(exc).__name__}: {exc}") from exc

@@ -473,3 +473,27 @@ def test_a_recorded_config_is_read_as_strictly_as_a_file(cli, logged_run, tmp_pa
     r = cli("replay", str(bad), "-o", str(tmp_path / "re"))
     assert r.returncode == 2 and word in one_line(r)
 
+
+def test_a_full_disk_ends_the_run_in_one_line_keeping_what_was_written(tmp_path):
+    """A disk that fills (a 2 MB file-size limit, as a full disk answers a write with EFBIG like ENOSPC): exit 1,
+    one line saying so, the folder in place with its summary, and the log readable to its last chunk."""
+    import resource
+
+    def limit():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # the write fails with EFBIG instead of killing
+        resource.setrlimit(resource.RLIMIT_FSIZE, (2_000_000, 2_000_000))
+
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "slamcore.cli", "run", "configs/sim.yaml", "-o", str(out), "--set",
+                        "source.steps=5000", "--set", "output.plot=false", "--set", "output.mcap_chunk_kib=64"],
+                       preexec_fn=limit, capture_output=True, text=True)
+    line = one_line(r)
+    assert r.returncode == 1 and "the mcap sink's output: File too large: the disk is full" in line
+    s = json.loads((out / "summary.json").read_text())
+    assert 50 < s["steps"] < 5000 and s["error"]
+    assert len((out / "trajectory.tum").read_text().splitlines()) >= s["steps"]
+    fixed = tmp_path / "fixed.mcap"
+    r = subprocess.run([sys.executable, "-m", "slamcore.cli", "recover", str(out / "run.mcap"), "-o", str(fixed)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and " 0 messages" not in r.stdout, r.stdout + r.stderr
+
