@@ -112,8 +112,8 @@ def _started(out, steps: int = 20, timeout: float = 120) -> None:
 
 @pytest.mark.parametrize(("signals", "backend"), [([signal.SIGTERM], "numpy"),
                                                   ([signal.SIGINT, signal.SIGINT], "numpy"),
-                                                  ([signal.SIGINT], "cpu_mp")],
-                         ids=["sigterm", "ctrl-c-twice", "ctrl-c-cpu_mp"])
+                                                  ([signal.SIGINT], "cpu_mp"), ([signal.SIGTERM], "cpu_mp")],
+                         ids=["sigterm", "ctrl-c-twice", "ctrl-c-cpu_mp", "sigterm-cpu_mp"])
 def test_signals_end_a_run_with_its_outputs_whole(tmp_path, signals, backend):
     """SIGTERM as Ctrl-C; a second Ctrl-C 50 ms later (during the shutdown) loses nothing; Ctrl-C reaches the
     whole process group, as from a terminal, and cpu_mp's workers leave it to the parent (no worker traceback)."""

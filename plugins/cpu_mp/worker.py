@@ -74,12 +74,17 @@ class Shard:
 
 
 def main(conn) -> None:
-    """Serve one parent over `conn` until it says stop (the pool outlives single runs). Ctrl-C reaches the whole
-    process group; a worker ignores it, and the parent, which decides how the run ends, stops the workers."""
+    """Serve one parent over `conn` until it says stop (the pool outlives single runs). Ctrl-C and a SIGTERM sent
+    to the process group reach the workers too; they ignore both, and the parent, which decides how the run ends,
+    stops them (SIGKILL if they do not stop). A worker whose parent is gone ends quietly."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     shard = Shard()
     while True:
-        msg = conn.recv()
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):  # the parent died
+            break
         if msg[0] == "stop":
             break
         try:
