@@ -275,7 +275,8 @@ def load_config(path: str | Path | None, overrides: list[str] | tuple[str, ...] 
     data = load_raw(path)
     origin = str(path) if path else "config"
     source = data.get("source")
-    if isinstance(source, dict) and isinstance(source.get("path"), str):
+    replaced = any(a.partition("=")[0].strip() == "source.path" for a in overrides)  # the file's is not used
+    if isinstance(source, dict) and isinstance(source.get("path"), str) and not replaced:
         base = Path(path).parent if path else Path.cwd()
         source["path"] = resolve_path(source["path"], base, f"{origin}: source.path")
     for assignment in overrides:

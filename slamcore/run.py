@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from slamcore import __version__
+from slamcore.blocks import PIPELINE
 from slamcore.config import RunConfig, dump_config
 from slamcore.errors import RunError, SlamcoreError, describe_os_error
 from slamcore.evaluate import Evaluator
@@ -20,7 +21,7 @@ from slamcore.scheduler import Scheduler
 from slamcore.sensor import best_particle_prediction
 from slamcore.session import Session, observed
 from slamcore.sinks import ParticleView, RunInfo, RunResult, Sink, StepRecord, StepTiming
-from slamcore.state import PERSISTENT
+from slamcore.state import FREE, PERSISTENT
 
 
 def step_timing(scheduler: Scheduler) -> StepTiming:
@@ -90,7 +91,7 @@ def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, particles:
             inputs = observed(inputs, seen)
             outputs = scheduler.update(inputs)
             answer = estimate(scheduler, session.config.filter)
-            check_health(k, inputs, answer)
+            check_health(k, inputs, answer, scheduler)
             record = StepRecord(step, inputs, seen, outputs, answer.pose, step_timing(scheduler), particles,
                                 answer.cov)
             evaluator.on_step(record)
@@ -115,17 +116,27 @@ def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, particles:
     return result
 
 
-def check_health(k: int, inputs, answer) -> None:
+def check_health(k: int, inputs, answer, scheduler: Scheduler) -> None:
     """A step whose estimate or its covariance is not finite stops the run here, before any sink sees it, with one
-    line naming the step and what it was given (finite input can still overflow the models: a range of 1e308)."""
+    line naming the step, the fields that went non-finite with the blocks that write them, and what the step was
+    given (finite input can still overflow the models: a range of 1e308)."""
     cov = answer.cov
     if np.all(np.isfinite(answer.pose)) and (cov is None or np.all(np.isfinite(cov))):
         return
+    fields = scheduler.fetch("pose", "pose_cov", "log_weight", "lm_mean", "lm_cov", "lm_id")
+    used = fields["lm_id"] != FREE
+    bad = [name for name in ("pose", "pose_cov", "log_weight") if not np.all(np.isfinite(fields[name]))]
+    bad += [name for name in ("lm_mean", "lm_cov") if not np.all(np.isfinite(fields[name][used]))]
+    def writers(name: str) -> str:  # FB5 only copies what the others wrote
+        return "/".join(b.name for b in PIPELINE if name in b.writes and b.name != "FB5")
+
+    named = ", ".join(f"{name} (written by {writers(name)})" for name in bad) \
+        or "none of the particle set's fields (the estimate's own arithmetic)"
     z = np.asarray(inputs.z, float)
     largest = f"; its largest observation value is {np.max(np.abs(z)):.3g}" if z.size else ""
-    raise RunError(f"step {k} (t={inputs.t:.3f}): the estimate is not finite after this step's update, from "
-                   f"{len(z)} observations and {len(inputs.controls)} odometry readings{largest}; drop the outlier "
-                   "from the input")
+    raise RunError(f"step {k} (t={inputs.t:.3f}): the estimate is not finite after this step's update; non-finite: "
+                   f"{named}; from {len(z)} observations and {len(inputs.controls)} odometry readings{largest}; "
+                   "drop the outlier from the input")
 
 
 def guarded(sink: Sink, call, *args) -> None:

@@ -94,9 +94,10 @@ def test_a_finite_outlier_that_overflows_the_filter_stops_the_run_naming_the_ste
     (data / "Robot1_Measurement.dat").write_text("\n".join(meas) + "\n")
     out = tmp_path / "run"
     r = cli("run", "configs/utias.yaml", "-o", str(out), "--set", f"source.path={data}", "--set",
-            "source.duration_s=120", "--set", "output.plot=false")
-    line = one_line(r)
+            "source.duration_s=120", "--set", "output.plot=false", env={"SLAMCORE_DATA": None})
+    line = one_line(r)  # (--set source.path: the file's ${SLAMCORE_DATA} is not needed)
     assert r.returncode == 1 and "the estimate is not finite" in line and "1e+308" in line
+    assert "non-finite: lm_mean (written by FB3/FB4)" in line  # the field, and the blocks that write it
     s = json.loads((out / "summary.json").read_text())
     assert s["error"] and s["steps"] > 0 and s["ate_rmse_m"] is not None and s["ate_rmse_m"] < 10  # no NaN
 
