@@ -52,8 +52,8 @@ class Camera(Checked):
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
     model: Literal["camera"] = Field("camera", description="measurement model")
-    width: int = Field(640, gt=0, description="image width [px]")
-    height_px: int = Field(480, gt=0, description="image height [px]")
+    width: int = Field(640, gt=0, le=16384, description="image width [px]")
+    height_px: int = Field(480, gt=0, le=16384, description="image height [px]")
     cu: float = Field(320.0, description="principal point c_u [px]")
     cv: float = Field(240.0, description="principal point c_v [px]")
     fku: float = Field(500.0, gt=0, description="focal length f k_u [px]")

@@ -15,7 +15,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, PositiveFloat
 
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
@@ -29,15 +29,15 @@ TEXTURE_PX = 1024
 
 class SimCameraOptions(SimOptions):
     kind: str = Field("sim_camera", description="this source")
-    steps: int = Field(600, gt=0, description="frames")
-    dt: float = Field(0.1, gt=0, description="seconds per frame (1 / frame rate)")
-    loop: tuple[float, float] = Field((20.0, 10.0), description="loop size [m]")
+    steps: int = Field(600, gt=0, le=10**6, description="frames")
+    dt: float = Field(0.1, gt=0, le=60, description="seconds per frame (1 / frame rate)")
+    loop: tuple[PositiveFloat, PositiveFloat] = Field((20.0, 10.0), description="loop size [m]")
     corner_radius: float = Field(2.0, gt=0, description="radius of the loop's corners [m]")
     landmarks: int = Field(0, ge=0, description="unused: the room's texture makes the landmarks")
     room_margin: float = Field(4.0, gt=0, description="walls this far outside the loop [m]")
     wall_height: float = Field(3.0, gt=0, description="[m]")
     texture_m: float = Field(8.0, gt=0, description="one texture tile covers this many metres")
-    pillars: int = Field(3, ge=0, description="boxes inside the loop")
+    pillars: int = Field(3, ge=0, le=1000, description="boxes inside the loop")
 
 
 def texture(rng: np.random.Generator, n: int = TEXTURE_PX) -> np.ndarray:
