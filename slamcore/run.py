@@ -116,6 +116,11 @@ def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, particles:
     return result
 
 
+def _writers(field: str) -> str:
+    """The blocks that compute a field (FB5 only copies what the others wrote)."""
+    return "/".join(b.name for b in PIPELINE if field in b.writes and b.name != "FB5")
+
+
 def check_health(k: int, inputs, answer, scheduler: Scheduler) -> None:
     """A step whose estimate or its covariance is not finite stops the run here, before any sink sees it, with one
     line naming the step, the fields that went non-finite with the blocks that write them, and what the step was
@@ -127,10 +132,7 @@ def check_health(k: int, inputs, answer, scheduler: Scheduler) -> None:
     used = fields["lm_id"] != FREE
     bad = [name for name in ("pose", "pose_cov", "log_weight") if not np.all(np.isfinite(fields[name]))]
     bad += [name for name in ("lm_mean", "lm_cov") if not np.all(np.isfinite(fields[name][used]))]
-    def writers(name: str) -> str:  # FB5 only copies what the others wrote
-        return "/".join(b.name for b in PIPELINE if name in b.writes and b.name != "FB5")
-
-    named = ", ".join(f"{name} (written by {writers(name)})" for name in bad) \
+    named = ", ".join(f"{name} (written by {_writers(name)})" for name in bad) \
         or "none of the particle set's fields (the estimate's own arithmetic)"
     z = np.asarray(inputs.z, float)
     largest = f"; its largest observation value is {np.max(np.abs(z)):.3g}" if z.size else ""

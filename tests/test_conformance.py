@@ -52,7 +52,7 @@ def test_conformance_takes_backend_options(cli):
     r = cli("conformance", "cpu_mp", "--option", "workrs=3")
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert r.stderr.strip() == ("slamcore: error: config: unknown key 'backends.options.cpu_mp.workrs' "
-                                "(allowed here: workers, force_workers)")
+                                "(allowed here: workers, force_workers, stall_s)")
 
 
 class RefusesAll(NumpyBackend):
