@@ -116,7 +116,7 @@ class OutputConfig(_Strict):
     best_path: bool = Field(False, description="keep every particle's pose and ancestor each step and write the "
                             "final best particle's whole path (best_path.tum); costs M x steps x 28 bytes")
     mcap_compression: Literal["lz4", "zstd", "none"] = Field("lz4", description="MCAP chunk compression")
-    mcap_chunk_kib: int = Field(1024, gt=0, description="MCAP chunk size [KiB]")
+    mcap_chunk_kib: int = Field(1024, gt=0, le=65536, description="MCAP chunk size [KiB]")
 
 
 MotionConfig = Annotated[DiffDrive | Unicycle | Ackermann, Field(discriminator="model")]

@@ -182,6 +182,7 @@ def test_a_plugin_that_exits_or_raises_ends_only_itself(cli, tmp_path, bad_plugi
     (["motion.track_width=.nan"], "motion.track_width: Input should be a finite number"),
     (["seed=18446744073709551616"], "seed: Input should be less than 18446744073709551616"),
     (["source.dt=.inf"], "source.dt"),
+    (["source.speed=.inf"], "source.speed: Input should be a finite number"),
     (["source.dt=1e308"], "source.dt: Input should be less than or equal to 60"),
     (["source.loop=[-30,-20]"], "source.loop.0: Input should be greater than 0"),
     (["source.corner_radius=15"], "corner_radius 15.0 does not fit the loop"),
@@ -291,6 +292,13 @@ def test_a_changed_byte_in_what_replay_trusts_is_refused(cli, logged_run, tmp_pa
     r = cli("info", "--verify", "--no-config", str(logged_run / "run.mcap"))
     assert r.returncode == 0 and "the chunk and data-section CRCs match; the digest of the recorded config " \
         "matches" in r.stdout
+    from slamcore.record.reader import read_log
+
+    x, y, th = read_log(logged_run / "run.mcap").initial_pose
+    moved = json.dumps([x - 1.0, y, th])  # the initial pose one metre off, the digest left as it was
+    _rewrite(logged_run / "run.mcap", bad, meta={"slamcore.source": {"initial_pose": moved}}, redigest=False)
+    r = cli("replay", str(bad))
+    assert r.returncode == 2 and "its digest does not match" in one_line(r)
 
 
 def test_a_flipped_byte_in_a_chunk_fails_verify(cli, logged_run, tmp_path):
@@ -323,7 +331,7 @@ def test_a_truncated_log_is_recovered_and_replays(cli, logged_run, tmp_path):
     assert 100 < steps < 1000 and got == full[: len(got)]  # the recovered steps replay to the same poses
 
 
-def _rewrite(src, dst, edit=lambda topic, obj: [obj], meta=None):
+def _rewrite(src, dst, edit=lambda topic, obj: [obj], meta=None, redigest=True):
     """Copy an MCAP record by record through `edit(topic, obj) -> list of objs` for the JSON inputs, and `meta`
     (name -> key -> new value) over the metadata, with the digest made again to match: what a buggy tool or a hand
     edit (which knows the digest) makes of a log."""
@@ -343,7 +351,7 @@ def _rewrite(src, dst, edit=lambda topic, obj: [obj], meta=None):
         records = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
         for name, changes in (meta or {}).items():
             records[name].update(changes)
-        if meta:
+        if meta and redigest:
             records["slamcore.digest"] = {"sha256": digest(records)}
         for name, record in records.items():
             w.add_metadata(name, record)
