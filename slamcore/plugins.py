@@ -179,6 +179,39 @@ def register_module(registry: Registry, module: object, name: str, value: str = 
     return info
 
 
+TIMEOUT_ENV = "SLAMCORE_PLUGIN_TIMEOUT"
+
+
+def import_timeout() -> float:
+    """Seconds a plugin's import may take before it is left behind (`SLAMCORE_PLUGIN_TIMEOUT`, default 30)."""
+    try:
+        return max(0.1, float(os.environ.get(TIMEOUT_ENV, "30")))
+    except ValueError:
+        return 30.0
+
+
+def _load(ep, timeout: float) -> tuple[object | None, str | None]:
+    """Import an entry point in a thread of its own: (module, None), or (None, why it is not loaded). An import
+    that does not end in `timeout` seconds is left running in its daemon thread, so it stalls nothing else."""
+    import threading
+
+    result: dict[str, object] = {}
+
+    def target() -> None:
+        try:
+            result["module"] = ep.load()
+        except (Exception, SystemExit) as exc:
+            result["failure"] = f"{type(exc).__name__}: {exc}"
+
+    thread = threading.Thread(target=target, name=f"slamcore-plugin-{ep.name}", daemon=True)
+    thread.start()
+    thread.join(timeout)
+    if thread.is_alive():
+        return None, (f"its import did not finish in {timeout:g} s (stuck?); every command would wait for it. "
+                      f"{TIMEOUT_ENV} sets the limit")
+    return result.get("module"), result.get("failure")  # type: ignore[return-value]
+
+
 def load_plugins() -> Registry:
     """Load every allowed plugin of the entry-point group."""
     pm = pluggy.PluginManager("slamcore")
@@ -206,10 +239,9 @@ def load_plugins() -> Registry:
             continue
         seen[ep.name] = dist
         t0 = time.perf_counter()
-        try:
-            module = ep.load()
-        except (Exception, SystemExit) as exc:  # a plugin that exits at import ends only itself
-            registry.plugins.append(PluginInfo(ep.name, ep.value, dist, False, f"{type(exc).__name__}: {exc}",
+        module, failure = _load(ep, import_timeout())
+        if failure is not None:  # a plugin that exits, raises or hangs at import ends only itself
+            registry.plugins.append(PluginInfo(ep.name, ep.value, dist, False, failure,
                                                import_s=time.perf_counter() - t0))
             continue
         register_module(registry, module, ep.name, ep.value, dist).import_s = time.perf_counter() - t0

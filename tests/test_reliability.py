@@ -159,6 +159,24 @@ def bad_plugins(tmp_path):
     return {"PYTHONPATH": f"{pkg}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
 
 
+def test_a_plugin_that_hangs_at_import_stalls_nothing(cli, tmp_path):
+    pkg = tmp_path / "site"
+    pkg.mkdir()
+    (pkg / "slamcore_hangs.py").write_text("import time\ntime.sleep(3600)\n")
+    dist = pkg / "slamcore_hangs-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: slamcore-hangs\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[slamcore]\nhangs = slamcore_hangs\n")
+    env = {"PYTHONPATH": f"{pkg}{os.pathsep}{os.environ.get('PYTHONPATH', '')}", "SLAMCORE_PLUGIN_TIMEOUT": "1"}
+    t0 = time.time()
+    r = cli("plugins", "--json", env=env)
+    listed = {p["plugin"]: p for p in json.loads(r.stdout)}
+    assert r.returncode == 0 and not listed["hangs"]["loaded"]
+    assert "its import did not finish in 1 s" in listed["hangs"]["reason"]
+    r = cli("run", "configs/sim.yaml", "--set", "steps=3", env=env)
+    assert r.returncode == 0 and time.time() - t0 < 60, r.stderr  # the process does not wait for the thread
+
+
 def test_a_plugin_that_exits_or_raises_ends_only_itself(cli, tmp_path, bad_plugins):
     r = cli("plugins", "--json", env=bad_plugins)
     assert r.returncode == 0, r.stderr
