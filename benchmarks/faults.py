@@ -24,7 +24,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
-from fuzz import Fuzzer, run_cases  # noqa: E402
+from fuzz import Fuzzer, run_cases, wait_for_steps  # noqa: E402
 
 CLI = [sys.executable, "-m", "slamcore.cli"]
 LONG = ["--set", "source.steps=100000", "--set", "output.plot=false", "--set", "output.mcap_chunk_kib=64",
@@ -48,13 +48,6 @@ def _start(out: Path, *extra: str, **kw) -> subprocess.Popen:
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, **kw)
 
 
-def _wait_steps(out: Path, steps: int, timeout: float = 120) -> None:
-    tum = out.with_name(out.name + ".partial") / "trajectory.tum"
-    deadline = time.time() + timeout
-    while time.time() < deadline and (not tum.exists() or len(tum.read_text().splitlines()) < steps):
-        time.sleep(0.02)
-
-
 def fuzz(work: Path, n: int) -> dict:
     outcomes = run_cases(Fuzzer(work / "fuzz"), range(n), budget_s=3600)
     kinds: dict[str, dict] = {}
@@ -74,7 +67,7 @@ def kills(work: Path, n: int, rng: random.Random) -> dict:
         out = work / f"kill-{i}" / "run"
         steps = rng.randrange(50, 1500)
         p = _start(out)
-        _wait_steps(out, steps)
+        wait_for_steps(out, steps)
         p.kill()
         p.wait()
         partial = out.with_name("run.partial")
@@ -107,7 +100,7 @@ def signals(work: Path, repeats: int) -> dict:
             for i in range(repeats):
                 out = work / f"sig-{backend}-{name.replace(' ', '')}-{i}" / "run"
                 p = _start(out, "--set", f"backends.default={backend}", start_new_session=True)
-                _wait_steps(out, 20 + 37 * i)
+                wait_for_steps(out, 20 + 37 * i)
                 for j, s in enumerate(sigs):
                     if j:
                         time.sleep(0.05)
@@ -130,7 +123,7 @@ def workers(work: Path, repeats: int) -> dict:
             p = _start(out, "--set", "backends.default=cpu_mp", "--set", "backends.options.cpu_mp.workers=2",
                        "--set", "backends.options.cpu_mp.force_workers=true", "--set",
                        "backends.options.cpu_mp.stall_s=5")
-            _wait_steps(out, 20 + 50 * i)
+            wait_for_steps(out, 20 + 50 * i)
             kids = subprocess.run(["pgrep", "-P", str(p.pid)], capture_output=True, text=True).stdout.split()
             worker = [c for c in kids if b"spawn_main" in Path(f"/proc/{c}/cmdline").read_bytes()]
             t0 = time.time()
@@ -149,7 +142,7 @@ def same_folder(work: Path, repeats: int) -> dict:
     for i in range(repeats):
         out = work / f"twice-{i}" / "run"
         first = _start(out, "--set", "source.steps=600")
-        _wait_steps(out, 10)
+        wait_for_steps(out, 10)
         second = _cli("run", "configs/sim.yaml", "-o", str(out), "--set", "steps=5", "--set", "seed=9")
         _, err = first.communicate(timeout=300)
         s = json.loads((out / "summary.json").read_text())

@@ -94,7 +94,9 @@ def open_sensor(cfg: RunConfig, registry: Registry | None = None) -> Sensor | No
 
 
 QUIET_STEPS = 20  # steps without a sensor's data before the run says so
-COPIES = 3  # the host set, FB5's resampled copy and a backend's own: numpy's peak RSS is 2.2x the set at 20 000
+# the host set, FB5's resampled copy and a backend's own; on the dev VM numpy peaked at 342 MB for a 156 MB set
+# (`/usr/bin/time -f %M slamcore run /dev/null --set filter.particles=20000 --set steps=30`, 2026-12-17)
+COPIES = 3
 
 
 def available_memory() -> int | None:

@@ -153,6 +153,15 @@ class Fuzzer:
             yield self.case(seed)
 
 
+def wait_for_steps(out: Path, steps: int = 20, timeout: float = 120) -> None:
+    """Wait until a run into `out` has written `steps` poses (into its .partial folder, where it writes)."""
+    tum = out.with_name(out.name + ".partial") / "trajectory.tum"
+    deadline = time.time() + timeout
+    while time.time() < deadline and (not tum.exists() or len(tum.read_text().splitlines()) < steps):
+        time.sleep(0.02)
+    assert tum.exists(), f"the run into {out} did not start"
+
+
 def invoke(argv: list[str]) -> tuple[int | None, str]:
     """`slamcore ARGV` in this process: its exit code and stderr (signal handlers restored after)."""
     from slamcore.cli import main

@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
+from fuzz import wait_for_steps
 from test_datasets import UTIAS, need
 
 
@@ -102,15 +103,6 @@ def test_a_finite_outlier_that_overflows_the_filter_stops_the_run_naming_the_ste
     assert s["error"] and s["steps"] > 0 and s["ate_rmse_m"] is not None and s["ate_rmse_m"] < 10  # no NaN
 
 
-def _started(out, steps: int = 20, timeout: float = 120) -> None:
-    """Wait until a run into `out` has written `steps` poses (into its .partial folder, where it writes)."""
-    tum = out.with_name(out.name + ".partial") / "trajectory.tum"
-    deadline = time.time() + timeout
-    while time.time() < deadline and (not tum.exists() or len(tum.read_text().splitlines()) < steps):
-        time.sleep(0.1)
-    assert tum.exists(), "the run did not start"
-
-
 @pytest.mark.parametrize(("signals", "backend"), [([signal.SIGTERM], "numpy"),
                                                   ([signal.SIGINT, signal.SIGINT], "numpy"),
                                                   ([signal.SIGINT], "cpu_mp"), ([signal.SIGTERM], "cpu_mp")],
@@ -123,7 +115,7 @@ def test_signals_end_a_run_with_its_outputs_whole(tmp_path, signals, backend):
                           "--set", "source.steps=100000", "--set", "output.plot=false", "--set",
                           f"backends.default={backend}"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          start_new_session=True)
-    _started(out)
+    wait_for_steps(out)
     for i, sig in enumerate(signals):
         if i:
             time.sleep(0.05)
@@ -468,7 +460,7 @@ def test_a_stalled_cpu_mp_worker_fails_the_run_in_one_line(tmp_path):
                           "backends.default=cpu_mp", "--set", "backends.options.cpu_mp.workers=2", "--set",
                           "backends.options.cpu_mp.force_workers=true", "--set", "backends.options.cpu_mp.stall_s=3"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    _started(out)
+    wait_for_steps(out)
     children = subprocess.run(["pgrep", "-P", str(p.pid)], capture_output=True, text=True).stdout.split()
     workers = [c for c in children if b"spawn_main" in Path(f"/proc/{c}/cmdline").read_bytes()]
     assert len(workers) == 1, children  # not multiprocessing's resource tracker
