@@ -26,6 +26,7 @@ from slamcore import (
     SCHEMA,
     Availability,
     BackendOptions,
+    ConfigError,
     FilterSpec,
     ParticleSet,
     StepInputs,
@@ -88,6 +89,18 @@ class OpenCLBackend(DeviceBackend):
     def availability(cls) -> Availability:
         return cldevice.availability()
 
+    def _build(self, ctx: Any, source: str, options: tuple[str, ...]) -> Any:
+        """The program built for this run's constants; a runtime that cannot build it is one line (exit 2) with
+        the build log's cause, not pyopencl's page of options."""
+        import pyopencl as cl
+
+        try:
+            return cl.Program(ctx, source).build(options=list(options))
+        except cl.Error as exc:
+            raise ConfigError(f"backend opencl: the kernels do not build on '{self.device_name}': "
+                              f"{cldevice.build_failure(str(exc))}; choose another device with "
+                              "backends.options.opencl.platform/device (slamcore plugins lists them)") from exc
+
     def bind(self, spec: FilterSpec, state: ParticleSet) -> None:
         import pyopencl as cl
 
@@ -99,15 +112,14 @@ class OpenCLBackend(DeviceBackend):
             ctx = cl.Context([dev])
             source = program_source(SOURCES)
             queue = cl.CommandQueue(ctx, properties=cl.command_queue_properties.PROFILING_ENABLE)
-            _PROGRAMS[key] = (ctx, queue, cl.Program(ctx, source).build(options=list(key[1])))
+            _PROGRAMS[key] = (ctx, queue, self._build(ctx, source, key[1]))
         self.ctx, self.queue, self.prg = _PROGRAMS[key]
         self.fused = None
         if self.pipelined and self.options.fuse:
             fkey = (*key, "fused")
             if fkey not in _PROGRAMS:
                 source = program_source((*SOURCES, "step.cl"))
-                _PROGRAMS[fkey] = cl.Program(self.ctx, source).build(options=list(key[1]))
-                _PROGRAMS[fkey] = cl.Kernel(_PROGRAMS[fkey], "fused_step")
+                _PROGRAMS[fkey] = cl.Kernel(self._build(self.ctx, source, key[1]), "fused_step")
             self.fused = _PROGRAMS[fkey]
         self.k = {kn.function_name: kn for kn in self.prg.all_kernels()}
         self.M = spec.particles
