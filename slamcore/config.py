@@ -44,8 +44,10 @@ class FilterConfig(_Strict):
     map_capacity: int = Field(128, gt=0, description="landmark slots per particle")
     map_full: Literal["drop_least_seen", "error"] = Field(
         "drop_least_seen", description="a new landmark in a full map replaces the least-seen one, or stops the run")
-    existence_initial: int = Field(1, ge=0, description="existence counter of a new landmark")
-    existence_miss: int = Field(1, ge=0, description="lost by a landmark in view but not observed (0: never removed)")
+    # at most 10^6: the counter is an int32 on every backend (lm_exist), and sightings add to it
+    existence_initial: int = Field(1, ge=0, le=1_000_000, description="existence counter of a new landmark")
+    existence_miss: int = Field(1, ge=0, le=1_000_000,
+                                description="lost by a landmark in view but not observed (0: never removed)")
     association: AssociationConfig = AssociationConfig()
     resampling: ResamplingConfig = ResamplingConfig()
     weights: Literal["joint", "per_observation"] = Field(

@@ -54,7 +54,7 @@ class CpuMpOptions(BackendOptions):
                                 "process may use; never more than the particles, nor than the usable cores unless "
                                 "force_workers)")
     force_workers: bool = Field(False, description="start `workers` processes even beyond the usable cores")
-    stall_s: float = Field(30.0, gt=0, description="a worker that has not answered a block for this long, and for "
+    stall_s: float = Field(30.0, gt=0, le=1e6, description="a worker that has not answered a block for this long, and for "
                            "STALL_FACTOR times the longest the same block has taken this run, has stalled: the run "
                            "stops with one line, as for a worker that died [s]")
 
