@@ -56,10 +56,13 @@ class RunSummary(BaseModel):
                                                        "alignment: one hypothesis's shape error")
     max_jump_m: float = Field(0.0, description="the largest step of the estimate beyond its odometry [m]")
     map_rmse_m: float | None = Field(None, description="RMSE of the best particle's landmarks against the true ones, "
-                                     "matched by id")
+                                     "matched by id under known association (filter.association.method: known); "
+                                     "otherwise by position: one to one, each pair within "
+                                     f"{metrics.MAP_GATE_M:g} m, the matching of least squared distance (on the "
+                                     "SE(2)-aligned map when there is an alignment)")
     map_se2_aligned_rmse_m: float | None = Field(None, description="map_rmse_m after the trajectory's SE(2) "
                                                  "alignment (the map's shape error, without its frame's)")
-    map_landmarks: int | None = Field(None, description="landmarks in map_rmse_m")
+    map_landmarks: int | None = Field(None, description="landmarks in map_rmse_m (those matched to a true one)")
     map_well_seen: int | None = Field(None, description=f"the best particle's landmarks seen more than {WELL_SEEN} "
                                       "times")
     map_well_seen_within: float | None = Field(None, alias="map_well_seen_within_0.2m",
@@ -157,14 +160,13 @@ def reference_accuracy(t: np.ndarray, est: np.ndarray, dr: np.ndarray, ref: tupl
     return fields, scored, T
 
 
-def well_seen_accuracy(particles: ParticleView, existence_initial: int, points: np.ndarray, ids: np.ndarray,
-                       true_ids: np.ndarray, true_lm: np.ndarray) -> dict[str, Any]:
+def well_seen_accuracy(particles: ParticleView, existence_initial: int, err: np.ndarray) -> dict[str, Any]:
     """How many of the best particle's landmarks were observed more than WELL_SEEN times (its existence counter
-    counts them), and which share of those lies within WITHIN_M of the true landmark (matched by id)."""
+    counts them), and which share of those lies within WITHIN_M of the true landmark; `err` is each landmark's
+    distance to the one it is matched to (`metrics.map_errors`, NaN for none)."""
     f = particles.fetch("lm_exist", "lm_id", "log_weight")
     m = int(np.argmax(f["log_weight"]))
     exist = f["lm_exist"][m][f["lm_id"][m] != FREE]
-    err = metrics.map_errors(ids, points, true_ids, true_lm)
     well = (exist - existence_initial + 1 > WELL_SEEN) & np.isfinite(err)
     if not well.any():
         return {}
@@ -272,20 +274,28 @@ class Evaluator:
         if align is not None:
             fields["alignment_rotation_deg"] = float(np.degrees(align[2]))
         true_lm, true_ids = source.landmarks(), source.landmark_ids()
+        by_id = cfg.filter.association.method == "known"  # the map's ids are the survey's only then
         if self.rendered.points:
             true_ids, true_lm = self.rendered.landmarks()
+            by_id = True  # the truth is keyed by the sensor's own ids
             fields["matches"] = self.rendered.matches
             fields["matches_correct"] = (self.rendered.correct / self.rendered.matches if self.rendered.matches
                                          else None)
         if true_lm is not None and len(est):
             mean, _, ids = particles.best_map()
-            rmse, matched = map_rmse(ids, mean, true_ids, true_lm)
-            fields["map_rmse_m"], fields["map_landmarks"] = (rmse if matched else None), matched
-            if align is not None and matched and mean.shape[1] == 2:
+            moved = None
+            if align is not None and mean.shape[1] == 2:
                 moved = apply_se2(align, np.column_stack([mean[:, :2], np.zeros(len(mean))]))[:, :2]
-                fields["map_se2_aligned_rmse_m"] = map_rmse(ids, moved, true_ids, true_lm)[0]
-            fields.update(well_seen_accuracy(particles, session.spec.existence_initial, mean, ids, true_ids,
-                                             true_lm))
+            # one pairing of mapped to surveyed landmarks for every map figure (by position: on the aligned map)
+            err = metrics.map_errors(ids, mean, true_ids, true_lm, by_id=by_id, match_at=moved)
+            paired = np.isfinite(err)
+            rmse, matched = (float(np.sqrt(np.mean(err[paired] ** 2))), int(paired.sum())) if paired.any() \
+                else (None, 0)
+            fields["map_rmse_m"], fields["map_landmarks"] = rmse, matched
+            if moved is not None and matched:
+                fields["map_se2_aligned_rmse_m"] = map_rmse(ids, moved, true_ids, true_lm, by_id=by_id,
+                                                            match_at=moved)[0]
+            fields.update(well_seen_accuracy(particles, session.spec.existence_initial, err))
         return RunResult(RunSummary(**fields), t, est, dr, truth, best, true_lm, particles,
                          dict(session.scheduler.stats), scored)
 

@@ -121,32 +121,107 @@ def ate_rmse(est: np.ndarray, gt: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
 
 
-def map_rmse(est_ids: np.ndarray, est: np.ndarray, true_ids: np.ndarray | None,
-             truth: np.ndarray) -> tuple[float, int]:
-    """RMSE [m] of mapped landmarks against surveyed ones, and how many were compared: matched by id where the
-    map's ids are the survey's (known association), else (or when the survey has no ids) each mapped landmark to
-    its nearest surveyed one."""
-    if len(est) == 0 or len(truth) == 0:
-        return float("nan"), 0
-    err = map_errors(est_ids, est, true_ids, truth)
-    if np.isfinite(err).any():
-        d = err[np.isfinite(err)]
-        return float(np.sqrt(np.mean(d * d))), len(d)
-    dist = np.linalg.norm(est[:, None, :] - truth[None, :, :], axis=2)
-    return float(np.sqrt(np.mean(dist.min(1) ** 2))), len(est)
+MAP_GATE_M = 2.0  # a mapped landmark further than this from every surveyed one is left unmatched (by position)
 
 
-def map_errors(est_ids: np.ndarray, est: np.ndarray, true_ids: np.ndarray | None, truth: np.ndarray) -> np.ndarray:
-    """Distance [m] of each mapped landmark whose id is a surveyed one to that landmark (NaN for the others, and
-    for all when the survey has no ids)."""
-    if true_ids is None:
-        return np.full(len(est), np.nan)
-    index = {int(i): k for k, i in enumerate(true_ids)}
-    by_id = np.array([index.get(int(i), -1) for i in est_ids], dtype=np.int64)
-    out = np.full(len(est), np.nan)
-    keep = by_id >= 0
-    out[keep] = np.linalg.norm(est[keep] - truth[by_id[keep]], axis=1)
+def assignment(cost: np.ndarray) -> np.ndarray:
+    """The one-to-one assignment of least total cost of a cost matrix (n, m) (the Hungarian method, Kuhn-Munkres,
+    in O(n^2 m)): for each row its column, -1 for the rows left over when n > m. Exact, so `match_landmarks` needs
+    no scipy."""
+    cost = np.asarray(cost, float)
+    n, m = cost.shape
+    if n > m:
+        cols = assignment(cost.T)
+        out = np.full(n, -1, dtype=np.int64)
+        out[cols[cols >= 0]] = np.nonzero(cols >= 0)[0]
+        return out
+    u, v = np.zeros(n + 1), np.zeros(m + 1)
+    p = np.zeros(m + 1, dtype=np.int64)  # p[j]: the row (1-based) column j holds, 0 for none
+    way = np.zeros(m + 1, dtype=np.int64)
+    for i in range(1, n + 1):
+        p[0], j0 = i, 0
+        minv = np.full(m + 1, np.inf)
+        used = np.zeros(m + 1, dtype=bool)
+        while True:
+            used[j0] = True
+            i0 = p[j0]
+            cur = cost[i0 - 1] - u[i0] - v[1:]
+            free = ~used[1:]
+            better = free & (cur < minv[1:])
+            minv[1:][better] = cur[better]
+            way[1:][better] = j0
+            cand = np.where(free, minv[1:], np.inf)
+            j1 = int(np.argmin(cand)) + 1
+            delta = cand[j1 - 1]
+            held = np.nonzero(used)[0]
+            u[p[held]] += delta
+            v[held] -= delta
+            minv[1:][free] -= delta
+            j0 = j1
+            if p[j0] == 0:
+                break
+        while j0:
+            j1 = way[j0]
+            p[j0] = p[j1]
+            j0 = j1
+    out = np.full(n, -1, dtype=np.int64)
+    rows = p[1:]
+    out[rows[rows > 0] - 1] = np.nonzero(rows > 0)[0]
     return out
+
+
+def match_landmarks(est: np.ndarray, truth: np.ndarray, gate: float = MAP_GATE_M) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs (i, j) matching mapped landmarks est (N, d) to surveyed ones truth (L, d) by position: one to one
+    (no surveyed landmark is matched twice), each pair closer than `gate` [m], and of all such matchings the one of
+    least sum of squared distances plus gate^2 for each landmark left unmatched (an exact assignment, so a
+    duplicate or misplaced landmark takes no other's truth)."""
+    est, truth = np.asarray(est, float), np.asarray(truth, float)
+    if len(est) == 0 or len(truth) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    d2 = np.sum((est[:, None, :] - truth[None, :, :]) ** 2, axis=2)
+    near = np.isfinite(d2) & (d2 < gate * gate)
+    rows, cols = np.nonzero(near.any(1))[0], np.nonzero(near.any(0))[0]  # the others can match nothing
+    if not len(rows):
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    sub = np.where(near[np.ix_(rows, cols)], d2[np.ix_(rows, cols)], gate * gate)
+    to = assignment(sub)
+    keep = to >= 0
+    i, j = rows[keep], cols[to[keep]]
+    inside = near[i, j]
+    return i[inside], j[inside]
+
+
+def map_errors(est_ids: np.ndarray, est: np.ndarray, true_ids: np.ndarray | None, truth: np.ndarray,
+               by_id: bool = True, gate: float = MAP_GATE_M, match_at: np.ndarray | None = None) -> np.ndarray:
+    """Distance [m] of each mapped landmark to the surveyed landmark it is matched to, NaN for those matched to
+    none. With `by_id` (known association: the map's ids are the survey's) and a survey with ids, a landmark is
+    matched to the surveyed one of its id; otherwise by position (`match_landmarks`, within `gate`), on the
+    positions `match_at` where given (the map after an SE(2) alignment, so that a frame's offset does not decide
+    which landmark is which)."""
+    est = np.asarray(est, float)
+    out = np.full(len(est), np.nan)
+    if len(est) == 0 or len(truth) == 0:
+        return out
+    if by_id and true_ids is not None:
+        index = {int(i): k for k, i in enumerate(true_ids)}
+        to = np.array([index.get(int(i), -1) for i in est_ids], dtype=np.int64)
+        i = np.nonzero(to >= 0)[0]
+        j = to[i]
+    else:
+        i, j = match_landmarks(est if match_at is None else match_at, truth, gate)
+    out[i] = np.linalg.norm(est[i] - np.asarray(truth, float)[j], axis=1)
+    return out
+
+
+def map_rmse(est_ids: np.ndarray, est: np.ndarray, true_ids: np.ndarray | None, truth: np.ndarray,
+             by_id: bool = True, gate: float = MAP_GATE_M, match_at: np.ndarray | None = None) -> tuple[float, int]:
+    """RMSE [m] of mapped landmarks against surveyed ones, and how many were compared (NaN, 0 for none): matched
+    as `map_errors` matches them."""
+    err = map_errors(est_ids, est, true_ids, truth, by_id, gate, match_at)
+    d = err[np.isfinite(err)]
+    if not len(d):
+        return float("nan"), 0
+    return float(np.sqrt(np.mean(d * d))), len(d)
 
 
 def body_point(poses: np.ndarray, point: tuple[float, float]) -> np.ndarray:

@@ -61,7 +61,7 @@ def test_map_rmse_by_id_and_by_nearest_neighbour():
     est = np.array([[0.3, 0.4], [10.0, 0.0]])
     assert map_rmse(np.array([7, 8]), est, np.array([7, 8, 9]), truth) == (pytest.approx(np.sqrt(0.25 / 2)), 2)
     # ids that are not the survey's (maximum-likelihood association): nearest surveyed landmark
-    assert map_rmse(np.array([65536, 65537]), est[::-1], np.array([7, 8, 9]), truth)[0] == pytest.approx(
+    assert map_rmse(np.array([65536, 65537]), est[::-1], np.array([7, 8, 9]), truth, by_id=False)[0] == pytest.approx(
         np.sqrt(0.25 / 2))
 
 
