@@ -26,9 +26,24 @@ from slamcore.units import size
 
 EXIT_INTERRUPTED = 130
 
+class VersionAction(argparse.Action):
+    """`--version`: prints `slamcore VERSION` and exits 0, before or after any command's name (as `--help` does);
+    the one definition both the top-level parser and every command's (through COMMON) use."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from slamcore import __version__
+
+        print(f"slamcore {__version__}")  # on stdout, as argparse's own version action writes it
+        parser.exit()
+
+
 # options every command takes after its name too; SUPPRESS keeps the value given before the command
 COMMON = argparse.ArgumentParser(add_help=False)  # (a plain parser: only its arguments are used)
 COMMON.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+COMMON.add_argument("--version", action=VersionAction, help="print the version")
 
 
 class Parser(argparse.ArgumentParser):
@@ -583,10 +598,8 @@ USES_PLUGINS = {"run", "replay", "sweep", "import", "plugins", "conformance", "b
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from slamcore import __version__
-
     p = Parser(prog="slamcore", description="FastSLAM 2.0 with pluggable compute backends")
-    p.add_argument("--version", action="version", version=f"slamcore {__version__}", help="print the version")
+    p.add_argument("--version", action=VersionAction, help="print the version")
     p.add_argument("--debug", action="store_true", help="show tracebacks (also after the command)")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_run(sub)
