@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import bz2
 import gzip
+import io
 import zlib
 from collections.abc import Iterator
 from pathlib import Path
@@ -23,27 +24,31 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
-from slamcore.errors import ConfigError
+from slamcore.errors import ConfigError, warn_once
 from slamcore.hookspecs import hookimpl
+from slamcore.inputs import dropped, open_input, ordered_times, valid_ranges
 from slamcore.models.motion import wrap_angle
 from slamcore.sources import LASER, Scan, Source, SourceOptions, Step, check_start
 
 
 def open_text(path: Path):
-    """A text stream of a plain, .gz or .bz2 file."""
-    if not path.exists():
-        raise ConfigError(f"{path}: missing; is source.path a CARMEN .clf or .log file?")
+    """A text stream of a plain, .gz or .bz2 regular file (`slamcore.inputs.open_input`: not a FIFO or device)."""
+    f = open_input(path, "a CARMEN log (source.path)", missing="is source.path a CARMEN .clf or .log file?")
     if path.suffix == ".gz":
-        return gzip.open(path, "rt", errors="replace")
+        return gzip.open(f, "rt", errors="replace")
     if path.suffix == ".bz2":
-        return bz2.open(path, "rt", errors="replace")
-    return open(path, errors="replace")  # noqa: SIM115 (closed by the caller's with)
+        return bz2.open(f, "rt", errors="replace")
+    return io.TextIOWrapper(f, errors="replace")
 
 
 def read_log(path: Path, laser: str) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
-    """Odometry poses at the laser times (N, 3), the laser times (N,) and the scans' ranges."""
+    """Odometry poses at the laser times (N, 3), the laser times (N,) and the scans' ranges, checked by
+    `slamcore.inputs`: scans without beams are dropped, negative ranges made no return, scans put in time order and
+    those sharing a time dropped (each said once with a count). A line's time is its `timestamp` (the robot's
+    clock), or its `logger_timestamp` where that one repeats less (a log that printed the first with too few
+    digits); a log whose times are too coarse either way is refused in one line."""
     tag = {"front": "FLASER", "rear": "RLASER"}[laser]
-    poses, times, scans = [], [], []
+    poses, times, logged, scans = [], [], [], []
     lineno = 0
     try:
         with open_text(path) as f:
@@ -56,23 +61,38 @@ def read_log(path: Path, laser: str) -> tuple[np.ndarray, np.ndarray, list[np.nd
                     ranges = np.array(parts[2:2 + n], float)
                     x, y, th = (float(v) for v in parts[2 + n + 3:2 + n + 6])  # the odometry pose of the scan
                     t = float(parts[2 + n + 6])
+                    t_log = float(parts[2 + n + 8]) if len(parts) > 2 + n + 8 else t
                 except (ValueError, IndexError) as exc:
                     raise ConfigError(f"{path}, line {lineno}: malformed {tag} line ({exc})") from None
-                if len(ranges) != n:
+                if n < 0 or len(ranges) != n:
                     raise ConfigError(f"{path}, line {lineno}: {tag} says {n} beams, has {len(ranges)}")
                 if not np.all(np.isfinite((x, y, th, t))):
                     raise ConfigError(f"{path}, line {lineno}: NaN or infinite time or odometry pose in a {tag} "
                                       "line; fix or remove the line")
                 poses.append((x, y, th))
                 times.append(t)
+                logged.append(t_log if np.isfinite(t_log) else t)
                 scans.append(ranges)
     except (EOFError, OSError, zlib.error) as exc:  # a .gz or .bz2 cut short or damaged
         raise ConfigError(f"{path}: cannot be read past line {lineno} ({exc}); the compressed file is cut short "
                           "or damaged: fetch it again") from None
     if not times:
         raise ConfigError(f"{path}: no {tag} lines; is it a CARMEN log?")
-    order = np.argsort(np.array(times), kind="stable")  # the Intel log has stamps a few ms out of order
-    return np.array(poses)[order], np.array(times)[order], [scans[i] for i in order]
+    beams = np.array([len(r) for r in scans])
+    dropped(str(path), int(np.sum(beams == 0)), len(scans), f"{tag} scans", "no beams")
+    if not np.any(beams):
+        raise ConfigError(f"{path}: every {tag} line has 0 beams; nothing to read")
+    keep = np.nonzero(beams > 0)[0]
+    stamp, logger = np.array(times), np.array(logged)
+    if len(np.unique(logger[keep])) > len(np.unique(stamp[keep])):
+        warn_once(f"{path}: the {tag} lines' timestamps repeat more often than their logger_timestamps: reading "
+                  "the logger_timestamp as the scans' time")
+        stamp = logger
+    order = keep[ordered_times(stamp[keep], str(path), f"{tag} scans", sort=True)]  # Intel: a few ms out of order
+    ranges = [scans[i] for i in order]
+    flat = np.concatenate(ranges)
+    flat[~valid_ranges(flat, str(path), f"{tag} beams")] = np.inf  # no return
+    return np.array(poses)[order], stamp[order], np.split(flat, np.cumsum([len(r) for r in ranges])[:-1])
 
 
 class CarmenOptions(SourceOptions):
