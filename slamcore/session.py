@@ -140,6 +140,20 @@ def check_step(k: int, t: float, last_t: float, controls: np.ndarray, z: np.ndar
                        "observation needs one id (or give none)")
 
 
+def check_sinks_write(out: str | Path, wanted: list[type[Sink]]) -> None:
+    """Refuse (ConfigError, exit 2) an output folder that no sink would write a file into: the built-in sinks (the
+    `sinks` plugin) left out by SLAMCORE_PLUGINS, or only sinks of a third party's that write none."""
+    if any(cls.writes_files for cls in wanted):
+        return
+    import os
+
+    chosen = os.environ.get("SLAMCORE_PLUGINS", "").strip()
+    why = f"SLAMCORE_PLUGINS={chosen} leaves out" if chosen else "no loaded plugin is"
+    raise ConfigError(f"--out {out}: no sink writes files, so the folder would stay empty ({why} the `sinks` "
+                      "plugin, which writes summary.json, the trajectories and run.mcap); add sinks to "
+                      "SLAMCORE_PLUGINS, or leave --out out")
+
+
 class Session:
     """One run's parts, built from a validated config. `assignment` (block -> backend instance) replaces the
     config's backends (a lockstep run of two schedulers); `source` shares another session's source."""
@@ -201,7 +215,11 @@ class Session:
 
     def sinks(self, out: str | Path | None, progress: bool | None = None, owned: bool = False) -> list[Sink]:
         """The sinks this run wants: every registered sink class whose `wants(cfg, out)` holds. They write into
-        the output folder's `.partial` twin, which `close` renames to `out` (`slamcore.outdir`); `owned` as there."""
+        the output folder's `.partial` twin, which `close` renames to `out` (`slamcore.outdir`); `owned` as there.
+        An output folder is never silently empty: with `out` and no wanted sink that writes files
+        (`Sink.writes_files`), the run is refused (exit 2) before the folder is made (`check_sinks_write`)."""
+        if out is not None:
+            check_sinks_write(out, [c for c in self.registry.sinks.values() if c.wants(self.config, Path(out))])
         out_dir = None
         if out is not None:
             self.output = OutputFolder(out, owned)
@@ -225,5 +243,6 @@ def observed(inputs: StepInputs, seen: Observations | None) -> StepInputs:
     return replace(inputs, z=seen.z, ids=seen.ids, desc=seen.descriptors)
 
 
-__all__ = ["Session", "available_memory", "build_backends", "build_spec", "check_memory", "check_step", "observed",
+__all__ = ["Session", "available_memory", "build_backends", "build_spec", "check_memory", "check_sinks_write",
+           "check_step", "observed",
            "open_sensor", "open_source"]

@@ -115,6 +115,8 @@ class Sink:
     calls they use; `self.config` is the run's config and `self.out` its output folder (None without one)."""
 
     name: ClassVar[str] = ""
+    #: whether the sink writes files into the output folder (a run with --out and no such sink is refused)
+    writes_files: ClassVar[bool] = True
 
     def __init__(self, config: RunConfig, out: Path | None):
         self.config = config

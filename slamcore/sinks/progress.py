@@ -28,6 +28,7 @@ def duration(seconds: float) -> str:
 
 class ProgressSink(Sink):
     name = "progress"
+    writes_files = False  # it draws on the terminal
 
     @classmethod
     def wants(cls, config, out) -> bool:
