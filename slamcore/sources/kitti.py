@@ -25,6 +25,7 @@ from pydantic import Field
 
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
+from slamcore.inputs import input_path, open_input, ordered_times
 from slamcore.models.camera import Camera
 from slamcore.models.motion import wrap_angle
 from slamcore.sources import CAMERA, Source, SourceOptions, Step
@@ -42,9 +43,8 @@ def planar(poses: np.ndarray) -> np.ndarray:
 
 def read_p0(path: Path) -> np.ndarray:
     """Camera 0's 3x4 projection: the `P0:` line, or the first line of 12 numbers (the snippets drop the names)."""
-    if not path.exists():
-        raise ConfigError(f"{path}: missing; is source.path {FOLDER}?")
-    lines = [ln.split() for ln in path.read_text().splitlines() if ln.strip()]
+    with open_input(path, "calib.txt", "r", missing=f"is source.path {FOLDER}?", errors="replace") as f:
+        lines = [ln.split() for ln in f.read().splitlines() if ln.strip()]
     first = next((ln for ln in lines if ln[0] == "P0:"), lines[0] if lines else [])
     values = first[1:] if first and first[0].endswith(":") else first
     try:
@@ -76,15 +76,18 @@ class KittiSource(Source):
         if not isinstance(cam, Camera):
             raise ConfigError("source.kind: kitti needs measurement.model: camera (configs/kitti.yaml)")
         self.P0 = read_p0(root / "calib.txt")
-        times = load_table(root / "times.txt", 1, FOLDER)[:, 0]
+        times = load_table(root / "times.txt", 1, FOLDER, timed=False)[:, 0]
         poses = load_table(root / "poses.txt", 12, FOLDER, timed=False)
         if len(poses) != len(times):
             raise ConfigError(f"{root}: {len(times)} times but {len(poses)} poses; the files are of other runs")
-        end = len(times) if options.frames is None else min(len(times), options.start + options.frames)
-        self.frames = np.arange(options.start, end)
+        usable = ordered_times(times, str(root / "times.txt"), "frames")  # a repeated time: the later frame
+        end = len(usable) if options.frames is None else min(len(usable), options.start + options.frames)
+        self.frames = usable[options.start:end]
         self.times, self.truth = times[self.frames], planar(poses[self.frames])
         self.images = [root / "image_0" / f"{i:06d}.png" for i in self.frames]
         missing = [p for p in self.images if not p.exists()]
+        for p in self.images if not missing else ():
+            input_path(p, "a KITTI frame", "file")  # a FIFO or device would block or never end
         if missing:
             raise ConfigError(f"{missing[0]}: missing ({len(missing)} images in all); is source.path {FOLDER}?")
         seed = config.seed if options.seed is None else options.seed

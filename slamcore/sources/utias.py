@@ -13,12 +13,14 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from pydantic import Field
 
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
+from slamcore.inputs import dropped, input_path, integer_ids, open_input, ordered_times, unique_keys, valid_ranges
 from slamcore.models.motion import wrap_angle
 from slamcore.sources import Source, SourceOptions, Step, check_start, piecewise_controls, step_times
 
@@ -26,25 +28,25 @@ ROBOT_SUBJECTS = range(1, 6)
 
 
 def load_table(path: Path, columns: int | None, folder: str = "the MRCLAM_DatasetN folder",
-               timed: bool = True) -> np.ndarray:
+               timed: bool = True, repeats: Literal["keep", "drop"] = "keep") -> np.ndarray:
     """A table of numbers separated by spaces or commas, '#' comments, as (N, columns) float64 (any number of
-    columns, the same on every line, when `columns` is None), its first column times that never go back (when
-    `timed`); one clear line when it is missing or bad."""
-    if not path.exists():
-        raise ConfigError(f"{path}: missing; is source.path {folder}?")
+    columns, the same on every line, when `columns` is None), read from a regular file (`slamcore.inputs`). When
+    `timed`, its first column is times checked by `slamcore.inputs.ordered_times`: never going back, and with
+    `repeats="drop"` (a stream of readings held until the next) a row whose time repeats in the next one dropped
+    (said once). One clear line when it is missing or bad."""
     try:
-        with open(path) as f:
+        with open_input(path, f"a table of {folder}", "r", missing=f"is source.path {folder}?") as f:
             a = np.loadtxt((line.replace(",", " ") for line in f), comments="#", ndmin=2)
-    except ValueError as exc:
-        raise ConfigError(f"{path}: malformed ({exc})") from None
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: malformed ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") \
+            from None
     if a.size == 0 or (columns is not None and a.shape[1] != columns):
         raise ConfigError(f"{path}: expected {columns or 'some'} columns, found {a.shape[1] if a.size else 0}")
     if not np.all(np.isfinite(a)):
         row = int(np.nonzero(~np.isfinite(a).all(1))[0][0])
         raise ConfigError(f"{path}: NaN or infinite value in data row {row + 1}")
-    back = np.nonzero(np.diff(a[:, 0]) < 0)[0] if timed else []
-    if len(back):
-        raise ConfigError(f"{path}: time goes backwards at data row {back[0] + 2}; sort the file by time")
+    if timed:
+        a = a[ordered_times(a[:, 0], str(path), "rows", repeats=repeats)]
     return a
 
 
@@ -66,21 +68,32 @@ class UtiasSource(Source):
 
     def __init__(self, options: UtiasOptions, config):
         super().__init__(options, config)
-        root = Path(options.path)
-        if not root.is_dir():
-            raise ConfigError(f"source.path: {root} is not a folder; point it at MRCLAM_Dataset6 (or 1..9)")
+        root = input_path(options.path, "source.path (MRCLAM_Dataset6, or 1..9)", "folder",
+                          missing="point source.path at MRCLAM_Dataset6 (or 1..9)")
         r = options.robot
-        self.odo = load_table(root / f"Robot{r}_Odometry.dat", 3)
+        self.odo = load_table(root / f"Robot{r}_Odometry.dat", 3, repeats="drop")
         self.odo[:, 0] += options.odometry_lag_s
-        meas = load_table(root / f"Robot{r}_Measurement.dat", 4)
-        self.gt = load_table(root / f"Robot{r}_Groundtruth.dat", 4)
-        barcodes = load_table(root / "Barcodes.dat", 2, timed=False).astype(int)
+        meas = load_table(root / f"Robot{r}_Measurement.dat", 4)  # sightings of one frame share its time
+        self.gt = load_table(root / f"Robot{r}_Groundtruth.dat", 4, repeats="drop")
+        barcodes = load_table(root / "Barcodes.dat", 2, timed=False)
         lm = load_table(root / "Landmark_Groundtruth.dat", 5, timed=False)
-        subject_of = {int(b): int(s) for s, b in barcodes}
-        subjects = np.array([subject_of.get(int(b), -1) for b in meas[:, 1]])
-        keep = (subjects > 0) & ~np.isin(subjects, ROBOT_SUBJECTS)
-        self.meas = meas[keep]
-        self.subjects = subjects[keep]
+        where = str(root / "Barcodes.dat")
+        subject = integer_ids(barcodes[:, 0], where, "subjects")
+        barcode = integer_ids(barcodes[:, 1], where, "barcodes")
+        unique_keys(barcode, where, "barcode")
+        unique_keys(subject, where, "subject")
+        lm_where = str(root / "Landmark_Groundtruth.dat")
+        unique_keys(integer_ids(lm[:, 0], lm_where, "subjects"), lm_where, "subject")
+        subject_of = dict(zip(barcode.tolist(), subject.tolist(), strict=True))
+        where = str(root / f"Robot{r}_Measurement.dat")
+        seen = integer_ids(meas[:, 1], where, "barcodes")
+        subjects = np.array([subject_of.get(b, -1) for b in seen.tolist()], np.int64).reshape(-1)
+        dropped(where, int(np.sum(subjects < 0)), len(subjects), "sightings", "a barcode Barcodes.dat does not list")
+        keep = (subjects > 0) & ~np.isin(subjects, ROBOT_SUBJECTS)  # the other robots are not landmarks
+        rows = np.nonzero(keep)[0]
+        rows = rows[valid_ranges(meas[rows, 2], where, "sightings of landmarks")]
+        self.meas = meas[rows]
+        self.subjects = subjects[rows]
         self._landmark_ids = lm[:, 0].astype(int)
         self._landmarks = lm[:, 1:3]
         check_start(options.start_s, self.odo[0, 0], self.odo[-1, 0], f"robot {options.robot}'s log")

@@ -32,10 +32,22 @@ from pydantic import Field
 
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
+from slamcore.inputs import input_path, ordered_times, valid_ranges
 from slamcore.sources import Scan, Source, SourceOptions, Step, check_start, piecewise_controls, raw, step_times
 from slamcore.sources.utias import load_table
 
 FOLDER = "a vehicle log folder (odometry.txt; laser.txt, detections.txt, gps.txt, landmarks.txt as it has them)"
+
+
+def scan_rows(a: np.ndarray, where: str) -> np.ndarray:
+    """Laser rows (time, then the ranges) as a reader keeps them: one line when they have no beams; by
+    `slamcore.inputs.ordered_times` (repeated times dropped, said once); negative or NaN ranges no return."""
+    if a.shape[1] < 2:
+        raise ConfigError(f"{where}: its scans have no beams (one number a row, the time); expected t r_1 ... r_N")
+    a = a[ordered_times(a[:, 0], where, "scans")]
+    r = a[:, 1:]
+    r[~valid_ranges(r, where, "beams")] = np.inf
+    return a
 
 
 def path_length(odometry: np.ndarray, times: np.ndarray, motion) -> np.ndarray:
@@ -124,26 +136,28 @@ class VehicleSource(Source):
         """The log's arrays: odometry (N, 3); detections (K, 3 or 4) with bearing about the laser's axis, or None;
         GPS fixes (G, 3), surveyed landmarks (L, 2), scans (S, 1 + beams) and their intensities, or None each.
         A format of another layout overrides this (Victoria Park)."""
-        if not root.is_dir():
-            raise ConfigError(f"source.path: {root} is not a folder; point it at {FOLDER}")
+        input_path(root, "source.path", "folder", missing=f"point source.path at {FOLDER}")
 
-        def table(name: str, columns: int | None, timed: bool = True) -> np.ndarray | None:
+        def table(name: str, columns: int | None, timed: bool = True, repeats: str = "drop") -> np.ndarray | None:
             path = root / name
             if not path.exists():
                 return None
-            return load_table(path, columns, FOLDER, timed=timed)
+            return load_table(path, columns, FOLDER, timed=timed, repeats=repeats)
 
         odometry = table("odometry.txt", 3)
         if odometry is None:
             raise ConfigError(f"{root / 'odometry.txt'}: missing; every vehicle log needs its odometry "
                               "(t u1 u2 a line)")
-        detections = table("detections.txt", None)
+        detections = table("detections.txt", None, repeats="keep")  # the trees of one scan share its time
         if detections is not None and detections.shape[1] not in (3, 4):
             raise ConfigError(f"{root / 'detections.txt'}: {detections.shape[1]} columns; expected t range bearing "
                               "[descriptor]")
+        if detections is not None:
+            detections = detections[valid_ranges(detections[:, 1], str(root / "detections.txt"), "detections")]
         gps = table("gps.txt", 3)
         landmarks = table("landmarks.txt", 2, timed=False)
         laser, intensities = table("laser.txt", None), table("laser_intensities.txt", None)
+        laser = None if laser is None else scan_rows(laser, str(root / "laser.txt"))
         if laser is not None and intensities is not None and (intensities.shape != laser.shape
                                                               or not np.array_equal(intensities[:, 0], laser[:, 0])):
             raise ConfigError(f"{root / 'laser_intensities.txt'}: its rows are not laser.txt's scans (same times "

@@ -21,22 +21,25 @@ from pydantic import Field
 
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
+from slamcore.inputs import open_input, valid_ranges
 from slamcore.sources.utias import load_table
-from slamcore.sources.vehicle import VehicleOptions, VehicleSource
+from slamcore.sources.vehicle import VehicleOptions, VehicleSource, scan_rows
 
 LASER_MOUNT = (3.78, 0.50, -np.pi / 2)  # a ahead of the rear axle, b left; beams 0..pi start at the right
 FOLDER = "the victoria-park folder (holding rfsslam_ascii/)"
 
 
 def load_scans(path: Path) -> np.ndarray | None:
-    """The raw SICK scans: (N, 362) rows of time and 361 ranges over 0..180 deg; None when the file is absent."""
+    """The raw SICK scans: (N, 362) rows of time and 361 ranges over 0..180 deg, checked by `slamcore.inputs`
+    (time order, repeated times dropped, negative ranges made no return); None when the file is absent."""
     if not path.exists():
         return None
     try:
-        with gzip.open(path) as f:
-            return np.array(f.read().split(), float).reshape(-1, 362)
+        with gzip.open(open_input(path, "the raw laser log")) as f:
+            a = np.array(f.read().split(), float).reshape(-1, 362)
     except (OSError, ValueError, EOFError) as exc:
         raise ConfigError(f"{path}: malformed laser log ({exc}); expected records of 362 numbers") from None
+    return scan_rows(a, str(path))
 
 
 class VictoriaParkOptions(VehicleOptions):
@@ -58,9 +61,10 @@ class VictoriaParkSource(VehicleSource):
         """rfsslam_ascii's inputs, trees (bearing 0..pi in the laser frame, made about its forward axis) and GPS;
         acfr_ascii's raw scans. No surveyed landmarks, no intensities."""
         ascii_root = root / "rfsslam_ascii"
-        odometry = load_table(ascii_root / "inputs.dat", 3, FOLDER)
+        odometry = load_table(ascii_root / "inputs.dat", 3, FOLDER, repeats="drop")
         meas = load_table(ascii_root / "measurements.dat", 4, FOLDER)
-        gps = load_table(ascii_root / "gps.dat", 3, FOLDER)
+        meas = meas[valid_ranges(meas[:, 1], str(ascii_root / "measurements.dat"), "detections")]
+        gps = load_table(ascii_root / "gps.dat", 3, FOLDER, repeats="drop")
         meas[:, 2] -= np.pi / 2
         laser = load_scans(root / "acfr_ascii" / "LASER.txt.gz") if self.options.scans else None
         return odometry, meas, gps, None, laser, None
