@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from slamcore.backend import Backend, FilterSpec, resolve
+from slamcore.backend import Backend, FilterSpec, lacks_line, resolve
 from slamcore.blocks import BLOCKS, PIPELINE, StepInputs
 from slamcore.errors import ConfigError, RunError
 from slamcore.pose_estimate import weighted_mean_pose
@@ -56,16 +56,22 @@ class Scheduler:
         if missing:
             raise ValueError(f"no backend assigned to {', '.join(missing)}")
         for block, backend in assignment.items():
+            lacks = lacks_line(type(backend))
+            if lacks:
+                raise ConfigError(f"backends.{block}: {lacks}")
             reason = backend.refuses(block, spec)
             if reason:
                 raise ConfigError(f"backends.{block}: backend '{backend.name}' cannot run {block} here: {reason}")
         self.spec = spec
         self.state = state
         self.assignment = assignment
-        self.backends: dict[str, Backend] = {}
+        self.backends: dict[str, Backend] = {}  # location -> the backend holding fields there (downloads)
         for backend in assignment.values():
             self.backends.setdefault(self._loc(backend), backend)
-        for backend in self.backends.values():
+        # every backend a block names is bound, stepped, finished and closed, several host-resident ones too
+        # (they share the host's location, where fields need no move)
+        self.instances: list[Backend] = list({id(b): b for b in assignment.values()}.values())
+        for backend in self.instances:
             backend.pipelined = sync == "step"
             backend.bind(spec, state)
         # where the newest copy of each field lives
@@ -133,7 +139,7 @@ class Scheduler:
 
     def begin_step(self, inputs: StepInputs) -> None:
         self.state.begin_step(inputs.K)
-        for backend in self.backends.values():
+        for backend in self.instances:
             backend.begin_step(inputs)
         for name in STEP_FIELDS:
             self.fresh[name] = {HOST}
@@ -155,7 +161,7 @@ class Scheduler:
             self.begin_step(inputs)
         for block in PIPELINE[1:]:
             self.run_block(block.name, inputs)
-        for backend in self.backends.values():
+        for backend in self.instances:
             if self.sync == "step":
                 backend.finish()
             for block, secs in backend.take_device_seconds().items():
@@ -230,5 +236,5 @@ class Scheduler:
         return weighted_mean_pose(f["pose"], f["log_weight"])
 
     def close(self) -> None:
-        for backend in self.backends.values():
+        for backend in self.instances:
             backend.close()

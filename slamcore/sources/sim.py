@@ -9,6 +9,7 @@ from collections.abc import Iterator
 import numpy as np
 from pydantic import Field, PositiveFloat, model_validator
 
+from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
 from slamcore.models.camera import Camera
 from slamcore.models.motion import compose, wrap_angle
@@ -56,21 +57,59 @@ class SimSource(Source):
             self._landmarks = np.column_stack([self._landmarks, z])
 
     def _place_landmarks(self) -> np.ndarray:
+        """`landmarks` points drawn uniformly over the loop and its margin, off the corridor the robot drives
+        along and at least `min_separation` apart (rejection sampling, the n-th accepted point the n-th landmark).
+        The candidates are drawn in batches and checked against a grid of cells `min_separation` wide, so a
+        large count is linear, not quadratic; the random stream is left where one-at-a-time draws would leave it
+        (the noise after the layout does not change). Fewer than asked is one line (ConfigError), at once when
+        they cannot fit (discs of half the separation around each would overlap), else after the tries run out."""
         o = self.options
+        n, d = o.landmarks, o.min_separation
         w, h = o.loop
         lo = np.array([-w / 2 - o.margin, -h / 2 - o.margin])
         hi = -lo
+        span = hi - lo
+        if d > 0 and n > (span[0] + d) * (span[1] + d) / (np.pi * d * d / 4):
+            raise ConfigError(self._too_many(0, 0))
         pts: list[np.ndarray] = []
-        tries = 0
-        while len(pts) < o.landmarks and tries < 100000:
-            tries += 1
-            p = self.rng.uniform(lo, hi)
+        grid: dict[tuple[int, int], list[int]] = {}
+        tries, limit = 0, max(100_000, 20 * n)
+        while len(pts) < n and tries < limit:
+            state = self.rng.bit_generator.state
+            batch = int(min(limit - tries, max(1024, 4 * (n - len(pts)))))
+            cand = self.rng.uniform(lo, hi, size=(batch, 2))
+            x, y = cand[:, 0], cand[:, 1]
             # keep the corridor the robot drives along free of landmarks
-            if abs(abs(p[0]) - w / 2) < 1.0 and abs(p[1]) < h / 2 or abs(abs(p[1]) - h / 2) < 1.0 and abs(p[0]) < w / 2:
-                continue
-            if all(np.hypot(*(p - q)) >= o.min_separation for q in pts):
+            free = ~((np.abs(np.abs(x) - w / 2) < 1.0) & (np.abs(y) < h / 2)
+                     | (np.abs(np.abs(y) - h / 2) < 1.0) & (np.abs(x) < w / 2))
+            used = batch
+            for i in np.nonzero(free)[0]:
+                p = cand[i]
+                if d > 0:
+                    cx, cy = int(np.floor(p[0] / d)), int(np.floor(p[1] / d))
+                    near = (j for a in (cx - 1, cx, cx + 1) for b in (cy - 1, cy, cy + 1) for j in grid.get((a, b), ()))
+                    if not all(np.hypot(*(p - pts[j])) >= d for j in near):
+                        continue
+                    grid.setdefault((cx, cy), []).append(len(pts))
                 pts.append(p)
+                if len(pts) == n:
+                    used = int(i) + 1
+                    break
+            tries += used
+            if used < batch:  # leave the stream where one draw a try would have
+                self.rng.bit_generator.state = state
+                self.rng.uniform(lo, hi, size=(used, 2))
+        if len(pts) < n:
+            raise ConfigError(self._too_many(len(pts), tries))
         return np.array(pts).reshape(-1, 2)
+
+    def _too_many(self, placed: int, tries: int) -> str:
+        o = self.options
+        w, h = o.loop
+        got = (f"only {placed} were placed in {tries} tries" if tries else "that many cannot fit")
+        return (f"source.landmarks: {o.landmarks} asked, but {got} at least source.min_separation={o.min_separation:g}"
+                f" m apart in the {w + 2 * o.margin:g} x {h + 2 * o.margin:g} m area of the loop and its margin; "
+                "ask for fewer, or lower min_separation, or widen source.margin")
 
     def landmarks(self) -> np.ndarray:
         return self._landmarks
