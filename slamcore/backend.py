@@ -108,6 +108,26 @@ def checked_map_drops(spec: FilterSpec, step: int, drops: int, first: int) -> in
     return drops
 
 
+def missing_methods(cls: type) -> list[str]:
+    """The methods of the backend contract that backend class `cls` leaves to `Backend`, which only raises
+    NotImplementedError: `compute` always, `upload` and `download` unless it is `host_resident` (the scheduler and
+    the conformance suite then move nothing to it: it computes on the host arrays it was bound to)."""
+    need = ["compute"] + ([] if getattr(cls, "host_resident", False) else ["upload", "download"])
+    return [m for m in need if getattr(cls, m, None) is getattr(Backend, m)]
+
+
+def lacks_line(cls: type) -> str | None:
+    """One line saying what backend class `cls` lacks (`missing_methods`), or None when it lacks nothing."""
+    missing = missing_methods(cls)
+    if not missing:
+        return None
+    calls = ", ".join(f"{m}()" for m in missing)
+    moves = not getattr(cls, "host_resident", False) and ("upload" in missing or "download" in missing)
+    hint = " (or set host_resident = True if it computes on the host arrays themselves)" if moves else ""
+    return (f"backend '{getattr(cls, 'name', cls.__name__)}' does not implement {calls} of slamcore.Backend; "
+            f"implement {'it' if len(missing) == 1 else 'them'}{hint}")
+
+
 class BackendOptions(Checked):
     """Base of a backend's options (`backends.options.NAME`). A backend with options subclasses it and names the
     subclass as its `Options`; a key its model does not declare is refused."""

@@ -12,8 +12,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from slamcore.backend import Backend, FilterSpec, resolve
+from slamcore.backend import Backend, FilterSpec, lacks_line, resolve
 from slamcore.blocks import BLOCK_NAMES, BLOCKS, StepInputs
+from slamcore.errors import RunError
 from slamcore.models import Ackermann, Camera, DiffDrive, RangeBearing, Unicycle
 from slamcore.models.motion import wrap_angle
 from slamcore.plugins import Registry, get_registry
@@ -214,15 +215,19 @@ def _field_error(name: str, got: np.ndarray, want: np.ndarray) -> float:
 
 
 def run_block_on(backend: Backend, spec: FilterSpec, state: ParticleSet, block: str, inputs: StepInputs):
-    """Run one block on a backend from `state` (uploading what it reads); return its written fields and outputs."""
+    """Run one block on a backend from `state` (uploading what it reads); return its written fields and outputs. A
+    `host_resident` backend is moved nothing, as the scheduler moves it nothing: it computes on `state` itself."""
     backend.bind(spec, state)
     backend.begin_step(inputs)
+    host = backend.host_resident
     for name in BLOCKS[block].reads:
-        backend.upload(name, state[name])
+        if not host:
+            backend.upload(name, state[name])
     out = backend.compute(block, inputs) or {}
     backend.finish()
     out = resolve(out)
-    fields = {name: np.array(backend.download(name), copy=True) for name in BLOCKS[block].writes}
+    fields = {name: np.array(state[name] if host else backend.download(name), copy=True)
+              for name in BLOCKS[block].writes}
     backend.close()
     return fields, out
 
@@ -234,6 +239,9 @@ def run_suite(backend: str | type[Backend], registry: Registry | None = None, se
     given)."""
     registry = registry or get_registry()
     cls = registry.backend(backend) if isinstance(backend, str) else backend
+    lacks = lacks_line(cls)
+    if lacks:  # one line, not a bare NotImplementedError from every case
+        raise RunError(lacks)
     ref_cls = registry.backend(REFERENCE)
     results = []
     cases = cases if cases is not None else make_cases(seed)
@@ -251,7 +259,8 @@ def run_suite(backend: str | type[Backend], registry: Registry | None = None, se
             try:
                 got, got_out = run_block_on(cls(options or {}), case.spec, start.copy(), block, case.inputs)
             except Exception as exc:  # a crash is a failure of that case, reported with its reason
-                failures.append(f"{case.name}: {type(exc).__name__}: {exc}")
+                said = f": {exc}" if str(exc) else f" (with no message) in its {block} or the calls around it"
+                failures.append(f"{case.name}: {type(exc).__name__}{said}")
                 worst = float("inf")
                 continue
             for name in BLOCKS[block].writes:
