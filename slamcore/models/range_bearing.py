@@ -8,7 +8,7 @@ from __future__ import annotations
 from typing import ClassVar, Literal
 
 import numpy as np
-from pydantic import ConfigDict, Field
+from pydantic import ConfigDict, Field, model_validator
 
 from slamcore.models.motion import wrap_angle
 from slamcore.schema import Checked
@@ -29,6 +29,14 @@ class RangeBearing(Checked):
     dim: ClassVar[int] = 2
     anchor_dim: ClassVar[int] = 0
     obs_dim: ClassVar[int] = 2
+
+    @model_validator(mode="after")
+    def _range_window(self) -> RangeBearing:
+        """An empty range window (min_range above max_range) would expect no landmark anywhere: one line."""
+        if self.min_range > self.max_range:
+            raise ValueError(f"min_range {self.min_range:g} m is beyond max_range {self.max_range:g} m, so no "
+                             "landmark would ever be expected in view; set min_range below max_range")
+        return self
 
     @property
     def Q(self) -> np.ndarray:
