@@ -110,6 +110,10 @@ def cmd_run(args) -> int:
     from slamcore.run import run
 
     _check_out(args.out)
+    if args.out:  # the config file is an input too (the source's path is checked with the folder)
+        from slamcore.outdir import check_not_input
+
+        check_not_input(args.out, [args.config], "--out", folder=True)
     cfg = load_config(args.config, args.set)
     result = run(cfg, args.out, progress=args.progress)
     _print_summary(result, cfg, args.out, args.json)
@@ -303,7 +307,13 @@ def cmd_conformance(args) -> int:
 def cmd_bench(args) -> int:
     from slamcore.bench import bench, cpu_clock_hz, default_baseline, format_table, records
     from slamcore.config import apply_override, load_raw
+    from slamcore.outdir import BENCH_JSON, PNG, check_output_file, write_output
 
+    inputs = [*args.from_json, args.config]
+    if args.json:  # refused before the benchmark runs, not after
+        check_output_file(args.json, BENCH_JSON, inputs, "--json")
+    if args.plot:
+        check_output_file(args.plot, PNG, [*inputs, args.json], "--plot")
     if args.from_json:  # plot saved records, run nothing
         recs = []
         for f in args.from_json:
@@ -323,7 +333,7 @@ def cmd_bench(args) -> int:
         print(format_table(cells, args.repeats, baseline if len(args.backends) > 1 else None))
         recs = records(cells)
         if args.json:
-            Path(args.json).write_text(json.dumps(recs, indent=1) + "\n")
+            write_output(args.json, BENCH_JSON, json.dumps(recs, indent=1) + "\n", inputs, "--json")
             print(f"records written to {args.json}")
     if args.plot:
         from slamcore.plot import plot_bench
@@ -332,7 +342,7 @@ def cmd_bench(args) -> int:
         baseline = args.baseline or default_baseline(list(dict.fromkeys(r["backend"] for r in recs)))
         if baseline not in names:
             raise ConfigError(f"--baseline {baseline}: no records of that backend")
-        plot_bench(args.plot, recs, baseline, cpu_clock_hz()[0])
+        plot_bench(args.plot, recs, baseline, cpu_clock_hz()[0], [*inputs, args.json])
         print(f"plot written to {args.plot}")
     return EXIT_OK
 
@@ -393,10 +403,11 @@ def cmd_info(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from slamcore.plot import from_run_dir, plot_run
+    from slamcore.plot import PLOT_FILES, from_run_dir, plot_run
 
     data = from_run_dir(args.run)
-    for path in plot_run(args.output or args.run, data):
+    inputs = [p for p in Path(args.run).iterdir() if p.name not in PLOT_FILES]  # what it was drawn from
+    for path in plot_run(args.output or args.run, data, inputs):
         print(path)
     if data.neff is None:
         print("no run.mcap in the folder: N_eff, resampling and block times are not drawn")

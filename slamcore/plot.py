@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -61,16 +62,39 @@ def reference_view(at: np.ndarray, truth_xy: np.ndarray, aligned: bool) -> tuple
     return np.linalg.norm(at[:, :2] - xyz[:, :2], axis=1), after, xyz
 
 
-def plot_run(out: str | Path, data: RunPlotData) -> list[Path]:
+def save_png(fig: plt.Figure, path: str | Path, inputs: Iterable[str | Path | None] = (), **kw) -> None:
+    """Save a figure as a PNG through `slamcore.outdir.write_output`, marked as slamcore's (its Software text):
+    never through a link, over one of `inputs` or over a file slamcore did not draw."""
+    from slamcore.outdir import PNG, PNG_SOFTWARE, write_output
+
+    write_output(path, PNG, lambda f: fig.savefig(f, format="png", metadata=PNG_SOFTWARE, **kw), inputs)
+
+
+PLOT_FILES = ("trajectory.png", "diagnostics.png")
+
+
+def plot_run(out: str | Path, data: RunPlotData, inputs: Iterable[str | Path | None] = ()) -> list[Path]:
     """trajectory.png (the map) and diagnostics.png (error, N_eff and resampling, time per block over the steps)
-    in the folder `out`; returns the files written."""
+    in the folder `out` (`save_png`; `inputs`: the files they were drawn from); returns the files written."""
+    from slamcore.errors import ConfigError
+    from slamcore.outdir import PNG, check_output_file
+
     out = Path(out)
+    if out.is_symlink():
+        raise ConfigError(f"{out}: is a symbolic link; slamcore never writes through one: choose a real folder")
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{out}: is a file; -o names the folder the figures are written to")
+    inputs = list(inputs)
+    for name in PLOT_FILES:  # all refused before either is drawn
+        check_output_file(out / name, PNG, inputs)
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    for name, make in (("trajectory.png", map_figure), ("diagnostics.png", diagnostics_figure)):
+    for name, make in zip(PLOT_FILES, (map_figure, diagnostics_figure), strict=True):
         fig = make(data)
-        fig.savefig(out / name)
-        plt.close(fig)
+        try:
+            save_png(fig, out / name, inputs)
+        finally:
+            plt.close(fig)
         written.append(out / name)
     return written
 
@@ -256,7 +280,8 @@ def _from_log(path: Path, data: RunPlotData) -> None:
 BENCH_BLOCKS = BLOCK_NAMES
 
 
-def plot_bench(path: str | Path, records: list[dict], baseline: str, clock_hz: float = float("nan")) -> None:
+def plot_bench(path: str | Path, records: list[dict], baseline: str, clock_hz: float = float("nan"),
+               inputs: Iterable[str | Path | None] = ()) -> None:
     """The paper's Figures 2-5 from `slamcore bench` records: total time a step against particle count per backend
     (Fig. 2), each block's time (Fig. 3), each backend's speedup over `baseline` at the counts both ran (Fig. 4) and
     cycles per particle per step, CPP = f t_step / M with f the CPU clock of the records (Fig. 5), on log axes."""
@@ -303,5 +328,7 @@ def plot_bench(path: str | Path, records: list[dict], baseline: str, clock_hz: f
         if i == 0:
             ax.set_ylabel("ms a step (Fig. 3)")
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    try:
+        save_png(fig, path, inputs)
+    finally:
+        plt.close(fig)

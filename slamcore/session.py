@@ -222,7 +222,7 @@ class Session:
             check_sinks_write(out, [c for c in self.registry.sinks.values() if c.wants(self.config, Path(out))])
         out_dir = None
         if out is not None:
-            self.output = OutputFolder(out, owned)
+            self.output = OutputFolder(out, owned, inputs=[getattr(self.config.source, "path", None)])
             out_dir = self.output.path
         cfg = self.config
         if progress is not None:

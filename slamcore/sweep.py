@@ -120,7 +120,11 @@ def plan(configs: list[str], seeds: list[int], grid: list[tuple[str, list[str]]]
 
 
 def done(job: Job) -> dict[str, Any] | None:
-    """The row of a job that finished before with the same fingerprint, else None."""
+    """The row of a job that finished before with the same fingerprint, in a folder slamcore marked, else None."""
+    from slamcore.outdir import RUN_MARK, is_marked
+
+    if not is_marked(job.out, RUN_MARK):
+        return None
     try:
         rec = json.loads((Path(job.out) / JOB_FILE).read_text())
     except (OSError, ValueError):
@@ -144,6 +148,7 @@ def run_job(job: Job) -> dict[str, Any]:
     """Run one job into its folder and return its row; never raises (a failure is a row with its error line)."""
     from slamcore.config import load_config
     from slamcore.errors import SlamcoreError
+    from slamcore.outdir import RUN_MARK, claim_folder, in_marked, write_output
     from slamcore.run import run
 
     os.chdir(job.cwd)  # relative config and data paths mean what they meant where the sweep started
@@ -158,9 +163,12 @@ def run_job(job: Job) -> dict[str, Any]:
         row.update(status="failed", error=str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
     except Exception as exc:  # a bug or a plugin's failure: still one row, never the sweep's end
         row.update(status="failed", error=f"{type(exc).__name__}: {exc}".splitlines()[0])
-    Path(job.out).mkdir(parents=True, exist_ok=True)
-    (Path(job.out) / JOB_FILE).write_text(json.dumps(
-        {"job": asdict(job), "fingerprint": job.fingerprint(), "row": row}, indent=1, default=str))
+    try:  # into the run's folder, or a new one marked as a run's: never into a folder of the user's
+        claim_folder(job.out, RUN_MARK, "a sweep's job folder")
+        write_output(Path(job.out) / JOB_FILE, in_marked(RUN_MARK), json.dumps(
+            {"job": asdict(job), "fingerprint": job.fingerprint(), "row": row}, indent=1, default=str))
+    except (SlamcoreError, OSError):
+        pass  # (the row says why the run did not run; nothing to keep in the folder)
     return row
 
 
@@ -246,14 +254,21 @@ def markdown(table: list[dict[str, Any]], metrics: list[str], over: float | None
 
 
 def write_outputs(out: Path, rows: list[dict], table: list[dict], text: str, metric: str) -> None:
-    """sweep.csv, sweep.json, sweep.md and sweep.png (box plots of `metric` per group)."""
+    """sweep.csv, sweep.json, sweep.md and sweep.png (box plots of `metric` per group), in the sweep's marked
+    folder (`slamcore.outdir.write_output`: each whole or absent, never through a link)."""
+    import io
+
+    from slamcore.outdir import SWEEP_MARK, in_marked, write_output
+
+    ours = in_marked(SWEEP_MARK)
     keys = list(dict.fromkeys(k for r in rows for k in r))
-    with open(out / "sweep.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, keys)
-        w.writeheader()
-        w.writerows(rows)
-    (out / "sweep.json").write_text(json.dumps({"rows": rows, "groups": table}, indent=1, default=str))
-    (out / "sweep.md").write_text(text + "\n")
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, keys)
+    w.writeheader()
+    w.writerows(rows)
+    write_output(out / "sweep.csv", ours, buf.getvalue())
+    write_output(out / "sweep.json", ours, json.dumps({"rows": rows, "groups": table}, indent=1, default=str))
+    write_output(out / "sweep.md", ours, text + "\n")
     groups = [e["group"] for e in table]
     data = [[r[metric] for r in rows if r["group"] == g and r["status"] == "ok" and r.get(metric) is not None]
             for g in groups]
@@ -273,13 +288,19 @@ def write_outputs(out: Path, rows: list[dict], table: list[dict], text: str, met
     ax.set_ylabel(metric)
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
-    fig.savefig(out / "sweep.png", dpi=120)
-    plt.close(fig)
+    try:
+        write_output(out / "sweep.png", ours, lambda f: fig.savefig(f, format="png", dpi=120))
+    finally:
+        plt.close(fig)
 
 
 def sweep(jobs: list[Job], out: Path, execute: Callable, metrics: list[str], over: float | None = None,
           report: Callable[[str], None] = print) -> tuple[list[dict], str]:
-    """Run the jobs not done yet, then write and return the rows of all of them and the printed table."""
+    """Run the jobs not done yet, then write and return the rows of all of them and the printed table. `out` must
+    be new, empty or an earlier sweep's (`slamcore.outdir.claim_folder`: marked `.slamcore-sweep`)."""
+    from slamcore.outdir import SWEEP_MARK, claim_folder
+
+    claim_folder(out, SWEEP_MARK, "--out")
     rows: dict[str, dict] = {}
     todo = []
     for job in jobs:
@@ -301,7 +322,6 @@ def sweep(jobs: list[Job], out: Path, execute: Callable, metrics: list[str], ove
     ordered = [rows[j.out] for j in jobs]
     table = group_table(ordered, metrics, over)
     text = markdown(table, metrics, over)
-    out.mkdir(parents=True, exist_ok=True)
     write_outputs(out, ordered, table, text, metrics[0])
     return ordered, text
 

@@ -87,21 +87,28 @@ def verify(path: str | Path) -> dict[str, Any]:
 
 def recover(path: str | Path, output: str | Path) -> dict[str, Any]:
     """Copy every readable record of `path` (schemas, channels, messages, metadata, attachments up to the first
-    damage) into a new, whole MCAP at `output`. Returns what was copied and what stopped the copy."""
+    damage) into a new, whole MCAP at `output` (`slamcore.outdir.write_output`: never over the log, through a link
+    or over a file that is not a slamcore MCAP). Returns what was copied and what stopped the copy."""
+    from slamcore.outdir import MCAP, output_file
+
+    p, out = Path(path), Path(output)
+    with output_file(out, MCAP, [p]) as tmp:
+        return _copy(p, out, tmp)
+
+
+def _copy(p: Path, out: Path, tmp: Path) -> dict[str, Any]:
     from mcap.records import Attachment, Channel, Message, Metadata, Schema
     from mcap.writer import CompressionType, Writer
 
-    p, out = Path(path), Path(output)
-    if out.resolve() == p.resolve():
-        raise ConfigError(f"{out}: recover writes a new file; choose another -o than the damaged log")
+    from slamcore.outdir import open_new
+
     reader, f = _records(p)
-    tmp = out.with_name(out.name + ".partial")
     schemas: dict[int, int] = {0: 0}
     channels: dict[int, int] = {}
     counts = {"messages": 0, "metadata": 0, "attachments": 0}
     stopped = None
     try:
-        with open(tmp, "wb") as dst:
+        with open_new(tmp) as dst:
             writer = Writer(dst, compression=CompressionType.LZ4, enable_data_crcs=True)
             writer.start(profile="", library="slamcore recover")
             try:
@@ -126,7 +133,6 @@ def recover(path: str | Path, output: str | Path) -> dict[str, Any]:
             writer.finish()
     finally:
         f.close()
-    tmp.replace(out)
     return {"path": str(p), "output": str(out), **counts, "stopped": stopped or "the end of the file"}
 
 

@@ -17,6 +17,7 @@ from mcap_protobuf.schema import register_schema
 
 from slamcore.blocks import BLOCK_NAMES, StepInputs
 from slamcore.models.camera import Camera
+from slamcore.outdir import open_new
 from slamcore.record import channels as ch
 from slamcore.record import foxglove as fx
 from slamcore.record.integrity import digest
@@ -68,7 +69,7 @@ class RunRecorder:
     def __init__(self, path: str | Path, config_yaml: str, output, source_meta: dict[str, Any], version: str,
                  sensor=None, measurement=None):
         self.out = output
-        self.file = open(path, "wb")  # noqa: SIM115 (closed in close())
+        self.file = open_new(path)  # a new file, never through a link (closed in close())
         self.writer = Writer(self.file, chunk_size=output.mcap_chunk_kib * 1024,
                              compression=COMPRESSION[output.mcap_compression], enable_data_crcs=True)
         self.writer.start(profile="", library=f"slamcore {version}")
