@@ -82,6 +82,21 @@ class OpenGLBase(DeviceBackend):
         """The mode's programs and device copies of the fields (with the context current)."""
         raise NotImplementedError
 
+    def close(self) -> None:
+        """Release every GL object this backend made (programs, textures, framebuffers, buffers); the context is
+        the process's and stays. Without this each bind's compiled shaders stay in the driver for the life of the
+        process (llvmpipe: some 15 MB a fragment-mode bind)."""
+        ctx = getattr(self, "ctx", None)
+        if ctx is None:
+            return
+        with ctx:
+            for obj in gl_objects(vars(self)):
+                obj.release()
+        for name, value in list(vars(self).items()):
+            if name != "ctx" and any(True for _ in gl_objects({name: value})):
+                setattr(self, name, None)
+        self.ctx = None
+
     def device_nbytes(self, name: str, state: ParticleSet) -> int:
         return int(np.prod(FIELDS[name].resolve(state.dims))) * 4  # float32 and int32 on the device
 
@@ -126,3 +141,23 @@ def check_int32(name: str, a: np.ndarray) -> None:
     if FIELDS[name].dtype == "i64" and (a.max() > np.iinfo(np.int32).max or a.min() < np.iinfo(np.int32).min):
         raise RunError(f"opengl: field {name} holds values beyond int32 (landmark ids past 2^31); run FB1 and "
                        "FB4 on another backend")
+
+
+def gl_objects(value: Any, seen: set[int] | None = None):
+    """The moderngl objects (anything with `release` but the context) held in a value, its dicts, lists and
+    tuples, each once."""
+    import moderngl
+
+    seen = set() if seen is None else seen
+    if id(value) in seen:
+        return
+    seen.add(id(value))
+    if isinstance(value, dict):
+        for v in value.values():
+            yield from gl_objects(v, seen)
+    elif isinstance(value, (list, tuple)):
+        for v in value:
+            yield from gl_objects(v, seen)
+    elif not isinstance(value, moderngl.Context) and type(value).__module__.startswith("moderngl") \
+            and hasattr(value, "release"):
+        yield value
