@@ -199,6 +199,11 @@ def parse_config(data: Any, origin: str = "config") -> RunConfig:
         data = {}
     if not isinstance(data, dict):
         raise ConfigError(f"{origin}: the top level must be a mapping of keys, got {type(data).__name__}")
+    source = data.get("source")
+    if isinstance(source, dict) and isinstance(source.get("path"), str) and source["path"].strip():
+        # every door (run, replay, bench, sweep) records a path that re-runs from any folder: absolute (a path
+        # load_config took from the config file's folder already is; any other is from the working directory)
+        source["path"] = resolve_path(source["path"], Path.cwd(), f"{origin}: source.path")
     try:
         return RunConfig.model_validate(data)
     except ValidationError as exc:
