@@ -16,6 +16,7 @@ the damage) as a whole MCAP that replays; it is `slamcore recover`.
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 from pathlib import Path
 from typing import Any
@@ -26,6 +27,75 @@ from slamcore.errors import ConfigError
 from slamcore.record import channels as ch
 
 COVERED = (ch.METADATA_RUN, ch.METADATA_SOURCE)
+
+#: The most a chunk may inflate to (issue 27, rule 7). slamcore writes chunks of at most output.mcap_chunk_kib
+#: (64 MiB) plus the message that filled one; a chunk that declares more is refused before it is inflated, and one
+#: that inflates beyond what it declares is stopped there: a few MB of forged log cannot take GBs and minutes.
+MAX_CHUNK_BYTES = 256 * 2**20
+
+
+class ChunkSizeError(ConfigError):
+    """A chunk that declares, or inflates to, more than MAX_CHUNK_BYTES or than it declares."""
+
+
+def _inflate(chunk: Any, limit: int) -> bytes:
+    """A chunk's records, inflated to at most `limit` + 1 bytes (one more than allowed shows it is too long)."""
+    if chunk.compression == "lz4":
+        import lz4.frame
+
+        return lz4.frame.LZ4FrameDecompressor().decompress(chunk.data, max_length=limit + 1)
+    if chunk.compression == "zstd":
+        import zstandard
+
+        with zstandard.ZstdDecompressor().stream_reader(chunk.data) as r:
+            parts, size = [], 0
+            while size <= limit:
+                part = r.read(limit + 1 - size)
+                if not part:
+                    break
+                parts.append(part)
+                size += len(part)
+            return b"".join(parts)
+    if chunk.compression == "":
+        return chunk.data
+    from mcap.exceptions import UnsupportedCompressionError
+
+    raise UnsupportedCompressionError(chunk.compression)
+
+
+def bounded_chunk_data(chunk: Any, validate_crc: bool = False) -> tuple[Any, int]:
+    """mcap's `get_chunk_data_stream`, bounded: every MCAP read of slamcore (replay, `info`, `export`, `verify`,
+    `recover`, the readable prefix of a damaged log) inflates chunks through this. A chunk whose declared size
+    is beyond MAX_CHUNK_BYTES is refused before it is inflated, and one that inflates beyond its declared size is
+    refused once that size is passed (ChunkSizeError: a ConfigError, one line and exit 2 through any door)."""
+    import zlib
+
+    from mcap.data_stream import ReadDataStream
+    from mcap.stream_reader import CRCValidationError
+
+    declared = int(chunk.uncompressed_size)
+    if declared > MAX_CHUNK_BYTES:
+        raise ChunkSizeError(f"a chunk declares {declared} bytes uncompressed, beyond slamcore's limit of "
+                            f"{MAX_CHUNK_BYTES // 2**20} MiB a chunk (slamcore writes at most 64 MiB); the log is "
+                            "forged or damaged: not inflated")
+    data = _inflate(chunk, declared)
+    if len(data) > declared:
+        raise ChunkSizeError(f"a chunk inflates beyond the {declared} bytes it declares; the log is forged or "
+                            "damaged: stopped there")
+    if validate_crc and chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise CRCValidationError(expected=chunk.uncompressed_crc, actual=zlib.crc32(data), record=chunk)
+    return ReadDataStream(io.BytesIO(data)), len(data)
+
+
+def _install_bound() -> None:
+    """Route the mcap library's chunk inflation through `bounded_chunk_data` (its readers look the function up in
+    `mcap.stream_reader` at each chunk)."""
+    import mcap.stream_reader
+
+    mcap.stream_reader.get_chunk_data_stream = bounded_chunk_data
+
+
+_install_bound()
 
 
 def digest(meta: dict[str, dict[str, str]]) -> str:
