@@ -7,6 +7,24 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+# The real datasets, found only through SLAMCORE_DATA (which .ci/run sets): without it, outside CI, the tests that
+# need them skip with the reason; in CI they fail instead of skipping.
+DATA = Path(os.environ["SLAMCORE_DATA"]) if os.environ.get("SLAMCORE_DATA") else None
+
+
+def dataset(*parts: str) -> Path:
+    """A path under SLAMCORE_DATA (under a folder that does not exist when the variable is not set)."""
+    return (DATA or Path("/SLAMCORE_DATA-is-not-set")).joinpath(*parts)
+
+
+def need(path: Path) -> Path:
+    """`path`, a dataset file or folder, when it is there; else the test skips (fails in CI) saying why."""
+    if DATA is None or not path.exists():
+        why = "SLAMCORE_DATA is not set" if DATA is None else f"{path} not found (SLAMCORE_DATA={DATA})"
+        if os.environ.get("CI"):
+            pytest.fail(f"{why}: the real-data tests must run in CI")
+        pytest.skip(f"{why}; set SLAMCORE_DATA to the folder that holds the datasets")
+    return path
 
 
 def numeric_jacobian(f, x, eps=1e-6):

@@ -1,26 +1,21 @@
 """The CARMEN source on the Freiburg logs: scans, odometry that integrates back to the log's, bad lines."""
 
-import os
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
+from conftest import dataset
+from conftest import need as need_path
 from slamcore.errors import ConfigError
 from slamcore.models.motion import integrate
 from slamcore.sources.carmen import CarmenOptions, CarmenSource
 
-RAW = Path(os.environ.get("SLAMCORE_DATA", "../shared/datasets")) / "radish-raw"
+RAW = dataset("radish-raw")
 
 
 def need(name):
-    p = RAW / name
-    if not p.exists():
-        if os.environ.get("CI"):
-            pytest.fail(f"{p} missing in CI")
-        pytest.skip(f"{p} not here")
-    return p
+    return need_path(RAW / name)
 
 
 def test_aces_scans_and_odometry_integrate_back_to_the_log():

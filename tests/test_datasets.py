@@ -4,24 +4,16 @@ Short spans, so that CI runs them; they do not skip when CI is set.
 """
 
 import json
-import os
 import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-DATA = Path(os.environ.get("SLAMCORE_DATA", Path(__file__).resolve().parents[2] / "shared" / "datasets"))
-UTIAS = DATA / "utias-mrclam" / "MRCLAM_Dataset6"
-VP = DATA / "victoria-park"
+from conftest import DATA, dataset, need  # noqa: F401 (DATA and need are imported from here by other tests)
 
-
-def need(path: Path) -> Path:
-    if not path.exists():
-        if os.environ.get("CI"):
-            pytest.fail(f"{path} is missing in CI (SLAMCORE_DATA={DATA})")
-        pytest.skip(f"{path} not found; set SLAMCORE_DATA")
-    return path
+UTIAS = dataset("utias-mrclam", "MRCLAM_Dataset6")
+VP = dataset("victoria-park")
 
 
 def summary(out: Path) -> dict:

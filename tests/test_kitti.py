@@ -1,25 +1,21 @@
 """The KITTI source on the sequence 06 snippet: frames, poses and the made-up odometry it documents."""
 
-import os
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from conftest import dataset
+from conftest import need as need_path
 from slamcore.config import load_config
 from slamcore.plugins import get_registry
 from slamcore.session import open_source
 
-SEQ = Path(os.environ.get("SLAMCORE_DATA", "../shared/datasets")) / "kitti-odometry-snippets/seq06_frames000-050"
+SEQ = dataset("kitti-odometry-snippets", "seq06_frames000-050")
 
 
 def need():
-    if not SEQ.exists():
-        if os.environ.get("CI"):
-            pytest.fail(f"{SEQ} missing in CI")
-        pytest.skip(f"{SEQ} not here")
-    return SEQ
+    return need_path(SEQ)
 
 
 def source(*over):

@@ -1,9 +1,7 @@
 """The laser adapter and its extractors: constructed scans with known trunks, poles and corners; the Victoria Park
 scans against the pre-extracted detections of rfsslam_ascii/measurements.dat; extractors as plugins."""
 
-import os
 import types
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,12 +11,13 @@ from slamcore_laser.poles import extract as poles
 from slamcore_laser.trees import TreesOptions
 from slamcore_laser.trees import extract as trees_of
 
+from conftest import dataset, need
 from slamcore.config import RunConfig
 from slamcore.errors import ConfigError
 from slamcore.sources import Scan
 from slamcore.sources.victoria_park import load_scans
 
-VP = Path(os.environ.get("SLAMCORE_DATA", "../shared/datasets")) / "victoria-park"
+VP = dataset("victoria-park")
 
 
 ANGLES = np.deg2rad(np.arange(361) * 0.5)  # a SICK LMS200: 0..180 deg, 0.5 deg steps; 90 deg is straight ahead
@@ -69,10 +68,7 @@ def test_clutter_and_slanted_walls_are_not_trees():
 
 
 def test_victoria_park_trees_agree_with_the_pre_extracted_detections():
-    if not VP.exists():
-        if os.environ.get("CI"):
-            pytest.fail(f"{VP} missing in CI")
-        pytest.skip(f"{VP} not here")
+    need(VP)
     scans = load_scans(VP / "acfr_ascii/LASER.txt.gz")[::20]
     ref = np.loadtxt(VP / "rfsslam_ascii/measurements.dat")
     hits = total = found = extra = 0
@@ -162,10 +158,7 @@ def test_the_corners_of_a_room_are_found_where_its_walls_meet():
 
 def test_a_raw_scan_run_replays_byte_for_byte_through_the_laser_adapter(cli, tmp_path):
     """The log keeps the raw scans (foxglove.LaserScan); replay hands them back to the adapter."""
-    if not VP.exists():
-        if os.environ.get("CI"):
-            pytest.fail(f"{VP} missing in CI")
-        pytest.skip(f"{VP} not here")
+    need(VP)
     r = cli("run", "configs/victoria_park_raw.yaml", "--out", str(tmp_path / "a"), "--set", f"source.path={VP}",
             "--set", "source.duration_s=30", "--set", "output.plot=false")
     assert r.returncode == 0, r.stderr

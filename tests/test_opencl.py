@@ -2,12 +2,11 @@
 particles, every single-block swap in lockstep with the reference, whole runs, and a missing device."""
 
 import os
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from conftest import lockstep  # noqa: E402
+from conftest import dataset, lockstep, need  # noqa: E402
 from slamcore import rng
 from slamcore.backend import FilterSpec
 from slamcore.blocks import BLOCK_NAMES, StepInputs
@@ -21,7 +20,7 @@ pytest.importorskip("pyopencl")
 from slamcore_opencl import device as cldevice  # noqa: E402
 from slamcore_opencl.backend import OpenCLBackend  # noqa: E402
 
-UTIAS = Path(os.environ.get("SLAMCORE_DATA", "../shared/datasets")) / "utias-mrclam" / "MRCLAM_Dataset6"
+UTIAS = dataset("utias-mrclam", "MRCLAM_Dataset6")
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -106,10 +105,7 @@ def test_a_whole_simulator_run_on_opencl_beats_dead_reckoning(cli, tmp_path):
 
 
 def test_utias_robot1_on_opencl_as_on_numpy(cli, tmp_path):
-    if not UTIAS.exists():
-        if os.environ.get("CI"):
-            pytest.fail(f"{UTIAS} missing in CI")
-        pytest.skip(f"{UTIAS} not here")
+    need(UTIAS)
     import json
 
     ate = {}
