@@ -15,6 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from slamcore import yaml_strict
 from slamcore.errors import ConfigError
+from slamcore.inputs import open_input
 from slamcore.models import Ackermann, Camera, DiffDrive, RangeBearing, Unicycle
 from slamcore.schema import Checked
 
@@ -237,7 +238,7 @@ def load_raw(path: str | Path | None) -> dict:
         return {}
     p = Path(path)
     try:
-        with open(p, "rb") as f:
+        with open_input(p, "a config") as f:  # a regular file: not a FIFO or a device (slamcore.inputs)
             text = f.read(yaml_strict.MAX_BYTES + 1)
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read the config ({exc.strerror}); check the path") from None

@@ -24,6 +24,7 @@ from typing import Any
 from mcap.stream_reader import StreamReader
 
 from slamcore.errors import ConfigError
+from slamcore.inputs import open_input
 from slamcore.record import channels as ch
 
 COVERED = (ch.METADATA_RUN, ch.METADATA_SOURCE)
@@ -117,10 +118,7 @@ def check_digest(meta: dict[str, dict[str, str]], path: Path | str) -> bool:
 
 
 def _records(path: Path, emit_chunks: bool = False) -> tuple[StreamReader, Any]:
-    try:
-        f = open(path, "rb")  # noqa: SIM115 (closed by the callers through the reader's stream)
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read ({exc.strerror}); check the path") from None
+    f = open_input(path, "an MCAP log")  # a regular file: not a FIFO or a device (slamcore.inputs)
     return StreamReader(f, validate_crcs=True, emit_chunks=emit_chunks), f
 
 

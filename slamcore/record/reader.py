@@ -18,6 +18,7 @@ import numpy as np
 from mcap.reader import NonSeekingReader, SeekingReader
 
 from slamcore.errors import ConfigError
+from slamcore.inputs import open_input
 from slamcore.record import channels as ch
 from slamcore.record.integrity import check_digest
 from slamcore.sources import Scan, Step, raw
@@ -40,10 +41,7 @@ def _readable_prefix(path: Path) -> tuple[int, str]:
 def open_log(path: str | Path) -> tuple[Any, SeekingReader, Any]:
     """Open an MCAP file for seeking reads; returns (file, reader, summary)."""
     p = Path(path)
-    try:
-        f = open(p, "rb")  # noqa: SIM115 (returned to the caller)
-    except OSError as exc:
-        raise ConfigError(f"{p}: cannot read ({exc.strerror}); check the path") from None
+    f = open_input(p, "an MCAP log")  # a regular file: not a FIFO or a device (slamcore.inputs)
     if f.read(len(MAGIC)) != MAGIC:
         f.close()
         raise ConfigError(f"{p}: not an MCAP file (it does not start with the MCAP magic bytes)")
