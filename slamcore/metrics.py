@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from slamcore.errors import ConfigError, RunError
+from slamcore.inputs import open_input
 from slamcore.models.motion import wrap_angle
 
 
@@ -40,7 +41,7 @@ def write_tum(path: str | Path, t: np.ndarray, poses: np.ndarray, header: list[s
 
 def is_position_only(path: str | Path) -> bool:
     """Whether a TUM file says (first line POSITION_ONLY) that its orientations are not measured."""
-    with open(path) as f:
+    with open_input(path, "a TUM file", "r", errors="replace") as f:  # not a FIFO or a device (slamcore.inputs)
         return f.readline().startswith(POSITION_ONLY)
 
 
@@ -48,7 +49,8 @@ def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """Times (N,) and planar poses (N, 3) of a TUM file (yaw from the quaternion)."""
     p = Path(path)
     try:
-        lines = p.read_text().splitlines()
+        with open_input(p, "a TUM file", "r") as f:  # a regular file: not a FIFO or a device (slamcore.inputs)
+            lines = f.read().splitlines()
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read ({exc.strerror}); check the path") from None
     except UnicodeDecodeError as exc:
@@ -257,8 +259,9 @@ def read_relations(path: str | Path) -> np.ndarray:
     """Relations (N, 5) of a Kuemmerle et al. `.relations` file (`t1 t2 dx dy dz droll dpitch dyaw` a line):
     t1, t2 and the planar part dx, dy, dyaw of the true pose of t2 in the frame of t1."""
     try:
-        a = np.loadtxt(path, ndmin=2, comments="#")
-    except (OSError, ValueError) as exc:
+        with open_input(path, "a relations file", "r") as f:  # not a FIFO or a device (slamcore.inputs)
+            a = np.loadtxt(f, ndmin=2, comments="#")
+    except (OSError, ValueError, UnicodeDecodeError) as exc:
         raise RunError(f"{path}: not a relations file ({exc}); expected lines of t1 t2 dx dy dz droll dpitch dyaw") \
             from None
     if a.shape[1] != 8:
