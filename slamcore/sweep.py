@@ -27,9 +27,20 @@ LIGHT = ("output.plot=false", "output.mcap=false")  # a sweep's runs skip the pl
 DEFAULT_METRICS = ("ate_se2_aligned_rmse_m", "ate_rmse_m", "map_se2_aligned_rmse_m", "max_jump_m", "wall_s")
 
 
+#: The most jobs one sweep plans (issue 27, rule 7): configs x grid points x seeds beyond it are refused in one
+#: line before anything is planned, so `--seeds 1-100000000` or a huge grid costs nothing (split such a sweep).
+MAX_JOBS = 10_000
+
+
+def _too_many(count: int, what: str) -> ConfigError:
+    return ConfigError(f"{what} make {count} jobs, more than a sweep plans ({MAX_JOBS}); split it into sweeps of "
+                       "fewer seeds or grid values")
+
+
 def parse_seeds(text: str) -> list[int]:
-    """`1-10`, `1,3,5` or `1-3,7`: the seeds, in order, without repeats."""
-    seeds: list[int] = []
+    """`1-10`, `1,3,5` or `1-3,7`: the seeds, in order, without repeats; more than MAX_JOBS seeds is one line
+    (counted from the ranges, before any is expanded)."""
+    ranges: list[tuple[int, int]] = []
     for part in (p.strip() for p in text.split(",")):
         m = re.fullmatch(r"(\d+)(?:-(\d+))?", part)
         if not m:
@@ -37,7 +48,17 @@ def parse_seeds(text: str) -> list[int]:
         lo, hi = int(m[1]), int(m[2] or m[1])
         if hi < lo:
             raise ConfigError(f"--seeds: the range {part!r} is empty; write it low-high")
-        seeds += [s for s in range(lo, hi + 1) if s not in seeds]
+        ranges.append((lo, hi))
+    count = sum(hi - lo + 1 for lo, hi in ranges)
+    if count > MAX_JOBS:
+        raise _too_many(count, f"--seeds {text}")
+    seen: set[int] = set()
+    seeds = []
+    for lo, hi in ranges:
+        for s in range(lo, hi + 1):
+            if s not in seen:
+                seen.add(s)
+                seeds.append(s)
     return seeds
 
 
@@ -103,9 +124,14 @@ def folder_name(config: str, grid: Iterable[tuple[str, str]]) -> str:
 
 def plan(configs: list[str], seeds: list[int], grid: list[tuple[str, list[str]]], fixed: list[str], out: Path,
          keep_logs: bool = False) -> list[Job]:
-    """Every job of the sweep, each validated (a bad key stops the sweep before anything runs)."""
+    """Every job of the sweep, each validated (a bad key stops the sweep before anything runs); more than
+    MAX_JOBS is one line before any is planned."""
     from slamcore.config import load_config
 
+    count = len(configs) * len(seeds) * int(np.prod([len(v) for _, v in grid], dtype=object))
+    if count > MAX_JOBS:
+        raise _too_many(count, f"{len(configs)} configs x {' x '.join(str(len(v)) for _, v in grid) or 1} grid "
+                        f"points x {len(seeds)} seeds")
     base = [*(() if keep_logs else LIGHT), *fixed]
     keys = [k for k, _ in grid]
     jobs = []
@@ -326,5 +352,5 @@ def sweep(jobs: list[Job], out: Path, execute: Callable, metrics: list[str], ove
     return ordered, text
 
 
-__all__ = ["Job", "group_table", "local_executor", "markdown", "parse_grid", "parse_seeds", "plan", "ray_executor",
-           "run_job", "sweep"]
+__all__ = ["MAX_JOBS", "Job", "group_table", "local_executor", "markdown", "parse_grid", "parse_seeds", "plan",
+           "ray_executor", "run_job", "sweep"]
