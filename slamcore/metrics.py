@@ -174,9 +174,10 @@ def assignment(cost: np.ndarray) -> np.ndarray:
 
 def match_landmarks(est: np.ndarray, truth: np.ndarray, gate: float = MAP_GATE_M) -> tuple[np.ndarray, np.ndarray]:
     """Index pairs (i, j) matching mapped landmarks est (N, d) to surveyed ones truth (L, d) by position: one to one
-    (no surveyed landmark is matched twice), each pair closer than `gate` [m], and of all such matchings the one of
-    least sum of squared distances plus gate^2 for each landmark left unmatched (an exact assignment, so a
-    duplicate or misplaced landmark takes no other's truth)."""
+    (no landmark of either is matched twice) and each pair closer than `gate` [m]. Of all matchings of min(N, L)
+    pairs, the one of least sum of min(d^2, gate^2) (an exact assignment, `assignment`), its pairs at the gate or
+    beyond then dropped; so a duplicate or misplaced landmark takes no other's truth, as a nearest-first pairing
+    would let it."""
     est, truth = np.asarray(est, float), np.asarray(truth, float)
     if len(est) == 0 or len(truth) == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
