@@ -357,7 +357,7 @@ def cmd_replay(args) -> int:
     if args.config:
         data = load_raw(args.config)
     elif log.config_yaml:
-        data = log.config()
+        data = log.replay_config()  # the recording machine's forced worker count is not carried over
     else:
         raise ConfigError(f"{args.log}: records no config (an import?); pass --config CONFIG.yaml")
     data["source"] = {"kind": "mcap", "path": str(args.log)}

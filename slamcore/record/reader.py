@@ -90,6 +90,17 @@ class RecordedLog:
 
         return load_text(self.config_yaml, f"{self.path}: recorded config")
 
+    def replay_config(self) -> dict:
+        """The recorded config as a replay here takes it (issue 27, rule 7): what the recording machine forced
+        beyond its own cores (`backends.options.cpu_mp.force_workers`) is not carried over, so the recorded
+        worker count is capped by this machine's usable cores (the backend says so in one warning line);
+        `--set backends.options.cpu_mp.force_workers=true` asks for it again."""
+        data = self.config()
+        cpu_mp = ((data.get("backends") or {}).get("options") or {}).get("cpu_mp")
+        if isinstance(cpu_mp, dict):
+            cpu_mp.pop("force_workers", None)
+        return data
+
     def steps(self) -> Iterator[Step]:
         """The recorded steps, in order, with their exact inputs (and their camera images, where logged)."""
         f, reader, _ = open_log(self.path)
