@@ -14,6 +14,8 @@ import pytest
 from fuzz import wait_for_steps
 from test_datasets import UTIAS, need
 
+from slamcore.outdir import write_mark
+
 
 def one_line(r) -> str:
     lines = r.stderr.strip().splitlines()
@@ -26,6 +28,7 @@ def test_a_second_run_into_a_locked_folder_is_refused(cli, tmp_path):
     out.mkdir()
     (out / "config.yaml").write_text("seed: 7\n")
     (out / "summary.json").write_text('{"mine": true}\n')
+    write_mark(out)  # an earlier run's folder: slamcore marked it (slamcore.outdir)
     (tmp_path / "out.partial").mkdir()
     with open(tmp_path / "out.partial" / ".slamcore.lock", "a+") as held:  # what a running slamcore holds
         fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)

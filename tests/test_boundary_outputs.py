@@ -1,0 +1,335 @@
+"""Issue 27, rule 1: nothing slamcore did not create is ever replaced, truncated or followed.
+
+Each test tries the rule through several doors (run, replay, sweep, export, recover, import, plot, bench) and checks
+it against independent truth: the exit code, the one error line, and the bytes of the files that must be untouched.
+Everything runs in this process (`fuzz.invoke`) with runs of 3 steps."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import struct
+from pathlib import Path
+
+import pytest
+from fuzz import invoke
+
+from slamcore.errors import ConfigError
+from slamcore.outdir import (
+    BENCH_JSON,
+    MCAP,
+    PNG,
+    RUN_MARK,
+    SWEEP_MARK,
+    TUM,
+    check_output_file,
+    is_marked,
+    write_output,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+SIM = str(ROOT / "configs" / "sim.yaml")
+QUICK = ["--set", "steps=3", "--set", "output.plot=false"]
+
+
+def digest(folder: Path) -> dict[str, str]:
+    """Every entry under `folder` (links as their target text, never followed) with its content's hash."""
+    out = {}
+    for p in sorted(folder.rglob("*")):
+        key = str(p.relative_to(folder))
+        if p.is_symlink():
+            out[key] = "link -> " + os.readlink(p)
+        elif p.is_file():
+            out[key] = hashlib.sha256(p.read_bytes()).hexdigest()
+        else:
+            out[key] = "dir" if p.is_dir() else "other"
+    return out
+
+
+def refused(argv: list[str], *words: str, code: int = 2) -> str:
+    """Run `slamcore ARGV`; assert it exits `code` with exactly one error line holding `words`; return the line."""
+    got, err = invoke(argv)
+    lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith("slamcore: warning:")]
+    assert got == code and len(lines) == 1 and "Traceback" not in err, (got, err)
+    assert lines[0].startswith("slamcore: error: "), lines
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    return lines[0]
+
+
+def ok(argv: list[str]) -> None:
+    got, err = invoke(argv)
+    assert got == 0, err
+
+
+@pytest.fixture(scope="module")
+def a_run(tmp_path_factory) -> Path:
+    """A finished 3-step run's folder, with run.mcap and its figures (read-only for the tests)."""
+    out = tmp_path_factory.mktemp("made") / "run"
+    ok(["run", SIM, "-o", str(out), "--set", "steps=3", "--set", "output.plot=true"])
+    return out
+
+
+def test_a_folder_is_a_runs_only_if_slamcore_marked_it(tmp_path, monkeypatch):
+    """The issue's example (`run e/config.yaml -o e` with a notes.md beside it), a folder with only a
+    summary.json (no mark either), `-o .` and replay into such a folder: each refused in one line, exit 2, and
+    every file left as it was; no .partial folder is made."""
+    e = tmp_path / "e"
+    e.mkdir()
+    (e / "config.yaml").write_text("seed: 3\n")
+    (e / "notes.md").write_text("x\n")
+    theirs = digest(e)
+    refused(["run", str(e / "config.yaml"), "-o", str(e), "--set", "steps=3"], str(e))
+    refused(["run", SIM, "-o", str(e), *QUICK], "not a slamcore run's", "config.yaml")
+    s = tmp_path / "s"
+    s.mkdir()
+    (s / "summary.json").write_text('{"steps": 3}\n')
+    refused(["run", SIM, "-o", str(s), *QUICK], "not a slamcore run's", "summary.json")
+    monkeypatch.chdir(e)
+    refused(["run", SIM, "-o", ".", *QUICK], "not a slamcore run's")
+    monkeypatch.chdir(tmp_path)
+    assert digest(e) == theirs and sorted(p.name for p in e.iterdir()) == ["config.yaml", "notes.md"]
+    log = tmp_path / "log.mcap"
+    ok(["run", SIM, "-o", str(tmp_path / "r"), *QUICK])
+    (tmp_path / "r" / "run.mcap").rename(log)
+    before = digest(tmp_path)
+    refused(["replay", str(log), "-o", str(s), *QUICK], "not a slamcore run's", "summary.json")
+    assert digest(tmp_path) == before
+    assert not list(tmp_path.glob("*.partial"))
+
+
+def test_a_marked_run_folder_is_replaced_whole_and_carries_a_fresh_mark(tmp_path):
+    """A folder slamcore made holds `.slamcore-run` (id, pid, time, version); a later run or replay replaces it as
+    a whole (a file the first run wrote is gone) with a new id, and an empty folder is taken as new."""
+    out = tmp_path / "out"
+    ok(["run", SIM, "-o", str(out), "--set", "steps=3", "--set", "output.plot=true"])
+    first = json.loads((out / RUN_MARK).read_text())
+    assert {"id", "pid", "version", "created"} <= first.keys() and is_marked(out)
+    assert (out / "trajectory.png").exists()
+    ok(["replay", str(out / "run.mcap"), "-o", str(tmp_path / "again"), *QUICK])
+    ok(["run", SIM, "-o", str(out), *QUICK, "--set", "seed=5"])
+    assert not (out / "trajectory.png").exists() and json.loads((out / "summary.json").read_text())["seed"] == 5
+    assert json.loads((out / RUN_MARK).read_text())["id"] != first["id"]
+    (tmp_path / "empty").mkdir()
+    ok(["run", SIM, "-o", str(tmp_path / "empty"), *QUICK])
+    assert is_marked(tmp_path / "empty")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["again", "empty", "out"]  # no .partial, no leftovers
+
+
+def test_a_mark_that_is_a_link_or_a_folder_is_no_mark(tmp_path):
+    """`.slamcore-run` must be a regular file in a real folder: a link to one, or a folder of that name, does not
+    make a user's folder replaceable."""
+    made = tmp_path / "made"
+    ok(["run", SIM, "-o", str(made), *QUICK])
+    for i, plant in enumerate((lambda p: (p / RUN_MARK).symlink_to(made / RUN_MARK),
+                               lambda p: (p / RUN_MARK).mkdir())):
+        mine = tmp_path / f"mine{i}"
+        mine.mkdir()
+        (mine / "data.csv").write_text("1,2\n")
+        plant(mine)
+        before = digest(mine)
+        refused(["run", SIM, "-o", str(mine), *QUICK], "not a slamcore run's")
+        assert digest(mine) == before
+
+
+@pytest.mark.parametrize("plant", ["lock-symlink", "lock-hardlink", "lock-fifo", "partial-symlink",
+                                   "out-symlink"])
+def test_no_lock_partial_or_out_is_opened_through_a_link(tmp_path, a_run, plant):
+    """A link (symbolic or hard) or a FIFO placed where slamcore keeps its lock, its .partial folder or --out
+    itself is refused in one line, and the file it points to keeps its bytes (the issue: a linked lock truncated
+    its target)."""
+    victim = tmp_path / "victim.txt"
+    victim.write_text("a user's precious bytes\n")
+    theirs = tmp_path / "theirs"
+    theirs.mkdir()
+    (theirs / "keep.txt").write_text("keep\n")
+    out, partial = tmp_path / "o", tmp_path / "o.partial"
+    if plant.startswith("lock"):
+        partial.mkdir()
+        lock = partial / ".slamcore.lock"
+        {"lock-symlink": lambda: lock.symlink_to(victim), "lock-hardlink": lambda: os.link(victim, lock),
+         "lock-fifo": lambda: os.mkfifo(lock)}[plant]()
+    elif plant == "partial-symlink":
+        partial.symlink_to(theirs)
+    else:
+        out.symlink_to(theirs)
+    before = digest(tmp_path)
+    word = {"lock-symlink": "symbolic link", "lock-hardlink": "a hard link", "lock-fifo": "not a regular file",
+            "partial-symlink": "symbolic link", "out-symlink": "symbolic link"}[plant]
+    refused(["run", SIM, "-o", str(out), *QUICK], word)
+    refused(["replay", str(a_run / "run.mcap"), "-o", str(out), *QUICK], word)
+    assert digest(tmp_path) == before
+    assert victim.read_text() == "a user's precious bytes\n"
+
+
+def test_no_command_writes_over_its_own_input(tmp_path, a_run):
+    """export L -o L, recover X -o X (also through a symbolic and a hard link), import mcap L -o L, replay L -o
+    the folder holding L, run DIR/config.yaml -o DIR (a marked run's folder), plot RUN -o DIR where DIR's figure
+    is a hard link to one of the run's files: each refused in one line, the input's bytes unchanged."""
+    log = tmp_path / "L.mcap"
+    log.write_bytes((a_run / "run.mcap").read_bytes())
+    (tmp_path / "soft.mcap").symlink_to(log)
+    os.link(log, tmp_path / "hard.mcap")
+    before = digest(tmp_path)
+    for cmd in ("export", "recover"):
+        for out in ("L.mcap", "soft.mcap", "hard.mcap"):
+            refused([cmd, str(log), "-o", str(tmp_path / out)], "input" if out != "soft.mcap" else "")
+    refused(["import", "mcap", str(log), "-o", str(log)], "is the command's input")
+    assert digest(tmp_path) == before
+
+    holder = tmp_path / "holder"
+    ok(["run", SIM, "-o", str(holder), *QUICK])  # a marked run's folder: replaceable, but not while it is read
+    h = digest(holder)
+    refused(["replay", str(holder / "run.mcap"), "-o", str(holder), *QUICK], "holds the command's input")
+    refused(["run", str(holder / "config.yaml"), "-o", str(holder), *QUICK], "holds the command's input")
+    assert digest(holder) == h
+
+    figs = tmp_path / "figs"
+    figs.mkdir()
+    run_copy = tmp_path / "runcopy"
+    ok(["run", SIM, "-o", str(run_copy), *QUICK])
+    os.link(run_copy / "summary.json", figs / "trajectory.png")
+    r = digest(run_copy)
+    refused(["plot", str(run_copy), "-o", str(figs)], "is the command's input")
+    assert digest(run_copy) == r and not (figs / "diagnostics.png").exists()
+
+
+def test_single_file_outputs_replace_only_a_file_of_their_kind_slamcore_wrote(tmp_path, a_run):
+    """export -o, recover -o, import -o, bench --json, bench --plot, plot -o: a user's file there is refused with
+    one line saying to remove it (its bytes kept); a file the same command wrote is replaced; a link, a folder or
+    a FIFO is refused."""
+    log = str(a_run / "run.mcap")
+    user = tmp_path / "user.dat"
+    user.write_text("mine\n")
+    records = tmp_path / "b.json"
+    cases = [
+        (["export", log, "-o"], "t.tum", "a TUM file slamcore exported"),
+        (["recover", log, "-o"], "r.mcap", "a slamcore MCAP"),
+        (["import", "mcap", log, "-o"], "i.mcap", "a slamcore MCAP"),
+        (["bench", "--particles", "8", "--steps", "2", "--repeats", "1", "--json"], str(records),
+         "slamcore bench records"),
+    ]
+    for argv, name, kind in cases:
+        target = tmp_path / name
+        refused([*argv, str(user)], f"is not {kind}", "remove it or choose another")
+        assert user.read_text() == "mine\n"
+        ok([*argv, str(target)])
+        first = target.read_bytes()
+        ok([*argv, str(target)])  # its own kind: replaced (whole)
+        assert target.stat().st_size and (name != "t.tum" or target.read_bytes() == first)
+        for special in ("link", "dir", "fifo"):
+            p = tmp_path / f"{special}-{Path(name).name}"
+            {"link": lambda p=p: p.symlink_to(user), "dir": lambda p=p: p.mkdir(),
+             "fifo": lambda p=p: os.mkfifo(p)}[special]()
+            refused([*argv, str(p)], {"link": "symbolic link", "dir": "a folder", "fifo": "not a regular"}[special])
+        assert user.read_text() == "mine\n"
+    png = tmp_path / "b.png"
+    refused(["bench", "--from-json", str(records), "--plot", str(user)], "is not a figure slamcore drew")
+    ok(["bench", "--from-json", str(records), "--plot", str(png)])
+    ok(["bench", "--from-json", str(records), "--plot", str(png)])
+    refused(["bench", "--from-json", str(records), "--plot", str(records)], "is the command's input")
+    figs = tmp_path / "figs"
+    figs.mkdir()
+    (figs / "diagnostics.png").write_bytes(b"\x89PNG\r\n\x1a\n not slamcore's")
+    refused(["plot", str(a_run), "-o", str(figs)], "is not a figure slamcore drew")
+    assert (figs / "diagnostics.png").read_bytes() == b"\x89PNG\r\n\x1a\n not slamcore's"
+    assert not (figs / "trajectory.png").exists()  # refused before either figure is drawn
+    ok(["plot", str(a_run), "-o", str(tmp_path / "figs2")])
+    ok(["plot", str(a_run), "-o", str(tmp_path / "figs2")])
+    leftovers = [p.name for p in tmp_path.rglob("*.partial")]
+    assert leftovers == [], leftovers
+
+
+def test_recover_and_import_never_write_through_a_linked_partial(tmp_path, a_run):
+    """The temporary file a single output is written to is new and random (O_EXCL | O_NOFOLLOW): a link a user
+    left at `OUT.partial` (where recover used to write) keeps pointing at an untouched file."""
+    victim = tmp_path / "victim.txt"
+    victim.write_text("keep me\n")
+    for cmd in (["recover", str(a_run / "run.mcap")], ["import", "mcap", str(a_run / "run.mcap")]):
+        out = tmp_path / f"{cmd[0]}.mcap"
+        (tmp_path / f"{cmd[0]}.mcap.partial").symlink_to(victim)
+        ok([*cmd, "-o", str(out)])
+        assert victim.read_text() == "keep me\n" and (tmp_path / f"{cmd[0]}.mcap.partial").is_symlink()
+        assert out.read_bytes().startswith(b"\x89MCAP0\r\n")
+        ok(["info", "--verify", "--no-config", str(out)])
+
+
+def test_a_sweep_writes_only_into_folders_it_made(tmp_path, monkeypatch):
+    """`sweep --out DIR` over a user's sweep.csv is refused before any job runs; a sweep's folder is marked
+    `.slamcore-sweep` and a later sweep into it is fine; a job folder holding a user's file is not replaced (its
+    row failed, its files and no job.json of slamcore's in it) while the other jobs run."""
+    from slamcore import sweep
+    from slamcore.sweep import Job, run_job
+
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "sweep.csv").write_text("my,own,table\n")
+    before = digest(mine)
+    refused(["sweep", SIM, "--seeds", "1", "--set", "steps=3", "--out", str(mine), "--jobs", "1"],
+            "not a slamcore sweep's", "sweep.csv")
+    assert digest(mine) == before
+
+    def inline(todo: list[Job], report) -> list[dict]:
+        rows = [run_job(j) for j in todo]
+        for r in rows:
+            report(r)
+        return rows
+
+    out = tmp_path / "sw"
+    jobs = sweep.plan([SIM], [1, 2, 3], [], ["steps=3"], out)
+    rows, _ = sweep.sweep(jobs[:1], out, inline, ["ate_rmse_m"], report=lambda s: None)
+    assert rows[0]["status"] == "ok" and is_marked(out, SWEEP_MARK) and is_marked(jobs[0].out)
+    assert (out / "sweep.csv").exists() and (Path(jobs[0].out) / "job.json").exists()
+    taken = Path(jobs[1].out)  # a folder of the user's where a later job of the same sweep would go
+    taken.mkdir(parents=True)
+    (taken / "job.json").write_text('{"mine": true}\n')
+    Path(jobs[0].out, "job.json").write_text("{}")  # (not done: its job runs again, into its marked folder)
+    rows, _ = sweep.sweep(jobs, out, inline, ["ate_rmse_m"], report=lambda s: None)
+    assert [r["status"] for r in rows] == ["ok", "failed", "ok"] and "not a slamcore run's" in rows[1]["error"]
+    assert json.loads((taken / "job.json").read_text()) == {"mine": True}
+    assert sorted(p.name for p in taken.iterdir()) == ["job.json"]
+    (out / "sweep.md").unlink()
+    (out / "sweep.md").symlink_to(mine / "sweep.csv")
+    with pytest.raises(ConfigError, match="symbolic link"):
+        sweep.sweep(jobs[:1], out, inline, ["ate_rmse_m"], report=lambda s: None)
+    assert digest(mine) == before
+
+
+def _mcap_by(library: str) -> bytes:
+    """The first bytes of an MCAP whose header names `library` (magic, opcode 1, length, profile, library)."""
+    body = struct.pack("<I", 0) + struct.pack("<I", len(library)) + library.encode()
+    return b"\x89MCAP0\r\n" + b"\x01" + struct.pack("<Q", len(body)) + body
+
+
+@pytest.mark.parametrize(("kind", "theirs", "ours"), [
+    (MCAP, _mcap_by("rosbag2"), _mcap_by("slamcore recover")),
+    (TUM, b"0.0 1 2 0 0 0 0 1\n", b"# slamcore export: /slam/pose\n0.0 1 2 0 0 0 0 1\n"),
+    (PNG, b"\x89PNG\r\n\x1a\n....tEXtSoftware\x00matplotlib", b"\x89PNG\r\n\x1a\n....tEXtSoftware\x00slamcore"),
+    (BENCH_JSON, b'[{"backend": "numpy"}]', b'[{"backend": "numpy", "particles": 8, "block": "FB1"}]'),
+])
+def test_a_file_of_slamcores_kind_is_recognised_by_its_own_mark(tmp_path, kind, theirs, ours):
+    """The recognisers, by hand-made bytes: an MCAP of another writer, a TUM file without slamcore's first line,
+    a PNG another program drew, JSON that is not bench records are refused; slamcore's own are not."""
+    p = tmp_path / "f"
+    p.write_bytes(theirs)
+    with pytest.raises(ConfigError, match="remove it or choose another"):
+        check_output_file(p, kind)
+    p.write_bytes(ours)
+    check_output_file(p, kind)
+
+
+def test_an_output_is_whole_or_absent(tmp_path):
+    """write_output writes a temporary file beside the output and renames it: a writer that fails half way
+    leaves the earlier file's bytes and no temporary file."""
+    p = tmp_path / "t.tum"
+    write_output(p, TUM, "# slamcore export: /slam/pose\n1 2\n")
+    first = p.read_bytes()
+
+    def half(f) -> None:
+        f.write(b"# slamcore half")
+        raise OSError(28, "No space left on device")
+
+    with pytest.raises(OSError):
+        write_output(p, TUM, half)
+    assert p.read_bytes() == first and [q.name for q in tmp_path.iterdir()] == ["t.tum"]
