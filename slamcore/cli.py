@@ -687,6 +687,13 @@ def main(argv: list[str] | None = None) -> int:
             traceback.print_exc()
         print(f"slamcore: error: {describe_os_error(exc)}", file=sys.stderr)
         return EXIT_RUNTIME
+    except (Exception, SystemExit) as exc:  # neither slamcore's own nor contained: one line, exit 1 (never 0)
+        from slamcore.boundary import unexpected
+
+        if args.debug:
+            traceback.print_exc()
+        print(f"slamcore: error: {unexpected(exc)}", file=sys.stderr)
+        return EXIT_RUNTIME
     finally:
         _ignore_signals()  # the command is done: a late Ctrl-C must not turn its exit code into a traceback
 

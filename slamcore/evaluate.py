@@ -9,6 +9,7 @@ where the source gives no truth.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -54,7 +55,7 @@ class RunSummary(BaseModel):
                                                "(output.best_path)")
     best_path_se2_aligned_rmse_m: float | None = Field(None, description="the same path after its own best SE(2) "
                                                        "alignment: one hypothesis's shape error")
-    max_jump_m: float = Field(0.0, description="the largest step of the estimate beyond its odometry [m]")
+    max_jump_m: float | None = Field(0.0, description="the largest step of the estimate beyond its odometry [m]")
     map_rmse_m: float | None = Field(None, description="RMSE of the best particle's landmarks against the true ones, "
                                      "matched by id under known association (filter.association.method: known); "
                                      "otherwise by position: one to one, each pair within "
@@ -80,10 +81,28 @@ class RunSummary(BaseModel):
     transfer_ms: dict[str, float] = Field(description="median ms a step of each block's transfers, and of readbacks")
     transfer_bytes: int = Field(description="bytes moved between host and backends, all steps")
     transfer_bytes_by_block: dict[str, int]
+    non_finite: list[str] = Field(default_factory=list, description="the figures that were not finite (NaN or "
+                                  "infinite) and are written as null: summary.json is always strict JSON")
 
     def dump(self) -> dict[str, Any]:
-        """The summary as summary.json writes it."""
-        return self.model_dump(mode="json", by_alias=True)
+        """The summary as summary.json writes it: strict JSON (`json.dumps(..., allow_nan=False)` holds), every
+        figure that is not finite written as null and named in `non_finite`."""
+        data = self.model_dump(mode="json", by_alias=True)
+        named: list[str] = list(data.get("non_finite") or [])
+
+        def clean(value: Any, key: str) -> Any:
+            if isinstance(value, float) and not math.isfinite(value):
+                named.append(key)
+                return None
+            if isinstance(value, dict):
+                return {k: clean(v, f"{key}.{k}" if key else str(k)) for k, v in value.items()}
+            if isinstance(value, list):
+                return [clean(v, f"{key}[{i}]") for i, v in enumerate(value)]
+            return value
+
+        data = clean(data, "")
+        data["non_finite"] = list(dict.fromkeys(named))
+        return data
 
 
 def median_ms(values: list[float]) -> float:

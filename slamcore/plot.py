@@ -85,7 +85,7 @@ def plot_run(out: str | Path, data: RunPlotData, inputs: Iterable[str | Path | N
     if out.exists() and not out.is_dir():
         raise ConfigError(f"{out}: is a file; -o names the folder the figures are written to")
     inputs = list(inputs)
-    for name in PLOT_FILES:  # all refused before either is drawn
+    for name in PLOT_FILES if out.is_dir() else ():  # all refused before either is drawn
         check_output_file(out / name, PNG, inputs)
     out.mkdir(parents=True, exist_ok=True)
     written = []

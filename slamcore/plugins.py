@@ -15,8 +15,11 @@ source or sensor names the plugins that failed.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import sys
 import time
+import weakref
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 
@@ -125,6 +128,15 @@ class Selection:
         return ""
 
 
+_ORIGIN: weakref.WeakKeyDictionary[type, PluginInfo] = weakref.WeakKeyDictionary()
+
+
+def origin(cls: type) -> PluginInfo | None:
+    """The plugin (entry point and distribution) that registered a backend, source, sensor, extractor or sink
+    class, None for a class no registry took: what a contained call's line names (`slamcore.boundary`)."""
+    return _ORIGIN.get(cls)
+
+
 class NameClashError(ValueError):
     """A plugin registers a name another plugin holds."""
 
@@ -158,6 +170,7 @@ def _collect(registry: Registry, info: PluginInfo, module: object) -> None:
                         f"SLAMCORE_PLUGINS=-{holder.distribution}:{holder.name}")
     for what, key, cls, table, names in found:
         table[key] = cls
+        _ORIGIN[cls] = info
         names.append(f"{key[0]}/{key[1]}" if what == "extractor" else key)
         registry.owner[(what, str(key))] = info
 
@@ -167,12 +180,15 @@ def register_module(registry: Registry, module: object, name: str, value: str = 
     info = PluginInfo(name, value or getattr(module, "__name__", name), dist, loaded=True)
     registry.pm.register(module, name=name)
     try:
-        _collect(registry, info, module)
+        with contextlib.redirect_stdout(sys.stderr):  # stdout is slamcore's own (--json)
+            _collect(registry, info, module)
     except NameClashError as exc:
         registry.pm.unregister(module)
         info.loaded, info.reason = False, str(exc)
         registry.clashes.append(f"plugin '{name}' of {dist or 'an unknown distribution'} not loaded: {exc}")
-    except Exception as exc:  # a plugin's own bug must not take the others down
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:  # a plugin's own bug, or its sys.exit, must not take the others down
         registry.pm.unregister(module)
         info.loaded, info.reason = False, f"{type(exc).__name__}: {exc}"
     registry.plugins.append(info)
@@ -200,12 +216,13 @@ def _load(ep, timeout: float) -> tuple[object | None, str | None]:
     def target() -> None:
         try:
             result["module"] = ep.load()
-        except (Exception, SystemExit) as exc:
+        except BaseException as exc:  # SystemExit and any other exit end only this plugin
             result["failure"] = f"{type(exc).__name__}: {exc}"
 
     thread = threading.Thread(target=target, name=f"slamcore-plugin-{ep.name}", daemon=True)
-    thread.start()
-    thread.join(timeout)
+    with contextlib.redirect_stdout(sys.stderr):  # an import's prints never reach --json's stdout
+        thread.start()
+        thread.join(timeout)
     if thread.is_alive():
         return None, (f"its import did not finish in {timeout:g} s (stuck?); every command would wait for it. "
                       f"{TIMEOUT_ENV} sets the limit")

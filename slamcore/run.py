@@ -11,6 +11,7 @@ import numpy as np
 
 from slamcore import __version__
 from slamcore.blocks import PIPELINE
+from slamcore.boundary import contained, describe, unexpected
 from slamcore.config import RunConfig, dump_config
 from slamcore.errors import RunError, SlamcoreError, describe_os_error
 from slamcore.evaluate import Evaluator
@@ -20,6 +21,7 @@ from slamcore.record.writer import source_metadata
 from slamcore.scheduler import Scheduler
 from slamcore.sensor import best_particle_prediction
 from slamcore.session import Session, observed
+from slamcore.signals import STOP_SIGNALS, on_stop_signal
 from slamcore.sinks import ParticleView, RunInfo, RunResult, Sink, StepRecord, StepTiming
 from slamcore.state import FREE, PERSISTENT
 
@@ -33,11 +35,12 @@ def step_timing(scheduler: Scheduler) -> StepTiming:
 
 
 class StopRequests:
-    """While a run steps: Ctrl-C and SIGTERM ask it to stop after the step it is in, instead of raising inside
-    whatever is running (a half-written log chunk); later signals during the shutdown are ignored, so the outputs
-    are always written. Only the main thread can take signals; elsewhere this does nothing."""
+    """While a run steps: Ctrl-C, SIGTERM and SIGHUP (`slamcore.signals.STOP_SIGNALS`; a closed terminal leaves
+    it first) ask it to stop after the step it is in, instead of raising inside whatever is running (a
+    half-written log chunk); later signals during the shutdown are ignored, so the outputs are always written.
+    Only the main thread can take signals; elsewhere this does nothing."""
 
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+    SIGNALS = STOP_SIGNALS
 
     def __init__(self) -> None:
         self.requested = False
@@ -45,6 +48,7 @@ class StopRequests:
         self._old: dict = {}
 
     def _handle(self, signum, frame) -> None:
+        on_stop_signal(signum)
         if self.requested and not self.finishing:  # a second one while a step is stuck: break out of it
             raise KeyboardInterrupt
         self.requested = True
@@ -64,23 +68,32 @@ def run_session(session: Session, sinks: list[Sink]) -> RunResult:
     interrupt ends the loop; the sinks still finish with the steps done, then the failure is raised again."""
     scheduler, sensor = session.scheduler, session.sensor
     evaluator = Evaluator(session)
+    started: list[Sink] = []
+    not_started: Exception | None = None
     if sinks:  # a run without sinks (bench) needs no resolved config nor the source's metadata
         info = RunInfo(session.config, dump_config(session.config), session.spec,
                        source_metadata(session.config, session.source), sensor, __version__,
                        session.expected_steps())
-        for sink in sinks:
-            guarded(sink, sink.on_start, info)
+        for sink in sinks:  # every one is started; one that fails stops the run before its first step
+            try:
+                guarded(sink, sink.on_start, info)
+                started.append(sink)
+            except (SlamcoreError, OSError) as exc:
+                not_started = not_started or exc
     particles = ParticleView(scheduler)
     with StopRequests() as stops:
-        return _steps(session, sinks, evaluator, particles, stops)
+        return _steps(session, started, evaluator, particles, stops, not_started)
 
 
 def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, particles: ParticleView,
-           stops: StopRequests) -> RunResult:
+           stops: StopRequests, not_started: Exception | None = None) -> RunResult:
     scheduler = session.scheduler
-    interrupted, error, io_error, kind = False, None, None, RunError
+    interrupted, error, io_error, kind, cause = False, None, None, RunError, None
+    health = Health(session)
     t0 = time.perf_counter()
     try:
+        if not_started is not None:  # a sink that could not start: the others finish with no steps
+            raise not_started
         for k, step in session.steps():
             if stops.requested:
                 interrupted = True
@@ -91,7 +104,7 @@ def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, particles:
             inputs = observed(inputs, seen)
             outputs = scheduler.update(inputs)
             answer = estimate(scheduler, session.config.filter)
-            check_health(k, inputs, answer, scheduler)
+            health.check(k, inputs, answer)
             record = StepRecord(step, inputs, seen, outputs, answer.pose, step_timing(scheduler), particles,
                                 answer.cov)
             evaluator.on_step(record)
@@ -103,6 +116,8 @@ def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, particles:
         error, kind = str(exc), type(exc)
     except OSError as exc:  # an output that cannot be written: the other sinks still finish
         io_error, error = exc, describe_os_error(exc)
+    except BaseException as exc:  # not slamcore's own nor a plugin's (those are contained): one line all the same
+        error, cause = unexpected(exc), exc
     stops.finishing = True  # from here signals only set the flag: the outputs are written whole
     interrupted = interrupted or stops.requested
     result = evaluator.result(time.perf_counter() - t0, interrupted, error)
@@ -110,7 +125,7 @@ def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, particles:
     if io_error is not None:
         raise io_error
     if error:
-        raise kind(error + _where(session, result))
+        raise kind(error + _where(session, result)) from cause
     if failed:
         raise failed
     return result
@@ -141,19 +156,119 @@ def check_health(k: int, inputs, answer, scheduler: Scheduler) -> None:
                    "drop the outlier from the input")
 
 
+#: the pose bound's sigmas of the odometry's noise, and its margin [m] (`Health`)
+JUMP_SIGMAS = 10.0
+JUMP_MARGIN_M = 2.0
+#: a landmark covariance is positive definite when its smallest eigenvalue is above this share of its largest
+#: (a condition number below 1e12: FB2-FB4 invert it); pose covariances may be singular (a step without odometry
+#: gives R = 0; two wheels' noise spans two of the pose's three dimensions) and must be positive semi-definite
+LM_COV_MIN_RATIO = 1e-12
+PSD_TOLERANCE = 1e-6  # of the largest eigenvalue, and the symmetry's, relative to the largest entry
+SYMMETRY_TOLERANCE = 1e-4
+
+
+def _not_spd(cov: np.ndarray, strict: bool) -> np.ndarray:
+    """For covariances (..., D, D): which are not finite, symmetric and positive (semi-)definite."""
+    cov = np.asarray(cov, float)
+    cov = cov.reshape((-1, *cov.shape[-2:])) if cov.ndim == 2 else cov
+    bad = ~np.all(np.isfinite(cov), axis=(-2, -1))
+    good = ~bad
+    if np.any(good):
+        c = cov[good]
+        scale = np.max(np.abs(c), axis=(-2, -1))
+        asym = np.max(np.abs(c - np.swapaxes(c, -1, -2)), axis=(-2, -1)) > SYMMETRY_TOLERANCE * scale
+        eig = np.linalg.eigvalsh(0.5 * (c + np.swapaxes(c, -1, -2)))
+        top = np.max(np.abs(eig), axis=-1)
+        low = eig[..., 0] <= LM_COV_MIN_RATIO * top if strict else eig[..., 0] < -PSD_TOLERANCE * top
+        if strict:
+            low |= top <= 0
+        bad[good] = asym | low
+    return bad
+
+
+class Health:
+    """The run's health after each step (`check`, before any sink sees the step): `check_health` (the estimate
+    finite), then plausibility, each failure one line naming the step and the cause (exit 1):
+
+    - NaN log-weights (FB3 weighs, FB5 normalises);
+    - the highest-weight particle's pose covariance (`pose_cov`) and the estimate's covariance that are not finite,
+      symmetric and positive semi-definite, and that particle's used landmark covariances (`lm_cov`) that are not
+      positive definite (smallest eigenvalue above `LM_COV_MIN_RATIO` of the largest) or whose means are not
+      finite;
+    - the estimate moving further in one step than its particles could: no particle of the step before lay
+      further than `spread` from that step's estimate, each moved along the step's odometry (path length
+      `travel`, the sum of |delta_s| of its readings) with its noise (std `sigma` of that length, from the motion
+      model's noise); the new estimate lies within the new particles, so it moved at most
+      spread + travel + JUMP_SIGMAS * sigma + JUMP_MARGIN_M (the margin for the measurement's pull in FB3).
+    """
+
+    def __init__(self, session: Session):
+        self.scheduler = session.scheduler
+        self.motion = session.spec.motion
+        self.last = np.asarray(session.state["pose"], float).mean(axis=0)  # every particle starts there
+        self.spread = 0.0
+
+    def travel(self, controls: np.ndarray) -> tuple[float, float]:
+        """The path length of a step's readings and its std under the motion model's noise."""
+        u = np.asarray(controls, float).reshape(-1, 3)
+        if not len(u):
+            return 0.0, 0.0
+        ds, _ = self.motion.displacement(u)
+        J = self.motion.displacement_jacobian(u)[..., 0, :]  # d(delta_s)/d(u1, u2)
+        var = np.sum((J * self.motion.control_std(u)) ** 2)
+        return float(np.sum(np.abs(ds))), float(np.sqrt(var))
+
+    def check(self, k: int, inputs, answer) -> None:
+        """Stop the run (RunError, one line) when step k's estimate is not finite or not plausible."""
+        scheduler = self.scheduler
+        check_health(k, inputs, answer, scheduler)
+        where = f"step {k} (t={inputs.t:.3f})"
+        f = scheduler.fetch("pose", "log_weight")
+        if np.any(np.isnan(f["log_weight"])):
+            raise RunError(f"{where}: NaN log-weights (written by {_writers('log_weight')}) after this step's "
+                           f"update, from {inputs.K} observations; check the measurement model's noise "
+                           "(measurement.sigma_*) and the input")
+        if answer.cov is not None and _not_spd(answer.cov, strict=False).any():
+            raise RunError(f"{where}: the estimate's covariance is not symmetric positive semi-definite; check the "
+                           "motion and measurement noise")
+        m = int(np.argmax(f["log_weight"]))
+        p = scheduler.fetch_particle(m, "pose_cov", "lm_cov", "lm_mean", "lm_id")
+        if _not_spd(p["pose_cov"], strict=False).any():
+            raise RunError(f"{where}: particle {m}'s pose covariance (pose_cov, written by {_writers('pose_cov')}) "
+                           "is not symmetric positive semi-definite; check motion.noise_abs and motion.noise_rel")
+        used = p["lm_id"] != FREE
+        bad = _not_spd(p["lm_cov"][used], strict=True) | ~np.all(np.isfinite(p["lm_mean"][used]), axis=-1)
+        if bad.any():
+            ids = p["lm_id"][used][bad]
+            raise RunError(f"{where}: {int(bad.sum())} landmark covariances of the highest-weight particle {m} "
+                           f"(lm_cov, written by {_writers('lm_cov')}; landmark ids {', '.join(map(str, ids[:5]))}"
+                           f"{', ...' if len(ids) > 5 else ''}) are not positive definite or not finite; the "
+                           "measurement noise (measurement.sigma_*) may be too small for the data, or an "
+                           f"observation absurd (the step's largest value is "
+                           f"{np.max(np.abs(inputs.z)) if inputs.K else 0:.3g})")
+        travel, sigma = self.travel(inputs.controls)
+        allowed = self.spread + travel + JUMP_SIGMAS * sigma + JUMP_MARGIN_M
+        moved = float(np.hypot(*(np.asarray(answer.pose[:2], float) - self.last[:2])))
+        if moved > allowed:
+            raise RunError(f"{where}: the estimate moved {moved:.3g} m in one step, but the odometry allows "
+                           f"{allowed:.3g} m ({travel:.3g} m travelled, its noise {sigma:.3g} m std x "
+                           f"{JUMP_SIGMAS:g}, the particles' spread {self.spread:.3g} m, {JUMP_MARGIN_M:g} m margin); "
+                           "the filter diverged: check the measurement noise (measurement.sigma_*) against the data")
+        self.last = np.asarray(answer.pose, float)
+        self.spread = float(np.max(np.hypot(*(f["pose"][:, :2] - self.last[:2]).T), initial=0.0))
+
+
 def guarded(sink: Sink, call, *args) -> None:
-    """A sink's call; its failure is the run's, as one line naming the sink (a file it cannot write stays an
-    OSError, which the command reports with the file's name)."""
-    try:
-        call(*args)
-    except OSError as exc:
-        if not exc.filename:  # a write deep inside a library: name the sink
-            exc.filename = f"the {sink.name} sink's output"
-        raise
-    except (RunError, KeyboardInterrupt):
-        raise
-    except Exception as exc:
-        raise RunError(f"sink '{sink.name}' failed: {type(exc).__name__}: {exc}") from exc
+    """A sink's call, contained (`slamcore.boundary.contained`): its failure is the run's, as one line naming the
+    sink, its plugin and the hook (a file it cannot write stays an OSError, which the command reports with the
+    file's name)."""
+    with contained(describe(sink, "sink"), getattr(call, "__name__", "a call")):
+        try:
+            call(*args)
+        except OSError as exc:
+            if not exc.filename:  # a write deep inside a library: name the sink
+                exc.filename = f"the {sink.name} sink's output"
+            raise
 
 
 def finish(sinks: list[Sink], result: RunResult) -> Exception | None:
@@ -162,7 +277,7 @@ def finish(sinks: list[Sink], result: RunResult) -> Exception | None:
     for sink in sinks:
         try:
             guarded(sink, sink.on_finish, result)
-        except (RunError, OSError) as exc:  # reported after the others finished
+        except (SlamcoreError, OSError) as exc:  # reported after the others finished
             failed = failed or exc
     return failed
 

@@ -26,6 +26,7 @@ import numpy as np
 
 from slamcore.backend import Backend, FilterSpec, lacks_line, resolve
 from slamcore.blocks import BLOCKS, PIPELINE, StepInputs
+from slamcore.boundary import check_field, contained, describe
 from slamcore.errors import ConfigError, RunError
 from slamcore.pose_estimate import weighted_mean_pose
 from slamcore.state import SCHEMA, STEP_FIELDS, ParticleSet
@@ -86,6 +87,13 @@ class Scheduler:
     def _loc(backend: Backend) -> str:
         return HOST if backend.host_resident else backend.name
 
+    def who(self, backend: Backend) -> str:
+        """The backend as a contained call's line names it (`slamcore.boundary.describe`)."""
+        names = self.__dict__.setdefault("_who", {})
+        if id(backend) not in names:
+            names[id(backend)] = describe(backend, "backend")
+        return names[id(backend)]
+
     def _to_host(self, name: str) -> tuple[int, float]:
         holders = self.fresh[name]
         if HOST in holders:
@@ -93,7 +101,11 @@ class Scheduler:
         loc = next(iter(sorted(holders)))
         t0 = time.perf_counter()
         backend = self.backends[loc]
-        self.state[name] = backend.download(name)
+        who = self.who(backend)
+        with contained(who, f"download of '{name}'"):
+            array = backend.download(name)
+        check_field(who, f"download of '{name}'", name, array, self.state)  # as the host sees it
+        self.state[name] = array
         holders.add(HOST)
         return backend.device_nbytes(name, self.state), time.perf_counter() - t0
 
@@ -105,7 +117,8 @@ class Scheduler:
             return nbytes, secs
         t0 = time.perf_counter()
         backend = self.backends[loc]
-        backend.upload(name, self.state[name])
+        with contained(self.who(backend), f"upload of '{name}'"):
+            backend.upload(name, self.state[name])
         self.fresh[name].add(loc)
         return nbytes + backend.device_nbytes(name, self.state), secs + time.perf_counter() - t0
 
@@ -122,11 +135,15 @@ class Scheduler:
             moved += b
             moved_s += s
         t0 = time.perf_counter()
-        out = backend.compute(block, inputs) or {}
-        if self.sync == "block":
-            backend.finish()
-            out = resolve(out)
+        with contained(self.who(backend), block):  # what it raises or prints, exits included (slamcore.boundary)
+            out = backend.compute(block, inputs) or {}
+            if self.sync == "block":
+                backend.finish()
+                out = resolve(out)
         compute = time.perf_counter() - t0
+        if loc == HOST:  # a host-resident backend wrote the host arrays: their dtype and shape as the schema says
+            for name in spec.writes:
+                check_field(self.who(backend), block, name, self.state.arrays[name], self.state)
         moved += backend.take_input_bytes()
         for name in spec.writes:
             self.fresh[name] = {loc}
@@ -140,7 +157,8 @@ class Scheduler:
     def begin_step(self, inputs: StepInputs) -> None:
         self.state.begin_step(inputs.K)
         for backend in self.instances:
-            backend.begin_step(inputs)
+            with contained(self.who(backend), "begin_step"):
+                backend.begin_step(inputs)
         for name in STEP_FIELDS:
             self.fresh[name] = {HOST}
 
@@ -162,11 +180,14 @@ class Scheduler:
         for block in PIPELINE[1:]:
             self.run_block(block.name, inputs)
         for backend in self.instances:
-            if self.sync == "step":
-                backend.finish()
-            for block, secs in backend.take_device_seconds().items():
+            with contained(self.who(backend), "finish"):
+                if self.sync == "step":
+                    backend.finish()
+                seconds = backend.take_device_seconds().items()
+            for block, secs in seconds:
                 self.stats[block].device_s.append(secs)
-        self.outputs = resolve(self.outputs)
+        with contained("a backend", "its outputs (Deferred)"):
+            self.outputs = resolve(self.outputs)
         self._predicted = None
         self.step_wall_s.append(time.perf_counter() - self._t0)
         return self.outputs
@@ -204,7 +225,8 @@ class Scheduler:
             if HOST not in holders:
                 backend = self.backends[next(iter(sorted(holders)))]
                 t0 = time.perf_counter()
-                row = backend.download_particle(name, m)
+                with contained(self.who(backend), f"download_particle of '{name}'"):
+                    row = backend.download_particle(name, m)
                 if row is not None:
                     out[name] = row
                     moved += backend.device_nbytes(name, self.state) // self.state.M
@@ -226,7 +248,8 @@ class Scheduler:
             for loc in sorted(holders):
                 backend = self.backends[loc]
                 t0 = time.perf_counter()
-                pose = backend.mean_pose()
+                with contained(self.who(backend), "mean_pose"):
+                    pose = backend.mean_pose()
                 if pose is not None:
                     st = self.stats[READBACK]
                     st.transfer_bytes.append(backend.take_input_bytes())
@@ -236,5 +259,13 @@ class Scheduler:
         return weighted_mean_pose(f["pose"], f["log_weight"])
 
     def close(self) -> None:
+        """Close every backend, each one even when another fails; the first failure is raised after."""
+        failed = None
         for backend in self.instances:
-            backend.close()
+            try:
+                with contained(self.who(backend), "close"):
+                    backend.close()
+            except RunError as exc:
+                failed = failed or exc
+        if failed is not None:
+            raise failed

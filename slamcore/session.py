@@ -17,6 +17,7 @@ from pydantic import ValidationError
 
 from slamcore.backend import Backend, FilterSpec, availability
 from slamcore.blocks import BLOCK_NAMES, StepInputs
+from slamcore.boundary import contained, describe, sensor_arrays, step_arrays
 from slamcore.config import RunConfig, describe_validation_error
 from slamcore.errors import ConfigError, RunError, warn_once
 from slamcore.outdir import OutputFolder
@@ -66,7 +67,8 @@ def build_backends(cfg: RunConfig, registry: Registry) -> dict[str, Backend]:
             avail = availability(cls)
             if not avail.ok:
                 raise ConfigError(f"backends.{key}: backend '{name}' cannot run here: {avail.reason}")
-            instances[name] = cls(options.get(name))
+            with contained(describe(cls, "backend"), "__init__"):
+                instances[name] = cls(options.get(name))
         assignment[block] = instances[name]
     return assignment
 
@@ -82,7 +84,9 @@ def _plugin_options(cls: type, section: Any, prefix: str) -> Any:
 def open_source(cfg: RunConfig, registry: Registry | None = None) -> Source:
     """The configured source (`source.kind`), its options validated."""
     cls = (registry or get_registry()).source(cfg.source.kind)
-    return cls(_plugin_options(cls, cfg.source, "source."), cfg)
+    options = _plugin_options(cls, cfg.source, "source.")
+    with contained(describe(cls, "source"), "__init__"):
+        return cls(options, cfg)
 
 
 def open_sensor(cfg: RunConfig, registry: Registry | None = None) -> Sensor | None:
@@ -90,7 +94,9 @@ def open_sensor(cfg: RunConfig, registry: Registry | None = None) -> Sensor | No
     if cfg.sensor.kind == "none":
         return None
     cls = (registry or get_registry()).sensor(cfg.sensor.kind)
-    return cls(_plugin_options(cls, cfg.sensor, "sensor."), cfg)
+    options = _plugin_options(cls, cfg.sensor, "sensor.")
+    with contained(describe(cls, "sensor"), "__init__"):
+        return cls(options, cfg)
 
 
 QUIET_STEPS = 20  # steps without a sensor's data before the run says so
@@ -229,38 +235,52 @@ class Session:
         self.registry = registry or get_registry()
         self.backends = assignment or build_backends(config, self.registry)
         self.source = source or open_source(config, self.registry)
-        self.config = config = self.source.resolve_config(config)
+        self._source_who = describe(self.source, "source")
+        with contained(self._source_who, "resolve_config"):
+            self.config = config = self.source.resolve_config(config)
         self.spec = build_spec(config)
         self.sensor = open_sensor(config, self.registry)
         spec = self.spec
         check_memory(spec, self.expected_steps() if config.output.best_path else None)
         self.state = ParticleSet(spec.particles, spec.capacity, spec.dim, anchor_dim=spec.anchor_dim,
                                  desc_dim=spec.desc_dim)
-        self.state.set_initial_pose(self.source.initial_pose())
+        with contained(self._source_who, "initial_pose"):
+            self.state.set_initial_pose(self.source.initial_pose())
         self.scheduler = Scheduler(spec, self.backends, self.state, sync=config.backends.sync)
         self._last_t = -np.inf
         self.output: OutputFolder | None = None
         self._with_data = self._without_data = 0  # steps with and without the sensor's raw data
 
     def steps(self) -> Iterator[tuple[int, Step]]:
-        """The source's steps with their index, `config.steps` at most."""
-        for k, step in enumerate(self.source.steps()):
-            if self.config.steps is not None and k >= self.config.steps:
+        """The source's steps with their index, `config.steps` at most (none read beyond it); each of the
+        source's own steps is a contained call (`slamcore.boundary`)."""
+        end = object()
+        with contained(self._source_who, "steps"):
+            steps = iter(self.source.steps())
+        k = 0
+        while self.config.steps is None or k < self.config.steps:
+            with contained(self._source_who, f"steps (reading step {k})"):
+                step = next(steps, end)
+            if step is end:
                 return
             yield k, step
+            k += 1
 
     def expected_steps(self) -> int | None:
         """The steps the run will take, when known before the first: `steps` and the source's length."""
-        known = [n for n in (self.config.steps, self.source.length()) if n is not None]
+        with contained(self._source_who, "length"):
+            length = self.source.length()
+        known = [n for n in (self.config.steps, length) if n is not None]
         return min(known) if known else None
 
     def inputs(self, k: int, step: Step) -> StepInputs:
-        """Step k's inputs as the filter takes them, checked (time order, finite values)."""
-        controls = np.asarray(step.controls, float).reshape(-1, 3)
-        z = np.asarray(step.z, float).reshape(-1, self.spec.measurement.obs_dim)
-        check_step(k, step.t, self._last_t, controls, z, step.ids)
-        self._last_t = step.t
-        return StepInputs(k, step.t, controls, z, step.ids, step.desc)
+        """Step k's inputs as the filter takes them, checked: shapes and types at the boundary
+        (`slamcore.boundary.step_arrays`), then time order and finite values (`check_step`)."""
+        t, controls, z, ids, desc = step_arrays(self._source_who, k, step, self.spec.measurement.obs_dim)
+        check_step(k, t, self._last_t, controls, z, ids)
+        self._last_t = t
+        self._k = k
+        return StepInputs(k, t, controls, z, ids, desc)
 
     def observe(self, step: Step, predicted) -> Observations | None:
         """The sensor's observations of the step's raw data (None without a sensor). A source whose first
@@ -277,7 +297,13 @@ class Session:
                           "observes nothing; choose a source that records it, or sensor.kind: none")
         else:
             self._with_data += 1
-        return self.sensor.observe(step, predicted)
+        who = describe(self.sensor, "sensor")
+        with contained(who, "observe"):
+            seen = self.sensor.observe(step, predicted)
+        k = getattr(self, "_k", 0)
+        z, ids, desc = sensor_arrays(who, k, float(step.t), seen, self.spec.measurement.obs_dim)
+        annotations = getattr(seen, "annotations", None)
+        return Observations(z, ids, annotations if isinstance(annotations, dict) else {}, desc)
 
     def sinks(self, out: str | Path | None, progress: bool | None = None, owned: bool = False) -> list[Sink]:
         """The sinks this run wants: every registered sink class whose `wants(cfg, out)` holds. They write into

@@ -41,4 +41,4 @@ class FilesSink(Sink):
         write_tum(self.out / "dead_reckoning.tum", result.times, result.dead_reckoning)
         if result.best_path is not None:
             write_tum(self.out / "best_path.tum", result.times, result.best_path)
-        (self.out / "summary.json").write_text(json.dumps(result.summary.dump(), indent=2) + "\n")
+        (self.out / "summary.json").write_text(json.dumps(result.summary.dump(), indent=2, allow_nan=False) + "\n")

@@ -1,0 +1,580 @@
+"""Issue 27, rules 2 and 3: every plugin call is contained, and the health check stops a finite but absurd estimate.
+
+The third-party plugins here come as a user's would: a distribution (a dist-info with `slamcore` entry points) on
+the path, found by `slamcore.plugins.load_plugins`. Each hook (backend block, download, source steps, sensor
+observe, sink on_start/on_step/on_finish, import) is made to raise, to exit, to print or to return what the filter
+cannot use, and each time the run must end with one line naming the plugin and the hook, exit 1, summary.json
+holding the error and a run.mcap that reads whole.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+import os
+import signal
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, run_cli
+
+SIM = str(ROOT / "configs" / "sim.yaml")
+DIST = "slamcore-boundary-test"
+
+PLUGIN = '''
+import os
+import sys
+
+import numpy as np
+
+from slamcore import hookimpl
+from slamcore.backend import BackendOptions
+from slamcore.reference.backend import NumpyBackend
+from slamcore.sensor import Observations, Sensor, SensorOptions
+from slamcore.sinks import Sink
+from slamcore.sources import Step
+from slamcore.sources.sim import SimOptions, SimSource
+
+
+class Odd(BaseException):
+    """Neither an Exception nor an exit."""
+
+
+def act(mode, where):
+    if mode == "raise":
+        raise ValueError(f"boom in {where}")
+    if mode == "exit0":
+        sys.exit(0)
+    if mode == "exit3":
+        sys.exit(3)
+    if mode == "odd":
+        raise Odd("odd one")
+    if mode == "print":
+        print("PLUGIN NOISE ON STDOUT")
+    if mode == "osexit":
+        os._exit(0)
+
+
+class BadOptions(BackendOptions):
+    mode: str = "none"
+    block: str = "FB3"
+    at: int = 0
+
+
+class BadBackend(NumpyBackend):
+    """The reference, host-resident, with a fault in one block from step `at`."""
+
+    name = "bad"
+    Options = BadOptions
+
+    def compute(self, block, inputs):
+        o = self.options
+        if block == o.block and inputs.step >= o.at:
+            if o.mode == "int_pose":  # writes the pose back as int64 (the host arrays are its own)
+                out = super().compute(block, inputs)
+                self.state.arrays["pose"] = self.state.arrays["pose"].astype(np.int64)
+                return out
+            if o.mode == "teleport":  # every particle 100 m east: finite, and absurd after 0.1 m of odometry
+                out = super().compute(block, inputs)
+                self.state.arrays["pose"][:, 0] += 100.0
+                return out
+            if o.mode == "nan_weight":
+                out = super().compute(block, inputs)
+                self.state.arrays["log_weight"][0] = np.nan
+                return out
+            act(o.mode, block)
+        return super().compute(block, inputs)
+
+
+class BadDevice(NumpyBackend):
+    """A backend that is not host-resident (its fields move through upload/download), whose download of the pose
+    sends int64 from step `at`."""
+
+    name = "bad_dev"
+    host_resident = False
+    Options = BadOptions
+
+    def begin_step(self, inputs):
+        self.k = inputs.step
+
+    def download(self, name):
+        a = super().download(name)
+        if name == "pose" and self.options.mode == "int_pose" and self.k >= self.options.at:
+            return a.astype(np.int64)
+        return a
+
+
+class BadSourceOptions(SimOptions):
+    kind: str = "bad_src"
+    mode: str = "none"
+    at: int = 1
+
+
+class BadSource(SimSource):
+    kind = "bad_src"
+    Options = BadSourceOptions
+
+    def steps(self):
+        o = self.options
+        for k, step in enumerate(super().steps()):
+            if k == o.at:
+                if o.mode == "z43":  # 4 triples with 6 ids: 12 numbers that would read as 6 pairs
+                    step = Step(step.t, step.controls, np.ones((4, 3)), np.arange(6))
+                elif o.mode == "controls2":
+                    step = Step(step.t, np.ones((4, 2)), step.z, step.ids)
+                elif o.mode == "ids_frac":
+                    step = Step(step.t, step.controls, step.z, np.arange(len(step.z)) + 0.5)
+                elif o.mode == "t_text":
+                    step = Step("soon", step.controls, step.z, step.ids)
+                elif o.mode == "jump":  # odometry that says the vehicle stood still, observations that it did not
+                    step = Step(step.t, np.zeros((0, 3)), step.z, step.ids)
+                else:
+                    act(o.mode, "steps")
+            yield step
+
+
+class BadSensorOptions(SensorOptions):
+    kind: str = "bad_sensor"
+    mode: str = "none"
+    at: int = 1
+
+
+class BadSensor(Sensor):
+    """Passes the source's observations through, and spoils them at call `at`."""
+
+    kind = "bad_sensor"
+    Options = BadSensorOptions
+    modality = "boundary"
+
+    def __init__(self, options, config):
+        super().__init__(options, config)
+        self.calls = 0
+
+    def observe(self, step, predicted):
+        k, self.calls = self.calls, self.calls + 1
+        z = np.array(step.z, float).reshape(-1, 2)
+        if k == self.options.at:
+            if self.options.mode == "nan":
+                z[:, 0] = np.nan
+            elif self.options.mode == "huge":
+                z[:, 0] = 1e300
+            elif self.options.mode == "shape":
+                z = np.ones((len(z), 5))
+            elif self.options.mode == "shift":  # every range 30 m longer: the landmarks say the vehicle jumped
+                z[:, 0] += 30.0
+            else:
+                act(self.options.mode, "observe")
+        return Observations(z, None if step.ids is None else np.asarray(step.ids))
+
+
+class BadSink(Sink):
+    """A sink of every run while BOUNDARY_SINK is set (HOOK:MODE)."""
+
+    name = "bad_sink"
+
+    @classmethod
+    def wants(cls, config, out):
+        return bool(os.environ.get("BOUNDARY_SINK"))
+
+    def _maybe(self, hook):
+        where, _, mode = os.environ.get("BOUNDARY_SINK", "").partition(":")
+        if where == hook:
+            act(mode, hook)
+
+    def on_start(self, info):
+        self._maybe("on_start")
+
+    def on_step(self, record):
+        self._maybe("on_step")
+
+    def on_finish(self, result):
+        self._maybe("on_finish")
+
+
+@hookimpl
+def register_backends(register):
+    register(BadBackend)
+    register(BadDevice)
+
+
+@hookimpl
+def register_sources(register):
+    register(BadSource)
+
+
+@hookimpl
+def register_sensors(register):
+    register(BadSensor)
+
+
+@hookimpl
+def register_sinks(register):
+    register(BadSink)
+'''
+
+IMPORT_PLUGINS = {  # a second distribution: plugins whose import exits or prints
+    "boundary_exits_at_import": "import sys\nsys.exit(0)\n",
+    "boundary_odd_at_import": "class Odd(BaseException):\n    pass\n\nraise Odd('at import')\n",
+    "boundary_prints_at_import": "print('IMPORT NOISE ON STDOUT')\n",
+}
+
+
+def _dist(root: Path, name: str, modules: dict[str, str]) -> None:
+    for module, text in modules.items():
+        (root / f"{module}.py").write_text(text)
+    info = root / f"{name.replace('-', '_')}-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: 0.1\n")
+    eps = "".join(f"{m.removeprefix('boundary_') or m} = {m}\n" for m in modules)
+    (info / "entry_points.txt").write_text(f"[slamcore]\n{eps}")
+
+
+@pytest.fixture(scope="module")
+def plugin_root(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("boundary_plugins")
+    _dist(root, DIST, {"boundary_plugin": PLUGIN})
+    return root
+
+
+@pytest.fixture
+def plugins(plugin_root, monkeypatch):
+    """The test distribution on sys.path and in the process's registry (the built-ins' again after)."""
+    from slamcore import plugins as mod
+
+    monkeypatch.syspath_prepend(str(plugin_root))
+    mod.get_registry(reload=True)
+    yield plugin_root
+    sys.path.remove(str(plugin_root)) if str(plugin_root) in sys.path else None
+    mod.get_registry(reload=True)
+
+
+def invoke(argv: list[str]) -> tuple[int | None, str, str]:
+    """`slamcore ARGV` in this process: exit code, stdout and stderr (a SystemExit that escapes is its code)."""
+    from slamcore.cli import main
+
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    out, err = io.StringIO(), io.StringIO()
+    try:
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
+            try:
+                code = main(argv)
+            except SystemExit as exc:
+                code = exc.code if isinstance(exc.code, int) else -1
+    finally:
+        for s, h in saved.items():
+            signal.signal(s, h)
+    return code, out.getvalue(), err.getvalue()
+
+
+def one_error(stderr: str) -> str:
+    """The one `slamcore: error:` line (and no traceback)."""
+    assert "Traceback" not in stderr, stderr
+    errors = [ln for ln in stderr.splitlines() if ln.startswith("slamcore: error: ")]
+    assert len(errors) == 1, stderr
+    return errors[0]
+
+
+def finished(out: Path, steps: int | None = None) -> dict:
+    """The run's folder is in place (no .partial), its summary.json strict JSON holding the error, and its
+    run.mcap a whole log (its summary section read) whose recorded summary says the same."""
+    from slamcore.record.reader import info, read_log
+
+    assert out.is_dir() and not out.with_name(out.name + ".partial").exists()
+    text = (out / "summary.json").read_text()
+    summary = json.loads(text, parse_constant=lambda c: pytest.fail(f"summary.json holds {c}"))
+    assert summary["error"], summary
+    if steps is not None:
+        assert summary["steps"] == steps
+        assert len((out / "trajectory.tum").read_text().splitlines()) == steps
+    recorded = info(out / "run.mcap")  # its summary section and metadata read: the log was closed whole
+    assert json.loads(recorded["summary"])["error"] == summary["error"]
+    assert sum(1 for _ in read_log(out / "run.mcap").steps()) == summary["steps"]
+    return summary
+
+
+def run_args(out: Path, *sets: str, config: str = SIM) -> list[str]:
+    args = ["run", config, "--out", str(out), "--set", "output.plot=false", "--set", "steps=4"]
+    for s in sets:
+        args += ["--set", s]
+    return args
+
+
+# ---- rule 2: a backend's blocks and moves --------------------------------------------------------------------
+
+@pytest.mark.parametrize("mode, what", [("raise", "ValueError: boom in FB3"), ("exit0", "called sys.exit(0)"),
+                                        ("exit3", "called sys.exit(3)"), ("odd", "Odd: odd one")])
+def test_a_backend_block_that_raises_or_exits_ends_the_run_in_one_line_with_its_outputs(plugins, tmp_path, mode,
+                                                                                       what):
+    out = tmp_path / "o"
+    code, stdout, stderr = invoke(run_args(out, "backends.default=bad", f"backends.options.bad.mode={mode}",
+                                           "backends.options.bad.at=2"))
+    line = one_error(stderr)
+    assert code == 1
+    assert "backend 'bad' (class boundary_plugin.BadBackend, plugin 'plugin' of slamcore-boundary-test) failed in " \
+           f"FB3: {what}" in line, line
+    summary = finished(out, steps=2)  # steps 0 and 1 were whole; step 2 failed in its FB3
+    assert what in summary["error"] and stdout == ""
+
+
+def test_a_backend_that_prints_keeps_stdout_for_json(plugins, tmp_path):
+    code, stdout, stderr = invoke(run_args(tmp_path / "o", "backends.default=bad", "backends.options.bad.mode=print",
+                                           "backends.options.bad.block=FB1") + ["--json"])
+    assert code == 0, stderr
+    assert json.loads(stdout)["steps"] == 4  # stdout is the summary alone
+    assert stderr.count("PLUGIN NOISE ON STDOUT") == 4
+
+
+@pytest.mark.parametrize("backend, hook", [("bad", "FB1"), ("bad_dev", "download of 'pose'")])
+def test_a_field_of_the_wrong_dtype_is_refused_where_the_backend_hands_it_over(plugins, tmp_path, backend, hook):
+    """A host-resident backend that stores the pose as int64, or a device backend that sends it back as int64:
+    one line naming the field and the schema's dtype, not a 0% map with exit 0."""
+    out = tmp_path / "o"
+    code, _, stderr = invoke(run_args(out, f"backends.default={backend}", f"backends.options.{backend}.mode=int_pose",
+                                      f"backends.options.{backend}.block=FB1", f"backends.options.{backend}.at=1"))
+    line = one_error(stderr)
+    assert code == 1
+    assert f"backend '{backend}'" in line and f"wrote field 'pose' in {hook} as int64" in line
+    assert "float64" in line and "slamcore.state.SCHEMA" in line
+    finished(out, steps=1)
+
+
+def test_a_builtin_backends_own_failure_is_named_the_same_way(tmp_path, monkeypatch):
+    """The built-in numpy backend is a plugin like any other: a bug in one of its kernels is one line naming it and
+    the block (here a kernel made to overflow an int32, as existence_initial=99999999999 once did)."""
+    from slamcore.reference import backend as ref
+
+    def overflow(spec, state, inputs):
+        state["lm_exist"][0, 0] = 2**40
+
+    real = ref.kernel
+    monkeypatch.setattr(ref, "kernel", lambda spec, block: overflow if block == "FB4" else real(spec, block))
+    out = tmp_path / "o"
+    code, _, stderr = invoke(run_args(out))
+    line = one_error(stderr)
+    assert code == 1 and "backend 'numpy' (class slamcore.reference.backend.NumpyBackend, built-in plugin 'numpy')" \
+        " failed in FB4: OverflowError" in line, line
+    finished(out, steps=0)
+
+
+# ---- rule 2: a source's steps, a sensor's observe, a sink's hooks ----------------------------------------------
+
+@pytest.mark.parametrize("mode, what", [("raise", "failed in steps (reading step 1): ValueError: boom in steps"),
+                                        ("exit0", "failed in steps (reading step 1): called sys.exit(0)"),
+                                        ("z43", "returned observations z of shape (4, 3), not (n, 2) at step 1"),
+                                        ("controls2", "returned controls of shape (4, 2), not (n, 3) at step 1"),
+                                        ("ids_frac", "returned landmark ids that are not integers"),
+                                        ("t_text", "returned a time that is not a number ('soon') at step 1")])
+def test_a_source_that_fails_or_returns_what_the_filter_cannot_use(plugins, tmp_path, mode, what):
+    out = tmp_path / "o"
+    code, _, stderr = invoke(run_args(out, "source.kind=bad_src", f"source.mode={mode}"))
+    line = one_error(stderr)
+    assert code == 1
+    assert "source 'bad_src' (class boundary_plugin.BadSource, plugin 'plugin' of slamcore-boundary-test)" in line
+    assert what in line, line
+    finished(out, steps=1)
+
+
+@pytest.mark.parametrize("mode, what", [("raise", "failed in observe: ValueError: boom in observe"),
+                                        ("exit0", "failed in observe: called sys.exit(0)"),
+                                        ("nan", "returned NaN or infinite observations at step 1"),
+                                        ("shape", "returned observations z of shape")])
+def test_a_sensor_that_fails_or_returns_nan_is_one_line(plugins, tmp_path, mode, what):
+    out = tmp_path / "o"
+    code, _, stderr = invoke(run_args(out, "sensor.kind=bad_sensor", f"sensor.mode={mode}"))
+    line = one_error(stderr)
+    assert code == 1 and "sensor 'bad_sensor' (class boundary_plugin.BadSensor" in line and what in line, line
+    finished(out, steps=1)
+
+
+@pytest.mark.parametrize("hook, steps", [("on_start", 0), ("on_step", 1), ("on_finish", 4)])
+@pytest.mark.parametrize("mode, what", [("raise", "ValueError: boom in"), ("exit0", "called sys.exit(0)")])
+def test_a_sink_that_fails_in_any_hook_leaves_the_other_sinks_finished(plugins, tmp_path, monkeypatch, hook, steps,
+                                                                       mode, what):
+    monkeypatch.setenv("BOUNDARY_SINK", f"{hook}:{mode}")
+    out = tmp_path / "o"
+    code, _, stderr = invoke(run_args(out))
+    line = one_error(stderr)
+    assert code == 1
+    assert f"sink 'bad_sink' (class boundary_plugin.BadSink, plugin 'plugin' of {DIST}) failed in {hook}: " \
+           f"{what}" in line, line
+    if hook == "on_finish":  # the files sink finished before it: summary.json has the steps, not the error
+        s = json.loads((out / "summary.json").read_text())
+        assert s["steps"] == 4 and not out.with_name("o.partial").exists()
+    else:
+        finished(out, steps=steps)
+
+
+def test_plugin_imports_that_exit_or_print_leave_the_command_and_its_json(tmp_path, monkeypatch):
+    root = tmp_path / "imports"
+    root.mkdir()
+    _dist(root, "slamcore-boundary-imports", IMPORT_PLUGINS)
+    r = run_cli("plugins", "--json", env={"PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH",
+                                                                                                   "")])})
+    assert r.returncode == 0, r.stderr
+    listed = {p["plugin"]: p for p in json.loads(r.stdout) if p["distribution"] == "slamcore-boundary-imports"}
+    assert not listed["exits_at_import"]["loaded"] and "SystemExit" in listed["exits_at_import"]["reason"]
+    assert not listed["odd_at_import"]["loaded"] and "Odd: at import" in listed["odd_at_import"]["reason"]
+    assert listed["prints_at_import"]["loaded"]
+    assert "IMPORT NOISE ON STDOUT" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_os_exit_in_a_block_keeps_what_was_logged(plugin_root, tmp_path):
+    """os._exit cannot be caught in a process: slamcore ends at once, as under SIGKILL. The folder stays
+    OUT.partial with its log's complete chunks, which `slamcore recover` rewrites as a whole log."""
+    env = {"PYTHONPATH": os.pathsep.join([str(plugin_root), os.environ.get("PYTHONPATH", "")])}
+    out = tmp_path / "o"
+    r = run_cli("run", SIM, "--out", str(out), "--set", "output.plot=false", "--set", "steps=60",
+                "--set", "output.mcap_chunk_kib=1", "--set", "backends.default=bad",
+                "--set", "backends.options.bad.mode=osexit", "--set", "backends.options.bad.at=50", env=env)
+    partial = out.with_name("o.partial")
+    assert r.returncode == 0 and not out.exists() and (partial / "run.mcap").stat().st_size > 0  # os._exit(0)
+    assert len((partial / "config.yaml").read_text()) > 0
+    fixed = tmp_path / "fixed.mcap"
+    r = run_cli("recover", str(partial / "run.mcap"), "-o", str(fixed))
+    assert r.returncode == 0, r.stderr
+    assert fixed.stat().st_size > 0
+
+
+# ---- rule 2: exceptions that are not slamcore's own, and the bounds that refuse them up front ------------------
+
+@pytest.mark.parametrize("setting", ["filter.existence_initial=99999999999", "filter.existence_miss=3000000000",
+                                     "backends.options.cpu_mp.stall_s=1e10"])
+def test_values_that_overflowed_an_int32_or_a_timeout_are_refused_up_front(tmp_path, setting):
+    out = tmp_path / "o"
+    code, _, stderr = invoke(run_args(out, setting))
+    line = one_error(stderr)
+    assert code == 2 and setting.split("=")[0] in line and "less than or equal to" in line
+    assert not out.exists() and not out.with_name("o.partial").exists()
+
+
+def test_an_exception_of_slamcores_own_code_is_one_line_exit_1(tmp_path, monkeypatch):
+    """Outside any plugin call (here the estimate), an unexpected exception is one line, exit 1, and the
+    outputs are finished as after any runtime failure."""
+    from slamcore import run as run_mod
+
+    def broken(scheduler, cfg):
+        raise ZeroDivisionError("made for the test")
+
+    monkeypatch.setattr(run_mod, "estimate", broken)
+    out = tmp_path / "o"
+    code, _, stderr = invoke(run_args(out))
+    line = one_error(stderr)
+    assert code == 1 and "unexpected ZeroDivisionError: made for the test" in line
+    assert finished(out, steps=0)["error"].startswith("unexpected ZeroDivisionError")
+    monkeypatch.setattr("slamcore.config.load_config", lambda *a: (_ for _ in ()).throw(KeyError("cfg")))
+    code, _, stderr = invoke(["run", SIM])  # before any run: the command's own door
+    assert code == 1 and "unexpected KeyError: 'cfg'" in one_error(stderr)
+
+
+# ---- rule 3: plausibility ------------------------------------------------------------------------------------
+
+def test_a_tiny_range_noise_stops_at_once_not_with_a_5_km_error(tmp_path):
+    out = tmp_path / "o"
+    code, _, stderr = invoke(["run", SIM, "--out", str(out), "--set", "output.plot=false",
+                              "--set", "measurement.sigma_range=1e-30"])
+    line = one_error(stderr)
+    assert code == 1 and line.startswith("slamcore: error: step 0 (t=0.100): ")
+    assert "landmark covariances" in line and "not positive definite" in line and "measurement.sigma_" in line
+    finished(out, steps=0)
+
+
+@pytest.mark.parametrize("estimate", ["cluster", "mean"])
+def test_a_jump_beyond_the_odometry_is_stopped(plugins, tmp_path, estimate):
+    """A backend that moves every particle 100 m in one step of 0.1 m of odometry (finite, and absurd): one line
+    naming the step, how far the estimate moved and the bound, not a diverged answer with exit 0."""
+    out = tmp_path / "o"
+    code, _, stderr = invoke(run_args(out, "backends.default=bad", "backends.options.bad.mode=teleport",
+                                      "backends.options.bad.block=FB5", "backends.options.bad.at=3",
+                                      f"filter.estimate={estimate}"))
+    line = one_error(stderr)
+    assert code == 1 and line.startswith("slamcore: error: step 3 (t=0.400): the estimate moved 100 m in one step,"), \
+        line
+    moved, allowed = (float(line.split(w)[1].split(" m")[0]) for w in ("moved ", "allows "))
+    assert allowed < 3  # 0.1 m travelled, its noise, 2 m of margin
+    finished(out, steps=3)
+
+
+def test_the_pose_bound_is_the_odometrys_path_and_its_noise():
+    """travel = sum |delta_s| of the readings, sigma from the motion model's noise through d(delta_s)/du."""
+    from slamcore.run import Health
+
+    class Motion:  # a model of unit wheels, std 0.1 a reading
+        def displacement(self, u):
+            return u[..., 0], np.zeros(u.shape[:-1])
+
+        def displacement_jacobian(self, u):
+            return np.broadcast_to(np.array([[1.0, 0.0], [0.0, 1.0]]), u.shape[:-1] + (2, 2))
+
+        def control_std(self, u):
+            return np.full(u.shape[:-1] + (2,), 0.1)
+
+    h = Health.__new__(Health)
+    h.motion = Motion()
+    travel, sigma = h.travel(np.array([[1.0, 0, 0.1], [-2.0, 0, 0.1]]))
+    assert travel == pytest.approx(3.0) and sigma == pytest.approx(math.sqrt(0.02))
+
+
+@pytest.mark.parametrize("value", ["1e-5", "1e-30"])
+def test_absurd_measurement_noise_never_exits_0_with_a_diverged_answer(tmp_path, value):
+    out = tmp_path / "o"
+    code, _, stderr = invoke(["run", SIM, "--out", str(out), "--set", "output.plot=false",
+                              "--set", f"measurement.sigma_range={value}"])
+    line = one_error(stderr)
+    assert code == 1 and ("moved" in line or "not positive definite" in line), line
+    if "moved" in line:
+        assert "the odometry allows" in line and "the filter diverged" in line
+    finished(out)
+
+
+@pytest.mark.parametrize("mode, what", [("huge", "not finite"),
+                                        ("nan", "NaN or infinite observations")])
+def test_a_sensor_of_nan_or_1e300_never_gives_nan_landmarks_with_exit_0(plugins, tmp_path, mode, what):
+    out = tmp_path / "o"
+    code, _, stderr = invoke(run_args(out, "sensor.kind=bad_sensor", f"sensor.mode={mode}"))
+    line = one_error(stderr)
+    assert code == 1 and "step 1" in line and what in line, line
+    finished(out, steps=1)
+
+
+def test_nan_log_weights_are_stopped(plugins, tmp_path):
+    out = tmp_path / "o"
+    code, _, stderr = invoke(run_args(out, "backends.default=bad", "backends.options.bad.mode=nan_weight",
+                                      "backends.options.bad.block=FB5", "backends.options.bad.at=2",
+                                      "filter.estimate=mean"))
+    line = one_error(stderr)
+    assert code == 1 and "step 2" in line and ("NaN log-weights" in line or "log_weight" in line), line
+    finished(out, steps=2)
+
+
+def test_a_covariance_that_is_not_positive_definite_is_named():
+    from slamcore.run import _not_spd
+
+    good = np.array([[1.0, 0.2], [0.2, 1.0]])
+    singular = np.zeros((3, 3))  # a step without odometry: R = 0, positive semi-definite
+    assert not _not_spd(good, strict=True).any() and not _not_spd(singular, strict=False).any()
+    assert _not_spd(singular, strict=True).all()  # a landmark's must be definite
+    assert _not_spd(np.array([[1.0, 2.0], [2.0, 1.0]]), strict=False).all()  # eigenvalue -1
+    assert _not_spd(np.array([[1.0, 0.5], [0.0, 1.0]]), strict=False).all()  # not symmetric
+    assert _not_spd(np.array([[np.inf, 0], [0, 1.0]]), strict=False).all()
+    assert list(_not_spd(np.stack([good, -good, good]), strict=True)) == [False, True, False]
+
+
+def test_summary_json_is_strict_json_and_names_what_was_not_finite():
+    from slamcore.evaluate import RunSummary
+
+    s = RunSummary(steps=1, particles=1, seed=1, backends={}, block_ms={"FB1": math.nan}, transfer_ms={},
+                   transfer_bytes=0, transfer_bytes_by_block={}, ate_rmse_m=math.inf, pose_nees_mean=math.nan)
+    data = s.dump()
+    json.dumps(data, allow_nan=False)  # raises on a bare NaN or Infinity
+    assert data["ate_rmse_m"] is None and data["pose_nees_mean"] is None and data["block_ms"]["FB1"] is None
+    assert data["non_finite"] == ["ate_rmse_m", "pose_nees_mean", "block_ms.FB1"]
+    s = RunSummary(steps=1, particles=1, seed=1, backends={}, block_ms={}, transfer_ms={}, transfer_bytes=0,
+                   transfer_bytes_by_block={}, ate_rmse_m=math.inf, max_jump_m=math.nan)
+    data = s.dump()
+    again = RunSummary.model_validate(json.loads(json.dumps(data, allow_nan=False))).dump()
+    assert again == data and data["non_finite"] == ["ate_rmse_m", "max_jump_m"]  # a recorded summary reads back
