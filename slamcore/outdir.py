@@ -223,6 +223,8 @@ def check_output_file(path: str | Path, kind: Kind, inputs: Iterable[str | Path 
     check_not_input(p, inputs, what)
     st = _refuse_link(p, f"remove the link or choose another {what}")
     if st is None:
+        if not p.parent.is_dir():
+            raise ConfigError(f"{path}: its folder {p.parent} does not exist; create it or choose another {what}")
         return
     if not stat.S_ISREG(st.st_mode):
         raise ConfigError(f"{path}: is {'a folder' if stat.S_ISDIR(st.st_mode) else 'not a regular file'}; "
@@ -273,6 +275,8 @@ class OutputFolder:
 
     def __init__(self, final: str | Path, owned: bool = False, inputs: Iterable[str | Path | None] = ()):
         self.final = Path(os.path.abspath(final))
+        if not self.final.name:
+            raise ConfigError(f"{final}: the root folder is never a run's folder; choose another --out")
         self.path = self.final.with_name(self.final.name + SUFFIX)
         st = _refuse_link(self.final, "choose a real folder for --out")
         if st is not None and not stat.S_ISDIR(st.st_mode):
