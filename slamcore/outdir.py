@@ -290,6 +290,7 @@ class OutputFolder:
         if pst is not None and not stat.S_ISDIR(pst.st_mode):
             raise ConfigError(f"{self.path}: is a file, where the run writes its folder; move it away, then run again")
         self.path.mkdir(parents=True, exist_ok=True)
+        _refuse_link(self.path, "move the link away, then run again")  # (one put there since the check above)
         self._lock: int | None = self._take_lock(final, owned)
         write_mark(self.path, RUN_MARK)
 
