@@ -121,8 +121,8 @@ def ordered_times(t: np.ndarray, where: str, what: str = "records", *, sort: boo
     back = np.nonzero(np.diff(t) < 0)[0]
     if back.size and not sort:
         i = int(back[0]) + 1
-        raise ConfigError(f"{where}: time goes backwards at record {i + 1} of its {what} ({t[i]!r} after "
-                          f"{t[i - 1]!r}); sort the file by time")
+        raise ConfigError(f"{where}: time goes backwards at record {i + 1} of its {what} ({float(t[i])!r} after "
+                          f"{float(t[i - 1])!r}); sort the file by time")
     if back.size:
         order = np.argsort(t, kind="stable")
         warn_once(f"{where}: sorted its {what} by time ({back.size} of {len(t)} have a stamp before the one above)")
