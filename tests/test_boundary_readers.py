@@ -254,6 +254,8 @@ def test_fifo_and_devices_are_refused_by_every_reader(tmp_path):
         (["run", str(fifo)], "FIFO"),
         (["run", "configs/intel.yaml", "--set", f"source.path={fifo}"], "FIFO"),
         (["run", "configs/utias.yaml", "--set", "source.path=/dev/null"], "character device"),
+        (["run", "configs/victoria_park.yaml", "--set", f"source.path={fifo}"], "FIFO"),
+        (["run", "configs/kitti.yaml", "--set", "source.path=/dev/zero"], "character device"),
         (["info", str(fifo)], "FIFO"),
         (["replay", "/dev/zero", "-o", str(tmp_path / "r")], "character device"),
         (["eval", str(tum), str(fifo)], "FIFO"),

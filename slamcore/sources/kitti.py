@@ -71,7 +71,7 @@ class KittiSource(Source):
 
     def __init__(self, options: KittiOptions, config):
         super().__init__(options, config)
-        root = Path(options.path)
+        root = input_path(options.path, "source.path", "folder", missing=f"point source.path at {FOLDER}")
         cam = config.measurement
         if not isinstance(cam, Camera):
             raise ConfigError("source.kind: kitti needs measurement.model: camera (configs/kitti.yaml)")

@@ -21,7 +21,7 @@ from pydantic import Field
 
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
-from slamcore.inputs import open_input, valid_ranges
+from slamcore.inputs import input_path, open_input, valid_ranges
 from slamcore.sources.utias import load_table
 from slamcore.sources.vehicle import VehicleOptions, VehicleSource, scan_rows
 
@@ -60,6 +60,7 @@ class VictoriaParkSource(VehicleSource):
     def read(self, root: Path):
         """rfsslam_ascii's inputs, trees (bearing 0..pi in the laser frame, made about its forward axis) and GPS;
         acfr_ascii's raw scans. No surveyed landmarks, no intensities."""
+        input_path(root, "source.path", "folder", missing=f"point source.path at {FOLDER}")
         ascii_root = root / "rfsslam_ascii"
         odometry = load_table(ascii_root / "inputs.dat", 3, FOLDER, repeats="drop")
         meas = load_table(ascii_root / "measurements.dat", 4, FOLDER)
