@@ -5,6 +5,7 @@ reader forever (a FIFO nobody writes to), or stream without end (`/dev/zero`, `/
 its input through `input_path` (a path it stats) or `open_input` (a file it opens: the kind is checked on the open
 descriptor, which was opened without blocking, so a FIFO swapped in after the check cannot hang it either). Either
 refuses anything else in one line (ConfigError, exit 2) naming the path, what it is and what was expected.
+`/dev/null` is taken as the empty file it reads as (`slamcore run /dev/null` runs the defaults).
 """
 
 from __future__ import annotations
@@ -35,8 +36,20 @@ def _what(mode: int) -> str:
     return "not a regular file"
 
 
-def _check_mode(p: Path, mode: int, kind: Kind, what: str) -> None:
+def _is_dev_null(st: os.stat_result) -> bool:
+    """Whether `st` is /dev/null: the empty file of every Unix (`slamcore run /dev/null` is the defaults)."""
+    try:
+        null = os.stat(os.devnull)
+    except OSError:
+        return False
+    return stat.S_ISCHR(st.st_mode) and st.st_rdev == null.st_rdev
+
+
+def _check_mode(p: Path, st: os.stat_result, kind: Kind, what: str) -> None:
+    mode = st.st_mode
     if stat.S_ISREG(mode) and kind in ("file", "any") or stat.S_ISDIR(mode) and kind in ("folder", "any"):
+        return
+    if kind in ("file", "any") and _is_dev_null(st):  # reads as an empty file: never blocks, never streams
         return
     expected = {"file": "a regular file", "folder": "a folder", "any": "a regular file or a folder"}[kind]
     found = "a folder" if stat.S_ISDIR(mode) else "a regular file" if stat.S_ISREG(mode) else _what(mode)
@@ -49,13 +62,13 @@ def input_path(path: str | Path, what: str = "an input", kind: Kind = "any", mis
     hint `missing` when given) or one that cannot be examined."""
     p = Path(path)
     try:
-        mode = p.stat().st_mode
+        st = p.stat()
     except FileNotFoundError:
         raise ConfigError(f"{p}: missing; {missing}" if missing else
                           f"{p}: cannot read (No such file or directory); check the path of {what}") from None
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read ({exc.strerror}); check the path of {what}") from None
-    _check_mode(p, mode, kind, what)
+    _check_mode(p, st, kind, what)
     return p
 
 
@@ -75,7 +88,7 @@ def open_input(path: str | Path, what: str = "an input", mode: Literal["rb", "r"
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read ({exc.strerror}); check the path of {what}") from None
     try:
-        _check_mode(p, os.fstat(fd).st_mode, "file", what)
+        _check_mode(p, os.fstat(fd), "file", what)
         os.set_blocking(fd, True)
         raw = io.FileIO(fd, "rb", closefd=True)
     except BaseException:

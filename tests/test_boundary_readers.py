@@ -282,6 +282,10 @@ def test_inputs_helpers_take_regular_files_and_folders_only(tmp_path):
         input_path(tmp_path / "f", "a dataset", "folder")
     with open_input(tmp_path / "f", "a log", "r") as f:
         assert f.read() == "x"
+    with open_input("/dev/null", "a config") as f:  # the empty file (`slamcore run /dev/null`: the defaults)
+        assert f.read() == b""
+    with pytest.raises(ConfigError, match="a character device, but a config must be a regular file"):
+        open_input("/dev/zero", "a config")
 
 
 # --- rule 7: MCAP chunks -----------------------------------------------------------------------------------------
