@@ -14,12 +14,13 @@ Intel log has stamps a few milliseconds out of order; each scan keeps the odomet
 from __future__ import annotations
 
 import bz2
+import contextlib
 import gzip
 import io
 import zlib
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Literal
+from typing import IO, Literal
 
 import numpy as np
 from pydantic import Field
@@ -31,14 +32,19 @@ from slamcore.models.motion import wrap_angle
 from slamcore.sources import LASER, Scan, Source, SourceOptions, Step, check_start
 
 
-def open_text(path: Path):
-    """A text stream of a plain, .gz or .bz2 regular file (`slamcore.inputs.open_input`: not a FIFO or device)."""
-    f = open_input(path, "a CARMEN log (source.path)", missing="is source.path a CARMEN .clf or .log file?")
-    if path.suffix == ".gz":
-        return gzip.open(f, "rt", errors="replace")
-    if path.suffix == ".bz2":
-        return bz2.open(f, "rt", errors="replace")
-    return io.TextIOWrapper(f, errors="replace")
+@contextlib.contextmanager
+def open_text(path: Path) -> Iterator[IO[str]]:
+    """A text stream of a plain, .gz or .bz2 regular file (`slamcore.inputs.open_input`: not a FIFO or device),
+    closed with the file under it."""
+    with open_input(path, "a CARMEN log (source.path)", missing="is source.path a CARMEN .clf or .log file?") as f:
+        if path.suffix == ".gz":
+            with gzip.open(f, "rt", errors="replace") as text:
+                yield text
+        elif path.suffix == ".bz2":
+            with bz2.open(f, "rt", errors="replace") as text:
+                yield text
+        else:
+            yield io.TextIOWrapper(f, errors="replace")
 
 
 def read_log(path: Path, laser: str) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:

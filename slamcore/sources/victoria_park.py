@@ -35,7 +35,7 @@ def load_scans(path: Path) -> np.ndarray | None:
     if not path.exists():
         return None
     try:
-        with gzip.open(open_input(path, "the raw laser log")) as f:
+        with open_input(path, "the raw laser log") as raw, gzip.open(raw) as f:
             a = np.array(f.read().split(), float).reshape(-1, 362)
     except (OSError, ValueError, EOFError) as exc:
         raise ConfigError(f"{path}: malformed laser log ({exc}); expected records of 362 numbers") from None
