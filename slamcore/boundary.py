@@ -45,13 +45,23 @@ def describe(obj: Any, what: str = "", name: str = "") -> str:
         where += (", built-in plugin" if info.builtin else ", plugin") + f" '{info.name}'"
         if not info.builtin and info.distribution:
             where += f" of {info.distribution}"
-    return f"{what + ' ' if what else ''}'{name}' ({where})"
+    label = f"{what + ' ' if what else ''}'{name}' ({where})"
+    if info is not None:
+        _LEAVE_OUT[label] = f"{info.distribution}:{info.name}" if info.distribution else info.name
+    return label
 
 
-def _advice(exc: BaseException) -> str:
+_LEAVE_OUT: dict[str, str] = {}  # describe's label -> the SLAMCORE_PLUGINS name that leaves the plugin out
+
+
+def _leave_out(who: str) -> str:
+    return f"fix the plugin or leave it out (SLAMCORE_PLUGINS=-{_LEAVE_OUT.get(who, 'NAME')})"
+
+
+def _advice(who: str, exc: BaseException) -> str:
     if isinstance(exc, SystemExit):
-        return "a plugin must not exit the process; fix the plugin or leave it out (SLAMCORE_PLUGINS=-NAME)"
-    return "fix the plugin or leave it out (SLAMCORE_PLUGINS=-NAME); --debug shows the traceback"
+        return f"a plugin must not exit the process; {_leave_out(who)}"
+    return f"{_leave_out(who)}; --debug shows the traceback"
 
 
 def failure(who: str, hook: str, exc: BaseException) -> PluginError:
@@ -63,7 +73,7 @@ def failure(who: str, hook: str, exc: BaseException) -> PluginError:
         if len(text) > 300:
             text = text[:300] + "..."
         what = f"{type(exc).__name__}: {text}" if text else type(exc).__name__
-    return PluginError(f"{who} failed in {hook}: {what}; {_advice(exc)}")
+    return PluginError(f"{who} failed in {hook}: {what}; {_advice(who, exc)}")
 
 
 @contextlib.contextmanager
@@ -98,7 +108,7 @@ def unexpected(exc: BaseException) -> str:
 
 def _fail(who: str, k: int, t: Any, what: str) -> PluginError:
     when = f"step {k}" + (f" (t={t:.3f})" if isinstance(t, float) and np.isfinite(t) else "")
-    return PluginError(f"{who} returned {what} at {when}; fix the plugin or leave it out (SLAMCORE_PLUGINS=-NAME)")
+    return PluginError(f"{who} returned {what} at {when}; {_leave_out(who)}")
 
 
 def _float_array(value: Any, who: str, k: int, t: Any, name: str) -> np.ndarray:
@@ -124,8 +134,8 @@ def _ids(ids: Any, count: int, who: str, k: int, t: Any) -> np.ndarray | None:
     arr = np.asarray(ids)
     if arr.size == 0 and count == 0:
         return arr.reshape(0).astype(np.int64)
-    if arr.shape != (count,):
-        raise _fail(who, k, t, f"{count} observations but ids of shape {arr.shape}, not ({count},)")
+    if arr.shape != (count,):  # the session's check_step says so in the data's own words
+        return arr
     if arr.dtype.kind in "iu":
         return arr.astype(np.int64)
     if arr.dtype.kind == "f" and np.all(np.isfinite(arr)) and np.all(arr == np.round(arr)) \
@@ -137,9 +147,9 @@ def _ids(ids: Any, count: int, who: str, k: int, t: Any) -> np.ndarray | None:
 def step_arrays(who: str, k: int, step: Any, obs_dim: int) -> tuple[float, np.ndarray, np.ndarray,
                                                                     np.ndarray | None, np.ndarray | None]:
     """A source's step at the boundary: (t, controls (n, 3), z (K, obs_dim), ids (K,) int64 or None, desc (K,) or
-    None). A time that is not a finite number, or arrays of another shape (a z of (4, 3) with 6 ids is not read as
-    6 pairs), are one line naming the source and the step. Finiteness and time order are the session's
-    `check_step`."""
+    None). A time that is not a finite number, arrays of another shape (a z of (4, 3) with 6 ids is not read as
+    6 pairs) or ids that are not integers are one line naming the source and the step. Finiteness, time order and
+    as many ids as observations are the session's `check_step`."""
     for attr in ("t", "controls", "z"):
         if not hasattr(step, attr):
             raise _fail(who, k, None, f"a {type(step).__name__} without '{attr}' (steps() yields Step)")
@@ -171,6 +181,8 @@ def sensor_arrays(who: str, k: int, t: float, seen: Any, obs_dim: int) -> tuple[
     if not np.all(np.isfinite(z)):
         raise _fail(who, k, t, "NaN or infinite observations")
     ids = _ids(seen.ids, len(z), who, k, t)
+    if ids is not None and ids.shape != (len(z),):
+        raise _fail(who, k, t, f"{len(z)} observations but ids of shape {ids.shape}, not ({len(z)},)")
     desc = getattr(seen, "descriptors", None)
     if desc is not None:
         desc = _float_array(desc, who, k, t, "descriptors")
@@ -191,8 +203,7 @@ def check_field(who: str, block: str, name: str, array: Any, state: ParticleSet)
     kind = "f" if f.dtype == "f" else "iu"  # a device's float32 copy is a float field's, an int64 pose is not
     if not isinstance(dtype, np.dtype) or dtype.kind not in kind or tuple(shape or ()) != want_shape:
         raise PluginError(f"{who} wrote field '{name}' in {block} as {dtype} of shape {shape}, but the schema "
-                          f"(slamcore.state.SCHEMA) says {want_dtype} of shape {want_shape}; fix the backend or "
-                          "leave it out (SLAMCORE_PLUGINS=-NAME)")
+                          f"(slamcore.state.SCHEMA) says {want_dtype} of shape {want_shape}; {_leave_out(who)}")
 
 
 __all__ = ["PluginError", "check_field", "contained", "describe", "failure", "sensor_arrays", "step_arrays",

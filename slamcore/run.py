@@ -67,12 +67,15 @@ def run_session(session: Session, sinks: list[Sink]) -> RunResult:
     """Run the session's steps through its scheduler, handing every step to the sinks. A runtime failure or an
     interrupt ends the loop; the sinks still finish with the steps done, then the failure is raised again."""
     scheduler, sensor = session.scheduler, session.sensor
-    evaluator = Evaluator(session)
+    who = describe(session.source, "source")
+    with contained(who, "initial_pose"):
+        evaluator = Evaluator(session)
     started: list[Sink] = []
     not_started: Exception | None = None
     if sinks:  # a run without sinks (bench) needs no resolved config nor the source's metadata
-        info = RunInfo(session.config, dump_config(session.config), session.spec,
-                       source_metadata(session.config, session.source), sensor, __version__,
+        with contained(who, "its metadata (initial_pose, landmarks, landmark_ids, reference)"):
+            meta = source_metadata(session.config, session.source)
+        info = RunInfo(session.config, dump_config(session.config), session.spec, meta, sensor, __version__,
                        session.expected_steps())
         for sink in sinks:  # every one is started; one that fails stops the run before its first step
             try:

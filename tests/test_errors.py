@@ -149,9 +149,10 @@ def test_a_failing_sink_stops_the_run_with_one_line_and_the_others_finish(tmp_pa
                        env={**os.environ, "PYTHONPATH": str(tmp_path)}, timeout=600)
     assert r.returncode == 1, r.stderr
     assert r.stderr.strip().splitlines() == [
-        "slamcore: error: sink 'boom' failed: ZeroDivisionError: division by zero "
-        f"(the 6 steps before it are in {tmp_path / 'out'})"]
+        "slamcore: error: sink 'boom' (class boom_sink.Boom, plugin 'boom') failed in on_step: ZeroDivisionError: "
+        "division by zero; fix the plugin or leave it out (SLAMCORE_PLUGINS=-boom); --debug shows the traceback "
+        f"(the 6 steps before it are in {tmp_path / 'out'})"]  # the plugin and the hook (issue 27 rule 2)
     out = tmp_path / "out"
     assert len((out / "trajectory.tum").read_text().splitlines()) == 6
-    assert "sink 'boom' failed" in json.loads((out / "summary.json").read_text())["error"]
+    assert "sink 'boom' (class boom_sink.Boom" in json.loads((out / "summary.json").read_text())["error"]
     assert len(list(read_log(out / "run.mcap").steps())) == 6
