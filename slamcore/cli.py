@@ -21,6 +21,7 @@ from slamcore.errors import (
     RunError,
     SlamcoreError,
     describe_os_error,
+    one_line,
 )
 from slamcore.units import size
 
@@ -50,7 +51,7 @@ class Parser(argparse.ArgumentParser):
     """argparse with a usage error as one line (and exit 2), like every other error of the command."""
 
     def error(self, message: str):
-        print(f"{self.prog}: error: {message} (see {self.prog} --help)", file=sys.stderr)
+        print(f"{self.prog}: error: {one_line(message)} (see {self.prog} --help)", file=sys.stderr)
         sys.exit(EXIT_USAGE)
 
 

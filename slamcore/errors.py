@@ -11,10 +11,24 @@ EXIT_RUNTIME = 1
 EXIT_USAGE = 2
 
 
+# what str.splitlines() breaks a line at: a name or value the user gave (a file name, a YAML string) may hold one
+_BREAKS = {c: f"\\x{c:02x}" if c < 0x100 else f"\\u{c:04x}"
+           for c in (0x0A, 0x0D, 0x0B, 0x0C, 0x1C, 0x1D, 0x1E, 0x85, 0x2028, 0x2029)}
+
+
+def one_line(text: str) -> str:
+    """`text` as one line: every character a terminal or `str.splitlines` breaks a line at written as its escape
+    (a user's file name or value with a newline in it stays in the one line that names it)."""
+    return text.translate(_BREAKS)
+
+
 class SlamcoreError(Exception):
-    """An anticipated failure: its message is the one line the user sees."""
+    """An anticipated failure: its message is the one line the user sees (`one_line`, whatever it quotes)."""
 
     exit_code = EXIT_RUNTIME
+
+    def __str__(self) -> str:
+        return one_line(super().__str__())
 
 
 class ConfigError(SlamcoreError):
@@ -36,9 +50,9 @@ def describe_os_error(exc: OSError) -> str:
     where = f"{exc.filename}: " if exc.filename else ""
     what = exc.strerror or str(exc)
     if exc.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT):
-        return (f"{where}{what}: the disk is full or the file reached a size limit; what was written is kept "
-                "(a log is readable to its last chunk: slamcore recover); free space and run again")
-    return f"{where}{what}; check the path and permissions"
+        return one_line(f"{where}{what}: the disk is full or the file reached a size limit; what was written is "
+                        "kept (a log is readable to its last chunk: slamcore recover); free space and run again")
+    return one_line(f"{where}{what}; check the path and permissions")
 
 
 def warn_once(message: str) -> None:
@@ -46,4 +60,4 @@ def warn_once(message: str) -> None:
     input that runs but will not give what the user asked for."""
     if message not in _WARNED:
         _WARNED.add(message)
-        print(f"slamcore: warning: {message}", file=sys.stderr, flush=True)
+        print(f"slamcore: warning: {one_line(message)}", file=sys.stderr, flush=True)
