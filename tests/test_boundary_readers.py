@@ -166,8 +166,8 @@ def test_utias_time_going_back_is_refused_and_negative_ranges_dropped(tmp_path):
     root = mrclam(tmp_path / "n", meas=[(0.5, 60, 2.0, 0.1), (1.0, 70, -3.0, -0.1), (1.2, 99, 1.0, 0.0)])
     code, err = run_utias(root, tmp_path / "p")
     assert code == 0, err
+    assert len(lines(err, "warning")) == 1  # the unlisted barcode 99 is no landmark, as the other robots are not
     assert "dropped 1 of 2 sightings of landmarks (a negative or NaN range)" in err
-    assert "dropped 1 of 3 sightings (a barcode Barcodes.dat does not list)" in err
 
 
 # --- the vehicle source -------------------------------------------------------------------------------------------

@@ -4,9 +4,11 @@ ground truth, surveyed landmarks. `source.kind: utias`.
 A step is made at every measurement time, and at least every `max_step_s` between them, so that the trajectory is
 sampled through gaps without sightings; its controls are the piecewise-constant odometry over the step
 (`slamcore.sources.piecewise_controls`), integrated in one FB1 pass. Barcodes are mapped to subject numbers
-(the landmark ids); sightings of the other robots are dropped. The odometry's time stamps run ahead of the
-motion that Vicon and the camera see by about 0.2 s on every robot; `odometry_lag_s` shifts them (default 0:
-the log as recorded; docs/accuracy.md has the fit and what the shift does to the filter).
+(the landmark ids); sightings of the other robots, and of barcodes that Barcodes.dat does not list (one in
+robot 1's log), are not of landmarks and are dropped. What is read is checked by `slamcore.inputs` (time order,
+repeated odometry times, negative ranges, whole-number ids, barcodes and subjects listed once). The odometry's
+time stamps run ahead of the motion that Vicon and the camera see by about 0.2 s on every robot; `odometry_lag_s`
+shifts them (default 0: the log as recorded; docs/accuracy.md has the fit and what the shift does to the filter).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from pydantic import Field
 
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
-from slamcore.inputs import dropped, input_path, integer_ids, open_input, ordered_times, unique_keys, valid_ranges
+from slamcore.inputs import input_path, integer_ids, open_input, ordered_times, unique_keys, valid_ranges
 from slamcore.models.motion import wrap_angle
 from slamcore.sources import Source, SourceOptions, Step, check_start, piecewise_controls, step_times
 
@@ -88,8 +90,7 @@ class UtiasSource(Source):
         where = str(root / f"Robot{r}_Measurement.dat")
         seen = integer_ids(meas[:, 1], where, "barcodes")
         subjects = np.array([subject_of.get(b, -1) for b in seen.tolist()], np.int64).reshape(-1)
-        dropped(where, int(np.sum(subjects < 0)), len(subjects), "sightings", "a barcode Barcodes.dat does not list")
-        keep = (subjects > 0) & ~np.isin(subjects, ROBOT_SUBJECTS)  # the other robots are not landmarks
+        keep = (subjects > 0) & ~np.isin(subjects, ROBOT_SUBJECTS)  # the other robots, unlisted barcodes: no landmark
         rows = np.nonzero(keep)[0]
         rows = rows[valid_ranges(meas[rows, 2], where, "sightings of landmarks")]
         self.meas = meas[rows]
