@@ -180,7 +180,12 @@ def _not_spd(cov: np.ndarray, strict: bool) -> np.ndarray:
         c = cov[good]
         scale = np.max(np.abs(c), axis=(-2, -1))
         asym = np.max(np.abs(c - np.swapaxes(c, -1, -2)), axis=(-2, -1)) > SYMMETRY_TOLERANCE * scale
-        eig = np.linalg.eigvalsh(0.5 * (c + np.swapaxes(c, -1, -2)))
+        if c.shape[-1] == 2:  # the 2-D landmarks' closed form, eigvalsh's cost at every step spared
+            half, dif = 0.5 * (c[:, 0, 0] + c[:, 1, 1]), 0.5 * (c[:, 0, 0] - c[:, 1, 1])
+            r = np.hypot(dif, 0.5 * (c[:, 0, 1] + c[:, 1, 0]))
+            eig = np.stack([half - r, half + r], axis=-1)
+        else:
+            eig = np.linalg.eigvalsh(0.5 * (c + np.swapaxes(c, -1, -2)))
         top = np.max(np.abs(eig), axis=-1)
         low = eig[..., 0] <= LM_COV_MIN_RATIO * top if strict else eig[..., 0] < -PSD_TOLERANCE * top
         if strict:
@@ -231,12 +236,14 @@ class Health:
             raise RunError(f"{where}: NaN log-weights (written by {_writers('log_weight')}) after this step's "
                            f"update, from {inputs.K} observations; check the measurement model's noise "
                            "(measurement.sigma_*) and the input")
-        if answer.cov is not None and _not_spd(answer.cov, strict=False).any():
-            raise RunError(f"{where}: the estimate's covariance is not symmetric positive semi-definite; check the "
-                           "motion and measurement noise")
         m = int(np.argmax(f["log_weight"]))
         p = scheduler.fetch_particle(m, "pose_cov", "lm_cov", "lm_mean", "lm_id")
-        if _not_spd(p["pose_cov"], strict=False).any():
+        covs = [p["pose_cov"]] if answer.cov is None else [p["pose_cov"], answer.cov]
+        bad_pose = _not_spd(np.stack(covs), strict=False)  # one call for both
+        if len(bad_pose) > 1 and bad_pose[1]:
+            raise RunError(f"{where}: the estimate's covariance is not symmetric positive semi-definite; check the "
+                           "motion and measurement noise")
+        if bad_pose[0]:
             raise RunError(f"{where}: particle {m}'s pose covariance (pose_cov, written by {_writers('pose_cov')}) "
                            "is not symmetric positive semi-definite; check motion.noise_abs and motion.noise_rel")
         used = p["lm_id"] != FREE

@@ -142,8 +142,12 @@ class Scheduler:
                 out = resolve(out)
         compute = time.perf_counter() - t0
         if loc == HOST:  # a host-resident backend wrote the host arrays: their dtype and shape as the schema says
+            checked = self.__dict__.setdefault("_checked", {})  # arrays written in place need no second look
             for name in spec.writes:
-                check_field(self.who(backend), block, name, self.state.arrays[name], self.state)
+                array = self.state.arrays[name]
+                if checked.get(name) is not array:
+                    check_field(self.who(backend), block, name, array, self.state)
+                    checked[name] = array
         moved += backend.take_input_bytes()
         for name in spec.writes:
             self.fresh[name] = {loc}
