@@ -171,7 +171,8 @@ def integer_ids(values: np.ndarray, where: str, what: str = "ids") -> np.ndarray
     v = np.asarray(values, float)
     bad = np.nonzero(~np.isfinite(v) | (v != np.round(v)) | (np.abs(v) > 2**53))[0]
     if bad.size:
-        raise ConfigError(f"{where}: {what} must be whole numbers, row {bad[0] + 1} has {v[bad[0]]!r}; fix the file")
+        raise ConfigError(f"{where}: {what} must be whole numbers, data row {bad[0] + 1} has {float(v[bad[0]])!r}; fix "
+                          "the file")
     return v.astype(np.int64)
 
 
