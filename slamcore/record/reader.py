@@ -20,7 +20,7 @@ from mcap.reader import NonSeekingReader, SeekingReader
 from slamcore.errors import ConfigError
 from slamcore.inputs import open_input
 from slamcore.record import channels as ch
-from slamcore.record.integrity import check_digest
+from slamcore.record.integrity import ChunkSizeError, check_digest
 from slamcore.sources import Scan, Step, raw
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -148,6 +148,8 @@ class RecordedLog:
                 raise ConfigError(f"{self.path}: {len(waiting)} steps (the first: step {first[ch.ODOMETRY]['step']})"
                                   f" say they have a camera image that the log does not hold on {ch.IMAGE}; the "
                                   "log is incomplete (re-import or re-run it)")
+        except ChunkSizeError as exc:  # raised where the chunk is inflated, which does not know the file
+            raise ConfigError(f"{self.path}: {exc}") from None
         except ConfigError:
             raise
         except Exception as exc:  # decompressors and the record parser raise many types for damaged bytes
