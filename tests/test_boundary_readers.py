@@ -335,7 +335,8 @@ def test_chunk_declaring_too_much_is_refused_before_inflating(run_log, tmp_path)
     log = forged_declared(run_log, tmp_path / "d.mcap", 2**40)
     for argv in (["replay", str(log), "-o", str(tmp_path / "r")], ["export", str(log), "-o", str(tmp_path / "x.tum")],
                  ["info", "--verify", str(log)]):
-        one_error(*invoke(argv), "declares 1099511627776 bytes uncompressed")
+        line = one_error(*invoke(argv), "declares 1099511627776 bytes uncompressed")
+        assert argv[0] == "export" or str(log) in line, line
     code, err = invoke(["recover", str(log), "-o", str(tmp_path / "fixed.mcap")])  # keeps what comes before it
     assert code == 0 and "Traceback" not in err, err
     assert invoke(["info", str(tmp_path / "fixed.mcap")])[0] == 0  # a whole log
