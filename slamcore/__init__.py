@@ -3,6 +3,10 @@
 The public API that backends, sources and sensors build on.
 """
 
+# first: Ctrl-C while the command imports the rest is one line and exit 130 (slamcore.signals.guard_imports)
+from slamcore import signals as _signals  # noqa: F401
+
+# isort: split
 from slamcore import rng
 from slamcore.backend import (
     Availability,

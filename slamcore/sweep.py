@@ -7,6 +7,7 @@ group and a box plot. A job already finished with the same config content and ov
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import itertools
@@ -199,18 +200,65 @@ def run_job(job: Job) -> dict[str, Any]:
 
 
 def local_executor(jobs: int) -> Callable[[list[Job], Callable[[dict], None]], list[dict]]:
-    """Run jobs on a pool of `jobs` processes (spawned: no backend state is inherited), in order of completion."""
+    """Run jobs on a pool of `jobs` processes (spawned: no backend state is inherited), in order of completion.
+
+    Signals (`slamcore.signals`): the workers ignore Ctrl-C, SIGTERM and SIGHUP except while a run steps, when
+    the run's own `StopRequests` stops it after its step with its outputs written. When the sweep is interrupted
+    (Ctrl-C to the terminal's whole group, or a signal to this process alone), no further job is started (no
+    more than `jobs` are handed to the pool at a time, so none waits in its queue), the running ones are sent
+    SIGINT and given STOP_WAIT_S to finish, and the command prints one line (exit 130): no traceback from the
+    workers."""
     def execute(todo: list[Job], report: Callable[[dict], None]) -> list[dict]:
         import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+        from slamcore.signals import ignore_stop_signals
 
         rows = []
-        with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-            for fut in as_completed([pool.submit(run_job, j) for j in todo]):
-                rows.append(fut.result())
-                report(rows[-1])
+        pool = ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=ignore_stop_signals)
+        try:
+            waiting = iter(todo)
+            running = {pool.submit(run_job, j) for j in itertools.islice(waiting, jobs)}
+            while running:
+                done, running = wait(running, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    rows.append(fut.result())
+                    report(rows[-1])
+                    following = next(waiting, None)
+                    if following is not None:
+                        running.add(pool.submit(run_job, following))
+        except BaseException:
+            _stop_pool(pool)
+            raise
+        pool.shutdown()
         return rows
     return execute
+
+
+STOP_WAIT_S = 30.0  # an interrupted sweep's running jobs get this long to finish their step and write their folder
+
+
+def _stop_pool(pool) -> None:
+    """Cancel the jobs not started, ask the running ones to stop (SIGINT: each run ends after its step, writing
+    its outputs) and wait for them, STOP_WAIT_S at most, then kill what is left."""
+    import signal
+    import time
+
+    procs = list(getattr(pool, "_processes", {}).values())  # (the executor's own record of its workers)
+    pool.shutdown(wait=False, cancel_futures=True)
+    deadline = time.monotonic() + STOP_WAIT_S
+    while time.monotonic() < deadline and any(p.is_alive() for p in procs):
+        for p in procs:  # again every second: a job handed over just before the signal has started since
+            with contextlib.suppress(OSError, ValueError, AttributeError):
+                if p.is_alive():
+                    os.kill(p.pid, signal.SIGINT)
+        for p in procs:
+            p.join(max(0.0, min(1.0, deadline - time.monotonic())))
+    for p in procs:
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            if p.is_alive():
+                p.kill()
 
 
 def ray_executor(address: str) -> Callable[[list[Job], Callable[[dict], None]], list[dict]]:

@@ -165,8 +165,9 @@ def wait_for_steps(out: Path, steps: int = 20, timeout: float = 120) -> None:
 def invoke(argv: list[str]) -> tuple[int | None, str]:
     """`slamcore ARGV` in this process: its exit code and stderr (signal handlers restored after)."""
     from slamcore.cli import main
+    from slamcore.signals import STOP_SIGNALS
 
-    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    saved = {s: signal.getsignal(s) for s in STOP_SIGNALS}
     err, out = io.StringIO(), io.StringIO()
     try:
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):

@@ -62,6 +62,42 @@ class CpuMpOptions(BackendOptions):
 STALL_FACTOR = 50  # a block this many times slower than its slowest so far has stalled (a stopped or hung worker)
 
 
+class RunningClock:
+    """Seconds of a block's call that count towards its stall limit: only time this process was running
+    (issue 27, rule 5). CLOCK_MONOTONIC also counts the time the process group spent stopped (Ctrl-Z, SIGSTOP, a
+    suspended machine), after which a healthy worker would look stalled. So a wait is cut into slices of at most
+    SLICE_S, and a slice that took longer than SLICE_S + GAP_S on the monotonic clock counts as SLICE_S + GAP_S
+    (the rest was a stop); the shard computed in this process counts its CPU time at most, which stops with it.
+    A worker stopped on its own (the parent running) still stalls within the limit."""
+
+    SLICE_S = 0.25
+    GAP_S = 1.0
+
+    def __init__(self) -> None:
+        self.elapsed = 0.0
+        self._mono, self._cpu = time.monotonic(), time.process_time()
+
+    def lap(self) -> None:
+        """Count the time since the last reading (work done in this process): no more than its CPU time."""
+        mono, cpu = time.monotonic(), time.process_time()
+        self.elapsed += max(0.0, min(mono - self._mono, cpu - self._cpu + self.GAP_S))
+        self._mono, self._cpu = mono, cpu
+
+    def wait(self, objects: list, limit: float) -> list:
+        """`multiprocessing.connection.wait` on `objects` until one is ready or `elapsed` reaches `limit`."""
+        while True:
+            left = limit - self.elapsed
+            if left <= 0:
+                return []
+            t = time.monotonic()
+            ready = wait(objects, timeout=min(left, self.SLICE_S))
+            now = time.monotonic()
+            self.elapsed += min(now - t, self.SLICE_S + self.GAP_S)
+            self._mono, self._cpu = now, time.process_time()
+            if ready:
+                return ready
+
+
 def usable_cores() -> int:
     try:
         return len(os.sched_getaffinity(0))
@@ -226,16 +262,17 @@ class CpuMpBackend(Backend):
             self.local.spec, self.local.lo, self.local.hi = self.spec, int(self.bounds[0]), int(self.bounds[1])
             self.local.dims = {k: v for k, v in self.dims.items() if k != "K"}
         errors, results = [], []
-        t0 = time.monotonic()
+        clock = RunningClock()
         try:
             results.append(self.local.handle(msg))
         except Exception as exc:
             errors.append(exc)
+        clock.lap()
         limit = max(self.options.stall_s, STALL_FACTOR * self.slowest.get(what, 0.0))
         try:
             for i, c in enumerate(pool.conns):
                 for _ in range(1 + setup + layout):
-                    ready = wait([c, pool.procs[i].sentinel], timeout=max(0.0, t0 + limit - time.monotonic()))
+                    ready = clock.wait([c, pool.procs[i].sentinel], limit)
                     if not ready:
                         self._stalled(i, what, limit)
                     if c not in ready:
@@ -250,7 +287,7 @@ class CpuMpBackend(Backend):
         except BaseException:  # a second Ctrl-C or a failure mid-reply: the pool is out of step, start a new one
             pool.stop()
             raise
-        self.slowest[what] = max(self.slowest.get(what, 0.0), time.monotonic() - t0)
+        self.slowest[what] = max(self.slowest.get(what, 0.0), clock.elapsed)
         if errors:
             raise errors[0]
         return results

@@ -13,13 +13,12 @@ Messages (tuples) from the parent, each answered with ("ok", result) or ("error"
 
 from __future__ import annotations
 
-import signal
-
 import numpy as np
 from slamcore_cpu_mp import shared
 
 from slamcore import ParticleSet
 from slamcore.reference import kernel
+from slamcore.signals import ignore_stop_signals
 
 
 class Shard:
@@ -75,10 +74,10 @@ class Shard:
 
 def main(conn) -> None:
     """Serve one parent over `conn` until it says stop (the pool outlives single runs). Ctrl-C and a SIGTERM sent
-    to the process group reach the workers too; they ignore both, and the parent, which decides how the run ends,
-    stops them (SIGKILL if they do not stop). A worker whose parent is gone ends quietly."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    to the process group reach the workers too, and SIGHUP when the terminal closes; they ignore all three
+    (`slamcore.signals.ignore_stop_signals`), and the parent, which decides how the run ends, stops them (SIGKILL if
+    they do not stop). A worker whose parent is gone ends quietly."""
+    ignore_stop_signals()
     shard = Shard()
     while True:
         try:

@@ -1,0 +1,88 @@
+"""Signals and terminals (issue 27, rule 5): which signals end a command, and what each process does with them.
+
+One rule, in this one place:
+
+- `STOP_SIGNALS` (Ctrl-C's SIGINT, SIGTERM, and SIGHUP: the terminal or ssh session was closed) end a command
+  the same way: a run stops after the step it is in and writes its outputs whole (`slamcore.run.StopRequests`),
+  any other command stops where it is, and the command prints one line and exits 130. A SIGHUP first points the
+  standard streams that were the closed terminal at /dev/null (`detach_terminal`), since writing to a hung-up
+  terminal fails (EIO) and would turn the orderly end into a lost run.
+- Worker processes (cpu_mp's, a local sweep's) ignore all of them (`ignore_stop_signals`): the parent decides,
+  so Ctrl-C, which the terminal sends to every process of the group, gives one line, not a traceback from each.
+- Ctrl-C while the `slamcore` command is still importing (`import slamcore`, before `slamcore.cli.main` takes
+  the signals over; `guard_imports`) prints the same one line and exits 130 at once: nothing was written yet.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import stat
+import sys
+
+STOP_SIGNALS: tuple[signal.Signals, ...] = tuple(
+    s for s in (getattr(signal, n, None) for n in ("SIGINT", "SIGTERM", "SIGHUP")) if s is not None)
+
+
+def detach_terminal() -> None:
+    """Point stdin, stdout and stderr at /dev/null where they are a terminal (after SIGHUP it is gone), so that
+    the rest of the command (the outputs, its last line) never fails writing to it. Safe in a signal handler."""
+    try:
+        null = os.open(os.devnull, os.O_RDWR)
+    except OSError:
+        return
+    try:
+        for fd in (0, 1, 2):
+            try:
+                if _terminal(fd, null):
+                    os.dup2(null, fd)
+            except OSError:
+                pass
+    finally:
+        os.close(null)
+
+
+def _terminal(fd: int, null: int) -> bool:
+    """Whether `fd` is a terminal, a hung-up one included (isatty fails on it: any character device but
+    /dev/null)."""
+    if os.isatty(fd):
+        return True
+    st = os.fstat(fd)
+    return stat.S_ISCHR(st.st_mode) and st.st_rdev != os.fstat(null).st_rdev
+
+
+def on_stop_signal(signum: int) -> None:
+    """What every handler of a stop signal does first: after SIGHUP, leave the terminal (`detach_terminal`)."""
+    if getattr(signal, "SIGHUP", None) is not None and signum == signal.SIGHUP:
+        detach_terminal()  # (what Python's buffers hold goes to /dev/null at their next flush)
+
+
+def ignore_stop_signals() -> None:
+    """In a worker process: ignore every stop signal (the parent process decides)."""
+    for s in STOP_SIGNALS:
+        signal.signal(s, signal.SIG_IGN)
+
+
+def is_command() -> bool:
+    """Whether this process is the `slamcore` command (its console script, or `python -m slamcore.cli`), not a
+    program that imports slamcore as a library."""
+    argv = list(getattr(sys, "orig_argv", sys.argv))
+    if any(os.path.basename(a) == "slamcore" for a in argv[:2]):
+        return True
+    return "-m" in argv[:3] and any(a in ("slamcore", "slamcore.cli") for a in argv[:4])
+
+
+def _interrupted_while_importing(signum, frame) -> None:
+    os.write(2, b"slamcore: interrupted\n")
+    os._exit(130)  # nothing is written yet, nothing to finish: no traceback from the middle of an import
+
+
+def guard_imports() -> None:
+    """In the `slamcore` command only: Ctrl-C before `main` takes the signals over is one line and exit 130."""
+    if is_command() and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        signal.signal(signal.SIGINT, _interrupted_while_importing)
+
+
+__all__ = ["STOP_SIGNALS", "guard_imports", "is_command", "detach_terminal", "ignore_stop_signals", "on_stop_signal"]
+
+guard_imports()  # at `import slamcore`, which imports this module first
