@@ -1,7 +1,7 @@
 """The `slamcore` command.
 
 Exit codes: 0 success; 1 a runtime failure (bad data, a failed check); 2 a usage or configuration error;
-130 interrupted (Ctrl-C or SIGTERM: the steps so far are written). Anticipated errors print one line;
+130 interrupted (Ctrl-C, SIGTERM or SIGHUP: the steps so far are written). Anticipated errors print one line;
 `--debug` shows the traceback.
 """
 
@@ -315,16 +315,10 @@ def cmd_bench(args) -> int:
         check_output_file(args.json, BENCH_JSON, inputs, "--json")
     if args.plot:
         check_output_file(args.plot, PNG, [*inputs, args.json], "--plot")
-    if args.from_json:  # plot saved records, run nothing
-        recs = []
-        for f in args.from_json:
-            try:
-                recs += json.loads(Path(f).read_text())
-            except OSError as exc:
-                raise ConfigError(f"--from-json {f}: cannot read ({exc.strerror}); check the path") from None
-            except ValueError:
-                raise ConfigError(f"--from-json {f}: not JSON; give a file that `slamcore bench --json` wrote") \
-                    from None
+    if args.from_json:  # plot saved records, run nothing; damaged records are one line (slamcore.readback)
+        from slamcore.readback import bench_records
+
+        recs = bench_records(args.from_json)
     else:
         base = load_raw(args.config)
         for assignment in args.set:
@@ -375,8 +369,15 @@ def cmd_info(args) -> int:
     from slamcore.record.reader import info
 
     d = info(args.file)
+    checked = verify(args.file)  # always: a damaged chunk is one line and exit 2, never a listing with exit 0
     if args.verify:
-        d["verify"] = verify(args.file)
+        d["verify"] = checked
+    s = None
+    if d["summary"]:  # the run's summary.json as the log recorded it: a damaged one is one line
+        from slamcore.readback import parse_json, summary_dict
+
+        where = f"{args.file}: the recorded summary"
+        s = summary_dict(parse_json(d["summary"], where, "the log is damaged"), where)
     if args.json:
         _json_out(d)
         return EXIT_OK
@@ -387,9 +388,8 @@ def cmd_info(args) -> int:
     for t in d["topics"]:
         print(f"  {t['topic']:<{width}}{t['messages']:>8}  {t['schema']} ({t['encoding']})")
     print(f"metadata: {', '.join(d['metadata']) or 'none'}")
-    if d["summary"]:
-        s = json.loads(d["summary"])
-        ate = f", ATE {s['ate_rmse_m']:.3f} m" if "ate_rmse_m" in s else ""
+    if s is not None:
+        ate = f", ATE {s['ate_rmse_m']:.3f} m" if s.get("ate_rmse_m") is not None else ""
         print(f"summary: {s.get('steps')} steps, {s.get('particles')} particles, seed {s.get('seed')}{ate}")
     if args.verify:
         v = d["verify"]
@@ -499,8 +499,9 @@ def _add_info(sub) -> None:
     inf.add_argument("file", help="an MCAP file")
     inf.add_argument("--no-config", action="store_true", help="do not print the recorded config")
     inf.add_argument("--json", action="store_true", help="print it all as JSON")
-    inf.add_argument("--verify", action="store_true", help="read the whole file: every chunk's CRC, the data "
-                     "section's CRC and the digest of the recorded config (exit 2 at the first damage)")
+    inf.add_argument("--verify", action="store_true", help="also say what was checked: info always reads the whole "
+                     "file (every chunk's CRC, the data section's CRC and the digest of the recorded config; exit 2 "
+                     "at the first damage)")
     inf.set_defaults(func=cmd_info)
 
 
@@ -645,26 +646,43 @@ def _keep_freed_memory() -> None:
 
 
 def _ignore_signals() -> None:
-    import signal
+    from slamcore.signals import ignore_stop_signals
 
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, signal.SIG_IGN)
+    ignore_stop_signals()
 
 
 def _terminate(signum, frame) -> None:
-    raise KeyboardInterrupt  # SIGTERM ends a run as Ctrl-C does: the steps so far are written, exit 130
+    from slamcore.signals import on_stop_signal
+
+    on_stop_signal(signum)  # SIGHUP: the terminal is gone; stop writing to it
+    raise KeyboardInterrupt  # SIGTERM and SIGHUP end a command as Ctrl-C does: a run's steps are written, exit 130
+
+
+def _interrupted() -> int:
+    _ignore_signals()
+    print("slamcore: interrupted", file=sys.stderr)
+    return EXIT_INTERRUPTED
 
 
 def main(argv: list[str] | None = None) -> int:
-    _keep_freed_memory()
     import signal
-    import warnings
 
-    signal.signal(signal.SIGTERM, _terminate)
-    # numpy's overflow warnings inside the filter: a run checks each step's estimate and stops with one line
-    warnings.filterwarnings("ignore", category=RuntimeWarning, module="slamcore")
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    from slamcore.signals import STOP_SIGNALS
+
+    try:  # (slamcore.signals: Ctrl-C, SIGTERM and SIGHUP are one line and exit 130 from here on)
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # takes over from the import guard
+        for sig in STOP_SIGNALS:
+            if sig != signal.SIGINT:
+                signal.signal(sig, _terminate)
+        _keep_freed_memory()
+        import warnings
+
+        # numpy's overflow warnings inside the filter: a run checks each step's estimate and stops with one line
+        warnings.filterwarnings("ignore", category=RuntimeWarning, module="slamcore")
+        parser = build_parser()
+        args = parser.parse_args(argv)
+    except KeyboardInterrupt:
+        return _interrupted()
     try:
         if args.command in USES_PLUGINS:
             from slamcore.plugins import get_registry
@@ -678,9 +696,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"slamcore: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
-        _ignore_signals()
-        print("slamcore: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return _interrupted()
     except BrokenPipeError:
         return EXIT_OK
     except OSError as exc:  # an output that cannot be written: name the file, keep what was written

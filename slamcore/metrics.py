@@ -46,7 +46,9 @@ def is_position_only(path: str | Path) -> bool:
 
 
 def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """Times (N,) and planar poses (N, 3) of a TUM file (yaw from the quaternion)."""
+    """Times (N,) and planar poses (N, 3) of a TUM file (yaw from the quaternion, normalised first); one line
+    (RunError, exit 1) for a line that is not 8 numbers, a NaN or infinite value, a zero quaternion (no
+    orientation: its yaw would silently read as 0) and a time before the line above."""
     p = Path(path)
     try:
         with open_input(p, "a TUM file", "r") as f:  # a regular file: not a FIFO or a device (slamcore.inputs)
@@ -70,6 +72,9 @@ def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
             raise RunError(f"{p}, line {i}: {len(vals)} values, expected 8 ('t x y z qx qy qz qw')")
         if not np.all(np.isfinite(vals)):
             raise RunError(f"{p}, line {i}: NaN or infinite value")
+        if sum(v * v for v in vals[4:]) < 1e-12:
+            raise RunError(f"{p}, line {i}: a zero quaternion (qx qy qz qw all 0) gives no orientation; write the "
+                           "pose's rotation (0 0 0 1 for none)")
         if rows and vals[0] < rows[-1][0]:
             raise RunError(f"{p}, line {i}: time {vals[0]} is before the previous line's {rows[-1][0]}; a "
                            "trajectory is in time order (sort the file by its first column)")
@@ -77,7 +82,8 @@ def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     if not rows:
         raise RunError(f"{p}: no poses in the file")
     a = np.array(rows)
-    qx, qy, qz, qw = a[:, 4], a[:, 5], a[:, 6], a[:, 7]
+    q = a[:, 4:8] / np.linalg.norm(a[:, 4:8], axis=1, keepdims=True)  # the yaw formula holds for unit ones
+    qx, qy, qz, qw = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
     yaw = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
     return a[:, 0], np.column_stack([a[:, 1], a[:, 2], yaw])
 
@@ -267,6 +273,9 @@ def read_relations(path: str | Path) -> np.ndarray:
             from None
     if a.shape[1] != 8:
         raise RunError(f"{path}: {a.shape[1]} columns, expected 8 (t1 t2 dx dy dz droll dpitch dyaw)")
+    bad = np.nonzero(~np.all(np.isfinite(a), axis=1))[0]
+    if bad.size:  # a NaN relation would make every figure NaN, with exit 0
+        raise RunError(f"{path}: relation {bad[0] + 1} holds a NaN or infinite value; fix or remove it")
     return a[:, [0, 1, 2, 3, 7]]
 
 

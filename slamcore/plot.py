@@ -193,8 +193,6 @@ def diagnostics_figure(d: RunPlotData) -> plt.Figure:
 def from_run_dir(folder: str | Path) -> RunPlotData:
     """A run folder's figures' data: its TUM files and, where the run logged it, run.mcap (N_eff, resampling,
     block times, the final map, the true landmarks)."""
-    import json
-
     from slamcore.errors import ConfigError
     from slamcore.metrics import is_position_only, read_tum
 
@@ -215,9 +213,11 @@ def from_run_dir(folder: str | Path) -> RunPlotData:
             data.truth = gt
             data.error, data.error_aligned = step_errors(est, gt)
         data.error_t = t_gt
-    if (folder / "summary.json").exists():
-        s = json.loads((folder / "summary.json").read_text())
-        data.title = title(s)
+    if (folder / "summary.json").exists():  # a damaged one is one line (slamcore.readback), not a traceback
+        from slamcore.readback import load_json, summary_dict
+
+        where = folder / "summary.json"
+        data.title = title(summary_dict(load_json(where, "a run's summary.json", "run the run again"), str(where)))
     if (folder / "run.mcap").exists():
         _from_log(folder / "run.mcap", data)
     return data
@@ -234,22 +234,43 @@ def title(s: dict) -> str:
 
 
 def _from_log(path: Path, data: RunPlotData) -> None:
+    """What run.mcap adds to the figures; a log whose chunks or messages are damaged is one line (exit 2)."""
+    from google.protobuf.message import DecodeError
+
+    from slamcore.errors import ConfigError, SlamcoreError
+
+    try:
+        _read_log(path, data)
+    except SlamcoreError:
+        raise
+    except (ValueError, TypeError, KeyError, IndexError, AttributeError, DecodeError) as exc:
+        detail = " ".join(f"{type(exc).__name__}: {exc}".split())[:160]
+        raise ConfigError(f"{path}: holds a record the figures cannot be drawn from ({detail}); the log is damaged: "
+                          f"`slamcore info --verify {path}` says where (move it aside to draw the TUM files "
+                          "alone)") from None
+
+
+def _read_log(path: Path, data: RunPlotData) -> None:
     import json
 
     from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
+    from slamcore.errors import ConfigError
+    from slamcore.readback import parse_json
     from slamcore.record import channels as ch
-    from slamcore.record.reader import metadata, open_log
+    from slamcore.record.reader import log_messages, metadata, open_log
 
     f, reader, _ = open_log(path)
     neff, resampled, blocks, last_map = [], [], {}, None
     try:
         src = {k: json.loads(v) for k, v in metadata(reader, path).get(ch.METADATA_SOURCE, {}).items()}
-        for _, channel, m in reader.iter_messages(topics=[ch.TIMING, ch.LANDMARKS], log_time_order=True):
+        for channel, m in log_messages(reader, path, [ch.TIMING, ch.LANDMARKS]):  # a damaged chunk: one line
             if channel.topic == ch.LANDMARKS:
                 last_map = m.data
                 continue
-            rec = json.loads(m.data)
+            rec = parse_json(m.data, f"{path}: {ch.TIMING} at log time {m.log_time} ns", "the log is damaged")
+            if not isinstance(rec, dict):
+                raise ConfigError(f"{path}: a {ch.TIMING} message is not a JSON object; the log is damaged")
             neff.append(rec.get("neff", np.nan))
             resampled.append(bool(rec.get("resampled", False)))
             for b, ms in rec.get("block_ms", {}).items():

@@ -14,34 +14,116 @@ from slamcore.errors import ConfigError
 from slamcore.metrics import pose_to_tum_row
 from slamcore.outdir import TUM, TUM_HEADER, check_output_file, write_output
 from slamcore.record import channels as ch
-from slamcore.record.reader import open_log
+from slamcore.record.reader import log_messages, open_log
 
 POSE_TOPICS = (ch.POSE, ch.GROUND_TRUTH)
 
+#: the schemas `export` converts, each to one planar pose a message: what a TUM row holds
+CONVERTIBLE = {
+    "foxglove.PoseInFrame": "its pose",
+    "foxglove.PosesInFrame": "the last pose of each message",
+    "foxglove.FrameTransform": "the transform of one parent and child frame (map to base_link where several)",
+}
+
+
+def _planar(position, q, where: str) -> tuple[float, float, float]:
+    """x, y and the yaw of a position and a quaternion; one line for a value that is not finite or a quaternion
+    of length zero (no orientation: its yaw would silently read as 0)."""
+    values = (position.x, position.y, q.x, q.y, q.z, q.w)
+    if not np.all(np.isfinite(values)):
+        raise ConfigError(f"{where}: a NaN or infinite pose; the log is damaged or was not written by slamcore")
+    norm = float(np.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w))
+    if norm < 1e-9:
+        raise ConfigError(f"{where}: a zero quaternion (no orientation); the log is damaged or was not written by "
+                          "slamcore")
+    x, y, z, w = q.x / norm, q.y / norm, q.z / norm, q.w / norm
+    return position.x, position.y, float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+
+
+def convertible_topics(summary) -> dict[str, str]:
+    """The log's topics that `export` can write as TUM, with their schema names (`CONVERTIBLE`)."""
+    out = {}
+    for c in summary.channels.values():
+        schema = summary.schemas.get(c.schema_id)
+        if schema is not None and schema.name in CONVERTIBLE and c.message_encoding == "protobuf":
+            out[c.topic] = schema.name
+    return out
+
+
+def _decode(schema: str, data: bytes, where: str) -> tuple[str, float, tuple[float, float, float]] | None:
+    """(frame pair, time, planar pose) of one message of a convertible schema, None for one without a pose."""
+    from google.protobuf.message import DecodeError
+
+    try:
+        if schema == "foxglove.PoseInFrame":
+            from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
+
+            msg = PoseInFrame.FromString(data)
+            key, pose = msg.frame_id, msg.pose
+            position, q = pose.position, pose.orientation
+        elif schema == "foxglove.PosesInFrame":
+            from foxglove_schemas_protobuf.PosesInFrame_pb2 import PosesInFrame
+
+            msg = PosesInFrame.FromString(data)
+            if not msg.poses:
+                return None
+            key, position, q = msg.frame_id, msg.poses[-1].position, msg.poses[-1].orientation
+        else:
+            from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+
+            msg = FrameTransform.FromString(data)
+            key, position, q = f"{msg.parent_frame_id} -> {msg.child_frame_id}", msg.translation, msg.rotation
+    except DecodeError as exc:
+        raise ConfigError(f"{where}: not a {schema} message ({exc}); the log is damaged") from None
+    t = msg.timestamp.seconds + 1e-9 * msg.timestamp.nanos
+    return key, t, _planar(position, q, where)
+
 
 def export_tum(log: str | Path, out: str | Path, topic: str = ch.POSE) -> int:
-    """Write `topic`'s poses (a `foxglove.PoseInFrame` topic) as TUM rows at their timestamps, after a `# slamcore`
-    comment line (`slamcore.outdir.write_output`: an existing `out` is replaced only if slamcore exported it, and
-    never when it is the log); returns the count."""
-    from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
+    """Write `topic`'s poses as TUM rows at their timestamps, after a `# slamcore` comment line
+    (`slamcore.outdir.write_output`: an existing `out` is replaced only if slamcore exported it, and never when it
+    is the log); returns the count.
 
+    One rule for every topic (`CONVERTIBLE`): a `foxglove.PoseInFrame` topic gives its poses, a
+    `foxglove.PosesInFrame` topic the last pose of each message, a `foxglove.FrameTransform` topic the transforms
+    of one frame pair (map -> base_link, the estimate, where it holds several). Any other topic (`/odometry` holds
+    controls, a SceneUpdate holds a map) is refused in one line naming the topics that can be exported; so is a
+    message that does not decode, a NaN or infinite pose, a zero quaternion and a damaged chunk (ConfigError,
+    exit 2), before anything is written."""
     check_output_file(out, TUM, [log])  # before reading: a refused -o costs nothing
     f, reader, summary = open_log(log)
     try:
         topics = {c.topic for c in summary.channels.values()}
-        if topic not in topics:
-            have = ", ".join(t for t in POSE_TOPICS if t in topics) or "none"
-            raise ConfigError(f"{log}: no {topic} channel (pose topics here: {have}); choose one with --topic")
-        t, poses = [], []
-        for _, _, m in reader.iter_messages(topics=[topic], log_time_order=True):
-            msg = PoseInFrame.FromString(m.data)
-            q = msg.pose.orientation
-            t.append(msg.timestamp.seconds + 1e-9 * msg.timestamp.nanos)
-            poses.append((msg.pose.position.x, msg.pose.position.y,
-                          np.arctan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))))
+        can = convertible_topics(summary)
+        if topic not in can:
+            have = ", ".join(sorted(can)) or "none"
+            why = f"no {topic} channel" if topic not in topics else \
+                f"{topic} holds no poses export can convert ({_schema_of(summary, topic)})"
+            raise ConfigError(f"{log}: {why}; the topics it can export: {have}; choose one with --topic")
+        schema = can[topic]
+        frames: dict[str, list] = {}  # frame (or parent -> child) -> (t, pose) rows
+        for _, m in log_messages(reader, log, [topic]):
+            got = _decode(schema, m.data, f"{log}: {topic} at log time {m.log_time} ns")
+            if got is not None:
+                frames.setdefault(got[0], []).append(got[1:])
     finally:
         f.close()
+    chosen = frames.get("map -> base_link") if len(frames) > 1 else next(iter(frames.values()), [])
+    if chosen is None:
+        raise ConfigError(f"{log}: {topic} holds poses of several frames ({', '.join(sorted(frames))}); a TUM "
+                          "file holds one: export a topic of one frame")
+    chosen.sort(key=lambda r: r[0])
+    t = [r[0] for r in chosen]
+    poses = [r[1] for r in chosen]
     rows = [f"{TUM_HEADER} export: {' '.join(topic.split())}"]  # slamcore's mark: a later export may replace it
     rows += [pose_to_tum_row(ti, p) for ti, p in zip(t, np.array(poses).reshape(-1, 3), strict=True)]
     write_output(out, TUM, "\n".join(rows) + "\n", [log])
     return len(t)
+
+
+def _schema_of(summary, topic: str) -> str:
+    for c in summary.channels.values():
+        if c.topic == topic:
+            schema = summary.schemas.get(c.schema_id)
+            return f"{schema.name if schema else 'no schema'}, {c.message_encoding}"
+    return "none"

@@ -72,6 +72,24 @@ def metadata(reader: SeekingReader, path: Path | str = "MCAP") -> dict[str, dict
             from None
 
 
+def log_messages(reader: SeekingReader, path: Path | str, topics: list[str]) -> Iterator[tuple[Any, Any]]:
+    """(channel, message) of `topics` in log-time order: the one way commands read a log's messages (`export`,
+    `plot`), so a damaged chunk (a flipped byte, a bad CRC, a cut record) is one line (ConfigError, exit 2) that
+    says how many messages came before it and what to run, never the MCAP library's traceback."""
+    count = 0
+    try:
+        for _, channel, message in reader.iter_messages(topics=topics, log_time_order=True):
+            count += 1
+            yield channel, message
+    except ConfigError:
+        raise
+    except Exception as exc:  # CRCValidationError, decompressors, the record parser: many types for damaged bytes
+        detail = " ".join(f"{type(exc).__name__}: {exc}".split())[:160]
+        raise ConfigError(f"{path}: damaged MCAP after {count} messages of {', '.join(topics)} ({detail}); "
+                          f"`slamcore info --verify {path}` says where, `slamcore recover {path} -o FIXED.mcap` "
+                          "keeps what is readable") from None
+
+
 @dataclass
 class RecordedLog:
     """What a slamcore MCAP holds for replay."""
