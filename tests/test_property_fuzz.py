@@ -67,7 +67,7 @@ class Budget:
         return not self.failing and time.perf_counter() - self.start > self.seconds
 
 
-TESTS = ("arguments", "config", "tum", "datasets", "mcap")
+TESTS = ("arguments", "config", "tum", "dataset", "mcap")  # in the names of the tests
 BUDGETS = {name: Budget(FUZZ_BUDGET_S / len(TESTS)) for name in TESTS}  # a share each, so each test runs cases
 
 
@@ -467,7 +467,7 @@ def test_dataset_files(inputs, data):
                   "vehicle": str(inputs.files["vehicle_config"])}[kind]
         argv = ["run", config, "--set", f"source.kind={kind}", "--set", f"source.path={path}", "-o",
                 str(where / "out"), *QUICK]
-    run_case(BUDGETS["datasets"], kind, argv, where)
+    run_case(BUDGETS["dataset"], kind, argv, where)
 
 
 @given(data=st.data())
@@ -496,6 +496,8 @@ def test_mcap_logs_and_run_folders(inputs, data):
 def test_the_fuzzer_ran_within_its_budget():
     """Each test above ran cases within its share of the budget (the cases are not all skipped)."""
     ran = {name: b.cases for name, b in BUDGETS.items()}
+    if os.environ.get("SLAMCORE_FUZZ_REPORT"):  # benchmarks/faults.py --property counts the cases
+        Path(os.environ["SLAMCORE_FUZZ_REPORT"]).write_text(json.dumps(ran))
     assert all(n >= 10 for n in ran.values()), ran
     assert all(b.start is not None for b in BUDGETS.values()), ran
 
