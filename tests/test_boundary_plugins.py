@@ -329,6 +329,26 @@ def test_a_backend_that_prints_keeps_stdout_for_json(plugins, tmp_path):
     assert stderr.count("PLUGIN NOISE ON STDOUT") == 4
 
 
+def test_the_same_line_through_replay_and_bench(plugins, tmp_path):
+    """Other commands that step a filter go through the same boundary: `replay` of a log (its own writers
+    finished), and `bench` (no sinks at all), each one line naming the backend and block, exit 1."""
+    first = tmp_path / "first"
+    assert invoke(run_args(first))[0] == 0
+    out = tmp_path / "re"
+    code, _, stderr = invoke(["replay", str(first / "run.mcap"), "-o", str(out), "--set", "output.plot=false",
+                              "--set", "backends.default=bad", "--set", "backends.options.bad.mode=exit0",
+                              "--set", "backends.options.bad.block=FB2", "--set", "backends.options.bad.at=1"])
+    line = one_error(stderr)
+    assert code == 1 and "backend 'bad' (class boundary_plugin.BadBackend" in line and "failed in FB2: called " \
+        "sys.exit(0)" in line, line
+    finished(out, steps=1)
+    code, stdout, stderr = invoke(["bench", "--backends", "bad", "--particles", "16", "--steps", "3", "--repeats",
+                                   "1", "--set", "backends.options.bad.mode=raise", "--set",
+                                   "backends.options.bad.block=FB4"])
+    line = one_error(stderr)
+    assert code == 1 and "backend 'bad'" in line and "failed in FB4: ValueError: boom in FB4" in line, line
+
+
 @pytest.mark.parametrize("backend, hook", [("bad", "FB1"), ("bad_dev", "download of 'pose'")])
 def test_a_field_of_the_wrong_dtype_is_refused_where_the_backend_hands_it_over(plugins, tmp_path, backend, hook):
     """A host-resident backend that stores the pose as int64, or a device backend that sends it back as int64:
