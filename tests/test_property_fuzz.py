@@ -460,11 +460,11 @@ def test_dataset_files(inputs, data):
     path = inputs.copy(kind, where)
     target = path if path.is_file() else data.draw(st.sampled_from(sorted(path.iterdir())), label="file")
     target.write_bytes(data.draw(edited_text(target.read_text()), label="text"))
+    config = {"carmen": "/dev/null", "utias": str(inputs.files["utias_config"]),
+              "vehicle": str(inputs.files["vehicle_config"])}[kind]
     if data.draw(st.booleans(), label="import"):
-        argv = ["import", kind, str(path), "-o", str(where / "o.mcap"), "--set", "steps=3"]
+        argv = ["import", kind, str(path), "-o", str(where / "o.mcap"), "--set", "steps=3", "--config", config]
     else:
-        config = {"carmen": "/dev/null", "utias": str(inputs.files["utias_config"]),
-                  "vehicle": str(inputs.files["vehicle_config"])}[kind]
         argv = ["run", config, "--set", f"source.kind={kind}", "--set", f"source.path={path}", "-o",
                 str(where / "out"), *QUICK]
     run_case(BUDGETS["dataset"], kind, argv, where)
