@@ -343,10 +343,21 @@ def evaluate(t_est, est, t_gt, gt, align: bool = False, max_dt: float = 0.02, de
     i, j = associate(t_est, t_gt, max_dt)
     if len(i) < 2:
         raise RunError(f"only {len(i)} poses matched in time (max_dt={max_dt} s); are the two files of one run?")
+    if not position_only and len(i) <= delta:
+        raise RunError(f"RPE over {delta} poses needs more than {delta} matched poses, {len(i)} matched; give a "
+                       "smaller --delta")
     e, g = est[i], gt[j]
     T = None
-    if align:
-        T = align_se2(e, g)
-        e = apply_se2(T, e)
-    tr, rot = (float("nan"), float("nan")) if position_only else rpe(e, g, delta)
-    return Evaluation(len(i), ate_rmse(e, g), tr, float(np.degrees(rot)), T)
+    with np.errstate(all="ignore"):  # finite input can still overflow (1e308): checked below, one line
+        if align:
+            T = align_se2(e, g)
+            e = apply_se2(T, e)
+        tr, rot = (float("nan"), float("nan")) if position_only else rpe(e, g, delta)
+        ev = Evaluation(len(i), ate_rmse(e, g), tr, float(np.degrees(rot)), T)
+    figures = [ev.ate_rmse_m] + ([] if position_only else [ev.rpe_trans_m, ev.rpe_rot_deg]) + \
+        ([] if T is None else list(T))
+    if not np.all(np.isfinite(figures)):  # never a NaN or infinite figure with exit 0
+        largest = float(np.max(np.abs(np.concatenate([est[i][:, :2].ravel(), g[:, :2].ravel()]))))
+        raise RunError(f"the figures are not finite: the poses reach {largest:.3g} m, beyond what the arithmetic "
+                       "of the errors holds; are these trajectories in metres?")
+    return ev

@@ -70,6 +70,8 @@ def save_png(fig: plt.Figure, path: str | Path, inputs: Iterable[str | Path | No
     write_output(path, PNG, lambda f: fig.savefig(f, format="png", metadata=PNG_SOFTWARE, **kw), inputs)
 
 
+MAX_DRAWN_M = 1e9  # a position farther than this from the origin (beyond the Moon) is not drawn: one line instead
+
 PLOT_FILES = ("trajectory.png", "diagnostics.png")
 
 
@@ -79,6 +81,12 @@ def plot_run(out: str | Path, data: RunPlotData, inputs: Iterable[str | Path | N
     from slamcore.errors import ConfigError
     from slamcore.outdir import PNG, check_output_file
 
+    for name, xy in (("estimate", data.estimate), ("ground truth", data.truth), ("dead reckoning",
+                                                                              data.dead_reckoning)):
+        reach = float(np.max(np.abs(xy[:, :2]))) if xy is not None and len(xy) else 0.0
+        if not reach <= MAX_DRAWN_M:  # a figure of one point at 1e308 m (and the warnings drawing it) is no answer
+            raise ConfigError(f"the {name} reaches {reach:.3g} m, beyond the {MAX_DRAWN_M:.0e} m a figure draws; "
+                              "its TUM file is damaged or not in metres")
     out = Path(out)
     if out.is_symlink():
         raise ConfigError(f"{out}: is a symbolic link; slamcore never writes through one: choose a real folder")
@@ -208,10 +216,17 @@ def from_run_dir(folder: str | Path) -> RunPlotData:
         t_gt, gt = read_tum(gt_file)
         if is_position_only(gt_file) and (folder / "trajectory_at_reference.tum").exists():
             _, at = read_tum(folder / "trajectory_at_reference.tum")
+            _paired(folder, "trajectory_at_reference.tum", at, "groundtruth.tum", gt)
             data.error, data.error_aligned, data.truth = reference_view(at, gt, aligned=True)
         else:
+            _paired(folder, "trajectory.tum", est, "groundtruth.tum", gt)
             data.truth = gt
-            data.error, data.error_aligned = step_errors(est, gt)
+            with np.errstate(all="ignore"):
+                data.error, data.error_aligned = step_errors(est, gt)
+        errors = [e for e in (data.error, data.error_aligned) if e is not None]
+        if not all(np.all(np.isfinite(e)) for e in errors):  # never a figure of NaN errors with exit 0
+            raise ConfigError(f"{folder}: the position errors against groundtruth.tum are not finite (poses up to "
+                              f"{float(np.max(np.abs(est[:, :2]))):.3g} m); the folder's TUM files are damaged")
         data.error_t = t_gt
     if (folder / "summary.json").exists():  # a damaged one is one line (slamcore.readback), not a traceback
         from slamcore.readback import load_json, summary_dict
@@ -221,6 +236,15 @@ def from_run_dir(folder: str | Path) -> RunPlotData:
     if (folder / "run.mcap").exists():
         _from_log(folder / "run.mcap", data)
     return data
+
+
+def _paired(folder: Path, name_a: str, a: np.ndarray, name_b: str, b: np.ndarray) -> None:
+    """One line when two of a run's TUM files that pair pose for pose differ in length (a file cut or edited)."""
+    from slamcore.errors import ConfigError
+
+    if len(a) != len(b):
+        raise ConfigError(f"{folder}: {name_a} holds {len(a)} poses and {name_b} {len(b)}; a run writes them pose "
+                          "for pose, so one of them was cut or edited: run the run again")
 
 
 def title(s: dict) -> str:

@@ -297,6 +297,66 @@ def test_a_quaternion_not_of_unit_length_gives_the_yaw_of_its_rotation(tmp_path)
     assert poses[0, 2] == pytest.approx(0.6, abs=1e-9)
 
 
+@pytest.mark.parametrize(("argv_of", "phrase"), [
+    (lambda est, gt: ["eval", str(est), str(gt)], "the figures are not finite: the poses reach 1e+308 m"),
+    (lambda est, gt: ["eval", str(est), str(gt), "--align"], "the figures are not finite: the poses reach 1e+308 m"),
+    (lambda est, gt: ["eval", str(gt), str(gt), "--delta", "6"], "RPE over 6 poses needs more than 6 matched")])
+def test_eval_never_prints_a_nan_or_infinite_figure(tmp_path, argv_of, phrase):
+    """Finite input whose errors overflow (x = 1e308), or an RPE step longer than the trajectory: one line, exit 1
+    (before, 'ATE RMSE: inf m' or 'nan m' with exit 0, and numpy's warnings)."""
+    gt = _tum(tmp_path / "gt.tum")
+    est = tmp_path / "est.tum"
+    est.write_text(gt.read_text().replace(" 3.000000000 ", " 1e308 "))
+    code, err = invoke(argv_of(est, gt))
+    assert code == 1 and phrase in _one_line(code, err), err
+
+
+def _far(d: Path, truth: bool) -> None:
+    _tum(d / "trajectory.tum").write_text(_tum(d / "t.tum").read_text().replace(" 3.000000000 ", " 1e200 "))
+    (d / "t.tum").unlink()
+    if not truth:
+        (d / "groundtruth.tum").unlink()
+
+
+PLOT_DAMAGE = {
+    "cut trajectory": (lambda d: _tum(d / "trajectory.tum", n=2), "trajectory.tum holds 2 poses and groundtruth.tum 6"),
+    "far, with truth": (lambda d: _far(d, True), "the position errors against groundtruth.tum are not finite"),
+    "far, no truth": (lambda d: _far(d, False), "the estimate reaches 1e+200 m, beyond the 1e+09 m a figure draws"),
+}
+
+
+@pytest.mark.parametrize("damage", sorted(PLOT_DAMAGE))
+def test_plot_of_run_files_that_cannot_be_drawn_is_one_line(healthy, tmp_path, damage):
+    """A run's TUM files cut apart (before: a matmul ValueError) or reaching 1e200 m (before: a figure of one point
+    and matplotlib's overflow warnings, exit 0)."""
+    edit, phrase = PLOT_DAMAGE[damage]
+    folder = _run_copy(healthy, tmp_path, edit)
+    code, err = invoke(["plot", str(folder), "-o", str(tmp_path / "figures")])
+    assert code == 2 and phrase in _one_line(code, err), err
+    assert not (tmp_path / "figures").exists()
+
+
+@pytest.mark.parametrize("content", [b"", b"not an mcap at all", b"\x89MCAP0\r"])
+def test_recover_of_a_file_that_is_no_mcap_is_one_line(tmp_path, content):
+    src, out = tmp_path / "x.mcap", tmp_path / "fixed.mcap"
+    src.write_bytes(content)
+    code, err = invoke(["recover", str(src), "-o", str(out)])
+    assert code == 2 and "not an MCAP file" in _one_line(code, err) and not out.exists(), err
+
+
+@pytest.mark.parametrize("command", ["export", "info", "plot"])
+def test_a_log_cut_short_is_one_line_naming_recover(healthy, tmp_path, command):
+    def cut(d: Path) -> None:
+        log = d / "run.mcap"
+        log.write_bytes(log.read_bytes()[: log.stat().st_size // 2])
+    folder = _run_copy(healthy, tmp_path, cut)
+    argv = {"export": ["export", str(folder / "run.mcap"), "-o", str(tmp_path / "out.tum")],
+            "info": ["info", str(folder / "run.mcap")],
+            "plot": ["plot", str(folder), "-o", str(tmp_path / "figures")]}[command]
+    code, err = invoke(argv)
+    assert code == 2 and "slamcore recover" in _one_line(code, err), err
+
+
 def test_relations_with_a_nan_are_one_line(tmp_path):
     est = _tum(tmp_path / "est.tum")
     rel = tmp_path / "nan.relations"

@@ -160,8 +160,15 @@ def recover(path: str | Path, output: str | Path) -> dict[str, Any]:
     from slamcore.outdir import MCAP, output_file
 
     p, out = Path(path), Path(output)
+    with open_input(p, "an MCAP log") as f:  # a file that is no MCAP at all has nothing to recover: one line
+        if f.read(len(MAGIC)) != MAGIC:
+            raise ConfigError(f"{p}: not an MCAP file (it does not start with the MCAP magic bytes), so there is "
+                              "nothing to recover")
     with output_file(out, MCAP, [p]) as tmp:
         return _copy(p, out, tmp)
+
+
+MAGIC = b"\x89MCAP0\r\n"
 
 
 def _copy(p: Path, out: Path, tmp: Path) -> dict[str, Any]:
