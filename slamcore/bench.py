@@ -157,7 +157,7 @@ def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: 
                 if dev:
                     per_rep["device"].append(1e3 * float(np.sum(dev)))
             n_steps = max(res.summary.steps, 1)
-            launches = sum(b.launches for b in sched.backends.values())
+            launches = sum(b.launches for b in sched.instances)
             wall, device = per_rep.pop("wall"), per_rep.pop("device")
             cells.append(BenchCell(
                 name, m, n_steps, {k: float(np.median(v)) for k, v in per_rep.items()},
