@@ -27,6 +27,7 @@ import pluggy
 
 from slamcore import hookspecs
 from slamcore.errors import ConfigError
+from slamcore.signals import RunningClock
 
 ENTRY_POINT_GROUP = "slamcore"
 #: The distribution whose entry points are the built-in plugins (slamcore's own pyproject.toml).
@@ -222,7 +223,8 @@ def _load(ep, timeout: float) -> tuple[object | None, str | None]:
     thread = threading.Thread(target=target, name=f"slamcore-plugin-{ep.name}", daemon=True)
     with contextlib.redirect_stdout(sys.stderr):  # an import's prints never reach --json's stdout
         thread.start()
-        thread.join(timeout)
+        # the limit counts only time this process ran (Ctrl-Z during the imports stalls nothing)
+        RunningClock().until(lambda slice_s: (thread.join(slice_s), not thread.is_alive())[1], timeout)
     if thread.is_alive():
         return None, (f"its import did not finish in {timeout:g} s (stuck?); every command would wait for it. "
                       f"{TIMEOUT_ENV} sets the limit")

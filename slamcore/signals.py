@@ -19,6 +19,7 @@ import os
 import signal
 import stat
 import sys
+import time
 
 STOP_SIGNALS: tuple[signal.Signals, ...] = tuple(
     s for s in (getattr(signal, n, None) for n in ("SIGINT", "SIGTERM", "SIGHUP")) if s is not None)
@@ -83,6 +84,52 @@ def guard_imports() -> None:
         signal.signal(signal.SIGINT, _interrupted_while_importing)
 
 
-__all__ = ["STOP_SIGNALS", "guard_imports", "is_command", "detach_terminal", "ignore_stop_signals", "on_stop_signal"]
+__all__ = ["STOP_SIGNALS", "RunningClock", "detach_terminal", "guard_imports", "ignore_stop_signals", "is_command",
+           "on_stop_signal"]
+
+class RunningClock:
+    """Seconds that count towards a stall limit: only the time this process was running (issue 27, rule 5).
+    CLOCK_MONOTONIC also counts the time the process group spent stopped (Ctrl-Z, SIGSTOP, a suspended machine),
+    after which a healthy worker or import would look stuck. So a wait is cut into slices of at most SLICE_S,
+    and a slice that took longer than SLICE_S + GAP_S on the monotonic clock counts as SLICE_S + GAP_S (the rest
+    was a stop); work done in this process between waits (`lap`) counts its CPU time and GAP_S at most, and CPU
+    time stops with the process. A worker stopped on its own (this process running) still stalls within the
+    limit. Used by cpu_mp's wait on its workers and by the plugins' import limit."""
+
+    SLICE_S = 0.25
+    GAP_S = 1.0
+
+    def __init__(self) -> None:
+        self.elapsed = 0.0
+        self._mono, self._cpu = time.monotonic(), time.process_time()
+
+    def lap(self) -> None:
+        """Count the time since the last reading (work done in this process): no more than its CPU time."""
+        mono, cpu = time.monotonic(), time.process_time()
+        self.elapsed += max(0.0, min(mono - self._mono, cpu - self._cpu + self.GAP_S))
+        self._mono, self._cpu = mono, cpu
+
+    def wait(self, objects: list, limit: float) -> list:
+        """`multiprocessing.connection.wait` on `objects` until one is ready (returned) or `elapsed` reaches
+        `limit` ([])."""
+        from multiprocessing.connection import wait
+
+        return self.until(lambda timeout: wait(objects, timeout=timeout), limit) or []
+
+    def until(self, step, limit: float):
+        """Call `step(timeout)` (a wait of at most `timeout` s that returns something true once done) until it
+        returns something true, which is returned, or `elapsed` reaches `limit` (None)."""
+        while True:
+            left = limit - self.elapsed
+            if left <= 0:
+                return None
+            t = time.monotonic()
+            done = step(min(left, self.SLICE_S))
+            now = time.monotonic()
+            self.elapsed += min(now - t, self.SLICE_S + self.GAP_S)
+            self._mono, self._cpu = now, time.process_time()
+            if done:
+                return done
+
 
 guard_imports()  # at `import slamcore`, which imports this module first

@@ -573,13 +573,13 @@ def test_time_stopped_with_ctrl_z_does_not_count_towards_the_cpu_mp_stall(tmp_pa
 
 
 def test_the_stall_clock_leaves_out_the_time_this_process_was_stopped():
-    """cpu_mp's RunningClock, directly: this process is stopped for 3 s (a helper sends SIGSTOP, then SIGCONT)
-    while it waits, with a limit of 2 s, on a pipe that a helper writes 0.3 s after the SIGCONT. Counted: at most
-    one slice and its gap (1.25 s) for the stop, plus 0.3 s: the reply comes in time. CLOCK_MONOTONIC would have
-    counted 3.3 s and called the worker stalled."""
+    """The stall clock (slamcore.signals.RunningClock: cpu_mp's and the plugin imports'), directly: this
+    process is stopped for 3 s (a helper sends SIGSTOP, then SIGCONT) while it waits, with a limit of 2 s, on a
+    pipe that a helper writes 0.3 s after the SIGCONT. Counted: at most one slice and its gap (1.25 s) for the
+    stop, plus 0.3 s: the reply comes in time. CLOCK_MONOTONIC would have counted 3.3 s and called it stalled."""
     from multiprocessing import Pipe
 
-    from slamcore_cpu_mp.backend import RunningClock
+    from slamcore.signals import RunningClock
 
     receiver, sender = Pipe(duplex=False)
     me = os.getpid()

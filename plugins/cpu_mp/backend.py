@@ -17,9 +17,7 @@ import contextlib
 import multiprocessing as mp
 import os
 import sys
-import time
 import weakref
-from multiprocessing.connection import wait
 from typing import Any
 
 import numpy as np
@@ -44,6 +42,7 @@ from slamcore import (
     weighted_mean_pose,
 )
 from slamcore.reference import ancestors
+from slamcore.signals import RunningClock
 
 SUMMED = {"FB3": "removed", "FB4": "map_drops"}  # block outputs that add up over the shards
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -60,42 +59,6 @@ class CpuMpOptions(BackendOptions):
 
 
 STALL_FACTOR = 50  # a block this many times slower than its slowest so far has stalled (a stopped or hung worker)
-
-
-class RunningClock:
-    """Seconds of a block's call that count towards its stall limit: only time this process was running
-    (issue 27, rule 5). CLOCK_MONOTONIC also counts the time the process group spent stopped (Ctrl-Z, SIGSTOP, a
-    suspended machine), after which a healthy worker would look stalled. So a wait is cut into slices of at most
-    SLICE_S, and a slice that took longer than SLICE_S + GAP_S on the monotonic clock counts as SLICE_S + GAP_S
-    (the rest was a stop); the shard computed in this process counts its CPU time at most, which stops with it.
-    A worker stopped on its own (the parent running) still stalls within the limit."""
-
-    SLICE_S = 0.25
-    GAP_S = 1.0
-
-    def __init__(self) -> None:
-        self.elapsed = 0.0
-        self._mono, self._cpu = time.monotonic(), time.process_time()
-
-    def lap(self) -> None:
-        """Count the time since the last reading (work done in this process): no more than its CPU time."""
-        mono, cpu = time.monotonic(), time.process_time()
-        self.elapsed += max(0.0, min(mono - self._mono, cpu - self._cpu + self.GAP_S))
-        self._mono, self._cpu = mono, cpu
-
-    def wait(self, objects: list, limit: float) -> list:
-        """`multiprocessing.connection.wait` on `objects` until one is ready or `elapsed` reaches `limit`."""
-        while True:
-            left = limit - self.elapsed
-            if left <= 0:
-                return []
-            t = time.monotonic()
-            ready = wait(objects, timeout=min(left, self.SLICE_S))
-            now = time.monotonic()
-            self.elapsed += min(now - t, self.SLICE_S + self.GAP_S)
-            self._mono, self._cpu = now, time.process_time()
-            if ready:
-                return ready
 
 
 def usable_cores() -> int:
