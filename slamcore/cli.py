@@ -90,6 +90,8 @@ def _point(text: str) -> tuple[float, float]:
         x, y = (float(v) for v in text.split(","))
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected X,Y in metres, got {text!r}") from None
+    if not (abs(x) < 1e9 and abs(y) < 1e9):  # NaN fails too: a NaN point would make every figure NaN
+        raise argparse.ArgumentTypeError(f"expected finite X,Y in metres, got {text!r}")
     return x, y
 
 

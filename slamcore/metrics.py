@@ -72,7 +72,7 @@ def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
             raise RunError(f"{p}, line {i}: {len(vals)} values, expected 8 ('t x y z qx qy qz qw')")
         if not np.all(np.isfinite(vals)):
             raise RunError(f"{p}, line {i}: NaN or infinite value")
-        if sum(v * v for v in vals[4:]) < 1e-12:
+        if not any(vals[4:]):
             raise RunError(f"{p}, line {i}: a zero quaternion (qx qy qz qw all 0) gives no orientation; write the "
                            "pose's rotation (0 0 0 1 for none)")
         if rows and vals[0] < rows[-1][0]:
@@ -82,10 +82,18 @@ def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     if not rows:
         raise RunError(f"{p}: no poses in the file")
     a = np.array(rows)
-    q = a[:, 4:8] / np.linalg.norm(a[:, 4:8], axis=1, keepdims=True)  # the yaw formula holds for unit ones
+    return a[:, 0], np.column_stack([a[:, 1], a[:, 2], quaternion_yaw(a[:, 4:8])])
+
+
+def quaternion_yaw(q: np.ndarray) -> np.ndarray:
+    """The yaw [rad] of quaternions (N, 4) as (qx, qy, qz, qw), each of any length but zero: scaled by its largest
+    component, then normalised, so that neither 1e308 nor 1e-200 over- or underflows (the formula holds for unit
+    quaternions only)."""
+    q = np.asarray(q, float).reshape(-1, 4)
+    q = q / np.max(np.abs(q), axis=1, keepdims=True)
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
     qx, qy, qz, qw = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    yaw = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
-    return a[:, 0], np.column_stack([a[:, 1], a[:, 2], yaw])
+    return np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
 
 
 def associate(t_a: np.ndarray, t_b: np.ndarray, max_dt: float = 0.02) -> tuple[np.ndarray, np.ndarray]:

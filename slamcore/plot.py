@@ -305,7 +305,11 @@ def _read_log(path: Path, data: RunPlotData) -> None:
     if (path.parent / "config.yaml").exists():
         from slamcore.config import load_raw
 
-        particles = (load_raw(path.parent / "config.yaml").get("filter") or {}).get("particles")
+        raw = load_raw(path.parent / "config.yaml")
+        section = raw.get("filter") if isinstance(raw, dict) else None
+        particles = section.get("particles") if isinstance(section, dict) else None
+        if isinstance(particles, bool) or not isinstance(particles, int) or particles <= 0:
+            particles = None  # (a config edited after the run: N_eff is not drawn rather than drawn wrong)
     if neff and particles:
         data.neff = np.asarray(neff, float) / particles
         data.resampled = np.asarray(resampled)

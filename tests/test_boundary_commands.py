@@ -286,15 +286,22 @@ def test_a_damaged_tum_file_is_one_line(healthy, tmp_path, door, damage):
     assert not (tmp_path / "figures").exists()
 
 
-def test_a_quaternion_not_of_unit_length_gives_the_yaw_of_its_rotation(tmp_path):
-    """Hand-derived: (0, 0, 2 sin 0.3, 2 cos 0.3) is the rotation by 0.6 rad about z, scaled by 2; its yaw is 0.6
-    (before, the unnormalised formula gave atan2(4 sin 0.6, 1 - 8 sin^2 0.3) = 1.57)."""
+@pytest.mark.parametrize("scale", [2.0, 1e300, 1e-200])
+def test_a_quaternion_not_of_unit_length_gives_the_yaw_of_its_rotation(tmp_path, scale):
+    """Hand-derived: (0, 0, s sin 0.3, s cos 0.3) is the rotation by 0.6 rad about z, scaled by s; its yaw is 0.6
+    (before, for s = 2 the unnormalised formula gave atan2(4 sin 0.6, 1 - 8 sin^2 0.3) = 1.57; a norm taken
+    without scaling overflows at 1e300 and underflows at 1e-200). Through eval's reader and export's."""
     from slamcore.metrics import read_tum
 
     p = tmp_path / "scaled.tum"
-    p.write_text(TUM_LINE.format(t=1.0, x=0.0, qz=2 * np.sin(0.3), qw=2 * np.cos(0.3)) + "\n")
+    p.write_text(f"1.0 0 0 0 0 0 {float(scale * np.sin(0.3))!r} {float(scale * np.cos(0.3))!r}\n")
     _, poses = read_tum(p)
     assert poses[0, 2] == pytest.approx(0.6, abs=1e-9)
+    log, out = tmp_path / "scaled.mcap", tmp_path / "out.tum"
+    _rewrite(log, log, poses=[(0.0, 0.0, scale * np.sin(0.3), scale * np.cos(0.3))])
+    code, err = invoke(["export", str(log), "-o", str(out)])
+    assert code == 0, err
+    assert read_tum(out)[1][0, 2] == pytest.approx(0.6, abs=1e-9)
 
 
 @pytest.mark.parametrize(("argv_of", "phrase"), [

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from slamcore.errors import ConfigError
-from slamcore.metrics import pose_to_tum_row
+from slamcore.metrics import pose_to_tum_row, quaternion_yaw
 from slamcore.outdir import TUM, TUM_HEADER, check_output_file, write_output
 from slamcore.record import channels as ch
 from slamcore.record.reader import log_messages, open_log
@@ -32,12 +32,10 @@ def _planar(position, q, where: str) -> tuple[float, float, float]:
     values = (position.x, position.y, q.x, q.y, q.z, q.w)
     if not np.all(np.isfinite(values)):
         raise ConfigError(f"{where}: a NaN or infinite pose; the log is damaged or was not written by slamcore")
-    norm = float(np.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w))
-    if norm < 1e-9:
+    if not any(values[2:]):
         raise ConfigError(f"{where}: a zero quaternion (no orientation); the log is damaged or was not written by "
                           "slamcore")
-    x, y, z, w = q.x / norm, q.y / norm, q.z / norm, q.w / norm
-    return position.x, position.y, float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+    return position.x, position.y, float(quaternion_yaw(np.array([values[2:]]))[0])
 
 
 def convertible_topics(summary) -> dict[str, str]:
