@@ -402,7 +402,15 @@ def sighup(work: Path, repeats: int) -> dict:
     for i in range(repeats):
         out = work / f"hup-{i}" / "run"
         p = _start(out, start_new_session=True)
-        wait_for_steps(out, 20 + 37 * i)
+        tum = out.with_name("run.partial") / "trajectory.tum"
+        deadline = time.time() + 120
+        while p.poll() is None and time.time() < deadline and \
+                (not tum.exists() or len(tum.read_text().splitlines()) < 20 + 37 * i):
+            time.sleep(0.02)
+        if p.poll() is not None:  # it ended before the signal: not the trial it was meant to be
+            trials.append({"trial": "SIGHUP", "exit": p.returncode, "clean": False,
+                           "line": "ended before the signal: " + (_errors(p.stderr.read()) or [""])[0][:180]})
+            continue
         os.killpg(p.pid, signal.SIGHUP)
         try:
             _, err = p.communicate(timeout=120)
