@@ -310,8 +310,12 @@ class Session:
         the output folder's `.partial` twin, which `close` renames to `out` (`slamcore.outdir`); `owned` as there.
         An output folder is never silently empty: with `out` and no wanted sink that writes files
         (`Sink.writes_files`), the run is refused (exit 2) before the folder is made (`check_sinks_write`)."""
+        def wants(cls: type, cfg: RunConfig, where: Path | None) -> bool:
+            with contained(describe(cls, "sink"), "wants"):
+                return bool(cls.wants(cfg, where))
+
         if out is not None:
-            check_sinks_write(out, [c for c in self.registry.sinks.values() if c.wants(self.config, Path(out))])
+            check_sinks_write(out, [c for c in self.registry.sinks.values() if wants(c, self.config, Path(out))])
         out_dir = None
         if out is not None:
             self.output = OutputFolder(out, owned, inputs=[getattr(self.config.source, "path", None)])
@@ -319,7 +323,15 @@ class Session:
         cfg = self.config
         if progress is not None:
             cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"progress": progress})})
-        return [cls(cfg, out_dir) for cls in self.registry.sinks.values() if cls.wants(cfg, out_dir)]
+        made = []
+        for cls in self.registry.sinks.values():  # one that cannot be made leaves the others (run_session says so)
+            if wants(cls, cfg, out_dir):
+                try:
+                    with contained(describe(cls, "sink"), "__init__"):
+                        made.append(cls(cfg, out_dir))
+                except RunError as exc:
+                    self.sink_failure = getattr(self, "sink_failure", None) or exc
+        return made
 
     def close(self) -> None:
         """Release the backends (their fields stay readable on the host) and put the output folder in place."""

@@ -186,6 +186,10 @@ class BadSink(Sink):
         if where == hook:
             act(mode, hook)
 
+    def __init__(self, config, out):
+        super().__init__(config, out)
+        self._maybe("__init__")
+
     def on_start(self, info):
         self._maybe("on_start")
 
@@ -411,7 +415,7 @@ def test_a_sensor_that_fails_or_returns_nan_is_one_line(plugins, tmp_path, mode,
     finished(out, steps=1)
 
 
-@pytest.mark.parametrize("hook, steps", [("on_start", 0), ("on_step", 1), ("on_finish", 4)])
+@pytest.mark.parametrize("hook, steps", [("__init__", 0), ("on_start", 0), ("on_step", 1), ("on_finish", 4)])
 @pytest.mark.parametrize("mode, what", [("raise", "ValueError: boom in"), ("exit0", "called sys.exit(0)")])
 def test_a_sink_that_fails_in_any_hook_leaves_the_other_sinks_finished(plugins, tmp_path, monkeypatch, hook, steps,
                                                                        mode, what):
