@@ -173,6 +173,8 @@ def _measure(cfg: RunConfig, registry: Registry):
     session = Session(cfg, registry)
     try:
         result = run_session(session, [])
+        if result.interrupted:  # Ctrl-C, SIGTERM or SIGHUP (slamcore.signals) end the benchmark, not only this
+            raise KeyboardInterrupt  # run: the command says so in one line, exit 130, and prints no table
         return result, session.scheduler, (session.state["lm_id"] != FREE).sum(1)
     finally:
         session.close()

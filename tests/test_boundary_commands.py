@@ -552,6 +552,19 @@ def test_sighup_is_handled_like_sigterm(tmp_path, door):
         _assert_run_whole(out / "sim" / "seed-1")  # the running job stopped after its step, its folder whole
 
 
+@pytest.mark.parametrize("sig", [signal.SIGHUP, signal.SIGINT])
+def test_a_stop_signal_ends_a_benchmark_not_only_its_current_run(sig):
+    """bench runs many runs; a signal used to stop only the one in progress (its StopRequests took it) and the
+    benchmark went on to print a table of cut-short runs with exit 0. Now: one line, exit 130, no table."""
+    p = subprocess.Popen(_cmd("bench", "--particles", "16,256,1024,4096", "--steps", "100", "--repeats", "3"),
+                         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(3.0)
+    p.send_signal(sig)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 130 and _one_line(p.returncode, err) == "slamcore: interrupted", err
+    assert "particles" not in out  # no table of interrupted runs
+
+
 def test_time_stopped_with_ctrl_z_does_not_count_towards_the_cpu_mp_stall(tmp_path):
     """The whole process group stopped (Ctrl-Z's SIGTSTP; SIGSTOP here) for twice cpu_mp's stall limit, then
     continued (fg): the run goes on; it used to end with 'has stalled'. It is stopped with SIGTERM after."""
