@@ -360,7 +360,8 @@ def plot_bench(path: str | Path, records: list[dict], baseline: str, clock_hz: f
         ax.semilogx(common, [base_t[base_m == c][0] / t[m == c][0] for c in common], "o-", label=b)
     ax.axhline(1.0, color="grey", lw=0.8)
     ax.set(xlabel="particles", ylabel=f"speedup over {baseline}", title="Speedup (Fig. 4)")
-    ax.legend()
+    if ax.get_legend_handles_labels()[0]:  # records of the baseline alone draw no speedup (and no legend warning)
+        ax.legend()
     ax = fig.add_subplot(grid[0, 4:])
     for b in backends:
         m, t = series(b, total)

@@ -173,7 +173,6 @@ def inputs(tmp_path_factory) -> Inputs:
 # against the case until the fix lands; everything else about the case still is.
 OPEN_WARNINGS = {
     "loadtxt: input contained no data": "readers (rule 4): an empty UTIAS/vehicle table prints numpy's warning",
-    "No artists with labels found": "bench --plot with one backend prints matplotlib's legend warning",
 }
 
 
