@@ -171,9 +171,7 @@ def inputs(tmp_path_factory) -> Inputs:
 
 # Doors found open by this fuzzer and left to their owners (issue 27's report): the warning is not counted
 # against the case until the fix lands; everything else about the case still is.
-OPEN_WARNINGS = {
-    "loadtxt: input contained no data": "readers (rule 4): an empty UTIAS/vehicle table prints numpy's warning",
-}
+OPEN_WARNINGS: dict[str, str] = {}  # a phrase of the warning -> whose door it is (none open now)
 
 
 # --- one case, the rule it keeps ---------------------------------------------------------------------------------

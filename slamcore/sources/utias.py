@@ -13,6 +13,7 @@ shifts them (default 0: the log as recorded; docs/accuracy.md has the fit and wh
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Literal
@@ -37,7 +38,9 @@ def load_table(path: Path, columns: int | None, folder: str = "the MRCLAM_Datase
     `repeats="drop"` (a stream of readings held until the next) a row whose time repeats in the next one dropped
     (said once). One clear line when it is missing or bad."""
     try:
-        with open_input(path, f"a table of {folder}", "r", missing=f"is source.path {folder}?") as f:
+        with open_input(path, f"a table of {folder}", "r", missing=f"is source.path {folder}?") as f, \
+                warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # numpy's "input contained no data": the line below says it
             a = np.loadtxt((line.replace(",", " ") for line in f), comments="#", ndmin=2)
     except (ValueError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{path}: malformed ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") \
