@@ -68,9 +68,11 @@ def is_command() -> bool:
     """Whether this process is the `slamcore` command (its console script, or `python -m slamcore.cli`), not a
     program that imports slamcore as a library."""
     argv = list(getattr(sys, "orig_argv", sys.argv))
-    if any(os.path.basename(a) == "slamcore" for a in argv[:2]):
+    if os.path.basename(sys.argv[0] if sys.argv else "") == "slamcore":  # the console script
         return True
-    return "-m" in argv[:3] and any(a in ("slamcore", "slamcore.cli") for a in argv[:4])
+    if "-m" in argv[:-1]:  # (sys.argv[0] is "-m" while `python -m` imports the module's package)
+        return argv[argv.index("-m") + 1] in ("slamcore", "slamcore.cli")
+    return False
 
 
 def _interrupted_while_importing(signum, frame) -> None:

@@ -617,21 +617,25 @@ def test_the_stall_clock_leaves_out_the_time_this_process_was_stopped():
 
 
 def test_ctrl_c_during_the_imports_is_one_line(tmp_path):
-    """SIGINT at moments spread over `import slamcore` and the plugins' loading: each time one line and exit 130
-    (or, before Python has set up its handler at all, the default end by SIGINT, silent); never a traceback."""
+    """SIGINT at moments spread over `import slamcore` and the plugins' loading, counted from when slamcore's first
+    module has run (`-X importtime` says when; what comes before is Python's own start): each time one line and
+    exit 130 (or, once the command is done, exit 0); never a traceback."""
     seen = set()
-    for delay in (0.05, 0.12, 0.2, 0.3, 0.45, 0.7):
-        p = subprocess.Popen(_cmd("plugins"), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    for delay in (0.0, 0.03, 0.08, 0.15, 0.3, 0.6):
+        p = subprocess.Popen([sys.executable, "-X", "importtime", "-m", "slamcore.cli", "plugins"], cwd=ROOT,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        head = b""
+        while b"slamcore.signals" not in head:
+            assert select.select([p.stderr], [], [], 30)[0], "slamcore never started"
+            head += os.read(p.stderr.fileno(), 65536)
         time.sleep(delay)
         p.send_signal(signal.SIGINT)
-        _, err = p.communicate(timeout=60)
+        _, rest = p.communicate(timeout=60)
+        err = "\n".join(ln for ln in (head + rest).decode().splitlines() if not ln.startswith("import time:"))
         assert "Traceback" not in err, (delay, err)
-        if p.returncode == 130:
-            assert err.strip() == "slamcore: interrupted", (delay, err)
-        else:
-            assert (p.returncode, err.strip()) in ((-signal.SIGINT, ""), (0, "")), (delay, p.returncode, err)
+        assert (p.returncode, err.strip()) in ((130, "slamcore: interrupted"), (0, "")), (delay, p.returncode, err)
         seen.add(p.returncode)
-    assert 130 in seen  # at least one landed inside the imports
+    assert 130 in seen
 
 
 def test_ctrl_c_to_a_sweep_is_one_line_not_a_traceback_from_every_worker(tmp_path):
