@@ -541,7 +541,9 @@ def _add_export(sub) -> None:
     ex.add_argument("log", help="a slamcore MCAP (a run's run.mcap)")
     ex.add_argument("-o", "--out", "--output", dest="output", required=True, help="TUM file to write")
     ex.add_argument("--topic", default="/slam/pose",
-                    help="the poses to write: /slam/pose (the estimate, default) or /ground_truth/pose")
+                    help="the poses to write: /slam/pose (the estimate, default), /ground_truth/pose, or any "
+                    "PoseInFrame, PosesInFrame (the last pose of each message: /slam/path) or FrameTransform "
+                    "topic (/tf: map -> base_link); other topics are refused, naming those the log can export")
     ex.set_defaults(func=cmd_export)
 
 
