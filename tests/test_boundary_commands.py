@@ -165,12 +165,18 @@ def _mcap(kind: str) -> Callable[[Path, Path], Path]:
                 os.mkfifo(log)
             elif kind == "summary":
                 _rewrite(healthy / "run.mcap", log, summary='{"steps": 6, "parti')
+            elif kind == "index":  # a byte of the summary section (counts, time span, chunk index): the footer's CRC
+                data = bytearray(log.read_bytes())
+                start = int.from_bytes(data[-8 - 20:-8 - 12], "little")  # the footer's summary start
+                data[start + 30] ^= 0x01
+                log.write_bytes(bytes(data))
         return _run_copy(healthy, tmp, damage)
     return make
 
 
 LOG_DAMAGE = {"flip": (_mcap("flip"), "damaged"), "crc": (_mcap("crc"), "crc validation failed"),
-              "fifo": (_mcap("fifo"), "a FIFO (named pipe)")}
+              "fifo": (_mcap("fifo"), "a FIFO (named pipe)"),
+              "index": (_mcap("index"), "its summary section is damaged (the footer's CRC does not match)")}
 
 # command -> (argv from the damaged run folder and the scratch folder, exit code, output that must not appear)
 LOG_COMMANDS: dict[str, tuple[Callable[[Path, Path], list[str]], int]] = {
@@ -189,7 +195,7 @@ def test_a_damaged_log_is_one_line_from_every_command(healthy, tmp_path, command
     make, phrase = LOG_DAMAGE[damage]
     folder = make(healthy, tmp_path)
     argv_of, expected = LOG_COMMANDS[command]
-    if damage != "fifo" and command == "replay":
+    if damage in ("flip", "crc") and command == "replay":
         phrase = "corrupted MCAP while reading messages"  # replay reads the messages as it steps
     with fifo_watchdog(folder / "run.mcap") as hung:
         code, err = invoke(argv_of(folder, tmp_path))

@@ -18,6 +18,9 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import os
+import struct
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -147,10 +150,45 @@ def verify(path: str | Path) -> dict[str, Any]:
     except Exception as exc:  # the reader raises many types for damaged bytes
         raise ConfigError(f"{p}: damaged after {messages} messages ({type(exc).__name__}: {exc}); "
                           f"`slamcore recover {p} -o FIXED.mcap` rewrites what is readable") from None
+    else:
+        summary_crc = check_summary_crc(f, p)
     finally:
         f.close()
     has_digest = check_digest(meta, p)
-    return {"path": str(p), "messages": messages, "chunks": chunks, "data_crc": data_crc, "digest": has_digest}
+    return {"path": str(p), "messages": messages, "chunks": chunks, "data_crc": data_crc,
+            "summary_crc": summary_crc, "digest": has_digest}
+
+
+FOOTER = struct.Struct("<BQQQI")  # opcode 0x02, record length 20, summary start, summary offset start, summary CRC
+
+
+def check_summary_crc(f, p: Path) -> bool:
+    """The summary section's CRC (the footer's; the mcap reader does not check it): the counts, time span and
+    chunk index that `info` prints come from there, so a changed byte is one line (ConfigError), not a listing
+    that is silently wrong. False when the file has none (written without it, or without a summary)."""
+    size = os.fstat(f.fileno()).st_size
+    footer = size - len(MAGIC) - FOOTER.size
+    if footer <= len(MAGIC):
+        return False
+    f.seek(footer)
+    op, length, start, _, crc = FOOTER.unpack(f.read(FOOTER.size))
+    if op != 0x02 or length != FOOTER.size - 9 or crc == 0 or start == 0:
+        return False
+    if not len(MAGIC) <= start <= footer:
+        raise ConfigError(f"{p}: damaged footer (its summary start {start} is outside the file); "
+                          f"`slamcore recover {p} -o FIXED.mcap` rewrites what is readable")
+    f.seek(start)
+    left, calc = footer + FOOTER.size - 4 - start, 0  # up to the CRC field itself
+    while left > 0:
+        block = f.read(min(left, 1 << 20))
+        if not block:
+            break
+        calc, left = zlib.crc32(block, calc), left - len(block)
+    if calc != crc:
+        raise ConfigError(f"{p}: its summary section is damaged (the footer's CRC does not match), so the counts "
+                          f"and index read from it cannot be trusted; `slamcore recover {p} -o FIXED.mcap` "
+                          "rewrites the messages as a whole log")
+    return True
 
 
 def recover(path: str | Path, output: str | Path) -> dict[str, Any]:
@@ -211,4 +249,4 @@ def _copy(p: Path, out: Path, tmp: Path) -> dict[str, Any]:
     return {"path": str(p), "output": str(out), **counts, "stopped": stopped or "the end of the file"}
 
 
-__all__ = ["check_digest", "digest", "recover", "verify"]
+__all__ = ["check_digest", "check_summary_crc", "digest", "recover", "verify"]

@@ -20,7 +20,7 @@ from mcap.reader import NonSeekingReader, SeekingReader
 from slamcore.errors import ConfigError
 from slamcore.inputs import open_input
 from slamcore.record import channels as ch
-from slamcore.record.integrity import ChunkSizeError, check_digest
+from slamcore.record.integrity import ChunkSizeError, check_digest, check_summary_crc
 from slamcore.sources import Scan, Step, raw
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -59,6 +59,11 @@ def open_log(path: str | Path) -> tuple[Any, SeekingReader, Any]:
         raise ConfigError(f"{p}: truncated or corrupted MCAP ({problem}); {n} messages are readable up to the "
                           f"last complete chunk ({why}); `slamcore recover {p} -o FIXED.mcap` rewrites them as a "
                           "whole log")
+    try:  # the counts, time span and chunk index every reader uses come from the summary: its CRC first
+        check_summary_crc(f, p)
+    except BaseException:
+        f.close()
+        raise
     return f, reader, summary
 
 
