@@ -11,6 +11,7 @@ Options (`backends.options.opencl`): see `OpenCLOptions`.
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -95,7 +96,9 @@ class OpenCLBackend(DeviceBackend):
         import pyopencl as cl
 
         try:
-            return cl.Program(ctx, source).build(options=list(options))
+            with warnings.catch_warnings():  # a runtime's remarks (Intel's: "Kernel was 16-way vectorized")
+                warnings.simplefilter("ignore", cl.CompilerWarning)
+                return cl.Program(ctx, source).build(options=list(options))
         except cl.Error as exc:
             raise ConfigError(f"backend opencl: the kernels do not build on '{self.device_name}': "
                               f"{cldevice.build_failure(str(exc))}; choose another device with "
