@@ -239,7 +239,7 @@ def run_suite(backend: str | type[Backend], registry: Registry | None = None, se
     given)."""
     registry = registry or get_registry()
     cls = registry.backend(backend) if isinstance(backend, str) else backend
-    lacks = lacks_line(cls)
+    lacks = lacks_line(type(cls(options or {})))  # the instance's class: a backend may pick one in __new__ (opengl)
     if lacks:  # one line, not a bare NotImplementedError from every case
         raise RunError(lacks)
     ref_cls = registry.backend(REFERENCE)
