@@ -662,6 +662,18 @@ def _terminate(signum, frame) -> None:
     raise KeyboardInterrupt  # SIGTERM and SIGHUP end a command as Ctrl-C does: a run's steps are written, exit 130
 
 
+def _quiet_stdout() -> None:
+    """stdout at /dev/null, so that Python's last flush at exit finds no broken pipe to report."""
+    import os
+
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, sys.stdout.fileno())
+        os.close(null)
+    except (OSError, ValueError, AttributeError):  # (not a real file: an in-process caller's StringIO)
+        pass
+
+
 def _interrupted() -> int:
     _ignore_signals()
     print("slamcore: interrupted", file=sys.stderr)
@@ -671,8 +683,9 @@ def _interrupted() -> int:
 def main(argv: list[str] | None = None) -> int:
     import signal
 
-    from slamcore.signals import STOP_SIGNALS
+    from slamcore.signals import RECEIVED, STOP_SIGNALS
 
+    RECEIVED.clear()
     try:  # (slamcore.signals: Ctrl-C, SIGTERM and SIGHUP are one line and exit 130 from here on)
         signal.signal(signal.SIGINT, signal.default_int_handler)  # takes over from the import guard
         for sig in STOP_SIGNALS:
@@ -701,8 +714,9 @@ def main(argv: list[str] | None = None) -> int:
         return exc.exit_code
     except KeyboardInterrupt:
         return _interrupted()
-    except BrokenPipeError:
-        return EXIT_OK
+    except BrokenPipeError:  # the reader of stdout is gone (`| head`): exit 0; after a stop signal (the terminal
+        _quiet_stdout()  # closed with its whole job, `| tee` too) 130, as for the signal alone
+        return EXIT_INTERRUPTED if RECEIVED else EXIT_OK
     except OSError as exc:  # an output that cannot be written: name the file, keep what was written
         if args.debug:
             traceback.print_exc()

@@ -52,8 +52,14 @@ def _terminal(fd: int, null: int) -> bool:
     return stat.S_ISCHR(st.st_mode) and st.st_rdev != os.fstat(null).st_rdev
 
 
+RECEIVED: list[int] = []  # the stop signals this command has taken (`slamcore.cli.main` clears it)
+
+
 def on_stop_signal(signum: int) -> None:
-    """What every handler of a stop signal does first: after SIGHUP, leave the terminal (`detach_terminal`)."""
+    """What every handler of a stop signal does first: note it (RECEIVED: a command whose output pipe then breaks,
+    its reader gone with the terminal, still exits 130), and after SIGHUP leave the terminal
+    (`detach_terminal`)."""
+    RECEIVED.append(signum)
     if getattr(signal, "SIGHUP", None) is not None and signum == signal.SIGHUP:
         detach_terminal()  # (what Python's buffers hold goes to /dev/null at their next flush)
 
@@ -86,8 +92,8 @@ def guard_imports() -> None:
         signal.signal(signal.SIGINT, _interrupted_while_importing)
 
 
-__all__ = ["STOP_SIGNALS", "RunningClock", "detach_terminal", "guard_imports", "ignore_stop_signals", "is_command",
-           "on_stop_signal"]
+__all__ = ["RECEIVED", "STOP_SIGNALS", "RunningClock", "detach_terminal", "guard_imports", "ignore_stop_signals",
+           "is_command", "on_stop_signal"]
 
 class RunningClock:
     """Seconds that count towards a stall limit: only the time this process was running (issue 27, rule 5).

@@ -571,6 +571,22 @@ def test_a_stop_signal_ends_a_benchmark_not_only_its_current_run(sig):
     assert "particles" not in out  # no table of interrupted runs
 
 
+def test_sighup_with_the_output_pipe_gone_too_exits_130(tmp_path):
+    """`slamcore run ... | tee log` in a terminal that is closed: tee dies with it, so the summary the run prints
+    meets a broken pipe. It used to exit 0 (a broken pipe is `| head`'s normal end); now 130, its folder whole."""
+    out = tmp_path / "run"
+    p = subprocess.Popen(_cmd("run", SIM, "-o", str(out), "--set", "source.steps=100000", "--set",
+                              "output.plot=false"), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        wait_for_steps(out)
+    finally:
+        p.stdout.close()  # the reader is gone
+        os.kill(p.pid, signal.SIGHUP)
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=60) == 130 and "Traceback" not in err and not err.strip(), err
+    _assert_run_whole(out)
+
+
 def test_time_stopped_with_ctrl_z_does_not_count_towards_the_cpu_mp_stall(tmp_path):
     """The whole process group stopped (Ctrl-Z's SIGTSTP; SIGSTOP here) for twice cpu_mp's stall limit, then
     continued (fg): the run goes on; it used to end with 'has stalled'. It is stopped with SIGTERM after."""
