@@ -2,7 +2,8 @@
 
 One rule, in this one place:
 
-- `STOP_SIGNALS` (Ctrl-C's SIGINT, SIGTERM, and SIGHUP: the terminal or ssh session was closed) end a command
+- `STOP_SIGNALS` (Ctrl-C's SIGINT, SIGTERM, and SIGHUP: the terminal or ssh session was closed, unless slamcore
+  was started with SIGHUP ignored, as `nohup` does: then it stays ignored) end a command
   the same way: a run stops after the step it is in and writes its outputs whole (`slamcore.run.StopRequests`),
   any other command stops where it is, and the command prints one line and exits 130. A SIGHUP first points the
   standard streams that were the closed terminal at /dev/null (`detach_terminal`), since writing to a hung-up
@@ -21,8 +22,13 @@ import stat
 import sys
 import time
 
+_HUP = getattr(signal, "SIGHUP", None)
+#: SIGHUP ignored when slamcore started (`nohup slamcore run ...`, whose point is to outlive the terminal; the
+#: ignore is inherited by every process it starts): then slamcore leaves it ignored, and it is no stop signal.
+HUP_IGNORED = _HUP is not None and signal.getsignal(_HUP) is signal.SIG_IGN
 STOP_SIGNALS: tuple[signal.Signals, ...] = tuple(
-    s for s in (getattr(signal, n, None) for n in ("SIGINT", "SIGTERM", "SIGHUP")) if s is not None)
+    s for s in (getattr(signal, n, None) for n in ("SIGINT", "SIGTERM", "SIGHUP"))
+    if s is not None and not (s == _HUP and HUP_IGNORED))
 
 
 def detach_terminal() -> None:
@@ -60,7 +66,7 @@ def on_stop_signal(signum: int) -> None:
     its reader gone with the terminal, still exits 130), and after SIGHUP leave the terminal
     (`detach_terminal`)."""
     RECEIVED.append(signum)
-    if getattr(signal, "SIGHUP", None) is not None and signum == signal.SIGHUP:
+    if _HUP is not None and signum == _HUP:
         detach_terminal()  # (what Python's buffers hold goes to /dev/null at their next flush)
 
 
@@ -92,8 +98,8 @@ def guard_imports() -> None:
         signal.signal(signal.SIGINT, _interrupted_while_importing)
 
 
-__all__ = ["RECEIVED", "STOP_SIGNALS", "RunningClock", "detach_terminal", "guard_imports", "ignore_stop_signals",
-           "is_command", "on_stop_signal"]
+__all__ = ["HUP_IGNORED", "RECEIVED", "STOP_SIGNALS", "RunningClock", "detach_terminal", "guard_imports",
+           "ignore_stop_signals", "is_command", "on_stop_signal"]
 
 class RunningClock:
     """Seconds that count towards a stall limit: only the time this process was running (issue 27, rule 5).

@@ -492,6 +492,11 @@ def _cmd(*args: str) -> list[str]:
     return [sys.executable, "-m", "slamcore.cli", *args]
 
 
+def _hup_default() -> None:
+    """In a child before exec: SIGHUP at its default, though the tests run under nohup."""
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
+
+
 def _wait(pid: int, timeout: float) -> int:
     """The exit status of a child (os.waitstatus_to_exitcode), failing the test after `timeout`."""
     deadline = time.time() + timeout
@@ -521,6 +526,7 @@ def test_closing_the_terminal_stops_a_run_like_sigterm(tmp_path):
     out = tmp_path / "run"
     pid, master = pty.fork()
     if pid == 0:  # the child: a session of its own, the pty its terminal
+        _hup_default()
         os.chdir(ROOT)
         os.execv(sys.executable, _cmd("run", SIM, "-o", str(out), "--set", "source.steps=100000", "--set",
                                       "output.plot=false", "--progress"))
@@ -543,7 +549,7 @@ def test_sighup_is_handled_like_sigterm(tmp_path, door):
     else:
         argv = _cmd("sweep", SIM, "--seeds", "1-3", "--jobs", "1", "-o", str(out), "--set", "source.steps=100000")
     p = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         start_new_session=True)
+                         start_new_session=True, preexec_fn=_hup_default)
     try:
         wait_for_steps(out if door == "run" else out / "sim" / "seed-1")
     finally:
@@ -563,7 +569,7 @@ def test_a_stop_signal_ends_a_benchmark_not_only_its_current_run(sig):
     """bench runs many runs; a signal used to stop only the one in progress (its StopRequests took it) and the
     benchmark went on to print a table of cut-short runs with exit 0. Now: one line, exit 130, no table."""
     p = subprocess.Popen(_cmd("bench", "--particles", "16,256,1024,4096", "--steps", "100", "--repeats", "3"),
-                         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_hup_default)
     time.sleep(3.0)
     p.send_signal(sig)
     out, err = p.communicate(timeout=60)
@@ -571,12 +577,32 @@ def test_a_stop_signal_ends_a_benchmark_not_only_its_current_run(sig):
     assert "particles" not in out  # no table of interrupted runs
 
 
+def test_a_run_started_with_sighup_ignored_outlives_the_terminal(tmp_path):
+    """`nohup slamcore run ...`: SIGHUP was ignored when slamcore started, so it stays ignored (the point of nohup);
+    SIGTERM still ends the run as always."""
+    out = tmp_path / "run"
+    p = subprocess.Popen(_cmd("run", SIM, "-o", str(out), "--set", "source.steps=100000", "--set",
+                              "output.plot=false"), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN))
+    try:
+        wait_for_steps(out)
+        os.kill(p.pid, signal.SIGHUP)
+        time.sleep(1.0)
+        assert p.poll() is None  # still running
+    finally:
+        os.kill(p.pid, signal.SIGTERM)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130 and not err.strip(), err
+    _assert_run_whole(out)
+
+
 def test_sighup_with_the_output_pipe_gone_too_exits_130(tmp_path):
     """`slamcore run ... | tee log` in a terminal that is closed: tee dies with it, so the summary the run prints
     meets a broken pipe. It used to exit 0 (a broken pipe is `| head`'s normal end); now 130, its folder whole."""
     out = tmp_path / "run"
     p = subprocess.Popen(_cmd("run", SIM, "-o", str(out), "--set", "source.steps=100000", "--set",
-                              "output.plot=false"), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                              "output.plot=false"), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         preexec_fn=_hup_default)
     try:
         wait_for_steps(out)
     finally:
