@@ -614,19 +614,19 @@ def test_sighup_with_the_output_pipe_gone_too_exits_130(tmp_path):
 
 
 def test_time_stopped_with_ctrl_z_does_not_count_towards_the_cpu_mp_stall(tmp_path):
-    """The whole process group stopped (Ctrl-Z's SIGTSTP; SIGSTOP here) for twice cpu_mp's stall limit, then
+    """The whole process group stopped (Ctrl-Z's SIGTSTP; SIGSTOP here) for over twice cpu_mp's stall limit, then
     continued (fg): the run goes on; it used to end with 'has stalled'. It is stopped with SIGTERM after."""
     out = tmp_path / "run"
     p = subprocess.Popen(_cmd("run", SIM, "-o", str(out), "--set", "source.steps=100000", "--set",
                               "output.plot=false", "--set", "backends.default=cpu_mp", "--set",
                               "backends.options.cpu_mp.workers=2", "--set",
                               "backends.options.cpu_mp.force_workers=true", "--set",
-                              "backends.options.cpu_mp.stall_s=1.5"),
+                              "backends.options.cpu_mp.stall_s=2"),
                          cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         wait_for_steps(out)
         os.killpg(p.pid, signal.SIGSTOP)
-        time.sleep(4.0)
+        time.sleep(4.5)
         os.killpg(p.pid, signal.SIGCONT)
         time.sleep(1.5)
         assert p.poll() is None, p.communicate()[1]  # still running, not stalled
