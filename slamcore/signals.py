@@ -12,6 +12,9 @@ One rule, in this one place:
   so Ctrl-C, which the terminal sends to every process of the group, gives one line, not a traceback from each.
 - Ctrl-C while the `slamcore` command is still importing (`import slamcore`, before `slamcore.cli.main` takes
   the signals over; `guard_imports`) prints the same one line and exits 130 at once: nothing was written yet.
+- A stop signal noted (`RECEIVED`) keeps exit 130 when the output pipe then breaks (`| tee` closed with the
+  terminal), where a plain broken pipe (`| head`) is exit 0.
+- Time while the process is stopped (Ctrl-Z, SIGSTOP) counts towards no stall limit (`RunningClock`).
 """
 
 from __future__ import annotations
@@ -21,6 +24,8 @@ import signal
 import stat
 import sys
 import time
+from collections.abc import Callable
+from typing import Any
 
 _HUP = getattr(signal, "SIGHUP", None)
 #: SIGHUP ignored when slamcore started (`nohup slamcore run ...`, whose point is to outlive the terminal; the
@@ -98,8 +103,6 @@ def guard_imports() -> None:
         signal.signal(signal.SIGINT, _interrupted_while_importing)
 
 
-__all__ = ["HUP_IGNORED", "RECEIVED", "STOP_SIGNALS", "RunningClock", "detach_terminal", "guard_imports",
-           "ignore_stop_signals", "is_command", "on_stop_signal"]
 
 class RunningClock:
     """Seconds that count towards a stall limit: only the time this process was running (issue 27, rule 5).
@@ -130,7 +133,7 @@ class RunningClock:
 
         return self.until(lambda timeout: wait(objects, timeout=timeout), limit) or []
 
-    def until(self, step, limit: float):
+    def until(self, step: Callable[[float], Any], limit: float) -> Any:
         """Call `step(timeout)` (a wait of at most `timeout` s that returns something true once done) until it
         returns something true, which is returned, or `elapsed` reaches `limit` (None)."""
         while True:
@@ -147,3 +150,6 @@ class RunningClock:
 
 
 guard_imports()  # at `import slamcore`, which imports this module first
+
+__all__ = ["HUP_IGNORED", "RECEIVED", "STOP_SIGNALS", "RunningClock", "detach_terminal", "guard_imports",
+           "ignore_stop_signals", "is_command", "on_stop_signal"]
