@@ -53,9 +53,9 @@ class CpuMpOptions(BackendOptions):
                                 "process may use; never more than the particles, nor than the usable cores unless "
                                 "force_workers)")
     force_workers: bool = Field(False, description="start `workers` processes even beyond the usable cores")
-    stall_s: float = Field(30.0, gt=0, le=1e6, description="a worker that has not answered a block for this long, and for "
-                           "STALL_FACTOR times the longest the same block has taken this run, has stalled: the run "
-                           "stops with one line, as for a worker that died [s]")
+    stall_s: float = Field(30.0, gt=0, le=1e6, description="a worker that has not answered a block for this long, "
+                           "and for STALL_FACTOR times the longest the same block has taken this run, has stalled: "
+                           "the run stops with one line, as for a worker that died [s]")
 
 
 STALL_FACTOR = 50  # a block this many times slower than its slowest so far has stalled (a stopped or hung worker)
