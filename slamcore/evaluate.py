@@ -249,6 +249,35 @@ class Evaluator:
             f = record.particles.fetch("pose", "ancestor")
             self.history.add(f["pose"], f["ancestor"])
 
+    def _map_figures(self, fields: dict[str, Any], particles: ParticleView, align, has_poses: bool):
+        """The map's figures (map_rmse_m and the rest) into `fields`, the best particle's map paired with the truth
+        once for all of them; returns the true landmarks (None where the source has none)."""
+        session, cfg, source = self.session, self.cfg, self.session.source
+        true_lm, true_ids = source.landmarks(), source.landmark_ids()
+        by_id = cfg.filter.association.method == "known"  # the map's ids are the survey's only then
+        if self.rendered.points:
+            true_ids, true_lm = self.rendered.landmarks()
+            by_id = True  # the truth is keyed by the sensor's own ids
+            fields["matches"] = self.rendered.matches
+            fields["matches_correct"] = (self.rendered.correct / self.rendered.matches if self.rendered.matches
+                                         else None)
+        if true_lm is not None and has_poses:
+            mean, _, ids = particles.best_map()
+            moved = None
+            if align is not None and mean.shape[1] == 2:
+                moved = apply_se2(align, np.column_stack([mean[:, :2], np.zeros(len(mean))]))[:, :2]
+            # one pairing of mapped to surveyed landmarks for every map figure (by position: on the aligned map)
+            err = metrics.map_errors(ids, mean, true_ids, true_lm, by_id=by_id, match_at=moved)
+            paired = np.isfinite(err)
+            rmse, matched = (float(np.sqrt(np.mean(err[paired] ** 2))), int(paired.sum())) if paired.any() \
+                else (None, 0)
+            fields["map_rmse_m"], fields["map_landmarks"] = rmse, matched
+            if moved is not None and matched:
+                fields["map_se2_aligned_rmse_m"] = map_rmse(ids, moved, true_ids, true_lm, by_id=by_id,
+                                                            match_at=moved)[0]
+            fields.update(well_seen_accuracy(particles, session.spec.existence_initial, err))
+        return true_lm
+
     def result(self, wall_s: float, interrupted: bool = False, error: str | None = None) -> RunResult:
         """The summary and trajectories of the steps seen so far."""
         session, cfg = self.session, self.cfg
@@ -292,29 +321,7 @@ class Evaluator:
                 fields["best_path_se2_aligned_rmse_m"] = best_fields.get("ate_se2_aligned_rmse_m")
         if align is not None:
             fields["alignment_rotation_deg"] = float(np.degrees(align[2]))
-        true_lm, true_ids = source.landmarks(), source.landmark_ids()
-        by_id = cfg.filter.association.method == "known"  # the map's ids are the survey's only then
-        if self.rendered.points:
-            true_ids, true_lm = self.rendered.landmarks()
-            by_id = True  # the truth is keyed by the sensor's own ids
-            fields["matches"] = self.rendered.matches
-            fields["matches_correct"] = (self.rendered.correct / self.rendered.matches if self.rendered.matches
-                                         else None)
-        if true_lm is not None and len(est):
-            mean, _, ids = particles.best_map()
-            moved = None
-            if align is not None and mean.shape[1] == 2:
-                moved = apply_se2(align, np.column_stack([mean[:, :2], np.zeros(len(mean))]))[:, :2]
-            # one pairing of mapped to surveyed landmarks for every map figure (by position: on the aligned map)
-            err = metrics.map_errors(ids, mean, true_ids, true_lm, by_id=by_id, match_at=moved)
-            paired = np.isfinite(err)
-            rmse, matched = (float(np.sqrt(np.mean(err[paired] ** 2))), int(paired.sum())) if paired.any() \
-                else (None, 0)
-            fields["map_rmse_m"], fields["map_landmarks"] = rmse, matched
-            if moved is not None and matched:
-                fields["map_se2_aligned_rmse_m"] = map_rmse(ids, moved, true_ids, true_lm, by_id=by_id,
-                                                            match_at=moved)[0]
-            fields.update(well_seen_accuracy(particles, session.spec.existence_initial, err))
+        true_lm = self._map_figures(fields, particles, align, has_poses=len(est) > 0)
         return RunResult(RunSummary(**fields), t, est, dr, truth, best, true_lm, particles,
                          dict(session.scheduler.stats), scored)
 

@@ -120,4 +120,4 @@ def test_export_writes_a_tum_trajectory_evo_reads(cli, tmp_path):
             assert evo("evo_ape", "tum", str(out / "groundtruth.tum"), str(tmp_path / "x.tum")) == \
                 pytest.approx(s["ate_rmse_m"], abs=2e-6)
     r = cli("export", str(out / "run.mcap"), "-o", str(tmp_path / "y.tum"), "--topic", "/nope")
-    assert r.returncode == 2 and "pose topics here: /slam/pose, /ground_truth/pose" in r.stderr
+    assert r.returncode == 2 and "no /nope channel; the topics it can export: " in r.stderr and "/slam/pose" in r.stderr

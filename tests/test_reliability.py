@@ -223,7 +223,8 @@ def test_an_empty_out_and_a_start_beyond_the_log_are_refused(cli, tmp_path):
     (["conformance", "numpy", "--particles", "0"], "argument --particles: expected a positive integer, got '0'"),
     (["eval", "a.tum", "b.tum", "--delta", "0"], "argument --delta: expected a positive integer"),
     (["eval", "a.tum", "b.tum", "--delta", "-5"], "argument --delta: expected a positive integer"),
-    (["bench", "--from-json", "missing.json"], "--from-json missing.json: cannot read"),
+    (["bench", "--from-json", "missing.json"],
+     "missing.json: cannot read (No such file or directory); check the path of --from-json"),
     (["run"], "the following arguments are required: config"),
 ])
 def test_command_line_values_are_refused_in_one_line(cli, tmp_path, args, word):
