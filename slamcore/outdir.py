@@ -3,13 +3,22 @@
 **Folders.** A run with `--out runs/a` writes into `runs/a.partial/`, which it holds locked (a second run into the
 same `--out` stops at once with one line naming the first's pid), and renames it to `runs/a` when it ends: at the end
 of its steps, after a failure or Ctrl-C alike. A folder is a run's only if slamcore marked it: every run folder
-holds `.slamcore-run` (`RUN_MARK`: the run's id, pid, time and version), written when the folder is created. `--out`
-must be new, empty or a marked run's folder, which is then replaced as a whole; a folder of any other files (a
-`config.yaml` or `summary.json` is no mark) is refused in one line, so `--out .` or `--out ~/data` never replaces a
-user's files. A sweep's folder is marked `.slamcore-sweep` (`SWEEP_MARK`) the same way (`claim_folder`). A run
-killed with SIGKILL or by a power cut leaves `runs/a.partial/`, whose run.mcap holds every complete chunk
-(`slamcore recover`); the next run into `runs/a` refuses to start until that folder is moved away, so nothing
-logged is lost.
+holds `.slamcore-run` (`RUN_MARK`: the run's id, pid, time and version), written when the folder is created.
+
+**The mark is a manifest.** The mark lists what slamcore wrote into the folder (`files`: every entry's path relative
+to the folder, folders ending in `/`). The run's mark gets its list when the run ends, just before its folder is
+renamed into place (`OutputFolder.commit`), and every single file slamcore writes later into a marked folder
+(`output_file`: a sweep's `job.json`, `plot`'s figures, a sweep's tables) is added to it. The one rule, in
+`_foreign`, which every door goes through (`OutputFolder` for `run`, `replay` and a sweep's jobs, `claim_folder`,
+`in_marked`): **a folder is replaced only if every entry in it is in its mark's list (the mark itself aside)**, and a
+file in a marked folder is replaced only if it is listed. So a user's `notes.md` or `analysis/` put into a run's
+folder, or a mark copied into a folder of the user's (its list names another run's files), makes the folder a
+user's: it is refused in one line naming the entry, never replaced. A folder without a mark (a `config.yaml` or
+`summary.json` is no mark) is refused the same way, so `--out .` or `--out ~/data` never replaces a user's files.
+A sweep's folder is marked `.slamcore-sweep` (`SWEEP_MARK`, `claim_folder`); it is never replaced as a whole, so
+files of the user's in it are kept, and each of its tables is replaced only if the mark lists it. A run killed
+with SIGKILL or by a power cut leaves `runs/a.partial/`, whose run.mcap holds every complete chunk (`slamcore
+recover`); the next run into `runs/a` refuses to start until that folder is moved away, so nothing logged is lost.
 
 **Links.** `--out`, its `.partial` twin, the lock and every output file are opened without following a symbolic
 link (O_NOFOLLOW), and new files are created exclusively (O_EXCL): a link, a FIFO or a hard-linked lock there is
@@ -22,8 +31,8 @@ inputs (by resolved path or, through hard links, by `os.path.samefile`), or a fo
 sweep's tables): written into a temporary file in the same folder, then renamed over the path (os.replace), so a
 file is whole or absent. An existing file there is replaced only if it is a file of the same kind slamcore wrote:
 an MCAP whose header names slamcore as its writer, a TUM file whose first line starts with `# slamcore`, a PNG
-whose `Software` text names slamcore, `slamcore bench --json` records, or any file in a folder slamcore marked;
-anything else is refused with one line saying to remove it or choose another path.
+whose `Software` text names slamcore, `slamcore bench --json` records, or a file listed in the mark of the folder
+it lies in; anything else is refused with one line saying to remove it or choose another path.
 """
 
 from __future__ import annotations
@@ -79,18 +88,80 @@ def open_new(path: str | Path, mode: str = "wb") -> IO:
     return os.fdopen(fd, mode)
 
 
-def write_mark(folder: str | Path, mark: str = RUN_MARK) -> None:
-    """Mark `folder` as slamcore's (`mark`: the id, pid, time and version), replacing a mark already there."""
-    from slamcore import __version__
+def _entries(folder: Path, skip: Iterable[str] = ()) -> Iterator[str]:
+    """Every entry under `folder`, in sorted order, as a path relative to it (a folder ends in `/` and is followed
+    by its own entries); links are listed, never followed. `skip`: names left out at the top level."""
+    def walk(at: Path, prefix: str) -> Iterator[str]:
+        for e in sorted(os.scandir(at), key=lambda e: e.name):
+            if not prefix and e.name in skip:
+                continue
+            if e.is_dir(follow_symlinks=False):
+                yield f"{prefix}{e.name}/"
+                yield from walk(Path(e.path), f"{prefix}{e.name}/")
+            else:
+                yield prefix + e.name
 
-    p = Path(folder) / mark
+    return walk(folder, "")
+
+
+def _read_mark(folder: Path, mark: str) -> dict | None:
+    """The record in `folder`'s mark (a regular file, read without following a link), else None."""
+    if not is_marked(folder, mark):
+        return None
+    try:
+        rec = json.loads(_head(folder / mark, 16 << 20))
+    except (OSError, ValueError):
+        return None
+    return rec if isinstance(rec, dict) else None
+
+
+def manifest(folder: str | Path, mark: str = RUN_MARK) -> frozenset[str] | None:
+    """What slamcore wrote into `folder`, as its mark lists it (`_entries`' paths); None when the folder is not
+    marked or its mark has no list (an older slamcore's, or not one slamcore wrote)."""
+    rec = _read_mark(Path(folder), mark)
+    files = None if rec is None else rec.get("files")
+    if not isinstance(files, list) or not all(isinstance(f, str) for f in files):
+        return None
+    return frozenset(files)
+
+
+def _put_mark(folder: Path, mark: str, rec: dict) -> None:
+    """Write `rec` as `folder`'s mark: a new file renamed over the mark (os.replace), never through a link."""
+    p = folder / mark
     st = _lstat(p)
     if st is not None and not stat.S_ISREG(st.st_mode):
         raise ConfigError(f"{p}: is not a file slamcore wrote (a link or a folder); remove it and run again")
-    p.unlink(missing_ok=True)
-    with open_new(p, "w") as f:
-        f.write(json.dumps({"id": uuid.uuid4().hex, "pid": os.getpid(), "version": __version__,
-                            "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}) + "\n")
+    tmp = folder / f"{mark}.{secrets.token_hex(4)}{SUFFIX}"
+    try:
+        with open_new(tmp, "w") as f:
+            f.write(json.dumps(rec) + "\n")
+        os.replace(tmp, p)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+
+
+def write_mark(folder: str | Path, mark: str = RUN_MARK, files: Iterable[str] | None = None) -> None:
+    """Mark `folder` as slamcore's with a fresh mark (`mark`: a new id, the pid, time and version), replacing a
+    mark already there. Its list (`files`) is what slamcore wrote there: by default every entry there now."""
+    from slamcore import __version__
+
+    folder = Path(folder)
+    listed = sorted(_entries(folder, {mark, LOCK}) if files is None else files)
+    _put_mark(folder, mark, {"id": uuid.uuid4().hex, "pid": os.getpid(), "version": __version__,
+                             "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "files": listed})
+
+
+def note_written(path: str | Path) -> None:
+    """Add `path` to the list of the mark of the folder it lies in (a run's or a sweep's), when that folder is
+    marked: a file slamcore wrote there after the run (a sweep's `job.json`, `plot`'s figures) stays slamcore's,
+    so it does not make the folder a user's."""
+    p = Path(path)
+    for mark in (RUN_MARK, SWEEP_MARK):
+        rec = _read_mark(p.parent, mark)
+        if rec is not None and isinstance(rec.get("files"), list) and p.name not in rec["files"]:
+            rec["files"] = sorted([*rec["files"], p.name])
+            _put_mark(p.parent, mark, rec)
 
 
 def _refuse_link(path: Path, what: str) -> os.stat_result | None:
@@ -100,25 +171,42 @@ def _refuse_link(path: Path, what: str) -> os.stat_result | None:
     return st
 
 
-def _foreign(folder: Path, mark: str) -> str | None:
-    """The first entry of a non-empty `folder` that is not marked with `mark`, else None."""
+def _foreign(folder: Path, mark: str, what: str = "--out", shown: str | Path | None = None) -> str | None:
+    """The rule every door that replaces or claims a folder goes through: why slamcore may not take `folder` (one
+    line naming the first entry that is not slamcore's), else None. A folder may be taken when it is empty, or
+    marked with `mark` and every entry in it (the mark and a lock aside) is in the mark's list: what slamcore
+    wrote there (`manifest`). A sweep's folder (`SWEEP_MARK`) is never replaced as a whole, so being marked is
+    enough: a user's files in it are kept as they are. `shown`: the folder as the user named it."""
+    kind = "sweep" if mark == SWEEP_MARK else "run"
+    shown = folder if shown is None else shown
     names = sorted(p.name for p in folder.iterdir())
-    if not names or is_marked(folder, mark):
+    if not names:
         return None
-    return names[0]
+    if not is_marked(folder, mark):
+        how = ("a run replaces its --out folder as a whole, and only one slamcore marked as a run's, so choose a new "
+               "or empty folder" if mark == RUN_MARK and what == "--out" else
+               f"slamcore writes only into a folder it created, so choose a new or empty folder for {what}")
+        return f"{shown}: holds files that are not a slamcore {kind}'s (such as '{names[0]}'); {how}"
+    if mark == SWEEP_MARK:
+        return None
+    listed = manifest(folder, mark) or frozenset()
+    for entry in _entries(folder, {mark, LOCK}):
+        if entry not in listed:
+            return (f"{shown}: holds '{entry}', which is not a slamcore {kind}'s: the {kind} there did not write "
+                    f"it (its {mark} lists what it wrote); slamcore replaces a folder only when it holds nothing "
+                    f"else, so move '{entry}' out of it or choose another {what}")
+    return None
 
 
 def claim_folder(folder: str | Path, mark: str, what: str = "--out") -> Path:
-    """A folder slamcore may write into, marked `mark`: new (created), empty or already marked so; a link, a file or
-    a folder of other files is refused in one line."""
+    """A folder slamcore may write into, marked `mark`: new (created), empty or already marked so (`_foreign`'s
+    rule); a link, a file or a folder of other files is refused in one line."""
     p = Path(os.path.abspath(folder))
     st = _refuse_link(p, f"choose a real folder for {what}")
     if st is not None and not stat.S_ISDIR(st.st_mode):
         raise ConfigError(f"{folder}: is a file; {what} names a folder")
-    if st is not None and (example := _foreign(p, mark)) is not None:
-        kind = "sweep" if mark == SWEEP_MARK else "run"
-        raise ConfigError(f"{folder}: holds files that are not a slamcore {kind}'s (such as '{example}'); slamcore "
-                          f"writes only into a folder it created, so choose a new or empty folder for {what}")
+    if st is not None and (why := _foreign(p, mark, what, folder)) is not None:
+        raise ConfigError(why)
     p.mkdir(parents=True, exist_ok=True)
     if not is_marked(p, mark):
         write_mark(p, mark)
@@ -211,8 +299,9 @@ BENCH_JSON = Kind("slamcore bench records", _bench_ours)
 
 
 def in_marked(mark: str) -> Kind:
-    """Any file in a folder slamcore marked with `mark` (a sweep's tables)."""
-    return Kind(f"a file of a folder slamcore marked {mark}", lambda p: is_marked(p.parent, mark))
+    """A file its folder's mark `mark` lists (`manifest`): a sweep's tables, a job's `job.json`."""
+    return Kind(f"a file slamcore wrote into a folder it marked {mark}",
+                lambda p: p.name in (manifest(p.parent, mark) or ()))
 
 
 def check_output_file(path: str | Path, kind: Kind, inputs: Iterable[str | Path | None] = (),
@@ -252,6 +341,7 @@ def output_file(path: str | Path, kind: Kind, inputs: Iterable[str | Path | None
         yield tmp
         check_output_file(p, kind, inputs, what)  # (again: nothing put there while it was written is replaced)
         os.replace(tmp, p)
+        note_written(p)
     finally:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
@@ -282,10 +372,8 @@ class OutputFolder:
         if st is not None and not stat.S_ISDIR(st.st_mode):
             raise ConfigError(f"{final}: is a file; --out names a folder")
         check_not_input(self.final, inputs, "--out", folder=True)
-        if st is not None and (example := _foreign(self.final, RUN_MARK)) is not None:
-            raise ConfigError(f"{final}: holds files that are not a slamcore run's (such as '{example}'); a run "
-                              "replaces its --out folder as a whole, and only one slamcore marked as a run's, so "
-                              "choose a new or empty folder")
+        if st is not None and (why := _foreign(self.final, RUN_MARK, "--out", final)) is not None:
+            raise ConfigError(why)
         pst = _refuse_link(self.path, "move the link away, then run again")
         if pst is not None and not stat.S_ISDIR(pst.st_mode):
             raise ConfigError(f"{self.path}: is a file, where the run writes its folder; move it away, then run again")
@@ -343,6 +431,8 @@ class OutputFolder:
         (self.path / LOCK).unlink(missing_ok=True)  # the lock stays held on the open file until it is closed
         fd, self._lock = self._lock, None
         try:
+            rec = _read_mark(self.path, RUN_MARK) or {}
+            _put_mark(self.path, RUN_MARK, {**rec, "files": list(_entries(self.path, {RUN_MARK, LOCK}))})
             st = _lstat(self.final)
             if st is not None and (not stat.S_ISDIR(st.st_mode) or _foreign(self.final, RUN_MARK) is not None):
                 raise RunError(f"{self.final}: became something other than a slamcore run's folder while the run "
@@ -360,4 +450,4 @@ class OutputFolder:
 
 __all__ = ["BENCH_JSON", "LOCK", "MCAP", "PNG", "PNG_SOFTWARE", "RUN_MARK", "SWEEP_MARK", "TUM", "TUM_HEADER", "Kind",
            "OutputFolder", "check_not_input", "check_output_file", "claim_folder", "in_marked", "is_marked",
-           "open_new", "output_file", "write_mark", "write_output"]
+           "manifest", "note_written", "open_new", "output_file", "write_mark", "write_output"]

@@ -282,13 +282,20 @@ def guarded(sink: Sink, call, *args) -> None:
 
 
 def finish(sinks: list[Sink], result: RunResult) -> Exception | None:
-    """Every sink's `on_finish`, each one even when another fails (nothing logged is lost); the first failure."""
+    """Every sink's `on_finish`, each one even when another fails (nothing logged is lost); the first failure.
+
+    The summary carries the error the run ends with. Sinks finish in ascending `Sink.finish_order` (those that
+    record no summary, then run.mcap, then summary.json last), and a failing `on_finish` writes its one line into
+    `result.summary.error` (when the run has no error of its own) before the next sink finishes, so the summary
+    that run.mcap and summary.json record names the failure the command reports."""
     failed = None
-    for sink in sinks:
+    for sink in sorted(sinks, key=lambda s: s.finish_order):
         try:
             guarded(sink, sink.on_finish, result)
         except (SlamcoreError, OSError) as exc:  # reported after the others finished
             failed = failed or exc
+            if result.summary.error is None:
+                result.summary.error = describe_os_error(exc) if isinstance(exc, OSError) else str(exc)
     return failed
 
 

@@ -309,28 +309,40 @@ class Session:
         """The sinks this run wants: every registered sink class whose `wants(cfg, out)` holds. They write into
         the output folder's `.partial` twin, which `close` renames to `out` (`slamcore.outdir`); `owned` as there.
         An output folder is never silently empty: with `out` and no wanted sink that writes files
-        (`Sink.writes_files`), the run is refused (exit 2) before the folder is made (`check_sinks_write`)."""
-        def wants(cls: type, cfg: RunConfig, where: Path | None) -> bool:
-            with contained(describe(cls, "sink"), "wants"):
-                return bool(cls.wants(cfg, where))
+        (`Sink.writes_files`), the run is refused (exit 2) before the folder is made (`check_sinks_write`).
 
-        if out is not None:
-            check_sinks_write(out, [c for c in self.registry.sinks.values() if wants(c, self.config, Path(out))])
-        out_dir = None
-        if out is not None:
-            self.output = OutputFolder(out, owned, inputs=[getattr(self.config.source, "path", None)])
-            out_dir = self.output.path
+        Each sink's `wants(cfg, out)` is asked once (`out` the folder as given, None without one), and a sink whose
+        `wants` or constructor fails is left out as a sink that failed: the others are made, the run stops before
+        its first step (`run_session` raises the first such failure) and they finish, so summary.json holds the
+        error and run.mcap is whole."""
         cfg = self.config
         if progress is not None:
             cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"progress": progress})})
+
+        def failed(exc: RunError) -> None:
+            self.sink_failure = getattr(self, "sink_failure", None) or exc
+
+        def wants(cls: type[Sink]) -> bool:
+            try:
+                with contained(describe(cls, "sink"), "wants"):
+                    return bool(cls.wants(cfg, None if out is None else Path(out)))
+            except RunError as exc:
+                failed(exc)
+                return False
+
+        wanted = [cls for cls in self.registry.sinks.values() if wants(cls)]
+        out_dir = None
+        if out is not None:
+            check_sinks_write(out, wanted)
+            self.output = OutputFolder(out, owned, inputs=[getattr(self.config.source, "path", None)])
+            out_dir = self.output.path
         made = []
-        for cls in self.registry.sinks.values():  # one that cannot be made leaves the others (run_session says so)
-            if wants(cls, cfg, out_dir):
-                try:
-                    with contained(describe(cls, "sink"), "__init__"):
-                        made.append(cls(cfg, out_dir))
-                except RunError as exc:
-                    self.sink_failure = getattr(self, "sink_failure", None) or exc
+        for cls in wanted:  # one that cannot be made leaves the others (run_session says so)
+            try:
+                with contained(describe(cls, "sink"), "__init__"):
+                    made.append(cls(cfg, out_dir))
+            except RunError as exc:
+                failed(exc)
         return made
 
     def close(self) -> None:

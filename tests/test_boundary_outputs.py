@@ -10,6 +10,7 @@ import hashlib
 import json
 import os
 import struct
+import sys
 from pathlib import Path
 
 import pytest
@@ -333,3 +334,220 @@ def test_an_output_is_whole_or_absent(tmp_path):
     with pytest.raises(OSError):
         write_output(p, TUM, half)
     assert p.read_bytes() == first and [q.name for q in tmp_path.iterdir()] == ["t.tum"]
+
+
+# ---- rule 1: the mark is a manifest of what the run wrote ---------------------------------------------------------
+
+def _entries(folder: Path) -> set[str]:
+    """Every entry under `folder` as the manifest names it (folders with a trailing /), the mark aside."""
+    return {str(p.relative_to(folder)) + ("/" if p.is_dir() and not p.is_symlink() else "")
+            for p in folder.rglob("*")} - {RUN_MARK}
+
+
+@pytest.mark.parametrize("plant, entry", [
+    (lambda o: (o / "notes.md").write_text("precious\n"), "notes.md"),
+    (lambda o: ((o / "analysis").mkdir(), (o / "analysis" / "a.txt").write_text("precious\n")), "analysis/"),
+    (lambda o: (o / "config.yaml.orig").symlink_to(o / "config.yaml"), "config.yaml.orig"),
+])
+def test_a_run_folder_holding_anything_its_run_did_not_write_is_refused(tmp_path, plant, entry):
+    """The issue's #7/#8: a user's file, folder or link added to a finished run's folder makes it the user's. `run`
+    and `replay` into it are refused (exit 2, one line naming the entry) and every byte there stays; once the entry
+    is moved out, the folder is the run's again and is replaced."""
+    out = tmp_path / "o"
+    ok(["run", SIM, "-o", str(out), *QUICK])
+    log = tmp_path / "log.mcap"
+    log.write_bytes((out / "run.mcap").read_bytes())
+    assert json.loads((out / RUN_MARK).read_text())["files"] == sorted(_entries(out))  # the list is the folder
+    plant(out)
+    before = digest(out)
+    for argv in (["run", SIM, "-o", str(out), *QUICK], ["replay", str(log), "-o", str(out), *QUICK]):
+        line = refused(argv, str(out), f"'{entry}'", "did not write")
+        assert line.count(f"'{entry}'") == 2  # named, and what to do with it
+        assert digest(out) == before and not (tmp_path / "o.partial").exists()
+    moved = tmp_path / "moved"
+    (out / entry.rstrip("/")).rename(moved)
+    ok(["run", SIM, "-o", str(out), *QUICK, "--set", "seed=9"])
+    assert json.loads((out / "summary.json").read_text())["seed"] == 9
+
+
+def test_a_copied_mark_makes_no_folder_a_runs(tmp_path, a_run):
+    """The issue's #9: `.slamcore-run` copied from a run into a folder of the user's lists that run's files, not
+    the user's: `run`, `replay` and a sweep's job are refused, and the user's files keep their bytes."""
+    from slamcore.sweep import Job, run_job
+
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / RUN_MARK).write_bytes((a_run / RUN_MARK).read_bytes())
+    (mine / "thesis.tex").write_text("\\documentclass{article}\n")
+    (mine / "summary.json").write_text('{"mine": true}\n')  # a name the copied list holds: the other is refused
+    before = digest(mine)
+    refused(["run", SIM, "-o", str(mine), *QUICK], "'thesis.tex'", "not a slamcore run's")
+    refused(["replay", str(a_run / "run.mcap"), "-o", str(mine), *QUICK], "'thesis.tex'")
+    row = run_job(Job(SIM, ("steps=3", "output.plot=false"), (), 1, str(mine)))
+    assert row["status"] == "failed" and "'thesis.tex'" in row["error"]
+    assert digest(mine) == before
+
+
+def test_what_slamcore_writes_into_a_marked_folder_later_joins_its_list(tmp_path):
+    """`plot RUN` (its figures into the run's folder) and a sweep's `job.json` are slamcore's files: they are added
+    to the mark's list, so a later run or job still replaces the folder; a file the user adds beside them does not
+    join the list, and the folder is then refused."""
+    from slamcore.outdir import manifest
+    from slamcore.sweep import Job, run_job
+
+    out = tmp_path / "o"
+    ok(["run", SIM, "-o", str(out), *QUICK])
+    ok(["plot", str(out)])
+    assert {"trajectory.png", "diagnostics.png"} <= manifest(out) and manifest(out) == _entries(out)
+    ok(["run", SIM, "-o", str(out), *QUICK])
+    assert not (out / "trajectory.png").exists()
+
+    job = Job(SIM, ("steps=3", "output.plot=false"), (), 1, str(tmp_path / "job"))
+    assert run_job(job)["status"] == "ok" and "job.json" in manifest(job.out) == _entries(Path(job.out))
+    assert run_job(job)["status"] == "ok"  # its own folder, job.json included, replaced
+    bad = Job(SIM, ("steps=3", "nope=1"), (), 1, str(tmp_path / "bad"))  # fails before its run makes a folder
+    assert run_job(bad)["status"] == "failed" and manifest(bad.out) == {"job.json"}
+    (Path(job.out) / "plots").mkdir()
+    (Path(job.out) / "plots" / "mine.png").write_bytes(b"mine")
+    before = digest(Path(job.out))
+    row = run_job(job)
+    assert row["status"] == "failed" and "'plots/'" in row["error"] and digest(Path(job.out)) == before
+
+
+def test_a_sweeps_tables_are_replaced_only_when_its_mark_lists_them(tmp_path):
+    """A sweep's folder is never replaced as a whole: a user's file beside the tables stays, and a table the
+    sweep did not write (not in `.slamcore-sweep`'s list) is refused, its bytes kept."""
+    from slamcore import sweep
+    from slamcore.outdir import manifest
+    from slamcore.sweep import Job, run_job
+
+    def inline(todo: list[Job], report) -> list[dict]:
+        rows = [run_job(j) for j in todo]
+        for r in rows:
+            report(r)
+        return rows
+
+    out = tmp_path / "sw"
+    jobs = sweep.plan([SIM], [1], [], ["steps=3", "output.plot=false"], out)
+    sweep.sweep(jobs, out, inline, ["ate_rmse_m"], report=lambda s: None)
+    assert {"sweep.csv", "sweep.json", "sweep.md"} <= manifest(out, SWEEP_MARK)
+    (out / "notes.md").write_text("mine\n")
+    sweep.sweep(jobs, out, inline, ["ate_rmse_m"], report=lambda s: None)  # done already: tables rewritten
+    assert (out / "notes.md").read_text() == "mine\n" and "notes.md" not in manifest(out, SWEEP_MARK)
+    (out / "sweep.md").unlink()
+    (out / SWEEP_MARK).write_text(json.dumps({**json.loads((out / SWEEP_MARK).read_text()),
+                                              "files": ["sweep.csv", "sweep.json"]}))
+    (out / "sweep.md").write_text("my own table\n")
+    with pytest.raises(ConfigError, match="sweep.md: exists and is not a file slamcore wrote"):
+        sweep.sweep(jobs, out, inline, ["ate_rmse_m"], report=lambda s: None)
+    assert (out / "sweep.md").read_text() == "my own table\n"
+
+
+# ---- rule 2, sinks: read-only arrays, a failing wants, the summary of a failing on_finish --------------------------
+
+def user_sink(hooks: dict, wants=None) -> type:
+    """A sink class (writing no files of its own) whose `hooks` (name -> function(self, arg)) do what a test needs;
+    `wants` (function(cls, config, out)): whether a run builds it (always, by default)."""
+    from slamcore.sinks import Sink
+
+    for name, fn in hooks.items():
+        fn.__name__ = name  # (as a plugin's own `def on_step` is named)
+    body = {"name": "user_sink", "writes_files": False, **hooks,
+            "wants": classmethod(wants or (lambda cls, config, out: True))}
+    return type("UserSink", (Sink,), body)
+
+
+@pytest.fixture
+def plug(monkeypatch):
+    """plug(cls, first=False): `cls` among the registry's sinks, after the built-in ones or before them."""
+    from slamcore.plugins import get_registry
+
+    reg = get_registry()
+
+    def put(cls, first: bool = False) -> None:
+        sinks = {"user_sink": cls, **reg.sinks} if first else {**reg.sinks, "user_sink": cls}
+        monkeypatch.setattr(reg, "sinks", sinks)
+
+    return put
+
+
+def _finished(out: Path, error: str | None) -> dict:
+    """The run's folder is in place with summary.json (strict JSON) and a whole run.mcap, both holding `error`."""
+    from slamcore.record.reader import info
+
+    assert out.is_dir() and not out.with_name(out.name + ".partial").exists()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["error"] == error, summary
+    assert json.loads(info(out / "run.mcap")["summary"])["error"] == error
+    return summary
+
+
+WRITES = {  # a sink writing into what it was handed
+    "fetch": ("on_step", lambda self, r: r.particles.fetch("pose")["pose"].__setitem__(slice(None), 1e9)),
+    "item": ("on_step", lambda self, r: r.particles["lm_mean"].__setitem__(slice(None), 0.0)),
+    "best_map": ("on_step", lambda self, r: r.particles.best_map()[0].__setitem__(slice(None), 0.0)),
+    "pose": ("on_step", lambda self, r: r.pose.__setitem__(0, 1e9)),
+    "inputs": ("on_step", lambda self, r: r.inputs.controls.__setitem__(slice(None), 0.0)),
+    "truth": ("on_step", lambda self, r: r.step.truth.__setitem__(0, 1e9)),
+    "result": ("on_finish", lambda self, r: r.estimate.__setitem__(slice(None), 0.0)),
+    "result_particles": ("on_finish", lambda self, r: r.particles["log_weight"].__setitem__(slice(None), 0.0)),
+}
+
+
+@pytest.mark.parametrize("what", sorted(WRITES))
+def test_arrays_handed_to_a_sink_are_read_only(tmp_path, plug, what):
+    """The issue's #84: a sink that writes into the particle view, the record or the result raises inside its own
+    hook: one line naming the sink and the hook (exit 1), and the filter runs on as if the sink were not there: a
+    sink that catches the error leaves trajectory.tum and the map score byte for byte a clean run's."""
+    hook, write = WRITES[what]
+    clean = tmp_path / "clean"
+    ok(["run", SIM, "-o", str(clean), *QUICK])
+    plug(user_sink({hook: write}))
+    line = refused(["run", SIM, "-o", str(tmp_path / "o"), *QUICK], "sink 'user_sink'", f"failed in {hook}",
+                   "read-only", code=1)
+    _finished(tmp_path / "o", line.removeprefix("slamcore: error: ").split(" (the ")[0])
+    tried = []
+
+    def tolerant(self, r) -> None:
+        try:
+            write(self, r)
+        except ValueError as exc:
+            tried.append(str(exc))
+
+    plug(user_sink({hook: tolerant}))
+    ok(["run", SIM, "-o", str(tmp_path / "t"), *QUICK])
+    assert tried and all("read-only" in t for t in tried)
+    for name in ("trajectory.tum", "dead_reckoning.tum"):
+        assert (tmp_path / "t" / name).read_bytes() == (clean / name).read_bytes()
+    answer = ("steps", "observations", "ate_rmse_m", "map_rmse_m", "map_landmarks", "pose_nees_mean", "resamples",
+              "max_jump_m", "error")
+    a, b = (json.loads((p / "summary.json").read_text()) for p in (clean, tmp_path / "t"))
+    assert {k: a[k] for k in answer} == {k: b[k] for k in answer}
+
+
+def test_a_sink_whose_wants_raises_leaves_the_other_sinks_finished(tmp_path, plug, a_run):
+    """The issue's #79: `wants` raising (or calling sys.exit) is that sink's failure: one line naming it and
+    `wants`, exit 1, and the other sinks are made and finish (summary.json with the error, a whole run.mcap), in
+    `run` and in `replay` alike."""
+    for i, raises in enumerate((lambda cls, config, out: 1 / 0, lambda cls, config, out: sys.exit(0))):
+        plug(user_sink({}, wants=raises))
+        for argv in (["run", SIM, *QUICK], ["replay", str(a_run / "run.mcap"), *QUICK]):
+            out = tmp_path / f"{argv[0]}{i}"
+            line = refused([*argv, "-o", str(out)], "sink 'user_sink'", "failed in wants", code=1)
+            assert ("ZeroDivisionError" if i == 0 else "sys.exit(0)") in line
+            assert _finished(out, line.removeprefix("slamcore: error: ").split(" (the ")[0])["steps"] == 0
+
+
+@pytest.mark.parametrize("first", [False, True])
+@pytest.mark.parametrize("fails, what", [(lambda self, r: 1 / 0, "ZeroDivisionError"),
+                                         (lambda self, r: sys.exit(0), "called sys.exit(0)")])
+def test_the_summary_records_a_sink_that_fails_in_on_finish(tmp_path, plug, a_run, first, fails, what):
+    """The issue's #85/#86: a sink's on_finish raising or exiting is the run's error (exit 1, one line), and the
+    summary says so: summary.json and run.mcap's recorded summary hold that line, whether the sink was registered
+    before the built-in sinks or after them, in `run` and in `replay`; the steps are all there."""
+    plug(user_sink({"on_finish": fails}), first=first)
+    for argv in (["run", SIM, *QUICK], ["replay", str(a_run / "run.mcap"), *QUICK]):
+        out = tmp_path / argv[0]
+        line = refused([*argv, "-o", str(out)], "sink 'user_sink'", f"failed in on_finish: {what}", code=1)
+        assert _finished(out, line.removeprefix("slamcore: error: "))["steps"] == 3
+        assert len((out / "trajectory.tum").read_text().splitlines()) == 3

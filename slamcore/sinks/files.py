@@ -16,6 +16,7 @@ from slamcore.sinks import RunInfo, RunResult, Sink, StepRecord
 
 class FilesSink(Sink):
     name = "files"
+    finish_order = 2  # last: summary.json records the failure of a sink that finished before it
 
     def on_start(self, info: RunInfo) -> None:
         (self.out / "config.yaml").write_text(info.config_yaml)

@@ -8,6 +8,7 @@ from slamcore.sinks import RunInfo, RunResult, Sink, StepRecord
 
 class McapSink(Sink):
     name = "mcap"
+    finish_order = 1  # after the sinks that record no summary: its summary records their failure
 
     @classmethod
     def wants(cls, config, out) -> bool:
