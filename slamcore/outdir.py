@@ -189,12 +189,14 @@ def _foreign(folder: Path, mark: str, what: str = "--out", shown: str | Path | N
         return f"{shown}: holds files that are not a slamcore {kind}'s (such as '{names[0]}'); {how}"
     if mark == SWEEP_MARK:
         return None
-    listed = manifest(folder, mark) or frozenset()
+    listed = manifest(folder, mark)
+    why = (f"its {mark} lists what it wrote" if listed is not None else
+           f"its {mark} lists no files: an older slamcore's, or not one slamcore wrote")
     for entry in _entries(folder, {mark, LOCK}):
-        if entry not in listed:
+        if entry not in (listed or ()):
             return (f"{shown}: holds '{entry}', which is not a slamcore {kind}'s: the {kind} there did not write "
-                    f"it (its {mark} lists what it wrote); slamcore replaces a folder only when it holds nothing "
-                    f"else, so move '{entry}' out of it or choose another {what}")
+                    f"it ({why}); slamcore replaces a folder only when it holds nothing else, so move '{entry}' "
+                    f"out of it or choose another {what}")
     return None
 
 

@@ -386,6 +386,13 @@ def test_a_copied_mark_makes_no_folder_a_runs(tmp_path, a_run):
     row = run_job(Job(SIM, ("steps=3", "output.plot=false"), (), 1, str(mine)))
     assert row["status"] == "failed" and "'thesis.tex'" in row["error"]
     assert digest(mine) == before
+    mark = json.loads((a_run / RUN_MARK).read_text())
+    del mark["files"]  # a mark without a list (an older slamcore's, or hand-made): nothing in the folder is its run's
+    (mine / RUN_MARK).write_text(json.dumps(mark))
+    (mine / "thesis.tex").unlink()
+    before = digest(mine)
+    refused(["run", SIM, "-o", str(mine), *QUICK], "'summary.json'", "lists no files")
+    assert digest(mine) == before
 
 
 def test_what_slamcore_writes_into_a_marked_folder_later_joins_its_list(tmp_path):
