@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from slamcore.errors import ConfigError, RunError
-from slamcore.inputs import open_input
+from slamcore.inputs import open_text
 from slamcore.models.motion import wrap_angle
 
 
@@ -41,24 +41,26 @@ def write_tum(path: str | Path, t: np.ndarray, poses: np.ndarray, header: list[s
 
 def is_position_only(path: str | Path) -> bool:
     """Whether a TUM file says (first line POSITION_ONLY) that its orientations are not measured."""
-    with open_input(path, "a TUM file", "r", errors="replace") as f:  # not a FIFO or a device (slamcore.inputs)
+    with open_text(path, "a TUM file") as f:  # not a FIFO or a device; a line of at most 1 MiB (slamcore.inputs)
         return f.readline().startswith(POSITION_ONLY)
 
 
 def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """Times (N,) and planar poses (N, 3) of a TUM file (yaw from the quaternion, normalised first); one line
     (RunError, exit 1) for a line that is not 8 numbers, a NaN or infinite value, a zero quaternion (no
-    orientation: its yaw would silently read as 0) and a time before the line above."""
+    orientation: its yaw would silently read as 0), a time before the line above and a time the line above has
+    already (two poses at one time: which is the trajectory's is a guess, and `eval` would count the time twice).
+    The file is read through `slamcore.inputs.open_text` (lines of at most 1 MiB, a share of the memory; exit 2)."""
     p = Path(path)
     try:
-        with open_input(p, "a TUM file", "r") as f:  # a regular file: not a FIFO or a device (slamcore.inputs)
-            lines = f.read().splitlines()
+        with open_text(p, "a TUM file", errors="strict") as f:  # not a FIFO or a device; bounded (slamcore.inputs)
+            lines = list(f)
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read ({exc.strerror}); check the path") from None
     except UnicodeDecodeError as exc:
         raise RunError(f"{p}: not a text file (byte 0x{exc.object[exc.start]:02x} at offset {exc.start}); expected "
                        "TUM lines 't x y z qx qy qz qw'") from None
-    rows = []
+    rows, lines_of = [], []
     for i, line in enumerate(lines, 1):
         s = line.strip()
         if not s or s.startswith("#"):
@@ -78,7 +80,11 @@ def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         if rows and vals[0] < rows[-1][0]:
             raise RunError(f"{p}, line {i}: time {vals[0]} is before the previous line's {rows[-1][0]}; a "
                            "trajectory is in time order (sort the file by its first column)")
+        if rows and vals[0] == rows[-1][0]:
+            raise RunError(f"{p}, line {i}: time {vals[0]!r} repeats the time of line {lines_of[-1]}; a trajectory "
+                           "has one pose a time (remove one of the two lines)")
         rows.append(vals)
+        lines_of.append(i)
     if not rows:
         raise RunError(f"{p}: no poses in the file")
     a = np.array(rows)
@@ -274,7 +280,7 @@ def read_relations(path: str | Path) -> np.ndarray:
     """Relations (N, 5) of a Kuemmerle et al. `.relations` file (`t1 t2 dx dy dz droll dpitch dyaw` a line):
     t1, t2 and the planar part dx, dy, dyaw of the true pose of t2 in the frame of t1."""
     try:
-        with open_input(path, "a relations file", "r") as f:  # not a FIFO or a device (slamcore.inputs)
+        with open_text(path, "a relations file", errors="strict") as f:  # not a FIFO or a device; bounded
             a = np.loadtxt(f, ndmin=2, comments="#")
     except (OSError, ValueError, UnicodeDecodeError) as exc:
         raise RunError(f"{path}: not a relations file ({exc}); expected lines of t1 t2 dx dy dz droll dpitch dyaw") \

@@ -435,3 +435,330 @@ def test_replay_caps_recorded_forced_workers_by_the_cores(tmp_path):
     warned = lines(err, "warning")
     assert len(warned) == 1, err
     assert f"{asked} asked, {usable_cores()} usable cores here: running {usable_cores()}" in warned[0]
+
+
+# --- rules 4 and 7: every text reader goes through slamcore.inputs.open_text ------------------------------------
+
+def victoria_park(root: Path, laser: bytes | None = None) -> Path:
+    """A 3 s Victoria Park folder: rfsslam_ascii's inputs, two trees seen at 1 s and 2 s, GPS; `laser` (the bytes
+    of acfr_ascii/LASER.txt.gz) where given."""
+    (root / "rfsslam_ascii").mkdir(parents=True)
+    t = np.arange(0.0, 3.01, 0.025)
+    (root / "rfsslam_ascii" / "inputs.dat").write_text("".join(f"{ti:.3f} 1.0 0.0\n" for ti in t))
+    (root / "rfsslam_ascii" / "measurements.dat").write_text("1.0 10.0 1.2 0.3\n2.0 9.0 1.3 0.3\n")
+    (root / "rfsslam_ascii" / "gps.dat").write_text("".join(f"{ti:.1f} {ti:.1f} 0.0\n" for ti in range(4)))
+    if laser is not None:
+        (root / "acfr_ascii").mkdir()
+        (root / "acfr_ascii" / "LASER.txt.gz").write_bytes(laser)
+    return root
+
+
+def laser_gz(times) -> bytes:
+    """Victoria Park's LASER.txt.gz: one line of records of a time and 361 ranges (beam j: j % 97 + 0.125 m),
+    tab-separated."""
+    import gzip
+
+    return gzip.compress("\t".join(f"{t} " + "\t".join(f"{j % 97 + 0.125}" for j in range(361))
+                                   for t in times).encode())
+
+
+def run_vp(root: Path, out: Path, *sets: str) -> tuple[int | None, str]:
+    return invoke(["run", "configs/victoria_park.yaml", "--set", f"source.path={root}", "--set", "output.plot=false",
+                   "--set", "output.mcap=false", "--set", "filter.particles=10",
+                   *(a for s in sets for a in ("--set", s)), "-o", str(out)])
+
+
+def cut(data: bytes, keep: int) -> bytes:
+    assert keep < len(data)
+    return data[:keep]
+
+
+def flipped(data: bytes, at: int) -> bytes:
+    b = bytearray(data)
+    b[at] ^= 0x55
+    return bytes(b)
+
+
+def test_plain_gz_and_bz2_read_the_same(tmp_path):
+    """The one helper reads a log the same whatever its compression: the runs' trajectories are equal to the byte."""
+    import bz2
+    import gzip
+
+    plain = carmen_log(tmp_path / "a.log", [10.0 + 0.2 * k for k in range(12)])
+    (tmp_path / "a.log.gz").write_bytes(gzip.compress(plain.read_bytes()))
+    (tmp_path / "a.log.bz2").write_bytes(bz2.compress(plain.read_bytes()))
+    tums = []
+    for name in ("a.log", "a.log.gz", "a.log.bz2"):
+        code, err = run_carmen(tmp_path / name, tmp_path / f"o-{name}")
+        assert code == 0, err
+        tums.append((tmp_path / f"o-{name}" / "trajectory.tum").read_bytes())
+    assert tums[0] == tums[1] == tums[2] and len(tums[0].splitlines()) == 12
+
+
+def test_a_cut_or_damaged_compressed_file_is_one_line_from_every_reader(tmp_path):
+    """A .gz or .bz2 cut short (its end marker or CRC missing) or with a flipped byte is refused in one line, exit 2,
+    by every reader that opens compressed files: a CARMEN log, Victoria Park's LASER.txt.gz, a TUM file for eval.
+    Never a shorter file read silently (issue 27, #161, #274), and no output folder."""
+    import bz2
+    import gzip
+
+    times = [10.0 + 0.2 * k for k in range(200)]
+    text = carmen_log(tmp_path / "c.log", times).read_bytes()
+    gz, bz = gzip.compress(text), bz2.compress(text)
+    tum = "".join(f"{0.1 * k:.1f} {0.1 * k} 0 0 0 0 0 1\n" for k in range(400)).encode()
+    (tmp_path / "gt.tum").write_bytes(tum)
+    cases = {
+        "gz, its CRC and size cut": ("c.log.gz", cut(gz, len(gz) - 4)),
+        "gz, half of it": ("c.log.gz", cut(gz, len(gz) // 2)),
+        "gz, a flipped byte": ("c.log.gz", flipped(gz, len(gz) // 2)),
+        "gz, its CRC wrong": ("c.log.gz", flipped(gz, len(gz) - 6)),
+        "bz2, half of it": ("c.log.bz2", cut(bz, len(bz) // 2)),
+        "bz2, a flipped byte": ("c.log.bz2", flipped(bz, len(bz) // 2)),
+        "gz, not gzip": ("c.log.gz", text),
+        "gz, empty": ("c.log.gz", b""),
+    }
+    for name, (file, data) in cases.items():
+        log = tmp_path / name.replace(" ", "_").replace(",", "") / file
+        log.parent.mkdir()
+        log.write_bytes(data)
+        code, err = run_carmen(log, log.parent / "o")
+        line = one_error(code, err, "the compressed file is cut short or damaged")
+        assert str(log) in line, (name, line)
+        assert not (log.parent / "o").exists(), name
+    laser = laser_gz([0.5, 1.0, 1.5, 2.0])
+    vp = victoria_park(tmp_path / "vp", laser=cut(laser, len(laser) - 2))
+    line = one_error(*run_vp(vp, tmp_path / "vo"), "the compressed file is cut short or damaged")
+    assert "LASER.txt.gz" in line
+    est = tmp_path / "est.tum.gz"
+    est.write_bytes(cut(gzip.compress(tum), len(gzip.compress(tum)) - 3))
+    line = one_error(*invoke(["eval", str(est), str(tmp_path / "gt.tum")]), "cut short or damaged")
+    assert str(est) in line
+    est.write_bytes(gzip.compress(tum))  # whole, the same file evaluates
+    code, err = invoke(["eval", str(est), str(tmp_path / "gt.tum")])
+    assert code == 0, err
+
+
+def test_victoria_parks_laser_log_is_read_as_values_not_lines(tmp_path):
+    """LASER.txt.gz is one line (15 MB in the real file): it is read in bounded chunks of values, not as a line,
+    so the 1 MiB line limit does not refuse it; a record cut across chunks reads whole."""
+    import gzip
+
+    from slamcore.inputs import MAX_LINE
+    from slamcore.sources.victoria_park import load_scans
+
+    times = [0.5 + 0.1 * k for k in range(1000)]  # 1000 records of 362 values: about 2.6 MB on one line
+    path = tmp_path / "LASER.txt.gz"
+    path.write_bytes(laser_gz(times))
+    assert len(gzip.decompress(path.read_bytes())) > 2 * MAX_LINE  # values cut across chunks
+    a = load_scans(path)
+    assert a.shape == (1000, 362) and np.allclose(a[:, 0], times)
+    assert np.array_equal(a[:, 1:], np.tile(np.arange(361) % 97 + 0.125, (1000, 1)))
+    code, err = run_vp(victoria_park(tmp_path / "vp", laser=path.read_bytes()), tmp_path / "o", "steps=5")
+    assert code == 0, err
+
+
+def _gz_of_one_line(path: Path, inflated: int) -> Path:
+    """A .gz of `inflated` '0' bytes and no line break: one gzip member of 16 MiB, repeated (a gzip file may hold
+    several members, read as one stream), so that making it takes no time."""
+    import gzip
+
+    member = gzip.compress(b"0" * 2**24)
+    path.write_bytes(member * (inflated // 2**24))
+    return path
+
+
+def test_a_line_longer_than_the_limit_is_refused_by_every_text_reader(tmp_path):
+    """Every text reader takes a line of at most 1 MiB (MAX_LINE), read with a limit: one longer is one line
+    naming the file and the line (exit 2), for CARMEN logs plain and compressed, UTIAS, vehicle, Victoria Park and
+    KITTI tables, KITTI's calib.txt, and TUM and relations files for eval."""
+    from slamcore.inputs import MAX_LINE
+
+    long = "1 " * (MAX_LINE // 2 + 8)  # a valid row of numbers, only too long
+    tum = tmp_path / "good.tum"
+    tum.write_text("".join(f"{k}.0 {k} 0 0 0 0 0 1\n" for k in range(5)))
+    doors = []
+    log = carmen_log(tmp_path / "c.log", [10.0, 10.2, 10.4])
+    log.write_text(log.read_text() + "FLASER 3 " + long + "\n")
+    doors.append((["run", "configs/intel.yaml", "--set", f"source.path={log}"], log, 4))
+    gz = _gz_of_one_line(tmp_path / "bomb.log.gz", 2**26)
+    doors.append((["run", "configs/intel.yaml", "--set", f"source.path={gz}"], gz, 1))
+    m = mrclam(tmp_path / "m")
+    (m / "Robot1_Odometry.dat").write_text(HEADER + "0 0.1 0\n" + long + "\n")
+    doors.append((["run", "configs/utias.yaml", "--set", f"source.path={m}"], m / "Robot1_Odometry.dat", 6))
+    v = tmp_path / "v"
+    v.mkdir()
+    (v / "odometry.txt").write_text(long)
+    cfg = tmp_path / "v.yaml"
+    cfg.write_text(f"source: {{kind: vehicle, path: {v}}}\nmotion: {{model: unicycle}}\n")
+    doors.append((["run", str(cfg)], v / "odometry.txt", 1))
+    vp = victoria_park(tmp_path / "vp")
+    (vp / "rfsslam_ascii" / "gps.dat").write_text("0 0 0\n1 1 0\n" + long)
+    doors.append((["run", "configs/victoria_park.yaml", "--set", f"source.path={vp}"], vp / "rfsslam_ascii/gps.dat",
+                  3))
+    k = tmp_path / "k"
+    k.mkdir()
+    (k / "calib.txt").write_text("P0: " + long)
+    doors.append((["run", "configs/kitti.yaml", "--set", f"source.path={k}"], k / "calib.txt", 1))
+    (tmp_path / "long.tum").write_text("# a comment\n" + long)
+    doors.append((["eval", str(tmp_path / "long.tum"), str(tum)], tmp_path / "long.tum", 2))
+    doors.append((["eval", str(tum), str(tmp_path / "long.tum")], tmp_path / "long.tum", 2))
+    (tmp_path / "r.relations").write_text("0 1 0 0 0 0 0 0\n" + long)
+    doors.append((["eval", str(tum), "--relations", str(tmp_path / "r.relations")], tmp_path / "r.relations", 2))
+    for argv, path, lineno in doors:
+        t0 = time.perf_counter()
+        out = tmp_path / f"o{len(argv)}-{path.name}"
+        code, err = invoke([*argv, *(["-o", str(out), "--set", "output.plot=false"] if argv[0] == "run" else [])])
+        line = one_error(code, err, f"line {lineno} is longer than {MAX_LINE} characters")
+        assert str(path) in line, line
+        assert time.perf_counter() - t0 < 5, argv
+        assert not out.exists()
+
+
+def test_one_line_of_gigabytes_takes_no_memory(tmp_path):
+    """#249: a CARMEN .gz of a few MB inflating to one line of 1 GiB, and #250: a vehicle odometry.txt of one
+    256 MiB line. The line is refused once it passes 1 MiB: the process's peak memory stays near its own size
+    (before: 6.2 GB and an OOM kill)."""
+    gz = _gz_of_one_line(tmp_path / "b.log.gz", 2**30)
+    assert gz.stat().st_size < 16 * 2**20
+    v = tmp_path / "v"
+    v.mkdir()
+    with open(v / "odometry.txt", "wb") as f:
+        block = b"1 " * 2**22
+        for _ in range(32):
+            f.write(block)
+    cfg = tmp_path / "v.yaml"
+    cfg.write_text(f"source: {{kind: vehicle, path: {v}}}\nmotion: {{model: unicycle}}\n")
+    for argv, path in ((["run", "configs/aces.yaml", "--set", f"source.path={gz}"], gz),
+                       (["run", str(cfg)], v / "odometry.txt")):
+        t0 = time.perf_counter()
+        with open(tmp_path / "stderr", "w+") as err:
+            p = subprocess.Popen([sys.executable, "-m", "slamcore.cli", *argv, "-o", str(tmp_path / "o")], cwd=ROOT,
+                                 stdout=subprocess.DEVNULL, stderr=err)
+            _, status, usage = os.wait4(p.pid, 0)
+            p.returncode = os.waitstatus_to_exitcode(status)
+            err.seek(0)
+            line = one_error(p.returncode, err.read(), "line 1 is longer than")
+        assert str(path) in line and time.perf_counter() - t0 < 20
+        assert usage.ru_maxrss < 400 * 1024, usage.ru_maxrss  # KiB: the process itself, not the line
+
+
+def test_a_file_beyond_its_share_of_memory_is_refused(tmp_path, monkeypatch):
+    """A text file may hold at most 1/MEMORY_SHARE of the memory the process may use: a plain file larger than
+    that is refused before a line is read, a compressed one once its inflated text passes it, in one line naming
+    the file, the limit and what set it (exit 2). Through a vehicle table, a CARMEN .gz and a TUM file."""
+    import gzip
+
+    from slamcore import session
+    from slamcore.inputs import MEMORY_SHARE
+
+    monkeypatch.setattr(session, "memory_limit", lambda *a: (64 * 2**20, "MemAvailable"))  # 4 MiB of text
+    budget = 64 * 2**20 // MEMORY_SHARE
+    v = tmp_path / "v"
+    v.mkdir()
+    row = "0.000 1.0 0.0\n"
+    (v / "odometry.txt").write_text(row * (budget // len(row) + 1))
+    cfg = tmp_path / "v.yaml"
+    cfg.write_text(f"source: {{kind: vehicle, path: {v}}}\nmotion: {{model: unicycle}}\n")
+    line = one_error(*invoke(["run", str(cfg), "-o", str(tmp_path / "o")]), "of text is more than the 4.19 MB")
+    assert str(v / "odometry.txt") in line and "MemAvailable" in line
+    log = tmp_path / "c.log.gz"
+    log.write_bytes(gzip.compress(("ODOM 0 0 0 0 0 0 1.0 host 1.0\n" * (budget // 30 + 10)).encode()))
+    line = one_error(*run_carmen(log, tmp_path / "p"), "the text inflated up to line")
+    assert str(log) in line and not (tmp_path / "p").exists()
+    tum = tmp_path / "big.tum"
+    tum.write_text("".join(f"{k}.0 {k} 0 0 0 0 0 1\n" for k in range(budget // 20)))
+    line = one_error(*invoke(["eval", str(tum), str(tum)]), "of text is more than")
+    assert str(tum) in line
+
+
+def test_the_share_of_memory_follows_rlimit_as(tmp_path):
+    """The budget is the process's own (slamcore.session.memory_limit, not only MemAvailable): under a 2 GiB
+    address space a 300 MB odometry.txt (sparse: no disk) is refused at once, naming RLIMIT_AS."""
+    v = tmp_path / "v"
+    v.mkdir()
+    with open(v / "odometry.txt", "wb") as f:
+        f.truncate(300 * 10**6)
+    cfg = tmp_path / "v.yaml"
+    cfg.write_text(f"source: {{kind: vehicle, path: {v}}}\nmotion: {{model: unicycle}}\n")
+    r = _limited(["run", str(cfg), "-o", str(tmp_path / "o")], 2 * 2**30)
+    line = one_error(r.returncode, r.stderr, "300 MB of text is more than")
+    assert "RLIMIT_AS" in line and str(v / "odometry.txt") in line
+
+
+def test_carmen_scans_stamped_far_back_are_refused_naming_the_line(tmp_path):
+    """#159: sorting is for jitter (the Intel logs' scans go back by up to 0.9 s): a scan stamped more than
+    JITTER_S (2 s) before the latest one above it is refused, naming both lines, whether it is stamped too early or
+    the one above it too late. Jitter within it is still sorted and said."""
+    from slamcore.sources.carmen import JITTER_S
+
+    assert JITTER_S == 2.0
+    times = [1000.0 + 0.2 * k for k in range(8)]
+    early = times.copy()
+    early[5] -= 100.0  # line 6: 901.0, 99.8 s before line 5's 1000.8
+    line = one_error(*run_carmen(carmen_log(tmp_path / "e.log", early), tmp_path / "o"), "line 6 is stamped 99.8 s "
+                     "before line 5")
+    assert "more than the 2 s of jitter" in line and not (tmp_path / "o").exists()
+    late = times.copy()
+    late[2] += 100.0  # line 3 is 100 s ahead: line 4 falls 99.8 s behind it
+    one_error(*run_carmen(carmen_log(tmp_path / "l.log", late), tmp_path / "o"), "line 4 is stamped 99.8 s before "
+              "line 3")
+    jitter = times.copy()
+    jitter[4] -= 0.9  # line 5 before lines 3 and 4: Intel's worst
+    code, err = run_carmen(carmen_log(tmp_path / "j.log", jitter), tmp_path / "j")
+    assert code == 0 and "sorted its FLASER scans by time (1 of 8" in err, err
+    assert np.allclose(tum_times(tmp_path / "j"), sorted(jitter))
+    with_odom = tmp_path / "w.log"  # ODOM lines between the scans: the lines named are the file's own
+    with_odom.write_text("".join(f"ODOM 0 0 0 0 0 0 {t} host {t}\n{ln}\n" for t, ln in
+                                 zip(early, carmen_log(tmp_path / "x.log", early).read_text().splitlines(),
+                                     strict=True)))
+    one_error(*run_carmen(with_odom, tmp_path / "o"), "line 12 is stamped 99.8 s before line 10")
+
+
+def test_ordered_times_refuses_a_step_back_beyond_its_tolerance():
+    """The rule itself (slamcore.inputs.ordered_times): within `sort` seconds of the latest time above, sorted;
+    beyond, one line; without `sort`, any step back is refused."""
+    from slamcore.errors import ConfigError
+    from slamcore.inputs import ordered_times
+
+    t = np.array([0.0, 1.0, 0.5, 2.0, 3.0])
+    assert list(ordered_times(t, "f", sort=0.5)) == [0, 2, 1, 3, 4]
+    with pytest.raises(ConfigError, match=r"record 3 of its records is stamped 0.5 s before record 2 .* more than "
+                                          r"the 0.4 s"):
+        ordered_times(t, "f", sort=0.4)
+    with pytest.raises(ConfigError, match=r"line 30 is stamped 0.5 s before line 20"):
+        ordered_times(t, "f", sort=0.4, lines=np.array([10, 20, 30, 40, 50]))
+    with pytest.raises(ConfigError, match="time goes backwards at record 3"):
+        ordered_times(t, "f")
+
+
+def test_a_repeated_time_in_a_tum_file_is_refused_for_every_caller(tmp_path):
+    """#221: two poses at one time are refused (exit 1) naming both lines, wherever a TUM file is read: eval's
+    estimate and ground truth, plot's trajectory.tum and groundtruth.tum. The user's files are not changed."""
+    out = tmp_path / "run"
+    code, err = invoke(["run", "configs/sim.yaml", "--set", "steps=5", "--set", "output.plot=false",
+                        "--set", "output.mcap=false", "-o", str(out)])
+    assert code == 0, err
+    rows = [ln for ln in (out / "trajectory.tum").read_text().splitlines() if not ln.startswith("#")]
+    dup = tmp_path / "dup.tum"
+    dup.write_text("\n".join(rows[:3] + [rows[2]] + rows[3:]) + "\n")  # line 4 repeats line 3
+    gt = tmp_path / "gt.tum"
+    gt.write_text("\n".join(ln for ln in (out / "groundtruth.tum").read_text().splitlines()
+                            if not ln.startswith("#")) + "\n")
+    before = dup.read_bytes()
+    t3 = float(rows[2].split()[0])
+    for argv in (["eval", str(dup), str(gt)], ["eval", str(gt), str(dup)]):
+        line = one_error(*invoke(argv), f"line 4: time {t3!r} repeats the time of line 3", exit_code=1)
+        assert str(dup) in line
+    for name in ("trajectory.tum", "groundtruth.tum"):
+        folder = tmp_path / f"plot-{name}"
+        import shutil
+
+        shutil.copytree(out, folder)
+        lines_ = (folder / name).read_text().splitlines(True)
+        k = next(i for i, ln in enumerate(lines_) if not ln.startswith("#")) + 1
+        (folder / name).write_text("".join(lines_[:k + 1] + [lines_[k]] + lines_[k + 1:]))
+        line = one_error(*invoke(["plot", str(folder), "-o", str(tmp_path / f"fig-{name}")]), "repeats the time of "
+                         f"line {k + 1}", exit_code=1)
+        assert name in line and not (tmp_path / f"fig-{name}").exists()
+    assert dup.read_bytes() == before
+    assert invoke(["eval", str(gt), str(gt)])[0] == 0  # distinct times: as before

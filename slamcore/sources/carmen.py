@@ -8,43 +8,30 @@ controls are the unicycle readings (v, w, dt) of the odometry poses' increments 
 displacement along the mid-step heading, as eq. 2 moves), so that integrating them gives back the log's odometry
 up to its sideways slips. CARMEN logs carry no ground truth;
 the benchmark's `.relations` files are scored by `slamcore eval --relations`. Scans are taken in time order (the
-Intel log has stamps a few milliseconds out of order; each scan keeps the odometry pose on its own line).
+Intel logs carry stamps up to 0.9 s out of order; each scan keeps the odometry pose on its own line); a stamp more
+than `JITTER_S` before the latest one above it is refused. The file is read through `slamcore.inputs.open_text`:
+lines of at most 1 MiB, and a .gz or .bz2 cut short or damaged is one line.
 """
 
 from __future__ import annotations
 
-import bz2
-import contextlib
-import gzip
-import io
-import zlib
 from collections.abc import Iterator
 from pathlib import Path
-from typing import IO, Literal
+from typing import Literal
 
 import numpy as np
 from pydantic import Field
 
 from slamcore.errors import ConfigError, warn_once
 from slamcore.hookspecs import hookimpl
-from slamcore.inputs import dropped, open_input, ordered_times, valid_ranges
+from slamcore.inputs import dropped, open_text, ordered_times, valid_ranges
 from slamcore.models.motion import wrap_angle
 from slamcore.sources import LASER, Scan, Source, SourceOptions, Step, check_start
 
-
-@contextlib.contextmanager
-def open_text(path: Path) -> Iterator[IO[str]]:
-    """A text stream of a plain, .gz or .bz2 regular file (`slamcore.inputs.open_input`: not a FIFO or device),
-    closed with the file under it."""
-    with open_input(path, "a CARMEN log (source.path)", missing="is source.path a CARMEN .clf or .log file?") as f:
-        if path.suffix == ".gz":
-            with gzip.open(f, "rt", errors="replace") as text:
-                yield text
-        elif path.suffix == ".bz2":
-            with bz2.open(f, "rt", errors="replace") as text:
-                yield text
-        else:
-            yield io.TextIOWrapper(f, errors="replace")
+#: how far a scan's stamp may lie before the latest one above it and still be put in time order [s]: the Intel
+#: logs' scans go back by up to 0.90 s (radish-raw/intel.clf: 1612 of 13631 scans; intel-corrected.log: 0.86 s);
+#: further back is a stamp of another time (an edited line, a clock reset), refused in one line
+JITTER_S = 2.0
 
 
 def read_log(path: Path, laser: str) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
@@ -54,34 +41,30 @@ def read_log(path: Path, laser: str) -> tuple[np.ndarray, np.ndarray, list[np.nd
     clock), or its `logger_timestamp` where that one repeats less (a log that printed the first with too few
     digits); a log whose times are too coarse either way is refused in one line."""
     tag = {"front": "FLASER", "rear": "RLASER"}[laser]
-    poses, times, logged, scans = [], [], [], []
-    lineno = 0
-    try:
-        with open_text(path) as f:
-            for lineno, line in enumerate(f, 1):
-                if not line.startswith(tag):
-                    continue
-                parts = line.split()
-                try:
-                    n = int(parts[1])
-                    ranges = np.array(parts[2:2 + n], float)
-                    x, y, th = (float(v) for v in parts[2 + n + 3:2 + n + 6])  # the odometry pose of the scan
-                    t = float(parts[2 + n + 6])
-                    t_log = float(parts[2 + n + 8]) if len(parts) > 2 + n + 8 else t
-                except (ValueError, IndexError) as exc:
-                    raise ConfigError(f"{path}, line {lineno}: malformed {tag} line ({exc})") from None
-                if n < 0 or len(ranges) != n:
-                    raise ConfigError(f"{path}, line {lineno}: {tag} says {n} beams, has {len(ranges)}")
-                if not np.all(np.isfinite((x, y, th, t))):
-                    raise ConfigError(f"{path}, line {lineno}: NaN or infinite time or odometry pose in a {tag} "
-                                      "line; fix or remove the line")
-                poses.append((x, y, th))
-                times.append(t)
-                logged.append(t_log if np.isfinite(t_log) else t)
-                scans.append(ranges)
-    except (EOFError, OSError, zlib.error) as exc:  # a .gz or .bz2 cut short or damaged
-        raise ConfigError(f"{path}: cannot be read past line {lineno} ({exc}); the compressed file is cut short "
-                          "or damaged: fetch it again") from None
+    poses, times, logged, scans, where = [], [], [], [], []
+    with open_text(path, "a CARMEN log (source.path)", missing="is source.path a CARMEN .clf or .log file?") as f:
+        for lineno, line in enumerate(f, 1):  # bounded, and a cut or damaged .gz/.bz2 is one line: slamcore.inputs
+            if not line.startswith(tag):
+                continue
+            parts = line.split()
+            try:
+                n = int(parts[1])
+                ranges = np.array(parts[2:2 + n], float)
+                x, y, th = (float(v) for v in parts[2 + n + 3:2 + n + 6])  # the odometry pose of the scan
+                t = float(parts[2 + n + 6])
+                t_log = float(parts[2 + n + 8]) if len(parts) > 2 + n + 8 else t
+            except (ValueError, IndexError) as exc:
+                raise ConfigError(f"{path}, line {lineno}: malformed {tag} line ({exc})") from None
+            if n < 0 or len(ranges) != n:
+                raise ConfigError(f"{path}, line {lineno}: {tag} says {n} beams, has {len(ranges)}")
+            if not np.all(np.isfinite((x, y, th, t))):
+                raise ConfigError(f"{path}, line {lineno}: NaN or infinite time or odometry pose in a {tag} "
+                                  "line; fix or remove the line")
+            poses.append((x, y, th))
+            times.append(t)
+            logged.append(t_log if np.isfinite(t_log) else t)
+            scans.append(ranges)
+            where.append(lineno)
     if not times:
         raise ConfigError(f"{path}: no {tag} lines; is it a CARMEN log?")
     beams = np.array([len(r) for r in scans])
@@ -94,7 +77,7 @@ def read_log(path: Path, laser: str) -> tuple[np.ndarray, np.ndarray, list[np.nd
         warn_once(f"{path}: the {tag} lines' timestamps repeat more often than their logger_timestamps: reading "
                   "the logger_timestamp as the scans' time")
         stamp = logger
-    order = keep[ordered_times(stamp[keep], str(path), f"{tag} scans", sort=True)]  # Intel: a few ms out of order
+    order = keep[ordered_times(stamp[keep], str(path), f"{tag} scans", sort=JITTER_S, lines=np.array(where)[keep])]
     ranges = [scans[i] for i in order]
     flat = np.concatenate(ranges)
     flat[~valid_ranges(flat, str(path), f"{tag} beams")] = np.inf  # no return

@@ -25,7 +25,7 @@ from pydantic import Field
 
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
-from slamcore.inputs import input_path, open_input, ordered_times
+from slamcore.inputs import input_path, open_text, ordered_times
 from slamcore.models.camera import Camera
 from slamcore.models.motion import wrap_angle
 from slamcore.sources import CAMERA, Source, SourceOptions, Step
@@ -43,8 +43,8 @@ def planar(poses: np.ndarray) -> np.ndarray:
 
 def read_p0(path: Path) -> np.ndarray:
     """Camera 0's 3x4 projection: the `P0:` line, or the first line of 12 numbers (the snippets drop the names)."""
-    with open_input(path, "calib.txt", "r", missing=f"is source.path {FOLDER}?", errors="replace") as f:
-        lines = [ln.split() for ln in f.read().splitlines() if ln.strip()]
+    with open_text(path, "calib.txt", missing=f"is source.path {FOLDER}?") as f:  # lines of at most 1 MiB
+        lines = [ln.split() for ln in f if ln.strip()]
     first = next((ln for ln in lines if ln[0] == "P0:"), lines[0] if lines else [])
     values = first[1:] if first and first[0].endswith(":") else first
     try:

@@ -23,7 +23,7 @@ from pydantic import Field
 
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
-from slamcore.inputs import input_path, integer_ids, open_input, ordered_times, unique_keys, valid_ranges
+from slamcore.inputs import input_path, integer_ids, open_text, ordered_times, unique_keys, valid_ranges
 from slamcore.models.motion import wrap_angle
 from slamcore.sources import Source, SourceOptions, Step, check_start, piecewise_controls, step_times
 
@@ -33,12 +33,13 @@ ROBOT_SUBJECTS = range(1, 6)
 def load_table(path: Path, columns: int | None, folder: str = "the MRCLAM_DatasetN folder",
                timed: bool = True, repeats: Literal["keep", "drop"] = "keep") -> np.ndarray:
     """A table of numbers separated by spaces or commas, '#' comments, as (N, columns) float64 (any number of
-    columns, the same on every line, when `columns` is None), read from a regular file (`slamcore.inputs`). When
+    columns, the same on every line, when `columns` is None), read through `slamcore.inputs.open_text` (a regular
+    file, plain, .gz or .bz2; lines of at most 1 MiB; the file at most a share of the memory). When
     `timed`, its first column is times checked by `slamcore.inputs.ordered_times`: never going back, and with
     `repeats="drop"` (a stream of readings held until the next) a row whose time repeats in the next one dropped
     (said once). One clear line when it is missing or bad."""
     try:
-        with open_input(path, f"a table of {folder}", "r", missing=f"is source.path {folder}?") as f, \
+        with open_text(path, f"a table of {folder}", missing=f"is source.path {folder}?", errors="strict") as f, \
                 warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)  # numpy's "input contained no data": the line below says it
             a = np.loadtxt((line.replace(",", " ") for line in f), comments="#", ndmin=2)

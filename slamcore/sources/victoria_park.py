@@ -13,7 +13,6 @@ laser mounting, beam angles and GPS point as their defaults, reading the log's o
 
 from __future__ import annotations
 
-import gzip
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +20,7 @@ from pydantic import Field
 
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
-from slamcore.inputs import input_path, open_input, valid_ranges
+from slamcore.inputs import input_path, open_text, valid_ranges
 from slamcore.sources.utias import load_table
 from slamcore.sources.vehicle import VehicleOptions, VehicleSource, scan_rows
 
@@ -30,15 +29,17 @@ FOLDER = "the victoria-park folder (holding rfsslam_ascii/)"
 
 
 def load_scans(path: Path) -> np.ndarray | None:
-    """The raw SICK scans: (N, 362) rows of time and 361 ranges over 0..180 deg, checked by `slamcore.inputs`
-    (time order, repeated times dropped, negative ranges made no return); None when the file is absent."""
+    """The raw SICK scans: (N, 362) rows of time and 361 ranges over 0..180 deg (the file is one line of them,
+    read as values by `slamcore.inputs.open_text`), checked by `slamcore.inputs` (time order, repeated times
+    dropped, negative ranges made no return); None when the file is absent."""
     if not path.exists():
         return None
-    try:
-        with open_input(path, "the raw laser log") as raw, gzip.open(raw) as f:
-            a = np.array(f.read().split(), float).reshape(-1, 362)
-    except (OSError, ValueError, EOFError) as exc:
-        raise ConfigError(f"{path}: malformed laser log ({exc}); expected records of 362 numbers") from None
+    with open_text(path, "the raw laser log") as f:  # bounded; a cut or damaged .gz is one line (slamcore.inputs)
+        try:
+            values = [np.array(chunk, float) for chunk in f.tokens()]
+            a = np.concatenate(values).reshape(-1, 362) if values else np.zeros((0, 362))
+        except ValueError as exc:
+            raise ConfigError(f"{path}: malformed laser log ({exc}); expected records of 362 numbers") from None
     return scan_rows(a, str(path))
 
 
