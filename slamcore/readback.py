@@ -58,11 +58,35 @@ def summary_dict(value: Any, where: str) -> dict[str, Any]:
     for key, v in value.items():
         if key.endswith(("_m", "_s", "_deg")) and v is not None and not (_number(v) and math.isfinite(v)):
             raise ConfigError(f"{where}: the summary's {key!r} is {v!r}, not a finite number or null; {hint}")
+    check_finite(value, f"{where}: the summary's", hint)
     return value
 
 
 def _number(v: Any) -> bool:
     return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def _non_finite(value: Any, key: str = "") -> tuple[str, float] | None:
+    """The first number in `value` (nested objects and lists included) that is NaN or infinite: its key path and
+    value; None when every number is finite."""
+    if _number(value):
+        return None if math.isfinite(value) else (key, value)
+    items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
+    for k, v in items:
+        found = _non_finite(v, f"{key}.{k}" if key else str(k))
+        if found is not None:
+            return found
+    return None
+
+
+def check_finite(value: Any, where: str, hint: str) -> None:
+    """Every number that JSON read back holds is finite (Python's json reads `NaN` and `Infinity`, which
+    slamcore never writes: summary.json writes null, bench records finite times), or one line (ConfigError)
+    naming the first one that is not. The one rule of every reader here, for every numeric field, not only the
+    ones a figure draws (a NaN count fails later, where it is turned into a whole number, as a bug)."""
+    found = _non_finite(value)
+    if found is not None:
+        raise ConfigError(f"{where} {found[0]!r} is {found[1]!r}, not a finite number; {hint}")
 
 
 BENCH_FIELDS = {"backend": str, "block": str, "particles": int, "steps": int, "median_ms": float}
@@ -82,6 +106,7 @@ def bench_records(paths: list[str | Path]) -> list[dict[str, Any]]:
             where = f"--from-json {path}: record {i}"
             if not isinstance(r, dict):
                 raise ConfigError(f"{where} is {type(r).__name__}, not an object; {hint}")
+            check_finite(r, f"{where}:", hint)
             for key, kind in BENCH_FIELDS.items():
                 v = r.get(key)
                 if kind is str:
@@ -99,4 +124,4 @@ def bench_records(paths: list[str | Path]) -> list[dict[str, Any]]:
     return out
 
 
-__all__ = ["MAX_JSON_BYTES", "bench_records", "load_json", "parse_json", "summary_dict"]
+__all__ = ["MAX_JSON_BYTES", "bench_records", "check_finite", "load_json", "parse_json", "summary_dict"]

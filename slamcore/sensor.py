@@ -62,6 +62,9 @@ class Sensor:
     Options: ClassVar[type[SensorOptions]] = SensorOptions
     #: the raw data it reads (a `Step.raw` key: slamcore.sources.CAMERA, LASER, or a modality of a plugin's own)
     modality: ClassVar[str] = ""
+    #: whether its observations carry landmark ids (True: it tracks them; False: never, so the association must be
+    #: maximum likelihood, `slamcore.session.check_association`; None: not known before the run)
+    gives_ids: ClassVar[bool | None] = None
     #: the log channels the sensor writes in `write_log`: topic -> Foxglove schema name (`slamcore.record.foxglove`)
     channels: ClassVar[dict[str, str]] = {}
 

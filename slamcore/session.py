@@ -99,6 +99,29 @@ def open_sensor(cfg: RunConfig, registry: Registry | None = None) -> Sensor | No
         return cls(options, cfg)
 
 
+def check_association(cfg: RunConfig, source: Source, sensor: Sensor | None) -> None:
+    """Known association needs landmark ids: a config asking for it from observations that have none validates,
+    but cannot run (issue 27, rule 3), so it is refused here, before the first step (ConfigError, exit 2, naming
+    both keys). The observations are the sensor's where there is one (`Sensor.gives_ids`), else the source's
+    (`Source.carries_ids`: the simulator's and UTIAS's unless `hide_ids`, none from CARMEN, the vehicle logs,
+    KITTI or the camera world, a log's as it recorded them). Where the one that gives them cannot tell before the
+    data (None: a plugin's), the first step without ids stops the run instead (the scheduler's RunError)."""
+    if cfg.filter.association.method != "known":
+        return
+    if sensor is not None:
+        gives = type(sensor).gives_ids
+        why = f"sensor.kind: {cfg.sensor.kind} gives observations without landmark ids"
+    else:
+        with contained(describe(source, "source"), "carries_ids"):
+            gives = source.carries_ids()
+        hidden = getattr(source.options, "hide_ids", False) is True
+        why = ("source.hide_ids: true drops the landmark ids" if hidden
+               else f"source.kind: {cfg.source.kind} gives observations without landmark ids")
+    if gives is False:
+        fix = "; set filter.association.method: ml" + (", or source.hide_ids: false" if "hide_ids" in why else "")
+        raise ConfigError(f"filter.association.method: known needs landmark ids, but {why}{fix}")
+
+
 QUIET_STEPS = 20  # steps without a sensor's data before the run says so
 # the host set, FB5's resampled copy and a backend's own; on the dev VM numpy peaked at 342 MB for a 156 MB set
 # (`/usr/bin/time -f %M slamcore run /dev/null --set filter.particles=20000 --set steps=30`, 2026-12-17)
@@ -248,6 +271,7 @@ class Session:
             self.state.set_initial_pose(self.source.initial_pose())
         self.scheduler = Scheduler(spec, self.backends, self.state, sync=config.backends.sync)
         self._last_t = -np.inf
+        check_association(config, self.source, self.sensor)
         self.output: OutputFolder | None = None
         self._with_data = self._without_data = 0  # steps with and without the sensor's raw data
 
@@ -359,6 +383,7 @@ def observed(inputs: StepInputs, seen: Observations | None) -> StepInputs:
     return replace(inputs, z=seen.z, ids=seen.ids, desc=seen.descriptors)
 
 
-__all__ = ["Session", "available_memory", "build_backends", "build_spec", "check_memory", "check_sinks_write",
+__all__ = ["Session", "available_memory", "build_backends", "build_spec", "check_association", "check_memory",
+           "check_sinks_write",
            "check_step", "memory_limit", "observed",
            "open_sensor", "open_source"]

@@ -15,6 +15,9 @@ One rule, in this one place:
 - A stop signal noted (`RECEIVED`) keeps exit 130 when the output pipe then breaks (`| tee` closed with the
   terminal), where a plain broken pipe (`| head`) is exit 0.
 - Time while the process is stopped (Ctrl-Z, SIGSTOP) counts towards no stall limit (`RunningClock`).
+- Every pool of worker processes (cpu_mp's, a local sweep's) is started from `worker_context`, and every shared
+  memory block made after `start_resource_tracker`, which starts multiprocessing's resource tracker with SIGHUP
+  ignored: a SIGHUP to the whole process group then reaches no process that dies of it.
 """
 
 from __future__ import annotations
@@ -79,6 +82,50 @@ def ignore_stop_signals() -> None:
     """In a worker process: ignore every stop signal (the parent process decides)."""
     for s in STOP_SIGNALS:
         signal.signal(s, signal.SIG_IGN)
+
+
+def start_resource_tracker() -> None:
+    """Start multiprocessing's resource tracker, if it is not running, with SIGHUP ignored and blocked: before
+    the first semaphore or shared memory block that would start it (`worker_context`, cpu_mp's shared arrays).
+
+    The tracker is a process of its own, which unlinks what a dead process left; it ignores SIGINT and SIGTERM,
+    but not SIGHUP. A SIGHUP to the process group (a closed terminal, `timeout` passing a signal on to its
+    group) killed it, and a sweep's or a cpu_mp run's one line came with multiprocessing's "resource_tracker:
+    process died unexpectedly" warning and a KeyError traceback for each of its semaphores and blocks. An
+    ignored disposition and a blocked mask both survive fork and exec, so the tracker starts with both. In this
+    process SIGHUP is blocked while the tracker starts, so one that comes then waits and is handled after, not
+    lost (Linux keeps a blocked signal pending though its handler is SIG_IGN for the moment), and its handler is
+    put back. Without SIGHUP (not POSIX), or outside the main thread, what can be done is done."""
+    import threading
+    from multiprocessing import resource_tracker
+
+    if _HUP is None or not hasattr(signal, "pthread_sigmask"):
+        resource_tracker.ensure_running()
+        return
+    signal.pthread_sigmask(signal.SIG_BLOCK, {_HUP})
+    try:
+        old = signal.getsignal(_HUP)
+        ignore = (old is not None and threading.current_thread() is threading.main_thread()
+                  and _HUP not in signal.sigpending())  # (SIG_IGN would discard a SIGHUP already waiting)
+        if ignore:
+            signal.signal(_HUP, signal.SIG_IGN)
+        try:
+            resource_tracker.ensure_running()
+        finally:
+            if ignore:
+                signal.signal(_HUP, old)
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {_HUP})
+
+
+def worker_context() -> Any:
+    """The multiprocessing context every pool of slamcore starts its workers from (cpu_mp's, a local sweep's):
+    spawn (a fresh interpreter: no GPU context or thread state inherited by fork), the resource tracker that its
+    queues and locks need started first (`start_resource_tracker`)."""
+    import multiprocessing
+
+    start_resource_tracker()
+    return multiprocessing.get_context("spawn")
 
 
 def is_command() -> bool:
@@ -152,4 +199,4 @@ class RunningClock:
 guard_imports()  # at `import slamcore`, which imports this module first
 
 __all__ = ["HUP_IGNORED", "RECEIVED", "STOP_SIGNALS", "RunningClock", "detach_terminal", "guard_imports",
-           "ignore_stop_signals", "is_command", "on_stop_signal"]
+           "ignore_stop_signals", "is_command", "on_stop_signal", "start_resource_tracker", "worker_context"]

@@ -209,14 +209,12 @@ def local_executor(jobs: int) -> Callable[[list[Job], Callable[[dict], None]], l
     SIGINT and given STOP_WAIT_S to finish, and the command prints one line (exit 130): no traceback from the
     workers."""
     def execute(todo: list[Job], report: Callable[[dict], None]) -> list[dict]:
-        import multiprocessing
         from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-        from slamcore.signals import ignore_stop_signals
+        from slamcore.signals import ignore_stop_signals, worker_context
 
         rows = []
-        pool = ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=ignore_stop_signals)
+        pool = ProcessPoolExecutor(jobs, mp_context=worker_context(), initializer=ignore_stop_signals)
         try:
             waiting = iter(todo)
             running = {pool.submit(run_job, j) for j in itertools.islice(waiting, jobs)}

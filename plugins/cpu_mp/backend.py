@@ -14,7 +14,6 @@ Options (`backends.options.cpu_mp`): see `CpuMpOptions`.
 from __future__ import annotations
 
 import contextlib
-import multiprocessing as mp
 import os
 import sys
 import weakref
@@ -42,7 +41,7 @@ from slamcore import (
     weighted_mean_pose,
 )
 from slamcore.reference import ancestors
-from slamcore.signals import RunningClock
+from slamcore.signals import RunningClock, worker_context
 
 SUMMED = {"FB3": "removed", "FB4": "map_drops"}  # block outputs that add up over the shards
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -73,7 +72,7 @@ class Pool:
     second to start); each run sends them its spec and shards with its first message."""
 
     def __init__(self, n: int):
-        ctx = mp.get_context("spawn")  # a fresh interpreter: no GPU context or thread state inherited by fork
+        ctx = worker_context()  # spawn, its resource tracker safe from a SIGHUP to the group (slamcore.signals)
         self.procs, self.conns = [], []
         main = sys.modules.get("__main__")
         path = getattr(main, "__file__", None)

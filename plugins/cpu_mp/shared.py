@@ -7,6 +7,8 @@ from multiprocessing import shared_memory
 
 import numpy as np
 
+from slamcore.signals import start_resource_tracker
+
 
 @dataclass(frozen=True)
 class Spec:
@@ -18,7 +20,10 @@ class Spec:
 
 
 def create(shape: tuple[int, ...], dtype: np.dtype) -> tuple[shared_memory.SharedMemory, np.ndarray, Spec]:
-    """A new zeroed shared block holding an array of `shape`, the parent's view of it, and its Spec."""
+    """A new zeroed shared block holding an array of `shape`, the parent's view of it, and its Spec. The block is
+    registered with multiprocessing's resource tracker, started here safe from a SIGHUP to the process group
+    (`slamcore.signals.start_resource_tracker`)."""
+    start_resource_tracker()
     dtype = np.dtype(dtype)
     nbytes = max(int(np.prod(shape)) * dtype.itemsize, 1)
     shm = shared_memory.SharedMemory(create=True, size=nbytes)

@@ -53,6 +53,7 @@ class CameraSensor(Sensor):
 
     kind = "camera"
     modality = CAMERA
+    gives_ids = True  # it tracks its corners: matched ones keep their landmark's id, new ones get fresh ids
     Options = CameraSensorOptions
     channels = {ANNOTATIONS: "ImageAnnotations"}
 

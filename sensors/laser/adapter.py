@@ -39,6 +39,7 @@ class LaserSensorOptions(SensorOptions):
 class LaserSensor(Sensor):
     kind = "laser"
     modality = LASER
+    gives_ids = False  # features without ids: maximum-likelihood association
     Options = LaserSensorOptions
 
     def __init__(self, options: LaserSensorOptions, config: Any):

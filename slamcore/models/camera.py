@@ -23,7 +23,7 @@ from typing import ClassVar, Literal
 import numpy as np
 from pydantic import ConfigDict, Field
 
-from slamcore.schema import Checked
+from slamcore.schema import Checked, PositiveStd
 
 # camera axes in robot axes: camera z (optical axis) = robot x, camera x (right) = -robot y, camera y (down) = -z
 B = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
@@ -58,14 +58,14 @@ class Camera(Checked):
     cv: float = Field(240.0, description="principal point c_v [px]")
     fku: float = Field(500.0, gt=0, description="focal length f k_u [px]")
     fkv: float = Field(500.0, gt=0, description="focal length f k_v [px]")
-    sigma_px: float = Field(1.0, gt=0, description="pixel noise std [px]")
+    sigma_px: PositiveStd = Field(1.0, description="pixel noise std [px], above 0")
     height: float = Field(0.3, description="camera height above the floor [m]")
     x: float = Field(0.0, description="camera ahead of the robot's origin [m]")
     y: float = Field(0.0, description="camera left of the robot's origin [m]")
     yaw_deg: float = Field(0.0, description="camera yaw from the robot's heading [deg]")
     pitch_deg: float = Field(0.0, description="camera tilt down [deg]")
     rho0: float = Field(0.25, gt=0, description="initial inverse depth [1/m] (the paper: 0.25)")
-    sigma_rho: float = Field(0.25, gt=0, description="initial inverse-depth std [1/m]")
+    sigma_rho: PositiveStd = Field(0.25, description="initial inverse-depth std [1/m], above 0")
     min_depth: float = Field(0.1, gt=0, description="points nearer than this along the axis are not expected [m]")
 
     #: what a dataset's calibration and frames give (a source may fill them in: Source.resolve_config)

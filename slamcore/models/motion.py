@@ -12,16 +12,27 @@ split into readings (white noise on the rates).
 
 from __future__ import annotations
 
-from typing import ClassVar, Literal
+from typing import Annotated, ClassVar, Literal
 
 import numpy as np
-from pydantic import ConfigDict, Field
+from pydantic import AfterValidator, ConfigDict, Field
 
-from slamcore.schema import Checked
+from slamcore.schema import Checked, Std
 
 TWO_PI = 2.0 * np.pi
-NOISE_ABS = "std of (u1, u2) per reading (per 1 s reading for rates), absolute"
-NOISE_REL = "std of (u1, u2) per reading (per 1 s reading for rates), per unit of |u|"
+NOISE_ABS = "std of (u1, u2) per reading (per 1 s reading for rates), absolute; 0 or more (slamcore.schema.Std)"
+NOISE_REL = "std of (u1, u2) per reading (per 1 s reading for rates), per unit of |u|; 0 or more"
+
+
+def _scale(value: float) -> float:
+    if value <= 0:
+        raise ValueError("a calibration scale is the factor from a reading to the true (u1, u2), above 0 (1: the "
+                         "reading as it is): 0 turns every reading into no motion and a negative one reverses it")
+    return value
+
+
+#: a calibration factor from a reading to the true control: above 0
+Scale = Annotated[float, AfterValidator(_scale)]
 
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:
@@ -50,8 +61,8 @@ def integrate(pose: np.ndarray, ds: np.ndarray, dth: np.ndarray) -> np.ndarray:
 
 class _Motion(Checked):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-    noise_abs: tuple[float, float] = Field((0.0, 0.0), description=NOISE_ABS)
-    noise_rel: tuple[float, float] = Field((0.0, 0.0), description=NOISE_REL)
+    noise_abs: tuple[Std, Std] = Field((0.0, 0.0), description=NOISE_ABS)
+    noise_rel: tuple[Std, Std] = Field((0.0, 0.0), description=NOISE_REL)
 
     rates: ClassVar[bool] = False  # u1, u2 are rates integrated over dt
 
@@ -62,7 +73,8 @@ class _Motion(Checked):
             std = std / np.sqrt(np.maximum(u[..., 2:3], 1e-9))
         return std
 
-    scale: tuple[float, float] = Field((1.0, 1.0), description="calibration: true (u1, u2) = scale * reading")
+    scale: tuple[Scale, Scale] = Field((1.0, 1.0), description="calibration: true (u1, u2) = scale * reading "
+                                        "(each above 0)")
 
     def _calibrated(self, u: np.ndarray) -> np.ndarray:
         if self.scale == (1.0, 1.0):
@@ -102,8 +114,8 @@ class DiffDrive(_Motion):
 
     model: Literal["diff_drive"] = Field("diff_drive", description="motion model")
     track_width: float = Field(0.5, gt=0, description="distance between the wheels b [m]")
-    noise_abs: tuple[float, float] = Field((0.0005, 0.0005), description=NOISE_ABS)
-    noise_rel: tuple[float, float] = Field((0.05, 0.05), description=NOISE_REL)
+    noise_abs: tuple[Std, Std] = Field((0.0005, 0.0005), description=NOISE_ABS)
+    noise_rel: tuple[Std, Std] = Field((0.05, 0.05), description=NOISE_REL)
 
     def _displacement(self, u):
         return 0.5 * (u[..., 0] + u[..., 1]), (u[..., 1] - u[..., 0]) / self.track_width
@@ -126,8 +138,8 @@ class Unicycle(_Motion):
 
     model: Literal["unicycle"] = Field("unicycle", description="motion model")
     rates: ClassVar[bool] = True
-    noise_abs: tuple[float, float] = Field((0.02, 0.02), description=NOISE_ABS)
-    noise_rel: tuple[float, float] = Field((0.05, 0.05), description=NOISE_REL)
+    noise_abs: tuple[Std, Std] = Field((0.02, 0.02), description=NOISE_ABS)
+    noise_rel: tuple[Std, Std] = Field((0.05, 0.05), description=NOISE_REL)
 
     def _displacement(self, u):
         return u[..., 0] * u[..., 2], u[..., 1] * u[..., 2]
@@ -153,8 +165,8 @@ class Ackermann(_Motion):
     rates: ClassVar[bool] = True
     wheelbase: float = Field(2.83, gt=0, description="L [m]")
     encoder_offset: float = Field(0.76, description="H [m], encoder wheel from the centre line")
-    noise_abs: tuple[float, float] = Field((0.05, 0.01), description=NOISE_ABS)
-    noise_rel: tuple[float, float] = Field((0.02, 0.0), description=NOISE_REL)
+    noise_abs: tuple[Std, Std] = Field((0.05, 0.01), description=NOISE_ABS)
+    noise_rel: tuple[Std, Std] = Field((0.02, 0.0), description=NOISE_REL)
 
     def _vc(self, u):
         return u[..., 0] / (1.0 - np.tan(u[..., 1]) * self.encoder_offset / self.wheelbase)

@@ -11,7 +11,7 @@ import numpy as np
 from pydantic import ConfigDict, Field, model_validator
 
 from slamcore.models.motion import wrap_angle
-from slamcore.schema import Checked
+from slamcore.schema import Checked, PositiveAngleStdDeg, PositiveStd
 
 
 class RangeBearing(Checked):
@@ -19,8 +19,9 @@ class RangeBearing(Checked):
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
     model: Literal["range_bearing"] = Field("range_bearing", description="measurement model")
-    sigma_range: float = Field(0.1, gt=0, description="range noise std [m]")
-    sigma_bearing_deg: float = Field(1.0, gt=0, description="bearing noise std [deg]")
+    sigma_range: PositiveStd = Field(0.1, description="range noise std [m], above 0")
+    sigma_bearing_deg: PositiveAngleStdDeg = Field(1.0, description="bearing noise std [deg], above 0 and at most "
+                                                   "45 (slamcore.schema.MAX_ANGLE_STD_DEG)")
     max_range: float = Field(12.0, gt=0, description="landmarks beyond this are not expected to be seen [m]")
     min_range: float = Field(0.0, ge=0, description="landmarks nearer than this are not expected [m]")
     fov_deg: float = Field(180.0, gt=0, le=360, description="field of view, centred on the sensor axis [deg]")

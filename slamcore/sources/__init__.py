@@ -146,5 +146,12 @@ class Source:
         bar's total. Default: not known."""
         return None
 
+    def carries_ids(self) -> bool | None:
+        """Whether the observations of the steps carry landmark ids, known before the first step: True; False
+        (none, or `hide_ids`: then `filter.association.method: known` is refused before the run,
+        `slamcore.session.check_association`); None when only the data can tell (the default, for a plugin's
+        source: the first step without ids then says so)."""
+        return None
+
     def steps(self) -> Iterator[Step]:
         raise NotImplementedError

@@ -123,6 +123,10 @@ class CarmenSource(Source):
     def length(self) -> int:
         return len(self.t)
 
+    def carries_ids(self) -> bool:
+        """Scans only: a laser sensor's features, which have no ids."""
+        return False
+
     def steps(self) -> Iterator[Step]:
         o = self.options
         u = self.controls()

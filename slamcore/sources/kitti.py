@@ -28,6 +28,7 @@ from slamcore.hookspecs import hookimpl
 from slamcore.inputs import input_path, open_text, ordered_times
 from slamcore.models.camera import Camera
 from slamcore.models.motion import wrap_angle
+from slamcore.schema import AngleStdDeg, Std
 from slamcore.sources import CAMERA, Source, SourceOptions, Step
 from slamcore.sources.utias import load_table
 
@@ -58,9 +59,10 @@ class KittiOptions(SourceOptions):
     path: str = Field(..., description=FOLDER)
     seed: int | None = Field(None, description="odometry noise seed (default: the run's seed)")
     scale_error: float = Field(0.0, gt=-1, description="made-up odometry: forward speed times (1 + this), a bias")
-    scale_noise: float = Field(0.03, ge=0, description="made-up odometry: each frame's forward motion times "
-                               "(1 + N(0, this))")
-    heading_noise_deg: float = Field(0.5, ge=0, description="made-up odometry: turn noise std per frame [deg]")
+    scale_noise: Std = Field(0.03, description="made-up odometry: each frame's forward motion times "
+                             "(1 + N(0, this)), 0 or more")
+    heading_noise_deg: AngleStdDeg = Field(0.5, description="made-up odometry: turn noise std per frame [deg], "
+                                           "0 to 45 (slamcore.schema.MAX_ANGLE_STD_DEG)")
     start: int = Field(0, ge=0, description="first frame")
     frames: int | None = Field(None, gt=1, description="frames to use (default: all)")
 
@@ -134,6 +136,10 @@ class KittiSource(Source):
 
     def length(self) -> int:
         return len(self.frames)
+
+    def carries_ids(self) -> bool:
+        """Images only: the camera sensor tracks the corners and gives their ids."""
+        return False
 
     def steps(self) -> Iterator[Step]:
         import cv2

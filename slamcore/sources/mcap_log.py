@@ -68,6 +68,21 @@ class McapSource(Source):
     def length(self) -> int | None:
         return self.log.step_count
 
+    #: the recorded steps `carries_ids` reads at most, looking for one with observations
+    IDS_PEEK_STEPS = 50
+
+    def carries_ids(self) -> bool | None:
+        """As the recorded steps: whether the first with observations (of the first `IDS_PEEK_STEPS`) has ids;
+        None when none of them has an observation."""
+        steps = self.log.steps()
+        try:
+            for _, step in zip(range(self.IDS_PEEK_STEPS), steps, strict=False):
+                if len(step.z):
+                    return step.ids is not None
+        finally:
+            steps.close()
+        return None
+
     def steps(self) -> Iterator[Step]:
         return self.log.steps()
 

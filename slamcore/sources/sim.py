@@ -153,6 +153,10 @@ class SimSource(Source):
     def length(self) -> int:
         return self.options.steps
 
+    def carries_ids(self) -> bool:
+        """The landmarks' ids, unless `hide_ids`."""
+        return not self.options.hide_ids
+
     def steps(self) -> Iterator[Step]:
         o, meas = self.options, self.config.measurement
         Q_std = np.sqrt(np.diag(meas.Q))

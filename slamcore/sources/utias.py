@@ -128,6 +128,10 @@ class UtiasSource(Source):
     def length(self) -> int:
         return len(self.step_times())
 
+    def carries_ids(self) -> bool:
+        """The landmarks' subject numbers, unless `hide_ids`."""
+        return not self.options.hide_ids
+
     def steps(self) -> Iterator[Step]:
         t0 = self.window[0]
         T = self.step_times()

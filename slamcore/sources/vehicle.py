@@ -198,6 +198,10 @@ class VehicleSource(Source):
     def length(self) -> int:
         return len(self.step_times())
 
+    def carries_ids(self) -> bool:
+        """Detections and scans without ids (a survey has none of the map's)."""
+        return False
+
     def scan(self, row: int) -> Scan:
         o = self.options
         r = self.laser[row]

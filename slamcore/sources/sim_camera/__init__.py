@@ -165,6 +165,10 @@ class SimCameraSource(SimSource):
     def length(self) -> int:
         return self.options.steps
 
+    def carries_ids(self) -> bool:
+        """Images only: the camera sensor tracks the corners and gives their ids."""
+        return False
+
     def steps(self) -> Iterator[Step]:
         o = self.options
         for k, (controls, truth) in enumerate(self.motion()):
