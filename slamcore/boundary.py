@@ -10,9 +10,12 @@ A backend, source, sensor or sink is a plugin (the built-in ones too). One rule 
   finishes its outputs as after any runtime failure (summary.json holds the error; run.mcap is whole).
   `os._exit` cannot be caught in a process: it ends slamcore at once, like SIGKILL; the run's folder stays
   `OUT.partial` with every complete log chunk, which `slamcore recover` rewrites as a whole log.
-- What a plugin returns is checked before the filter uses it: a source's step (`step_arrays`), a sensor's
-  observations (`sensor_arrays`) and the fields a backend writes (`check_field`: dtype and shape as
-  `slamcore.state.SCHEMA` says), each refused in one line naming the plugin and the step.
+- What a plugin returns is checked before the filter uses it: a source's step (`step_arrays`: every field of
+  `Step`), a sensor's observations (`sensor_arrays`), the fields a backend writes (`check_field`: dtype and shape
+  as `slamcore.state.SCHEMA` says; `check_finite`: finite out of the blocks that cannot overflow) and what a
+  block returns (`check_outputs`), each refused in one line naming the plugin and the step or block.
+- The backend's own calls outside the blocks (`bind`, `refuses`, the moves) are contained the same way; a run
+  whose backend fails in `bind` still finishes its outputs (summary.json holds the error).
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from slamcore.errors import RunError, SlamcoreError
-from slamcore.state import FIELDS, ParticleSet
+from slamcore.state import FIELDS, SCHEMA, ParticleSet
 
 
 class PluginError(RunError):
@@ -128,7 +131,15 @@ def _rows(arr: np.ndarray, width: int, who: str, k: int, t: Any, name: str) -> n
     return arr
 
 
+#: The largest landmark id a source or sensor may give: ids are stored as int64 (`lm_id`, where -1 marks a free
+#: slot, `slamcore.state.FREE`) and as int32 on the GPU backends (GLSL has no 64-bit integers), so a known id is
+#: 0 .. 2^31 - 1. (Under unknown association FB4 numbers its own landmarks, step * `ID_STRIDE` + k.)
+MAX_ID = 2**31 - 1
+
+
 def _ids(ids: Any, count: int, who: str, k: int, t: Any) -> np.ndarray | None:
+    """Landmark ids as int64 (K,), or None: whole numbers in 0 .. `MAX_ID`, else one line. A negative id would
+    read as a free slot's (-1) or be dropped unsaid, and one past `MAX_ID` wraps on a device."""
     if ids is None:
         return None
     arr = np.asarray(ids)
@@ -136,20 +147,27 @@ def _ids(ids: Any, count: int, who: str, k: int, t: Any) -> np.ndarray | None:
         return arr.reshape(0).astype(np.int64)
     if arr.shape != (count,):  # the session's check_step says so in the data's own words
         return arr
-    if arr.dtype.kind in "iu":
-        return arr.astype(np.int64)
-    if arr.dtype.kind == "f" and np.all(np.isfinite(arr)) and np.all(arr == np.round(arr)) \
-            and np.all(np.abs(arr) < 2.0**62):
-        return arr.astype(np.int64)
-    raise _fail(who, k, t, f"landmark ids that are not integers (dtype {arr.dtype})")
+    whole = arr.dtype.kind in "iu" or (arr.dtype.kind == "f" and np.all(np.isfinite(arr))
+                                       and np.all(arr == np.round(arr)))
+    if not whole:
+        raise _fail(who, k, t, f"landmark ids that are not integers (dtype {arr.dtype})")
+    big = np.abs(arr.astype(float)) >= 2.0**62  # would wrap in int64
+    out = np.where(big, -1, arr).astype(np.int64)  # refused below, with the value as given
+    bad = big | (out < 0) | (out > MAX_ID)
+    if np.any(bad):
+        raise _fail(who, k, t, f"landmark id {arr[bad][0]:.0f}, outside 0 .. 2^31 - 1 (ids name landmarks; -1 "
+                               "marks a free map slot)")
+    return out
 
 
 def step_arrays(who: str, k: int, step: Any, obs_dim: int) -> tuple[float, np.ndarray, np.ndarray,
                                                                     np.ndarray | None, np.ndarray | None]:
     """A source's step at the boundary: (t, controls (n, 3), z (K, obs_dim), ids (K,) int64 or None, desc (K,) or
-    None). A time that is not a finite number, arrays of another shape (a z of (4, 3) with 6 ids is not read as
-    6 pairs) or ids that are not integers are one line naming the source and the step. Finiteness, time order and
-    as many ids as observations are the session's `check_step`."""
+    None), and every other field of `Step` checked too: `truth` a finite (3,) pose or None, `raw` a dict. A time
+    that is not a finite number, arrays of another shape (a z of (4, 3) with 6 ids is not read as 6 pairs), ids
+    that are not whole numbers in 0 .. `MAX_ID`, a truth of another shape are one line naming the source and the
+    step. Finiteness, time order (no step back, none of zero duration with odometry) and as many ids as
+    observations are the session's `check_step`."""
     for attr in ("t", "controls", "z"):
         if not hasattr(step, attr):
             raise _fail(who, k, None, f"a {type(step).__name__} without '{attr}' (steps() yields Step)")
@@ -167,6 +185,15 @@ def step_arrays(who: str, k: int, step: Any, obs_dim: int) -> tuple[float, np.nd
         desc = _float_array(desc, who, k, t, "descriptors")
         if desc.shape != (len(z),):
             raise _fail(who, k, t, f"descriptors of shape {desc.shape}, not ({len(z)},)")
+    truth = getattr(step, "truth", None)
+    if truth is not None:
+        truth = _float_array(truth, who, k, t, "a ground-truth pose")
+        if truth.shape != (3,) or not np.all(np.isfinite(truth)):
+            raise _fail(who, k, t, f"a ground-truth pose of shape {truth.shape} (or not finite), not a finite "
+                                   "(x, y, theta) of shape (3,) or None")
+    raw = getattr(step, "raw", {})
+    if not isinstance(raw, dict) or not all(isinstance(key, str) for key in raw):
+        raise _fail(who, k, t, f"raw data that is a {type(raw).__name__}, not a dict of modality names to data")
     return t, controls, z, _ids(getattr(step, "ids", None), len(z), who, k, t), desc
 
 
@@ -206,5 +233,87 @@ def check_field(who: str, block: str, name: str, array: Any, state: ParticleSet)
                           f"(slamcore.state.SCHEMA) says {want_dtype} of shape {want_shape}; {_leave_out(who)}")
 
 
-__all__ = ["PluginError", "check_field", "contained", "describe", "failure", "sensor_arrays", "step_arrays",
-           "unexpected"]
+#: What each block may return (`Backend.compute`), and of what kind: a dict of these keys (or None, or a subset:
+#: a backend may leave one out), the values `Deferred` until resolved. The reference returns them (FB3 the
+#: landmarks removed, FB4 those its full map dropped, FB5 N_eff and whether it resampled); the sinks and the
+#: summary read them.
+BLOCK_OUTPUTS: dict[str, dict[str, str]] = {"FB1": {}, "association": {}, "FB2": {}, "FB3": {"removed": "count"},
+                                            "FB4": {"map_drops": "count"}, "FB5": {"neff": "number",
+                                                                                  "resampled": "bool"}}
+_KINDS = {"count": "a whole number >= 0", "number": "a real number", "bool": "True or False"}
+
+
+def _of_kind(value: Any, kind: str) -> bool:
+    if kind == "bool":
+        return isinstance(value, bool | np.bool_)
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | float | np.integer | np.floating):
+        return False
+    if kind == "count":
+        return isinstance(value, int | np.integer) and value >= 0
+    return True
+
+
+def check_outputs(who: str, block: str, out: Any, resolved: bool = True, when: str = "") -> dict[str, Any]:
+    """A block's outputs at the boundary (`BLOCK_OUTPUTS`): a dict (None is no outputs) of the keys that block may
+    return, each of its kind (`neff` a real number, `resampled` a bool, `removed` and `map_drops` whole numbers
+    >= 0), else one line naming the backend and the block, not
+    a sink's failure later. Unresolved (`resolved=False`), a `Deferred` value waits for its own check. `when`
+    names the step (`at step 3 (t=0.400)`)."""
+    from slamcore.backend import Deferred
+
+    if out is None:
+        return {}
+    allowed = BLOCK_OUTPUTS.get(block, {})
+    if not isinstance(out, dict):
+        raise PluginError(f"{who} returned a {type(out).__name__} from {block}{when}, not a dict of its outputs "
+                          f"({', '.join(allowed) or 'none: return {}'}); {_leave_out(who)}")
+    for key, value in out.items():
+        if key not in allowed:
+            raise PluginError(f"{who} returned output {key!r} from {block}{when}, which returns "
+                              f"{', '.join(allowed) or 'none'}; {_leave_out(who)}")
+        if not (isinstance(value, Deferred) and not resolved) and not _of_kind(value, allowed[key]):
+            raise PluginError(f"{who} returned {key}={value!r:.60} ({type(value).__name__}) from {block}{when}, not "
+                              f"{_KINDS[allowed[key]]}; {_leave_out(who)}")
+    if "neff" in out and "resampled" not in out:
+        raise PluginError(f"{who} returned neff without resampled from {block}{when}; {_leave_out(who)}")
+    return out
+
+
+def non_finite_output(who: str, block: str, key: str, value: Any, when: str, given: str) -> PluginError:
+    """The line for a block's output that is not finite though what it was `given` was (FB5's N_eff from finite
+    log-weights): the backend's fault, named with the block."""
+    return PluginError(f"{who} returned {key}={value} from {block}{when} from {given}; {_leave_out(who)}")
+
+
+#: Blocks whose float fields are finite whenever their inputs are: FB5 normalises finite log-weights and copies
+#: particles (association writes integers only). A non-finite field from one of them, given finite fields, is
+#: the backend's fault (`check_finite`). FB1-FB4 can overflow on finite input in a conforming backend (a range of
+#: 1e308): theirs is the health check's (`slamcore.run.check_health`).
+CLOSED_BLOCKS = frozenset({"FB5"})
+#: The fields `check_finite` and `finite_floats` look at: the per-particle float fields (pose, pose_pred,
+#: pose_cov, log_weight), a few numbers a particle, so a pass costs nothing beside a step. The map's (M x L) FB5
+#: only copies, and the health check reads the best particle's.
+FINITE_CHECKED = frozenset(f.name for f in SCHEMA if f.dtype == "f" and "L" not in f.shape)
+
+
+def finite_floats(arrays: dict[str, Any], limit: float = np.inf) -> bool:
+    """Whether every field of `FINITE_CHECKED` among `arrays` (field name -> array) is finite, and below `limit`
+    in magnitude (a device's float32 turns a finite float64 beyond 3.4e38 into an infinity: no fault of its)."""
+    return all(np.all(np.abs(a) < limit) for n, a in arrays.items() if n in FINITE_CHECKED and np.size(a))
+
+
+def check_finite(who: str, block: str, name: str, array: Any, hook: str = "", when: str = "") -> None:
+    """A field (of `FINITE_CHECKED`) a backend wrote in one of the `CLOSED_BLOCKS` from finite inputs (the
+    caller knows them finite): not finite is one line naming the backend, the block (and the hook that brought
+    it, a download) and the field, not the health check's line blaming the blocks that compute it."""
+    if name not in FINITE_CHECKED or np.all(np.isfinite(array)):
+        return
+    bad = int(np.size(array) - np.count_nonzero(np.isfinite(array)))
+    via = f" (as its {hook} sent it)" if hook else ""
+    raise PluginError(f"{who} wrote field '{name}' in {block}{when}{via} with {bad} NaN or infinite values from finite "
+                      f"inputs, which {block} cannot make; {_leave_out(who)}")
+
+
+__all__ = ["BLOCK_OUTPUTS", "CLOSED_BLOCKS", "FINITE_CHECKED", "MAX_ID", "PluginError", "check_field", "check_finite",
+           "check_outputs", "contained", "describe", "failure", "finite_floats", "non_finite_output", "sensor_arrays",
+           "step_arrays", "unexpected"]

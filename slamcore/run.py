@@ -71,7 +71,8 @@ def run_session(session: Session, sinks: list[Sink]) -> RunResult:
     with contained(who, "initial_pose"):
         evaluator = Evaluator(session)
     started: list[Sink] = []
-    not_started: Exception | None = getattr(session, "sink_failure", None)  # a sink that could not be made
+    # a backend that could not be bound, or a sink that could not be made: the sinks finish with no steps
+    not_started: Exception | None = getattr(session, "start_failure", None) or getattr(session, "sink_failure", None)
     if sinks:  # a run without sinks (bench) needs no resolved config nor the source's metadata
         with contained(who, "its metadata (initial_pose, landmarks, landmark_ids, reference)"):
             meta = source_metadata(session.config, session.source)

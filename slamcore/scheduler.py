@@ -24,12 +24,28 @@ from typing import Any
 
 import numpy as np
 
-from slamcore.backend import Backend, FilterSpec, lacks_line, resolve
+from slamcore.backend import Backend, Deferred, FilterSpec, lacks_line, resolve
 from slamcore.blocks import BLOCKS, PIPELINE, StepInputs
-from slamcore.boundary import check_field, contained, describe
+from slamcore.boundary import (
+    CLOSED_BLOCKS,
+    PluginError,
+    check_field,
+    check_finite,
+    check_outputs,
+    contained,
+    describe,
+    finite_floats,
+    non_finite_output,
+)
 from slamcore.errors import ConfigError, RunError
 from slamcore.pose_estimate import weighted_mean_pose
-from slamcore.state import SCHEMA, STEP_FIELDS, ParticleSet
+from slamcore.state import FIELDS, SCHEMA, STEP_FIELDS, ParticleSet
+
+
+def _writers(field: str) -> str:
+    """The blocks that compute a field (FB5 only copies what the others wrote)."""
+    return "/".join(b.name for b in PIPELINE if field in b.writes and b.name != "FB5")
+
 
 HOST = "host"
 #: the transfer row of host copies fetched outside a block (the estimate, sinks, sensors)
@@ -49,18 +65,26 @@ class BlockStats:
 class Scheduler:
     """Runs FB1..FB5 (and association) on their assigned backends over one particle set."""
 
-    def __init__(self, spec: FilterSpec, assignment: dict[str, Backend], state: ParticleSet, sync: str = "block"):
+    def __init__(self, spec: FilterSpec, assignment: dict[str, Backend], state: ParticleSet, sync: str = "block",
+                 bind: bool = True):
+        """`bind=False` leaves the backends unbound until `bind()` (a session binds them once its outputs can
+        hold the failure); every call into a backend here (`refuses`, `bind`) is contained."""
         if sync not in ("block", "step"):
             raise ConfigError(f"backends.sync: {sync!r} is neither 'block' nor 'step'")
         self.sync = sync
         missing = [b.name for b in PIPELINE if b.name not in assignment]
         if missing:
             raise ValueError(f"no backend assigned to {', '.join(missing)}")
+        failed: PluginError | None = None
         for block, backend in assignment.items():
             lacks = lacks_line(type(backend))
             if lacks:
                 raise ConfigError(f"backends.{block}: {lacks}")
-            reason = backend.refuses(block, spec)
+            try:
+                with contained(self.who(backend), f"refuses({block!r})"):
+                    reason = backend.refuses(block, spec)
+            except PluginError as exc:  # a failure, not a refusal: raised by `bind`, when outputs can hold it
+                failed, reason = failed or exc, None
             if reason:
                 raise ConfigError(f"backends.{block}: backend '{backend.name}' cannot run {block} here: {reason}")
         self.spec = spec
@@ -72,16 +96,35 @@ class Scheduler:
         # every backend a block names is bound, stepped, finished and closed, several host-resident ones too
         # (they share the host's location, where fields need no move)
         self.instances: list[Backend] = list({id(b): b for b in assignment.values()}.values())
-        for backend in self.instances:
-            backend.pipelined = sync == "step"
-            backend.bind(spec, state)
+        self.bound: list[Backend] = []  # those bound so far: `close` closes these
+        self._failed = failed  # a `refuses` that raised
+        self._finite_in: dict[str, bool] = {}  # a closed block's fields, all finite as it was handed them
+        self._written_by: dict[str, str] = {}  # field -> the closed block whose backend holds its newest copy
         # where the newest copy of each field lives
         self.fresh: dict[str, set[str]] = {f.name: {HOST} for f in SCHEMA}
         self.stats: dict[str, BlockStats] = defaultdict(BlockStats)
         self.step_wall_s: list[float] = []
         self.outputs: dict[str, Any] = {}
+        self._output_of: dict[str, tuple[str, str]] = {}  # output key -> (backend, block) that returned it
         self._predicted: StepInputs | None = None  # the inputs FB1 ran on this step
         self._t0 = 0.0
+        self._when = ""
+        if bind:
+            self.bind()
+
+    def bind(self) -> None:
+        """Bind every backend to the particle set, each call contained (`slamcore.boundary.contained`): one that
+        raises or exits is one line naming it and `bind` (PluginError, exit 1); those bound before it are closed
+        by `close` as usual. A `refuses` that raised in the constructor is raised here first."""
+        if self._failed is not None:
+            raise self._failed
+        for backend in self.instances:
+            if backend in self.bound:
+                continue
+            backend.pipelined = self.sync == "step"
+            with contained(self.who(backend), "bind"):
+                backend.bind(self.spec, self.state)
+            self.bound.append(backend)
 
     @staticmethod
     def _loc(backend: Backend) -> str:
@@ -105,6 +148,9 @@ class Scheduler:
         with contained(who, f"download of '{name}'"):
             array = backend.download(name)
         check_field(who, f"download of '{name}'", name, array, self.state)  # as the host sees it
+        block = self._written_by.pop(name, None)
+        if block is not None and self._finite_in.get(block):
+            check_finite(who, block, name, array, f"download of '{name}'", self._when)
         self.state[name] = array
         holders.add(HOST)
         return backend.device_nbytes(name, self.state), time.perf_counter() - t0
@@ -134,23 +180,43 @@ class Scheduler:
             b, s = self._make_current(name, loc)
             moved += b
             moved_s += s
+        closed = block in CLOSED_BLOCKS
+        if closed:  # whether it was handed finite fields: known where each one's newest copy is the host's
+            known = all(HOST in self.fresh[name] for name in spec.reads)
+            fields = {name: self.state.arrays[name] for name in spec.reads}
+            limit = np.inf if loc == HOST else float(np.finfo(np.float32).max)  # as a device's float32 holds them
+            self._finite_in[block] = known and finite_floats(fields, limit)
+            if known and not finite_floats(fields):  # it would hide them (FB5 resets the weights): stop here
+                bad = [n for n in spec.reads if FIELDS[n].dtype == "f" and not np.all(np.isfinite(self.state[n]))]
+                raise self._not_finite_before(block, inputs, ", ".join(f"{n} (written by {_writers(n)})"
+                                                                        for n in bad))
         t0 = time.perf_counter()
-        with contained(self.who(backend), block):  # what it raises or prints, exits included (slamcore.boundary)
-            out = backend.compute(block, inputs) or {}
+        who = self.who(backend)
+        with contained(who, block):  # what it raises or prints, exits included (slamcore.boundary)
+            out = check_outputs(who, block, backend.compute(block, inputs), resolved=False, when=self._when)
             if self.sync == "block":
                 backend.finish()
-                out = resolve(out)
+                out = check_outputs(who, block, resolve(out), when=self._when)
         compute = time.perf_counter() - t0
         if loc == HOST:  # a host-resident backend wrote the host arrays: their dtype and shape as the schema says
             checked = self.__dict__.setdefault("_checked", {})  # arrays written in place need no second look
             for name in spec.writes:
                 array = self.state.arrays[name]
                 if checked.get(name) is not array:
-                    check_field(self.who(backend), block, name, array, self.state)
+                    check_field(who, block, name, array, self.state)
                     checked[name] = array
+                if closed and self._finite_in[block]:
+                    check_finite(who, block, name, array, when=self._when)
         moved += backend.take_input_bytes()
         for name in spec.writes:
             self.fresh[name] = {loc}
+            if closed and loc != HOST:  # checked when it comes in (`_to_host`)
+                self._written_by[name] = block
+            else:
+                self._written_by.pop(name, None)
+        for key in out:
+            self._output_of[key] = (who, block)
+        self._check_neff(out, inputs)
         st = self.stats[block]
         st.compute_s.append(compute)
         st.transfer_s.append(moved_s)
@@ -158,7 +224,31 @@ class Scheduler:
         self.outputs.update(out)
         return out
 
+    def _not_finite_before(self, block: str, inputs: StepInputs, fields: str) -> RunError:
+        """The line for a closed block handed non-finite fields (a conforming FB3 overflowed on finite input):
+        the health check's kind, naming the step and the fields with the blocks that write them."""
+        z = np.asarray(inputs.z, float)
+        largest = f"; its largest observation value is {np.max(np.abs(z)):.3g}" if z.size else ""
+        return RunError(f"step {inputs.step} (t={inputs.t:.3f}): the estimate is not finite going into {block}; "
+                        f"non-finite: {fields}; from {inputs.K} observations and {len(inputs.controls)} odometry "
+                        f"readings{largest}; drop the outlier from the input or check the measurement noise "
+                        "(measurement.sigma_*)")
+
+    def _check_neff(self, out: dict[str, Any], inputs: StepInputs) -> None:
+        """FB5's N_eff, once known, is finite: a NaN one from fields it was handed finite is its backend's fault;
+        from fields it held itself (a device's own) the weights were not finite when it ran (the health check's
+        kind of line: FB5 would otherwise hide them by resetting the weights)."""
+        neff = out.get("neff")
+        if neff is None or isinstance(neff, Deferred) or np.isfinite(neff):
+            return
+        who, block = self._output_of.get("neff", ("a backend", "FB5"))
+        if self._finite_in.get(block):
+            raise non_finite_output(who, block, "neff", neff, self._when, "finite log-weights")
+        raise self._not_finite_before(block, inputs, f"log_weight (written by {_writers('log_weight')}; N_eff is "
+                                                     f"{neff})")
+
     def begin_step(self, inputs: StepInputs) -> None:
+        self._when = f" at step {inputs.step} (t={inputs.t:.3f})"  # for the lines of what a backend hands back
         self.state.begin_step(inputs.K)
         for backend in self.instances:
             with contained(self.who(backend), "begin_step"):
@@ -190,8 +280,14 @@ class Scheduler:
                 seconds = backend.take_device_seconds().items()
             for block, secs in seconds:
                 self.stats[block].device_s.append(secs)
-        with contained("a backend", "its outputs (Deferred)"):
-            self.outputs = resolve(self.outputs)
+        groups: dict[tuple[str, str], dict[str, Any]] = {}  # a pipelined block's outputs, now they are known
+        for key, value in self.outputs.items():
+            groups.setdefault(self._output_of.get(key, ("a backend", "a block")), {})[key] = value
+        for (who, block), out in groups.items():
+            if any(isinstance(v, Deferred) for v in out.values()):
+                with contained(who, f"{block}'s outputs (Deferred)"):
+                    self.outputs.update(check_outputs(who, block, resolve(out), when=self._when))
+        self._check_neff(self.outputs, inputs)
         self._predicted = None
         self.step_wall_s.append(time.perf_counter() - self._t0)
         return self.outputs
@@ -263,9 +359,9 @@ class Scheduler:
         return weighted_mean_pose(f["pose"], f["log_weight"])
 
     def close(self) -> None:
-        """Close every backend, each one even when another fails; the first failure is raised after."""
+        """Close every bound backend, each one even when another fails; the first failure is raised after."""
         failed = None
-        for backend in self.instances:
+        for backend in self.bound:
             try:
                 with contained(self.who(backend), "close"):
                     backend.close()

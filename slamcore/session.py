@@ -17,7 +17,7 @@ from pydantic import ValidationError
 
 from slamcore.backend import Backend, FilterSpec, availability
 from slamcore.blocks import BLOCK_NAMES, StepInputs
-from slamcore.boundary import contained, describe, sensor_arrays, step_arrays
+from slamcore.boundary import PluginError, contained, describe, sensor_arrays, step_arrays
 from slamcore.config import RunConfig, describe_validation_error
 from slamcore.errors import ConfigError, RunError, warn_once
 from slamcore.outdir import OutputFolder
@@ -223,11 +223,19 @@ def check_memory(spec: FilterSpec, best_path_steps: int | None = None, available
 def check_step(k: int, t: float, last_t: float, controls: np.ndarray, z: np.ndarray,
                ids: np.ndarray | None = None) -> None:
     """One line naming the step for input a filter cannot use: time going back, NaN or infinite values, landmark
-    ids that do not pair with the observations."""
+    ids that do not pair with the observations, and a step at the previous step's time that carries odometry.
+    A step's duration is t - last_t; its odometry readings (u1, u2, dt) span time, so a step of zero duration
+    with readings of positive dt contradicts itself (a repeated time stamp, or times cut to too few digits) and is
+    refused. A step at the same time without odometry (more observations at that time) is allowed."""
     if not np.isfinite(t) or t < last_t:
         raise RunError(f"step {k}: time {t} is before the previous step's {last_t}; sort the input by time")
     if not np.all(np.isfinite(controls)):
         raise RunError(f"step {k} (t={t:.3f}): NaN or infinite odometry; clean the input or drop those readings")
+    span = float(np.sum(np.asarray(controls, float).reshape(-1, 3)[:, 2])) if np.size(controls) else 0.0
+    if t == last_t and span > 0:
+        raise RunError(f"step {k} (t={t:.3f}): the same time as the previous step, yet its odometry spans "
+                       f"{span:.3g} s; a step of zero duration cannot carry odometry: give each step its own time, "
+                       "or merge the two steps")
     if not np.all(np.isfinite(z)):
         raise RunError(f"step {k} (t={t:.3f}): NaN or infinite observation; clean the input or drop it")
     if ids is not None and np.shape(ids) != (len(z),):
@@ -269,7 +277,13 @@ class Session:
                                  desc_dim=spec.desc_dim)
         with contained(self._source_who, "initial_pose"):
             self.state.set_initial_pose(self.source.initial_pose())
-        self.scheduler = Scheduler(spec, self.backends, self.state, sync=config.backends.sync)
+        self.scheduler = Scheduler(spec, self.backends, self.state, sync=config.backends.sync, bind=False)
+        #: a backend that failed in `bind` (contained): the run stops before its first step, its outputs finished
+        self.start_failure: PluginError | None = None
+        try:
+            self.scheduler.bind()
+        except PluginError as exc:
+            self.start_failure = exc
         self._last_t = -np.inf
         check_association(config, self.source, self.sensor)
         self.output: OutputFolder | None = None

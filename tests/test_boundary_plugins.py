@@ -602,3 +602,307 @@ def test_summary_json_is_strict_json_and_names_what_was_not_finite():
     data = s.dump()
     again = RunSummary.model_validate(json.loads(json.dumps(data, allow_nan=False))).dump()
     assert again == data and data["non_finite"] == ["ate_rmse_m", "max_jump_m"]  # a recorded summary reads back
+
+
+# ---- rule 2: what a backend and a source hand back (issue 27: #49, #51, #53, #63, #67, #70) -------------------
+
+HANDS = '''
+import sys
+
+import numpy as np
+
+from slamcore import hookimpl
+from slamcore.backend import BackendOptions, Deferred
+from slamcore.reference.backend import NumpyBackend
+from slamcore.sensor import Observations, Sensor, SensorOptions
+from slamcore.sources import Step
+from slamcore.sources.sim import SimOptions, SimSource
+
+OUTPUTS = {  # mode -> (block, what it returns instead of the reference's outputs)
+    "neff_text": ("FB5", lambda out: {"neff": "lots", "resampled": False}),
+    "resampled_text": ("FB5", lambda out: {**out, "resampled": "yes"}),
+    "neff_alone": ("FB5", lambda out: {"neff": out["neff"]}),
+    "removed_negative": ("FB3", lambda out: {"removed": -1}),
+    "unknown_key": ("FB1", lambda out: {"speed": 3.0}),
+    "not_a_dict": ("FB4", lambda out: [1, 2]),
+    "deferred_text": ("FB5", lambda out: {"neff": Deferred(lambda: "lots"), "resampled": False}),
+}
+
+
+class HandsOptions(BackendOptions):
+    mode: str = "none"
+    at: int = 1
+
+
+class Hands(NumpyBackend):
+    """The reference, host-resident, that hands back what it should not from step `at`."""
+
+    name = "hands"
+    Options = HandsOptions
+
+    def refuses(self, block, spec):
+        if self.options.mode == "refuses_raise":
+            raise RuntimeError("refuses broke")
+        return super().refuses(block, spec)
+
+    def bind(self, spec, state):
+        if self.options.mode == "bind_raise":
+            raise RuntimeError("bind broke")
+        if self.options.mode == "bind_exit":
+            sys.exit(0)
+        super().bind(spec, state)
+
+    def compute(self, block, inputs):
+        out = super().compute(block, inputs)
+        o = self.options
+        if inputs.step < o.at:
+            return out
+        if o.mode == "nan_fb5" and block == "FB5":  # FB5 cannot make a NaN from finite fields
+            self.state.arrays["pose"][0, 0] = np.nan
+        if o.mode == "nan_fb3" and block == "FB3":  # as a conforming FB3 overflows on finite input
+            self.state.arrays["log_weight"][:] = np.nan
+        if o.mode in OUTPUTS and OUTPUTS[o.mode][0] == block:
+            return OUTPUTS[o.mode][1](out)
+        return out
+
+
+class HandsDevice(Hands):
+    """Not host-resident: its fields come back through download, log_weight as NaN from step `at`."""
+
+    name = "hands_dev"
+    host_resident = False
+
+    def begin_step(self, inputs):
+        self.k = inputs.step
+
+    def download(self, name):
+        a = super().download(name)
+        if name == "log_weight" and self.options.mode == "nan_download" and self.k >= self.options.at:
+            return np.full_like(a, np.nan)
+        return a
+
+
+class HandsSourceOptions(SimOptions):
+    kind: str = "hands_src"
+    mode: str = "none"
+    at: int = 1
+    path: str | None = None
+
+
+class HandsSource(SimSource):
+    kind = "hands_src"
+    Options = HandsSourceOptions
+
+    def steps(self):
+        o, last = self.options, None
+        for k, step in enumerate(super().steps()):
+            if k == o.at:
+                ids = None if step.ids is None else np.asarray(step.ids)
+                if o.mode == "truth7":
+                    step = Step(step.t, step.controls, step.z, step.ids, truth=np.ones(7))
+                elif o.mode == "truth_nan":
+                    step = Step(step.t, step.controls, step.z, step.ids, truth=np.array([np.nan, 0.0, 0.0]))
+                elif o.mode == "raw_list":
+                    step = Step(step.t, step.controls, step.z, step.ids, step.truth, raw=[1, 2])
+                elif o.mode == "ids_negative":
+                    step = Step(step.t, step.controls, step.z, -1 - ids, step.truth)
+                elif o.mode == "ids_huge":
+                    step = Step(step.t, step.controls, step.z, ids + 2**31, step.truth)
+                elif o.mode == "t_repeat":  # the previous step's time, with odometry since it
+                    step = Step(last.t, step.controls, step.z, step.ids, step.truth)
+                elif o.mode == "t_repeat_still":  # the previous step's time, no odometry: more observations
+                    step = Step(last.t, np.zeros((0, 3)), step.z, step.ids, step.truth)
+            last = step
+            yield step
+
+
+class HandsSensorOptions(SensorOptions):
+    kind: str = "hands_sensor"
+    mode: str = "none"
+
+
+class HandsSensor(Sensor):
+    """Passes the source's observations through with ids made negative."""
+
+    kind = "hands_sensor"
+    Options = HandsSensorOptions
+    modality = "hands"
+
+    def observe(self, step, predicted):
+        z = np.array(step.z, float).reshape(-1, 2)
+        ids = None if step.ids is None else np.asarray(step.ids)
+        return Observations(z, -1 - ids if self.options.mode == "ids_negative" and ids is not None else ids)
+
+
+@hookimpl
+def register_backends(register):
+    register(Hands)
+    register(HandsDevice)
+
+
+@hookimpl
+def register_sources(register):
+    register(HandsSource)
+
+
+@hookimpl
+def register_sensors(register):
+    register(HandsSensor)
+'''
+HANDS_DIST = "slamcore-boundary-hands"
+HANDS_WHO = f"(class boundary_hands.{{}}, plugin 'hands' of {HANDS_DIST})"
+
+
+@pytest.fixture(scope="module")
+def hands_root(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("boundary_hands")
+    _dist(root, HANDS_DIST, {"boundary_hands": HANDS})
+    return root
+
+
+@pytest.fixture
+def hands(hands_root, monkeypatch):
+    """The `hands` distribution on sys.path and in the registry (the built-ins' again after)."""
+    from slamcore import plugins as mod
+
+    monkeypatch.syspath_prepend(str(hands_root))
+    mod.get_registry(reload=True)
+    yield hands_root
+    mod.get_registry(reload=True)
+
+
+def _bench(*sets: str) -> list[str]:
+    args = ["bench", "--backends", "hands", "--particles", "16", "--steps", "3", "--repeats", "1"]
+    for s in sets:
+        args += ["--set", s]
+    return args
+
+
+@pytest.mark.parametrize("where, sets, what", [
+    ("FB5 on the host", ["backends.default=hands", "backends.options.hands.mode=nan_fb5"],
+     "backend 'hands' " + HANDS_WHO.format("Hands") + " wrote field 'pose' in FB5 at step 1 (t=0.200) with 1 NaN"),
+    ("FB5's download", ["backends.FB5=hands_dev", "backends.options.hands_dev.mode=nan_download"],
+     "backend 'hands_dev' " + HANDS_WHO.format("HandsDevice") + " wrote field 'log_weight' in FB5 at step 1 "
+     "(t=0.200) (as its download of 'log_weight' sent it) with 100 NaN")])
+def test_a_backend_that_hands_back_nan_from_finite_fields_is_named(hands, tmp_path, where, sets, what):
+    """#49: FB5 normalises finite log-weights and copies particles, so a NaN it hands back from finite fields
+    (written on the host, or sent back by its download) is its backend's: the line names it, the block and the
+    field, not the blocks that compute the field."""
+    out = tmp_path / "o"
+    code, _, stderr = invoke(run_args(out, *sets))
+    line = one_error(stderr)
+    assert code == 1 and what in line, line
+    assert "written by FB2/FB3" not in line and "SLAMCORE_PLUGINS=-slamcore-boundary-hands:hands" in line
+    finished(out, steps=1)
+
+
+@pytest.mark.parametrize("backend", ["hands", "hands_dev"])
+def test_a_conforming_overflow_stays_the_health_checks(hands, tmp_path, backend):
+    """Non-finite weights out of FB3 (which finite input can overflow) are no backend's fault by this rule: FB5
+    was handed them. They are stopped going into FB5, which would reset them to -log M and hide them: seen on the
+    host, or (a device's own fields) by FB5's N_eff, with the health check's kind of line."""
+    out = tmp_path / "o"
+    code, _, stderr = invoke(run_args(out, f"backends.default={backend}", f"backends.options.{backend}.mode=nan_fb3",
+                                      "filter.estimate=mean"))
+    line = one_error(stderr)
+    assert code == 1 and "step 1 (t=0.200): the estimate is not finite going into FB5; non-finite: log_weight " \
+        "(written by FB2/FB3" in line, line
+    assert f"backend '{backend}'" not in line and "wrote field" not in line, line
+    finished(out, steps=1)
+
+
+@pytest.mark.parametrize("mode, what", [
+    ("neff_text", "returned neff='lots' (str) from FB5 at step 1 (t=0.200), not a real number"),
+    ("resampled_text", "returned resampled='yes' (str) from FB5 at step 1 (t=0.200), not True or False"),
+    ("neff_alone", "returned neff without resampled from FB5"),
+    ("removed_negative", "returned removed=-1 (int) from FB3 at step 1 (t=0.200), not a whole number >= 0"),
+    ("unknown_key", "returned output 'speed' from FB1 at step 1 (t=0.200), which returns none"),
+    ("not_a_dict", "returned a list from FB4 at step 1 (t=0.200), not a dict of its outputs (map_drops)")])
+def test_what_a_block_returns_is_checked_where_it_comes_in(hands, tmp_path, mode, what):
+    """#53: a block's outputs are checked against the keys and kinds it may return, in one line naming the
+    backend and the block, not a sink's ValueError later; through `run` and through `bench` (no sinks)."""
+    out = tmp_path / "o"
+    code, _, stderr = invoke(run_args(out, "backends.default=hands", f"backends.options.hands.mode={mode}"))
+    line = one_error(stderr)
+    assert code == 1 and "backend 'hands' " + HANDS_WHO.format("Hands") in line and what in line, line
+    assert "sink" not in line
+    finished(out, steps=1)
+    code, _, stderr = invoke(_bench(f"backends.options.hands.mode={mode}"))
+    line = one_error(stderr)
+    assert code == 1 and "backend 'hands'" in line and what.split(" at step")[0] in line, line
+
+
+def test_a_deferred_output_is_checked_once_it_is_known(hands, tmp_path):
+    """Under `backends.sync: step` a block's outputs may be Deferred: checked when the step resolves them, naming
+    the backend and the block all the same."""
+    out = tmp_path / "o"
+    code, _, stderr = invoke(run_args(out, "backends.default=hands", "backends.options.hands.mode=deferred_text",
+                                      "backends.sync=step"))
+    line = one_error(stderr)
+    assert code == 1 and "backend 'hands'" in line and "returned neff='lots' (str) from FB5 at step 1" in line, line
+    finished(out, steps=1)
+
+
+@pytest.mark.parametrize("mode, hook, what", [("bind_raise", "bind", "RuntimeError: bind broke"),
+                                              ("bind_exit", "bind", "called sys.exit(0)"),
+                                              ("refuses_raise", "refuses('FB1')", "RuntimeError: refuses broke")])
+def test_a_backend_that_fails_before_the_first_step_still_finishes_the_outputs(hands, tmp_path, mode, hook, what):
+    """#51: `bind` and `refuses` are contained calls like the blocks: one line naming the backend and the hook,
+    exit 1, and the outputs finished with no steps (summary.json holds the error, run.mcap whole); so too through
+    `bench`, which has no outputs."""
+    out = tmp_path / "o"
+    code, stdout, stderr = invoke(run_args(out, "backends.default=hands", f"backends.options.hands.mode={mode}"))
+    line = one_error(stderr)
+    assert code == 1 and f"backend 'hands' {HANDS_WHO.format('Hands')} failed in {hook}: {what}" in line, line
+    assert "this is a bug" not in line and stdout == ""
+    assert what in finished(out, steps=0)["error"]
+    code, _, stderr = invoke(_bench(f"backends.options.hands.mode={mode}"))
+    assert code == 1 and f"failed in {hook}: {what}" in one_error(stderr)
+
+
+@pytest.mark.parametrize("mode, what", [
+    ("truth7", "returned a ground-truth pose of shape (7,) (or not finite), not a finite (x, y, theta) of shape (3,)"),
+    ("truth_nan", "returned a ground-truth pose of shape (3,) (or not finite)"),
+    ("raw_list", "returned raw data that is a list, not a dict"),
+    ("ids_negative", "outside 0 .. 2^31 - 1 (ids name landmarks; -1 marks a free map slot)"),
+    ("ids_huge", "returned landmark id 21474836")])
+def test_every_field_of_a_sources_step_is_checked_in_a_run_and_an_import(hands, tmp_path, mode, what):
+    """#70, #63: every field of a source's Step (truth, raw, ids among them) is checked at the boundary, through
+    `run` (outputs finished) and through `import` (no file left behind), each one line naming the source and step."""
+    who = "source 'hands_src' " + HANDS_WHO.format("HandsSource")
+    out = tmp_path / "o"
+    code, _, stderr = invoke(run_args(out, "source.kind=hands_src", f"source.mode={mode}"))
+    line = one_error(stderr)
+    assert code == 1 and who in line and what in line and "at step 1 (t=0.200)" in line, line
+    finished(out, steps=1)
+    mcap = tmp_path / "i.mcap"
+    code, _, stderr = invoke(["import", "hands_src", str(tmp_path), "-o", str(mcap), "--set", f"source.mode={mode}",
+                              "--set", "source.steps=4"])
+    line = one_error(stderr)
+    assert code == 1 and who in line and what in line, line
+    assert not mcap.exists() and not any(p.name.startswith("i.mcap") for p in tmp_path.iterdir())
+
+
+def test_a_sensors_ids_are_held_to_the_same_rule(hands, tmp_path):
+    """#63 through the other door: a sensor's negative ids are refused as a source's are."""
+    out = tmp_path / "o"
+    code, _, stderr = invoke(run_args(out, "sensor.kind=hands_sensor", "sensor.mode=ids_negative"))
+    line = one_error(stderr)
+    assert code == 1 and "sensor 'hands_sensor'" in line and "landmark id -1, outside 0 .. 2^31 - 1" in line, line
+    finished(out, steps=0)
+
+
+def test_a_step_of_zero_duration_with_odometry_is_refused(hands, tmp_path):
+    """#67: a repeated time with odometry since it (dt = 0, yet the readings span time) is one line naming the
+    step, in a run and in an import; the same time without odometry (more observations then) runs."""
+    out = tmp_path / "o"
+    code, _, stderr = invoke(run_args(out, "source.kind=hands_src", "source.mode=t_repeat"))
+    line = one_error(stderr)
+    assert code == 1 and "step 1 (t=0.100): the same time as the previous step, yet its odometry spans" in line, line
+    finished(out, steps=1)
+    code, _, stderr = invoke(["import", "hands_src", str(tmp_path), "-o", str(tmp_path / "i.mcap"), "--set",
+                              "source.mode=t_repeat", "--set", "source.steps=4"])
+    assert code == 1 and "the same time as the previous step" in one_error(stderr)
+    code, _, stderr = invoke(run_args(tmp_path / "still", "source.kind=hands_src", "source.mode=t_repeat_still"))
+    assert code == 0, stderr
+    assert json.loads((tmp_path / "still" / "summary.json").read_text())["steps"] == 4

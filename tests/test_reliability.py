@@ -101,7 +101,8 @@ def test_a_finite_outlier_that_overflows_the_filter_stops_the_run_naming_the_ste
             "source.duration_s=120", "--set", "output.plot=false", env={"SLAMCORE_DATA": None})
     line = one_line(r)  # (--set source.path: the file's ${SLAMCORE_DATA} is not needed)
     assert r.returncode == 1 and "the estimate is not finite" in line and "1e+308" in line
-    assert "non-finite: lm_mean (written by FB3/FB4)" in line  # the field, and the blocks that write it
+    assert "non-finite: " in line and "lm_mean (written by FB3/FB4)" in line  # the field, and the blocks that write it
+    assert "log_weight (written by FB2/FB3)" in line  # stopped going into FB5, which would reset the NaN weights
     s = json.loads((out / "summary.json").read_text())
     assert s["error"] and s["steps"] > 0 and s["ate_rmse_m"] is not None and s["ate_rmse_m"] < 10  # no NaN
 

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import numpy as np
 
 from slamcore import __version__
 from slamcore.blocks import StepInputs
+from slamcore.boundary import contained, describe, step_arrays
 from slamcore.config import RunConfig, dump_config
 from slamcore.outdir import MCAP, check_output_file, output_file
 from slamcore.record.writer import RunRecorder, source_metadata
@@ -22,15 +24,24 @@ def import_source(cfg: RunConfig, output: str | Path) -> int:
     out = Path(output)
     check_output_file(out, MCAP, [cfg.source.path])  # before reading: a refused -o costs nothing
     source = open_source(cfg)
-    cfg = source.resolve_config(cfg)
-    meta = source_metadata(cfg, source)
+    who = describe(source, "source")  # the source is a plugin here too: each call contained, each step checked
+    with contained(who, "resolve_config"):
+        cfg = source.resolve_config(cfg)
+    with contained(who, "its metadata (initial_pose, landmarks, landmark_ids, reference)"):
+        meta = source_metadata(cfg, source)
     with output_file(out, MCAP, [cfg.source.path]) as partial:
         rec = RunRecorder(partial, dump_config(cfg), cfg.output, meta, __version__, measurement=cfg.measurement)
         n, last_t = 0, -np.inf
         try:
-            for k, step in enumerate(source.steps()):
-                inp = StepInputs(k, step.t, np.asarray(step.controls, float).reshape(-1, 3),
-                                 np.asarray(step.z, float).reshape(-1, cfg.measurement.obs_dim), step.ids, step.desc)
+            with contained(who, "steps"):
+                steps = iter(source.steps())
+            end = object()  # a None the source yields is refused by step_arrays, not taken for the end
+            for k in itertools.count():
+                with contained(who, f"steps (reading step {k})"):
+                    step = next(steps, end)
+                if step is end:
+                    break
+                inp = StepInputs(k, *step_arrays(who, k, step, cfg.measurement.obs_dim))  # nothing reshaped
                 check_step(k, inp.t, last_t, inp.controls, inp.z, inp.ids)
                 last_t = inp.t
                 rec.inputs(inp, step.truth, step.raw.get(LASER), step.raw.get(CAMERA))
