@@ -271,6 +271,7 @@ class Session:
             self.config = config = self.source.resolve_config(config)
         self.spec = build_spec(config)
         self.sensor = open_sensor(config, self.registry)
+        check_association(config, self.source, self.sensor)
         spec = self.spec
         check_memory(spec, self.expected_steps() if config.output.best_path else None)
         self.state = ParticleSet(spec.particles, spec.capacity, spec.dim, anchor_dim=spec.anchor_dim,
@@ -285,7 +286,6 @@ class Session:
         except PluginError as exc:
             self.start_failure = exc
         self._last_t = -np.inf
-        check_association(config, self.source, self.sensor)
         self.output: OutputFolder | None = None
         self._with_data = self._without_data = 0  # steps with and without the sensor's raw data
 
