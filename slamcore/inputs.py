@@ -23,6 +23,7 @@ from typing import IO, Literal
 
 import numpy as np
 
+from slamcore import memory
 from slamcore.errors import ConfigError, warn_once
 from slamcore.units import size
 
@@ -110,7 +111,7 @@ __all__ = ["input_path", "open_input"]
 # --- text: plain, .gz or .bz2, bounded (issue 27, rules 4 and 7) ---------------------------------------------------
 #: the longest line a text reader takes (as configs: slamcore.yaml_strict), in characters
 MAX_LINE = 2**20
-#: a text file may hold at most this share of the memory the process may use (`slamcore.session.memory_limit`):
+#: a text file may hold at most this share of the memory the process may use (`slamcore.memory.memory_limit`):
 #: numbers read as float64 take up to 4 times their text ("1 " is 2 bytes, 8 as a float), and a reader keeps a
 #: copy or two (sorted, cut to the run's window)
 MEMORY_SHARE = 16
@@ -120,9 +121,7 @@ _COMPRESSED = {".gz": (b"\x1f\x8b", "gzip"), ".bz2": (b"BZh", "bzip2")}
 def _text_budget() -> tuple[int, int, str] | None:
     """The characters a text file may hold here, the memory that sets it and what limits that memory; None where
     the memory is not known."""
-    from slamcore.session import memory_limit
-
-    limit = memory_limit()
+    limit = memory.memory_limit()
     return None if limit is None else (max(limit[0] // MEMORY_SHARE, MAX_LINE), limit[0], limit[1])
 
 
@@ -140,7 +139,7 @@ class TextInput:
       inflating to one 3 GB line, a table that is one 1.6 GB line) is refused once the limit is passed, never
       held in memory. A value of `tokens()` is bounded the same way.
     - **A file is at most 1/`MEMORY_SHARE` of the memory** the process may use (MemAvailable, RLIMIT_AS, cgroups:
-      `slamcore.session.memory_limit`), in characters read, inflated: a table loaded whole (np.loadtxt) or a log
+      `slamcore.memory.memory_limit`), in characters read, inflated: a table loaded whole (np.loadtxt) or a log
       kept in memory cannot take the machine's memory; beyond it, one line naming the file, the line and the limit.
 
     Each refusal is a ConfigError (exit 2). A byte that is not UTF-8 is replaced (`errors="replace"`, the

@@ -393,7 +393,7 @@ def fake_system(tmp_path: Path, cgroup: str, files: dict[str, str], available_ki
 
 
 def test_memory_limit_reads_cgroup_v2_and_v1(tmp_path):
-    from slamcore.session import memory_limit
+    from slamcore.memory import memory_limit
 
     proc, root = fake_system(tmp_path / "a", "0::/user/job\n", {"user/job/memory.max": "max\n",
                                                                  "user/memory.max": str(3 * 2**30),
@@ -648,10 +648,10 @@ def test_a_file_beyond_its_share_of_memory_is_refused(tmp_path, monkeypatch):
     the file, the limit and what set it (exit 2). Through a vehicle table, a CARMEN .gz and a TUM file."""
     import gzip
 
-    from slamcore import session
+    from slamcore import memory
     from slamcore.inputs import MEMORY_SHARE
 
-    monkeypatch.setattr(session, "memory_limit", lambda *a: (64 * 2**20, "MemAvailable"))  # 4 MiB of text
+    monkeypatch.setattr(memory, "memory_limit", lambda *a: (64 * 2**20, "MemAvailable"))  # 4 MiB of text
     budget = 64 * 2**20 // MEMORY_SHARE
     v = tmp_path / "v"
     v.mkdir()
@@ -672,7 +672,7 @@ def test_a_file_beyond_its_share_of_memory_is_refused(tmp_path, monkeypatch):
 
 
 def test_the_share_of_memory_follows_rlimit_as(tmp_path):
-    """The budget is the process's own (slamcore.session.memory_limit, not only MemAvailable): under a 2 GiB
+    """The budget is the process's own (slamcore.memory.memory_limit, not only MemAvailable): under a 2 GiB
     address space a 300 MB odometry.txt (sparse: no disk) is refused at once, naming RLIMIT_AS."""
     v = tmp_path / "v"
     v.mkdir()
