@@ -407,7 +407,9 @@ def test_a_log_with_wrong_inputs_is_refused(cli, logged_run, tmp_path, edit, cod
     out = tmp_path / "re"
     r = cli("replay", str(bad), "-o", str(out), "--set", "output.plot=false")
     assert r.returncode == code and word in one_line(r)
-    assert (out / "summary.json").exists()  # the steps before it are written
+    # the steps before it are written; a log refused before its first step (its first steps are read to learn
+    # whether they carry ids) leaves no folder at all, never a half-written one
+    assert (out / "summary.json").exists() or not (out.exists() or out.with_name("re.partial").exists())
 
 
 def _carmen(lines: int, nan_at: int | None = None) -> str:
@@ -450,7 +452,8 @@ def test_eval_refuses_a_tum_file_it_cannot_trust(cli, tmp_path, body, word):
 
 
 def test_a_laser_sensor_on_a_source_without_scans_says_so(cli):
-    r = cli("run", "configs/sim.yaml", "--set", "sensor.kind=laser", "--set", "steps=30")
+    r = cli("run", "configs/sim.yaml", "--set", "sensor.kind=laser", "--set", "steps=30",
+            "--set", "filter.association.method=ml")  # a laser's features carry no ids
     warnings = [ln for ln in r.stderr.splitlines() if "warning" in ln]
     assert r.returncode == 0 and len(warnings) == 1
     assert "the first 20 steps of source.kind: sim carry none, so the filter observes nothing" in warnings[0]
