@@ -79,16 +79,36 @@ def failure(who: str, hook: str, exc: BaseException) -> PluginError:
     return PluginError(f"{who} failed in {hook}: {what}; {_advice(who, exc)}")
 
 
+_SHUTDOWN: list[bool] = []  # non-empty while a run finishes its outputs (`shutting_down`)
+
+
+@contextlib.contextmanager
+def shutting_down() -> Iterator[None]:
+    """While a run finishes its outputs (the backends' `close`, the sinks' `on_finish`; `slamcore.run`): the stop
+    signals are ignored then (`StopRequests.finishing`), so a KeyboardInterrupt raised inside a plugin's call is
+    that plugin's own, and `contained` makes it the plugin's failure like any other exception."""
+    _SHUTDOWN.append(True)
+    try:
+        yield
+    finally:
+        _SHUTDOWN.pop()
+
+
 @contextlib.contextmanager
 def contained(who: str, hook: str) -> Iterator[None]:
     """One call into a plugin (`who` from `describe`, `hook` the call: `FB3`, `on_step`, `steps`, ...): its
     stdout goes to stderr, and what it raises becomes a `PluginError` naming both, except slamcore's own errors
-    (already one line), KeyboardInterrupt (Ctrl-C, SIGTERM) and an OSError naming its file (the command reports
-    it with the file's name)."""
+    (already one line), KeyboardInterrupt (Ctrl-C, SIGTERM; but during the shutdown, `shutting_down`, where the
+    signals are ignored, a KeyboardInterrupt is the plugin's failure) and an OSError naming its file (the command
+    reports it with the file's name)."""
     with contextlib.redirect_stdout(sys.stderr):
         try:
             yield
-        except (SlamcoreError, KeyboardInterrupt):
+        except KeyboardInterrupt as exc:
+            if not _SHUTDOWN:
+                raise
+            raise failure(who, hook, exc) from exc
+        except SlamcoreError:
             raise
         except OSError as exc:
             if exc.filename:
@@ -316,4 +336,4 @@ def check_finite(who: str, block: str, name: str, array: Any, hook: str = "", wh
 
 __all__ = ["BLOCK_OUTPUTS", "CLOSED_BLOCKS", "FINITE_CHECKED", "MAX_ID", "PluginError", "check_field", "check_finite",
            "check_outputs", "contained", "describe", "failure", "finite_floats", "non_finite_output", "sensor_arrays",
-           "step_arrays", "unexpected"]
+           "shutting_down", "step_arrays", "unexpected"]

@@ -681,6 +681,31 @@ def _interrupted() -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line `argv` and return its exit code.
+
+    A broken stdout pipe is handled here, once for every command (`slamcore --version | head -c0`, `slamcore
+    plugins | head -1`, `slamcore info L --json | head -c0`), wherever it is met: while the command prints, while
+    argparse prints `--help` or `--version`, or at the last flush. The reader of a `| head` closing its end is no
+    error for the writer: stdout is pointed at /dev/null (so Python's flush at exit finds no pipe to report) and the
+    exit is 0, or 130 after a stop signal (the terminal closed with its whole job), as `slamcore.signals` does for
+    a run stopped by one."""
+    from slamcore.signals import RECEIVED
+
+    try:
+        try:
+            code = _command(argv)
+        except SystemExit:  # argparse's --help, --version or a usage error: its text goes out first
+            sys.stdout.flush()
+            raise
+        sys.stdout.flush()
+        return code
+    except BrokenPipeError:
+        _quiet_stdout()
+        return EXIT_INTERRUPTED if RECEIVED else EXIT_OK
+
+
+def _command(argv: list[str] | None) -> int:
+    """Parse `argv` and run its command: slamcore's own errors, Ctrl-C and any other exception as one line."""
     import signal
 
     from slamcore.signals import RECEIVED, STOP_SIGNALS
@@ -714,9 +739,8 @@ def main(argv: list[str] | None = None) -> int:
         return exc.exit_code
     except KeyboardInterrupt:
         return _interrupted()
-    except BrokenPipeError:  # the reader of stdout is gone (`| head`): exit 0; after a stop signal (the terminal
-        _quiet_stdout()  # closed with its whole job, `| tee` too) 130, as for the signal alone
-        return EXIT_INTERRUPTED if RECEIVED else EXIT_OK
+    except BrokenPipeError:  # the reader of stdout is gone (`| head`): `main` says so for every command
+        raise
     except OSError as exc:  # an output that cannot be written: name the file, keep what was written
         if args.debug:
             traceback.print_exc()

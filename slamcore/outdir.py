@@ -223,7 +223,8 @@ def check_not_input(output: str | Path, inputs: Iterable[str | Path | None], wha
                     folder: bool = False) -> None:
     """Refuse (ConfigError, one line) an `output` that is one of `inputs`: the same path once links are resolved,
     the same file through a hard link (os.path.samefile) or, when the output is a `folder` it replaces, a folder
-    that holds an input. An input that lies in an input folder and exists is such a file too."""
+    that holds an input. An output file inside an input folder (a dataset's folder: `import KIND DS -o DS/new.mcap`)
+    is refused too, whether or not it exists yet; links in either path are resolved first."""
     out = Path(output)
     real_out = _real(out)
     for given in inputs:
@@ -236,7 +237,7 @@ def check_not_input(output: str | Path, inputs: Iterable[str | Path | None], wha
             with contextlib.suppress(OSError):
                 same = os.path.samefile(out, inp)
         inside = folder and real_out in real_in.parents
-        holds = not folder and inp.is_dir() and out.exists() and real_in in real_out.parents
+        holds = not folder and inp.is_dir() and real_in in real_out.parents
         if same or inside or holds:
             why = ("is the command's input" if same else f"holds the command's input {given}" if inside
                    else f"lies in the command's input {given}")
@@ -379,6 +380,13 @@ class OutputFolder:
         pst = _refuse_link(self.path, "move the link away, then run again")
         if pst is not None and not stat.S_ISDIR(pst.st_mode):
             raise ConfigError(f"{self.path}: is a file, where the run writes its folder; move it away, then run again")
+        if pst is not None and not is_marked(self.path, RUN_MARK):
+            # A .partial slamcore did not make (no mark) is refused before anything is created in it, the lock
+            # included; only a lock (a run killed between its lock and its mark) or nothing may be there.
+            theirs = sorted(p.name for p in self.path.iterdir() if p.name != LOCK)
+            if theirs:
+                raise ConfigError(f"{self.path}: holds files that are not a slamcore run's (such as '{theirs[0]}'), "
+                                  "where the run writes its folder; move it away, then run again")
         self.path.mkdir(parents=True, exist_ok=True)
         _refuse_link(self.path, "move the link away, then run again")  # (one put there since the check above)
         self._lock: int | None = self._take_lock(final, owned)

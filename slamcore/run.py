@@ -11,7 +11,7 @@ import numpy as np
 
 from slamcore import __version__
 from slamcore.blocks import PIPELINE
-from slamcore.boundary import contained, describe, unexpected
+from slamcore.boundary import contained, describe, shutting_down, unexpected
 from slamcore.config import RunConfig, dump_config
 from slamcore.errors import RunError, SlamcoreError, describe_os_error
 from slamcore.evaluate import Evaluator
@@ -124,8 +124,13 @@ def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, particles:
         error, cause = unexpected(exc), exc
     stops.finishing = True  # from here signals only set the flag: the outputs are written whole
     interrupted = interrupted or stops.requested
-    result = evaluator.result(time.perf_counter() - t0, interrupted, error)
-    failed = finish(sinks, result)
+    with shutting_down():  # a plugin's KeyboardInterrupt from here on is its failure (`boundary.shutting_down`)
+        result = evaluator.result(time.perf_counter() - t0, interrupted, error)
+        closed = close_backends(scheduler)
+        if closed is not None and error is None:  # the run's first failure is the one it reports
+            error, kind = str(closed), type(closed)
+            result.summary.error = error
+        failed = finish(sinks, result)
     if io_error is not None:
         raise io_error
     if error:
@@ -280,6 +285,22 @@ def guarded(sink: Sink, call, *args) -> None:
             if not exc.filename:  # a write deep inside a library: name the sink
                 exc.filename = f"the {sink.name} sink's output"
             raise
+
+
+def close_backends(scheduler: Scheduler) -> SlamcoreError | None:
+    """After the last step and before the sinks finish: the final particle set fetched to the host (it stays
+    readable there), then every backend closed (`Scheduler.close`, each a contained call). A failure here (a
+    backend's `close` that raises or exits, a last download) is returned, so the run's summary carries it as it
+    carries a failure in a step: closing the backends before the sinks finish is what lets summary.json and
+    run.mcap name it. `Session.close` then finds them closed."""
+    try:
+        scheduler.fetch(*PERSISTENT)
+        scheduler.close()
+    except SlamcoreError as exc:
+        return exc
+    except OSError as exc:  # a last download's file (a device's): the line names it
+        return RunError(describe_os_error(exc))
+    return None
 
 
 def finish(sinks: list[Sink], result: RunResult) -> Exception | None:

@@ -361,7 +361,8 @@ class Scheduler:
     def close(self) -> None:
         """Close every bound backend, each one even when another fails; the first failure is raised after."""
         failed = None
-        for backend in self.bound:
+        bound, self.bound = self.bound, []  # each is closed once: a run closes them before its sinks finish
+        for backend in bound:
             try:
                 with contained(self.who(backend), "close"):
                     backend.close()

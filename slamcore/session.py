@@ -192,11 +192,18 @@ class Session:
         self.backends = assignment or build_backends(config, self.registry)
         self.source = source or open_source(config, self.registry)
         self._source_who = describe(self.source, "source")
+        #: a backend's bind or a sensor's constructor that failed (contained): the run stops before its first step,
+        #: its outputs finished
+        self.start_failure: PluginError | None = None
         with contained(self._source_who, "resolve_config"):
             self.config = config = self.source.resolve_config(config)
         self.spec = build_spec(config)
-        self.sensor = open_sensor(config, self.registry)
-        check_association(config, self.source, self.sensor)
+        try:  # a sensor whose constructor fails: the run stops before its first step, its outputs finished
+            self.sensor = open_sensor(config, self.registry)
+        except PluginError as exc:
+            self.sensor, self.start_failure = None, self.start_failure or exc
+        if self.sensor is not None or config.sensor.kind == "none":
+            check_association(config, self.source, self.sensor)
         spec = self.spec
         check_memory(spec, self.expected_steps() if config.output.best_path else None)
         self.state = ParticleSet(spec.particles, spec.capacity, spec.dim, anchor_dim=spec.anchor_dim,
@@ -204,12 +211,10 @@ class Session:
         with contained(self._source_who, "initial_pose"):
             self.state.set_initial_pose(self.source.initial_pose())
         self.scheduler = Scheduler(spec, self.backends, self.state, sync=config.backends.sync, bind=False)
-        #: a backend that failed in `bind` (contained): the run stops before its first step, its outputs finished
-        self.start_failure: PluginError | None = None
         try:
             self.scheduler.bind()
         except PluginError as exc:
-            self.start_failure = exc
+            self.start_failure = self.start_failure or exc
         self._last_t = -np.inf
         self.output: OutputFolder | None = None
         self._with_data = self._without_data = 0  # steps with and without the sensor's raw data

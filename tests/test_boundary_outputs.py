@@ -558,3 +558,136 @@ def test_the_summary_records_a_sink_that_fails_in_on_finish(tmp_path, plug, a_ru
         line = refused([*argv, "-o", str(out)], "sink 'user_sink'", f"failed in on_finish: {what}", code=1)
         assert _finished(out, line.removeprefix("slamcore: error: "))["steps"] == 3
         assert len((out / "trajectory.tum").read_text().splitlines()) == 3
+
+
+# ---- rule 1: a .partial slamcore did not make; an import's dataset ------------------------------------------------
+
+def test_a_partial_slamcore_did_not_make_is_refused_before_anything_is_created_in_it(tmp_path, a_run):
+    """A user's `OUT.partial` (no mark) holding a file, or a folder, is refused in one line (exit 2) by `run` and
+    `replay` before anything is created in it: no lock, no mark, its entries' bytes unchanged, and no `OUT`."""
+    for i, argv in enumerate((["run", SIM, *QUICK], ["replay", str(a_run / "run.mcap"), *QUICK])):
+        for entry in ("keep", "sub"):
+            out = tmp_path / f"o{i}{entry}"
+            partial = out.with_name(out.name + ".partial")
+            partial.mkdir()
+            if entry == "keep":
+                (partial / "keep").write_text("x\n")
+            else:
+                (partial / "sub").mkdir()
+                (partial / "sub" / "data.csv").write_text("1,2\n")
+            before = digest(partial)
+            refused([*argv, "-o", str(out)], str(partial), f"'{entry}'", "move it away")
+            assert digest(partial) == before and not out.exists()
+            assert not os.path.lexists(partial / ".slamcore.lock") and not os.path.lexists(partial / RUN_MARK)
+
+
+@pytest.mark.parametrize("kind, is_file", [("kitti", False), ("utias", False), ("vehicle", False),
+                                           ("carmen", True)])
+def test_an_import_never_writes_into_or_over_its_dataset(tmp_path, kind, is_file):
+    """Whatever the source, the import's dataset (`source.path`: a folder or a file, given directly or through a
+    symbolic link) is its input: `import KIND DS -o DS/new.mcap` (a new file inside it, or deeper) and `-o` the
+    dataset file itself are refused in one line (exit 2) before the source is read, and nothing in it changes."""
+    ds = tmp_path / ("data.log" if is_file else "DS")
+    if is_file:
+        ds.write_text("FLASER 0\n")
+        outs = [ds]
+    else:
+        (ds / "sub").mkdir(parents=True)
+        (ds / "notes.txt").write_text("mine\n")
+        outs = [ds / "new.mcap", ds / "sub" / "new.mcap"]
+    link = tmp_path / "link"
+    link.symlink_to(ds)
+    before = digest(tmp_path)
+    for given in (ds, link):
+        for out in [*outs, *(link / o.relative_to(ds) for o in outs if not is_file)]:
+            refused(["import", kind, str(given), "-o", str(out)], "the command's input",
+                    "never writes over what it reads")
+    assert digest(tmp_path) == before
+
+
+# ---- rule 2: a failure before the first step or after the last one reaches the summary --------------------------
+
+def _error(line: str) -> str:
+    return line.removeprefix("slamcore: error: ").split(" (the ")[0]
+
+
+@pytest.mark.parametrize("how", ["raise", "exit", "kbd"])
+def test_a_backend_whose_close_fails_is_in_the_summary(tmp_path, monkeypatch, a_run, how):
+    """The backends are closed after the last step and before the sinks finish, so a `close` that raises, calls
+    sys.exit or raises KeyboardInterrupt (the signals are ignored during the shutdown, so it is the backend's own)
+    is the run's error: one line naming the backend and `close`, exit 1, and summary.json and run.mcap's summary
+    hold it with every step there, in `run` and in `replay`."""
+    from slamcore.reference.backend import NumpyBackend
+
+    def close(self) -> None:
+        if how == "raise":
+            raise RuntimeError("close boom")
+        if how == "exit":
+            sys.exit(0)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(NumpyBackend, "close", close)
+    for argv in (["run", SIM, *QUICK], ["replay", str(a_run / "run.mcap"), *QUICK]):
+        out = tmp_path / f"{argv[0]}"
+        line = refused([*argv, "-o", str(out)], "backend 'numpy'", "failed in close", code=1)
+        assert _finished(out, _error(line))["steps"] == 3
+        assert len((out / "trajectory.tum").read_text().splitlines()) == 3
+
+
+def test_a_sensor_whose_constructor_fails_finishes_the_outputs_with_no_steps(tmp_path, monkeypatch, a_run):
+    """A plugin failure before the first step is finished like a source's or a backend's: a sensor whose
+    constructor raises (or exits) is one line naming it and `__init__`, exit 1, and OUT is in place with 0 steps,
+    summary.json and a whole run.mcap holding the error, in `run` and `replay`."""
+    from slamcore.plugins import get_registry
+
+    reg = get_registry()
+    laser = reg.sensors["laser"]
+    for i, fail in enumerate((lambda: 1 / 0, lambda: sys.exit(3))):
+        def init(self, *args, fail=fail) -> None:
+            fail()
+
+        bad = type("BadSensor", (laser,), {"__init__": init})
+        monkeypatch.setattr(reg, "sensors", {**reg.sensors, "bad_sensor": bad})
+        for argv in (["run", SIM, *QUICK], ["replay", str(a_run / "run.mcap"), *QUICK]):
+            out = tmp_path / f"{argv[0]}{i}"
+            line = refused([*argv, "-o", str(out), "--set", "sensor.kind=bad_sensor"], "BadSensor",
+                           "failed in __init__", code=1)
+            assert _finished(out, _error(line))["steps"] == 0
+
+
+@pytest.mark.parametrize("first", [False, True])
+def test_a_sink_raising_keyboardinterrupt_in_on_finish_is_its_failure(tmp_path, plug, a_run, first):
+    """A KeyboardInterrupt a sink raises in on_finish (no signal: they are ignored during the shutdown) is that
+    sink's failure: exit 1 (not 130), one line naming it, every other sink finished and the summary holding the
+    line, whether it finishes before or after the built-in sinks, in `run` and `replay`."""
+    def on_finish(self, r) -> None:
+        raise KeyboardInterrupt
+
+    plug(user_sink({"on_finish": on_finish}), first=first)
+    for argv in (["run", SIM, *QUICK], ["replay", str(a_run / "run.mcap"), *QUICK]):
+        out = tmp_path / argv[0]
+        line = refused([*argv, "-o", str(out)], "sink 'user_sink'", "failed in on_finish: KeyboardInterrupt", code=1)
+        assert _finished(out, _error(line))["steps"] == 3
+
+
+# ---- the command line: a closed stdout pipe ---------------------------------------------------------------------
+
+@pytest.mark.parametrize("argv", [["--version"], ["run", "--version"], ["--help"], ["info", "RUN", "--json"],
+                                  ["info", "RUN"], ["eval", "RUN", "RUN"]])
+def test_a_closed_stdout_pipe_ends_any_command_quietly(a_run, argv):
+    """`slamcore ... | head -c0`: the reader closed the pipe. Every command, argparse's own output included, exits
+    0 with nothing on stderr (no BrokenPipeError traceback, no 'Exception ignored' at the last flush)."""
+    import subprocess
+
+    log, tum = str(a_run / "run.mcap"), str(a_run / "trajectory.tum")
+    argv = [{"RUN": log}.get(a, a) for a in argv]
+    if argv[0] == "eval":
+        argv = ["eval", tum, str(a_run / "groundtruth.tum")]
+    r, w = os.pipe()
+    os.close(r)  # the reader is gone before slamcore writes
+    try:
+        done = subprocess.run([sys.executable, "-m", "slamcore.cli", *argv], stdout=w, stderr=subprocess.PIPE,
+                              timeout=60, env={**os.environ, "SLAMCORE_PLUGINS": "numpy,sim,sinks"})
+    finally:
+        os.close(w)
+    assert done.returncode == 0 and done.stderr == b"", (done.returncode, done.stderr.decode()[-2000:])

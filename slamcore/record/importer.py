@@ -22,14 +22,17 @@ def import_source(cfg: RunConfig, output: str | Path) -> int:
     checked as a run checks them (time order, finite values); the file appears only once it is whole, and only
     where `slamcore.outdir.write_output`'s rule allows (never over the dataset or a file slamcore did not write)."""
     out = Path(output)
-    check_output_file(out, MCAP, [cfg.source.path])  # before reading: a refused -o costs nothing
+    # The dataset is the import's input, whatever the source: its `source.path` (a file or a folder, links resolved;
+    # the one given and the one the source resolves to) is never written over or into (`check_not_input`).
+    given = getattr(cfg.source, "path", None)
+    check_output_file(out, MCAP, [given])  # before reading: a refused -o costs nothing
     source = open_source(cfg)
     who = describe(source, "source")  # the source is a plugin here too: each call contained, each step checked
     with contained(who, "resolve_config"):
         cfg = source.resolve_config(cfg)
     with contained(who, "its metadata (initial_pose, landmarks, landmark_ids, reference)"):
         meta = source_metadata(cfg, source)
-    with output_file(out, MCAP, [cfg.source.path]) as partial:
+    with output_file(out, MCAP, [given, getattr(cfg.source, "path", None)]) as partial:
         rec = RunRecorder(partial, dump_config(cfg), cfg.output, meta, __version__, measurement=cfg.measurement)
         n, last_t = 0, -np.inf
         try:
