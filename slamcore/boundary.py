@@ -191,13 +191,7 @@ def step_arrays(who: str, k: int, step: Any, obs_dim: int) -> tuple[float, np.nd
     for attr in ("t", "controls", "z"):
         if not hasattr(step, attr):
             raise _fail(who, k, None, f"a {type(step).__name__} without '{attr}' (steps() yields Step)")
-    t = step.t
-    try:
-        t = float(t)
-    except (TypeError, ValueError):
-        raise _fail(who, k, None, f"a time that is not a number ({t!r})") from None
-    if not np.isfinite(t):
-        raise _fail(who, k, None, f"a time that is not finite ({t!r})")
+    t = _time(who, k, step.t)
     controls = _rows(_float_array(step.controls, who, k, t, "controls"), 3, who, k, t, "controls")
     z = _rows(_float_array(step.z, who, k, t, "observations z"), obs_dim, who, k, t, "observations z")
     desc = getattr(step, "desc", None)
@@ -215,6 +209,113 @@ def step_arrays(who: str, k: int, step: Any, obs_dim: int) -> tuple[float, np.nd
     if not isinstance(raw, dict) or not all(isinstance(key, str) for key in raw):
         raise _fail(who, k, t, f"raw data that is a {type(raw).__name__}, not a dict of modality names to data")
     return t, controls, z, _ids(getattr(step, "ids", None), len(z), who, k, t), desc
+
+
+#: The largest magnitude of a step's time `t`, in seconds (the year 2255 as a Unix time; CARMEN's and the
+#: datasets' Unix times of 1.1e9 to 1.8e9 s fit): the log stores each time as int64 nanoseconds
+#: (`slamcore.record.writer.ns`), which holds |t| < 9.22e9 s, so a time of 1e300 is the source's fault, refused
+#: where it comes in, not the mcap sink's overflow later.
+MAX_TIME_S = 9e9
+
+
+def _time(who: str, k: int, t: Any) -> float:
+    """A step's `t`: a real number (int, float or a numpy number; not a string, not a bool), finite and within
+    +-`MAX_TIME_S`, else one line naming the source and the step."""
+    if isinstance(t, bool | np.bool_) or not isinstance(t, int | float | np.integer | np.floating):
+        raise _fail(who, k, None, f"a time that is not a number ({t!r:.60})")  # a float in seconds
+    value = float(t)
+    if not np.isfinite(value):
+        raise _fail(who, k, None, f"a time that is not finite ({t!r})")
+    if abs(value) > MAX_TIME_S:
+        raise _fail(who, k, None, f"a time of {value:.6g} s, beyond +-{MAX_TIME_S:g} s (a log stores times as "
+                                  "int64 nanoseconds); give times in seconds from a recent origin")
+    return value
+
+
+def _hook_fail(who: str, hook: str, what: str) -> PluginError:
+    return PluginError(f"{who} returned {what} from {hook}(); {_leave_out(who)}")
+
+
+def _finite(value: Any, who: str, hook: str, shape: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise _hook_fail(who, hook, f"{type(value).__name__} that is not an array of numbers ({exc}), not "
+                                    f"{shape}") from None
+    return arr
+
+
+def _source_value(source: Any, who: str, hook: str, value: Any) -> Any:
+    """`value`, returned by `source.<hook>()`, checked against the `Source` contract (see `source_call`)."""
+    from slamcore.config import RunConfig
+
+    if hook == "resolve_config":
+        if not isinstance(value, RunConfig):
+            raise _hook_fail(who, hook, f"a {type(value).__name__}, not the run's RunConfig (return the config "
+                                        "given, or a model_copy of it)")
+        return value
+    if hook == "length":
+        if value is None:
+            return None
+        if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer) or value < 0:
+            raise _hook_fail(who, hook, f"{value!r:.60} ({type(value).__name__}), not a whole number >= 0 or None")
+        return int(value)
+    if value is None and hook != "initial_pose":
+        return None
+    if hook == "initial_pose":
+        pose = _finite(value, who, hook, "a finite (x, y, theta) of shape (3,)")
+        if pose.shape != (3,) or not np.all(np.isfinite(pose)):
+            raise _hook_fail(who, hook, f"a pose of shape {pose.shape}{'' if pose.shape != (3,) else ' not finite'}"
+                                        ", not a finite (x, y, theta) of shape (3,)")
+        return pose
+    if hook == "landmarks":
+        lm = _finite(value, who, hook, "(L, 2) finite positions or None")
+        if lm.size == 0:
+            return lm.reshape(0, 2)
+        if lm.ndim != 2 or lm.shape[1] != 2 or not np.all(np.isfinite(lm)):
+            nan = " with NaN or infinite positions" if lm.ndim == 2 and lm.shape[1] == 2 else ""
+            raise _hook_fail(who, hook, f"true landmarks of shape {lm.shape}{nan}, not (L, 2) finite positions or "
+                                        "None")
+        return lm
+    if hook == "landmark_ids":
+        arr = np.asarray(value)
+        lm = source_call(source, "landmarks")
+        want = (0,) if lm is None else (len(lm),)
+        if arr.size == 0 and want == (0,):
+            return arr.reshape(0).astype(np.int64)
+        whole = arr.dtype.kind in "iu" or (arr.dtype.kind == "f" and np.all(np.isfinite(arr))
+                                           and np.all(arr == np.round(arr)))
+        if arr.shape != want or not whole or np.any(np.abs(arr.astype(float)) > MAX_ID) or np.any(arr < 0):
+            raise _hook_fail(who, hook, f"landmark ids of shape {arr.shape} and dtype {arr.dtype}, not one whole "
+                                        f"number in 0 .. 2^31 - 1 for each of the {want[0]} true landmarks, or None")
+        return arr.astype(np.int64)
+    if hook == "reference":
+        if not isinstance(value, tuple | list) or len(value) != 2:
+            raise _hook_fail(who, hook, f"a {type(value).__name__}, not a pair (t (N,), xy (N, 2)) or None")
+        t = _finite(value[0], who, hook, "a pair (t (N,), xy (N, 2))")
+        xy = _finite(value[1], who, hook, "a pair (t (N,), xy (N, 2))")
+        if t.ndim != 1 or xy.shape != (len(t), 2) or not (np.all(np.isfinite(t)) and np.all(np.isfinite(xy))):
+            raise _hook_fail(who, hook, f"a reference of t {t.shape} and xy {xy.shape} (or not finite), not a "
+                                        "finite pair (t (N,), xy (N, 2))")
+        return t, xy
+    raise ValueError(f"no contract for a source's {hook}()")
+
+
+#: The source hooks `source_call` checks, each against its contract in `slamcore.sources.Source`.
+SOURCE_HOOKS = ("resolve_config", "initial_pose", "landmarks", "landmark_ids", "reference", "length")
+
+
+def source_call(source: Any, hook: str, *args: Any) -> Any:
+    """`source.<hook>(*args)`, contained (`contained`) and its return checked, for every hook of `SOURCE_HOOKS`;
+    the one door every caller goes through (the session, the evaluator, the log's metadata, `slamcore import`).
+    The contract (`slamcore.sources.Source`): `resolve_config` returns a RunConfig; `initial_pose` a finite (3,)
+    pose; `landmarks` (L, 2) finite positions or None; `landmark_ids` (L,) whole numbers in 0 .. `MAX_ID`, one per
+    landmark, or None; `reference` a finite pair (t (N,), xy (N, 2)) or None; `length` an int >= 0 or None.
+    Anything else is one line naming the source and the hook (PluginError, exit 1)."""
+    who = describe(source, "source")
+    with contained(who, hook):
+        value = getattr(source, hook)(*args)
+    return _source_value(source, who, hook, value)
 
 
 def sensor_arrays(who: str, k: int, t: float, seen: Any, obs_dim: int) -> tuple[np.ndarray, np.ndarray | None,
@@ -334,6 +435,7 @@ def check_finite(who: str, block: str, name: str, array: Any, hook: str = "", wh
                       f"inputs, which {block} cannot make; {_leave_out(who)}")
 
 
-__all__ = ["BLOCK_OUTPUTS", "CLOSED_BLOCKS", "FINITE_CHECKED", "MAX_ID", "PluginError", "check_field", "check_finite",
+__all__ = ["BLOCK_OUTPUTS", "CLOSED_BLOCKS", "FINITE_CHECKED", "MAX_ID", "MAX_TIME_S", "SOURCE_HOOKS", "PluginError",
+           "check_field", "check_finite", "source_call",
            "check_outputs", "contained", "describe", "failure", "finite_floats", "non_finite_output", "sensor_arrays",
            "shutting_down", "step_arrays", "unexpected"]

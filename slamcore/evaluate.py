@@ -18,6 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from slamcore import metrics
 from slamcore.blocks import BLOCK_NAMES
+from slamcore.boundary import PluginError, source_call
 from slamcore.metrics import apply_se2, ate_rmse, map_rmse
 from slamcore.models.motion import integrate, wrap_angle
 from slamcore.scheduler import READBACK, BlockStats
@@ -226,7 +227,9 @@ class Evaluator:
         self.truth: list[np.ndarray] = []
         self.dr: list[np.ndarray] = []
         self.covs: list[np.ndarray | None] = []
-        self.dr_pose = np.asarray(session.source.initial_pose(), float).copy()
+        self.dr_pose = np.asarray(session.initial_pose, float).copy()  # checked once (Session.source_hook)
+        #: the first of the end-of-run source hooks (landmarks, landmark_ids, reference) that failed in `result`
+        self.failure: PluginError | None = None
         self.history = PathHistory() if self.cfg.output.best_path else None
         self.rendered = RenderedTruth()
         self.observations = self.resamples = self.drops = 0
@@ -249,11 +252,23 @@ class Evaluator:
             f = record.particles.fetch("pose", "ancestor")
             self.history.add(f["pose"], f["ancestor"])
 
+    def _hook(self, source, hook: str):
+        """An end-of-run source hook through `slamcore.boundary.source_call` (contained, its return checked). One
+        that fails gives None and is kept as `failure`, so the summary is still built, holding the error, and the
+        sinks finish with it before the run raises it (`slamcore.run`)."""
+        try:
+            return source_call(source, hook)
+        except PluginError as exc:
+            self.failure = self.failure or exc
+            return None
+
     def _map_figures(self, fields: dict[str, Any], particles: ParticleView, align, has_poses: bool):
         """The map's figures (map_rmse_m and the rest) into `fields`, the best particle's map paired with the truth
         once for all of them; returns the true landmarks (None where the source has none)."""
         session, cfg, source = self.session, self.cfg, self.session.source
-        true_lm, true_ids = source.landmarks(), source.landmark_ids()
+        true_lm, true_ids = self._hook(source, "landmarks"), self._hook(source, "landmark_ids")
+        if true_lm is not None and true_ids is None and self.failure is not None:
+            true_lm = None
         by_id = cfg.filter.association.method == "known"  # the map's ids are the survey's only then
         if self.rendered.points:
             true_ids, true_lm = self.rendered.landmarks()
@@ -310,7 +325,7 @@ class Evaluator:
                     fields["best_path_se2_aligned_rmse_m"] = ate_rmse(apply_se2(metrics.align_se2(best, truth), best),
                                                                       truth)
         source = session.source
-        ref, scored = source.reference(), None
+        ref, scored = self._hook(source, "reference"), None
         if ref is not None and len(est) > 1:
             found, scored, align = reference_accuracy(t, est, dr, ref, source.align_reference,
                                                       source.reference_point)
@@ -322,6 +337,8 @@ class Evaluator:
         if align is not None:
             fields["alignment_rotation_deg"] = float(np.degrees(align[2]))
         true_lm = self._map_figures(fields, particles, align, has_poses=len(est) > 0)
+        if self.failure is not None and fields["error"] is None:
+            fields["error"] = str(self.failure)
         return RunResult(RunSummary(**fields), t, est, dr, truth, best, true_lm, particles,
                          dict(session.scheduler.stats), scored)
 

@@ -396,3 +396,24 @@ def unique_keys(keys: np.ndarray, where: str, what: str = "ids") -> None:
 
 
 __all__ += ["QUANTISED_SHARE", "dropped", "integer_ids", "ordered_times", "unique_keys", "valid_ranges"]
+
+
+def read_grey_image(path: str | Path, what: str = "an image"):
+    """An image file as a grey (H, W) uint8 array, or one line (ConfigError, exit 2) naming the file: the one
+    reader of image files (KITTI's frames, any source's). OpenCV's refusals (`cv2.error`: a header declaring more
+    pixels than CV_IO_MAX_IMAGE_PIXELS, a damaged file) and its silent None (not an image) are both a dataset
+    file that cannot be read, never a plugin's failure."""
+    import cv2
+
+    p = input_path(path, what, kind="file")
+    try:
+        image = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+    except cv2.error as exc:
+        cause = " ".join(str(exc).split()).split("error: ", 1)[-1][:200]  # without OpenCV's source path
+        raise ConfigError(f"{p}: not a readable image ({cause}); replace the file or leave it out") from None
+    if image is None:
+        raise ConfigError(f"{p}: not a readable image; replace the file or leave it out")
+    return image
+
+
+__all__ += ["read_grey_image"]

@@ -11,7 +11,7 @@ import numpy as np
 
 from slamcore import __version__
 from slamcore.blocks import PIPELINE
-from slamcore.boundary import contained, describe, shutting_down, unexpected
+from slamcore.boundary import PluginError, contained, describe, shutting_down, unexpected
 from slamcore.config import RunConfig, dump_config
 from slamcore.errors import RunError, SlamcoreError, describe_os_error
 from slamcore.evaluate import Evaluator
@@ -67,17 +67,20 @@ def run_session(session: Session, sinks: list[Sink]) -> RunResult:
     """Run the session's steps through its scheduler, handing every step to the sinks. A runtime failure or an
     interrupt ends the loop; the sinks still finish with the steps done, then the failure is raised again."""
     scheduler, sensor = session.scheduler, session.sensor
-    who = describe(session.source, "source")
-    with contained(who, "initial_pose"):
-        evaluator = Evaluator(session)
+    evaluator = Evaluator(session)
     started: list[Sink] = []
-    # a backend that could not be bound, or a sink that could not be made: the sinks finish with no steps
-    not_started: Exception | None = getattr(session, "start_failure", None) or getattr(session, "sink_failure", None)
     if sinks:  # a run without sinks (bench) needs no resolved config nor the source's metadata
-        with contained(who, "its metadata (initial_pose, landmarks, landmark_ids, reference)"):
+        try:  # each hook contained and checked (slamcore.boundary.source_call)
             meta = source_metadata(session.config, session.source)
+        except PluginError as exc:  # the sinks start without the source's metadata and finish with no steps
+            session.start_failure = session.start_failure or exc
+            meta = source_metadata(session.config, None, session.initial_pose)
         info = RunInfo(session.config, dump_config(session.config), session.spec, meta, sensor, __version__,
                        session.expected_steps())
+    # a source hook or a backend's bind that failed before the first step, or a sink that could not be made: the
+    # sinks finish with no steps
+    not_started: Exception | None = getattr(session, "start_failure", None) or getattr(session, "sink_failure", None)
+    if sinks:
         for sink in sinks:  # every one is started; one that fails stops the run before its first step
             try:
                 guarded(sink, sink.on_start, info)
@@ -135,6 +138,8 @@ def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, particles:
         raise io_error
     if error:
         raise kind(error + _where(session, result)) from cause
+    if evaluator.failure is not None:  # an end-of-run source hook: the summary holds it, the sinks finished
+        raise PluginError(str(evaluator.failure) + _where(session, result))
     if failed:
         raise failed
     return result

@@ -17,7 +17,7 @@ from pydantic import ValidationError
 
 from slamcore.backend import Backend, FilterSpec, availability
 from slamcore.blocks import BLOCK_NAMES, StepInputs
-from slamcore.boundary import PluginError, contained, describe, sensor_arrays, step_arrays
+from slamcore.boundary import PluginError, contained, describe, sensor_arrays, source_call, step_arrays
 from slamcore.config import RunConfig, describe_validation_error
 from slamcore.errors import ConfigError, RunError, warn_once
 from slamcore.memory import available_memory, memory_limit
@@ -192,11 +192,11 @@ class Session:
         self.backends = assignment or build_backends(config, self.registry)
         self.source = source or open_source(config, self.registry)
         self._source_who = describe(self.source, "source")
-        #: a backend's bind or a sensor's constructor that failed (contained): the run stops before its first step,
-        #: its outputs finished
+        #: a source hook, a sensor's constructor or a backend's bind that failed before the first step (contained):
+        #: the run stops before its first step, its outputs finished with the error (`slamcore.run.run_session`)
         self.start_failure: PluginError | None = None
-        with contained(self._source_who, "resolve_config"):
-            self.config = config = self.source.resolve_config(config)
+        self._length: list[int | None] = []
+        self.config = config = self.source_hook("resolve_config", config, config)
         self.spec = build_spec(config)
         try:  # a sensor whose constructor fails: the run stops before its first step, its outputs finished
             self.sensor = open_sensor(config, self.registry)
@@ -208,8 +208,9 @@ class Session:
         check_memory(spec, self.expected_steps() if config.output.best_path else None)
         self.state = ParticleSet(spec.particles, spec.capacity, spec.dim, anchor_dim=spec.anchor_dim,
                                  desc_dim=spec.desc_dim)
-        with contained(self._source_who, "initial_pose"):
-            self.state.set_initial_pose(self.source.initial_pose())
+        #: the source's initial pose, checked once (the particles and the evaluator's dead reckoning start there)
+        self.initial_pose = self.source_hook("initial_pose", np.zeros(3))
+        self.state.set_initial_pose(self.initial_pose)
         self.scheduler = Scheduler(spec, self.backends, self.state, sync=config.backends.sync, bind=False)
         try:
             self.scheduler.bind()
@@ -218,6 +219,17 @@ class Session:
         self._last_t = -np.inf
         self.output: OutputFolder | None = None
         self._with_data = self._without_data = 0  # steps with and without the sensor's raw data
+
+    def source_hook(self, hook: str, fallback: Any, *args: Any) -> Any:
+        """A source hook called before the first step (`slamcore.boundary.source_call`: contained, its return
+        checked). One that fails gives `fallback` and is kept as `start_failure` (the first such failure), so the
+        run stops before its first step with its outputs finished, 0 steps and the error in summary.json, instead of
+        failing before its sinks exist."""
+        try:
+            return source_call(self.source, hook, *args)
+        except PluginError as exc:
+            self.start_failure = self.start_failure or exc
+            return fallback
 
     def steps(self) -> Iterator[tuple[int, Step]]:
         """The source's steps with their index, `config.steps` at most (none read beyond it); each of the
@@ -236,8 +248,9 @@ class Session:
 
     def expected_steps(self) -> int | None:
         """The steps the run will take, when known before the first: `steps` and the source's length."""
-        with contained(self._source_who, "length"):
-            length = self.source.length()
+        if not self._length:  # asked once: a failure is kept as the run's start_failure (`source_hook`)
+            self._length.append(self.source_hook("length", None))
+        length = self._length[0]
         known = [n for n in (self.config.steps, length) if n is not None]
         return min(known) if known else None
 

@@ -876,7 +876,9 @@ def test_every_field_of_a_sources_step_is_checked_in_a_run_and_an_import(hands, 
     assert code == 1 and who in line and what in line and "at step 1 (t=0.200)" in line, line
     finished(out, steps=1)
     mcap = tmp_path / "i.mcap"
-    code, _, stderr = invoke(["import", "hands_src", str(tmp_path), "-o", str(mcap), "--set", f"source.mode={mode}",
+    (tmp_path / "data").mkdir()  # the dataset's folder: an import never writes into it
+    code, _, stderr = invoke(["import", "hands_src", str(tmp_path / "data"), "-o", str(mcap), "--set",
+                              f"source.mode={mode}",
                               "--set", "source.steps=4"])
     line = one_error(stderr)
     assert code == 1 and who in line and what in line, line
@@ -900,9 +902,299 @@ def test_a_step_of_zero_duration_with_odometry_is_refused(hands, tmp_path):
     line = one_error(stderr)
     assert code == 1 and "step 1 (t=0.100): the same time as the previous step, yet its odometry spans" in line, line
     finished(out, steps=1)
-    code, _, stderr = invoke(["import", "hands_src", str(tmp_path), "-o", str(tmp_path / "i.mcap"), "--set",
+    (tmp_path / "data").mkdir()  # the dataset's folder: an import never writes into it
+    code, _, stderr = invoke(["import", "hands_src", str(tmp_path / "data"), "-o", str(tmp_path / "i.mcap"), "--set",
                               "source.mode=t_repeat", "--set", "source.steps=4"])
     assert code == 1 and "the same time as the previous step" in one_error(stderr)
     code, _, stderr = invoke(run_args(tmp_path / "still", "source.kind=hands_src", "source.mode=t_repeat_still"))
     assert code == 0, stderr
     assert json.loads((tmp_path / "still" / "summary.json").read_text())["steps"] == 4
+
+
+# ---- rule 2: every source hook's return, availability(), a step's time, an image OpenCV refuses ---------------
+
+HOOKS = '''
+import os
+
+import numpy as np
+
+from slamcore import hookimpl
+from slamcore.backend import Availability
+from slamcore.reference.backend import NumpyBackend
+from slamcore.sources import Step
+from slamcore.sources.sim import SimOptions, SimSource
+
+AVAILABILITY = {"true": True, "text": "yes", "none": None, "print": Availability(True, "printed")}
+
+
+class HooksBackend(NumpyBackend):
+    """The reference, whose availability() answers as BOUNDARY_AVAILABILITY says."""
+
+    name = "hooks_be"
+
+    @classmethod
+    def availability(cls):
+        mode = os.environ.get("BOUNDARY_AVAILABILITY", "")
+        if mode == "print":
+            print("AVAILABILITY NOISE ON STDOUT")
+        return AVAILABILITY.get(mode, Availability(True, "ok"))
+
+
+class HooksSourceOptions(SimOptions):
+    kind: str = "hooks_src"
+    mode: str = "none"
+    path: str | None = None
+
+
+class HooksSource(SimSource):
+    """The simulator, one of whose hooks (the mode's prefix) returns what the Source contract does not allow."""
+
+    kind = "hooks_src"
+    Options = HooksSourceOptions
+
+    def _mode(self, hook):
+        mode = self.options.mode
+        return mode.partition(":")[2] if mode.partition(":")[0] == hook else None
+
+    def resolve_config(self, config):
+        m = self._mode("resolve_config")
+        return {"none": None, "dict": {"seed": 1}}.get(m, config) if m else super().resolve_config(config)
+
+    def initial_pose(self):
+        m = self._mode("initial_pose")
+        if m == "raise":
+            raise ValueError("no pose")
+        return {"short": np.zeros(2), "nan": np.array([np.nan, 0, 0]), "text": "origin"}.get(m) if m \\
+            else super().initial_pose()
+
+    def landmarks(self):
+        m = self._mode("landmarks")
+        return {"triples": np.ones((4, 3)), "nan": np.full((2, 2), np.nan), "inf": np.array([[np.inf, 0.0]])}.get(m) \\
+            if m else super().landmarks()
+
+    def landmark_ids(self):
+        m = self._mode("landmark_ids")
+        lm = super().landmarks()
+        return {"frac": np.arange(len(lm)) + 0.5, "short": np.arange(len(lm) - 1),
+                "negative": -1 - np.arange(len(lm))}.get(m) if m else super().landmark_ids()
+
+    def reference(self):
+        m = self._mode("reference")
+        return {"array": np.zeros((3, 3)), "shape": (np.arange(3.0), np.zeros((3, 3))),
+                "nan": (np.array([0.0, np.nan]), np.zeros((2, 2)))}.get(m) if m else super().reference()
+
+    def length(self):
+        m = self._mode("length")
+        if m == "raise":
+            raise ZeroDivisionError("no length")
+        return {"negative": -3, "text": "five", "bool": True, "float": 4.0}.get(m) if m else super().length()
+
+    def steps(self):
+        m = self._mode("t")
+        for k, step in enumerate(super().steps()):
+            if k == 2 and m:
+                t = {"text": "0.3", "bool": True, "huge": 1e300, "beyond": 1e10, "inf": float("inf"),
+                     "array": np.array([step.t])}[m]
+                step = Step(t, step.controls, step.z, step.ids, step.truth)
+            yield step
+
+
+@hookimpl
+def register_backends(register):
+    register(HooksBackend)
+
+
+@hookimpl
+def register_sources(register):
+    register(HooksSource)
+'''
+HOOKS_DIST = "slamcore-boundary-hooks"
+HOOKS_SRC = f"source 'hooks_src' (class boundary_hooks.HooksSource, plugin 'hooks' of {HOOKS_DIST})"
+
+
+@pytest.fixture(scope="module")
+def hooks_root(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("boundary_hooks")
+    _dist(root, HOOKS_DIST, {"boundary_hooks": HOOKS})
+    return root
+
+
+@pytest.fixture
+def hooks(hooks_root, monkeypatch):
+    """The `hooks` distribution on sys.path and in the registry (the built-ins' again after)."""
+    from slamcore import plugins as mod
+
+    monkeypatch.syspath_prepend(str(hooks_root))
+    mod.get_registry(reload=True)
+    yield hooks_root
+    mod.get_registry(reload=True)
+
+
+@pytest.mark.parametrize("mode", ["true", "text", "none"])
+def test_an_availability_that_is_not_an_availability_is_one_line_naming_the_backend(hooks, tmp_path, monkeypatch,
+                                                                                   mode):
+    """availability() answering True (or a string, or None) is checked at the boundary, the one door
+    (`slamcore.backend.availability`) of a run, `bench` and `plugins`: the backend is unavailable with a reason
+    naming its plugin; a run or a bench naming it is one line, exit 2, and no folder is made."""
+    monkeypatch.setenv("BOUNDARY_AVAILABILITY", mode)
+    out = tmp_path / "o"
+    code, _, stderr = invoke(run_args(out, "backends.FB5=hooks_be"))
+    line = one_error(stderr)
+    assert code == 2 and "backend 'hooks_be' cannot run here: its availability() returned" in line, line
+    assert "not a slamcore.Availability(ok, reason); fix backend 'hooks_be' (class boundary_hooks.HooksBackend" \
+        in line, line
+    assert not out.exists() and not out.with_name("o.partial").exists()
+    code, _, stderr = invoke(["bench", "--backends", "hooks_be", "--particles", "16", "--steps", "3", "--repeats",
+                              "1"])
+    assert code == 2 and "its availability() returned" in one_error(stderr)
+    code, stdout, stderr = invoke(["plugins", "--json"])
+    assert code == 0 and "Traceback" not in stderr
+    assert "its availability() returned" in stdout and "hooks_be" in stdout
+
+
+def test_an_availability_that_prints_keeps_stdout(hooks, tmp_path, monkeypatch):
+    """The availability() call is contained: what it prints goes to stderr, so `plugins --json` is JSON."""
+    monkeypatch.setenv("BOUNDARY_AVAILABILITY", "print")
+    code, stdout, stderr = invoke(["plugins", "--json"])
+    assert code == 0 and "AVAILABILITY NOISE" not in stdout and "AVAILABILITY NOISE" in stderr
+    json.loads(stdout)
+
+
+@pytest.mark.parametrize("mode, what", [
+    ("resolve_config:none", "returned a NoneType, not the run's RunConfig"),
+    ("resolve_config:dict", "returned a dict, not the run's RunConfig"),
+    ("initial_pose:short", "returned a pose of shape (2,), not a finite (x, y, theta) of shape (3,) from "
+                           "initial_pose()"),
+    ("initial_pose:nan", "not finite, not a finite (x, y, theta) of shape (3,) from initial_pose()"),
+    ("initial_pose:text", "from initial_pose()"),
+    ("initial_pose:raise", "failed in initial_pose: ValueError: no pose"),
+    ("landmarks:triples", "returned true landmarks of shape (4, 3), not (L, 2) finite positions or None from "
+                          "landmarks()"),
+    ("landmarks:nan", "with NaN or infinite positions, not (L, 2) finite positions or None from landmarks()"),
+    ("landmarks:inf", "with NaN or infinite positions"),
+    ("landmark_ids:frac", "from landmark_ids()"),
+    ("landmark_ids:short", "from landmark_ids()"),
+    ("landmark_ids:negative", "from landmark_ids()"),
+    ("reference:array", "not a pair (t (N,), xy (N, 2)) or None from reference()"),
+    ("reference:shape", "a reference of t (3,) and xy (3, 3) (or not finite)"),
+    ("reference:nan", "(or not finite), not a finite pair (t (N,), xy (N, 2)) from reference()"),
+    ("length:negative", "returned -3 (int), not a whole number >= 0 or None from length()"),
+    ("length:text", "returned 'five' (str), not a whole number >= 0 or None from length()"),
+    ("length:bool", "returned True (bool)"),
+    ("length:float", "returned 4.0 (float)"),
+    ("length:raise", "failed in length: ZeroDivisionError: no length"),
+])
+def test_every_source_hook_is_checked_and_a_failure_before_the_first_step_finishes_the_outputs(hooks, tmp_path,
+                                                                                             mode, what):
+    """Every source hook's return is checked at the boundary (`slamcore.boundary.source_call`) against the Source
+    contract, one line naming the source and the hook (exit 1), never an "unexpected AttributeError". A hook that
+    fails before the first step stops the run there with its outputs finished: 0 steps, summary.json holding the
+    error, a whole run.mcap."""
+    out = tmp_path / "o"
+    code, stdout, stderr = invoke(run_args(out, "source.kind=hooks_src", f"source.mode={mode}"))
+    line = one_error(stderr)
+    assert code == 1 and line.startswith(f"slamcore: error: {HOOKS_SRC} ") and what in line, line
+    assert "unexpected" not in line and "this is a bug" not in line
+    summary = finished(out, steps=0)
+    assert what in summary["error"]
+
+
+@pytest.mark.parametrize("mode", ["initial_pose:nan", "landmarks:triples", "landmarks:nan", "landmark_ids:frac",
+                                  "reference:shape", "resolve_config:none"])
+def test_source_hooks_are_checked_through_bench_and_import_too(hooks, tmp_path, mode):
+    """The same rule through the doors without sinks: `bench` (its end-of-run hooks are the evaluator's:
+    landmarks and reference read into the summary) and `slamcore import` (the log's metadata), one line naming the
+    source and the hook, exit 1, no file left."""
+    hook = mode.partition(":")[0]
+    code, _, stderr = invoke(["bench", "--backends", "numpy", "--particles", "16", "--steps", "3", "--repeats", "1",
+                              "--set", "source.kind=hooks_src", "--set", f"source.mode={mode}"])
+    line = one_error(stderr)
+    assert code == 1 and HOOKS_SRC in line and f"{hook}()" in line, line
+    mcap = tmp_path / "i.mcap"
+    (tmp_path / "data").mkdir()
+    code, _, stderr = invoke(["import", "hooks_src", str(tmp_path / "data"), "-o", str(mcap), "--set",
+                              f"source.mode={mode}",
+                              "--set", "source.steps=4"])
+    line = one_error(stderr)
+    assert code == 1 and HOOKS_SRC in line and f"{hook}()" in line, line
+    assert not any(p.name.startswith("i.mcap") for p in tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("mode, what", [
+    ("text", "returned a time that is not a number ('0.3') at step 2"),
+    ("bool", "returned a time that is not a number (True) at step 2"),
+    ("array", "returned a time that is not a number (array("),
+    ("inf", "returned a time that is not finite (inf)"),
+    ("huge", "returned a time of 1e+300 s, beyond +-9e+09 s (a log stores times as int64 nanoseconds)"),
+    ("beyond", "returned a time of 1e+10 s, beyond +-9e+09 s")])
+def test_a_steps_time_is_a_real_number_a_log_can_store(hooks, tmp_path, mode, what):
+    """`t` must be a real number (not a string, a bool or an array), finite and within +-MAX_TIME_S (the log
+    stores int64 nanoseconds): refused at the boundary naming the source and the step, in a run (never blamed on
+    the mcap sink, never accepted with exit 0) and in an import."""
+    from slamcore.boundary import MAX_TIME_S
+
+    assert MAX_TIME_S * 1e9 < 2**63 and MAX_TIME_S > 2e9  # Unix times of today fit
+    out = tmp_path / "o"
+    code, _, stderr = invoke(run_args(out, "source.kind=hooks_src", f"source.mode=t:{mode}"))
+    line = one_error(stderr)
+    assert code == 1 and line.startswith(f"slamcore: error: {HOOKS_SRC} {what}") and "at step 2" in line, line
+    assert "sink" not in line
+    finished(out, steps=2)
+    mcap = tmp_path / "i.mcap"
+    (tmp_path / "data").mkdir()
+    code, _, stderr = invoke(["import", "hooks_src", str(tmp_path / "data"), "-o", str(mcap), "--set",
+                              f"source.mode=t:{mode}",
+                              "--set", "source.steps=4"])
+    assert code == 1 and what in one_error(stderr)
+    assert not any(p.name.startswith("i.mcap") for p in tmp_path.iterdir())
+
+
+def _png_declaring(path: Path, width: int, height: int) -> None:
+    """A PNG whose header declares width x height pixels (and holds a few bytes of data)."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0))
+                     + chunk(b"IDAT", zlib.compress(b"\x00" * 100)) + chunk(b"IEND", b""))
+
+
+def test_an_image_opencv_refuses_is_a_dataset_file_that_cannot_be_read(tmp_path):
+    """OpenCV's refusal (cv2.error: more pixels than CV_IO_MAX_IMAGE_PIXELS) and its silent None (bytes that are no
+    image) are one line naming the file (ConfigError, exit 2) from the one image reader, never a plugin's
+    failure."""
+    from slamcore.errors import ConfigError
+    from slamcore.inputs import read_grey_image
+
+    big, junk = tmp_path / "big.png", tmp_path / "junk.png"
+    _png_declaring(big, 100000, 100000)
+    junk.write_bytes(b"not an image at all")
+    with pytest.raises(ConfigError) as exc:
+        read_grey_image(big)
+    assert str(exc.value).startswith(f"{big}: not a readable image (") and "CV_IO_MAX_IMAGE_PIXELS" in str(exc.value)
+    assert "/io/opencv" not in str(exc.value)
+    with pytest.raises(ConfigError, match="junk.png: not a readable image"):
+        read_grey_image(junk)
+
+
+@pytest.mark.parametrize("frame", [0, 1])
+def test_a_kitti_frame_opencv_refuses_is_exit_2_naming_the_file(tmp_path, frame):
+    """Through `run` on KITTI: the first frame (read for the image size, in resolve_config) and a later one (in
+    steps) declaring 100000 x 100000 pixels are exit 2 naming the file, the dataset's bytes otherwise untouched."""
+    import shutil
+
+    from conftest import DATA, need
+
+    seq = need(Path(DATA or "/nonexistent") / "kitti-odometry-snippets" / "seq06_frames000-050")
+    ds = tmp_path / "ds"
+    shutil.copytree(seq, ds)
+    name = sorted((ds / "image_0").iterdir())[frame]
+    _png_declaring(name, 100000, 100000)
+    out = tmp_path / "o"
+    code, _, stderr = invoke(["run", str(ROOT / "configs" / "kitti.yaml"), "--set", f"source.path={ds}", "--set",
+                              "steps=3", "--set", "output.plot=false", "--out", str(out)])
+    line = one_error(stderr)
+    assert code == 2 and f"{name}: not a readable image (" in line and "CV_IO_MAX_IMAGE_PIXELS" in line, line
+    assert "fix the plugin" not in line

@@ -9,7 +9,7 @@ import numpy as np
 
 from slamcore import __version__
 from slamcore.blocks import StepInputs
-from slamcore.boundary import contained, describe, step_arrays
+from slamcore.boundary import contained, describe, source_call, step_arrays
 from slamcore.config import RunConfig, dump_config
 from slamcore.outdir import MCAP, check_output_file, output_file
 from slamcore.record.writer import RunRecorder, source_metadata
@@ -28,10 +28,8 @@ def import_source(cfg: RunConfig, output: str | Path) -> int:
     check_output_file(out, MCAP, [given])  # before reading: a refused -o costs nothing
     source = open_source(cfg)
     who = describe(source, "source")  # the source is a plugin here too: each call contained, each step checked
-    with contained(who, "resolve_config"):
-        cfg = source.resolve_config(cfg)
-    with contained(who, "its metadata (initial_pose, landmarks, landmark_ids, reference)"):
-        meta = source_metadata(cfg, source)
+    cfg = source_call(source, "resolve_config", cfg)  # contained, its return checked (slamcore.boundary)
+    meta = source_metadata(cfg, source)
     with output_file(out, MCAP, [given, getattr(cfg.source, "path", None)]) as partial:
         rec = RunRecorder(partial, dump_config(cfg), cfg.output, meta, __version__, measurement=cfg.measurement)
         n, last_t = 0, -np.inf

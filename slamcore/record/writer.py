@@ -32,12 +32,22 @@ EAGER = (ch.ODOMETRY, ch.OBSERVATIONS)  # declared even when empty: they make a 
 JSON = {ch.ODOMETRY: "slamcore.Odometry", ch.OBSERVATIONS: "slamcore.Observations", ch.TIMING: "slamcore.Timing"}
 
 
-def source_metadata(cfg, source) -> dict[str, Any]:
-    """What a log keeps of its source besides the steps: initial pose, true landmarks, reference trajectory."""
-    landmarks, ids, ref = source.landmarks(), source.landmark_ids(), source.reference()
-    return {"kind": cfg.source.kind, "initial_pose": np.asarray(source.initial_pose(), float).tolist(),
-            "landmarks": None if landmarks is None else np.asarray(landmarks, float).tolist(),
-            "landmark_ids": None if ids is None else np.asarray(ids).tolist(),
+def source_metadata(cfg, source, pose: np.ndarray | None = None) -> dict[str, Any]:
+    """What a log keeps of its source besides the steps: initial pose, true landmarks, reference trajectory. Each
+    hook is called through `slamcore.boundary.source_call` (contained, its return checked: a PluginError naming
+    the source and the hook). `source` None (a source whose hooks failed) gives none of them, at `pose`."""
+    from slamcore.boundary import source_call
+
+    if source is None:
+        return {"kind": cfg.source.kind, "initial_pose": np.asarray(pose if pose is not None else np.zeros(3),
+                                                                    float).tolist(),
+                "landmarks": None, "landmark_ids": None, "reference": None, "align_reference": False,
+                "reference_point": [0.0, 0.0]}
+    landmarks, ids = source_call(source, "landmarks"), source_call(source, "landmark_ids")
+    ref = source_call(source, "reference")
+    return {"kind": cfg.source.kind, "initial_pose": source_call(source, "initial_pose").tolist(),
+            "landmarks": None if landmarks is None else landmarks.tolist(),
+            "landmark_ids": None if ids is None else ids.tolist(),
             "reference": None if ref is None else np.column_stack([ref[0], ref[1]]).tolist(),
             "align_reference": bool(source.align_reference),
             "reference_point": [float(v) for v in source.reference_point]}

@@ -25,7 +25,7 @@ from pydantic import Field
 
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
-from slamcore.inputs import input_path, open_text, ordered_times
+from slamcore.inputs import input_path, open_text, ordered_times, read_grey_image
 from slamcore.models.camera import Camera
 from slamcore.models.motion import wrap_angle
 from slamcore.schema import AngleStdDeg, Std
@@ -97,11 +97,8 @@ class KittiSource(Source):
 
     def calibration(self) -> dict[str, tuple[float, str]]:
         """What the data says of the camera: each Camera field's value and where it was read."""
-        import cv2
 
-        image = cv2.imread(str(self.images[0]), cv2.IMREAD_GRAYSCALE)
-        if image is None:
-            raise ConfigError(f"{self.images[0]}: not a readable image")
+        image = read_grey_image(self.images[0], "a KITTI frame")  # OpenCV's refusal as one line
         calib, frame = str(Path(self.options.path) / "calib.txt") + " (P0)", f"{self.images[0]}"
         P0 = self.P0
         return {"fku": (float(P0[0, 0]), calib), "fkv": (float(P0[1, 1]), calib), "cu": (float(P0[0, 2]), calib),
@@ -142,13 +139,10 @@ class KittiSource(Source):
         return False
 
     def steps(self) -> Iterator[Step]:
-        import cv2
 
         u = np.vstack([np.zeros((0, 3)), self.odometry()])
         for k in range(len(self.frames)):  # frame 0 has no motion before it: its corners start the map
-            image = cv2.imread(str(self.images[k]), cv2.IMREAD_GRAYSCALE)
-            if image is None:
-                raise ConfigError(f"{self.images[k]}: not a readable image")
+            image = read_grey_image(self.images[k], "a KITTI frame")  # OpenCV's refusal as one line
             yield Step(t=float(self.times[k]), controls=u[max(k - 1, 0):k], z=np.zeros((0, 2)),
                        truth=self.truth[k].copy(), raw={CAMERA: image})
 
