@@ -114,7 +114,8 @@ def signals(work: Path, repeats: int) -> dict:
                 if ok:
                     steps = json.loads((out / "summary.json").read_text())["steps"]
                     ok = sum(1 for _ in read_log(out / "run.mcap").steps()) == steps
-                trials.append({"backend": backend, "signal": name, "exit": p.returncode, "clean": ok})
+                trials.append({"backend": backend, "signal": name, "exit": p.returncode, "clean": ok,
+                               **({} if ok else {"stderr": err.strip()[-400:]})})
     return {"tried": len(trials), "clean": sum(t["clean"] for t in trials), "trials": trials}
 
 

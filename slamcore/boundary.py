@@ -8,8 +8,9 @@ A backend, source, sensor or sink is a plugin (the built-in ones too). One rule 
   of any type, `sys.exit` and every other `BaseException` included) into a `PluginError`: one line naming the
   plugin (`describe`: its kind and name, class, entry point and distribution) and the hook, exit 1. The run then
   finishes its outputs as after any runtime failure (summary.json holds the error; run.mcap is whole).
-  `os._exit` cannot be caught in a process: it ends slamcore at once, like SIGKILL; the run's folder stays
-  `OUT.partial` with every complete log chunk, which `slamcore recover` rewrites as a whole log.
+  `os._exit` in a contained call raises `ProcessExit` (`_guard_os_exit`) and is reported the same way; only an
+  exit from C code ends slamcore at once, like SIGKILL, leaving `OUT.partial` with every complete log chunk,
+  which `slamcore recover` rewrites as a whole log.
 - What a plugin returns is checked before the filter uses it: a source's step (`step_arrays`: every field of
   `Step`), a sensor's observations (`sensor_arrays`), the fields a backend writes (`check_field`: dtype and shape
   as `slamcore.state.SCHEMA` says; `check_finite`: finite out of the blocks that cannot overflow) and what a
@@ -21,6 +22,7 @@ A backend, source, sensor or sink is a plugin (the built-in ones too). One rule 
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
 from collections.abc import Iterator
 from typing import Any
@@ -62,7 +64,7 @@ def _leave_out(who: str) -> str:
 
 
 def _advice(who: str, exc: BaseException) -> str:
-    if isinstance(exc, SystemExit):
+    if isinstance(exc, (SystemExit, ProcessExit)):
         return f"a plugin must not exit the process; {_leave_out(who)}"
     return f"{_leave_out(who)}; --debug shows the traceback"
 
@@ -71,6 +73,8 @@ def failure(who: str, hook: str, exc: BaseException) -> PluginError:
     """The one line for a plugin's call that raised `exc`."""
     if isinstance(exc, SystemExit):
         what = f"called sys.exit({exc.code!r})"
+    elif isinstance(exc, ProcessExit):
+        what = f"called os._exit({exc.code!r})"
     else:
         text = " ".join(str(exc).split())  # one line, whatever the message held
         if len(text) > 300:
@@ -101,6 +105,9 @@ def contained(who: str, hook: str) -> Iterator[None]:
     (already one line), KeyboardInterrupt (Ctrl-C, SIGTERM; but during the shutdown, `shutting_down`, where the
     signals are ignored, a KeyboardInterrupt is the plugin's failure) and an OSError naming its file (the command
     reports it with the file's name)."""
+    global _DEPTH
+    _guard_os_exit()
+    _DEPTH += 1
     with contextlib.redirect_stdout(sys.stderr):
         try:
             yield
@@ -114,8 +121,38 @@ def contained(who: str, hook: str) -> Iterator[None]:
             if exc.filename:
                 raise
             raise failure(who, hook, exc) from exc
-        except BaseException as exc:  # SystemExit, GeneratorExit and any other exit too
+        except BaseException as exc:  # SystemExit, GeneratorExit, os._exit (ProcessExit) and any other exit too
             raise failure(who, hook, exc) from exc
+        finally:
+            _DEPTH -= 1
+
+
+class ProcessExit(BaseException):
+    """A plugin called `os._exit(code)` inside one of its calls (`contained`), in slamcore's own process."""
+
+    def __init__(self, code: int) -> None:
+        super().__init__(code)
+        self.code = code
+
+
+_DEPTH = 0  # contained calls in progress
+_EXIT: dict[str, Any] = {}  # the real os._exit and the pid whose plugin calls are guarded
+
+
+def _guard_os_exit() -> None:
+    """Make `os._exit` raise `ProcessExit` while a contained call runs in this process, so a plugin's exit ends
+    its call, not slamcore (its outputs unfinished, exit 0). Anywhere else (a forked child: multiprocessing ends
+    its workers with os._exit; outside plugin calls) it is the real one. An exit from C code is not caught."""
+    if _EXIT:
+        return
+    _EXIT.update(real=os._exit, pid=os.getpid())
+
+    def guarded_exit(code: int) -> None:
+        if _DEPTH and os.getpid() == _EXIT["pid"]:
+            raise ProcessExit(code)
+        _EXIT["real"](code)
+
+    os._exit = guarded_exit
 
 
 def unexpected(exc: BaseException) -> str:
@@ -352,6 +389,12 @@ def check_field(who: str, block: str, name: str, array: Any, state: ParticleSet)
     if not isinstance(dtype, np.dtype) or dtype.kind not in kind or tuple(shape or ()) != want_shape:
         raise PluginError(f"{who} wrote field '{name}' in {block} as {dtype} of shape {shape}, but the schema "
                           f"(slamcore.state.SCHEMA) says {want_dtype} of shape {want_shape}; {_leave_out(who)}")
+    if name == "ancestor" and np.size(array):  # particle indices: the one each was copied from, 0 .. M - 1
+        bad = (np.asarray(array) < 0) | (np.asarray(array) >= want_shape[0])
+        if np.any(bad):
+            raise PluginError(f"{who} wrote field 'ancestor' in {block} with {int(np.count_nonzero(bad))} indices "
+                              f"outside 0 .. {want_shape[0] - 1} (such as {int(np.asarray(array)[bad][0])}): each is "
+                              f"the particle it was copied from; {_leave_out(who)}")
 
 
 #: What each block may return (`Backend.compute`), and of what kind: a dict of these keys (or None, or a subset:
@@ -374,12 +417,18 @@ def _of_kind(value: Any, kind: str) -> bool:
     return True
 
 
-def check_outputs(who: str, block: str, out: Any, resolved: bool = True, when: str = "") -> dict[str, Any]:
+#: How far FB5's N_eff may lie beyond [0, M] and still be a rounding of a value within it (relative to M).
+NEFF_TOLERANCE = 1e-6
+
+
+def check_outputs(who: str, block: str, out: Any, resolved: bool = True, when: str = "",
+                  particles: int | None = None) -> dict[str, Any]:
     """A block's outputs at the boundary (`BLOCK_OUTPUTS`): a dict (None is no outputs) of the keys that block may
     return, each of its kind (`neff` a real number, `resampled` a bool, `removed` and `map_drops` whole numbers
     >= 0), else one line naming the backend and the block, not
     a sink's failure later. Unresolved (`resolved=False`), a `Deferred` value waits for its own check. `when`
-    names the step (`at step 3 (t=0.400)`)."""
+    names the step (`at step 3 (t=0.400)`). With `particles` (M), a finite N_eff must lie in [0, M] within
+    `NEFF_TOLERANCE` x M (1 / sum w^2 of normalised weights cannot leave it; a NaN is `Scheduler._check_neff`'s)."""
     from slamcore.backend import Deferred
 
     if out is None:
@@ -395,6 +444,12 @@ def check_outputs(who: str, block: str, out: Any, resolved: bool = True, when: s
         if not (isinstance(value, Deferred) and not resolved) and not _of_kind(value, allowed[key]):
             raise PluginError(f"{who} returned {key}={value!r:.60} ({type(value).__name__}) from {block}{when}, not "
                               f"{_KINDS[allowed[key]]}; {_leave_out(who)}")
+    neff = out.get("neff")
+    if (particles and resolved and not isinstance(neff, bool) and isinstance(neff, int | float | np.number)
+            and np.isfinite(neff) and not -NEFF_TOLERANCE * particles <= neff <= particles * (1 + NEFF_TOLERANCE)):
+        raise PluginError(f"{who} returned neff={neff!r:.30} from {block}{when}, outside [0, {particles}] (N_eff of "
+                          f"{particles} particles' normalised weights lies between 0 and {particles}); "
+                          f"{_leave_out(who)}")
     if "neff" in out and "resampled" not in out:
         raise PluginError(f"{who} returned neff without resampled from {block}{when}; {_leave_out(who)}")
     return out
@@ -435,7 +490,8 @@ def check_finite(who: str, block: str, name: str, array: Any, hook: str = "", wh
                       f"inputs, which {block} cannot make; {_leave_out(who)}")
 
 
-__all__ = ["BLOCK_OUTPUTS", "CLOSED_BLOCKS", "FINITE_CHECKED", "MAX_ID", "MAX_TIME_S", "SOURCE_HOOKS", "PluginError",
+__all__ = ["BLOCK_OUTPUTS", "CLOSED_BLOCKS", "FINITE_CHECKED", "MAX_ID", "MAX_TIME_S", "NEFF_TOLERANCE", "SOURCE_HOOKS",
+           "PluginError",
            "check_field", "check_finite", "source_call",
            "check_outputs", "contained", "describe", "failure", "finite_floats", "non_finite_output", "sensor_arrays",
            "shutting_down", "step_arrays", "unexpected"]

@@ -15,6 +15,7 @@ import json
 import math
 import os
 import signal
+import subprocess
 import sys
 from pathlib import Path
 
@@ -447,21 +448,37 @@ def test_plugin_imports_that_exit_or_print_leave_the_command_and_its_json(tmp_pa
     assert "IMPORT NOISE ON STDOUT" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_os_exit_in_a_block_keeps_what_was_logged(plugin_root, tmp_path):
-    """os._exit cannot be caught in a process: slamcore ends at once, as under SIGKILL. The folder stays
-    OUT.partial with its log's complete chunks, which `slamcore recover` rewrites as a whole log."""
+def test_os_exit_in_a_block_is_contained_like_sys_exit(plugin_root, tmp_path):
+    """A plugin's os._exit(0) inside one of its calls ends that call, not slamcore: one line naming the plugin,
+    the hook and os._exit, exit 1 (never the plugin's 0), the outputs finished with the steps before it."""
     env = {"PYTHONPATH": os.pathsep.join([str(plugin_root), os.environ.get("PYTHONPATH", "")])}
     out = tmp_path / "o"
     r = run_cli("run", SIM, "--out", str(out), "--set", "output.plot=false", "--set", "steps=60",
-                "--set", "output.mcap_chunk_kib=1", "--set", "backends.default=bad",
+                "--set", "backends.default=bad",
                 "--set", "backends.options.bad.mode=osexit", "--set", "backends.options.bad.at=50", env=env)
-    partial = out.with_name("o.partial")
-    assert r.returncode == 0 and not out.exists() and (partial / "run.mcap").stat().st_size > 0  # os._exit(0)
-    assert len((partial / "config.yaml").read_text()) > 0
-    fixed = tmp_path / "fixed.mcap"
-    r = run_cli("recover", str(partial / "run.mcap"), "-o", str(fixed))
-    assert r.returncode == 0, r.stderr
-    assert fixed.stat().st_size > 0
+    line = one_error(r.stderr)
+    assert r.returncode == 1 and "backend 'bad'" in line and "called os._exit(0)" in line, r.stderr
+    assert not out.with_name("o.partial").exists()
+    summary = json.loads((out / "summary.json").read_text())
+    assert "os._exit(0)" in summary["error"] and 0 < summary["steps"] <= 50
+    r = run_cli("info", "--verify", str(out / "run.mcap"))
+    assert r.returncode == 0, r.stderr  # a whole log
+
+
+def test_os_exit_outside_a_plugin_call_and_in_a_forked_child_is_the_real_one(tmp_path):
+    """The guard is for plugin calls in slamcore's own process: a forked child (multiprocessing ends its workers
+    with os._exit) and code outside the calls exit for real."""
+    code = ("import os, sys\n"
+            "from slamcore.boundary import contained\n"
+            "with contained('x', 'h'):\n"
+            "    pid = os.fork()\n"
+            "    if pid == 0:\n"
+            "        os._exit(7)\n"
+            "    _, status = os.waitpid(pid, 0)\n"
+            "print(os.waitstatus_to_exitcode(status), flush=True)\n"
+            "os._exit(5)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 5 and r.stdout.strip() == "7", r.stderr
 
 
 # ---- rule 2: exceptions that are not slamcore's own, and the bounds that refuse them up front ------------------
@@ -999,9 +1016,41 @@ class HooksSource(SimSource):
             yield step
 
 
+class HooksFB5(NumpyBackend):
+    """The reference, host-resident, whose FB5 from step 1 spoils N_eff or the ancestors as BOUNDARY_FB5 says."""
+
+    name = "hooks_fb5"
+
+    def compute(self, block, inputs):
+        out = super().compute(block, inputs)
+        mode = os.environ.get("BOUNDARY_FB5", "")
+        if block != "FB5" or inputs.step < 1:
+            return out
+        m = len(self.state.arrays["ancestor"])
+        if mode == "neff_negative":
+            return {**out, "neff": -5.0}
+        if mode == "neff_beyond":
+            return {**out, "neff": m + 1.0}
+        if mode == "neff_rounded":  # M by a rounding: accepted
+            return {**out, "neff": np.float32(m) * np.float32(1 + 1e-7)}
+        if mode == "ancestors":  # in place, every one past the end, and said to have resampled
+            self.state.arrays["ancestor"][:] += m + 5
+            return {**out, "resampled": True}
+        return out
+
+
+class HooksFB5Device(HooksFB5):
+    """Not host-resident: its ancestors reach the host by download (the best path fetches them)."""
+
+    name = "hooks_fb5_dev"
+    host_resident = False
+
+
 @hookimpl
 def register_backends(register):
     register(HooksBackend)
+    register(HooksFB5)
+    register(HooksFB5Device)
 
 
 @hookimpl
@@ -1198,3 +1247,32 @@ def test_a_kitti_frame_opencv_refuses_is_exit_2_naming_the_file(tmp_path, frame)
     line = one_error(stderr)
     assert code == 2 and f"{name}: not a readable image (" in line and "CV_IO_MAX_IMAGE_PIXELS" in line, line
     assert "fix the plugin" not in line
+
+
+@pytest.mark.parametrize("backend, mode, what", [
+    ("hooks_fb5", "neff_negative", "returned neff=-5.0 from FB5 at step 1 (t=0.200), outside [0, 16]"),
+    ("hooks_fb5", "neff_beyond", "returned neff=17.0 from FB5 at step 1 (t=0.200), outside [0, 16]"),
+    ("hooks_fb5", "ancestors", "wrote field 'ancestor' in FB5 with 16 indices outside 0 .. 15 (such as 21)"),
+    ("hooks_fb5_dev", "ancestors", "wrote field 'ancestor' in download of 'ancestor' with 16 indices outside 0 .. 15"),
+])
+def test_fb5s_neff_and_ancestors_are_held_to_their_range(hooks, tmp_path, monkeypatch, backend, mode, what):
+    """N_eff of M normalised weights lies in [0, M] (a rounding's worth beyond is allowed), and each ancestor is a
+    particle, 0 .. M - 1: a backend's FB5 handing back others is one line naming it, the block and the step, exit 1,
+    through `run` (its outputs finished; the host-resident one's ancestors written in place, the device's when
+    they are downloaded for the best path) and `bench`; not a silently wrong answer with exit 0."""
+    monkeypatch.setenv("BOUNDARY_FB5", mode)
+    out = tmp_path / "o"
+    code, _, stderr = invoke(run_args(out, f"backends.FB5={backend}", "filter.particles=16", "output.best_path=true"))
+    line = one_error(stderr)
+    assert code == 1 and f"backend '{backend}' (class boundary_hooks." in line and what in line, line
+    finished(out, steps=1)
+    code, _, stderr = invoke(["bench", "--backends", backend, "--particles", "16", "--steps", "3", "--repeats", "1",
+                              "--set", "output.best_path=true"])
+    assert code == 1 and what.split(" at step")[0].split(" (such")[0] in one_error(stderr)
+
+
+def test_an_neff_of_m_by_a_rounding_is_accepted(hooks, tmp_path, monkeypatch):
+    """The bound leaves a float32's rounding of M (M x (1 + 1e-7)): a conforming device backend runs."""
+    monkeypatch.setenv("BOUNDARY_FB5", "neff_rounded")
+    code, _, stderr = invoke(run_args(tmp_path / "o", "backends.FB5=hooks_fb5", "filter.particles=16"))
+    assert code == 0, stderr
