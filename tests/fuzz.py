@@ -140,7 +140,8 @@ class Fuzzer:
             path = d / "log.clf"
             path.write_bytes(text.encode("utf-8", "surrogateescape"))
             return Case(kind, seed, how, ["run", "/dev/null", "--set", "source.kind=carmen", "--set",
-                                          f"source.path={path}", *quick], out)
+                                          f"source.path={path}", "--set", "filter.association.method=ml", *quick],
+                        out)  # a laser log's features carry no ids
         data, how = mutate_bytes(self.mcap, rng)
         path = d / "run.mcap"
         path.write_bytes(data)

@@ -459,11 +459,12 @@ def test_dataset_files(inputs, data):
     target.write_bytes(data.draw(edited_text(target.read_text()), label="text"))
     config = {"carmen": "/dev/null", "utias": str(inputs.files["utias_config"]),
               "vehicle": str(inputs.files["vehicle_config"])}[kind]
+    ml = ["--set", "filter.association.method=ml"] if kind == "carmen" else []  # a laser's features carry no ids
     if data.draw(st.booleans(), label="import"):
-        argv = ["import", kind, str(path), "-o", str(where / "o.mcap"), "--set", "steps=3", "--config", config]
+        argv = ["import", kind, str(path), "-o", str(where / "o.mcap"), "--set", "steps=3", "--config", config, *ml]
     else:
         argv = ["run", config, "--set", f"source.kind={kind}", "--set", f"source.path={path}", "-o",
-                str(where / "out"), *QUICK]
+                str(where / "out"), *QUICK, *ml]
     run_case(BUDGETS["dataset"], kind, argv, where)
 
 
