@@ -417,8 +417,9 @@ def _of_kind(value: Any, kind: str) -> bool:
     return True
 
 
-#: How far FB5's N_eff may lie beyond [0, M] and still be a rounding of a value within it (relative to M).
-NEFF_TOLERANCE = 1e-6
+#: How far FB5's N_eff may lie beyond [0, M] and still be a rounding of a value within it (relative to M): a
+#: device's float32 sum of M squared weights may err by about M x 1.2e-7 relative in the worst case.
+NEFF_TOLERANCE = 1e-3
 
 
 def check_outputs(who: str, block: str, out: Any, resolved: bool = True, when: str = "",

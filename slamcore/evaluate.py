@@ -235,7 +235,10 @@ class Evaluator:
         self.observations = self.resamples = self.drops = 0
 
     def on_step(self, record: StepRecord) -> None:
+        """One step into the figures, all or nothing: the fields it downloads (the best path's poses and ancestors,
+        checked at the boundary) are fetched first, so a backend refused there leaves no step half recorded."""
         step = record.step
+        kept = record.particles.fetch("pose", "ancestor") if self.history is not None else None
         self.times.append(step.t)
         self.poses.append(np.asarray(record.pose, float))
         self.covs.append(record.pose_cov)
@@ -248,9 +251,8 @@ class Evaluator:
         self.observations += record.inputs.K
         self.resamples += bool(record.outputs.get("resampled"))
         self.drops += int(record.outputs.get("map_drops", 0))
-        if self.history is not None:
-            f = record.particles.fetch("pose", "ancestor")
-            self.history.add(f["pose"], f["ancestor"])
+        if kept is not None:
+            self.history.add(kept["pose"], kept["ancestor"])
 
     def _hook(self, source, hook: str):
         """An end-of-run source hook through `slamcore.boundary.source_call` (contained, its return checked). One

@@ -193,16 +193,17 @@ class Scheduler:
         t0 = time.perf_counter()
         who = self.who(backend)
         with contained(who, block):  # what it raises or prints, exits included (slamcore.boundary)
-            out = check_outputs(who, block, backend.compute(block, inputs), resolved=False, when=self._when)
+            out = check_outputs(who, block, backend.compute(block, inputs), resolved=False, when=self._when,
+                                particles=self.spec.particles)
             if self.sync == "block":
                 backend.finish()
-                out = check_outputs(who, block, resolve(out), when=self._when)
+                out = check_outputs(who, block, resolve(out), when=self._when, particles=self.spec.particles)
         compute = time.perf_counter() - t0
         if loc == HOST:  # a host-resident backend wrote the host arrays: their dtype and shape as the schema says
             checked = self.__dict__.setdefault("_checked", {})  # arrays written in place need no second look
             for name in spec.writes:
                 array = self.state.arrays[name]
-                if checked.get(name) is not array:
+                if checked.get(name) is not array or name == "ancestor":  # ancestors: values, M of them, each step
                     check_field(who, block, name, array, self.state)
                     checked[name] = array
                 if closed and self._finite_in[block]:
@@ -286,7 +287,8 @@ class Scheduler:
         for (who, block), out in groups.items():
             if any(isinstance(v, Deferred) for v in out.values()):
                 with contained(who, f"{block}'s outputs (Deferred)"):
-                    self.outputs.update(check_outputs(who, block, resolve(out), when=self._when))
+                    self.outputs.update(check_outputs(who, block, resolve(out), when=self._when,
+                                                      particles=self.spec.particles))
         self._check_neff(self.outputs, inputs)
         self._predicted = None
         self.step_wall_s.append(time.perf_counter() - self._t0)
