@@ -30,30 +30,6 @@ class Availability:
     reason: str
 
 
-def availability(cls: type) -> Availability:
-    """`cls.availability()` at the plugin boundary, the one door every caller takes (a run, `plugins`,
-    `conformance`): the call is contained (its stdout goes to stderr; anything it raises or exits with, Ctrl-C
-    aside, becomes the reason the backend cannot run), and its result must be an `Availability`: anything else
-    (True, a string, None) makes the backend unavailable with a reason naming the plugin, so a run that names it
-    is one line (exit 2), not an AttributeError later."""
-    import contextlib
-    import sys
-
-    from slamcore.boundary import describe
-
-    try:
-        with contextlib.redirect_stdout(sys.stderr):
-            found = cls.availability()
-    except KeyboardInterrupt:
-        raise
-    except BaseException as exc:  # an exit too: a plugin's availability() ends nothing
-        return Availability(False, f"its availability() raised {type(exc).__name__}: {exc}")
-    if not isinstance(found, Availability):
-        return Availability(False, f"its availability() returned {found!r:.60} ({type(found).__name__}), not a "
-                                   f"slamcore.Availability(ok, reason); fix {describe(cls, 'backend')}")
-    return found
-
-
 @dataclass(frozen=True)
 class FilterSpec:
     """Everything about a run that does not change from step to step."""

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from slamcore.backend import Availability, Deferred
 from slamcore.errors import RunError, SlamcoreError
 from slamcore.state import FIELDS, SCHEMA, ParticleSet
 
@@ -306,13 +307,14 @@ def _source_value(source: Any, who: str, hook: str, value: Any) -> Any:
                                         ", not a finite (x, y, theta) of shape (3,)")
         return pose
     if hook == "landmarks":
-        lm = _finite(value, who, hook, "(L, 2) finite positions or None")
+        # (L, 2) points on the ground, or (L, 3) in space (the camera's worlds)
+        lm = _finite(value, who, hook, "(L, 2) or (L, 3) finite positions or None")
         if lm.size == 0:
             return lm.reshape(0, 2)
-        if lm.ndim != 2 or lm.shape[1] != 2 or not np.all(np.isfinite(lm)):
-            nan = " with NaN or infinite positions" if lm.ndim == 2 and lm.shape[1] == 2 else ""
-            raise _hook_fail(who, hook, f"true landmarks of shape {lm.shape}{nan}, not (L, 2) finite positions or "
-                                        "None")
+        if lm.ndim != 2 or lm.shape[1] not in (2, 3) or not np.all(np.isfinite(lm)):
+            nan = " with NaN or infinite positions" if lm.ndim == 2 and lm.shape[1] in (2, 3) else ""
+            raise _hook_fail(who, hook, f"true landmarks of shape {lm.shape}{nan}, not (L, 2) or (L, 3) finite "
+                                        "positions or None")
         return lm
     if hook == "landmark_ids":
         arr = np.asarray(value)
@@ -430,8 +432,6 @@ def check_outputs(who: str, block: str, out: Any, resolved: bool = True, when: s
     a sink's failure later. Unresolved (`resolved=False`), a `Deferred` value waits for its own check. `when`
     names the step (`at step 3 (t=0.400)`). With `particles` (M), a finite N_eff must lie in [0, M] within
     `NEFF_TOLERANCE` x M (1 / sum w^2 of normalised weights cannot leave it; a NaN is `Scheduler._check_neff`'s)."""
-    from slamcore.backend import Deferred
-
     if out is None:
         return {}
     allowed = BLOCK_OUTPUTS.get(block, {})
@@ -496,3 +496,22 @@ __all__ = ["BLOCK_OUTPUTS", "CLOSED_BLOCKS", "FINITE_CHECKED", "MAX_ID", "MAX_TI
            "check_field", "check_finite", "source_call",
            "check_outputs", "contained", "describe", "failure", "finite_floats", "non_finite_output", "sensor_arrays",
            "shutting_down", "step_arrays", "unexpected"]
+
+
+def availability(cls: type) -> Availability:
+    """`cls.availability()` at the plugin boundary, the one door every caller takes (a run, `plugins`,
+    `conformance`): the call is contained (its stdout goes to stderr; anything it raises or exits with, Ctrl-C
+    aside, becomes the reason the backend cannot run), and its result must be an `Availability`: anything else
+    (True, a string, None) makes the backend unavailable with a reason naming the plugin, so a run that names it
+    is one line (exit 2), not an AttributeError later."""
+    try:
+        with contextlib.redirect_stdout(sys.stderr):
+            found = cls.availability()
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:  # an exit too: a plugin's availability() ends nothing
+        return Availability(False, f"its availability() raised {type(exc).__name__}: {exc}")
+    if not isinstance(found, Availability):
+        return Availability(False, f"its availability() returned {found!r:.60} ({type(found).__name__}), not a "
+                                   f"slamcore.Availability(ok, reason); fix {describe(cls, 'backend')}")
+    return found

@@ -181,8 +181,8 @@ SLOW_IMPORT_S = 0.5  # `slamcore plugins` names a plugin whose import takes long
 
 
 def cmd_plugins(args) -> int:
-    from slamcore.backend import availability
     from slamcore.blocks import BLOCK_NAMES
+    from slamcore.boundary import availability
     from slamcore.plugins import get_registry
 
     reg = get_registry()
@@ -270,7 +270,7 @@ def cmd_eval(args) -> int:
 
 
 def cmd_conformance(args) -> int:
-    from slamcore.backend import availability
+    from slamcore.boundary import availability
     from slamcore.config import apply_override
     from slamcore.conformance import make_cases, run_suite
     from slamcore.plugins import get_registry

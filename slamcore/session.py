@@ -15,9 +15,9 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
-from slamcore.backend import Backend, FilterSpec, availability
+from slamcore.backend import Backend, FilterSpec
 from slamcore.blocks import BLOCK_NAMES, StepInputs
-from slamcore.boundary import PluginError, contained, describe, sensor_arrays, source_call, step_arrays
+from slamcore.boundary import PluginError, availability, contained, describe, sensor_arrays, source_call, step_arrays
 from slamcore.config import RunConfig, describe_validation_error
 from slamcore.errors import ConfigError, RunError, warn_once
 from slamcore.memory import available_memory, memory_limit

@@ -986,7 +986,7 @@ class HooksSource(SimSource):
 
     def landmarks(self):
         m = self._mode("landmarks")
-        return {"triples": np.ones((4, 3)), "nan": np.full((2, 2), np.nan), "inf": np.array([[np.inf, 0.0]])}.get(m) \\
+        return {"triples": np.ones((4, 4)), "nan": np.full((2, 2), np.nan), "inf": np.array([[np.inf, 0.0]])}.get(m) \\
             if m else super().landmarks()
 
     def landmark_ids(self):
@@ -1083,7 +1083,7 @@ def hooks(hooks_root, monkeypatch):
 def test_an_availability_that_is_not_an_availability_is_one_line_naming_the_backend(hooks, tmp_path, monkeypatch,
                                                                                    mode):
     """availability() answering True (or a string, or None) is checked at the boundary, the one door
-    (`slamcore.backend.availability`) of a run, `bench` and `plugins`: the backend is unavailable with a reason
+    (`slamcore.boundary.availability`) of a run, `bench` and `plugins`: the backend is unavailable with a reason
     naming its plugin; a run or a bench naming it is one line, exit 2, and no folder is made."""
     monkeypatch.setenv("BOUNDARY_AVAILABILITY", mode)
     out = tmp_path / "o"
@@ -1117,9 +1117,9 @@ def test_an_availability_that_prints_keeps_stdout(hooks, tmp_path, monkeypatch):
     ("initial_pose:nan", "not finite, not a finite (x, y, theta) of shape (3,) from initial_pose()"),
     ("initial_pose:text", "from initial_pose()"),
     ("initial_pose:raise", "failed in initial_pose: ValueError: no pose"),
-    ("landmarks:triples", "returned true landmarks of shape (4, 3), not (L, 2) finite positions or None from "
+    ("landmarks:triples", "returned true landmarks of shape (4, 4), not (L, 2) or (L, 3) finite positions or None from "
                           "landmarks()"),
-    ("landmarks:nan", "with NaN or infinite positions, not (L, 2) finite positions or None from landmarks()"),
+    ("landmarks:nan", "with NaN or infinite positions, not (L, 2) or (L, 3) finite positions or None from landmarks()"),
     ("landmarks:inf", "with NaN or infinite positions"),
     ("landmark_ids:frac", "from landmark_ids()"),
     ("landmark_ids:short", "from landmark_ids()"),

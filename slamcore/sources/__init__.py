@@ -123,7 +123,7 @@ class Source:
         return np.zeros(3)
 
     def landmarks(self) -> np.ndarray | None:
-        """True landmark positions (N, 2), when known."""
+        """True landmark positions (N, 2), or (N, 3) for points in space (the camera's worlds), when known."""
         return None
 
     #: whether the reference trajectory is in its own frame (the ATE is then taken after SE(2) alignment)
