@@ -18,7 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from slamcore import metrics
 from slamcore.blocks import BLOCK_NAMES
-from slamcore.boundary import PluginError, source_call
+from slamcore.boundary import PluginError, describe, source_call, unexpected
 from slamcore.metrics import apply_se2, ate_rmse, map_rmse
 from slamcore.models.motion import integrate, wrap_angle
 from slamcore.scheduler import READBACK, BlockStats
@@ -326,19 +326,24 @@ class Evaluator:
                 if len(best) >= 2:
                     fields["best_path_se2_aligned_rmse_m"] = ate_rmse(apply_se2(metrics.align_se2(best, truth), best),
                                                                       truth)
-        source = session.source
-        ref, scored = self._hook(source, "reference"), None
-        if ref is not None and len(est) > 1:
-            found, scored, align = reference_accuracy(t, est, dr, ref, source.align_reference,
-                                                      source.reference_point)
-            fields.update(found)
-            if best is not None and found:
-                best_fields, _, _ = reference_accuracy(t, best, dr, ref, source.align_reference, source.reference_point)
-                fields["best_path_ate_rmse_m"] = best_fields["ate_rmse_m"]
-                fields["best_path_se2_aligned_rmse_m"] = best_fields.get("ate_se2_aligned_rmse_m")
-        if align is not None:
-            fields["alignment_rotation_deg"] = float(np.degrees(align[2]))
-        true_lm = self._map_figures(fields, particles, align, has_poses=len(est) > 0)
+        source, scored, true_lm = session.source, None, None
+        try:  # scores against the source's truth; a failure here is the run's error, and the summary is still made
+            ref = self._hook(source, "reference")
+            if ref is not None and len(est) > 1:
+                found, scored, align = reference_accuracy(t, est, dr, ref, source.align_reference,
+                                                          source.reference_point)
+                fields.update(found)
+                if best is not None and found:
+                    best_fields, _, _ = reference_accuracy(t, best, dr, ref, source.align_reference,
+                                                           source.reference_point)
+                    fields["best_path_ate_rmse_m"] = best_fields["ate_rmse_m"]
+                    fields["best_path_se2_aligned_rmse_m"] = best_fields.get("ate_se2_aligned_rmse_m")
+            if align is not None:
+                fields["alignment_rotation_deg"] = float(np.degrees(align[2]))
+            true_lm = self._map_figures(fields, particles, align, has_poses=len(est) > 0)
+        except Exception as exc:
+            self.failure = self.failure or PluginError(
+                f"scoring the run against {describe(source, 'source')}'s truth failed: {unexpected(exc)}")
         if self.failure is not None and fields["error"] is None:
             fields["error"] = str(self.failure)
         return RunResult(RunSummary(**fields), t, est, dr, truth, best, true_lm, particles,

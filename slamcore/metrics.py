@@ -225,6 +225,11 @@ def map_errors(est_ids: np.ndarray, est: np.ndarray, true_ids: np.ndarray | None
     out = np.full(len(est), np.nan)
     if len(est) == 0 or len(truth) == 0:
         return out
+    # a map and a survey of different dimensions (a 2-D map of points surveyed in space) compare on the ground
+    dim = min(est.shape[1], np.shape(truth)[1])
+    est, truth = est[:, :dim], np.asarray(truth, float)[:, :dim]
+    if match_at is not None:
+        match_at = np.asarray(match_at, float)[:, :dim]
     if by_id and true_ids is not None:
         index = {int(i): k for k, i in enumerate(true_ids)}
         to = np.array([index.get(int(i), -1) for i in est_ids], dtype=np.int64)
@@ -232,7 +237,7 @@ def map_errors(est_ids: np.ndarray, est: np.ndarray, true_ids: np.ndarray | None
         j = to[i]
     else:
         i, j = match_landmarks(est if match_at is None else match_at, truth, gate)
-    out[i] = np.linalg.norm(est[i] - np.asarray(truth, float)[j], axis=1)
+    out[i] = np.linalg.norm(est[i] - truth[j], axis=1)
     return out
 
 

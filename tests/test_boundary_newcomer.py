@@ -25,6 +25,8 @@ import pytest
 import yaml
 from fuzz import invoke
 
+from slamcore.metrics import map_errors
+
 ROOT = Path(__file__).resolve().parents[1]
 SIM = str(ROOT / "configs" / "sim.yaml")
 QUIET = ["--no-progress", "--set", "output.plot=false"]
@@ -288,3 +290,12 @@ def test_version_works_on_every_command():
             main(argv)
         assert ex.value.code in (0, None) and out.getvalue() == f"slamcore {__version__}\n" and not err.getvalue(), \
             argv
+
+
+def test_a_two_dimensional_map_is_scored_on_the_ground_against_points_surveyed_in_space():
+    """A survey of points in space (L, 3) against a map of ground positions (L, 2): compared on x, y (hand values:
+    0.1 m and 0.2 m), by position and by id."""
+    est = np.array([[0.0, 0.0], [5.0, 5.0]])
+    truth = np.array([[0.1, 0.0, 2.0], [5.0, 5.2, 1.0], [9.0, 9.0, 9.0]])
+    assert np.allclose(map_errors(np.array([0, 1]), est, None, truth, by_id=False), [0.1, 0.2])
+    assert np.allclose(map_errors(np.array([7, 8]), est, np.array([7, 8, 9]), truth, by_id=True), [0.1, 0.2])
