@@ -304,7 +304,11 @@ def cmd_conformance(args) -> int:
             print(f"    {f}")
         if r.refused:
             print(f"    refused {r.refused[0]}" + (f" (and {len(r.refused) - 1} more)" if len(r.refused) > 1 else ""))
-    return EXIT_OK if all(r.passed for r in results) else EXIT_RUNTIME
+    failed = [r.block for r in results if not r.passed]
+    if failed:  # the table says where; the one error line says that it failed (exit 1)
+        print(f"slamcore: error: backend '{args.backend}' differs from the reference in {', '.join(failed)} (the "
+              "table above); fix those blocks, or run them on another backend", file=sys.stderr)
+    return EXIT_RUNTIME if failed else EXIT_OK
 
 
 def cmd_bench(args) -> int:

@@ -46,6 +46,15 @@ def test_conformance_cli_exit_codes(cli):
     assert r.returncode == 2 and "unknown backend 'nosuch'" in r.stderr
 
 
+def test_a_failed_conformance_is_the_table_and_one_error_line(cli):
+    """float32 cannot meet a relative tolerance of 1e-12: every block fails, the table says where, and stderr holds
+    one line saying so (exit 1)."""
+    r = cli("conformance", "opengl", "--rtol", "1e-12")
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 1 and "FAIL" in r.stdout and len(lines) == 1 and "Traceback" not in r.stderr
+    assert lines[0].startswith("slamcore: error: backend 'opengl' differs from the reference in FB1")
+
+
 def test_conformance_takes_backend_options(cli):
     r = cli("conformance", "cpu_mp", "--option", "workers=3")
     assert r.returncode == 0 and "'cpu_mp', workers=3" in r.stdout and "FAIL" not in r.stdout, r.stdout + r.stderr
