@@ -72,6 +72,16 @@ def a_run(tmp_path_factory) -> Path:
     return out
 
 
+def inline_pool(todo: list, report) -> list[dict]:
+    """A sweep's pool that runs its jobs here, one after another."""
+    from slamcore.sweep import run_job
+
+    rows = [run_job(j) for j in todo]
+    for r in rows:
+        report(r)
+    return rows
+
+
 def test_a_folder_is_a_runs_only_if_slamcore_marked_it(tmp_path, monkeypatch):
     """The issue's example (`run e/config.yaml -o e` with a notes.md beside it), a folder with only a
     summary.json (no mark either), `-o .` and replay into such a folder: each refused in one line, exit 2, and
@@ -261,7 +271,6 @@ def test_a_sweep_writes_only_into_folders_it_made(tmp_path, monkeypatch):
     `.slamcore-sweep` and a later sweep into it is fine; a job folder holding a user's file is not replaced (its
     row failed, its files and no job.json of slamcore's in it) while the other jobs run."""
     from slamcore import sweep
-    from slamcore.sweep import Job, run_job
 
     mine = tmp_path / "mine"
     mine.mkdir()
@@ -271,29 +280,23 @@ def test_a_sweep_writes_only_into_folders_it_made(tmp_path, monkeypatch):
             "not a slamcore sweep's", "sweep.csv")
     assert digest(mine) == before
 
-    def inline(todo: list[Job], report) -> list[dict]:
-        rows = [run_job(j) for j in todo]
-        for r in rows:
-            report(r)
-        return rows
-
     out = tmp_path / "sw"
     jobs = sweep.plan([SIM], [1, 2, 3], [], ["steps=3"], out)
-    rows, _ = sweep.sweep(jobs[:1], out, inline, ["ate_rmse_m"], report=lambda s: None)
+    rows, _ = sweep.sweep(jobs[:1], out, inline_pool, ["ate_rmse_m"], report=lambda s: None)
     assert rows[0]["status"] == "ok" and is_marked(out, SWEEP_MARK) and is_marked(jobs[0].out)
     assert (out / "sweep.csv").exists() and (Path(jobs[0].out) / "job.json").exists()
     taken = Path(jobs[1].out)  # a folder of the user's where a later job of the same sweep would go
     taken.mkdir(parents=True)
     (taken / "job.json").write_text('{"mine": true}\n')
     Path(jobs[0].out, "job.json").write_text("{}")  # (not done: its job runs again, into its marked folder)
-    rows, _ = sweep.sweep(jobs, out, inline, ["ate_rmse_m"], report=lambda s: None)
+    rows, _ = sweep.sweep(jobs, out, inline_pool, ["ate_rmse_m"], report=lambda s: None)
     assert [r["status"] for r in rows] == ["ok", "failed", "ok"] and "not a slamcore run's" in rows[1]["error"]
     assert json.loads((taken / "job.json").read_text()) == {"mine": True}
     assert sorted(p.name for p in taken.iterdir()) == ["job.json"]
     (out / "sweep.md").unlink()
     (out / "sweep.md").symlink_to(mine / "sweep.csv")
     with pytest.raises(ConfigError, match="symbolic link"):
-        sweep.sweep(jobs[:1], out, inline, ["ate_rmse_m"], report=lambda s: None)
+        sweep.sweep(jobs[:1], out, inline_pool, ["ate_rmse_m"], report=lambda s: None)
     assert digest(mine) == before
 
 
@@ -426,27 +429,20 @@ def test_a_sweeps_tables_are_replaced_only_when_its_mark_lists_them(tmp_path):
     sweep did not write (not in `.slamcore-sweep`'s list) is refused, its bytes kept."""
     from slamcore import sweep
     from slamcore.outdir import manifest
-    from slamcore.sweep import Job, run_job
-
-    def inline(todo: list[Job], report) -> list[dict]:
-        rows = [run_job(j) for j in todo]
-        for r in rows:
-            report(r)
-        return rows
 
     out = tmp_path / "sw"
     jobs = sweep.plan([SIM], [1], [], ["steps=3", "output.plot=false"], out)
-    sweep.sweep(jobs, out, inline, ["ate_rmse_m"], report=lambda s: None)
+    sweep.sweep(jobs, out, inline_pool, ["ate_rmse_m"], report=lambda s: None)
     assert {"sweep.csv", "sweep.json", "sweep.md"} <= manifest(out, SWEEP_MARK)
     (out / "notes.md").write_text("mine\n")
-    sweep.sweep(jobs, out, inline, ["ate_rmse_m"], report=lambda s: None)  # done already: tables rewritten
+    sweep.sweep(jobs, out, inline_pool, ["ate_rmse_m"], report=lambda s: None)  # done already: tables rewritten
     assert (out / "notes.md").read_text() == "mine\n" and "notes.md" not in manifest(out, SWEEP_MARK)
     (out / "sweep.md").unlink()
     (out / SWEEP_MARK).write_text(json.dumps({**json.loads((out / SWEEP_MARK).read_text()),
                                               "files": ["sweep.csv", "sweep.json"]}))
     (out / "sweep.md").write_text("my own table\n")
     with pytest.raises(ConfigError, match="sweep.md: exists and is not a file slamcore wrote"):
-        sweep.sweep(jobs, out, inline, ["ate_rmse_m"], report=lambda s: None)
+        sweep.sweep(jobs, out, inline_pool, ["ate_rmse_m"], report=lambda s: None)
     assert (out / "sweep.md").read_text() == "my own table\n"
 
 

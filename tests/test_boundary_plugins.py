@@ -770,6 +770,16 @@ HANDS_DIST = "slamcore-boundary-hands"
 HANDS_WHO = f"(class boundary_hands.{{}}, plugin 'hands' of {HANDS_DIST})"
 
 
+def installed(root: Path, monkeypatch):
+    """A test distribution under `root` on sys.path and in the registry while a test runs (the built-ins' after)."""
+    from slamcore import plugins as mod
+
+    monkeypatch.syspath_prepend(str(root))
+    mod.get_registry(reload=True)
+    yield root
+    mod.get_registry(reload=True)
+
+
 @pytest.fixture(scope="module")
 def hands_root(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("boundary_hands")
@@ -780,12 +790,7 @@ def hands_root(tmp_path_factory) -> Path:
 @pytest.fixture
 def hands(hands_root, monkeypatch):
     """The `hands` distribution on sys.path and in the registry (the built-ins' again after)."""
-    from slamcore import plugins as mod
-
-    monkeypatch.syspath_prepend(str(hands_root))
-    mod.get_registry(reload=True)
-    yield hands_root
-    mod.get_registry(reload=True)
+    yield from installed(hands_root, monkeypatch)
 
 
 def _bench(*sets: str) -> list[str]:
@@ -1071,12 +1076,7 @@ def hooks_root(tmp_path_factory) -> Path:
 @pytest.fixture
 def hooks(hooks_root, monkeypatch):
     """The `hooks` distribution on sys.path and in the registry (the built-ins' again after)."""
-    from slamcore import plugins as mod
-
-    monkeypatch.syspath_prepend(str(hooks_root))
-    mod.get_registry(reload=True)
-    yield hooks_root
-    mod.get_registry(reload=True)
+    yield from installed(hooks_root, monkeypatch)
 
 
 @pytest.mark.parametrize("mode", ["true", "text", "none"])
