@@ -58,7 +58,7 @@ def summary_dict(value: Any, where: str) -> dict[str, Any]:
     for key, v in value.items():
         if key.endswith(("_m", "_s", "_deg")) and v is not None and not (_number(v) and math.isfinite(v)):
             raise ConfigError(f"{where}: the summary's {key!r} is {v!r}, not a finite number or null; {hint}")
-    check_finite(value, f"{where}: the summary's", hint)
+    check_numbers_finite(value, f"{where}: the summary's", hint)
     return value
 
 
@@ -79,7 +79,7 @@ def _non_finite(value: Any, key: str = "") -> tuple[str, float] | None:
     return None
 
 
-def check_finite(value: Any, where: str, hint: str) -> None:
+def check_numbers_finite(value: Any, where: str, hint: str) -> None:
     """Every number that JSON read back holds is finite (Python's json reads `NaN` and `Infinity`, which
     slamcore never writes: summary.json writes null, bench records finite times), or one line (ConfigError)
     naming the first one that is not. The one rule of every reader here, for every numeric field, not only the
@@ -106,7 +106,7 @@ def bench_records(paths: list[str | Path]) -> list[dict[str, Any]]:
             where = f"--from-json {path}: record {i}"
             if not isinstance(r, dict):
                 raise ConfigError(f"{where} is {type(r).__name__}, not an object; {hint}")
-            check_finite(r, f"{where}:", hint)
+            check_numbers_finite(r, f"{where}:", hint)
             for key, kind in BENCH_FIELDS.items():
                 v = r.get(key)
                 if kind is str:
@@ -124,4 +124,4 @@ def bench_records(paths: list[str | Path]) -> list[dict[str, Any]]:
     return out
 
 
-__all__ = ["MAX_JSON_BYTES", "bench_records", "check_finite", "load_json", "parse_json", "summary_dict"]
+__all__ = ["MAX_JSON_BYTES", "bench_records", "check_numbers_finite", "load_json", "parse_json", "summary_dict"]

@@ -312,12 +312,12 @@ def test_a_summary_with_a_non_finite_number_anywhere_is_one_line(tmp_path):
 
 def test_the_readback_rule_itself():
     from slamcore.errors import ConfigError
-    from slamcore.readback import check_finite
+    from slamcore.readback import check_numbers_finite
 
-    check_finite({"a": [1, 2.5, {"b": 0}], "c": None, "d": "x", "e": True}, "w", "h")
+    check_numbers_finite({"a": [1, 2.5, {"b": 0}], "c": None, "d": "x", "e": True}, "w", "h")
     for bad, where in (({"a": [1, math.nan]}, "'a.1'"), ({"a": {"b": -math.inf}}, "'a.b'"), ([math.inf], "'0'")):
         with pytest.raises(ConfigError, match=re.escape(where)):
-            check_finite(bad, "w", "h")
+            check_numbers_finite(bad, "w", "h")
 
 
 # --- A SIGHUP to the process group: one line, nothing from multiprocessing's resource tracker ------------------
