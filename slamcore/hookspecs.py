@@ -64,3 +64,40 @@ def register_sinks(register: Callable[[type], None]) -> None:
     after every step and `on_finish(result)` (docs/architecture.md, "The flow of a step"). The built-in files,
     MCAP, plot and progress sinks are registered this way.
     """
+
+
+@hookspec
+def register_models(register: Callable[[type], None]) -> None:
+    """Register motion and measurement models: call `register(cls)` with each `slamcore.models.Model` subclass.
+
+    The class is registered under (`cls.role`, `cls.name`): `role` is "motion" or "measurement", `name` the value
+    of `motion.model` / `measurement.model` in a run's config, whose section the class (a pydantic model) validates.
+    One class carries everything a model needs on every backend: its float64 math for the reference backend, its
+    constants for the device backends (`device_constants()`), its branch of the device source (`device_source()`,
+    the text that `slamcore/device/*.h` includes for OpenCL and both GLSL modes) and its conformance cases
+    (`conformance_cases()`). The built-in diff_drive, unicycle, ackermann, range_bearing and camera come this way.
+    """
+
+
+@hookspec
+def register_modalities(register: Callable[[type], None]) -> None:
+    """Register kinds of raw sensor data: call `register(cls)` with each `slamcore.record.Modality` subclass.
+
+    The class is registered under `cls.key`, the key of its data in `Step.raw` (the camera's `camera`, the laser's
+    `laser`). It declares the log channels it writes (`channels`: topic -> schema name, with `schemas` for the
+    schemas that are not Foxglove's) and turns a step's data into messages and back: `encode(log, t, data)` writes
+    them through the recorder's `LogChannels`, `decode(messages)` rebuilds the data from them for replay and
+    import. The recorder, reader, importer and Foxglove export loop over the registered modalities and name none.
+    """
+
+
+@hookspec
+def register_commands(register: Callable[[type], None]) -> None:
+    """Register subcommands of the `slamcore` command line: call `register(cls)` with each
+    `slamcore.commands.Command` subclass.
+
+    The class is registered under `cls.name` (`slamcore NAME ...`): `help` is its line in `slamcore --help`,
+    `add_arguments(parser)` declares its arguments on an argparse parser, and `run(args) -> int` does the work and
+    returns the exit code (docs/reliability.md's codes; a `slamcore.errors.SlamcoreError` it raises is one line
+    with its code). The built-in run, replay, sweep, plugins and the others come this way.
+    """

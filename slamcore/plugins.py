@@ -48,6 +48,9 @@ class PluginInfo:
     sensors: list[str] = field(default_factory=list)
     extractors: list[str] = field(default_factory=list)  # "sensor/kind"
     sinks: list[str] = field(default_factory=list)
+    models: list[str] = field(default_factory=list)  # "role/name"
+    modalities: list[str] = field(default_factory=list)
+    commands: list[str] = field(default_factory=list)
     import_s: float = 0.0  # how long importing it took: every command pays it
 
     @property
@@ -66,6 +69,9 @@ class Registry:
         self.sensors: dict[str, type] = {}
         self.extractors: dict[tuple[str, str], type] = {}
         self.sinks: dict[str, type] = {}
+        self.models: dict[tuple[str, str], type] = {}  # (role, name): ("motion", "diff_drive")
+        self.modalities: dict[str, type] = {}
+        self.commands: dict[str, type] = {}
         self.plugins: list[PluginInfo] = []
         self.owner: dict[tuple[str, str], PluginInfo] = {}  # (what, name) -> the plugin that registered it
         self.clashes: list[str] = []  # one line each: a name a later plugin tried to take
@@ -148,6 +154,9 @@ def _collect(registry: Registry, info: PluginInfo, module: object) -> None:
     found_sensors: list[type] = []
     found_extractors: list[type] = []
     found_sinks: list[type] = []
+    found_models: list[type] = []
+    found_modalities: list[type] = []
+    found_commands: list[type] = []
     caller = registry.pm.subset_hook_caller  # call this plugin's hooks only
     others = [p for p in registry.pm.get_plugins() if p is not module]
     caller("register_backends", others)(register=found_backends.append)
@@ -155,16 +164,23 @@ def _collect(registry: Registry, info: PluginInfo, module: object) -> None:
     caller("register_sensors", others)(register=found_sensors.append)
     caller("register_extractors", others)(register=found_extractors.append)
     caller("register_sinks", others)(register=found_sinks.append)
+    caller("register_models", others)(register=found_models.append)
+    caller("register_modalities", others)(register=found_modalities.append)
+    caller("register_commands", others)(register=found_commands.append)
     found = [("backend", cls.name, cls, registry.backends, info.backends) for cls in found_backends]
     found += [("source", cls.kind, cls, registry.sources, info.sources) for cls in found_sources]
     found += [("sensor", cls.kind, cls, registry.sensors, info.sensors) for cls in found_sensors]
     found += [("extractor", (cls.sensor, cls.kind), cls, registry.extractors, info.extractors)
               for cls in found_extractors]
     found += [("sink", cls.name, cls, registry.sinks, info.sinks) for cls in found_sinks]
+    found += [("model", (cls.role, cls.name), cls, registry.models, info.models) for cls in found_models]
+    found += [("modality", cls.key, cls, registry.modalities, info.modalities) for cls in found_modalities]
+    found += [("command", cls.name, cls, registry.commands, info.commands) for cls in found_commands]
     for what, key, _, table, _ in found:  # all or nothing: a clash refuses the whole plugin
         if key in table:
             holder = registry.owner[(what, str(key))]
-            shown = f"{key[0]} extractor '{key[1]}'" if what == "extractor" else f"{what} '{key}'"
+            shown = (f"{key[0]} extractor '{key[1]}'" if what == "extractor" else f"{key[0]} model '{key[1]}'"
+                     if what == "model" else f"{what} '{key}'")
             raise NameClashError(f"{shown} is already registered by plugin '{holder.name}' of "
                         f"{holder.distribution or 'an unknown distribution'}"
                         f"{' (built-in)' if holder.builtin else ''}; rename it, or leave that plugin out with "
@@ -172,7 +188,7 @@ def _collect(registry: Registry, info: PluginInfo, module: object) -> None:
     for what, key, cls, table, names in found:
         table[key] = cls
         _ORIGIN[cls] = info
-        names.append(f"{key[0]}/{key[1]}" if what == "extractor" else key)
+        names.append(f"{key[0]}/{key[1]}" if isinstance(key, tuple) else key)
         registry.owner[(what, str(key))] = info
 
 
