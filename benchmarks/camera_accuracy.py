@@ -30,7 +30,7 @@ RUNS = {"sim_camera": ("configs/sim_camera.yaml", []),
 def one(job: tuple[str, int, str]) -> dict:
     name, seed, backend = job
     config, over = RUNS[name]
-    r = run(load_config(config, [*over, f"seed={seed}", "output.plot=false", f"backends.default={backend}"]),
+    r = run(load_config(config, [*over, f"seed={seed}", "output.sinks.plot=false", f"backends.default={backend}"]),
             progress=False)
     s = r.summary.dump()
     travelled = float(np.sum(np.hypot(*np.diff(r.truth[:, :2], axis=0).T)))

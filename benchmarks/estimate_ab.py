@@ -28,7 +28,7 @@ def one(job: tuple[str, int, list[str]]) -> dict:
     from slamcore.sinks import Sink
 
     config, seed, overrides = job
-    cfg = load_config(config, [*overrides, f"seed={seed}", "output.plot=false", "output.mcap=false"])
+    cfg = load_config(config, [*overrides, f"seed={seed}", "output.sinks.plot=false", "output.sinks.mcap=false"])
     tracks: dict[str, list[np.ndarray]] = {e: [] for e in ESTIMATORS}
 
     class Both(Sink):

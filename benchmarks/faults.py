@@ -31,7 +31,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 from fuzz import Fuzzer, run_cases, wait_for_steps  # noqa: E402
 
 CLI = [sys.executable, "-m", "slamcore.cli"]
-LONG = ["--set", "source.steps=100000", "--set", "output.plot=false", "--set", "output.mcap_chunk_kib=64",
+LONG = ["--set", "source.steps=100000", "--set", "output.sinks.plot=false", "--set", "output.sinks.mcap.chunk_kib=64",
         "--no-progress"]
 
 
@@ -79,7 +79,7 @@ def kills(work: Path, n: int, rng: random.Random) -> dict:
         rec = _cli("recover", str(partial / "run.mcap"), "-o", str(fixed))
         ver = _cli("info", "--verify", "--json", "--no-config", str(fixed))
         messages = json.loads(ver.stdout)["verify"]["messages"] if ver.returncode == 0 else 0
-        rep = _cli("replay", str(fixed), "-o", str(out.with_name("replayed")), "--set", "output.plot=false",
+        rep = _cli("replay", str(fixed), "-o", str(out.with_name("replayed")), "--set", "output.sinks.plot=false",
                    "--no-progress")
         replayed = json.loads((out.with_name("replayed") / "summary.json").read_text())["steps"] \
             if rep.returncode == 0 else 0
@@ -181,8 +181,8 @@ def _base_run(work: Path) -> Path:
     """A short finished run (its folder: run.mcap, trajectory.tum, groundtruth.tum, summary.json)."""
     base = work / "base"
     if not (base / "summary.json").exists():
-        r = _cli("run", "configs/sim.yaml", "-o", str(base), "--set", "steps=40", "--set", "output.plot=false",
-                 "--set", "output.mcap_chunk_kib=4", "--no-progress")
+        r = _cli("run", "configs/sim.yaml", "-o", str(base), "--set", "steps=40", "--set", "output.sinks.plot=false",
+                 "--set", "output.sinks.mcap.chunk_kib=4", "--no-progress")
         assert r.returncode == 0, r.stderr
     return base
 
@@ -227,7 +227,7 @@ def symlinked_outputs(work: Path) -> dict:
         victim = d / "victim.txt"
         victim.write_text("a user's file\n")
         out = d / "run"
-        quick = ["--set", "steps=3", "--set", "output.plot=false", "--no-progress"]
+        quick = ["--set", "steps=3", "--set", "output.sinks.plot=false", "--no-progress"]
         if where == "out":
             out.symlink_to(victim)
             argv = ["run", "configs/sim.yaml", "-o", str(out), *quick]
@@ -337,7 +337,7 @@ def plugin_faults(work: Path) -> dict:
         env = {**os.environ, "FAULT_MODE": mode, "PYTHONPATH": f"{site}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
         try:
             r = _cli("run", "configs/sim.yaml", "-o", str(out), "--set", "steps=20", "--set", "backends.FB3=faulty",
-                     "--set", "output.plot=false", "--no-progress", env=env, timeout=120)
+                     "--set", "output.sinks.plot=false", "--no-progress", env=env, timeout=120)
             code, err, stdout = r.returncode, r.stderr, r.stdout
         except subprocess.TimeoutExpired:
             code, err, stdout = None, "hung", ""

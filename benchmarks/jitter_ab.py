@@ -32,7 +32,7 @@ def one(job: tuple[float, int, int]) -> tuple[float, float]:
 
     proposal.chol3 = chol3
     cfg = load_config("configs/utias.yaml", [f"source.path={DATA}/utias-mrclam/MRCLAM_Dataset6",
-                                             f"source.robot={robot}", f"seed={seed}", "output.plot=false"])
+                                             f"source.robot={robot}", f"seed={seed}", "output.sinks.plot=false"])
     return run(cfg, progress=False).summary.ate_rmse_m, float(np.median(traces))
 
 

@@ -2,7 +2,7 @@
 
     python benchmarks/logging_overhead.py --particles 4096 --steps 100 --repeats 3 [--json FILE]
 
-Every particle is logged at every step (output.particles_every=1), the map every 10 steps. Prints the median
+Every particle is logged at every step (output.sinks.mcap.particles_every=1), the map every 10 steps. Prints the median
 wall time of each variant and the overhead in percent of the run without logging.
 """
 
@@ -30,8 +30,8 @@ def main() -> None:
     ap.add_argument("--json")
     args = ap.parse_args()
     base = [*BENCH_OVERRIDES, f"filter.particles={args.particles}", f"source.steps={args.steps}",
-            "output.particles_every=1", f"output.mcap_compression={args.compression}"]
-    variants = {"no log": ["output.mcap=false"], "run.mcap, all particles every step": ["output.mcap=true"]}
+            "output.sinks.mcap.particles_every=1", f"output.sinks.mcap.compression={args.compression}"]
+    variants = {"no log": ["output.sinks.mcap=false"], "run.mcap, all particles every step": ["output.sinks.mcap=true"]}
     walls: dict[str, list[float]] = {v: [] for v in variants}
     size = 0
     for _ in range(args.repeats):

@@ -26,7 +26,7 @@ from slamcore.run import run
 
 
 def one(seed: int, assignment: dict[str, str], particles: int | None = None, extra: tuple[str, ...] = ()):
-    sets = [f"seed={seed}", "output.plot=false", "output.mcap=false", *extra]
+    sets = [f"seed={seed}", "output.sinks.plot=false", "output.sinks.mcap=false", *extra]
     sets += [f"filter.particles={particles}"] if particles else []
     sets += [f"backends.{b}={name}" for b, name in assignment.items()]
     res = run(load_config("configs/sim.yaml", sets), progress=False)

@@ -31,7 +31,7 @@ def one(job: tuple[str, int, int]) -> dict:
     else:
         over = [f"source.path={DATA}/victoria-park"]
         config = "configs/victoria_park.yaml"
-    cfg = load_config(config, [*over, f"seed={seed}", "output.plot=false"])
+    cfg = load_config(config, [*over, f"seed={seed}", "output.sinks.plot=false"])
     s = run(cfg, progress=False).summary.dump()
     return {"dataset": dataset, "robot": robot, "seed": seed, "particles": s["particles"], "steps": s["steps"],
             **{k: s.get(k) for k in ("ate_rmse_m", "ate_se2_aligned_rmse_m", "dead_reckoning_ate_rmse_m",

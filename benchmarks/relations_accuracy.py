@@ -33,7 +33,7 @@ def one(job: tuple[str, int]) -> list[dict]:
     rel = read_relations(DATA / "radish-raw" / "aces.relations")
     with tempfile.TemporaryDirectory() as out:
         cfg = load_config(config, [f"source.path={DATA}/radish-raw/aces.clf.bz2", f"seed={seed}",
-                                   "output.plot=false", "output.mcap=false", "output.best_path=true"])
+                                   "output.sinks.plot=false", "output.sinks.mcap=false", "output.best_path=true"])
         s = run(cfg, out, progress=False).summary.dump()
         rows = []
         for name in ("trajectory", "best_path", "dead_reckoning"):

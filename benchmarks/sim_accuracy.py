@@ -39,7 +39,7 @@ def main() -> None:
     for name, extra in VARIANTS.items():
         ate, dr = [], []
         for seed in seeds:
-            cfg = load_config(args.config, [*extra, *args.set, f"seed={seed}", "output.plot=false"])
+            cfg = load_config(args.config, [*extra, *args.set, f"seed={seed}", "output.sinks.plot=false"])
             s = run(cfg, progress=False).summary.dump()
             ate.append(s["ate_rmse_m"])
             dr.append(s["dead_reckoning_ate_rmse_m"])

@@ -33,7 +33,8 @@ def main() -> None:
           f"{'longest gap [s]':>15} {'DR drift over it [deg]':>22}")
     for robot in range(1, 6):
         cfg = load_config("configs/utias.yaml", [f"source.path={DATA}/utias-mrclam/MRCLAM_Dataset6",
-                                                 f"source.robot={robot}", f"seed={args.seed}", "output.plot=false"])
+                                                 f"source.robot={robot}", f"seed={args.seed}",
+                                                 "output.sinks.plot=false"])
         r = run(cfg, progress=False)
         t, est, gt, dr = r.times, r.estimate, r.truth, r.dead_reckoning
         sightings = open_source(cfg, get_registry()).meas[:, 0]

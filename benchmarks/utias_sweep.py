@@ -23,7 +23,7 @@ DATA = os.environ.get("SLAMCORE_DATA", "../shared/datasets")
 def one(job):
     robot, seed, overrides = job
     cfg = load_config("configs/utias.yaml", [f"source.path={DATA}/utias-mrclam/MRCLAM_Dataset6",
-                                             f"source.robot={robot}", f"seed={seed}", "output.plot=false",
+                                             f"source.robot={robot}", f"seed={seed}", "output.sinks.plot=false",
                                              *overrides])
     r = run(cfg, progress=False)
     s = r.summary.dump()

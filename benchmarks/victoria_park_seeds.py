@@ -28,7 +28,7 @@ CONFIGS = {"raw scans": "configs/victoria_park_raw.yaml", "pre-extracted": "conf
 
 def one(job: tuple[str, int, tuple[str, ...]]) -> dict:
     name, seed, sets = job
-    cfg = load_config(CONFIGS[name], [f"source.path={DATA}/victoria-park", f"seed={seed}", "output.plot=false",
+    cfg = load_config(CONFIGS[name], [f"source.path={DATA}/victoria-park", f"seed={seed}", "output.sinks.plot=false",
                                       *sets])
     s = run(cfg, progress=False).summary.dump()
     return {"run": name, "seed": seed, **{k: s.get(k) for k in ("ate_rmse_m", "dead_reckoning_ate_rmse_m",

@@ -6,7 +6,7 @@
 set -euo pipefail
 before=$1; rounds=${2:-2}
 data=${SLAMCORE_DATA:-../shared/datasets}
-args=(configs/victoria_park.yaml --set source.path=$data/victoria-park --set output.plot=false --set output.mcap=false)
+args=(configs/victoria_park.yaml --set source.path=$data/victoria-park --set output.sinks.plot=false --set output.sinks.mcap=false)
 for r in $(seq "$rounds"); do
   for side in before after; do
     out=$(mktemp -d)

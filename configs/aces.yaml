@@ -29,5 +29,7 @@ filter:
     new_landmark_p: 0.001
 output:
   best_path: true              # score and draw the best particle's path (best_path.tum)
-  particles_every: 20
-  landmarks_every: 100
+  sinks:
+    mcap:
+      particles_every: 20
+      landmarks_every: 100

@@ -31,4 +31,6 @@ filter:
   map_capacity: 600
   existence_miss: 1
 output:
-  particles_every: 5
+  sinks:
+    mcap:
+      particles_every: 5

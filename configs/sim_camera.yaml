@@ -34,4 +34,6 @@ filter:
   existence_initial: 1
   existence_miss: 1
 output:
-  particles_every: 5
+  sinks:
+    mcap:
+      particles_every: 5

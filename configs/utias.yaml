@@ -30,4 +30,6 @@ filter:
 backends:
   default: numpy
 output:
-  particles_every: 5
+  sinks:
+    mcap:
+      particles_every: 5

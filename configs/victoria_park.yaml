@@ -33,5 +33,7 @@ filter:
 backends:
   default: numpy
 output:
-  particles_every: 10
-  landmarks_every: 50
+  sinks:
+    mcap:
+      particles_every: 10
+      landmarks_every: 50

@@ -23,10 +23,10 @@ from slamcore.errors import ConfigError, RunError, SlamcoreError, warn_once
 from slamcore.hookspecs import hookimpl
 from slamcore.pose_estimate import weighted_mean_pose
 from slamcore.state import FIELDS, FREE, GATED, ID_STRIDE, IGNORED, NEW, PERSISTENT, SCHEMA, ParticleSet
-
-__version__ = "0.1.0"
+from slamcore.version import __version__
 
 __all__ = [
+    "__version__",
     "BLOCKS", "BLOCK_NAMES", "FIELDS", "FREE", "GATED", "ID_STRIDE", "IGNORED", "NEW", "PERSISTENT", "PIPELINE",
     "SCHEMA", "Availability", "Backend", "BackendOptions", "Block", "ConfigError", "Deferred", "FilterSpec",
     "ParticleSet", "RunError", "SlamcoreError", "StepInputs", "checked_map_drops", "hookimpl", "map_full_error",

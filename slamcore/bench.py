@@ -29,7 +29,7 @@ from slamcore.state import FREE
 #: The benchmark world: the simulator driven faster, so that 100 steps cover half the loop and the maps hold
 #: about 50 landmarks, with about 10 observations a step.
 BENCH_OVERRIDES = ("source.kind=sim", "source.dt=0.25", "source.speed=2.0", "source.readings_per_step=4",
-                   "source.landmarks=80", "filter.map_capacity=64", "output.plot=false")
+                   "source.landmarks=80", "filter.map_capacity=64", "output.sinks.plot=false")
 WARMUP_STEPS = 5
 
 
@@ -108,7 +108,7 @@ def bench_config(base: dict, name: str, particles: int, steps: int, registry: Re
                  sync: str = "block") -> RunConfig:
     data = copy.deepcopy(base)
     # the default world unless the base config brings its own source (e.g. configs/sim_camera.yaml)
-    for o in BENCH_OVERRIDES if "source" not in data else ("output.plot=false",):
+    for o in BENCH_OVERRIDES if "source" not in data else ("output.sinks.plot=false",):
         apply_override(data, o)
     apply_override(data, f"filter.particles={particles}")
     if "estimate" not in data.get("filter", {}):  # Table 1's answer a step: the weighted mean, on the device

@@ -35,7 +35,7 @@ class VersionAction(argparse.Action):
         super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
 
     def __call__(self, parser, namespace, values, option_string=None):
-        from slamcore import __version__
+        from slamcore.version import __version__
 
         print(f"slamcore {__version__}")  # on stdout, as argparse's own version action writes it
         parser.exit()

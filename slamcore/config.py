@@ -107,19 +107,28 @@ class SensorConfig(Checked):
         return self
 
 
+#: the keys that moved into a sink's own options, and where they are now (a config that still has one is told)
+MOVED_TO_SINKS = {"progress": "output.sinks.progress.enabled", "plot": "output.sinks.plot.enabled",
+                  "mcap": "output.sinks.mcap.enabled", "particles_every": "output.sinks.mcap.particles_every",
+                  "landmarks_every": "output.sinks.mcap.landmarks_every",
+                  "path_every": "output.sinks.mcap.path_every", "mcap_compression": "output.sinks.mcap.compression",
+                  "mcap_chunk_kib": "output.sinks.mcap.chunk_kib"}
+
+
 class OutputConfig(_Strict):
-    progress: bool | None = Field(None, description="progress: default a bar on a terminal and a plain line every "
-                                  "10 s elsewhere (a log, CI); true the bar always; false nothing")
-    plot: bool = Field(True, description="write trajectory.png (the map) and diagnostics.png (error, N_eff and "
-                       "resampling, time per block over the steps)")
-    mcap: bool = Field(True, description="write run.mcap (inputs, outputs, timings, config)")
-    particles_every: int = Field(1, ge=0, description="log all particle poses every N steps (0: never)")
-    landmarks_every: int = Field(10, ge=0, description="log the best particle's map every N steps (0: at the end)")
-    path_every: int = Field(50, ge=0, description="log the estimated path every N steps (0: at the end)")
     best_path: bool = Field(False, description="keep every particle's pose and ancestor each step and write the "
                             "final best particle's whole path (best_path.tum); costs M x steps x 28 bytes")
-    mcap_compression: Literal["lz4", "zstd", "none"] = Field("lz4", description="MCAP chunk compression")
-    mcap_chunk_kib: int = Field(1024, gt=0, le=65536, description="MCAP chunk size [KiB]")
+    sinks: dict[str, dict[str, Any] | bool] = Field(
+        default_factory=dict, description="each sink's options by its name (`slamcore plugins` lists the sinks and "
+        "their options: mcap, plot, progress, a plugin's), validated by the sink; `false` leaves a sink out")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _moved(cls, data: Any) -> Any:
+        moved = [k for k in MOVED_TO_SINKS if isinstance(data, dict) and k in data]
+        if moved:
+            raise ValueError("; ".join(f"output.{k} is now {MOVED_TO_SINKS[k]}" for k in moved))
+        return data
 
 
 MotionConfig = Annotated[DiffDrive | Unicycle | Ackermann, Field(discriminator="model")]
@@ -388,6 +397,12 @@ def reference_markdown() -> str:
             doc = (sys.modules[cls.__module__].__doc__ or "").strip().split("\n\n")[0].replace("\n", " ")
             parts += [f"## `sensor.extractor.kind: {kind}` (sensor `{sensor}`)", doc,
                       table(_rows(cls.Options, "sensor.extractor."))]
+        for name in info.sinks:
+            cls = registry.sinks[name]
+            own = cls.Options.__doc__ if cls.Options.__module__ == cls.__module__ else None  # not the base's
+            doc = " ".join((own or sys.modules[cls.__module__].__doc__ or "").strip().split("\n\n")[0].split())
+            parts += [f"## `output.sinks.{name}`", doc or f"The {name} sink's options.",
+                      table(_rows(cls.Options, f"output.sinks.{name}."))]
     return "\n\n".join(parts) + "\n"
 
 

@@ -9,101 +9,29 @@ where the source gives no truth.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
 
 from slamcore import metrics
 from slamcore.blocks import BLOCK_NAMES
 from slamcore.boundary import PluginError, describe, source_call, unexpected
 from slamcore.metrics import apply_se2, ate_rmse, map_rmse
 from slamcore.models.motion import integrate, wrap_angle
-from slamcore.scheduler import READBACK, BlockStats
+from slamcore.results import (
+    WELL_SEEN,
+    WITHIN_M,
+    AtReference,
+    BlockStats,
+    ParticleView,
+    RunResult,
+    RunSummary,
+    StepRecord,
+)
+from slamcore.scheduler import READBACK
 from slamcore.sensor import RenderedTruth
-from slamcore.sinks import ParticleView, RunResult, StepRecord
 from slamcore.sources import POINTS
 from slamcore.state import FREE
-
-WELL_SEEN = 10  # observations
-WITHIN_M = 0.2
-
-
-class RunSummary(BaseModel):
-    """A run's results: summary.json, the MCAP log's summary metadata, what `slamcore run` prints."""
-
-    model_config = ConfigDict(extra="forbid", populate_by_name=True)
-
-    steps: int = Field(description="steps run")
-    particles: int = Field(description="filter.particles")
-    seed: int = Field(description="the run's seed (every backend draws the same random numbers from it)")
-    backends: dict[str, str] = Field(description="block -> the backend that ran it")
-    observations: int = Field(0, description="observations the filter used, over all steps")
-    wall_s: float = Field(0.0, description="wall time of the steps [s]")
-    interrupted: bool = Field(False, description="whether Ctrl-C ended the run (the steps before it are kept)")
-    error: str | None = Field(None, description="the runtime failure that stopped the run, if one did")
-    ate_rmse_m: float | None = Field(None, description="RMSE of the estimate's position against the ground truth "
-                                     "(or the reference, after SE(2) alignment when `ate_aligned`)")
-    ate_aligned: bool = Field(False, description="whether ate_rmse_m was taken after an SE(2) alignment")
-    ate_se2_aligned_rmse_m: float | None = Field(None, description="the same after the best SE(2) alignment: the "
-                                                 "trajectory's shape error, without the error of its frame")
-    alignment_rotation_deg: float | None = Field(None, description="the rotation of that alignment [deg]: how far "
-                                                 "the estimate's frame turned from the truth's")
-    dead_reckoning_ate_rmse_m: float | None = Field(None, description="the odometry alone, measured as ate_rmse_m")
-    best_path_ate_rmse_m: float | None = Field(None, description="the final best particle's path, as ate_rmse_m "
-                                               "(output.best_path)")
-    best_path_se2_aligned_rmse_m: float | None = Field(None, description="the same path after its own best SE(2) "
-                                                       "alignment: one hypothesis's shape error")
-    max_jump_m: float | None = Field(0.0, description="the largest step of the estimate beyond its odometry [m]")
-    map_rmse_m: float | None = Field(None, description="RMSE of the best particle's landmarks against the true ones, "
-                                     "matched by id under known association (filter.association.method: known); "
-                                     "otherwise by position: one to one, each pair within "
-                                     f"{metrics.MAP_GATE_M:g} m, the matching of least squared distance (on the "
-                                     "SE(2)-aligned map when there is an alignment)")
-    map_se2_aligned_rmse_m: float | None = Field(None, description="map_rmse_m after the trajectory's SE(2) "
-                                                 "alignment (the map's shape error, without its frame's)")
-    map_landmarks: int | None = Field(None, description="landmarks in map_rmse_m (those matched to a true one)")
-    map_well_seen: int | None = Field(None, description=f"the best particle's landmarks seen more than {WELL_SEEN} "
-                                      "times")
-    map_well_seen_within: float | None = Field(None, alias="map_well_seen_within_0.2m",
-                                               description=f"the share of those within {WITHIN_M} m of the truth")
-    matches: int | None = Field(None, description="a rendered source: the sensor's matches to known landmarks")
-    matches_correct: float | None = Field(None, description="the share of matches on the landmark's own point")
-    pose_nees_mean: float | None = Field(None, description="the mean over steps of the pose NEES e^T P^-1 e (e "
-                                         "the estimate's error, heading wrapped; P its covariance): 3 when the "
-                                         "filter is consistent; null without true poses or a covariance")
-    pose_nees_median: float | None = Field(None, description="the median over steps of the same (2.37 for a "
-                                           "consistent filter: the median of chi-squared with 3 degrees)")
-    resamples: int = Field(0, description="steps FB5 resampled")
-    map_drops: int = Field(0, description="new landmarks that replaced the least-seen ones in a full map")
-    block_ms: dict[str, float] = Field(description="median ms a step of each block")
-    transfer_ms: dict[str, float] = Field(description="median ms a step of each block's transfers, and of readbacks")
-    transfer_bytes: int = Field(description="bytes moved between host and backends, all steps")
-    transfer_bytes_by_block: dict[str, int]
-    non_finite: list[str] = Field(default_factory=list, description="the figures that were not finite (NaN or "
-                                  "infinite) and are written as null: summary.json is always strict JSON")
-
-    def dump(self) -> dict[str, Any]:
-        """The summary as summary.json writes it: strict JSON (`json.dumps(..., allow_nan=False)` holds), every
-        figure that is not finite written as null and named in `non_finite`."""
-        data = self.model_dump(mode="json", by_alias=True)
-        named: list[str] = list(data.get("non_finite") or [])
-
-        def clean(value: Any, key: str) -> Any:
-            if isinstance(value, float) and not math.isfinite(value):
-                named.append(key)
-                return None
-            if isinstance(value, dict):
-                return {k: clean(v, f"{key}.{k}" if key else str(k)) for k, v in value.items()}
-            if isinstance(value, list):
-                return [clean(v, f"{key}[{i}]") for i, v in enumerate(value)]
-            return value
-
-        data = clean(data, "")
-        data["non_finite"] = list(dict.fromkeys(named))
-        return data
 
 
 def median_ms(values: list[float]) -> float:
@@ -129,20 +57,6 @@ class PathHistory:
             out[k] = self.poses[k][particle]
             particle = int(self.ancestors[k][particle])
         return out
-
-
-@dataclass
-class AtReference:
-    """What an ATE against a reference of its own times (GPS) compares: the reference's fixes inside the run's
-    span, in the reference's own frame, and the estimate moved to the point the reference measures, linearly
-    interpolated at those times (the run's frame). trajectory_at_reference.tum and groundtruth.tum hold them, so
-    that evo and `slamcore eval` reproduce the summary from the files."""
-
-    t: np.ndarray  # (N,)
-    truth: np.ndarray  # (N, 2)
-    estimate: np.ndarray  # (N, 3), heading the estimate's
-    point: tuple[float, float]  # the vehicle-fixed point the reference measures
-    alignment: np.ndarray | None = None  # the SE(2) fit, estimate's frame -> the reference's (two fixes or more)
 
 
 def at_reference(t: np.ndarray, est: np.ndarray, ref: tuple[np.ndarray, np.ndarray],
@@ -298,7 +212,7 @@ class Evaluator:
     def result(self, wall_s: float, interrupted: bool = False, error: str | None = None) -> RunResult:
         """The summary and trajectories of the steps seen so far."""
         session, cfg = self.session, self.cfg
-        particles = ParticleView(session.scheduler)
+        particles = session.particles
         t = np.array(self.times)
         est = np.array(self.poses).reshape(-1, 3)
         dr = np.array(self.dr).reshape(-1, 3)

@@ -144,7 +144,7 @@ def _put_mark(folder: Path, mark: str, rec: dict) -> None:
 def write_mark(folder: str | Path, mark: str = RUN_MARK, files: Iterable[str] | None = None) -> None:
     """Mark `folder` as slamcore's with a fresh mark (`mark`: a new id, the pid, time and version), replacing a
     mark already there. Its list (`files`) is what slamcore wrote there: by default every entry there now."""
-    from slamcore import __version__
+    from slamcore.version import __version__
 
     folder = Path(folder)
     listed = sorted(_entries(folder, {mark, LOCK}) if files is None else files)

@@ -83,7 +83,8 @@ class Registry:
                if not p.loaded and not p.reason.startswith("left out by SLAMCORE_PLUGINS")]
         return f"; plugins that failed to load: {'; '.join(bad)}" if bad else ""
 
-    def _unknown(self, what: str, name: str, known) -> ConfigError:
+    def unknown(self, what: str, name: str, known) -> ConfigError:
+        """The one line of a name no plugin registered, with the installed ones and the plugins that failed."""
         return ConfigError(f"unknown {what} '{name}' (installed: {', '.join(sorted(known)) or 'none'}; see "
                            f"`slamcore plugins`){self.failed()}")
 
@@ -91,26 +92,26 @@ class Registry:
         try:
             return self.backends[name]
         except KeyError:
-            raise self._unknown("backend", name, self.backends) from None
+            raise self.unknown("backend", name, self.backends) from None
 
     def source(self, kind: str) -> type:
         try:
             return self.sources[kind]
         except KeyError:
-            raise ConfigError(f"source.kind: {self._unknown('source', kind, self.sources)}") from None
+            raise ConfigError(f"source.kind: {self.unknown('source', kind, self.sources)}") from None
 
     def sensor(self, kind: str) -> type:
         try:
             return self.sensors[kind]
         except KeyError:
-            raise ConfigError(f"sensor.kind: {self._unknown('sensor', kind, self.sensors)}") from None
+            raise ConfigError(f"sensor.kind: {self.unknown('sensor', kind, self.sensors)}") from None
 
     def extractor(self, sensor: str, kind: str) -> type:
         try:
             return self.extractors[(sensor, kind)]
         except KeyError:
             known = [k for s, k in self.extractors if s == sensor]
-            raise ConfigError(f"sensor.extractor.kind: {self._unknown(f'{sensor} extractor', kind, known)}") from None
+            raise ConfigError(f"sensor.extractor.kind: {self.unknown(f'{sensor} extractor', kind, known)}") from None
 
 
 @dataclass

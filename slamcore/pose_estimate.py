@@ -16,8 +16,7 @@ import numpy as np
 from slamcore.models.motion import wrap_angle
 
 if TYPE_CHECKING:
-    from slamcore.config import FilterConfig
-    from slamcore.scheduler import Scheduler
+    pass
 
 
 @dataclass(frozen=True)
@@ -95,14 +94,5 @@ def dominant_cluster(pose: np.ndarray, log_weight: np.ndarray, link: float) -> P
     return PoseEstimate(mean, cov, share)
 
 
-def estimate(scheduler: Scheduler, cfg: FilterConfig) -> PoseEstimate:
-    """The step's estimate as `filter.estimate` says: `cluster` (the dominant cluster, one readback of pose and
-    log_weight) or `mean` (the weighted mean of all particles, reduced on the device where the backend can)."""
-    if cfg.estimate == "mean":
-        return PoseEstimate(scheduler.mean_pose(), None, 1.0)
-    f = scheduler.fetch("pose", "log_weight")
-    return dominant_cluster(f["pose"], f["log_weight"], cfg.estimate_link_m)
-
-
-__all__ = ["PoseEstimate", "clusters", "dominant_cluster", "estimate", "normalised_weights", "weighted_mean",
+__all__ = ["PoseEstimate", "clusters", "dominant_cluster", "normalised_weights", "weighted_mean",
            "weighted_mean_pose", "weighted_pose"]

@@ -7,31 +7,19 @@ import threading
 import time
 from pathlib import Path
 
-import numpy as np
-
-from slamcore import __version__
-from slamcore.blocks import PIPELINE
 from slamcore.boundary import PluginError, contained, describe, shutting_down, unexpected
 from slamcore.config import RunConfig, dump_config
 from slamcore.errors import RunError, SlamcoreError, describe_os_error
 from slamcore.evaluate import Evaluator
 from slamcore.plugins import Registry
-from slamcore.pose_estimate import estimate
-from slamcore.record.writer import source_metadata
+from slamcore.results import RunInfo, RunResult
 from slamcore.scheduler import Scheduler
-from slamcore.sensor import best_particle_prediction
-from slamcore.session import Session, observed
+from slamcore.session import Session
 from slamcore.signals import STOP_SIGNALS, on_stop_signal
-from slamcore.sinks import ParticleView, RunInfo, RunResult, Sink, StepRecord, StepTiming
-from slamcore.state import FREE, PERSISTENT
-
-
-def step_timing(scheduler: Scheduler) -> StepTiming:
-    """The last step's per-block figures."""
-    stats = {b: s for b, s in scheduler.stats.items() if s.compute_s}
-    return StepTiming({b: s.compute_s[-1] for b, s in stats.items()},
-                      {b: s.transfer_s[-1] for b, s in stats.items()},
-                      {b: s.transfer_bytes[-1] for b, s in stats.items()})
+from slamcore.sinks.base import Sink
+from slamcore.sources.base import no_metadata
+from slamcore.state import PERSISTENT
+from slamcore.version import __version__
 
 
 class StopRequests:
@@ -66,15 +54,15 @@ class StopRequests:
 def run_session(session: Session, sinks: list[Sink]) -> RunResult:
     """Run the session's steps through its scheduler, handing every step to the sinks. A runtime failure or an
     interrupt ends the loop; the sinks still finish with the steps done, then the failure is raised again."""
-    scheduler, sensor = session.scheduler, session.sensor
+    sensor = session.sensor
     evaluator = Evaluator(session)
     started: list[Sink] = []
     if sinks:  # a run without sinks (bench) needs no resolved config nor the source's metadata
         try:  # each hook contained and checked (slamcore.boundary.source_call)
-            meta = source_metadata(session.config, session.source)
+            meta = session.source.metadata()
         except PluginError as exc:  # the sinks start without the source's metadata and finish with no steps
             session.start_failure = session.start_failure or exc
-            meta = source_metadata(session.config, None, session.initial_pose)
+            meta = no_metadata(session.config.source.kind, session.initial_pose)
         info = RunInfo(session.config, dump_config(session.config), session.spec, meta, sensor, __version__,
                        session.expected_steps())
     # a source hook or a backend's bind that failed before the first step, or a sink that could not be made: the
@@ -87,16 +75,14 @@ def run_session(session: Session, sinks: list[Sink]) -> RunResult:
                 started.append(sink)
             except (SlamcoreError, OSError) as exc:
                 not_started = not_started or exc
-    particles = ParticleView(scheduler)
     with StopRequests() as stops:
-        return _steps(session, started, evaluator, particles, stops, not_started)
+        return _steps(session, started, evaluator, stops, not_started)
 
 
-def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, particles: ParticleView,
-           stops: StopRequests, not_started: Exception | None = None) -> RunResult:
+def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, stops: StopRequests,
+           not_started: Exception | None = None) -> RunResult:
     scheduler = session.scheduler
     interrupted, error, io_error, kind, cause = False, None, None, RunError, None
-    health = Health(session)
     t0 = time.perf_counter()
     try:
         if not_started is not None:  # a sink that could not start: the others finish with no steps
@@ -105,15 +91,7 @@ def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, particles:
             if stops.requested:
                 interrupted = True
                 break
-            inputs = session.inputs(k, step)
-            scheduler.predict(inputs)
-            seen = session.observe(step, lambda: best_particle_prediction(scheduler))
-            inputs = observed(inputs, seen)
-            outputs = scheduler.update(inputs)
-            answer = estimate(scheduler, session.config.filter)
-            health.check(k, inputs, answer)
-            record = StepRecord(step, inputs, seen, outputs, answer.pose, step_timing(scheduler), particles,
-                                answer.cov)
+            record = session.step(k, step)
             evaluator.on_step(record)
             for sink in sinks:
                 guarded(sink, sink.on_step, record)
@@ -143,140 +121,6 @@ def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, particles:
     if failed:
         raise failed
     return result
-
-
-def _writers(field: str) -> str:
-    """The blocks that compute a field (FB5 only copies what the others wrote)."""
-    return "/".join(b.name for b in PIPELINE if field in b.writes and b.name != "FB5")
-
-
-def check_health(k: int, inputs, answer, scheduler: Scheduler) -> None:
-    """A step whose estimate or its covariance is not finite stops the run here, before any sink sees it, with one
-    line naming the step, the fields that went non-finite with the blocks that write them, and what the step was
-    given (finite input can still overflow the models: a range of 1e308)."""
-    cov = answer.cov
-    if np.all(np.isfinite(answer.pose)) and (cov is None or np.all(np.isfinite(cov))):
-        return
-    fields = scheduler.fetch("pose", "pose_cov", "log_weight", "lm_mean", "lm_cov", "lm_id")
-    used = fields["lm_id"] != FREE
-    bad = [name for name in ("pose", "pose_cov", "log_weight") if not np.all(np.isfinite(fields[name]))]
-    bad += [name for name in ("lm_mean", "lm_cov") if not np.all(np.isfinite(fields[name][used]))]
-    named = ", ".join(f"{name} (written by {_writers(name)})" for name in bad) \
-        or "none of the particle set's fields (the estimate's own arithmetic)"
-    z = np.asarray(inputs.z, float)
-    largest = f"; its largest observation value is {np.max(np.abs(z)):.3g}" if z.size else ""
-    raise RunError(f"step {k} (t={inputs.t:.3f}): the estimate is not finite after this step's update; non-finite: "
-                   f"{named}; from {len(z)} observations and {len(inputs.controls)} odometry readings{largest}; "
-                   "drop the outlier from the input")
-
-
-#: the pose bound's sigmas of the odometry's noise, and its margin [m] (`Health`)
-JUMP_SIGMAS = 10.0
-JUMP_MARGIN_M = 2.0
-#: a landmark covariance is positive definite when its smallest eigenvalue is above this share of its largest
-#: (a condition number below 1e12: FB2-FB4 invert it); pose covariances may be singular (a step without odometry
-#: gives R = 0; two wheels' noise spans two of the pose's three dimensions) and must be positive semi-definite
-LM_COV_MIN_RATIO = 1e-12
-PSD_TOLERANCE = 1e-6  # of the largest eigenvalue, and the symmetry's, relative to the largest entry
-SYMMETRY_TOLERANCE = 1e-4
-
-
-def _not_spd(cov: np.ndarray, strict: bool) -> np.ndarray:
-    """For covariances (..., D, D): which are not finite, symmetric and positive (semi-)definite."""
-    cov = np.asarray(cov, float)
-    cov = cov.reshape((-1, *cov.shape[-2:])) if cov.ndim == 2 else cov
-    bad = ~np.all(np.isfinite(cov), axis=(-2, -1))
-    good = ~bad
-    if np.any(good):
-        c = cov[good]
-        scale = np.max(np.abs(c), axis=(-2, -1))
-        asym = np.max(np.abs(c - np.swapaxes(c, -1, -2)), axis=(-2, -1)) > SYMMETRY_TOLERANCE * scale
-        if c.shape[-1] == 2:  # the 2-D landmarks' closed form, eigvalsh's cost at every step spared
-            half, dif = 0.5 * (c[:, 0, 0] + c[:, 1, 1]), 0.5 * (c[:, 0, 0] - c[:, 1, 1])
-            r = np.hypot(dif, 0.5 * (c[:, 0, 1] + c[:, 1, 0]))
-            eig = np.stack([half - r, half + r], axis=-1)
-        else:
-            eig = np.linalg.eigvalsh(0.5 * (c + np.swapaxes(c, -1, -2)))
-        top = np.max(np.abs(eig), axis=-1)
-        low = eig[..., 0] <= LM_COV_MIN_RATIO * top if strict else eig[..., 0] < -PSD_TOLERANCE * top
-        if strict:
-            low |= top <= 0
-        bad[good] = asym | low
-    return bad
-
-
-class Health:
-    """The run's health after each step (`check`, before any sink sees the step): `check_health` (the estimate
-    finite), then plausibility, each failure one line naming the step and the cause (exit 1):
-
-    - NaN log-weights (FB3 weighs, FB5 normalises);
-    - the highest-weight particle's pose covariance (`pose_cov`) and the estimate's covariance that are not finite,
-      symmetric and positive semi-definite, and that particle's used landmark covariances (`lm_cov`) that are not
-      positive definite (smallest eigenvalue above `LM_COV_MIN_RATIO` of the largest) or whose means are not
-      finite;
-    - the estimate moving further in one step than its particles could: no particle of the step before lay
-      further than `spread` from that step's estimate, each moved along the step's odometry (path length
-      `travel`, the sum of |delta_s| of its readings) with its noise (std `sigma` of that length, from the motion
-      model's noise); the new estimate lies within the new particles, so it moved at most
-      spread + travel + JUMP_SIGMAS * sigma + JUMP_MARGIN_M (the margin for the measurement's pull in FB3).
-    """
-
-    def __init__(self, session: Session):
-        self.scheduler = session.scheduler
-        self.motion = session.spec.motion
-        self.last = np.asarray(session.state["pose"], float).mean(axis=0)  # every particle starts there
-        self.spread = 0.0
-
-    def travel(self, controls: np.ndarray) -> tuple[float, float]:
-        """The path length of a step's readings and its std under the motion model's noise."""
-        u = np.asarray(controls, float).reshape(-1, 3)
-        if not len(u):
-            return 0.0, 0.0
-        ds, _ = self.motion.displacement(u)
-        J = self.motion.displacement_jacobian(u)[..., 0, :]  # d(delta_s)/d(u1, u2)
-        var = np.sum((J * self.motion.control_std(u)) ** 2)
-        return float(np.sum(np.abs(ds))), float(np.sqrt(var))
-
-    def check(self, k: int, inputs, answer) -> None:
-        """Stop the run (RunError, one line) when step k's estimate is not finite or not plausible."""
-        scheduler = self.scheduler
-        check_health(k, inputs, answer, scheduler)
-        where = f"step {k} (t={inputs.t:.3f})"
-        f = scheduler.fetch("pose", "log_weight")
-        if np.any(np.isnan(f["log_weight"])):
-            raise RunError(f"{where}: NaN log-weights (written by {_writers('log_weight')}) after this step's "
-                           f"update, from {inputs.K} observations; check the measurement model's noise "
-                           "(measurement.sigma_*) and the input")
-        m = int(np.argmax(f["log_weight"]))
-        p = scheduler.fetch_particle(m, "pose_cov", "lm_cov", "lm_mean", "lm_id")
-        covs = [p["pose_cov"]] if answer.cov is None else [p["pose_cov"], answer.cov]
-        bad_pose = _not_spd(np.stack(covs), strict=False)  # one call for both
-        if len(bad_pose) > 1 and bad_pose[1]:
-            raise RunError(f"{where}: the estimate's covariance is not symmetric positive semi-definite; check the "
-                           "motion and measurement noise")
-        if bad_pose[0]:
-            raise RunError(f"{where}: particle {m}'s pose covariance (pose_cov, written by {_writers('pose_cov')}) "
-                           "is not symmetric positive semi-definite; check motion.noise_abs and motion.noise_rel")
-        used = p["lm_id"] != FREE
-        bad = _not_spd(p["lm_cov"][used], strict=True) | ~np.all(np.isfinite(p["lm_mean"][used]), axis=-1)
-        if bad.any():
-            ids = p["lm_id"][used][bad]
-            raise RunError(f"{where}: {int(bad.sum())} landmark covariances of the highest-weight particle {m} "
-                           f"(lm_cov, written by {_writers('lm_cov')}; landmark ids {', '.join(map(str, ids[:5]))}"
-                           f"{', ...' if len(ids) > 5 else ''}) are not positive definite or not finite; the "
-                           "measurement noise (measurement.sigma_*) may be too small for the data, or an "
-                           f"observation absurd (the step's largest value is "
-                           f"{np.max(np.abs(inputs.z)) if inputs.K else 0:.3g})")
-        travel, sigma = self.travel(inputs.controls)
-        allowed = self.spread + travel + JUMP_SIGMAS * sigma + JUMP_MARGIN_M
-        moved = float(np.hypot(*(np.asarray(answer.pose[:2], float) - self.last[:2])))
-        if moved > allowed:
-            raise RunError(f"{where}: the estimate moved {moved:.3g} m in one step, but the odometry allows "
-                           f"{allowed:.3g} m ({travel:.3g} m travelled, its noise {sigma:.3g} m std x "
-                           f"{JUMP_SIGMAS:g}, the particles' spread {self.spread:.3g} m, {JUMP_MARGIN_M:g} m margin); "
-                           "the filter diverged: check the measurement noise (measurement.sigma_*) against the data")
-        self.last = np.asarray(answer.pose, float)
-        self.spread = float(np.max(np.hypot(*(f["pose"][:, :2] - self.last[:2]).T), initial=0.0))
 
 
 def guarded(sink: Sink, call, *args) -> None:

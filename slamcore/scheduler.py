@@ -19,13 +19,12 @@ from __future__ import annotations
 
 import time
 from collections import defaultdict
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from slamcore.backend import Backend, Deferred, FilterSpec, lacks_line, resolve
-from slamcore.blocks import BLOCKS, PIPELINE, StepInputs
+from slamcore.blocks import BLOCKS, PIPELINE, StepInputs, written_by
 from slamcore.boundary import (
     CLOSED_BLOCKS,
     PluginError,
@@ -39,27 +38,12 @@ from slamcore.boundary import (
 )
 from slamcore.errors import ConfigError, RunError
 from slamcore.pose_estimate import weighted_mean_pose
+from slamcore.results import BlockStats, StepOutputs
 from slamcore.state import FIELDS, SCHEMA, STEP_FIELDS, ParticleSet
-
-
-def _writers(field: str) -> str:
-    """The blocks that compute a field (FB5 only copies what the others wrote)."""
-    return "/".join(b.name for b in PIPELINE if field in b.writes and b.name != "FB5")
-
 
 HOST = "host"
 #: the transfer row of host copies fetched outside a block (the estimate, sinks, sensors)
 READBACK = "readback"
-
-
-@dataclass
-class BlockStats:
-    """Per-step records of one block."""
-
-    compute_s: list[float] = field(default_factory=list)
-    device_s: list[float] = field(default_factory=list)  # the backend's own device time, where it reports one
-    transfer_s: list[float] = field(default_factory=list)
-    transfer_bytes: list[int] = field(default_factory=list)
 
 
 class Scheduler:
@@ -104,7 +88,7 @@ class Scheduler:
         self.fresh: dict[str, set[str]] = {f.name: {HOST} for f in SCHEMA}
         self.stats: dict[str, BlockStats] = defaultdict(BlockStats)
         self.step_wall_s: list[float] = []
-        self.outputs: dict[str, Any] = {}
+        self.outputs: StepOutputs = {}
         self._output_of: dict[str, tuple[str, str]] = {}  # output key -> (backend, block) that returned it
         self._predicted: StepInputs | None = None  # the inputs FB1 ran on this step
         self._t0 = 0.0
@@ -188,7 +172,7 @@ class Scheduler:
             self._finite_in[block] = known and finite_floats(fields, limit)
             if known and not finite_floats(fields):  # it would hide them (FB5 resets the weights): stop here
                 bad = [n for n in spec.reads if FIELDS[n].dtype == "f" and not np.all(np.isfinite(self.state[n]))]
-                raise self._not_finite_before(block, inputs, ", ".join(f"{n} (written by {_writers(n)})"
+                raise self._not_finite_before(block, inputs, ", ".join(f"{n} (written by {written_by(n)})"
                                                                         for n in bad))
         t0 = time.perf_counter()
         who = self.who(backend)
@@ -245,7 +229,7 @@ class Scheduler:
         who, block = self._output_of.get("neff", ("a backend", "FB5"))
         if self._finite_in.get(block):
             raise non_finite_output(who, block, "neff", neff, self._when, "finite log-weights")
-        raise self._not_finite_before(block, inputs, f"log_weight (written by {_writers('log_weight')}; N_eff is "
+        raise self._not_finite_before(block, inputs, f"log_weight (written by {written_by('log_weight')}; N_eff is "
                                                      f"{neff})")
 
     def begin_step(self, inputs: StepInputs) -> None:
@@ -266,7 +250,7 @@ class Scheduler:
         self._predicted = inputs
         self.run_block(PIPELINE[0].name, inputs)
 
-    def update(self, inputs: StepInputs) -> dict[str, Any]:
+    def update(self, inputs: StepInputs) -> StepOutputs:
         """Association and FB2-FB5 of the step `predict` began, on `inputs`' observations; returns the blocks'
         outputs (`removed`, `map_drops`, `neff`, `resampled`). When a sensor brought the observations (inputs other
         than FB1's), the step fields are first sized for them."""
@@ -294,7 +278,7 @@ class Scheduler:
         self.step_wall_s.append(time.perf_counter() - self._t0)
         return self.outputs
 
-    def step(self, inputs: StepInputs) -> dict[str, Any]:
+    def step(self, inputs: StepInputs) -> StepOutputs:
         """One whole step on the source's own observations: `predict`, then `update`."""
         self.predict(inputs)
         return self.update(inputs)

@@ -10,19 +10,19 @@ association serves every particle.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from pydantic import ConfigDict, Field
 
+from slamcore.results import Observations, StepRecord
 from slamcore.schema import Checked
 
 if TYPE_CHECKING:
     from slamcore.config import RunConfig
     from slamcore.record.writer import LogChannels
     from slamcore.scheduler import Scheduler
-    from slamcore.sinks import StepRecord
     from slamcore.sources import Step
 
 
@@ -34,18 +34,6 @@ class Prediction:
     ids: np.ndarray
     z: np.ndarray
     S: np.ndarray
-
-
-@dataclass
-class Observations:
-    """A sensor's output for one step: z (K, 2), their landmark ids (K,) (new landmarks get fresh ids), what it
-    saw for the log (`annotations`: e.g. the corners and which of them matched), and a descriptor per
-    observation where it has one (a trunk's diameter)."""
-
-    z: np.ndarray
-    ids: np.ndarray | None
-    annotations: dict[str, Any] = field(default_factory=dict)
-    descriptors: np.ndarray | None = None  # (K,), for filter.association.descriptor_gate
 
 
 class SensorOptions(Checked):

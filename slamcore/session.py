@@ -1,8 +1,18 @@
-"""`Session`: one run built from a validated config, the only place a run is assembled.
+"""`Session`: one run built from a validated config, the only place a run is assembled, and its step.
 
 `slamcore run`, `replay`, `bench`, `import`, the conformance lockstep and the tests build runs through it: the
 filter's spec, the backends (each `backends.options.NAME` validated once; unknown or unavailable backends
 refused with one line), the source, the sensor, the particle set at the source's initial pose and the scheduler.
+
+`Session.step(k, step)` is the one recipe of a step, the paper's: predict (FB1), observe (the sensor, on the
+best particle's prediction), update (association, FB2-FB5), estimate, and the health check; it returns the
+step's `StepRecord`. A library user writes their own loop with it, as filterpy's users do:
+
+    session = Session(load_config("configs/sim.yaml"))
+    for k, step in session.steps():
+        record = session.step(k, step)
+        print(record.inputs.t, record.pose)
+    session.close()
 """
 
 from __future__ import annotations
@@ -20,12 +30,15 @@ from slamcore.blocks import BLOCK_NAMES, StepInputs
 from slamcore.boundary import PluginError, availability, contained, describe, sensor_arrays, source_call, step_arrays
 from slamcore.config import RunConfig, describe_validation_error
 from slamcore.errors import ConfigError, RunError, warn_once
+from slamcore.health import Health
 from slamcore.memory import available_memory, memory_limit
 from slamcore.outdir import OutputFolder
 from slamcore.plugins import Registry, get_registry
+from slamcore.pose_estimate import PoseEstimate, dominant_cluster
+from slamcore.results import Observations, ParticleView, StepRecord, StepTiming
 from slamcore.scheduler import Scheduler
-from slamcore.sensor import Observations, Sensor
-from slamcore.sinks import Sink
+from slamcore.sensor import Sensor, best_particle_prediction
+from slamcore.sinks.base import Sink
 from slamcore.sources import Source, Step
 from slamcore.state import ParticleSet, set_bytes
 from slamcore.units import size
@@ -219,6 +232,9 @@ class Session:
         self._last_t = -np.inf
         self.output: OutputFolder | None = None
         self._with_data = self._without_data = 0  # steps with and without the sensor's raw data
+        #: what the sinks read the particle set through (read-only host copies)
+        self.particles = ParticleView(self.scheduler)
+        self.health = Health(self.scheduler)
 
     def source_hook(self, hook: str, fallback: Any, *args: Any) -> Any:
         """A source hook called before the first step (`slamcore.boundary.source_call`: contained, its return
@@ -263,6 +279,40 @@ class Session:
         self._k = k
         return StepInputs(k, t, controls, z, ids, desc)
 
+    def step(self, k: int, step: Step) -> StepRecord:
+        """One step of the filter on the source's step k: `predict`, then `update` (observe, association and
+        FB2-FB5, estimate, health). A step that fails stops with one line (RunError, or a PluginError naming the
+        plugin); the record is read-only."""
+        return self.update(step, self.predict(k, step))
+
+    def predict(self, k: int, step: Step) -> StepInputs:
+        """The first half of `step`: the step's inputs, checked (`inputs`), with FB1 run on them."""
+        inputs = self.inputs(k, step)
+        self.scheduler.predict(inputs)
+        return inputs
+
+    def update(self, step: Step, inputs: StepInputs, seen: Observations | None = None) -> StepRecord:
+        """The second half of `step`: the sensor observes the step's raw data on the best particle's prediction
+        (unless `seen`, a sensor's output, is given: a lockstep run of two sessions on one source observes once),
+        association and FB2-FB5 run on those observations, the estimate is taken and the health checked."""
+        if seen is None:
+            seen = self.observe(step, lambda: best_particle_prediction(self.scheduler))
+        inputs = observed(inputs, seen)
+        outputs = self.scheduler.update(inputs)
+        answer = self.estimate()
+        self.health.check(inputs.step, inputs, answer)
+        return StepRecord(step, inputs, seen, outputs, answer.pose, step_timing(self.scheduler), self.particles,
+                          answer.cov)
+
+    def estimate(self) -> PoseEstimate:
+        """The step's estimate as `filter.estimate` says: `cluster` (the dominant cluster, one readback of pose and
+        log_weight) or `mean` (the weighted mean of all particles, reduced on the device where the backend can)."""
+        cfg = self.config.filter
+        if cfg.estimate == "mean":
+            return PoseEstimate(self.scheduler.mean_pose(), None, 1.0)
+        f = self.scheduler.fetch("pose", "log_weight")
+        return dominant_cluster(f["pose"], f["log_weight"], cfg.estimate_link_m)
+
     def observe(self, step: Step, predicted) -> Observations | None:
         """The sensor's observations of the step's raw data (None without a sensor). A source whose first
         `QUIET_STEPS` steps carry none of the data the sensor reads is said once, on stderr: the run would observe
@@ -292,13 +342,15 @@ class Session:
         An output folder is never silently empty: with `out` and no wanted sink that writes files
         (`Sink.writes_files`), the run is refused (exit 2) before the folder is made (`check_sinks_write`).
 
-        Each sink's `wants(cfg, out)` is asked once (`out` the folder as given, None without one), and a sink whose
-        `wants` or constructor fails is left out as a sink that failed: the others are made, the run stops before
-        its first step (`run_session` raises the first such failure) and they finish, so summary.json holds the
-        error and run.mcap is whole."""
+        Every sink's options (`output.sinks.NAME`, `Sink.options_in`) are checked first, and a name no sink holds
+        is refused (exit 2). Each sink's `wants(cfg, out)` is asked once (`out` the folder as given, None without
+        one), and a sink whose `wants` or constructor fails is left out as a sink that failed: the others are
+        made, the run stops before its first step (`run_session` raises the first such failure) and they finish,
+        so summary.json holds the error and run.mcap is whole."""
         cfg = self.config
         if progress is not None:
-            cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"progress": progress})})
+            sinks = {**cfg.output.sinks, "progress": {"enabled": progress}}
+            cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"sinks": sinks})})
 
         def failed(exc: RunError) -> None:
             self.sink_failure = getattr(self, "sink_failure", None) or exc
@@ -311,6 +363,12 @@ class Session:
                 failed(exc)
                 return False
 
+        unknown = [name for name in cfg.output.sinks if name not in self.registry.sinks]
+        if unknown:
+            raise ConfigError(f"output.sinks: {self.registry.unknown('sink', unknown[0], self.registry.sinks)}")
+        for cls in self.registry.sinks.values():  # every sink's options, before any is asked (exit 2)
+            with contained(describe(cls, "sink"), "Options"):
+                cls.options_in(cfg)
         wanted = [cls for cls in self.registry.sinks.values() if wants(cls)]
         out_dir = None
         if out is not None:
@@ -333,6 +391,14 @@ class Session:
             self.output.commit()
 
 
+def step_timing(scheduler: Scheduler) -> StepTiming:
+    """The last step's per-block figures."""
+    stats = {b: s for b, s in scheduler.stats.items() if s.compute_s}
+    return StepTiming({b: s.compute_s[-1] for b, s in stats.items()},
+                      {b: s.transfer_s[-1] for b, s in stats.items()},
+                      {b: s.transfer_bytes[-1] for b, s in stats.items()})
+
+
 def observed(inputs: StepInputs, seen: Observations | None) -> StepInputs:
     """The step's inputs with a sensor's observations (the source's own without a sensor)."""
     if seen is None:
@@ -343,4 +409,4 @@ def observed(inputs: StepInputs, seen: Observations | None) -> StepInputs:
 __all__ = ["Session", "available_memory", "build_backends", "build_spec", "check_association", "check_memory",
            "check_sinks_write",
            "check_step", "memory_limit", "observed",
-           "open_sensor", "open_source"]
+           "open_sensor", "open_source", "step_timing"]

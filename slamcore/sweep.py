@@ -24,7 +24,8 @@ import numpy as np
 from slamcore.errors import ConfigError
 
 JOB_FILE = "job.json"
-LIGHT = ("output.plot=false", "output.mcap=false")  # a sweep's runs skip the plot and the log unless --keep-logs
+#: a sweep's runs skip the plot and the log unless --keep-logs
+LIGHT = ("output.sinks.plot=false", "output.sinks.mcap=false")
 DEFAULT_METRICS = ("ate_se2_aligned_rmse_m", "ate_rmse_m", "map_se2_aligned_rmse_m", "max_jump_m", "wall_s")
 
 

@@ -58,8 +58,7 @@ def lockstep(cfg, mixed: dict[str, str], steps: int) -> tuple[float, float]:
     with a sensor adapter (images, scans) has it observe once a step, on the reference's prediction."""
     from slamcore.blocks import BLOCK_NAMES
     from slamcore.plugins import get_registry
-    from slamcore.sensor import best_particle_prediction
-    from slamcore.session import Session, observed
+    from slamcore.session import Session
 
     reg = get_registry()
 
@@ -75,14 +74,11 @@ def lockstep(cfg, mixed: dict[str, str], steps: int) -> tuple[float, float]:
         if k == steps:
             break
         mix.scheduler.load(ref.state)
-        inp = ref.inputs(k, step)
-        ref.scheduler.predict(inp)
-        mix.scheduler.predict(inp)
-        if ref.sensor is not None:  # the adapter sees the reference's prediction once; both filters get its output
-            inp = observed(inp, ref.sensor.observe(step, lambda: best_particle_prediction(ref.scheduler)))
-        ref.scheduler.update(inp)
-        mix.scheduler.update(inp)
-        observed_k += inp.K
+        inp = ref.predict(k, step)
+        mix.predict(k, step)
+        record = ref.update(step, inp)  # the adapter sees the reference's prediction once; both get its output
+        mix.update(step, inp, record.observations)
+        observed_k += record.inputs.K
         a = ref.scheduler.fetch("pose", "log_weight", "lm_mean", "ancestor")
         b = mix.scheduler.fetch("pose", "log_weight", "lm_mean", "ancestor")
         same = a["ancestor"] == b["ancestor"]

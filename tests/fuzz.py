@@ -110,7 +110,8 @@ class Fuzzer:
         base = work / "base"
         if not (base / "run.mcap").exists():
             code, err = invoke(["run", str(ROOT / "configs/sim.yaml"), "-o", str(base), "--set", "steps=40",
-                                "--set", "output.plot=false", "--set", "output.mcap_chunk_kib=4", "--no-progress"])
+                                "--set", "output.sinks.plot=false", "--set", "output.sinks.mcap.chunk_kib=4",
+                                "--no-progress"])
             assert code == 0, err
         self.tum = (base / "trajectory.tum").read_text()
         self.truth = base / "groundtruth.tum"
@@ -123,7 +124,7 @@ class Fuzzer:
         d = self.work / f"case-{seed}"
         d.mkdir(parents=True, exist_ok=True)
         out = d / "out"
-        quick = ["--set", "steps=5", "--set", "output.plot=false", "--no-progress", "-o", str(out)]
+        quick = ["--set", "steps=5", "--set", "output.sinks.plot=false", "--no-progress", "-o", str(out)]
         if kind == "config":
             text, how = mutate_text(self.config, rng)
             path = d / "c.yaml"

@@ -38,7 +38,7 @@ TUM_LINE = "{t:.6f} {x:.9f} 0.0 0.0 0.0 0.0 {qz:.9f} {qw:.9f}"
 def healthy(tmp_path_factory) -> Path:
     """A 6-step run's folder (run.mcap, summary.json, trajectory.tum, groundtruth.tum, ...)."""
     out = tmp_path_factory.mktemp("healthy") / "run"
-    code, err = invoke(["run", SIM, "-o", str(out), "--set", "steps=6", "--set", "output.plot=false"])
+    code, err = invoke(["run", SIM, "-o", str(out), "--set", "steps=6", "--set", "output.sinks.plot=false"])
     assert code == 0, err
     return out
 
@@ -529,7 +529,7 @@ def test_closing_the_terminal_stops_a_run_like_sigterm(tmp_path):
         _hup_default()
         os.chdir(ROOT)
         os.execv(sys.executable, _cmd("run", SIM, "-o", str(out), "--set", "source.steps=100000", "--set",
-                                      "output.plot=false", "--progress"))
+                                      "output.sinks.plot=false", "--progress"))
     try:
         wait_for_steps(out)
         with contextlib.suppress(OSError):
@@ -545,7 +545,7 @@ def test_closing_the_terminal_stops_a_run_like_sigterm(tmp_path):
 def test_sighup_is_handled_like_sigterm(tmp_path, door):
     out = tmp_path / "out"
     if door == "run":
-        argv = _cmd("run", SIM, "-o", str(out), "--set", "source.steps=100000", "--set", "output.plot=false")
+        argv = _cmd("run", SIM, "-o", str(out), "--set", "source.steps=100000", "--set", "output.sinks.plot=false")
     else:
         argv = _cmd("sweep", SIM, "--seeds", "1-3", "--jobs", "1", "-o", str(out), "--set", "source.steps=100000")
     p = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -582,7 +582,7 @@ def test_a_run_started_with_sighup_ignored_outlives_the_terminal(tmp_path):
     SIGTERM still ends the run as always."""
     out = tmp_path / "run"
     p = subprocess.Popen(_cmd("run", SIM, "-o", str(out), "--set", "source.steps=100000", "--set",
-                              "output.plot=false"), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              "output.sinks.plot=false"), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True, preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN))
     try:
         wait_for_steps(out)
@@ -601,7 +601,7 @@ def test_sighup_with_the_output_pipe_gone_too_exits_130(tmp_path):
     meets a broken pipe. It used to exit 0 (a broken pipe is `| head`'s normal end); now 130, its folder whole."""
     out = tmp_path / "run"
     p = subprocess.Popen(_cmd("run", SIM, "-o", str(out), "--set", "source.steps=100000", "--set",
-                              "output.plot=false"), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              "output.sinks.plot=false"), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          preexec_fn=_hup_default)
     try:
         wait_for_steps(out)
@@ -618,7 +618,7 @@ def test_time_stopped_with_ctrl_z_does_not_count_towards_the_cpu_mp_stall(tmp_pa
     continued (fg): the run goes on; it used to end with 'has stalled'. It is stopped with SIGTERM after."""
     out = tmp_path / "run"
     p = subprocess.Popen(_cmd("run", SIM, "-o", str(out), "--set", "source.steps=100000", "--set",
-                              "output.plot=false", "--set", "backends.default=cpu_mp", "--set",
+                              "output.sinks.plot=false", "--set", "backends.default=cpu_mp", "--set",
                               "backends.options.cpu_mp.workers=2", "--set",
                               "backends.options.cpu_mp.force_workers=true", "--set",
                               "backends.options.cpu_mp.stall_s=2"),

@@ -25,7 +25,7 @@ from pydantic import BaseModel, ValidationError
 from conftest import ROOT, dataset, need
 
 SIM = str(ROOT / "configs" / "sim.yaml")
-TINY = ["--set", "steps=3", "--set", "output.plot=false", "--no-progress"]
+TINY = ["--set", "steps=3", "--set", "output.sinks.plot=false", "--no-progress"]
 
 
 def _one_line(code: int | None, err: str) -> str:
@@ -335,10 +335,10 @@ def test_sighup_to_the_whole_process_group_is_one_line(tmp_path, door):
     cmd = [sys.executable, "-m", "slamcore.cli"]
     if door == "sweep":
         cmd += ["sweep", SIM, "--seeds", "1-2", "--jobs", "1", "-o", str(out), "--set", "source.steps=100000",
-                "--set", "output.plot=false"]
+                "--set", "output.sinks.plot=false"]
         progress = out / "sim" / "seed-1"
     else:
-        cmd += ["run", SIM, "-o", str(out), "--set", "source.steps=100000", "--set", "output.plot=false",
+        cmd += ["run", SIM, "-o", str(out), "--set", "source.steps=100000", "--set", "output.sinks.plot=false",
                 "--set", "backends.default=cpu_mp", "--no-progress"]
         progress = out
     p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

@@ -29,7 +29,7 @@ from slamcore.metrics import map_errors
 
 ROOT = Path(__file__).resolve().parents[1]
 SIM = str(ROOT / "configs" / "sim.yaml")
-QUIET = ["--no-progress", "--set", "output.plot=false"]
+QUIET = ["--no-progress", "--set", "output.sinks.plot=false"]
 
 
 def errors(stderr: str) -> list[str]:

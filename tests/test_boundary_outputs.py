@@ -31,7 +31,7 @@ from slamcore.outdir import (
 
 ROOT = Path(__file__).resolve().parents[1]
 SIM = str(ROOT / "configs" / "sim.yaml")
-QUICK = ["--set", "steps=3", "--set", "output.plot=false"]
+QUICK = ["--set", "steps=3", "--set", "output.sinks.plot=false"]
 
 
 def digest(folder: Path) -> dict[str, str]:
@@ -68,7 +68,7 @@ def ok(argv: list[str]) -> None:
 def a_run(tmp_path_factory) -> Path:
     """A finished 3-step run's folder, with run.mcap and its figures (read-only for the tests)."""
     out = tmp_path_factory.mktemp("made") / "run"
-    ok(["run", SIM, "-o", str(out), "--set", "steps=3", "--set", "output.plot=true"])
+    ok(["run", SIM, "-o", str(out), "--set", "steps=3", "--set", "output.sinks.plot=true"])
     return out
 
 
@@ -114,7 +114,7 @@ def test_a_marked_run_folder_is_replaced_whole_and_carries_a_fresh_mark(tmp_path
     """A folder slamcore made holds `.slamcore-run` (id, pid, time, version); a later run or replay replaces it as
     a whole (a file the first run wrote is gone) with a new id, and an empty folder is taken as new."""
     out = tmp_path / "out"
-    ok(["run", SIM, "-o", str(out), "--set", "steps=3", "--set", "output.plot=true"])
+    ok(["run", SIM, "-o", str(out), "--set", "steps=3", "--set", "output.sinks.plot=true"])
     first = json.loads((out / RUN_MARK).read_text())
     assert {"id", "pid", "version", "created"} <= first.keys() and is_marked(out)
     assert (out / "trajectory.png").exists()
@@ -386,7 +386,7 @@ def test_a_copied_mark_makes_no_folder_a_runs(tmp_path, a_run):
     before = digest(mine)
     refused(["run", SIM, "-o", str(mine), *QUICK], "'thesis.tex'", "not a slamcore run's")
     refused(["replay", str(a_run / "run.mcap"), "-o", str(mine), *QUICK], "'thesis.tex'")
-    row = run_job(Job(SIM, ("steps=3", "output.plot=false"), (), 1, str(mine)))
+    row = run_job(Job(SIM, ("steps=3", "output.sinks.plot=false"), (), 1, str(mine)))
     assert row["status"] == "failed" and "'thesis.tex'" in row["error"]
     assert digest(mine) == before
     mark = json.loads((a_run / RUN_MARK).read_text())
@@ -412,7 +412,7 @@ def test_what_slamcore_writes_into_a_marked_folder_later_joins_its_list(tmp_path
     ok(["run", SIM, "-o", str(out), *QUICK])
     assert not (out / "trajectory.png").exists()
 
-    job = Job(SIM, ("steps=3", "output.plot=false"), (), 1, str(tmp_path / "job"))
+    job = Job(SIM, ("steps=3", "output.sinks.plot=false"), (), 1, str(tmp_path / "job"))
     assert run_job(job)["status"] == "ok" and "job.json" in manifest(job.out) == _entries(Path(job.out))
     assert run_job(job)["status"] == "ok"  # its own folder, job.json included, replaced
     bad = Job(SIM, ("steps=3", "nope=1"), (), 1, str(tmp_path / "bad"))  # fails before its run makes a folder
@@ -431,7 +431,7 @@ def test_a_sweeps_tables_are_replaced_only_when_its_mark_lists_them(tmp_path):
     from slamcore.outdir import manifest
 
     out = tmp_path / "sw"
-    jobs = sweep.plan([SIM], [1], [], ["steps=3", "output.plot=false"], out)
+    jobs = sweep.plan([SIM], [1], [], ["steps=3", "output.sinks.plot=false"], out)
     sweep.sweep(jobs, out, inline_pool, ["ate_rmse_m"], report=lambda s: None)
     assert {"sweep.csv", "sweep.json", "sweep.md"} <= manifest(out, SWEEP_MARK)
     (out / "notes.md").write_text("mine\n")

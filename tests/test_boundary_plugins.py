@@ -303,7 +303,7 @@ def finished(out: Path, steps: int | None = None) -> dict:
 
 
 def run_args(out: Path, *sets: str, config: str = SIM) -> list[str]:
-    args = ["run", config, "--out", str(out), "--set", "output.plot=false", "--set", "steps=4"]
+    args = ["run", config, "--out", str(out), "--set", "output.sinks.plot=false", "--set", "steps=4"]
     for s in sets:
         args += ["--set", s]
     return args
@@ -340,7 +340,7 @@ def test_the_same_line_through_replay_and_bench(plugins, tmp_path):
     first = tmp_path / "first"
     assert invoke(run_args(first))[0] == 0
     out = tmp_path / "re"
-    code, _, stderr = invoke(["replay", str(first / "run.mcap"), "-o", str(out), "--set", "output.plot=false",
+    code, _, stderr = invoke(["replay", str(first / "run.mcap"), "-o", str(out), "--set", "output.sinks.plot=false",
                               "--set", "backends.default=bad", "--set", "backends.options.bad.mode=exit0",
                               "--set", "backends.options.bad.block=FB2", "--set", "backends.options.bad.at=1"])
     line = one_error(stderr)
@@ -453,7 +453,7 @@ def test_os_exit_in_a_block_is_contained_like_sys_exit(plugin_root, tmp_path):
     the hook and os._exit, exit 1 (never the plugin's 0), the outputs finished with the steps before it."""
     env = {"PYTHONPATH": os.pathsep.join([str(plugin_root), os.environ.get("PYTHONPATH", "")])}
     out = tmp_path / "o"
-    r = run_cli("run", SIM, "--out", str(out), "--set", "output.plot=false", "--set", "steps=60",
+    r = run_cli("run", SIM, "--out", str(out), "--set", "output.sinks.plot=false", "--set", "steps=60",
                 "--set", "backends.default=bad",
                 "--set", "backends.options.bad.mode=osexit", "--set", "backends.options.bad.at=50", env=env)
     line = one_error(r.stderr)
@@ -496,12 +496,12 @@ def test_values_that_overflowed_an_int32_or_a_timeout_are_refused_up_front(tmp_p
 def test_an_exception_of_slamcores_own_code_is_one_line_exit_1(tmp_path, monkeypatch):
     """Outside any plugin call (here the estimate), an unexpected exception is one line, exit 1, and the
     outputs are finished as after any runtime failure."""
-    from slamcore import run as run_mod
+    from slamcore.session import Session
 
-    def broken(scheduler, cfg):
+    def broken(self):
         raise ZeroDivisionError("made for the test")
 
-    monkeypatch.setattr(run_mod, "estimate", broken)
+    monkeypatch.setattr(Session, "estimate", broken)
     out = tmp_path / "o"
     code, _, stderr = invoke(run_args(out))
     line = one_error(stderr)
@@ -516,7 +516,7 @@ def test_an_exception_of_slamcores_own_code_is_one_line_exit_1(tmp_path, monkeyp
 
 def test_a_tiny_range_noise_stops_at_once_not_with_a_5_km_error(tmp_path):
     out = tmp_path / "o"
-    code, _, stderr = invoke(["run", SIM, "--out", str(out), "--set", "output.plot=false",
+    code, _, stderr = invoke(["run", SIM, "--out", str(out), "--set", "output.sinks.plot=false",
                               "--set", "measurement.sigma_range=1e-30"])
     line = one_error(stderr)
     assert code == 1 and line.startswith("slamcore: error: step 0 (t=0.100): ")
@@ -542,7 +542,7 @@ def test_a_jump_beyond_the_odometry_is_stopped(plugins, tmp_path, estimate):
 
 def test_the_pose_bound_is_the_odometrys_path_and_its_noise():
     """travel = sum |delta_s| of the readings, sigma from the motion model's noise through d(delta_s)/du."""
-    from slamcore.run import Health
+    from slamcore.health import Health
 
     class Motion:  # a model of unit wheels, std 0.1 a reading
         def displacement(self, u):
@@ -563,7 +563,7 @@ def test_the_pose_bound_is_the_odometrys_path_and_its_noise():
 @pytest.mark.parametrize("value", ["1e-5", "1e-30"])
 def test_absurd_measurement_noise_never_exits_0_with_a_diverged_answer(tmp_path, value):
     out = tmp_path / "o"
-    code, _, stderr = invoke(["run", SIM, "--out", str(out), "--set", "output.plot=false",
+    code, _, stderr = invoke(["run", SIM, "--out", str(out), "--set", "output.sinks.plot=false",
                               "--set", f"measurement.sigma_range={value}"])
     line = one_error(stderr)
     assert code == 1 and ("moved" in line or "not positive definite" in line), line
@@ -593,7 +593,7 @@ def test_nan_log_weights_are_stopped(plugins, tmp_path):
 
 
 def test_a_covariance_that_is_not_positive_definite_is_named():
-    from slamcore.run import _not_spd
+    from slamcore.health import _not_spd
 
     good = np.array([[1.0, 0.2], [0.2, 1.0]])
     singular = np.zeros((3, 3))  # a step without odometry: R = 0, positive semi-definite
@@ -1243,7 +1243,7 @@ def test_a_kitti_frame_opencv_refuses_is_exit_2_naming_the_file(tmp_path, frame)
     _png_declaring(name, 100000, 100000)
     out = tmp_path / "o"
     code, _, stderr = invoke(["run", str(ROOT / "configs" / "kitti.yaml"), "--set", f"source.path={ds}", "--set",
-                              "steps=3", "--set", "output.plot=false", "--out", str(out)])
+                              "steps=3", "--set", "output.sinks.plot=false", "--out", str(out)])
     line = one_error(stderr)
     assert code == 2 and f"{name}: not a readable image (" in line and "CV_IO_MAX_IMAGE_PIXELS" in line, line
     assert "fix the plugin" not in line

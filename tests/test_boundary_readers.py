@@ -67,8 +67,8 @@ def carmen_log(path: Path, times, logger=None, beams=None, ranges=None) -> Path:
 
 
 def run_carmen(log: Path, out: Path, *sets: str) -> tuple[int | None, str]:
-    return invoke(["run", "configs/intel.yaml", "--set", f"source.path={log}", "--set", "output.plot=false",
-                   "--set", "output.mcap=false", *(a for s in sets for a in ("--set", s)), "-o", str(out)])
+    return invoke(["run", "configs/intel.yaml", "--set", f"source.path={log}", "--set", "output.sinks.plot=false",
+                   "--set", "output.sinks.mcap=false", *(a for s in sets for a in ("--set", s)), "-o", str(out)])
 
 
 @pytest.mark.skipif(not DATA, reason="SLAMCORE_DATA is not set (the shipped csail log)")
@@ -142,8 +142,8 @@ def mrclam(root: Path, barcodes=None, meas=None, odo=None) -> Path:
 
 
 def run_utias(root: Path, out: Path) -> tuple[int | None, str]:
-    return invoke(["run", "configs/utias.yaml", "--set", f"source.path={root}", "--set", "output.plot=false",
-                   "--set", "output.mcap=false", "-o", str(out)])
+    return invoke(["run", "configs/utias.yaml", "--set", f"source.path={root}", "--set", "output.sinks.plot=false",
+                   "--set", "output.sinks.mcap=false", "-o", str(out)])
 
 
 def test_utias_barcode_listed_twice_is_refused(tmp_path):
@@ -293,7 +293,8 @@ def test_inputs_helpers_take_regular_files_and_folders_only(tmp_path):
 @pytest.fixture(scope="module")
 def run_log(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("log") / "o"
-    code, err = invoke(["run", "configs/sim.yaml", "--set", "steps=5", "--set", "output.plot=false", "-o", str(out)])
+    code, err = invoke(["run", "configs/sim.yaml", "--set", "steps=5", "--set", "output.sinks.plot=false",
+                        "-o", str(out)])
     assert code == 0, err
     return out / "run.mcap"
 
@@ -423,7 +424,7 @@ def test_replay_caps_recorded_forced_workers_by_the_cores(tmp_path):
     from slamcore.record.reader import read_log
 
     asked, out = usable_cores() + 1, tmp_path / "o"
-    code, err = invoke(["run", "configs/sim.yaml", "--set", "steps=2", "--set", "output.plot=false", "--set",
+    code, err = invoke(["run", "configs/sim.yaml", "--set", "steps=2", "--set", "output.sinks.plot=false", "--set",
                         "backends.default=cpu_mp", "--set", f"backends.options.cpu_mp.workers={asked}", "--set",
                         "backends.options.cpu_mp.force_workers=true", "-o", str(out)])
     assert code == 0 and not lines(err, "warning"), err  # forced on the recording machine: no cap, no line
@@ -463,8 +464,9 @@ def laser_gz(times) -> bytes:
 
 
 def run_vp(root: Path, out: Path, *sets: str) -> tuple[int | None, str]:
-    return invoke(["run", "configs/victoria_park.yaml", "--set", f"source.path={root}", "--set", "output.plot=false",
-                   "--set", "output.mcap=false", "--set", "filter.particles=10",
+    return invoke(["run", "configs/victoria_park.yaml", "--set", f"source.path={root}", "--set",
+                   "output.sinks.plot=false",
+                   "--set", "output.sinks.mcap=false", "--set", "filter.particles=10",
                    *(a for s in sets for a in ("--set", s)), "-o", str(out)])
 
 
@@ -607,7 +609,7 @@ def test_a_line_longer_than_the_limit_is_refused_by_every_text_reader(tmp_path):
     for argv, path, lineno in doors:
         t0 = time.perf_counter()
         out = tmp_path / f"o{len(argv)}-{path.name}"
-        code, err = invoke([*argv, *(["-o", str(out), "--set", "output.plot=false"] if argv[0] == "run" else [])])
+        code, err = invoke([*argv, *(["-o", str(out), "--set", "output.sinks.plot=false"] if argv[0] == "run" else [])])
         line = one_error(code, err, f"line {lineno} is longer than {MAX_LINE} characters")
         assert str(path) in line, line
         assert time.perf_counter() - t0 < 5, argv
@@ -735,8 +737,8 @@ def test_a_repeated_time_in_a_tum_file_is_refused_for_every_caller(tmp_path):
     """#221: two poses at one time are refused (exit 1) naming both lines, wherever a TUM file is read: eval's
     estimate and ground truth, plot's trajectory.tum and groundtruth.tum. The user's files are not changed."""
     out = tmp_path / "run"
-    code, err = invoke(["run", "configs/sim.yaml", "--set", "steps=5", "--set", "output.plot=false",
-                        "--set", "output.mcap=false", "-o", str(out)])
+    code, err = invoke(["run", "configs/sim.yaml", "--set", "steps=5", "--set", "output.sinks.plot=false",
+                        "--set", "output.sinks.mcap=false", "-o", str(out)])
     assert code == 0, err
     rows = [ln for ln in (out / "trajectory.tum").read_text().splitlines() if not ln.startswith("#")]
     dup = tmp_path / "dup.tum"

@@ -46,7 +46,7 @@ def test_an_aces_import_replays_the_same_run(cli, tmp_path):
     r = cli("import", "carmen", str(log), "-o", str(mcap), "--config", "configs/aces.yaml",
             "--set", "source.duration_s=60")
     assert r.returncode == 0, r.stderr
-    args = ("--set", "output.plot=false", "--set", "output.best_path=true")
+    args = ("--set", "output.sinks.plot=false", "--set", "output.best_path=true")
     r = cli("run", "configs/aces.yaml", "--out", str(tmp_path / "log"), "--set", f"source.path={log}",
             "--set", "source.duration_s=60", *args)
     assert r.returncode == 0, r.stderr

@@ -11,7 +11,7 @@ from test_datasets import UTIAS, VP, need
 from slamcore import __version__
 from slamcore.cli import build_parser, size
 
-SHORT = ("--set", "steps=20", "--set", "output.plot=false")
+SHORT = ("--set", "steps=20", "--set", "output.sinks.plot=false")
 
 
 def subcommands() -> dict[str, argparse.ArgumentParser]:
@@ -78,7 +78,7 @@ def test_a_plain_progress_line_with_the_total_and_time_left_when_not_on_a_termin
     from slamcore.sinks import progress
 
     monkeypatch.setattr(progress, "PLAIN_EVERY_S", 0.0)
-    run(load_config("configs/sim.yaml", ["steps=4", "output.plot=false"]))
+    run(load_config("configs/sim.yaml", ["steps=4", "output.sinks.plot=false"]))
     lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("FastSLAM 2.0: step")]
     assert lines[0].startswith("FastSLAM 2.0: step 1 of 4 (25%), 0 s, about ") and lines[0].endswith(" left")
     assert len(lines) == 4 and lines[-1].startswith("FastSLAM 2.0: step 4 of 4 (100%)")
@@ -103,7 +103,7 @@ def test_datasets_know_their_length_before_the_first_step(name, tmp_path):
     else:
         from slamcore.run import run
 
-        run(load_config("configs/sim.yaml", ["steps=30", "output.plot=false"]), tmp_path / "r", progress=False)
+        run(load_config("configs/sim.yaml", ["steps=30", "output.sinks.plot=false"]), tmp_path / "r", progress=False)
         sets = ["source.kind=mcap", f"source.path={tmp_path / 'r' / 'run.mcap'}"]
     config = None if name == "mcap" else f"configs/{name}.yaml"
     source = open_source(load_config(config, sets))

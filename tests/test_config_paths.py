@@ -44,7 +44,7 @@ def test_shipped_config_runs_from_any_folder_with_slamcore_data(cli, tmp_path):
     need(UTIAS)
     out = tmp_path / "run"
     r = cli("run", str(ROOT / "configs" / "utias.yaml"), "--out", "run", "--set", "source.duration_s=20",
-            "--set", "output.plot=false", "--set", "output.mcap=false", cwd=tmp_path,
+            "--set", "output.sinks.plot=false", "--set", "output.sinks.mcap=false", cwd=tmp_path,
             env={"SLAMCORE_DATA": str(DATA.resolve())})
     assert r.returncode == 0, r.stderr
     assert json.loads((out / "summary.json").read_text())["steps"] > 0

@@ -28,7 +28,7 @@ def test_conformance_for_every_worker_count(workers):
 
 
 def whole_run(config: str, assignment: dict[str, str], workers: int = 2, steps: int = 300):
-    sets = [f"source.steps={steps}", "output.plot=false", "output.mcap=false",
+    sets = [f"source.steps={steps}", "output.sinks.plot=false", "output.sinks.mcap=false",
             f"backends.options.cpu_mp.workers={workers}", *(f"backends.{b}={n}" for b, n in assignment.items())]
     return run(load_config(config, sets), progress=False)
 
@@ -92,7 +92,7 @@ def kill():
 
 threading.Thread(target=kill, daemon=True).start()
 sys.exit(main(["run", "configs/sim.yaml", "--out", {str(tmp_path)!r}, "--set", "backends.default=cpu_mp",
-               "--set", "filter.particles=2000", "--set", "output.plot=false"]))
+               "--set", "filter.particles=2000", "--set", "output.sinks.plot=false"]))
 """
     t0 = time.perf_counter()
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300)

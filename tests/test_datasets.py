@@ -23,7 +23,7 @@ def summary(out: Path) -> dict:
 def test_utias_robot1_beats_dead_reckoning(cli, tmp_path):
     out = tmp_path / "u"
     r = cli("run", "configs/utias.yaml", "--out", str(out), "--set", f"source.path={need(UTIAS)}",
-            "--set", "source.duration_s=120", "--set", "output.plot=false")
+            "--set", "source.duration_s=120", "--set", "output.sinks.plot=false")
     assert r.returncode == 0, r.stderr
     s = summary(out)
     # 120 s of robot 1 against Vicon (seed 1, 2026-12-17): aligned 0.111 m, unaligned 0.431 m (the run starts at the
@@ -35,14 +35,14 @@ def test_utias_robot1_beats_dead_reckoning(cli, tmp_path):
 
 
 def test_utias_folder_and_its_import_give_the_same_run(cli, tmp_path):
-    args = ("--set", f"source.path={need(UTIAS)}", "--set", "source.duration_s=60", "--set", "output.plot=false")
+    args = ("--set", f"source.path={need(UTIAS)}", "--set", "source.duration_s=60", "--set", "output.sinks.plot=false")
     mcap = tmp_path / "r1.mcap"
     r = cli("import", "utias", str(UTIAS), "--robot", "1", "-o", str(mcap), "--config", "configs/utias.yaml",
             "--set", "source.duration_s=60")
     assert r.returncode == 0, r.stderr
     assert cli("run", "configs/utias.yaml", "--out", str(tmp_path / "folder"), *args).returncode == 0
     r = cli("replay", str(mcap), "--config", "configs/utias.yaml", "--out", str(tmp_path / "mcap"),
-            "--set", "output.plot=false")
+            "--set", "output.sinks.plot=false")
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "folder" / "trajectory.tum").read_bytes() == (tmp_path / "mcap" / "trajectory.tum").read_bytes()
     info = cli("info", str(mcap))
@@ -88,7 +88,8 @@ def test_victoria_park_import_logs_the_raw_laser_scans(cli, tmp_path):
 def test_victoria_park_unknown_association_tracks_gps(cli, tmp_path):
     out = tmp_path / "vp"
     r = cli("run", "configs/victoria_park.yaml", "--out", str(out), "--set", f"source.path={need(VP)}",
-            "--set", "source.duration_s=300", "--set", "output.plot=false", "--set", "output.particles_every=0")
+            "--set", "source.duration_s=300", "--set", "output.sinks.plot=false", "--set",
+            "output.sinks.mcap.particles_every=0")
     assert r.returncode == 0, r.stderr
     s = summary(out)
     # the first 300 s, the laser against GPS, SE(2)-aligned (1.98 m on 2026-12-15): dead reckoning drifts 26 m
@@ -98,7 +99,7 @@ def test_victoria_park_unknown_association_tracks_gps(cli, tmp_path):
 
 def test_victoria_park_import_replays_with_the_same_accuracy(cli, tmp_path):
     """The log keeps the GPS reference and the point it measures (the laser), so the replay scores the same."""
-    span = ["--set", "source.duration_s=60", "--set", "output.plot=false"]
+    span = ["--set", "source.duration_s=60", "--set", "output.sinks.plot=false"]
     r = cli("run", "configs/victoria_park.yaml", "--out", str(tmp_path / "a"), "--set", f"source.path={need(VP)}",
             *span)
     assert r.returncode == 0, r.stderr
@@ -106,7 +107,7 @@ def test_victoria_park_import_replays_with_the_same_accuracy(cli, tmp_path):
             "configs/victoria_park.yaml", "--set", "source.duration_s=60")
     assert r.returncode == 0, r.stderr
     r = cli("replay", str(tmp_path / "vp.mcap"), "--config", "configs/victoria_park.yaml", "--out",
-            str(tmp_path / "b"), "--set", "output.plot=false")
+            str(tmp_path / "b"), "--set", "output.sinks.plot=false")
     assert r.returncode == 0, r.stderr
     a, b = summary(tmp_path / "a"), summary(tmp_path / "b")
     assert a["ate_rmse_m"] == b["ate_rmse_m"] and a["dead_reckoning_ate_rmse_m"] == b["dead_reckoning_ate_rmse_m"]
@@ -133,12 +134,12 @@ def test_import_then_replay_is_the_run_of_the_same_config(cli, tmp_path):
     run `slamcore run` gives, to the byte."""
     span = ("--set", "source.duration_s=40")
     r = cli("run", "configs/utias.yaml", "-o", str(tmp_path / "run"), "--set", f"source.path={need(UTIAS)}", *span,
-            "--set", "output.plot=false")
+            "--set", "output.sinks.plot=false")
     assert r.returncode == 0, r.stderr
     r = cli("import", "utias", str(need(UTIAS)), "--robot", "1", "--config", "configs/utias.yaml", *span,
             "-o", str(tmp_path / "u.mcap"))
     assert r.returncode == 0 and "default config" not in r.stdout, r.stderr
-    r = cli("replay", str(tmp_path / "u.mcap"), "-o", str(tmp_path / "replay"), "--set", "output.plot=false")
+    r = cli("replay", str(tmp_path / "u.mcap"), "-o", str(tmp_path / "replay"), "--set", "output.sinks.plot=false")
     assert r.returncode == 0, r.stderr
     a, b = ((tmp_path / d / "trajectory.tum").read_bytes() for d in ("run", "replay"))
     assert a == b and len(a.splitlines()) > 100

@@ -33,7 +33,7 @@ def test_demo_run_writes_every_output_and_beats_dead_reckoning(cli, tmp_path):
 
 
 def test_same_seed_same_bytes_other_seed_other_trajectory(cli, tmp_path):
-    args = ("--set", "source.steps=150", "--set", "output.plot=false")
+    args = ("--set", "source.steps=150", "--set", "output.sinks.plot=false")
     for name, seed in (("a", 4), ("b", 4), ("c", 5)):
         r = cli("run", "configs/sim.yaml", "--out", str(tmp_path / name), "--set", f"seed={seed}", *args)
         assert r.returncode == 0, r.stderr
@@ -44,7 +44,7 @@ def test_same_seed_same_bytes_other_seed_other_trajectory(cli, tmp_path):
 
 def test_unknown_association_on_hidden_ids():
     cfg = load_config("configs/sim.yaml", ["source.hide_ids=true", "filter.association.method=ml",
-                                           "source.steps=600", "filter.particles=50", "output.plot=false"])
+                                           "source.steps=600", "filter.particles=50", "output.sinks.plot=false"])
     s = run(cfg, progress=False).summary.dump()
     assert s["ate_rmse_m"] < 0.25 * s["dead_reckoning_ate_rmse_m"]
 
@@ -53,7 +53,7 @@ def test_every_motion_model_runs_on_the_simulator():
     for model in ("unicycle", "ackermann"):
         cfg = load_config(None, [f"motion.model={model}", "motion.noise_abs=[0.05, 0.02]",
                                                "motion.noise_rel=[0.1, 0.1]", "source.steps=600",
-                                               "filter.particles=50", "output.plot=false"])
+                                               "filter.particles=50", "output.sinks.plot=false"])
         s = run(cfg, progress=False).summary.dump()
         assert s["ate_rmse_m"] < 0.25 * s["dead_reckoning_ate_rmse_m"], model
 
@@ -61,7 +61,7 @@ def test_every_motion_model_runs_on_the_simulator():
 def test_eval_cli_reads_back_the_run(cli, tmp_path):
     out = tmp_path / "e"
     assert cli("run", "configs/sim.yaml", "--out", str(out), "--set", "source.steps=100",
-               "--set", "output.plot=false").returncode == 0
+               "--set", "output.sinks.plot=false").returncode == 0
     r = cli("eval", str(out / "trajectory.tum"), str(out / "groundtruth.tum"), "--align")
     assert r.returncode == 0, r.stderr
     assert "ATE RMSE" in r.stdout and "RPE" in r.stdout
@@ -77,7 +77,7 @@ def test_ctrl_c_ends_the_run_cleanly_with_its_files(tmp_path):
 
     out = tmp_path / "int"
     proc = subprocess.Popen([sys.executable, "-m", "slamcore.cli", "run", "configs/sim.yaml", "--out", str(out),
-                             "--set", "source.steps=100000", "--set", "output.plot=false"], cwd=ROOT,
+                             "--set", "source.steps=100000", "--set", "output.sinks.plot=false"], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     tum = out / "trajectory.tum"
     deadline = time.time() + 60
@@ -102,7 +102,7 @@ def test_monocular_camera_with_inverse_depth_landmarks_maps_the_points_world():
     ratio, map_rmse = [], []
     for seed in (1, 2, 3):
         cfg = load_config("configs/sim_camera_points.yaml", ["source.steps=300", "filter.particles=128",
-                                                             "output.plot=false", f"seed={seed}"])
+                                                             "output.sinks.plot=false", f"seed={seed}"])
         s = run(cfg, progress=False).summary.dump()
         assert s["map_landmarks"] >= 50, (seed, s["map_landmarks"])
         ratio.append(s["ate_rmse_m"] / s["dead_reckoning_ate_rmse_m"])
@@ -125,7 +125,7 @@ def test_the_best_path_follows_fb5s_ancestors_back():
 def test_a_run_writes_the_best_particles_path(cli, tmp_path):
     out = tmp_path / "best"
     r = cli("run", "configs/sim.yaml", "--out", str(out), "--set", "output.best_path=true",
-            "--set", "output.plot=false")
+            "--set", "output.sinks.plot=false")
     assert r.returncode == 0, r.stderr
     assert "best particle's path: ATE RMSE" in r.stdout
     s = json.loads((out / "summary.json").read_text())

@@ -74,7 +74,8 @@ def test_nan_and_out_of_order_data_stop_with_exit_1_and_keep_the_log(tmp_path):
     reg = Registry(base.pm)
     reg.backends, reg.sources, reg.sinks = dict(base.backends), {**base.sources, "bad": Bad}, dict(base.sinks)
     for seed, msg in ((1, "NaN or infinite observation"), (2, "before the previous step")):
-        cfg = load_config(None, ["source.kind=bad", f"source.seed={seed}", "source.steps=40", "output.plot=false"])
+        cfg = load_config(None, ["source.kind=bad", f"source.seed={seed}", "source.steps=40",
+                                 "output.sinks.plot=false"])
         out = tmp_path / f"s{seed}"
         with pytest.raises(RunError, match=msg) as exc:
             run(cfg, out, progress=False, registry=reg)
@@ -137,7 +138,7 @@ def test_a_failing_sink_stops_the_run_with_one_line_and_the_others_finish(tmp_pa
         plugins.register_module(reg, boom_sink, "boom")
         from slamcore.cli import main
         sys.exit(main(["run", "configs/sim.yaml", "--out", {str(tmp_path / "out")!r}, "--set", "source.steps=20",
-                       "--set", "output.plot=false"]))
+                       "--set", "output.sinks.plot=false"]))
     ''')
     import os
     import subprocess

@@ -14,7 +14,7 @@ from test_datasets import UTIAS, VP, need
 
 from slamcore.metrics import POSITION_ONLY, read_tum
 
-LIGHT = ("--set", "output.mcap=false", "--set", "output.plot=false")
+LIGHT = ("--set", "output.sinks.mcap=false", "--set", "output.sinks.plot=false")
 
 
 def evo(tool: str, *args: str) -> float:

@@ -40,8 +40,8 @@ def rotate(q, v):
 
 def test_channels_sequences_and_a_linear_path(cli, tmp_path):
     out = tmp_path / "s"
-    r = cli("run", "configs/sim.yaml", "-o", str(out), "--set", "steps=400", "--set", "output.path_every=10",
-            "--set", "output.plot=false")
+    r = cli("run", "configs/sim.yaml", "-o", str(out), "--set", "steps=400", "--set", "output.sinks.mcap.path_every=10",
+            "--set", "output.sinks.plot=false")
     assert r.returncode == 0, r.stderr
     summary, msgs = messages(out / "run.mcap")
     counts = summary.statistics.channel_message_counts
@@ -57,7 +57,7 @@ def test_channels_sequences_and_a_linear_path(cli, tmp_path):
 def test_victoria_park_mounts_and_gps_in_the_aligned_frame(cli, tmp_path):
     out = tmp_path / "vp"
     r = cli("run", "configs/victoria_park.yaml", "-o", str(out), "--set", f"source.path={need(VP)}",
-            "--set", "source.duration_s=60", "--set", "source.scans=true", "--set", "output.plot=false")
+            "--set", "source.duration_s=60", "--set", "source.scans=true", "--set", "output.sinks.plot=false")
     assert r.returncode == 0, r.stderr
     _, msgs = messages(out / "run.mcap")
     tf = transforms(msgs)
@@ -87,7 +87,7 @@ def test_victoria_park_mounts_and_gps_in_the_aligned_frame(cli, tmp_path):
 
 def test_the_camera_frame_sits_where_the_config_mounts_it(cli, tmp_path):
     out = tmp_path / "c"
-    r = cli("run", "configs/sim_camera.yaml", "-o", str(out), "--set", "steps=3", "--set", "output.plot=false")
+    r = cli("run", "configs/sim_camera.yaml", "-o", str(out), "--set", "steps=3", "--set", "output.sinks.plot=false")
     assert r.returncode == 0, r.stderr
     import yaml
 
@@ -108,7 +108,7 @@ def test_export_writes_a_tum_trajectory_evo_reads(cli, tmp_path):
     from test_evo import evo
 
     out = tmp_path / "s"
-    assert cli("run", "configs/sim.yaml", "-o", str(out), "--set", "steps=50", "--set", "output.plot=false") \
+    assert cli("run", "configs/sim.yaml", "-o", str(out), "--set", "steps=50", "--set", "output.sinks.plot=false") \
         .returncode == 0
     for topic, file in (("/slam/pose", "trajectory.tum"), ("/ground_truth/pose", "groundtruth.tum")):
         r = cli("export", str(out / "run.mcap"), "-o", str(tmp_path / "x.tum"), "--topic", topic)

@@ -72,7 +72,7 @@ def test_a_kitti_run_maps_points_ahead_of_the_car():
     from slamcore.run import run
 
     cfg = load_config("configs/kitti.yaml", [f"source.path={need()}", "source.frames=20", "filter.particles=32",
-                                             "output.plot=false"])
+                                             "output.sinks.plot=false"])
     r = run(cfg, progress=False)
     assert r.summary.steps == 20
     pts, _, _ = r.particles.best_map()
@@ -83,14 +83,14 @@ def test_a_kitti_run_maps_points_ahead_of_the_car():
 
 def test_a_kitti_folder_and_its_import_give_the_same_run(cli, tmp_path):
     """The import keeps the frames as lossless PNG; the replay runs the camera adapter on them again."""
-    span = ["--set", "source.frames=10", "--set", "filter.particles=16", "--set", "output.plot=false"]
+    span = ["--set", "source.frames=10", "--set", "filter.particles=16", "--set", "output.sinks.plot=false"]
     r = cli("run", "configs/kitti.yaml", "--out", str(tmp_path / "a"), "--set", f"source.path={need()}", *span)
     assert r.returncode == 0, r.stderr
     r = cli("import", "kitti", str(need()), "-o", str(tmp_path / "k.mcap"), "--config", "configs/kitti.yaml",
             "--set", "source.frames=10")
     assert r.returncode == 0, r.stderr
     r = cli("replay", str(tmp_path / "k.mcap"), "--config", "configs/kitti.yaml", "--out", str(tmp_path / "b"),
-            "--set", "filter.particles=16", "--set", "output.plot=false")
+            "--set", "filter.particles=16", "--set", "output.sinks.plot=false")
     assert r.returncode == 0, r.stderr
     a, b = ((tmp_path / d / "trajectory.tum").read_bytes() for d in ("a", "b"))
     assert a == b and len(a.splitlines()) == 10
@@ -111,7 +111,7 @@ def test_another_sequence_runs_with_only_its_path_changed(cli, tmp_path):
     for name in ("times.txt", "poses.txt"):
         (seq / name).write_text("".join((need() / name).read_text().splitlines(keepends=True)[:6]))
     r = cli("run", "configs/kitti.yaml", "--set", f"source.path={seq}", "--set", "filter.particles=16",
-            "--set", "output.plot=false", "--out", str(tmp_path / "out"))
+            "--set", "output.sinks.plot=false", "--out", str(tmp_path / "out"))
     assert r.returncode == 0, r.stderr
     cam = yaml.safe_load((tmp_path / "out" / "config.yaml").read_text())["measurement"]
     assert (cam["fku"], cam["cu"], cam["cv"], cam["width"], cam["height_px"]) == (718.856, 607.1928, 185.2157,

@@ -160,9 +160,10 @@ def test_a_raw_scan_run_replays_byte_for_byte_through_the_laser_adapter(cli, tmp
     """The log keeps the raw scans (foxglove.LaserScan); replay hands them back to the adapter."""
     need(VP)
     r = cli("run", "configs/victoria_park_raw.yaml", "--out", str(tmp_path / "a"), "--set", f"source.path={VP}",
-            "--set", "source.duration_s=30", "--set", "output.plot=false")
+            "--set", "source.duration_s=30", "--set", "output.sinks.plot=false")
     assert r.returncode == 0, r.stderr
-    r = cli("replay", str(tmp_path / "a" / "run.mcap"), "--out", str(tmp_path / "b"), "--set", "output.plot=false")
+    r = cli("replay", str(tmp_path / "a" / "run.mcap"), "--out", str(tmp_path / "b"), "--set",
+            "output.sinks.plot=false")
     assert r.returncode == 0, r.stderr
     a, b = ((tmp_path / d / "trajectory.tum").read_bytes() for d in ("a", "b"))
     assert a == b and len(a.splitlines()) > 100

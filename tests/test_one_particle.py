@@ -53,7 +53,7 @@ def test_the_camera_adapter_moves_one_particles_map_a_step(cli, tmp_path, name, 
     available(name)
     M, L, steps = 256, 400, 30
     r = cli("run", "configs/sim_camera.yaml", "--out", str(tmp_path), "--set", f"source.steps={steps}",
-            "--set", f"backends.default={name}", "--set", "output.plot=false", "--set", "output.mcap=false",
+            "--set", f"backends.default={name}", "--set", "output.sinks.plot=false", "--set", "output.sinks.mcap=false",
             *(["--set", f"backends.options.opengl.mode={mode}"] if mode else []))
     assert r.returncode == 0, r.stderr
     s = json.loads((tmp_path / "summary.json").read_text())

@@ -95,7 +95,7 @@ def test_every_single_block_swap_matches_the_reference_step_by_step(block, where
 
 def test_a_whole_simulator_run_on_opencl_beats_dead_reckoning(cli, tmp_path):
     r = cli("run", "configs/sim.yaml", "--out", str(tmp_path), "--set", "backends.default=opencl",
-            "--set", "output.plot=false")
+            "--set", "output.sinks.plot=false")
     assert r.returncode == 0, r.stderr
     import json
 
@@ -111,7 +111,7 @@ def test_utias_robot1_on_opencl_as_on_numpy(cli, tmp_path):
     ate = {}
     for b in ("numpy", "opencl"):
         r = cli("run", "configs/utias.yaml", "--out", str(tmp_path / b), "--set", f"source.path={UTIAS}",
-                "--set", "source.duration_s=120", "--set", f"backends.default={b}", "--set", "output.plot=false")
+                "--set", "source.duration_s=120", "--set", f"backends.default={b}", "--set", "output.sinks.plot=false")
         assert r.returncode == 0, r.stderr
         s = json.loads((tmp_path / b / "summary.json").read_text())
         ate[b] = (s["ate_se2_aligned_rmse_m"], s["ate_rmse_m"], s["dead_reckoning_ate_rmse_m"])
@@ -167,8 +167,8 @@ def test_a_camera_run_on_opencl_is_as_accurate_as_on_numpy(cli, tmp_path):
         for seed in (1, 2, 3):
             out = tmp_path / f"{b}-{seed}"
             r = cli("run", "configs/sim_camera_points.yaml", "--out", str(out), "--set", "source.steps=200",
-                    "--set", f"backends.default={b}", "--set", f"seed={seed}", "--set", "output.plot=false",
-                    "--set", "output.mcap=false")
+                    "--set", f"backends.default={b}", "--set", f"seed={seed}", "--set", "output.sinks.plot=false",
+                    "--set", "output.sinks.mcap=false")
             assert r.returncode == 0, r.stderr
             s = json.loads((out / "summary.json").read_text())
             assert s["backends"]["FB3"] == b
@@ -183,7 +183,7 @@ def _run(sync: str, steps: int, extra: tuple[str, ...] = ()):
     from slamcore.run import run
 
     cfg = load_config("configs/sim.yaml", [f"source.steps={steps}", "backends.default=opencl", f"backends.sync={sync}",
-                                           "output.plot=false", "output.mcap=false", *extra])
+                                           "output.sinks.plot=false", "output.sinks.mcap=false", *extra])
     return run(cfg, out=None, progress=False)
 
 
@@ -204,5 +204,5 @@ def test_a_full_map_stops_a_pipelined_run_as_a_synchronised_one(cli, tmp_path):
     for sync in ("block", "step"):
         r = cli("run", "configs/sim.yaml", "--out", str(tmp_path / sync), "--set", "backends.default=opencl",
                 "--set", f"backends.sync={sync}", "--set", "filter.map_capacity=4", "--set", "filter.map_full=error",
-                "--set", "output.plot=false", "--set", "source.steps=50")
+                "--set", "output.sinks.plot=false", "--set", "source.steps=50")
         assert r.returncode == 1 and "map" in r.stderr and "Traceback" not in r.stderr, (sync, r.stderr)

@@ -149,7 +149,8 @@ def test_a_whole_simulator_run_on_opengl_beats_dead_reckoning(cli, tmp_path, mod
     import json
 
     r = cli("run", "configs/sim.yaml", "--out", str(tmp_path), "--set", "backends.default=opengl",
-            "--set", f"backends.options.opengl.mode={mode}", "--set", "output.plot=false", "--set", "output.mcap=false")
+            "--set", f"backends.options.opengl.mode={mode}", "--set", "output.sinks.plot=false", "--set",
+            "output.sinks.mcap=false")
     assert r.returncode == 0, r.stderr
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["backends"]["FB5"] == "opengl" and s["ate_rmse_m"] < 0.25 * s["dead_reckoning_ate_rmse_m"]
@@ -228,8 +229,8 @@ def test_a_pipelined_step_on_opengl_is_the_same_filter(mode):
 
     def one(sync: str):
         cfg = load_config("configs/sim.yaml", ["source.steps=100", "backends.default=opengl", f"backends.sync={sync}",
-                                               f"backends.options.opengl.mode={mode}", "output.plot=false",
-                                               "output.mcap=false"])
+                                               f"backends.options.opengl.mode={mode}", "output.sinks.plot=false",
+                                               "output.sinks.mcap=false"])
         return run(cfg, out=None, progress=False)
 
     a, b = one("block"), one("step")
@@ -255,7 +256,8 @@ def test_a_full_map_stops_the_run_where_the_reference_stops(cli, tmp_path):
 
     def last_line(*extra: str) -> str:
         r = cli("run", "configs/sim.yaml", "--out", str(tmp_path), "--set", "filter.map_capacity=12", "--set",
-                "filter.map_full=error", "--set", "output.plot=false", "--set", "output.mcap=false", "--set",
+                "filter.map_full=error", "--set", "output.sinks.plot=false", "--set", "output.sinks.mcap=false",
+                "--set",
                 "source.steps=60", *extra)
         assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
         return r.stderr.strip().splitlines()[-1]

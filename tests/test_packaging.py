@@ -50,37 +50,52 @@ def test_every_python_folder_is_a_listed_package_under_a_name_of_slamcores_own()
     assert all(p == "slamcore" or p.startswith(("slamcore.", "slamcore_")) for p in found)
 
 
-def _runtime_nodes(tree: ast.AST):
-    """Every node of a module but those under `if TYPE_CHECKING:` (annotations only, never imported)."""
-    for node in ast.iter_child_nodes(tree):
-        if isinstance(node, ast.If) and getattr(node.test, "id", getattr(node.test, "attr", "")) == "TYPE_CHECKING":
-            yield from (n for child in node.orelse for n in [child, *_runtime_nodes(child)])
-            continue
-        yield node
-        yield from _runtime_nodes(node)
+def _modules() -> dict[str, Path]:
+    """Every module of the core by its dotted name (a package by its own name)."""
+    out = {}
+    for f in (ROOT / "slamcore").rglob("*.py"):
+        parts = f.relative_to(ROOT).with_suffix("").parts
+        out[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = f
+    return out
 
 
 def _core_imports() -> dict[str, set[str]]:
-    """Module -> the slamcore modules it imports at run time (at any depth of the file: lazy imports count)."""
-    graph = {}
-    for f in (ROOT / "slamcore").rglob("*.py"):
-        parts = f.relative_to(ROOT).with_suffix("").parts
-        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+    """Module -> the slamcore modules it imports, at any depth of the file: lazy imports and annotation-only ones
+    (under `if TYPE_CHECKING:`) count, since a cycle through annotations is a cycle of the design all the same."""
+    graph, modules = {}, _modules()
+    for name, f in modules.items():
         targets = set()
-        for node in _runtime_nodes(ast.parse(f.read_text())):
+        for node in ast.walk(ast.parse(f.read_text())):
             if isinstance(node, ast.Import):
                 targets |= {a.name for a in node.names}
             elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-                targets.add(node.module)
-                targets |= {f"{node.module}.{a.name}" for a in node.names}
+                # `from P import m` of a module m imports m; of any other name, P (its __init__)
+                for a in node.names:
+                    sub = f"{node.module}.{a.name}"
+                    targets.add(sub if sub in modules else node.module)
         graph[name] = targets
     return graph
 
 
+def _names_from_parents() -> list[str]:
+    """`from PACKAGE import NAME` in a module of that package (or below it) where NAME is not a submodule: the
+    child then needs its parent's `__init__` finished, which is a cycle whenever the parent imports the child.
+    Importing a sibling module through the parent (`from slamcore import metrics`) is not one."""
+    modules = _modules()
+    found = []
+    for name, f in modules.items():
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and node.level == 0 \
+                    and name.startswith(node.module + "."):
+                found += [f"{name}: from {node.module} import {a.name}" for a in node.names
+                          if f"{node.module}.{a.name}" not in modules]
+    return found
+
+
 def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Every cycle the depth-first walk meets. No edge is dropped: a package's `__init__` re-exporting its
+    modules is an edge like any other, and a child that takes a name from it closes a cycle."""
     edges = {m: {t for t in ts if t in graph and t != m} for m, ts in graph.items()}
-    # a package's __init__ re-exporting its submodules is not a cycle of the code: drop parent -> child edges
-    edges = {m: {t for t in ts if not t.startswith(m + ".")} for m, ts in edges.items()}
     found, state = [], {}
 
     def visit(m: str, path: list[str]) -> None:
@@ -96,6 +111,10 @@ def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
         if m not in state:
             visit(m, [m])
     return found
+
+
+def test_no_module_of_the_core_imports_a_name_from_its_parent_package():
+    assert _names_from_parents() == []
 
 
 def test_the_core_has_no_import_cycle():

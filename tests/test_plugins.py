@@ -49,13 +49,13 @@ def test_the_example_plugin_installs_and_runs_a_block(cli, tmp_path, example_ins
     assert r.returncode == 0, r.stdout + r.stderr
     out = tmp_path / "ex"
     r = cli("run", "configs/sim.yaml", "--out", str(out), "--set", "backends.FB5=example",
-            "--set", "source.steps=120", "--set", "output.plot=false")
+            "--set", "source.steps=120", "--set", "output.sinks.plot=false")
     assert r.returncode == 0, r.stderr
     s = json.loads((out / "summary.json").read_text())
     assert s["backends"]["FB5"] == "example" and s["transfer_bytes"] > 0
     ref = tmp_path / "ref"
     assert cli("run", "configs/sim.yaml", "--out", str(ref), "--set", "source.steps=120",
-               "--set", "output.plot=false").returncode == 0
+               "--set", "output.sinks.plot=false").returncode == 0
     assert (out / "trajectory.tum").read_bytes() == (ref / "trajectory.tum").read_bytes()
 
 
@@ -105,7 +105,8 @@ def test_the_example_sink_installs_and_writes_every_step(cli, tmp_path, example_
     sink = next(p for p in listing if p["plugin"] == "example_sink")
     assert sink["loaded"] and not sink["builtin"] and sink["sinks"] == ["pose_csv"]
     out = tmp_path / "sink"
-    r = cli("run", "configs/sim.yaml", "--out", str(out), "--set", "source.steps=50", "--set", "output.plot=false")
+    r = cli("run", "configs/sim.yaml", "--out", str(out), "--set", "source.steps=50", "--set",
+            "output.sinks.plot=false")
     assert r.returncode == 0, r.stderr
     lines = (out / "pose.csv").read_text().splitlines()
     rows = np.array([[float(v) for v in line.split(",")] for line in lines[1:-1]])
@@ -115,6 +116,32 @@ def test_the_example_sink_installs_and_writes_every_step(cli, tmp_path, example_
     s = json.loads((out / "summary.json").read_text())
     assert float(lines[-1].split()[-1]) == s["ate_rmse_m"]
     assert np.all(rows[:, 5] > 0) and np.all(rows[:, 5] <= s["particles"] * (1 + 1e-9))
+
+
+def test_the_example_sinks_options_are_its_own_and_checked(cli, tmp_path, example_sink_installed):
+    """`output.sinks.pose_csv.every=10` keeps steps 0, 10, ..., 40 of 50; a key its Options lacks, a bad value
+    and a sink no plugin registered are each one line, exit 2, before any folder is made; `false` leaves it out."""
+    import numpy as np
+
+    out = tmp_path / "every"
+    r = cli("run", "configs/sim.yaml", "--out", str(out), "--set", "source.steps=50", "--set",
+            "output.sinks.plot=false", "--set", "output.sinks.pose_csv.every=10")
+    assert r.returncode == 0, r.stderr
+    rows = (out / "pose.csv").read_text().splitlines()[1:-1]
+    assert np.array_equal([int(row.split(",")[0]) for row in rows], [0, 10, 20, 30, 40])
+    for setting, says in [("output.sinks.pose_csv.evry=10", "unknown key 'output.sinks.pose_csv.evry'"),
+                          ("output.sinks.pose_csv.every=0", "output.sinks.pose_csv.every"),
+                          ("output.sinks.pose_cvs.every=2", "unknown sink 'pose_cvs'"),
+                          ("output.mcap=false", "output.mcap is now output.sinks.mcap.enabled")]:
+        bad = tmp_path / "bad"
+        r = cli("run", "configs/sim.yaml", "--out", str(bad), "--set", "source.steps=5", "--set", setting)
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 2 and len(lines) == 1 and says in lines[0], (setting, r.stderr)
+        assert not bad.exists()
+    off = tmp_path / "off"
+    r = cli("run", "configs/sim.yaml", "--out", str(off), "--set", "source.steps=5", "--set",
+            "output.sinks.pose_csv=false", "--set", "output.sinks.plot=false")
+    assert r.returncode == 0 and not (off / "pose.csv").exists() and (off / "summary.json").exists()
 
 
 CLASH_PACKAGE = {
@@ -172,7 +199,7 @@ def clash_installed(tmp_path_factory):
 
 def test_a_builtin_name_cannot_be_taken_silently(cli, tmp_path, clash_installed):
     r = cli("run", "configs/sim.yaml", "--set", "steps=5", "--out", str(tmp_path / "a"),
-            "--set", "output.plot=false")
+            "--set", "output.sinks.plot=false")
     assert r.returncode == 0, r.stderr  # the built-in numpy runs every block, as before the package came
     warnings = [ln for ln in r.stderr.splitlines() if ln.startswith("slamcore: warning: ")]
     assert len(warnings) == 2, r.stderr

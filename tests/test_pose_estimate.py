@@ -72,7 +72,7 @@ def test_nees_is_the_quadratic_form_by_hand():
 
 def test_a_run_reports_the_alignment_its_files_give(cli, tmp_path):
     out = tmp_path / "r"
-    r = cli("run", "configs/sim.yaml", "--set", "steps=150", "--set", "output.plot=false", "--out", str(out))
+    r = cli("run", "configs/sim.yaml", "--set", "steps=150", "--set", "output.sinks.plot=false", "--out", str(out))
     assert r.returncode == 0, r.stderr
     s = json.loads((out / "summary.json").read_text())
     _, est = read_tum(out / "trajectory.tum")

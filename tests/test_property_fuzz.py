@@ -37,7 +37,7 @@ from hypothesis import strategies as st
 ROOT = Path(__file__).resolve().parents[1]
 FUZZ_BUDGET_S = float(os.environ.get("SLAMCORE_FUZZ_BUDGET_S", "35"))
 SCALE = float(os.environ.get("SLAMCORE_FUZZ_EXAMPLES", "1"))
-QUICK = ["--set", "steps=3", "--set", "output.plot=false", "--no-progress"]
+QUICK = ["--set", "steps=3", "--set", "output.sinks.plot=false", "--no-progress"]
 
 
 def examples(n: int) -> int:
@@ -142,7 +142,7 @@ def inputs(tmp_path_factory) -> Inputs:
     root = tmp_path_factory.mktemp("property_fuzz")
     base = root / "base"
     code, err = invoke(["run", str(ROOT / "configs" / "sim.yaml"), "-o", str(base), "--set", "steps=40", "--set",
-                        "output.plot=false", "--set", "output.mcap_chunk_kib=4", "--no-progress"])
+                        "output.sinks.plot=false", "--set", "output.sinks.mcap.chunk_kib=4", "--no-progress"])
     assert code == 0, err
     made = Inputs(root)
     made.files.update({"run": base, "mcap": base / "run.mcap", "tum": base / "trajectory.tum",
@@ -234,7 +234,7 @@ def run_case(budget: Budget, kind: str, argv: list[str], where: Path) -> None:
 NUMBERS = ["0", "-1", "1", "2", "3", "nan", "inf", "-inf", "1e308", "0.5", "x", "", "2,3", "1e-300", "007"]
 KEYS = ["steps", "seed", "filter.particles", "filter.map_capacity", "source.steps", "source.landmarks",
         "measurement.sigma_range", "measurement.max_range", "motion.noise_rel", "filter.association.method",
-        "source.kind", "source.path", "sensor.kind", "backends.default", "backends.FB3", "output.mcap",
+        "source.kind", "source.path", "sensor.kind", "backends.default", "backends.FB3", "output.sinks.mcap",
         "output.best_path", "filter.resampling.threshold", "filter.existence_initial", "source.hide_ids", "x.y"]
 VALUES = ["0", "1", "-1", "3", "1e12", "nan", ".inf", "true", "null", "[]", "{}", "[1, 2]", "x", "ml", "known",
           "numpy", "sim", "none", "'1'", "1e-30", "2147483648", ""]
@@ -279,7 +279,7 @@ def value_for(dest: str, command: str, paths: dict[str, list[Path]], outs: list[
 
 LEFT_OUT = {"debug", "ray", "help"}  # module docstring
 PREFIX = {"bench": ["--steps", "3", "--repeats", "1", "--particles", "16"], "conformance": ["--particles", "8"]}
-SUFFIX = {"run": QUICK, "replay": QUICK, "sweep": ["--set", "steps=3", "--set", "output.plot=false"],
+SUFFIX = {"run": QUICK, "replay": QUICK, "sweep": ["--set", "steps=3", "--set", "output.sinks.plot=false"],
           "import": ["--set", "steps=3"]}
 
 

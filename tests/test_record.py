@@ -15,7 +15,7 @@ from mcap.writer import Writer
 from conftest import ROOT
 from slamcore.record.foxglove import poses_in_frame
 
-SHORT = ("--set", "source.steps=120", "--set", "output.plot=false")
+SHORT = ("--set", "source.steps=120", "--set", "output.sinks.plot=false")
 FOXGLOVE = {"/slam/pose": "foxglove.PoseInFrame", "/slam/particles": "foxglove.PosesInFrame",
             "/slam/landmarks": "foxglove.SceneUpdate", "/slam/path": "foxglove.PosesInFrame",
             "/ground_truth/pose": "foxglove.PoseInFrame", "/tf": "foxglove.FrameTransform"}
@@ -115,8 +115,8 @@ def test_damaged_or_foreign_logs_give_one_line_and_exit_2(cli, recorded, tmp_pat
 def test_a_killed_run_leaves_its_complete_chunks(tmp_path):
     out = tmp_path / "killed"
     proc = subprocess.Popen([sys.executable, "-m", "slamcore.cli", "run", "configs/sim.yaml", "--out", str(out),
-                             "--set", "source.steps=100000", "--set", "output.plot=false",
-                             "--set", "output.mcap_chunk_kib=64"], cwd=ROOT)
+                             "--set", "source.steps=100000", "--set", "output.sinks.plot=false",
+                             "--set", "output.sinks.mcap.chunk_kib=64"], cwd=ROOT)
     log = tmp_path / "killed.partial" / "run.mcap"  # where a run writes until it ends (slamcore.outdir)
     deadline = time.time() + 60
     while time.time() < deadline and (not log.exists() or log.stat().st_size < 400_000):

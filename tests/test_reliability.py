@@ -37,7 +37,7 @@ def test_a_second_run_into_a_locked_folder_is_refused(cli, tmp_path):
         r = cli("run", "configs/sim.yaml", "-o", str(out), "--set", "steps=5")
     assert r.returncode == 2 and "another slamcore run (pid 12345) is writing into this folder" in one_line(r)
     assert json.loads((out / "summary.json").read_text()) == {"mine": True}  # untouched
-    r = cli("run", "configs/sim.yaml", "-o", str(out), "--set", "steps=5", "--set", "output.plot=false")
+    r = cli("run", "configs/sim.yaml", "-o", str(out), "--set", "steps=5", "--set", "output.sinks.plot=false")
     assert r.returncode == 0, r.stderr  # the lock went with its holder
     assert json.loads((out / "summary.json").read_text())["steps"] == 5  # the earlier run replaced as a whole
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
@@ -55,16 +55,16 @@ def test_a_folder_holds_one_run_or_none(cli, tmp_path):
     assert [p.name for p in mine.iterdir()] == ["notes.txt"] and not (tmp_path / "mine.partial").exists()
 
     out = tmp_path / "run"
-    first = cli("run", "configs/sim.yaml", "-o", str(out), "--set", "steps=20", "--set", "output.plot=true")
+    first = cli("run", "configs/sim.yaml", "-o", str(out), "--set", "steps=20", "--set", "output.sinks.plot=true")
     assert first.returncode == 0 and (out / "trajectory.png").exists()
-    r = cli("run", "configs/sim.yaml", "-o", str(out), "--set", "steps=10", "--set", "output.plot=false",
+    r = cli("run", "configs/sim.yaml", "-o", str(out), "--set", "steps=10", "--set", "output.sinks.plot=false",
             "--set", "seed=5")
     assert r.returncode == 0, r.stderr
     assert not (out / "trajectory.png").exists()  # nothing of the first run is left to mix with the second
     assert json.loads((out / "summary.json").read_text())["seed"] == 5
 
     p = subprocess.Popen([sys.executable, "-m", "slamcore.cli", "run", "configs/sim.yaml", "-o", str(out), "--set",
-                          "output.mcap_chunk_kib=16", "--set", "output.plot=false"], stderr=subprocess.PIPE)
+                          "output.sinks.mcap.chunk_kib=16", "--set", "output.sinks.plot=false"], stderr=subprocess.PIPE)
     partial = tmp_path / "run.partial"
     deadline = time.time() + 60
     while time.time() < deadline and (not (partial / "run.mcap").exists()
@@ -98,7 +98,7 @@ def test_a_finite_outlier_that_overflows_the_filter_stops_the_run_naming_the_ste
     (data / "Robot1_Measurement.dat").write_text("\n".join(meas) + "\n")
     out = tmp_path / "run"
     r = cli("run", "configs/utias.yaml", "-o", str(out), "--set", f"source.path={data}", "--set",
-            "source.duration_s=120", "--set", "output.plot=false", env={"SLAMCORE_DATA": None})
+            "source.duration_s=120", "--set", "output.sinks.plot=false", env={"SLAMCORE_DATA": None})
     line = one_line(r)  # (--set source.path: the file's ${SLAMCORE_DATA} is not needed)
     assert r.returncode == 1 and "the estimate is not finite" in line and "1e+308" in line
     assert "non-finite: " in line and "lm_mean (written by FB3/FB4)" in line  # the field, and the blocks that write it
@@ -116,7 +116,7 @@ def test_signals_end_a_run_with_its_outputs_whole(tmp_path, signals, backend):
     whole process group, as from a terminal, and cpu_mp's workers leave it to the parent (no worker traceback)."""
     out = tmp_path / "run"
     p = subprocess.Popen([sys.executable, "-m", "slamcore.cli", "run", "configs/sim.yaml", "-o", str(out),
-                          "--set", "source.steps=100000", "--set", "output.plot=false", "--set",
+                          "--set", "source.steps=100000", "--set", "output.sinks.plot=false", "--set",
                           f"backends.default={backend}"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          start_new_session=True)
     wait_for_steps(out)
@@ -290,7 +290,8 @@ def logged_run(tmp_path_factory):
     """A 1000-step simulator run logged in 64 KiB chunks (so that half the file holds complete chunks)."""
     out = tmp_path_factory.mktemp("logged") / "run"
     r = subprocess.run([sys.executable, "-m", "slamcore.cli", "run", "configs/sim.yaml", "-o", str(out), "--set",
-                        "output.plot=false", "--set", "output.mcap_chunk_kib=64"], capture_output=True, text=True)
+                        "output.sinks.plot=false", "--set",
+                        "output.sinks.mcap.chunk_kib=64"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     return out
 
@@ -338,7 +339,7 @@ def test_a_truncated_log_is_recovered_and_replays(cli, logged_run, tmp_path):
     v = json.loads(r.stdout)["verify"]
     assert r.returncode == 0 and v["digest"] and v["messages"] > 1000
     out = tmp_path / "re"
-    r = cli("replay", str(fixed), "-o", str(out), "--set", "output.plot=false")
+    r = cli("replay", str(fixed), "-o", str(out), "--set", "output.sinks.plot=false")
     assert r.returncode == 0, r.stderr
     steps = json.loads((out / "summary.json").read_text())["steps"]
     full = (logged_run / "trajectory.tum").read_text().splitlines()
@@ -405,7 +406,7 @@ def test_a_log_with_wrong_inputs_is_refused(cli, logged_run, tmp_path, edit, cod
     bad = tmp_path / "bad.mcap"
     _rewrite(logged_run / "run.mcap", bad, edit)
     out = tmp_path / "re"
-    r = cli("replay", str(bad), "-o", str(out), "--set", "output.plot=false")
+    r = cli("replay", str(bad), "-o", str(out), "--set", "output.sinks.plot=false")
     assert r.returncode == code and word in one_line(r)
     # the steps before it are written; a log refused before its first step (its first steps are read to learn
     # whether they carry ids) leaves no folder at all, never a half-written one
@@ -464,7 +465,7 @@ def test_a_stalled_cpu_mp_worker_fails_the_run_in_one_line(tmp_path):
     the block's slowest so far), and the run ends with one line, its outputs written, no process left behind."""
     out = tmp_path / "run"
     p = subprocess.Popen([sys.executable, "-m", "slamcore.cli", "run", "configs/sim.yaml", "-o", str(out),
-                          "--set", "source.steps=100000", "--set", "output.plot=false", "--set",
+                          "--set", "source.steps=100000", "--set", "output.sinks.plot=false", "--set",
                           "backends.default=cpu_mp", "--set", "backends.options.cpu_mp.workers=2", "--set",
                           "backends.options.cpu_mp.force_workers=true", "--set", "backends.options.cpu_mp.stall_s=3"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -512,7 +513,8 @@ def test_a_full_disk_ends_the_run_in_one_line_keeping_what_was_written(tmp_path)
 
     out = tmp_path / "run"
     r = subprocess.run([sys.executable, "-m", "slamcore.cli", "run", "configs/sim.yaml", "-o", str(out), "--set",
-                        "source.steps=5000", "--set", "output.plot=false", "--set", "output.mcap_chunk_kib=64"],
+                        "source.steps=5000", "--set", "output.sinks.plot=false", "--set",
+                        "output.sinks.mcap.chunk_kib=64"],
                        preexec_fn=limit, capture_output=True, text=True)
     line = one_line(r)
     assert r.returncode == 1 and "the mcap sink's output: File too large: the disk is full" in line

@@ -54,7 +54,7 @@ def registry_with_test_backends() -> Registry:
     return reg
 
 
-OVERRIDES = ["source.steps=60", "filter.particles=20", "output.plot=false"]
+OVERRIDES = ["source.steps=60", "filter.particles=20", "output.sinks.plot=false"]
 
 
 def test_each_block_on_another_backend_changes_nothing():

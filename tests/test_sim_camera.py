@@ -27,7 +27,7 @@ def test_the_world_point_under_a_pixel_projects_back_onto_it(mount):
 
 
 def test_a_short_rendered_run_matches_on_true_points_and_tracks():
-    cfg = load_config("configs/sim_camera.yaml", ["source.steps=60", "filter.particles=64", "output.plot=false"])
+    cfg = load_config("configs/sim_camera.yaml", ["source.steps=60", "filter.particles=64", "output.sinks.plot=false"])
     s = run(cfg, progress=False).summary.dump()
     # 2026-12-15, seed 1: 99.8% of matches on the landmark's own point over 150 frames at 256 particles
     assert s["matches"] > 1000 and s["matches_correct"] > 0.95
@@ -36,10 +36,11 @@ def test_a_short_rendered_run_matches_on_true_points_and_tracks():
 
 def test_a_camera_log_replays_byte_for_byte_from_its_images(cli, tmp_path):
     """The log keeps the images (PNG, lossless); replay runs the camera adapter on them again."""
-    args = ["--set", "source.steps=30", "--set", "filter.particles=16", "--set", "output.plot=false"]
+    args = ["--set", "source.steps=30", "--set", "filter.particles=16", "--set", "output.sinks.plot=false"]
     r = cli("run", "configs/sim_camera.yaml", "--out", str(tmp_path / "a"), *args)
     assert r.returncode == 0, r.stderr
-    r = cli("replay", str(tmp_path / "a" / "run.mcap"), "--out", str(tmp_path / "b"), "--set", "output.plot=false")
+    r = cli("replay", str(tmp_path / "a" / "run.mcap"), "--out", str(tmp_path / "b"), "--set",
+            "output.sinks.plot=false")
     assert r.returncode == 0, r.stderr
     a, b = ((tmp_path / d / "trajectory.tum").read_bytes() for d in ("a", "b"))
     assert a == b and len(a.splitlines()) == 30

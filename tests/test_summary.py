@@ -16,8 +16,9 @@ def test_sources_with_and_without_truth_write_the_same_keys(cli, tmp_path):
     keys either way, null where there is no truth, and both read back into the model."""
     sim, bare = tmp_path / "sim", tmp_path / "bare"
     assert cli("run", "configs/sim.yaml", "--out", str(sim), "--set", "source.steps=30",
-               "--set", "output.plot=false").returncode == 0
-    r = cli("run", "configs/sim.yaml", "--out", str(bare), "--set", "source.steps=30", "--set", "output.plot=false",
+               "--set", "output.sinks.plot=false").returncode == 0
+    r = cli("run", "configs/sim.yaml", "--out", str(bare), "--set", "source.steps=30", "--set",
+            "output.sinks.plot=false",
             "--set", "source.landmarks=0")
     assert r.returncode == 0, r.stderr
     a = json.loads((sim / "summary.json").read_text())

@@ -68,7 +68,7 @@ def test_local_sweep_writes_every_run_resumes_and_records_failures(cli, tmp_path
                              .read_text())
         assert float(row["ate_rmse_m"]) == pytest.approx(summary["ate_rmse_m"], rel=1e-12)
         cfg = load_config("configs/sim.yaml", [*SHORT, "filter.map_capacity=64", f"seed={row['seed']}",
-                                               "output.plot=false", "output.mcap=false"])
+                                               "output.sinks.plot=false", "output.sinks.mcap=false"])
         assert run(cfg).summary.ate_rmse_m == pytest.approx(summary["ate_rmse_m"], rel=1e-12)
     # a second sweep keeps the finished runs and tries the failed ones again
     again = cli(*args)

@@ -14,7 +14,7 @@ from test_datasets import VP, need
 from slamcore.config import load_config
 from slamcore.session import open_source
 
-LIGHT = ["--set", "output.plot=false", "--set", "output.mcap=false"]
+LIGHT = ["--set", "output.sinks.plot=false", "--set", "output.sinks.mcap=false"]
 
 
 def write(path, rows, fmt="%.17g", sep=" "):

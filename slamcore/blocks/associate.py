@@ -8,7 +8,7 @@ filter.association.gate_chi2, a match whose squared Mahalanobis distance (with L
 GATED - slot: an outlier (a misread barcode), left out of FB2 and FB3's update.
 """
 
-from slamcore.blocks import Block
+from slamcore.blocks.block import Block
 
 ASSOCIATE = Block(
     "association",

@@ -12,7 +12,7 @@ lose filter.existence_miss;
 a slot whose counter drops below 0 is freed (lm_id = -1, lm_count - 1).
 """
 
-from slamcore.blocks import Block
+from slamcore.blocks.block import Block
 
 FB3 = Block(
     "FB3",

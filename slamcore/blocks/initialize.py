@@ -7,7 +7,7 @@ With no free slot, `filter.map_full` decides: `drop_least_seen` overwrites the s
 counter (lowest slot on ties), `error` stops the run.
 """
 
-from slamcore.blocks import Block
+from slamcore.blocks.block import Block
 
 FB4 = Block(
     "FB4",

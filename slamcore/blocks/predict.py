@@ -7,7 +7,7 @@ For each control reading u_r in order, per particle:
 with g the paper's eq. 2. pose_cov starts at zero each step.
 """
 
-from slamcore.blocks import Block
+from slamcore.blocks.block import Block
 
 FB1 = Block(
     "FB1",

@@ -11,7 +11,7 @@ Then pose ~ N(mu, Sigma) with normals (block FB2, draw 0).
 A particle with no matched observation keeps FB1's sample. A singular Sigma (no motion) is regularised by 1e-9 I.
 """
 
-from slamcore.blocks import Block
+from slamcore.blocks.block import Block
 
 FB2 = Block(
     "FB2",

@@ -7,7 +7,7 @@ its ancestor and set log weights to -log M. Writes `ancestor`: the particle each
 index when it did not resample). Returns {"neff": float, "resampled": bool}.
 """
 
-from slamcore.blocks import Block
+from slamcore.blocks.block import Block
 from slamcore.state import PERSISTENT
 
 FB5 = Block(

@@ -7,14 +7,15 @@ from pathlib import Path
 
 import numpy as np
 
-from slamcore import __version__
 from slamcore.blocks import StepInputs
 from slamcore.boundary import contained, describe, source_call, step_arrays
 from slamcore.config import RunConfig, dump_config
 from slamcore.outdir import MCAP, check_output_file, output_file
-from slamcore.record.writer import RunRecorder, source_metadata
+from slamcore.record.writer import RunRecorder
 from slamcore.session import check_step, open_source
+from slamcore.sinks.mcap import McapSink
 from slamcore.sources import CAMERA, LASER
+from slamcore.version import __version__
 
 
 def import_source(cfg: RunConfig, output: str | Path) -> int:
@@ -29,9 +30,10 @@ def import_source(cfg: RunConfig, output: str | Path) -> int:
     source = open_source(cfg)
     who = describe(source, "source")  # the source is a plugin here too: each call contained, each step checked
     cfg = source_call(source, "resolve_config", cfg)  # contained, its return checked (slamcore.boundary)
-    meta = source_metadata(cfg, source)
+    meta = source.metadata()
     with output_file(out, MCAP, [given, getattr(cfg.source, "path", None)]) as partial:
-        rec = RunRecorder(partial, dump_config(cfg), cfg.output, meta, __version__, measurement=cfg.measurement)
+        rec = RunRecorder(partial, dump_config(cfg), McapSink.options_in(cfg), meta, __version__,
+                          measurement=cfg.measurement)
         n, last_t = 0, -np.inf
         try:
             with contained(who, "steps"):

@@ -32,7 +32,7 @@ from slamcore.record import channels as ch
 
 COVERED = (ch.METADATA_RUN, ch.METADATA_SOURCE)
 
-#: The most a chunk may inflate to (issue 27, rule 7). slamcore writes chunks of at most output.mcap_chunk_kib
+#: The most a chunk may inflate to (issue 27, rule 7). slamcore writes chunks of at most output.sinks.mcap.chunk_kib
 #: (64 MiB) plus the message that filled one; a chunk that declares more is refused before it is inflated, and one
 #: that inflates beyond what it declares is stopped there: a few MB of forged log cannot take GBs and minutes.
 MAX_CHUNK_BYTES = 256 * 2**20

@@ -9,11 +9,12 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from mcap.writer import CompressionType, Writer
 from mcap_protobuf.schema import register_schema
+from pydantic import Field
 
 from slamcore.blocks import BLOCK_NAMES, StepInputs
 from slamcore.models.camera import Camera
@@ -21,7 +22,20 @@ from slamcore.outdir import open_new
 from slamcore.record import channels as ch
 from slamcore.record import foxglove as fx
 from slamcore.record.integrity import digest
+from slamcore.sinks.base import SinkOptions
 from slamcore.sources import CAMERA, LASER
+
+
+class LogOptions(SinkOptions):
+    """What a log holds and how it is packed: the mcap sink's options (`output.sinks.mcap`), and `slamcore import`'s."""
+
+    enabled: bool = Field(True, description="write run.mcap (inputs, outputs, timings, config)")
+    particles_every: int = Field(1, ge=0, description="log all particle poses every N steps (0: never)")
+    landmarks_every: int = Field(10, ge=0, description="log the best particle's map every N steps (0: at the end)")
+    path_every: int = Field(50, ge=0, description="log the estimated path every N steps (0: at the end)")
+    compression: Literal["lz4", "zstd", "none"] = Field("lz4", description="MCAP chunk compression")
+    chunk_kib: int = Field(1024, gt=0, le=65536, description="MCAP chunk size [KiB]")
+
 
 COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 PROTOBUF = {ch.POSE: "PoseInFrame", ch.PARTICLES: "PosesInFrame", ch.PATH: "PosesInFrame",
@@ -30,27 +44,6 @@ PROTOBUF = {ch.POSE: "PoseInFrame", ch.PARTICLES: "PosesInFrame", ch.PATH: "Pose
             ch.CALIBRATION: "CameraCalibration", ch.GPS: "SceneUpdate"}
 EAGER = (ch.ODOMETRY, ch.OBSERVATIONS)  # declared even when empty: they make a file a slamcore log
 JSON = {ch.ODOMETRY: "slamcore.Odometry", ch.OBSERVATIONS: "slamcore.Observations", ch.TIMING: "slamcore.Timing"}
-
-
-def source_metadata(cfg, source, pose: np.ndarray | None = None) -> dict[str, Any]:
-    """What a log keeps of its source besides the steps: initial pose, true landmarks, reference trajectory. Each
-    hook is called through `slamcore.boundary.source_call` (contained, its return checked: a PluginError naming
-    the source and the hook). `source` None (a source whose hooks failed) gives none of them, at `pose`."""
-    from slamcore.boundary import source_call
-
-    if source is None:
-        return {"kind": cfg.source.kind, "initial_pose": np.asarray(pose if pose is not None else np.zeros(3),
-                                                                    float).tolist(),
-                "landmarks": None, "landmark_ids": None, "reference": None, "align_reference": False,
-                "reference_point": [0.0, 0.0]}
-    landmarks, ids = source_call(source, "landmarks"), source_call(source, "landmark_ids")
-    ref = source_call(source, "reference")
-    return {"kind": cfg.source.kind, "initial_pose": source_call(source, "initial_pose").tolist(),
-            "landmarks": None if landmarks is None else landmarks.tolist(),
-            "landmark_ids": None if ids is None else ids.tolist(),
-            "reference": None if ref is None else np.column_stack([ref[0], ref[1]]).tolist(),
-            "align_reference": bool(source.align_reference),
-            "reference_point": [float(v) for v in source.reference_point]}
 
 
 def _rot_z(yaw: float) -> np.ndarray:
@@ -76,12 +69,12 @@ class LogChannels:
 class RunRecorder:
     """Writes one run's MCAP. The file is flushed after every step, so a killed run leaves every complete chunk."""
 
-    def __init__(self, path: str | Path, config_yaml: str, output, source_meta: dict[str, Any], version: str,
-                 sensor=None, measurement=None):
+    def __init__(self, path: str | Path, config_yaml: str, output: LogOptions, source_meta: dict[str, Any],
+                 version: str, sensor=None, measurement=None):
         self.out = output
         self.file = open_new(path)  # a new file, never through a link (closed in close())
-        self.writer = Writer(self.file, chunk_size=output.mcap_chunk_kib * 1024,
-                             compression=COMPRESSION[output.mcap_compression], enable_data_crcs=True)
+        self.writer = Writer(self.file, chunk_size=output.chunk_kib * 1024,
+                             compression=COMPRESSION[output.compression], enable_data_crcs=True)
         self.writer.start(profile="", library=f"slamcore {version}")
         self.classes = {c.DESCRIPTOR.name: c for c in fx.MESSAGES}
         self.schema_ids: dict[str, int] = {}

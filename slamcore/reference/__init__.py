@@ -3,16 +3,9 @@ runs them on its own shards of the particles (plugins/cpu_mp) calls them through
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from slamcore.reference.backend import kernel
 
-
-def kernel(spec, block: str) -> Callable:
-    """The reference's function for `block` under this run's measurement model: `f(spec, state, inputs) -> dict`,
-    on every particle of `state` (a whole set or a `ParticleSet.view` shard). FB5 needs the whole set."""
-    from slamcore.models import RangeBearing
-    from slamcore.reference.backend import GENERIC, KERNELS
-
-    return (KERNELS if isinstance(spec.measurement, RangeBearing) else GENERIC)[block]
+__all__ = ["ancestors", "kernel"]
 
 
 def ancestors(scheme: str, w, u):

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from slamcore.backend import Availability, Backend
 from slamcore.blocks import BLOCK_NAMES, StepInputs
-from slamcore.reference import associate, estimate, generic, initialize, kernel, predict, proposal, resample
+from slamcore.models import RangeBearing
+from slamcore.reference import associate, estimate, generic, initialize, predict, proposal, resample
 
 KERNELS = {
     "FB1": predict.run,
@@ -20,6 +22,13 @@ KERNELS = {
 }
 # models other than 2-D range-bearing (the camera) run these blocks on batched matrices
 GENERIC = {**KERNELS, "association": generic.associate, "FB2": generic.proposal, "FB3": generic.estimate}
+
+
+
+def kernel(spec, block: str) -> Callable:
+    """The reference's function for `block` under this run's measurement model: `f(spec, state, inputs) -> dict`,
+    on every particle of `state` (a whole set or a `ParticleSet.view` shard). FB5 needs the whole set."""
+    return (KERNELS if isinstance(spec.measurement, RangeBearing) else GENERIC)[block]
 
 
 class NumpyBackend(Backend):

@@ -11,7 +11,8 @@ import json
 import numpy as np
 
 from slamcore.metrics import POSITION_ONLY, pose_to_tum_row, write_tum
-from slamcore.sinks import RunInfo, RunResult, Sink, StepRecord
+from slamcore.results import RunInfo, RunResult, StepRecord
+from slamcore.sinks.base import Sink
 
 
 class FilesSink(Sink):

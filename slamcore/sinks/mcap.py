@@ -1,21 +1,19 @@
-"""run.mcap (`output.mcap`): the run's log, which Foxglove opens and `slamcore replay` re-runs."""
+"""run.mcap (`output.sinks.mcap`): the run's log, which Foxglove opens and `slamcore replay` re-runs."""
 
 from __future__ import annotations
 
-from slamcore.record.writer import RunRecorder
-from slamcore.sinks import RunInfo, RunResult, Sink, StepRecord
+from slamcore.record.writer import LogOptions, RunRecorder
+from slamcore.results import RunInfo, RunResult, StepRecord
+from slamcore.sinks.base import Sink
 
 
 class McapSink(Sink):
     name = "mcap"
+    Options = LogOptions
     finish_order = 1  # after the sinks that record no summary: its summary records their failure
 
-    @classmethod
-    def wants(cls, config, out) -> bool:
-        return out is not None and config.output.mcap
-
     def on_start(self, info: RunInfo) -> None:
-        self.recorder = RunRecorder(self.out / "run.mcap", info.config_yaml, info.config.output, info.source_meta,
+        self.recorder = RunRecorder(self.out / "run.mcap", info.config_yaml, self.options, info.source_meta,
                                     info.version, sensor=info.sensor,
                                     measurement=info.config.measurement)
 

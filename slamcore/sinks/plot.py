@@ -1,20 +1,26 @@
-"""trajectory.png and diagnostics.png (`output.plot`): the map (estimate, ground truth, dead reckoning, the best
+"""trajectory.png and diagnostics.png (`output.sinks.plot`): the map (estimate, ground truth, dead reckoning, the best
 particle's landmarks), and the error, N_eff with the resampling steps and the time per block over the run;
 `slamcore plot RUN_DIR` draws the same from a run's folder."""
 
 from __future__ import annotations
 
 import numpy as np
+from pydantic import Field
 
-from slamcore.sinks import RunResult, Sink, StepRecord
+from slamcore.results import RunResult, StepRecord
+from slamcore.sinks.base import Sink, SinkOptions
+
+
+class PlotOptions(SinkOptions):
+    """`output.sinks.plot`: the run's figures."""
+
+    enabled: bool = Field(True, description="write trajectory.png (the map) and diagnostics.png (error, N_eff and "
+                          "resampling, time per block over the steps)")
 
 
 class PlotSink(Sink):
     name = "plot"
-
-    @classmethod
-    def wants(cls, config, out) -> bool:
-        return out is not None and config.output.plot
+    Options = PlotOptions
 
     def on_start(self, info) -> None:
         self.neff: list[float] = []

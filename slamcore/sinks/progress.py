@@ -1,13 +1,16 @@
-"""Progress (`output.progress`): a bar with the total and the time left on a terminal, shown once a run has taken
-a second; a plain line every PLAIN_EVERY_S seconds when stderr is not a terminal (a log file, CI), unless
-`output.progress: false`."""
+"""Progress (`output.sinks.progress`): a bar with the total and the time left on a terminal, shown once a run has
+taken a second; a plain line every PLAIN_EVERY_S seconds when stderr is not a terminal (a log file, CI), unless
+`output.sinks.progress: false`."""
 
 from __future__ import annotations
 
 import sys
 import time
 
-from slamcore.sinks import RunInfo, RunResult, Sink, StepRecord
+from pydantic import Field
+
+from slamcore.results import RunInfo, RunResult, StepRecord
+from slamcore.sinks.base import Sink, SinkOptions
 
 PLAIN_EVERY_S = 10.0
 
@@ -26,19 +29,27 @@ def duration(seconds: float) -> str:
     return f"{s} s" if s < 60 else f"{s // 60} min {s % 60} s"
 
 
+class ProgressOptions(SinkOptions):
+    """`output.sinks.progress`: whether and how a run shows its progress."""
+
+    enabled: bool | None = Field(None, description="default (null): a bar on a terminal and a plain line every "
+                                 "10 s elsewhere (a log, CI); true the bar always; false nothing")
+
+
 class ProgressSink(Sink):
     name = "progress"
+    Options = ProgressOptions
     writes_files = False  # it draws on the terminal
 
     @classmethod
     def wants(cls, config, out) -> bool:
-        return config.output.progress is not False
+        return cls.options_in(config).enabled is not False
 
     def on_start(self, info: RunInfo) -> None:
         self.t0 = self.last = time.perf_counter()
         self.bar = self.task = None
         self.total = info.expected_steps
-        self.terminal = self.config.output.progress or sys.stderr.isatty()
+        self.terminal = self.options.enabled or sys.stderr.isatty()
 
     def on_step(self, record: StepRecord) -> None:
         now = time.perf_counter()

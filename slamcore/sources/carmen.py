@@ -26,7 +26,7 @@ from slamcore.errors import ConfigError, warn_once
 from slamcore.hookspecs import hookimpl
 from slamcore.inputs import dropped, open_text, ordered_times, valid_ranges
 from slamcore.models.motion import wrap_angle
-from slamcore.sources import LASER, Scan, Source, SourceOptions, Step, check_start
+from slamcore.sources.base import LASER, Scan, Source, SourceOptions, Step, check_start
 
 #: how far a scan's stamp may lie before the latest one above it and still be put in time order [s]: the Intel
 #: logs' scans go back by up to 0.90 s (radish-raw/intel.clf: 1612 of 13631 scans; intel-corrected.log: 0.86 s);

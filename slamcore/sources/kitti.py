@@ -29,7 +29,7 @@ from slamcore.inputs import input_path, open_text, ordered_times, read_grey_imag
 from slamcore.models.camera import Camera
 from slamcore.models.motion import wrap_angle
 from slamcore.schema import AngleStdDeg, Std
-from slamcore.sources import CAMERA, Source, SourceOptions, Step
+from slamcore.sources.base import CAMERA, Source, SourceOptions, Step
 from slamcore.sources.utias import load_table
 
 FOLDER = "a KITTI sequence folder (image_0/, calib.txt, times.txt, poses.txt)"

@@ -10,7 +10,7 @@ from pydantic import Field
 from slamcore.hookspecs import hookimpl
 from slamcore.models.camera import Camera
 from slamcore.record.reader import read_log
-from slamcore.sources import Source, SourceOptions, Step
+from slamcore.sources.base import Source, SourceOptions, Step
 
 
 class McapOptions(SourceOptions):

@@ -13,7 +13,7 @@ from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
 from slamcore.models.camera import Camera
 from slamcore.models.motion import compose, wrap_angle
-from slamcore.sources import Source, SourceOptions, Step
+from slamcore.sources.base import Source, SourceOptions, Step
 
 
 class SimOptions(SourceOptions):

@@ -25,7 +25,7 @@ from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
 from slamcore.inputs import input_path, integer_ids, open_text, ordered_times, unique_keys, valid_ranges
 from slamcore.models.motion import wrap_angle
-from slamcore.sources import Source, SourceOptions, Step, check_start, piecewise_controls, step_times
+from slamcore.sources.base import Source, SourceOptions, Step, check_start, piecewise_controls, step_times
 
 ROBOT_SUBJECTS = range(1, 6)
 

@@ -33,7 +33,7 @@ from pydantic import Field
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
 from slamcore.inputs import input_path, ordered_times, valid_ranges
-from slamcore.sources import Scan, Source, SourceOptions, Step, check_start, piecewise_controls, raw, step_times
+from slamcore.sources.base import Scan, Source, SourceOptions, Step, check_start, piecewise_controls, raw, step_times
 from slamcore.sources.utias import load_table
 
 FOLDER = "a vehicle log folder (odometry.txt; laser.txt, detections.txt, gps.txt, landmarks.txt as it has them)"

@@ -20,7 +20,7 @@ from pydantic import Field, PositiveFloat
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
 from slamcore.models.camera import Camera
-from slamcore.sources import CAMERA, POINTS, Step
+from slamcore.sources.base import CAMERA, POINTS, Step
 from slamcore.sources.sim import SimOptions, SimSource
 
 HERE = Path(__file__).parent

@@ -1,0 +1,3 @@
+"""slamcore's version (pyproject.toml's), in a module of its own so that any module may import it."""
+
+__version__ = "0.1.0"
