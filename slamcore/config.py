@@ -267,7 +267,7 @@ def resolve_path(value: str, base: Path, where: str) -> str:
     def expand(m: re.Match) -> str:
         name = m[1] or m[2]
         if name not in os.environ:
-            hint = (f"export {DATA_ENV}=the folder that holds the datasets (README, 'Datasets')"
+            hint = (f"export {DATA_ENV}=the folder that holds the datasets (docs/guide.md, 'Datasets')"
                     if name == DATA_ENV else f"export {name}")
             raise ConfigError(f"{where}: {value!r} needs ${name}, which is not set; {hint}, "
                               "or give the path with --set source.path=...")

@@ -1,0 +1,55 @@
+"""The links a reader follows: every relative link in the README and docs/*.md names a file or folder of the
+repository, and every `#anchor` a heading of the page it points at (as GitHub makes anchors from headings)."""
+
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+LINK = re.compile(r"(?<!!)\[[^\]]*\]\(([^)\s]+)\)")
+FENCE = re.compile(r"^```.*?^```", re.S | re.M)
+
+
+def slug(heading: str) -> str:
+    """GitHub's anchor of a heading: lower case, punctuation dropped (`_` and `-` kept), spaces as hyphens."""
+    return re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
+
+
+def anchors(page: Path) -> set[str]:
+    text = FENCE.sub("", page.read_text())
+    return {slug(m[1]) for m in re.finditer(r"^#+ (.*)$", text, re.M)}
+
+
+def links(page: Path) -> list[str]:
+    return LINK.findall(FENCE.sub("", page.read_text()))
+
+
+def test_slug_is_githubs():
+    assert slug("`source.kind: vehicle`") == "sourcekind-vehicle"
+    assert slug("Results over seeds (issue 17, 2026-12-17)") == "results-over-seeds-issue-17-2026-12-17"
+    assert slug("Plugin hooks") == "plugin-hooks"
+
+
+def test_the_guide_links_the_pages_a_user_needs():
+    targets = set(links(ROOT / "docs" / "guide.md"))
+    for page in ("accuracy.md", "benchmarks.md", "reliability.md", "summary.md", "logging.md",
+                 "configuration.md", "architecture.md#plugin-hooks"):
+        assert page in targets, page
+    assert "docs/guide.md" in links(ROOT / "README.md")
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
+def test_relative_links_resolve(page):
+    broken = []
+    for target in links(page):
+        if re.match(r"[a-z]+:", target):  # https:, mailto:
+            continue
+        path, _, anchor = target.partition("#")
+        dest = (page.parent / path).resolve() if path else page
+        if not dest.exists():
+            broken.append(f"{target}: no such file")
+        elif anchor and dest.suffix == ".md" and anchor not in anchors(dest):
+            broken.append(f"{target}: no heading with that anchor")
+    assert not broken, f"{page.relative_to(ROOT)}: " + "; ".join(broken)
