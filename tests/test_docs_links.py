@@ -53,3 +53,15 @@ def test_relative_links_resolve(page):
         elif anchor and dest.suffix == ".md" and anchor not in anchors(dest):
             broken.append(f"{target}: no heading with that anchor")
     assert not broken, f"{page.relative_to(ROOT)}: " + "; ".join(broken)
+
+
+def test_the_unset_data_variable_points_at_a_section_that_exists(monkeypatch):
+    """The one line for an unset SLAMCORE_DATA names a page and a section of it: both are there."""
+    from slamcore.config import load_config
+    from slamcore.errors import ConfigError
+
+    monkeypatch.delenv("SLAMCORE_DATA", raising=False)
+    with pytest.raises(ConfigError) as err:
+        load_config(ROOT / "configs" / "utias.yaml", [])
+    page, section = re.search(r"\((\S+\.md), '([^']+)'\)", str(err.value)).groups()
+    assert slug(section) in anchors(ROOT / page), (page, section)
