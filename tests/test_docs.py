@@ -1,6 +1,8 @@
-"""The links a reader follows: every relative link in the README and docs/*.md names a file or folder of the
-repository, and every `#anchor` a heading of the page it points at (as GitHub makes anchors from headings)."""
+"""What a reader of the docs relies on. The links: every relative link in the README and docs/*.md names a file or
+folder of the repository, and every `#anchor` a heading of the page it points at (as GitHub makes anchors from
+headings). The README's figures for the demo: those of the sweep saved beside them."""
 
+import json
 import re
 from pathlib import Path
 
@@ -65,3 +67,25 @@ def test_the_unset_data_variable_points_at_a_section_that_exists(monkeypatch):
         load_config(ROOT / "configs" / "utias.yaml", [])
     page, section = re.search(r"\((\S+\.md), '([^']+)'\)", str(err.value)).groups()
     assert slug(section) in anchors(ROOT / page), (page, section)
+
+
+def test_the_readmes_demo_figures_are_the_saved_sweeps():
+    """Each row of the Quick start's table (median, min-max, worst seed) against the sweep.json it names."""
+    quick = (ROOT / "README.md").read_text().split("## Quick start", 1)[1].split("\n## ", 1)[0]
+    saved = json.loads((ROOT / "benchmarks" / "results" / "readme-demo-2026-12-24.json").read_text())
+    assert "benchmarks/results/readme-demo-2026-12-24.json" in quick
+    (group,) = saved["groups"]
+    assert group["runs"] == 10 and group["failed"] == 0
+    assert sorted(r["seed"] for r in saved["rows"]) == list(range(1, 11))
+    assert {r["config"] for r in saved["rows"]} == {"configs/sim.yaml"}
+    row = r"^\| .*\(`(\w[\w.]*)`\) \| ([\d.]+)( m|%) \| ([\d.]+)-([\d.]+)(?: m|%) \| seed (\d+)"
+    rows = re.findall(row, quick, re.M)
+    assert len(rows) == 5
+    for key, median, unit, low, high, worst in rows:
+        q = group[key]
+        scale = 100 if unit == "%" else 1
+        for shown, value in ((median, q["median"]), (low, q["best"]), (high, q["worst"])):
+            assert float(shown) == pytest.approx(value * scale, abs=0.5 * 10 ** -len(shown.partition(".")[2])), key
+        # the worst seed: the largest error, or the smallest share within 0.2 m
+        pick = min if key == "map_well_seen_within_0.2m" else max
+        assert int(worst) == pick(saved["rows"], key=lambda r: r[key])["seed"], key
