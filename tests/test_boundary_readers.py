@@ -182,7 +182,7 @@ def test_vehicle_log_drops_said_and_beamless_laser_refused(tmp_path):
     (root / "detections.txt").write_text("1.0 5.0 0.1\n1.0 -2.0 0.0\n2.0 4.0 -0.1\n")
     cfg = tmp_path / "v.yaml"
     cfg.write_text(f"source: {{kind: vehicle, path: {root}}}\nmotion: {{model: unicycle}}\n"
-                   "filter: {particles: 10, association: {method: ml}}\noutput: {plot: false, mcap: false}\n")
+                   "filter: {particles: 10, association: {method: ml}}\noutput: {sinks: {plot: false, mcap: false}}\n")
     code, err = invoke(["run", str(cfg), "-o", str(tmp_path / "o")])
     assert code == 0, err
     assert "dropped 1 of 32 rows (their time repeats" in err and "dropped 1 of 3 detections" in err, err
