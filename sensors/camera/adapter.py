@@ -17,13 +17,18 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from foxglove_schemas_protobuf.Color_pb2 import Color
+from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
+from foxglove_schemas_protobuf.Point2_pb2 import Point2
+from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
 from pydantic import Field
 from slamcore_camera import features
+from slamcore_camera.modality import CameraImages
 
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
 from slamcore.models.camera import Camera
-from slamcore.record.foxglove import image_annotations
+from slamcore.record.foxglove import stamp
 from slamcore.sensor import Observations, Prediction, Sensor, SensorOptions
 from slamcore.sources import CAMERA
 
@@ -43,6 +48,18 @@ class CameraSensorOptions(SensorOptions):
 
 
 ANNOTATIONS = "/camera/annotations"
+
+
+def image_annotations(t: float, groups: list[tuple[np.ndarray, tuple, float]]) -> bytes:
+    """A `foxglove.ImageAnnotations` with one POINTS annotation per (pixels (N, 2), rgba, size) group."""
+    msg = ImageAnnotations()
+    for pts, rgba, size in groups:
+        a = PointsAnnotation(timestamp=stamp(t), type=PointsAnnotation.POINTS, thickness=float(size),
+                             outline_color=Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3]))
+        a.points.extend(Point2(x=float(u), y=float(v)) for u, v in np.asarray(pts, float).reshape(-1, 2))
+        msg.points.append(a)
+    return msg.SerializeToString()
+
 #: what write_log draws of each note: colour (RGBA) and point size [px]
 STYLE = {"corners": ((0.6, 0.6, 0.6, 0.8), 3.0), "predicted": ((0.2, 0.5, 1.0, 1.0), 5.0),
          "matched": ((0.1, 0.9, 0.2, 1.0), 6.0), "new": ((1.0, 0.6, 0.0, 1.0), 6.0)}
@@ -143,3 +160,8 @@ class CameraSensor(Sensor):
 @hookimpl
 def register_sensors(register):
     register(CameraSensor)
+
+
+@hookimpl
+def register_modalities(register):
+    register(CameraImages)

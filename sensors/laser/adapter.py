@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 from pydantic import Field, ValidationError, field_validator
+from slamcore_laser.modality import LaserScans
 
 from slamcore.config import describe_validation_error
 from slamcore.errors import ConfigError, warn_once
@@ -69,3 +70,8 @@ class LaserSensor(Sensor):
 @hookimpl
 def register_sensors(register):
     register(LaserSensor)
+
+
+@hookimpl
+def register_modalities(register):
+    register(LaserScans)

@@ -82,6 +82,11 @@ class Camera(Checked):
         """Ry(pitch) B: camera axes in robot axes."""
         return _rot_y(np.deg2rad(self.pitch_deg)) @ B
 
+    def mounting(self) -> tuple[str, tuple[float, float, float], np.ndarray]:
+        """The camera's frame on the vehicle, for the log's /tf: its name, its origin in base_link and its axes
+        (optical: z ahead, y down) in base_link's."""
+        return "camera", (self.x, self.y, self.height), _rot_z(np.deg2rad(self.yaw_deg)) @ self.mount()
+
     def rotation_cw(self, th: np.ndarray) -> np.ndarray:
         """R_cw (..., 3, 3) at headings th: world vectors into camera coordinates."""
         R_wc = _rot_z(np.asarray(th) + np.deg2rad(self.yaw_deg)) @ self.mount()

@@ -43,6 +43,13 @@ class RangeBearing(Checked):
     def Q(self) -> np.ndarray:
         return np.diag([self.sigma_range**2, np.deg2rad(self.sigma_bearing_deg) ** 2])
 
+    def mounting(self) -> tuple[str, tuple[float, float, float], np.ndarray]:
+        """The sensor's frame on the vehicle, for the log's /tf: its name, its origin in base_link and its axes
+        (turned by the offset's yaw) in base_link's."""
+        x, y, yaw = self.offset
+        c, s = np.cos(yaw), np.sin(yaw)
+        return "sensor", (x, y, 0.0), np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
     def sensor_position(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         ox, oy, _ = self.offset
         c, s = np.cos(pose[..., 2]), np.sin(pose[..., 2])

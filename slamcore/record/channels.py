@@ -1,11 +1,13 @@
 """The topics of a slamcore MCAP log, and the JSON schemas of slamcore's own messages.
 
 `/odometry` and `/observations` carry the filter's exact inputs per step (JSON numbers print as the shortest
-string that reads back to the same float64, so replay is bit-exact). Everything else uses Foxglove's schemas.
+string that reads back to the same float64, so replay is bit-exact). Everything else uses Foxglove's schemas. The
+raw data's channels are the modalities' own (`slamcore.record.Modality`, declared by their plugins).
 """
 
 from __future__ import annotations
 
+import copy
 import json
 
 ODOMETRY = "/odometry"
@@ -19,9 +21,6 @@ GROUND_TRUTH = "/ground_truth/pose"
 GROUND_TRUTH_LANDMARKS = "/ground_truth/landmarks"
 GPS = "/ground_truth/gps"
 TF = "/tf"
-LASER = "/laser/scan"
-IMAGE = "/camera/image"
-CALIBRATION = "/camera/calibration"
 
 METADATA_RUN = "slamcore.run"  # config (YAML), version
 METADATA_SOURCE = "slamcore.source"  # initial pose, true landmarks (JSON)
@@ -45,7 +44,6 @@ SCHEMAS = {
                        "z": {"type": "array", "items": _NUM_ARRAY},
                        "ids": {"type": ["array", "null"], "items": {"type": "integer"}},
                        "truth": {"type": ["array", "null"], "items": {"type": "number"}},
-                       "image": {"type": "boolean", "description": "a camera image of this step is on /camera/image"},
                        "desc": {"type": ["array", "null"], "items": {"type": "number"},
                                 "description": "a descriptor per observation (a trunk's diameter [m])"}},
     },
@@ -59,5 +57,16 @@ SCHEMAS = {
 }
 
 
-def schema_bytes(name: str) -> bytes:
-    return json.dumps(SCHEMAS[name]).encode()
+def observations_schema(step_fields: list[tuple[str, str]]) -> dict:
+    """The schema of /observations with a boolean field per modality of one message a step: (name, description)
+    of `Modality.step_field`, after `truth`."""
+    schema = copy.deepcopy(SCHEMAS["slamcore.Observations"])
+    props = list(schema["properties"].items())
+    at = [k for k, _ in props].index("truth") + 1
+    flags = [(name, {"type": "boolean", "description": text}) for name, text in step_fields]
+    schema["properties"] = dict(props[:at] + flags + props[at:])
+    return schema
+
+
+def schema_bytes(schema: dict) -> bytes:
+    return json.dumps(schema).encode()

@@ -9,14 +9,8 @@ doubles little-endian), after a header serialized by protobuf. tests/test_record
 from __future__ import annotations
 
 import numpy as np
-from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.Color_pb2 import Color
-from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
-from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
-from foxglove_schemas_protobuf.LaserScan_pb2 import LaserScan
-from foxglove_schemas_protobuf.Point2_pb2 import Point2
-from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
 from foxglove_schemas_protobuf.Pose_pb2 import Pose
 from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
 from foxglove_schemas_protobuf.PosesInFrame_pb2 import PosesInFrame
@@ -28,9 +22,6 @@ from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 from google.protobuf.timestamp_pb2 import Timestamp
 
 from slamcore.metrics import sigma_ellipses
-
-MESSAGES = (PoseInFrame, PosesInFrame, SceneUpdate, FrameTransform, LaserScan, CompressedImage, CameraCalibration,
-            ImageAnnotations)
 
 
 def stamp(t: float) -> Timestamp:
@@ -91,41 +82,6 @@ def position_marker(t: float, xy: np.ndarray, entity: str, rgba: tuple, frame: s
                                                                                 a=rgba[3]))
     return SceneUpdate(entities=[SceneEntity(timestamp=stamp(t), frame_id=frame, id=entity, frame_locked=False,
                                              spheres=[sphere])]).SerializeToString()
-
-
-def laser_scan(scan, frame: str = "base_link") -> bytes:
-    """A `foxglove.LaserScan` in the vehicle frame, the sensor's mounting as its pose."""
-    msg = LaserScan(timestamp=stamp(scan.t), frame_id=frame, pose=planar_pose(np.asarray(scan.mount, float)),
-                    start_angle=float(scan.angle_min), end_angle=float(scan.angle_max))
-    msg.ranges.extend(np.asarray(scan.ranges, float).tolist())
-    if scan.intensities is not None:
-        msg.intensities.extend(np.asarray(scan.intensities, float).tolist())
-    return msg.SerializeToString()
-
-
-def compressed_image(t: float, png: bytes, frame: str = "camera") -> bytes:
-    """A `foxglove.CompressedImage` of a PNG (lossless, so a replay matches the same pixels)."""
-    return CompressedImage(timestamp=stamp(t), frame_id=frame, data=png, format="png").SerializeToString()
-
-
-def camera_calibration(t: float, cam, frame: str = "camera") -> bytes:
-    """A `foxglove.CameraCalibration` of the pinhole model (no distortion)."""
-    K = [cam.fku, 0.0, cam.cu, 0.0, cam.fkv, cam.cv, 0.0, 0.0, 1.0]
-    P = [cam.fku, 0.0, cam.cu, 0.0, 0.0, cam.fkv, cam.cv, 0.0, 0.0, 0.0, 1.0, 0.0]
-    return CameraCalibration(timestamp=stamp(t), frame_id=frame, width=cam.width, height=cam.height_px,
-                             distortion_model="plumb_bob", D=[0.0] * 5, K=K, R=[1, 0, 0, 0, 1, 0, 0, 0, 1],
-                             P=P).SerializeToString()
-
-
-def image_annotations(t: float, groups: list[tuple[np.ndarray, tuple, float]]) -> bytes:
-    """A `foxglove.ImageAnnotations` with one POINTS annotation per (pixels (N, 2), rgba, size) group."""
-    msg = ImageAnnotations()
-    for pts, rgba, size in groups:
-        a = PointsAnnotation(timestamp=stamp(t), type=PointsAnnotation.POINTS, thickness=float(size),
-                             outline_color=Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3]))
-        a.points.extend(Point2(x=float(u), y=float(v)) for u, v in np.asarray(pts, float).reshape(-1, 2))
-        msg.points.append(a)
-    return msg.SerializeToString()
 
 
 def _pose_record_dtype() -> tuple[np.dtype, np.ndarray]:

@@ -14,7 +14,6 @@ from slamcore.outdir import MCAP, check_output_file, output_file
 from slamcore.record.writer import RunRecorder
 from slamcore.session import check_step, open_source
 from slamcore.sinks.mcap import McapSink
-from slamcore.sources import CAMERA, LASER
 from slamcore.version import __version__
 
 
@@ -47,7 +46,7 @@ def import_source(cfg: RunConfig, output: str | Path) -> int:
                 inp = StepInputs(k, *step_arrays(who, k, step, cfg.measurement.obs_dim))  # nothing reshaped
                 check_step(k, inp.t, last_t, inp.controls, inp.z, inp.ids)
                 last_t = inp.t
-                rec.inputs(inp, step.truth, step.raw.get(LASER), step.raw.get(CAMERA))
+                rec.inputs(inp, step.truth, step.raw)
                 n += 1
         finally:
             rec.finish()

@@ -21,7 +21,8 @@ from slamcore.errors import ConfigError
 from slamcore.inputs import open_input
 from slamcore.record import channels as ch
 from slamcore.record.integrity import ChunkSizeError, check_digest, check_summary_crc
-from slamcore.sources import Scan, Step, raw
+from slamcore.record.modality import modalities
+from slamcore.sources import Step, raw
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -125,25 +126,35 @@ class RecordedLog:
         return data
 
     def steps(self) -> Iterator[Step]:
-        """The recorded steps, in order, with their exact inputs (and their camera images, where logged)."""
+        """The recorded steps, in order, with their exact inputs and their raw data, decoded by the registered
+        modalities (`slamcore.record.Modality`: the camera's images, the laser's scans, a plugin's own)."""
+        mods = {cls.topic: cls() for cls in modalities()}
+        per_step = [m for m in mods.values() if m.step_field]
         f, reader, _ = open_log(self.path)
         pending: dict[int, dict] = {}
-        waiting: dict[int, dict] = {}  # log time -> a step whose image has not come yet
-        images: dict[int, bytes] = {}
-        scans: list[Scan] = []  # the raw scans since the previous step
+        waiting: dict[int, tuple[dict, set[str]]] = {}  # log time -> a step, the keys of its data not come yet
+        early: dict[int, dict[str, Any]] = {}  # log time -> one-a-step data that came before its step
+        gathered: dict[str, list] = {}  # key -> the messages of a gathering modality since the previous step
         next_step = 0  # steps come in order, each once
         try:
-            for _, channel, message in reader.iter_messages(topics=[ch.ODOMETRY, ch.OBSERVATIONS, ch.IMAGE, ch.LASER],
+            for _, channel, message in reader.iter_messages(topics=[ch.ODOMETRY, ch.OBSERVATIONS, *mods],
                                                             log_time_order=True):
-                if channel.topic == ch.LASER:
-                    scans.append(_scan(message.data))
-                    continue
-                if channel.topic == ch.IMAGE:
-                    part = waiting.pop(message.log_time, None)
-                    if part is None:
-                        images[message.log_time] = _png(message.data)
-                    else:
-                        yield _step(part, _png(message.data))
+                modality = mods.get(channel.topic)
+                if modality is not None:
+                    data = modality.decode(message.data)
+                    if not modality.step_field:
+                        gathered.setdefault(modality.key, []).append(data)
+                        continue
+                    held = waiting.get(message.log_time)
+                    if held is None:
+                        early.setdefault(message.log_time, {})[modality.key] = data
+                        continue
+                    part, missing = held
+                    part["raw"][modality.key] = data
+                    missing.discard(modality.key)
+                    if not missing:
+                        del waiting[message.log_time]
+                        yield _step(part)
                     continue
                 try:
                     obj = json.loads(message.data)
@@ -159,17 +170,24 @@ class RecordedLog:
                 if len(part) == 2:
                     next_step = k + 1
                     del pending[k]
-                    part["scans"], scans = scans or None, []
-                    if not part[ch.OBSERVATIONS].get("image"):
-                        yield _step(part)
-                    elif message.log_time in images:
-                        yield _step(part, images.pop(message.log_time))
+                    part["raw"], gathered = gathered, {}
+                    came = early.pop(message.log_time, {})
+                    missing = set()
+                    for m in per_step:
+                        if part[ch.OBSERVATIONS].get(m.step_field):
+                            if m.key in came:
+                                part["raw"][m.key] = came[m.key]
+                            else:
+                                missing.add(m.key)
+                    if missing:
+                        waiting[message.log_time] = part, missing
                     else:
-                        waiting[message.log_time] = part
+                        yield _step(part)
             if waiting:
-                first = min(waiting.values(), key=lambda part: part[ch.ODOMETRY]["step"])
+                first, missing = min(waiting.values(), key=lambda held: held[0][ch.ODOMETRY]["step"])
+                m = next(m for m in per_step if m.key in missing)
                 raise ConfigError(f"{self.path}: {len(waiting)} steps (the first: step {first[ch.ODOMETRY]['step']})"
-                                  f" say they have a camera image that the log does not hold on {ch.IMAGE}; the "
+                                  f" say they have {m.description} that the log does not hold on {m.topic}; the "
                                   "log is incomplete (re-import or re-run it)")
         except ChunkSizeError as exc:  # raised where the chunk is inflated, which does not know the file
             raise ConfigError(f"{self.path}: {exc}") from None
@@ -182,34 +200,14 @@ class RecordedLog:
             f.close()
 
 
-def _scan(data: bytes) -> Scan:
-    """A logged foxglove.LaserScan back as the Scan it was written from (the mounting from its planar pose)."""
-    from foxglove_schemas_protobuf.LaserScan_pb2 import LaserScan
-
-    m = LaserScan.FromString(data)
-    q = m.pose.orientation
-    yaw = 2.0 * float(np.arctan2(q.z, q.w))
-    t = m.timestamp.seconds + 1e-9 * m.timestamp.nanos
-    return Scan(t, np.array(m.ranges, float), m.start_angle, m.end_angle, (m.pose.position.x, m.pose.position.y, yaw),
-                np.array(m.intensities, float) if len(m.intensities) else None)
-
-
-def _png(data: bytes) -> np.ndarray:
-    """The grey image of a logged foxglove.CompressedImage."""
-    import cv2
-    from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
-
-    return cv2.imdecode(np.frombuffer(CompressedImage.FromString(data).data, np.uint8), cv2.IMREAD_UNCHANGED)
-
-
-def _step(part: dict, image: np.ndarray | None = None) -> Step:
+def _step(part: dict) -> Step:
     odo, obs = part[ch.ODOMETRY], part[ch.OBSERVATIONS]
     z = np.asarray(obs["z"], float).reshape(-1, 2)
     ids = None if obs.get("ids") is None else np.asarray(obs["ids"], np.int64)
     truth = None if obs.get("truth") is None else np.asarray(obs["truth"], float)
     desc = None if obs.get("desc") is None else np.asarray(obs["desc"], float)
     return Step(t=float(odo["t"]), controls=np.asarray(odo["controls"], float).reshape(-1, 3), z=z, ids=ids,
-                truth=truth, desc=desc, raw=raw(laser=part.get("scans"), camera=image))
+                truth=truth, desc=desc, raw=raw(**part["raw"]))
 
 
 def read_log(path: str | Path) -> RecordedLog:

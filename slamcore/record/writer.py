@@ -1,11 +1,13 @@
 """A run's MCAP log: inputs, outputs, timings and the resolved config, in Foxglove's schemas.
 
-The recorder writes what replay needs of each step (the inputs, the source's raw image and scans) and the
-filter's outputs; a sensor declares the channels of what it saw (`Sensor.channels`) and writes them itself
-(`Sensor.write_log`) through the `LogChannels` the recorder hands it."""
+The recorder writes what replay needs of each step (the inputs) and the filter's outputs. The step's raw data
+is written by its modality (`slamcore.record.Modality`, registered by a plugin: the camera's images, the laser's
+scans) and what a sensor saw by the sensor (`Sensor.channels`, `Sensor.write_log`), both through the
+`LogChannels` the recorder hands them; the recorder names no sensor."""
 
 from __future__ import annotations
 
+import importlib
 import json
 import time
 from pathlib import Path
@@ -17,13 +19,12 @@ from mcap_protobuf.schema import register_schema
 from pydantic import Field
 
 from slamcore.blocks import BLOCK_NAMES, StepInputs
-from slamcore.models.camera import Camera
 from slamcore.outdir import open_new
 from slamcore.record import channels as ch
 from slamcore.record import foxglove as fx
 from slamcore.record.integrity import digest
+from slamcore.record.modality import modalities
 from slamcore.sinks.base import SinkOptions
-from slamcore.sources import CAMERA, LASER
 
 
 class LogOptions(SinkOptions):
@@ -40,24 +41,26 @@ class LogOptions(SinkOptions):
 COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 PROTOBUF = {ch.POSE: "PoseInFrame", ch.PARTICLES: "PosesInFrame", ch.PATH: "PosesInFrame",
             ch.LANDMARKS: "SceneUpdate", ch.GROUND_TRUTH: "PoseInFrame", ch.GROUND_TRUTH_LANDMARKS: "SceneUpdate",
-            ch.TF: "FrameTransform", ch.LASER: "LaserScan", ch.IMAGE: "CompressedImage",
-            ch.CALIBRATION: "CameraCalibration", ch.GPS: "SceneUpdate"}
+            ch.TF: "FrameTransform", ch.GPS: "SceneUpdate"}
 EAGER = (ch.ODOMETRY, ch.OBSERVATIONS)  # declared even when empty: they make a file a slamcore log
 JSON = {ch.ODOMETRY: "slamcore.Odometry", ch.OBSERVATIONS: "slamcore.Observations", ch.TIMING: "slamcore.Timing"}
 
 
-def _rot_z(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def ns(t: float) -> int:
     return max(0, int(round(t * 1e9)))
 
 
+def foxglove_message(name: str) -> type:
+    """The protobuf class of a Foxglove schema name (`LaserScan`: foxglove_schemas_protobuf's LaserScan)."""
+    return getattr(importlib.import_module(f"foxglove_schemas_protobuf.{name}_pb2"), name)
+
+
 class LogChannels:
-    """What a sensor writes its own channels through: `put(topic, t, message)` with a Foxglove message's bytes
-    (`slamcore.record.foxglove`) on a topic the sensor declared in `Sensor.channels`."""
+    """What a modality and a sensor write their own channels through: `put(topic, t, message)` with a message's
+    bytes (a Foxglove message's, `slamcore.record.foxglove`; or JSON) on a topic they declared in
+    `Modality.channels` or `Sensor.channels`."""
 
     def __init__(self, recorder: RunRecorder):
         self._recorder = recorder
@@ -76,13 +79,18 @@ class RunRecorder:
         self.writer = Writer(self.file, chunk_size=output.chunk_kib * 1024,
                              compression=COMPRESSION[output.compression], enable_data_crcs=True)
         self.writer.start(profile="", library=f"slamcore {version}")
-        self.classes = {c.DESCRIPTOR.name: c for c in fx.MESSAGES}
         self.schema_ids: dict[str, int] = {}
         self.channel: dict[str, int] = {}
         self.sequence: dict[str, int] = {}
         self.sensor = sensor
         self.log = LogChannels(self)
-        self.topics = {**PROTOBUF, **(dict(type(sensor).channels) if sensor is not None else {}), **JSON}
+        self.modalities = [cls(measurement) for cls in modalities()]
+        step_fields = [(m.step_field, f"{m.description} of this step is on {m.topic}") for m in self.modalities
+                       if m.step_field]
+        self.json_schemas = {name: schema for m in self.modalities for name, schema in m.schemas.items()}
+        self.json_schemas.update({**ch.SCHEMAS, "slamcore.Observations": ch.observations_schema(step_fields)})
+        self.topics = {**PROTOBUF, **{t: n for m in self.modalities for t, n in m.channels.items()},
+                       **(dict(type(sensor).channels) if sensor is not None else {}), **JSON}
         for topic in EAGER:  # the others are declared with their first message: no empty channels
             self._channel(topic)
         meta = {ch.METADATA_RUN: {"config": config_yaml, "version": version,
@@ -97,24 +105,23 @@ class RunRecorder:
         self.path: list[np.ndarray] = []
         self.path_sent = 0  # poses of the path already on /slam/path
         self.measurement = measurement
-        self.mounts_sent = self.laser_mount_sent = False
+        self.mounts_sent = False
         ref = source_meta.get("reference")
         self.gps = None if not ref else np.asarray(ref, float).reshape(-1, 3)
         self.gps_sent = 0
         self.gps_frame = "gps" if source_meta.get("align_reference") else "map"
         landmarks = source_meta.get("landmarks")
         self.true_landmarks = None if not landmarks else np.asarray(landmarks, float)
-        self.camera = measurement if isinstance(measurement, Camera) else None  # its calibration, with images
 
     def _channel(self, topic: str) -> int:
         if topic not in self.channel:
             name = self.topics[topic]
-            if topic in JSON:
-                sid = self.writer.register_schema(name, "jsonschema", ch.schema_bytes(name))
+            if name in self.json_schemas:
+                sid = self.writer.register_schema(name, "jsonschema", ch.schema_bytes(self.json_schemas[name]))
                 self.channel[topic] = self.writer.register_channel(topic, "json", sid)
             else:
                 if name not in self.schema_ids:
-                    self.schema_ids[name] = register_schema(self.writer, self.classes[name])
+                    self.schema_ids[name] = register_schema(self.writer, foxglove_message(name))
                 self.channel[topic] = self.writer.register_channel(topic, "protobuf", self.schema_ids[name])
         return self.channel[topic]
 
@@ -124,18 +131,13 @@ class RunRecorder:
         self.writer.add_message(self._channel(topic), log_time=stamp, data=data, publish_time=stamp, sequence=seq)
 
     def _mounts(self, t: float) -> None:
-        """Once, at the first step: where each sensor of the config sits on the vehicle (base_link), on /tf."""
+        """Once, at the first step: where the measurement's sensor sits on the vehicle (base_link), on /tf, as its
+        model says (`mounting()`: frame, origin, axes; a model without one has no frame)."""
         self.mounts_sent = True
-        meas = self.measurement
-        if meas is None:
-            return
-        if isinstance(meas, Camera):  # its optical axes (z ahead, y down)
-            c, s = np.cos(np.deg2rad(meas.yaw_deg)), np.sin(np.deg2rad(meas.yaw_deg))
-            Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-            self._put(ch.TF, t, fx.mount_transform(t, "camera", (meas.x, meas.y, meas.height), Rz @ meas.mount()))
-        else:  # a range-bearing sensor: (x, y, yaw) of measurement.offset
-            x, y, yaw = meas.offset
-            self._put(ch.TF, t, fx.mount_transform(t, "sensor", (x, y, 0.0), _rot_z(yaw)))
+        mounting = getattr(self.measurement, "mounting", None)
+        if mounting is not None:
+            frame, origin, axes = mounting()
+            self._put(ch.TF, t, fx.mount_transform(t, frame, origin, axes))
 
     def _gps(self, t: float) -> None:
         """The reference fixes (GPS) up to time t, each a sphere at its own time in the GPS frame."""
@@ -149,9 +151,9 @@ class RunRecorder:
     def _json(self, topic: str, t: float, obj: dict) -> None:
         self._put(topic, t, json.dumps(obj, separators=(",", ":")).encode())
 
-    def inputs(self, inp: StepInputs, truth: np.ndarray | None, scans=None, image=None) -> None:
-        """The step's inputs, exactly (what replay reads back), and the raw scans or image behind its
-        observations."""
+    def inputs(self, inp: StepInputs, truth: np.ndarray | None, raw: dict[str, Any] | None = None) -> None:
+        """The step's inputs, exactly (what replay reads back), and the raw data behind its observations (each
+        registered modality's, `Step.raw`, written by the modality)."""
         if self.true_landmarks is not None:  # once, at the log's first time
             lm, self.true_landmarks = self.true_landmarks, None
             self._put(ch.GROUND_TRUTH_LANDMARKS, inp.t, fx.landmark_scene(
@@ -160,36 +162,25 @@ class RunRecorder:
             self._mounts(inp.t)
         if self.gps is not None:
             self._gps(inp.t)
-        for scan in scans or ():
-            if not self.laser_mount_sent:
-                self.laser_mount_sent = True
-                x, y, yaw = scan.mount
-                self._put(ch.TF, scan.t, fx.mount_transform(scan.t, "laser", (x, y, 0.0), _rot_z(yaw)))
-            self._put(ch.LASER, scan.t, fx.laser_scan(scan))
-        if image is not None:
-            self.image(inp.t, image)
+        raw = raw or {}
+        for modality in self.modalities:
+            if raw.get(modality.key) is not None:
+                modality.encode(self.log, inp.t, raw[modality.key])
         self._json(ch.ODOMETRY, inp.t, {"step": inp.step, "t": inp.t, "controls": inp.controls.tolist()})
         self._json(ch.OBSERVATIONS, inp.t, {
             "step": inp.step, "t": inp.t, "z": inp.z.tolist(),
             "ids": None if inp.ids is None else np.asarray(inp.ids).tolist(),
             "desc": None if inp.desc is None else np.asarray(inp.desc, float).tolist(),
-            "truth": None if truth is None else np.asarray(truth, float).tolist(), "image": image is not None})
+            "truth": None if truth is None else np.asarray(truth, float).tolist(),
+            **{m.step_field: raw.get(m.key) is not None for m in self.modalities if m.step_field}})
         if truth is not None:
             self._put(ch.GROUND_TRUTH, inp.t, fx.pose_in_frame(inp.t, truth))
-
-    def image(self, t: float, image: np.ndarray) -> None:
-        import cv2
-
-        if self.camera is not None:
-            self._put(ch.CALIBRATION, t, fx.camera_calibration(t, self.camera))
-        ok, png = cv2.imencode(".png", image)
-        self._put(ch.IMAGE, t, fx.compressed_image(t, png.tobytes()))
 
     def step(self, record) -> None:
         """One step of a run (a `slamcore.sinks.StepRecord`): its inputs and raw data, what the sensor saw, the
         filter's outputs."""
         step = record.step
-        self.inputs(record.inputs, step.truth, step.raw.get(LASER), step.raw.get(CAMERA))
+        self.inputs(record.inputs, step.truth, step.raw)
         if self.sensor is not None and record.observations is not None:
             self.sensor.write_log(self.log, record)
         self.outputs(record)
