@@ -84,10 +84,13 @@ def register_modalities(register: Callable[[type], None]) -> None:
     """Register kinds of raw sensor data: call `register(cls)` with each `slamcore.record.Modality` subclass.
 
     The class is registered under `cls.key`, the key of its data in `Step.raw` (the camera's `camera`, the laser's
-    `laser`). It declares the log channels it writes (`channels`: topic -> schema name, with `schemas` for the
-    schemas that are not Foxglove's) and turns a step's data into messages and back: `encode(log, t, data)` writes
-    them through the recorder's `LogChannels`, `decode(messages)` rebuilds the data from them for replay and
-    import. The recorder, reader, importer and Foxglove export loop over the registered modalities and name none.
+    `laser`). It declares the log channels it writes (`channels`: topic -> schema name, a Foxglove message or one
+    of its own JSON `schemas`) and the one its data is read back from (`topic`). The recorder builds one instance
+    per log with the run's measurement model and calls `encode(log, t, data)` each step that has data of `key`,
+    which writes it through the recorder's `LogChannels` (`log.put(topic, t, message)`); the reader rebuilds a
+    step's data with `decode(message_bytes)` and `gather(items)` (or, for a modality of one message a step, its
+    `step_field` of /observations). The recorder, importer and reader loop over the registered modalities, in
+    registration order, and name none: the camera and laser plugins register theirs the same way.
     """
 
 

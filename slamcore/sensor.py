@@ -48,7 +48,8 @@ class Sensor:
 
     kind: ClassVar[str] = ""
     Options: ClassVar[type[SensorOptions]] = SensorOptions
-    #: the raw data it reads (a `Step.raw` key: slamcore.sources.CAMERA, LASER, or a modality of a plugin's own)
+    #: the raw data it reads: a `Step.raw` key, that of a registered modality (`slamcore.record.Modality`: the
+    #: camera's and laser's, or a plugin's own), which logs it and reads it back for replay
     modality: ClassVar[str] = ""
     #: whether its observations carry landmark ids (True: it tracks them; False: never, so the association must be
     #: maximum likelihood, `slamcore.session.check_association`; None: not known before the run)

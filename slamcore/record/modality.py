@@ -21,8 +21,9 @@ class Modality:
     - one message per step at the step's time (the camera's image): `step_field` names the boolean field of
       `/observations` that says whether the step has one, and `decode` of that message is the step's data;
     - any number of messages up to the step's time (the laser's scans, each at its own time): `step_field` is
-      empty, and the step's data is the list of the `decode`s of the messages since the previous step (no key in
-      `Step.raw` when there are none).
+      empty, and the step's data is `gather` of the `decode`s of the messages since the previous step (by default
+      their list; no key in `Step.raw` when there are none). A plugin's modality is best of this shape: a step
+      field is a key of every run's /observations.
 
     The recorder builds one instance per log (`cls(measurement)`, the run's measurement model: what the camera's
     calibration is written from) and calls `encode` each step the step has data of `key`; the reader builds one
@@ -53,6 +54,11 @@ class Modality:
     def decode(self, data: bytes) -> Any:
         """One message of `topic` back as the data it was written from, exactly (replay is byte for byte)."""
         raise NotImplementedError
+
+    def gather(self, items: list[Any]) -> Any:
+        """A step's data from the decoded messages since the previous step (a modality without `step_field`):
+        by default their list, as the laser's scans are."""
+        return items
 
 
 def modalities(registry: Registry | None = None) -> list[type[Modality]]:

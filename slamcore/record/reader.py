@@ -129,6 +129,7 @@ class RecordedLog:
         """The recorded steps, in order, with their exact inputs and their raw data, decoded by the registered
         modalities (`slamcore.record.Modality`: the camera's images, the laser's scans, a plugin's own)."""
         mods = {cls.topic: cls() for cls in modalities()}
+        by_key = {m.key: m for m in mods.values()}
         per_step = [m for m in mods.values() if m.step_field]
         f, reader, _ = open_log(self.path)
         pending: dict[int, dict] = {}
@@ -170,7 +171,8 @@ class RecordedLog:
                 if len(part) == 2:
                     next_step = k + 1
                     del pending[k]
-                    part["raw"], gathered = gathered, {}
+                    part["raw"] = {key: by_key[key].gather(items) for key, items in gathered.items()}
+                    gathered = {}
                     came = early.pop(message.log_time, {})
                     missing = set()
                     for m in per_step:

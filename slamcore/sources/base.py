@@ -31,7 +31,8 @@ class Scan:
 
 
 #: The modalities of a step's raw data (the keys of `Step.raw`) and what each holds. A sensor names the one it
-#: reads (`Sensor.modality`); the log records `camera` and `laser` (replay reads them back); `points` is truth.
+#: reads (`Sensor.modality`); the log records a key whose modality a plugin registers (`slamcore.record.Modality`:
+#: the camera and laser plugins register `camera` and `laser`; replay reads them back); `points` is truth.
 CAMERA = "camera"  # the camera image (H, W) uint8 at t
 LASER = "laser"  # the raw laser scans since the previous step, list[Scan]
 POINTS = "points"  # rendered sources: the world point (H, W, 3) under each pixel (ground truth for matches)
