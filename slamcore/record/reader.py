@@ -128,69 +128,14 @@ class RecordedLog:
     def steps(self) -> Iterator[Step]:
         """The recorded steps, in order, with their exact inputs and their raw data, decoded by the registered
         modalities (`slamcore.record.Modality`: the camera's images, the laser's scans, a plugin's own)."""
-        mods = {cls.topic: cls() for cls in modalities()}
-        by_key = {m.key: m for m in mods.values()}
-        per_step = [m for m in mods.values() if m.step_field]
+        steps = _StepAssembler(self.path)
         f, reader, _ = open_log(self.path)
-        pending: dict[int, dict] = {}
-        waiting: dict[int, tuple[dict, set[str]]] = {}  # log time -> a step, the keys of its data not come yet
-        early: dict[int, dict[str, Any]] = {}  # log time -> one-a-step data that came before its step
-        gathered: dict[str, list] = {}  # key -> the messages of a gathering modality since the previous step
-        next_step = 0  # steps come in order, each once
         try:
-            for _, channel, message in reader.iter_messages(topics=[ch.ODOMETRY, ch.OBSERVATIONS, *mods],
-                                                            log_time_order=True):
-                modality = mods.get(channel.topic)
-                if modality is not None:
-                    data = modality.decode(message.data)
-                    if not modality.step_field:
-                        gathered.setdefault(modality.key, []).append(data)
-                        continue
-                    held = waiting.get(message.log_time)
-                    if held is None:
-                        early.setdefault(message.log_time, {})[modality.key] = data
-                        continue
-                    part, missing = held
-                    part["raw"][modality.key] = data
-                    missing.discard(modality.key)
-                    if not missing:
-                        del waiting[message.log_time]
-                        yield _step(part)
-                    continue
-                try:
-                    obj = json.loads(message.data)
-                    k = int(obj["step"])
-                except (ValueError, KeyError, TypeError) as exc:
-                    raise ConfigError(f"{self.path}: bad {channel.topic} message at log time "
-                                      f"{message.log_time} ns ({exc})") from None
-                if k < next_step or channel.topic in pending.get(k, {}):
-                    raise ConfigError(f"{self.path}: step {k} is recorded twice on {channel.topic} (at log time "
-                                      f"{message.log_time} ns); the log was edited or written by another tool")
-                part = pending.setdefault(k, {})
-                part[channel.topic] = obj
-                if len(part) == 2:
-                    next_step = k + 1
-                    del pending[k]
-                    part["raw"] = {key: by_key[key].gather(items) for key, items in gathered.items()}
-                    gathered = {}
-                    came = early.pop(message.log_time, {})
-                    missing = set()
-                    for m in per_step:
-                        if part[ch.OBSERVATIONS].get(m.step_field):
-                            if m.key in came:
-                                part["raw"][m.key] = came[m.key]
-                            else:
-                                missing.add(m.key)
-                    if missing:
-                        waiting[message.log_time] = part, missing
-                    else:
-                        yield _step(part)
-            if waiting:
-                first, missing = min(waiting.values(), key=lambda held: held[0][ch.ODOMETRY]["step"])
-                m = next(m for m in per_step if m.key in missing)
-                raise ConfigError(f"{self.path}: {len(waiting)} steps (the first: step {first[ch.ODOMETRY]['step']})"
-                                  f" say they have {m.description} that the log does not hold on {m.topic}; the "
-                                  "log is incomplete (re-import or re-run it)")
+            for _, channel, message in reader.iter_messages(topics=steps.topics(), log_time_order=True):
+                step = steps.add(channel.topic, message)
+                if step is not None:
+                    yield step
+            steps.check_complete()
         except ChunkSizeError as exc:  # raised where the chunk is inflated, which does not know the file
             raise ConfigError(f"{self.path}: {exc}") from None
         except ConfigError:
@@ -200,6 +145,87 @@ class RecordedLog:
                               f"({type(exc).__name__}: {exc})") from None
         finally:
             f.close()
+
+
+class _StepAssembler:
+    """Steps from a log's messages in log-time order: a step is whole once its /odometry and /observations have
+    come, with the data of the modalities gathered since the previous step and that of the modalities of one
+    message a step (`Modality.step_field`) at its log time, which may come before or after them."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.by_topic = {cls.topic: cls() for cls in modalities()}
+        self.by_key = {m.key: m for m in self.by_topic.values()}
+        self.per_step = [m for m in self.by_topic.values() if m.step_field]
+        self.pending: dict[int, dict] = {}  # step -> its /odometry and /observations so far
+        self.waiting: dict[int, tuple[dict, set[str]]] = {}  # log time -> a step, the keys of data not come yet
+        self.early: dict[int, dict[str, Any]] = {}  # log time -> one-a-step data that came before its step
+        self.gathered: dict[str, list] = {}  # key -> the decoded messages since the previous step
+        self.next_step = 0  # steps come in order, each once
+
+    def topics(self) -> list[str]:
+        return [ch.ODOMETRY, ch.OBSERVATIONS, *self.by_topic]
+
+    def add(self, topic: str, message: Any) -> Step | None:
+        """Take one message; the step it completes, if any."""
+        modality = self.by_topic.get(topic)
+        if modality is not None:
+            return self._data(modality, message)
+        try:
+            obj = json.loads(message.data)
+            k = int(obj["step"])
+        except (ValueError, KeyError, TypeError) as exc:
+            raise ConfigError(f"{self.path}: bad {topic} message at log time {message.log_time} ns ({exc})") \
+                from None
+        if k < self.next_step or topic in self.pending.get(k, {}):
+            raise ConfigError(f"{self.path}: step {k} is recorded twice on {topic} (at log time "
+                              f"{message.log_time} ns); the log was edited or written by another tool")
+        part = self.pending.setdefault(k, {})
+        part[topic] = obj
+        if len(part) < 2:
+            return None
+        self.next_step = k + 1
+        del self.pending[k]
+        part["raw"] = {key: self.by_key[key].gather(items) for key, items in self.gathered.items()}
+        self.gathered = {}
+        came = self.early.pop(message.log_time, {})
+        missing = set()
+        for m in self.per_step:
+            if part[ch.OBSERVATIONS].get(m.step_field):
+                if m.key in came:
+                    part["raw"][m.key] = came[m.key]
+                else:
+                    missing.add(m.key)
+        if missing:
+            self.waiting[message.log_time] = part, missing
+            return None
+        return _step(part)
+
+    def _data(self, modality: Any, message: Any) -> Step | None:
+        data = modality.decode(message.data)
+        if not modality.step_field:
+            self.gathered.setdefault(modality.key, []).append(data)
+            return None
+        held = self.waiting.get(message.log_time)
+        if held is None:
+            self.early.setdefault(message.log_time, {})[modality.key] = data
+            return None
+        part, missing = held
+        part["raw"][modality.key] = data
+        missing.discard(modality.key)
+        if missing:
+            return None
+        del self.waiting[message.log_time]
+        return _step(part)
+
+    def check_complete(self) -> None:
+        """At the log's end: a step still waiting for its data is one line."""
+        if self.waiting:
+            first, missing = min(self.waiting.values(), key=lambda held: held[0][ch.ODOMETRY]["step"])
+            m = next(m for m in self.per_step if m.key in missing)
+            raise ConfigError(f"{self.path}: {len(self.waiting)} steps (the first: step {first[ch.ODOMETRY]['step']}) "
+                              f"say they have {m.description} that the log does not hold on {m.topic}; the log is "
+                              "incomplete (re-import or re-run it)")
 
 
 def _step(part: dict) -> Step:
