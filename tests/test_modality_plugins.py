@@ -168,3 +168,22 @@ def test_the_recorder_names_no_camera_or_laser_and_declares_none_of_their_topics
                 assert "/camera" not in node.value and "/laser" not in node.value, f"{path.name}: {node.value!r}"
             for name in names:
                 assert not any(w in name.lower() for w in SENSOR_WORDS), f"{path.name} names {name}"
+
+
+def test_a_channel_declared_with_another_schema_is_one_line_and_leaves_no_file(tmp_path):
+    """A sensor (or modality) that takes one of the recorder's topics with a schema of its own would write its
+    messages into a channel that says otherwise: refused before the file is made."""
+    from slamcore.config import parse_config
+    from slamcore.errors import ConfigError
+    from slamcore.record.writer import RunRecorder
+    from slamcore.sensor import Sensor
+
+    class Clash(Sensor):
+        kind = "clash"
+        channels = {"/slam/pose": "example.Pose"}
+
+    cfg = parse_config({})
+    with pytest.raises(ConfigError, match="^sensor 'clash' declares the log channel /slam/pose as example.Pose, but "
+                                          "it is PoseInFrame; give it a topic of its own$"):
+        RunRecorder(tmp_path / "run.mcap", "", cfg.output, {}, "0", sensor=Clash(cfg.sensor, cfg))
+    assert not (tmp_path / "run.mcap").exists()

@@ -19,6 +19,7 @@ from mcap_protobuf.schema import register_schema
 from pydantic import Field
 
 from slamcore.blocks import BLOCK_NAMES, StepInputs
+from slamcore.errors import ConfigError
 from slamcore.outdir import open_new
 from slamcore.record import channels as ch
 from slamcore.record import foxglove as fx
@@ -52,6 +53,18 @@ def ns(t: float) -> int:
     return max(0, int(round(t * 1e9)))
 
 
+def log_topics(declared: list[tuple[str, dict[str, str]]]) -> dict[str, str]:
+    """Every channel of a log, topic -> schema name: the recorder's own and those its modalities and sensor
+    declare (who, their channels). A topic declared with another schema than it has is one line (ConfigError)."""
+    topics = {**PROTOBUF, **JSON}
+    for who, channels in declared:
+        for topic, name in channels.items():
+            if topics.setdefault(topic, name) != name:
+                raise ConfigError(f"{who} declares the log channel {topic} as {name}, but it is {topics[topic]}; "
+                                  "give it a topic of its own")
+    return topics
+
+
 def foxglove_message(name: str) -> type:
     """The protobuf class of a Foxglove schema name (`LaserScan`: foxglove_schemas_protobuf's LaserScan)."""
     return getattr(importlib.import_module(f"foxglove_schemas_protobuf.{name}_pb2"), name)
@@ -75,6 +88,11 @@ class RunRecorder:
     def __init__(self, path: str | Path, config_yaml: str, output: LogOptions, source_meta: dict[str, Any],
                  version: str, sensor=None, measurement=None):
         self.out = output
+        self.modalities = [cls(measurement) for cls in modalities()]
+        declared = [(f"modality '{m.key}'", m.channels) for m in self.modalities]
+        if sensor is not None:
+            declared.append((f"sensor '{type(sensor).kind}'", type(sensor).channels))
+        self.topics = log_topics(declared)  # before the file: a clash leaves none behind
         self.file = open_new(path)  # a new file, never through a link (closed in close())
         self.writer = Writer(self.file, chunk_size=output.chunk_kib * 1024,
                              compression=COMPRESSION[output.compression], enable_data_crcs=True)
@@ -84,13 +102,10 @@ class RunRecorder:
         self.sequence: dict[str, int] = {}
         self.sensor = sensor
         self.log = LogChannels(self)
-        self.modalities = [cls(measurement) for cls in modalities()]
         step_fields = [(m.step_field, f"{m.description} of this step is on {m.topic}") for m in self.modalities
                        if m.step_field]
         self.json_schemas = {name: schema for m in self.modalities for name, schema in m.schemas.items()}
         self.json_schemas.update({**ch.SCHEMAS, "slamcore.Observations": ch.observations_schema(step_fields)})
-        self.topics = {**PROTOBUF, **{t: n for m in self.modalities for t, n in m.channels.items()},
-                       **(dict(type(sensor).channels) if sensor is not None else {}), **JSON}
         for topic in EAGER:  # the others are declared with their first message: no empty channels
             self._channel(topic)
         meta = {ch.METADATA_RUN: {"config": config_yaml, "version": version,
