@@ -21,7 +21,7 @@ from slamcore.schema import Checked
 
 if TYPE_CHECKING:
     from slamcore.config import RunConfig
-    from slamcore.record.writer import LogChannels
+    from slamcore.record import LogChannels
     from slamcore.scheduler import Scheduler
     from slamcore.sources import Step
 

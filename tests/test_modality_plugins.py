@@ -16,7 +16,7 @@ from conftest import ROOT
 
 EXAMPLE = ROOT / "docs" / "examples" / "slamcore-example-sensor"
 BEACONS = ("--set", "source.kind=beacon_sim", "--set", "sensor.kind=beacons")
-SHORT = ("--set", "source.steps=150", "--set", "output.plot=false")
+SHORT = ("--set", "source.steps=150", "--set", "output.sinks.plot=false")
 PINGS = "/beacons/pings"
 #: summary.json's keys that measure this machine's clock, not the run
 CLOCK = {"wall_s", "block_ms", "step_ms", "transfer_ms"}
@@ -34,7 +34,7 @@ def beacon_run(example_sensor, tmp_path_factory):
     out = tmp_path_factory.mktemp("beacons")
     r = run_cli("run", "configs/sim.yaml", "-o", str(out / "a"), *BEACONS, *SHORT)
     assert r.returncode == 0, r.stderr
-    r = run_cli("replay", str(out / "a" / "run.mcap"), "-o", str(out / "b"), "--set", "output.plot=false")
+    r = run_cli("replay", str(out / "a" / "run.mcap"), "-o", str(out / "b"), "--set", "output.sinks.plot=false")
     assert r.returncode == 0, r.stderr
     return out
 
@@ -177,6 +177,7 @@ def test_a_channel_declared_with_another_schema_is_one_line_and_leaves_no_file(t
     from slamcore.errors import ConfigError
     from slamcore.record.writer import RunRecorder
     from slamcore.sensor import Sensor
+    from slamcore.sinks.mcap import McapSink
 
     class Clash(Sensor):
         kind = "clash"
@@ -185,5 +186,5 @@ def test_a_channel_declared_with_another_schema_is_one_line_and_leaves_no_file(t
     cfg = parse_config({})
     with pytest.raises(ConfigError, match="^sensor 'clash' declares the log channel /slam/pose as example.Pose, but "
                                           "it is PoseInFrame; give it a topic of its own$"):
-        RunRecorder(tmp_path / "run.mcap", "", cfg.output, {}, "0", sensor=Clash(cfg.sensor, cfg))
+        RunRecorder(tmp_path / "run.mcap", "", McapSink.options_in(cfg), {}, "0", sensor=Clash(cfg.sensor, cfg))
     assert not (tmp_path / "run.mcap").exists()

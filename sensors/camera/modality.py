@@ -4,19 +4,14 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 
 from slamcore.models.camera import Camera
-from slamcore.record import Modality
+from slamcore.record import LogChannels, Modality
 from slamcore.record.foxglove import stamp
 from slamcore.sources import CAMERA
-
-if TYPE_CHECKING:
-    from slamcore.record.writer import LogChannels
 
 IMAGE = "/camera/image"
 CALIBRATION = "/camera/calibration"

@@ -4,17 +4,14 @@ the mounting once more on /tf (frame `laser`) with the first scan."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from foxglove_schemas_protobuf.LaserScan_pb2 import LaserScan
 
-from slamcore.record import Modality
+from slamcore.record import LogChannels, Modality
 from slamcore.record.foxglove import mount_transform, planar_pose, stamp
 from slamcore.sources import LASER, Scan
-
-if TYPE_CHECKING:
-    from slamcore.record.writer import LogChannels
 
 SCAN = "/laser/scan"
 TF = "/tf"

@@ -7,11 +7,23 @@ camera and laser plugins this way). A step's raw data of the modality is `Step.r
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, ClassVar
 
 if TYPE_CHECKING:
     from slamcore.plugins import Registry
-    from slamcore.record.writer import LogChannels
+
+
+class LogChannels:
+    """What a modality and a sensor write their own channels through: `put(topic, t, message)` with a message's
+    bytes (a Foxglove message's, `slamcore.record.foxglove`; or JSON) on a topic they declared in
+    `Modality.channels` or `Sensor.channels`. The recorder makes one per log."""
+
+    def __init__(self, put: Callable[[str, float, bytes], None]):
+        self._put = put
+
+    def put(self, topic: str, t: float, data: bytes) -> None:
+        self._put(topic, t, data)
 
 
 class Modality:

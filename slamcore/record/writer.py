@@ -24,7 +24,7 @@ from slamcore.outdir import open_new
 from slamcore.record import channels as ch
 from slamcore.record import foxglove as fx
 from slamcore.record.integrity import digest
-from slamcore.record.modality import modalities
+from slamcore.record.modality import LogChannels, modalities
 from slamcore.sinks.base import SinkOptions
 
 
@@ -70,18 +70,6 @@ def foxglove_message(name: str) -> type:
     return getattr(importlib.import_module(f"foxglove_schemas_protobuf.{name}_pb2"), name)
 
 
-class LogChannels:
-    """What a modality and a sensor write their own channels through: `put(topic, t, message)` with a message's
-    bytes (a Foxglove message's, `slamcore.record.foxglove`; or JSON) on a topic they declared in
-    `Modality.channels` or `Sensor.channels`."""
-
-    def __init__(self, recorder: RunRecorder):
-        self._recorder = recorder
-
-    def put(self, topic: str, t: float, data: bytes) -> None:
-        self._recorder._put(topic, t, data)
-
-
 class RunRecorder:
     """Writes one run's MCAP. The file is flushed after every step, so a killed run leaves every complete chunk."""
 
@@ -101,7 +89,7 @@ class RunRecorder:
         self.channel: dict[str, int] = {}
         self.sequence: dict[str, int] = {}
         self.sensor = sensor
-        self.log = LogChannels(self)
+        self.log = LogChannels(self._put)
         step_fields = [(m.step_field, f"{m.description} of this step is on {m.topic}") for m in self.modalities
                        if m.step_field]
         self.json_schemas = {name: schema for m in self.modalities for name, schema in m.schemas.items()}

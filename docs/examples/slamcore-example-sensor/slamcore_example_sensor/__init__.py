@@ -17,19 +17,15 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable, Iterator
-from typing import TYPE_CHECKING
 
 import numpy as np
 from pydantic import Field, model_validator
 
 from slamcore import hookimpl
-from slamcore.record import Modality
+from slamcore.record import LogChannels, Modality
 from slamcore.sensor import Observations, Prediction, Sensor, SensorOptions
 from slamcore.sources import Step
 from slamcore.sources.sim import SimOptions, SimSource
-
-if TYPE_CHECKING:
-    from slamcore.record.writer import LogChannels
 
 KEY = "beacons"
 PINGS = "/beacons/pings"
