@@ -117,6 +117,21 @@ def test_replay_gives_its_run_byte_for_byte(beacon_run):
     assert [m[:2] for m in ma if m[0] == timing] == [m[:2] for m in mb if m[0] == timing]
 
 
+def test_its_import_holds_its_pings_and_replays_as_its_run(cli, beacon_run, tmp_path):
+    """`slamcore import` writes the modality's channel too (the importer loops over the modalities as the recorder
+    does); the import's replay, running the sensor on the pings read back, is the run."""
+    (tmp_path / "data").mkdir()
+    r = cli("import", "beacon_sim", str(tmp_path / "data"), "-o", str(tmp_path / "b.mcap"), "--config",
+            "configs/sim.yaml", "--set", "source.steps=150", "--set", "sensor.kind=beacons")
+    assert r.returncode == 0, r.stderr
+    _, imported = _log(tmp_path / "b.mcap")
+    _, run = _log(beacon_run / "a" / "run.mcap")
+    assert [m for m in imported if m[0] == PINGS] == [m for m in run if m[0] == PINGS]
+    r = cli("replay", str(tmp_path / "b.mcap"), "-o", str(tmp_path / "b"), "--set", "output.sinks.plot=false")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "b" / "trajectory.tum").read_bytes() == (beacon_run / "a" / "trajectory.tum").read_bytes()
+
+
 def test_with_every_ping_kept_it_is_the_simulated_run(cli, beacon_run, tmp_path):
     """The sensor turns pings into the simulator's own observations: keeping them all gives the built-in run."""
     r = cli("run", "configs/sim.yaml", "-o", str(tmp_path / "all"), *BEACONS, *SHORT,
