@@ -348,7 +348,7 @@ class Session:
         made, the run stops before its first step (`run_session` raises the first such failure) and they finish,
         so summary.json holds the error and run.mcap is whole."""
         cfg = self.config
-        if progress is not None:
+        if progress is not None and "progress" in self.registry.sinks:  # --progress / --no-progress
             sinks = {**cfg.output.sinks, "progress": {"enabled": progress}}
             cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"sinks": sinks})})
 
