@@ -84,6 +84,15 @@ def failure(who: str, hook: str, exc: BaseException) -> PluginError:
     return PluginError(f"{who} failed in {hook}: {what}; {_advice(who, exc)}")
 
 
+def exit_code(who: str, value: Any) -> int:
+    """What a plugin's command returned from `run`, at the boundary: an exit code (an int 0..255), else one line
+    naming the command (exit 1), not a TypeError from `sys.exit` or a code the shell wraps around."""
+    if isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= 255:
+        return value
+    raise PluginError(f"{who} returned {value!r:.60} ({type(value).__name__}) from run, not an exit code (an int "
+                      f"0 to 255: slamcore.errors.EXIT_OK, ...); {_leave_out(who)}")
+
+
 _SHUTDOWN: list[bool] = []  # non-empty while a run finishes its outputs (`shutting_down`)
 
 
@@ -100,16 +109,18 @@ def shutting_down() -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def contained(who: str, hook: str) -> Iterator[None]:
+def contained(who: str, hook: str, own_stdout: bool = False) -> Iterator[None]:
     """One call into a plugin (`who` from `describe`, `hook` the call: `FB3`, `on_step`, `steps`, ...): its
     stdout goes to stderr, and what it raises becomes a `PluginError` naming both, except slamcore's own errors
     (already one line), KeyboardInterrupt (Ctrl-C, SIGTERM; but during the shutdown, `shutting_down`, where the
     signals are ignored, a KeyboardInterrupt is the plugin's failure) and an OSError naming its file (the command
-    reports it with the file's name)."""
+    reports it with the file's name). With `own_stdout` (a plugin's command, `slamcore.cli`) stdout is the
+    plugin's output and stays, and a BrokenPipeError (its reader gone: `| head`) is the command's, as for a
+    built-in one."""
     global _DEPTH
     _guard_os_exit()
     _DEPTH += 1
-    with contextlib.redirect_stdout(sys.stderr):
+    with contextlib.nullcontext() if own_stdout else contextlib.redirect_stdout(sys.stderr):
         try:
             yield
         except KeyboardInterrupt as exc:
@@ -119,7 +130,7 @@ def contained(who: str, hook: str) -> Iterator[None]:
         except SlamcoreError:
             raise
         except OSError as exc:
-            if exc.filename:
+            if exc.filename or (own_stdout and isinstance(exc, BrokenPipeError)):
                 raise
             raise failure(who, hook, exc) from exc
         except BaseException as exc:  # SystemExit, GeneratorExit, os._exit (ProcessExit) and any other exit too
@@ -494,8 +505,8 @@ def check_finite(who: str, block: str, name: str, array: Any, hook: str = "", wh
 __all__ = ["BLOCK_OUTPUTS", "CLOSED_BLOCKS", "FINITE_CHECKED", "MAX_ID", "MAX_TIME_S", "NEFF_TOLERANCE", "SOURCE_HOOKS",
            "PluginError",
            "check_field", "check_finite", "source_call",
-           "check_outputs", "contained", "describe", "failure", "finite_floats", "non_finite_output", "sensor_arrays",
-           "shutting_down", "step_arrays", "unexpected"]
+           "check_outputs", "contained", "describe", "exit_code", "failure", "finite_floats", "non_finite_output",
+           "sensor_arrays", "shutting_down", "step_arrays", "unexpected"]
 
 
 def availability(cls: type) -> Availability:

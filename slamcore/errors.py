@@ -9,6 +9,7 @@ _WARNED: set[str] = set()
 EXIT_OK = 0
 EXIT_RUNTIME = 1
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130  # Ctrl-C, SIGTERM or SIGHUP: the steps so far are written (slamcore.signals)
 
 
 # what str.splitlines() breaks a line at: a name or value the user gave (a file name, a YAML string) may hold one

@@ -7,8 +7,9 @@ line naming both distributions (`Registry.clashes`, printed by every command). A
 already taken is refused the same way.
 
 `SLAMCORE_PLUGINS` chooses what loads: comma-separated entry-point names (`NAME` or `DIST:NAME`). Plain names
-form an allowlist (only those load); names prefixed with `-` are left out (`-numpy` or `-slamcore:numpy`:
-everything but the built-in numpy, so that a third party's `numpy` backend can take the name).
+form an allowlist (only those load, and the built-in commands: `KEPT_BY_ALLOWLIST`); names prefixed with `-` are
+left out (`-numpy` or `-slamcore:numpy`: everything but the built-in numpy, so that a third party's `numpy` backend
+can take the name).
 A plugin that fails to import or to register is recorded with the reason and skipped; an unknown backend,
 source or sensor names the plugins that failed.
 """
@@ -114,6 +115,11 @@ class Registry:
             raise ConfigError(f"sensor.extractor.kind: {self.unknown(f'{sensor} extractor', kind, known)}") from None
 
 
+#: Built-in plugins that an allowlist keeps though it does not name them: the command line itself (without it no
+#: command would run, not even `slamcore plugins` to say what the list left out). `-commands` still leaves it out.
+KEPT_BY_ALLOWLIST = frozenset({f"{DISTRIBUTION}:commands"})
+
+
 @dataclass
 class Selection:
     """SLAMCORE_PLUGINS: what it allows (None: everything) and what it leaves out, by `NAME` or `DIST:NAME`."""
@@ -131,7 +137,7 @@ class Selection:
         keys = {name, f"{dist}:{name}"}
         if keys & self.deny:
             return "left out by SLAMCORE_PLUGINS"
-        if self.allow is not None and not keys & self.allow:
+        if self.allow is not None and not keys & self.allow and f"{dist}:{name}" not in KEPT_BY_ALLOWLIST:
             return "left out by SLAMCORE_PLUGINS (not in its list)"
         return ""
 

@@ -1,0 +1,61 @@
+"""`slamcore info`: topics, message counts, time span and the recorded config of an MCAP."""
+
+from __future__ import annotations
+
+from argparse import ArgumentParser, Namespace
+
+from slamcore.commands import Command, print_json
+from slamcore.errors import EXIT_OK
+
+
+class Info(Command):
+    """`slamcore info`: topics, message counts, time span and the recorded config of an MCAP."""
+
+    name = "info"
+    help = "topics, message counts, time span and the recorded config of an MCAP"
+
+    def add_arguments(self, parser: ArgumentParser) -> None:
+        parser.add_argument("file", help="an MCAP file")
+        parser.add_argument("--no-config", action="store_true", help="do not print the recorded config")
+        parser.add_argument("--json", action="store_true", help="print it all as JSON")
+        parser.add_argument("--verify", action="store_true", help="also say what was checked: info always reads the "
+                            "whole file (every chunk's CRC, the data section's CRC and the digest of the recorded "
+                            "config; exit 2 at the first damage)")
+
+    def run(self, args: Namespace) -> int:
+        from slamcore.record.integrity import verify
+        from slamcore.record.reader import info
+
+        d = info(args.file)
+        checked = verify(args.file)  # always: a damaged chunk is one line and exit 2, never a listing with exit 0
+        if args.verify:
+            d["verify"] = checked
+        s = None
+        if d["summary"]:  # the run's summary.json as the log recorded it: a damaged one is one line
+            from slamcore.readback import parse_json, summary_dict
+
+            where = f"{args.file}: the recorded summary"
+            s = summary_dict(parse_json(d["summary"], where, "the log is damaged"), where)
+        if args.json:
+            print_json(d)
+            return EXIT_OK
+        span = "" if d["start_s"] is None else f", {d['start_s']:.3f} s to {d['end_s']:.3f} s " \
+            f"({d['end_s'] - d['start_s']:.3f} s)"
+        print(f"{d['path']}: {d['messages']} messages{span}")
+        width = max((len(t["topic"]) for t in d["topics"]), default=5) + 2
+        for t in d["topics"]:
+            print(f"  {t['topic']:<{width}}{t['messages']:>8}  {t['schema']} ({t['encoding']})")
+        print(f"metadata: {', '.join(d['metadata']) or 'none'}")
+        if s is not None:
+            ate = f", ATE {s['ate_rmse_m']:.3f} m" if s.get("ate_rmse_m") is not None else ""
+            print(f"summary: {s.get('steps')} steps, {s.get('particles')} particles, seed {s.get('seed')}{ate}")
+        if args.verify:
+            v = d["verify"]
+            crc = "the chunk and data-section CRCs" if v["data_crc"] else "the chunk CRCs (no data-section CRC)"
+            dig = "the digest of the recorded config matches" if v["digest"] else "no digest (an older log)"
+            print(f"verified: {v['messages']} messages in {v['chunks']} chunks; {crc} match; {dig}")
+        if d["config"] and not args.no_config:
+            print("recorded config:")
+            for line in d["config"].rstrip().splitlines():
+                print(f"  {line}")
+        return EXIT_OK

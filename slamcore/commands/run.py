@@ -1,0 +1,92 @@
+"""`slamcore run`: run FastSLAM 2.0 from a YAML config."""
+
+from __future__ import annotations
+
+from argparse import ArgumentParser, BooleanOptionalAction, Namespace
+from typing import TYPE_CHECKING
+
+from slamcore.commands import Command, print_json
+from slamcore.errors import EXIT_INTERRUPTED, EXIT_OK, ConfigError
+from slamcore.units import size
+
+if TYPE_CHECKING:
+    from slamcore.config import RunConfig
+    from slamcore.sinks import RunResult
+
+
+class Run(Command):
+    """`slamcore run`: run FastSLAM 2.0 from a YAML config."""
+
+    name = "run"
+    help = "run FastSLAM 2.0 from a YAML config"
+
+    def add_arguments(self, parser: ArgumentParser) -> None:
+        parser.add_argument("config", help="YAML config (see configs/sim.yaml)")
+        run_options(parser)
+
+    def run(self, args: Namespace) -> int:
+        from slamcore.config import load_config
+        from slamcore.run import run
+
+        check_out(args.out)
+        if args.out:  # the config file is an input too (the source's path is checked with the folder)
+            from slamcore.outdir import check_not_input
+
+            check_not_input(args.out, [args.config], "--out", folder=True)
+        cfg = load_config(args.config, args.set)
+        result = run(cfg, args.out, progress=args.progress)
+        print_summary(result, cfg, args.out, args.json)
+        return EXIT_INTERRUPTED if result.interrupted else EXIT_OK
+
+
+def run_options(parser: ArgumentParser) -> None:
+    """What `run` and `replay` share."""
+    parser.add_argument("-o", "--out", help="output folder: trajectory.tum, groundtruth.tum, summary.json, "
+                        "config.yaml, trajectory.png, run.mcap (default: write nothing)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key (value "
+                        "read as YAML; repeatable)")
+    parser.add_argument("--progress", action=BooleanOptionalAction, default=None, help="progress bar (default: a bar "
+                        "on a terminal, else a plain line every 10 s)")
+    parser.add_argument("--json", action="store_true", help="print summary.json's content instead of the text")
+
+
+def check_out(out: str | None) -> None:
+    """`--out` of `run` and `replay`: an empty name is refused (exit 2) before anything runs."""
+    if out is not None and not out.strip():
+        raise ConfigError("--out: an empty name; name the folder the run writes to (or leave --out out)")
+
+
+def print_summary(result: RunResult, cfg: RunConfig, out: str | None, as_json: bool = False) -> None:
+    """What `run` and `replay` print at the end: the summary's figures as lines, or summary.json's content."""
+    s = result.summary
+    if as_json:  # summary.json's content on stdout
+        print_json(s.dump())
+        return
+    print(f"FastSLAM 2.0: {s.steps} steps, {s.particles} particles, seed {s.seed}, "
+          f"{s.wall_s:.2f} s wall{' (interrupted)' if s.interrupted else ''}")
+    if s.ate_rmse_m is not None:
+        if s.ate_aligned:  # a reference of its own frame (GPS): the aligned figure is the only one
+            print(f"ATE RMSE {s.ate_rmse_m:.3f} m after SE(2) alignment "
+                  f"(dead reckoning {s.dead_reckoning_ate_rmse_m:.3f} m)")
+        else:
+            aligned = "" if s.ate_se2_aligned_rmse_m is None else \
+                f"; SE(2)-aligned {s.ate_se2_aligned_rmse_m:.3f} m, rotated {s.alignment_rotation_deg:+.1f} deg"
+            print(f"ATE RMSE {s.ate_rmse_m:.3f} m{aligned} (dead reckoning {s.dead_reckoning_ate_rmse_m:.3f} m)")
+    if s.best_path_ate_rmse_m is not None:
+        print(f"best particle's path: ATE RMSE {s.best_path_ate_rmse_m:.3f} m (best_path.tum)")
+    if s.map_landmarks:
+        print(f"map RMSE {s.map_rmse_m:.3f} m over {s.map_landmarks} landmarks")
+    if s.matches:
+        print(f"matches: {s.matches}, {100 * s.matches_correct:.1f}% on the landmark's own point")
+    if s.map_well_seen is not None:
+        print(f"landmarks seen more than 10 times: {s.map_well_seen}, "
+              f"{100 * s.map_well_seen_within:.0f}% within 0.2 m of the truth")
+    blocks = "  ".join(f"{b} {ms:.3f}" for b, ms in s.block_ms.items())
+    print(f"median ms per step: {blocks}")
+    if s.map_drops:
+        print(f"map full: {s.map_drops} new landmarks replaced the least-seen ones "
+              f"(filter.map_capacity={cfg.filter.map_capacity}; raise it to keep them)")
+    backends = sorted(set(s.backends.values()))
+    print(f"backends: {', '.join(backends)}; transfers {size(s.transfer_bytes)}")
+    if out:
+        print(f"outputs in {out}/")
