@@ -102,5 +102,8 @@ def register_commands(register: Callable[[type], None]) -> None:
     The class is registered under `cls.name` (`slamcore NAME ...`): `help` is its line in `slamcore --help`,
     `add_arguments(parser)` declares its arguments on an argparse parser, and `run(args) -> int` does the work and
     returns the exit code (docs/reliability.md's codes; a `slamcore.errors.SlamcoreError` it raises is one line
-    with its code). The built-in run, replay, sweep, plugins and the others come this way.
+    with its code). The built-in run, replay, sweep, plugins and the others come this way (the plugin `commands`,
+    listed first in `slamcore --help`). A third party's command is a contained plugin call with its stdout its
+    own: anything else it raises, an exit, or a `run` that returns no exit code is one line naming the plugin and
+    the command (exit 1).
     """
