@@ -248,3 +248,22 @@ def test_the_example_in_architecture_md_is_a_working_command_plugin(cli, tmp_pat
     assert "hello" in listed_commands(cli("--help", env=env).stdout)
     r = cli("hello", "world", env=env)
     assert (r.returncode, r.stdout, r.stderr) == (0, "hello, world\n", "")
+
+
+def test_a_plugin_commands_closed_stdout_is_quiet_as_a_builtins(plugin_env):
+    """`slamcore hello world | head -c0`: the reader gone before the command prints is no failure of the plugin's
+    (exit 0, nothing on stderr), as for every built-in command."""
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        done = subprocess.run([sys.executable, "-m", "slamcore.cli", "hello", "world"], stdout=w,
+                              stderr=subprocess.PIPE, cwd=ROOT, timeout=120,
+                              env={**os.environ, **plugin_env, "SLAMCORE_PLUGINS": f"-{DIST}:clash"})
+    finally:
+        os.close(w)
+    assert (done.returncode, done.stderr.decode()) == (0, "")
