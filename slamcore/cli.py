@@ -84,7 +84,7 @@ def _add_command(sub: argparse._SubParsersAction, name: str, cls: type, warnings
     command, which then fails with that line, exit 1, while every other command works) and its `run` (stdout
     its own; an exit code checked)."""
     from slamcore.boundary import contained, describe, exit_code
-    from slamcore.commands import Command
+    from slamcore.commands.base import Command
     from slamcore.plugins import origin
 
     if not (isinstance(cls, type) and issubclass(cls, Command)):

@@ -1,49 +1,14 @@
 """The subcommands of `slamcore`: one module each, registered through the `register_commands` hook.
 
-A command is a `Command` subclass: `name` is its word on the command line (`slamcore NAME`), `help` its line in
-`slamcore --help`, `add_arguments(parser)` declares its arguments on an argparse parser and `run(args)` does the
-work and returns the exit code (`slamcore.errors`: `EXIT_OK`, `EXIT_RUNTIME`, `EXIT_USAGE`). The built-in ones
-(`slamcore.commands.builtin`) come through the entry-point group as a third party's do; `slamcore.cli` builds the
-parser from the registry's commands and turns what a command raises into one line and an exit code. A third
-party's command is a contained plugin call (`slamcore.boundary.contained`): an exception it raises is one line
-naming the plugin and the command, exit 1.
+A command is a `Command` subclass (defined in `slamcore.commands.base`): `name` is its word on the command line
+(`slamcore NAME`), `help` its line in `slamcore --help`, `add_arguments(parser)` declares its arguments on an
+argparse parser and `run(args)` does the work and returns the exit code (`slamcore.errors`: `EXIT_OK`,
+`EXIT_RUNTIME`, `EXIT_USAGE`). The built-in ones (`slamcore.commands.builtin`) come through the entry-point group
+as a third party's do; `slamcore.cli` builds the parser from the registry's commands and turns what a command
+raises into one line and an exit code. A third party's command is a contained plugin call
+(`slamcore.boundary.contained`): an exception it raises is one line naming the plugin and the command, exit 1.
 """
 
-from __future__ import annotations
-
-import json
-from argparse import ArgumentParser, Namespace
-from typing import Any, ClassVar
-
-
-class Command:
-    """One subcommand of `slamcore`. The command line makes one instance a process and calls `add_arguments`
-    once, then `run` with the parsed arguments if the command line names it."""
-
-    name: ClassVar[str]
-    help: ClassVar[str]
-
-    def __init_subclass__(cls, **kwargs: Any) -> None:
-        super().__init_subclass__(**kwargs)
-        name, text = getattr(cls, "name", None), getattr(cls, "help", None)
-        if "name" in cls.__dict__ and not (isinstance(name, str) and name and name == name.strip()
-                                           and not name.startswith("-") and len(name.split()) == 1):
-            raise TypeError(f"command class {cls.__qualname__}: name {name!r} is not a word (slamcore NAME)")
-        if "name" in cls.__dict__ and not isinstance(text, str):
-            raise TypeError(f"command class {cls.__qualname__}: help {text!r} is not a line of text")
-
-    def add_arguments(self, parser: ArgumentParser) -> None:
-        """Declare the command's arguments on `parser` (its own subparser; `--debug` and `--version` are there)."""
-
-    def run(self, args: Namespace) -> int:
-        """Do the work for the parsed `args` and return the exit code. A `slamcore.errors.SlamcoreError` raised
-        here is one line and its exit code."""
-        raise NotImplementedError(f"command '{self.name}' has no run(args)")
-
-
-def print_json(data: Any) -> None:
-    """A command's `--json` output on stdout: indented by 2, as every command writes it."""
-    print(json.dumps(data, indent=2))
-
+from slamcore.commands.base import Command, print_json
 
 __all__ = ["Command", "print_json"]

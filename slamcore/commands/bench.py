@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 from argparse import ArgumentParser, Namespace
 
-from slamcore.commands import Command
 from slamcore.commands.arguments import csv_ints, csv_list, positive_int
+from slamcore.commands.base import Command
 from slamcore.errors import EXIT_OK, ConfigError
 
 

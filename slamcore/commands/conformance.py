@@ -5,8 +5,8 @@ from __future__ import annotations
 import sys
 from argparse import ArgumentParser, Namespace
 
-from slamcore.commands import Command, print_json
 from slamcore.commands.arguments import positive_float, positive_int
+from slamcore.commands.base import Command, print_json
 from slamcore.errors import EXIT_OK, EXIT_RUNTIME, ConfigError
 
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from argparse import ArgumentParser, Namespace
 
-from slamcore.commands import Command, print_json
 from slamcore.commands.arguments import point, positive_float, positive_int
+from slamcore.commands.base import Command, print_json
 from slamcore.errors import EXIT_OK, ConfigError, RunError
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from argparse import ArgumentParser, Namespace
 
-from slamcore.commands import Command
+from slamcore.commands.base import Command
 from slamcore.errors import EXIT_OK
 
 

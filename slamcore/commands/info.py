@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from argparse import ArgumentParser, Namespace
 
-from slamcore.commands import Command, print_json
+from slamcore.commands.base import Command, print_json
 from slamcore.errors import EXIT_OK
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from argparse import ArgumentParser, Namespace
 from pathlib import Path
 
-from slamcore.commands import Command
+from slamcore.commands.base import Command
 from slamcore.errors import EXIT_OK
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from argparse import ArgumentParser, Namespace
 
-from slamcore.commands import Command, print_json
+from slamcore.commands.base import Command, print_json
 from slamcore.errors import EXIT_OK
 
 SLOW_IMPORT_S = 0.5  # `slamcore plugins` names a plugin whose import takes longer

@@ -5,13 +5,13 @@ from __future__ import annotations
 from argparse import ArgumentParser, BooleanOptionalAction, Namespace
 from typing import TYPE_CHECKING
 
-from slamcore.commands import Command, print_json
+from slamcore.commands.base import Command, print_json
 from slamcore.errors import EXIT_INTERRUPTED, EXIT_OK, ConfigError
 from slamcore.units import size
 
 if TYPE_CHECKING:
     from slamcore.config import RunConfig
-    from slamcore.sinks import RunResult
+    from slamcore.results import RunResult
 
 
 class Run(Command):
