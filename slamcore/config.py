@@ -11,12 +11,13 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, SerializeAsAny, ValidationError, field_validator, model_validator
+from pydantic_core import PydanticCustomError
 
 from slamcore import yaml_strict
 from slamcore.errors import ConfigError
 from slamcore.inputs import open_input
-from slamcore.models import Ackermann, Camera, DiffDrive, RangeBearing, Unicycle
+from slamcore.models import DiffDrive, MeasurementModel, Model, MotionModel, RangeBearing
 from slamcore.schema import Checked
 
 
@@ -131,8 +132,42 @@ class OutputConfig(_Strict):
         return data
 
 
-MotionConfig = Annotated[DiffDrive | Unicycle | Ackermann, Field(discriminator="model")]
-MeasurementConfig = Annotated[RangeBearing | Camera, Field(discriminator="model")]
+#: The `motion` and `measurement` sections: any registered model of the role (`Registry.models`), picked by the
+#: section's `model` key and validated by that class (`_model_section`); dumped with that class's keys.
+MotionConfig = SerializeAsAny[MotionModel]
+MeasurementConfig = SerializeAsAny[MeasurementModel]
+
+
+def _section_error(title: str, errors: list[dict]) -> ValidationError:
+    return ValidationError.from_exception_data(title, [
+        {"type": e["type"], "loc": e["loc"], "input": e["input"], **({"ctx": e["ctx"]} if "ctx" in e else {})}
+        for e in errors])
+
+
+def _model_section(role: str, value: Any) -> Any:
+    """A `motion` or `measurement` section validated by the registered model class its `model` key names. Its
+    errors are located under that name, as a tagged union's are (`motion.diff_drive.track_width`), so that
+    `describe_validation_error` names the key and the keys allowed there; an unknown name is one line naming the
+    installed models of the role."""
+    if isinstance(value, Model):
+        return value  # an instance (a library user's) is checked by the field's type
+    if not isinstance(value, dict):
+        raise ValueError(f"expected a section of keys ({role}.model: NAME and that model's own)")
+    if "model" not in value:
+        raise _section_error(role, [{"type": PydanticCustomError("model_missing", "{reason}", {
+            "reason": f"give {role}.model too (the model these keys belong to)"}), "loc": (), "input": value}])
+    from slamcore.plugins import get_registry
+
+    name = value["model"]
+    try:
+        cls = get_registry().model(role, str(name))
+    except ConfigError as exc:
+        raise _section_error(role, [{"type": PydanticCustomError("model_unknown", "{reason}", {
+            "reason": str(exc).removeprefix(f"{role}.model: ")}), "loc": ("model",), "input": value}]) from None
+    try:
+        return cls.model_validate(value)
+    except ValidationError as exc:
+        raise _section_error(role, [{**e, "loc": (cls.name, *e["loc"])} for e in exc.errors()]) from None
 
 
 class RunConfig(_Strict):
@@ -146,6 +181,11 @@ class RunConfig(_Strict):
     backends: BackendsConfig = BackendsConfig()
     output: OutputConfig = OutputConfig()
 
+    @field_validator("motion", "measurement", mode="before")
+    @classmethod
+    def _registered_model(cls, value: Any, info: Any) -> Any:
+        return _model_section(info.field_name, value)
+
 
 def _allowed_keys(loc: tuple) -> tuple[str, list[str]]:
     """Walk a pydantic error location through the models; return the dotted key and the allowed keys there."""
@@ -155,6 +195,13 @@ def _allowed_keys(loc: tuple) -> tuple[str, list[str]]:
     parts = list(loc)
     while parts:
         part = parts.pop(0)
+        if isinstance(model, type) and issubclass(model, Model) and model.role and not model.name:
+            from slamcore.plugins import get_registry  # a model section: its class, by the name in the location
+
+            named = get_registry().models.get((model.role, str(part)))
+            if named is not None:
+                model = named
+                continue
         if isinstance(model, type) and issubclass(model, BaseModel):
             allowed = list(model.model_fields)
             shown.append(str(part))
@@ -196,8 +243,6 @@ def describe_validation_error(exc: ValidationError, prefix: str = "", root: type
     key = (prefix + key).rstrip(".")
     if err["type"] == "extra_forbidden":
         return f"unknown key '{key}' (allowed here: {', '.join(allowed) or 'none'})"
-    if err["type"] == "union_tag_not_found":  # a motion or measurement section without its `model`
-        return f"{key}: give {key}.model too (the model these keys belong to)"
     msg = err["msg"].removeprefix("Value error, ")
     got = err.get("input")
     shown = "" if isinstance(got, dict) else f" (got {got!r})"  # a section's own check names its values
@@ -364,17 +409,16 @@ def reference_markdown() -> str:
 
     run_rows = [r for r in _rows(RunConfig, "") if not r[0].startswith(("motion", "measurement", "source"))]
     parts = [CONFIG_DOC_HEADER.strip(), "## The run", table(run_rows)]
-    for motion in (DiffDrive, Unicycle, Ackermann):
-        default = motion.model_fields["model"].default
-        parts += [f"## `motion.model: {default}`", (motion.__doc__ or "").strip().splitlines()[0],
-                  table(_rows(motion, "motion."))]
-    for meas in (RangeBearing, Camera):
-        default = meas.model_fields["model"].default
-        parts += [f"## `measurement.model: {default}`", (meas.__doc__ or "").strip().splitlines()[0],
-                  table(_rows(meas, "measurement."))]
     from slamcore.plugins import get_registry
 
     registry = get_registry()
+    builtin = [key for info in registry.plugins if info.builtin for key in info.models]
+    for role in ("motion", "measurement"):  # the built-in models, in the order they are registered
+        for key in builtin:
+            if key.startswith(role + "/"):
+                cls = registry.models[(role, key.split("/", 1)[1])]
+                parts += [f"## `{role}.model: {cls.name}`", (cls.__doc__ or "").strip().splitlines()[0],
+                          table(_rows(cls, f"{role}."))]
     for info in registry.plugins:
         if not info.builtin:
             continue

@@ -15,9 +15,9 @@ import numpy as np
 from slamcore.backend import Backend, FilterSpec, lacks_line, resolve
 from slamcore.blocks import BLOCK_NAMES, BLOCKS, StepInputs
 from slamcore.errors import RunError
-from slamcore.models import Ackermann, Camera, DiffDrive, RangeBearing, Unicycle
+from slamcore.models import Camera, ConformanceCase, DiffDrive, RangeBearing
 from slamcore.models.motion import wrap_angle
-from slamcore.plugins import Registry, get_registry
+from slamcore.plugins import Registry, get_registry, origin
 from slamcore.state import FIELDS, FREE, ParticleSet
 
 REFERENCE = "numpy"
@@ -100,87 +100,91 @@ def _observe(rng, true_lm: np.ndarray, meas: RangeBearing | Camera, pose0, ids: 
     return z
 
 
-MOTIONS = {"diff_drive": DiffDrive(), "unicycle": Unicycle(), "ackermann": Ackermann()}
-CONTROLS = {
-    "diff_drive": np.array([[0.10, 0.12, 0.05], [0.11, 0.10, 0.05], [0.09, 0.13, 0.05]]),
-    "unicycle": np.array([[1.0, 0.3, 0.05], [1.1, -0.2, 0.05], [0.9, 0.1, 0.05]]),
-    "ackermann": np.array([[3.0, 0.1, 0.05], [3.2, 0.05, 0.05], [2.9, -0.1, 0.05]]),
-}
-#: The suite's cases: name, motion, particles (None: the suite's), map fill, observed ids (None: K = 0),
-#: association, extra settings.
-CASES = [
-    # name, motion, None, fill, observed ids (None: K = 0), association, extra
-    ("random", "diff_drive", None, 0.5, [0, 2, 4, 5, 9, 11], "known", {}),
-    ("unicycle", "unicycle", None, 0.5, [1, 3, 8, 12], "known", {}),
-    ("ackermann", "ackermann", None, 0.5, [0, 1, 6, 10], "known", {}),
-    ("no_observations", "diff_drive", None, 0.5, None, "known", {}),
-    ("all_new", "diff_drive", None, 0.25, [8, 9, 10, 11, 12], "known", {}),
-    ("full_map", "diff_drive", None, 1.0, [0, 3, 5], "known", {"new_ids": [100, 101]}),
-    ("one_particle", "diff_drive", 1, 0.5, [0, 1, 2, 10], "known", {}),
-    ("underflow", "diff_drive", None, 0.5, [0, 2, 4], "known", {"log_weight_scale": 3000.0}),
-    ("max_likelihood", "diff_drive", None, 0.5, [0, 2, 5, 11, 13], "ml", {}),
-    ("residual", "diff_drive", None, 0.5, [0, 1], "known", {"scheme": "residual"}),
-    ("stratified", "diff_drive", None, 0.5, [0, 1], "known", {"scheme": "stratified"}),
-    ("multinomial", "diff_drive", None, 0.5, [0, 1], "known", {"scheme": "multinomial"}),
-    ("no_resampling", "diff_drive", None, 0.5, [0, 1], "known", {"threshold": 0.0}),
-    ("gated", "diff_drive", None, 0.5, [0, 2, 4, 6], "known", {"gate_chi2": 3.0, "outliers": [1, 3]}),
-    ("per_observation", "diff_drive", None, 0.5, [0, 2, 4, 5, 9, 11], "known", {"weights": "per_observation"}),
-    ("per_observation_ml_gated", "diff_drive", None, 0.5, [0, 2, 5, 11, 13], "ml",
-     {"weights": "per_observation", "gate_chi2": 9.0}),
-    ("many_new", "diff_drive", 8, 0.125, list(range(40, 320)), "known", {"capacity": 320}),
-    ("many_max_likelihood", "diff_drive", 8, 0.5, list(range(0, 320, 2)), "ml", {"capacity": 320}),
-    ("camera", "diff_drive", None, 0.5, [0, 2, 4, 5, 9, 11], "known", {"camera": True}),
-    ("camera_unicycle", "unicycle", None, 0.5, [1, 3, 8, 12], "known", {"camera": True}),
-    ("camera_all_new", "diff_drive", None, 0.25, [8, 9, 10, 11, 12], "known", {"camera": True}),
-    ("camera_max_likelihood", "diff_drive", None, 0.5, [0, 2, 5, 11, 13], "ml", {"camera": True, "p_new": 1e-12}),
-    ("camera_gated", "diff_drive", None, 0.5, [0, 2, 4, 6], "known",
-     {"camera": True, "gate_chi2": 3.0, "outliers": [1, 3]}),
-    ("camera_per_observation", "diff_drive", None, 0.5, [0, 2, 4, 5, 9, 11], "known",
-     {"camera": True, "weights": "per_observation"}),
+#: The suite's cases of no model of their own (the suite's motion, diff_drive, and its range-bearing sensor).
+SUITE_CASES = [
+    ConformanceCase("no_observations", ids=None),
+    ConformanceCase("all_new", ids=(8, 9, 10, 11, 12), fill=0.25),
+    ConformanceCase("full_map", ids=(0, 3, 5), fill=1.0, settings={"new_ids": [100, 101]}),
+    ConformanceCase("one_particle", ids=(0, 1, 2, 10), particles=1),
+    ConformanceCase("underflow", ids=(0, 2, 4), settings={"log_weight_scale": 3000.0}),
+    ConformanceCase("max_likelihood", ids=(0, 2, 5, 11, 13), settings={"association": "ml"}),
+    ConformanceCase("residual", ids=(0, 1), settings={"scheme": "residual"}),
+    ConformanceCase("stratified", ids=(0, 1), settings={"scheme": "stratified"}),
+    ConformanceCase("multinomial", ids=(0, 1), settings={"scheme": "multinomial"}),
+    ConformanceCase("no_resampling", ids=(0, 1), settings={"threshold": 0.0}),
+    ConformanceCase("gated", ids=(0, 2, 4, 6), settings={"gate_chi2": 3.0, "outliers": [1, 3]}),
+    ConformanceCase("per_observation", settings={"weights": "per_observation"}),
+    ConformanceCase("per_observation_ml_gated", ids=(0, 2, 5, 11, 13),
+                    settings={"association": "ml", "weights": "per_observation", "gate_chi2": 9.0}),
+    ConformanceCase("many_new", ids=tuple(range(40, 320)), fill=0.125, particles=8, settings={"capacity": 320}),
+    ConformanceCase("many_max_likelihood", ids=tuple(range(0, 320, 2)), particles=8,
+                    settings={"association": "ml", "capacity": 320}),
 ]
 
 
-def make_cases(seed: int = 0, particles: int = 64, capacity: int = 16) -> list[Case]:
-    """The suite's inputs (`CASES`): random states and the edge cases (no observations, all new landmarks, a full
-    map, one particle, log weights that underflow in float32, maximum-likelihood association, both weightings,
-    every motion model, 280 new landmarks in one step, 160 observations against 160 landmarks by maximum
-    likelihood, and the camera's inverse-depth landmarks: mapped, new, by maximum likelihood, gated)."""
+def suite_cases(registry: Registry | None = None) -> list[ConformanceCase]:
+    """The suite, in its order: the built-in motion models' cases (`conformance_cases()`), the suite's own, the
+    built-in measurement models', then every third-party model's (so that the built-ins' inputs do not depend on
+    what else is installed)."""
+    registry = registry or get_registry()
+    own = [(role, cls) for (role, _), cls in registry.models.items()]
+    first = [c for role, cls in own if role == "motion" and _builtin(cls) for c in cls.conformance_cases()]
+    then = [c for role, cls in own if role == "measurement" and _builtin(cls) for c in cls.conformance_cases()]
+    rest = [c for _, cls in own if not _builtin(cls) for c in cls.conformance_cases()]
+    return [*first, *SUITE_CASES, *then, *rest]
+
+
+def _builtin(cls: type) -> bool:
+    info = origin(cls)
+    return info is not None and info.builtin
+
+
+def make_cases(seed: int = 0, particles: int = 64, capacity: int = 16, registry: Registry | None = None
+               ) -> list[Case]:
+    """The suite's inputs (`suite_cases`): random states and the edge cases (no observations, all new landmarks,
+    a full map, one particle, log weights that underflow in float32, maximum-likelihood association, both
+    weightings, every registered motion model, 280 new landmarks in one step, 160 observations against 160
+    landmarks by maximum likelihood, and the camera's inverse-depth landmarks: mapped, new, by maximum likelihood,
+    gated)."""
     rng = np.random.default_rng(seed)
     meas = RangeBearing(offset=(0.3, 0.1, 0.05), max_range=10.0, fov_deg=270)
-    camera = Camera(x=0.2, y=-0.05, height=0.4, yaw_deg=3.0, pitch_deg=5.0)
-    return [_case(rng, seed, i, row, particles, capacity, meas, camera) for i, row in enumerate(CASES)]
+    suite = DiffDrive.conformance_cases()[0]
+    return [_case(rng, seed, i, case, particles, capacity, meas, suite)
+            for i, case in enumerate(suite_cases(registry))]
 
 
-def _case(rng: np.random.Generator, seed: int, i: int, row: tuple, particles: int, capacity: int,
-          meas: RangeBearing, camera: Camera) -> Case:
+def _case(rng: np.random.Generator, seed: int, i: int, case: ConformanceCase, particles: int, capacity: int,
+          meas: RangeBearing, suite: ConformanceCase) -> Case:
     """Case i of the suite: its spec, a random state, the step's inputs, and the state after FB1 and association."""
-    name, motion, m, fill, ids, assoc, extra = row
-    m = particles if m is None else m
+    extra = case.settings
+    m = particles if case.particles is None else case.particles
+    motion, controls = (suite.motion, suite.controls) if case.motion is None else (case.motion, case.controls)
     pose0 = np.array([rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-np.pi, np.pi)])
-    model = camera if extra.get("camera") else meas
+    model = case.measurement or meas
     L = extra.get("capacity", capacity)
-    spec = FilterSpec(particles=m, capacity=L, motion=MOTIONS[motion], measurement=model, seed=seed * 1000 + i,
+    assoc = extra.get("association", "known")
+    spec = FilterSpec(particles=m, capacity=L, motion=motion, measurement=model, seed=seed * 1000 + i,
                       association=assoc, new_landmark_p=extra.get("p_new", 1e-3),
                       resampling=extra.get("scheme", "systematic"),
                       resampling_threshold=extra.get("threshold", 1.0), gate_chi2=extra.get("gate_chi2"),
                       weights=extra.get("weights", "joint"))
-    st, true_lm = _random_state(rng, m, L, fill, pose0, model)
-    if extra.get("camera"):
-        true_lm = _camera_landmarks(rng, st, L, fill, model, pose0)
+    st, true_lm = _random_state(rng, m, L, case.fill, pose0, model)
+    if isinstance(model, Camera):
+        true_lm = _camera_landmarks(rng, st, L, case.fill, model, pose0)
     if "log_weight_scale" in extra:
         lw = rng.normal(0, extra["log_weight_scale"], m)
         st["log_weight"] = lw - lw.max() - 200.0
-    if ids is None:
+    if case.ids is None:
         z, id_arr = np.zeros((0, 2)), np.zeros(0, np.int64)
     else:
-        id_arr = np.array(ids, np.int64)
+        id_arr = np.array(case.ids, np.int64)
         z = _observe(rng, true_lm, model, pose0, id_arr)
-        z[extra.get("outliers", []), 0] += 2.0 if model is meas else 60.0  # wrong sightings, outside any gate
+        z[list(extra.get("outliers", [])), 0] += 2.0 if model is meas else 60.0  # wrong sightings, outside any gate
         if "new_ids" in extra:
             new = np.array(extra["new_ids"], np.int64)
             znew = meas.predict(pose0[None], pose0[:2] + rng.uniform(-5, 5, (new.size, 2)))
             z, id_arr = np.vstack([z, znew]), np.concatenate([id_arr, new])
-    inputs = StepInputs(step=7 + i, t=1.0 + i, controls=CONTROLS[motion], z=z,
+    inputs = StepInputs(step=7 + i, t=1.0 + i, controls=np.array(controls, float), z=z,
                         ids=id_arr if assoc == "known" else None)
     before = st.copy()
     before.begin_step(inputs.K)
@@ -188,7 +192,7 @@ def _case(rng: np.random.Generator, seed: int, i: int, row: tuple, particles: in
     ref = _reference(spec, after)
     ref.compute("FB1", inputs)
     ref.compute("association", inputs)
-    return Case(name, spec, before, after, inputs)
+    return Case(case.name, spec, before, after, inputs)
 
 
 def _reference(spec: FilterSpec, state: ParticleSet, registry: Registry | None = None) -> Backend:

@@ -107,6 +107,25 @@ class Registry:
         except KeyError:
             raise ConfigError(f"sensor.kind: {self.unknown('sensor', kind, self.sensors)}") from None
 
+    def model(self, role: str, name: str) -> type:
+        """The model class registered as `role.model: name` ("motion", "diff_drive"); an unknown name is one line
+        naming the installed models of that role."""
+        try:
+            return self.models[(role, name)]
+        except KeyError:
+            known = [n for r, n in self.models if r == role]
+            raise ConfigError(f"{role}.model: {self._unknown(f'{role} model', name, known)}") from None
+
+    def model_code(self, model: object) -> int:
+        """The device code of a model instance: 1 + its class's place among the registered models of its role
+        (the built-ins: diff_drive 1, unicycle 2, ackermann 3; range_bearing 1, camera 2)."""
+        role = type(model).role  # type: ignore[attr-defined]
+        ranked = [cls for (r, _), cls in self.models.items() if r == role]
+        if type(model) not in ranked:
+            raise ConfigError(f"{role} model {type(model).__name__} is not registered (a plugin's "
+                              "register_models registers it); see `slamcore plugins`")
+        return 1 + ranked.index(type(model))
+
     def extractor(self, sensor: str, kind: str) -> type:
         try:
             return self.extractors[(sensor, kind)]

@@ -63,9 +63,10 @@ def build_options(spec: FilterSpec) -> list[str]:
     return [f"-D{k}={v}" for k, v in literals(model_constants(spec)).items()]
 
 
-def program_source(files: tuple[str, ...]) -> str:
-    """One program's source: the kernel files in order, their includes spliced (slamcore.device.splice)."""
-    return splice("\n".join(f'#include "{f}"' for f in files), KERNELS)
+def program_source(files: tuple[str, ...], spec: FilterSpec) -> str:
+    """One program's source: the kernel files in order, their includes spliced with the run's models' branches
+    (slamcore.device.splice)."""
+    return splice("\n".join(f'#include "{f}"' for f in files), KERNELS, spec=spec)
 
 
 class OpenCLOptions(BackendOptions):
@@ -113,7 +114,7 @@ class OpenCLBackend(DeviceBackend):
         key = (self.device_name, tuple(build_options(spec)))
         if key not in _PROGRAMS:
             ctx = cl.Context([dev])
-            source = program_source(SOURCES)
+            source = program_source(SOURCES, spec)
             queue = cl.CommandQueue(ctx, properties=cl.command_queue_properties.PROFILING_ENABLE)
             _PROGRAMS[key] = (ctx, queue, self._build(ctx, source, key[1]))
         self.ctx, self.queue, self.prg = _PROGRAMS[key]
@@ -121,7 +122,7 @@ class OpenCLBackend(DeviceBackend):
         if self.pipelined and self.options.fuse:
             fkey = (*key, "fused")
             if fkey not in _PROGRAMS:
-                source = program_source((*SOURCES, "step.cl"))
+                source = program_source((*SOURCES, "step.cl"), spec)
                 _PROGRAMS[fkey] = cl.Kernel(self._build(self.ctx, source, key[1]), "fused_step")
             self.fused = _PROGRAMS[fkey]
         self.k = {kn.function_name: kn for kn in self.prg.all_kernels()}

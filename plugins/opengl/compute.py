@@ -65,9 +65,9 @@ class ComputeMode(OpenGLBase):
                            f"dispatch allows ({MAX_GROUPS}); raise backends.options.opengl.work_group")
 
         def program(name: str, wg: int, extra: str = ""):
-            head = "#version 430\n" + defines(spec, WG=wg) + extra + source("common.glsl")
-            head += source("compute/header.glsl")
-            return self.ctx.compute_shader(head + source("compute/" + name))
+            head = "#version 430\n" + defines(spec, WG=wg) + extra + source("common.glsl", spec)
+            head += source("compute/header.glsl", spec)
+            return self.ctx.compute_shader(head + source("compute/" + name, spec))
 
         self.programs = {b: program(f, self.wg) for b, f in BLOCK_SHADERS.items()}
         # FB5: the reductions, scans and ancestors in work-groups of REDUCE_WG, one program a stage

@@ -119,13 +119,13 @@ class FragmentMode(OpenGLBase):
             raise RunError(f"opengl fragment: FB4 writes {need} textures in one pass; this renderer draws to "
                            f"{targets} (GL_MAX_DRAW_BUFFERS)")
         head = "#version 330 core\n" + defines(spec, GRID_W=self.W, GRID_H=self.H, TILES_X=self.TXG, DATA_W=self.data_w)
-        head += source("common.glsl") + source("fragment/header.glsl")
-        vert = "#version 330 core\n" + source("fragment/quad.vert")
+        head += source("common.glsl", spec) + source("fragment/header.glsl", spec)
+        vert = "#version 330 core\n" + source("fragment/quad.vert", spec)
         units = self._limit("GL_MAX_TEXTURE_IMAGE_UNITS")
         self.programs: dict[str, Any] = {}
         self.sources: dict[str, str] = {}  # each program's fragment shader as compiled
         for key, (name, extra) in PROGRAMS.items():
-            text = head + "".join(f"#define {k} {v}\n" for k, v in extra.items()) + source("fragment/" + name)
+            text = head + "".join(f"#define {k} {v}\n" for k, v in extra.items()) + source("fragment/" + name, spec)
             self.sources[key] = text
             try:
                 prog = self.ctx.program(vertex_shader=vert, fragment_shader=text)

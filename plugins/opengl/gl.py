@@ -48,10 +48,11 @@ def current(method):
     return wrapper
 
 
-def source(name: str, seen: set[str] | None = None) -> str:
+def source(name: str, spec: FilterSpec | None = None, seen: set[str] | None = None) -> str:
     """A shader's text with its `#include "file"` lines replaced by those files, each once (GLSL has no includes;
-    `device:` names are the core's shared sources, slamcore.device.splice)."""
-    return splice((SHADERS / name).read_text(), SHADERS, seen)
+    `device:` names are the core's shared sources, `model:` ones the branches of `spec`'s models,
+    slamcore.device.splice)."""
+    return splice((SHADERS / name).read_text(), SHADERS, seen, spec)
 
 
 def defines(spec: FilterSpec, **extra: int) -> str:

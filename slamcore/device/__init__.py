@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from slamcore.backend import Backend, Deferred, FilterSpec, checked_map_drops
+from slamcore.errors import ConfigError
 from slamcore.models.motion import wrap_angle
 from slamcore.state import FREE, GATED, ID_STRIDE, IGNORED, NEW
 
@@ -21,36 +22,20 @@ SCHEMES = {"systematic": 0, "stratified": 1, "multinomial": 2}  # residual resam
 
 def model_constants(spec: FilterSpec) -> dict[str, int | float]:
     """The run's constants a device backend compiles in (OpenCL -D macros, GLSL #defines), the constants host and
-    device share (slot sentinels, `ID_STRIDE`, scheme codes) among them: sizes (LD the landmark
-    dimension, LA the anchor's), the motion model's parameters (MOTION 1 diff_drive, 2 unicycle, 3 ackermann), the
-    measurement model's (CAMERA 0 range-bearing, 1 camera; the other model's constants take its defaults, so that
-    every source compiles), association and existence settings. Q0, Q1: the diagonal of the observation noise Q."""
-    from slamcore.models import Ackermann, Camera, DiffDrive, RangeBearing, Unicycle
+    device share (slot sentinels, `ID_STRIDE`, scheme codes) among them: sizes (LD the landmark dimension, LA the
+    anchor's), the models' codes (MOTION, MEASUREMENT: `Registry.model_code`, from the registry) and their own
+    constants (`Model.device_constants()`, e.g. TRACK_WIDTH, or the camera's CU), association and existence
+    settings. SCALE0, SCALE1: the motion model's calibration; Q0, Q1: the diagonal of the observation noise Q."""
+    from slamcore.plugins import get_registry
 
     meas, motion = spec.measurement, spec.motion
-    rb = meas if isinstance(meas, RangeBearing) else RangeBearing()
-    cam = meas if isinstance(meas, Camera) else Camera()
+    registry = get_registry()
     q0, q1 = np.diag(meas.Q)
-    mount = cam.mount()
-    return {
+    core = {
         "M": spec.particles, "L": spec.capacity, "E": spec.desc_dim, "LD": meas.dim, "LA": meas.anchor_dim,
-        "MOTION": {DiffDrive: 1, Unicycle: 2, Ackermann: 3}[type(motion)],
+        "MOTION": registry.model_code(motion), "MEASUREMENT": registry.model_code(meas),
         "SCALE0": float(motion.scale[0]), "SCALE1": float(motion.scale[1]),
-        "TRACK_WIDTH": float(getattr(motion, "track_width", 1.0)),
-        "WHEELBASE": float(getattr(motion, "wheelbase", 1.0)),
-        "ENC_OFFSET": float(getattr(motion, "encoder_offset", 0.0)),
         "Q0": float(q0), "Q1": float(q1),
-        "CAMERA": int(isinstance(meas, Camera)),
-        "OX": float(rb.offset[0]), "OY": float(rb.offset[1]), "YAW": float(rb.offset[2]),
-        "MAX_RANGE2": float(rb.max_range**2), "MIN_RANGE2": float(rb.min_range**2),
-        "LIMITED_FOV": int(rb.fov_deg < 360),
-        "COS_HALF_FOV": float(np.cos(np.deg2rad(rb.fov_deg) / 2)),
-        "CU": float(cam.cu), "CV": float(cam.cv), "FKU": float(cam.fku), "FKV": float(cam.fkv),
-        "WIDTH_PX": float(cam.width), "HEIGHT_PX": float(cam.height_px),
-        "CAM_X": float(cam.x), "CAM_Y": float(cam.y), "CAM_H": float(cam.height),
-        "CAM_YAW": float(np.deg2rad(cam.yaw_deg)),
-        **{f"MNT{i}{j}": float(mount[i, j]) for i in range(3) for j in range(3)},  # Ry(pitch) B
-        "RHO0": float(cam.rho0), "SIGMA_RHO2": float(cam.sigma_rho**2), "MIN_DEPTH": float(cam.min_depth),
         "ASSOC_ML": int(spec.association == "ml"), "LOG_P0": float(np.log(spec.new_landmark_p)),
         "WEIGHTS_JOINT": int(spec.weights == "joint"),
         "HAS_GATE": int(spec.gate_chi2 is not None), "GATE_CHI2": float(spec.gate_chi2 or 0.0),
@@ -59,15 +44,30 @@ def model_constants(spec: FilterSpec) -> dict[str, int | float]:
         "FREE": FREE, "NEW": NEW, "IGNORED": IGNORED, "GATED": GATED, "ID_STRIDE": ID_STRIDE,
         **{f"SCHEME_{name.upper()}": code for name, code in SCHEMES.items()},
     }
+    out = dict(core)
+    for model in (motion, meas):
+        for name, value in model.device_constants().items():
+            if name in out:
+                whose = "the core's" if name in core else "the other model's"
+                raise ConfigError(f"{model.role} model '{model.name}': its device constant {name} is {whose}; "
+                                  "rename it in the model's device_constants() and device_source()")
+            out[name] = value
+    return out
+
+
+#: The include lines a model's branch is spliced at: `#include "model:motion"` (in motion.h) and
+#: `#include "model:measurement"` (in measure.h).
+MODEL = "model:"
 
 
 #: The prefix of an include line that names a shared source of this folder (`#include "device:philox.h"`).
 SHARED = "device:"
 
 
-def splice(text: str, local: Path, seen: set[str] | None = None) -> str:
+def splice(text: str, local: Path, seen: set[str] | None = None, spec: FilterSpec | None = None) -> str:
     """`text` with every `#include "file"` line replaced by that file, each file once (the first time): `device:`
-    names are this folder's shared sources, others are relative to `local` (the backend's kernel folder). OpenCL C
+    names are this folder's shared sources, `model:motion` and `model:measurement` the branch of the run's model
+    (`spec`'s, `Model.device_source()`), others are relative to `local` (the backend's kernel folder). OpenCL C
     and GLSL get the same splicing, GLSL having no includes of its own."""
     seen = set() if seen is None else seen
     out = []
@@ -79,8 +79,14 @@ def splice(text: str, local: Path, seen: set[str] | None = None) -> str:
         if name in seen:
             continue
         seen.add(name)
+        if name.startswith(MODEL):
+            if spec is None:
+                raise ValueError(f'#include "{name}" needs the run\'s FilterSpec: pass spec= to splice')
+            model = getattr(spec, name[len(MODEL):])
+            out.append(splice(model.device_source(), local, seen, spec).rstrip("\n"))
+            continue
         path = SOURCES / name[len(SHARED):] if name.startswith(SHARED) else local / name
-        out.append(splice(path.read_text(), local, seen))
+        out.append(splice(path.read_text(), local, seen, spec))
     return "\n".join(out) + "\n"
 
 

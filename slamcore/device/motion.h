@@ -6,21 +6,16 @@
 // The including kernel defines the reading terms' accessors: U(3r..) the reading, SD(2r..) its noise std,
 // D0(2r..) = (delta_s, delta_theta) noise-free, JAC(4r..) = d(delta_s, delta_theta) / d(u1, u2) row-major, and
 // READINGS_PARAMS / READINGS_ARGS, the parameters that carry them (OpenCL: global pointers; GLSL: nothing).
+//
+// `displacement` calibrates a reading and runs the motion model's branch (slamcore.models.MotionModel.device_source,
+// spliced at `#include "model:motion"`): statements that set d.ds and d.dth from u0, u1 and dt.
 
 DEFSTRUCT(Displacement) { float ds; float dth; };
 
 FN Displacement displacement(float u0, float u1, float dt) {
     Displacement d;
     u0 *= SCALE0; u1 *= SCALE1;
-#if MOTION == 1  // diff_drive: wheel displacements
-    d.ds = 0.5f * (u0 + u1); d.dth = (u1 - u0) / TRACK_WIDTH;
-#elif MOTION == 2  // unicycle: v, w rates
-    d.ds = u0 * dt; d.dth = u1 * dt;
-#else  // ackermann: encoder speed, steering
-    float t = tan(u1);
-    float vc = u0 / (1.0f - t * ENC_OFFSET / WHEELBASE);
-    d.ds = vc * dt; d.dth = vc * dt * t / WHEELBASE;
-#endif
+#include "model:motion"
     return d;
 }
 

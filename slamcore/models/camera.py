@@ -18,12 +18,14 @@ rho -> 0 (points at infinity). Everything here works on arrays of any leading sh
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import ClassVar, Literal
 
 import numpy as np
-from pydantic import ConfigDict, Field
+from pydantic import Field
 
-from slamcore.schema import Checked, PositiveStd
+from slamcore.models.base import ConformanceCase, MeasurementModel
+from slamcore.schema import PositiveStd
 
 # camera axes in robot axes: camera z (optical axis) = robot x, camera x (right) = -robot y, camera y (down) = -z
 B = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
@@ -47,10 +49,9 @@ def ray(theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
     return np.stack([cp * np.cos(theta), cp * np.sin(theta), np.sin(phi)], axis=-1)
 
 
-class Camera(Checked):
+class Camera(MeasurementModel):
     """Pinhole camera on the robot, observing inverse-depth point landmarks in pixels."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
     model: Literal["camera"] = Field("camera", description="measurement model")
     width: int = Field(640, gt=0, le=16384, description="image width [px]")
     height_px: int = Field(480, gt=0, le=16384, description="image height [px]")
@@ -72,11 +73,39 @@ class Camera(Checked):
     CALIBRATION: ClassVar[tuple[str, ...]] = ("fku", "fkv", "cu", "cv", "width", "height_px")
     dim: ClassVar[int] = 3
     anchor_dim: ClassVar[int] = 3
-    obs_dim: ClassVar[int] = 2
 
     @property
     def Q(self) -> np.ndarray:
         return np.eye(2) * self.sigma_px**2
+
+    def device_constants(self) -> dict[str, int | float]:
+        mount = self.mount()
+        return {"CU": float(self.cu), "CV": float(self.cv), "FKU": float(self.fku), "FKV": float(self.fkv),
+                "WIDTH_PX": float(self.width), "HEIGHT_PX": float(self.height_px),
+                "CAM_X": float(self.x), "CAM_Y": float(self.y), "CAM_H": float(self.height),
+                "CAM_YAW": float(np.deg2rad(self.yaw_deg)),
+                **{f"MNT{i}{j}": float(mount[i, j]) for i in range(3) for j in range(3)},  # Ry(pitch) B
+                "RHO0": float(self.rho0), "SIGMA_RHO2": float(self.sigma_rho**2), "MIN_DEPTH": float(self.min_depth)}
+
+    def device_source(self) -> str:
+        return (Path(__file__).parent / "camera.h").read_text()
+
+    @classmethod
+    def conformance_cases(cls) -> list[ConformanceCase]:
+        """Mapped, new, by maximum likelihood, gated and per-observation inverse-depth landmarks, and the camera on
+        a unicycle, for a camera mounted off the robot's origin, turned and tilted."""
+        from slamcore.models.motion import Unicycle
+
+        cam = cls(x=0.2, y=-0.05, height=0.4, yaw_deg=3.0, pitch_deg=5.0)
+        unicycle = Unicycle.conformance_cases()[0]
+        return [ConformanceCase("camera", measurement=cam),
+                ConformanceCase("camera_unicycle", unicycle.motion, unicycle.controls, cam, unicycle.ids),
+                ConformanceCase("camera_all_new", measurement=cam, ids=(8, 9, 10, 11, 12), fill=0.25),
+                ConformanceCase("camera_max_likelihood", measurement=cam, ids=(0, 2, 5, 11, 13),
+                                settings={"association": "ml", "p_new": 1e-12}),
+                ConformanceCase("camera_gated", measurement=cam, ids=(0, 2, 4, 6),
+                                settings={"gate_chi2": 3.0, "outliers": [1, 3]}),
+                ConformanceCase("camera_per_observation", measurement=cam, settings={"weights": "per_observation"})]
 
     def mount(self) -> np.ndarray:
         """Ry(pitch) B: camera axes in robot axes."""

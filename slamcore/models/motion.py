@@ -12,27 +12,15 @@ split into readings (white noise on the rates).
 
 from __future__ import annotations
 
-from typing import Annotated, ClassVar, Literal
+from typing import ClassVar, Literal
 
 import numpy as np
-from pydantic import AfterValidator, ConfigDict, Field
+from pydantic import Field
 
-from slamcore.schema import Checked, Std
+from slamcore.models.base import NOISE_ABS, NOISE_REL, ConformanceCase, MotionModel
+from slamcore.schema import Std
 
 TWO_PI = 2.0 * np.pi
-NOISE_ABS = "std of (u1, u2) per reading (per 1 s reading for rates), absolute; 0 or more (slamcore.schema.Std)"
-NOISE_REL = "std of (u1, u2) per reading (per 1 s reading for rates), per unit of |u|; 0 or more"
-
-
-def _scale(value: float) -> float:
-    if value <= 0:
-        raise ValueError("a calibration scale is the factor from a reading to the true (u1, u2), above 0 (1: the "
-                         "reading as it is): 0 turns every reading into no motion and a negative one reverses it")
-    return value
-
-
-#: a calibration factor from a reading to the true control: above 0
-Scale = Annotated[float, AfterValidator(_scale)]
 
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:
@@ -59,57 +47,7 @@ def integrate(pose: np.ndarray, ds: np.ndarray, dth: np.ndarray) -> np.ndarray:
                      wrap_angle(pose[2] + np.sum(dth))])
 
 
-class _Motion(Checked):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-    noise_abs: tuple[Std, Std] = Field((0.0, 0.0), description=NOISE_ABS)
-    noise_rel: tuple[Std, Std] = Field((0.0, 0.0), description=NOISE_REL)
-
-    rates: ClassVar[bool] = False  # u1, u2 are rates integrated over dt
-
-    def control_std(self, u: np.ndarray) -> np.ndarray:
-        """Std of (u1, u2) for readings (..., 3): shape (..., 2)."""
-        std = np.asarray(self.noise_abs) + np.asarray(self.noise_rel) * np.abs(u[..., :2])
-        if self.rates:
-            std = std / np.sqrt(np.maximum(u[..., 2:3], 1e-9))
-        return std
-
-    scale: tuple[Scale, Scale] = Field((1.0, 1.0), description="calibration: true (u1, u2) = scale * reading "
-                                        "(each above 0)")
-
-    def _calibrated(self, u: np.ndarray) -> np.ndarray:
-        if self.scale == (1.0, 1.0):
-            return u
-        c = np.array(u, dtype=float, copy=True)
-        c[..., 0] *= self.scale[0]
-        c[..., 1] *= self.scale[1]
-        return c
-
-    def displacement(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(delta_s, delta_theta) of readings (..., 3), after calibration."""
-        return self._displacement(self._calibrated(u))
-
-    def displacement_jacobian(self, u: np.ndarray) -> np.ndarray:
-        """d(delta_s, delta_theta) / d(u1, u2) of the readings, shape (..., 2, 2)."""
-        return self._jacobian(self._calibrated(u)) * np.asarray(self.scale)
-
-    def controls(self, ds: np.ndarray, dth: np.ndarray, dt: np.ndarray) -> np.ndarray:
-        """The readings (..., 3) that produce the displacement (the simulator's odometry)."""
-        u = self._controls(ds, dth, dt)
-        u[..., 0] /= self.scale[0]
-        u[..., 1] /= self.scale[1]
-        return u
-
-    def _displacement(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        raise NotImplementedError
-
-    def _jacobian(self, u: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
-
-    def _controls(self, ds: np.ndarray, dth: np.ndarray, dt: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
-
-
-class DiffDrive(_Motion):
+class DiffDrive(MotionModel):
     """Differential drive from wheel encoders (paper eq. 2): u = (n_l, n_r, dt), wheel displacements in m."""
 
     model: Literal["diff_drive"] = Field("diff_drive", description="motion model")
@@ -132,8 +70,18 @@ class DiffDrive(_Motion):
         half = 0.5 * dth * self.track_width
         return np.stack([ds - half, ds + half, np.broadcast_to(dt, np.shape(ds))], axis=-1)
 
+    def device_constants(self) -> dict[str, int | float]:
+        return {"TRACK_WIDTH": float(self.track_width)}
 
-class Unicycle(_Motion):
+    def device_source(self) -> str:
+        return "    d.ds = 0.5f * (u0 + u1); d.dth = (u1 - u0) / TRACK_WIDTH;\n"
+
+    @classmethod
+    def conformance_cases(cls) -> list[ConformanceCase]:
+        return [ConformanceCase("random", cls(), ((0.10, 0.12, 0.05), (0.11, 0.10, 0.05), (0.09, 0.13, 0.05)))]
+
+
+class Unicycle(MotionModel):
     """Unicycle: u = (v [m/s], w [rad/s], dt [s]); delta_s = v dt, delta_theta = w dt."""
 
     model: Literal["unicycle"] = Field("unicycle", description="motion model")
@@ -153,8 +101,16 @@ class Unicycle(_Motion):
     def _controls(self, ds, dth, dt):
         return np.stack([ds / dt, dth / dt, np.broadcast_to(dt, np.shape(ds))], axis=-1)
 
+    def device_source(self) -> str:
+        return "    d.ds = u0 * dt; d.dth = u1 * dt;\n"
 
-class Ackermann(_Motion):
+    @classmethod
+    def conformance_cases(cls) -> list[ConformanceCase]:
+        return [ConformanceCase("unicycle", cls(), ((1.0, 0.3, 0.05), (1.1, -0.2, 0.05), (0.9, 0.1, 0.05)),
+                                ids=(1, 3, 8, 12))]
+
+
+class Ackermann(MotionModel):
     """Ackermann (car-like): u = (v [m/s] at the encoder wheel, steering [rad], dt [s]).
 
     The pose is the rear-axle centre. The encoder sits `encoder_offset` (H) from the centre line, so the
@@ -198,8 +154,19 @@ class Ackermann(_Motion):
         v = ds / dt * (1.0 - t * H / L)
         return np.stack([v, np.arctan(t), np.broadcast_to(dt, ds.shape)], axis=-1)
 
+    def device_constants(self) -> dict[str, int | float]:
+        return {"WHEELBASE": float(self.wheelbase), "ENC_OFFSET": float(self.encoder_offset)}
 
-MotionModel = DiffDrive | Unicycle | Ackermann
+    def device_source(self) -> str:
+        return ("    float t = tan(u1);\n"
+                "    float vc = u0 / (1.0f - t * ENC_OFFSET / WHEELBASE);\n"
+                "    d.ds = vc * dt; d.dth = vc * dt * t / WHEELBASE;\n")
+
+    @classmethod
+    def conformance_cases(cls) -> list[ConformanceCase]:
+        return [ConformanceCase("ackermann", cls(), ((3.0, 0.1, 0.05), (3.2, 0.05, 0.05), (2.9, -0.1, 0.05)),
+                                ids=(0, 1, 6, 10))]
+
 
 
 def pose_jacobians(pose: np.ndarray, ds: np.ndarray, dth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -5,19 +5,20 @@ h(s, m) = (|m - p|, atan2(m_y - p_y, m_x - p_x) - theta - yaw), p = the sensor p
 
 from __future__ import annotations
 
-from typing import ClassVar, Literal
+from pathlib import Path
+from typing import Literal
 
 import numpy as np
-from pydantic import ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
+from slamcore.models.base import MeasurementModel
 from slamcore.models.motion import wrap_angle
-from slamcore.schema import Checked, PositiveAngleStdDeg, PositiveStd
+from slamcore.schema import PositiveAngleStdDeg, PositiveStd
 
 
-class RangeBearing(Checked):
+class RangeBearing(MeasurementModel):
     """Range-bearing sensor: noise, field of view, maximum range, mounting offset (x forward, y left, yaw)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
     model: Literal["range_bearing"] = Field("range_bearing", description="measurement model")
     sigma_range: PositiveStd = Field(0.1, description="range noise std [m], above 0")
     sigma_bearing_deg: PositiveAngleStdDeg = Field(1.0, description="bearing noise std [deg], above 0 and at most "
@@ -26,10 +27,6 @@ class RangeBearing(Checked):
     min_range: float = Field(0.0, ge=0, description="landmarks nearer than this are not expected [m]")
     fov_deg: float = Field(180.0, gt=0, le=360, description="field of view, centred on the sensor axis [deg]")
     offset: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="sensor (x, y, yaw[rad]) on the vehicle")
-
-    dim: ClassVar[int] = 2
-    anchor_dim: ClassVar[int] = 0
-    obs_dim: ClassVar[int] = 2
 
     @model_validator(mode="after")
     def _range_window(self) -> RangeBearing:
@@ -49,6 +46,14 @@ class RangeBearing(Checked):
         x, y, yaw = self.offset
         c, s = np.cos(yaw), np.sin(yaw)
         return "sensor", (x, y, 0.0), np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+    def device_constants(self) -> dict[str, int | float]:
+        return {"OX": float(self.offset[0]), "OY": float(self.offset[1]), "YAW": float(self.offset[2]),
+                "MAX_RANGE2": float(self.max_range**2), "MIN_RANGE2": float(self.min_range**2),
+                "LIMITED_FOV": int(self.fov_deg < 360), "COS_HALF_FOV": float(np.cos(np.deg2rad(self.fov_deg) / 2))}
+
+    def device_source(self) -> str:
+        return (Path(__file__).parent / "range_bearing.h").read_text()
 
     def sensor_position(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         ox, oy, _ = self.offset
