@@ -72,10 +72,12 @@ def register_models(register: Callable[[type], None]) -> None:
 
     The class is registered under (`cls.role`, `cls.name`): `role` is "motion" or "measurement", `name` the value
     of `motion.model` / `measurement.model` in a run's config, whose section the class (a pydantic model) validates.
-    One class carries everything a model needs on every backend: its float64 math for the reference backend, its
-    constants for the device backends (`device_constants()`), its branch of the device source (`device_source()`,
-    the text that `slamcore/device/*.h` includes for OpenCL and both GLSL modes) and its conformance cases
-    (`conformance_cases()`). The built-in diff_drive, unicycle, ackermann, range_bearing and camera come this way.
+    One class (a `slamcore.models.MotionModel` or `MeasurementModel`) carries everything a model needs on every
+    backend: its float64 math for the reference backend, its constants for the device backends
+    (`device_constants()`), its branch of the device source (`device_source()`, spliced where
+    `slamcore/device/motion.h` or `measure.h` says `#include "model:ROLE"`, for OpenCL and both GLSL modes) and its
+    conformance cases (`conformance_cases()`, `slamcore.models.ConformanceCase`s). The built-in diff_drive,
+    unicycle, ackermann, range_bearing and camera come this way (the built-in plugin `models`).
     """
 
 

@@ -59,14 +59,12 @@ def _config_models() -> list[tuple[str, type[BaseModel]]]:
     """Every config model a user's keys reach: the run's sections, the motion and measurement models, and the
     options of every registered backend, source, sensor and extractor."""
     from slamcore import config as c
-    from slamcore.models import Ackermann, Camera, DiffDrive, RangeBearing, Unicycle
     from slamcore.plugins import get_registry
 
     reg = get_registry()
     models: list[tuple[str, type[BaseModel]]] = [
-        ("filter", c.FilterConfig), ("filter.association", c.AssociationConfig), ("output", c.OutputConfig),
-        ("motion", DiffDrive), ("motion", Unicycle), ("motion", Ackermann),
-        ("measurement", RangeBearing), ("measurement", Camera)]
+        ("filter", c.FilterConfig), ("filter.association", c.AssociationConfig), ("output", c.OutputConfig)]
+    models += [(role, cls) for (role, _), cls in reg.models.items()]
     models += [(f"backends.options.{n}", cls.Options) for n, cls in reg.backends.items()]
     models += [(f"source[{k}]", cls.Options) for k, cls in reg.sources.items()]
     models += [(f"sensor[{k}]", cls.Options) for k, cls in reg.sensors.items()]

@@ -15,6 +15,9 @@ SHARED_FUNCTIONS = ("philox", "to_uniform", "box_muller", "normals", "wrap", "di
                     "meas_jacobians", "meas_innovation", "meas_sees", "meas_initialize", "predicted", "assoc_ml",
                     "assoc_known", "propose_particle", "obs_log_weight", "ekf_update", "settle_exist",
                     "estimate_particle", "initialize_particle")
+#: the measurement models' interface, defined by each model's branch (slamcore/models/*.h, spliced into measure.h)
+MODEL_FUNCTIONS = ("meas_jacobians", "meas_innovation", "meas_sees", "meas_initialize")
+MODEL_SOURCES = sorted((ROOT / "slamcore" / "models").glob("*.h"))
 KERNEL_FILES = [*(ROOT / "plugins" / "opencl" / "kernels").glob("*.cl"),
                 *(ROOT / "plugins" / "opengl" / "shaders").rglob("*.glsl")]
 
@@ -26,8 +29,11 @@ def _defines(text: str, name: str) -> bool:
 @pytest.mark.parametrize("name", SHARED_FUNCTIONS)
 def test_a_shared_function_is_defined_once_in_the_core_and_nowhere_else(name):
     where = [f.name for f in device.SOURCES.glob("*.h") if _defines(f.read_text(), name)]
-    # a model's two variants (range-bearing, camera) are one definition each side of #if CAMERA
-    assert len(where) == 1, where
+    if name in MODEL_FUNCTIONS:  # once in each built-in measurement model's branch, never in the shared sources
+        assert where == [] and [f.name for f in MODEL_SOURCES if _defines(f.read_text(), name)] == [
+            "camera.h", "range_bearing.h"]
+    else:
+        assert len(where) == 1, where
     again = [str(f.relative_to(ROOT)) for f in KERNEL_FILES if _defines(f.read_text(), name)]
     assert again == []
 

@@ -1,7 +1,8 @@
 // The measurement model behind one interface, for both APIs: the run's model's branch
 // (slamcore.models.MeasurementModel.device_source, e.g. slamcore/models/range_bearing.h and camera.h) is spliced
-// at `#include "model:measurement"` and defines the four functions below. A landmark is LD floats of EKF mean, an LD x LD covariance (row-major) and
-// LA floats of anchor (the camera's first-view position; none for point landmarks). Slot j of particle m holds
+// at the include of model:measurement and defines the four functions below. A landmark is LD floats of EKF mean,
+// an LD x LD covariance (row-major) and LA floats of anchor (the camera's first-view position; none for point
+// landmarks). Slot j of particle m holds
 // AT(lm_mean, LD * j + i), AT(lm_cov, LD * LD * j + i) and AT(lm_anchor, LA * j + i).
 //
 //   meas_jacobians(x, y, th, l)        z_hat, H_s = dh/ds (2x3) and H_m = dh/dmu (2xLD), row-major

@@ -8,7 +8,7 @@
 // READINGS_PARAMS / READINGS_ARGS, the parameters that carry them (OpenCL: global pointers; GLSL: nothing).
 //
 // `displacement` calibrates a reading and runs the motion model's branch (slamcore.models.MotionModel.device_source,
-// spliced at `#include "model:motion"`): statements that set d.ds and d.dth from u0, u1 and dt.
+// spliced at the include of model:motion): statements that set d.ds and d.dth from u0, u1 and dt.
 
 DEFSTRUCT(Displacement) { float ds; float dth; };
 
