@@ -114,7 +114,11 @@ class Registry:
             return self.models[(role, name)]
         except KeyError:
             known = [n for r, n in self.models if r == role]
-            raise ConfigError(f"{role}.model: {self._unknown(f'{role} model', name, known)}") from None
+            left_out = any(p.builtin and p.name == "models" and p.reason.startswith("left out by SLAMCORE_PLUGINS")
+                           for p in self.plugins)
+            hint = ("; the built-in models are the plugin `models`, which SLAMCORE_PLUGINS leaves out: add it"
+                    if left_out else "")
+            raise ConfigError(f"{role}.model: {self.unknown(f'{role} model', name, known)}{hint}") from None
 
     def model_code(self, model: object) -> int:
         """The device code of a model instance: 1 + its class's place among the registered models of its role

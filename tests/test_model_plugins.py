@@ -128,7 +128,7 @@ def test_its_config_runs_and_without_noise_dead_reckons_the_truth(cli, tmp_path,
     """The docstring's config on the simulator: without motion noise every particle follows the readings, which the
     simulator made from its own path through the model's inverse, so the estimate is the simulator's ground truth
     (to float32 on the device)."""
-    config = docstring_config(tmp_path, 100, "output: {plot: false}")
+    config = docstring_config(tmp_path, 100, "output: {sinks: {plot: {enabled: false}}}")
     out = tmp_path / "run"
     r = cli("run", config, "--out", str(out), "--set", f"backends.default={backend}", "--set",
             "motion.noise_abs=[0,0]", "--set", "motion.noise_rel=[0,0]", "--no-progress")
@@ -142,7 +142,7 @@ def test_its_config_runs_and_without_noise_dead_reckons_the_truth(cli, tmp_path,
 
 
 def test_its_config_runs_with_noise_on_the_gpu_backends(cli, tmp_path, example_installed):
-    config = docstring_config(tmp_path, 150, "output: {plot: false}")
+    config = docstring_config(tmp_path, 150, "output: {sinks: {plot: {enabled: false}}}")
     for backend in ("opencl", "opengl"):
         out = tmp_path / backend
         r = cli("run", config, "--out", str(out), "--set", f"backends.default={backend}", "--no-progress")
@@ -159,6 +159,10 @@ def test_an_unknown_model_is_one_line_naming_the_installed_models(cli, example_i
             "see `slamcore plugins`)") in lines[0]
     r = cli("run", "configs/sim.yaml", "--set", "measurement.model=lidar", "--set", "steps=3")
     assert r.returncode == 2 and "unknown measurement model 'lidar' (installed: camera, range_bearing;" in r.stderr
+    r = cli("run", "configs/sim.yaml", "--set", "steps=3", env={"SLAMCORE_PLUGINS": "numpy,sim"})
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and "unknown motion model 'diff_drive' (installed: none;" in lines[0]
+    assert lines[0].endswith("the built-in models are the plugin `models`, which SLAMCORE_PLUGINS leaves out: add it")
 
 
 def test_the_example_section_is_validated_by_its_class(cli, tmp_path, example_installed):

@@ -6,7 +6,9 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from slamcore.hookspecs import hookimpl
-from slamcore.models import Ackermann, Camera, DiffDrive, RangeBearing, Unicycle
+from slamcore.models.camera import Camera
+from slamcore.models.motion import Ackermann, DiffDrive, Unicycle
+from slamcore.models.range_bearing import RangeBearing
 
 
 @hookimpl
