@@ -7,9 +7,9 @@ line naming both distributions (`Registry.clashes`, printed by every command). A
 already taken is refused the same way.
 
 `SLAMCORE_PLUGINS` chooses what loads: comma-separated entry-point names (`NAME` or `DIST:NAME`). Plain names
-form an allowlist (only those load, and the built-in commands: `KEPT_BY_ALLOWLIST`); names prefixed with `-` are
-left out (`-numpy` or `-slamcore:numpy`: everything but the built-in numpy, so that a third party's `numpy` backend
-can take the name).
+form an allowlist (only those load, and the built-in commands and models: `KEPT_BY_ALLOWLIST`); names prefixed
+with `-` are left out (`-numpy` or `-slamcore:numpy`: everything but the built-in numpy, so that a third party's
+`numpy` backend can take the name).
 A plugin that fails to import or to register is recorded with the reason and skipped; an unknown backend,
 source or sensor names the plugins that failed.
 """
@@ -116,7 +116,7 @@ class Registry:
             known = [n for r, n in self.models if r == role]
             left_out = any(p.builtin and p.name == "models" and p.reason.startswith("left out by SLAMCORE_PLUGINS")
                            for p in self.plugins)
-            hint = ("; the built-in models are the plugin `models`, which SLAMCORE_PLUGINS leaves out: add it"
+            hint = ("; the built-in models are the plugin `models`, which SLAMCORE_PLUGINS leaves out: remove -models"
                     if left_out else "")
             raise ConfigError(f"{role}.model: {self.unknown(f'{role} model', name, known)}{hint}") from None
 
@@ -139,8 +139,9 @@ class Registry:
 
 
 #: Built-in plugins that an allowlist keeps though it does not name them: the command line itself (without it no
-#: command would run, not even `slamcore plugins` to say what the list left out). `-commands` still leaves it out.
-KEPT_BY_ALLOWLIST = frozenset({f"{DISTRIBUTION}:commands"})
+#: command would run, not even `slamcore plugins` to say what the list left out) and the built-in models (without
+#: them no config validates: the default motion model is diff_drive). `-commands`, `-models` still leave them out.
+KEPT_BY_ALLOWLIST = frozenset({f"{DISTRIBUTION}:commands", f"{DISTRIBUTION}:models"})
 
 
 @dataclass

@@ -125,7 +125,7 @@ def only_plugins(monkeypatch):
 def test_out_without_a_sink_that_writes_is_refused_through_run_and_replay(tmp_path, only_plugins):
     code, err = invoke(["run", SIM, "-o", str(tmp_path / "base"), "--set", "steps=5", *QUIET])
     assert code == 0, err
-    only_plugins("numpy,sim,mcap,models")
+    only_plugins("numpy,sim,mcap")
     for argv, out in ((["run", SIM], tmp_path / "D"), (["replay", str(tmp_path / "base" / "run.mcap")],
                                                        tmp_path / "R")):
         code, err = invoke([*argv, "-o", str(out), "--set", "steps=3", "--no-progress"])
@@ -137,7 +137,7 @@ def test_out_without_a_sink_that_writes_is_refused_through_run_and_replay(tmp_pa
     code, err = invoke(["run", SIM, "--set", "steps=3", "--no-progress"])
     assert code == 0, err
     # with the sinks plugin chosen too, the folder is written whole
-    only_plugins("numpy,sim,sinks,models")
+    only_plugins("numpy,sim,sinks")
     code, err = invoke(["run", SIM, "-o", str(tmp_path / "D"), "--set", "steps=3", *QUIET])
     assert code == 0 and (tmp_path / "D" / "summary.json").exists(), err
 

@@ -683,7 +683,7 @@ def test_a_closed_stdout_pipe_ends_any_command_quietly(a_run, argv):
     os.close(r)  # the reader is gone before slamcore writes
     try:
         done = subprocess.run([sys.executable, "-m", "slamcore.cli", *argv], stdout=w, stderr=subprocess.PIPE,
-                              timeout=60, env={**os.environ, "SLAMCORE_PLUGINS": "numpy,sim,sinks,models"})
+                              timeout=60, env={**os.environ, "SLAMCORE_PLUGINS": "numpy,sim,sinks"})
     finally:
         os.close(w)
     assert done.returncode == 0 and done.stderr == b"", (done.returncode, done.stderr.decode()[-2000:])

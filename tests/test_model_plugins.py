@@ -159,10 +159,15 @@ def test_an_unknown_model_is_one_line_naming_the_installed_models(cli, example_i
             "see `slamcore plugins`)") in lines[0]
     r = cli("run", "configs/sim.yaml", "--set", "measurement.model=lidar", "--set", "steps=3")
     assert r.returncode == 2 and "unknown measurement model 'lidar' (installed: camera, range_bearing;" in r.stderr
-    r = cli("run", "configs/sim.yaml", "--set", "steps=3", env={"SLAMCORE_PLUGINS": "numpy,sim"})
+    # an allowlist keeps the built-in models (no config validates without them); -models leaves them out
+    r = cli("run", "configs/sim.yaml", "--set", "steps=3", env={"SLAMCORE_PLUGINS": "numpy,sim,sinks"})
+    assert r.returncode == 0, r.stderr
+    r = cli("run", "configs/sim.yaml", "--set", "steps=3", env={"SLAMCORE_PLUGINS": "-models"})
     lines = r.stderr.strip().splitlines()
-    assert r.returncode == 2 and len(lines) == 1 and "unknown motion model 'diff_drive' (installed: none;" in lines[0]
-    assert lines[0].endswith("the built-in models are the plugin `models`, which SLAMCORE_PLUGINS leaves out: add it")
+    assert r.returncode == 2 and len(lines) == 1, r.stderr
+    assert "unknown motion model 'diff_drive' (installed: bicycle_slip;" in lines[0]  # the example's only
+    assert lines[0].endswith("the built-in models are the plugin `models`, which SLAMCORE_PLUGINS leaves out: "
+                             "remove -models")
 
 
 def test_the_example_section_is_validated_by_its_class(cli, tmp_path, example_installed):

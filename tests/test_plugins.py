@@ -60,7 +60,7 @@ def test_the_example_plugin_installs_and_runs_a_block(cli, tmp_path, example_ins
 
 
 def test_the_allowlist_restricts_what_loads(cli, example_installed):
-    env = {"SLAMCORE_PLUGINS": "numpy,sim,models"}
+    env = {"SLAMCORE_PLUGINS": "numpy,sim"}
     r = cli("plugins", env=env)
     assert "example (slamcore_example_backend, slamcore-example-backend): not loaded: left out by SLAMCORE_PLUGINS" \
         in r.stdout
