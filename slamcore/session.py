@@ -342,11 +342,11 @@ class Session:
         An output folder is never silently empty: with `out` and no wanted sink that writes files
         (`Sink.writes_files`), the run is refused (exit 2) before the folder is made (`check_sinks_write`).
 
-        Every sink's options (`output.sinks.NAME`, `Sink.options_in`) are checked first, and a name no sink holds
-        is refused (exit 2). Each sink's `wants(cfg, out)` is asked once (`out` the folder as given, None without
-        one), and a sink whose `wants` or constructor fails is left out as a sink that failed: the others are
-        made, the run stops before its first step (`run_session` raises the first such failure) and they finish,
-        so summary.json holds the error and run.mcap is whole."""
+        Every sink's options (`output.sinks.NAME`, `Sink.options_in`) are checked first, and a name no sink holds is
+        refused (exit 2) unless the section only leaves it out (`false`). Each sink's `wants(cfg, out)` is asked
+        once (`out` the folder as given, None without one), and a sink whose `wants` or constructor fails is left
+        out as a sink that failed: the others are made, the run stops before its first step (`run_session` raises
+        the first such failure) and they finish, so summary.json holds the error and run.mcap is whole."""
         cfg = self.config
         if progress is not None and "progress" in self.registry.sinks:  # --progress / --no-progress
             sinks = {**cfg.output.sinks, "progress": {"enabled": progress}}
@@ -363,7 +363,11 @@ class Session:
                 failed(exc)
                 return False
 
-        unknown = [name for name in cfg.output.sinks if name not in self.registry.sinks]
+        def off(section: Any) -> bool:  # leaving out a sink that is not loaded asks for nothing
+            return section is False or (isinstance(section, dict) and section.get("enabled") is False)
+
+        unknown = [name for name, section in cfg.output.sinks.items()
+                   if name not in self.registry.sinks and not off(section)]
         if unknown:
             raise ConfigError(f"output.sinks: {self.registry.unknown('sink', unknown[0], self.registry.sinks)}")
         for cls in self.registry.sinks.values():  # every sink's options, before any is asked (exit 2)
