@@ -104,6 +104,8 @@ def test_the_example_sink_installs_and_writes_every_step(cli, tmp_path, example_
     listing = json.loads(cli("plugins", "--json").stdout)
     sink = next(p for p in listing if p["plugin"] == "example_sink")
     assert sink["loaded"] and not sink["builtin"] and sink["sinks"] == ["pose_csv"]
+    assert sink["sink_options"] == {"pose_csv": ["enabled", "every"]}
+    assert "sink pose_csv; options (output.sinks.pose_csv): enabled, every" in cli("plugins").stdout
     out = tmp_path / "sink"
     r = cli("run", "configs/sim.yaml", "--out", str(out), "--set", "source.steps=50", "--set",
             "output.sinks.plot=false")

@@ -36,6 +36,7 @@ class Plugins(Command):
                                  "reason": avail[b].reason, "options": list(reg.backends[b].Options.model_fields)}
                                 for b in p.backends],
                             "sources": p.sources, "sensors": p.sensors, "extractors": p.extractors, "sinks": p.sinks,
+                            "sink_options": {n: list(reg.sinks[n].Options.model_fields) for n in p.sinks},
                             "models": p.models, "modalities": p.modalities, "commands": p.commands})
             print_json(out)
             return EXIT_OK
@@ -56,7 +57,8 @@ class Plugins(Command):
                                 ("sink", p.sinks), ("model", p.models), ("modality", p.modalities),
                                 ("command", p.commands)):
                 for s in names:
-                    print(f"  {what} {s}")
+                    keys = list(reg.sinks[s].Options.model_fields) if what == "sink" else []
+                    print(f"  {what} {s}" + (f"; options (output.sinks.{s}): {', '.join(keys)}" if keys else ""))
         if not reg.plugins:
             print("no plugins found: is slamcore installed (pip install -e .)?")
         return EXIT_OK
