@@ -119,7 +119,7 @@ MOVED_TO_SINKS = {"progress": "output.sinks.progress.enabled", "plot": "output.s
 class OutputConfig(_Strict):
     best_path: bool = Field(False, description="keep every particle's pose and ancestor each step and write the "
                             "final best particle's whole path (best_path.tum); costs M x steps x 28 bytes")
-    sinks: dict[str, dict[str, Any] | bool] = Field(
+    sinks: dict[str, Any] = Field(
         default_factory=dict, description="each sink's options by its name (`slamcore plugins` lists the sinks and "
         "their options: mcap, plot, progress, a plugin's), validated by the sink; `false` leaves a sink out")
 

@@ -363,16 +363,7 @@ class Session:
                 failed(exc)
                 return False
 
-        def off(section: Any) -> bool:  # leaving out a sink that is not loaded asks for nothing
-            return section is False or (isinstance(section, dict) and section.get("enabled") is False)
-
-        unknown = [name for name, section in cfg.output.sinks.items()
-                   if name not in self.registry.sinks and not off(section)]
-        if unknown:
-            raise ConfigError(f"output.sinks: {self.registry.unknown('sink', unknown[0], self.registry.sinks)}")
-        for cls in self.registry.sinks.values():  # every sink's options, before any is asked (exit 2)
-            with contained(describe(cls, "sink"), "Options"):
-                cls.options_in(cfg)
+        check_sink_options(cfg, self.registry)
         wanted = [cls for cls in self.registry.sinks.values() if wants(cls)]
         out_dir = None
         if out is not None:
@@ -403,6 +394,22 @@ def step_timing(scheduler: Scheduler) -> StepTiming:
                       {b: s.transfer_bytes[-1] for b, s in stats.items()})
 
 
+def check_sink_options(cfg: RunConfig, registry: Registry) -> None:
+    """Every registered sink's `output.sinks.NAME` section validated by its `Options`, and every name there one
+    that a sink holds, unless its section only leaves the sink out (`false`): a config may turn off an optional
+    sink that is not installed. A bad one is one line (ConfigError, exit 2); `slamcore run` and every job of
+    `slamcore sweep` check it before anything runs."""
+    def off(section: Any) -> bool:
+        return section is False or (isinstance(section, dict) and section.get("enabled") is False)
+
+    unknown = [name for name, section in cfg.output.sinks.items() if name not in registry.sinks and not off(section)]
+    if unknown:
+        raise ConfigError(f"output.sinks: {registry.unknown('sink', unknown[0], registry.sinks)}")
+    for cls in registry.sinks.values():
+        with contained(describe(cls, "sink"), "Options"):
+            cls.options_in(cfg)
+
+
 def observed(inputs: StepInputs, seen: Observations | None) -> StepInputs:
     """The step's inputs with a sensor's observations (the source's own without a sensor)."""
     if seen is None:
@@ -411,6 +418,6 @@ def observed(inputs: StepInputs, seen: Observations | None) -> StepInputs:
 
 
 __all__ = ["Session", "available_memory", "build_backends", "build_spec", "check_association", "check_memory",
-           "check_sinks_write",
+           "check_sink_options", "check_sinks_write",
            "check_step", "memory_limit", "observed",
            "open_sensor", "open_source", "step_timing"]

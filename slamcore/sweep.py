@@ -25,7 +25,7 @@ from slamcore.errors import ConfigError
 
 JOB_FILE = "job.json"
 #: a sweep's runs skip the plot and the log unless --keep-logs
-LIGHT = ("output.sinks.plot=false", "output.sinks.mcap=false")
+LIGHT = ("output.sinks.plot.enabled=false", "output.sinks.mcap.enabled=false")
 DEFAULT_METRICS = ("ate_se2_aligned_rmse_m", "ate_rmse_m", "map_se2_aligned_rmse_m", "max_jump_m", "wall_s")
 
 
@@ -129,6 +129,8 @@ def plan(configs: list[str], seeds: list[int], grid: list[tuple[str, list[str]]]
     """Every job of the sweep, each validated (a bad key stops the sweep before anything runs); more than
     MAX_JOBS is one line before any is planned."""
     from slamcore.config import load_config
+    from slamcore.plugins import get_registry
+    from slamcore.session import check_sink_options
 
     count = len(configs) * len(seeds) * int(np.prod([len(v) for _, v in grid], dtype=object))
     if count > MAX_JOBS:
@@ -142,7 +144,7 @@ def plan(configs: list[str], seeds: list[int], grid: list[tuple[str, list[str]]]
             point = tuple(zip(keys, values, strict=True))
             for seed in seeds:
                 job = Job(config, tuple(base), point, seed, str(out / folder_name(config, point) / f"seed-{seed}"))
-                load_config(config, job.all_overrides())
+                check_sink_options(load_config(config, job.all_overrides()), get_registry())
                 jobs.append(job)
     return jobs
 

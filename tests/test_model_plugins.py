@@ -123,6 +123,25 @@ def test_a_wrong_device_branch_fails_fb1_on_the_example_cases(registry, monkeypa
     assert not fb1.passed and {f.split(":")[0] for f in fb1.failures} == {"bicycle_slip", "bicycle_slip_hard"}
 
 
+def test_a_device_source_that_does_not_build_names_the_model(registry, monkeypatch, tmp_path):
+    """OpenCL's one line for a program that does not build names the plugin model whose device_source() is in it,
+    not only the device."""
+    from slamcore_example_motion import BicycleSlip
+
+    from slamcore.config import load_config
+    from slamcore.errors import ConfigError
+    from slamcore.session import Session
+
+    monkeypatch.setattr(BicycleSlip, "device_source", lambda self: "    d.ds = u0 * ;\n")
+    cfg = load_config(docstring_config(tmp_path, 5), ["backends.default=opencl"])
+    with pytest.raises(ConfigError) as err:
+        Session(cfg, registry)
+    line = str(err.value)
+    assert "the kernels do not build" in line and "\n" not in line
+    assert "the motion model 'bicycle_slip' (plugin 'example_motion' of slamcore-example-motion) brings its own " \
+           "device source: check its device_source()" in line
+
+
 @pytest.mark.parametrize("backend", ["numpy", "opencl"])
 def test_its_config_runs_and_without_noise_dead_reckons_the_truth(cli, tmp_path, example_installed, backend):
     """The docstring's config on the simulator: without motion noise every particle follows the readings, which the

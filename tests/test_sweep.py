@@ -44,6 +44,17 @@ def test_a_bad_key_stops_the_sweep_before_anything_runs(cli, tmp_path):
     assert not (tmp_path / "s").exists()
 
 
+def test_a_bad_sink_option_stops_the_sweep_before_anything_runs(cli, tmp_path):
+    """A sink's options are checked when the sweep is planned, as the core's keys are: a key its Options lacks, a
+    sink no plugin registered, a value that is no mapping."""
+    for setting, says in [("output.sinks.mcap.particles_evry=2", "unknown key 'output.sinks.mcap.particles_evry'"),
+                          ("output.sinks.nope.every=2", "unknown sink 'nope'"),
+                          ("output.sinks.mcap=5", "output.sinks.mcap: give the sink's options as a mapping")]:
+        r = cli("sweep", "configs/sim.yaml", "--seeds", "1-2", "--set", setting, "--out", str(tmp_path / "s"))
+        assert r.returncode == 2 and says in r.stderr and "Traceback" not in r.stderr, (setting, r.stderr)
+        assert not (tmp_path / "s").exists()
+
+
 def test_local_sweep_writes_every_run_resumes_and_records_failures(cli, tmp_path):
     out = tmp_path / "s"
     # map_capacity=1 with map_full=error fails at run time (validates, then the map overflows): a failed row

@@ -44,6 +44,7 @@ from slamcore.device import (
     model_constants,
     observation_arrays,
     reading_terms,
+    sources_of_plugins,
     splice,
     to_particle_fastest,
 )
@@ -55,7 +56,8 @@ SOURCES = ("common.cl", "predict.cl", "associate.cl", "proposal.cl", "estimate.c
 DEVICE_DTYPE = {"f": np.float32, "i32": np.int32, "i64": np.int64}
 REDUCE_WG = 256  # WG of resample.cl
 FUSED = BLOCK_NAMES[:-1]  # what fused_step runs (kernels/step.cl): each block touches its own particle only
-_PROGRAMS: dict[tuple, Any] = {}  # (device, build options) -> (context, queue, program): one build per process
+#: (device, build options, the models' device sources) -> (context, queue, program): one build each per process
+_PROGRAMS: dict[tuple, Any] = {}
 
 
 def build_options(spec: FilterSpec) -> list[str]:
@@ -101,8 +103,11 @@ class OpenCLBackend(DeviceBackend):
                 warnings.simplefilter("ignore", cl.CompilerWarning)
                 return cl.Program(ctx, source).build(options=list(options))
         except cl.Error as exc:
+            spec = getattr(self, "spec", None)
+            plugins = sources_of_plugins(spec) if spec is not None else ""
             raise ConfigError(f"backend opencl: the kernels do not build on '{self.device_name}': "
-                              f"{cldevice.build_failure(str(exc))}; choose another device with "
+                              f"{cldevice.build_failure(str(exc))}{plugins}; "
+                              f"{'or ' if plugins else ''}choose another device with "
                               "backends.options.opencl.platform/device (slamcore plugins lists them)") from exc
 
     def bind(self, spec: FilterSpec, state: ParticleSet) -> None:
@@ -111,7 +116,9 @@ class OpenCLBackend(DeviceBackend):
         super().bind(spec, state)
         platform, dev = cldevice.choose(self.options.platform, self.options.device)
         self.device_name = f"{platform.name.strip()}: {dev.name.strip()}"
-        key = (self.device_name, tuple(build_options(spec)))
+        # the models' device sources are part of the program: two plugin models of equal constants differ
+        models = (spec.motion.device_source(), spec.measurement.device_source())
+        key = (self.device_name, tuple(build_options(spec)), models)
         if key not in _PROGRAMS:
             ctx = cl.Context([dev])
             source = program_source(SOURCES, spec)

@@ -46,7 +46,8 @@ class Sweep(Command):
         rows, table = sweep.sweep(jobs, out, execute, metrics, args.over)
         print(table)
         failed = [r for r in rows if r["status"] != "ok"]
-        print(f"{len(rows) - len(failed)} of {len(rows)} runs ok; sweep.csv, sweep.json, sweep.md, sweep.png in {out}/")
+        written = [n for n in ("sweep.csv", "sweep.json", "sweep.md", "sweep.png") if (out / n).exists()]
+        print(f"{len(rows) - len(failed)} of {len(rows)} runs ok; {', '.join(written)} in {out}/")
         for r in failed:
             print(f"failed: {r['group']} seed {r['seed']}: {r['error']}")
         return EXIT_RUNTIME if failed else EXIT_OK

@@ -90,6 +90,21 @@ def splice(text: str, local: Path, seen: set[str] | None = None, spec: FilterSpe
     return "\n".join(out) + "\n"
 
 
+def sources_of_plugins(spec: FilterSpec) -> str:
+    """A build failure's hint where the run's device source is not all slamcore's: '; the motion model 'X' (plugin
+    'P' of DIST) brings its own device source: check its device_source()' for each such model, else ''."""
+    from slamcore.plugins import origin
+
+    hints = []
+    for model in (spec.motion, spec.measurement):
+        info = origin(type(model))
+        if info is not None and not info.builtin:
+            hints.append(f"the {model.role} model '{model.name}' (plugin '{info.name}' of "
+                         f"{info.distribution or 'an unknown distribution'}) brings its own device source: check "
+                         "its device_source()")
+    return "".join(f"; {h}" for h in hints)
+
+
 def literals(constants: dict[str, int | float]) -> dict[str, str]:
     """Constants as C / GLSL literals: floats with an `f` suffix (single precision in both languages), negative
     integers in parentheses (so that a macro never fuses with the token before it)."""

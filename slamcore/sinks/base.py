@@ -50,6 +50,9 @@ class Sink:
             section = {"enabled": section}
         if isinstance(section, cls.Options):
             return section
+        if section is not None and not isinstance(section, dict):
+            raise ConfigError(f"config: output.sinks.{cls.name}: give the sink's options as a mapping, or false to "
+                              f"leave it out (got {section!r})")
         try:
             return cls.Options.model_validate(section if section is not None else {})
         except ValidationError as exc:
