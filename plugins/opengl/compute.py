@@ -3,8 +3,9 @@ storage buffers, the particle state resident in buffers between blocks and steps
 
 Fields are laid out as the OpenCL backend's (particle fastest), float32 and int32: landmark ids are int32 in GLSL (no
 64-bit integers without an extension), so a run whose ids pass 2^31 (unknown association past step 32767) stops with
-a clear error. FB5's cumulative weights are scanned in double precision (GLSL 4.00 has doubles but no 64-bit
-integers). Options: `work_group` (invocations a group, default 64).
+a clear error. FB5's cumulative weights are scanned exactly, quantised to 64-bit integers as uvec2 (GLSL has none
+of its own), as the OpenCL backend's and the fragment mode's (slamcore/device/resample.h). Options: `work_group`
+(invocations a group, default 64).
 """
 
 from __future__ import annotations
@@ -85,7 +86,7 @@ class ComputeMode(OpenGLBase):
         self.stats = self.ctx.buffer(reserve=4 * 8)
         self.q = self.ctx.buffer(reserve=8 * self.M)
         self.q2 = self.ctx.buffer(reserve=8 * self.M)
-        self.tot = self.ctx.buffer(reserve=8 * self.sgroups)
+        self.tot = self.ctx.buffer(reserve=8 * (self.sgroups + 1))  # the groups' offsets and the total
         self.scratch: dict[str, Any] = {}
         self.inputs: dict[str, Any] = {}
         self.key = seed_key(spec.seed)
@@ -209,7 +210,7 @@ class ComputeMode(OpenGLBase):
         return mean_pose_of_sums(part)
 
     def _scan(self, second: int) -> None:
-        """Inclusive scan of q (second=0) or q2 (second=1), in double precision."""
+        """Inclusive scan of q (second=0) or q2 (second=1), 64-bit integers; the total to tot[sgroups]."""
         g = self.sgroups
         self._stage(4, g, n=self.M, sums=second)
         self._stage(5, 1, groups=g)
@@ -228,7 +229,9 @@ class ComputeMode(OpenGLBase):
         rng_args = {"step": inp.step & 0xFFFFFFFF, "k0": self.key[0], "k1": self.key[1], "neff_min": neff_min}
         groups = -(-M // REDUCE_WG)
         if self.spec.resampling == "residual":
-            self._stage(8, groups)
+            self.ctx.copy_buffer(self.q2, self.q)
+            self._scan(1)  # the weights' total, T
+            self._stage(8, groups, groups=self.sgroups)  # copies to q2, residuals in place
             self._scan(1)
             self._scan(0)
             self._stage(9, groups, **rng_args)

@@ -38,3 +38,22 @@ inline Wide mul_wide(uint a, uint b) {
     w.lo = a * b;
     return w;
 }
+
+// FB5's 64-bit unsigned integers (resample.h): ulong here, uvec2 (lo, hi) in GLSL, which has none
+#define U64 ulong
+#define U64_OF(lo) ((ulong)(lo))
+#define U64_LO(a) ((uint)(a))
+inline ulong add64(ulong a, ulong b) { return a + b; }
+inline ulong sub64(ulong a, ulong b) { return a - b; }
+inline bool le64(ulong a, ulong b) { return a <= b; }
+inline ulong mul64(ulong a, uint b) { return a * b; }  // the low 64 bits
+inline ulong div64(ulong n, ulong d) { return n / d; }
+// floor(a b / 2^s) (its low 64 bits), 0 < s < 32
+inline ulong mul_shr(uint a, ulong b, uint s) { return (mul_hi((ulong)a, b) << (64 - s)) | (((ulong)a * b) >> s); }
+// x rounded to an integer, half to even (0 <= x < 2^64)
+inline ulong u64_rte(float x) { return convert_ulong_rte(x); }
+
+// work-group memory (resample.h's trees and scan): a __local array as a parameter, and the barrier for it
+#define LPTR(type, name) __local type *name,
+#define BARRIER() barrier(CLK_LOCAL_MEM_FENCE)
+#define FMAX(a, b) fmax((a), (b))

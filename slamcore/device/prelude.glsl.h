@@ -42,3 +42,60 @@ Wide mul_wide(uint a, uint b) {
 #endif
     return w;
 }
+
+// FB5's 64-bit unsigned integers (resample.h) as uvec2 (lo, hi): GLSL 3.30 has neither 64-bit integers nor
+// doubles (OpenCL C's ulong in prelude.cl.h)
+#define U64 uvec2
+#define U64_OF(lo) uvec2(lo, 0u)
+#define U64_LO(a) (a).x
+
+uvec2 add64(uvec2 a, uvec2 b) {
+    uint lo = a.x + b.x;
+    return uvec2(lo, a.y + b.y + (lo < a.x ? 1u : 0u));
+}
+
+uvec2 sub64(uvec2 a, uvec2 b) { return uvec2(a.x - b.x, a.y - b.y - (a.x < b.x ? 1u : 0u)); }
+
+bool le64(uvec2 a, uvec2 b) { return a.y < b.y || (a.y == b.y && a.x <= b.x); }
+
+// a b as 96 bits (w0, w1, w2), low word first
+uvec3 mul32x64(uint a, uvec2 b) {
+    Wide p0 = mul_wide(a, b.x), p1 = mul_wide(a, b.y);
+    uint w1 = p0.hi + p1.lo;
+    return uvec3(p0.lo, w1, p1.hi + (w1 < p0.hi ? 1u : 0u));
+}
+
+uvec2 mul64(uvec2 a, uint b) { return mul32x64(b, a).xy; }  // the low 64 bits
+
+// floor(a b / 2^s) (its low 64 bits), 0 < s < 32
+uvec2 mul_shr(uint a, uvec2 b, uint s) {
+    uvec3 v = mul32x64(a, b);
+    return uvec2((v.x >> s) | (v.y << (32u - s)), (v.y >> s) | (v.z << (32u - s)));
+}
+
+// n / d by shift and subtract (d < 2^63)
+uvec2 div64(uvec2 n, uvec2 d) {
+    uvec2 q = uvec2(0u), r = uvec2(0u);
+    for (int i = 63; i >= 0; --i) {
+        r = uvec2(r.x << 1u, (r.y << 1u) | (r.x >> 31u));
+        r.x |= i >= 32 ? (n.y >> uint(i - 32)) & 1u : (n.x >> uint(i)) & 1u;
+        if (le64(d, r)) {
+            r = sub64(r, d);
+            if (i >= 32) q.y |= 1u << uint(i - 32); else q.x |= 1u << uint(i);
+        }
+    }
+    return q;
+}
+
+// x rounded to an integer, half to even (0 <= x < 2^64; a float32's 24 significant bits split into words exactly)
+uvec2 u64_rte(float x) {
+    float f = roundEven(x);
+    float hi = floor(f * (1.0 / 4294967296.0));
+    return uvec2(uint(f - hi * 4294967296.0), uint(hi));
+}
+
+// work-group memory (resample.h's trees and scan, compute shaders): GLSL's shared arrays are global, so no
+// parameter
+#define LPTR(type, name)
+#define BARRIER() barrier()
+#define FMAX(a, b) max(a, b)

@@ -1,8 +1,6 @@
 // One step of FB5's inclusive scan (Hillis-Steele, in particle order): cdf(i) = in(i) + in(i - offset) for
-// i >= offset, on 64-bit integers in RG32UI, ping-pong between two textures; log2 M steps scan the weights
-// exactly, so the result does not depend on the order of additions.
-
-#include "fragment/u64.glsl"
+// i >= offset, on 64-bit integers in RG32UI (add64 of slamcore/device/prelude.glsl.h), ping-pong between two
+// textures; log2 M steps scan the weights exactly, so the result does not depend on the order of additions.
 
 uniform usampler2D t_in;
 uniform int offset;

@@ -1,0 +1,141 @@
+// FB5 resampling (slamcore/reference/resample.py), for OpenCL and both GLSL modes: the per-particle and
+// per-element math of the weights' statistics, their quantisation, the ancestors' positions and search, residual
+// resampling's split, the estimate's terms and, where the API has work-group memory (WG defined), the work-group's
+// reductions and scan. Each backend keeps its dispatch: which stage runs where, the strided loops over the
+// particles, how partial results reach one place (work-group trees in OpenCL and GL compute, the 2 x 2 pyramid
+// and a Hillis-Steele pass a step in fragment mode) and how the cumulative sums are read (CDF, below).
+//
+// Weights: top = max(lw), s1 = sum exp(lw - top) and s2 = sum exp(2 (lw - top)) give the log-sum-exp top + log s1
+// and N_eff = s1^2 / s2. Ancestors: the normalised weights quantised to integers q_i = round(w_i 2^40) and scanned
+// exactly in 64-bit integers (U64: ulong in OpenCL C, uvec2 in GLSL, prelude.*.h), so that the cumulative
+// distribution does not depend on the order of additions (every device agrees) and its rounding (2^-40) is far
+// below float32's. A position p = (j + u) / M becomes floor((j + u) T / M) on the integer scale T = sum q_i; the
+// ancestor is the number of cumulative sums <= p (numpy's searchsorted, side right).
+//
+// The ancestors' search is there where a backend has defined, before including this file, how a body reads
+// cumulative sums: CDF(name), the declaration of one as a parameter (with its comma), and CDF_AT(name, i), its
+// entry i (a U64). A call passes the backend's handle (a global pointer, a buffer's number, a sampler) there.
+
+DEFSTRUCT(Kahan) { float s; float c; };  // a compensated sum and its compensation
+
+FN Kahan kahan(float s) {
+    Kahan k;
+    k.s = s;
+    k.c = 0.0f;
+    return k;
+}
+
+FN Kahan kahan_add(Kahan k, float x) {
+    float y = x - k.c, t = k.s + y;
+    k.c = (t - k.s) - y;
+    k.s = t;
+    return k;
+}
+
+// a particle's terms of s1 and s2: e = exp(lw - top) and e^2
+FN V2 weight_terms(float lw, float top) {
+    float e = exp(lw - top);
+    return MAKE2(e, e * e);
+}
+
+FN float log_sum_exp(float top, float s1) { return top + log(s1); }
+
+FN float neff_of(float s1, float s2) { return s1 * s1 / s2; }
+
+// the quantised weight round(w 2^40) (half to even) of a normalised log weight v: a float32 has 24 significant
+// bits, so the product is exact
+FN U64 quantise(float v) { return u64_rte(exp(v) * 1099511627776.0f); }
+
+// 2^24 u for particle j's uniform u (counter j of block FB5, 5): the odd 24-bit integer of its fraction
+FN uint uniform_bits(uint j, uint step, uint k0, uint k1) {
+    return ((philox(MAKEU4(j, 0u, 5u, step), k0, k1).x >> 9u) << 1u) | 1u;
+}
+
+// floor(u T) of a uniform's bits U = 2^24 u, without overflow
+FN U64 scale_uniform(uint U, U64 T) { return mul_shr(U, T, 24u); }
+
+// particle j's position on the scale T: systematic and stratified floor(j T / M) + floor(floor(u T) / M),
+// multinomial floor(u T)
+FN U64 position(int scheme, uint j, U64 T, uint U) {
+    U64 frac = scale_uniform(U, T), m = U64_OF(U32(M));
+    return scheme == SCHEME_MULTINOMIAL ? frac : add64(div64(mul64(T, j), m), div64(frac, m));
+}
+
+#ifdef CDF
+// the first index in cdf[0..M) whose value exceeds p, at most M - 1
+FN int upper_bound(CDF(cdf) U64 p) {
+    int lo = 0, hi = M;
+    while (lo < hi) {
+        int mid = (lo + hi) >> 1;
+        if (le64(CDF_AT(cdf, mid), p)) lo = mid + 1;
+        else hi = mid;
+    }
+    return min(lo, M - 1);
+}
+
+// particle j's ancestor (systematic, stratified or multinomial) from the weights' cumulative sums
+FN int draw_ancestor(CDF(cdf) int scheme, int j, uint step, uint k0, uint k1) {
+    uint U = uniform_bits(scheme == SCHEME_SYSTEMATIC ? 0u : U32(j), step, k0, k1);
+    return upper_bound(cdf, position(scheme, U32(j), CDF_AT(cdf, M - 1), U));
+}
+
+// residual resampling, part 1, of a quantised weight q (T their total): copies c = floor(M q / T) (at most M) and
+// the residual M q - c T
+DEFSTRUCT(Split) { U64 copies; U64 resid; };
+
+FN Split split_weight(U64 q, U64 T) {
+    Split s;
+    U64 mq = mul64(q, U32(M));
+    s.copies = div64(mq, T);
+    s.resid = sub64(mq, mul64(T, U64_LO(s.copies)));
+    return s;
+}
+
+// part 2, output j: below C (the copies' total, at most M) a copy of the particle whose copy range holds j; the
+// rest draw from the residuals with the uniforms of counters 0, 1, ...
+FN int residual_ancestor(CDF(copies) CDF(resid) int j, uint step, uint k0, uint k1) {
+    uint C = U64_LO(CDF_AT(copies, M - 1));
+    if (U32(j) < C) return upper_bound(copies, U64_OF(U32(j)));
+    return upper_bound(resid, scale_uniform(uniform_bits(U32(j) - C, step, k0, k1), CDF_AT(resid, M - 1)));
+}
+
+#endif
+
+// the estimate's terms of a particle (slamcore.scheduler.weighted_mean_pose) with weight w: w (x, y, sin th, cos th)
+FN V4 pose_terms(float w, float x, float y, float th) { return MAKE4(w * x, w * y, w * sin(th), w * cos(th)); }
+
+#ifdef WG
+// Work-group trees and scans: every work-item of a group calls them, with its local index l, in uniform control
+// flow. LPTR: the group's array as a parameter (OpenCL C passes its __local arrays; GLSL's are the shared
+// arrays group_f and group_u that the shader declares, WG and 5 WG entries).
+
+// group_f[0] = the max of group_f[0..WG)
+FN void group_max(LPTR(float, group_f) int l) {
+    BARRIER();
+    for (int s = WG / 2; s > 0; s >>= 1) {
+        if (l < s) group_f[l] = FMAX(group_f[l], group_f[l + s]);
+        BARRIER();
+    }
+}
+
+// group_f[r WG] = the sum of row r, group_f[r WG .. (r + 1) WG), for each r < rows
+FN void group_sums(LPTR(float, group_f) int l, int rows) {
+    BARRIER();
+    for (int s = WG / 2; s > 0; s >>= 1) {
+        if (l < s)
+            for (int r = 0; r < rows; ++r) group_f[r * WG + l] += group_f[r * WG + l + s];
+        BARRIER();
+    }
+}
+
+// the inclusive scan of group_u[0..WG) in place (Hillis-Steele)
+FN void group_scan(LPTR(U64, group_u) int l) {
+    BARRIER();
+    for (int s = 1; s < WG; s <<= 1) {
+        U64 v = l >= s ? group_u[l - s] : U64_OF(0u);
+        BARRIER();
+        group_u[l] = add64(group_u[l], v);
+        BARRIER();
+    }
+}
+#endif
