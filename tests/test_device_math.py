@@ -19,7 +19,7 @@ SHARED_FUNCTIONS = ("philox", "to_uniform", "box_muller", "normals", "wrap", "di
                     # FB5 (resample.h)
                     "kahan", "kahan_add", "weight_terms", "log_sum_exp", "neff_of", "quantise", "uniform_bits",
                     "scale_uniform", "position", "upper_bound", "draw_ancestor", "split_weight", "residual_ancestor",
-                    "pose_terms", "group_max", "group_sums", "group_scan")
+                    "pose_terms", "GROUP_MAX", "GROUP_SUMS", "GROUP_SCAN")
 #: the measurement models' interface, defined by each model's branch (slamcore/models/*.h, spliced into measure.h)
 MODEL_FUNCTIONS = ("meas_jacobians", "meas_innovation", "meas_sees", "meas_initialize")
 MODEL_SOURCES = sorted((ROOT / "slamcore" / "models").glob("*.h"))
@@ -28,7 +28,8 @@ KERNEL_FILES = [*(ROOT / "plugins" / "opencl" / "kernels").glob("*.cl"),
 
 
 def _defines(text: str, name: str) -> bool:
-    return re.search(rf"^\s*(?:FN\s+|inline\s+)?(?!return\b|else\b)[A-Za-z_]\w*\s+{name}\s*\(", text, re.M) is not None
+    function = rf"^\s*(?:FN\s+|inline\s+)?(?!return\b|else\b)[A-Za-z_]\w*\s+{name}\s*\("
+    return re.search(rf"{function}|^\s*#define\s+{name}\(", text, re.M) is not None
 
 
 @pytest.mark.parametrize("name", SHARED_FUNCTIONS)

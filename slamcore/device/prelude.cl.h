@@ -53,7 +53,6 @@ inline ulong mul_shr(uint a, ulong b, uint s) { return (mul_hi((ulong)a, b) << (
 // x rounded to an integer, half to even (0 <= x < 2^64)
 inline ulong u64_rte(float x) { return convert_ulong_rte(x); }
 
-// work-group memory (resample.h's trees and scan): a __local array as a parameter, and the barrier for it
-#define LPTR(type, name) __local type *name,
+// work-group memory's barrier and the max (resample.h's trees and scan)
 #define BARRIER() barrier(CLK_LOCAL_MEM_FENCE)
 #define FMAX(a, b) fmax((a), (b))

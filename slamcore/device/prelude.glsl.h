@@ -94,8 +94,6 @@ uvec2 u64_rte(float x) {
     return uvec2(uint(f - hi * 4294967296.0), uint(hi));
 }
 
-// work-group memory (resample.h's trees and scan, compute shaders): GLSL's shared arrays are global, so no
-// parameter
-#define LPTR(type, name)
+// work-group memory's barrier and the max (resample.h's trees and scan, compute shaders)
 #define BARRIER() barrier()
 #define FMAX(a, b) max(a, b)

@@ -105,37 +105,38 @@ FN int residual_ancestor(CDF(copies) CDF(resid) int j, uint step, uint k0, uint 
 FN V4 pose_terms(float w, float x, float y, float th) { return MAKE4(w * x, w * y, w * sin(th), w * cos(th)); }
 
 #ifdef WG
-// Work-group trees and scans: every work-item of a group calls them, with its local index l, in uniform control
-// flow. LPTR: the group's array as a parameter (OpenCL C passes its __local arrays; GLSL's are the shared
-// arrays group_f and group_u that the shader declares, WG and 5 WG entries).
+// Work-group trees and scan on an array of work-group memory (a __local array in OpenCL C, a shared one in GLSL),
+// for the APIs that have it: every work-item of a group runs them, with its local index l, in uniform control flow,
+// after writing its entry. Macros, not functions: Intel's OpenCL CPU compiler runs a function holding barriers
+// several times slower than the same code in the kernel (FB5's max reduction: 6x, benchmarks/fb5_once.py).
 
-// group_f[0] = the max of group_f[0..WG)
-FN void group_max(LPTR(float, group_f) int l) {
-    BARRIER();
-    for (int s = WG / 2; s > 0; s >>= 1) {
-        if (l < s) group_f[l] = FMAX(group_f[l], group_f[l + s]);
-        BARRIER();
-    }
-}
+// a[0] = the max of a[0..WG)
+#define GROUP_MAX(a, l) do { \
+    BARRIER(); \
+    for (int h_ = WG / 2; h_ > 0; h_ >>= 1) { \
+        if ((l) < h_) a[l] = FMAX(a[l], a[(l) + h_]); \
+        BARRIER(); \
+    } \
+} while (false)
 
-// group_f[r WG] = the sum of row r, group_f[r WG .. (r + 1) WG), for each r < rows
-FN void group_sums(LPTR(float, group_f) int l, int rows) {
-    BARRIER();
-    for (int s = WG / 2; s > 0; s >>= 1) {
-        if (l < s)
-            for (int r = 0; r < rows; ++r) group_f[r * WG + l] += group_f[r * WG + l + s];
-        BARRIER();
-    }
-}
+// a[r WG] = the sum of row r, a[r WG .. (r + 1) WG), for each r < rows
+#define GROUP_SUMS(a, l, rows) do { \
+    BARRIER(); \
+    for (int h_ = WG / 2; h_ > 0; h_ >>= 1) { \
+        if ((l) < h_) \
+            for (int r_ = 0; r_ < (rows); ++r_) a[r_ * WG + (l)] += a[r_ * WG + (l) + h_]; \
+        BARRIER(); \
+    } \
+} while (false)
 
-// the inclusive scan of group_u[0..WG) in place (Hillis-Steele)
-FN void group_scan(LPTR(U64, group_u) int l) {
-    BARRIER();
-    for (int s = 1; s < WG; s <<= 1) {
-        U64 v = l >= s ? group_u[l - s] : U64_OF(0u);
-        BARRIER();
-        group_u[l] = add64(group_u[l], v);
-        BARRIER();
-    }
-}
+// the inclusive scan of the U64s a[0..WG) in place (Hillis-Steele)
+#define GROUP_SCAN(a, l) do { \
+    BARRIER(); \
+    for (int h_ = 1; h_ < WG; h_ <<= 1) { \
+        U64 v_ = (l) >= h_ ? a[(l) - h_] : U64_OF(0u); \
+        BARRIER(); \
+        a[l] = add64(a[l], v_); \
+        BARRIER(); \
+    } \
+} while (false)
 #endif

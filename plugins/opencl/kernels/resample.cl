@@ -16,7 +16,7 @@ __kernel void lw_max_partial(__global const float *lw, __global float *out, cons
     float v = -INFINITY;
     for (int i = get_global_id(0); i < n; i += stride) v = fmax(v, lw[i]);
     group_f[l] = v;
-    group_max(group_f, l);
+    GROUP_MAX(group_f, l);
     if (l == 0) out[get_group_id(0)] = group_f[0];
 }
 
@@ -32,7 +32,7 @@ __kernel void lw_sums_partial(__global const float *lw, __global const float *st
         s2 = kahan_add(s2, e.y);
     }
     group_f[l] = s1.s; group_f[WG + l] = s2.s;
-    group_sums(group_f, l, 2);
+    GROUP_SUMS(group_f, l, 2);
     if (l == 0) { out[2 * g] = group_f[0]; out[2 * g + 1] = group_f[WG]; }
 }
 
@@ -47,8 +47,8 @@ __kernel void lw_finish(__global const float *part, __global float *stats, const
         else s1.s = fmax(s1.s, part[i]);
     }
     group_f[l] = s1.s; group_f[WG + l] = s2.s;
-    if (sums) group_sums(group_f, l, 2);
-    else group_max(group_f, l);
+    if (sums) GROUP_SUMS(group_f, l, 2);
+    else GROUP_MAX(group_f, l);
     if (l > 0) return;
     if (!sums) stats[0] = group_f[0];
     else {
@@ -74,7 +74,7 @@ __kernel void scan_groups(__global ulong *a, __global ulong *tot, const int n) {
     __local ulong group_u[WG];
     int l = get_local_id(0), i = get_global_id(0);
     group_u[l] = i < n ? a[i] : 0;
-    group_scan(group_u, l);
+    GROUP_SCAN(group_u, l);
     if (i < n) a[i] = group_u[l];
     if (l == WG - 1) tot[get_group_id(0)] = group_u[l];
 }
@@ -88,7 +88,7 @@ __kernel void scan_totals(__global ulong *tot, const int groups) {
         int i = base + l;
         ulong own = i < groups ? tot[i] : 0;
         group_u[l] = own;
-        group_scan(group_u, l);
+        GROUP_SCAN(group_u, l);
         if (i < groups) tot[i] = carry + group_u[l] - own;
         ulong last = group_u[WG - 1];
         barrier(CLK_LOCAL_MEM_FENCE);
@@ -183,7 +183,7 @@ __kernel void estimate_partial(__global const float *pose, __global const float 
         for (int i = 0; i < 5; ++i) s[i] = kahan_add(s[i], v[i]);
     }
     for (int i = 0; i < 5; ++i) group_f[i * WG + l] = s[i].s;
-    group_sums(group_f, l, 5);
+    GROUP_SUMS(group_f, l, 5);
     if (l == 0)
         for (int i = 0; i < 5; ++i) out[5 * g + i] = group_f[i * WG];
 }

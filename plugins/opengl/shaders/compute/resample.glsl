@@ -38,7 +38,7 @@ void main() {
     float v = NEG_INF;
     for (int k = i; k < n; k += stride) v = max(v, lw[k]);
     group_f[l] = v;
-    group_max(l);
+    GROUP_MAX(group_f, l);
     if (l == 0) part[g] = group_f[0];
 #elif STAGE == 1  // partial s1, s2
     Kahan s1 = kahan(0.0), s2 = kahan(0.0);
@@ -48,7 +48,7 @@ void main() {
         s2 = kahan_add(s2, e.y);
     }
     group_f[l] = s1.s; group_f[WG + l] = s2.s;
-    group_sums(l, 2);
+    GROUP_SUMS(group_f, l, 2);
     if (l == 0) { part[2 * g] = group_f[0]; part[2 * g + 1] = group_f[WG]; }
 #elif STAGE == 2  // one group: the totals; stats = (max, s1, s2, log-sum-exp, N_eff)
     Kahan s1 = kahan(sums == 1 ? 0.0 : NEG_INF), s2 = kahan(0.0);
@@ -57,8 +57,8 @@ void main() {
         else s1.s = max(s1.s, part[k]);
     }
     group_f[l] = s1.s; group_f[WG + l] = s2.s;
-    if (sums == 1) group_sums(l, 2);
-    else group_max(l);
+    if (sums == 1) GROUP_SUMS(group_f, l, 2);
+    else GROUP_MAX(group_f, l);
     if (l == 0) {
         if (sums == 0) stats[0] = group_f[0];
         else {
@@ -75,7 +75,7 @@ void main() {
     }
 #elif STAGE == 4  // inclusive scan of q (q2 with sums == 1) in groups; tot[g] = the group's total
     group_u[l] = i < n ? CDF_AT(sums, i) : uvec2(0u);
-    group_scan(l);
+    GROUP_SCAN(group_u, l);
     if (i < n) { if (sums == 1) q2[i] = group_u[l]; else q[i] = group_u[l]; }
     if (l == WG - 1) tot[g] = group_u[l];
 #elif STAGE == 5  // one group: exclusive scan of the group totals, and tot[groups] = their total
@@ -84,7 +84,7 @@ void main() {
         int k = base + l;
         uvec2 own = k < groups ? tot[k] : uvec2(0u);
         group_u[l] = own;
-        group_scan(l);
+        GROUP_SCAN(group_u, l);
         if (k < groups) tot[k] = sub64(add64(carry, group_u[l]), own);
         uvec2 last = group_u[WG - 1];
         barrier();
@@ -118,7 +118,7 @@ void main() {
         for (int k = 0; k < 5; ++k) acc[k] = kahan_add(acc[k], v[k]);
     }
     for (int k = 0; k < 5; ++k) group_f[k * WG + l] = acc[k].s;
-    group_sums(l, 5);
+    GROUP_SUMS(group_f, l, 5);
     if (l == 0) for (int k = 0; k < 5; ++k) part[5 * g + k] = group_f[k * WG];
 #endif
 }
