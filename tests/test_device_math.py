@@ -19,7 +19,7 @@ SHARED_FUNCTIONS = ("philox", "to_uniform", "box_muller", "normals", "wrap", "di
                     # FB5 (resample.h)
                     "kahan", "kahan_add", "weight_terms", "log_sum_exp", "neff_of", "quantise", "uniform_bits",
                     "scale_uniform", "position", "upper_bound", "draw_ancestor", "split_weight", "residual_ancestor",
-                    "pose_terms", "GROUP_MAX", "GROUP_SUMS", "GROUP_SCAN")
+                    "pose_terms", "strided_weight_sums", "GROUP_MAX", "GROUP_SUMS", "GROUP_SCAN")
 #: the measurement models' interface, defined by each model's branch (slamcore/models/*.h, spliced into measure.h)
 MODEL_FUNCTIONS = ("meas_jacobians", "meas_innovation", "meas_sees", "meas_initialize")
 MODEL_SOURCES = sorted((ROOT / "slamcore" / "models").glob("*.h"))

@@ -105,10 +105,23 @@ FN int residual_ancestor(CDF(copies) CDF(resid) int j, uint step, uint k0, uint 
 FN V4 pose_terms(float w, float x, float y, float th) { return MAKE4(w * x, w * y, w * sin(th), w * cos(th)); }
 
 #ifdef WG
-// Work-group trees and scan on an array of work-group memory (a __local array in OpenCL C, a shared one in GLSL),
-// for the APIs that have it: every work-item of a group runs them, with its local index l, in uniform control flow,
-// after writing its entry. Macros, not functions: Intel's OpenCL CPU compiler runs a function holding barriers
-// several times slower than the same code in the kernel (FB5's max reduction: 6x, benchmarks/fb5_once.py).
+// The APIs with work-groups (WG defined: OpenCL, compute mode). The trees and the scan run on an array of
+// work-group memory (a __local array in OpenCL C, a shared one in GLSL): every work-item of a group runs them, with
+// its local index l, in uniform control flow, after writing its entry. Macros, not functions: Intel's OpenCL CPU
+// compiler runs a function holding barriers several times slower than the same code in the kernel (FB5's max
+// reduction: 6x, docs/benchmarks.md "FB5 once").
+
+// a work-item's share of s1 and s2: over lw[first], lw[first + stride], ... below n, Kahan-compensated (lw: a
+// global pointer in OpenCL C, the storage buffer lw in GLSL)
+FN V2 strided_weight_sums(GPTR(const float, lw) int first, int n, int stride, float top) {
+    Kahan s1 = kahan(0.0f), s2 = kahan(0.0f);
+    for (int i = first; i < n; i += stride) {
+        V2 e = weight_terms(lw[i], top);
+        s1 = kahan_add(s1, e.x);
+        s2 = kahan_add(s2, e.y);
+    }
+    return MAKE2(s1.s, s2.s);
+}
 
 // a[0] = the max of a[0..WG)
 #define GROUP_MAX(a, l) do { \

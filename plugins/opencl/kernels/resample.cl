@@ -25,13 +25,8 @@ __kernel void lw_sums_partial(__global const float *lw, __global const float *st
                               const int n) {
     __local float group_f[2 * WG];
     int l = get_local_id(0), g = get_group_id(0), stride = get_global_size(0);
-    Kahan s1 = kahan(0.0f), s2 = kahan(0.0f);
-    for (int i = get_global_id(0); i < n; i += stride) {
-        float2 e = weight_terms(lw[i], stats[0]);
-        s1 = kahan_add(s1, e.x);
-        s2 = kahan_add(s2, e.y);
-    }
-    group_f[l] = s1.s; group_f[WG + l] = s2.s;
+    float2 s = strided_weight_sums(lw, get_global_id(0), n, stride, stats[0]);
+    group_f[l] = s.x; group_f[WG + l] = s.y;
     GROUP_SUMS(group_f, l, 2);
     if (l == 0) { out[2 * g] = group_f[0]; out[2 * g + 1] = group_f[WG]; }
 }

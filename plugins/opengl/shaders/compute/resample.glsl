@@ -41,13 +41,8 @@ void main() {
     GROUP_MAX(group_f, l);
     if (l == 0) part[g] = group_f[0];
 #elif STAGE == 1  // partial s1, s2
-    Kahan s1 = kahan(0.0), s2 = kahan(0.0);
-    for (int k = i; k < n; k += stride) {
-        vec2 e = weight_terms(lw[k], stats[0]);
-        s1 = kahan_add(s1, e.x);
-        s2 = kahan_add(s2, e.y);
-    }
-    group_f[l] = s1.s; group_f[WG + l] = s2.s;
+    vec2 s = strided_weight_sums(i, n, stride, stats[0]);
+    group_f[l] = s.x; group_f[WG + l] = s.y;
     GROUP_SUMS(group_f, l, 2);
     if (l == 0) { part[2 * g] = group_f[0]; part[2 * g + 1] = group_f[WG]; }
 #elif STAGE == 2  // one group: the totals; stats = (max, s1, s2, log-sum-exp, N_eff)
