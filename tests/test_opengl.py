@@ -243,11 +243,12 @@ def test_the_gather_copies_every_field_when_they_take_several_dispatches(monkeyp
     buffers) the fields are split over several, and FB5 still conforms on every case."""
     from slamcore_opengl import compute
 
-    from slamcore.conformance import CASES, make_cases, run_suite
+    from slamcore.conformance import make_cases, run_suite
 
     monkeypatch.setattr(compute, "GATHER_FIELDS", 2)
-    fb5 = next(r for r in run_suite("opengl", cases=make_cases(0, particles=64)) if r.block == "FB5")
-    assert fb5.passed and fb5.cases == len(CASES), fb5.failures
+    cases = make_cases(0, particles=64)
+    fb5 = next(r for r in run_suite("opengl", cases=cases) if r.block == "FB5")
+    assert fb5.passed and fb5.cases == len(cases), fb5.failures
 
 
 def test_a_full_map_stops_the_run_where_the_reference_stops(cli, tmp_path):
