@@ -20,9 +20,12 @@ BACKENDS = {"numpy": [], "opencl": [], "opengl-compute": ["--mode", "compute"]}
 def example_installed():
     import importlib
 
+    from slamcore.plugins import get_registry
+
     for _ in installed(EXAMPLE, "slamcore-example-motion"):
         importlib.invalidate_caches()  # the module is importable in this process too
         yield
+    get_registry(reload=True)  # uninstalled: later tests in this process see the registry without it
 
 
 @pytest.fixture

@@ -46,14 +46,25 @@ class Conformance(Command):
         probe.bind(cases[0].spec, cases[0].before.copy())
         probe.close()
         results = run_suite(cls, reg, rtol=args.rtol, options=options, cases=cases)
+        failed = [r.block for r in results if not r.passed]
         if args.json:
             from dataclasses import asdict
 
             print_json({"backend": args.backend, "options": options, "rtol": args.rtol,
-                        "passed": all(r.passed for r in results), "blocks": [asdict(r) for r in results]})
-            return EXIT_OK if all(r.passed for r in results) else EXIT_RUNTIME
+                        "passed": not failed, "blocks": [asdict(r) for r in results]})
+        else:
+            self.table(args.backend, options, args.rtol, results)
+        if failed:  # the table (or the JSON) says where; the one error line says that it failed (exit 1)
+            print(f"slamcore: error: backend '{args.backend}' differs from the reference in {', '.join(failed)} (the "
+                  f"{'JSON' if args.json else 'table above'}); fix those blocks, or run them on another backend",
+                  file=sys.stderr)
+        return EXIT_RUNTIME if failed else EXIT_OK
+
+    @staticmethod
+    def table(backend: str, options: dict, rtol: float, results: list) -> None:
+        """The suite's results a block a line, with its first failures and refusals."""
         shown = "".join(f", {k}={v!r}" for k, v in options.items())
-        print(f"conformance of '{args.backend}'{shown} against the reference (numpy), relative tolerance {args.rtol:g}")
+        print(f"conformance of '{backend}'{shown} against the reference (numpy), relative tolerance {rtol:g}")
         print(f"{'block':<12}{'result':<8}{'max rel err':>14}  cases  refused")
         for r in results:
             verdict = "pass" if r.passed else ("refused" if r.refused and not r.cases else "FAIL")
@@ -63,8 +74,3 @@ class Conformance(Command):
             if r.refused:
                 more = f" (and {len(r.refused) - 1} more)" if len(r.refused) > 1 else ""
                 print(f"    refused {r.refused[0]}{more}")
-        failed = [r.block for r in results if not r.passed]
-        if failed:  # the table says where; the one error line says that it failed (exit 1)
-            print(f"slamcore: error: backend '{args.backend}' differs from the reference in {', '.join(failed)} (the "
-                  "table above); fix those blocks, or run them on another backend", file=sys.stderr)
-        return EXIT_RUNTIME if failed else EXIT_OK
