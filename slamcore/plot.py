@@ -40,7 +40,39 @@ class RunPlotData:
 
 
 VISIBLE = 0.004  # an ellipse narrower than this share of the map's extent is drawn magnified
+DRAWN = 0.25  # an ellipse wider than this share of the map's extent, as drawn, is left out (a landmark barely seen)
 DEPTH_CLIP = 2.0  # camera points farther than this many path extents from the path are left out
+GAP = 5.0  # a time step more than this many times the median one is a gap (GPS outages): lines break there
+ROLLING = 25  # steps of the time-per-block panel's rolling median
+
+
+def ellipse_scale(widths: np.ndarray, extent: float) -> float:
+    """The magnification of a map's 2-sigma ellipses: 1 when the median is visible (at least `VISIBLE` of the
+    map's extent), else the power of ten that makes it so. The median decides, so a few barely seen landmarks'
+    covariances change nothing; those that would then cover the map are left out of the drawing (`DRAWN`)."""
+    w = np.asarray(widths, float)
+    w = w[np.isfinite(w) & (w > 0)]
+    if not len(w) or np.median(w) >= VISIBLE * extent:
+        return 1.0
+    return float(10 ** np.ceil(np.log10(VISIBLE * extent / np.median(w))))
+
+
+def break_gaps(t: np.ndarray, *ys: np.ndarray) -> tuple[np.ndarray, ...]:
+    """`t` and `ys` with a NaN row inserted in every gap (a step longer than `GAP` times the median step), so
+    a plotted line stops there instead of bridging it."""
+    t = np.asarray(t, float)
+    if len(t) < 3:
+        return (t, *(np.asarray(y, float) for y in ys))
+    dt = np.diff(t)
+    cut = np.flatnonzero(dt > GAP * np.median(dt)) + 1
+    return tuple(np.insert(np.asarray(a, float), cut, np.nan) for a in (t, *ys))
+
+
+def rolling_median(x: np.ndarray, window: int = ROLLING) -> np.ndarray:
+    """The median of each step's window of `window` steps, centred (shorter at the ends)."""
+    x = np.asarray(x, float)
+    half = window // 2
+    return np.array([np.median(x[max(0, i - half):i + half + 1]) for i in range(len(x))])
 
 
 def step_errors(est: np.ndarray, truth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -129,13 +161,15 @@ def map_figure(d: RunPlotData) -> plt.Figure:
         label = "map (2-sigma, best particle)"
         if d.ellipses is not None:
             w, h, yaw = d.ellipses.T
-            scale = 1.0
-            if np.median(w) < VISIBLE * extent:  # too small to see: magnified, and the legend says how much
-                scale = float(10 ** np.ceil(np.log10(VISIBLE * extent / max(np.median(w), 1e-9))))
+            scale = ellipse_scale(w, extent)  # too small to see: magnified, and the legend says how much
+            if scale != 1:
                 label = f"map (2-sigma x {scale:g}, best particle)"
-            ax.add_collection(EllipseCollection(scale * w, scale * h, np.degrees(yaw), units="xy", offsets=lm[:, :2],
-                                                offset_transform=ax.transData, facecolors="none",
-                                                edgecolors="tab:orange", linewidths=0.8))
+            shown = np.isfinite(w) & (scale * w <= DRAWN * extent)
+            if (~shown).any():
+                notes.append(f"{int((~shown).sum())} ellipses wider than {DRAWN:g} of the map not drawn")
+            ax.add_collection(EllipseCollection(scale * w[shown], scale * h[shown], np.degrees(yaw[shown]),
+                                                units="xy", offsets=lm[shown, :2], offset_transform=ax.transData,
+                                                facecolors="none", edgecolors="tab:orange", linewidths=0.8))
         ax.plot(lm[:, 0], lm[:, 1], ".", color="tab:orange", ms=4, label=label)
     if d.dead_reckoning is not None:
         ax.plot(d.dead_reckoning[:, 0], d.dead_reckoning[:, 1], color="tab:red", lw=0.8, alpha=0.7,
@@ -163,9 +197,10 @@ def diagnostics_figure(d: RunPlotData) -> plt.Figure:
     ax = axes[0]
     if d.error_t is not None and len(d.error_t):
         if d.error is not None:
-            ax.plot(d.error_t - t0, d.error, color="tab:blue", lw=1, label="position error")
+            ax.plot(*break_gaps(d.error_t - t0, d.error), color="tab:blue", lw=1, label="position error")
         if d.error_aligned is not None:
-            ax.plot(d.error_t - t0, d.error_aligned, color="tab:green", lw=1, label="after SE(2) alignment")
+            ax.plot(*break_gaps(d.error_t - t0, d.error_aligned), color="tab:green", lw=1,
+                    label="after SE(2) alignment")
         ax.legend(fontsize=8)
     else:
         ax.text(0.5, 0.5, "no ground truth", ha="center", va="center", transform=ax.transAxes)
@@ -184,11 +219,11 @@ def diagnostics_figure(d: RunPlotData) -> plt.Figure:
     ax = axes[2]
     for block, ms in d.block_ms.items():
         if len(ms) == len(t) and np.any(ms > 0):
-            ax.plot(t, ms, lw=0.7, label=block)
+            ax.plot(t, rolling_median(ms), lw=0.9, label=block)
     if d.block_ms:
         ax.set_yscale("log")
-        ax.legend(fontsize=7, ncol=3)
-    ax.set_ylabel("ms a step")
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # off the data
+    ax.set_ylabel(f"ms a step ({ROLLING}-step median)")
     ax.set_xlabel("time since the first step [s]")
     for a in axes:
         a.grid(alpha=0.3)
@@ -251,9 +286,12 @@ def title(s: dict) -> str:
     """A figure's title from summary.json's figures."""
     text = f"{s['steps']} steps, {s['particles']} particles, seed {s['seed']}"
     if s.get("ate_rmse_m") is not None:
-        text += f", ATE {s['ate_rmse_m']:.3f} m"
-        if s.get("ate_se2_aligned_rmse_m") is not None and not s.get("ate_aligned"):
-            text += f" (aligned {s['ate_se2_aligned_rmse_m']:.3f} m)"
+        if s.get("ate_aligned"):  # a reference in a frame of its own (GPS): the ATE is taken after alignment
+            text += f", ATE {s['ate_rmse_m']:.3f} m (aligned)"
+        else:
+            text += f", ATE {s['ate_rmse_m']:.3f} m"
+            if s.get("ate_se2_aligned_rmse_m") is not None:
+                text += f" (aligned {s['ate_se2_aligned_rmse_m']:.3f} m)"
     return text
 
 

@@ -65,3 +65,57 @@ def test_camera_points_far_from_the_path_are_left_out_and_counted():
     assert ax.get_legend().get_title().get_text() == "1 of 3 points beyond 18 m of the path not drawn"
     assert ax.get_xlim()[1] < 100
     plt.close(fig)
+
+
+def test_a_few_absurd_ellipses_neither_blow_up_the_magnification_nor_cover_the_map():
+    """Centimetre ellipses in a 100 m map are magnified by the power of ten that makes the median visible (0.4 m:
+    x100 for 0.01 m), whatever a few large ones are; an ellipse that would then span more than a quarter of the map
+    (a 3230 km one, or a 0.6 m one drawn x100) is left out of the drawing and counted."""
+    from slamcore.plot import ellipse_scale
+
+    assert ellipse_scale(np.full(100, 0.01), 100.0) == 100.0
+    assert ellipse_scale(np.full(100, 1.0), 100.0) == 1.0  # visible already
+    assert ellipse_scale(np.concatenate([np.full(90, 0.01), np.full(10, 3.23e6)]), 100.0) == 100.0
+    t = np.linspace(0, 100, 50)
+    est = np.column_stack([t, np.zeros(50), np.zeros(50)])
+    lm = np.column_stack([np.linspace(0, 100, 20), np.full(20, 5.0)])
+    ell = np.column_stack([np.full(20, 1.0), np.full(20, 0.5), np.zeros(20)])
+    ell[3] = [3.23e6, 1.0e6, 0.0]
+    fig = map_figure(RunPlotData(times=t, estimate=est, landmarks=lm, ellipses=ell))
+    ax = fig.axes[0]
+    drawn = next(c for c in ax.collections if isinstance(c, EllipseCollection))
+    assert len(drawn.get_offsets()) == 19
+    assert ax.get_legend().get_title().get_text() == "1 ellipses wider than 0.25 of the map not drawn"
+    assert ax.get_xlim()[1] < 200  # the map's view is the path's, not the absurd ellipse's
+    plt.close(fig)
+
+
+def test_error_lines_break_at_gps_gaps_and_block_times_are_rolling_medians():
+    from slamcore.plot import ROLLING, break_gaps, rolling_median
+
+    t = np.array([0.0, 1.0, 2.0, 3.0, 30.0, 31.0, 32.0])  # a 27 s outage
+    bt, be = break_gaps(t, np.arange(7.0))
+    assert np.isnan(bt[4]) and np.isnan(be[4]) and len(bt) == 8 and np.array_equal(bt[5:], t[4:])
+    assert len(break_gaps(np.arange(10.0), np.arange(10.0))[0]) == 10  # no gap, nothing inserted
+    spikes = np.ones(200)
+    spikes[::10] = 50.0  # one slow step in ten: the rolling median is the typical step
+    assert np.all(rolling_median(spikes) == 1.0)
+    n = 200
+    d = RunPlotData(times=np.arange(n) * 0.1, estimate=np.zeros((n, 3)), block_ms={"FB1": spikes, "FB3": 2 * spikes})
+    fig = diagnostics_figure(d)
+    blocks = fig.axes[2]
+    assert {ln.get_label(): float(np.max(ln.get_ydata())) for ln in blocks.get_lines()} == {"FB1": 1.0, "FB3": 2.0}
+    legend = blocks.get_legend()
+    assert legend.get_bbox_to_anchor().x0 > blocks.get_window_extent().x1 - 1  # right of the panel, off the data
+    assert f"{ROLLING}-step median" in blocks.get_ylabel()
+    plt.close(fig)
+
+
+def test_a_title_says_aligned_where_the_ate_was_taken_after_alignment():
+    from slamcore.plot import title
+
+    gps = {"steps": 7179, "particles": 100, "seed": 1, "ate_rmse_m": 4.17, "ate_aligned": True,
+           "ate_se2_aligned_rmse_m": 4.17}
+    assert title(gps) == "7179 steps, 100 particles, seed 1, ATE 4.170 m (aligned)"
+    truth = {**gps, "ate_aligned": False, "ate_rmse_m": 0.222, "ate_se2_aligned_rmse_m": 0.128}
+    assert title(truth) == "7179 steps, 100 particles, seed 1, ATE 0.222 m (aligned 0.128 m)"
