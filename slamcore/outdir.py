@@ -177,7 +177,7 @@ def _foreign(folder: Path, mark: str, what: str = "--out", shown: str | Path | N
     marked with `mark` and every entry in it (the mark and a lock aside) is in the mark's list: what slamcore
     wrote there (`manifest`). A sweep's folder (`SWEEP_MARK`) is never replaced as a whole, so being marked is
     enough: a user's files in it are kept as they are. `shown`: the folder as the user named it."""
-    kind = "sweep" if mark == SWEEP_MARK else "run"
+    kind = "sweep" if mark == SWEEP_MARK else "run" if mark == RUN_MARK else "export"
     shown = folder if shown is None else shown
     names = sorted(p.name for p in folder.iterdir())
     if not names:

@@ -1,4 +1,4 @@
-"""`slamcore export`: a pose topic of a slamcore MCAP as a TUM trajectory (evo reads it)."""
+"""`slamcore export`: a run's MCAP as a TUM trajectory (a pose topic; evo reads it) or as a ROS 2 or ROS 1 bag."""
 
 from __future__ import annotations
 
@@ -9,20 +9,34 @@ from slamcore.errors import EXIT_OK
 
 
 class Export(Command):
-    """`slamcore export`: a pose topic of a slamcore MCAP as a TUM trajectory (evo reads it)."""
+    """`slamcore export`: a run's MCAP as a TUM trajectory (a pose topic; evo reads it) or as a ROS 2 or ROS 1
+    bag (`slamcore.record.ros_export`)."""
 
     name = "export"
-    help = "a pose topic of a slamcore MCAP as a TUM trajectory (evo reads it)"
+    help = "a slamcore MCAP as a TUM trajectory (evo reads it) or a ROS 2 / ROS 1 bag"
 
     def add_arguments(self, parser: ArgumentParser) -> None:
         parser.add_argument("log", help="a slamcore MCAP (a run's run.mcap)")
-        parser.add_argument("-o", "--out", "--output", dest="output", required=True, help="TUM file to write")
-        parser.add_argument("--topic", default="/slam/pose", help="the poses to write: /slam/pose (the estimate, "
-                            "default), /ground_truth/pose, or any PoseInFrame, PosesInFrame (the last pose of each "
-                            "message: /slam/path) or FrameTransform topic (/tf: map -> base_link); other topics are "
-                            "refused, naming those the log can export")
+        parser.add_argument("-o", "--out", "--output", dest="output", required=True,
+                            help="what to write: a TUM file, a ROS 2 bag's folder (ros2) or a ROS 1 .bag file "
+                            "(ros1)")
+        parser.add_argument("--format", default="tum", choices=("tum", "ros2", "ros1"),
+                            help="tum (default): one pose topic as TUM rows; ros2: a ROS 2 bag (MCAP storage) of "
+                            "/slam/pose, /slam/path, /tf, /tf_static and /slam/landmarks; ros1: the same as a ROS 1 "
+                            "bag (both need the [ros] extra)")
+        parser.add_argument("--topic", default="/slam/pose", help="--format tum: the poses to write: /slam/pose "
+                            "(the estimate, default), /ground_truth/pose, or any PoseInFrame, PosesInFrame (the last "
+                            "pose of each message: /slam/path) or FrameTransform topic (/tf: map -> base_link); "
+                            "other topics are refused, naming those the log can export")
 
     def run(self, args: Namespace) -> int:
+        if args.format != "tum":
+            from slamcore.record.ros_export import export_ros
+
+            n = export_ros(args.log, args.output, args.format)
+            print(f"{args.output}: a {'ROS 2 bag (MCAP storage)' if args.format == 'ros2' else 'ROS 1 bag'} of "
+                  f"{n} messages (evo_traj {'bag2' if args.format == 'ros2' else 'bag'} {args.output} /slam/pose)")
+            return EXIT_OK
         from slamcore.record.export import export_tum
 
         n = export_tum(args.log, args.output, args.topic)

@@ -1,0 +1,247 @@
+"""`slamcore export RUN.mcap --format ros2|ros1`: a run's answer as a ROS bag (the `[ros]` extra: `rosbags`).
+
+What a bag holds, from the run's MCAP:
+- `/slam/pose` (geometry_msgs/PoseWithCovarianceStamped, frame `map`): the estimate of every step. slamcore's log
+  holds no pose covariance yet, so it is all zeros (ROS's "unknown").
+- `/slam/path` (nav_msgs/Path): the whole estimated path, once, at the last step.
+- `/tf` (tf2_msgs/TFMessage): map -> odom and odom -> base_link a step. The estimate is map -> base_link; the log
+  holds no odometry frame, so map -> odom is the identity and odom -> base_link the estimate.
+- `/tf_static`: the log's other transforms (the sensor's mounting on base_link, map -> gps), once.
+- `/slam/landmarks` (visualization_msgs/MarkerArray): the best particle's map at each map message of the log, a
+  flat cylinder per landmark, its 2-sigma ellipse, with the landmark's index in the map as its id.
+
+A ROS 2 bag is a folder (MCAP storage; rosbags writes it), a ROS 1 bag one file. Neither replaces a user's files:
+a folder is replaced only if slamcore exported it (its `.slamcore-export` mark lists every entry in it), a file
+only if it is a ROS 1 bag slamcore wrote (its connections' caller id is `/slamcore`).
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import shutil
+import stat
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from slamcore.errors import ConfigError
+from slamcore.outdir import Kind, _foreign, _lstat, check_not_input, check_output_file, write_mark, write_output
+from slamcore.record import channels as ch
+from slamcore.record.reader import log_messages, open_log
+
+EXPORT_MARK = ".slamcore-export"  # a ROS 2 bag folder `slamcore export` wrote, with the list of its files
+TF_MESSAGE = "geometry_msgs/TransformStamped[] transforms"  # tf2_msgs/TFMessage's definition (ROS 1 and 2)
+CALLERID = "/slamcore"  # the caller id of every connection of a ROS 1 bag slamcore writes
+FORMATS = ("ros2", "ros1")
+INSTALL = "pip install 'slamcore[ros]'"
+
+
+def _rosbags():
+    try:
+        import rosbags  # noqa: F401
+    except ImportError:
+        raise ConfigError(f"ROS bag export needs the rosbags package: {INSTALL}") from None
+
+
+def _ros1_ours(path: Path) -> bool:
+    from rosbags.rosbag1 import Reader
+
+    try:
+        with Reader(path) as reader:
+            return bool(reader.connections) and all(c.ext.callerid == CALLERID for c in reader.connections)
+    except Exception:  # noqa: BLE001 - anything that does not read as a bag is not one slamcore wrote
+        return False
+
+
+ROS1_BAG = Kind("a ROS 1 bag slamcore exported", _ros1_ours)
+
+
+def _default(ts, node: tuple) -> Any:
+    """The zero value of one field type of a typestore's field definitions."""
+    from rosbags.typesys.base import Nodetype
+
+    kind, what = node
+    if kind == Nodetype.BASE:
+        name = what[0]
+        return "" if name == "string" else False if name == "bool" else \
+            0.0 if name.startswith("float") else 0
+    if kind == Nodetype.NAME:
+        return _msg(ts, what)
+    sub, length = what
+    if sub[0] == Nodetype.BASE and sub[1][0] not in ("string", "bool"):
+        return np.zeros(length if kind == Nodetype.ARRAY else 0, dtype=np.dtype(sub[1][0]))
+    return [_default(ts, sub) for _ in range(length if kind == Nodetype.ARRAY else 0)]
+
+
+def _msg(ts, name: str, **fields) -> Any:
+    """A message of type `name` of typestore `ts`, every field not given its zero value (the stores' types differ:
+    a ROS 2 Marker has fields a ROS 1 one lacks)."""
+    _, defs = ts.fielddefs[name]
+    return ts.types[name](**{f: fields[f] if f in fields else _default(ts, node) for f, node in defs})
+
+
+class _Builder:
+    """ROS messages of one typestore from slamcore's planar poses and Foxglove's messages."""
+
+    def __init__(self, ts) -> None:
+        self.ts = ts
+
+    def header(self, stamp: tuple[int, int], frame: str) -> Any:
+        return _msg(self.ts, "std_msgs/msg/Header", frame_id=frame,
+                    stamp=_msg(self.ts, "builtin_interfaces/msg/Time", sec=stamp[0], nanosec=stamp[1]))
+
+    def pose(self, position, q) -> Any:
+        return _msg(self.ts, "geometry_msgs/msg/Pose",
+                    position=_msg(self.ts, "geometry_msgs/msg/Point", x=position.x, y=position.y, z=position.z),
+                    orientation=_msg(self.ts, "geometry_msgs/msg/Quaternion", x=q.x, y=q.y, z=q.z, w=q.w))
+
+    def transform(self, stamp, parent: str, child: str, position=None, q=None) -> Any:
+        v = (position.x, position.y, position.z) if position is not None else (0.0, 0.0, 0.0)
+        r = (q.x, q.y, q.z, q.w) if q is not None else (0.0, 0.0, 0.0, 1.0)
+        return _msg(self.ts, "geometry_msgs/msg/TransformStamped", header=self.header(stamp, parent),
+                    child_frame_id=child,
+                    transform=_msg(self.ts, "geometry_msgs/msg/Transform",
+                                   translation=_msg(self.ts, "geometry_msgs/msg/Vector3", x=v[0], y=v[1], z=v[2]),
+                                   rotation=_msg(self.ts, "geometry_msgs/msg/Quaternion", x=r[0], y=r[1], z=r[2],
+                                                 w=r[3])))
+
+    def markers(self, stamp, scene) -> Any:
+        out = []
+        for entity in scene.entities:
+            for i, s in enumerate(entity.spheres):
+                out.append(_msg(self.ts, "visualization_msgs/msg/Marker", header=self.header(stamp, entity.frame_id),
+                                ns="landmarks", id=i, type=3, action=0, pose=self.pose(s.pose.position,
+                                                                                       s.pose.orientation),
+                                scale=_msg(self.ts, "geometry_msgs/msg/Vector3", x=s.size.x, y=s.size.y,
+                                           z=s.size.z),
+                                color=_msg(self.ts, "std_msgs/msg/ColorRGBA", r=s.color.r, g=s.color.g,
+                                           b=s.color.b, a=s.color.a)))
+        return _msg(self.ts, "visualization_msgs/msg/MarkerArray", markers=out)
+
+
+TOPICS = {ch.POSE: "geometry_msgs/msg/PoseWithCovarianceStamped", ch.PATH: "nav_msgs/msg/Path",
+          ch.TF: "tf2_msgs/msg/TFMessage", "/tf_static": "tf2_msgs/msg/TFMessage",
+          ch.LANDMARKS: "visualization_msgs/msg/MarkerArray"}
+
+
+def _ros_messages(log: str | Path, b: _Builder) -> list[tuple[str, int, Any]]:
+    """(topic, time [ns], ROS message) of the log's estimate, transforms and map, in log-time order."""
+    from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+    from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
+    from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+
+    f, reader, summary = open_log(log)
+    out: list[tuple[str, int, Any]] = []
+    path: list[Any] = []
+    statics: list[Any] = []
+    try:
+        if not any(c.topic == ch.POSE for c in summary.channels.values()):
+            raise ConfigError(f"{log}: no {ch.POSE} channel; a ROS export needs a run's log (slamcore run -o)")
+        for _, m in log_messages(reader, log, [ch.POSE, ch.TF, ch.LANDMARKS]):
+            if m.channel_id not in summary.channels:
+                continue
+            topic = summary.channels[m.channel_id].topic
+            if topic == ch.POSE:
+                msg = PoseInFrame.FromString(m.data)
+                stamp = (msg.timestamp.seconds, msg.timestamp.nanos)
+                header = b.header(stamp, msg.frame_id)
+                pose = b.pose(msg.pose.position, msg.pose.orientation)
+                out.append((ch.POSE, m.log_time, _msg(
+                    b.ts, "geometry_msgs/msg/PoseWithCovarianceStamped", header=header,
+                    pose=_msg(b.ts, "geometry_msgs/msg/PoseWithCovariance", pose=pose))))
+                path.append(_msg(b.ts, "geometry_msgs/msg/PoseStamped", header=header, pose=pose))
+                last = (stamp, m.log_time)
+            elif topic == ch.TF:
+                msg = FrameTransform.FromString(m.data)
+                stamp = (msg.timestamp.seconds, msg.timestamp.nanos)
+                if (msg.parent_frame_id, msg.child_frame_id) == ("map", "base_link"):
+                    out.append((ch.TF, m.log_time, _msg(b.ts, "tf2_msgs/msg/TFMessage", transforms=[
+                        b.transform(stamp, "map", "odom"),
+                        b.transform(stamp, "odom", "base_link", msg.translation, msg.rotation)])))
+                else:
+                    statics.append(b.transform(stamp, msg.parent_frame_id, msg.child_frame_id, msg.translation,
+                                               msg.rotation))
+            else:
+                msg = SceneUpdate.FromString(m.data)
+                if msg.entities:
+                    e = msg.entities[0].timestamp
+                    out.append((ch.LANDMARKS, m.log_time, b.markers((e.seconds, e.nanos), msg)))
+    finally:
+        f.close()
+    if not path:
+        raise ConfigError(f"{log}: {ch.POSE} holds no poses; nothing to export")
+    if statics:
+        out.append(("/tf_static", out[0][1], _msg(b.ts, "tf2_msgs/msg/TFMessage", transforms=statics)))
+    out.append((ch.PATH, last[1], _msg(b.ts, "nav_msgs/msg/Path", header=b.header(last[0], "map"), poses=path)))
+    out.sort(key=lambda r: r[1])  # stable: a step's messages keep their order
+    return out
+
+
+def _write(kind: str, path: Path, log: str | Path) -> int:
+    """Write the bag at `path` (which must not exist); the count of messages."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    if kind == "ros2":
+        from rosbags.rosbag2 import StoragePlugin, Writer
+
+        ts = get_typestore(Stores.ROS2_HUMBLE)
+        writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+        serialize = ts.serialize_cdr
+        connect = {}
+    else:
+        from rosbags.rosbag1 import Writer
+
+        ts = get_typestore(Stores.ROS1_NOETIC)
+        ts.register(get_types_from_msg(TF_MESSAGE, "tf2_msgs/msg/TFMessage"))  # not in rosbags' noetic store
+        writer = Writer(path)
+        serialize = ts.serialize_ros1
+        connect = {"callerid": CALLERID}
+    messages = _ros_messages(log, _Builder(ts))
+    with writer:
+        conns = {}
+        for topic, t, msg in messages:
+            if topic not in conns:
+                extra = {"latching": 1} if kind == "ros1" and topic == "/tf_static" else {}
+                conns[topic] = writer.add_connection(topic, TOPICS[topic], typestore=ts, **connect, **extra)
+            writer.write(conns[topic], t, serialize(msg, TOPICS[topic]))
+    return len(messages)
+
+
+def export_ros(log: str | Path, out: str | Path, kind: str = "ros2") -> int:
+    """Write the run's log `log` as a ROS bag at `out` (`kind`: "ros2", a folder with MCAP storage, or "ros1",
+    a file); returns the count of messages. Without rosbags, one line naming the `[ros]` extra (exit 2)."""
+    _rosbags()
+    if kind not in FORMATS:
+        raise ConfigError(f"--format {kind}: not a bag format; choose one of {', '.join(FORMATS)} (or tum)")
+    if kind == "ros1":
+        check_output_file(out, ROS1_BAG, [log])
+        with tempfile.TemporaryDirectory(prefix="slamcore-ros1-") as tmp:
+            bag = Path(tmp) / "out.bag"
+            n = _write(kind, bag, log)
+            with open(bag, "rb") as src:
+                write_output(out, ROS1_BAG, lambda dst: shutil.copyfileobj(src, dst), [log])
+        return n
+    p = Path(os.path.abspath(out))
+    check_not_input(p, [log], "-o", folder=True)
+    st = _lstat(p)
+    if st is not None and stat.S_ISLNK(st.st_mode):
+        raise ConfigError(f"{out}: is a symbolic link; choose a real folder for -o")
+    if st is not None and not stat.S_ISDIR(st.st_mode):
+        raise ConfigError(f"{out}: is a file; a ROS 2 bag is a folder, so choose a new folder for -o")
+    if st is not None and (why := _foreign(p, EXPORT_MARK, "-o", out)) is not None:
+        raise ConfigError(why)
+    staging = p.parent / f".{p.name}.{secrets.token_hex(4)}.partial"
+    staging.mkdir(parents=True)
+    try:
+        bag = staging / p.name  # rosbags names the storage file after its folder
+        n = _write(kind, bag, log)
+        write_mark(bag, EXPORT_MARK)
+        if st is not None:
+            shutil.rmtree(p)
+        os.replace(bag, p)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return n
