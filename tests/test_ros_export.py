@@ -1,0 +1,136 @@
+"""`slamcore export --format ros2|ros1`: a run's answer as a ROS bag, read back by rosbags and by evo."""
+
+import json
+import os
+import subprocess
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rosbags")
+
+from rosbags.highlevel import AnyReader  # noqa: E402
+from rosbags.typesys import Stores, get_typestore  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    """A short run of the demo config with its folder (run.mcap, trajectory.tum, summary.json)."""
+    from tests.conftest import run_cli
+
+    out = tmp_path_factory.mktemp("ros") / "run"
+    r = run_cli("run", "configs/sim.yaml", "--set", "source.steps=60", "--set", "output.sinks.plot=false",
+                "-o", str(out))
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def _tum(run):
+    rows = np.loadtxt(run / "trajectory.tum", comments="#")
+    return {round(t, 6): row[1:] for t, row in zip(rows[:, 0], rows, strict=True)}
+
+
+def _read(bag):
+    """topic -> [(log time, message)] of a bag, every message deserialized."""
+    out = {}
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+        for conn, t, raw in reader.messages():
+            out.setdefault(conn.topic, []).append((t, reader.deserialize(raw, conn.msgtype), conn.msgtype))
+    return out
+
+
+def _stamp(header):
+    return round(header.stamp.sec + 1e-9 * header.stamp.nanosec, 6)
+
+
+def _row(pose):
+    p, q = pose.position, pose.orientation
+    return np.array([p.x, p.y, p.z, q.x, q.y, q.z, q.w])
+
+
+@pytest.mark.parametrize("fmt", ["ros2", "ros1"])
+def test_the_bag_holds_the_runs_estimate_path_tf_and_map(cli, run, tmp_path, fmt):
+    out = tmp_path / ("bag" if fmt == "ros2" else "run.bag")
+    r = cli("export", str(run / "run.mcap"), "--format", fmt, "-o", str(out))
+    assert r.returncode == 0, r.stderr
+    if fmt == "ros2":  # MCAP storage
+        assert sorted(p.name for p in out.iterdir()) == [".slamcore-export", "bag.mcap", "metadata.yaml"]
+    msgs = _read(out)
+    tum = _tum(run)
+    summary = json.loads((run / "summary.json").read_text())
+
+    poses = msgs["/slam/pose"]
+    assert len(poses) == len(tum) == summary["steps"]
+    assert {m[2] for m in poses} == {"geometry_msgs/msg/PoseWithCovarianceStamped"}
+    for _, m, _ in poses:  # TUM prints 9 decimals: the same pose to half a nanometre
+        assert m.header.frame_id == "map"
+        np.testing.assert_allclose(_row(m.pose.pose), tum[_stamp(m.header)], rtol=0, atol=6e-10)
+        assert not np.any(m.pose.covariance)  # the log holds no pose covariance: ROS's "unknown"
+
+    (_, path, kind), = msgs["/slam/path"]
+    assert kind == "nav_msgs/msg/Path" and len(path.poses) == len(tum)
+    times = sorted(tum)
+    for ps, t in zip(path.poses[-5:], times[-5:], strict=True):
+        assert _stamp(ps.header) == t
+        np.testing.assert_allclose(_row(ps.pose), tum[t], rtol=0, atol=6e-10)
+
+    tfs = msgs["/tf"]
+    assert len(tfs) == len(tum)
+    for _, m, _ in tfs:  # map -> odom (identity) -> base_link (the estimate)
+        a, b = m.transforms
+        assert (a.header.frame_id, a.child_frame_id, b.header.frame_id, b.child_frame_id) == \
+            ("map", "odom", "odom", "base_link")
+        tr, q = a.transform.translation, a.transform.rotation
+        assert (tr.x, tr.y, tr.z, q.x, q.y, q.z, q.w) == (0, 0, 0, 0, 0, 0, 1)
+        tr, q = b.transform.translation, b.transform.rotation
+        np.testing.assert_allclose([tr.x, tr.y, tr.z, q.x, q.y, q.z, q.w], tum[_stamp(b.header)], rtol=0,
+                                   atol=6e-10)
+
+    *_, (_, last, kind) = msgs["/slam/landmarks"]
+    assert kind == "visualization_msgs/msg/MarkerArray"
+    assert len(last.markers) == summary["map_landmarks"] > 0
+    assert [mk.id for mk in last.markers] == list(range(summary["map_landmarks"]))
+    assert all(mk.header.frame_id == "map" and mk.type == 3 and mk.scale.x >= mk.scale.y > 0 for mk in last.markers)
+
+
+def test_evo_reads_the_ros2_bag(cli, run, tmp_path):
+    bag = tmp_path / "bag"
+    assert cli("export", str(run / "run.mcap"), "--format", "ros2", "-o", str(bag)).returncode == 0
+    r = subprocess.run(["evo_traj", "bag2", str(bag), "/slam/pose"], capture_output=True, text=True, cwd=tmp_path,
+                       env={**os.environ, "MPLBACKEND": "Agg"}, timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert f"{len(_tum(run))} poses" in r.stdout
+
+
+def test_an_export_replaces_only_its_own_bag(cli, run, tmp_path):
+    log = str(run / "run.mcap")
+    bag = tmp_path / "bag"
+    assert cli("export", log, "--format", "ros2", "-o", str(bag)).returncode == 0
+    r = cli("export", log, "--format", "ros2", "-o", str(bag))  # slamcore's own export: replaced
+    assert r.returncode == 0, r.stderr
+    (bag / "notes.md").write_text("mine")
+    r = cli("export", log, "--format", "ros2", "-o", str(bag))
+    assert r.returncode == 2 and "'notes.md'" in r.stderr and (bag / "notes.md").read_text() == "mine"
+    user = tmp_path / "user"
+    user.mkdir()
+    (user / "data.txt").write_text("mine")
+    r = cli("export", log, "--format", "ros2", "-o", str(user))
+    assert r.returncode == 2 and "not a slamcore export's" in r.stderr and sorted(os.listdir(user)) == ["data.txt"]
+    mine = tmp_path / "mine.bag"
+    mine.write_text("not a bag")
+    r = cli("export", log, "--format", "ros1", "-o", str(mine))
+    assert r.returncode == 2 and "not a ROS 1 bag slamcore exported" in r.stderr and mine.read_text() == "not a bag"
+    r = cli("export", log, "--format", "ros1", "-o", str(tmp_path / "a.bag"))
+    assert r.returncode == 0, r.stderr
+    assert cli("export", log, "--format", "ros1", "-o", str(tmp_path / "a.bag")).returncode == 0  # its own: replaced
+
+
+def test_without_rosbags_one_line_names_the_extra(cli, run, tmp_path):
+    block = tmp_path / "block" / "rosbags"
+    block.mkdir(parents=True)
+    (block / "__init__.py").write_text("raise ImportError('rosbags is not installed')\n")
+    r = cli("export", str(run / "run.mcap"), "--format", "ros2", "-o", str(tmp_path / "bag"),
+            env={"PYTHONPATH": str(block.parent)})
+    assert r.returncode == 2
+    assert r.stderr.strip().count("\n") == 0 and "pip install 'slamcore[ros]'" in r.stderr
+    assert not (tmp_path / "bag").exists()
