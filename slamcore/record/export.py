@@ -1,7 +1,6 @@
 """`slamcore export`: a pose topic of a slamcore MCAP as a TUM trajectory, which evo and most SLAM tools read.
 
-(A ROS 2 MCAP export would need ROS message definitions and mcap-ros2-support's CDR writer beside the default
-install; TUM already reaches evo, rpg_trajectory_evaluation and the TUM benchmark's scripts.)
+(A ROS 2 or ROS 1 bag of the run is `slamcore.record.ros_export`, with the `[ros]` extra.)
 """
 
 from __future__ import annotations
