@@ -134,3 +134,39 @@ def test_without_rosbags_one_line_names_the_extra(cli, run, tmp_path):
     assert r.returncode == 2
     assert r.stderr.strip().count("\n") == 0 and "pip install 'slamcore[ros]'" in r.stderr
     assert not (tmp_path / "bag").exists()
+
+
+@pytest.mark.parametrize("fmt", ["ros2", "ros1"])
+def test_a_laser_runs_scans_are_in_the_bag(cli, tmp_path, fmt):
+    """ACES for 20 s: every scan the run logged (decoded by the laser plugin's own reader) is a LaserScan in frame
+    `laser`, whose mounting on /tf_static is the scan's."""
+    from sensors.laser.modality import SCAN, LaserScans
+    from slamcore.record.reader import log_messages, open_log
+    from tests.conftest import dataset, need
+
+    clf = need(dataset("radish-raw", "aces.clf.bz2"))
+    run = tmp_path / "run"
+    r = cli("run", "configs/aces.yaml", "--set", f"source.path={clf}", "--set", "source.duration_s=20",
+            "--set", "output.sinks.plot=false", "-o", str(run))
+    assert r.returncode == 0, r.stderr
+    f, reader, _ = open_log(run / "run.mcap")
+    try:
+        logged = [LaserScans().decode(m.data) for _, m in log_messages(reader, run / "run.mcap", [SCAN])]
+    finally:
+        f.close()
+    out = tmp_path / ("bag" if fmt == "ros2" else "run.bag")
+    assert cli("export", str(run / "run.mcap"), "--format", fmt, "-o", str(out)).returncode == 0
+    msgs = _read(out)
+    scans = [m for _, m, _ in msgs[SCAN]]
+    assert len(scans) == len(logged) > 100
+    for got, want in zip(scans, logged, strict=True):
+        assert got.header.frame_id == "laser" and _stamp(got.header) == round(want.t, 6)
+        np.testing.assert_array_equal(got.ranges, np.asarray(want.ranges, np.float32))
+        assert got.angle_min == np.float32(want.angle_min) and got.angle_max == np.float32(want.angle_max)
+        assert got.angle_increment == pytest.approx((want.angle_max - want.angle_min) / (len(want.ranges) - 1))
+    (_, static, _), = msgs["/tf_static"]
+    mount, = [s for s in static.transforms if s.child_frame_id == "laser"]
+    tr, q = mount.transform.translation, mount.transform.rotation
+    x, y, yaw = logged[0].mount
+    assert mount.header.frame_id == "base_link"
+    np.testing.assert_allclose([tr.x, tr.y, 2 * np.arctan2(q.z, q.w)], [x, y, yaw], rtol=0, atol=1e-12)

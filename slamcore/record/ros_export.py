@@ -9,6 +9,8 @@ What a bag holds, from the run's MCAP:
 - `/tf_static`: the log's other transforms (the sensor's mounting on base_link, map -> gps), once.
 - `/slam/landmarks` (visualization_msgs/MarkerArray): the best particle's map at each map message of the log, a
   flat cylinder per landmark, its 2-sigma ellipse, with the landmark's index in the map as its id.
+- the raw scans of a laser run (each foxglove.LaserScan topic, `/laser/scan`) as sensor_msgs/LaserScan in frame
+  `laser`, its mounting (base_link -> laser) on `/tf_static`.
 
 A ROS 2 bag is a folder (MCAP storage; rosbags writes it), a ROS 1 bag one file. Neither replaces a user's files:
 a folder is replaced only if slamcore exported it (its `.slamcore-export` mark lists every entry in it), a file
@@ -121,15 +123,25 @@ class _Builder:
                                            b=s.color.b, a=s.color.a)))
         return _msg(self.ts, "visualization_msgs/msg/MarkerArray", markers=out)
 
+    def scan(self, stamp, scan, frame: str) -> Any:
+        """A sensor_msgs/LaserScan of a foxglove.LaserScan (its ranges evenly spaced from start to end angle);
+        range_max is its longest finite return, as the log keeps no range limit."""
+        ranges = np.asarray(scan.ranges, np.float32)
+        finite = ranges[np.isfinite(ranges)]
+        step = (scan.end_angle - scan.start_angle) / max(len(ranges) - 1, 1)
+        return _msg(self.ts, "sensor_msgs/msg/LaserScan", header=self.header(stamp, frame),
+                    angle_min=scan.start_angle, angle_max=scan.end_angle, angle_increment=step,
+                    range_max=float(finite.max()) if len(finite) else 0.0, ranges=ranges,
+                    intensities=np.asarray(scan.intensities, np.float32))
 
-TOPICS = {ch.POSE: "geometry_msgs/msg/PoseWithCovarianceStamped", ch.PATH: "nav_msgs/msg/Path",
-          ch.TF: "tf2_msgs/msg/TFMessage", "/tf_static": "tf2_msgs/msg/TFMessage",
-          ch.LANDMARKS: "visualization_msgs/msg/MarkerArray"}
+
+LASER_FRAME = "laser"  # a scan's frame in the bag: base_link -> laser is its mounting (on /tf_static)
 
 
 def _ros_messages(log: str | Path, b: _Builder) -> list[tuple[str, int, Any]]:
     """(topic, time [ns], ROS message) of the log's estimate, transforms and map, in log-time order."""
     from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+    from foxglove_schemas_protobuf.LaserScan_pb2 import LaserScan
     from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
     from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
@@ -140,7 +152,9 @@ def _ros_messages(log: str | Path, b: _Builder) -> list[tuple[str, int, Any]]:
     try:
         if not any(c.topic == ch.POSE for c in summary.channels.values()):
             raise ConfigError(f"{log}: no {ch.POSE} channel; a ROS export needs a run's log (slamcore run -o)")
-        for _, m in log_messages(reader, log, [ch.POSE, ch.TF, ch.LANDMARKS]):
+        scans = sorted(c.topic for c in summary.channels.values()
+                       if getattr(summary.schemas.get(c.schema_id), "name", None) == "foxglove.LaserScan")
+        for _, m in log_messages(reader, log, [ch.POSE, ch.TF, ch.LANDMARKS, *scans]):
             if m.channel_id not in summary.channels:
                 continue
             topic = summary.channels[m.channel_id].topic
@@ -164,6 +178,13 @@ def _ros_messages(log: str | Path, b: _Builder) -> list[tuple[str, int, Any]]:
                 else:
                     statics.append(b.transform(stamp, msg.parent_frame_id, msg.child_frame_id, msg.translation,
                                                msg.rotation))
+            elif topic in scans:
+                msg = LaserScan.FromString(m.data)
+                stamp = (msg.timestamp.seconds, msg.timestamp.nanos)
+                if not any(s.child_frame_id == LASER_FRAME for s in statics):  # the scan's pose is its mounting
+                    statics.append(b.transform(stamp, msg.frame_id, LASER_FRAME, msg.pose.position,
+                                               msg.pose.orientation))
+                out.append((topic, m.log_time, b.scan(stamp, msg, LASER_FRAME)))
             else:
                 msg = SceneUpdate.FromString(m.data)
                 if msg.entities:
@@ -205,8 +226,8 @@ def _write(kind: str, path: Path, log: str | Path) -> int:
         for topic, t, msg in messages:
             if topic not in conns:
                 extra = {"latching": 1} if kind == "ros1" and topic == "/tf_static" else {}
-                conns[topic] = writer.add_connection(topic, TOPICS[topic], typestore=ts, **connect, **extra)
-            writer.write(conns[topic], t, serialize(msg, TOPICS[topic]))
+                conns[topic] = writer.add_connection(topic, msg.__msgtype__, typestore=ts, **connect, **extra)
+            writer.write(conns[topic], t, serialize(msg, msg.__msgtype__))
     return len(messages)
 
 
