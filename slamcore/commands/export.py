@@ -22,8 +22,8 @@ class Export(Command):
                             "(ros1)")
         parser.add_argument("--format", default="tum", choices=("tum", "ros2", "ros1"),
                             help="tum (default): one pose topic as TUM rows; ros2: a ROS 2 bag (MCAP storage) of "
-                            "/slam/pose, /slam/path, /tf, /tf_static, /slam/landmarks and a laser run's scans; ros1: the same as a ROS 1 "
-                            "bag (both need the [ros] extra)")
+                            "/slam/pose, /slam/path, /tf, /tf_static, /slam/landmarks and a laser run's scans; "
+                            "ros1: the same as a ROS 1 bag (both need the [ros] extra)")
         parser.add_argument("--topic", default="/slam/pose", help="--format tum: the poses to write: /slam/pose "
                             "(the estimate, default), /ground_truth/pose, or any PoseInFrame, PosesInFrame (the last "
                             "pose of each message: /slam/path) or FrameTransform topic (/tf: map -> base_link); "
