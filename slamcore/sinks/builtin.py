@@ -2,6 +2,7 @@
 
 from slamcore.hookspecs import hookimpl
 from slamcore.sinks.files import FilesSink
+from slamcore.sinks.grid import GridSink
 from slamcore.sinks.mcap import McapSink
 from slamcore.sinks.plot import PlotSink
 from slamcore.sinks.progress import ProgressSink
@@ -9,5 +10,5 @@ from slamcore.sinks.progress import ProgressSink
 
 @hookimpl
 def register_sinks(register):
-    for cls in (FilesSink, McapSink, PlotSink, ProgressSink):
+    for cls in (FilesSink, GridSink, McapSink, PlotSink, ProgressSink):
         register(cls)

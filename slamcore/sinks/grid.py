@@ -1,0 +1,197 @@
+"""The occupancy grid of a laser run (`output.sinks.grid`): the run's raw scans (`Step.raw["laser"]`) ray-cast
+from the final best particle's path (`output.best_path`; the estimate without it) into a log-odds grid, written as
+map.pgm + map.yaml (ROS map_server's format) and map.png. It is a map of the filter's answer drawn with the scans,
+not grid-based SLAM: the grid never feeds back into the filter."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydantic import Field
+
+from slamcore.outdir import Kind, write_output
+from slamcore.results import RunResult, StepRecord
+from slamcore.sinks.base import Sink, SinkOptions
+from slamcore.sources.base import LASER, Scan
+
+HEADER = "# slamcore"  # map.yaml's first line and map.pgm's header comment: how a map slamcore wrote is known
+
+
+def _map_ours(path: Path) -> bool:
+    """map.yaml starting with the header, or a P5 map.pgm whose first comment is it."""
+    with open(path, "rb") as f:
+        head = f.read(64)
+    return head.startswith(HEADER.encode()) or head.startswith(b"P5\n" + HEADER.encode())
+
+
+MAP = Kind("a map slamcore wrote", _map_ours)
+#: map_server's trinary pixels (map_saver's): occupied, free, unknown
+OCCUPIED, FREE, UNKNOWN = 0, 254, 205
+OCCUPIED_THRESH, FREE_THRESH = 0.65, 0.196  # map.yaml's thresholds (negate 0: p = (255 - pixel) / 255)
+MARGIN_CELLS = 2  # unknown cells kept around everything a beam reached
+
+
+class GridOptions(SinkOptions):
+    """`output.sinks.grid`: the occupancy grid of a laser run (map.pgm, map.yaml, map.png)."""
+
+    enabled: bool = Field(True, description="for a run with laser scans, write map.pgm + map.yaml (map_server) "
+                          "and map.png: the scans ray-cast from the best particle's path (output.best_path) or, "
+                          "without it, from the estimate")
+    resolution_m: float = Field(0.05, gt=0, description="the grid's cell size [m]")
+    max_range_m: float = Field(15.0, gt=0, description="a beam with no return or a longer one clears cells this "
+                               "far and marks none occupied [m]")
+    log_odds_occupied: float = Field(0.85, gt=0, description="log-odds added to a beam's endpoint cell")
+    log_odds_free: float = Field(-0.4, lt=0, description="log-odds added to each cell a beam passes through")
+    log_odds_clamp: float = Field(5.0, gt=0, description="a cell's log-odds is kept within +-this")
+
+
+@dataclass
+class Grid:
+    """A log-odds occupancy grid: `log_odds` (rows, cols), row j column i is the cell whose lower-left corner is
+    `origin` + resolution * (i, j) [m]."""
+
+    log_odds: np.ndarray
+    origin: tuple[float, float]
+    resolution: float
+
+    def cell(self, xy: np.ndarray) -> np.ndarray:
+        """The (column, row) indices (N, 2) of the cells holding the points `xy` (N, 2)."""
+        return np.floor((np.asarray(xy, float) - np.asarray(self.origin)) / self.resolution).astype(np.int64)
+
+    def probability(self) -> np.ndarray:
+        """The occupancy probability of every cell (0.5 where nothing was seen)."""
+        return 1.0 / (1.0 + np.exp(-self.log_odds))
+
+    def pixels(self) -> np.ndarray:
+        """map.pgm's image (rows, cols) uint8, top row first (the grid's highest y): map_server's trinary values."""
+        p = self.probability()
+        img = np.full(p.shape, UNKNOWN, np.uint8)
+        img[p > OCCUPIED_THRESH] = OCCUPIED
+        img[p < FREE_THRESH] = FREE
+        return img[::-1]
+
+
+def sensor_poses(scans: Sequence[Scan], times: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """Each scan's sensor pose (N, 3) in the world: the vehicle's `path` (times (T,), poses (T, 3)) interpolated
+    at the scan's time (held at its ends), composed with the scan's mount."""
+    t = np.array([s.t for s in scans], float)
+    yaw_path = np.unwrap(path[:, 2])
+    x, y, yaw = (np.interp(t, times, path[:, 0]), np.interp(t, times, path[:, 1]), np.interp(t, times, yaw_path))
+    m = np.array([s.mount for s in scans], float).reshape(-1, 3)
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.column_stack([x + c * m[:, 0] - s * m[:, 1], y + s * m[:, 0] + c * m[:, 1], yaw + m[:, 2]])
+
+
+def _beams(scan: Scan, pose: np.ndarray, max_range: float) -> tuple[np.ndarray, np.ndarray]:
+    """A scan's beam ends (B, 2) in the world and whether each is a return (B,) (else cleared to `max_range`)."""
+    r = np.asarray(scan.ranges, float)
+    a = pose[2] + np.linspace(scan.angle_min, scan.angle_max, r.size)
+    hit = np.isfinite(r) & (r > 0) & (r <= max_range)
+    length = np.where(hit, r, max_range)
+    return np.column_stack([pose[0] + length * np.cos(a), pose[1] + length * np.sin(a)]), hit
+
+
+def occupancy_grid(scans: Sequence[Scan], poses: np.ndarray, options: GridOptions | None = None) -> Grid:
+    """The log-odds grid of `scans` seen from the sensor `poses` (N, 3): per scan, each cell a beam passes through
+    (Bresenham's line from the sensor's cell to the end's, the end excluded) gets `log_odds_free` once, and each
+    return's cell `log_odds_occupied` once; a beam with no return (or past `max_range_m`) only clears."""
+    o = options or GridOptions()
+    res = o.resolution_m
+    ends = [_beams(s, p, o.max_range_m) for s, p in zip(scans, poses, strict=True)]
+    pts = np.vstack([poses[:, :2], *(e for e, _ in ends)]) if ends else np.zeros((1, 2))
+    lo = (np.floor(pts.min(axis=0) / res) - MARGIN_CELLS) * res
+    cols, rows = (np.floor((pts.max(axis=0) - lo) / res).astype(int) + MARGIN_CELLS + 1)
+    grid = Grid(np.zeros((rows, cols)), (float(lo[0]), float(lo[1])), res)
+    flat = grid.log_odds.reshape(-1)
+    for pose, (end, hit) in zip(poses, ends, strict=True):
+        start = grid.cell(pose[None, :2])[0]
+        stop = grid.cell(end)
+        d = stop - start
+        n = np.abs(d).max(axis=1)  # cells along the major axis: the beam's free cells are k = 0 .. n - 1
+        beam = np.repeat(np.arange(len(n)), n)
+        k = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
+        frac = k / np.maximum(n[beam], 1)
+        cells = start + np.floor(d[beam] * frac[:, None] + 0.5).astype(np.int64)
+        free = np.unique(cells[:, 1] * cols + cells[:, 0])
+        occ = np.unique(stop[hit, 1] * cols + stop[hit, 0])
+        flat[free] += o.log_odds_free
+        flat[occ] += o.log_odds_occupied
+    np.clip(flat, -o.log_odds_clamp, o.log_odds_clamp, out=flat)
+    return grid
+
+
+def endpoint_fraction(grid: Grid, scans: Sequence[Scan], poses: np.ndarray, max_range: float) -> float:
+    """The fraction of the scans' returns whose cell the grid holds occupied (p > map.yaml's occupied_thresh):
+    1 when every scan agrees with the map drawn from all of them; NaN without a return."""
+    occupied = grid.probability() > OCCUPIED_THRESH
+    cells = [grid.cell(end[hit]) for end, hit in (_beams(s, p, max_range) for s, p in zip(scans, poses,
+                                                                                        strict=True))]
+    cells = np.vstack(cells) if cells else np.zeros((0, 2), np.int64)
+    return float(occupied[cells[:, 1], cells[:, 0]].mean()) if len(cells) else float("nan")
+
+
+def map_yaml(grid: Grid, image: str, comments: Sequence[str] = ()) -> str:
+    """map.yaml (map_server's format) for `grid` drawn as `image`, after a `# slamcore` header and `comments`."""
+    lines = [f"{HEADER}: occupancy grid (map_server format)", *(f"# {c}" for c in comments),
+             f"image: {image}", f"resolution: {grid.resolution!r}",
+             f"origin: [{grid.origin[0]!r}, {grid.origin[1]!r}, 0.0]", "negate: 0",
+             f"occupied_thresh: {OCCUPIED_THRESH}", f"free_thresh: {FREE_THRESH}", "mode: trinary"]
+    return "\n".join(lines) + "\n"
+
+
+def pgm_bytes(grid: Grid) -> bytes:
+    """map.pgm: a binary (P5) greyscale image of `grid.pixels()` with a `# slamcore` header comment."""
+    img = grid.pixels()
+    return f"P5\n{HEADER} occupancy grid\n{img.shape[1]} {img.shape[0]}\n255\n".encode() + img.tobytes()
+
+
+class GridSink(Sink):
+    name = "grid"
+    Options = GridOptions
+
+    def on_start(self, info) -> None:
+        self.scans: list[Scan] = []
+
+    def on_step(self, record: StepRecord) -> None:
+        self.scans.extend(record.step.raw.get(LASER) or ())
+
+    def on_finish(self, result: RunResult) -> None:
+        if not self.scans or not len(result.times):
+            return
+        from_best = result.best_path is not None
+        path = result.best_path if from_best else result.estimate
+        poses = sensor_poses(self.scans, result.times, path)
+        grid = occupancy_grid(self.scans, poses, self.options)
+        frac = endpoint_fraction(grid, self.scans, poses, self.options.max_range_m)
+        drawn = ("the final best particle's path (output.best_path)" if from_best else
+                 "the estimate (output.best_path is off)")
+        notes = [f"drawn from {drawn}: a map of the filter's answer, not grid-based SLAM",
+                 f"{len(self.scans)} scans; returns on occupied cells: {frac:.4f}"]
+        write_output(self.out / "map.pgm", MAP, pgm_bytes(grid))
+        write_output(self.out / "map.yaml", MAP, map_yaml(grid, "map.pgm", notes))
+        draw_map(self.out / "map.png", grid, path, f"{notes[0]}\n{notes[1]}")
+
+
+def draw_map(path: Path, grid: Grid, trajectory: np.ndarray, caption: str) -> None:
+    """map.png: the grid (occupied black, free white, unknown grey) in metres, with the path it was drawn from."""
+    import matplotlib.pyplot as plt
+
+    from slamcore.plot import save_png
+
+    rows, cols = grid.log_odds.shape
+    x0, y0 = grid.origin
+    extent = (x0, x0 + cols * grid.resolution, y0, y0 + rows * grid.resolution)
+    fig, ax = plt.subplots(figsize=(8, 8 * rows / max(cols, 1) + 0.6))
+    ax.imshow(grid.pixels(), cmap="gray", vmin=0, vmax=255, extent=extent, interpolation="nearest")
+    ax.plot(trajectory[:, 0], trajectory[:, 1], color="tab:blue", lw=0.6)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(caption, fontsize=8)
+    fig.tight_layout()
+    try:
+        save_png(fig, path, dpi=150)
+    finally:
+        plt.close(fig)

@@ -1,0 +1,105 @@
+"""The occupancy grid sink (`output.sinks.grid`, slamcore/sinks/grid.py): a wall of known place ray-cast into
+cells that are exactly the wall's and free before it, map.yaml/map.pgm as map_server reads them, a real laser
+run's map."""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from slamcore.sinks.grid import FREE, OCCUPIED, UNKNOWN, GridOptions, map_yaml, occupancy_grid, pgm_bytes
+from slamcore.sources.base import Scan
+
+WALL_X = 2.025  # a wall at x = 2.025 m: mid-cell for a 0.05 m grid, so no return falls on a cell's edge
+RES = 0.05
+
+
+def wall_scans(n: int = 3) -> tuple[list[Scan], np.ndarray]:
+    """`n` scans from the origin facing +x, 91 beams over +-40 deg, each ending on the wall x = WALL_X."""
+    a = np.linspace(-math.radians(40), math.radians(40), 91)
+    scan = Scan(0.0, WALL_X / np.cos(a), float(a[0]), float(a[-1]))
+    return [scan] * n, np.zeros((n, 3))
+
+
+def read_pgm(data: bytes) -> np.ndarray:
+    """A P5 PGM's image, comments skipped (an independent reader of the format)."""
+    tokens, at = [], 0
+    while len(tokens) < 4:
+        line_end = data.index(b"\n", at)
+        line, at = data[at:line_end], line_end + 1
+        if not line.startswith(b"#"):
+            tokens += line.split()
+    assert tokens[0] == b"P5" and tokens[3] == b"255"
+    w, h = int(tokens[1]), int(tokens[2])
+    return np.frombuffer(data[at:at + w * h], np.uint8).reshape(h, w)
+
+
+def test_wall_cells_are_exactly_occupied_and_free_before_it():
+    scans, poses = wall_scans()
+    opts = GridOptions(resolution_m=RES)
+    grid = occupancy_grid(scans, poses, opts)
+    a = np.linspace(scans[0].angle_min, scans[0].angle_max, 91)
+    ends = np.column_stack([np.full(91, WALL_X), WALL_X * np.tan(a)])
+    expected = {tuple(c) for c in np.floor((ends - grid.origin) / RES).astype(int)}
+    wall_col = int(math.floor((WALL_X - grid.origin[0]) / RES))
+    assert {c for c, _ in expected} == {wall_col}
+    p = grid.probability()
+    occupied = {(int(i), int(j)) for j, i in zip(*np.nonzero(p > 0.65), strict=True)}
+    assert occupied == expected  # occupied exactly where the returns are, three hits each
+    assert np.allclose(grid.log_odds[[j for _, j in expected], wall_col], 3 * opts.log_odds_occupied)
+    # the sensor's row: every cell from the sensor's up to the wall is free, three beams' worth; beyond, unknown
+    i0, j0 = np.floor((np.zeros(2) - grid.origin) / RES).astype(int)
+    assert np.allclose(grid.log_odds[j0, i0:wall_col], 3 * opts.log_odds_free)
+    assert not grid.log_odds[:, wall_col + 1:].any()
+    assert not (p[:, :wall_col] > 0.5).any()  # nothing before the wall is occupied
+
+
+def test_no_return_clears_to_max_range_and_marks_nothing():
+    scan = Scan(0.0, np.array([np.inf, 20.0]), 0.0, math.pi / 2)  # +x no return, +y past max range
+    grid = occupancy_grid([scan], np.zeros((1, 3)), GridOptions(resolution_m=0.1, max_range_m=1.03))
+    assert not (grid.log_odds > 0).any()
+    i0, j0 = np.floor(-np.array(grid.origin) / 0.1 + 1e-9).astype(int)  # the sensor's cell; the ends 10 cells on
+    assert (grid.log_odds[j0, i0:i0 + 10] < 0).all() and (grid.log_odds[j0 + 1:j0 + 10, i0] < 0).all()
+    assert grid.log_odds[j0, i0 + 10] == 0  # the cell at max range itself is the beam's end: not cleared
+
+
+def test_map_yaml_and_pgm_read_back_as_map_server_reads_them():
+    scans, poses = wall_scans(4)  # four passes: free cells reach p < free_thresh
+    grid = occupancy_grid(scans, poses, GridOptions(resolution_m=RES))
+    meta = yaml.safe_load(map_yaml(grid, "map.pgm"))
+    assert meta["image"] == "map.pgm" and meta["resolution"] == RES and meta["negate"] == 0
+    assert meta["origin"] == [grid.origin[0], grid.origin[1], 0.0]
+    assert 0 < meta["free_thresh"] < meta["occupied_thresh"] < 1
+    img = read_pgm(pgm_bytes(grid))
+    assert img.shape == grid.log_odds.shape and set(np.unique(img)) == {OCCUPIED, FREE, UNKNOWN}
+    # map_server: pixel (row r, column c) is the cell at origin + resolution * (c, height - 1 - r)
+    rows, cols = np.nonzero(img == OCCUPIED)
+    centres_x = meta["origin"][0] + (cols + 0.5) * RES
+    centres_y = meta["origin"][1] + (img.shape[0] - 1 - rows + 0.5) * RES
+    assert np.all(np.abs(centres_x - WALL_X) < RES / 2)
+    a = np.linspace(scans[0].angle_min, scans[0].angle_max, 91)
+    assert np.all(np.abs(centres_y[:, None] - WALL_X * np.tan(a)[None, :]).min(axis=1) < RES / 2)
+
+
+@pytest.mark.skipif(not os.environ.get("SLAMCORE_DATA"), reason="needs $SLAMCORE_DATA")
+def test_a_short_intel_run_writes_its_map(tmp_path: Path):
+    from slamcore.cli import main
+
+    cfg = Path(__file__).parents[1] / "configs" / "intel.yaml"
+    out = tmp_path / "run"
+    code = main(["run", str(cfg), "--set", "steps=300", "--set", "output.sinks.mcap=false", "--set",
+                 "output.sinks.plot=false", "--out", str(out)])
+    assert code in (0, None)
+    meta = yaml.safe_load((out / "map.yaml").read_text())
+    img = read_pgm((out / "map.pgm").read_bytes())
+    assert img.shape[0] * img.shape[1] > 100 and meta["resolution"] == 0.05
+    assert (out / "map.png").read_bytes().startswith(b"\x89PNG")
+    text = (out / "map.yaml").read_text()
+    assert "best particle's path" in text
+    frac = float(text.split("returns on occupied cells: ")[1].split()[0])
+    assert 0.5 < frac <= 1.0  # most returns land on walls the other scans agree on
