@@ -121,7 +121,7 @@ class OutputConfig(_Strict):
                             "final best particle's whole path (best_path.tum); costs M x steps x 28 bytes")
     sinks: dict[str, Any] = Field(
         default_factory=dict, description="each sink's options by its name (`slamcore plugins` lists the sinks and "
-        "their options: mcap, plot, progress, a plugin's), validated by the sink; `false` leaves a sink out")
+        "their options: grid, mcap, plot, progress, a plugin's), validated by the sink; `false` leaves a sink out")
 
     @model_validator(mode="before")
     @classmethod

@@ -102,7 +102,7 @@ def occupancy_grid(scans: Sequence[Scan], poses: np.ndarray, options: GridOption
     res = o.resolution_m
     ends = [_beams(s, p, o.max_range_m) for s, p in zip(scans, poses, strict=True)]
     pts = np.vstack([poses[:, :2], *(e for e, _ in ends)]) if ends else np.zeros((1, 2))
-    lo = (np.floor(pts.min(axis=0) / res) - MARGIN_CELLS) * res
+    lo = np.round((np.floor(pts.min(axis=0) / res) - MARGIN_CELLS) * res, 9)  # round: map.yaml reads -13.6
     cols, rows = (np.floor((pts.max(axis=0) - lo) / res).astype(int) + MARGIN_CELLS + 1)
     grid = Grid(np.zeros((rows, cols)), (float(lo[0]), float(lo[1])), res)
     flat = grid.log_odds.reshape(-1)
