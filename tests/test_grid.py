@@ -12,7 +12,16 @@ import numpy as np
 import pytest
 import yaml
 
-from slamcore.sinks.grid import FREE, OCCUPIED, UNKNOWN, GridOptions, map_yaml, occupancy_grid, pgm_bytes
+from slamcore.sinks.grid import (
+    FREE,
+    OCCUPIED,
+    UNKNOWN,
+    GridOptions,
+    endpoint_fraction,
+    map_yaml,
+    occupancy_grid,
+    pgm_bytes,
+)
 from slamcore.sources.base import Scan
 
 WALL_X = 2.025  # a wall at x = 2.025 m: mid-cell for a 0.05 m grid, so no return falls on a cell's edge
@@ -57,6 +66,21 @@ def test_wall_cells_are_exactly_occupied_and_free_before_it():
     assert np.allclose(grid.log_odds[j0, i0:wall_col], 3 * opts.log_odds_free)
     assert not grid.log_odds[:, wall_col + 1:].any()
     assert not (p[:, :wall_col] > 0.5).any()  # nothing before the wall is occupied
+    assert endpoint_fraction(grid, scans, poses, opts.max_range_m) == 1.0
+
+
+def test_the_endpoint_fraction_counts_returns_on_occupied_cells():
+    # beams at -45, 0 and 45 deg: on the grid's diagonals and axis, a farther beam's line crosses a nearer one's cell
+    def scan(x: float) -> Scan:
+        return Scan(0.0, x * np.array([math.sqrt(2), 1, math.sqrt(2)]), -math.pi / 4, math.pi / 4)
+
+    near, far = scan(WALL_X), scan(WALL_X + 1)
+    scans, poses = [near, far, far, far, far], np.zeros((5, 3))
+    grid = occupancy_grid(scans, poses, GridOptions(resolution_m=RES))
+    # the near wall's cells: one hit (+0.85), crossed by the far scans four times (-1.6): free; the far wall's
+    # occupied; so 4 of the 5 scans' returns lie on occupied cells
+    assert endpoint_fraction(grid, scans, poses, 15.0) == pytest.approx(0.8)
+    assert endpoint_fraction(grid, [near], np.zeros((1, 3)), 15.0) == 0.0
 
 
 def test_no_return_clears_to_max_range_and_marks_nothing():
@@ -86,15 +110,32 @@ def test_map_yaml_and_pgm_read_back_as_map_server_reads_them():
     assert np.all(np.abs(centres_y[:, None] - WALL_X * np.tan(a)[None, :]).min(axis=1) < RES / 2)
 
 
-@pytest.mark.skipif(not os.environ.get("SLAMCORE_DATA"), reason="needs $SLAMCORE_DATA")
-def test_a_short_intel_run_writes_its_map(tmp_path: Path):
+CONFIGS = Path(__file__).parents[1] / "configs"
+QUICK = ["--set", "output.sinks.mcap=false", "--set", "output.sinks.plot=false", "--no-progress"]
+
+
+def run(config: str, out: Path, *sets: str) -> None:
     from slamcore.cli import main
 
-    cfg = Path(__file__).parents[1] / "configs" / "intel.yaml"
+    args = [a for s in sets for a in ("--set", s)]
+    assert main(["run", str(CONFIGS / config), *args, *QUICK, "--out", str(out)]) in (0, None)
+
+
+def test_a_run_without_scans_writes_no_map(tmp_path: Path):
+    run("sim.yaml", tmp_path / "run", "steps=5")
+    assert (tmp_path / "run" / "summary.json").exists() and not list((tmp_path / "run").glob("map.*"))
+
+
+@pytest.mark.skipif(not os.environ.get("SLAMCORE_DATA"), reason="needs $SLAMCORE_DATA")
+def test_without_best_path_the_map_is_drawn_from_the_estimate(tmp_path: Path):
+    run("intel.yaml", tmp_path / "run", "steps=50", "output.best_path=false")
+    assert "drawn from the estimate" in (tmp_path / "run" / "map.yaml").read_text()
+
+
+@pytest.mark.skipif(not os.environ.get("SLAMCORE_DATA"), reason="needs $SLAMCORE_DATA")
+def test_a_short_intel_run_writes_its_map(tmp_path: Path):
     out = tmp_path / "run"
-    code = main(["run", str(cfg), "--set", "steps=300", "--set", "output.sinks.mcap=false", "--set",
-                 "output.sinks.plot=false", "--out", str(out)])
-    assert code in (0, None)
+    run("intel.yaml", out, "steps=300")
     meta = yaml.safe_load((out / "map.yaml").read_text())
     img = read_pgm((out / "map.pgm").read_bytes())
     assert img.shape[0] * img.shape[1] > 100 and meta["resolution"] == 0.05
