@@ -10,6 +10,7 @@ import numpy as np
 from pydantic import ConfigDict
 
 from slamcore.errors import ConfigError
+from slamcore.models.motion import wrap_angle
 from slamcore.schema import Checked
 
 if TYPE_CHECKING:
@@ -91,6 +92,17 @@ def piecewise_controls(tau: np.ndarray, values: np.ndarray, t0: float, T: np.nda
     rows = np.column_stack([vw[first], np.add.reduceat(end - start, first)])
     bounds = np.searchsorted(step_of[first], np.arange(len(T) + 1), side="left")
     return rows, bounds
+
+
+def pose_controls(poses: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Unicycle readings (v, w, dt) between consecutive odometry poses (N, 3) at times t (N,): the displacement
+    along the mid-step heading (as eq. 2 moves) and the heading change, over dt (at least 1 us), (N - 1, 3)."""
+    d = np.diff(poses, axis=0)
+    dth = wrap_angle(d[:, 2])
+    mid = poses[:-1, 2] + 0.5 * dth
+    fwd = np.cos(mid) * d[:, 0] + np.sin(mid) * d[:, 1]
+    dt = np.maximum(np.diff(t), 1e-6)
+    return np.column_stack([fwd / dt, dth / dt, dt])
 
 
 class SourceOptions(Checked):

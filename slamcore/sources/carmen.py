@@ -25,8 +25,7 @@ from pydantic import Field
 from slamcore.errors import ConfigError, warn_once
 from slamcore.hookspecs import hookimpl
 from slamcore.inputs import dropped, open_text, ordered_times, valid_ranges
-from slamcore.models.motion import wrap_angle
-from slamcore.sources.base import LASER, Scan, Source, SourceOptions, Step, check_start
+from slamcore.sources.base import LASER, Scan, Source, SourceOptions, Step, check_start, pose_controls
 
 #: how far a scan's stamp may lie before the latest one above it and still be put in time order [s]: the Intel
 #: logs' scans go back by up to 0.90 s (radish-raw/intel.clf: 1612 of 13631 scans; intel-corrected.log: 0.86 s);
@@ -113,12 +112,7 @@ class CarmenSource(Source):
 
     def controls(self) -> np.ndarray:
         """(v, w, dt) between consecutive scans from the odometry poses (N - 1, 3)."""
-        d = np.diff(self.odo, axis=0)
-        dth = wrap_angle(d[:, 2])
-        mid = self.odo[:-1, 2] + 0.5 * dth  # eq. 2 moves along the mid-step heading
-        fwd = np.cos(mid) * d[:, 0] + np.sin(mid) * d[:, 1]
-        dt = np.maximum(np.diff(self.t), 1e-6)
-        return np.column_stack([fwd / dt, dth / dt, dt])
+        return pose_controls(self.odo, self.t)
 
     def length(self) -> int:
         return len(self.t)
