@@ -177,3 +177,52 @@ def test_without_rosbags_the_source_says_how_to_install_it(tmp_path, monkeypatch
     line = r"^reading ROS bags needs the rosbags package: pip install 'slamcore\[ros\]'$"
     with pytest.raises(ConfigError, match=line):
         RosbagSource(RosbagOptions(path=str(tmp_path)), None)
+
+
+def test_twist_stamped_readings_hold_until_the_next_message(tmp_path):
+    """geometry_msgs/TwistStamped as unicycle readings: step k's control is message k - 1's (v, w) over the gap."""
+    from rosbags.rosbag2 import Writer
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    T = store.types
+    ns = [1_700_000_000_000_000_000 + k * 50_000_000 + (k % 3) * 7 for k in range(5)]
+    vw = [(0.5, 0.1), (0.6, -0.2), (0.0, 0.0), (1.25, 0.3), (0.2, 0.0)]
+    with Writer(tmp_path / "twist", version=9) as w:
+        c = w.add_connection("/cmd", "geometry_msgs/msg/TwistStamped", typestore=store)
+        for n, (v, om) in zip(ns, vw, strict=True):
+            msg = T["geometry_msgs/msg/TwistStamped"](
+                header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=n // 10**9,
+                                                                                       nanosec=n % 10**9),
+                                                frame_id="base_link"),
+                twist=T["geometry_msgs/msg/Twist"](linear=T["geometry_msgs/msg/Vector3"](x=v, y=0.0, z=0.0),
+                                                   angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=om)))
+            w.write(c, n, store.serialize_cdr(msg, "geometry_msgs/msg/TwistStamped"))
+    src = RosbagSource(RosbagOptions(path=str(tmp_path / "twist"), odometry="/cmd", scan=None), None)
+    steps = list(src.steps())
+    assert [s.t for s in steps] == [n / 10**9 for n in ns] and steps[0].controls.shape == (0, 3)
+    for k in range(1, 5):
+        assert steps[k].controls.tolist() == [[*vw[k - 1], ns[k] / 10**9 - ns[k - 1] / 10**9]]
+        assert steps[k].raw == {}
+
+
+def test_info_lists_a_bags_topics_and_prints_a_config_that_runs_it(cli, tmp_path):
+    """`slamcore info BAG`: topics, types and counts; its config runs the bag as configs/intel.yaml does."""
+    odo, t, ranges = carmen_span()
+    bag = write_bag(tmp_path / "span", 2, odo, t, ranges)
+    r = cli("info", str(bag))
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    assert lines[0].startswith(f"{bag}: a ROS bag, {2 * STEPS + 1} messages, ")
+    assert [ln.split() for ln in lines[1:4]] == [["/odom", str(STEPS), "nav_msgs/msg/Odometry"],
+                                                 ["/scan", str(STEPS), "sensor_msgs/msg/LaserScan"],
+                                                 ["/tf_static", "1", "tf2_msgs/msg/TFMessage"]]
+    assert lines[4] == "a config that runs it (save it, then slamcore run FILE):"
+    (tmp_path / "bag.yaml").write_text("\n".join(lines[5:]) + "\n")
+    args = ("--set", "output.sinks.plot=false", "--set", "output.sinks.mcap=false")
+    r = cli("run", str(tmp_path / "bag.yaml"), "--out", str(tmp_path / "info"), *args)
+    assert r.returncode == 0, r.stderr
+    r = cli("run", "configs/intel.yaml", "--out", str(tmp_path / "intel"), "--set", "source.kind=rosbag",
+            "--set", f"source.path={bag}", *args)
+    assert r.returncode == 0, r.stderr
+    a, b = ((tmp_path / d / "trajectory.tum").read_bytes() for d in ("info", "intel"))
+    assert a == b and len(a.splitlines()) == STEPS

@@ -1,21 +1,24 @@
-"""`slamcore info`: topics, message counts, time span and the recorded config of an MCAP."""
+"""`slamcore info`: topics, message counts, time span and the recorded config of an MCAP; of a ROS bag (a `.bag`
+file or a ROS 2 bag folder), its topics, types and counts and a config that runs it."""
 
 from __future__ import annotations
 
 from argparse import ArgumentParser, Namespace
+from pathlib import Path
 
 from slamcore.commands.base import Command, print_json
 from slamcore.errors import EXIT_OK
 
 
 class Info(Command):
-    """`slamcore info`: topics, message counts, time span and the recorded config of an MCAP."""
+    """`slamcore info`: topics, message counts, time span and the recorded config of an MCAP; of a ROS bag (a `.bag`
+file or a ROS 2 bag folder), its topics, types and counts and a config that runs it."""
 
     name = "info"
-    help = "topics, message counts, time span and the recorded config of an MCAP"
+    help = "topics, message counts, time span and the recorded config of an MCAP (of a ROS bag: a config that runs it)"
 
     def add_arguments(self, parser: ArgumentParser) -> None:
-        parser.add_argument("file", help="an MCAP file")
+        parser.add_argument("file", help="an MCAP file, or a ROS bag (a .bag file or a ROS 2 bag folder)")
         parser.add_argument("--no-config", action="store_true", help="do not print the recorded config")
         parser.add_argument("--json", action="store_true", help="print it all as JSON")
         parser.add_argument("--verify", action="store_true", help="also say what was checked: info always reads the "
@@ -26,6 +29,8 @@ class Info(Command):
         from slamcore.record.integrity import verify
         from slamcore.record.reader import info
 
+        if Path(args.file).is_dir() or args.file.endswith(".bag"):
+            return self.bag(args)
         d = info(args.file)
         checked = verify(args.file)  # always: a damaged chunk is one line and exit 2, never a listing with exit 0
         if args.verify:
@@ -58,4 +63,27 @@ class Info(Command):
             print("recorded config:")
             for line in d["config"].rstrip().splitlines():
                 print(f"  {line}")
+        return EXIT_OK
+
+    def bag(self, args: Namespace) -> int:
+        """A ROS bag's topics, types and counts, and a config that runs it."""
+        import yaml
+
+        from slamcore.sources.rosbag import bag_info
+
+        d = bag_info(args.file)
+        if args.json:
+            print_json(d)
+            return EXIT_OK
+        span = "" if d["start_s"] is None else f", {d['start_s']:.3f} s to {d['end_s']:.3f} s " \
+            f"({d['end_s'] - d['start_s']:.3f} s)"
+        print(f"{d['path']}: a ROS bag, {d['messages']} messages{span}")
+        width = max((len(t["topic"]) for t in d["topics"]), default=5) + 2
+        for t in d["topics"]:
+            print(f"  {t['topic']:<{width}}{t['messages']:>8}  {t['type']}")
+        if d["config"] is None:
+            print("no nav_msgs/msg/Odometry or geometry_msgs/msg/TwistStamped topic: source.kind: rosbag needs one")
+        elif not args.no_config:
+            print("a config that runs it (save it, then slamcore run FILE):")
+            print(yaml.safe_dump(d["config"], sort_keys=False).rstrip())
         return EXIT_OK

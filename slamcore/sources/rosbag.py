@@ -128,6 +128,44 @@ class Bag:
         return pose
 
 
+#: the sections of a laser run that `slamcore info BAG` prints with the bag's source (configs/intel.yaml's)
+LASER_RUN: dict[str, Any] = {
+    "motion": {"model": "unicycle", "noise_abs": [0.01, 0.005], "noise_rel": [0.05, 0.05]},
+    "measurement": {"model": "range_bearing", "sigma_range": 0.05, "sigma_bearing_deg": 1.0, "max_range": 15.0,
+                    "fov_deg": 180},
+    "sensor": {"kind": "laser", "max_range_m": 15.0,
+               "extractor": {"kind": "corners", "max_return_m": 15.0, "split_m": 0.1, "min_points": 4,
+                             "min_length_m": 0.25}},
+    "filter": {"particles": 100, "map_capacity": 300, "existence_initial": 1, "existence_miss": 1,
+               "association": {"method": "ml", "new_landmark_p": 0.001}},
+}
+
+
+def bag_info(path: str | Path) -> dict[str, Any]:
+    """What `slamcore info BAG` says of a bag: its topics (type, message count), time span, and a config that runs
+    it (the first odometry and LaserScan topics, the odometry's child frame as base_frame, a laser run's sections
+    as configs/intel.yaml sets them)."""
+    p = input_path(path, "a ROS bag")
+    with Bag(p) as bag:
+        r = bag.reader
+        topics = [{"topic": c.topic, "type": c.msgtype, "messages": int(c.msgcount)}
+                  for c in sorted(r.connections, key=lambda c: c.topic)]
+        odom = next((t["topic"] for t in topics if t["type"] == ODOMETRY), None) \
+            or next((t["topic"] for t in topics if t["type"] == TWIST), None)
+        scan = next((t["topic"] for t in topics if t["type"] == LASER_SCAN), None)
+        base = "base_link"
+        if odom is not None and bag.types[odom] == ODOMETRY:
+            base = next(bag.messages(odom)).child_frame_id or base
+        span = (r.start_time / 1e9, r.end_time / 1e9) if topics else (None, None)
+    config = None
+    if odom is not None:
+        config = {"seed": 1, "source": {"kind": "rosbag", "path": str(p), "odometry": odom, "scan": scan,
+                                        "base_frame": base}}
+        config.update(LASER_RUN if scan is not None else {"motion": LASER_RUN["motion"]})
+    return {"path": str(p), "messages": sum(t["messages"] for t in topics), "start_s": span[0], "end_s": span[1],
+            "topics": topics, "config": config}
+
+
 class RosbagOptions(SourceOptions):
     kind: str = Field("rosbag", description="this source")
     path: str = Field(..., description="a ROS 1 .bag file or a ROS 2 bag folder (sqlite3 or MCAP storage)")
