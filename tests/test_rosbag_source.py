@@ -226,3 +226,21 @@ def test_info_lists_a_bags_topics_and_prints_a_config_that_runs_it(cli, tmp_path
     assert r.returncode == 0, r.stderr
     a, b = ((tmp_path / d / "trajectory.tum").read_bytes() for d in ("info", "intel"))
     assert a == b and len(a.splitlines()) == STEPS
+
+
+def test_an_imported_bag_replays_the_same_run(cli, tmp_path):
+    """`slamcore import rosbag BAG --config C -o run.mcap` logs the scans and odometry; its replay is the bag's run."""
+    odo, t, ranges = carmen_span()
+    bag = write_bag(tmp_path / "span", 2, odo, t, ranges, mount=(0.1, 0.0, 0.0))
+    mcap = tmp_path / "span.mcap"
+    r = cli("import", "rosbag", str(bag), "-o", str(mcap), "--config", "configs/intel.yaml")
+    assert r.returncode == 0, r.stderr
+    args = ("--set", "output.sinks.plot=false", "--set", "output.best_path=true")
+    r = cli("run", "configs/intel.yaml", "--out", str(tmp_path / "bag"), "--set", "source.kind=rosbag",
+            "--set", f"source.path={bag}", *args)
+    assert r.returncode == 0, r.stderr
+    r = cli("replay", str(mcap), "--config", "configs/intel.yaml", "--out", str(tmp_path / "mcap"), *args)
+    assert r.returncode == 0, r.stderr
+    for name in ("trajectory.tum", "best_path.tum"):
+        a, b = ((tmp_path / d / name).read_bytes() for d in ("bag", "mcap"))
+        assert a == b and len(a.splitlines()) == STEPS, name
