@@ -53,10 +53,12 @@ def nanoseconds(t: float) -> int:
 
 def write_bag(path: Path, ros: int, odo: np.ndarray, t: np.ndarray, ranges: list[np.ndarray], *,
               mount: tuple[float, float, float] = (0.0, 0.0, 0.0), tf: bool = True, odom_type: str = "Odometry",
-              swap: int | None = None) -> Path:
+              chain: list[tuple[str, str, tuple[float, float, float]]] | None = None,
+              swap: int | None = None, intensities: bool = False) -> Path:
     """The span as /odom (nav_msgs/Odometry at each scan's odometry pose), /scan (LaserScan, frame `laser`) and
-    /tf_static (base_link -> laser at `mount`) in a ROS 1 (.bag) or ROS 2 (sqlite3) bag. `swap`: the header stamps
-    of odometry messages swap and swap + 1 are exchanged (time going backwards)."""
+    /tf_static (base_link -> laser at `mount`, or the (parent, child, pose) transforms of `chain`) in a ROS 1
+    (.bag) or ROS 2 (sqlite3) bag. `swap`: the header stamps of odometry messages swap and swap + 1 are exchanged
+    (time going backwards). `intensities`: beam i's intensity is i (else none)."""
     if ros == 1:
         from rosbags.rosbag1 import Writer
         store, writer, ser = get_typestore(Stores.ROS1_NOETIC), Writer(path), "serialize_ros1"
@@ -87,11 +89,12 @@ def write_bag(path: Path, ros: int, odo: np.ndarray, t: np.ndarray, ranges: list
         c_scan = writer.add_connection("/scan", "sensor_msgs/msg/LaserScan", typestore=store)
         if tf:
             c_tf = writer.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", typestore=store)
-            tr = T["geometry_msgs/msg/TransformStamped"](
-                header=header(ns[0], "base_link"), child_frame_id="laser",
-                transform=T["geometry_msgs/msg/Transform"](translation=vec(x=mount[0], y=mount[1], z=0.0),
-                                                           rotation=quat(mount[2])))
-            writer.write(c_tf, ns[0], getattr(store, ser)(T["tf2_msgs/msg/TFMessage"](transforms=[tr]),
+            trs = [T["geometry_msgs/msg/TransformStamped"](
+                header=header(ns[0], parent), child_frame_id=child,
+                transform=T["geometry_msgs/msg/Transform"](translation=vec(x=p[0], y=p[1], z=0.0),
+                                                           rotation=quat(p[2])))
+                for parent, child, p in (chain or [("base_link", "laser", mount)])]
+            writer.write(c_tf, ns[0], getattr(store, ser)(T["tf2_msgs/msg/TFMessage"](transforms=trs),
                                                           "tf2_msgs/msg/TFMessage"))
         for k, ((x, y, th), r) in enumerate(zip(odo, ranges, strict=True)):
             if odom_type == "Odometry":
@@ -113,7 +116,8 @@ def write_bag(path: Path, ros: int, odo: np.ndarray, t: np.ndarray, ranges: list
             scan = T["sensor_msgs/msg/LaserScan"](
                 header=header(ns[k], "laser"), angle_min=-HALF, angle_max=HALF,
                 angle_increment=2 * HALF / (len(r) - 1), time_increment=0.0, scan_time=0.0, range_min=0.0,
-                range_max=MAX_RANGE, ranges=r.astype(np.float32), intensities=np.zeros(0, np.float32))
+                range_max=MAX_RANGE, ranges=r.astype(np.float32),
+                intensities=np.arange(len(r) if intensities else 0, dtype=np.float32))
             writer.write(c_scan, ns[k], getattr(store, ser)(scan, "sensor_msgs/msg/LaserScan"))
     return path
 
@@ -137,15 +141,29 @@ def test_an_intel_bag_gives_the_carmen_sources_run(cli, tmp_path, ros):
         assert a == b and len(a.splitlines()) == STEPS, name
 
 
-def test_the_laser_mount_comes_from_tf_static(tmp_path):
+def test_the_laser_mount_comes_from_tf_static_and_intensities_are_kept(tmp_path):
     odo, t, ranges = carmen_span()
-    bag = write_bag(tmp_path / "span", 2, odo[:5], t[:5], ranges[:5], mount=(0.3, -0.1, 0.5))
+    bag = write_bag(tmp_path / "span", 2, odo[:5], t[:5], ranges[:5], mount=(0.3, -0.1, 0.5), intensities=True)
     steps = list(RosbagSource(RosbagOptions(path=str(bag)), None).steps())
+    assert [len(s.raw["laser"]) for s in steps] == [1] * 5
     scan = steps[2].raw["laser"][0]
+    assert np.array_equal(scan.intensities, np.arange(len(ranges[2]), dtype=float))
     assert scan.mount == pytest.approx((0.3, -0.1, 0.5), abs=1e-12) and scan.t == t[2]
     assert np.array_equal(scan.ranges, ranges[2]) and scan.angle_min == -HALF and scan.angle_max == HALF
     given = RosbagSource(RosbagOptions(path=str(bag), laser_mount=(1.0, 2.0, 3.0)), None)
     assert list(given.steps())[1].raw["laser"][0].mount == (1.0, 2.0, 3.0)
+
+
+def test_the_laser_mount_follows_a_chain_of_transforms(tmp_path):
+    """base_link -> mast at (1, 0) turned 90 deg, mast -> laser 0.5 m ahead and turned 45 deg more: by hand, the
+    laser sits at (1, 0.5) on base_link, turned 135 deg; `base_frame` may name the intermediate frame."""
+    odo, t, ranges = carmen_span()
+    chain = [("base_link", "mast", (1.0, 0.0, np.pi / 2)), ("mast", "laser", (0.5, 0.0, np.pi / 4))]
+    bag = write_bag(tmp_path / "span", 2, odo[:3], t[:3], ranges[:3], chain=chain)
+    scan = list(RosbagSource(RosbagOptions(path=str(bag)), None).steps())[1].raw["laser"][0]
+    assert scan.mount == pytest.approx((1.0, 0.5, 3 * np.pi / 4), abs=1e-12) and scan.intensities is None  # none written
+    scan = list(RosbagSource(RosbagOptions(path=str(bag), base_frame="mast"), None).steps())[1].raw["laser"][0]
+    assert scan.mount == pytest.approx((0.5, 0.0, np.pi / 4), abs=1e-12)
 
 
 @pytest.mark.parametrize(("options", "bag_kw", "line"), [
