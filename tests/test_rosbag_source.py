@@ -161,7 +161,7 @@ def test_the_laser_mount_follows_a_chain_of_transforms(tmp_path):
     chain = [("base_link", "mast", (1.0, 0.0, np.pi / 2)), ("mast", "laser", (0.5, 0.0, np.pi / 4))]
     bag = write_bag(tmp_path / "span", 2, odo[:3], t[:3], ranges[:3], chain=chain)
     scan = list(RosbagSource(RosbagOptions(path=str(bag)), None).steps())[1].raw["laser"][0]
-    assert scan.mount == pytest.approx((1.0, 0.5, 3 * np.pi / 4), abs=1e-12) and scan.intensities is None  # none written
+    assert scan.mount == pytest.approx((1.0, 0.5, 3 * np.pi / 4), abs=1e-12) and scan.intensities is None
     scan = list(RosbagSource(RosbagOptions(path=str(bag), base_frame="mast"), None).steps())[1].raw["laser"][0]
     assert scan.mount == pytest.approx((0.5, 0.0, np.pi / 4), abs=1e-12)
 
