@@ -147,8 +147,7 @@ def _ros_messages(log: str | Path, b: _Builder) -> list[tuple[str, int, Any]]:
 
     f, reader, summary = open_log(log)
     out: list[tuple[str, int, Any]] = []
-    path: list[Any] = []
-    statics: list[Any] = []
+    path, statics = [], []  # the estimate's poses, and the transforms that do not move (/tf_static)
     try:
         if not any(c.topic == ch.POSE for c in summary.channels.values()):
             raise ConfigError(f"{log}: no {ch.POSE} channel; a ROS export needs a run's log (slamcore run -o)")
