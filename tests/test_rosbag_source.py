@@ -244,6 +244,8 @@ def test_info_lists_a_bags_topics_and_prints_a_config_that_runs_it(cli, tmp_path
     assert r.returncode == 0, r.stderr
     a, b = ((tmp_path / d / "trajectory.tum").read_bytes() for d in ("info", "intel"))
     assert a == b and len(a.splitlines()) == STEPS
+    only = cli("info", str(bag), "--config-only")  # the README's route: slamcore info BAG --config-only > bag.yaml
+    assert only.returncode == 0 and only.stdout == "\n".join(lines[5:]) + "\n", only.stderr
 
 
 def test_an_imported_bag_replays_the_same_run(cli, tmp_path):

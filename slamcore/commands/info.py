@@ -7,7 +7,7 @@ from argparse import ArgumentParser, Namespace
 from pathlib import Path
 
 from slamcore.commands.base import Command, print_json
-from slamcore.errors import EXIT_OK
+from slamcore.errors import EXIT_OK, ConfigError
 
 
 class Info(Command):
@@ -21,6 +21,8 @@ file or a ROS 2 bag folder), its topics, types and counts and a config that runs
         parser.add_argument("file", help="an MCAP file, or a ROS bag (a .bag file or a ROS 2 bag folder)")
         parser.add_argument("--no-config", action="store_true", help="do not print the recorded config")
         parser.add_argument("--json", action="store_true", help="print it all as JSON")
+        parser.add_argument("--config-only", action="store_true", help="print only the config (of a ROS bag: one "
+                            "that runs it, to save as a file: slamcore info BAG --config-only > bag.yaml)")
         parser.add_argument("--verify", action="store_true", help="also say what was checked: info always reads the "
                             "whole file (every chunk's CRC, the data section's CRC and the digest of the recorded "
                             "config; exit 2 at the first damage)")
@@ -41,6 +43,11 @@ file or a ROS 2 bag folder), its topics, types and counts and a config that runs
 
             where = f"{args.file}: the recorded summary"
             s = summary_dict(parse_json(d["summary"], where, "the log is damaged"), where)
+        if args.config_only:  # the recorded config as it is: `slamcore run` takes it back
+            if not d["config"]:
+                raise ConfigError(f"{args.file}: the log records no config")
+            print(d["config"].rstrip())
+            return EXIT_OK
         if args.json:
             print_json(d)
             return EXIT_OK
@@ -72,6 +79,12 @@ file or a ROS 2 bag folder), its topics, types and counts and a config that runs
         from slamcore.sources.rosbag import bag_info
 
         d = bag_info(args.file)
+        if args.config_only:
+            if d["config"] is None:
+                raise ConfigError(f"{args.file}: no nav_msgs/msg/Odometry or geometry_msgs/msg/TwistStamped topic: "
+                                  "source.kind: rosbag needs one")
+            print(yaml.safe_dump(d["config"], sort_keys=False).rstrip())
+            return EXIT_OK
         if args.json:
             print_json(d)
             return EXIT_OK
