@@ -121,3 +121,21 @@ def test_export_writes_a_tum_trajectory_evo_reads(cli, tmp_path):
                 pytest.approx(s["ate_rmse_m"], abs=2e-6)
     r = cli("export", str(out / "run.mcap"), "-o", str(tmp_path / "y.tum"), "--topic", "/nope")
     assert r.returncode == 2 and "no /nope channel; the topics it can export: " in r.stderr and "/slam/pose" in r.stderr
+
+
+def test_landmarks_carry_their_ids_as_labels(cli, tmp_path):
+    """Each landmark of /slam/landmarks has a label with its id above it. With known association (configs/sim.yaml)
+    a landmark's id is the true landmark's, so each labelled landmark lies near the true landmark of its label."""
+    out = tmp_path / "ids"
+    r = cli("run", "configs/sim.yaml", "--out", str(out), "--set", "steps=300", "--set", "output.sinks.plot=false")
+    assert r.returncode == 0, r.stderr
+    _, msgs = messages(out / "run.mcap")
+    entity = SceneUpdate.FromString([m for t, m in msgs if t == "/slam/landmarks"][-1].data).entities[0]
+    truth = SceneUpdate.FromString(next(m for t, m in msgs if t == "/ground_truth/landmarks").data).entities[0]
+    true_xy = np.array([(s.pose.position.x, s.pose.position.y) for s in truth.spheres])
+    assert len(entity.texts) == len(entity.spheres) > 20
+    for text, sphere in zip(entity.texts, entity.spheres, strict=True):
+        assert (text.pose.position.x, text.pose.position.y) == (sphere.pose.position.x, sphere.pose.position.y)
+        assert text.billboard and text.pose.position.z > 0
+        i = int(text.text)
+        assert np.hypot(*(true_xy[i] - (sphere.pose.position.x, sphere.pose.position.y))) < 1.0, i

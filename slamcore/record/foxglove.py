@@ -18,6 +18,7 @@ from foxglove_schemas_protobuf.Quaternion_pb2 import Quaternion
 from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from foxglove_schemas_protobuf.SpherePrimitive_pb2 import SpherePrimitive
+from foxglove_schemas_protobuf.TextPrimitive_pb2 import TextPrimitive
 from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 from google.protobuf.timestamp_pb2 import Timestamp
 
@@ -124,10 +125,10 @@ def poses_in_frame(t: float, poses: np.ndarray, frame: str = "map") -> bytes:
 
 
 def landmark_scene(t: float, means: np.ndarray, covs: np.ndarray, entity: str, rgba: tuple, frame: str = "map",
-                   n_sigma: float = 2.0) -> bytes:
+                   n_sigma: float = 2.0, ids: np.ndarray | None = None) -> bytes:
     """A `foxglove.SceneUpdate` with one entity: a flat ellipsoid per landmark (points (N, 2) on the floor or
-    (N, 3)), its n-sigma ellipse in x-y."""
-    spheres = []
+    (N, 3)), its n-sigma ellipse in x-y, and with `ids` (N,) each landmark's id as a label above it."""
+    spheres, texts = [], []
     if len(means):
         major, minor, yaw = sigma_ellipses(covs, n_sigma)
         color = Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
@@ -137,5 +138,11 @@ def landmark_scene(t: float, means: np.ndarray, covs: np.ndarray, entity: str, r
                 pose.position.z = float(p[2])
             spheres.append(SpherePrimitive(pose=pose, size=Vector3(x=max(a, 1e-3), y=max(b, 1e-3), z=0.02),
                                            color=color))
-    entity_msg = SceneEntity(timestamp=stamp(t), frame_id=frame, id=entity, frame_locked=False, spheres=spheres)
+        for p, i in zip(means, () if ids is None else ids, strict=ids is not None):
+            label = planar_pose(np.array([p[0], p[1], 0.0]))
+            label.position.z = (float(p[2]) if len(p) > 2 else 0.0) + 0.3
+            texts.append(TextPrimitive(pose=label, billboard=True, font_size=12.0, scale_invariant=True,
+                                       color=color, text=str(int(i))))
+    entity_msg = SceneEntity(timestamp=stamp(t), frame_id=frame, id=entity, frame_locked=False, spheres=spheres,
+                             texts=texts)
     return SceneUpdate(entities=[entity_msg]).SerializeToString()

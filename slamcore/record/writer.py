@@ -219,8 +219,8 @@ class RunRecorder:
         self.path_sent = len(self.path)
 
     def landmarks(self, t: float, particles) -> None:
-        mean, cov, _ = particles.best_map()
-        self._put(ch.LANDMARKS, t, fx.landmark_scene(t, mean, cov, "map", (1.0, 0.55, 0.0, 0.8)))
+        mean, cov, ids = particles.best_map()
+        self._put(ch.LANDMARKS, t, fx.landmark_scene(t, mean, cov, "map", (1.0, 0.55, 0.0, 0.8), ids=ids))
 
     def close(self, summary: dict[str, Any], particles, gps_alignment: np.ndarray | None = None) -> None:
         """The whole path once and the last map, the GPS frame's place in the map (the SE(2) alignment the ATE
