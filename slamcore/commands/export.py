@@ -10,7 +10,7 @@ from slamcore.errors import EXIT_OK
 
 class Export(Command):
     """`slamcore export`: a run's MCAP as a TUM trajectory (a pose topic; evo reads it) or as a ROS 2 or ROS 1
-    bag (`slamcore.record.ros_export`)."""
+    bag (`slamcore.ros_export`)."""
 
     name = "export"
     help = "a slamcore MCAP as a TUM trajectory (evo reads it) or a ROS 2 / ROS 1 bag"
@@ -31,7 +31,7 @@ class Export(Command):
 
     def run(self, args: Namespace) -> int:
         if args.format != "tum":
-            from slamcore.record.ros_export import export_ros
+            from slamcore.ros_export import export_ros
 
             n = export_ros(args.log, args.output, args.format)
             print(f"{args.output}: a {'ROS 2 bag (MCAP storage)' if args.format == 'ros2' else 'ROS 1 bag'} of "

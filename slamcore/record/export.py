@@ -1,6 +1,6 @@
 """`slamcore export`: a pose topic of a slamcore MCAP as a TUM trajectory, which evo and most SLAM tools read.
 
-(A ROS 2 or ROS 1 bag of the run is `slamcore.record.ros_export`, with the `[ros]` extra.)
+(A ROS 2 or ROS 1 bag of the run is `slamcore.ros_export`, with the `[ros]` extra.)
 """
 
 from __future__ import annotations
