@@ -24,8 +24,9 @@ import numpy as np
 from slamcore.errors import ConfigError
 
 JOB_FILE = "job.json"
-#: a sweep's runs skip the plot and the log unless --keep-logs
-LIGHT = ("output.sinks.plot.enabled=false", "output.sinks.mcap.enabled=false")
+#: a sweep's runs skip the plot, the log and a laser run's occupancy grid (as long as the filter again) unless
+#: --keep-logs
+LIGHT = ("output.sinks.plot.enabled=false", "output.sinks.mcap.enabled=false", "output.sinks.grid.enabled=false")
 DEFAULT_METRICS = ("ate_se2_aligned_rmse_m", "ate_rmse_m", "map_se2_aligned_rmse_m", "max_jump_m", "wall_s")
 
 
