@@ -31,7 +31,8 @@ class Sweep(Command):
                             "aligned and unaligned ATE, aligned map RMSE, largest jump, wall time); the first is "
                             "box-plotted")
         parser.add_argument("--over", type=float, help="count the runs whose first metric exceeds this")
-        parser.add_argument("--keep-logs", action="store_true", help="keep each run's run.mcap, trajectory.png and a laser run's map.pgm")
+        parser.add_argument("--keep-logs", action="store_true",
+                            help="keep each run's run.mcap, trajectory.png and a laser run's map.pgm")
 
     def run(self, args: Namespace) -> int:
         from slamcore import sweep
