@@ -4,6 +4,7 @@ file or a ROS 2 bag folder), its topics, types and counts and a config that runs
 from __future__ import annotations
 
 from argparse import ArgumentParser, Namespace
+from collections.abc import Callable
 from pathlib import Path
 
 from slamcore.commands.base import Command, print_json
@@ -51,12 +52,7 @@ file or a ROS 2 bag folder), its topics, types and counts and a config that runs
         if args.json:
             print_json(d)
             return EXIT_OK
-        span = "" if d["start_s"] is None else f", {d['start_s']:.3f} s to {d['end_s']:.3f} s " \
-            f"({d['end_s'] - d['start_s']:.3f} s)"
-        print(f"{d['path']}: {d['messages']} messages{span}")
-        width = max((len(t["topic"]) for t in d["topics"]), default=5) + 2
-        for t in d["topics"]:
-            print(f"  {t['topic']:<{width}}{t['messages']:>8}  {t['schema']} ({t['encoding']})")
+        listing(d, "", lambda t: f"{t['schema']} ({t['encoding']})")
         print(f"metadata: {', '.join(d['metadata']) or 'none'}")
         if s is not None:
             ate = f", ATE {s['ate_rmse_m']:.3f} m" if s.get("ate_rmse_m") is not None else ""
@@ -88,15 +84,21 @@ file or a ROS 2 bag folder), its topics, types and counts and a config that runs
         if args.json:
             print_json(d)
             return EXIT_OK
-        span = "" if d["start_s"] is None else f", {d['start_s']:.3f} s to {d['end_s']:.3f} s " \
-            f"({d['end_s'] - d['start_s']:.3f} s)"
-        print(f"{d['path']}: a ROS bag, {d['messages']} messages{span}")
-        width = max((len(t["topic"]) for t in d["topics"]), default=5) + 2
-        for t in d["topics"]:
-            print(f"  {t['topic']:<{width}}{t['messages']:>8}  {t['type']}")
+        listing(d, "a ROS bag, ", lambda t: t["type"])
         if d["config"] is None:
             print("no nav_msgs/msg/Odometry or geometry_msgs/msg/TwistStamped topic: source.kind: rosbag needs one")
         elif not args.no_config:
             print("a config that runs it (save it, then slamcore run FILE):")
             print(yaml.safe_dump(d["config"], sort_keys=False).rstrip())
         return EXIT_OK
+
+
+def listing(d: dict, kind: str, what: Callable[[dict], str]) -> None:
+    """A log's or a bag's first lines: its path, message count and time span, then a line a topic (its count and
+    `what` it holds)."""
+    span = "" if d["start_s"] is None else f", {d['start_s']:.3f} s to {d['end_s']:.3f} s " \
+        f"({d['end_s'] - d['start_s']:.3f} s)"
+    print(f"{d['path']}: {kind}{d['messages']} messages{span}")
+    width = max((len(t["topic"]) for t in d["topics"]), default=5) + 2
+    for t in d["topics"]:
+        print(f"  {t['topic']:<{width}}{t['messages']:>8}  {what(t)}")
