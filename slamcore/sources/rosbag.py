@@ -24,11 +24,18 @@ from pydantic import Field
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
 from slamcore.inputs import dropped, input_path, ordered_times
-from slamcore.sources.base import LASER, Scan, Source, SourceOptions, Step, pose_controls
+from slamcore.models.camera import Camera
+from slamcore.models.motion import wrap_angle
+from slamcore.sources.base import CAMERA, LASER, Scan, Source, SourceOptions, Step, pose_controls, raw
+from slamcore.sources.geodesy import east_north
+from slamcore.sources.ros_images import CAMERA_INFO, COMPRESSED, IMAGE, check_encoding, grey_image, intrinsics
 
 ODOMETRY = "nav_msgs/msg/Odometry"
 TWIST = "geometry_msgs/msg/TwistStamped"
 LASER_SCAN = "sensor_msgs/msg/LaserScan"
+POSE = "geometry_msgs/msg/PoseStamped"
+POSE_COV = "geometry_msgs/msg/PoseWithCovarianceStamped"
+NAV_SAT_FIX = "sensor_msgs/msg/NavSatFix"
 TF_TOPICS = ("/tf_static", "/tf")
 
 
@@ -56,11 +63,12 @@ def yaw(q: Any) -> float:
     return float(np.arctan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z)))
 
 
-def compose(a: tuple[float, float, float], b: tuple[float, float, float]) -> tuple[float, float, float]:
-    """Planar pose b (in a's frame) in a's parent frame."""
-    c, s = np.cos(a[2]), np.sin(a[2])
-    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], float(np.arctan2(np.sin(a[2] + b[2]),
-                                                                                     np.cos(a[2] + b[2]))))
+def rotation(q: Any) -> np.ndarray:
+    """The rotation matrix (3, 3) of a quaternion (normalised here)."""
+    x, y, z, w = np.array([q.x, q.y, q.z, q.w], float) / np.linalg.norm([q.x, q.y, q.z, q.w])
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
 class Bag:
@@ -101,31 +109,37 @@ class Bag:
                 raise ConfigError(f"{self.path}: a {conn.msgtype} message on {topic} cannot be read ({exc})") \
                     from None
 
-    def transforms(self) -> dict[str, tuple[str, tuple[float, float, float]]]:
-        """Each child frame's parent and planar pose in it, from /tf_static, then /tf (the first of each)."""
-        tf: dict[str, tuple[str, tuple[float, float, float]]] = {}
+    def transforms(self) -> dict[str, tuple[str, np.ndarray, np.ndarray]]:
+        """Each child frame's parent and pose in it (translation (3,), rotation (3, 3)), from /tf_static, then /tf
+        (the first of each)."""
+        tf: dict[str, tuple[str, np.ndarray, np.ndarray]] = {}
         for topic in TF_TOPICS:
             if self.types.get(topic) != "tf2_msgs/msg/TFMessage":
                 continue
             for msg in self.messages(topic):
                 for tr in msg.transforms:
-                    v, pose = tr.transform.translation, tr.transform
-                    tf.setdefault(tr.child_frame_id.lstrip("/"),
-                                  (tr.header.frame_id.lstrip("/"), (float(v.x), float(v.y), yaw(pose.rotation))))
+                    v = tr.transform.translation
+                    tf.setdefault(tr.child_frame_id.lstrip("/"), (tr.header.frame_id.lstrip("/"),
+                                  np.array([v.x, v.y, v.z], float), rotation(tr.transform.rotation)))
         return tf
 
-    def mount(self, base: str, frame: str) -> tuple[float, float, float]:
-        """The planar pose of `frame` on `base`, along the chain of transforms."""
-        tf, pose, f, seen = self.transforms(), (0.0, 0.0, 0.0), frame.lstrip("/"), set()
+    def frame_pose(self, base: str, frame: str, what: str, give: str) -> tuple[np.ndarray, np.ndarray]:
+        """The pose of `frame` on `base` (translation, rotation), along the chain of transforms; `what` the
+        frame is and `give`, the option that sets the mount instead, for the line when there is no chain."""
+        tf, t, R, f, seen = self.transforms(), np.zeros(3), np.eye(3), frame.lstrip("/"), set()
         while f != base.lstrip("/"):
             if f not in tf or f in seen:
-                raise ConfigError(f"{self.path}: no transform from {base} to the scans' frame {frame} on "
-                                  f"{' or '.join(TF_TOPICS)}; give source.laser_mount: [x, y, yaw] or "
-                                  "source.base_frame")
+                raise ConfigError(f"{self.path}: no transform from {base} to {what} {frame} on "
+                                  f"{' or '.join(TF_TOPICS)}; give {give} or source.base_frame")
             seen.add(f)
-            parent, tr = tf[f]
-            pose, f = compose(tr, pose), parent
-        return pose
+            parent, t_p, R_p = tf[f]
+            t, R, f = t_p + R_p @ t, R_p @ R, parent
+        return t, R
+
+    def mount(self, base: str, frame: str) -> tuple[float, float, float]:
+        """The planar pose (x, y, yaw) of the laser's `frame` on `base`."""
+        t, R = self.frame_pose(base, frame, "the scans' frame", "source.laser_mount: [x, y, yaw]")
+        return float(t[0]), float(t[1]), float(np.arctan2(R[1, 0], R[0, 0]))
 
 
 #: the sections of a laser run that `slamcore info BAG` prints with the bag's source (configs/intel.yaml's)
@@ -172,7 +186,15 @@ class RosbagOptions(SourceOptions):
     odometry: str = Field("/odom", description="the odometry topic: nav_msgs/msg/Odometry (controls from "
                           "consecutive poses) or geometry_msgs/msg/TwistStamped (speed and turn rate); a step each")
     scan: str | None = Field("/scan", description="the sensor_msgs/msg/LaserScan topic (null: none)")
-    base_frame: str = Field("base_link", description="the vehicle's frame, which the laser's mount is taken on")
+    image: str | None = Field(None, description="the camera's sensor_msgs/msg/Image or CompressedImage topic, for "
+                              "the camera sensor (null: none)")
+    camera_info: str | None = Field(None, description="the sensor_msgs/msg/CameraInfo topic of the intrinsics "
+                                    "(default: camera_info beside the image topic, /camera/camera_info for "
+                                    "/camera/image_raw)")
+    ground_truth: str | None = Field(None, description="the ground truth: a geometry_msgs/msg/PoseStamped, "
+                                     "PoseWithCovarianceStamped or nav_msgs/msg/Odometry topic, or "
+                                     "sensor_msgs/msg/NavSatFix fixes (east-north around the first; null: none)")
+    base_frame: str = Field("base_link", description="the vehicle's frame, which the sensors' mounts are taken on")
     laser_mount: tuple[float, float, float] | None = Field(
         None, description="the laser's [x, y, yaw] on base_frame [m, m, rad] (default: from /tf_static or /tf)")
 
@@ -185,14 +207,17 @@ class RosbagSource(Source):
         super().__init__(options, config)
         path = input_path(options.path, "a ROS bag (source.path)")
         where = str(path)
+        self.camera: dict[str, float | int] = {}
+        self.image_of: dict[int, int] = {}  # image message (in the bag's order) -> the step it belongs to
+        self.truth: np.ndarray | None = None
+        self._reference: tuple[np.ndarray, np.ndarray] | None = None
         with Bag(path) as bag:
             kind = bag.topic(options.odometry, "source.odometry", (ODOMETRY, TWIST))
             t, values = [], []
             for m in bag.messages(options.odometry):
                 t.append(stamp(m))
                 if kind == ODOMETRY:
-                    p = m.pose.pose
-                    values.append((float(p.position.x), float(p.position.y), yaw(p.orientation)))
+                    values.append(planar(m.pose.pose))
                 else:
                     values.append((float(m.twist.linear.x), float(m.twist.angular.z)))
             if not t:
@@ -207,6 +232,10 @@ class RosbagSource(Source):
             if options.scan is not None:
                 bag.topic(options.scan, "source.scan", (LASER_SCAN,))
                 self._read_scans(bag, where)
+            if options.image is not None:
+                self._read_camera(bag, where, config)
+            if options.ground_truth is not None:
+                self._read_truth(bag, where)
 
     def _read_scans(self, bag: Bag, where: str) -> None:
         o = self.options
@@ -215,32 +244,157 @@ class RosbagSource(Source):
             raise ConfigError(f"{where}: no messages on {o.scan} (source.scan)")
         ts = np.array([stamp(m) for m in msgs])
         mount = o.laser_mount if o.laser_mount is not None else bag.mount(o.base_frame, msgs[0].header.frame_id)
-        order = ordered_times(ts, where, f"messages on {o.scan}")
-        inside = order[(ts[order] >= self.t[0]) & (ts[order] <= self.t[-1])]
-        dropped(where, len(order) - len(inside), len(order), f"scans on {o.scan}", "outside the odometry's span")
-        for i in inside:
+        for k, i in self.in_steps(ts, where, f"scans on {o.scan}"):
             m = msgs[i]
             r = np.asarray(m.ranges, float)
             r = np.where(np.isfinite(r) & (r >= m.range_min) & (r <= m.range_max), r, np.inf)  # else no return
             inten = np.asarray(m.intensities, float) if len(m.intensities) == len(r) else None
-            k = int(np.searchsorted(self.t, ts[i], side="left"))  # the step whose span (t[k-1], t[k]] holds it
             self.scans[k].append(Scan(float(ts[i]), r, float(m.angle_min), float(m.angle_max), tuple(mount),
                                       inten))
 
+    def in_steps(self, ts: np.ndarray, where: str, what: str) -> Iterator[tuple[int, int]]:
+        """(step, message) for each message stamped `ts` in the odometry's span, in time order: the step whose span
+        (t[k-1], t[k]] holds it (the others dropped, said once)."""
+        order = ordered_times(ts, where, what)
+        inside = order[(ts[order] >= self.t[0]) & (ts[order] <= self.t[-1])]
+        dropped(where, len(order) - len(inside), len(order), what, "outside the odometry's span")
+        for i in inside:
+            yield int(np.searchsorted(self.t, ts[i], side="left")), int(i)
+
+    def _read_camera(self, bag: Bag, where: str, config: Any) -> None:
+        """The images' steps (the last image of a step's span; the others dropped, said once), the intrinsics of
+        the first CameraInfo and the camera's mount from the transforms, for `resolve_config`."""
+        o = self.options
+        if config is not None and not isinstance(config.measurement, Camera):
+            raise ConfigError("source.image needs measurement.model: camera and sensor.kind: camera")
+        self.image_type = bag.topic(o.image, "source.image", (IMAGE, COMPRESSED))
+        info_topic = self.camera_info_topic()
+        bag.topic(info_topic, "source.camera_info", (CAMERA_INFO,))
+        info = next(bag.messages(info_topic), None)
+        if info is None:
+            raise ConfigError(f"{where}: no messages on {info_topic} (source.camera_info)")
+        self.camera = intrinsics(info, f"{where}: {info_topic}")
+        first, ts = None, []
+        for m in bag.messages(o.image):
+            first = first or m
+            ts.append(stamp(m))
+        if first is None:
+            raise ConfigError(f"{where}: no messages on {o.image} (source.image)")
+        if self.image_type == IMAGE:
+            check_encoding(first.encoding, f"{where}: {o.image}")
+            if (first.width, first.height) != (self.camera["width"], self.camera["height_px"]):
+                raise ConfigError(f"{where}: {o.image}'s images are {first.width}x{first.height} but {info_topic} "
+                                  f"says {self.camera['width']}x{self.camera['height_px']}; they are of other cameras")
+        pairs = list(self.in_steps(np.array(ts), where, f"images on {o.image}"))
+        last = dict(pairs)  # step -> its last image (pairs are in time order)
+        self.image_of = {i: k for k, i in last.items()}
+        dropped(where, len(pairs) - len(last), len(pairs), f"images on {o.image}",
+                "more than one in a step's span: the last is kept; publish odometry at least as often")
+        frame = first.header.frame_id or info.header.frame_id
+        t, R = bag.frame_pose(o.base_frame, frame, "the images' frame", "the camera's measurement.x, y, height, "
+                              "yaw_deg and pitch_deg")
+        axis = R[:, 2]  # the optical axis (z of an optical frame: x right, y down, z forward, REP 103)
+        self.camera_mount = {"x": float(t[0]), "y": float(t[1]), "height": float(t[2]),
+                             "yaw_deg": float(np.rad2deg(np.arctan2(axis[1], axis[0]))) + 0.0,
+                             "pitch_deg": float(np.rad2deg(np.arctan2(-axis[2], np.hypot(axis[0], axis[1])))) + 0.0}
+
+    def camera_info_topic(self) -> str:
+        """`source.camera_info`, or camera_info beside the image topic."""
+        o = self.options
+        return o.camera_info or f"{o.image.rsplit('/', 1)[0]}/camera_info"
+
+    def _read_truth(self, bag: Bag, where: str) -> None:
+        """A pose topic as each step's truth (interpolated at the step's time), or as the reference at its own times
+        where it does not span every step; NavSatFix fixes as the reference (east-north, aligned)."""
+        o = self.options
+        kind = bag.topic(o.ground_truth, "source.ground_truth", (POSE, POSE_COV, ODOMETRY, NAV_SAT_FIX))
+        what = f"messages on {o.ground_truth}"
+        msgs = list(bag.messages(o.ground_truth))
+        if kind == NAV_SAT_FIX:
+            msgs = [m for m in msgs if m.status.status >= 0 and np.isfinite([m.latitude, m.longitude]).all()]
+        if not msgs:
+            raise ConfigError(f"{where}: no messages on {o.ground_truth} (source.ground_truth)"
+                              + (" with a fix" if kind == NAV_SAT_FIX else ""))
+        ts = np.array([stamp(m) for m in msgs])
+        keep = ordered_times(ts, where, what)
+        ts, msgs = ts[keep], [msgs[i] for i in keep]
+        if kind == NAV_SAT_FIX:
+            xy = east_north(*np.array([(m.latitude, m.longitude, m.altitude) for m in msgs], float).T)
+            self._reference, self.align_reference = (ts, xy), True
+            return
+        poses = np.array([planar(m.pose if kind == POSE else m.pose.pose) for m in msgs])
+        inside = (self.t >= ts[0]) & (self.t <= ts[-1])
+        truth = interpolate(ts, poses, self.t[inside])
+        if inside.all():
+            self.truth = truth
+        else:  # scored at its own times, within the run's
+            self._reference = (ts, poses[:, :2])
+        self.start = truth[0] if inside[0] else None
+        self.align_reference = not inside[0]  # without the first step's truth, the run starts in its own frame
+
+    def resolve_config(self, config):
+        """The camera's intrinsics and image size from the CameraInfo, its mount (x, y, height, yaw_deg,
+        pitch_deg) from the transforms, where the config leaves them out; intrinsics it sets must agree (within
+        1e-3 px)."""
+        if not self.camera:
+            return config
+        cam = config.measurement
+        info = self.camera_info_topic()
+        wrong = [f"measurement.{k} is {getattr(cam, k):g} but {info} says {v:g}" for k, v in self.camera.items()
+                 if k in cam.model_fields_set and abs(getattr(cam, k) - v) > 1e-3]
+        if wrong:
+            raise ConfigError(f"{'; '.join(wrong)}; remove those keys from the config to take them from the bag")
+        fill = {k: v for k, v in {**self.camera, **self.camera_mount}.items() if k not in cam.model_fields_set}
+        return config.model_copy(update={"measurement": cam.model_copy(update=fill)}) if fill else config
+
     def initial_pose(self) -> np.ndarray:
-        return np.zeros(3)  # the run's frame starts at the first odometry message
+        """The ground truth's pose at the first step, where it has one; else the origin (the run's frame starts at
+        the first odometry message)."""
+        start = getattr(self, "start", None)
+        return np.zeros(3) if start is None else start.copy()
+
+    def reference(self) -> tuple[np.ndarray, np.ndarray] | None:
+        return self._reference
 
     def length(self) -> int:
         return len(self.t)
 
     def carries_ids(self) -> bool:
-        """Scans only: a laser sensor's features, which have no ids."""
+        """Scans and images only: a laser or camera sensor's features, which have no ids (the camera's are its
+        own tracks)."""
         return False
 
+    def images(self) -> Iterator[tuple[int, np.ndarray]]:
+        """(step, grey image) for each image kept, read from the bag as the steps reach it."""
+        o = self.options
+        with Bag(Path(self.options.path)) as bag:
+            for i, m in enumerate(bag.messages(o.image)):
+                if i in self.image_of:
+                    yield self.image_of[i], grey_image(m, self.image_type, f"{bag.path}: {o.image}")
+
     def steps(self) -> Iterator[Step]:
+        frames = self.images() if self.image_of else iter(())
+        nxt = next(frames, None)  # the bag's images are in time order (ordered_times): their steps only grow
         for k in range(len(self.t)):
+            image = None
+            if nxt is not None and nxt[0] == k:
+                image, nxt = nxt[1], next(frames, None)
             yield Step(t=float(self.t[k]), controls=self.u[k - 1:k] if k else np.zeros((0, 3)), z=np.zeros((0, 2)),
-                       raw={LASER: self.scans[k]} if self.options.scan is not None else {})
+                       truth=None if self.truth is None else self.truth[k].copy(),
+                       raw=raw(**{LASER: self.scans[k] if self.options.scan is not None else None,
+                                  CAMERA: image}))
+
+
+def planar(pose: Any) -> tuple[float, float, float]:
+    """A geometry_msgs/Pose as (x, y, heading)."""
+    return float(pose.position.x), float(pose.position.y), yaw(pose.orientation)
+
+
+def interpolate(ts: np.ndarray, poses: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Poses (N, 3) stamped ts at times t within them: linear in x, y and the unwrapped heading (as the UTIAS
+    source takes its Vicon truth at the steps)."""
+    th = wrap_angle(np.interp(t, ts, np.unwrap(poses[:, 2])))
+    return np.column_stack([np.interp(t, ts, poses[:, 0]), np.interp(t, ts, poses[:, 1]), th])
 
 
 @hookimpl
