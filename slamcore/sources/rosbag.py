@@ -155,27 +155,51 @@ LASER_RUN: dict[str, Any] = {
 }
 
 
+#: the sections of a camera run that `slamcore info BAG` prints for a bag of images (configs/kitti.yaml's; the
+#: intrinsics and mount come from the bag)
+CAMERA_RUN: dict[str, Any] = {
+    "motion": {"model": "unicycle", "noise_abs": [0.05, 0.03], "noise_rel": [0.01, 0.0]},
+    "measurement": {"model": "camera", "sigma_px": 1.0, "rho0": 0.05, "sigma_rho": 0.05, "min_depth": 2.0},
+    "sensor": {"kind": "camera", "max_corners": 500, "grid": [12, 4], "new_per_image": 15, "max_search_px": 60,
+               "max_zssd": 800},
+    "filter": {"particles": 256, "map_capacity": 600, "existence_miss": 1},
+}
+
+#: the types `source.ground_truth` reads, in the order `slamcore info BAG` picks among them
+TRUTH = (POSE, POSE_COV, ODOMETRY, NAV_SAT_FIX)
+
+
 def bag_info(path: str | Path) -> dict[str, Any]:
     """What `slamcore info BAG` says of a bag: its topics (type, message count), time span, and a config that runs
-    it (the first odometry and LaserScan topics, the odometry's child frame as base_frame, a laser run's sections
-    as configs/intel.yaml sets them)."""
+    it: the first odometry topic (its child frame as base_frame), the first LaserScan (a laser run, as
+    configs/intel.yaml sets it) or else the first image with a CameraInfo (a camera run, as configs/kitti.yaml
+    sets it), and a ground truth (the first pose topic besides the odometry, else NavSatFix) where there is one."""
     p = input_path(path, "a ROS bag")
     with Bag(p) as bag:
         r = bag.reader
         topics = [{"topic": c.topic, "type": c.msgtype, "messages": int(c.msgcount)}
                   for c in sorted(r.connections, key=lambda c: c.topic)]
-        odom = next((t["topic"] for t in topics if t["type"] == ODOMETRY), None) \
-            or next((t["topic"] for t in topics if t["type"] == TWIST), None)
-        scan = next((t["topic"] for t in topics if t["type"] == LASER_SCAN), None)
+
+        def first(*types: str, but: str | None = None) -> str | None:
+            return next((t["topic"] for k in types for t in topics if t["type"] == k and t["topic"] != but), None)
+
+        odom = first(ODOMETRY) or first(TWIST)
+        scan = first(LASER_SCAN)
+        image = first(IMAGE, COMPRESSED) if scan is None else None
+        info = first(CAMERA_INFO) if image is not None else None
+        truth = first(*TRUTH, but=odom)
         base = "base_link"
         if odom is not None and bag.types[odom] == ODOMETRY:
             base = next(bag.messages(odom)).child_frame_id or base
         span = (r.start_time / 1e9, r.end_time / 1e9) if topics else (None, None)
     config = None
     if odom is not None:
-        config = {"seed": 1, "source": {"kind": "rosbag", "path": str(p), "odometry": odom, "scan": scan,
-                                        "base_frame": base}}
-        config.update(LASER_RUN if scan is not None else {"motion": LASER_RUN["motion"]})
+        source = {"kind": "rosbag", "path": str(p), "odometry": odom, "scan": scan}
+        if image is not None and info is not None:
+            source.update(image=image, camera_info=info)
+        config = {"seed": 1, "source": {**source, "ground_truth": truth, "base_frame": base}}
+        config.update(LASER_RUN if scan is not None else CAMERA_RUN if "image" in source
+                      else {"motion": LASER_RUN["motion"]})
     return {"path": str(p), "messages": sum(t["messages"] for t in topics), "start_s": span[0], "end_s": span[1],
             "topics": topics, "config": config}
 
@@ -189,8 +213,8 @@ class RosbagOptions(SourceOptions):
     image: str | None = Field(None, description="the camera's sensor_msgs/msg/Image or CompressedImage topic, for "
                               "the camera sensor (null: none)")
     camera_info: str | None = Field(None, description="the sensor_msgs/msg/CameraInfo topic of the intrinsics "
-                                    "(default: camera_info beside the image topic, /camera/camera_info for "
-                                    "/camera/image_raw)")
+                                    "(default: camera_info beside the image topic: /camera/camera_info for "
+                                    "/camera/image_raw and /camera/image_raw/compressed)")
     ground_truth: str | None = Field(None, description="the ground truth: a geometry_msgs/msg/PoseStamped, "
                                      "PoseWithCovarianceStamped or nav_msgs/msg/Odometry topic, or "
                                      "sensor_msgs/msg/NavSatFix fixes (east-north around the first; null: none)")
@@ -301,7 +325,8 @@ class RosbagSource(Source):
     def camera_info_topic(self) -> str:
         """`source.camera_info`, or camera_info beside the image topic."""
         o = self.options
-        return o.camera_info or f"{o.image.rsplit('/', 1)[0]}/camera_info"
+        image = o.image.removesuffix("/compressed")  # image_transport's topic of the same camera
+        return o.camera_info or f"{image.rsplit('/', 1)[0]}/camera_info"
 
     def _read_truth(self, bag: Bag, where: str) -> None:
         """A pose topic as each step's truth (interpolated at the step's time), or as the reference at its own times
