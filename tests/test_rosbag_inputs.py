@@ -189,6 +189,22 @@ def test_a_kitti_bag_gives_the_kitti_sources_run(cli, tmp_path, compress):
         assert b[key] == pytest.approx(a[key], abs=1e-9), key
 
 
+def test_an_imported_camera_bag_replays_the_same_run(cli, tmp_path):
+    """`slamcore import rosbag` of a camera bag logs its images (lossless PNG) and the resolved camera; the replay
+    runs the camera sensor on the same pixels to the bag's trajectory, to the byte."""
+    bag = write_kitti_bag(tmp_path / "kitti")
+    cfg = bag_config(tmp_path, {"path": str(bag), "odometry": "/odom", "image": "/camera/image_raw"})
+    over = ("--set", "filter.particles=16", "--set", "output.sinks.plot=false")
+    r = cli("import", "rosbag", str(bag), "-o", str(tmp_path / "k.mcap"), "--config", str(cfg))
+    assert r.returncode == 0, r.stderr
+    r = cli("run", str(cfg), "--out", str(tmp_path / "bag"), *over)
+    assert r.returncode == 0, r.stderr
+    r = cli("replay", str(tmp_path / "k.mcap"), "--config", str(cfg), "--out", str(tmp_path / "mcap"), *over)
+    assert r.returncode == 0, r.stderr
+    a, b = ((tmp_path / d / "trajectory.tum").read_bytes() for d in ("bag", "mcap"))
+    assert a == b and len(a.splitlines()) == FRAMES
+
+
 def test_the_camera_comes_from_camera_info_and_tf_unless_the_config_sets_it(tmp_path):
     """resolve_config fills the Camera's intrinsics (CameraInfo's K), image size and mount (an optical frame at
     (0.2, -0.1, 1.2) turned 90 deg left and tilted 10 deg down: by hand, yaw_deg 90 and pitch_deg 10); the
@@ -306,6 +322,48 @@ def test_navsatfix_east_north_against_hand_derived_distances(tmp_path):
     assert east_north([0.0, 0.0], [0.0, 0.001], [0.0, 0.0])[1, 0] == pytest.approx(111.319, abs=1e-3)
     assert east_north([45.0, 45.001], [0.0, 0.0], [0.0, 0.0])[1, 1] == pytest.approx(111.132, abs=1e-3)
     assert east_north([60.0, 60.0], [0.0, 0.001], [0.0, 0.0])[1, 0] == pytest.approx(55.800, abs=1e-3)
+
+
+def truth_msg(kind: str, ns: int, x: float, y: float, yaw: float):
+    pose = pose_stamped(ns, x, y, yaw)
+    if kind == "PoseStamped":
+        return "geometry_msgs/msg/PoseStamped", pose
+    cov = T["geometry_msgs/msg/PoseWithCovariance"](pose=pose.pose, covariance=np.zeros(36))
+    if kind == "PoseWithCovarianceStamped":
+        return "geometry_msgs/msg/PoseWithCovarianceStamped", T["geometry_msgs/msg/PoseWithCovarianceStamped"](
+            header=pose.header, pose=cov)
+    still = T["geometry_msgs/msg/TwistWithCovariance"](twist=T["geometry_msgs/msg/Twist"](linear=vec(), angular=vec()),
+                                                       covariance=np.zeros(36))
+    return "nav_msgs/msg/Odometry", T["nav_msgs/msg/Odometry"](header=pose.header, child_frame_id="base_link",
+                                                               pose=cov, twist=still)
+
+
+@pytest.mark.parametrize("kind", ["PoseStamped", "PoseWithCovarianceStamped", "Odometry"])
+def test_pose_ground_truth_is_each_steps_truth_or_else_the_reference(tmp_path, kind):
+    """Truth poses (t, 2t, 0.1t) at t = 0.5, 1.5, ...: each step's truth is that line at its time (linear
+    interpolation is exact on it) and the run starts at the first step's; truth that starts after the first step
+    is the reference at its own times instead (positions, aligned), the run starting at the origin."""
+    def bag(name: str, first: float) -> RosbagSource:
+        with BagWriter(tmp_path / name) as w:
+            for k in range(1, 6):
+                w.write("/odom", "geometry_msgs/msg/TwistStamped", k * 10**9, twist(k * 10**9, 1.0, 0.0))
+            for t in np.arange(first, 6.0, 1.0):
+                n = int(t * 10**9)
+                msgtype, msg = truth_msg(kind, n, t, 2 * t, 0.1 * t)
+                w.write("/truth", msgtype, n, msg)
+        return RosbagSource(RosbagOptions(path=str(tmp_path / name), scan=None, ground_truth="/truth"), None)
+
+    src = bag("all", 0.5)
+    truth = np.array([s.truth for s in src.steps()])
+    t = np.arange(1.0, 6.0)
+    assert truth == pytest.approx(np.column_stack([t, 2 * t, 0.1 * t]), abs=1e-12)
+    assert src.initial_pose() == pytest.approx([1.0, 2.0, 0.1], abs=1e-12) and src.reference() is None
+    assert not src.align_reference
+    late = bag("late", 2.5)
+    ref_t, ref_xy = late.reference()
+    assert ref_t.tolist() == [2.5, 3.5, 4.5, 5.5] and ref_xy == pytest.approx(np.column_stack([ref_t, 2 * ref_t]))
+    assert late.align_reference and late.initial_pose().tolist() == [0, 0, 0]
+    assert all(s.truth is None for s in late.steps())
 
 
 def test_navsatfix_fixes_are_the_reference_east_north_of_the_first(tmp_path):

@@ -58,10 +58,10 @@ def grey_image(msg: Any, msgtype: str, where: str) -> np.ndarray:
 def intrinsics(msg: Any, where: str) -> dict[str, float | int]:
     """The Camera model's fields (fku, fkv, cu, cv, width, height_px) of a CameraInfo: its K, which must be a
     pinhole without distortion (the camera model has none: a distorted camera's image_rect and its CameraInfo)."""
-    k = np.asarray(getattr(msg, "k", None) if hasattr(msg, "k") else msg.K, float)  # ROS 1 names it K, D
+    k = np.asarray(msg.k if hasattr(msg, "k") else msg.K, float)  # ROS 1 names them K and D
     if k.shape != (9,) or k[0] <= 0 or k[4] <= 0:
         raise ConfigError(f"{where}: its K is not a camera matrix (focal lengths {k[:1]}, {k[4:5]})")
-    d = np.asarray(getattr(msg, "d", None) if hasattr(msg, "d") else msg.D, float)
+    d = np.asarray(msg.d if hasattr(msg, "d") else msg.D, float)
     if np.any(d != 0):
         raise ConfigError(f"{where}: the camera has distortion {d.tolist()} ({msg.distortion_model}); the camera "
                           "model has none: use the rectified image (image_rect) and its CameraInfo")
