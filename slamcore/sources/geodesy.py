@@ -1,8 +1,8 @@
 """GPS fixes (WGS-84 latitude, longitude, altitude) in a local metric frame: east and north [m] on the plane
 tangent to the ellipsoid at the first fix (ECEF -> ENU, exact on that plane). The plane leaves the curved surface
-by d^2 / 2R (8 cm at 1 km), but horizontally a point d away lies d^3 / (6 R^2) off its distance along the ground:
-under 1 mm within 25 km of the first fix; an altitude error h moves it about h d / R sideways (1.6 mm for 10 m at
-1 km)."""
+by d^2 / 2R (8 cm at 1 km), but horizontally a point d away lies about d^3 / (6 R^2) short of its distance along
+the ground: 4 um at 1 km, under 1 mm within 6 km of the first fix, 6 cm at 25 km; an altitude error h moves it about
+h d / R sideways (1.6 mm for 10 m at 1 km). The altitude counts: 0.001 deg north is (M + h) pi / 180 000 m."""
 
 from __future__ import annotations
 

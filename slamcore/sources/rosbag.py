@@ -3,13 +3,30 @@ or MCAP storage), read with the optional `rosbags` package (`pip install 'slamco
 
 A step per message on `source.odometry`: nav_msgs/msg/Odometry, whose controls are the unicycle readings (v, w, dt)
 of the poses' increments since the previous step (as the CARMEN source derives them), or
-geometry_msgs/msg/TwistStamped, whose speed and turn rate hold from one message to the next. The step's raw data are
-the sensor_msgs/msg/LaserScan messages on `source.scan` stamped since the previous step (`Step.raw["laser"]`, with
-their intensities where present; a range outside [range_min, range_max] or not finite is no return), for the laser
-sensor. Times are the messages' header stamps. The laser's mount (x, y, yaw on `base_frame`) is `laser_mount`
-where given, else the chain of transforms on /tf_static (then /tf) from `base_frame` to the scans' frame_id.
+geometry_msgs/msg/TwistStamped, whose speed and turn rate hold from one message to the next. Times are the messages'
+header stamps. The step's raw data, for the sensor that reads them:
+
+- the sensor_msgs/msg/LaserScan messages on `source.scan` stamped since the previous step (`Step.raw["laser"]`,
+  with their intensities where present; a range outside [range_min, range_max] or not finite is no return). The
+  laser's mount (x, y, yaw on `base_frame`) is `laser_mount` where given, else the chain of transforms on
+  /tf_static (then /tf) from `base_frame` to the scans' frame_id;
+- the last image on `source.image` stamped since the previous step (`Step.raw["camera"]`, grey:
+  `slamcore.sources.ros_images`), sensor_msgs/msg/Image or CompressedImage, for the camera sensor. The camera's
+  intrinsics and image size come from the first sensor_msgs/msg/CameraInfo on `source.camera_info`, its mount
+  (x, y, height, yaw_deg, pitch_deg) from the transforms from `base_frame` to the images' frame_id, an optical
+  frame (z forward, x right, y down: REP 103; `base_frame`'s origin taken as on the floor), each where the
+  config's `measurement` leaves it out (`resolve_config`).
+
+`source.ground_truth`: a geometry_msgs/msg/PoseStamped, PoseWithCovarianceStamped or nav_msgs/msg/Odometry topic
+is each step's truth, interpolated at its time (the ATE is then taken as for KITTI and UTIAS), and the run starts at
+the first step's truth pose; where the poses do not span every step they are the reference at their own times
+instead (aligned when they do not span the first step). sensor_msgs/msg/NavSatFix fixes (those with a fix) are the
+reference in east-north metres on the plane tangent to WGS-84 at the first fix (`slamcore.sources.geodesy`: within
+1 mm of the distances along the ground up to 6 km from it), SE(2)-aligned, as Victoria Park's GPS.
+
 A bag's faults are one line each (exit 2): a missing topic, a type this source does not read, a frame with no
-transform, time going backwards.
+transform, time going backwards, an image encoding the camera sensor cannot take, a CameraInfo missing or with
+distortion.
 """
 
 from __future__ import annotations
@@ -234,6 +251,7 @@ class RosbagSource(Source):
         self.camera: dict[str, float | int] = {}
         self.image_of: dict[int, int] = {}  # image message (in the bag's order) -> the step it belongs to
         self.truth: np.ndarray | None = None
+        self.start: np.ndarray | None = None
         self._reference: tuple[np.ndarray, np.ndarray] | None = None
         with Bag(path) as bag:
             kind = bag.topic(options.odometry, "source.odometry", (ODOMETRY, TWIST))
@@ -375,8 +393,7 @@ class RosbagSource(Source):
     def initial_pose(self) -> np.ndarray:
         """The ground truth's pose at the first step, where it has one; else the origin (the run's frame starts at
         the first odometry message)."""
-        start = getattr(self, "start", None)
-        return np.zeros(3) if start is None else start.copy()
+        return np.zeros(3) if self.start is None else self.start.copy()
 
     def reference(self) -> tuple[np.ndarray, np.ndarray] | None:
         return self._reference
