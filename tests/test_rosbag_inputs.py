@@ -249,6 +249,56 @@ def merge(a: Path, b: Path, out: Path) -> Path:
     return out
 
 
+def ros1_copy(src: Path, dst: Path) -> Path:
+    """A ROS 2 bag's messages in a ROS 1 bag, in Noetic's types (headers with seq, CameraInfo's K and D)."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag1 import Writer as Writer1
+    from rosbags.typesys import get_types_from_msg
+
+    store = get_typestore(Stores.ROS1_NOETIC)
+    store.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"))
+    N = store.types
+
+    def hdr(h):
+        stamp = N["builtin_interfaces/msg/Time"](sec=h.stamp.sec, nanosec=h.stamp.nanosec)
+        return N["std_msgs/msg/Header"](seq=0, stamp=stamp, frame_id=h.frame_id)
+
+    with AnyReader([src], default_typestore=STORE) as r, Writer1(dst) as w:
+        conns = {}
+        for conn, ns, data in r.messages():
+            m = r.deserialize(data, conn.msgtype)
+            if conn.msgtype == "sensor_msgs/msg/CameraInfo":
+                roi = N["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
+                                                            do_rectify=False)
+                m = N[conn.msgtype](header=hdr(m.header), height=m.height, width=m.width,
+                                    distortion_model=m.distortion_model, D=m.d, K=m.k, R=m.r, P=m.p, binning_x=0,
+                                    binning_y=0, roi=roi)
+            elif conn.msgtype == "tf2_msgs/msg/TFMessage":
+                m = N[conn.msgtype](transforms=[N["geometry_msgs/msg/TransformStamped"](
+                    header=hdr(tr.header), child_frame_id=tr.child_frame_id, transform=tr.transform)
+                    for tr in m.transforms])
+            else:
+                m.header = hdr(m.header)
+            if conn.topic not in conns:
+                conns[conn.topic] = w.add_connection(conn.topic, conn.msgtype, typestore=store)
+            w.write(conns[conn.topic], ns, store.serialize_ros1(m, conn.msgtype))
+    return dst
+
+
+def test_a_ros1_camera_bag_reads_as_the_ros2_one(tmp_path):
+    """The same frames, CameraInfo (ROS 1 names its matrices K and D) and transform in a ROS 1 bag: the same
+    images, intrinsics and mount as from the ROS 2 bag."""
+    ros2 = write_kitti_bag(tmp_path / "ros2", frames=3)
+    ros1 = ros1_copy(ros2, tmp_path / "ros1.bag")
+    cfg = load_config("configs/kitti.yaml", [f"source.path={need(SEQ)}"])
+    a, b = (RosbagSource(RosbagOptions(path=str(p), odometry="/odom", scan=None, image="/camera/image_raw"), cfg)
+            for p in (ros2, ros1))
+    assert a.resolve_config(cfg).measurement == b.resolve_config(cfg).measurement
+    steps = list(zip(a.steps(), b.steps(), strict=True))
+    assert len(steps) == 3 and all(np.array_equal(sa.raw["camera"], sb.raw["camera"]) and sa.t == sb.t
+                                   for sa, sb in steps)
+
+
 def test_a_colour_image_is_made_grey():
     """rgb8 (the grey frame in three equal channels) is the grey frame again: 0.299 + 0.587 + 0.114 = 1."""
     from slamcore.sources.ros_images import grey_image
@@ -446,3 +496,17 @@ def test_info_prints_a_camera_config_with_ground_truth_that_runs(cli, tmp_path):
 
     s = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert s["steps"] == 4 and s["observations"] > 0 and s["ate_rmse_m"] is not None
+
+
+def test_info_takes_odom_as_the_odometry_and_the_other_odometry_as_ground_truth(tmp_path):
+    """Two nav_msgs/Odometry topics: the one named odom drives the run (though another sorts first), the other is
+    its ground truth."""
+    from slamcore.sources.rosbag import bag_info
+
+    with BagWriter(tmp_path / "two") as w:
+        for k in range(1, 4):
+            for topic in ("/odom", "/a_truth"):
+                msgtype, msg = truth_msg("Odometry", k * 10**9, 0.1 * k, 0.0, 0.0)
+                w.write(topic, msgtype, k * 10**9, msg)
+    source = bag_info(tmp_path / "two")["config"]["source"]
+    assert (source["odometry"], source["ground_truth"], source["scan"]) == ("/odom", "/a_truth", None)

@@ -14,8 +14,8 @@ header stamps. The step's raw data, for the sensor that reads them:
   `slamcore.sources.ros_images`), sensor_msgs/msg/Image or CompressedImage, for the camera sensor. The camera's
   intrinsics and image size come from the first sensor_msgs/msg/CameraInfo on `source.camera_info`, its mount
   (x, y, height, yaw_deg, pitch_deg) from the transforms from `base_frame` to the images' frame_id, an optical
-  frame (z forward, x right, y down: REP 103; `base_frame`'s origin taken as on the floor), each where the
-  config's `measurement` leaves it out (`resolve_config`).
+  frame (z forward, x right, y down: REP 103; `base_frame`'s origin taken as on the floor; a roll about the
+  optical axis is not modelled), each where the config's `measurement` leaves it out (`resolve_config`).
 
 `source.ground_truth`: a geometry_msgs/msg/PoseStamped, PoseWithCovarianceStamped or nav_msgs/msg/Odometry topic
 is each step's truth, interpolated at its time (the ATE is then taken as for KITTI and UTIAS), and the run starts at
@@ -197,10 +197,12 @@ def bag_info(path: str | Path) -> dict[str, Any]:
         topics = [{"topic": c.topic, "type": c.msgtype, "messages": int(c.msgcount)}
                   for c in sorted(r.connections, key=lambda c: c.topic)]
 
-        def first(*types: str, but: str | None = None) -> str | None:
-            return next((t["topic"] for k in types for t in topics if t["type"] == k and t["topic"] != but), None)
+        def first(*types: str, but: str | None = None, named: str = "") -> str | None:
+            """The first topic of the first of `types` there is, besides `but`; one whose name holds `named` first."""
+            hits = [t["topic"] for k in types for t in topics if t["type"] == k and t["topic"] != but]
+            return next((h for h in hits if named in h), next(iter(hits), None))
 
-        odom = first(ODOMETRY) or first(TWIST)
+        odom = first(ODOMETRY, named="odom") or first(TWIST)  # /odom before /ground_truth, both Odometry
         scan = first(LASER_SCAN)
         image = first(IMAGE, COMPRESSED) if scan is None else None
         info = first(CAMERA_INFO) if image is not None else None
