@@ -461,6 +461,34 @@ def test_a_bad_camera_bag_is_one_line(cli, tmp_path, bag_kw, options, line):
     assert len(err) == 1 and __import__("re").search(line, err[0]), r.stderr
 
 
+def test_unreadable_images_and_calibrations_are_one_line():
+    from slamcore.sources.ros_images import grey_image, intrinsics
+
+    bad = T["sensor_msgs/msg/CompressedImage"](header=header(0, "camera"), format="png",
+                                                data=np.frombuffer(b"not a png", np.uint8))
+    with pytest.raises(ConfigError, match=r"^x: not a readable image \(format png\)$"):
+        grey_image(bad, "sensor_msgs/msg/CompressedImage", "x")
+    short = image(0, np.zeros((4, 6), np.uint8))
+    short.height = 5
+    with pytest.raises(ConfigError, match=r"^x: 24 bytes do not hold 5 rows of 6 \(6 px of mono8\)$"):
+        grey_image(short, "sensor_msgs/msg/Image", "x")
+    uncalibrated = camera_info(0, np.zeros((3, 4)), 640, 480)
+    with pytest.raises(ConfigError, match=r"^x: its K is not a camera matrix \(9 values; 9 with positive focal"):
+        intrinsics(uncalibrated, "x")
+
+
+def test_images_of_another_size_than_camera_info_says_are_one_line(tmp_path):
+    bag = write_kitti_bag(tmp_path / "kitti", frames=2)
+    with BagWriter(tmp_path / "info") as w:
+        w.write("/other_info", "sensor_msgs/msg/CameraInfo", 0, camera_info(0, kitti(2).P0, 640, 480))
+    merged = merge(bag, tmp_path / "info", tmp_path / "merged")
+    cfg = load_config("configs/kitti.yaml", [f"source.path={need(SEQ)}"])
+    with pytest.raises(ConfigError, match=r"/camera/image_raw's images are 1226x370 but /other_info says 640x480; "
+                                          r"they are of other cameras$"):
+        RosbagSource(RosbagOptions(path=str(merged), odometry="/odom", scan=None, image="/camera/image_raw",
+                                   camera_info="/other_info"), cfg)
+
+
 def test_an_image_needs_the_camera_model(cli, tmp_path):
     bag = write_kitti_bag(tmp_path / "kitti", frames=2)
     r = cli("run", "configs/intel.yaml", "--out", str(tmp_path / "out"), "--set", "source.kind=rosbag",

@@ -27,13 +27,6 @@ def _encodings() -> dict[str, tuple[int, int | None]]:
             "8UC4": (4, cv2.COLOR_BGRA2GRAY)}
 
 
-def check_encoding(encoding: str, where: str) -> None:
-    """One line unless the camera sensor can take images of this Image encoding."""
-    if encoding not in _encodings():
-        raise ConfigError(f"{where} has encoding {encoding or '(none)'}; the camera sensor takes 8-bit images: "
-                          f"{', '.join(_encodings())}; convert it (image_proc) or publish a CompressedImage")
-
-
 def grey_image(msg: Any, msgtype: str, where: str) -> np.ndarray:
     """The grey (H, W) uint8 pixels of an Image or CompressedImage message, or one line saying why not."""
     import cv2
@@ -43,7 +36,9 @@ def grey_image(msg: Any, msgtype: str, where: str) -> np.ndarray:
         if image is None:
             raise ConfigError(f"{where}: not a readable image (format {msg.format or 'not given'})")
         return image
-    check_encoding(msg.encoding, where)
+    if msg.encoding not in _encodings():
+        raise ConfigError(f"{where} has encoding {msg.encoding or '(none)'}; the camera sensor takes 8-bit images: "
+                          f"{', '.join(_encodings())}; convert it (image_proc) or publish a CompressedImage")
     channels, to_grey = _encodings()[msg.encoding]
     h, w, row = int(msg.height), int(msg.width), int(msg.step)
     data = np.asarray(msg.data, np.uint8)
@@ -60,7 +55,9 @@ def intrinsics(msg: Any, where: str) -> dict[str, float | int]:
     pinhole without distortion (the camera model has none: a distorted camera's image_rect and its CameraInfo)."""
     k = np.asarray(msg.k if hasattr(msg, "k") else msg.K, float)  # ROS 1 names them K and D
     if k.shape != (9,) or k[0] <= 0 or k[4] <= 0:
-        raise ConfigError(f"{where}: its K is not a camera matrix (focal lengths {k[:1]}, {k[4:5]})")
+        raise ConfigError(f"{where}: its K is not a camera matrix ({k.size} values; 9 with positive focal lengths "
+                          "K[0] and K[4] expected: an uncalibrated camera?); calibrate it or set the camera's "
+                          "measurement.fku, fkv, cu, cv and source.camera_info to a calibrated topic")
     d = np.asarray(msg.d if hasattr(msg, "d") else msg.D, float)
     if np.any(d != 0):
         raise ConfigError(f"{where}: the camera has distortion {d.tolist()} ({msg.distortion_model}); the camera "

@@ -45,7 +45,7 @@ from slamcore.models.camera import Camera
 from slamcore.models.motion import wrap_angle
 from slamcore.sources.base import CAMERA, LASER, Scan, Source, SourceOptions, Step, pose_controls, raw
 from slamcore.sources.geodesy import east_north
-from slamcore.sources.ros_images import CAMERA_INFO, COMPRESSED, IMAGE, check_encoding, grey_image, intrinsics
+from slamcore.sources.ros_images import CAMERA_INFO, COMPRESSED, IMAGE, grey_image, intrinsics
 
 ODOMETRY = "nav_msgs/msg/Odometry"
 TWIST = "geometry_msgs/msg/TwistStamped"
@@ -249,7 +249,7 @@ class RosbagSource(Source):
     def __init__(self, options: RosbagOptions, config):
         super().__init__(options, config)
         path = input_path(options.path, "a ROS bag (source.path)")
-        where = str(path)
+        where, self.path = str(path), path
         self.camera: dict[str, float | int] = {}
         self.image_of: dict[int, int] = {}  # image message (in the bag's order) -> the step it belongs to
         self.truth: np.ndarray | None = None
@@ -320,15 +320,14 @@ class RosbagSource(Source):
         self.camera = intrinsics(info, f"{where}: {info_topic}")
         first, ts = None, []
         for m in bag.messages(o.image):
-            first = first or m
+            first = m if first is None else first
             ts.append(stamp(m))
         if first is None:
             raise ConfigError(f"{where}: no messages on {o.image} (source.image)")
-        if self.image_type == IMAGE:
-            check_encoding(first.encoding, f"{where}: {o.image}")
-            if (first.width, first.height) != (self.camera["width"], self.camera["height_px"]):
-                raise ConfigError(f"{where}: {o.image}'s images are {first.width}x{first.height} but {info_topic} "
-                                  f"says {self.camera['width']}x{self.camera['height_px']}; they are of other cameras")
+        h, w = grey_image(first, self.image_type, f"{where}: {o.image}").shape  # its encoding, its size
+        if (w, h) != (self.camera["width"], self.camera["height_px"]):
+            raise ConfigError(f"{where}: {o.image}'s images are {w}x{h} but {info_topic} says "
+                              f"{self.camera['width']}x{self.camera['height_px']}; they are of other cameras")
         pairs = list(self.in_steps(np.array(ts), where, f"images on {o.image}"))
         last = dict(pairs)  # step -> its last image (pairs are in time order)
         self.image_of = {i: k for k, i in last.items()}
@@ -352,7 +351,7 @@ class RosbagSource(Source):
         """A pose topic as each step's truth (interpolated at the step's time), or as the reference at its own times
         where it does not span every step; NavSatFix fixes as the reference (east-north, aligned)."""
         o = self.options
-        kind = bag.topic(o.ground_truth, "source.ground_truth", (POSE, POSE_COV, ODOMETRY, NAV_SAT_FIX))
+        kind = bag.topic(o.ground_truth, "source.ground_truth", TRUTH)
         what = f"messages on {o.ground_truth}"
         msgs = list(bag.messages(o.ground_truth))
         if kind == NAV_SAT_FIX:
@@ -411,7 +410,7 @@ class RosbagSource(Source):
     def images(self) -> Iterator[tuple[int, np.ndarray]]:
         """(step, grey image) for each image kept, read from the bag as the steps reach it."""
         o = self.options
-        with Bag(Path(self.options.path)) as bag:
+        with Bag(self.path) as bag:
             for i, m in enumerate(bag.messages(o.image)):
                 if i in self.image_of:
                     yield self.image_of[i], grey_image(m, self.image_type, f"{bag.path}: {o.image}")
