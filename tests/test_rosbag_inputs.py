@@ -17,7 +17,7 @@ from slamcore.errors import ConfigError
 from slamcore.plugins import get_registry
 from slamcore.session import open_source
 from slamcore.sources.geodesy import E2, A, east_north
-from slamcore.sources.rosbag import RosbagOptions, RosbagSource
+from slamcore.sources.rosbag import RosbagOptions, RosbagSource, rotation
 
 rosbags = pytest.importorskip("rosbags")
 from rosbags.rosbag2 import Writer  # noqa: E402
@@ -223,6 +223,7 @@ def test_the_camera_comes_from_camera_info_and_tf_unless_the_config_sets_it(tmp_
     assert (cam.width, cam.height_px) == (1226, 370)
     assert (cam.x, cam.y) == pytest.approx((0.2, -0.1), abs=1e-12)
     assert (cam.yaw_deg, cam.pitch_deg) == pytest.approx((90.0, 10.0), abs=1e-9)
+    assert np.allclose(cam.mounting()[2], rotation(quat(*q)), atol=1e-12)  # the model's axes are the transform's
     assert cam.height == 1.65  # configs/kitti.yaml sets it: the config wins over the transform's 1.2
     wrong = load_config("configs/kitti.yaml", [f"source.path={need(SEQ)}", "measurement.fku=700"])
     with pytest.raises(ConfigError, match=r"measurement\.fku is 700 but /camera/camera_info says 707\.091"):
