@@ -417,6 +417,58 @@ def test_pose_ground_truth_is_each_steps_truth_or_else_the_reference(tmp_path, k
     assert all(s.truth is None for s in late.steps())
 
 
+def geodetic(origin: tuple[float, float, float], en: np.ndarray) -> np.ndarray:
+    """(lat, lon, alt) (N, 3) of points (east, north) on the plane tangent to WGS-84 at `origin` (ENU -> ECEF,
+    then ECEF -> geodetic by fixed-point iteration to 1e-15 rad), the inverse of east_north."""
+    from slamcore.sources.geodesy import ecef
+
+    lat0, lon0 = np.deg2rad(origin[:2])
+    east = np.array([-np.sin(lon0), np.cos(lon0), 0.0])
+    north = np.array([-np.sin(lat0) * np.cos(lon0), -np.sin(lat0) * np.sin(lon0), np.cos(lat0)])
+    p = ecef(np.array([origin[0]]), np.array([origin[1]]), np.array([origin[2]]))[0] + en[:, :1] * east + \
+        en[:, 1:2] * north
+    lon, r = np.arctan2(p[:, 1], p[:, 0]), np.hypot(p[:, 0], p[:, 1])
+    lat = np.arctan2(p[:, 2], r * (1 - E2))
+    for _ in range(20):
+        n = A / np.sqrt(1 - E2 * np.sin(lat) ** 2)
+        h = r / np.cos(lat) - n
+        lat = np.arctan2(p[:, 2], r * (1 - E2 * n / (n + h)))
+    return np.column_stack([np.rad2deg(lat), np.rad2deg(lon), h])
+
+
+def test_navsatfix_ground_truth_scores_a_kitti_bag_as_its_poses_do(cli, tmp_path):
+    """KITTI's truth positions as NavSatFix fixes (put on the tangent plane at 48 N, 11 E, 500 m and taken back to
+    latitude and longitude): the run is scored against them as against the poses, SE(2)-aligned (GPS is in a frame
+    of its own): its ATE is the native run's aligned ATE, and its groundtruth.tum the poses' positions (to 1e-6 m:
+    ECEF coordinates are 6e6 m, their doubles 1e-9 m apart)."""
+    import json
+
+    bag = write_kitti_bag(tmp_path / "kitti")
+    truth = kitti().truth
+    fixes = geodetic((48.0, 11.0, 500.0), truth[:, :2] - truth[0, :2])
+    fix, status = T["sensor_msgs/msg/NavSatFix"], T["sensor_msgs/msg/NavSatStatus"]
+    with BagWriter(tmp_path / "gps") as w:
+        for t, (lat, lon, alt) in zip(kitti().times, fixes, strict=True):
+            n = nanoseconds(t)
+            w.write("/fix", "sensor_msgs/msg/NavSatFix", n, fix(
+                header=header(n, "gps"), status=status(status=0, service=1), latitude=lat, longitude=lon,
+                altitude=alt, position_covariance=np.zeros(9), position_covariance_type=0))
+    merged = merge(bag, tmp_path / "gps", tmp_path / "merged")
+    over = ("--set", "filter.particles=16", *RUN)
+    r = cli("run", "configs/kitti.yaml", "--out", str(tmp_path / "native"), "--set", f"source.path={need(SEQ)}",
+            "--set", f"source.frames={FRAMES}", *over)
+    assert r.returncode == 0, r.stderr
+    cfg = bag_config(tmp_path, {"path": str(merged), "odometry": "/odom", "image": "/camera/image_raw",
+                                "ground_truth": "/fix"})
+    r = cli("run", str(cfg), "--out", str(tmp_path / "bag"), *over)
+    assert r.returncode == 0, r.stderr
+    a, b = (json.loads((tmp_path / d / "summary.json").read_text()) for d in ("native", "bag"))
+    assert b["ate_aligned"] and a["ate_se2_aligned_rmse_m"] > 1e-3
+    assert b["ate_rmse_m"] == pytest.approx(a["ate_se2_aligned_rmse_m"], abs=1e-6), (a, b)
+    gt = tum(tmp_path / "bag" / "groundtruth.tum")
+    assert gt.shape[0] == FRAMES and np.abs(gt[:, 1:3] - (truth[:, :2] - truth[0, :2])).max() <= 1e-6
+
+
 def test_navsatfix_fixes_are_the_reference_east_north_of_the_first(tmp_path):
     """NavSatFix ground truth is the run's reference (aligned: GPS is in its own frame), fixes without a fix
     (status -1) left out."""
