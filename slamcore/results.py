@@ -178,6 +178,9 @@ class RunResult:
     particles: ParticleView
     stats: dict[str, BlockStats] = field(default_factory=dict)  # the scheduler's per-block records
     at_reference: AtReference | None = None  # what an ATE against a reference of its own times scored
+    #: what a sink made for the sinks that finish after it (`Sink.finish_order`), by name, as pytest's stash:
+    #: "grid", the grid sink's occupancy grid (`slamcore.sinks.grid.Grid`), which the mcap sink logs on /map
+    products: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:  # every array a sink sees is read-only (`read_only`)
         _freeze(self, ("times", "estimate", "dead_reckoning", "truth", "best_path", "true_landmarks",

@@ -11,6 +11,8 @@ What a bag holds, from the run's MCAP:
   flat cylinder per landmark, its 2-sigma ellipse, with the landmark's index in the map as its id.
 - the raw scans of a laser run (each foxglove.LaserScan topic, `/laser/scan`) as sensor_msgs/LaserScan in frame
   `laser`, its mounting (base_link -> laser) on `/tf_static`.
+- `/map` (nav_msgs/OccupancyGrid, frame `map`): a laser run's occupancy grid, once at the end: map.pgm's cells as
+  map_server publishes them (100 occupied, 0 free, -1 unknown), row 0 at the origin.
 
 A ROS 2 bag is a folder (MCAP storage; rosbags writes it), a ROS 1 bag one file. Neither replaces a user's files:
 a folder is replaced only if slamcore exported it (its `.slamcore-export` mark lists every entry in it), a file
@@ -138,6 +140,29 @@ class _Builder:
 LASER_FRAME = "laser"  # a scan's frame in the bag: base_link -> laser is its mounting (on /tf_static)
 
 
+def occupancy_grid(b: _Builder, grid) -> Any:
+    """The nav_msgs/OccupancyGrid of the log's /map (a foxglove.Grid of map.pgm's trinary values, field
+    `slamcore.sinks.mcap.CELL_FIELD`): data 100 occupied, 0 free, -1 unknown (what map_server publishes of map.pgm),
+    row-major from the origin, as the Grid's rows are."""
+    from slamcore.sinks.grid import FREE, OCCUPIED
+    from slamcore.sinks.mcap import CELL_FIELD
+
+    offset = next((f.offset for f in grid.fields if f.name == CELL_FIELD), None)
+    if offset is None:
+        raise ConfigError(f"{ch.MAP}: a grid without the {CELL_FIELD!r} field slamcore writes; not a run's map")
+    cols = grid.column_count
+    rows = len(grid.data) // grid.row_stride
+    raw = np.frombuffer(grid.data, np.uint8)[:rows * grid.row_stride].reshape(rows, grid.row_stride)
+    cells = raw[:, offset:offset + cols * grid.cell_stride:grid.cell_stride]
+    data = np.where(cells == OCCUPIED, 100, np.where(cells == FREE, 0, -1)).astype(np.int8)
+    stamp = (grid.timestamp.seconds, grid.timestamp.nanos)
+    info = _msg(b.ts, "nav_msgs/msg/MapMetaData", resolution=grid.cell_size.x, width=cols, height=rows,
+                origin=b.pose(grid.pose.position, grid.pose.orientation),
+                map_load_time=_msg(b.ts, "builtin_interfaces/msg/Time", sec=stamp[0], nanosec=stamp[1]))
+    return _msg(b.ts, "nav_msgs/msg/OccupancyGrid", header=b.header(stamp, grid.frame_id), info=info,
+                data=data.reshape(-1))
+
+
 def _ros_messages(log: str | Path, b: _Builder) -> list[tuple[str, int, Any]]:
     """(topic, time [ns], ROS message) of the log's estimate, transforms and map, in log-time order."""
     from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
@@ -153,7 +178,7 @@ def _ros_messages(log: str | Path, b: _Builder) -> list[tuple[str, int, Any]]:
             raise ConfigError(f"{log}: no {ch.POSE} channel; a ROS export needs a run's log (slamcore run -o)")
         scans = sorted(c.topic for c in summary.channels.values()
                        if getattr(summary.schemas.get(c.schema_id), "name", None) == "foxglove.LaserScan")
-        for _, m in log_messages(reader, log, [ch.POSE, ch.TF, ch.LANDMARKS, *scans]):
+        for _, m in log_messages(reader, log, [ch.POSE, ch.TF, ch.LANDMARKS, ch.MAP, *scans]):
             if m.channel_id not in summary.channels:
                 continue
             topic = summary.channels[m.channel_id].topic
@@ -177,6 +202,10 @@ def _ros_messages(log: str | Path, b: _Builder) -> list[tuple[str, int, Any]]:
                 else:
                     statics.append(b.transform(stamp, msg.parent_frame_id, msg.child_frame_id, msg.translation,
                                                msg.rotation))
+            elif topic == ch.MAP:
+                from foxglove_schemas_protobuf.Grid_pb2 import Grid
+
+                out.append((ch.MAP, m.log_time, occupancy_grid(b, Grid.FromString(m.data))))
             elif topic in scans:
                 msg = LaserScan.FromString(m.data)
                 stamp = (msg.timestamp.seconds, msg.timestamp.nanos)

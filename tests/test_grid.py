@@ -144,3 +144,78 @@ def test_a_short_intel_run_writes_its_map(tmp_path: Path):
     assert "best particle's path" in text
     frac = float(text.split("returns on occupied cells: ")[1].split()[0])
     assert 0.5 < frac <= 1.0  # most returns land on walls the other scans agree on
+
+
+@pytest.fixture(scope="module")
+def aces_run(tmp_path_factory) -> Path:
+    """ACES for 20 s (numpy) with its log: run.mcap, map.pgm, map.yaml."""
+    from tests.conftest import dataset, need, run_cli
+
+    clf = need(dataset("radish-raw", "aces.clf.bz2"))
+    out = tmp_path_factory.mktemp("grid") / "run"
+    r = run_cli("run", "configs/aces.yaml", "--set", f"source.path={clf}", "--set", "source.duration_s=20",
+                "--set", "backends.default=numpy", "--set", "output.sinks.plot=false", "-o", str(out))
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def _map_server(out: Path) -> tuple[np.ndarray, dict]:
+    """map.pgm as map_server loads it in trinary mode (100 occupied, 0 free, -1 unknown), row 0 at the origin
+    (the PGM's bottom row), and map.yaml."""
+    img = read_pgm((out / "map.pgm").read_bytes())[::-1]
+    occ = np.where(img == OCCUPIED, 100, np.where(img == FREE, 0, -1)).astype(np.int8)
+    return occ, yaml.safe_load((out / "map.yaml").read_text())
+
+
+def test_the_log_holds_map_pgm_as_a_foxglove_grid_on_map(aces_run: Path):
+    from foxglove_schemas_protobuf.Grid_pb2 import Grid
+    from foxglove_schemas_protobuf.PackedElementField_pb2 import PackedElementField
+
+    from slamcore.record.reader import log_messages, open_log
+
+    f, reader, summary = open_log(aces_run / "run.mcap")  # the summary section indexes /map: it came before it
+    try:
+        (channel, message), = log_messages(reader, aces_run / "run.mcap", ["/map"])
+        assert summary.schemas[channel.schema_id].name == "foxglove.Grid"
+        tf_times = [m.log_time for _, m in log_messages(reader, aces_run / "run.mcap", ["/tf"])]
+    finally:
+        f.close()
+    grid = Grid.FromString(message.data)
+    assert message.log_time == max(tf_times)  # at the last step
+    (field,) = grid.fields
+    assert (field.name, field.offset, field.type) == ("pixel", 0, PackedElementField.UINT8)
+    assert grid.frame_id == "map" and grid.cell_stride == 1 and grid.row_stride == grid.column_count
+    cells = np.frombuffer(grid.data, np.uint8).reshape(-1, grid.column_count)
+    img = read_pgm((aces_run / "map.pgm").read_bytes())
+    np.testing.assert_array_equal(cells, img[::-1])  # the Grid's row 0 is at the origin: the PGM's bottom row
+    assert len(np.unique(cells)) == 3
+    meta = yaml.safe_load((aces_run / "map.yaml").read_text())
+    p, q = grid.pose.position, grid.pose.orientation
+    assert [p.x, p.y, p.z] == meta["origin"] and (q.x, q.y, q.z, q.w) == (0, 0, 0, 1)
+    assert grid.cell_size.x == grid.cell_size.y == meta["resolution"]
+
+
+@pytest.mark.parametrize("fmt", ["ros2", "ros1"])
+def test_the_ros_export_holds_the_map_as_map_server_publishes_it(aces_run: Path, tmp_path: Path, fmt: str):
+    pytest.importorskip("rosbags")
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    from tests.conftest import run_cli
+
+    bag = tmp_path / ("bag" if fmt == "ros2" else "run.bag")
+    r = run_cli("export", str(aces_run / "run.mcap"), "--format", fmt, "-o", str(bag))
+    assert r.returncode == 0, r.stderr
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+        (conn,) = [c for c in reader.connections if c.topic == "/map"]
+        ((_, _, raw),) = list(reader.messages(connections=[conn]))
+        msg = reader.deserialize(raw, conn.msgtype)
+    assert conn.msgtype == "nav_msgs/msg/OccupancyGrid"
+    occ, meta = _map_server(aces_run)
+    info = msg.info
+    assert msg.header.frame_id == "map" and (info.height, info.width) == occ.shape
+    assert msg.data.dtype == np.int8
+    np.testing.assert_array_equal(msg.data.reshape(info.height, info.width), occ)  # row-major from the origin
+    assert info.resolution == np.float32(meta["resolution"])
+    o = info.origin
+    assert [o.position.x, o.position.y, o.position.z] == meta["origin"] and o.orientation.w == 1

@@ -21,6 +21,7 @@ GROUND_TRUTH = "/ground_truth/pose"
 GROUND_TRUTH_LANDMARKS = "/ground_truth/landmarks"
 GPS = "/ground_truth/gps"
 TF = "/tf"
+MAP = "/map"  # a laser run's occupancy grid (foxglove.Grid), once at the end
 
 METADATA_RUN = "slamcore.run"  # config (YAML), version
 METADATA_SOURCE = "slamcore.source"  # initial pose, true landmarks (JSON)

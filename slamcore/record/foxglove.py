@@ -146,3 +146,19 @@ def landmark_scene(t: float, means: np.ndarray, covs: np.ndarray, entity: str, r
     entity_msg = SceneEntity(timestamp=stamp(t), frame_id=frame, id=entity, frame_locked=False, spheres=spheres,
                              texts=texts)
     return SceneUpdate(entities=[entity_msg]).SerializeToString()
+
+
+def grid(t: float, cells: np.ndarray, origin: tuple[float, float], resolution: float, field: str,
+         frame: str = "map") -> bytes:
+    """A `foxglove.Grid` of one uint8 field named `field`: `cells` (rows, cols) row-major, row 0 the one at
+    `origin` (its lowest y), each cell `resolution` [m] square, the grid's corner at `origin` in `frame`."""
+    from foxglove_schemas_protobuf.Grid_pb2 import Grid
+    from foxglove_schemas_protobuf.PackedElementField_pb2 import PackedElementField
+    from foxglove_schemas_protobuf.Vector2_pb2 import Vector2
+
+    data = np.ascontiguousarray(cells, np.uint8)
+    rows, cols = data.shape
+    return Grid(timestamp=stamp(t), frame_id=frame, pose=planar_pose(np.array([origin[0], origin[1], 0.0])),
+                column_count=cols, cell_size=Vector2(x=resolution, y=resolution), row_stride=cols, cell_stride=1,
+                fields=[PackedElementField(name=field, offset=0, type=PackedElementField.UINT8)],
+                data=data.tobytes()).SerializeToString()

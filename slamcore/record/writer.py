@@ -42,7 +42,7 @@ class LogOptions(SinkOptions):
 COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 PROTOBUF = {ch.POSE: "PoseInFrame", ch.PARTICLES: "PosesInFrame", ch.PATH: "PosesInFrame",
             ch.LANDMARKS: "SceneUpdate", ch.GROUND_TRUTH: "PoseInFrame", ch.GROUND_TRUTH_LANDMARKS: "SceneUpdate",
-            ch.TF: "FrameTransform", ch.GPS: "SceneUpdate"}
+            ch.TF: "FrameTransform", ch.GPS: "SceneUpdate", ch.MAP: "Grid"}
 EAGER = (ch.ODOMETRY, ch.OBSERVATIONS)  # declared even when empty: they make a file a slamcore log
 JSON = {ch.ODOMETRY: "slamcore.Odometry", ch.OBSERVATIONS: "slamcore.Observations", ch.TIMING: "slamcore.Timing"}
 
@@ -236,6 +236,11 @@ class RunRecorder:
                                                                     invert_se2(gps_alignment)))
         self.writer.add_metadata(ch.METADATA_SUMMARY, {"summary": json.dumps(summary)})
         self.finish()
+
+    def grid(self, t: float, cells: np.ndarray, origin: tuple[float, float], resolution: float,
+             field: str) -> None:
+        """An occupancy grid on /map (foxglove.Grid, one uint8 `field`; `slamcore.record.foxglove.grid`)."""
+        self._put(ch.MAP, t, fx.grid(t, cells, origin, resolution, field))
 
     def finish(self) -> None:
         """Write the summary section and close the file."""

@@ -65,13 +65,17 @@ class Grid:
         """The occupancy probability of every cell (0.5 where nothing was seen)."""
         return 1.0 / (1.0 + np.exp(-self.log_odds))
 
-    def pixels(self) -> np.ndarray:
-        """map.pgm's image (rows, cols) uint8, top row first (the grid's highest y): map_server's trinary values."""
+    def cells(self) -> np.ndarray:
+        """map_server's trinary values (rows, cols) uint8 (OCCUPIED, FREE, UNKNOWN), row 0 at the origin."""
         p = self.probability()
         img = np.full(p.shape, UNKNOWN, np.uint8)
         img[p > OCCUPIED_THRESH] = OCCUPIED
         img[p < FREE_THRESH] = FREE
-        return img[::-1]
+        return img
+
+    def pixels(self) -> np.ndarray:
+        """map.pgm's image: `cells()` top row first (the grid's highest y)."""
+        return self.cells()[::-1]
 
 
 def sensor_poses(scans: Sequence[Scan], times: np.ndarray, path: np.ndarray) -> np.ndarray:
@@ -172,6 +176,7 @@ class GridSink(Sink):
                  f"{len(self.scans)} scans; returns on occupied cells: {frac:.4f}"]
         write_output(self.out / "map.pgm", MAP, pgm_bytes(grid))
         write_output(self.out / "map.yaml", MAP, map_yaml(grid, "map.pgm", notes))
+        result.products["grid"] = grid  # for the mcap sink, which finishes after this one (/map)
         draw_map(self.out / "map.png", grid, path, f"{notes[0]}\n{notes[1]}")
 
 

@@ -6,6 +6,9 @@ from slamcore.record.writer import LogOptions, RunRecorder
 from slamcore.results import RunInfo, RunResult, StepRecord
 from slamcore.sinks.base import Sink
 
+#: /map's one cell field: map.pgm's values (occupied 0, free 254, unknown 205), grey under a colormap
+CELL_FIELD = "pixel"
+
 
 class McapSink(Sink):
     name = "mcap"
@@ -21,5 +24,8 @@ class McapSink(Sink):
         self.recorder.step(record)
 
     def on_finish(self, result: RunResult) -> None:
+        grid = result.products.get("grid")  # the grid sink's, finished before this one
+        if grid is not None and len(result.times):
+            self.recorder.grid(float(result.times[-1]), grid.cells(), grid.origin, grid.resolution, CELL_FIELD)
         ref = result.at_reference
         self.recorder.close(result.summary.dump(), result.particles, None if ref is None else ref.alignment)
