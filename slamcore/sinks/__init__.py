@@ -13,6 +13,10 @@ equals): every sink that records no summary first (0), then run.mcap (1), then t
 summary.json, last (2). A sink whose `on_finish` fails puts its error into `result.summary.error` (when the run has
 no error of its own) before the next one finishes, so the run.mcap and summary.json written after it record the
 error the run ends with (`slamcore.run.finish`).
+
+**What a sink hands to a later one (`RunResult.products`).** A dict, as pytest's stash: a sink puts what it made
+under a documented name for the sinks that finish after it, which read it with `.get` (so they work without it).
+`"grid"`: the grid sink's `slamcore.sinks.grid.Grid`, logged by the mcap sink on `/map`.
 """
 
 from slamcore.results import ParticleView, RunInfo, RunResult, StepRecord, StepTiming, read_only
