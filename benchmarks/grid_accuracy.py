@@ -18,7 +18,8 @@ Intel's 13631, with the poses it corrected them to), ray-cast with the same code
   one of our grid's occupied cells (after that alignment), and the converse;
 - ACES only: the relations metric (Kuemmerle et al. 2009, radish-raw/aces.relations) of the path, translational
   mean over all relations and over those >= 5 s apart.
-Prints a table per dataset (median, quartiles, worst over the seeds) and saves every row as JSON; `--figure` draws
+Prints a table per dataset (median, quartiles, worst over the seeds, and the same measures of the map the log's
+dead reckoning draws) and saves every row as JSON; `--figure` draws
 the reference grid beside seed 1's ACES grid, in the reference's frame.
 """
 
@@ -88,7 +89,7 @@ class Reference:
 
 
 def read_map(run: Path) -> Grid:
-    """A run's map.pgm + map.yaml as a Grid whose log-odds are +-1 (occupied / free) or 0 (unknown)."""
+    """A run's map.pgm + map.yaml as a Grid whose log-odds are +-5 (occupied / free) or 0 (unknown)."""
     import yaml
 
     meta = yaml.safe_load((run / "map.yaml").read_text())
@@ -96,7 +97,7 @@ def read_map(run: Path) -> Grid:
     head = [line for line in data.split(b"\n", 5)[:5] if not line.startswith(b"#")][:3]
     w, h = (int(v) for v in head[1].split())
     img = np.frombuffer(data[len(data) - w * h:], np.uint8).reshape(h, w)[::-1]
-    lo = np.where(img == 0, 1.0, np.where(img == 254, -1.0, 0.0))
+    lo = np.where(img == 0, 5.0, np.where(img == 254, -5.0, 0.0))
     return Grid(lo, (meta["origin"][0], meta["origin"][1]), meta["resolution"])
 
 
@@ -124,19 +125,35 @@ def near_fraction(points: np.ndarray, grid: Grid, radius: float) -> float:
     return float(hit.mean()) if len(points) else float("nan")
 
 
-def measure(run: Path, ref: Reference, relations: np.ndarray | None) -> dict:
-    t, path = read_tum(run / "best_path.tum")
+def raw_grid(name: str, t: np.ndarray, path: np.ndarray) -> tuple[Grid, float]:
+    """The grid of the raw log's scans drawn from `path` (as the grid sink draws it) and its endpoint fraction."""
+    from slamcore.sinks.grid import sensor_poses
+
+    _, _, scans = scans_of(DATA / "radish-raw" / f"{name}.clf.bz2")
+    poses = sensor_poses(scans, t, path)
+    grid = occupancy_grid(scans, poses)
+    return grid, endpoint_fraction(grid, scans, poses, 15.0)
+
+
+def measure(run: Path, ref: Reference, relations: np.ndarray | None, trajectory: str = "best_path",
+            name: str | None = None) -> dict:
+    """The measures of one run's grid and the path that drew it (`trajectory`.tum); with `name`, the grid is
+    ray-cast here from that path (the raw log `name`), else read from the run's map.pgm."""
+    t, path = read_tum(run / f"{trajectory}.tum")
     ours_at_ref = pose_at(t, path, ref.t)
     T = align_se2(ours_at_ref, ref.poses)  # our frame -> the reference's
     aligned = apply_se2(T, ours_at_ref)
     err = np.hypot(*(aligned[:, :2] - ref.poses[:, :2]).T)
     ours_on_ref_scans = occupancy_grid(ref.scans, aligned)
-    grid = read_map(run)
+    if name is None:
+        grid = read_map(run)
+        frac = float(re.search(r"returns on occupied cells: ([0-9.]+)", (run / "map.yaml").read_text()).group(1))
+    else:
+        grid, frac = raw_grid(name, t, path)
     ref_in_ours = apply_se2(invert_se2(T), np.column_stack([occupied_centres(ref.grid), np.zeros(
         len(occupied_centres(ref.grid)))]))[:, :2]
     ours_in_ref = apply_se2(T, np.column_stack([occupied_centres(grid), np.zeros(len(occupied_centres(grid)))]))
-    text = (run / "map.yaml").read_text()
-    row = {"frac_all": float(re.search(r"returns on occupied cells: ([0-9.]+)", text).group(1)),
+    row = {"frac_all": frac,
            "frac_ref_scans": endpoint_fraction(ours_on_ref_scans, ref.scans, aligned, 15.0),
            "reference_frac": ref.frac, "ate_ref_m": float(np.sqrt(np.mean(err ** 2))),
            **{f"ref_near_ours_{m:g}m": near_fraction(ref_in_ours, grid, m) for m in NEAR_M},
@@ -218,12 +235,15 @@ def main() -> None:
         for job in sorted(Path(args.out).glob(f"{stem}/seed-*/job.json"), key=lambda p: int(p.parent.name[5:])):
             run = job.parent
             rows.append({"seed": int(run.name[5:]), **measure(run, ref, rel)})
+        # the baseline: the same measures of the map the log's odometry draws (dead reckoning, one per log)
+        odometry = measure(Path(args.out) / stem / f"seed-{rows[0]['seed']}", ref, rel, "dead_reckoning", name)
         result["datasets"][stem] = {"reference": f"laser-logs/{name}-corrected.log.gz",
-                                    "reference_scans": len(ref.scans), "rows": rows}
-        print(f"\n{stem}: {len(rows)} seeds (median [quartiles] worst); reference: {len(ref.scans)} scans")
+                                    "reference_scans": len(ref.scans), "rows": rows, "dead_reckoning": odometry}
+        print(f"\n{stem}: {len(rows)} seeds (median [quartiles] worst | dead reckoning); reference: "
+              f"{len(ref.scans)} scans")
         for key, low in METRICS:
             if rows and key in rows[0]:
-                print(f"  {key:<28} {summarise(rows, key, low)}")
+                print(f"  {key:<28} {summarise(rows, key, low)} | {odometry[key]:.3f}")
         if args.figure and stem == "aces" and rows:
             first = rows[0]
             figure(Path(args.figure), ref, Path(args.out) / stem / f"seed-{first['seed']}",
