@@ -14,17 +14,16 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from mcap.writer import CompressionType, Writer
-from mcap_protobuf.schema import register_schema
+from mcap_protobuf.schema import build_file_descriptor_set
 from pydantic import Field
 
 from slamcore.blocks import BLOCK_NAMES, StepInputs
 from slamcore.errors import ConfigError
-from slamcore.outdir import open_new
 from slamcore.record import channels as ch
 from slamcore.record import foxglove as fx
 from slamcore.record.integrity import digest
 from slamcore.record.modality import LogChannels, modalities
+from slamcore.record.transport import Channel, Destination, LogStream, McapFile
 from slamcore.sinks.base import SinkOptions
 
 
@@ -39,12 +38,12 @@ class LogOptions(SinkOptions):
     chunk_kib: int = Field(1024, gt=0, le=65536, description="MCAP chunk size [KiB]")
 
 
-COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 PROTOBUF = {ch.POSE: "PoseInFrame", ch.PARTICLES: "PosesInFrame", ch.PATH: "PosesInFrame",
             ch.LANDMARKS: "SceneUpdate", ch.GROUND_TRUTH: "PoseInFrame", ch.GROUND_TRUTH_LANDMARKS: "SceneUpdate",
             ch.TF: "FrameTransform", ch.GPS: "SceneUpdate", ch.MAP: "Grid"}
 EAGER = (ch.ODOMETRY, ch.OBSERVATIONS)  # declared even when empty: they make a file a slamcore log
 JSON = {ch.ODOMETRY: "slamcore.Odometry", ch.OBSERVATIONS: "slamcore.Observations", ch.TIMING: "slamcore.Timing"}
+LATCHED = (ch.GROUND_TRUTH_LANDMARKS,)  # sent once and meant to stay: a late live viewer is sent them again
 
 
 
@@ -71,38 +70,31 @@ def foxglove_message(name: str) -> type:
 
 
 class RunRecorder:
-    """Writes one run's MCAP. The file is flushed after every step, so a killed run leaves every complete chunk."""
+    """Writes one run's log stream (`slamcore.record.transport`): to its MCAP at `path` (None: no file), flushed
+    after every step so a killed run leaves every complete chunk, and to the `live` destination (the live view's
+    server, `slamcore.live`) when given. Each message is encoded once, whatever the destinations."""
 
-    def __init__(self, path: str | Path, config_yaml: str, output: LogOptions, source_meta: dict[str, Any],
-                 version: str, sensor=None, measurement=None):
+    def __init__(self, path: str | Path | None, config_yaml: str, output: LogOptions, source_meta: dict[str, Any],
+                 version: str, sensor=None, measurement=None, live: Destination | None = None):
         self.out = output
         self.modalities = [cls(measurement) for cls in modalities()]
         declared = [(f"modality '{m.key}'", m.channels) for m in self.modalities]
         if sensor is not None:
             declared.append((f"sensor '{type(sensor).kind}'", type(sensor).channels))
         self.topics = log_topics(declared)  # before the file: a clash leaves none behind
-        self.file = open_new(path)  # a new file, never through a link (closed in close())
-        self.writer = Writer(self.file, chunk_size=output.chunk_kib * 1024,
-                             compression=COMPRESSION[output.compression], enable_data_crcs=True)
-        self.writer.start(profile="", library=f"slamcore {version}")
-        self.schema_ids: dict[str, int] = {}
-        self.channel: dict[str, int] = {}
-        self.sequence: dict[str, int] = {}
         self.sensor = sensor
         self.log = LogChannels(self._put)
         step_fields = [(m.step_field, f"{m.description} of this step is on {m.topic}") for m in self.modalities
                        if m.step_field]
         self.json_schemas = {name: schema for m in self.modalities for name, schema in m.schemas.items()}
         self.json_schemas.update({**ch.SCHEMAS, "slamcore.Observations": ch.observations_schema(step_fields)})
+        # a new file, never through a link (closed in finish())
+        self.file = None if path is None else McapFile(path, version, output.compression, output.chunk_kib)
+        self.stream = LogStream([d for d in (self.file, live) if d is not None], self.topics, self._channel)
         for topic in EAGER:  # the others are declared with their first message: no empty channels
-            self._channel(topic)
-        meta = {ch.METADATA_RUN: {"config": config_yaml, "version": version,
-                                  "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())},
-                ch.METADATA_SOURCE: {k: json.dumps(v) for k, v in source_meta.items()}}
-        for name, record in meta.items():
-            self.writer.add_metadata(name, record)
-        self.writer.add_metadata(ch.METADATA_DIGEST, {"sha256": digest(meta)})
-        self.writer.add_attachment(0, 0, "config.yaml", "application/yaml", config_yaml.encode())
+            self.stream.declare(topic)
+        if self.file is not None:
+            self._metadata(config_yaml, source_meta, version)
         self.t0 = None
         self.path_t: list[float] = []
         self.path: list[np.ndarray] = []
@@ -116,22 +108,30 @@ class RunRecorder:
         landmarks = source_meta.get("landmarks")
         self.true_landmarks = None if not landmarks else np.asarray(landmarks, float)
 
-    def _channel(self, topic: str) -> int:
-        if topic not in self.channel:
-            name = self.topics[topic]
-            if name in self.json_schemas:
-                sid = self.writer.register_schema(name, "jsonschema", ch.schema_bytes(self.json_schemas[name]))
-                self.channel[topic] = self.writer.register_channel(topic, "json", sid)
-            else:
-                if name not in self.schema_ids:
-                    self.schema_ids[name] = register_schema(self.writer, foxglove_message(name))
-                self.channel[topic] = self.writer.register_channel(topic, "protobuf", self.schema_ids[name])
-        return self.channel[topic]
+    def _metadata(self, config_yaml: str, source_meta: dict[str, Any], version: str) -> None:
+        """The file's own records: the run's config and version, the source's metadata, their digest, and the
+        config as an attachment (none of them is on the live view)."""
+        meta = {ch.METADATA_RUN: {"config": config_yaml, "version": version,
+                                  "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())},
+                ch.METADATA_SOURCE: {k: json.dumps(v) for k, v in source_meta.items()}}
+        for name, record in meta.items():
+            self.file.add_metadata(name, record)
+        self.file.add_metadata(ch.METADATA_DIGEST, {"sha256": digest(meta)})
+        self.file.add_attachment("config.yaml", "application/yaml", config_yaml.encode())
+
+    def _channel(self, topic: str) -> Channel:
+        """A topic's channel in the stream: a JSON schema of the log's own or a Foxglove protobuf message."""
+        name = self.topics[topic]
+        if name in self.json_schemas:
+            return Channel(topic, name, "jsonschema", ch.schema_bytes(self.json_schemas[name]), "json",
+                           topic in LATCHED)
+        message = foxglove_message(name)
+        return Channel(topic, message.DESCRIPTOR.full_name, "protobuf",
+                       build_file_descriptor_set(message_class=message).SerializeToString(), "protobuf",
+                       topic in LATCHED)
 
     def _put(self, topic: str, t: float, data: bytes) -> None:
-        stamp = ns(t)
-        seq = self.sequence[topic] = self.sequence.get(topic, -1) + 1  # per channel, from 0
-        self.writer.add_message(self._channel(topic), log_time=stamp, data=data, publish_time=stamp, sequence=seq)
+        self.stream.put(topic, ns(t), data)
 
     def _mounts(self, t: float) -> None:
         """Once, at the first step: where the measurement's sensor sits on the vehicle (base_link), on /tf, as its
@@ -210,7 +210,7 @@ class RunRecorder:
             timing["neff"] = float(record.outputs["neff"])
             timing["resampled"] = bool(record.outputs["resampled"])
         self._json(ch.TIMING, t, timing)
-        self.file.flush()
+        self.stream.flush()
 
     def _path_segment(self, t: float) -> None:
         """The poses since the previous /slam/path message, from its last one on (so the log grows linearly)."""
@@ -234,7 +234,8 @@ class RunRecorder:
 
                 self._put(ch.TF, self.path_t[0], fx.frame_transform(self.path_t[0], "map", "gps",
                                                                     invert_se2(gps_alignment)))
-        self.writer.add_metadata(ch.METADATA_SUMMARY, {"summary": json.dumps(summary)})
+        if self.file is not None:  # metadata is the file's alone
+            self.file.add_metadata(ch.METADATA_SUMMARY, {"summary": json.dumps(summary)})
         self.finish()
 
     def grid(self, t: float, cells: np.ndarray, origin: tuple[float, float], resolution: float,
@@ -243,6 +244,5 @@ class RunRecorder:
         self._put(ch.MAP, t, fx.grid(t, cells, origin, resolution, field))
 
     def finish(self) -> None:
-        """Write the summary section and close the file."""
-        self.writer.finish()
-        self.file.close()
+        """Close every destination: the file's summary section written, the live server stopped."""
+        self.stream.close()
