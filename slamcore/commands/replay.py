@@ -5,7 +5,7 @@ from __future__ import annotations
 from argparse import ArgumentParser, Namespace
 
 from slamcore.commands.base import Command
-from slamcore.commands.run import check_out, print_summary, run_options
+from slamcore.commands.run import check_live, check_out, live_overrides, print_summary, run_options
 from slamcore.errors import EXIT_INTERRUPTED, EXIT_OK, ConfigError
 
 
@@ -34,9 +34,10 @@ class Replay(Command):
         else:
             raise ConfigError(f"{args.log}: records no config (an import?); pass --config CONFIG.yaml")
         data["source"] = {"kind": "mcap", "path": str(args.log)}
-        for assignment in args.set:
+        for assignment in args.set + live_overrides(args):
             apply_override(data, assignment)
         cfg = parse_config(data, args.config or f"{args.log} (recorded config)")
+        check_live(cfg, args)
         result = run(cfg, args.out, progress=args.progress)
         print_summary(result, cfg, args.out, args.json)
         return EXIT_INTERRUPTED if result.interrupted else EXIT_OK

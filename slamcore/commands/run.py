@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import json
 from argparse import ArgumentParser, BooleanOptionalAction, Namespace
 from typing import TYPE_CHECKING
 
 from slamcore.commands.base import Command, print_json
 from slamcore.errors import EXIT_INTERRUPTED, EXIT_OK, ConfigError
+from slamcore.live import DEFAULT_HOST, DEFAULT_PORT, parse_address
 from slamcore.units import size
 
 if TYPE_CHECKING:
@@ -33,7 +35,8 @@ class Run(Command):
             from slamcore.outdir import check_not_input
 
             check_not_input(args.out, [args.config], "--out", folder=True)
-        cfg = load_config(args.config, args.set)
+        cfg = load_config(args.config, args.set + live_overrides(args))
+        check_live(cfg, args)
         result = run(cfg, args.out, progress=args.progress)
         print_summary(result, cfg, args.out, args.json)
         return EXIT_INTERRUPTED if result.interrupted else EXIT_OK
@@ -48,6 +51,35 @@ def run_options(parser: ArgumentParser) -> None:
     parser.add_argument("--progress", action=BooleanOptionalAction, default=None, help="progress bar (default: a bar "
                         "on a terminal, else a plain line every 10 s)")
     parser.add_argument("--json", action="store_true", help="print summary.json's content instead of the text")
+    parser.add_argument("--live", nargs="?", const=f"{DEFAULT_HOST}:{DEFAULT_PORT}", metavar="HOST:PORT",
+                        help="serve the run's channels live over the Foxglove WebSocket protocol (default "
+                        f"{DEFAULT_HOST}:{DEFAULT_PORT}, loopback only; port 0 picks a free one; needs "
+                        "slamcore[live])")
+    parser.add_argument("--realtime", action="store_true", help="with --live: pace the steps to the log's clock")
+    parser.add_argument("--wait-for-viewer", action="store_true", help="with --live: hold the first step until "
+                        "a viewer subscribes")
+
+
+def live_overrides(args: Namespace) -> list[str]:
+    """`--live`, `--realtime` and `--wait-for-viewer` as the config keys they set (`output.sinks.live`); a bad
+    HOST:PORT is one line (exit 2)."""
+    keys = []
+    if args.live is not None:
+        host, port = parse_address(args.live)
+        keys += ["output.sinks.live.enabled=true", f"output.sinks.live.host={json.dumps(host)}",
+                 f"output.sinks.live.port={port}"]
+    keys += [f"output.sinks.live.{key}=true" for key, on in (("realtime", args.realtime),
+                                                             ("wait_for_viewer", args.wait_for_viewer)) if on]
+    return keys
+
+
+def check_live(cfg: RunConfig, args: Namespace) -> None:
+    """`--realtime` or `--wait-for-viewer` for a run with no live view is refused (exit 2): they would do nothing."""
+    from slamcore.sinks.mcap import LiveSink
+
+    for flag, on in (("--realtime", args.realtime), ("--wait-for-viewer", args.wait_for_viewer)):
+        if on and not LiveSink.options_in(cfg).enabled:
+            raise ConfigError(f"{flag} holds the live view's steps: add --live (or set output.sinks.live.enabled)")
 
 
 def check_out(out: str | None) -> None:

@@ -118,11 +118,15 @@ class RecordedLog:
         """The recorded config as a replay here takes it (issue 27, rule 7): what the recording machine forced
         beyond its own cores (`backends.options.cpu_mp.force_workers`) is not carried over, so the recorded
         worker count is capped by this machine's usable cores (the backend says so in one warning line);
-        `--set backends.options.cpu_mp.force_workers=true` asks for it again."""
+        `--set backends.options.cpu_mp.force_workers=true` asks for it again. Nor is the live view
+        (`output.sinks.live`, `--live`): a replay serves one only when its own command asks."""
         data = self.config()
         cpu_mp = ((data.get("backends") or {}).get("options") or {}).get("cpu_mp")
         if isinstance(cpu_mp, dict):
             cpu_mp.pop("force_workers", None)
+        sinks = (data.get("output") or {}).get("sinks")
+        if isinstance(sinks, dict):
+            sinks.pop("live", None)
         return data
 
     def steps(self) -> Iterator[Step]:
