@@ -135,6 +135,27 @@ def assert_free(url: str) -> None:
     LiveServer("127.0.0.1", int(url.rsplit(":", 1)[1])).close()
 
 
+def test_without_run_mcap_the_live_sink_serves_the_same_channels(tmp_path):
+    out = tmp_path / "run"
+    p, url = start_run(SIM, "-o", str(out), "--set", f"source.steps={STEPS}", "--set", "output.sinks.plot=false",
+                       "--set", "output.sinks.mcap=false", "--no-progress", "--live", "127.0.0.1:0",
+                       "--wait-for-viewer")
+    channels, got = asyncio.run(asyncio.wait_for(frames(url, ["/slam/pose"]), 60))
+    stdout, err = p.communicate(timeout=60)
+    assert p.returncode == 0, err
+    assert not (out / "run.mcap").exists()
+    pose = channels["/slam/pose"]
+    assert pose["schemaName"] == PoseInFrame.DESCRIPTOR.full_name == "foxglove.PoseInFrame"
+    tum = np.loadtxt(out / "trajectory.tum")
+    assert len(got["/slam/pose"]) == len(tum) == STEPS
+    for (log_time, data, _), row in zip(got["/slam/pose"], tum, strict=True):
+        msg = PoseInFrame.FromString(data)
+        p_, q = msg.pose.position, msg.pose.orientation
+        assert abs(log_time * 1e-9 - row[0]) < 1e-9
+        assert np.allclose([p_.x, p_.y, p_.z, q.x, q.y, q.z, q.w], row[1:], rtol=0, atol=6e-10)
+    assert_free(url)
+
+
 def test_the_live_view_listens_on_loopback_unless_told(tmp_path):
     args = ArgumentParser()
     run_options(args)
@@ -151,36 +172,38 @@ def test_the_live_view_listens_on_loopback_unless_told(tmp_path):
         server.close()
 
 
+def run_main(capsys, *args: str) -> tuple[int, list[str]]:
+    """`slamcore run SIM ...` in this process: its exit code and its stderr's lines."""
+    from slamcore.cli import main
+
+    code = main(["run", SIM, "--set", "source.steps=3", "--no-progress", *args])
+    return code, capsys.readouterr().err.strip().splitlines()
+
+
 @pytest.mark.parametrize("address", ["nohost:99999", "host:", "a:b:c", "127.0.0.1:80x"])
-def test_a_bad_address_is_one_line(cli, address):
-    r = cli("run", SIM, "--set", "source.steps=3", "--live", address)
-    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
-    assert "HOST:PORT" in r.stderr and address in r.stderr
+def test_a_bad_address_is_one_line(capsys, address):
+    code, err = run_main(capsys, "--live", address)
+    assert code == 2 and len(err) == 1 and "HOST:PORT" in err[0] and address in err[0], err
 
 
-def test_a_port_in_use_is_one_line(cli):
+def test_a_port_in_use_is_one_line(capsys):
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         port = taken.getsockname()[1]
-        r = cli("run", SIM, "--set", "source.steps=3", "--no-progress", "--live", f"127.0.0.1:{port}")
-    lines = r.stderr.strip().splitlines()
-    assert r.returncode == 2 and len(lines) == 1, r.stderr
-    assert f"127.0.0.1:{port}" in lines[0] and "in use" in lines[0] and "Traceback" not in r.stderr
+        code, err = run_main(capsys, "--live", f"127.0.0.1:{port}")
+    assert code == 2 and len(err) == 1 and f"127.0.0.1:{port}" in err[0] and "in use" in err[0], err
 
 
 def test_without_the_extra_live_is_one_line(monkeypatch, capsys):
-    from slamcore.cli import main
-
     monkeypatch.setitem(sys.modules, "foxglove", None)  # import fails as if foxglove-sdk were not installed
-    assert main(["run", SIM, "--set", "source.steps=3", "--live"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "pip install 'slamcore[live]'" in err[0], err
+    code, err = run_main(capsys, "--live")
+    assert code == 2 and len(err) == 1 and "pip install 'slamcore[live]'" in err[0], err
 
 
-def test_realtime_without_live_is_refused(cli):
-    r = cli("run", SIM, "--set", "source.steps=3", "--realtime")
-    assert r.returncode == 2 and "--live" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+def test_realtime_without_live_is_refused(capsys):
+    code, err = run_main(capsys, "--realtime")
+    assert code == 2 and len(err) == 1 and "--live" in err[0], err
 
 
 def test_ctrl_c_while_waiting_for_a_viewer_ends_the_run_and_frees_the_port(tmp_path):
