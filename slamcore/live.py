@@ -10,6 +10,7 @@ the run to the viewer: `wait_for_viewer` (before the first step is published) an
 from __future__ import annotations
 
 import re
+import socket
 import sys
 import threading
 import time
@@ -23,6 +24,7 @@ INSTALL = "pip install 'slamcore[live]'"
 DEFAULT_HOST, DEFAULT_PORT = "127.0.0.1", 8765  # loopback only, and Foxglove's default port
 SETTLE_S = 0.2  # after a viewer's first subscription, for the rest of its panels' subscriptions to arrive
 SLICE_S = 0.05  # a wait or a pacing sleep looks for a stop signal (Ctrl-C) this often
+RELEASE_S = 2.0  # the most a stopped server's port is waited for
 
 
 def require_sdk() -> Any:
@@ -123,12 +125,28 @@ class LiveServer(Destination):
                 time.sleep(min(left, SLICE_S))
 
     def close(self) -> None:
-        """Stop the server (its port is free again); a second call does nothing."""
+        """Stop the server and wait (up to RELEASE_S) until its port is free again; a second call does nothing."""
         server, self.server = getattr(self, "server", None), None
         if server is not None:
             for channel in self.channels.values():
                 channel.close()
-            server.stop()
+            server.stop()  # the sdk lets go of the socket on its own thread, a moment later
+            deadline = time.monotonic() + RELEASE_S
+            while not _port_free(self.host, self.port) and time.monotonic() < deadline:
+                time.sleep(0.01)
+
+
+def _port_free(host: str, port: int) -> bool:
+    """Whether a server could listen on host:port now (as the sdk's does, with SO_REUSEADDR)."""
+    try:
+        family, kind, proto, _, address = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)[0]
+        with socket.socket(family, kind, proto) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            s.bind(address)
+            s.listen()
+    except OSError:
+        return False
+    return True
 
 
 def _listener(server: LiveServer) -> Any:

@@ -128,6 +128,28 @@ def test_a_client_receives_the_runs_poses_as_trajectory_tum_holds_them(tmp_path)
     landmarks, _ = logged(out / "run.mcap", "/ground_truth/landmarks")
     assert [(t, d) for t, d, _ in got["/ground_truth/landmarks"]] == landmarks
     assert_free(url)  # the server was stopped with the run
+    from slamcore.record.reader import read_log
+
+    log = read_log(out / "run.mcap")  # the run's choice of a live view is recorded, and a replay leaves it out
+    assert "live" in log.config()["output"]["sinks"] and "live" not in log.replay_config()["output"]["sinks"]
+
+
+def test_the_server_stops_after_a_failed_run(monkeypatch, capsys):
+    from slamcore.config import load_config
+    from slamcore.record.writer import RunRecorder
+    from slamcore.run import run
+
+    def fails(self, record):
+        if record.inputs.step == 2:
+            raise OSError(28, "No space left on device", "run.mcap")
+
+    monkeypatch.setattr(RunRecorder, "step", fails)
+    cfg = load_config(SIM, ["source.steps=5", "output.sinks.live.enabled=true", "output.sinks.live.port=0",
+                            "output.sinks.progress=false"])
+    with pytest.raises(OSError):
+        run(cfg)
+    url = capsys.readouterr().err.split()[4]
+    assert_free(url)
 
 
 def assert_free(url: str) -> None:
