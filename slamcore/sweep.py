@@ -132,6 +132,7 @@ def plan(configs: list[str], seeds: list[int], grid: list[tuple[str, list[str]]]
     from slamcore.config import load_config
     from slamcore.plugins import get_registry
     from slamcore.session import check_sink_options
+    from slamcore.sinks.mcap import LiveSink
 
     count = len(configs) * len(seeds) * int(np.prod([len(v) for _, v in grid], dtype=object))
     if count > MAX_JOBS:
@@ -145,7 +146,12 @@ def plan(configs: list[str], seeds: list[int], grid: list[tuple[str, list[str]]]
             point = tuple(zip(keys, values, strict=True))
             for seed in seeds:
                 job = Job(config, tuple(base), point, seed, str(out / folder_name(config, point) / f"seed-{seed}"))
-                check_sink_options(load_config(config, job.all_overrides()), get_registry())
+                cfg = load_config(config, job.all_overrides())
+                check_sink_options(cfg, get_registry())
+                if LiveSink.options_in(cfg).enabled:
+                    raise ConfigError(f"{config}: output.sinks.live is on, but a sweep's runs cannot share one "
+                                      "live view; leave it out (--set output.sinks.live.enabled=false) and watch "
+                                      "one run with `slamcore run --live`")
                 jobs.append(job)
     return jobs
 

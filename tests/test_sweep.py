@@ -49,7 +49,8 @@ def test_a_bad_sink_option_stops_the_sweep_before_anything_runs(cli, tmp_path):
     sink no plugin registered, a value that is no mapping."""
     for setting, says in [("output.sinks.mcap.particles_evry=2", "unknown key 'output.sinks.mcap.particles_evry'"),
                           ("output.sinks.nope.every=2", "unknown sink 'nope'"),
-                          ("output.sinks.mcap=5", "output.sinks.mcap: give the sink's options as a mapping")]:
+                          ("output.sinks.mcap=5", "output.sinks.mcap: give the sink's options as a mapping"),
+                          ("output.sinks.live.enabled=true", "a sweep's runs cannot share one live view")]:
         r = cli("sweep", "configs/sim.yaml", "--seeds", "1-2", "--set", setting, "--out", str(tmp_path / "s"))
         assert r.returncode == 2 and says in r.stderr and "Traceback" not in r.stderr, (setting, r.stderr)
         assert not (tmp_path / "s").exists()
