@@ -16,7 +16,7 @@ from pydantic_core import PydanticCustomError
 
 from slamcore import yaml_strict
 from slamcore.errors import ConfigError
-from slamcore.inputs import open_input
+from slamcore.inputs import is_dev_null, open_input
 from slamcore.models import DiffDrive, MeasurementModel, Model, MotionModel, RangeBearing
 from slamcore.schema import Checked
 
@@ -296,7 +296,11 @@ def load_raw(path: str | Path | None) -> dict:
             text = f.read(yaml_strict.MAX_BYTES + 1)
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read the config ({exc.strerror}); check the path") from None
-    return load_text(text, str(p))
+    data = load_text(text, str(p))
+    if not data and not is_dev_null(p):
+        raise ConfigError(f"{p}: the config holds no keys (an empty file: did the command that wrote it fail?); "
+                          "write the run's keys, or run /dev/null for the simulator's defaults")
+    return data
 
 
 def load_text(text: str | bytes | None, origin: str) -> dict:
@@ -357,10 +361,12 @@ def dump_config(cfg: RunConfig) -> str:
 CONFIG_DOC_HEADER = """
 # Configuration
 
-A run is one YAML file. Every key has a default, so an empty file (`slamcore run /dev/null`) runs the simulator
-with the values below; `configs/sim.yaml` spells out the common ones. `--set key.path=value` overrides any key
-(the value is read as YAML: `--set measurement.offset=[0.3,0,0]`). An unknown key, a wrong type or value, an
-unknown backend or block stops the run with one line naming the key, the bad value and what is allowed (exit 2).
+A run is one YAML file. Every key has a default, so `slamcore run /dev/null` runs the simulator with the values
+below; `configs/sim.yaml` spells out the common ones. A config file that holds no keys (empty, or only comments) is
+refused: it is what `slamcore info BAG --config-only > my.yaml` leaves when info fails, never a simulator run.
+`--set key.path=value` overrides any key (the value is read as YAML: `--set measurement.offset=[0.3,0,0]`). An
+unknown key, a wrong type or value, an unknown backend or block stops the run with one line naming the key, the bad
+value and what is allowed (exit 2).
 
 `backends.options.NAME` holds the options of backend NAME, validated by that backend's options model (the
 built-in backends' are listed below; an unknown key or backend is refused like any other). `source.*` other than

@@ -52,6 +52,14 @@ def _is_dev_null(st: os.stat_result) -> bool:
     return stat.S_ISCHR(st.st_mode) and st.st_rdev == null.st_rdev
 
 
+def is_dev_null(path: str | Path) -> bool:
+    """Whether `path` is /dev/null (under any name)."""
+    try:
+        return _is_dev_null(os.stat(path))
+    except OSError:
+        return False
+
+
 def _check_mode(p: Path, st: os.stat_result, kind: Kind, what: str) -> None:
     mode = st.st_mode
     if stat.S_ISREG(mode) and kind in ("file", "any") or stat.S_ISDIR(mode) and kind in ("folder", "any"):

@@ -12,6 +12,9 @@ CASES = [
     ("unknown_source.yaml", "source:\n  kind: nowhere\n", "unknown source 'nowhere'"),
     ("bad_source_option.yaml", "source:\n  stpes: 3\n", "unknown key 'source.stpes'"),
     ("not_a_mapping.yaml", "- 1\n- 2\n", "top level must be a mapping"),
+    # what `slamcore info BAG --config-only > my.yaml` leaves when info fails: never the simulator in its place
+    ("empty.yaml", "", "the config holds no keys"),
+    ("only_a_comment.yaml", "# slamcore info failed\n", "the config holds no keys"),
     ("options_of_no_backend.yaml", "backends:\n  options:\n    opencll: {work_group: 32}\n",
      "backends.options.opencll: unknown backend 'opencll'"),
     ("unknown_backend_option.yaml", "backends:\n  options:\n    opencl: {work_grop: 32}\n",

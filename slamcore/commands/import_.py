@@ -15,8 +15,9 @@ class Import(Command):
     help = "convert a dataset folder into a slamcore MCAP"
 
     def add_arguments(self, parser: ArgumentParser) -> None:
-        parser.add_argument("kind", help="source kind: utias, victoria-park, kitti, sim-camera, ...")
-        parser.add_argument("path", help="the dataset folder")
+        parser.add_argument("kind", help="source kind (any source.kind: utias, victoria-park, kitti, carmen, "
+                            "rosbag, sim-camera, ...)")
+        parser.add_argument("path", help="the dataset: a folder, a log file or a ROS bag")
         parser.add_argument("-o", "--out", "--output", dest="output", required=True, help="MCAP file to write")
         parser.add_argument("--robot", type=int, help="robot number (UTIAS)")
         parser.add_argument("--config", help="config whose source and model sections describe the data")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from argparse import ArgumentParser, BooleanOptionalAction, Namespace
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from slamcore.commands.base import Command, print_json
@@ -94,7 +95,9 @@ def print_summary(result: RunResult, cfg: RunConfig, out: str | None, as_json: b
     if as_json:  # summary.json's content on stdout
         print_json(s.dump())
         return
-    print(f"FastSLAM 2.0: {s.steps} steps, {s.particles} particles, seed {s.seed}, "
+    path = getattr(cfg.source, "path", None)
+    source = cfg.source.kind + (f" {Path(path).name}" if isinstance(path, str) else "")
+    print(f"FastSLAM 2.0: {s.steps} steps of {source}, {s.particles} particles, seed {s.seed}, "
           f"{s.wall_s:.2f} s wall{' (interrupted)' if s.interrupted else ''}")
     if s.ate_rmse_m is not None:
         if s.ate_aligned:  # a reference of its own frame (GPS): the aligned figure is the only one
