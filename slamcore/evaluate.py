@@ -17,7 +17,7 @@ from slamcore import metrics
 from slamcore.blocks import BLOCK_NAMES
 from slamcore.boundary import PluginError, describe, source_call, unexpected
 from slamcore.metrics import apply_se2, ate_rmse, map_rmse
-from slamcore.models.motion import integrate, wrap_angle
+from slamcore.models.motion import wrap_angle
 from slamcore.results import (
     WELL_SEEN,
     WITHIN_M,
@@ -141,7 +141,6 @@ class Evaluator:
         self.truth: list[np.ndarray] = []
         self.dr: list[np.ndarray] = []
         self.covs: list[np.ndarray | None] = []
-        self.dr_pose = np.asarray(session.initial_pose, float).copy()  # checked once (Session.source_hook)
         #: the first of the end-of-run source hooks (landmarks, landmark_ids, reference) that failed in `result`
         self.failure: PluginError | None = None
         self.history = PathHistory() if self.cfg.output.best_path else None
@@ -156,8 +155,7 @@ class Evaluator:
         self.times.append(step.t)
         self.poses.append(np.asarray(record.pose, float))
         self.covs.append(record.pose_cov)
-        self.dr_pose = integrate(self.dr_pose, *self.cfg.motion.displacement(record.inputs.controls))
-        self.dr.append(self.dr_pose.copy())
+        self.dr.append(np.asarray(record.dead_reckoning, float).copy())
         if step.truth is not None:
             self.truth.append(np.asarray(step.truth, float))
         if record.observations is not None and POINTS in step.raw:

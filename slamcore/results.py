@@ -117,6 +117,10 @@ class ParticleView:
         self.fetch("lm_mean", "lm_cov", "lm_anchor", "lm_id", "log_weight")
         return read_only(self._scheduler.state.best_points(self.spec.measurement))
 
+    def fetch_particle(self, m: int, *names: str) -> dict[str, np.ndarray]:
+        """Particle m's entries of fields, read-only (one particle's bytes where its backend can send one)."""
+        return read_only(self._scheduler.fetch_particle(m, *names))
+
     def __getitem__(self, name: str) -> np.ndarray:
         """The host copy of one field."""
         return self.fetch(name)[name]
@@ -146,9 +150,10 @@ class StepRecord:
     timing: StepTiming
     particles: ParticleView
     pose_cov: np.ndarray | None = None  # the estimate's covariance (3, 3); None under filter.estimate: mean
+    dead_reckoning: np.ndarray | None = None  # the controls integrated from the initial pose (3,), this step's
 
     def __post_init__(self) -> None:  # every array a sink sees is read-only (`read_only`)
-        _freeze(self, ("step", "inputs", "observations", "outputs", "pose", "pose_cov"))
+        _freeze(self, ("step", "inputs", "observations", "outputs", "pose", "pose_cov", "dead_reckoning"))
 
 
 @dataclass(frozen=True)

@@ -1,14 +1,19 @@
 """`slamcore export RUN.mcap --format ros2|ros1`: a run's answer as a ROS bag (the `[ros]` extra: `rosbags`).
 
 What a bag holds, from the run's MCAP:
-- `/slam/pose` (geometry_msgs/PoseWithCovarianceStamped, frame `map`): the estimate of every step. slamcore's log
-  holds no pose covariance yet, so it is all zeros (ROS's "unknown").
+- `/slam/pose` (geometry_msgs/PoseWithCovarianceStamped, frame `map`): the estimate of every step, with the log's
+  covariance of it (`/slam/pose_covariance`) in the x, y and yaw rows and columns of the 6 x 6 (row-major, over
+  x, y, z, roll, pitch, yaw). A planar filter estimates no z, roll or pitch: their variances are `UNESTIMATED`
+  (1e6), the convention of planar ROS localizers that a fusing node reads as "no information"; zeros would claim
+  them exactly known. A log without them (one written before they were logged) gives all zeros, ROS's "unknown".
 - `/slam/path` (nav_msgs/Path): the whole estimated path, once, at the last step.
-- `/tf` (tf2_msgs/TFMessage): map -> odom and odom -> base_link a step. The estimate is map -> base_link; the log
-  holds no odometry frame, so map -> odom is the identity and odom -> base_link the estimate.
-- `/tf_static`: the log's other transforms (the sensor's mounting on base_link, map -> gps), once.
+- `/tf` (tf2_msgs/TFMessage): map -> odom and odom -> base_link a step, the log's own: odom -> base_link the dead
+  reckoning, map -> odom the estimate times its inverse. (A log of map -> base_link only, from before the odom
+  frame, gives an identity map -> odom and the estimate as odom -> base_link.)
+- `/tf_static`: the log's other transforms (the sensor's mounting on base_link, map -> gps), once each.
 - `/slam/landmarks` (visualization_msgs/MarkerArray): the best particle's map at each map message of the log, a
-  flat cylinder per landmark, its 2-sigma ellipse, with the landmark's index in the map as its id.
+  flat cylinder per landmark scaled to its 2-sigma ellipse (one wider than 50 m drawn 50 m wide and fainter, as in
+  the log), with the landmark's index in the map as its id.
 - the raw scans of a laser run (each foxglove.LaserScan topic, `/laser/scan`) as sensor_msgs/LaserScan in frame
   `laser`, its mounting (base_link -> laser) on `/tf_static`.
 - `/map` (nav_msgs/OccupancyGrid, frame `map`): a laser run's occupancy grid, once at the end: map.pgm's cells as
@@ -21,6 +26,7 @@ only if it is a ROS 1 bag slamcore wrote (its connections' caller id is `/slamco
 
 from __future__ import annotations
 
+import json
 import os
 import secrets
 import shutil
@@ -163,6 +169,20 @@ def occupancy_grid(b: _Builder, grid) -> Any:
                 data=data.reshape(-1))
 
 
+UNESTIMATED = 1e6  # the variance of z, roll and pitch in /slam/pose: a planar filter does not estimate them
+
+
+def pose_covariance(cov3: np.ndarray | None) -> np.ndarray:
+    """The 6 x 6 row-major covariance (x, y, z, roll, pitch, yaw) of a planar estimate's 3 x 3 (x, y, yaw):
+    `UNESTIMATED` for z, roll and pitch; all zeros (ROS's "unknown") without one."""
+    out = np.zeros((6, 6))
+    if cov3 is not None:
+        idx = np.array([0, 1, 5])
+        out[np.ix_(idx, idx)] = np.asarray(cov3, float).reshape(3, 3)
+        out[2, 2] = out[3, 3] = out[4, 4] = UNESTIMATED
+    return out.reshape(-1)
+
+
 def _ros_messages(log: str | Path, b: _Builder) -> list[tuple[str, int, Any]]:
     """(topic, time [ns], ROS message) of the log's estimate, transforms and map, in log-time order."""
     from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
@@ -172,12 +192,17 @@ def _ros_messages(log: str | Path, b: _Builder) -> list[tuple[str, int, Any]]:
 
     f, reader, summary = open_log(log)
     out: list[tuple[str, int, Any]] = []
-    path, statics = [], []  # the estimate's poses, and the transforms that do not move (/tf_static)
+    path, statics = [], {}  # the estimate's poses, and the transforms that do not move (/tf_static), by frames
+    covs: dict[int, np.ndarray] = {}  # the estimate's covariance by log time (the pose's)
+    odom: dict[int, Any] = {}  # map -> odom by log time, waiting for its odom -> base_link
     try:
         if not any(c.topic == ch.POSE for c in summary.channels.values()):
             raise ConfigError(f"{log}: no {ch.POSE} channel; a ROS export needs a run's log (slamcore run -o)")
         scans = sorted(c.topic for c in summary.channels.values()
                        if getattr(summary.schemas.get(c.schema_id), "name", None) == "foxglove.LaserScan")
+        for _, m in log_messages(reader, log, [ch.POSE_COVARIANCE]):
+            if m.channel_id in summary.channels:
+                covs[m.log_time] = np.asarray(json.loads(m.data)["covariance"], float)
         for _, m in log_messages(reader, log, [ch.POSE, ch.TF, ch.LANDMARKS, ch.MAP, *scans]):
             if m.channel_id not in summary.channels:
                 continue
@@ -189,19 +214,23 @@ def _ros_messages(log: str | Path, b: _Builder) -> list[tuple[str, int, Any]]:
                 pose = b.pose(msg.pose.position, msg.pose.orientation)
                 out.append((ch.POSE, m.log_time, _msg(
                     b.ts, "geometry_msgs/msg/PoseWithCovarianceStamped", header=header,
-                    pose=_msg(b.ts, "geometry_msgs/msg/PoseWithCovariance", pose=pose))))
+                    pose=_msg(b.ts, "geometry_msgs/msg/PoseWithCovariance", pose=pose,
+                              covariance=pose_covariance(covs.get(m.log_time))))))
                 path.append(_msg(b.ts, "geometry_msgs/msg/PoseStamped", header=header, pose=pose))
                 last = (stamp, m.log_time)
             elif topic == ch.TF:
                 msg = FrameTransform.FromString(m.data)
                 stamp = (msg.timestamp.seconds, msg.timestamp.nanos)
-                if (msg.parent_frame_id, msg.child_frame_id) == ("map", "base_link"):
+                frames = (msg.parent_frame_id, msg.child_frame_id)
+                if frames == ("map", "odom"):
+                    odom[m.log_time] = b.transform(stamp, "map", "odom", msg.translation, msg.rotation)
+                elif frames in (("odom", "base_link"), ("map", "base_link")):
+                    above = odom.pop(m.log_time, None) if frames[0] == "odom" else b.transform(stamp, "map", "odom")
                     out.append((ch.TF, m.log_time, _msg(b.ts, "tf2_msgs/msg/TFMessage", transforms=[
-                        b.transform(stamp, "map", "odom"),
+                        *([above] if above is not None else []),
                         b.transform(stamp, "odom", "base_link", msg.translation, msg.rotation)])))
-                else:
-                    statics.append(b.transform(stamp, msg.parent_frame_id, msg.child_frame_id, msg.translation,
-                                               msg.rotation))
+                else:  # sent again and again in the log (so a viewer that seeks has them): once here
+                    statics.setdefault(frames, b.transform(stamp, *frames, msg.translation, msg.rotation))
             elif topic == ch.MAP:
                 from foxglove_schemas_protobuf.Grid_pb2 import Grid
 
@@ -209,9 +238,9 @@ def _ros_messages(log: str | Path, b: _Builder) -> list[tuple[str, int, Any]]:
             elif topic in scans:
                 msg = LaserScan.FromString(m.data)
                 stamp = (msg.timestamp.seconds, msg.timestamp.nanos)
-                if not any(s.child_frame_id == LASER_FRAME for s in statics):  # the scan's pose is its mounting
-                    statics.append(b.transform(stamp, msg.frame_id, LASER_FRAME, msg.pose.position,
-                                               msg.pose.orientation))
+                if not any(child == LASER_FRAME for _, child in statics):  # the scan's pose is its mounting
+                    statics[(msg.frame_id, LASER_FRAME)] = b.transform(stamp, msg.frame_id, LASER_FRAME,
+                                                                       msg.pose.position, msg.pose.orientation)
                 out.append((topic, m.log_time, b.scan(stamp, msg, LASER_FRAME)))
             else:
                 msg = SceneUpdate.FromString(m.data)
@@ -223,7 +252,8 @@ def _ros_messages(log: str | Path, b: _Builder) -> list[tuple[str, int, Any]]:
     if not path:
         raise ConfigError(f"{log}: {ch.POSE} holds no poses; nothing to export")
     if statics:
-        out.append(("/tf_static", out[0][1], _msg(b.ts, "tf2_msgs/msg/TFMessage", transforms=statics)))
+        out.append(("/tf_static", out[0][1], _msg(b.ts, "tf2_msgs/msg/TFMessage",
+                                                  transforms=list(statics.values()))))
     out.append((ch.PATH, last[1], _msg(b.ts, "nav_msgs/msg/Path", header=b.header(last[0], "map"), poses=path)))
     out.sort(key=lambda r: r[1])  # stable: a step's messages keep their order
     return out

@@ -32,6 +32,7 @@ from slamcore.config import RunConfig, describe_validation_error
 from slamcore.errors import ConfigError, RunError, warn_once
 from slamcore.health import Health
 from slamcore.memory import available_memory, memory_limit
+from slamcore.models.motion import integrate
 from slamcore.outdir import OutputFolder
 from slamcore.plugins import Registry, get_registry
 from slamcore.pose_estimate import PoseEstimate, dominant_cluster
@@ -224,6 +225,7 @@ class Session:
         #: the source's initial pose, checked once (the particles and the evaluator's dead reckoning start there)
         self.initial_pose = self.source_hook("initial_pose", np.zeros(3))
         self.state.set_initial_pose(self.initial_pose)
+        self.dead_reckoning = np.asarray(self.initial_pose, float).copy()  # the controls integrated, a step
         self.scheduler = Scheduler(spec, self.backends, self.state, sync=config.backends.sync, bind=False)
         try:
             self.scheduler.bind()
@@ -301,8 +303,9 @@ class Session:
         outputs = self.scheduler.update(inputs)
         answer = self.estimate()
         self.health.check(inputs.step, inputs, answer)
+        self.dead_reckoning = integrate(self.dead_reckoning, *self.config.motion.displacement(inputs.controls))
         return StepRecord(step, inputs, seen, outputs, answer.pose, step_timing(self.scheduler), self.particles,
-                          answer.cov)
+                          answer.cov, self.dead_reckoning.copy())
 
     def estimate(self) -> PoseEstimate:
         """The step's estimate as `filter.estimate` says: `cluster` (the dominant cluster, one readback of pose and

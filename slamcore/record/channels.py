@@ -17,9 +17,15 @@ POSE = "/slam/pose"
 PARTICLES = "/slam/particles"
 LANDMARKS = "/slam/landmarks"
 PATH = "/slam/path"
+POSE_COVARIANCE = "/slam/pose_covariance"  # the estimate's covariance, JSON (slamcore.PoseCovariance)
+POSE_ELLIPSE = "/slam/pose_ellipse"  # its x-y 2-sigma ellipse, drawn at the estimate
+ASSOCIATIONS = "/slam/associations"  # the step's observations as lines from the sensor to their landmarks
+DEAD_RECKONING = "/odometry/dead_reckoning"  # the controls integrated from the initial pose, in frame odom
 GROUND_TRUTH = "/ground_truth/pose"
 GROUND_TRUTH_LANDMARKS = "/ground_truth/landmarks"
+GROUND_TRUTH_PATH = "/ground_truth/path"
 GPS = "/ground_truth/gps"
+GPS_PATH = "/ground_truth/gps_path"
 TF = "/tf"
 MAP = "/map"  # a laser run's occupancy grid (foxglove.Grid), once at the end
 
@@ -47,6 +53,15 @@ SCHEMAS = {
                        "truth": {"type": ["array", "null"], "items": {"type": "number"}},
                        "desc": {"type": ["array", "null"], "items": {"type": "number"},
                                 "description": "a descriptor per observation (a trunk's diameter [m])"}},
+    },
+    "slamcore.PoseCovariance": {
+        "title": "slamcore.PoseCovariance", "type": "object",
+        "description": "the covariance of the estimate (x [m], y [m], yaw [rad]): the weighted covariance of the "
+                       "particles it averages (the dominant cluster's, or all under filter.estimate: mean), yaw "
+                       "differences wrapped to (-pi, pi]",
+        "properties": {"step": {"type": "integer"}, "t": {"type": "number"}, "frame_id": {"type": "string"},
+                       "covariance": {**_NUM_ARRAY, "minItems": 9, "maxItems": 9,
+                                      "description": "3 x 3, row-major, over (x, y, yaw)"}},
     },
     "slamcore.Timing": {
         "title": "slamcore.Timing", "type": "object",

@@ -83,10 +83,10 @@ def export_tum(log: str | Path, out: str | Path, topic: str = ch.POSE) -> int:
 
     One rule for every topic (`CONVERTIBLE`): a `foxglove.PoseInFrame` topic gives its poses, a
     `foxglove.PosesInFrame` topic the last pose of each message, a `foxglove.FrameTransform` topic the transforms
-    of one frame pair (map -> base_link, the estimate, where it holds several). Any other topic (`/odometry` holds
-    controls, a SceneUpdate holds a map) is refused in one line naming the topics that can be exported; so is a
-    message that does not decode, a NaN or infinite pose, a zero quaternion and a damaged chunk (ConfigError,
-    exit 2), before anything is written."""
+    of one frame pair (map -> base_link, the estimate, where it holds several: map -> odom times odom -> base_link).
+    Any other topic (`/odometry` holds controls, a SceneUpdate holds a map) is refused in one line naming the
+    topics that can be exported; so is a message that does not decode, a NaN or infinite pose, a zero quaternion
+    and a damaged chunk (ConfigError, exit 2), before anything is written."""
     check_output_file(out, TUM, [log])  # before reading: a refused -o costs nothing
     f, reader, summary = open_log(log)
     try:
@@ -105,6 +105,8 @@ def export_tum(log: str | Path, out: str | Path, topic: str = ch.POSE) -> int:
                 frames.setdefault(got[0], []).append(got[1:])
     finally:
         f.close()
+    if "map -> base_link" not in frames and {"map -> odom", "odom -> base_link"} <= frames.keys():
+        frames["map -> base_link"] = _chained(frames["map -> odom"], frames["odom -> base_link"])
     chosen = frames.get("map -> base_link") if len(frames) > 1 else next(iter(frames.values()), [])
     if chosen is None:
         raise ConfigError(f"{log}: {topic} holds poses of several frames ({', '.join(sorted(frames))}); a TUM "
@@ -116,6 +118,15 @@ def export_tum(log: str | Path, out: str | Path, topic: str = ch.POSE) -> int:
     rows += [pose_to_tum_row(ti, p) for ti, p in zip(t, np.array(poses).reshape(-1, 3), strict=True)]
     write_output(out, TUM, "\n".join(rows) + "\n", [log])
     return len(t)
+
+
+def _chained(above: list, below: list) -> list:
+    """(t, pose) rows of a -> c from rows of a -> b and b -> c of the same times (the log's map -> odom and
+    odom -> base_link of each step: map -> base_link, the estimate)."""
+    from slamcore.record.foxglove import compose
+
+    at = {t: p for t, p in above}
+    return [(t, tuple(compose(np.array(at[t]), np.array(p)))) for t, p in below if t in at]
 
 
 def _schema_of(summary, topic: str) -> str:

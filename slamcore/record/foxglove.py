@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 from foxglove_schemas_protobuf.Color_pb2 import Color
 from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+from foxglove_schemas_protobuf.LinePrimitive_pb2 import LinePrimitive
+from foxglove_schemas_protobuf.Point3_pb2 import Point3
 from foxglove_schemas_protobuf.Pose_pb2 import Pose
 from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
 from foxglove_schemas_protobuf.PosesInFrame_pb2 import PosesInFrame
@@ -23,6 +25,12 @@ from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 from google.protobuf.timestamp_pb2 import Timestamp
 
 from slamcore.metrics import sigma_ellipses
+from slamcore.models.motion import wrap_angle
+
+#: the widest landmark ellipse drawn [m]: a wider one (a landmark whose covariance has blown up, 3230 km across)
+#: is drawn this wide along its major axis, its shape kept, at `CAPPED_ALPHA` of its colour's opacity
+MAX_ELLIPSE_M = 50.0
+CAPPED_ALPHA = 0.3
 
 
 def stamp(t: float) -> Timestamp:
@@ -45,6 +53,18 @@ def frame_transform(t: float, parent: str, child: str, pose: np.ndarray) -> byte
     return FrameTransform(timestamp=stamp(t), parent_frame_id=parent, child_frame_id=child,
                           translation=Vector3(x=float(pose[0]), y=float(pose[1]), z=0.0),
                           rotation=Quaternion(x=0.0, y=0.0, z=np.sin(half), w=np.cos(half))).SerializeToString()
+
+
+def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The planar pose a * b (SE(2)): b given in a's frame, expressed in a's parent frame."""
+    c, s = np.cos(a[2]), np.sin(a[2])
+    return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], wrap_angle(a[2] + b[2])])
+
+
+def inverse(a: np.ndarray) -> np.ndarray:
+    """The planar pose a^-1 (SE(2))."""
+    c, s = np.cos(a[2]), np.sin(a[2])
+    return np.array([-c * a[0] - s * a[1], s * a[0] - c * a[1], wrap_angle(-a[2])])
 
 
 def rotation_quaternion(R: np.ndarray) -> Quaternion:
@@ -125,19 +145,25 @@ def poses_in_frame(t: float, poses: np.ndarray, frame: str = "map") -> bytes:
 
 
 def landmark_scene(t: float, means: np.ndarray, covs: np.ndarray, entity: str, rgba: tuple, frame: str = "map",
-                   n_sigma: float = 2.0, ids: np.ndarray | None = None) -> bytes:
+                   n_sigma: float = 2.0, ids: np.ndarray | None = None, max_size: float = MAX_ELLIPSE_M) -> bytes:
     """A `foxglove.SceneUpdate` with one entity: a flat ellipsoid per landmark (points (N, 2) on the floor or
-    (N, 3)), its n-sigma ellipse in x-y, and with `ids` (N,) each landmark's id as a label above it."""
+    (N, 3)), its n-sigma ellipse in x-y (one wider than `max_size` [m] shrunk to it and drawn fainter), and with
+    `ids` (N,) each landmark's id as a label above it."""
     spheres, texts = [], []
     if len(means):
         major, minor, yaw = sigma_ellipses(covs, n_sigma)
         color = Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
+        faint = Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3] * CAPPED_ALPHA)
         for p, a, b, th in zip(means, major, minor, yaw, strict=True):
             pose = planar_pose(np.array([p[0], p[1], th]))
             if len(p) > 2:
                 pose.position.z = float(p[2])
+            capped = not a <= max_size  # a NaN axis too
+            if capped:
+                shrink = max_size / a if np.isfinite(a) and a > 0 else 0.0
+                a, b = max_size, min(max_size, b * shrink) if np.isfinite(b) else max_size
             spheres.append(SpherePrimitive(pose=pose, size=Vector3(x=max(a, 1e-3), y=max(b, 1e-3), z=0.02),
-                                           color=color))
+                                           color=faint if capped else color))
         for p, i in zip(means, () if ids is None else ids, strict=ids is not None):
             label = planar_pose(np.array([p[0], p[1], 0.0]))
             label.position.z = (float(p[2]) if len(p) > 2 else 0.0) + 0.3
@@ -162,3 +188,23 @@ def grid(t: float, cells: np.ndarray, origin: tuple[float, float], resolution: f
                 column_count=cols, cell_size=Vector2(x=resolution, y=resolution), row_stride=cols, cell_stride=1,
                 fields=[PackedElementField(name=field, offset=0, type=PackedElementField.UINT8)],
                 data=data.tobytes()).SerializeToString()
+
+
+ASSOCIATION_COLORS = {"matched": (0.2, 0.9, 0.3, 0.9), "new": (0.2, 0.6, 1.0, 0.9), "gated": (1.0, 0.2, 0.2, 0.9)}
+
+
+def line_scene(t: float, segments: dict[str, np.ndarray], entity: str, frame: str = "map",
+               colors: dict[str, tuple] = ASSOCIATION_COLORS, thickness: float = 2.0) -> bytes:
+    """A `foxglove.SceneUpdate` with one entity of line segments (each kind's (N, 2, 3): from, to), a line list
+    per kind in its colour, `thickness` pixels wide at any zoom; an empty entity clears the previous lines."""
+    lines = []
+    for kind, seg in segments.items():
+        if len(seg):
+            r, g, b, a = colors[kind]
+            lines.append(LinePrimitive(type=LinePrimitive.LINE_LIST, pose=Pose(orientation=Quaternion(w=1.0)),
+                                       thickness=thickness, scale_invariant=True,
+                                       points=[Point3(x=float(p[0]), y=float(p[1]), z=float(p[2]))
+                                               for p in np.asarray(seg, float).reshape(-1, 3)],
+                                       color=Color(r=r, g=g, b=b, a=a)))
+    return SceneUpdate(entities=[SceneEntity(timestamp=stamp(t), frame_id=frame, id=entity, frame_locked=False,
+                                             lines=lines)]).SerializeToString()

@@ -19,12 +19,14 @@ from pydantic import Field
 
 from slamcore.blocks import BLOCK_NAMES, StepInputs
 from slamcore.errors import ConfigError
+from slamcore.pose_estimate import normalised_weights, weighted_pose
 from slamcore.record import channels as ch
 from slamcore.record import foxglove as fx
 from slamcore.record.integrity import digest
 from slamcore.record.modality import LogChannels, modalities
 from slamcore.record.transport import Channel, Destination, LogStream, McapFile
 from slamcore.sinks.base import SinkOptions
+from slamcore.state import FREE, GATED, ID_STRIDE, NEW
 
 
 class LogOptions(SinkOptions):
@@ -33,16 +35,24 @@ class LogOptions(SinkOptions):
     enabled: bool = Field(True, description="write run.mcap (inputs, outputs, timings, config)")
     particles_every: int = Field(1, ge=0, description="log all particle poses every N steps (0: never)")
     landmarks_every: int = Field(10, ge=0, description="log the best particle's map every N steps (0: at the end)")
-    path_every: int = Field(50, ge=0, description="log the estimated path every N steps (0: at the end)")
+    path_every: int = Field(50, ge=0, description="log the estimated path (and the ground truth's and GPS's "
+                            "trails) every N steps (0: at the end)")
+    associations_every: int = Field(1, ge=0, description="draw the step's observations as lines to their "
+                                    "landmarks every N steps (0: never)")
+    statics_every_s: float = Field(1.0, gt=0, description="send the static transforms (mounts) again every this "
+                                   "many seconds of log time, so a viewer that seeks has them [s]")
     compression: Literal["lz4", "zstd", "none"] = Field("lz4", description="MCAP chunk compression")
     chunk_kib: int = Field(1024, gt=0, le=65536, description="MCAP chunk size [KiB]")
 
 
 PROTOBUF = {ch.POSE: "PoseInFrame", ch.PARTICLES: "PosesInFrame", ch.PATH: "PosesInFrame",
             ch.LANDMARKS: "SceneUpdate", ch.GROUND_TRUTH: "PoseInFrame", ch.GROUND_TRUTH_LANDMARKS: "SceneUpdate",
-            ch.TF: "FrameTransform", ch.GPS: "SceneUpdate", ch.MAP: "Grid"}
+            ch.TF: "FrameTransform", ch.GPS: "SceneUpdate", ch.MAP: "Grid", ch.POSE_ELLIPSE: "SceneUpdate",
+            ch.ASSOCIATIONS: "SceneUpdate", ch.DEAD_RECKONING: "PoseInFrame", ch.GROUND_TRUTH_PATH: "PosesInFrame",
+            ch.GPS_PATH: "PosesInFrame"}
 EAGER = (ch.ODOMETRY, ch.OBSERVATIONS)  # declared even when empty: they make a file a slamcore log
-JSON = {ch.ODOMETRY: "slamcore.Odometry", ch.OBSERVATIONS: "slamcore.Observations", ch.TIMING: "slamcore.Timing"}
+JSON = {ch.ODOMETRY: "slamcore.Odometry", ch.OBSERVATIONS: "slamcore.Observations", ch.TIMING: "slamcore.Timing",
+        ch.POSE_COVARIANCE: "slamcore.PoseCovariance"}
 LATCHED = (ch.GROUND_TRUTH_LANDMARKS,)  # sent once and meant to stay: a late live viewer is sent them again
 
 
@@ -50,6 +60,32 @@ LATCHED = (ch.GROUND_TRUTH_LANDMARKS,)  # sent once and meant to stay: a late li
 
 def ns(t: float) -> int:
     return max(0, int(round(t * 1e9)))
+
+
+class Trail:
+    """A growing path on a PosesInFrame topic, sent in segments (each from the previous one's last pose on, so
+    the log grows linearly) and whole once at the end."""
+
+    def __init__(self, topic: str, frame: str = "map") -> None:
+        self.topic, self.frame = topic, frame
+        self.t: list[float] = []
+        self.poses: list[np.ndarray] = []
+        self.sent = 0  # poses already on the topic
+
+    def add(self, t: float, pose: np.ndarray) -> None:
+        self.t.append(t)
+        self.poses.append(np.asarray(pose, float))
+
+    def segment(self, put) -> None:
+        if len(self.poses) > self.sent:
+            start, t = max(self.sent - 1, 0), self.t[-1]
+            put(self.topic, t, fx.poses_in_frame(t, np.array(self.poses[start:]), self.frame))
+            self.sent = len(self.poses)
+
+    def whole(self, put) -> None:
+        if self.poses:
+            t = self.t[-1]
+            put(self.topic, t, fx.poses_in_frame(t, np.array(self.poses), self.frame))
 
 
 def log_topics(declared: list[tuple[str, dict[str, str]]]) -> dict[str, str]:
@@ -95,16 +131,15 @@ class RunRecorder:
             self.stream.declare(topic)
         if self.file is not None:
             self._metadata(config_yaml, source_meta, version)
-        self.t0 = None
-        self.path_t: list[float] = []
-        self.path: list[np.ndarray] = []
-        self.path_sent = 0  # poses of the path already on /slam/path
+        self.path = Trail(ch.PATH)
+        self.truth_path = Trail(ch.GROUND_TRUTH_PATH)
         self.measurement = measurement
-        self.mounts_sent = False
+        self.statics_t = -np.inf  # the log time the static transforms were last sent
         ref = source_meta.get("reference")
         self.gps = None if not ref else np.asarray(ref, float).reshape(-1, 3)
         self.gps_sent = 0
         self.gps_frame = "gps" if source_meta.get("align_reference") else "map"
+        self.gps_path = Trail(ch.GPS_PATH, self.gps_frame)
         landmarks = source_meta.get("landmarks")
         self.true_landmarks = None if not landmarks else np.asarray(landmarks, float)
 
@@ -134,9 +169,13 @@ class RunRecorder:
         self.stream.put(topic, ns(t), data)
 
     def _mounts(self, t: float) -> None:
-        """Once, at the first step: where the measurement's sensor sits on the vehicle (base_link), on /tf, as its
-        model says (`mounting()`: frame, origin, axes; a model without one has no frame)."""
-        self.mounts_sent = True
+        """At the first step and again every `statics_every_s` of log time: where the measurement's sensor sits on
+        the vehicle (base_link), on /tf, as its model says (`mounting()`: frame, origin, axes; a model without one
+        has no frame). A viewer that seeks keeps only the transforms near the time it seeks to, so a static
+        transform sent once would be lost; sent again it is never far."""
+        if t - self.statics_t < self.out.statics_every_s:
+            return
+        self.statics_t = t
         mounting = getattr(self.measurement, "mounting", None)
         if mounting is not None:
             frame, origin, axes = mounting()
@@ -149,6 +188,7 @@ class RunRecorder:
             tf, x, y = gps[self.gps_sent]
             self._put(ch.GPS, tf, fx.position_marker(tf, np.array([x, y]), "gps", (0.1, 0.8, 0.2, 0.9),
                                                      self.gps_frame))
+            self.gps_path.add(tf, np.array([x, y, 0.0]))  # a fix has no heading
             self.gps_sent += 1
 
     def _json(self, topic: str, t: float, obj: dict) -> None:
@@ -161,8 +201,7 @@ class RunRecorder:
             lm, self.true_landmarks = self.true_landmarks, None
             self._put(ch.GROUND_TRUTH_LANDMARKS, inp.t, fx.landmark_scene(
                 inp.t, lm, np.tile(np.eye(2) * 0.01, (len(lm), 1, 1)), "true_landmarks", (0.1, 0.1, 0.1, 0.9)))
-        if not self.mounts_sent:
-            self._mounts(inp.t)
+        self._mounts(inp.t)
         if self.gps is not None:
             self._gps(inp.t)
         raw = raw or {}
@@ -178,6 +217,10 @@ class RunRecorder:
             **{m.step_field: raw.get(m.key) is not None for m in self.modalities if m.step_field}})
         if truth is not None:
             self._put(ch.GROUND_TRUTH, inp.t, fx.pose_in_frame(inp.t, truth))
+            self.truth_path.add(inp.t, truth)
+        if self.out.path_every and inp.step % self.out.path_every == 0:
+            self.truth_path.segment(self._put)
+            self.gps_path.segment(self._put)
 
     def step(self, record) -> None:
         """One step of a run (a `slamcore.sinks.StepRecord`): its inputs and raw data, what the sensor saw, the
@@ -189,18 +232,26 @@ class RunRecorder:
         self.outputs(record)
 
     def outputs(self, record) -> None:
-        t, k, pose = record.inputs.t, record.inputs.step, record.pose
-        self._put(ch.POSE, t, fx.pose_in_frame(t, pose))
-        self._put(ch.TF, t, fx.frame_transform(t, "map", "base_link", pose))
-        self.path_t.append(t)
-        self.path.append(pose)
+        """The step's estimate (/slam/pose), its covariance and ellipse, the frames map -> odom -> base_link
+        (odom -> base_link the dead reckoning, map -> odom the estimate times its inverse), the particles, the
+        observations' associations, the map and the path as `output.sinks.mcap` asks, and the step's timing."""
+        t, k, pose = record.inputs.t, record.inputs.step, np.asarray(record.pose, float)
         o = self.out
+        self._put(ch.POSE, t, fx.pose_in_frame(t, pose))
+        self.pose_covariance(record)
+        dr = np.asarray(record.dead_reckoning, float)
+        self._put(ch.TF, t, fx.frame_transform(t, "map", "odom", fx.compose(pose, fx.inverse(dr))))
+        self._put(ch.TF, t, fx.frame_transform(t, "odom", "base_link", dr))
+        self._put(ch.DEAD_RECKONING, t, fx.pose_in_frame(t, dr, "odom"))
+        self.path.add(t, pose)
         if o.particles_every and k % o.particles_every == 0:
             self._put(ch.PARTICLES, t, fx.poses_in_frame(t, record.particles.fetch("pose")["pose"]))
+        if o.associations_every and k % o.associations_every == 0:
+            self.associations(record)
         if o.landmarks_every and k % o.landmarks_every == 0:
             self.landmarks(t, record.particles)
         if o.path_every and k % o.path_every == 0:
-            self._path_segment(t)
+            self.path.segment(self._put)
         tm = record.timing
         timing = {"step": k,
                   "block_ms": {b: 1e3 * tm.block_s[b] for b in BLOCK_NAMES if b in tm.block_s},
@@ -212,28 +263,81 @@ class RunRecorder:
         self._json(ch.TIMING, t, timing)
         self.stream.flush()
 
-    def _path_segment(self, t: float) -> None:
-        """The poses since the previous /slam/path message, from its last one on (so the log grows linearly)."""
-        start = max(self.path_sent - 1, 0)
-        self._put(ch.PATH, t, fx.poses_in_frame(t, np.array(self.path[start:])))
-        self.path_sent = len(self.path)
+    def pose_covariance(self, record) -> None:
+        """The estimate's covariance on /slam/pose_covariance (the step's `pose_cov`: its cluster's; under
+        filter.estimate: mean, none is computed, so the weighted covariance of all particles) and its x-y 2-sigma
+        ellipse at the estimate on /slam/pose_ellipse."""
+        t, pose, cov = record.inputs.t, record.pose, record.pose_cov
+        if cov is None:
+            f = record.particles.fetch("pose", "log_weight")
+            cov = weighted_pose(f["pose"], normalised_weights(f["log_weight"]))[1]
+        cov = np.asarray(cov, float)
+        self._json(ch.POSE_COVARIANCE, t, {"step": record.inputs.step, "t": t, "frame_id": "map",
+                                           "covariance": cov.reshape(-1).tolist()})
+        self._put(ch.POSE_ELLIPSE, t, fx.landmark_scene(t, np.asarray(pose[None, :2], float), cov[None, :2, :2],
+                                                        "pose", (0.6, 0.2, 0.9, 0.35)))
+
+    def associations(self, record) -> None:
+        """The step's observations on /slam/associations as lines in the map, from the sensor (its mounting on
+        the estimate) to the landmark each was associated with in the best particle's map: matched (green), a new
+        landmark at its initialized position (blue), or gated out as an outlier (red, to the landmark it failed
+        against). Sensor-neutral: the landmarks are points of the measurement model (`points`), the pairing the
+        best particle's `assoc` (its ancestor's row, as FB5 copied the map but not the step's fields)."""
+        t, inp, P = record.inputs.t, record.inputs, record.particles
+        segments: dict[str, list] = {"matched": [], "new": [], "gated": []}
+        if inp.K:
+            m = P.best_particle()
+            a = int(P.fetch("ancestor")["ancestor"][m])
+            assoc = P.fetch_particle(a, "assoc")["assoc"]
+            lm = P.fetch_particle(m, "lm_mean", "lm_cov", "lm_anchor", "lm_id")
+            points = np.asarray(P.spec.measurement.points(lm["lm_mean"], lm["lm_cov"], lm["lm_anchor"])[0], float)
+            points = np.hstack([points[:, :3], np.zeros((len(points), 3 - points.shape[1]))])
+            ids = np.asarray(lm["lm_id"])
+            known = inp.ids is not None and P.spec.association == "known"
+            origin = self._sensor_origin(np.asarray(record.pose, float))
+            for k, s in enumerate(np.asarray(assoc).tolist()):
+                if s >= 0:
+                    kind, slot = "matched", s
+                elif s == NEW:  # FB4's id for it (slamcore.reference.initialize)
+                    new_id = int(inp.ids[k]) if known else inp.step * ID_STRIDE + k
+                    slot = next(iter(np.flatnonzero(ids == new_id)), None)
+                    kind = "new"
+                elif s <= GATED:
+                    kind, slot = "gated", GATED - s
+                else:
+                    continue
+                if slot is not None and ids[slot] != FREE:
+                    segments[kind].append((origin, points[slot]))
+        self._put(ch.ASSOCIATIONS, t, fx.line_scene(t, {k: np.array(v) for k, v in segments.items()},
+                                                    "associations"))
+
+    def _sensor_origin(self, pose: np.ndarray) -> np.ndarray:
+        """Where the sensor is in the map at the vehicle pose: its mounting's origin (the vehicle's when its
+        model has none)."""
+        mounting = getattr(self.measurement, "mounting", None)
+        x, y, z = mounting()[1] if mounting is not None else (0.0, 0.0, 0.0)
+        at = fx.compose(pose, np.array([float(x), float(y), 0.0]))
+        return np.array([at[0], at[1], float(z)])
 
     def landmarks(self, t: float, particles) -> None:
         mean, cov, ids = particles.best_map()
         self._put(ch.LANDMARKS, t, fx.landmark_scene(t, mean, cov, "map", (1.0, 0.55, 0.0, 0.8), ids=ids))
 
     def close(self, summary: dict[str, Any], particles, gps_alignment: np.ndarray | None = None) -> None:
-        """The whole path once and the last map, the GPS frame's place in the map (the SE(2) alignment the ATE
-        used, estimate's frame -> GPS frame), the run's summary, and the file's summary section."""
-        if self.path:
-            t = self.path_t[-1]
-            self._put(ch.PATH, t, fx.poses_in_frame(t, np.array(self.path)))
+        """The whole path (and the ground truth's and GPS's trails) once and the last map, the GPS frame's place
+        in the map (the SE(2) alignment the ATE used, estimate's frame -> GPS frame), the run's summary, and the
+        file's summary section."""
+        if self.path.poses:
+            t = self.path.t[-1]
+            for trail in (self.path, self.truth_path, self.gps_path):
+                trail.whole(self._put)
             self.landmarks(t, particles)
             if gps_alignment is not None and self.gps_frame == "gps":
                 from slamcore.metrics import invert_se2
 
-                self._put(ch.TF, self.path_t[0], fx.frame_transform(self.path_t[0], "map", "gps",
-                                                                    invert_se2(gps_alignment)))
+                # known only now (the ATE's alignment of the whole run): sent at the last step's time, the
+                # log's latest, never back-dated; a viewer preloads /tf, so it places the fixes from the start
+                self._put(ch.TF, t, fx.frame_transform(t, "map", "gps", invert_se2(gps_alignment)))
         if self.file is not None:  # metadata is the file's alone
             self.file.add_metadata(ch.METADATA_SUMMARY, {"summary": json.dumps(summary)})
         self.finish()
