@@ -12,6 +12,8 @@ pytest.importorskip("rosbags")
 from rosbags.highlevel import AnyReader  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
+from slamcore.record.foxglove import compose  # noqa: E402
+
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
@@ -43,6 +45,24 @@ def _stamp(header):
     return round(header.stamp.sec + 1e-9 * header.stamp.nanosec, 6)
 
 
+def _log_covariances(run):
+    """The log's /slam/pose_covariance by time: 3 x 3 over x, y, yaw."""
+    from mcap.reader import make_reader
+
+    with open(run / "run.mcap", "rb") as f:
+        return {round(d["t"], 6): np.reshape(d["covariance"], (3, 3)) for d in
+                (json.loads(m.data) for _, _, m in make_reader(f).iter_messages(topics=["/slam/pose_covariance"]))}
+
+
+def _tf_row(tf):
+    tr, q = tf.transform.translation, tf.transform.rotation
+    return np.array([tr.x, tr.y, tr.z, q.x, q.y, q.z, q.w])
+
+
+def _planar(row):
+    return np.array([row[0], row[1], 2 * np.arctan2(row[5], row[6])])
+
+
 def _row(pose):
     p, q = pose.position, pose.orientation
     return np.array([p.x, p.y, p.z, q.x, q.y, q.z, q.w])
@@ -62,10 +82,14 @@ def test_the_bag_holds_the_runs_estimate_path_tf_and_map(cli, run, tmp_path, fmt
     poses = msgs["/slam/pose"]
     assert len(poses) == len(tum) == summary["steps"]
     assert {m[2] for m in poses} == {"geometry_msgs/msg/PoseWithCovarianceStamped"}
+    covs = _log_covariances(run)
+    xyyaw = np.array([0, 1, 5])
     for _, m, _ in poses:  # TUM prints 9 decimals: the same pose to half a nanometre
         assert m.header.frame_id == "map"
         np.testing.assert_allclose(_row(m.pose.pose), tum[_stamp(m.header)], rtol=0, atol=6e-10)
-        assert not np.any(m.pose.covariance)  # the log holds no pose covariance: ROS's "unknown"
+        c = m.pose.covariance.reshape(6, 6)  # x, y, yaw the log's; z, roll, pitch not estimated
+        np.testing.assert_array_equal(c[np.ix_(xyyaw, xyyaw)], covs[_stamp(m.header)])
+        assert list(np.diag(c)[2:5]) == [1e6] * 3 and np.count_nonzero(c) == 12
 
     (_, path, kind), = msgs["/slam/path"]
     assert kind == "nav_msgs/msg/Path" and len(path.poses) == len(tum)
@@ -76,15 +100,19 @@ def test_the_bag_holds_the_runs_estimate_path_tf_and_map(cli, run, tmp_path, fmt
 
     tfs = msgs["/tf"]
     assert len(tfs) == len(tum)
-    for _, m, _ in tfs:  # map -> odom (identity) -> base_link (the estimate)
+    dr = np.loadtxt(run / "dead_reckoning.tum", comments="#")
+    dr = {round(row[0], 6): row[1:] for row in dr}
+    for _, m, _ in tfs:  # map -> odom -> base_link: odom -> base_link the dead reckoning, the two the estimate
         a, b = m.transforms
         assert (a.header.frame_id, a.child_frame_id, b.header.frame_id, b.child_frame_id) == \
             ("map", "odom", "odom", "base_link")
-        tr, q = a.transform.translation, a.transform.rotation
-        assert (tr.x, tr.y, tr.z, q.x, q.y, q.z, q.w) == (0, 0, 0, 0, 0, 0, 1)
-        tr, q = b.transform.translation, b.transform.rotation
-        np.testing.assert_allclose([tr.x, tr.y, tr.z, q.x, q.y, q.z, q.w], tum[_stamp(b.header)], rtol=0,
-                                   atol=6e-10)
+        t = _stamp(b.header)
+        np.testing.assert_allclose(_tf_row(b), dr[t], rtol=0, atol=6e-10)
+        est = compose(_planar(_tf_row(a)), _planar(_tf_row(b)))
+        want = _planar(tum[t])
+        assert np.abs(est[:2] - want[:2]).max() < 2e-9 and abs(np.angle(np.exp(1j * (est[2] - want[2])))) < 2e-9
+    (_, static, _), = msgs["/tf_static"]  # the mount, sent again and again in the log, once
+    assert [(s.header.frame_id, s.child_frame_id) for s in static.transforms] == [("base_link", "sensor")]
 
     *_, (_, last, kind) = msgs["/slam/landmarks"]
     assert kind == "visualization_msgs/msg/MarkerArray"
