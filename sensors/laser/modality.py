@@ -1,10 +1,8 @@
 """The laser's raw data (`Step.raw["laser"]`): the scans since the previous step (`slamcore.sources.Scan`), each
 a `foxglove.LaserScan` on /laser/scan at its own time in the vehicle frame, the sensor's mounting as its pose;
-the mounting once more on /tf (frame `laser`) with the first scan."""
+the mounting once more on /tf (frame `laser`) with the first scan and again now and then (`LogChannels.due`)."""
 
 from __future__ import annotations
-
-from typing import Any
 
 import numpy as np
 from foxglove_schemas_protobuf.LaserScan_pb2 import LaserScan
@@ -39,14 +37,9 @@ class LaserScans(Modality):
     topic = SCAN
     channels = {SCAN: "LaserScan", TF: "FrameTransform"}
 
-    def __init__(self, measurement: Any = None):
-        super().__init__(measurement)
-        self.mount_sent = False
-
     def encode(self, log: LogChannels, t: float, data: list[Scan]) -> None:
         for scan in data:
-            if not self.mount_sent:
-                self.mount_sent = True
+            if log.due("laser mount", scan.t):  # with the first scan, and again now and then (`LogChannels.due`)
                 x, y, yaw = scan.mount
                 log.put(TF, scan.t, mount_transform(scan.t, "laser", (x, y, 0.0), _rot_z(yaw)))
             log.put(SCAN, scan.t, laser_scan(scan))

@@ -17,13 +17,26 @@ if TYPE_CHECKING:
 class LogChannels:
     """What a modality and a sensor write their own channels through: `put(topic, t, message)` with a message's
     bytes (a Foxglove message's, `slamcore.record.foxglove`; or JSON) on a topic they declared in
-    `Modality.channels` or `Sensor.channels`. The recorder makes one per log."""
+    `Modality.channels` or `Sensor.channels`. The recorder makes one per log.
 
-    def __init__(self, put: Callable[[str, float, bytes], None]):
+    A static message (a mount on /tf) is sent again every `statics_every_s` of log time, as `due` says, since a
+    viewer that seeks keeps only the transforms near the time it lands on."""
+
+    def __init__(self, put: Callable[[str, float, bytes], None], statics_every_s: float = 1.0):
         self._put = put
+        self.statics_every_s = statics_every_s
+        self._sent: dict[str, float] = {}
 
     def put(self, topic: str, t: float, data: bytes) -> None:
         self._put(topic, t, data)
+
+    def due(self, key: str, t: float) -> bool:
+        """Whether the static message `key` is to be sent at log time t (the first time, and `statics_every_s`
+        after it was last); True marks it sent at t."""
+        if t - self._sent.get(key, float("-inf")) < self.statics_every_s:
+            return False
+        self._sent[key] = t
+        return True
 
 
 class Modality:

@@ -119,7 +119,7 @@ class RunRecorder:
             declared.append((f"sensor '{type(sensor).kind}'", type(sensor).channels))
         self.topics = log_topics(declared)  # before the file: a clash leaves none behind
         self.sensor = sensor
-        self.log = LogChannels(self._put)
+        self.log = LogChannels(self._put, output.statics_every_s)
         step_fields = [(m.step_field, f"{m.description} of this step is on {m.topic}") for m in self.modalities
                        if m.step_field]
         self.json_schemas = {name: schema for m in self.modalities for name, schema in m.schemas.items()}
@@ -134,7 +134,6 @@ class RunRecorder:
         self.path = Trail(ch.PATH)
         self.truth_path = Trail(ch.GROUND_TRUTH_PATH)
         self.measurement = measurement
-        self.statics_t = -np.inf  # the log time the static transforms were last sent
         ref = source_meta.get("reference")
         self.gps = None if not ref else np.asarray(ref, float).reshape(-1, 3)
         self.gps_sent = 0
@@ -173,11 +172,8 @@ class RunRecorder:
         the vehicle (base_link), on /tf, as its model says (`mounting()`: frame, origin, axes; a model without one
         has no frame). A viewer that seeks keeps only the transforms near the time it seeks to, so a static
         transform sent once would be lost; sent again it is never far."""
-        if t - self.statics_t < self.out.statics_every_s:
-            return
-        self.statics_t = t
         mounting = getattr(self.measurement, "mounting", None)
-        if mounting is not None:
+        if mounting is not None and self.log.due("mounts", t):
             frame, origin, axes = mounting()
             self._put(ch.TF, t, fx.mount_transform(t, frame, origin, axes))
 
@@ -201,13 +197,13 @@ class RunRecorder:
             lm, self.true_landmarks = self.true_landmarks, None
             self._put(ch.GROUND_TRUTH_LANDMARKS, inp.t, fx.landmark_scene(
                 inp.t, lm, np.tile(np.eye(2) * 0.01, (len(lm), 1, 1)), "true_landmarks", (0.1, 0.1, 0.1, 0.9)))
+        raw = raw or {}
+        for modality in self.modalities:  # first: its messages are stamped up to the step's time (a laser's scans)
+            if raw.get(modality.key) is not None:
+                modality.encode(self.log, inp.t, raw[modality.key])
         self._mounts(inp.t)
         if self.gps is not None:
             self._gps(inp.t)
-        raw = raw or {}
-        for modality in self.modalities:
-            if raw.get(modality.key) is not None:
-                modality.encode(self.log, inp.t, raw[modality.key])
         self._json(ch.ODOMETRY, inp.t, {"step": inp.step, "t": inp.t, "controls": inp.controls.tolist()})
         self._json(ch.OBSERVATIONS, inp.t, {
             "step": inp.step, "t": inp.t, "z": inp.z.tolist(),
