@@ -119,6 +119,15 @@ def test_the_bag_holds_the_runs_estimate_path_tf_and_map(cli, run, tmp_path, fmt
     assert len(last.markers) == summary["map_landmarks"] > 0
     assert [mk.id for mk in last.markers] == list(range(summary["map_landmarks"]))
     assert all(mk.header.frame_id == "map" and mk.type == 3 and mk.scale.x >= mk.scale.y > 0 for mk in last.markers)
+    # each cylinder is the log's 2-sigma ellipse of the landmark (its axes and heading), capped as the log caps it
+    from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+    from mcap.reader import make_reader
+
+    with open(run / "run.mcap", "rb") as f:
+        *_, (_, _, final) = make_reader(f).iter_messages(topics=["/slam/landmarks"], log_time_order=True)
+    spheres = SceneUpdate.FromString(final.data).entities[0].spheres
+    assert [(mk.scale.x, mk.scale.y, mk.pose.orientation.z, mk.pose.orientation.w) for mk in last.markers] == \
+        [(s.size.x, s.size.y, s.pose.orientation.z, s.pose.orientation.w) for s in spheres]
 
 
 def test_evo_reads_the_ros2_bag(cli, run, tmp_path):

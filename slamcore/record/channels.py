@@ -1,7 +1,8 @@
 """The topics of a slamcore MCAP log, and the JSON schemas of slamcore's own messages.
 
 `/odometry` and `/observations` carry the filter's exact inputs per step (JSON numbers print as the shortest
-string that reads back to the same float64, so replay is bit-exact). Everything else uses Foxglove's schemas. The
+string that reads back to the same float64, so replay is bit-exact). `/slam/pose_covariance` and
+`/slamcore/timing` are JSON of slamcore's schemas too (below); everything else uses Foxglove's schemas. The
 raw data's channels are the modalities' own (`slamcore.record.Modality`, declared by their plugins).
 """
 
