@@ -91,6 +91,7 @@ def test_the_pose_covariance_is_the_particles_weighted_covariance(tmp_path, esti
     logged = [json.loads(m.data) for t, m in msgs if t == "/slam/pose_covariance"]
     ellipses = [SceneUpdate.FromString(m.data).entities[0].spheres[0] for t, m in msgs if t == "/slam/pose_ellipse"]
     assert len(logged) == len(ellipses) == len(keep.kept) == 30
+    truths = []
     for step, (got, ell, p) in enumerate(zip(logged, ellipses, keep.kept, strict=True)):
         w = np.exp(p["log_weight"] - p["log_weight"].max())
         w /= w.sum()
@@ -102,6 +103,20 @@ def test_the_pose_covariance_is_the_particles_weighted_covariance(tmp_path, esti
         np.testing.assert_allclose(np.reshape(got["covariance"], (3, 3)), truth, rtol=1e-9, atol=1e-15)
         major = 2 * 2 * np.sqrt(np.linalg.eigvalsh(truth[:2, :2])[1])
         assert ell.size.x == pytest.approx(major, rel=1e-9)
+        truths.append(truth)
+    if estimate == "mean":  # and the ROS 2 export carries it, read back by rosbags: x, y, yaw of the 6 x 6
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+
+        from slamcore.ros_export import export_ros
+
+        export_ros(tmp_path / "o" / "run.mcap", tmp_path / "bag")
+        with AnyReader([tmp_path / "bag"], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+            got = [reader.deserialize(raw, c.msgtype).pose.covariance.reshape(6, 6)
+                   for c, _, raw in reader.messages() if c.topic == "/slam/pose"]
+        assert len(got) == len(truths)
+        for c, truth in zip(got, truths, strict=True):
+            np.testing.assert_allclose(c[np.ix_([0, 1, 5], [0, 1, 5])], truth, rtol=1e-9, atol=1e-15)
 
 
 def test_map_odom_base_link_composes_to_the_estimate_and_odom_is_dead_reckoning(sim):
