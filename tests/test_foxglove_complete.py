@@ -265,5 +265,5 @@ def test_the_shipped_layout_names_only_topics_a_run_writes(sim, victoria_park, t
     written = {t for t, _ in sim[1]} | {t for t, _ in victoria_park[1]} | \
         {t for t, _ in messages(tmp_path / "c" / "run.mcap")[1]}
     named = _layout_topics(layout)
-    assert {"/slam/pose", "/slam/associations", "/slamcore/timing"} <= named
+    assert {"/slam/pose", "/slam/associations", "/slamcore/timing", "/map", "/camera/image"} <= named
     assert named <= written, sorted(named - written)
