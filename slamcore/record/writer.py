@@ -278,15 +278,19 @@ class RunRecorder:
         the estimate) to the landmark each was associated with in the best particle's map: matched (green), a new
         landmark at its initialized position (blue), or gated out as an outlier (red, to the landmark it failed
         against). Sensor-neutral: the landmarks are points of the measurement model (`points`), the pairing the
-        best particle's `assoc` (its ancestor's row, as FB5 copied the map but not the step's fields)."""
+        best particle's `assoc` (its ancestor's row, as FB5 copied the map but not the step's fields). A landmark
+        FB3 removed this step has no line; were its slot refilled by FB4 in the same step, the line would end at
+        the new landmark."""
         t, inp, P = record.inputs.t, record.inputs, record.particles
         segments: dict[str, list] = {"matched": [], "new": [], "gated": []}
         if inp.K:
             m = P.best_particle()
             a = int(P.fetch("ancestor")["ancestor"][m])
             assoc = P.fetch_particle(a, "assoc")["assoc"]
-            lm = P.fetch_particle(m, "lm_mean", "lm_cov", "lm_anchor", "lm_id")
-            points = np.asarray(P.spec.measurement.points(lm["lm_mean"], lm["lm_cov"], lm["lm_anchor"])[0], float)
+            lm = P.fetch_particle(m, "lm_mean", "lm_anchor", "lm_id")  # positions only: no lm_cov read back
+            mean = np.asarray(lm["lm_mean"], float)
+            no_cov = np.zeros(mean.shape + mean.shape[-1:])
+            points = np.asarray(P.spec.measurement.points(mean, no_cov, lm["lm_anchor"])[0], float)
             points = np.hstack([points[:, :3], np.zeros((len(points), 3 - points.shape[1]))])
             ids = np.asarray(lm["lm_id"])
             known = inp.ids is not None and P.spec.association == "known"
