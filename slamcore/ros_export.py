@@ -183,80 +183,107 @@ def pose_covariance(cov3: np.ndarray | None) -> np.ndarray:
     return out.reshape(-1)
 
 
+class _Messages:
+    """The ROS messages of one log, converted a log message at a time: (topic, time [ns], message) in `out`."""
+
+    def __init__(self, b: _Builder, covs: dict[int, np.ndarray]):
+        self.b = b
+        self.covs = covs  # the estimate's covariance by log time (the pose's)
+        self.out: list[tuple[str, int, Any]] = []
+        self.path: list[Any] = []  # the estimate's poses
+        self.last: tuple[tuple[int, int], int] | None = None  # the last pose's stamp and log time
+        self.statics: dict[tuple[str, str], Any] = {}  # the transforms that do not move (/tf_static), by frames
+        self.odom: dict[int, Any] = {}  # map -> odom by log time, waiting for its odom -> base_link
+
+    def pose(self, m: Any) -> None:
+        from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
+
+        b, msg = self.b, PoseInFrame.FromString(m.data)
+        stamp = (msg.timestamp.seconds, msg.timestamp.nanos)
+        header = b.header(stamp, msg.frame_id)
+        pose = b.pose(msg.pose.position, msg.pose.orientation)
+        self.out.append((ch.POSE, m.log_time, _msg(
+            b.ts, "geometry_msgs/msg/PoseWithCovarianceStamped", header=header,
+            pose=_msg(b.ts, "geometry_msgs/msg/PoseWithCovariance", pose=pose,
+                      covariance=pose_covariance(self.covs.get(m.log_time))))))
+        self.path.append(_msg(b.ts, "geometry_msgs/msg/PoseStamped", header=header, pose=pose))
+        self.last = (stamp, m.log_time)
+
+    def transform(self, m: Any) -> None:
+        from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+
+        b, msg = self.b, FrameTransform.FromString(m.data)
+        stamp = (msg.timestamp.seconds, msg.timestamp.nanos)
+        frames = (msg.parent_frame_id, msg.child_frame_id)
+        if frames == ("map", "odom"):
+            self.odom[m.log_time] = b.transform(stamp, "map", "odom", msg.translation, msg.rotation)
+        elif frames in (("odom", "base_link"), ("map", "base_link")):
+            above = self.odom.pop(m.log_time, None) if frames[0] == "odom" else b.transform(stamp, "map", "odom")
+            self.out.append((ch.TF, m.log_time, _msg(b.ts, "tf2_msgs/msg/TFMessage", transforms=[
+                *([above] if above is not None else []),
+                b.transform(stamp, "odom", "base_link", msg.translation, msg.rotation)])))
+        else:  # sent again and again in the log (so a viewer that seeks has them): once here
+            self.statics.setdefault(frames, b.transform(stamp, *frames, msg.translation, msg.rotation))
+
+    def grid(self, m: Any) -> None:
+        from foxglove_schemas_protobuf.Grid_pb2 import Grid
+
+        self.out.append((ch.MAP, m.log_time, occupancy_grid(self.b, Grid.FromString(m.data))))
+
+    def scan(self, topic: str, m: Any) -> None:
+        from foxglove_schemas_protobuf.LaserScan_pb2 import LaserScan
+
+        b, msg = self.b, LaserScan.FromString(m.data)
+        stamp = (msg.timestamp.seconds, msg.timestamp.nanos)
+        if not any(child == LASER_FRAME for _, child in self.statics):  # the scan's pose is its mounting
+            self.statics[(msg.frame_id, LASER_FRAME)] = b.transform(stamp, msg.frame_id, LASER_FRAME,
+                                                                    msg.pose.position, msg.pose.orientation)
+        self.out.append((topic, m.log_time, b.scan(stamp, msg, LASER_FRAME)))
+
+    def landmarks(self, m: Any) -> None:
+        from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+
+        msg = SceneUpdate.FromString(m.data)
+        if msg.entities:
+            e = msg.entities[0].timestamp
+            self.out.append((ch.LANDMARKS, m.log_time, self.b.markers((e.seconds, e.nanos), msg)))
+
+    def finish(self, log: str | Path) -> list[tuple[str, int, Any]]:
+        """Everything, the statics once and the whole path at the last pose, in log-time order."""
+        if self.last is None:
+            raise ConfigError(f"{log}: {ch.POSE} holds no poses; nothing to export")
+        b, out = self.b, self.out
+        if self.statics:
+            out.append(("/tf_static", out[0][1], _msg(b.ts, "tf2_msgs/msg/TFMessage",
+                                                      transforms=list(self.statics.values()))))
+        stamp, t = self.last
+        out.append((ch.PATH, t, _msg(b.ts, "nav_msgs/msg/Path", header=b.header(stamp, "map"), poses=self.path)))
+        out.sort(key=lambda r: r[1])  # stable: a step's messages keep their order
+        return out
+
+
 def _ros_messages(log: str | Path, b: _Builder) -> list[tuple[str, int, Any]]:
     """(topic, time [ns], ROS message) of the log's estimate, transforms and map, in log-time order."""
-    from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
-    from foxglove_schemas_protobuf.LaserScan_pb2 import LaserScan
-    from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
-    from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
-
     f, reader, summary = open_log(log)
-    out: list[tuple[str, int, Any]] = []
-    path, statics = [], {}  # the estimate's poses, and the transforms that do not move (/tf_static), by frames
-    covs: dict[int, np.ndarray] = {}  # the estimate's covariance by log time (the pose's)
-    odom: dict[int, Any] = {}  # map -> odom by log time, waiting for its odom -> base_link
     try:
         if not any(c.topic == ch.POSE for c in summary.channels.values()):
             raise ConfigError(f"{log}: no {ch.POSE} channel; a ROS export needs a run's log (slamcore run -o)")
         scans = sorted(c.topic for c in summary.channels.values()
                        if getattr(summary.schemas.get(c.schema_id), "name", None) == "foxglove.LaserScan")
-        for _, m in log_messages(reader, log, [ch.POSE_COVARIANCE]):
+        covs = {m.log_time: np.asarray(json.loads(m.data)["covariance"], float)
+                for _, m in log_messages(reader, log, [ch.POSE_COVARIANCE]) if m.channel_id in summary.channels}
+        conv = _Messages(b, covs)
+        handle = {ch.POSE: conv.pose, ch.TF: conv.transform, ch.MAP: conv.grid, ch.LANDMARKS: conv.landmarks}
+        for _, m in log_messages(reader, log, [*handle, *scans]):
             if m.channel_id in summary.channels:
-                covs[m.log_time] = np.asarray(json.loads(m.data)["covariance"], float)
-        for _, m in log_messages(reader, log, [ch.POSE, ch.TF, ch.LANDMARKS, ch.MAP, *scans]):
-            if m.channel_id not in summary.channels:
-                continue
-            topic = summary.channels[m.channel_id].topic
-            if topic == ch.POSE:
-                msg = PoseInFrame.FromString(m.data)
-                stamp = (msg.timestamp.seconds, msg.timestamp.nanos)
-                header = b.header(stamp, msg.frame_id)
-                pose = b.pose(msg.pose.position, msg.pose.orientation)
-                out.append((ch.POSE, m.log_time, _msg(
-                    b.ts, "geometry_msgs/msg/PoseWithCovarianceStamped", header=header,
-                    pose=_msg(b.ts, "geometry_msgs/msg/PoseWithCovariance", pose=pose,
-                              covariance=pose_covariance(covs.get(m.log_time))))))
-                path.append(_msg(b.ts, "geometry_msgs/msg/PoseStamped", header=header, pose=pose))
-                last = (stamp, m.log_time)
-            elif topic == ch.TF:
-                msg = FrameTransform.FromString(m.data)
-                stamp = (msg.timestamp.seconds, msg.timestamp.nanos)
-                frames = (msg.parent_frame_id, msg.child_frame_id)
-                if frames == ("map", "odom"):
-                    odom[m.log_time] = b.transform(stamp, "map", "odom", msg.translation, msg.rotation)
-                elif frames in (("odom", "base_link"), ("map", "base_link")):
-                    above = odom.pop(m.log_time, None) if frames[0] == "odom" else b.transform(stamp, "map", "odom")
-                    out.append((ch.TF, m.log_time, _msg(b.ts, "tf2_msgs/msg/TFMessage", transforms=[
-                        *([above] if above is not None else []),
-                        b.transform(stamp, "odom", "base_link", msg.translation, msg.rotation)])))
-                else:  # sent again and again in the log (so a viewer that seeks has them): once here
-                    statics.setdefault(frames, b.transform(stamp, *frames, msg.translation, msg.rotation))
-            elif topic == ch.MAP:
-                from foxglove_schemas_protobuf.Grid_pb2 import Grid
-
-                out.append((ch.MAP, m.log_time, occupancy_grid(b, Grid.FromString(m.data))))
-            elif topic in scans:
-                msg = LaserScan.FromString(m.data)
-                stamp = (msg.timestamp.seconds, msg.timestamp.nanos)
-                if not any(child == LASER_FRAME for _, child in statics):  # the scan's pose is its mounting
-                    statics[(msg.frame_id, LASER_FRAME)] = b.transform(stamp, msg.frame_id, LASER_FRAME,
-                                                                       msg.pose.position, msg.pose.orientation)
-                out.append((topic, m.log_time, b.scan(stamp, msg, LASER_FRAME)))
-            else:
-                msg = SceneUpdate.FromString(m.data)
-                if msg.entities:
-                    e = msg.entities[0].timestamp
-                    out.append((ch.LANDMARKS, m.log_time, b.markers((e.seconds, e.nanos), msg)))
+                topic = summary.channels[m.channel_id].topic
+                if topic in handle:
+                    handle[topic](m)
+                else:
+                    conv.scan(topic, m)
     finally:
         f.close()
-    if not path:
-        raise ConfigError(f"{log}: {ch.POSE} holds no poses; nothing to export")
-    if statics:
-        out.append(("/tf_static", out[0][1], _msg(b.ts, "tf2_msgs/msg/TFMessage",
-                                                  transforms=list(statics.values()))))
-    out.append((ch.PATH, last[1], _msg(b.ts, "nav_msgs/msg/Path", header=b.header(last[0], "map"), poses=path)))
-    out.sort(key=lambda r: r[1])  # stable: a step's messages keep their order
-    return out
+    return conv.finish(log)
 
 
 def _write(kind: str, path: Path, log: str | Path) -> int:
