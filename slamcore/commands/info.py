@@ -32,8 +32,19 @@ file or a ROS 2 bag folder), its topics, types and counts and a config that runs
         from slamcore.record.integrity import verify
         from slamcore.record.reader import info
 
-        if Path(args.file).is_dir() or args.file.endswith(".bag"):
+        path = Path(args.file)
+        if not path.exists() and not path.is_symlink():
+            raise ConfigError(f"{path}: cannot read (No such file or directory); check the path of an MCAP log or a "
+                              "ROS bag")
+        if path.is_dir() or path.suffix == ".bag":
             return self.bag(args)
+        if path.suffix == ".db3" or ros2_mcap(path):  # a file inside a ROS 2 bag: the bag is its folder
+            if (path.parent / "metadata.yaml").is_file():
+                args.file = str(path.parent)
+                return self.bag(args)
+            raise ConfigError(f"{path}: a ROS 2 bag's {'sqlite3' if path.suffix == '.db3' else 'MCAP'} storage "
+                              "without its metadata.yaml beside it; write it with `ros2 bag reindex "
+                              f"{path.parent}`, then give the folder")
         d = info(args.file)
         checked = verify(args.file)  # always: a damaged chunk is one line and exit 2, never a listing with exit 0
         if args.verify:
@@ -91,6 +102,24 @@ file or a ROS 2 bag folder), its topics, types and counts and a config that runs
             print("a config that runs it (save it, then slamcore run FILE):")
             print(yaml.safe_dump(d["config"], sort_keys=False).rstrip())
         return EXIT_OK
+
+
+def ros2_mcap(path: Path) -> bool:
+    """Whether `path` is an MCAP file a ROS 2 bag wrote (profile ros2, or its channels CDR), not a slamcore log."""
+    try:
+        from mcap.reader import make_reader
+
+        with open(path, "rb") as f:
+            if f.read(8) != b"\x89MCAP0\r\n":
+                return False
+            f.seek(0)
+            reader = make_reader(f)
+            if reader.get_header().profile == "ros2":
+                return True
+            summary = reader.get_summary()
+            return summary is not None and any(c.message_encoding == "cdr" for c in summary.channels.values())
+    except Exception:  # a damaged or unreadable file is the MCAP reader's to say
+        return False
 
 
 def listing(d: dict, kind: str, what: Callable[[dict], str]) -> None:

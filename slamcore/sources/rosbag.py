@@ -33,12 +33,12 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import Field
 
-from slamcore.errors import ConfigError
+from slamcore.errors import ConfigError, warn_once
 from slamcore.hookspecs import hookimpl
 from slamcore.inputs import dropped, input_path, ordered_times
 from slamcore.models.camera import Camera
@@ -64,10 +64,30 @@ def open_bag(path: Path) -> Any:
         from rosbags.typesys import Stores, get_typestore
     except ImportError:
         raise ConfigError("reading ROS bags needs the rosbags package: pip install 'slamcore[ros]'") from None
+    if path.is_dir() and not (path / "metadata.yaml").is_file():
+        inside = sorted(f.name for f in path.iterdir() if f.suffix in (".mcap", ".db3"))
+        raise ConfigError(f"{path}: a folder without metadata.yaml, which a ROS 2 bag needs"
+                          f"{f' (it holds {inside[0]})' if inside else ''}; write it with `ros2 bag reindex {path}`"
+                          " (or give the bag's own folder)")
     try:
         return AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
     except Exception as exc:  # rosbags' errors differ by format and version: each is a bag it cannot open
-        raise ConfigError(f"{path}: not a readable ROS bag ({exc})") from None
+        raise ConfigError(unreadable(path, exc)) from None
+
+
+def unreadable(path: Path, exc: Exception) -> str:
+    """The line for a bag rosbags cannot open or read: a cut or damaged file says what to try."""
+    text = str(exc)
+    if any(k in text.lower() for k in ("magic", "truncat", "end of file", "unexpected end", "index", "malformed",
+                                       "database disk image", "not a database")):
+        mcap = sorted(path.glob("*.mcap")) if path.is_dir() else []
+        fix = (f"`mcap recover {mcap[0]} -o fixed.mcap` (the mcap CLI) rewrites what is readable; put it in a "
+               "folder of its own and run `ros2 bag reindex` on that folder" if mcap else
+               f"`ros2 bag reindex {path}` rebuilds its metadata from the storage" if path.is_dir() else
+               f"`rosbag reindex {path}` rebuilds its index (ROS 1)")
+        return f"{path}: not a readable ROS bag ({text}): the file is cut short or damaged (a recording that did " \
+               f"not stop cleanly?); {fix}"
+    return f"{path}: not a readable ROS bag ({text})"
 
 
 def stamp(msg: Any) -> float:
@@ -99,7 +119,7 @@ class Bag:
         try:
             self.reader.open()
         except Exception as exc:
-            raise ConfigError(f"{self.path}: not a readable ROS bag ({exc})") from None
+            raise ConfigError(unreadable(self.path, exc)) from None
         self.types = {c.topic: c.msgtype for c in self.reader.connections}
         return self
 
@@ -126,6 +146,38 @@ class Bag:
                 raise ConfigError(f"{self.path}: a {conn.msgtype} message on {topic} cannot be read ({exc})") \
                     from None
 
+    def stamped(self, topic: str, stamps: str = "header") -> tuple[np.ndarray, list[Any]]:
+        """The messages on `topic` in the bag's order and their times [s]: header stamps (`stamps: header`) or
+        the bag's record times (`record`). Header stamps that are all 0 (never stamped) or that go backwards while
+        the record times do not (the publisher's clock) are one line saying to take the record times."""
+        conns = [c for c in self.reader.connections if c.topic == topic]
+        msgs, header, record = [], [], []
+        for conn, ns, data in self.reader.messages(connections=conns):
+            try:
+                m = self.reader.deserialize(data, conn.msgtype)
+            except Exception as exc:
+                raise ConfigError(f"{self.path}: a {conn.msgtype} message on {topic} cannot be read ({exc})") \
+                    from None
+            msgs.append(m)
+            record.append(ns / 1e9)
+            if stamps == "header":
+                header.append(stamp(m))
+        if stamps == "record":
+            return np.array(record), msgs
+        t = np.array(header)
+        if len(t) and not t.any():
+            raise ConfigError(f"{self.path}: every message on {topic} has header.stamp 0: its publisher never "
+                              "stamped them; set source.stamps: record to time them by the bag's record times "
+                              "(or stamp them at the source)")
+        back = np.nonzero(np.diff(t) < 0)[0]
+        if back.size and not (np.diff(record) < 0).any():
+            i = int(back[0]) + 1
+            raise ConfigError(f"{self.path}: time goes backwards at record {i + 1} of its messages on {topic} "
+                              f"(header.stamp {float(t[i])!r} after {float(t[i - 1])!r}) though the bag recorded "
+                              "them in order: the publisher's clock or stamps jumped; set source.stamps: record to "
+                              "time them by the bag's record times")
+        return t, msgs
+
     def transforms(self) -> dict[str, tuple[str, np.ndarray, np.ndarray]]:
         """Each child frame's parent and pose in it (translation (3,), rotation (3, 3)), from /tf_static, then /tf
         (the first of each)."""
@@ -142,12 +194,18 @@ class Bag:
 
     def frame_pose(self, base: str, frame: str, what: str, give: str) -> tuple[np.ndarray, np.ndarray]:
         """The pose of `frame` on `base` (translation, rotation), along the chain of transforms; `what` the
-        frame is and `give`, the option that sets the mount instead, for the line when there is no chain."""
+        frame is and `give`, the option that sets the mount instead, for the line when there is no chain (which
+        names the frames that do reach `frame`, and the others of the tree)."""
         tf, t, R, f, seen = self.transforms(), np.zeros(3), np.eye(3), frame.lstrip("/"), set()
         while f != base.lstrip("/"):
             if f not in tf or f in seen:
+                up = ancestors(tf, frame)[1:]
+                others = sorted(({c for c in tf} | {p for p, _, _ in tf.values()}) - set(up) - {frame.lstrip("/")})
+                reach = (f"the frames with a transform to it: {', '.join(up)}; " if up else
+                         "no frame has a transform to it; ")
+                tree = f"the tree's other frames: {', '.join(others)}; " if others else ""
                 raise ConfigError(f"{self.path}: no transform from {base} to {what} {frame} on "
-                                  f"{' or '.join(TF_TOPICS)}; give {give} or source.base_frame")
+                                  f"{' or '.join(TF_TOPICS)}; {reach}{tree}give {give} or source.base_frame")
             seen.add(f)
             parent, t_p, R_p = tf[f]
             t, R, f = t_p + R_p @ t, R_p @ R, parent
@@ -157,6 +215,14 @@ class Bag:
         """The planar pose (x, y, yaw) of the laser's `frame` on `base`."""
         t, R = self.frame_pose(base, frame, "the scans' frame", "source.laser_mount: [x, y, yaw]")
         return float(t[0]), float(t[1]), float(np.arctan2(R[1, 0], R[0, 0]))
+
+
+def ancestors(tf: dict[str, tuple[str, np.ndarray, np.ndarray]], frame: str) -> list[str]:
+    """`frame`, then each frame above it in the tree of transforms `tf`, up to its root."""
+    chain = [frame.lstrip("/")]
+    while chain[-1] in tf and tf[chain[-1]][0] not in chain:
+        chain.append(tf[chain[-1]][0])
+    return chain
 
 
 #: the sections of a laser run that `slamcore info BAG` prints with the bag's source (configs/intel.yaml's)
@@ -169,6 +235,7 @@ LASER_RUN: dict[str, Any] = {
                              "min_length_m": 0.25}},
     "filter": {"particles": 100, "map_capacity": 300, "existence_initial": 1, "existence_miss": 1,
                "association": {"method": "ml", "new_landmark_p": 0.001}},
+    "output": {"best_path": True},
 }
 
 
@@ -182,15 +249,22 @@ CAMERA_RUN: dict[str, Any] = {
     "filter": {"particles": 256, "map_capacity": 600, "existence_miss": 1},
 }
 
+#: the camera model's fields a CameraInfo gives (`ros_images.intrinsics`); a config that sets them all needs none
+INTRINSICS = ("fku", "fkv", "cu", "cv", "width", "height_px")
+
 #: the types `source.ground_truth` reads, in the order `slamcore info BAG` picks among them
 TRUTH = (POSE, POSE_COV, ODOMETRY, NAV_SAT_FIX)
 
 
 def bag_info(path: str | Path) -> dict[str, Any]:
     """What `slamcore info BAG` says of a bag: its topics (type, message count), time span, and a config that runs
-    it: the first odometry topic (its child frame as base_frame), the first LaserScan (a laser run, as
-    configs/intel.yaml sets it) or else the first image with a CameraInfo (a camera run, as configs/kitti.yaml
-    sets it), and a ground truth (the first pose topic besides the odometry, else NavSatFix) where there is one."""
+    it: the first odometry topic, the first LaserScan (a laser run, as configs/intel.yaml sets it, its fov and
+    range from the scans' own limits) or else the first image (a camera run, as configs/kitti.yaml sets it) and its
+    CameraInfo, and a ground truth (the first pose topic besides the odometry, else NavSatFix) where there is one.
+    `base_frame` is the odometry's frame where the transforms reach the sensor's frame from it, else the root of
+    the tree above the sensor's frame (`sensor_base`). What the config cannot run as printed is said on stderr
+    (a `slamcore: warning:` line each): no CameraInfo, no transform to the sensor; header stamps that are all 0 or
+    jump back make it `source.stamps: record`, said too."""
     p = input_path(path, "a ROS bag")
     with Bag(p) as bag:
         r = bag.reader
@@ -202,30 +276,79 @@ def bag_info(path: str | Path) -> dict[str, Any]:
             hits = [t["topic"] for k in types for t in topics if t["type"] == k and t["topic"] != but]
             return next((h for h in hits if named in h), next(iter(hits), None))
 
+        def first_message(topic: str) -> Any:
+            return next(bag.messages(topic), None)
+
         odom = first(ODOMETRY, named="odom") or first(TWIST)  # /odom before /ground_truth, both Odometry
         scan = first(LASER_SCAN)
         image = first(IMAGE, COMPRESSED) if scan is None else None
         info = first(CAMERA_INFO) if image is not None else None
         truth = first(*TRUTH, but=odom)
-        base = "base_link"
-        if odom is not None and bag.types[odom] == ODOMETRY:
-            base = next(bag.messages(odom)).child_frame_id or base
         span = (r.start_time / 1e9, r.end_time / 1e9) if topics else (None, None)
-    config = None
-    if odom is not None:
-        source = {"kind": "rosbag", "path": str(p), "odometry": odom, "scan": scan}
-        if image is not None and info is not None:
-            source.update(image=image, camera_info=info)
-        config = {"seed": 1, "source": {**source, "ground_truth": truth, "base_frame": base}}
-        config.update(LASER_RUN if scan is not None else CAMERA_RUN if "image" in source
-                      else {"motion": LASER_RUN["motion"]})
+        config = None
+        if odom is not None:
+            m = first_message(odom)
+            own = (m.child_frame_id if bag.types[odom] == ODOMETRY else m.header.frame_id) if m is not None else ""
+            sensor = first_message(scan or image) if scan or image else None
+            frame = sensor.header.frame_id if sensor is not None else ""
+            if not frame and info is not None:
+                ci = first_message(info)
+                frame = ci.header.frame_id if ci is not None else ""
+            base = sensor_base(bag, own or "base_link", frame, p) if frame else own or "base_link"
+            source: dict[str, Any] = {"kind": "rosbag", "path": str(p.absolute()), "odometry": odom, "scan": scan}
+            if image is not None:
+                source.update(image=image, camera_info=info)
+                if info is None:
+                    warn_once(f"{p}: {image} has no {CAMERA_INFO} beside it: the config's camera needs its "
+                              f"intrinsics: give source.camera_info its topic, or the measurement's "
+                              f"{', '.join(INTRINSICS)}")
+            source.update(ground_truth=truth, base_frame=base)
+            try:
+                bag.stamped(odom)
+            except ConfigError as exc:
+                source["stamps"] = "record"
+                warn_once(f"{exc} (the config printed does)")
+            config = {"seed": 1, "source": source}
+            if scan is not None:
+                config.update(laser_run(sensor))
+            else:
+                config.update(CAMERA_RUN if image is not None else {"motion": LASER_RUN["motion"]})
     return {"path": str(p), "messages": sum(t["messages"] for t in topics), "start_s": span[0], "end_s": span[1],
             "topics": topics, "config": config}
 
 
+def sensor_base(bag: Bag, own: str, frame: str, where: Path) -> str:
+    """The frame to take the mounts on for a sensor whose messages are in `frame`: the odometry's frame `own`
+    where the transforms reach `frame` from it, else the root of the tree above `frame` (base_footprint above
+    base_link above laser); with no transform to `frame` at all, `own`, and a warning that the run needs the mount
+    given."""
+    up = ancestors(bag.transforms(), frame)
+    if own.lstrip("/") in up:
+        return own
+    if len(up) > 1:
+        return up[-1]
+    warn_once(f"{where}: no transform reaches the sensor's frame {frame} on {' or '.join(TF_TOPICS)}: the run "
+              "needs its mount in the config (source.laser_mount, or the camera's measurement.x, y, height, yaw_deg "
+              "and pitch_deg)")
+    return own
+
+
+def laser_run(scan: Any) -> dict[str, Any]:
+    """LASER_RUN with the scans' field of view (angle_min to angle_max) and the usable range at most the scanner's
+    range_max (the corners of configs/intel.yaml stay within its 15 m)."""
+    fov = round(float(np.rad2deg(scan.angle_max - scan.angle_min)), 1)
+    fov = min(fov, 360.0)
+    reach = min(float(scan.range_max), LASER_RUN["measurement"]["max_range"]) if np.isfinite(scan.range_max) and \
+        scan.range_max > 0 else LASER_RUN["measurement"]["max_range"]
+    run = {k: dict(v) for k, v in LASER_RUN.items()}
+    run["measurement"].update(max_range=reach, fov_deg=fov if fov != int(fov) else int(fov))
+    run["sensor"].update(max_range_m=reach, extractor={**LASER_RUN["sensor"]["extractor"], "max_return_m": reach})
+    return run
+
+
 class RosbagOptions(SourceOptions):
     kind: str = Field("rosbag", description="this source")
-    path: str = Field(..., description="a ROS 1 .bag file or a ROS 2 bag folder (sqlite3 or MCAP storage)")
+    path: str | None = Field(None, description="a ROS 1 .bag file or a ROS 2 bag folder (sqlite3 or MCAP storage)")
     odometry: str = Field("/odom", description="the odometry topic: nav_msgs/msg/Odometry (controls from "
                           "consecutive poses) or geometry_msgs/msg/TwistStamped (speed and turn rate); a step each")
     scan: str | None = Field("/scan", description="the sensor_msgs/msg/LaserScan topic (null: none)")
@@ -239,7 +362,11 @@ class RosbagOptions(SourceOptions):
                                      "sensor_msgs/msg/NavSatFix fixes (east-north around the first; null: none)")
     base_frame: str = Field("base_link", description="the vehicle's frame, which the sensors' mounts are taken on")
     laser_mount: tuple[float, float, float] | None = Field(
-        None, description="the laser's [x, y, yaw] on base_frame [m, m, rad] (default: from /tf_static or /tf)")
+        None, description="the laser's [x, y, yaw] on base_frame [m, m, rad] (default: from /tf_static or /tf; the "
+        "run records the one it read)")
+    stamps: Literal["header", "record"] = Field(
+        "header", description="the messages' times: their header stamps, or the times the bag recorded them (for "
+        "a bag whose publishers did not stamp them, or whose clock jumped)")
 
 
 class RosbagSource(Source):
@@ -248,7 +375,10 @@ class RosbagSource(Source):
 
     def __init__(self, options: RosbagOptions, config):
         super().__init__(options, config)
+        if options.path is None:
+            raise ConfigError("source.path: give the bag's path (a ROS 1 .bag file or a ROS 2 bag folder)")
         path = input_path(options.path, "a ROS bag (source.path)")
+        self.laser_mount: tuple[float, ...] | None = None
         where, self.path = str(path), path
         self.camera: dict[str, float | int] = {}
         self.image_of: dict[int, int] = {}  # image message (in the bag's order) -> the step it belongs to
@@ -257,14 +387,10 @@ class RosbagSource(Source):
         self._reference: tuple[np.ndarray, np.ndarray] | None = None
         with Bag(path) as bag:
             kind = bag.topic(options.odometry, "source.odometry", (ODOMETRY, TWIST))
-            t, values = [], []
-            for m in bag.messages(options.odometry):
-                t.append(stamp(m))
-                if kind == ODOMETRY:
-                    values.append(planar(m.pose.pose))
-                else:
-                    values.append((float(m.twist.linear.x), float(m.twist.angular.z)))
-            if not t:
+            t, msgs = bag.stamped(options.odometry, options.stamps)
+            values = [planar(m.pose.pose) if kind == ODOMETRY else (float(m.twist.linear.x), float(m.twist.angular.z))
+                      for m in msgs]
+            if not len(t):
                 raise ConfigError(f"{where}: no messages on {options.odometry} (source.odometry)")
             keep = ordered_times(np.array(t), where, f"messages on {options.odometry}")
             self.t, values_ = np.array(t)[keep], np.array(values, float).reshape(len(t), -1)[keep]
@@ -283,11 +409,11 @@ class RosbagSource(Source):
 
     def _read_scans(self, bag: Bag, where: str) -> None:
         o = self.options
-        msgs = list(bag.messages(o.scan))
+        ts, msgs = bag.stamped(o.scan, o.stamps)
         if not msgs:
             raise ConfigError(f"{where}: no messages on {o.scan} (source.scan)")
-        ts = np.array([stamp(m) for m in msgs])
         mount = o.laser_mount if o.laser_mount is not None else bag.mount(o.base_frame, msgs[0].header.frame_id)
+        self.laser_mount = tuple(float(v) for v in mount)
         for k, i in self.in_steps(ts, where, f"scans on {o.scan}"):
             m = msgs[i]
             r = np.asarray(m.ranges, float)
@@ -298,10 +424,17 @@ class RosbagSource(Source):
 
     def in_steps(self, ts: np.ndarray, where: str, what: str) -> Iterator[tuple[int, int]]:
         """(step, message) for each message stamped `ts` in the odometry's span, in time order: the step whose span
-        (t[k-1], t[k]] holds it (the others dropped, said once)."""
+        (t[k-1], t[k]] holds it. The others are dropped, said once where some lie more than an odometry interval
+        before the first message or after the last (a sensor that starts a little before the odometry, or stops a
+        little after, loses nothing a user would miss)."""
         order = ordered_times(ts, where, what)
-        inside = order[(ts[order] >= self.t[0]) & (ts[order] <= self.t[-1])]
-        dropped(where, len(order) - len(inside), len(order), what, "outside the odometry's span")
+        t = ts[order]
+        inside = order[(t >= self.t[0]) & (t <= self.t[-1])]
+        gap = np.diff(self.t)
+        first, last = (gap[0], gap[-1]) if len(gap) else (0.0, 0.0)
+        far = int(np.sum(t < self.t[0] - first) + np.sum(t > self.t[-1] + last))
+        if far:
+            dropped(where, len(order) - len(inside), len(order), what, "outside the odometry's span")
         for i in inside:
             yield int(np.searchsorted(self.t, ts[i], side="left")), int(i)
 
@@ -312,28 +445,36 @@ class RosbagSource(Source):
         if config is not None and not isinstance(config.measurement, Camera):
             raise ConfigError("source.image needs measurement.model: camera and sensor.kind: camera")
         self.image_type = bag.topic(o.image, "source.image", (IMAGE, COMPRESSED))
-        info_topic = self.camera_info_topic()
-        bag.topic(info_topic, "source.camera_info", (CAMERA_INFO,))
-        info = next(bag.messages(info_topic), None)
-        if info is None:
-            raise ConfigError(f"{where}: no messages on {info_topic} (source.camera_info)")
-        self.camera = intrinsics(info, f"{where}: {info_topic}")
-        first, ts = None, []
-        for m in bag.messages(o.image):
-            first = m if first is None else first
-            ts.append(stamp(m))
+        info_topic, info = self.camera_info_topic(), None
+        cam = config.measurement if config is not None else None
+        if info_topic in bag.types or cam is None or not all(k in cam.model_fields_set for k in INTRINSICS):
+            try:
+                bag.topic(info_topic, "source.camera_info", (CAMERA_INFO,))
+            except ConfigError as exc:
+                raise ConfigError(f"{exc}; the camera's intrinsics come from a {CAMERA_INFO}: give "
+                                  "source.camera_info its topic, or set the measurement's "
+                                  f"{', '.join(INTRINSICS)}") from None
+            info = next(bag.messages(info_topic), None)
+            if info is None:
+                raise ConfigError(f"{where}: no messages on {info_topic} (source.camera_info)")
+            self.camera = intrinsics(info, f"{where}: {info_topic}")
+        size = (self.camera["width"], self.camera["height_px"]) if info is not None else (cam.width, cam.height_px)
+        ts, msgs = bag.stamped(o.image, o.stamps)
+        first = msgs[0] if msgs else None
+        del msgs  # the images are read again as the steps reach them (`images`)
         if first is None:
             raise ConfigError(f"{where}: no messages on {o.image} (source.image)")
         h, w = grey_image(first, self.image_type, f"{where}: {o.image}").shape  # its encoding, its size
-        if (w, h) != (self.camera["width"], self.camera["height_px"]):
-            raise ConfigError(f"{where}: {o.image}'s images are {w}x{h} but {info_topic} says "
-                              f"{self.camera['width']}x{self.camera['height_px']}; they are of other cameras")
+        if (w, h) != size:
+            raise ConfigError(f"{where}: {o.image}'s images are {w}x{h} but "
+                              f"{info_topic if info is not None else 'measurement.width, height_px'} says "
+                              f"{size[0]}x{size[1]}; they are of other cameras")
         pairs = list(self.in_steps(np.array(ts), where, f"images on {o.image}"))
         last = dict(pairs)  # step -> its last image (pairs are in time order)
         self.image_of = {i: k for k, i in last.items()}
         dropped(where, len(pairs) - len(last), len(pairs), f"images on {o.image}",
                 "more than one in a step's span: the last is kept; publish odometry at least as often")
-        frame = first.header.frame_id or info.header.frame_id
+        frame = first.header.frame_id or (info.header.frame_id if info is not None else "")
         t, R = bag.frame_pose(o.base_frame, frame, "the images' frame", "the camera's measurement.x, y, height, "
                               "yaw_deg and pitch_deg")
         axis = R[:, 2]  # the optical axis (z of an optical frame: x right, y down, z forward, REP 103)
@@ -353,13 +494,14 @@ class RosbagSource(Source):
         o = self.options
         kind = bag.topic(o.ground_truth, "source.ground_truth", TRUTH)
         what = f"messages on {o.ground_truth}"
-        msgs = list(bag.messages(o.ground_truth))
+        ts, msgs = bag.stamped(o.ground_truth, o.stamps)
         if kind == NAV_SAT_FIX:
-            msgs = [m for m in msgs if m.status.status >= 0 and np.isfinite([m.latitude, m.longitude]).all()]
+            fix = [i for i, m in enumerate(msgs)
+                   if m.status.status >= 0 and np.isfinite([m.latitude, m.longitude]).all()]
+            ts, msgs = ts[fix], [msgs[i] for i in fix]
         if not msgs:
             raise ConfigError(f"{where}: no messages on {o.ground_truth} (source.ground_truth)"
                               + (" with a fix" if kind == NAV_SAT_FIX else ""))
-        ts = np.array([stamp(m) for m in msgs])
         keep = ordered_times(ts, where, what)
         ts, msgs = ts[keep], [msgs[i] for i in keep]
         if kind == NAV_SAT_FIX:
@@ -377,10 +519,14 @@ class RosbagSource(Source):
         self.align_reference = not inside[0]  # without the first step's truth, the run starts in its own frame
 
     def resolve_config(self, config):
-        """The camera's intrinsics and image size from the CameraInfo, its mount (x, y, height, yaw_deg,
+        """The laser's mount read from the transforms as `source.laser_mount` (the run records it); the camera's
+        intrinsics and image size from the CameraInfo, its mount (x, y, height, yaw_deg,
         pitch_deg) from the transforms, where the config leaves them out; intrinsics it sets must agree (within
         1e-3 px)."""
-        if not self.camera:
+        if self.laser_mount is not None and self.options.laser_mount is None:  # recorded as the run read it
+            config = config.model_copy(update={"source": config.source.model_copy(
+                update={"laser_mount": list(self.laser_mount)})})
+        if self.options.image is None:
             return config
         cam = config.measurement
         info = self.camera_info_topic()
