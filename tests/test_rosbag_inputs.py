@@ -591,3 +591,33 @@ def test_info_takes_odom_as_the_odometry_and_the_other_odometry_as_ground_truth(
                 w.write(topic, msgtype, k * 10**9, msg)
     source = bag_info(tmp_path / "two")["config"]["source"]
     assert (source["odometry"], source["ground_truth"], source["scan"]) == ("/odom", "/a_truth", None)
+
+
+def test_info_of_images_without_camera_info_prints_the_camera_and_says_so(cli, tmp_path):
+    """No CameraInfo: info prints the camera config (exit 0) with one stderr line saying so; its run fails in one
+    line about the CameraInfo; with the measurement's intrinsics (calib.txt's P0) it runs."""
+    bag = write_kitti_bag(tmp_path / "kitti", frames=3, info=False)
+    only = cli("info", str(bag), "--config-only")
+    assert only.returncode == 0, only.stderr
+    assert only.stderr.splitlines() == [f"slamcore: warning: {bag}: /camera/image_raw has no sensor_msgs/msg/"
+                                        "CameraInfo beside it: the config's camera needs its intrinsics: give "
+                                        "source.camera_info its topic, or the measurement's fku, fkv, cu, cv, "
+                                        "width, height_px"]
+    cfg = yaml.safe_load(only.stdout)
+    assert cfg["source"]["image"] == "/camera/image_raw" and cfg["source"]["camera_info"] is None
+    assert cfg["measurement"]["model"] == "camera" and cfg["sensor"]["kind"] == "camera"
+    (tmp_path / "info.yaml").write_text(only.stdout)
+    r = cli("run", str(tmp_path / "info.yaml"), "--out", str(tmp_path / "run"), *RUN)
+    err = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(err) == 1 and "no topic /camera/camera_info (source.camera_info)" in err[0]
+    assert err[0].endswith("the camera's intrinsics come from a sensor_msgs/msg/CameraInfo: give "
+                           "source.camera_info its topic, or set the measurement's fku, fkv, cu, cv, width, "
+                           "height_px"), r.stderr
+    P0 = kitti(3).P0
+    given = [f"measurement.{k}={v}" for k, v in
+             {"fku": P0[0, 0], "fkv": P0[1, 1], "cu": P0[0, 2], "cv": P0[1, 2], "width": 1226, "height_px": 370}.items()]
+    r = cli("run", str(tmp_path / "info.yaml"), "--out", str(tmp_path / "run"), "--set", "filter.particles=8",
+            *[a for g in given for a in ("--set", g)], *RUN)
+    assert r.returncode == 0, r.stderr
+    recorded = yaml.safe_load((tmp_path / "run" / "config.yaml").read_text())["measurement"]
+    assert recorded["fku"] == P0[0, 0] and recorded["height"] == pytest.approx(1.65, abs=1e-12)  # mount from tf

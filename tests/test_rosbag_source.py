@@ -54,24 +54,32 @@ def nanoseconds(t: float) -> int:
 def write_bag(path: Path, ros: int, odo: np.ndarray, t: np.ndarray, ranges: list[np.ndarray], *,
               mount: tuple[float, float, float] = (0.0, 0.0, 0.0), tf: bool = True, odom_type: str = "Odometry",
               chain: list[tuple[str, str, tuple[float, float, float]]] | None = None,
-              swap: int | None = None, intensities: bool = False) -> Path:
-    """The span as /odom (nav_msgs/Odometry at each scan's odometry pose), /scan (LaserScan, frame `laser`) and
+              swap: int | None = None, intensities: bool = False, odom_stamps: list[int] | None = None,
+              odom_at: range | None = None, half: float = HALF, range_max: float = MAX_RANGE,
+              storage: str = "sqlite3") -> Path:
+    """The span as /odom (nav_msgs/Odometry at each scan's odometry pose, child base_link; or TwistStamped, frame
+    base_footprint, standing still), /scan (LaserScan, frame `laser`, from -half to half, range_max) and
     /tf_static (base_link -> laser at `mount`, or the (parent, child, pose) transforms of `chain`) in a ROS 1
-    (.bag) or ROS 2 (sqlite3) bag. `swap`: the header stamps of odometry messages swap and swap + 1 are exchanged
-    (time going backwards). `intensities`: beam i's intensity is i (else none)."""
+    (.bag) or ROS 2 (sqlite3 or mcap `storage`) bag. `swap`: the header stamps of odometry messages swap and
+    swap + 1 are exchanged (time going backwards); `odom_stamps`: the odometry's header stamps [ns] (the record
+    times stay the scans'); `odom_at`: the scans with an odometry message (default all). `intensities`: beam i's
+    intensity is i (else none)."""
     if ros == 1:
         from rosbags.rosbag1 import Writer
         store, writer, ser = get_typestore(Stores.ROS1_NOETIC), Writer(path), "serialize_ros1"
         # Noetic's store lacks tf2_msgs (/tf_static's type), defined here as ROS 1 defines it
         store.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"))
     else:
-        from rosbags.rosbag2 import Writer
-        store, writer, ser = get_typestore(Stores.ROS2_HUMBLE), Writer(path, version=9), "serialize_cdr"
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+        store, writer, ser = (get_typestore(Stores.ROS2_HUMBLE), Writer(path, version=9, storage_plugin=plugin),
+                              "serialize_cdr")
     T = store.types
     ns = [nanoseconds(v) for v in t]  # the header stamps; the bag's own record times stay in order
     stamps = list(ns)
     if swap is not None:
         stamps[swap], stamps[swap + 1] = ns[swap + 1], ns[swap]
+    stamps = odom_stamps or stamps
 
     def header(n: int, frame: str):
         time = T["builtin_interfaces/msg/Time"](sec=n // 10**9, nanosec=n % 10**9)
@@ -84,7 +92,8 @@ def write_bag(path: Path, ros: int, odo: np.ndarray, t: np.ndarray, ranges: list
     vec = T["geometry_msgs/msg/Vector3"]
     zero6 = np.zeros(36)
     with writer:
-        msgtype = {"Odometry": "nav_msgs/msg/Odometry", "Imu": "sensor_msgs/msg/Imu"}[odom_type]
+        msgtype = {"Odometry": "nav_msgs/msg/Odometry", "Imu": "sensor_msgs/msg/Imu",
+                   "TwistStamped": "geometry_msgs/msg/TwistStamped"}[odom_type]
         c_odom = writer.add_connection("/odom", msgtype, typestore=store)
         c_scan = writer.add_connection("/scan", "sensor_msgs/msg/LaserScan", typestore=store)
         if tf:
@@ -97,7 +106,10 @@ def write_bag(path: Path, ros: int, odo: np.ndarray, t: np.ndarray, ranges: list
             writer.write(c_tf, ns[0], getattr(store, ser)(T["tf2_msgs/msg/TFMessage"](transforms=trs),
                                                           "tf2_msgs/msg/TFMessage"))
         for k, ((x, y, th), r) in enumerate(zip(odo, ranges, strict=True)):
-            if odom_type == "Odometry":
+            if odom_type == "TwistStamped":
+                msg = T[msgtype](header=header(stamps[k], "base_footprint"), twist=T["geometry_msgs/msg/Twist"](
+                    linear=vec(x=0.0, y=0.0, z=0.0), angular=vec(x=0.0, y=0.0, z=0.0)))
+            elif odom_type == "Odometry":
                 pose = T["geometry_msgs/msg/PoseWithCovariance"](
                     pose=T["geometry_msgs/msg/Pose"](position=T["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
                                                      orientation=quat(th)), covariance=zero6)
@@ -112,11 +124,12 @@ def write_bag(path: Path, ros: int, odo: np.ndarray, t: np.ndarray, ranges: list
                                                orientation_covariance=np.zeros(9), angular_velocity=still,
                                                angular_velocity_covariance=np.zeros(9), linear_acceleration=still,
                                                linear_acceleration_covariance=np.zeros(9))
-            writer.write(c_odom, ns[k], getattr(store, ser)(msg, msgtype))
+            if odom_at is None or k in odom_at:
+                writer.write(c_odom, ns[k], getattr(store, ser)(msg, msgtype))
             scan = T["sensor_msgs/msg/LaserScan"](
-                header=header(ns[k], "laser"), angle_min=-HALF, angle_max=HALF,
-                angle_increment=2 * HALF / (len(r) - 1), time_increment=0.0, scan_time=0.0, range_min=0.0,
-                range_max=MAX_RANGE, ranges=r.astype(np.float32),
+                header=header(ns[k], "laser"), angle_min=-half, angle_max=half,
+                angle_increment=2 * half / (len(r) - 1), time_increment=0.0, scan_time=0.0, range_min=0.0,
+                range_max=range_max, ranges=r.astype(np.float32),
                 intensities=np.arange(len(r) if intensities else 0, dtype=np.float32))
             writer.write(c_scan, ns[k], getattr(store, ser)(scan, "sensor_msgs/msg/LaserScan"))
     return path
@@ -264,3 +277,146 @@ def test_an_imported_bag_replays_the_same_run(cli, tmp_path):
     for name in ("trajectory.tum", "best_path.tum"):
         a, b = ((tmp_path / d / name).read_bytes() for d in ("bag", "mcap"))
         assert a == b and len(a.splitlines()) == STEPS, name
+
+
+def run_yaml(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(("odom_type", "chain", "base"), [
+    ("Odometry", [("base_footprint", "base_link", (0.1, 0.0, 0.0)), ("base_link", "laser", (0.2, 0.0, 0.0))],
+     "base_link"),  # the odometry's child frame reaches the laser: it
+    ("Odometry", [("base_footprint", "laser", (0.2, 0.0, 0.0))], "base_footprint"),  # base_link does not: the root
+    ("TwistStamped", [("base_footprint", "laser", (0.2, 0.0, 0.0))], "base_footprint"),  # the twist's frame
+])
+def test_infos_config_runs_from_anywhere_on_the_frame_the_tf_tree_gives(cli, tmp_path, odom_type, chain, base):
+    """`slamcore info BAG --config-only`, run in the bag's folder with a relative path, prints an absolute
+    source.path and a base_frame with a transform to the scans' frame; the config, saved elsewhere, runs."""
+    odo, t, ranges = carmen_span()
+    write_bag(tmp_path / "span", 2, odo[:20], t[:20], ranges[:20], odom_type=odom_type, chain=chain)
+    r = cli("info", "span", "--config-only", cwd=tmp_path)
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+    import yaml
+
+    cfg = yaml.safe_load(r.stdout)
+    assert cfg["source"]["path"] == str(tmp_path / "span") and cfg["source"]["base_frame"] == base
+    (tmp_path / "configs").mkdir()
+    r = cli("run", str(run_yaml(tmp_path / "configs" / "bag.yaml", r.stdout)), "--out", str(tmp_path / "out"),
+            "--set", "output.sinks.plot=false", "--set", "output.sinks.mcap=false")
+    assert r.returncode == 0, r.stderr
+    assert len((tmp_path / "out" / "trajectory.tum").read_text().splitlines()) == 20
+
+
+def test_info_takes_the_scans_field_of_view_and_range_and_scores_the_best_path(tmp_path):
+    """A 270 deg scanner whose range_max is 8 m: fov_deg 270 and every range 8 m (below configs/intel.yaml's 15 m
+    corners); a 180 deg one of 50 m: 180 and 15 m; best_path on, as configs/intel.yaml sets it."""
+    from slamcore.sources.rosbag import bag_info
+
+    odo, t, ranges = carmen_span()
+    wide = write_bag(tmp_path / "wide", 2, odo[:3], t[:3], ranges[:3], half=3 * np.pi / 4, range_max=8.0)
+    cfg = bag_info(wide)["config"]
+    assert cfg["measurement"]["fov_deg"] == 270 and cfg["measurement"]["max_range"] == 8.0
+    assert cfg["sensor"]["max_range_m"] == 8.0 and cfg["sensor"]["extractor"]["max_return_m"] == 8.0
+    assert cfg["output"] == {"best_path": True}
+    cfg = bag_info(write_bag(tmp_path / "half", 2, odo[:3], t[:3], ranges[:3]))["config"]
+    assert cfg["measurement"]["fov_deg"] == 180 and cfg["measurement"]["max_range"] == 15.0
+
+
+def test_a_laser_runs_recorded_config_holds_the_mount_read_from_tf(cli, tmp_path):
+    """The run records the laser mount it read from /tf_static as source.laser_mount; the recorded config runs the
+    same trajectory byte for byte."""
+    import yaml
+
+    odo, t, ranges = carmen_span()
+    bag = write_bag(tmp_path / "span", 2, odo[:30], t[:30], ranges[:30], mount=(0.25, -0.1, 0.05))
+    args = ("--set", "output.sinks.plot=false", "--set", "output.sinks.mcap=false")
+    r = cli("run", "configs/intel.yaml", "--out", str(tmp_path / "a"), "--set", "source.kind=rosbag",
+            "--set", f"source.path={bag}", *args)
+    assert r.returncode == 0, r.stderr
+    recorded = yaml.safe_load((tmp_path / "a" / "config.yaml").read_text())
+    assert recorded["source"]["laser_mount"] == pytest.approx([0.25, -0.1, 0.05], abs=1e-12)
+    r = cli("run", str(tmp_path / "a" / "config.yaml"), "--out", str(tmp_path / "b"), *args)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "a" / "trajectory.tum").read_bytes() == (tmp_path / "b" / "trajectory.tum").read_bytes()
+
+
+def test_scans_within_an_odometry_interval_of_its_ends_are_dropped_without_a_warning(tmp_path, capsys):
+    """Scans 1..7 of Intel with odometry at the middle five: the first scan is 0.193 s before the odometry's
+    first message (its first interval 0.200 s), the last 0.158 s after its last (0.195 s): dropped, no warning.
+    With odometry at the last three only, the first scans lie seconds out: the drop is said."""
+    odo, t, ranges = carmen_span()
+    odo, t, ranges = odo[1:8], t[1:8], ranges[1:8]
+    bag = write_bag(tmp_path / "ends", 2, odo, t, ranges, odom_at=range(1, 6))
+    src = RosbagSource(RosbagOptions(path=str(bag)), None)
+    assert [len(s.raw["laser"]) for s in src.steps()] == [1] * 5
+    assert "dropped" not in capsys.readouterr().err
+    bag = write_bag(tmp_path / "late", 2, odo, t, ranges, odom_at=range(3, 6))
+    RosbagSource(RosbagOptions(path=str(bag)), None)
+    assert "dropped 4 of 7 scans on /scan (outside the odometry's span)" in capsys.readouterr().err
+
+
+def test_unstamped_or_jumping_header_stamps_say_to_take_the_record_times(tmp_path):
+    """header.stamp 0 throughout, or going back while the bag recorded in order: one line naming
+    source.stamps: record (never "sort the file"); with it the steps are at the bag's record times."""
+    odo, t, ranges = carmen_span()
+    zero = write_bag(tmp_path / "zero", 2, odo[:5], t[:5], ranges[:5], odom_stamps=[0] * 5)
+    with pytest.raises(ConfigError, match=r"every message on /odom has header\.stamp 0: its publisher never "
+                                          r"stamped them; set source\.stamps: record") as err:
+        RosbagSource(RosbagOptions(path=str(zero)), None)
+    assert "sort" not in str(err.value)
+    back = write_bag(tmp_path / "back", 2, odo[:5], t[:5], ranges[:5], swap=2)
+    with pytest.raises(ConfigError, match=r"though the bag recorded them in order: .*set source\.stamps: "
+                                          r"record") as err:
+        RosbagSource(RosbagOptions(path=str(back)), None)
+    assert "sort" not in str(err.value)
+    for bag in (zero, back):
+        src = RosbagSource(RosbagOptions(path=str(bag), stamps="record"), None)
+        assert [s.t for s in src.steps()] == [nanoseconds(v) / 1e9 for v in t[:5]]
+
+
+def test_info_of_an_unstamped_bag_prints_a_config_with_record_stamps(cli, tmp_path):
+    odo, t, ranges = carmen_span()
+    write_bag(tmp_path / "zero", 2, odo[:5], t[:5], ranges[:5], odom_stamps=[0] * 5)
+    r = cli("info", str(tmp_path / "zero"), "--config-only")
+    assert r.returncode == 0 and "stamps: record" in r.stdout, r.stderr
+    assert r.stderr.startswith("slamcore: warning: ") and "header.stamp 0" in r.stderr
+
+
+def test_a_cut_or_unindexed_bag_and_a_bags_own_files_are_one_line_saying_what_to_do(cli, tmp_path):
+    """A ROS 2 MCAP bag cut short, its folder without metadata.yaml, no source.path, a missing path; the .mcap or
+    .db3 inside a bag's folder is the bag."""
+    odo, t, ranges = carmen_span()
+    bag = write_bag(tmp_path / "m", 2, odo[:5], t[:5], ranges[:5], storage="mcap")
+    (mcap,) = bag.glob("*.mcap")
+    r = cli("info", str(mcap), "--config-only")
+    assert r.returncode == 0 and f"path: {bag}\n" in r.stdout, r.stderr
+    sqlite = write_bag(tmp_path / "s", 2, odo[:5], t[:5], ranges[:5])
+    r = cli("info", str(next(sqlite.glob("*.db3"))), "--config-only")
+    assert r.returncode == 0 and f"path: {sqlite}\n" in r.stdout, r.stderr
+    mcap.write_bytes(mcap.read_bytes()[:-100])
+    with pytest.raises(ConfigError, match=r"not a readable ROS bag \(.*\): the file is cut short or damaged .*"
+                                          r"`mcap recover .*` .*`ros2 bag reindex`"):
+        RosbagSource(RosbagOptions(path=str(bag)), None)
+    (bag / "metadata.yaml").unlink()
+    with pytest.raises(ConfigError, match=r"a folder without metadata\.yaml, which a ROS 2 bag needs \(it holds "
+                                          r"m\.mcap\); write it with `ros2 bag reindex "):
+        RosbagSource(RosbagOptions(path=str(bag)), None)
+    r = cli("info", str(mcap), "--config-only")
+    assert r.returncode == 2 and "without its metadata.yaml beside it" in r.stderr, r.stderr
+    with pytest.raises(ConfigError, match=r"^source\.path: give the bag's path"):
+        RosbagSource(RosbagOptions(), None)
+    r = cli("info", str(tmp_path / "nothing"))
+    assert r.returncode == 2 and r.stderr.strip().endswith("check the path of an MCAP log or a ROS bag"), r.stderr
+
+
+def test_no_transform_to_the_laser_names_the_frames_that_reach_it(tmp_path):
+    odo, t, ranges = carmen_span()
+    chain = [("odom", "base_footprint", (0.0, 0.0, 0.0)), ("base_footprint", "laser", (0.2, 0.0, 0.0)),
+             ("base_footprint", "wheel", (0.0, 0.1, 0.0))]
+    bag = write_bag(tmp_path / "tf", 2, odo[:3], t[:3], ranges[:3], chain=chain)
+    with pytest.raises(ConfigError, match=r"no transform from base_link to the scans' frame laser on /tf_static or "
+                                          r"/tf; give source\.laser_mount: \[x, y, yaw\] or source\.base_frame "
+                                          r"\(the frames with a transform to it: base_footprint, odom; the tree's "
+                                          r"other frames: wheel\)$"):
+        RosbagSource(RosbagOptions(path=str(bag)), None)

@@ -67,8 +67,8 @@ def open_bag(path: Path) -> Any:
     if path.is_dir() and not (path / "metadata.yaml").is_file():
         inside = sorted(f.name for f in path.iterdir() if f.suffix in (".mcap", ".db3"))
         raise ConfigError(f"{path}: a folder without metadata.yaml, which a ROS 2 bag needs"
-                          f"{f' (it holds {inside[0]})' if inside else ''}; write it with `ros2 bag reindex {path}`"
-                          " (or give the bag's own folder)")
+                          + (f" (it holds {inside[0]}); write it with `ros2 bag reindex {path}`" if inside else
+                             "; give the bag's folder (the one with metadata.yaml) or a ROS 1 .bag file"))
     try:
         return AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
     except Exception as exc:  # rosbags' errors differ by format and version: each is a bag it cannot open
@@ -201,11 +201,11 @@ class Bag:
             if f not in tf or f in seen:
                 up = ancestors(tf, frame)[1:]
                 others = sorted(({c for c in tf} | {p for p, _, _ in tf.values()}) - set(up) - {frame.lstrip("/")})
-                reach = (f"the frames with a transform to it: {', '.join(up)}; " if up else
-                         "no frame has a transform to it; ")
-                tree = f"the tree's other frames: {', '.join(others)}; " if others else ""
+                reach = (f"the frames with a transform to it: {', '.join(up)}" if up else
+                         "no frame has a transform to it")
+                tree = f"; the tree's other frames: {', '.join(others)}" if others else ""
                 raise ConfigError(f"{self.path}: no transform from {base} to {what} {frame} on "
-                                  f"{' or '.join(TF_TOPICS)}; {reach}{tree}give {give} or source.base_frame")
+                                  f"{' or '.join(TF_TOPICS)}; give {give} or source.base_frame ({reach}{tree})")
             seen.add(f)
             parent, t_p, R_p = tf[f]
             t, R, f = t_p + R_p @ t, R_p @ R, parent
