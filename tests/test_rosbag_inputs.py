@@ -615,7 +615,8 @@ def test_info_of_images_without_camera_info_prints_the_camera_and_says_so(cli, t
                            "height_px"), r.stderr
     P0 = kitti(3).P0
     given = [f"measurement.{k}={v}" for k, v in
-             {"fku": P0[0, 0], "fkv": P0[1, 1], "cu": P0[0, 2], "cv": P0[1, 2], "width": 1226, "height_px": 370}.items()]
+             {"fku": P0[0, 0], "fkv": P0[1, 1], "cu": P0[0, 2], "cv": P0[1, 2], "width": 1226,
+              "height_px": 370}.items()]
     r = cli("run", str(tmp_path / "info.yaml"), "--out", str(tmp_path / "run"), "--set", "filter.particles=8",
             *[a for g in given for a in ("--set", g)], *RUN)
     assert r.returncode == 0, r.stderr
