@@ -3,13 +3,19 @@ or MCAP storage), read with the optional `rosbags` package (`pip install 'slamco
 
 A step per message on `source.odometry`: nav_msgs/msg/Odometry, whose controls are the unicycle readings (v, w, dt)
 of the poses' increments since the previous step (as the CARMEN source derives them), or
-geometry_msgs/msg/TwistStamped, whose speed and turn rate hold from one message to the next. Times are the messages'
-header stamps. The step's raw data, for the sensor that reads them:
+geometry_msgs/msg/TwistStamped, whose speed and turn rate hold from one message to the next. The odometry is taken
+as `base_frame`'s motion (the frame the mounts are on): the unicycle model has no sideways motion, so Odometry whose
+child_frame_id is away from the turning centre (the middle of the driven wheels), which moves sideways in a turn,
+loses that part; set base_frame (and the odometry's frame) at the turning centre: base_link or base_footprint on
+most robots. Times are the messages' header stamps, or with `source.stamps: record` the times the bag recorded
+them (for publishers that never stamped them, header.stamp 0, or whose stamps jump back while the bag's order is
+fine: both are one line saying so). Scans and images outside the odometry's span are dropped, said once where
+some lie more than an odometry interval beyond its ends. The step's raw data, for the sensor that reads them:
 
 - the sensor_msgs/msg/LaserScan messages on `source.scan` stamped since the previous step (`Step.raw["laser"]`,
   with their intensities where present; a range outside [range_min, range_max] or not finite is no return). The
   laser's mount (x, y, yaw on `base_frame`) is `laser_mount` where given, else the chain of transforms on
-  /tf_static (then /tf) from `base_frame` to the scans' frame_id;
+  /tf_static (then /tf) from `base_frame` to the scans' frame_id (the run records it as `laser_mount`);
 - the last image on `source.image` stamped since the previous step (`Step.raw["camera"]`, grey:
   `slamcore.sources.ros_images`), sensor_msgs/msg/Image or CompressedImage, for the camera sensor. The camera's
   intrinsics and image size come from the first sensor_msgs/msg/CameraInfo on `source.camera_info`, its mount
@@ -24,9 +30,15 @@ instead (aligned when they do not span the first step). sensor_msgs/msg/NavSatFi
 reference in east-north metres on the plane tangent to WGS-84 at the first fix (`slamcore.sources.geodesy`: within
 1 mm of the distances along the ground up to 6 km from it), SE(2)-aligned, as Victoria Park's GPS.
 
-A bag's faults are one line each (exit 2): a missing topic, a type this source does not read, a frame with no
-transform, time going backwards, an image encoding the camera sensor cannot take, a CameraInfo missing or with
-distortion.
+A bag's faults are one line each (exit 2), saying what to do: a missing topic, a type this source does not read, a
+frame with no transform (naming the frames that reach the sensor's), header stamps all 0 or going backwards, a bag
+cut short or damaged, a ROS 2 folder without metadata.yaml, an image encoding the camera sensor cannot take, a
+CameraInfo missing (unless the config sets the intrinsics) or with distortion.
+
+`bag_info` (`slamcore info BAG`) prints a config that runs the bag: source.path absolute, `base_frame` the
+odometry's frame where the transforms reach the sensor's frame from it, else the root of the tree above the
+sensor's frame, the LaserScan's fov and range_max (at most configs/intel.yaml's 15 m), and a stderr line for what
+the config cannot run as printed (no CameraInfo, no transform to the sensor).
 """
 
 from __future__ import annotations
@@ -348,7 +360,8 @@ def laser_run(scan: Any) -> dict[str, Any]:
 
 class RosbagOptions(SourceOptions):
     kind: str = Field("rosbag", description="this source")
-    path: str | None = Field(None, description="a ROS 1 .bag file or a ROS 2 bag folder (sqlite3 or MCAP storage)")
+    path: str | None = Field(None, description="a ROS 1 .bag file or a ROS 2 bag folder (sqlite3 or MCAP storage); "
+                             "required")
     odometry: str = Field("/odom", description="the odometry topic: nav_msgs/msg/Odometry (controls from "
                           "consecutive poses) or geometry_msgs/msg/TwistStamped (speed and turn rate); a step each")
     scan: str | None = Field("/scan", description="the sensor_msgs/msg/LaserScan topic (null: none)")
@@ -360,7 +373,11 @@ class RosbagOptions(SourceOptions):
     ground_truth: str | None = Field(None, description="the ground truth: a geometry_msgs/msg/PoseStamped, "
                                      "PoseWithCovarianceStamped or nav_msgs/msg/Odometry topic, or "
                                      "sensor_msgs/msg/NavSatFix fixes (east-north around the first; null: none)")
-    base_frame: str = Field("base_link", description="the vehicle's frame, which the sensors' mounts are taken on")
+    base_frame: str = Field("base_link", description="the vehicle's frame, which the sensors' mounts are taken on "
+                            "and the odometry is read as (Odometry's child_frame_id, TwistStamped's frame_id: keep "
+                            "them the same frame); the unicycle motion has no sideways part, so a base_frame away "
+                            "from the turning centre (the middle of the driven wheels) loses the odometry's sideways "
+                            "motion in turns")
     laser_mount: tuple[float, float, float] | None = Field(
         None, description="the laser's [x, y, yaw] on base_frame [m, m, rad] (default: from /tf_static or /tf; the "
         "run records the one it read)")
