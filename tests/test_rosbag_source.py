@@ -343,8 +343,9 @@ def test_a_laser_runs_recorded_config_holds_the_mount_read_from_tf(cli, tmp_path
 
 def test_scans_within_an_odometry_interval_of_its_ends_are_dropped_without_a_warning(tmp_path, capsys):
     """Scans 1..7 of Intel with odometry at the middle five: the first scan is 0.193 s before the odometry's
-    first message (its first interval 0.200 s), the last 0.158 s after its last (0.195 s): dropped, no warning.
-    With odometry at the last three only, the first scans lie seconds out: the drop is said."""
+    first message, the last 0.158 s after its last, each within its median interval (0.198 s): dropped, no
+    warning. With odometry at the last three only (median interval 0.201 s), the first scan lies 0.553 s out: the
+    drop is said."""
     odo, t, ranges = carmen_span()
     odo, t, ranges = odo[1:8], t[1:8], ranges[1:8]
     bag = write_bag(tmp_path / "ends", 2, odo, t, ranges, odom_at=range(1, 6))

@@ -441,15 +441,14 @@ class RosbagSource(Source):
 
     def in_steps(self, ts: np.ndarray, where: str, what: str) -> Iterator[tuple[int, int]]:
         """(step, message) for each message stamped `ts` in the odometry's span, in time order: the step whose span
-        (t[k-1], t[k]] holds it. The others are dropped, said once where some lie more than an odometry interval
-        before the first message or after the last (a sensor that starts a little before the odometry, or stops a
-        little after, loses nothing a user would miss)."""
+        (t[k-1], t[k]] holds it. The others are dropped, said once where some lie more than the odometry's median
+        interval before its first message or after its last (a sensor that starts a little before the odometry,
+        or stops a little after, loses nothing a user would miss)."""
         order = ordered_times(ts, where, what)
         t = ts[order]
         inside = order[(t >= self.t[0]) & (t <= self.t[-1])]
-        gap = np.diff(self.t)
-        first, last = (gap[0], gap[-1]) if len(gap) else (0.0, 0.0)
-        far = int(np.sum(t < self.t[0] - first) + np.sum(t > self.t[-1] + last))
+        gap = float(np.median(np.diff(self.t))) if len(self.t) > 1 else 0.0  # its typical interval
+        far = int(np.sum(t < self.t[0] - gap) + np.sum(t > self.t[-1] + gap))
         if far:
             dropped(where, len(order) - len(inside), len(order), what, "outside the odometry's span")
         for i in inside:
