@@ -109,7 +109,9 @@ def ros2_mcap(path: Path) -> bool:
     try:
         from mcap.reader import make_reader
 
-        with open(path, "rb") as f:
+        from slamcore.inputs import open_input
+
+        with open_input(path, "an MCAP log") as f:  # never blocks on a FIFO (refused: the reader's to say)
             if f.read(8) != b"\x89MCAP0\r\n":
                 return False
             f.seek(0)
