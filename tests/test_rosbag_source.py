@@ -421,3 +421,15 @@ def test_no_transform_to_the_laser_names_the_frames_that_reach_it(tmp_path):
                                           r"\(the frames with a transform to it: base_footprint, odom; the tree's "
                                           r"other frames: wheel\)$"):
         RosbagSource(RosbagOptions(path=str(bag)), None)
+
+
+def test_infos_base_frame_stops_below_the_fixed_frames(tmp_path):
+    """The tree map -> odom -> base_footprint -> laser (on /tf_static here) with Odometry's child base_link, which
+    does not reach the laser: base_frame is base_footprint, the root below the odometry's fixed frames."""
+    from slamcore.sources.rosbag import bag_info
+
+    odo, t, ranges = carmen_span()
+    chain = [("map", "odom", (0.0, 0.0, 0.0)), ("odom", "base_footprint", (1.0, 2.0, 0.3)),
+             ("base_footprint", "laser", (0.2, 0.0, 0.0))]
+    bag = write_bag(tmp_path / "fixed", 2, odo[:3], t[:3], ranges[:3], chain=chain)
+    assert bag_info(bag)["config"]["source"]["base_frame"] == "base_footprint"

@@ -301,12 +301,13 @@ def bag_info(path: str | Path) -> dict[str, Any]:
         if odom is not None:
             m = first_message(odom)
             own = (m.child_frame_id if bag.types[odom] == ODOMETRY else m.header.frame_id) if m is not None else ""
+            world = {m.header.frame_id.lstrip("/")} if m is not None and bag.types[odom] == ODOMETRY else set()
             sensor = first_message(scan or image) if scan or image else None
             frame = sensor.header.frame_id if sensor is not None else ""
             if not frame and info is not None:
                 ci = first_message(info)
                 frame = ci.header.frame_id if ci is not None else ""
-            base = sensor_base(bag, own or "base_link", frame, p) if frame else own or "base_link"
+            base = sensor_base(bag, own or "base_link", frame, p, world) if frame else own or "base_link"
             source: dict[str, Any] = {"kind": "rosbag", "path": str(p.absolute()), "odometry": odom, "scan": scan}
             if image is not None:
                 source.update(image=image, camera_info=info)
@@ -329,12 +330,14 @@ def bag_info(path: str | Path) -> dict[str, Any]:
             "topics": topics, "config": config}
 
 
-def sensor_base(bag: Bag, own: str, frame: str, where: Path) -> str:
+def sensor_base(bag: Bag, own: str, frame: str, where: Path, world: set[str] | None = None) -> str:
     """The frame to take the mounts on for a sensor whose messages are in `frame`: the odometry's frame `own`
     where the transforms reach `frame` from it, else the root of the tree above `frame` (base_footprint above
-    base_link above laser); with no transform to `frame` at all, `own`, and a warning that the run needs the mount
-    given."""
+    base_link above laser) below the fixed frames (`world`: the odometry's own frame_id, and map, odom, world,
+    earth); with no transform to `frame` at all, `own`, and a warning that the run needs the mount given."""
     up = ancestors(bag.transforms(), frame)
+    fixed = (world or set()) | {"map", "odom", "world", "earth"}
+    up = up[:next((i for i, f in enumerate(up) if f in fixed), len(up))]
     if own.lstrip("/") in up:
         return own
     if len(up) > 1:
