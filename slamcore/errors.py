@@ -44,6 +44,11 @@ class RunError(SlamcoreError):
     exit_code = EXIT_RUNTIME
 
 
+def install_hint(extra: str) -> str:
+    """How to install one of slamcore's extras, from a package index or in a clone of the repository."""
+    return f"pip install 'slamcore[{extra}]' (in a clone: pip install -e '.[{extra}]')"
+
+
 def describe_os_error(exc: OSError) -> str:
     """One line for a file that cannot be read or written: the file, the reason, what to do."""
     import errno

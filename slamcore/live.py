@@ -9,6 +9,7 @@ the run to the viewer: `wait_for_viewer` (before the first step is published) an
 
 from __future__ import annotations
 
+import os
 import re
 import socket
 import sys
@@ -16,11 +17,11 @@ import threading
 import time
 from typing import Any
 
-from slamcore.errors import ConfigError, one_line
+from slamcore.errors import ConfigError, install_hint, one_line
 from slamcore.record.transport import Channel, Destination
 from slamcore.signals import RECEIVED
 
-INSTALL = "pip install 'slamcore[live]'"
+INSTALL = install_hint("live")
 DEFAULT_HOST, DEFAULT_PORT = "127.0.0.1", 8765  # loopback only, and Foxglove's default port
 SETTLE_S = 0.2  # after a viewer's first subscription, for the rest of its panels' subscriptions to arrive
 SLICE_S = 0.05  # a wait or a pacing sleep looks for a stop signal (Ctrl-C) this often
@@ -38,12 +39,31 @@ def require_sdk() -> Any:
 
 def parse_address(text: str) -> tuple[str, int]:
     """`HOST:PORT` (`[::1]:8765` for an IPv6 address) or `PORT` alone (on loopback); a bad one is one line."""
-    m = re.fullmatch(r"(?:(\[[0-9A-Fa-f:.]+\]|[^\s:\[\]]+):)?(\d{1,5})", text.strip())
-    if m is None or int(m.group(2)) > 65535:
+    m = re.fullmatch(r"(?:(\[[0-9A-Fa-f:.]+\]|[^\s:\[\]]+):)?(\d+)", text.strip())
+    if m is None and (text.endswith((".yaml", ".yml", ".mcap")) or os.path.exists(text)):
+        raise ConfigError(f"--live took {text!r} as its HOST:PORT; put --live after the config or the log, or give "
+                          "it an address (--live 127.0.0.1:8765)")
+    if m is None:
         raise ConfigError(f"--live {text!r}: give HOST:PORT (e.g. 127.0.0.1:8765; port 0 picks a free one) or a "
                           "port alone")
+    if int(m.group(2)) > 65535:
+        raise ConfigError(f"--live {text!r}: port {int(m.group(2))} is out of range; give a port from 0 to 65535 "
+                          "(0 picks a free one)")
     host = m.group(1) or DEFAULT_HOST
     return host.strip("[]"), int(m.group(2))
+
+
+def check_address(host: str, port: int) -> None:
+    """Before the run touches its output folder: `host` resolves and `port` is free there (port 0: any is), else
+    one line (ConfigError, exit 2), so a live view that cannot start leaves a previous run's folder as it was."""
+    try:
+        socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except OSError as exc:
+        raise ConfigError(f"--live {host}:{port}: the host does not resolve ({exc.strerror}); name this machine's "
+                          "address, or leave HOST out for loopback") from None
+    if port and not _port_free(host, port):
+        raise ConfigError(f"--live {host}:{port}: cannot serve the live view there (the port is in use or the "
+                          "address is not this machine's); name another HOST:PORT (port 0 picks a free one)")
 
 
 def url(host: str, port: int) -> str:

@@ -206,7 +206,8 @@ class RunSummary(BaseModel):
     seed: int = Field(description="the run's seed (every backend draws the same random numbers from it)")
     backends: dict[str, str] = Field(description="block -> the backend that ran it")
     observations: int = Field(0, description="observations the filter used, over all steps")
-    wall_s: float = Field(0.0, description="wall time of the steps [s]")
+    wall_s: float = Field(0.0, description="wall time of the steps [s] (with a live view, its waits for a viewer "
+                          "and --realtime's pacing too)")
     interrupted: bool = Field(False, description="whether Ctrl-C ended the run (the steps before it are kept)")
     error: str | None = Field(None, description="the runtime failure that stopped the run, if one did")
     ate_rmse_m: float | None = Field(None, description="RMSE of the estimate's position against the ground truth "

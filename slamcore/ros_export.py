@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from slamcore.errors import ConfigError
+from slamcore.errors import ConfigError, install_hint
 from slamcore.outdir import Kind, _foreign, _lstat, check_not_input, check_output_file, write_mark, write_output
 from slamcore.record import channels as ch
 from slamcore.record.reader import log_messages, open_log
@@ -46,7 +46,7 @@ EXPORT_MARK = ".slamcore-export"  # a ROS 2 bag folder `slamcore export` wrote, 
 TF_MESSAGE = "geometry_msgs/TransformStamped[] transforms"  # tf2_msgs/TFMessage's definition (ROS 1 and 2)
 CALLERID = "/slamcore"  # the caller id of every connection of a ROS 1 bag slamcore writes
 FORMATS = ("ros2", "ros1")
-INSTALL = "pip install 'slamcore[ros]'"
+INSTALL = install_hint("ros")
 
 
 def _rosbags():

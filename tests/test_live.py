@@ -202,19 +202,27 @@ def run_main(capsys, *args: str) -> tuple[int, list[str]]:
     return code, capsys.readouterr().err.strip().splitlines()
 
 
-@pytest.mark.parametrize("address", ["nohost:99999", "host:", "a:b:c", "127.0.0.1:80x"])
-def test_a_bad_address_is_one_line(capsys, address):
+@pytest.mark.parametrize(("address", "says"), [
+    ("host:", "HOST:PORT"), ("a:b:c", "HOST:PORT"), ("127.0.0.1:80x", "HOST:PORT"),
+    ("nohost:99999", "port 99999 is out of range"), ("no-such-host.invalid:8765", "does not resolve"),
+    ("configs/sim.yaml", "put --live after the config")])
+def test_a_bad_address_is_one_line(capsys, address, says):
     code, err = run_main(capsys, "--live", address)
-    assert code == 2 and len(err) == 1 and "HOST:PORT" in err[0] and address in err[0], err
+    assert code == 2 and len(err) == 1 and says in err[0] and address in err[0], err
 
 
-def test_a_port_in_use_is_one_line(capsys):
+def test_a_port_in_use_is_one_line_before_the_output_folder_is_touched(capsys, tmp_path):
+    """A live view that cannot start is refused before the run: a previous run in the same folder stays."""
+    out = tmp_path / "run"
+    assert run_main(capsys, "-o", str(out))[0] == 0
+    before = (out / "trajectory.tum").read_bytes()
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         port = taken.getsockname()[1]
-        code, err = run_main(capsys, "--live", f"127.0.0.1:{port}")
+        code, err = run_main(capsys, "-o", str(out), "--live", f"127.0.0.1:{port}")
     assert code == 2 and len(err) == 1 and f"127.0.0.1:{port}" in err[0] and "in use" in err[0], err
+    assert (out / "trajectory.tum").read_bytes() == before and len(before.splitlines()) == 3
 
 
 def test_without_the_extra_live_is_one_line(monkeypatch, capsys):

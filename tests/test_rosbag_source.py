@@ -205,7 +205,8 @@ def test_without_rosbags_the_source_says_how_to_install_it(tmp_path, monkeypatch
     import sys
 
     monkeypatch.setitem(sys.modules, "rosbags.highlevel", None)  # import fails as if rosbags were not installed
-    line = r"^reading ROS bags needs the rosbags package: pip install 'slamcore\[ros\]'$"
+    line = (r"^reading ROS bags needs the rosbags package: pip install 'slamcore\[ros\]' "
+            r"\(in a clone: pip install -e '\.\[ros\]'\)$")
     with pytest.raises(ConfigError, match=line):
         RosbagSource(RosbagOptions(path=str(tmp_path)), None)
 

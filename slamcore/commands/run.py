@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 
 from slamcore.commands.base import Command, print_json
 from slamcore.errors import EXIT_INTERRUPTED, EXIT_OK, ConfigError
-from slamcore.live import DEFAULT_HOST, DEFAULT_PORT, parse_address
+from slamcore.live import DEFAULT_HOST, DEFAULT_PORT, check_address, parse_address, require_sdk
 from slamcore.units import size
 
 if TYPE_CHECKING:
@@ -75,12 +75,17 @@ def live_overrides(args: Namespace) -> list[str]:
 
 
 def check_live(cfg: RunConfig, args: Namespace) -> None:
-    """`--realtime` or `--wait-for-viewer` for a run with no live view is refused (exit 2): they would do nothing."""
+    """`--realtime` or `--wait-for-viewer` for a run with no live view is refused (exit 2): they would do nothing.
+    A live view's address is checked before anything runs (`check_address`)."""
     from slamcore.sinks.mcap import LiveSink
 
+    live = LiveSink.options_in(cfg)
     for flag, on in (("--realtime", args.realtime), ("--wait-for-viewer", args.wait_for_viewer)):
-        if on and not LiveSink.options_in(cfg).enabled:
+        if on and not live.enabled:
             raise ConfigError(f"{flag} holds the live view's steps: add --live (or set output.sinks.live.enabled)")
+    if live.enabled:
+        require_sdk()
+        check_address(live.host, live.port)
 
 
 def check_out(out: str | None) -> None:

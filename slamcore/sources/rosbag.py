@@ -50,7 +50,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field
 
-from slamcore.errors import ConfigError, warn_once
+from slamcore.errors import ConfigError, install_hint, warn_once
 from slamcore.hookspecs import hookimpl
 from slamcore.inputs import dropped, input_path, ordered_times
 from slamcore.models.camera import Camera
@@ -75,7 +75,7 @@ def open_bag(path: Path) -> Any:
         from rosbags.highlevel import AnyReader
         from rosbags.typesys import Stores, get_typestore
     except ImportError:
-        raise ConfigError("reading ROS bags needs the rosbags package: pip install 'slamcore[ros]'") from None
+        raise ConfigError(f"reading ROS bags needs the rosbags package: {install_hint('ros')}") from None
     if path.is_dir() and not (path / "metadata.yaml").is_file():
         inside = sorted(f.name for f in path.iterdir() if f.suffix in (".mcap", ".db3"))
         raise ConfigError(f"{path}: a folder without metadata.yaml, which a ROS 2 bag needs"
