@@ -246,3 +246,19 @@ def test_ctrl_c_while_waiting_for_a_viewer_ends_the_run_and_frees_the_port(tmp_p
     assert p.returncode == 130 and "(interrupted)" in stdout and "Traceback" not in err, err
     assert len(np.loadtxt(out / "trajectory.tum", ndmin=2)) == 1  # the step it was in is written, whole
     assert_free(url)
+
+
+def test_live_before_the_config_does_not_take_it_as_its_address():
+    """`slamcore run --live configs/sim.yaml`: argparse gives the file to --live (its address is optional); the
+    command takes it back as the config and serves the default address."""
+    from argparse import Namespace
+
+    from slamcore.commands.run import positional
+    from slamcore.errors import ConfigError
+    from slamcore.live import DEFAULT_HOST, DEFAULT_PORT
+
+    args = Namespace(config=None, live=SIM)
+    assert positional(args, "config", "a YAML config") == SIM and args.live == f"{DEFAULT_HOST}:{DEFAULT_PORT}"
+    args = Namespace(config=None, live="127.0.0.1:0")
+    with pytest.raises(ConfigError, match="give a YAML config"):
+        positional(args, "config", "a YAML config")

@@ -5,7 +5,7 @@ from __future__ import annotations
 from argparse import ArgumentParser, Namespace
 
 from slamcore.commands.base import Command
-from slamcore.commands.run import check_live, check_out, live_overrides, print_summary, run_options
+from slamcore.commands.run import check_live, check_out, live_overrides, positional, print_summary, run_options
 from slamcore.errors import EXIT_INTERRUPTED, EXIT_OK, ConfigError
 
 
@@ -16,7 +16,7 @@ class Replay(Command):
     help = "re-run SLAM from the inputs recorded in a slamcore MCAP"
 
     def add_arguments(self, parser: ArgumentParser) -> None:
-        parser.add_argument("log", help="run.mcap of a run, or an imported dataset")
+        parser.add_argument("log", nargs="?", help="run.mcap of a run, or an imported dataset")
         parser.add_argument("--config", help="run with this config instead of the recorded one")
         run_options(parser)
 
@@ -25,6 +25,7 @@ class Replay(Command):
         from slamcore.record.reader import read_log
         from slamcore.run import run
 
+        args.log = positional(args, "log", "a run's run.mcap or an imported dataset")
         check_out(args.out)
         log = read_log(args.log)
         if args.config:

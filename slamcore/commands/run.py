@@ -24,13 +24,14 @@ class Run(Command):
     help = "run FastSLAM 2.0 from a YAML config"
 
     def add_arguments(self, parser: ArgumentParser) -> None:
-        parser.add_argument("config", help="YAML config (see configs/sim.yaml)")
+        parser.add_argument("config", nargs="?", help="YAML config (see configs/sim.yaml)")
         run_options(parser)
 
     def run(self, args: Namespace) -> int:
         from slamcore.config import load_config
         from slamcore.run import run
 
+        args.config = positional(args, "config", "a YAML config")
         check_out(args.out)
         if args.out:  # the config file is an input too (the source's path is checked with the folder)
             from slamcore.outdir import check_not_input
@@ -59,6 +60,17 @@ def run_options(parser: ArgumentParser) -> None:
     parser.add_argument("--realtime", action="store_true", help="with --live: pace the steps to the log's clock")
     parser.add_argument("--wait-for-viewer", action="store_true", help="with --live: hold the first step until "
                         "a viewer subscribes")
+
+
+def positional(args: Namespace, name: str, what: str) -> str:
+    """The command's one positional argument, also where `--live` (whose address is optional) took it:
+    `slamcore run --live configs/sim.yaml` serves the default address. Without it, one line (exit 2)."""
+    value = getattr(args, name)
+    if value is None and args.live is not None and Path(args.live).exists():
+        value, args.live = args.live, f"{DEFAULT_HOST}:{DEFAULT_PORT}"
+    if value is None:
+        raise ConfigError(f"give {what} ({name.upper()}; see --help)")
+    return value
 
 
 def live_overrides(args: Namespace) -> list[str]:
