@@ -5,19 +5,33 @@ What a bag holds, from the run's MCAP:
   covariance of it (`/slam/pose_covariance`) in the x, y and yaw rows and columns of the 6 x 6 (row-major, over
   x, y, z, roll, pitch, yaw). A planar filter estimates no z, roll or pitch: their variances are `UNESTIMATED`
   (1e6), the convention of planar ROS localizers that a fusing node reads as "no information"; zeros would claim
-  them exactly known. A log without them (one written before they were logged) gives all zeros, ROS's "unknown".
+  them exactly known. A log without them (a plain Foxglove MCAP, or one written before they were logged) gives all
+  zeros: ROS's "covariance unknown" (sensor_msgs' convention, which fusing nodes apply to a pose too: they assume
+  their own). Not -1 in element 0: that says "no estimate of this field, disregard it", and the pose is one.
+- `/ground_truth/pose` (geometry_msgs/PoseStamped, frame `map`): the log's ground truth at each step, where it has
+  one (`evo_ape bag2 DIR /ground_truth/pose /slam/pose`).
 - `/slam/path` (nav_msgs/Path): the whole estimated path, once, at the last step.
 - `/tf` (tf2_msgs/TFMessage): map -> odom and odom -> base_link a step, the log's own: odom -> base_link the dead
   reckoning, map -> odom the estimate times its inverse. (A log of map -> base_link only, from before the odom
   frame, gives an identity map -> odom and the estimate as odom -> base_link.)
 - `/tf_static`: the log's other transforms (the sensor's mounting on base_link, map -> gps), once each.
-- `/slam/landmarks` (visualization_msgs/MarkerArray): the best particle's map at each map message of the log, a
-  flat cylinder per landmark scaled to its 2-sigma ellipse (one wider than 50 m drawn 50 m wide and fainter, as in
-  the log), with the landmark's index in the map as its id.
+- `/slam/landmarks` (visualization_msgs/MarkerArray): the best particle's map at each map message of the log: a
+  DELETEALL marker first (so a viewer drops the previous map's markers when the map shrinks), then a flat cylinder
+  per landmark scaled to its 2-sigma ellipse (one wider than 50 m drawn 50 m wide and fainter, as in the log), with
+  the landmark's index in the map as its id.
 - the raw scans of a laser run (each foxglove.LaserScan topic, `/laser/scan`) as sensor_msgs/LaserScan in frame
   `laser`, its mounting (base_link -> laser) on `/tf_static`.
 - `/map` (nav_msgs/OccupancyGrid, frame `map`): a laser run's occupancy grid, once at the end: map.pgm's cells as
   map_server publishes them (100 occupied, 0 free, -1 unknown), row 0 at the origin.
+
+`/tf_static` and `/map` are sent once and meant to stay: a ROS 2 bag offers them transient_local, reliable, keep
+last 1 (`LATCHED_QOS`, what tf2's static broadcaster and map_server offer, so `ros2 bag play` publishes them so and
+a late subscriber still gets them), a ROS 1 bag latches them. Every other topic has no recorded QoS (the player's
+default).
+
+Only a slamcore run's log is exported: a topic it reads whose schema is not the one slamcore writes on it (a ROS 2
+bag's own .mcap is CDR, a hand-made one JSON) is refused in one line (exit 2), as is a message that does not
+decode.
 
 A ROS 2 bag is a folder (MCAP storage; rosbags writes it), a ROS 1 bag one file. Neither replaces a user's files:
 a folder is replaced only if slamcore exported it (its `.slamcore-export` mark lists every entry in it), a file
@@ -46,6 +60,13 @@ EXPORT_MARK = ".slamcore-export"  # a ROS 2 bag folder `slamcore export` wrote, 
 TF_MESSAGE = "geometry_msgs/TransformStamped[] transforms"  # tf2_msgs/TFMessage's definition (ROS 1 and 2)
 CALLERID = "/slamcore"  # the caller id of every connection of a ROS 1 bag slamcore writes
 FORMATS = ("ros2", "ros1")
+LATCHED = ("/tf_static", ch.MAP)  # sent once and meant to stay (ROS 2: `LATCHED_QOS`; ROS 1: latched)
+DELETEALL = 3  # visualization_msgs/Marker's action that drops every marker of the display
+#: the schema and encoding slamcore writes on each topic of its log a bag is made of (the scans: by schema)
+LOG_SCHEMAS = {ch.POSE: ("foxglove.PoseInFrame", "protobuf"), ch.GROUND_TRUTH: ("foxglove.PoseInFrame", "protobuf"),
+               ch.TF: ("foxglove.FrameTransform", "protobuf"), ch.MAP: ("foxglove.Grid", "protobuf"),
+               ch.LANDMARKS: ("foxglove.SceneUpdate", "protobuf"),
+               ch.POSE_COVARIANCE: ("slamcore.PoseCovariance", "json")}
 INSTALL = install_hint("ros")
 
 
@@ -119,7 +140,10 @@ class _Builder:
                                                  w=r[3])))
 
     def markers(self, stamp, scene) -> Any:
-        out = []
+        """A MarkerArray of a map's SceneUpdate: DELETEALL first (the previous map's markers go, however many
+        there were), then a cylinder per landmark."""
+        out = [_msg(self.ts, "visualization_msgs/msg/Marker", header=self.header(stamp, scene.entities[0].frame_id),
+                    ns="landmarks", action=DELETEALL)]
         for entity in scene.entities:
             for i, s in enumerate(entity.spheres):
                 out.append(_msg(self.ts, "visualization_msgs/msg/Marker", header=self.header(stamp, entity.frame_id),
@@ -174,7 +198,7 @@ UNESTIMATED = 1e6  # the variance of z, roll and pitch in /slam/pose: a planar f
 
 def pose_covariance(cov3: np.ndarray | None) -> np.ndarray:
     """The 6 x 6 row-major covariance (x, y, z, roll, pitch, yaw) of a planar estimate's 3 x 3 (x, y, yaw):
-    `UNESTIMATED` for z, roll and pitch; all zeros (ROS's "unknown") without one."""
+    `UNESTIMATED` for z, roll and pitch; all zeros (ROS's "covariance unknown") without one."""
     out = np.zeros((6, 6))
     if cov3 is not None:
         idx = np.array([0, 1, 5])
@@ -208,6 +232,15 @@ class _Messages:
                       covariance=pose_covariance(self.covs.get(m.log_time))))))
         self.path.append(_msg(b.ts, "geometry_msgs/msg/PoseStamped", header=header, pose=pose))
         self.last = (stamp, m.log_time)
+
+    def truth(self, m: Any) -> None:
+        from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
+
+        b, msg = self.b, PoseInFrame.FromString(m.data)
+        self.out.append((ch.GROUND_TRUTH, m.log_time, _msg(
+            b.ts, "geometry_msgs/msg/PoseStamped", header=b.header((msg.timestamp.seconds, msg.timestamp.nanos),
+                                                                   msg.frame_id),
+            pose=b.pose(msg.pose.position, msg.pose.orientation))))
 
     def transform(self, m: Any) -> None:
         from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
@@ -262,28 +295,74 @@ class _Messages:
         return out
 
 
+def _check_schemas(log: str | Path, summary) -> None:
+    """One line (ConfigError) for a topic the bag is made of that holds other messages than slamcore writes on
+    it: the log is not a slamcore run's."""
+    for c in summary.channels.values():
+        want = LOG_SCHEMAS.get(c.topic)
+        schema = summary.schemas.get(c.schema_id)
+        got = (schema.name if schema is not None else "no schema", c.message_encoding)
+        if want is not None and got != want:
+            hint = "; a ROS 2 bag's own .mcap is a bag already: evo and ros2 bag read its folder as it is" \
+                if c.message_encoding == "cdr" else ""
+            raise ConfigError(f"{log}: {c.topic} holds {got[0]} ({got[1]}), not {want[0]} ({want[1]}): not a "
+                              f"slamcore run's log; export the run.mcap of a run (slamcore run CONFIG -o DIR){hint}")
+
+
+def _covariances(reader, log: str | Path, summary) -> dict[int, np.ndarray]:
+    """The estimate's 3 x 3 covariance by log time (/slam/pose_covariance); one line for a message that is not
+    slamcore's."""
+    out = {}
+    for _, m in log_messages(reader, log, [ch.POSE_COVARIANCE]):
+        if m.channel_id in summary.channels:
+            try:
+                out[m.log_time] = np.asarray(json.loads(m.data)["covariance"], float).reshape(3, 3)
+            except (ValueError, KeyError, TypeError):
+                raise ConfigError(f"{log}: {ch.POSE_COVARIANCE} at log time {m.log_time} ns: not a "
+                                  "slamcore.PoseCovariance (a 3 x 3 covariance); the log is damaged") from None
+    return out
+
+
 def _ros_messages(log: str | Path, b: _Builder) -> list[tuple[str, int, Any]]:
     """(topic, time [ns], ROS message) of the log's estimate, transforms and map, in log-time order."""
+    from google.protobuf.message import DecodeError
+
     f, reader, summary = open_log(log)
     try:
         if not any(c.topic == ch.POSE for c in summary.channels.values()):
             raise ConfigError(f"{log}: no {ch.POSE} channel; a ROS export needs a run's log (slamcore run -o)")
+        _check_schemas(log, summary)
         scans = sorted(c.topic for c in summary.channels.values()
                        if getattr(summary.schemas.get(c.schema_id), "name", None) == "foxglove.LaserScan")
-        covs = {m.log_time: np.asarray(json.loads(m.data)["covariance"], float)
-                for _, m in log_messages(reader, log, [ch.POSE_COVARIANCE]) if m.channel_id in summary.channels}
-        conv = _Messages(b, covs)
-        handle = {ch.POSE: conv.pose, ch.TF: conv.transform, ch.MAP: conv.grid, ch.LANDMARKS: conv.landmarks}
+        conv = _Messages(b, _covariances(reader, log, summary))
+        handle = {ch.POSE: conv.pose, ch.GROUND_TRUTH: conv.truth, ch.TF: conv.transform, ch.MAP: conv.grid,
+                  ch.LANDMARKS: conv.landmarks}
         for _, m in log_messages(reader, log, [*handle, *scans]):
             if m.channel_id in summary.channels:
                 topic = summary.channels[m.channel_id].topic
-                if topic in handle:
-                    handle[topic](m)
-                else:
-                    conv.scan(topic, m)
+                try:
+                    if topic in handle:
+                        handle[topic](m)
+                    else:
+                        conv.scan(topic, m)
+                except DecodeError:
+                    schema = LOG_SCHEMAS.get(topic, ("foxglove.LaserScan",))[0]
+                    raise ConfigError(f"{log}: {topic} at log time {m.log_time} ns: not a {schema} message; the "
+                                      "log is damaged or was not written by slamcore") from None
     finally:
         f.close()
     return conv.finish(log)
+
+
+def _latched_qos() -> Any:
+    """The offered QoS of a topic sent once (`LATCHED`): transient_local, reliable, keep last 1, the other
+    policies unspecified (0: the default), as tf2's static broadcaster and map_server offer them."""
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+
+    return Qos(history=QosHistory.KEEP_LAST, depth=1, reliability=QosReliability.RELIABLE,
+               durability=QosDurability.TRANSIENT_LOCAL, deadline=QosTime(0, 0), lifespan=QosTime(0, 0),
+               liveliness=QosLiveliness.AUTOMATIC, liveliness_lease_duration=QosTime(0, 0),
+               avoid_ros_namespace_conventions=False)
 
 
 def _write(kind: str, path: Path, log: str | Path) -> int:
@@ -310,7 +389,8 @@ def _write(kind: str, path: Path, log: str | Path) -> int:
         conns = {}
         for topic, t, msg in messages:
             if topic not in conns:
-                extra = {"latching": 1} if kind == "ros1" and topic == "/tf_static" else {}
+                extra = {} if topic not in LATCHED else \
+                    {"latching": 1} if kind == "ros1" else {"offered_qos_profiles": [_latched_qos()]}
                 conns[topic] = writer.add_connection(topic, msg.__msgtype__, typestore=ts, **connect, **extra)
             writer.write(conns[topic], t, serialize(msg, msg.__msgtype__))
     return len(messages)

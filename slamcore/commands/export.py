@@ -5,7 +5,8 @@ from __future__ import annotations
 from argparse import ArgumentParser, Namespace
 
 from slamcore.commands.base import Command
-from slamcore.errors import EXIT_OK
+from slamcore.errors import EXIT_OK, ConfigError
+from slamcore.record import channels as ch
 
 
 class Export(Command):
@@ -22,15 +23,19 @@ class Export(Command):
                             "(ros1)")
         parser.add_argument("--format", default="tum", choices=("tum", "ros2", "ros1"),
                             help="tum (default): one pose topic as TUM rows; ros2: a ROS 2 bag (MCAP storage) of "
-                            "/slam/pose, /slam/path, /tf, /tf_static, /slam/landmarks and a laser run's scans; "
+                            "every topic it converts: /slam/pose, /slam/path, /ground_truth/pose, /tf, /tf_static, "
+                            "/slam/landmarks, and a laser run's scans (/laser/scan) and occupancy grid (/map); "
                             "ros1: the same as a ROS 1 bag (both need the [ros] extra)")
-        parser.add_argument("--topic", default="/slam/pose", help="--format tum: the poses to write: /slam/pose "
+        parser.add_argument("--topic", help="--format tum only: the poses to write: /slam/pose "
                             "(the estimate, default), /ground_truth/pose, or any PoseInFrame, PosesInFrame (the last "
                             "pose of each message: /slam/path) or FrameTransform topic (/tf: map -> base_link); "
                             "other topics are refused, naming those the log can export")
 
     def run(self, args: Namespace) -> int:
         if args.format != "tum":
+            if args.topic is not None:
+                raise ConfigError(f"--topic {args.topic}: --topic is for --format tum (one pose topic); a bag "
+                                  f"({args.format}) holds every topic it converts, so drop --topic")
             from slamcore.ros_export import export_ros
 
             n = export_ros(args.log, args.output, args.format)
@@ -39,6 +44,7 @@ class Export(Command):
             return EXIT_OK
         from slamcore.record.export import export_tum
 
-        n = export_tum(args.log, args.output, args.topic)
-        print(f"{args.output}: {n} poses of {args.topic} (TUM: t x y z qx qy qz qw; evo_ape tum GT {args.output})")
+        topic = args.topic if args.topic is not None else ch.POSE
+        n = export_tum(args.log, args.output, topic)
+        print(f"{args.output}: {n} poses of {topic} (TUM: t x y z qx qy qz qw; evo_ape tum GT {args.output})")
         return EXIT_OK

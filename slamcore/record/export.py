@@ -93,10 +93,12 @@ def export_tum(log: str | Path, out: str | Path, topic: str = ch.POSE) -> int:
         topics = {c.topic for c in summary.channels.values()}
         can = convertible_topics(summary)
         if topic not in can:
-            have = ", ".join(sorted(can)) or "none"
             why = f"no {topic} channel" if topic not in topics else \
                 f"{topic} holds no poses export can convert ({_schema_of(summary, topic)})"
-            raise ConfigError(f"{log}: {why}; the topics it can export: {have}; choose one with --topic")
+            what = f"the topics it can export: {', '.join(sorted(can))}; choose one with --topic" if can else \
+                f"it has no pose topic slamcore can export ({', '.join(CONVERTIBLE)}, protobuf): not a slamcore " \
+                "run's log"
+            raise ConfigError(f"{log}: {why}; {what}")
         schema = can[topic]
         frames: dict[str, list] = {}  # frame (or parent -> child) -> (t, pose) rows
         for _, m in log_messages(reader, log, [topic]):
