@@ -25,7 +25,7 @@ What a bag holds, from the run's MCAP:
   map_server publishes them (100 occupied, 0 free, -1 unknown), row 0 at the origin.
 
 `/tf_static` and `/map` are sent once and meant to stay: a ROS 2 bag offers them transient_local, reliable, keep
-last 1 (`LATCHED_QOS`, what tf2's static broadcaster and map_server offer, so `ros2 bag play` publishes them so and
+last 1 (`_latched_qos`, what tf2's static broadcaster and map_server offer, so `ros2 bag play` publishes them so and
 a late subscriber still gets them), a ROS 1 bag latches them. Every other topic has no recorded QoS (the player's
 default).
 

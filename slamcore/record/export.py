@@ -85,8 +85,9 @@ def export_tum(log: str | Path, out: str | Path, topic: str = ch.POSE) -> int:
     `foxglove.PosesInFrame` topic the last pose of each message, a `foxglove.FrameTransform` topic the transforms
     of one frame pair (map -> base_link, the estimate, where it holds several: map -> odom times odom -> base_link).
     Any other topic (`/odometry` holds controls, a SceneUpdate holds a map) is refused in one line naming the
-    topics that can be exported; so is a message that does not decode, a NaN or infinite pose, a zero quaternion
-    and a damaged chunk (ConfigError, exit 2), before anything is written."""
+    topics that can be exported (or saying the log has none: not a slamcore run's log); so is a message that does
+    not decode, a NaN or infinite pose, a zero quaternion and a damaged chunk (ConfigError, exit 2), before anything
+    is written."""
     check_output_file(out, TUM, [log])  # before reading: a refused -o costs nothing
     f, reader, summary = open_log(log)
     try:
