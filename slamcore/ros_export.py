@@ -4,10 +4,11 @@ What a bag holds, from the run's MCAP:
 - `/slam/pose` (geometry_msgs/PoseWithCovarianceStamped, frame `map`): the estimate of every step, with the log's
   covariance of it (`/slam/pose_covariance`) in the x, y and yaw rows and columns of the 6 x 6 (row-major, over
   x, y, z, roll, pitch, yaw). A planar filter estimates no z, roll or pitch: their variances are `UNESTIMATED`
-  (1e6), the convention of planar ROS localizers that a fusing node reads as "no information"; zeros would claim
-  them exactly known. A log without them (a plain Foxglove MCAP, or one written before they were logged) gives all
-  zeros: ROS's "covariance unknown" (sensor_msgs' convention, which fusing nodes apply to a pose too: they assume
-  their own). Not -1 in element 0: that says "no estimate of this field, disregard it", and the pose is one.
+  (1e6), the convention of planar ROS localizers that a fusing node reads as "no information"; a zero variance in
+  a filled matrix would claim them exactly known. A log without them (a plain Foxglove MCAP, or one written before
+  they were logged) gives all zeros: ROS's "covariance unknown" (sensor_msgs' convention, which fusing nodes apply
+  to a pose too: they assume their own). Not -1 in element 0: that says "no estimate of this field, disregard it",
+  and the pose is one.
 - `/ground_truth/pose` (geometry_msgs/PoseStamped, frame `map`): the log's ground truth at each step, where it has
   one (`evo_ape bag2 DIR /ground_truth/pose /slam/pose`).
 - `/slam/path` (nav_msgs/Path): the whole estimated path, once, at the last step.
@@ -60,7 +61,7 @@ EXPORT_MARK = ".slamcore-export"  # a ROS 2 bag folder `slamcore export` wrote, 
 TF_MESSAGE = "geometry_msgs/TransformStamped[] transforms"  # tf2_msgs/TFMessage's definition (ROS 1 and 2)
 CALLERID = "/slamcore"  # the caller id of every connection of a ROS 1 bag slamcore writes
 FORMATS = ("ros2", "ros1")
-LATCHED = ("/tf_static", ch.MAP)  # sent once and meant to stay (ROS 2: `LATCHED_QOS`; ROS 1: latched)
+LATCHED = ("/tf_static", ch.MAP)  # sent once and meant to stay (ROS 2: `_latched_qos`; ROS 1: latched)
 DELETEALL = 3  # visualization_msgs/Marker's action that drops every marker of the display
 #: the schema and encoding slamcore writes on each topic of its log a bag is made of (the scans: by schema)
 LOG_SCHEMAS = {ch.POSE: ("foxglove.PoseInFrame", "protobuf"), ch.GROUND_TRUTH: ("foxglove.PoseInFrame", "protobuf"),

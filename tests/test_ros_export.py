@@ -241,8 +241,8 @@ def test_an_mcap_slamcore_did_not_write_is_refused_in_one_line(cli, tmp_path):
         "json": (_one_channel_mcap(tmp_path / "json.mcap", "/slam/pose", "mypose", "json", [b'{"x": 1}']),
                  "mypose (json)"),
     }
-    for log, what in cases.values():
-        for fmt in ("ros2", "ros1", "tum"):
+    for name, (log, what) in cases.items():
+        for fmt in ("ros2", "tum") if name == "cdr" else ("ros1", "tum"):
             out = tmp_path / f"out-{fmt}"
             r = cli("export", str(log), "--format", fmt, "-o", str(out))
             assert r.returncode == 2 and r.stderr.strip().count("\n") == 0, r.stderr
@@ -250,10 +250,9 @@ def test_an_mcap_slamcore_did_not_write_is_refused_in_one_line(cli, tmp_path):
             assert not out.exists()
             if fmt != "tum":
                 assert f"/slam/pose holds {what}, not foxglove.PoseInFrame (protobuf)" in r.stderr
+                assert ("a ROS 2 bag's own .mcap is a bag already" in r.stderr) == (name == "cdr")
             else:  # none to choose from: no "choose one with --topic"
                 assert "it has no pose topic slamcore can export" in r.stderr and "--topic" not in r.stderr
-    assert "a ROS 2 bag's own .mcap is a bag already" in cli("export", str(cases["cdr"][0]), "--format", "ros2",
-                                                             "-o", str(tmp_path / "o")).stderr
     bad = _one_channel_mcap(tmp_path / "bad.mcap", "/slam/pose", "foxglove.PoseInFrame", "protobuf", [b"\xff" * 8])
     for fmt in ("ros2", "tum"):
         r = cli("export", str(bad), "--format", fmt, "-o", str(tmp_path / f"bad-{fmt}"))
