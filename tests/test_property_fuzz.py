@@ -190,11 +190,14 @@ def snapshot(folder: Path) -> dict[Path, bytes]:
 
 
 def outputs_of(argv: list[str]) -> list[Path]:
-    """The paths a command line names as outputs (-o/--out/--output, bench's --json and --plot)."""
+    """The paths a command line names as outputs (-o/--out/--output, bench's --json and --plot; `plot RUN`
+    without -o writes its figures into RUN, and RUN's mark lists them)."""
     named = []
     for flag, value in zip(argv, argv[1:], strict=False):
         if flag in ("-o", "--out", "--output", "--plot") or (flag == "--json" and argv[0] == "bench"):
             named.append(Path(value))
+    if argv[0] == "plot" and not named:
+        named += [Path(a) for a in argv[1:] if not a.startswith("-")][-1:]
     return named
 
 

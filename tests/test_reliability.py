@@ -226,7 +226,7 @@ def test_an_empty_out_and_a_start_beyond_the_log_are_refused(cli, tmp_path):
     (["eval", "a.tum", "b.tum", "--delta", "-5"], "argument --delta: expected a positive integer"),
     (["bench", "--from-json", "missing.json"],
      "missing.json: cannot read (No such file or directory); check the path of --from-json"),
-    (["run"], "the following arguments are required: config"),
+    (["run"], "give a YAML config"),
 ])
 def test_command_line_values_are_refused_in_one_line(cli, tmp_path, args, word):
     r = cli(*args, cwd=tmp_path)

@@ -56,7 +56,7 @@ def write_bag(path: Path, ros: int, odo: np.ndarray, t: np.ndarray, ranges: list
               chain: list[tuple[str, str, tuple[float, float, float]]] | None = None,
               swap: int | None = None, intensities: bool = False, odom_stamps: list[int] | None = None,
               odom_at: range | None = None, half: float = HALF, range_max: float = MAX_RANGE,
-              storage: str = "sqlite3") -> Path:
+              storage: str = "sqlite3", scan_stamps: list[int] | None = None) -> Path:
     """The span as /odom (nav_msgs/Odometry at each scan's odometry pose, child base_link; or TwistStamped, frame
     base_footprint, standing still), /scan (LaserScan, frame `laser`, from -half to half, range_max) and
     /tf_static (base_link -> laser at `mount`, or the (parent, child, pose) transforms of `chain`) in a ROS 1
@@ -127,7 +127,8 @@ def write_bag(path: Path, ros: int, odo: np.ndarray, t: np.ndarray, ranges: list
             if odom_at is None or k in odom_at:
                 writer.write(c_odom, ns[k], getattr(store, ser)(msg, msgtype))
             scan = T["sensor_msgs/msg/LaserScan"](
-                header=header(ns[k], "laser"), angle_min=-half, angle_max=half,
+                header=header(ns[k] if scan_stamps is None else scan_stamps[k], "laser"), angle_min=-half,
+                angle_max=half,
                 angle_increment=2 * half / (len(r) - 1), time_increment=0.0, scan_time=0.0, range_min=0.0,
                 range_max=range_max, ranges=r.astype(np.float32),
                 intensities=np.arange(len(r) if intensities else 0, dtype=np.float32))
@@ -337,9 +338,14 @@ def test_a_laser_runs_recorded_config_holds_the_mount_read_from_tf(cli, tmp_path
     assert r.returncode == 0, r.stderr
     recorded = yaml.safe_load((tmp_path / "a" / "config.yaml").read_text())
     assert recorded["source"]["laser_mount"] == pytest.approx([0.25, -0.1, 0.05], abs=1e-12)
+    # the filter's sensor sits at the mount: its x, y as the measurement's offset (the yaw is in the bearings)
+    assert recorded["measurement"]["offset"] == pytest.approx([0.25, -0.1, 0.0], abs=1e-12)
     r = cli("run", str(tmp_path / "a" / "config.yaml"), "--out", str(tmp_path / "b"), *args)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "a" / "trajectory.tum").read_bytes() == (tmp_path / "b" / "trajectory.tum").read_bytes()
+    r = cli("run", "configs/intel.yaml", "--set", "source.kind=rosbag", "--set", f"source.path={bag}",
+            "--set", "measurement.offset=[0.3,0,0]", *args)
+    assert r.returncode == 2 and "measurement.offset is [0.3, 0.0, 0.0] but the laser's mount" in r.stderr, r.stderr
 
 
 def test_scans_within_an_odometry_interval_of_its_ends_are_dropped_without_a_warning(tmp_path, capsys):
@@ -383,6 +389,32 @@ def test_info_of_an_unstamped_bag_prints_a_config_with_record_stamps(cli, tmp_pa
     r = cli("info", str(tmp_path / "zero"), "--config-only")
     assert r.returncode == 0 and "stamps: record" in r.stdout, r.stderr
     assert r.stderr.startswith("slamcore: warning: ") and "header.stamp 0" in r.stderr
+
+
+def test_info_of_a_bag_whose_scans_alone_are_unstamped_prints_record_stamps(cli, tmp_path):
+    """Every topic the run times is checked, not only the odometry: the printed config runs."""
+    odo, t, ranges = carmen_span()
+    write_bag(tmp_path / "zs", 2, odo[:8], t[:8], ranges[:8], scan_stamps=[0] * 8)
+    r = cli("info", str(tmp_path / "zs"), "--config-only")
+    assert r.returncode == 0 and "stamps: record" in r.stdout and "/scan has header.stamp 0" in r.stderr, r.stderr
+    r = cli("run", str(run_yaml(tmp_path / "zs.yaml", r.stdout)), "--set", "output.sinks.plot=false")
+    assert r.returncode == 0, r.stderr
+
+
+def test_info_without_a_transform_to_the_laser_prints_a_config_that_runs_and_says_so(cli, tmp_path):
+    """No TF: the printed config puts the laser at the base frame (laser_mount [0, 0, 0]), the warning says to
+    measure it; a path given with `..` is printed normalised."""
+    odo, t, ranges = carmen_span()
+    write_bag(tmp_path / "notf", 2, odo[:8], t[:8], ranges[:8], tf=False)
+    (tmp_path / "elsewhere").mkdir()
+    r = cli("info", "../notf", "--config-only", cwd=tmp_path / "elsewhere")
+    import yaml
+
+    cfg = yaml.safe_load(r.stdout)
+    assert r.returncode == 0 and "measure it and set it" in r.stderr, r.stderr
+    assert cfg["source"]["laser_mount"] == [0.0, 0.0, 0.0] and cfg["source"]["path"] == str(tmp_path / "notf")
+    r = cli("run", str(run_yaml(tmp_path / "notf.yaml", r.stdout)), "--set", "output.sinks.plot=false")
+    assert r.returncode == 0, r.stderr
 
 
 def test_a_cut_or_unindexed_bag_and_a_bags_own_files_are_one_line_saying_what_to_do(cli, tmp_path):

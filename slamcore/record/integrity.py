@@ -241,8 +241,9 @@ def _copy(p: Path, out: Path, tmp: Path) -> dict[str, Any]:
                         writer.add_attachment(r.create_time, r.log_time, r.name, r.media_type, r.data)
                         counts["attachments"] += 1
             except Exception as exc:  # the damage: everything before it is kept
-                at_end = f.tell() >= os.fstat(f.fileno()).st_size  # a record the end of the file cut in two
-                stopped = ("where the file is cut short" if type(exc).__name__ == "EndOfFile" or at_end
+                # a record the end of the file cut in two: too few bytes left to unpack, none left to read
+                cut = isinstance(exc, struct.error) and f.tell() >= os.fstat(f.fileno()).st_size
+                stopped = ("where the file is cut short" if type(exc).__name__ == "EndOfFile" or cut
                            else f"the damage: {type(exc).__name__}: {exc}".strip())
             writer.finish()
     finally:

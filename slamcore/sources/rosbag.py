@@ -15,7 +15,9 @@ some lie more than an odometry interval beyond its ends. The step's raw data, fo
 - the sensor_msgs/msg/LaserScan messages on `source.scan` stamped since the previous step (`Step.raw["laser"]`,
   with their intensities where present; a range outside [range_min, range_max] or not finite is no return). The
   laser's mount (x, y, yaw on `base_frame`) is `laser_mount` where given, else the chain of transforms on
-  /tf_static (then /tf) from `base_frame` to the scans' frame_id (the run records it as `laser_mount`);
+  /tf_static (then /tf) from `base_frame` to the scans' frame_id (the run records it as `laser_mount`, and its
+  x, y as the range-bearing model's `measurement.offset` where the config leaves that out: the filter's sensor
+  sits at the mount, the bearings already hold its yaw);
 - the last image on `source.image` stamped since the previous step (`Step.raw["camera"]`, grey:
   `slamcore.sources.ros_images`), sensor_msgs/msg/Image or CompressedImage, for the camera sensor. The camera's
   intrinsics and image size come from the first sensor_msgs/msg/CameraInfo on `source.camera_info`, its mount
@@ -43,6 +45,7 @@ the config cannot run as printed (no CameraInfo, no transform to the sensor).
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, Literal
@@ -308,7 +311,7 @@ def bag_info(path: str | Path) -> dict[str, Any]:
                 ci = first_message(info)
                 frame = ci.header.frame_id if ci is not None else ""
             base = sensor_base(bag, own or "base_link", frame, p, world) if frame else own or "base_link"
-            source: dict[str, Any] = {"kind": "rosbag", "path": str(p.absolute()), "odometry": odom, "scan": scan}
+            source: dict[str, Any] = {"kind": "rosbag", "path": os.path.abspath(p), "odometry": odom, "scan": scan}
             if image is not None:
                 source.update(image=image, camera_info=info)
                 if info is None:
@@ -316,11 +319,18 @@ def bag_info(path: str | Path) -> dict[str, Any]:
                               f"intrinsics: give source.camera_info its topic, or the measurement's "
                               f"{', '.join(INTRINSICS)}")
             source.update(ground_truth=truth, base_frame=base)
-            try:
-                bag.stamped(odom)
-            except ConfigError as exc:
-                source["stamps"] = "record"
-                warn_once(f"{exc} (the config printed does)")
+            if scan is not None and frame:
+                try:
+                    bag.mount(base, frame)
+                except ConfigError:  # said by sensor_base; the config runs with the laser at base_frame, as it says
+                    source["laser_mount"] = [0.0, 0.0, 0.0]
+            for topic in (odom, scan, image):  # every topic the run times: one bad one times them all by the bag
+                try:
+                    if topic is not None and "stamps" not in source:
+                        bag.stamped(topic)
+                except ConfigError as exc:
+                    source["stamps"] = "record"
+                    warn_once(f"{exc} (the config printed does)")
             config = {"seed": 1, "source": source}
             if scan is not None:
                 config.update(laser_run(sensor))
@@ -343,8 +353,9 @@ def sensor_base(bag: Bag, own: str, frame: str, where: Path, world: set[str] | N
     if len(up) > 1:
         return up[-1]
     warn_once(f"{where}: no transform reaches the sensor's frame {frame} on {' or '.join(TF_TOPICS)}: the run "
-              "needs its mount in the config (source.laser_mount, or the camera's measurement.x, y, height, yaw_deg "
-              "and pitch_deg)")
+              "needs its mount in the config (a laser's source.laser_mount, which the printed config sets to "
+              "[0, 0, 0], the laser at the base frame: measure it and set it; a camera's measurement.x, y, height, "
+              "yaw_deg and pitch_deg)")
     return own
 
 
@@ -537,6 +548,23 @@ class RosbagSource(Source):
         self.start = truth[0] if inside[0] else None
         self.align_reference = not inside[0]  # without the first step's truth, the run starts in its own frame
 
+    def _laser_offset(self, config):
+        """The measurement's sensor offset at the laser's mount: its x, y (the scans' bearings already hold the
+        mount's yaw, so the offset's yaw is 0), where the config leaves `measurement.offset` out; one it sets
+        must agree (within 1 mm)."""
+        m = config.measurement
+        if "offset" not in type(m).model_fields:
+            return config
+        want = (float(self.laser_mount[0]), float(self.laser_mount[1]), 0.0)
+        if "offset" in m.model_fields_set:
+            if max(abs(a - b) for a, b in zip(m.offset, want, strict=True)) > 1e-3:
+                raise ConfigError(f"measurement.offset is {list(m.offset)} but the laser's mount "
+                                  f"({list(self.laser_mount)}, source.laser_mount or the transforms) puts the "
+                                  f"sensor at {list(want)} (the mount's yaw is in the bearings); remove "
+                                  "measurement.offset to take it from the mount")
+            return config
+        return config.model_copy(update={"measurement": m.model_copy(update={"offset": want})})
+
     def resolve_config(self, config):
         """The laser's mount read from the transforms as `source.laser_mount` (the run records it); the camera's
         intrinsics and image size from the CameraInfo, its mount (x, y, height, yaw_deg,
@@ -545,6 +573,8 @@ class RosbagSource(Source):
         if self.laser_mount is not None and self.options.laser_mount is None:  # recorded as the run read it
             config = config.model_copy(update={"source": config.source.model_copy(
                 update={"laser_mount": list(self.laser_mount)})})
+        if self.laser_mount is not None:
+            config = self._laser_offset(config)
         if self.options.image is None:
             return config
         cam = config.measurement
