@@ -120,3 +120,21 @@ def test_intensities_reach_the_poles_extractor(cli, tmp_path, with_intensities):
     else:
         assert s["observations"] == 0 and len(warnings) == 1
         assert "poles needs the scans' intensities" in warnings[0] and "source.kind: vehicle" in warnings[0]
+
+
+def test_a_laser_mount_places_the_range_bearing_sensor():
+    """`sensor_at_mount`: the offset is the mount's x, y with yaw 0 (the bearings hold the yaw) where the config
+    leaves it out; one it sets must agree within 1 mm; a model without an offset is left alone."""
+    from slamcore.errors import ConfigError
+    from slamcore.sources.base import sensor_at_mount
+
+    mount = (3.78, 0.5, -np.pi / 2)
+    cfg = load_config(None, ["measurement.model=range_bearing"])
+    assert sensor_at_mount(cfg, mount, "here").measurement.offset == (3.78, 0.5, 0.0)
+    agreeing = load_config(None, ["measurement.model=range_bearing", "measurement.offset=[3.7805,0.5,0.0]"])
+    assert sensor_at_mount(agreeing, mount, "here").measurement.offset == (3.7805, 0.5, 0.0)
+    with pytest.raises(ConfigError, match=r"measurement.offset is \[0.0, 0.0, 0.0\] but the laser's mount"):
+        sensor_at_mount(load_config(None, ["measurement.model=range_bearing", "measurement.offset=[0,0,0]"]), mount,
+                        "here")
+    camera = load_config(None, ["measurement.model=camera"])
+    assert sensor_at_mount(camera, mount, "here") is camera

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -187,3 +187,21 @@ def no_metadata(kind: str, pose: np.ndarray | None = None) -> dict[str, Any]:
     return {"kind": kind, "initial_pose": np.asarray(pose if pose is not None else np.zeros(3), float).tolist(),
             "landmarks": None, "landmark_ids": None, "reference": None, "align_reference": False,
             "reference_point": [0.0, 0.0]}
+
+
+def sensor_at_mount(config: RunConfig, mount: Sequence[float], said_by: str) -> RunConfig:
+    """`config` with the range-bearing model's sensor at a laser's `mount` (x, y, yaw on the vehicle): its
+    `measurement.offset` the mount's x, y and yaw 0 (the laser sensor's bearings already hold the mount's yaw),
+    where the config leaves the offset out; one it sets must agree within 1 mm (ConfigError naming `said_by`,
+    where the mount came from). A model without an offset is left as it is."""
+    m = config.measurement
+    if "offset" not in type(m).model_fields:
+        return config
+    want = (float(mount[0]), float(mount[1]), 0.0)
+    if "offset" not in m.model_fields_set:
+        return config.model_copy(update={"measurement": m.model_copy(update={"offset": want})})
+    if max(abs(a - b) for a, b in zip(m.offset, want, strict=True)) > 1e-3:
+        raise ConfigError(f"measurement.offset is {list(m.offset)} but the laser's mount ({list(mount)}, "
+                          f"{said_by}) puts the sensor at {list(want)} (the mount's yaw is in the bearings); "
+                          "remove measurement.offset to take it from the mount")
+    return config

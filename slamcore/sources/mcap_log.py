@@ -27,15 +27,18 @@ class McapSource(Source):
         self.log = read_log(options.path)
 
     def resolve_config(self, config):
-        """A camera's calibration (Camera.CALIBRATION) that the config leaves out comes from the log's recorded
-        config, which holds what the dataset's own files said when it was imported or run."""
-        cam = config.measurement
-        if not isinstance(cam, Camera) or not self.log.config_yaml:
+        """What the config leaves out of the measurement and the dataset's own files said when the log was
+        imported or run comes from the log's recorded config: a camera's calibration (Camera.CALIBRATION), a
+        range-bearing sensor's offset (a bag's laser mount)."""
+        m = config.measurement
+        if not self.log.config_yaml:
             return config
         recorded = self.log.config().get("measurement") or {}
-        fill = {k: recorded[k] for k in Camera.CALIBRATION if k not in cam.model_fields_set and k in recorded
-                and recorded.get("model") == "camera"}
-        return config.model_copy(update={"measurement": cam.model_copy(update=fill)}) if fill else config
+        keys = Camera.CALIBRATION if isinstance(m, Camera) else ("offset",) if "offset" in type(m).model_fields \
+            else ()
+        fill = {k: tuple(v) if isinstance(v := recorded[k], list) else v for k in keys
+                if k not in m.model_fields_set and k in recorded and recorded.get("model") == m.model}
+        return config.model_copy(update={"measurement": m.model_copy(update=fill)}) if fill else config
 
     def initial_pose(self) -> np.ndarray:
         return self.log.initial_pose.copy()

@@ -58,7 +58,7 @@ from slamcore.hookspecs import hookimpl
 from slamcore.inputs import dropped, input_path, ordered_times
 from slamcore.models.camera import Camera
 from slamcore.models.motion import wrap_angle
-from slamcore.sources.base import CAMERA, LASER, Scan, Source, SourceOptions, Step, pose_controls, raw
+from slamcore.sources.base import CAMERA, LASER, Scan, Source, SourceOptions, Step, pose_controls, raw, sensor_at_mount
 from slamcore.sources.geodesy import east_north
 from slamcore.sources.ros_images import CAMERA_INFO, COMPRESSED, IMAGE, grey_image, intrinsics
 
@@ -548,23 +548,6 @@ class RosbagSource(Source):
         self.start = truth[0] if inside[0] else None
         self.align_reference = not inside[0]  # without the first step's truth, the run starts in its own frame
 
-    def _laser_offset(self, config):
-        """The measurement's sensor offset at the laser's mount: its x, y (the scans' bearings already hold the
-        mount's yaw, so the offset's yaw is 0), where the config leaves `measurement.offset` out; one it sets
-        must agree (within 1 mm)."""
-        m = config.measurement
-        if "offset" not in type(m).model_fields:
-            return config
-        want = (float(self.laser_mount[0]), float(self.laser_mount[1]), 0.0)
-        if "offset" in m.model_fields_set:
-            if max(abs(a - b) for a, b in zip(m.offset, want, strict=True)) > 1e-3:
-                raise ConfigError(f"measurement.offset is {list(m.offset)} but the laser's mount "
-                                  f"({list(self.laser_mount)}, source.laser_mount or the transforms) puts the "
-                                  f"sensor at {list(want)} (the mount's yaw is in the bearings); remove "
-                                  "measurement.offset to take it from the mount")
-            return config
-        return config.model_copy(update={"measurement": m.model_copy(update={"offset": want})})
-
     def resolve_config(self, config):
         """The laser's mount read from the transforms as `source.laser_mount` (the run records it); the camera's
         intrinsics and image size from the CameraInfo, its mount (x, y, height, yaw_deg,
@@ -574,7 +557,7 @@ class RosbagSource(Source):
             config = config.model_copy(update={"source": config.source.model_copy(
                 update={"laser_mount": list(self.laser_mount)})})
         if self.laser_mount is not None:
-            config = self._laser_offset(config)
+            config = sensor_at_mount(config, self.laser_mount, "source.laser_mount or the transforms")
         if self.options.image is None:
             return config
         cam = config.measurement

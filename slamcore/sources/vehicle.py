@@ -33,7 +33,17 @@ from pydantic import Field
 from slamcore.errors import ConfigError
 from slamcore.hookspecs import hookimpl
 from slamcore.inputs import input_path, ordered_times, valid_ranges
-from slamcore.sources.base import Scan, Source, SourceOptions, Step, check_start, piecewise_controls, raw, step_times
+from slamcore.sources.base import (
+    Scan,
+    Source,
+    SourceOptions,
+    Step,
+    check_start,
+    piecewise_controls,
+    raw,
+    sensor_at_mount,
+    step_times,
+)
 from slamcore.sources.utias import load_table
 
 FOLDER = "a vehicle log folder (odometry.txt; laser.txt, detections.txt, gps.txt, landmarks.txt as it has them)"
@@ -187,6 +197,13 @@ class VehicleSource(Source):
     def landmark_ids(self) -> np.ndarray | None:
         """None: a survey has no ids of the map's, so each mapped landmark is matched to its nearest surveyed one."""
         return None
+
+    def resolve_config(self, config):
+        """With `laser_mount` set and the scans observed: the range-bearing model's sensor at the mount
+        (`sensor_at_mount`; a `measurement.offset` the config sets must agree)."""
+        if self.options.observations == "scans" and "laser_mount" in self.options.model_fields_set:
+            return sensor_at_mount(config, self.options.laser_mount, "source.laser_mount")
+        return config
 
     def initial_pose(self) -> np.ndarray:
         return np.asarray(self.options.initial_pose, float)
