@@ -15,8 +15,9 @@ from slamcore.sources.base import (
     check_start,
     piecewise_controls,
     raw,
+    sensor_at_mount,
     step_times,
 )
 
 __all__ = ["CAMERA", "LASER", "POINTS", "Scan", "Source", "SourceOptions", "Step",
-           "check_start", "piecewise_controls", "raw", "step_times"]
+           "check_start", "piecewise_controls", "raw", "sensor_at_mount", "step_times"]
