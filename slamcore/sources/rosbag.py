@@ -319,18 +319,7 @@ def bag_info(path: str | Path) -> dict[str, Any]:
                               f"intrinsics: give source.camera_info its topic, or the measurement's "
                               f"{', '.join(INTRINSICS)}")
             source.update(ground_truth=truth, base_frame=base)
-            if scan is not None and frame:
-                try:
-                    bag.mount(base, frame)
-                except ConfigError:  # said by sensor_base; the config runs with the laser at base_frame, as it says
-                    source["laser_mount"] = [0.0, 0.0, 0.0]
-            for topic in (odom, scan, image):  # every topic the run times: one bad one times them all by the bag
-                try:
-                    if topic is not None and "stamps" not in source:
-                        bag.stamped(topic)
-                except ConfigError as exc:
-                    source["stamps"] = "record"
-                    warn_once(f"{exc} (the config printed does)")
+            runnable(bag, source, frame if scan is not None else "")
             config = {"seed": 1, "source": source}
             if scan is not None:
                 config.update(laser_run(sensor))
@@ -338,6 +327,24 @@ def bag_info(path: str | Path) -> dict[str, Any]:
                 config.update(CAMERA_RUN if image is not None else {"motion": LASER_RUN["motion"]})
     return {"path": str(p), "messages": sum(t["messages"] for t in topics), "start_s": span[0], "end_s": span[1],
             "topics": topics, "config": config}
+
+
+def runnable(bag: Bag, source: dict[str, Any], laser_frame: str) -> None:
+    """What the printed `source` section needs to run, added to it: with no transform from its base frame to
+    the scans' `laser_frame`, `laser_mount` [0, 0, 0] (the laser at the base frame, as `sensor_base` says); with
+    header stamps that are all 0 or jump back on any topic the run times, `stamps: record` (said once)."""
+    if laser_frame:
+        try:
+            bag.mount(source["base_frame"], laser_frame)
+        except ConfigError:
+            source["laser_mount"] = [0.0, 0.0, 0.0]
+    for topic in (source["odometry"], source["scan"], source.get("image")):
+        try:
+            if topic is not None and "stamps" not in source:
+                bag.stamped(topic)
+        except ConfigError as exc:
+            source["stamps"] = "record"
+            warn_once(f"{exc} (the config printed does)")
 
 
 def sensor_base(bag: Bag, own: str, frame: str, where: Path, world: set[str] | None = None) -> str:
