@@ -80,8 +80,9 @@ def test_ctrl_c_ends_the_run_cleanly_with_its_files(tmp_path):
                              "--set", "source.steps=100000", "--set", "output.sinks.plot=false"], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     tum = out / "trajectory.tum"
+    growing = out.with_name(out.name + ".partial") / "trajectory.tum"  # the folder is renamed when the run ends
     deadline = time.time() + 60
-    while time.time() < deadline and (not tum.exists() or tum.stat().st_size < 2000):
+    while time.time() < deadline and (not growing.exists() or growing.stat().st_size < 2000):
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=60)
