@@ -108,35 +108,44 @@ def shutting_down() -> Iterator[None]:
         _SHUTDOWN.pop()
 
 
-@contextlib.contextmanager
-def contained(who: str, hook: str, own_stdout: bool = False) -> Iterator[None]:
+class contained:  # noqa: N801 (used as a function: `with contained(who, hook):`)
     """One call into a plugin (`who` from `describe`, `hook` the call: `FB3`, `on_step`, `steps`, ...): its
     stdout goes to stderr, and what it raises becomes a `PluginError` naming both, except slamcore's own errors
     (already one line), KeyboardInterrupt (Ctrl-C, SIGTERM; but during the shutdown, `shutting_down`, where the
     signals are ignored, a KeyboardInterrupt is the plugin's failure) and an OSError naming its file (the command
     reports it with the file's name). With `own_stdout` (a plugin's command, `slamcore.cli`) stdout is the
     plugin's output and stays, and a BrokenPipeError (its reader gone: `| head`) is the command's, as for a
-    built-in one."""
-    global _DEPTH
-    _guard_os_exit()
-    _DEPTH += 1
-    with contextlib.nullcontext() if own_stdout else contextlib.redirect_stdout(sys.stderr):
-        try:
-            yield
-        except KeyboardInterrupt as exc:
-            if not _SHUTDOWN:
-                raise
-            raise failure(who, hook, exc) from exc
-        except SlamcoreError:
-            raise
-        except OSError as exc:
-            if exc.filename or (own_stdout and isinstance(exc, BrokenPipeError)):
-                raise
-            raise failure(who, hook, exc) from exc
-        except BaseException as exc:  # SystemExit, GeneratorExit, os._exit (ProcessExit) and any other exit too
-            raise failure(who, hook, exc) from exc
-        finally:
-            _DEPTH -= 1
+    built-in one.
+
+    A class, not a generator: a signal that lands between a generator's yield and the `with` taking hold left
+    the generator suspended, and the garbage collector's GeneratorExit then read as the plugin's failure
+    ("Exception ignored in: <generator object contained>", a traceback on stderr after a SIGHUP)."""
+
+    __slots__ = ("who", "hook", "own_stdout", "_redirect")
+
+    def __init__(self, who: str, hook: str, own_stdout: bool = False) -> None:
+        self.who, self.hook, self.own_stdout = who, hook, own_stdout
+        self._redirect: contextlib.AbstractContextManager = (
+            contextlib.nullcontext() if own_stdout else contextlib.redirect_stdout(sys.stderr))
+
+    def __enter__(self) -> None:
+        global _DEPTH
+        _guard_os_exit()
+        self._redirect.__enter__()
+        _DEPTH += 1
+
+    def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None, tb: Any) -> None:
+        global _DEPTH
+        _DEPTH -= 1
+        self._redirect.__exit__(None, None, None)
+        if exc is None or isinstance(exc, SlamcoreError):
+            return
+        if isinstance(exc, KeyboardInterrupt) and not _SHUTDOWN:
+            return
+        if isinstance(exc, OSError) and (exc.filename or (self.own_stdout and isinstance(exc, BrokenPipeError))):
+            return
+        # SystemExit, GeneratorExit, os._exit (ProcessExit), a KeyboardInterrupt during the shutdown, any other
+        raise failure(self.who, self.hook, exc) from exc
 
 
 class ProcessExit(BaseException):
