@@ -45,6 +45,8 @@ class FilterSpec:
     existence_miss: int = 1
     gate_chi2: float | None = None
     descriptor_gate: float | None = None
+    association_order: Literal["sequential", "best_first"] = "sequential"
+    association_joint: bool = False
     map_full: Literal["drop_least_seen", "error"] = "drop_least_seen"
     resampling: Literal["systematic", "stratified", "multinomial", "residual"] = "systematic"
     resampling_threshold: float = 0.5

@@ -33,6 +33,13 @@ class AssociationConfig(_Strict):
     descriptor_gate: float | None = Field(None, gt=0, description="maximum likelihood: an observation may match "
                                           "a landmark only if their descriptors (a trunk's diameter) differ by at "
                                           "most this (default: no gate)")
+    order: Literal["sequential", "best_first"] = Field(
+        "sequential", description="maximum likelihood: each particle assigns a step's observations in their order "
+        "(each takes its most likely free slot), or best first (the most likely (observation, slot) pair of all "
+        "is assigned, then the next among the rest: greedy one-to-one)")
+    joint: bool = Field(False, description="maximum likelihood: re-decide a step's ambiguous observations (two "
+                        "slots above p0; at most 3 a particle, the closest calls) by joint compatibility: the "
+                        "assignment whose observations are most likely together, through the pose they share")
 
 
 class ResamplingConfig(_Strict):

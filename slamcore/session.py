@@ -52,7 +52,8 @@ def build_spec(cfg: RunConfig) -> FilterSpec:
         particles=f.particles, capacity=f.map_capacity, motion=cfg.motion, measurement=cfg.measurement,
         seed=cfg.seed, association=f.association.method, new_landmark_p=f.association.new_landmark_p,
         existence_initial=f.existence_initial, existence_miss=f.existence_miss,
-        gate_chi2=f.association.gate_chi2, descriptor_gate=f.association.descriptor_gate, map_full=f.map_full,
+        gate_chi2=f.association.gate_chi2, descriptor_gate=f.association.descriptor_gate,
+        association_order=f.association.order, association_joint=f.association.joint, map_full=f.map_full,
         resampling=f.resampling.scheme, resampling_threshold=f.resampling.threshold, weights=f.weights,
     )
 

@@ -41,6 +41,7 @@ from slamcore import (
     weighted_mean_pose,
 )
 from slamcore.reference import ancestors
+from slamcore.reference.associate import refusal
 from slamcore.signals import RunningClock, worker_context
 
 SUMMED = {"FB3": "removed", "FB4": "map_drops"}  # block outputs that add up over the shards
@@ -152,6 +153,9 @@ class CpuMpBackend(Backend):
     @classmethod
     def availability(cls) -> Availability:
         return Availability(True, f"{usable_cores()} usable cores")
+
+    def refuses(self, block: str, spec: FilterSpec) -> str | None:
+        return refusal(block, spec)
 
     def bind(self, spec: FilterSpec, state: ParticleSet) -> None:
         super().bind(spec, state)

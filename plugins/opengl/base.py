@@ -65,6 +65,8 @@ class OpenGLBase(DeviceBackend):
                                   f"(modes: {', '.join(modes)})")
 
     def refuses(self, block: str, spec: FilterSpec) -> str | None:
+        if (reason := super().refuses(block, spec)) is not None:
+            return reason
         mode = self.options.mode
         version = context().version_code
         if version < NEEDS[mode]:

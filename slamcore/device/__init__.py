@@ -184,6 +184,19 @@ class DeviceBackend(Backend):
     def compute(self, block: str, inputs) -> dict:
         return getattr(self, BLOCK_METHODS[block])(inputs)
 
+    def refuses(self, block: str, spec: FilterSpec) -> str | None:
+        """The device math decides a particle's observations in their order (`associate.h`); best-first order
+        and joint compatibility run on the numpy and cpu_mp backends only."""
+        if block != "association" or spec.association != "ml":
+            return None
+        if spec.association_order != "sequential":
+            return (f"filter.association.order: {spec.association_order} is not implemented on {self.name} (its "
+                    "kernels assign in observation order); use order: sequential, or backends.association: numpy")
+        if spec.association_joint:
+            return (f"filter.association.joint is not implemented on {self.name}; use joint: false, or "
+                    "backends.association: numpy")
+        return None
+
     def later(self, read) -> Deferred:
         """An output read back once the device has run what produced it."""
         return Deferred(read)

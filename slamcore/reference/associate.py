@@ -8,7 +8,9 @@ import numpy as np
 
 from slamcore.backend import FilterSpec
 from slamcore.blocks import StepInputs
+from slamcore.models import RangeBearing
 from slamcore.models.motion import wrap_angle
+from slamcore.reference import joint
 from slamcore.reference.innovation import innovation_terms, predicted
 from slamcore.reference.linalg import inv_sym2, loglik2
 from slamcore.state import FREE, GATED, IGNORED, NEW, ParticleSet
@@ -60,10 +62,11 @@ def gate(spec: FilterSpec, st: ParticleSet, inp: StepInputs, assoc: np.ndarray) 
 
 
 def associate_with(spec: FilterSpec, st: ParticleSet, inp: StepInputs, gate_fn: Callable[[np.ndarray], None],
-                   likelihoods: Callable[[int], Callable[[int], np.ndarray]]) -> dict:
+                   likelihoods: Callable[[int], Callable[[int], np.ndarray]],
+                   joint_fn: Callable[[np.ndarray, np.ndarray], None] | None = None) -> dict:
     """The association block on either reference path: known ids (outliers marked by `gate_fn(assoc)`), or
     per-particle maximum likelihood, where `likelihoods(n)` returns, for observation k, the log-likelihoods (M, n)
-    of the first n slots."""
+    of the first n slots; under filter.association.joint, `joint_fn(ll, assoc)` re-decides the ambiguous ones."""
     M, K = st.M, inp.K
     if K == 0:
         return {}
@@ -80,16 +83,64 @@ def associate_with(spec: FilterSpec, st: ParticleSet, inp: StepInputs, gate_fn: 
     loglik_k = likelihoods(n)
     available = st["lm_id"][:, :n] != FREE
     log_p0 = np.log(spec.new_landmark_p)
+    if spec.association_order == "sequential" and not spec.association_joint:
+        st["assoc"] = sequential(loglik_k, lambda k: available & descriptor_ok(spec, st, inp, n, k), M, K, n,
+                                 log_p0)
+        return {}
+    ll = np.stack([np.where(available & descriptor_ok(spec, st, inp, n, k), loglik_k(k), -np.inf)
+                   for k in range(K)], 1)
+    if spec.association_order == "sequential":
+        assoc = sequential(lambda k: ll[:, k], lambda k: True, M, K, n, log_p0)
+    else:
+        assoc = best_first(ll, log_p0)
+    if spec.association_joint:
+        joint_fn(ll, assoc)
+    st["assoc"] = assoc
+    return {}
+
+
+def sequential(loglik_k: Callable[[int], np.ndarray], allowed: Callable[[int], np.ndarray | bool], M: int, K: int,
+               n: int, log_p0: float) -> np.ndarray:
+    """Observations in turn: each takes its most likely slot among the allowed ones not taken by an earlier one,
+    if that log-likelihood is at least log p0, else NEW."""
+    free = np.ones((M, n), bool)
     assoc = np.empty((M, K), np.int32)
     rows = np.arange(M)
     for k in range(K):
-        ll = np.where(available & descriptor_ok(spec, st, inp, n, k), loglik_k(k), -np.inf)
+        ll = np.where(free & allowed(k), loglik_k(k), -np.inf)
         best = ll.argmax(1)
         ok = ll[rows, best] >= log_p0
         assoc[:, k] = np.where(ok, best, NEW)
-        available[rows[ok], best[ok]] = False
-    st["assoc"] = assoc
-    return {}
+        free[rows[ok], best[ok]] = False
+    return assoc
+
+
+def best_first(ll: np.ndarray, log_p0: float) -> np.ndarray:
+    """Greedy one-to-one assignment, best first: the most likely (observation, slot) pair of ll (M, K, n) at or
+    above log p0 is assigned and both leave the game; repeated until none is left. The rest are NEW."""
+    M, K, n = ll.shape
+    ll = ll.copy()
+    assoc = np.full((M, K), NEW, np.int32)
+    rows = np.arange(M)
+    for _ in range(min(K, n)):
+        k, j = np.divmod(ll.reshape(M, K * n).argmax(1), n)
+        ok = ll[rows, k, j] >= log_p0
+        if not ok.any():
+            break
+        r, k, j = rows[ok], k[ok], j[ok]
+        assoc[r, k] = j
+        ll[r, k, :] = -np.inf
+        ll[r, :, j] = -np.inf
+    return assoc
+
+
+def refusal(block: str, spec: FilterSpec) -> str | None:
+    """Why the reference cannot run `block` for `spec`: joint compatibility exists on the 2-D range-bearing path
+    only (the numpy and cpu_mp backends' `refuses`)."""
+    if block == "association" and spec.association_joint and not isinstance(spec.measurement, RangeBearing):
+        return (f"filter.association.joint is implemented for the range-bearing model only, not "
+                f"{type(spec.measurement).__name__}; set joint: false")
+    return None
 
 
 def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
@@ -99,4 +150,5 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
         zr, zb, S, _, _ = predicted(spec, st, np.broadcast_to(np.arange(n), (st.M, n)))  # every used slot
         return lambda k: loglik2(z[k, 0] - zr, wrap_angle(z[k, 1] - zb), S)
 
-    return associate_with(spec, st, inp, lambda assoc: gate(spec, st, inp, assoc), likelihoods)
+    return associate_with(spec, st, inp, lambda assoc: gate(spec, st, inp, assoc), likelihoods,
+                          lambda ll, assoc: joint.decide(spec, st, z, ll, assoc))

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from slamcore.backend import Availability, Backend
+from slamcore.backend import Availability, Backend, FilterSpec
 from slamcore.blocks import BLOCK_NAMES, StepInputs
 from slamcore.models import RangeBearing
 from slamcore.reference import associate, estimate, generic, initialize, predict, proposal, resample
@@ -42,6 +42,9 @@ class NumpyBackend(Backend):
     @classmethod
     def availability(cls) -> Availability:
         return Availability(True, f"numpy {np.__version__}")
+
+    def refuses(self, block: str, spec: FilterSpec) -> str | None:
+        return associate.refusal(block, spec)
 
     def upload(self, name: str, array: np.ndarray) -> None:
         self.state[name] = array
