@@ -102,7 +102,7 @@ def test_joint_compatibility_resolves_two_close_trees(order):
     assert assign(spec, st, bearings) == [1, 0]
     wrong, right = full_joint_loglik(spec, st, z, [1, 0]), full_joint_loglik(spec, st, z, [0, 1])
     hyp = np.array([[[1, 0], [0, 1]]], np.int32)
-    assert joint.joint_loglik(spec, st, z, hyp)[0] == pytest.approx([wrong, right], rel=1e-9)
+    assert joint.joint_loglik(spec, st, z, hyp, np.array([0]))[0] == pytest.approx([wrong, right], rel=1e-9)
     assert right > wrong + 50
     assert assign(dataclasses.replace(spec, association_joint=True), st, bearings) == [0, 1]
 

@@ -31,41 +31,44 @@ def decide(spec: FilterSpec, st: ParticleSet, z: np.ndarray, ll: np.ndarray, ass
     if K < 2 or n < 2:
         return
     log_p0 = np.log(spec.new_landmark_p)
-    top2 = np.argsort(-ll, axis=2, kind="stable")[:, :, :2]  # (M, K, 2): best, second
-    second = np.take_along_axis(ll, top2[:, :, 1:], 2)[:, :, 0]
-    gap = np.take_along_axis(ll, top2[:, :, :1], 2)[:, :, 0] - second
-    gap = np.where(second >= log_p0, gap, np.inf)
-    pick = np.argsort(gap, axis=1, kind="stable")[:, :AMBIGUOUS]  # (M, B)
-    B = pick.shape[1]
-    valid = np.isfinite(np.take_along_axis(gap, pick, 1))
-    if not valid.any():
+    top2 = np.argpartition(-ll, 1, axis=2)[:, :, :2]  # (M, K, 2): best, second
+    l2 = np.take_along_axis(ll, top2, 2)
+    swap = l2[..., 1] > l2[..., 0]
+    top2[swap], l2[swap] = top2[swap][:, ::-1], l2[swap][:, ::-1]
+    gap = np.where(l2[..., 1] >= log_p0, l2[..., 0] - l2[..., 1], np.inf)
+    some = np.isfinite(gap).any(1)
+    if not some.any():
         return
+    rows = np.nonzero(some)[0]  # the particles with an ambiguous observation
+    pick = np.argsort(gap[rows], axis=1, kind="stable")[:, :AMBIGUOUS]  # (R, B)
+    B = pick.shape[1]
+    valid = np.isfinite(np.take_along_axis(gap[rows], pick, 1))
     bits = (np.arange(2 ** B)[:, None] >> np.arange(B)) & 1  # (H-1, B)
-    hyp = np.repeat(assoc[:, None, :], 2 ** B + 1, 1)  # (M, H, K); hypothesis 0: the assignment made before
-    rows = np.arange(M)[:, None]
+    hyp = np.repeat(assoc[rows, None, :], 2 ** B + 1, 1)  # (R, H, K); hypothesis 0: the assignment made before
     for b in range(B):
         k = pick[:, b]
-        choice = top2[rows[:, 0], k][:, bits[:, b]]  # (M, H-1)
-        cur = hyp[rows[:, 0], 1:, k]
-        hyp[rows[:, 0], 1:, k] = np.where(valid[:, b:b + 1], choice, cur)
-    score = joint_loglik(spec, st, z, hyp) + log_p0 * (hyp < 0).sum(2)
+        choice = top2[rows, k][:, bits[:, b]]  # (R, H-1)
+        cur = hyp[np.arange(rows.size), 1:, k]
+        hyp[np.arange(rows.size), 1:, k] = np.where(valid[:, b:b + 1], choice, cur)
+    score = joint_loglik(spec, st, z, hyp, rows) + log_p0 * (hyp < 0).sum(2)
     s = np.sort(np.where(hyp >= 0, hyp, -1 - np.arange(K)), axis=2)
     score[(s[..., 1:] == s[..., :-1]).any(2)] = -np.inf  # a slot given twice
-    best = score.argmax(1)
-    assoc[:] = hyp[np.arange(M), best]
+    assoc[rows] = hyp[np.arange(rows.size), score.argmax(1)]
 
 
-def joint_loglik(spec: FilterSpec, st: ParticleSet, z: np.ndarray, hyp: np.ndarray) -> np.ndarray:
-    """log p(matched z of each hypothesis) (M, H) for assignments hyp (M, H, K), the matched observations jointly
-    Gaussian through the shared pose N(pose_pred, pose_cov), linearised at pose_pred."""
+def joint_loglik(spec: FilterSpec, st: ParticleSet, z: np.ndarray, hyp: np.ndarray, rows: np.ndarray
+                 ) -> np.ndarray:
+    """log p(matched z of each hypothesis) (R, H) for assignments hyp (R, H, K) of the particles `rows`, the
+    matched observations jointly Gaussian through the shared pose N(pose_pred, pose_cov), linearised at
+    pose_pred."""
     meas = spec.measurement
     q0, q1 = np.diag(meas.Q)
     M, H, K = hyp.shape
-    pp = st["pose_pred"][:, None, :]
-    P = [np.repeat(c[:, None], H, 1) for c in sym3(st["pose_cov"])]
+    pp = st["pose_pred"][rows, None, :]
+    P = [np.repeat(c[rows, None], H, 1) for c in sym3(st["pose_cov"])]
     d = [np.zeros((M, H)) for _ in range(3)]  # the folded pose mean minus pose_pred
     total = np.zeros((M, H))
-    rows = np.arange(M)[:, None]
+    rows = rows[:, None]
     for k in range(K):
         slot = hyp[:, :, k]
         on = slot >= 0
