@@ -120,3 +120,16 @@ def test_device_backends_refuse_what_their_kernels_do_not_do(cli):
                 "filter.association.method=ml", "--set", f"filter.association.{key}", "--set", "source.steps=3")
         assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
         assert f"filter.association.{key.split('=')[0]}" in r.stderr and "not implemented on opencl" in r.stderr
+
+
+def test_joint_is_refused_off_the_range_bearing_path():
+    """Joint compatibility exists for the 2-D range-bearing model; the reference refuses it for the camera."""
+    from slamcore.models import Camera
+    from slamcore.reference.backend import NumpyBackend
+
+    spec = FilterSpec(particles=1, capacity=4, motion=DiffDrive(), measurement=Camera(), association="ml",
+                      association_joint=True)
+    reason = NumpyBackend().refuses("association", spec)
+    assert reason is not None and "filter.association.joint" in reason and "Camera" in reason
+    assert NumpyBackend().refuses("association", dataclasses.replace(spec, association_order="best_first",
+                                                                     association_joint=False)) is None
