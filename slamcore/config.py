@@ -69,6 +69,13 @@ class FilterConfig(_Strict):
         "hypothesis when the particles split), or of all particles (reduced on the device; for GPU runs at large M)")
     estimate_link_m: float = Field(2.0, gt=0, allow_inf_nan=False, description="cluster: particles closer than "
                                    "this share a cluster; a gap wider than 2.83 times it separates two [m]")
+    estimate_follow: bool = Field(False, description="a continuous answer: the last one carried by each step's "
+                                  "odometry and pulled toward the estimate by at most estimate_follow_m and "
+                                  "estimate_follow_deg a step; a change of hypothesis is logged on /slam/events")
+    estimate_follow_m: float = Field(1.0, gt=0, allow_inf_nan=False,
+                                     description="estimate_follow: the largest position correction a step [m]")
+    estimate_follow_deg: float = Field(10.0, gt=0, le=180, allow_inf_nan=False,
+                                       description="estimate_follow: the largest heading correction a step [deg]")
 
 
 class BackendsConfig(_Strict):

@@ -4,19 +4,19 @@
 The weighted mean of all particles lies between hypotheses when the particles split (a 50/50 split 12 m apart puts
 it 6 m from both); the dominant cluster's mean follows the heavier one, and is the weighted mean of all particles
 while they form one connected cloud.
+
+`BoundedFollow` makes either estimate continuous (`filter.estimate_follow`): it is carried by each step's
+odometry and pulled toward the estimate by at most a bounded correction a step, so a change of hypothesis is
+crossed over several steps and reported as an event instead of teleporting the answer.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from slamcore.models.motion import wrap_angle
-
-if TYPE_CHECKING:
-    pass
+from slamcore.models.motion import integrate, wrap_angle
 
 
 @dataclass(frozen=True)
@@ -94,5 +94,41 @@ def dominant_cluster(pose: np.ndarray, log_weight: np.ndarray, link: float) -> P
     return PoseEstimate(mean, cov, share)
 
 
-__all__ = ["PoseEstimate", "clusters", "dominant_cluster", "normalised_weights", "weighted_mean",
+@dataclass
+class BoundedFollow:
+    """The continuous estimate: each step the previous answer moved by the step's odometry (ds, dth as
+    `slamcore.models.motion.integrate` takes them), then pulled toward the raw estimate by its position difference
+    shortened to at most `max_step_m` and its heading difference (wrapped) clipped to `max_step_rad`. Where
+    neither bound is hit the answer is the raw estimate itself, bit for bit; the first step's answer is the raw
+    one. Since the odometry moves it by exactly the dead reckoning's step length, the answer moves at most
+    `max_step_m` further than the dead reckoning in one step (`metrics.max_jump`)."""
+
+    max_step_m: float
+    max_step_rad: float
+    pose: np.ndarray | None = None
+    lagging: bool = field(default=False)  # the last step hit a bound (a catch-up in progress)
+
+    def follow(self, raw: np.ndarray, ds: np.ndarray, dth: np.ndarray) -> tuple[np.ndarray, dict | None]:
+        """This step's answer given the raw estimate and the step's odometry, and, at the first step of a
+        catch-up (a bound hit where the step before hit none), the jump the raw estimate would have made
+        (`jump_m`, `jump_deg`: its difference from the carried answer)."""
+        raw = np.asarray(raw, float)
+        if self.pose is None:
+            self.pose = raw.copy()
+            return self.pose.copy(), None
+        carried = integrate(self.pose, ds, dth)
+        d = raw[:2] - carried[:2]
+        dist, dth_raw = float(np.hypot(*d)), float(wrap_angle(raw[2] - carried[2]))
+        hit = dist > self.max_step_m or abs(dth_raw) > self.max_step_rad
+        if not hit:
+            self.pose, self.lagging = raw.copy(), False
+            return self.pose.copy(), None
+        xy = carried[:2] + (d * (self.max_step_m / dist) if dist > self.max_step_m else d)
+        th = wrap_angle(carried[2] + np.clip(dth_raw, -self.max_step_rad, self.max_step_rad))
+        event = None if self.lagging else {"jump_m": dist, "jump_deg": float(np.degrees(abs(dth_raw)))}
+        self.pose, self.lagging = np.array([xy[0], xy[1], th]), True
+        return self.pose.copy(), event
+
+
+__all__ = ["BoundedFollow", "PoseEstimate", "clusters", "dominant_cluster", "normalised_weights", "weighted_mean",
            "weighted_mean_pose", "weighted_pose"]

@@ -151,9 +151,12 @@ class StepRecord:
     particles: ParticleView
     pose_cov: np.ndarray | None = None  # the estimate's covariance (3, 3); None under filter.estimate: mean
     dead_reckoning: np.ndarray | None = None  # the controls integrated from the initial pose (3,), this step's
+    pose_raw: np.ndarray | None = None  # under filter.estimate_follow: the estimate before it was followed (3,)
+    events: tuple[dict, ...] = ()  # the step's events (a hypothesis_change under filter.estimate_follow)
 
     def __post_init__(self) -> None:  # every array a sink sees is read-only (`read_only`)
-        _freeze(self, ("step", "inputs", "observations", "outputs", "pose", "pose_cov", "dead_reckoning"))
+        _freeze(self, ("step", "inputs", "observations", "outputs", "pose", "pose_cov", "dead_reckoning",
+                       "pose_raw"))
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,7 @@ from slamcore.memory import available_memory, memory_limit
 from slamcore.models.motion import integrate
 from slamcore.outdir import OutputFolder
 from slamcore.plugins import Registry, get_registry
-from slamcore.pose_estimate import PoseEstimate, dominant_cluster
+from slamcore.pose_estimate import BoundedFollow, PoseEstimate, dominant_cluster
 from slamcore.results import Observations, ParticleView, StepRecord, StepTiming
 from slamcore.scheduler import Scheduler
 from slamcore.sensor import Sensor, best_particle_prediction
@@ -238,6 +238,9 @@ class Session:
         #: what the sinks read the particle set through (read-only host copies)
         self.particles = ParticleView(self.scheduler)
         self.health = Health(self.scheduler)
+        f = config.filter  # the continuous answer's state (`filter.estimate_follow`), None without it
+        self.follow = BoundedFollow(f.estimate_follow_m, np.radians(f.estimate_follow_deg)) \
+            if f.estimate_follow else None
 
     def source_hook(self, hook: str, fallback: Any, *args: Any) -> Any:
         """A source hook called before the first step (`slamcore.boundary.source_call`: contained, its return
@@ -302,11 +305,18 @@ class Session:
             seen = self.observe(step, lambda: best_particle_prediction(self.scheduler))
         inputs = observed(inputs, seen)
         outputs = self.scheduler.update(inputs)
-        answer = self.estimate()
+        answer, moved = self.estimate(), self.config.motion.displacement(inputs.controls)
+        raw, events = None, ()
+        if self.follow is not None:
+            raw = answer.pose
+            pose, jump = self.follow.follow(raw, *moved)
+            answer = replace(answer, pose=pose)
+            if jump is not None:
+                events = ({"step": inputs.step, "t": inputs.t, "kind": "hypothesis_change", **jump},)
         self.health.check(inputs.step, inputs, answer)
-        self.dead_reckoning = integrate(self.dead_reckoning, *self.config.motion.displacement(inputs.controls))
+        self.dead_reckoning = integrate(self.dead_reckoning, *moved)
         return StepRecord(step, inputs, seen, outputs, answer.pose, step_timing(self.scheduler), self.particles,
-                          answer.cov, self.dead_reckoning.copy())
+                          answer.cov, self.dead_reckoning.copy(), raw, events)
 
     def estimate(self) -> PoseEstimate:
         """The step's estimate as `filter.estimate` says: `cluster` (the dominant cluster, one readback of pose and

@@ -22,6 +22,8 @@ POSE_COVARIANCE = "/slam/pose_covariance"  # the estimate's covariance, JSON (sl
 POSE_ELLIPSE = "/slam/pose_ellipse"  # its x-y 2-sigma ellipse, drawn at the estimate
 ASSOCIATIONS = "/slam/associations"  # the step's observations as lines from the sensor to their landmarks
 DEAD_RECKONING = "/odometry/dead_reckoning"  # the controls integrated from the initial pose, in frame odom
+POSE_RAW = "/slam/pose_raw"  # under filter.estimate_follow: the estimate before it was followed
+EVENTS = "/slam/events"  # what happened at a step, JSON (slamcore.Event): a hypothesis_change
 GROUND_TRUTH = "/ground_truth/pose"
 GROUND_TRUTH_LANDMARKS = "/ground_truth/landmarks"
 GROUND_TRUTH_PATH = "/ground_truth/path"
@@ -63,6 +65,16 @@ SCHEMAS = {
         "properties": {"step": {"type": "integer"}, "t": {"type": "number"}, "frame_id": {"type": "string"},
                        "covariance": {**_NUM_ARRAY, "minItems": 9, "maxItems": 9,
                                       "description": "3 x 3, row-major, over (x, y, yaw)"}},
+    },
+    "slamcore.Event": {
+        "title": "slamcore.Event", "type": "object",
+        "description": "something that happened at a step; kind hypothesis_change: the estimate moved further "
+                       "from the followed answer than filter.estimate_follow_m / _deg allow (a change of the "
+                       "dominant hypothesis), and the answer starts to catch up a bounded correction a step",
+        "properties": {"step": {"type": "integer"}, "t": {"type": "number"}, "kind": {"type": "string"},
+                       "jump_m": {"type": "number", "description": "the position jump the estimate would have "
+                                  "made [m]"},
+                       "jump_deg": {"type": "number", "description": "the heading jump it would have made [deg]"}},
     },
     "slamcore.Timing": {
         "title": "slamcore.Timing", "type": "object",

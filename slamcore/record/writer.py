@@ -49,10 +49,10 @@ PROTOBUF = {ch.POSE: "PoseInFrame", ch.PARTICLES: "PosesInFrame", ch.PATH: "Pose
             ch.LANDMARKS: "SceneUpdate", ch.GROUND_TRUTH: "PoseInFrame", ch.GROUND_TRUTH_LANDMARKS: "SceneUpdate",
             ch.TF: "FrameTransform", ch.GPS: "SceneUpdate", ch.MAP: "Grid", ch.POSE_ELLIPSE: "SceneUpdate",
             ch.ASSOCIATIONS: "SceneUpdate", ch.DEAD_RECKONING: "PoseInFrame", ch.GROUND_TRUTH_PATH: "PosesInFrame",
-            ch.GPS_PATH: "PosesInFrame"}
+            ch.GPS_PATH: "PosesInFrame", ch.POSE_RAW: "PoseInFrame"}
 EAGER = (ch.ODOMETRY, ch.OBSERVATIONS)  # declared even when empty: they make a file a slamcore log
 JSON = {ch.ODOMETRY: "slamcore.Odometry", ch.OBSERVATIONS: "slamcore.Observations", ch.TIMING: "slamcore.Timing",
-        ch.POSE_COVARIANCE: "slamcore.PoseCovariance"}
+        ch.POSE_COVARIANCE: "slamcore.PoseCovariance", ch.EVENTS: "slamcore.Event"}
 LATCHED = (ch.GROUND_TRUTH_LANDMARKS,)  # sent once and meant to stay: a late live viewer is sent them again
 
 
@@ -228,13 +228,18 @@ class RunRecorder:
         self.outputs(record)
 
     def outputs(self, record) -> None:
-        """The step's estimate (/slam/pose), its covariance and ellipse, the frames map -> odom -> base_link
-        (odom -> base_link the dead reckoning, map -> odom the estimate times its inverse), the particles, the
+        """The step's estimate (/slam/pose; the one before it was followed on /slam/pose_raw, and the step's
+        events on /slam/events, under filter.estimate_follow), its covariance and ellipse, the frames map -> odom ->
+        base_link (odom -> base_link the dead reckoning, map -> odom the estimate times its inverse), the particles, the
         observations' associations, the map and the path as `output.sinks.mcap` asks, and the step's timing."""
         t, k, pose = record.inputs.t, record.inputs.step, np.asarray(record.pose, float)
         o = self.out
         self._put(ch.POSE, t, fx.pose_in_frame(t, pose))
         self.pose_covariance(record)
+        if record.pose_raw is not None:
+            self._put(ch.POSE_RAW, t, fx.pose_in_frame(t, np.asarray(record.pose_raw, float)))
+        for event in record.events:
+            self._json(ch.EVENTS, t, event)
         dr = np.asarray(record.dead_reckoning, float)
         self._put(ch.TF, t, fx.frame_transform(t, "map", "odom", fx.compose(pose, fx.inverse(dr))))
         self._put(ch.TF, t, fx.frame_transform(t, "odom", "base_link", dr))
