@@ -8,9 +8,9 @@ within 1 m a step, what `--set filter.estimate_follow=true` gives.
     python benchmarks/estimate_ab.py configs/victoria_park.yaml --seeds 1-10 [--set key=value ...] [--jobs 2]
         [--follow 0.5,1,2] [--follow-deg 10]
 
-Prints per seed and estimator the aligned ATE and the largest jump (the estimate's one-step excess over dead
-reckoning), the medians and worst over seeds, and for each followed answer the hypothesis changes (events) a run;
-`--json FILE` saves the rows.
+Prints per seed and estimator the aligned ATE (with `--relations FILE`, the relations metric's translational mean
+too) and the largest jump (the estimate's one-step excess over dead reckoning), the medians and worst over seeds,
+and for each followed answer the hypothesis changes (events) a run; `--json FILE` saves the rows.
 """
 
 from __future__ import annotations
@@ -21,6 +21,8 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from slamcore import metrics
+
 RAW = ("mean", "cluster", "best")
 FOLLOWED = ("mean", "cluster")  # the raw estimates whose continuous answers are scored too
 
@@ -30,8 +32,7 @@ def estimators(follow: list[float]) -> list[str]:
     return [*RAW, *(f"{e}~{m:g}" for m in follow for e in FOLLOWED)]
 
 
-def one(job: tuple[str, int, list[str], list[float], float]) -> dict:
-    from slamcore import metrics
+def one(job: tuple[str, int, list[str], list[float], float, str | None]) -> dict:
     from slamcore.config import load_config
     from slamcore.evaluate import reference_accuracy
     from slamcore.pose_estimate import BoundedFollow, dominant_cluster, weighted_mean_pose
@@ -39,7 +40,8 @@ def one(job: tuple[str, int, list[str], list[float], float]) -> dict:
     from slamcore.session import Session
     from slamcore.sinks import Sink
 
-    config, seed, overrides, follow, follow_deg = job
+    config, seed, overrides, follow, follow_deg, relations = job
+    rel = metrics.read_relations(relations) if relations else None
     cfg = load_config(config, [*overrides, f"seed={seed}", "output.sinks.plot=false", "output.sinks.mcap=false"])
     names = estimators(follow)
     tracks: dict[str, list[np.ndarray]] = {e: [] for e in names}
@@ -79,6 +81,8 @@ def one(job: tuple[str, int, list[str], list[float], float]) -> dict:
             found, _, _ = reference_accuracy(result.times, est, result.dead_reckoning, src.reference(), True,
                                              src.reference_point)
             row[f"{e}_aligned_m"] = found.get("ate_se2_aligned_rmse_m", float("nan"))
+        if rel is not None:
+            row[f"{e}_relations_m"] = float(np.mean(metrics.relations_errors(result.times, est, rel)[0]))
     return row
 
 
@@ -90,13 +94,16 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--follow", default="0.5,1,2", help="the followed answers' bounds, metres a step")
     ap.add_argument("--follow-deg", type=float, default=10.0, help="their heading bound, degrees a step")
+    ap.add_argument("--relations", help="a .relations file: score each estimator's translational relations mean too "
+                    "(ACES: $SLAMCORE_DATA/radish-raw/aces.relations)")
     ap.add_argument("--json")
     args = ap.parse_args()
     from slamcore.sweep import parse_seeds
 
     follow = [float(m) for m in args.follow.split(",") if m]
     names = estimators(follow)
-    jobs = [(c, s, args.set, follow, args.follow_deg) for c in args.configs for s in parse_seeds(args.seeds)]
+    jobs = [(c, s, args.set, follow, args.follow_deg, args.relations)
+            for c in args.configs for s in parse_seeds(args.seeds)]
     with ProcessPoolExecutor(args.jobs) as pool:
         rows = list(pool.map(one, jobs))
     print("| config | seed | " + " | ".join(f"{e} aligned [m] | {e} jump [m]" for e in names) + " |")
@@ -110,7 +117,9 @@ def main() -> None:
             a = [r.get(f"{e}_aligned_m", np.nan) for r in mine]
             j = [r[f"{e}_jump_m"] for r in mine]
             q = np.percentile(a, [25, 75])
-            ev = f"; events median {np.median([r[f'{e}_events'] for r in mine]):g}" if f"{e}_events" in mine[0] else ""
+            rm = [r[f"{e}_relations_m"] for r in mine if f"{e}_relations_m" in r]
+            ev = f"; relations mean, median {np.median(rm):.3f} worst {np.max(rm):.3f}" if rm else ""
+            ev += f"; events median {np.median([r[f'{e}_events'] for r in mine]):g}" if f"{e}_events" in mine[0] else ""
             print(f"{c} {e}: aligned median {np.median(a):.3f} ({q[0]:.3f}-{q[1]:.3f}) worst {np.max(a):.3f}; "
                   f"jump median {np.median(j):.2f} worst {np.max(j):.2f}{ev} ({len(mine)} seeds)")
     if args.json:

@@ -300,7 +300,8 @@ class Session:
     def update(self, step: Step, inputs: StepInputs, seen: Observations | None = None) -> StepRecord:
         """The second half of `step`: the sensor observes the step's raw data on the best particle's prediction
         (unless `seen`, a sensor's output, is given: a lockstep run of two sessions on one source observes once),
-        association and FB2-FB5 run on those observations, the estimate is taken and the health checked."""
+        association and FB2-FB5 run on those observations, the estimate is taken (and followed, under
+        filter.estimate_follow: the record's `pose_raw` and `events`) and the health checked."""
         if seen is None:
             seen = self.observe(step, lambda: best_particle_prediction(self.scheduler))
         inputs = observed(inputs, seen)
