@@ -12,10 +12,11 @@ from slamcore.commands.plugins import Plugins
 from slamcore.commands.recover import Recover
 from slamcore.commands.replay import Replay
 from slamcore.commands.run import Run
+from slamcore.commands.smooth import Smooth
 from slamcore.commands.sweep import Sweep
 from slamcore.hookspecs import hookimpl
 
-ORDER = (Run, Replay, Sweep, Info, Import, Export, Recover, Plot, Plugins, Eval, Conformance, Bench)
+ORDER = (Run, Replay, Sweep, Info, Import, Export, Recover, Plot, Plugins, Eval, Conformance, Bench, Smooth)
 
 
 @hookimpl

@@ -21,6 +21,7 @@ PATH = "/slam/path"
 POSE_COVARIANCE = "/slam/pose_covariance"  # the estimate's covariance, JSON (slamcore.PoseCovariance)
 POSE_ELLIPSE = "/slam/pose_ellipse"  # its x-y 2-sigma ellipse, drawn at the estimate
 ASSOCIATIONS = "/slam/associations"  # the step's observations as lines from the sensor to their landmarks
+ASSOCIATION_IDS = "/slam/association_ids"  # each observation's landmark id in the best particle's map, JSON
 DEAD_RECKONING = "/odometry/dead_reckoning"  # the controls integrated from the initial pose, in frame odom
 POSE_RAW = "/slam/pose_raw"  # under filter.estimate_follow: the estimate before it was followed
 EVENTS = "/slam/events"  # what happened at a step, JSON (slamcore.Event): a hypothesis_change
@@ -75,6 +76,16 @@ SCHEMAS = {
                        "jump_m": {"type": "number", "description": "the position jump the estimate would have "
                                   "made [m]"},
                        "jump_deg": {"type": "number", "description": "the heading jump it would have made [deg]"}},
+    },
+    "slamcore.AssociationIds": {
+        "title": "slamcore.AssociationIds", "type": "object",
+        "description": "per observation of the step, in its order: the id of the landmark it went to in the best "
+                       "particle's map and how (matched; new: the id FB4 gave the landmark it started; gated: the "
+                       "landmark it failed the gate against, an outlier; ignored: not used, id -1)",
+        "properties": {"step": {"type": "integer"}, "t": {"type": "number"},
+                       "ids": {"type": "array", "items": {"type": "integer"}},
+                       "status": {"type": "array",
+                                  "items": {"enum": ["matched", "new", "gated", "ignored"]}}},
     },
     "slamcore.Timing": {
         "title": "slamcore.Timing", "type": "object",

@@ -274,6 +274,45 @@ def read_log(path: str | Path) -> RecordedLog:
     return RecordedLog(p, meta.get(ch.METADATA_RUN, {}).get("config"), pose, landmarks, summ, src, step_count)
 
 
+@dataclass(frozen=True)
+class StepAssociations:
+    """One step of /slam/association_ids: per observation, the landmark id in the best particle's map (-1: none)
+    and its status (`matched`, `new`, `gated`, `ignored`; slamcore.record.channels)."""
+
+    step: int
+    t: float
+    ids: np.ndarray
+    status: tuple[str, ...]
+
+
+def association_ids(path: str | Path) -> list[StepAssociations]:
+    """The association ids a run logged, a step each in order; one line (ConfigError) for a log without them (a
+    run from before they were logged, or with `output.sinks.mcap.association_ids: false`) or a bad message."""
+    p = Path(path)
+    f, reader, summary = open_log(p)
+    try:
+        if ch.ASSOCIATION_IDS not in {c.topic for c in summary.channels.values()}:
+            raise ConfigError(f"{p}: no {ch.ASSOCIATION_IDS} channel (a log from before the associations were "
+                              "logged, or output.sinks.mcap.association_ids: false); run it again with this "
+                              "slamcore (slamcore replay keeps its inputs)")
+        out = []
+        for _, message in log_messages(reader, p, [ch.ASSOCIATION_IDS]):
+            try:
+                obj = json.loads(message.data)
+                step = StepAssociations(int(obj["step"]), float(obj["t"]), np.asarray(obj["ids"], np.int64),
+                                        tuple(str(s) for s in obj["status"]))
+            except (ValueError, KeyError, TypeError) as exc:
+                raise ConfigError(f"{p}: bad {ch.ASSOCIATION_IDS} message at log time {message.log_time} ns "
+                                  f"({exc})") from None
+            if len(step.ids) != len(step.status):
+                raise ConfigError(f"{p}: a {ch.ASSOCIATION_IDS} message of step {step.step} has {len(step.ids)} "
+                                  f"ids and {len(step.status)} statuses; the log was edited or written by another tool")
+            out.append(step)
+        return out
+    finally:
+        f.close()
+
+
 def info(path: str | Path) -> dict[str, Any]:
     """Topics (schema, message count), time span, metadata names and the recorded config of an MCAP file."""
     f, reader, summary = open_log(path)

@@ -39,6 +39,8 @@ class LogOptions(SinkOptions):
                             "trails) every N steps (0: at the end)")
     associations_every: int = Field(1, ge=0, description="draw the step's observations as lines to their "
                                     "landmarks every N steps (0: never)")
+    association_ids: bool = Field(True, description="log each observation's landmark id in the best particle's "
+                                  "map every step on /slam/association_ids (what `slamcore smooth` reads)")
     statics_every_s: float = Field(1.0, gt=0, description="send the static transforms (mounts) again every this "
                                    "many seconds of log time, so a viewer that seeks has them [s]")
     compression: Literal["lz4", "zstd", "none"] = Field("lz4", description="MCAP chunk compression")
@@ -52,7 +54,8 @@ PROTOBUF = {ch.POSE: "PoseInFrame", ch.PARTICLES: "PosesInFrame", ch.PATH: "Pose
             ch.GPS_PATH: "PosesInFrame", ch.POSE_RAW: "PoseInFrame"}
 EAGER = (ch.ODOMETRY, ch.OBSERVATIONS)  # declared even when empty: they make a file a slamcore log
 JSON = {ch.ODOMETRY: "slamcore.Odometry", ch.OBSERVATIONS: "slamcore.Observations", ch.TIMING: "slamcore.Timing",
-        ch.POSE_COVARIANCE: "slamcore.PoseCovariance", ch.EVENTS: "slamcore.Event"}
+        ch.POSE_COVARIANCE: "slamcore.PoseCovariance", ch.EVENTS: "slamcore.Event",
+        ch.ASSOCIATION_IDS: "slamcore.AssociationIds"}
 LATCHED = (ch.GROUND_TRUTH_LANDMARKS,)  # sent once and meant to stay: a late live viewer is sent them again
 
 
@@ -247,8 +250,14 @@ class RunRecorder:
         self.path.add(t, pose)
         if o.particles_every and k % o.particles_every == 0:
             self._put(ch.PARTICLES, t, fx.poses_in_frame(t, record.particles.fetch("pose")["pose"]))
-        if o.associations_every and k % o.associations_every == 0:
-            self.associations(record)
+        lines = bool(o.associations_every) and k % o.associations_every == 0
+        if lines or o.association_ids:
+            pairing = self.pairing(record)
+            if o.association_ids:
+                self._json(ch.ASSOCIATION_IDS, t, {"step": k, "t": t, "ids": [p[1] for p in pairing],
+                                                   "status": [p[0] for p in pairing]})
+            if lines:
+                self.associations(record, pairing)
         if o.landmarks_every and k % o.landmarks_every == 0:
             self.landmarks(t, record.particles)
         if o.path_every and k % o.path_every == 0:
@@ -278,40 +287,53 @@ class RunRecorder:
         self._put(ch.POSE_ELLIPSE, t, fx.landmark_scene(t, np.asarray(pose[None, :2], float), cov[None, :2, :2],
                                                         "pose", (0.6, 0.2, 0.9, 0.35)))
 
-    def associations(self, record) -> None:
+    def pairing(self, record) -> list[tuple[str, int, int | None]]:
+        """Each observation of the step, in order: (status, landmark id, slot) in the best particle's map, status
+        `matched`, `new` (the id FB4 gave the landmark it started), `gated` (the landmark it failed the gate
+        against) or `ignored` (id -1). The pairing is the best particle's `assoc` (its ancestor's row, as FB5
+        copied the map but not the step's fields). A landmark FB3 removed this step has no slot (None, id -1);
+        were its slot refilled by FB4 in the same step, the pairing would name the new landmark."""
+        inp, P = record.inputs, record.particles
+        if not inp.K:
+            return []
+        m = P.best_particle()
+        a = int(P.fetch("ancestor")["ancestor"][m])
+        assoc = np.asarray(P.fetch_particle(a, "assoc")["assoc"]).tolist()
+        ids = np.asarray(P.fetch_particle(m, "lm_id")["lm_id"])
+        known = inp.ids is not None and P.spec.association == "known"
+        out: list[tuple[str, int, int | None]] = []
+        for k, s in enumerate(assoc):
+            if s >= 0:
+                kind, slot = "matched", s
+            elif s == NEW:  # FB4's id for it (slamcore.reference.initialize)
+                new_id = int(inp.ids[k]) if known else inp.step * ID_STRIDE + k
+                kind, slot = "new", next(iter(np.flatnonzero(ids == new_id)), None)
+            elif s <= GATED:
+                kind, slot = "gated", GATED - s
+            else:
+                kind, slot = "ignored", None
+            if slot is not None and ids[slot] == FREE:
+                slot = None
+            out.append((kind, -1 if slot is None else int(ids[slot]), None if slot is None else int(slot)))
+        return out
+
+    def associations(self, record, pairing: list[tuple[str, int, int | None]]) -> None:
         """The step's observations on /slam/associations as lines in the map, from the sensor (its mounting on
-        the estimate) to the landmark each was associated with in the best particle's map: matched (green), a new
-        landmark at its initialized position (blue), or gated out as an outlier (red, to the landmark it failed
-        against). Sensor-neutral: the landmarks are points of the measurement model (`points`), the pairing the
-        best particle's `assoc` (its ancestor's row, as FB5 copied the map but not the step's fields). A landmark
-        FB3 removed this step has no line; were its slot refilled by FB4 in the same step, the line would end at
-        the new landmark."""
-        t, inp, P = record.inputs.t, record.inputs, record.particles
+        the estimate) to the landmark each was associated with in the best particle's map (`pairing`): matched
+        (green), a new landmark at its initialized position (blue), or gated out as an outlier (red, to the
+        landmark it failed against). Sensor-neutral: the landmarks are points of the measurement model
+        (`points`)."""
+        t, P = record.inputs.t, record.particles
         segments: dict[str, list] = {"matched": [], "new": [], "gated": []}
-        if inp.K:
-            m = P.best_particle()
-            a = int(P.fetch("ancestor")["ancestor"][m])
-            assoc = P.fetch_particle(a, "assoc")["assoc"]
-            lm = P.fetch_particle(m, "lm_mean", "lm_anchor", "lm_id")  # positions only: no lm_cov read back
+        if any(slot is not None for _, _, slot in pairing):
+            lm = P.fetch_particle(P.best_particle(), "lm_mean", "lm_anchor")  # positions only: no lm_cov read back
             mean = np.asarray(lm["lm_mean"], float)
             no_cov = np.zeros(mean.shape + mean.shape[-1:])
             points = np.asarray(P.spec.measurement.points(mean, no_cov, lm["lm_anchor"])[0], float)
             points = np.hstack([points[:, :3], np.zeros((len(points), 3 - points.shape[1]))])
-            ids = np.asarray(lm["lm_id"])
-            known = inp.ids is not None and P.spec.association == "known"
             origin = self._sensor_origin(np.asarray(record.pose, float))
-            for k, s in enumerate(np.asarray(assoc).tolist()):
-                if s >= 0:
-                    kind, slot = "matched", s
-                elif s == NEW:  # FB4's id for it (slamcore.reference.initialize)
-                    new_id = int(inp.ids[k]) if known else inp.step * ID_STRIDE + k
-                    slot = next(iter(np.flatnonzero(ids == new_id)), None)
-                    kind = "new"
-                elif s <= GATED:
-                    kind, slot = "gated", GATED - s
-                else:
-                    continue
-                if slot is not None and ids[slot] != FREE:
+            for kind, _, slot in pairing:
+                if slot is not None and kind in segments:
                     segments[kind].append((origin, points[slot]))
         self._put(ch.ASSOCIATIONS, t, fx.line_scene(t, {k: np.array(v) for k, v in segments.items()},
                                                     "associations"))

@@ -1,0 +1,38 @@
+"""`slamcore smooth`: the factor graph of a run on its own logged associations, solved at once (GTSAM)."""
+
+from __future__ import annotations
+
+from argparse import ArgumentParser, Namespace
+
+from slamcore.commands.base import Command, print_json
+from slamcore.errors import EXIT_OK, ConfigError
+
+
+def _m(v: float | None) -> str:
+    return "n/a" if v is None else f"{v:.3f} m"
+
+
+class Smooth(Command):
+    """`slamcore smooth RUN_DIR`: writes trajectory_smoothed.tum, map_smoothed.csv and summary.json's `smoothed`."""
+
+    name = "smooth"
+    help = "solve a run's factor graph on its own associations (GTSAM; the [smooth] extra)"
+
+    def add_arguments(self, parser: ArgumentParser) -> None:
+        parser.add_argument("run_dir", nargs="?", help="a run's folder (run.mcap, trajectory.tum, summary.json)")
+        parser.add_argument("--json", action="store_true", help="print the smoothed block as JSON")
+
+    def run(self, args: Namespace) -> int:
+        from slamcore.smooth import smooth_run
+
+        if args.run_dir is None:
+            raise ConfigError("give a run's folder (RUN_DIR; see --help)")
+        block = smooth_run(args.run_dir)
+        if args.json:
+            print_json(block)
+        else:
+            f = block["filter"]
+            print(f"smoothed ATE {_m(block['ate_rmse_m'])} (aligned {_m(block['ate_se2_aligned_rmse_m'])}), filter "
+                  f"{_m(f['ate_rmse_m'])} (aligned {_m(f['ate_se2_aligned_rmse_m'])}); {block['poses']} poses, "
+                  f"{block['landmarks']} landmarks, {block['measurements']} measurements, {block['solve_s']:.1f} s")
+        return EXIT_OK

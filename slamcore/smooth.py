@@ -1,0 +1,288 @@
+"""`slamcore smooth`: the factor graph of a run on the filter's own associations, solved at once (GTSAM, the
+`[smooth]` extra; docs/architecture.md, "The smoother on the filter's associations").
+
+A pose a step, a point a landmark id of /slam/association_ids; odometry factors from the logged controls through
+the run's motion model (FB1's mean and covariance), measurement factors through the run's measurement model (its
+prediction, Jacobians, wrap and noise) under a Huber kernel, a prior on the initial pose; Levenberg-Marquardt from
+the filter's trajectory. The core names no sensor: any measurement model of 2-D point landmarks is taken.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from slamcore import metrics
+from slamcore.errors import ConfigError, RunError, install_hint
+from slamcore.models.base import MeasurementModel, MotionModel
+
+#: std added to each odometry factor (x, y [m], theta [rad]): a nonholonomic model's covariance is singular
+ODOMETRY_FLOOR = (1e-3, 1e-3, 1e-4)
+PRIOR_STD = (1e-4, 1e-4, 1e-5)  # the initial pose: the filter starts there, so the graph's gauge is the run's
+HUBER_K = 1.345
+USED = ("matched", "new")  # the statuses that give a measurement factor (gated and ignored ones give none)
+
+
+def gtsam_module() -> Any:
+    """The gtsam package, or one line saying how to install it (ConfigError, exit 2)."""
+    try:
+        import gtsam
+    except ImportError:
+        raise ConfigError(f"slamcore smooth needs GTSAM: {install_hint('smooth')}") from None
+    return gtsam
+
+
+def relative_motion(motion: MotionModel, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The pose change (dx, dy, dtheta) of one step's readings u (n, 3) in the step's start frame, and its
+    covariance there: FB1's noise-free mean and closed-form covariance (`slamcore.reference.predict`) from a
+    start heading of 0."""
+    u = np.asarray(u, float).reshape(-1, 3)
+    if not len(u):
+        return np.zeros(3), np.zeros((3, 3))
+    var = motion.control_std(u) ** 2  # (n, 2)
+    ds, dth = motion.displacement(u)
+    J = motion.displacement_jacobian(u)  # (n, 2, 2)
+    a = np.cumsum(dth) - 0.5 * dth
+    c, s = np.cos(a), np.sin(a)
+    sx, sy = ds * c, ds * s
+    A = -(np.cumsum(sy[::-1])[::-1] - sy)  # the later readings' shears (predict.py)
+    B = np.cumsum(sx[::-1])[::-1] - sx
+    h = 0.5 * ds
+    W = np.zeros((len(u), 3, 2))  # d(dx, dy, dtheta) / d(delta_s, delta_theta) of each reading
+    W[:, 0, 0], W[:, 0, 1] = c, -h * s + A
+    W[:, 1, 0], W[:, 1, 1] = s, h * c + B
+    W[:, 2, 1] = 1.0
+    V = W @ J  # (n, 3, 2): d / d(u1, u2)
+    cov = np.einsum("nik,nk,njk->ij", V, var, V)
+    return np.array([sx.sum(), sy.sum(), dth.sum()]), cov
+
+
+@dataclass
+class RunInputs:
+    """What the smoother reads of a run: per step its time, controls, observations, logged associations and the
+    filter's pose, with the truth where the log holds it."""
+
+    t: np.ndarray  # (N,)
+    controls: list[np.ndarray]
+    z: list[np.ndarray]
+    ids: list[np.ndarray]
+    status: list[tuple[str, ...]]
+    filter_poses: np.ndarray  # (N, 3), the filter's estimate after each step
+    initial_pose: np.ndarray
+    truth: np.ndarray | None  # (N, 3)
+
+
+@dataclass
+class Solution:
+    """The smoothed poses (N, 3) at the steps, the smoothed landmarks by id, and the solve's figures."""
+
+    poses: np.ndarray
+    landmark_ids: np.ndarray
+    landmarks: np.ndarray
+    info: dict[str, Any]
+
+
+def _odometry_factor(gtsam: Any, i: int, j: int, mean: np.ndarray, cov: np.ndarray) -> Any:
+    """BetweenFactorPose2 X(i) -> X(j): GTSAM's error is in the end's tangent, so the start-frame covariance is
+    turned by the step's heading change."""
+    c, s = np.cos(mean[2]), np.sin(mean[2])
+    Rt = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    C = Rt @ cov @ Rt.T + np.diag(np.square(ODOMETRY_FLOOR))
+    X = gtsam.symbol_shorthand.X
+    return gtsam.BetweenFactorPose2(X(i), X(j), gtsam.Pose2(*mean), gtsam.noiseModel.Gaussian.Covariance(C))
+
+
+def _measurement_factor(gtsam: Any, measurement: MeasurementModel, noise: Any, k: int, lm_id: int,
+                        z: np.ndarray) -> Any:
+    """A factor of one observation z of landmark `lm_id` from pose X(k): the measurement model's prediction and
+    Jacobians (`jacobians`), its innovation wrap (`wrap`), error h(x, m) - z. GTSAM perturbs a Pose2 in its body
+    frame, so dh/dpose is turned into that frame."""
+    X, L = gtsam.symbol_shorthand.X, gtsam.symbol_shorthand.L
+    z = np.asarray(z, float)
+
+    def error(this: Any, values: Any, H: list | None) -> np.ndarray:
+        p = values.atPose2(this.keys()[0])
+        pose = np.array([p.x(), p.y(), p.theta()])
+        lm = np.asarray(values.atPoint2(this.keys()[1]), float)
+        z_hat, Hs, Hm = measurement.jacobians(pose, lm)
+        if H is not None:
+            c, s = np.cos(pose[2]), np.sin(pose[2])
+            H[0] = Hs @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            H[1] = np.array(Hm, float)
+        return measurement.wrap(z_hat - z)
+
+    return gtsam.CustomFactor(noise, [X(k), L(int(lm_id))], error)
+
+
+def check_supported(measurement: MeasurementModel, where: str) -> None:
+    """The smoother's measurement models: 2-D point landmarks without an anchor (range-bearing). One line
+    (ConfigError) for another: the camera's inverse-depth landmarks are anchored to a pose and live in 3-D."""
+    if measurement.dim != 2 or measurement.anchor_dim != 0:
+        raise ConfigError(f"{where}: a run of the '{measurement.name}' measurement model; slamcore smooth supports "
+                          "measurement models of 2-D point landmarks (range-bearing sensors), not anchored or 3-D "
+                          "landmarks such as the camera's")
+
+
+def build_graph(run: RunInputs, motion: MotionModel, measurement: MeasurementModel) -> tuple[Any, Any, dict]:
+    """The graph, its initial values (the filter's poses; a landmark at its first used observation, the model's
+    `initialize`) and its size. X(0) is the initial pose, X(k + 1) the pose after step k."""
+    gtsam = gtsam_module()
+    X, L = gtsam.symbol_shorthand.X, gtsam.symbol_shorthand.L
+    g, v = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    g.add(gtsam.PriorFactorPose2(X(0), gtsam.Pose2(*run.initial_pose),
+                                 gtsam.noiseModel.Diagonal.Sigmas(np.array(PRIOR_STD))))
+    v.insert(X(0), gtsam.Pose2(*run.initial_pose))
+    noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(HUBER_K),
+                                           gtsam.noiseModel.Gaussian.Covariance(np.asarray(measurement.Q, float)))
+    seen: set[int] = set()
+    n_meas = 0
+    for k in range(len(run.t)):
+        g.add(_odometry_factor(gtsam, k, k + 1, *relative_motion(motion, run.controls[k])))
+        pose = run.filter_poses[k]
+        v.insert(X(k + 1), gtsam.Pose2(*pose))
+        for z, lm_id, status in zip(run.z[k], run.ids[k], run.status[k], strict=True):
+            if status not in USED or lm_id < 0:
+                continue
+            g.add(_measurement_factor(gtsam, measurement, noise, k + 1, int(lm_id), z))
+            n_meas += 1
+            if int(lm_id) not in seen:
+                seen.add(int(lm_id))
+                v.insert(L(int(lm_id)), gtsam.Point2(*measurement.initialize(pose, np.asarray(z, float))[0][:2]))
+    return g, v, {"poses": len(run.t) + 1, "landmarks": len(seen), "measurements": n_meas}
+
+
+def solve(run: RunInputs, motion: MotionModel, measurement: MeasurementModel, max_iterations: int = 100) -> Solution:
+    """Levenberg-Marquardt on the run's graph from the filter's estimate."""
+    gtsam = gtsam_module()
+    X, L = gtsam.symbol_shorthand.X, gtsam.symbol_shorthand.L
+    start = time.perf_counter()
+    g, v, size = build_graph(run, motion, measurement)
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(max_iterations)
+    params.setRelativeErrorTol(1e-7)
+    params.setAbsoluteErrorTol(1e-7)
+    optimizer = gtsam.LevenbergMarquardtOptimizer(g, v, params)
+    try:
+        res = optimizer.optimize()
+    except RuntimeError as exc:  # an indeterminant system: a landmark or pose the factors do not fix
+        raise RunError(f"the run's graph has no unique solution ({' '.join(str(exc).split())[:160]})") from None
+    poses = np.array([[(p := res.atPose2(X(k + 1))).x(), p.y(), p.theta()] for k in range(len(run.t))])
+    ids = np.array(sorted({int(gtsam.Symbol(key).index()) for key in res.keys()
+                           if gtsam.Symbol(key).chr() == ord("l")}), np.int64)
+    lms = np.array([np.asarray(res.atPoint2(L(int(i))), float) for i in ids]).reshape(-1, 2)
+    info = {**size, "iterations": int(optimizer.iterations()), "initial_error": float(g.error(v)),
+            "final_error": float(g.error(res)), "solve_s": time.perf_counter() - start}
+    if not (np.all(np.isfinite(poses)) and np.all(np.isfinite(lms))):
+        raise RunError("the smoothed solution is not finite; the run's associations or models do not hold")
+    return Solution(poses, ids, lms, info)
+
+
+def trajectory_figures(t: np.ndarray, est: np.ndarray, truth: np.ndarray | None, log: Any) -> dict[str, Any]:
+    """ATE unaligned and SE(2)-aligned against the run's truth as the run scores it: the per-step ground truth,
+    else the reference (GPS) at its own times (`slamcore.evaluate.reference_accuracy`); the alignment found."""
+    if truth is not None and len(est) >= 2:
+        T = metrics.align_se2(est, truth)
+        return {"ate_rmse_m": metrics.ate_rmse(est, truth),
+                "ate_se2_aligned_rmse_m": metrics.ate_rmse(metrics.apply_se2(T, est), truth), "alignment": T}
+    ref = log.source.get("reference")
+    if ref is not None and len(est) >= 2:
+        from slamcore.evaluate import reference_accuracy
+
+        a = np.asarray(ref, float).reshape(-1, 3)
+        point = tuple(float(x) for x in log.source.get("reference_point", (0.0, 0.0)))
+        found, _, T = reference_accuracy(t, est, est, (a[:, 0], a[:, 1:3]), False, point)
+        if found:
+            return {"ate_rmse_m": found["ate_rmse_m"], "ate_se2_aligned_rmse_m": found.get("ate_se2_aligned_rmse_m"),
+                    "alignment": T}
+    return {"ate_rmse_m": None, "ate_se2_aligned_rmse_m": None, "alignment": None}
+
+
+def map_figures(ids: np.ndarray, lms: np.ndarray, log: Any, by_id: bool, T: np.ndarray | None) -> dict[str, Any]:
+    """The smoothed map's RMSE against the survey (by id under known association, else by position), unaligned
+    and after the trajectory's SE(2) alignment; empty where the source has no survey."""
+    if log.landmarks is None or not len(lms):
+        return {}
+    true_ids = log.source.get("landmark_ids", list(range(len(log.landmarks))))
+    true_ids = None if true_ids is None else np.asarray(true_ids)
+    moved = None if T is None else metrics.apply_se2(T, np.column_stack([lms, np.zeros(len(lms))]))[:, :2]
+    rmse, n = metrics.map_rmse(ids, lms, true_ids, log.landmarks, by_id=by_id, match_at=moved)
+    out = {"map_rmse_m": None if n == 0 else rmse, "map_landmarks": n}
+    if moved is not None:
+        aligned, _ = metrics.map_rmse(ids, moved, true_ids, log.landmarks, by_id=by_id, match_at=moved)
+        out["map_se2_aligned_rmse_m"] = None if not np.isfinite(aligned) else aligned
+    return out
+
+
+def _clean(fields: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in fields.items() if k != "alignment"}
+
+
+def smoothed_block(run: RunInputs, sol: Solution, log: Any, by_id: bool) -> dict[str, Any]:
+    """summary.json's `smoothed` block: the smoothed figures, the filter's the same way, the solve's."""
+    smoothed = trajectory_figures(run.t, sol.poses, run.truth, log)
+    filt = trajectory_figures(run.t, run.filter_poses, run.truth, log)
+    return {**_clean(smoothed), **map_figures(sol.landmark_ids, sol.landmarks, log, by_id, smoothed["alignment"]),
+            "filter": _clean(filt), **sol.info}
+
+
+def write_outputs(run_dir: Path, run: RunInputs, sol: Solution, block: dict[str, Any]) -> None:
+    """trajectory_smoothed.tum, map_smoothed.csv (id, x, y) and the `smoothed` block in summary.json."""
+    metrics.write_tum(run_dir / "trajectory_smoothed.tum", run.t, sol.poses,
+                      ["# slamcore smooth: the run's graph on its own associations"])
+    with open(run_dir / "map_smoothed.csv", "w") as f:
+        f.write("id,x,y\n")
+        for i, (x, y) in zip(sol.landmark_ids, sol.landmarks, strict=True):
+            f.write(f"{int(i)},{x:.9f},{y:.9f}\n")
+    path = run_dir / "summary.json"
+    summary = json.loads(path.read_text()) if path.is_file() else {}
+    summary["smoothed"] = block
+    path.write_text(json.dumps(summary, indent=2) + "\n")
+
+
+def load_run(run_dir: str | Path) -> tuple[RunInputs, Any, Any]:
+    """A run's inputs, logged associations and estimate (run.mcap, trajectory.tum), its recorded config and log;
+    one line (ConfigError) for a folder that is not a run's, a log without association ids, or a camera run."""
+    from slamcore.config import parse_config
+    from slamcore.record.reader import association_ids, read_log
+
+    d = Path(run_dir)
+    mcap, tum = d / "run.mcap", d / "trajectory.tum"
+    if not d.is_dir() or not mcap.is_file() or not tum.is_file():
+        raise ConfigError(f"{d}: not a run's folder (it needs run.mcap and trajectory.tum, as `slamcore run --out "
+                          "DIR` writes them; a sweep keeps run.mcap with --keep-logs)")
+    log = read_log(mcap)
+    if not log.config_yaml:
+        raise ConfigError(f"{mcap}: records no config (an import?); smooth a run's folder")
+    data = log.config()
+    data["source"] = {"kind": "mcap", "path": str(mcap)}
+    cfg = parse_config(data, f"{mcap} (recorded config)")
+    check_supported(cfg.measurement, str(mcap))
+    assoc = {a.step: a for a in association_ids(mcap)}
+    t_est, est = metrics.read_tum(tum)
+    steps = list(log.steps())
+    if len(steps) != len(est) or len(assoc) != len(steps):
+        raise ConfigError(f"{d}: {len(steps)} steps in run.mcap, {len(est)} poses in trajectory.tum and {len(assoc)} "
+                          "steps of association ids; the files are not of one whole run")
+    empty = (np.zeros(0, np.int64), ())
+    pairs = [(a.ids, a.status) if (a := assoc.get(k)) is not None else empty for k in range(len(steps))]
+    truth = [s.truth for s in steps]
+    has_truth = all(x is not None for x in truth)
+    run = RunInputs(np.array([s.t for s in steps]), [s.controls for s in steps], [s.z for s in steps],
+                    [p[0] for p in pairs], [p[1] for p in pairs], est, log.initial_pose,
+                    np.array(truth, float).reshape(-1, 3) if has_truth and steps else None)
+    return run, log, cfg
+
+
+def smooth_run(run_dir: str | Path) -> dict[str, Any]:
+    """Smooth the run in `run_dir`: writes its outputs (`write_outputs`) and returns the `smoothed` block."""
+    run, log, cfg = load_run(run_dir)
+    gtsam_module()  # the one line before any work when GTSAM is missing
+    sol = solve(run, cfg.motion, cfg.measurement)
+    block = smoothed_block(run, sol, log, by_id=cfg.filter.association.method == "known")
+    write_outputs(Path(run_dir), run, sol, block)
+    return block

@@ -1,0 +1,147 @@
+"""`slamcore smooth` (issue 30): the association ids a run logs, and the factor graph solved on them."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import run_cli
+
+gtsam = pytest.importorskip("gtsam")
+
+from slamcore.errors import ConfigError  # noqa: E402
+from slamcore.models.motion import Unicycle  # noqa: E402
+from slamcore.models.range_bearing import RangeBearing  # noqa: E402
+from slamcore.record.reader import association_ids, read_log  # noqa: E402
+from slamcore.smooth import RunInputs, check_supported, gtsam_module, relative_motion, solve  # noqa: E402
+
+DATA = Path(os.environ.get("SLAMCORE_DATA", ""))
+UTIAS = DATA / "utias-mrclam" / "MRCLAM_Dataset6"
+
+
+@pytest.fixture(scope="module")
+def sim_run(tmp_path_factory) -> Path:
+    """A short run of configs/sim.yaml (known truth, known association), smoothed once."""
+    out = tmp_path_factory.mktemp("sim") / "run"
+    r = run_cli("run", "configs/sim.yaml", "--set", "source.steps=300", "--set", "filter.particles=30",
+                "--set", "output.sinks.plot.enabled=false", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    r = run_cli("smooth", str(out))
+    assert r.returncode == 0, r.stderr
+    assert len(r.stdout.strip().splitlines()) == 1 and r.stdout.startswith("smoothed ATE")
+    return out
+
+
+def test_relative_motion_is_the_readings_composed_and_their_covariance_to_first_order():
+    """Mean: eq. 2 composed; covariance: J diag(var) J^T with J the finite-difference Jacobian of that mean
+    with respect to every reading's (u1, u2), an independent derivation of FB1's closed form."""
+    motion = Unicycle(noise_abs=(0.02, 0.03), noise_rel=(0.1, 0.2))
+    u = np.array([[1.0, 0.3, 0.2], [0.8, -0.5, 0.3], [1.2, 0.9, 0.25]])
+
+    def composed(readings: np.ndarray) -> np.ndarray:
+        pose = np.zeros(3)
+        for ds, dth in zip(*motion.displacement(readings), strict=True):
+            a = pose[2] + 0.5 * dth
+            pose = pose + np.array([ds * np.cos(a), ds * np.sin(a), dth])
+        return pose
+
+    mean, cov = relative_motion(motion, u)
+    np.testing.assert_allclose(mean, composed(u), atol=1e-12)
+    cols = []
+    for r in range(len(u)):
+        for j in range(2):
+            d = np.zeros_like(u)
+            d[r, j] = 1e-6
+            cols.append((composed(u + d) - composed(u - d)) / 2e-6)
+    J = np.array(cols).T
+    var = (motion.control_std(u) ** 2).reshape(-1)
+    np.testing.assert_allclose(cov, J @ np.diag(var) @ J.T, rtol=1e-6, atol=1e-12)
+
+
+def test_exact_measurements_give_the_exact_solution_offset_sensor():
+    """Two steps of 1 m straight, a sensor mounted off-centre and turned, two landmarks seen exactly from both
+    poses: the graph's minimum is the truth (zero residual), from a guess 0.3 m and 0.1 rad off."""
+    motion = Unicycle()
+    sensor = RangeBearing(sigma_range=0.1, sigma_bearing_deg=1.0, offset=(0.5, 0.2, 0.1))
+    truth = np.array([[1.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
+    lms = np.array([[3.0, 1.5], [2.5, -2.0]])
+    z = [sensor.predict(p[None, :], lms) for p in truth]
+    run = RunInputs(np.array([1.0, 2.0]), [np.array([[1.0, 0.0, 1.0]])] * 2, z, [np.array([7, 9])] * 2,
+                    [("new", "new"), ("matched", "matched")], truth + [0.3, -0.2, 0.1], np.zeros(3), truth)
+    sol = solve(run, motion, sensor)
+    np.testing.assert_allclose(sol.poses, truth, atol=1e-6)
+    assert sol.landmark_ids.tolist() == [7, 9]
+    np.testing.assert_allclose(sol.landmarks, lms, atol=1e-6)
+
+
+def test_logged_ids_are_the_simulators_under_known_association(sim_run):
+    """Under `association: known` every matched, new or gated observation's logged id is the simulator's id of
+    that observation; some are new and most matched."""
+    log = read_log(sim_run / "run.mcap")
+    steps = list(log.steps())
+    logged = association_ids(sim_run / "run.mcap")
+    assert [a.step for a in logged] == list(range(len(steps)))
+    status = [s for a in logged for s in a.status]
+    assert status.count("new") >= 10 and status.count("matched") > 10 * status.count("new")
+    for a, step in zip(logged, steps, strict=True):
+        used = np.array([s != "ignored" for s in a.status], bool)
+        np.testing.assert_array_equal(a.ids[used], np.asarray(step.ids)[used])
+
+
+def test_smoothed_beats_the_filter_on_the_simulator(sim_run):
+    """Against the simulator's truth: the smoothed trajectory is better than the filter's aligned and unaligned,
+    and close to the truth (measured 0.006 m aligned, 0.08 m unaligned, filter 0.011 and 0.25, on 300 steps at 30
+    particles; the bounds are 3x that); the map too (0.02 m aligned, filter's 0.03)."""
+    s = json.loads((sim_run / "summary.json").read_text())
+    sm = s["smoothed"]
+    assert sm["filter"]["ate_rmse_m"] == pytest.approx(s["ate_rmse_m"], rel=1e-6)
+    assert sm["ate_se2_aligned_rmse_m"] < sm["filter"]["ate_se2_aligned_rmse_m"]
+    assert sm["ate_rmse_m"] < sm["filter"]["ate_rmse_m"]
+    assert sm["ate_se2_aligned_rmse_m"] < 0.02 and sm["ate_rmse_m"] < 0.25
+    assert sm["map_se2_aligned_rmse_m"] < 0.06 and sm["map_landmarks"] == sm["landmarks"]
+    assert len(np.loadtxt(sim_run / "trajectory_smoothed.tum", comments="#")) == s["steps"]
+    rows = (sim_run / "map_smoothed.csv").read_text().splitlines()
+    assert rows[0] == "id,x,y" and len(rows) == sm["landmarks"] + 1
+
+
+def test_bad_input_is_one_line(tmp_path, sim_run):
+    r = run_cli("smooth", str(tmp_path))
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "not a run's folder" in r.stderr
+    old = tmp_path / "old"
+    r = run_cli("run", "configs/sim.yaml", "--set", "source.steps=20", "--set", "filter.particles=5", "--set",
+                "output.sinks.plot.enabled=false", "--set", "output.sinks.mcap.association_ids=false",
+                "--out", str(old))
+    assert r.returncode == 0, r.stderr
+    r = run_cli("smooth", str(old))
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "association_ids" in r.stderr
+
+
+def test_camera_and_missing_gtsam_are_one_line(monkeypatch):
+    from slamcore.models.camera import Camera
+
+    with pytest.raises(ConfigError, match="2-D point landmarks"):
+        check_supported(Camera(), "run.mcap")
+    monkeypatch.setitem(__import__("sys").modules, "gtsam", None)
+    with pytest.raises(ConfigError, match=r"slamcore\[smooth\]"):
+        gtsam_module()
+
+
+@pytest.mark.skipif(not UTIAS.is_dir(), reason="UTIAS MRCLAM Dataset 6 not in SLAMCORE_DATA")
+def test_utias_robot1_smoothed_beats_the_filter(tmp_path):
+    """Real data: the first 300 s of UTIAS D6 robot 1 (Vicon truth): the smoothed aligned ATE is below the
+    filter's, and its map nearer the survey (measured at 30 particles, seed 1: aligned ATE 0.179 m against the
+    filter's 0.203 m, map 0.28 m against 0.48 m)."""
+    out = tmp_path / "utias"
+    r = run_cli("run", "configs/utias.yaml", "--set", "source.duration_s=300", "--set", "filter.particles=30",
+                "--set", "output.sinks.plot.enabled=false", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    r = run_cli("smooth", str(out), "--json")
+    assert r.returncode == 0, r.stderr
+    sm = json.loads(r.stdout)
+    filt = json.loads((out / "summary.json").read_text())
+    assert sm["ate_se2_aligned_rmse_m"] < sm["filter"]["ate_se2_aligned_rmse_m"]
+    assert sm["map_se2_aligned_rmse_m"] < filt["map_se2_aligned_rmse_m"]
