@@ -2,9 +2,10 @@
 `[smooth]` extra; docs/architecture.md, "The smoother on the filter's associations").
 
 A pose a step, a point a landmark id of /slam/association_ids; odometry factors from the logged controls through
-the run's motion model (FB1's mean and covariance), measurement factors through the run's measurement model (its
-prediction, Jacobians, wrap and noise) under a Huber kernel, a prior on the initial pose; Levenberg-Marquardt from
-the filter's trajectory. The core names no sensor: any measurement model of 2-D point landmarks is taken.
+the run's motion model (FB1's mean and covariance), bearing-range factors of the sensor's pose with the run's
+measurement noise under a Huber kernel, a prior on the initial pose; Levenberg-Marquardt from the filter's
+trajectory. The core names no sensor: a measurement model that says it is bearing-range (`bearing_range_mount`,
+its mount on the vehicle) is taken.
 """
 
 from __future__ import annotations
@@ -87,81 +88,72 @@ class Solution:
     info: dict[str, Any]
 
 
-def _odometry_factor(gtsam: Any, i: int, j: int, mean: np.ndarray, cov: np.ndarray) -> Any:
-    """BetweenFactorPose2 X(i) -> X(j): GTSAM's error is in the end's tangent, so the start-frame covariance is
-    turned by the step's heading change."""
+def _odometry_factor(gtsam: Any, i: int, j: int, mean: np.ndarray, cov: np.ndarray, mount: Any) -> Any:
+    """BetweenFactorPose2 S(i) -> S(j) of the sensor's poses S = X o mount: the vehicle's step D is the sensor's
+    mount^-1 D mount. GTSAM's error is in the end's tangent, so the start-frame covariance is turned by the step's
+    heading change, then carried to the sensor's frame by the mount's adjoint (exact: the mount is rigid)."""
     c, s = np.cos(mean[2]), np.sin(mean[2])
     Rt = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
-    C = Rt @ cov @ Rt.T + np.diag(np.square(ODOMETRY_FLOOR))
+    Ad = mount.inverse().AdjointMap()
+    C = Ad @ (Rt @ cov @ Rt.T + np.diag(np.square(ODOMETRY_FLOOR))) @ Ad.T
     X = gtsam.symbol_shorthand.X
-    return gtsam.BetweenFactorPose2(X(i), X(j), gtsam.Pose2(*mean), gtsam.noiseModel.Gaussian.Covariance(C))
+    step = mount.inverse().compose(gtsam.Pose2(*mean)).compose(mount)
+    return gtsam.BetweenFactorPose2(X(i), X(j), step, gtsam.noiseModel.Gaussian.Covariance(C))
 
 
-def _measurement_factor(gtsam: Any, measurement: MeasurementModel, noise: Any, k: int, lm_id: int,
-                        z: np.ndarray) -> Any:
-    """A factor of one observation z of landmark `lm_id` from pose X(k): the measurement model's prediction and
-    Jacobians (`jacobians`), its innovation wrap (`wrap`), error h(x, m) - z. GTSAM perturbs a Pose2 in its body
-    frame, so dh/dpose is turned into that frame."""
-    X, L = gtsam.symbol_shorthand.X, gtsam.symbol_shorthand.L
-    z = np.asarray(z, float)
-
-    def error(this: Any, values: Any, H: list | None) -> np.ndarray:
-        p = values.atPose2(this.keys()[0])
-        pose = np.array([p.x(), p.y(), p.theta()])
-        lm = np.asarray(values.atPoint2(this.keys()[1]), float)
-        z_hat, Hs, Hm = measurement.jacobians(pose, lm)
-        if H is not None:
-            c, s = np.cos(pose[2]), np.sin(pose[2])
-            H[0] = Hs @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-            H[1] = np.array(Hm, float)
-        return measurement.wrap(z_hat - z)
-
-    return gtsam.CustomFactor(noise, [X(k), L(int(lm_id))], error)
-
-
-def check_supported(measurement: MeasurementModel, where: str) -> None:
-    """The smoother's measurement models: 2-D point landmarks without an anchor (range-bearing). One line
-    (ConfigError) for another: the camera's inverse-depth landmarks are anchored to a pose and live in 3-D."""
-    if measurement.dim != 2 or measurement.anchor_dim != 0:
+def mount_of(measurement: MeasurementModel, where: str) -> tuple[float, float, float]:
+    """The sensor's mount of a bearing-range model (`bearing_range_mount`). One line (ConfigError) for another:
+    the camera's inverse-depth landmarks are anchored to a pose and live in 3-D, which needs another
+    parametrisation of the graph than 2-D points seen from a pose."""
+    mount = measurement.bearing_range_mount()
+    if mount is None:
         raise ConfigError(f"{where}: a run of the '{measurement.name}' measurement model; slamcore smooth supports "
-                          "measurement models of 2-D point landmarks (range-bearing sensors), not anchored or 3-D "
-                          "landmarks such as the camera's")
+                          "range-bearing sensors (2-D point landmarks), not anchored or 3-D landmarks such as the "
+                          "camera's")
+    return mount
 
 
 def build_graph(run: RunInputs, motion: MotionModel, measurement: MeasurementModel) -> tuple[Any, Any, dict]:
-    """The graph, its initial values (the filter's poses; a landmark at its first used observation, the model's
-    `initialize`) and its size. X(0) is the initial pose, X(k + 1) the pose after step k."""
+    """The graph over the sensor's poses S(k) = X(k) o mount (S(0) the initial pose's, S(k + 1) after step k) and
+    the landmarks L(id), its initial values (the filter's poses; a landmark at its first used observation, the
+    model's `initialize`) and its size (with the landmark ids, `ids`)."""
     gtsam = gtsam_module()
     X, L = gtsam.symbol_shorthand.X, gtsam.symbol_shorthand.L
+    mount = gtsam.Pose2(*mount_of(measurement, "the run"))
     g, v = gtsam.NonlinearFactorGraph(), gtsam.Values()
-    g.add(gtsam.PriorFactorPose2(X(0), gtsam.Pose2(*run.initial_pose),
-                                 gtsam.noiseModel.Diagonal.Sigmas(np.array(PRIOR_STD))))
-    v.insert(X(0), gtsam.Pose2(*run.initial_pose))
+    start = gtsam.Pose2(*run.initial_pose).compose(mount)
+    Ad = mount.inverse().AdjointMap()
+    prior = Ad @ np.diag(np.square(PRIOR_STD)) @ Ad.T
+    g.add(gtsam.PriorFactorPose2(X(0), start, gtsam.noiseModel.Gaussian.Covariance(prior)))
+    v.insert(X(0), start)
+    Q = np.asarray(measurement.Q, float)[::-1, ::-1]  # (range, bearing) -> GTSAM's (bearing, range)
     noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(HUBER_K),
-                                           gtsam.noiseModel.Gaussian.Covariance(np.asarray(measurement.Q, float)))
+                                           gtsam.noiseModel.Gaussian.Covariance(Q))
     seen: set[int] = set()
     n_meas = 0
     for k in range(len(run.t)):
-        g.add(_odometry_factor(gtsam, k, k + 1, *relative_motion(motion, run.controls[k])))
+        g.add(_odometry_factor(gtsam, k, k + 1, *relative_motion(motion, run.controls[k]), mount))
         pose = run.filter_poses[k]
-        v.insert(X(k + 1), gtsam.Pose2(*pose))
+        v.insert(X(k + 1), gtsam.Pose2(*pose).compose(mount))
         for z, lm_id, status in zip(run.z[k], run.ids[k], run.status[k], strict=True):
             if status not in USED or lm_id < 0:
                 continue
-            g.add(_measurement_factor(gtsam, measurement, noise, k + 1, int(lm_id), z))
+            lm_id = int(lm_id)
+            g.add(gtsam.BearingRangeFactor2D(X(k + 1), L(lm_id), gtsam.Rot2(float(z[1])), float(z[0]), noise))
             n_meas += 1
-            if int(lm_id) not in seen:
-                seen.add(int(lm_id))
-                v.insert(L(int(lm_id)), gtsam.Point2(*measurement.initialize(pose, np.asarray(z, float))[0][:2]))
-    return g, v, {"poses": len(run.t) + 1, "landmarks": len(seen), "measurements": n_meas}
+            if lm_id not in seen:
+                seen.add(lm_id)
+                v.insert(L(lm_id), gtsam.Point2(*measurement.initialize(pose, np.asarray(z, float))[0][:2]))
+    return g, v, {"poses": len(run.t) + 1, "landmarks": len(seen), "measurements": n_meas, "ids": seen}
 
 
 def solve(run: RunInputs, motion: MotionModel, measurement: MeasurementModel, max_iterations: int = 100) -> Solution:
-    """Levenberg-Marquardt on the run's graph from the filter's estimate."""
+    """Levenberg-Marquardt on the run's graph from the filter's estimate; the vehicle's poses after each step."""
     gtsam = gtsam_module()
     X, L = gtsam.symbol_shorthand.X, gtsam.symbol_shorthand.L
-    start = time.perf_counter()
+    begin = time.perf_counter()
     g, v, size = build_graph(run, motion, measurement)
+    seen = size.pop("ids")
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(max_iterations)
     params.setRelativeErrorTol(1e-7)
@@ -171,12 +163,13 @@ def solve(run: RunInputs, motion: MotionModel, measurement: MeasurementModel, ma
         res = optimizer.optimize()
     except RuntimeError as exc:  # an indeterminant system: a landmark or pose the factors do not fix
         raise RunError(f"the run's graph has no unique solution ({' '.join(str(exc).split())[:160]})") from None
-    poses = np.array([[(p := res.atPose2(X(k + 1))).x(), p.y(), p.theta()] for k in range(len(run.t))])
-    ids = np.array(sorted({int(gtsam.Symbol(key).index()) for key in res.keys()
-                           if gtsam.Symbol(key).chr() == ord("l")}), np.int64)
+    unmount = gtsam.Pose2(*measurement.bearing_range_mount()).inverse()
+    vehicle = [res.atPose2(X(k + 1)).compose(unmount) for k in range(len(run.t))]
+    poses = np.array([[p.x(), p.y(), p.theta()] for p in vehicle]).reshape(-1, 3)
+    ids = np.array(sorted(seen), np.int64)
     lms = np.array([np.asarray(res.atPoint2(L(int(i))), float) for i in ids]).reshape(-1, 2)
     info = {**size, "iterations": int(optimizer.iterations()), "initial_error": float(g.error(v)),
-            "final_error": float(g.error(res)), "solve_s": time.perf_counter() - start}
+            "final_error": float(g.error(res)), "solve_s": time.perf_counter() - begin}
     if not (np.all(np.isfinite(poses)) and np.all(np.isfinite(lms))):
         raise RunError("the smoothed solution is not finite; the run's associations or models do not hold")
     return Solution(poses, ids, lms, info)
@@ -261,7 +254,7 @@ def load_run(run_dir: str | Path) -> tuple[RunInputs, Any, Any]:
     data = log.config()
     data["source"] = {"kind": "mcap", "path": str(mcap)}
     cfg = parse_config(data, f"{mcap} (recorded config)")
-    check_supported(cfg.measurement, str(mcap))
+    mount_of(cfg.measurement, str(mcap))
     assoc = {a.step: a for a in association_ids(mcap)}
     t_est, est = metrics.read_tum(tum)
     steps = list(log.steps())

@@ -7,9 +7,10 @@ import os
 
 import pytest
 
-#: `slamcore --help`'s commands before they became plugins (`slamcore/cli.py` of 9fe7359), in that order.
+#: `slamcore --help`'s commands before they became plugins (`slamcore/cli.py` of 9fe7359), in that order, and
+#: `smooth` (issue 30) after them.
 BUILTIN = ["run", "replay", "sweep", "info", "import", "export", "recover", "plot", "plugins", "eval", "conformance",
-           "bench"]
+           "bench", "smooth"]
 DIST = "slamcore-command-test"
 
 HELLO = '''import sys

@@ -17,7 +17,7 @@ from slamcore.errors import ConfigError  # noqa: E402
 from slamcore.models.motion import Unicycle  # noqa: E402
 from slamcore.models.range_bearing import RangeBearing  # noqa: E402
 from slamcore.record.reader import association_ids, read_log  # noqa: E402
-from slamcore.smooth import RunInputs, check_supported, gtsam_module, relative_motion, solve  # noqa: E402
+from slamcore.smooth import RunInputs, gtsam_module, mount_of, relative_motion, solve  # noqa: E402
 
 DATA = Path(os.environ.get("SLAMCORE_DATA", ""))
 UTIAS = DATA / "utias-mrclam" / "MRCLAM_Dataset6"
@@ -124,7 +124,7 @@ def test_camera_and_missing_gtsam_are_one_line(monkeypatch):
     from slamcore.models.camera import Camera
 
     with pytest.raises(ConfigError, match="2-D point landmarks"):
-        check_supported(Camera(), "run.mcap")
+        mount_of(Camera(), "run.mcap")
     monkeypatch.setitem(__import__("sys").modules, "gtsam", None)
     with pytest.raises(ConfigError, match=r"slamcore\[smooth\]"):
         gtsam_module()

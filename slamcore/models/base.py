@@ -168,5 +168,11 @@ class MeasurementModel(Model):
         """The observation noise covariance (obs_dim, obs_dim)."""
         raise NotImplementedError
 
+    def bearing_range_mount(self) -> tuple[float, float, float] | None:
+        """Where the sensor sits on the vehicle (x forward, y left [m], yaw [rad]) when an observation is (range,
+        bearing) of a 2-D point landmark from the sensor, with noise `Q` over (range, bearing): what `slamcore
+        smooth` takes as bearing-range factors of the sensor's pose. None (the default) for any other model."""
+        return None
+
 
 __all__ = ["NOISE_ABS", "NOISE_REL", "ConformanceCase", "MeasurementModel", "Model", "MotionModel", "Scale"]

@@ -40,6 +40,9 @@ class RangeBearing(MeasurementModel):
     def Q(self) -> np.ndarray:
         return np.diag([self.sigma_range**2, np.deg2rad(self.sigma_bearing_deg) ** 2])
 
+    def bearing_range_mount(self) -> tuple[float, float, float]:
+        return self.offset
+
     def mounting(self) -> tuple[str, tuple[float, float, float], np.ndarray]:
         """The sensor's frame on the vehicle, for the log's /tf: its name, its origin in base_link and its axes
         (turned by the offset's yaw) in base_link's."""
