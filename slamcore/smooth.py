@@ -147,7 +147,7 @@ def build_graph(run: RunInputs, motion: MotionModel, measurement: MeasurementMod
     return g, v, {"poses": len(run.t) + 1, "landmarks": len(seen), "measurements": n_meas, "ids": seen}
 
 
-def solve(run: RunInputs, motion: MotionModel, measurement: MeasurementModel, max_iterations: int = 100) -> Solution:
+def solve(run: RunInputs, motion: MotionModel, measurement: MeasurementModel, max_iterations: int = 300) -> Solution:
     """Levenberg-Marquardt on the run's graph from the filter's estimate; the vehicle's poses after each step."""
     gtsam = gtsam_module()
     X, L = gtsam.symbol_shorthand.X, gtsam.symbol_shorthand.L
@@ -176,11 +176,12 @@ def solve(run: RunInputs, motion: MotionModel, measurement: MeasurementModel, ma
 
 
 def trajectory_figures(t: np.ndarray, est: np.ndarray, truth: np.ndarray | None, log: Any) -> dict[str, Any]:
-    """ATE unaligned and SE(2)-aligned against the run's truth as the run scores it: the per-step ground truth,
-    else the reference (GPS) at its own times (`slamcore.evaluate.reference_accuracy`); the alignment found."""
+    """ATE and SE(2)-aligned ATE against the run's truth as the run scores it: the per-step ground truth, else the
+    reference (GPS) at its own times (`slamcore.evaluate.reference_accuracy`; `ate_rmse_m` aligned too where the
+    reference is in its own frame, `ate_aligned`, as in summary.json); the alignment found."""
     if truth is not None and len(est) >= 2:
         T = metrics.align_se2(est, truth)
-        return {"ate_rmse_m": metrics.ate_rmse(est, truth),
+        return {"ate_rmse_m": metrics.ate_rmse(est, truth), "ate_aligned": False,
                 "ate_se2_aligned_rmse_m": metrics.ate_rmse(metrics.apply_se2(T, est), truth), "alignment": T}
     ref = log.source.get("reference")
     if ref is not None and len(est) >= 2:
@@ -188,11 +189,12 @@ def trajectory_figures(t: np.ndarray, est: np.ndarray, truth: np.ndarray | None,
 
         a = np.asarray(ref, float).reshape(-1, 3)
         point = tuple(float(x) for x in log.source.get("reference_point", (0.0, 0.0)))
-        found, _, T = reference_accuracy(t, est, est, (a[:, 0], a[:, 1:3]), False, point)
+        align = bool(log.source.get("align_reference", False))
+        found, _, T = reference_accuracy(t, est, est, (a[:, 0], a[:, 1:3]), align, point)
         if found:
-            return {"ate_rmse_m": found["ate_rmse_m"], "ate_se2_aligned_rmse_m": found.get("ate_se2_aligned_rmse_m"),
-                    "alignment": T}
-    return {"ate_rmse_m": None, "ate_se2_aligned_rmse_m": None, "alignment": None}
+            return {"ate_rmse_m": found["ate_rmse_m"], "ate_aligned": align,
+                    "ate_se2_aligned_rmse_m": found.get("ate_se2_aligned_rmse_m"), "alignment": T}
+    return {"ate_rmse_m": None, "ate_aligned": False, "ate_se2_aligned_rmse_m": None, "alignment": None}
 
 
 def map_figures(ids: np.ndarray, lms: np.ndarray, log: Any, by_id: bool, T: np.ndarray | None) -> dict[str, Any]:
