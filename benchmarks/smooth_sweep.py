@@ -1,14 +1,15 @@
 """`slamcore smooth` on every run of a sweep, and the filter's figures against the smoothed ones per group.
 
     slamcore sweep CONFIG --seeds 1-10 [--grid ...] --keep-logs --out runs/S    # keeps run.mcap
-    python benchmarks/smooth_sweep.py runs/S [--jobs 4] [--relations radish-raw/aces.relations] [--json FILE]
+    python benchmarks/smooth_sweep.py runs/S [--jobs 4] [--relations radish-raw/aces.relations] [--set K=V]
+        [--json FILE]
 
 Each run folder (`S/<group>/seed-<N>/`, docs/architecture.md "Sweeps") holding run.mcap is smoothed (skipped when
-it already was, unless --force); per group the table gives the median [quartiles] and worst of the filter's and
-the smoothed ATE, aligned and unaligned, and of the smoothed map's aligned RMSE. With --relations (ACES, which has
-no ground-truth trajectory) the mean translational and rotational relation errors (Kuemmerle et al. 2009,
-benchmarks/relations_accuracy.py) of trajectory.tum and trajectory_smoothed.tum are added. A run that cannot be
-smoothed is a row with its one error line.
+it already was with the same --set, unless --force); per group the table gives the median [quartiles] and worst of
+the filter's and the smoothed ATE, aligned and unaligned, and of the smoothed map's aligned RMSE. With --relations
+(ACES, which has no ground-truth trajectory) the mean translational and rotational relation errors (Kuemmerle et
+al. 2009, benchmarks/relations_accuracy.py) of trajectory.tum and trajectory_smoothed.tum are added. A run that cannot
+be smoothed is a row with its one error line.
 """
 
 from __future__ import annotations
@@ -45,16 +46,17 @@ def relation_figures(run_dir: Path, relations: np.ndarray) -> dict[str, float]:
     return out
 
 
-def one(job: tuple[Path, str | None, bool]) -> dict:
-    """Smooth one run folder (unless done and not `force`); its row."""
-    run_dir, relations, force = job
+def one(job: tuple[Path, str | None, bool, tuple[str, ...]]) -> dict:
+    """Smooth one run folder (unless done with the same overrides and not `force`); its row."""
+    run_dir, relations, force, overrides = job
     row = {"group": run_dir.parent.name, "seed": int(run_dir.name.split("-", 1)[1]), "run": str(run_dir)}
     try:
         summary = json.loads((run_dir / "summary.json").read_text())
         block = summary.get("smoothed")
-        if force or block is None or not (run_dir / "trajectory_smoothed.tum").is_file():
-            block = smooth_run(run_dir)
-        row.update({k: v for k, v in block.items() if not isinstance(v, dict)})
+        if force or block is None or block.get("overrides", []) != list(overrides) \
+                or not (run_dir / "trajectory_smoothed.tum").is_file():
+            block = smooth_run(run_dir, overrides)
+        row.update({k: v for k, v in block.items() if not isinstance(v, dict | list)})
         row.update({f"filter_{k}": v for k, v in block["filter"].items()})
         if relations:
             row.update(relation_figures(run_dir, read_relations(relations)))
@@ -89,6 +91,8 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--relations", help="a relations file (ACES: $SLAMCORE_DATA/radish-raw/aces.relations)")
     ap.add_argument("--force", action="store_true", help="smooth again runs already smoothed")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="`slamcore smooth --set`: the smoother's models changed from the recorded config")
     ap.add_argument("--json", help="write the rows and the table here")
     args = ap.parse_args()
     dirs = run_dirs(args.sweep)
@@ -96,7 +100,7 @@ def main() -> None:
         raise SystemExit(f"{args.sweep}: no run folder with run.mcap (run the sweep with --keep-logs)")
     relations = None if args.relations is None else os.path.expandvars(args.relations)
     with ProcessPoolExecutor(args.jobs) as ex:
-        rows = list(ex.map(one, [(d, relations, args.force) for d in dirs]))
+        rows = list(ex.map(one, [(d, relations, args.force, tuple(args.set)) for d in dirs]))
     for r in rows:
         if "error" in r:
             print(f"{r['run']}: {r['error']}")

@@ -239,10 +239,11 @@ def write_outputs(run_dir: Path, run: RunInputs, sol: Solution, block: dict[str,
     path.write_text(json.dumps(summary, indent=2) + "\n")
 
 
-def load_run(run_dir: str | Path) -> tuple[RunInputs, Any, Any]:
-    """A run's inputs, logged associations and estimate (run.mcap, trajectory.tum), its recorded config and log;
-    one line (ConfigError) for a folder that is not a run's, a log without association ids, or a camera run."""
-    from slamcore.config import parse_config
+def load_run(run_dir: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> tuple[RunInputs, Any, Any]:
+    """A run's inputs, logged associations and estimate (run.mcap, trajectory.tum), its recorded config (with
+    `overrides`, `key.path=value`, for the smoother's models: `measurement.sigma_bearing_deg=0.5`) and log; one
+    line (ConfigError) for a folder that is not a run's, a log without association ids, or a camera run."""
+    from slamcore.config import apply_override, parse_config
     from slamcore.record.reader import association_ids, read_log
 
     d = Path(run_dir)
@@ -255,6 +256,8 @@ def load_run(run_dir: str | Path) -> tuple[RunInputs, Any, Any]:
         raise ConfigError(f"{mcap}: records no config (an import?); smooth a run's folder")
     data = log.config()
     data["source"] = {"kind": "mcap", "path": str(mcap)}
+    for assignment in overrides:
+        apply_override(data, assignment)
     cfg = parse_config(data, f"{mcap} (recorded config)")
     mount_of(cfg.measurement, str(mcap))
     assoc = {a.step: a for a in association_ids(mcap)}
@@ -273,11 +276,13 @@ def load_run(run_dir: str | Path) -> tuple[RunInputs, Any, Any]:
     return run, log, cfg
 
 
-def smooth_run(run_dir: str | Path) -> dict[str, Any]:
-    """Smooth the run in `run_dir`: writes its outputs (`write_outputs`) and returns the `smoothed` block."""
-    run, log, cfg = load_run(run_dir)
+def smooth_run(run_dir: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> dict[str, Any]:
+    """Smooth the run in `run_dir` (its recorded models, with `overrides`): writes its outputs (`write_outputs`)
+    and returns the `smoothed` block."""
+    run, log, cfg = load_run(run_dir, overrides)
     gtsam_module()  # the one line before any work when GTSAM is missing
     sol = solve(run, cfg.motion, cfg.measurement)
-    block = smoothed_block(run, sol, log, by_id=cfg.filter.association.method == "known")
+    block = {**smoothed_block(run, sol, log, by_id=cfg.filter.association.method == "known"),
+             "overrides": list(overrides)}
     write_outputs(Path(run_dir), run, sol, block)
     return block

@@ -118,6 +118,8 @@ def test_bad_input_is_one_line(tmp_path, sim_run):
     assert r.returncode == 0, r.stderr
     r = run_cli("smooth", str(old))
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "association_ids" in r.stderr
+    r = run_cli("smooth", str(sim_run), "--set", "measurement.sigma_rang=0.05")  # before anything is written
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "sigma_rang" in r.stderr
 
 
 def test_camera_and_missing_gtsam_are_one_line(monkeypatch):
@@ -134,7 +136,7 @@ def test_camera_and_missing_gtsam_are_one_line(monkeypatch):
 def test_utias_robot1_smoothed_beats_the_filter(tmp_path):
     """Real data: the first 300 s of UTIAS D6 robot 1 (Vicon truth): the smoothed aligned ATE is below the
     filter's, and its map nearer the survey (measured at 30 particles, seed 1: aligned ATE 0.179 m against the
-    filter's 0.203 m, map 0.28 m against 0.48 m)."""
+    filter's 0.203 m, map 0.28 m against 0.48 m); with the fitted bearing noise it is lower again (0.140 m)."""
     out = tmp_path / "utias"
     r = run_cli("run", "configs/utias.yaml", "--set", "source.duration_s=300", "--set", "filter.particles=30",
                 "--set", "output.sinks.plot.enabled=false", "--out", str(out))
@@ -142,6 +144,11 @@ def test_utias_robot1_smoothed_beats_the_filter(tmp_path):
     r = run_cli("smooth", str(out), "--json")
     assert r.returncode == 0, r.stderr
     sm = json.loads(r.stdout)
+    fitted = run_cli("smooth", str(out), "--json", "--set", "measurement.sigma_bearing_deg=0.5")
+    assert fitted.returncode == 0, fitted.stderr
+    fitted = json.loads(fitted.stdout)  # the bearing noise fitted (0.5 deg) in place of the filter's inflated 3
+    assert fitted["overrides"] == ["measurement.sigma_bearing_deg=0.5"]
+    assert fitted["ate_se2_aligned_rmse_m"] < sm["ate_se2_aligned_rmse_m"]
     filt = json.loads((out / "summary.json").read_text())
     assert sm["ate_se2_aligned_rmse_m"] < sm["filter"]["ate_se2_aligned_rmse_m"]
     assert sm["map_se2_aligned_rmse_m"] < filt["map_se2_aligned_rmse_m"]

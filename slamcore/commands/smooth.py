@@ -20,6 +20,9 @@ class Smooth(Command):
 
     def add_arguments(self, parser: ArgumentParser) -> None:
         parser.add_argument("run_dir", nargs="?", help="a run's folder (run.mcap, trajectory.tum, summary.json)")
+        parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                            help="change the recorded config for the smoother's models (repeatable), e.g. "
+                                 "measurement.sigma_bearing_deg=0.5")
         parser.add_argument("--json", action="store_true", help="print the smoothed block as JSON")
 
     def run(self, args: Namespace) -> int:
@@ -27,7 +30,7 @@ class Smooth(Command):
 
         if args.run_dir is None:
             raise ConfigError("give a run's folder (RUN_DIR; see --help)")
-        block = smooth_run(args.run_dir)
+        block = smooth_run(args.run_dir, args.set)
         if args.json:
             print_json(block)
         else:
