@@ -25,10 +25,12 @@ UTIAS = DATA / "utias-mrclam" / "MRCLAM_Dataset6"
 
 @pytest.fixture(scope="module")
 def sim_run(tmp_path_factory) -> Path:
-    """A short run of configs/sim.yaml (known truth, known association), smoothed once."""
+    """A short run of configs/sim.yaml (known truth, known association), smoothed once; the association lines
+    are off (`associations_every: 0`), the ids are logged all the same."""
     out = tmp_path_factory.mktemp("sim") / "run"
     r = run_cli("run", "configs/sim.yaml", "--set", "source.steps=300", "--set", "filter.particles=30",
-                "--set", "output.sinks.plot.enabled=false", "--out", str(out))
+                "--set", "output.sinks.plot.enabled=false", "--set", "output.sinks.mcap.associations_every=0",
+                "--out", str(out))
     assert r.returncode == 0, r.stderr
     r = run_cli("smooth", str(out))
     assert r.returncode == 0, r.stderr
@@ -81,6 +83,9 @@ def test_exact_measurements_give_the_exact_solution_offset_sensor():
 def test_logged_ids_are_the_simulators_under_known_association(sim_run):
     """Under `association: known` every matched, new or gated observation's logged id is the simulator's id of
     that observation; some are new and most matched."""
+    from slamcore.record.reader import info
+
+    assert "/slam/associations" not in {t["topic"] for t in info(sim_run / "run.mcap")["topics"]}
     log = read_log(sim_run / "run.mcap")
     steps = list(log.steps())
     logged = association_ids(sim_run / "run.mcap")
