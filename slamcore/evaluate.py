@@ -145,7 +145,8 @@ class Evaluator:
         self.failure: PluginError | None = None
         self.history = PathHistory() if self.cfg.output.best_path else None
         self.rendered = RenderedTruth()
-        self.observations = self.resamples = self.drops = 0
+        self.observations = self.resamples = self.drops = self.changes = 0
+        self.raw: list[np.ndarray] = []  # under filter.estimate_follow: the estimate before it was followed
 
     def on_step(self, record: StepRecord) -> None:
         """One step into the figures, all or nothing: the fields it downloads (the best path's poses and ancestors,
@@ -163,6 +164,9 @@ class Evaluator:
         self.observations += record.inputs.K
         self.resamples += bool(record.outputs.get("resampled"))
         self.drops += int(record.outputs.get("map_drops", 0))
+        if record.pose_raw is not None:
+            self.raw.append(np.asarray(record.pose_raw, float))
+        self.changes += sum(e.get("kind") == "hypothesis_change" for e in record.events)
         if kept is not None:
             self.history.add(kept["pose"], kept["ancestor"])
 
@@ -207,6 +211,23 @@ class Evaluator:
             fields.update(well_seen_accuracy(particles, session.spec.existence_initial, err))
         return true_lm
 
+    def _raw_figures(self, t: np.ndarray, dr: np.ndarray, truth: np.ndarray | None, ref) -> dict[str, Any]:
+        """Under filter.estimate_follow: the estimate before it was followed, scored as the answer is (against
+        the truth, or the source's reference where it has one), so one run shows what following changed."""
+        if not self.raw or len(self.raw) != len(self.times):
+            return {}
+        raw = np.array(self.raw).reshape(-1, 3)
+        out: dict[str, Any] = {"raw_max_jump_m": metrics.max_jump(raw, dr), "hypothesis_changes": self.changes}
+        if truth is not None:
+            out["raw_ate_rmse_m"] = ate_rmse(raw, truth)
+            if len(raw) >= 2:
+                out["raw_ate_se2_aligned_rmse_m"] = ate_rmse(apply_se2(metrics.align_se2(raw, truth), raw), truth)
+        if ref is not None and len(raw) > 1:
+            source = self.session.source
+            found = reference_accuracy(t, raw, dr, ref, source.align_reference, source.reference_point)[0]
+            out.update({f"raw_{k}": found[k] for k in ("ate_rmse_m", "ate_se2_aligned_rmse_m") if k in found})
+        return out
+
     def result(self, wall_s: float, interrupted: bool = False, error: str | None = None) -> RunResult:
         """The summary and trajectories of the steps seen so far."""
         session, cfg = self.session, self.cfg
@@ -250,6 +271,7 @@ class Evaluator:
                                                            source.reference_point)
                     fields["best_path_ate_rmse_m"] = best_fields["ate_rmse_m"]
                     fields["best_path_se2_aligned_rmse_m"] = best_fields.get("ate_se2_aligned_rmse_m")
+            fields.update(self._raw_figures(t, dr, truth, ref))
             if align is not None:
                 fields["alignment_rotation_deg"] = float(np.degrees(align[2]))
             true_lm = self._map_figures(fields, particles, align, has_poses=len(est) > 0)

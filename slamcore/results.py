@@ -226,6 +226,12 @@ class RunSummary(BaseModel):
     best_path_se2_aligned_rmse_m: float | None = Field(None, description="the same path after its own best SE(2) "
                                                        "alignment: one hypothesis's shape error")
     max_jump_m: float | None = Field(0.0, description="the largest step of the estimate beyond its odometry [m]")
+    raw_ate_rmse_m: float | None = Field(None, description="under filter.estimate_follow: ate_rmse_m of the "
+                                         "estimate before it was followed (/slam/pose_raw)")
+    raw_ate_se2_aligned_rmse_m: float | None = Field(None, description="the same for ate_se2_aligned_rmse_m")
+    raw_max_jump_m: float | None = Field(None, description="the same for max_jump_m")
+    hypothesis_changes: int | None = Field(None, description="under filter.estimate_follow: the hypothesis_change "
+                                           "events on /slam/events (catch-ups of the followed answer)")
     map_rmse_m: float | None = Field(None, description="RMSE of the best particle's landmarks against the true ones, "
                                      "matched by id under known association (filter.association.method: known); "
                                      "otherwise by position: one to one, each pair within "

@@ -74,3 +74,7 @@ def test_a_run_is_unchanged_where_the_bound_is_never_hit_and_logs_its_changes_wh
     events = [json.loads(m.data) for t, m in msgs if t == "/slam/events"]
     assert events and all(e["kind"] == "hypothesis_change" and e["jump_m"] > 0.005 for e in events)
     assert sum(t == "/slam/pose_raw" for t, _ in msgs) == 120
+    # summary.json scores the raw estimate as the answer is: exactly the figures of the run without following
+    assert tight["hypothesis_changes"] == len(events) and plain["raw_ate_rmse_m"] is None
+    for key in ("ate_rmse_m", "ate_se2_aligned_rmse_m", "max_jump_m"):
+        assert tight[f"raw_{key}"] == plain[key], key
