@@ -14,7 +14,7 @@ motion:
   noise_rel: [0.01, 0.0]       # 3% a frame at 10 Hz is ~0.95% of v over 1 s
 measurement:
   model: camera               # intrinsics from calib.txt's P0, image size from the frames (slamcore.sources.kitti)
-  sigma_px: 1.0
+  sigma_px: 2.0               # with filter.weights below: chosen on seeds 11-20 (docs/accuracy.md, 2026-12-24)
   height: 1.65
   rho0: 0.05
   sigma_rho: 0.05
@@ -30,6 +30,7 @@ filter:
   particles: 256
   map_capacity: 600
   existence_miss: 1
+  weights: per_observation    # the joint default (727d8a1) took seq 06 from 0.314 to 0.540 m (docs/accuracy.md)
 output:
   sinks:
     mcap:
