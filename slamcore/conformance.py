@@ -293,3 +293,111 @@ def assert_conforms(backend: str | type[Backend], **kwargs) -> None:
     if bad:
         raise AssertionError("; ".join(f"{r.block}: {r.failures[0]}" for r in bad))
 
+
+
+#: The step outputs a lockstep run compares exactly (integers and decisions); N_eff is compared by `rtol`.
+EXACT_OUTPUTS = ("removed", "map_drops", "resampled")
+
+
+@dataclass
+class LockstepResult:
+    """A whole run of a candidate backend, each step checked against the reference from the candidate's state."""
+
+    steps: int
+    observations: int  # in all, over the steps
+    worst: dict[str, float]  # field -> largest relative error over the run (integers: 0 or inf)
+    flipped: float  # share of (step, particle) whose FB5 ancestor differs (near-ties of the cumulative weights)
+    failures: list[str]
+
+    @property
+    def passed(self) -> bool:
+        return not self.failures
+
+
+def lockstep_run(config, backend: str | type[Backend], steps: int, options: dict | None = None,
+                 rtol: float = 1e-3, neff_rtol: float = 1e-3, max_flipped: float = 0.01,
+                 registry: Registry | None = None) -> LockstepResult:
+    """Run `config` (a RunConfig) for `steps` steps with every block on `backend`, which keeps its own state from
+    step to step, as in a real run; before each step the reference (every block on numpy) is loaded with the
+    candidate's state, so each step's outputs are compared from the same start: every field the step writes (on
+    the particles whose FB5 ancestor agrees; floats by `_field_error`, integers exactly), the ancestors (at most
+    `max_flipped` of them different over the run, the near-ties of the cumulative weights), FB3's and FB4's
+    counts and FB5's decision exactly, N_eff within `neff_rtol`. This is what a single block from a random state does
+    not see: observation counts that change from step to step, maps that fill, the resampling threshold, the
+    candidate's resident state across steps, the random numbers of every step. `rtol` is looser than the block
+    suite's: a joint log weight sums a step's terms in float32 (GLSL's trigonometry included), about 5e-4 on a log
+    weight of -4 after ten observations; a different association, draw or decision moves a field by far more."""
+    from slamcore.session import Session  # the session builds on the core's parts; conformance is one of them
+
+    registry = registry or get_registry()
+    cls = registry.backend(backend) if isinstance(backend, str) else backend
+    candidate = cls({**config.backends.options.get(cls.name, {}), **(options or {})})
+    reference = registry.backend(REFERENCE)({})
+    ref = Session(config, registry, assignment=dict.fromkeys(BLOCK_NAMES, reference))
+    got = Session(config, registry, assignment=dict.fromkeys(BLOCK_NAMES, candidate), source=ref.source)
+    names = [n for n in FIELDS if n not in ("lm_anchor", "lm_desc") or n in _extra(ref)]
+    worst = dict.fromkeys(names, 0.0)
+    failures: list[str] = []
+    flipped = total = observed = taken = 0
+    try:
+        for k, step in ref.steps():
+            if k == steps:
+                break
+            if k:
+                ref.scheduler.load(got.state)
+            inputs = ref.predict(k, step)
+            got.predict(k, step)
+            record = ref.update(step, inputs)
+            mine = got.update(step, inputs, record.observations)
+            observed, taken = observed + record.inputs.K, k + 1
+            failures += _compare_outputs(k, record.outputs, mine.outputs, neff_rtol)
+            a, b = ref.scheduler.fetch(*names), got.scheduler.fetch(*names)
+            same = a["ancestor"] == b["ancestor"]
+            flipped, total = flipped + int((~same).sum()), total + same.size
+            failures += _compare_fields(k, names, a, b, same, worst, rtol)
+    finally:
+        ref.close()
+        got.close()
+    if total and flipped / total > max_flipped:
+        failures.append(f"{flipped / total:.2%} of the ancestors differ over the run (at most {max_flipped:.0%})")
+    return LockstepResult(taken, observed, worst, flipped / max(total, 1), failures)
+
+
+def assert_lockstep(config, backend: str | type[Backend], steps: int, **kwargs) -> LockstepResult:
+    """pytest helper: `lockstep_run`, raising AssertionError with the first failures; returns the result."""
+    result = lockstep_run(config, backend, steps, **kwargs)
+    if not result.passed:
+        raise AssertionError(f"{len(result.failures)} failures, first: " + "; ".join(result.failures[:3]))
+    assert result.observations, "no observations in the lockstep span"
+    return result
+
+
+def _extra(session) -> set[str]:
+    """The optional landmark fields this run has (camera anchors, descriptors)."""
+    spec = session.spec
+    return {n for n, d in (("lm_anchor", spec.anchor_dim), ("lm_desc", spec.desc_dim)) if d}
+
+
+def _compare_outputs(k: int, want: dict, got: dict, rtol: float) -> list[str]:
+    out = []
+    for key in EXACT_OUTPUTS:
+        if key in want and _plain(got.get(key)) != _plain(want[key]):
+            out.append(f"step {k}: output {key} = {got.get(key)!r}, reference {want[key]!r}")
+    if "neff" in want and abs(float(got["neff"]) - float(want["neff"])) > rtol * max(float(want["neff"]), 1.0):
+        out.append(f"step {k}: output neff = {got['neff']!r}, reference {want['neff']!r}")
+    return out
+
+
+def _plain(v):  # backends may hand numpy scalars
+    return v.item() if isinstance(v, np.generic) else v
+
+
+def _compare_fields(k: int, names: list[str], want: dict, got: dict, same: np.ndarray, worst: dict,
+                    rtol: float) -> list[str]:
+    out = []
+    for name in names:
+        err = _field_error(name, got[name][same], want[name][same])
+        worst[name] = max(worst[name], err)
+        if err > rtol:
+            out.append(f"step {k}: {name} differs (relative error {err:.3g} > {rtol:g})")
+    return out
