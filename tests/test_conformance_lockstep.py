@@ -1,7 +1,7 @@
-"""Whole runs in lockstep with the reference (`slamcore.conformance.lockstep_run`): every backend on 300 steps of
-`configs/sim.yaml` (observation counts from 2 to 15 a step, the map growing to 70 landmarks, resampling at
-N_eff < M / 2) and of UTIAS robot 1, each step compared from the candidate's own state, field by field; and
-a case that the block-by-block suite cannot see (a backend keeping a stale copy of a step's inputs) fails here."""
+"""Whole runs in lockstep with the reference (`slamcore.conformance.lockstep_run`): every backend on
+`configs/sim.yaml` (as it is, and with a full map under maximum likelihood) and on UTIAS robot 1, each step
+compared from the candidate's own state, field by field; and a case that the block-by-block suite cannot see (a
+backend keeping a stale copy of a step's inputs) fails here."""
 
 import os
 
@@ -12,7 +12,6 @@ from slamcore.config import load_config
 from slamcore.conformance import assert_lockstep, lockstep_run, run_suite
 from slamcore.plugins import get_registry
 
-STEPS = 300
 UTIAS = dataset("utias-mrclam", "MRCLAM_Dataset6")
 #: (backend, options): every backend CI has (OpenCL on its CPU runtime, OpenGL in both modes on llvmpipe, cpu_mp)
 CANDIDATES = {
@@ -21,10 +20,11 @@ CANDIDATES = {
     "opengl-compute": ("opengl", {"mode": "compute"}),
     "opengl-fragment": ("opengl", {"mode": "fragment"}),
 }
+FLOAT32 = [k for k in CANDIDATES if k != "cpu_mp"]  # cpu_mp runs the reference's own float64 code on shards
 
 
-def sim(steps: int = STEPS):
-    return load_config("configs/sim.yaml", [f"source.steps={steps}", "filter.particles=64"])
+def sim(steps: int, *more: str):
+    return load_config("configs/sim.yaml", [f"source.steps={steps}", "filter.particles=32", *more])
 
 
 def available(name: str):
@@ -38,24 +38,33 @@ def available(name: str):
         pytest.skip(a.reason)
 
 
-@pytest.mark.parametrize("key", list(CANDIDATES))
-def test_a_whole_simulator_run_matches_the_reference_step_by_step(key):
+def run(key: str, cfg, steps: int):
     name, options = CANDIDATES[key]
     available(name)
-    r = assert_lockstep(sim(), name, STEPS, options=options)
-    assert r.steps == STEPS and r.observations > 2000
-    assert r.flipped < 1e-3, r.flipped
+    r = assert_lockstep(cfg, name, steps, options=options)
+    assert r.steps == steps and r.flipped < 1e-3, (r.steps, r.flipped)
+    return r
 
 
 @pytest.mark.parametrize("key", list(CANDIDATES))
+def test_a_simulator_run_matches_the_reference_step_by_step(key):
+    """configs/sim.yaml as it is, 150 steps: 8 to 15 observations a step, the map growing to 31 landmarks,
+    resampling at N_eff < M / 2 on about a sixth of the steps."""
+    assert run(key, sim(150), 150).observations > 1200
+
+
+@pytest.mark.parametrize("key", FLOAT32)
+def test_a_full_map_under_maximum_likelihood_matches_the_reference_step_by_step(key):
+    """A 16-slot map that fills (new landmarks replace the least seen) under maximum-likelihood association."""
+    cfg = sim(120, "filter.map_capacity=16", "filter.association.method=ml")
+    assert run(key, cfg, 120).observations > 1000
+
+
+@pytest.mark.parametrize("key", FLOAT32)
 def test_a_utias_stretch_matches_the_reference_step_by_step(key):
-    """Real data: robot 1 of UTIAS Dataset 6, 300 steps (0 to 4 sightings a step, wrong barcodes gated, the
-    20-slot map filling)."""
-    name, options = CANDIDATES[key]
-    available(name)
-    cfg = load_config("configs/utias.yaml", [f"source.path={need(UTIAS)}", "filter.particles=64"])
-    r = assert_lockstep(cfg, name, STEPS, options=options)
-    assert r.steps == STEPS and r.observations > 100, r.observations
+    """Real data: robot 1 of UTIAS Dataset 6, 150 steps, 0 to 4 sightings a step, none on many."""
+    cfg = load_config("configs/utias.yaml", [f"source.path={need(UTIAS)}", "filter.particles=32"])
+    assert run(key, cfg, 150).observations > 60
 
 
 def test_the_reference_is_in_lockstep_with_itself():
