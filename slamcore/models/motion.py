@@ -114,26 +114,31 @@ class Ackermann(MotionModel):
     """Ackermann (car-like): u = (v [m/s] at the encoder wheel, steering [rad], dt [s]).
 
     The pose is the rear-axle centre. The encoder sits `encoder_offset` (H) from the centre line, so the
-    centre-line speed is v / (1 - tan(steer) H / L) (Victoria Park); delta_theta = v_c dt tan(steer) / L.
+    centre-line speed is v / (1 - tan(steer) H / L) (Victoria Park); delta_theta = v_c dt tan(steer) / L. The
+    steering angle is the calibrated reading plus `steering_offset` (steer = scale[1] * reading + offset: a
+    steering sensor that reads non-zero driving straight; benchmarks/fit_victoria_park.py fits it).
     """
 
     model: Literal["ackermann"] = Field("ackermann", description="motion model")
     rates: ClassVar[bool] = True
     wheelbase: float = Field(2.83, gt=0, description="L [m]")
     encoder_offset: float = Field(0.76, description="H [m], encoder wheel from the centre line")
+    steering_offset: float = Field(0.0, description="added to the (calibrated) steering reading: the angle it "
+                                   "reads when the wheels are straight, negated [rad]")
     noise_abs: tuple[Std, Std] = Field((0.05, 0.01), description=NOISE_ABS)
     noise_rel: tuple[Std, Std] = Field((0.02, 0.0), description=NOISE_REL)
 
-    def _vc(self, u):
-        return u[..., 0] / (1.0 - np.tan(u[..., 1]) * self.encoder_offset / self.wheelbase)
+    def _steer(self, u):
+        return u[..., 1] + self.steering_offset if self.steering_offset else u[..., 1]
 
     def _displacement(self, u):
-        vc = self._vc(u)
-        return vc * u[..., 2], vc * u[..., 2] * np.tan(u[..., 1]) / self.wheelbase
+        t = np.tan(self._steer(u))
+        vc = u[..., 0] / (1.0 - t * self.encoder_offset / self.wheelbase)
+        return vc * u[..., 2], vc * u[..., 2] * t / self.wheelbase
 
     def _jacobian(self, u):
         L, H = self.wheelbase, self.encoder_offset
-        v, s, dt = u[..., 0], u[..., 1], u[..., 2]
+        v, s, dt = u[..., 0], self._steer(u), u[..., 2]
         t = np.tan(s)
         sec2 = 1.0 + t * t
         den = 1.0 - t * H / L
@@ -152,19 +157,22 @@ class Ackermann(MotionModel):
         ds = np.asarray(ds, float)
         t = np.divide(dth * L, ds, out=np.zeros_like(ds), where=np.abs(ds) > 1e-12)
         v = ds / dt * (1.0 - t * H / L)
-        return np.stack([v, np.arctan(t), np.broadcast_to(dt, ds.shape)], axis=-1)
+        return np.stack([v, np.arctan(t) - self.steering_offset, np.broadcast_to(dt, ds.shape)], axis=-1)
 
     def device_constants(self) -> dict[str, int | float]:
-        return {"WHEELBASE": float(self.wheelbase), "ENC_OFFSET": float(self.encoder_offset)}
+        return {"WHEELBASE": float(self.wheelbase), "ENC_OFFSET": float(self.encoder_offset),
+                "STEER_OFFSET": float(self.steering_offset)}
 
     def device_source(self) -> str:
-        return ("    float t = tan(u1);\n"
+        return ("    float t = tan(u1 + STEER_OFFSET);\n"
                 "    float vc = u0 / (1.0f - t * ENC_OFFSET / WHEELBASE);\n"
                 "    d.ds = vc * dt; d.dth = vc * dt * t / WHEELBASE;\n")
 
     @classmethod
     def conformance_cases(cls) -> list[ConformanceCase]:
-        return [ConformanceCase("ackermann", cls(), ((3.0, 0.1, 0.05), (3.2, 0.05, 0.05), (2.9, -0.1, 0.05)),
+        readings = ((3.0, 0.1, 0.05), (3.2, 0.05, 0.05), (2.9, -0.1, 0.05))
+        return [ConformanceCase("ackermann", cls(), readings, ids=(0, 1, 6, 10)),
+                ConformanceCase("ackermann_calibrated", cls(scale=(1.05, 0.9), steering_offset=0.03), readings,
                                 ids=(0, 1, 6, 10))]
 
 

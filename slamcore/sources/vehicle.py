@@ -18,7 +18,8 @@ The folder (`source.path`) holds plain text files, one record a line, numbers se
 Steps: with `observations: detections`, one step per detection time and at least every `max_step_s`; with
 `scans`, one step per scan (for `sensor.kind: laser`). The ATE is taken at `gps_point`, the vehicle-fixed point
 the antenna measures; fixes that moved `gps_max_excess_m` further than the wheels rolled since the last kept fix
-are dropped (multipath), and after `gps_reanchor_s` of dropped fixes the next is kept.
+are dropped (multipath), and after `gps_reanchor_s` of dropped fixes the next is kept. `odometry_lag_s` shifts
+the odometry's clock against the others (benchmarks/fit_victoria_park.py fits it for Victoria Park).
 """
 
 from __future__ import annotations
@@ -109,6 +110,8 @@ class VehicleOptions(SourceOptions):
     gps_max_excess_m: float | None = Field(1.5, gt=0, description="drop GPS fixes that moved this much further than "
                                            "the wheels rolled since the last kept fix [m] (null: keep every fix)")
     gps_reanchor_s: float = Field(30.0, gt=0, description="after this long without a kept fix, keep the next [s]")
+    odometry_lag_s: float = Field(0.0, description="shift the odometry's time stamps by this much against the laser's "
+                                  "and the GPS's (later: positive) [s]")
 
 
 class VehicleSource(Source):
@@ -122,6 +125,9 @@ class VehicleSource(Source):
                               f"next reading; motion.model: {config.motion.model} takes increments: use ackermann "
                               "or unicycle")
         odometry, detections, gps, landmarks, laser, intensities = self.read(Path(options.path))
+        if options.odometry_lag_s:
+            odometry = odometry.copy()
+            odometry[:, 0] += options.odometry_lag_s
         self.inputs = odometry
         if gps is not None and options.gps_max_excess_m is not None and len(gps):
             rolled = path_length(odometry, gps[:, 0], config.motion)
