@@ -16,11 +16,12 @@ Stage 1, the odometry (GPS only, no filter run, so nothing here depends on a see
   turn between two consecutive chords, regressed on the steering noise's predicted variance and the GPS's
   (1 / chord^2), gives the steering's std per 1 s reading (noise_abs[1]).
 
-Stage 2, the trees (`--map` and `--trajectory`): the range and bearing noise from the re-observations of a map:
-every detection is matched to the nearest landmark of MAP (rows `x y` or `id x y`) within `--gate` m of where
-the trajectory (TUM rows; the rear-axle pose, as slamcore writes it) puts it, and the residuals' robust std is
-the fit. Meant for the smoothed map and trajectory of `slamcore smooth`; any run's map and trajectory in one frame
-will do (a filter's own map makes the residuals smaller than the sensor's noise: it was fitted to them).
+Stage 2, the trees (`--map` and `--trajectory`, or `--run`): the range and bearing noise from the
+re-observations of a map: every detection is matched to the nearest landmark of MAP (rows `x y` or `id x y`)
+within `--gate` m of where the trajectory (TUM rows; the rear-axle pose, as slamcore writes it) puts it, and the
+residuals' robust std is the fit. Meant for the smoothed map and trajectory of `slamcore smooth`; any run's map
+and trajectory in one frame will do; `--run RUN_DIR` takes a run's best particle (its last map in run.mcap, its
+path best_path.tum), whose residuals come out smaller than the sensor's noise (the map was fitted to them).
 
 The table goes to stdout and the figures to benchmarks/results/victoria_park_fit.json (`--json`).
 """
@@ -208,6 +209,28 @@ def read_map(path: Path) -> np.ndarray:
     return a[:, -2:]
 
 
+def run_map(run: Path) -> np.ndarray:
+    """The best particle's last map in a run's run.mcap (its last /slam/landmarks), (L, 2)."""
+    from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+
+    from slamcore.record import channels as ch
+    from slamcore.record.reader import log_messages, open_log
+
+    path = run / "run.mcap"
+    f, reader, _ = open_log(path)
+    try:
+        last = None
+        for _, m in log_messages(reader, path, [ch.LANDMARKS]):
+            last = m.data
+    finally:
+        f.close()
+    if last is None:
+        raise SystemExit(f"{path}: no map logged (/slam/landmarks); run with output.sinks.mcap")
+    scene = SceneUpdate()
+    scene.ParseFromString(last)
+    return np.array([[s.pose.position.x, s.pose.position.y] for e in scene.entities for s in e.spheres])
+
+
 def read_tum(path: Path) -> np.ndarray:
     """TUM rows `t x y z qx qy qz qw` as (N, 4): t, x, y, yaw (unwrapped)."""
     a = np.atleast_2d(np.loadtxt(path, comments="#"))
@@ -254,6 +277,8 @@ def main() -> None:
     ap.add_argument("--min-path", type=float, default=20.0, help="shortest path a segment rolls [m]")
     ap.add_argument("--map", type=Path, help="stage 2: a map (x y rows), e.g. slamcore smooth's")
     ap.add_argument("--trajectory", type=Path, help="stage 2: the trajectory (TUM) of the map's frame")
+    ap.add_argument("--run", type=Path, help="stage 2 without a smoother: a run folder's best particle (its last "
+                    "map in run.mcap, its path best_path.tum)")
     ap.add_argument("--gate", type=float, default=2.0, help="stage 2: farthest match of a detection [m]")
     ap.add_argument("--json", type=Path, default=Path("benchmarks/results/victoria_park_fit.json"))
     args = ap.parse_args()
@@ -279,11 +304,23 @@ def main() -> None:
            "one_sigma": dict(zip(NAMES, err.tolist(), strict=True)), "residual_rms_m": {"today": rms[0],
                                                                                          "fitted": rms[1]},
            "noise": noise}
-    if args.map is not None and args.trajectory is not None:
-        out["trees"] = fit_trees(src, read_map(args.map), read_tum(args.trajectory), args.gate)
-        print(f"trees, from {args.map}: {json.dumps(out['trees'])}")
+    if args.run is not None:
+        args.map, args.trajectory = args.run / "run.mcap", args.run / "best_path.tum"
+        lm = run_map(args.run)
+    elif args.map is not None and args.trajectory is not None:
+        lm = read_map(args.map)
     else:
-        print("trees: not fitted (stage 2 needs --map and --trajectory: slamcore smooth's map and trajectory)")
+        lm = None
+        print("trees: not fitted (stage 2 needs --map and --trajectory, slamcore smooth's, or --run RUN_DIR)")
+    if lm is not None:
+        out["trees"] = {"map": str(args.map), "trajectory": str(args.trajectory), "landmarks": len(lm),
+                        **fit_trees(src, lm, read_tum(args.trajectory), args.gate)}
+        tr = out["trees"]
+        print(f"trees, re-observed in {args.map} ({len(lm)} landmarks) along {args.trajectory}: {tr['matched']} "
+              f"of {tr['detections']} detections within {args.gate:g} m")
+        for name in ("range_m", "bearing_rad"):
+            print(f"  {name}: std {tr[name]['std']:.4f}, robust std {tr[name]['robust_std']:.4f}, median "
+                  f"{tr[name]['median']:+.4f}  (configs: sigma_range 1.0 m, sigma_bearing 4 deg = 0.0698 rad)")
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(out, indent=1) + "\n")
     print(f"wrote {args.json}")
