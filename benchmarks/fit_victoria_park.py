@@ -278,7 +278,7 @@ def main() -> None:
     ap.add_argument("--map", type=Path, help="stage 2: a map (x y rows), e.g. slamcore smooth's")
     ap.add_argument("--trajectory", type=Path, help="stage 2: the trajectory (TUM) of the map's frame")
     ap.add_argument("--run", type=Path, help="stage 2 without a smoother: a run folder's best particle (its last "
-                    "map in run.mcap, its path best_path.tum)")
+                    "map in run.mcap, its path best_path.tum: run with --set output.best_path=true)")
     ap.add_argument("--gate", type=float, default=2.0, help="stage 2: farthest match of a detection [m]")
     ap.add_argument("--json", type=Path, default=Path("benchmarks/results/victoria_park_fit.json"))
     args = ap.parse_args()
@@ -306,6 +306,8 @@ def main() -> None:
            "noise": noise}
     if args.run is not None:
         args.map, args.trajectory = args.run / "run.mcap", args.run / "best_path.tum"
+        if not args.trajectory.exists():
+            raise SystemExit(f"{args.trajectory}: missing; make the run with --set output.best_path=true")
         lm = run_map(args.run)
     elif args.map is not None and args.trajectory is not None:
         lm = read_map(args.map)
