@@ -20,8 +20,10 @@ Stage 2, the trees (`--map` and `--trajectory`, or `--run`): the range and beari
 re-observations of a map: every detection is matched to the nearest landmark of MAP (rows `x y` or `id x y`)
 within `--gate` m of where the trajectory (TUM rows; the rear-axle pose, as slamcore writes it) puts it, and the
 residuals' robust std is the fit. Meant for the smoothed map and trajectory of `slamcore smooth`; any run's map
-and trajectory in one frame will do; `--run RUN_DIR` takes a run's best particle (its last map in run.mcap, its
-path best_path.tum), whose residuals come out smaller than the sensor's noise (the map was fitted to them).
+and trajectory in one frame will do. `--run RUN_DIR` takes a run folder's map_smoothed.csv and
+trajectory_smoothed.tum (`slamcore smooth RUN_DIR`) or, before it is smoothed, its best particle (its last map in
+run.mcap, its path best_path.tum), whose residuals come out smaller than the sensor's noise (the map was fitted to
+them).
 
 The table goes to stdout and the figures to benchmarks/results/victoria_park_fit.json (`--json`).
 """
@@ -204,9 +206,16 @@ def robust_lstsq(A: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def read_map(path: Path) -> np.ndarray:
-    """A map file's landmarks (L, 2): rows `x y` or `id x y` (the last two columns), `#` comments."""
-    a = np.atleast_2d(np.loadtxt(path, comments="#", delimiter=None))
-    return a[:, -2:]
+    """A map file's landmarks (L, 2): rows `x y` or `id x y` (the last two columns), separated by spaces or commas;
+    `#` comments and a header line (slamcore smooth's map_smoothed.csv: `id,x,y`) skipped."""
+    rows = []
+    for line in path.read_text().splitlines():
+        fields = line.split("#")[0].replace(",", " ").split()
+        try:
+            rows.append([float(v) for v in fields[-2:]])
+        except ValueError:
+            continue  # the header
+    return np.array([r for r in rows if len(r) == 2]).reshape(-1, 2)
 
 
 def run_map(run: Path) -> np.ndarray:
@@ -277,8 +286,9 @@ def main() -> None:
     ap.add_argument("--min-path", type=float, default=20.0, help="shortest path a segment rolls [m]")
     ap.add_argument("--map", type=Path, help="stage 2: a map (x y rows), e.g. slamcore smooth's")
     ap.add_argument("--trajectory", type=Path, help="stage 2: the trajectory (TUM) of the map's frame")
-    ap.add_argument("--run", type=Path, help="stage 2 without a smoother: a run folder's best particle (its last "
-                    "map in run.mcap, its path best_path.tum: run with --set output.best_path=true)")
+    ap.add_argument("--run", type=Path, help="stage 2 from a run folder: slamcore smooth's map_smoothed.csv and "
+                    "trajectory_smoothed.tum there, else its best particle (its last map in run.mcap, its path "
+                    "best_path.tum: run with --set output.best_path=true)")
     ap.add_argument("--gate", type=float, default=2.0, help="stage 2: farthest match of a detection [m]")
     ap.add_argument("--json", type=Path, default=Path("benchmarks/results/victoria_park_fit.json"))
     args = ap.parse_args()
@@ -304,7 +314,10 @@ def main() -> None:
            "one_sigma": dict(zip(NAMES, err.tolist(), strict=True)), "residual_rms_m": {"today": rms[0],
                                                                                          "fitted": rms[1]},
            "noise": noise}
-    if args.run is not None:
+    if args.run is not None and (args.run / "map_smoothed.csv").exists():
+        args.map, args.trajectory = args.run / "map_smoothed.csv", args.run / "trajectory_smoothed.tum"
+        lm = read_map(args.map)
+    elif args.run is not None:
         args.map, args.trajectory = args.run / "run.mcap", args.run / "best_path.tum"
         if not args.trajectory.exists():
             raise SystemExit(f"{args.trajectory}: missing; make the run with --set output.best_path=true")

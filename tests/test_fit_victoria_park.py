@@ -58,11 +58,13 @@ def test_the_fit_recovers_a_known_calibration():
     assert np.all(np.isfinite(err))
 
 
-@pytest.mark.parametrize("rows", ["x y", "id x y"])
+@pytest.mark.parametrize("rows", ["x y", "id x y", "csv"])
 def test_map_file_rows(tmp_path, rows):
     lm = np.array([[1.0, 2.0], [3.0, 4.0]])
-    data = lm if rows == "x y" else np.column_stack([[7, 9], lm])
-    np.savetxt(tmp_path / "map.txt", data, header="map")
+    if rows == "csv":  # slamcore smooth's map_smoothed.csv
+        (tmp_path / "map.txt").write_text("id,x,y\n7,1.0,2.0\n9,3.0,4.0\n")
+    else:
+        np.savetxt(tmp_path / "map.txt", lm if rows == "x y" else np.column_stack([[7, 9], lm]), header="map")
     np.testing.assert_array_equal(fit.read_map(tmp_path / "map.txt"), lm)
 
 
