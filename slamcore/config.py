@@ -41,6 +41,16 @@ class AssociationConfig(_Strict):
                         "slots above p0; at most 3 a particle, the closest calls) by joint compatibility: the "
                         "assignment whose observations are most likely together, through the pose they share")
 
+    @model_validator(mode="after")
+    def _ml_options_need_ml(self) -> AssociationConfig:
+        """An option of maximum likelihood under known ids would be silently without effect: refused."""
+        if self.method == "known":
+            for key, off in (("order", "sequential"), ("joint", False), ("descriptor_gate", None)):
+                if getattr(self, key) != off:
+                    raise ValueError(f"'{key}' chooses among landmarks under maximum likelihood, but method is "
+                                     "known (the observations' ids decide); set method: ml or remove the key")
+        return self
+
 
 class ResamplingConfig(_Strict):
     scheme: Literal["systematic", "stratified", "multinomial", "residual"] = Field(

@@ -133,3 +133,12 @@ def test_joint_is_refused_off_the_range_bearing_path():
     assert reason is not None and "filter.association.joint" in reason and "Camera" in reason
     assert NumpyBackend().refuses("association", dataclasses.replace(spec, association_order="best_first",
                                                                      association_joint=False)) is None
+
+
+@pytest.mark.parametrize("key", ["order=best_first", "joint=true", "descriptor_gate=0.2"])
+def test_maximum_likelihood_options_are_refused_under_known_ids(cli, key):
+    """Under known ids the options would be silently without effect (a tester's run of sim.yaml with best_first
+    gave the plain run's answer, exit 0): the config is refused in one line."""
+    r = cli("run", "configs/sim.yaml", "--set", f"filter.association.{key}", "--set", "source.steps=3")
+    assert r.returncode == 2 and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert f"'{key.split('=')[0]}'" in r.stderr and "method: ml" in r.stderr
