@@ -37,6 +37,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from slamcore.errors import SlamcoreError
 from slamcore.models import Ackermann
 from slamcore.models.motion import wrap_angle
 from slamcore.sources.victoria_park import LASER_MOUNT, VictoriaParkOptions, VictoriaParkSource
@@ -292,8 +293,13 @@ def main() -> None:
     ap.add_argument("--gate", type=float, default=2.0, help="stage 2: farthest match of a detection [m]")
     ap.add_argument("--json", type=Path, default=Path("benchmarks/results/victoria_park_fit.json"))
     args = ap.parse_args()
-    src = VictoriaParkSource(VictoriaParkOptions(path=args.path, scans=False),
-                             SimpleNamespace(seed=0, motion=car(np.array(list(TODAY.values())))))
+    if args.run is not None and not args.run.is_dir():
+        raise SystemExit(f"fit_victoria_park: --run {args.run}: no such run folder")
+    try:
+        src = VictoriaParkSource(VictoriaParkOptions(path=args.path, scans=False),
+                                 SimpleNamespace(seed=0, motion=car(np.array(list(TODAY.values())))))
+    except SlamcoreError as exc:  # not a Victoria Park folder: the source's own line, no traceback
+        raise SystemExit(f"fit_victoria_park: {exc}") from None
     odo, gps = src.inputs, src.gps
     segs = segments(gps, odo, args.window, args.max_gap, args.min_path)
     p0 = np.array(list(TODAY.values()))
@@ -327,6 +333,8 @@ def main() -> None:
     else:
         lm = None
         print("trees: not fitted (stage 2 needs --map and --trajectory, slamcore smooth's, or --run RUN_DIR)")
+    if lm is not None and not len(lm):
+        raise SystemExit(f"fit_victoria_park: {args.map} holds no landmarks (a Victoria Park run's map is needed)")
     if lm is not None:
         out["trees"] = {"map": str(args.map), "trajectory": str(args.trajectory), "landmarks": len(lm),
                         **fit_trees(src, lm, read_tum(args.trajectory), args.gate)}

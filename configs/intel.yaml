@@ -21,6 +21,7 @@ sensor:
   max_range_m: 15.0
 filter:
   particles: 100
+  estimate_follow: true        # no jump: 1 m a step beyond the odometry at most (architecture.md "The continuous answer")
   map_capacity: 300
   existence_initial: 1
   existence_miss: 1

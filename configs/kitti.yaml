@@ -28,6 +28,7 @@ sensor:
   max_zssd: 800                # real frames change more between views than the rendered ones (300)
 filter:
   particles: 256
+  estimate_follow: true        # no jump: 1 m a step beyond the odometry at most (architecture.md "The continuous answer")
   map_capacity: 600
   existence_miss: 1
   weights: per_observation    # the joint default (727d8a1) took seq 06 from 0.314 to 0.540 m (docs/accuracy.md)

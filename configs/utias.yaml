@@ -19,6 +19,7 @@ measurement:
   fov_deg: 70
 filter:
   particles: 100
+  estimate_follow: true        # no jump: 1 m a step beyond the odometry at most (architecture.md "The continuous answer")
   map_capacity: 20
   existence_miss: 0            # the camera misses landmarks it faces; never remove them
   association:

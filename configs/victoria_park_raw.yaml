@@ -26,6 +26,7 @@ sensor:
   max_range_m: 30.0
 filter:
   particles: 100
+  estimate_follow: true        # no jump: 1 m a step beyond the odometry at most (architecture.md "The continuous answer")
   map_capacity: 400
   existence_initial: 2
   existence_miss: 0            # trees hide each other: a tree in range but not detected is no evidence against it
