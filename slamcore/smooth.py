@@ -26,6 +26,7 @@ from slamcore.models.base import MeasurementModel, MotionModel
 ODOMETRY_FLOOR = (1e-3, 1e-3, 1e-4)
 PRIOR_STD = (1e-4, 1e-4, 1e-5)  # the initial pose: the filter starts there, so the graph's gauge is the run's
 HUBER_K = 1.345
+SMOOTHER_SECTIONS = ("motion", "measurement")  # the config the smoother reads (`--set`): its models
 USED = ("matched", "new")  # the statuses that give a measurement factor (gated and ignored ones give none)
 
 
@@ -144,7 +145,8 @@ def build_graph(run: RunInputs, motion: MotionModel, measurement: MeasurementMod
             if lm_id not in seen:
                 seen.add(lm_id)
                 v.insert(L(lm_id), gtsam.Point2(*measurement.initialize(pose, np.asarray(z, float))[0][:2]))
-    return g, v, {"poses": len(run.t) + 1, "landmarks": len(seen), "measurements": n_meas, "ids": seen}
+    # poses: the steps', as trajectory_smoothed.tum holds them (the graph holds the initial pose's besides)
+    return g, v, {"poses": len(run.t), "landmarks": len(seen), "measurements": n_meas, "ids": seen}
 
 
 def solve(run: RunInputs, motion: MotionModel, measurement: MeasurementModel, max_iterations: int = 300) -> Solution:
@@ -225,18 +227,50 @@ def smoothed_block(run: RunInputs, sol: Solution, log: Any, by_id: bool) -> dict
             "filter": _clean(filt), **sol.info}
 
 
-def write_outputs(run_dir: Path, run: RunInputs, sol: Solution, block: dict[str, Any]) -> None:
-    """trajectory_smoothed.tum, map_smoothed.csv (id, x, y) and the `smoothed` block in summary.json."""
-    metrics.write_tum(run_dir / "trajectory_smoothed.tum", run.t, sol.poses,
-                      ["# slamcore smooth: the run's graph on its own associations"])
-    with open(run_dir / "map_smoothed.csv", "w") as f:
-        f.write("id,x,y\n")
-        for i, (x, y) in zip(sol.landmark_ids, sol.landmarks, strict=True):
-            f.write(f"{int(i)},{x:.9f},{y:.9f}\n")
+OUTPUTS = ("trajectory_smoothed.tum", "map_smoothed.csv", "summary.json")
+
+
+def read_summary(run_dir: Path) -> dict[str, Any]:
+    """The run's summary.json as a mapping ({} where there is none); one line (ConfigError, exit 2) for a damaged
+    one, before anything is written."""
     path = run_dir / "summary.json"
-    summary = json.loads(path.read_text()) if path.is_file() else {}
-    summary["smoothed"] = block
-    path.write_text(json.dumps(summary, indent=2) + "\n")
+    if not path.is_file():
+        return {}
+    try:
+        summary = json.loads(path.read_text())
+    except (ValueError, OSError) as exc:
+        raise ConfigError(f"{path}: not a summary slamcore wrote ({type(exc).__name__}: {str(exc)[:80]}); restore "
+                          "it or move it away, then smooth again") from None
+    if not isinstance(summary, dict):
+        raise ConfigError(f"{path}: not a summary slamcore wrote (a JSON {type(summary).__name__}, not an object); "
+                          "restore it or move it away, then smooth again")
+    return summary
+
+
+def check_outputs(run_dir: Path) -> None:
+    """Refuse (one line, exit 2) before any work an output that is a link, not a regular file, or a file the
+    folder's manifest does not list as slamcore's (`slamcore.outdir`, rule 1: nothing not slamcore's is replaced,
+    truncated or followed)."""
+    from slamcore.outdir import RUN_MARK, check_output_file, in_marked
+
+    for name in OUTPUTS:
+        check_output_file(run_dir / name, in_marked(RUN_MARK), [run_dir / "run.mcap", run_dir / "trajectory.tum"],
+                          "RUN_DIR")
+
+
+def write_outputs(run_dir: Path, run: RunInputs, sol: Solution, summary: dict[str, Any]) -> None:
+    """trajectory_smoothed.tum, map_smoothed.csv (id, x, y) and summary.json (`summary`, with its `smoothed`
+    block), each through `slamcore.outdir.write_output`: atomic, never through a link, added to the folder's
+    manifest."""
+    from slamcore.outdir import RUN_MARK, in_marked, write_output
+
+    kind, inputs = in_marked(RUN_MARK), [run_dir / "run.mcap", run_dir / "trajectory.tum"]
+    tum = "".join(metrics.pose_to_tum_row(float(t), p) + "\n" for t, p in zip(run.t, sol.poses, strict=True))
+    write_output(run_dir / OUTPUTS[0], kind, "# slamcore smooth: the run's graph on its own associations\n" + tum,
+                 inputs, "RUN_DIR")
+    rows = "".join(f"{int(i)},{x:.9f},{y:.9f}\n" for i, (x, y) in zip(sol.landmark_ids, sol.landmarks, strict=True))
+    write_output(run_dir / OUTPUTS[1], kind, "id,x,y\n" + rows, inputs, "RUN_DIR")
+    write_output(run_dir / OUTPUTS[2], kind, json.dumps(summary, indent=2) + "\n", inputs, "RUN_DIR")
 
 
 def load_run(run_dir: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> tuple[RunInputs, Any, Any]:
@@ -256,12 +290,21 @@ def load_run(run_dir: str | Path, overrides: list[str] | tuple[str, ...] = ()) -
         raise ConfigError(f"{mcap}: records no config (an import?); smooth a run's folder")
     data = log.config()
     data["source"] = {"kind": "mcap", "path": str(mcap)}
-    for assignment in overrides:
-        apply_override(data, assignment)
     cfg = parse_config(data, f"{mcap} (recorded config)")
+    for assignment in overrides:
+        key = assignment.split("=", 1)[0].strip()
+        if key.split(".")[0] not in SMOOTHER_SECTIONS or "." not in key:
+            raise ConfigError(f"--set {key}: the smoother uses only the run's models; change a key of "
+                              f"{' or '.join(s + '.*' for s in SMOOTHER_SECTIONS)} (the filter's and the source's "
+                              "settings are the run's: `slamcore replay` re-runs with others)")
+        apply_override(data, assignment)
+        cfg = parse_config(data, f"--set {key}")
     mount_of(cfg.measurement, str(mcap))
     assoc = {a.step: a for a in association_ids(mcap)}
-    t_est, est = metrics.read_tum(tum)
+    try:
+        t_est, est = metrics.read_tum(tum)
+    except RunError as exc:  # the run's own file, damaged: bad input to smooth (exit 2)
+        raise ConfigError(f"{exc}; {tum.name} is the run's and was changed since: restore it or run again") from None
     steps = list(log.steps())
     if len(steps) != len(est) or len(assoc) != len(steps):
         raise ConfigError(f"{d}: {len(steps)} steps in run.mcap, {len(est)} poses in trajectory.tum and {len(assoc)} "
@@ -280,9 +323,12 @@ def smooth_run(run_dir: str | Path, overrides: list[str] | tuple[str, ...] = ())
     """Smooth the run in `run_dir` (its recorded models, with `overrides`): writes its outputs (`write_outputs`)
     and returns the `smoothed` block."""
     run, log, cfg = load_run(run_dir, overrides)
+    d = Path(run_dir)
+    check_outputs(d)  # (first: summary.json is read only once it is known not to be a link)
+    summary = read_summary(d)
     gtsam_module()  # the one line before any work when GTSAM is missing
     sol = solve(run, cfg.motion, cfg.measurement)
     block = {**smoothed_block(run, sol, log, by_id=cfg.filter.association.method == "known"),
              "overrides": list(overrides)}
-    write_outputs(Path(run_dir), run, sol, block)
+    write_outputs(d, run, sol, {**summary, "smoothed": block})
     return block

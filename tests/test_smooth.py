@@ -35,7 +35,23 @@ def sim_run(tmp_path_factory) -> Path:
     r = run_cli("smooth", str(out))
     assert r.returncode == 0, r.stderr
     assert len(r.stdout.strip().splitlines()) == 1 and r.stdout.startswith("smoothed ATE")
+    assert "; 300 poses," in r.stdout  # the steps' poses, as trajectory_smoothed.tum holds them
     return out
+
+
+@pytest.fixture
+def small_run(tmp_path) -> Path:
+    """A 20-step run of configs/sim.yaml: what the bad-input tests change, each its own copy."""
+    out = tmp_path / "small"
+    r = run_cli("run", "configs/sim.yaml", "--set", "source.steps=20", "--set", "filter.particles=5", "--set",
+                "output.sinks.plot.enabled=false", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def _one_line(r, code: int, *words: str) -> None:
+    assert r.returncode == code and len(r.stderr.strip().splitlines()) == 1, (r.returncode, r.stderr)
+    assert all(w in r.stderr for w in words), r.stderr
 
 
 def test_relative_motion_is_the_readings_composed_and_their_covariance_to_first_order():
@@ -123,6 +139,15 @@ def test_bad_input_is_one_line(tmp_path, sim_run):
     assert r.returncode == 0, r.stderr
     r = run_cli("smooth", str(old))
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "association_ids" in r.stderr
+    mcap = old / "run.mcap"
+    fix = f"slamcore replay {mcap} --set output.sinks.mcap.association_ids=true --out NEW"
+    assert fix in r.stderr  # the command the line says works: replay keeps the recorded config's false otherwise
+    r = run_cli("replay", str(mcap), "--out", str(tmp_path / "plain"))
+    assert r.returncode == 0 and run_cli("smooth", str(tmp_path / "plain")).returncode == 2
+    r = run_cli(*fix.split()[1:-1], str(tmp_path / "new"))
+    assert r.returncode == 0, r.stderr
+    r = run_cli("smooth", str(tmp_path / "new"))
+    assert r.returncode == 0, r.stderr
     r = run_cli("smooth", str(sim_run), "--set", "measurement.sigma_rang=0.05")  # before anything is written
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "sigma_rang" in r.stderr
 
@@ -157,3 +182,68 @@ def test_utias_robot1_smoothed_beats_the_filter(tmp_path):
     filt = json.loads((out / "summary.json").read_text())
     assert sm["ate_se2_aligned_rmse_m"] < sm["filter"]["ate_se2_aligned_rmse_m"]
     assert sm["map_se2_aligned_rmse_m"] < filt["map_se2_aligned_rmse_m"]
+
+
+@pytest.mark.parametrize("name", ["trajectory_smoothed.tum", "summary.json", "map_smoothed.csv"])
+def test_an_output_that_is_a_link_is_refused_and_the_file_outside_kept(tmp_path, small_run, name):
+    """Rule 1 (docs/reliability.md): an output that is a symbolic link out of the folder is never written
+    through; nothing is written at all."""
+    outside = tmp_path / "precious.txt"
+    outside.write_text("mine\n")
+    target = small_run / name
+    before = target.read_bytes() if target.is_file() else None
+    target.unlink(missing_ok=True)
+    target.symlink_to(outside)
+    r = run_cli("smooth", str(small_run))
+    _one_line(r, 2, name, "symbolic link")
+    assert outside.read_text() == "mine\n" and target.is_symlink()
+    assert not any((small_run / n).exists() for n in ("trajectory_smoothed.tum", "map_smoothed.csv") if n != name)
+    if before is not None:
+        target.unlink()
+        target.write_bytes(before)
+
+
+def test_a_users_file_of_an_outputs_name_is_refused(small_run):
+    (small_run / "trajectory_smoothed.tum").write_text("# my own\n")
+    r = run_cli("smooth", str(small_run))
+    _one_line(r, 2, "trajectory_smoothed.tum", "not a file slamcore wrote")
+    assert (small_run / "trajectory_smoothed.tum").read_text() == "# my own\n"
+    assert "smoothed" not in json.loads((small_run / "summary.json").read_text())
+
+
+def test_outputs_join_the_manifest_so_the_folder_stays_a_runs(small_run):
+    """Smoothing twice works (its own files are slamcore's), the manifest lists them, and a run may replace the
+    smoothed folder (`--out` of a marked folder holding only slamcore's files)."""
+    from slamcore.outdir import manifest
+
+    for _ in range(2):
+        r = run_cli("smooth", str(small_run))
+        assert r.returncode == 0, r.stderr
+    assert {"trajectory_smoothed.tum", "map_smoothed.csv", "summary.json"} <= manifest(small_run)
+    r = run_cli("run", "configs/sim.yaml", "--set", "source.steps=5", "--set", "filter.particles=5", "--set",
+                "output.sinks.plot.enabled=false", "--out", str(small_run))
+    assert r.returncode == 0, r.stderr
+    assert not (small_run / "trajectory_smoothed.tum").exists()
+
+
+@pytest.mark.parametrize(("name", "text", "words"), [
+    ("summary.json", '{"steps": 3', ("summary.json", "JSONDecodeError")),
+    ("summary.json", "[1, 2]", ("summary.json", "list")),
+    ("trajectory.tum", "garbage here\n", ("trajectory.tum", "not a number")),
+    ("trajectory.tum", "1 nan 0 0 0 0 0 1\n", ("trajectory.tum",)),
+])
+def test_damaged_input_is_exit_2_before_anything_is_written(small_run, name, text, words):
+    (small_run / name).write_text(text)
+    r = run_cli("smooth", str(small_run))
+    _one_line(r, 2, *words)
+    assert not (small_run / "trajectory_smoothed.tum").exists() and not (small_run / "map_smoothed.csv").exists()
+    assert (small_run / name).read_text() == text
+
+
+def test_set_takes_only_the_smoothers_models(sim_run):
+    for key in ("filter.particles=10", "source.steps=5", "particles=3"):
+        r = run_cli("smooth", str(sim_run), "--set", key)
+        _one_line(r, 2, f"--set {key.split('=')[0]}:", "motion.* or measurement.*")
+    r = run_cli("smooth", str(sim_run), "--set", "measurement.sigma_range=-1")
+    _one_line(r, 2, "--set measurement.sigma_range:")
+    assert "recorded config" not in r.stderr

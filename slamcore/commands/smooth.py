@@ -12,6 +12,14 @@ def _m(v: float | None) -> str:
     return "n/a" if v is None else f"{v:.3f} m"
 
 
+def _ate(figures: dict) -> str:
+    """The ATE once where it is against a reference in its own frame (GPS: aligned already), else with the
+    SE(2)-aligned figure."""
+    if figures["ate_aligned"]:
+        return f"{_m(figures['ate_rmse_m'])} (aligned to GPS)"
+    return f"{_m(figures['ate_rmse_m'])} (aligned {_m(figures['ate_se2_aligned_rmse_m'])})"
+
+
 class Smooth(Command):
     """`slamcore smooth RUN_DIR`: writes trajectory_smoothed.tum, map_smoothed.csv and summary.json's `smoothed`."""
 
@@ -34,8 +42,6 @@ class Smooth(Command):
         if args.json:
             print_json(block)
         else:
-            f = block["filter"]
-            print(f"smoothed ATE {_m(block['ate_rmse_m'])} (aligned {_m(block['ate_se2_aligned_rmse_m'])}), filter "
-                  f"{_m(f['ate_rmse_m'])} (aligned {_m(f['ate_se2_aligned_rmse_m'])}); {block['poses']} poses, "
+            print(f"smoothed ATE {_ate(block)}, filter {_ate(block['filter'])}; {block['poses']} poses, "
                   f"{block['landmarks']} landmarks, {block['measurements']} measurements, {block['solve_s']:.1f} s")
         return EXIT_OK

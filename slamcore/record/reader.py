@@ -293,8 +293,8 @@ def association_ids(path: str | Path) -> list[StepAssociations]:
     try:
         if ch.ASSOCIATION_IDS not in {c.topic for c in summary.channels.values()}:
             raise ConfigError(f"{p}: no {ch.ASSOCIATION_IDS} channel (a log from before the associations were "
-                              "logged, or output.sinks.mcap.association_ids: false); run it again with this "
-                              "slamcore (slamcore replay keeps its inputs)")
+                              "logged, or output.sinks.mcap.association_ids: false); log them from its own inputs: "
+                              f"slamcore replay {p} --set output.sinks.mcap.association_ids=true --out NEW")
         out = []
         for _, message in log_messages(reader, p, [ch.ASSOCIATION_IDS]):
             try:
