@@ -125,6 +125,10 @@ def test_smoothed_beats_the_filter_on_the_simulator(sim_run):
     assert sm["ate_se2_aligned_rmse_m"] < 0.02 and sm["ate_rmse_m"] < 0.25
     assert sm["map_se2_aligned_rmse_m"] < 0.06 and sm["map_landmarks"] == sm["landmarks"]
     assert len(np.loadtxt(sim_run / "trajectory_smoothed.tum", comments="#")) == s["steps"]
+    from slamcore.smoothed_fields import SMOOTHED_FIELDS
+
+    assert list(sm) == list(SMOOTHED_FIELDS)  # docs/summary.md's table is the block's keys (a survey here: all)
+    assert sm["poses"] == s["steps"]
     rows = (sim_run / "map_smoothed.csv").read_text().splitlines()
     assert rows[0] == "id,x,y" and len(rows) == sm["landmarks"] + 1
 
