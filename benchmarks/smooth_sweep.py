@@ -23,7 +23,6 @@ from pathlib import Path
 import numpy as np
 
 from slamcore.errors import SlamcoreError
-from slamcore.metrics import read_relations, read_tum, relations_errors
 from slamcore.smooth import smooth_run
 
 METRICS = ("filter_ate_se2_aligned_rmse_m", "ate_se2_aligned_rmse_m", "filter_ate_rmse_m", "ate_rmse_m",
@@ -36,16 +35,6 @@ def run_dirs(sweep: Path) -> list[Path]:
     return sorted(p.parent for p in sweep.glob("*/seed-*/run.mcap"))
 
 
-def relation_figures(run_dir: Path, relations: np.ndarray) -> dict[str, float]:
-    out = {}
-    for prefix, name in (("filter_", "trajectory.tum"), ("", "trajectory_smoothed.tum")):
-        t, poses = read_tum(run_dir / name)
-        trans, rot = relations_errors(t, poses, relations)
-        out[f"{prefix}rel_trans_m"] = float(trans.mean())
-        out[f"{prefix}rel_rot_deg"] = float(np.rad2deg(rot).mean())
-    return out
-
-
 def one(job: tuple[Path, str | None, bool, tuple[str, ...]]) -> dict:
     """Smooth one run folder (unless done with the same overrides and not `force`); its row."""
     run_dir, relations, force, overrides = job
@@ -54,12 +43,10 @@ def one(job: tuple[Path, str | None, bool, tuple[str, ...]]) -> dict:
         summary = json.loads((run_dir / "summary.json").read_text())
         block = summary.get("smoothed")
         if force or block is None or block.get("overrides", []) != list(overrides) \
-                or not (run_dir / "trajectory_smoothed.tum").is_file():
-            block = smooth_run(run_dir, overrides)
+                or (relations and "relations" not in block) or not (run_dir / "trajectory_smoothed.tum").is_file():
+            block = smooth_run(run_dir, overrides, relations)
         row.update({k: v for k, v in block.items() if not isinstance(v, dict | list)})
         row.update({f"filter_{k}": v for k, v in block["filter"].items()})
-        if relations:
-            row.update(relation_figures(run_dir, read_relations(relations)))
     except (SlamcoreError, OSError, ValueError, KeyError) as exc:
         row["error"] = f"{type(exc).__name__}: {exc}"
     return row

@@ -26,6 +26,7 @@ from slamcore.models.base import MeasurementModel, MotionModel
 ODOMETRY_FLOOR = (1e-3, 1e-3, 1e-4)
 PRIOR_STD = (1e-4, 1e-4, 1e-5)  # the initial pose: the filter starts there, so the graph's gauge is the run's
 HUBER_K = 1.345
+FAR = 100.0  # a smoothed pose this many times the filter trajectory's extent from the filter's: diverged
 SMOOTHER_SECTIONS = ("motion", "measurement")  # the config the smoother reads (`--set`): its models
 USED = ("matched", "new")  # the statuses that give a measurement factor (gated and ignored ones give none)
 
@@ -215,16 +216,49 @@ def map_figures(ids: np.ndarray, lms: np.ndarray, log: Any, by_id: bool, T: np.n
     return out
 
 
+def relation_figures(t: np.ndarray, poses: np.ndarray, relations: np.ndarray | None) -> dict[str, Any]:
+    """The mean translational [m] and rotational [deg] relation errors (Kuemmerle et al. 2009,
+    `metrics.relations_errors`) of a trajectory and how many relations lie in its span; empty without
+    relations."""
+    if relations is None:
+        return {}
+    trans, rot = metrics.relations_errors(t, poses, relations)
+    if not len(trans):
+        return {"rel_trans_m": None, "rel_rot_deg": None, "relations": 0}
+    return {"rel_trans_m": float(trans.mean()), "rel_rot_deg": float(np.rad2deg(rot).mean()), "relations": len(trans)}
+
+
+def check_solution(sol: Solution, filter_poses: np.ndarray) -> None:
+    """Refuse (RunError, exit 1) a solution that is no result: Levenberg-Marquardt did not lower the graph's error,
+    or the smoothed poses lie farther from the filter's than FAR times the filter trajectory's extent (a diverged
+    solve: an ATE of 1e11 m is not a figure)."""
+    info = sol.info
+    if info["initial_error"] > 0 and not info["final_error"] < info["initial_error"]:
+        raise RunError(f"the smoother made no progress (graph error {info['initial_error']:.6g} at the filter's "
+                       f"estimate, {info['final_error']:.6g} after {info['iterations']} iterations); the run's "
+                       "associations or models do not hold, so there is no smoothed figure")
+    xy = filter_poses[:, :2]
+    extent = max(float(np.ptp(xy, axis=0).max()) if len(xy) else 0.0, 1.0)
+    off = float(np.abs(sol.poses[:, :2] - xy).max()) if len(xy) else 0.0
+    if off > FAR * extent:
+        raise RunError(f"the smoothed trajectory diverged ({off:.3g} m from the filter's, whose extent is "
+                       f"{extent:.3g} m); the run's associations or models do not hold, so there is no smoothed "
+                       "figure")
+
+
 def _clean(fields: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in fields.items() if k != "alignment"}
 
 
-def smoothed_block(run: RunInputs, sol: Solution, log: Any, by_id: bool) -> dict[str, Any]:
-    """summary.json's `smoothed` block: the smoothed figures, the filter's the same way, the solve's."""
+def smoothed_block(run: RunInputs, sol: Solution, log: Any, by_id: bool,
+                   relations: np.ndarray | None = None) -> dict[str, Any]:
+    """summary.json's `smoothed` block (`SMOOTHED_FIELDS`): the smoothed figures, the filter's the same way, the
+    solve's."""
     smoothed = trajectory_figures(run.t, sol.poses, run.truth, log)
     filt = trajectory_figures(run.t, run.filter_poses, run.truth, log)
     return {**_clean(smoothed), **map_figures(sol.landmark_ids, sol.landmarks, log, by_id, smoothed["alignment"]),
-            "filter": _clean(filt), **sol.info}
+            **relation_figures(run.t, sol.poses, relations),
+            "filter": {**_clean(filt), **relation_figures(run.t, run.filter_poses, relations)}, **sol.info}
 
 
 OUTPUTS = ("trajectory_smoothed.tum", "map_smoothed.csv", "summary.json")
@@ -319,16 +353,23 @@ def load_run(run_dir: str | Path, overrides: list[str] | tuple[str, ...] = ()) -
     return run, log, cfg
 
 
-def smooth_run(run_dir: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> dict[str, Any]:
-    """Smooth the run in `run_dir` (its recorded models, with `overrides`): writes its outputs (`write_outputs`)
-    and returns the `smoothed` block."""
+def smooth_run(run_dir: str | Path, overrides: list[str] | tuple[str, ...] = (),
+               relations: str | Path | None = None) -> dict[str, Any]:
+    """Smooth the run in `run_dir` (its recorded models, with `overrides`; scored on a `relations` file too, for
+    a source without a ground-truth trajectory such as ACES): writes its outputs (`write_outputs`) and returns the
+    `smoothed` block. Every input is checked before anything is written."""
     run, log, cfg = load_run(run_dir, overrides)
     d = Path(run_dir)
     check_outputs(d)  # (first: summary.json is read only once it is known not to be a link)
     summary = read_summary(d)
+    try:
+        rel = None if relations is None else metrics.read_relations(relations)
+    except RunError as exc:  # a damaged input: exit 2
+        raise ConfigError(str(exc)) from None
     gtsam_module()  # the one line before any work when GTSAM is missing
     sol = solve(run, cfg.motion, cfg.measurement)
-    block = {**smoothed_block(run, sol, log, by_id=cfg.filter.association.method == "known"),
+    check_solution(sol, run.filter_poses)
+    block = {**smoothed_block(run, sol, log, cfg.filter.association.method == "known", rel),
              "overrides": list(overrides)}
     write_outputs(d, run, sol, {**summary, "smoothed": block})
     return block

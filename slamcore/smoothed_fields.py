@@ -13,7 +13,12 @@ SMOOTHED_FIELDS = {
     "map_landmarks": "how many smoothed landmarks `map_rmse_m` scores; absent without a survey",
     "map_se2_aligned_rmse_m": "the smoothed map's RMSE [m] after the trajectory's SE(2) alignment; absent without a "
                               "survey",
-    "filter": "the filter's own `ate_rmse_m`, `ate_aligned` and `ate_se2_aligned_rmse_m`, scored the same way",
+    "rel_trans_m": "with `--relations FILE` (ACES): the mean translational relation error [m] (Kuemmerle et al. "
+                   "2009, `slamcore.metrics.relations_errors`) of trajectory_smoothed.tum; absent without",
+    "rel_rot_deg": "with `--relations FILE`: the mean rotational relation error [deg]; absent without",
+    "relations": "with `--relations FILE`: how many relations lie in the run's time span; absent without",
+    "filter": "the filter's own `ate_rmse_m`, `ate_aligned` and `ate_se2_aligned_rmse_m`, scored the same way, and "
+              "its `rel_trans_m`, `rel_rot_deg` and `relations` with `--relations`",
     "poses": "the smoothed poses, one a step, as trajectory_smoothed.tum holds them (the graph holds the initial "
              "pose's besides)",
     "landmarks": "the graph's landmarks: the ids of /slam/association_ids with a matched or new observation",

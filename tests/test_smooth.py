@@ -127,7 +127,7 @@ def test_smoothed_beats_the_filter_on_the_simulator(sim_run):
     assert len(np.loadtxt(sim_run / "trajectory_smoothed.tum", comments="#")) == s["steps"]
     from slamcore.smoothed_fields import SMOOTHED_FIELDS
 
-    assert list(sm) == list(SMOOTHED_FIELDS)  # docs/summary.md's table is the block's keys (a survey here: all)
+    assert set(sm) == set(SMOOTHED_FIELDS) - {"rel_trans_m", "rel_rot_deg", "relations"}  # summary.md: the keys
     assert sm["poses"] == s["steps"]
     rows = (sim_run / "map_smoothed.csv").read_text().splitlines()
     assert rows[0] == "id,x,y" and len(rows) == sm["landmarks"] + 1
@@ -251,3 +251,54 @@ def test_set_takes_only_the_smoothers_models(sim_run):
     r = run_cli("smooth", str(sim_run), "--set", "measurement.sigma_range=-1")
     _one_line(r, 2, "--set measurement.sigma_range:")
     assert "recorded config" not in r.stderr
+
+
+def test_relations_score_both_trajectories(tmp_path, sim_run):
+    """`--relations FILE` (ACES has no ground-truth trajectory): relations made from the simulator's truth, every
+    10th pose to the one 10 steps on; the figures are `relations_errors`' on the written files, and the smoothed
+    trajectory's relations are nearer the truth than the filter's."""
+    import shutil
+
+    from slamcore.metrics import read_relations, read_tum, relations_errors
+
+    run = tmp_path / "run"
+    shutil.copytree(sim_run, run, symlinks=True)
+    t, truth = read_tum(run / "groundtruth.tum")
+    rows = []
+    for i in range(0, len(t) - 10, 10):
+        a, b = truth[i], truth[i + 10]
+        c, s = np.cos(a[2]), np.sin(a[2])
+        dx, dy = b[0] - a[0], b[1] - a[1]
+        rows.append(f"{t[i]} {t[i + 10]} {c * dx + s * dy} {-s * dx + c * dy} 0 0 0 {b[2] - a[2]}")
+    rel = tmp_path / "sim.relations"
+    rel.write_text("\n".join(rows) + "\n")
+    r = run_cli("smooth", str(run), "--relations", str(rel))
+    assert r.returncode == 0, r.stderr
+    assert f"relations ({len(rows)}) smoothed" in r.stdout
+    sm = json.loads((run / "summary.json").read_text())["smoothed"]
+    for block, name in ((sm, "trajectory_smoothed.tum"), (sm["filter"], "trajectory.tum")):
+        trans, rot = relations_errors(*read_tum(run / name), read_relations(rel))
+        assert block["relations"] == len(rows) == len(trans)
+        assert block["rel_trans_m"] == pytest.approx(trans.mean(), abs=1e-6)
+        assert block["rel_rot_deg"] == pytest.approx(np.rad2deg(rot).mean(), abs=1e-4)
+    assert sm["rel_trans_m"] < sm["filter"]["rel_trans_m"]
+    rel.write_text("1 2 3\n")
+    r = run_cli("smooth", str(run), "--relations", str(rel))
+    _one_line(r, 2, "sim.relations")
+
+
+def test_a_solve_without_progress_or_diverged_is_no_result():
+    """No lower error than at the filter's estimate, or poses 1e11 m off a 10 m trajectory: exit 1 (RunError),
+    not a figure; a solve that lowered the error and stayed near passes."""
+    from slamcore.errors import RunError
+    from slamcore.smooth import Solution, check_solution
+
+    filt = np.column_stack([np.linspace(0, 10, 11), np.zeros(11), np.zeros(11)])
+    ok = {"initial_error": 10.0, "final_error": 2.0, "iterations": 5}
+    check_solution(Solution(filt + 0.5, np.zeros(0), np.zeros((0, 2)), ok), filt)
+    with pytest.raises(RunError, match="no progress"):
+        check_solution(Solution(filt, np.zeros(0), np.zeros((0, 2)), {**ok, "final_error": 10.0}), filt)
+    far = filt.copy()
+    far[5, 0] = 1e11
+    with pytest.raises(RunError, match="diverged"):
+        check_solution(Solution(far, np.zeros(0), np.zeros((0, 2)), ok), filt)

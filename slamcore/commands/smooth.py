@@ -20,6 +20,16 @@ def _ate(figures: dict) -> str:
     return f"{_m(figures['ate_rmse_m'])} (aligned {_m(figures['ate_se2_aligned_rmse_m'])})"
 
 
+def _relations(block: dict) -> str:
+    if "relations" not in block:
+        return ""
+    f = block["filter"]
+    if not block["relations"]:
+        return "; no relation in the run's span"
+    return (f"; relations ({block['relations']}) smoothed {block['rel_trans_m']:.3f} m {block['rel_rot_deg']:.2f} "
+            f"deg, filter {f['rel_trans_m']:.3f} m {f['rel_rot_deg']:.2f} deg")
+
+
 class Smooth(Command):
     """`slamcore smooth RUN_DIR`: writes trajectory_smoothed.tum, map_smoothed.csv and summary.json's `smoothed`."""
 
@@ -31,6 +41,9 @@ class Smooth(Command):
         parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                             help="change the recorded config for the smoother's models (repeatable), e.g. "
                                  "measurement.sigma_bearing_deg=0.5")
+        parser.add_argument("--relations", metavar="FILE",
+                            help="score both trajectories on a relations file too (ACES: "
+                                 "$SLAMCORE_DATA/radish-raw/aces.relations), for a source without ground truth")
         parser.add_argument("--json", action="store_true", help="print the smoothed block as JSON")
 
     def run(self, args: Namespace) -> int:
@@ -38,10 +51,11 @@ class Smooth(Command):
 
         if args.run_dir is None:
             raise ConfigError("give a run's folder (RUN_DIR; see --help)")
-        block = smooth_run(args.run_dir, args.set)
+        block = smooth_run(args.run_dir, args.set, args.relations)
         if args.json:
             print_json(block)
         else:
             print(f"smoothed ATE {_ate(block)}, filter {_ate(block['filter'])}; {block['poses']} poses, "
-                  f"{block['landmarks']} landmarks, {block['measurements']} measurements, {block['solve_s']:.1f} s")
+                  f"{block['landmarks']} landmarks, {block['measurements']} measurements, {block['solve_s']:.1f} s"
+                  f"{_relations(block)}")
         return EXIT_OK
