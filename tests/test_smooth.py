@@ -302,3 +302,12 @@ def test_a_solve_without_progress_or_diverged_is_no_result():
     far[5, 0] = 1e11
     with pytest.raises(RunError, match="diverged"):
         check_solution(Solution(far, np.zeros(0), np.zeros((0, 2)), ok), filt)
+
+
+def test_a_gps_figure_is_printed_once():
+    """Against GPS in its own frame (Victoria Park) the ATE is aligned already: one figure, said so (measured on
+    120 s of Victoria Park: `smoothed ATE 0.950 m (aligned to GPS), filter 0.915 m (aligned to GPS); ...`)."""
+    from slamcore.commands.smooth import _ate
+
+    assert _ate({"ate_aligned": True, "ate_rmse_m": 1.23, "ate_se2_aligned_rmse_m": 1.23}) == "1.230 m (aligned to GPS)"
+    assert _ate({"ate_aligned": False, "ate_rmse_m": 0.5, "ate_se2_aligned_rmse_m": 0.1}) == "0.500 m (aligned 0.100 m)"
