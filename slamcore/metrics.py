@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -285,11 +286,15 @@ def read_relations(path: str | Path) -> np.ndarray:
     """Relations (N, 5) of a Kuemmerle et al. `.relations` file (`t1 t2 dx dy dz droll dpitch dyaw` a line):
     t1, t2 and the planar part dx, dy, dyaw of the true pose of t2 in the frame of t1."""
     try:
-        with open_text(path, "a relations file", errors="strict") as f:  # not a FIFO or a device; bounded
+        # not a FIFO or a device, bounded; an empty file is numpy's UserWarning, said below in one line
+        with open_text(path, "a relations file", errors="strict") as f, warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
             a = np.loadtxt(f, ndmin=2, comments="#")
     except (OSError, ValueError, UnicodeDecodeError) as exc:
         raise RunError(f"{path}: not a relations file ({exc}); expected lines of t1 t2 dx dy dz droll dpitch dyaw") \
             from None
+    if not a.size:
+        raise RunError(f"{path}: holds no relations; expected lines of t1 t2 dx dy dz droll dpitch dyaw")
     if a.shape[1] != 8:
         raise RunError(f"{path}: {a.shape[1]} columns, expected 8 (t1 t2 dx dy dz droll dpitch dyaw)")
     bad = np.nonzero(~np.all(np.isfinite(a), axis=1))[0]

@@ -326,7 +326,10 @@ def load_run(run_dir: str | Path, overrides: list[str] | tuple[str, ...] = ()) -
     data["source"] = {"kind": "mcap", "path": str(mcap)}
     cfg = parse_config(data, f"{mcap} (recorded config)")
     for assignment in overrides:
-        key = assignment.split("=", 1)[0].strip()
+        key, sep, _ = assignment.partition("=")
+        key = key.strip()
+        if not sep:
+            raise ConfigError(f"--set {assignment}: expected KEY=VALUE (measurement.sigma_bearing_deg=0.5)")
         if key.split(".")[0] not in SMOOTHER_SECTIONS or "." not in key:
             raise ConfigError(f"--set {key}: the smoother uses only the run's models; change a key of "
                               f"{' or '.join(s + '.*' for s in SMOOTHER_SECTIONS)} (the filter's and the source's "

@@ -9,9 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import run_cli
+from conftest import dataset, need, run_cli
 
-gtsam = pytest.importorskip("gtsam")
+if os.environ.get("CI"):  # the [test] extra installs GTSAM: in CI a missing one fails instead of skipping
+    import gtsam
+else:
+    gtsam = pytest.importorskip("gtsam")
 
 from slamcore.errors import ConfigError  # noqa: E402
 from slamcore.models.motion import Unicycle  # noqa: E402
@@ -19,8 +22,7 @@ from slamcore.models.range_bearing import RangeBearing  # noqa: E402
 from slamcore.record.reader import association_ids, read_log  # noqa: E402
 from slamcore.smooth import RunInputs, gtsam_module, mount_of, relative_motion, solve  # noqa: E402
 
-DATA = Path(os.environ.get("SLAMCORE_DATA", ""))
-UTIAS = DATA / "utias-mrclam" / "MRCLAM_Dataset6"
+UTIAS = dataset("utias-mrclam", "MRCLAM_Dataset6")
 
 
 @pytest.fixture(scope="module")
@@ -166,11 +168,11 @@ def test_camera_and_missing_gtsam_are_one_line(monkeypatch):
         gtsam_module()
 
 
-@pytest.mark.skipif(not UTIAS.is_dir(), reason="UTIAS MRCLAM Dataset 6 not in SLAMCORE_DATA")
 def test_utias_robot1_smoothed_beats_the_filter(tmp_path):
     """Real data: the first 300 s of UTIAS D6 robot 1 (Vicon truth): the smoothed aligned ATE is below the
     filter's, and its map nearer the survey (measured at 30 particles, seed 1: aligned ATE 0.179 m against the
     filter's 0.203 m, map 0.28 m against 0.48 m); with the fitted bearing noise it is lower again (0.140 m)."""
+    need(UTIAS)
     out = tmp_path / "utias"
     r = run_cli("run", "configs/utias.yaml", "--set", "source.duration_s=300", "--set", "filter.particles=30",
                 "--set", "output.sinks.plot.enabled=false", "--out", str(out))

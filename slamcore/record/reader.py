@@ -8,6 +8,7 @@ MCAP that no slamcore run or import wrote.
 from __future__ import annotations
 
 import json
+import shlex
 from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -294,7 +295,8 @@ def association_ids(path: str | Path) -> list[StepAssociations]:
         if ch.ASSOCIATION_IDS not in {c.topic for c in summary.channels.values()}:
             raise ConfigError(f"{p}: no {ch.ASSOCIATION_IDS} channel (a log from before the associations were "
                               "logged, or output.sinks.mcap.association_ids: false); log them from its own inputs: "
-                              f"slamcore replay {p} --set output.sinks.mcap.association_ids=true --out NEW")
+                              f"slamcore replay {shlex.quote(str(p))} --set output.sinks.mcap.association_ids=true "
+                              "--out NEW")
         out = []
         for _, message in log_messages(reader, p, [ch.ASSOCIATION_IDS]):
             try:
