@@ -123,15 +123,16 @@ SUITE_CASES = [
 
 
 def suite_cases(registry: Registry | None = None) -> list[ConformanceCase]:
-    """The suite, in its order: the built-in motion models' cases (`conformance_cases()`), the suite's own, the
-    built-in measurement models', then every third-party model's (so that the built-ins' inputs do not depend on
-    what else is installed)."""
+    """The suite, in its order: the built-in motion models' first cases (`conformance_cases()`), the suite's own,
+    the built-in measurement models', every third-party model's, then the built-in motion models' further cases.
+    The cases draw their inputs from one random stream in this order, so a case added later goes last: the
+    others keep their inputs (and the built-ins' do not depend on what else is installed)."""
     registry = registry or get_registry()
     own = [(role, cls) for (role, _), cls in registry.models.items()]
-    first = [c for role, cls in own if role == "motion" and _builtin(cls) for c in cls.conformance_cases()]
+    motion = [cls.conformance_cases() for role, cls in own if role == "motion" and _builtin(cls)]
     then = [c for role, cls in own if role == "measurement" and _builtin(cls) for c in cls.conformance_cases()]
     rest = [c for _, cls in own if not _builtin(cls) for c in cls.conformance_cases()]
-    return [*first, *SUITE_CASES, *then, *rest]
+    return [*(c[0] for c in motion if c), *SUITE_CASES, *then, *rest, *(x for c in motion for x in c[1:])]
 
 
 def _builtin(cls: type) -> bool:

@@ -667,9 +667,13 @@ def test_the_stall_clock_leaves_out_the_time_this_process_was_stopped():
 def test_ctrl_c_during_the_imports_is_one_line(tmp_path):
     """SIGINT at moments spread over `import slamcore` and the plugins' loading, counted from when slamcore's first
     module has run (`-X importtime` says when; what comes before is Python's own start): each time one line and
-    exit 130 (or, once the command is done, exit 0); never a traceback."""
+    exit 130 (or, once the command is done, exit 0); never a traceback. On a loaded machine the test may wake only
+    after the command is done: the delays are tried again (three rounds at most) until one lands in it."""
     seen = set()
-    for delay in (0.0, 0.03, 0.08, 0.15, 0.3, 0.6):
+    delays = (0.0, 0.03, 0.08, 0.15, 0.3, 0.6)
+    for attempt, delay in enumerate(delays * 3):
+        if attempt >= len(delays) and 130 in seen:
+            break
         p = subprocess.Popen([sys.executable, "-X", "importtime", "-m", "slamcore.cli", "plugins"], cwd=ROOT,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         head = b""
