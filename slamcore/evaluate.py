@@ -130,6 +130,11 @@ def timing_figures(stats: dict[str, BlockStats]) -> dict[str, Any]:
             "transfer_bytes": sum(per_block.values()), "transfer_bytes_by_block": per_block}
 
 
+def _aligned_ate(est: np.ndarray, truth: np.ndarray) -> float:
+    """The ATE after the trajectory's own best SE(2) alignment to the truth (evo's `-a`)."""
+    return ate_rmse(apply_se2(metrics.align_se2(est, truth), est), truth)
+
+
 class Evaluator:
     """The core's sink of what the summary needs, kept step by step."""
 
@@ -221,7 +226,7 @@ class Evaluator:
         if truth is not None:
             out["raw_ate_rmse_m"] = ate_rmse(raw, truth)
             if len(raw) >= 2:
-                out["raw_ate_se2_aligned_rmse_m"] = ate_rmse(apply_se2(metrics.align_se2(raw, truth), raw), truth)
+                out["raw_ate_se2_aligned_rmse_m"] = _aligned_ate(raw, truth)
         if ref is not None and len(raw) > 1:
             source = self.session.source
             found = reference_accuracy(t, raw, dr, ref, source.align_reference, source.reference_point)[0]
@@ -257,8 +262,7 @@ class Evaluator:
             if truth is not None:
                 fields["best_path_ate_rmse_m"] = ate_rmse(best, truth)
                 if len(best) >= 2:
-                    fields["best_path_se2_aligned_rmse_m"] = ate_rmse(apply_se2(metrics.align_se2(best, truth), best),
-                                                                      truth)
+                    fields["best_path_se2_aligned_rmse_m"] = _aligned_ate(best, truth)
         source, scored, true_lm = session.source, None, None
         try:  # scores against the source's truth; a failure here is the run's error, and the summary is still made
             ref = self._hook(source, "reference")
