@@ -3,6 +3,7 @@ Image (and CompressedImage PNG) with CameraInfo, the camera's transform, the nat
 TwistStamped and its poses as PoseStamped give the KITTI source's run; UTIAS odometry as TwistStamped gives the
 UTIAS source's dead reckoning; NavSatFix fixes against hand-derived distances; one line for each bad camera bag."""
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -356,6 +357,29 @@ def test_utias_odometry_as_twist_stamped_gives_the_utias_sources_dead_reckoning(
         at = np.searchsorted(b[:, 0], a[:, 0])
         assert len(a) > 50 and np.abs(b[at, 0] - a[:, 0]).max() < 1e-6  # every native step is a bag step
         assert np.abs(b[at, 1:3] - a[:, 1:3]).max() <= 1e-9, name
+
+
+def test_infos_config_of_a_bag_of_odometry_alone_runs_it(cli, tmp_path):
+    """A bag of odometry and ground truth only (UTIAS's TwistStamped and Vicon poses): the config info prints runs
+    (no sensor, so no landmark ids: association by maximum likelihood, with nothing to associate) and gives the
+    UTIAS source's dead reckoning (the odometry as recorded: the printed motion has no scale calibration)."""
+    over = ["source.duration_s=30", "source.max_step_s=1000"]
+    cfg = load_config("configs/utias.yaml", [f"source.path={need(UTIAS)}", *over])
+    bag = write_utias_bag(tmp_path / "utias", open_source(cfg, get_registry()))
+    only = cli("info", str(bag), "--config-only")
+    assert only.returncode == 0 and not only.stderr, only.stderr
+    (tmp_path / "info.yaml").write_text(only.stdout)
+    r = cli("run", str(tmp_path / "info.yaml"), "--out", str(tmp_path / "run"), "--set", "filter.particles=4", *RUN)
+    assert r.returncode == 0, r.stderr
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert s["steps"] > 50 and s["observations"] == 0 and s["ate_rmse_m"] is not None
+    native = cli("run", "configs/utias.yaml", "--out", str(tmp_path / "native"), "--set", f"source.path={UTIAS}",
+                 *[a for o in over for a in ("--set", o)], "--set", "filter.particles=4", "--set", "motion.scale=[1,1]",
+                 *RUN)
+    assert native.returncode == 0, native.stderr
+    a, b = (tum(tmp_path / d / "dead_reckoning.tum") for d in ("native", "run"))
+    at = np.searchsorted(b[:, 0], a[:, 0])
+    assert np.abs(b[at, 1:3] - a[:, 1:3]).max() <= 1e-9
 
 
 def test_navsatfix_east_north_against_hand_derived_distances(tmp_path):

@@ -267,6 +267,10 @@ CAMERA_RUN: dict[str, Any] = {
 #: the camera model's fields a CameraInfo gives (`ros_images.intrinsics`); a config that sets them all needs none
 INTRINSICS = ("fku", "fkv", "cu", "cv", "width", "height_px")
 
+#: the sections `slamcore info BAG` prints for a bag of odometry alone: dead reckoning through the filter (no
+#: sensor, so no landmark ids: association by maximum likelihood, which has nothing to associate)
+ODOMETRY_RUN: dict[str, Any] = {"motion": LASER_RUN["motion"], "filter": {"association": {"method": "ml"}}}
+
 #: the types `source.ground_truth` reads, in the order `slamcore info BAG` picks among them
 TRUTH = (POSE, POSE_COV, ODOMETRY, NAV_SAT_FIX)
 
@@ -275,9 +279,10 @@ def bag_info(path: str | Path) -> dict[str, Any]:
     """What `slamcore info BAG` says of a bag: its topics (type, message count), time span, and a config that runs
     it: the first odometry topic, the first LaserScan (a laser run, as configs/intel.yaml sets it, its fov and
     range from the scans' own limits) or else the first image (a camera run, as configs/kitti.yaml sets it) and its
-    CameraInfo, and a ground truth (the first pose topic besides the odometry, else NavSatFix) where there is one.
-    `base_frame` is the odometry's frame where the transforms reach the sensor's frame from it, else the root of
-    the tree above the sensor's frame (`sensor_base`). What the config cannot run as printed is said on stderr
+    CameraInfo, or else neither (dead reckoning through the filter, `ODOMETRY_RUN`), and a ground truth (the
+    first pose topic besides the odometry, else NavSatFix) where there is one. `base_frame` is the odometry's
+    frame where the transforms reach the sensor's frame from it, else the root of the tree above the sensor's
+    frame (`sensor_base`). What the config cannot run as printed is said on stderr
     (a `slamcore: warning:` line each): no CameraInfo, no transform to the sensor; header stamps that are all 0 or
     jump back make it `source.stamps: record`, said too."""
     p = input_path(path, "a ROS bag")
@@ -324,7 +329,7 @@ def bag_info(path: str | Path) -> dict[str, Any]:
             if scan is not None:
                 config.update(laser_run(sensor))
             else:
-                config.update(CAMERA_RUN if image is not None else {"motion": LASER_RUN["motion"]})
+                config.update(CAMERA_RUN if image is not None else ODOMETRY_RUN)
     return {"path": str(p), "messages": sum(t["messages"] for t in topics), "start_s": span[0], "end_s": span[1],
             "topics": topics, "config": config}
 
