@@ -279,6 +279,15 @@ def test_an_imported_bag_replays_the_same_run(cli, tmp_path):
     for name in ("trajectory.tum", "best_path.tum"):
         a, b = ((tmp_path / d / name).read_bytes() for d in ("bag", "mcap"))
         assert a == b and len(a.splitlines()) == STEPS, name
+    # `--set steps=N` imports the first N steps, as a run takes them
+    r = cli("import", "rosbag", str(bag), "-o", str(tmp_path / "first.mcap"), "--config", "configs/intel.yaml",
+            "--set", "steps=7")
+    assert r.returncode == 0 and ": 7 steps from rosbag" in r.stdout, (r.stdout, r.stderr)
+    r = cli("replay", str(tmp_path / "first.mcap"), "--config", "configs/intel.yaml", "--out", str(tmp_path / "7"),
+            *args)
+    assert r.returncode == 0, r.stderr
+    first = (tmp_path / "bag" / "trajectory.tum").read_bytes().splitlines()[:7]
+    assert (tmp_path / "7" / "trajectory.tum").read_bytes().splitlines() == first
 
 
 def run_yaml(path: Path, text: str) -> Path:

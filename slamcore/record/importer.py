@@ -18,9 +18,10 @@ from slamcore.version import __version__
 
 
 def import_source(cfg: RunConfig, output: str | Path) -> int:
-    """Write every step of the configured source into `output`; returns the number of steps. The steps are
-    checked as a run checks them (time order, finite values); the file appears only once it is whole, and only
-    where `slamcore.outdir.write_output`'s rule allows (never over the dataset or a file slamcore did not write)."""
+    """Write every step of the configured source (its first `steps`, where the config sets it) into `output`;
+    returns the number of steps. The steps are checked as a run checks them (time order, finite values); the file
+    appears only once it is whole, and only where `slamcore.outdir.write_output`'s rule allows (never over the
+    dataset or a file slamcore did not write)."""
     out = Path(output)
     # The dataset is the import's input, whatever the source: its `source.path` (a file or a folder, links resolved;
     # the one given and the one the source resolves to) is never written over or into (`check_not_input`).
@@ -39,6 +40,8 @@ def import_source(cfg: RunConfig, output: str | Path) -> int:
                 steps = iter(source.steps())
             end = object()  # a None the source yields is refused by step_arrays, not taken for the end
             for k in itertools.count():
+                if cfg.steps is not None and k == cfg.steps:  # `steps` as a run takes it: none read beyond
+                    break
                 with contained(who, f"steps (reading step {k})"):
                     step = next(steps, end)
                 if step is end:
