@@ -382,6 +382,17 @@ def test_infos_config_of_a_bag_of_odometry_alone_runs_it(cli, tmp_path):
     assert np.abs(b[at, 1:3] - a[:, 1:3]).max() <= 1e-9
 
 
+def test_info_of_a_bag_whose_odom_is_of_another_type_names_it(cli, tmp_path):
+    """/odom as PoseStamped: no odometry topic, and the line says what /odom is."""
+    with BagWriter(tmp_path / "posed") as w:
+        for k in range(1, 4):
+            w.write("/odom", "geometry_msgs/msg/PoseStamped", k * 10**9, pose_stamped(k * 10**9, 0.1 * k, 0.0, 0.0))
+    r = cli("info", str(tmp_path / "posed"), "--config-only")
+    assert r.returncode == 2 and r.stderr.strip().splitlines() == [
+        f"slamcore: error: {tmp_path / 'posed'}: no nav_msgs/msg/Odometry or geometry_msgs/msg/TwistStamped topic "
+        "(/odom is geometry_msgs/msg/PoseStamped): source.kind: rosbag needs one"], r.stderr
+
+
 def test_navsatfix_east_north_against_hand_derived_distances(tmp_path):
     """0.001 deg of latitude is (M(lat) + h) pi / 180 000 north (the meridian's radius of curvature M: 110.574 m at
     the equator, 111.132 m at 45 deg, at altitude h = 0), 0.001 deg of longitude (N(lat) + h) cos(lat) pi / 180 000

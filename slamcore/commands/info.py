@@ -88,8 +88,7 @@ file or a ROS 2 bag folder), its topics, types and counts and a config that runs
         d = bag_info(args.file)
         if args.config_only:
             if d["config"] is None:
-                raise ConfigError(f"{args.file}: no nav_msgs/msg/Odometry or geometry_msgs/msg/TwistStamped topic: "
-                                  "source.kind: rosbag needs one")
+                raise ConfigError(f"{args.file}: {no_odometry(d['topics'])}")
             print(yaml.safe_dump(d["config"], sort_keys=False).rstrip())
             return EXIT_OK
         if args.json:
@@ -97,7 +96,7 @@ file or a ROS 2 bag folder), its topics, types and counts and a config that runs
             return EXIT_OK
         listing(d, "a ROS bag, ", lambda t: t["type"])
         if d["config"] is None:
-            print("no nav_msgs/msg/Odometry or geometry_msgs/msg/TwistStamped topic: source.kind: rosbag needs one")
+            print(no_odometry(d["topics"]))
         elif not args.no_config:
             print("a config that runs it (save it, then slamcore run FILE):")
             print(yaml.safe_dump(d["config"], sort_keys=False).rstrip())
@@ -133,3 +132,11 @@ def listing(d: dict, kind: str, what: Callable[[dict], str]) -> None:
     width = max((len(t["topic"]) for t in d["topics"]), default=5) + 2
     for t in d["topics"]:
         print(f"  {t['topic']:<{width}}{t['messages']:>8}  {what(t)}")
+
+
+def no_odometry(topics: list[dict]) -> str:
+    """What a bag without an odometry topic lacks, naming the topics that look like one (odom or twist in the
+    name) and their types."""
+    near = [f"{t['topic']} is {t['type']}" for t in topics if any(w in t["topic"].lower() for w in ("odom", "twist"))]
+    return ("no nav_msgs/msg/Odometry or geometry_msgs/msg/TwistStamped topic"
+            + (f" ({'; '.join(near)})" if near else "") + ": source.kind: rosbag needs one")
