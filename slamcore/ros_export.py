@@ -158,13 +158,15 @@ class _Builder:
 
     def scan(self, stamp, scan, frame: str) -> Any:
         """A sensor_msgs/LaserScan of a foxglove.LaserScan (its ranges evenly spaced from start to end angle);
-        range_max is its longest finite return, as the log keeps no range limit."""
+        range_max is the next float32 above its longest finite return (the log keeps no range limit), so a reader
+        that takes a range at or beyond range_max for no return (REP 117) drops none of the scan's returns."""
         ranges = np.asarray(scan.ranges, np.float32)
         finite = ranges[np.isfinite(ranges)]
         step = (scan.end_angle - scan.start_angle) / max(len(ranges) - 1, 1)
         return _msg(self.ts, "sensor_msgs/msg/LaserScan", header=self.header(stamp, frame),
                     angle_min=scan.start_angle, angle_max=scan.end_angle, angle_increment=step,
-                    range_max=float(finite.max()) if len(finite) else 0.0, ranges=ranges,
+                    range_max=float(np.nextafter(finite.max(), np.float32(np.inf))) if len(finite) else 0.0,
+                    ranges=ranges,
                     intensities=np.asarray(scan.intensities, np.float32))
 
 

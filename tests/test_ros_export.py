@@ -344,6 +344,8 @@ def test_a_laser_runs_scans_are_in_the_bag(cli, tmp_path, fmt):
         np.testing.assert_array_equal(got.ranges, np.asarray(want.ranges, np.float32))
         assert got.angle_min == np.float32(want.angle_min) and got.angle_max == np.float32(want.angle_max)
         assert got.angle_increment == pytest.approx((want.angle_max - want.angle_min) / (len(want.ranges) - 1))
+        finite = got.ranges[np.isfinite(got.ranges)]  # REP 117: a range at range_max or beyond is no return
+        assert finite.max() < got.range_max == np.nextafter(finite.max(), np.float32(np.inf))
     (_, static, _), = msgs["/tf_static"]
     assert len(msgs["/map"]) == 1 and _latched(out) == {"/tf_static", "/map"}  # sent once: latched
     mount, = [s for s in static.transforms if s.child_frame_id == "laser"]
