@@ -20,6 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from slamcore.blocks import StepInputs
 from slamcore.metrics import MAP_GATE_M
+from slamcore.state import FREE
 
 if TYPE_CHECKING:
     from slamcore.backend import FilterSpec
@@ -113,9 +114,13 @@ class ParticleView:
 
     def best_map(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The highest-weight particle's occupied landmarks: Euclidean points (N, 2 or 3), their covariances and
-        ids (`ParticleSet.best_points`)."""
-        self.fetch("lm_mean", "lm_cov", "lm_anchor", "lm_id", "log_weight")
-        return read_only(self._scheduler.state.best_points(self.spec.measurement))
+        ids, through the measurement model's `points` (the camera's landmarks are rays). Only that particle's map
+        is read back (`fetch_particle`), with the log weights that pick it."""
+        m = self.best_particle()
+        row = self.fetch_particle(m, "lm_mean", "lm_cov", "lm_anchor", "lm_id")
+        used = row["lm_id"] != FREE
+        points, cov = self.spec.measurement.points(row["lm_mean"][used], row["lm_cov"][used], row["lm_anchor"][used])
+        return read_only((points, cov, row["lm_id"][used]))
 
     def fetch_particle(self, m: int, *names: str) -> dict[str, np.ndarray]:
         """Particle m's entries of fields, read-only (one particle's bytes where its backend can send one)."""

@@ -114,16 +114,6 @@ class ParticleSet:
         self.arrays["pose"][:] = pose
         self.arrays["pose_pred"][:] = pose
 
-    def best_points(self, measurement) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The highest-weight particle's landmarks as Euclidean points (N, 2 or 3), their x-y covariances
-        (N, 2, 2) and ids, through the measurement model's `points` (the camera's landmarks are rays)."""
-        m = int(np.argmax(self.arrays["log_weight"]))
-        occupied = self.arrays["lm_id"][m] != FREE
-        a = self.arrays
-        points, cov = measurement.points(a["lm_mean"][m][occupied], a["lm_cov"][m][occupied],
-                                         a["lm_anchor"][m][occupied])
-        return points, cov, a["lm_id"][m][occupied]
-
     @classmethod
     def view(cls, arrays: dict[str, np.ndarray], dims: dict[str, int], first: int = 0) -> ParticleSet:
         """A particle set over existing arrays (all with the same leading M = dims["M"]), without copying: a shard
