@@ -24,7 +24,6 @@ from slamcore.plugins import Registry, get_registry
 from slamcore.run import run_session
 from slamcore.scheduler import READBACK
 from slamcore.session import Session
-from slamcore.state import FREE
 
 #: The benchmark world: the simulator driven faster, so that 100 steps cover half the loop and the maps hold
 #: about 50 landmarks, with about 10 observations a step.
@@ -41,7 +40,7 @@ class BenchCell:
     block_ms: dict[str, float]  # block -> median ms over `steps` steps; "total" and "transfer" included
     transfer_bytes_per_step: float  # after the first step (which carries the initial state up)
     observations_per_step: float
-    landmarks_per_map: float
+    landmarks_best_map: float  # landmarks in the best particle's final map
     launches_per_step: float = 0.0
     wall_ms: float = 0.0  # median over repeats of the steps' summed wall time (step_wall_s) and the estimate's
     device_ms: float | None = None  # the same of the device backends' own kernel time, where they report it
@@ -162,20 +161,21 @@ def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: 
             cells.append(BenchCell(
                 name, m, n_steps, {k: float(np.median(v)) for k, v in per_rep.items()},
                 steady_bytes(sched.stats, n_steps), res.summary.observations / n_steps,
-                float(occupied.mean()), launches / n_steps, float(np.median(wall)),
+                float(occupied), launches / n_steps, float(np.median(wall)),
                 float(np.median(device)) if device else None, sync,
             ))
     return cells
 
 
 def _measure(cfg: RunConfig, registry: Registry):
-    """One run without sinks: its result, its scheduler (for the timings) and the landmarks of each map."""
+    """One run without sinks: its result, its scheduler (for the timings) and the landmarks of the best
+    particle's map (the run's end reads back that map alone, as a run with outputs does)."""
     session = Session(cfg, registry)
     try:
         result = run_session(session, [])
         if result.interrupted:  # Ctrl-C, SIGTERM or SIGHUP (slamcore.signals) end the benchmark, not only this
             raise KeyboardInterrupt  # run: the command says so in one line, exit 130, and prints no table
-        return result, session.scheduler, (session.state["lm_id"] != FREE).sum(1)
+        return result, session.scheduler, len(result.particles.best_map()[2])
     finally:
         session.close()
 
@@ -236,7 +236,7 @@ def format_table(cells: list[BenchCell], repeats: int, baseline: str | None = No
     lines.append("bytes/step".ljust(12) + "".join(f"{c.transfer_bytes_per_step:{width}.0f}" for c in cells))
     lines.append("launch/step".ljust(12) + "".join(f"{c.launches_per_step:{width}.1f}" for c in cells))
     lines.append("obs/step".ljust(12) + "".join(f"{c.observations_per_step:{width}.1f}" for c in cells))
-    lines.append("lm/map".ljust(12) + "".join(f"{c.landmarks_per_map:{width}.1f}" for c in cells))
+    lines.append("lm/best map".ljust(12) + "".join(f"{c.landmarks_best_map:{width}.1f}" for c in cells))
     lines.append("Total: the blocks' and transfers' times summed; wall: the steps' wall time (blocks, transfers, "
                  "the scheduler's own work) and the estimate's")
     if timed:

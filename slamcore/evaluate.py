@@ -98,9 +98,8 @@ def well_seen_accuracy(particles: ParticleView, existence_initial: int, err: np.
     """How many of the best particle's landmarks were observed more than WELL_SEEN times (its existence counter
     counts them), and which share of those lies within WITHIN_M of the true landmark; `err` is each landmark's
     distance to the one it is matched to (`metrics.map_errors`, NaN for none)."""
-    f = particles.fetch("lm_exist", "lm_id", "log_weight")
-    m = int(np.argmax(f["log_weight"]))
-    exist = f["lm_exist"][m][f["lm_id"][m] != FREE]
+    f = particles.fetch_particle(particles.best_particle(), "lm_exist", "lm_id")
+    exist = f["lm_exist"][f["lm_id"] != FREE]
     well = (exist - existence_initial + 1 > WELL_SEEN) & np.isfinite(err)
     if not well.any():
         return {}

@@ -18,7 +18,6 @@ from slamcore.session import Session
 from slamcore.signals import STOP_SIGNALS, on_stop_signal
 from slamcore.sinks.base import Sink
 from slamcore.sources.base import no_metadata
-from slamcore.state import PERSISTENT
 from slamcore.version import __version__
 
 
@@ -51,9 +50,16 @@ class StopRequests:
             signal.signal(s, old)
 
 
-def run_session(session: Session, sinks: list[Sink]) -> RunResult:
+#: the fields a run keeps of every particle once its backends are closed, besides the best particle's map
+#: (`Scheduler.keep_final`): what its outputs hold
+FINAL: tuple[str, ...] = ("pose", "log_weight")
+
+
+def run_session(session: Session, sinks: list[Sink], keep: tuple[str, ...] = FINAL) -> RunResult:
     """Run the session's steps through its scheduler, handing every step to the sinks. A runtime failure or an
-    interrupt ends the loop; the sinks still finish with the steps done, then the failure is raised again."""
+    interrupt ends the loop; the sinks still finish with the steps done, then the failure is raised again. The
+    result's particles keep the fields `keep` of every particle and the best particle's map (`close_backends`;
+    `keep=slamcore.PERSISTENT` keeps the whole final particle set)."""
     sensor = session.sensor
     evaluator = Evaluator(session)
     started: list[Sink] = []
@@ -76,11 +82,11 @@ def run_session(session: Session, sinks: list[Sink]) -> RunResult:
             except (SlamcoreError, OSError) as exc:
                 not_started = not_started or exc
     with StopRequests() as stops:
-        return _steps(session, started, evaluator, stops, not_started)
+        return _steps(session, started, evaluator, stops, not_started, keep)
 
 
 def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, stops: StopRequests,
-           not_started: Exception | None = None) -> RunResult:
+           not_started: Exception | None = None, keep: tuple[str, ...] = FINAL) -> RunResult:
     scheduler = session.scheduler
     interrupted, error, io_error, kind, cause = False, None, None, RunError, None
     t0 = time.perf_counter()
@@ -107,7 +113,7 @@ def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, stops: Sto
     interrupted = interrupted or stops.requested
     with shutting_down():  # a plugin's KeyboardInterrupt from here on is its failure (`boundary.shutting_down`)
         result = evaluator.result(time.perf_counter() - t0, interrupted, error)
-        closed = close_backends(scheduler)
+        closed = close_backends(scheduler, keep)
         if closed is not None and error is None:  # the run's first failure is the one it reports
             error, kind = str(closed), type(closed)
             result.summary.error = error
@@ -136,14 +142,15 @@ def guarded(sink: Sink, call, *args) -> None:
             raise
 
 
-def close_backends(scheduler: Scheduler) -> SlamcoreError | None:
-    """After the last step and before the sinks finish: the final particle set fetched to the host (it stays
-    readable there), then every backend closed (`Scheduler.close`, each a contained call). A failure here (a
-    backend's `close` that raises or exits, a last download) is returned, so the run's summary carries it as it
-    carries a failure in a step: closing the backends before the sinks finish is what lets summary.json and
-    run.mcap name it. `Session.close` then finds them closed."""
+def close_backends(scheduler: Scheduler, keep: tuple[str, ...] = FINAL) -> SlamcoreError | None:
+    """After the last step and before the sinks finish: the fields `keep` of every particle and the best
+    particle's map fetched to the host, where they stay readable (`Scheduler.keep_final`), then every backend
+    closed (`Scheduler.close`, each a contained call). A failure here (a backend's `close` that raises or exits, a
+    last download) is returned, so the run's summary carries it as it carries a failure in a step: closing the
+    backends before the sinks finish is what lets summary.json and run.mcap name it. `Session.close` then finds
+    them closed."""
     try:
-        scheduler.fetch(*PERSISTENT)
+        scheduler.keep_final(keep)
         scheduler.close()
     except SlamcoreError as exc:
         return exc
@@ -176,16 +183,15 @@ def _where(session: Session, result: RunResult) -> str:
 
 
 def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = None,
-        registry: Registry | None = None, owned: bool = False) -> RunResult:
+        registry: Registry | None = None, owned: bool = False, keep: tuple[str, ...] = FINAL) -> RunResult:
     """Run FastSLAM 2.0 as configured. With `out`, the run's sinks write their files there (also after a
-    failure), through `slamcore.outdir.OutputFolder` (`owned` as there)."""
+    failure), through `slamcore.outdir.OutputFolder` (`owned` as there). The result's particles hold the fields
+    `keep` of every particle and the best particle's map (`run_session`)."""
     session = Session(cfg, registry)
     try:
-        result = run_session(session, session.sinks(out, progress, owned))
-        session.scheduler.fetch(*PERSISTENT)  # the final particle set stays readable once the backends are closed
-        return result
+        return run_session(session, session.sinks(out, progress, owned), keep)
     finally:
         session.close()
 
 
-__all__ = ["run", "run_session"]
+__all__ = ["FINAL", "run", "run_session"]

@@ -39,7 +39,7 @@ from slamcore.boundary import (
 from slamcore.errors import ConfigError, RunError
 from slamcore.pose_estimate import weighted_mean_pose
 from slamcore.results import BlockStats, StepOutputs
-from slamcore.state import FIELDS, SCHEMA, STEP_FIELDS, ParticleSet
+from slamcore.state import FIELDS, PERSISTENT, SCHEMA, STEP_FIELDS, ParticleSet
 
 HOST = "host"
 #: the transfer row of host copies fetched outside a block (the estimate, sinks, sensors)
@@ -86,6 +86,8 @@ class Scheduler:
         self._written_by: dict[str, str] = {}  # field -> the closed block whose backend holds its newest copy
         # where the newest copy of each field lives
         self.fresh: dict[str, set[str]] = {f.name: {HOST} for f in SCHEMA}
+        #: after `keep_final`: (the best particle, its entries of the fields not kept whole, those fields)
+        self._final: tuple[int, dict[str, np.ndarray], frozenset[str]] | None = None
         self.stats: dict[str, BlockStats] = defaultdict(BlockStats)
         self.step_wall_s: list[float] = []
         self.outputs: StepOutputs = {}
@@ -125,6 +127,10 @@ class Scheduler:
         holders = self.fresh[name]
         if HOST in holders:
             return 0, 0.0
+        if self._final is not None and name in self._final[2]:
+            raise RunError(f"'{name}' of every particle was not kept after the run (it keeps the best particle's "
+                           f"map and {', '.join(sorted(n for n in FIELDS if HOST in self.fresh[n]))}): pass "
+                           f"keep=(..., '{name}') to slamcore.run.run or run_session to keep it")
         loc = next(iter(sorted(holders)))
         t0 = time.perf_counter()
         backend = self.backends[loc]
@@ -302,12 +308,26 @@ class Scheduler:
         st.transfer_s.append(secs)
         return {name: self.state[name] for name in names}
 
+    def keep_final(self, whole: tuple[str, ...]) -> None:
+        """Before the backends close: host copies of the fields `whole` (every particle's entries) and of the best
+        particle's entries of every other persistent field, which is what stays readable once they are closed
+        (`fetch` of another field then raises RunError, `fetch_particle` serves the best particle). The end of a
+        run moves its outputs' share of the maps, not every particle's."""
+        self.fetch(*whole, "log_weight")
+        m = int(np.argmax(self.state["log_weight"]))
+        rest = [n for n in PERSISTENT if HOST not in self.fresh[n]]
+        self._final = (m, self.fetch_particle(m, *rest), frozenset(rest))
+
     def fetch_particle(self, m: int, *names: str) -> dict[str, np.ndarray]:
         """Particle m's entries of fields, from the backend holding the newest copy when it can send one particle
-        (`Backend.download_particle`), else from the host copy (downloaded whole); counted under 'readback'."""
+        (`Backend.download_particle`), else from the host copy (downloaded whole); counted under 'readback'. After
+        `keep_final` the best particle's entries come from what it kept."""
         out, moved, secs = {}, 0, 0.0
         for name in names:
             holders = self.fresh[name]
+            if self._final is not None and name in self._final[2] and m == self._final[0]:
+                out[name] = self._final[1][name]
+                continue
             if HOST not in holders:
                 backend = self.backends[next(iter(sorted(holders)))]
                 t0 = time.perf_counter()

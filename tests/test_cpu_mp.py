@@ -19,7 +19,7 @@ from slamcore.conformance import assert_conforms
 from slamcore.errors import RunError
 from slamcore.models import DiffDrive, RangeBearing
 from slamcore.run import run
-from slamcore.state import ParticleSet
+from slamcore.state import PERSISTENT, ParticleSet
 
 
 @pytest.mark.parametrize("workers", [1, 2, 3])
@@ -30,7 +30,7 @@ def test_conformance_for_every_worker_count(workers):
 def whole_run(config: str, assignment: dict[str, str], workers: int = 2, steps: int = 300):
     sets = [f"source.steps={steps}", "output.sinks.plot=false", "output.sinks.mcap=false",
             f"backends.options.cpu_mp.workers={workers}", *(f"backends.{b}={n}" for b, n in assignment.items())]
-    return run(load_config(config, sets), progress=False)
+    return run(load_config(config, sets), progress=False, keep=PERSISTENT)
 
 
 @pytest.mark.parametrize("workers", [1, 2, 3])

@@ -14,7 +14,7 @@ from slamcore.config import load_config
 from slamcore.conformance import assert_conforms
 from slamcore.errors import ConfigError
 from slamcore.models import DiffDrive, RangeBearing
-from slamcore.state import ParticleSet
+from slamcore.state import PERSISTENT, ParticleSet
 
 pytest.importorskip("pyopencl")
 from slamcore_opencl import device as cldevice  # noqa: E402
@@ -179,12 +179,12 @@ def test_a_camera_run_on_opencl_is_as_accurate_as_on_numpy(cli, tmp_path):
     assert np.mean(ate["opencl"]) < 1.25 * np.mean(ate["numpy"]) + 0.02, ate
 
 
-def _run(sync: str, steps: int, extra: tuple[str, ...] = ()):
+def _run(sync: str, steps: int, extra: tuple[str, ...] = (), keep=PERSISTENT):
     from slamcore.run import run
 
     cfg = load_config("configs/sim.yaml", [f"source.steps={steps}", "backends.default=opencl", f"backends.sync={sync}",
                                            "output.sinks.plot=false", "output.sinks.mcap=false", *extra])
-    return run(cfg, out=None, progress=False)
+    return run(cfg, out=None, progress=False, keep=keep)
 
 
 def test_a_pipelined_step_is_the_same_filter_in_one_fused_launch():
@@ -206,3 +206,22 @@ def test_a_full_map_stops_a_pipelined_run_as_a_synchronised_one(cli, tmp_path):
                 "--set", f"backends.sync={sync}", "--set", "filter.map_capacity=4", "--set", "filter.map_full=error",
                 "--set", "output.sinks.plot=false", "--set", "source.steps=50")
         assert r.returncode == 1 and "map" in r.stderr and "Traceback" not in r.stderr, (sync, r.stderr)
+
+
+def test_the_end_of_a_run_reads_back_the_best_map_and_the_poses_not_every_map():
+    """A device run's end keeps the poses, the log weights and the best particle's map (what the outputs hold):
+    the bytes its last read moves are those, not every particle's map; the best map is the one the whole final
+    set holds, and another field of every particle is one line saying how to keep it."""
+    from slamcore.errors import RunError
+    from slamcore.run import FINAL
+
+    whole, lean = _run("block", 30), _run("block", 30, keep=FINAL)
+    assert np.array_equal(whole.estimate, lean.estimate)
+    M, C = lean.particles.spec.particles, lean.particles.spec.capacity
+    end = lean.stats["readback"].transfer_bytes[-2:]  # keep_final: pose + log_weight, then the best map's rows
+    assert 0 < sum(end) <= M * (3 + 1) * 4 + C * (2 + 4 + 1 + 1 + 8 + 4) * 4, end
+    assert sum(whole.stats["readback"].transfer_bytes[-2:]) > M * C * 4  # every map, as before
+    for a, b in zip(whole.particles.best_map(), lean.particles.best_map(), strict=True):
+        assert np.array_equal(a, b)
+    with pytest.raises(RunError, match=r"^'lm_mean' of every particle was not kept after the run .*keep="):
+        lean.particles.fetch("lm_mean")

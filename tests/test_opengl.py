@@ -12,6 +12,7 @@ from conftest import lockstep
 from slamcore.blocks import BLOCK_NAMES
 from slamcore.config import load_config
 from slamcore.conformance import assert_conforms
+from slamcore.state import PERSISTENT
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -231,7 +232,7 @@ def test_a_pipelined_step_on_opengl_is_the_same_filter(mode):
         cfg = load_config("configs/sim.yaml", ["source.steps=100", "backends.default=opengl", f"backends.sync={sync}",
                                                f"backends.options.opengl.mode={mode}", "output.sinks.plot=false",
                                                "output.sinks.mcap=false"])
-        return run(cfg, out=None, progress=False)
+        return run(cfg, out=None, progress=False, keep=PERSISTENT)
 
     a, b = one("block"), one("step")
     assert np.array_equal(a.estimate, b.estimate) and np.array_equal(a.particles["lm_mean"], b.particles["lm_mean"])
