@@ -297,7 +297,7 @@ class RunRecorder:
         if not inp.K:
             return []
         m = P.best_particle()
-        a = int(P.fetch("ancestor")["ancestor"][m])
+        a = int(P.fetch_particle(m, "ancestor")["ancestor"])
         assoc = np.asarray(P.fetch_particle(a, "assoc")["assoc"]).tolist()
         ids = np.asarray(P.fetch_particle(m, "lm_id")["lm_id"])
         known = inp.ids is not None and P.spec.association == "known"
