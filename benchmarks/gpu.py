@@ -1,6 +1,6 @@
 """The GPU benchmark (issue 9): check the machine, run the conformance suites there, time every backend.
 
-    python benchmarks/gpu.py --out DIR [--parts check,sim,sim-step,camera] [--cpu-max 65536] [--gpu-max 1048576]
+    python benchmarks/gpu.py --out DIR [--parts check,sim,sim-step,camera,vp-run] [--cpu-max 65536] [--gpu-max 1048576]
     python benchmarks/gpu.py --from-json DIR      # tables and plots again from the saved records
 
 - `check`: the GPU (nvidia-smi), the OpenCL platforms and the GL renderer, which must be NVIDIA ones (else exit 1,
@@ -14,6 +14,10 @@
   whole filter, the kernels' own time (profiling events) and the host's share a step.
 - `camera`: the monocular camera model on every backend, on the camera point world (configs/sim_camera_points.yaml:
   the camera's inverse-depth landmarks and pixel observations, without rendering images), up to `--camera-max`.
+- `vp-run`: whole Victoria Park runs as users run them (`slamcore run configs/victoria_park.yaml -o DIR`, the
+  default sinks, `backends.sync: step`) at `--vp-particles` on `--vp-backends`: the command's wall time, the
+  run's own (summary.json's wall_s), the bytes it moved between host and device (transfer_bytes, by block) and
+  its ATE; `--vp-steps` cuts the log (default: whole).
 
 Every part saves its records (DIR/PART.json) and prints Table 1's layout with the speedup over cpu_mp (Fig. 4) and
 CPP (Fig. 5); DIR/PART.png holds Figures 2-5. The parts run apart too, for machines that cap a command's time.
@@ -84,6 +88,44 @@ def part(name: str, backends: list[str], sizes: dict[str, list[int]], steps: int
     return recs
 
 
+def vp_runs(backends: list[str], particles: list[int], steps: int | None, out: Path) -> list[dict]:
+    """Whole Victoria Park runs through the command line, with run.mcap and the other default outputs."""
+    import time
+
+    recs = []
+    for b in backends:
+        name, mode = (b.split("-", 1) + [""])[:2]
+        for m in particles:
+            run_dir = out / f"vp-{b}-{m}"
+            cmd = [sys.executable, "-m", "slamcore.cli", "run", "configs/victoria_park.yaml", "-o", str(run_dir),
+                   "--set", f"filter.particles={m}", "--set", f"backends.default={name}", "--set",
+                   "backends.sync=step", *(["--set", f"backends.options.opengl.mode={mode}"] if mode else []),
+                   *(["--set", f"steps={steps}"] if steps else [])]
+            t0 = time.perf_counter()
+            r = subprocess.run(cmd, capture_output=True, text=True)
+            wall = time.perf_counter() - t0
+            if r.returncode != 0:
+                print(f"vp-run: {b} at {m} failed: {r.stderr.strip()[-300:]}", flush=True)
+                continue
+            s = json.loads((run_dir / "summary.json").read_text())
+            recs.append({"backend": b, "particles": m, "steps": s["steps"], "command_wall_s": wall,
+                         "run_wall_s": s["wall_s"], "transfer_bytes": s["transfer_bytes"],
+                         "transfer_bytes_by_block": s["transfer_bytes_by_block"],
+                         "ate_se2_aligned_rmse_m": s.get("ate_se2_aligned_rmse_m"), "ate_rmse_m": s.get("ate_rmse_m")})
+            (out / "vp-run.json").write_text(json.dumps(recs, indent=1) + "\n")
+    lines = ["Victoria Park, whole runs with the default outputs (backends.sync: step)",
+             f"{'backend':18}{'particles':>10}{'steps':>7}{'command s':>11}{'run s':>9}{'MB moved':>10}"
+             f"{'ATE al. m':>10}"]
+    for r in recs:
+        lines.append(f"{r['backend']:18}{r['particles']:>10}{r['steps']:>7}{r['command_wall_s']:>11.1f}"
+                     f"{r['run_wall_s']:>9.1f}{r['transfer_bytes'] / 1e6:>10.1f}"
+                     f"{(r['ate_se2_aligned_rmse_m'] or float('nan')):>10.3f}")
+    table = "\n".join(lines)
+    (out / "vp-run.txt").write_text(table + "\n")
+    print(f"== vp-run\n{table}", flush=True)
+    return recs
+
+
 def report(name: str, recs: list[dict], out: Path, table: str | None = None) -> None:
     from slamcore.plot import plot_bench
 
@@ -107,6 +149,9 @@ def main() -> None:
     ap.add_argument("--backends", help="only these bench columns (default: all five)")
     ap.add_argument("--sizes", help="only these particle counts (default: 16 ... 2^20, within the limits above)")
     ap.add_argument("--any-device", action="store_true", help="time whatever OpenCL and GL devices are here")
+    ap.add_argument("--vp-particles", default="4096,16384", help="vp-run: particle counts")
+    ap.add_argument("--vp-backends", default="opencl", help="vp-run: backends (opencl, opengl-compute, ...)")
+    ap.add_argument("--vp-steps", type=int, help="vp-run: the log's first steps only (default: whole)")
     ap.add_argument("--from-json", help="a folder of saved records: plot them again, run nothing")
     args = ap.parse_args()
     if args.from_json:
@@ -132,6 +177,8 @@ def main() -> None:
     if "sim-step" in parts:
         part("sim-step", [b for b in GPU if b in chosen], sizes(0, args.gpu_max), args.steps, args.repeats, {},
              "step", out)
+    if "vp-run" in parts:
+        vp_runs(args.vp_backends.split(","), [int(m) for m in args.vp_particles.split(",")], args.vp_steps, out)
     if "camera" in parts:
         cam = sizes(min(args.cpu_max, 16384), args.camera_max)
         part("camera", [b for b in CPU + GPU if b in chosen], cam, args.steps, 1,

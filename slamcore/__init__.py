@@ -21,7 +21,7 @@ from slamcore.backend import (
 from slamcore.blocks import BLOCK_NAMES, BLOCKS, PIPELINE, Block, StepInputs
 from slamcore.errors import ConfigError, RunError, SlamcoreError, warn_once
 from slamcore.hookspecs import hookimpl
-from slamcore.pose_estimate import weighted_mean_pose
+from slamcore.pose_estimate import ParticleSummary, weighted_mean_pose
 from slamcore.state import FIELDS, FREE, GATED, ID_STRIDE, IGNORED, NEW, PERSISTENT, SCHEMA, ParticleSet
 from slamcore.version import __version__
 
@@ -29,6 +29,6 @@ __all__ = [
     "__version__",
     "BLOCKS", "BLOCK_NAMES", "FIELDS", "FREE", "GATED", "ID_STRIDE", "IGNORED", "NEW", "PERSISTENT", "PIPELINE",
     "SCHEMA", "Availability", "Backend", "BackendOptions", "Block", "ConfigError", "Deferred", "FilterSpec",
-    "ParticleSet", "RunError", "SlamcoreError", "StepInputs", "checked_map_drops", "hookimpl", "map_full_error",
-    "resolve", "rng", "warn_once", "weighted_mean_pose",
+    "ParticleSet", "ParticleSummary", "RunError", "SlamcoreError", "StepInputs", "checked_map_drops", "hookimpl",
+    "map_full_error", "resolve", "rng", "warn_once", "weighted_mean_pose",
 ]

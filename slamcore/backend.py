@@ -18,6 +18,7 @@ from slamcore.blocks import StepInputs
 from slamcore.config import describe_validation_error
 from slamcore.errors import ConfigError, RunError
 from slamcore.models import MeasurementModel, MotionModel
+from slamcore.pose_estimate import ParticleSummary
 from slamcore.schema import Checked
 from slamcore.state import ParticleSet
 
@@ -201,6 +202,14 @@ class Backend:
         """The weighted mean pose (x, y, theta; circular mean of theta) computed where the particles are, or None
         (the default) to have the scheduler download pose and log_weight and compute it on the host. Called only
         when this backend holds the newest pose and log_weight."""
+        return None
+
+    def particle_summary(self) -> ParticleSummary | None:
+        """The particle set's summary (`slamcore.pose_estimate.ParticleSummary`: the weights' moments about
+        particle 0's pose, the box of the poses, the non-finite count, the best particle) reduced where the
+        particles are, or None (the default) to have the scheduler download pose and log_weight. Called only when
+        this backend holds the newest pose and log_weight; what it returns stands for them until a block writes
+        either, so the estimate, the health check and the best particle read a few hundred bytes a step."""
         return None
 
     def take_device_seconds(self) -> dict[str, float]:

@@ -86,6 +86,11 @@ class Health:
       `travel`, the sum of |delta_s| of its readings) with its noise (std `sigma` of that length, from the motion
       model's noise); the new estimate lies within the new particles, so it moved at most
       spread + travel + JUMP_SIGMAS * sigma + JUMP_MARGIN_M (the margin for the measurement's pull in FB3).
+
+    Where a device backend reduces the particle summary (`Scheduler.summary`), the NaN check is its count of
+    non-finite weights and poses (the host copies are read only when it finds one, for the line), the best
+    particle is its argmax, and `spread` its box's farthest corner from the estimate: a bound, never below the
+    particles' own largest distance, so the check allows no less than with the particles read back.
     """
 
     def __init__(self, scheduler: Scheduler):
@@ -109,12 +114,13 @@ class Health:
         scheduler = self.scheduler
         check_health(k, inputs, answer, scheduler)
         where = f"step {k} (t={inputs.t:.3f})"
-        f = scheduler.fetch("pose", "log_weight")
-        if np.any(np.isnan(f["log_weight"])):
+        summary = scheduler.summary()  # a device backend's: the poses and weights stay where they are
+        f = scheduler.fetch("pose", "log_weight") if summary is None or summary.bad else None
+        if f is not None and np.any(np.isnan(f["log_weight"])):
             raise RunError(f"{where}: NaN log-weights (written by {written_by('log_weight')}) after this step's "
                            f"update, from {inputs.K} observations; check the measurement model's noise "
                            "(measurement.sigma_*) and the input")
-        m = int(np.argmax(f["log_weight"]))
+        m = scheduler.best_particle()
         p = scheduler.fetch_particle(m, "pose_cov", "lm_cov", "lm_mean", "lm_id")
         covs = [p["pose_cov"]] if answer.cov is None else [p["pose_cov"], answer.cov]
         bad_pose = _not_spd(np.stack(covs), strict=False)  # one call for both
@@ -143,4 +149,5 @@ class Health:
                            f"{JUMP_SIGMAS:g}, the particles' spread {self.spread:.3g} m, {JUMP_MARGIN_M:g} m margin); "
                            "the filter diverged: check the measurement noise (measurement.sigma_*) against the data")
         self.last = np.asarray(answer.pose, float)
-        self.spread = float(np.max(np.hypot(*(f["pose"][:, :2] - self.last[:2]).T), initial=0.0))
+        self.spread = summary.spread(self.last) if f is None else \
+            float(np.max(np.hypot(*(f["pose"][:, :2] - self.last[:2]).T), initial=0.0))

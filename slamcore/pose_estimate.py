@@ -94,6 +94,66 @@ def dominant_cluster(pose: np.ndarray, log_weight: np.ndarray, link: float) -> P
     return PoseEstimate(mean, cov, share)
 
 
+@dataclass(frozen=True)
+class ParticleSummary:
+    """What the estimate and the health check need of the particle set, reduced where the particles are (a device
+    backend's `Backend.particle_summary`), so that a step reads back a few hundred bytes instead of every pose and
+    log weight: the weights' moments about a reference pose (particle 0's), the box the poses span about it, the
+    number of non-finite log weights or poses, and the highest-weight particle.
+
+    `sums` are the weighted sums (w = exp(lw - max lw)) of (1, ex, ey, eth, ex ex, ex ey, ey ey, ex eth, ey eth,
+    eth eth, sin th, cos th), e = pose - ref with eth wrapped; `low`, `high` the box of e; `best` numpy's argmax of
+    the log weights."""
+
+    ref: np.ndarray
+    sums: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+    bad: int
+    best: int
+
+    @classmethod
+    def of(cls, pose: np.ndarray, log_weight: np.ndarray) -> ParticleSummary:
+        """The summary computed on the host, in float64 (what a device backend's reduction stands for)."""
+        pose, lw = np.asarray(pose, float), np.asarray(log_weight, float)
+        ok = np.isfinite(lw) & np.all(np.isfinite(pose), axis=1)
+        ref = pose[0].copy()
+        p, v = pose[ok], lw[ok]
+        w = np.exp(v - v.max()) if len(v) else v
+        e = p - ref
+        e[:, 2] = wrap_angle(e[:, 2])
+        terms = np.stack([np.ones(len(p)), e[:, 0], e[:, 1], e[:, 2], e[:, 0] ** 2, e[:, 0] * e[:, 1], e[:, 1] ** 2,
+                          e[:, 0] * e[:, 2], e[:, 1] * e[:, 2], e[:, 2] ** 2, np.sin(p[:, 2]), np.cos(p[:, 2])], 1)
+        best = int(np.flatnonzero(ok)[np.argmax(v)]) if len(v) else -1
+        return cls(ref, w @ terms, e.min(0, initial=np.inf), e.max(0, initial=-np.inf), int((~ok).sum()), best)
+
+    def estimate(self, link: float) -> PoseEstimate | None:
+        """`dominant_cluster`'s answer when the box shows that the particles form one cluster (their positions span
+        at most two cells of side `link` on each axis, so every occupied cell touches every other) and their
+        headings span less than a quarter turn (so no difference from the mean wraps, and the moments about the
+        reference give the covariance); None otherwise (the caller clusters the particles themselves)."""
+        lo, hi = self.ref[:2] + self.low[:2], self.ref[:2] + self.high[:2]
+        one = np.all(np.floor(hi / link) - np.floor(lo / link) <= 1)
+        if self.bad or not one or self.high[2] - self.low[2] >= np.pi / 2 or not self.sums[0] > 0:
+            return None
+        S = self.sums / self.sums[0]
+        _, ex, ey, et, xx, xy, yy, xt, yt, tt, sn, cs = S
+        th = np.arctan2(sn, cs)
+        c = wrap_angle(th - self.ref[2])  # the circular mean about the reference
+        a = np.array([ex, ey])
+        cov = np.empty((3, 3))
+        cov[:2, :2] = np.array([[xx, xy], [xy, yy]]) - np.outer(a, a)
+        cov[2, :2] = cov[:2, 2] = np.array([xt, yt]) - a * et
+        cov[2, 2] = tt - 2 * c * et + c * c
+        mean = np.array([self.ref[0] + ex, self.ref[1] + ey, wrap_angle(th)])
+        return PoseEstimate(mean, cov, 1.0)
+
+    def spread(self, pose: np.ndarray) -> float:
+        """An upper bound of the particles' largest distance from `pose` (the box's farthest corner)."""
+        d = np.maximum(np.abs(self.ref[:2] + self.low[:2] - pose[:2]), np.abs(self.ref[:2] + self.high[:2] - pose[:2]))
+        return float(np.hypot(*d))
+
+
 @dataclass
 class BoundedFollow:
     """The continuous estimate: each step the previous answer moved by the step's odometry (ds, dth as
@@ -130,5 +190,5 @@ class BoundedFollow:
         return self.pose.copy(), event
 
 
-__all__ = ["BoundedFollow", "PoseEstimate", "clusters", "dominant_cluster", "normalised_weights", "weighted_mean",
-           "weighted_mean_pose", "weighted_pose"]
+__all__ = ["BoundedFollow", "ParticleSummary", "PoseEstimate", "clusters", "dominant_cluster", "normalised_weights",
+           "weighted_mean", "weighted_mean_pose", "weighted_pose"]

@@ -131,7 +131,9 @@ class ParticleView:
         return self.fetch(name)[name]
 
     def best_particle(self) -> int:
-        return int(np.argmax(self.fetch("log_weight")["log_weight"]))
+        """The highest-weight particle (numpy's argmax of log_weight; from a device backend's summary where it
+        reduces one, so no log weights are read back)."""
+        return self._scheduler.best_particle()
 
 
 @dataclass(frozen=True)

@@ -37,7 +37,7 @@ from slamcore.boundary import (
     non_finite_output,
 )
 from slamcore.errors import ConfigError, RunError
-from slamcore.pose_estimate import weighted_mean_pose
+from slamcore.pose_estimate import ParticleSummary, weighted_mean_pose
 from slamcore.results import BlockStats, StepOutputs
 from slamcore.state import FIELDS, PERSISTENT, SCHEMA, STEP_FIELDS, ParticleSet
 
@@ -86,6 +86,8 @@ class Scheduler:
         self._written_by: dict[str, str] = {}  # field -> the closed block whose backend holds its newest copy
         # where the newest copy of each field lives
         self.fresh: dict[str, set[str]] = {f.name: {HOST} for f in SCHEMA}
+        self._summary: ParticleSummary | None = None  # of the newest pose and log_weight (`summary`)
+        self._best: int | None = None  # the highest-weight particle of the newest log_weight (`best_particle`)
         #: after `keep_final`: (the best particle, its entries of the fields not kept whole, those fields)
         self._final: tuple[int, dict[str, np.ndarray], frozenset[str]] | None = None
         self.stats: dict[str, BlockStats] = defaultdict(BlockStats)
@@ -199,6 +201,10 @@ class Scheduler:
                 if closed and self._finite_in[block]:
                     check_finite(who, block, name, array, when=self._when)
         moved += backend.take_input_bytes()
+        if "pose" in spec.writes or "log_weight" in spec.writes:
+            self._summary = None
+            if "log_weight" in spec.writes:
+                self._best = None
         for name in spec.writes:
             self.fresh[name] = {loc}
             if closed and loc != HOST:  # checked when it comes in (`_to_host`)
@@ -296,6 +302,7 @@ class Scheduler:
             self.state.arrays[name] = array.copy()
         self.state.dims = dict(state.dims)
         self.fresh = {f.name: {HOST} for f in SCHEMA}
+        self._summary = self._best = None
 
     def fetch(self, *names: str) -> dict[str, np.ndarray]:
         """Host copies of fields (downloaded when a backend holds the newer copy); counted under 'readback'."""
@@ -313,8 +320,8 @@ class Scheduler:
         particle's entries of every other persistent field, which is what stays readable once they are closed
         (`fetch` of another field then raises RunError, `fetch_particle` serves the best particle). The end of a
         run moves its outputs' share of the maps, not every particle's."""
-        self.fetch(*whole, "log_weight")
-        m = int(np.argmax(self.state["log_weight"]))
+        self.fetch(*whole)
+        m = self.best_particle()
         rest = [n for n in PERSISTENT if HOST not in self.fresh[n]]
         self._final = (m, self.fetch_particle(m, *rest), frozenset(rest))
 
@@ -345,6 +352,39 @@ class Scheduler:
         st.transfer_bytes.append(moved)
         st.transfer_s.append(secs)
         return out
+
+    def summary(self) -> ParticleSummary | None:
+        """The particle summary of the newest pose and log_weight (`slamcore.pose_estimate.ParticleSummary`) from
+        the backend holding both (`Backend.particle_summary`), computed once until a block writes either; None
+        where the host holds them or the backend computes none (the caller then fetches pose and log_weight)."""
+        if self._summary is not None:
+            return self._summary
+        holders = self.fresh["pose"] & self.fresh["log_weight"]
+        if HOST in holders:
+            return None
+        for loc in sorted(holders):
+            backend = self.backends[loc]
+            t0 = time.perf_counter()
+            with contained(self.who(backend), "particle_summary"):
+                summary = backend.particle_summary()
+            if summary is not None:
+                st = self.stats[READBACK]
+                st.transfer_bytes.append(backend.take_input_bytes())
+                st.transfer_s.append(time.perf_counter() - t0)
+                self._summary = summary
+                if summary.best >= 0:
+                    self._best = summary.best
+                return summary
+        return None
+
+    def best_particle(self) -> int:
+        """The highest-weight particle (numpy's argmax of log_weight): from the particle summary where a backend
+        computes one, else from the host copy of log_weight."""
+        if self._best is None:
+            self.summary()
+        if self._best is None:  # no summary, or one with no finite weight (the host copy: numpy's first NaN)
+            self._best = int(np.argmax(self.fetch("log_weight")["log_weight"]))
+        return self._best
 
     def mean_pose(self) -> np.ndarray:
         """The weighted mean pose (circular mean for the heading), on the backend holding the particles when it

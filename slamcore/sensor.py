@@ -100,7 +100,7 @@ class Extractor:
 
 def best_particle_prediction(sched: Scheduler) -> Prediction:
     """The predictions of the highest-weight particle's landmarks in view at its predicted pose."""
-    m = int(np.argmax(sched.fetch("log_weight")["log_weight"]))
+    m = sched.best_particle()
     f = sched.fetch_particle(m, "pose_pred", "pose_cov", "lm_mean", "lm_cov", "lm_anchor", "lm_id")
     meas = sched.spec.measurement
     occupied = np.nonzero(f["lm_id"] >= 0)[0]

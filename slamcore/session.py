@@ -320,11 +320,16 @@ class Session:
                           answer.cov, self.dead_reckoning.copy(), raw, events)
 
     def estimate(self) -> PoseEstimate:
-        """The step's estimate as `filter.estimate` says: `cluster` (the dominant cluster, one readback of pose and
+        """The step's estimate as `filter.estimate` says: `cluster` (the dominant cluster: from the particle summary
+        where a device backend reduces one and it shows a single cluster, else from one readback of pose and
         log_weight) or `mean` (the weighted mean of all particles, reduced on the device where the backend can)."""
         cfg = self.config.filter
         if cfg.estimate == "mean":
             return PoseEstimate(self.scheduler.mean_pose(), None, 1.0)
+        summary = self.scheduler.summary()  # the particles' moments where they are (a device backend's)
+        answer = summary.estimate(cfg.estimate_link_m) if summary is not None else None
+        if answer is not None:
+            return answer
         f = self.scheduler.fetch("pose", "log_weight")
         return dominant_cluster(f["pose"], f["log_weight"], cfg.estimate_link_m)
 

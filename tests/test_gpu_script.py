@@ -36,3 +36,22 @@ def test_every_part_saves_its_records_table_and_figures(tmp_path):
         assert {r["backend"] for r in recs} == backends and {r["sync"] for r in recs} == {sync}
         assert {r["particles"] for r in recs} == {16} and (tmp_path / f"{part}.txt").read_text().startswith("FastSLAM")
         assert (tmp_path / f"{part}.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_whole_run_part_runs_victoria_park_as_a_user_does(tmp_path):
+    """vp-run: `slamcore run configs/victoria_park.yaml` with its default outputs, a record of its wall time, the
+    bytes it moved (summary.json's) and its ATE, per backend and particle count."""
+    pytest.importorskip("pyopencl")
+    from tests.conftest import dataset, need
+
+    need(dataset("victoria-park"))
+    r = gpu_py("--any-device", "--parts", "vp-run", "--vp-particles", "16,32", "--vp-steps", "40",
+               "--vp-backends", "opencl", out=tmp_path)
+    assert r.returncode == 0, r.stderr
+    recs = json.loads((tmp_path / "vp-run.json").read_text())
+    assert [(x["backend"], x["particles"], x["steps"]) for x in recs] == [("opencl", 16, 40), ("opencl", 32, 40)]
+    for x in recs:
+        summary = json.loads((tmp_path / f"vp-opencl-{x['particles']}" / "summary.json").read_text())
+        assert x["transfer_bytes"] == summary["transfer_bytes"] > 0 and x["command_wall_s"] > x["run_wall_s"] > 0
+        assert (tmp_path / f"vp-opencl-{x['particles']}" / "run.mcap").stat().st_size > 0
+    assert (tmp_path / "vp-run.txt").read_text().startswith("Victoria Park, whole runs")

@@ -30,6 +30,7 @@ from slamcore import (
     ConfigError,
     FilterSpec,
     ParticleSet,
+    ParticleSummary,
     StepInputs,
     hookimpl,
 )
@@ -37,6 +38,7 @@ from slamcore.device import (
     COUNTERS_RESET,
     DEVICE_MEAN_POSE,
     SCHEMES,
+    SUMMARY_OUT,
     DeviceBackend,
     from_particle_fastest,
     literals,
@@ -46,6 +48,7 @@ from slamcore.device import (
     reading_terms,
     sources_of_plugins,
     splice,
+    summary_of_partials,
     to_particle_fastest,
 )
 from slamcore.rng import seed_key
@@ -164,6 +167,7 @@ class OpenCLBackend(DeviceBackend):
         self.block = ""
         self.pending: list[tuple[str, str, tuple]] = []  # pipelined: (block, kernel, args) held for fusing
         self.read_cache: dict[str, np.ndarray] = {}  # counters and stats read back since the last launch
+        self.summary_out = None  # the particle summary's partials, made at its first use
 
     # --- fields -------------------------------------------------------------------------------------------
     def _shape(self, name: str, dims: dict[str, int]) -> tuple[int, ...]:
@@ -445,6 +449,27 @@ class OpenCLBackend(DeviceBackend):
         self._launch_groups("estimate_partial", g, self.buf["pose"], self.buf["log_weight"], self.stats,
                             self.partials)
         return mean_pose_of_sums(self._read("partials", self.partials, 5 * g, np.float32))
+
+    def particle_summary(self) -> ParticleSummary | None:
+        """The summary reduced on the device (SUMMARY_OUT floats a work-group come back) from DEVICE_MEAN_POSE
+        particles up, as the mean pose; below, downloading pose and log_weight costs less than its launches."""
+        if self.M < DEVICE_MEAN_POSE:
+            return None
+        self._flush()
+        self.block = "summary"
+        g = self.groups
+        self._weights_max()
+        if self.summary_out is None:
+            self.summary_out = self._scratch_buffer(4 * (SUMMARY_OUT * g + 3))
+        self._launch_groups("summary_partial", g, self.buf["pose"], self.buf["log_weight"], self.stats,
+                            self.summary_out)
+        self.read_cache.pop("summary", None)
+        return summary_of_partials(self._read("summary", self.summary_out, SUMMARY_OUT * g + 3, np.float32))
+
+    def _scratch_buffer(self, nbytes: int):
+        import pyopencl as cl
+
+        return cl.Buffer(self.ctx, cl.mem_flags.READ_WRITE, nbytes)
 
     def _scan(self, a) -> None:
         M, g = self.M, self.scan_groups

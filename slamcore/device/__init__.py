@@ -12,6 +12,7 @@ import numpy as np
 from slamcore.backend import Backend, Deferred, FilterSpec, checked_map_drops
 from slamcore.errors import ConfigError
 from slamcore.models.motion import wrap_angle
+from slamcore.pose_estimate import ParticleSummary
 from slamcore.state import FREE, GATED, ID_STRIDE, IGNORED, NEW
 
 #: The folder of the shared kernel sources.
@@ -228,6 +229,29 @@ class DeviceBackend(Backend):
         if value >= threshold:
             return {"neff": value, "resampled": False}, None
         return {"neff": value, "resampled": True}, float("inf")
+
+
+#: the floats a work-group of the particle summary hands back (`summary_of_partials`): its SUMMARY_SUMS sums
+#: (resample.h), the box's three minima and three maxima, the count of non-finite particles, its highest log weight
+#: and that particle
+SUMMARY_SUMS = 12
+SUMMARY_OUT = SUMMARY_SUMS + 9
+
+
+def summary_of_partials(partials: np.ndarray) -> ParticleSummary:
+    """The particle summary (`slamcore.pose_estimate.ParticleSummary`) from per-group partials (float32,
+    SUMMARY_OUT a group, the particle as int32 bits, then the reference pose): the sums added in float64, the box
+    and the count folded, the best particle that of the highest of the groups' log weights (the first of equal
+    ones, as numpy's argmax over all particles)."""
+    p = np.asarray(partials, np.float32)
+    groups = (len(p) - 3) // SUMMARY_OUT
+    g = p[:groups * SUMMARY_OUT].reshape(groups, SUMMARY_OUT)
+    S = SUMMARY_SUMS
+    top, m = g[:, S + 7], g[:, S + 8].copy().view(np.int32)
+    best = int(m[top == top.max()].min()) if np.any(np.isfinite(top)) else -1
+    return ParticleSummary(ref=p[groups * SUMMARY_OUT:].astype(np.float64), sums=g[:, :S].astype(np.float64).sum(0),
+                           low=g[:, S:S + 3].min(0).astype(np.float64),
+                           high=g[:, S + 3:S + 6].max(0).astype(np.float64), bad=int(g[:, S + 6].sum()), best=best)
 
 
 def mean_pose_of_sums(partials: np.ndarray) -> np.ndarray:

@@ -104,6 +104,15 @@ FN int residual_ancestor(CDF(copies) CDF(resid) int j, uint step, uint k0, uint 
 // the estimate's terms of a particle (slamcore.scheduler.weighted_mean_pose) with weight w: w (x, y, sin th, cos th)
 FN V4 pose_terms(float w, float x, float y, float th) { return MAKE4(w * x, w * y, w * sin(th), w * cos(th)); }
 
+// The particle summary (slamcore.pose_estimate.ParticleSummary): a particle's pose e = (ex, ey, eth) about the
+// reference pose r (particle 0's; eth wrapped), and its weighted moments w (1, ex, ey, eth, ex ex, ex ey, ey ey,
+// ex eth, ey eth, eth eth, sin th, cos th), SUMMARY_SUMS of them
+#define SUMMARY_SUMS 12
+FN V3 about(float x, float y, float th, float rx, float ry, float rth) {
+    float d = th - rth;
+    return MAKE3(x - rx, y - ry, ATAN2(sin(d), cos(d)));
+}
+
 #ifdef WG
 // The APIs with work-groups (WG defined: OpenCL, compute mode). The trees and the scan run on an array of
 // work-group memory (a __local array in OpenCL C, a shared one in GLSL): every work-item of a group runs them, with
