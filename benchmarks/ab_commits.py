@@ -11,6 +11,8 @@ each runs in a scratch folder, so that neither imports the other's sources.
 
 The paired ratio of a round (after / before within the round, both seeing that round's load) is the statistic
 to read on a noisy machine; `--pool` prints its median and quartiles over every round of the files given.
+`--sync step --figure host` compares the host's own time a step under `backends.sync: step` (the bench's wall
+minus the kernels' time, over the steps, in us) instead of Total; `--figure wall` the wall time.
 """
 
 from __future__ import annotations
@@ -31,25 +33,37 @@ def command(side: str) -> list[str]:
     return [str((tree / ".venv" / "bin" / "slamcore").resolve())] if tree.is_dir() else shlex.split(side)
 
 
-def bench(side: str, backends: str, particles: str, steps: int) -> list[dict]:
+def bench(side: str, backends: str, particles: str, steps: int, sync: str = "block") -> list[dict]:
     with tempfile.TemporaryDirectory() as scratch:
         out = Path(scratch) / "records.json"
         cmd = [*command(side), "bench", "--backends", backends, "--particles", particles, "--steps", str(steps),
-               "--json", str(out)]
+               "--sync", sync, "--json", str(out)]
         subprocess.run(cmd, cwd=scratch, check=True, capture_output=True, text=True)
         return json.loads(out.read_text())
 
 
-def paired(runs: list[dict]) -> dict[tuple[str, int], list[float]]:
-    """Each cell's after / before Total of every round of the runs (one saved file's rounds each)."""
+def figures(records: list[dict], figure: str) -> dict[tuple[str, int], float]:
+    """Each (backend, particles) cell's figure in one round's records: a block's median ms ("total", "wall"), or
+    "host", the host's own us a step (wall - device, over the steps)."""
+    by = {(r["backend"], r["particles"], r["block"]): r for r in records}
+    out = {}
+    for (backend, m, block), r in by.items():
+        if figure == "host" and block == "wall" and (backend, m, "device") in by:
+            out[(backend, m)] = 1e3 * (r["median_ms"] - by[(backend, m, "device")]["median_ms"]) / r["steps"]
+        elif block == figure:
+            out[(backend, m)] = r["median_ms"]
+    return out
+
+
+def paired(runs: list[dict], figure: str = "total") -> dict[tuple[str, int], list[float]]:
+    """Each cell's after / before figure of every round of the runs (one saved file's rounds each)."""
     out: dict[tuple[str, int], list[float]] = {}
     for run in runs:
         for before, after in zip(run["before"], run["after"], strict=False):
-            totals = {(r["backend"], r["particles"]): r["median_ms"] for r in before if r["block"] == "total"}
-            for r in after:
-                key = (r["backend"], r["particles"])
-                if r["block"] == "total" and key in totals:
-                    out.setdefault(key, []).append(r["median_ms"] / totals[key])
+            b = figures(before, run.get("figure", figure))
+            for key, v in figures(after, run.get("figure", figure)).items():
+                if key in b:
+                    out.setdefault(key, []).append(v / b[key])
     return out
 
 
@@ -62,21 +76,22 @@ def print_paired(runs: list[dict]) -> None:
 
 
 def report(runs: dict, steps: int) -> None:
-    """Each cell's median Total over the rounds for both sides, their ratio and the rounds' range, then the
+    """Each cell's median figure over the rounds for both sides, their ratio and the rounds' range, then the
     paired ratios."""
+    figure = runs.get("figure", "total")
 
     def totals(side: str) -> dict[tuple[str, int], list[float]]:
         cells: dict[tuple[str, int], list[float]] = {}
         for records in runs[side]:
-            for r in records:
-                if r["block"] == "total":
-                    cells.setdefault((r["backend"], r["particles"]), []).append(r["median_ms"])
+            for key, v in figures(records, figure).items():
+                cells.setdefault(key, []).append(v)
         return cells
 
     before, after = totals("before"), totals("after")
     rounds = len(runs["before"])
-    print(f"Total ms for {steps} steps, median over {rounds} alternated rounds (each the median of 3 runs); "
-          "the rounds' range in brackets")
+    what = {"host": "host us a step", "wall": f"wall ms for {steps} steps"}.get(figure, f"Total ms for {steps} steps")
+    print(f"{what} (backends.sync: {runs.get('sync', 'block')}), median over {rounds} alternated rounds (each the "
+          "median of 3 runs); the rounds' range in brackets")
     print(f"{'backend':<16}{'particles':>10}{'before':>26}{'after':>26}{'after/before':>14}")
     for key, b in before.items():
         a = after[key]
@@ -98,6 +113,9 @@ def main() -> None:
     ap.add_argument("--particles", default="1024,4096")
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--out", type=Path)
+    ap.add_argument("--sync", default="block", choices=["block", "step"], help="backends.sync of the benches")
+    ap.add_argument("--figure", default="total", choices=["total", "wall", "host"],
+                    help="what to compare: Total, the wall time, or the host's us a step (wall - device)")
     args = ap.parse_args()
     if args.pool:
         saved = [json.loads(f.read_text()) for f in args.pool]
@@ -108,10 +126,10 @@ def main() -> None:
         return
     if not (args.before and args.after and args.out):
         ap.error("--before, --after and --out are needed unless --pool")
-    runs: dict[str, list[list[dict]]] = {"before": [], "after": []}
+    runs: dict = {"before": [], "after": [], "sync": args.sync, "figure": args.figure}
     for _ in range(args.rounds):
         for side in ("before", "after"):
-            runs[side].append(bench(getattr(args, side), args.backends, args.particles, args.steps))
+            runs[side].append(bench(getattr(args, side), args.backends, args.particles, args.steps, args.sync))
         args.out.write_text(json.dumps(runs, indent=1) + "\n")  # every round kept, should a later one not end
 
     report(runs, args.steps)

@@ -52,13 +52,18 @@ def test_clouds_it_cannot_stand_for_are_left_to_the_host():
     assert s.bad == 1 and s.estimate(LINK) is None
 
 
-def test_the_opencl_reduction_is_the_hosts_summary_of_its_particles():
+DEVICES = {"opencl": ("opencl", []), "opengl-compute": ("opengl", ["backends.options.opengl.mode=compute"])}
+
+
+@pytest.mark.parametrize("key", list(DEVICES))
+def test_the_device_reduction_is_the_hosts_summary_of_its_particles(key):
     """4096 particles (where the device reduces it) on configs/sim.yaml: at every step the device's summary of
     its float32 particles is the host's float64 summary of the same particles, and its estimate the dominant
     cluster's, to float32 sums (Kahan-compensated)."""
-    available("opencl")
-    cfg = load_config("configs/sim.yaml", ["steps=40", "filter.particles=4096", "backends.default=opencl",
-                                           "backends.sync=step", "output.sinks.plot=false"])
+    name, more = DEVICES[key]
+    available(name)
+    cfg = load_config("configs/sim.yaml", ["steps=40", "filter.particles=4096", f"backends.default={name}",
+                                           "backends.sync=step", "output.sinks.plot=false", *more])
     session = Session(cfg)
     try:
         for k, step in session.steps():

@@ -21,6 +21,7 @@ from slamcore import (
     SCHEMA,
     FilterSpec,
     ParticleSet,
+    ParticleSummary,
     RunError,
     StepInputs,
 )
@@ -28,10 +29,12 @@ from slamcore.device import (
     COUNTERS_RESET,
     DEVICE_MEAN_POSE,
     SCHEMES,
+    SUMMARY_OUT,
     from_particle_fastest,
     mean_pose_of_sums,
     observation_arrays,
     reading_terms,
+    summary_of_partials,
     to_particle_fastest,
 )
 from slamcore.rng import seed_key
@@ -72,7 +75,7 @@ class ComputeMode(OpenGLBase):
 
         self.programs = {b: program(f, self.wg) for b, f in BLOCK_SHADERS.items()}
         # FB5: the reductions, scans and ancestors in work-groups of REDUCE_WG, one program a stage
-        self.stages = [program("resample.glsl", REDUCE_WG, f"#define STAGE {k}\n") for k in range(12)]
+        self.stages = [program("resample.glsl", REDUCE_WG, f"#define STAGE {k}\n") for k in range(13)]
         # FB5's gathers: as many fields a dispatch as storage-buffer bindings allow (a source and a destination
         # each, and the ancestors)
         self.nf = nf = max(1, min(GATHER_FIELDS, (int(self.ctx.info["GL_MAX_COMPUTE_SHADER_STORAGE_BLOCKS"]) - 1) // 2))
@@ -82,7 +85,7 @@ class ComputeMode(OpenGLBase):
         self.row_buf = None
         self.rgroups = min(-(-self.M // REDUCE_WG), 1024)
         self.sgroups = -(-self.M // REDUCE_WG)
-        self.partials = self.ctx.buffer(reserve=4 * 5 * self.rgroups)
+        self.partials = self.ctx.buffer(reserve=4 * max(5 * self.rgroups, SUMMARY_OUT * self.rgroups + 3))
         self.stats = self.ctx.buffer(reserve=4 * 8)
         self.q = self.ctx.buffer(reserve=8 * self.M)
         self.q2 = self.ctx.buffer(reserve=8 * self.M)
@@ -208,6 +211,20 @@ class ComputeMode(OpenGLBase):
         part = np.frombuffer(self.partials.read(size=4 * 5 * rg), np.float32)
         self.io_bytes += part.size * 4
         return mean_pose_of_sums(part)
+
+    @current
+    def particle_summary(self) -> ParticleSummary | None:
+        """The particle summary reduced on the GPU (stage 12, SUMMARY_OUT floats a work-group come back) from
+        DEVICE_MEAN_POSE particles up, as the mean pose."""
+        if self.M < DEVICE_MEAN_POSE:
+            return None
+        rg = self.rgroups
+        self._stage(0, rg, n=self.M)
+        self._stage(2, 1, groups=rg, sums=0)
+        self._stage(12, rg)
+        part = np.frombuffer(self.partials.read(size=4 * (SUMMARY_OUT * rg + 3)), np.float32)
+        self.io_bytes += part.size * 4
+        return summary_of_partials(part)
 
     def _scan(self, second: int) -> None:
         """Inclusive scan of q (second=0) or q2 (second=1), 64-bit integers; the total to tot[sgroups]."""

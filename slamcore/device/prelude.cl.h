@@ -56,3 +56,6 @@ inline ulong u64_rte(float x) { return convert_ulong_rte(x); }
 // work-group memory's barrier and the max (resample.h's trees and scan)
 #define BARRIER() barrier(CLK_LOCAL_MEM_FENCE)
 #define FMAX(a, b) fmax((a), (b))
+#define ISFINITE(x) isfinite(x)
+#define POS_INF INFINITY
+#define F32_BITS(i) as_float(i)  // an int's bits as a float (the summary's particle index)

@@ -97,3 +97,6 @@ uvec2 u64_rte(float x) {
 // work-group memory's barrier and the max (resample.h's trees and scan, compute shaders)
 #define BARRIER() barrier()
 #define FMAX(a, b) max(a, b)
+#define ISFINITE(x) (!isnan(x) && !isinf(x))
+#define POS_INF (1.0 / 0.0)
+#define F32_BITS(i) intBitsToFloat(i)  // an int's bits as a float (the summary's particle index)

@@ -108,6 +108,7 @@ FN V4 pose_terms(float w, float x, float y, float th) { return MAKE4(w * x, w * 
 // reference pose r (particle 0's; eth wrapped), and its weighted moments w (1, ex, ey, eth, ex ex, ex ey, ey ey,
 // ex eth, ey eth, eth eth, sin th, cos th), SUMMARY_SUMS of them
 #define SUMMARY_SUMS 12
+#define SUMMARY_OUT (SUMMARY_SUMS + 9)  // the floats a work-group hands back (slamcore.device.SUMMARY_OUT)
 FN V3 about(float x, float y, float th, float rx, float ry, float rth) {
     float d = th - rth;
     return MAKE3(x - rx, y - ry, ATAN2(sin(d), cos(d)));
@@ -158,6 +159,42 @@ FN V2 strided_weight_sums(GPTR(const float, lw) int first, int n, int stride, fl
         U64 v_ = (l) >= h_ ? a[(l) - h_] : U64_OF(0u); \
         BARRIER(); \
         a[l] = add64(a[l], v_); \
+        BARRIER(); \
+    } \
+} while (false)
+
+// The particle summary: one particle (px, py, pth; log weight v; w = exp(v - top)) into a work-item's Kahan sums
+// s[SUMMARY_SUMS], box lo[3] / hi[3] of e = about(...), non-finite count bad and best (highest v, first particle
+// m of equal ones, as it visits them in order), about the reference pose (rx, ry, rth)
+#define SUMMARY_ADD(s, lo, hi, bad, best, arg, m, px, py, pth, v, top, rx, ry, rth) do { \
+    if (!(ISFINITE(v) && ISFINITE(px) && ISFINITE(py) && ISFINITE(pth))) { bad += 1.0f; break; } \
+    if ((v) > best) { best = (v); arg = (m); } \
+    float w_ = weight_terms((v), (top)).x; \
+    V3 e_ = about((px), (py), (pth), (rx), (ry), (rth)); \
+    s[0] = kahan_add(s[0], w_); s[1] = kahan_add(s[1], w_ * e_.x); s[2] = kahan_add(s[2], w_ * e_.y); \
+    s[3] = kahan_add(s[3], w_ * e_.z); s[4] = kahan_add(s[4], w_ * e_.x * e_.x); \
+    s[5] = kahan_add(s[5], w_ * e_.x * e_.y); s[6] = kahan_add(s[6], w_ * e_.y * e_.y); \
+    s[7] = kahan_add(s[7], w_ * e_.x * e_.z); s[8] = kahan_add(s[8], w_ * e_.y * e_.z); \
+    s[9] = kahan_add(s[9], w_ * e_.z * e_.z); s[10] = kahan_add(s[10], w_ * sin(pth)); \
+    s[11] = kahan_add(s[11], w_ * cos(pth)); \
+    lo[0] = min(lo[0], e_.x); lo[1] = min(lo[1], e_.y); lo[2] = min(lo[2], e_.z); \
+    hi[0] = max(hi[0], e_.x); hi[1] = max(hi[1], e_.y); hi[2] = max(hi[2], e_.z); \
+} while (false)
+
+// the summary's work-group fold after each work-item wrote its entry l: box[i WG + l] (i < 6: -lo, hi, folded by
+// max; i = 6: the non-finite count, summed), top_lw[l] / top_m[l] its best (the higher, the lower particle of
+// equal ones); SUMMARY_SUMS rows of sums are folded by GROUP_SUMS
+#define GROUP_SUMMARY(box, top_lw, top_m, l) do { \
+    BARRIER(); \
+    for (int h_ = WG / 2; h_ > 0; h_ >>= 1) { \
+        if ((l) < h_) { \
+            for (int i_ = 0; i_ < 6; ++i_) box[i_ * WG + (l)] = FMAX(box[i_ * WG + (l)], box[i_ * WG + (l) + h_]); \
+            box[6 * WG + (l)] += box[6 * WG + (l) + h_]; \
+            if (top_lw[(l) + h_] > top_lw[l] || (top_lw[(l) + h_] == top_lw[l] && top_m[(l) + h_] < top_m[l])) { \
+                top_lw[l] = top_lw[(l) + h_]; \
+                top_m[l] = top_m[(l) + h_]; \
+            } \
+        } \
         BARRIER(); \
     } \
 } while (false)

@@ -190,49 +190,28 @@ __kernel void estimate_partial(__global const float *pose, __global const float 
 // the sums, the three minima, the three maxima, the count, the highest log weight and its particle (int32 bits);
 // after the groups', the
 // reference pose. The host folds the groups (slamcore.device.summary_of_partials).
-#define SUMMARY_OUT (SUMMARY_SUMS + 9)
 __kernel void summary_partial(__global const float *pose, __global const float *lw, __global const float *stats,
                               __global float *out) {
     __local float group_f[SUMMARY_SUMS * WG];
-    __local float box[7 * WG];  // -min(ex, ey, eth), max(ex, ey, eth), count: all folded by max or sum
+    __local float box[7 * WG];  // -min(ex, ey, eth), max(ex, ey, eth), the count (GROUP_SUMMARY)
     __local float top_lw[WG];
     __local int top_m[WG];
     int l = get_local_id(0), g = get_group_id(0), stride = get_global_size(0);
     const float rx = pose[0], ry = pose[M], rth = pose[2 * M];
     Kahan s[SUMMARY_SUMS];
     for (int i = 0; i < SUMMARY_SUMS; ++i) s[i] = kahan(0.0f);
-    float lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY}, bad = 0.0f;
-    float best = -INFINITY;
+    float lo[3] = {POS_INF, POS_INF, POS_INF}, hi[3] = {NEG_INF, NEG_INF, NEG_INF}, bad = 0.0f, best = NEG_INF;
     int arg = M;
-    for (int m = get_global_id(0); m < M; m += stride) {
-        float x = AT(pose, 0), y = AT(pose, 1), th = AT(pose, 2), v = lw[m];
-        if (!(isfinite(v) && isfinite(x) && isfinite(y) && isfinite(th))) { bad += 1.0f; continue; }
-        if (v > best) { best = v; arg = m; }
-        float w = weight_terms(v, stats[0]).x;
-        float3 e = about(x, y, th, rx, ry, rth);
-        float t[SUMMARY_SUMS] = {w, w * e.x, w * e.y, w * e.z, w * e.x * e.x, w * e.x * e.y, w * e.y * e.y,
-                                 w * e.x * e.z, w * e.y * e.z, w * e.z * e.z, w * sin(th), w * cos(th)};
-        for (int i = 0; i < SUMMARY_SUMS; ++i) s[i] = kahan_add(s[i], t[i]);
-        float ev[3] = {e.x, e.y, e.z};
-        for (int i = 0; i < 3; ++i) { lo[i] = fmin(lo[i], ev[i]); hi[i] = fmax(hi[i], ev[i]); }
-    }
+    for (int m = get_global_id(0); m < M; m += stride)
+        SUMMARY_ADD(s, lo, hi, bad, best, arg, m, AT(pose, 0), AT(pose, 1), AT(pose, 2), lw[m], stats[0], rx, ry,
+                    rth);
     for (int i = 0; i < SUMMARY_SUMS; ++i) group_f[i * WG + l] = s[i].s;
     for (int i = 0; i < 3; ++i) { box[i * WG + l] = -lo[i]; box[(3 + i) * WG + l] = hi[i]; }
     box[6 * WG + l] = bad;
     top_lw[l] = best;
     top_m[l] = arg;
     GROUP_SUMS(group_f, l, SUMMARY_SUMS);
-    for (int h = WG / 2; h > 0; h >>= 1) {  // GROUP_SUMS ended on a barrier
-        if (l < h) {
-            for (int i = 0; i < 6; ++i) box[i * WG + l] = fmax(box[i * WG + l], box[i * WG + l + h]);
-            box[6 * WG + l] += box[6 * WG + l + h];
-            if (top_lw[l + h] > top_lw[l] || (top_lw[l + h] == top_lw[l] && top_m[l + h] < top_m[l])) {
-                top_lw[l] = top_lw[l + h];
-                top_m[l] = top_m[l + h];
-            }
-        }
-        BARRIER();
-    }
+    GROUP_SUMMARY(box, top_lw, top_m, l);
     if (l > 0) return;
     if (g == 0) {
         __global float *r = out + SUMMARY_OUT * get_num_groups(0);
@@ -243,5 +222,5 @@ __kernel void summary_partial(__global const float *pose, __global const float *
     for (int i = 0; i < 3; ++i) { o[SUMMARY_SUMS + i] = -box[i * WG]; o[SUMMARY_SUMS + 3 + i] = box[(3 + i) * WG]; }
     o[SUMMARY_SUMS + 6] = box[6 * WG];
     o[SUMMARY_SUMS + 7] = top_lw[0];
-    o[SUMMARY_SUMS + 8] = as_float(top_m[0]);
+    o[SUMMARY_SUMS + 8] = F32_BITS(top_m[0]);
 }

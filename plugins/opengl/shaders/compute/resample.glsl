@@ -31,6 +31,13 @@ shared uvec2 group_u[WG];
 
 #include "device:resample.h"
 
+#if STAGE == 12
+shared float group_s[SUMMARY_SUMS * WG];
+shared float box[7 * WG];  // -min(ex, ey, eth), max(ex, ey, eth), the count (GROUP_SUMMARY)
+shared float top_lw[WG];
+shared int top_m[WG];
+#endif
+
 void main() {
     int l = int(gl_LocalInvocationID.x), g = int(gl_WorkGroupID.x), i = int(gl_GlobalInvocationID.x);
     int stride = int(gl_NumWorkGroups.x) * WG;
@@ -115,5 +122,38 @@ void main() {
     for (int k = 0; k < 5; ++k) group_f[k * WG + l] = acc[k].s;
     GROUP_SUMS(group_f, l, 5);
     if (l == 0) for (int k = 0; k < 5; ++k) part[5 * g + k] = group_f[k * WG];
+#elif STAGE == 12  // the particle summary (slamcore.pose_estimate.ParticleSummary), as OpenCL's summary_partial:
+    // part[SUMMARY_OUT g ..] the group's sums, box, count, best log weight and particle; then the reference pose
+    const float rx = pose[0], ry = pose[M], rth = pose[2 * M];
+    Kahan s[SUMMARY_SUMS];
+    for (int k = 0; k < SUMMARY_SUMS; ++k) s[k] = kahan(0.0);
+    float lo[3] = float[3](POS_INF, POS_INF, POS_INF), hi[3] = float[3](NEG_INF, NEG_INF, NEG_INF);
+    float bad = 0.0, best = NEG_INF;
+    int arg = M;
+    for (int m = i; m < M; m += stride)
+        SUMMARY_ADD(s, lo, hi, bad, best, arg, m, AT(pose, 0), AT(pose, 1), AT(pose, 2), lw[m], stats[0], rx, ry,
+                    rth);
+    for (int k = 0; k < SUMMARY_SUMS; ++k) group_s[k * WG + l] = s[k].s;
+    for (int k = 0; k < 3; ++k) { box[k * WG + l] = -lo[k]; box[(3 + k) * WG + l] = hi[k]; }
+    box[6 * WG + l] = bad;
+    top_lw[l] = best;
+    top_m[l] = arg;
+    GROUP_SUMS(group_s, l, SUMMARY_SUMS);
+    GROUP_SUMMARY(box, top_lw, top_m, l);
+    if (l == 0) {
+        int o = SUMMARY_OUT * g;
+        if (g == 0) {
+            int r = SUMMARY_OUT * int(gl_NumWorkGroups.x);
+            part[r] = rx; part[r + 1] = ry; part[r + 2] = rth;
+        }
+        for (int k = 0; k < SUMMARY_SUMS; ++k) part[o + k] = group_s[k * WG];
+        for (int k = 0; k < 3; ++k) {
+            part[o + SUMMARY_SUMS + k] = -box[k * WG];
+            part[o + SUMMARY_SUMS + 3 + k] = box[(3 + k) * WG];
+        }
+        part[o + SUMMARY_SUMS + 6] = box[6 * WG];
+        part[o + SUMMARY_SUMS + 7] = top_lw[0];
+        part[o + SUMMARY_SUMS + 8] = F32_BITS(top_m[0]);
+    }
 #endif
 }

@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Issue 31's GPU figures in one device call (at most 9 minutes), from the repository root on the NVIDIA machine
+# with .wheels/, .gl/ and .gpudata/datasets.tar.xz carried (../shared/design/gpu.md):
+#   bash benchmarks/gpu/issue31.sh
+# installs the wheels, prints the device, then runs, each part saved under $OUT as it ends:
+# - sim-step: the pipelined step (backends.sync: step) at 4096 and 2^20 particles on OpenCL, GL compute and the
+#   fragment pipeline: wall, the kernels' own time and the host's time a step;
+# - end-fetch: the end of a 2^20 run's read, as now against the whole final set;
+# - vp-run: whole Victoria Park runs as users run them (the default outputs) at 4096 and 16 384 on OpenCL.
+# Everything comes back as one tarball, $OUT/issue31.tgz (the device returns at most 8 files). A rehearsal on a
+# machine without the GPU, in a virtual environment that has slamcore: ISSUE31_NO_SETUP=1 with small sizes
+# (ISSUE31_SIZES, ISSUE31_END, ISSUE31_VP, ISSUE31_VP_STEPS).
+set -u
+OUT="${OUT:-gpu-results}"
+mkdir -p "$OUT/issue31"
+R="$OUT/issue31"
+[ "${ISSUE31_NO_SETUP:-0}" = 1 ] || . benchmarks/gpu/setup.sh
+if [ -s .gpudata/datasets.tar.xz ]; then
+  mkdir -p .gpudata/datasets && tar -xJf .gpudata/datasets.tar.xz -C .gpudata/datasets
+  export SLAMCORE_DATA="$PWD/.gpudata/datasets"
+fi
+{ nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv 2>&1; echo "cores: $(nproc)"
+  python3 -c 'import pyopencl as cl; print([(p.name, [d.name for d in p.get_devices()]) for p in cl.get_platforms()])'
+  python3 -c 'import moderngl; c = moderngl.create_standalone_context(backend="egl"); print(c.info["GL_RENDERER"])'
+} 2>&1 | tee "$R/device.txt"
+python3 benchmarks/gpu.py --out "$R" --parts sim-step --sizes "${ISSUE31_SIZES:-4096,1048576}" \
+  --backends opencl,opengl-compute,opengl-fragment --repeats 3 2>&1 | tee "$R/sim-step.log"
+python3 benchmarks/end_fetch.py --particles "${ISSUE31_END:-1048576}" --steps 5 --repeats 3 \
+  --json "$R/end-fetch.json" 2>&1 | tee "$R/end-fetch.txt"
+python3 benchmarks/gpu.py --out "$R" --parts vp-run --vp-particles "${ISSUE31_VP:-4096,16384}" \
+  --vp-backends opencl ${ISSUE31_VP_STEPS:+--vp-steps "$ISSUE31_VP_STEPS"} 2>&1 | tee "$R/vp-run.log"
+rm -rf "$R"/vp-*/  # the runs' own folders (run.mcap is large); vp-run.json holds their figures
+tar -czf "$OUT/issue31.tgz" -C "$OUT" issue31 && rm -rf "$R"
