@@ -86,6 +86,11 @@ def dominant_cluster(pose: np.ndarray, log_weight: np.ndarray, link: float) -> P
     """The weighted mean and covariance of the cluster (`clusters`) that holds the most weight."""
     pose = np.asarray(pose, float)
     w = normalised_weights(log_weight)
+    cells = np.floor(pose[:, :2] / link)
+    if np.all(cells.max(0) - cells.min(0) <= 1):  # at most two cells an axis: every one touches every other
+        share = float(w.sum())
+        mean, cov = weighted_pose(pose, w / share)
+        return PoseEstimate(mean, cov, share)
     label = clusters(pose[:, :2], link)
     mass = np.bincount(label, weights=w)
     inside = label == int(np.argmax(mass))
