@@ -353,29 +353,33 @@ class Scheduler:
         st.transfer_s.append(secs)
         return out
 
-    def summary(self) -> ParticleSummary | None:
-        """The particle summary of the newest pose and log_weight (`slamcore.pose_estimate.ParticleSummary`) from
-        the backend holding both (`Backend.particle_summary`), computed once until a block writes either; None
-        where the host holds them or the backend computes none (the caller then fetches pose and log_weight)."""
-        if self._summary is not None:
-            return self._summary
+    def _where_particles(self, method: str) -> Any:
+        """What `method` (`Backend.mean_pose`, `Backend.particle_summary`) computes on the backend holding the
+        newest pose and log_weight, counted under readback; None where the host holds them or it computes none."""
         holders = self.fresh["pose"] & self.fresh["log_weight"]
         if HOST in holders:
             return None
         for loc in sorted(holders):
             backend = self.backends[loc]
             t0 = time.perf_counter()
-            with contained(self.who(backend), "particle_summary"):
-                summary = backend.particle_summary()
-            if summary is not None:
+            with contained(self.who(backend), method):
+                got = getattr(backend, method)()
+            if got is not None:
                 st = self.stats[READBACK]
                 st.transfer_bytes.append(backend.take_input_bytes())
                 st.transfer_s.append(time.perf_counter() - t0)
-                self._summary = summary
-                if summary.best >= 0:
-                    self._best = summary.best
-                return summary
+                return got
         return None
+
+    def summary(self) -> ParticleSummary | None:
+        """The particle summary of the newest pose and log_weight (`slamcore.pose_estimate.ParticleSummary`) from
+        the backend holding both (`Backend.particle_summary`), computed once until a block writes either; None
+        where the host holds them or the backend computes none (the caller then fetches pose and log_weight)."""
+        if self._summary is None:
+            self._summary = self._where_particles("particle_summary")
+            if self._summary is not None and self._summary.best >= 0:
+                self._best = self._summary.best
+        return self._summary
 
     def best_particle(self) -> int:
         """The highest-weight particle (numpy's argmax of log_weight): from the particle summary where a backend
@@ -389,18 +393,9 @@ class Scheduler:
     def mean_pose(self) -> np.ndarray:
         """The weighted mean pose (circular mean for the heading), on the backend holding the particles when it
         can compute it there (`Backend.mean_pose`), else on the host."""
-        holders = self.fresh["pose"] & self.fresh["log_weight"]
-        if HOST not in holders:
-            for loc in sorted(holders):
-                backend = self.backends[loc]
-                t0 = time.perf_counter()
-                with contained(self.who(backend), "mean_pose"):
-                    pose = backend.mean_pose()
-                if pose is not None:
-                    st = self.stats[READBACK]
-                    st.transfer_bytes.append(backend.take_input_bytes())
-                    st.transfer_s.append(time.perf_counter() - t0)
-                    return pose
+        pose = self._where_particles("mean_pose")
+        if pose is not None:
+            return pose
         f = self.fetch("pose", "log_weight")
         return weighted_mean_pose(f["pose"], f["log_weight"])
 

@@ -150,7 +150,7 @@ class OpenCLBackend(DeviceBackend):
         groups = min(-(-self.M // REDUCE_WG), 1024)
         self.groups = groups
         mf = cl.mem_flags
-        self.partials = cl.Buffer(self.ctx, mf.READ_WRITE, 4 * 5 * groups)
+        self.partials = cl.Buffer(self.ctx, mf.READ_WRITE, 4 * max(5 * groups, SUMMARY_OUT * groups + 3))
         self.stats = cl.Buffer(self.ctx, mf.READ_WRITE, 4 * 8)
         self.counters = cl.Buffer(self.ctx, mf.READ_WRITE, 4 * 4)
         scan_groups = -(-self.M // REDUCE_WG)
@@ -167,7 +167,6 @@ class OpenCLBackend(DeviceBackend):
         self.block = ""
         self.pending: list[tuple[str, str, tuple]] = []  # pipelined: (block, kernel, args) held for fusing
         self.read_cache: dict[str, np.ndarray] = {}  # counters and stats read back since the last launch
-        self.summary_out = None  # the particle summary's partials, made at its first use
 
     # --- fields -------------------------------------------------------------------------------------------
     def _shape(self, name: str, dims: dict[str, int]) -> tuple[int, ...]:
@@ -435,41 +434,28 @@ class OpenCLBackend(DeviceBackend):
         self._launch_groups("lw_max_partial", g, self.buf["log_weight"], self.partials, np.int32(self.M))
         self._launch_groups("lw_finish", 1, self.partials, self.stats, np.int32(g), np.int32(0))
 
-    def mean_pose(self) -> np.ndarray | None:
-        """The weighted mean pose, reduced on the device (20 bytes a work-group come back) from DEVICE_MEAN_POSE
-        particles up; below that, downloading pose and log_weight (16 bytes a particle) costs less than the
-        reduction's three launches."""
-
+    def _pose_reduction(self, block: str, kernel: str, n: int) -> np.ndarray | None:
+        """`kernel`'s per-group partials over pose and log_weight (after the weights' max), `n` floats read back;
+        None below DEVICE_MEAN_POSE particles, where downloading pose and log_weight (16 bytes a particle) costs
+        less than the launches."""
         if self.M < DEVICE_MEAN_POSE:
             return None
         self._flush()
-        self.block = "mean_pose"
-        g = self.groups
+        self.block = block
         self._weights_max()
-        self._launch_groups("estimate_partial", g, self.buf["pose"], self.buf["log_weight"], self.stats,
-                            self.partials)
-        return mean_pose_of_sums(self._read("partials", self.partials, 5 * g, np.float32))
+        self._launch_groups(kernel, self.groups, self.buf["pose"], self.buf["log_weight"], self.stats, self.partials)
+        self.read_cache.pop("partials", None)
+        return self._read("partials", self.partials, n, np.float32)
+
+    def mean_pose(self) -> np.ndarray | None:
+        """The weighted mean pose, reduced on the device (20 bytes a work-group come back)."""
+        part = self._pose_reduction("mean_pose", "estimate_partial", 5 * self.groups)
+        return None if part is None else mean_pose_of_sums(part)
 
     def particle_summary(self) -> ParticleSummary | None:
-        """The summary reduced on the device (SUMMARY_OUT floats a work-group come back) from DEVICE_MEAN_POSE
-        particles up, as the mean pose; below, downloading pose and log_weight costs less than its launches."""
-        if self.M < DEVICE_MEAN_POSE:
-            return None
-        self._flush()
-        self.block = "summary"
-        g = self.groups
-        self._weights_max()
-        if self.summary_out is None:
-            self.summary_out = self._scratch_buffer(4 * (SUMMARY_OUT * g + 3))
-        self._launch_groups("summary_partial", g, self.buf["pose"], self.buf["log_weight"], self.stats,
-                            self.summary_out)
-        self.read_cache.pop("summary", None)
-        return summary_of_partials(self._read("summary", self.summary_out, SUMMARY_OUT * g + 3, np.float32))
-
-    def _scratch_buffer(self, nbytes: int):
-        import pyopencl as cl
-
-        return cl.Buffer(self.ctx, cl.mem_flags.READ_WRITE, nbytes)
+        """The particle summary, reduced on the device (SUMMARY_OUT floats a work-group come back)."""
+        part = self._pose_reduction("summary", "summary_partial", SUMMARY_OUT * self.groups + 3)
+        return None if part is None else summary_of_partials(part)
 
     def _scan(self, a) -> None:
         M, g = self.M, self.scan_groups

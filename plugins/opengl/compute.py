@@ -198,33 +198,30 @@ class ComputeMode(OpenGLBase):
         self.ctx.memory_barrier()
         self.launches += 1
 
-    @current
-    def mean_pose(self) -> np.ndarray | None:
-        """The weighted mean pose, reduced on the GPU from DEVICE_MEAN_POSE particles up (20 bytes a work-group come
-        back); below that, downloading pose and log weight costs less than the three dispatches."""
+    def _pose_reduction(self, stage: int, n: int) -> np.ndarray | None:
+        """`stage`'s per-group partials over pose and log_weight (after the weights' max), `n` floats read back;
+        None below DEVICE_MEAN_POSE particles, where downloading pose and log weight costs less than the dispatches."""
         if self.M < DEVICE_MEAN_POSE:
             return None
         rg = self.rgroups
         self._stage(0, rg, n=self.M)
         self._stage(2, 1, groups=rg, sums=0)
-        self._stage(11, rg)
-        part = np.frombuffer(self.partials.read(size=4 * 5 * rg), np.float32)
+        self._stage(stage, rg)
+        part = np.frombuffer(self.partials.read(size=4 * n), np.float32)
         self.io_bytes += part.size * 4
-        return mean_pose_of_sums(part)
+        return part
+
+    @current
+    def mean_pose(self) -> np.ndarray | None:
+        """The weighted mean pose, reduced on the GPU (stage 11: 20 bytes a work-group come back)."""
+        part = self._pose_reduction(11, 5 * self.rgroups)
+        return None if part is None else mean_pose_of_sums(part)
 
     @current
     def particle_summary(self) -> ParticleSummary | None:
-        """The particle summary reduced on the GPU (stage 12, SUMMARY_OUT floats a work-group come back) from
-        DEVICE_MEAN_POSE particles up, as the mean pose."""
-        if self.M < DEVICE_MEAN_POSE:
-            return None
-        rg = self.rgroups
-        self._stage(0, rg, n=self.M)
-        self._stage(2, 1, groups=rg, sums=0)
-        self._stage(12, rg)
-        part = np.frombuffer(self.partials.read(size=4 * (SUMMARY_OUT * rg + 3)), np.float32)
-        self.io_bytes += part.size * 4
-        return summary_of_partials(part)
+        """The particle summary, reduced on the GPU (stage 12: SUMMARY_OUT floats a work-group come back)."""
+        part = self._pose_reduction(12, SUMMARY_OUT * self.rgroups + 3)
+        return None if part is None else summary_of_partials(part)
 
     def _scan(self, second: int) -> None:
         """Inclusive scan of q (second=0) or q2 (second=1), 64-bit integers; the total to tot[sgroups]."""

@@ -181,11 +181,16 @@ FN V2 strided_weight_sums(GPTR(const float, lw) int first, int n, int stride, fl
     hi[0] = max(hi[0], e_.x); hi[1] = max(hi[1], e_.y); hi[2] = max(hi[2], e_.z); \
 } while (false)
 
-// the summary's work-group fold after each work-item wrote its entry l: box[i WG + l] (i < 6: -lo, hi, folded by
-// max; i = 6: the non-finite count, summed), top_lw[l] / top_m[l] its best (the higher, the lower particle of
-// equal ones); SUMMARY_SUMS rows of sums are folded by GROUP_SUMS
-#define GROUP_SUMMARY(box, top_lw, top_m, l) do { \
-    BARRIER(); \
+// the summary's work-group fold: each work-item writes its entry l (sums[r WG + l] its SUMMARY_SUMS sums acc[r].s;
+// box[i WG + l], i < 6, -lo and hi, folded by max; box[6 WG + l] the non-finite count, summed; top_lw[l] / top_m[l]
+// its best, the higher, the lower particle of equal ones), then the trees run; entry 0 holds the group's
+#define SUMMARY_FOLD(sums, box, top_lw, top_m, acc, lo, hi, bad, best, arg, l) do { \
+    for (int r_ = 0; r_ < SUMMARY_SUMS; ++r_) sums[r_ * WG + (l)] = acc[r_].s; \
+    for (int r_ = 0; r_ < 3; ++r_) { box[r_ * WG + (l)] = -lo[r_]; box[(3 + r_) * WG + (l)] = hi[r_]; } \
+    box[6 * WG + (l)] = (bad); \
+    top_lw[l] = (best); \
+    top_m[l] = (arg); \
+    GROUP_SUMS(sums, l, SUMMARY_SUMS); \
     for (int h_ = WG / 2; h_ > 0; h_ >>= 1) { \
         if ((l) < h_) { \
             for (int i_ = 0; i_ < 6; ++i_) box[i_ * WG + (l)] = FMAX(box[i_ * WG + (l)], box[i_ * WG + (l) + h_]); \
@@ -197,5 +202,18 @@ FN V2 strided_weight_sums(GPTR(const float, lw) int first, int n, int stride, fl
         } \
         BARRIER(); \
     } \
+} while (false)
+
+// the group's summary, after SUMMARY_FOLD, into out[o .. o + SUMMARY_OUT): the sums, the box's minima and maxima,
+// the count, the best log weight and its particle (the int's bits)
+#define SUMMARY_STORE(out, o, sums, box, top_lw, top_m) do { \
+    for (int r_ = 0; r_ < SUMMARY_SUMS; ++r_) out[(o) + r_] = sums[r_ * WG]; \
+    for (int r_ = 0; r_ < 3; ++r_) { \
+        out[(o) + SUMMARY_SUMS + r_] = -box[r_ * WG]; \
+        out[(o) + SUMMARY_SUMS + 3 + r_] = box[(3 + r_) * WG]; \
+    } \
+    out[(o) + SUMMARY_SUMS + 6] = box[6 * WG]; \
+    out[(o) + SUMMARY_SUMS + 7] = top_lw[0]; \
+    out[(o) + SUMMARY_SUMS + 8] = F32_BITS(top_m[0]); \
 } while (false)
 #endif

@@ -193,7 +193,7 @@ __kernel void estimate_partial(__global const float *pose, __global const float 
 __kernel void summary_partial(__global const float *pose, __global const float *lw, __global const float *stats,
                               __global float *out) {
     __local float group_f[SUMMARY_SUMS * WG];
-    __local float box[7 * WG];  // -min(ex, ey, eth), max(ex, ey, eth), the count (GROUP_SUMMARY)
+    __local float box[7 * WG];  // -min(ex, ey, eth), max(ex, ey, eth), the count (SUMMARY_FOLD)
     __local float top_lw[WG];
     __local int top_m[WG];
     int l = get_local_id(0), g = get_group_id(0), stride = get_global_size(0);
@@ -205,22 +205,11 @@ __kernel void summary_partial(__global const float *pose, __global const float *
     for (int m = get_global_id(0); m < M; m += stride)
         SUMMARY_ADD(s, lo, hi, bad, best, arg, m, AT(pose, 0), AT(pose, 1), AT(pose, 2), lw[m], stats[0], rx, ry,
                     rth);
-    for (int i = 0; i < SUMMARY_SUMS; ++i) group_f[i * WG + l] = s[i].s;
-    for (int i = 0; i < 3; ++i) { box[i * WG + l] = -lo[i]; box[(3 + i) * WG + l] = hi[i]; }
-    box[6 * WG + l] = bad;
-    top_lw[l] = best;
-    top_m[l] = arg;
-    GROUP_SUMS(group_f, l, SUMMARY_SUMS);
-    GROUP_SUMMARY(box, top_lw, top_m, l);
+    SUMMARY_FOLD(group_f, box, top_lw, top_m, s, lo, hi, bad, best, arg, l);
     if (l > 0) return;
     if (g == 0) {
         __global float *r = out + SUMMARY_OUT * get_num_groups(0);
         r[0] = rx; r[1] = ry; r[2] = rth;
     }
-    __global float *o = out + SUMMARY_OUT * g;
-    for (int i = 0; i < SUMMARY_SUMS; ++i) o[i] = group_f[i * WG];
-    for (int i = 0; i < 3; ++i) { o[SUMMARY_SUMS + i] = -box[i * WG]; o[SUMMARY_SUMS + 3 + i] = box[(3 + i) * WG]; }
-    o[SUMMARY_SUMS + 6] = box[6 * WG];
-    o[SUMMARY_SUMS + 7] = top_lw[0];
-    o[SUMMARY_SUMS + 8] = F32_BITS(top_m[0]);
+    SUMMARY_STORE(out, SUMMARY_OUT * g, group_f, box, top_lw, top_m);
 }

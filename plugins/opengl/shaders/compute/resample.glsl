@@ -33,7 +33,7 @@ shared uvec2 group_u[WG];
 
 #if STAGE == 12
 shared float group_s[SUMMARY_SUMS * WG];
-shared float box[7 * WG];  // -min(ex, ey, eth), max(ex, ey, eth), the count (GROUP_SUMMARY)
+shared float box[7 * WG];  // -min(ex, ey, eth), max(ex, ey, eth), the count (SUMMARY_FOLD)
 shared float top_lw[WG];
 shared int top_m[WG];
 #endif
@@ -133,27 +133,13 @@ void main() {
     for (int m = i; m < M; m += stride)
         SUMMARY_ADD(s, lo, hi, bad, best, arg, m, AT(pose, 0), AT(pose, 1), AT(pose, 2), lw[m], stats[0], rx, ry,
                     rth);
-    for (int k = 0; k < SUMMARY_SUMS; ++k) group_s[k * WG + l] = s[k].s;
-    for (int k = 0; k < 3; ++k) { box[k * WG + l] = -lo[k]; box[(3 + k) * WG + l] = hi[k]; }
-    box[6 * WG + l] = bad;
-    top_lw[l] = best;
-    top_m[l] = arg;
-    GROUP_SUMS(group_s, l, SUMMARY_SUMS);
-    GROUP_SUMMARY(box, top_lw, top_m, l);
+    SUMMARY_FOLD(group_s, box, top_lw, top_m, s, lo, hi, bad, best, arg, l);
     if (l == 0) {
-        int o = SUMMARY_OUT * g;
         if (g == 0) {
             int r = SUMMARY_OUT * int(gl_NumWorkGroups.x);
             part[r] = rx; part[r + 1] = ry; part[r + 2] = rth;
         }
-        for (int k = 0; k < SUMMARY_SUMS; ++k) part[o + k] = group_s[k * WG];
-        for (int k = 0; k < 3; ++k) {
-            part[o + SUMMARY_SUMS + k] = -box[k * WG];
-            part[o + SUMMARY_SUMS + 3 + k] = box[(3 + k) * WG];
-        }
-        part[o + SUMMARY_SUMS + 6] = box[6 * WG];
-        part[o + SUMMARY_SUMS + 7] = top_lw[0];
-        part[o + SUMMARY_SUMS + 8] = F32_BITS(top_m[0]);
+        SUMMARY_STORE(part, SUMMARY_OUT * g, group_s, box, top_lw, top_m);
     }
 #endif
 }
