@@ -68,6 +68,8 @@ def _check_mode(p: Path, st: os.stat_result, kind: Kind, what: str) -> None:
         return
     expected = {"file": "a regular file", "folder": "a folder", "any": "a regular file or a folder"}[kind]
     found = "a folder" if stat.S_ISDIR(mode) else "a regular file" if stat.S_ISREG(mode) else _what(mode)
+    if stat.S_ISDIR(mode) and (p / "run.mcap").is_file():  # a run's folder where its log was meant
+        found += f" (a run's: its log is {p / 'run.mcap'})"
     raise ConfigError(f"{p}: {found}, but {what} must be {expected}; give the path of one")
 
 

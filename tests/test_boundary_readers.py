@@ -764,3 +764,17 @@ def test_a_repeated_time_in_a_tum_file_is_refused_for_every_caller(tmp_path):
         assert name in line and not (tmp_path / f"fig-{name}").exists()
     assert dup.read_bytes() == before
     assert invoke(["eval", str(gt), str(gt)])[0] == 0  # distinct times: as before
+
+
+def test_a_run_folder_or_a_bags_metadata_given_for_a_log_says_which_file_was_meant(cli, tmp_path):
+    """`slamcore export RUN` (the run's folder, not its run.mcap) and `slamcore info BAG/metadata.yaml` (a ROS 2
+    bag's metadata, not the bag): one line naming the file or folder to give."""
+    run = tmp_path / "run"
+    assert cli("run", "configs/sim.yaml", "--set", "steps=5", "--set", "output.sinks.plot=false",
+               "-o", str(run)).returncode == 0
+    r = cli("export", str(run), "--format", "tum", "-o", str(tmp_path / "t.tum"))
+    one_error(r.returncode, r.stderr, f"a run's: its log is {run / 'run.mcap'}")
+    (tmp_path / "bag").mkdir()
+    (tmp_path / "bag" / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
+    r = cli("info", str(tmp_path / "bag" / "metadata.yaml"))
+    one_error(r.returncode, r.stderr, f"a ROS 2 bag's metadata: give the bag's folder, {tmp_path / 'bag'}")

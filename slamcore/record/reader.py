@@ -46,7 +46,9 @@ def open_log(path: str | Path) -> tuple[Any, SeekingReader, Any]:
     f = open_input(p, "an MCAP log")  # a regular file: not a FIFO or a device (slamcore.inputs)
     if f.read(len(MAGIC)) != MAGIC:
         f.close()
-        raise ConfigError(f"{p}: not an MCAP file (it does not start with the MCAP magic bytes)")
+        bag = "; it is a ROS 2 bag's metadata: give the bag's folder, " + str(p.parent) \
+            if p.name == "metadata.yaml" else ""
+        raise ConfigError(f"{p}: not an MCAP file (it does not start with the MCAP magic bytes){bag}")
     f.seek(0)
     reader = SeekingReader(f, validate_crcs=True)
     try:
