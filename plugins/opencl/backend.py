@@ -136,6 +136,7 @@ class OpenCLBackend(DeviceBackend):
                 _PROGRAMS[fkey] = cl.Kernel(self._build(self.ctx, source, key[1]), "fused_step")
             self.fused = _PROGRAMS[fkey]
         self.k = {kn.function_name: kn for kn in self.prg.all_kernels()}
+        self.typed: set[str] = set()  # the kernels whose scalar arguments' types pyopencl has (`_enqueue`)
         self.M = spec.particles
         self.wg = self.options.work_group
         self.global_m = -(-self.M // self.wg) * self.wg
@@ -277,9 +278,18 @@ class OpenCLBackend(DeviceBackend):
     # --- blocks ---------------------------------------------------------------------------------------------
     def _launch(self, kernel: str, *args) -> None:
         k = self.fused if kernel == "fused_step" else self.k[kernel]
-        self.events.append((self.block, k(self.queue, (self.global_m,), (self.wg,), *args)))
+        self.events.append((self.block, self._enqueue(kernel, k, (self.global_m,), (self.wg,), args)))
         self.launches += 1
         self.read_cache = {}
+
+    def _enqueue(self, name: str, k, size: tuple[int], local: tuple[int], args: tuple):
+        """`k` enqueued on `args`; its scalar arguments' types are given to pyopencl at its first launch (from the
+        numpy scalars passed; each kernel is always passed the same types), so later launches pack them directly:
+        an untyped scalar argument costs about 10 us of host time a launch, a typed one well under 1."""
+        if name not in self.typed:
+            k.set_scalar_arg_dtypes([a.dtype if isinstance(a, np.generic) else None for a in args])
+            self.typed.add(name)
+        return k(self.queue, size, local, *args)
 
     def _queue(self, kernel: str, *args) -> None:
         """A per-particle block's launch: now, or (pipelined, fused_step built) held until something needs its
@@ -323,7 +333,8 @@ class OpenCLBackend(DeviceBackend):
 
     def _launch_groups(self, kernel: str, groups: int, *args) -> None:
         """A launch of `groups` work-groups of REDUCE_WG (the reductions and scans)."""
-        self.events.append((self.block, self.k[kernel](self.queue, (groups * REDUCE_WG,), (REDUCE_WG,), *args)))
+        self.events.append((self.block, self._enqueue(kernel, self.k[kernel], (groups * REDUCE_WG,), (REDUCE_WG,),
+                                                      args)))
         self.launches += 1
 
     def take_device_seconds(self) -> dict[str, float]:
