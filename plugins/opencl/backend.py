@@ -339,9 +339,12 @@ class OpenCLBackend(DeviceBackend):
 
     def take_device_seconds(self) -> dict[str, float]:
         """Each block's kernel time since the last call, from the queue's profiling events."""
+        import pyopencl as cl
+
         out: dict[str, float] = {}
+        start, end = cl.profiling_info.START, cl.profiling_info.END  # get_profiling_info: a third of .profile's cost
         for block, ev in self.events:
-            out[block] = out.get(block, 0.0) + 1e-9 * (ev.profile.end - ev.profile.start)
+            out[block] = out.get(block, 0.0) + 1e-9 * (ev.get_profiling_info(end) - ev.get_profiling_info(start))
         self.events = []
         return out
 
