@@ -50,6 +50,8 @@ from .gl import (
     source,
 )
 
+#: the storage buffer bound at each binding point of a GL context (`ComputeMode._bind`), by id(context)
+_BOUND: dict[int, dict[int, object]] = {}
 BLOCK_SHADERS = {"FB1": "predict.glsl", "association": "associate.glsl", "FB2": "proposal.glsl",
                  "FB3": "estimate.glsl", "FB4": "initialize.glsl"}  # in shaders/compute/
 REDUCE_WG = 256  # invocations a group of FB5's reductions and scans
@@ -117,6 +119,7 @@ class ComputeMode(OpenGLBase):
         need = max(self.M * inputs.K, 1) * 4
         if self.buf["assoc"].size < need:
             self.buf["assoc"].orphan(need)
+            self._unbind(self.buf["assoc"])  # a binding keeps the size it was made with: bind it again
 
     def _upload(self, name: str, a: np.ndarray) -> None:
         self.buf[name].write(to_particle_fastest(a, DEVICE_DTYPE[FIELDS[name].dtype]).tobytes())
@@ -142,8 +145,7 @@ class ComputeMode(OpenGLBase):
         if self.row_buf is None or self.row_buf.size < 4 * R:
             self.row_buf = self.ctx.buffer(reserve=4 * R)
         prog = self.rows["float" if f.dtype == "f" else "int"]
-        self.buf[name].bind_to_storage_buffer(0)
-        self.row_buf.bind_to_storage_buffer(1)
+        self._bind([self.buf[name], self.row_buf])
         prog["R"].value = R
         prog["particle"].value = m
         prog.run(-(-R // self.wg))
@@ -163,10 +165,25 @@ class ComputeMode(OpenGLBase):
             buf.write(a.tobytes())
         return buf
 
+    def _bind(self, bindings) -> None:
+        """Storage buffers onto binding points 0, 1, ...: each one only where another is bound there now. The
+        bindings are the context's (one a process, `gl.context`), so every binding of this backend goes through
+        here, and the record of them is kept with the context."""
+        bound = _BOUND.setdefault(id(self.ctx), {})
+        for i, b in enumerate(bindings):
+            if bound.get(i) is not b:
+                b.bind_to_storage_buffer(i)
+                bound[i] = b
+
+    def _unbind(self, buffer) -> None:
+        """Forget where `buffer` is bound (its storage was made again), so that `_bind` binds it anew."""
+        bound = _BOUND.get(id(self.ctx), {})
+        for i in [i for i, b in bound.items() if b is buffer]:
+            del bound[i]
+
     def _dispatch(self, block: str, bindings: list, **uniforms) -> None:
         prog = self.programs[block]
-        for i, b in enumerate(bindings):
-            b.bind_to_storage_buffer(i)
+        self._bind(bindings)
         for k, v in uniforms.items():
             if k in prog:
                 prog[k].value = v
@@ -188,9 +205,8 @@ class ComputeMode(OpenGLBase):
 
     def _stage(self, k: int, dispatch: int, **uniforms) -> None:
         prog = self.stages[k]
-        for i, b in enumerate([self.buf["log_weight"], self.partials, self.stats, self.q, self.tot,
-                               self.buf["ancestor"], self.q2, self.buf["pose"]]):
-            b.bind_to_storage_buffer(i)
+        self._bind([self.buf["log_weight"], self.partials, self.stats, self.q, self.tot, self.buf["ancestor"], self.q2,
+                    self.buf["pose"]])
         for name, v in uniforms.items():
             if name in prog:
                 prog[name].value = v
@@ -272,11 +288,8 @@ class ComputeMode(OpenGLBase):
         for t, fields in by_type.items():
             for i in range(0, len(fields), nf):
                 chunk = fields[i:i + nf]
-                for j in range(nf):  # unused slots rebind the first field with nothing to copy
-                    name = chunk[j][0] if j < len(chunk) else chunk[0][0]
-                    self.buf[name].bind_to_storage_buffer(j)
-                    self.scratch[name].bind_to_storage_buffer(nf + j)
-                self.buf["ancestor"].bind_to_storage_buffer(2 * nf)
+                names = [chunk[j][0] if j < len(chunk) else chunk[0][0] for j in range(nf)]  # unused: the first
+                self._bind([*(self.buf[n] for n in names), *(self.scratch[n] for n in names), self.buf["ancestor"]])
                 prog = self.gathers[t]
                 prog["R"].value = [r for _, r in chunk] + [0] * (nf - len(chunk))
                 prog.run(self.groups)
