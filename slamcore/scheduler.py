@@ -353,9 +353,10 @@ class Scheduler:
         st.transfer_s.append(secs)
         return out
 
-    def _where_particles(self, method: str) -> Any:
+    def _where_particles(self, method: str, kind: type) -> Any:
         """What `method` (`Backend.mean_pose`, `Backend.particle_summary`) computes on the backend holding the
-        newest pose and log_weight, counted under readback; None where the host holds them or it computes none."""
+        newest pose and log_weight (a `kind`, else the plugin's one-line failure), counted under readback; None
+        where the host holds them or it computes none."""
         holders = self.fresh["pose"] & self.fresh["log_weight"]
         if HOST in holders:
             return None
@@ -364,6 +365,8 @@ class Scheduler:
             t0 = time.perf_counter()
             with contained(self.who(backend), method):
                 got = getattr(backend, method)()
+                if got is not None and not isinstance(got, kind):
+                    raise TypeError(f"it returned {type(got).__name__}, not {kind.__name__} or None")
             if got is not None:
                 st = self.stats[READBACK]
                 st.transfer_bytes.append(backend.take_input_bytes())
@@ -376,7 +379,7 @@ class Scheduler:
         the backend holding both (`Backend.particle_summary`), computed once until a block writes either; None
         where the host holds them or the backend computes none (the caller then fetches pose and log_weight)."""
         if self._summary is None:
-            self._summary = self._where_particles("particle_summary")
+            self._summary = self._where_particles("particle_summary", ParticleSummary)
             if self._summary is not None and self._summary.best >= 0:
                 self._best = self._summary.best
         return self._summary
@@ -393,7 +396,7 @@ class Scheduler:
     def mean_pose(self) -> np.ndarray:
         """The weighted mean pose (circular mean for the heading), on the backend holding the particles when it
         can compute it there (`Backend.mean_pose`), else on the host."""
-        pose = self._where_particles("mean_pose")
+        pose = self._where_particles("mean_pose", np.ndarray)
         if pose is not None:
             return pose
         f = self.fetch("pose", "log_weight")

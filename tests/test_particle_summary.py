@@ -96,3 +96,27 @@ def test_a_device_step_reads_back_no_particles_pose_or_weight():
     during = result.stats["readback"].transfer_bytes[:-2]  # the end keeps pose, log_weight and the best map
     one = 4 * 9 + C * (4 * 4 + 2 * 4 + 8)  # the health check's particle: pose_cov, lm_cov, lm_mean, lm_id
     assert max(during) <= one and sum(during) / steps < 2 * M, (max(during), sum(during) / steps)
+
+
+def test_a_backends_summary_of_another_type_is_its_one_line_failure():
+    """A third party's `particle_summary` that returns something else is that plugin's failure, one line naming
+    it and the call, not a traceback in the estimate."""
+    available("opencl")
+    from slamcore import BLOCK_NAMES
+    from slamcore.errors import SlamcoreError
+    from slamcore.plugins import get_registry
+
+    class Odd(get_registry().backend("opencl")):
+        def particle_summary(self):
+            return {"mean": [0, 0, 0]}
+
+    cfg = load_config("configs/sim.yaml", ["steps=3", "filter.particles=16", "output.sinks.plot=false"])
+    session = Session(cfg, assignment=dict.fromkeys(BLOCK_NAMES, Odd({})))
+    try:
+        with pytest.raises(SlamcoreError) as err:
+            for k, step in session.steps():
+                session.step(k, step)
+    finally:
+        session.close()
+    line = str(err.value)
+    assert "particle_summary" in line and "returned dict, not ParticleSummary" in line and "\n" not in line, line
