@@ -139,7 +139,7 @@ def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: 
             per_rep: dict[str, list[float]] = {b: [] for b in [*BLOCK_NAMES, "transfer", "total", "wall", "device"]}
             _measure(cfg.model_copy(update={"steps": WARMUP_STEPS}), registry)
             for _ in range(repeats):
-                res, sched, occupied = _measure(cfg, registry)
+                res, sched, landmarks = _measure(cfg, registry)
                 stats = sched.stats
                 total = 0.0
                 for b in BLOCK_NAMES:
@@ -161,7 +161,7 @@ def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: 
             cells.append(BenchCell(
                 name, m, n_steps, {k: float(np.median(v)) for k, v in per_rep.items()},
                 steady_bytes(sched.stats, n_steps), res.summary.observations / n_steps,
-                float(occupied), launches / n_steps, float(np.median(wall)),
+                float(landmarks), launches / n_steps, float(np.median(wall)),
                 float(np.median(device)) if device else None, sync,
             ))
     return cells

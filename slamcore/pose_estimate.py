@@ -82,12 +82,17 @@ def clusters(xy: np.ndarray, link: float) -> np.ndarray:
     return label[index]
 
 
+def one_cluster(low: np.ndarray, high: np.ndarray, link: float) -> bool:
+    """Whether positions within the box [low, high] (x, y) form one cluster of `clusters`: they span at most two
+    cells of side `link` on each axis, so every occupied cell touches every other."""
+    return bool(np.all(np.floor(np.asarray(high) / link) - np.floor(np.asarray(low) / link) <= 1))
+
+
 def dominant_cluster(pose: np.ndarray, log_weight: np.ndarray, link: float) -> PoseEstimate:
     """The weighted mean and covariance of the cluster (`clusters`) that holds the most weight."""
     pose = np.asarray(pose, float)
     w = normalised_weights(log_weight)
-    cells = np.floor(pose[:, :2] / link)
-    if np.all(cells.max(0) - cells.min(0) <= 1):  # at most two cells an axis: every one touches every other
+    if one_cluster(pose[:, :2].min(0), pose[:, :2].max(0), link):
         share = float(w.sum())
         mean, cov = weighted_pose(pose, w / share)
         return PoseEstimate(mean, cov, share)
@@ -133,12 +138,10 @@ class ParticleSummary:
         return cls(ref, w @ terms, e.min(0, initial=np.inf), e.max(0, initial=-np.inf), int((~ok).sum()), best)
 
     def estimate(self, link: float) -> PoseEstimate | None:
-        """`dominant_cluster`'s answer when the box shows that the particles form one cluster (their positions span
-        at most two cells of side `link` on each axis, so every occupied cell touches every other) and their
-        headings span less than a quarter turn (so no difference from the mean wraps, and the moments about the
-        reference give the covariance); None otherwise (the caller clusters the particles themselves)."""
-        lo, hi = self.ref[:2] + self.low[:2], self.ref[:2] + self.high[:2]
-        one = np.all(np.floor(hi / link) - np.floor(lo / link) <= 1)
+        """`dominant_cluster`'s answer when the box shows that the particles form one cluster (`one_cluster`) and
+        their headings span less than a quarter turn (so no difference from the mean wraps, and the moments about
+        the reference give the covariance); None otherwise (the caller clusters the particles themselves)."""
+        one = one_cluster(self.ref[:2] + self.low[:2], self.ref[:2] + self.high[:2], link)
         if self.bad or not one or self.high[2] - self.low[2] >= np.pi / 2 or not self.sums[0] > 0:
             return None
         S = self.sums / self.sums[0]
@@ -196,4 +199,4 @@ class BoundedFollow:
 
 
 __all__ = ["BoundedFollow", "ParticleSummary", "PoseEstimate", "clusters", "dominant_cluster", "normalised_weights",
-           "weighted_mean", "weighted_mean_pose", "weighted_pose"]
+           "one_cluster", "weighted_mean", "weighted_mean_pose", "weighted_pose"]

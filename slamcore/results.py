@@ -44,12 +44,17 @@ class StepOutputs(TypedDict, total=False):
 
 
 class HoldsFields(Protocol):
-    """What a `ParticleView` reads through: the scheduler's spec, host state and `fetch`."""
+    """What a `ParticleView` reads through: the scheduler's spec, host state, `fetch`, `fetch_particle` and
+    `best_particle`."""
 
     spec: FilterSpec
     state: ParticleSet
 
     def fetch(self, *names: str) -> dict[str, np.ndarray]: ...
+
+    def fetch_particle(self, m: int, *names: str) -> dict[str, np.ndarray]: ...
+
+    def best_particle(self) -> int: ...
 
 
 @dataclass
