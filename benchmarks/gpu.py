@@ -11,7 +11,8 @@
   (about 10 observations a step, 50 landmarks a map); the CPU backends up to `--cpu-max` (numpy takes 17 minutes
   for 100 steps at 2^20).
 - `sim-step`: the device backends again with `backends.sync: step` (finished once a step): the wall time of the
-  whole filter, the kernels' own time (profiling events) and the host's share a step.
+  whole filter, the kernels' own time (profiling events), the host's share a step and FB5's achieved bandwidth,
+  beside the OpenCL device's own buffer-to-buffer copy rate (copy-bandwidth.json).
 - `camera`: the monocular camera model on every backend, on the camera point world (configs/sim_camera_points.yaml:
   the camera's inverse-depth landmarks and pixel observations, without rendering images), up to `--camera-max`.
 - `vp-run`: whole Victoria Park runs as users run them (`slamcore run configs/victoria_park.yaml -o DIR`, the
@@ -67,6 +68,31 @@ def check(any_device: bool) -> None:
         except SystemExit as exc:
             rc = exc.code
         print(f"exit {rc}")
+
+
+def copy_bandwidth(out: Path, mbytes: int = 512, repeats: int = 7) -> dict:
+    """The OpenCL device's own buffer-to-buffer copy rate (bytes read plus written over the copy's profiling
+    time, median of `repeats`): the bandwidth FB5's gathers can reach on this card."""
+    import numpy as np
+    import pyopencl as cl
+    from slamcore_opencl.device import choose
+
+    _, dev = choose()  # the device the opencl backend runs on
+    ctx = cl.Context([dev])
+    queue = cl.CommandQueue(ctx, properties=cl.command_queue_properties.PROFILING_ENABLE)
+    n = min(mbytes << 20, dev.max_mem_alloc_size // 2)
+    a, b = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, n), cl.Buffer(ctx, cl.mem_flags.READ_WRITE, n)
+    cl.enqueue_fill_buffer(queue, a, np.uint8(1), 0, n)
+    secs = []
+    for _ in range(repeats + 1):  # the first is a warm-up
+        ev = cl.enqueue_copy(queue, b, a)
+        ev.wait()
+        secs.append(1e-9 * (ev.profile.end - ev.profile.start))
+    rec = {"device": dev.name, "bytes": 2 * n, "median_s": float(np.median(secs[1:])),
+           "gbps": 2 * n / float(np.median(secs[1:])) / 1e9}
+    (out / "copy-bandwidth.json").write_text(json.dumps(rec, indent=1) + "\n")
+    print(f"copy bandwidth on {dev.name}: {rec['gbps']:.1f} GB/s ({n >> 20} MiB copied, read + write)", flush=True)
+    return rec
 
 
 def part(name: str, backends: list[str], sizes: dict[str, list[int]], steps: int, repeats: int, base: dict,
@@ -175,6 +201,7 @@ def main() -> None:
         part("sim", [b for b in CPU + GPU if b in chosen], sizes(args.cpu_max, args.gpu_max), args.steps,
              args.repeats, {}, "block", out)
     if "sim-step" in parts:
+        copy_bandwidth(out)
         part("sim-step", [b for b in GPU if b in chosen], sizes(0, args.gpu_max), args.steps, args.repeats, {},
              "step", out)
     if "vp-run" in parts:

@@ -17,13 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
-from slamcore.blocks import BLOCK_NAMES
+from slamcore.blocks import BLOCK_NAMES, FB5
 from slamcore.config import RunConfig, apply_override, parse_config
 from slamcore.errors import ConfigError
 from slamcore.plugins import Registry, get_registry
 from slamcore.run import run_session
 from slamcore.scheduler import READBACK
 from slamcore.session import Session
+from slamcore.state import PERSISTENT
 
 #: The benchmark world: the simulator driven faster, so that 100 steps cover half the loop and the maps hold
 #: about 50 landmarks, with about 10 observations a step.
@@ -45,6 +46,15 @@ class BenchCell:
     wall_ms: float = 0.0  # median over repeats of the steps' summed wall time (step_wall_s) and the estimate's
     device_ms: float | None = None  # the same of the device backends' own kernel time, where they report it
     sync: str = "block"  # backends.sync of the runs
+    resample_bytes: int = 0  # what FB5's gathers read and write a step when they copy every particle's state
+    resample_device_ms: float | None = None  # FB5's own device time a step (median over steps), where reported
+
+    @property
+    def resample_gbps(self) -> float | None:
+        """FB5's achieved bandwidth: its gathers' bytes over its device time (the scans' few bytes left out)."""
+        if not self.resample_device_ms:
+            return None
+        return self.resample_bytes / (self.resample_device_ms * 1e-3) / 1e9
 
     @property
     def time_ms(self) -> float:
@@ -137,6 +147,7 @@ def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: 
         for m in particles:
             cfg = bench_config(base or {}, name, m, steps, registry, sync)
             per_rep: dict[str, list[float]] = {b: [] for b in [*BLOCK_NAMES, "transfer", "total", "wall", "device"]}
+            fb5_device: list[float] = []
             _measure(cfg.model_copy(update={"steps": WARMUP_STEPS}), registry)
             for _ in range(repeats):
                 res, sched, landmarks = _measure(cfg, registry)
@@ -155,6 +166,7 @@ def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: 
                 dev = [s for st in stats.values() for s in st.device_s]  # fused launches included
                 if dev:
                     per_rep["device"].append(1e3 * float(np.sum(dev)))
+                fb5_device += stats[FB5.name].device_s
             n_steps = max(res.summary.steps, 1)
             launches = sum(b.launches for b in sched.instances)
             wall, device = per_rep.pop("wall"), per_rep.pop("device")
@@ -162,7 +174,8 @@ def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: 
                 name, m, n_steps, {k: float(np.median(v)) for k, v in per_rep.items()},
                 steady_bytes(sched.stats, n_steps), res.summary.observations / n_steps,
                 float(landmarks), launches / n_steps, float(np.median(wall)),
-                float(np.median(device)) if device else None, sync,
+                float(np.median(device)) if device else None, sync, resample_bytes(sched),
+                1e3 * float(np.median(fb5_device)) if fb5_device else None,
             ))
     return cells
 
@@ -180,6 +193,13 @@ def _measure(cfg: RunConfig, registry: Registry):
         session.close()
 
 
+def resample_bytes(sched) -> int:
+    """The bytes FB5 moves a step when it copies every particle (as the pipelined mode's gathers always do):
+    each persistent field but the weights, read once and written once, as the resampling backend stores it."""
+    backend = sched.assignment[FB5.name]
+    return 2 * sum(backend.device_nbytes(n, sched.state) for n in PERSISTENT if n != "log_weight")
+
+
 def steady_bytes(stats, n_steps: int) -> float:
     """Bytes a step moves once running: the median over steps of the blocks' transfers, plus the median fetch
     (the first step uploads the initial state to device backends, and the run's end fetches the maps)."""
@@ -192,7 +212,8 @@ def steady_bytes(stats, n_steps: int) -> float:
 def records(cells: list[BenchCell]) -> list[dict]:
     """The JSON records: {"backend", "particles", "steps", "block", "median_ms", "bytes_per_step",
     "launches_per_step", "clock_hz", "sync"} (blocks "total", "wall" and, where reported, "device" included;
-    clock_hz is the CPU's, for CPP; sync is backends.sync)."""
+    clock_hz is the CPU's, for CPP; sync is backends.sync; resample_bytes_per_step and, where reported,
+    resample_device_ms_per_step give FB5's bandwidth)."""
     hz, _ = cpu_clock_hz()
     out = []
     for c in cells:
@@ -200,7 +221,9 @@ def records(cells: list[BenchCell]) -> list[dict]:
         for block, v in ms.items():
             out.append({"backend": c.backend, "particles": c.particles, "steps": c.steps, "block": block,
                         "median_ms": v, "bytes_per_step": c.transfer_bytes_per_step,
-                        "launches_per_step": c.launches_per_step, "clock_hz": hz, "sync": c.sync})
+                        "launches_per_step": c.launches_per_step, "clock_hz": hz, "sync": c.sync,
+                        "resample_bytes_per_step": c.resample_bytes,
+                        "resample_device_ms_per_step": c.resample_device_ms})
     return out
 
 
@@ -226,6 +249,11 @@ def format_table(cells: list[BenchCell], repeats: int, baseline: str | None = No
         lines.append("host/step us".ljust(12) + "".join(
             f"{1e3 * (c.wall_ms - c.device_ms) / c.steps:{width}.1f}" if c.device_ms is not None else " " * width
             for c in cells))
+    if any(c.resample_gbps for c in cells):
+        lines.append("FB5 dev ms".ljust(12) + "".join(
+            f"{c.resample_device_ms:{width}.3f}" if c.resample_gbps else " " * width for c in cells))
+        lines.append("FB5 GB/s".ljust(12) + "".join(
+            f"{c.resample_gbps:{width}.1f}" if c.resample_gbps else " " * width for c in cells))
     lines.append("CPP".ljust(12) + "".join(
         f"{hz * c.time_ms * 1e-3 / c.steps / c.particles:{width}.0f}" for c in cells))
     base = {c.particles: c.time_ms for c in cells if c.backend == baseline}
@@ -242,6 +270,9 @@ def format_table(cells: list[BenchCell], repeats: int, baseline: str | None = No
     if timed:
         lines.append("device: the kernels' own time (profiling events); host/step: wall - device a step, the time the "
                      "device waits on the host")
+    if any(c.resample_gbps for c in cells):
+        lines.append("FB5 dev ms: FB5's device time a step (median); FB5 GB/s: the bytes its gathers read and write "
+                     "(every persistent field but the weights, twice) over that time")
     t = "Total" if all(c.sync == "block" for c in cells) else "wall (backends.sync: step)"
     lines.append(f"CPP = f * t_step / M (t: {t}), cycles per particle per step, f = {hz / 1e9:.2f} GHz "
                  f"({clock_src})")

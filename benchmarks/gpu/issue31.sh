@@ -7,13 +7,18 @@
 #   fragment pipeline: wall, the kernels' own time and the host's time a step;
 # - end-fetch: the end of a 2^20 run's read, as now against the whole final set;
 # - vp-run: whole Victoria Park runs as users run them (the default outputs) at 4096 and 16 384 on OpenCL.
-# Everything comes back as one tarball, $OUT/issue31.tgz (the device returns at most 8 files). A rehearsal on a
+# Everything comes back as one tarball, $OUT/issue31.tgz (the device returns at most 8 files), packed again after
+# each part, so that a call cut off at its limit still returns the parts done; each part has its own time cap
+# (ISSUE31_CAP_<PART>, seconds). A rehearsal on a
 # machine without the GPU, in a virtual environment that has slamcore: ISSUE31_NO_SETUP=1 with small sizes
 # (ISSUE31_SIZES, ISSUE31_END, ISSUE31_VP, ISSUE31_VP_STEPS).
 set -u
 OUT="${OUT:-gpu-results}"
-mkdir -p "$OUT/issue31"
-R="$OUT/issue31"
+W=$(mktemp -d)
+R="$W/issue31"
+mkdir -p "$R" "$OUT"
+# the runs' own folders keep their summaries and configs; their logs and trajectories (run.mcap is large) stay behind
+pack() { tar -czf "$OUT/issue31.tgz" --exclude '*.mcap' --exclude '*.tum' --exclude '*.pgm' -C "$W" issue31; }
 [ "${ISSUE31_NO_SETUP:-0}" = 1 ] || . benchmarks/gpu/setup.sh
 if [ -s .gpudata/datasets.tar.xz ]; then
   mkdir -p .gpudata/datasets && tar -xJf .gpudata/datasets.tar.xz -C .gpudata/datasets
@@ -23,11 +28,13 @@ fi
   python3 -c 'import pyopencl as cl; print([(p.name, [d.name for d in p.get_devices()]) for p in cl.get_platforms()])'
   python3 -c 'import moderngl; c = moderngl.create_standalone_context(backend="egl"); print(c.info["GL_RENDERER"])'
 } 2>&1 | tee "$R/device.txt"
-python3 benchmarks/gpu.py --out "$R" --parts sim-step --sizes "${ISSUE31_SIZES:-4096,1048576}" \
+pack
+timeout "${ISSUE31_CAP_SIM:-200}" python3 benchmarks/gpu.py --out "$R" --parts sim-step --sizes "${ISSUE31_SIZES:-4096,1048576}" \
   --backends opencl,opengl-compute,opengl-fragment --repeats 3 2>&1 | tee "$R/sim-step.log"
-python3 benchmarks/end_fetch.py --particles "${ISSUE31_END:-1048576}" --steps 5 --repeats 3 \
+pack
+timeout "${ISSUE31_CAP_END:-45}" python3 benchmarks/end_fetch.py --particles "${ISSUE31_END:-1048576}" --steps 5 --repeats 3 \
   --json "$R/end-fetch.json" 2>&1 | tee "$R/end-fetch.txt"
-python3 benchmarks/gpu.py --out "$R" --parts vp-run --vp-particles "${ISSUE31_VP:-4096,16384}" \
+pack
+timeout "${ISSUE31_CAP_VP:-250}" python3 benchmarks/gpu.py --out "$R" --parts vp-run --vp-particles "${ISSUE31_VP:-4096,16384}" \
   --vp-backends opencl ${ISSUE31_VP_STEPS:+--vp-steps "$ISSUE31_VP_STEPS"} 2>&1 | tee "$R/vp-run.log"
-rm -rf "$R"/vp-*/  # the runs' own folders (run.mcap is large); vp-run.json holds their figures
-tar -czf "$OUT/issue31.tgz" -C "$OUT" issue31 && rm -rf "$R"
+pack && rm -rf "$W"
