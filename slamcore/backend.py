@@ -184,6 +184,13 @@ class Backend:
         """Make the device copy of field `name` equal to the host array."""
         raise NotImplementedError
 
+    def upload_uniform(self, name: str, array: np.ndarray) -> int | None:
+        """Make the device copy of field `name` equal to the host `array`, whose particles all hold the same value
+        (the initial state, before any block wrote it): a backend may send one particle's value and repeat it on
+        the device. Returns the bytes it sent, or None where it sent the whole array (by default, with `upload`)."""
+        self.upload(name, array)
+        return None
+
     def download(self, name: str) -> np.ndarray:
         """Return the device copy of field `name` as a host array of the schema's host dtype."""
         raise NotImplementedError

@@ -54,11 +54,38 @@ def weighted_pose(pose: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return mean, 0.5 * (cov + cov.T)
 
 
+CLUSTER_IMAGE = 1 << 22  # cells: `clusters` labels an image of the occupied cells up to this many, else a graph
+
+
 def clusters(xy: np.ndarray, link: float) -> np.ndarray:
     """A cluster label for each position: positions fall in square cells of side `link`, and occupied cells that
     touch (8-neighbourhood) form one cluster, so particles closer than `link` always share a cluster and a gap
-    wider than 2 sqrt(2) `link` always separates two."""
-    cells = np.floor(xy / link).astype(np.int64)
+    wider than 2 sqrt(2) `link` always separates two. Labels count from 0 in the order of each cluster's first
+    cell, cells ordered by x, then y."""
+    cells = np.floor(np.asarray(xy, float) / link).astype(np.int64)
+    if not len(cells):
+        return np.zeros(0, np.int64)
+    low = cells.min(axis=0)
+    span = cells.max(axis=0) - low + 1
+    if int(span[0] + 2) * int(span[1] + 2) > CLUSTER_IMAGE:
+        return _linked_cells(cells)
+    import cv2
+
+    c = cells - low + 1  # a row of empty cells around: no wrap at the edges
+    image = np.zeros((span[0] + 2, span[1] + 2), np.uint8)  # rows x, columns y: raster order is x, then y
+    image[c[:, 0], c[:, 1]] = 1
+    _, labels = cv2.connectedComponents(image, connectivity=8, ltype=cv2.CV_32S)
+    label = labels[c[:, 0], c[:, 1]]
+    first = np.full(int(label.max()) + 1, np.iinfo(np.int64).max)
+    np.minimum.at(first, label, c[:, 0] * image.shape[1] + c[:, 1])
+    order = np.argsort(first[first < np.iinfo(np.int64).max], kind="stable")
+    rank = np.empty(len(first), np.int64)
+    rank[np.flatnonzero(first < np.iinfo(np.int64).max)[order]] = np.arange(len(order))
+    return rank[label]
+
+
+def _linked_cells(cells: np.ndarray) -> np.ndarray:
+    """`clusters` over a graph of the occupied cells (union-find), for particles spread too far for an image."""
     keys, index = np.unique(cells, axis=0, return_inverse=True)
     index = index.reshape(-1)
     parent = list(range(len(keys)))
@@ -78,8 +105,9 @@ def clusters(xy: np.ndarray, link: float) -> np.ndarray:
                     ri, rj = root(i), root(j)
                     if ri != rj:
                         parent[max(ri, rj)] = min(ri, rj)
-    label = np.array([root(i) for i in range(len(keys))])
-    return label[index]
+    roots = np.array([root(i) for i in range(len(keys))])
+    _, label = np.unique(roots, return_inverse=True)  # roots are each cluster's first cell: rank them
+    return label.reshape(-1)[index]
 
 
 def one_cluster(low: np.ndarray, high: np.ndarray, link: float) -> bool:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import time
 from collections import defaultdict
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -50,9 +51,11 @@ class Scheduler:
     """Runs FB1..FB5 (and association) on their assigned backends over one particle set."""
 
     def __init__(self, spec: FilterSpec, assignment: dict[str, Backend], state: ParticleSet, sync: str = "block",
-                 bind: bool = True):
+                 bind: bool = True, uniform: Iterable[str] = ()):
         """`bind=False` leaves the backends unbound until `bind()` (a session binds them once its outputs can
-        hold the failure); every call into a backend here (`refuses`, `bind`) is contained."""
+        hold the failure); every call into a backend here (`refuses`, `bind`) is contained. `uniform` names the
+        fields whose particles all hold the same value in `state` (a session's initial state): their first
+        upload is `Backend.upload_uniform`, until a block writes them."""
         if sync not in ("block", "step"):
             raise ConfigError(f"backends.sync: {sync!r} is neither 'block' nor 'step'")
         self.sync = sync
@@ -86,6 +89,7 @@ class Scheduler:
         self._written_by: dict[str, str] = {}  # field -> the closed block whose backend holds its newest copy
         # where the newest copy of each field lives
         self.fresh: dict[str, set[str]] = {f.name: {HOST} for f in SCHEMA}
+        self.uniform: set[str] = set(uniform)
         self._summary: ParticleSummary | None = None  # of the newest pose and log_weight (`summary`)
         self._best: int | None = None  # the highest-weight particle of the newest log_weight (`best_particle`)
         #: after `keep_final`: (the best particle, its entries of the fields not kept whole, those fields)
@@ -155,10 +159,15 @@ class Scheduler:
             return nbytes, secs
         t0 = time.perf_counter()
         backend = self.backends[loc]
+        sent = None
         with contained(self.who(backend), f"upload of '{name}'"):
-            backend.upload(name, self.state[name])
+            if name in self.uniform:
+                sent = backend.upload_uniform(name, self.state[name])
+            else:
+                backend.upload(name, self.state[name])
         self.fresh[name].add(loc)
-        return nbytes + backend.device_nbytes(name, self.state), secs + time.perf_counter() - t0
+        sent = backend.device_nbytes(name, self.state) if sent is None else int(sent)
+        return nbytes + sent, secs + time.perf_counter() - t0
 
     def run_block(self, block: str, inputs: StepInputs) -> dict[str, Any]:
         """Run one block: move what it reads, run it, mark what it wrote. Returns the block's outputs."""
@@ -205,6 +214,7 @@ class Scheduler:
             self._summary = None
             if "log_weight" in spec.writes:
                 self._best = None
+        self.uniform.difference_update(spec.writes)
         for name in spec.writes:
             self.fresh[name] = {loc}
             if closed and loc != HOST:  # checked when it comes in (`_to_host`)
@@ -302,6 +312,7 @@ class Scheduler:
             self.state.arrays[name] = array.copy()
         self.state.dims = dict(state.dims)
         self.fresh = {f.name: {HOST} for f in SCHEMA}
+        self.uniform.clear()
         self._summary = self._best = None
 
     def fetch(self, *names: str) -> dict[str, np.ndarray]:

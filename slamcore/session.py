@@ -41,7 +41,7 @@ from slamcore.scheduler import Scheduler
 from slamcore.sensor import Sensor, best_particle_prediction
 from slamcore.sinks.base import Sink
 from slamcore.sources import Source, Step
-from slamcore.state import ParticleSet, set_bytes
+from slamcore.state import PERSISTENT, ParticleSet, set_bytes
 from slamcore.units import size
 
 
@@ -227,7 +227,8 @@ class Session:
         self.initial_pose = self.source_hook("initial_pose", np.zeros(3))
         self.state.set_initial_pose(self.initial_pose)
         self.dead_reckoning = np.asarray(self.initial_pose, float).copy()  # the controls integrated, a step
-        self.scheduler = Scheduler(spec, self.backends, self.state, sync=config.backends.sync, bind=False)
+        self.scheduler = Scheduler(spec, self.backends, self.state, sync=config.backends.sync, bind=False,
+                                   uniform=PERSISTENT)  # as ParticleSet and set_initial_pose made them
         try:
             self.scheduler.bind()
         except PluginError as exc:

@@ -5,6 +5,7 @@ import json
 import pytest
 
 from slamcore.bench import cpu_clock_hz
+from slamcore.state import set_bytes
 
 
 def test_bench_prints_table1_and_writes_records(cli, tmp_path):
@@ -20,9 +21,14 @@ def test_bench_prints_table1_and_writes_records(cli, tmp_path):
         assert row in rows, row
     records = json.loads(out.read_text())
     assert {tuple(sorted(rec)) for rec in records} == {
-        ("backend", "block", "bytes_per_step", "clock_hz", "launches_per_step", "median_ms", "particles", "steps",
-         "sync")}
+        ("backend", "block", "bytes_per_step", "clock_hz", "launches_per_step", "median_ms", "particles",
+         "resample_bytes_per_step", "resample_device_ms_per_step", "steps", "sync")}
     for m in (16, 32):
+        # FB5's bytes: every persistent field but the weights, read and written (numpy: float64, 64 landmarks)
+        lw = m * 8
+        assert {rec["resample_bytes_per_step"] for rec in records if rec["particles"] == m} == {
+            2 * (set_bytes(m, 64) - lw)}
+        assert {rec["resample_device_ms_per_step"] for rec in records} == {None}  # numpy reports no device time
         cell = {rec["block"]: rec["median_ms"] for rec in records if rec["particles"] == m}
         assert set(cell) >= {"FB1", "association", "FB2", "FB3", "FB4", "FB5", "total"}
         assert all(rec["steps"] == 5 and rec["backend"] == "numpy" for rec in records)

@@ -82,3 +82,24 @@ def test_a_run_reports_the_alignment_its_files_give(cli, tmp_path):
     assert s["ate_se2_aligned_rmse_m"] <= s["ate_rmse_m"]
     assert s["pose_nees_mean"] > 0 and s["pose_nees_median"] > 0
     assert s["map_se2_aligned_rmse_m"] is not None
+
+
+def test_the_image_labelling_of_clusters_is_the_cell_graphs(monkeypatch):
+    """`clusters` labels an image of the occupied cells (OpenCV's connected components) where it fits, else links
+    the cells as a graph (union-find): both give the same labels, numbered by each cluster's first cell."""
+    from slamcore import pose_estimate
+
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        k, n, link = rng.integers(1, 6), rng.integers(1, 400), rng.uniform(0.2, 2.0)
+        centres = rng.uniform(-20, 20, (k, 2))
+        xy = centres[rng.integers(0, k, n)] + rng.normal(0, rng.uniform(0.1, 3.0), (n, 2))
+        image = clusters(xy, link)
+        monkeypatch.setattr(pose_estimate, "CLUSTER_IMAGE", 0)  # the graph, always
+        graph = clusters(xy, link)
+        monkeypatch.undo()
+        np.testing.assert_array_equal(image, graph)
+        first = [np.flatnonzero(image == c) for c in range(image.max() + 1)]
+        cells = np.floor(xy / link)
+        keys = [min(map(tuple, cells[i])) for i in first]  # each cluster's first cell (x, then y)
+        assert keys == sorted(keys)

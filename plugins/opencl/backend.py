@@ -50,6 +50,7 @@ from slamcore.device import (
     splice,
     summary_of_partials,
     to_particle_fastest,
+    uniform_runs,
 )
 from slamcore.rng import seed_key
 
@@ -209,6 +210,21 @@ class OpenCLBackend(DeviceBackend):
         self._flush()
         if np.size(array):
             cl.enqueue_copy(self.queue, self.buf[name], to_particle_fastest(array, DEVICE_DTYPE[FIELDS[name].dtype]))
+
+    def upload_uniform(self, name: str, array: np.ndarray) -> int | None:
+        """One particle's value, repeated on the device by a fill per run of equal elements (`uniform_runs`)."""
+        import pyopencl as cl
+
+        dtype = np.dtype(DEVICE_DTYPE[FIELDS[name].dtype])
+        runs = uniform_runs(array[0], dtype) if len(array) else None
+        if runs is None:
+            self.upload(name, array)
+            return None
+        self._flush()
+        step = self.M * dtype.itemsize  # bytes of one element of every particle (particle-fastest)
+        for first, stop, value in runs:
+            cl.enqueue_fill_buffer(self.queue, self.buf[name], value, first * step, (stop - first) * step)
+        return sum(1 for _ in runs) * dtype.itemsize
 
     def download(self, name: str) -> np.ndarray:
         import pyopencl as cl

@@ -36,10 +36,11 @@ from slamcore.device import (
     reading_terms,
     summary_of_partials,
     to_particle_fastest,
+    uniform_runs,
 )
 from slamcore.rng import seed_key
 
-from .base import OpenGLBase
+from .base import OpenGLBase, check_int32
 from .gl import (
     DEVICE_DTYPE,
     LOOP_BUDGET,
@@ -123,6 +124,22 @@ class ComputeMode(OpenGLBase):
 
     def _upload(self, name: str, a: np.ndarray) -> None:
         self.buf[name].write(to_particle_fastest(a, DEVICE_DTYPE[FIELDS[name].dtype]).tobytes())
+
+    @current
+    def upload_uniform(self, name: str, array: np.ndarray) -> int | None:
+        """One particle's value, repeated on the GPU by a buffer clear per run of equal elements (`uniform_runs`)."""
+        a = np.asarray(array)
+        runs = uniform_runs(a[0], DEVICE_DTYPE[FIELDS[name].dtype]) if len(a) else None
+        if runs is None or not a.size:
+            if a.size:
+                check_int32(name, a)
+                self._upload(name, a)
+            return None
+        check_int32(name, a[:1])
+        step = self.M * 4  # bytes of one element of every particle (particle-fastest, 4-byte elements)
+        for first, stop, value in runs:
+            self.buf[name].clear(size=(stop - first) * step, offset=first * step, chunk=value.tobytes())
+        return len(runs) * 4
 
     @current
     def download(self, name: str) -> np.ndarray:

@@ -118,6 +118,25 @@ def literals(constants: dict[str, int | float]) -> dict[str, str]:
     return {k: lit(v) for k, v in constants.items()}
 
 
+UNIFORM_RUNS = 64  # `uniform_runs` gives up beyond this many fills: an upload then costs less than the launches
+
+
+def uniform_runs(row: np.ndarray, dtype: type) -> list[tuple[int, int, np.generic]] | None:
+    """One particle's value of a field whose particles are all equal, as the fills that write the whole field in
+    the particle-fastest layout (`to_particle_fastest`): (first, stop, value) for each run of equal elements of
+    `row` (flattened, in the device's `dtype`), which covers elements first * M .. stop * M - 1; None beyond
+    UNIFORM_RUNS runs."""
+    flat = np.asarray(row, dtype).reshape(-1)
+    if not flat.size:
+        return []
+    bits = flat.view(np.dtype(f"u{flat.itemsize}"))  # by bit pattern: -0.0 is not 0.0, NaN is itself
+    starts = np.flatnonzero(np.r_[True, bits[1:] != bits[:-1]])
+    if len(starts) > UNIFORM_RUNS:
+        return None
+    stops = np.r_[starts[1:], flat.size]
+    return [(int(a), int(b), flat[a]) for a, b in zip(starts, stops, strict=True)]
+
+
 def reading_terms(motion, controls: np.ndarray) -> tuple[np.ndarray, ...]:
     """FB1's particle-independent terms of a step's control readings, as float32 arrays for a device kernel:
     the readings (n, 3), their noise std (n, 2), the noise-free (delta_s, delta_theta) (n, 2) and its Jacobian in

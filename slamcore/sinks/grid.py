@@ -98,10 +98,31 @@ def _beams(scan: Scan, pose: np.ndarray, max_range: float) -> tuple[np.ndarray, 
     return np.column_stack([pose[0] + length * np.cos(a), pose[1] + length * np.sin(a)]), hit
 
 
+def _free_window(start: np.ndarray, stop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The cells that beams from cell `start` (2,) to cells `stop` (B, 2) pass through, each beam's end excluded:
+    Bresenham's lines (OpenCV's, drawn in C) from the start to the cell before each end along the beam's major
+    axis, as a mask (rows y, columns x) of the scan's own window and the window's lowest (column, row)."""
+    import cv2
+
+    d = stop - start
+    n = np.abs(d).max(axis=1)
+    d, n = d[n > 0], n[n > 0]
+    if not len(n):
+        return np.zeros((0, 0), bool), start
+    last = start + np.floor(d * ((n - 1) / n)[:, None] + 0.5).astype(np.int64)
+    lo = np.minimum(start, last.min(axis=0))
+    size = np.maximum(start, last.max(axis=0)) - lo + 1
+    window = np.zeros((size[1], size[0]), np.uint8)
+    lines = np.stack([np.broadcast_to(start - lo, last.shape), last - lo], axis=1).astype(np.int32)
+    cv2.polylines(window, list(lines), False, 1, lineType=cv2.LINE_8)
+    return window.view(bool), lo
+
+
 def occupancy_grid(scans: Sequence[Scan], poses: np.ndarray, options: GridOptions | None = None) -> Grid:
     """The log-odds grid of `scans` seen from the sensor `poses` (N, 3): per scan, each cell a beam passes through
-    (Bresenham's line from the sensor's cell to the end's, the end excluded) gets `log_odds_free` once, and each
-    return's cell `log_odds_occupied` once; a beam with no return (or past `max_range_m`) only clears."""
+    (`_free_window`: Bresenham's line from the sensor's cell to the end's, the end excluded) gets `log_odds_free`
+    once, and each return's cell `log_odds_occupied` once; a beam with no return (or past `max_range_m`) only
+    clears."""
     o = options or GridOptions()
     res = o.resolution_m
     ends = [_beams(s, p, o.max_range_m) for s, p in zip(scans, poses, strict=True)]
@@ -113,16 +134,11 @@ def occupancy_grid(scans: Sequence[Scan], poses: np.ndarray, options: GridOption
     for pose, (end, hit) in zip(poses, ends, strict=True):
         start = grid.cell(pose[None, :2])[0]
         stop = grid.cell(end)
-        d = stop - start
-        n = np.abs(d).max(axis=1)  # cells along the major axis: the beam's free cells are k = 0 .. n - 1
-        beam = np.repeat(np.arange(len(n)), n)
-        k = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
-        frac = k / np.maximum(n[beam], 1)
-        cells = start + np.floor(d[beam] * frac[:, None] + 0.5).astype(np.int64)
-        free = np.unique(cells[:, 1] * cols + cells[:, 0])
-        occ = np.unique(stop[hit, 1] * cols + stop[hit, 0])
-        flat[free] += o.log_odds_free
-        flat[occ] += o.log_odds_occupied
+        mask, (i0, j0) = _free_window(start, stop)
+        cells = grid.log_odds[j0: j0 + mask.shape[0], i0: i0 + mask.shape[1]]
+        cells += mask * o.log_odds_free  # each cell a beam passes through, once a scan (others get 0: unchanged)
+        # a buffered fancy-index add adds once per distinct index: each return's cell once a scan
+        flat[stop[hit, 1] * cols + stop[hit, 0]] += o.log_odds_occupied
     np.clip(flat, -o.log_odds_clamp, o.log_odds_clamp, out=flat)
     return grid
 
@@ -180,6 +196,26 @@ class GridSink(Sink):
         draw_map(self.out / "map.png", grid, path, f"{notes[0]}\n{notes[1]}")
 
 
+PNG_PIXELS = 2400  # map.png's image is drawn from at most this many pixels a side (its figure is 1200 wide)
+
+
+def shown_pixels(img: np.ndarray, most: int = PNG_PIXELS) -> tuple[np.ndarray, int]:
+    """map.pgm's image (trinary) reduced by a whole factor f to at most `most` pixels a side, as map.png shows
+    it, and f: a block of f x f cells (those past the right and bottom ends unknown) is occupied where any of its
+    cells is, else free where any is, else unknown, so that a thin wall stays."""
+    f = -(-max(img.shape) // most)
+    if f <= 1:
+        return img, 1
+    rows, cols = -(-img.shape[0] // f) * f, -(-img.shape[1] // f) * f
+    padded = np.full((rows, cols), UNKNOWN, np.uint8)
+    padded[: img.shape[0], : img.shape[1]] = img
+    blocks = padded.reshape(rows // f, f, cols // f, f)
+    out = np.full(blocks.shape[::2], UNKNOWN, np.uint8)
+    out[(blocks == FREE).any(axis=(1, 3))] = FREE
+    out[(blocks == OCCUPIED).any(axis=(1, 3))] = OCCUPIED
+    return out, f
+
+
 def draw_map(path: Path, grid: Grid, trajectory: np.ndarray, caption: str) -> None:
     """map.png: the grid (occupied black, free white, unknown grey) in metres, with the path it was drawn from."""
     import matplotlib.pyplot as plt
@@ -187,10 +223,13 @@ def draw_map(path: Path, grid: Grid, trajectory: np.ndarray, caption: str) -> No
     from slamcore.plot import save_png
 
     rows, cols = grid.log_odds.shape
+    img = grid.pixels()
+    shown, f = shown_pixels(img)  # its blocks may reach past the grid's right and bottom ends
     x0, y0 = grid.origin
-    extent = (x0, x0 + cols * grid.resolution, y0, y0 + rows * grid.resolution)
+    top = y0 + rows * grid.resolution  # the image's first row is the grid's highest
+    extent = (x0, x0 + shown.shape[1] * f * grid.resolution, top - shown.shape[0] * f * grid.resolution, top)
     fig, ax = plt.subplots(figsize=(8, 8 * rows / max(cols, 1) + 0.6))
-    ax.imshow(grid.pixels(), cmap="gray", vmin=0, vmax=255, extent=extent, interpolation="nearest")
+    ax.imshow(shown, cmap="gray", vmin=0, vmax=255, extent=extent, interpolation="nearest")
     ax.plot(trajectory[:, 0], trajectory[:, 1], color="tab:blue", lw=0.6)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
