@@ -14,13 +14,17 @@ import yaml
 
 from slamcore.sinks.grid import (
     FREE,
+    FREE_THRESH,
     OCCUPIED,
+    OCCUPIED_THRESH,
     UNKNOWN,
+    Grid,
     GridOptions,
     endpoint_fraction,
     map_yaml,
     occupancy_grid,
     pgm_bytes,
+    shown_pixels,
 )
 from slamcore.sources.base import Scan
 
@@ -219,3 +223,27 @@ def test_the_ros_export_holds_the_map_as_map_server_publishes_it(aces_run: Path,
     assert info.resolution == np.float32(meta["resolution"])
     o = info.origin
     assert [o.position.x, o.position.y, o.position.z] == meta["origin"] and o.orientation.w == 1
+
+
+def test_trinary_cells_follow_the_probability_thresholds():
+    """cells() compares log-odds with the thresholds' logits: the same cells as the probabilities map.yaml states."""
+    lo = np.random.default_rng(3).uniform(-5, 5, (60, 70))
+    p = 1 / (1 + np.exp(-lo))
+    img = Grid(lo, (0.0, 0.0), 0.1).cells()
+    np.testing.assert_array_equal(img == OCCUPIED, p > OCCUPIED_THRESH)
+    np.testing.assert_array_equal(img == FREE, p < FREE_THRESH)
+
+
+def test_map_png_reduces_the_image_keeping_walls_then_free_space():
+    img = np.full((7, 10), UNKNOWN, np.uint8)
+    img[0, 0] = OCCUPIED  # a one-cell wall in a block with free cells
+    img[0:2, 1] = FREE
+    img[5, 5] = FREE  # one free cell among unknown ones
+    shown, f = shown_pixels(img, most=4)  # 10 / 4: blocks of 3 x 3, the last row and column padded unknown
+    assert f == 3 and shown.shape == (3, 4)
+    expected = np.full((3, 4), UNKNOWN, np.uint8)
+    expected[0, 0] = OCCUPIED
+    expected[1, 1] = FREE
+    np.testing.assert_array_equal(shown, expected)
+    same, f = shown_pixels(img, most=10)  # small enough: shown as it is
+    assert f == 1 and same is img

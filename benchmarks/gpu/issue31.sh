@@ -3,15 +3,16 @@
 # with .wheels/, .gl/ and .gpudata/datasets.tar.xz carried (../shared/design/gpu.md):
 #   bash benchmarks/gpu/issue31.sh
 # installs the wheels, prints the device, then runs, each part saved under $OUT as it ends:
-# - sim-step: the pipelined step (backends.sync: step) at 4096 and 2^20 particles on OpenCL, GL compute and the
-#   fragment pipeline: wall, the kernels' own time and the host's time a step;
-# - end-fetch: the end of a 2^20 run's read, as now against the whole final set;
+# - sim-step: the pipelined step (backends.sync: step) at 4096 and 2^20 particles (ISSUE31_SIZES, one size on
+#   every backend at a time) on OpenCL, GL compute and the fragment pipeline: wall, the kernels' own time, the
+#   host's time a step and FB5's bandwidth beside the card's copy rate;
+# - end-fetch, where ISSUE31_END names a particle count: the end of a run's read, as now against the whole set;
 # - vp-run: whole Victoria Park runs as users run them (the default outputs) at 4096 and 16 384 on OpenCL.
 # Everything comes back as one tarball, $OUT/issue31.tgz (the device returns at most 8 files), packed again after
 # each part, so that a call cut off at its limit still returns the parts done; each part has its own time cap
-# (ISSUE31_CAP_<PART>, seconds). A rehearsal on a
+# (ISSUE31_CAP_SMALL, _LARGE, _END, _VP; seconds). A rehearsal on a
 # machine without the GPU, in a virtual environment that has slamcore: ISSUE31_NO_SETUP=1 with small sizes
-# (ISSUE31_SIZES, ISSUE31_END, ISSUE31_VP, ISSUE31_VP_STEPS).
+# (ISSUE31_SIZES, ISSUE31_VP, ISSUE31_VP_STEPS).
 set -u
 OUT="${OUT:-gpu-results}"
 W=$(mktemp -d)
@@ -29,12 +30,17 @@ fi
   python3 -c 'import moderngl; c = moderngl.create_standalone_context(backend="egl"); print(c.info["GL_RENDERER"])'
 } 2>&1 | tee "$R/device.txt"
 pack
-timeout "${ISSUE31_CAP_SIM:-200}" python3 benchmarks/gpu.py --out "$R" --parts sim-step --sizes "${ISSUE31_SIZES:-4096,1048576}" \
-  --backends opencl,opengl-compute,opengl-fragment --repeats 3 2>&1 | tee "$R/sim-step.log"
-pack
-timeout "${ISSUE31_CAP_END:-45}" python3 benchmarks/end_fetch.py --particles "${ISSUE31_END:-1048576}" --steps 5 --repeats 3 \
-  --json "$R/end-fetch.json" 2>&1 | tee "$R/end-fetch.txt"
-pack
-timeout "${ISSUE31_CAP_VP:-250}" python3 benchmarks/gpu.py --out "$R" --parts vp-run --vp-particles "${ISSUE31_VP:-4096,16384}" \
+for m in ${ISSUE31_SIZES:-4096 1048576}; do  # one size on every backend at a time: the small one first
+  cap=$([ "$m" -le 65536 ] && echo "${ISSUE31_CAP_SMALL:-90}" || echo "${ISSUE31_CAP_LARGE:-150}")
+  timeout "$cap" python3 benchmarks/gpu.py --out "$R/sim-step-$m" --parts sim-step --sizes "$m" \
+    --backends opencl,opengl-compute,opengl-fragment --repeats 3 2>&1 | tee "$R/sim-step-$m.log"
+  pack
+done
+if [ -n "${ISSUE31_END:-}" ]; then
+  timeout "${ISSUE31_CAP_END:-45}" python3 benchmarks/end_fetch.py --particles "$ISSUE31_END" --steps 5 --repeats 3 \
+    --json "$R/end-fetch.json" 2>&1 | tee "$R/end-fetch.txt"
+  pack
+fi
+timeout "${ISSUE31_CAP_VP:-290}" python3 benchmarks/gpu.py --out "$R" --parts vp-run --vp-particles "${ISSUE31_VP:-4096,16384}" \
   --vp-backends opencl ${ISSUE31_VP_STEPS:+--vp-steps "$ISSUE31_VP_STEPS"} 2>&1 | tee "$R/vp-run.log"
 pack && rm -rf "$W"

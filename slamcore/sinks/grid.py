@@ -31,6 +31,8 @@ MAP = Kind("a map slamcore wrote", _map_ours)
 #: map_server's trinary pixels (map_saver's): occupied, free, unknown
 OCCUPIED, FREE, UNKNOWN = 0, 254, 205
 OCCUPIED_THRESH, FREE_THRESH = 0.65, 0.196  # map.yaml's thresholds (negate 0: p = (255 - pixel) / 255)
+#: the thresholds as log-odds (p > t exactly where log(p / (1 - p)) > log(t / (1 - t))): no exp over the grid
+LOGIT_OCCUPIED, LOGIT_FREE = (float(np.log(t / (1 - t))) for t in (OCCUPIED_THRESH, FREE_THRESH))
 MARGIN_CELLS = 2  # unknown cells kept around everything a beam reached
 
 
@@ -65,12 +67,15 @@ class Grid:
         """The occupancy probability of every cell (0.5 where nothing was seen)."""
         return 1.0 / (1.0 + np.exp(-self.log_odds))
 
+    def occupied(self) -> np.ndarray:
+        """Which cells are occupied (probability above map.yaml's occupied_thresh), from the log-odds directly."""
+        return self.log_odds > LOGIT_OCCUPIED
+
     def cells(self) -> np.ndarray:
         """map_server's trinary values (rows, cols) uint8 (OCCUPIED, FREE, UNKNOWN), row 0 at the origin."""
-        p = self.probability()
-        img = np.full(p.shape, UNKNOWN, np.uint8)
-        img[p > OCCUPIED_THRESH] = OCCUPIED
-        img[p < FREE_THRESH] = FREE
+        img = np.full(self.log_odds.shape, UNKNOWN, np.uint8)
+        img[self.occupied()] = OCCUPIED
+        img[self.log_odds < LOGIT_FREE] = FREE
         return img
 
     def pixels(self) -> np.ndarray:
@@ -146,7 +151,7 @@ def occupancy_grid(scans: Sequence[Scan], poses: np.ndarray, options: GridOption
 def endpoint_fraction(grid: Grid, scans: Sequence[Scan], poses: np.ndarray, max_range: float) -> float:
     """The fraction of the scans' returns whose cell the grid holds occupied (p > map.yaml's occupied_thresh):
     1 when every scan agrees with the map drawn from all of them; NaN without a return."""
-    occupied = grid.probability() > OCCUPIED_THRESH
+    occupied = grid.occupied()
     cells = [grid.cell(end[hit]) for end, hit in (_beams(s, p, max_range) for s, p in zip(scans, poses,
                                                                                         strict=True))]
     cells = np.vstack(cells) if cells else np.zeros((0, 2), np.int64)
