@@ -310,6 +310,9 @@ class Scheduler:
         comparison of two schedulers): backends get it when a block next reads it."""
         for name, array in state.arrays.items():
             self.state.arrays[name] = array.copy()
+        for name in STEP_FIELDS:  # those `state` has not made yet are made for its dims when asked for
+            if name not in state.arrays:
+                self.state.arrays.pop(name, None)
         self.state.dims = dict(state.dims)
         self.fresh = {f.name: {HOST} for f in SCHEMA}
         self.uniform.clear()

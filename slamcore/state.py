@@ -70,6 +70,23 @@ def set_bytes(particles: int, capacity: int, dim: int = 2, float_dtype: type = n
                for f in SCHEMA if f.lifetime == "persistent")
 
 
+class _Fields(dict):
+    """A particle set's arrays by field name. A step field (`STEP_FIELDS`) is made when first asked for, for the
+    set's current dims and filled with -2 (IGNORED), so that a step whose fields live on a device costs the host
+    nothing: at 2^20 particles, making them every step took 13 ms."""
+
+    def __init__(self, owner: ParticleSet, arrays: dict[str, np.ndarray] | None = None):
+        super().__init__(arrays or {})
+        self.owner = owner
+
+    def __missing__(self, name: str) -> np.ndarray:
+        if name not in STEP_FIELDS:
+            raise KeyError(name)
+        f = FIELDS[name]
+        a = self[name] = np.full(f.resolve(self.owner.dims), IGNORED, f.numpy_dtype(self.owner.float_dtype))
+        return a
+
+
 class ParticleSet:
     """The host copy of every field: `state["pose"]` is an (M, 3) float64 array. A set may be a shard of a larger
     one (`ParticleSet.view`): `first` is the global index of its first particle, which the reference kernels use
@@ -82,9 +99,10 @@ class ParticleSet:
         self.dims = {"M": int(particles), "L": int(capacity), "D": int(dim), "A": int(anchor_dim),
                      "E": int(desc_dim), "K": 0}
         self.float_dtype = float_dtype
-        self.arrays: dict[str, np.ndarray] = {}
+        self.arrays: dict[str, np.ndarray] = _Fields(self)  # the step fields made when asked for
         for f in SCHEMA:
-            self.arrays[f.name] = np.zeros(f.resolve(self.dims), f.numpy_dtype(float_dtype))
+            if f.lifetime == "persistent":
+                self.arrays[f.name] = np.zeros(f.resolve(self.dims), f.numpy_dtype(float_dtype))
         self.arrays["lm_id"].fill(FREE)
         self.arrays["log_weight"].fill(-np.log(particles))
 
@@ -104,11 +122,10 @@ class ParticleSet:
         np.copyto(self.arrays[name], value, casting="same_kind")
 
     def begin_step(self, observations: int) -> None:
-        """Reallocate the step fields for this step's K observations."""
+        """New step fields for this step's K observations (made, -2, when first asked for)."""
         self.dims["K"] = int(observations)
         for name in STEP_FIELDS:
-            f = FIELDS[name]
-            self.arrays[name] = np.full(f.resolve(self.dims), -2, f.numpy_dtype(self.float_dtype))
+            self.arrays.pop(name, None)
 
     def set_initial_pose(self, pose: np.ndarray) -> None:
         self.arrays["pose"][:] = pose
@@ -121,7 +138,7 @@ class ParticleSet:
         st = cls.__new__(cls)
         st.dims = dict(dims)
         st.float_dtype = next(a.dtype for n, a in arrays.items() if FIELDS[n].dtype == "f").type
-        st.arrays = dict(arrays)
+        st.arrays = _Fields(st, arrays)
         st.first = int(first)
         return st
 
@@ -135,7 +152,7 @@ class ParticleSet:
         other.first = self.first
         other.dims = dict(self.dims)
         other.float_dtype = self.float_dtype
-        other.arrays = {k: v.copy() for k, v in self.arrays.items()}
+        other.arrays = _Fields(other, {k: v.copy() for k, v in self.arrays.items()})
         return other
 
     def nbytes(self, name: str) -> int:
