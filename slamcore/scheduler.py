@@ -210,17 +210,7 @@ class Scheduler:
                 if closed and self._finite_in[block]:
                     check_finite(who, block, name, array, when=self._when)
         moved += backend.take_input_bytes()
-        if "pose" in spec.writes or "log_weight" in spec.writes:
-            self._summary = None
-            if "log_weight" in spec.writes:
-                self._best = None
-        self.uniform.difference_update(spec.writes)
-        for name in spec.writes:
-            self.fresh[name] = {loc}
-            if closed and loc != HOST:  # checked when it comes in (`_to_host`)
-                self._written_by[name] = block
-            else:
-                self._written_by.pop(name, None)
+        self._wrote(block, loc, closed)
         for key in out:
             self._output_of[key] = (who, block)
         self._check_neff(out, inputs)
@@ -262,6 +252,22 @@ class Scheduler:
                 backend.begin_step(inputs)
         for name in STEP_FIELDS:
             self.fresh[name] = {HOST}
+
+    def _wrote(self, block: str, loc: str, closed: bool) -> None:
+        """What a block's writes make stale: the summary and the best particle, the uniform first uploads, and
+        every copy of its fields but the writer's."""
+        writes = BLOCKS[block].writes
+        if "pose" in writes or "log_weight" in writes:
+            self._summary = None
+            if "log_weight" in writes:
+                self._best = None
+        self.uniform.difference_update(writes)
+        for name in writes:
+            self.fresh[name] = {loc}
+            if closed and loc != HOST:  # checked when it comes in (`_to_host`)
+                self._written_by[name] = block
+            else:
+                self._written_by.pop(name, None)
 
     def predict(self, inputs: StepInputs) -> None:
         """FB1 of a step: the step fields are sized for `inputs`, every particle's pose is sampled from the motion
