@@ -13,11 +13,9 @@ under `readback`. Prints a table (median of the repeats) and saves the records.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
-from pathlib import Path
 
-from slamcore.bench import bench_config, machine_description
+from slamcore.bench import bench_config, print_table
 from slamcore.plugins import get_registry
 from slamcore.run import FINAL, run_session
 from slamcore.session import Session
@@ -58,10 +56,7 @@ def main() -> None:
              f"{'particles':>10} {'keep':>11} {'MB':>10} {'ms':>10}"]
     for r in recs:
         lines.append(f"{r['particles']:>10} {r['keep']:>11} {r['bytes'] / 1e6:>10.2f} {1e3 * r['median_s']:>10.2f}")
-    lines.append(f"machine: {machine_description()}")
-    print("\n".join(lines))
-    if args.json:
-        Path(args.json).write_text(json.dumps({"records": recs, "table": lines}, indent=1) + "\n")
+    print_table(lines, args.json, records=recs)
 
 
 if __name__ == "__main__":

@@ -15,15 +15,13 @@ Prints a table of medians and saves the records.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import time
-from pathlib import Path
 
 import numpy as np
 
 from slamcore import pose_estimate
-from slamcore.bench import machine_description
+from slamcore.bench import print_table
 from slamcore.state import STEP_FIELDS, ParticleSet
 
 
@@ -72,10 +70,7 @@ def main() -> None:
     for r in recs:
         lines.append(f"{r['cost']:30}{r['particles']:>10}{1e3 * r['now_s']:>10.3f}{1e3 * r['before_s']:>11.3f}"
                      f"{r['before_s'] / max(r['now_s'], 1e-9):>14.0f}")
-    lines.append(f"machine: {machine_description()}")
-    print("\n".join(lines))
-    if args.json:
-        Path(args.json).write_text(json.dumps({"records": recs, "table": lines}, indent=1) + "\n")
+    print_table(lines, args.json, records=recs)
 
 
 if __name__ == "__main__":

@@ -14,11 +14,9 @@ from __future__ import annotations
 
 import argparse
 import collections
-import json
 import time
-from pathlib import Path
 
-from slamcore.bench import bench_config, machine_description
+from slamcore.bench import bench_config, print_table
 from slamcore.health import Health
 from slamcore.plugins import get_registry
 from slamcore.scheduler import Scheduler
@@ -84,11 +82,8 @@ def main() -> None:
     lines = [f"The host's time a step, {args.backend}, backends.sync: step, {args.steps} steps (us a step)",
              f"{'layer':30}" + "".join(f"{m:>12}" for m in sizes)]
     lines += [f"{k:30}" + "".join(f"{cols[m].get(k, 0):>12.1f}" for m in sizes) for k in keys]
-    lines.append(f"machine: {machine_description()}")
-    print("\n".join(lines))
-    if args.json:
-        Path(args.json).write_text(json.dumps({"backend": args.backend, "steps": args.steps, "us_per_step":
-                                               {str(m): c for m, c in cols.items()}, "table": lines}, indent=1))
+    print_table(lines, args.json, backend=args.backend, steps=args.steps,
+                us_per_step={str(m): c for m, c in cols.items()})
 
 
 if __name__ == "__main__":

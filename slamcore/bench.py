@@ -9,6 +9,7 @@ section 4 figure, is f * t / M with f the CPU clock, t the total time of one ste
 from __future__ import annotations
 
 import copy
+import json
 import os
 import platform
 import re
@@ -74,6 +75,15 @@ def cpu_clock_hz() -> tuple[float, str]:
     except OSError:
         pass
     return float("nan"), "unknown"
+
+
+def print_table(lines: list[str], json_path: str | None = None, **records) -> None:
+    """A benchmark's table, with the machine's line last, printed and (with `json_path`) saved beside its
+    `records` as JSON ({**records, "table": lines})."""
+    lines = [*lines, f"machine: {machine_description()}"]
+    print("\n".join(lines))
+    if json_path:
+        Path(json_path).write_text(json.dumps({**records, "table": lines}, indent=1) + "\n")
 
 
 def machine_description() -> str:
