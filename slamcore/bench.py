@@ -52,8 +52,10 @@ class BenchCell:
 
     @property
     def resample_gbps(self) -> float | None:
-        """FB5's achieved bandwidth: its gathers' bytes over its device time (the scans' few bytes left out)."""
-        if not self.resample_device_ms:
+        """FB5's achieved bandwidth: its gathers' bytes over its device time (the scans' few bytes left out). Only
+        pipelined (`sync: step`), where the gathers copy every particle each step; synchronised, FB5 gathers only
+        in the steps that resample, so its median step's time holds no gather."""
+        if not self.resample_device_ms or self.sync != "step":
             return None
         return self.resample_bytes / (self.resample_device_ms * 1e-3) / 1e9
 
@@ -278,11 +280,12 @@ def format_table(cells: list[BenchCell], repeats: int, baseline: str | None = No
     lines.append("Total: the blocks' and transfers' times summed; wall: the steps' wall time (blocks, transfers, "
                  "the scheduler's own work) and the estimate's")
     if timed:
-        lines.append("device: the kernels' own time (profiling events); host/step: wall - device a step, the time the "
-                     "device waits on the host")
+        lines.append("device: the kernels' own time (profiling events; blank for a backend that reports none, as "
+                     "OpenGL); host/step: wall - device a step, the time the device waits on the host")
     if any(c.resample_gbps for c in cells):
         lines.append("FB5 dev ms: FB5's device time a step (median); FB5 GB/s: the bytes its gathers read and write "
-                     "(every persistent field but the weights, twice) over that time")
+                     "(every persistent field but the weights, twice) over that time (backends.sync: step only, where "
+                     "the gathers run every step)")
     t = "Total" if all(c.sync == "block" for c in cells) else "wall (backends.sync: step)"
     lines.append(f"CPP = f * t_step / M (t: {t}), cycles per particle per step, f = {hz / 1e9:.2f} GHz "
                  f"({clock_src})")

@@ -102,3 +102,16 @@ def test_step_sync_reports_the_device_time_and_the_hosts_share(cli, tmp_path):
     rows = {line.split()[0]: line.split() for line in r.stdout.splitlines() if line.strip()}
     host_us = 1e3 * (ms["wall"] - ms["device"]) / 5
     assert abs(float(rows["host/step"][2]) - host_us) <= 0.05 + 1e-9  # the table prints it to 0.1 us
+
+
+def test_fb5_bandwidth_is_its_gathers_bytes_over_its_time_only_when_pipelined():
+    """Pipelined, FB5's gathers copy every particle each step, so bytes over its median step's device time is a
+    bandwidth; synchronised, the median step holds no gather (FB5 gathers only when it resamples): no figure."""
+    from slamcore.bench import BenchCell
+
+    def cell(sync: str) -> BenchCell:
+        return BenchCell("opencl", 4096, 100, {}, 0.0, 0.0, 0.0, sync=sync, resample_bytes=19_398_656,
+                         resample_device_ms=0.151)
+
+    assert cell("step").resample_gbps == pytest.approx(19_398_656 / 0.151e-3 / 1e9)  # 128.5 GB/s
+    assert cell("block").resample_gbps is None

@@ -26,7 +26,7 @@ if [ -s .gpudata/datasets.tar.xz ]; then
   export SLAMCORE_DATA="$PWD/.gpudata/datasets"
 fi
 { nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv 2>&1; echo "cores: $(nproc)"
-  python3 -c 'import pyopencl as cl; print([(p.name, [d.name for d in p.get_devices()]) for p in cl.get_platforms()])'
+  python3 -c 'from slamcore_opencl.device import devices, label; print([label(p, d) for p, d in devices()])'
   python3 -c 'import moderngl; c = moderngl.create_standalone_context(backend="egl"); print(c.info["GL_RENDERER"])'
 } 2>&1 | tee "$R/device.txt"
 pack

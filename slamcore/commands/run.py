@@ -134,7 +134,11 @@ def print_summary(result: RunResult, cfg: RunConfig, out: str | None, as_json: b
         print(f"landmarks seen more than 10 times: {s.map_well_seen}, "
               f"{100 * s.map_well_seen_within:.0f}% within 0.2 m of the truth")
     blocks = "  ".join(f"{b} {ms:.3f}" for b, ms in s.block_ms.items())
-    print(f"median ms per step: {blocks}")
+    if cfg.backends.sync == "step" and s.steps:  # the blocks' figures are what issuing them cost the host
+        print(f"median ms per step to issue each block (backends.sync: step; a step took {1e3 * s.wall_s / s.steps:.3f}"
+              f" ms on average): {blocks}")
+    else:
+        print(f"median ms per step: {blocks}")
     if s.map_drops:
         print(f"map full: {s.map_drops} new landmarks replaced the least-seen ones "
               f"(filter.map_capacity={cfg.filter.map_capacity}; raise it to keep them)")

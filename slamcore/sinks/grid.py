@@ -194,7 +194,7 @@ class GridSink(Sink):
         drawn = ("the final best particle's path (output.best_path)" if from_best else
                  "the estimate (output.best_path is off)")
         notes = [f"drawn from {drawn}: a map of the filter's answer, not grid-based SLAM",
-                 f"{len(self.scans)} scans; returns on occupied cells: {frac:.4f}"]
+                 f"{len(self.scans)} scans (a step may bring more than one); returns on occupied cells: {frac:.4f}"]
         write_output(self.out / "map.pgm", MAP, pgm_bytes(grid))
         write_output(self.out / "map.yaml", MAP, map_yaml(grid, "map.pgm", notes))
         result.products["grid"] = grid  # for the mcap sink, which finishes after this one (/map)
