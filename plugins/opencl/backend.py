@@ -224,7 +224,7 @@ class OpenCLBackend(DeviceBackend):
         step = self.M * dtype.itemsize  # bytes of one element of every particle (particle-fastest)
         for first, stop, value in runs:
             cl.enqueue_fill_buffer(self.queue, self.buf[name], value, first * step, (stop - first) * step)
-        return sum(1 for _ in runs) * dtype.itemsize
+        return len(runs) * dtype.itemsize
 
     def download(self, name: str) -> np.ndarray:
         import pyopencl as cl
