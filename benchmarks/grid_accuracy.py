@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from slamcore.metrics import align_se2, apply_se2, invert_se2, pose_at, read_relations, read_tum, relations_errors
-from slamcore.sinks.grid import OCCUPIED_THRESH, Grid, endpoint_fraction, occupancy_grid
+from slamcore.sinks.grid import Grid, endpoint_fraction, occupancy_grid
 from slamcore.sources.base import Scan
 from slamcore.sources.carmen import read_log
 
@@ -102,13 +102,13 @@ def read_map(run: Path) -> Grid:
 
 
 def occupied_centres(grid: Grid) -> np.ndarray:
-    j, i = np.nonzero(grid.probability() > OCCUPIED_THRESH)
+    j, i = np.nonzero(grid.occupied())
     return np.asarray(grid.origin) + (np.column_stack([i, j]) + 0.5) * grid.resolution
 
 
 def near_fraction(points: np.ndarray, grid: Grid, radius: float) -> float:
     """The fraction of `points` (N, 2) within `radius` of an occupied cell of `grid` (a disc of cells)."""
-    occ = grid.probability() > OCCUPIED_THRESH
+    occ = grid.occupied()
     r = int(np.ceil(radius / grid.resolution))
     near = np.zeros_like(occ)
     rows, cols = occ.shape

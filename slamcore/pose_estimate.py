@@ -74,14 +74,12 @@ def clusters(xy: np.ndarray, link: float) -> np.ndarray:
     c = cells - low + 1  # a row of empty cells around: no wrap at the edges
     image = np.zeros((span[0] + 2, span[1] + 2), np.uint8)  # rows x, columns y: raster order is x, then y
     image[c[:, 0], c[:, 1]] = 1
-    _, labels = cv2.connectedComponents(image, connectivity=8, ltype=cv2.CV_32S)
+    n, labels = cv2.connectedComponents(image, connectivity=8, ltype=cv2.CV_32S)
     label = labels[c[:, 0], c[:, 1]]
-    first = np.full(int(label.max()) + 1, np.iinfo(np.int64).max)
+    first = np.full(n, np.iinfo(np.int64).max)  # each cluster's first cell, raster order (the background: last)
     np.minimum.at(first, label, c[:, 0] * image.shape[1] + c[:, 1])
-    order = np.argsort(first[first < np.iinfo(np.int64).max], kind="stable")
-    rank = np.empty(len(first), np.int64)
-    rank[np.flatnonzero(first < np.iinfo(np.int64).max)[order]] = np.arange(len(order))
-    return rank[label]
+    _, rank = np.unique(first, return_inverse=True)  # the firsts are distinct cells: their order is the labels'
+    return rank.reshape(-1)[label]
 
 
 def _linked_cells(cells: np.ndarray) -> np.ndarray:

@@ -73,7 +73,7 @@ def set_bytes(particles: int, capacity: int, dim: int = 2, float_dtype: type = n
 class _Fields(dict):
     """A particle set's arrays by field name. A step field (`STEP_FIELDS`) is made when first asked for, for the
     set's current dims and filled with -2 (IGNORED), so that a step whose fields live on a device costs the host
-    nothing (at 2^20 particles and 10 observations, making them every step took about 5 ms: host_costs.py)."""
+    nothing (at 2^20 particles and 10 observations, making them every step took about 4 ms: host_costs.py)."""
 
     def __init__(self, owner: ParticleSet, arrays: dict[str, np.ndarray] | None = None):
         super().__init__(arrays or {})

@@ -108,7 +108,10 @@ class OpenGLBase(DeviceBackend):
 
     @current
     def upload(self, name: str, array: np.ndarray) -> None:
-        a = np.asarray(array)
+        self._send(name, np.asarray(array))
+
+    def _send(self, name: str, a: np.ndarray) -> None:
+        """`upload` with the context current: a non-empty array's ids checked to fit int32, then `_upload`."""
         if a.size:
             check_int32(name, a)
             self._upload(name, a)

@@ -130,10 +130,8 @@ class ComputeMode(OpenGLBase):
         """One particle's value, repeated on the GPU by a buffer clear per run of equal elements (`uniform_runs`)."""
         a = np.asarray(array)
         runs = uniform_runs(a[0], DEVICE_DTYPE[FIELDS[name].dtype]) if len(a) else None
-        if runs is None or not a.size:
-            if a.size:
-                check_int32(name, a)
-                self._upload(name, a)
+        if runs is None:
+            self._send(name, a)
             return None
         check_int32(name, a[:1])
         step = self.M * 4  # bytes of one element of every particle (particle-fastest, 4-byte elements)
