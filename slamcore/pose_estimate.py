@@ -182,6 +182,14 @@ class ParticleSummary:
         mean = np.array([self.ref[0] + ex, self.ref[1] + ey, wrap_angle(th)])
         return PoseEstimate(mean, cov, 1.0)
 
+    def mean_pose(self) -> np.ndarray | None:
+        """`weighted_mean_pose` of the particles from the sums (x and y the reference plus the mean offsets, the
+        heading the circular mean); None when a particle is not finite or no weight is positive."""
+        if self.bad or not self.sums[0] > 0:
+            return None
+        s = self.sums
+        return np.array([self.ref[0] + s[1] / s[0], self.ref[1] + s[2] / s[0], wrap_angle(np.arctan2(s[10], s[11]))])
+
     def spread(self, pose: np.ndarray) -> float:
         """An upper bound of the particles' largest distance from `pose` (the box's farthest corner)."""
         d = np.maximum(np.abs(self.ref[:2] + self.low[:2] - pose[:2]), np.abs(self.ref[:2] + self.high[:2] - pose[:2]))

@@ -415,7 +415,12 @@ class Scheduler:
 
     def mean_pose(self) -> np.ndarray:
         """The weighted mean pose (circular mean for the heading), on the backend holding the particles when it
-        can compute it there (`Backend.mean_pose`), else on the host."""
+        can compute it there: from its particle summary (`summary`, which the health check reads too, so a step
+        reduces its particles once), else `Backend.mean_pose`; else on the host."""
+        summary = self.summary()
+        pose = None if summary is None else summary.mean_pose()
+        if pose is not None:
+            return pose
         pose = self._where_particles("mean_pose", np.ndarray)
         if pose is not None:
             return pose

@@ -9,7 +9,7 @@ import pytest
 from test_conformance_lockstep import available
 
 from slamcore.config import load_config
-from slamcore.pose_estimate import ParticleSummary, dominant_cluster
+from slamcore.pose_estimate import ParticleSummary, dominant_cluster, weighted_mean_pose
 from slamcore.session import Session
 
 LINK = 2.0
@@ -35,6 +35,19 @@ def test_one_cloud_gives_the_dominant_clusters_estimate(seed):
     exact = float(np.max(np.hypot(*(pose[:, :2] - got.pose[:2]).T)))
     box = float(np.hypot(*(s.high[:2] - s.low[:2])))
     assert exact <= s.spread(got.pose) <= exact + box  # a bound, never below the particles' own
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_summarys_mean_is_the_weighted_mean_pose(seed):
+    """The mean `filter.estimate: mean` takes from the summary is `weighted_mean_pose`'s, headings across +-pi
+    included, for two clusters too (the mean does not ask for one); a NaN weight leaves it to the host."""
+    rng = np.random.default_rng(seed)
+    pose, lw = cloud(rng, 300)
+    pose[:100, 0] += 15.0
+    np.testing.assert_allclose(ParticleSummary.of(pose, lw).mean_pose(), weighted_mean_pose(pose, lw), rtol=0,
+                               atol=1e-12)
+    lw[5] = np.nan
+    assert ParticleSummary.of(pose, lw).mean_pose() is None
 
 
 def test_clouds_it_cannot_stand_for_are_left_to_the_host():
@@ -77,6 +90,24 @@ def test_the_device_reduction_is_the_hosts_summary_of_its_particles(key):
             assert cluster.share == pytest.approx(1.0)
             np.testing.assert_allclose(record.pose, cluster.pose, rtol=0, atol=1e-6)
             np.testing.assert_allclose(record.pose_cov, cluster.cov, rtol=1e-3, atol=1e-9)
+    finally:
+        session.close()
+
+
+def test_a_device_mean_estimate_is_the_weighted_mean_of_its_particles():
+    """Under `filter.estimate: mean` at 4096 particles on OpenCL the step's estimate comes from the summary the
+    health check reads (one reduction a step): the weighted mean of the device's particles to float32 sums."""
+    available("opencl")
+    cfg = load_config("configs/sim.yaml", ["steps=20", "filter.particles=4096", "backends.default=opencl",
+                                           "backends.sync=step", "filter.estimate=mean", "output.sinks.plot=false"])
+    session = Session(cfg)
+    try:
+        for k, step in session.steps():
+            record = session.step(k, step)
+            f = session.scheduler.fetch("pose", "log_weight")
+            np.testing.assert_allclose(record.pose, weighted_mean_pose(f["pose"], f["log_weight"]), rtol=0,
+                                       atol=1e-5)
+        assert "mean_pose" not in session.scheduler.stats  # no second reduction: the summary's was used
     finally:
         session.close()
 
