@@ -52,23 +52,23 @@ def _not_spd(cov: np.ndarray, strict: bool) -> np.ndarray:
     """For covariances (..., D, D): which are not finite, symmetric and positive (semi-)definite."""
     cov = np.asarray(cov, float)
     cov = cov.reshape((-1, *cov.shape[-2:])) if cov.ndim == 2 else cov
-    bad = ~np.all(np.isfinite(cov), axis=(-2, -1))
-    good = ~bad
-    if np.any(good):
-        c = cov[good]
-        scale = np.max(np.abs(c), axis=(-2, -1))
-        asym = np.max(np.abs(c - np.swapaxes(c, -1, -2)), axis=(-2, -1)) > SYMMETRY_TOLERANCE * scale
-        if c.shape[-1] == 2:  # the 2-D landmarks' closed form, eigvalsh's cost at every step spared
-            half, dif = 0.5 * (c[:, 0, 0] + c[:, 1, 1]), 0.5 * (c[:, 0, 0] - c[:, 1, 1])
-            r = np.hypot(dif, 0.5 * (c[:, 0, 1] + c[:, 1, 0]))
-            eig = np.stack([half - r, half + r], axis=-1)
-        else:
-            eig = np.linalg.eigvalsh(0.5 * (c + np.swapaxes(c, -1, -2)))
-        top = np.max(np.abs(eig), axis=-1)
-        low = eig[..., 0] <= LM_COV_MIN_RATIO * top if strict else eig[..., 0] < -PSD_TOLERANCE * top
-        if strict:
-            low |= top <= 0
-        bad[good] = asym | low
+    flat = cov.reshape(len(cov), -1)
+    bad = ~np.isfinite(flat).all(axis=1)
+    if bad.all():
+        return bad
+    c = cov[~bad] if bad.any() else cov  # every step's case is the second: no copy
+    scale = np.abs(c).reshape(len(c), -1).max(axis=1)
+    cT = np.swapaxes(c, -1, -2)
+    asym = np.abs(c - cT).reshape(len(c), -1).max(axis=1) > SYMMETRY_TOLERANCE * scale
+    if c.shape[-1] == 2:  # the 2-D landmarks' closed form, eigvalsh's cost at every step spared
+        a, b, d = c[:, 0, 0], 0.5 * (c[:, 0, 1] + c[:, 1, 0]), c[:, 1, 1]
+        half, r = 0.5 * (a + d), np.hypot(0.5 * (a - d), b)
+        low_eig, top = half - r, np.abs(half) + r  # the largest |eigenvalue|: |half| + r
+    else:
+        eig = np.linalg.eigvalsh(0.5 * (c + cT))
+        low_eig, top = eig[:, 0], np.abs(eig).max(axis=1)
+    low = (low_eig <= LM_COV_MIN_RATIO * top) | (top <= 0) if strict else low_eig < -PSD_TOLERANCE * top
+    bad[~bad] = asym | low
     return bad
 
 

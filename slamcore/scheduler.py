@@ -92,6 +92,7 @@ class Scheduler:
         self.uniform: set[str] = set(uniform)
         self._summary: ParticleSummary | None = None  # of the newest pose and log_weight (`summary`)
         self._best: int | None = None  # the highest-weight particle of the newest log_weight (`best_particle`)
+        self._rows: dict[tuple[str, int], Any] = {}  # (field, particle) -> its entries read this step, until written
         #: after `keep_final`: (the best particle, its entries of the fields not kept whole, those fields)
         self._final: tuple[int, dict[str, np.ndarray], frozenset[str]] | None = None
         self.stats: dict[str, BlockStats] = defaultdict(BlockStats)
@@ -247,6 +248,7 @@ class Scheduler:
     def begin_step(self, inputs: StepInputs) -> None:
         self._when = f" at step {inputs.step} (t={inputs.t:.3f})"  # for the lines of what a backend hands back
         self.state.begin_step(inputs.K)
+        self._rows.clear()
         for backend in self.instances:
             with contained(self.who(backend), "begin_step"):
                 backend.begin_step(inputs)
@@ -262,6 +264,8 @@ class Scheduler:
             if "log_weight" in writes:
                 self._best = None
         self.uniform.difference_update(writes)
+        if self._rows:
+            self._rows = {key: row for key, row in self._rows.items() if key[0] not in writes}
         for name in writes:
             self.fresh[name] = {loc}
             if closed and loc != HOST:  # checked when it comes in (`_to_host`)
@@ -322,6 +326,7 @@ class Scheduler:
         self.state.dims = dict(state.dims)
         self.fresh = {f.name: {HOST} for f in SCHEMA}
         self.uniform.clear()
+        self._rows.clear()
         self._summary = self._best = None
 
     def fetch(self, *names: str) -> dict[str, np.ndarray]:
@@ -348,12 +353,17 @@ class Scheduler:
     def fetch_particle(self, m: int, *names: str) -> dict[str, np.ndarray]:
         """Particle m's entries of fields, from the backend holding the newest copy when it can send one particle
         (`Backend.download_particle`), else from the host copy (downloaded whole); counted under 'readback'. After
-        `keep_final` the best particle's entries come from what it kept."""
+        `keep_final` the best particle's entries come from what it kept. Entries read once are served again until a
+        block writes their field or the next step begins (the health check and the sinks read the same particle),
+        read-only."""
         out, moved, secs = {}, 0, 0.0
         for name in names:
             holders = self.fresh[name]
             if self._final is not None and name in self._final[2] and m == self._final[0]:
                 out[name] = self._final[1][name]
+                continue
+            if (name, m) in self._rows:
+                out[name] = self._rows[name, m]
                 continue
             if HOST not in holders:
                 backend = self.backends[next(iter(sorted(holders)))]
@@ -361,17 +371,24 @@ class Scheduler:
                 with contained(self.who(backend), f"download_particle of '{name}'"):
                     row = backend.download_particle(name, m)
                 if row is not None:
-                    out[name] = row
+                    out[name] = self._row(name, m, row)
                     moved += backend.device_nbytes(name, self.state) // self.state.M
                     secs += time.perf_counter() - t0
                     continue
             b, s = self._to_host(name)
             moved, secs = moved + b, secs + s
-            out[name] = self.state[name][m]
+            out[name] = self._row(name, m, self.state[name][m])
         st = self.stats[READBACK]
         st.transfer_bytes.append(moved)
         st.transfer_s.append(secs)
         return out
+
+    def _row(self, name: str, m: int, row: Any) -> Any:
+        if isinstance(row, np.ndarray):
+            row = row.view()
+            row.flags.writeable = False
+        self._rows[name, m] = row
+        return row
 
     def _where_particles(self, method: str, kind: type) -> Any:
         """What `method` (`Backend.mean_pose`, `Backend.particle_summary`) computes on the backend holding the
