@@ -52,14 +52,13 @@ def _not_spd(cov: np.ndarray, strict: bool) -> np.ndarray:
     """For covariances (..., D, D): which are not finite, symmetric and positive (semi-)definite."""
     cov = np.asarray(cov, float)
     cov = cov.reshape((-1, *cov.shape[-2:])) if cov.ndim == 2 else cov
-    flat = cov.reshape(len(cov), -1)
-    bad = ~np.isfinite(flat).all(axis=1)
-    if bad.all():
+    bad = ~np.isfinite(cov).all(axis=(-2, -1))
+    if bad.all():  # none left (or none at all)
         return bad
     c = cov[~bad] if bad.any() else cov  # every step's case is the second: no copy
-    scale = np.abs(c).reshape(len(c), -1).max(axis=1)
+    scale = np.abs(c).max(axis=(-2, -1))
     cT = np.swapaxes(c, -1, -2)
-    asym = np.abs(c - cT).reshape(len(c), -1).max(axis=1) > SYMMETRY_TOLERANCE * scale
+    asym = np.abs(c - cT).max(axis=(-2, -1)) > SYMMETRY_TOLERANCE * scale
     if c.shape[-1] == 2:  # the 2-D landmarks' closed form, eigvalsh's cost at every step spared
         a, b, d = c[:, 0, 0], 0.5 * (c[:, 0, 1] + c[:, 1, 0]), c[:, 1, 1]
         half, r = 0.5 * (a + d), np.hypot(0.5 * (a - d), b)

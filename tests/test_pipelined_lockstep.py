@@ -78,6 +78,20 @@ def test_the_pipelined_mode_is_the_synchronised_one_on_victoria_park(key, more):
     assert len(counts) == 300 and len(set(counts)) >= 6 and max(counts) - min(counts) >= 6, counts
 
 
+@pytest.mark.parametrize("steps, more", [
+    (100, ("filter.particles=1000",)),
+    (50, ("filter.particles=5000", "filter.resampling.scheme=multinomial")),
+    (100, ("filter.particles=700", "filter.resampling.scheme=stratified", "filter.resampling.threshold=0.9"))],
+    ids=["1000", "5000-multinomial", "700-stratified"])
+def test_the_one_group_fb5_is_the_multi_group_one(steps, more):
+    """Pipelined OpenCL runs FB5 up to 16 384 particles as one work-group (resample_one_group), the synchronised
+    mode as its eight launches over several groups (4, 20 and 3 here); the sums are added in the same order, so the
+    two agree bit for bit, and at 5000 particles the estimate's reduction uses the max FB5 left."""
+    available("opencl")
+    bad, _ = lockstep(steps, "opencl", {}, *more)
+    assert not bad, f"{len(bad)} mismatches, first: " + "; ".join(bad[:3])
+
+
 def test_a_pipelined_fb5_that_ignores_neff_fails_the_lockstep():
     available("opencl")
     cls = get_registry().backend("opencl")

@@ -59,6 +59,8 @@ SOURCES = ("common.cl", "predict.cl", "associate.cl", "proposal.cl", "estimate.c
            "resample.cl")
 DEVICE_DTYPE = {"f": np.float32, "i32": np.int32, "i64": np.int64}
 REDUCE_WG = 256  # WG of resample.cl
+#: particles up to which a pipelined FB5 is one work-group's launch (resample_one_group: ONE_GROUP_GROUPS x WG)
+FB5_ONE_GROUP = 64 * REDUCE_WG
 FUSED = BLOCK_NAMES[:-1]  # what fused_step runs (kernels/step.cl): each block touches its own particle only
 #: (device, build options, the models' device sources) -> (context, queue, program): one build each per process
 _PROGRAMS: dict[tuple, Any] = {}
@@ -168,7 +170,9 @@ class OpenCLBackend(DeviceBackend):
         self.events: list[tuple[str, Any]] = []  # (block, kernel event), for take_device_seconds
         self.block = ""
         self.pending: list[tuple[str, str, tuple]] = []  # pipelined: (block, kernel, args) held for fusing
-        self.read_cache: dict[str, np.ndarray] = {}  # counters and stats read back since the last launch
+        self.read_cache: dict[str, np.ndarray] = {}  # counters, stats, partials read back since the last launch
+        self.resampled_here = False  # this step's FB5 ran here: the step's end reads its summary ahead (`finish`)
+        self.top_current = False  # stats[0] is the max of the log weights on the device (resample_one_group's)
 
     # --- fields -------------------------------------------------------------------------------------------
     def _shape(self, name: str, dims: dict[str, int]) -> tuple[int, ...]:
@@ -191,6 +195,7 @@ class OpenCLBackend(DeviceBackend):
         self._flush()
         self._ensure_assoc(inputs.K)
         self.sent = None
+        self.resampled_here = False
         # FB3 counts freed slots in counters[0], FB4 new landmarks past the free slots in [1] and the first
         # particle with one in [2]; read back when their outputs are
         self._write(self.counters, COUNTERS_RESET.copy())
@@ -208,6 +213,7 @@ class OpenCLBackend(DeviceBackend):
         import pyopencl as cl
 
         self._flush()
+        self.read_cache, self.top_current = {}, False
         if np.size(array):
             cl.enqueue_copy(self.queue, self.buf[name], to_particle_fastest(array, DEVICE_DTYPE[FIELDS[name].dtype]))
 
@@ -221,6 +227,7 @@ class OpenCLBackend(DeviceBackend):
             self.upload(name, array)
             return None
         self._flush()
+        self.read_cache, self.top_current = {}, False
         step = self.M * dtype.itemsize  # bytes of one element of every particle (particle-fastest)
         for first, stop, value in runs:
             cl.enqueue_fill_buffer(self.queue, self.buf[name], value, first * step, (stop - first) * step)
@@ -336,7 +343,7 @@ class OpenCLBackend(DeviceBackend):
             self._launch(kernel, *args)
 
     def _read(self, name: str, buf, n: int, dtype) -> np.ndarray:
-        """A few numbers read back (counters, stats), once until the next launch."""
+        """A few numbers read back (counters, stats, partials), once until the next launch."""
         import pyopencl as cl
 
         self._flush()
@@ -346,6 +353,25 @@ class OpenCLBackend(DeviceBackend):
             self.io_bytes += out.nbytes
             self.read_cache[name] = out
         return self.read_cache[name]
+
+    def _read_ahead(self) -> dict[str, np.ndarray]:
+        """Pipelined, at the step's end: what the step's outputs and its estimate will read (the counters, the
+        stats with N_eff, and from DEVICE_MEAN_POSE particles the particle summary of what this step's FB5 left),
+        enqueued without waiting, so that the step's one wait (`finish`) brings them all; they are `read_cache`'s
+        once it has."""
+        import pyopencl as cl
+
+        wanted = [("counters", self.counters, 4, np.int32), ("stats", self.stats, 8, np.float32)]
+        if self.resampled_here and self.M >= DEVICE_MEAN_POSE:
+            self._reduce_poses("summary", "summary_partial")
+            wanted.append(("summary_partial", self.partials, SUMMARY_OUT * self.groups + 3, np.float32))
+        ahead = {}
+        for name, buf, n, dtype in wanted:
+            if name not in self.read_cache:
+                ahead[name] = np.empty(n, dtype)
+                cl.enqueue_copy(self.queue, ahead[name], buf, is_blocking=False)
+                self.io_bytes += ahead[name].nbytes
+        return ahead
 
     def _launch_groups(self, kernel: str, groups: int, *args) -> None:
         """A launch of `groups` work-groups of REDUCE_WG (the reductions and scans)."""
@@ -368,6 +394,7 @@ class OpenCLBackend(DeviceBackend):
         if block not in FUSED:
             self._flush()
         self.block = block
+        self.top_current = False
         return super().compute(block, inputs)
 
     def _predict(self, inp: StepInputs) -> dict:
@@ -423,22 +450,29 @@ class OpenCLBackend(DeviceBackend):
     def _resample(self, inp: StepInputs) -> dict:
         """N_eff and the normalised weights on the device, then the ancestors and gathers. Not pipelined, N_eff
         is read back and decides; pipelined, the kernels decide (N_eff >= threshold M keeps every particle: the
-        gathers copy them in place), and neff / resampled are read back with the step's end."""
+        gathers copy them in place), and neff / resampled are read back with the step's end. Pipelined up to
+        FB5_ONE_GROUP particles (not residual), the weights, the scan and the ancestors are one launch."""
         import pyopencl as cl
 
         M, b = self.M, self.buf
         g = self.groups
-        self._weights_max()
-        self._launch_groups("lw_sums_partial", g, b["log_weight"], self.stats, self.partials, np.int32(M))
-        self._launch_groups("lw_finish", 1, self.partials, self.stats, np.int32(g), np.int32(1))
-        self._launch("lw_normalize", b["log_weight"], self.stats, self.q, b["ancestor"])
+        self.resampled_here = True
+        scheme = self.spec.resampling
+        one = self.pipelined and scheme != "residual" and M <= FB5_ONE_GROUP
+        if not one:
+            self._weights_max()
+            self._launch_groups("lw_sums_partial", g, b["log_weight"], self.stats, self.partials, np.int32(M))
+            self._launch_groups("lw_finish", 1, self.partials, self.stats, np.int32(g), np.int32(1))
+            self._launch("lw_normalize", b["log_weight"], self.stats, self.q, b["ancestor"])
         out, bound = self.resample_decision(lambda: self._read("stats", self.stats, 8, np.float32)[4])
         if bound is None:
             return out
         neff_min = np.float32(bound)
         step, k0, k1 = np.uint32(inp.step & 0xFFFFFFFF), np.uint32(self.key[0]), np.uint32(self.key[1])
-        scheme = self.spec.resampling
-        if scheme == "residual":
+        if one:
+            self._launch_groups("resample_one_group", 1, b["log_weight"], self.stats, self.q, b["ancestor"], step,
+                                k0, k1, np.int32(SCHEMES[scheme]), neff_min, np.float32(-np.log(M)))
+        elif scheme == "residual":
             cl.enqueue_copy(self.queue, self.q2, self.q)
             self._scan(self.q2)  # the weights' total, T
             self._launch("residual_split", self.q, self.q2, self.q3, self.q)  # copies to q3, residuals in place
@@ -456,7 +490,10 @@ class OpenCLBackend(DeviceBackend):
         self._launch("gather_all", b["ancestor"], *(x for n in gathered for x in (b[n], self.scratch[n])))
         for name in gathered:
             b[name], self.scratch[name] = self.scratch[name], b[name]
-        self._launch("fill_f", b["log_weight"], np.float32(-np.log(M)), self.stats, neff_min)
+        if one:
+            self.top_current = True  # the kernel left stats[0] the weights' max
+        else:
+            self._launch("fill_f", b["log_weight"], np.float32(-np.log(M)), self.stats, neff_min)
         return out
 
     def _weights_max(self) -> None:
@@ -465,17 +502,24 @@ class OpenCLBackend(DeviceBackend):
         self._launch_groups("lw_finish", 1, self.partials, self.stats, np.int32(g), np.int32(0))
 
     def _pose_reduction(self, block: str, kernel: str, n: int) -> np.ndarray | None:
-        """`kernel`'s per-group partials over pose and log_weight (after the weights' max), `n` floats read back;
-        None below DEVICE_MEAN_POSE particles, where downloading pose and log_weight (16 bytes a particle) costs
-        less than the launches."""
+        """`kernel`'s per-group partials over pose and log_weight (after the weights' max), `n` floats read back
+        (or read ahead with the step's end, `_read_ahead`); None below DEVICE_MEAN_POSE particles, where
+        downloading pose and log_weight (16 bytes a particle) costs less than the launches."""
         if self.M < DEVICE_MEAN_POSE:
             return None
-        self._flush()
+        if kernel not in self.read_cache:
+            self._flush()
+            self._reduce_poses(block, kernel)
+        return self._read(kernel, self.partials, n, np.float32)
+
+    def _reduce_poses(self, block: str, kernel: str) -> None:
+        """Launch `kernel` over pose and log_weight into `partials` (what any other reduction read of it is stale)."""
         self.block = block
-        self._weights_max()
+        if not self.top_current:
+            self._weights_max()
         self._launch_groups(kernel, self.groups, self.buf["pose"], self.buf["log_weight"], self.stats, self.partials)
-        self.read_cache.pop("partials", None)
-        return self._read("partials", self.partials, n, np.float32)
+        for other in ("estimate_partial", "summary_partial"):
+            self.read_cache.pop(other, None)
 
     def mean_pose(self) -> np.ndarray | None:
         """The weighted mean pose, reduced on the device (20 bytes a work-group come back)."""
@@ -495,8 +539,10 @@ class OpenCLBackend(DeviceBackend):
 
     def finish(self) -> None:
         self._flush()
+        ahead = self._read_ahead() if self.pipelined else {}
         self.queue.finish()
         self.in_flight = []
+        self.read_cache.update(ahead)
 
 
 @hookimpl

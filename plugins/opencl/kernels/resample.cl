@@ -162,6 +162,69 @@ __kernel void fill_f(__global float *a, const float v, __global const float *sta
     if (m < M && !(stats[4] >= neff_min)) a[m] = v;
 }
 
+// FB5 of a pipelined step in one work-group, up to ONE_GROUP_GROUPS * WG particles (slamcore_opencl's
+// FB5_ONE_GROUP): what lw_max_partial, lw_sums_partial, lw_finish, lw_normalize, the scan, ancestors and fill_f
+// do in eight launches, in one, with the same additions in the same order (each of the `groups` groups' strided
+// sums and tree, then the groups' Kahan sum), so its answer is theirs bit for bit. The scan runs WG at a time with
+// a carry. stats[0] is left as the max of the weights it leaves (max(lw - lse) = max(lw) - lse: a subtraction
+// keeps the order), so that the estimate's reduction needs no max of its own.
+#define ONE_GROUP_GROUPS 64
+#define GROUPS_OF_M ((M + WG - 1) / WG)  // the backend's groups below 1024 x WG particles
+__kernel void resample_one_group(__global float *lw, __global float *stats, __global ulong *q,
+                                 __global int *ancestor, const uint step, const uint k0, const uint k1,
+                                 const int scheme, const float neff_min, const float reset) {
+    __local float group_f[2 * WG];
+    __local float part[2 * ONE_GROUP_GROUPS];
+    __local ulong group_u[WG];
+    int l = get_local_id(0);
+    float v = -INFINITY;
+    for (int i = l; i < M; i += WG) v = fmax(v, lw[i]);
+    group_f[l] = v;
+    GROUP_MAX(group_f, l);
+    const float top = group_f[0];
+    for (int g = 0; g < GROUPS_OF_M; ++g) {
+        float2 s = strided_weight_sums(lw, g * WG + l, M, GROUPS_OF_M * WG, top);
+        BARRIER();  // every item has read top (and the last group's sums are in part) before group_f is written
+        group_f[l] = s.x; group_f[WG + l] = s.y;
+        GROUP_SUMS(group_f, l, 2);
+        if (l == 0) { part[2 * g] = group_f[0]; part[2 * g + 1] = group_f[WG]; }
+    }
+    BARRIER();
+    Kahan s1 = kahan(0.0f), s2 = kahan(0.0f);
+    for (int i = l; i < GROUPS_OF_M; i += WG) {
+        s1 = kahan_add(s1, part[2 * i]);
+        s2 = kahan_add(s2, part[2 * i + 1]);
+    }
+    group_f[l] = s1.s; group_f[WG + l] = s2.s;
+    GROUP_SUMS(group_f, l, 2);
+    const float lse = log_sum_exp(top, group_f[0]), neff = neff_of(group_f[0], group_f[WG]);
+    const int keep = neff >= neff_min;
+    if (l == 0) {
+        stats[1] = group_f[0]; stats[2] = group_f[WG]; stats[3] = lse; stats[4] = neff;
+        stats[0] = keep ? top - lse : reset;
+    }
+    ulong carry = 0;
+    for (int base = 0; base < M; base += WG) {  // normalised, quantised, and the inclusive scan of q in place
+        int i = base + l;
+        ulong own = 0;
+        if (i < M) {
+            float w = lw[i] - lse;
+            own = quantise(w);
+            lw[i] = keep ? w : reset;
+            ancestor[i] = i;
+        }
+        group_u[l] = own;
+        GROUP_SCAN(group_u, l);
+        if (i < M) q[i] = carry + group_u[l];
+        ulong last = group_u[WG - 1];
+        BARRIER();
+        carry += last;
+    }
+    barrier(CLK_GLOBAL_MEM_FENCE);  // the whole cumulative distribution, for every item's search
+    if (!keep)
+        for (int j = l; j < M; j += WG) ancestor[j] = draw_ancestor(q, scheme, j, step, k0, k1);
+}
+
 // The estimate (slamcore.scheduler.weighted_mean_pose) without moving the particles: stage 1 of the sums of
 // pose_terms and w = exp(lw - top), top = stats[0] (lw_max_partial and lw_finish first); out[5g..5g+4]. The host
 // adds the groups' partials (a few kB at most).
