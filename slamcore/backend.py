@@ -205,6 +205,12 @@ class Backend:
         that reads one particle's map (the camera's matching) moves that particle's bytes, not M times them."""
         return None
 
+    def download_particle_fields(self, m: int, names: tuple[str, ...]) -> dict[str, np.ndarray] | None:
+        """Particle m's entries of several fields, each as `download_particle` gives it, or None (the default) to
+        have the scheduler ask `download_particle` for each. A device backend implements it so that the fields
+        come back with one wait (the health check reads four of the best particle's every step)."""
+        return None
+
     def mean_pose(self) -> np.ndarray | None:
         """The weighted mean pose (x, y, theta; circular mean of theta) computed where the particles are, or None
         (the default) to have the scheduler download pose and log_weight and compute it on the host. Called only

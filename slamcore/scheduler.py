@@ -356,7 +356,8 @@ class Scheduler:
         `keep_final` the best particle's entries come from what it kept. Entries read once are served again until a
         block writes their field or the next step begins (the health check and the sinks read the same particle),
         read-only."""
-        out, moved, secs = {}, 0, 0.0
+        out = {}
+        moved, secs = self._read_rows(m, names)
         for name in names:
             holders = self.fresh[name]
             if self._final is not None and name in self._final[2] and m == self._final[0]:
@@ -382,6 +383,34 @@ class Scheduler:
         st.transfer_bytes.append(moved)
         st.transfer_s.append(secs)
         return out
+
+    def _read_rows(self, m: int, names: tuple[str, ...]) -> tuple[int, float]:
+        """Ask each backend holding two or more of `names` for them at once (`Backend.download_particle_fields`):
+        what it sends joins the rows read this step (`fetch_particle` then serves them). Returns its bytes and
+        seconds."""
+        moved, secs = 0, 0.0
+        final = self._final[2] if self._final is not None and m == self._final[0] else frozenset()
+        wanted: dict[str, list[str]] = {}
+        for name in names:
+            holders = self.fresh[name]
+            if name not in final and (name, m) not in self._rows and HOST not in holders:
+                wanted.setdefault(next(iter(sorted(holders))), []).append(name)
+        for loc, group in wanted.items():
+            if len(group) < 2:
+                continue
+            backend, t0 = self.backends[loc], time.perf_counter()
+            with contained(self.who(backend), "download_particle_fields"):
+                rows = backend.download_particle_fields(m, tuple(group))
+                if rows is not None and not (isinstance(rows, dict) and set(group) <= set(rows)):
+                    raise TypeError(f"it returned {type(rows).__name__}, not a dict of the {len(group)} fields asked "
+                                    "for")
+            if rows is None:
+                continue
+            for name in group:
+                self._row(name, m, rows[name])
+            moved += sum(backend.device_nbytes(n, self.state) for n in group) // self.state.M
+            secs += time.perf_counter() - t0
+        return moved, secs
 
     def _row(self, name: str, m: int, row: Any) -> Any:
         if isinstance(row, np.ndarray):

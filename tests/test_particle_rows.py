@@ -1,8 +1,10 @@
 """One particle's entries read once a step (`Scheduler.fetch_particle`): the health check and run.mcap's writer
 read the best particle's map in the same step, and a device backend sends each (field, particle) once, until a block
-writes the field. What they are served is checked against the device's whole copy of the field, every step."""
+writes the field, several fields asked for together in one call (`Backend.download_particle_fields`, one wait).
+What they are served is checked against the device's whole copy of the field, every step."""
 
 import numpy as np
+import pytest
 from test_conformance_lockstep import available
 
 from slamcore.config import load_config
@@ -40,18 +42,34 @@ def test_each_particles_entries_come_from_the_device_once_a_step(tmp_path, monke
     session = Session(cfg)
     backend = session.scheduler.assignment["FB1"]
     sent: list[tuple[int, str, int]] = []
+    calls: list[int] = []  # the step of each call into the backend for rows
     steps = [-1]
-    original, begin = type(backend).download_particle, Scheduler.begin_step
+    cls, begin = type(backend), Scheduler.begin_step
+    one, several = cls.download_particle, cls.download_particle_fields
 
-    def counted(self, name, m):
+    inside = [False]  # OpenCL's download_particle asks download_particle_fields: one call, counted once
+
+    def counted_one(self, name, m):
         sent.append((steps[0], name, m))
-        return original(self, name, m)
+        calls.append(steps[0])
+        inside[0] = True
+        try:
+            return one(self, name, m)
+        finally:
+            inside[0] = False
+
+    def counted_several(self, m, names):
+        if not inside[0]:
+            sent.extend((steps[0], name, m) for name in names)
+            calls.append(steps[0])
+        return several(self, m, names)
 
     def begun(self, inputs):
         steps[0] = inputs.step
         return begin(self, inputs)
 
-    monkeypatch.setattr(type(backend), "download_particle", counted)
+    monkeypatch.setattr(cls, "download_particle", counted_one)
+    monkeypatch.setattr(cls, "download_particle_fields", counted_several)
     monkeypatch.setattr(Scheduler, "begin_step", begun)
     check = _Rows(cfg, session.scheduler)
     try:
@@ -61,3 +79,30 @@ def test_each_particles_entries_come_from_the_device_once_a_step(tmp_path, monke
     during = [s for s in sent if s[0] >= 0]
     assert len({s[1] for s in during}) >= 4 and check.checked >= 25 * 4  # the map's fields, every step
     assert len(during) == len(set(during)), "a (field, particle) was sent twice in one step"
+    # the health check's four fields in one call; the writer's ancestor, its ancestor's assoc and lm_anchor: 4 a step
+    per_step = np.bincount([c for c in calls if c >= 0])[:-1]  # the last step's count has the run's end too
+    assert per_step.max() <= 4 and len(during) >= 7 * 24, (per_step, len(during))
+
+
+def test_a_backends_rows_of_another_shape_are_its_one_line_failure():
+    """A third party's `download_particle_fields` that hands back something other than the fields asked for is
+    that plugin's failure, one line naming it and the call."""
+    available("opencl")
+    from slamcore import BLOCK_NAMES
+    from slamcore.errors import SlamcoreError
+    from slamcore.plugins import get_registry
+
+    class Odd(get_registry().backend("opencl")):
+        def download_particle_fields(self, m, names):
+            return [0] * len(names)
+
+    cfg = load_config("configs/sim.yaml", ["steps=3", "filter.particles=16", "output.sinks.plot=false"])
+    session = Session(cfg, assignment=dict.fromkeys(BLOCK_NAMES, Odd({})))
+    try:
+        with pytest.raises(SlamcoreError) as err:
+            for k, step in session.steps():
+                session.step(k, step)
+    finally:
+        session.close()
+    line = str(err.value)
+    assert "download_particle_fields" in line and "returned list, not a dict" in line and "\n" not in line, line

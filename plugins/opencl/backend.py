@@ -59,7 +59,7 @@ SOURCES = ("common.cl", "predict.cl", "associate.cl", "proposal.cl", "estimate.c
            "resample.cl")
 DEVICE_DTYPE = {"f": np.float32, "i32": np.int32, "i64": np.int64}
 REDUCE_WG = 256  # WG of resample.cl
-#: particles up to which a pipelined FB5 is one work-group's launch (resample_one_group: ONE_GROUP_GROUPS x WG)
+#: the most particles a pipelined FB5 can run as one work-group's launch (resample_one_group: ONE_GROUP_GROUPS x WG)
 FB5_ONE_GROUP = 64 * REDUCE_WG
 FUSED = BLOCK_NAMES[:-1]  # what fused_step runs (kernels/step.cl): each block touches its own particle only
 #: (device, build options, the models' device sources) -> (context, queue, program): one build each per process
@@ -85,6 +85,10 @@ class OpenCLOptions(BackendOptions):
     work_group: int = Field(64, ge=1, strict=True, description="work-items a group for the per-particle kernels")
     fuse: bool = Field(True, description="under `backends.sync: step`, launch FB1-FB4 as one fused kernel "
                        "(kernels/step.cl)")
+    fb5_one_group: int = Field(FB5_ONE_GROUP, ge=0, le=FB5_ONE_GROUP, strict=True,
+                               description="under `backends.sync: step`, run FB5 as one work-group's launch up to "
+                               "this many particles (not residual resampling; 0: never), instead of its eight "
+                               "launches over the whole device")
 
 
 class OpenCLBackend(DeviceBackend):
@@ -247,19 +251,29 @@ class OpenCLBackend(DeviceBackend):
         return from_particle_fastest(dev, shape, host)
 
     def download_particle(self, name: str, m: int) -> np.ndarray:
-        """One particle's entries: a strided rectangle (one element every M) read in one copy."""
+        return self.download_particle_fields(m, (name,))[name]
+
+    def download_particle_fields(self, m: int, names: tuple[str, ...]) -> dict[str, np.ndarray]:
+        """One particle's entries of each field: a strided rectangle (one element every M) a field, copied
+        without waiting, then one wait for them all."""
         import pyopencl as cl
 
-        f = FIELDS[name]
-        shape = self._shape(name, self.dims)[1:]
-        R = int(np.prod(shape))
         self._flush()
-        dev = np.empty(R, DEVICE_DTYPE[f.dtype])
-        if R:
-            size = dev.itemsize
-            cl.enqueue_copy(self.queue, dev, self.buf[name], buffer_origin=(m * size, 0), host_origin=(0, 0),
-                            region=(size, R), buffer_pitches=(self.M * size,), host_pitches=(size,))
-        return dev.reshape(shape).astype(f.numpy_dtype())
+        rows, last = {}, None
+        for name in names:
+            f = FIELDS[name]
+            shape = self._shape(name, self.dims)[1:]
+            R = int(np.prod(shape))
+            dev = np.empty(R, DEVICE_DTYPE[f.dtype])
+            if R:
+                size = dev.itemsize
+                last = cl.enqueue_copy(self.queue, dev, self.buf[name], buffer_origin=(m * size, 0),
+                                       host_origin=(0, 0), region=(size, R), buffer_pitches=(self.M * size,),
+                                       host_pitches=(size,), is_blocking=False)
+            rows[name] = (dev, shape, f.numpy_dtype())
+        if last is not None:
+            last.wait()  # an in-order queue: every copy before it is done too
+        return {name: dev.reshape(shape).astype(dtype) for name, (dev, shape, dtype) in rows.items()}
 
     # --- inputs ---------------------------------------------------------------------------------------------
     def _inputs(self, group: str, arrays: list[np.ndarray]) -> list:
@@ -451,14 +465,14 @@ class OpenCLBackend(DeviceBackend):
         """N_eff and the normalised weights on the device, then the ancestors and gathers. Not pipelined, N_eff
         is read back and decides; pipelined, the kernels decide (N_eff >= threshold M keeps every particle: the
         gathers copy them in place), and neff / resampled are read back with the step's end. Pipelined up to
-        FB5_ONE_GROUP particles (not residual), the weights, the scan and the ancestors are one launch."""
+        `fb5_one_group` particles (not residual), the weights, the scan and the ancestors are one launch."""
         import pyopencl as cl
 
         M, b = self.M, self.buf
         g = self.groups
         self.resampled_here = True
         scheme = self.spec.resampling
-        one = self.pipelined and scheme != "residual" and M <= FB5_ONE_GROUP
+        one = self.pipelined and scheme != "residual" and self.options.fb5_one_group >= M
         if not one:
             self._weights_max()
             self._launch_groups("lw_sums_partial", g, b["log_weight"], self.stats, self.partials, np.int32(M))
