@@ -7,7 +7,10 @@
 #   every backend at a time) on OpenCL, GL compute and the fragment pipeline: wall, the kernels' own time, the
 #   host's time a step and FB5's bandwidth beside the card's copy rate;
 # - end-fetch, where ISSUE31_END names a particle count: the end of a run's read, as now against the whole set;
-# - vp-run: whole Victoria Park runs as users run them (the default outputs) at 4096 and 16 384 on OpenCL.
+# - vp-run: whole Victoria Park runs as users run them (the default outputs) at 4096 and 16 384 on OpenCL;
+# - where ISSUE31_BASE names a folder of an earlier commit's packages (slamcore, slamcore_opencl, ...: what
+#   PYTHONPATH needs), first that commit against this one on this machine: benchmarks/ab_commits.py's alternated
+#   benches (`--sync step`, wall) and benchmarks/host_split.py's layers on each side.
 # Everything comes back as one tarball, $OUT/issue31.tgz (the device returns at most 8 files), packed again after
 # each part, so that a call cut off at its limit still returns the parts done; each part has its own time cap
 # (ISSUE31_CAP_SMALL, _LARGE, _END, _VP; seconds). A rehearsal on a
@@ -30,6 +33,19 @@ fi
   python3 -c 'import moderngl; c = moderngl.create_standalone_context(backend="egl"); print(c.info["GL_RENDERER"])'
 } 2>&1 | tee "$R/device.txt"
 pack
+if [ -n "${ISSUE31_BASE:-}" ]; then  # before against after on this machine: the base's packages on PYTHONPATH
+  base="$PWD/$ISSUE31_BASE"
+  timeout "${ISSUE31_CAP_AB:-200}" python3 benchmarks/ab_commits.py --before "env PYTHONPATH=$base python3 -m slamcore.cli" \
+    --after "python3 -m slamcore.cli" --rounds "${ISSUE31_AB_ROUNDS:-2}" --backends opencl,opengl-compute \
+    --particles "${ISSUE31_AB_SIZES:-16,4096}" --sync step --figure wall --out "$R/ab-step.json" 2>&1 | tee "$R/ab-step.txt"
+  pack
+  for side in before after; do  # the host's time a step, layer by layer, from a scratch folder (no repo imports)
+    path=$([ "$side" = before ] && echo "$base" || echo "")
+    (cd "$W" && timeout "${ISSUE31_CAP_SPLIT:-60}" env PYTHONPATH="$path" python3 "$OLDPWD/benchmarks/host_split.py" \
+      --particles "${ISSUE31_AB_SIZES:-16,4096}" --steps 200 --json "$R/host-split-$side.json") 2>&1 | tee "$R/host-split-$side.txt"
+  done
+  pack
+fi
 for m in ${ISSUE31_SIZES:-4096 1048576}; do  # one size on every backend at a time: the small one first
   cap=$([ "$m" -le 65536 ] && echo "${ISSUE31_CAP_SMALL:-90}" || echo "${ISSUE31_CAP_LARGE:-150}")
   timeout "$cap" python3 benchmarks/gpu.py --out "$R/sim-step-$m" --parts sim-step --sizes "$m" \
