@@ -56,7 +56,7 @@ from slamcore.rng import seed_key
 
 KERNELS = Path(__file__).with_name("kernels")
 SOURCES = ("common.cl", "predict.cl", "associate.cl", "proposal.cl", "estimate.cl", "initialize.cl",
-           "resample.cl")
+           "resample.cl", "rows.cl")
 DEVICE_DTYPE = {"f": np.float32, "i32": np.int32, "i64": np.int64}
 REDUCE_WG = 256  # WG of resample.cl
 #: the most particles a pipelined FB5 can run as one work-group's launch (resample_one_group: ONE_GROUP_GROUPS x WG)
@@ -168,6 +168,7 @@ class OpenCLBackend(DeviceBackend):
         self.q3 = cl.Buffer(self.ctx, mf.READ_WRITE, 8 * self.M)
         self.tot = cl.Buffer(self.ctx, mf.READ_WRITE, 8 * scan_groups)
         self.scratch: dict[str, Any] = {}
+        self.row_buf: Any = None  # particle_row's staging buffer (`download_particle_fields`), grown when too small
         self.sent: int | None = None  # the step whose observations are on the device
         self.inputs: dict[str, Any] = {}  # the step inputs' buffers, kept and grown, written without waiting
         self.in_flight: list[np.ndarray] = []  # host arrays of copies not yet known to be done
@@ -254,26 +255,32 @@ class OpenCLBackend(DeviceBackend):
         return self.download_particle_fields(m, (name,))[name]
 
     def download_particle_fields(self, m: int, names: tuple[str, ...]) -> dict[str, np.ndarray]:
-        """One particle's entries of each field: a strided rectangle (one element every M) a field, copied
-        without waiting, then one wait for them all."""
+        """One particle's entries of each field, gathered on the device into one staging buffer (rows.cl, a launch
+        a field) and read back in one copy."""
         import pyopencl as cl
 
         self._flush()
-        rows, last = {}, None
+        parts, first = [], 0
         for name in names:
             f = FIELDS[name]
-            shape = self._shape(name, self.dims)[1:]
-            R = int(np.prod(shape))
-            dev = np.empty(R, DEVICE_DTYPE[f.dtype])
-            if R:
-                size = dev.itemsize
-                last = cl.enqueue_copy(self.queue, dev, self.buf[name], buffer_origin=(m * size, 0),
-                                       host_origin=(0, 0), region=(size, R), buffer_pitches=(self.M * size,),
-                                       host_pitches=(size,), is_blocking=False)
-            rows[name] = (dev, shape, f.numpy_dtype())
-        if last is not None:
-            last.wait()  # an in-order queue: every copy before it is done too
-        return {name: dev.reshape(shape).astype(dtype) for name, (dev, shape, dtype) in rows.items()}
+            shape, dtype = self._shape(name, self.dims)[1:], np.dtype(DEVICE_DTYPE[f.dtype])
+            words = int(np.prod(shape)) * dtype.itemsize // 4
+            parts.append((name, shape, dtype, f.numpy_dtype(), first, words))
+            first += words
+        if first and (self.row_buf is None or self.row_buf.size < 4 * first):
+            self.row_buf = cl.Buffer(self.ctx, cl.mem_flags.READ_WRITE, 4 * max(first, 1024))
+        for name, _, dtype, _, start, words in parts:
+            if words:
+                per = dtype.itemsize // 4
+                self._enqueue("particle_row", self.k["particle_row"], (-(-words // self.wg) * self.wg,), (self.wg,),
+                              (self.buf[name], self.row_buf, np.int32(words // per), np.int32(m), np.int32(start),
+                               np.int32(per)))
+                self.launches += 1
+        host = np.empty(first, np.uint32)
+        if first:
+            cl.enqueue_copy(self.queue, host, self.row_buf)
+        return {name: host[start:start + words].view(dtype).reshape(shape).astype(numpy_dtype)
+                for name, shape, dtype, numpy_dtype, start, words in parts}
 
     # --- inputs ---------------------------------------------------------------------------------------------
     def _inputs(self, group: str, arrays: list[np.ndarray]) -> list:
