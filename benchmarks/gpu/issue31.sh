@@ -10,7 +10,8 @@
 # - vp-run: whole Victoria Park runs as users run them (the default outputs) at 4096 and 16 384 on OpenCL;
 # - where ISSUE31_BASE names a folder of an earlier commit's packages (slamcore, slamcore_opencl, ...: what
 #   PYTHONPATH needs), first that commit against this one on this machine: benchmarks/ab_commits.py's alternated
-#   benches (`--sync step`, wall) and benchmarks/host_split.py's layers on each side.
+#   benches (`--sync step`, wall) and benchmarks/host_split.py's layers on each side; with ISSUE31_VP_BASE (particle
+#   counts), that commit's whole Victoria Park runs too, last.
 # Everything comes back as one tarball, $OUT/issue31.tgz (the device returns at most 8 files), packed again after
 # each part, so that a call cut off at its limit still returns the parts done; each part has its own time cap
 # (ISSUE31_CAP_SMALL, _LARGE, _END, _VP; seconds). A rehearsal on a
@@ -59,4 +60,14 @@ if [ -n "${ISSUE31_END:-}" ]; then
 fi
 timeout "${ISSUE31_CAP_VP:-290}" python3 benchmarks/gpu.py --out "$R" --parts vp-run --vp-particles "${ISSUE31_VP:-4096,16384}" \
   --vp-backends opencl ${ISSUE31_VP_STEPS:+--vp-steps "$ISSUE31_VP_STEPS"} 2>&1 | tee "$R/vp-run.log"
+pack
+if [ -n "${ISSUE31_BASE:-}" ] && [ -n "${ISSUE31_VP_BASE:-}" ]; then  # the base's whole runs, the same command
+  for m in $ISSUE31_VP_BASE; do
+    (cd "$W" && start=$(date +%s%N) && timeout "${ISSUE31_CAP_VP_BASE:-150}" env PYTHONPATH="$base" \
+      python3 -m slamcore.cli run "$OLDPWD/configs/victoria_park.yaml" -o "$R/vp-base-opencl-$m" \
+      --set "filter.particles=$m" --set backends.default=opencl --set backends.sync=step \
+      ${ISSUE31_VP_STEPS:+--set "steps=$ISSUE31_VP_STEPS"} \
+      && echo "base opencl $m: command $(( ($(date +%s%N) - start) / 1000000 )) ms") 2>&1 | tail -4 | tee -a "$R/vp-base.txt"
+  done
+fi
 pack && rm -rf "$W"
