@@ -106,3 +106,38 @@ def test_a_backends_rows_of_another_shape_are_its_one_line_failure():
         session.close()
     line = str(err.value)
     assert "download_particle_fields" in line and "returned list, not a dict" in line and "\n" not in line, line
+
+
+@pytest.mark.parametrize("particles", [64, 4096])
+def test_a_pipelined_opencl_step_waits_twice(monkeypatch, particles):
+    """A pipelined OpenCL step waits for the device twice: at its end (`finish`, which brings the counters, N_eff
+    and the estimate's input: the particle summary from 4096 particles, pose and log_weight below) and for the
+    health check's particle (its four fields in one copy). Counted: blocking copies and queue finishes, steps 5-19."""
+    available("opencl")
+    import pyopencl as cl
+
+    cfg = load_config("configs/sim.yaml", ["steps=20", f"filter.particles={particles}", "backends.default=opencl",
+                                           "backends.sync=step", "output.sinks.plot=false"])
+    waits = [0]
+    copy, finish = cl.enqueue_copy, cl.CommandQueue.finish
+
+    def counted_copy(queue, dest, src, **kw):
+        waits[0] += kw.get("is_blocking", True)
+        return copy(queue, dest, src, **kw)
+
+    def counted_finish(self):
+        waits[0] += 1
+        return finish(self)
+
+    monkeypatch.setattr(cl, "enqueue_copy", counted_copy)
+    monkeypatch.setattr(cl.CommandQueue, "finish", counted_finish)
+    session = Session(cfg)
+    per_step = []
+    try:
+        for k, step in session.steps():
+            before = waits[0]
+            session.step(k, step)
+            per_step.append(waits[0] - before)
+    finally:
+        session.close()
+    assert max(per_step[5:]) == 2, per_step

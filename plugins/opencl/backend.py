@@ -247,16 +247,18 @@ class OpenCLBackend(DeviceBackend):
         if int(np.prod(shape)) == 0:
             return np.zeros(shape, host)
         self._flush()
-        dev = np.empty(shape[1:] + shape[:1], DEVICE_DTYPE[f.dtype])
-        cl.enqueue_copy(self.queue, dev, self.buf[name])
-        return from_particle_fastest(dev, shape, host)
+        dev = self.read_cache.get(f"field {name}")  # read ahead with the step's end (`_read_ahead`)
+        if dev is None:
+            dev = np.empty(shape[1:] + shape[:1], DEVICE_DTYPE[f.dtype])
+            cl.enqueue_copy(self.queue, dev, self.buf[name])
+        return from_particle_fastest(dev.reshape(shape[1:] + shape[:1]), shape, host)
 
     def download_particle(self, name: str, m: int) -> np.ndarray:
         return self.download_particle_fields(m, (name,))[name]
 
     def download_particle_fields(self, m: int, names: tuple[str, ...]) -> dict[str, np.ndarray]:
         """One particle's entries of each field, gathered on the device into one staging buffer (rows.cl, a launch
-        a field) and read back in one copy."""
+        for four fields) and read back in one copy."""
         import pyopencl as cl
 
         self._flush()
@@ -269,13 +271,18 @@ class OpenCLBackend(DeviceBackend):
             first += words
         if first and (self.row_buf is None or self.row_buf.size < 4 * first):
             self.row_buf = cl.Buffer(self.ctx, cl.mem_flags.READ_WRITE, 4 * max(first, 1024))
-        for name, _, dtype, _, start, words in parts:
-            if words:
-                per = dtype.itemsize // 4
-                self._enqueue("particle_row", self.k["particle_row"], (-(-words // self.wg) * self.wg,), (self.wg,),
-                              (self.buf[name], self.row_buf, np.int32(words // per), np.int32(m), np.int32(start),
-                               np.int32(per)))
-                self.launches += 1
+        for i in range(0, len(parts), 4):
+            four = [p for p in parts[i:i + 4] if p[5]]
+            if not four:
+                continue
+            four += [four[0][:4] + (0, 0)] * (4 - len(four))  # unused slots read nothing
+            per = [p[2].itemsize // 4 for p in four]
+            vec = [np.array(v, np.int32).view(cl.cltypes.int4)[0]
+                   for v in ([p[5] // w for p, w in zip(four, per, strict=True)], [p[4] for p in four], per)]
+            size = max(p[5] for p in four)
+            self._enqueue("particle_rows", self.k["particle_rows"], (-(-size // self.wg) * self.wg,), (self.wg,),
+                          (*(self.buf[p[0]] for p in four), *vec, np.int32(m), self.row_buf))
+            self.launches += 1
         host = np.empty(first, np.uint32)
         if first:
             cl.enqueue_copy(self.queue, host, self.row_buf)
@@ -377,21 +384,25 @@ class OpenCLBackend(DeviceBackend):
 
     def _read_ahead(self) -> dict[str, np.ndarray]:
         """Pipelined, at the step's end: what the step's outputs and its estimate will read (the counters, the
-        stats with N_eff, and from DEVICE_MEAN_POSE particles the particle summary of what this step's FB5 left),
-        enqueued without waiting, so that the step's one wait (`finish`) brings them all; they are `read_cache`'s
-        once it has."""
+        stats with N_eff, and the estimate's input from what this step's FB5 left: the particle summary from
+        DEVICE_MEAN_POSE particles, pose and log_weight below), enqueued without waiting, so that the step's one
+        wait (`finish`) brings them all; they are `read_cache`'s once it has."""
         import pyopencl as cl
 
         wanted = [("counters", self.counters, 4, np.int32), ("stats", self.stats, 8, np.float32)]
         if self.resampled_here and self.M >= DEVICE_MEAN_POSE:
             self._reduce_poses("summary", "summary_partial")
             wanted.append(("summary_partial", self.partials, SUMMARY_OUT * self.groups + 3, np.float32))
+        elif self.resampled_here:
+            wanted += [(f"field {n}", self.buf[n], int(np.prod(self._shape(n, self.dims))), np.float32)
+                       for n in ("pose", "log_weight")]
         ahead = {}
         for name, buf, n, dtype in wanted:
             if name not in self.read_cache:
                 ahead[name] = np.empty(n, dtype)
                 cl.enqueue_copy(self.queue, ahead[name], buf, is_blocking=False)
-                self.io_bytes += ahead[name].nbytes
+                if not name.startswith("field "):  # a field's download is counted by the scheduler
+                    self.io_bytes += ahead[name].nbytes
         return ahead
 
     def _launch_groups(self, kernel: str, groups: int, *args) -> None:

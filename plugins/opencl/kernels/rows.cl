@@ -1,11 +1,16 @@
-// One particle's entries of a field, copied together into `out` from word `first` on, so that reading a particle's
-// fields is one contiguous copy: a strided rectangle of one element a row (what `download_particle` read before) is
-// a copy a row on NVIDIA's runtime, 0.3 ms for the health check's four fields on an H100. In 32-bit words, `words`
-// an element (an int64 field has two); element (r, m) is at r * M + m (common.cl).
-__kernel void particle_row(__global const uint *field, __global uint *out, const int R, const int m,
-                           const int first, const int words) {
+// One particle's entries of up to four fields in one launch, copied together into `out` (field i's from word
+// first_i on), so that reading a particle's fields is one launch and one contiguous copy: a strided rectangle of
+// one element a row a field (what `download_particle` read before) is a copy a field and a wait each, and on
+// NVIDIA's runtime each launch or copy costs the host tens of microseconds. In 32-bit words, `words_i` an element
+// (an int64 field has two); element (r, m) is at r * M + m (common.cl). A field of R_i = 0 is not read.
+#define ROW(f, R, first, words) \
+    if (i < (R) * (words)) { int r = i / (words), w = i - r * (words); out[(first) + i] = f[(r * M + m) * (words) + w]; }
+__kernel void particle_rows(__global const uint *f0, __global const uint *f1, __global const uint *f2,
+                            __global const uint *f3, const int4 R, const int4 first, const int4 words, const int m,
+                            __global uint *out) {
     int i = get_global_id(0);
-    if (i >= R * words) return;
-    int r = i / words, w = i - r * words;
-    out[first + i] = field[(r * M + m) * words + w];
+    ROW(f0, R.s0, first.s0, words.s0)
+    ROW(f1, R.s1, first.s1, words.s1)
+    ROW(f2, R.s2, first.s2, words.s2)
+    ROW(f3, R.s3, first.s3, words.s3)
 }
