@@ -6,6 +6,7 @@ What they are served is checked against the device's whole copy of the field, ev
 import numpy as np
 import pytest
 from test_conformance_lockstep import available
+from test_particle_summary import failure_line
 
 from slamcore.config import load_config
 from slamcore.run import run_session
@@ -87,24 +88,7 @@ def test_each_particles_entries_come_from_the_device_once_a_step(tmp_path, monke
 def test_a_backends_rows_of_another_shape_are_its_one_line_failure():
     """A third party's `download_particle_fields` that hands back something other than the fields asked for is
     that plugin's failure, one line naming it and the call."""
-    available("opencl")
-    from slamcore import BLOCK_NAMES
-    from slamcore.errors import SlamcoreError
-    from slamcore.plugins import get_registry
-
-    class Odd(get_registry().backend("opencl")):
-        def download_particle_fields(self, m, names):
-            return [0] * len(names)
-
-    cfg = load_config("configs/sim.yaml", ["steps=3", "filter.particles=16", "output.sinks.plot=false"])
-    session = Session(cfg, assignment=dict.fromkeys(BLOCK_NAMES, Odd({})))
-    try:
-        with pytest.raises(SlamcoreError) as err:
-            for k, step in session.steps():
-                session.step(k, step)
-    finally:
-        session.close()
-    line = str(err.value)
+    line = failure_line("download_particle_fields", [0, 0, 0, 0])
     assert "download_particle_fields" in line and "returned list, not a dict" in line and "\n" not in line, line
 
 

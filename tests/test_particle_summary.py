@@ -129,25 +129,27 @@ def test_a_device_step_reads_back_no_particles_pose_or_weight():
     assert max(during) <= one and sum(during) / steps < 2 * M, (max(during), sum(during) / steps)
 
 
-def test_a_backends_summary_of_another_type_is_its_one_line_failure():
-    """A third party's `particle_summary` that returns something else is that plugin's failure, one line naming
-    it and the call, not a traceback in the estimate."""
+def failure_line(method: str, returns) -> str:
+    """The line a 3-step OpenCL session stops with when its backend's `method` returns `returns`."""
     available("opencl")
     from slamcore import BLOCK_NAMES
     from slamcore.errors import SlamcoreError
     from slamcore.plugins import get_registry
 
-    class Odd(get_registry().backend("opencl")):
-        def particle_summary(self):
-            return {"mean": [0, 0, 0]}
-
+    odd = type("Odd", (get_registry().backend("opencl"),), {method: lambda self, *a: returns})
     cfg = load_config("configs/sim.yaml", ["steps=3", "filter.particles=16", "output.sinks.plot=false"])
-    session = Session(cfg, assignment=dict.fromkeys(BLOCK_NAMES, Odd({})))
+    session = Session(cfg, assignment=dict.fromkeys(BLOCK_NAMES, odd({})))
     try:
         with pytest.raises(SlamcoreError) as err:
             for k, step in session.steps():
                 session.step(k, step)
     finally:
         session.close()
-    line = str(err.value)
+    return str(err.value)
+
+
+def test_a_backends_summary_of_another_type_is_its_one_line_failure():
+    """A third party's `particle_summary` that returns something else is that plugin's failure, one line naming
+    it and the call, not a traceback in the estimate."""
+    line = failure_line("particle_summary", {"mean": [0, 0, 0]})
     assert "particle_summary" in line and "returned dict, not ParticleSummary" in line and "\n" not in line, line
