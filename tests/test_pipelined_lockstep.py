@@ -85,7 +85,7 @@ def test_the_pipelined_mode_is_the_synchronised_one_on_victoria_park(key, more):
     ids=["1000", "5000-multinomial", "700-stratified"])
 def test_the_one_group_fb5_is_the_multi_group_one(steps, more):
     """Pipelined OpenCL runs FB5 up to 16 384 particles as one work-group (resample_one_group), the synchronised
-    mode as its eight launches over several groups (4, 20 and 3 here); the sums are added in the same order, so the
+    mode as its ten launches over several groups (4, 20 and 3 here); the sums are added in the same order, so the
     two agree bit for bit, and at 5000 particles the estimate's reduction uses the max FB5 left."""
     available("opencl")
     bad, _ = lockstep(steps, "opencl", {}, *more)

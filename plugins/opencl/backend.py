@@ -87,7 +87,7 @@ class OpenCLOptions(BackendOptions):
                        "(kernels/step.cl)")
     fb5_one_group: int = Field(FB5_ONE_GROUP, ge=0, le=FB5_ONE_GROUP, strict=True,
                                description="under `backends.sync: step`, run FB5 as one work-group's launch up to "
-                               "this many particles (not residual resampling; 0: never), instead of its eight "
+                               "this many particles (not residual resampling; 0: never), instead of its ten "
                                "launches over the whole device")
 
 

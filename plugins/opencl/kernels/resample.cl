@@ -164,7 +164,7 @@ __kernel void fill_f(__global float *a, const float v, __global const float *sta
 
 // FB5 of a pipelined step in one work-group, up to ONE_GROUP_GROUPS * WG particles (slamcore_opencl's
 // FB5_ONE_GROUP): what lw_max_partial, lw_sums_partial, lw_finish, lw_normalize, the scan, ancestors and fill_f
-// do in eight launches, in one, with the same additions in the same order (each of the `groups` groups' strided
+// do in ten launches, in one, with the same additions in the same order (each of the `groups` groups' strided
 // sums and tree, then the groups' Kahan sum), so its answer is theirs bit for bit. The scan runs WG at a time with
 // a carry. stats[0] is left as the max of the weights it leaves (max(lw - lse) = max(lw) - lse: a subtraction
 // keeps the order), so that the estimate's reduction needs no max of its own.
