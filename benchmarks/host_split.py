@@ -82,6 +82,7 @@ def main() -> None:
     lines = [f"The host's time a step, {args.backend}, backends.sync: step, {args.steps} steps (us a step)",
              f"{'layer':30}" + "".join(f"{m:>12}" for m in sizes)]
     lines += [f"{k:30}" + "".join(f"{cols[m].get(k, 0):>12.1f}" for m in sizes) for k in keys]
+    lines.append("rows nest: a layer's time includes the layers called inside it (Session.step holds them all)")
     print_table(lines, args.json, backend=args.backend, steps=args.steps,
                 us_per_step={str(m): c for m, c in cols.items()})
 

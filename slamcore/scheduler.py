@@ -371,6 +371,8 @@ class Scheduler:
                 t0 = time.perf_counter()
                 with contained(self.who(backend), f"download_particle of '{name}'"):
                     row = backend.download_particle(name, m)
+                    if row is not None:
+                        self._check_row(name, row)
                 if row is not None:
                     out[name] = self._row(name, m, row)
                     moved += backend.device_nbytes(name, self.state) // self.state.M
@@ -401,9 +403,12 @@ class Scheduler:
             backend, t0 = self.backends[loc], time.perf_counter()
             with contained(self.who(backend), "download_particle_fields"):
                 rows = backend.download_particle_fields(m, tuple(group))
-                if rows is not None and not (isinstance(rows, dict) and set(group) <= set(rows)):
-                    raise TypeError(f"it returned {type(rows).__name__}, not a dict of the {len(group)} fields asked "
-                                    "for")
+                if rows is not None and not isinstance(rows, dict):
+                    raise TypeError(f"it returned {type(rows).__name__}, not a dict of the fields asked for")
+                for name in group if rows is not None else ():
+                    if name not in rows:
+                        raise TypeError(f"it returned no '{name}' (asked for {', '.join(group)})")
+                    self._check_row(name, rows[name])
             if rows is None:
                 continue
             for name in group:
@@ -411,6 +416,13 @@ class Scheduler:
             moved += sum(backend.device_nbytes(n, self.state) for n in group) // self.state.M
             secs += time.perf_counter() - t0
         return moved, secs
+
+    def _check_row(self, name: str, row: Any) -> None:
+        """A backend's row of one particle: an array of the field's shape without M."""
+        want = FIELDS[name].resolve(self.state.dims)[1:]
+        if not isinstance(row, (np.ndarray, np.generic)) or np.shape(row) != want:
+            got = f"shape {np.shape(row)}" if isinstance(row, (np.ndarray, np.generic)) else type(row).__name__
+            raise TypeError(f"its '{name}' of one particle is {got}, not an array of shape {want}")
 
     def _row(self, name: str, m: int, row: Any) -> Any:
         if isinstance(row, np.ndarray):

@@ -85,11 +85,37 @@ def test_each_particles_entries_come_from_the_device_once_a_step(tmp_path, monke
     assert per_step.max() <= 4 and len(during) >= 7 * 24, (per_step, len(during))
 
 
-def test_a_backends_rows_of_another_shape_are_its_one_line_failure():
+@pytest.mark.parametrize("returns, says", [
+    ([0, 0, 0, 0], "returned list, not a dict"),
+    ({"pose_cov": np.eye(3)}, "returned no 'lm_cov'"),
+    ({n: np.zeros(2) for n in ("pose_cov", "lm_cov", "lm_mean", "lm_id")}, "its 'pose_cov' of one particle is shape "
+                                                                          "(2,), not an array of shape (3, 3)"),
+    ({n: "x" for n in ("pose_cov", "lm_cov", "lm_mean", "lm_id")}, "its 'pose_cov' of one particle is str")],
+    ids=["list", "missing", "shape", "str"])
+def test_a_backends_rows_of_another_shape_are_its_one_line_failure(returns, says):
     """A third party's `download_particle_fields` that hands back something other than the fields asked for is
-    that plugin's failure, one line naming it and the call."""
-    line = failure_line("download_particle_fields", [0, 0, 0, 0])
-    assert "download_particle_fields" in line and "returned list, not a dict" in line and "\n" not in line, line
+    that plugin's failure, one line naming it, the call and what is wrong."""
+    line = failure_line("download_particle_fields", returns)
+    assert "download_particle_fields" in line and says in line and "\n" not in line, line
+
+
+def test_a_backend_that_sends_no_rows_at_once_is_asked_field_by_field():
+    """`download_particle_fields` returning None (the base's default) leaves the scheduler to ask
+    `download_particle` for each field: a subclass of OpenCL that says None still runs, with the same answer."""
+    available("opencl")
+    from slamcore import BLOCK_NAMES
+    from slamcore.plugins import get_registry
+
+    cls = get_registry().backend("opencl")
+    poses = []
+    for backend in (cls({}), type("NoRows", (cls,), {"download_particle_fields": lambda self, m, names: None})({})):
+        cfg = load_config("configs/sim.yaml", ["steps=10", "filter.particles=16", "output.sinks.plot=false"])
+        session = Session(cfg, assignment=dict.fromkeys(BLOCK_NAMES, backend))
+        try:
+            poses.append([session.step(k, step).pose for k, step in session.steps()])
+        finally:
+            session.close()
+    np.testing.assert_array_equal(poses[0], poses[1])
 
 
 @pytest.mark.parametrize("particles", [64, 4096])

@@ -254,9 +254,12 @@ class OpenCLBackend(DeviceBackend):
         return from_particle_fastest(dev.reshape(shape[1:] + shape[:1]), shape, host)
 
     def download_particle(self, name: str, m: int) -> np.ndarray:
-        return self.download_particle_fields(m, (name,))[name]
+        return self._particle_rows(m, (name,))[name]
 
     def download_particle_fields(self, m: int, names: tuple[str, ...]) -> dict[str, np.ndarray]:
+        return self._particle_rows(m, names)
+
+    def _particle_rows(self, m: int, names: tuple[str, ...]) -> dict[str, np.ndarray]:
         """One particle's entries of each field, gathered on the device into one staging buffer (rows.cl, a launch
         for four fields) and read back in one copy."""
         import pyopencl as cl
