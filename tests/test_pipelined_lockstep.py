@@ -80,7 +80,7 @@ def test_the_pipelined_mode_is_the_synchronised_one_on_victoria_park(key, more):
 
 @pytest.mark.parametrize("steps, more", [
     (100, ("filter.particles=1000",)),
-    (50, ("filter.particles=5000", "filter.resampling.scheme=multinomial")),
+    (50, ("filter.particles=5000", "filter.resampling.scheme=multinomial", "filter.map_capacity=64")),
     (100, ("filter.particles=700", "filter.resampling.scheme=stratified", "filter.resampling.threshold=0.9"))],
     ids=["1000", "5000-multinomial", "700-stratified"])
 def test_the_one_group_fb5_is_the_multi_group_one(steps, more):
