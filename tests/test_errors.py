@@ -18,7 +18,8 @@ CASES = [
     ("options_of_no_backend.yaml", "backends:\n  options:\n    opencll: {work_group: 32}\n",
      "backends.options.opencll: unknown backend 'opencll'"),
     ("unknown_backend_option.yaml", "backends:\n  options:\n    opencl: {work_grop: 32}\n",
-     "unknown key 'backends.options.opencl.work_grop' (allowed here: platform, device, work_group, fuse, fb5_one_group)"),
+     "unknown key 'backends.options.opencl.work_grop' (allowed here: platform, device, work_group, fuse, "
+     "fb5_one_group)"),
     ("bad_backend_option.yaml", "backends:\n  options:\n    opencl: {fuse: maybe}\n",
      "backends.options.opencl.fuse: Input should be a valid boolean"),
     ("options_for_no_options.yaml", "backends:\n  options:\n    numpy: {threads: 2}\n",
