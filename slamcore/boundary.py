@@ -31,6 +31,7 @@ import numpy as np
 
 from slamcore.backend import Availability, Deferred
 from slamcore.errors import RunError, SlamcoreError
+from slamcore.signals import stop_signals_held
 from slamcore.state import FIELDS, SCHEMA, ParticleSet
 
 
@@ -525,7 +526,7 @@ def availability(cls: type) -> Availability:
     (True, a string, None) makes the backend unavailable with a reason naming the plugin, so a run that names it
     is one line (exit 2), not an AttributeError later."""
     try:
-        with contextlib.redirect_stdout(sys.stderr):
+        with stop_signals_held(), contextlib.redirect_stdout(sys.stderr):  # native imports: no half-done init
             found = cls.availability()
     except KeyboardInterrupt:
         raise

@@ -12,6 +12,9 @@ One rule, in this one place:
   so Ctrl-C, which the terminal sends to every process of the group, gives one line, not a traceback from each.
 - Ctrl-C while the `slamcore` command is still importing (`import slamcore`, before `slamcore.cli.main` takes
   the signals over; `guard_imports`) prints the same one line and exits 130 at once: nothing was written yet.
+- A stop signal during a plugin's `availability()` (which imports pyopencl's or moderngl's native modules: an
+  extension's initialisation cannot take an exception half way, and nanobind prints a traceback of its own) is
+  held until the call returns, then handled as any other (`stop_signals_held`).
 - A stop signal noted (`RECEIVED`) keeps exit 130 when the output pipe then breaks (`| tee` closed with the
   terminal), where a plain broken pipe (`| head`) is exit 0.
 - Time while the process is stopped (Ctrl-Z, SIGSTOP) counts towards no stall limit (`RunningClock`).
@@ -22,12 +25,13 @@ One rule, in this one place:
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import stat
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 _HUP = getattr(signal, "SIGHUP", None)
@@ -139,6 +143,33 @@ def is_command() -> bool:
     return False
 
 
+@contextlib.contextmanager
+def stop_signals_held() -> Iterator[None]:
+    """Stop signals that come during the block are noted and handed to their handlers when it ends, in the order
+    they came (the first handler raises KeyboardInterrupt, or exits, as it would have). Outside the main thread,
+    where Python runs no handler, the block runs as it is."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    came: list[int] = []
+    old = {s: signal.getsignal(s) for s in STOP_SIGNALS}
+    for s in STOP_SIGNALS:
+        signal.signal(s, lambda signum, frame: came.append(signum))
+    try:
+        yield
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
+        for signum in came:
+            handler = old[signum]
+            if callable(handler):
+                handler(signum, None)
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(signum)
+
+
 def _interrupted_while_importing(signum, frame) -> None:
     os.write(2, b"slamcore: interrupted\n")
     os._exit(130)  # nothing is written yet, nothing to finish: no traceback from the middle of an import
@@ -199,4 +230,5 @@ class RunningClock:
 guard_imports()  # at `import slamcore`, which imports this module first
 
 __all__ = ["HUP_IGNORED", "RECEIVED", "STOP_SIGNALS", "RunningClock", "detach_terminal", "guard_imports",
-           "ignore_stop_signals", "is_command", "on_stop_signal", "start_resource_tracker", "worker_context"]
+           "ignore_stop_signals", "is_command", "on_stop_signal", "start_resource_tracker", "stop_signals_held",
+           "worker_context"]

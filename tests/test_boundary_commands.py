@@ -14,6 +14,7 @@ import contextlib
 import json
 import os
 import pty
+import re
 import select
 import shutil
 import signal
@@ -683,7 +684,9 @@ def test_ctrl_c_during_the_imports_is_one_line(tmp_path):
         time.sleep(delay)
         p.send_signal(signal.SIGINT)
         _, rest = p.communicate(timeout=60)
-        err = "\n".join(ln for ln in (head + rest).decode().splitlines() if not ln.startswith("import time:"))
+        # -X importtime's lines come from the plugins' import thread too, so one may land inside another line
+        text = re.sub(r"import time:[^\n]*", "", (head + rest).decode())
+        err = "\n".join(ln for ln in text.splitlines() if ln.strip())
         assert "Traceback" not in err, (delay, err)
         assert (p.returncode, err.strip()) in ((130, "slamcore: interrupted"), (0, "")), (delay, p.returncode, err)
         seen.add(p.returncode)

@@ -1276,3 +1276,27 @@ def test_an_neff_of_m_by_a_rounding_is_accepted(hooks, tmp_path, monkeypatch):
     monkeypatch.setenv("BOUNDARY_FB5", "neff_rounded")
     code, _, stderr = invoke(run_args(tmp_path / "o", "backends.FB5=hooks_fb5", "filter.particles=16"))
     assert code == 0, stderr
+
+
+def test_ctrl_c_in_a_plugins_availability_waits_for_it_to_return():
+    """A plugin's `availability()` imports native modules (pyopencl's extension: its initialisation cannot take an
+    exception half way, and nanobind printed a traceback of its own when Ctrl-C came there): a SIGINT during it is
+    held, the call runs to its end, and the interrupt comes after, as KeyboardInterrupt."""
+    import signal
+
+    from slamcore import Availability
+    from slamcore.boundary import availability
+
+    ran = []
+
+    class Importing:
+        @classmethod
+        def availability(cls):
+            signal.raise_signal(signal.SIGINT)
+            ran.append("the rest of the import")
+            return Availability(True, "")
+
+    with pytest.raises(KeyboardInterrupt):
+        availability(Importing)
+    assert ran == ["the rest of the import"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # put back
