@@ -1,8 +1,10 @@
 // One particle's entries of up to four fields in one launch, copied together into `out` (field i's from word
-// first_i on), so that reading a particle's fields is one launch and one contiguous copy: a strided rectangle of
-// one element a row a field (what `download_particle` read before) is a copy a field and a wait each, and on
-// NVIDIA's runtime each launch or copy costs the host tens of microseconds. In 32-bit words, `words_i` an element
-// (an int64 field has two); element (r, m) is at r * M + m (common.cl). A field of R_i = 0 is not read.
+// first_i on), so that reading a particle's fields is one launch and one contiguous copy, one wait for them all
+// (the health check's four fields every step). It replaced a strided rectangle copy a field, with a wait each; on
+// the H100s' host the health check's read took 229-241 us before and 234-235 us after (benchmarks/host_split.py,
+// docs/benchmarks.md "Two waits a step"), no change beyond the noise: that read costs the host its Python. In 32-bit
+// words, `words_i` an element (an int64 field has two); element (r, m) is at r * M + m (common.cl). A field of
+// R_i = 0 is not read.
 #define ROW(f, R, first, words) \
     if (i < (R) * (words)) { int r = i / (words), w = i - r * (words); out[(first) + i] = f[(r * M + m) * (words) + w]; }
 __kernel void particle_rows(__global const uint *f0, __global const uint *f1, __global const uint *f2,
