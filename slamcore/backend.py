@@ -199,6 +199,15 @@ class Backend:
         """Compute one block on the current device copies; return its small outputs (FB5: neff, resampled)."""
         raise NotImplementedError
 
+    def compute_step(self, inputs: StepInputs) -> dict[str, dict[str, Any]] | None:
+        """Every block of a step in one call, in the pipeline's order, on the current device copies: each block's
+        outputs as `compute` would return them (`Deferred` ones included), by block name; or None (the default) to
+        have the scheduler run the blocks one by one. The scheduler calls it only under `backends.sync: step`,
+        when this backend runs every block and holds the newest copy of every field the step reads, after
+        `begin_step`; nothing comes between the blocks (no sensor observes), so the backend may issue them as it
+        likes: its answer must be the blocks' own."""
+        return None
+
     def download_particle(self, name: str, m: int) -> np.ndarray | None:
         """Particle m's entries of field `name` (the field's shape without M, host dtype), or None (the default)
         to have the scheduler download the whole field. A device backend implements it so that a sensor adapter

@@ -23,7 +23,7 @@ from slamcore.config import RunConfig, apply_override, parse_config
 from slamcore.errors import ConfigError
 from slamcore.plugins import Registry, get_registry
 from slamcore.run import run_session
-from slamcore.scheduler import READBACK
+from slamcore.scheduler import ONE_CALL, READBACK
 from slamcore.session import Session
 from slamcore.state import PERSISTENT
 
@@ -32,6 +32,7 @@ from slamcore.state import PERSISTENT
 BENCH_OVERRIDES = ("source.kind=sim", "source.dt=0.25", "source.speed=2.0", "source.readings_per_step=4",
                    "source.landmarks=80", "filter.map_capacity=64", "output.sinks.plot=false")
 WARMUP_STEPS = 5
+TIMED = (*BLOCK_NAMES, ONE_CALL)  # the stats rows of what a step ran
 
 
 @dataclass
@@ -158,18 +159,18 @@ def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: 
         variant(name, registry)  # an unknown name stops here, before any run
         for m in particles:
             cfg = bench_config(base or {}, name, m, steps, registry, sync)
-            per_rep: dict[str, list[float]] = {b: [] for b in [*BLOCK_NAMES, "transfer", "total", "wall", "device"]}
+            per_rep: dict[str, list[float]] = {b: [] for b in [*TIMED, "transfer", "total", "wall", "device"]}
             fb5_device: list[float] = []
             _measure(cfg.model_copy(update={"steps": WARMUP_STEPS}), registry)
             for _ in range(repeats):
                 res, sched, landmarks = _measure(cfg, registry)
                 stats = sched.stats
                 total = 0.0
-                for b in BLOCK_NAMES:
+                for b in TIMED:
                     ms = 1e3 * float(np.sum(stats[b].compute_s))
                     per_rep[b].append(ms)
                     total += ms
-                tr = 1e3 * sum(float(np.sum(stats[b].transfer_s)) for b in [*BLOCK_NAMES, READBACK])
+                tr = 1e3 * sum(float(np.sum(stats[b].transfer_s)) for b in [*TIMED, READBACK])
                 per_rep["transfer"].append(tr)
                 per_rep["total"].append(total + tr)
                 # the estimate follows each step (on the device, or from downloaded poses): part of a step's cost
@@ -184,7 +185,7 @@ def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: 
             wall, device = per_rep.pop("wall"), per_rep.pop("device")
             cells.append(BenchCell(
                 name, m, n_steps, {k: float(np.median(v)) for k, v in per_rep.items()},
-                steady_bytes(sched.stats, n_steps), res.summary.observations / n_steps,
+                steady_bytes(sched, n_steps), res.summary.observations / n_steps,
                 float(landmarks), launches / n_steps, float(np.median(wall)),
                 float(np.median(device)) if device else None, sync, resample_bytes(sched),
                 1e3 * float(np.median(fb5_device)) if fb5_device else None,
@@ -212,13 +213,12 @@ def resample_bytes(sched) -> int:
     return 2 * sum(backend.device_nbytes(n, sched.state) for n in PERSISTENT if n != "log_weight")
 
 
-def steady_bytes(stats, n_steps: int) -> float:
-    """Bytes a step moves once running: the median over steps of the blocks' transfers, plus the median fetch
-    (the first step uploads the initial state to device backends, and the run's end fetches the maps)."""
-    per_step = [sum(stats[b].transfer_bytes[i] for b in BLOCK_NAMES if i < len(stats[b].transfer_bytes))
-                for i in range(n_steps)]
-    fetches = stats[READBACK].transfer_bytes
-    return float(np.median(per_step)) + (float(np.median(fetches)) if fetches else 0.0)
+def steady_bytes(sched, n_steps: int) -> float:
+    """Bytes a step moves once running: the median over steps of the step's moves (`Scheduler.step_bytes`), plus
+    the median fetch (the first step uploads the initial state to device backends, and the run's end fetches the
+    maps)."""
+    fetches = sched.stats[READBACK].transfer_bytes
+    return float(np.median(sched.step_bytes[:n_steps])) + (float(np.median(fetches)) if fetches else 0.0)
 
 
 def records(cells: list[BenchCell]) -> list[dict]:
@@ -251,7 +251,8 @@ def format_table(cells: list[BenchCell], repeats: int, baseline: str | None = No
     lines = [f"FastSLAM 2.0 block times (ms for {steps} steps, median of {repeats} runs)",
              "block".ljust(12) + "".join(c.rjust(width) for c in cols)]
     labels = {"association": "assoc", "transfer": "transfers", "total": "Total (ms)"}
-    for row in [*BLOCK_NAMES, "transfer", "total"]:
+    one_call = [ONE_CALL] if any(c.block_ms.get(ONE_CALL) for c in cells) else []
+    for row in [*BLOCK_NAMES, *one_call, "transfer", "total"]:
         lines.append(labels.get(row, row).ljust(12) + "".join(f"{c.block_ms[row]:{width}.2f}" for c in cells))
     lines.append("wall (ms)".ljust(12) + "".join(f"{c.wall_ms:{width}.2f}" for c in cells))
     timed = any(c.device_ms is not None for c in cells)
@@ -279,6 +280,9 @@ def format_table(cells: list[BenchCell], repeats: int, baseline: str | None = No
     lines.append("lm/best map".ljust(12) + "".join(f"{c.landmarks_best_map:{width}.1f}" for c in cells))
     lines.append("Total: the blocks' and transfers' times summed; wall: the steps' wall time (blocks, transfers, "
                  "the scheduler's own work) and the estimate's")
+    if one_call:
+        lines.append(f"{ONE_CALL}: the steps whose blocks went in one call (Backend.compute_step; the blocks' rows "
+                     "hold the steps they ran on their own: the first, which uploads the initial state)")
     if timed:
         lines.append("device: the kernels' own time (profiling events; blank for a backend that reports none, as "
                      "OpenGL); host/step: wall - device a step, the time the device waits on the host")

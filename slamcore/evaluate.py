@@ -28,7 +28,7 @@ from slamcore.results import (
     RunSummary,
     StepRecord,
 )
-from slamcore.scheduler import READBACK
+from slamcore.scheduler import ONE_CALL, READBACK
 from slamcore.sensor import RenderedTruth
 from slamcore.sources import POINTS
 from slamcore.state import FREE
@@ -121,10 +121,12 @@ def pose_nees(est: np.ndarray, truth: np.ndarray, covs: list[np.ndarray | None])
 
 
 def timing_figures(stats: dict[str, BlockStats]) -> dict[str, Any]:
-    """The summary's per-block figures from the scheduler's records."""
-    rows = [*BLOCK_NAMES, READBACK]
+    """The summary's per-block figures from the scheduler's records: each block's median over the steps it ran
+    on its own, and ONE_CALL's over the steps whose blocks went in one call (`Backend.compute_step`)."""
+    blocks = [*BLOCK_NAMES, *((ONE_CALL,) if ONE_CALL in stats else ())]
+    rows = [*blocks, READBACK]
     per_block = {b: int(sum(stats[b].transfer_bytes)) for b in rows}
-    return {"block_ms": {b: median_ms(stats[b].compute_s) for b in BLOCK_NAMES},
+    return {"block_ms": {b: median_ms(stats[b].compute_s) for b in blocks},
             "transfer_ms": {b: median_ms(stats[b].transfer_s) for b in rows},
             "transfer_bytes": sum(per_block.values()), "transfer_bytes_by_block": per_block}
 

@@ -42,7 +42,23 @@ from slamcore.pose_estimate import ParticleSummary, weighted_mean_pose
 from slamcore.results import BlockStats, StepOutputs
 from slamcore.state import FIELDS, PERSISTENT, SCHEMA, STEP_FIELDS, ParticleSet
 
+
+def _step_reads() -> tuple[str, ...]:
+    """The fields a step's blocks read that no block before them in the step wrote: what a backend running the
+    whole step must hold."""
+    written: set[str] = set()
+    reads: list[str] = []
+    for block in PIPELINE:
+        reads += [n for n in block.reads if n not in written and n not in reads]
+        written.update(block.writes)
+    return tuple(reads)
+
+
+STEP_READS = _step_reads()
+
 HOST = "host"
+#: the stats row of a step whose blocks went in one call (`Backend.compute_step`)
+ONE_CALL = "FB1-FB5"
 #: the transfer row of host copies fetched outside a block (the estimate, sinks, sensors)
 READBACK = "readback"
 
@@ -97,11 +113,14 @@ class Scheduler:
         self._final: tuple[int, dict[str, np.ndarray], frozenset[str]] | None = None
         self.stats: dict[str, BlockStats] = defaultdict(BlockStats)
         self.step_wall_s: list[float] = []
+        self.step_bytes: list[int] = []  # each step's moves: its blocks' (or ONE_CALL's) transfer bytes
+        self.timed: list[str] = []  # the rows of `stats` the current step added to: its blocks, or ONE_CALL
         self.outputs: StepOutputs = {}
         self._output_of: dict[str, tuple[str, str]] = {}  # output key -> (backend, block) that returned it
         self._predicted: StepInputs | None = None  # the inputs FB1 ran on this step
         self._t0 = 0.0
         self._when = ""
+        self._one_call = self._one_call_backend()
         if bind:
             self.bind()
 
@@ -118,6 +137,16 @@ class Scheduler:
             with contained(self.who(backend), "bind"):
                 backend.bind(self.spec, self.state)
             self.bound.append(backend)
+
+    def _one_call_backend(self) -> Backend | None:
+        """The backend that may run a whole step in one call (`Backend.compute_step`): under `backends.sync: step`,
+        the one device backend every block names, when its class implements the call."""
+        if self.sync != "step" or len(self.instances) != 1:
+            return None
+        backend = self.instances[0]
+        if backend.host_resident or type(backend).compute_step is Backend.compute_step:
+            return None
+        return backend
 
     @staticmethod
     def _loc(backend: Backend) -> str:
@@ -173,8 +202,8 @@ class Scheduler:
     def run_block(self, block: str, inputs: StepInputs) -> dict[str, Any]:
         """Run one block: move what it reads, run it, mark what it wrote. Returns the block's outputs."""
         spec = BLOCKS[block]
-        if block == "association" and inputs.K and self.spec.association == "known" and inputs.ids is None:
-            raise RunError("observations carry no landmark ids; set filter.association.method: ml")
+        if block == "association":
+            self._check_ids(inputs)
         backend = self.assignment[block]
         loc = self._loc(backend)
         moved, moved_s = 0, 0.0
@@ -215,12 +244,17 @@ class Scheduler:
         for key in out:
             self._output_of[key] = (who, block)
         self._check_neff(out, inputs)
+        self.timed.append(block)
         st = self.stats[block]
         st.compute_s.append(compute)
         st.transfer_s.append(moved_s)
         st.transfer_bytes.append(moved)
         self.outputs.update(out)
         return out
+
+    def _check_ids(self, inputs: StepInputs) -> None:
+        if inputs.K and self.spec.association == "known" and inputs.ids is None:
+            raise RunError("observations carry no landmark ids; set filter.association.method: ml")
 
     def _not_finite_before(self, block: str, inputs: StepInputs, fields: str) -> RunError:
         """The line for a closed block handed non-finite fields (a conforming FB3 overflowed on finite input):
@@ -276,7 +310,7 @@ class Scheduler:
     def predict(self, inputs: StepInputs) -> None:
         """FB1 of a step: the step fields are sized for `inputs`, every particle's pose is sampled from the motion
         model and its noise-free prediction and covariance are kept for FB2 and FB3."""
-        self.outputs = {}
+        self.outputs, self.timed = {}, []
         self._t0 = time.perf_counter()
         self.begin_step(inputs)
         self._predicted = inputs
@@ -290,6 +324,11 @@ class Scheduler:
             self.begin_step(inputs)
         for block in PIPELINE[1:]:
             self.run_block(block.name, inputs)
+        return self._end_step(inputs)
+
+    def _end_step(self, inputs: StepInputs) -> StepOutputs:
+        """The step's end: the backends finished (pipelined) and their device time taken, the deferred outputs
+        resolved and checked."""
         for backend in self.instances:
             with contained(self.who(backend), "finish"):
                 if self.sync == "step":
@@ -308,12 +347,55 @@ class Scheduler:
         self._check_neff(self.outputs, inputs)
         self._predicted = None
         self.step_wall_s.append(time.perf_counter() - self._t0)
+        self.step_bytes.append(sum(self.stats[b].transfer_bytes[-1] for b in self.timed))
         return self.outputs
 
     def step(self, inputs: StepInputs) -> StepOutputs:
-        """One whole step on the source's own observations: `predict`, then `update`."""
+        """One whole step on the source's own observations (nothing observes between FB1 and the rest): in one call
+        to the backend (`_one_call`) when one runs every block and holds the newest copy of what the step reads,
+        else `predict`, then `update`."""
+        backend = self._one_call
+        if backend is not None and all(backend.name in self.fresh[n] for n in STEP_READS):
+            out = self._step_in_one_call(backend, inputs)
+            if out is not None:
+                return out
+            self.run_block(PIPELINE[0].name, inputs)
+            return self.update(inputs)
         self.predict(inputs)
         return self.update(inputs)
+
+    def _step_in_one_call(self, backend: Backend, inputs: StepInputs) -> StepOutputs | None:
+        """The step's blocks in one `Backend.compute_step`; None (after `begin_step`) where the backend declines.
+        Nothing moves (the backend holds what the blocks read), each block's outputs are checked as `run_block`
+        checks them and its fields marked as its writes; the call's time is the ONE_CALL row of `stats`."""
+        self.outputs, self.timed = {}, []
+        self._t0 = time.perf_counter()
+        self.begin_step(inputs)
+        self._predicted = inputs
+        self._check_ids(inputs)
+        who = self.who(backend)
+        with contained(who, "compute_step"):
+            got = backend.compute_step(inputs)
+            if got is None:
+                return None
+            if not isinstance(got, dict) or set(got) != set(BLOCKS):
+                raise TypeError(f"it returned {type(got).__name__ if not isinstance(got, dict) else sorted(got)}, "
+                                f"not a dict of every block's outputs ({', '.join(BLOCKS)})")
+            outs = {block: check_outputs(who, block, got[block], resolved=False, when=self._when,
+                                         particles=self.spec.particles) for block in BLOCKS}
+        compute = time.perf_counter() - self._t0
+        for block, out in outs.items():
+            self._finite_in.pop(block, None)  # handed the device's own fields: checked when they come in
+            self._wrote(block, backend.name, block in CLOSED_BLOCKS)
+            for key in out:
+                self._output_of[key] = (who, block)
+            self.outputs.update(out)
+        self.timed.append(ONE_CALL)
+        st = self.stats[ONE_CALL]
+        st.compute_s.append(compute)
+        st.transfer_s.append(0.0)
+        st.transfer_bytes.append(backend.take_input_bytes())
+        return self._end_step(inputs)
 
     def load(self, state: ParticleSet) -> None:
         """Make a copy of `state` the newest copy of every field (a restart from a saved state, or a lockstep

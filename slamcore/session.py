@@ -289,7 +289,11 @@ class Session:
     def step(self, k: int, step: Step) -> StepRecord:
         """One step of the filter on the source's step k: `predict`, then `update` (observe, association and
         FB2-FB5, estimate, health). A step that fails stops with one line (RunError, or a PluginError naming the
-        plugin); the record is read-only."""
+        plugin); the record is read-only. Without a sensor nothing observes between FB1 and the rest, so the
+        scheduler may hand the whole step to one backend in one call (`Scheduler.step`)."""
+        if self.sensor is None:
+            inputs = self.inputs(k, step)
+            return self._record(step, inputs, None, self.scheduler.step(inputs))
         return self.update(step, self.predict(k, step))
 
     def predict(self, k: int, step: Step) -> StepInputs:
@@ -306,7 +310,11 @@ class Session:
         if seen is None:
             seen = self.observe(step, lambda: best_particle_prediction(self.scheduler))
         inputs = observed(inputs, seen)
-        outputs = self.scheduler.update(inputs)
+        return self._record(step, inputs, seen, self.scheduler.update(inputs))
+
+    def _record(self, step: Step, inputs: StepInputs, seen: Observations | None, outputs) -> StepRecord:
+        """A step's end once its blocks ran: the estimate (followed, under filter.estimate_follow), the health
+        check and the record."""
         answer, moved = self.estimate(), self.config.motion.displacement(inputs.controls)
         raw, events = None, ()
         if self.follow is not None:
@@ -408,8 +416,8 @@ class Session:
 
 
 def step_timing(scheduler: Scheduler) -> StepTiming:
-    """The last step's per-block figures."""
-    stats = {b: s for b, s in scheduler.stats.items() if s.compute_s}
+    """The last step's per-block figures (`Scheduler.ONE_CALL` for blocks that went in one call)."""
+    stats = {b: scheduler.stats[b] for b in scheduler.timed}
     return StepTiming({b: s.compute_s[-1] for b, s in stats.items()},
                       {b: s.transfer_s[-1] for b, s in stats.items()},
                       {b: s.transfer_bytes[-1] for b, s in stats.items()})

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from slamcore.backend import Backend, Deferred, FilterSpec, checked_map_drops
+from slamcore.blocks import BLOCK_NAMES
 from slamcore.errors import ConfigError
 from slamcore.models.motion import wrap_angle
 from slamcore.pose_estimate import ParticleSummary
@@ -203,6 +204,13 @@ class DeviceBackend(Backend):
 
     def compute(self, block: str, inputs) -> dict:
         return getattr(self, BLOCK_METHODS[block])(inputs)
+
+    def compute_step(self, inputs) -> dict[str, dict] | None:
+        """Pipelined, the step's blocks issued one after the other with no scheduler between them (their launches
+        as `compute` makes them); synchronised, None (each block is timed on its own)."""
+        if not self.pipelined:
+            return None
+        return {block: self.compute(block, inputs) for block in BLOCK_NAMES}
 
     def refuses(self, block: str, spec: FilterSpec) -> str | None:
         """The device math decides a particle's observations in their order (`associate.h`); best-first order

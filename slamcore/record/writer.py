@@ -17,7 +17,7 @@ import numpy as np
 from mcap_protobuf.schema import build_file_descriptor_set
 from pydantic import Field
 
-from slamcore.blocks import BLOCK_NAMES, StepInputs
+from slamcore.blocks import StepInputs
 from slamcore.errors import ConfigError
 from slamcore.pose_estimate import normalised_weights, weighted_pose
 from slamcore.record import channels as ch
@@ -263,10 +263,10 @@ class RunRecorder:
         if o.path_every and k % o.path_every == 0:
             self.path.segment(self._put)
         tm = record.timing
-        timing = {"step": k,
-                  "block_ms": {b: 1e3 * tm.block_s[b] for b in BLOCK_NAMES if b in tm.block_s},
-                  "transfer_ms": {b: 1e3 * tm.transfer_s[b] for b in BLOCK_NAMES if b in tm.transfer_s},
-                  "transfer_bytes": {b: tm.transfer_bytes[b] for b in BLOCK_NAMES if b in tm.transfer_bytes}}
+        timing = {"step": k,  # the step's blocks, or Scheduler.ONE_CALL's row for blocks that went in one call
+                  "block_ms": {b: 1e3 * s for b, s in tm.block_s.items()},
+                  "transfer_ms": {b: 1e3 * s for b, s in tm.transfer_s.items()},
+                  "transfer_bytes": dict(tm.transfer_bytes)}
         if "neff" in record.outputs:
             timing["neff"] = float(record.outputs["neff"])
             timing["resampled"] = bool(record.outputs["resampled"])

@@ -1,0 +1,120 @@
+"""One call a step (`Backend.compute_step`, docs/architecture.md "One call a step"): without a sensor, a step whose
+blocks all run on one device backend under `backends.sync: step` goes to that backend in one call, from the second
+step on (the first uploads the initial state block by block). Its answer must be the blocks' own, so each device
+backend is run both ways side by side on Victoria Park's laser log (2 to 12 trees a step): the estimate and the
+blocks' outputs every step, and every field of the particle set every 20 steps, bit for bit. The way back (a
+backend that returns None runs its blocks one by one) and a plugin's wrong answer (one line naming it) are tested
+too."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_conformance_lockstep import available
+
+from conftest import dataset, need
+from slamcore import BLOCK_NAMES, FIELDS
+from slamcore.config import load_config
+from slamcore.errors import SlamcoreError
+from slamcore.plugins import get_registry
+from slamcore.scheduler import ONE_CALL
+from slamcore.session import Session
+
+VP = dataset("victoria-park")
+EVERY = 20
+
+
+def _vp(steps: int, particles: int, *more: str):
+    return load_config("configs/victoria_park.yaml", [f"source.path={need(VP)}", f"steps={steps}",
+                                                       f"filter.particles={particles}", "backends.sync=step",
+                                                       "output.sinks.plot=false", *more])
+
+
+def _blocks_one_by_one(backend):
+    """The backend declining the one call each step (as a plugin's `compute_step` may): its blocks run one by one."""
+    backend.compute_step = lambda inputs: None
+    return backend
+
+
+def _side_by_side(backend: str, options: dict, steps: int, particles: int, *more: str) -> tuple[list[str], Session]:
+    reg = get_registry()
+    cls = reg.backend(backend)
+    one = Session(_vp(steps, particles, *more), reg, assignment=dict.fromkeys(BLOCK_NAMES, cls(options)))
+    apart = Session(_vp(steps, particles, *more), reg,
+                    assignment=dict.fromkeys(BLOCK_NAMES, _blocks_one_by_one(cls(options))))
+    bad: list[str] = []
+    try:
+        for (k, raw), (_, raw2) in zip(one.steps(), apart.steps(), strict=True):
+            a, b = one.step(k, raw), apart.step(k, raw2)
+            want_rows = set(BLOCK_NAMES) if k == 0 else {ONE_CALL}
+            if set(a.timing.block_s) != want_rows or set(b.timing.block_s) != set(BLOCK_NAMES):
+                bad.append(f"step {k}: timed rows {sorted(a.timing.block_s)} / {sorted(b.timing.block_s)}")
+            if not np.array_equal(a.pose, b.pose):
+                bad.append(f"step {k}: estimate {a.pose} against {b.pose}")
+            for key in ("removed", "map_drops", "neff", "resampled"):
+                if a.outputs.get(key) != b.outputs.get(key):
+                    bad.append(f"step {k}: {key} {a.outputs.get(key)!r} against {b.outputs.get(key)!r}")
+            if k % EVERY == EVERY - 1:
+                fa, fb = one.scheduler.fetch(*FIELDS), apart.scheduler.fetch(*FIELDS)
+                bad += [f"step {k}: field {n} differs" for n in FIELDS if not np.array_equal(fa[n], fb[n])]
+            if len(bad) > 10:
+                break
+    finally:
+        one.close()
+        apart.close()
+    return bad, one
+
+
+@pytest.mark.parametrize("backend, options, particles, more", [
+    ("opencl", {}, 64, ()),
+    ("opencl", {}, 64, ("filter.map_capacity=16",)),  # a map that fills: FB4's least-seen replacement
+    ("opencl", {}, 4100, ()),  # the particle summary's path (from 4096) and FB5 in one work-group
+    ("opengl", {"mode": "compute"}, 64, ()),
+    ("opengl", {"mode": "fragment"}, 64, ()),
+], ids=["opencl", "opencl-full-map", "opencl-4100", "gl-compute", "gl-fragment"])
+def test_one_call_gives_the_blocks_answer_bit_for_bit(backend, options, particles, more):
+    available(backend)
+    steps = 60 if particles > 1000 else 100
+    bad, one = _side_by_side(backend, options, steps, particles, *more)
+    assert not bad, "\n".join(bad)
+    stats = one.scheduler.stats
+    assert len(stats[ONE_CALL].compute_s) == steps - 1 and len(stats["FB1"].compute_s) == 1
+
+
+def test_blocks_on_two_backends_or_synchronised_run_one_by_one():
+    """The one call needs every block on one backend, pipelined: FB5 on numpy, or `sync: block`, keeps the blocks'
+    own calls (each step times every block)."""
+    available("opencl")
+    for more in (["backends.default=opencl", "backends.FB5=numpy", "backends.sync=step"],
+                 ["backends.default=opencl", "backends.sync=block"]):
+        cfg = load_config("configs/sim.yaml", ["steps=5", "filter.particles=16", "output.sinks.plot=false", *more])
+        session = Session(cfg)
+        try:
+            rows = [set(session.step(k, raw).timing.block_s) for k, raw in session.steps()]
+        finally:
+            session.close()
+        assert rows == [set(BLOCK_NAMES)] * 5, (more, rows)
+
+
+@pytest.mark.parametrize("returns, says", [
+    ([], "returned list, not a dict of every block's outputs"),
+    ({"FB1": {}}, "not a dict of every block's outputs"),
+    ({**dict.fromkeys(BLOCK_NAMES, {}), "FB5": {"neff": "x", "resampled": False}}, "returned neff='x'"),
+], ids=["list", "missing-blocks", "bad-output"])
+def test_a_plugins_one_call_of_another_shape_is_its_one_line_failure(returns, says):
+    """A third party's `compute_step` that hands back something other than each block's outputs stops the run
+    with one line naming the plugin and the call (or the block whose output is wrong)."""
+    available("opencl")
+    odd = type("Odd", (get_registry().backend("opencl"),), {"compute_step": lambda self, inputs: returns})
+    cfg = load_config("configs/sim.yaml", ["steps=3", "filter.particles=16", "backends.sync=step",
+                                           "output.sinks.plot=false"])
+    session = Session(cfg, assignment=dict.fromkeys(BLOCK_NAMES, odd({})))
+    try:
+        with pytest.raises(SlamcoreError) as err:
+            for k, step in session.steps():
+                session.step(k, step)
+    finally:
+        session.close()
+    line = str(err.value)
+    assert "Odd" in line and says in line and "\n" not in line, line
+    assert "compute_step" in line or "from FB5" in line, line
