@@ -69,9 +69,12 @@ def _side_by_side(backend: str, options: dict, steps: int, particles: int, *more
     ("opencl", {}, 64, ()),
     ("opencl", {}, 64, ("filter.map_capacity=16",)),  # a map that fills: FB4's least-seen replacement
     ("opencl", {}, 4100, ()),  # the particle summary's path (from 4096) and FB5 in one work-group
+    ("opencl", {"fb5_one_group": 0}, 64, ()),  # OpenCL's blocks one after the other: FB5's ten launches
+    ("opencl", {}, 64, ("filter.resampling.scheme=residual",)),  # and residual resampling's own kernels
     ("opengl", {"mode": "compute"}, 64, ()),
     ("opengl", {"mode": "fragment"}, 64, ()),
-], ids=["opencl", "opencl-full-map", "opencl-4100", "gl-compute", "gl-fragment"])
+], ids=["opencl", "opencl-full-map", "opencl-4100", "opencl-ten-launches", "opencl-residual", "gl-compute",
+        "gl-fragment"])
 def test_one_call_gives_the_blocks_answer_bit_for_bit(backend, options, particles, more):
     available(backend)
     steps = 60 if particles > 1000 else 100
@@ -79,6 +82,9 @@ def test_one_call_gives_the_blocks_answer_bit_for_bit(backend, options, particle
     assert not bad, "\n".join(bad)
     stats = one.scheduler.stats
     assert len(stats[ONE_CALL].compute_s) == steps - 1 and len(stats["FB1"].compute_s) == 1
+    if backend == "opencl":  # its own straight-line step (one copy of the inputs) where FB5 is one work-group
+        lean = not options and "filter.resampling.scheme=residual" not in more
+        assert ("step" in one.scheduler.assignment["FB1"].inputs) == lean
 
 
 def test_blocks_on_two_backends_or_synchronised_run_one_by_one():

@@ -118,16 +118,19 @@ def test_a_backend_that_sends_no_rows_at_once_is_asked_field_by_field():
     np.testing.assert_array_equal(poses[0], poses[1])
 
 
-@pytest.mark.parametrize("particles", [64, 4096])
-def test_a_pipelined_opencl_step_waits_twice(monkeypatch, particles):
-    """A pipelined OpenCL step waits for the device twice: at its end (`finish`, which brings the counters, N_eff
-    and the estimate's input: the particle summary from 4096 particles, pose and log_weight below) and for the
-    health check's particle (its four fields in one copy). Counted: blocking copies and queue finishes, steps 5-19."""
+@pytest.mark.parametrize("particles, one_group, waits_a_step", [(64, True, 1), (4096, True, 1), (4096, False, 2)])
+def test_a_pipelined_opencl_step_waits_once(monkeypatch, particles, one_group, waits_a_step):
+    """A pipelined OpenCL step waits for the device once, at its end (`finish`), which brings the counters, N_eff,
+    the estimate's input (the particle summary from 4096 particles, pose and log_weight below) and the rows of the
+    best particle that the health check asked for the step before (FB5's one work-group leaves which particle that
+    is on the device). With FB5's ten launches (`fb5_one_group: 0`) the best particle is known only after that
+    wait, so its rows take a second. Counted: blocking copies and queue finishes, steps 5-19."""
     available("opencl")
     import pyopencl as cl
 
     cfg = load_config("configs/sim.yaml", ["steps=20", f"filter.particles={particles}", "backends.default=opencl",
-                                           "backends.sync=step", "output.sinks.plot=false"])
+                                           "backends.sync=step", "output.sinks.plot=false",
+                                           f"backends.options.opencl.fb5_one_group={16384 if one_group else 0}"])
     waits = [0]
     copy, finish = cl.enqueue_copy, cl.CommandQueue.finish
 
@@ -150,4 +153,4 @@ def test_a_pipelined_opencl_step_waits_twice(monkeypatch, particles):
             per_step.append(waits[0] - before)
     finally:
         session.close()
-    assert max(per_step[5:]) == 2, per_step
+    assert max(per_step[5:]) == waits_a_step, per_step

@@ -11,6 +11,7 @@ Options (`backends.options.opencl`): see `OpenCLOptions`.
 
 from __future__ import annotations
 
+import math
 import warnings
 from pathlib import Path
 from typing import Any
@@ -61,6 +62,7 @@ DEVICE_DTYPE = {"f": np.float32, "i32": np.int32, "i64": np.int64}
 REDUCE_WG = 256  # WG of resample.cl
 #: the most particles a pipelined FB5 can run as one work-group's launch (resample_one_group: ONE_GROUP_GROUPS x WG)
 FB5_ONE_GROUP = 64 * REDUCE_WG
+ROWS_AHEAD = 8  # the most fields of the best particle read ahead with a step's end (two launches of rows.cl)
 FUSED = BLOCK_NAMES[:-1]  # what fused_step runs (kernels/step.cl): each block touches its own particle only
 #: (device, build options, the models' device sources) -> (context, queue, program): one build each per process
 _PROGRAMS: dict[tuple, Any] = {}
@@ -178,6 +180,8 @@ class OpenCLBackend(DeviceBackend):
         self.read_cache: dict[str, np.ndarray] = {}  # counters, stats, partials read back since the last launch
         self.resampled_here = False  # this step's FB5 ran here: the step's end reads its summary ahead (`finish`)
         self.top_current = False  # stats[0] is the max of the log weights on the device (resample_one_group's)
+        self.best_here = False  # stats[5] is the best particle of this step's weights (resample_one_group's)
+        self.rows_ahead: tuple[str, ...] = ()  # the best particle's fields asked for: read ahead (`_read_ahead`)
 
     # --- fields -------------------------------------------------------------------------------------------
     def _shape(self, name: str, dims: dict[str, int]) -> tuple[int, ...]:
@@ -187,7 +191,7 @@ class OpenCLBackend(DeviceBackend):
         import pyopencl as cl
 
         dtype = np.dtype(DEVICE_DTYPE[FIELDS[name].dtype])
-        n = int(np.prod(self._shape(name, dims)))
+        n = math.prod(self._shape(name, dims))
         return cl.Buffer(self.ctx, cl.mem_flags.READ_WRITE, max(n, 1) * dtype.itemsize)
 
     def _ensure_assoc(self, K: int) -> None:
@@ -200,7 +204,7 @@ class OpenCLBackend(DeviceBackend):
         self._flush()
         self._ensure_assoc(inputs.K)
         self.sent = None
-        self.resampled_here = False
+        self.resampled_here = self.best_here = False
         # FB3 counts freed slots in counters[0], FB4 new landmarks past the free slots in [1] and the first
         # particle with one in [2]; read back when their outputs are
         self._write(self.counters, COUNTERS_RESET.copy())
@@ -212,7 +216,7 @@ class OpenCLBackend(DeviceBackend):
             self.sent = inp.step
 
     def device_nbytes(self, name: str, state: ParticleSet) -> int:
-        return int(np.prod(self._shape(name, state.dims))) * np.dtype(DEVICE_DTYPE[FIELDS[name].dtype]).itemsize
+        return math.prod(self._shape(name, state.dims)) * np.dtype(DEVICE_DTYPE[FIELDS[name].dtype]).itemsize
 
     def upload(self, name: str, array: np.ndarray) -> None:
         import pyopencl as cl
@@ -244,7 +248,7 @@ class OpenCLBackend(DeviceBackend):
         f = FIELDS[name]
         shape = self._shape(name, self.dims)
         host = np.dtype(f.numpy_dtype())
-        if int(np.prod(shape)) == 0:
+        if math.prod(shape) == 0:
             return np.zeros(shape, host)
         self._flush()
         dev = self.read_cache.get(f"field {name}")  # read ahead with the step's end (`_read_ahead`)
@@ -261,19 +265,51 @@ class OpenCLBackend(DeviceBackend):
 
     def _particle_rows(self, m: int, names: tuple[str, ...]) -> dict[str, np.ndarray]:
         """One particle's entries of each field, gathered on the device into one staging buffer (rows.cl, a launch
-        for four fields) and read back in one copy."""
+        for four fields) and read back in one copy; the best particle's, when read ahead with the step's end
+        (`_read_ahead`), from what came back then."""
         import pyopencl as cl
 
         self._flush()
+        best = self._device_best()
+        if best is not None and m == best:
+            ahead = self.read_cache.get("best rows")
+            if ahead is not None and set(names) <= set(ahead[0]):
+                return {n: v for n, v in self._rows_of(*ahead).items() if n in names}
+            self.rows_ahead = tuple(dict.fromkeys((*self.rows_ahead, *names)))[:ROWS_AHEAD]
+        parts, words = self._row_parts(names)
+        self._gather_rows(m, parts, words)
+        host = np.empty(words, np.uint32)
+        if words:
+            cl.enqueue_copy(self.queue, host, self.row_buf)
+        return self._rows_of(names, parts, host)
+
+    def _device_best(self) -> int | None:
+        """The particle of the highest final weight as this step's FB5 left it on the device (stats[5], read with
+        the step's end), or None where FB5 did not run in one work-group this step or that read is not back."""
+        stats = self.read_cache.get("stats") if self.best_here else None
+        if stats is None:
+            return None
+        m = int(stats[5:6].view(np.int32)[0])
+        return m if 0 <= m < self.M else None
+
+    def _row_parts(self, names: tuple[str, ...]) -> tuple[list[tuple], int]:
+        """Where each field's row lies in the staging buffer: (name, shape, device dtype, host dtype, first word,
+        words) each, and the words of them all."""
         parts, first = [], 0
         for name in names:
             f = FIELDS[name]
             shape, dtype = self._shape(name, self.dims)[1:], np.dtype(DEVICE_DTYPE[f.dtype])
-            words = int(np.prod(shape)) * dtype.itemsize // 4
+            words = math.prod(shape) * dtype.itemsize // 4
             parts.append((name, shape, dtype, f.numpy_dtype(), first, words))
             first += words
-        if first and (self.row_buf is None or self.row_buf.size < 4 * first):
-            self.row_buf = cl.Buffer(self.ctx, cl.mem_flags.READ_WRITE, 4 * max(first, 1024))
+        return parts, first
+
+    def _gather_rows(self, m: int, parts: list[tuple], words: int) -> None:
+        """The launches of rows.cl that copy particle m's rows (m < 0: stats[5]'s particle) into `row_buf`."""
+        import pyopencl as cl
+
+        if words and (self.row_buf is None or self.row_buf.size < 4 * words):
+            self.row_buf = cl.Buffer(self.ctx, cl.mem_flags.READ_WRITE, 4 * max(words, 1024))
         for i in range(0, len(parts), 4):
             four = [p for p in parts[i:i + 4] if p[5]]
             if not four:
@@ -284,11 +320,11 @@ class OpenCLBackend(DeviceBackend):
                    for v in ([p[5] // w for p, w in zip(four, per, strict=True)], [p[4] for p in four], per)]
             size = max(p[5] for p in four)
             self._enqueue("particle_rows", self.k["particle_rows"], (-(-size // self.wg) * self.wg,), (self.wg,),
-                          (*(self.buf[p[0]] for p in four), *vec, np.int32(m), self.row_buf))
+                          (*(self.buf[p[0]] for p in four), *vec, np.int32(m), self.stats, self.row_buf))
             self.launches += 1
-        host = np.empty(first, np.uint32)
-        if first:
-            cl.enqueue_copy(self.queue, host, self.row_buf)
+
+    @staticmethod
+    def _rows_of(names: tuple[str, ...], parts: list[tuple], host: np.ndarray) -> dict[str, np.ndarray]:
         return {name: host[start:start + words].view(dtype).reshape(shape).astype(numpy_dtype)
                 for name, shape, dtype, numpy_dtype, start, words in parts}
 
@@ -397,9 +433,15 @@ class OpenCLBackend(DeviceBackend):
             self._reduce_poses("summary", "summary_partial")
             wanted.append(("summary_partial", self.partials, SUMMARY_OUT * self.groups + 3, np.float32))
         elif self.resampled_here:
-            wanted += [(f"field {n}", self.buf[n], int(np.prod(self._shape(n, self.dims))), np.float32)
+            wanted += [(f"field {n}", self.buf[n], math.prod(self._shape(n, self.dims)), np.float32)
                        for n in ("pose", "log_weight")]
         ahead = {}
+        if self.best_here and self.rows_ahead:  # the best particle's rows the last steps asked for, stats[5]'s
+            parts, words = self._row_parts(self.rows_ahead)
+            self._gather_rows(-1, parts, words)
+            rows = np.empty(words, np.uint32)
+            cl.enqueue_copy(self.queue, rows, self.row_buf, is_blocking=False)
+            ahead["best rows"] = (self.rows_ahead, parts, rows)
         for name, buf, n, dtype in wanted:
             if name not in self.read_cache:
                 ahead[name] = np.empty(n, dtype)
@@ -431,6 +473,31 @@ class OpenCLBackend(DeviceBackend):
         self.block = block
         self.top_current = False
         return super().compute(block, inputs)
+
+    def compute_step(self, inputs: StepInputs) -> dict[str, dict] | None:
+        """The whole step in one call (`Backend.compute_step`), pipelined, where it is the fused FB1-FB4 and FB5's
+        one work-group: the step's inputs (the readings' terms and the observations) in one copy, then the three
+        launches `compute` would make block by block (fused_step, resample_one_group, gather_all) with the same
+        arguments, written out without the blocks' dispatch. Elsewhere (residual resampling, more particles than
+        `fb5_one_group`, `fuse: false`) the blocks one after the other, as DeviceBackend issues them."""
+        if (self.fused is None or self.spec.resampling == "residual" or self.options.fb5_one_group < self.M
+                or self.pending):
+            return super().compute_step(inputs)
+        b, K, step = self.buf, inputs.K, inputs.step
+        terms = reading_terms(self.spec.motion, inputs.controls)
+        *readings, self.z, self.ids, self.desc = self._inputs("step", [*terms, *observation_arrays(self.spec, inputs)])
+        self.sent = step
+        words = np.uint32(step & 0xFFFFFFFF), np.uint32(self.key[0]), np.uint32(self.key[1])
+        self.block = "FB1-FB4"
+        self._launch("fused_step", b["pose"], b["pose_pred"], b["pose_cov"], *readings, np.int32(len(terms[0])),
+                     *words, b["lm_mean"], b["lm_cov"], b["lm_anchor"], b["lm_id"], b["lm_desc"], b["lm_exist"],
+                     b["lm_count"], b["assoc"], b["log_weight"], self.z, self.ids, self.desc, np.int32(K),
+                     np.int64(step * ID_STRIDE if K else 0), self.counters)
+        self.block = "FB5"
+        self.top_current = False
+        fb5 = self._resample(inputs)
+        return {"FB1": {}, "association": {}, "FB2": {}, "FB3": self.removed_output(self._counters),
+                "FB4": self.drops_output(step, self._counters) if K else {"map_drops": 0}, "FB5": fb5}
 
     def _predict(self, inp: StepInputs) -> dict:
         terms = reading_terms(self.spec.motion, inp.controls)
@@ -526,7 +593,7 @@ class OpenCLBackend(DeviceBackend):
         for name in gathered:
             b[name], self.scratch[name] = self.scratch[name], b[name]
         if one:
-            self.top_current = True  # the kernel left stats[0] the weights' max
+            self.top_current = self.best_here = True  # the kernel left stats[0] the weights' max, stats[5] their argmax
         else:
             self._launch("fill_f", b["log_weight"], np.float32(-np.log(M)), self.stats, neff_min)
         return out

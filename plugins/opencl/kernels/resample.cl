@@ -204,6 +204,8 @@ __kernel void resample_one_group(__global float *lw, __global float *stats, __gl
         stats[0] = keep ? top - lse : reset;
     }
     ulong carry = 0;
+    float best = -INFINITY;  // this item's highest final log weight, the first of equal ones, and its particle
+    int arg = M;
     for (int base = 0; base < M; base += WG) {  // normalised, quantised, and the inclusive scan of q in place
         int i = base + l;
         ulong own = 0;
@@ -212,6 +214,7 @@ __kernel void resample_one_group(__global float *lw, __global float *stats, __gl
             own = quantise(w);
             lw[i] = keep ? w : reset;
             ancestor[i] = i;
+            if (lw[i] > best) { best = lw[i]; arg = i; }
         }
         group_u[l] = own;
         GROUP_SCAN(group_u, l);
@@ -220,6 +223,16 @@ __kernel void resample_one_group(__global float *lw, __global float *stats, __gl
         BARRIER();
         carry += last;
     }
+    // stats[5]: the particle of the highest final weight (int bits; the first of equal ones, as numpy's argmax;
+    // NaNs passed over), so that its rows can be read with the step's one wait (backend.py `_read_ahead`)
+    group_f[l] = best; group_u[l] = (ulong)arg;
+    for (int h = WG / 2; h > 0; h >>= 1) {
+        BARRIER();
+        if (l < h && (group_f[l + h] > group_f[l] || (group_f[l + h] == group_f[l] && group_u[l + h] < group_u[l]))) {
+            group_f[l] = group_f[l + h]; group_u[l] = group_u[l + h];
+        }
+    }
+    if (l == 0) stats[5] = as_float((int)group_u[0]);
     barrier(CLK_GLOBAL_MEM_FENCE);  // the whole cumulative distribution, for every item's search
     if (!keep)
         for (int j = l; j < M; j += WG) ancestor[j] = draw_ancestor(q, scheme, j, step, k0, k1);
