@@ -23,15 +23,16 @@ from slamcore.scheduler import Scheduler
 from slamcore.session import Session
 
 WARMUP = 20
-LAYERS = [(Session, "step"), (Session, "inputs"), (Scheduler, "predict"), (Scheduler, "update"),
+LAYERS = [(Session, "step"), (Session, "inputs"), (Scheduler, "step"), (Scheduler, "predict"), (Scheduler, "update"),
           (Scheduler, "run_block"), (Session, "estimate"), (Health, "check"), (Scheduler, "fetch_particle")]
-BACKEND_LAYERS = ["compute", "finish", "begin_step", "take_device_seconds", "_enqueue"]
+BACKEND_LAYERS = ["compute_step", "compute", "finish", "begin_step", "take_device_seconds", "_enqueue"]
 
 
 def timed_layers(backend_cls: type, acc: dict[str, float]) -> list[tuple[type, str, object]]:
     """Wrap each layer's method with a timer adding to `acc`; returns what to restore."""
     saved = []
-    for cls, name in [*LAYERS, *((backend_cls, n) for n in BACKEND_LAYERS if hasattr(backend_cls, n))]:
+    for cls, name in [*((c, n) for c, n in LAYERS if hasattr(c, n)),
+                      *((backend_cls, n) for n in BACKEND_LAYERS if hasattr(backend_cls, n))]:
         f = getattr(cls, name)
         key = f"{'backend' if cls is backend_cls else cls.__name__}.{name}"
 

@@ -11,7 +11,9 @@
 # - where ISSUE31_BASE names a folder of an earlier commit's packages (slamcore, slamcore_opencl, ...: what
 #   PYTHONPATH needs), first that commit against this one on this machine: benchmarks/ab_commits.py's alternated
 #   benches (`--sync step`, wall) and benchmarks/host_split.py's layers on each side; with ISSUE31_VP_BASE (particle
-#   counts), that commit's whole Victoria Park runs too, last.
+#   counts), that commit's whole Victoria Park runs too, last;
+# - vp-profile, where ISSUE31_VP_PROFILE names a step count: those first steps of Victoria Park with the default
+#   outputs under cProfile (benchmarks/gpu/vp_profile.sh), before the whole runs.
 # Everything comes back as one tarball, $OUT/issue31.tgz (the device returns at most 8 files), packed again after
 # each part, so that a call cut off at its limit still returns the parts done; each part has its own time cap
 # (ISSUE31_CAP_SMALL, _LARGE, _END, _VP; seconds). A rehearsal on a
@@ -56,6 +58,11 @@ done
 if [ -n "${ISSUE31_END:-}" ]; then
   timeout "${ISSUE31_CAP_END:-45}" python3 benchmarks/end_fetch.py --particles "$ISSUE31_END" --steps 5 --repeats 3 \
     --json "$R/end-fetch.json" 2>&1 | tee "$R/end-fetch.txt"
+  pack
+fi
+if [ -n "${ISSUE31_VP_PROFILE:-}" ]; then  # where a whole run's step goes: its first N steps with the outputs, profiled
+  NO_SETUP=1 OUTPUTS=1 SYNCS=step STEPS="$ISSUE31_VP_PROFILE" CAP="${ISSUE31_CAP_PROFILE:-60}" T="$R/vp-profile.txt" \
+    bash benchmarks/gpu/vp_profile.sh
   pack
 fi
 timeout "${ISSUE31_CAP_VP:-290}" python3 benchmarks/gpu.py --out "$R" --parts vp-run --vp-particles "${ISSUE31_VP:-4096,16384}" \
