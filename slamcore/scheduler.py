@@ -107,6 +107,7 @@ class Scheduler:
         self.fresh: dict[str, set[str]] = {f.name: {HOST} for f in SCHEMA}
         self.uniform: set[str] = set(uniform)
         self._summary: ParticleSummary | None = None  # of the newest pose and log_weight (`summary`)
+        self._summary_asked = False  # `_summary` is the answer for the newest pose and log_weight (None: none)
         self._best: int | None = None  # the highest-weight particle of the newest log_weight (`best_particle`)
         self._rows: dict[tuple[str, int], Any] = {}  # (field, particle) -> its entries read this step, until written
         #: after `keep_final`: (the best particle, its entries of the fields not kept whole, those fields)
@@ -294,7 +295,7 @@ class Scheduler:
         every copy of its fields but the writer's."""
         writes = BLOCKS[block].writes
         if "pose" in writes or "log_weight" in writes:
-            self._summary = None
+            self._summary, self._summary_asked = None, False
             if "log_weight" in writes:
                 self._best = None
         self.uniform.difference_update(writes)
@@ -410,6 +411,8 @@ class Scheduler:
         self.uniform.clear()
         self._rows.clear()
         self._summary = self._best = None
+        self._summary_asked = False
+        self.__dict__.pop("_row_shapes", None)
 
     def fetch(self, *names: str) -> dict[str, np.ndarray]:
         """Host copies of fields (downloaded when a backend holds the newer copy); counted under 'readback'."""
@@ -501,7 +504,11 @@ class Scheduler:
 
     def _check_row(self, name: str, row: Any) -> None:
         """A backend's row of one particle: an array of the field's shape without M."""
-        want = FIELDS[name].resolve(self.state.dims)[1:]
+        shapes = self.__dict__.setdefault("_row_shapes", {})  # the fields' rows as the dims stand (K: a step's)
+        key = (name, self.state.dims.get("K"))
+        want = shapes.get(key)
+        if want is None:
+            want = shapes[key] = FIELDS[name].resolve(self.state.dims)[1:]
         if not isinstance(row, (np.ndarray, np.generic)) or np.shape(row) != want:
             got = f"shape {np.shape(row)}" if isinstance(row, (np.ndarray, np.generic)) else type(row).__name__
             raise TypeError(f"its '{name}' of one particle is {got}, not an array of shape {want}")
@@ -538,7 +545,8 @@ class Scheduler:
         """The particle summary of the newest pose and log_weight (`slamcore.pose_estimate.ParticleSummary`) from
         the backend holding both (`Backend.particle_summary`), computed once until a block writes either; None
         where the host holds them or the backend computes none (the caller then fetches pose and log_weight)."""
-        if self._summary is None:
+        if not self._summary_asked:  # once: the estimate, the health check and the best particle ask
+            self._summary_asked = True
             self._summary = self._where_particles("particle_summary", ParticleSummary)
             if self._summary is not None and self._summary.best >= 0:
                 self._best = self._summary.best
