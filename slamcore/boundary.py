@@ -477,6 +477,25 @@ def check_outputs(who: str, block: str, out: Any, resolved: bool = True, when: s
     return out
 
 
+def check_step_outputs(who: str, out: Any, blocks: tuple[str, ...], when: str = "",
+                       particles: int | None = None) -> dict[str, dict[str, Any]]:
+    """A backend's `compute_step` answer at the boundary: a dict holding each of `blocks` once, each block's
+    outputs as `check_outputs` checks them (unresolved; its lines say `in compute_step`), else one line naming the
+    backend and what is wrong."""
+    names = ", ".join(blocks)
+    if not isinstance(out, dict):
+        raise PluginError(f"{who} returned a {type(out).__name__} from compute_step{when}, not a dict of each "
+                          f"block's outputs by block name ({names}); {_leave_out(who)}")
+    missing, unknown = [b for b in blocks if b not in out], [str(k) for k in out if k not in blocks]
+    if missing or unknown:
+        what = "; ".join(([f"no {', '.join(missing)}"] if missing else [])
+                         + ([f"unknown blocks {', '.join(unknown)}"] if unknown else []))
+        raise PluginError(f"{who} returned compute_step's outputs{when} with {what} (each of {names} once, {{}} for "
+                          f"a block without outputs); {_leave_out(who)}")
+    return {b: check_outputs(who, b, out[b], resolved=False, when=f" in compute_step{when}", particles=particles)
+            for b in blocks}
+
+
 def non_finite_output(who: str, block: str, key: str, value: Any, when: str, given: str) -> PluginError:
     """The line for a block's output that is not finite though what it was `given` was (FB5's N_eff from finite
     log-weights): the backend's fault, named with the block."""
@@ -515,8 +534,8 @@ def check_finite(who: str, block: str, name: str, array: Any, hook: str = "", wh
 __all__ = ["BLOCK_OUTPUTS", "CLOSED_BLOCKS", "FINITE_CHECKED", "MAX_ID", "MAX_TIME_S", "NEFF_TOLERANCE", "SOURCE_HOOKS",
            "PluginError",
            "check_field", "check_finite", "source_call",
-           "check_outputs", "contained", "describe", "exit_code", "failure", "finite_floats", "non_finite_output",
-           "sensor_arrays", "shutting_down", "step_arrays", "unexpected"]
+           "check_outputs", "check_step_outputs", "contained", "describe", "exit_code", "failure", "finite_floats",
+           "non_finite_output", "sensor_arrays", "shutting_down", "step_arrays", "unexpected"]
 
 
 def availability(cls: type) -> Availability:

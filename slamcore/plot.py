@@ -68,6 +68,13 @@ def break_gaps(t: np.ndarray, *ys: np.ndarray) -> tuple[np.ndarray, ...]:
     return tuple(np.insert(np.asarray(a, float), cut, np.nan) for a in (t, *ys))
 
 
+def step_series(rows: list[dict[str, float]]) -> dict[str, np.ndarray]:
+    """Each step's timing rows (block -> ms) as one array a row over all the steps, NaN where a step had none of
+    that row (the blocks' own rows after the first step of a run whose steps went in one call: one_call)."""
+    names = list(dict.fromkeys(name for row in rows for name in row))
+    return {name: np.array([row.get(name, np.nan) for row in rows], float) for name in names}
+
+
 def rolling_median(x: np.ndarray, window: int = ROLLING) -> np.ndarray:
     """The median of each step's window of `window` steps, centred (shorter at the ends)."""
     x = np.asarray(x, float)
@@ -218,9 +225,10 @@ def diagnostics_figure(d: RunPlotData) -> plt.Figure:
     ax.set_ylabel("N_eff / M")
     ax = axes[2]
     for block, ms in d.block_ms.items():
-        if len(ms) == len(t) and np.any(ms > 0):
-            ax.plot(t, rolling_median(ms), lw=0.9, label=block)
-    if d.block_ms:
+        ran = np.isfinite(ms) if len(ms) == len(t) else np.zeros(len(t), bool)
+        if ran.sum() > 1 and np.any(ms[ran] > 0):  # a row of one step (the first's blocks) is not a line
+            ax.plot(t[ran], rolling_median(ms[ran]), lw=0.9, label=block)
+    if ax.lines:
         ax.set_yscale("log")
         ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # off the data
     ax.set_ylabel(f"ms a step ({ROLLING}-step median)")
@@ -323,7 +331,7 @@ def _read_log(path: Path, data: RunPlotData) -> None:
     from slamcore.record.reader import log_messages, metadata, open_log
 
     f, reader, _ = open_log(path)
-    neff, resampled, blocks, last_map = [], [], {}, None
+    neff, resampled, blocks, last_map = [], [], [], None
     try:
         src = {k: json.loads(v) for k, v in metadata(reader, path).get(ch.METADATA_SOURCE, {}).items()}
         for channel, m in log_messages(reader, path, [ch.TIMING, ch.LANDMARKS]):  # a damaged chunk: one line
@@ -335,8 +343,8 @@ def _read_log(path: Path, data: RunPlotData) -> None:
                 raise ConfigError(f"{path}: a {ch.TIMING} message is not a JSON object; the log is damaged")
             neff.append(rec.get("neff", np.nan))
             resampled.append(bool(rec.get("resampled", False)))
-            for b, ms in rec.get("block_ms", {}).items():
-                blocks.setdefault(b, []).append(ms)
+            row = rec.get("block_ms", {})
+            blocks.append(row if isinstance(row, dict) else {})
     finally:
         f.close()
     particles = None
@@ -351,7 +359,7 @@ def _read_log(path: Path, data: RunPlotData) -> None:
     if neff and particles:
         data.neff = np.asarray(neff, float) / particles
         data.resampled = np.asarray(resampled)
-    data.block_ms = {b: np.asarray(v, float) for b, v in blocks.items()}
+    data.block_ms = step_series(blocks)
     if src.get("landmarks"):
         data.true_landmarks = np.asarray(src["landmarks"], float).reshape(-1, 2)
     if last_map is not None:

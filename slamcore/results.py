@@ -267,7 +267,7 @@ class RunSummary(BaseModel):
     map_drops: int = Field(0, description="new landmarks that replaced the least-seen ones in a full map")
     block_ms: dict[str, float] = Field(description="median ms a step of each block (under backends.sync: step, "
                                        "what issuing it cost the host: the device runs it after), over the steps "
-                                       "it ran on its own; FB1-FB5: of the steps whose blocks went in one call")
+                                       "it ran on its own; one_call: of the steps whose blocks went in one call")
     transfer_ms: dict[str, float] = Field(description="median ms a step of each block's transfers, and of readbacks")
     transfer_bytes: int = Field(description="bytes moved between host and backends, all steps")
     transfer_bytes_by_block: dict[str, int]

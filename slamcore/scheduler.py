@@ -25,13 +25,14 @@ from typing import Any
 import numpy as np
 
 from slamcore.backend import Backend, Deferred, FilterSpec, lacks_line, resolve
-from slamcore.blocks import BLOCKS, PIPELINE, StepInputs, written_by
+from slamcore.blocks import BLOCKS, ONE_CALL, PIPELINE, StepInputs, written_by
 from slamcore.boundary import (
     CLOSED_BLOCKS,
     PluginError,
     check_field,
     check_finite,
     check_outputs,
+    check_step_outputs,
     contained,
     describe,
     finite_floats,
@@ -57,8 +58,6 @@ def _step_reads() -> tuple[str, ...]:
 STEP_READS = _step_reads()
 
 HOST = "host"
-#: the stats row of a step whose blocks went in one call (`Backend.compute_step`)
-ONE_CALL = "FB1-FB5"
 #: the transfer row of host copies fetched outside a block (the estimate, sinks, sensors)
 READBACK = "readback"
 
@@ -377,13 +376,9 @@ class Scheduler:
         who = self.who(backend)
         with contained(who, "compute_step"):
             got = backend.compute_step(inputs)
-            if got is None:
-                return None
-            if not isinstance(got, dict) or set(got) != set(BLOCKS):
-                raise TypeError(f"it returned {type(got).__name__ if not isinstance(got, dict) else sorted(got)}, "
-                                f"not a dict of every block's outputs ({', '.join(BLOCKS)})")
-            outs = {block: check_outputs(who, block, got[block], resolved=False, when=self._when,
-                                         particles=self.spec.particles) for block in BLOCKS}
+        if got is None:
+            return None
+        outs = check_step_outputs(who, got, tuple(BLOCKS), self._when, self.spec.particles)
         compute = time.perf_counter() - self._t0
         for block, out in outs.items():
             self._finite_in.pop(block, None)  # handed the device's own fields: checked when they come in

@@ -14,10 +14,10 @@ from test_conformance_lockstep import available
 
 from conftest import dataset, need
 from slamcore import BLOCK_NAMES, FIELDS
+from slamcore.blocks import ONE_CALL
 from slamcore.config import load_config
 from slamcore.errors import SlamcoreError
 from slamcore.plugins import get_registry
-from slamcore.scheduler import ONE_CALL
 from slamcore.session import Session
 
 VP = dataset("victoria-park")
@@ -103,10 +103,12 @@ def test_blocks_on_two_backends_or_synchronised_run_one_by_one():
 
 
 @pytest.mark.parametrize("returns, says", [
-    ([], "returned list, not a dict of every block's outputs"),
-    ({"FB1": {}}, "not a dict of every block's outputs"),
-    ({**dict.fromkeys(BLOCK_NAMES, {}), "FB5": {"neff": "x", "resampled": False}}, "returned neff='x'"),
-], ids=["list", "missing-blocks", "bad-output"])
+    ([], "returned a list from compute_step at step 1"),
+    ({"FB1": {}}, "returned compute_step's outputs at step 1 (t=0.200) with no association, FB2, FB3, FB4, FB5"),
+    ({**dict.fromkeys(BLOCK_NAMES, {}), "FB6": {}}, "with unknown blocks FB6"),
+    ({**dict.fromkeys(BLOCK_NAMES, {}), "FB5": {"neff": "x", "resampled": False}},
+     "returned neff='x' (str) from FB5 in compute_step at step 1"),
+], ids=["list", "missing-blocks", "unknown-block", "bad-output"])
 def test_a_plugins_one_call_of_another_shape_is_its_one_line_failure(returns, says):
     """A third party's `compute_step` that hands back something other than each block's outputs stops the run
     with one line naming the plugin and the call (or the block whose output is wrong)."""
@@ -122,5 +124,26 @@ def test_a_plugins_one_call_of_another_shape_is_its_one_line_failure(returns, sa
     finally:
         session.close()
     line = str(err.value)
-    assert "Odd" in line and says in line and "\n" not in line, line
-    assert "compute_step" in line or "from FB5" in line, line
+    assert "Odd" in line and says in line and "\n" not in line and "TypeError" not in line, line
+
+
+def test_a_one_call_runs_outputs_time_its_steps(tmp_path):
+    """The outputs of a run whose steps went in one call: summary.json's `block_ms` holds the `one_call` row beside
+    the blocks' (the first step's), run.mcap's timing a row a step, and the diagnostics plot a line for it (NaN
+    where a step had no such row), as `slamcore plot` rebuilds it from the folder."""
+    available("opencl")
+    import json
+
+    from slamcore.plot import diagnostics_figure, from_run_dir
+    from slamcore.run import run
+
+    cfg = load_config("configs/sim.yaml", ["steps=30", "filter.particles=32", "backends.default=opencl",
+                                           "backends.sync=step"])
+    run(cfg, tmp_path / "o")
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert set(summary["block_ms"]) == {*BLOCK_NAMES, ONE_CALL} and summary["block_ms"][ONE_CALL] > 0
+    data = from_run_dir(tmp_path / "o")
+    finite = {k: int(np.isfinite(v).sum()) for k, v in data.block_ms.items()}
+    assert finite == {**dict.fromkeys(BLOCK_NAMES, 1), ONE_CALL: 29}, finite
+    fig = diagnostics_figure(data)
+    assert [line.get_label() for line in fig.axes[2].lines] == [ONE_CALL]

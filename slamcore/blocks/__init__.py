@@ -18,11 +18,13 @@ from slamcore.blocks.resample import FB5
 PIPELINE: tuple[Block, ...] = (FB1, ASSOCIATE, FB2, FB3, FB4, FB5)
 BLOCKS: dict[str, Block] = {b.name: b for b in PIPELINE}
 BLOCK_NAMES: tuple[str, ...] = tuple(BLOCKS)
+#: the timing row of a step whose blocks went to their backend in one call (`slamcore.Backend.compute_step`)
+ONE_CALL = "one_call"
 
 
 def written_by(field: str) -> str:
     """The blocks that compute a field, as 'FB2/FB3' (FB5 only copies what the others wrote)."""
     return "/".join(b.name for b in PIPELINE if field in b.writes and b.name != "FB5")
 
-__all__ = ["ASSOCIATE", "BLOCKS", "BLOCK_NAMES", "FB1", "FB2", "FB3", "FB4", "FB5", "PIPELINE", "Block", "StepInputs",
-           "written_by"]
+__all__ = ["ASSOCIATE", "BLOCKS", "BLOCK_NAMES", "FB1", "FB2", "FB3", "FB4", "FB5", "ONE_CALL", "PIPELINE", "Block",
+           "StepInputs", "written_by"]

@@ -7,6 +7,7 @@ from argparse import ArgumentParser, BooleanOptionalAction, Namespace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from slamcore.blocks import ONE_CALL
 from slamcore.commands.base import Command, print_json
 from slamcore.errors import EXIT_INTERRUPTED, EXIT_OK, ConfigError
 from slamcore.live import DEFAULT_HOST, DEFAULT_PORT, check_address, parse_address, require_sdk
@@ -133,8 +134,13 @@ def print_summary(result: RunResult, cfg: RunConfig, out: str | None, as_json: b
     if s.map_well_seen is not None:
         print(f"landmarks seen more than 10 times: {s.map_well_seen}, "
               f"{100 * s.map_well_seen_within:.0f}% within 0.2 m of the truth")
-    blocks = "  ".join(f"{b} {ms:.3f}" for b, ms in s.block_ms.items())
-    if cfg.backends.sync == "step" and s.steps:  # the blocks' figures are what issuing them cost the host
+    one_call = s.block_ms.get(ONE_CALL)
+    blocks = "  ".join(f"{b} {ms:.3f}" for b, ms in s.block_ms.items() if b != ONE_CALL)
+    if one_call is not None and s.steps:  # the steps' blocks went in one call, but the first's (the first uploads)
+        print(f"median ms per step to issue the step's blocks in one call (backends.sync: step; a step took "
+              f"{1e3 * s.wall_s / s.steps:.3f} ms on average): {one_call:.3f}; the steps that issued each block on "
+              f"its own (the first, which uploads the initial state): {blocks}")
+    elif cfg.backends.sync == "step" and s.steps:  # the blocks' figures are what issuing them cost the host
         print(f"median ms per step to issue each block (backends.sync: step; a step took {1e3 * s.wall_s / s.steps:.3f}"
               f" ms on average): {blocks}")
     else:

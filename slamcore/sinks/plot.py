@@ -25,26 +25,25 @@ class PlotSink(Sink):
     def on_start(self, info) -> None:
         self.neff: list[float] = []
         self.resampled: list[bool] = []
-        self.block_ms: dict[str, list[float]] = {}
+        self.block_ms: list[dict[str, float]] = []  # each step's timing rows, ms
 
     def on_step(self, record: StepRecord) -> None:
         self.neff.append(float(record.outputs.get("neff", np.nan)))
         self.resampled.append(bool(record.outputs.get("resampled", False)))
-        for block, seconds in record.timing.block_s.items():
-            self.block_ms.setdefault(block, []).append(1e3 * seconds)
+        self.block_ms.append({block: 1e3 * seconds for block, seconds in record.timing.block_s.items()})
 
     def on_finish(self, result: RunResult) -> None:
         if not len(result.estimate):
             return
         from slamcore.metrics import sigma_ellipses
-        from slamcore.plot import RunPlotData, plot_run, reference_view, step_errors, title
+        from slamcore.plot import RunPlotData, plot_run, reference_view, step_errors, step_series, title
 
         lm_mean, lm_cov, _ = result.particles.best_map()
         s = result.summary
         data = RunPlotData(result.times, result.estimate, dead_reckoning=result.dead_reckoning,
                            landmarks=lm_mean, true_landmarks=result.true_landmarks, title=title(s.dump()),
                            neff=np.asarray(self.neff) / s.particles, resampled=np.asarray(self.resampled),
-                           block_ms={b: np.asarray(v) for b, v in self.block_ms.items()})
+                           block_ms=step_series(self.block_ms))
         if len(lm_mean) and lm_mean.shape[1] == 2:
             data.ellipses = np.column_stack(sigma_ellipses(lm_cov))
         if result.truth is not None:
