@@ -2,6 +2,8 @@
 
 A step is two calls, as the paper's filter reads: `predict(inputs)` (FB1), then, once the sensor has turned the
 step's raw data into observations on the best particle's predictions, `update(inputs)` (association, FB2-FB5).
+Without a sensor it is one, `step(inputs)`, which hands the whole step to a pipelined device backend that runs
+every block in one call (`Backend.compute_step`; docs/architecture.md "One call a step").
 
 Before a block runs, every field it reads is made current on its backend (downloaded from whichever backend holds
 the newest copy into the host copy, then uploaded); after it runs, the fields it wrote are newest there only.

@@ -11,12 +11,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from test_conformance_lockstep import available
+from test_particle_summary import failure_line
+from test_pipelined_lockstep import step_mismatches
 
 from conftest import dataset, need
-from slamcore import BLOCK_NAMES, FIELDS
+from slamcore import BLOCK_NAMES
 from slamcore.blocks import ONE_CALL
 from slamcore.config import load_config
-from slamcore.errors import SlamcoreError
 from slamcore.plugins import get_registry
 from slamcore.session import Session
 
@@ -49,14 +50,7 @@ def _side_by_side(backend: str, options: dict, steps: int, particles: int, *more
             want_rows = set(BLOCK_NAMES) if k == 0 else {ONE_CALL}
             if set(a.timing.block_s) != want_rows or set(b.timing.block_s) != set(BLOCK_NAMES):
                 bad.append(f"step {k}: timed rows {sorted(a.timing.block_s)} / {sorted(b.timing.block_s)}")
-            if not np.array_equal(a.pose, b.pose):
-                bad.append(f"step {k}: estimate {a.pose} against {b.pose}")
-            for key in ("removed", "map_drops", "neff", "resampled"):
-                if a.outputs.get(key) != b.outputs.get(key):
-                    bad.append(f"step {k}: {key} {a.outputs.get(key)!r} against {b.outputs.get(key)!r}")
-            if k % EVERY == EVERY - 1:
-                fa, fb = one.scheduler.fetch(*FIELDS), apart.scheduler.fetch(*FIELDS)
-                bad += [f"step {k}: field {n} differs" for n in FIELDS if not np.array_equal(fa[n], fb[n])]
+            bad += step_mismatches(k, a, b, one.scheduler if k % EVERY == EVERY - 1 else None, apart.scheduler)
             if len(bad) > 10:
                 break
     finally:
@@ -112,18 +106,7 @@ def test_blocks_on_two_backends_or_synchronised_run_one_by_one():
 def test_a_plugins_one_call_of_another_shape_is_its_one_line_failure(returns, says):
     """A third party's `compute_step` that hands back something other than each block's outputs stops the run
     with one line naming the plugin and the call (or the block whose output is wrong)."""
-    available("opencl")
-    odd = type("Odd", (get_registry().backend("opencl"),), {"compute_step": lambda self, inputs: returns})
-    cfg = load_config("configs/sim.yaml", ["steps=3", "filter.particles=16", "backends.sync=step",
-                                           "output.sinks.plot=false"])
-    session = Session(cfg, assignment=dict.fromkeys(BLOCK_NAMES, odd({})))
-    try:
-        with pytest.raises(SlamcoreError) as err:
-            for k, step in session.steps():
-                session.step(k, step)
-    finally:
-        session.close()
-    line = str(err.value)
+    line = failure_line("compute_step", returns, "backends.sync=step")
     assert "Odd" in line and says in line and "\n" not in line and "TypeError" not in line, line
 
 

@@ -129,15 +129,16 @@ def test_a_device_step_reads_back_no_particles_pose_or_weight():
     assert max(during) <= one and sum(during) / steps < 2 * M, (max(during), sum(during) / steps)
 
 
-def failure_line(method: str, returns) -> str:
-    """The line a 3-step OpenCL session stops with when its backend's `method` returns `returns`."""
+def failure_line(method: str, returns, *more: str) -> str:
+    """The line a 3-step OpenCL session (config overrides `more`) stops with when its backend's `method` returns
+    `returns`."""
     available("opencl")
     from slamcore import BLOCK_NAMES
     from slamcore.errors import SlamcoreError
     from slamcore.plugins import get_registry
 
     odd = type("Odd", (get_registry().backend("opencl"),), {method: lambda self, *a: returns})
-    cfg = load_config("configs/sim.yaml", ["steps=3", "filter.particles=16", "output.sinks.plot=false"])
+    cfg = load_config("configs/sim.yaml", ["steps=3", "filter.particles=16", "output.sinks.plot=false", *more])
     session = Session(cfg, assignment=dict.fromkeys(BLOCK_NAMES, odd({})))
     try:
         with pytest.raises(SlamcoreError) as err:

@@ -32,6 +32,19 @@ def vp(steps: int, sync: str, *more: str):
                                                        "output.sinks.plot=false", *more])
 
 
+def step_mismatches(k: int, a, b, sched_a=None, sched_b=None) -> list[str]:
+    """What differs between two runs' records of step k: the estimate and the blocks' outputs exactly, and with
+    both schedulers given every field of the particle set, bit for bit."""
+    bad = [f"step {k}: estimate {a.pose} against {b.pose}"] if not np.array_equal(a.pose, b.pose) else []
+    for key in ("removed", "map_drops", "neff", "resampled"):
+        if a.outputs.get(key) != b.outputs.get(key):
+            bad.append(f"step {k}: {key} {a.outputs.get(key)!r} against {b.outputs.get(key)!r}")
+    if sched_a is not None:
+        fa, fb = sched_a.fetch(*FIELDS), sched_b.fetch(*FIELDS)
+        bad += [f"step {k}: field {n} differs" for n in FIELDS if not np.array_equal(fa[n], fb[n])]
+    return bad
+
+
 def lockstep(steps: int, backend: str, options: dict, *more: str, pipelined_cls=None) -> tuple[list[str], list]:
     """Run `backend` synchronised and pipelined side by side; returns (mismatches, observation count a step)."""
     reg = get_registry()
@@ -48,14 +61,7 @@ def lockstep(steps: int, backend: str, options: dict, *more: str, pipelined_cls=
             a = block.update(raw, a_in)
             b = step.update(raw, b_in, a.observations)
             counts.append(a.inputs.K)
-            if not np.array_equal(a.pose, b.pose):
-                bad.append(f"step {k}: estimate {b.pose} against {a.pose}")
-            for key in ("removed", "map_drops", "neff", "resampled"):
-                if key in a.outputs and a.outputs[key] != b.outputs.get(key):
-                    bad.append(f"step {k}: {key} {b.outputs.get(key)!r} against {a.outputs[key]!r}")
-            if k % EVERY == EVERY - 1:
-                fa, fb = block.scheduler.fetch(*FIELDS), step.scheduler.fetch(*FIELDS)
-                bad += [f"step {k}: field {n} differs" for n in FIELDS if not np.array_equal(fa[n], fb[n])]
+            bad += step_mismatches(k, b, a, step.scheduler if k % EVERY == EVERY - 1 else None, block.scheduler)
             if len(bad) > 20:
                 break
     finally:
