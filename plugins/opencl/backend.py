@@ -182,6 +182,7 @@ class OpenCLBackend(DeviceBackend):
         self.top_current = False  # stats[0] is the max of the log weights on the device (resample_one_group's)
         self.best_here = False  # stats[5] is the best particle of this step's weights (resample_one_group's)
         self.rows_ahead: tuple[str, ...] = ()  # the best particle's fields asked for: read ahead (`_read_ahead`)
+        self.rows_unserved: list[tuple] = []  # the rows read ahead this step that no one has asked for (their bytes)
 
     # --- fields -------------------------------------------------------------------------------------------
     def _shape(self, name: str, dims: dict[str, int]) -> tuple[int, ...]:
@@ -205,6 +206,8 @@ class OpenCLBackend(DeviceBackend):
         self._ensure_assoc(inputs.K)
         self.sent = None
         self.resampled_here = self.best_here = False
+        self.io_bytes += sum(4 * p[5] for p in self.rows_unserved)  # read ahead last step, asked for by no one
+        self.rows_unserved = []
         # FB3 counts freed slots in counters[0], FB4 new landmarks past the free slots in [1] and the first
         # particle with one in [2]; read back when their outputs are
         self._write(self.counters, COUNTERS_RESET.copy())
@@ -274,6 +277,7 @@ class OpenCLBackend(DeviceBackend):
         if best is not None and m == best:
             ahead = self.read_cache.get("best rows")
             if ahead is not None and set(names) <= set(ahead[0]):
+                self.rows_unserved = [p for p in self.rows_unserved if p[0] not in names]  # the scheduler counts these
                 return {n: v for n, v in self._rows_of(*ahead).items() if n in names}
             self.rows_ahead = tuple(dict.fromkeys((*self.rows_ahead, *names)))[:ROWS_AHEAD]
         parts, words = self._row_parts(names)
@@ -442,6 +446,7 @@ class OpenCLBackend(DeviceBackend):
             rows = np.empty(words, np.uint32)
             cl.enqueue_copy(self.queue, rows, self.row_buf, is_blocking=False)
             ahead["best rows"] = (self.rows_ahead, parts, rows)
+            self.rows_unserved = parts
         for name, buf, n, dtype in wanted:
             if name not in self.read_cache:
                 ahead[name] = np.empty(n, dtype)
