@@ -278,14 +278,14 @@ class OpenCLBackend(DeviceBackend):
             ahead = self.read_cache.get("best rows")
             if ahead is not None and set(names) <= set(ahead[0]):
                 self.rows_unserved = [p for p in self.rows_unserved if p[0] not in names]  # the scheduler counts these
-                return {n: v for n, v in self._rows_of(*ahead).items() if n in names}
+                return self._rows_of([p for p in ahead[1] if p[0] in names], ahead[2])
             self.rows_ahead = tuple(dict.fromkeys((*self.rows_ahead, *names)))[:ROWS_AHEAD]
         parts, words = self._row_parts(names)
         self._gather_rows(m, parts, words)
         host = np.empty(words, np.uint32)
         if words:
             cl.enqueue_copy(self.queue, host, self.row_buf)
-        return self._rows_of(names, parts, host)
+        return self._rows_of(parts, host)
 
     def _device_best(self) -> int | None:
         """The particle of the highest final weight as this step's FB5 left it on the device (stats[5], read with
@@ -328,7 +328,8 @@ class OpenCLBackend(DeviceBackend):
             self.launches += 1
 
     @staticmethod
-    def _rows_of(names: tuple[str, ...], parts: list[tuple], host: np.ndarray) -> dict[str, np.ndarray]:
+    def _rows_of(parts: list[tuple], host: np.ndarray) -> dict[str, np.ndarray]:
+        """The rows `parts` (`_row_parts`) of a staging buffer's words read back, as host arrays."""
         return {name: host[start:start + words].view(dtype).reshape(shape).astype(numpy_dtype)
                 for name, shape, dtype, numpy_dtype, start, words in parts}
 
