@@ -467,7 +467,7 @@ def check_outputs(who: str, block: str, out: Any, resolved: bool = True, when: s
             raise PluginError(f"{who} returned {key}={value!r:.60} ({type(value).__name__}) from {block}{when}, not "
                               f"{_KINDS[allowed[key]]}; {_leave_out(who)}")
     neff = out.get("neff")
-    if (particles and resolved and not isinstance(neff, bool) and isinstance(neff, int | float | np.number)
+    if (particles and not isinstance(neff, bool) and isinstance(neff, int | float | np.number)  # a Deferred: later
             and np.isfinite(neff) and not -NEFF_TOLERANCE * particles <= neff <= particles * (1 + NEFF_TOLERANCE)):
         raise PluginError(f"{who} returned neff={neff!r:.30} from {block}{when}, outside [0, {particles}] (N_eff of "
                           f"{particles} particles' normalised weights lies between 0 and {particles}); "

@@ -127,6 +127,7 @@ def timing_figures(stats: dict[str, BlockStats]) -> dict[str, Any]:
     rows = [*blocks, READBACK]
     per_block = {b: int(sum(stats[b].transfer_bytes)) for b in rows}
     return {"block_ms": {b: median_ms(stats[b].compute_s) for b in blocks},
+            "block_steps": {b: len(stats[b].compute_s) for b in blocks},
             "transfer_ms": {b: median_ms(stats[b].transfer_s) for b in rows},
             "transfer_bytes": sum(per_block.values()), "transfer_bytes_by_block": per_block}
 

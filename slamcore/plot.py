@@ -229,7 +229,11 @@ def diagnostics_figure(d: RunPlotData) -> plt.Figure:
         if ran.sum() > 1 and np.any(ms[ran] > 0):  # a row of one step (the first's blocks) is not a line
             ax.plot(t[ran], rolling_median(ms[ran]), lw=0.9, label=block)
     if ax.lines:
+        from matplotlib.ticker import FormatStrFormatter
+
         ax.set_yscale("log")
+        ax.yaxis.set_major_formatter(FormatStrFormatter("%g"))  # 0.5, not 5x10^-1
+        ax.yaxis.set_minor_formatter(FormatStrFormatter("%g"))
         ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # off the data
     ax.set_ylabel(f"ms a step ({ROLLING}-step median)")
     ax.set_xlabel("time since the first step [s]")

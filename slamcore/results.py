@@ -268,6 +268,8 @@ class RunSummary(BaseModel):
     block_ms: dict[str, float] = Field(description="median ms a step of each block (under backends.sync: step, "
                                        "what issuing it cost the host: the device runs it after), over the steps "
                                        "it ran on its own; one_call: of the steps whose blocks went in one call")
+    block_steps: dict[str, int] = Field(default_factory=dict, description="the steps each block_ms figure is the "
+                                        "median of (the blocks' own: 1 where the others went in one call)")
     transfer_ms: dict[str, float] = Field(description="median ms a step of each block's transfers, and of readbacks")
     transfer_bytes: int = Field(description="bytes moved between host and backends, all steps")
     transfer_bytes_by_block: dict[str, int]

@@ -179,7 +179,8 @@ def finish(sinks: list[Sink], result: RunResult) -> Exception | None:
 
 def _where(session: Session, result: RunResult) -> str:
     out = session.output.final if session.output is not None else None
-    return f" (the {result.summary.steps} steps before it are in {out})" if out else ""
+    n = result.summary.steps
+    return f" ({'the step before it is' if n == 1 else f'the {n} steps before it are'} in {out})" if out else ""
 
 
 def run(cfg: RunConfig, out: str | Path | None = None, progress: bool | None = None,

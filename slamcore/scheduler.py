@@ -341,10 +341,11 @@ class Scheduler:
         groups: dict[tuple[str, str], dict[str, Any]] = {}  # a pipelined block's outputs, now they are known
         for key, value in self.outputs.items():
             groups.setdefault(self._output_of.get(key, ("a backend", "a block")), {})[key] = value
+        via = " in compute_step" if self.timed == [ONE_CALL] else ""  # the lines name the call that returned them
         for (who, block), out in groups.items():
             if any(isinstance(v, Deferred) for v in out.values()):
                 with contained(who, f"{block}'s outputs (Deferred)"):
-                    self.outputs.update(check_outputs(who, block, resolve(out), when=self._when,
+                    self.outputs.update(check_outputs(who, block, resolve(out), when=via + self._when,
                                                       particles=self.spec.particles))
         self._check_neff(self.outputs, inputs)
         self._predicted = None

@@ -15,7 +15,7 @@ from test_particle_summary import failure_line
 from test_pipelined_lockstep import step_mismatches
 
 from conftest import dataset, need
-from slamcore import BLOCK_NAMES
+from slamcore import BLOCK_NAMES, Deferred
 from slamcore.blocks import ONE_CALL
 from slamcore.config import load_config
 from slamcore.plugins import get_registry
@@ -102,7 +102,11 @@ def test_blocks_on_two_backends_or_synchronised_run_one_by_one():
     ({**dict.fromkeys(BLOCK_NAMES, {}), "FB6": {}}, "with unknown blocks FB6"),
     ({**dict.fromkeys(BLOCK_NAMES, {}), "FB5": {"neff": "x", "resampled": False}},
      "returned neff='x' (str) from FB5 in compute_step at step 1"),
-], ids=["list", "missing-blocks", "unknown-block", "bad-output"])
+    ({**dict.fromkeys(BLOCK_NAMES, {}), "FB5": {"neff": 1e9, "resampled": False}},
+     "returned neff=1000000000.0 from FB5 in compute_step at step 1 (t=0.200), outside [0, 16]"),
+    ({**dict.fromkeys(BLOCK_NAMES, {}), "FB5": {"neff": Deferred(lambda: -50.0), "resampled": False}},
+     "returned neff=-50.0 from FB5 in compute_step at step 1 (t=0.200), outside [0, 16]"),
+], ids=["list", "missing-blocks", "unknown-block", "bad-output", "neff-out-of-range", "deferred-neff-out-of-range"])
 def test_a_plugins_one_call_of_another_shape_is_its_one_line_failure(returns, says):
     """A third party's `compute_step` that hands back something other than each block's outputs stops the run
     with one line naming the plugin and the call (or the block whose output is wrong)."""
@@ -125,6 +129,7 @@ def test_a_one_call_runs_outputs_time_its_steps(tmp_path):
     run(cfg, tmp_path / "o")
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert set(summary["block_ms"]) == {*BLOCK_NAMES, ONE_CALL} and summary["block_ms"][ONE_CALL] > 0
+    assert summary["block_steps"] == {**dict.fromkeys(BLOCK_NAMES, 1), ONE_CALL: 29}
     data = from_run_dir(tmp_path / "o")
     finite = {k: int(np.isfinite(v).sum()) for k, v in data.block_ms.items()}
     assert finite == {**dict.fromkeys(BLOCK_NAMES, 1), ONE_CALL: 29}, finite

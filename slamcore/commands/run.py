@@ -137,9 +137,10 @@ def print_summary(result: RunResult, cfg: RunConfig, out: str | None, as_json: b
     one_call = s.block_ms.get(ONE_CALL)
     blocks = "  ".join(f"{b} {ms:.3f}" for b, ms in s.block_ms.items() if b != ONE_CALL)
     if one_call is not None and s.steps:  # the steps' blocks went in one call, but the first's (the first uploads)
-        print(f"median ms per step to issue the step's blocks in one call (backends.sync: step; a step took "
-              f"{1e3 * s.wall_s / s.steps:.3f} ms on average): {one_call:.3f}; the steps that issued each block on "
-              f"its own (the first, which uploads the initial state): {blocks}")
+        print(f"median ms per step to issue the step's blocks in one call (backends.sync: step; a step, its "
+              f"estimate, health check and outputs took {1e3 * s.wall_s / s.steps:.3f} ms on average): "
+              f"{one_call:.3f}; the steps that issued each block on its own (the first, which uploads the initial "
+              f"state): {blocks}")
     elif cfg.backends.sync == "step" and s.steps:  # the blocks' figures are what issuing them cost the host
         print(f"median ms per step to issue each block (backends.sync: step; a step took {1e3 * s.wall_s / s.steps:.3f}"
               f" ms on average): {blocks}")
