@@ -35,6 +35,7 @@ import warnings
 import numpy as np
 
 from slamcore.bench import print_table
+from slamcore.blocks import BLOCK_NAMES
 from slamcore.config import load_config
 from slamcore.metrics import align_se2, apply_se2, ate_rmse
 from slamcore.session import Session
@@ -57,14 +58,17 @@ def log_steps(seconds: float, particles: int) -> tuple[object, list]:
     return cfg, steps
 
 
-def slamcore_loop(cfg, steps: list) -> tuple[float, np.ndarray]:
+def slamcore_loop(cfg, steps: list) -> tuple[float, np.ndarray, float]:
+    """The loop's seconds, its estimates, and the seconds its blocks took (the scheduler's timers)."""
     session = Session(cfg)
     poses = []
     try:
         t0 = time.perf_counter()
         for k, step in steps:
             poses.append(session.step(k, step).pose)
-        return time.perf_counter() - t0, np.array(poses)
+        wall = time.perf_counter() - t0
+        blocks = sum(float(np.sum(session.scheduler.stats[b].compute_s)) for b in BLOCK_NAMES)
+        return wall, np.array(poses), blocks
     finally:
         session.close()
 
@@ -118,14 +122,17 @@ def main() -> None:
     args = ap.parse_args()
     cfg, steps = log_steps(args.seconds, args.particles)
     truth = np.array([s.truth for _, s in steps], float)
-    ours_s, ours = slamcore_loop(cfg, steps)
+    ours_s, ours, blocks_s = slamcore_loop(cfg, steps)
     theirs_s, theirs = their_loop(args.pythonrobotics, cfg, steps, args.particles, cfg.seed)
     rows = {"slamcore numpy": (ours_s, *ate(ours, truth)), "PythonRobotics": (theirs_s, *ate(theirs, truth))}
     lines = [f"UTIAS MRCLAM 6 robot 1, first {args.seconds:g} s ({len(steps)} steps), {args.particles} particles",
              f"{'loop':18}{'seconds':>10}{'ms a step':>11}{'ATE m':>9}{'aligned m':>11}"]
     lines += [f"{name:18}{s:10.2f}{1e3 * s / len(steps):11.3f}{a:9.3f}{b:11.3f}" for name, (s, a, b) in rows.items()]
     lines.append(f"PythonRobotics / slamcore: {theirs_s / ours_s:.1f}x the time")
+    lines.append(f"slamcore's numpy blocks (the scheduler's timers): {1e3 * blocks_s / len(steps):.3f} ms a step, "
+                 f"{100 * blocks_s / ours_s:.0f}% of its loop")
     print_table(lines, args.json, steps=len(steps), particles=args.particles, seconds=args.seconds,
+                slamcore_blocks_seconds=blocks_s,
                 loops={k: {"seconds": s, "ate_m": a, "ate_aligned_m": b} for k, (s, a, b) in rows.items()})
 
 
