@@ -16,8 +16,10 @@ def gpu_py(*args: str, out) -> subprocess.CompletedProcess:
 
 
 def test_it_refuses_a_machine_without_an_nvidia_gpu(tmp_path):
-    cl = pytest.importorskip("pyopencl")
-    if any("NVIDIA" in p.name for p in cl.get_platforms()):
+    pytest.importorskip("pyopencl")
+    from slamcore_opencl.device import devices  # names the pip-installed CPU runtime first: the test alone passes
+
+    if any("NVIDIA" in p.name for p, _ in devices()):
         pytest.skip("this machine has NVIDIA's OpenCL platform")
     r = gpu_py("--parts", "check", out=tmp_path)
     assert r.returncode == 1 and "Traceback" not in r.stderr
