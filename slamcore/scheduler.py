@@ -246,13 +246,17 @@ class Scheduler:
         for key in out:
             self._output_of[key] = (who, block)
         self._check_neff(out, inputs)
-        self.timed.append(block)
-        st = self.stats[block]
+        self._timed(block, compute, moved_s, moved)
+        self.outputs.update(out)
+        return out
+
+    def _timed(self, row: str, compute: float, moved_s: float, moved: int) -> None:
+        """A stats row's figures for this step (a block's, or ONE_CALL's)."""
+        self.timed.append(row)
+        st = self.stats[row]
         st.compute_s.append(compute)
         st.transfer_s.append(moved_s)
         st.transfer_bytes.append(moved)
-        self.outputs.update(out)
-        return out
 
     def _check_ids(self, inputs: StepInputs) -> None:
         if inputs.K and self.spec.association == "known" and inputs.ids is None:
@@ -312,11 +316,15 @@ class Scheduler:
     def predict(self, inputs: StepInputs) -> None:
         """FB1 of a step: the step fields are sized for `inputs`, every particle's pose is sampled from the motion
         model and its noise-free prediction and covariance are kept for FB2 and FB3."""
+        self._start_step(inputs)
+        self.run_block(PIPELINE[0].name, inputs)
+
+    def _start_step(self, inputs: StepInputs) -> None:
+        """A step's start: its clock, its outputs and timing rows emptied, `begin_step` on its inputs."""
         self.outputs, self.timed = {}, []
         self._t0 = time.perf_counter()
         self.begin_step(inputs)
         self._predicted = inputs
-        self.run_block(PIPELINE[0].name, inputs)
 
     def update(self, inputs: StepInputs) -> StepOutputs:
         """Association and FB2-FB5 of the step `predict` began, on `inputs`' observations; returns the blocks'
@@ -371,29 +379,23 @@ class Scheduler:
         """The step's blocks in one `Backend.compute_step`; None (after `begin_step`) where the backend declines.
         Nothing moves (the backend holds what the blocks read), each block's outputs are checked as `run_block`
         checks them and its fields marked as its writes; the call's time is the ONE_CALL row of `stats`."""
-        self.outputs, self.timed = {}, []
-        self._t0 = time.perf_counter()
-        self.begin_step(inputs)
-        self._predicted = inputs
+        self._start_step(inputs)
         self._check_ids(inputs)
         who = self.who(backend)
+        t0 = time.perf_counter()
         with contained(who, "compute_step"):
             got = backend.compute_step(inputs)
         if got is None:
             return None
         outs = check_step_outputs(who, got, tuple(BLOCKS), self._when, self.spec.particles)
-        compute = time.perf_counter() - self._t0
+        compute = time.perf_counter() - t0
         for block, out in outs.items():
             self._finite_in.pop(block, None)  # handed the device's own fields: checked when they come in
             self._wrote(block, backend.name, block in CLOSED_BLOCKS)
             for key in out:
                 self._output_of[key] = (who, block)
             self.outputs.update(out)
-        self.timed.append(ONE_CALL)
-        st = self.stats[ONE_CALL]
-        st.compute_s.append(compute)
-        st.transfer_s.append(0.0)
-        st.transfer_bytes.append(backend.take_input_bytes())
+        self._timed(ONE_CALL, compute, 0.0, backend.take_input_bytes())
         return self._end_step(inputs)
 
     def load(self, state: ParticleSet) -> None:

@@ -270,22 +270,16 @@ class OpenCLBackend(DeviceBackend):
         """One particle's entries of each field, gathered on the device into one staging buffer (rows.cl, a launch
         for four fields) and read back in one copy; the best particle's, when read ahead with the step's end
         (`_read_ahead`), from what came back then."""
-        import pyopencl as cl
 
         self._flush()
         best = self._device_best()
         if best is not None and m == best:
-            ahead = self.read_cache.get("best rows")
-            if ahead is not None and set(names) <= set(ahead[0]):
+            parts, rows = self.read_cache.get("best rows", ([], None))
+            if set(names) <= {p[0] for p in parts}:
                 self.rows_unserved = [p for p in self.rows_unserved if p[0] not in names]  # the scheduler counts these
-                return self._rows_of([p for p in ahead[1] if p[0] in names], ahead[2])
+                return self._rows_of([p for p in parts if p[0] in names], rows)
             self.rows_ahead = tuple(dict.fromkeys((*self.rows_ahead, *names)))[:ROWS_AHEAD]
-        parts, words = self._row_parts(names)
-        self._gather_rows(m, parts, words)
-        host = np.empty(words, np.uint32)
-        if words:
-            cl.enqueue_copy(self.queue, host, self.row_buf)
-        return self._rows_of(parts, host)
+        return self._rows_of(*self._gather_rows(m, names, blocking=True))
 
     def _device_best(self) -> int | None:
         """The particle of the highest final weight as this step's FB5 left it on the device (stats[5], read with
@@ -308,10 +302,12 @@ class OpenCLBackend(DeviceBackend):
             first += words
         return parts, first
 
-    def _gather_rows(self, m: int, parts: list[tuple], words: int) -> None:
-        """The launches of rows.cl that copy particle m's rows (m < 0: stats[5]'s particle) into `row_buf`."""
+    def _gather_rows(self, m: int, names: tuple[str, ...], blocking: bool) -> tuple[list[tuple], np.ndarray]:
+        """Particle m's rows of `names` (m < 0: stats[5]'s particle) gathered into `row_buf` by rows.cl and copied
+        into a host array (waiting, or with the queue's next wait): their parts (`_row_parts`) and that array."""
         import pyopencl as cl
 
+        parts, words = self._row_parts(names)
         if words and (self.row_buf is None or self.row_buf.size < 4 * words):
             self.row_buf = cl.Buffer(self.ctx, cl.mem_flags.READ_WRITE, 4 * max(words, 1024))
         for i in range(0, len(parts), 4):
@@ -326,6 +322,10 @@ class OpenCLBackend(DeviceBackend):
             self._enqueue("particle_rows", self.k["particle_rows"], (-(-size // self.wg) * self.wg,), (self.wg,),
                           (*(self.buf[p[0]] for p in four), *vec, np.int32(m), self.stats, self.row_buf))
             self.launches += 1
+        host = np.empty(words, np.uint32)
+        if words:
+            cl.enqueue_copy(self.queue, host, self.row_buf, is_blocking=blocking)
+        return parts, host
 
     @staticmethod
     def _rows_of(parts: list[tuple], host: np.ndarray) -> dict[str, np.ndarray]:
@@ -403,16 +403,20 @@ class OpenCLBackend(DeviceBackend):
         blocks = [b for b, _, _ in held]
         K = self.dims["K"]
         if blocks == list(FUSED) or (blocks == ["FB1", "FB3"] and K == 0):
-            b = self.buf
-            id_base = held[-1][2][13] if blocks[-1] == "FB4" else np.int64(0)
-            self.block = "FB1-FB4"
-            self._launch("fused_step", *held[0][2], b["lm_mean"], b["lm_cov"], b["lm_anchor"], b["lm_id"],
-                         b["lm_desc"], b["lm_exist"], b["lm_count"], b["assoc"], b["log_weight"], self.z, self.ids,
-                         self.desc, np.int32(K), id_base, self.counters)
+            self._launch_fused(held[0][2], K, held[-1][2][13] if blocks[-1] == "FB4" else np.int64(0))
             return
         for block, kernel, args in held:
             self.block = block
             self._launch(kernel, *args)
+
+    def _launch_fused(self, fb1_args: tuple, K: int, id_base: np.int64) -> None:
+        """FB1-FB4 as one fused_step launch: FB1's arguments (`_fb1_args`), then the map, the step's observations
+        and FB4's first landmark id."""
+        b = self.buf
+        self.block = "FB1-FB4"
+        self._launch("fused_step", *fb1_args, b["lm_mean"], b["lm_cov"], b["lm_anchor"], b["lm_id"], b["lm_desc"],
+                     b["lm_exist"], b["lm_count"], b["assoc"], b["log_weight"], self.z, self.ids, self.desc,
+                     np.int32(K), id_base, self.counters)
 
     def _read(self, name: str, buf, n: int, dtype) -> np.ndarray:
         """A few numbers read back (counters, stats, partials), once until the next launch."""
@@ -442,11 +446,8 @@ class OpenCLBackend(DeviceBackend):
                        for n in ("pose", "log_weight")]
         ahead = {}
         if self.best_here and self.rows_ahead:  # the best particle's rows the last steps asked for, stats[5]'s
-            parts, words = self._row_parts(self.rows_ahead)
-            self._gather_rows(-1, parts, words)
-            rows = np.empty(words, np.uint32)
-            cl.enqueue_copy(self.queue, rows, self.row_buf, is_blocking=False)
-            ahead["best rows"] = (self.rows_ahead, parts, rows)
+            parts, rows = self._gather_rows(-1, self.rows_ahead, blocking=False)
+            ahead["best rows"] = (parts, rows)
             self.rows_unserved = parts
         for name, buf, n, dtype in wanted:
             if name not in self.read_cache:
@@ -489,29 +490,27 @@ class OpenCLBackend(DeviceBackend):
         if (self.fused is None or self.spec.resampling == "residual" or self.options.fb5_one_group < self.M
                 or self.pending):
             return super().compute_step(inputs)
-        b, K, step = self.buf, inputs.K, inputs.step
+        K, step = inputs.K, inputs.step
         terms = reading_terms(self.spec.motion, inputs.controls)
         *readings, self.z, self.ids, self.desc = self._inputs("step", [*terms, *observation_arrays(self.spec, inputs)])
         self.sent = step
-        words = np.uint32(step & 0xFFFFFFFF), np.uint32(self.key[0]), np.uint32(self.key[1])
-        self.block = "FB1-FB4"
-        self._launch("fused_step", b["pose"], b["pose_pred"], b["pose_cov"], *readings, np.int32(len(terms[0])),
-                     *words, b["lm_mean"], b["lm_cov"], b["lm_anchor"], b["lm_id"], b["lm_desc"], b["lm_exist"],
-                     b["lm_count"], b["assoc"], b["log_weight"], self.z, self.ids, self.desc, np.int32(K),
-                     np.int64(step * ID_STRIDE if K else 0), self.counters)
+        self._launch_fused(self._fb1_args(readings, len(terms[0]), step), K, np.int64(step * ID_STRIDE if K else 0))
         self.block = "FB5"
         self.top_current = False
         fb5 = self._resample(inputs)
         return {"FB1": {}, "association": {}, "FB2": {}, "FB3": self.removed_output(self._counters),
                 "FB4": self.drops_output(step, self._counters) if K else {"map_drops": 0}, "FB5": fb5}
 
+    def _fb1_args(self, readings: list, n: int, step: int) -> tuple:
+        """fb1_predict's arguments (fused_step's first ones): the poses, the readings' terms' device buffers, their
+        count and the step's random-number words."""
+        b = self.buf
+        return (b["pose"], b["pose_pred"], b["pose_cov"], *readings, np.int32(n), np.uint32(step & 0xFFFFFFFF),
+                np.uint32(self.key[0]), np.uint32(self.key[1]))
+
     def _predict(self, inp: StepInputs) -> dict:
         terms = reading_terms(self.spec.motion, inp.controls)
-        b = self.buf
-        self._queue("fb1_predict", b["pose"], b["pose_pred"], b["pose_cov"],
-                     *self._inputs("readings", list(terms)),
-                     np.int32(len(terms[0])), np.uint32(inp.step & 0xFFFFFFFF),
-                     np.uint32(self.key[0]), np.uint32(self.key[1]))
+        self._queue("fb1_predict", *self._fb1_args(self._inputs("readings", list(terms)), len(terms[0]), inp.step))
         return {}
 
     def _associate(self, inp: StepInputs) -> dict:
