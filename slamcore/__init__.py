@@ -14,6 +14,7 @@ from slamcore.backend import (
     BackendOptions,
     Deferred,
     FilterSpec,
+    KeptStep,
     checked_map_drops,
     map_full_error,
     resolve,
@@ -29,6 +30,6 @@ __all__ = [
     "__version__",
     "BLOCKS", "BLOCK_NAMES", "FIELDS", "FREE", "GATED", "ID_STRIDE", "IGNORED", "NEW", "PERSISTENT", "PIPELINE",
     "SCHEMA", "Availability", "Backend", "BackendOptions", "Block", "ConfigError", "Deferred", "FilterSpec",
-    "ParticleSet", "ParticleSummary", "RunError", "SlamcoreError", "StepInputs", "checked_map_drops", "hookimpl",
-    "map_full_error", "resolve", "rng", "warn_once", "weighted_mean_pose",
+    "KeptStep", "ParticleSet", "ParticleSummary", "RunError", "SlamcoreError", "StepInputs", "checked_map_drops",
+    "hookimpl", "map_full_error", "resolve", "rng", "warn_once", "weighted_mean_pose",
 ]

@@ -66,6 +66,17 @@ class FilterSpec:
         return 0 if self.descriptor_gate is None else 1
 
 
+@dataclass(frozen=True)
+class KeptStep:
+    """What a backend keeps of each step of a chunk (`Backend.compute_steps`), read back with the chunk's wait: the
+    step's particle summary (None where `particle_summary` would give none) and host copies of its `pose` (M, 3)
+    and `log_weight` (M,), from which the step's estimate is taken where the summary gives none."""
+
+    summary: ParticleSummary | None
+    pose: np.ndarray
+    log_weight: np.ndarray
+
+
 class Deferred:
     """A block's output that its backend has only once the device has run the block: `value()` reads it back (and
     raises what the block found, such as a full map under `map_full: error`). A pipelined backend returns them so
@@ -206,6 +217,21 @@ class Backend:
         when this backend runs every block and holds the newest copy of every field the step reads, after
         `begin_step`; nothing comes between the blocks (no sensor observes), so the backend may issue them as it
         likes: its answer must be the blocks' own."""
+        return None
+
+    def compute_steps(self, steps: list[StepInputs]) -> list[dict[str, dict[str, Any]]] | None:
+        """Several whole steps in one call (`backends.chunk`), each as `compute_step` would issue it, one after the
+        other on the device, with no wait between them: each step's outputs by block name, in order; or None (the
+        default) to have the scheduler make one call a step. Called where `compute_step` would be, after
+        `begin_step` of the first step; each output a step reads back (`Deferred`) must read that step's own
+        values once the backend has finished, not the last step's. After `finish`, `kept_steps` gives what it
+        kept of each step."""
+        return None
+
+    def kept_steps(self) -> list[KeptStep] | None:
+        """After `finish` of a `compute_steps` call: what it kept of each of its steps (`KeptStep`), in order, as
+        `particle_summary` and `download` would have given them right after that step. A backend that implements
+        `compute_steps` implements this."""
         return None
 
     def download_particle(self, name: str, m: int) -> np.ndarray | None:

@@ -478,21 +478,21 @@ def check_outputs(who: str, block: str, out: Any, resolved: bool = True, when: s
 
 
 def check_step_outputs(who: str, out: Any, blocks: tuple[str, ...], when: str = "",
-                       particles: int | None = None) -> dict[str, dict[str, Any]]:
-    """A backend's `compute_step` answer at the boundary: a dict holding each of `blocks` once, each block's
-    outputs as `check_outputs` checks them (unresolved; its lines say `in compute_step`), else one line naming the
-    backend and what is wrong."""
+                       particles: int | None = None, call: str = "compute_step") -> dict[str, dict[str, Any]]:
+    """A backend's `compute_step` answer (or one step's of `compute_steps`: `call`) at the boundary: a dict holding
+    each of `blocks` once, each block's outputs as `check_outputs` checks them (unresolved; its lines say
+    `in compute_step`), else one line naming the backend and what is wrong."""
     names = ", ".join(blocks)
     if not isinstance(out, dict):
-        raise PluginError(f"{who} returned a {type(out).__name__} from compute_step{when}, not a dict of each "
+        raise PluginError(f"{who} returned a {type(out).__name__} from {call}{when}, not a dict of each "
                           f"block's outputs by block name ({names}); {_leave_out(who)}")
     missing, unknown = [b for b in blocks if b not in out], [str(k) for k in out if k not in blocks]
     if missing or unknown:
         what = "; ".join(([f"no {', '.join(missing)}"] if missing else [])
                          + ([f"unknown blocks {', '.join(unknown)}"] if unknown else []))
-        raise PluginError(f"{who} returned compute_step's outputs{when} with {what} (each of {names} once, {{}} for "
+        raise PluginError(f"{who} returned {call}'s outputs{when} with {what} (each of {names} once, {{}} for "
                           f"a block without outputs); {_leave_out(who)}")
-    return {b: check_outputs(who, b, out[b], resolved=False, when=f" in compute_step{when}", particles=particles)
+    return {b: check_outputs(who, b, out[b], resolved=False, when=f" in {call}{when}", particles=particles)
             for b in blocks}
 
 

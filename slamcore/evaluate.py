@@ -155,6 +155,10 @@ class Evaluator:
         self.observations = self.resamples = self.drops = self.changes = 0
         self.raw: list[np.ndarray] = []  # under filter.estimate_follow: the estimate before it was followed
 
+    def reads_particles(self, step: int) -> bool:
+        """Whether `on_step` reads the particle set (every step under output.best_path), as `Sink.reads_particles`."""
+        return self.history is not None
+
     def on_step(self, record: StepRecord) -> None:
         """One step into the figures, all or nothing: the fields it downloads (the best path's poses and ancestors,
         checked at the boundary) are fetched first, so a backend refused there leaves no step half recorded."""

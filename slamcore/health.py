@@ -17,19 +17,24 @@ if TYPE_CHECKING:
     from slamcore.scheduler import Scheduler
 
 
-def check_health(k: int, inputs: StepInputs, answer: PoseEstimate, scheduler: Scheduler) -> None:
+def check_health(k: int, inputs: StepInputs, answer: PoseEstimate, scheduler: Scheduler,
+                 particles: bool = True) -> None:
     """A step whose estimate or its covariance is not finite stops the run here, before any sink sees it, with one
-    line naming the step, the fields that went non-finite with the blocks that write them, and what the step was
-    given (finite input can still overflow the models: a range of 1e308)."""
+    line naming the step, the fields that went non-finite with the blocks that write them (where the step's
+    `particles` are kept: not inside a chunk of steps), and what the step was given (finite input can still
+    overflow the models: a range of 1e308)."""
     cov = answer.cov
     if np.all(np.isfinite(answer.pose)) and (cov is None or np.all(np.isfinite(cov))):
         return
-    fields = scheduler.fetch("pose", "pose_cov", "log_weight", "lm_mean", "lm_cov", "lm_id")
-    used = fields["lm_id"] != FREE
-    bad = [name for name in ("pose", "pose_cov", "log_weight") if not np.all(np.isfinite(fields[name]))]
-    bad += [name for name in ("lm_mean", "lm_cov") if not np.all(np.isfinite(fields[name][used]))]
-    named = ", ".join(f"{name} (written by {written_by(name)})" for name in bad) \
-        or "none of the particle set's fields (the estimate's own arithmetic)"
+    if particles:
+        fields = scheduler.fetch("pose", "pose_cov", "log_weight", "lm_mean", "lm_cov", "lm_id")
+        used = fields["lm_id"] != FREE
+        bad = [name for name in ("pose", "pose_cov", "log_weight") if not np.all(np.isfinite(fields[name]))]
+        bad += [name for name in ("lm_mean", "lm_cov") if not np.all(np.isfinite(fields[name][used]))]
+        named = ", ".join(f"{name} (written by {written_by(name)})" for name in bad) \
+            or "none of the particle set's fields (the estimate's own arithmetic)"
+    else:
+        named = "not known (the step ran inside a chunk of steps, backends.chunk, which keeps no particle set)"
     z = np.asarray(inputs.z, float)
     largest = f"; its largest observation value is {np.max(np.abs(z)):.3g}" if z.size else ""
     raise RunError(f"step {k} (t={inputs.t:.3f}): the estimate is not finite after this step's update; non-finite: "
@@ -108,10 +113,12 @@ class Health:
         var = np.sum((J * self.motion.control_std(u)) ** 2)
         return float(np.sum(np.abs(ds))), float(np.sqrt(var))
 
-    def check(self, k: int, inputs: StepInputs, answer: PoseEstimate) -> None:
-        """Stop the run (RunError, one line) when step k's estimate is not finite or not plausible."""
+    def check(self, k: int, inputs: StepInputs, answer: PoseEstimate, particles: bool = True) -> None:
+        """Stop the run (RunError, one line) when step k's estimate is not finite or not plausible. A step whose
+        `particles` are not kept (inside a chunk of steps, `backends.chunk`) is checked from its summary, pose and
+        log_weight: its best particle's covariances are checked at the chunk's last step."""
         scheduler = self.scheduler
-        check_health(k, inputs, answer, scheduler)
+        check_health(k, inputs, answer, scheduler, particles)
         where = f"step {k} (t={inputs.t:.3f})"
         summary = scheduler.summary()  # a device backend's: the poses and weights stay where they are
         f = scheduler.fetch("pose", "log_weight") if summary is None or summary.bad else None
@@ -119,6 +126,9 @@ class Health:
             raise RunError(f"{where}: NaN log-weights (written by {written_by('log_weight')}) after this step's "
                            f"update, from {inputs.K} observations; check the measurement model's noise "
                            "(measurement.sigma_*) and the input")
+        if not particles:
+            self._moved(where, inputs, answer, summary, f)
+            return
         m = scheduler.best_particle()
         p = scheduler.fetch_particle(m, "pose_cov", "lm_cov", "lm_mean", "lm_id")
         covs = [p["pose_cov"]] if answer.cov is None else [p["pose_cov"], answer.cov]
@@ -139,6 +149,11 @@ class Health:
                            "measurement noise (measurement.sigma_*) may be too small for the data, or an "
                            f"observation absurd (the step's largest value is "
                            f"{np.max(np.abs(inputs.z)) if inputs.K else 0:.3g})")
+        self._moved(where, inputs, answer, summary, f)
+
+    def _moved(self, where: str, inputs: StepInputs, answer: PoseEstimate, summary, f=None) -> None:
+        """The move's bound (`Health`), then the estimate and the particles' spread kept for the next step's (from
+        the summary's box, or the poses `f` read back)."""
         travel, sigma = self.travel(inputs.controls)
         allowed = self.spread + travel + JUMP_SIGMAS * sigma + JUMP_MARGIN_M
         moved = float(np.hypot(*(np.asarray(answer.pose[:2], float) - self.last[:2])))

@@ -19,6 +19,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from slamcore.blocks import StepInputs
+from slamcore.errors import RunError
 from slamcore.metrics import MAP_GATE_M
 from slamcore.state import FREE
 
@@ -139,6 +140,22 @@ class ParticleView:
         """The highest-weight particle (numpy's argmax of log_weight; from a device backend's summary where it
         reduces one, so no log weights are read back)."""
         return self._scheduler.best_particle()
+
+
+class NotKept(ParticleView):
+    """The particle set of a step that ran inside a chunk of steps (`backends.chunk`): the device kept only the
+    chunk's last state, so every read is one line (RunError, exit 1) naming the step and the chunk."""
+
+    def __init__(self, scheduler: HoldsFields, step: int, last: int, chunk: int):
+        super().__init__(scheduler)
+        self._why = (f"step {step}'s particle set was not kept: the step ran inside a chunk of steps that ended at "
+                     f"step {last} (backends.chunk: {chunk}); a sink reads the particles at the steps where its "
+                     "reads_particles(step) is True, or set backends.chunk: 1")
+
+    def _refuse(self, *_: Any) -> Any:
+        raise RunError(self._why)
+
+    fetch = fetch_particle = best_map = best_particle = __getitem__ = _refuse
 
 
 @dataclass(frozen=True)
@@ -311,5 +328,5 @@ class AtReference:
     alignment: np.ndarray | None = None  # the SE(2) fit, estimate's frame -> the reference's (two fixes or more)
 
 
-__all__ = ["AtReference", "BlockStats", "HoldsFields", "Observations", "ParticleView", "RunInfo", "RunResult",
-           "RunSummary", "StepOutputs", "StepRecord", "StepTiming", "read_only"]
+__all__ = ["AtReference", "BlockStats", "HoldsFields", "NotKept", "Observations", "ParticleView", "RunInfo",
+           "RunResult", "RunSummary", "StepOutputs", "StepRecord", "StepTiming", "read_only"]

@@ -12,7 +12,7 @@ from slamcore.config import RunConfig, dump_config
 from slamcore.errors import RunError, SlamcoreError, describe_os_error
 from slamcore.evaluate import Evaluator
 from slamcore.plugins import Registry
-from slamcore.results import RunInfo, RunResult
+from slamcore.results import NotKept, RunInfo, RunResult
 from slamcore.scheduler import Scheduler
 from slamcore.session import Session
 from slamcore.signals import STOP_SIGNALS, on_stop_signal
@@ -93,14 +93,16 @@ def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, stops: Sto
     try:
         if not_started is not None:  # a sink that could not start: the others finish with no steps
             raise not_started
-        for k, step in session.steps():
-            if stops.requested:
-                interrupted = True
-                break
-            record = session.step(k, step)
+        def reads(k: int) -> bool:  # a chunk of steps (backends.chunk) ends where one reads the particle set
+            return evaluator.reads_particles(k) or any(guarded_reads(sink, k) for sink in sinks)
+
+        for record in session.records(reads):
             evaluator.on_step(record)
             for sink in sinks:
                 guarded(sink, sink.on_step, record)
+            if stops.requested and not isinstance(record.particles, NotKept):  # a chunk's steps all count
+                interrupted = True
+                break
     except KeyboardInterrupt:
         interrupted = True
     except SlamcoreError as exc:  # bad data found mid-run (exit 1) or a damaged log (exit 2): the sinks finish
@@ -140,6 +142,12 @@ def guarded(sink: Sink, call, *args) -> None:
             if not exc.filename:  # a write deep inside a library: name the sink
                 exc.filename = f"the {sink.name} sink's output"
             raise
+
+
+def guarded_reads(sink: Sink, k: int) -> bool:
+    """A sink's `reads_particles(k)`, contained as its other calls are."""
+    with contained(describe(sink, "sink"), "reads_particles"):
+        return bool(sink.reads_particles(k))
 
 
 def close_backends(scheduler: Scheduler, keep: tuple[str, ...] = FINAL) -> SlamcoreError | None:

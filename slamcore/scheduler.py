@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from slamcore.backend import Backend, Deferred, FilterSpec, lacks_line, resolve
+from slamcore.backend import Backend, Deferred, FilterSpec, KeptStep, lacks_line, resolve
 from slamcore.blocks import BLOCKS, ONE_CALL, PIPELINE, StepInputs, written_by
 from slamcore.boundary import (
     CLOSED_BLOCKS,
@@ -120,6 +120,7 @@ class Scheduler:
         self.outputs: StepOutputs = {}
         self._output_of: dict[str, tuple[str, str]] = {}  # output key -> (backend, block) that returned it
         self._predicted: StepInputs | None = None  # the inputs FB1 ran on this step
+        self._inner: dict[str, np.ndarray] | None = None  # a step inside a chunk: its kept fields (`enter`)
         self._t0 = 0.0
         self._when = ""
         self._one_call = self._one_call_backend()
@@ -321,7 +322,7 @@ class Scheduler:
 
     def _start_step(self, inputs: StepInputs) -> None:
         """A step's start: its clock, its outputs and timing rows emptied, `begin_step` on its inputs."""
-        self.outputs, self.timed = {}, []
+        self.outputs, self.timed, self._inner = {}, [], None
         self._t0 = time.perf_counter()
         self.begin_step(inputs)
         self._predicted = inputs
@@ -398,6 +399,91 @@ class Scheduler:
         self._timed(ONE_CALL, compute, 0.0, backend.take_input_bytes())
         return self._end_step(inputs)
 
+    def can_chunk(self) -> bool:
+        """Whether the next steps may go in one `Backend.compute_steps` call (`steps`): the backend that would run
+        a step in one call implements it and holds the newest copy of every field a step reads."""
+        backend = self._one_call
+        return (backend is not None and type(backend).compute_steps is not Backend.compute_steps
+                and all(backend.name in self.fresh[n] for n in STEP_READS))
+
+    def steps(self, inputs: list[StepInputs]) -> list[tuple[StepOutputs, KeptStep]] | None:
+        """Several whole steps in one `Backend.compute_steps` call and one wait (`backends.chunk`; `can_chunk`):
+        each step's outputs checked as `compute_step`'s are and what the backend kept of it (`Backend.kept_steps`),
+        in order; None (after the first step's `begin_step`) where the backend declines. The call's time and
+        wall time are shared evenly among the steps (the ONE_CALL row, `step_wall_s`). After it, `enter(j)` makes
+        step j the current one for its estimate and health check; the fields are the last step's."""
+        backend, n = self._one_call, len(inputs)
+        self._start_step(inputs[0])
+        for inp in inputs:
+            self._check_ids(inp)
+        who = self.who(backend)
+        t0 = time.perf_counter()
+        with contained(who, "compute_steps"):
+            got = backend.compute_steps(inputs)
+            if got is not None and (not isinstance(got, list) or len(got) != n):
+                raise TypeError(f"it returned {type(got).__name__ if not isinstance(got, list) else len(got)} "
+                                f"for {n} steps, not a list of each step's outputs")
+        if got is None:
+            return None
+        self.state.begin_step(inputs[-1].K)  # the step fields the backend holds are the last step's
+        outs = []
+        for inp, step_out in zip(inputs, got, strict=True):
+            self._when = f" at step {inp.step} (t={inp.t:.3f})"
+            outs.append(check_step_outputs(who, step_out, tuple(BLOCKS), self._when, self.spec.particles,
+                                           "compute_steps"))
+        call_s, in_bytes = time.perf_counter() - t0, backend.take_input_bytes()
+        for block, out in outs[-1].items():
+            self._finite_in.pop(block, None)
+            self._wrote(block, backend.name, block in CLOSED_BLOCKS)
+            for key in out:
+                self._output_of[key] = (who, block)
+        with contained(who, "finish"):
+            backend.finish()
+            seconds = backend.take_device_seconds().items()
+            kept = self._kept(backend.kept_steps(), n)
+        for block, secs in seconds:
+            self.stats[block].device_s.extend([secs / n] * n)
+        done = []
+        wall = time.perf_counter() - self._t0
+        for j, (inp, out) in enumerate(zip(inputs, outs, strict=True)):
+            self._when = f" at step {inp.step} (t={inp.t:.3f})"
+            resolved: StepOutputs = {}
+            for block, block_out in out.items():
+                if any(isinstance(v, Deferred) for v in block_out.values()):
+                    with contained(who, f"{block}'s outputs (Deferred)"):
+                        block_out = check_outputs(who, block, resolve(block_out), when=" in compute_steps" +
+                                                  self._when, particles=self.spec.particles)
+                resolved.update(block_out)
+            self._check_neff(resolved, inp)
+            share = in_bytes // n + (in_bytes % n if j == 0 else 0)
+            self.timed = []
+            self._timed(ONE_CALL, call_s / n, 0.0, share)
+            self.step_wall_s.append(wall / n)
+            self.step_bytes.append(share)
+            done.append((resolved, kept[j]))
+        self._predicted = None
+        return done
+
+    def _kept(self, kept: Any, n: int) -> list[KeptStep]:
+        """A backend's `kept_steps` after a chunk of n steps, checked: n `KeptStep`s of the particle set's shapes."""
+        M = self.spec.particles
+        ok = isinstance(kept, list) and len(kept) == n and all(
+            isinstance(x, KeptStep) and (x.summary is None or isinstance(x.summary, ParticleSummary))
+            and np.shape(x.pose) == (M, 3) and np.shape(x.log_weight) == (M,) for x in kept)
+        if not ok:
+            raise TypeError(f"its kept_steps() after compute_steps gave {type(kept).__name__}, not a list of {n} "
+                            f"KeptStep (one a step, pose ({M}, 3) and log_weight ({M},))")
+        return kept
+
+    def enter(self, j: int, chunk: list[tuple[StepOutputs, KeptStep]]) -> None:
+        """Make step j of a chunk (`steps`) the current step for its estimate and health check: its outputs, its
+        particle summary and best particle, and (before the chunk's last step, whose fields the backend holds)
+        its pose and log_weight as `fetch` serves them; any other field of such a step is not kept."""
+        self.outputs, kept = chunk[j]
+        self._summary, self._summary_asked = kept.summary, True
+        self._best = kept.summary.best if kept.summary is not None and kept.summary.best >= 0 else None
+        self._inner = None if j == len(chunk) - 1 else {"pose": kept.pose, "log_weight": kept.log_weight}
+
     def load(self, state: ParticleSet) -> None:
         """Make a copy of `state` the newest copy of every field (a restart from a saved state, or a lockstep
         comparison of two schedulers): backends get it when a block next reads it."""
@@ -415,7 +501,14 @@ class Scheduler:
         self.__dict__.pop("_row_shapes", None)
 
     def fetch(self, *names: str) -> dict[str, np.ndarray]:
-        """Host copies of fields (downloaded when a backend holds the newer copy); counted under 'readback'."""
+        """Host copies of fields (downloaded when a backend holds the newer copy); counted under 'readback'. Inside
+        a chunk of steps (`enter`), the step's pose and log_weight as the backend kept them."""
+        if self._inner is not None:
+            missing = [n for n in names if n not in self._inner]
+            if missing:
+                raise RunError(f"{', '.join(missing)} of a step inside a chunk of steps (backends.chunk) was not "
+                               "kept: only its pose and log_weight are; set backends.chunk: 1")
+            return {n: self._inner[n] for n in names}
         moved, secs = 0, 0.0
         for name in names:
             b, s = self._to_host(name)

@@ -17,7 +17,7 @@ step's `StepRecord`. A library user writes their own loop with it, as filterpy's
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -29,14 +29,14 @@ from slamcore.backend import Backend, FilterSpec
 from slamcore.blocks import BLOCK_NAMES, StepInputs
 from slamcore.boundary import PluginError, availability, contained, describe, sensor_arrays, source_call, step_arrays
 from slamcore.config import RunConfig, describe_validation_error
-from slamcore.errors import ConfigError, RunError, warn_once
+from slamcore.errors import ConfigError, RunError, SlamcoreError, warn_once
 from slamcore.health import Health
 from slamcore.memory import available_memory, memory_limit
 from slamcore.models.motion import integrate
 from slamcore.outdir import OutputFolder
 from slamcore.plugins import Registry, get_registry
 from slamcore.pose_estimate import BoundedFollow, PoseEstimate, dominant_cluster
-from slamcore.results import Observations, ParticleView, StepRecord, StepTiming
+from slamcore.results import NotKept, Observations, ParticleView, StepRecord, StepTiming
 from slamcore.scheduler import Scheduler
 from slamcore.sensor import Sensor, best_particle_prediction
 from slamcore.sinks.base import Sink
@@ -296,6 +296,48 @@ class Session:
             return self._record(step, inputs, None, self.scheduler.step(inputs))
         return self.update(step, self.predict(k, step))
 
+    def records(self, reads: Callable[[int], bool] = lambda k: True) -> Iterator[StepRecord]:
+        """Every step's record, in order: a step at a time (`step`), or under `backends.chunk` in chunks of steps
+        (`step_chunk`), each ending at the chunk's size or at a step `k` where `reads(k)` (a sink reads the
+        particle set there). A step whose inputs fail their check, or a source that fails, first lets the steps
+        before it run and be handed out, then raises."""
+        chunk = self.config.backends.chunk
+        batch: list[tuple[Step, StepInputs]] = []
+        try:
+            for k, step in self.steps():
+                if chunk == 1 or self.sensor is not None:
+                    yield self.step(k, step)
+                    continue
+                batch.append((step, self.inputs(k, step)))
+                if len(batch) == chunk or reads(k):
+                    ready, batch = batch, []
+                    yield from self.step_chunk(ready)
+        except SlamcoreError:
+            ready, batch = batch, []
+            yield from self.step_chunk(ready)
+            raise
+        yield from self.step_chunk(batch)
+
+    def step_chunk(self, batch: list[tuple[Step, StepInputs]]) -> Iterator[StepRecord]:
+        """Steps whose inputs are checked (`inputs`), in one call to the backend where it runs them so
+        (`Scheduler.steps`, `backends.chunk`), else one at a time; their records, in order, each as it is made
+        (a step that fails its health check leaves those before it handed out). A record of a step inside a chunk
+        holds no particle set (`slamcore.results.NotKept`); the chunk's last one does."""
+        while batch:
+            chunk = self.scheduler.steps([inp for _, inp in batch]) if (
+                len(batch) > 1 and self.scheduler.can_chunk()) else None
+            if chunk is None:
+                (step, inputs), batch = batch[0], batch[1:]
+                yield self._record(step, inputs, None, self.scheduler.step(inputs))
+                continue
+            last = batch[-1][1].step
+            for j, (step, inputs) in enumerate(batch):
+                self.scheduler.enter(j, chunk)
+                view = self.particles if j == len(batch) - 1 else NotKept(self.scheduler, inputs.step, last,
+                                                                         self.config.backends.chunk)
+                yield self._record(step, inputs, None, self.scheduler.outputs, view)
+            batch = []
+
     def predict(self, k: int, step: Step) -> StepInputs:
         """The first half of `step`: the step's inputs, checked (`inputs`), with FB1 run on them."""
         inputs = self.inputs(k, step)
@@ -312,9 +354,12 @@ class Session:
         inputs = observed(inputs, seen)
         return self._record(step, inputs, seen, self.scheduler.update(inputs))
 
-    def _record(self, step: Step, inputs: StepInputs, seen: Observations | None, outputs) -> StepRecord:
+    def _record(self, step: Step, inputs: StepInputs, seen: Observations | None, outputs,
+                particles: ParticleView | None = None) -> StepRecord:
         """A step's end once its blocks ran: the estimate (followed, under filter.estimate_follow), the health
-        check and the record."""
+        check and the record (whose particle set is `particles`, the session's own view unless given: a step
+        inside a chunk keeps none, and its health check reads none)."""
+        particles = particles or self.particles
         answer, moved = self.estimate(), self.config.motion.displacement(inputs.controls)
         raw, events = None, ()
         if self.follow is not None:
@@ -323,9 +368,9 @@ class Session:
             answer = replace(answer, pose=pose)
             if jump is not None:
                 events = ({"step": inputs.step, "t": inputs.t, "kind": "hypothesis_change", **jump},)
-        self.health.check(inputs.step, inputs, answer)
+        self.health.check(inputs.step, inputs, answer, particles=particles is self.particles)
         self.dead_reckoning = integrate(self.dead_reckoning, *moved)
-        return StepRecord(step, inputs, seen, outputs, answer.pose, step_timing(self.scheduler), self.particles,
+        return StepRecord(step, inputs, seen, outputs, answer.pose, step_timing(self.scheduler), particles,
                           answer.cov, self.dead_reckoning.copy(), raw, events)
 
     def estimate(self) -> PoseEstimate:

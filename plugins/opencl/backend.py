@@ -30,6 +30,7 @@ from slamcore import (
     BackendOptions,
     ConfigError,
     FilterSpec,
+    KeptStep,
     ParticleSet,
     ParticleSummary,
     StepInputs,
@@ -183,6 +184,8 @@ class OpenCLBackend(DeviceBackend):
         self.best_here = False  # stats[5] is the best particle of this step's weights (resample_one_group's)
         self.rows_ahead: tuple[str, ...] = ()  # the best particle's fields asked for: read ahead (`_read_ahead`)
         self.rows_unserved: list[tuple] = []  # the rows read ahead this step that no one has asked for (their bytes)
+        self._write_back: tuple | None = None  # a chunk's slots to read with its wait (`compute_steps`, `finish`)
+        self.chunk_read: list[dict[str, np.ndarray]] | None = None  # each step's slot, read back (`step_summaries`)
 
     # --- fields -------------------------------------------------------------------------------------------
     def _shape(self, name: str, dims: dict[str, int]) -> tuple[int, ...]:
@@ -481,14 +484,101 @@ class OpenCLBackend(DeviceBackend):
         self.top_current = False
         return super().compute(block, inputs)
 
+    def _fast_step(self) -> bool:
+        """Whether a step goes straight through (`compute_step`, `compute_steps`): fused FB1-FB4, FB5 in one
+        work-group, nothing held."""
+        return not (self.fused is None or self.spec.resampling == "residual" or self.options.fb5_one_group < self.M
+                    or self.pending)
+
+    def compute_steps(self, steps: list[StepInputs]) -> list[dict[str, dict]] | None:
+        """Several steps in one call (`Backend.compute_steps`, `backends.chunk`) where a step goes straight through
+        (`_fast_step`): every step's inputs in one copy, then each step's launches as `compute_step` makes them
+        and its particle summary's reduction, with its counters, stats and summary in a slot of its own
+        (`_slots`); the slots come back in one copy with the chunk's wait (`finish`)."""
+        import pyopencl as cl
+
+        if not self._fast_step():
+            return None
+        n = len(steps)
+        self._ensure_assoc(max(inp.K for inp in steps))
+        arrays, terms_n = [], []
+        for inp in steps:
+            terms = reading_terms(self.spec.motion, inp.controls)
+            terms_n.append((len(terms), len(terms[0])))
+            arrays += [*terms, *observation_arrays(self.spec, inp)]
+        subs = self._inputs(f"chunk {n}", arrays)
+        slots, host, init = self._slots(n)
+        self._write(slots[0][-1], init)  # every slot's counters reset, in one copy
+        outs, first = [], 0
+        for j, inp in enumerate(steps):
+            (T, readings_n), K, step = terms_n[j], inp.K, inp.step
+            *readings, self.z, self.ids, self.desc = subs[first:first + T + 3]
+            first += T + 3
+            self.stats, self.counters, self.partials = slots[j][:3]
+            self.dims["K"], self.sent = K, step
+            self._launch_fused(self._fb1_args(readings, readings_n, step), K, np.int64(step * ID_STRIDE if K else 0))
+            self.block = "FB5"
+            self.top_current = False
+
+            def counters(j=j):
+                return host[j]["counters"]
+
+            fb5 = self._resample(inp, lambda j=j: host[j]["stats"][4])
+            if self.M >= DEVICE_MEAN_POSE:  # the summary where a step's own end would reduce one
+                self._reduce_poses("summary", "summary_partial")
+            for name in ("pose", "log_weight"):
+                cl.enqueue_copy(self.queue, slots[j][3 + (name == "log_weight")], self.buf[name])
+            outs.append({"FB1": {}, "association": {}, "FB2": {}, "FB3": self.removed_output(counters),
+                         "FB4": self.drops_output(step, counters) if K else {"map_drops": 0}, "FB5": fb5})
+        self._write_back = slots[0][-1], host
+        return outs
+
+    def _slots(self, n: int) -> tuple[list[tuple], list[dict[str, np.ndarray]], np.ndarray]:
+        """A chunk of n steps' slots on the device, made once for each n: (stats, counters, partials, pose,
+        log_weight, the whole buffer) sub-buffers each, at the device's base-address alignment; the host array they
+        come back into, as each slot's views; and the words that start them (COUNTERS_RESET in each counters)."""
+        import pyopencl as cl
+
+        key = f"slots {n}"
+        if key not in self.inputs:
+            align = max(self.ctx.devices[0].mem_base_addr_align // 8, 64)
+            M = self.M
+            sizes = [4 * 8, 4 * 4, 4 * (SUMMARY_OUT * self.groups + 3), 4 * 3 * M, 4 * M]
+            caps = [-(-b // align) * align for b in sizes]
+            per = sum(caps)
+            whole = cl.Buffer(self.ctx, cl.mem_flags.READ_WRITE, n * per)
+            raw = np.zeros(n * per // 4, np.float32)
+            init = raw.copy()
+            slots, host = [], []
+            for j in range(n):
+                at = [j * per + sum(caps[:i]) for i in range(len(caps))]
+                slots.append((*(whole.get_sub_region(o, c) for o, c in zip(at, caps, strict=True)), whole))
+                w = [o // 4 for o in at]
+                host.append({"stats": raw[w[0]:w[0] + 8], "counters": raw[w[1]:w[1] + 4].view(np.int32),
+                             "summary_partial": raw[w[2]:w[2] + sizes[2] // 4],
+                             "pose": raw[w[3]:w[3] + 3 * M].reshape(3, M).T, "log_weight": raw[w[4]:w[4] + M]})
+                init[w[1]:w[1] + 4] = COUNTERS_RESET.view(np.float32)
+            self.inputs[key] = (slots, host, raw, init)
+        slots, host, raw, init = self.inputs[key]
+        return slots, host, init
+
+    def kept_steps(self) -> list[KeptStep] | None:
+        """After `finish` of `compute_steps`: each step's particle summary (from DEVICE_MEAN_POSE particles, as a
+        step's own end), pose and log_weight, from its slot."""
+        if self.chunk_read is None:
+            return None
+        device = self.M >= DEVICE_MEAN_POSE
+        return [KeptStep(summary_of_partials(h["summary_partial"]) if device else None,  # C order, as a download's
+                         np.ascontiguousarray(h["pose"], np.float64), h["log_weight"].astype(np.float64))
+                for h in self.chunk_read]
+
     def compute_step(self, inputs: StepInputs) -> dict[str, dict] | None:
         """The whole step in one call (`Backend.compute_step`), pipelined, where it is the fused FB1-FB4 and FB5's
         one work-group: the step's inputs (the readings' terms and the observations) in one copy, then the three
         launches `compute` would make block by block (fused_step, resample_one_group, gather_all) with the same
         arguments, written out without the blocks' dispatch. Elsewhere (residual resampling, more particles than
         `fb5_one_group`, `fuse: false`) the blocks one after the other, as DeviceBackend issues them."""
-        if (self.fused is None or self.spec.resampling == "residual" or self.options.fb5_one_group < self.M
-                or self.pending):
+        if not self._fast_step():
             return super().compute_step(inputs)
         K, step = inputs.K, inputs.step
         terms = reading_terms(self.spec.motion, inputs.controls)
@@ -554,7 +644,7 @@ class OpenCLBackend(DeviceBackend):
     def _counters(self) -> np.ndarray:
         return self._read("counters", self.counters, 4, np.int32)
 
-    def _resample(self, inp: StepInputs) -> dict:
+    def _resample(self, inp: StepInputs, read_neff=None) -> dict:
         """N_eff and the normalised weights on the device, then the ancestors and gathers. Not pipelined, N_eff
         is read back and decides; pipelined, the kernels decide (N_eff >= threshold M keeps every particle: the
         gathers copy them in place), and neff / resampled are read back with the step's end. Pipelined up to
@@ -571,7 +661,7 @@ class OpenCLBackend(DeviceBackend):
             self._launch_groups("lw_sums_partial", g, b["log_weight"], self.stats, self.partials, np.int32(M))
             self._launch_groups("lw_finish", 1, self.partials, self.stats, np.int32(g), np.int32(1))
             self._launch("lw_normalize", b["log_weight"], self.stats, self.q, b["ancestor"])
-        out, bound = self.resample_decision(lambda: self._read("stats", self.stats, 8, np.float32)[4])
+        out, bound = self.resample_decision(read_neff or (lambda: self._read("stats", self.stats, 8, np.float32)[4]))
         if bound is None:
             return out
         neff_min = np.float32(bound)
@@ -645,11 +735,23 @@ class OpenCLBackend(DeviceBackend):
         self._launch_groups("scan_add", g, a, self.tot, np.int32(M))
 
     def finish(self) -> None:
+        import pyopencl as cl
+
         self._flush()
-        ahead = self._read_ahead() if self.pipelined else {}
+        written, self._write_back, self.chunk_read = self._write_back, None, None
+        if written is not None:  # a chunk's slots (`compute_steps`), all in one copy
+            buf, host = written
+            raw = self.inputs[f"slots {len(host)}"][2]
+            cl.enqueue_copy(self.queue, raw, buf, is_blocking=False)
+            self.io_bytes += raw.nbytes
+            ahead = {k: host[-1][k] for k in ("stats", "counters", "summary_partial")}  # as the last step's end
+        else:
+            ahead = self._read_ahead() if self.pipelined else {}
         self.queue.finish()
         self.in_flight = []
         self.read_cache.update(ahead)
+        if written is not None:
+            self.chunk_read = written[1]
 
 
 @hookimpl

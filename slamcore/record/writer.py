@@ -221,6 +221,17 @@ class RunRecorder:
             self.truth_path.segment(self._put)
             self.gps_path.segment(self._put)
 
+    def reads_particles(self, k: int) -> bool:
+        """Whether step k's record has its particle set read (`outputs`, `pose_covariance` aside): the particles,
+        the map, the associations' pairing, or a sensor's own log."""
+        o = self.out
+
+        def due(every: int) -> bool:
+            return bool(every) and k % every == 0
+
+        return (self.sensor is not None or o.association_ids or due(o.particles_every) or due(o.landmarks_every)
+                or due(o.associations_every))
+
     def step(self, record) -> None:
         """One step of a run (a `slamcore.sinks.StepRecord`): its inputs and raw data, what the sensor saw, the
         filter's outputs."""

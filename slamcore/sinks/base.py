@@ -66,6 +66,12 @@ class Sink:
         """Whether this run needs the sink (default: when it has an output folder and `enabled` is not false)."""
         return out is not None and cls.options_in(config).enabled is not False
 
+    def reads_particles(self, step: int) -> bool:
+        """Whether `on_step` of step `step` reads the record's particle set (`StepRecord.particles`). Under
+        `backends.chunk`, steps run in chunks whose inner steps keep no particle set, so a chunk ends at each step
+        where a sink answers True; the default, True, is safe for a sink that reads them at any step."""
+        return True
+
     def on_start(self, info: RunInfo) -> None:
         """Before the first step."""
 

@@ -23,6 +23,9 @@ class FilesSink(Sink):
         (self.out / "config.yaml").write_text(info.config_yaml)
         self.tum = open(self.out / "trajectory.tum", "w")  # noqa: SIM115 (closed in on_finish)
 
+    def reads_particles(self, step: int) -> bool:
+        return False
+
     def on_step(self, record: StepRecord) -> None:
         self.tum.write(pose_to_tum_row(record.inputs.t, record.pose) + "\n")
 

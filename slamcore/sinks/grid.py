@@ -180,6 +180,9 @@ class GridSink(Sink):
     def on_start(self, info) -> None:
         self.scans: list[Scan] = []
 
+    def reads_particles(self, step: int) -> bool:
+        return False
+
     def on_step(self, record: StepRecord) -> None:
         self.scans.extend(record.step.raw.get(LASER) or ())
 

@@ -38,6 +38,11 @@ class McapSink(Sink):
             self.on_finish(None)
             raise
 
+    def reads_particles(self, step: int) -> bool:
+        """The log's particles, map, associations, and (under filter.estimate: mean) the covariance it computes
+        from the particles, at the steps its options say (`RunRecorder.reads_particles`)."""
+        return self.config.filter.estimate == "mean" or self.recorder.reads_particles(step)
+
     def on_step(self, record: StepRecord) -> None:
         if self.live is not None:
             self.live.pace(record.inputs.t)

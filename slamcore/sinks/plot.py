@@ -27,6 +27,9 @@ class PlotSink(Sink):
         self.resampled: list[bool] = []
         self.block_ms: list[dict[str, float]] = []  # each step's timing rows, ms
 
+    def reads_particles(self, step: int) -> bool:
+        return False
+
     def on_step(self, record: StepRecord) -> None:
         self.neff.append(float(record.outputs.get("neff", np.nan)))
         self.resampled.append(bool(record.outputs.get("resampled", False)))

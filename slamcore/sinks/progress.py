@@ -51,6 +51,9 @@ class ProgressSink(Sink):
         self.total = info.expected_steps
         self.terminal = self.options.enabled or sys.stderr.isatty()
 
+    def reads_particles(self, step: int) -> bool:
+        return False
+
     def on_step(self, record: StepRecord) -> None:
         now = time.perf_counter()
         done = record.inputs.step + 1

@@ -1,0 +1,228 @@
+"""Steps in chunks (`backends.chunk`, docs/architecture.md "Steps in chunks"): without a sensor, under
+`backends.sync: step`, a device backend runs up to K steps in one call with one wait (`Backend.compute_steps`).
+Its answer must be the one-call steps' own, so OpenCL is run both ways side by side on Victoria Park's laser log
+(2 to 12 trees a step): every step's estimate, its covariance and the blocks' outputs, and every field of the
+particle set at the steps where a chunk ends, bit for bit, below and above the particle count from which the
+estimate comes from the device's summary. A chunk ends where a sink reads the particle set
+(`Sink.reads_particles`), a step inside one refuses such reads with one line, a step whose input is bad stops the
+run with the steps before it handed out, and a plugin's wrong answer is one line naming it."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from test_conformance_lockstep import available
+from test_pipelined_lockstep import step_mismatches
+
+from conftest import dataset, need
+from slamcore import RunError
+from slamcore.blocks import ONE_CALL
+from slamcore.boundary import PluginError
+from slamcore.config import load_config
+from slamcore.plugins import get_registry
+from slamcore.results import NotKept
+from slamcore.run import run_session
+from slamcore.session import Session
+from slamcore.sinks.base import Sink
+
+VP = dataset("victoria-park")
+READ_EVERY = 20  # the sinks of these tests read the particle set every 20 steps: a chunk ends there
+
+
+def _vp(steps: int, particles: int, chunk: int, *more: str):
+    return load_config("configs/victoria_park.yaml", [f"source.path={need(VP)}", f"steps={steps}",
+                                                       f"filter.particles={particles}", "backends.default=opencl",
+                                                       "backends.sync=step", f"backends.chunk={chunk}", *more])
+
+
+class Calls:
+    """Counts a backend's compute_steps calls and their sizes."""
+
+    def __init__(self, backend):
+        self.sizes: list[int] = []
+        inner = backend.compute_steps
+
+        def counted(steps):
+            out = inner(steps)
+            if out is not None:
+                self.sizes.append(len(steps))
+            return out
+
+        backend.compute_steps = counted
+
+
+def _records(session: Session, every: int = READ_EVERY):
+    return session.records(lambda k: k % every == every - 1)
+
+
+@pytest.mark.parametrize("particles, more", [(64, ()), (64, ("filter.map_capacity=16",)), (4100, ())],
+                         ids=["host-estimate", "full-map", "device-summary"])
+def test_chunks_give_the_one_call_answer_bit_for_bit(particles, more):
+    available("opencl")
+    steps, chunk = (60, 8) if particles > 1000 else (100, 16)
+    reg = get_registry()
+    one = Session(_vp(steps, particles, 1, *more), reg)
+    chunked = Session(_vp(steps, particles, chunk, *more), reg)
+    calls = Calls(chunked.backends["FB1"])
+    want, ends = chunk_sizes(steps, chunk, READ_EVERY)
+    bad: list[str] = []
+    try:
+        for a, b in zip(_records(chunked), _records(one), strict=True):
+            k = a.inputs.step
+            bad += step_mismatches(k, a, b, chunked.scheduler if k in ends else None, one.scheduler)
+            if not np.array_equal(a.pose_cov, b.pose_cov):
+                bad.append(f"step {k}: the estimate's covariance differs")
+            if isinstance(a.particles, NotKept) == (k in ends):
+                bad.append(f"step {k}: its particle set is {'not ' if k in ends else ''}kept")
+            if len(bad) > 10:
+                break
+    finally:
+        one.close()
+        chunked.close()
+    assert not bad, "\n".join(bad)
+    assert calls.sizes == want, calls.sizes
+    assert len(chunked.scheduler.stats[ONE_CALL].compute_s) == steps - 1  # every step but the first: one call's
+    assert len(chunked.scheduler.step_wall_s) == steps
+
+
+def chunk_sizes(steps: int, chunk: int, every: int) -> tuple[list[int], set[int]]:
+    """The chunks a run makes, by hand: batches of `chunk` steps that end early at each `every`-th step; in the
+    first, step 0 alone (it uploads the initial state), the rest as one chunk. Their sizes (one step alone goes
+    as a one-call step) and the steps that end one."""
+    sizes, ends, k = [], {0}, 0
+    while k < steps:
+        n = min(chunk, every - k % every, steps - k)
+        inner = n - 1 if k == 0 else n
+        if inner > 1:
+            sizes.append(inner)
+        ends.update(range(k, k + n) if inner == 1 else {k + n - 1})
+        k += n
+    return sizes, ends
+
+
+class Reads(Sink):
+    """A sink that reads the best particle's map at the steps `at` says, and every step's estimate."""
+
+    name = "reads"
+
+    def __init__(self, at=None):
+        self.at, self.poses, self.maps = at, [], {}
+
+    def reads_particles(self, step: int) -> bool:
+        return self.at is None or self.at(step)
+
+    def on_step(self, record) -> None:
+        self.poses.append(record.pose)
+        if self.at is None or self.at(record.inputs.step):
+            self.maps[record.inputs.step] = len(record.particles.best_map()[2])
+
+
+@pytest.mark.parametrize("at, sizes, maps", [(None, [], 40), (lambda k: False, [14, 15, 10], 0),
+                                             (lambda k: k % 10 == 9, [9, 10, 10, 10], 4)],
+                         ids=["says-nothing", "reads-none", "reads-every-10th"])
+def test_a_chunk_ends_where_a_sink_reads_the_particles(at, sizes, maps):
+    """40 steps in chunks of 15: the first batch is step 0 alone and 14 more; a sink that does not say ends every
+    step's chunk, one that reads every 10th step ends them there."""
+    available("opencl")
+    session = Session(_vp(40, 64, 15, "output.sinks.plot=false"), get_registry())
+    calls = Calls(session.backends["FB1"])
+    sink = Reads(at)
+    try:
+        run_session(session, [sink])
+    finally:
+        session.close()
+    assert calls.sizes == sizes
+    assert len(sink.poses) == 40
+    assert len(sink.maps) == maps and all(n > 0 for n in sink.maps.values())
+    assert Sink.reads_particles(Sink.__new__(Sink), 3) is True  # a sink that does not say reads at every step
+
+
+def test_a_step_inside_a_chunk_refuses_particle_reads_with_one_line():
+    available("opencl")
+    session = Session(_vp(12, 64, 8), get_registry())
+    try:
+        records = list(session.records(lambda k: False))
+    finally:
+        session.close()
+    inner = records[3].particles
+    assert isinstance(inner, NotKept) and not isinstance(records[-1].particles, NotKept)
+    for read in (lambda: inner.fetch("pose"), inner.best_map, lambda: inner.fetch_particle(0, "lm_id")):
+        with pytest.raises(RunError) as e:
+            read()
+        assert "step 3's particle set was not kept" in str(e.value) and "backends.chunk: 8" in str(e.value)
+        assert "\n" not in str(e.value)
+
+
+class NaNAt:
+    """A source's steps with a NaN observation at step `bad`."""
+
+    def __init__(self, source, bad: int):
+        self.source, self.bad = source, bad
+
+    def __getattr__(self, name):
+        return getattr(self.source, name)
+
+    def steps(self):
+        for k, step in enumerate(self.source.steps()):
+            if k == self.bad:
+                z = np.array(step.z, float)
+                z[0, 0] = np.nan
+                step = dataclasses.replace(step, z=z)
+            yield step
+
+
+def test_a_bad_step_inside_a_chunk_stops_after_the_steps_before_it():
+    available("opencl")
+    cfg = _vp(40, 64, 16)
+    reg = get_registry()
+    session = Session(cfg, reg, source=NaNAt(Session(cfg, reg).source, 23))
+    sink = Reads(lambda k: False)
+    try:
+        with pytest.raises(RunError, match=r"step 23 .*NaN or infinite observation"):
+            run_session(session, [sink])
+    finally:
+        session.close()
+    assert len(sink.poses) == 23  # steps 0-22 ran and were handed out; none after
+
+
+def _wrong(answer):
+    def make(backend):
+        inner = backend.compute_steps
+
+        def bad(steps):
+            out = inner(steps)
+            return out if out is None else answer(out)
+
+        backend.compute_steps = bad
+    return make
+
+
+def _wrong_kept(backend):
+    inner = backend.kept_steps
+    backend.kept_steps = lambda: inner()[:-1]
+
+
+@pytest.mark.parametrize("break_it, line", [
+    (_wrong(lambda out: out[:-1]), r"compute_steps.* for \d+ steps, not a list of each step's outputs"),
+    (_wrong(lambda out: [{**o, "FB9": {}} for o in out]), r"compute_steps's outputs at step \d+ .*unknown blocks FB9"),
+    (_wrong_kept, r"kept_steps\(\) after compute_steps gave list, not a list of \d+ KeptStep"),
+], ids=["short-list", "unknown-block", "kept-short"])
+def test_a_wrong_chunk_answer_is_one_line_naming_the_plugin(break_it, line):
+    available("opencl")
+    session = Session(_vp(20, 64, 8), get_registry())
+    break_it(session.backends["FB1"])
+    try:
+        with pytest.raises(PluginError, match=line) as e:
+            list(session.records(lambda k: False))
+    finally:
+        session.close()
+    assert "opencl" in str(e.value) and "\n" not in str(e.value)
+
+
+def test_chunk_is_refused_out_of_range():
+    from slamcore.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="backends.chunk"):
+        load_config("configs/sim.yaml", ["backends.chunk=0"])
