@@ -13,12 +13,14 @@
 - `sim-step`: the device backends again with `backends.sync: step` (finished once a step): the wall time of the
   whole filter, the kernels' own time (profiling events), the host's share a step and FB5's achieved bandwidth,
   beside the OpenCL device's own buffer-to-buffer copy rate (copy-bandwidth.json).
+- `sim-chunk`: `sim-step` with `backends.chunk: --chunk` (steps in chunks, one call and one wait a chunk).
 - `camera`: the monocular camera model on every backend, on the camera point world (configs/sim_camera_points.yaml:
   the camera's inverse-depth landmarks and pixel observations, without rendering images), up to `--camera-max`.
 - `vp-run`: whole Victoria Park runs as users run them (`slamcore run configs/victoria_park.yaml -o DIR`, the
   default sinks, `backends.sync: step`) at `--vp-particles` on `--vp-backends`: the command's wall time, the
   run's own (summary.json's wall_s), the bytes it moved between host and device (transfer_bytes, by block) and
-  its ATE; `--vp-steps` cuts the log (default: whole).
+  its ATE; `--vp-steps` cuts the log (default: whole). With `--vp-chunk N`, each again with `backends.chunk: N`
+  and the default sinks but run.mcap (`output.sinks.mcap: false`), whose per-step associations end every chunk.
 
 Every part saves its records (DIR/PART.json) and prints Table 1's layout with the speedup over cpu_mp (Fig. 4) and
 CPP (Fig. 5); DIR/PART.png holds Figures 2-5. The parts run apart too, for machines that cap a command's time.
@@ -114,19 +116,23 @@ def part(name: str, backends: list[str], sizes: dict[str, list[int]], steps: int
     return recs
 
 
-def vp_runs(backends: list[str], particles: list[int], steps: int | None, out: Path) -> list[dict]:
-    """Whole Victoria Park runs through the command line, with run.mcap and the other default outputs."""
+def vp_runs(backends: list[str], particles: list[int], steps: int | None, out: Path,
+            chunk: int | None = None) -> list[dict]:
+    """Whole Victoria Park runs through the command line, with run.mcap and the other default outputs (and with
+    `chunk`, again in chunks of steps without run.mcap)."""
     import time
 
     recs = []
-    for b in backends:
+    for b, how in [(b, how) for b in backends for how in ([()] + ([("chunk",)] if chunk else []))]:
         name, mode = (b.split("-", 1) + [""])[:2]
+        label = f"{b} chunk {chunk}" if how else b
+        more = ["--set", f"backends.chunk={chunk}", "--set", "output.sinks.mcap=false"] if how else []
         for m in particles:
-            run_dir = out / f"vp-{b}-{m}"
+            run_dir = out / f"vp-{label.replace(' ', '-')}-{m}"
             cmd = [sys.executable, "-m", "slamcore.cli", "run", "configs/victoria_park.yaml", "-o", str(run_dir),
                    "--set", f"filter.particles={m}", "--set", f"backends.default={name}", "--set",
                    "backends.sync=step", *(["--set", f"backends.options.opengl.mode={mode}"] if mode else []),
-                   *(["--set", f"steps={steps}"] if steps else [])]
+                   *(["--set", f"steps={steps}"] if steps else []), *more]
             t0 = time.perf_counter()
             r = subprocess.run(cmd, capture_output=True, text=True)
             wall = time.perf_counter() - t0
@@ -134,12 +140,13 @@ def vp_runs(backends: list[str], particles: list[int], steps: int | None, out: P
                 print(f"vp-run: {b} at {m} failed: {r.stderr.strip()[-300:]}", flush=True)
                 continue
             s = json.loads((run_dir / "summary.json").read_text())
-            recs.append({"backend": b, "particles": m, "steps": s["steps"], "command_wall_s": wall,
+            recs.append({"backend": label, "particles": m, "steps": s["steps"], "command_wall_s": wall,
                          "run_wall_s": s["wall_s"], "transfer_bytes": s["transfer_bytes"],
                          "transfer_bytes_by_block": s["transfer_bytes_by_block"],
                          "ate_se2_aligned_rmse_m": s.get("ate_se2_aligned_rmse_m"), "ate_rmse_m": s.get("ate_rmse_m")})
             (out / "vp-run.json").write_text(json.dumps(recs, indent=1) + "\n")
-    lines = ["Victoria Park, whole runs with the default outputs (backends.sync: step)",
+    lines = ["Victoria Park, whole runs with the default outputs (backends.sync: step; chunk N: backends.chunk N "
+             "and no run.mcap)",
              f"{'backend':18}{'particles':>10}{'steps':>7}{'command s':>11}{'run s':>9}{'MB moved':>10}"
              f"{'ATE al. m':>10}"]
     for r in recs:
@@ -179,6 +186,8 @@ def main() -> None:
     ap.add_argument("--vp-backends", default="opencl", help="vp-run: backends (opencl, opengl-compute, ...)")
     ap.add_argument("--vp-steps", type=int, help="vp-run: the log's first steps only (default: whole)")
     ap.add_argument("--from-json", help="a folder of saved records: plot them again, run nothing")
+    ap.add_argument("--chunk", type=int, default=50, help="sim-chunk: backends.chunk")
+    ap.add_argument("--vp-chunk", type=int, help="vp-run: also each run with backends.chunk N and no run.mcap")
     args = ap.parse_args()
     if args.from_json:
         for f in sorted(Path(args.from_json).glob("*.json")):
@@ -204,8 +213,12 @@ def main() -> None:
         copy_bandwidth(out)
         part("sim-step", [b for b in GPU if b in chosen], sizes(0, args.gpu_max), args.steps, args.repeats, {},
              "step", out)
+    if "sim-chunk" in parts:
+        part("sim-chunk", [b for b in GPU if b in chosen], sizes(0, args.gpu_max), args.steps, args.repeats,
+             {"backends": {"chunk": args.chunk}}, "step", out)
     if "vp-run" in parts:
-        vp_runs(args.vp_backends.split(","), [int(m) for m in args.vp_particles.split(",")], args.vp_steps, out)
+        vp_runs(args.vp_backends.split(","), [int(m) for m in args.vp_particles.split(",")], args.vp_steps, out,
+                args.vp_chunk)
     if "camera" in parts:
         cam = sizes(min(args.cpu_max, 16384), args.camera_max)
         part("camera", [b for b in CPU + GPU if b in chosen], cam, args.steps, 1,

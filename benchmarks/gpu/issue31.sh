@@ -6,6 +6,9 @@
 # - sim-step: the pipelined step (backends.sync: step) at 4096 and 2^20 particles (ISSUE31_SIZES, one size on
 #   every backend at a time) on OpenCL, GL compute and the fragment pipeline: wall, the kernels' own time, the
 #   host's time a step and FB5's bandwidth beside the card's copy rate;
+# - sim-chunk, where ISSUE31_CHUNK names a chunk: OpenCL's steps in chunks (backends.chunk) at ISSUE31_CHUNK_SIZES
+#   (16,4096), beside sim-step's one call a step on the same machine; the whole Victoria Park runs are then made
+#   again in chunks without run.mcap (gpu.py --vp-chunk);
 # - end-fetch, where ISSUE31_END names a particle count: the end of a run's read, as now against the whole set;
 # - vp-run: whole Victoria Park runs as users run them (the default outputs) at 4096 and 16 384 on OpenCL;
 # - where ISSUE31_BASE names a folder of an earlier commit's packages (slamcore, slamcore_opencl, ...: what
@@ -55,6 +58,12 @@ for m in ${ISSUE31_SIZES:-4096 1048576}; do  # one size on every backend at a ti
     --backends opencl,opengl-compute,opengl-fragment --repeats 3 2>&1 | tee "$R/sim-step-$m.log"
   pack
 done
+if [ -n "${ISSUE31_CHUNK:-}" ]; then  # the same bench in chunks, OpenCL (the backend that implements them)
+  timeout "${ISSUE31_CAP_CHUNK:-90}" python3 benchmarks/gpu.py --out "$R/sim-chunk" --parts sim-step,sim-chunk \
+    --chunk "$ISSUE31_CHUNK" --sizes "${ISSUE31_CHUNK_SIZES:-16,4096}" --backends opencl --repeats 3 2>&1 \
+    | tee "$R/sim-chunk.log"
+  pack
+fi
 if [ -n "${ISSUE31_END:-}" ]; then
   timeout "${ISSUE31_CAP_END:-45}" python3 benchmarks/end_fetch.py --particles "$ISSUE31_END" --steps 5 --repeats 3 \
     --json "$R/end-fetch.json" 2>&1 | tee "$R/end-fetch.txt"
@@ -66,7 +75,8 @@ if [ -n "${ISSUE31_VP_PROFILE:-}" ]; then  # where a whole run's step goes: its 
   pack
 fi
 timeout "${ISSUE31_CAP_VP:-290}" python3 benchmarks/gpu.py --out "$R" --parts vp-run --vp-particles "${ISSUE31_VP:-4096,16384}" \
-  --vp-backends opencl ${ISSUE31_VP_STEPS:+--vp-steps "$ISSUE31_VP_STEPS"} 2>&1 | tee "$R/vp-run.log"
+  --vp-backends opencl ${ISSUE31_VP_STEPS:+--vp-steps "$ISSUE31_VP_STEPS"} ${ISSUE31_CHUNK:+--vp-chunk "$ISSUE31_CHUNK"} \
+  2>&1 | tee "$R/vp-run.log"
 pack
 if [ -n "${ISSUE31_BASE:-}" ] && [ -n "${ISSUE31_VP_BASE:-}" ]; then  # the base's whole runs, the same command
   for m in $ISSUE31_VP_BASE; do

@@ -29,6 +29,10 @@ class PoseCsv(Sink):
         self.file = open(self.out / "pose.csv", "w")  # noqa: SIM115 (closed in on_finish)
         self.file.write("step,t,x,y,theta,neff\n")
 
+    def reads_particles(self, step: int) -> bool:
+        """It reads the estimate and N_eff, never the particle set (so backends.chunk may run steps in chunks)."""
+        return False
+
     def on_step(self, record: StepRecord) -> None:
         if record.inputs.step % self.options.every:
             return
