@@ -68,13 +68,14 @@ class FilterSpec:
 
 @dataclass(frozen=True)
 class KeptStep:
-    """What a backend keeps of each step of a chunk (`Backend.compute_steps`), read back with the chunk's wait: the
-    step's particle summary (None where `particle_summary` would give none) and host copies of its `pose` (M, 3)
-    and `log_weight` (M,), from which the step's estimate is taken where the summary gives none."""
+    """What a backend keeps of each step of a chunk (`Backend.compute_steps`): the step's particle summary, read
+    back with the chunk's wait (None where `particle_summary` would give none), and `particles()`, host copies of
+    its `pose` (M, 3) and `log_weight` (M,) as {name: array}, read when first asked for (the estimate clusters them
+    where the summary cannot, the health check reads them where the summary counts a non-finite particle), valid
+    until the backend's next call that launches anything."""
 
     summary: ParticleSummary | None
-    pose: np.ndarray
-    log_weight: np.ndarray
+    particles: Callable[[], dict[str, np.ndarray]]
 
 
 class Deferred:

@@ -120,7 +120,8 @@ class Scheduler:
         self.outputs: StepOutputs = {}
         self._output_of: dict[str, tuple[str, str]] = {}  # output key -> (backend, block) that returned it
         self._predicted: StepInputs | None = None  # the inputs FB1 ran on this step
-        self._inner: dict[str, np.ndarray] | None = None  # a step inside a chunk: its kept fields (`enter`)
+        #: a step inside a chunk (`enter`): what the backend kept of it, then its pose and log_weight once read
+        self._inner: KeptStep | dict[str, np.ndarray] | None = None
         self._t0 = 0.0
         self._when = ""
         self._one_call = self._one_call_backend()
@@ -464,15 +465,36 @@ class Scheduler:
         self._predicted = None
         return done
 
-    def _kept(self, kept: Any, n: int) -> list[KeptStep]:
-        """A backend's `kept_steps` after a chunk of n steps, checked: n `KeptStep`s of the particle set's shapes."""
-        M = self.spec.particles
+    @staticmethod
+    def _kept(kept: Any, n: int) -> list[KeptStep]:
+        """A backend's `kept_steps` after a chunk of n steps, checked: n `KeptStep`s (their particles when read:
+        `_inner_fields`)."""
         ok = isinstance(kept, list) and len(kept) == n and all(
             isinstance(x, KeptStep) and (x.summary is None or isinstance(x.summary, ParticleSummary))
-            and np.shape(x.pose) == (M, 3) and np.shape(x.log_weight) == (M,) for x in kept)
+            and callable(x.particles) for x in kept)
         if not ok:
             raise TypeError(f"its kept_steps() after compute_steps gave {type(kept).__name__}, not a list of {n} "
-                            f"KeptStep (one a step, pose ({M}, 3) and log_weight ({M},))")
+                            "KeptStep (one a step)")
+        return kept
+
+    def _inner_fields(self) -> dict[str, np.ndarray]:
+        """The pose and log_weight a backend kept of the current step inside a chunk, read once and checked."""
+        kept = self._inner
+        if not isinstance(kept, dict):
+            who = self.who(self._one_call)
+            M = self.spec.particles
+            with contained(who, "KeptStep.particles"):
+                got = kept.particles()
+                if not isinstance(got, dict) or np.shape(got.get("pose")) != (M, 3) or \
+                        np.shape(got.get("log_weight")) != (M,):
+                    raise TypeError(f"it returned {type(got).__name__}, not {{'pose': ({M}, 3), 'log_weight': "
+                                    f"({M},)}} arrays")
+            st = self.stats[READBACK]
+            st.transfer_bytes.append(self._one_call.take_input_bytes())
+            st.transfer_s.append(0.0)
+            kept = self._inner = {n: np.ascontiguousarray(got[n], float) for n in ("pose", "log_weight")}
+            for a in kept.values():
+                a.flags.writeable = False
         return kept
 
     def enter(self, j: int, chunk: list[tuple[StepOutputs, KeptStep]]) -> None:
@@ -482,7 +504,7 @@ class Scheduler:
         self.outputs, kept = chunk[j]
         self._summary, self._summary_asked = kept.summary, True
         self._best = kept.summary.best if kept.summary is not None and kept.summary.best >= 0 else None
-        self._inner = None if j == len(chunk) - 1 else {"pose": kept.pose, "log_weight": kept.log_weight}
+        self._inner = None if j == len(chunk) - 1 else kept
 
     def load(self, state: ParticleSet) -> None:
         """Make a copy of `state` the newest copy of every field (a restart from a saved state, or a lockstep
@@ -504,11 +526,12 @@ class Scheduler:
         """Host copies of fields (downloaded when a backend holds the newer copy); counted under 'readback'. Inside
         a chunk of steps (`enter`), the step's pose and log_weight as the backend kept them."""
         if self._inner is not None:
-            missing = [n for n in names if n not in self._inner]
+            missing = [n for n in names if n not in ("pose", "log_weight")]
             if missing:
                 raise RunError(f"{', '.join(missing)} of a step inside a chunk of steps (backends.chunk) was not "
                                "kept: only its pose and log_weight are; set backends.chunk: 1")
-            return {n: self._inner[n] for n in names}
+            kept = self._inner_fields()
+            return {n: kept[n] for n in names}
         moved, secs = 0, 0.0
         for name in names:
             b, s = self._to_host(name)

@@ -57,8 +57,10 @@ def _records(session: Session, every: int = READ_EVERY):
     return session.records(lambda k: k % every == every - 1)
 
 
-@pytest.mark.parametrize("particles, more", [(64, ()), (64, ("filter.map_capacity=16",)), (4100, ())],
-                         ids=["host-estimate", "full-map", "device-summary"])
+@pytest.mark.parametrize("particles, more", [
+    (64, ()), (64, ("filter.map_capacity=16",)), (4100, ()),
+    (4100, ("filter.estimate_link_m=0.001",)),  # no single cluster: each step's pose and log_weight read from its slot
+], ids=["host-estimate", "full-map", "device-summary", "device-clustered"])
 def test_chunks_give_the_one_call_answer_bit_for_bit(particles, more):
     available("opencl")
     steps, chunk = (60, 8) if particles > 1000 else (100, 16)

@@ -94,6 +94,43 @@ class OpenCLOptions(BackendOptions):
                                "launches over the whole device")
 
 
+class ChunkSlots:
+    """A chunk of n steps' own results on the device (`OpenCLBackend.compute_steps`), each step's at the device's
+    base-address alignment: first every step's small ones (stats, counters, the summary's partials: `small`, read
+    with the chunk's wait), then every step's pose and log_weight (read with it below DEVICE_MEAN_POSE particles,
+    else a step's when first asked for); `host` the views of each step's into `raw`, the host copy; `init` what
+    starts the small ones (COUNTERS_RESET in each step's counters)."""
+
+    def __init__(self, ctx, n: int, M: int, partial_words: int, align: int):
+        import pyopencl as cl
+
+        def up(b: int) -> int:
+            return -(-b // align) * align
+
+        small = [up(4 * 8), up(4 * 4), up(4 * partial_words)]
+        big = [up(4 * 3 * M), up(4 * M)]
+        per_small, per_big = sum(small), sum(big)
+        self.n, self.small_words = n, n * per_small // 4
+        self.whole = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, n * (per_small + per_big))
+        self.small = self.whole.get_sub_region(0, n * per_small)
+        self.raw = np.zeros(n * (per_small + per_big) // 4, np.float32)
+        self.init = np.zeros(self.small_words, np.float32)
+        self.subs, self.host, self.particles_sub, self.particles_words = [], [], [], []
+        for j in range(n):
+            at = [j * per_small + sum(small[:i]) for i in range(3)]
+            at += [n * per_small + j * per_big + sum(big[:i]) for i in range(2)]
+            self.subs.append([self.whole.get_sub_region(o, c) for o, c in zip(at, small + big, strict=True)])
+            self.particles_sub.append(self.whole.get_sub_region(at[3], per_big))
+            self.particles_words.append((at[3] // 4, (at[3] + per_big) // 4))
+            w = [o // 4 for o in at]
+            r = self.raw
+            self.host.append({"stats": r[w[0]:w[0] + 8], "counters": r[w[1]:w[1] + 4].view(np.int32),
+                              "summary_partial": r[w[2]:w[2] + partial_words],
+                              "pose": r[w[3]:w[3] + 3 * M].reshape(3, M).T, "log_weight": r[w[4]:w[4] + M]})
+            self.init[w[1]:w[1] + 4] = COUNTERS_RESET.view(np.float32)
+        self.particles_read = [False] * n
+
+
 class OpenCLBackend(DeviceBackend):
     """FB1-FB5 and association as OpenCL kernels (float32), for every motion and measurement model."""
 
@@ -184,8 +221,8 @@ class OpenCLBackend(DeviceBackend):
         self.best_here = False  # stats[5] is the best particle of this step's weights (resample_one_group's)
         self.rows_ahead: tuple[str, ...] = ()  # the best particle's fields asked for: read ahead (`_read_ahead`)
         self.rows_unserved: list[tuple] = []  # the rows read ahead this step that no one has asked for (their bytes)
-        self._write_back: tuple | None = None  # a chunk's slots to read with its wait (`compute_steps`, `finish`)
-        self.chunk_read: list[dict[str, np.ndarray]] | None = None  # each step's slot, read back (`step_summaries`)
+        self._write_back: ChunkSlots | None = None  # a chunk's slots to read with its wait (`compute_steps`)
+        self.chunk_read: ChunkSlots | None = None  # the last chunk's slots, read back (`kept_steps`)
 
     # --- fields -------------------------------------------------------------------------------------------
     def _shape(self, name: str, dims: dict[str, int]) -> tuple[int, ...]:
@@ -507,14 +544,15 @@ class OpenCLBackend(DeviceBackend):
             terms_n.append((len(terms), len(terms[0])))
             arrays += [*terms, *observation_arrays(self.spec, inp)]
         subs = self._inputs(f"chunk {n}", arrays)
-        slots, host, init = self._slots(n)
-        self._write(slots[0][-1], init)  # every slot's counters reset, in one copy
+        slots = self._slots(n)
+        host = slots.host
+        self._write(slots.small, slots.init)  # every slot's counters reset, in one copy
         outs, first = [], 0
         for j, inp in enumerate(steps):
             (T, readings_n), K, step = terms_n[j], inp.K, inp.step
             *readings, self.z, self.ids, self.desc = subs[first:first + T + 3]
             first += T + 3
-            self.stats, self.counters, self.partials = slots[j][:3]
+            self.stats, self.counters, self.partials = slots.subs[j][:3]
             self.dims["K"], self.sent = K, step
             self._launch_fused(self._fb1_args(readings, readings_n, step), K, np.int64(step * ID_STRIDE if K else 0))
             self.block = "FB5"
@@ -526,51 +564,44 @@ class OpenCLBackend(DeviceBackend):
             fb5 = self._resample(inp, lambda j=j: host[j]["stats"][4])
             if self.M >= DEVICE_MEAN_POSE:  # the summary where a step's own end would reduce one
                 self._reduce_poses("summary", "summary_partial")
-            for name in ("pose", "log_weight"):
-                cl.enqueue_copy(self.queue, slots[j][3 + (name == "log_weight")], self.buf[name])
+            for i, name in ((3, "pose"), (4, "log_weight")):
+                cl.enqueue_copy(self.queue, slots.subs[j][i], self.buf[name])
             outs.append({"FB1": {}, "association": {}, "FB2": {}, "FB3": self.removed_output(counters),
                          "FB4": self.drops_output(step, counters) if K else {"map_drops": 0}, "FB5": fb5})
-        self._write_back = slots[0][-1], host
+        self._write_back = slots
         return outs
 
-    def _slots(self, n: int) -> tuple[list[tuple], list[dict[str, np.ndarray]], np.ndarray]:
-        """A chunk of n steps' slots on the device, made once for each n: (stats, counters, partials, pose,
-        log_weight, the whole buffer) sub-buffers each, at the device's base-address alignment; the host array they
-        come back into, as each slot's views; and the words that start them (COUNTERS_RESET in each counters)."""
-        import pyopencl as cl
-
+    def _slots(self, n: int) -> ChunkSlots:
+        """A chunk of n steps' slots on the device and their host copies (`ChunkSlots`), made once for each n."""
         key = f"slots {n}"
         if key not in self.inputs:
             align = max(self.ctx.devices[0].mem_base_addr_align // 8, 64)
-            M = self.M
-            sizes = [4 * 8, 4 * 4, 4 * (SUMMARY_OUT * self.groups + 3), 4 * 3 * M, 4 * M]
-            caps = [-(-b // align) * align for b in sizes]
-            per = sum(caps)
-            whole = cl.Buffer(self.ctx, cl.mem_flags.READ_WRITE, n * per)
-            raw = np.zeros(n * per // 4, np.float32)
-            init = raw.copy()
-            slots, host = [], []
-            for j in range(n):
-                at = [j * per + sum(caps[:i]) for i in range(len(caps))]
-                slots.append((*(whole.get_sub_region(o, c) for o, c in zip(at, caps, strict=True)), whole))
-                w = [o // 4 for o in at]
-                host.append({"stats": raw[w[0]:w[0] + 8], "counters": raw[w[1]:w[1] + 4].view(np.int32),
-                             "summary_partial": raw[w[2]:w[2] + sizes[2] // 4],
-                             "pose": raw[w[3]:w[3] + 3 * M].reshape(3, M).T, "log_weight": raw[w[4]:w[4] + M]})
-                init[w[1]:w[1] + 4] = COUNTERS_RESET.view(np.float32)
-            self.inputs[key] = (slots, host, raw, init)
-        slots, host, raw, init = self.inputs[key]
-        return slots, host, init
+            self.inputs[key] = ChunkSlots(self.ctx, n, self.M, SUMMARY_OUT * self.groups + 3, align)
+        return self.inputs[key]
 
     def kept_steps(self) -> list[KeptStep] | None:
         """After `finish` of `compute_steps`: each step's particle summary (from DEVICE_MEAN_POSE particles, as a
-        step's own end), pose and log_weight, from its slot."""
-        if self.chunk_read is None:
+        step's own end), and its pose and log_weight from its slot (read with the chunk below DEVICE_MEAN_POSE
+        particles, where there is no summary; else when first asked for)."""
+        slots = self.chunk_read
+        if slots is None:
             return None
         device = self.M >= DEVICE_MEAN_POSE
-        return [KeptStep(summary_of_partials(h["summary_partial"]) if device else None,  # C order, as a download's
-                         np.ascontiguousarray(h["pose"], np.float64), h["log_weight"].astype(np.float64))
-                for h in self.chunk_read]
+        return [KeptStep(summary_of_partials(slots.host[j]["summary_partial"]) if device else None,
+                         lambda j=j: self._kept_particles(slots, j)) for j in range(slots.n)]
+
+    def _kept_particles(self, slots: ChunkSlots, j: int) -> dict[str, np.ndarray]:
+        import pyopencl as cl
+
+        if not slots.particles_read[j]:
+            if self.chunk_read is not slots:
+                raise RuntimeError("a chunk's kept particles asked for after the backend's next chunk")
+            lo, hi = slots.particles_words[j]
+            cl.enqueue_copy(self.queue, slots.raw[lo:hi], slots.particles_sub[j])
+            self.io_bytes += 4 * (hi - lo)
+            slots.particles_read[j] = True
+        h = slots.host[j]
+        return {"pose": h["pose"], "log_weight": h["log_weight"]}
 
     def compute_step(self, inputs: StepInputs) -> dict[str, dict] | None:
         """The whole step in one call (`Backend.compute_step`), pipelined, where it is the fused FB1-FB4 and FB5's
@@ -739,19 +770,20 @@ class OpenCLBackend(DeviceBackend):
 
         self._flush()
         written, self._write_back, self.chunk_read = self._write_back, None, None
-        if written is not None:  # a chunk's slots (`compute_steps`), all in one copy
-            buf, host = written
-            raw = self.inputs[f"slots {len(host)}"][2]
-            cl.enqueue_copy(self.queue, raw, buf, is_blocking=False)
+        if written is not None:  # a chunk's slots (`compute_steps`) in one copy: below DEVICE_MEAN_POSE all of them
+            whole = self.M < DEVICE_MEAN_POSE
+            raw = written.raw if whole else written.raw[:written.small_words]
+            cl.enqueue_copy(self.queue, raw, written.whole if whole else written.small, is_blocking=False)
             self.io_bytes += raw.nbytes
-            ahead = {k: host[-1][k] for k in ("stats", "counters", "summary_partial")}  # as the last step's end
+            written.particles_read = [whole] * written.n
+            ahead = {k: written.host[-1][k] for k in ("stats", "counters", "summary_partial")}  # the last step's
         else:
             ahead = self._read_ahead() if self.pipelined else {}
         self.queue.finish()
         self.in_flight = []
         self.read_cache.update(ahead)
         if written is not None:
-            self.chunk_read = written[1]
+            self.chunk_read = written
 
 
 @hookimpl
