@@ -281,7 +281,8 @@ def format_table(cells: list[BenchCell], repeats: int, baseline: str | None = No
     lines.append("Total: the blocks' and transfers' times summed; wall: the steps' wall time (blocks, transfers, "
                  "the scheduler's own work) and the estimate's")
     if one_call:
-        lines.append(f"{ONE_CALL}: the steps whose blocks went in one call (Backend.compute_step; the blocks' rows "
+        lines.append(f"{ONE_CALL}: the steps whose blocks went in one call (Backend.compute_step, or under "
+                     "backends.chunk a chunk's Backend.compute_steps shared evenly among its steps; the blocks' rows "
                      "hold the steps they ran on their own: the first, which uploads the initial state)")
     if timed:
         lines.append("device: the kernels' own time (profiling events; blank for a backend that reports none, as "
