@@ -148,8 +148,8 @@ class NotKept(ParticleView):
 
     def __init__(self, scheduler: HoldsFields, step: int, last: int, chunk: int):
         super().__init__(scheduler)
-        self._why = (f"step {step}'s particle set was not kept: the step ran inside a chunk of steps that ended at "
-                     f"step {last} (backends.chunk: {chunk}); a sink reads the particles at the steps where its "
+        self._why = (f"step {step}'s particle set was not kept: the step ran in a chunk of steps, up to step {last} "
+                     f"(backends.chunk: {chunk}); a sink reads the particles at the steps where its "
                      "reads_particles(step) is True, or set backends.chunk: 1")
 
     def _refuse(self, *_: Any) -> Any:

@@ -96,7 +96,7 @@ def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, stops: Sto
         def reads(k: int) -> bool:  # a chunk of steps (backends.chunk) ends where one reads the particle set
             return evaluator.reads_particles(k) or any(guarded_reads(sink, k) for sink in sinks)
 
-        for record in session.records(reads):
+        for record in session.records(reads, lambda: stops.requested):
             evaluator.on_step(record)
             for sink in sinks:
                 guarded(sink, sink.on_step, record)

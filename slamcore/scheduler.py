@@ -409,16 +409,22 @@ class Scheduler:
 
     def steps(self, inputs: list[StepInputs]) -> list[tuple[StepOutputs, KeptStep]] | None:
         """Several whole steps in one `Backend.compute_steps` call and one wait (`backends.chunk`; `can_chunk`):
-        each step's outputs checked as `compute_step`'s are and what the backend kept of it (`Backend.kept_steps`),
-        in order; None (after the first step's `begin_step`) where the backend declines. The call's time and
-        wall time are shared evenly among the steps (the ONE_CALL row, `step_wall_s`). After it, `enter(j)` makes
-        step j the current one for its estimate and health check; the fields are the last step's."""
+        `start_steps`, then `end_steps`; None (after the first step's `begin_step`) where the backend declines."""
+        started = self.start_steps(inputs)
+        return None if started is None else self.end_steps(started)
+
+    def start_steps(self, inputs: list[StepInputs]) -> tuple | None:
+        """Issue several whole steps in one `Backend.compute_steps` call, without waiting: each step's outputs
+        checked as `compute_step`'s are, the fields marked as the last step's writes; what `end_steps` takes, or
+        None (after the first step's `begin_step`) where the backend declines. Until `end_steps`, the device runs
+        them while the host may make the records of the chunk before (`enter`)."""
         backend, n = self._one_call, len(inputs)
+        t0 = time.perf_counter()
         self._start_step(inputs[0])
         for inp in inputs:
             self._check_ids(inp)
         who = self.who(backend)
-        t0 = time.perf_counter()
+        t1 = time.perf_counter()
         with contained(who, "compute_steps"):
             got = backend.compute_steps(inputs)
             if got is not None and (not isinstance(got, list) or len(got) != n):
@@ -432,12 +438,23 @@ class Scheduler:
             self._when = f" at step {inp.step} (t={inp.t:.3f})"
             outs.append(check_step_outputs(who, step_out, tuple(BLOCKS), self._when, self.spec.particles,
                                            "compute_steps"))
-        call_s, in_bytes = time.perf_counter() - t0, backend.take_input_bytes()
+        call_s, in_bytes = time.perf_counter() - t1, backend.take_input_bytes()
         for block, out in outs[-1].items():
             self._finite_in.pop(block, None)
             self._wrote(block, backend.name, block in CLOSED_BLOCKS)
             for key in out:
                 self._output_of[key] = (who, block)
+        return inputs, outs, call_s, in_bytes, time.perf_counter() - t0
+
+    def end_steps(self, started: tuple) -> list[tuple[StepOutputs, KeptStep]]:
+        """The steps `start_steps` issued, finished (the backend's one wait): each step's outputs resolved and
+        checked and what the backend kept of it (`Backend.kept_steps`), in order. The call's time and the wall
+        time of issuing and finishing are shared evenly among the steps (the ONE_CALL row, `step_wall_s`);
+        `enter(j)` then makes step j the current one for its estimate and health check."""
+        inputs, outs, call_s, in_bytes, issued_s = started
+        backend, n = self._one_call, len(inputs)
+        who = self.who(backend)
+        t0 = time.perf_counter()
         with contained(who, "finish"):
             backend.finish()
             seconds = backend.take_device_seconds().items()
@@ -445,7 +462,7 @@ class Scheduler:
         for block, secs in seconds:
             self.stats[block].device_s.extend([secs / n] * n)
         done = []
-        wall = time.perf_counter() - self._t0
+        wall = issued_s + time.perf_counter() - t0
         for j, (inp, out) in enumerate(zip(inputs, outs, strict=True)):
             self._when = f" at step {inp.step} (t={inp.t:.3f})"
             resolved: StepOutputs = {}
@@ -497,14 +514,16 @@ class Scheduler:
                 a.flags.writeable = False
         return kept
 
-    def enter(self, j: int, chunk: list[tuple[StepOutputs, KeptStep]]) -> None:
-        """Make step j of a chunk (`steps`) the current step for its estimate and health check: its outputs, its
-        particle summary and best particle, and (before the chunk's last step, whose fields the backend holds)
-        its pose and log_weight as `fetch` serves them; any other field of such a step is not kept."""
+    def enter(self, j: int, chunk: list[tuple[StepOutputs, KeptStep]], held: bool = False) -> None:
+        """Make step j of a chunk (`end_steps`) the current step for its estimate and health check: its outputs,
+        its timing row, its particle summary and best particle, and (but for the chunk's last step, whose fields
+        the backend holds, unless `held`: the next chunk was issued before its records) its pose and log_weight
+        as `fetch` serves them; any other field of such a step is not kept."""
         self.outputs, kept = chunk[j]
+        self.timed = [ONE_CALL]
         self._summary, self._summary_asked = kept.summary, True
         self._best = kept.summary.best if kept.summary is not None and kept.summary.best >= 0 else None
-        self._inner = None if j == len(chunk) - 1 else kept
+        self._inner = None if j == len(chunk) - 1 and not held else kept
 
     def load(self, state: ParticleSet) -> None:
         """Make a copy of `state` the newest copy of every field (a restart from a saved state, or a lockstep

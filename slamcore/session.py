@@ -296,33 +296,71 @@ class Session:
             return self._record(step, inputs, None, self.scheduler.step(inputs))
         return self.update(step, self.predict(k, step))
 
-    def records(self, reads: Callable[[int], bool] = lambda k: True) -> Iterator[StepRecord]:
+    def records(self, reads: Callable[[int], bool] = lambda k: True,
+                stop: Callable[[], bool] = lambda: False) -> Iterator[StepRecord]:
         """Every step's record, in order: a step at a time (`step`), or under `backends.chunk` in chunks of steps
         (`step_chunk`), each ending at the chunk's size or at a step `k` where `reads(k)` (a sink reads the
-        particle set there). A step whose inputs fail their check, or a source that fails, first lets the steps
-        before it run and be handed out, then raises."""
+        particle set there). A chunk that ended at its size has its records made once the next chunk is issued,
+        so that the device runs the next while the host makes them, unless `stop()` (a stop was asked for): then
+        they are made at once, the last one holding the particle set, and no more steps run. A step whose inputs
+        fail their check, or a source that fails, first lets the steps before it run and be handed out, then
+        raises."""
         chunk = self.config.backends.chunk
+        if chunk == 1 or self.sensor is not None:
+            for k, step in self.steps():
+                yield self.step(k, step)
+            return
+        held = None  # a chunk that ran, whose records wait for the next chunk's issue
+        try:
+            for batch, by_read in self._batches(chunk, reads):
+                if held is not None and stop():
+                    ready, held = held, None
+                    yield from self._chunk_records(*ready)
+                    return
+                started = None
+                if held is not None and len(batch) > 1 and self.scheduler.can_chunk():
+                    started = self.scheduler.start_steps([inp for _, inp in batch])
+                if held is not None:
+                    ready, held = held, None
+                    yield from self._chunk_records(*ready, held=True)
+                if started is None:
+                    held = yield from self.step_chunk(batch, hold=not by_read)
+                elif by_read:
+                    yield from self._chunk_records(batch, self.scheduler.end_steps(started))
+                else:
+                    held = (batch, self.scheduler.end_steps(started))
+        except SlamcoreError:
+            if held is not None:
+                ready, held = held, None
+                yield from self._chunk_records(*ready, held=True)
+            raise
+        if held is not None:
+            yield from self._chunk_records(*held, held=True)
+
+    def _batches(self, chunk: int, reads: Callable[[int], bool]) -> Iterator[tuple[list, bool]]:
+        """The source's steps with their inputs checked, in batches of `chunk` that end early at a step where
+        `reads`, each with whether it ended so (the run's last batch, and one cut short by a failure, count as
+        read: nothing runs after them). A failure first hands out the batch before it."""
         batch: list[tuple[Step, StepInputs]] = []
         try:
             for k, step in self.steps():
-                if chunk == 1 or self.sensor is not None:
-                    yield self.step(k, step)
-                    continue
                 batch.append((step, self.inputs(k, step)))
-                if len(batch) == chunk or reads(k):
+                read = reads(k)
+                if read or len(batch) == chunk:
                     ready, batch = batch, []
-                    yield from self.step_chunk(ready)
+                    yield ready, read
         except SlamcoreError:
-            ready, batch = batch, []
-            yield from self.step_chunk(ready)
+            if batch:
+                yield batch, True
             raise
-        yield from self.step_chunk(batch)
+        if batch:
+            yield batch, True
 
-    def step_chunk(self, batch: list[tuple[Step, StepInputs]]) -> Iterator[StepRecord]:
+    def step_chunk(self, batch: list[tuple[Step, StepInputs]], hold: bool = False):
         """Steps whose inputs are checked (`inputs`), in one call to the backend where it runs them so
         (`Scheduler.steps`, `backends.chunk`), else one at a time; their records, in order, each as it is made
-        (a step that fails its health check leaves those before it handed out). A record of a step inside a chunk
-        holds no particle set (`slamcore.results.NotKept`); the chunk's last one does."""
+        (a step that fails its health check leaves those before it handed out). With `hold`, a chunk's records
+        are not made: it is returned, as (its steps, `Scheduler.end_steps`' answer), for `_chunk_records`."""
         while batch:
             chunk = self.scheduler.steps([inp for _, inp in batch]) if (
                 len(batch) > 1 and self.scheduler.can_chunk()) else None
@@ -330,13 +368,22 @@ class Session:
                 (step, inputs), batch = batch[0], batch[1:]
                 yield self._record(step, inputs, None, self.scheduler.step(inputs))
                 continue
-            last = batch[-1][1].step
-            for j, (step, inputs) in enumerate(batch):
-                self.scheduler.enter(j, chunk)
-                view = self.particles if j == len(batch) - 1 else NotKept(self.scheduler, inputs.step, last,
-                                                                         self.config.backends.chunk)
-                yield self._record(step, inputs, None, self.scheduler.outputs, view)
+            if hold:
+                return batch, chunk
+            yield from self._chunk_records(batch, chunk)
             batch = []
+        return None
+
+    def _chunk_records(self, batch: list[tuple[Step, StepInputs]], chunk: list, held: bool = False
+                       ) -> Iterator[StepRecord]:
+        """A chunk's records, in order. A step inside it holds no particle set (`slamcore.results.NotKept`), nor
+        does its last one when `held` (the next chunk was issued first); else the last one holds the backend's."""
+        last = batch[-1][1].step
+        for j, (step, inputs) in enumerate(batch):
+            self.scheduler.enter(j, chunk, held)
+            kept = not held and j == len(batch) - 1
+            view = self.particles if kept else NotKept(self.scheduler, inputs.step, last, self.config.backends.chunk)
+            yield self._record(step, inputs, None, self.scheduler.outputs, view)
 
     def predict(self, k: int, step: Step) -> StepInputs:
         """The first half of `step`: the step's inputs, checked (`inputs`), with FB1 run on them."""

@@ -90,18 +90,21 @@ def test_chunks_give_the_one_call_answer_bit_for_bit(particles, more):
 
 
 def chunk_sizes(steps: int, chunk: int, every: int) -> tuple[list[int], set[int]]:
-    """The chunks a run makes, by hand: batches of `chunk` steps that end early at each `every`-th step; in the
-    first, step 0 alone (it uploads the initial state), the rest as one chunk. Their sizes (one step alone goes
-    as a one-call step) and the steps that end one."""
-    sizes, ends, k = [], {0}, 0
+    """The chunks a run makes, by hand: batches of `chunk` steps that end early at each `every`-th step (where a
+    sink reads) and at the run's end; in the first, step 0 alone (it uploads the initial state), the rest as one
+    chunk. Their sizes (one step alone goes as a one-call step) and the steps whose particle set is kept: a step
+    alone, and the last of a chunk that a read ended (one that its size ended has its records made after the
+    next chunk is issued)."""
+    sizes, kept, k = [], {0}, 0
     while k < steps:
         n = min(chunk, every - k % every, steps - k)
         inner = n - 1 if k == 0 else n
         if inner > 1:
             sizes.append(inner)
-        ends.update(range(k, k + n) if inner == 1 else {k + n - 1})
+        read = (k + n) % every == 0 or k + n == steps
+        kept.update(range(k, k + n) if inner == 1 else {k + n - 1} if read else set())
         k += n
-    return sizes, ends
+    return sizes, kept
 
 
 class Reads(Sink):
@@ -228,3 +231,41 @@ def test_chunk_is_refused_out_of_range():
 
     with pytest.raises(ConfigError, match="backends.chunk"):
         load_config("configs/sim.yaml", ["backends.chunk=0"])
+
+
+class StopAt(Reads):
+    """Asks the run to stop (SIGINT, as Ctrl-C) once it has seen step `at`."""
+
+    def __init__(self, at: int):
+        super().__init__(lambda k: False)
+        self.stop_at = at
+
+    def on_step(self, record) -> None:
+        super().on_step(record)
+        if record.inputs.step == self.stop_at:
+            import signal
+
+            signal.raise_signal(signal.SIGINT)
+
+
+def test_a_stop_inside_a_chunk_ends_the_run_where_its_particles_are_the_last_steps():
+    """Ctrl-C at step 12 of chunks of 8 (the chunk 9-16 held while 17-24 runs): the run ends at a step whose
+    particle set is the backend's, and its final map and estimate are those of a run cut there."""
+    available("opencl")
+    reg = get_registry()
+    session = Session(_vp(60, 64, 8), reg)
+    sink = StopAt(12)
+    try:
+        stopped = run_session(session, [sink])
+    finally:
+        session.close()
+    n = stopped.summary.steps
+    assert stopped.summary.interrupted and 13 <= n < 60 and len(sink.poses) == n
+    cut = Session(_vp(n, 64, 1), reg)
+    try:
+        whole = run_session(cut, [])
+    finally:
+        cut.close()
+    assert np.array_equal(stopped.estimate, whole.estimate)
+    for a, b in zip(stopped.particles.best_map(), whole.particles.best_map(), strict=True):
+        assert np.array_equal(a, b)

@@ -223,6 +223,7 @@ class OpenCLBackend(DeviceBackend):
         self.rows_unserved: list[tuple] = []  # the rows read ahead this step that no one has asked for (their bytes)
         self._write_back: ChunkSlots | None = None  # a chunk's slots to read with its wait (`compute_steps`)
         self.chunk_read: ChunkSlots | None = None  # the last chunk's slots, read back (`kept_steps`)
+        self.slot_turn = 0  # which of the two ChunkSlots of a size the next chunk uses (`_slots`)
 
     # --- fields -------------------------------------------------------------------------------------------
     def _shape(self, name: str, dims: dict[str, int]) -> tuple[int, ...]:
@@ -572,8 +573,11 @@ class OpenCLBackend(DeviceBackend):
         return outs
 
     def _slots(self, n: int) -> ChunkSlots:
-        """A chunk of n steps' slots on the device and their host copies (`ChunkSlots`), made once for each n."""
-        key = f"slots {n}"
+        """A chunk of n steps' slots on the device and their host copies (`ChunkSlots`), made once for each n, two
+        of them used in turn: a chunk's records may be made (and its steps' particles read from its slots) after
+        the next chunk was issued."""
+        self.slot_turn ^= 1
+        key = f"slots {n} {self.slot_turn}"
         if key not in self.inputs:
             align = max(self.ctx.devices[0].mem_base_addr_align // 8, 64)
             self.inputs[key] = ChunkSlots(self.ctx, n, self.M, SUMMARY_OUT * self.groups + 3, align)
