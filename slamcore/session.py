@@ -13,6 +13,9 @@ step's `StepRecord`. A library user writes their own loop with it, as filterpy's
         record = session.step(k, step)
         print(record.inputs.t, record.pose)
     session.close()
+
+`Session.records(reads)` is the same loop as `slamcore run` makes it, in chunks of steps under `backends.chunk`
+(a record whose particle set a chunk did not keep refuses reads of it; `reads(k)` says where to keep it).
 """
 
 from __future__ import annotations
@@ -406,7 +409,7 @@ class Session:
         """A step's end once its blocks ran: the estimate (followed, under filter.estimate_follow), the health
         check and the record (whose particle set is `particles`, the session's own view unless given: a step
         inside a chunk keeps none, and its health check reads none)."""
-        particles = particles or self.particles
+        particles = self.particles if particles is None else particles
         answer, moved = self.estimate(), self.config.motion.displacement(inputs.controls)
         raw, events = None, ()
         if self.follow is not None:
