@@ -9,6 +9,7 @@ from slamcore import signals as _signals  # noqa: F401
 # isort: split
 from slamcore import rng
 from slamcore.backend import (
+    KEPT_ROWS,
     Availability,
     Backend,
     BackendOptions,
@@ -30,6 +31,6 @@ __all__ = [
     "__version__",
     "BLOCKS", "BLOCK_NAMES", "FIELDS", "FREE", "GATED", "ID_STRIDE", "IGNORED", "NEW", "PERSISTENT", "PIPELINE",
     "SCHEMA", "Availability", "Backend", "BackendOptions", "Block", "ConfigError", "Deferred", "FilterSpec",
-    "KeptStep", "ParticleSet", "ParticleSummary", "RunError", "SlamcoreError", "StepInputs", "checked_map_drops",
-    "hookimpl", "map_full_error", "resolve", "rng", "warn_once", "weighted_mean_pose",
+    "KEPT_ROWS", "KeptStep", "ParticleSet", "ParticleSummary", "RunError", "SlamcoreError", "StepInputs",
+    "checked_map_drops", "hookimpl", "map_full_error", "resolve", "rng", "warn_once", "weighted_mean_pose",
 ]

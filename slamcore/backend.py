@@ -66,16 +66,24 @@ class FilterSpec:
         return 0 if self.descriptor_gate is None else 1
 
 
+#: the best particle's fields a chunk of steps keeps of each step (`KeptStep.rows`): what the health check reads
+KEPT_ROWS = ("pose_cov", "lm_cov", "lm_mean", "lm_id")
+
+
 @dataclass(frozen=True)
 class KeptStep:
     """What a backend keeps of each step of a chunk (`Backend.compute_steps`): the step's particle summary, read
     back with the chunk's wait (None where `particle_summary` would give none), and `particles()`, host copies of
     its `pose` (M, 3) and `log_weight` (M,) as {name: array}, read when first asked for (the estimate clusters them
     where the summary cannot, the health check reads them where the summary counts a non-finite particle), valid
-    until the backend's next call that launches anything."""
+    until the backend's next call that launches anything; and `best`, the step's highest-weight particle (numpy's
+    argmax of its log_weight), with its `rows` of KEPT_ROWS (the fields the health check reads of it), read
+    back with the chunk, so that every step's health is checked as a step at a time checks it."""
 
     summary: ParticleSummary | None
     particles: Callable[[], dict[str, np.ndarray]]
+    best: int
+    rows: dict[str, np.ndarray]
 
 
 class Deferred:

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from slamcore.backend import KEPT_ROWS
 from slamcore.blocks import written_by
 from slamcore.errors import RunError
 from slamcore.state import FREE
@@ -115,8 +116,9 @@ class Health:
 
     def check(self, k: int, inputs: StepInputs, answer: PoseEstimate, particles: bool = True) -> None:
         """Stop the run (RunError, one line) when step k's estimate is not finite or not plausible. A step whose
-        `particles` are not kept (inside a chunk of steps, `backends.chunk`) is checked from its summary, pose and
-        log_weight: its best particle's covariances are checked at the chunk's last step."""
+        `particles` are not kept (inside a chunk of steps, `backends.chunk`) is checked the same way from what the
+        chunk kept of it (its summary, pose, log_weight and best particle's KEPT_ROWS), but for the fields named in
+        `check_health`'s line."""
         scheduler = self.scheduler
         check_health(k, inputs, answer, scheduler, particles)
         where = f"step {k} (t={inputs.t:.3f})"
@@ -126,11 +128,8 @@ class Health:
             raise RunError(f"{where}: NaN log-weights (written by {written_by('log_weight')}) after this step's "
                            f"update, from {inputs.K} observations; check the measurement model's noise "
                            "(measurement.sigma_*) and the input")
-        if not particles:
-            self._moved(where, inputs, answer, summary, f)
-            return
         m = scheduler.best_particle()
-        p = scheduler.fetch_particle(m, "pose_cov", "lm_cov", "lm_mean", "lm_id")
+        p = scheduler.fetch_particle(m, *KEPT_ROWS)
         covs = [p["pose_cov"]] if answer.cov is None else [p["pose_cov"], answer.cov]
         bad_pose = _not_spd(np.stack(covs), strict=False)  # one call for both
         if len(bad_pose) > 1 and bad_pose[1]:

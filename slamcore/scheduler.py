@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from slamcore.backend import Backend, Deferred, FilterSpec, KeptStep, lacks_line, resolve
+from slamcore.backend import KEPT_ROWS, Backend, Deferred, FilterSpec, KeptStep, lacks_line, resolve
 from slamcore.blocks import BLOCKS, ONE_CALL, PIPELINE, StepInputs, written_by
 from slamcore.boundary import (
     CLOSED_BLOCKS,
@@ -40,7 +40,7 @@ from slamcore.boundary import (
     finite_floats,
     non_finite_output,
 )
-from slamcore.errors import ConfigError, RunError
+from slamcore.errors import ConfigError, RunError, SlamcoreError
 from slamcore.pose_estimate import ParticleSummary, weighted_mean_pose
 from slamcore.results import BlockStats, StepOutputs
 from slamcore.state import FIELDS, PERSISTENT, SCHEMA, STEP_FIELDS, ParticleSet
@@ -120,8 +120,8 @@ class Scheduler:
         self.outputs: StepOutputs = {}
         self._output_of: dict[str, tuple[str, str]] = {}  # output key -> (backend, block) that returned it
         self._predicted: StepInputs | None = None  # the inputs FB1 ran on this step
-        #: a step inside a chunk (`enter`): what the backend kept of it, then its pose and log_weight once read
-        self._inner: KeptStep | dict[str, np.ndarray] | None = None
+        self._inner: KeptStep | None = None  # a step inside a chunk (`enter`): what the backend kept of it
+        self._inner_read: dict[str, np.ndarray] | None = None  # its pose and log_weight, once read
         self._t0 = 0.0
         self._when = ""
         self._one_call = self._one_call_backend()
@@ -464,15 +464,10 @@ class Scheduler:
         done = []
         wall = issued_s + time.perf_counter() - t0
         for j, (inp, out) in enumerate(zip(inputs, outs, strict=True)):
-            self._when = f" at step {inp.step} (t={inp.t:.3f})"
-            resolved: StepOutputs = {}
-            for block, block_out in out.items():
-                if any(isinstance(v, Deferred) for v in block_out.values()):
-                    with contained(who, f"{block}'s outputs (Deferred)"):
-                        block_out = check_outputs(who, block, resolve(block_out), when=" in compute_steps" +
-                                                  self._when, particles=self.spec.particles)
-                resolved.update(block_out)
-            self._check_neff(resolved, inp)
+            try:  # a step's failure is raised when its record is made (`enter`), the steps before it handed out
+                resolved = self._resolved(who, inp, out)
+            except SlamcoreError as exc:
+                resolved, kept[j] = {}, exc
             share = in_bytes // n + (in_bytes % n if j == 0 else 0)
             self.timed = []
             self._timed(ONE_CALL, call_s / n, 0.0, share)
@@ -488,20 +483,20 @@ class Scheduler:
         `_inner_fields`)."""
         ok = isinstance(kept, list) and len(kept) == n and all(
             isinstance(x, KeptStep) and (x.summary is None or isinstance(x.summary, ParticleSummary))
-            and callable(x.particles) for x in kept)
+            and callable(x.particles) and isinstance(x.best, int) and isinstance(x.rows, dict)
+            and set(KEPT_ROWS) <= set(x.rows) for x in kept)
         if not ok:
             raise TypeError(f"its kept_steps() after compute_steps gave {type(kept).__name__}, not a list of {n} "
-                            "KeptStep (one a step)")
+                            f"KeptStep (one a step, with the best particle and its rows of {', '.join(KEPT_ROWS)})")
         return kept
 
     def _inner_fields(self) -> dict[str, np.ndarray]:
         """The pose and log_weight a backend kept of the current step inside a chunk, read once and checked."""
-        kept = self._inner
-        if not isinstance(kept, dict):
+        if self._inner_read is None:
             who = self.who(self._one_call)
             M = self.spec.particles
             with contained(who, "KeptStep.particles"):
-                got = kept.particles()
+                got = self._inner.particles()
                 if not isinstance(got, dict) or np.shape(got.get("pose")) != (M, 3) or \
                         np.shape(got.get("log_weight")) != (M,):
                     raise TypeError(f"it returned {type(got).__name__}, not {{'pose': ({M}, 3), 'log_weight': "
@@ -509,10 +504,23 @@ class Scheduler:
             st = self.stats[READBACK]
             st.transfer_bytes.append(self._one_call.take_input_bytes())
             st.transfer_s.append(0.0)
-            kept = self._inner = {n: np.ascontiguousarray(got[n], float) for n in ("pose", "log_weight")}
-            for a in kept.values():
+            self._inner_read = {n: np.ascontiguousarray(got[n], float) for n in ("pose", "log_weight")}
+            for a in self._inner_read.values():
                 a.flags.writeable = False
-        return kept
+        return self._inner_read
+
+    def _resolved(self, who: str, inp: StepInputs, out: dict[str, dict]) -> StepOutputs:
+        """One step's outputs of a chunk, resolved and checked as `_end_step` checks them."""
+        self._when = f" at step {inp.step} (t={inp.t:.3f})"
+        resolved: StepOutputs = {}
+        for block, block_out in out.items():
+            if any(isinstance(v, Deferred) for v in block_out.values()):
+                with contained(who, f"{block}'s outputs (Deferred)"):
+                    block_out = check_outputs(who, block, resolve(block_out), when=" in compute_steps" +
+                                              self._when, particles=self.spec.particles)
+            resolved.update(block_out)
+        self._check_neff(resolved, inp)
+        return resolved
 
     def enter(self, j: int, chunk: list[tuple[StepOutputs, KeptStep]], held: bool = False) -> None:
         """Make step j of a chunk (`end_steps`) the current step for its estimate and health check: its outputs,
@@ -521,9 +529,12 @@ class Scheduler:
         as `fetch` serves them; any other field of such a step is not kept."""
         self.outputs, kept = chunk[j]
         self.timed = [ONE_CALL]
+        if isinstance(kept, SlamcoreError):  # this step's outputs failed their check (`end_steps`)
+            raise kept
         self._summary, self._summary_asked = kept.summary, True
         self._best = kept.summary.best if kept.summary is not None and kept.summary.best >= 0 else None
         self._inner = None if j == len(chunk) - 1 and not held else kept
+        self._inner_read = None
 
     def load(self, state: ParticleSet) -> None:
         """Make a copy of `state` the newest copy of every field (a restart from a saved state, or a lockstep
@@ -570,12 +581,27 @@ class Scheduler:
         rest = [n for n in PERSISTENT if HOST not in self.fresh[n]]
         self._final = (m, self.fetch_particle(m, *rest), frozenset(rest))
 
+    def _inner_rows(self, m: int, names: tuple[str, ...]) -> dict[str, np.ndarray]:
+        """The rows a backend kept of the best particle of the current step inside a chunk (`KeptStep.rows`);
+        any other particle's, or another field, was not kept (RunError)."""
+        kept = self._inner
+        missing = [n for n in names if n not in kept.rows]
+        if m != kept.best or missing:
+            what = f"particle {m}'s {', '.join(names)}" if m != kept.best else ", ".join(missing)
+            raise RunError(f"{what} of a step inside a chunk of steps (backends.chunk) was not kept: only the best "
+                           f"particle's ({kept.best}) {', '.join(kept.rows)} are; set backends.chunk: 1")
+        for name in names:
+            self._check_row(name, kept.rows[name])
+        return {n: kept.rows[n] for n in names}
+
     def fetch_particle(self, m: int, *names: str) -> dict[str, np.ndarray]:
         """Particle m's entries of fields, from the backend holding the newest copy when it can send one particle
         (`Backend.download_particle`), else from the host copy (downloaded whole); counted under 'readback'. After
         `keep_final` the best particle's entries come from what it kept. Entries read once are served again until a
         block writes their field or the next step begins (the health check and the sinks read the same particle),
-        read-only."""
+        read-only. Inside a chunk of steps, the best particle's rows the chunk kept (`_inner_rows`)."""
+        if self._inner is not None:
+            return self._inner_rows(m, names)
         out = {}
         moved, secs = self._read_rows(m, names)
         for name in names:

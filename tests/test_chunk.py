@@ -192,6 +192,40 @@ def test_a_bad_step_inside_a_chunk_stops_after_the_steps_before_it():
     assert len(sink.poses) == 23  # steps 0-22 ran and were handed out; none after
 
 
+class HugeAt(NaNAt):
+    """A source's steps with a finite but absurd odometry reading (a time step of 1e20 s) at step `bad`: FB1's pose
+    covariance overflows, which the health check finds in the best particle's pose_cov."""
+
+    def steps(self):
+        for k, step in enumerate(self.source.steps()):
+            if k == self.bad and len(step.controls):
+                u = np.array(step.controls, float)
+                u[0, 2] = 1e20
+                step = dataclasses.replace(step, controls=u)
+            yield step
+
+
+@pytest.mark.parametrize("particles", [64, 4100])
+def test_a_health_failure_inside_a_chunk_is_the_one_a_step_at_a_time_gives(particles):
+    """The same failure (step, line) at chunk 1 and inside a chunk of 16, with the steps before it handed out."""
+    available("opencl")
+    reg = get_registry()
+    got = []
+    for chunk in (1, 16):
+        cfg = _vp(40, particles, chunk)
+        session = Session(cfg, reg, source=HugeAt(Session(cfg, reg).source, 21))
+        sink = Reads(lambda k: False)
+        try:
+            with pytest.raises(RunError) as e:
+                run_session(session, [sink])
+        finally:
+            session.close()
+        got.append((str(e.value), len(sink.poses), sink.poses))
+    (line1, n1, poses1), (line16, n16, poses16) = got
+    assert line16 == line1 and n16 == n1 and 21 <= n1 < 40, (line1, line16)
+    assert all(np.array_equal(a, b) for a, b in zip(poses1, poses16, strict=True))
+
+
 def _wrong(answer):
     def make(backend):
         inner = backend.compute_steps

@@ -24,6 +24,7 @@ from slamcore import (
     BLOCK_NAMES,
     FIELDS,
     ID_STRIDE,
+    KEPT_ROWS,
     PERSISTENT,
     SCHEMA,
     Availability,
@@ -96,18 +97,20 @@ class OpenCLOptions(BackendOptions):
 
 class ChunkSlots:
     """A chunk of n steps' own results on the device (`OpenCLBackend.compute_steps`), each step's at the device's
-    base-address alignment: first every step's small ones (stats, counters, the summary's partials: `small`, read
-    with the chunk's wait), then every step's pose and log_weight (read with it below DEVICE_MEAN_POSE particles,
-    else a step's when first asked for); `host` the views of each step's into `raw`, the host copy; `init` what
+    base-address alignment: first every step's small ones (stats, counters, the summary's partials, the best
+    particle's KEPT_ROWS: `small`, read with the chunk's wait), then every step's pose and log_weight (read with it
+    below DEVICE_MEAN_POSE particles, else a step's when first asked for); `host` the views of each step's into
+    `raw`, the host copy; `init` what
     starts the small ones (COUNTERS_RESET in each step's counters)."""
 
-    def __init__(self, ctx, n: int, M: int, partial_words: int, align: int):
+    def __init__(self, ctx, n: int, M: int, partial_words: int, align: int, row_parts: tuple[list[tuple], int]):
         import pyopencl as cl
 
         def up(b: int) -> int:
             return -(-b // align) * align
 
-        small = [up(4 * 8), up(4 * 4), up(4 * partial_words)]
+        self.row_parts = row_parts  # the best particle's rows kept a step (`_row_parts`: parts, words)
+        small = [up(4 * 8), up(4 * 4), up(4 * partial_words), up(4 * max(row_parts[1], 1))]
         big = [up(4 * 3 * M), up(4 * M)]
         per_small, per_big = sum(small), sum(big)
         self.n, self.small_words = n, n * per_small // 4
@@ -115,18 +118,21 @@ class ChunkSlots:
         self.small = self.whole.get_sub_region(0, n * per_small)
         self.raw = np.zeros(n * (per_small + per_big) // 4, np.float32)
         self.init = np.zeros(self.small_words, np.float32)
-        self.subs, self.host, self.particles_sub, self.particles_words = [], [], [], []
+        self.subs, self.host, self.particles_sub, self.particles_words, self.rows_sub = [], [], [], [], []
         for j in range(n):
             at = [j * per_small + sum(small[:i]) for i in range(3)]
             at += [n * per_small + j * per_big + sum(big[:i]) for i in range(2)]
-            self.subs.append([self.whole.get_sub_region(o, c) for o, c in zip(at, small + big, strict=True)])
+            self.subs.append([self.whole.get_sub_region(o, c) for o, c in zip(at, small[:3] + big, strict=True)])
+            rows_at = j * per_small + sum(small[:3])
+            self.rows_sub.append(self.whole.get_sub_region(rows_at, small[3]))
             self.particles_sub.append(self.whole.get_sub_region(at[3], per_big))
             self.particles_words.append((at[3] // 4, (at[3] + per_big) // 4))
             w = [o // 4 for o in at]
             r = self.raw
             self.host.append({"stats": r[w[0]:w[0] + 8], "counters": r[w[1]:w[1] + 4].view(np.int32),
                               "summary_partial": r[w[2]:w[2] + partial_words],
-                              "pose": r[w[3]:w[3] + 3 * M].reshape(3, M).T, "log_weight": r[w[4]:w[4] + M]})
+                              "pose": r[w[3]:w[3] + 3 * M].reshape(3, M).T, "log_weight": r[w[4]:w[4] + M],
+                              "rows": r[rows_at // 4:rows_at // 4 + row_parts[1]].view(np.uint32)})
             self.init[w[1]:w[1] + 4] = COUNTERS_RESET.view(np.float32)
         self.particles_read = [False] * n
 
@@ -351,6 +357,17 @@ class OpenCLBackend(DeviceBackend):
         parts, words = self._row_parts(names)
         if words and (self.row_buf is None or self.row_buf.size < 4 * words):
             self.row_buf = cl.Buffer(self.ctx, cl.mem_flags.READ_WRITE, 4 * max(words, 1024))
+        self._launch_rows(m, parts, self.row_buf)
+        host = np.empty(words, np.uint32)
+        if words:
+            cl.enqueue_copy(self.queue, host, self.row_buf, is_blocking=blocking)
+        return parts, host
+
+    def _launch_rows(self, m: int, parts: list[tuple], out) -> None:
+        """rows.cl's launches (four fields each) gathering particle m's rows `parts` (`_row_parts`) into `out`
+        (m < 0: stats[5]'s particle)."""
+        import pyopencl as cl
+
         for i in range(0, len(parts), 4):
             four = [p for p in parts[i:i + 4] if p[5]]
             if not four:
@@ -361,12 +378,8 @@ class OpenCLBackend(DeviceBackend):
                    for v in ([p[5] // w for p, w in zip(four, per, strict=True)], [p[4] for p in four], per)]
             size = max(p[5] for p in four)
             self._enqueue("particle_rows", self.k["particle_rows"], (-(-size // self.wg) * self.wg,), (self.wg,),
-                          (*(self.buf[p[0]] for p in four), *vec, np.int32(m), self.stats, self.row_buf))
+                          (*(self.buf[p[0]] for p in four), *vec, np.int32(m), self.stats, out))
             self.launches += 1
-        host = np.empty(words, np.uint32)
-        if words:
-            cl.enqueue_copy(self.queue, host, self.row_buf, is_blocking=blocking)
-        return parts, host
 
     @staticmethod
     def _rows_of(parts: list[tuple], host: np.ndarray) -> dict[str, np.ndarray]:
@@ -567,6 +580,7 @@ class OpenCLBackend(DeviceBackend):
                 self._reduce_poses("summary", "summary_partial")
             for i, name in ((3, "pose"), (4, "log_weight")):
                 cl.enqueue_copy(self.queue, slots.subs[j][i], self.buf[name])
+            self._launch_rows(-1, slots.row_parts[0], slots.rows_sub[j])  # the best particle's, as the health check reads
             outs.append({"FB1": {}, "association": {}, "FB2": {}, "FB3": self.removed_output(counters),
                          "FB4": self.drops_output(step, counters) if K else {"map_drops": 0}, "FB5": fb5})
         self._write_back = slots
@@ -580,7 +594,8 @@ class OpenCLBackend(DeviceBackend):
         key = f"slots {n} {self.slot_turn}"
         if key not in self.inputs:
             align = max(self.ctx.devices[0].mem_base_addr_align // 8, 64)
-            self.inputs[key] = ChunkSlots(self.ctx, n, self.M, SUMMARY_OUT * self.groups + 3, align)
+            self.inputs[key] = ChunkSlots(self.ctx, n, self.M, SUMMARY_OUT * self.groups + 3, align,
+                                          self._row_parts(KEPT_ROWS))
         return self.inputs[key]
 
     def kept_steps(self) -> list[KeptStep] | None:
@@ -591,8 +606,13 @@ class OpenCLBackend(DeviceBackend):
         if slots is None:
             return None
         device = self.M >= DEVICE_MEAN_POSE
-        return [KeptStep(summary_of_partials(slots.host[j]["summary_partial"]) if device else None,
-                         lambda j=j: self._kept_particles(slots, j)) for j in range(slots.n)]
+        out = []
+        for j, h in enumerate(slots.host):
+            best = int(h["stats"][5:6].view(np.int32)[0])
+            out.append(KeptStep(summary_of_partials(h["summary_partial"]) if device else None,
+                                lambda j=j: self._kept_particles(slots, j), best,
+                                self._rows_of(slots.row_parts[0], h["rows"])))
+        return out
 
     def _kept_particles(self, slots: ChunkSlots, j: int) -> dict[str, np.ndarray]:
         import pyopencl as cl
