@@ -103,7 +103,8 @@ class BackendsConfig(_Strict):
         "report their own device time a block)")
     chunk: int = Field(32, ge=1, le=4096, description="under sync: step without a sensor, the steps a device backend "
                        "runs in one call with one wait (Backend.compute_steps); a sink that reads the particle set "
-                       "at a step ends a chunk there (Sink.reads_particles); 1: a step at a time")
+                       "at a step ends a chunk there (Sink.reads_particles), and a stop is taken at a chunk's end; "
+                       "1 to 4096, 1: a step at a time")
 
     def for_block(self, block: str) -> str:
         return getattr(self, block) or self.default

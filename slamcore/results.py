@@ -142,6 +142,11 @@ class ParticleView:
         return self._scheduler.best_particle()
 
 
+class NotKeptError(RunError):
+    """A read of what a chunk of steps did not keep (`NotKept`, `Scheduler.fetch` inside a chunk): the run names
+    the sink that read it (`slamcore.run.guarded`)."""
+
+
 class NotKept(ParticleView):
     """The particle set of a step that ran inside a chunk of steps (`backends.chunk`): the device kept only the
     chunk's last state, so every read is one line (RunError, exit 1) naming the step and the chunk."""
@@ -153,7 +158,7 @@ class NotKept(ParticleView):
                      "reads_particles(step) is True, or set backends.chunk: 1")
 
     def _refuse(self, *_: Any) -> Any:
-        raise RunError(self._why)
+        raise NotKeptError(self._why)
 
     fetch = fetch_particle = best_map = best_particle = __getitem__ = _refuse
 
@@ -287,6 +292,8 @@ class RunSummary(BaseModel):
                                        "it ran on its own; one_call: of the steps whose blocks went in one call")
     block_steps: dict[str, int] = Field(default_factory=dict, description="the steps each block_ms figure is the "
                                         "median of (the blocks' own: 1 where the others went in one call)")
+    chunks: int = Field(0, description="calls that ran several steps at once (backends.chunk)")
+    chunk_steps: int = Field(0, description="the steps those calls ran")
     transfer_ms: dict[str, float] = Field(description="median ms a step of each block's transfers, and of readbacks")
     transfer_bytes: int = Field(description="bytes moved between host and backends, all steps")
     transfer_bytes_by_block: dict[str, int]
@@ -328,5 +335,5 @@ class AtReference:
     alignment: np.ndarray | None = None  # the SE(2) fit, estimate's frame -> the reference's (two fixes or more)
 
 
-__all__ = ["AtReference", "BlockStats", "HoldsFields", "NotKept", "Observations", "ParticleView", "RunInfo",
-           "RunResult", "RunSummary", "StepOutputs", "StepRecord", "StepTiming", "read_only"]
+__all__ = ["AtReference", "BlockStats", "HoldsFields", "NotKept", "NotKeptError", "Observations", "ParticleView",
+           "RunInfo", "RunResult", "RunSummary", "StepOutputs", "StepRecord", "StepTiming", "read_only"]

@@ -12,7 +12,7 @@ from slamcore.config import RunConfig, dump_config
 from slamcore.errors import RunError, SlamcoreError, describe_os_error
 from slamcore.evaluate import Evaluator
 from slamcore.plugins import Registry
-from slamcore.results import NotKept, RunInfo, RunResult
+from slamcore.results import NotKept, NotKeptError, RunInfo, RunResult
 from slamcore.scheduler import Scheduler
 from slamcore.session import Session
 from slamcore.signals import STOP_SIGNALS, on_stop_signal
@@ -135,9 +135,12 @@ def guarded(sink: Sink, call, *args) -> None:
     """A sink's call, contained (`slamcore.boundary.contained`): its failure is the run's, as one line naming the
     sink, its plugin and the hook (a file it cannot write stays an OSError, which the command reports with the
     file's name)."""
-    with contained(describe(sink, "sink"), getattr(call, "__name__", "a call")):
+    who, hook = describe(sink, "sink"), getattr(call, "__name__", "a call")
+    with contained(who, hook):
         try:
             call(*args)
+        except NotKeptError as exc:  # the sink's reads_particles said it would not read there
+            raise RunError(f"{who} failed in {hook}: {exc}") from None
         except OSError as exc:
             if not exc.filename:  # a write deep inside a library: name the sink
                 exc.filename = f"the {sink.name} sink's output"

@@ -42,7 +42,7 @@ from slamcore.boundary import (
 )
 from slamcore.errors import ConfigError, RunError, SlamcoreError
 from slamcore.pose_estimate import ParticleSummary, weighted_mean_pose
-from slamcore.results import BlockStats, StepOutputs
+from slamcore.results import BlockStats, NotKeptError, StepOutputs
 from slamcore.state import FIELDS, PERSISTENT, SCHEMA, STEP_FIELDS, ParticleSet
 
 
@@ -116,6 +116,7 @@ class Scheduler:
         self.stats: dict[str, BlockStats] = defaultdict(BlockStats)
         self.step_wall_s: list[float] = []
         self.step_bytes: list[int] = []  # each step's moves: its blocks' (or ONE_CALL's) transfer bytes
+        self.chunk_sizes: list[int] = []  # the steps of each compute_steps call (`end_steps`)
         self.timed: list[str] = []  # the rows of `stats` the current step added to: its blocks, or ONE_CALL
         self.outputs: StepOutputs = {}
         self._output_of: dict[str, tuple[str, str]] = {}  # output key -> (backend, block) that returned it
@@ -453,6 +454,7 @@ class Scheduler:
         `enter(j)` then makes step j the current one for its estimate and health check."""
         inputs, outs, call_s, in_bytes, issued_s = started
         backend, n = self._one_call, len(inputs)
+        self.chunk_sizes.append(n)
         who = self.who(backend)
         t0 = time.perf_counter()
         with contained(who, "finish"):
@@ -558,8 +560,8 @@ class Scheduler:
         if self._inner is not None:
             missing = [n for n in names if n not in ("pose", "log_weight")]
             if missing:
-                raise RunError(f"{', '.join(missing)} of a step inside a chunk of steps (backends.chunk) was not "
-                               "kept: only its pose and log_weight are; set backends.chunk: 1")
+                raise NotKeptError(f"{', '.join(missing)} of a step inside a chunk of steps (backends.chunk) was "
+                                   "not kept: only its pose and log_weight are; set backends.chunk: 1")
             kept = self._inner_fields()
             return {n: kept[n] for n in names}
         moved, secs = 0, 0.0
@@ -588,8 +590,8 @@ class Scheduler:
         missing = [n for n in names if n not in kept.rows]
         if m != kept.best or missing:
             what = f"particle {m}'s {', '.join(names)}" if m != kept.best else ", ".join(missing)
-            raise RunError(f"{what} of a step inside a chunk of steps (backends.chunk) was not kept: only the best "
-                           f"particle's ({kept.best}) {', '.join(kept.rows)} are; set backends.chunk: 1")
+            raise NotKeptError(f"{what} of a step inside a chunk of steps (backends.chunk) was not kept: only the "
+                               f"best particle's ({kept.best}) {', '.join(kept.rows)} are; set backends.chunk: 1")
         for name in names:
             self._check_row(name, kept.rows[name])
         return {n: kept.rows[n] for n in names}

@@ -144,6 +144,33 @@ def test_a_chunk_ends_where_a_sink_reads_the_particles(at, sizes, maps):
     assert Sink.reads_particles(Sink.__new__(Sink), 3) is True  # a sink that does not say reads at every step
 
 
+class Liar(Reads):
+    """Says it reads no particles, then reads the best map at step 10 (inside a chunk)."""
+
+    name = "liar"
+
+    def __init__(self):
+        super().__init__(lambda k: False)
+
+    def on_step(self, record) -> None:
+        super().on_step(record)
+        if record.inputs.step == 10:
+            record.particles.best_map()
+
+
+def test_a_sink_that_reads_what_a_chunk_did_not_keep_is_named():
+    available("opencl")
+    session = Session(_vp(40, 64, 32), get_registry())
+    try:
+        with pytest.raises(RunError) as e:
+            run_session(session, [Liar()])
+    finally:
+        session.close()
+    line = str(e.value)
+    assert line.startswith("sink 'liar'") and "failed in on_step" in line and "step 10's particle set" in line
+    assert "\n" not in line
+
+
 def test_a_step_inside_a_chunk_refuses_particle_reads_with_one_line():
     available("opencl")
     session = Session(_vp(12, 64, 8), get_registry())

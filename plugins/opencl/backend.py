@@ -580,7 +580,7 @@ class OpenCLBackend(DeviceBackend):
                 self._reduce_poses("summary", "summary_partial")
             for i, name in ((3, "pose"), (4, "log_weight")):
                 cl.enqueue_copy(self.queue, slots.subs[j][i], self.buf[name])
-            self._launch_rows(-1, slots.row_parts[0], slots.rows_sub[j])  # the best particle's, as the health check reads
+            self._launch_rows(-1, slots.row_parts[0], slots.rows_sub[j])  # the best particle's KEPT_ROWS
             outs.append({"FB1": {}, "association": {}, "FB2": {}, "FB3": self.removed_output(counters),
                          "FB4": self.drops_output(step, counters) if K else {"map_drops": 0}, "FB5": fb5})
         self._write_back = slots

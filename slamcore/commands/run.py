@@ -146,6 +146,11 @@ def print_summary(result: RunResult, cfg: RunConfig, out: str | None, as_json: b
               f" ms on average): {blocks}")
     else:
         print(f"median ms per step: {blocks}")
+    if one_call is not None and cfg.backends.chunk > 1 and s.steps:
+        print(f"steps in chunks (backends.chunk: {cfg.backends.chunk}): {s.chunk_steps} of {s.steps} in {s.chunks} "
+              "calls" if s.chunks else f"no steps went in chunks (backends.chunk: {cfg.backends.chunk}): a sink read "
+              "the particle set at every step (run.mcap does, unless output.sinks.mcap.association_ids is false and "
+              "associations_every is 0), or the backend runs a step at a time")
     if s.map_drops:
         print(f"map full: {s.map_drops} new landmarks replaced the least-seen ones "
               f"(filter.map_capacity={cfg.filter.map_capacity}; raise it to keep them)")
