@@ -123,8 +123,7 @@ class Scheduler:
         self._predicted: StepInputs | None = None  # the inputs FB1 ran on this step
         self._inner: KeptStep | None = None  # a step inside a chunk (`enter`): what the backend kept of it
         self._inner_read: dict[str, np.ndarray] | None = None  # its pose and log_weight, once read
-        self._t0 = 0.0
-        self._when = ""
+        self._t0, self._when = 0.0, ""
         self._one_call = self._one_call_backend()
         if bind:
             self.bind()
