@@ -98,7 +98,7 @@ class OpenCLOptions(BackendOptions):
 class ChunkSlots:
     """A chunk of n steps' own results on the device (`OpenCLBackend.compute_steps`), each step's at the device's
     base-address alignment: first every step's small ones (stats, counters, the summary's partials, the best
-    particle's KEPT_ROWS: `small`, read with the chunk's wait), then every step's pose and log_weight (read with it
+    particle's KEPT_ROWS, read with the chunk's wait), then every step's pose and log_weight (read with it
     below DEVICE_MEAN_POSE particles, else a step's when first asked for); `host` the views of each step's into
     `raw`, the host copy; `init` what
     starts the small ones (COUNTERS_RESET in each step's counters)."""
@@ -115,17 +115,16 @@ class ChunkSlots:
         per_small, per_big = sum(small), sum(big)
         self.n, self.small_words = n, n * per_small // 4
         self.whole = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, n * (per_small + per_big))
-        self.small = self.whole.get_sub_region(0, n * per_small)
         self.raw = np.zeros(n * (per_small + per_big) // 4, np.float32)
         self.init = np.zeros(self.small_words, np.float32)
-        self.subs, self.host, self.particles_sub, self.particles_words, self.rows_sub = [], [], [], [], []
+        # the kernels' and copies' sub-buffers; reads and the reset go through `whole` at offsets
+        self.subs, self.host, self.particles_words, self.rows_sub = [], [], [], []
         for j in range(n):
             at = [j * per_small + sum(small[:i]) for i in range(3)]
             at += [n * per_small + j * per_big + sum(big[:i]) for i in range(2)]
             self.subs.append([self.whole.get_sub_region(o, c) for o, c in zip(at, small[:3] + big, strict=True)])
             rows_at = j * per_small + sum(small[:3])
             self.rows_sub.append(self.whole.get_sub_region(rows_at, small[3]))
-            self.particles_sub.append(self.whole.get_sub_region(at[3], per_big))
             self.particles_words.append((at[3] // 4, (at[3] + per_big) // 4))
             w = [o // 4 for o in at]
             r = self.raw
@@ -560,7 +559,7 @@ class OpenCLBackend(DeviceBackend):
         subs = self._inputs(f"chunk {n}", arrays)
         slots = self._slots(n)
         host = slots.host
-        self._write(slots.small, slots.init)  # every slot's counters reset, in one copy
+        self._write(slots.whole, slots.init)  # every slot's counters reset, in one copy (the small ones lead)
         outs, first = [], 0
         for j, inp in enumerate(steps):
             (T, readings_n), K, step = terms_n[j], inp.K, inp.step
@@ -621,7 +620,7 @@ class OpenCLBackend(DeviceBackend):
             if self.chunk_read is not slots:
                 raise RuntimeError("a chunk's kept particles asked for after the backend's next chunk")
             lo, hi = slots.particles_words[j]
-            cl.enqueue_copy(self.queue, slots.raw[lo:hi], slots.particles_sub[j])
+            cl.enqueue_copy(self.queue, slots.raw[lo:hi], slots.whole, src_offset=4 * lo)
             self.io_bytes += 4 * (hi - lo)
             slots.particles_read[j] = True
         h = slots.host[j]
@@ -797,7 +796,7 @@ class OpenCLBackend(DeviceBackend):
         if written is not None:  # a chunk's slots (`compute_steps`) in one copy: below DEVICE_MEAN_POSE all of them
             whole = self.M < DEVICE_MEAN_POSE
             raw = written.raw if whole else written.raw[:written.small_words]
-            cl.enqueue_copy(self.queue, raw, written.whole if whole else written.small, is_blocking=False)
+            cl.enqueue_copy(self.queue, raw, written.whole, is_blocking=False)
             self.io_bytes += raw.nbytes
             written.particles_read = [whole] * written.n
             ahead = {k: written.host[-1][k] for k in ("stats", "counters", "summary_partial")}  # the last step's
