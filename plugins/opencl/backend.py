@@ -100,8 +100,7 @@ class ChunkSlots:
     base-address alignment: first every step's small ones (stats, counters, the summary's partials, the best
     particle's KEPT_ROWS, read with the chunk's wait), then every step's pose and log_weight (read with it
     below DEVICE_MEAN_POSE particles, else a step's when first asked for); `host` the views of each step's into
-    `raw`, the host copy; `init` what
-    starts the small ones (COUNTERS_RESET in each step's counters)."""
+    `raw`, the host copy; `init` what starts the small ones (COUNTERS_RESET in each step's counters)."""
 
     def __init__(self, ctx, n: int, M: int, partial_words: int, align: int, row_parts: tuple[list[tuple], int]):
         import pyopencl as cl
@@ -542,9 +541,9 @@ class OpenCLBackend(DeviceBackend):
 
     def compute_steps(self, steps: list[StepInputs]) -> list[dict[str, dict]] | None:
         """Several steps in one call (`Backend.compute_steps`, `backends.chunk`) where a step goes straight through
-        (`_fast_step`): every step's inputs in one copy, then each step's launches as `compute_step` makes them
-        and its particle summary's reduction, with its counters, stats and summary in a slot of its own
-        (`_slots`); the slots come back in one copy with the chunk's wait (`finish`)."""
+        (`_fast_step`): every step's inputs in one copy, then each step's launches as `compute_step` makes them,
+        its particle summary's reduction, and copies of its pose, log_weight and best particle's KEPT_ROWS, each
+        step's in a slot of its own (`_slots`); the slots come back with the chunk's wait (`finish`)."""
         import pyopencl as cl
 
         if not self._fast_step():
@@ -614,6 +613,7 @@ class OpenCLBackend(DeviceBackend):
         return out
 
     def _kept_particles(self, slots: ChunkSlots, j: int) -> dict[str, np.ndarray]:
+        """Step j's pose and log_weight from its slot (`KeptStep.particles`), read once."""
         import pyopencl as cl
 
         if not slots.particles_read[j]:
