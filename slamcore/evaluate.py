@@ -252,7 +252,7 @@ class Evaluator:
             "backends": {b: cfg.backends.for_block(b) for b in BLOCK_NAMES}, "observations": self.observations,
             "wall_s": wall_s, "interrupted": interrupted, "error": error, "max_jump_m": metrics.max_jump(est, dr),
             "resamples": self.resamples, "map_drops": self.drops, **timing_figures(session.scheduler.stats),
-            "chunks": len(session.scheduler.chunk_sizes), "chunk_steps": sum(session.scheduler.chunk_sizes)}
+            "chunks": session.scheduler.chunks, "chunk_steps": session.scheduler.chunk_steps}
         align = None  # the SE(2) transform from the estimate's frame to the truth's
         if truth is not None and len(est):
             fields["ate_rmse_m"] = ate_rmse(est, truth)

@@ -112,6 +112,7 @@ def _steps(session: Session, sinks: list[Sink], evaluator: Evaluator, stops: Sto
     except BaseException as exc:  # not slamcore's own nor a plugin's (those are contained): one line all the same
         error, cause = unexpected(exc), exc
     stops.finishing = True  # from here signals only set the flag: the outputs are written whole
+    scheduler.leave_chunk()
     interrupted = interrupted or stops.requested
     with shutting_down():  # a plugin's KeyboardInterrupt from here on is its failure (`boundary.shutting_down`)
         result = evaluator.result(time.perf_counter() - t0, interrupted, error)

@@ -116,7 +116,7 @@ class Scheduler:
         self.stats: dict[str, BlockStats] = defaultdict(BlockStats)
         self.step_wall_s: list[float] = []
         self.step_bytes: list[int] = []  # each step's moves: its blocks' (or ONE_CALL's) transfer bytes
-        self.chunk_sizes: list[int] = []  # the steps of each compute_steps call (`end_steps`)
+        self.chunks = self.chunk_steps = 0  # compute_steps calls and the steps of theirs recorded (`Session.records`)
         self.timed: list[str] = []  # the rows of `stats` the current step added to: its blocks, or ONE_CALL
         self.outputs: StepOutputs = {}
         self._output_of: dict[str, tuple[str, str]] = {}  # output key -> (backend, block) that returned it
@@ -453,7 +453,6 @@ class Scheduler:
         `enter(j)` then makes step j the current one for its estimate and health check."""
         inputs, outs, call_s, in_bytes, issued_s = started
         backend, n = self._one_call, len(inputs)
-        self.chunk_sizes.append(n)
         who = self.who(backend)
         t0 = time.perf_counter()
         with contained(who, "finish"):
@@ -581,6 +580,11 @@ class Scheduler:
         m = self.best_particle()
         rest = [n for n in PERSISTENT if HOST not in self.fresh[n]]
         self._final = (m, self.fetch_particle(m, *rest), frozenset(rest))
+
+    def leave_chunk(self) -> None:
+        """After a run's last record: the particle set read from here on (the run's end) is the backend's, also
+        where the run stopped inside a chunk (a failure or a second stop signal), whose last state it then is."""
+        self._inner = self._inner_read = None
 
     def _inner_rows(self, m: int, names: tuple[str, ...]) -> dict[str, np.ndarray]:
         """The rows a backend kept of the best particle of the current step inside a chunk (`KeptStep.rows`);

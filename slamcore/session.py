@@ -337,8 +337,8 @@ class Session:
                 ready, held = held, None
                 yield from self._chunk_records(*ready, held=True)
             raise
-        if held is not None:
-            yield from self._chunk_records(*held, held=True)
+        if held is not None:  # the run's last chunk: nothing was issued after it
+            yield from self._chunk_records(*held)
 
     def _batches(self, chunk: int, reads: Callable[[int], bool]) -> Iterator[tuple[list, bool]]:
         """The source's steps with their inputs checked, in batches of `chunk` that end early at a step where
@@ -386,7 +386,10 @@ class Session:
             self.scheduler.enter(j, chunk, held)
             kept = not held and j == len(batch) - 1
             view = self.particles if kept else NotKept(self.scheduler, inputs.step, last, self.config.backends.chunk)
-            yield self._record(step, inputs, None, self.scheduler.outputs, view)
+            record = self._record(step, inputs, None, self.scheduler.outputs, view)
+            self.scheduler.chunk_steps += 1
+            self.scheduler.chunks += j == 0
+            yield record
 
     def predict(self, k: int, step: Step) -> StepInputs:
         """The first half of `step`: the step's inputs, checked (`inputs`), with FB1 run on them."""

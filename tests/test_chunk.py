@@ -10,6 +10,7 @@ run with the steps before it handed out, and a plugin's wrong answer is one line
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
@@ -233,24 +234,49 @@ class HugeAt(NaNAt):
 
 
 @pytest.mark.parametrize("particles", [64, 4100])
-def test_a_health_failure_inside_a_chunk_is_the_one_a_step_at_a_time_gives(particles):
-    """The same failure (step, line) at chunk 1 and inside a chunk of 16, with the steps before it handed out."""
+def test_a_health_failure_inside_a_chunk_is_the_one_a_step_at_a_time_gives(particles, tmp_path):
+    """The same failure (step, line) at chunk 1 and inside a chunk of 16, with the steps before it handed out and
+    the outputs finished (the plot, the summary's map figures: the run's end reads the backend's last state)."""
     available("opencl")
     reg = get_registry()
     got = []
     for chunk in (1, 16):
-        cfg = _vp(40, particles, chunk)
+        cfg = _vp(40, particles, chunk, "output.sinks.mcap=false")
         session = Session(cfg, reg, source=HugeAt(Session(cfg, reg).source, 21))
+        out = tmp_path / f"chunk{chunk}"
         sink = Reads(lambda k: False)
         try:
             with pytest.raises(RunError) as e:
-                run_session(session, [sink])
+                run_session(session, [*session.sinks(out), sink])
         finally:
             session.close()
-        got.append((str(e.value), len(sink.poses), sink.poses))
+        summary = json.loads((out / "summary.json").read_text())
+        assert (out / "trajectory.png").exists() and (out / "diagnostics.png").exists(), chunk  # the best map drawn
+        assert summary["error"] and summary["steps"] == len(sink.poses)
+        got.append((str(e.value).split(" (the ")[0], len(sink.poses), sink.poses))
     (line1, n1, poses1), (line16, n16, poses16) = got
     assert line16 == line1 and n16 == n1 and 21 <= n1 < 40, (line1, line16)
     assert all(np.array_equal(a, b) for a, b in zip(poses1, poses16, strict=True))
+
+
+def test_a_run_that_ends_on_a_chunks_end_gives_a_step_at_a_time_s_result():
+    """32 steps in chunks of 8 (step 0 alone, then 7, 8, 8, 8; the last ends the source): the run ends as at chunk
+    1, its final estimate, map and particles the same, and the summary counts the chunks."""
+    available("opencl")
+    reg = get_registry()
+    results = []
+    for chunk in (1, 8):
+        session = Session(_vp(32, 64, chunk), reg)
+        try:
+            results.append(run_session(session, [Reads(lambda k: False)]))
+        finally:
+            session.close()
+    one, chunked = results
+    assert np.array_equal(one.estimate, chunked.estimate)
+    for a, b in zip(one.particles.best_map(), chunked.particles.best_map(), strict=True):
+        assert np.array_equal(a, b)
+    assert np.array_equal(one.particles["pose"], chunked.particles["pose"])
+    assert (chunked.summary.chunks, chunked.summary.chunk_steps) == (4, 31) and one.summary.chunks == 0
 
 
 def _wrong(answer):

@@ -149,8 +149,10 @@ def print_summary(result: RunResult, cfg: RunConfig, out: str | None, as_json: b
     if one_call is not None and cfg.backends.chunk > 1 and s.steps:
         print(f"steps in chunks (backends.chunk: {cfg.backends.chunk}): {s.chunk_steps} of {s.steps} in {s.chunks} "
               "calls" if s.chunks else f"no steps went in chunks (backends.chunk: {cfg.backends.chunk}): a sink read "
-              "the particle set at every step (run.mcap does, unless output.sinks.mcap.association_ids is false and "
-              "associations_every is 0), or the backend runs a step at a time")
+              "the particle set at every step (run.mcap does unless output.sinks.mcap.association_ids is false, "
+              "associations_every 0 and particles_every above 1, or output.sinks.mcap is false), or the backend "
+              "runs a step at a time (OpenCL does with more particles than fb5_one_group, residual resampling or "
+              "fuse: false)")
     if s.map_drops:
         print(f"map full: {s.map_drops} new landmarks replaced the least-seen ones "
               f"(filter.map_capacity={cfg.filter.map_capacity}; raise it to keep them)")
