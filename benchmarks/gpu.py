@@ -123,10 +123,10 @@ def vp_runs(backends: list[str], particles: list[int], steps: int | None, out: P
     import time
 
     recs = []
-    for b, how in [(b, how) for b in backends for how in ([()] + ([("chunk",)] if chunk else []))]:
+    for b, chunked in [(b, chunked) for b in backends for chunked in ((False, True) if chunk else (False,))]:
         name, mode = (b.split("-", 1) + [""])[:2]
-        label = f"{b} chunk {chunk}" if how else b
-        more = ["--set", f"backends.chunk={chunk}", "--set", "output.sinks.mcap=false"] if how else []
+        label = f"{b} chunk {chunk}" if chunked else b
+        more = ["--set", f"backends.chunk={chunk}", "--set", "output.sinks.mcap=false"] if chunked else []
         for m in particles:
             run_dir = out / f"vp-{label.replace(' ', '-')}-{m}"
             cmd = [sys.executable, "-m", "slamcore.cli", "run", "configs/victoria_park.yaml", "-o", str(run_dir),

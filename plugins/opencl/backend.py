@@ -564,6 +564,7 @@ class OpenCLBackend(DeviceBackend):
             (T, readings_n), K, step = terms_n[j], inp.K, inp.step
             *readings, self.z, self.ids, self.desc = subs[first:first + T + 3]
             first += T + 3
+            # the step's kernels write its own slot; after the chunk these stay the last step's, as its end reads them
             self.stats, self.counters, self.partials = slots.subs[j][:3]
             self.dims["K"], self.sent = K, step
             self._launch_fused(self._fb1_args(readings, readings_n, step), K, np.int64(step * ID_STRIDE if K else 0))
