@@ -4,7 +4,9 @@
 #    carried in .wheels;
 # 2. exit codes and faulthandler traces of Victoria Park's first CHUNK_VP_STEPS (800) steps without run.mcap at
 #    chunk 1 and 32, then the bench side by side (chunk 1, 32);
-# 3. while time is left, whole Victoria Park runs in chunks of 32 without run.mcap at 4096 and 16384 particles.
+# 3. where a chunked Victoria Park step's time goes: its first 3000 steps at 4096 particles with the default outputs
+#    but run.mcap under cProfile (after matplotlib's font cache is made, a fresh machine's one-off);
+# 4. while time is left, whole Victoria Park runs in chunks of 32 without run.mcap at 4096 and 16384 particles.
 #   OUT=DIR bash benchmarks/gpu/chunk_check.sh
 set -u
 OUT="${OUT:-gpu-results}"
@@ -35,6 +37,15 @@ for c in 1 32; do
     --sync step --set backends.chunk=$c --json "$OUT/bench-$c.json" > "$OUT/bench-$c.txt" 2>&1
   echo "bench chunk $c: rc $?" | tee -a "$OUT/rc.txt"
 done
+start=$(date +%s%N); python3 -c 'import matplotlib.pyplot as plt; f = plt.figure(); f.text(0, 0, "x"); f.savefig("/tmp/x.png")'
+echo "matplotlib's first figure: $(( ($(date +%s%N) - start) / 1000000 )) ms" | tee -a "$OUT/rc.txt"
+rm -rf /tmp/prof-out
+timeout 100 python3 -m cProfile -o /tmp/vp-chunk.prof -m slamcore.cli run configs/victoria_park.yaml -o /tmp/prof-out \
+  --set filter.particles=4096 --set backends.default=opencl --set backends.sync=step --set backends.chunk=32 \
+  --set output.sinks.mcap=false --set steps=3000 --no-progress > "$OUT/vp-profile.txt" 2>&1
+echo "profile: rc $?" | tee -a "$OUT/rc.txt"
+python3 -c "import pstats, sys; p = pstats.Stats('/tmp/vp-chunk.prof', stream=sys.stdout)
+p.sort_stats('tottime').print_stats(40); p.sort_stats('cumtime').print_stats(70)" >> "$OUT/vp-profile.txt" 2>&1
 for m in 4096 16384; do
   cap=$(( $(left) - 5 )); [ "$cap" -gt 100 ] && cap=100
   [ "$cap" -lt 30 ] && { echo "whole vp $m: skipped, ${cap} s left" | tee -a "$OUT/rc.txt"; continue; }
