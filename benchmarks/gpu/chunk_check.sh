@@ -4,7 +4,7 @@
 #    carried in .wheels;
 # 2. exit codes and faulthandler traces of Victoria Park's first CHUNK_VP_STEPS (800) steps without run.mcap at
 #    chunk 1 and 32, then the bench side by side (chunk 1, 32);
-# 3. where a chunked Victoria Park step's time goes: its first 3000 steps at 4096 particles with the default outputs
+# 3. the occupancy grid on 1 thread and on 4 (benchmarks/grid_threads.py); where a chunked Victoria Park step's time goes: its first 3000 steps at 4096 particles with the default outputs
 #    but run.mcap under cProfile (after matplotlib's font cache is made, a fresh machine's one-off);
 # 4. while time is left, whole Victoria Park runs in chunks of 32 without run.mcap at 4096 and 16384 particles.
 #   OUT=DIR bash benchmarks/gpu/chunk_check.sh
@@ -37,6 +37,8 @@ for c in 1 32; do
     --sync step --set backends.chunk=$c --json "$OUT/bench-$c.json" > "$OUT/bench-$c.txt" 2>&1
   echo "bench chunk $c: rc $?" | tee -a "$OUT/rc.txt"
 done
+timeout 60 python3 benchmarks/grid_threads.py --steps 3000 --repeats 2 --json "$OUT/grid-threads.json" > "$OUT/grid-threads.txt" 2>&1
+echo "grid threads: rc $?" | tee -a "$OUT/rc.txt"
 start=$(date +%s%N); python3 -c 'import matplotlib.pyplot as plt; f = plt.figure(); f.text(0, 0, "x"); f.savefig("/tmp/x.png")'
 echo "matplotlib's first figure: $(( ($(date +%s%N) - start) / 1000000 )) ms" | tee -a "$OUT/rc.txt"
 rm -rf /tmp/prof-out

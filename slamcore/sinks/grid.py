@@ -5,6 +5,7 @@ not grid-based SLAM: the grid never feeds back into the filter."""
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -119,15 +120,42 @@ def _free_window(start: np.ndarray, stop: np.ndarray) -> tuple[np.ndarray, np.nd
     size = np.maximum(start, last.max(axis=0)) - lo + 1
     window = np.zeros((size[1], size[0]), np.uint8)
     lines = np.stack([np.broadcast_to(start - lo, last.shape), last - lo], axis=1).astype(np.int32)
-    cv2.polylines(window, list(lines), False, 1, lineType=cv2.LINE_8)
+    cv2.polylines(window, lines, False, 1, lineType=cv2.LINE_8)  # (B, 2, 2): one array, not B
     return window.view(bool), lo
+
+
+#: the scans a thread of `occupancy_grid` counts (OpenCV draws without Python's lock), and the most threads
+GRID_BATCH, GRID_THREADS = 512, 4
+
+
+def _counts(beams: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
+    """For consecutive scans' beams (the sensor's cell (2,), the ends' cells (B, 2), which are returns (B,)): in
+    the window of cells they span, how many of the scans pass through each cell (`_free_window`) and how many
+    return from it; the window's lowest (column, row)."""
+    reach = np.vstack([np.vstack([start, stop]) for start, stop, _ in beams])
+    lo, hi = reach.min(axis=0), reach.max(axis=0)
+    count = np.uint16 if len(beams) <= np.iinfo(np.uint16).max else np.uint32
+    passed = np.zeros((hi[1] - lo[1] + 1, hi[0] - lo[0] + 1), count)
+    returned = np.zeros(passed.size, count)
+    width = passed.shape[1]
+    for start, stop, hit in beams:
+        mask, (i0, j0) = _free_window(start, stop)
+        i0, j0 = i0 - lo[0], j0 - lo[1]
+        cells = passed[j0: j0 + mask.shape[0], i0: i0 + mask.shape[1]]
+        np.add(cells, mask.view(np.uint8), out=cells, casting="unsafe")
+        # a buffered fancy-index add adds once per distinct index: each return's cell once a scan
+        returned[(stop[hit, 1] - lo[1]) * width + stop[hit, 0] - lo[0]] += 1
+    return (passed, returned.reshape(passed.shape)), lo
 
 
 def occupancy_grid(scans: Sequence[Scan], poses: np.ndarray, options: GridOptions | None = None) -> Grid:
     """The log-odds grid of `scans` seen from the sensor `poses` (N, 3): per scan, each cell a beam passes through
     (`_free_window`: Bresenham's line from the sensor's cell to the end's, the end excluded) gets `log_odds_free`
     once, and each return's cell `log_odds_occupied` once; a beam with no return (or past `max_range_m`) only
-    clears."""
+    clears. The clamp applies to the sums, so each cell's scans are counted, in integers (`_counts`, batches of
+    consecutive scans on up to GRID_THREADS threads, each in the window its batch spans), and weighed once."""
+    from concurrent.futures import ThreadPoolExecutor
+
     o = options or GridOptions()
     res = o.resolution_m
     ends = [_beams(s, p, o.max_range_m) for s, p in zip(scans, poses, strict=True)]
@@ -135,16 +163,18 @@ def occupancy_grid(scans: Sequence[Scan], poses: np.ndarray, options: GridOption
     lo = np.round((np.floor(pts.min(axis=0) / res) - MARGIN_CELLS) * res, 9)  # round: map.yaml reads -13.6
     cols, rows = (np.floor((pts.max(axis=0) - lo) / res).astype(int) + MARGIN_CELLS + 1)
     grid = Grid(np.zeros((rows, cols)), (float(lo[0]), float(lo[1])), res)
-    flat = grid.log_odds.reshape(-1)
-    for pose, (end, hit) in zip(poses, ends, strict=True):
-        start = grid.cell(pose[None, :2])[0]
-        stop = grid.cell(end)
-        mask, (i0, j0) = _free_window(start, stop)
-        cells = grid.log_odds[j0: j0 + mask.shape[0], i0: i0 + mask.shape[1]]
-        cells += mask * o.log_odds_free  # each cell a beam passes through, once a scan (others get 0: unchanged)
-        # a buffered fancy-index add adds once per distinct index: each return's cell once a scan
-        flat[stop[hit, 1] * cols + stop[hit, 0]] += o.log_odds_occupied
-    np.clip(flat, -o.log_odds_clamp, o.log_odds_clamp, out=flat)
+    beams = [(grid.cell(pose[None, :2])[0], grid.cell(end), hit) for pose, (end, hit) in zip(poses, ends, strict=True)]
+    batches = [beams[i: i + GRID_BATCH] for i in range(0, len(beams), GRID_BATCH)]
+    count = np.uint16 if len(scans) <= np.iinfo(np.uint16).max else np.uint32  # a cell counts each scan once
+    passed, returned = np.zeros((rows, cols), count), np.zeros((rows, cols), count)
+    with ThreadPoolExecutor(max(1, min(GRID_THREADS, os.cpu_count() or 1, len(batches)))) as pool:
+        for part, (i0, j0) in pool.map(_counts, batches):
+            for total, counted in zip((passed, returned), part, strict=True):
+                window = total[j0: j0 + counted.shape[0], i0: i0 + counted.shape[1]]
+                np.add(window, counted, out=window, casting="unsafe")
+    np.multiply(passed, o.log_odds_free, out=grid.log_odds)
+    grid.log_odds += returned * o.log_odds_occupied
+    np.clip(grid.log_odds, -o.log_odds_clamp, o.log_odds_clamp, out=grid.log_odds)
     return grid
 
 
