@@ -3,6 +3,7 @@ the estimate's move within what its odometry allows (`Health`, called by `slamco
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -77,6 +78,30 @@ def _not_spd(cov: np.ndarray, strict: bool) -> np.ndarray:
     return bad
 
 
+def _not_psd3(cov: np.ndarray) -> bool:
+    """`_not_spd(cov, strict=False)` of one 3 x 3 covariance in scalar arithmetic (a step's one or two pose
+    covariances: numpy's per-call cost is most of the check's), its eigenvalues in closed form (Smith 1961)."""
+    (a, b, c), (d, e, f), (g, h, i) = np.asarray(cov, float).tolist()
+    if not all(map(math.isfinite, (a, b, c, d, e, f, g, h, i))):
+        return True
+    if max(abs(b - d), abs(c - g), abs(f - h)) > SYMMETRY_TOLERANCE * max(map(abs, (a, b, c, d, e, f, g, h, i))):
+        return True
+    b, c, f = 0.5 * (b + d), 0.5 * (c + g), 0.5 * (f + h)
+    off = b * b + c * c + f * f
+    if off == 0.0:
+        eig = (a, e, i)
+    else:
+        q = (a + e + i) / 3.0
+        p = math.sqrt(((a - q) ** 2 + (e - q) ** 2 + (i - q) ** 2 + 2.0 * off) / 6.0)
+        A, E, I, B, C, F = (a - q) / p, (e - q) / p, (i - q) / p, b / p, c / p, f / p  # noqa: E741
+        r = 0.5 * (A * (E * I - F * F) - B * (B * I - F * C) + C * (B * F - E * C))  # det((cov - q I) / p) / 2
+        phi = math.acos(min(1.0, max(-1.0, r))) / 3.0
+        top, low = q + 2.0 * p * math.cos(phi), q + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
+        eig = (top, low, 3.0 * q - top - low)
+    top = max(map(abs, eig))
+    return min(eig) < -PSD_TOLERANCE * top
+
+
 class Health:
     """The run's health after each step (`check`, before any sink sees the step): `check_health` (the estimate
     finite), then plausibility, each failure one line naming the step and the cause (exit 1):
@@ -104,21 +129,23 @@ class Health:
         self.last = np.asarray(scheduler.state["pose"], float).mean(axis=0)  # every particle starts there
         self.spread = 0.0
 
-    def travel(self, controls: np.ndarray) -> tuple[float, float]:
-        """The path length of a step's readings and its std under the motion model's noise."""
+    def travel(self, controls: np.ndarray, ds: np.ndarray | None = None) -> tuple[float, float]:
+        """The path length of a step's readings and its std under the motion model's noise (`ds`: the readings'
+        delta_s where the caller has them)."""
         u = np.asarray(controls, float).reshape(-1, 3)
         if not len(u):
             return 0.0, 0.0
-        ds, _ = self.motion.displacement(u)
+        ds = self.motion.displacement(u)[0] if ds is None else ds
         J = self.motion.displacement_jacobian(u)[..., 0, :]  # d(delta_s)/d(u1, u2)
         var = np.sum((J * self.motion.control_std(u)) ** 2)
         return float(np.sum(np.abs(ds))), float(np.sqrt(var))
 
-    def check(self, k: int, inputs: StepInputs, answer: PoseEstimate, particles: bool = True) -> None:
+    def check(self, k: int, inputs: StepInputs, answer: PoseEstimate, particles: bool = True,
+              ds: np.ndarray | None = None) -> None:
         """Stop the run (RunError, one line) when step k's estimate is not finite or not plausible. A step whose
         `particles` are not kept (inside a chunk of steps, `backends.chunk`) is checked the same way from what the
         chunk kept of it (its summary, pose, log_weight and best particle's KEPT_ROWS), but for the fields named in
-        `check_health`'s line."""
+        `check_health`'s line. `ds`: the step's readings' delta_s, where the caller has them."""
         scheduler = self.scheduler
         check_health(k, inputs, answer, scheduler, particles)
         where = f"step {k} (t={inputs.t:.3f})"
@@ -130,12 +157,10 @@ class Health:
                            "(measurement.sigma_*) and the input")
         m = scheduler.best_particle()
         p = scheduler.fetch_particle(m, *KEPT_ROWS)
-        covs = [p["pose_cov"]] if answer.cov is None else [p["pose_cov"], answer.cov]
-        bad_pose = _not_spd(np.stack(covs), strict=False)  # one call for both
-        if len(bad_pose) > 1 and bad_pose[1]:
+        if answer.cov is not None and _not_psd3(answer.cov):
             raise RunError(f"{where}: the estimate's covariance is not symmetric positive semi-definite; check the "
                            "motion and measurement noise")
-        if bad_pose[0]:
+        if _not_psd3(p["pose_cov"]):
             raise RunError(f"{where}: particle {m}'s pose covariance (pose_cov, written by {written_by('pose_cov')}) "
                            "is not symmetric positive semi-definite; check motion.noise_abs and motion.noise_rel")
         used = p["lm_id"] != FREE
@@ -148,12 +173,12 @@ class Health:
                            "measurement noise (measurement.sigma_*) may be too small for the data, or an "
                            f"observation absurd (the step's largest value is "
                            f"{np.max(np.abs(inputs.z)) if inputs.K else 0:.3g})")
-        self._moved(where, inputs, answer, summary, f)
+        self._moved(where, inputs, answer, summary, f, ds)
 
-    def _moved(self, where: str, inputs: StepInputs, answer: PoseEstimate, summary, f=None) -> None:
+    def _moved(self, where: str, inputs: StepInputs, answer: PoseEstimate, summary, f=None, ds=None) -> None:
         """The move's bound (`Health`), then the estimate and the particles' spread kept for the next step's (from
         the summary's box, or the poses `f` read back)."""
-        travel, sigma = self.travel(inputs.controls)
+        travel, sigma = self.travel(inputs.controls, ds)
         allowed = self.spread + travel + JUMP_SIGMAS * sigma + JUMP_MARGIN_M
         moved = float(np.hypot(*(np.asarray(answer.pose[:2], float) - self.last[:2])))
         if moved > allowed:

@@ -421,7 +421,7 @@ class Session:
             answer = replace(answer, pose=pose)
             if jump is not None:
                 events = ({"step": inputs.step, "t": inputs.t, "kind": "hypothesis_change", **jump},)
-        self.health.check(inputs.step, inputs, answer, particles=particles is self.particles)
+        self.health.check(inputs.step, inputs, answer, particles=particles is self.particles, ds=moved[0])
         self.dead_reckoning = integrate(self.dead_reckoning, *moved)
         return StepRecord(step, inputs, seen, outputs, answer.pose, step_timing(self.scheduler), particles,
                           answer.cov, self.dead_reckoning.copy(), raw, events)

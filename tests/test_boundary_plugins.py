@@ -605,6 +605,25 @@ def test_a_covariance_that_is_not_positive_definite_is_named():
     assert list(_not_spd(np.stack([good, -good, good]), strict=True)) == [False, True, False]
 
 
+def test_the_pose_covariance_check_in_closed_form_is_the_eigenvalue_one():
+    """`_not_psd3` (a step's pose covariances, eigenvalues in closed form) against numpy's eigvalsh through
+    `_not_spd`, on random covariances of scales 1e-6..10 whose smallest eigenvalue lies within 1% to 10^-4 of
+    the tolerance (-PSD_TOLERANCE x the largest), either side, and on hand cases."""
+    from slamcore.health import PSD_TOLERANCE, _not_psd3, _not_spd
+
+    rng = np.random.default_rng(7)
+    for n in range(3000):
+        q = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        eig = np.abs(rng.normal(size=3)) * 10.0 ** rng.uniform(-6, 1, 3)
+        eig[n % 3] = -PSD_TOLERANCE * eig.max() * (1 + rng.choice([-1, 1]) * 10 ** rng.uniform(-4, -2))
+        cov = q @ np.diag(eig) @ q.T
+        cov = 0.5 * (cov + cov.T)
+        assert _not_psd3(cov) == bool(_not_spd(cov[None], strict=False)[0]) == (eig.min() < -PSD_TOLERANCE * eig.max())
+    assert not _not_psd3(np.zeros((3, 3))) and not _not_psd3(np.diag([1.0, 2.0, 0.0]))  # singular is allowed
+    assert _not_psd3(np.diag([1.0, 2.0, -1.0])) and _not_psd3(np.full((3, 3), np.nan))
+    assert _not_psd3(np.array([[1.0, 0.5, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]))  # not symmetric
+
+
 def test_summary_json_is_strict_json_and_names_what_was_not_finite():
     from slamcore.evaluate import RunSummary
 
