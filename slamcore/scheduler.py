@@ -221,7 +221,8 @@ class Scheduler:
             fields = {name: self.state.arrays[name] for name in spec.reads}
             limit = np.inf if loc == HOST else float(np.finfo(np.float32).max)  # as a device's float32 holds them
             self._finite_in[block] = known and finite_floats(fields, limit)
-            if known and not finite_floats(fields):  # it would hide them (FB5 resets the weights): stop here
+            if known and not (self._finite_in[block] if loc == HOST else finite_floats(fields)):
+                # it would hide them (FB5 resets the weights): stop here
                 bad = [n for n in spec.reads if FIELDS[n].dtype == "f" and not np.all(np.isfinite(self.state[n]))]
                 raise self._not_finite_before(block, inputs, ", ".join(f"{n} (written by {written_by(n)})"
                                                                         for n in bad))
@@ -232,7 +233,8 @@ class Scheduler:
                                 particles=self.spec.particles)
             if self.sync == "block":
                 backend.finish()
-                out = check_outputs(who, block, resolve(out), when=self._when, particles=self.spec.particles)
+                if any(isinstance(v, Deferred) for v in out.values()):
+                    out = check_outputs(who, block, resolve(out), when=self._when, particles=self.spec.particles)
         compute = time.perf_counter() - t0
         if loc == HOST:  # a host-resident backend wrote the host arrays: their dtype and shape as the schema says
             checked = self.__dict__.setdefault("_checked", {})  # arrays written in place need no second look

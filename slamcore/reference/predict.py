@@ -69,19 +69,13 @@ def run(spec: FilterSpec, st: ParticleSet, inp: StepInputs) -> dict:
     # shears of G_r are (-ds sin a, ds cos a); J_s adds those of the readings after s
     A = -(np.cumsum(step_y[::-1], axis=0)[::-1] - step_y)
     B = np.cumsum(step_x[::-1], axis=0)[::-1] - step_x
-    # V = W J with W = [[c, -ds/2 s], [s, ds/2 c], [0, 1]]; rows of J_s V: (v0 + A v2, v1 + B v2, v2)
+    # V = W J with W = [[c, -ds/2 s], [s, ds/2 c], [0, 1]]; rows of J_s V: (v0 + A v2, v1 + B v2, v2), each scaled
+    # by the reading's noise std, (row, control k, reading, particle): R = sum over k and readings of rows rows^T
     h = 0.5 * ds0[:, None]
-    j00, j01, j10, j11 = (J[:, i, k][:, None] for i, k in ((0, 0), (0, 1), (1, 0), (1, 1)))
-    v2 = (j10, j11)
-    w0 = (c * j00 - h * s * j10 + A * j10, c * j01 - h * s * j11 + A * j11)
-    w1 = (s * j00 + h * c * j10 + B * j10, s * j01 + h * c * j11 + B * j11)
-    var0, var1 = (std[:, k][:, None] ** 2 for k in (0, 1))
-
-    def cov(p, q):
-        return np.sum(p[0] * q[0] * var0 + p[1] * q[1] * var1, axis=0)
-
-    R[:, 0, 0], R[:, 1, 1], R[:, 2, 2] = cov(w0, w0), cov(w1, w1), np.broadcast_to(cov(v2, v2), (M,))
-    R[:, 0, 1] = R[:, 1, 0] = cov(w0, w1)
-    R[:, 0, 2] = R[:, 2, 0] = cov(w0, v2)
-    R[:, 1, 2] = R[:, 2, 1] = cov(w1, v2)
+    J0, J1, sd = (x.T[:, :, None] for x in (J[:, 0, :], J[:, 1, :], std))  # (k, n, 1)
+    rows = np.empty((3, 2, n, M))
+    rows[0] = (c * J0 + (A - h * s) * J1) * sd
+    rows[1] = (s * J0 + (B + h * c) * J1) * sd
+    rows[2] = J1 * sd
+    R[:] = np.einsum("ikrm,jkrm->mij", rows, rows)  # the same sums for (i, j) and (j, i): symmetric exactly
     return {}
