@@ -179,6 +179,7 @@ class OpenCLBackend(DeviceBackend):
             queue = cl.CommandQueue(ctx, properties=cl.command_queue_properties.PROFILING_ENABLE)
             _PROGRAMS[key] = (ctx, queue, self._build(ctx, source, key[1]))
         self.ctx, self.queue, self.prg = _PROGRAMS[key]
+        self.read_queue = None  # a held chunk's kept particles (`_kept_particles`) come through it
         self.fused = None
         if self.pipelined and self.options.fuse:
             fkey = (*key, "fused")
@@ -614,14 +615,19 @@ class OpenCLBackend(DeviceBackend):
         return out
 
     def _kept_particles(self, slots: ChunkSlots, j: int) -> dict[str, np.ndarray]:
-        """Step j's pose and log_weight from its slot (`KeptStep.particles`), read once."""
+        """Step j's pose and log_weight from its slot (`KeptStep.particles`), read once, through a queue of their
+        own: the chunk's slots were finished (`finish`), and on the step queue the read would wait for the chunk
+        issued after it (a chunk ahead), so that the device's next chunk and the host's records of this one no
+        longer overlap."""
         import pyopencl as cl
 
         if not slots.particles_read[j]:
             if self.chunk_read is not slots:
                 raise RuntimeError("a chunk's kept particles asked for after the backend's next chunk")
+            if self.read_queue is None:
+                self.read_queue = cl.CommandQueue(self.ctx)
             lo, hi = slots.particles_words[j]
-            cl.enqueue_copy(self.queue, slots.raw[lo:hi], slots.whole, src_offset=4 * lo)
+            cl.enqueue_copy(self.read_queue, slots.raw[lo:hi], slots.whole, src_offset=4 * lo)
             self.io_bytes += 4 * (hi - lo)
             slots.particles_read[j] = True
         h = slots.host[j]
