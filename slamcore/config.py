@@ -101,10 +101,10 @@ class BackendsConfig(_Strict):
         "block", description="block: every block finishes before the next (its host time is its whole cost, as "
         "Table 1); step: backends finish once a step, launches running ahead of kernels (device backends then "
         "report their own device time a block)")
-    chunk: int = Field(1, ge=1, le=4096, description="under sync: step without a sensor, the steps a device backend "
+    chunk: int = Field(32, ge=1, le=4096, description="under sync: step without a sensor, the steps a device backend "
                        "runs in one call with one wait (Backend.compute_steps); a sink that reads the particle set "
                        "at a step ends a chunk there (Sink.reads_particles), and a stop is taken at a chunk's end; "
-                       "1 to 4096, 1 (the default): a step at a time")
+                       "1 to 4096, 1: a step at a time")
 
     def for_block(self, block: str) -> str:
         return getattr(self, block) or self.default
