@@ -50,6 +50,8 @@ class BenchCell:
     sync: str = "block"  # backends.sync of the runs
     resample_bytes: int = 0  # what FB5's gathers read and write a step when they copy every particle's state
     resample_device_ms: float | None = None  # FB5's own device time a step (median over steps), where reported
+    chunk: int = 1  # backends.chunk of the runs
+    chunks: int = 0  # the compute_steps calls a run made (its summary's chunks), the last repeat's
 
     @property
     def resample_gbps(self) -> float | None:
@@ -161,6 +163,7 @@ def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: 
             cfg = bench_config(base or {}, name, m, steps, registry, sync)
             per_rep: dict[str, list[float]] = {b: [] for b in [*TIMED, "transfer", "total", "wall", "device"]}
             fb5_device: list[float] = []
+            chunks = 0
             _measure(cfg.model_copy(update={"steps": WARMUP_STEPS}), registry)
             for _ in range(repeats):
                 res, sched, landmarks = _measure(cfg, registry)
@@ -180,6 +183,7 @@ def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: 
                 if dev:
                     per_rep["device"].append(1e3 * float(np.sum(dev)))
                 fb5_device += stats[FB5.name].device_s
+                chunks = res.summary.chunks
             n_steps = max(res.summary.steps, 1)
             launches = sum(b.launches for b in sched.instances)
             wall, device = per_rep.pop("wall"), per_rep.pop("device")
@@ -188,7 +192,7 @@ def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: 
                 steady_bytes(sched, n_steps), res.summary.observations / n_steps,
                 float(landmarks), launches / n_steps, float(np.median(wall)),
                 float(np.median(device)) if device else None, sync, resample_bytes(sched),
-                1e3 * float(np.median(fb5_device)) if fb5_device else None,
+                1e3 * float(np.median(fb5_device)) if fb5_device else None, cfg.backends.chunk, chunks,
             ))
     return cells
 
@@ -225,7 +229,8 @@ def records(cells: list[BenchCell]) -> list[dict]:
     """The JSON records: {"backend", "particles", "steps", "block", "median_ms", "bytes_per_step",
     "launches_per_step", "clock_hz", "sync"} (blocks "total", "wall" and, where reported, "device" included;
     clock_hz is the CPU's, for CPP; sync is backends.sync; resample_bytes_per_step and, where reported,
-    resample_device_ms_per_step give FB5's bandwidth)."""
+    resample_device_ms_per_step give FB5's bandwidth; chunk is backends.chunk and chunks the compute_steps calls
+    of a run)."""
     hz, _ = cpu_clock_hz()
     out = []
     for c in cells:
@@ -235,7 +240,7 @@ def records(cells: list[BenchCell]) -> list[dict]:
                         "median_ms": v, "bytes_per_step": c.transfer_bytes_per_step,
                         "launches_per_step": c.launches_per_step, "clock_hz": hz, "sync": c.sync,
                         "resample_bytes_per_step": c.resample_bytes,
-                        "resample_device_ms_per_step": c.resample_device_ms})
+                        "resample_device_ms_per_step": c.resample_device_ms, "chunk": c.chunk, "chunks": c.chunks})
     return out
 
 
@@ -278,6 +283,9 @@ def format_table(cells: list[BenchCell], repeats: int, baseline: str | None = No
     lines.append("launch/step".ljust(12) + "".join(f"{c.launches_per_step:{width}.1f}" for c in cells))
     lines.append("obs/step".ljust(12) + "".join(f"{c.observations_per_step:{width}.1f}" for c in cells))
     lines.append("lm/best map".ljust(12) + "".join(f"{c.landmarks_best_map:{width}.1f}" for c in cells))
+    chunked = any(c.chunk > 1 and c.sync == "step" for c in cells)
+    if chunked:
+        lines.append("chunks".ljust(12) + "".join(f"{c.chunks:{width}d}" for c in cells))
     lines.append("Total: the blocks' and transfers' times summed; wall: the steps' wall time (blocks, transfers, "
                  "the scheduler's own work) and the estimate's")
     if one_call:
@@ -287,6 +295,10 @@ def format_table(cells: list[BenchCell], repeats: int, baseline: str | None = No
     if timed:
         lines.append("device: the kernels' own time (profiling events; blank for a backend that reports none, as "
                      "OpenGL); host/step: wall - device a step, the time the device waits on the host")
+    if chunked:
+        lines.append("chunks: a run's compute_steps calls (backends.chunk: "
+                     f"{', '.join(sorted({str(c.chunk) for c in cells}))}; 0: its steps went a step at a time); a "
+                     "chunk's bytes/step count each step's results read back with the chunk's one wait")
     if any(c.resample_gbps for c in cells):
         lines.append("FB5 dev ms: FB5's device time a step (median); FB5 GB/s: the bytes its gathers read and write "
                      "(every persistent field but the weights, twice) over that time (backends.sync: step only, where "

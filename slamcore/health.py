@@ -161,8 +161,11 @@ class Health:
             raise RunError(f"{where}: the estimate's covariance is not symmetric positive semi-definite; check the "
                            "motion and measurement noise")
         if _not_psd3(p["pose_cov"]):
+            u = np.abs(np.asarray(inputs.controls, float)[..., :2])
+            largest = f", whose largest value is {u.max():.3g}" if u.size else ""
             raise RunError(f"{where}: particle {m}'s pose covariance (pose_cov, written by {written_by('pose_cov')}) "
-                           "is not symmetric positive semi-definite; check motion.noise_abs and motion.noise_rel")
+                           f"is not symmetric positive semi-definite, from {len(u)} odometry readings{largest}; drop "
+                           "an outlier from the input, else check motion.noise_abs and motion.noise_rel")
         used = p["lm_id"] != FREE
         bad = _not_spd(p["lm_cov"][used], strict=True) | ~np.all(np.isfinite(p["lm_mean"][used]), axis=-1)
         if bad.any():

@@ -356,3 +356,36 @@ def test_a_stop_inside_a_chunk_ends_the_run_where_its_particles_are_the_last_ste
     assert np.array_equal(stopped.estimate, whole.estimate)
     for a, b in zip(stopped.particles.best_map(), whole.particles.best_map(), strict=True):
         assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("more, chunks, one_call, says", [
+    ([], 0, False, None),  # the default chunk under the default sync: nothing to say
+    (["backends.chunk=32"], 0, False, "chunks run under backends.sync: step"),
+    (["backends.chunk=32", "backends.sync=step", "sensor.kind=laser"], 0, False, "the run has a sensor"),
+    (["backends.chunk=32", "backends.sync=step"], 0, False, "do not all run on one device backend"),
+    (["backends.sync=step"], 0, True, "a sink read the particle set at every step"),
+    (["backends.sync=step"], 1, True, "59 of 60 in 1 call"),
+    (["backends.sync=step"], 2, True, "59 of 60 in 2 calls"),
+    (["backends.chunk=1", "backends.sync=step"], 0, True, None),
+])
+def test_the_run_says_what_the_chunk_did_or_why_none_formed(more, chunks, one_call, says):
+    from types import SimpleNamespace
+
+    from slamcore.commands.run import chunks_line
+
+    cfg = load_config("configs/victoria_park_raw.yaml" if "sensor.kind=laser" in more else "configs/sim.yaml",
+                      [m for m in more if not m.startswith("sensor.")])
+    line = chunks_line(cfg, SimpleNamespace(steps=60, chunks=chunks, chunk_steps=59 if chunks else 0), one_call)
+    assert (line is None) if says is None else (says in line and line.startswith(
+        "steps in chunks" if chunks else "no steps went in chunks"))
+
+
+def test_the_bench_records_the_chunk_and_the_calls_it_made():
+    """A bench cell in chunks of 8 over 20 steps: step 0 alone (it uploads the initial state), then 8, 8 and 3 in
+    three compute_steps calls; the table and the JSON records say so."""
+    from slamcore.bench import bench, format_table, records
+
+    cells = bench(["opencl"], [16], steps=20, repeats=1, sync="step", base={"backends": {"chunk": 8}})
+    assert (cells[0].chunk, cells[0].chunks) == (8, 3)
+    assert {(r["chunk"], r["chunks"]) for r in records(cells)} == {(8, 3)}
+    assert any(line.split()[:2] == ["chunks", "3"] for line in format_table(cells, 1).splitlines())

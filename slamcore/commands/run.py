@@ -146,13 +146,9 @@ def print_summary(result: RunResult, cfg: RunConfig, out: str | None, as_json: b
               f" ms on average): {blocks}")
     else:
         print(f"median ms per step: {blocks}")
-    if one_call is not None and cfg.backends.chunk > 1 and s.steps:
-        print(f"steps in chunks (backends.chunk: {cfg.backends.chunk}): {s.chunk_steps} of {s.steps} in {s.chunks} "
-              "calls" if s.chunks else f"no steps went in chunks (backends.chunk: {cfg.backends.chunk}): a sink read "
-              "the particle set at every step (run.mcap does unless output.sinks.mcap.association_ids is false, "
-              "associations_every 0 and particles_every above 1, or output.sinks.mcap is false), or the backend "
-              "runs a step at a time (OpenCL does with more particles than fb5_one_group, residual resampling or "
-              "fuse: false)")
+    line = chunks_line(cfg, s, one_call is not None)
+    if line:
+        print(line)
     if s.map_drops:
         print(f"map full: {s.map_drops} new landmarks replaced the least-seen ones "
               f"(filter.map_capacity={cfg.filter.map_capacity}; raise it to keep them)")
@@ -160,3 +156,23 @@ def print_summary(result: RunResult, cfg: RunConfig, out: str | None, as_json: b
     print(f"backends: {', '.join(backends)}; transfers {size(s.transfer_bytes)}")
     if out:
         print(f"outputs in {out}/")
+
+
+def chunks_line(cfg, s, one_call: bool) -> str | None:
+    """What `backends.chunk` did: how many steps went in chunks, or why none did, where chunks could have formed
+    (a step went in one call) or the config names a chunk; None for a step at a time or a default not in play."""
+    k = cfg.backends.chunk
+    if k == 1 or not s.steps or not (one_call or "chunk" in cfg.backends.model_fields_set):
+        return None
+    if s.chunks:
+        return (f"steps in chunks (backends.chunk: {k}): {s.chunk_steps} of {s.steps} in {s.chunks} "
+                f"call{'s' if s.chunks > 1 else ''}")
+    why = ("chunks run under backends.sync: step" if cfg.backends.sync != "step" else
+           f"the run has a sensor (sensor.kind: {cfg.sensor.kind}), whose observations of a step need its prediction"
+           if cfg.sensor.kind != "none" else
+           "its blocks do not all run on one device backend that takes a step in one call" if not one_call else
+           "a sink read the particle set at every step (run.mcap does unless output.sinks.mcap.association_ids is "
+           "false, associations_every 0 and particles_every 0 or above 1, or output.sinks.mcap is false), or the "
+           "backend runs a step at a time (OpenCL does with more particles than fb5_one_group, residual resampling "
+           "or fuse: false)")
+    return f"no steps went in chunks (backends.chunk: {k}): {why}"
