@@ -64,6 +64,9 @@ DEVICE_DTYPE = {"f": np.float32, "i32": np.int32, "i64": np.int64}
 REDUCE_WG = 256  # WG of resample.cl
 #: the most particles a pipelined FB5 can run as one work-group's launch (resample_one_group: ONE_GROUP_GROUPS x WG)
 FB5_ONE_GROUP = 64 * REDUCE_WG
+#: FB5's gather_all shares each particle's rows among up to GATHER_ROWS_ITEMS work-items, so that a launch has
+#: about GATHER_ITEMS of them (fewer particles, more work-items each; from 2^17 particles one each)
+GATHER_ROWS_ITEMS, GATHER_ITEMS = 32, 1 << 17
 ROWS_AHEAD = 8  # the most fields of the best particle read ahead with a step's end (two launches of rows.cl)
 FUSED = BLOCK_NAMES[:-1]  # what fused_step runs (kernels/step.cl): each block touches its own particle only
 #: (device, build options, the models' device sources) -> (context, queue, program): one build each per process
@@ -93,6 +96,10 @@ class OpenCLOptions(BackendOptions):
                                description="under `backends.sync: step`, run FB5 as one work-group's launch up to "
                                "this many particles (not residual resampling; 0: never), instead of its ten "
                                "launches over the whole device")
+    gather_rows: int = Field(0, ge=0, le=GATHER_ROWS_ITEMS, strict=True,
+                             description="work-items a particle in FB5's gather (gather_all), each copying every "
+                             f"so-many-th row of its maps; 0: enough for about {GATHER_ITEMS} work-items in all (up "
+                             f"to {GATHER_ROWS_ITEMS} a particle)")
 
 
 class ChunkSlots:
@@ -424,9 +431,12 @@ class OpenCLBackend(DeviceBackend):
         self.z, self.ids, self.desc = self._inputs("observations", [z, ids, desc])
 
     # --- blocks ---------------------------------------------------------------------------------------------
-    def _launch(self, kernel: str, *args) -> None:
+    def _launch(self, kernel: str, *args, rows: int = 1) -> None:
+        """A per-particle launch (work-groups of `work_group` particles); `rows` work-items a particle where the
+        kernel shares a particle's rows among them (gather_all)."""
         k = self.fused if kernel == "fused_step" else self.k[kernel]
-        self.events.append((self.block, self._enqueue(kernel, k, (self.global_m,), (self.wg,), args)))
+        size, local = ((self.global_m, rows), (self.wg, 1)) if rows > 1 else ((self.global_m,), (self.wg,))
+        self.events.append((self.block, self._enqueue(kernel, k, size, local, args)))
         self.launches += 1
         self.read_cache = {}
 
@@ -745,7 +755,8 @@ class OpenCLBackend(DeviceBackend):
         for name in gathered:
             if name not in self.scratch:
                 self.scratch[name] = self._alloc(name, self.dims)
-        self._launch("gather_all", b["ancestor"], *(x for n in gathered for x in (b[n], self.scratch[n])))
+        self._launch("gather_all", b["ancestor"], *(x for n in gathered for x in (b[n], self.scratch[n])),
+                     rows=self.options.gather_rows or max(1, min(GATHER_ROWS_ITEMS, GATHER_ITEMS // self.M)))
         for name in gathered:
             b[name], self.scratch[name] = self.scratch[name], b[name]
         if one:

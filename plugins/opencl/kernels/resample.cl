@@ -129,8 +129,11 @@ __kernel void residual_ancestors(__global const ulong *copies_cdf, __global cons
     ancestor[j] = residual_ancestor(copies_cdf, resid_cdf, j, step, k0, k1);
 }
 
-// every persistent field but log_weight at once (one launch instead of one a field): dst(r, m) = src(r, ancestor[m])
-#define GATHER(s, d, R) for (int r = 0; r < (R); ++r) d[r * M + m] = s[r * M + a];
+// every persistent field but log_weight at once (one launch instead of one a field): dst(r, m) = src(r, ancestor[m]).
+// A particle's rows are shared among the launch's get_global_size(1) work-items (rows y, y + Y, ...): with one
+// work-item a particle, a GPU held too few loads in flight to hide its memory's latency (a 400-landmark map is
+// about 5000 rows a particle).
+#define GATHER(s, d, R) for (int r = y; r < (R); r += Y) d[r * M + m] = s[r * M + a];
 __kernel void gather_all(__global const int *ancestor,
                          __global const float *pose, __global float *pose_to,
                          __global const float *pose_pred, __global float *pose_pred_to,
@@ -144,7 +147,7 @@ __kernel void gather_all(__global const int *ancestor,
                          __global const int *lm_count, __global int *lm_count_to) {
     int m = get_global_id(0);
     if (m >= M) return;
-    int a = ancestor[m];
+    const int a = ancestor[m], y = get_global_id(1), Y = get_global_size(1);
     GATHER(pose, pose_to, 3)
     GATHER(pose_pred, pose_pred_to, 3)
     GATHER(pose_cov, pose_cov_to, 9)
