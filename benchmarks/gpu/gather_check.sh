@@ -2,7 +2,7 @@
 # FB5's gather with each particle's rows shared among work-items (backends.options.opencl.gather_rows: 0, the
 # default, against 1, one a particle) side by side on the NVIDIA machine, in one device call (about 5 minutes):
 # the bench in chunks at 16 and 4096 particles, whole Victoria Park runs without run.mcap at 4096 (both) and 16384,
-# and at 4096 with the default outputs (those two with GATHER_ALL=1). Walls and summaries to $OUT/gather.tgz.
+# and at 4096 with the default outputs (those two with GATHER_ALL=1; GATHER_BENCH=0 leaves the bench out). Walls and summaries to $OUT/gather.tgz.
 #   OUT=DIR bash benchmarks/gpu/gather_check.sh
 set -u
 OUT="${OUT:-gpu-results}"; mkdir -p "$OUT"; R=$(mktemp -d)
@@ -11,7 +11,7 @@ mkdir -p .gpudata/datasets && tar -xJf .gpudata/datasets.tar.xz -C .gpudata/data
 export MPLBACKEND=Agg
 nvidia-smi --query-gpu=name,driver_version --format=csv,noheader | tee "$R/device.txt"
 pack() { tar -czf "$OUT/gather.tgz" -C "$R" .; }
-for g in 1 0; do
+for g in $([ "${GATHER_BENCH:-1}" = 1 ] && echo 1 0); do
   timeout 60 python3 -m slamcore.cli bench --backends opencl --particles 16,4096 --steps 100 --repeats 3 --sync step \
     --set backends.options.opencl.gather_rows=$g --json "$R/bench-rows-$g.json" > "$R/bench-rows-$g.txt" 2>&1
   echo "bench gather_rows $g: rc $?" | tee -a "$R/times.txt"; pack
@@ -31,4 +31,4 @@ if [ "${GATHER_ALL:-0}" = 1 ]; then  # the longer runs, where the device time al
   run w16384 90 --set filter.particles=16384 --set output.sinks.mcap=false
   run w4096-default 90 --set filter.particles=4096
 fi
-grep -E "^(wall|device|host|FB5|chunks)" "$R"/bench-rows-*.txt | tee -a "$R/times.txt"; pack
+grep -E "^(wall|device|host|FB5|chunks)" "$R"/bench-rows-*.txt 2>/dev/null | tee -a "$R/times.txt"; pack
