@@ -50,7 +50,7 @@ class BenchCell:
     sync: str = "block"  # backends.sync of the runs
     resample_bytes: int = 0  # what FB5's gathers read and write a step when they copy every particle's state
     resample_device_ms: float | None = None  # FB5's own device time a step (median over steps), where reported
-    chunk: int = 1  # backends.chunk of the runs
+    chunk: int = 1  # backends.chunk of the runs (1 under backends.sync: block, where no chunk forms)
     chunks: int = 0  # the compute_steps calls a run made (its summary's chunks), the last repeat's
 
     @property
@@ -192,7 +192,8 @@ def bench(backends: list[str], particles: list[int], steps: int = 100, repeats: 
                 steady_bytes(sched, n_steps), res.summary.observations / n_steps,
                 float(landmarks), launches / n_steps, float(np.median(wall)),
                 float(np.median(device)) if device else None, sync, resample_bytes(sched),
-                1e3 * float(np.median(fb5_device)) if fb5_device else None, cfg.backends.chunk, chunks,
+                1e3 * float(np.median(fb5_device)) if fb5_device else None,
+                cfg.backends.chunk if sync == "step" else 1, chunks,
             ))
     return cells
 
@@ -286,8 +287,16 @@ def format_table(cells: list[BenchCell], repeats: int, baseline: str | None = No
     chunked = any(c.chunk > 1 and c.sync == "step" for c in cells)
     if chunked:
         lines.append("chunks".ljust(12) + "".join(f"{c.chunks:{width}d}" for c in cells))
-    lines.append("Total: the blocks' and transfers' times summed; wall: the steps' wall time (blocks, transfers, "
-                 "the scheduler's own work) and the estimate's")
+    lines += _notes(cells, bool(one_call), timed, chunked, baseline if base else None)
+    lines.append(f"machine: {machine_description()}")
+    return "\n".join(lines)
+
+
+def _notes(cells: list[BenchCell], one_call: bool, timed: bool, chunked: bool, baseline: str | None) -> list[str]:
+    """The table's footnotes for the rows it has."""
+    hz, clock_src = cpu_clock_hz()
+    lines = ["Total: the blocks' and transfers' times summed; wall: the steps' wall time (blocks, transfers, the "
+             "scheduler's own work) and the estimate's"]
     if one_call:
         lines.append(f"{ONE_CALL}: the steps whose blocks went in one call (Backend.compute_step, or under "
                      "backends.chunk a chunk's Backend.compute_steps shared evenly among its steps; the blocks' rows "
@@ -306,7 +315,6 @@ def format_table(cells: list[BenchCell], repeats: int, baseline: str | None = No
     t = "Total" if all(c.sync == "block" for c in cells) else "wall (backends.sync: step)"
     lines.append(f"CPP = f * t_step / M (t: {t}), cycles per particle per step, f = {hz / 1e9:.2f} GHz "
                  f"({clock_src})")
-    if base:
+    if baseline:
         lines.append(f"x {baseline}: speedup over {baseline} at the same particle count (> 1: faster)")
-    lines.append(f"machine: {machine_description()}")
-    return "\n".join(lines)
+    return lines

@@ -252,7 +252,8 @@ class Evaluator:
             "backends": {b: cfg.backends.for_block(b) for b in BLOCK_NAMES}, "observations": self.observations,
             "wall_s": wall_s, "interrupted": interrupted, "error": error, "max_jump_m": metrics.max_jump(est, dr),
             "resamples": self.resamples, "map_drops": self.drops, **timing_figures(session.scheduler.stats),
-            "chunks": session.scheduler.chunks, "chunk_steps": session.scheduler.chunk_steps}
+            "chunks": session.scheduler.chunks, "chunk_steps": session.scheduler.chunk_steps,
+            "chunks_declined": session.scheduler.chunks_declined}
         align = None  # the SE(2) transform from the estimate's frame to the truth's
         if truth is not None and len(est):
             fields["ate_rmse_m"] = ate_rmse(est, truth)

@@ -294,6 +294,8 @@ class RunSummary(BaseModel):
                                         "median of (the blocks' own: 1 where the others went in one call)")
     chunks: int = Field(0, description="calls that ran several steps at once (backends.chunk)")
     chunk_steps: int = Field(0, description="the steps those calls ran")
+    chunks_declined: int = Field(0, description="chunks the backend declined to run at once (it ran their steps "
+                                 "one at a time)")
     transfer_ms: dict[str, float] = Field(description="median ms a step of each block's transfers, and of readbacks")
     transfer_bytes: int = Field(description="bytes moved between host and backends, all steps")
     transfer_bytes_by_block: dict[str, int]

@@ -116,7 +116,7 @@ class Scheduler:
         self.stats: dict[str, BlockStats] = defaultdict(BlockStats)
         self.step_wall_s: list[float] = []
         self.step_bytes: list[int] = []  # each step's moves: its blocks' (or ONE_CALL's) transfer bytes
-        self.chunks = self.chunk_steps = 0  # compute_steps calls and the steps of theirs recorded (`Session.records`)
+        self.chunks = self.chunk_steps = self.chunks_declined = 0  # compute_steps calls, steps recorded, declined
         self.timed: list[str] = []  # the rows of `stats` the current step added to: its blocks, or ONE_CALL
         self.outputs: StepOutputs = {}
         self._output_of: dict[str, tuple[str, str]] = {}  # output key -> (backend, block) that returned it
@@ -433,6 +433,7 @@ class Scheduler:
                 raise TypeError(f"it returned {type(got).__name__ if not isinstance(got, list) else len(got)} "
                                 f"for {n} steps, not a list of each step's outputs")
         if got is None:
+            self.chunks_declined += 1
             return None
         self.state.begin_step(inputs[-1].K)  # the step fields the backend holds are the last step's
         outs = []

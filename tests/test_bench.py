@@ -23,7 +23,7 @@ def test_bench_prints_table1_and_writes_records(cli, tmp_path):
     assert {tuple(sorted(rec)) for rec in records} == {
         ("backend", "block", "bytes_per_step", "chunk", "chunks", "clock_hz", "launches_per_step", "median_ms",
          "particles", "resample_bytes_per_step", "resample_device_ms_per_step", "steps", "sync")}
-    assert {(rec["chunk"], rec["chunks"]) for rec in records} == {(32, 0)}  # numpy (sync: block) takes no chunks
+    assert {(rec["chunk"], rec["chunks"]) for rec in records} == {(1, 0)}  # under sync: block no chunk forms
     for m in (16, 32):
         # FB5's bytes: every persistent field but the weights, read and written (numpy: float64, 64 landmarks)
         lw = m * 8

@@ -364,6 +364,7 @@ def test_a_stop_inside_a_chunk_ends_the_run_where_its_particles_are_the_last_ste
     (["backends.chunk=32", "backends.sync=step", "sensor.kind=laser"], 0, False, "the run has a sensor"),
     (["backends.chunk=32", "backends.sync=step"], 0, False, "do not all run on one device backend"),
     (["backends.sync=step"], 0, True, "a sink read the particle set at every step"),
+    (["backends.sync=step", "declined"], 0, True, "the backend declined each chunk"),
     (["backends.sync=step"], 1, True, "59 of 60 in 1 call"),
     (["backends.sync=step"], 2, True, "59 of 60 in 2 calls"),
     (["backends.chunk=1", "backends.sync=step"], 0, True, None),
@@ -374,8 +375,9 @@ def test_the_run_says_what_the_chunk_did_or_why_none_formed(more, chunks, one_ca
     from slamcore.commands.run import chunks_line
 
     cfg = load_config("configs/victoria_park_raw.yaml" if "sensor.kind=laser" in more else "configs/sim.yaml",
-                      [m for m in more if not m.startswith("sensor.")])
-    line = chunks_line(cfg, SimpleNamespace(steps=60, chunks=chunks, chunk_steps=59 if chunks else 0), one_call)
+                      [m for m in more if "=" in m and not m.startswith("sensor.")])
+    line = chunks_line(cfg, SimpleNamespace(steps=60, chunks=chunks, chunk_steps=59 if chunks else 0,
+                                            chunks_declined=8 * ("declined" in more)), one_call)
     assert (line is None) if says is None else (says in line and line.startswith(
         "steps in chunks" if chunks else "no steps went in chunks"))
 

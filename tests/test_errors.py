@@ -19,7 +19,7 @@ CASES = [
      "backends.options.opencll: unknown backend 'opencll'"),
     ("unknown_backend_option.yaml", "backends:\n  options:\n    opencl: {work_grop: 32}\n",
      "unknown key 'backends.options.opencl.work_grop' (allowed here: platform, device, work_group, fuse, "
-     "fb5_one_group)"),
+     "fb5_one_group, gather_rows)"),
     ("bad_backend_option.yaml", "backends:\n  options:\n    opencl: {fuse: maybe}\n",
      "backends.options.opencl.fuse: Input should be a valid boolean"),
     ("options_for_no_options.yaml", "backends:\n  options:\n    numpy: {threads: 2}\n",

@@ -171,8 +171,8 @@ def chunks_line(cfg, s, one_call: bool) -> str | None:
            f"the run has a sensor (sensor.kind: {cfg.sensor.kind}), whose observations of a step need its prediction"
            if cfg.sensor.kind != "none" else
            "its blocks do not all run on one device backend that takes a step in one call" if not one_call else
+           "the backend declined each chunk and ran its steps one at a time (OpenCL does with more particles than "
+           "fb5_one_group, residual resampling or fuse: false)" if getattr(s, "chunks_declined", 0) else
            "a sink read the particle set at every step (run.mcap does unless output.sinks.mcap.association_ids is "
-           "false, associations_every 0 and particles_every 0 or above 1, or output.sinks.mcap is false), or the "
-           "backend runs a step at a time (OpenCL does with more particles than fb5_one_group, residual resampling "
-           "or fuse: false)")
+           "false, associations_every 0 and particles_every 0 or above 1, or output.sinks.mcap is false)")
     return f"no steps went in chunks (backends.chunk: {k}): {why}"
