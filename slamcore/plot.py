@@ -114,18 +114,33 @@ MAX_DRAWN_M = 1e9  # a position farther than this from the origin (beyond the Mo
 PLOT_FILES = ("trajectory.png", "diagnostics.png")
 
 
-def plot_run(out: str | Path, data: RunPlotData, inputs: Iterable[str | Path | None] = ()) -> list[Path]:
+#: why a path may reach beyond MAX_DRAWN_M: read from files (`slamcore plot`), or a run's own (the plot sink)
+FROM_FILES = "its TUM file is damaged or not in metres"
+FROM_RUN = "the run diverged, or an input value is absurd (a reading of 1e30): drop the outlier from the input"
+
+
+def check_drawable(name: str, xy: np.ndarray | None, why: str = FROM_FILES) -> None:
+    """A path (N, 2 or more) that a figure can draw: within MAX_DRAWN_M of the origin, else one line naming it
+    (ConfigError from files, RunError for a run's own paths, `why` FROM_RUN)."""
+    from slamcore.errors import ConfigError, RunError
+
+    reach = float(np.max(np.abs(xy[:, :2]))) if xy is not None and len(xy) else 0.0
+    if not reach <= MAX_DRAWN_M:  # a figure of one point at 1e308 m (and the warnings drawing it) is no answer
+        raise (RunError if why == FROM_RUN else ConfigError)(
+            f"the {name} reaches {reach:.3g} m, beyond the {MAX_DRAWN_M:.0e} m a figure draws; {why}")
+
+
+def plot_run(out: str | Path, data: RunPlotData, inputs: Iterable[str | Path | None] = (),
+             why: str = FROM_FILES) -> list[Path]:
     """trajectory.png (the map) and diagnostics.png (error, N_eff and resampling, time per block over the steps)
-    in the folder `out` (`save_png`; `inputs`: the files they were drawn from); returns the files written."""
+    in the folder `out` (`save_png`; `inputs`: the files they were drawn from); returns the files written. A path
+    too far to draw is one line (`check_drawable`, `why`)."""
     from slamcore.errors import ConfigError
     from slamcore.outdir import PNG, check_output_file
 
     for name, xy in (("estimate", data.estimate), ("ground truth", data.truth), ("dead reckoning",
                                                                               data.dead_reckoning)):
-        reach = float(np.max(np.abs(xy[:, :2]))) if xy is not None and len(xy) else 0.0
-        if not reach <= MAX_DRAWN_M:  # a figure of one point at 1e308 m (and the warnings drawing it) is no answer
-            raise ConfigError(f"the {name} reaches {reach:.3g} m, beyond the {MAX_DRAWN_M:.0e} m a figure draws; "
-                              "its TUM file is damaged or not in metres")
+        check_drawable(name, xy, why)
     out = Path(out)
     if out.is_symlink():
         raise ConfigError(f"{out}: is a symbolic link; slamcore never writes through one: choose a real folder")

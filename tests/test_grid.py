@@ -247,3 +247,23 @@ def test_map_png_reduces_the_image_keeping_walls_then_free_space():
     np.testing.assert_array_equal(shown, expected)
     same, f = shown_pixels(img, most=10)  # small enough: shown as it is
     assert f == 1 and same is img
+
+
+def test_a_grid_too_large_to_draw_is_one_line(monkeypatch):
+    """A path that reaches absurdly far (an input reading of 1e30 integrated) or a grid of more cells than
+    GRID_MAX_CELLS is refused with one RunError line that names it and what to do, not a numpy failure in a
+    plugin's name; the threaded counts give the single-threaded ones exactly."""
+    from slamcore import RunError
+    from slamcore.plot import FROM_RUN, check_drawable
+    from slamcore.sinks import grid as g
+
+    with pytest.raises(RunError, match=r"reaches 2.2e\+28 m, beyond the 1e\+09 m .* drop the outlier"):
+        check_drawable("path", np.array([[0.0, 0.0], [2.2e28, 1.0]]), FROM_RUN)
+    check_drawable("path", np.array([[0.0, 0.0], [1e6, 1.0]]), FROM_RUN)  # far, but drawable
+    scans, poses = wall_scans(700)  # two batches of GRID_BATCH scans
+    one = occupancy_grid(scans, poses, GridOptions(resolution_m=RES))
+    monkeypatch.setattr(g, "GRID_THREADS", 1)
+    assert np.array_equal(occupancy_grid(scans, poses, GridOptions(resolution_m=RES)).log_odds, one.log_odds)
+    monkeypatch.setattr(g, "GRID_MAX_CELLS", one.log_odds.size - 1)
+    with pytest.raises(RunError, match="raise output.sinks.grid.resolution_m or set output.sinks.grid: false"):
+        occupancy_grid(scans, poses, GridOptions(resolution_m=RES))

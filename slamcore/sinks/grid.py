@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 from pydantic import Field
 
+from slamcore.errors import RunError
 from slamcore.outdir import Kind, write_output
 from slamcore.results import RunResult, StepRecord
 from slamcore.sinks.base import Sink, SinkOptions
@@ -126,6 +127,7 @@ def _free_window(start: np.ndarray, stop: np.ndarray) -> tuple[np.ndarray, np.nd
 
 #: the scans a thread of `occupancy_grid` counts (OpenCV draws without Python's lock), and the most threads
 GRID_BATCH, GRID_THREADS = 512, 4
+GRID_MAX_CELLS = 1 << 28  # the largest grid drawn (about 3 GB while counting): a larger one is one line
 
 
 def _counts(beams: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
@@ -162,6 +164,9 @@ def occupancy_grid(scans: Sequence[Scan], poses: np.ndarray, options: GridOption
     pts = np.vstack([poses[:, :2], *(e for e, _ in ends)]) if ends else np.zeros((1, 2))
     lo = np.round((np.floor(pts.min(axis=0) / res) - MARGIN_CELLS) * res, 9)  # round: map.yaml reads -13.6
     cols, rows = (np.floor((pts.max(axis=0) - lo) / res).astype(int) + MARGIN_CELLS + 1)
+    if rows * cols > GRID_MAX_CELLS:
+        raise RunError(f"the occupancy grid would be {cols} x {rows} cells of {res:g} m, more than "
+                       f"{GRID_MAX_CELLS:.3g}; raise output.sinks.grid.resolution_m or set output.sinks.grid: false")
     grid = Grid(np.zeros((rows, cols)), (float(lo[0]), float(lo[1])), res)
     beams = [(grid.cell(pose[None, :2])[0], grid.cell(end), hit) for pose, (end, hit) in zip(poses, ends, strict=True)]
     batches = [beams[i: i + GRID_BATCH] for i in range(0, len(beams), GRID_BATCH)]
@@ -219,8 +224,11 @@ class GridSink(Sink):
     def on_finish(self, result: RunResult) -> None:
         if not self.scans or not len(result.times):
             return
+        from slamcore.plot import FROM_RUN, check_drawable
+
         from_best = result.best_path is not None
         path = result.best_path if from_best else result.estimate
+        check_drawable("path the grid is drawn from (map.pgm is not written)", path, FROM_RUN)
         poses = sensor_poses(self.scans, result.times, path)
         grid = occupancy_grid(self.scans, poses, self.options)
         frac = endpoint_fraction(grid, self.scans, poses, self.options.max_range_m)

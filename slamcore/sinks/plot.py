@@ -39,7 +39,7 @@ class PlotSink(Sink):
         if not len(result.estimate):
             return
         from slamcore.metrics import sigma_ellipses
-        from slamcore.plot import RunPlotData, plot_run, reference_view, step_errors, step_series, title
+        from slamcore.plot import FROM_RUN, RunPlotData, plot_run, reference_view, step_errors, step_series, title
 
         lm_mean, lm_cov, _ = result.particles.best_map()
         s = result.summary
@@ -56,4 +56,4 @@ class PlotSink(Sink):
             ref = result.at_reference
             data.error_t = ref.t
             data.error, data.error_aligned, data.truth = reference_view(ref.estimate, ref.truth, s.ate_aligned)
-        plot_run(self.out, data)
+        plot_run(self.out, data, why=FROM_RUN)
