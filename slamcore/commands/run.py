@@ -15,7 +15,7 @@ from slamcore.units import size
 
 if TYPE_CHECKING:
     from slamcore.config import RunConfig
-    from slamcore.results import RunResult
+    from slamcore.results import RunResult, RunSummary
 
 
 class Run(Command):
@@ -158,7 +158,7 @@ def print_summary(result: RunResult, cfg: RunConfig, out: str | None, as_json: b
         print(f"outputs in {out}/")
 
 
-def chunks_line(cfg, s, one_call: bool) -> str | None:
+def chunks_line(cfg: RunConfig, s: RunSummary, one_call: bool) -> str | None:
     """What `backends.chunk` did: how many steps went in chunks, or why none did, where chunks could have formed
     (a step went in one call) or the config names a chunk; None for a step at a time or a default not in play."""
     k = cfg.backends.chunk
@@ -172,7 +172,7 @@ def chunks_line(cfg, s, one_call: bool) -> str | None:
            if cfg.sensor.kind != "none" else
            "its blocks do not all run on one device backend that takes a step in one call" if not one_call else
            "the backend declined each chunk and ran its steps one at a time (OpenCL does with more particles than "
-           "fb5_one_group, residual resampling or fuse: false)" if getattr(s, "chunks_declined", 0) else
+           "fb5_one_group, residual resampling or fuse: false)" if s.chunks_declined else
            "a sink read the particle set at every step (run.mcap does unless output.sinks.mcap.association_ids is "
            "false, associations_every 0 and particles_every 0 or above 1, or output.sinks.mcap is false)")
     return f"no steps went in chunks (backends.chunk: {k}): {why}"
