@@ -7,11 +7,7 @@
 #   OUT=DIR bash benchmarks/gpu/outside_loop.sh
 set -u
 OUT="${OUT:-gpu-results}"; mkdir -p "$OUT"; R=$(mktemp -d)
-. benchmarks/gpu/setup.sh
-mkdir -p .gpudata/datasets && tar -xJf .gpudata/datasets.tar.xz -C .gpudata/datasets && export SLAMCORE_DATA="$PWD/.gpudata/datasets"
-export MPLBACKEND=Agg
-nvidia-smi --query-gpu=name,driver_version --format=csv,noheader | tee "$R/device.txt"
-pack() { tar -czf "$OUT/outside.tgz" --exclude '*.mcap' --exclude '*.tum' --exclude '*.pgm' --exclude '*.png' -C "$R" .; }
+TGZ=outside.tgz; . benchmarks/gpu/vp_runs.sh  # pack, run
 ms() { echo $(( ($(date +%s%N) - $1) / 1000000 )); }
 python3 - > "$R/matplotlib.txt" 2>&1 <<'PY'
 import time
@@ -32,15 +28,6 @@ for rc in ({}, {"font.family": "DejaVu Sans"}):
         print(f"rc {rc}: savefig of a plot titled {text!r}: {time.perf_counter() - t:.3f} s")
 PY
 cat "$R/matplotlib.txt"; pack
-run() {  # label, timeout, args...
-  local label=$1 cap=$2; shift 2; local start; start=$(date +%s%N)
-  timeout "$cap" python3 -m slamcore.cli run configs/victoria_park.yaml -o "/tmp/$label" --set backends.default=opencl \
-    --set backends.sync=step --no-progress "$@" > "$R/$label.out" 2> "$R/$label.err"
-  local rc=$? wall; wall=$(ms "$start")
-  local run_s; run_s=$(python3 -c "import json; print(round(json.load(open('/tmp/$label/summary.json'))['wall_s'], 2))" 2>/dev/null)
-  echo "$label: rc $rc, command ${wall} ms, run ${run_s} s" | tee -a "$R/times.txt"
-  mkdir -p "$R/$label"; cp /tmp/$label/summary.json /tmp/$label/config.yaml "$R/$label/" 2>/dev/null; pack
-}
 run one-step 60 --set filter.particles=4096 --set steps=1
 run one-step-again 60 --set filter.particles=4096 --set steps=1
 run w4096-nomcap 100 --set filter.particles=4096 --set output.sinks.mcap=false
