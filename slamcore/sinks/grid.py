@@ -130,13 +130,18 @@ GRID_BATCH, GRID_THREADS = 512, 4
 GRID_MAX_CELLS = 1 << 28  # the largest grid drawn (about 3 GB while counting): a larger one is one line
 
 
+def _count_dtype(scans: int) -> type:
+    """The counts' integer type for `scans` scans (a cell counts each scan at most once)."""
+    return np.uint16 if scans <= np.iinfo(np.uint16).max else np.uint32
+
+
 def _counts(beams: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
     """For consecutive scans' beams (the sensor's cell (2,), the ends' cells (B, 2), which are returns (B,)): in
     the window of cells they span, how many of the scans pass through each cell (`_free_window`) and how many
     return from it; the window's lowest (column, row)."""
     reach = np.vstack([np.vstack([start, stop]) for start, stop, _ in beams])
     lo, hi = reach.min(axis=0), reach.max(axis=0)
-    count = np.uint16 if len(beams) <= np.iinfo(np.uint16).max else np.uint32
+    count = _count_dtype(len(beams))
     passed = np.zeros((hi[1] - lo[1] + 1, hi[0] - lo[0] + 1), count)
     returned = np.zeros(passed.size, count)
     width = passed.shape[1]
@@ -170,8 +175,7 @@ def occupancy_grid(scans: Sequence[Scan], poses: np.ndarray, options: GridOption
     grid = Grid(np.zeros((rows, cols)), (float(lo[0]), float(lo[1])), res)
     beams = [(grid.cell(pose[None, :2])[0], grid.cell(end), hit) for pose, (end, hit) in zip(poses, ends, strict=True)]
     batches = [beams[i: i + GRID_BATCH] for i in range(0, len(beams), GRID_BATCH)]
-    count = np.uint16 if len(scans) <= np.iinfo(np.uint16).max else np.uint32  # a cell counts each scan once
-    passed, returned = np.zeros((rows, cols), count), np.zeros((rows, cols), count)
+    passed, returned = (np.zeros((rows, cols), _count_dtype(len(scans))) for _ in range(2))
     with ThreadPoolExecutor(max(1, min(GRID_THREADS, os.cpu_count() or 1, len(batches)))) as pool:
         for part, (i0, j0) in pool.map(_counts, batches):
             for total, counted in zip((passed, returned), part, strict=True):
